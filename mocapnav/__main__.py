@@ -1,0 +1,1 @@
+from mocapnav.cli import main; raise SystemExit(main())
