@@ -1,0 +1,6 @@
+# Thesis experiment 1: hover at (0, 0, 1) m, yaw 0, for 60 s, then land.
+name: hover
+waypoints:
+  - {x_m: 0.0, y_m: 0.0, z_m: 1.0, yaw_deg: 0, hold_s: 60.0}
+tolerance: {position_m: 0.2, yaw_deg: 8.6}
+on_finish: land

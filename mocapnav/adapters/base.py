@@ -1,0 +1,68 @@
+"""The two interfaces the flight runtime talks to: a mocap source and a drone link.
+
+Implementations: the built-in simulator (``adapters.simulated``); wire-protocol adapters
+(NatNet, VRPN, AR.Drone, MAVLink) implement the same classes.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+from mocapnav.core.types import DroneMode, LinkCommand, MocapFrame
+from mocapnav.runtime.mailbox import Mailbox
+
+
+@dataclass
+class SourceStats:
+    """Counters a user can read on the dashboard and in the summary."""
+
+    frames: int = 0
+    malformed: int = 0      # undecodable datagrams/messages, counted and dropped
+    foreign: int = 0        # from an unexpected peer, ignored
+
+
+class MocapSource(abc.ABC):
+    """Delivers :class:`MocapFrame` values (world Z-up, ``t_s`` = capture time on the daemon's
+    clock) into a mailbox until cancelled. Reconnects on its own; never raises on bad input."""
+
+    name: str = "mocap"
+
+    def __init__(self) -> None:
+        self.stats = SourceStats()
+
+    @abc.abstractmethod
+    async def run(self, out: Mailbox[MocapFrame]) -> None: ...
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleStatus:
+    """What the link knows about the vehicle (navdata, MAVLink telemetry or the simulator)."""
+
+    mode: DroneMode = DroneMode.UNKNOWN
+    battery_pct: float | None = None
+    t_s: float = 0.0
+    connected: bool = False
+
+
+@dataclass
+class LinkStats:
+    sent: int = 0
+    received: int = 0
+    malformed: int = 0
+
+
+class DroneLink(abc.ABC):
+    """Carries the latest :class:`LinkCommand` to the vehicle and reports its status.
+
+    ``run`` owns the link's I/O: it reads commands from the mailbox, resends at the vehicle's
+    required rate (a command is a level, not an event) and keeps ``status`` current."""
+
+    name: str = "link"
+
+    def __init__(self) -> None:
+        self.stats = LinkStats()
+        self.status = VehicleStatus()
+
+    @abc.abstractmethod
+    async def run(self, commands: Mailbox[LinkCommand]) -> None: ...

@@ -1,0 +1,66 @@
+"""The built-in simulator as a mocap source and as an AR.Drone link, in memory.
+
+These hand objects across instead of bytes; the wire-protocol adapters put the codecs in the
+same place. The link speaks AR.Drone semantics: REF as a level, PCMD resent every 30 ms.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+from mocapnav.adapters.base import DroneLink, MocapSource, VehicleStatus
+from mocapnav.core.tilt import HOVER, TiltParams, velocity_to_tilt
+from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, MocapFrame
+from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.simulator import SimFrame
+
+ARDRONE_RESEND_S = 0.03   # the drone wants a command at least every ~30 ms (protocols.md)
+
+
+class SimMocapSource(MocapSource):
+    name = "sim-mocap"
+
+    def __init__(self, peer: SimPeer) -> None:
+        super().__init__()
+        self.peer = peer
+
+    async def run(self, out: Mailbox[MocapFrame]) -> None:
+        def deliver(frame: SimFrame, t_capture_clock_s: float) -> None:
+            self.stats.frames += 1
+            out.put(MocapFrame(t_capture_clock_s, frame.frame, frame.bodies))
+
+        self.peer.subscribe(deliver)
+        await asyncio.Event().wait()  # frames arrive through the callback until cancelled
+
+
+class SimArdroneLink(DroneLink):
+    """Turns :class:`LinkCommand` into AR.Drone REF/PCMD inputs of the simulated vehicle."""
+
+    name = "sim-ardrone"
+
+    def __init__(self, peer: SimPeer, tilt: TiltParams) -> None:
+        super().__init__()
+        self.peer = peer
+        self.tilt = tilt
+
+    def _send(self, cmd: LinkCommand | None) -> None:
+        action = cmd.action if cmd else LinkAction.IDLE
+        fly = action in (LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER)
+        self.peer.receive_ref(fly, emergency=action is LinkAction.EMERGENCY)
+        if cmd is not None and action is LinkAction.FLY:
+            self.peer.receive_pcmd(velocity_to_tilt(cmd.velocity, cmd.v_b_est_mps, self.tilt))
+        else:
+            self.peer.receive_pcmd(HOVER)
+        self.stats.sent += 1
+        v = self.peer.sim.vehicle
+        self.status = VehicleStatus(v.mode, v.battery_pct, self.peer.clock.now_s(), True)
+
+    async def run(self, commands: Mailbox[LinkCommand]) -> None:
+        seen = 0
+        v = self.peer.sim.vehicle
+        self.status = VehicleStatus(v.mode, v.battery_pct, self.peer.clock.now_s(), True)
+        while True:
+            await commands.wait_newer(seen, ARDRONE_RESEND_S)
+            seen = commands.version
+            self._send(commands.value)

@@ -1,0 +1,147 @@
+"""The daemon's configuration: YAML -> frozen, validated dataclasses.
+
+The defaults below are the documented ``configs/default.yaml`` (a test keeps the two equal);
+a user config may override any subset of keys. Units are in the key names.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mocapnav.core.avoidance import AvoidanceParams
+from mocapnav.core.checked import Checked, num
+from mocapnav.core.estimator import EstimatorParams
+from mocapnav.core.pid import PidGains
+from mocapnav.core.tilt import TiltParams
+from mocapnav.errors import ConfigError
+from mocapnav.schema import Builder
+from mocapnav.sim.vehicle import VehicleParams
+from mocapnav.sim.world import MocapParams, WindParams
+
+
+@dataclass(frozen=True, slots=True)
+class DroneConfig(Checked):
+    rigid_body: str = "drone"
+    hull_radius_m: float = num(0.3, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorConfig(Checked):
+    accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), gt=0)
+    accel_noise_yaw_radps2: float = num(0.5, gt=0)
+    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), gt=0)
+    meas_sigma_yaw_rad: float = num(0.01, gt=0)
+    coast_period_s: float = num(0.03, gt=0)
+    obstacle_stale_s: float = num(1.0, gt=0)
+
+    def params(self) -> EstimatorParams:
+        return EstimatorParams(
+            accel_noise=(*self.accel_noise_xyz_mps2, self.accel_noise_yaw_radps2),
+            meas_sigma=(*self.meas_sigma_xyz_m, self.meas_sigma_yaw_rad),
+            coast_period_s=self.coast_period_s,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class LinearAxisGains(Checked):
+    """Position axis: error in m -> velocity in m/s."""
+
+    kp_per_s: float = num(1.0, ge=0)
+    ki_per_s2: float = num(0.1, ge=0)
+    kd: float = num(0.0, ge=0)
+    i_max_mps: float = num(0.1, ge=0)
+    out_max_mps: float = num(0.5, gt=0)
+
+    def gains(self) -> PidGains:
+        return PidGains(self.kp_per_s, self.ki_per_s2, self.kd, self.i_max_mps,
+                        self.out_max_mps)
+
+
+@dataclass(frozen=True, slots=True)
+class YawAxisGains(Checked):
+    """Yaw axis: error in rad -> yaw rate in rad/s."""
+
+    kp_per_s: float = num(1.5, ge=0)
+    ki_per_s2: float = num(0.0, ge=0)
+    kd: float = num(0.0, ge=0)
+    i_max_radps: float = num(0.1, ge=0)
+    out_max_radps: float = num(1.0, gt=0)
+
+    def gains(self) -> PidGains:
+        return PidGains(self.kp_per_s, self.ki_per_s2, self.kd, self.i_max_radps,
+                        self.out_max_radps)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    x: LinearAxisGains = field(default_factory=LinearAxisGains)
+    y: LinearAxisGains = field(default_factory=LinearAxisGains)
+    z: LinearAxisGains = field(default_factory=lambda: LinearAxisGains(kp_per_s=1.5,
+                                                                        ki_per_s2=0.2))
+    yaw: YawAxisGains = field(default_factory=YawAxisGains)
+
+
+@dataclass(frozen=True, slots=True)
+class NavigatorConfig(Checked):
+    position_tolerance_m: float = num(0.20, gt=0)
+    yaw_tolerance_deg: float = num(8.6, gt=0, le=180)
+    nominal_speed_mps: float = num(0.2, gt=0)
+    timeout_margin_s: float = num(30.0, ge=0)
+    takeoff_timeout_s: float = num(15.0, gt=0)
+    landing_timeout_s: float = num(15.0, gt=0)
+    first_pose_timeout_s: float = num(5.0, gt=0)
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig(Checked):
+    seed: int = num(0, ge=0)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    mocap: MocapParams = field(default_factory=MocapParams)
+    wind: WindParams = field(default_factory=WindParams)
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    drone: DroneConfig = field(default_factory=DroneConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    velocity_loop: TiltParams = field(default_factory=TiltParams)
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    @property
+    def yaw_tolerance_rad(self) -> float:
+        return math.radians(self.navigator.yaw_tolerance_deg)
+
+
+def read_yaml(path: Path) -> Any:
+    """``yaml.safe_load`` a file; errors name the file (and line, when YAML gives one)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read: {e}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """The defaults, overridden by the keys of ``path`` when given."""
+    if path is None:
+        return Config()
+    p = Path(path)
+    data = read_yaml(p)
+    if data is None:
+        return Config()
+    return Builder(str(p)).build(Config, data, base=Config())

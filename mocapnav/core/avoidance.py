@@ -1,0 +1,181 @@
+"""Potential-field obstacle avoidance (repulsion only) with local-minimum escape.
+
+For each obstacle box (thesis, "Obstacle avoidance", over any number of obstacles)::
+
+    d_i   = distance from the drone's hull (radius r_hull) to the box surface, metres
+    f(d)  = 1 - 1 / (1 + exp(-slope (d - centre)))   for d < influence, else 0
+    rep_w = v_rep_max * sum_i f(d_i) * u_i          u_i: unit vector from the box to the drone
+
+Blend (the thesis blends always, halving the speed in free space; here the blend fades in with
+the strongest weight ``s = min(1, max f)``)::
+
+    v_xy = (1 - pond s) v_ctrl + pond rep          (rotated into the body frame once, by R(-yaw))
+
+Local minimum: an obstacle dead ahead makes repulsion cancel the controller. When repulsion is
+active and the distance to the goal has not shrunk by ``stall_progress_m`` over ``stall_window_s``,
+the field latches an escape: a tangential velocity ``v_tangent * s`` perpendicular to the
+repulsion, on the side of the goal (counter-clockwise when the goal is exactly behind the
+obstacle), until the repulsion fades. Everything is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.checked import Checked, num
+from mocapnav.core.frames import world_to_body_xy
+from mocapnav.core.types import Obstacle, VelocityCommand
+
+ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidanceParams(Checked):
+    """Distances are hull-to-surface clearances (metres); velocities m/s."""
+
+    hull_radius_m: float = num(0.3, ge=0)
+    slope_per_m: float = num(10.0, gt=0)
+    centre_m: float = num(0.35)
+    influence_m: float = num(0.8, gt=0)
+    repulsion_max_mps: float = num(0.6, ge=0)
+    blend: float = num(0.65, ge=0, le=1)
+    out_max_mps: float = num(0.5, gt=0)
+    stall_window_s: float = num(1.0, gt=0)
+    stall_progress_m: float = num(0.05, ge=0)
+    tangent_mps: float = num(0.4, ge=0)
+
+
+def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, float]:
+    """Vector (x, y) from the closest point of the box to ``(px, py)`` and its length, world
+    frame, metres. Inside the box the length is negative (penetration depth) and the vector
+    points out through the nearest face."""
+    c = math.cos(ob.yaw_w_rad)
+    s = math.sin(ob.yaw_w_rad)
+    dx = px - ob.c_w_m[0]
+    dy = py - ob.c_w_m[1]
+    lx = c * dx + s * dy           # into the box frame: R(-yaw)
+    ly = -s * dx + c * dy
+    hx = 0.5 * ob.size_m[0]
+    hy = 0.5 * ob.size_m[1]
+    ox = lx - (hx if lx > hx else (-hx if lx < -hx else lx))
+    oy = ly - (hy if ly > hy else (-hy if ly < -hy else ly))
+    if ox == 0.0 and oy == 0.0:    # inside: leave through the nearest face
+        px_in, py_in = hx - abs(lx), hy - abs(ly)
+        if px_in < py_in:
+            ox, oy, dist = math.copysign(1.0, lx), 0.0, -px_in
+        else:
+            ox, oy, dist = 0.0, math.copysign(1.0, ly), -py_in
+        return (c * ox - s * oy, s * ox + c * oy, dist)
+    dist = math.hypot(ox, oy)
+    return (c * ox - s * oy, s * ox + c * oy, dist)
+
+
+def clearance_m(px: float, py: float, ob: Obstacle, hull_radius_m: float) -> float:
+    """Signed distance from the hull (a circle of ``hull_radius_m``) to the box surface."""
+    return surface_offset(px, py, ob)[2] - hull_radius_m
+
+
+def repulsion_w(
+    px: float, py: float, obstacles: Sequence[Obstacle], p: AvoidanceParams
+) -> tuple[float, float, float, float]:
+    """World-frame repulsion velocity (m/s), strongest weight ``s`` and minimum clearance (m,
+    ``inf`` without obstacles)."""
+    rx = ry = 0.0
+    s_max = 0.0
+    min_clear = math.inf
+    slope, centre, infl, hull = p.slope_per_m, p.centre_m, p.influence_m, p.hull_radius_m
+    for ob in obstacles:
+        ux, uy, dist = surface_offset(px, py, ob)
+        d = dist - hull
+        if d < min_clear:
+            min_clear = d
+        if d >= infl:
+            continue
+        norm = math.hypot(ux, uy)
+        if norm == 0.0:
+            continue
+        e = -slope * (d - centre)
+        f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
+        rx += f * ux / norm
+        ry += f * uy / norm
+        if f > s_max:
+            s_max = f
+    v = p.repulsion_max_mps
+    return rx * v, ry * v, min(1.0, s_max), min_clear
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidanceOutput:
+    command: VelocityCommand
+    repulsion_w_mps: tuple[float, float]
+    weight: float
+    escaping: bool
+    min_clearance_m: float
+
+
+class PotentialField:
+    """Stateful only for the stall detector; one per drone."""
+
+    def __init__(self, params: AvoidanceParams) -> None:
+        self.p = params
+        self._goal: tuple[float, float] | None = None
+        self._ref_dist = math.inf
+        self._ref_t = 0.0
+        self.escape_side = 0  # +1 counter-clockwise, -1 clockwise, 0 not escaping
+        self.stalls = 0
+
+    def reset(self) -> None:
+        self._goal = None
+        self.escape_side = 0
+
+    def update(
+        self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
+        goal_w_m: Sequence[float], cmd_b: VelocityCommand, obstacles: Sequence[Obstacle],
+    ) -> AvoidanceOutput:
+        """Blend the controller's body-frame command with the repulsion of ``obstacles``."""
+        p = self.p
+        px, py = p_w_m[0], p_w_m[1]
+        rx, ry, s, min_clear = repulsion_w(px, py, obstacles, p)
+        gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
+        self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), math.hypot(gx, gy), s,
+                             rx * gy - ry * gx)
+        # repulsion and escape live in the world frame; one rotation takes them to the body
+        tx = ty = 0.0
+        if self.escape_side and s > 0.0:
+            rn = math.hypot(rx, ry)
+            if rn > 0.0:
+                ux, uy = rx / rn, ry / rn
+                tx, ty = -uy * self.escape_side, ux * self.escape_side
+                tx *= p.tangent_mps * s
+                ty *= p.tangent_mps * s
+        ax_b, ay_b = world_to_body_xy(rx + tx, ry + ty, yaw_w_rad)
+        k = 1.0 - p.blend * s
+        vx_b = k * cmd_b.v_b_mps[0] + p.blend * ax_b
+        vy_b = k * cmd_b.v_b_mps[1] + p.blend * ay_b
+        lim = p.out_max_mps
+        vx_b = lim if vx_b > lim else (-lim if vx_b < -lim else vx_b)
+        vy_b = lim if vy_b > lim else (-lim if vy_b < -lim else vy_b)
+        cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
+        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
+
+    def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float,
+                        s: float, cross: float) -> None:
+        """``cross`` = repulsion x goal direction: > 0 when the counter-clockwise tangent points
+        toward the goal."""
+        if goal != self._goal:
+            self._goal = goal
+            self._ref_dist, self._ref_t = dist, t_s
+            self.escape_side = 0
+        if s < ACTIVE_WEIGHT:
+            self.escape_side = 0
+            self._ref_dist, self._ref_t = dist, t_s
+            return
+        if dist < self._ref_dist - self.p.stall_progress_m:
+            self._ref_dist, self._ref_t = dist, t_s
+            return
+        if not self.escape_side and t_s - self._ref_t >= self.p.stall_window_s:
+            # goal dead behind the obstacle (|cross| tiny): counter-clockwise, deterministically
+            self.escape_side = -1 if cross < -1e-3 * max(dist, 1e-9) else 1
+            self.stalls += 1

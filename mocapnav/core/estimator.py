@@ -1,0 +1,234 @@
+"""Constant-velocity Kalman filter for a tracked body: 8 states, 4 measurements.
+
+State ``x = [x, y, z, yaw, vx, vy, vz, yaw_rate]`` (world frame, metres, radians, seconds);
+measurement ``z = [x, y, z, yaw]``. The model (thesis, "State estimator")::
+
+    F = [[I4, dt I4], [0, I4]]      H = [I4 0]      R = diag(sigma^2)
+    Q per axis i = a_i^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]   (white constant acceleration)
+
+Because F, Q, H and R never couple two axes and the initial covariance is diagonal, the 8x8
+filter is exactly four independent 2x2 filters. :class:`ConstantVelocityKF` runs those in plain
+floats (a few microseconds a step); :meth:`ConstantVelocityKF.P` assembles the full 8x8
+covariance on demand, and :func:`kf_step_matrix` is the textbook matrix form, kept beside it and
+tested to agree.
+
+``dt`` is always the difference of measurement timestamps: the filter never reads a clock.
+Coasting across gaps is :class:`CoastingEstimator`'s job.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocapnav.core.checked import Checked, num
+from mocapnav.core.frames import wrap_to_pi
+from mocapnav.core.types import Estimate
+
+N_AXES = 4
+YAW = 3
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorParams(Checked):
+    """Noise and timing, per axis (x, y, z, yaw): ``accel_noise`` in m/s^2 (rad/s^2 for yaw),
+    ``meas_sigma`` in m (rad), ``initial_vel_sigma`` in m/s (rad/s)."""
+
+    accel_noise: tuple[float, float, float, float] = num((0.2, 0.2, 0.2, 0.1), gt=0)
+    meas_sigma: tuple[float, float, float, float] = num((0.01, 0.01, 0.01, 0.01), gt=0)
+    coast_period_s: float = num(0.03, gt=0)
+    initial_vel_sigma: tuple[float, float, float, float] = num((1.0, 1.0, 1.0, 1.0), gt=0)
+
+
+class ConstantVelocityKF:
+    """The 8-state filter as four 2x2 blocks. Not thread-safe; one per tracked body."""
+
+    __slots__ = ("_a2", "_r", "_p", "_v", "_pp", "_pv", "_vv", "t_s", "initialized")
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self._a2 = [a * a for a in params.accel_noise]
+        self._r = [s * s for s in params.meas_sigma]
+        self._p = [0.0] * N_AXES         # positions and yaw
+        self._v = [0.0] * N_AXES         # velocities and yaw rate
+        self._pp = [0.0] * N_AXES        # P[i, i]
+        self._pv = [0.0] * N_AXES        # P[i, i+4] = P[i+4, i]
+        self._vv = [v * v for v in params.initial_vel_sigma]  # P[i+4, i+4]
+        self.t_s = 0.0
+        self.initialized = False
+
+    def reset(self, t_s: float, z: Sequence[float], vel_var: Sequence[float]) -> None:
+        """Initial state: the first measurement, zero velocities (thesis), P = diag(R, vel_var)."""
+        self._p = [float(z[0]), float(z[1]), float(z[2]), wrap_to_pi(float(z[3]))]
+        self._v = [0.0] * N_AXES
+        self._pp = list(self._r)
+        self._pv = [0.0] * N_AXES
+        self._vv = [float(v) for v in vel_var]
+        self.t_s = t_s
+        self.initialized = True
+
+    def step(self, t_s: float, z: Sequence[float]) -> None:
+        """Predict to the measurement time ``t_s`` and fuse ``z = (x, y, z, yaw)``.
+
+        A measurement older than the state (``t_s`` earlier) is fused without prediction.
+        The yaw measurement is unwrapped to within pi of the prediction before fusing, and the
+        fused yaw is wrapped back into (-pi, pi].
+        """
+        dt = t_s - self.t_s
+        if dt < 0.0:
+            dt = 0.0
+        else:
+            self.t_s = t_s
+        dt2 = dt * dt
+        q_pp_f = 0.25 * dt2 * dt2
+        q_pv_f = 0.5 * dt2 * dt
+        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
+        for i in range(N_AXES):
+            a = a2[i]
+            # predict: x = F x ; P = F P F' + Q
+            pi_ = p[i] + v[i] * dt
+            ppi = pp[i] + dt * (2.0 * pv[i] + dt * vv[i]) + a * q_pp_f
+            pvi = pv[i] + dt * vv[i] + a * q_pv_f
+            vvi = vv[i] + a * dt2
+            # update: y = z - H x ; S = H P H' + R ; K = P H' / S
+            y = z[i] - pi_
+            if i == YAW:
+                y = wrap_to_pi(y)
+            s = ppi + r[i]
+            k0 = ppi / s
+            k1 = pvi / s
+            pi_ += k0 * y
+            p[i] = wrap_to_pi(pi_) if i == YAW else pi_
+            v[i] += k1 * y
+            # P = (I - K H) P
+            pp[i] = ppi - k0 * ppi
+            pv[i] = pvi - k0 * pvi
+            vv[i] = vvi - k1 * pvi
+
+    def predicted(self, t_s: float) -> tuple[list[float], list[float], list[float], list[float]]:
+        """State and diagonal covariance predicted to ``t_s`` without changing the filter.
+
+        Returns (positions+yaw, velocities+yaw rate, var of the first, var of the second)."""
+        dt = max(0.0, t_s - self.t_s)
+        dt2 = dt * dt
+        p_out, v_out, vp_out, vv_out = [], [], [], []
+        for i in range(N_AXES):
+            a = self._a2[i]
+            pi_ = self._p[i] + self._v[i] * dt
+            p_out.append(wrap_to_pi(pi_) if i == YAW else pi_)
+            v_out.append(self._v[i])
+            vp_out.append(self._pp[i] + dt * (2.0 * self._pv[i] + dt * self._vv[i])
+                          + a * 0.25 * dt2 * dt2)
+            vv_out.append(self._vv[i] + a * dt2)
+        return p_out, v_out, vp_out, vv_out
+
+    @property
+    def x(self) -> np.ndarray:
+        """State vector (8,)."""
+        return np.array(self._p + self._v)
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - textbook symbol
+        """Full 8x8 covariance (symmetric)."""
+        P = np.zeros((8, 8))
+        for i in range(N_AXES):
+            P[i, i] = self._pp[i]
+            P[i, i + 4] = P[i + 4, i] = self._pv[i]
+            P[i + 4, i + 4] = self._vv[i]
+        return P
+
+    def estimate(self, t_s: float | None = None, coasting: bool = False) -> Estimate:
+        """The state as an :class:`Estimate`, predicted to ``t_s`` when given."""
+        p, v, vp, vv = self.predicted(self.t_s if t_s is None else t_s)
+        return Estimate(
+            t_s=self.t_s if t_s is None else t_s,
+            p_w_m=(p[0], p[1], p[2]),
+            yaw_w_rad=p[3],
+            v_w_mps=(v[0], v[1], v[2]),
+            yaw_rate_radps=v[3],
+            var_p_m2=(vp[0], vp[1], vp[2]),
+            var_yaw_rad2=vp[3],
+            var_v_m2ps2=(vv[0], vv[1], vv[2]),
+            var_yaw_rate=vv[3],
+            coasting=coasting,
+        )
+
+
+def transition_matrices(
+    dt: float, accel_noise: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """F (8x8) and Q (8x8) of the constant-velocity model for one step of ``dt`` seconds."""
+    F = np.eye(8)
+    F[:4, 4:] = dt * np.eye(4)
+    Q = np.zeros((8, 8))
+    for i, a in enumerate(accel_noise):
+        a2 = a * a
+        Q[i, i] = a2 * dt**4 / 4.0
+        Q[i, i + 4] = Q[i + 4, i] = a2 * dt**3 / 2.0
+        Q[i + 4, i + 4] = a2 * dt**2
+    return F, Q
+
+
+def kf_step_matrix(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, dt: float, accel_noise: Sequence[float],
+    meas_sigma: Sequence[float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """One predict + update in matrix form (the reference for :class:`ConstantVelocityKF`)."""
+    F, Q = transition_matrices(dt, accel_noise)
+    H = np.hstack([np.eye(4), np.zeros((4, 4))])
+    R = np.diag(np.square(meas_sigma))
+    x = F @ x                                 # x = F x
+    P = F @ P @ F.T + Q                       # P = F P F' + Q
+    y = z - H @ x                             # y = z - H x
+    y[YAW] = wrap_to_pi(y[YAW])
+    S = H @ P @ H.T + R                       # S = H P H' + R
+    K = P @ H.T @ np.linalg.inv(S)            # K = P H' S^-1
+    x = x + K @ y
+    x[YAW] = wrap_to_pi(x[YAW])
+    P = (np.eye(8) - K @ H) @ P               # P = (I - K H) P
+    return x, P
+
+
+class CoastingEstimator:
+    """Owns one filter and decides what to publish, measurement or prediction.
+
+    * :meth:`measurement` fuses a pose stamped with its capture time and returns the estimate.
+    * :meth:`poll` is called by the runtime at least every coasting period; when no measurement
+      has been fused for longer than ``coast_period_s`` it returns a prediction to ``now_s`` (so
+      the pose stream never stops, thesis "Occlusion"), at most once per period. The filter
+      itself is not advanced by coasting: a late measurement whose capture time precedes the
+      last prediction is still fused with a non-negative ``dt``.
+    """
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self.params = params
+        self.kf = ConstantVelocityKF(params)
+        self._last_publish_s = -math.inf
+        self.coasted_outputs = 0
+
+    @property
+    def initialized(self) -> bool:
+        return self.kf.initialized
+
+    def measurement(self, t_s: float, z: Sequence[float]) -> Estimate:
+        if not self.kf.initialized:
+            self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma])
+        else:
+            self.kf.step(t_s, z)
+        self._last_publish_s = t_s
+        return self.kf.estimate()
+
+    def seconds_since_measurement(self, now_s: float) -> float:
+        return now_s - self.kf.t_s if self.kf.initialized else math.inf
+
+    def poll(self, now_s: float) -> Estimate | None:
+        if not self.kf.initialized:
+            return None
+        period = self.params.coast_period_s
+        if now_s - self.kf.t_s <= period or now_s - self._last_publish_s < period:
+            return None
+        self._last_publish_s = now_s
+        self.coasted_outputs += 1
+        return self.kf.estimate(now_s, coasting=True)

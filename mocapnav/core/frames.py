@@ -1,0 +1,58 @@
+"""Frames, angles and the one place where mocap Y-up becomes world Z-up.
+
+Frames (house style): ``w`` world, ENU-like REP 103 (x forward/east, y left/north, z up);
+``mc`` mocap native (Motive streams Y-up by default); ``b`` body (x forward, y left, z up).
+Angles are radians; yaw is the rotation about world +z, counter-clockwise seen from above.
+Quaternions are ordered ``xyzw``.
+"""
+
+from __future__ import annotations
+
+import math
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_to_pi(angle_rad: float) -> float:
+    """Wrap an angle to (-pi, pi]. Idempotent."""
+    a = math.fmod(angle_rad + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+def yaw_from_quat_xyzw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Yaw (rotation about +z) of a Z-up attitude quaternion, radians in (-pi, pi]."""
+    return wrap_to_pi(math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+
+
+def quat_xyzw_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a pure rotation by ``yaw_rad`` about +z."""
+    half = 0.5 * yaw_rad
+    return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def yup_to_zup_position(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Motive Y-up position to Z-up world: a +90 deg rotation about x, p_w = (x, -z, y)."""
+    return (x, -z, y)
+
+
+def yup_to_zup_quat(
+    qx: float, qy: float, qz: float, qw: float
+) -> tuple[float, float, float, float]:
+    """Motive Y-up attitude to Z-up world, same rotation as the position: (qx, -qz, qy, qw)."""
+    return (qx, -qz, qy, qw)
+
+
+def world_to_body_xy(vx_w: float, vy_w: float, yaw_rad: float) -> tuple[float, float]:
+    """Rotate a horizontal world vector into the body frame: [x_b, y_b] = R(-yaw) [x_w, y_w]."""
+    c = math.cos(yaw_rad)
+    s = math.sin(yaw_rad)
+    return (c * vx_w + s * vy_w, -s * vx_w + c * vy_w)
+
+
+def body_to_world_xy(vx_b: float, vy_b: float, yaw_rad: float) -> tuple[float, float]:
+    """Rotate a horizontal body vector into the world frame: [x_w, y_w] = R(yaw) [x_b, y_b]."""
+    c = math.cos(yaw_rad)
+    s = math.sin(yaw_rad)
+    return (c * vx_b - s * vy_b, s * vx_b + c * vy_b)

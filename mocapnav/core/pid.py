@@ -1,0 +1,83 @@
+"""Position controller: four PIDs (x, y, z, yaw) producing a body-frame velocity command.
+
+Per axis (thesis, "Position controller", without its defects)::
+
+    e      = setpoint - estimate            (yaw: wrapped to (-pi, pi])
+    I     += ki * (e + e_prev) / 2 * dt     (trapezoid), then clamped to +-i_max   (anti-windup)
+    D      = -kd * v_est                    (derivative on measurement: no setpoint kick)
+    u      = clamp(kp * e + I + D, +-out_max)
+
+x and y are computed in the world frame and rotated into the body frame by the estimated yaw,
+``[vx_b, vy_b] = R(-yaw) [vx_w, vy_w]``, then saturated per body axis. z and yaw pass through.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mocapnav.core.frames import world_to_body_xy, wrap_to_pi
+from mocapnav.core.types import Estimate, Setpoint, VelocityCommand
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    """Gains and limits of one axis, in that axis's units (m or rad; output m/s or rad/s)."""
+
+    kp: float
+    ki: float
+    kd: float
+    i_max: float
+    out_max: float
+
+
+class Pid:
+    """One axis. ``update`` takes the error and the measured rate; time as ``dt_s``."""
+
+    __slots__ = ("gains", "integral", "_e_prev")
+
+    def __init__(self, gains: PidGains) -> None:
+        self.gains = gains
+        self.integral = 0.0
+        self._e_prev: float | None = None
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._e_prev = None
+
+    def update(self, error: float, rate: float, dt_s: float) -> float:
+        g = self.gains
+        if self._e_prev is not None and dt_s > 0.0:
+            i = self.integral + g.ki * 0.5 * (error + self._e_prev) * dt_s
+            self.integral = g.i_max if i > g.i_max else (-g.i_max if i < -g.i_max else i)
+        self._e_prev = error
+        u = g.kp * error + self.integral - g.kd * rate
+        return g.out_max if u > g.out_max else (-g.out_max if u < -g.out_max else u)
+
+
+class PositionController:
+    """The four PIDs and the world-to-body rotation. Time arrives as the estimate's ``t_s``."""
+
+    def __init__(self, x: PidGains, y: PidGains, z: PidGains, yaw: PidGains) -> None:
+        self.x, self.y, self.z, self.yaw = Pid(x), Pid(y), Pid(z), Pid(yaw)
+        self._t_prev: float | None = None
+
+    def reset(self) -> None:
+        for p in (self.x, self.y, self.z, self.yaw):
+            p.reset()
+        self._t_prev = None
+
+    def update(self, sp: Setpoint, est: Estimate) -> VelocityCommand:
+        dt = 0.0 if self._t_prev is None else max(0.0, est.t_s - self._t_prev)
+        self._t_prev = est.t_s
+        vx_w = self.x.update(sp.p_w_m[0] - est.p_w_m[0], est.v_w_mps[0], dt)
+        vy_w = self.y.update(sp.p_w_m[1] - est.p_w_m[1], est.v_w_mps[1], dt)
+        vz = self.z.update(sp.p_w_m[2] - est.p_w_m[2], est.v_w_mps[2], dt)
+        r = self.yaw.update(wrap_to_pi(sp.yaw_w_rad - est.yaw_w_rad), est.yaw_rate_radps, dt)
+        vx_b, vy_b = world_to_body_xy(vx_w, vy_w, est.yaw_w_rad)
+        vx_b = _clamp(vx_b, self.x.gains.out_max)
+        vy_b = _clamp(vy_b, self.y.gains.out_max)
+        return VelocityCommand((vx_b, vy_b, vz), r)
+
+
+def _clamp(v: float, limit: float) -> float:
+    return limit if v > limit else (-limit if v < -limit else v)

@@ -1,0 +1,208 @@
+"""The flight's state machine: wait for a pose, take off, fly the mission, finish, land.
+
+Pure: each :meth:`Supervisor.step` gets the time, the latest estimate, the vehicle's mode and
+the obstacles, and returns the command for the link. Exit reasons are an enum; events (waypoint
+reached, tracking lost, ...) are collected for the log and the summary.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.navigator import Navigator, NavState
+from mocapnav.core.pid import PositionController
+from mocapnav.core.types import (
+    DroneMode,
+    Estimate,
+    LinkAction,
+    LinkCommand,
+    Obstacle,
+    Setpoint,
+)
+from mocapnav.core.frames import world_to_body_xy
+
+
+class Phase(enum.Enum):
+    WAIT_POSE = "wait_pose"
+    TAKEOFF = "takeoff"
+    MISSION = "mission"
+    HOLD = "hold"            # mission finished with on_finish: hover
+    LANDING = "landing"
+    DONE = "done"
+
+
+class ExitReason(enum.Enum):
+    COMPLETED = "completed"
+    TIMEOUT = "timeout"
+    INTERRUPTED = "interrupted"
+    NO_POSE = "no_pose"
+    TAKEOFF_FAILED = "takeoff_failed"
+    LANDING_TIMEOUT = "landing_timeout"
+    EMERGENCY = "emergency"
+
+
+@dataclass(frozen=True, slots=True)
+class Timeouts:
+    first_pose_s: float = 5.0
+    takeoff_s: float = 15.0
+    mission_s: float = 120.0
+    landing_s: float = 15.0
+    max_coast_s: float = 3.0      # flying on predictions longer than this: let the drone hover
+    hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    t_s: float
+    kind: str
+    detail: str = ""
+
+
+@dataclass
+class SupervisorOutput:
+    command: LinkCommand
+    setpoint: Setpoint | None = None
+    avoidance: AvoidanceOutput | None = None
+
+
+@dataclass
+class Supervisor:
+    navigator: Navigator
+    controller: PositionController
+    avoider: PotentialField
+    timeouts: Timeouts
+    on_finish: str = "land"
+    phase: Phase = Phase.WAIT_POSE
+    reason: ExitReason | None = None
+    events: list[Event] = field(default_factory=list)
+    t_takeoff_s: float | None = None
+    t_mission_s: float | None = None
+    t_end_s: float | None = None
+    _t_phase_s: float = 0.0
+    _abort: bool = False
+    _blind: bool = False
+
+    def request_abort(self) -> None:
+        """An operator asked to stop (Ctrl-C): land now."""
+        self._abort = True
+
+    @property
+    def done(self) -> bool:
+        return self.phase is Phase.DONE
+
+    def _enter(self, t_s: float, phase: Phase, detail: str = "") -> None:
+        self.phase = phase
+        self._t_phase_s = t_s
+        self.events.append(Event(t_s, f"phase:{phase.value}", detail))
+
+    def _land(self, t_s: float, reason: ExitReason) -> None:
+        if self.reason is None:
+            self.reason = reason
+        self._enter(t_s, Phase.LANDING, reason.value)
+
+    def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
+             obstacles: Sequence[Obstacle]) -> SupervisorOutput:
+        if self.phase is Phase.DONE:
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE if not mode.airborne
+                                                else LinkAction.HOVER))
+        if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
+            self.reason = self.reason or ExitReason.EMERGENCY
+            self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        if self._abort and self.phase in (Phase.WAIT_POSE,):
+            self.reason = ExitReason.INTERRUPTED
+            self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        if self._abort and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
+            self._land(t_s, ExitReason.INTERRUPTED)
+        elapsed = t_s - self._t_phase_s
+
+        if self.phase is Phase.WAIT_POSE:
+            if est is not None:
+                self.t_takeoff_s = t_s
+                self._enter(t_s, Phase.TAKEOFF)
+            elif elapsed > self.timeouts.first_pose_s:
+                self.reason = ExitReason.NO_POSE
+                self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+
+        if self.phase is Phase.TAKEOFF:
+            if mode in (DroneMode.HOVERING, DroneMode.FLYING):
+                self.controller.reset()
+                self.avoider.reset()
+                self.t_mission_s = t_s
+                self._enter(t_s, Phase.MISSION)
+            elif elapsed > self.timeouts.takeoff_s:
+                self._land(t_s, ExitReason.TAKEOFF_FAILED)
+            else:
+                return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
+
+        if self.phase is Phase.MISSION:
+            if t_s - (self.t_mission_s or t_s) > self.timeouts.mission_s:
+                self.events.append(Event(t_s, "timeout", f"{self.timeouts.mission_s:.1f} s"))
+                self._land(t_s, ExitReason.TIMEOUT)
+            else:
+                out = self._fly(t_s, est, obstacles, track=True)
+                if self.navigator.state is NavState.FINISHED:
+                    if self.on_finish == "hover":
+                        self.reason = ExitReason.COMPLETED
+                        self._enter(t_s, Phase.HOLD)
+                    else:
+                        self._land(t_s, ExitReason.COMPLETED)
+                return out
+
+        if self.phase is Phase.HOLD:
+            hold = self.timeouts.hold_s
+            if hold is not None and elapsed >= hold:
+                self._finish(t_s)
+                return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+            return self._fly(t_s, est, obstacles, track=False)
+
+        if self.phase is Phase.LANDING:
+            if mode is DroneMode.LANDED:
+                self._finish(t_s)
+                return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+            if elapsed > self.timeouts.landing_s:
+                self.events.append(Event(t_s, "warning", "landing timed out"))
+                if self.reason is ExitReason.COMPLETED:
+                    self.reason = ExitReason.LANDING_TIMEOUT
+                self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.LAND))
+        return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+
+    def _finish(self, t_s: float) -> None:
+        self.t_end_s = t_s
+        self._enter(t_s, Phase.DONE, self.reason.value if self.reason else "")
+
+    def _fly(self, t_s: float, est: Estimate | None, obstacles: Sequence[Obstacle],
+             track: bool) -> SupervisorOutput:
+        if est is None or t_s - est.t_s > self.timeouts.max_coast_s:
+            if not self._blind:
+                self._blind = True
+                self.events.append(Event(t_s, "tracking_lost", "drone left to hover onboard"))
+            return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+        if self._blind:
+            self._blind = False
+            self.controller.reset()
+            self.events.append(Event(t_s, "tracking_regained"))
+        if track:
+            reached = self.navigator.update(est)
+            if reached is not None:
+                self.events.append(Event(t_s, "waypoint_reached", str(reached)))
+        sp = self.navigator.setpoint
+        cmd = self.controller.update(sp, est)
+        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
+        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
+        lc = LinkCommand(LinkAction.FLY, av.command, (vbx, vby, est.v_w_mps[2]), est.yaw_w_rad)
+        return SupervisorOutput(lc, sp, av)
+
+
+def flight_duration_s(sup: Supervisor) -> float:
+    if sup.t_takeoff_s is None:
+        return 0.0
+    end = sup.t_end_s if sup.t_end_s is not None else math.nan
+    return end - sup.t_takeoff_s

@@ -1,0 +1,77 @@
+"""Velocity demand -> AR.Drone normalized command (the inner velocity loop).
+
+The AR.Drone takes tilt fractions, not velocities (see docs/simulator-model): pitch/roll are
+fractions of ``tilt_max_rad``, gaz of ``vz_max_mps`` and yaw of ``yaw_rate_max_radps``. At a
+steady horizontal speed v the drag balance is ``g tan(tilt) = drag v``, so the loop feeds that
+tilt forward and corrects the velocity error with gain ``kv`` (1/s)::
+
+    tilt_fwd = atan((drag v_des_x + kv (v_des_x - v_est_x)) / g)     (body x, forward)
+    tilt_left = atan((drag v_des_y + kv (v_des_y - v_est_y)) / g)    (body y, left)
+    u_pitch = -tilt_fwd / tilt_max     u_roll = -tilt_left / tilt_max   (AR.Drone signs)
+    u_gaz = (v_des_z + kvz (v_des_z - v_est_z)) / vz_max
+    u_yaw = -yaw_rate_des / yaw_rate_max                                (AR.Drone: + clockwise)
+
+all clamped to [-1, 1].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.checked import Checked, num
+from mocapnav.core.types import VelocityCommand
+
+G_MPS2 = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class TiltCommand:
+    """AR.Drone PCMD values, each in [-1, 1], AR.Drone sign conventions (protocols.md):
+    roll + right, pitch + nose up (backwards), gaz + up, yaw + clockwise seen from above.
+    ``hover`` True means "let the drone hold itself" (PCMD flag 0; values ignored)."""
+
+    roll: float
+    pitch: float
+    gaz: float
+    yaw: float
+    hover: bool = False
+
+
+HOVER = TiltCommand(0.0, 0.0, 0.0, 0.0, hover=True)
+
+
+@dataclass(frozen=True, slots=True)
+class TiltParams(Checked):
+    """The AR.Drone's configured limits (euler_angle_max, control_vz_max, control_yaw) and the
+    velocity-loop gains."""
+
+    tilt_max_rad: float = num(0.209, gt=0, le=0.53)
+    vz_max_mps: float = num(0.7, gt=0)
+    yaw_rate_max_radps: float = num(1.75, gt=0)
+    drag_per_s: float = num(0.58, ge=0)
+    kv_per_s: float = num(1.8, ge=0)
+    kvz: float = num(0.5, ge=0)
+
+
+def _clamp1(u: float) -> float:
+    if u != u:  # NaN never reaches the drone
+        return 0.0
+    return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+
+
+def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float],
+                     p: TiltParams) -> TiltCommand:
+    """Map a body-frame velocity demand to a normalized AR.Drone command (see module doc)."""
+    vx, vy, vz = cmd.v_b_mps
+    ax = p.drag_per_s * vx + p.kv_per_s * (vx - v_b_est_mps[0])
+    ay = p.drag_per_s * vy + p.kv_per_s * (vy - v_b_est_mps[1])
+    tilt_fwd = math.atan(ax / G_MPS2)
+    tilt_left = math.atan(ay / G_MPS2)
+    return TiltCommand(
+        roll=_clamp1(-tilt_left / p.tilt_max_rad),
+        pitch=_clamp1(-tilt_fwd / p.tilt_max_rad),
+        gaz=_clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),
+        yaw=_clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),
+    )

@@ -1,0 +1,127 @@
+"""Value types that flow between the core, the runtime and the adapters.
+
+All are frozen; units and frames are in the field names (house style).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class BodyPose:
+    """One tracked rigid body in one mocap frame, already in the Z-up world frame."""
+
+    name: str
+    p_w_m: tuple[float, float, float]
+    q_wb_xyzw: tuple[float, float, float, float]
+    yaw_w_rad: float
+    tracking_valid: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class MocapFrame:
+    """A mocap frame: capture time on the daemon's clock (seconds) and the bodies seen."""
+
+    t_s: float
+    frame: int
+    bodies: tuple[BodyPose, ...]
+
+    def body(self, name: str) -> BodyPose | None:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """Filtered drone state at ``t_s``: world position/yaw, world velocity/yaw rate.
+
+    ``coasting`` is true when no measurement was fused at ``t_s`` (a prediction across a gap).
+    ``var_*`` are the diagonal covariance entries (m^2, rad^2, (m/s)^2, (rad/s)^2).
+    """
+
+    t_s: float
+    p_w_m: tuple[float, float, float]
+    yaw_w_rad: float
+    v_w_mps: tuple[float, float, float]
+    yaw_rate_radps: float
+    var_p_m2: tuple[float, float, float]
+    var_yaw_rad2: float
+    var_v_m2ps2: tuple[float, float, float]
+    var_yaw_rate: float
+    coasting: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """Desired pose in the world frame."""
+
+    p_w_m: tuple[float, float, float]
+    yaw_w_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityCommand:
+    """Desired velocity in the body frame (x forward, y left, z up) and yaw rate (+ CCW)."""
+
+    v_b_mps: tuple[float, float, float]
+    yaw_rate_radps: float
+
+
+ZERO_COMMAND = VelocityCommand((0.0, 0.0, 0.0), 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Obstacle:
+    """An obstacle box in the world frame: centre, horizontal size (full lengths) and yaw.
+
+    Boxes have unbounded height (the thesis's obstacles reach the ceiling)."""
+
+    name: str
+    c_w_m: tuple[float, float]
+    size_m: tuple[float, float]
+    yaw_w_rad: float = 0.0
+
+
+class DroneMode(enum.Enum):
+    """What the vehicle reports it is doing (from navdata, MAVLink state or the simulator)."""
+
+    UNKNOWN = "unknown"
+    LANDED = "landed"
+    TAKING_OFF = "taking_off"
+    FLYING = "flying"
+    HOVERING = "hovering"
+    LANDING = "landing"
+    EMERGENCY = "emergency"
+
+    @property
+    def airborne(self) -> bool:
+        return self in (DroneMode.FLYING, DroneMode.HOVERING, DroneMode.TAKING_OFF,
+                        DroneMode.LANDING)
+
+
+class LinkAction(enum.Enum):
+    """What the daemon asks of the vehicle."""
+
+    IDLE = "idle"            # on the ground, motors off, nothing requested
+    TAKEOFF = "takeoff"
+    FLY = "fly"              # follow the velocity command
+    HOVER = "hover"          # the vehicle's own position hold
+    LAND = "land"
+    EMERGENCY = "emergency"  # cut the motors
+
+
+@dataclass(frozen=True, slots=True)
+class LinkCommand:
+    """The latest request to the drone link.
+
+    ``velocity`` is used with FLY; ``v_b_est_mps`` (estimated body velocity, m/s) lets a link
+    whose vehicle takes tilt commands (AR.Drone) close a velocity loop."""
+
+    action: LinkAction
+    velocity: VelocityCommand = ZERO_COMMAND
+    v_b_est_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_w_rad: float = 0.0

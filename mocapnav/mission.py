@@ -1,0 +1,200 @@
+"""Mission files: YAML (see docs/missions.md) or the thesis's navigation list.
+
+A mission is refused before take-off with a :class:`ConfigError` naming the file, the key path
+and what was expected. Degrees in the file become radians here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from mocapnav.config import Config, read_yaml
+from mocapnav.core.checked import Checked, num
+from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
+from mocapnav.errors import ConfigError
+from mocapnav.schema import Builder
+from mocapnav.sim.simulator import SimScenario
+from mocapnav.sim.world import ObstacleSpec, Occlusion, WindParams
+
+NAV_LIST_SUFFIXES = (".txt", ".nav", ".list")
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointSpec(Checked):
+    x_m: float
+    y_m: float
+    z_m: float = num(..., ge=0)
+    yaw_deg: float | None = None
+    hold_s: float = num(0.0, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class ToleranceSpec(Checked):
+    position_m: float = num(0.20, gt=0)
+    yaw_deg: float = num(8.6, gt=0, le=180)
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleFileSpec(Checked):
+    """Static (``x_m``, ``y_m``) or moving along ``path_m`` at ``speed_mps`` (simulator)."""
+
+    name: str
+    size_m: tuple[float, float] = num(..., gt=0)
+    x_m: float | None = None
+    y_m: float | None = None
+    yaw_deg: float = 0.0
+    path_m: tuple[tuple[float, float], ...] | None = None
+    speed_mps: float = num(0.0, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class StartSpec(Checked):
+    x_m: float = 0.0
+    y_m: float = 0.0
+    z_m: float = num(0.0, ge=0)
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class OcclusionSpec(Checked):
+    start_s: float = num(..., ge=0)
+    duration_s: float = num(..., gt=0)
+    mode: Literal["absent", "untracked"] = "absent"
+
+
+@dataclass(frozen=True, slots=True)
+class WindSpec(Checked):
+    sigma_mps: float | None = num(None, ge=0)
+    tau_s: float | None = num(None, gt=0)
+    mean_mps: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SimSpec(Checked):
+    start: StartSpec = field(default_factory=StartSpec)
+    occlusions: tuple[OcclusionSpec, ...] = ()
+    wind: WindSpec = field(default_factory=WindSpec)
+    seed: int | None = num(None, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class MissionFile(Checked):
+    name: str
+    waypoints: tuple[WaypointSpec, ...] | None = None
+    navigation_list: str | None = None
+    tolerance: ToleranceSpec | None = None
+    on_finish: Literal["land", "hover"] = "land"
+    timeout_s: float | None = num(None, gt=0)
+    obstacles: tuple[ObstacleFileSpec, ...] = ()
+    sim: SimSpec = field(default_factory=SimSpec)
+
+
+@dataclass(frozen=True, slots=True)
+class Mission:
+    """A validated mission in SI units and the world frame."""
+
+    name: str
+    source: str
+    waypoints: tuple[Waypoint, ...]
+    tolerance: Tolerance
+    on_finish: str
+    timeout_s: float | None
+    obstacles: tuple[ObstacleSpec, ...]
+    start_p_w_m: tuple[float, float, float]
+    start_yaw_w_rad: float
+    occlusions: tuple[Occlusion, ...]
+    wind: WindSpec
+    seed: int | None
+
+    def default_timeout_s(self, cfg: Config) -> float:
+        """Path length at the nominal speed, plus holds, take-off, landing and a margin."""
+        pts = [self.start_p_w_m] + [w.p_w_m for w in self.waypoints]
+        path = sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+        n = cfg.navigator
+        holds = sum(w.hold_s for w in self.waypoints)
+        return path / n.nominal_speed_mps + holds + n.takeoff_timeout_s + n.timeout_margin_s
+
+    def scenario(self, cfg: Config) -> SimScenario:
+        w = self.wind
+        base = cfg.sim.wind
+        wind = WindParams(sigma_mps=base.sigma_mps if w.sigma_mps is None else w.sigma_mps,
+                          tau_s=base.tau_s if w.tau_s is None else w.tau_s,
+                          mean_w_mps=w.mean_mps)
+        return SimScenario(self.start_p_w_m, self.start_yaw_w_rad, self.obstacles,
+                           self.occlusions, wind, cfg.drone.rigid_body)
+
+
+def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
+    """Load a YAML mission or a navigation list (``.txt``); raise ConfigError when invalid."""
+    cfg = cfg or Config()
+    p = Path(path)
+    default_tol = Tolerance(cfg.navigator.position_tolerance_m, cfg.yaw_tolerance_rad)
+    if p.suffix.lower() in NAV_LIST_SUFFIXES:
+        return _mission_from_waypoints(p.stem, str(p), _read_nav_list(p), default_tol)
+    data = read_yaml(p)
+    b = Builder(str(p))
+    mf = b.build(MissionFile, data)
+    if (mf.waypoints is None) == (mf.navigation_list is None):
+        raise b.fail("waypoints", "expected exactly one of 'waypoints' or 'navigation_list'")
+    if mf.waypoints is not None:
+        if not mf.waypoints:
+            raise b.fail("waypoints", "expected at least one waypoint")
+        wps = [Waypoint((w.x_m, w.y_m, w.z_m),
+                        None if w.yaw_deg is None else math.radians(w.yaw_deg), w.hold_s)
+               for w in mf.waypoints]
+    else:
+        nav = Path(mf.navigation_list)  # type: ignore[arg-type]
+        if nav.is_absolute():
+            raise b.fail("navigation_list", "expected a path relative to the mission file")
+        wps = _read_nav_list(p.parent / nav)
+    tol = default_tol if mf.tolerance is None else Tolerance(
+        mf.tolerance.position_m, math.radians(mf.tolerance.yaw_deg))
+    obstacles = []
+    names = {cfg.drone.rigid_body}
+    for i, o in enumerate(mf.obstacles):
+        key = f"obstacles[{i}]"
+        if o.name in names:
+            raise b.fail(f"{key}.name", f"expected a unique rigid-body name, got {o.name!r} twice"
+                         " (or the drone's name)")
+        names.add(o.name)
+        static = o.x_m is not None or o.y_m is not None
+        if static == (o.path_m is not None):
+            raise b.fail(key, "expected either x_m and y_m (static) or path_m (moving)")
+        if static:
+            if o.x_m is None or o.y_m is None:
+                raise b.fail(f"{key}.{'y_m' if o.x_m is not None else 'x_m'}",
+                             "expected a number (a static obstacle needs x_m and y_m)")
+            path = ((o.x_m, o.y_m),)
+        else:
+            if not o.path_m:
+                raise b.fail(f"{key}.path_m", "expected at least one [x, y] point")
+            path = o.path_m
+        obstacles.append(ObstacleSpec(o.name, o.size_m, path, o.speed_mps,
+                                      math.radians(o.yaw_deg)))
+    s = mf.sim
+    occl = tuple(Occlusion(o.start_s, o.duration_s, o.mode) for o in s.occlusions)
+    return Mission(mf.name, str(p), tuple(wps), tol, mf.on_finish, mf.timeout_s,
+                   tuple(obstacles), (s.start.x_m, s.start.y_m, s.start.z_m),
+                   math.radians(s.start.yaw_deg), occl, s.wind, s.seed)
+
+
+def _read_nav_list(p: Path) -> list[Waypoint]:
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{p}: cannot read: {e}") from None
+    try:
+        return parse_navigation_list(text, str(p))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _mission_from_waypoints(name: str, source: str, wps: list[Waypoint],
+                            tol: Tolerance) -> Mission:
+    return Mission(name, source, tuple(wps), tol, "land", None, (), (0.0, 0.0, 0.0), 0.0, (),
+                   WindSpec(), None)

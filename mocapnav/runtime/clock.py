@@ -1,0 +1,103 @@
+"""One clock for the whole daemon: the event loop's own time.
+
+Every task reads time from :class:`Clock` and waits with ``asyncio.sleep``/``asyncio.timeout``,
+so the same code runs on the wall clock (a normal event loop) or on a simulated clock
+(:class:`VirtualTimeLoop`): a loop whose ``time()`` is virtual and which, when every task is
+waiting for a timer, jumps straight to the next deadline instead of sleeping. Real file
+descriptors (the signal wake-up pipe, sockets) are still polled without blocking, so Ctrl-C
+works in both modes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+from typing import Any
+
+
+class _VirtualSelector(selectors.BaseSelector):
+    """Delegates registration to a real selector; turns blocking waits into time jumps."""
+
+    def __init__(self, loop: VirtualTimeLoop) -> None:
+        self._real = selectors.DefaultSelector()
+        self._loop = loop
+
+    def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.register(fileobj, events, data)
+
+    def unregister(self, fileobj: Any) -> selectors.SelectorKey:
+        return self._real.unregister(fileobj)
+
+    def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.modify(fileobj, events, data)
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        ready = self._real.select(0)
+        if ready:
+            return ready
+        if timeout is None:
+            # nothing scheduled at all: only outside I/O can make progress; wait for it
+            return self._real.select(None)
+        if timeout > 0.0:
+            self._loop.advance(timeout)
+        return []
+
+    def close(self) -> None:
+        self._real.close()
+
+    def get_map(self) -> Any:
+        return self._real.get_map()
+
+
+class VirtualTimeLoop(asyncio.SelectorEventLoop):
+    """An event loop on simulated time, as fast as the machine allows.
+
+    Use only with in-memory peers: a socket that would deliver data "later" in wall time is
+    not waited for while timers are pending."""
+
+    def __init__(self) -> None:
+        self._virtual_time_s = 0.0
+        super().__init__(selector=_VirtualSelector(self))
+
+    def time(self) -> float:
+        return self._virtual_time_s
+
+    def advance(self, dt_s: float) -> None:
+        self._virtual_time_s += dt_s
+
+
+class Clock:
+    """Seconds since the flight started, on the running loop's time base."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
+        self._loop = loop or asyncio.get_running_loop()
+        self._t0 = self._loop.time()
+
+    @property
+    def simulated(self) -> bool:
+        return isinstance(self._loop, VirtualTimeLoop)
+
+    def now_s(self) -> float:
+        return self._loop.time() - self._t0
+
+    async def sleep_until(self, t_s: float) -> None:
+        delay = t_s - self.now_s()
+        await asyncio.sleep(delay if delay > 0.0 else 0)
+
+
+class Ticker:
+    """Drift-free periodic wake-ups: the n-th tick is at ``start + n * period``; a late tick
+    skips the missed ones instead of bunching them."""
+
+    def __init__(self, clock: Clock, period_s: float) -> None:
+        self.clock = clock
+        self.period_s = period_s
+        self._next_s = clock.now_s() + period_s
+
+    async def wait(self) -> float:
+        await self.clock.sleep_until(self._next_s)
+        now = self.clock.now_s()
+        self._next_s += self.period_s
+        if self._next_s <= now:
+            self._next_s = now + self.period_s
+        return now

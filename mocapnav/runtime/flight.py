@@ -1,0 +1,197 @@
+"""The flight: one asyncio TaskGroup of named tasks around the pure core.
+
+    mocap    source.run(frames)            frames   -> Mailbox[MocapFrame]
+    estimate filter + coasting             frames   -> Mailbox[Estimate]
+    control  supervisor (nav, PID, field)  estimate -> Mailbox[LinkCommand]
+    output   link.run(commands)            commands -> the vehicle
+    sim      the built-in simulator        (only when it is the peer)
+    ui       dashboard at 10 Hz            (optional)
+
+Values pass through latest-value mailboxes; no task can pile up work for another.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from mocapnav.adapters.base import DroneLink, MocapSource
+from mocapnav.config import Config
+from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.estimator import CoastingEstimator
+from mocapnav.core.navigator import Navigator
+from mocapnav.core.pid import PositionController
+from mocapnav.core.supervisor import ExitReason, Phase, Supervisor, Timeouts
+from mocapnav.core.types import (
+    DroneMode,
+    Estimate,
+    LinkCommand,
+    MocapFrame,
+    Obstacle,
+    Setpoint,
+)
+from mocapnav.mission import Mission
+from mocapnav.runtime.clock import Clock
+from mocapnav.runtime.mailbox import Mailbox
+
+CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
+
+
+class FlightEnded(Exception):
+    """Raised by the control task when the supervisor is done; ends the TaskGroup."""
+
+
+@dataclass
+class Snapshot:
+    """What the dashboard and the log see, refreshed by the control task."""
+
+    t_s: float = 0.0
+    phase: Phase = Phase.WAIT_POSE
+    mode: DroneMode = DroneMode.UNKNOWN
+    estimate: Estimate | None = None
+    setpoint: Setpoint | None = None
+    command: LinkCommand | None = None
+    avoidance: AvoidanceOutput | None = None
+    waypoint_index: int = 0
+    waypoints_total: int = 0
+    battery_pct: float | None = None
+    mocap_frames: int = 0
+    coasted: int = 0
+    events: list = field(default_factory=list)
+
+
+class Flight:
+    """Owns the tasks of one flight. ``extra_tasks`` (name -> coroutine factory) run beside
+    them, e.g. the built-in simulator."""
+
+    def __init__(self, cfg: Config, mission: Mission, source: MocapSource, link: DroneLink,
+                 clock: Clock, timeouts: Timeouts,
+                 extra_tasks: dict[str, Callable[[], object]] | None = None,
+                 on_snapshot: Callable[[Snapshot], None] | None = None) -> None:
+        self.cfg = cfg
+        self.mission = mission
+        self.source = source
+        self.link = link
+        self.clock = clock
+        self.extra_tasks = extra_tasks or {}
+        self.on_snapshot = on_snapshot
+        self.frames: Mailbox[MocapFrame] = Mailbox("frames")
+        self.estimates: Mailbox[Estimate] = Mailbox("estimates")
+        self.commands: Mailbox[LinkCommand] = Mailbox("commands")
+        self.estimator = CoastingEstimator(cfg.estimator.params())
+        gains = cfg.controller
+        self.supervisor = Supervisor(
+            Navigator(mission.waypoints, mission.tolerance),
+            PositionController(gains.x.gains(), gains.y.gains(), gains.z.gains(),
+                               gains.yaw.gains()),
+            PotentialField(cfg.avoidance),
+            timeouts,
+            mission.on_finish,
+        )
+        self.obstacles: dict[str, tuple[float, Obstacle]] = {}
+        self._sizes = {o.name: o.size_m for o in mission.obstacles}
+        self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
+        self.interrupted = 0
+
+    # -- tasks ------------------------------------------------------------------------------
+    async def _estimate_task(self) -> None:
+        name = self.cfg.drone.rigid_body
+        period = self.cfg.estimator.coast_period_s
+        seen = 0
+        while True:
+            if await self.frames.wait_newer(seen, period):
+                seen = self.frames.version
+                frame = self.frames.value
+                assert frame is not None
+                self._track_obstacles(frame)
+                body = frame.body(name)
+                if body is not None and body.tracking_valid:
+                    z = (*body.p_w_m, body.yaw_w_rad)
+                    self.estimates.put(self.estimator.measurement(frame.t_s, z))
+                    continue
+            est = self.estimator.poll(self.clock.now_s())
+            if est is not None:
+                self.estimates.put(est)
+
+    def _track_obstacles(self, frame: MocapFrame) -> None:
+        for b in frame.bodies:
+            size = self._sizes.get(b.name)
+            if size is not None and b.tracking_valid:
+                self.obstacles[b.name] = (frame.t_s, Obstacle(b.name, b.p_w_m[:2], size,
+                                                              b.yaw_w_rad))
+
+    def current_obstacles(self) -> list[Obstacle]:
+        # a stale obstacle is kept where it was last seen: forgetting it would be worse
+        return [ob for _, ob in self.obstacles.values()]
+
+    async def _control_task(self) -> None:
+        seen = 0
+        sup = self.supervisor
+        snap = self.snapshot
+        while True:
+            await self.estimates.wait_newer(seen, CONTROL_IDLE_S)
+            seen = self.estimates.version
+            now = self.clock.now_s()
+            mode = self.link.status.mode
+            out = sup.step(now, self.estimates.value, mode, self.current_obstacles())
+            self.commands.put(out.command)
+            snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
+            snap.estimate, snap.command = self.estimates.value, out.command
+            snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
+            snap.waypoint_index = sup.navigator.reached
+            snap.battery_pct = self.link.status.battery_pct
+            snap.mocap_frames = self.source.stats.frames
+            snap.coasted = self.estimator.coasted_outputs
+            snap.events = sup.events
+            if self.on_snapshot is not None:
+                self.on_snapshot(snap)
+            if sup.done:
+                raise FlightEnded
+
+    # -- the flight -------------------------------------------------------------------------
+    def interrupt(self) -> None:
+        """First Ctrl-C: land. Second: stop at once."""
+        self.interrupted += 1
+        self.supervisor.request_abort()
+        if self.interrupted > 1 and self._group_task is not None:
+            self._group_task.cancel()
+
+    _group_task: asyncio.Task | None = None
+
+    async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._group_task = asyncio.current_task()
+        installed = False
+        try:
+            loop.add_signal_handler(signal.SIGINT, self.interrupt)
+            installed = True
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass  # not the main thread (tests): Ctrl-C handling is the caller's
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self.source.run(self.frames), name="mocap")
+                tg.create_task(self._estimate_task(), name="estimate")
+                tg.create_task(self._control_task(), name="control")
+                tg.create_task(self.link.run(self.commands), name="output")
+                for name, factory in self.extra_tasks.items():
+                    tg.create_task(factory(), name=name)  # type: ignore[arg-type]
+        except* FlightEnded:
+            pass
+        finally:
+            if installed:
+                loop.remove_signal_handler(signal.SIGINT)
+
+    @property
+    def reason(self) -> ExitReason | None:
+        return self.supervisor.reason
+
+
+def mission_timeout_s(cfg: Config, mission: Mission) -> float:
+    return mission.timeout_s if mission.timeout_s is not None else mission.default_timeout_s(cfg)
+
+
+def is_finite(x: float) -> bool:
+    return x is not None and math.isfinite(x)

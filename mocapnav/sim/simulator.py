@@ -1,0 +1,154 @@
+"""The built-in simulator: one vehicle in a room, seen by a simulated mocap system.
+
+Pure: the caller owns the clock. It calls :meth:`Simulator.advance_to` with the time of the next
+mocap frame (``next_capture_s``), takes the frame with :meth:`capture`, and hands commands in
+with ``receive_*``. Times are seconds since the simulator started.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocapnav.core.frames import wrap_to_pi
+from mocapnav.core.tilt import TiltCommand
+from mocapnav.core.types import BodyPose, DroneMode, Obstacle
+from mocapnav.sim.vehicle import Vehicle, VehicleParams
+from mocapnav.sim.world import (
+    CollisionMonitor,
+    MocapParams,
+    ObstacleSpec,
+    Occlusion,
+    OrnsteinUhlenbeck,
+    WindParams,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SimScenario:
+    """What a mission tells the simulator (world frame, metres, radians, seconds)."""
+
+    start_p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_yaw_w_rad: float = 0.0
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    occlusions: tuple[Occlusion, ...] = ()
+    wind: WindParams = field(default_factory=WindParams)
+    drone_name: str = "drone"
+
+
+@dataclass(frozen=True, slots=True)
+class SimFrame:
+    """One mocap frame as the simulated cameras saw it (world Z-up; the wire codecs convert
+    to the mocap's native frame). ``t_deliver_s`` = capture + latency."""
+
+    frame: int
+    t_capture_s: float
+    t_deliver_s: float
+    bodies: tuple[BodyPose, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class TruthSample:
+    t_s: float
+    p_w_m: tuple[float, float, float]
+    yaw_w_rad: float
+    mode: DroneMode
+    occluded: bool
+
+
+def quat_from_euler_zyx(yaw: float, pitch: float, roll: float) -> tuple[float, float, float,
+                                                                         float]:
+    """q (x, y, z, w) = Rz(yaw) Ry(pitch) Rx(roll); angles in radians."""
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    return (sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+class Simulator:
+    def __init__(self, scenario: SimScenario, rng: np.random.Generator,
+                 vehicle: VehicleParams | None = None, mocap: MocapParams | None = None,
+                 hull_radius_m: float = 0.3) -> None:
+        self.scenario = scenario
+        self.rng = rng
+        self.mocap = mocap or MocapParams()
+        self.vehicle = Vehicle(vehicle or VehicleParams(), rng, scenario.start_p_w_m,
+                               scenario.start_yaw_w_rad)
+        self.wind = OrnsteinUhlenbeck(scenario.wind.sigma_mps, scenario.wind.tau_s, 2, rng)
+        self.bias = OrnsteinUhlenbeck(self.mocap.pos_bias_sigma_m, self.mocap.pos_bias_tau_s,
+                                      3, rng)
+        self.collisions = CollisionMonitor(hull_radius_m)
+        self.frame = 0
+        self.period_s = 1.0 / self.mocap.rate_hz
+        self.truth: list[TruthSample] = []
+        self._burst_lost = False
+        self.t_s = 0.0
+
+    @property
+    def next_capture_s(self) -> float:
+        return (self.frame + 1) * self.period_s
+
+    def obstacles_at(self, t_s: float) -> list[Obstacle]:
+        return [spec.at(t_s) for spec in self.scenario.obstacles]
+
+    # -- commands (AR.Drone semantics) ------------------------------------------------------
+    def receive_pcmd(self, cmd: TiltCommand) -> None:
+        self.vehicle.receive_pcmd(self.t_s, cmd)
+
+    def receive_ref(self, fly: bool, emergency: bool = False) -> None:
+        self.vehicle.receive_ref(self.t_s, fly, emergency)
+
+    # -- time -------------------------------------------------------------------------------
+    def advance_to(self, t_s: float) -> None:
+        dt = t_s - self.t_s
+        if dt <= 0.0:
+            return
+        w = self.wind.step(dt)
+        mean = self.scenario.wind.mean_w_mps
+        self.vehicle.wind_xy_w = (mean[0] + float(w[0]), mean[1] + float(w[1]))
+        self.vehicle.step_to(t_s)
+        self.t_s = t_s
+        v = self.vehicle
+        self.collisions.check(t_s, v.x, v.y, self.obstacles_at(t_s))
+
+    def capture(self) -> SimFrame:
+        """The mocap frame at the current time (call after ``advance_to(next_capture_s)``)."""
+        self.frame += 1
+        t = self.t_s
+        m = self.mocap
+        rng = self.rng
+        v = self.vehicle
+        bias = self.bias.step(self.period_s)
+        noise = rng.standard_normal(4)
+        occluded_mode = None
+        for occ in self.scenario.occlusions:
+            if occ.covers(t):
+                occluded_mode = occ.mode
+        if m.burst_p_lose > 0.0:
+            u = rng.random()
+            self._burst_lost = (u >= m.burst_p_recover) if self._burst_lost else (u < m.burst_p_lose)
+            if self._burst_lost and occluded_mode is None:
+                occluded_mode = "absent"
+        self.truth.append(TruthSample(t, (v.x, v.y, v.z), v.yaw, v.mode, occluded_mode is not None))
+        bodies: list[BodyPose] = []
+        if occluded_mode != "absent":
+            px = v.x + bias[0] + m.pos_noise_m * noise[0]
+            py = v.y + bias[1] + m.pos_noise_m * noise[1]
+            pz = v.z + bias[2] + m.pos_noise_m * noise[2]
+            if m.outlier_p > 0.0 and rng.random() < m.outlier_p:
+                px += m.outlier_m
+            yaw = wrap_to_pi(v.yaw + m.yaw_noise_rad * noise[3])
+            q = quat_from_euler_zyx(yaw, v.pitch_fwd, -v.roll_left)
+            bodies.append(BodyPose(self.scenario.drone_name, (px, py, pz), q, yaw,
+                                   tracking_valid=occluded_mode is None))
+        for ob in self.obstacles_at(t):
+            q = quat_from_euler_zyx(ob.yaw_w_rad, 0.0, 0.0)
+            bodies.append(BodyPose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q, ob.yaw_w_rad))
+        latency = max(0.0, min(self.period_s * 0.9, m.latency_s + m.latency_jitter_s *
+                               float(rng.uniform(-1.0, 1.0))))
+        return SimFrame(self.frame, t, t + latency, tuple(bodies))
