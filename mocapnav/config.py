@@ -37,7 +37,7 @@ class EstimatorConfig(Checked):
     meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), gt=0)
     meas_sigma_yaw_rad: float = num(0.01, gt=0)
     coast_period_s: float = num(0.03, gt=0)
-    obstacle_stale_s: float = num(1.0, gt=0)
+    max_coast_s: float = num(3.0, gt=0)
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(
@@ -51,10 +51,10 @@ class EstimatorConfig(Checked):
 class LinearAxisGains(Checked):
     """Position axis: error in m -> velocity in m/s."""
 
-    kp_per_s: float = num(1.0, ge=0)
-    ki_per_s2: float = num(0.1, ge=0)
+    kp_per_s: float = num(1.5, ge=0)
+    ki_per_s2: float = num(0.5, ge=0)
     kd: float = num(0.0, ge=0)
-    i_max_mps: float = num(0.1, ge=0)
+    i_max_mps: float = num(0.2, ge=0)
     out_max_mps: float = num(0.5, gt=0)
 
     def gains(self) -> PidGains:
@@ -81,8 +81,8 @@ class YawAxisGains(Checked):
 class ControllerConfig:
     x: LinearAxisGains = field(default_factory=LinearAxisGains)
     y: LinearAxisGains = field(default_factory=LinearAxisGains)
-    z: LinearAxisGains = field(default_factory=lambda: LinearAxisGains(kp_per_s=1.5,
-                                                                        ki_per_s2=0.2))
+    z: LinearAxisGains = field(default_factory=lambda: LinearAxisGains(
+        kp_per_s=1.0, ki_per_s2=0.2, i_max_mps=0.1))
     yaw: YawAxisGains = field(default_factory=YawAxisGains)
 
 

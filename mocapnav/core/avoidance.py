@@ -13,9 +13,11 @@ the strongest weight ``s = min(1, max f)``)::
 
 Local minimum: an obstacle dead ahead makes repulsion cancel the controller. When repulsion is
 active and the distance to the goal has not shrunk by ``stall_progress_m`` over ``stall_window_s``,
-the field latches an escape: a tangential velocity ``v_tangent * s`` perpendicular to the
-repulsion, on the side of the goal (counter-clockwise when the goal is exactly behind the
-obstacle), until the repulsion fades. Everything is deterministic.
+the field latches an escape: the tangential part of the controller's command is replaced by
+``tangent_mps`` along the repulsion's tangent (the radial part still balances the repulsion, so
+the distance holds), on the side of the goal (counter-clockwise when the goal is exactly behind
+the obstacle; the side is kept for the rest of that leg, so the drone never dithers). It slides
+around until the goal no longer lies behind the obstacle or the repulsion fades. Deterministic.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.checked import Checked, num
-from mocapnav.core.frames import world_to_body_xy
+from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
@@ -37,9 +39,9 @@ class AvoidanceParams(Checked):
 
     hull_radius_m: float = num(0.3, ge=0)
     slope_per_m: float = num(10.0, gt=0)
-    centre_m: float = num(0.35)
-    influence_m: float = num(0.8, gt=0)
-    repulsion_max_mps: float = num(0.6, ge=0)
+    centre_m: float = num(0.45)
+    influence_m: float = num(0.9, gt=0)
+    repulsion_max_mps: float = num(0.8, ge=0)
     blend: float = num(0.65, ge=0, le=1)
     out_max_mps: float = num(0.5, gt=0)
     stall_window_s: float = num(1.0, gt=0)
@@ -124,11 +126,13 @@ class PotentialField:
         self._ref_dist = math.inf
         self._ref_t = 0.0
         self.escape_side = 0  # +1 counter-clockwise, -1 clockwise, 0 not escaping
+        self._leg_side = 0    # the side chosen on this leg (kept for later stalls)
         self.stalls = 0
 
     def reset(self) -> None:
         self._goal = None
         self.escape_side = 0
+        self._leg_side = 0
 
     def update(
         self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
@@ -140,35 +144,36 @@ class PotentialField:
         rx, ry, s, min_clear = repulsion_w(px, py, obstacles, p)
         gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
         self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), math.hypot(gx, gy), s,
-                             rx * gy - ry * gx)
-        # repulsion and escape live in the world frame; one rotation takes them to the body
-        tx = ty = 0.0
-        if self.escape_side and s > 0.0:
-            rn = math.hypot(rx, ry)
-            if rn > 0.0:
-                ux, uy = rx / rn, ry / rn
-                tx, ty = -uy * self.escape_side, ux * self.escape_side
-                tx *= p.tangent_mps * s
-                ty *= p.tangent_mps * s
-        ax_b, ay_b = world_to_body_xy(rx + tx, ry + ty, yaw_w_rad)
+                             rx, ry, gx, gy)
+        # everything is combined in the world frame; one rotation takes it to the body
+        cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
+        rn = math.hypot(rx, ry)
+        if self.escape_side and rn > 0.0:
+            # slide around: keep the controller's radial part (it balances the repulsion, so
+            # the distance holds) and replace its tangential part by tangent_mps along the side
+            ux, uy = rx / rn, ry / rn
+            tx, ty = -uy * self.escape_side, ux * self.escape_side
+            radial = cx * ux + cy * uy
+            cx = radial * ux + p.tangent_mps * tx
+            cy = radial * uy + p.tangent_mps * ty
         k = 1.0 - p.blend * s
-        vx_b = k * cmd_b.v_b_mps[0] + p.blend * ax_b
-        vy_b = k * cmd_b.v_b_mps[1] + p.blend * ay_b
+        vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
         lim = p.out_max_mps
         vx_b = lim if vx_b > lim else (-lim if vx_b < -lim else vx_b)
         vy_b = lim if vy_b > lim else (-lim if vy_b < -lim else vy_b)
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
 
-    def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float,
-                        s: float, cross: float) -> None:
-        """``cross`` = repulsion x goal direction: > 0 when the counter-clockwise tangent points
-        toward the goal."""
+    def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float, s: float,
+                        rx: float, ry: float, gx: float, gy: float) -> None:
+        """Stall detection. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector."""
         if goal != self._goal:
             self._goal = goal
             self._ref_dist, self._ref_t = dist, t_s
             self.escape_side = 0
-        if s < ACTIVE_WEIGHT:
+            self._leg_side = 0
+        blocked = rx * gx + ry * gy < 0.0   # the goal lies behind the obstacle(s)
+        if s < ACTIVE_WEIGHT or (self.escape_side and not blocked):
             self.escape_side = 0
             self._ref_dist, self._ref_t = dist, t_s
             return
@@ -176,6 +181,10 @@ class PotentialField:
             self._ref_dist, self._ref_t = dist, t_s
             return
         if not self.escape_side and t_s - self._ref_t >= self.p.stall_window_s:
-            # goal dead behind the obstacle (|cross| tiny): counter-clockwise, deterministically
-            self.escape_side = -1 if cross < -1e-3 * max(dist, 1e-9) else 1
+            # the side whose tangent points toward the goal; counter-clockwise when the goal
+            # is dead behind the obstacle (|cross| tiny), deterministically
+            if not self._leg_side:
+                cross = rx * gy - ry * gx
+                self._leg_side = -1 if cross < -1e-3 * math.hypot(rx, ry) * dist else 1
+            self.escape_side = self._leg_side
             self.stalls += 1

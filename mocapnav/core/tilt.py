@@ -51,7 +51,7 @@ class TiltParams(Checked):
     vz_max_mps: float = num(0.7, gt=0)
     yaw_rate_max_radps: float = num(1.75, gt=0)
     drag_per_s: float = num(0.58, ge=0)
-    kv_per_s: float = num(1.8, ge=0)
+    kv_per_s: float = num(2.5, ge=0)
     kvz: float = num(0.5, ge=0)
 
 

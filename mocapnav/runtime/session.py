@@ -96,7 +96,8 @@ async def _fly_sim(cfg: Config, mission: Mission, seed: int,
     nav = cfg.navigator
     timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                         mission_s=mission_timeout_s(cfg, mission),
-                        landing_s=nav.landing_timeout_s, hold_s=0.0)
+                        landing_s=nav.landing_timeout_s,
+                        max_coast_s=cfg.estimator.max_coast_s, hold_s=0.0)
     flight = Flight(cfg, mission, source, link, clock, timeouts, {"sim": peer.run}, on_snapshot)
     await flight.run()
     return FlightResult(flight, sim, mission)

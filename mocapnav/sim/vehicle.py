@@ -48,7 +48,7 @@ class VehicleParams(Checked):
     land_speed_mps: float = num(0.5, gt=0)
     altitude_max_m: float = num(3.0, gt=0)
     link_timeout_s: float = num(2.0, gt=0)
-    battery_drain_pct_per_s: float = num(1.0 / 12.0, ge=0)   # about 20 minutes of flight
+    battery_drain_pct_per_s: float = num(0.083333, ge=0)   # about 20 minutes of flight
     substep_s: float = num(0.001, gt=0)
 
 

@@ -1,0 +1,92 @@
+# mocapnav default configuration. Every key is optional in a user config (--config FILE):
+# give only what you change. Units are in the key names: _m metres, _s seconds, _mps m/s,
+# _rad radians, _deg degrees, _hz hertz, _per_s 1/s. World frame: x forward, y left, z up.
+# A test keeps this file identical to the built-in defaults.
+
+drone:
+  rigid_body: drone          # the drone's rigid-body name in the mocap stream
+  hull_radius_m: 0.3         # used for collisions (simulator) and clearances
+
+estimator:                   # constant-velocity Kalman filter, one per tracked body
+  # White-acceleration process noise. The thesis used 0.2 m/s^2 and 0.1 rad/s^2; the AR.Drone
+  # accelerates at up to 2 m/s^2, so the filter's velocity lags with those and the loop is
+  # less damped. 1.0 keeps the velocity honest with mocap noise of 0.15 mm.
+  accel_noise_xyz_mps2: [1.0, 1.0, 1.0]
+  accel_noise_yaw_radps2: 0.5
+  meas_sigma_xyz_m: [0.01, 0.01, 0.01]   # thesis: 0.01 for all four measurements
+  meas_sigma_yaw_rad: 0.01
+  coast_period_s: 0.03       # publish a prediction every period while the body is lost
+  max_coast_s: 3.0           # beyond this the drone is left to its onboard hover
+
+controller:                  # four PIDs: error -> velocity demand (derivative on measurement)
+  x: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
+  y: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
+  z: {kp_per_s: 1.0, ki_per_s2: 0.2, kd: 0.0, i_max_mps: 0.1, out_max_mps: 0.5}
+  yaw: {kp_per_s: 1.5, ki_per_s2: 0.0, kd: 0.0, i_max_radps: 0.1, out_max_radps: 1.0}
+
+velocity_loop:               # AR.Drone only: velocity demand -> tilt/climb/yaw fractions
+  tilt_max_rad: 0.209        # the drone's control:euler_angle_max (12 deg indoors)
+  vz_max_mps: 0.7            # control:control_vz_max
+  yaw_rate_max_radps: 1.75   # control:control_yaw (100 deg/s)
+  drag_per_s: 0.58           # identified linear drag (tum_ardrone)
+  kv_per_s: 2.5              # velocity-error gain
+  kvz: 0.5
+
+avoidance:                   # potential field; distances are hull-to-surface clearances
+  hull_radius_m: 0.3
+  slope_per_m: 10.0          # inverse-sigmoid slope (thesis example: 10)
+  centre_m: 0.45             # clearance where the weight is 0.5
+  influence_m: 0.9           # no repulsion beyond this clearance
+  repulsion_max_mps: 0.8
+  blend: 0.65                # thesis "pond"
+  out_max_mps: 0.5
+  stall_window_s: 1.0        # no progress for this long while repelled = a local minimum
+  stall_progress_m: 0.05
+  tangent_mps: 0.4           # sliding speed around an obstacle when escaping
+
+navigator:
+  position_tolerance_m: 0.2  # per axis (thesis 0.20 m); a mission may override
+  yaw_tolerance_deg: 8.6     # thesis 0.15 rad
+  nominal_speed_mps: 0.2     # default mission time limit: path / this + holds + margins
+  timeout_margin_s: 30.0
+  takeoff_timeout_s: 15.0
+  landing_timeout_s: 15.0
+  first_pose_timeout_s: 5.0  # refuse to take off if the drone is not seen by then
+
+sim:                         # the built-in simulator (docs/simulator.md)
+  seed: 0
+  vehicle:
+    tilt_max_rad: 0.209
+    vz_max_mps: 0.7
+    yaw_rate_max_radps: 1.75
+    tau_tilt_s: 0.1
+    tau_vz_s: 0.71
+    tau_yaw_s: 0.1
+    drag_per_s: 0.58
+    command_delay_s: 0.1
+    hover_brake_s: 0.5
+    hover_bias_mps: 0.03
+    hover_bias_period_s: 5.0
+    hover_noise_mps: 0.05
+    takeoff_altitude_m: 0.8
+    land_speed_mps: 0.5
+    altitude_max_m: 3.0
+    link_timeout_s: 2.0
+    battery_drain_pct_per_s: 0.083333
+    substep_s: 0.001
+  mocap:
+    rate_hz: 120.0
+    latency_s: 0.005
+    latency_jitter_s: 0.001
+    pos_noise_m: 0.00015
+    pos_bias_sigma_m: 0.0001
+    pos_bias_tau_s: 1.0
+    yaw_noise_rad: 0.001
+    burst_p_lose: 0.0        # random occlusion bursts (two-state chain), 0 = off
+    burst_p_recover: 0.2
+    outlier_p: 0.0           # rare position jumps, 0 = off
+    outlier_m: 0.5
+  wind:                      # Ornstein-Uhlenbeck per horizontal axis
+    sigma_mps: 0.1
+    tau_s: 2.0
+    mean_w_mps: [0.0, 0.0]
