@@ -86,7 +86,8 @@ def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:
 
 
 async def _fly_sim(cfg: Config, mission: Mission, seed: int,
-                   on_snapshot: Callable[[Snapshot], None] | None) -> FlightResult:
+                   on_snapshot: Callable[[Snapshot], None] | None,
+                   on_start: Callable[[Flight], None] | None) -> FlightResult:
     clock = Clock()
     sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
@@ -99,18 +100,22 @@ async def _fly_sim(cfg: Config, mission: Mission, seed: int,
                         landing_s=nav.landing_timeout_s,
                         max_coast_s=cfg.estimator.max_coast_s, hold_s=0.0)
     flight = Flight(cfg, mission, source, link, clock, timeouts, {"sim": peer.run}, on_snapshot)
+    if on_start is not None:
+        on_start(flight)
     await flight.run()
     return FlightResult(flight, sim, mission)
 
 
 def fly_simulated(cfg: Config, mission: Mission, *, fast: bool, seed: int | None = None,
-                  on_snapshot: Callable[[Snapshot], None] | None = None) -> FlightResult:
-    """Fly ``mission`` against the built-in simulator; ``fast`` runs on the simulated clock."""
+                  on_snapshot: Callable[[Snapshot], None] | None = None,
+                  on_start: Callable[[Flight], None] | None = None) -> FlightResult:
+    """Fly ``mission`` against the built-in simulator; ``fast`` runs on the simulated clock.
+    ``on_snapshot`` sees every control step; ``on_start`` gets the flight before it runs."""
     if seed is None:
         seed = mission.seed if mission.seed is not None else cfg.sim.seed
     factory = VirtualTimeLoop if fast else None
     with asyncio.Runner(loop_factory=factory) as runner:
-        return runner.run(_fly_sim(cfg, mission, seed, on_snapshot))
+        return runner.run(_fly_sim(cfg, mission, seed, on_snapshot, on_start))
 
 
 def rms(values: np.ndarray) -> float:
