@@ -1,0 +1,368 @@
+"""The network the adapters and the simulator's endpoints talk over: real sockets, or memory.
+
+Both implement :class:`Network`: datagram channels (UDP) and byte streams (TCP). With
+:class:`SocketNetwork` the bytes cross the kernel (loopback or a lab network); with
+:class:`MemoryNetwork` they are handed over inside the process, on the same event loop, so
+``--fast`` runs the very same codecs and adapters on a simulated clock.
+
+Buffers are bounded: a datagram channel keeps at most ``RX_QUEUE_DATAGRAMS`` unread datagrams
+(the oldest is dropped and counted, like a full socket buffer); a memory stream at most
+``STREAM_BUFFER_BYTES`` unread bytes (the writer is then told the peer is too slow).
+"""
+
+from __future__ import annotations
+
+import abc
+import asyncio
+import collections
+import socket
+from collections.abc import Awaitable, Callable
+
+Addr = tuple[str, int]
+
+RX_QUEUE_DATAGRAMS = 256
+STREAM_BUFFER_BYTES = 1 << 20
+LOOPBACK = "127.0.0.1"
+
+
+class NetError(OSError):
+    """A network operation failed (refused, reset, address in use...)."""
+
+
+class DatagramChannel(abc.ABC):
+    """One bound UDP endpoint."""
+
+    def __init__(self) -> None:
+        self._rx: collections.deque[tuple[bytes, Addr]] = collections.deque()
+        self._waiter: asyncio.Future[None] | None = None
+        self.dropped = 0
+        self.closed = False
+
+    @property
+    @abc.abstractmethod
+    def local_addr(self) -> Addr: ...
+
+    @abc.abstractmethod
+    def send(self, data: bytes, addr: Addr) -> None: ...
+
+    def _deliver(self, data: bytes, addr: Addr) -> None:
+        if self.closed:
+            return
+        if len(self._rx) >= RX_QUEUE_DATAGRAMS:
+            self._rx.popleft()
+            self.dropped += 1
+        self._rx.append((data, addr))
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+    async def recv(self) -> tuple[bytes, Addr]:
+        """The next datagram and its sender; raises NetError once closed."""
+        while not self._rx:
+            if self.closed:
+                raise NetError("datagram channel closed")
+            self._waiter = asyncio.get_running_loop().create_future()
+            await self._waiter
+        return self._rx.popleft()
+
+    def recv_nowait(self) -> tuple[bytes, Addr] | None:
+        return self._rx.popleft() if self._rx else None
+
+    def close(self) -> None:
+        self.closed = True
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+
+class ByteStream(abc.ABC):
+    """One connected TCP stream."""
+
+    @abc.abstractmethod
+    async def read(self, max_bytes: int = 65536) -> bytes:
+        """Some bytes (b"" at end of stream)."""
+
+    @abc.abstractmethod
+    def write(self, data: bytes) -> None: ...
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    @property
+    @abc.abstractmethod
+    def peer_addr(self) -> Addr: ...
+
+
+StreamHandler = Callable[[ByteStream], Awaitable[None]]
+
+
+class Server(abc.ABC):
+    @property
+    @abc.abstractmethod
+    def local_addr(self) -> Addr: ...
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+
+class Network(abc.ABC):
+    @abc.abstractmethod
+    async def datagram(self, local: Addr = (LOOPBACK, 0), *, reuse_port: bool = False
+                       ) -> DatagramChannel: ...
+
+    @abc.abstractmethod
+    async def connect(self, remote: Addr) -> ByteStream: ...
+
+    @abc.abstractmethod
+    async def serve(self, local: Addr, handler: StreamHandler) -> Server: ...
+
+
+# -- real sockets -------------------------------------------------------------------------------
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, channel: _SocketDatagram) -> None:
+        self.channel = channel
+
+    def datagram_received(self, data: bytes, addr: tuple) -> None:
+        self.channel._deliver(data, (addr[0], addr[1]))
+
+    def error_received(self, exc: Exception) -> None:
+        self.channel.errors += 1   # e.g. ICMP port unreachable on loopback: the peer is gone
+
+
+class _SocketDatagram(DatagramChannel):
+    def __init__(self) -> None:
+        super().__init__()
+        self.transport: asyncio.DatagramTransport | None = None
+        self.errors = 0
+
+    @property
+    def local_addr(self) -> Addr:
+        assert self.transport is not None
+        a = self.transport.get_extra_info("sockname")
+        return (a[0], a[1])
+
+    def send(self, data: bytes, addr: Addr) -> None:
+        if self.transport is not None and not self.closed:
+            self.transport.sendto(data, addr)
+
+    def close(self) -> None:
+        super().close()
+        if self.transport is not None:
+            self.transport.close()
+
+
+class _SocketStream(ByteStream):
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self._r, self._w = reader, writer
+        p = writer.get_extra_info("peername") or ("", 0)
+        self._peer = (p[0], p[1])
+
+    async def read(self, max_bytes: int = 65536) -> bytes:
+        try:
+            return await self._r.read(max_bytes)
+        except (ConnectionError, OSError):
+            return b""
+
+    def write(self, data: bytes) -> None:
+        if self._w.is_closing():
+            raise NetError("stream closed")
+        if self._w.transport.get_write_buffer_size() > STREAM_BUFFER_BYTES:
+            raise NetError("peer too slow: write buffer full")
+        self._w.write(data)
+
+    def close(self) -> None:
+        self._w.close()
+
+    @property
+    def peer_addr(self) -> Addr:
+        return self._peer
+
+
+class _SocketServer(Server):
+    def __init__(self, server: asyncio.base_events.Server) -> None:
+        self._s = server
+
+    @property
+    def local_addr(self) -> Addr:
+        a = self._s.sockets[0].getsockname()
+        return (a[0], a[1])
+
+    def close(self) -> None:
+        self._s.close()
+
+
+class SocketNetwork(Network):
+    """Real UDP/TCP sockets."""
+
+    async def datagram(self, local: Addr = (LOOPBACK, 0), *, reuse_port: bool = False
+                       ) -> DatagramChannel:
+        loop = asyncio.get_running_loop()
+        ch = _SocketDatagram()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if reuse_port:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind(local)
+            sock.setblocking(False)
+            transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(ch),
+                                                               sock=sock)
+        except OSError as e:
+            sock.close()
+            raise NetError(f"cannot bind UDP {local[0]}:{local[1]}: {e.strerror or e}") from e
+        ch.transport = transport  # type: ignore[assignment]
+        return ch
+
+    async def connect(self, remote: Addr) -> ByteStream:
+        try:
+            r, w = await asyncio.open_connection(remote[0], remote[1])
+        except OSError as e:
+            raise NetError(f"cannot connect to {remote[0]}:{remote[1]}: "
+                           f"{e.strerror or e}") from e
+        return _SocketStream(r, w)
+
+    async def serve(self, local: Addr, handler: StreamHandler) -> Server:
+        async def on_client(r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+            stream = _SocketStream(r, w)
+            try:
+                await handler(stream)
+            finally:
+                stream.close()
+
+        try:
+            s = await asyncio.start_server(on_client, local[0], local[1], reuse_address=True)
+        except OSError as e:
+            raise NetError(f"cannot listen on TCP {local[0]}:{local[1]}: "
+                           f"{e.strerror or e}") from e
+        return _SocketServer(s)
+
+
+# -- in memory ----------------------------------------------------------------------------------
+class _MemoryDatagram(DatagramChannel):
+    def __init__(self, net: MemoryNetwork, addr: Addr) -> None:
+        super().__init__()
+        self._net, self._addr = net, addr
+
+    @property
+    def local_addr(self) -> Addr:
+        return self._addr
+
+    def send(self, data: bytes, addr: Addr) -> None:
+        if self.closed:
+            return
+        peer = self._net._udp.get(addr)
+        if peer is not None:
+            # delivered on the next loop iteration, like a datagram crossing loopback
+            asyncio.get_running_loop().call_soon(peer._deliver, bytes(data), self._addr)
+
+    def close(self) -> None:
+        super().close()
+        self._net._udp.pop(self._addr, None)
+
+
+class _MemoryStream(ByteStream):
+    def __init__(self, peer_addr: Addr) -> None:
+        self._buf = bytearray()
+        self._eof = False
+        self._waiter: asyncio.Future[None] | None = None
+        self.other: _MemoryStream | None = None
+        self._peer = peer_addr
+
+    def _feed(self, data: bytes) -> None:
+        if len(self._buf) + len(data) > STREAM_BUFFER_BYTES:
+            raise NetError("peer too slow: stream buffer full")
+        self._buf += data
+        self._wake()
+
+    def _wake(self) -> None:
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+    async def read(self, max_bytes: int = 65536) -> bytes:
+        while not self._buf and not self._eof:
+            self._waiter = asyncio.get_running_loop().create_future()
+            await self._waiter
+        data = bytes(self._buf[:max_bytes])
+        del self._buf[:max_bytes]
+        return data
+
+    def write(self, data: bytes) -> None:
+        if self._eof or self.other is None or self.other._eof:
+            raise NetError("stream closed")
+        self.other._feed(bytes(data))
+
+    def close(self) -> None:
+        for s in (self, self.other):
+            if s is not None:
+                s._eof = True
+                s._wake()
+
+    @property
+    def peer_addr(self) -> Addr:
+        return self._peer
+
+
+class _MemoryServer(Server):
+    def __init__(self, net: MemoryNetwork, addr: Addr, handler: StreamHandler) -> None:
+        self._net, self._addr, self.handler = net, addr, handler
+        self.tasks: set[asyncio.Task] = set()
+
+    @property
+    def local_addr(self) -> Addr:
+        return self._addr
+
+    def close(self) -> None:
+        self._net._tcp.pop(self._addr, None)
+        for t in list(self.tasks):
+            t.cancel()
+
+
+class MemoryNetwork(Network):
+    """An in-process network: addresses are plain keys; nothing leaves the process."""
+
+    def __init__(self) -> None:
+        self._udp: dict[Addr, _MemoryDatagram] = {}
+        self._tcp: dict[Addr, _MemoryServer] = {}
+        self._next_port = 40000
+
+    def _port(self, addr: Addr, table: dict) -> Addr:
+        if addr[1] != 0:
+            if addr in table:
+                raise NetError(f"address in use: {addr[0]}:{addr[1]}")
+            return addr
+        while (addr[0], self._next_port) in table:
+            self._next_port += 1
+        self._next_port += 1
+        return (addr[0], self._next_port - 1)
+
+    async def datagram(self, local: Addr = (LOOPBACK, 0), *, reuse_port: bool = False
+                       ) -> DatagramChannel:
+        addr = self._port(local, self._udp)
+        ch = _MemoryDatagram(self, addr)
+        self._udp[addr] = ch
+        return ch
+
+    async def connect(self, remote: Addr) -> ByteStream:
+        server = self._tcp.get(remote)
+        if server is None:
+            raise NetError(f"cannot connect to {remote[0]}:{remote[1]}: connection refused")
+        local = self._port((LOOPBACK, 0), self._tcp)
+        client, served = _MemoryStream(remote), _MemoryStream(local)
+        client.other, served.other = served, client
+
+        async def run() -> None:
+            try:
+                await server.handler(served)
+            finally:
+                served.close()
+
+        task = asyncio.get_running_loop().create_task(run(), name=f"tcp-{remote[1]}")
+        server.tasks.add(task)
+        task.add_done_callback(server.tasks.discard)
+        return client
+
+    async def serve(self, local: Addr, handler: StreamHandler) -> Server:
+        addr = self._port(local, self._tcp)
+        s = _MemoryServer(self, addr, handler)
+        self._tcp[addr] = s
+        return s
