@@ -7,6 +7,9 @@ drone:
   rigid_body: drone          # the drone's rigid-body name in the mocap stream
   hull_radius_m: 0.3         # used for collisions (simulator) and clearances
 
+mocap:
+  up_axis: y                 # Motive streams Y-up by default; z if its stream is set to Z-up
+
 estimator:                   # constant-velocity Kalman filter, one per tracked body
   # White-acceleration process noise. The thesis used 0.2 m/s^2 and 0.1 rad/s^2; the AR.Drone
   # accelerates at up to 2 m/s^2, so the filter's velocity lags with those and the loop is

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
@@ -28,6 +28,13 @@ from mocapnav.sim.world import MocapParams, WindParams
 class DroneConfig(Checked):
     rigid_body: str = "drone"
     hull_radius_m: float = num(0.3, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class MocapConfig(Checked):
+    """How the mocap system streams: Motive's default is Y-up (converted to Z-up on receipt)."""
+
+    up_axis: Literal["y", "z"] = "y"
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +115,7 @@ class SimConfig(Checked):
 @dataclass(frozen=True, slots=True)
 class Config:
     drone: DroneConfig = field(default_factory=DroneConfig)
+    mocap: MocapConfig = field(default_factory=MocapConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     velocity_loop: TiltParams = field(default_factory=TiltParams)

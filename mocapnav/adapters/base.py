@@ -9,7 +9,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
-from mocapnav.core.types import DroneMode, LinkCommand, MocapFrame
+from mocapnav.core.types import BodyPose, DroneMode, LinkCommand, MocapFrame
 from mocapnav.runtime.mailbox import Mailbox
 
 
@@ -66,3 +66,7 @@ class DroneLink(abc.ABC):
 
     @abc.abstractmethod
     async def run(self, commands: Mailbox[LinkCommand]) -> None: ...
+
+    def on_pose(self, pose: BodyPose, t_s: float) -> None:
+        """Every fused mocap pose of the drone (world frame, capture time ``t_s`` on the
+        daemon's clock). A vehicle that fuses mocap itself (MAVLink) forwards it."""

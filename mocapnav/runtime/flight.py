@@ -111,6 +111,7 @@ class Flight:
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
                     self.estimates.put(self.estimator.measurement(frame.t_s, z))
+                    self.link.on_pose(body, frame.t_s)
                     continue
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:

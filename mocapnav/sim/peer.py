@@ -32,17 +32,18 @@ class SimPeer:
         """``callback(frame, t_clock_capture_s)`` is called for every frame at delivery time."""
         self._subscribers.append(callback)
 
-    def _catch_up(self) -> None:
+    def catch_up(self) -> None:
+        """Advance the physics to now (call before handing the vehicle a command)."""
         t = self.sim_time_s()
         if t > self.sim.t_s:
             self.sim.advance_to(t)
 
     def receive_pcmd(self, cmd: TiltCommand) -> None:
-        self._catch_up()
+        self.catch_up()
         self.sim.receive_pcmd(cmd)
 
     def receive_ref(self, fly: bool, emergency: bool = False) -> None:
-        self._catch_up()
+        self.catch_up()
         self.sim.receive_ref(fly, emergency)
 
     async def run(self) -> None:
