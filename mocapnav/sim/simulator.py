@@ -48,6 +48,9 @@ class SimFrame:
     t_deliver_s: float
     bodies: tuple[BodyPose, ...]
 
+    def body(self, name: str) -> BodyPose | None:
+        return next((b for b in self.bodies if b.name == name), None)
+
 
 @dataclass(frozen=True, slots=True)
 class TruthSample:

@@ -28,6 +28,9 @@ from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
 
 
+TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleParams(Checked):
     """AR.Drone model constants (simulator-model.md); SI units in the names."""
@@ -156,8 +159,10 @@ class Vehicle:
         link_lost = self.t_s - self._last_rx_s > p.link_timeout_s
         cmd = self._cmd
         if mode is DroneMode.TAKING_OFF:
-            onboard, vz_ref, r_ref = True, p.vz_max_mps, 0.0
-            if self.z >= p.takeoff_altitude_m:
+            # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
+            onboard, r_ref = True, 0.0
+            vz_ref = min(p.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z)))
+            if self.z >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
                 self.mode = DroneMode.HOVERING
         elif mode is DroneMode.LANDING:
             onboard, vz_ref, r_ref = True, -p.land_speed_mps, 0.0

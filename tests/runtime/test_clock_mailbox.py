@@ -1,0 +1,70 @@
+"""The virtual-time loop runs timers in order without waiting; mailboxes hand over only the
+latest value."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+from mocapnav.runtime.clock import Clock, Ticker, VirtualTimeLoop
+from mocapnav.runtime.mailbox import Mailbox
+
+
+def test_virtual_time_jumps_and_orders() -> None:
+    order = []
+
+    async def main() -> float:
+        clock = Clock()
+
+        async def sleeper(name: str, d: float) -> None:
+            await asyncio.sleep(d)
+            order.append((name, round(clock.now_s(), 6)))
+
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(sleeper("b", 3600.0))
+            tg.create_task(sleeper("a", 10.0))
+            async with asyncio.timeout(100.0):
+                tg.create_task(sleeper("c", 50.0))
+        return clock.now_s()
+
+    wall = time.monotonic()
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        end = r.run(main())
+    assert time.monotonic() - wall < 2.0          # an hour of simulated time, at once
+    assert order == [("a", 10.0), ("c", 50.0), ("b", 3600.0)]
+    assert end == 3600.0
+
+
+def test_ticker_is_drift_free() -> None:
+    async def main() -> list[float]:
+        clock = Clock()
+        t = Ticker(clock, 0.03)
+        return [round(await t.wait(), 9) for _ in range(100)]
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        ticks = r.run(main())
+    assert ticks[-1] == round(100 * 0.03, 9)
+
+
+def test_mailbox_latest_value_and_timeout() -> None:
+    async def main() -> tuple:
+        mb: Mailbox[int] = Mailbox("x")
+        for i in range(5):
+            mb.put(i)                              # a slow reader sees only the newest
+        got_new = await mb.wait_newer(0)
+        v1 = (mb.version, mb.value)
+        timed_out = not await mb.wait_newer(mb.version, timeout_s=1.0)
+
+        async def later() -> None:
+            await asyncio.sleep(0.5)
+            mb.put(42)
+
+        task = asyncio.create_task(later())
+        woke = await mb.wait_newer(mb.version, timeout_s=5.0)
+        await task
+        return got_new, v1, timed_out, woke, mb.value, len(mb._waiters)
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        got_new, v1, timed_out, woke, value, waiters = r.run(main())
+    assert got_new and v1 == (5, 4)
+    assert timed_out and woke and value == 42 and waiters == 0
