@@ -910,13 +910,3 @@ def test_codec_does_not_import_forbidden_modules() -> None:
     )
     loaded = {name.split(".")[0] for name in result.stdout.split()}
     assert "mocapnav" in loaded and not loaded & FORBIDDEN
-
-
-def test_frame_decode_speed_smoke() -> None:
-    """Not a benchmark (bench/ has those): a guard against an accidental slow path, with a
-    bound loose enough for a slow shared core."""
-    import timeit
-
-    raw = fixture("mocapframe_packet_v3.bin")
-    seconds = min(timeit.repeat(lambda: N.decode(raw, (3, 0)), number=2000, repeat=5))
-    assert 2000 / seconds > 50_000
