@@ -18,6 +18,7 @@ class BodyPose:
     q_wb_xyzw: tuple[float, float, float, float]
     yaw_w_rad: float
     tracking_valid: bool = True
+    id: int = -1            # the mocap system's rigid-body id (-1: none, e.g. VRPN)
 
 
 @dataclass(frozen=True, slots=True)
