@@ -20,6 +20,8 @@ estimator:                   # constant-velocity Kalman filter, one per tracked 
   meas_sigma_yaw_rad: 0.01
   coast_period_s: 0.03       # publish a prediction every period while the body is lost
   max_coast_s: 3.0           # beyond this the drone is left to its onboard hover
+  fuse_vehicle_velocity: true      # while the pose is lost, fuse the vehicle's own velocity
+  vehicle_velocity_sigma_mps: 0.05 # (AR.Drone optical flow, MAVLink local velocity)
 
 controller:                  # four PIDs: error -> velocity demand (derivative on measurement)
   x: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}

@@ -45,6 +45,8 @@ class EstimatorConfig(Checked):
     meas_sigma_yaw_rad: float = num(0.01, gt=0)
     coast_period_s: float = num(0.03, gt=0)
     max_coast_s: float = num(3.0, gt=0)
+    fuse_vehicle_velocity: bool = True
+    vehicle_velocity_sigma_mps: float = num(0.05, gt=0)
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(

@@ -54,7 +54,9 @@ class SimArdroneLink(DroneLink):
             self.peer.receive_pcmd(HOVER)
         self.stats.sent += 1
         v = self.peer.sim.vehicle
-        self.status = VehicleStatus(v.mode, v.battery_pct, self.peer.clock.now_s(), True)
+        now = self.peer.clock.now_s()
+        self.status = VehicleStatus(v.mode, v.battery_pct, now, True, v.measured_velocity_b(),
+                                    now)
 
     async def run(self, commands: Mailbox[LinkCommand]) -> None:
         seen = 0

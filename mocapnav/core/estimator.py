@@ -30,6 +30,7 @@ from mocapnav.core.types import Estimate
 
 N_AXES = 4
 YAW = 3
+VELOCITY_BIAS_TAU_S = 1.0  # the vehicle's velocity bias drifts over seconds (optical flow)
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +107,42 @@ class ConstantVelocityKF:
             pp[i] = ppi - k0 * ppi
             pv[i] = pvi - k0 * pvi
             vv[i] = vvi - k1 * pvi
+
+    def velocity_step(self, t_s: float, v: Sequence[float | None], sigma: float) -> None:
+        """Predict to ``t_s`` and fuse a measured velocity per axis (None: not measured).
+
+        ``H = [0 1]`` on each measured axis's block; ``sigma`` in the axis's velocity unit."""
+        dt = t_s - self.t_s
+        if dt > 0.0:
+            self._predict(dt)
+            self.t_s = t_s
+        r = sigma * sigma
+        p, vel, pp, pv, vv = self._p, self._v, self._pp, self._pv, self._vv
+        for i, zi in enumerate(v):
+            if zi is None:
+                continue
+            s = vv[i] + r                    # S = H P H' + R
+            k0 = pv[i] / s                   # K = P H' / S
+            k1 = vv[i] / s
+            y = zi - vel[i]
+            p[i] += k0 * y
+            if i == YAW:
+                p[i] = wrap_to_pi(p[i])
+            vel[i] += k1 * y
+            pp[i] -= k0 * pv[i]              # P = (I - K H) P
+            pv[i] -= k0 * vv[i]
+            vv[i] -= k1 * vv[i]
+
+    def _predict(self, dt: float) -> None:
+        dt2 = dt * dt
+        for i in range(N_AXES):
+            a = self._a2[i]
+            self._p[i] += self._v[i] * dt
+            if i == YAW:
+                self._p[i] = wrap_to_pi(self._p[i])
+            self._pp[i] += dt * (2.0 * self._pv[i] + dt * self._vv[i]) + a * 0.25 * dt2 * dt2
+            self._pv[i] += dt * self._vv[i] + a * 0.5 * dt2 * dt
+            self._vv[i] += a * dt2
 
     def predicted(self, t_s: float) -> tuple[list[float], list[float], list[float], list[float]]:
         """State and diagonal covariance predicted to ``t_s`` without changing the filter.
@@ -200,13 +237,21 @@ class CoastingEstimator:
       the pose stream never stops, thesis "Occlusion"), at most once per period. The filter
       itself is not advanced by coasting: a late measurement whose capture time precedes the
       last prediction is still fused with a non-negative ``dt``.
+    * :meth:`vehicle_velocity` fuses the vehicle's own velocity measurement (AR.Drone navdata
+      optical flow, MAVLink local velocity) while the pose is lost: the thesis's future work, so
+      that the prediction across an occlusion follows what the drone really does instead of a
+      frozen velocity. With the pose present it is ignored (mocap is far better).
     """
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
         self.kf = ConstantVelocityKF(params)
         self._last_publish_s = -math.inf
+        self._last_pose_s = -math.inf
         self.coasted_outputs = 0
+        self.velocity_fusions = 0
+        self.velocity_bias_b = (0.0, 0.0)
+        self._bias_t_s: float | None = None
 
     @property
     def initialized(self) -> bool:
@@ -218,16 +263,42 @@ class CoastingEstimator:
         else:
             self.kf.step(t_s, z)
         self._last_publish_s = t_s
+        self._last_pose_s = max(self._last_pose_s, t_s)
         return self.kf.estimate()
 
     def seconds_since_measurement(self, now_s: float) -> float:
-        return now_s - self.kf.t_s if self.kf.initialized else math.inf
+        return now_s - self._last_pose_s if self.kf.initialized else math.inf
+
+    def vehicle_velocity(self, t_s: float, v_b_xy_mps: tuple[float, float], yaw_w_rad: float,
+                         sigma_mps: float, vz_mps: float | None = None) -> bool:
+        """A horizontal body-frame velocity (x forward, y left; m/s) and optionally the climb
+        rate (``vz_mps``, up) measured by the vehicle at ``t_s``. While the pose is tracked it calibrates the measurement's slow bias against the
+        filter (low-pass, ``VELOCITY_BIAS_TAU_S``); while coasting it is fused, bias removed.
+        Returns whether it was fused."""
+        if not self.kf.initialized:
+            return False
+        c, s = math.cos(yaw_w_rad), math.sin(yaw_w_rad)
+        if t_s - self._last_pose_s <= self.params.coast_period_s:
+            vx_w, vy_w = self.kf._v[0], self.kf._v[1]
+            ex = v_b_xy_mps[0] - (c * vx_w + s * vy_w)
+            ey = v_b_xy_mps[1] - (-s * vx_w + c * vy_w)
+            dt = t_s - self._bias_t_s if self._bias_t_s is not None else 0.0
+            k = min(1.0, max(0.0, dt) / VELOCITY_BIAS_TAU_S)
+            self.velocity_bias_b = (self.velocity_bias_b[0] + k * (ex - self.velocity_bias_b[0]),
+                                    self.velocity_bias_b[1] + k * (ey - self.velocity_bias_b[1]))
+            self._bias_t_s = t_s
+            return False
+        bx = v_b_xy_mps[0] - self.velocity_bias_b[0]
+        by = v_b_xy_mps[1] - self.velocity_bias_b[1]
+        self.kf.velocity_step(t_s, (c * bx - s * by, s * bx + c * by, vz_mps, None), sigma_mps)
+        self.velocity_fusions += 1
+        return True
 
     def poll(self, now_s: float) -> Estimate | None:
         if not self.kf.initialized:
             return None
         period = self.params.coast_period_s
-        if now_s - self.kf.t_s <= period or now_s - self._last_publish_s < period:
+        if now_s - self._last_pose_s <= period or now_s - self._last_publish_s < period:
             return None
         self._last_publish_s = now_s
         self.coasted_outputs += 1

@@ -196,8 +196,11 @@ class Supervisor:
         sp = self.navigator.setpoint
         cmd = self.controller.update(sp, est)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
-        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
-        lc = LinkCommand(LinkAction.FLY, av.command, (vbx, vby, est.v_w_mps[2]), est.yaw_w_rad)
+        v_b_est: tuple[float, float, float] | None = None
+        if not est.coasting:
+            vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
+            v_b_est = (vbx, vby, est.v_w_mps[2])
+        lc = LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
 
 

@@ -61,10 +61,16 @@ def _clamp1(u: float) -> float:
     return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
 
 
-def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float],
+def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float] | None,
                      p: TiltParams) -> TiltCommand:
-    """Map a body-frame velocity demand to a normalized AR.Drone command (see module doc)."""
+    """Map a body-frame velocity demand to a normalized AR.Drone command (see module doc).
+
+    ``v_b_est_mps`` None (no measured velocity, e.g. while the estimate coasts across an
+    occlusion) drops the feedback terms: a frozen velocity estimate would hold a constant tilt
+    error and make the drone run away, while the feed-forward alone settles on the demand."""
     vx, vy, vz = cmd.v_b_mps
+    if v_b_est_mps is None:
+        v_b_est_mps = cmd.v_b_mps
     ax = p.drag_per_s * vx + p.kv_per_s * (vx - v_b_est_mps[0])
     ay = p.drag_per_s * vy + p.kv_per_s * (vy - v_b_est_mps[1])
     tilt_fwd = math.atan(ax / G_MPS2)

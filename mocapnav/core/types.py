@@ -119,10 +119,11 @@ class LinkAction(enum.Enum):
 class LinkCommand:
     """The latest request to the drone link.
 
-    ``velocity`` is used with FLY; ``v_b_est_mps`` (estimated body velocity, m/s) lets a link
-    whose vehicle takes tilt commands (AR.Drone) close a velocity loop."""
+    ``velocity`` is used with FLY; ``v_b_est_mps`` (estimated body velocity, m/s; None while
+    the estimate only coasts) lets a link whose vehicle takes tilt commands (AR.Drone) close a
+    velocity loop."""
 
     action: LinkAction
     velocity: VelocityCommand = ZERO_COMMAND
-    v_b_est_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    v_b_est_mps: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
     yaw_w_rad: float = 0.0

@@ -95,6 +95,7 @@ class Flight:
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
         self.interrupted = 0
+        self._vehicle_v_t_s = -math.inf
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -102,7 +103,9 @@ class Flight:
         period = self.cfg.estimator.coast_period_s
         seen = 0
         while True:
-            if await self.frames.wait_newer(seen, period):
+            got = await self.frames.wait_newer(seen, period)
+            self._fuse_vehicle_velocity()
+            if got:
                 seen = self.frames.version
                 frame = self.frames.value
                 assert frame is not None
@@ -116,6 +119,19 @@ class Flight:
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:
                 self.estimates.put(est)
+
+    def _fuse_vehicle_velocity(self) -> None:
+        st = self.link.status
+        if (not self.cfg.estimator.fuse_vehicle_velocity or st.v_b_mps is None
+                or st.v_t_s is None or st.v_t_s <= self._vehicle_v_t_s):
+            return
+        self._vehicle_v_t_s = st.v_t_s
+        est = self.estimates.value
+        if est is None:
+            return
+        self.estimator.vehicle_velocity(st.v_t_s, (st.v_b_mps[0], st.v_b_mps[1]), est.yaw_w_rad,
+                                        self.cfg.estimator.vehicle_velocity_sigma_mps,
+                                        st.v_b_mps[2])
 
     def _track_obstacles(self, frame: MocapFrame) -> None:
         for b in frame.bodies:
@@ -193,6 +209,3 @@ class Flight:
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:
     return mission.timeout_s if mission.timeout_s is not None else mission.default_timeout_s(cfg)
 
-
-def is_finite(x: float) -> bool:
-    return x is not None and math.isfinite(x)

@@ -97,6 +97,13 @@ class Vehicle:
     def airborne(self) -> bool:
         return self.z > 0.0 and self.mode is not DroneMode.LANDED
 
+    def measured_velocity_b(self) -> tuple[float, float, float]:
+        """What the drone's own optical flow reports (navdata vx, vy; body FLU, m/s): the true
+        body velocity plus the slow bias and the noise of the onboard estimate."""
+        vbx, vby = self.v_body()
+        return (vbx + self._hover_bias[0] + self._hover_noise[0],
+                vby + self._hover_bias[1] + self._hover_noise[1], self.vz)
+
     def v_body(self) -> tuple[float, float]:
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         return (c * self.vx + s * self.vy, -s * self.vx + c * self.vy)
