@@ -176,7 +176,8 @@ class ConstantVelocityKF:
             P[i + 4, i + 4] = self._vv[i]
         return P
 
-    def estimate(self, t_s: float | None = None, coasting: bool = False) -> Estimate:
+    def estimate(self, t_s: float | None = None, coasting: bool = False,
+                 t_pose_s: float | None = None) -> Estimate:
         """The state as an :class:`Estimate`, predicted to ``t_s`` when given."""
         p, v, vp, vv = self.predicted(self.t_s if t_s is None else t_s)
         return Estimate(
@@ -190,6 +191,7 @@ class ConstantVelocityKF:
             var_v_m2ps2=(vv[0], vv[1], vv[2]),
             var_yaw_rate=vv[3],
             coasting=coasting,
+            t_pose_s=self.t_s if t_pose_s is None else t_pose_s,
         )
 
 
@@ -302,4 +304,4 @@ class CoastingEstimator:
             return None
         self._last_publish_s = now_s
         self.coasted_outputs += 1
-        return self.kf.estimate(now_s, coasting=True)
+        return self.kf.estimate(now_s, coasting=True, t_pose_s=self._last_pose_s)

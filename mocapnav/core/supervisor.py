@@ -119,9 +119,9 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if self._abort and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
             self._land(t_s, ExitReason.INTERRUPTED)
-        elapsed = t_s - self._t_phase_s
 
         if self.phase is Phase.WAIT_POSE:
+            elapsed = t_s - self._t_phase_s
             if est is not None:
                 self.t_takeoff_s = t_s
                 self._enter(t_s, Phase.TAKEOFF)
@@ -131,6 +131,7 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
 
         if self.phase is Phase.TAKEOFF:
+            elapsed = t_s - self._t_phase_s
             if mode in (DroneMode.HOVERING, DroneMode.FLYING):
                 self.controller.reset()
                 self.avoider.reset()
@@ -142,7 +143,8 @@ class Supervisor:
                 return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
 
         if self.phase is Phase.MISSION:
-            if t_s - (self.t_mission_s or t_s) > self.timeouts.mission_s:
+            started = self.t_mission_s if self.t_mission_s is not None else t_s
+            if t_s - started > self.timeouts.mission_s:
                 self.events.append(Event(t_s, "timeout", f"{self.timeouts.mission_s:.1f} s"))
                 self._land(t_s, ExitReason.TIMEOUT)
             else:
@@ -156,6 +158,7 @@ class Supervisor:
                 return out
 
         if self.phase is Phase.HOLD:
+            elapsed = t_s - self._t_phase_s
             hold = self.timeouts.hold_s
             if hold is not None and elapsed >= hold:
                 self._finish(t_s)
@@ -163,6 +166,7 @@ class Supervisor:
             return self._fly(t_s, est, obstacles, track=False)
 
         if self.phase is Phase.LANDING:
+            elapsed = t_s - self._t_phase_s
             if mode is DroneMode.LANDED:
                 self._finish(t_s)
                 return SupervisorOutput(LinkCommand(LinkAction.IDLE))
@@ -180,7 +184,8 @@ class Supervisor:
 
     def _fly(self, t_s: float, est: Estimate | None, obstacles: Sequence[Obstacle],
              track: bool) -> SupervisorOutput:
-        if est is None or t_s - est.t_s > self.timeouts.max_coast_s:
+        t_pose = None if est is None else (est.t_s if est.t_pose_s is None else est.t_pose_s)
+        if est is None or t_s - t_pose > self.timeouts.max_coast_s:
             if not self._blind:
                 self._blind = True
                 self.events.append(Event(t_s, "tracking_lost", "drone left to hover onboard"))

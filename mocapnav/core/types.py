@@ -40,7 +40,8 @@ class MocapFrame:
 class Estimate:
     """Filtered drone state at ``t_s``: world position/yaw, world velocity/yaw rate.
 
-    ``coasting`` is true when no measurement was fused at ``t_s`` (a prediction across a gap).
+    ``coasting`` is true when no measurement was fused at ``t_s`` (a prediction across a gap);
+    ``t_pose_s`` is the capture time of the last fused pose (equal to ``t_s`` when measured).
     ``var_*`` are the diagonal covariance entries (m^2, rad^2, (m/s)^2, (rad/s)^2).
     """
 
@@ -54,6 +55,7 @@ class Estimate:
     var_v_m2ps2: tuple[float, float, float]
     var_yaw_rate: float
     coasting: bool
+    t_pose_s: float | None = None      # None: measured at t_s
 
 
 @dataclass(frozen=True, slots=True)
