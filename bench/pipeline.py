@@ -1,0 +1,615 @@
+"""Per-frame cost of the pure core for one mocap frame, and filterpy's Kalman filter beside it.
+
+What one frame costs in the daemon (runtime/flight.py): the estimator fuses the pose
+(``CoastingEstimator.measurement``), the supervisor runs the navigator, the
+``PositionController`` and the ``PotentialField``, and the AR.Drone link maps the velocity
+demand to tilts (``velocity_to_tilt``). This script times those pieces alone and together over
+a seeded, noisy 120 Hz measurement sequence: a drone flying a 1 m circle (the default 2400
+frames are one lap) with a turning yaw that crosses +-pi, capture-time jitter and dropped
+frames, so ``dt`` varies. It does so with 0, 5 and 50 obstacle boxes: 40 % of them on a ring
+just outside the path, each inside the influence distance for the same share of the lap, the
+rest far away, so both the cheap and the full per-obstacle paths run.
+
+The same filter step is done by ``filterpy.kalman.KalmanFilter`` (predict + update with the same
+F, Q, H, R and the same yaw unwrapping), once with F and Q rebuilt for each measured ``dt`` (what
+the model needs) and once with a fixed ``dt`` (filterpy's best case), and reported as a ratio
+filterpy / ours. The two filters are checked to agree before anything is timed.
+
+Method: ``time.perf_counter_ns`` around a loop over all frames, divided by the frame count;
+the garbage collector is off while timing (as ``timeit`` does; ``--gc`` leaves it on); each
+repeat runs every component once, interleaved, on fresh objects built outside the timed region;
+the first ``--warmup`` repeats are discarded; the median and the minimum over repeats are
+reported in microseconds per frame. The numbers include the Python loop ("loop overhead").
+
+Linearity is judged on the potential field, the only code whose work depends on the obstacle
+count: a least-squares line through (count, median) and its R^2 (see :func:`linear_fit`).
+The targets of the issue are printed as met / not met, never asserted.
+
+Run from the repository root::
+
+    python bench/pipeline.py [--frames N] [--repeat R] [--warmup W] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocapnav.config import Config
+from mocapnav.core.avoidance import PotentialField, clearance_m
+from mocapnav.core.estimator import (
+    CoastingEstimator,
+    EstimatorParams,
+    kf_step_matrix,
+    transition_matrices,
+)
+from mocapnav.core.frames import world_to_body_xy, wrap_to_pi
+from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
+from mocapnav.core.pid import PositionController
+from mocapnav.core.supervisor import Phase, Supervisor, Timeouts
+from mocapnav.core.tilt import velocity_to_tilt
+from mocapnav.core.types import DroneMode, LinkAction, Obstacle, Setpoint
+
+RATE_HZ = 120.0             # Motive's default rate, the thesis's setup
+PATH_RADIUS_M = 1.0
+PATH_PERIOD_S = 20.0        # 0.31 m/s along the circle, the AR.Drone's usual indoor pace
+YAW_RATE_RADPS = 0.6        # crosses +-pi every ~10 s, so the unwrapping runs
+ALTITUDE_M = 1.0
+SIGMA_P_M = 0.0005          # Motive's sub-millimetre residuals
+SIGMA_YAW_RAD = 0.002
+JITTER_S = 0.0002           # capture-time jitter seen through the network stack
+DROP_FRACTION = 0.02        # occluded / lost frames: dt doubles now and then
+NEAR_FRACTION = 0.4         # share of the obstacles close to the path (the same for every n)
+
+# Targets from the issue (printed, not asserted).
+TARGET_FILTER_US = 3.0
+TARGET_CORE_5_US = 30.0
+LINEAR_MIN_R2 = 0.999       # "linear in the obstacle count" (see linear_fit)
+
+
+# -- the scenario ---------------------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A measurement sequence and everything derived from it that the components consume."""
+
+    t_s: list[float]
+    z: list[tuple[float, float, float, float]]       # (x, y, z, yaw), world, m and rad
+    z_arr: np.ndarray                                 # the same, (N, 4), for filterpy
+    setpoints: list[Setpoint]
+    obstacles: dict[int, list[Obstacle]]
+
+
+def measurements(n_frames: int, rng: np.random.Generator) -> tuple[list[float], np.ndarray]:
+    """Capture times (s) and noisy poses (N, 4) of the drone flying the circle."""
+    k = np.arange(int(n_frames * (1.0 + 2.0 * DROP_FRACTION)) + 10)
+    keep = rng.random(k.size) >= DROP_FRACTION
+    keep[0] = True
+    t = k[keep][:n_frames] / RATE_HZ
+    t = t + rng.normal(0.0, JITTER_S, t.size)
+    t = np.maximum.accumulate(t)            # capture times never go backwards
+    phase = 2.0 * math.pi * t / PATH_PERIOD_S
+    z = np.empty((t.size, 4))
+    z[:, 0] = PATH_RADIUS_M * np.cos(phase)
+    z[:, 1] = PATH_RADIUS_M * np.sin(phase)
+    z[:, 2] = ALTITUDE_M + 0.05 * np.sin(3.0 * phase)
+    z[:, :3] += rng.normal(0.0, SIGMA_P_M, (t.size, 3))
+    yaw = 2.5 + YAW_RATE_RADPS * t + rng.normal(0.0, SIGMA_YAW_RAD, t.size)
+    z[:, 3] = [wrap_to_pi(float(a)) for a in yaw]
+    return [float(v) for v in t], z
+
+
+def obstacles(n: int, rng: np.random.Generator, hull_m: float, influence_m: float
+              ) -> list[Obstacle]:
+    """``n`` boxes, 0.2-0.6 m a side: ``round(NEAR_FRACTION n)`` evenly spaced on a ring just
+    outside the path with a clearance to it of about 0.05-0.6 m (< influence: each is active for
+    the same share of a lap), the others scattered 2.5-4 m beyond the influence distance."""
+    n_near = round(NEAR_FRACTION * n)
+    out = []
+    for i in range(n):
+        sx, sy = rng.uniform(0.2, 0.6, 2)
+        half_m = 0.5 * max(sx, sy)
+        if i < n_near:
+            ang = 2.0 * math.pi * i / n_near + rng.uniform(-0.1, 0.1)
+            r = PATH_RADIUS_M + hull_m + half_m + rng.uniform(0.05, 0.6)
+        else:
+            ang = rng.uniform(-math.pi, math.pi)
+            r = PATH_RADIUS_M + hull_m + half_m + influence_m + rng.uniform(2.5, 4.0)
+        r, ang = float(r), float(ang)  # numpy scalars would slow the core's float math ~2x
+        out.append(Obstacle(f"box{i}", (r * math.cos(ang), r * math.sin(ang)),
+                            (float(sx), float(sy)), float(rng.uniform(-math.pi, math.pi))))
+    return out
+
+
+def corner_setpoint(x: float, y: float) -> Setpoint:
+    """The next corner of the square inscribed in the circle: the goal is constant for a
+    quarter lap, as a waypoint would be."""
+    q = math.floor(math.atan2(y, x) / (0.5 * math.pi)) + 1
+    a = 0.5 * math.pi * q
+    return Setpoint((PATH_RADIUS_M * math.cos(a), PATH_RADIUS_M * math.sin(a), ALTITUDE_M), 0.0)
+
+
+def make_scenario(n_frames: int, counts: Sequence[int], seed: int, cfg: Config) -> Scenario:
+    rng = np.random.default_rng(seed)
+    t, z_arr = measurements(n_frames, rng)
+    z = [(float(a), float(b), float(c), float(d)) for a, b, c, d in z_arr]
+    sps = [corner_setpoint(p[0], p[1]) for p in z]
+    av = cfg.avoidance
+    obs = {n: obstacles(n, np.random.default_rng([seed, n]), av.hull_radius_m, av.influence_m)
+           for n in counts}
+    return Scenario(t, z, z_arr, sps, obs)
+
+
+def with_numpy_scalars(sc: Scenario) -> Scenario:
+    """The same poses as ``numpy.float64`` scalars, which is what indexing a numpy noise array
+    gives (the built-in simulator's poses are such scalars)."""
+    z = [tuple(np.float64(v) for v in p) for p in sc.z]
+    return Scenario(sc.t_s, z, sc.z_arr, sc.setpoints, sc.obstacles)  # type: ignore[arg-type]
+
+
+def active_per_frame(sc: Scenario, obs: Sequence[Obstacle], cfg: Config) -> float:
+    """Mean number of obstacles inside the influence distance over the sequence."""
+    av = cfg.avoidance
+    n = sum(1 for p in sc.z for ob in obs
+            if clearance_m(p[0], p[1], ob, av.hull_radius_m) < av.influence_m)
+    return n / len(sc.z)
+
+
+# -- the components -------------------------------------------------------------------------
+# Each returns (elapsed ns, frames timed). Objects are built before the clock starts.
+
+Timed = tuple[int, int]
+
+
+def _estimator_after_first(sc: Scenario, params: EstimatorParams) -> CoastingEstimator:
+    est = CoastingEstimator(params)
+    est.measurement(sc.t_s[0], sc.z[0])
+    return est
+
+
+def run_loop_overhead(sc: Scenario) -> Timed:
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    t0 = time.perf_counter_ns()
+    for _t, _z in zip(ts, zs):
+        pass
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+def run_kf_step(sc: Scenario, params: EstimatorParams) -> Timed:
+    kf = _estimator_after_first(sc, params).kf
+    step = kf.step
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        step(t, z)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+def run_estimator(sc: Scenario, params: EstimatorParams) -> Timed:
+    meas = _estimator_after_first(sc, params).measurement
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        meas(t, z)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+def run_matrix_form(sc: Scenario, params: EstimatorParams) -> Timed:
+    kf = _estimator_after_first(sc, params).kf
+    x, P = kf.x, kf.P
+    a, s = params.accel_noise, params.meas_sigma
+    t_prev = sc.t_s[0]
+    ts, zs = sc.t_s[1:], sc.z_arr[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        x, P = kf_step_matrix(x, P, z, t - t_prev, a, s)
+        t_prev = t
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+def _filterpy(sc: Scenario, params: EstimatorParams):  # -> filterpy KalmanFilter
+    from filterpy.kalman import KalmanFilter
+
+    ours = _estimator_after_first(sc, params).kf
+    kf = KalmanFilter(dim_x=8, dim_z=4)
+    kf.x = ours.x.reshape(8, 1)
+    kf.P = ours.P
+    kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
+    kf.R = np.diag(np.square(params.meas_sigma))
+    return kf
+
+
+def run_filterpy(sc: Scenario, params: EstimatorParams, fixed_dt: bool,
+                 trace: list[np.ndarray] | None = None) -> Timed:
+    """filterpy predict + update. The yaw measurement is unwrapped to within pi of the
+    prediction and the fused yaw wrapped, as ours does, so both compute the same thing."""
+    kf = _filterpy(sc, params)
+    accel = params.accel_noise
+    if fixed_dt:
+        kf.F, kf.Q = transition_matrices(1.0 / RATE_HZ, accel)
+    predict, update = kf.predict, kf.update
+    t_prev = sc.t_s[0]
+    ts, zs = sc.t_s[1:], sc.z_arr[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        if fixed_dt:
+            predict()
+        else:
+            F, Q = transition_matrices(t - t_prev, accel)
+            t_prev = t
+            predict(F=F, Q=Q)
+        x = kf.x
+        z = z.copy()
+        z[3] = x[3, 0] + wrap_to_pi(z[3] - x[3, 0])
+        update(z)
+        kf.x[3, 0] = wrap_to_pi(kf.x[3, 0])
+        if trace is not None:
+            trace.append(kf.x[:, 0].copy())
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+@dataclass(frozen=True, slots=True)
+class Inputs:
+    """What each downstream component received in a reference run of the pipeline."""
+
+    estimates: list
+    commands: list
+    avoided: list
+    v_b_est: list
+
+
+def reference_inputs(sc: Scenario, cfg: Config, obs: Sequence[Obstacle]) -> Inputs:
+    est = _estimator_after_first(sc, cfg.estimator.params())
+    ctrl, field = controller(cfg), PotentialField(cfg.avoidance)
+    ests, cmds, avs, vbs = [], [], [], []
+    for t, z, sp in zip(sc.t_s[1:], sc.z[1:], sc.setpoints[1:]):
+        e = est.measurement(t, z)
+        c = ctrl.update(sp, e)
+        a = field.update(t, e.p_w_m, e.yaw_w_rad, sp.p_w_m, c, obs)
+        vbx, vby = world_to_body_xy(e.v_w_mps[0], e.v_w_mps[1], e.yaw_w_rad)
+        ests.append(e)
+        cmds.append(c)
+        avs.append(a.command)
+        vbs.append((vbx, vby, e.v_w_mps[2]))
+    return Inputs(ests, cmds, avs, vbs)
+
+
+def controller(cfg: Config) -> PositionController:
+    g = cfg.controller
+    return PositionController(g.x.gains(), g.y.gains(), g.z.gains(), g.yaw.gains())
+
+
+def run_controller(sc: Scenario, cfg: Config, inp: Inputs) -> Timed:
+    upd = controller(cfg).update
+    sps, ests = sc.setpoints[1:], inp.estimates
+    t0 = time.perf_counter_ns()
+    for sp, e in zip(sps, ests):
+        upd(sp, e)
+    return time.perf_counter_ns() - t0, len(ests)
+
+
+def run_field(sc: Scenario, cfg: Config, inp: Inputs, obs: list[Obstacle]) -> Timed:
+    upd = PotentialField(cfg.avoidance).update
+    sps, ests, cmds = sc.setpoints[1:], inp.estimates, inp.commands
+    t0 = time.perf_counter_ns()
+    for sp, e, c in zip(sps, ests, cmds):
+        upd(e.t_s, e.p_w_m, e.yaw_w_rad, sp.p_w_m, c, obs)
+    return time.perf_counter_ns() - t0, len(ests)
+
+
+def run_tilt(cfg: Config, inp: Inputs) -> Timed:
+    tp = cfg.velocity_loop
+    cmds, vbs = inp.avoided, inp.v_b_est
+    t0 = time.perf_counter_ns()
+    for c, vb in zip(cmds, vbs):
+        velocity_to_tilt(c, vb, tp)
+    return time.perf_counter_ns() - t0, len(cmds)
+
+
+def run_core(sc: Scenario, cfg: Config, obs: list[Obstacle]) -> Timed:
+    """Estimator + controller + field + body velocity + tilt, as the data flows per frame."""
+    meas = _estimator_after_first(sc, cfg.estimator.params()).measurement
+    cu = controller(cfg).update
+    fu = PotentialField(cfg.avoidance).update
+    tp = cfg.velocity_loop
+    ts, zs, sps = sc.t_s[1:], sc.z[1:], sc.setpoints[1:]
+    t0 = time.perf_counter_ns()
+    for t, z, sp in zip(ts, zs, sps):
+        e = meas(t, z)
+        c = cu(sp, e)
+        a = fu(t, e.p_w_m, e.yaw_w_rad, sp.p_w_m, c, obs)
+        vbx, vby = world_to_body_xy(e.v_w_mps[0], e.v_w_mps[1], e.yaw_w_rad)
+        velocity_to_tilt(a.command, (vbx, vby, e.v_w_mps[2]), tp)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
+def supervisor_in_mission(sc: Scenario, cfg: Config, est: CoastingEstimator,
+                          obs: list[Obstacle]) -> Supervisor:
+    """A supervisor past takeoff, flying the square's corners (repeated so it never ends)."""
+    r = PATH_RADIUS_M
+    corners = [(r, 0.0), (0.0, r), (-r, 0.0), (0.0, -r)]
+    wps = [Waypoint((x, y, ALTITUDE_M)) for _ in range(1000) for x, y in corners]
+    nav = Navigator(wps, Tolerance(cfg.navigator.position_tolerance_m, cfg.yaw_tolerance_rad))
+    sup = Supervisor(nav, controller(cfg), PotentialField(cfg.avoidance),
+                     Timeouts(mission_s=1e9), "hover")
+    e = est.kf.estimate()
+    t = sc.t_s[0]
+    sup.step(t, e, DroneMode.HOVERING, obs)   # WAIT_POSE -> TAKEOFF
+    sup.step(t, e, DroneMode.HOVERING, obs)   # TAKEOFF -> MISSION
+    assert sup.phase is Phase.MISSION, sup.phase
+    return sup
+
+
+def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
+                        check: bool = False) -> Timed:
+    """Estimator + ``Supervisor.step`` (navigator, controller, field) + tilt."""
+    est = _estimator_after_first(sc, cfg.estimator.params())
+    sup = supervisor_in_mission(sc, cfg, est, obs)
+    meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, DroneMode.FLYING
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        lc = step(t, meas(t, z), mode, obs).command
+        velocity_to_tilt(lc.velocity, lc.v_b_est_mps, tp)
+    elapsed = time.perf_counter_ns() - t0
+    if check:
+        assert sup.phase is Phase.MISSION and lc.action is LinkAction.FLY, (sup.phase, lc)
+    return elapsed, len(ts)
+
+
+# -- measuring ------------------------------------------------------------------------------
+
+@dataclass
+class Row:
+    component: str
+    obstacles: int | None
+    run: Callable[[], Timed]
+    key: str
+    samples_us: list[float]
+
+    @property
+    def median_us(self) -> float:
+        return statistics.median(self.samples_us)
+
+    @property
+    def min_us(self) -> float:
+        return min(self.samples_us)
+
+
+def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
+    ep = cfg.estimator.params()
+    inp = reference_inputs(sc, cfg, sc.obstacles[counts[min(1, len(counts) - 1)]])
+    rows = [
+        Row("loop overhead (empty for-loop)", None, lambda: run_loop_overhead(sc), "loop", []),
+        Row("filter step: ConstantVelocityKF.step", None, lambda: run_kf_step(sc, ep),
+            "kf_step", []),
+        Row("estimator: CoastingEstimator.measurement", None, lambda: run_estimator(sc, ep),
+            "estimator", []),
+        Row("filterpy KalmanFilter, F/Q per dt", None,
+            lambda: run_filterpy(sc, ep, fixed_dt=False), "filterpy_dt", []),
+        Row("filterpy KalmanFilter, fixed dt", None,
+            lambda: run_filterpy(sc, ep, fixed_dt=True), "filterpy_fixed", []),
+        Row("numpy matrix form: kf_step_matrix", None, lambda: run_matrix_form(sc, ep),
+            "kf_matrix", []),
+        Row("position controller", None, lambda: run_controller(sc, cfg, inp), "controller", []),
+        Row("tilt mapping: velocity_to_tilt", None, lambda: run_tilt(cfg, inp), "tilt", []),
+    ]
+    for n in counts:
+        obs = sc.obstacles[n]
+        rows.append(Row("potential field", n, lambda obs=obs: run_field(sc, cfg, inp, obs),
+                        f"field_{n}", []))
+    for n in counts:
+        obs = sc.obstacles[n]
+        rows.append(Row("core: estimator+controller+field+tilt", n,
+                        lambda obs=obs: run_core(sc, cfg, obs), f"core_{n}", []))
+    for n in counts:
+        obs = sc.obstacles[n]
+        rows.append(Row("core via Supervisor.step (+navigator)", n,
+                        lambda obs=obs: run_supervisor_core(sc, cfg, obs), f"sup_{n}", []))
+    n = counts[min(1, len(counts) - 1)]
+    sc_np = with_numpy_scalars(sc)
+    rows.append(Row("  same, poses as numpy.float64 scalars", n,
+                    lambda: run_supervisor_core(sc_np, cfg, sc_np.obstacles[n]), f"sup_np_{n}",
+                    []))
+    return rows
+
+
+def measure(rows: list[Row], repeat: int, warmup: int, keep_gc: bool) -> None:
+    for r in range(warmup + repeat):
+        for row in rows:
+            gc.collect()
+            if not keep_gc:
+                gc.disable()
+            try:
+                ns, n = row.run()
+            finally:
+                gc.enable()
+            if r >= warmup:
+                row.samples_us.append(ns / n / 1000.0)
+
+
+def check_agreement(sc: Scenario, params: EstimatorParams) -> float:
+    """Largest state difference between ours and filterpy over the sequence (yaw wrapped)."""
+    trace: list[np.ndarray] = []
+    run_filterpy(sc, params, fixed_dt=False, trace=trace)
+    kf = _estimator_after_first(sc, params).kf
+    worst = 0.0
+    for t, z, xf in zip(sc.t_s[1:], sc.z[1:], trace):
+        kf.step(t, z)
+        d = kf.x - xf
+        d[3] = wrap_to_pi(float(d[3]))
+        worst = max(worst, float(np.max(np.abs(d))))
+    return worst
+
+
+def linear_fit(counts: Sequence[int], values_us: Sequence[float]) -> dict:
+    """Least-squares line through (obstacles, median us/frame), its residuals and R^2.
+
+    "Linear" is R^2 >= ``LINEAR_MIN_R2``. Over the counts 0, 5, 50 that accepts a fixed cost
+    plus a constant cost per obstacle and rejects n log n (R^2 0.997) or n^2 (0.993)."""
+    x = np.asarray(counts, dtype=float)
+    y = np.asarray(values_us, dtype=float)
+    slope, intercept = np.polyfit(x, y, 1)
+    resid = y - (slope * x + intercept)
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(resid**2)) / ss_tot if ss_tot > 0.0 else 1.0
+    return {
+        "slope_us_per_obstacle": float(slope),
+        "intercept_us": float(intercept),
+        "residuals_us": [float(v) for v in resid],
+        "max_rel_residual": float(np.max(np.abs(resid) / np.maximum(y, 1e-9))),
+        "r2": r2,
+        "linear": bool(r2 >= LINEAR_MIN_R2),
+    }
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_info() -> dict:
+    import filterpy
+
+    return {
+        "python": platform.python_version(),
+        "implementation": platform.python_implementation(),
+        "machine": platform.machine(),
+        "cpu": cpu_model(),
+        "cpus": os.cpu_count(),
+        "numpy": np.__version__,
+        "filterpy": filterpy.__version__,
+        "loadavg_1m_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
+
+
+# -- reporting ------------------------------------------------------------------------------
+
+def print_report(rows: list[Row], fits: dict, targets: list[tuple[str, bool, str]],
+                 info: dict, active: dict[int, float], agreement: float, args) -> None:
+    by = {r.key: r for r in rows}
+    ours = by["kf_step"].median_us
+    print(f"mocapnav core per-frame cost  (python {info['python']}, {info['machine']}, "
+          f"{info['cpu']}, {info['cpus']} cpus, load {info['loadavg_1m_start']:.2f})")
+    print(f"{args.frames} frames at {RATE_HZ:.0f} Hz, {args.repeat} repeats after "
+          f"{args.warmup} warm-up, gc {'on' if args.gc else 'off'}, seed {args.seed}")
+    print("obstacles inside the influence distance, mean per frame: "
+          + ", ".join(f"{n}: {a:.2f}" for n, a in active.items()))
+    print(f"ours vs filterpy, largest state difference over the sequence: {agreement:.2e}")
+    print()
+    head = f"{'component':<42} {'obst':>4} {'median us':>10} {'min us':>8} {'vs filterpy':>12}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        ratio = ""
+        if r.key.startswith("filterpy"):
+            ratio = f"{r.median_us / ours:.1f}x ours"
+        obst = "-" if r.obstacles is None else str(r.obstacles)
+        print(f"{r.component:<42} {obst:>4} {r.median_us:>10.2f} {r.min_us:>8.2f} {ratio:>12}")
+    print()
+    for name, fit in fits.items():
+        res = ", ".join(f"{v:+.2f}" for v in fit["residuals_us"])
+        print(f"linearity, {name}: {fit['slope_us_per_obstacle']:.3f} us/obstacle + "
+              f"{fit['intercept_us']:.2f} us; residuals [{res}] us (largest "
+              f"{100 * fit['max_rel_residual']:.1f} % of its value), R^2 {fit['r2']:.5f} -> "
+              f"{'linear' if fit['linear'] else 'NOT linear'}")
+    print()
+    for name, ok, detail in targets:
+        print(f"target {name}: {'met' if ok else 'NOT met'} ({detail})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=2400, help="frames per timed loop (2400)")
+    ap.add_argument("--repeat", type=int, default=15, help="timed repeats (15)")
+    ap.add_argument("--warmup", type=int, default=2, help="discarded repeats first (2)")
+    ap.add_argument("--obstacles", default="0,5,50", help="obstacle counts (0,5,50)")
+    ap.add_argument("--seed", type=int, default=20261214)
+    ap.add_argument("--gc", action="store_true", help="leave the garbage collector on")
+    ap.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    args = ap.parse_args(argv)
+    counts = sorted({int(c) for c in args.obstacles.split(",")})
+    if args.frames < 10 or args.repeat < 1 or args.warmup < 0 or len(counts) < 2 \
+            or counts[0] < 0:
+        ap.error("need --frames >= 10, --repeat >= 1, --warmup >= 0, >= 2 obstacle counts")
+
+    cfg = Config()
+    info = machine_info()
+    sc = make_scenario(args.frames, counts, args.seed, cfg)
+    agreement = check_agreement(sc, cfg.estimator.params())
+    if agreement > 1e-9:
+        print(f"ours and filterpy disagree by {agreement:.3e}: not comparable", file=sys.stderr)
+        return 1
+    for n in counts:
+        run_supervisor_core(sc, cfg, sc.obstacles[n], check=True)
+    active = {n: active_per_frame(sc, sc.obstacles[n], cfg) for n in counts}
+
+    rows = build_rows(sc, cfg, counts)
+    measure(rows, args.repeat, args.warmup, args.gc)
+    by = {r.key: r for r in rows}
+    fits = {
+        "potential field": linear_fit(counts, [by[f"field_{n}"].median_us for n in counts]),
+        "core": linear_fit(counts, [by[f"core_{n}"].median_us for n in counts]),
+        "core via Supervisor.step": linear_fit(counts,
+                                               [by[f"sup_{n}"].median_us for n in counts]),
+    }
+    kf_us = by["kf_step"].median_us
+    n5 = 5 if 5 in counts else counts[min(1, len(counts) - 1)]
+    core5 = by[f"core_{n5}"].median_us
+    sup5 = by[f"sup_{n5}"].median_us
+    field_fit = fits["potential field"]
+    targets = [
+        (f"filter step <= {TARGET_FILTER_US:g} us", kf_us <= TARGET_FILTER_US,
+         f"{kf_us:.2f} us; with the Estimate built: {by['estimator'].median_us:.2f} us"),
+        (f"core <= {TARGET_CORE_5_US:g} us with {n5} obstacles", core5 <= TARGET_CORE_5_US,
+         f"{core5:.2f} us; via Supervisor.step: {sup5:.2f} us"),
+        ("cost linear in the obstacle count", field_fit["linear"],
+         (f"potential field {field_fit['slope_us_per_obstacle']:.3f} us/obstacle, "
+          f"R^2 {field_fit['r2']:.5f}, need >= {LINEAR_MIN_R2}")),
+    ]
+    info["loadavg_1m_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    print_report(rows, fits, targets, info, active, agreement, args)
+
+    if args.json:
+        doc = {
+            "date": time.strftime("%Y-%m-%d"),
+            "machine": info,
+            "settings": {"frames": args.frames, "repeat": args.repeat, "warmup": args.warmup,
+                         "seed": args.seed, "gc": args.gc, "rate_hz": RATE_HZ,
+                         "obstacle_counts": counts},
+            "active_obstacles_per_frame": {str(n): a for n, a in active.items()},
+            "filterpy_max_state_difference": agreement,
+            "rows": [{"key": r.key, "component": r.component, "obstacles": r.obstacles,
+                      "median_us": r.median_us, "min_us": r.min_us,
+                      "samples_us": r.samples_us,
+                      "ratio_filterpy_over_ours": (r.median_us / kf_us
+                                                   if r.key.startswith("filterpy") else None)}
+                     for r in rows],
+            "linearity": fits,
+            "targets": [{"target": n, "met": ok, "detail": d} for n, ok, d in targets],
+        }
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2)
+            f.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
