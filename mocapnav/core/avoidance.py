@@ -15,8 +15,9 @@ Local minimum: an obstacle dead ahead makes repulsion cancel the controller. Whe
 active and the distance to the goal has not shrunk by ``stall_progress_m`` over ``stall_window_s``,
 the field latches an escape: the tangential part of the controller's command is replaced by
 ``tangent_mps`` along the repulsion's tangent (the radial part still balances the repulsion, so
-the distance holds), on the side of the goal (counter-clockwise when the goal is exactly behind
-the obstacle; the side is kept for the rest of that leg, so the drone never dithers). It slides
+the distance holds), passing the most repelling obstacle on the side away from it relative to
+the line to the goal (counter-clockwise when it is dead ahead; the side is kept for the rest of
+that leg, so the drone never dithers). It slides
 around until the goal no longer lies behind the obstacle or the repulsion fades. Deterministic.
 """
 
@@ -31,6 +32,7 @@ from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
+DEAD_AHEAD = 0.05     # sin of the angle within which an obstacle counts as dead ahead (~3 deg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,9 +86,17 @@ def repulsion_w(
 ) -> tuple[float, float, float, float]:
     """World-frame repulsion velocity (m/s), strongest weight ``s`` and minimum clearance (m,
     ``inf`` without obstacles)."""
+    return _repulsion(px, py, obstacles, p)[:4]
+
+
+def _repulsion(
+    px: float, py: float, obstacles: Sequence[Obstacle], p: AvoidanceParams
+) -> tuple[float, float, float, float, Obstacle | None]:
+    """:func:`repulsion_w` plus the obstacle with the strongest weight."""
     rx = ry = 0.0
     s_max = 0.0
     min_clear = math.inf
+    strongest: Obstacle | None = None
     slope, centre, infl, hull = p.slope_per_m, p.centre_m, p.influence_m, p.hull_radius_m
     for ob in obstacles:
         ux, uy, dist = surface_offset(px, py, ob)
@@ -104,8 +114,9 @@ def repulsion_w(
         ry += f * uy / norm
         if f > s_max:
             s_max = f
+            strongest = ob
     v = p.repulsion_max_mps
-    return rx * v, ry * v, min(1.0, s_max), min_clear
+    return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,10 +152,11 @@ class PotentialField:
         """Blend the controller's body-frame command with the repulsion of ``obstacles``."""
         p = self.p
         px, py = p_w_m[0], p_w_m[1]
-        rx, ry, s, min_clear = repulsion_w(px, py, obstacles, p)
+        rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
         gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
+        ox, oy = (strongest.c_w_m[0] - px, strongest.c_w_m[1] - py) if strongest else (0.0, 0.0)
         self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), math.hypot(gx, gy), s,
-                             rx, ry, gx, gy)
+                             rx, ry, gx, gy, ox, oy)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
         rn = math.hypot(rx, ry)
@@ -165,8 +177,10 @@ class PotentialField:
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
 
     def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float, s: float,
-                        rx: float, ry: float, gx: float, gy: float) -> None:
-        """Stall detection. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector."""
+                        rx: float, ry: float, gx: float, gy: float, ox: float, oy: float
+                        ) -> None:
+        """Stall detection. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector,
+        ``(ox, oy)`` drone-to-centre of the most repelling obstacle."""
         if goal != self._goal:
             self._goal = goal
             self._ref_dist, self._ref_t = dist, t_s
@@ -184,7 +198,9 @@ class PotentialField:
             # the side whose tangent points toward the goal; counter-clockwise when the goal
             # is dead behind the obstacle (|cross| tiny), deterministically
             if not self._leg_side:
-                cross = rx * gy - ry * gx
-                self._leg_side = -1 if cross < -1e-3 * math.hypot(rx, ry) * dist else 1
+                # pass on the side away from the obstacle: an obstacle right of the line to the
+                # goal is circled clockwise; within DEAD_AHEAD of the line, counter-clockwise
+                cross = gx * oy - gy * ox
+                self._leg_side = -1 if cross < -DEAD_AHEAD * dist * math.hypot(ox, oy) else 1
             self.escape_side = self._leg_side
             self.stalls += 1

@@ -1,0 +1,275 @@
+"""Potential-field avoidance: distances to boxes, the repulsion field, the body-frame blend and
+the local-minimum escape (closed loop with the position controller on a kinematic point)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from mocapnav.core.avoidance import (
+    AvoidanceParams,
+    PotentialField,
+    clearance_m,
+    repulsion_w,
+    surface_offset,
+)
+from mocapnav.core.pid import PidGains, PositionController
+from mocapnav.core.types import Estimate, Obstacle, Setpoint, VelocityCommand
+
+# unit tests pin their numbers (the thesis-like tuning); the closed-loop tests use the defaults
+P = AvoidanceParams(hull_radius_m=0.3, slope_per_m=10.0, centre_m=0.35, influence_m=0.8,
+                    repulsion_max_mps=0.6, blend=0.65, out_max_mps=0.5)
+DEFAULT = AvoidanceParams()
+BOX = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
+
+
+# -- independent references ----------------------------------------------------------------------
+def rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def corners(ob: Obstacle) -> list[np.ndarray]:
+    hx, hy = ob.size_m[0] / 2, ob.size_m[1] / 2
+    c = np.array(ob.c_w_m)
+    return [c + rot(ob.yaw_w_rad) @ np.array(v) for v in ((hx, hy), (-hx, hy), (-hx, -hy),
+                                                           (hx, -hy))]
+
+
+def closest_on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    return a + t * ab
+
+
+def cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def ref_distance(p: tuple[float, float], ob: Obstacle) -> tuple[float, np.ndarray]:
+    """Signed distance to the box outline (negative inside) and the closest outline point."""
+    q = np.array(p)
+    cs = corners(ob)
+    pts = [closest_on_segment(q, cs[i], cs[(i + 1) % 4]) for i in range(4)]
+    dists = [float(np.linalg.norm(q - c)) for c in pts]
+    i = int(np.argmin(dists))
+    inside = all(cross2(cs[(k + 1) % 4] - cs[k], q - cs[k]) > 0 for k in range(4))
+    return (-dists[i] if inside else dists[i]), pts[i]
+
+
+def thesis_weight(d: float, p: AvoidanceParams) -> float:
+    if d >= p.influence_m:
+        return 0.0
+    return 1.0 - 1.0 / (1.0 + math.exp(-p.slope_per_m * (d - p.centre_m)))
+
+
+def est(t: float, p, yaw: float, v=(0.0, 0.0)) -> Estimate:
+    return Estimate(t, (p[0], p[1], 1.0), yaw, (v[0], v[1], 0.0), 0.0, (0.0,) * 3, 0.0,
+                    (0.0,) * 3, 0.0, False)
+
+
+boxes = st.builds(
+    lambda cx, cy, sx, sy, yaw: Obstacle("b", (cx, cy), (sx, sy), yaw),
+    st.floats(-3, 3), st.floats(-3, 3), st.floats(0.05, 2.0), st.floats(0.05, 2.0),
+    st.floats(-math.pi, math.pi),
+)
+points = st.tuples(st.floats(-5, 5), st.floats(-5, 5))
+
+
+@st.composite
+def box_and_nearby_point(draw):
+    """A box and a point within reach of its field (so that few draws are filtered out)."""
+    ob = draw(boxes)
+    reach = 0.5 * max(ob.size_m) + P.hull_radius_m + P.influence_m
+    dx = draw(st.floats(-reach, reach))
+    dy = draw(st.floats(-reach, reach))
+    return ob, (ob.c_w_m[0] + dx, ob.c_w_m[1] + dy)
+
+
+# -- distance to the box surface -----------------------------------------------------------------
+@pytest.mark.parametrize(("ob", "p", "clearance"), [
+    (BOX, (1.0, 0.0), 1.0 - 0.2 - 0.3),                      # the thesis's 0.4 m box
+    (BOX, (0.0, -1.0), 1.0 - 0.2 - 0.3),
+    (BOX, (1.0, 1.0), math.hypot(0.8, 0.8) - 0.3),            # nearest is the corner
+    (BOX, (0.5, 0.1), 0.3 - 0.3),
+    (Obstacle("r", (0.0, 0.0), (0.4, 0.4), math.pi / 4), (1.0, 0.0), 1.0 - 0.2 * math.sqrt(2)
+     - 0.3),                                                 # rotated: a corner points at us
+    (Obstacle("l", (1.0, 2.0), (2.0, 0.2), math.pi / 2), (1.0, 3.5), 1.5 - 1.0 - 0.3),
+    (Obstacle("l", (1.0, 2.0), (2.0, 0.2), math.pi / 2), (1.5, 2.0), 0.5 - 0.1 - 0.3),
+    (BOX, (0.1, 0.0), -0.1 - 0.3),                            # inside: penetration depth
+])
+def test_clearance_to_the_box_surface(ob, p, clearance) -> None:
+    assert clearance_m(p[0], p[1], ob, 0.3) == pytest.approx(clearance, abs=1e-12)
+
+
+@given(boxes, points)
+@settings(max_examples=500, deadline=None)
+def test_surface_offset_against_polygon_distance(ob, p) -> None:
+    ox, oy, dist = surface_offset(p[0], p[1], ob)
+    ref, closest = ref_distance(p, ob)
+    assert dist == pytest.approx(ref, abs=1e-9)
+    if ref > 1e-9:                       # outside: the vector runs from the closest point to p
+        np.testing.assert_allclose((ox, oy), np.array(p) - closest, atol=1e-9)
+    elif ref < -1e-9:                    # inside: a unit vector out through the nearest face
+        assert math.hypot(ox, oy) == pytest.approx(1.0)
+        exit_point = np.array(p) + (-dist) * np.array((ox, oy))
+        assert ref_distance(tuple(exit_point), ob)[0] == pytest.approx(0.0, abs=1e-9)
+
+
+# -- the repulsion field --------------------------------------------------------------------------
+@given(boxes, points)
+@settings(max_examples=500, deadline=None)
+def test_zero_beyond_influence(ob, p) -> None:
+    d = ref_distance(p, ob)[0] - P.hull_radius_m
+    assume(d >= P.influence_m + 1e-9)
+    rx, ry, s, min_clear = repulsion_w(p[0], p[1], [ob], P)
+    assert (rx, ry, s) == (0.0, 0.0, 0.0)
+    assert min_clear == pytest.approx(d, abs=1e-9)
+    cmd = VelocityCommand((0.3, -0.2, 0.1), 0.4)
+    out = PotentialField(P).update(0.0, (p[0], p[1], 1.0), 0.8, (9.0, 9.0), cmd, [ob])
+    assert out.command.v_b_mps == pytest.approx(cmd.v_b_mps, abs=1e-12)   # untouched
+    assert out.command.yaw_rate_radps == cmd.yaw_rate_radps
+    assert out.weight == 0.0 and not out.escaping
+
+
+@given(box_and_nearby_point())
+@settings(max_examples=500, deadline=None)
+def test_points_away_from_the_obstacle_with_the_sigmoid_weight(case) -> None:
+    ob, p = case
+    ref, closest = ref_distance(p, ob)
+    d = ref - P.hull_radius_m
+    assume(ref > 1e-3 and d < P.influence_m - 1e-9)
+    rx, ry, s, _ = repulsion_w(p[0], p[1], [ob], P)
+    away = (np.array(p) - closest) / ref
+    np.testing.assert_allclose((rx, ry), P.repulsion_max_mps * thesis_weight(d, P) * away,
+                               atol=1e-9)
+    assert s == pytest.approx(thesis_weight(d, P), abs=1e-12)
+    assert rx * away[0] + ry * away[1] > 0.0
+
+
+@pytest.mark.parametrize("ob", [BOX, Obstacle("r", (0.5, -0.5), (1.0, 0.3), 0.7)])
+@pytest.mark.parametrize("direction", [0.0, 1.0, 2.5, -2.0])
+def test_grows_monotonically_as_the_drone_approaches(ob, direction) -> None:
+    u = np.array([math.cos(direction), math.sin(direction)])
+    mags = []
+    for r in np.linspace(3.0, 0.0, 301):           # from far away to the centre, outside only
+        q = np.array(ob.c_w_m) + r * u
+        if ref_distance(tuple(q), ob)[0] <= 1e-6:
+            break
+        rx, ry, _, _ = repulsion_w(q[0], q[1], [ob], P)
+        mags.append(math.hypot(rx, ry))
+    mags = np.array(mags)
+    assert mags[0] == 0.0 and mags[-1] > 0.5 * P.repulsion_max_mps
+    assert np.all(np.diff(mags) >= 0.0)
+    active = mags > 0.0
+    assert np.all(np.diff(mags[active]) > 0.0)      # strictly, wherever the field is on
+
+
+@given(st.lists(boxes, min_size=1, max_size=6), points)
+@settings(max_examples=300, deadline=None)
+def test_obstacles_superpose(obs, p) -> None:
+    rx, ry, s, clear = repulsion_w(p[0], p[1], obs, P)
+    singles = [repulsion_w(p[0], p[1], [ob], P) for ob in obs]
+    assert rx == pytest.approx(sum(o[0] for o in singles), abs=1e-12)
+    assert ry == pytest.approx(sum(o[1] for o in singles), abs=1e-12)
+    assert s == min(1.0, max(o[2] for o in singles))
+    assert clear == min(o[3] for o in singles)
+
+
+def test_no_obstacles() -> None:
+    assert repulsion_w(0.0, 0.0, [], P) == (0.0, 0.0, 0.0, math.inf)
+
+
+def test_five_is_not_a_limit() -> None:
+    # the original handled exactly five hard-coded obstacles
+    ring = [Obstacle(f"b{i}", (1.0 * math.cos(i * 0.6), 1.0 * math.sin(i * 0.6)), (0.2, 0.2))
+            for i in range(9)]
+    rx, ry, _, _ = repulsion_w(0.0, 0.0, ring, P)
+    rx5, ry5, _, _ = repulsion_w(0.0, 0.0, ring[:5], P)
+    assert math.hypot(rx - rx5, ry - ry5) > 0.01
+
+
+# -- blending in the body frame ------------------------------------------------------------------
+@pytest.mark.parametrize("yaw", [math.pi / 2, 0.0, math.pi, -2.1, 0.6])
+def test_repulsion_rotated_into_the_body_frame(yaw: float) -> None:
+    p = (0.45, -0.6)                          # off BOX's corner: repulsion has x and y parts
+    rx, ry, s, _ = repulsion_w(p[0], p[1], [BOX], P)
+    assert s > 0.3 and abs(rx) > 1e-3 and abs(ry) > 1e-3
+    cmd_b = np.array([0.1, -0.05])
+    out = PotentialField(P).update(0.0, (p[0], p[1], 1.0), yaw, (0.0, 1.5, 1.0),
+                                   VelocityCommand((cmd_b[0], cmd_b[1], 0.2), 0.3), [BOX])
+    assert not out.escaping
+    rep_b = rot(yaw).T @ np.array([rx, ry])                  # R(-yaw) as a matrix
+    expected = (1.0 - P.blend * s) * cmd_b + P.blend * rep_b
+    assert np.all(np.abs(expected) < P.out_max_mps)          # no saturation involved
+    np.testing.assert_allclose(out.command.v_b_mps[:2], expected, atol=1e-12)
+    assert out.command.v_b_mps[2] == 0.2 and out.command.yaw_rate_radps == 0.3
+    if yaw == math.pi / 2:
+        # the thesis rotated y from the already-rotated x; that answer differs here
+        xb = math.cos(yaw) * rx + math.sin(yaw) * ry
+        yb_bug = -math.sin(yaw) * xb + math.cos(yaw) * ry
+        assert abs(out.command.v_b_mps[1] - ((1 - P.blend * s) * cmd_b[1] + P.blend * yb_bug)) \
+            > 0.05
+
+
+def test_output_saturates_per_axis() -> None:
+    out = PotentialField(P).update(0.0, (0.0, -0.55, 1.0), 0.0, (0.0, 1.5, 1.0),
+                                   VelocityCommand((-3.0, 3.0, 0.0), 0.0), [BOX])
+    assert out.command.v_b_mps[0] == -P.out_max_mps
+    assert out.command.v_b_mps[1] == P.out_max_mps
+
+
+# -- local minimum: closed loop on a kinematic point ----------------------------------------------
+def fly(params: AvoidanceParams, yaw: float, t_end_s: float = 40.0, dt: float = 0.01):
+    """Kinematic point p += v_world dt driven by the PositionController and the field, from
+    (0, -1.5) to (0, 1.5) with BOX exactly on the line. Returns (trajectory, min clearance,
+    time of arrival within 0.1 m or None, field)."""
+    lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
+    ctl = PositionController(lin, lin, PidGains(1.5, 0.2, 0.0, 0.1, 0.5),
+                             PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+    field = PotentialField(params)
+    goal = (0.0, 1.5, 1.0)
+    sp = Setpoint(goal, yaw)
+    p = np.array([0.0, -1.5])
+    v = np.zeros(2)
+    traj = []
+    min_clear = math.inf
+    arrived = None
+    for k in range(round(t_end_s / dt)):
+        t = k * dt
+        e = est(t, p, yaw, v)
+        out = field.update(t, e.p_w_m, yaw, goal, ctl.update(sp, e), [BOX])
+        min_clear = min(min_clear, clearance_m(p[0], p[1], BOX, params.hull_radius_m))
+        v = rot(yaw) @ np.array(out.command.v_b_mps[:2])
+        p = p + v * dt
+        traj.append((float(p[0]), float(p[1])))
+        if arrived is None and math.dist(p, goal[:2]) < 0.1:
+            arrived = t
+    return traj, min_clear, arrived, field
+
+
+@pytest.mark.parametrize("yaw", [0.0, math.pi / 2])
+def test_stalls_in_front_of_the_obstacle_without_the_escape(yaw: float) -> None:
+    traj, min_clear, arrived, _ = fly(AvoidanceParams(tangent_mps=0.0), yaw, t_end_s=20.0)
+    assert arrived is None
+    x, y = traj[-1]
+    assert abs(x) < 1e-9                                  # stuck on the line...
+    assert y < -(0.2 + DEFAULT.hull_radius_m)                   # ...in front of the box
+    assert abs(traj[-1][1] - traj[-500][1]) < 1e-6         # and no longer moving
+    assert min_clear > 0.0
+
+
+@pytest.mark.parametrize("yaw", [0.0, math.pi / 2])
+def test_escape_goes_around_and_reaches_the_goal(yaw: float) -> None:
+    traj, min_clear, arrived, field = fly(DEFAULT, yaw)
+    assert arrived is not None and arrived < 30.0
+    assert field.stalls >= 1
+    assert min_clear > 0.0                                # never touched the box
+    assert max(abs(x) for x, _ in traj) > 0.2 + DEFAULT.hull_radius_m   # went around, not through
+    assert math.dist(traj[-1], (0.0, 1.5)) < 0.05
+    again = fly(DEFAULT, yaw)
+    assert again[0] == traj and again[1] == min_clear and again[2] == arrived   # deterministic

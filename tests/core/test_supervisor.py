@@ -1,0 +1,315 @@
+"""The flight state machine, driven with hand-made estimates and vehicle modes."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mocapnav.core.avoidance import AvoidanceParams, PotentialField
+from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
+from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
+from mocapnav.core.pid import PidGains, PositionController
+from mocapnav.core.supervisor import (
+    ExitReason,
+    Phase,
+    Supervisor,
+    Timeouts,
+    flight_duration_s,
+)
+from mocapnav.core.types import DroneMode, Estimate, LinkAction
+
+M = DroneMode
+A = LinkAction
+WP = (1.0, 0.0, 1.0)
+FAR = (-1.0, 0.0, 1.0)
+ONE_WAYPOINT = (Waypoint(WP, 0.0),)
+
+
+def est(t: float, p=FAR, yaw: float = 0.0, v=(0.0, 0.0, 0.0), t_pose: float | None = None
+        ) -> Estimate:
+    """A measured estimate at ``t`` (or a prediction at ``t`` from a pose of ``t_pose``)."""
+    return Estimate(t, tuple(p), yaw, tuple(v), 0.0, (0.0,) * 3, 0.0, (0.0,) * 3, 0.0,
+                    coasting=t_pose is not None, t_pose_s=t if t_pose is None else t_pose)
+
+
+def make(waypoints=ONE_WAYPOINT, on_finish: str = "land", **timeouts) -> Supervisor:
+    lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
+    ctl = PositionController(lin, lin, lin, PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+    return Supervisor(Navigator(list(waypoints), Tolerance()), ctl,
+                      PotentialField(AvoidanceParams()), Timeouts(**timeouts), on_finish)
+
+
+def airborne(sup: Supervisor, t0: float = 0.0) -> float:
+    """WAIT_POSE -> TAKEOFF -> MISSION at t0, t0 + 0.1, t0 + 0.2; returns the mission start."""
+    sup.step(t0, est(t0), M.LANDED, [])
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.TAKING_OFF, [])
+    sup.step(t0 + 0.2, est(t0 + 0.2), M.HOVERING, [])
+    assert sup.phase is Phase.MISSION
+    return t0 + 0.2
+
+
+def phases(sup: Supervisor) -> list[str]:
+    return [e.kind.split(":", 1)[1] for e in sup.events if e.kind.startswith("phase:")]
+
+
+# -- the nominal flight ---------------------------------------------------------------------------
+def test_nominal_flight() -> None:
+    sup = make()
+    out = sup.step(0.0, None, M.LANDED, [])
+    assert sup.phase is Phase.WAIT_POSE and out.command.action is A.IDLE
+    out = sup.step(0.5, None, M.LANDED, [])
+    assert out.command.action is A.IDLE
+
+    out = sup.step(1.0, est(1.0), M.LANDED, [])           # first pose
+    assert sup.phase is Phase.TAKEOFF and sup.t_takeoff_s == 1.0
+    for t, mode in ((1.1, M.LANDED), (1.5, M.TAKING_OFF), (3.0, M.TAKING_OFF)):
+        out = sup.step(t, est(t), mode, [])
+        assert out.command.action is A.TAKEOFF and sup.phase is Phase.TAKEOFF
+
+    out = sup.step(3.1, est(3.1), M.HOVERING, [])          # airborne: the mission starts
+    assert sup.phase is Phase.MISSION and sup.t_mission_s == 3.1
+    assert out.command.action is A.FLY
+    assert out.setpoint is not None and out.setpoint.p_w_m == WP
+    assert out.command.velocity.v_b_mps[0] > 0.0           # towards the waypoint at +x
+    assert out.avoidance is not None
+
+    for t in (3.2, 3.3, 4.0):
+        out = sup.step(t, est(t, v=(0.3, 0.0, 0.0)), M.FLYING, [])
+        assert out.command.action is A.FLY and sup.phase is Phase.MISSION
+    assert out.command.v_b_est_mps == pytest.approx((0.3, 0.0, 0.0))
+
+    out = sup.step(5.0, est(5.0, WP), M.FLYING, [])       # the (only) waypoint is reached
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.COMPLETED
+    assert any(e.kind == "waypoint_reached" and e.detail == "0" for e in sup.events)
+
+    for t, mode in ((5.1, M.FLYING), (6.0, M.LANDING), (8.0, M.LANDING)):
+        out = sup.step(t, est(t, WP), mode, [])
+        assert out.command.action is A.LAND and sup.phase is Phase.LANDING
+    out = sup.step(9.0, est(9.0, (1.0, 0.0, 0.0)), M.LANDED, [])
+    assert sup.phase is Phase.DONE and sup.done and out.command.action is A.IDLE
+    assert sup.reason is ExitReason.COMPLETED
+    assert sup.step(9.5, None, M.LANDED, []).command.action is A.IDLE
+    assert phases(sup) == ["takeoff", "mission", "landing", "done"]
+    assert flight_duration_s(sup) == pytest.approx(8.0)
+
+
+def test_fly_command_carries_the_body_velocity_and_yaw() -> None:
+    sup = make(waypoints=(Waypoint(WP, math.pi / 2),))
+    airborne(sup)
+    out = sup.step(0.3, est(0.3, yaw=math.pi / 2, v=(0.2, 0.0, 0.1)), M.FLYING, [])
+    assert out.command.v_b_est_mps == pytest.approx((0.0, -0.2, 0.1), abs=1e-12)
+    assert out.command.yaw_w_rad == pytest.approx(math.pi / 2)
+
+
+def test_no_first_pose() -> None:
+    sup = make(first_pose_s=5.0)
+    for t in (0.0, 2.0, 5.0):
+        assert sup.step(t, None, M.LANDED, []).command.action is A.IDLE
+        assert sup.phase is Phase.WAIT_POSE
+    assert sup.step(5.1, None, M.LANDED, []).command.action is A.IDLE
+    assert sup.done and sup.reason is ExitReason.NO_POSE
+    assert flight_duration_s(sup) == 0.0
+
+
+# -- timeouts -------------------------------------------------------------------------------------
+def test_mission_timeout_lands_with_reason_timeout() -> None:
+    sup = make(mission_s=20.0)
+    t0 = airborne(sup)
+    for k in range(1, 20):
+        assert sup.step(t0 + k, est(t0 + k), M.FLYING, []).command.action is A.FLY
+    out = sup.step(t0 + 20.5, est(t0 + 20.5), M.FLYING, [])
+    assert out.command.action is A.LAND
+    assert sup.reason is ExitReason.TIMEOUT
+    assert any(e.kind == "timeout" for e in sup.events)
+
+
+def test_mission_timeout_shorter_than_landing_timeout_waits_for_touchdown() -> None:
+    sup = make(mission_s=5.0, landing_s=15.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 5.5, est(t0 + 5.5), M.FLYING, [])
+    for t in (t0 + 6.0, t0 + 10.0):
+        assert sup.step(t, est(t), M.LANDING, []).command.action is A.LAND
+        assert sup.phase is Phase.LANDING
+    sup.step(t0 + 11.0, est(t0 + 11.0), M.LANDED, [])
+    assert sup.done and sup.reason is ExitReason.TIMEOUT
+
+
+def test_mission_timeout_keeps_landing_until_touchdown() -> None:
+    sup = make(mission_s=20.0, landing_s=15.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 20.5, est(t0 + 20.5), M.FLYING, [])
+    assert sup.phase is Phase.LANDING
+    out = sup.step(t0 + 21.0, est(t0 + 21.0), M.LANDING, [])
+    assert out.command.action is A.LAND
+    assert not any(e.detail == "landing timed out" for e in sup.events)
+    sup.step(t0 + 25.0, est(t0 + 25.0), M.LANDED, [])
+    assert sup.done and sup.reason is ExitReason.TIMEOUT
+
+
+def test_takeoff_failure_lands() -> None:
+    sup = make()                                           # defaults: 15 s and 15 s
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    for t in (1.0, 10.0, 15.0):
+        assert sup.step(t, est(t), M.TAKING_OFF, []).command.action is A.TAKEOFF
+    out = sup.step(15.5, est(15.5), M.TAKING_OFF, [])
+    assert sup.reason is ExitReason.TAKEOFF_FAILED
+    assert out.command.action is A.LAND
+    assert sup.phase is Phase.LANDING
+    assert sup.step(16.0, est(16.0), M.LANDING, []).command.action is A.LAND
+
+
+def test_mission_timeout_with_the_mission_starting_at_time_zero() -> None:
+    sup = make(mission_s=20.0)
+    airborne(sup, t0=-0.2)                                 # the mission starts at t = 0.0
+    assert sup.t_mission_s == 0.0
+    sup.step(25.0, est(25.0), M.FLYING, [])
+    assert sup.reason is ExitReason.TIMEOUT
+
+
+def test_landing_timeout() -> None:
+    sup = make(landing_s=3.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 1.0, est(t0 + 1.0, WP), M.FLYING, [])  # completed: landing
+    assert sup.phase is Phase.LANDING
+    assert sup.step(t0 + 3.5, est(t0 + 3.5), M.LANDING, []).command.action is A.LAND
+    sup.step(t0 + 4.5, est(t0 + 4.5), M.LANDING, [])
+    assert sup.done and sup.reason is ExitReason.LANDING_TIMEOUT
+    assert any(e.detail == "landing timed out" for e in sup.events)
+
+
+# -- operator and vehicle -------------------------------------------------------------------------
+def test_abort_in_mission_lands_with_interrupted() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.step(t0 + 1.0, est(t0 + 1.0), M.FLYING, [])
+    sup.request_abort()
+    out = sup.step(t0 + 1.1, est(t0 + 1.1), M.FLYING, [])
+    assert out.command.action is A.LAND and sup.phase is Phase.LANDING
+    assert sup.reason is ExitReason.INTERRUPTED
+    assert sup.step(t0 + 2.0, est(t0 + 2.0), M.LANDING, []).command.action is A.LAND
+    sup.step(t0 + 3.0, est(t0 + 3.0), M.LANDED, [])
+    assert sup.done and sup.reason is ExitReason.INTERRUPTED
+
+
+def test_abort_during_takeoff_lands() -> None:
+    sup = make()
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    sup.step(0.1, est(0.1), M.TAKING_OFF, [])
+    sup.request_abort()
+    out = sup.step(0.2, est(0.2), M.TAKING_OFF, [])
+    assert out.command.action is A.LAND and sup.reason is ExitReason.INTERRUPTED
+
+
+def test_abort_before_takeoff_ends_on_the_ground() -> None:
+    sup = make()
+    sup.step(0.0, None, M.LANDED, [])
+    sup.request_abort()
+    out = sup.step(0.1, est(0.1), M.LANDED, [])
+    assert out.command.action is A.IDLE and sup.done
+    assert sup.reason is ExitReason.INTERRUPTED
+    assert sup.t_takeoff_s is None
+
+
+def test_vehicle_emergency_ends_the_flight() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    out = sup.step(t0 + 1.0, est(t0 + 1.0), M.EMERGENCY, [])
+    assert out.command.action is A.IDLE and sup.done
+    assert sup.reason is ExitReason.EMERGENCY
+
+
+# -- finishing with a hover -----------------------------------------------------------------------
+def test_on_finish_hover_holds_the_last_waypoint() -> None:
+    wps = (Waypoint((0.0, 0.0, 1.0), 0.0), Waypoint(WP, 0.0))
+    sup = make(waypoints=wps, on_finish="hover")
+    t0 = airborne(sup)
+    sup.step(t0 + 1.0, est(t0 + 1.0, (0.0, 0.0, 1.0)), M.FLYING, [])
+    sup.step(t0 + 2.0, est(t0 + 2.0, WP), M.FLYING, [])
+    assert sup.phase is Phase.HOLD and sup.reason is ExitReason.COMPLETED
+    n_events = len(sup.events)
+    for k in range(1, 100):                          # holds indefinitely (hold_s None)
+        t = t0 + 2.0 + k
+        out = sup.step(t, est(t, (1.3, 0.2, 1.0)), M.FLYING, [])   # pushed off the point
+        assert sup.phase is Phase.HOLD
+        assert out.command.action is A.FLY
+        assert out.setpoint is not None and out.setpoint.p_w_m == WP
+        assert out.command.velocity.v_b_mps[0] < 0.0 and out.command.velocity.v_b_mps[1] < 0.0
+    assert len(sup.events) == n_events              # no new waypoint events while holding
+    assert sup.navigator.reached == 2
+
+
+def test_on_finish_hover_ends_after_hold_s() -> None:
+    sup = make(on_finish="hover", hold_s=2.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 1.0, est(t0 + 1.0, WP), M.FLYING, [])
+    assert sup.phase is Phase.HOLD
+    assert sup.step(t0 + 2.5, est(t0 + 2.5, WP), M.FLYING, []).command.action is A.FLY
+    out = sup.step(t0 + 3.0, est(t0 + 3.0, WP), M.FLYING, [])
+    assert out.command.action is A.HOVER and sup.done
+    assert sup.reason is ExitReason.COMPLETED
+    assert sup.step(t0 + 3.5, est(t0 + 3.5, WP), M.HOVERING, []).command.action is A.HOVER
+
+
+# -- tracking lost --------------------------------------------------------------------------------
+def test_stale_estimate_hovers_then_resumes() -> None:
+    sup = make(max_coast_s=3.0)
+    t0 = airborne(sup)
+    for k in range(1, 6):
+        sup.step(t0 + 0.1 * k, est(t0 + 0.1 * k), M.FLYING, [])
+    last = est(t0 + 0.5)
+    assert sup.controller.x.integral > 0.0
+    out = sup.step(t0 + 3.4, last, M.FLYING, [])               # 2.9 s old: still flying
+    assert out.command.action is A.FLY
+    for t in (t0 + 3.6, t0 + 5.0, t0 + 8.0):                   # older than max_coast_s
+        out = sup.step(t, last, M.FLYING, [])
+        assert out.command.action is A.HOVER and sup.phase is Phase.MISSION
+    assert sum(e.kind == "tracking_lost" for e in sup.events) == 1
+    out = sup.step(t0 + 8.1, est(t0 + 8.1), M.HOVERING, [])   # fresh again
+    assert out.command.action is A.FLY
+    assert any(e.kind == "tracking_regained" for e in sup.events)
+    assert sup.controller.x.integral == 0.0                  # restarted, no stale windup
+
+
+def test_no_estimate_in_mission_hovers() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    assert sup.step(t0 + 0.1, None, M.FLYING, []).command.action is A.HOVER
+
+
+def test_prediction_from_an_old_pose_hovers() -> None:
+    """A coasting estimate is stamped now; what ages is the pose it was predicted from."""
+    sup = make(max_coast_s=3.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    out = sup.step(t0 + 3.0, est(t0 + 3.0, t_pose=t0 + 0.1), M.FLYING, [])
+    assert out.command.action is A.FLY                        # 2.9 s of coasting: fly on
+    out = sup.step(t0 + 3.2, est(t0 + 3.2, t_pose=t0 + 0.1), M.FLYING, [])
+    assert out.command.action is A.HOVER                      # 3.1 s: let the drone hold
+    assert sup.step(t0 + 3.3, est(t0 + 3.3), M.HOVERING, []).command.action is A.FLY
+
+
+def test_long_coasting_from_the_estimator_hovers() -> None:
+    """The same with the real CoastingEstimator's predictions across a 5 s occlusion."""
+    max_coast = 3.0
+    sup = make(max_coast_s=max_coast)
+    kf = CoastingEstimator(EstimatorParams())
+    t0 = airborne(sup)
+    for k in range(1, 60):                                     # 120 Hz for 0.5 s, then a gap
+        t = t0 + k / 120.0
+        sup.step(t, kf.measurement(t, (-1.0 + 0.1 * t, 0.0, 1.0, 0.0)), M.FLYING, [])
+    t_gap = t0 + 59 / 120.0
+    actions = []
+    for ms in range(1, 5001):
+        now = t_gap + ms / 1000.0
+        e = kf.poll(now)
+        if e is not None:
+            assert e.coasting and e.t_s == now
+            actions.append((now - t_gap, sup.step(now, e, M.FLYING, []).command.action))
+    assert len(actions) > 100
+    assert all(a is A.FLY for dt, a in actions if dt < max_coast - 0.05)
+    assert all(a is A.HOVER for dt, a in actions if dt > max_coast + 0.05)
+    assert sum(e.kind == "tracking_lost" for e in sup.events) == 1
+    t = t_gap + 5.01                                           # the pose returns
+    out = sup.step(t, kf.measurement(t, (-1.0 + 0.1 * t, 0.0, 1.0, 0.0)), M.HOVERING, [])
+    assert out.command.action is A.FLY
