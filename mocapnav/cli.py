@@ -34,6 +34,14 @@ def _parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="validate a mission and config without flying")
     chk.add_argument("mission", type=Path)
     chk.add_argument("--config", type=Path)
+
+    exp = sub.add_parser("experiments", help="fly the thesis's experiments and report")
+    exp.add_argument("--out", type=Path, default=Path("report"), help="output directory")
+    exp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
+    exp.add_argument("--seed", type=int, default=0)
+    exp.add_argument("--missions", type=Path, default=Path("missions/thesis"),
+                     help="directory of the experiment missions")
+    exp.add_argument("--config", type=Path)
     return p
 
 
@@ -84,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "check":
             return _cmd_check(args)
+        if args.command == "experiments":
+            from mocapnav.experiments import run_all
+
+            return run_all(args.missions, args.out, load_config(args.config), args.seed,
+                           args.only)
         return _cmd_fly(args)
     except ConfigError as e:
         print(f"mocapnav: error: {e}", file=sys.stderr)

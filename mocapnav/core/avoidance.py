@@ -33,6 +33,8 @@ from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
 DEAD_AHEAD = 0.05     # sin of the angle within which an obstacle counts as dead ahead (~3 deg)
+ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
+ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,21 +131,28 @@ class AvoidanceOutput:
 
 
 class PotentialField:
-    """Stateful only for the stall detector; one per drone."""
+    """Stateful only for the stall detector and the escape; one per drone."""
 
     def __init__(self, params: AvoidanceParams) -> None:
         self.p = params
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
-        self.escape_side = 0  # +1 counter-clockwise, -1 clockwise, 0 not escaping
-        self._leg_side = 0    # the side chosen on this leg (kept for later stalls)
+        self.escape_side = 0        # +1 counter-clockwise, -1 clockwise, 0 not escaping
+        self.escape_from: str | None = None   # the obstacle being slid around
+        self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
+        self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
         self.stalls = 0
+        self.escape_flips = 0
 
     def reset(self) -> None:
         self._goal = None
+        self._stop_escape()
+        self._leg_sides = {}
+
+    def _stop_escape(self) -> None:
         self.escape_side = 0
-        self._leg_side = 0
+        self.escape_from = None
 
     def update(
         self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
@@ -154,16 +163,16 @@ class PotentialField:
         px, py = p_w_m[0], p_w_m[1]
         rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
         gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
-        ox, oy = (strongest.c_w_m[0] - px, strongest.c_w_m[1] - py) if strongest else (0.0, 0.0)
-        self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), math.hypot(gx, gy), s,
-                             rx, ry, gx, gy, ox, oy)
+        dist = math.hypot(gx, gy)
+        self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), dist, s, rx, ry, gx, gy,
+                             strongest, px, py)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
-        rn = math.hypot(rx, ry)
-        if self.escape_side and rn > 0.0:
-            # slide around: keep the controller's radial part (it balances the repulsion, so
-            # the distance holds) and replace its tangential part by tangent_mps along the side
-            ux, uy = rx / rn, ry / rn
+        esc = self._escape_direction(px, py, obstacles, gx, gy)
+        if esc is not None:
+            # slide around the obstacle: keep the controller's radial part (it balances the
+            # repulsion, so the distance holds) and replace its tangential part by tangent_mps
+            ux, uy = esc
             tx, ty = -uy * self.escape_side, ux * self.escape_side
             radial = cx * ux + cy * uy
             cx = radial * ux + p.tangent_mps * tx
@@ -176,31 +185,67 @@ class PotentialField:
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
 
+    def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
+                          gx: float, gy: float) -> tuple[float, float] | None:
+        """Unit vector from the escaped obstacle's surface to the drone, or None when the
+        escape is over: that obstacle is gone, out of influence, or no longer between the
+        drone and the goal."""
+        if not self.escape_side:
+            return None
+        ob = next((o for o in obstacles if o.name == self.escape_from), None)
+        if ob is None:
+            self._stop_escape()
+            return None
+        ux, uy, d = surface_offset(px, py, ob)
+        n = math.hypot(ux, uy)
+        if n == 0.0 or d - self.p.hull_radius_m >= self.p.influence_m or ux * gx + uy * gy >= 0.0:
+            self._stop_escape()
+            return None
+        return ux / n, uy / n
+
     def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float, s: float,
-                        rx: float, ry: float, gx: float, gy: float, ox: float, oy: float
-                        ) -> None:
-        """Stall detection. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector,
-        ``(ox, oy)`` drone-to-centre of the most repelling obstacle."""
+                        rx: float, ry: float, gx: float, gy: float,
+                        strongest: Obstacle | None, px: float, py: float) -> None:
+        """Stall detection: repelled (``s``) without getting closer to the goal for
+        ``stall_window_s``. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector."""
         if goal != self._goal:
             self._goal = goal
             self._ref_dist, self._ref_t = dist, t_s
-            self.escape_side = 0
-            self._leg_side = 0
-        blocked = rx * gx + ry * gy < 0.0   # the goal lies behind the obstacle(s)
-        if s < ACTIVE_WEIGHT or (self.escape_side and not blocked):
-            self.escape_side = 0
+            self._stop_escape()
+            self._leg_sides = {}
+        if self.escape_side:
+            self._ref_dist, self._ref_t = dist, t_s
+            self._check_escape_moving(t_s, px, py)
+            return
+        if s < ACTIVE_WEIGHT:
             self._ref_dist, self._ref_t = dist, t_s
             return
         if dist < self._ref_dist - self.p.stall_progress_m:
             self._ref_dist, self._ref_t = dist, t_s
             return
-        if not self.escape_side and t_s - self._ref_t >= self.p.stall_window_s:
-            # the side whose tangent points toward the goal; counter-clockwise when the goal
-            # is dead behind the obstacle (|cross| tiny), deterministically
-            if not self._leg_side:
+        if t_s - self._ref_t >= self.p.stall_window_s and strongest is not None:
+            side = self._leg_sides.get(strongest.name)
+            if side is None:
                 # pass on the side away from the obstacle: an obstacle right of the line to the
                 # goal is circled clockwise; within DEAD_AHEAD of the line, counter-clockwise
+                ox, oy = strongest.c_w_m[0] - px, strongest.c_w_m[1] - py
                 cross = gx * oy - gy * ox
-                self._leg_side = -1 if cross < -DEAD_AHEAD * dist * math.hypot(ox, oy) else 1
-            self.escape_side = self._leg_side
+                side = -1 if cross < -DEAD_AHEAD * dist * math.hypot(ox, oy) else 1
+                self._leg_sides[strongest.name] = side
+            self.escape_side = side
+            self.escape_from = strongest.name
+            self._esc_ref = (px, py, t_s)
             self.stalls += 1
+
+    def _check_escape_moving(self, t_s: float, px: float, py: float) -> None:
+        """Sliding can jam too (a second obstacle across the way): if the drone has not moved
+        ``ESCAPE_MOVE_M`` in ``ESCAPE_STUCK_WINDOWS`` stall windows, try the other side."""
+        rx, ry, rt = self._esc_ref
+        if math.hypot(px - rx, py - ry) > ESCAPE_MOVE_M:
+            self._esc_ref = (px, py, t_s)
+        elif t_s - rt > ESCAPE_STUCK_WINDOWS * self.p.stall_window_s:
+            self.escape_side = -self.escape_side
+            if self.escape_from is not None:
+                self._leg_sides[self.escape_from] = self.escape_side
+            self._esc_ref = (px, py, t_s)
+            self.escape_flips += 1

@@ -3,7 +3,8 @@
 Per axis (thesis, "Position controller", without its defects)::
 
     e      = setpoint - estimate            (yaw: wrapped to (-pi, pi])
-    I     += ki * (e + e_prev) / 2 * dt     (trapezoid), then clamped to +-i_max   (anti-windup)
+    I     += ki * (e + e_prev) / 2 * dt     (trapezoid), then clamped to +-i_max   (anti-windup;
+                                            held while the output saturates toward the error)
     D      = -kd * v_est                    (derivative on measurement: no setpoint kick)
     u      = clamp(kp * e + I + D, +-out_max)
 
@@ -44,11 +45,17 @@ class Pid:
         self.integral = 0.0
         self._e_prev = None
 
-    def update(self, error: float, rate: float, dt_s: float) -> float:
+    def update(self, error: float, rate: float, dt_s: float, integrate: bool = True) -> float:
+        """``integrate`` False holds the integral (e.g. while an obstacle pushes the drone off
+        its setpoint: that error is wanted, not a bias to learn). The integral also holds while
+        the output saturates in the error's direction (conditional integration), so a long leg
+        does not wind it up into an overshoot."""
         g = self.gains
-        if self._e_prev is not None and dt_s > 0.0:
-            i = self.integral + g.ki * 0.5 * (error + self._e_prev) * dt_s
-            self.integral = g.i_max if i > g.i_max else (-g.i_max if i < -g.i_max else i)
+        if integrate and self._e_prev is not None and dt_s > 0.0:
+            u = g.kp * error + self.integral - g.kd * rate
+            if not ((u >= g.out_max and error > 0.0) or (u <= -g.out_max and error < 0.0)):
+                i = self.integral + g.ki * 0.5 * (error + self._e_prev) * dt_s
+                self.integral = g.i_max if i > g.i_max else (-g.i_max if i < -g.i_max else i)
         self._e_prev = error
         u = g.kp * error + self.integral - g.kd * rate
         return g.out_max if u > g.out_max else (-g.out_max if u < -g.out_max else u)
@@ -66,11 +73,12 @@ class PositionController:
             p.reset()
         self._t_prev = None
 
-    def update(self, sp: Setpoint, est: Estimate) -> VelocityCommand:
+    def update(self, sp: Setpoint, est: Estimate, integrate_xy: bool = True) -> VelocityCommand:
+        """``integrate_xy`` False holds the horizontal integrals (see :meth:`Pid.update`)."""
         dt = 0.0 if self._t_prev is None else max(0.0, est.t_s - self._t_prev)
         self._t_prev = est.t_s
-        vx_w = self.x.update(sp.p_w_m[0] - est.p_w_m[0], est.v_w_mps[0], dt)
-        vy_w = self.y.update(sp.p_w_m[1] - est.p_w_m[1], est.v_w_mps[1], dt)
+        vx_w = self.x.update(sp.p_w_m[0] - est.p_w_m[0], est.v_w_mps[0], dt, integrate_xy)
+        vy_w = self.y.update(sp.p_w_m[1] - est.p_w_m[1], est.v_w_mps[1], dt, integrate_xy)
         vz = self.z.update(sp.p_w_m[2] - est.p_w_m[2], est.v_w_mps[2], dt)
         r = self.yaw.update(wrap_to_pi(sp.yaw_w_rad - est.yaw_w_rad), est.yaw_rate_radps, dt)
         vx_b, vy_b = world_to_body_xy(vx_w, vy_w, est.yaw_w_rad)

@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
 from mocapnav.core.navigator import Navigator, NavState
 from mocapnav.core.pid import PositionController
 from mocapnav.core.types import (
@@ -85,6 +85,7 @@ class Supervisor:
     _t_phase_s: float = 0.0
     _abort: bool = False
     _blind: bool = False
+    _repelled: bool = False
 
     def request_abort(self) -> None:
         """An operator asked to stop (Ctrl-C): land now."""
@@ -199,8 +200,9 @@ class Supervisor:
             if reached is not None:
                 self.events.append(Event(t_s, "waypoint_reached", str(reached)))
         sp = self.navigator.setpoint
-        cmd = self.controller.update(sp, est)
+        cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
+        self._repelled = av.weight >= ACTIVE_WEIGHT
         v_b_est: tuple[float, float, float] | None = None
         if not est.coasting:
             vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)

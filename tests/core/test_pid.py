@@ -207,3 +207,19 @@ def test_dt_comes_from_estimate_timestamps() -> None:
     ctl.reset()
     ctl.update(sp, est(50.0))                      # after reset: no dt from the old time
     assert ctl.x.integral == 0.0
+
+
+def test_integral_holds_while_output_saturates_toward_the_error() -> None:
+    """Conditional integration: a long leg (saturated output) must not wind the integral up."""
+    from mocapnav.core.pid import Pid, PidGains
+
+    pid = Pid(PidGains(kp=1.0, ki=1.0, kd=0.0, i_max=0.3, out_max=0.5))
+    for _ in range(100):
+        assert pid.update(2.0, 0.0, 0.01) == 0.5       # 2 m short: saturated
+    assert pid.integral == 0.0
+    for _ in range(100):
+        pid.update(0.1, 0.0, 0.01)                     # in the linear range: it integrates
+    assert pid.integral == pytest.approx(0.1 * 0.99, rel=1e-9)
+    held = pid.integral
+    pid.update(0.1, 0.0, 0.01, integrate=False)
+    assert pid.integral == held

@@ -255,9 +255,10 @@ def test_on_finish_hover_ends_after_hold_s() -> None:
 def test_stale_estimate_hovers_then_resumes() -> None:
     sup = make(max_coast_s=3.0)
     t0 = airborne(sup)
+    near = (0.7, 0.0, 1.0)                # 0.3 m short: the x output is not saturated
     for k in range(1, 6):
-        sup.step(t0 + 0.1 * k, est(t0 + 0.1 * k), M.FLYING, [])
-    last = est(t0 + 0.5)
+        sup.step(t0 + 0.1 * k, est(t0 + 0.1 * k, near), M.FLYING, [])
+    last = est(t0 + 0.5, near)
     assert sup.controller.x.integral > 0.0
     out = sup.step(t0 + 3.4, last, M.FLYING, [])               # 2.9 s old: still flying
     assert out.command.action is A.FLY
