@@ -219,7 +219,8 @@ def test_integral_holds_while_output_saturates_toward_the_error() -> None:
     assert pid.integral == 0.0
     for _ in range(100):
         pid.update(0.1, 0.0, 0.01)                     # in the linear range: it integrates
-    assert pid.integral == pytest.approx(0.1 * 0.99, rel=1e-9)
+    # trapezoid: the first step averages with the previous (saturated) error of 2 m
+    assert pid.integral == pytest.approx(0.5 * (2.0 + 0.1) * 0.01 + 99 * 0.1 * 0.01, rel=1e-9)
     held = pid.integral
     pid.update(0.1, 0.0, 0.01, integrate=False)
     assert pid.integral == held
