@@ -1,0 +1,295 @@
+"""Read and export flight logs (see docs/flight-log.md); the CLI's ``mocapnav log`` uses these.
+
+The reader walks the file's top-level MCAP records itself, checking each record's length
+against the bytes that are really there before handing it to the ``mcap`` library's record
+parsers. So a log cut at any byte (a crash, a power loss, a copy of a log still being
+written) yields every record that is complete and then stops, without an exception and
+without ever allocating what a garbled length asks for.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import os
+import struct
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Message, Metadata
+from mcap.stream_reader import breakup_chunk
+
+from mocapnav.runtime.flightlog import (
+    HEADER_NAME,
+    MESSAGE_ENCODING,
+    FlightLogError,
+    NotAFlightLog,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEAD = struct.Struct("<BQ")         # opcode, body length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")      # channel id, sequence, log time, publish time
+T_S_COLUMN = "t_s"
+PAYLOAD_T_S_COLUMN = "payload_t_s"           # a payload's own "t_s" field, renamed in CSVs
+
+__all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name",
+           "export_csv", "flatten", "log_header", "read_log"]
+
+
+@dataclass(frozen=True, slots=True)
+class LogRecord:
+    """One logged message: its channel, its log time (daemon clock, s) and the JSON payload."""
+
+    channel: str
+    t_s: float
+    payload: dict[str, Any]
+
+
+class LogReader:
+    """Iterates a flight log's messages in file order.
+
+    Constructing it checks the file is MCAP (raises :class:`NotAFlightLog` if not, or
+    :class:`FlightLogError` if it cannot be read). After iterating: :attr:`finished` is true
+    when the writer closed the log properly, :attr:`truncated_at` is the byte offset of the
+    incomplete record the file ends with (None if it ends on a record boundary), and
+    :attr:`skipped` counts complete records that could not be decoded (damage, not a cut)."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.finished = False
+        self.truncated_at: int | None = None
+        self.skipped = 0
+        with self._open() as f:
+            head = f.read(len(MAGIC) + _RECORD_HEAD.size)
+        self._check_start(head)
+
+    def _open(self) -> IO[bytes]:
+        try:
+            return open(self.path, "rb")
+        except FileNotFoundError:
+            raise FlightLogError(f"{self.path}: file not found") from None
+        except OSError as e:
+            raise FlightLogError(f"{self.path}: cannot read: {e}") from None
+
+    def _check_start(self, head: bytes) -> None:
+        magic = head[:len(MAGIC)]
+        # a log cut inside its first bytes is an empty log, not a foreign file
+        if magic != MAGIC[:len(magic)]:
+            raise NotAFlightLog(f"{self.path}: not an MCAP file (expected the MCAP magic "
+                                f"{MAGIC!r} at offset 0, got {magic!r})")
+        rest = head[len(MAGIC):]
+        if len(rest) >= 1 and rest[0] != Opcode.HEADER:
+            raise NotAFlightLog(f"{self.path}: not an MCAP file (the record at offset 8 has "
+                                f"opcode {rest[0]:#04x}, expected a Header)")
+
+    def _records(self) -> Iterator[tuple[int, bytes]]:
+        """The complete top-level records, (opcode, body), up to the end or the cut."""
+        with self._open() as f:
+            size = os.fstat(f.fileno()).st_size  # a file still growing is read to here
+            f.seek(len(MAGIC))
+            pos = len(MAGIC)
+            while True:
+                head = f.read(_RECORD_HEAD.size)
+                if len(head) < _RECORD_HEAD.size:
+                    if head and pos < size:
+                        self.truncated_at = pos
+                    return
+                opcode, length = _RECORD_HEAD.unpack(head)
+                if length > size - pos - _RECORD_HEAD.size:
+                    self.truncated_at = pos
+                    return
+                body = f.read(length)
+                if len(body) < length:
+                    self.truncated_at = pos
+                    return
+                pos += _RECORD_HEAD.size + length
+                yield opcode, body
+
+    def __iter__(self) -> Iterator[LogRecord]:
+        channels: dict[int, str] = {}
+        for opcode, body in self._records():
+            if opcode == Opcode.MESSAGE:
+                if len(body) < _MESSAGE_HEAD.size:
+                    self.skipped += 1
+                    continue
+                cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
+                record = self._message(channels, cid, log_time, body[_MESSAGE_HEAD.size:])
+                if record is not None:
+                    yield record
+            elif opcode == Opcode.CHANNEL:
+                self._channel(channels, body)
+            elif opcode == Opcode.CHUNK:
+                # this writer never chunks; a log re-written by other MCAP tools may
+                yield from self._chunk(channels, body)
+            elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
+                self.finished = True
+                return
+
+    def _channel(self, channels: dict[int, str], body: bytes) -> None:
+        try:
+            ch = Channel.read(ReadDataStream(io.BytesIO(body)))
+        except Exception:  # noqa: BLE001 - any parse failure of a complete record is damage
+            self.skipped += 1
+            return
+        if ch.message_encoding != MESSAGE_ENCODING:
+            raise NotAFlightLog(f"{self.path}: channel {ch.topic!r} has message encoding "
+                                f"{ch.message_encoding!r}; a flight log has only "
+                                f"{MESSAGE_ENCODING!r} channels")
+        channels[ch.id] = ch.topic
+
+    def _message(self, channels: dict[int, str], cid: int, log_time_ns: int,
+                 data: bytes) -> LogRecord | None:
+        topic = channels.get(cid)
+        if topic is None:
+            self.skipped += 1
+            return None
+        try:
+            payload = json.loads(data)
+        except ValueError:  # JSONDecodeError and UnicodeDecodeError
+            self.skipped += 1
+            return None
+        if not isinstance(payload, dict):
+            self.skipped += 1
+            return None
+        return LogRecord(topic, log_time_ns / 1e9, payload)
+
+    def _chunk(self, channels: dict[int, str], body: bytes) -> Iterator[LogRecord]:
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            inner = breakup_chunk(chunk, validate_crc=True)
+        except Exception:  # noqa: BLE001 - CRC, decompression or parse failure: damage
+            self.skipped += 1
+            return
+        for rec in inner:
+            if isinstance(rec, Channel):
+                if rec.message_encoding != MESSAGE_ENCODING:
+                    raise NotAFlightLog(f"{self.path}: channel {rec.topic!r} has message "
+                                        f"encoding {rec.message_encoding!r}")
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                record = self._message(channels, rec.channel_id, rec.log_time, rec.data)
+                if record is not None:
+                    yield record
+
+    def header(self) -> dict[str, Any]:
+        """The header record: ``format``, ``config``, ``mission``, ``meta``."""
+        for opcode, body in self._records():
+            if opcode == Opcode.METADATA:
+                try:
+                    md = Metadata.read(ReadDataStream(io.BytesIO(body)))
+                except Exception:  # noqa: BLE001 - damage; the header may still follow
+                    self.skipped += 1
+                    continue
+                if md.name != HEADER_NAME:
+                    continue
+                out: dict[str, Any] = {"format": md.metadata.get("format")}
+                for key in ("config", "mission", "meta"):
+                    try:
+                        out[key] = json.loads(md.metadata.get(key, "null"))
+                    except ValueError:
+                        raise NotAFlightLog(f"{self.path}: header field {key!r} is not "
+                                            "JSON") from None
+                return out
+            if opcode in (Opcode.MESSAGE, Opcode.CHUNK, Opcode.DATA_END, Opcode.FOOTER):
+                break
+        where = f" (the file is cut at byte {self.truncated_at})" if self.truncated_at else ""
+        raise NotAFlightLog(f"{self.path}: no {HEADER_NAME!r} record before the first "
+                            f"message: not a mocapnav flight log{where}")
+
+
+def read_log(path: Path | str) -> Iterator[LogRecord]:
+    """Every complete message of the log at ``path``, in order (see :class:`LogReader`)."""
+    return iter(LogReader(path))
+
+
+def log_header(path: Path | str) -> dict[str, Any]:
+    """The run's ``config``, ``mission`` and ``meta`` (and the ``format`` tag)."""
+    return LogReader(path).header()
+
+
+# -- CSV ----------------------------------------------------------------------------------------
+
+def flatten(payload: Mapping[str, Any]) -> dict[str, Any]:
+    """Nested values as columns: ``{"p_w_m": [1, 2, 3]}`` -> ``p_w_m_0, p_w_m_1, p_w_m_2``;
+    nested objects join with a dot: ``bodies_0.name``."""
+    out: dict[str, Any] = {}
+    _flatten_into(out, "", payload)
+    return out
+
+
+def _flatten_into(out: dict[str, Any], prefix: str, value: Any) -> None:
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _flatten_into(out, f"{prefix}.{k}" if prefix else str(k), v)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _flatten_into(out, f"{prefix}_{i}", v)
+    else:
+        out[prefix] = value
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if v is True:
+        return "true"
+    if v is False:
+        return "false"
+    if isinstance(v, float):
+        return repr(v)  # the shortest text that parses back to the same float
+    return str(v)
+
+
+def csv_name(channel: str) -> str:
+    """``/mocap/frame`` -> ``mocap_frame.csv``."""
+    return channel.strip("/").replace("/", "_") + ".csv"
+
+
+def _row(rec: LogRecord) -> dict[str, Any]:
+    flat = flatten(rec.payload)
+    if T_S_COLUMN in flat:
+        flat[PAYLOAD_T_S_COLUMN] = flat.pop(T_S_COLUMN)
+    return flat
+
+
+def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
+    """Write one CSV per channel into ``out_dir`` (created): a ``t_s`` column (log time, s)
+    first, then the flattened payload; floats as ``repr`` (they parse back exactly), booleans
+    ``true``/``false``, null as an empty cell. Returns the files, in order of first message."""
+    out = Path(out_dir)
+    columns: dict[str, dict[str, None]] = {}
+    n = 0
+    for rec in read_log(path):  # pass 1: the union of columns (bodies come and go)
+        n += 1
+        cols = columns.setdefault(rec.channel, {})
+        for k in _row(rec):
+            cols.setdefault(k, None)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise FlightLogError(f"{out}: cannot create the export folder: {e}") from None
+    files = {ch: out / csv_name(ch) for ch in columns}
+    handles: dict[str, IO[str]] = {}
+    try:
+        writers = {}
+        for ch, p in files.items():
+            handles[ch] = open(p, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            writers[ch] = csv.writer(handles[ch], lineterminator="\n")
+            writers[ch].writerow([T_S_COLUMN, *columns[ch]])
+        # pass 2: the rows; a log still being written is read only as far as pass 1 read it
+        for rec in itertools.islice(read_log(path), n):
+            row = _row(rec)
+            writers[rec.channel].writerow(
+                [repr(rec.t_s), *(_cell(row.get(c)) for c in columns[rec.channel])])
+    except OSError as e:
+        raise FlightLogError(f"{out}: cannot write the export: {e}") from None
+    finally:
+        for h in handles.values():
+            h.close()
+    return list(files.values())
