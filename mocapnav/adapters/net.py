@@ -366,3 +366,86 @@ class MemoryNetwork(Network):
         s = _MemoryServer(self, addr, handler)
         self._tcp[addr] = s
         return s
+
+
+# -- tapping (the flight log) -------------------------------------------------------------------
+PacketTap = Callable[[str, bytes, Addr], None]
+"""``tap(direction, data, peer)``: direction "rx" or "tx"; called for every datagram or stream
+chunk crossing a tapped network, at the moment it crosses."""
+
+
+class _TapDatagram(DatagramChannel):
+    def __init__(self, inner: DatagramChannel, tap: PacketTap) -> None:
+        super().__init__()
+        self._inner, self._tap = inner, tap
+
+    @property
+    def local_addr(self) -> Addr:
+        return self._inner.local_addr
+
+    def send(self, data: bytes, addr: Addr) -> None:
+        self._tap("tx", data, addr)
+        self._inner.send(data, addr)
+
+    async def recv(self) -> tuple[bytes, Addr]:
+        data, addr = await self._inner.recv()
+        self._tap("rx", data, addr)
+        return data, addr
+
+    def recv_nowait(self) -> tuple[bytes, Addr] | None:
+        got = self._inner.recv_nowait()
+        if got is not None:
+            self._tap("rx", got[0], got[1])
+        return got
+
+    @property
+    def dropped(self) -> int:  # type: ignore[override]
+        return self._inner.dropped
+
+    @dropped.setter
+    def dropped(self, value: int) -> None:
+        pass
+
+    def close(self) -> None:
+        self.closed = True
+        self._inner.close()
+
+
+class _TapStream(ByteStream):
+    def __init__(self, inner: ByteStream, tap: PacketTap) -> None:
+        self._inner, self._tap = inner, tap
+
+    async def read(self, max_bytes: int = 65536) -> bytes:
+        data = await self._inner.read(max_bytes)
+        if data:
+            self._tap("rx", data, self._inner.peer_addr)
+        return data
+
+    def write(self, data: bytes) -> None:
+        self._tap("tx", data, self._inner.peer_addr)
+        self._inner.write(data)
+
+    def close(self) -> None:
+        self._inner.close()
+
+    @property
+    def peer_addr(self) -> Addr:
+        return self._inner.peer_addr
+
+
+class TapNetwork(Network):
+    """Wraps a network so every byte an adapter sends or receives is also handed to ``tap``
+    (the flight log records the raw traffic this way, without the adapters knowing)."""
+
+    def __init__(self, inner: Network, tap: PacketTap) -> None:
+        self.inner, self.tap = inner, tap
+
+    async def datagram(self, local: Addr = (LOOPBACK, 0), *, reuse_port: bool = False
+                       ) -> DatagramChannel:
+        return _TapDatagram(await self.inner.datagram(local, reuse_port=reuse_port), self.tap)
+
+    async def connect(self, remote: Addr) -> ByteStream:
+        return _TapStream(await self.inner.connect(remote), self.tap)
+
+    async def serve(self, local: Addr, handler: StreamHandler) -> Server:
+        return await self.inner.serve(local, lambda s: handler(_TapStream(s, self.tap)))

@@ -24,7 +24,7 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
-from mocapnav.core.supervisor import ExitReason, Phase, Supervisor, Timeouts
+from mocapnav.core.supervisor import ExitReason, Phase, Supervisor, SupervisorOutput, Timeouts
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
@@ -35,6 +35,7 @@ from mocapnav.core.types import (
 )
 from mocapnav.mission import Mission
 from mocapnav.runtime.clock import Clock
+from mocapnav.runtime.flightlog import FlightLog
 from mocapnav.runtime.mailbox import Mailbox
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
@@ -70,7 +71,8 @@ class Flight:
     def __init__(self, cfg: Config, mission: Mission, source: MocapSource, link: DroneLink,
                  clock: Clock, timeouts: Timeouts,
                  extra_tasks: dict[str, Callable[[], object]] | None = None,
-                 on_snapshot: Callable[[Snapshot], None] | None = None) -> None:
+                 on_snapshot: Callable[[Snapshot], None] | None = None,
+                 log: FlightLog | None = None) -> None:
         self.cfg = cfg
         self.mission = mission
         self.source = source
@@ -94,6 +96,9 @@ class Flight:
         self.obstacles: dict[str, tuple[float, Obstacle]] = {}
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
+        self.log = log
+        self._events_logged = 0
+        self.min_clearance_est_m = math.inf
         self.interrupted = 0
         self._vehicle_v_t_s = -math.inf
 
@@ -109,16 +114,23 @@ class Flight:
                 seen = self.frames.version
                 frame = self.frames.value
                 assert frame is not None
+                if self.log is not None:
+                    self.log.frame(frame)
                 self._track_obstacles(frame)
                 body = frame.body(name)
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
-                    self.estimates.put(self.estimator.measurement(frame.t_s, z))
+                    self._publish(self.estimator.measurement(frame.t_s, z))
                     self.link.on_pose(body, frame.t_s)
                     continue
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:
-                self.estimates.put(est)
+                self._publish(est)
+
+    def _publish(self, est: Estimate) -> None:
+        self.estimates.put(est)
+        if self.log is not None:
+            self.log.estimate(est)
 
     def _fuse_vehicle_velocity(self) -> None:
         st = self.link.status
@@ -155,6 +167,11 @@ class Flight:
             mode = self.link.status.mode
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles())
             self.commands.put(out.command)
+            if out.avoidance is not None and out.avoidance.min_clearance_m < \
+                    self.min_clearance_est_m:
+                self.min_clearance_est_m = out.avoidance.min_clearance_m
+            if self.log is not None:
+                self._log_step(now, out)
             snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
             snap.estimate, snap.command = self.estimates.value, out.command
             snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
@@ -167,6 +184,17 @@ class Flight:
                 self.on_snapshot(snap)
             if sup.done:
                 raise FlightEnded
+
+    def _log_step(self, now: float, out: SupervisorOutput) -> None:
+        log = self.log
+        assert log is not None
+        log.command(now, out.command)
+        if out.setpoint is not None:
+            log.setpoint(now, out.setpoint, self.supervisor.navigator.index)
+        events = self.supervisor.events
+        for e in events[self._events_logged:]:
+            log.event(e.t_s, e.kind, e.detail)
+        self._events_logged = len(events)
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self) -> None:

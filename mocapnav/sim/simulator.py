@@ -15,6 +15,7 @@ import numpy as np
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle
+from mocapnav.sim.px4_vehicle import Px4Vehicle
 from mocapnav.sim.vehicle import Vehicle, VehicleParams
 from mocapnav.sim.world import (
     CollisionMonitor,
@@ -74,14 +75,23 @@ def quat_from_euler_zyx(yaw: float, pitch: float, roll: float) -> tuple[float, f
 
 
 class Simulator:
+    """``vehicle``: AR.Drone parameters (None: the defaults) to build the AR.Drone model, or a
+    ready vehicle model such as :class:`Px4Vehicle` (placed at the scenario's start by its
+    maker). Either exposes x y z yaw vx vy vz roll_left pitch_fwd mode battery_pct wind_xy_w
+    t_s step_to airborne; only the AR.Drone takes ``receive_pcmd``/``receive_ref``."""
+
     def __init__(self, scenario: SimScenario, rng: np.random.Generator,
-                 vehicle: VehicleParams | None = None, mocap: MocapParams | None = None,
-                 hull_radius_m: float = 0.3) -> None:
+                 vehicle: VehicleParams | Px4Vehicle | None = None,
+                 mocap: MocapParams | None = None, hull_radius_m: float = 0.3) -> None:
         self.scenario = scenario
         self.rng = rng
         self.mocap = mocap or MocapParams()
-        self.vehicle = Vehicle(vehicle or VehicleParams(), rng, scenario.start_p_w_m,
-                               scenario.start_yaw_w_rad)
+        self.vehicle: Vehicle | Px4Vehicle
+        if vehicle is None or isinstance(vehicle, VehicleParams):
+            self.vehicle = Vehicle(vehicle or VehicleParams(), rng, scenario.start_p_w_m,
+                                   scenario.start_yaw_w_rad)
+        else:
+            self.vehicle = vehicle
         self.wind = OrnsteinUhlenbeck(scenario.wind.sigma_mps, scenario.wind.tau_s, 2, rng)
         self.bias = OrnsteinUhlenbeck(self.mocap.pos_bias_sigma_m, self.mocap.pos_bias_tau_s,
                                       3, rng)
