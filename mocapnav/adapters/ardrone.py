@@ -270,9 +270,14 @@ class ArdroneLink(DroneLink):
         was_streaming = self.phase is LinkPhase.STREAMING
         commands += self._startup_step(packet, now)
         if self.phase is LinkPhase.STREAMING:
+            demo = packet.demo
+            v_b = None
+            if demo is not None:   # navdata is front-right-down; the daemon's body is FLU
+                vf, vr, vd = demo.v_b_frd_mps
+                v_b = (vf, -vr, -vd)
             self.status = VehicleStatus(mode_from_navdata(packet),
-                                        float(packet.demo.battery_pct) if packet.demo else None,
-                                        now, True)
+                                        float(demo.battery_pct) if demo else None,
+                                        now, True, v_b, now if v_b else None)
             if not was_streaming:
                 self._streaming.set()
                 self._send_cycle(now, commands)

@@ -290,8 +290,9 @@ class ArdroneEndpoint:
 
     def _demo(self, vehicle: Vehicle) -> NavdataDemo:
         """The demo option from the true state, in the drone's conventions: theta + nose up,
-        phi + right wing down, psi + clockwise, velocities front-right-down."""
-        v_fwd, v_left = vehicle.v_body()
+        phi + right wing down, psi + clockwise, velocities front-right-down. The velocities are
+        what the drone's optical flow measures (biased, noisy), not the truth."""
+        v_fwd, v_left, _ = vehicle.measured_velocity_b()
         return NavdataDemo(
             ctrl_state=_STATE_OF_MODE.get(vehicle.mode, ControlState.DEFAULT),
             ctrl_minor=0,

@@ -176,7 +176,9 @@ def test_startup_is_byte_exact_and_resends_every_30_ms() -> None:
         t0, data = await drone.at_rx()
         assert data == cycle(3, REF_LAND)       # IDLE: land level, PCMD flag 0 (hover)
         assert t0 == pytest.approx(0.26, abs=1e-9)
-        assert link.status == VehicleStatus(DroneMode.LANDED, 87.0, t0, True)
+        # the demo's velocities (front-right-down) are reported in the daemon's body frame (FLU)
+        assert link.status == VehicleStatus(DroneMode.LANDED, 87.0, t0, True, (0.0, 0.0, 0.0),
+                                            t0)
 
         for k in range(1, 6):
             t, data = await drone.at_rx()
@@ -383,7 +385,9 @@ def test_endpoint_navdata_checked_with_struct() -> None:
         assert psi == pytest.approx(-0.5 * 180_000 / np.pi, rel=1e-6)   # + clockwise
         # the vehicle moved forward-left and brakes on its own: nose up, right wing down
         mdeg = 180_000 / np.pi
-        v_fwd, v_left = v.v_body()   # the state the packet was built from (no time passed)
+        # the optical-flow velocity the packet was built from: truth + bias + noise (no time
+        # passed since), not the true velocity
+        v_fwd, v_left, _ = v.measured_velocity_b()
         assert theta == _f32(-v.pitch_fwd * mdeg) and theta > 0
         assert phi == _f32(-v.roll_left * mdeg) and phi > 0
         assert vx == _f32(v_fwd * 1000) and vx > 0
