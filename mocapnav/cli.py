@@ -7,6 +7,8 @@ Exit codes: 0 success, 1 mission failed or runtime error, 2 bad config/mission/a
 from __future__ import annotations
 
 import argparse
+import asyncio
+import datetime
 import json
 import sys
 from pathlib import Path
@@ -30,6 +32,45 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--headless", action="store_true", help="no live dashboard")
     fly.add_argument("--seed", type=int, help="simulator seed (default: mission, then config)")
     fly.add_argument("--summary-json", type=Path, help="write the flight summary here")
+    fly.add_argument("--mocap", default="natnet", metavar="URL",
+                     help="natnet | vrpn (built-in simulator) | natnet://HOST | "
+                          "vrpn://NAME@tcp://HOST:PORT  (default: natnet)")
+    fly.add_argument("--link", default="ardrone", metavar="URL",
+                     help="ardrone | mavlink (built-in simulator) | ardrone://HOST | "
+                          "mavlink://udpout:HOST:PORT  (default: ardrone)")
+    fly.add_argument("--log", type=Path, help="flight log (MCAP); default logs/MISSION-TIME.mcap")
+    fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
+
+    sim = sub.add_parser("sim", help="run the simulator alone, as a peer on the standard ports")
+    sim.add_argument("--mission", type=Path, help="start pose, obstacles, occlusions, wind")
+    sim.add_argument("--mocap", choices=("natnet", "vrpn"), default="natnet")
+    sim.add_argument("--link", choices=("ardrone", "mavlink"), default="ardrone")
+    sim.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
+    sim.add_argument("--seed", type=int)
+    sim.add_argument("--config", type=Path)
+
+    lis = sub.add_parser("listen", help="print the rigid-body poses a mocap system streams")
+    lis.add_argument("--mocap", required=True, metavar="URL",
+                     help="natnet://HOST | vrpn://NAME@tcp://HOST:PORT | motive-csv:PATH")
+    lis.add_argument("--bodies", help="comma-separated rigid-body names (default: all; VRPN "
+                                      "needs names)")
+    lis.add_argument("--json", action="store_true", help="one JSON object per line")
+    lis.add_argument("--count", type=int, help="stop after this many frames")
+    lis.add_argument("--config", type=Path)
+
+    rep = sub.add_parser("replay", help="replay a flight log's inputs and compare the commands")
+    rep.add_argument("log", type=Path)
+    rep.add_argument("--config", type=Path,
+                     help="fly the replay with this config instead of the logged one")
+
+    log = sub.add_parser("log", help="flight logs: export, plot")
+    logsub = log.add_subparsers(dest="log_command", required=True)
+    exp_ = logsub.add_parser("export", help="one CSV per channel")
+    exp_.add_argument("log", type=Path)
+    exp_.add_argument("--csv", type=Path, required=True, metavar="DIR")
+    plot = logsub.add_parser("plot", help="the experiment figures from a log")
+    plot.add_argument("log", type=Path)
+    plot.add_argument("--out", type=Path, help="PNG path (default: next to the log)")
 
     chk = sub.add_parser("check", help="validate a mission and config without flying")
     chk.add_argument("mission", type=Path)
@@ -60,19 +101,27 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default_log_path(mission: Mission) -> Path:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("logs") / f"{mission.name}-{stamp}.mcap"
+
+
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
-    from mocapnav.runtime.session import fly_simulated
+    from mocapnav.adapters.urls import parse_link, parse_mocap
+    from mocapnav.runtime.session import FlightOptions, fly
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
+    log_path = None if args.no_log else (args.log or _default_log_path(mission))
+    opts = FlightOptions(parse_mocap(args.mocap), parse_link(args.link), args.fast, args.seed,
+                         log_path)
     dash = None if args.headless else Dashboard(mission)
     try:
         if dash is not None:
             dash.start()
-        result = fly_simulated(cfg, mission, fast=args.fast, seed=args.seed,
-                               on_snapshot=dash.update if dash else None)
+        result = fly(cfg, mission, opts, on_snapshot=dash.update if dash else None)
     finally:
         if dash is not None:
             dash.stop()
@@ -80,7 +129,95 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     if args.summary_json:
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print_summary(summary)
+    if log_path is not None:
+        print(f"flight log: {log_path}")
     return result.exit_code
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    from mocapnav.mission import Mission
+    from mocapnav.core.navigator import Tolerance, Waypoint
+    from mocapnav.mission import WindSpec
+
+    if args.mission is not None:
+        mission = load_mission(args.mission, cfg)
+    else:
+        mission = Mission("sim", "<none>", (Waypoint((0.0, 0.0, 1.0)),), Tolerance(), "land",
+                          None, (), (0.0, 0.0, 0.0), 0.0, (), WindSpec(), None)
+    seed = args.seed if args.seed is not None else (mission.seed or cfg.sim.seed)
+    from mocapnav.runtime.standalone import serve_simulator
+
+    def ready(addrs: dict) -> None:
+        for k, (h, p) in addrs.items():
+            print(f"mocapnav sim: {k} on {h}:{p}", flush=True)
+        print(f"mocapnav sim: fly with: mocapnav fly MISSION --mocap {args.mocap}://{args.host} "
+              f"--link {args.link}://"
+              f"{args.host if args.link == 'ardrone' else args.host + ':14580'}", flush=True)
+
+    asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
+                                on_ready=ready))
+    return 0
+
+
+def _cmd_listen(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    from mocapnav.adapters.urls import parse_mocap
+    from mocapnav.runtime.standalone import listen
+
+    choice = parse_mocap(args.mocap)
+    if choice.host is None and choice.path is None:
+        raise ConfigError("--mocap: listen needs a URL with a host (natnet://HOST, "
+                          "vrpn://NAME@tcp://HOST:PORT) or motive-csv:PATH")
+    if args.count is not None and args.count < 1:
+        raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
+    bodies = [b for b in (args.bodies or "").split(",") if b]
+    if choice.kind == "vrpn" and not bodies and not choice.device:
+        raise ConfigError("--mocap: VRPN needs a device name (vrpn://NAME@tcp://HOST:PORT or "
+                          "--bodies)")
+    return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count))
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from mocapnav.runtime.replay import replay
+
+    cfg = None
+    if args.config is not None:
+        from mocapnav.config import Config
+        from mocapnav.logtools import log_header
+        from mocapnav.schema import Builder
+
+        logged = Builder(f"{args.log}:config").build(Config, log_header(args.log)["config"])
+        cfg = Builder(str(args.config)).build(Config, _read_mapping(args.config), base=logged)
+    r = replay(args.log, cfg)
+    if r.identical:
+        print(f"{args.log}: replay identical: {r.commands_replayed} commands")
+        return 0
+    print(f"{args.log}: replay diverges: {r.divergence} "
+          f"({r.commands_recorded} recorded, {r.commands_replayed} replayed)")
+    return 1
+
+
+def _read_mapping(path: Path) -> dict:
+    from mocapnav.config import read_yaml
+
+    data = read_yaml(path)
+    return data if data is not None else {}
+
+
+def _cmd_log(args: argparse.Namespace) -> int:
+    from mocapnav import logtools
+
+    if args.log_command == "export":
+        paths = logtools.export_csv(args.log, args.csv)
+        for p in paths:
+            print(p)
+        return 0
+    from mocapnav.plots import plot_log
+
+    out = plot_log(args.log, args.out)
+    print(out)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,6 +229,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "check":
             return _cmd_check(args)
+        if args.command == "sim":
+            return _cmd_sim(args)
+        if args.command == "listen":
+            return _cmd_listen(args)
+        if args.command == "log":
+            return _cmd_log(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         if args.command == "experiments":
             from mocapnav.experiments import run_all
 
@@ -102,6 +247,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mocapnav: error: {e}", file=sys.stderr)
         return 2
     except MocapnavError as e:
+        print(f"mocapnav: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:   # a port in use, a file we cannot write
         print(f"mocapnav: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

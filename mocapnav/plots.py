@@ -113,3 +113,66 @@ def draw(o: Outcome, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def plot_log(log_path: Path, out: Path | None = None) -> Path:
+    """A flight log's figure: top-down view of the flown path (truth when simulated, else the
+    estimate), the setpoints, obstacle positions, occlusions (coasting stretches)."""
+    from mocapnav.errors import MocapnavError
+    from mocapnav.logtools import log_header, read_log
+
+    if not available():
+        raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    truth, est, coast, sps, obst = [], [], [], [], {}
+    for rec in read_log(log_path):
+        p = rec.payload
+        if rec.channel == "/truth":
+            truth.append(p["p_w_m"])
+        elif rec.channel == "/estimate":
+            est.append(p["p_w_m"])
+            coast.append(bool(p.get("coasting")))
+        elif rec.channel == "/setpoint":
+            sps.append(p["p_w_m"])
+        elif rec.channel == "/mocap/frame":
+            for b in p.get("bodies", []):
+                obst.setdefault(b["name"], []).append(b["p_w_m"])
+    header = log_header(log_path)
+    drone = (header.get("config") or {}).get("drone", {}).get("rigid_body", "drone")
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    if sps:
+        s = np.array(sps)
+        ax.plot(s[:, 0], s[:, 1], "k--", lw=1, label="setpoints")
+    if truth:
+        t = np.array(truth)
+        ax.plot(t[:, 0], t[:, 1], "b-", lw=1.2, label="flown (truth)")
+    if est:
+        e = np.array(est)
+        c = np.array(coast)
+        ax.plot(e[:, 0], e[:, 1], "c-", lw=0.8, alpha=0.7, label="estimate")
+        if c.any():
+            ax.plot(np.where(c, e[:, 0], np.nan), np.where(c, e[:, 1], np.nan), "r-", lw=3,
+                    alpha=0.6, label="coasting (occluded)")
+        ax.plot(e[0, 0], e[0, 1], "go", ms=8, label="start")
+        ax.plot(e[-1, 0], e[-1, 1], "rs", ms=8, label="end")
+    for name, pts in obst.items():
+        if name == drone:
+            continue
+        q = np.array(pts)
+        ax.plot(q[:, 0], q[:, 1], ".", color="orange", ms=2)
+        ax.annotate(name, q[-1, :2])
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(Path(log_path).name)
+    out = out or Path(log_path).with_suffix(".png")
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

@@ -39,7 +39,7 @@ class _VirtualSelector(selectors.BaseSelector):
             # nothing scheduled at all: only outside I/O can make progress; wait for it
             return self._real.select(None)
         if timeout > 0.0:
-            self._loop.advance(timeout)
+            self._loop.advance_to_next_timer(timeout)
         return []
 
     def close(self) -> None:
@@ -64,6 +64,17 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s
+
+    def advance_to_next_timer(self, timeout_s: float) -> None:
+        """Jump exactly to the earliest timer's deadline (not now + timeout: a sum of floats
+        depends on the path taken, and replay must reach the same instants bit for bit)."""
+        scheduled = getattr(self, "_scheduled", None)   # asyncio's timer heap
+        if scheduled:
+            when = scheduled[0].when()
+            if when > self._virtual_time_s:
+                self._virtual_time_s = when
+                return
+        self._virtual_time_s += timeout_s
 
 
 class Clock:

@@ -82,7 +82,10 @@ RAW_PACKET_SCHEMA = _obj("mocapnav.RawPacket", {
     "size_bytes": {"type": "integer", "minimum": 0, "description": "length of data, bytes"},
     "data": {"type": "string", "contentEncoding": "base64",
              "description": "the datagram exactly as on the wire, base64"},
-})
+    "t_s": {"type": "number", "description": "when it crossed, daemon clock, s, at full float "
+                                             "precision (the log time is rounded to ns); "
+                                             "replay delivers it at exactly this time"},
+}, optional=("t_s",))
 
 BODY_SCHEMA = _obj("mocapnav.BodyPose", {
     "name": {"type": "string", "description": "rigid-body name"},
@@ -455,7 +458,9 @@ class FlightLog:
         if channel not in RAW_CHANNELS:
             raise FlightLogError(f"{channel} is not a raw-packet channel "
                                  f"({', '.join(sorted(RAW_CHANNELS))})")
-        self.write(channel, t_s, packet_payload(channel, data, meta))
+        payload = packet_payload(channel, data, meta)
+        payload["t_s"] = t_s
+        self.write(channel, t_s, payload)
 
     # typed conveniences: each logs at the value's own time where it has one
     def frame(self, frame: MocapFrame) -> None:

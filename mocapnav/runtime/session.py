@@ -64,6 +64,9 @@ class FlightResult:
             "duration_s": round(duration, 3),
             "final_state": mode.value,
             "mocap_frames": self.flight.source.stats.frames,
+            "mocap_malformed": self.flight.source.stats.malformed,
+            "mocap_foreign": self.flight.source.stats.foreign,
+            "link_malformed": self.flight.link.stats.malformed,
             "coasted_estimates": self.flight.estimator.coasted_outputs,
             "stalls_escaped": sup.avoider.stalls,
             "events": [{"t_s": round(e.t_s, 3), "kind": e.kind, "detail": e.detail}
@@ -231,7 +234,9 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
         log = FlightLog.open(opts.log_path, config=cfg, mission=mission, overwrite=True,
                              meta={"mocap": opts.mocap.kind, "link": opts.link.kind,
                                    "builtin_sim": opts.builtin, "fast": opts.fast,
-                                   "seed": seed, "mission_file": mission.source})
+                                   "seed": seed, "mission_file": mission.source,
+                                   "mission_text": _mission_text(mission),
+                                   "timeouts_hold_s": 0.0 if opts.builtin else None})
     net: Network = MemoryNetwork() if opts.fast else SocketNetwork()
     setup: SimSetup | None = None
     try:
@@ -254,13 +259,7 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
-        nav = cfg.navigator
-        timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s,
-                            takeoff_s=nav.takeoff_timeout_s,
-                            mission_s=mission_timeout_s(cfg, mission),
-                            landing_s=nav.landing_timeout_s,
-                            max_coast_s=cfg.estimator.max_coast_s,
-                            hold_s=0.0 if setup is not None else None)
+        timeouts = flight_timeouts(cfg, mission, 0.0 if setup is not None else None)
         flight = Flight(cfg, mission, source, link, clock, timeouts,
                         setup.tasks if setup else None, on_snapshot, log)
         if on_start is not None:
@@ -274,6 +273,21 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     if log is not None:
         log.close(result.summary(), clock.now_s())
     return result
+
+
+def _mission_text(mission: Mission) -> str | None:
+    """The mission file as written (replay re-reads it: the log carries its own mission)."""
+    try:
+        return Path(mission.source).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Timeouts:
+    nav = cfg.navigator
+    return Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
+                    mission_s=mission_timeout_s(cfg, mission), landing_s=nav.landing_timeout_s,
+                    max_coast_s=cfg.estimator.max_coast_s, hold_s=hold_s)
 
 
 def _direct_setup(cfg: Config, mission: Mission, seed: int, clock: Clock) -> SimSetup:

@@ -1,0 +1,268 @@
+"""``mocapnav replay LOG``: the recorded inputs through the same pipeline, on the simulated clock.
+
+The log holds every mocap datagram and every link datagram the daemon received, with the time it
+took each one, plus the run's config and mission. Replay stands up stand-ins for the peers at the
+recorded addresses on an in-memory network, hands the daemon each recorded datagram at its
+recorded time, runs the very same flight (codecs, estimator, supervisor, link) and compares the
+commands it produces with the recorded ones, field by field.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import math
+import tempfile
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mocapnav.adapters.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, Network
+from mocapnav.adapters.urls import LinkChoice, MocapChoice
+from mocapnav.config import Config
+from mocapnav.errors import MocapnavError
+from mocapnav.logtools import LogRecord, log_header, read_log
+from mocapnav.mission import load_mission
+from mocapnav.runtime.clock import Clock, VirtualTimeLoop
+from mocapnav.runtime.flight import Flight, Snapshot
+from mocapnav.runtime.flightlog import command_payload
+from mocapnav.runtime.session import build_link, build_source, flight_timeouts
+from mocapnav.schema import Builder
+
+TIME_TOLERANCE_S = 1e-9
+AFTER_LAST_INPUT_S = 2.0   # the replay ends this long after the last recorded input
+
+
+class ReplayError(MocapnavError):
+    """The log cannot be replayed (no config, no mission, an unknown protocol)."""
+
+
+@dataclass
+class Divergence:
+    index: int
+    t_s: float
+    field: str
+    recorded: Any
+    replayed: Any
+
+    def __str__(self) -> str:
+        return (f"command {self.index} at t = {self.t_s:.6f} s: {self.field}: recorded "
+                f"{self.recorded!r}, replayed {self.replayed!r}")
+
+
+@dataclass
+class ReplayResult:
+    commands_recorded: int
+    commands_replayed: int
+    divergence: Divergence | None
+
+    @property
+    def identical(self) -> bool:
+        return self.divergence is None
+
+
+def _addr(peer: str) -> Addr:
+    host, _, port = peer.rpartition(":")
+    return (host, int(port))
+
+
+class _DatagramStandIn:
+    """Plays one recorded peer address: learns the daemon's address from what it sends, and
+    sends it the recorded datagrams at their recorded times."""
+
+    def __init__(self, ch: DatagramChannel, records: list[tuple[float, bytes]], clock: Clock
+                 ) -> None:
+        self.ch, self.records, self.clock = ch, records, clock
+        self.client: Addr | None = None
+        self._known = asyncio.Event()
+
+    async def listen(self) -> None:
+        while True:
+            _, addr = await self.ch.recv()
+            self.client = addr
+            self._known.set()
+
+    async def play(self) -> None:
+        for t, data in self.records:
+            await self.clock.sleep_until(t)
+            if self.client is None:
+                await self._known.wait()
+            self.ch.send(data, self.client)  # type: ignore[arg-type]
+
+
+class _StreamStandIn:
+    """Plays a recorded TCP server: each connection gets the recorded bytes at their times."""
+
+    def __init__(self, records: list[tuple[float, bytes]], clock: Clock) -> None:
+        self.records, self.clock = records, clock
+
+    async def handle(self, stream: ByteStream) -> None:
+        async def drain() -> None:
+            while await stream.read():
+                pass
+
+        reader = asyncio.create_task(drain())
+        try:
+            for t, data in self.records:
+                await self.clock.sleep_until(t)
+                stream.write(data)
+            await asyncio.Event().wait()
+        finally:
+            reader.cancel()
+
+
+def _split(records: list[LogRecord]) -> tuple[dict, dict, dict, list[LogRecord]]:
+    mocap_rx: dict[str, list[tuple[float, bytes]]] = defaultdict(list)
+    link_rx: dict[str, list[tuple[float, bytes]]] = defaultdict(list)
+    tx_peers: dict[str, set[str]] = defaultdict(set)
+    commands = []
+    for r in records:
+        p = r.payload
+        if r.channel in ("/mocap/raw", "/link/rx", "/link/tx"):
+            if p["direction"] == "rx":
+                target = mocap_rx if r.channel == "/mocap/raw" else link_rx
+                target[p["peer"]].append((p.get("t_s", r.t_s), base64.b64decode(p["data"])))
+            else:
+                tx_peers[r.channel].add(p["peer"])
+        elif r.channel == "/command":
+            commands.append(r)
+    return mocap_rx, link_rx, tx_peers, commands
+
+
+def _flat(payload: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(payload, dict):
+        out: dict[str, Any] = {}
+        for k, v in payload.items():
+            out.update(_flat(v, f"{prefix}.{k}" if prefix else k))
+        return out
+    if isinstance(payload, list):
+        out = {}
+        for i, v in enumerate(payload):
+            out.update(_flat(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: payload}
+
+
+def compare(recorded: list[tuple[float, dict]], replayed: list[tuple[float, dict]]
+            ) -> Divergence | None:
+    """The first difference between two command streams (time, then every field)."""
+    for i, ((tr, pr), (tp, pp)) in enumerate(zip(recorded, replayed)):
+        if abs(tr - tp) > TIME_TOLERANCE_S:
+            return Divergence(i, tr, "t_s", tr, tp)
+        fr, fp = _flat(pr), _flat(pp)
+        for k in sorted(set(fr) | set(fp)):
+            a, b = fr.get(k), fp.get(k)
+            if a != b and not (isinstance(a, float) and isinstance(b, float)
+                               and math.isnan(a) and math.isnan(b)):
+                return Divergence(i, tr, k, a, b)
+    if len(recorded) != len(replayed):
+        i = min(len(recorded), len(replayed))
+        t = (recorded[i] if i < len(recorded) else replayed[i])[0]
+        return Divergence(i, t, "count", len(recorded), len(replayed))
+    return None
+
+
+async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
+    header = log_header(log_path)
+    meta = header.get("meta") or {}
+    if not header.get("config") or not meta.get("mission_text"):
+        raise ReplayError(f"{log_path}: the log has no config or mission to replay with")
+    cfg = cfg_override or Builder(f"{log_path}:config").build(Config, header["config"])
+    with tempfile.TemporaryDirectory() as d:
+        suffix = Path(meta.get("mission_file") or "m.yaml").suffix or ".yaml"
+        mp = Path(d) / f"mission{suffix}"
+        mp.write_text(meta["mission_text"], encoding="utf-8")
+        mission = load_mission(mp, cfg)
+    records = list(read_log(log_path))
+    mocap_rx, link_rx, tx_peers, cmd_records = _split(records)
+    recorded = [(r.t_s, r.payload) for r in cmd_records]
+    mocap_kind, link_kind = meta.get("mocap"), meta.get("link")
+    if mocap_kind not in ("natnet", "vrpn") or link_kind not in ("ardrone", "mavlink"):
+        raise ReplayError(f"{log_path}: cannot replay mocap {mocap_kind!r} / link {link_kind!r}")
+
+    clock = Clock()
+    net: Network = MemoryNetwork()
+    tasks: dict[str, Any] = {}
+    # mocap: one recorded server
+    if not mocap_rx:
+        raise ReplayError(f"{log_path}: no recorded mocap input")
+    mocap_peer = next(iter(mocap_rx))
+    if mocap_kind == "natnet":
+        ch = await net.datagram(_addr(mocap_peer))
+        si = _DatagramStandIn(ch, mocap_rx[mocap_peer], clock)
+        tasks["replay-mocap-listen"], tasks["replay-mocap"] = si.listen, si.play
+    else:
+        stream = _StreamStandIn(mocap_rx[mocap_peer], clock)
+        await net.serve(_addr(mocap_peer), stream.handle)
+    # link: every recorded peer address (AR.Drone: AT and navdata ports)
+    link_peers = set(link_rx) | tx_peers.get("/link/tx", set())
+    for peer in sorted(link_peers):
+        ch = await net.datagram(_addr(peer))
+        si = _DatagramStandIn(ch, link_rx.get(peer, []), clock)
+        tasks[f"replay-link-listen-{peer}"], tasks[f"replay-link-{peer}"] = si.listen, si.play
+    bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
+    source = build_source(MocapChoice(mocap_kind), net, clock, cfg, bodies, _addr(mocap_peer))
+    link = _link_for(link_kind, net, clock, cfg, link_rx, tx_peers)
+    last_input = max([t for v in (*mocap_rx.values(), *link_rx.values()) for t, _ in v],
+                     default=0.0)
+
+    async def deadline() -> None:
+        await clock.sleep_until(last_input + AFTER_LAST_INPUT_S)
+        flight.supervisor.request_abort()
+        await clock.sleep_until(last_input + 2 * AFTER_LAST_INPUT_S)
+        raise _Ended
+
+    tasks["replay-deadline"] = deadline
+    replayed: list[tuple[float, dict]] = []
+
+    def on_snapshot(snap: Snapshot) -> None:
+        assert snap.command is not None
+        replayed.append((snap.t_s, command_payload(snap.command)))
+
+    flight = Flight(cfg, mission, source, link, clock,
+                    flight_timeouts(cfg, mission, meta.get("timeouts_hold_s")), tasks,
+                    on_snapshot)
+    try:
+        await flight.run()
+    except* _Ended:
+        pass
+    replayed = [(t, _roundtrip(p)) for t, p in replayed]
+    return ReplayResult(len(recorded), len(replayed), compare(recorded, replayed))
+
+
+class _Ended(Exception):
+    pass
+
+
+def _roundtrip(payload: dict) -> dict:
+    """What the log would hold for this payload (JSON: tuples become lists, NaN null)."""
+    import json
+
+    from mocapnav.runtime.flightlog import encode_payload
+
+    return json.loads(encode_payload(payload))
+
+
+def _link_for(kind: str, net: Network, clock: Clock, cfg: Config, link_rx: dict,
+              tx_peers: dict) -> Any:
+    from mocapnav.runtime.session import SimSetup
+
+    tx = sorted(tx_peers.get("/link/tx", set()))
+    if kind == "ardrone":
+        nav = next(iter(link_rx), None)
+        at = next((p for p in tx if p != nav), None)
+        if nav is None or at is None:
+            raise ReplayError("the log has no AR.Drone navdata or AT traffic to replay")
+        setup = SimSetup(None, None, {}, at_addr=_addr(at), navdata_addr=_addr(nav))  # type: ignore[arg-type]
+    else:
+        peer = next(iter(link_rx), None) or (tx[0] if tx else None)
+        if peer is None:
+            raise ReplayError("the log has no MAVLink traffic to replay")
+        setup = SimSetup(None, None, {}, mavlink_addr=_addr(peer))  # type: ignore[arg-type]
+    return build_link(LinkChoice(kind), net, clock, cfg, setup)
+
+
+def replay(log_path: Path, cfg: Config | None = None) -> ReplayResult:
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
+        return runner.run(_run(log_path, cfg))

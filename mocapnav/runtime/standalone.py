@@ -1,0 +1,92 @@
+"""``mocapnav sim`` (the simulator alone, serving the standard ports) and ``mocapnav listen``
+(print what a mocap system streams)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import sys
+from collections.abc import Callable
+from typing import TextIO
+
+from mocapnav.adapters.net import Network, SocketNetwork
+from mocapnav.adapters.urls import MocapChoice
+from mocapnav.config import Config
+from mocapnav.core.types import MocapFrame
+from mocapnav.mission import Mission
+from mocapnav.runtime.clock import Clock
+from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.runtime.session import STANDARD_PORTS, build_source, start_simulator
+
+
+async def serve_simulator(cfg: Config, mission: Mission, seed: int, mocap_kind: str,
+                          link_kind: str, host: str, net: Network | None = None,
+                          ports: dict[str, int] | None = None,
+                          on_ready: Callable[[dict], None] | None = None) -> None:
+    """Run the simulator as a peer until cancelled, on ``ports`` (default: the standard ones:
+    NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink 14580)."""
+    clock = Clock()
+    setup = await start_simulator(cfg, mission, seed, clock, net or SocketNetwork(), mocap_kind,
+                                  link_kind, host, ports or STANDARD_PORTS)
+    addrs = {"mocap": setup.mocap_addr, "at": setup.at_addr, "navdata": setup.navdata_addr,
+             "mavlink": setup.mavlink_addr}
+    if on_ready is not None:
+        on_ready({k: v for k, v in addrs.items() if v is not None})
+    async with asyncio.TaskGroup() as tg:
+        for name, factory in setup.tasks.items():
+            tg.create_task(factory(), name=name)  # type: ignore[arg-type]
+
+
+def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:
+    out = []
+    for b in frame.bodies:
+        if as_json:
+            out.append(json.dumps({
+                "name": b.name, "id": b.id, "frame": frame.frame, "t_s": round(frame.t_s, 6),
+                "p_w_m": [round(v, 6) for v in b.p_w_m],
+                "q_wb_xyzw": [round(v, 7) for v in b.q_wb_xyzw],
+                "yaw_w_rad": round(b.yaw_w_rad, 6), "tracking_valid": b.tracking_valid}))
+        else:
+            x, y, z = b.p_w_m
+            out.append(f"{frame.t_s:10.4f}  frame {frame.frame:8d}  {b.name:<16} id {b.id:3d}  "
+                       f"p_w ({x:+.4f}, {y:+.4f}, {z:+.4f}) m  "
+                       f"yaw {math.degrees(b.yaw_w_rad):+7.2f} deg  "
+                       f"{'tracked' if b.tracking_valid else 'NOT TRACKED'}")
+    return out
+
+
+async def listen(cfg: Config, choice: MocapChoice, bodies: list[str] | None, as_json: bool,
+                 count: int | None, out: TextIO = sys.stdout,
+                 net: Network | None = None) -> int:
+    """Print each rigid-body pose received, in the world frame; stop after ``count`` frames."""
+    clock = Clock()
+    names = list(bodies or [])
+    if choice.kind == "vrpn" and choice.device:
+        names = [choice.device, *names]
+    source = build_source(choice, net or SocketNetwork(), clock, cfg, names or [])
+    frames: Mailbox[MocapFrame] = Mailbox("frames")
+    printed = 0
+    task = asyncio.create_task(source.run(frames), name="mocap")
+    seen = 0
+    try:
+        while count is None or printed < count:
+            if task.done():
+                break
+            await frames.wait_newer(seen, 0.5)
+            if frames.version == seen:
+                continue
+            seen = frames.version
+            assert frames.value is not None
+            for line in _pose_line(frames.value, as_json):
+                print(line, file=out, flush=True)
+            printed += 1
+    finally:
+        task.cancel()
+        try:
+            await task
+        except asyncio.CancelledError:
+            pass
+    if task.done() and not task.cancelled() and task.exception() is not None:
+        raise task.exception()  # type: ignore[misc]
+    return 0

@@ -1,0 +1,81 @@
+"""``mocapnav sim`` in one process and ``mocapnav fly`` in another, over real loopback
+datagrams (and TCP for VRPN), exactly as the daemon would fly a lab's drone."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+START_TIMEOUT_S = 20.0
+FLIGHT_TIMEOUT_S = 90.0
+
+
+def _mission(tmp_path: Path) -> Path:
+    m = tmp_path / "hover_short.yaml"
+    m.write_text("name: hover_short\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, "
+                 "hold_s: 2}\non_finish: land\n", encoding="utf-8")
+    return m
+
+
+def _start_sim(mission: Path, mocap: str, link: str) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mocapnav", "sim", "--mission", str(mission), "--mocap", mocap,
+         "--link", link], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + START_TIMEOUT_S
+    lines = []
+    assert proc.stdout is not None
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "fly with:" in line:
+            return proc
+    proc.kill()
+    raise AssertionError("mocapnav sim did not start:\n" + "".join(lines))
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize(("sim_mocap", "sim_link", "mocap_url", "link_url"), [
+    ("natnet", "ardrone", "natnet://127.0.0.1", "ardrone://127.0.0.1"),
+    ("vrpn", "mavlink", "vrpn://drone@tcp://127.0.0.1:3883", "mavlink://udpout:127.0.0.1:14580"),
+], ids=["natnet+ardrone", "vrpn+mavlink"])
+def test_fly_against_a_separate_simulator(tmp_path: Path, sim_mocap: str, sim_link: str,
+                                          mocap_url: str, link_url: str) -> None:
+    mission = _mission(tmp_path)
+    sim = _start_sim(mission, sim_mocap, sim_link)
+    try:
+        summary = tmp_path / "s.json"
+        fly = subprocess.run(
+            [sys.executable, "-m", "mocapnav", "fly", str(mission), "--mocap", mocap_url,
+             "--link", link_url, "--headless", "--summary-json", str(summary),
+             "--log", str(tmp_path / "flight.mcap")],
+            capture_output=True, text=True, cwd=ROOT, timeout=FLIGHT_TIMEOUT_S)
+        assert fly.returncode == 0, fly.stdout + fly.stderr
+        s = json.loads(summary.read_text())
+        assert s["completed"] and s["final_state"] == "landed"
+        assert s["waypoints_reached"] == 1
+        assert s["collisions"] is None          # the daemon has no ground truth of a real peer
+        assert s["mocap_frames"] > 100 * s["duration_s"] * 0.8 or sim_mocap == "vrpn"
+        assert s["mocap_malformed"] == 0
+        assert (tmp_path / "flight.mcap").stat().st_size > 0
+    finally:
+        _stop(sim)
