@@ -136,9 +136,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    from mocapnav.mission import Mission
     from mocapnav.core.navigator import Tolerance, Waypoint
-    from mocapnav.mission import WindSpec
+    from mocapnav.mission import Mission, WindSpec
 
     if args.mission is not None:
         mission = load_mission(args.mission, cfg)

@@ -10,7 +10,7 @@ import asyncio
 
 from mocapnav.adapters.base import DroneLink, MocapSource, VehicleStatus
 from mocapnav.core.tilt import HOVER, TiltParams, velocity_to_tilt
-from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, MocapFrame
+from mocapnav.core.types import LinkAction, LinkCommand, MocapFrame
 from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame

@@ -70,8 +70,7 @@ def parse_mocap(text: str) -> MocapChoice:
             device, rest = rest.split("@", 1)
             if not device:
                 raise ConfigError(f"{arg}: expected a device name before '@' in {text!r}")
-        if rest.startswith("tcp://"):
-            rest = rest[len("tcp://"):]
+        rest = rest.removeprefix("tcp://")
         host, port = _host_port(rest, arg, VRPN_PORT)
         return MocapChoice("vrpn", host, port, device)
     if text.startswith("motive-csv:"):
@@ -90,7 +89,7 @@ def parse_link(text: str) -> LinkChoice:
     if text.startswith("ardrone://"):
         host, _ = _host_port(text[len("ardrone://"):], arg, None)
         return LinkChoice("ardrone", host)
-    rest = text[len("mavlink://"):] if text.startswith("mavlink://") else text
+    rest = text.removeprefix("mavlink://")
     if rest.startswith(("udpin:", "udp:", "tcp:", "serial:", "/dev/")):
         raise ConfigError(f"{arg}: only udpout:HOST:PORT (we send to the vehicle) is supported, "
                           f"got {text!r}")

@@ -65,8 +65,8 @@ def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, fl
     ly = -s * dx + c * dy
     hx = 0.5 * ob.size_m[0]
     hy = 0.5 * ob.size_m[1]
-    ox = lx - (hx if lx > hx else (-hx if lx < -hx else lx))
-    oy = ly - (hy if ly > hy else (-hy if ly < -hy else ly))
+    ox = lx - (hx if lx > hx else (max(lx, -hx)))
+    oy = ly - (hy if ly > hy else (max(ly, -hy)))
     if ox == 0.0 and oy == 0.0:    # inside: leave through the nearest face
         px_in, py_in = hx - abs(lx), hy - abs(ly)
         if px_in < py_in:
@@ -103,8 +103,7 @@ def _repulsion(
     for ob in obstacles:
         ux, uy, dist = surface_offset(px, py, ob)
         d = dist - hull
-        if d < min_clear:
-            min_clear = d
+        min_clear = min(min_clear, d)
         if d >= infl:
             continue
         norm = math.hypot(ux, uy)
@@ -180,8 +179,8 @@ class PotentialField:
         k = 1.0 - p.blend * s
         vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
         lim = p.out_max_mps
-        vx_b = lim if vx_b > lim else (-lim if vx_b < -lim else vx_b)
-        vy_b = lim if vy_b > lim else (-lim if vy_b < -lim else vy_b)
+        vx_b = lim if vx_b > lim else (max(vx_b, -lim))
+        vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
 

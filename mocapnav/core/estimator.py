@@ -47,7 +47,7 @@ class EstimatorParams(Checked):
 class ConstantVelocityKF:
     """The 8-state filter as four 2x2 blocks. Not thread-safe; one per tracked body."""
 
-    __slots__ = ("_a2", "_r", "_p", "_v", "_pp", "_pv", "_vv", "t_s", "initialized")
+    __slots__ = ("_a2", "_p", "_pp", "_pv", "_r", "_v", "_vv", "initialized", "t_s")
 
     def __init__(self, params: EstimatorParams) -> None:
         self._a2 = [a * a for a in params.accel_noise]
@@ -167,7 +167,7 @@ class ConstantVelocityKF:
         return np.array(self._p + self._v)
 
     @property
-    def P(self) -> np.ndarray:  # noqa: N802 - textbook symbol
+    def P(self) -> np.ndarray:
         """Full 8x8 covariance (symmetric)."""
         P = np.zeros((8, 8))
         for i in range(N_AXES):

@@ -34,7 +34,7 @@ class PidGains:
 class Pid:
     """One axis. ``update`` takes the error and the measured rate; time as ``dt_s``."""
 
-    __slots__ = ("gains", "integral", "_e_prev")
+    __slots__ = ("_e_prev", "gains", "integral")
 
     def __init__(self, gains: PidGains) -> None:
         self.gains = gains
@@ -55,10 +55,10 @@ class Pid:
             u = g.kp * error + self.integral - g.kd * rate
             if not ((u >= g.out_max and error > 0.0) or (u <= -g.out_max and error < 0.0)):
                 i = self.integral + g.ki * 0.5 * (error + self._e_prev) * dt_s
-                self.integral = g.i_max if i > g.i_max else (-g.i_max if i < -g.i_max else i)
+                self.integral = g.i_max if i > g.i_max else (max(i, -g.i_max))
         self._e_prev = error
         u = g.kp * error + self.integral - g.kd * rate
-        return g.out_max if u > g.out_max else (-g.out_max if u < -g.out_max else u)
+        return g.out_max if u > g.out_max else (max(u, -g.out_max))
 
 
 class PositionController:
@@ -88,4 +88,4 @@ class PositionController:
 
 
 def _clamp(v: float, limit: float) -> float:
-    return limit if v > limit else (-limit if v < -limit else v)
+    return limit if v > limit else (max(v, -limit))

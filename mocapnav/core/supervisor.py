@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
+from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.navigator import Navigator, NavState
 from mocapnav.core.pid import PositionController
 from mocapnav.core.types import (
@@ -23,7 +24,6 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
 )
-from mocapnav.core.frames import world_to_body_xy
 
 
 class Phase(enum.Enum):

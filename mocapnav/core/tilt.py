@@ -56,9 +56,9 @@ class TiltParams(Checked):
 
 
 def _clamp1(u: float) -> float:
-    if u != u:  # NaN never reaches the drone
+    if math.isnan(u):  # NaN never reaches the drone
         return 0.0
-    return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+    return 1.0 if u > 1.0 else (max(u, -1.0))
 
 
 def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float] | None,

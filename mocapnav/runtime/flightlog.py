@@ -82,10 +82,10 @@ RAW_PACKET_SCHEMA = _obj("mocapnav.RawPacket", {
     "size_bytes": {"type": "integer", "minimum": 0, "description": "length of data, bytes"},
     "data": {"type": "string", "contentEncoding": "base64",
              "description": "the datagram exactly as on the wire, base64"},
-    "t_s": {"type": "number", "description": "when it crossed, daemon clock, s, at full float "
-                                             "precision (the log time is rounded to ns); "
-                                             "replay delivers it at exactly this time"},
-}, optional=("t_s",))
+    "t_wire_s": {"type": "number",
+                 "description": "when it crossed, daemon clock, s, at full float precision "
+                                "(the log time is rounded to ns); replay delivers it then"},
+}, optional=("t_wire_s",))
 
 BODY_SCHEMA = _obj("mocapnav.BodyPose", {
     "name": {"type": "string", "description": "rigid-body name"},
@@ -285,10 +285,12 @@ def truth_payload(sample: TruthLike, v_w_mps: tuple[float, float, float] | None 
     return out
 
 
-def packet_payload(channel: str, data: bytes, meta: Mapping[str, Any]) -> dict[str, Any]:
+def packet_payload(channel: str, data: bytes, meta: Mapping[str, Any],
+                   t_s: float | None = None) -> dict[str, Any]:
     """The /mocap/raw, /link/tx or /link/rx payload of one datagram. ``meta``: ``protocol``
     (required), ``peer`` (``"host:port"`` or a ``(host, port)`` tuple), ``direction``
-    (``"rx"``/``"tx"``; default from the channel)."""
+    (``"rx"``/``"tx"``; default from the channel); ``t_s`` the crossing time at full
+    precision."""
     unknown = set(meta) - _RAW_META_KEYS
     if unknown:
         raise FlightLogError(f"{channel}: unknown packet meta {sorted(unknown)}; expected "
@@ -301,8 +303,11 @@ def packet_payload(channel: str, data: bytes, meta: Mapping[str, Any]) -> dict[s
     direction = meta.get("direction", _RAW_DIRECTION.get(channel, "rx"))
     if direction not in ("rx", "tx"):
         raise FlightLogError(f"{channel}: direction must be 'rx' or 'tx', got {direction!r}")
-    return {"direction": direction, "protocol": str(meta["protocol"]), "peer": str(peer),
-            "size_bytes": len(data), "data": base64.b64encode(data).decode("ascii")}
+    out = {"direction": direction, "protocol": str(meta["protocol"]), "peer": str(peer),
+           "size_bytes": len(data), "data": base64.b64encode(data).decode("ascii")}
+    if t_s is not None:
+        out["t_wire_s"] = t_s
+    return out
 
 
 # -- the writer ---------------------------------------------------------------------------------
@@ -458,9 +463,7 @@ class FlightLog:
         if channel not in RAW_CHANNELS:
             raise FlightLogError(f"{channel} is not a raw-packet channel "
                                  f"({', '.join(sorted(RAW_CHANNELS))})")
-        payload = packet_payload(channel, data, meta)
-        payload["t_s"] = t_s
-        self.write(channel, t_s, payload)
+        self.write(channel, t_s, packet_payload(channel, data, meta, t_s))
 
     # typed conveniences: each logs at the value's own time where it has one
     def frame(self, frame: MocapFrame) -> None:

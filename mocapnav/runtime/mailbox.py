@@ -11,7 +11,7 @@ T = TypeVar("T")
 class Mailbox(Generic[T]):
     """Holds the newest value and its version (0 = nothing yet). Readers wait for a newer one."""
 
-    __slots__ = ("name", "_value", "version", "_waiters")
+    __slots__ = ("_value", "_waiters", "name", "version")
 
     def __init__(self, name: str) -> None:
         self.name = name

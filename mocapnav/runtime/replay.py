@@ -122,7 +122,8 @@ def _split(records: list[LogRecord]) -> tuple[dict, dict, dict, list[LogRecord]]
         if r.channel in ("/mocap/raw", "/link/rx", "/link/tx"):
             if p["direction"] == "rx":
                 target = mocap_rx if r.channel == "/mocap/raw" else link_rx
-                target[p["peer"]].append((p.get("t_s", r.t_s), base64.b64decode(p["data"])))
+                t = p.get("t_wire_s", r.t_s)
+                target[p["peer"]].append((t, base64.b64decode(p["data"])))
             else:
                 tx_peers[r.channel].add(p["peer"])
         elif r.channel == "/command":

@@ -16,9 +16,9 @@ from mocapnav.adapters.net import LOOPBACK, Addr, MemoryNetwork, Network, Socket
 from mocapnav.adapters.simulated import SimArdroneLink, SimMocapSource
 from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.config import Config
-from mocapnav.errors import ConfigError
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
+from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s

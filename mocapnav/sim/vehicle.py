@@ -27,7 +27,6 @@ from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
 
-
 TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
 
 
@@ -228,4 +227,4 @@ class Vehicle:
 
 
 def _clamp(v: float, lim: float) -> float:
-    return lim if v > lim else (-lim if v < -lim else v)
+    return lim if v > lim else (max(v, -lim))

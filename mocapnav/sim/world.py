@@ -117,8 +117,7 @@ class CollisionMonitor:
     def check(self, t_s: float, x: float, y: float, obstacles: Sequence[Obstacle]) -> None:
         for ob in obstacles:
             c = clearance_m(x, y, ob, self.hull_radius_m)
-            if c < self.min_clearance_m:
-                self.min_clearance_m = c
+            self.min_clearance_m = min(self.min_clearance_m, c)
             if c < 0.0:
                 if ob.name not in self._in_contact:
                     self._in_contact.add(ob.name)

@@ -105,7 +105,7 @@ def _write_every_channel(log: FlightLog, t0_s: float = 10.0, n: int = 12) -> lis
         t = t0_s + 0.1 * i + 1e-10 * i  # off the nanosecond grid on purpose
         for channel, data, meta in _packets():
             log.write_bytes(channel, t, data, meta)
-            put(channel, t, fl.packet_payload(channel, data, meta))
+            put(channel, t, fl.packet_payload(channel, data, meta, t))
         frame = _frame(t, 1 + i % 2)
         log.frame(frame)
         put("/mocap/frame", frame.t_s, fl.frame_payload(frame))
