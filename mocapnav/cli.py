@@ -83,6 +83,7 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--missions", type=Path, default=Path("missions/thesis"),
                      help="directory of the experiment missions")
     exp.add_argument("--config", type=Path)
+    exp.add_argument("--no-log", action="store_true", help="no flight logs (OUT/logs/*.mcap)")
     return p
 
 
@@ -240,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
             from mocapnav.experiments import run_all
 
             return run_all(args.missions, args.out, load_config(args.config), args.seed,
-                           args.only)
+                           args.only, flight_logs=not args.no_log)
         return _cmd_fly(args)
     except ConfigError as e:
         print(f"mocapnav: error: {e}", file=sys.stderr)

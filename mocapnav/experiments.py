@@ -223,17 +223,23 @@ JUDGES: dict[str, Callable[[Outcome], list[Check]]] = {
 }
 
 
-def run_experiment(path: Path, cfg: Config, seed: int) -> Outcome:
+def run_experiment(path: Path, cfg: Config, seed: int, log_path: Path | None = None
+                   ) -> Outcome:
+    """Fly one experiment on the simulated clock, codecs in the loop (NatNet + AR.Drone)."""
     mission = load_mission(path, cfg)
     rec = Recorder()
-    result = fly_simulated(cfg, mission, fast=True, seed=seed, on_snapshot=rec)
+    result = fly_simulated(cfg, mission, fast=True, seed=seed, on_snapshot=rec,
+                           log_path=log_path)
     o = Outcome(path.stem, mission, result, rec, [], {})
     o.checks = JUDGES.get(path.stem, _mission_checks)(o)
     return o
 
 
 def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
-            only: Sequence[str] | None = None, log: Callable[[str], None] = print) -> int:
+            only: Sequence[str] | None = None, log: Callable[[str], None] = print,
+            flight_logs: bool = True) -> int:
+    """Fly the experiments, write the report; 0 when every criterion passes. With
+    ``flight_logs`` each flight's MCAP log goes to ``out/logs/NAME.mcap``."""
     names = list(only) if only else list(JUDGES)
     unknown = [n for n in names if not (mission_dir / f"{n}.yaml").exists()]
     if unknown:
@@ -243,7 +249,8 @@ def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
     out.mkdir(parents=True, exist_ok=True)
     outcomes = []
     for n in names:
-        o = run_experiment(mission_dir / f"{n}.yaml", cfg, seed)
+        lp = out / "logs" / f"{n}.mcap" if flight_logs else None
+        o = run_experiment(mission_dir / f"{n}.yaml", cfg, seed, lp)
         outcomes.append(o)
         log(f"{n}: {'pass' if o.passed else 'FAIL'}  " +
             "; ".join(f"{c.metric} {c.measured if not isinstance(c.measured, float) else round(c.measured, 4)}"

@@ -1,0 +1,37 @@
+"""The thesis's experiments, flown with the codecs in the loop and judged against the
+simulator's ground truth: every criterion must pass."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mocapnav.cli import main
+from mocapnav.experiments import JUDGES
+from mocapnav.logtools import read_log
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_all_experiments_pass(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    code = main(["experiments", "--out", str(out), "--missions", str(ROOT / "missions/thesis")])
+    metrics = json.loads((out / "metrics.json").read_text())
+    failed = {n: [c for c in m["checks"] if not c["passed"]] for n, m in metrics.items()
+              if not m["passed"]}
+    assert code == 0, failed
+    assert set(metrics) == set(JUDGES)
+    report = (out / "report.md").read_text()
+    assert "| hover_60s | RMS 3-D position error (m) | <= 0.02 |" in report
+    assert "**FAIL**" not in report
+    # each flight left its log, readable to the end
+    log = out / "logs" / "occlusion_2s.mcap"
+    channels = {r.channel for r in read_log(log)}
+    assert {"/mocap/raw", "/link/tx", "/link/rx", "/estimate", "/command", "/truth",
+            "/summary"} <= channels
+
+
+def test_only_and_unknown_names(tmp_path: Path, capsys) -> None:
+    assert main(["experiments", "--out", str(tmp_path), "--only", "nope",
+                 "--missions", str(ROOT / "missions/thesis")]) == 2
+    assert "--only: no mission nope" in capsys.readouterr().err
