@@ -154,7 +154,7 @@ def _hover(o: Outcome) -> list[Check]:
             Check("RMS 3-D position error (m)", f"<= {HOVER_RMS_M}", rms, rms <= HOVER_RMS_M),
             Check("max 3-D position error (m)", f"<= {HOVER_MAX_M}", float(d.max()),
                   float(d.max()) <= HOVER_MAX_M),
-            Check("max |yaw error| (rad)", f"<= {HOVER_YAW_RAD}", float(yaw_err.max()),
+            Check("max abs yaw error (rad)", f"<= {HOVER_YAW_RAD}", float(yaw_err.max()),
                   float(yaw_err.max()) <= HOVER_YAW_RAD)]
 
 

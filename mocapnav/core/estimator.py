@@ -30,7 +30,7 @@ from mocapnav.core.types import Estimate
 
 N_AXES = 4
 YAW = 3
-VELOCITY_BIAS_TAU_S = 1.0  # the vehicle's velocity bias drifts over seconds (optical flow)
+VELOCITY_BIAS_TAU_S = 0.7  # optical-flow bias: learnt over ~10 demo navdata packets (15 Hz)
 
 
 @dataclass(frozen=True, slots=True)
