@@ -9,6 +9,8 @@ drone:
 
 mocap:
   up_axis: y                 # Motive streams Y-up by default; z if its stream is set to Z-up
+  natnet_multicast_group: null   # unicast (recommended); Motive's multicast: 239.255.42.99
+  natnet_data_port: 1511     # the multicast data port
 
 estimator:                   # constant-velocity Kalman filter, one per tracked body
   # White-acceleration process noise. The thesis used 0.2 m/s^2 and 0.1 rad/s^2; the AR.Drone

@@ -35,6 +35,8 @@ class MocapConfig(Checked):
     """How the mocap system streams: Motive's default is Y-up (converted to Z-up on receipt)."""
 
     up_axis: Literal["y", "z"] = "y"
+    natnet_multicast_group: str | None = None   # e.g. 239.255.42.99 (Motive's); None: unicast
+    natnet_data_port: int = num(1511, gt=0, lt=65536)
 
 
 @dataclass(frozen=True, slots=True)

@@ -68,6 +68,11 @@ class DatagramChannel(abc.ABC):
     def recv_nowait(self) -> tuple[bytes, Addr] | None:
         return self._rx.popleft() if self._rx else None
 
+    def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
+        """Join an IPv4 multicast group on the interface with address ``iface``; False when
+        the channel has no kernel socket (in memory, a group is just an address)."""
+        return False
+
     def close(self) -> None:
         self.closed = True
         w = self._waiter
@@ -144,6 +149,14 @@ class _SocketDatagram(DatagramChannel):
     def send(self, data: bytes, addr: Addr) -> None:
         if self.transport is not None and not self.closed:
             self.transport.sendto(data, addr)
+
+    def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
+        sock = self.transport.get_extra_info("socket") if self.transport is not None else None
+        if sock is None:
+            return False
+        mreq = socket.inet_aton(group) + socket.inet_aton(iface)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
+        return True
 
     def close(self) -> None:
         super().close()
@@ -397,6 +410,9 @@ class _TapDatagram(DatagramChannel):
         if got is not None:
             self._tap("rx", got[0], got[1])
         return got
+
+    def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
+        return self._inner.join_multicast(group, iface)
 
     @property
     def dropped(self) -> int:  # type: ignore[override]

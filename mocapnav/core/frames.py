@@ -44,6 +44,19 @@ def yup_to_zup_quat(
     return (qx, -qz, qy, qw)
 
 
+def zup_to_yup_position(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Z-up world back to Motive Y-up (the simulator's endpoints): the inverse rotation,
+    p_mc = (x, z, -y)."""
+    return (x, z, -y)
+
+
+def zup_to_yup_quat(
+    qx: float, qy: float, qz: float, qw: float
+) -> tuple[float, float, float, float]:
+    """Inverse of :func:`yup_to_zup_quat`: (qx, qz, -qy, qw)."""
+    return (qx, qz, -qy, qw)
+
+
 def world_to_body_xy(vx_w: float, vy_w: float, yaw_rad: float) -> tuple[float, float]:
     """Rotate a horizontal world vector into the body frame: [x_b, y_b] = R(-yaw) [x_w, y_w]."""
     c = math.cos(yaw_rad)

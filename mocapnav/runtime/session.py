@@ -181,7 +181,10 @@ def build_source(choice: MocapChoice, net: Network, clock: Clock, cfg: Config,
         from mocapnav.adapters.natnet import NatNetSource
 
         host, port = addr if addr else (choice.host, choice.port)
-        return NatNetSource(net, clock, host, bodies, command_port=port, up_axis=up)
+        m = cfg.mocap
+        return NatNetSource(net, clock, host, bodies, command_port=port, up_axis=up,
+                            multicast_group=None if addr else m.natnet_multicast_group,
+                            data_port=m.natnet_data_port)
     if choice.kind == "vrpn":
         from mocapnav.adapters.vrpn import VrpnSource
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
+from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
 from mocapnav.core.types import BodyPose
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame
@@ -67,16 +68,6 @@ class _Client:
     addr: Addr
     last_heard_s: float
 
-
-def zup_to_yup_position(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Z-up world position to Motive Y-up: the inverse of ``yup_to_zup_position``."""
-    return (x, z, -y)
-
-
-def zup_to_yup_quat(qx: float, qy: float, qz: float, qw: float
-                    ) -> tuple[float, float, float, float]:
-    """Z-up world attitude to Motive Y-up: the inverse of ``yup_to_zup_quat``."""
-    return (qx, qz, -qy, qw)
 
 
 class NatNetServerEndpoint:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 from mocapnav.adapters.net import LOOPBACK, Addr, ByteStream, NetError, Network, Server
 from mocapnav.codecs.vrpn import VrpnError, VrpnServer
+from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame
 
@@ -47,16 +48,6 @@ class EndpointStats:
     malformed: int = 0     # clients dropped for sending bytes no VRPN peer sends
     reports: int = 0       # Pos_Quat reports queued, summed over clients
 
-
-def zup_to_yup_position(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Z-up world to Motive Y-up (inverse of ``frames.yup_to_zup_position``): (x, z, -y)."""
-    return (x, z, -y)
-
-
-def zup_to_yup_quat(qx: float, qy: float, qz: float, qw: float
-                    ) -> tuple[float, float, float, float]:
-    """Z-up world attitude to Motive Y-up (inverse of ``frames.yup_to_zup_quat``)."""
-    return (qx, qz, -qy, qw)
 
 
 class _Client:
