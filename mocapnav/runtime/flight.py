@@ -24,7 +24,14 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
-from mocapnav.core.supervisor import ExitReason, Phase, Supervisor, SupervisorOutput, Timeouts
+from mocapnav.core.supervisor import (
+    Event,
+    ExitReason,
+    Phase,
+    Supervisor,
+    SupervisorOutput,
+    Timeouts,
+)
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
@@ -101,6 +108,7 @@ class Flight:
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
         self._vehicle_v_t_s = -math.inf
+        self._last_mode: DroneMode | None = None
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -165,6 +173,9 @@ class Flight:
             seen = self.estimates.version
             now = self.clock.now_s()
             mode = self.link.status.mode
+            if mode is not self._last_mode:
+                sup.events.append(Event(now, "vehicle_mode", mode.value))
+                self._last_mode = mode
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles())
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \

@@ -175,7 +175,8 @@ async def start_simulator(cfg: Config, mission: Mission, seed: int, clock: Clock
 
 
 def build_source(choice: MocapChoice, net: Network, clock: Clock, cfg: Config,
-                 bodies: list[str], addr: Addr | None = None) -> MocapSource:
+                 bodies: list[str] | None, addr: Addr | None = None) -> MocapSource:
+    """The mocap adapter for ``choice`` (``bodies`` None: every body the system names)."""
     up = cfg.mocap.up_axis
     if choice.kind == "natnet":
         from mocapnav.adapters.natnet import NatNetSource

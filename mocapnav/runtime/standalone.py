@@ -64,7 +64,7 @@ async def listen(cfg: Config, choice: MocapChoice, bodies: list[str] | None, as_
     names = list(bodies or [])
     if choice.kind == "vrpn" and choice.device:
         names = [choice.device, *names]
-    source = build_source(choice, net or SocketNetwork(), clock, cfg, names or [])
+    source = build_source(choice, net or SocketNetwork(), clock, cfg, names or None)
     frames: Mailbox[MocapFrame] = Mailbox("frames")
     printed = 0
     task = asyncio.create_task(source.run(frames), name="mocap")

@@ -79,3 +79,41 @@ def test_fly_against_a_separate_simulator(tmp_path: Path, sim_mocap: str, sim_li
         assert (tmp_path / "flight.mcap").stat().st_size > 0
     finally:
         _stop(sim)
+
+
+def test_listen_prints_the_simulators_poses(tmp_path: Path) -> None:
+    sim = _start_sim(_mission(tmp_path), "natnet", "ardrone")
+    try:
+        out = subprocess.run(
+            [sys.executable, "-m", "mocapnav", "listen", "--mocap", "natnet://127.0.0.1",
+             "--json", "--count", "5"], capture_output=True, text=True, cwd=ROOT, timeout=30)
+        assert out.returncode == 0, out.stderr
+        lines = [json.loads(x) for x in out.stdout.splitlines()]
+        assert len(lines) >= 5
+        for rec in lines:
+            assert set(rec) >= {"name", "id", "frame", "t_s", "p_w_m", "q_wb_xyzw", "yaw_w_rad",
+                                "tracking_valid"}
+        drone = [r for r in lines if r["name"] == "drone"]
+        assert drone and drone[0]["id"] == 1 and drone[0]["tracking_valid"]
+        # on the ground at the origin, in the Z-up world frame (the wire carried Y-up)
+        assert abs(drone[0]["p_w_m"][2]) < 0.01 and abs(drone[0]["p_w_m"][0]) < 0.01
+        frames = [r["frame"] for r in drone]
+        assert frames == sorted(frames) and len(set(frames)) == len(frames)
+    finally:
+        _stop(sim)
+
+
+def test_listen_a_motive_csv_take(capsys) -> None:
+    from mocapnav.cli import main
+
+    take = ROOT / "tests" / "fixtures" / "motive-csv" / "units_mm.csv"
+    assert main(["listen", "--mocap", f"motive-csv:{take}", "--json", "--count", "3"]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(lines) >= 3 and all(len(r["p_w_m"]) == 3 for r in lines)
+
+
+def test_listen_refuses_a_bare_protocol(capsys) -> None:
+    from mocapnav.cli import main
+
+    assert main(["listen", "--mocap", "natnet"]) == 2
+    assert "listen needs a URL with a host" in capsys.readouterr().err
