@@ -415,12 +415,9 @@ class _TapDatagram(DatagramChannel):
         return self._inner.join_multicast(group, iface)
 
     @property
-    def dropped(self) -> int:  # type: ignore[override]
-        return self._inner.dropped
-
-    @dropped.setter
-    def dropped(self, value: int) -> None:
-        pass
+    def inner(self) -> DatagramChannel:
+        """The tapped channel (its ``dropped`` counts overflowed datagrams)."""
+        return self._inner
 
     def close(self) -> None:
         self.closed = True
