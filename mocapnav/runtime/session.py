@@ -1,4 +1,4 @@
-"""Assemble and run one flight against the built-in simulator; produce the summary."""
+"""Assemble and run one flight (the built-in simulator or a lab's systems); its summary."""
 
 from __future__ import annotations
 
