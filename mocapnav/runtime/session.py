@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import gc
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -268,6 +269,9 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
                         setup.tasks if setup else None, on_snapshot, log)
         if on_start is not None:
             on_start(flight)
+        # everything built so far lives for the whole flight: keep the cyclic collector from
+        # rescanning it (a gen-2 pass over it was a 15-23 ms stall in bench/loop_latency.py)
+        gc.freeze()
         await flight.run()
         result = FlightResult(flight, setup.sim if setup else None, mission)
     except BaseException:
