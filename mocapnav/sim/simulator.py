@@ -136,8 +136,8 @@ class Simulator:
         m = self.mocap
         rng = self.rng
         v = self.vehicle
-        bias = self.bias.step(self.period_s)
-        noise = rng.standard_normal(4)
+        bias = self.bias.step(self.period_s).tolist()
+        noise = rng.standard_normal(4).tolist()   # Python floats: the core runs faster on them
         occluded_mode = None
         for occ in self.scenario.occlusions:
             if occ.covers(t):
