@@ -664,13 +664,16 @@ def test_encoder_misuse_raises_codec_error(name: str) -> None:
 
 
 def test_module_stays_sans_io() -> None:
-    tree = ast.parse(Path(mv.__file__).read_text(encoding="utf-8"))
+    """Every module of the codec package (it may be a package or one module)."""
+    root = Path(mv.__file__)
+    files = sorted(root.parent.rglob("*.py")) if root.name == "__init__.py" else [root]
     imported: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module)
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                imported.add(node.module)
     roots = {name.split(".")[0] for name in imported}
     assert not roots & {"asyncio", "socket", "time", "yaml", "rich", "select", "threading"}
     assert not any("mavutil" in name for name in imported)

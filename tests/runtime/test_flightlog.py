@@ -710,7 +710,9 @@ def test_a_simulated_flight_logs_and_reads_back(tmp_path: Path) -> None:
     log.close(result.summary())
     records = list(read_log(path))
     kinds = [r.payload["kind"] for r in records if r.channel == "/event"]
-    assert kinds[0] == "phase:takeoff" and kinds[-1] == "phase:done"
+    phases = [k for k in kinds if k.startswith("phase:")]
+    assert phases[0] == "phase:takeoff" and phases[-1] == "phase:done"
+    assert "vehicle_mode" in kinds                 # the vehicle's own mode changes are events
     assert records[-1].channel == "/summary"
     assert records[-1].payload["flight"]["mission"] == mission.name
     sample = records[::17] + [r for r in records if r.channel in ("/event", "/summary")]

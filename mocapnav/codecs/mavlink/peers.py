@@ -1,0 +1,358 @@
+"""The two sides mocapnav speaks: :class:`CompanionEndpoint` (ground station or companion
+computer) and :class:`VehicleEndpoint` (the simulator as a PX4 quadrotor).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Final
+
+from pymavlink.dialects.v20 import common as mavcommon
+
+from mocapnav.codecs.mavlink.constants import (
+    _MODE_FLAG_ARMED,
+    _MODE_FLAG_CUSTOM,
+    _UINT16_MAX,
+    FORCE_ARM_MAGIC,
+    TYPE_MASK_VELOCITY_YAW_RATE,
+    CompanionKind,
+    LandedState,
+    MavCmd,
+    MavFrame,
+    MavlinkCodecError,
+    Vec3,
+)
+from mocapnav.codecs.mavlink.endpoint import (
+    MavlinkEndpoint,
+    _check_id,
+    _covariance,
+    _floats,
+    _int_in,
+    _unit_quat_xyzw,
+    _vec3,
+)
+from mocapnav.codecs.mavlink.frames import (
+    enu_to_ned,
+    euler_enu_to_ned,
+    euler_from_quat_wxyz,
+    flu_to_frd,
+    quat_enu_to_ned,
+    yaw_enu_to_ned,
+)
+
+
+class CompanionEndpoint(MavlinkEndpoint):
+    """Our side (ground station or companion computer) of a link to a PX4/ArduPilot vehicle.
+
+    ``target_system``/``target_component`` address commands and setpoints; set them from the
+    vehicle's heartbeat once seen. Onboard use: ``kind=ONBOARD_CONTROLLER, component_id=191``.
+    """
+
+    def __init__(
+        self,
+        system_id: int = 255,
+        component_id: int = 190,
+        *,
+        kind: CompanionKind = CompanionKind.GCS,
+        target_system: int = 1,
+        target_component: int = 1,
+    ) -> None:
+        super().__init__(system_id, component_id)
+        self.kind = CompanionKind(kind)
+        self.target_system = _check_id("target_system", target_system, 0)
+        self.target_component = _check_id("target_component", target_component, 0)
+
+    def encode_heartbeat(self) -> bytes:
+        """HEARTBEAT: type GCS (6) or onboard controller (18), autopilot invalid (8)."""
+        return self._emit(
+            self._tx.heartbeat_encode(
+                int(self.kind), mavcommon.MAV_AUTOPILOT_INVALID, 0, 0, mavcommon.MAV_STATE_ACTIVE
+            )
+        )
+
+    def encode_att_pos_mocap(
+        self,
+        t_s: float,
+        p_w_m: Sequence[float],
+        q_wb_xyzw: Sequence[float],
+        covariance: Sequence[float] | None = None,
+    ) -> bytes:
+        """ATT_POS_MOCAP of a world-ENU/body-FLU pose; ``t_s`` becomes time_usec.
+
+        ``covariance`` is the 21-element upper triangle in NED/FRD; None sends NaN first
+        (unknown).
+        """
+        q_ned = quat_enu_to_ned(_unit_quat_xyzw(q_wb_xyzw, "q_wb_xyzw"))
+        x, y, z = enu_to_ned(_vec3(p_w_m, "p_w_m"))
+        return self._emit(
+            self._tx.att_pos_mocap_encode(
+                _int_in(t_s, "t_s", 0, 2**64 - 1, 1e6),
+                list(q_ned),
+                x,
+                y,
+                z,
+                _covariance(covariance),
+            )
+        )
+
+    def encode_vision_position_estimate(
+        self,
+        t_s: float,
+        p_w_m: Sequence[float],
+        q_wb_xyzw: Sequence[float],
+        covariance: Sequence[float] | None = None,
+        reset_counter: int = 0,
+    ) -> bytes:
+        """VISION_POSITION_ESTIMATE of a world-ENU/body-FLU pose (NED/FRD Euler on the wire)."""
+        q_ned = quat_enu_to_ned(_unit_quat_xyzw(q_wb_xyzw, "q_wb_xyzw"))
+        roll, pitch, yaw = euler_from_quat_wxyz(q_ned)
+        x, y, z = enu_to_ned(_vec3(p_w_m, "p_w_m"))
+        return self._emit(
+            self._tx.vision_position_estimate_encode(
+                _int_in(t_s, "t_s", 0, 2**64 - 1, 1e6),
+                x,
+                y,
+                z,
+                roll,
+                pitch,
+                yaw,
+                _covariance(covariance),
+                _int_in(reset_counter, "reset_counter", 0, 255),
+            )
+        )
+
+    def _velocity_target(
+        self, frame: MavFrame, v_ned: Vec3, yaw_rate_radps: float, t_boot_s: float
+    ) -> bytes:
+        (rate,) = _floats((yaw_rate_radps,), 1, "yaw_rate_radps")
+        return self._emit(
+            self._tx.set_position_target_local_ned_encode(
+                _int_in(t_boot_s, "t_boot_s", 0, 2**32 - 1, 1e3),
+                self.target_system,
+                self.target_component,
+                int(frame),
+                TYPE_MASK_VELOCITY_YAW_RATE,
+                0.0,
+                0.0,
+                0.0,
+                *v_ned,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                -rate,
+            )
+        )
+
+    def encode_velocity_body(
+        self, v_b_mps: Sequence[float], yaw_rate_radps: float = 0.0, t_boot_s: float = 0.0
+    ) -> bytes:
+        """SET_POSITION_TARGET_LOCAL_NED, frame BODY_NED (8): body FLU velocity (m/s) and yaw
+        rate about z up (rad/s); sent as FRD velocity and NED yaw rate, type_mask 1479."""
+        return self._velocity_target(
+            MavFrame.BODY_NED, flu_to_frd(_vec3(v_b_mps, "v_b_mps")), yaw_rate_radps, t_boot_s
+        )
+
+    def encode_velocity_world(
+        self, v_w_mps: Sequence[float], yaw_rate_radps: float = 0.0, t_boot_s: float = 0.0
+    ) -> bytes:
+        """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED (1): world ENU velocity (m/s) and
+        yaw rate about z up (rad/s); sent as NED, type_mask 1479."""
+        return self._velocity_target(
+            MavFrame.LOCAL_NED, enu_to_ned(_vec3(v_w_mps, "v_w_mps")), yaw_rate_radps, t_boot_s
+        )
+
+    def encode_command_long(
+        self, command: int, params: Sequence[float] = (), confirmation: int = 0
+    ) -> bytes:
+        """COMMAND_LONG to the target; ``params`` are param1.., missing ones are 0."""
+        values = _floats(params, len(params), "params", finite=False) if params else ()
+        if len(values) > 7:
+            raise MavlinkCodecError(f"params: at most 7, got {len(values)}")
+        padded = list(values) + [0.0] * (7 - len(values))
+        return self._emit(
+            self._tx.command_long_encode(
+                self.target_system,
+                self.target_component,
+                _int_in(command, "command", 0, 65535),
+                _int_in(confirmation, "confirmation", 0, 255),
+                *padded,
+            )
+        )
+
+    def encode_arm(self, arm: bool, *, force: bool = False) -> bytes:
+        """COMPONENT_ARM_DISARM (400): param1 1 to arm, 0 to disarm; ``force`` skips checks."""
+        return self.encode_command_long(
+            MavCmd.COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, FORCE_ARM_MAGIC if force else 0.0)
+        )
+
+    def encode_takeoff(self, altitude_m: float = math.nan) -> bytes:
+        """NAV_TAKEOFF (22) with param7 = ``altitude_m``: ArduCopter reads metres above home,
+        PX4 metres AMSL (NaN: its default takeoff altitude). Yaw (param4) NaN: keep heading."""
+        return self.encode_command_long(
+            MavCmd.NAV_TAKEOFF, (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, altitude_m)
+        )
+
+    def encode_land(self) -> bytes:
+        """NAV_LAND (21) where the vehicle is."""
+        return self.encode_command_long(MavCmd.NAV_LAND, (0.0, 0.0, 0.0, math.nan))
+
+    def encode_set_mode_px4(self, main_mode: int, sub_mode: int = 0) -> bytes:
+        """DO_SET_MODE (176) for PX4: param1 custom-mode flag, param2 main mode (6 = OFFBOARD,
+        i.e. custom_mode 6 << 16 in heartbeats), param3 sub mode."""
+        return self.encode_command_long(
+            MavCmd.DO_SET_MODE,
+            (
+                float(_MODE_FLAG_CUSTOM),
+                _int_in(main_mode, "main_mode", 0, 255),
+                _int_in(sub_mode, "sub_mode", 0, 255),
+            ),
+        )
+
+    def encode_set_mode_ardupilot(self, custom_mode: int) -> bytes:
+        """DO_SET_MODE (176) for ArduPilot: param1 custom-mode flag, param2 mode number
+        (Copter GUIDED 4, LAND 9)."""
+        return self.encode_command_long(
+            MavCmd.DO_SET_MODE,
+            (float(_MODE_FLAG_CUSTOM), _int_in(custom_mode, "custom_mode", 0, 2**24)),
+        )
+
+
+#: Capabilities the simulated vehicle announces in AUTOPILOT_VERSION.
+SIM_CAPABILITIES: Final = (
+    mavcommon.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavcommon.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavcommon.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+)
+
+
+class VehicleEndpoint(MavlinkEndpoint):
+    """The simulator's side: speaks as a PX4 quadrotor autopilot."""
+
+    def __init__(self, system_id: int = 1, component_id: int = 1) -> None:
+        super().__init__(system_id, component_id)
+
+    def encode_heartbeat(
+        self, custom_mode: int, armed: bool, system_status: int | None = None
+    ) -> bytes:
+        """HEARTBEAT: quadrotor, autopilot PX4, base_mode custom-mode-enabled (+ armed);
+        ``system_status`` defaults to ACTIVE when armed, STANDBY otherwise."""
+        base_mode = _MODE_FLAG_CUSTOM | (_MODE_FLAG_ARMED if armed else 0)
+        if system_status is None:
+            system_status = mavcommon.MAV_STATE_ACTIVE if armed else mavcommon.MAV_STATE_STANDBY
+        return self._emit(
+            self._tx.heartbeat_encode(
+                mavcommon.MAV_TYPE_QUADROTOR,
+                mavcommon.MAV_AUTOPILOT_PX4,
+                base_mode,
+                _int_in(custom_mode, "custom_mode", 0, 2**32 - 1),
+                system_status,
+            )
+        )
+
+    def encode_local_position_ned(
+        self, t_boot_s: float, p_w_m: Sequence[float], v_w_mps: Sequence[float]
+    ) -> bytes:
+        """LOCAL_POSITION_NED of a world-ENU position (m) and velocity (m/s)."""
+        p = enu_to_ned(_vec3(p_w_m, "p_w_m"))
+        v = enu_to_ned(_vec3(v_w_mps, "v_w_mps"))
+        return self._emit(
+            self._tx.local_position_ned_encode(
+                _int_in(t_boot_s, "t_boot_s", 0, 2**32 - 1, 1e3), *p, *v
+            )
+        )
+
+    def encode_attitude(
+        self,
+        t_boot_s: float,
+        roll_rad: float,
+        pitch_rad: float,
+        yaw_w_rad: float,
+        omega_b_radps: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> bytes:
+        """ATTITUDE of ENU/FLU ZYX Euler angles (rad) and FLU body rates (rad/s)."""
+        r, p, y = _floats((roll_rad, pitch_rad, yaw_w_rad), 3, "roll/pitch/yaw")
+        return self._emit(
+            self._tx.attitude_encode(
+                _int_in(t_boot_s, "t_boot_s", 0, 2**32 - 1, 1e3),
+                *euler_enu_to_ned(r, p, y),
+                *flu_to_frd(_vec3(omega_b_radps, "omega_b_radps")),
+            )
+        )
+
+    def encode_sys_status(self, remaining_pct: int | None, voltage_v: float | None = None) -> bytes:
+        """SYS_STATUS carrying only battery remaining (%, None: -1) and voltage (V, None: not
+        sent)."""
+        remaining = -1 if remaining_pct is None else _int_in(remaining_pct, "remaining_pct", 0, 100)
+        voltage = (
+            _UINT16_MAX
+            if voltage_v is None
+            else _int_in(voltage_v, "voltage_v", 0, _UINT16_MAX - 1, 1e3)
+        )
+        return self._emit(
+            self._tx.sys_status_encode(0, 0, 0, 0, voltage, -1, remaining, 0, 0, 0, 0, 0, 0)
+        )
+
+    def encode_extended_sys_state(self, landed_state: LandedState) -> bytes:
+        """EXTENDED_SYS_STATE with the landed state (VTOL state undefined)."""
+        return self._emit(
+            self._tx.extended_sys_state_encode(
+                mavcommon.MAV_VTOL_STATE_UNDEFINED, _int_in(landed_state, "landed_state", 0, 255)
+            )
+        )
+
+    def encode_global_position_int(
+        self,
+        t_boot_s: float,
+        lat_deg: float,
+        lon_deg: float,
+        alt_amsl_m: float,
+        relative_alt_m: float,
+        v_w_mps: Sequence[float],
+        yaw_w_rad: float | None,
+    ) -> bytes:
+        """GLOBAL_POSITION_INT: degrees -> degE7, m -> mm, ENU m/s -> NED cm/s, ENU yaw ->
+        heading cdeg (None: unknown)."""
+        vx, vy, vz = (
+            _int_in(c, "v_w_mps", -32768, 32767, 100.0)
+            for c in enu_to_ned(_vec3(v_w_mps, "v_w_mps"))
+        )
+        if yaw_w_rad is None:
+            hdg = _UINT16_MAX
+        else:
+            yaw_ned = yaw_enu_to_ned(_floats((yaw_w_rad,), 1, "yaw_w_rad")[0])
+            hdg = round(math.degrees(yaw_ned) % 360.0 * 100.0) % 36000
+        return self._emit(
+            self._tx.global_position_int_encode(
+                _int_in(t_boot_s, "t_boot_s", 0, 2**32 - 1, 1e3),
+                _int_in(lat_deg, "lat_deg", -900_000_000, 900_000_000, 1e7),
+                _int_in(lon_deg, "lon_deg", -1_800_000_000, 1_800_000_000, 1e7),
+                _int_in(alt_amsl_m, "alt_amsl_m", -(2**31), 2**31 - 1, 1e3),
+                _int_in(relative_alt_m, "relative_alt_m", -(2**31), 2**31 - 1, 1e3),
+                vx,
+                vy,
+                vz,
+                hdg,
+            )
+        )
+
+    def encode_autopilot_version(
+        self, flight_sw_version: int = 0, uid: int = 0, capabilities: int = SIM_CAPABILITIES
+    ) -> bytes:
+        """AUTOPILOT_VERSION, which MAVSDK keeps asking for until it gets one."""
+        return self._emit(
+            self._tx.autopilot_version_encode(
+                _int_in(capabilities, "capabilities", 0, 2**64 - 1),
+                _int_in(flight_sw_version, "flight_sw_version", 0, 2**32 - 1),
+                0,
+                0,
+                0,
+                [0] * 8,
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
+                _int_in(uid, "uid", 0, 2**64 - 1),
+            )
+        )
