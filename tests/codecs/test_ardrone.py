@@ -63,13 +63,15 @@ def test_error_is_a_codec_error() -> None:
 
 
 def test_module_imports_no_io_or_clock() -> None:
-    tree = ast.parse(Path(ardrone.__file__).read_text(encoding="utf-8"))
+    root = Path(ardrone.__file__)
+    files = sorted(root.parent.rglob("*.py")) if root.name == "__init__.py" else [root]
     imported: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {alias.name.split(".")[0] for alias in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module.split(".")[0])
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                imported.add(node.module.split(".")[0])
     assert imported, "the import walk found nothing: the check would be vacuous"
     assert not imported & {"asyncio", "socket", "time", "yaml", "rich", "select"}
 

@@ -12,7 +12,8 @@ import pytest
 
 import mocapnav
 
-BANNED = frozenset({"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"})
+BANNED = frozenset({"asyncio", "socket", "time", "yaml", "rich", "selectors", "select",
+                    "threading"})
 PACKAGE_DIR = Path(mocapnav.__file__).resolve().parent
 PURE_DIRS = ("core", "codecs")
 

@@ -1,0 +1,111 @@
+"""Parrot AR.Drone 2.0 codec: AT commands (to the drone) and navdata (from the drone).
+
+Sans-I/O: commands in -> bytes out, bytes in -> frozen events out. The caller owns the UDP
+sockets (AT commands to drone port 5556, navdata from drone port 5554) and the clock. Both
+directions are here, so the simulator can play the drone with the same code the link uses.
+
+AT commands are ASCII, ``AT*NAME=<seq>[,arg...]`` each ended by CR (0x0D). Floats travel as
+their float32 bit pattern read as a little-endian int32, printed signed. Navdata is
+little-endian: a 16-byte header, then options ``uint16 tag, uint16 size`` (size counts the
+4-byte option header), last a checksum option. Values stay in the drone's own body frame
+(front-right-down signs); only units are converted to SI here.
+
+Every failure on any input, local misuse or remote garbage, raises :class:`ArdroneError`.
+
+The package: :mod:`.common` (ports, limits, the error, argument checks, :class:`PcmdCommand`),
+:mod:`.at_encoder` (:class:`AtEncoder`, :func:`pack_datagrams`), :mod:`.at_decoder` (the
+:class:`AtCommand` events and :class:`AtDecoder`) and :mod:`.navdata` (navdata packets, their
+decoder, encoder and :class:`NavdataReceiver`). Import the names from here; the split into
+modules is not part of the API.
+"""
+
+from __future__ import annotations
+
+from mocapnav.codecs.ardrone.at_decoder import (
+    AtCalib,
+    AtCommand,
+    AtComwdg,
+    AtConfig,
+    AtConfigIds,
+    AtCtrl,
+    AtDecoder,
+    AtFtrim,
+    AtPcmd,
+    AtPcmdMag,
+    AtRef,
+    AtUnknown,
+)
+from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
+from mocapnav.codecs.ardrone.common import (
+    AT_PORT,
+    CTRL_MODE_ACK,
+    CTRL_MODE_CFG_GET,
+    MAX_DATAGRAM_BYTES,
+    NAVDATA_PORT,
+    NAVDATA_WAKEUP,
+    PCMD_HOVER,
+    REF_BASE,
+    REF_EMERGENCY,
+    REF_LAND,
+    REF_TAKEOFF,
+    ArdroneError,
+    PcmdCommand,
+    at_int_to_float,
+    float_to_at_int,
+    pcmd_from_body_twist,
+)
+from mocapnav.codecs.ardrone.navdata import (
+    NAVDATA_MAGIC,
+    NAVDATA_MAGIC_ALT,
+    NAVDATA_MAX_BYTES,
+    ControlState,
+    DroneStateBit,
+    NavdataDemo,
+    NavdataPacket,
+    NavdataReceiver,
+    decode_navdata,
+    encode_navdata,
+)
+
+__all__ = [
+    "AT_PORT",
+    "CTRL_MODE_ACK",
+    "CTRL_MODE_CFG_GET",
+    "MAX_DATAGRAM_BYTES",
+    "NAVDATA_MAGIC",
+    "NAVDATA_MAGIC_ALT",
+    "NAVDATA_MAX_BYTES",
+    "NAVDATA_PORT",
+    "NAVDATA_WAKEUP",
+    "PCMD_HOVER",
+    "REF_BASE",
+    "REF_EMERGENCY",
+    "REF_LAND",
+    "REF_TAKEOFF",
+    "ArdroneError",
+    "AtCalib",
+    "AtCommand",
+    "AtComwdg",
+    "AtConfig",
+    "AtConfigIds",
+    "AtCtrl",
+    "AtDecoder",
+    "AtEncoder",
+    "AtFtrim",
+    "AtPcmd",
+    "AtPcmdMag",
+    "AtRef",
+    "AtUnknown",
+    "ControlState",
+    "DroneStateBit",
+    "NavdataDemo",
+    "NavdataPacket",
+    "NavdataReceiver",
+    "PcmdCommand",
+    "at_int_to_float",
+    "decode_navdata",
+    "encode_navdata",
+    "float_to_at_int",
+    "pack_datagrams",
+    "pcmd_from_body_twist",
+]

@@ -1,0 +1,318 @@
+"""AR.Drone 2.0 codec, AT commands as the drone reads them: the events and :class:`AtDecoder`.
+
+Datagrams in, frozen :class:`AtCommand` events out, with the drone's sequence-number rule.
+The simulator plays the drone with it; the link never needs it.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from mocapnav.codecs.ardrone.common import (
+    _INT32_MIN,
+    _PCMD_FLAG_PROGRESSIVE,
+    _REF_EMERGENCY_BIT,
+    _REF_FLY_BIT,
+    _UINT32_MAX,
+    MAX_DATAGRAM_BYTES,
+    PCMD_HOVER,
+    ArdroneError,
+    PcmdCommand,
+    _as_bytes,
+    _clamp_norm,
+    at_int_to_float,
+)
+
+# ---------------------------------------------------------------------------------------------
+# AT command decoder (the drone's side)
+
+
+@dataclass(frozen=True, slots=True)
+class AtCommand:
+    """Base of the decoded AT commands: ``seq`` is the command's sequence number."""
+
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class AtRef(AtCommand):
+    """``AT*REF``: the raw bit field; ``fly`` (bit 9) and ``emergency`` (bit 8) by name."""
+
+    ref_bits: int
+
+    @property
+    def fly(self) -> bool:
+        return bool(self.ref_bits & _REF_FLY_BIT)
+
+    @property
+    def emergency(self) -> bool:
+        return bool(self.ref_bits & _REF_EMERGENCY_BIT)
+
+
+@dataclass(frozen=True, slots=True)
+class AtPcmd(AtCommand):
+    """``AT*PCMD`` as sent: flag and the four values (finite, possibly out of [-1, 1])."""
+
+    flag: int
+    roll_cmd_norm: float
+    pitch_cmd_norm: float
+    gaz_cmd_norm: float
+    yaw_cmd_norm: float
+
+    @property
+    def command(self) -> PcmdCommand:
+        """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
+        return _pcmd_meaning(self.flag, self)
+
+
+@dataclass(frozen=True, slots=True)
+class AtPcmdMag(AtCommand):
+    """``AT*PCMD_MAG``: as :class:`AtPcmd` plus the magnetometer heading and its accuracy."""
+
+    flag: int
+    roll_cmd_norm: float
+    pitch_cmd_norm: float
+    gaz_cmd_norm: float
+    yaw_cmd_norm: float
+    psi_norm: float
+    psi_accuracy_norm: float
+
+    @property
+    def command(self) -> PcmdCommand:
+        """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
+        return _pcmd_meaning(self.flag, self)
+
+
+def _pcmd_meaning(flag: int, event: AtPcmd | AtPcmdMag) -> PcmdCommand:
+    if not flag & _PCMD_FLAG_PROGRESSIVE:
+        return PCMD_HOVER
+    return PcmdCommand(
+        roll_cmd_norm=_clamp_norm(event.roll_cmd_norm, "roll"),
+        pitch_cmd_norm=_clamp_norm(event.pitch_cmd_norm, "pitch"),
+        gaz_cmd_norm=_clamp_norm(event.gaz_cmd_norm, "gaz"),
+        yaw_cmd_norm=_clamp_norm(event.yaw_cmd_norm, "yaw"),
+        hover=False,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class AtFtrim(AtCommand):
+    """``AT*FTRIM``: flat trim."""
+
+
+@dataclass(frozen=True, slots=True)
+class AtCalib(AtCommand):
+    """``AT*CALIB``: calibrate ``device`` (0 = magnetometer)."""
+
+    device: int
+
+
+@dataclass(frozen=True, slots=True)
+class AtConfig(AtCommand):
+    """``AT*CONFIG``: set configuration ``key`` to ``value``."""
+
+    key: str
+    value: str
+
+
+@dataclass(frozen=True, slots=True)
+class AtConfigIds(AtCommand):
+    """``AT*CONFIG_IDS``: the session, user and application the next CONFIG applies to."""
+
+    session_id: str
+    user_id: str
+    application_id: str
+
+
+@dataclass(frozen=True, slots=True)
+class AtCtrl(AtCommand):
+    """``AT*CTRL``: control mode (5 = acknowledge a CONFIG) and its argument."""
+
+    mode: int
+    arg: int
+
+
+@dataclass(frozen=True, slots=True)
+class AtComwdg(AtCommand):
+    """``AT*COMWDG``: reset the communication watchdog."""
+
+
+@dataclass(frozen=True, slots=True)
+class AtUnknown(AtCommand):
+    """A well-formed command this codec does not model (e.g. ``AT*LED``, ``AT*ANIM``)."""
+
+    name: str
+    args: tuple[int | str, ...]
+
+
+_AT_HEAD = re.compile(rb"AT\*([A-Z][A-Z0-9_]*)=")
+_AT_TOKEN = re.compile(rb'-?[0-9]{1,10}|"[\x20\x21\x23-\x7e]*"')
+
+# Argument kinds after the sequence number: i = integer, f = float as int32, s = string.
+_SIGNATURES: dict[str, str] = {
+    "REF": "i",
+    "PCMD": "iffff",
+    "PCMD_MAG": "iffffff",
+    "FTRIM": "",
+    "CALIB": "i",
+    "CONFIG": "ss",
+    "CONFIG_IDS": "sss",
+    "CTRL": "ii",
+    "COMWDG": "",
+}
+
+
+def _parse_args(body: bytes, base: int) -> list[int | str]:
+    """Tokens of ``body`` (the text after '='); ``base`` is its offset in the datagram.
+
+    A single trailing comma is tolerated: several clients send ``AT*FTRIM=5,``.
+    """
+    tokens: list[int | str] = []
+    pos = 0
+    while True:
+        match = _AT_TOKEN.match(body, pos)
+        if match is None:
+            if tokens and pos == len(body):
+                return tokens
+            raise ArdroneError(
+                f"AT argument at offset {base + pos}: expected a number or a "
+                f"quoted string, got {body[pos : pos + 16]!r}"
+            )
+        raw = match.group()
+        if raw.startswith(b'"'):
+            tokens.append(raw[1:-1].decode("ascii"))
+        else:
+            value = int(raw)
+            if not _INT32_MIN <= value <= _UINT32_MAX:
+                raise ArdroneError(f"AT argument at offset {base + pos}: {value} is not 32-bit")
+            tokens.append(value)
+        pos = match.end()
+        if pos == len(body):
+            return tokens
+        if body[pos : pos + 1] != b",":
+            raise ArdroneError(
+                f"AT argument at offset {base + pos}: expected ',' or CR, "
+                f"got {body[pos : pos + 1]!r}"
+            )
+        pos += 1
+
+
+def _build_command(name: str, seq: int, args: list[int | str], offset: int) -> AtCommand:
+    signature = _SIGNATURES.get(name)
+    if signature is None:
+        return AtUnknown(seq=seq, name=name, args=tuple(args))
+    if len(args) != len(signature):
+        raise ArdroneError(
+            f"AT*{name} at offset {offset}: expected {len(signature)} arguments after the "
+            f"sequence number, got {len(args)}"
+        )
+    values: list[int | float | str] = []
+    for index, (kind, arg) in enumerate(zip(signature, args, strict=True)):
+        if kind == "s" and not isinstance(arg, str):
+            raise ArdroneError(
+                f"AT*{name} at offset {offset}: argument {index + 1} must be a "
+                f"quoted string, got {arg!r}"
+            )
+        if kind in "if" and not isinstance(arg, int):
+            raise ArdroneError(
+                f"AT*{name} at offset {offset}: argument {index + 1} must be a number, got {arg!r}"
+            )
+        if kind == "f":
+            x = at_int_to_float(arg)  # type: ignore[arg-type]
+            if not math.isfinite(x):
+                raise ArdroneError(
+                    f"AT*{name} at offset {offset}: argument {index + 1} is "
+                    f"not a finite float ({arg})"
+                )
+            values.append(x)
+        else:
+            values.append(arg)
+    match name:
+        case "REF":
+            return AtRef(seq, *values)  # type: ignore[arg-type]
+        case "PCMD":
+            return AtPcmd(seq, *values)  # type: ignore[arg-type]
+        case "PCMD_MAG":
+            return AtPcmdMag(seq, *values)  # type: ignore[arg-type]
+        case "FTRIM":
+            return AtFtrim(seq)
+        case "CALIB":
+            return AtCalib(seq, *values)  # type: ignore[arg-type]
+        case "CONFIG":
+            return AtConfig(seq, *values)  # type: ignore[arg-type]
+        case "CONFIG_IDS":
+            return AtConfigIds(seq, *values)  # type: ignore[arg-type]
+        case "CTRL":
+            return AtCtrl(seq, *values)  # type: ignore[arg-type]
+        case _:
+            return AtComwdg(seq)
+
+
+class AtDecoder:
+    """The drone's side of the AT link: datagrams in, commands the drone would act on out.
+
+    Like the drone, it keeps the newest sequence number: a command whose seq is not newer is
+    dropped (and counted), except seq 1, which always resets the counter. A malformed datagram
+    raises :class:`ArdroneError` as a whole, before any sequence state changes.
+    """
+
+    def __init__(self) -> None:
+        self._last_seq = 0
+        self._dropped = 0
+
+    @property
+    def last_seq(self) -> int:
+        """The newest accepted sequence number (0 before any)."""
+        return self._last_seq
+
+    @property
+    def dropped_count(self) -> int:
+        """Commands dropped because their sequence number was not newer."""
+        return self._dropped
+
+    def feed(self, datagram: bytes) -> list[AtCommand]:
+        """Decode one UDP datagram of CR-terminated commands; return those accepted, in order."""
+        data = _as_bytes(datagram, "AT datagram")
+        if not data:
+            raise ArdroneError("AT datagram is empty")
+        if len(data) > MAX_DATAGRAM_BYTES:
+            raise ArdroneError(
+                f"AT datagram of {len(data)} bytes exceeds the drone's {MAX_DATAGRAM_BYTES}"
+            )
+        if not data.endswith(b"\r"):
+            start = data.rfind(b"\r") + 1
+            raise ArdroneError(
+                f"AT datagram does not end with CR: the command at offset {start} is unterminated"
+            )
+        parsed: list[AtCommand] = []
+        offset = 0
+        for line in data[:-1].split(b"\r"):
+            parsed.append(self._parse_command(line, offset))
+            offset += len(line) + 1
+        accepted: list[AtCommand] = []
+        for command in parsed:
+            if command.seq == 1 or command.seq > self._last_seq:
+                self._last_seq = command.seq
+                accepted.append(command)
+            else:
+                self._dropped += 1
+        return accepted
+
+    @staticmethod
+    def _parse_command(line: bytes, offset: int) -> AtCommand:
+        head = _AT_HEAD.match(line)
+        if head is None:
+            raise ArdroneError(
+                f"AT command at offset {offset}: expected 'AT*NAME=', got {line[:16]!r}"
+            )
+        name = head.group(1).decode("ascii")
+        args = _parse_args(line[head.end() :], offset + head.end())
+        seq = args[0]
+        if not isinstance(seq, int) or not 0 <= seq <= _UINT32_MAX:
+            raise ArdroneError(
+                f"AT*{name} at offset {offset}: sequence number must be an "
+                f"unsigned integer, got {seq!r}"
+            )
+        return _build_command(name, seq, args[1:], offset)
