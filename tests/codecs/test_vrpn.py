@@ -159,13 +159,16 @@ def raw_messages(stream: bytes) -> list[V.RawMessage]:
 
 
 def test_codec_module_is_sans_io() -> None:
-    tree = ast.parse(Path(V.__file__).read_text())
+    root = Path(V.__file__)
+    files = sorted(root.parent.rglob("*.py")) if root.name == "__init__.py" else [root]
     imported = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module.split(".")[0])
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                imported.add(node.module.split(".")[0])
+    assert "struct" in imported           # the walk saw the code, not just re-exports
     assert not imported & {"asyncio", "socket", "time", "yaml", "rich"}
 
 
