@@ -893,14 +893,16 @@ FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich"}
 
 
 def test_codec_does_not_import_forbidden_modules() -> None:
-    tree = ast.parse(Path(N.__file__).read_text())
+    root = Path(N.__file__)
+    files = sorted(root.parent.rglob("*.py")) if root.name == "__init__.py" else [root]
     imported = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {alias.name.split(".")[0] for alias in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module.split(".")[0])
-    assert not imported & FORBIDDEN
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                imported.add(node.module.split(".")[0])
+    assert "struct" in imported and not imported & FORBIDDEN
     script = (
         "import sys; before = set(sys.modules); import mocapnav.codecs.natnet; "
         "print(' '.join(sorted(set(sys.modules) - before)))"
