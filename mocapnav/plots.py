@@ -11,6 +11,7 @@ from mocapnav.runtime.session import truth_arrays
 
 if TYPE_CHECKING:
     from mocapnav.experiments import Outcome
+    from mocapnav.mission import Mission
 
 
 def available() -> bool:
@@ -31,9 +32,27 @@ def draw_all(outcomes: list[Outcome], out: Path) -> dict[str, Path]:
     paths = {}
     for o in outcomes:
         p = out / f"{o.name}.png"
-        draw(o, p)
+        draw(o.name, o.mission, truth_arrays(o.result.sim), o.rec.arrays(), o.extra, p)
         paths[o.name] = p
     return paths
+
+
+def panel_kind(name: str, m: Mission, extra: dict) -> str | None:
+    """Which second panel a flight gets: hover histograms, yaw over time, the occlusion."""
+    if "hover_err_w_m" in extra:
+        return "hover"
+    if "gap" in extra:
+        return "occlusion"
+    yaws = [w.yaw_w_rad for w in m.waypoints if w.yaw_w_rad is not None]
+    if name.startswith("yaw") or (len(yaws) > 2 and max(yaws) - min(yaws) > np.pi):
+        return "yaw"
+    return None
+
+
+def _is_vertical(m: Mission) -> bool:
+    """A path in a vertical plane (x constant, z varying) is drawn from the side."""
+    p = np.array([w.p_w_m for w in m.waypoints])
+    return bool(np.ptp(p[:, 0]) < 1e-6 and np.ptp(p[:, 2]) > 0.1)
 
 
 def _box(ax, ob, t: float, **kw) -> None:
@@ -45,16 +64,18 @@ def _box(ax, ob, t: float, **kw) -> None:
     ax.fill(xy[:, 0], xy[:, 1], **kw)
 
 
-def draw(o: Outcome, path: Path) -> None:
+def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.ndarray],
+         extra: dict, path: Path) -> None:
+    """One experiment figure. ``tr``: ground truth arrays (t_s, p_w_m, yaw_w_rad, occluded);
+    ``rec``: the estimates (t_s, p_w_m, yaw_w_rad, coasting); ``extra``: hover errors
+    (``hover_err_w_m``, ``hover_yaw_err_rad``) or the occlusion ``gap`` (t0, t1)."""
     import matplotlib.pyplot as plt
 
-    tr = truth_arrays(o.result.sim)
-    rec = o.rec.arrays()
-    m = o.mission
-    extra_panel = o.name in ("hover_60s", "yaw_360", "occlusion_2s")
+    kind = panel_kind(name, m, extra)
+    extra_panel = kind is not None
     fig, axes = plt.subplots(1, 2 if extra_panel else 1, figsize=(12 if extra_panel else 6, 5.5))
     ax = axes[0] if extra_panel else axes
-    side = o.name == "square_yz"
+    side = _is_vertical(m)
     i, j = (1, 2) if side else (0, 1)
     labels = ("y (m)", "z (m)") if side else ("x (m)", "y (m)")
     wps = np.array([m.start_p_w_m] + [w.p_w_m for w in m.waypoints])
@@ -82,24 +103,24 @@ def draw(o: Outcome, path: Path) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{o.name}: {'side' if side else 'top-down'} view")
+    ax.set_title(f"{name}: {'side' if side else 'top-down'} view")
     if extra_panel:
         ax2 = axes[1]
-        if o.name == "hover_60s" and "hover_err_w_m" in o.extra:
-            err = o.extra["hover_err_w_m"]
+        if kind == "hover":
+            err = extra["hover_err_w_m"]
             bins = np.linspace(-0.1, 0.1, 41)
             for k, lab in enumerate("xyz"):
                 ax2.hist(err[:, k], bins=bins, alpha=0.5, label=f"{lab} error (m)")
-            ax2.hist(o.extra["hover_yaw_err_rad"], bins=bins, alpha=0.5, label="yaw error (rad)")
+            ax2.hist(extra["hover_yaw_err_rad"], bins=bins, alpha=0.5, label="yaw error (rad)")
             ax2.set_xlabel("error")
             ax2.set_title("hover error histograms")
-        elif o.name == "yaw_360":
+        elif kind == "yaw":
             ax2.plot(rec["t_s"], np.degrees(rec["yaw_w_rad"]), "b.", ms=2, label="yaw estimate")
             ax2.set_xlabel("t (s)")
             ax2.set_ylabel("yaw (deg)")
             ax2.set_title("yaw over time (wraps at +-180 deg)")
-        elif o.name == "occlusion_2s" and "gap" in o.extra:
-            t0, t1 = o.extra["gap"]
+        elif kind == "occlusion":
+            t0, t1 = extra["gap"]
             sel = (rec["t_s"] >= t0 - 1.0) & (rec["t_s"] <= t1 + 1.0)
             tsel = (tr["t_s"] >= t0 - 1.0) & (tr["t_s"] <= t1 + 1.0)
             ax2.plot(tr["t_s"][tsel], tr["p_w_m"][tsel, 1], "k-", label="truth y")
@@ -116,63 +137,71 @@ def draw(o: Outcome, path: Path) -> None:
 
 
 def plot_log(log_path: Path, out: Path | None = None) -> Path:
-    """A flight log's figure: top-down view of the flown path (truth when simulated, else the
-    estimate), the setpoints, obstacle positions, occlusions (coasting stretches)."""
+    """The experiment figure of a flight log: the mission comes from the log's header, the
+    flown path from ``/truth`` (simulated flights) or else from ``/estimate``."""
+    import tempfile
+
+    from mocapnav.config import Config
+    from mocapnav.core.frames import wrap_to_pi
     from mocapnav.errors import MocapnavError
     from mocapnav.logtools import log_header, read_log
+    from mocapnav.mission import load_mission
+    from mocapnav.schema import Builder
 
     if not available():
         raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    truth, est, coast, sps, obst = [], [], [], [], {}
+    header = log_header(log_path)
+    meta = header.get("meta") or {}
+    if not meta.get("mission_text") or not header.get("config"):
+        raise MocapnavError(f"{log_path}: the log has no mission to draw against")
+    cfg = Builder(f"{log_path}:config").build(Config, header["config"])
+    with tempfile.TemporaryDirectory() as d:
+        mp = Path(d) / ("mission" + (Path(meta.get("mission_file") or "m.yaml").suffix
+                                     or ".yaml"))
+        mp.write_text(meta["mission_text"], encoding="utf-8")
+        mission = load_mission(mp, cfg)
+    truth: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "occluded": []}
+    est: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "coasting": []}
+    phases: dict[str, float] = {}
     for rec in read_log(log_path):
         p = rec.payload
         if rec.channel == "/truth":
-            truth.append(p["p_w_m"])
+            truth["t_s"].append(rec.t_s)
+            truth["p_w_m"].append(p["p_w_m"])
+            truth["yaw_w_rad"].append(p["yaw_w_rad"])
+            truth["occluded"].append(bool(p.get("occluded")))
         elif rec.channel == "/estimate":
-            est.append(p["p_w_m"])
-            coast.append(bool(p.get("coasting")))
-        elif rec.channel == "/setpoint":
-            sps.append(p["p_w_m"])
-        elif rec.channel == "/mocap/frame":
-            for b in p.get("bodies", []):
-                obst.setdefault(b["name"], []).append(b["p_w_m"])
-    header = log_header(log_path)
-    drone = (header.get("config") or {}).get("drone", {}).get("rigid_body", "drone")
-    fig, ax = plt.subplots(figsize=(6, 5.5))
-    if sps:
-        s = np.array(sps)
-        ax.plot(s[:, 0], s[:, 1], "k--", lw=1, label="setpoints")
-    if truth:
-        t = np.array(truth)
-        ax.plot(t[:, 0], t[:, 1], "b-", lw=1.2, label="flown (truth)")
-    if est:
-        e = np.array(est)
-        c = np.array(coast)
-        ax.plot(e[:, 0], e[:, 1], "c-", lw=0.8, alpha=0.7, label="estimate")
-        if c.any():
-            ax.plot(np.where(c, e[:, 0], np.nan), np.where(c, e[:, 1], np.nan), "r-", lw=3,
-                    alpha=0.6, label="coasting (occluded)")
-        ax.plot(e[0, 0], e[0, 1], "go", ms=8, label="start")
-        ax.plot(e[-1, 0], e[-1, 1], "rs", ms=8, label="end")
-    for name, pts in obst.items():
-        if name == drone:
-            continue
-        q = np.array(pts)
-        ax.plot(q[:, 0], q[:, 1], ".", color="orange", ms=2)
-        ax.annotate(name, q[-1, :2])
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(Path(log_path).name)
+            est["t_s"].append(rec.t_s)
+            est["p_w_m"].append(p["p_w_m"])
+            est["yaw_w_rad"].append(p["yaw_w_rad"])
+            est["coasting"].append(bool(p.get("coasting")))
+        elif rec.channel == "/event" and p["kind"].startswith("phase:"):
+            phases.setdefault(p["kind"], rec.t_s)
+    rec_a = {k: np.array(v) for k, v in est.items()}
+    if not est["t_s"]:
+        raise MocapnavError(f"{log_path}: the log has no estimates to draw")
+    rec_a["p_w_m"] = rec_a["p_w_m"].reshape(-1, 3)
+    if truth["t_s"]:
+        tr = {k: np.array(v) for k, v in truth.items()}
+        tr["p_w_m"] = tr["p_w_m"].reshape(-1, 3)
+    else:   # a lab flight: the estimate is the best path there is
+        tr = {"t_s": rec_a["t_s"], "p_w_m": rec_a["p_w_m"], "yaw_w_rad": rec_a["yaw_w_rad"],
+              "occluded": rec_a["coasting"]}
+    extra: dict = {}
+    coast = np.flatnonzero(rec_a["coasting"])
+    if coast.size:
+        extra["gap"] = (float(rec_a["t_s"][coast[0]]), float(rec_a["t_s"][coast[-1]]))
+    elif len(mission.waypoints) == 1 and mission.waypoints[0].hold_s >= 10.0:
+        wp = mission.waypoints[0]
+        t0 = phases.get("phase:mission", 0.0) + 10.0
+        t1 = phases.get("phase:landing", float(tr["t_s"][-1]))
+        sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
+        extra["hover_err_w_m"] = tr["p_w_m"][sel] - np.array(wp.p_w_m)
+        extra["hover_yaw_err_rad"] = np.array([wrap_to_pi(y - (wp.yaw_w_rad or 0.0))
+                                               for y in tr["yaw_w_rad"][sel]])
     out = out or Path(log_path).with_suffix(".png")
-    fig.tight_layout()
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
+    draw(mission.name, mission, tr, rec_a, extra, out)
     return out

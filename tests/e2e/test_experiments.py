@@ -24,6 +24,10 @@ def test_all_experiments_pass(tmp_path: Path) -> None:
     report = (out / "report.md").read_text()
     assert "| hover_60s | RMS 3-D position error (m) | <= 0.02 |" in report
     assert "**FAIL**" not in report
+    # one figure per experiment, in the report
+    for name in JUDGES:
+        assert (out / f"{name}.png").stat().st_size > 10_000
+        assert f"![{name}]({name}.png)" in report
     # each flight left its log, readable to the end
     log = out / "logs" / "occlusion_2s.mcap"
     channels = {r.channel for r in read_log(log)}
@@ -35,3 +39,23 @@ def test_only_and_unknown_names(tmp_path: Path, capsys) -> None:
     assert main(["experiments", "--out", str(tmp_path), "--only", "nope",
                  "--missions", str(ROOT / "missions/thesis")]) == 2
     assert "--only: no mission nope" in capsys.readouterr().err
+
+
+def test_log_plot_draws_the_experiment_figure(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    assert main(["experiments", "--out", str(out), "--only", "occlusion_2s",
+                 "--missions", str(ROOT / "missions/thesis")]) == 0
+    png = tmp_path / "occ.png"
+    assert main(["log", "plot", str(out / "logs" / "occlusion_2s.mcap"), "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_log_export_writes_a_csv_per_channel(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    main(["experiments", "--out", str(out), "--only", "single_axis",
+          "--missions", str(ROOT / "missions/thesis")])
+    csv_dir = tmp_path / "csv"
+    assert main(["log", "export", str(out / "logs" / "single_axis.mcap"), "--csv",
+                 str(csv_dir)]) == 0
+    names = {p.name for p in csv_dir.iterdir()}
+    assert {"estimate.csv", "command.csv", "mocap_raw.csv", "link_tx.csv", "truth.csv"} <= names
