@@ -1,1 +1,3 @@
-from mocapnav.cli import main; raise SystemExit(main())
+from mocapnav.cli import main
+
+raise SystemExit(main())

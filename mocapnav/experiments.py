@@ -252,9 +252,10 @@ def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
         lp = out / "logs" / f"{n}.mcap" if flight_logs else None
         o = run_experiment(mission_dir / f"{n}.yaml", cfg, seed, lp)
         outcomes.append(o)
-        log(f"{n}: {'pass' if o.passed else 'FAIL'}  " +
-            "; ".join(f"{c.metric} {c.measured if not isinstance(c.measured, float) else round(c.measured, 4)}"
-                      for c in o.checks))
+        shown = "; ".join(
+            f"{c.metric} {round(c.measured, 4) if isinstance(c.measured, float) else c.measured}"
+            for c in o.checks)
+        log(f"{n}: {'pass' if o.passed else 'FAIL'}  {shown}")
     from mocapnav import plots
     pngs = plots.draw_all(outcomes, out)
     write_report(outcomes, out, seed, pngs)

@@ -184,7 +184,8 @@ _TAKEOFF_STATES = frozenset({LinkState.CONNECTING, LinkState.ARMING, LinkState.W
 
 @dataclass(frozen=True, slots=True)
 class LinkEvent:
-    """Something the link did or was told (``kind``: connected, request, state, stream, ack, warning, error)."""
+    """Something the link did or was told (``kind``: connected, request, state, stream, ack,
+    warning, error)."""
 
     t_s: float
     kind: str

@@ -274,9 +274,10 @@ class CoastingEstimator:
     def vehicle_velocity(self, t_s: float, v_b_xy_mps: tuple[float, float], yaw_w_rad: float,
                          sigma_mps: float, vz_mps: float | None = None) -> bool:
         """A horizontal body-frame velocity (x forward, y left; m/s) and optionally the climb
-        rate (``vz_mps``, up) measured by the vehicle at ``t_s``. While the pose is tracked it calibrates the measurement's slow bias against the
-        filter (low-pass, ``VELOCITY_BIAS_TAU_S``); while coasting it is fused, bias removed.
-        Returns whether it was fused."""
+        rate (``vz_mps``, up) measured by the vehicle at ``t_s``. While the pose is tracked it
+        calibrates the measurement's slow bias against the filter (low-pass,
+        ``VELOCITY_BIAS_TAU_S``); while coasting it is fused, bias removed. Returns whether it
+        was fused."""
         if not self.kf.initialized:
             return False
         c, s = math.cos(yaw_w_rad), math.sin(yaw_w_rad)

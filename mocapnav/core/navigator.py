@@ -118,7 +118,8 @@ def parse_navigation_list(text: str, source: str = "<text>") -> list[Waypoint]:
         except ValueError:
             raise ValueError(f"{source}: line {lineno}: expected numbers, got {raw.strip()!r}")
         if not all(math.isfinite(v) for v in (x, y, z, yaw)):
-            raise ValueError(f"{source}: line {lineno}: expected finite numbers, got {raw.strip()!r}")
+            raise ValueError(f"{source}: line {lineno}: expected finite numbers, "
+                             f"got {raw.strip()!r}")
         out.append(Waypoint((x, y, z), yaw))
     if not out:
         raise ValueError(f"{source}: no waypoints")

@@ -144,7 +144,8 @@ class Simulator:
                 occluded_mode = occ.mode
         if m.burst_p_lose > 0.0:
             u = rng.random()
-            self._burst_lost = (u >= m.burst_p_recover) if self._burst_lost else (u < m.burst_p_lose)
+            self._burst_lost = ((u >= m.burst_p_recover) if self._burst_lost
+                                else (u < m.burst_p_lose))
             if self._burst_lost and occluded_mode is None:
                 occluded_mode = "absent"
         self.truth.append(TruthSample(t, (v.x, v.y, v.z), v.yaw, v.mode, occluded_mode is not None))
