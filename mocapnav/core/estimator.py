@@ -178,8 +178,12 @@ class ConstantVelocityKF:
 
     def estimate(self, t_s: float | None = None, coasting: bool = False,
                  t_pose_s: float | None = None) -> Estimate:
-        """The state as an :class:`Estimate`, predicted to ``t_s`` when given."""
-        p, v, vp, vv = self.predicted(self.t_s if t_s is None else t_s)
+        """The state as an :class:`Estimate`, predicted to ``t_s`` when given (the per-frame
+        call passes none: the state is read as it is, no zero-length prediction)."""
+        if t_s is None:
+            p, v, vp, vv = self._p, self._v, self._pp, self._vv
+        else:
+            p, v, vp, vv = self.predicted(t_s)
         return Estimate(
             t_s=self.t_s if t_s is None else t_s,
             p_w_m=(p[0], p[1], p[2]),
