@@ -80,7 +80,7 @@ from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.clock import Clock
 from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.mailbox import Mailbox, T
-from mocapnav.runtime.session import SimSetup, build_link, build_source, start_simulator
+from mocapnav.runtime.session import build_link, build_source, start_simulator
 
 REPO = Path(__file__).resolve().parent.parent
 MISSION = REPO / "missions" / "hover.yaml"
@@ -321,22 +321,25 @@ async def fly_and_record(args, stamps: Stamps) -> FlightInfo:
         child.start()
         mocap_addr, at_addr, nav_addr = await asyncio.get_running_loop().run_in_executor(
             None, conn.recv)
-        setup = SimSetup(None, None, {}, mocap_addr, at_addr, nav_addr)  # type: ignore[arg-type]
+        sim_tasks: dict = {}          # the simulator runs in the child process
     else:
         setup = await start_simulator(cfg, mission, args.seed, clock,
                                       TapNetwork(SocketNetwork(), stamps.sim_tap),
                                       "natnet", "ardrone")
+        mocap_addr, at_addr, nav_addr = setup.mocap_addr, setup.at_addr, setup.navdata_addr
+        sim_tasks = setup.tasks
     mnet = TapNetwork(ArrivalStampedNetwork(stamps), stamps.mocap_tap)
     lnet = TapNetwork(SendTimedNetwork(stamps), stamps.link_tap)
     bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
-    source = build_source(MocapChoice("natnet"), mnet, clock, cfg, bodies, setup.mocap_addr)
-    link = build_link(LinkChoice("ardrone"), lnet, clock, cfg, setup)
+    source = build_source(MocapChoice("natnet"), mnet, clock, cfg, bodies, mocap_addr)
+    link = build_link(LinkChoice("ardrone"), lnet, clock, cfg, at_addr=at_addr,
+                      navdata_addr=nav_addr)
     nav = cfg.navigator
     timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                         mission_s=mission_timeout_s(cfg, mission),
                         landing_s=nav.landing_timeout_s, max_coast_s=cfg.estimator.max_coast_s,
                         hold_s=0.0)
-    flight = Flight(cfg, mission, source, link, clock, timeouts, setup.tasks, None, None)
+    flight = Flight(cfg, mission, source, link, clock, timeouts, sim_tasks, None, None)
     # the tasks read these attributes when they start, so replacing them here is enough
     flight.frames = StampedMailbox("frames", stamps)
     flight.estimates = StampedMailbox("estimates", stamps)

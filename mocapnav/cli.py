@@ -184,10 +184,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cfg = None
     if args.config is not None:
         from mocapnav.config import Config
-        from mocapnav.logtools import log_header
+        from mocapnav.logtools import logged_run
         from mocapnav.schema import Builder
 
-        logged = Builder(f"{args.log}:config").build(Config, log_header(args.log)["config"])
+        logged = logged_run(args.log).config
         cfg = Builder(str(args.config)).build(Config, _read_mapping(args.config), base=logged)
     r = replay(args.log, cfg)
     if r.identical:

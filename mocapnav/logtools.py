@@ -213,6 +213,40 @@ def log_header(path: Path | str) -> dict[str, Any]:
     return LogReader(path).header()
 
 
+@dataclass(frozen=True)
+class LoggedRun:
+    """What a log says about its own flight: the config it flew with, its mission file (re-read
+    from the text the log carries) and the run's meta."""
+
+    config: Any            # mocapnav.config.Config
+    mission: Any           # mocapnav.mission.Mission
+    meta: dict[str, Any]
+
+
+def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
+    """Rebuild the config and the mission a flight log was recorded with (``config``: use this
+    config instead of the logged one); FlightLogError when the log does not carry them (a log
+    written by something other than ``mocapnav fly``)."""
+    import tempfile
+
+    from mocapnav.config import Config
+    from mocapnav.mission import load_mission
+    from mocapnav.schema import Builder
+
+    header = log_header(path)
+    meta = header.get("meta") or {}
+    if not header.get("config") or not meta.get("mission_text"):
+        raise FlightLogError(f"{path}: the log carries no config or mission file")
+    cfg = config if config is not None else Builder(f"{path}:config").build(Config,
+                                                                             header["config"])
+    with tempfile.TemporaryDirectory() as d:
+        suffix = Path(meta.get("mission_file") or "m.yaml").suffix or ".yaml"
+        mp = Path(d) / f"mission{suffix}"
+        mp.write_text(meta["mission_text"], encoding="utf-8")
+        mission = load_mission(mp, cfg)
+    return LoggedRun(cfg, mission, meta)
+
+
 # -- CSV ----------------------------------------------------------------------------------------
 
 def flatten(payload: Mapping[str, Any]) -> dict[str, Any]:

@@ -139,30 +139,16 @@ def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.nda
 def plot_log(log_path: Path, out: Path | None = None) -> Path:
     """The experiment figure of a flight log: the mission comes from the log's header, the
     flown path from ``/truth`` (simulated flights) or else from ``/estimate``."""
-    import tempfile
-
-    from mocapnav.config import Config
     from mocapnav.core.frames import wrap_to_pi
     from mocapnav.errors import MocapnavError
-    from mocapnav.logtools import log_header, read_log
-    from mocapnav.mission import load_mission
-    from mocapnav.schema import Builder
+    from mocapnav.logtools import logged_run, read_log
 
     if not available():
         raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")
     import matplotlib
 
     matplotlib.use("Agg")
-    header = log_header(log_path)
-    meta = header.get("meta") or {}
-    if not meta.get("mission_text") or not header.get("config"):
-        raise MocapnavError(f"{log_path}: the log has no mission to draw against")
-    cfg = Builder(f"{log_path}:config").build(Config, header["config"])
-    with tempfile.TemporaryDirectory() as d:
-        mp = Path(d) / ("mission" + (Path(meta.get("mission_file") or "m.yaml").suffix
-                                     or ".yaml"))
-        mp.write_text(meta["mission_text"], encoding="utf-8")
-        mission = load_mission(mp, cfg)
+    mission = logged_run(log_path).mission
     truth: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "occluded": []}
     est: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "coasting": []}
     phases: dict[str, float] = {}

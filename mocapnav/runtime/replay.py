@@ -12,7 +12,6 @@ from __future__ import annotations
 import asyncio
 import base64
 import math
-import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,13 +21,11 @@ from mocapnav.adapters.net import Addr, ByteStream, DatagramChannel, MemoryNetwo
 from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.config import Config
 from mocapnav.errors import MocapnavError
-from mocapnav.logtools import LogRecord, log_header, read_log
-from mocapnav.mission import load_mission
+from mocapnav.logtools import LogRecord, logged_run, read_log
 from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, Snapshot
 from mocapnav.runtime.flightlog import command_payload
 from mocapnav.runtime.session import build_link, build_source, flight_timeouts
-from mocapnav.schema import Builder
 
 TIME_TOLERANCE_S = 1e-9
 AFTER_LAST_INPUT_S = 2.0   # the replay ends this long after the last recorded input
@@ -165,16 +162,8 @@ def compare(recorded: list[tuple[float, dict]], replayed: list[tuple[float, dict
 
 
 async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
-    header = log_header(log_path)
-    meta = header.get("meta") or {}
-    if not header.get("config") or not meta.get("mission_text"):
-        raise ReplayError(f"{log_path}: the log has no config or mission to replay with")
-    cfg = cfg_override or Builder(f"{log_path}:config").build(Config, header["config"])
-    with tempfile.TemporaryDirectory() as d:
-        suffix = Path(meta.get("mission_file") or "m.yaml").suffix or ".yaml"
-        mp = Path(d) / f"mission{suffix}"
-        mp.write_text(meta["mission_text"], encoding="utf-8")
-        mission = load_mission(mp, cfg)
+    run = logged_run(log_path, cfg_override)
+    cfg, mission, meta = run.config, run.mission, run.meta
     records = list(read_log(log_path))
     mocap_rx, link_rx, tx_peers, cmd_records = _split(records)
     recorded = [(r.t_s, r.payload) for r in cmd_records]
@@ -247,21 +236,18 @@ def _roundtrip(payload: dict) -> dict:
 
 def _link_for(kind: str, net: Network, clock: Clock, cfg: Config, link_rx: dict,
               tx_peers: dict) -> Any:
-    from mocapnav.runtime.session import SimSetup
-
     tx = sorted(tx_peers.get("/link/tx", set()))
     if kind == "ardrone":
         nav = next(iter(link_rx), None)
         at = next((p for p in tx if p != nav), None)
         if nav is None or at is None:
             raise ReplayError("the log has no AR.Drone navdata or AT traffic to replay")
-        setup = SimSetup(None, None, {}, at_addr=_addr(at), navdata_addr=_addr(nav))  # type: ignore[arg-type]
-    else:
+        return build_link(LinkChoice(kind), net, clock, cfg, at_addr=_addr(at),
+                          navdata_addr=_addr(nav))
         peer = next(iter(link_rx), None) or (tx[0] if tx else None)
         if peer is None:
             raise ReplayError("the log has no MAVLink traffic to replay")
-        setup = SimSetup(None, None, {}, mavlink_addr=_addr(peer))  # type: ignore[arg-type]
-    return build_link(LinkChoice(kind), net, clock, cfg, setup)
+    return build_link(LinkChoice(kind), net, clock, cfg, mavlink_addr=_addr(peer))
 
 
 def replay(log_path: Path, cfg: Config | None = None) -> ReplayResult:

@@ -25,6 +25,7 @@ from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.flightlog import FlightLog
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.px4_vehicle import Px4Vehicle
 from mocapnav.sim.simulator import Simulator
 
 
@@ -129,6 +130,10 @@ class SimSetup:
     navdata_addr: Addr | None = None
     mavlink_addr: Addr | None = None
 
+    def link_addrs(self) -> dict[str, Addr | None]:
+        return {"at_addr": self.at_addr, "navdata_addr": self.navdata_addr,
+                "mavlink_addr": self.mavlink_addr}
+
 
 STANDARD_PORTS = {"natnet": 1510, "vrpn": 3883, "at": 5556, "navdata": 5554, "mavlink": 14580}
 
@@ -142,17 +147,14 @@ async def start_simulator(cfg: Config, mission: Mission, seed: int, clock: Clock
     from mocapnav.sim.ardrone_endpoint import ArdroneEndpoint
     from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
     from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
-    from mocapnav.sim.px4_vehicle import Px4Vehicle
     from mocapnav.sim.vrpn_endpoint import VrpnServerEndpoint
 
     ports = ports or {}
     scenario = mission.scenario(cfg)
     vehicle = (Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
-               if link_kind == "mavlink" else cfg.sim.vehicle)
-    sim = Simulator(scenario, np.random.default_rng(seed), vehicle, cfg.sim.mocap,
-                    cfg.drone.hull_radius_m)
-    peer = SimPeer(sim, clock)
-    setup = SimSetup(sim, peer, {"sim": peer.run})
+               if link_kind == "mavlink" else None)
+    setup = _sim_setup(cfg, mission, seed, clock, vehicle)
+    sim, peer = setup.sim, setup.peer
     up = cfg.mocap.up_axis
     if mocap_kind == "natnet":
         nn = NatNetServerEndpoint(peer, net, host, ports.get("natnet", 0),
@@ -198,19 +200,22 @@ def build_source(choice: MocapChoice, net: Network, clock: Clock, cfg: Config,
     raise ConfigError(f"--mocap: unknown kind {choice.kind!r}")
 
 
-def build_link(choice: LinkChoice, net: Network, clock: Clock, cfg: Config,
-               setup: SimSetup | None = None) -> DroneLink:
+def build_link(choice: LinkChoice, net: Network, clock: Clock, cfg: Config, *,
+               at_addr: Addr | None = None, navdata_addr: Addr | None = None,
+               mavlink_addr: Addr | None = None) -> DroneLink:
+    """The drone link for ``choice``; explicit addresses (the built-in simulator's endpoints,
+    replay's stand-ins) override the host and standard ports of ``choice``."""
     if choice.kind == "ardrone":
         from mocapnav.adapters.ardrone import ArdroneLink
 
-        if setup is not None:
-            return ArdroneLink(net, clock, setup.at_addr[0], cfg.velocity_loop,
-                               at_port=setup.at_addr[1], navdata_port=setup.navdata_addr[1])
+        if at_addr is not None and navdata_addr is not None:
+            return ArdroneLink(net, clock, at_addr[0], cfg.velocity_loop,
+                               at_port=at_addr[1], navdata_port=navdata_addr[1])
         return ArdroneLink(net, clock, choice.host, cfg.velocity_loop)
     if choice.kind == "mavlink":
         from mocapnav.adapters.mavlink import MavlinkLink
 
-        return MavlinkLink(net, clock, setup.mavlink_addr if setup else (choice.host, choice.port))
+        return MavlinkLink(net, clock, mavlink_addr or (choice.host, choice.port))
     raise ConfigError(f"--link: unknown kind {choice.kind!r}")
 
 
@@ -246,7 +251,7 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     setup: SimSetup | None = None
     try:
         if opts.direct:
-            setup = _direct_setup(cfg, mission, seed, clock)
+            setup = _sim_setup(cfg, mission, seed, clock)
             source: MocapSource = SimMocapSource(setup.peer)
             link: DroneLink = SimArdroneLink(setup.peer, cfg.velocity_loop)
         else:
@@ -260,7 +265,8 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
                                                     opts.link.kind)) else net
             source = build_source(opts.mocap, mnet, clock, cfg, bodies,
                                   setup.mocap_addr if setup else None)
-            link = build_link(opts.link, lnet, clock, cfg, setup)
+            link = build_link(opts.link, lnet, clock, cfg, **setup.link_addrs()) if setup \
+                else build_link(opts.link, lnet, clock, cfg)
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
@@ -298,9 +304,12 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
                     max_coast_s=cfg.estimator.max_coast_s, hold_s=hold_s)
 
 
-def _direct_setup(cfg: Config, mission: Mission, seed: int, clock: Clock) -> SimSetup:
-    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed), cfg.sim.vehicle,
-                    cfg.sim.mocap, cfg.drone.hull_radius_m)
+def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
+               vehicle: Px4Vehicle | None = None) -> SimSetup:
+    """The simulator for ``mission`` running on ``clock`` (AR.Drone model unless ``vehicle``)."""
+    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed),
+                    vehicle if vehicle is not None else cfg.sim.vehicle, cfg.sim.mocap,
+                    cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     return SimSetup(sim, peer, {"sim": peer.run})
 
