@@ -11,7 +11,7 @@ What is timed, with ``time.perf_counter_ns``:
 
 * **daemon** (the issue's number): for every FRAMEOFDATA datagram the NatNet source takes,
   the time until the next AT datagram carrying a PCMD leaves the AR.Drone link. The daemon's
-  network is wrapped in ``TapNetwork`` (``adapters/net.py``), whose tap sees a datagram at the
+  network is wrapped in ``TapNetwork`` (``aio/net.py``), whose tap sees a datagram at the
   moment the adapter takes it (rx) and at the moment the adapter sends it (tx, just before
   ``sendto``). In between: decode, the mocap -> estimate -> control -> output mailboxes (four
   tasks), the estimator, the supervisor, the tilt mapping and the AT encoding.
@@ -63,7 +63,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mocapnav.adapters.net import (
+from mocapnav.adapters.urls import LinkChoice, MocapChoice
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox, T
+from mocapnav.aio.net import (
     LOOPBACK,
     RX_QUEUE_DATAGRAMS,
     Addr,
@@ -71,15 +74,12 @@ from mocapnav.adapters.net import (
     SocketNetwork,
     TapNetwork,
 )
-from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.config import Config
 from mocapnav.core.navigator import Waypoint
 from mocapnav.core.supervisor import Phase, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.mission import Mission, load_mission
-from mocapnav.runtime.clock import Clock
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.mailbox import Mailbox, T
 from mocapnav.runtime.session import build_link, build_source, start_simulator
 
 REPO = Path(__file__).resolve().parent.parent

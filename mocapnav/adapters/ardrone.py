@@ -23,8 +23,9 @@ import enum
 import ipaddress
 from dataclasses import dataclass
 
-from mocapnav.adapters.base import DroneLink, LinkStats, VehicleStatus
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     CTRL_MODE_ACK,
@@ -42,8 +43,7 @@ from mocapnav.codecs.ardrone import (
 from mocapnav.core.tilt import TiltParams, velocity_to_tilt
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
 from mocapnav.errors import LinkError
-from mocapnav.runtime.clock import Clock
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import DroneLink, LinkStats, VehicleStatus
 
 RESEND_S = 0.03
 """The drone wants a command at least every ~30 ms; it sets its com watchdog after ~50 ms."""

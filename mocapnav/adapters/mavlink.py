@@ -47,8 +47,9 @@ import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 
-from mocapnav.adapters.base import DroneLink, LinkStats, VehicleStatus
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
+from mocapnav.aio.clock import Clock, Ticker
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
 from mocapnav.codecs.mavlink import (
     COPTER_MODE_GUIDED,
     COPTER_MODE_LAND,
@@ -59,21 +60,19 @@ from mocapnav.codecs.mavlink import (
     CommandAck,
     CompanionEndpoint,
     CompanionKind,
+    DatagramParser,
     Heartbeat,
     LandedState,
     LandedStateReport,
     LocalPosition,
     MavCmd,
     MavlinkCodecError,
-    MavlinkEndpoint,
-    MavlinkEvent,
     MavResult,
     is_offboard_or_guided,
 )
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand
 from mocapnav.errors import LinkError
-from mocapnav.runtime.clock import Clock, Ticker
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import DroneLink, LinkStats, VehicleStatus
 
 _log = logging.getLogger(__name__)
 
@@ -138,28 +137,6 @@ COMMAND_POLL_S = 0.05
 
 _ZERO = ((0.0, 0.0, 0.0), 0.0)
 _MAV_AUTOPILOT_INVALID = 8   # what ground stations and companions (like us) announce
-
-
-class DatagramParser:
-    """MAVLink over UDP, one datagram at a time (the link and the simulated vehicle use it).
-
-    A frame never spans datagrams, so whatever a datagram leaves unfinished is junk: it is
-    dropped with the parser's state instead of swallowing the start of the next datagram."""
-
-    def __init__(self) -> None:
-        self._ep = MavlinkEndpoint(1, 1)   # ids only matter for sending; this one never sends
-
-    def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
-        """The messages of one datagram, and whether any of its bytes were not a valid frame."""
-        before = self._ep.stats
-        events = self._ep.feed(data)
-        after = self._ep.stats
-        junk = (after.frames_bad > before.frames_bad
-                or after.frames_unknown > before.frames_unknown
-                or after.bytes_dropped > before.bytes_dropped or self._ep.buffered_bytes > 0)
-        if self._ep.buffered_bytes > 0:
-            self._ep = MavlinkEndpoint(1, 1)
-        return events, junk
 
 
 class LinkState(enum.Enum):

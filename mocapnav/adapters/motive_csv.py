@@ -29,13 +29,13 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from mocapnav.adapters.base import MocapSource
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.motive_csv import MotiveCsvError, RigidBodyPose, Take, parse_take_bytes
 from mocapnav.core.frames import yaw_from_quat_xyzw, yup_to_zup_position, yup_to_zup_quat
 from mocapnav.core.types import BodyPose, MocapFrame
 from mocapnav.errors import LinkError
-from mocapnav.runtime.clock import Clock
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import MocapSource
 
 UP_AXES = ("y", "z")
 

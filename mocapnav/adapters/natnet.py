@@ -45,14 +45,14 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mocapnav.adapters.base import MocapSource, SourceStats
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, Network
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
 from mocapnav.core.frames import yaw_from_quat_xyzw, yup_to_zup_position, yup_to_zup_quat
 from mocapnav.core.types import BodyPose, MocapFrame
 from mocapnav.errors import LinkError
-from mocapnav.runtime.clock import Clock
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import MocapSource, SourceStats
 
 COMMAND_PORT = 1510
 DATA_PORT = 1511
@@ -437,7 +437,7 @@ class NatNetSource(MocapSource):
 
 def join_multicast(ch: DatagramChannel, group: str, iface: str = "0.0.0.0") -> bool:
     """Join ``group`` on the interface with address ``iface`` (0.0.0.0: the kernel's choice).
-    Returns False for a channel without a kernel socket (:class:`~mocapnav.adapters.net.
+    Returns False for a channel without a kernel socket (:class:`~mocapnav.aio.net.
     MemoryNetwork` addresses the group directly). Raises OSError when the kernel refuses."""
     return ch.join_multicast(group, iface)
 

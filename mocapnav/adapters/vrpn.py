@@ -41,8 +41,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mocapnav.adapters.base import MocapSource, SourceStats
-from mocapnav.adapters.net import LOOPBACK, Addr, ByteStream, NetError, Network
+from mocapnav.aio.backoff import Backoff
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, NetError, Network
 from mocapnav.codecs.vrpn import (
     ConnectionState,
     Cookie,
@@ -52,15 +54,10 @@ from mocapnav.codecs.vrpn import (
 )
 from mocapnav.core.frames import yaw_from_quat_xyzw, yup_to_zup_position, yup_to_zup_quat
 from mocapnav.core.types import BodyPose, MocapFrame
-from mocapnav.runtime.clock import Clock
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import MocapSource, SourceStats
 
 DEFAULT_PORT = 3883            # vrpn_DEFAULT_LISTEN_PORT_NO, also Motive's
 POSE_SENSOR = 0                # Motive streams each rigid body's pose as sensor 0 of its device
-# A restarting server (Motive re-opening its streaming) is usually back within a second, so the
-# first retry comes soon; the cap keeps a long outage from being noticed late once it ends.
-BACKOFF_START_S = 0.5
-BACKOFF_MAX_S = 8.0
 # Stock VRPN clients ping each device about once a second. The pongs are the only traffic a
 # server sends while every body is occluded, so they tell a quiet server from a dead one.
 PING_PERIOD_S = 1.0
@@ -100,53 +97,6 @@ class VrpnSourceStats(SourceStats):
     reanchored: int = 0    # a body's VRPN time went backwards: the latency offset restarted
 
 
-def parse_vrpn_url(url: str) -> tuple[str, Addr]:
-    """``"Name@tcp://host[:port]"`` -> (device name, (host, port)); the port defaults to 3883.
-
-    Raises ValueError naming what is wrong. Only TCP-only mode is supported: ``Name@host``
-    (VRPN's default mode) needs the server to call back on a port we listen on."""
-    if not isinstance(url, str):
-        raise TypeError(f"VRPN device URL must be a string, got {url!r}")
-    name, at, where = url.rpartition("@")
-    if not at:
-        raise ValueError(f"VRPN device URL {url!r}: expected 'Name@tcp://host[:port]', no '@'")
-    if not name:
-        raise ValueError(f"VRPN device URL {url!r}: empty device name before '@'")
-    scheme, sep, hostport = where.partition("://")
-    if not sep:
-        raise ValueError(f"VRPN device URL {url!r}: only TCP-only mode is supported, write "
-                         f"'{name}@tcp://{where or 'host'}'")
-    if scheme.lower() != "tcp":
-        raise ValueError(f"VRPN device URL {url!r}: scheme {scheme!r} is not 'tcp'")
-    host, port_text = _split_host_port(url, hostport)
-    if not host:
-        raise ValueError(f"VRPN device URL {url!r}: empty host")
-    if port_text is None:
-        return name, (host, DEFAULT_PORT)
-    if not (port_text.isascii() and port_text.isdigit()):
-        raise ValueError(f"VRPN device URL {url!r}: port {port_text!r} is not a number")
-    port = int(port_text)
-    if not 0 < port < 65536:
-        raise ValueError(f"VRPN device URL {url!r}: port {port} outside 1..65535")
-    return name, (host, port)
-
-
-def _split_host_port(url: str, hostport: str) -> tuple[str, str | None]:
-    if hostport.startswith("["):  # an IPv6 literal: [::1]:3883
-        host, close, rest = hostport[1:].partition("]")
-        if not close:
-            raise ValueError(f"VRPN device URL {url!r}: unclosed '[' in the host")
-        if rest and not rest.startswith(":"):
-            raise ValueError(f"VRPN device URL {url!r}: unexpected {rest!r} after ']'")
-        return host, rest[1:] if rest else None
-    host, colon, port = hostport.partition(":")
-    if ":" in port:
-        raise ValueError(f"VRPN device URL {url!r}: write an IPv6 host in brackets")
-    if "/" in hostport:
-        raise ValueError(f"VRPN device URL {url!r}: unexpected '/' in {hostport!r}")
-    return host, port if colon else None
-
-
 class VrpnSource(MocapSource):
     """Tracker poses of ``devices`` from the VRPN server at ``server``, as world-frame frames.
 
@@ -179,22 +129,6 @@ class VrpnSource(MocapSource):
         self._vrpn_base_s: float | None = None
         self._last_t_s: dict[str, float] = {}
 
-    @classmethod
-    def from_urls(cls, net: Network, clock: Clock, urls: Sequence[str], *,
-                  up_axis: str = "y") -> VrpnSource:
-        """One source for ``["drone@tcp://host:3883", "box@tcp://host:3883", ...]``; every
-        device must live on the same server (one connection carries them all)."""
-        if isinstance(urls, str):
-            urls = (urls,)
-        parsed = [parse_vrpn_url(u) for u in urls]
-        if not parsed:
-            raise ValueError("no VRPN device URL given")
-        servers = {addr for _, addr in parsed}
-        if len(servers) != 1:
-            raise ValueError(f"VRPN devices on several servers {sorted(servers)}: one source "
-                             f"reads one server")
-        return cls(net, clock, parsed[0][1], [n for n, _ in parsed], up_axis=up_axis)
-
     @property
     def latency_offset_s(self) -> float | None:
         """This connection's ``c = min(t_rx - t_vrpn)``, so that ``t_s = t_vrpn + c`` (None
@@ -205,7 +139,7 @@ class VrpnSource(MocapSource):
 
     # -- the task -------------------------------------------------------------------------------
     async def run(self, out: Mailbox[MocapFrame]) -> None:
-        delay = BACKOFF_START_S
+        backoff = Backoff()
         while True:
             self.state = SourceState.CONNECTING
             self.stats.connects += 1
@@ -217,12 +151,11 @@ class VrpnSource(MocapSource):
             else:
                 try:
                     if await self._session(stream, out):
-                        delay = BACKOFF_START_S
+                        backoff.reset()
                 finally:
                     stream.close()
             self.state = SourceState.BACKOFF
-            await asyncio.sleep(delay)
-            delay = min(2.0 * delay, BACKOFF_MAX_S)
+            await asyncio.sleep(backoff.next_delay_s())
 
     async def _session(self, stream: ByteStream, out: Mailbox[MocapFrame]) -> bool:
         """One connection until it ends; True if it delivered at least one pose."""

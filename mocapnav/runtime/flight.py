@@ -18,7 +18,8 @@ import signal
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from mocapnav.adapters.base import DroneLink, MocapSource
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.config import Config
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
@@ -40,10 +41,9 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
 )
+from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
-from mocapnav.runtime.clock import Clock
 from mocapnav.runtime.flightlog import FlightLog
-from mocapnav.runtime.mailbox import Mailbox
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 

@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mocapnav.adapters.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, Network
 from mocapnav.adapters.urls import LinkChoice, MocapChoice
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, Network
 from mocapnav.config import Config
 from mocapnav.errors import MocapnavError
 from mocapnav.logtools import LogRecord, logged_run, read_log
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, Snapshot
 from mocapnav.runtime.flightlog import command_payload
 from mocapnav.runtime.session import build_link, build_source, flight_timeouts

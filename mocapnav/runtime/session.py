@@ -12,18 +12,18 @@ from pathlib import Path
 
 import numpy as np
 
-from mocapnav.adapters.base import DroneLink, MocapSource
-from mocapnav.adapters.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork, TapNetwork
-from mocapnav.adapters.simulated import SimArdroneLink, SimMocapSource
 from mocapnav.adapters.urls import LinkChoice, MocapChoice
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork, TapNetwork
 from mocapnav.config import Config
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
+from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.flightlog import FlightLog
+from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.px4_vehicle import Px4Vehicle
 from mocapnav.sim.simulator import Simulator

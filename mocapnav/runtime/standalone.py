@@ -10,13 +10,13 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from mocapnav.adapters.net import Network, SocketNetwork
 from mocapnav.adapters.urls import MocapChoice
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import Network, SocketNetwork
 from mocapnav.config import Config
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission
-from mocapnav.runtime.clock import Clock
-from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.runtime.session import STANDARD_PORTS, build_source, start_simulator
 
 

@@ -25,7 +25,7 @@ import asyncio
 import enum
 from dataclasses import dataclass, field
 
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, Network
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     CTRL_MODE_ACK,

@@ -31,12 +31,13 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavcommon
 
-from mocapnav.adapters.mavlink import DatagramParser
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, Network
+from mocapnav.aio.clock import Ticker
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs.mavlink import (
     FORCE_ARM_MAGIC,
     TYPE_MASK_VELOCITY_YAW_RATE,
     CommandLong,
+    DatagramParser,
     Heartbeat,
     LandedState,
     MavCmd,
@@ -47,7 +48,6 @@ from mocapnav.codecs.mavlink import (
     VelocitySetpoint,
     px4_custom_mode,
 )
-from mocapnav.runtime.clock import Ticker
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.px4_vehicle import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
 

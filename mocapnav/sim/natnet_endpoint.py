@@ -23,7 +23,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from mocapnav.adapters.net import LOOPBACK, Addr, DatagramChannel, Network
+from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
 from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
 from mocapnav.core.types import BodyPose

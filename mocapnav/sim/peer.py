@@ -7,8 +7,8 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable
 
+from mocapnav.aio.clock import Clock
 from mocapnav.core.tilt import TiltCommand
-from mocapnav.runtime.clock import Clock
 from mocapnav.sim.simulator import SimFrame, Simulator
 
 

@@ -20,7 +20,7 @@ import asyncio
 import enum
 from dataclasses import dataclass
 
-from mocapnav.adapters.net import LOOPBACK, Addr, ByteStream, NetError, Network, Server
+from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, NetError, Network, Server
 from mocapnav.codecs.vrpn import VrpnError, VrpnServer
 from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
 from mocapnav.sim.peer import SimPeer

@@ -25,9 +25,9 @@ from mocapnav.adapters.ardrone import (
     ArdroneLink,
     LinkPhase,
 )
-from mocapnav.adapters.base import VehicleStatus
-from mocapnav.adapters.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
-from mocapnav.adapters.simulated import SimMocapSource
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     NAVDATA_PORT,
@@ -42,16 +42,16 @@ from mocapnav.config import Config
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.tilt import TiltParams, velocity_to_tilt
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityCommand
+from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.runtime.session import FlightResult, truth_arrays
 from mocapnav.sim.ardrone_endpoint import (
     CLIENT_TIMEOUT_S,
     DEMO_RATE_HZ,
     ArdroneEndpoint,
 )
+from mocapnav.sim.direct import SimMocapSource
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimScenario, Simulator
 from mocapnav.sim.world import WindParams

@@ -27,8 +27,9 @@ from mocapnav.adapters.mavlink import (
     LinkState,
     MavlinkLink,
 )
-from mocapnav.adapters.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
-from mocapnav.adapters.simulated import SimMocapSource
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs.mavlink import (
     PX4_CUSTOM_MODE_OFFBOARD,
     CommandAck,
@@ -45,10 +46,9 @@ from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand, VelocityCommand
 from mocapnav.errors import LinkError
 from mocapnav.mission import load_mission
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.runtime.session import FlightResult, rms, truth_arrays
+from mocapnav.sim.direct import SimMocapSource
 from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.px4_vehicle import (

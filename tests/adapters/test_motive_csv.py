@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from mocapnav.adapters.motive_csv import MotiveCsvSource
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.motive_csv import MotiveCsvError, Take, parse_take, parse_take_bytes
 from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
 from mocapnav.core.types import Estimate, MocapFrame
 from mocapnav.errors import CodecError, LinkError
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
-from mocapnav.runtime.mailbox import Mailbox
 
 FIXTURES = Path(__file__).parents[1] / "fixtures" / "motive-csv"
 UNITS = {"m": "units_m.csv", "cm": "units_cm.csv", "mm": "units_mm.csv"}

@@ -22,19 +22,19 @@ import pytest
 
 from mocapnav.adapters import natnet as NS
 from mocapnav.adapters.natnet import NatNetSource, SourceState, join_multicast
-from mocapnav.adapters.net import Addr, MemoryNetwork, Network, SocketNetwork
-from mocapnav.adapters.simulated import SimArdroneLink
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs import natnet as N
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, load_mission
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.runtime.session import FlightResult
 from mocapnav.sim import natnet_endpoint as NE
+from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator

@@ -7,7 +7,7 @@ import asyncio
 
 import pytest
 
-from mocapnav.adapters.net import (
+from mocapnav.aio.net import (
     RX_QUEUE_DATAGRAMS,
     MemoryNetwork,
     NetError,

@@ -15,16 +15,15 @@ import numpy as np
 import pytest
 
 from mocapnav.adapters import vrpn as VS
-from mocapnav.adapters.net import Addr, ByteStream, MemoryNetwork, Network, SocketNetwork
-from mocapnav.adapters.simulated import SimArdroneLink
 from mocapnav.adapters.vrpn import (
-    BACKOFF_MAX_S,
-    BACKOFF_START_S,
     STALE_TIMEOUT_S,
     SourceState,
     VrpnSource,
-    parse_vrpn_url,
 )
+from mocapnav.aio.backoff import BACKOFF_MAX_S, BACKOFF_START_S
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import Addr, ByteStream, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs import vrpn as V
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi, yaw_from_quat_xyzw, yup_to_zup_quat
@@ -32,10 +31,9 @@ from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, load_mission
-from mocapnav.runtime.clock import Clock, VirtualTimeLoop
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.mailbox import Mailbox
 from mocapnav.runtime.session import FlightResult, rms, truth_arrays
+from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.vrpn_endpoint import VRPN_EPOCH_S, VrpnServerEndpoint
@@ -118,42 +116,6 @@ async def drain(stream: ByteStream) -> None:
         pass
 
 
-# ---------------------------------------------------------------------------------------------
-# parse_vrpn_url
-
-
-@pytest.mark.parametrize(("url", "expected"), [
-    ("drone@tcp://127.0.0.1:3883", ("drone", ("127.0.0.1", 3883))),
-    ("drone@tcp://10.0.0.5", ("drone", ("10.0.0.5", 3883))),
-    ("Rigid Body 1@TCP://motive.lab:3884", ("Rigid Body 1", ("motive.lab", 3884))),
-    ("a@b@tcp://h:1", ("a@b", ("h", 1))),
-    ("d@tcp://[::1]:4000", ("d", ("::1", 4000))),
-    ("d@tcp://[::1]", ("d", ("::1", 3883))),
-])
-def test_parse_vrpn_url(url: str, expected: tuple) -> None:
-    assert parse_vrpn_url(url) == expected
-
-
-@pytest.mark.parametrize(("url", "message"), [
-    ("drone", "no '@'"),
-    ("@tcp://h:1", "empty device name"),
-    ("drone@127.0.0.1:3883", "only TCP-only mode"),
-    ("drone@udp://h:1", "scheme 'udp'"),
-    ("drone@tcp://:3883", "empty host"),
-    ("drone@tcp://h:port", "port 'port' is not a number"),
-    ("drone@tcp://h:0", "outside 1..65535"),
-    ("drone@tcp://h:65536", "outside 1..65535"),
-    ("drone@tcp://h:", "port '' is not a number"),
-    ("drone@tcp://::1:3883", "IPv6 host in brackets"),
-    ("drone@tcp://[::1:3883", "unclosed"),
-    ("drone@tcp://h:3883/x", "unexpected '/'"),
-    ("drone@tcp://h/x", "unexpected '/'"),
-])
-def test_parse_vrpn_url_errors_say_what(url: str, message: str) -> None:
-    with pytest.raises(ValueError, match=message):
-        parse_vrpn_url(url)
-
-
 def test_constructor_validates() -> None:
     net, clock = MemoryNetwork(), object()
     with pytest.raises(ValueError, match="at least one device"):
@@ -164,10 +126,6 @@ def test_constructor_validates() -> None:
         VrpnSource(net, clock, ADDR, ["drone"], up_axis="x")  # type: ignore[arg-type]
     with pytest.raises(ValueError):
         VrpnSource(net, clock, ADDR, ["x" * 200])  # type: ignore[arg-type]
-    s = VrpnSource.from_urls(net, clock, ["drone@tcp://h:5", "box@tcp://h:5"])  # type: ignore
-    assert (s.server, s.devices, s.up_axis) == (("h", 5), ("drone", "box"), "y")
-    with pytest.raises(ValueError, match="several servers"):
-        VrpnSource.from_urls(net, clock, ["a@tcp://h:5", "b@tcp://h:6"])  # type: ignore
 
 
 # ---------------------------------------------------------------------------------------------

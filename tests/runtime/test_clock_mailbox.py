@@ -6,8 +6,8 @@ from __future__ import annotations
 import asyncio
 import time
 
-from mocapnav.runtime.clock import Clock, Ticker, VirtualTimeLoop
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.aio.clock import Clock, Ticker, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
 
 
 def test_virtual_time_jumps_and_orders() -> None:

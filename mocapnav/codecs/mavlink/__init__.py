@@ -55,7 +55,7 @@ from mocapnav.codecs.mavlink.constants import (
     px4_custom_mode,
     px4_split_custom_mode,
 )
-from mocapnav.codecs.mavlink.endpoint import MavlinkEndpoint
+from mocapnav.codecs.mavlink.endpoint import DatagramParser, MavlinkEndpoint
 from mocapnav.codecs.mavlink.events import (
     Attitude,
     BatteryStatus,
@@ -115,6 +115,7 @@ __all__ = [
     "MavFrame",
     "MavResult",
     "MavlinkCodecError",
+    "DatagramParser",
     "MavlinkEndpoint",
     "MavlinkEvent",
     "MavlinkStats",

@@ -212,3 +212,24 @@ class MavlinkEndpoint:
             )
         )
 
+
+class DatagramParser:
+    """MAVLink over UDP, one datagram at a time (the link and the simulated vehicle use it).
+
+    A frame never spans datagrams, so whatever a datagram leaves unfinished is junk: it is
+    dropped with the parser's state instead of swallowing the start of the next datagram."""
+
+    def __init__(self) -> None:
+        self._ep = MavlinkEndpoint(1, 1)   # ids only matter for sending; this one never sends
+
+    def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
+        """The messages of one datagram, and whether any of its bytes were not a valid frame."""
+        before = self._ep.stats
+        events = self._ep.feed(data)
+        after = self._ep.stats
+        junk = (after.frames_bad > before.frames_bad
+                or after.frames_unknown > before.frames_unknown
+                or after.bytes_dropped > before.bytes_dropped or self._ep.buffered_bytes > 0)
+        if self._ep.buffered_bytes > 0:
+            self._ep = MavlinkEndpoint(1, 1)
+        return events, junk

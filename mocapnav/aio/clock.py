@@ -11,6 +11,8 @@ works in both modes.
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import selectors
 from typing import Any
 
@@ -57,10 +59,18 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self) -> None:
         self._virtual_time_s = 0.0
+        # our own record of the timers' deadlines (asyncio's heap is private): (when, seq, handle)
+        self._deadlines: list[tuple[float, int, asyncio.TimerHandle]] = []
+        self._seq = itertools.count()
         super().__init__(selector=_VirtualSelector(self))
 
     def time(self) -> float:
         return self._virtual_time_s
+
+    def call_at(self, when, callback, *args, context=None) -> asyncio.TimerHandle:  # type: ignore[override]
+        handle = super().call_at(when, callback, *args, context=context)
+        heapq.heappush(self._deadlines, (handle.when(), next(self._seq), handle))
+        return handle
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s
@@ -68,12 +78,13 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     def advance_to_next_timer(self, timeout_s: float) -> None:
         """Jump exactly to the earliest timer's deadline (not now + timeout: a sum of floats
         depends on the path taken, and replay must reach the same instants bit for bit)."""
-        scheduled = getattr(self, "_scheduled", None)   # asyncio's timer heap
-        if scheduled:
-            when = scheduled[0].when()
-            if when > self._virtual_time_s:
-                self._virtual_time_s = when
-                return
+        heap = self._deadlines
+        # a timer due by now has run already (the loop polls with timeout 0 while any is ready)
+        while heap and (heap[0][2].cancelled() or heap[0][0] <= self._virtual_time_s):
+            heapq.heappop(heap)
+        if heap:
+            self._virtual_time_s = heap[0][0]
+            return
         self._virtual_time_s += timeout_s
 
 
@@ -83,10 +94,6 @@ class Clock:
     def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
         self._loop = loop or asyncio.get_running_loop()
         self._t0 = self._loop.time()
-
-    @property
-    def simulated(self) -> bool:
-        return isinstance(self._loop, VirtualTimeLoop)
 
     def now_s(self) -> float:
         return self._loop.time() - self._t0

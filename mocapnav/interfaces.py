@@ -1,6 +1,6 @@
 """The two interfaces the flight runtime talks to: a mocap source and a drone link.
 
-Implementations: the built-in simulator (``adapters.simulated``); wire-protocol adapters
+Implementations: the built-in simulator in memory (``sim.direct``); wire-protocol adapters
 (NatNet, VRPN, AR.Drone, MAVLink) implement the same classes.
 """
 
@@ -9,8 +9,8 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.types import BodyPose, DroneMode, LinkCommand, MocapFrame
-from mocapnav.runtime.mailbox import Mailbox
 
 
 @dataclass

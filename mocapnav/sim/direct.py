@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import asyncio
 
-from mocapnav.adapters.base import DroneLink, MocapSource, VehicleStatus
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.tilt import HOVER, TiltParams, velocity_to_tilt
 from mocapnav.core.types import LinkAction, LinkCommand, MocapFrame
-from mocapnav.runtime.mailbox import Mailbox
+from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame
 
