@@ -63,7 +63,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox, T
 from mocapnav.aio.net import (
@@ -80,6 +79,7 @@ from mocapnav.core.supervisor import Phase, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
+from mocapnav.runtime.protocols import Choice
 from mocapnav.runtime.session import build_link, build_source, start_simulator
 
 REPO = Path(__file__).resolve().parent.parent
@@ -287,7 +287,7 @@ def _sim_child(conn, seconds: float, seed: int) -> None:
         clock = Clock()
         setup = await start_simulator(cfg, hover_mission(seconds), seed, clock, SocketNetwork(),
                                       "natnet", "ardrone")
-        conn.send((setup.mocap_addr, setup.at_addr, setup.navdata_addr))
+        conn.send((setup.peers["natnet"], setup.peers["ardrone"]))
         tasks = [asyncio.create_task(f(), name=n) for n, f in setup.tasks.items()]
         await asyncio.get_running_loop().run_in_executor(None, conn.recv)
         for t in tasks:
@@ -319,21 +319,20 @@ async def fly_and_record(args, stamps: Stamps) -> FlightInfo:
         child = ctx.Process(target=_sim_child, args=(child_conn, args.seconds, args.seed),
                             daemon=True)
         child.start()
-        mocap_addr, at_addr, nav_addr = await asyncio.get_running_loop().run_in_executor(
+        mocap_peer, link_peer = await asyncio.get_running_loop().run_in_executor(
             None, conn.recv)
         sim_tasks: dict = {}          # the simulator runs in the child process
     else:
         setup = await start_simulator(cfg, mission, args.seed, clock,
                                       TapNetwork(SocketNetwork(), stamps.sim_tap),
                                       "natnet", "ardrone")
-        mocap_addr, at_addr, nav_addr = setup.mocap_addr, setup.at_addr, setup.navdata_addr
+        mocap_peer, link_peer = setup.peers["natnet"], setup.peers["ardrone"]
         sim_tasks = setup.tasks
     mnet = TapNetwork(ArrivalStampedNetwork(stamps), stamps.mocap_tap)
     lnet = TapNetwork(SendTimedNetwork(stamps), stamps.link_tap)
     bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
-    source = build_source(MocapChoice("natnet"), mnet, clock, cfg, bodies, mocap_addr)
-    link = build_link(LinkChoice("ardrone"), lnet, clock, cfg, at_addr=at_addr,
-                      navdata_addr=nav_addr)
+    source = build_source(Choice("natnet"), mnet, clock, cfg, bodies, mocap_peer)
+    link = build_link(Choice("ardrone"), lnet, clock, cfg, link_peer)
     nav = cfg.navigator
     timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                         mission_s=mission_timeout_s(cfg, mission),

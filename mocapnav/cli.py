@@ -17,6 +17,7 @@ from mocapnav import __version__
 from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.mission import Mission, load_mission
+from mocapnav.runtime.protocols import PROTOCOLS, parse, simulated
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -43,8 +44,10 @@ def _parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="run the simulator alone, as a peer on the standard ports")
     sim.add_argument("--mission", type=Path, help="start pose, obstacles, occlusions, wind")
-    sim.add_argument("--mocap", choices=("natnet", "vrpn"), default="natnet")
-    sim.add_argument("--link", choices=("ardrone", "mavlink"), default="ardrone")
+    sim.add_argument("--mocap", choices=simulated("mocap"), default="natnet",
+                     help="the mocap protocol to serve (default: natnet)")
+    sim.add_argument("--link", choices=simulated("link"), default="ardrone",
+                     help="the vehicle to simulate: ardrone (AT/navdata) or mavlink (PX4-like)")
     sim.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
     sim.add_argument("--seed", type=int)
     sim.add_argument("--config", type=Path)
@@ -111,13 +114,12 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
-    from mocapnav.adapters.urls import parse_link, parse_mocap
     from mocapnav.runtime.session import FlightOptions, fly
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
     log_path = None if args.no_log else (args.log or _default_log_path(mission))
-    opts = FlightOptions(parse_mocap(args.mocap), parse_link(args.link), args.fast, args.seed,
-                         log_path)
+    opts = FlightOptions(parse(args.mocap, "mocap"), parse(args.link, "link"), args.fast,
+                         args.seed, log_path)
     dash = None if args.headless else Dashboard(mission)
     try:
         if dash is not None:
@@ -137,23 +139,19 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    from mocapnav.core.navigator import Tolerance, Waypoint
-    from mocapnav.mission import Mission, WindSpec
-
-    if args.mission is not None:
-        mission = load_mission(args.mission, cfg)
-    else:
-        mission = Mission("sim", "<none>", (Waypoint((0.0, 0.0, 1.0)),), Tolerance(), "land",
-                          None, (), (0.0, 0.0, 0.0), 0.0, (), WindSpec(), None)
-    seed = args.seed if args.seed is not None else (mission.seed or cfg.sim.seed)
+    mission = (load_mission(args.mission, cfg) if args.mission is not None
+               else Mission.hover(name="sim"))
+    seed = mission.seed_for(cfg, args.seed)
     from mocapnav.runtime.standalone import serve_simulator
 
-    def ready(addrs: dict) -> None:
-        for k, (h, p) in addrs.items():
-            print(f"mocapnav sim: {k} on {h}:{p}", flush=True)
-        print(f"mocapnav sim: fly with: mocapnav fly MISSION --mocap {args.mocap}://{args.host} "
-              f"--link {args.link}://"
-              f"{args.host if args.link == 'ardrone' else args.host + ':14580'}", flush=True)
+    def ready(peers: dict) -> None:
+        print(f"mocapnav sim: mission {mission.name!r}, seed {seed}", flush=True)
+        for name, peer in peers.items():
+            ports = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
+            print(f"mocapnav sim: {name} on {peer.host} ({ports})", flush=True)
+        urls = {name: PROTOCOLS[name].url(peer) for name, peer in peers.items()}
+        print(f"mocapnav sim: fly with: mocapnav fly {args.mission or 'MISSION'} "
+              f"--mocap {urls[args.mocap]} --link {urls[args.link]}", flush=True)
 
     asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
                                 on_ready=ready))
@@ -162,17 +160,16 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 def _cmd_listen(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    from mocapnav.adapters.urls import parse_mocap
     from mocapnav.runtime.standalone import listen
 
-    choice = parse_mocap(args.mocap)
-    if choice.host is None and choice.path is None:
+    choice = parse(args.mocap, "mocap")
+    if choice.builtin:
         raise ConfigError("--mocap: listen needs a URL with a host (natnet://HOST, "
                           "vrpn://NAME@tcp://HOST:PORT) or motive-csv:PATH")
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
     bodies = [b for b in (args.bodies or "").split(",") if b]
-    if choice.kind == "vrpn" and not bodies and not choice.device:
+    if choice.protocol == "vrpn" and not bodies and not choice.device:
         raise ConfigError("--mocap: VRPN needs a device name (vrpn://NAME@tcp://HOST:PORT or "
                           "--bodies)")
     return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count))
@@ -184,7 +181,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cfg = None
     if args.config is not None:
         from mocapnav.config import Config
-        from mocapnav.logtools import logged_run
+        from mocapnav.flightlog.reader import logged_run
         from mocapnav.schema import Builder
 
         logged = logged_run(args.log).config
@@ -206,14 +203,14 @@ def _read_mapping(path: Path) -> dict:
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
-    from mocapnav import logtools
+    from mocapnav.flightlog import reader as logtools
 
     if args.log_command == "export":
         paths = logtools.export_csv(args.log, args.csv)
         for p in paths:
             print(p)
         return 0
-    from mocapnav.plots import plot_log
+    from mocapnav.analysis.plots import plot_log
 
     out = plot_log(args.log, args.out)
     print(out)
@@ -238,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "replay":
             return _cmd_replay(args)
         if args.command == "experiments":
-            from mocapnav.experiments import run_all
+            from mocapnav.analysis.experiments import run_all
 
             return run_all(args.missions, args.out, load_config(args.config), args.seed,
                            args.only, flight_logs=not args.no_log)

@@ -20,8 +20,6 @@ from mocapnav.core.pid import PidGains
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
 from mocapnav.schema import Builder
-from mocapnav.sim.vehicle import VehicleParams
-from mocapnav.sim.world import MocapParams, WindParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +104,54 @@ class NavigatorConfig(Checked):
     takeoff_timeout_s: float = num(15.0, gt=0)
     landing_timeout_s: float = num(15.0, gt=0)
     first_pose_timeout_s: float = num(5.0, gt=0)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams(Checked):
+    """AR.Drone model constants (simulator-model.md); SI units in the names."""
+
+    tilt_max_rad: float = num(0.209, gt=0)
+    vz_max_mps: float = num(0.7, gt=0)
+    yaw_rate_max_radps: float = num(1.75, gt=0)
+    tau_tilt_s: float = num(0.10, gt=0)
+    tau_vz_s: float = num(0.71, gt=0)
+    tau_yaw_s: float = num(0.10, gt=0)
+    drag_per_s: float = num(0.58, ge=0)
+    command_delay_s: float = num(0.10, ge=0)
+    hover_brake_s: float = num(0.5, gt=0)
+    hover_bias_mps: float = num(0.03, ge=0)
+    hover_bias_period_s: float = num(5.0, gt=0)
+    hover_noise_mps: float = num(0.05, ge=0)
+    takeoff_altitude_m: float = num(0.8, gt=0)
+    land_speed_mps: float = num(0.5, gt=0)
+    altitude_max_m: float = num(3.0, gt=0)
+    link_timeout_s: float = num(2.0, gt=0)
+    battery_drain_pct_per_s: float = num(0.083333, ge=0)   # about 20 minutes of flight
+    substep_s: float = num(0.001, gt=0)
+
+
+@dataclass(frozen=True, slots=True)
+class MocapParams(Checked):
+    rate_hz: float = num(120.0, ge=100, le=360)
+    latency_s: float = num(0.005, ge=0)
+    latency_jitter_s: float = num(0.001, ge=0)
+    pos_noise_m: float = num(0.00015, ge=0)
+    pos_bias_sigma_m: float = num(0.0001, ge=0)
+    pos_bias_tau_s: float = num(1.0, gt=0)
+    yaw_noise_rad: float = num(0.001, ge=0)
+    burst_p_lose: float = num(0.0, ge=0, le=1)      # random occlusion chain, per frame (0: off)
+    burst_p_recover: float = num(0.2, gt=0, le=1)
+    outlier_p: float = num(0.0, ge=0, le=1)         # rare jumps per frame (0: off)
+    outlier_m: float = num(0.5, ge=0)
+
+
+@dataclass(frozen=True, slots=True)
+class WindParams(Checked):
+    """Ornstein-Uhlenbeck wind per horizontal axis (world frame)."""
+
+    sigma_mps: float = num(0.1, ge=0)
+    tau_s: float = num(2.0, gt=0)
+    mean_w_mps: tuple[float, float] = num((0.0, 0.0))
 
 
 @dataclass(frozen=True, slots=True)

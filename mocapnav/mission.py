@@ -14,12 +14,58 @@ from typing import Literal
 from mocapnav.config import Config, read_yaml
 from mocapnav.core.checked import Checked, num
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
+from mocapnav.core.types import Obstacle
 from mocapnav.errors import ConfigError
 from mocapnav.schema import Builder
-from mocapnav.sim.simulator import SimScenario
-from mocapnav.sim.world import ObstacleSpec, Occlusion, WindParams
 
 NAV_LIST_SUFFIXES = (".txt", ".nav", ".list")
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleSpec:
+    """A box: static at ``path_m[0]`` or moving back and forth along ``path_m`` at
+    ``speed_mps`` (world frame, metres)."""
+
+    name: str
+    size_m: tuple[float, float]
+    path_m: tuple[tuple[float, float], ...]
+    speed_mps: float = 0.0
+    yaw_w_rad: float = 0.0
+
+    def at(self, t_s: float) -> Obstacle:
+        return Obstacle(self.name, self.position(t_s), self.size_m, self.yaw_w_rad)
+
+    def position(self, t_s: float) -> tuple[float, float]:
+        pts = self.path_m
+        if len(pts) == 1 or self.speed_mps <= 0.0:
+            return pts[0]
+        legs = [math.dist(a, b) for a, b in zip(pts, pts[1:])]
+        length = sum(legs)
+        if length <= 0.0:
+            return pts[0]
+        s = math.fmod(self.speed_mps * max(0.0, t_s), 2.0 * length)
+        if s > length:  # ping-pong: come back along the same path
+            s = 2.0 * length - s
+        for (a, b), leg in zip(zip(pts, pts[1:]), legs):
+            if s <= leg or leg == legs[-1]:
+                f = 0.0 if leg == 0.0 else min(1.0, s / leg)
+                return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+            s -= leg
+        return pts[-1]
+
+
+@dataclass(frozen=True, slots=True)
+class Occlusion:
+    """The drone's rigid body is lost from ``start_s`` for ``duration_s`` (seconds since the
+    simulator started). ``mode`` "absent": missing from the frame; "untracked": present with
+    the tracking-valid flag cleared, as Motive does."""
+
+    start_s: float
+    duration_s: float
+    mode: str = "absent"
+
+    def covers(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.start_s + self.duration_s
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,15 +145,28 @@ class Mission:
     name: str
     source: str
     waypoints: tuple[Waypoint, ...]
-    tolerance: Tolerance
-    on_finish: str
-    timeout_s: float | None
-    obstacles: tuple[ObstacleSpec, ...]
-    start_p_w_m: tuple[float, float, float]
-    start_yaw_w_rad: float
-    occlusions: tuple[Occlusion, ...]
-    wind: WindSpec
-    seed: int | None
+    tolerance: Tolerance = field(default_factory=Tolerance)
+    on_finish: str = "land"
+    timeout_s: float | None = None
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    start_p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_yaw_w_rad: float = 0.0
+    occlusions: tuple[Occlusion, ...] = ()
+    wind: WindSpec = field(default_factory=WindSpec)
+    seed: int | None = None
+
+    @classmethod
+    def hover(cls, p_w_m: tuple[float, float, float] = (0.0, 0.0, 1.0),
+              name: str = "hover") -> Mission:
+        """One waypoint at ``p_w_m`` (world, metres), then land: what ``sim`` serves alone."""
+        return cls(name, "<none>", (Waypoint(p_w_m),))
+
+    def seed_for(self, cfg: Config, override: int | None = None) -> int:
+        """The simulator's seed: ``override`` (``--seed``), else the mission's, else the
+        config's. A seed of 0 is a seed like any other."""
+        if override is not None:
+            return override
+        return self.seed if self.seed is not None else cfg.sim.seed
 
     def default_timeout_s(self, cfg: Config) -> float:
         """Path length at the nominal speed, plus holds, take-off, landing and a margin."""
@@ -116,15 +175,6 @@ class Mission:
         n = cfg.navigator
         holds = sum(w.hold_s for w in self.waypoints)
         return path / n.nominal_speed_mps + holds + n.takeoff_timeout_s + n.timeout_margin_s
-
-    def scenario(self, cfg: Config) -> SimScenario:
-        w = self.wind
-        base = cfg.sim.wind
-        wind = WindParams(sigma_mps=base.sigma_mps if w.sigma_mps is None else w.sigma_mps,
-                          tau_s=base.tau_s if w.tau_s is None else w.tau_s,
-                          mean_w_mps=w.mean_mps)
-        return SimScenario(self.start_p_w_m, self.start_yaw_w_rad, self.obstacles,
-                           self.occlusions, wind, cfg.drone.rigid_body)
 
 
 def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
@@ -196,5 +246,4 @@ def _read_nav_list(p: Path) -> list[Waypoint]:
 
 def _mission_from_waypoints(name: str, source: str, wps: list[Waypoint],
                             tol: Tolerance) -> Mission:
-    return Mission(name, source, tuple(wps), tol, "land", None, (), (0.0, 0.0, 0.0), 0.0, (),
-                   WindSpec(), None)
+    return Mission(name, source, tuple(wps), tol)

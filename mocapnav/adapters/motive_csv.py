@@ -32,12 +32,11 @@ from pathlib import Path
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.motive_csv import MotiveCsvError, RigidBodyPose, Take, parse_take_bytes
-from mocapnav.core.frames import yaw_from_quat_xyzw, yup_to_zup_position, yup_to_zup_quat
+from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
 from mocapnav.core.types import BodyPose, MocapFrame
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource
 
-UP_AXES = ("y", "z")
 
 
 def world_pose(name: str, body_id: int, pose: RigidBodyPose, up_axis: str) -> BodyPose:
@@ -46,8 +45,7 @@ def world_pose(name: str, body_id: int, pose: RigidBodyPose, up_axis: str) -> Bo
     qx, qy, qz, qw = pose.q_mc_xyzw
     n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     q = (qx / n, qy / n, qz / n, qw / n)
-    if up_axis == "y":
-        p, q = yup_to_zup_position(*p), yup_to_zup_quat(*q)
+    p, q = mocap_to_world(p, q, up_axis)
     return BodyPose(name, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True, id=body_id)
 
 
@@ -65,8 +63,7 @@ class MotiveCsvSource(MocapSource):
     def __init__(self, path: Path, clock: Clock, bodies: Sequence[str] | None = None, *,
                  up_axis: str = "y", loop: bool = False) -> None:
         super().__init__()
-        if up_axis not in UP_AXES:
-            raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+        check_up_axis(up_axis)
         if isinstance(bodies, str):
             raise TypeError(f"bodies must be a sequence of names, got the string {bodies!r}")
         self.path = Path(path)

@@ -46,17 +46,17 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, NetError, Network
 from mocapnav.codecs.vrpn import (
+    DEFAULT_PORT,
     ConnectionState,
     Cookie,
     TrackerPose,
     VrpnClient,
     VrpnError,
 )
-from mocapnav.core.frames import yaw_from_quat_xyzw, yup_to_zup_position, yup_to_zup_quat
+from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
 from mocapnav.core.types import BodyPose, MocapFrame
 from mocapnav.interfaces import MocapSource, SourceStats
 
-DEFAULT_PORT = 3883            # vrpn_DEFAULT_LISTEN_PORT_NO, also Motive's
 POSE_SENSOR = 0                # Motive streams each rigid body's pose as sensor 0 of its device
 # Stock VRPN clients ping each device about once a second. The pongs are the only traffic a
 # server sends while every body is occluded, so they tell a quiet server from a dead one.
@@ -72,7 +72,6 @@ QUAT_NORM_MIN = 0.5
 QUAT_NORM_MAX = 1.5
 # VRPN stamps are whole microseconds: two stamps closer than this are the same instant.
 TIME_RESOLUTION_S = 1e-6
-UP_AXES = ("y", "z")
 
 
 class SourceState(enum.Enum):
@@ -113,8 +112,7 @@ class VrpnSource(MocapSource):
         devices = tuple(dict.fromkeys(devices))
         if not devices:
             raise ValueError("a VRPN source needs at least one device (rigid-body name)")
-        if up_axis not in UP_AXES:
-            raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+        check_up_axis(up_axis)
         VrpnClient(devices)  # raises VrpnError (a ValueError) for a name VRPN cannot carry
         self.net = net
         self.clock = clock
@@ -234,8 +232,7 @@ class VrpnSource(MocapSource):
             self.stats.malformed += 1
             return False
         q = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
-        if self.up_axis == "y":
-            p, q = yup_to_zup_position(*p), yup_to_zup_quat(*q)
+        p, q = mocap_to_world(p, q, self.up_axis)
         t_s = self._capture_time_s(ev.sender, ev.t_s, t_rx_s)
         self._frame += 1
         body = BodyPose(ev.sender, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True)

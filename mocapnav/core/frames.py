@@ -57,6 +57,34 @@ def zup_to_yup_quat(
     return (qx, qz, -qy, qw)
 
 
+UP_AXES = ("y", "z")
+"""The mocap's vertical axis: "y" (Motive's default, Y-up) or "z" (already the Z-up world)."""
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+def check_up_axis(up_axis: str) -> str:
+    """``up_axis`` if it is one of :data:`UP_AXES`, else ValueError."""
+    if up_axis not in UP_AXES:
+        raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+    return up_axis
+
+
+def mocap_to_world(p_mc_m: Vec3, q_mc_xyzw: Quat, up_axis: str) -> tuple[Vec3, Quat]:
+    """A pose in the mocap's native frame as world (Z-up) position and attitude."""
+    if up_axis == "y":
+        return yup_to_zup_position(*p_mc_m), yup_to_zup_quat(*q_mc_xyzw)
+    return p_mc_m, q_mc_xyzw
+
+
+def world_to_mocap(p_w_m: Vec3, q_wb_xyzw: Quat, up_axis: str) -> tuple[Vec3, Quat]:
+    """Inverse of :func:`mocap_to_world` (the simulator's mocap endpoints)."""
+    if up_axis == "y":
+        return zup_to_yup_position(*p_w_m), zup_to_yup_quat(*q_wb_xyzw)
+    return p_w_m, q_wb_xyzw
+
+
 def world_to_body_xy(vx_w: float, vy_w: float, yaw_rad: float) -> tuple[float, float]:
     """Rotate a horizontal world vector into the body frame: [x_b, y_b] = R(-yaw) [x_w, y_w]."""
     c = math.cos(yaw_rad)

@@ -41,9 +41,9 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
 )
+from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
-from mocapnav.runtime.flightlog import FlightLog
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 

@@ -17,14 +17,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, Network
 from mocapnav.config import Config
-from mocapnav.errors import MocapnavError
-from mocapnav.logtools import LogRecord, logged_run, read_log
+from mocapnav.errors import ConfigError, MocapnavError
+from mocapnav.flightlog.reader import LogRecord, logged_run, read_log
+from mocapnav.flightlog.writer import command_payload
 from mocapnav.runtime.flight import Flight, Snapshot
-from mocapnav.runtime.flightlog import command_payload
+from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer, Recorded
 from mocapnav.runtime.session import build_link, build_source, flight_timeouts
 
 TIME_TOLERANCE_S = 1e-9
@@ -66,32 +66,37 @@ def _addr(peer: str) -> Addr:
 
 class _DatagramStandIn:
     """Plays one recorded peer address: learns the daemon's address from what it sends, and
-    sends it the recorded datagrams at their recorded times."""
+    sends it the recorded datagrams at their recorded times, each only once the daemon has sent
+    this peer as many datagrams as it had when the peer sent it (a reply recorded at the very
+    instant of its request, as an in-memory peer's is, comes after the request)."""
 
-    def __init__(self, ch: DatagramChannel, records: list[tuple[float, bytes]], clock: Clock
-                 ) -> None:
+    def __init__(self, ch: DatagramChannel, records: list[tuple[float, bytes, int]],
+                 clock: Clock) -> None:
         self.ch, self.records, self.clock = ch, records, clock
         self.client: Addr | None = None
-        self._known = asyncio.Event()
+        self.received = 0
+        self._arrived = asyncio.Event()
 
     async def listen(self) -> None:
         while True:
             _, addr = await self.ch.recv()
             self.client = addr
-            self._known.set()
+            self.received += 1
+            self._arrived.set()
 
     async def play(self) -> None:
-        for t, data in self.records:
+        for t, data, sent_before in self.records:
             await self.clock.sleep_until(t)
-            if self.client is None:
-                await self._known.wait()
-            self.ch.send(data, self.client)  # type: ignore[arg-type]
+            while self.client is None or self.received < sent_before:
+                self._arrived.clear()
+                await self._arrived.wait()
+            self.ch.send(data, self.client)
 
 
 class _StreamStandIn:
     """Plays a recorded TCP server: each connection gets the recorded bytes at their times."""
 
-    def __init__(self, records: list[tuple[float, bytes]], clock: Clock) -> None:
+    def __init__(self, records: list[tuple[float, bytes, int]], clock: Clock) -> None:
         self.records, self.clock = records, clock
 
     async def handle(self, stream: ByteStream) -> None:
@@ -101,7 +106,7 @@ class _StreamStandIn:
 
         reader = asyncio.create_task(drain())
         try:
-            for t, data in self.records:
+            for t, data, _ in self.records:
                 await self.clock.sleep_until(t)
                 stream.write(data)
             await asyncio.Event().wait()
@@ -110,19 +115,25 @@ class _StreamStandIn:
 
 
 def _split(records: list[LogRecord]) -> tuple[dict, dict, dict, list[LogRecord]]:
-    mocap_rx: dict[str, list[tuple[float, bytes]]] = defaultdict(list)
-    link_rx: dict[str, list[tuple[float, bytes]]] = defaultdict(list)
+    """Per peer address: what it sent the daemon (time, bytes, how many datagrams the daemon
+    had sent it by then), and the peers the daemon sent to; the recorded commands."""
+    mocap_rx: dict[str, list[tuple[float, bytes, int]]] = defaultdict(list)
+    link_rx: dict[str, list[tuple[float, bytes, int]]] = defaultdict(list)
     tx_peers: dict[str, set[str]] = defaultdict(set)
+    sent: dict[tuple[str, str], int] = defaultdict(int)
     commands = []
     for r in records:
         p = r.payload
         if r.channel in ("/mocap/raw", "/link/rx", "/link/tx"):
+            side = "mocap" if r.channel == "/mocap/raw" else "link"
             if p["direction"] == "rx":
-                target = mocap_rx if r.channel == "/mocap/raw" else link_rx
+                target = mocap_rx if side == "mocap" else link_rx
                 t = p.get("t_wire_s", r.t_s)
-                target[p["peer"]].append((t, base64.b64decode(p["data"])))
+                target[p["peer"]].append((t, base64.b64decode(p["data"]),
+                                          sent[side, p["peer"]]))
             else:
                 tx_peers[r.channel].add(p["peer"])
+                sent[side, p["peer"]] += 1
         elif r.channel == "/command":
             commands.append(r)
     return mocap_rx, link_rx, tx_peers, commands
@@ -167,34 +178,40 @@ async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
     records = list(read_log(log_path))
     mocap_rx, link_rx, tx_peers, cmd_records = _split(records)
     recorded = [(r.t_s, r.payload) for r in cmd_records]
-    mocap_kind, link_kind = meta.get("mocap"), meta.get("link")
-    if mocap_kind not in ("natnet", "vrpn") or link_kind not in ("ardrone", "mavlink"):
-        raise ReplayError(f"{log_path}: cannot replay mocap {mocap_kind!r} / link {link_kind!r}")
+    rows = [PROTOCOLS.get(meta.get("mocap")), PROTOCOLS.get(meta.get("link"))]  # type: ignore
+    if any(row is None or row.stand_in is None for row in rows):
+        raise ReplayError(f"{log_path}: cannot replay mocap {meta.get('mocap')!r} / link "
+                          f"{meta.get('link')!r}")
+    mocap_row, link_row = rows
+    assert mocap_row is not None and link_row is not None
+    if not mocap_rx:
+        raise ReplayError(f"{log_path}: no recorded mocap input")
 
     clock = Clock()
     net: Network = MemoryNetwork()
     tasks: dict[str, Any] = {}
-    # mocap: one recorded server
-    if not mocap_rx:
-        raise ReplayError(f"{log_path}: no recorded mocap input")
-    mocap_peer = next(iter(mocap_rx))
-    if mocap_kind == "natnet":
-        ch = await net.datagram(_addr(mocap_peer))
-        si = _DatagramStandIn(ch, mocap_rx[mocap_peer], clock)
-        tasks["replay-mocap-listen"], tasks["replay-mocap"] = si.listen, si.play
-    else:
-        stream = _StreamStandIn(mocap_rx[mocap_peer], clock)
-        await net.serve(_addr(mocap_peer), stream.handle)
-    # link: every recorded peer address (AR.Drone: AT and navdata ports)
-    link_peers = set(link_rx) | tx_peers.get("/link/tx", set())
-    for peer in sorted(link_peers):
-        ch = await net.datagram(_addr(peer))
-        si = _DatagramStandIn(ch, link_rx.get(peer, []), clock)
-        tasks[f"replay-link-listen-{peer}"], tasks[f"replay-link-{peer}"] = si.listen, si.play
+    peers: dict[str, Peer] = {}
+    for row, rx, tx in ((mocap_row, mocap_rx, tx_peers.get("/mocap/raw", set())),
+                        (link_row, link_rx, tx_peers.get("/link/tx", set()))):
+        assert row.recorded_peer is not None
+        try:
+            peers[row.name] = row.recorded_peer(Recorded([_addr(a) for a in rx],
+                                                         [_addr(a) for a in sorted(tx)]))
+        except ConfigError as e:
+            raise ReplayError(f"{log_path}: {row.name}: {e}") from None
+        # a stand-in at every recorded address of the peer (AR.Drone: AT and navdata ports)
+        for addr in sorted(set(rx) | set(tx)):
+            records = rx.get(addr, [])
+            if row.stand_in == "stream":
+                await net.serve(_addr(addr), _StreamStandIn(records, clock).handle)
+                continue
+            si = _DatagramStandIn(await net.datagram(_addr(addr)), records, clock)
+            tasks[f"replay-{row.role}-listen-{addr}"] = si.listen
+            tasks[f"replay-{row.role}-{addr}"] = si.play
     bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
-    source = build_source(MocapChoice(mocap_kind), net, clock, cfg, bodies, _addr(mocap_peer))
-    link = _link_for(link_kind, net, clock, cfg, link_rx, tx_peers)
-    last_input = max([t for v in (*mocap_rx.values(), *link_rx.values()) for t, _ in v],
+    source = build_source(Choice(mocap_row.name), net, clock, cfg, bodies, peers[mocap_row.name])
+    link = build_link(Choice(link_row.name), net, clock, cfg, peers[link_row.name])
+    last_input = max([t for v in (*mocap_rx.values(), *link_rx.values()) for t, _, _ in v],
                      default=0.0)
 
     async def deadline() -> None:
@@ -229,25 +246,9 @@ def _roundtrip(payload: dict) -> dict:
     """What the log would hold for this payload (JSON: tuples become lists, NaN null)."""
     import json
 
-    from mocapnav.runtime.flightlog import encode_payload
+    from mocapnav.flightlog.writer import encode_payload
 
     return json.loads(encode_payload(payload))
-
-
-def _link_for(kind: str, net: Network, clock: Clock, cfg: Config, link_rx: dict,
-              tx_peers: dict) -> Any:
-    tx = sorted(tx_peers.get("/link/tx", set()))
-    if kind == "ardrone":
-        nav = next(iter(link_rx), None)
-        at = next((p for p in tx if p != nav), None)
-        if nav is None or at is None:
-            raise ReplayError("the log has no AR.Drone navdata or AT traffic to replay")
-        return build_link(LinkChoice(kind), net, clock, cfg, at_addr=_addr(at),
-                          navdata_addr=_addr(nav))
-        peer = next(iter(link_rx), None) or (tx[0] if tx else None)
-        if peer is None:
-            raise ReplayError("the log has no MAVLink traffic to replay")
-    return build_link(LinkChoice(kind), net, clock, cfg, mavlink_addr=_addr(peer))
 
 
 def replay(log_path: Path, cfg: Config | None = None) -> ReplayResult:

@@ -12,21 +12,21 @@ from pathlib import Path
 
 import numpy as np
 
-from mocapnav.adapters.urls import LinkChoice, MocapChoice
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork, TapNetwork
 from mocapnav.config import Config
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
+from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
-from mocapnav.runtime.flightlog import FlightLog
+from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.px4_vehicle import Px4Vehicle
-from mocapnav.sim.simulator import Simulator
+from mocapnav.sim.simulator import SimScenario, Simulator
 
 
 @dataclass
@@ -88,135 +88,75 @@ class FlightResult:
         return 0 if s["completed"] and not s["collisions"] else 1
 
 
-def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:
-    """Ground truth per mocap frame: t_s, p_w_m (n, 3), yaw_w_rad, occluded."""
-    tr = sim.truth
-    return {
-        "t_s": np.array([s.t_s for s in tr]),
-        "p_w_m": np.array([s.p_w_m for s in tr]).reshape(-1, 3),
-        "yaw_w_rad": np.array([s.yaw_w_rad for s in tr]),
-        "occluded": np.array([s.occluded for s in tr], dtype=bool),
-    }
-
-
 @dataclass(frozen=True)
 class FlightOptions:
     """How a flight is wired. A bare protocol (no host) is served by the built-in simulator;
     ``fast`` runs it on the simulated clock with the same codecs over an in-memory network;
     ``direct`` bypasses the wire protocols (object-level simulator adapters)."""
 
-    mocap: MocapChoice = MocapChoice("natnet")
-    link: LinkChoice = LinkChoice("ardrone")
+    mocap: Choice = Choice("natnet")
+    link: Choice = Choice("ardrone")
     fast: bool = False
     seed: int | None = None
     log_path: Path | None = None
     direct: bool = False
-    natnet_version: tuple[int, int] = (3, 0)
 
     @property
     def builtin(self) -> bool:
-        return self.mocap.host is None and self.mocap.path is None and self.link.host is None
+        return self.mocap.builtin and self.link.builtin
 
 
 @dataclass
 class SimSetup:
-    """The built-in simulator and the endpoints that serve it."""
+    """The built-in simulator, its tasks, and the peers its endpoints serve (by protocol)."""
 
     sim: Simulator
     peer: SimPeer
     tasks: dict[str, Callable[[], object]]
-    mocap_addr: Addr | None = None
-    at_addr: Addr | None = None
-    navdata_addr: Addr | None = None
-    mavlink_addr: Addr | None = None
-
-    def link_addrs(self) -> dict[str, Addr | None]:
-        return {"at_addr": self.at_addr, "navdata_addr": self.navdata_addr,
-                "mavlink_addr": self.mavlink_addr}
+    peers: dict[str, Peer] = dataclasses.field(default_factory=dict)
 
 
-STANDARD_PORTS = {"natnet": 1510, "vrpn": 3883, "at": 5556, "navdata": 5554, "mavlink": 14580}
+def standard_ports() -> dict[str, dict[str, int]]:
+    """Every simulated protocol's standard ports (what ``mocapnav sim`` binds)."""
+    return {p.name: dict(p.ports) for p in PROTOCOLS.values() if p.serve is not None}
 
 
 async def start_simulator(cfg: Config, mission: Mission, seed: int, clock: Clock, net: Network,
-                          mocap_kind: str, link_kind: str, host: str = LOOPBACK,
-                          ports: dict[str, int] | None = None,
-                          natnet_version: tuple[int, int] = (3, 0)) -> SimSetup:
-    """Build the simulator for ``mission`` and bind its protocol endpoints on ``net``
-    (``ports`` per endpoint, 0 = ephemeral; default: all ephemeral)."""
-    from mocapnav.sim.ardrone_endpoint import ArdroneEndpoint
-    from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
-    from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
-    from mocapnav.sim.vrpn_endpoint import VrpnServerEndpoint
-
+                          mocap: str, link: str, host: str = LOOPBACK,
+                          ports: dict[str, dict[str, int]] | None = None) -> SimSetup:
+    """Build the simulator for ``mission`` and bind the endpoints of the ``mocap`` and ``link``
+    protocols on ``net`` (``ports`` per protocol and port name; absent = ephemeral)."""
     ports = ports or {}
-    scenario = mission.scenario(cfg)
-    vehicle = (Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
-               if link_kind == "mavlink" else None)
-    setup = _sim_setup(cfg, mission, seed, clock, vehicle)
-    sim, peer = setup.sim, setup.peer
-    up = cfg.mocap.up_axis
-    if mocap_kind == "natnet":
-        nn = NatNetServerEndpoint(peer, net, host, ports.get("natnet", 0),
-                                  version=natnet_version, up_axis=up)
-        setup.mocap_addr = await nn.start()
-        setup.tasks["sim-natnet"] = nn.run
-    elif mocap_kind == "vrpn":
-        vr = VrpnServerEndpoint(peer, net, host, ports.get("vrpn", 0), up_axis=up)
-        setup.mocap_addr = await vr.start()
-        setup.tasks["sim-vrpn"] = vr.run
-    if link_kind == "ardrone":
-        ad = ArdroneEndpoint(peer, net, host, ports.get("at", 0), ports.get("navdata", 0))
-        await ad.bind()
-        setup.at_addr, setup.navdata_addr = ad.at_addr, ad.navdata_addr
-        setup.tasks["sim-ardrone"] = ad.run
-    elif link_kind == "mavlink":
-        mv = MavlinkVehicleEndpoint(peer, sim.vehicle, net, host, ports.get("mavlink", 0))
-        setup.mavlink_addr = await mv.bind()
-        setup.tasks["sim-px4"] = mv.run
+    rows = [PROTOCOLS[mocap], PROTOCOLS[link]]
+    for row in rows:
+        if row.serve is None:
+            raise ConfigError(f"the built-in simulator does not serve {row.name}")
+    setup = _sim_setup(cfg, mission, seed, clock, PROTOCOLS[link].vehicle)
+    for row in rows:
+        assert row.serve is not None
+        want = {name: ports.get(row.name, {}).get(name, 0) for name in row.ports}
+        served = await row.serve(setup.peer, net, host, want, cfg)
+        setup.peers[row.name] = Peer(host, served.ports, ours=True)
+        setup.tasks[f"sim-{row.name}"] = served.run
     return setup
 
 
-def build_source(choice: MocapChoice, net: Network, clock: Clock, cfg: Config,
-                 bodies: list[str] | None, addr: Addr | None = None) -> MocapSource:
-    """The mocap adapter for ``choice`` (``bodies`` None: every body the system names)."""
-    up = cfg.mocap.up_axis
-    if choice.kind == "natnet":
-        from mocapnav.adapters.natnet import NatNetSource
-
-        host, port = addr if addr else (choice.host, choice.port)
-        m = cfg.mocap
-        return NatNetSource(net, clock, host, bodies, command_port=port, up_axis=up,
-                            multicast_group=None if addr else m.natnet_multicast_group,
-                            data_port=m.natnet_data_port)
-    if choice.kind == "vrpn":
-        from mocapnav.adapters.vrpn import VrpnSource
-
-        return VrpnSource(net, clock, addr or (choice.host, choice.port), bodies, up_axis=up)
-    if choice.kind == "motive-csv":
-        from mocapnav.adapters.motive_csv import MotiveCsvSource
-
-        return MotiveCsvSource(choice.path, clock, bodies or None, up_axis=up)
-    raise ConfigError(f"--mocap: unknown kind {choice.kind!r}")
+def build_source(choice: Choice, net: Network, clock: Clock, cfg: Config,
+                 bodies: list[str] | None, peer: Peer | None = None) -> MocapSource:
+    """The mocap adapter for ``choice`` talking to ``peer`` (default: the peer the choice
+    names); ``bodies`` None: every body the system names."""
+    return choice.row.build(choice, peer or _lab_peer(choice), net, clock, cfg, bodies)
 
 
-def build_link(choice: LinkChoice, net: Network, clock: Clock, cfg: Config, *,
-               at_addr: Addr | None = None, navdata_addr: Addr | None = None,
-               mavlink_addr: Addr | None = None) -> DroneLink:
-    """The drone link for ``choice``; explicit addresses (the built-in simulator's endpoints,
-    replay's stand-ins) override the host and standard ports of ``choice``."""
-    if choice.kind == "ardrone":
-        from mocapnav.adapters.ardrone import ArdroneLink
+def build_link(choice: Choice, net: Network, clock: Clock, cfg: Config,
+               peer: Peer | None = None) -> DroneLink:
+    """The drone link for ``choice`` talking to ``peer`` (the built-in simulator's endpoint,
+    replay's stand-in), by default the peer the choice names."""
+    return choice.row.build(choice, peer or _lab_peer(choice), net, clock, cfg, None)
 
-        if at_addr is not None and navdata_addr is not None:
-            return ArdroneLink(net, clock, at_addr[0], cfg.velocity_loop,
-                               at_port=at_addr[1], navdata_port=navdata_addr[1])
-        return ArdroneLink(net, clock, choice.host, cfg.velocity_loop)
-    if choice.kind == "mavlink":
-        from mocapnav.adapters.mavlink import MavlinkLink
 
-        return MavlinkLink(net, clock, mavlink_addr or (choice.host, choice.port))
-    raise ConfigError(f"--link: unknown kind {choice.kind!r}")
+def _lab_peer(choice: Choice) -> Peer | None:
+    return None if choice.host is None else choice.peer()
 
 
 def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
@@ -242,7 +182,7 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     log = None
     if opts.log_path is not None:
         log = FlightLog.open(opts.log_path, config=cfg, mission=mission, overwrite=True,
-                             meta={"mocap": opts.mocap.kind, "link": opts.link.kind,
+                             meta={"mocap": opts.mocap.protocol, "link": opts.link.protocol,
                                    "builtin_sim": opts.builtin, "fast": opts.fast,
                                    "seed": seed, "mission_file": mission.source,
                                    "mission_text": _mission_text(mission),
@@ -256,17 +196,16 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             link: DroneLink = SimArdroneLink(setup.peer, cfg.velocity_loop)
         else:
             if opts.builtin:
-                setup = await start_simulator(cfg, mission, seed, clock, net, opts.mocap.kind,
-                                              opts.link.kind,
-                                              natnet_version=opts.natnet_version)
+                setup = await start_simulator(cfg, mission, seed, clock, net,
+                                              opts.mocap.protocol, opts.link.protocol)
             mnet = TapNetwork(net, t) if (t := _tap(log, clock, "/mocap/raw", "/mocap/raw",
-                                                    opts.mocap.kind)) else net
+                                                    opts.mocap.protocol)) else net
             lnet = TapNetwork(net, t) if (t := _tap(log, clock, "/link/rx", "/link/tx",
-                                                    opts.link.kind)) else net
+                                                    opts.link.protocol)) else net
+            peers = setup.peers if setup else {}
             source = build_source(opts.mocap, mnet, clock, cfg, bodies,
-                                  setup.mocap_addr if setup else None)
-            link = build_link(opts.link, lnet, clock, cfg, **setup.link_addrs()) if setup \
-                else build_link(opts.link, lnet, clock, cfg)
+                                  peers.get(opts.mocap.protocol))
+            link = build_link(opts.link, lnet, clock, cfg, peers.get(opts.link.protocol))
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
@@ -305,10 +244,13 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
 
 
 def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
-               vehicle: Px4Vehicle | None = None) -> SimSetup:
-    """The simulator for ``mission`` running on ``clock`` (AR.Drone model unless ``vehicle``)."""
-    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed),
-                    vehicle if vehicle is not None else cfg.sim.vehicle, cfg.sim.mocap,
+               vehicle: str | None = None) -> SimSetup:
+    """The simulator for ``mission`` running on ``clock``: the AR.Drone model, or a PX4-like
+    vehicle when ``vehicle`` is "px4"."""
+    scenario = SimScenario.of(mission, cfg)
+    model = (Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
+             if vehicle == "px4" else cfg.sim.vehicle)
+    sim = Simulator(scenario, np.random.default_rng(seed), model, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     return SimSetup(sim, peer, {"sim": peer.run})
@@ -322,12 +264,10 @@ def fly(cfg: Config, mission: Mission, opts: FlightOptions,
     if opts.fast and not opts.builtin:
         raise ConfigError("--fast: the simulated clock needs the built-in simulator "
                           "(give --mocap and --link without a host)")
-    if opts.mocap.kind == "motive-csv" and opts.link.host is None:
+    if opts.mocap.row.serve is None and opts.link.builtin:
         raise ConfigError("--mocap motive-csv:PATH replays a recording: fly it only with a real "
                           "--link, or use 'mocapnav listen' to check a take")
-    seed = opts.seed
-    if seed is None:
-        seed = mission.seed if mission.seed is not None else cfg.sim.seed
+    seed = mission.seed_for(cfg, opts.seed)
     factory = VirtualTimeLoop if opts.fast else None
     with asyncio.Runner(loop_factory=factory) as runner:
         return runner.run(_fly(cfg, mission, opts, seed, on_snapshot, on_start))
@@ -341,7 +281,3 @@ def fly_simulated(cfg: Config, mission: Mission, *, fast: bool, seed: int | None
     AR.Drone AT/navdata out); ``fast`` runs on the simulated clock."""
     return fly(cfg, mission, FlightOptions(fast=fast, seed=seed, log_path=log_path,
                                            direct=direct), on_snapshot, on_start)
-
-
-def rms(values: np.ndarray) -> float:
-    return float(math.sqrt(np.mean(np.square(values)))) if values.size else math.nan

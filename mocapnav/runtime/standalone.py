@@ -10,29 +10,28 @@ import sys
 from collections.abc import Callable
 from typing import TextIO
 
-from mocapnav.adapters.urls import MocapChoice
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import Network, SocketNetwork
 from mocapnav.config import Config
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission
-from mocapnav.runtime.session import STANDARD_PORTS, build_source, start_simulator
+from mocapnav.runtime.protocols import Choice, Peer
+from mocapnav.runtime.session import build_source, standard_ports, start_simulator
 
 
 async def serve_simulator(cfg: Config, mission: Mission, seed: int, mocap_kind: str,
                           link_kind: str, host: str, net: Network | None = None,
-                          ports: dict[str, int] | None = None,
-                          on_ready: Callable[[dict], None] | None = None) -> None:
-    """Run the simulator as a peer until cancelled, on ``ports`` (default: the standard ones:
-    NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink 14580)."""
+                          ports: dict[str, dict[str, int]] | None = None,
+                          on_ready: Callable[[dict[str, Peer]], None] | None = None) -> None:
+    """Run the simulator as a peer until cancelled, on ``ports`` (per protocol and port
+    name; default: the standard ones, NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink
+    14580). ``on_ready`` gets the peers it serves, by protocol."""
     clock = Clock()
     setup = await start_simulator(cfg, mission, seed, clock, net or SocketNetwork(), mocap_kind,
-                                  link_kind, host, ports or STANDARD_PORTS)
-    addrs = {"mocap": setup.mocap_addr, "at": setup.at_addr, "navdata": setup.navdata_addr,
-             "mavlink": setup.mavlink_addr}
+                                  link_kind, host, standard_ports() if ports is None else ports)
     if on_ready is not None:
-        on_ready({k: v for k, v in addrs.items() if v is not None})
+        on_ready(setup.peers)
     async with asyncio.TaskGroup() as tg:
         for name, factory in setup.tasks.items():
             tg.create_task(factory(), name=name)  # type: ignore[arg-type]
@@ -56,13 +55,13 @@ def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:
     return out
 
 
-async def listen(cfg: Config, choice: MocapChoice, bodies: list[str] | None, as_json: bool,
+async def listen(cfg: Config, choice: Choice, bodies: list[str] | None, as_json: bool,
                  count: int | None, out: TextIO = sys.stdout,
                  net: Network | None = None) -> int:
     """Print each rigid-body pose received, in the world frame; stop after ``count`` frames."""
     clock = Clock()
     names = list(bodies or [])
-    if choice.kind == "vrpn" and choice.device:
+    if choice.device:
         names = [choice.device, *names]
     source = build_source(choice, net or SocketNetwork(), clock, cfg, names or None)
     frames: Mailbox[MocapFrame] = Mailbox("frames")

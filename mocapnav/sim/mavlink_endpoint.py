@@ -35,6 +35,7 @@ from mocapnav.aio.clock import Ticker
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs.mavlink import (
     FORCE_ARM_MAGIC,
+    PX4_SITL_OFFBOARD_PORT,
     TYPE_MASK_VELOCITY_YAW_RATE,
     CommandLong,
     DatagramParser,
@@ -50,9 +51,6 @@ from mocapnav.codecs.mavlink import (
 )
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.px4_vehicle import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
-
-PX4_SITL_OFFBOARD_PORT = 14580
-"""PX4 SITL's MAVLink instance for offboard/companion APIs listens on 14580."""
 
 TELEMETRY_HZ = 30.0
 """LOCAL_POSITION_NED and ATTITUDE rate (PX4's onboard-link default is 30-50 Hz)."""

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
-from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
+from mocapnav.core.frames import check_up_axis, world_to_mocap
 from mocapnav.core.types import BodyPose
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame
@@ -46,7 +46,6 @@ MEAN_ERROR_M = 0.0005
 # Share of the latency before the camera data reaches the host (the rest is Motive's
 # processing): only splits system latency into its camera and software parts.
 CAMERA_LATENCY_SHARE = 0.5
-UP_AXES = ("y", "z")
 
 
 class EndpointState(enum.Enum):
@@ -75,13 +74,12 @@ class NatNetServerEndpoint:
     (0: an ephemeral port; read :attr:`local_addr` after :meth:`start`)."""
 
     def __init__(self, peer: SimPeer, net: Network, host: str = LOOPBACK,
-                 command_port: int = 1510, *, version: tuple[int, int] = (3, 0),
+                 command_port: int = N.COMMAND_PORT, *, version: tuple[int, int] = (3, 0),
                  up_axis: str = "y") -> None:
         version = (int(version[0]), int(version[1]))
         if version not in SUPPORTED_VERSIONS:
             raise ValueError(f"NatNet version {version} not served; one of {SUPPORTED_VERSIONS}")
-        if up_axis not in UP_AXES:
-            raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+        check_up_axis(up_axis)
         self.peer = peer
         self.net = net
         self.host = host
@@ -196,8 +194,7 @@ class NatNetServerEndpoint:
         if rb_id is None:
             return None
         p, q = body.p_w_m, body.q_wb_xyzw
-        if self.up_axis == "y":
-            p, q = zup_to_yup_position(*p), zup_to_yup_quat(*q)
+        p, q = world_to_mocap(p, q, self.up_axis)
         valid = body.tracking_valid
         return N.RigidBody(rb_id, p, q, MEAN_ERROR_M if valid else 0.0, 0x01 if valid else 0x00)
 

@@ -12,19 +12,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mocapnav.config import Config, MocapParams, VehicleParams, WindParams
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle
+from mocapnav.mission import Mission, ObstacleSpec, Occlusion
 from mocapnav.sim.px4_vehicle import Px4Vehicle
-from mocapnav.sim.vehicle import Vehicle, VehicleParams
-from mocapnav.sim.world import (
-    CollisionMonitor,
-    MocapParams,
-    ObstacleSpec,
-    Occlusion,
-    OrnsteinUhlenbeck,
-    WindParams,
-)
+from mocapnav.sim.vehicle import Vehicle
+from mocapnav.sim.world import CollisionMonitor, OrnsteinUhlenbeck
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,6 +32,17 @@ class SimScenario:
     occlusions: tuple[Occlusion, ...] = ()
     wind: WindParams = field(default_factory=WindParams)
     drone_name: str = "drone"
+
+    @classmethod
+    def of(cls, mission: Mission, cfg: Config) -> SimScenario:
+        """The room ``mission`` describes, with ``cfg.sim.wind`` for what it leaves out."""
+        w = mission.wind
+        base = cfg.sim.wind
+        wind = WindParams(sigma_mps=base.sigma_mps if w.sigma_mps is None else w.sigma_mps,
+                          tau_s=base.tau_s if w.tau_s is None else w.tau_s,
+                          mean_w_mps=w.mean_mps)
+        return cls(mission.start_p_w_m, mission.start_yaw_w_rad, mission.obstacles,
+                   mission.occlusions, wind, cfg.drone.rigid_body)
 
 
 @dataclass(frozen=True, slots=True)

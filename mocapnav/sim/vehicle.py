@@ -18,40 +18,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
-from mocapnav.core.checked import Checked, num
+from mocapnav.config import VehicleParams
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
 
 TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleParams(Checked):
-    """AR.Drone model constants (simulator-model.md); SI units in the names."""
-
-    tilt_max_rad: float = num(0.209, gt=0)
-    vz_max_mps: float = num(0.7, gt=0)
-    yaw_rate_max_radps: float = num(1.75, gt=0)
-    tau_tilt_s: float = num(0.10, gt=0)
-    tau_vz_s: float = num(0.71, gt=0)
-    tau_yaw_s: float = num(0.10, gt=0)
-    drag_per_s: float = num(0.58, ge=0)
-    command_delay_s: float = num(0.10, ge=0)
-    hover_brake_s: float = num(0.5, gt=0)
-    hover_bias_mps: float = num(0.03, ge=0)
-    hover_bias_period_s: float = num(5.0, gt=0)
-    hover_noise_mps: float = num(0.05, ge=0)
-    takeoff_altitude_m: float = num(0.8, gt=0)
-    land_speed_mps: float = num(0.5, gt=0)
-    altitude_max_m: float = num(3.0, gt=0)
-    link_timeout_s: float = num(2.0, gt=0)
-    battery_drain_pct_per_s: float = num(0.083333, ge=0)   # about 20 minutes of flight
-    substep_s: float = num(0.001, gt=0)
 
 
 class Vehicle:

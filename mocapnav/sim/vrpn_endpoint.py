@@ -21,18 +21,16 @@ import enum
 from dataclasses import dataclass
 
 from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, NetError, Network, Server
-from mocapnav.codecs.vrpn import VrpnError, VrpnServer
-from mocapnav.core.frames import zup_to_yup_position, zup_to_yup_quat
+from mocapnav.codecs.vrpn import DEFAULT_PORT, VrpnError, VrpnServer
+from mocapnav.core.frames import check_up_axis, world_to_mocap
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame
 
-DEFAULT_PORT = 3883
 POSE_SENSOR = 0
 # VRPN stamps are Unix seconds; the simulator counts from 0. A fixed, whole-second epoch keeps
 # runs reproducible and keeps stamps - epoch exact to the wire's microsecond.
 VRPN_EPOCH_S = 1_700_000_000
 READ_BYTES = 65536
-UP_AXES = ("y", "z")
 
 
 class EndpointState(enum.Enum):
@@ -64,8 +62,7 @@ class VrpnServerEndpoint:
 
     def __init__(self, peer: SimPeer, net: Network, host: str = LOOPBACK,
                  port: int = DEFAULT_PORT, *, up_axis: str = "y") -> None:
-        if up_axis not in UP_AXES:
-            raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+        check_up_axis(up_axis)
         scenario = peer.sim.scenario
         self.devices = tuple(dict.fromkeys(
             (scenario.drone_name, *(ob.name for ob in scenario.obstacles))))
@@ -164,8 +161,7 @@ class VrpnServerEndpoint:
             if not body.tracking_valid or body.name not in self._device_set:
                 continue
             p, q = body.p_w_m, body.q_wb_xyzw
-            if self.up_axis == "y":
-                p, q = zup_to_yup_position(*p), zup_to_yup_quat(*q)
+            p, q = world_to_mocap(p, q, self.up_axis)
             reports.append((body.name, p, q))
         if not reports:
             return

@@ -38,14 +38,15 @@ from mocapnav.codecs.ardrone import (
     encode_navdata,
     float_to_at_int,
 )
-from mocapnav.config import Config
+from mocapnav.config import Config, WindParams
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.tilt import TiltParams, velocity_to_tilt
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityCommand
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult, truth_arrays
+from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.ardrone_endpoint import (
     CLIENT_TIMEOUT_S,
     DEMO_RATE_HZ,
@@ -54,7 +55,6 @@ from mocapnav.sim.ardrone_endpoint import (
 from mocapnav.sim.direct import SimMocapSource
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimScenario, Simulator
-from mocapnav.sim.world import WindParams
 
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND = 290717696
@@ -494,7 +494,7 @@ async def fly_wire(cfg: Config, mission_path: Path, net: Network, seed: int = 0,
     daemon and the simulator; mocap still comes from SimMocapSource."""
     mission = load_mission(mission_path, cfg)
     clock = Clock()
-    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     ports = {"at_port": 0, "navdata_port": 0} if ephemeral else {}

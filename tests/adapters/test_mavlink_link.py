@@ -47,7 +47,8 @@ from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand, Ve
 from mocapnav.errors import LinkError
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult, rms, truth_arrays
+from mocapnav.analysis.metrics import rms, truth_arrays
+from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimMocapSource
 from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
 from mocapnav.sim.peer import SimPeer
@@ -60,7 +61,7 @@ from mocapnav.sim.px4_vehicle import (
     Verdict,
 )
 from mocapnav.sim.simulator import SimScenario, Simulator
-from mocapnav.sim.world import WindParams
+from mocapnav.config import WindParams
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
 
@@ -135,7 +136,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
     clock = Clock()
     if isinstance(net, RecordingNetwork):
         net.clock = clock
-    scenario = mission.scenario(cfg)
+    scenario = SimScenario.of(mission, cfg)
     sim = Simulator(scenario, np.random.default_rng(seed), cfg.sim.vehicle, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)
     vehicle = Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)

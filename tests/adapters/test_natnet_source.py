@@ -38,7 +38,7 @@ from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator
-from mocapnav.sim.world import ObstacleSpec, Occlusion
+from mocapnav.mission import ObstacleSpec, Occlusion
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
@@ -681,7 +681,7 @@ async def fly_natnet(cfg: Config, mission: Mission, net: Network, version: tuple
                      ) -> tuple[FlightResult, NatNetSource, NatNetServerEndpoint, Recorder]:
     """runtime/session.py's _fly_sim with NatNet (server endpoint + source) as the mocap."""
     clock = Clock()
-    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     ep = NatNetServerEndpoint(peer, net, command_port=command_port, version=version,

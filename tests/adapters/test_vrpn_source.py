@@ -25,19 +25,19 @@ from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import Addr, ByteStream, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs import vrpn as V
-from mocapnav.config import Config
+from mocapnav.config import Config, MocapParams
 from mocapnav.core.frames import wrap_to_pi, yaw_from_quat_xyzw, yup_to_zup_quat
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import MocapFrame
-from mocapnav.mission import Mission, load_mission
+from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult, rms, truth_arrays
+from mocapnav.analysis.metrics import rms, truth_arrays
+from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.vrpn_endpoint import VRPN_EPOCH_S, VrpnServerEndpoint
-from mocapnav.sim.world import MocapParams, ObstacleSpec, Occlusion
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client
@@ -672,7 +672,7 @@ async def fly_vrpn(cfg: Config, mission: Mission, net: Network, seed: int = 0
                    ) -> tuple[FlightResult, VrpnSource, VrpnServerEndpoint]:
     """``runtime.session._fly_sim`` with the simulator behind a VRPN server and VrpnSource."""
     clock = Clock()
-    sim = Simulator(mission.scenario(cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     endpoint = VrpnServerEndpoint(peer, net, port=0 if isinstance(net, SocketNetwork) else 3883,

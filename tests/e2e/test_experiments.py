@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mocapnav.analysis.experiments import JUDGES
 from mocapnav.cli import main
-from mocapnav.experiments import JUDGES
-from mocapnav.logtools import read_log
+from mocapnav.flightlog.reader import read_log
 
 ROOT = Path(__file__).resolve().parents[2]
 

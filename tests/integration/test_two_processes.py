@@ -25,10 +25,10 @@ def _mission(tmp_path: Path) -> Path:
     return m
 
 
-def _start_sim(mission: Path, mocap: str, link: str) -> subprocess.Popen:
+def _start_sim(mission: Path, mocap: str, link: str, *extra: str) -> subprocess.Popen:
     proc = subprocess.Popen(
         [sys.executable, "-m", "mocapnav", "sim", "--mission", str(mission), "--mocap", mocap,
-         "--link", link], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+         "--link", link, *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.monotonic() + START_TIMEOUT_S
     lines = []
@@ -39,6 +39,7 @@ def _start_sim(mission: Path, mocap: str, link: str) -> subprocess.Popen:
             break
         lines.append(line)
         if "fly with:" in line:
+            proc.startup = lines  # type: ignore[attr-defined]
             return proc
     proc.kill()
     raise AssertionError("mocapnav sim did not start:\n" + "".join(lines))
@@ -77,6 +78,22 @@ def test_fly_against_a_separate_simulator(tmp_path: Path, sim_mocap: str, sim_li
         assert s["mocap_frames"] > 100 * s["duration_s"] * 0.8 or sim_mocap == "vrpn"
         assert s["mocap_malformed"] == 0
         assert (tmp_path / "flight.mcap").stat().st_size > 0
+    finally:
+        _stop(sim)
+
+
+def test_sim_serves_a_mission_seed_of_zero(tmp_path: Path) -> None:
+    """``seed: 0`` in the mission wins over the config's ``sim.seed`` (0 is not "unset")."""
+    mission = tmp_path / "seeded.yaml"
+    mission.write_text("name: seeded\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1}\n"
+                       "sim: {seed: 0}\n", encoding="utf-8")
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("sim: {seed: 7}\n", encoding="utf-8")
+    sim = _start_sim(mission, "natnet", "ardrone", "--config", str(cfg))
+    try:
+        startup = "".join(sim.startup)  # type: ignore[attr-defined]
+        assert "mission 'seeded', seed 0" in startup, startup
+        assert "--mocap natnet://127.0.0.1 --link ardrone://127.0.0.1" in startup
     finally:
         _stop(sim)
 

@@ -37,7 +37,8 @@ from mocapnav.core.types import (
     VelocityCommand,
 )
 from mocapnav.errors import MocapnavError
-from mocapnav.logtools import (
+from mocapnav.flightlog import writer as fl
+from mocapnav.flightlog.reader import (
     LogReader,
     LogRecord,
     csv_name,
@@ -46,8 +47,7 @@ from mocapnav.logtools import (
     log_header,
     read_log,
 )
-from mocapnav.runtime import flightlog as fl
-from mocapnav.runtime.flightlog import (
+from mocapnav.flightlog.writer import (
     CHANNELS,
     FLUSH_PERIOD_S,
     FlightLog,
@@ -414,7 +414,7 @@ def test_the_log_is_readable_while_open(tmp_path: Path) -> None:
 
 KILL_SCRIPT = """
 import os, signal, sys
-from mocapnav.runtime.flightlog import FlightLog
+from mocapnav.flightlog.writer import FlightLog
 log = FlightLog.open(sys.argv[1], config={}, mission={}, meta={})
 for i in range(3001):
     log.write("/estimate", i * 0.001, {"i": i})

@@ -6,12 +6,15 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
+
 from mocapnav.cli import main
 from mocapnav.config import Config
-from mocapnav.logtools import log_header
+from mocapnav.flightlog.reader import log_header
 from mocapnav.mission import load_mission
+from mocapnav.runtime.protocols import Choice
 from mocapnav.runtime.replay import compare, replay
-from mocapnav.runtime.session import fly_simulated
+from mocapnav.runtime.session import FlightOptions, fly, fly_simulated
 from mocapnav.schema import Builder
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -47,6 +50,23 @@ def test_a_fresh_flight_replays_identically(tmp_path: Path) -> None:
     r = replay(log)
     assert r.identical, str(r.divergence)
     assert r.commands_recorded > 1000
+
+
+@pytest.mark.parametrize(("mocap", "link"), [("vrpn", "mavlink"), ("natnet", "mavlink"),
+                                             ("vrpn", "ardrone")])
+def test_every_protocol_pair_replays_identically(tmp_path: Path, mocap: str, link: str) -> None:
+    """MAVLink logs once crashed replay; a vehicle's reply recorded at the very instant of its
+    request must also reach the replayed link after the request, as it did in flight."""
+    log = tmp_path / f"{mocap}-{link}.mcap"
+    cfg = Config()
+    mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square_xy.yaml",
+                           cfg)
+    flown = fly(cfg, mission, FlightOptions(Choice(mocap), Choice(link), fast=True,
+                                            log_path=log))
+    assert flown.summary()["completed"]
+    r = replay(log)
+    assert r.identical, str(r.divergence)
+    assert r.commands_recorded == r.commands_replayed > 1000
 
 
 def test_compare_reports_first_divergence() -> None:

@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from mocapnav.config import VehicleParams, WindParams
 from mocapnav.core.tilt import HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
+from mocapnav.mission import ObstacleSpec, Occlusion
 from mocapnav.sim.simulator import SimScenario, Simulator, quat_from_euler_zyx
-from mocapnav.sim.vehicle import Vehicle, VehicleParams
-from mocapnav.sim.world import ObstacleSpec, Occlusion, WindParams
+from mocapnav.sim.vehicle import Vehicle
 
 
 def _flying(params: VehicleParams | None = None, yaw: float = 0.0) -> Vehicle:

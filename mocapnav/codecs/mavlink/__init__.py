@@ -42,6 +42,7 @@ from mocapnav.codecs.mavlink.constants import (
     MAX_FRAME_BYTES,
     PX4_CUSTOM_MODE_OFFBOARD,
     PX4_MAIN_MODE_OFFBOARD,
+    PX4_SITL_OFFBOARD_PORT,
     TYPE_MASK_VELOCITY_YAW_RATE,
     AutopilotFlavour,
     CompanionKind,
@@ -92,6 +93,7 @@ from mocapnav.codecs.mavlink.peers import (
 )
 
 __all__ = [
+    "PX4_SITL_OFFBOARD_PORT",
     "COPTER_MODE_GUIDED",
     "COPTER_MODE_LAND",
     "FORCE_ARM_MAGIC",

@@ -15,6 +15,9 @@ from mocapnav.errors import CodecError
 Vec3: TypeAlias = tuple[float, float, float]
 Quat: TypeAlias = tuple[float, float, float, float]
 
+#: PX4 SITL's MAVLink instance for offboard/companion APIs listens on this UDP port.
+PX4_SITL_OFFBOARD_PORT: Final = 14580
+
 #: Longest MAVLink 2 frame: 10 header + 255 payload + 2 CRC + 13 signature bytes. Between calls
 #: to :meth:`MavlinkEndpoint.feed` the parser holds less than this.
 MAX_FRAME_BYTES: Final = 280

@@ -25,8 +25,10 @@ bodies only, and skipping keeps a 3.x frame decode to a few microseconds.
 
 The package: :mod:`.wire` (the error, message ids, struct and version layouts), :mod:`.events`
 (the frozen event classes), :mod:`.frames` (FRAMEOFDATA decoding, the hot path),
-:mod:`.decoder` (:func:`decode` and every other message) and :mod:`.encoder` (:func:`encode`).
-Import the names from here; the split into modules is not part of the API.
+:mod:`.decoder` (:func:`decode` and every other message), :mod:`.encoder` (:func:`encode`) and
+:mod:`.session` (:class:`NatNetClientSession`, the client's handshake, keep-alive, MODELDEF
+requests and silence watchdog as a sans-I/O state machine). Import the names from here; the
+split into modules is not part of the API.
 """
 
 from __future__ import annotations
@@ -65,7 +67,23 @@ from mocapnav.codecs.natnet.frames import _decode_frame as _decode_frame
 from mocapnav.codecs.natnet.frames import _decode_frame_fast as _decode_frame_fast
 from mocapnav.codecs.natnet.frames import _new_frame as _new_frame
 from mocapnav.codecs.natnet.frames import _new_rigid_body as _new_rigid_body
+
+# The client session, sans-I/O:
+from mocapnav.codecs.natnet.session import (
+    FrameReceived,
+    ModelDefReceived,
+    NatNetClientSession,
+    ProblemKind,
+    ServerInfoReceived,
+    ServerProblem,
+    SessionEvent,
+    SessionState,
+    SessionStats,
+    StateChanged,
+)
 from mocapnav.codecs.natnet.wire import (
+    COMMAND_PORT,
+    DATA_PORT,
     NAME_FIELD_BYTES,
     DatasetType,
     MessageId,
@@ -75,6 +93,8 @@ from mocapnav.codecs.natnet.wire import (
 from mocapnav.codecs.natnet.wire import _layout as _layout  # for the tests too
 
 __all__ = [
+    "COMMAND_PORT",
+    "DATA_PORT",
     "NAME_FIELD_BYTES",
     "Connect",
     "DatasetType",
@@ -85,14 +105,18 @@ __all__ = [
     "EchoRequest",
     "EchoResponse",
     "Frame",
+    "FrameReceived",
     "KeepAlive",
     "MarkerSetDescription",
     "MessageId",
     "MessageString",
     "ModelDef",
+    "ModelDefReceived",
+    "NatNetClientSession",
     "NatNetError",
     "NatNetEvent",
     "OpaqueDescription",
+    "ProblemKind",
     "Request",
     "RequestFrameOfData",
     "RequestModelDef",
@@ -100,6 +124,12 @@ __all__ = [
     "RigidBody",
     "RigidBodyDescription",
     "ServerInfo",
+    "ServerInfoReceived",
+    "ServerProblem",
+    "SessionEvent",
+    "SessionState",
+    "SessionStats",
+    "StateChanged",
     "UnknownMessage",
     "UnrecognizedRequest",
     "Version4",

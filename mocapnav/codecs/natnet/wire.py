@@ -16,6 +16,9 @@ from types import MappingProxyType
 
 from mocapnav.errors import CodecError
 
+COMMAND_PORT = 1510   # the server's command socket (Motive's default)
+DATA_PORT = 1511      # where a multicasting server sends frames
+
 Version4 = tuple[int, int, int, int]
 """A four-part version as NatNet sends it, e.g. (3, 0, 0, 0)."""
 

@@ -34,6 +34,7 @@ from mocapnav.codecs.vrpn.constants import (
     CONNECTION_TYPES,
     CONTROL_SENDER,
     COOKIE_BYTES,
+    DEFAULT_PORT,
     DISCONNECT,
     HEADER_BYTES,
     LOG_DESCRIPTION,
@@ -89,6 +90,7 @@ from mocapnav.codecs.vrpn.wire import (
 )
 
 __all__ = [
+    "DEFAULT_PORT",
     "ACCELERATION",
     "ALIGN_BYTES",
     "BASE_TYPES",

@@ -11,6 +11,7 @@ class VrpnError(CodecError):
     """VRPN bytes could not be decoded, or a message could not be encoded."""
 
 
+DEFAULT_PORT = 3883   # vrpn_DEFAULT_LISTEN_PORT_NO, also Motive's
 VERSION_MAJOR = 7
 VERSION_MINOR = 38
 COOKIE_BYTES = 24

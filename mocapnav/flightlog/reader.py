@@ -25,7 +25,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import breakup_chunk
 
-from mocapnav.runtime.flightlog import (
+from mocapnav.flightlog.writer import (
     HEADER_NAME,
     MESSAGE_ENCODING,
     FlightLogError,

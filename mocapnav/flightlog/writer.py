@@ -8,7 +8,7 @@ config, mission and metadata are an MCAP Metadata record named :data:`HEADER_NAM
 
 The file survives a crash. Records are not chunked: each message is a complete MCAP record as
 soon as it reaches the file, so a file cut at any byte is a valid prefix (the reader in
-:mod:`mocapnav.logtools` stops at the last complete record). Buffered records reach the
+:mod:`mocapnav.flightlog.reader` stops at the last complete record). Buffered records reach the
 operating system at least every :data:`FLUSH_PERIOD_S` of log time and on every ``/event``
 (enough for ``kill -9``); a worker thread then ``fsync``s the file, so a power loss costs about
 the same and the event loop never waits for the disk. See docs/flight-log.md.

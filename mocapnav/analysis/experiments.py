@@ -15,11 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from mocapnav.analysis import plots
+from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.flight import Snapshot
-from mocapnav.runtime.session import FlightResult, fly_simulated, truth_arrays
+from mocapnav.runtime.session import FlightResult, fly_simulated
 
 SETTLE_S = 10.0           # hover: judged from this long after the mission starts
 HOVER_RMS_M = 0.02
@@ -148,10 +150,10 @@ def _hover(o: Outcome) -> list[Check]:
     o.extra["hover_err_w_m"] = err
     o.extra["hover_yaw_err_rad"] = np.array([wrap_to_pi(y - (wp.yaw_w_rad or 0.0))
                                              for y in tr["yaw_w_rad"][sel]])
-    rms = float(math.sqrt(np.mean(d * d))) if d.size else math.nan
+    rms_m = rms(d)
     return [Check("completed", "true", o.result.summary()["completed"],
                   bool(o.result.summary()["completed"])),
-            Check("RMS 3-D position error (m)", f"<= {HOVER_RMS_M}", rms, rms <= HOVER_RMS_M),
+            Check("RMS 3-D position error (m)", f"<= {HOVER_RMS_M}", rms_m, rms_m <= HOVER_RMS_M),
             Check("max 3-D position error (m)", f"<= {HOVER_MAX_M}", float(d.max()),
                   float(d.max()) <= HOVER_MAX_M),
             Check("max abs yaw error (rad)", f"<= {HOVER_YAW_RAD}", float(yaw_err.max()),
@@ -256,8 +258,7 @@ def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
             f"{c.metric} {round(c.measured, 4) if isinstance(c.measured, float) else c.measured}"
             for c in o.checks)
         log(f"{n}: {'pass' if o.passed else 'FAIL'}  {shown}")
-    from mocapnav import plots
-    pngs = plots.draw_all(outcomes, out)
+    pngs = draw_all(outcomes, out)
     write_report(outcomes, out, seed, pngs)
     return 0 if all(o.passed for o in outcomes) else 1
 
@@ -284,3 +285,18 @@ def write_report(outcomes: list[Outcome], out: Path, seed: int, pngs: dict[str, 
                                    for c in o.checks]}
                for o in outcomes}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+
+
+def draw_all(outcomes: list[Outcome], out: Path) -> dict[str, Path]:
+    """One PNG per experiment; {} without matplotlib."""
+    if not plots.available():
+        return {}
+    import matplotlib
+
+    matplotlib.use("Agg")
+    paths = {}
+    for o in outcomes:
+        p = out / f"{o.name}.png"
+        plots.draw(o.name, o.mission, truth_arrays(o.result.sim), o.rec.arrays(), o.extra, p)
+        paths[o.name] = p
+    return paths

@@ -7,10 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mocapnav.runtime.session import truth_arrays
-
 if TYPE_CHECKING:
-    from mocapnav.experiments import Outcome
     from mocapnav.mission import Mission
 
 
@@ -20,21 +17,6 @@ def available() -> bool:
     except ImportError:
         return False
     return True
-
-
-def draw_all(outcomes: list[Outcome], out: Path) -> dict[str, Path]:
-    """One PNG per experiment; {} without matplotlib."""
-    if not available():
-        return {}
-    import matplotlib
-
-    matplotlib.use("Agg")
-    paths = {}
-    for o in outcomes:
-        p = out / f"{o.name}.png"
-        draw(o.name, o.mission, truth_arrays(o.result.sim), o.rec.arrays(), o.extra, p)
-        paths[o.name] = p
-    return paths
 
 
 def panel_kind(name: str, m: Mission, extra: dict) -> str | None:
@@ -141,7 +123,7 @@ def plot_log(log_path: Path, out: Path | None = None) -> Path:
     flown path from ``/truth`` (simulated flights) or else from ``/estimate``."""
     from mocapnav.core.frames import wrap_to_pi
     from mocapnav.errors import MocapnavError
-    from mocapnav.logtools import logged_run, read_log
+    from mocapnav.flightlog.reader import logged_run, read_log
 
     if not available():
         raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")

@@ -1,0 +1,1 @@
+"""Measuring flights: the thesis experiments, their metrics against ground truth, plots."""

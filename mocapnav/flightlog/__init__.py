@@ -1,0 +1,1 @@
+"""The MCAP flight log: the writer a flight feeds as it goes; the reader, export, replay."""

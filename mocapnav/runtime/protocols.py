@@ -1,0 +1,360 @@
+"""The wire protocols mocapnav speaks, one row each.
+
+A row says everything the daemon needs to know about a protocol: its URL grammar (what a user
+types after ``--mocap`` or ``--link``), its standard ports (the lab's default, and what
+``mocapnav sim`` binds), how to build the daemon's adapter for a peer, how the built-in simulator
+serves it, and how replay stands in for the recorded peer. The rest of the daemon switches on
+none of these names.
+
+Adding a protocol or a vehicle is one codec (``mocapnav/codecs/``), one adapter
+(``mocapnav/adapters/``), one simulator endpoint (``mocapnav/sim/``) and one row here; see
+docs/architecture.md, "How to add a protocol".
+
+URL forms (``HOST`` is a name, an IPv4 address or a bracketed IPv6 address ``[::1]``)::
+
+    --mocap natnet | natnet://HOST[:COMMAND_PORT]   Motive (NatNet; command port 1510)
+    --mocap vrpn | vrpn://[NAME@]tcp://HOST[:PORT]  a VRPN server, TCP-only (port 3883);
+                                                    NAME overrides the drone's rigid-body name
+    --mocap motive-csv:PATH                         a take exported by Motive as CSV
+    --link ardrone | ardrone://HOST                 an AR.Drone 2.0 (AT 5556, navdata 5554)
+    --link mavlink | mavlink://[udpout:]HOST[:PORT] a MAVLink vehicle we send to (port 14580)
+
+A bare name means the built-in simulator serves that protocol over loopback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.net import Addr, Network
+from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
+from mocapnav.codecs.mavlink import PX4_SITL_OFFBOARD_PORT
+from mocapnav.codecs.natnet import COMMAND_PORT as NATNET_COMMAND_PORT
+from mocapnav.codecs.vrpn import DEFAULT_PORT as VRPN_PORT
+from mocapnav.config import Config
+from mocapnav.errors import ConfigError
+from mocapnav.interfaces import DroneLink, MocapSource
+from mocapnav.sim.peer import SimPeer
+
+Role = Literal["mocap", "link"]
+
+
+@dataclass(frozen=True, slots=True)
+class Peer:
+    """Where a protocol's other end listens: ``host`` and the protocol's named ports (AR.Drone:
+    ``{"at": 5556, "navdata": 5554}``). ``ours``: the built-in simulator or a replay stand-in,
+    which speak only the plain form (no multicast)."""
+
+    host: str
+    ports: Mapping[str, int]
+    ours: bool = False
+
+    def addr(self, port: str) -> Addr:
+        return (self.host, self.ports[port])
+
+
+@dataclass(frozen=True, slots=True)
+class Choice:
+    """A ``--mocap`` or ``--link`` argument. No ``host`` and no ``path``: the built-in simulator
+    serves ``protocol``."""
+
+    protocol: str
+    host: str | None = None
+    ports: tuple[tuple[str, int], ...] = ()   # the ports the URL named (others: standard)
+    device: str | None = None                 # VRPN: the drone's device name
+    path: Path | None = None                  # motive-csv: the take
+
+    @property
+    def row(self) -> Protocol:
+        return PROTOCOLS[self.protocol]
+
+    @property
+    def builtin(self) -> bool:
+        return self.host is None and self.path is None
+
+    def peer(self) -> Peer:
+        """The lab peer this choice names (a URL with a host)."""
+        if self.host is None:
+            raise ConfigError(f"{self.protocol}: no host given")
+        return Peer(self.host, {**self.row.ports, **dict(self.ports)})
+
+
+@dataclass(frozen=True, slots=True)
+class Served:
+    """A simulator endpoint bound on the network: its ports by name, and its task."""
+
+    ports: dict[str, int]
+    run: Callable[[], Awaitable[None]]
+
+
+@dataclass(frozen=True, slots=True)
+class Recorded:
+    """A flight log's traffic of one protocol: the peer addresses that sent to the daemon
+    (``rx``) and that the daemon sent to (``tx``), in first-seen order."""
+
+    rx: Sequence[Addr]
+    tx: Sequence[Addr]
+
+
+BuildFn = Callable[[Choice, Peer | None, Network, Clock, Config, Sequence[str] | None], Any]
+ServeFn = Callable[[SimPeer, Network, str, Mapping[str, int], Config], Awaitable[Served]]
+
+
+@dataclass(frozen=True, slots=True)
+class Protocol:
+    """One wire protocol. ``build`` makes the daemon's adapter for a peer (``None``: the choice
+    itself says where, as motive-csv's path does); ``serve`` binds the simulator's endpoint;
+    ``stand_in`` is how replay plays the recorded peer ("datagram" or "stream", None: cannot
+    be replayed); ``recorded_peer`` finds the peer's ports in recorded traffic; ``vehicle`` the
+    simulated vehicle model a link flies ("ardrone" or "px4")."""
+
+    name: str
+    role: Role
+    ports: Mapping[str, int]
+    forms: str
+    parse: Callable[[str], Choice]
+    build: BuildFn
+    serve: ServeFn | None = None
+    url: Callable[[Peer], str] | None = None
+    stand_in: Literal["datagram", "stream"] | None = None
+    recorded_peer: Callable[[Recorded], Peer] | None = None
+    vehicle: Literal["ardrone", "px4"] | None = None
+
+
+# -- URL grammar ---------------------------------------------------------------------------------
+
+def _host_port(text: str, arg: str, url: str) -> tuple[str, int | None]:
+    """``HOST``, ``HOST:PORT``, ``[V6]`` or ``[V6]:PORT`` -> (host, port or None)."""
+    if text.startswith("["):
+        host, close, rest = text[1:].partition("]")
+        if not close:
+            raise ConfigError(f"{arg}: unclosed '[' in {url!r}")
+        if rest and not rest.startswith(":"):
+            raise ConfigError(f"{arg}: unexpected {rest!r} after ']' in {url!r}")
+        port = rest[1:] if rest else None
+    else:
+        host, colon, port_text = text.partition(":")
+        if ":" in port_text:
+            raise ConfigError(f"{arg}: write an IPv6 host in brackets, e.g. [::1], in {url!r}")
+        port = port_text if colon else None
+    if not host:
+        raise ConfigError(f"{arg}: expected a host in {url!r}")
+    if "/" in host or "@" in host or any(c.isspace() for c in host):
+        raise ConfigError(f"{arg}: {host!r} in {url!r} is not a host name or address")
+    if port is None:
+        return host, None
+    if not (port.isascii() and port.isdigit()) or len(port) > 5:
+        raise ConfigError(f"{arg}: expected a port number, got {port!r} in {url!r}")
+    p = int(port)
+    if not 0 < p < 65536:
+        raise ConfigError(f"{arg}: expected a port in 1..65535, got {p} in {url!r}")
+    return host, p
+
+
+def _url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host else host
+
+
+def _parse_natnet(rest: str) -> Choice:
+    host, port = _host_port(rest, "--mocap", "natnet://" + rest)
+    return Choice("natnet", host, () if port is None else (("command", port),))
+
+
+def _parse_vrpn(rest: str) -> Choice:
+    url = "vrpn://" + rest
+    device = None
+    if "@" in rest:
+        device, rest = rest.rsplit("@", 1)
+        if not device:
+            raise ConfigError(f"--mocap: expected a device name before '@' in {url!r}")
+    scheme, sep, where = rest.partition("://")
+    if sep:
+        if scheme.lower() != "tcp":
+            raise ConfigError(f"--mocap: VRPN is read over TCP only; write tcp://, not "
+                              f"{scheme}:// in {url!r}")
+        rest = where
+    host, port = _host_port(rest, "--mocap", url)
+    return Choice("vrpn", host, () if port is None else (("tcp", port),), device)
+
+
+def _parse_motive_csv(rest: str) -> Choice:
+    if not rest:
+        raise ConfigError("--mocap: expected a file after 'motive-csv:'")
+    return Choice("motive-csv", path=Path(rest))
+
+
+def _parse_ardrone(rest: str) -> Choice:
+    url = "ardrone://" + rest
+    host, port = _host_port(rest, "--link", url)
+    if port is not None:
+        raise ConfigError(f"--link: an AR.Drone's ports are fixed (AT {AT_PORT}, navdata "
+                          f"{NAVDATA_PORT}): write ardrone://{_url_host(host)}, not {url!r}")
+    return Choice("ardrone", host)
+
+
+def _parse_mavlink(rest: str) -> Choice:
+    url = "mavlink://" + rest
+    if rest.startswith(("udpin:", "udp:", "tcp:", "tcpin:", "serial:", "/dev/")):
+        raise ConfigError(f"--link: only udpout:HOST:PORT (we send to the vehicle) is supported, "
+                          f"got {url!r}")
+    rest = rest.removeprefix("udpout:")
+    host, port = _host_port(rest, "--link", url)
+    return Choice("mavlink", host, () if port is None else (("udp", port),))
+
+
+# -- adapters (imported when built: a flight loads only the protocols it speaks) -----------------
+
+def _build_natnet(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
+                  bodies: Sequence[str] | None) -> MocapSource:
+    from mocapnav.adapters.natnet import NatNetSource
+
+    assert peer is not None
+    m = cfg.mocap
+    return NatNetSource(net, clock, peer.host, bodies, command_port=peer.ports["command"],
+                        up_axis=m.up_axis,
+                        multicast_group=None if peer.ours else m.natnet_multicast_group,
+                        data_port=m.natnet_data_port)
+
+
+def _build_vrpn(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
+                bodies: Sequence[str] | None) -> MocapSource:
+    from mocapnav.adapters.vrpn import VrpnSource
+
+    assert peer is not None
+    return VrpnSource(net, clock, peer.addr("tcp"), bodies or (), up_axis=cfg.mocap.up_axis)
+
+
+def _build_motive_csv(choice: Choice, peer: Peer | None, net: Network, clock: Clock,
+                      cfg: Config, bodies: Sequence[str] | None) -> MocapSource:
+    from mocapnav.adapters.motive_csv import MotiveCsvSource
+
+    assert choice.path is not None
+    return MotiveCsvSource(choice.path, clock, list(bodies) if bodies else None,
+                           up_axis=cfg.mocap.up_axis)
+
+
+def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
+                   bodies: Sequence[str] | None) -> DroneLink:
+    from mocapnav.adapters.ardrone import ArdroneLink
+
+    assert peer is not None
+    return ArdroneLink(net, clock, peer.host, cfg.velocity_loop, at_port=peer.ports["at"],
+                       navdata_port=peer.ports["navdata"])
+
+
+def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
+                   bodies: Sequence[str] | None) -> DroneLink:
+    from mocapnav.adapters.mavlink import MavlinkLink
+
+    assert peer is not None
+    return MavlinkLink(net, clock, peer.addr("udp"))
+
+
+# -- the simulator's endpoints -------------------------------------------------------------------
+
+async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
+                        cfg: Config) -> Served:
+    from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
+
+    ep = NatNetServerEndpoint(peer, net, host, ports["command"], up_axis=cfg.mocap.up_axis)
+    return Served({"command": (await ep.start())[1]}, ep.run)
+
+
+async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
+                      cfg: Config) -> Served:
+    from mocapnav.sim.vrpn_endpoint import VrpnServerEndpoint
+
+    ep = VrpnServerEndpoint(peer, net, host, ports["tcp"], up_axis=cfg.mocap.up_axis)
+    return Served({"tcp": (await ep.start())[1]}, ep.run)
+
+
+async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
+                         cfg: Config) -> Served:
+    from mocapnav.sim.ardrone_endpoint import ArdroneEndpoint
+
+    ep = ArdroneEndpoint(peer, net, host, ports["at"], ports["navdata"])
+    await ep.bind()
+    return Served({"at": ep.at_addr[1], "navdata": ep.navdata_addr[1]}, ep.run)
+
+
+async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
+                         cfg: Config) -> Served:
+    from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
+
+    ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"])  # type: ignore
+    return Served({"udp": (await ep.bind())[1]}, ep.run)
+
+
+# -- replay: where the recorded peer listened -----------------------------------------------------
+
+def _one_peer(port: str) -> Callable[[Recorded], Peer]:
+    def find(rec: Recorded) -> Peer:
+        addrs = [*rec.rx, *rec.tx]
+        if not addrs:
+            raise ConfigError("no recorded traffic of the peer")
+        host, p = addrs[0]
+        return Peer(host, {port: p}, ours=True)
+    return find
+
+
+def _ardrone_peer(rec: Recorded) -> Peer:
+    """Navdata comes from the drone's navdata port; AT commands go to its other port."""
+    nav = rec.rx[0] if rec.rx else None
+    at = next((a for a in rec.tx if a != nav), None)
+    if nav is None or at is None:
+        raise ConfigError("the log has no AR.Drone navdata or AT traffic to replay")
+    return Peer(nav[0], {"at": at[1], "navdata": nav[1]}, ours=True)
+
+
+# -- the table -----------------------------------------------------------------------------------
+
+PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
+    Protocol("natnet", "mocap", {"command": NATNET_COMMAND_PORT}, "natnet://HOST[:PORT]",
+             _parse_natnet, _build_natnet, _serve_natnet,
+             url=lambda p: f"natnet://{_url_host(p.host)}"
+             + ("" if p.ports["command"] == NATNET_COMMAND_PORT else f":{p.ports['command']}"),
+             stand_in="datagram", recorded_peer=_one_peer("command")),
+    Protocol("vrpn", "mocap", {"tcp": VRPN_PORT}, "vrpn://NAME@tcp://HOST[:PORT]",
+             _parse_vrpn, _build_vrpn, _serve_vrpn,
+             url=lambda p: f"vrpn://tcp://{_url_host(p.host)}:{p.ports['tcp']}",
+             stand_in="stream", recorded_peer=_one_peer("tcp")),
+    Protocol("motive-csv", "mocap", {}, "motive-csv:PATH", _parse_motive_csv,
+             _build_motive_csv),
+    Protocol("ardrone", "link", {"at": AT_PORT, "navdata": NAVDATA_PORT}, "ardrone://HOST",
+             _parse_ardrone, _build_ardrone, _serve_ardrone,
+             url=lambda p: f"ardrone://{_url_host(p.host)}",
+             stand_in="datagram", recorded_peer=_ardrone_peer, vehicle="ardrone"),
+    Protocol("mavlink", "link", {"udp": PX4_SITL_OFFBOARD_PORT},
+             "mavlink://udpout:HOST[:PORT]", _parse_mavlink, _build_mavlink, _serve_mavlink,
+             url=lambda p: f"mavlink://udpout:{_url_host(p.host)}:{p.ports['udp']}",
+             stand_in="datagram", recorded_peer=_one_peer("udp"), vehicle="px4"),
+)}
+
+
+def protocols(role: Role) -> list[Protocol]:
+    return [p for p in PROTOCOLS.values() if p.role == role]
+
+
+def simulated(role: Role) -> list[str]:
+    """The protocols of ``role`` the built-in simulator serves."""
+    return [p.name for p in protocols(role) if p.serve is not None]
+
+
+def parse(text: str, role: Role) -> Choice:
+    """A ``--mocap`` (``role`` "mocap") or ``--link`` argument -> :class:`Choice`."""
+    arg = f"--{role}"
+    for p in protocols(role):
+        if text == p.name and p.serve is not None:
+            return Choice(p.name)
+        for sep in ("://", ":"):
+            if text.startswith(p.name + sep):
+                rest = text[len(p.name) + len(sep):]
+                if sep == ":" and p.serve is not None:
+                    break   # a network protocol's URL needs "://"
+                return p.parse(rest)
+    forms = ", ".join([*simulated(role), *(p.forms for p in protocols(role))])
+    raise ConfigError(f"{arg}: expected one of {forms}; got {text!r}")
