@@ -100,7 +100,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from mocapnav.runtime.flight import mission_timeout_s
 
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
-          f"{len(mission.obstacles)} obstacles, on_finish {mission.on_finish}, "
+          f"{len(mission.obstacles)} obstacles, on_finish {mission.on_finish.value}, "
           f"timeout {mission_timeout_s(cfg, mission):.0f} s")
     return 0
 

@@ -14,6 +14,7 @@ from typing import Literal
 from mocapnav.config import Config, read_yaml
 from mocapnav.core.checked import Checked, num
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
+from mocapnav.core.supervisor import OnFinish
 from mocapnav.core.types import Obstacle
 from mocapnav.errors import ConfigError
 from mocapnav.schema import Builder
@@ -146,7 +147,7 @@ class Mission:
     source: str
     waypoints: tuple[Waypoint, ...]
     tolerance: Tolerance = field(default_factory=Tolerance)
-    on_finish: str = "land"
+    on_finish: OnFinish = OnFinish.LAND
     timeout_s: float | None = None
     obstacles: tuple[ObstacleSpec, ...] = ()
     start_p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -226,7 +227,7 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
                                       math.radians(o.yaw_deg)))
     s = mf.sim
     occl = tuple(Occlusion(o.start_s, o.duration_s, o.mode) for o in s.occlusions)
-    return Mission(mf.name, str(p), tuple(wps), tol, mf.on_finish, mf.timeout_s,
+    return Mission(mf.name, str(p), tuple(wps), tol, OnFinish(mf.on_finish), mf.timeout_s,
                    tuple(obstacles), (s.start.x_m, s.start.y_m, s.start.z_m),
                    math.radians(s.start.yaw_deg), occl, s.wind, s.seed)
 

@@ -19,6 +19,7 @@ from mocapnav.analysis import plots
 from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
+from mocapnav.core.supervisor import EventKind, Phase
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.flight import Snapshot
 from mocapnav.runtime.session import FlightResult, fly_simulated
@@ -140,7 +141,7 @@ def _hover(o: Outcome) -> list[Check]:
     tr = truth_arrays(o.result.sim)
     sup = o.result.flight.supervisor
     t0 = (sup.t_mission_s or 0.0) + SETTLE_S
-    land = [e.t_s for e in sup.events if e.kind == "phase:landing"]
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING]
     t1 = land[0] if land else tr["t_s"][-1]
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
     wp = o.mission.waypoints[0]
@@ -168,8 +169,8 @@ def _yaw_360(o: Outcome) -> list[Check]:
     step = float(np.max(np.abs([wrap_to_pi(b - a) for a, b in zip(yaw, yaw[1:])]), initial=0.0))
     tr = truth_arrays(o.result.sim)
     sup = o.result.flight.supervisor
-    reached0 = [e.t_s for e in sup.events if e.kind == "waypoint_reached"]
-    land = [e.t_s for e in sup.events if e.kind == "phase:landing"]
+    reached0 = [e.t_s for e in sup.events if e.kind is EventKind.WAYPOINT_REACHED]
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING]
     sel = (tr["t_s"] >= reached0[0]) & (tr["t_s"] <= land[0]) if reached0 and land else \
         np.zeros(len(tr["t_s"]), bool)
     dev = float(np.max(np.linalg.norm(tr["p_w_m"][sel] - np.array(o.mission.waypoints[0].p_w_m),

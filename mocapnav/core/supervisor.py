@@ -8,7 +8,6 @@ reached, tracking lost, ...) are collected for the log and the summary.
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -55,11 +54,34 @@ class Timeouts:
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
 
 
+class OnFinish(enum.Enum):
+    """What the drone does once the last waypoint is reached."""
+
+    LAND = "land"
+    HOVER = "hover"
+
+
+class EventKind(enum.Enum):
+    PHASE = "phase"                          # entered ``Event.phase``
+    WAYPOINT_REACHED = "waypoint_reached"    # detail: the waypoint's index
+    TRACKING_LOST = "tracking_lost"
+    TRACKING_REGAINED = "tracking_regained"
+    TIMEOUT = "timeout"
+    WARNING = "warning"
+    VEHICLE_MODE = "vehicle_mode"            # detail: the link's new DroneMode
+
+
 @dataclass(frozen=True, slots=True)
 class Event:
     t_s: float
-    kind: str
+    kind: EventKind
     detail: str = ""
+    phase: Phase | None = None    # for EventKind.PHASE
+
+    @property
+    def label(self) -> str:
+        """The name the log and the summary give it: ``phase:<phase>`` or the kind."""
+        return f"phase:{self.phase.value}" if self.phase is not None else self.kind.value
 
 
 @dataclass
@@ -75,7 +97,7 @@ class Supervisor:
     controller: PositionController
     avoider: PotentialField
     timeouts: Timeouts
-    on_finish: str = "land"
+    on_finish: OnFinish = OnFinish.LAND
     phase: Phase = Phase.WAIT_POSE
     reason: ExitReason | None = None
     events: list[Event] = field(default_factory=list)
@@ -98,7 +120,7 @@ class Supervisor:
     def _enter(self, t_s: float, phase: Phase, detail: str = "") -> None:
         self.phase = phase
         self._t_phase_s = t_s
-        self.events.append(Event(t_s, f"phase:{phase.value}", detail))
+        self.events.append(Event(t_s, EventKind.PHASE, detail, phase))
 
     def _land(self, t_s: float, reason: ExitReason) -> None:
         if self.reason is None:
@@ -108,8 +130,7 @@ class Supervisor:
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
              obstacles: Sequence[Obstacle]) -> SupervisorOutput:
         if self.phase is Phase.DONE:
-            return SupervisorOutput(LinkCommand(LinkAction.IDLE if not mode.airborne
-                                                else LinkAction.HOVER))
+            return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
             self.reason = self.reason or ExitReason.EMERGENCY
             self._finish(t_s)
@@ -121,63 +142,88 @@ class Supervisor:
         if self._abort and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
             self._land(t_s, ExitReason.INTERRUPTED)
 
-        if self.phase is Phase.WAIT_POSE:
-            elapsed = t_s - self._t_phase_s
-            if est is not None:
-                self.t_takeoff_s = t_s
-                self._enter(t_s, Phase.TAKEOFF)
-            elif elapsed > self.timeouts.first_pose_s:
-                self.reason = ExitReason.NO_POSE
-                self._finish(t_s)
-            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        # a handler returns the command, or None when it moved to a phase that acts now
+        while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
+            pass
+        return out
 
-        if self.phase is Phase.TAKEOFF:
-            elapsed = t_s - self._t_phase_s
-            if mode in (DroneMode.HOVERING, DroneMode.FLYING):
-                self.controller.reset()
-                self.avoider.reset()
-                self.t_mission_s = t_s
-                self._enter(t_s, Phase.MISSION)
-            elif elapsed > self.timeouts.takeoff_s:
-                self._land(t_s, ExitReason.TAKEOFF_FAILED)
-            else:
-                return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
+    def flown_s(self, now_s: float) -> float:
+        """Seconds from the take-off request to the end (or to ``now_s`` while flying)."""
+        if self.t_takeoff_s is None:
+            return 0.0
+        return (self.t_end_s if self.t_end_s is not None else now_s) - self.t_takeoff_s
 
-        if self.phase is Phase.MISSION:
-            started = self.t_mission_s if self.t_mission_s is not None else t_s
-            if t_s - started > self.timeouts.mission_s:
-                self.events.append(Event(t_s, "timeout", f"{self.timeouts.mission_s:.1f} s"))
-                self._land(t_s, ExitReason.TIMEOUT)
-            else:
-                out = self._fly(t_s, est, obstacles, track=True)
-                if self.navigator.state is NavState.FINISHED:
-                    if self.on_finish == "hover":
-                        self.reason = ExitReason.COMPLETED
-                        self._enter(t_s, Phase.HOLD)
-                    else:
-                        self._land(t_s, ExitReason.COMPLETED)
-                return out
-
-        if self.phase is Phase.HOLD:
-            elapsed = t_s - self._t_phase_s
-            hold = self.timeouts.hold_s
-            if hold is not None and elapsed >= hold:
-                self._finish(t_s)
-                return SupervisorOutput(LinkCommand(LinkAction.HOVER))
-            return self._fly(t_s, est, obstacles, track=False)
-
-        if self.phase is Phase.LANDING:
-            elapsed = t_s - self._t_phase_s
-            if mode is DroneMode.LANDED:
-                self._finish(t_s)
-                return SupervisorOutput(LinkCommand(LinkAction.IDLE))
-            if elapsed > self.timeouts.landing_s:
-                self.events.append(Event(t_s, "warning", "landing timed out"))
-                if self.reason is ExitReason.COMPLETED:
-                    self.reason = ExitReason.LANDING_TIMEOUT
-                self._finish(t_s)
-            return SupervisorOutput(LinkCommand(LinkAction.LAND))
+    # -- one handler per phase ------------------------------------------------------------------
+    def _wait_pose(self, t_s: float, est: Estimate | None, mode: DroneMode,
+                   obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        elapsed = t_s - self._t_phase_s
+        if est is not None:
+            self.t_takeoff_s = t_s
+            self._enter(t_s, Phase.TAKEOFF)
+        elif elapsed > self.timeouts.first_pose_s:
+            self.reason = ExitReason.NO_POSE
+            self._finish(t_s)
         return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+
+    def _takeoff(self, t_s: float, est: Estimate | None, mode: DroneMode,
+                 obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        elapsed = t_s - self._t_phase_s
+        if mode in (DroneMode.HOVERING, DroneMode.FLYING):
+            self.controller.reset()
+            self.avoider.reset()
+            self.t_mission_s = t_s
+            self._enter(t_s, Phase.MISSION)
+            return None
+        if elapsed > self.timeouts.takeoff_s:
+            self._land(t_s, ExitReason.TAKEOFF_FAILED)
+            return None
+        return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
+
+    def _mission(self, t_s: float, est: Estimate | None, mode: DroneMode,
+                 obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        started = self.t_mission_s if self.t_mission_s is not None else t_s
+        if t_s - started > self.timeouts.mission_s:
+            self.events.append(Event(t_s, EventKind.TIMEOUT, f"{self.timeouts.mission_s:.1f} s"))
+            self._land(t_s, ExitReason.TIMEOUT)
+            return None
+        out = self._fly(t_s, est, obstacles, track=True)
+        if self.navigator.state is NavState.FINISHED:
+            if self.on_finish is OnFinish.HOVER:
+                self.reason = ExitReason.COMPLETED
+                self._enter(t_s, Phase.HOLD)
+            else:
+                self._land(t_s, ExitReason.COMPLETED)
+        return out
+
+    def _hold(self, t_s: float, est: Estimate | None, mode: DroneMode,
+              obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        elapsed = t_s - self._t_phase_s
+        hold = self.timeouts.hold_s
+        if hold is not None and elapsed >= hold:
+            self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+        return self._fly(t_s, est, obstacles, track=False)
+
+    def _landing(self, t_s: float, est: Estimate | None, mode: DroneMode,
+                 obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        elapsed = t_s - self._t_phase_s
+        if mode is DroneMode.LANDED:
+            self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        if elapsed > self.timeouts.landing_s:
+            self.events.append(Event(t_s, EventKind.WARNING, "landing timed out"))
+            if self.reason is ExitReason.COMPLETED:
+                self.reason = ExitReason.LANDING_TIMEOUT
+            self._finish(t_s)
+        return SupervisorOutput(LinkCommand(LinkAction.LAND))
+
+    def _done(self, t_s: float, est: Estimate | None, mode: DroneMode,
+              obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
+        return SupervisorOutput(LinkCommand(LinkAction.IDLE if not mode.airborne
+                                            else LinkAction.HOVER))
+
+    _handlers = {Phase.WAIT_POSE: _wait_pose, Phase.TAKEOFF: _takeoff, Phase.MISSION: _mission,
+                 Phase.HOLD: _hold, Phase.LANDING: _landing, Phase.DONE: _done}
 
     def _finish(self, t_s: float) -> None:
         self.t_end_s = t_s
@@ -189,16 +235,17 @@ class Supervisor:
         if est is None or t_s - t_pose > self.timeouts.max_coast_s:
             if not self._blind:
                 self._blind = True
-                self.events.append(Event(t_s, "tracking_lost", "drone left to hover onboard"))
+                self.events.append(Event(t_s, EventKind.TRACKING_LOST,
+                                         "drone left to hover onboard"))
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         if self._blind:
             self._blind = False
             self.controller.reset()
-            self.events.append(Event(t_s, "tracking_regained"))
+            self.events.append(Event(t_s, EventKind.TRACKING_REGAINED))
         if track:
             reached = self.navigator.update(est)
             if reached is not None:
-                self.events.append(Event(t_s, "waypoint_reached", str(reached)))
+                self.events.append(Event(t_s, EventKind.WAYPOINT_REACHED, str(reached)))
         sp = self.navigator.setpoint
         cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
@@ -209,10 +256,3 @@ class Supervisor:
             v_b_est = (vbx, vby, est.v_w_mps[2])
         lc = LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
-
-
-def flight_duration_s(sup: Supervisor) -> float:
-    if sup.t_takeoff_s is None:
-        return 0.0
-    end = sup.t_end_s if sup.t_end_s is not None else math.nan
-    return end - sup.t_takeoff_s

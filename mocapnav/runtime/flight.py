@@ -27,6 +27,7 @@ from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
 from mocapnav.core.supervisor import (
     Event,
+    EventKind,
     ExitReason,
     Phase,
     Supervisor,
@@ -174,7 +175,7 @@ class Flight:
             now = self.clock.now_s()
             mode = self.link.status.mode
             if mode is not self._last_mode:
-                sup.events.append(Event(now, "vehicle_mode", mode.value))
+                sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
                 self._last_mode = mode
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles())
             self.commands.put(out.command)
@@ -204,7 +205,7 @@ class Flight:
             log.setpoint(now, out.setpoint, self.supervisor.navigator.index)
         events = self.supervisor.events
         for e in events[self._events_logged:]:
-            log.event(e.t_s, e.kind, e.detail)
+            log.event(e.t_s, e.label, e.detail)
         self._events_logged = len(events)
 
     # -- the flight -------------------------------------------------------------------------

@@ -51,10 +51,7 @@ class FlightResult:
             c = (self.sim.collisions.min_clearance_m if self.sim
                  else self.flight.min_clearance_est_m)
             clearance = round(c, 4) if math.isfinite(c) else None
-        start = sup.t_takeoff_s
-        end = sup.t_end_s
-        duration = 0.0 if start is None else (end if end is not None else
-                                              self.flight.clock.now_s()) - start
+        duration = sup.flown_s(self.flight.clock.now_s())
         return {
             "mission": self.mission.name,
             "completed": bool(completed),
@@ -71,7 +68,7 @@ class FlightResult:
             "link_malformed": self.flight.link.stats.malformed,
             "coasted_estimates": self.flight.estimator.coasted_outputs,
             "stalls_escaped": sup.avoider.stalls,
-            "events": [{"t_s": round(e.t_s, 3), "kind": e.kind, "detail": e.detail}
+            "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }
 

@@ -47,7 +47,7 @@ def render(snap: Snapshot, mission_name: str = "") -> Table:
     t.add_row("mocap frames / coasted", f"{snap.mocap_frames} / {snap.coasted}")
     if snap.events:
         last = snap.events[-1]
-        t.add_row("last event", f"{last.t_s:.2f} s {last.kind} {last.detail}")
+        t.add_row("last event", f"{last.t_s:.2f} s {last.label} {last.detail}")
     return t
 
 

@@ -535,7 +535,7 @@ def test_refused_arm_is_a_clear_error_and_the_flight_ends(tmp_path: Path) -> Non
     assert f.endpoint.stats.refusals[0][1:3] == (400, "DENIED")
     assert f.vehicle.state is Px4State.DISARMED
     assert f.result.flight.supervisor.t_end_s < 7.0
-    assert not f.link._streaming                       # back to heartbeats only
+    assert not f.link.session.streaming                # back to heartbeats only
 
 
 async def _mute_vehicle(chan, commands: list[CommandLong]) -> None:
@@ -619,7 +619,8 @@ def test_idle_disarms_after_landing_and_emergency_forces_disarm() -> None:
         await fly_for(3.0, LinkCommand(LinkAction.LAND))
         assert link.status.mode is DroneMode.LANDED and sim.vehicle.armed
         await fly_for(0.5, LinkCommand(LinkAction.IDLE))
-        assert not sim.vehicle.armed and link.state is LinkState.IDLE and not link._streaming
+        assert not sim.vehicle.armed and link.state is LinkState.IDLE
+        assert not link.session.streaming
         assert any(e.detail == "disarm: accepted" for e in link.events)   # not auto-disarm
         n_sp = ep.stats.setpoints
         await fly_for(1.0, LinkCommand(LinkAction.IDLE))

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from mocapnav.adapters import natnet as NS
-from mocapnav.adapters.natnet import NatNetSource, SourceState, join_multicast
+from mocapnav.adapters.natnet import NatNetSource, SourceState
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import Addr, MemoryNetwork, Network, SocketNetwork
@@ -224,11 +224,11 @@ def test_constructor_validates() -> None:
     assert NatNetSource(net, clock).local_host == "127.0.0.1"  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="version"):
         NatNetServerEndpoint(SimPeer.__new__(SimPeer), net, version=(2, 0))
-    assert join_multicast(run_virtual(lambda: net.datagram()), "239.255.42.99") is False
+    assert run_virtual(lambda: net.datagram()).join_multicast("239.255.42.99") is False
 
 
 def test_module_constants() -> None:
-    assert NS.HANDSHAKE_RETRY_S < NS.HANDSHAKE_RETRY_MAX_S
+    assert NS.BACKOFF_START_S < NS.BACKOFF_MAX_S     # the handshake's back-off (aio)
     assert NS.KEEPALIVE_PERIOD_S < NE.CLIENT_TIMEOUT_S  # our keepalives keep us subscribed
     assert NS.SERVER_SILENCE_S > 1.0 / 100              # many frame periods at Motive's rates
     assert NS.MODELDEF_RETRY_S > 0 and NS.MAX_LATENCY_S > 0

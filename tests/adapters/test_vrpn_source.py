@@ -24,15 +24,15 @@ from mocapnav.aio.backoff import BACKOFF_MAX_S, BACKOFF_START_S
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import Addr, ByteStream, MemoryNetwork, Network, SocketNetwork
+from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.codecs import vrpn as V
 from mocapnav.config import Config, MocapParams
 from mocapnav.core.frames import wrap_to_pi, yaw_from_quat_xyzw, yup_to_zup_quat
-from mocapnav.core.supervisor import Timeouts
+from mocapnav.core.supervisor import EventKind, Timeouts
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
@@ -706,7 +706,8 @@ def check_hover(r: FlightResult, source: VrpnSource, hold_s: float) -> dict:
     assert s["final_state"] == "landed" and s["waypoints_reached"] == 1
     assert source.stats.connects == 1 and source.stats.malformed == 0
     assert s["mocap_frames"] == source.stats.frames > 100 * s["duration_s"]
-    (t_reached,) = [e.t_s for e in r.flight.supervisor.events if e.kind == "waypoint_reached"]
+    (t_reached,) = [e.t_s for e in r.flight.supervisor.events
+                    if e.kind is EventKind.WAYPOINT_REACHED]
     tr = truth_arrays(r.sim)
     sel = (tr["t_s"] >= t_reached - hold_s) & (tr["t_s"] <= t_reached)
     assert sel.sum() > 100 * hold_s

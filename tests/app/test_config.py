@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from mocapnav.config import Config, load_config
+from mocapnav.core.supervisor import OnFinish
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
@@ -92,7 +93,7 @@ def test_good_mission_units_converted(tmp_path: Path) -> None:
     assert m.waypoints[1].yaw_w_rad is None and m.waypoints[1].hold_s == 0.0
     assert m.tolerance.position_m == 0.2
     assert m.tolerance.yaw_rad == pytest.approx(0.15, abs=1e-3)
-    assert m.on_finish == "land"
+    assert m.on_finish is OnFinish.LAND
 
 
 @pytest.mark.parametrize(

@@ -11,11 +11,12 @@ from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
 from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
 from mocapnav.core.pid import PidGains, PositionController
 from mocapnav.core.supervisor import (
+    EventKind,
     ExitReason,
+    OnFinish,
     Phase,
     Supervisor,
     Timeouts,
-    flight_duration_s,
 )
 from mocapnav.core.types import DroneMode, Estimate, LinkAction
 
@@ -37,7 +38,7 @@ def make(waypoints=ONE_WAYPOINT, on_finish: str = "land", **timeouts) -> Supervi
     lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
     ctl = PositionController(lin, lin, lin, PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
     return Supervisor(Navigator(list(waypoints), Tolerance()), ctl,
-                      PotentialField(AvoidanceParams()), Timeouts(**timeouts), on_finish)
+                      PotentialField(AvoidanceParams()), Timeouts(**timeouts), OnFinish(on_finish))
 
 
 def airborne(sup: Supervisor, t0: float = 0.0) -> float:
@@ -50,7 +51,7 @@ def airborne(sup: Supervisor, t0: float = 0.0) -> float:
 
 
 def phases(sup: Supervisor) -> list[str]:
-    return [e.kind.split(":", 1)[1] for e in sup.events if e.kind.startswith("phase:")]
+    return [e.phase.value for e in sup.events if e.phase is not None]
 
 
 # -- the nominal flight ---------------------------------------------------------------------------
@@ -81,7 +82,7 @@ def test_nominal_flight() -> None:
 
     out = sup.step(5.0, est(5.0, WP), M.FLYING, [])       # the (only) waypoint is reached
     assert sup.phase is Phase.LANDING and sup.reason is ExitReason.COMPLETED
-    assert any(e.kind == "waypoint_reached" and e.detail == "0" for e in sup.events)
+    assert any(e.kind is EventKind.WAYPOINT_REACHED and e.detail == "0" for e in sup.events)
 
     for t, mode in ((5.1, M.FLYING), (6.0, M.LANDING), (8.0, M.LANDING)):
         out = sup.step(t, est(t, WP), mode, [])
@@ -91,7 +92,7 @@ def test_nominal_flight() -> None:
     assert sup.reason is ExitReason.COMPLETED
     assert sup.step(9.5, None, M.LANDED, []).command.action is A.IDLE
     assert phases(sup) == ["takeoff", "mission", "landing", "done"]
-    assert flight_duration_s(sup) == pytest.approx(8.0)
+    assert sup.flown_s(math.inf) == pytest.approx(8.0)
 
 
 def test_fly_command_carries_the_body_velocity_and_yaw() -> None:
@@ -109,7 +110,7 @@ def test_no_first_pose() -> None:
         assert sup.phase is Phase.WAIT_POSE
     assert sup.step(5.1, None, M.LANDED, []).command.action is A.IDLE
     assert sup.done and sup.reason is ExitReason.NO_POSE
-    assert flight_duration_s(sup) == 0.0
+    assert sup.flown_s(5.0) == 0.0
 
 
 # -- timeouts -------------------------------------------------------------------------------------
@@ -121,7 +122,7 @@ def test_mission_timeout_lands_with_reason_timeout() -> None:
     out = sup.step(t0 + 20.5, est(t0 + 20.5), M.FLYING, [])
     assert out.command.action is A.LAND
     assert sup.reason is ExitReason.TIMEOUT
-    assert any(e.kind == "timeout" for e in sup.events)
+    assert any(e.kind is EventKind.TIMEOUT for e in sup.events)
 
 
 def test_mission_timeout_shorter_than_landing_timeout_waits_for_touchdown() -> None:
@@ -265,10 +266,10 @@ def test_stale_estimate_hovers_then_resumes() -> None:
     for t in (t0 + 3.6, t0 + 5.0, t0 + 8.0):                   # older than max_coast_s
         out = sup.step(t, last, M.FLYING, [])
         assert out.command.action is A.HOVER and sup.phase is Phase.MISSION
-    assert sum(e.kind == "tracking_lost" for e in sup.events) == 1
+    assert sum(e.kind is EventKind.TRACKING_LOST for e in sup.events) == 1
     out = sup.step(t0 + 8.1, est(t0 + 8.1), M.HOVERING, [])   # fresh again
     assert out.command.action is A.FLY
-    assert any(e.kind == "tracking_regained" for e in sup.events)
+    assert any(e.kind is EventKind.TRACKING_REGAINED for e in sup.events)
     assert sup.controller.x.integral == 0.0                  # restarted, no stale windup
 
 
@@ -310,7 +311,7 @@ def test_long_coasting_from_the_estimator_hovers() -> None:
     assert len(actions) > 100
     assert all(a is A.FLY for dt, a in actions if dt < max_coast - 0.05)
     assert all(a is A.HOVER for dt, a in actions if dt > max_coast + 0.05)
-    assert sum(e.kind == "tracking_lost" for e in sup.events) == 1
+    assert sum(e.kind is EventKind.TRACKING_LOST for e in sup.events) == 1
     t = t_gap + 5.01                                           # the pose returns
     out = sup.step(t, kf.measurement(t, (-1.0 + 0.1 * t, 0.0, 1.0, 0.0)), M.HOVERING, [])
     assert out.command.action is A.FLY

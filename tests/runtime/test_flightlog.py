@@ -701,7 +701,7 @@ def test_a_simulated_flight_logs_and_reads_back(tmp_path: Path) -> None:
         if snap.command is not None:
             log.command(snap.t_s, snap.command)
         for ev in snap.events[logged_events:]:
-            log.event(ev.t_s, ev.kind, ev.detail)
+            log.event(ev.t_s, ev.label, ev.detail)
         logged_events = len(snap.events)
 
     result = fly_simulated(cfg, mission, fast=True, seed=3, on_snapshot=on_snapshot)

@@ -7,7 +7,7 @@ import math
 from rich.console import Console
 
 from mocapnav.core.avoidance import AvoidanceOutput
-from mocapnav.core.supervisor import Event, Phase
+from mocapnav.core.supervisor import Event, EventKind, Phase
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
@@ -35,7 +35,7 @@ def test_render_shows_state_in_units() -> None:
                     avoidance=AvoidanceOutput(VelocityCommand((0.3, 0.0, 0.0), 0.0), (0.0, 0.1),
                                               0.42, True, 0.31),
                     waypoint_index=1, waypoints_total=3, battery_pct=87.0, mocap_frames=1500,
-                    coasted=12, events=[Event(12.0, "waypoint_reached", "0")])
+                    coasted=12, events=[Event(12.0, EventKind.WAYPOINT_REACHED, "0")])
     text = _text(render(snap, "square"))
     assert "mocapnav  square" in text
     assert "12.50 s" in text and "mission / flying" in text and "1 / 3" in text

@@ -70,6 +70,10 @@ from mocapnav.codecs.natnet.frames import _new_rigid_body as _new_rigid_body
 
 # The client session, sans-I/O:
 from mocapnav.codecs.natnet.session import (
+    KEEPALIVE_PERIOD_S,
+    MODELDEF_RETRY_S,
+    MODELDEF_TYPE_MASK,
+    SERVER_SILENCE_S,
     FrameReceived,
     ModelDefReceived,
     NatNetClientSession,
@@ -95,6 +99,10 @@ from mocapnav.codecs.natnet.wire import _layout as _layout  # for the tests too
 __all__ = [
     "COMMAND_PORT",
     "DATA_PORT",
+    "KEEPALIVE_PERIOD_S",
+    "MODELDEF_RETRY_S",
+    "MODELDEF_TYPE_MASK",
+    "SERVER_SILENCE_S",
     "NAME_FIELD_BYTES",
     "Connect",
     "DatasetType",
