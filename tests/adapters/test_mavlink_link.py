@@ -30,6 +30,7 @@ from mocapnav.adapters.mavlink import (
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
+from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.codecs.mavlink import (
     PX4_CUSTOM_MODE_OFFBOARD,
     CommandAck,
@@ -41,13 +42,12 @@ from mocapnav.codecs.mavlink import (
     VehicleEndpoint,
     px4_custom_mode,
 )
-from mocapnav.config import Config
+from mocapnav.config import Config, WindParams
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand, VelocityCommand
 from mocapnav.errors import LinkError
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimMocapSource
 from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
@@ -61,7 +61,6 @@ from mocapnav.sim.px4_vehicle import (
     Verdict,
 )
 from mocapnav.sim.simulator import SimScenario, Simulator
-from mocapnav.config import WindParams
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
 

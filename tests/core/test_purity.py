@@ -46,6 +46,8 @@ def test_the_pure_modules_are_found() -> None:
                      "core/avoidance.py", "core/frames.py", "core/supervisor.py"):
         assert expected in names
     assert any(n.startswith("codecs/") for n in names)
+    assert "codecs/natnet/session.py" in names   # a codec package's every module is read
+    assert "codecs/mavlink/session.py" in names   # the MAVLink vehicle session is pure too
 
 
 @pytest.mark.parametrize("path", pure_modules(),

@@ -28,7 +28,8 @@ bytes, or asking an encoder for a value the wire cannot carry.
 
 Layout: :mod:`.constants` (constants, the error, enums, autopilot modes), :mod:`.frames`
 (ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.endpoint` (argument checks,
-:class:`MavlinkEndpoint`), :mod:`.peers` (:class:`CompanionEndpoint`, :class:`VehicleEndpoint`).
+:class:`MavlinkEndpoint`), :mod:`.peers` (:class:`CompanionEndpoint`, :class:`VehicleEndpoint`),
+:mod:`.session` (:class:`VehicleSession`: the command sequences, sans-I/O).
 """
 
 # Every submodule packs and parses with this dialect; the flat module exposed it under this name
@@ -91,6 +92,21 @@ from mocapnav.codecs.mavlink.peers import (
     CompanionEndpoint,
     VehicleEndpoint,
 )
+from mocapnav.codecs.mavlink.session import (
+    CommandAnswered,
+    Requested,
+    SessionEvent,
+    SessionFailed,
+    SessionState,
+    SessionStats,
+    SessionStatus,
+    SessionWarning,
+    StateChanged,
+    StatusChanged,
+    StreamChanged,
+    VehicleConnected,
+    VehicleSession,
+)
 
 __all__ = [
     "PX4_SITL_OFFBOARD_PORT",
@@ -125,6 +141,19 @@ __all__ = [
     "Quat",
     "Vec3",
     "VehicleEndpoint",
+    "VehicleSession",
+    "CommandAnswered",
+    "Requested",
+    "SessionEvent",
+    "SessionFailed",
+    "SessionState",
+    "SessionStats",
+    "SessionStatus",
+    "SessionWarning",
+    "StateChanged",
+    "StatusChanged",
+    "StreamChanged",
+    "VehicleConnected",
     "VelocitySetpoint",
     "enu_to_ned",
     "euler_enu_to_ned",

@@ -1,0 +1,698 @@
+"""The MAVLink vehicle session without an event loop: bytes and ``now_s`` in, bytes and events out.
+
+The vehicle's side is played with the pure codec's :class:`VehicleEndpoint` (and, for
+ArduCopter's heartbeat, which it cannot send, with pymavlink directly); every datagram the
+session sends is decoded by a fresh, strict pymavlink parser, the independent reference.
+Time only moves when a test says so: :meth:`Rig.advance` calls ``handle_timer`` at each of
+the session's deadlines.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import random
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavcommon
+
+from mocapnav.codecs.mavlink import (
+    FORCE_ARM_MAGIC,
+    PX4_CUSTOM_MODE_OFFBOARD,
+    TYPE_MASK_VELOCITY_YAW_RATE,
+    CompanionEndpoint,
+    LandedState,
+    MavCmd,
+    MavFrame,
+    MavResult,
+    VehicleEndpoint,
+    VelocitySetpoint,
+    px4_custom_mode,
+)
+from mocapnav.codecs.mavlink import session as session_module
+from mocapnav.codecs.mavlink.session import (
+    ACK_RETRIES,
+    ACK_TIMEOUT_S,
+    CLIMB_MIN_SPEED_MPS,
+    CLIMB_SPEED_MPS,
+    CONNECT_TIMEOUT_S,
+    CONNECTED_TIMEOUT_S,
+    HEARTBEAT_PERIOD_S,
+    LAND_FALLBACK_SPEED_MPS,
+    OFFBOARD_LEAD_S,
+    REJECT_RETRIES,
+    REJECT_RETRY_S,
+    SETPOINT_PERIOD_S,
+    CommandAnswered,
+    SessionEvent,
+    SessionFailed,
+    SessionState,
+    SessionStatus,
+    SessionWarning,
+    StateChanged,
+    StatusChanged,
+    StreamChanged,
+    VehicleConnected,
+    VehicleSession,
+)
+from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand, VelocityCommand
+from mocapnav.errors import LinkError
+
+SP = "SET_POSITION_TARGET_LOCAL_NED"
+ALT_M = 1.0
+
+
+def stock(data: bytes) -> mavcommon.MAVLink_message:
+    """The one message of a datagram, by a fresh, strict pymavlink parser (CRC checked)."""
+    parser = mavcommon.MAVLink(None)
+    msgs = parser.parse_buffer(data) or []
+    assert len(msgs) == 1 and parser.buf_len() == 0, msgs
+    assert msgs[0].get_type() not in ("BAD_DATA", "UNKNOWN")
+    return msgs[0]
+
+
+def ardupilot_heartbeat(custom_mode: int = 0, armed: bool = False) -> bytes:
+    """ArduCopter's HEARTBEAT (VehicleEndpoint only speaks as PX4)."""
+    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)
+    base = mavcommon.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+        mavcommon.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return mav.heartbeat_encode(mavcommon.MAV_TYPE_QUADROTOR,
+                                mavcommon.MAV_AUTOPILOT_ARDUPILOTMEGA, base, custom_mode,
+                                mavcommon.MAV_STATE_STANDBY).pack(mav)
+
+
+class Rig:
+    """A session, a vehicle endpoint and a clock that moves only when told."""
+
+    def __init__(self, flavour: str = "px4", takeoff_alt_m: float = ALT_M) -> None:
+        self.s = VehicleSession(flavour, takeoff_alt_m, peer="test-vehicle")
+        self.v = VehicleEndpoint(1, 1)
+        self.t = 0.0
+        self.sent: list[tuple[float, mavcommon.MAVLink_message]] = []
+        self.raw: list[bytes] = []
+        self.events: list[SessionEvent] = []
+
+    def _take(self, events: list[SessionEvent]) -> list[SessionEvent]:
+        self.events += events
+        for data in self.s.datagrams_to_send():
+            self.raw.append(data)
+            self.sent.append((self.t, stock(data)))
+        return events
+
+    # inputs
+    def start(self) -> list[SessionEvent]:
+        return self._take(self.s.start(self.t))
+
+    def feed(self, data: bytes) -> list[SessionEvent]:
+        return self._take(self.s.feed(data, self.t))
+
+    def request(self, action: LinkAction, v_b=(0.0, 0.0, 0.0), rate=0.0) -> list[SessionEvent]:
+        return self._take(self.s.request(LinkCommand(action, VelocityCommand(v_b, rate)), self.t))
+
+    def advance(self, t_end: float) -> None:
+        """Run every deadline up to ``t_end``, as an event loop would, then set the clock."""
+        while (d := self.s.next_deadline_s()) is not None and d <= t_end:
+            self.t = max(self.t, d)
+            self._take(self.s.handle_timer(self.t))
+            after = self.s.next_deadline_s()
+            assert after is None or after > self.t, "handle_timer left a deadline due"
+        self.t = max(self.t, t_end)
+
+    # the vehicle
+    def heartbeat(self, custom_mode: int = 0, armed: bool = False) -> list[SessionEvent]:
+        return self.feed(self.v.encode_heartbeat(custom_mode, armed))
+
+    def ack(self, command: int, result: MavResult = MavResult.ACCEPTED) -> list[SessionEvent]:
+        return self.feed(self.v.encode_command_ack(command, result, target_system=255,
+                                                   target_component=191))
+
+    def at(self, z_m: float, landed: LandedState | None = None) -> list[SessionEvent]:
+        events = self.feed(self.v.encode_local_position_ned(self.t, (0.0, 0.0, z_m),
+                                                            (0.0, 0.0, 0.0)))
+        if landed is not None:
+            events += self.feed(self.v.encode_extended_sys_state(landed))
+        return events
+
+    # what the session sent and said
+    def messages(self, kind: str, since_s: float = -1.0) -> list[mavcommon.MAVLink_message]:
+        return [m for t, m in self.sent if m.get_type() == kind and t >= since_s]
+
+    def times(self, kind: str) -> list[float]:
+        return [t for t, m in self.sent if m.get_type() == kind]
+
+    def commands(self) -> list[tuple[float, mavcommon.MAVLink_message]]:
+        return [(t, m) for t, m in self.sent if m.get_type() == "COMMAND_LONG"]
+
+    def last_command(self) -> mavcommon.MAVLink_message:
+        return self.commands()[-1][1]
+
+    def states(self) -> list[SessionState]:
+        return [e.state for e in self.events if isinstance(e, StateChanged)]
+
+    def status(self) -> SessionStatus:
+        return self.s.status(self.t)
+
+
+def connected_rig(flavour: str = "px4") -> Rig:
+    rig = Rig(flavour)
+    rig.start()
+    if flavour == "px4":
+        rig.heartbeat()
+    else:
+        rig.feed(ardupilot_heartbeat())
+    rig.at(0.0, LandedState.ON_GROUND)
+    return rig
+
+
+def airborne_px4() -> Rig:
+    """PX4 in OFFBOARD at the takeoff altitude, state AIRBORNE."""
+    rig = connected_rig()
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.advance(rig.t + OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    rig.advance(rig.t + 0.5)
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    rig.at(ALT_M, LandedState.IN_AIR)
+    assert rig.s.state is SessionState.AIRBORNE
+    return rig
+
+
+# -- heartbeats and connection -----------------------------------------------------------------
+def test_heartbeat_at_start_then_every_second_and_nothing_else_while_idle() -> None:
+    rig = Rig()
+    rig.start()
+    assert rig.s.next_deadline_s() == HEARTBEAT_PERIOD_S
+    rig.advance(5.5)
+    assert rig.times("HEARTBEAT") == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    assert len(rig.sent) == 6                                  # no setpoints without a takeoff
+    for _, hb in rig.sent:
+        assert hb.type == mavcommon.MAV_TYPE_ONBOARD_CONTROLLER
+        assert hb.autopilot == mavcommon.MAV_AUTOPILOT_INVALID
+        assert (hb.get_srcSystem(), hb.get_srcComponent()) == (255, 191)
+    assert rig.s.stats.heartbeats == 0 and rig.s.stats.sent == 6
+
+
+def test_nothing_is_queued_before_start_or_after_close() -> None:
+    s = VehicleSession()
+    pose = BodyPose("drone", (0.0, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), 0.0)
+    s.send_pose(pose, 0.1, 0.1)
+    s.request(LinkCommand(LinkAction.TAKEOFF), 0.1)
+    assert s.datagrams_to_send() == [] and s.next_deadline_s() is None
+    s.start(1.0)
+    assert [stock(d).get_type() for d in s.datagrams_to_send()] == ["HEARTBEAT"]
+    s.close()
+    s.handle_timer(10.0)
+    s.send_pose(pose, 10.0, 10.0)
+    assert s.datagrams_to_send() == [] and s.next_deadline_s() is None
+
+
+def test_first_heartbeat_connects_and_three_silent_seconds_disconnect() -> None:
+    rig = Rig()
+    rig.start()
+    rig.t = 0.3
+    events = rig.heartbeat(px4_custom_mode(1))                  # MANUAL, disarmed
+    connected = [e for e in events if isinstance(e, VehicleConnected)]
+    assert len(connected) == 1 and connected[0].detail == "vehicle 1/1 px4 MANUAL"
+    assert rig.s.target == (1, 1)
+    assert [e.status for e in events if isinstance(e, StatusChanged)] == [
+        SessionStatus(DroneMode.LANDED, None, True)]
+    rig.feed(rig.v.encode_sys_status(87, 15.9))
+    assert rig.status().battery_pct == 87.0
+    # other talkers are counted, not followed
+    rig.feed(VehicleEndpoint(2, 1).encode_heartbeat(PX4_CUSTOM_MODE_OFFBOARD, True))
+    rig.feed(CompanionEndpoint().encode_heartbeat())
+    rig.feed(VehicleEndpoint(2, 1).encode_command_ack(400, MavResult.ACCEPTED))
+    rig.feed(b"\xfd\x09\x00\x00junk that is no frame at all")
+    st = rig.s.stats
+    assert (st.foreign, st.malformed, st.heartbeats, st.received) == (3, 1, 1, 6)
+    assert rig.s.target == (1, 1) and rig.status().mode is DroneMode.LANDED
+    # silence: "connected" ends exactly CONNECTED_TIMEOUT_S after the last heartbeat
+    rig.events.clear()
+    rig.advance(0.3 + CONNECTED_TIMEOUT_S - 0.01)
+    assert rig.status().connected
+    rig.advance(0.3 + CONNECTED_TIMEOUT_S)
+    assert rig.t == pytest.approx(0.3 + CONNECTED_TIMEOUT_S)
+    assert [e.status for e in rig.events if isinstance(e, StatusChanged)] == [
+        SessionStatus(DroneMode.UNKNOWN, 87.0, False)]
+
+
+def test_takeoff_without_a_heartbeat_fails_after_the_connect_timeout() -> None:
+    rig = Rig()
+    rig.start()
+    rig.t = 1.0
+    rig.request(LinkAction.TAKEOFF)
+    assert rig.s.state is SessionState.CONNECTING and rig.status().mode is DroneMode.UNKNOWN
+    rig.advance(1.0 + CONNECT_TIMEOUT_S - 0.01)
+    assert rig.s.state is SessionState.CONNECTING
+    rig.advance(1.0 + CONNECT_TIMEOUT_S)
+    failures = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert len(failures) == 1 and failures[0].t_s == pytest.approx(1.0 + CONNECT_TIMEOUT_S)
+    assert str(failures[0].error) == "no HEARTBEAT from test-vehicle within 5 s"
+    assert rig.s.state is SessionState.FAILED and rig.commands() == []
+
+
+def test_takeoff_waits_for_the_first_heartbeat() -> None:
+    rig = Rig()
+    rig.start()
+    rig.request(LinkAction.TAKEOFF)
+    rig.advance(2.0)
+    assert rig.commands() == [] and rig.messages(SP) == []
+    rig.heartbeat()
+    assert rig.s.state is SessionState.ARMING
+    assert [m.get_type() for _, m in rig.sent[-2:]] == [SP, "COMMAND_LONG"]
+
+
+# -- takeoff -----------------------------------------------------------------------------------
+def test_px4_takeoff_arm_warm_up_offboard_climb_airborne() -> None:
+    rig = connected_rig()
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    # the stream starts, then ARM, both at once
+    assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP, "COMMAND_LONG"]
+    arm = rig.last_command()
+    assert (arm.command, arm.param1, arm.param2, arm.confirmation) == (400, 1.0, 0.0, 0)
+    assert (arm.target_system, arm.target_component) == (1, 1)
+    assert rig.s.state is SessionState.ARMING and rig.status().mode is DroneMode.TAKING_OFF
+    rig.t = 0.52
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    assert rig.s.state is SessionState.WARMING_UP
+    # OFFBOARD only after OFFBOARD_LEAD_S of stream, which never lapses meanwhile
+    rig.advance(0.5 + OFFBOARD_LEAD_S - 0.01)
+    assert len(rig.commands()) == 1
+    rig.advance(0.5 + OFFBOARD_LEAD_S)
+    t_mode, mode = rig.commands()[-1]
+    assert t_mode == pytest.approx(0.5 + OFFBOARD_LEAD_S)
+    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1.0, 6.0, 0.0)
+    assert rig.s.state is SessionState.MODE_REQUEST
+    sp_t = rig.times(SP)
+    assert sp_t[0] == 0.5 and max(b - a for a, b in zip(sp_t, sp_t[1:])) <= SETPOINT_PERIOD_S + 1e-9
+    assert len(sp_t) >= OFFBOARD_LEAD_S / SETPOINT_PERIOD_S
+    assert all(m.vz == 0.0 for m in rig.messages(SP))            # on the ground: zero
+    rig.ack(MavCmd.DO_SET_MODE)
+    assert rig.s.state is SessionState.TAKING_OFF
+    # the climb: full speed low down, slowed near the top, airborne within CLIMB_DONE_M
+    t_climb = rig.t
+    rig.advance(t_climb + 0.2)
+    assert {m.vz for m in rig.messages(SP, t_climb + 0.01)} == {-CLIMB_SPEED_MPS}  # FRD: up < 0
+    rig.at(0.8, LandedState.IN_AIR)
+    rig.advance(rig.t + 0.1)
+    assert rig.messages(SP)[-1].vz == pytest.approx(-0.2)
+    rig.at(0.9)
+    rig.advance(rig.t + 0.1)
+    assert rig.messages(SP)[-1].vz == pytest.approx(-CLIMB_MIN_SPEED_MPS)
+    assert rig.s.state is SessionState.TAKING_OFF
+    rig.at(0.96)
+    assert rig.s.state is SessionState.AIRBORNE
+    t_air = rig.t
+    rig.advance(t_air + 0.2)
+    assert all(m.vz == 0.0 for m in rig.messages(SP, t_air))
+    assert rig.states() == [SessionState.CONNECTING, SessionState.ARMING,
+                            SessionState.WARMING_UP, SessionState.MODE_REQUEST,
+                            SessionState.TAKING_OFF, SessionState.AIRBORNE]
+    acks = [e.detail for e in rig.events if isinstance(e, CommandAnswered)]
+    assert acks == ["arm: accepted", "switch to OFFBOARD: accepted"]
+    assert rig.status().mode is DroneMode.FLYING           # OFFBOARD (by its ack), in the air
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    assert rig.status().mode is DroneMode.FLYING           # ... and by the heartbeat
+    assert rig.s.stats.commands == 2 and rig.s.stats.resends == 0
+
+
+def test_px4_takeoff_skips_arming_when_armed_and_times_out_a_stuck_climb() -> None:
+    rig = Rig()
+    rig.start()
+    rig.heartbeat(armed=True)
+    rig.at(0.0, LandedState.ON_GROUND)
+    rig.request(LinkAction.TAKEOFF)
+    assert rig.s.state is SessionState.WARMING_UP and rig.commands() == []
+    rig.advance(OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    rig.at(0.4, LandedState.IN_AIR)
+    timeout_s = ALT_M / CLIMB_MIN_SPEED_MPS + 10.0
+    rig.advance(OFFBOARD_LEAD_S + timeout_s - 0.1)
+    assert rig.s.state is SessionState.TAKING_OFF
+    rig.advance(OFFBOARD_LEAD_S + timeout_s)
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert str(failure.error) == (f"climb to 1 m timed out after {timeout_s:g} s at 0.40 m")
+    assert rig.s.state is SessionState.FAILED and rig.s.streaming   # in the air: keep streaming
+    rig.advance(rig.t + 0.2)
+    assert all(m.vz == 0.0 for m in rig.messages(SP, failure.t_s))  # holding, no more climb
+
+
+def test_ardupilot_takeoff_guided_arm_nav_takeoff_with_the_stream_paused() -> None:
+    rig = connected_rig("ardupilot")
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP, "COMMAND_LONG"]
+    mode = rig.last_command()
+    assert (mode.command, mode.param1, mode.param2, mode.param3) == (176, 1.0, 4.0, 0.0)
+    assert rig.s.state is SessionState.MODE_REQUEST
+    rig.ack(MavCmd.DO_SET_MODE)
+    arm = rig.last_command()
+    assert (arm.command, arm.param1, arm.param2) == (400, 1.0, 0.0)
+    assert rig.s.state is SessionState.ARMING
+    rig.t = 0.6
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    takeoff = rig.last_command()
+    assert takeoff.command == 22 and takeoff.param7 == ALT_M
+    assert math.isnan(takeoff.param4) and (takeoff.param1, takeoff.param2) == (0.0, 0.0)
+    assert rig.s.state is SessionState.TAKING_OFF and rig.s.streaming
+    rig.ack(MavCmd.NAV_TAKEOFF)
+    rig.advance(1.5)
+    rig.feed(ardupilot_heartbeat(4, armed=True))
+    rig.at(0.5, LandedState.TAKEOFF)
+    rig.advance(2.0)
+    assert rig.messages(SP, 0.6) == []                     # paused while ArduCopter climbs
+    assert rig.status().mode is DroneMode.TAKING_OFF
+    rig.at(ALT_M - 0.04, LandedState.IN_AIR)
+    assert rig.s.state is SessionState.AIRBORNE
+    rig.advance(2.5)
+    resumed = rig.times(SP)
+    assert resumed and resumed[-1] > 2.0 and len([t for t in resumed if t > 2.0]) >= 9
+    assert rig.status().mode is DroneMode.FLYING           # GUIDED, in the air
+    assert rig.states()[-3:] == [SessionState.ARMING, SessionState.TAKING_OFF,
+                                 SessionState.AIRBORNE]
+
+
+def test_flavour_mismatch_is_one_warning() -> None:
+    rig = Rig("ardupilot")
+    rig.start()
+    rig.heartbeat()
+    rig.heartbeat()
+    warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert warnings == ["configured for ardupilot but the vehicle is px4"]
+
+
+@pytest.mark.parametrize(("flavour", "alt", "message"), [
+    ("other", 1.0, "flavour: expected 'px4' or 'ardupilot', got 'other'"),
+    ("apm", 1.0, "flavour: expected 'px4' or 'ardupilot', got 'apm'"),
+    ("px4", 0.0, "takeoff_alt_m: expected a number > 0, got 0.0"),
+    ("px4", math.nan, "takeoff_alt_m: expected a number > 0, got nan"),
+])
+def test_bad_construction_is_a_value_error(flavour: str, alt: float, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        VehicleSession(flavour, alt)
+
+
+# -- answers: refusals, silence, rejections ----------------------------------------------------
+@pytest.mark.parametrize("result", [MavResult.DENIED, MavResult.FAILED, MavResult.UNSUPPORTED])
+def test_a_refused_command_fails_with_an_error_naming_it(result: MavResult) -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    rig.t = 0.1
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM, result)
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert isinstance(failure.error, LinkError)
+    assert str(failure.error) == (f"arm: the vehicle refused COMPONENT_ARM_DISARM with "
+                                  f"{result.name} (MAV_RESULT {int(result)})")
+    assert rig.s.state is SessionState.FAILED
+    # on the ground and disarmed: nothing to undo but the stream
+    assert [e.on for e in rig.events if isinstance(e, StreamChanged)] == [True, False]
+    n = len(rig.sent)
+    rig.advance(3.0)
+    assert {m.get_type() for _, m in rig.sent[n:]} == {"HEARTBEAT"}
+    rig.request(LinkAction.TAKEOFF)                          # the same request: nothing new
+    assert len(rig.commands()) == 1
+    rig.request(LinkAction.IDLE)
+    assert rig.s.state is SessionState.IDLE
+    rig.heartbeat()
+    rig.request(LinkAction.TAKEOFF)                          # a new request: a new try
+    assert len(rig.commands()) == 2 and rig.s.state is SessionState.ARMING
+
+
+def test_an_unanswered_command_is_resent_then_times_out() -> None:
+    rig = connected_rig()
+    rig.t = 1.0
+    rig.request(LinkAction.TAKEOFF)
+    rig.advance(10.0)
+    arms = rig.commands()
+    assert [t for t, _ in arms] == pytest.approx(
+        [1.0 + i * ACK_TIMEOUT_S for i in range(ACK_RETRIES + 1)])
+    assert [m.confirmation for _, m in arms] == list(range(ACK_RETRIES + 1))
+    assert all((m.command, m.param1) == (400, 1.0) for _, m in arms)
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert failure.t_s == pytest.approx(1.0 + (ACK_RETRIES + 1) * ACK_TIMEOUT_S)
+    assert str(failure.error) == ("arm: no COMMAND_ACK for COMPONENT_ARM_DISARM from "
+                                  "test-vehicle after 4 attempts of 0.5 s")
+    assert rig.s.state is SessionState.FAILED and not rig.s.streaming
+    st = rig.s.stats
+    assert (st.commands, st.resends) == (ACK_RETRIES + 1, ACK_RETRIES)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)                     # too late
+    assert st.late_acks == 1 and rig.s.state is SessionState.FAILED
+
+
+def test_temporary_rejections_are_asked_again_then_the_refusal_stands() -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    for i in range(REJECT_RETRIES):
+        rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.TEMPORARILY_REJECTED)
+        assert len(rig.commands()) == i + 1                  # not at once...
+        rig.advance(rig.t + REJECT_RETRY_S)
+        assert len(rig.commands()) == i + 2                  # ... but REJECT_RETRY_S later
+        assert rig.last_command().confirmation == 0
+    assert rig.s.stats.rejections == REJECT_RETRIES and rig.s.state is SessionState.ARMING
+    answers = [e.detail for e in rig.events if isinstance(e, CommandAnswered)]
+    assert answers == ["arm: temporarily rejected, asking again"] * REJECT_RETRIES
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.TEMPORARILY_REJECTED)
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert "refused COMPONENT_ARM_DISARM with TEMPORARILY_REJECTED" in str(failure.error)
+
+
+def test_in_progress_extends_the_wait_and_stray_acks_are_counted() -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    rig.ack(MavCmd.DO_SET_MODE)                              # not the pending command
+    assert rig.s.stats.late_acks == 1
+    rig.t = 0.2
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.IN_PROGRESS)
+    rig.advance(5.1)
+    assert len(rig.commands()) == 1 and rig.s.state is SessionState.ARMING
+    rig.advance(5.2)                                         # IN_PROGRESS_TIMEOUT_S after it
+    assert len(rig.commands()) == 2 and rig.last_command().confirmation == 1
+
+
+def test_a_second_ack_in_one_datagram_is_late_and_acks_wait_for_the_whole_datagram() -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    ack = rig.v.encode_command_ack(400, MavResult.ACCEPTED, target_system=255,
+                                   target_component=191)
+    # the ack, then an older heartbeat that still says disarmed: the ack's word stands
+    rig.feed(ack + ack + rig.v.encode_heartbeat(0, False))
+    assert rig.s.stats.late_acks == 1 and rig.s.state is SessionState.WARMING_UP
+
+
+# -- landing, idle, emergency ------------------------------------------------------------------
+def test_land_then_landed_then_idle_disarms_and_stops_the_stream() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.LAND)
+    land = rig.last_command()
+    assert land.command == 21 and math.isnan(land.param4)
+    assert rig.s.state is SessionState.LANDING and rig.status().mode is DroneMode.LANDING
+    rig.ack(MavCmd.NAV_LAND)
+    rig.advance(rig.t + 2.0)
+    assert rig.s.state is SessionState.LANDING
+    rig.at(0.02, LandedState.ON_GROUND)
+    assert rig.s.state is SessionState.IDLE and rig.s.streaming   # landed, still armed
+    assert rig.status().mode is DroneMode.LANDED
+    rig.advance(rig.t + 0.5)
+    rig.request(LinkAction.IDLE)
+    disarm = rig.last_command()
+    assert (disarm.command, disarm.param1, disarm.param2) == (400, 0.0, 0.0)
+    assert rig.s.state is SessionState.DISARMING
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    assert rig.s.state is SessionState.IDLE and not rig.s.streaming
+    t_off = rig.t
+    rig.advance(t_off + 3.0)
+    assert rig.messages(SP, t_off + 0.001) == [] and len(rig.messages("HEARTBEAT", t_off)) == 3
+    assert [e.detail for e in rig.events if isinstance(e, CommandAnswered)][-2:] == [
+        "land: accepted", "disarm: accepted"]
+    assert rig.states()[-4:] == [SessionState.LANDING, SessionState.IDLE,
+                                 SessionState.DISARMING, SessionState.IDLE]
+
+
+def test_a_refused_land_descends_on_setpoints() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.LAND)
+    rig.ack(MavCmd.NAV_LAND, MavResult.DENIED)
+    (warning,) = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert "refused NAV_LAND with DENIED" in warning and "velocity setpoints" in warning
+    t0 = rig.t
+    rig.advance(t0 + 0.5)
+    descent = [m.vz for m in rig.messages(SP, t0 + 0.001)]
+    assert len(descent) >= 9 and descent == pytest.approx([LAND_FALLBACK_SPEED_MPS] * len(descent))
+    rig.at(0.0, LandedState.ON_GROUND)
+    assert rig.s.state is SessionState.IDLE
+    rig.advance(rig.t + 0.2)
+    assert rig.messages(SP)[-1].vz == 0.0
+    assert not [e for e in rig.events if isinstance(e, SessionFailed)]
+
+
+def test_idle_in_the_air_is_refused_with_a_warning() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.IDLE)
+    assert rig.s.state is SessionState.AIRBORNE and rig.s.streaming
+    assert [e.message for e in rig.events if isinstance(e, SessionWarning)] == [
+        "IDLE requested in the air: holding with zero setpoints instead"]
+
+
+def test_emergency_force_disarms_and_stops_the_stream() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.FLY, (0.3, 0.0, 0.0))
+    rig.advance(rig.t + 0.2)
+    rig.request(LinkAction.EMERGENCY)
+    t_stop = rig.t
+    kill = rig.last_command()
+    assert (kill.command, kill.param1, kill.param2) == (400, 0.0, FORCE_ARM_MAGIC)
+    assert FORCE_ARM_MAGIC == 21196.0
+    assert not rig.s.streaming and rig.status().mode is DroneMode.EMERGENCY
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    for action in (LinkAction.LAND, LinkAction.IDLE, LinkAction.TAKEOFF):
+        rig.request(action)                                   # nothing undoes it
+    rig.advance(t_stop + 2.0)
+    assert rig.messages(SP, t_stop) == [] and len(rig.commands()) == 3
+    assert rig.s.state is SessionState.EMERGENCY and rig.status().mode is DroneMode.EMERGENCY
+    assert not [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert rig.events[-1] != StateChanged(rig.t, SessionState.FAILED)
+
+
+def test_land_during_the_climb_abandons_it() -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.advance(OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    rig.at(0.5, LandedState.IN_AIR)
+    rig.advance(rig.t + 0.1)
+    assert rig.messages(SP)[-1].vz == -CLIMB_SPEED_MPS
+    rig.request(LinkAction.LAND)
+    t_land = rig.t
+    rig.advance(t_land + 0.3)
+    assert rig.s.state is SessionState.LANDING
+    assert {m.vz for m in rig.messages(SP, t_land + 0.001)} == {0.0}   # no more climbing
+    assert rig.last_command().command == 21
+
+
+# -- setpoints and poses -----------------------------------------------------------------------
+@pytest.mark.parametrize(("v_b", "rate", "v_frd", "rate_ned"), [
+    ((0.3, 0.0, 0.0), 0.0, (0.3, 0.0, 0.0), 0.0),        # forward is forward
+    ((0.0, 0.4, 0.0), 0.0, (0.0, -0.4, 0.0), 0.0),       # left is -right
+    ((0.0, 0.0, 0.2), 0.0, (0.0, 0.0, -0.2), 0.0),       # up is -down
+    ((0.1, -0.2, -0.3), 0.5, (0.1, 0.2, 0.3), -0.5),     # CCW from above is -yaw rate (NED)
+])
+def test_fly_setpoints_carry_the_body_velocity_in_frd(v_b, rate, v_frd, rate_ned) -> None:
+    rig = airborne_px4()
+    t0 = rig.t
+    rig.request(LinkAction.FLY, v_b, rate)
+    rig.advance(t0 + 0.3)
+    flying = rig.messages(SP, t0 + 0.001)
+    assert len(flying) >= 5
+    for m in flying:
+        assert m.coordinate_frame == MavFrame.BODY_NED
+        assert m.type_mask == TYPE_MASK_VELOCITY_YAW_RATE
+        assert (m.vx, m.vy, m.vz) == pytest.approx(v_frd)
+        assert m.yaw_rate == pytest.approx(rate_ned)
+        assert (m.target_system, m.target_component) == (1, 1)
+    t_last = [t for t, m in rig.sent if m is flying[-1]][0]
+    assert flying[-1].time_boot_ms == round(t_last * 1000)
+    # the vehicle's own decoder reads back what was asked
+    (sp,) = [e for e in VehicleEndpoint().feed(rig.raw[-1]) if isinstance(e, VelocitySetpoint)]
+    assert sp.v_b_mps == pytest.approx(v_b) and sp.yaw_rate_radps == pytest.approx(rate)
+    # HOVER: zero again
+    t1 = rig.t
+    rig.request(LinkAction.HOVER)
+    rig.advance(t1 + 0.2)
+    assert {(m.vx, m.vy, m.vz, m.yaw_rate) for m in rig.messages(SP, t1 + 0.001)} == {
+        (0.0, 0.0, 0.0, 0.0)}
+
+
+def test_a_velocity_the_wire_cannot_carry_goes_out_as_zero_with_a_warning() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.FLY, (math.nan, 0.0, 0.0))
+    rig.advance(rig.t + SETPOINT_PERIOD_S)
+    assert (rig.messages(SP)[-1].vx, rig.messages(SP)[-1].vy) == (0.0, 0.0)
+    assert any("cannot be sent: zero instead" in e.message
+               for e in rig.events if isinstance(e, SessionWarning))
+
+
+def test_poses_go_out_as_att_pos_mocap_in_ned() -> None:
+    rig = connected_rig()
+    q = (0.0, 0.0, math.sin(0.25), math.cos(0.25))           # yaw 0.5 rad in ENU
+    pose = BodyPose("drone", (1.0, 2.0, 0.5), q, 0.5)
+    rig.t = 0.7
+    rig._take(rig.s.send_pose(pose, 0.65, rig.t))
+    (m,) = rig.messages("ATT_POS_MOCAP")
+    assert (m.x, m.y, m.z) == pytest.approx((2.0, 1.0, -0.5))  # north, east, down
+    assert m.time_usec == 650_000
+    yaw_ned = math.atan2(2 * (m.q[0] * m.q[3] + m.q[1] * m.q[2]),
+                         1 - 2 * (m.q[2] ** 2 + m.q[3] ** 2))
+    assert yaw_ned == pytest.approx(math.pi / 2 - 0.5)
+    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), q, 0.0, tracking_valid=False),
+                              0.7, rig.t))
+    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), (0, 0, 0, 0), 0.0), 0.7, rig.t))
+    assert len(rig.messages("ATT_POS_MOCAP")) == 1
+    assert (rig.s.stats.poses, rig.s.stats.pose_errors) == (1, 1)
+
+
+def test_the_mocap_height_stands_in_without_local_position() -> None:
+    rig = Rig()
+    rig.start()
+    rig.heartbeat()
+    rig.request(LinkAction.TAKEOFF)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.advance(OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    assert rig.s.state is SessionState.TAKING_OFF
+    pose = BodyPose("drone", (0.0, 0.0, ALT_M), (0.0, 0.0, 0.0, 1.0), 0.0)
+    rig._take(rig.s.send_pose(pose, rig.t, rig.t))
+    assert rig.s.state is SessionState.AIRBORNE
+
+
+def test_deadlines_cover_every_timed_step() -> None:
+    rig = connected_rig()
+    assert rig.s.next_deadline_s() == pytest.approx(1.0)      # heartbeat
+    rig.t = 0.4
+    rig.request(LinkAction.TAKEOFF)
+    assert rig.s.next_deadline_s() == pytest.approx(0.45)     # setpoint grid (start + n/20)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.advance(1.599)
+    assert rig.s.state is SessionState.WARMING_UP
+    rig.advance(1.6)                                          # 0.4 + OFFBOARD_LEAD_S
+    assert rig.s.state is SessionState.MODE_REQUEST
+
+
+# -- robustness and purity ---------------------------------------------------------------------
+def test_junk_and_torn_frames_are_counted_and_never_raise() -> None:
+    rig = connected_rig()
+    rig.request(LinkAction.TAKEOFF)
+    good = rig.v.encode_command_ack(400, MavResult.ACCEPTED, target_system=255,
+                                    target_component=191)
+    rng = random.Random(7)
+    n = 3000
+    for i in range(n):
+        if i % 3 == 0:
+            junk = rng.randbytes(rng.randrange(1, 300))
+        elif i % 3 == 1:
+            junk = good[:rng.randrange(1, len(good))]
+        else:
+            b = bytearray(good)
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+            junk = bytes(b)
+        rig.feed(junk)
+    assert rig.s.stats.malformed == n and rig.s.stats.received == n + 3   # + connected_rig
+    assert rig.s.state is SessionState.ARMING                 # nothing in the junk was an ack
+    rig.feed(good[:7])                     # a torn frame must not swallow the next datagram
+    rig.feed(good)
+    assert rig.s.state is SessionState.WARMING_UP
+
+
+def test_the_session_imports_only_the_pure_layers() -> None:
+    tree = ast.parse(Path(session_module.__file__).read_text(encoding="utf-8"))
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module for n in ast.walk(tree)
+                 if isinstance(n, ast.ImportFrom) and n.module and not n.level}
+    ours = {m for m in imported if m.split(".")[0] == "mocapnav"}
+    assert ours and all(m.split(".")[1] in ("codecs", "core", "errors") for m in ours), ours
+    banned = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
+    assert not {m.split(".")[0] for m in imported} & banned
