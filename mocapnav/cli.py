@@ -1,7 +1,11 @@
-"""Command line: ``mocapnav fly | check``. ``main(argv) -> exit code``; one error boundary.
+"""mocapnav: fly a drone indoors from motion capture, in the built-in simulator or in a lab.
 
-Exit codes: 0 success, 1 mission failed or runtime error, 2 bad config/mission/arguments,
-130 interrupted (Ctrl-C; the drone is landed first).
+``main(argv) -> exit code``, with one error boundary: an expected failure prints
+``mocapnav: error: ...`` on stderr, never a traceback (``--debug`` shows it).
+
+Exit codes: 0 success; 1 the mission or the run failed; 2 bad config, mission or arguments
+(refused before anything runs); 130 interrupted by SIGINT (Ctrl-C; the drone is landed first, a
+second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for Ctrl-C).
 """
 
 from __future__ import annotations
@@ -10,7 +14,10 @@ import argparse
 import asyncio
 import datetime
 import json
+import os
+import re
 import sys
+import traceback
 from pathlib import Path
 
 from mocapnav import __version__
@@ -21,8 +28,14 @@ from mocapnav.runtime.protocols import PROTOCOLS, parse, simulated
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mocapnav", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="mocapnav", description=__doc__.splitlines()[0],
+        epilog="Quick start: mocapnav fly missions/square_xy.yaml (the built-in simulator). "
+               "Lab: mocapnav fly MISSION --mocap natnet://HOST --link ardrone://HOST. "
+               "Exit codes: 0 ok, 1 the run failed, 2 bad input, 130 Ctrl-C, 143 SIGTERM.")
     p.add_argument("--version", action="version", version=f"mocapnav {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
 
     fly = sub.add_parser("fly", help="fly a mission (by default in the built-in simulator)")
@@ -106,20 +119,54 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _default_log_path(mission: Mission) -> Path:
+    """``logs/NAME-TIME.mcap``, the mission's name reduced to a file name inside ``logs/``."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("logs") / f"{mission.name}-{stamp}.mcap"
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", mission.name).strip("._")[:64] or "flight"
+    return Path("logs") / f"{name}-{stamp}.mcap"
+
+
+def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
+    """Refuse, before any work, an output path that cannot be written as a file."""
+    if path.is_dir():
+        raise ConfigError(f"{arg}: {path} is a directory, expected a file path")
+    parent = path.parent if str(path.parent) else Path(".")
+    if create_parent and not parent.exists():
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"{arg}: cannot create {parent}: {e.strerror or e}") from None
+    if not parent.is_dir():
+        raise ConfigError(f"{arg}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ConfigError(f"{arg}: {path} is not writable")
+
+
+def _choices(args: argparse.Namespace):
+    """The --mocap and --link choices, hosts resolved and files checked (ConfigError)."""
+    mocap = parse(args.mocap, "mocap").resolved()
+    link = parse(args.link, "link").resolved()
+    for c in (mocap, link):
+        if c.path is not None and not c.path.is_file():
+            raise ConfigError(f"--{c.row.role}: {c.path}: file not found")
+    return mocap, link
 
 
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
+    from mocapnav.core.checked import SEED_MAX  # the rule of sim.seed in files
+
+    if args.seed is not None and not 0 <= args.seed <= SEED_MAX:
+        raise ConfigError(f"--seed: expected an integer from 0 to {SEED_MAX}, got {args.seed}")
     from mocapnav.runtime.session import FlightOptions, fly
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
+    mocap, link = _choices(args)
     log_path = None if args.no_log else (args.log or _default_log_path(mission))
-    opts = FlightOptions(parse(args.mocap, "mocap"), parse(args.link, "link"), args.fast,
-                         args.seed, log_path)
+    if log_path is not None:
+        _writable_file(log_path, "--log", create_parent=args.log is None)
+    if args.summary_json is not None:
+        _writable_file(args.summary_json, "--summary-json")
+    opts = FlightOptions(mocap, link, args.fast, args.seed, log_path)
     dash = None if args.headless else Dashboard(mission)
     try:
         if dash is not None:
@@ -134,6 +181,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     print_summary(summary)
     if log_path is not None:
         print(f"flight log: {log_path}")
+    if result.flight.failure is not None:
+        print(f"mocapnav: error: {result.flight.failure}", file=sys.stderr)
     return result.exit_code
 
 
@@ -163,6 +212,10 @@ def _cmd_listen(args: argparse.Namespace) -> int:
     from mocapnav.runtime.standalone import listen
 
     choice = parse(args.mocap, "mocap")
+    if not choice.builtin:
+        choice = choice.resolved()
+        if choice.path is not None and not choice.path.is_file():
+            raise ConfigError(f"--mocap: {choice.path}: file not found")
     if choice.builtin:
         raise ConfigError("--mocap: listen needs a URL with a host (natnet://HOST, "
                           "vrpn://NAME@tcp://HOST:PORT) or motive-csv:PATH")
@@ -217,6 +270,54 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    if args.command == "check":
+        return _cmd_check(args)
+    if args.command == "sim":
+        return _cmd_sim(args)
+    if args.command == "listen":
+        return _cmd_listen(args)
+    if args.command == "log":
+        return _cmd_log(args)
+    if args.command == "replay":
+        return _cmd_replay(args)
+    if args.command == "experiments":
+        from mocapnav.analysis.experiments import run_all
+
+        return run_all(args.missions, args.out, load_config(args.config), args.seed,
+                       args.only, flight_logs=not args.no_log)
+    return _cmd_fly(args)
+
+
+def _leaves(exc: BaseException) -> list[BaseException]:
+    """The exceptions inside (nested) exception groups, in order."""
+    if isinstance(exc, BaseExceptionGroup):
+        return [leaf for e in exc.exceptions for leaf in _leaves(e)]
+    return [exc]
+
+
+def _error(exc: BaseException, debug: bool) -> int:
+    """The one line and exit code for ``exc`` (the first meaningful cause of a group)."""
+    leaves = _leaves(exc)
+    leaf = next((e for e in leaves if isinstance(e, ConfigError)),
+                next((e for e in leaves if isinstance(e, (MocapnavError, OSError))), leaves[0]))
+    if isinstance(leaf, KeyboardInterrupt):
+        print("mocapnav: interrupted", file=sys.stderr)
+        return 130
+    if debug:
+        traceback.print_exception(exc)
+    if isinstance(leaf, ConfigError):
+        print(f"mocapnav: error: {leaf}", file=sys.stderr)
+        return 2
+    if isinstance(leaf, (MocapnavError, OSError)):   # a port in use, a file we cannot write
+        print(f"mocapnav: error: {leaf}", file=sys.stderr)
+        return 1
+    hint = "" if debug else " (run with --debug for the traceback)"
+    print(f"mocapnav: error: internal error: {type(leaf).__name__}: {leaf}{hint}",
+          file=sys.stderr)
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
@@ -224,31 +325,6 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
     try:
-        if args.command == "check":
-            return _cmd_check(args)
-        if args.command == "sim":
-            return _cmd_sim(args)
-        if args.command == "listen":
-            return _cmd_listen(args)
-        if args.command == "log":
-            return _cmd_log(args)
-        if args.command == "replay":
-            return _cmd_replay(args)
-        if args.command == "experiments":
-            from mocapnav.analysis.experiments import run_all
-
-            return run_all(args.missions, args.out, load_config(args.config), args.seed,
-                           args.only, flight_logs=not args.no_log)
-        return _cmd_fly(args)
-    except ConfigError as e:
-        print(f"mocapnav: error: {e}", file=sys.stderr)
-        return 2
-    except MocapnavError as e:
-        print(f"mocapnav: error: {e}", file=sys.stderr)
-        return 1
-    except OSError as e:   # a port in use, a file we cannot write
-        print(f"mocapnav: error: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("mocapnav: interrupted", file=sys.stderr)
-        return 130
+        return _run(args)
+    except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary
+        return _error(e, args.debug)

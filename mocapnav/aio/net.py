@@ -29,6 +29,30 @@ class NetError(OSError):
     """A network operation failed (refused, reset, address in use...)."""
 
 
+def resolve_host(host: str) -> str:
+    """The numeric address of ``host`` (a name, an IPv4 or an IPv6 address), IPv4 preferred;
+    NetError when it does not resolve. Blocks for the resolver: call it before the flight."""
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as e:
+        raise NetError(f"cannot resolve host {host!r}: {getattr(e, 'strerror', None) or e}"
+                       ) from None
+    infos.sort(key=lambda info: info[0] != socket.AF_INET)
+    return str(infos[0][4][0])
+
+
+def is_ipv6(host: str) -> bool:
+    return ":" in host
+
+
+def bind_address(peer_host: str) -> str:
+    """The local address to bind for talking to ``peer_host`` (a numeric address): the
+    loopback for a loopback peer, else every interface of the peer's family."""
+    if is_ipv6(peer_host):
+        return "::1" if peer_host == "::1" else "::"
+    return LOOPBACK if peer_host.startswith("127.") else "0.0.0.0"
+
+
 class DatagramChannel(abc.ABC):
     """One bound UDP endpoint."""
 
@@ -211,7 +235,8 @@ class SocketNetwork(Network):
                        ) -> DatagramChannel:
         loop = asyncio.get_running_loop()
         ch = _SocketDatagram()
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        family = socket.AF_INET6 if is_ipv6(local[0]) else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
             if reuse_port:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -37,7 +37,9 @@ class Phase(enum.Enum):
 class ExitReason(enum.Enum):
     COMPLETED = "completed"
     TIMEOUT = "timeout"
-    INTERRUPTED = "interrupted"
+    INTERRUPTED = "interrupted"      # SIGINT (Ctrl-C)
+    TERMINATED = "terminated"        # SIGTERM
+    TASK_FAILED = "task_failed"      # a flight task raised: see the flight's failure
     NO_POSE = "no_pose"
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
@@ -105,13 +107,21 @@ class Supervisor:
     t_mission_s: float | None = None
     t_end_s: float | None = None
     _t_phase_s: float = 0.0
-    _abort: bool = False
+    _abort: ExitReason | None = None
+    _emergency: ExitReason | None = None
     _blind: bool = False
     _repelled: bool = False
 
-    def request_abort(self) -> None:
-        """An operator asked to stop (Ctrl-C): land now."""
-        self._abort = True
+    def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
+        """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
+        given is the one reported."""
+        if self._abort is None:
+            self._abort = reason
+
+    def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
+        """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
+        if self._emergency is None:
+            self._emergency = reason
 
     @property
     def done(self) -> bool:
@@ -135,12 +145,17 @@ class Supervisor:
             self.reason = self.reason or ExitReason.EMERGENCY
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
-        if self._abort and self.phase in (Phase.WAIT_POSE,):
-            self.reason = ExitReason.INTERRUPTED
+        if self._emergency is not None:
+            self.reason = self.reason or self._emergency
+            self.events.append(Event(t_s, EventKind.WARNING, "emergency stop requested"))
+            self._finish(t_s)
+            return SupervisorOutput(LinkCommand(LinkAction.EMERGENCY))
+        if self._abort is not None and self.phase is Phase.WAIT_POSE:
+            self.reason = self._abort
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
-        if self._abort and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
-            self._land(t_s, ExitReason.INTERRUPTED)
+        if self._abort is not None and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
+            self._land(t_s, self._abort)
 
         # a handler returns the command, or None when it moved to a phase that acts now
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:

@@ -37,6 +37,7 @@ from mocapnav.core.supervisor import (
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
+    LinkAction,
     LinkCommand,
     MocapFrame,
     Obstacle,
@@ -47,10 +48,26 @@ from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
+# After an emergency stop the link gets this long to put it on the wire before its task is
+# cancelled: several of its resend periods.
+FINAL_COMMAND_FLUSH_S = 0.15
+# Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
+ESSENTIAL_TASKS = ("estimate", "control", "output")
 
 
 class FlightEnded(Exception):
     """Raised by the control task when the supervisor is done; ends the TaskGroup."""
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A flight task that raised: its name and the exception."""
+
+    task: str
+    error: BaseException
+
+    def __str__(self) -> str:
+        return f"flight task {self.task!r} failed: {type(self.error).__name__}: {self.error}"
 
 
 @dataclass
@@ -108,6 +125,7 @@ class Flight:
         self._events_logged = 0
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
+        self.failure: TaskFailure | None = None
         self._vehicle_v_t_s = -math.inf
         self._last_mode: DroneMode | None = None
 
@@ -195,6 +213,9 @@ class Flight:
             if self.on_snapshot is not None:
                 self.on_snapshot(snap)
             if sup.done:
+                if out.command.action is LinkAction.EMERGENCY:
+                    # let the link put the emergency stop on the wire before it is cancelled
+                    await asyncio.sleep(FINAL_COMMAND_FLUSH_S)
                 raise FlightEnded
 
     def _log_step(self, now: float, out: SupervisorOutput) -> None:
@@ -209,37 +230,52 @@ class Flight:
         self._events_logged = len(events)
 
     # -- the flight -------------------------------------------------------------------------
-    def interrupt(self) -> None:
-        """First Ctrl-C: land. Second: stop at once."""
+    def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
+        """SIGINT or SIGTERM: land. A second one: emergency stop (motors off) and end."""
         self.interrupted += 1
-        self.supervisor.request_abort()
-        if self.interrupted > 1 and self._group_task is not None:
-            self._group_task.cancel()
+        if self.interrupted == 1:
+            self.supervisor.request_abort(reason)
+        else:
+            self.supervisor.request_emergency(reason)
 
-    _group_task: asyncio.Task | None = None
+    async def _guard(self, name: str, factory: Callable[[], object]) -> None:
+        """Run one task; an exception becomes the flight's failure: the supervisor lands (the
+        vehicle's own failsafes act if the link itself is what failed)."""
+        try:
+            await factory()  # type: ignore[misc]
+        except (FlightEnded, asyncio.CancelledError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - any task's failure ends the flight safely
+            if self.failure is None:
+                self.failure = TaskFailure(name, exc)
+            self.supervisor.events.append(Event(self.clock.now_s(), EventKind.WARNING,
+                                                str(self.failure)))
+            self.supervisor.request_abort(ExitReason.TASK_FAILED)
+            if name in ESSENTIAL_TASKS:
+                raise FlightEnded from exc   # nothing left that could land it from here
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
-        self._group_task = asyncio.current_task()
-        installed = False
-        try:
-            loop.add_signal_handler(signal.SIGINT, self.interrupt)
-            installed = True
-        except (NotImplementedError, RuntimeError, ValueError):
-            pass  # not the main thread (tests): Ctrl-C handling is the caller's
+        installed = []
+        for signum, reason in ((signal.SIGINT, ExitReason.INTERRUPTED),
+                               (signal.SIGTERM, ExitReason.TERMINATED)):
+            try:
+                loop.add_signal_handler(signum, self.interrupt, reason)
+                installed.append(signum)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass  # not the main thread (tests): signal handling is the caller's
+        tasks = {"mocap": lambda: self.source.run(self.frames),
+                 "estimate": self._estimate_task, "control": self._control_task,
+                 "output": lambda: self.link.run(self.commands), **self.extra_tasks}
         try:
             async with asyncio.TaskGroup() as tg:
-                tg.create_task(self.source.run(self.frames), name="mocap")
-                tg.create_task(self._estimate_task(), name="estimate")
-                tg.create_task(self._control_task(), name="control")
-                tg.create_task(self.link.run(self.commands), name="output")
-                for name, factory in self.extra_tasks.items():
-                    tg.create_task(factory(), name=name)  # type: ignore[arg-type]
+                for name, factory in tasks.items():
+                    tg.create_task(self._guard(name, factory), name=name)
         except* FlightEnded:
             pass
         finally:
-            if installed:
-                loop.remove_signal_handler(signal.SIGINT)
+            for signum in installed:
+                loop.remove_signal_handler(signum)
 
     @property
     def reason(self) -> ExitReason | None:

@@ -24,13 +24,14 @@ A bare name means the built-in simulator serves that protocol over loopback.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from mocapnav.aio.clock import Clock
-from mocapnav.aio.net import Addr, Network
+from mocapnav.aio.net import Addr, NetError, Network, bind_address, is_ipv6, resolve_host
 from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
 from mocapnav.codecs.mavlink import PX4_SITL_OFFBOARD_PORT
 from mocapnav.codecs.natnet import COMMAND_PORT as NATNET_COMMAND_PORT
@@ -75,6 +76,21 @@ class Choice:
     @property
     def builtin(self) -> bool:
         return self.host is None and self.path is None
+
+    def resolved(self) -> Choice:
+        """This choice with its host resolved to a numeric address (IPv4 preferred); a host
+        that does not resolve, or a family the protocol cannot use, is a ConfigError."""
+        if self.host is None:
+            return self
+        arg = f"--{self.row.role}"
+        try:
+            addr = resolve_host(self.host)
+        except NetError as e:
+            raise ConfigError(f"{arg}: {e}") from None
+        if is_ipv6(addr) and not self.row.ipv6:
+            raise ConfigError(f"{arg}: {self.protocol} speaks IPv4 only; {self.host!r} is "
+                              f"{addr}")
+        return dataclasses.replace(self, host=addr)
 
     def peer(self) -> Peer:
         """The lab peer this choice names (a URL with a host)."""
@@ -123,6 +139,7 @@ class Protocol:
     stand_in: Literal["datagram", "stream"] | None = None
     recorded_peer: Callable[[Recorded], Peer] | None = None
     vehicle: Literal["ardrone", "px4"] | None = None
+    ipv6: bool = True
 
 
 # -- URL grammar ---------------------------------------------------------------------------------
@@ -217,7 +234,7 @@ def _build_natnet(choice: Choice, peer: Peer | None, net: Network, clock: Clock,
     return NatNetSource(net, clock, peer.host, bodies, command_port=peer.ports["command"],
                         up_axis=m.up_axis,
                         multicast_group=None if peer.ours else m.natnet_multicast_group,
-                        data_port=m.natnet_data_port)
+                        data_port=m.natnet_data_port, local_host=bind_address(peer.host))
 
 
 def _build_vrpn(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
@@ -251,7 +268,7 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
     from mocapnav.adapters.mavlink import MavlinkLink
 
     assert peer is not None
-    return MavlinkLink(net, clock, peer.addr("udp"))
+    return MavlinkLink(net, clock, peer.addr("udp"), local=(bind_address(peer.host), 0))
 
 
 # -- the simulator's endpoints -------------------------------------------------------------------
@@ -327,7 +344,7 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
     Protocol("ardrone", "link", {"at": AT_PORT, "navdata": NAVDATA_PORT}, "ardrone://HOST",
              _parse_ardrone, _build_ardrone, _serve_ardrone,
              url=lambda p: f"ardrone://{_url_host(p.host)}",
-             stand_in="datagram", recorded_peer=_ardrone_peer, vehicle="ardrone"),
+             stand_in="datagram", recorded_peer=_ardrone_peer, vehicle="ardrone", ipv6=False),
     Protocol("mavlink", "link", {"udp": PX4_SITL_OFFBOARD_PORT},
              "mavlink://udpout:HOST[:PORT]", _parse_mavlink, _build_mavlink, _serve_mavlink,
              url=lambda p: f"mavlink://udpout:{_url_host(p.host)}:{p.ports['udp']}",

@@ -68,6 +68,7 @@ class FlightResult:
             "link_malformed": self.flight.link.stats.malformed,
             "coasted_estimates": self.flight.estimator.coasted_outputs,
             "stalls_escaped": sup.avoider.stalls,
+            "error": str(self.flight.failure) if self.flight.failure else None,
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }
@@ -79,9 +80,14 @@ class FlightResult:
 
     @property
     def exit_code(self) -> int:
-        s = self.summary()
-        if self.flight.supervisor.reason is ExitReason.INTERRUPTED:
+        """0 completed without collision; 130 SIGINT, 143 SIGTERM (128 + the signal);
+        otherwise 1."""
+        reason = self.flight.supervisor.reason
+        if reason is ExitReason.INTERRUPTED:
             return 130
+        if reason is ExitReason.TERMINATED:
+            return 143
+        s = self.summary()
         return 0 if s["completed"] and not s["collisions"] else 1
 
 
@@ -258,6 +264,11 @@ def fly(cfg: Config, mission: Mission, opts: FlightOptions,
         on_start: Callable[[Flight], None] | None = None) -> FlightResult:
     """Fly ``mission`` as ``opts`` wires it. ``on_snapshot`` sees every control step;
     ``on_start`` gets the flight before it runs."""
+    if opts.mocap.builtin != opts.link.builtin and opts.mocap.row.serve is not None:
+        sim, lab = (opts.mocap, opts.link) if opts.mocap.builtin else (opts.link, opts.mocap)
+        raise ConfigError(f"--{sim.row.role} {sim.protocol} means the built-in simulator, but "
+                          f"--{lab.row.role} names a lab system: the simulator serves both the "
+                          f"mocap and the vehicle or neither (give both a host, or neither)")
     if opts.fast and not opts.builtin:
         raise ConfigError("--fast: the simulated clock needs the built-in simulator "
                           "(give --mocap and --link without a host)")

@@ -1,0 +1,144 @@
+"""The CLI's one error boundary: bad input is refused before any work with one line and exit 2,
+a failed run names what failed with exit 1, and no traceback reaches the user."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import pytest
+
+from mocapnav.cli import _default_log_path, main
+from mocapnav.mission import Mission
+
+ROOT = Path(__file__).resolve().parents[2]
+HOVER = str(ROOT / "missions" / "hover.yaml")
+
+
+def _short(tmp_path: Path) -> str:
+    m = tmp_path / "short.yaml"
+    m.write_text("name: short\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, hold_s: 2}\n",
+                 encoding="utf-8")
+    return str(m)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    # a lab link with the built-in mocap, and the other way round
+    (["--link", "ardrone://127.0.0.1"], "--mocap natnet means the built-in simulator"),
+    (["--mocap", "natnet://127.0.0.1"], "--link ardrone means the built-in simulator"),
+    # addresses that cannot be reached are refused, not crashed on
+    (["--mocap", "natnet://999.1.1.1", "--link", "ardrone://127.0.0.1"],
+     "--mocap: cannot resolve host '999.1.1.1'"),
+    (["--mocap", "natnet://nosuchhost.invalid", "--link", "ardrone://127.0.0.1"],
+     "cannot resolve host 'nosuchhost.invalid'"),
+    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://999.1.1.1"],
+     "--link: cannot resolve host"),
+    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://[::1]"], "IPv4 only"),
+    (["--mocap", "natnet://::1", "--link", "ardrone://127.0.0.1"], "IPv6 host in brackets"),
+    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://127.0.0.1:5556"],
+     "an AR.Drone's ports are fixed"),
+    (["--mocap", "natnet://h:99999", "--link", "ardrone://127.0.0.1"], "1..65535"),
+    (["--mocap", "vrpn://d@udp://h", "--link", "ardrone://127.0.0.1"], "TCP only"),
+    (["--mocap", "carrier-pigeon://h"], "--mocap: expected one of natnet, vrpn"),
+    (["--link", "mavlink://serial:/dev/ttyACM0"], "only udpout:HOST:PORT"),
+    (["--mocap", "motive-csv:/nonexistent/take.csv", "--link", "ardrone://127.0.0.1"],
+     "/nonexistent/take.csv: file not found"),
+    # outputs that could not be written are refused before the flight, not after it
+    (["--log", "/"], "--log: / is a directory"),
+    (["--summary-json", "/nonexistent/folder/s.json"], "--summary-json: folder"),
+    (["--seed", "-1"], "--seed"),
+])
+def test_bad_arguments_exit_2_before_any_work(args: list[str], message: str, capsys) -> None:
+    assert main(["fly", HOVER, "--headless", "--fast", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mocapnav: error: ") and message in err, err
+    assert "Traceback" not in err
+
+
+def test_a_hostname_resolves(tmp_path: Path, capsys) -> None:
+    """``localhost`` is resolved (the NatNet adapter once refused anything but IPv4
+    literals): with nothing listening the flight ends for want of a pose, not a crash."""
+    summary = tmp_path / "s.json"
+    code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
+                 "natnet://localhost", "--link", "ardrone://localhost", "--summary-json",
+                 str(summary), "--config", str(_fast_timeouts(tmp_path))])
+    assert code == 1
+    s = json.loads(summary.read_text())
+    assert s["reason"] == "no_pose" and s["error"] is None
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def _fast_timeouts(tmp_path: Path) -> Path:
+    cfg = tmp_path / "fast.yaml"
+    cfg.write_text("navigator: {first_pose_timeout_s: 0.5}\n", encoding="utf-8")
+    return cfg
+
+
+def test_a_failing_task_lands_and_is_named(tmp_path: Path, monkeypatch, capsys) -> None:
+    """An exception in a flight task (here the mocap source, 3 s into the flight) ends the
+    flight landed, with reason task_failed, the task and the error named, exit 1."""
+    from mocapnav.adapters.natnet import NatNetSource
+
+    real_run = NatNetSource.run
+
+    async def failing_run(self, out) -> None:
+        try:
+            async with asyncio.timeout(3.0):
+                await real_run(self, out)
+        except TimeoutError:
+            raise RuntimeError("the receiver broke") from None
+
+    monkeypatch.setattr(NatNetSource, "run", failing_run)
+    summary = tmp_path / "s.json"
+    code = main(["fly", _short(tmp_path), "--headless", "--fast", "--no-log",
+                 "--summary-json", str(summary)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "mocapnav: error: flight task 'mocap' failed: RuntimeError: the receiver broke" in err
+    assert "Traceback" not in err
+    s = json.loads(summary.read_text())
+    assert s["reason"] == "task_failed" and s["final_state"] == "landed"
+    assert "the receiver broke" in s["error"]
+
+
+def test_an_unexpected_error_is_one_line_unless_debug(monkeypatch, capsys) -> None:
+    import mocapnav.cli as cli
+
+    def broken(args):
+        raise ExceptionGroup("tasks", [ZeroDivisionError("division by zero")])
+
+    monkeypatch.setattr(cli, "_cmd_check", broken)
+    assert main(["check", HOVER]) == 1
+    err = capsys.readouterr().err
+    assert err == ("mocapnav: error: internal error: ZeroDivisionError: division by zero "
+                   "(run with --debug for the traceback)\n")
+    assert main(["--debug", "check", HOVER]) == 1
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_a_config_error_inside_a_task_group_is_bad_input(monkeypatch, capsys) -> None:
+    import mocapnav.cli as cli
+    from mocapnav.errors import ConfigError
+
+    def broken(args):
+        raise ExceptionGroup("tasks", [ConfigError("x.yaml: a: expected a number")])
+
+    monkeypatch.setattr(cli, "_cmd_check", broken)
+    assert main(["check", HOVER]) == 2
+    assert capsys.readouterr().err == "mocapnav: error: x.yaml: a: expected a number\n"
+
+
+@pytest.mark.parametrize(("name", "expected"), [
+    ("square_xy", "square_xy"),
+    ("../../../../x", "x"),
+    ("a/b/c", "a_b_c"),
+    ("..", "flight"),
+    ("", "flight"),
+    ("x" * 300, "x" * 64),
+])
+def test_default_log_names_stay_inside_logs(name: str, expected: str) -> None:
+    p = _default_log_path(Mission.hover(name=name))
+    assert p.parent == Path("logs")
+    assert p.name.startswith(expected + "-") and p.name.endswith(".mcap")
+    assert "/" not in p.name and not p.name.startswith(".")
