@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from mocapnav.sim.simulator import Simulator
+from mocapnav.sim.model.simulator import Simulator
 
 
 def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:

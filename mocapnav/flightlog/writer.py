@@ -265,7 +265,7 @@ def command_payload(cmd: LinkCommand) -> dict[str, Any]:
 
 
 class TruthLike(Protocol):
-    """What the simulator records per mocap frame (``sim.simulator.TruthSample``)."""
+    """What the simulator records per mocap frame (``sim.model.simulator.TruthSample``)."""
 
     t_s: float
     p_w_m: tuple[float, float, float]

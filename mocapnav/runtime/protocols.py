@@ -275,7 +275,7 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
 
 async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                         cfg: Config) -> Served:
-    from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
+    from mocapnav.sim.endpoints.natnet import NatNetServerEndpoint
 
     ep = NatNetServerEndpoint(peer, net, host, ports["command"], up_axis=cfg.mocap.up_axis)
     return Served({"command": (await ep.start())[1]}, ep.run)
@@ -283,7 +283,7 @@ async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[s
 
 async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                       cfg: Config) -> Served:
-    from mocapnav.sim.vrpn_endpoint import VrpnServerEndpoint
+    from mocapnav.sim.endpoints.vrpn import VrpnServerEndpoint
 
     ep = VrpnServerEndpoint(peer, net, host, ports["tcp"], up_axis=cfg.mocap.up_axis)
     return Served({"tcp": (await ep.start())[1]}, ep.run)
@@ -291,7 +291,7 @@ async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str
 
 async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.ardrone_endpoint import ArdroneEndpoint
+    from mocapnav.sim.endpoints.ardrone import ArdroneEndpoint
 
     ep = ArdroneEndpoint(peer, net, host, ports["at"], ports["navdata"])
     await ep.bind()
@@ -300,7 +300,7 @@ async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[
 
 async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
+    from mocapnav.sim.endpoints.mavlink import MavlinkVehicleEndpoint
 
     ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"])  # type: ignore
     return Served({"udp": (await ep.bind())[1]}, ep.run)

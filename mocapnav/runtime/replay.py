@@ -59,8 +59,16 @@ class ReplayResult:
         return self.divergence is None
 
 
+MAX_PORT = 65535
+
+
 def _addr(peer: str) -> Addr:
-    host, _, port = peer.rpartition(":")
+    """``"host:port"`` (as the log writes peers; an IPv6 host keeps its colons) -> Addr."""
+    host, _, port = peer.rpartition(":") if isinstance(peer, str) else ("", "", "")
+    # isascii + isdigit: int() would also take " 1", "1_0" and other scripts' digits
+    if not (host and port.isascii() and port.isdigit() and len(port) <= 5
+            and int(port) <= MAX_PORT):
+        raise ReplayError(f"peer {peer!r} is not 'host:port' with a port 0..{MAX_PORT}")
     return (host, int(port))
 
 
@@ -114,29 +122,57 @@ class _StreamStandIn:
             reader.cancel()
 
 
-def _split(records: list[LogRecord]) -> tuple[dict, dict, dict, list[LogRecord]]:
+RAW_CHANNELS = ("/mocap/raw", "/link/rx", "/link/tx")
+
+
+def _split(records: list[LogRecord], log_path: Path | str = "<log>"
+           ) -> tuple[dict, dict, dict, list[LogRecord]]:
     """Per peer address: what it sent the daemon (time, bytes, how many datagrams the daemon
-    had sent it by then), and the peers the daemon sent to; the recorded commands."""
+    had sent it by then), and the peers the daemon sent to; the recorded commands. A raw
+    packet record that is not as the writer makes them raises ReplayError naming it."""
     mocap_rx: dict[str, list[tuple[float, bytes, int]]] = defaultdict(list)
     link_rx: dict[str, list[tuple[float, bytes, int]]] = defaultdict(list)
     tx_peers: dict[str, set[str]] = defaultdict(set)
     sent: dict[tuple[str, str], int] = defaultdict(int)
     commands = []
-    for r in records:
-        p = r.payload
-        if r.channel in ("/mocap/raw", "/link/rx", "/link/tx"):
+    for i, r in enumerate(records):
+        if r.channel in RAW_CHANNELS:
+            try:
+                direction, peer, t, data = _raw_packet(r)
+            except ReplayError as e:
+                raise ReplayError(f"{log_path}: message {i} ({r.channel} at log time "
+                                  f"{r.t_s:.9f} s): {e}") from None
             side = "mocap" if r.channel == "/mocap/raw" else "link"
-            if p["direction"] == "rx":
+            if direction == "rx":
                 target = mocap_rx if side == "mocap" else link_rx
-                t = p.get("t_wire_s", r.t_s)
-                target[p["peer"]].append((t, base64.b64decode(p["data"]),
-                                          sent[side, p["peer"]]))
+                target[peer].append((t, data, sent[side, peer]))
             else:
-                tx_peers[r.channel].add(p["peer"])
-                sent[side, p["peer"]] += 1
+                tx_peers[r.channel].add(peer)
+                sent[side, peer] += 1
         elif r.channel == "/command":
             commands.append(r)
     return mocap_rx, link_rx, tx_peers, commands
+
+
+def _raw_packet(r: LogRecord) -> tuple[str, str, float, bytes]:
+    """(direction, peer, wire time, datagram) of a raw packet record, checked."""
+    p = r.payload
+    direction, peer, data = p.get("direction"), p.get("peer"), p.get("data")
+    if direction not in ("rx", "tx"):
+        raise ReplayError(f"direction {direction!r}, expected 'rx' or 'tx'")
+    _addr(peer)
+    t = p.get("t_wire_s")
+    if t is None:   # absent in older logs, null when the daemon's clock gave no finite time
+        t = r.t_s
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+        raise ReplayError(f"t_wire_s {t!r}, expected a finite number of seconds")
+    if not isinstance(data, str):
+        raise ReplayError(f"data is {type(data).__name__}, expected base64 text")
+    try:
+        raw = base64.b64decode(data, validate=True)
+    except ValueError as e:  # binascii.Error; non-ASCII text
+        raise ReplayError(f"data is not base64 ({e})") from None
+    return direction, peer, float(t), raw
 
 
 def _flat(payload: Any, prefix: str = "") -> dict[str, Any]:
@@ -176,7 +212,7 @@ async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
     run = logged_run(log_path, cfg_override)
     cfg, mission, meta = run.config, run.mission, run.meta
     records = list(read_log(log_path))
-    mocap_rx, link_rx, tx_peers, cmd_records = _split(records)
+    mocap_rx, link_rx, tx_peers, cmd_records = _split(records, log_path)
     recorded = [(r.t_s, r.payload) for r in cmd_records]
     rows = [PROTOCOLS.get(meta.get("mocap")), PROTOCOLS.get(meta.get("link"))]  # type: ignore
     if any(row is None or row.stand_in is None for row in rows):

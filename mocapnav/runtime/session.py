@@ -25,8 +25,8 @@ from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.px4_vehicle import Px4Vehicle
-from mocapnav.sim.simulator import SimScenario, Simulator
+from mocapnav.sim.model.px4 import Px4Vehicle
+from mocapnav.sim.model.simulator import SimScenario, Simulator
 
 
 @dataclass

@@ -12,8 +12,8 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.tilt import HOVER, TiltParams, velocity_to_tilt
 from mocapnav.core.types import LinkAction, LinkCommand, MocapFrame
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
+from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimFrame
 
 ARDRONE_RESEND_S = 0.03   # the drone wants a command at least every ~30 ms (protocols.md)
 

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 from mocapnav.aio.clock import Clock
 from mocapnav.core.tilt import TiltCommand
-from mocapnav.sim.simulator import SimFrame, Simulator
+from mocapnav.sim.model.simulator import SimFrame, Simulator
 
 
 class SimPeer:

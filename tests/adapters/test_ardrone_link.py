@@ -28,6 +28,7 @@ from mocapnav.adapters.ardrone import (
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
+from mocapnav.analysis.metrics import truth_arrays
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     NAVDATA_PORT,
@@ -45,16 +46,15 @@ from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityComm
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.analysis.metrics import truth_arrays
 from mocapnav.runtime.session import FlightResult
-from mocapnav.sim.ardrone_endpoint import (
+from mocapnav.sim.direct import SimMocapSource
+from mocapnav.sim.endpoints.ardrone import (
     CLIENT_TIMEOUT_S,
     DEMO_RATE_HZ,
     ArdroneEndpoint,
 )
-from mocapnav.sim.direct import SimMocapSource
+from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimScenario, Simulator
 
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND = 290717696
@@ -367,8 +367,8 @@ def test_endpoint_navdata_checked_with_struct() -> None:
         assert checksum == sum(boot[:16])
 
         v = endpoint.peer.sim.vehicle
-        v.mode, v.z, v.yaw, v.battery_pct = DroneMode.HOVERING, 1.234, 0.5, 15.2
-        v.vx, v.vy = 0.3, 0.4   # world; in the body (yaw 0.5): 0.46 forward, 0.21 left
+        v.mode, v.z_w_m, v.yaw_w_rad, v.battery_pct = DroneMode.HOVERING, 1.234, 0.5, 15.2
+        v.vx_w_mps, v.vy_w_mps = 0.3, 0.4   # world; in the body (yaw 0.5): 0.46 forward, 0.21 left
         me.send(b'AT*CONFIG=1,"general:navdata_demo","TRUE"\r', (LOOPBACK, AT_PORT))
         _, pkt = await _packet(me)
         assert len(pkt) == 16 + 148 + 8
@@ -388,8 +388,8 @@ def test_endpoint_navdata_checked_with_struct() -> None:
         # the optical-flow velocity the packet was built from: truth + bias + noise (no time
         # passed since), not the true velocity
         v_fwd, v_left, _ = v.measured_velocity_b()
-        assert theta == _f32(-v.pitch_fwd * mdeg) and theta > 0
-        assert phi == _f32(-v.roll_left * mdeg) and phi > 0
+        assert theta == _f32(-v.pitch_fwd_rad * mdeg) and theta > 0
+        assert phi == _f32(-v.roll_left_rad * mdeg) and phi > 0
         assert vx == _f32(v_fwd * 1000) and vx > 0
         assert vy == _f32(-v_left * 1000) and vy < 0     # + right: moving left is negative
         assert vz == 0.0
@@ -451,7 +451,7 @@ def test_endpoint_emergency_is_a_toggle() -> None:
         net, clock = MemoryNetwork(), Clock()
         endpoint, task = await _endpoint(net, clock)
         v = endpoint.peer.sim.vehicle
-        v.mode, v.z = DroneMode.HOVERING, 1.0
+        v.mode, v.z_w_m = DroneMode.HOVERING, 1.0
         me = await net.datagram((LOOPBACK, 0))
         seq = 0
 
@@ -465,7 +465,7 @@ def test_endpoint_emergency_is_a_toggle() -> None:
         await ref(REF_EMERGENCY, 5)           # held for several cycles: one toggle
         assert v.mode is DroneMode.EMERGENCY and endpoint.stats.emergency_toggles == 1
         await ref(REF_LAND, 40)               # fell; land levels do not reset a real drone
-        assert v.z == 0.0 and v.mode is DroneMode.EMERGENCY
+        assert v.z_w_m == 0.0 and v.mode is DroneMode.EMERGENCY
         await ref(REF_EMERGENCY, 1)           # toggled out
         await ref(REF_LAND, 5)
         assert v.mode is DroneMode.LANDED and endpoint.stats.emergency_toggles == 2

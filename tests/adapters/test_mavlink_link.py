@@ -50,9 +50,8 @@ from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimMocapSource
-from mocapnav.sim.mavlink_endpoint import MavlinkVehicleEndpoint
-from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.px4_vehicle import (
+from mocapnav.sim.endpoints.mavlink import MavlinkVehicleEndpoint
+from mocapnav.sim.model.px4 import (
     OFFBOARD_LOSS_S,
     CommandReply,
     Px4Params,
@@ -60,7 +59,8 @@ from mocapnav.sim.px4_vehicle import (
     Px4Vehicle,
     Verdict,
 )
-from mocapnav.sim.simulator import SimScenario, Simulator
+from mocapnav.sim.model.simulator import SimScenario, Simulator
+from mocapnav.sim.peer import SimPeer
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
 
@@ -230,7 +230,7 @@ def _airborne_offboard(params: Px4Params | None = None) -> Px4Vehicle:
         v.receive_velocity(t, v_w_mps=(0.0, 0.0, 0.0))
         v.step_to(t)
         assert t < 1.2
-    while v.z < 1.0:
+    while v.z_w_m < 1.0:
         t += 0.05
         v.receive_velocity(t, v_w_mps=(0.0, 0.0, 0.5))
         v.step_to(t)
@@ -250,7 +250,7 @@ def _step(v: Px4Vehicle, seconds: float, **setpoint) -> list[tuple[float, float]
         v.receive_velocity(v.t_s, **setpoint)
         for _ in range(5):
             v.step_to(v.t_s + 0.01)
-            out.append((v.t_s, v.vx))
+            out.append((v.t_s, v.vx_w_mps))
     return out
 
 
@@ -266,12 +266,12 @@ def test_velocity_servo_is_first_order_with_an_acceleration_limit() -> None:
     trace2 = _step(v2, 0.2, v_w_mps=(2.0, 0.0, 0.0))
     accel = (trace2[4][1] - trace2[0][1]) / (trace2[4][0] - trace2[0][0])
     assert accel == pytest.approx(v2.p.accel_max_xy_mps2, rel=0.02)
-    assert v2.pitch_fwd == pytest.approx(math.atan(3.0 / 9.81), rel=0.02)   # tilts forward
+    assert v2.pitch_fwd_rad == pytest.approx(math.atan(3.0 / 9.81), rel=0.02)   # tilts forward
     # body frame: facing north (+y), forward is +y
     v3 = _airborne_offboard()
-    v3.yaw = math.pi / 2
+    v3.yaw_w_rad = math.pi / 2
     _step(v3, 2.0, v_b_mps=(0.5, 0.0, 0.0))
-    assert (v3.vx, v3.vy) == pytest.approx((0.0, 0.5), abs=0.01)
+    assert (v3.vx_w_mps, v3.vy_w_mps) == pytest.approx((0.0, 0.5), abs=0.01)
 
 
 def test_wind_is_rejected_by_the_velocity_loop() -> None:
@@ -313,14 +313,14 @@ def test_offboard_needs_arming_and_a_warm_stream_and_fails_safe() -> None:
     # in the air the failsafe holds position (or lands, when configured so)
     for lands in (False, True):
         w = _airborne_offboard(Px4Params(offboard_loss_lands=lands))
-        x0 = (w.x, w.y, w.z)
+        x0 = (w.x_w_m, w.y_w_m, w.z_w_m)
         w.step_to(w.t_s + 3.0)
         assert w.failsafes == 1
         if lands:
-            assert w.mode in (DroneMode.LANDING, DroneMode.LANDED) and w.z < x0[2] - 0.5
+            assert w.mode in (DroneMode.LANDING, DroneMode.LANDED) and w.z_w_m < x0[2] - 0.5
         else:
             assert w.mode is DroneMode.HOVERING
-            assert math.dist((w.x, w.y, w.z), x0) < 0.05
+            assert math.dist((w.x_w_m, w.y_w_m, w.z_w_m), x0) < 0.05
 
 
 def test_arming_rules_and_auto_disarm() -> None:
@@ -339,7 +339,7 @@ def test_arming_rules_and_auto_disarm() -> None:
     assert w.disarm(w.t_s, force=True).accepted
     assert w.mode is DroneMode.EMERGENCY
     w.step_to(w.t_s + 1.0)
-    assert w.z == 0.0 and w.mode is DroneMode.EMERGENCY and w.crashed
+    assert w.z_w_m == 0.0 and w.mode is DroneMode.EMERGENCY and w.crashed
 
 
 # -- the simulator's endpoint on the wire -------------------------------------------------------
@@ -366,7 +366,7 @@ def test_endpoint_refuses_offboard_before_the_warm_up_and_accepts_after() -> Non
             assert await gcs.command(MavCmd.DO_SET_MODE, offboard) is MavResult.ACCEPTED
             gcs.pose()
             await gcs.stream(2.0, 20.0, v_b=(0.0, 0.0, 0.5))          # climb in OFFBOARD
-            assert 0.5 < sim.vehicle.z < 1.3 and sim.vehicle.mode is DroneMode.FLYING
+            assert 0.5 < sim.vehicle.z_w_m < 1.3 and sim.vehicle.mode is DroneMode.FLYING
             await gcs.stream(1.1, 20.0)                                # a heartbeat in OFFBOARD
             assert gcs.heartbeats[-1].custom_mode == PX4_CUSTOM_MODE_OFFBOARD
             assert gcs.heartbeats[-1].armed
@@ -456,7 +456,7 @@ def test_hover_mission_completes_over_mavlink(hover_flight) -> None:
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t0 + 4.0)
     err = np.linalg.norm(tr["p_w_m"][sel] - np.array([0.0, 0.0, 1.0]), axis=1)
     assert sel.sum() > 400 and rms(err) < 0.05, rms(err)
-    assert f.vehicle.state is Px4State.ARMED and f.vehicle.z == 0.0   # landed, motors idle
+    assert f.vehicle.state is Px4State.ARMED and f.vehicle.z_w_m == 0.0   # landed, motors idle
 
 
 def _sent_by(net: RecordingNetwork, src: Addr) -> list[tuple[float, object]]:
@@ -605,16 +605,17 @@ def test_idle_disarms_after_landing_and_emergency_forces_disarm() -> None:
         async def fly_for(seconds: float, cmd: LinkCommand) -> None:
             for _ in range(round(seconds / 0.01)):
                 v = sim.vehicle
-                link.on_pose(BodyPose("drone", (v.x, v.y, v.z), (0.0, 0.0, 0.0, 1.0), v.yaw),
+                link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
+                                      v.yaw_w_rad),
                              clock.now_s())
                 box.put(cmd)
                 await asyncio.sleep(0.01)
 
         await fly_for(5.0, LinkCommand(LinkAction.TAKEOFF))
         assert link.state is LinkState.AIRBORNE and link.status.mode is DroneMode.FLYING
-        assert sim.vehicle.z == pytest.approx(0.8, abs=0.08)
+        assert sim.vehicle.z_w_m == pytest.approx(0.8, abs=0.08)
         await fly_for(2.0, LinkCommand(LinkAction.FLY, VelocityCommand((0.3, 0.0, 0.0), 0.0)))
-        assert sim.vehicle.vx == pytest.approx(0.3, abs=0.03)         # yaw 0: forward is east
+        assert sim.vehicle.vx_w_mps == pytest.approx(0.3, abs=0.03)         # yaw 0: forward is east
         await fly_for(3.0, LinkCommand(LinkAction.LAND))
         assert link.status.mode is DroneMode.LANDED and sim.vehicle.armed
         await fly_for(0.5, LinkCommand(LinkAction.IDLE))
@@ -630,7 +631,7 @@ def test_idle_disarms_after_landing_and_emergency_forces_disarm() -> None:
         assert sim.vehicle.state in (Px4State.FALLING, Px4State.DISARMED)
         assert link.status.mode is DroneMode.EMERGENCY and link.errors == []
         await fly_for(1.0, LinkCommand(LinkAction.EMERGENCY))
-        assert sim.vehicle.z == 0.0 and sim.vehicle.mode is DroneMode.EMERGENCY
+        assert sim.vehicle.z_w_m == 0.0 and sim.vehicle.mode is DroneMode.EMERGENCY
         for t in tasks:
             t.cancel()
 
@@ -677,18 +678,19 @@ def test_rejections_are_retried_and_a_refused_land_descends_on_setpoints() -> No
         await asyncio.sleep(1.0)        # no mocap yet: arming is temporarily rejected
         assert link.state is LinkState.ARMING and not v.armed
         for _ in range(600):
-            link.on_pose(BodyPose("drone", (v.x, v.y, v.z), (0.0, 0.0, 0.0, 1.0), v.yaw),
+            link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
+                                      v.yaw_w_rad),
                          clock.now_s())
             await asyncio.sleep(0.01)
         assert link.stats.rejections >= 2 and link.errors == []
-        assert link.state is LinkState.AIRBORNE and v.z == pytest.approx(0.8, abs=0.08)
+        assert link.state is LinkState.AIRBORNE and v.z_w_m == pytest.approx(0.8, abs=0.08)
         v.land = lambda t_s: CommandReply(Verdict.DENIED, "test: no landing here")
         box.put(LinkCommand(LinkAction.LAND))
         await asyncio.sleep(4.0)
         warnings = [e.detail for e in link.events if e.kind == "warning"]
         assert link.errors == [] and len(warnings) == 1
         assert "refused NAV_LAND with DENIED" in warnings[0] and "velocity" in warnings[0]
-        assert v.z == 0.0 and link.status.mode is DroneMode.LANDED
+        assert v.z_w_m == 0.0 and link.status.mode is DroneMode.LANDED
         assert v.state is Px4State.OFFBOARD      # it came down on setpoints, still in OFFBOARD
         for t in tasks:
             t.cancel()

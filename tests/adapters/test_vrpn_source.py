@@ -36,8 +36,8 @@ from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.session import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator
-from mocapnav.sim.vrpn_endpoint import VRPN_EPOCH_S, VrpnServerEndpoint
+from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
+from mocapnav.sim.endpoints.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client

@@ -55,7 +55,7 @@ from mocapnav.flightlog.writer import (
     NotAFlightLog,
     to_jsonable,
 )
-from mocapnav.sim.simulator import TruthSample
+from mocapnav.sim.model.simulator import TruthSample
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"

@@ -1,6 +1,6 @@
 """The simulated PX4 vehicle's MAVLink side: one UDP port, like PX4 SITL's offboard port.
 
-It plays PX4's MAVLink module around a :class:`~mocapnav.sim.px4_vehicle.Px4Vehicle`, with the
+It plays PX4's MAVLink module around a :class:`~mocapnav.sim.model.px4.Px4Vehicle`, with the
 codec the link uses (protocols.md section 4; every byte through pymavlink):
 
 - Telemetry goes to the address that last sent a datagram (nothing before the first one):
@@ -49,8 +49,8 @@ from mocapnav.codecs.mavlink import (
     VelocitySetpoint,
     px4_custom_mode,
 )
+from mocapnav.sim.model.px4 import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.px4_vehicle import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
 
 TELEMETRY_HZ = 30.0
 """LOCAL_POSITION_NED and ATTITUDE rate (PX4's onboard-link default is 30-50 Hz)."""
@@ -313,10 +313,12 @@ class MavlinkVehicleEndpoint:
             status = (mavcommon.MAV_STATE_EMERGENCY if v.state is Px4State.FALLING else None)
             return tx.encode_heartbeat(px4_custom_mode(main, sub), v.armed, status)
         if name == "local_position":
-            return tx.encode_local_position_ned(t, (v.x, v.y, v.z), (v.vx, v.vy, v.vz))
+            return tx.encode_local_position_ned(t, (v.x_w_m, v.y_w_m, v.z_w_m),
+                                                (v.vx_w_mps, v.vy_w_mps, v.vz_w_mps))
         if name == "attitude":
             # FLU roll is + right side down; the model's roll_left is + left side down
-            return tx.encode_attitude(t, -v.roll_left, v.pitch_fwd, v.yaw, (0.0, 0.0, v.r))
+            return tx.encode_attitude(t, -v.roll_left_rad, v.pitch_fwd_rad, v.yaw_w_rad,
+                                      (0.0, 0.0, v.yaw_rate_radps))
         if name == "sys_status":
             pct = v.battery_pct
             volts = BATTERY_EMPTY_V + (BATTERY_FULL_V - BATTERY_EMPTY_V) * pct / 100.0
@@ -324,11 +326,11 @@ class MavlinkVehicleEndpoint:
         if name == "extended_sys_state":
             return tx.encode_extended_sys_state(LandedState(int(v.landed_state)))
         if name == "global_position":
-            lat = HOME_LAT_DEG + math.degrees(v.y / EARTH_RADIUS_M)
+            lat = HOME_LAT_DEG + math.degrees(v.y_w_m / EARTH_RADIUS_M)
             lon = HOME_LON_DEG + math.degrees(
-                v.x / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
-            return tx.encode_global_position_int(t, lat, lon, HOME_ALT_AMSL_M + v.z, v.z,
-                                                 (v.vx, v.vy, v.vz), v.yaw)
+                v.x_w_m / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+            return tx.encode_global_position_int(t, lat, lon, HOME_ALT_AMSL_M + v.z_w_m, v.z_w_m,
+                                                 (v.vx_w_mps, v.vy_w_mps, v.vz_w_mps), v.yaw_w_rad)
         if name == "autopilot_version":
             return tx.encode_autopilot_version(PX4_FLIGHT_SW_VERSION, SIM_UID)
         raise AssertionError(name)

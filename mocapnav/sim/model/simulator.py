@@ -17,9 +17,9 @@ from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion
-from mocapnav.sim.px4_vehicle import Px4Vehicle
-from mocapnav.sim.vehicle import Vehicle
-from mocapnav.sim.world import CollisionMonitor, OrnsteinUhlenbeck
+from mocapnav.sim.model.ardrone import ArdroneVehicle
+from mocapnav.sim.model.px4 import Px4Vehicle
+from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,9 +92,9 @@ class Simulator:
         self.scenario = scenario
         self.rng = rng
         self.mocap = mocap or MocapParams()
-        self.vehicle: Vehicle | Px4Vehicle
+        self.vehicle: ArdroneVehicle | Px4Vehicle
         if vehicle is None or isinstance(vehicle, VehicleParams):
-            self.vehicle = Vehicle(vehicle or VehicleParams(), rng, scenario.start_p_w_m,
+            self.vehicle = ArdroneVehicle(vehicle or VehicleParams(), rng, scenario.start_p_w_m,
                                    scenario.start_yaw_w_rad)
         else:
             self.vehicle = vehicle
@@ -133,7 +133,7 @@ class Simulator:
         self.vehicle.step_to(t_s)
         self.t_s = t_s
         v = self.vehicle
-        self.collisions.check(t_s, v.x, v.y, self.obstacles_at(t_s))
+        self.collisions.check(t_s, v.x_w_m, v.y_w_m, self.obstacles_at(t_s))
 
     def capture(self) -> SimFrame:
         """The mocap frame at the current time (call after ``advance_to(next_capture_s)``)."""
@@ -154,16 +154,17 @@ class Simulator:
                                 else (u < m.burst_p_lose))
             if self._burst_lost and occluded_mode is None:
                 occluded_mode = "absent"
-        self.truth.append(TruthSample(t, (v.x, v.y, v.z), v.yaw, v.mode, occluded_mode is not None))
+        self.truth.append(TruthSample(t, (v.x_w_m, v.y_w_m, v.z_w_m), v.yaw_w_rad, v.mode,
+                                      occluded_mode is not None))
         bodies: list[BodyPose] = []
         if occluded_mode != "absent":
-            px = v.x + bias[0] + m.pos_noise_m * noise[0]
-            py = v.y + bias[1] + m.pos_noise_m * noise[1]
-            pz = v.z + bias[2] + m.pos_noise_m * noise[2]
+            px = v.x_w_m + bias[0] + m.pos_noise_m * noise[0]
+            py = v.y_w_m + bias[1] + m.pos_noise_m * noise[1]
+            pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[2]
             if m.outlier_p > 0.0 and rng.random() < m.outlier_p:
                 px += m.outlier_m
-            yaw = wrap_to_pi(v.yaw + m.yaw_noise_rad * noise[3])
-            q = quat_from_euler_zyx(yaw, v.pitch_fwd, -v.roll_left)
+            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3])
+            q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
             bodies.append(BodyPose(self.scenario.drone_name, (px, py, pz), q, yaw,
                                    tracking_valid=occluded_mode is None))
         for ob in self.obstacles_at(t):

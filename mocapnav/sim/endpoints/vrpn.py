@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, NetError, Network, Server
 from mocapnav.codecs.vrpn import DEFAULT_PORT, VrpnError, VrpnServer
 from mocapnav.core.frames import check_up_axis, world_to_mocap
+from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimFrame
 
 POSE_SENSOR = 0
 # VRPN stamps are Unix seconds; the simulator counts from 0. A fixed, whole-second epoch keeps

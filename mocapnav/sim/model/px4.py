@@ -2,9 +2,9 @@
 does differently").
 
 Pure and deterministic: no clock, no I/O, no randomness (wind arrives through ``wind_xy_w``,
-set by the :class:`~mocapnav.sim.simulator.Simulator` like for the AR.Drone model). State is
+set by the :class:`~mocapnav.sim.model.simulator.Simulator` like for the AR.Drone model). State is
 world frame ENU (x east, y north, z up), metres, radians, seconds; the ground is ``z = 0``.
-It exposes what the Simulator reads from the AR.Drone :class:`~mocapnav.sim.vehicle.Vehicle`
+It exposes what the Simulator reads from the AR.Drone :class:`~mocapnav.sim.model.ardrone.Vehicle`
 (``x y z yaw vx vy vz roll_left pitch_fwd mode battery_pct wind_xy_w t_s step_to airborne``).
 
 Unlike the AR.Drone it flies true velocity setpoints with its own onboard loops, modelled as a
@@ -50,6 +50,7 @@ from mocapnav.core.checked import Checked, num
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy, wrap_to_pi
 from mocapnav.core.tilt import G_MPS2
 from mocapnav.core.types import DroneMode
+from mocapnav.sim.model.vehicle import VehicleModel
 
 OFFBOARD_WARMUP_S = 1.0
 """PX4 accepts OFFBOARD only after setpoints have streamed for about 1 s (protocols.md)."""
@@ -171,7 +172,7 @@ def _clamp(v: float, lo: float, hi: float) -> float:
     return max(lo, min(v, hi))
 
 
-class Px4Vehicle:
+class Px4Vehicle(VehicleModel):
     """One simulated PX4 multicopter. Command it with the methods below, advance it with
     :meth:`step_to`."""
 
@@ -179,14 +180,7 @@ class Px4Vehicle:
                  p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0), yaw_w_rad: float = 0.0
                  ) -> None:
         self.p = params or Px4Params()
-        self.t_s = 0.0
-        self.x, self.y, self.z = (float(c) for c in p_w_m)
-        self.vx = self.vy = self.vz = 0.0
-        self.roll_left = self.pitch_fwd = 0.0   # rad: + rolls left, + noses down
-        self.yaw = wrap_to_pi(yaw_w_rad)
-        self.r = 0.0
-        self.battery_pct = 100.0
-        self.wind_xy_w = (0.0, 0.0)
+        super().__init__(p_w_m, yaw_w_rad)
         self.state = Px4State.DISARMED
         self.nav = Px4Nav.LOITER
         self.crashed = False
@@ -194,7 +188,7 @@ class Px4Vehicle:
         self.failsafes = 0                       # offboard-loss failsafes triggered
         self.setpoints_received = 0
         self._d_xy = (0.0, 0.0)
-        self._hold_p: _Vec3 = (self.x, self.y, self.z)
+        self._hold_p: _Vec3 = (self.x_w_m, self.y_w_m, self.z_w_m)
         self._takeoff_alt_m = self.p.takeoff_altitude_m
         self._sp_v_w: _Vec3 = (0.0, 0.0, 0.0)
         self._sp_r = 0.0
@@ -211,7 +205,7 @@ class Px4Vehicle:
 
     @property
     def on_ground(self) -> bool:
-        return self.z <= 0.0
+        return self.z_w_m <= 0.0
 
     @property
     def mode(self) -> DroneMode:
@@ -229,10 +223,6 @@ class Px4Vehicle:
         return DroneMode.HOVERING
 
     @property
-    def airborne(self) -> bool:
-        return self.z > 0.0 and self.mode is not DroneMode.LANDED
-
-    @property
     def landed_state(self) -> Landed:
         st = self.state
         if st is Px4State.DISARMED or (self.on_ground and st is not Px4State.TAKING_OFF):
@@ -242,9 +232,6 @@ class Px4Vehicle:
         if st is Px4State.LANDING:
             return Landed.LANDING
         return Landed.IN_AIR
-
-    def v_body(self) -> tuple[float, float]:
-        return world_to_body_xy(self.vx, self.vy, self.yaw)
 
     def stream_age_s(self, t_s: float) -> float:
         """How long setpoints have streamed without a gap (0 when they have stopped)."""
@@ -261,7 +248,7 @@ class Px4Vehicle:
         if v_w_mps is None and v_b_mps is None:
             return
         if v_b_mps is not None:
-            wx, wy = body_to_world_xy(v_b_mps[0], v_b_mps[1], self.yaw)
+            wx, wy = body_to_world_xy(v_b_mps[0], v_b_mps[1], self.yaw_w_rad)
             v = (wx, wy, float(v_b_mps[2]))
         else:
             assert v_w_mps is not None
@@ -335,7 +322,7 @@ class Px4Vehicle:
         if not math.isfinite(alt) or alt <= 0.0:
             return _denied(f"takeoff altitude {alt:g} m is not above the ground")
         self._takeoff_alt_m = alt
-        self._hold_p = (self.x, self.y, alt)
+        self._hold_p = (self.x_w_m, self.y_w_m, alt)
         self.state = Px4State.TAKING_OFF
         self.nav = Px4Nav.TAKEOFF
         return _OK
@@ -344,7 +331,7 @@ class Px4Vehicle:
         if self.state is Px4State.FALLING:
             return _denied("falling")
         if self.armed and not self.on_ground:
-            self._hold_p = (self.x, self.y, 0.0)
+            self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
             self.state = Px4State.LANDING
         elif self.armed:
             self._enter_hold()   # already down: stay landed, motors idle
@@ -352,31 +339,27 @@ class Px4Vehicle:
         return _OK
 
     # -- dynamics -------------------------------------------------------------------------
-    def step_to(self, t_s: float) -> None:
-        """Integrate from the current time to ``t_s`` (seconds) in substeps <= substep_s."""
-        span = t_s - self.t_s
-        if span <= 0.0:
-            return
-        n = max(1, math.ceil(span / self.p.substep_s - 1e-9))
-        dt = span / n
+    @property
+    def draining(self) -> bool:
+        return self.armed
+
+    def _integrate(self, t_s: float, n: int, dt_s: float) -> None:
         t0 = self.t_s
         for k in range(1, n + 1):
-            self.t_s = t0 + k * dt
-            self._substep(dt)
+            self.t_s = t0 + k * dt_s
+            self._substep(dt_s)
         self.t_s = t_s
-        if self.armed:
-            self.battery_pct = max(0.0, self.battery_pct - self.p.battery_drain_pct_per_s * span)
 
     def _enter_hold(self) -> None:
-        self._hold_p = (self.x, self.y, max(0.0, self.z))
+        self._hold_p = (self.x_w_m, self.y_w_m, max(0.0, self.z_w_m))
         self.state = Px4State.ARMED
         self.nav = Px4Nav.LOITER
 
     def _hold_velocity(self) -> _Vec3:
         k, lim = self.p.pos_gain_per_s, self.p.hold_speed_max_mps
         hx, hy, hz = self._hold_p
-        return (_clamp(k * (hx - self.x), -lim, lim), _clamp(k * (hy - self.y), -lim, lim),
-                _clamp(k * (hz - self.z), -lim, lim))
+        return (_clamp(k * (hx - self.x_w_m), -lim, lim), _clamp(k * (hy - self.y_w_m), -lim, lim),
+                _clamp(k * (hz - self.z_w_m), -lim, lim))
 
     def _reference(self) -> tuple[_Vec3, float]:
         """Velocity reference (world, m/s) and yaw-rate reference (rad/s) of this state."""
@@ -387,7 +370,7 @@ class Px4Vehicle:
             r = _clamp(self._sp_r, -p.yaw_rate_max_radps, p.yaw_rate_max_radps)
         elif st is Px4State.TAKING_OFF:
             vx, vy, _ = self._hold_velocity()
-            vz = _clamp(p.pos_gain_per_s * (self._takeoff_alt_m - self.z),
+            vz = _clamp(p.pos_gain_per_s * (self._takeoff_alt_m - self.z_w_m),
                         _TAKEOFF_MIN_SPEED_MPS, p.takeoff_speed_mps)
             r = 0.0
         elif st is Px4State.LANDING:
@@ -413,13 +396,13 @@ class Px4Vehicle:
         if st is Px4State.OFFBOARD and t - self._last_sp_s > p.offboard_loss_s:
             self.failsafes += 1
             if p.offboard_loss_lands and not self.on_ground:
-                self._hold_p = (self.x, self.y, 0.0)
+                self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
                 self.state = Px4State.LANDING
                 self.nav = Px4Nav.LAND
             else:
                 self._enter_hold()
             st = self.state
-        if st is Px4State.TAKING_OFF and self.z >= self._takeoff_alt_m - _TAKEOFF_DONE_M:
+        if st is Px4State.TAKING_OFF and self.z_w_m >= self._takeoff_alt_m - _TAKEOFF_DONE_M:
             self._enter_hold()
             st = self.state
         (vx_ref, vy_ref, vz_ref), r_ref = self._reference()
@@ -436,24 +419,25 @@ class Px4Vehicle:
         dx, dy = self._d_xy
         k = dt / p.tau_wind_s
         self._d_xy = (dx + (p.drag_per_s * wx - dx) * k, dy + (p.drag_per_s * wy - dy) * k)
-        ax_c = (vx_ref - self.vx) / p.tau_v_s + p.drag_per_s * self.vx - dx
-        ay_c = (vy_ref - self.vy) / p.tau_v_s + p.drag_per_s * self.vy - dy
+        ax_c = (vx_ref - self.vx_w_mps) / p.tau_v_s + p.drag_per_s * self.vx_w_mps - dx
+        ay_c = (vy_ref - self.vy_w_mps) / p.tau_v_s + p.drag_per_s * self.vy_w_mps - dy
         a = math.hypot(ax_c, ay_c)
         if a > p.accel_max_xy_mps2:
             ax_c, ay_c = ax_c * p.accel_max_xy_mps2 / a, ay_c * p.accel_max_xy_mps2 / a
-        self.vx += (ax_c - p.drag_per_s * (self.vx - wx)) * dt
-        self.vy += (ay_c - p.drag_per_s * (self.vy - wy)) * dt
-        az = _clamp((vz_ref - self.vz) / p.tau_v_s, -p.accel_max_down_mps2, p.accel_max_up_mps2)
-        self.vz += az * dt
-        self.r += (r_ref - self.r) * dt / p.tau_yaw_s
-        a_fwd, a_left = world_to_body_xy(ax_c, ay_c, self.yaw)
-        self.pitch_fwd = math.atan(a_fwd / G_MPS2)
-        self.roll_left = math.atan(a_left / G_MPS2)
-        self.x += self.vx * dt
-        self.y += self.vy * dt
-        self.z += self.vz * dt
-        self.yaw = wrap_to_pi(self.yaw + self.r * dt)
-        if self.z <= 0.0:
+        self.vx_w_mps += (ax_c - p.drag_per_s * (self.vx_w_mps - wx)) * dt
+        self.vy_w_mps += (ay_c - p.drag_per_s * (self.vy_w_mps - wy)) * dt
+        az = _clamp((vz_ref - self.vz_w_mps) / p.tau_v_s, -p.accel_max_down_mps2,
+                    p.accel_max_up_mps2)
+        self.vz_w_mps += az * dt
+        self.yaw_rate_radps += (r_ref - self.yaw_rate_radps) * dt / p.tau_yaw_s
+        a_fwd, a_left = world_to_body_xy(ax_c, ay_c, self.yaw_w_rad)
+        self.pitch_fwd_rad = math.atan(a_fwd / G_MPS2)
+        self.roll_left_rad = math.atan(a_left / G_MPS2)
+        self.x_w_m += self.vx_w_mps * dt
+        self.y_w_m += self.vy_w_mps * dt
+        self.z_w_m += self.vz_w_mps * dt
+        self.yaw_w_rad = wrap_to_pi(self.yaw_w_rad + self.yaw_rate_radps * dt)
+        if self.z_w_m <= 0.0:
             self._touch_down(t)
 
     def _touch_down(self, t_s: float) -> None:
@@ -461,23 +445,23 @@ class Px4Vehicle:
         self._ground_since_s = t_s
         if self.state is Px4State.LANDING:
             self.state = Px4State.ARMED       # landed; the mode stays AUTO.LAND, as on PX4
-            self._hold_p = (self.x, self.y, 0.0)
+            self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
 
     def _pin_to_ground(self) -> None:
-        self.z = 0.0
-        self.vx = self.vy = self.vz = self.r = 0.0
-        self.roll_left = self.pitch_fwd = 0.0
+        self.z_w_m = 0.0
+        self.vx_w_mps = self.vy_w_mps = self.vz_w_mps = self.yaw_rate_radps = 0.0
+        self.roll_left_rad = self.pitch_fwd_rad = 0.0
 
     def _fall(self, dt: float) -> None:
-        if self.z <= 0.0:
+        if self.z_w_m <= 0.0:
             self._pin_to_ground()
             self.state = Px4State.DISARMED
             self.crashed = True
             return
         drag = self.p.drag_per_s
-        self.vz -= G_MPS2 * dt
-        self.vx -= drag * (self.vx - self.wind_xy_w[0]) * dt
-        self.vy -= drag * (self.vy - self.wind_xy_w[1]) * dt
-        self.x += self.vx * dt
-        self.y += self.vy * dt
-        self.z = max(0.0, self.z + self.vz * dt)
+        self.vz_w_mps -= G_MPS2 * dt
+        self.vx_w_mps -= drag * (self.vx_w_mps - self.wind_xy_w[0]) * dt
+        self.vy_w_mps -= drag * (self.vy_w_mps - self.wind_xy_w[1]) * dt
+        self.x_w_m += self.vx_w_mps * dt
+        self.y_w_m += self.vy_w_mps * dt
+        self.z_w_m = max(0.0, self.z_w_m + self.vz_w_mps * dt)

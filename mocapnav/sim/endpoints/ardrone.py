@@ -47,8 +47,8 @@ from mocapnav.codecs.ardrone import (
 )
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import DroneMode
+from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.vehicle import Vehicle
 
 DEMO_RATE_HZ = 15.0
 """The real drone sends demo navdata at ~15 Hz (full navdata at ~200 Hz, not modelled)."""
@@ -271,7 +271,7 @@ class ArdroneEndpoint:
         return encode_navdata(NavdataPacket(self._state_word(vehicle, now), self._sequence, 0,
                                             demo))
 
-    def _state_word(self, vehicle: Vehicle, now: float) -> int:
+    def _state_word(self, vehicle: ArdroneVehicle, now: float) -> int:
         bits = DroneStateBit(0)
         if vehicle.mode.airborne:
             bits |= DroneStateBit.FLYING
@@ -288,7 +288,7 @@ class ArdroneEndpoint:
             bits |= DroneStateBit.COM_LOST
         return int(bits)
 
-    def _demo(self, vehicle: Vehicle) -> NavdataDemo:
+    def _demo(self, vehicle: ArdroneVehicle) -> NavdataDemo:
         """The demo option from the true state, in the drone's conventions: theta + nose up,
         phi + right wing down, psi + clockwise, velocities front-right-down. The velocities are
         what the drone's optical flow measures (biased, noisy), not the truth."""
@@ -297,10 +297,10 @@ class ArdroneEndpoint:
             ctrl_state=_STATE_OF_MODE.get(vehicle.mode, ControlState.DEFAULT),
             ctrl_minor=0,
             battery_pct=round(min(100.0, max(0.0, vehicle.battery_pct))),
-            theta_rad=-vehicle.pitch_fwd,
-            phi_rad=-vehicle.roll_left,
-            psi_rad=-vehicle.yaw,
-            altitude_m=vehicle.z,
-            v_b_frd_mps=(v_fwd, -v_left, -vehicle.vz),
+            theta_rad=-vehicle.pitch_fwd_rad,
+            phi_rad=-vehicle.roll_left_rad,
+            psi_rad=-vehicle.yaw_w_rad,
+            altitude_m=vehicle.z_w_m,
+            v_b_frd_mps=(v_fwd, -v_left, -vehicle.vz_w_mps),
             frame_count=self._sequence,
         )

@@ -27,8 +27,8 @@ from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
 from mocapnav.core.frames import check_up_axis, world_to_mocap
 from mocapnav.core.types import BodyPose
+from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimFrame
 
 APP_NAME = "mocapnav sim"
 APP_VERSION = (0, 1, 0, 0)

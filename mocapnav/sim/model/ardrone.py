@@ -25,11 +25,12 @@ from mocapnav.config import VehicleParams
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
+from mocapnav.sim.model.vehicle import VehicleModel
 
 TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
 
 
-class Vehicle:
+class ArdroneVehicle(VehicleModel):
     """One simulated AR.Drone. Feed it with :meth:`receive_*`, advance it with :meth:`step_to`."""
 
     def __init__(self, params: VehicleParams, rng: np.random.Generator,
@@ -37,15 +38,8 @@ class Vehicle:
                  ) -> None:
         self.p = params
         self.rng = rng
-        self.t_s = 0.0
-        self.x, self.y, self.z = p_w_m
-        self.vx = self.vy = self.vz = 0.0
-        self.roll_left = self.pitch_fwd = 0.0   # tilt angles, rad: + rolls left, + noses down
-        self.yaw = wrap_to_pi(yaw_w_rad)
-        self.r = 0.0
+        super().__init__(p_w_m, yaw_w_rad)
         self.mode = DroneMode.LANDED
-        self.battery_pct = 100.0
-        self.wind_xy_w = (0.0, 0.0)
         self._cmd = HOVER
         self._pending: deque[tuple[float, object]] = deque()  # (apply time, command or mode)
         self._last_rx_s = -math.inf
@@ -67,37 +61,25 @@ class Vehicle:
         self._pending.append((t_s + self.p.command_delay_s, ("ref", fly, emergency)))
 
     # -- outputs ----------------------------------------------------------------------------
-    @property
-    def airborne(self) -> bool:
-        return self.z > 0.0 and self.mode is not DroneMode.LANDED
-
     def measured_velocity_b(self) -> tuple[float, float, float]:
         """What the drone's own optical flow reports (navdata vx, vy; body FLU, m/s): the true
         body velocity plus the slow bias and the noise of the onboard estimate."""
         vbx, vby = self.v_body()
         return (vbx + self._hover_bias[0] + self._hover_noise[0],
-                vby + self._hover_bias[1] + self._hover_noise[1], self.vz)
-
-    def v_body(self) -> tuple[float, float]:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return (c * self.vx + s * self.vy, -s * self.vx + c * self.vy)
+                vby + self._hover_bias[1] + self._hover_noise[1], self.vz_w_mps)
 
     # -- dynamics ---------------------------------------------------------------------------
-    def step_to(self, t_s: float) -> None:
-        """Integrate from the current time to ``t_s`` (seconds) in substeps <= substep_s."""
-        span = t_s - self.t_s
-        if span <= 0.0:
-            return
-        n = max(1, math.ceil(span / self.p.substep_s - 1e-9))
-        dt = span / n
+    @property
+    def draining(self) -> bool:
+        return self.mode is not DroneMode.LANDED and self.mode is not DroneMode.EMERGENCY
+
+    def _integrate(self, t_s: float, n: int, dt_s: float) -> None:
         self._draw_hover_noise(t_s)
         for _ in range(n):
-            self.t_s += dt
+            self.t_s += dt_s
             while self._pending and self._pending[0][0] <= self.t_s:
                 self._apply(self._pending.popleft()[1])
-            self._substep(dt)
-        if self.mode is not DroneMode.LANDED and self.mode is not DroneMode.EMERGENCY:
-            self.battery_pct = max(0.0, self.battery_pct - self.p.battery_drain_pct_per_s * span)
+            self._substep(dt_s)
 
     def _apply(self, item: object) -> None:
         if isinstance(item, TiltCommand):
@@ -114,7 +96,7 @@ class Vehicle:
         elif not fly and self.mode in (DroneMode.FLYING, DroneMode.HOVERING,
                                        DroneMode.TAKING_OFF):
             self.mode = DroneMode.LANDING
-        elif not fly and self.mode is DroneMode.EMERGENCY and self.z <= 0.0:
+        elif not fly and self.mode is DroneMode.EMERGENCY and self.z_w_m <= 0.0:
             self.mode = DroneMode.LANDED  # REF without the emergency bit resets after a crash
 
     def _draw_hover_noise(self, t_s: float) -> None:
@@ -130,9 +112,9 @@ class Vehicle:
         p = self.p
         mode = self.mode
         if mode is DroneMode.LANDED:
-            self.vx = self.vy = self.vz = self.r = 0.0
-            self.roll_left = self.pitch_fwd = 0.0
-            self.z = 0.0
+            self.vx_w_mps = self.vy_w_mps = self.vz_w_mps = self.yaw_rate_radps = 0.0
+            self.roll_left_rad = self.pitch_fwd_rad = 0.0
+            self.z_w_m = 0.0
             return
         if mode is DroneMode.EMERGENCY:
             self._emergency_substep(dt)
@@ -142,8 +124,8 @@ class Vehicle:
         if mode is DroneMode.TAKING_OFF:
             # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
             onboard, r_ref = True, 0.0
-            vz_ref = min(p.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z)))
-            if self.z >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
+            vz_ref = min(p.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z_w_m)))
+            if self.z_w_m >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
                 self.mode = DroneMode.HOVERING
         elif mode is DroneMode.LANDING:
             onboard, vz_ref, r_ref = True, -p.land_speed_mps, 0.0
@@ -165,40 +147,40 @@ class Vehicle:
         else:
             fwd_ref = -cmd.pitch * p.tilt_max_rad
             left_ref = -cmd.roll * p.tilt_max_rad
-        if self.z >= p.altitude_max_m and vz_ref > 0.0:
+        if self.z_w_m >= p.altitude_max_m and vz_ref > 0.0:
             vz_ref = 0.0
-        self.pitch_fwd += (fwd_ref - self.pitch_fwd) * dt / p.tau_tilt_s
-        self.roll_left += (left_ref - self.roll_left) * dt / p.tau_tilt_s
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        afx = G_MPS2 * math.tan(self.pitch_fwd)
-        afy = G_MPS2 * math.tan(self.roll_left)
-        ax = c * afx - s * afy - p.drag_per_s * (self.vx - self.wind_xy_w[0])
-        ay = s * afx + c * afy - p.drag_per_s * (self.vy - self.wind_xy_w[1])
-        self.vx += ax * dt
-        self.vy += ay * dt
-        self.vz += (vz_ref - self.vz) * dt / p.tau_vz_s
-        self.r += (r_ref - self.r) * dt / p.tau_yaw_s
-        self.x += self.vx * dt
-        self.y += self.vy * dt
-        self.z += self.vz * dt
-        self.yaw = wrap_to_pi(self.yaw + self.r * dt)
-        if self.z <= 0.0:
-            self.z = 0.0
+        self.pitch_fwd_rad += (fwd_ref - self.pitch_fwd_rad) * dt / p.tau_tilt_s
+        self.roll_left_rad += (left_ref - self.roll_left_rad) * dt / p.tau_tilt_s
+        c, s = math.cos(self.yaw_w_rad), math.sin(self.yaw_w_rad)
+        afx = G_MPS2 * math.tan(self.pitch_fwd_rad)
+        afy = G_MPS2 * math.tan(self.roll_left_rad)
+        ax = c * afx - s * afy - p.drag_per_s * (self.vx_w_mps - self.wind_xy_w[0])
+        ay = s * afx + c * afy - p.drag_per_s * (self.vy_w_mps - self.wind_xy_w[1])
+        self.vx_w_mps += ax * dt
+        self.vy_w_mps += ay * dt
+        self.vz_w_mps += (vz_ref - self.vz_w_mps) * dt / p.tau_vz_s
+        self.yaw_rate_radps += (r_ref - self.yaw_rate_radps) * dt / p.tau_yaw_s
+        self.x_w_m += self.vx_w_mps * dt
+        self.y_w_m += self.vy_w_mps * dt
+        self.z_w_m += self.vz_w_mps * dt
+        self.yaw_w_rad = wrap_to_pi(self.yaw_w_rad + self.yaw_rate_radps * dt)
+        if self.z_w_m <= 0.0:
+            self.z_w_m = 0.0
             if self.mode is DroneMode.LANDING:
                 self.mode = DroneMode.LANDED
-            self.vz = max(0.0, self.vz)
+            self.vz_w_mps = max(0.0, self.vz_w_mps)
 
     def _emergency_substep(self, dt: float) -> None:
-        if self.z <= 0.0:
-            self.z = 0.0
-            self.vx = self.vy = self.vz = self.r = 0.0
+        if self.z_w_m <= 0.0:
+            self.z_w_m = 0.0
+            self.vx_w_mps = self.vy_w_mps = self.vz_w_mps = self.yaw_rate_radps = 0.0
             return
-        self.vz -= G_MPS2 * dt
-        self.vx -= self.p.drag_per_s * self.vx * dt
-        self.vy -= self.p.drag_per_s * self.vy * dt
-        self.x += self.vx * dt
-        self.y += self.vy * dt
-        self.z = max(0.0, self.z + self.vz * dt)
+        self.vz_w_mps -= G_MPS2 * dt
+        self.vx_w_mps -= self.p.drag_per_s * self.vx_w_mps * dt
+        self.vy_w_mps -= self.p.drag_per_s * self.vy_w_mps * dt
+        self.x_w_m += self.vx_w_mps * dt
+        self.y_w_m += self.vy_w_mps * dt
+        self.z_w_m = max(0.0, self.z_w_m + self.vz_w_mps * dt)
 
 
 def _clamp(v: float, lim: float) -> float:

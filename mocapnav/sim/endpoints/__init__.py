@@ -1,0 +1,1 @@
+"""The simulator's protocol endpoints: the peers the daemon's adapters talk to."""
