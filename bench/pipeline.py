@@ -361,7 +361,7 @@ def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
     t0 = time.perf_counter_ns()
     for t, z in zip(ts, zs):
         lc = step(t, meas(t, z), mode, obs).command
-        velocity_to_tilt(lc.velocity, lc.v_b_est_mps, tp)
+        velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp)
     elapsed = time.perf_counter_ns() - t0
     if check:
         assert sup.phase is Phase.MISSION and lc.action is LinkAction.FLY, (sup.phase, lc)

@@ -44,7 +44,7 @@ class VehicleStatus:
     t_s: float = 0.0
     connected: bool = False
     v_b_mps: tuple[float, float, float] | None = None  # the vehicle's own velocity (body FLU)
-    v_t_s: float | None = None                          # when it was measured (daemon clock)
+    t_v_b_s: float | None = None                          # when it was measured (daemon clock)
 
 
 @dataclass

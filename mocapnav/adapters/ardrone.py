@@ -331,7 +331,7 @@ class ArdroneLink(DroneLink):
         return [ref, enc.pcmd(pcmd)]
 
     def _tilt_pcmd(self, cmd: LinkCommand) -> PcmdCommand:
-        t = velocity_to_tilt(cmd.velocity, cmd.v_b_est_mps, self.tilt)
+        t = velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, self.tilt)
         try:
             return PcmdCommand(t.roll, t.pitch, t.gaz, t.yaw, hover=t.hover)
         except ArdroneError:

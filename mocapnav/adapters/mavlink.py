@@ -1,5 +1,5 @@
 """The MAVLink link: fly a PX4 or ArduPilot multicopter (or the simulator's
-:class:`~mocapnav.sim.mavlink_endpoint.MavlinkVehicleEndpoint`) over UDP.
+:class:`~mocapnav.sim.endpoints.mavlink.MavlinkVehicleEndpoint`) over UDP.
 
 The protocol is :class:`~mocapnav.codecs.mavlink.session.VehicleSession` (sans-I/O: the
 heartbeat, the setpoint stream, ATT_POS_MOCAP and the command sequences, see its module); this

@@ -193,7 +193,7 @@ class ConstantVelocityKF:
             var_p_m2=(vp[0], vp[1], vp[2]),
             var_yaw_rad2=vp[3],
             var_v_m2ps2=(vv[0], vv[1], vv[2]),
-            var_yaw_rate=vv[3],
+            var_yaw_rate_rad2ps2=vv[3],
             coasting=coasting,
             t_pose_s=self.t_s if t_pose_s is None else t_pose_s,
         )

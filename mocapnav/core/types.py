@@ -53,7 +53,7 @@ class Estimate:
     var_p_m2: tuple[float, float, float]
     var_yaw_rad2: float
     var_v_m2ps2: tuple[float, float, float]
-    var_yaw_rate: float
+    var_yaw_rate_rad2ps2: float
     coasting: bool
     t_pose_s: float | None = None      # None: measured at t_s
 
@@ -121,11 +121,11 @@ class LinkAction(enum.Enum):
 class LinkCommand:
     """The latest request to the drone link.
 
-    ``velocity`` is used with FLY; ``v_b_est_mps`` (estimated body velocity, m/s; None while
-    the estimate only coasts) lets a link whose vehicle takes tilt commands (AR.Drone) close a
-    velocity loop."""
+    ``twist_b`` (body-frame velocity and yaw rate) is used with FLY; ``v_b_est_mps``
+    (estimated body velocity, m/s; None while the estimate only coasts) lets a link whose
+    vehicle takes tilt commands (AR.Drone) close a velocity loop."""
 
     action: LinkAction
-    velocity: VelocityCommand = ZERO_COMMAND
+    twist_b: VelocityCommand = ZERO_COMMAND
     v_b_est_mps: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
     yaw_w_rad: float = 0.0

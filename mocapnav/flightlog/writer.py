@@ -108,7 +108,7 @@ ESTIMATE_SCHEMA = _obj("mocapnav.Estimate", {
     "var_p_m2": _vec(3, "position variance (covariance diagonal), m^2"),
     "var_yaw_rad2": _num("yaw variance, rad^2"),
     "var_v_m2ps2": _vec(3, "velocity variance, (m/s)^2"),
-    "var_yaw_rate": _num("yaw-rate variance, (rad/s)^2"),
+    "var_yaw_rate_rad2ps2": _num("yaw-rate variance, (rad/s)^2"),
     "coasting": {"type": "boolean", "description": "a prediction: no measurement fused"},
 })
 
@@ -251,7 +251,7 @@ def estimate_payload(est: Estimate) -> dict[str, Any]:
     return {"p_w_m": est.p_w_m, "yaw_w_rad": est.yaw_w_rad, "v_w_mps": est.v_w_mps,
             "yaw_rate_radps": est.yaw_rate_radps, "var_p_m2": est.var_p_m2,
             "var_yaw_rad2": est.var_yaw_rad2, "var_v_m2ps2": est.var_v_m2ps2,
-            "var_yaw_rate": est.var_yaw_rate, "coasting": est.coasting}
+            "var_yaw_rate_rad2ps2": est.var_yaw_rate_rad2ps2, "coasting": est.coasting}
 
 
 def setpoint_payload(sp: Setpoint, waypoint_index: int | None = None) -> dict[str, Any]:
@@ -259,8 +259,8 @@ def setpoint_payload(sp: Setpoint, waypoint_index: int | None = None) -> dict[st
 
 
 def command_payload(cmd: LinkCommand) -> dict[str, Any]:
-    return {"action": cmd.action.value, "v_b_mps": cmd.velocity.v_b_mps,
-            "yaw_rate_radps": cmd.velocity.yaw_rate_radps, "v_b_est_mps": cmd.v_b_est_mps,
+    return {"action": cmd.action.value, "v_b_mps": cmd.twist_b.v_b_mps,
+            "yaw_rate_radps": cmd.twist_b.yaw_rate_radps, "v_b_est_mps": cmd.v_b_est_mps,
             "yaw_w_rad": cmd.yaw_w_rad}
 
 

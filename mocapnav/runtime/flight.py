@@ -126,7 +126,7 @@ class Flight:
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
         self.failure: TaskFailure | None = None
-        self._vehicle_v_t_s = -math.inf
+        self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
 
     # -- tasks ------------------------------------------------------------------------------
@@ -162,13 +162,13 @@ class Flight:
     def _fuse_vehicle_velocity(self) -> None:
         st = self.link.status
         if (not self.cfg.estimator.fuse_vehicle_velocity or st.v_b_mps is None
-                or st.v_t_s is None or st.v_t_s <= self._vehicle_v_t_s):
+                or st.t_v_b_s is None or st.t_v_b_s <= self._vehicle_t_v_b_s):
             return
-        self._vehicle_v_t_s = st.v_t_s
+        self._vehicle_t_v_b_s = st.t_v_b_s
         est = self.estimates.value
         if est is None:
             return
-        self.estimator.vehicle_velocity(st.v_t_s, (st.v_b_mps[0], st.v_b_mps[1]), est.yaw_w_rad,
+        self.estimator.vehicle_velocity(st.t_v_b_s, (st.v_b_mps[0], st.v_b_mps[1]), est.yaw_w_rad,
                                         self.cfg.estimator.vehicle_velocity_sigma_mps,
                                         st.v_b_mps[2])
 

@@ -49,7 +49,7 @@ class SimArdroneLink(DroneLink):
         fly = action in (LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER)
         self.peer.receive_ref(fly, emergency=action is LinkAction.EMERGENCY)
         if cmd is not None and action is LinkAction.FLY:
-            self.peer.receive_pcmd(velocity_to_tilt(cmd.velocity, cmd.v_b_est_mps, self.tilt))
+            self.peer.receive_pcmd(velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, self.tilt))
         else:
             self.peer.receive_pcmd(HOVER)
         self.stats.sent += 1

@@ -38,7 +38,7 @@ def render(snap: Snapshot, mission_name: str = "") -> Table:
     if snap.command is not None:
         c = snap.command
         t.add_row("command", f"{c.action.value}  v_b " + " ".join(_fmt(v) for v in
-                                                              c.velocity.v_b_mps))
+                                                              c.twist_b.v_b_mps))
     a = snap.avoidance
     if a is not None and math.isfinite(a.min_clearance_m):
         t.add_row("avoidance", f"weight {a.weight:.2f}  clearance {a.min_clearance_m:.2f} m"

@@ -239,15 +239,15 @@ def test_coasting_timeline() -> None:
     for c in coasted[:: 10]:
         dt = c.t_s - pre_gap.t_s
         P_pred = np.diag(thesis_F(dt) @ P_pre @ thesis_F(dt).T + thesis_Q(dt, PARAMS.accel_noise))
-        np.testing.assert_allclose((*c.var_p_m2, c.var_yaw_rad2, *c.var_v_m2ps2, c.var_yaw_rate),
-                                   P_pred, rtol=1e-9)
+        np.testing.assert_allclose((*c.var_p_m2, c.var_yaw_rad2, *c.var_v_m2ps2,
+                                    c.var_yaw_rate_rad2ps2), P_pred, rtol=1e-9)
 
     # uncertainty grows monotonically while coasting
     for a, b in itertools.pairwise(coasted):
         assert all(vb > va for va, vb in zip(a.var_p_m2, b.var_p_m2))
         assert b.var_yaw_rad2 > a.var_yaw_rad2
         assert all(vb > va for va, vb in zip(a.var_v_m2ps2, b.var_v_m2ps2))
-        assert b.var_yaw_rate > a.var_yaw_rate
+        assert b.var_yaw_rate_rad2ps2 > a.var_yaw_rate_rad2ps2
 
     # measurements return: fused (the variance falls back), no more coasting
     back = fused_after[0]

@@ -72,7 +72,7 @@ def test_nominal_flight() -> None:
     assert sup.phase is Phase.MISSION and sup.t_mission_s == 3.1
     assert out.command.action is A.FLY
     assert out.setpoint is not None and out.setpoint.p_w_m == WP
-    assert out.command.velocity.v_b_mps[0] > 0.0           # towards the waypoint at +x
+    assert out.command.twist_b.v_b_mps[0] > 0.0           # towards the waypoint at +x
     assert out.avoidance is not None
 
     for t in (3.2, 3.3, 4.0):
@@ -235,7 +235,7 @@ def test_on_finish_hover_holds_the_last_waypoint() -> None:
         assert sup.phase is Phase.HOLD
         assert out.command.action is A.FLY
         assert out.setpoint is not None and out.setpoint.p_w_m == WP
-        assert out.command.velocity.v_b_mps[0] < 0.0 and out.command.velocity.v_b_mps[1] < 0.0
+        assert out.command.twist_b.v_b_mps[0] < 0.0 and out.command.twist_b.v_b_mps[1] < 0.0
     assert len(sup.events) == n_events              # no new waypoint events while holding
     assert sup.navigator.reached == 2
 

@@ -570,7 +570,7 @@ def test_misuse_raises_flight_log_error(tmp_path: Path) -> None:
 def test_to_jsonable() -> None:
     assert to_jsonable({"a": (1, 2.5, math.nan), "b": LinkAction.LAND, 3: [math.inf, -math.inf],
                         "c": b"\x00\xff", "d": np.array([1.5, 2.0]), "e": np.float32(0.5),
-                        "f": np.int64(7), "g": COMMAND.velocity, "h": None, "i": True}) == {
+                        "f": np.int64(7), "g": COMMAND.twist_b, "h": None, "i": True}) == {
         "a": [1, 2.5, None], "b": "land", "3": [None, None], "c": "AP8=", "d": [1.5, 2.0],
         "e": 0.5, "f": 7, "g": {"v_b_mps": [0.25, -0.125, 0.05], "yaw_rate_radps": -0.3},
         "h": None, "i": True}

@@ -525,7 +525,7 @@ class VehicleSession:
         """The daemon's latest command; a repeated action only updates the FLY velocity."""
         self._begin(now_s)
         a = command.action
-        self._fly = ((command.velocity.v_b_mps, command.velocity.yaw_rate_radps)
+        self._fly = ((command.twist_b.v_b_mps, command.twist_b.yaw_rate_radps)
                      if a is LinkAction.FLY else _ZERO)
         if a is not self._action:
             self._action = a
