@@ -30,15 +30,14 @@ from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.types import MocapFrame
-from mocapnav.mission import Mission, load_mission
+from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.session import FlightResult
-from mocapnav.sim import natnet_endpoint as NE
 from mocapnav.sim.direct import SimArdroneLink
-from mocapnav.sim.natnet_endpoint import NatNetServerEndpoint
+from mocapnav.sim.endpoints import natnet as NE
+from mocapnav.sim.endpoints.natnet import NatNetServerEndpoint
+from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
-from mocapnav.sim.simulator import SimFrame, SimScenario, Simulator
-from mocapnav.mission import ObstacleSpec, Occlusion
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
@@ -661,15 +660,21 @@ def test_endpoint_drops_a_silent_4x_client(version) -> None:
 
 
 def test_zup_yup_conversions_are_inverse() -> None:
-    from mocapnav.core.frames import yup_to_zup_position, yup_to_zup_quat
+    # (the endpoint's inverse conversions now live beside the forward ones, in core.frames)
+    from mocapnav.core.frames import (
+        yup_to_zup_position,
+        yup_to_zup_quat,
+        zup_to_yup_position,
+        zup_to_yup_quat,
+    )
 
     rng = np.random.default_rng(1)
     for _ in range(50):
         p = tuple(rng.normal(size=3))
         q = tuple(rng.normal(size=4) / 2)
-        assert yup_to_zup_position(*NE.zup_to_yup_position(*p)) == pytest.approx(p)
-        assert yup_to_zup_quat(*NE.zup_to_yup_quat(*q)) == pytest.approx(q)
-        np.testing.assert_allclose(rotation(NE.zup_to_yup_quat(*q)),
+        assert yup_to_zup_position(*zup_to_yup_position(*p)) == pytest.approx(p)
+        assert yup_to_zup_quat(*zup_to_yup_quat(*q)) == pytest.approx(q)
+        np.testing.assert_allclose(rotation(zup_to_yup_quat(*q)),
                                    C_YUP_TO_ZUP.T @ rotation(q) @ C_YUP_TO_ZUP, atol=1e-12)
 
 
