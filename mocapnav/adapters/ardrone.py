@@ -29,19 +29,18 @@ from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     CTRL_MODE_ACK,
+    NAVDATA_DEMO_KEY,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
-    PCMD_HOVER,
     ArdroneError,
     AtEncoder,
-    ControlState,
     NavdataPacket,
     NavdataReceiver,
-    PcmdCommand,
+    mode_of_control_state,
     pack_datagrams,
 )
-from mocapnav.core.tilt import TiltParams, velocity_to_tilt
-from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
+from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.types import DroneMode, LinkCommand
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import DroneLink, LinkStats, VehicleStatus
 
@@ -59,17 +58,6 @@ STARTUP_RESEND_S = 0.2
 
 _EPS_S = 1e-6
 """Timers may fire an ulp early on the virtual clock; a deadline this close counts as due."""
-
-NAVDATA_DEMO_KEY = "general:navdata_demo"
-
-_MODE_OF_STATE: dict[ControlState, DroneMode] = {
-    ControlState.LANDED: DroneMode.LANDED,
-    ControlState.TAKING_OFF: DroneMode.TAKING_OFF,
-    ControlState.FLYING: DroneMode.FLYING,
-    ControlState.HOVERING: DroneMode.HOVERING,
-    ControlState.LANDING: DroneMode.LANDING,
-}
-
 
 class LinkPhase(enum.Enum):
     """Where the link is in the navdata start-up (see the module docstring)."""
@@ -103,7 +91,7 @@ def mode_from_navdata(packet: NavdataPacket) -> DroneMode:
         return DroneMode.EMERGENCY
     if packet.demo is None:
         return DroneMode.UNKNOWN
-    return _MODE_OF_STATE.get(packet.demo.ctrl_state, DroneMode.UNKNOWN)
+    return mode_of_control_state(packet.demo.ctrl_state)
 
 
 def _default_bind_host(host: str) -> str:
@@ -316,26 +304,14 @@ class ArdroneLink(DroneLink):
         """REF and PCMD for the current command: both are levels, resent every cycle."""
         enc = self._encoder
         cmd = self._commands.value if self._commands is not None else None
-        action = cmd.action if cmd is not None else LinkAction.IDLE
-        pcmd = PCMD_HOVER
-        if action is LinkAction.EMERGENCY:
+        inputs = ardrone_inputs(cmd, self.tilt)   # the loop clamps and zeroes NaN
+        if inputs.emergency:
             # bit 8 toggles the drone's emergency state: hold it only until navdata shows it
             in_emergency = self._packet is not None and self._packet.emergency
             ref = enc.ref(fly=False, emergency=not in_emergency)
-        elif action in (LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER):
-            ref = enc.ref(fly=True)
-            if action is LinkAction.FLY and cmd is not None:
-                pcmd = self._tilt_pcmd(cmd)
         else:
-            ref = enc.ref(fly=False)
-        return [ref, enc.pcmd(pcmd)]
-
-    def _tilt_pcmd(self, cmd: LinkCommand) -> PcmdCommand:
-        t = velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, self.tilt)
-        try:
-            return PcmdCommand(t.roll, t.pitch, t.gaz, t.yaw, hover=t.hover)
-        except ArdroneError:
-            return PCMD_HOVER   # velocity_to_tilt clamps and zeroes NaN; never steer on junk
+            ref = enc.ref(fly=inputs.fly)
+        return [ref, enc.pcmd(inputs.tilt)]
 
     def _send_cycle(self, now: float, prefix: list[bytes] | None = None) -> None:
         self._send_at((prefix or []) + self._levels())

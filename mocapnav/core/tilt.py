@@ -21,25 +21,29 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.checked import Checked, num
-from mocapnav.core.types import VelocityCommand
+from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 G_MPS2 = 9.81
 
 
 @dataclass(frozen=True, slots=True)
 class TiltCommand:
-    """AR.Drone PCMD values, each in [-1, 1], AR.Drone sign conventions (protocols.md):
-    roll + right, pitch + nose up (backwards), gaz + up, yaw + clockwise seen from above.
-    ``hover`` True means "let the drone hold itself" (PCMD flag 0; values ignored)."""
+    """One AR.Drone progressive command (PCMD), each value a fraction in [-1, 1] of the drone's
+    limit, AR.Drone sign conventions (protocols.md): roll + right, of ``euler_angle_max``;
+    pitch + nose up (backwards), of ``euler_angle_max``; gaz + up, of ``control_vz_max``; yaw +
+    clockwise seen from above, of ``control_yaw``. ``hover`` True asks for the drone's own
+    optical-flow hover (PCMD flag 0; the values are ignored and sent as zeros); False with
+    zeros means zero tilt, and the drone drifts. The AT encoder refuses non-finite or
+    out-of-range values."""
 
-    roll: float
-    pitch: float
-    gaz: float
-    yaw: float
+    roll_cmd_norm: float = 0.0
+    pitch_cmd_norm: float = 0.0
+    gaz_cmd_norm: float = 0.0
+    yaw_cmd_norm: float = 0.0
     hover: bool = False
 
 
-HOVER = TiltCommand(0.0, 0.0, 0.0, 0.0, hover=True)
+HOVER = TiltCommand(hover=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,8 +80,31 @@ def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float] | None,
     tilt_fwd = math.atan(ax / G_MPS2)
     tilt_left = math.atan(ay / G_MPS2)
     return TiltCommand(
-        roll=_clamp1(-tilt_left / p.tilt_max_rad),
-        pitch=_clamp1(-tilt_fwd / p.tilt_max_rad),
-        gaz=_clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),
-        yaw=_clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),
+        roll_cmd_norm=_clamp1(-tilt_left / p.tilt_max_rad),
+        pitch_cmd_norm=_clamp1(-tilt_fwd / p.tilt_max_rad),
+        gaz_cmd_norm=_clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),
+        yaw_cmd_norm=_clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),
     )
+
+
+_FLY_LEVEL = frozenset({LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER})
+
+
+@dataclass(frozen=True, slots=True)
+class ArdroneInputs:
+    """What an AR.Drone is told for one link command: the REF level (``fly``: take off or stay
+    up; ``emergency``: cut the motors) and the PCMD."""
+
+    fly: bool
+    emergency: bool
+    tilt: TiltCommand
+
+
+def ardrone_inputs(cmd: LinkCommand | None, p: TiltParams) -> ArdroneInputs:
+    """REF and PCMD for ``cmd`` (None: nothing asked yet, as IDLE): REF asks to fly while
+    taking off, flying or hovering; PCMD is the velocity loop's output while FLY, else the
+    drone's own hover."""
+    action = cmd.action if cmd is not None else LinkAction.IDLE
+    tilt = (velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, p)
+            if cmd is not None and action is LinkAction.FLY else HOVER)
+    return ArdroneInputs(action in _FLY_LEVEL, action is LinkAction.EMERGENCY, tilt)

@@ -9,8 +9,8 @@ from __future__ import annotations
 import asyncio
 
 from mocapnav.aio.mailbox import Mailbox
-from mocapnav.core.tilt import HOVER, TiltParams, velocity_to_tilt
-from mocapnav.core.types import LinkAction, LinkCommand, MocapFrame
+from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.types import LinkCommand, MocapFrame
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
@@ -45,13 +45,9 @@ class SimArdroneLink(DroneLink):
         self.tilt = tilt
 
     def _send(self, cmd: LinkCommand | None) -> None:
-        action = cmd.action if cmd else LinkAction.IDLE
-        fly = action in (LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER)
-        self.peer.receive_ref(fly, emergency=action is LinkAction.EMERGENCY)
-        if cmd is not None and action is LinkAction.FLY:
-            self.peer.receive_pcmd(velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, self.tilt))
-        else:
-            self.peer.receive_pcmd(HOVER)
+        inputs = ardrone_inputs(cmd, self.tilt)
+        self.peer.receive_ref(inputs.fly, emergency=inputs.emergency)
+        self.peer.receive_pcmd(inputs.tilt)
         self.stats.sent += 1
         v = self.peer.sim.vehicle
         now = self.peer.clock.now_s()

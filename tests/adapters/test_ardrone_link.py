@@ -229,11 +229,12 @@ def test_fly_command_becomes_the_expected_pcmd_ints() -> None:
     vel = VelocityCommand((0.4, -0.25, 0.15), 0.3)
     v_est = (0.1, 0.05, -0.02)
     expected = velocity_to_tilt(vel, v_est, tilt)
-    ints = [_f32_as_int(v) for v in (expected.roll, expected.pitch, expected.gaz, expected.yaw)]
-    assert ints == [float_to_at_int(v) for v in (expected.roll, expected.pitch, expected.gaz,
-                                                 expected.yaw)]
+    e = expected
+    values = (e.roll_cmd_norm, e.pitch_cmd_norm, e.gaz_cmd_norm, e.yaw_cmd_norm)
+    ints = [_f32_as_int(v) for v in values]
+    assert ints == [float_to_at_int(v) for v in values]
     # forward and right demanded: nose down (pitch < 0), roll right (> 0), climb, yaw CCW (< 0)
-    assert expected.pitch < 0 < expected.roll and expected.gaz > 0 > expected.yaw
+    assert e.pitch_cmd_norm < 0 < e.roll_cmd_norm and e.gaz_cmd_norm > 0 > e.yaw_cmd_norm
 
     async def scenario() -> None:
         net, clock = MemoryNetwork(), Clock()

@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 
 from mocapnav.codecs import ardrone
 from mocapnav.codecs.ardrone import (
-    PCMD_HOVER,
     ArdroneError,
     AtCalib,
     AtComwdg,
@@ -38,14 +37,13 @@ from mocapnav.codecs.ardrone import (
     NavdataDemo,
     NavdataPacket,
     NavdataReceiver,
-    PcmdCommand,
     at_int_to_float,
     decode_navdata,
     encode_navdata,
     float_to_at_int,
     pack_datagrams,
-    pcmd_from_body_twist,
 )
+from mocapnav.core.tilt import HOVER, TiltCommand
 from mocapnav.errors import CodecError
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "node-ar-drone-0.3.3"
@@ -117,27 +115,27 @@ def test_at_int_to_float_accepts_unsigned_spelling() -> None:
 
 def test_pcmd_byte_exact() -> None:
     enc = AtEncoder()
-    cmd = PcmdCommand(roll_cmd_norm=0.1, pitch_cmd_norm=-0.2, gaz_cmd_norm=0.3, yaw_cmd_norm=-0.4)
+    cmd = TiltCommand(roll_cmd_norm=0.1, pitch_cmd_norm=-0.2, gaz_cmd_norm=0.3, yaw_cmd_norm=-0.4)
     assert enc.pcmd(cmd) == b"AT*PCMD=1,1,1036831949,-1102263091,1050253722,-1093874483\r"
 
 
 def test_pcmd_hover_flag_sends_zeros() -> None:
     enc = AtEncoder()
-    ignored = PcmdCommand(0.5, -0.5, 0.2, 0.1, hover=True)
+    ignored = TiltCommand(0.5, -0.5, 0.2, 0.1, hover=True)
     assert enc.pcmd(ignored) == b"AT*PCMD=1,0,0,0,0,0\r"
-    assert enc.pcmd(PCMD_HOVER) == b"AT*PCMD=2,0,0,0,0,0\r"
+    assert enc.pcmd(HOVER) == b"AT*PCMD=2,0,0,0,0,0\r"
     # flag 1 with zeros is different: zero tilt, the drone drifts
-    assert enc.pcmd(PcmdCommand()) == b"AT*PCMD=3,1,0,0,0,0\r"
+    assert enc.pcmd(TiltCommand()) == b"AT*PCMD=3,1,0,0,0,0\r"
 
 
 def test_pcmd_mag_byte_exact() -> None:
     enc = AtEncoder()
-    cmd = PcmdCommand(0.1, -0.2, 0.3, -0.4)
+    cmd = TiltCommand(0.1, -0.2, 0.3, -0.4)
     assert enc.pcmd_mag(cmd, 0.1, -0.2) == (
         b"AT*PCMD_MAG=1,1,1036831949,-1102263091,1050253722,-1093874483,1036831949,-1102263091\r"
     )
     assert enc.pcmd_mag(cmd, 0.0, 0.0, absolute=True).startswith(b"AT*PCMD_MAG=2,5,")
-    assert enc.pcmd_mag(PCMD_HOVER, 0.3, 0.3) == b"AT*PCMD_MAG=3,0,0,0,0,0,1050253722,1050253722\r"
+    assert enc.pcmd_mag(HOVER, 0.3, 0.3) == b"AT*PCMD_MAG=3,0,0,0,0,0,1050253722,1050253722\r"
 
 
 def test_other_commands_byte_exact() -> None:
@@ -189,11 +187,11 @@ def test_sequence_increments_over_mixed_commands_and_resets() -> None:
     sent = [
         enc.ftrim(),
         enc.takeoff(),
-        enc.pcmd(PCMD_HOVER),
+        enc.pcmd(HOVER),
         enc.config("general:navdata_demo", "TRUE"),
         enc.ctrl(5),
         enc.comwdg(),
-        enc.pcmd_mag(PCMD_HOVER, 0.0, 0.0),
+        enc.pcmd_mag(HOVER, 0.0, 0.0),
         enc.calib(),
         enc.config_ids("a", "b", "c"),
         enc.land(),
@@ -211,45 +209,21 @@ def test_sequence_increments_over_mixed_commands_and_resets() -> None:
 )
 def test_pcmd_values_validated(bad: object) -> None:
     with pytest.raises(ArdroneError):
-        PcmdCommand(roll_cmd_norm=bad)  # type: ignore[arg-type]
+        AtEncoder().pcmd(TiltCommand(roll_cmd_norm=bad))  # type: ignore[arg-type]
     with pytest.raises(ArdroneError):
-        PcmdCommand(yaw_cmd_norm=bad)  # type: ignore[arg-type]
+        AtEncoder().pcmd(TiltCommand(yaw_cmd_norm=bad, hover=True))  # type: ignore[arg-type]
     with pytest.raises(ArdroneError):
-        AtEncoder().pcmd_mag(PCMD_HOVER, bad, 0.0)  # type: ignore[arg-type]
+        AtEncoder().pcmd_mag(HOVER, bad, 0.0)  # type: ignore[arg-type]
 
 
 def test_pcmd_limits_and_numpy_values_accepted() -> None:
-    cmd = PcmdCommand(1.0, -1.0, np.float64(0.5), np.float32(-0.25))  # type: ignore[arg-type]
-    assert cmd == PcmdCommand(1.0, -1.0, 0.5, -0.25)
+    cmd = TiltCommand(1.0, -1.0, np.float64(0.5), np.float32(-0.25))  # type: ignore[arg-type]
+    assert AtEncoder().pcmd(cmd) == AtEncoder().pcmd(TiltCommand(1.0, -1.0, 0.5, -0.25))
+    assert AtEncoder().pcmd(TiltCommand(-0.0, -0.0)) == b"AT*PCMD=1,1,0,0,0,0\r"  # no -0.0
     with pytest.raises(ArdroneError):
-        PcmdCommand(hover=1)  # type: ignore[arg-type]
+        AtEncoder().pcmd(TiltCommand(hover=1))  # type: ignore[arg-type]
     with pytest.raises(ArdroneError):
         AtEncoder().pcmd("AT*PCMD")  # type: ignore[arg-type]
-
-
-@pytest.mark.parametrize(
-    ("twist", "expected"),
-    [
-        ((1.0, 0.0, 0.0, 0.0), PcmdCommand(pitch_cmd_norm=-1.0)),  # forward = nose down
-        ((0.0, 1.0, 0.0, 0.0), PcmdCommand(roll_cmd_norm=-1.0)),  # left = roll left
-        ((0.0, 0.0, 1.0, 0.0), PcmdCommand(gaz_cmd_norm=1.0)),  # up
-        ((0.0, 0.0, 0.0, 1.0), PcmdCommand(yaw_cmd_norm=-1.0)),  # CCW = AR.Drone -yaw
-        ((-0.5, -0.25, -0.2, -0.1), PcmdCommand(0.25, 0.5, -0.2, 0.1)),
-        ((3.0, -7.0, 2.0, -2.0), PcmdCommand(1.0, -1.0, 1.0, 1.0)),  # clamped
-    ],
-)
-def test_pcmd_from_body_twist(
-    twist: tuple[float, float, float, float], expected: PcmdCommand
-) -> None:
-    assert pcmd_from_body_twist(*twist) == expected
-
-
-def test_pcmd_from_zero_twist_has_no_negative_zero() -> None:
-    cmd = pcmd_from_body_twist(0.0, 0.0, 0.0, 0.0)
-    assert all(math.copysign(1.0, v) == 1.0 for v in (cmd.roll_cmd_norm, cmd.pitch_cmd_norm))
-    assert AtEncoder().pcmd(cmd) == b"AT*PCMD=1,1,0,0,0,0\r"
-    with pytest.raises(ArdroneError):
-        pcmd_from_body_twist(math.nan, 0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -262,7 +236,7 @@ def _many_commands(rng: np.random.Generator, count: int) -> list[bytes]:
     for _ in range(count):
         kind = int(rng.integers(0, 4))
         if kind == 0:
-            out.append(enc.pcmd(PcmdCommand(*rng.uniform(-1.0, 1.0, 4))))
+            out.append(enc.pcmd(TiltCommand(*rng.uniform(-1.0, 1.0, 4))))
         elif kind == 1:
             out.append(enc.takeoff())
         elif kind == 2:
@@ -320,14 +294,14 @@ def test_pack_datagrams_refuses(bad: list[bytes]) -> None:
 
 def test_decoder_round_trips_every_encoder_command() -> None:
     enc = AtEncoder()
-    cmd = PcmdCommand(0.1, -0.2, 0.3, -0.4)
+    cmd = TiltCommand(0.1, -0.2, 0.3, -0.4)
     f = (f32(0.1), f32(-0.2), f32(0.3), f32(-0.4))
     cases: list[tuple[bytes, object]] = [
         (enc.takeoff(), AtRef(1, 290718208)),
         (enc.land(), AtRef(2, 290717696)),
         (enc.emergency_toggle(), AtRef(3, 290717952)),
         (enc.pcmd(cmd), AtPcmd(4, 1, *f)),
-        (enc.pcmd(PcmdCommand(0.9, hover=True)), AtPcmd(5, 0, 0.0, 0.0, 0.0, 0.0)),
+        (enc.pcmd(TiltCommand(0.9, hover=True)), AtPcmd(5, 0, 0.0, 0.0, 0.0, 0.0)),
         (enc.pcmd_mag(cmd, 0.1, -0.2), AtPcmdMag(6, 1, *f, f[0], f[1])),
         (enc.ftrim(), AtFtrim(7)),
         (enc.calib(0), AtCalib(8, 0)),
@@ -357,15 +331,15 @@ def test_decoded_ref_and_pcmd_meaning() -> None:
     assert isinstance(takeoff, AtRef) and takeoff.fly and not takeoff.emergency
     assert isinstance(land, AtRef) and not land.fly and not land.emergency
     assert isinstance(emergency, AtRef) and emergency.emergency and not emergency.fly
-    [hover] = dec.feed(enc.pcmd(PcmdCommand(0.5, hover=True)))
-    assert isinstance(hover, AtPcmd) and hover.command == PCMD_HOVER
-    [moving] = dec.feed(enc.pcmd(PcmdCommand(0.5, -0.25, 1.0, -1.0)))
+    [hover] = dec.feed(enc.pcmd(TiltCommand(0.5, hover=True)))
+    assert isinstance(hover, AtPcmd) and hover.command == HOVER
+    [moving] = dec.feed(enc.pcmd(TiltCommand(0.5, -0.25, 1.0, -1.0)))
     assert isinstance(moving, AtPcmd)
-    assert moving.command == PcmdCommand(0.5, -0.25, 1.0, -1.0)
+    assert moving.command == TiltCommand(0.5, -0.25, 1.0, -1.0)
     # another client may send values beyond the limits: the drone saturates them
     [wild] = dec.feed(b"AT*PCMD=99,1,%d,0,0,0\r" % float_to_at_int(2.0))
     assert isinstance(wild, AtPcmd) and wild.roll_cmd_norm == 2.0
-    assert wild.command == PcmdCommand(roll_cmd_norm=1.0)
+    assert wild.command == TiltCommand(roll_cmd_norm=1.0)
 
 
 finite_norm = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
@@ -375,10 +349,10 @@ finite_norm = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
 def test_pcmd_round_trip_property(
     roll: float, pitch: float, gaz: float, yaw: float, hover: bool
 ) -> None:
-    cmd = PcmdCommand(roll, pitch, gaz, yaw, hover=hover)
+    cmd = TiltCommand(roll, pitch, gaz, yaw, hover=hover)
     [event] = AtDecoder().feed(AtEncoder().pcmd(cmd))
     assert isinstance(event, AtPcmd)
-    expected = PCMD_HOVER if hover else PcmdCommand(f32(roll), f32(pitch), f32(gaz), f32(yaw))
+    expected = HOVER if hover else TiltCommand(f32(roll), f32(pitch), f32(gaz), f32(yaw))
     assert event.command == expected
 
 
@@ -951,7 +925,7 @@ def test_fuzz_navdata_decoder() -> None:
 
 def _at_seeds() -> list[bytes]:
     enc = AtEncoder()
-    cmd = PcmdCommand(0.1, -0.2, 0.3, -0.4)
+    cmd = TiltCommand(0.1, -0.2, 0.3, -0.4)
     return [
         enc.takeoff() + enc.pcmd(cmd),
         enc.pcmd_mag(cmd, 0.5, 0.1) + enc.comwdg(),

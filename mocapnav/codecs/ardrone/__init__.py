@@ -12,7 +12,7 @@ little-endian: a 16-byte header, then options ``uint16 tag, uint16 size`` (size 
 
 Every failure on any input, local misuse or remote garbage, raises :class:`ArdroneError`.
 
-The package: :mod:`.common` (ports, limits, the error, argument checks, :class:`PcmdCommand`),
+The package: :mod:`.common` (ports, limits, the error, argument checks),
 :mod:`.at_encoder` (:class:`AtEncoder`, :func:`pack_datagrams`), :mod:`.at_decoder` (the
 :class:`AtCommand` events and :class:`AtDecoder`) and :mod:`.navdata` (navdata packets, their
 decoder, encoder and :class:`NavdataReceiver`). Import the names from here; the split into
@@ -43,18 +43,16 @@ from mocapnav.codecs.ardrone.common import (
     MAX_DATAGRAM_BYTES,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
-    PCMD_HOVER,
     REF_BASE,
     REF_EMERGENCY,
     REF_LAND,
     REF_TAKEOFF,
     ArdroneError,
-    PcmdCommand,
     at_int_to_float,
     float_to_at_int,
-    pcmd_from_body_twist,
 )
 from mocapnav.codecs.ardrone.navdata import (
+    NAVDATA_DEMO_KEY,
     NAVDATA_MAGIC,
     NAVDATA_MAGIC_ALT,
     NAVDATA_MAX_BYTES,
@@ -63,11 +61,16 @@ from mocapnav.codecs.ardrone.navdata import (
     NavdataDemo,
     NavdataPacket,
     NavdataReceiver,
+    control_state_of_mode,
     decode_navdata,
     encode_navdata,
+    mode_of_control_state,
 )
 
 __all__ = [
+    "NAVDATA_DEMO_KEY",
+    "control_state_of_mode",
+    "mode_of_control_state",
     "AT_PORT",
     "CTRL_MODE_ACK",
     "CTRL_MODE_CFG_GET",
@@ -77,7 +80,6 @@ __all__ = [
     "NAVDATA_MAX_BYTES",
     "NAVDATA_PORT",
     "NAVDATA_WAKEUP",
-    "PCMD_HOVER",
     "REF_BASE",
     "REF_EMERGENCY",
     "REF_LAND",
@@ -101,11 +103,9 @@ __all__ = [
     "NavdataDemo",
     "NavdataPacket",
     "NavdataReceiver",
-    "PcmdCommand",
     "at_int_to_float",
     "decode_navdata",
     "encode_navdata",
     "float_to_at_int",
     "pack_datagrams",
-    "pcmd_from_body_twist",
 ]

@@ -17,13 +17,12 @@ from mocapnav.codecs.ardrone.common import (
     _REF_FLY_BIT,
     _UINT32_MAX,
     MAX_DATAGRAM_BYTES,
-    PCMD_HOVER,
     ArdroneError,
-    PcmdCommand,
     _as_bytes,
     _clamp_norm,
     at_int_to_float,
 )
+from mocapnav.core.tilt import HOVER, TiltCommand
 
 # ---------------------------------------------------------------------------------------------
 # AT command decoder (the drone's side)
@@ -62,7 +61,7 @@ class AtPcmd(AtCommand):
     yaw_cmd_norm: float
 
     @property
-    def command(self) -> PcmdCommand:
+    def command(self) -> TiltCommand:
         """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
         return _pcmd_meaning(self.flag, self)
 
@@ -80,15 +79,15 @@ class AtPcmdMag(AtCommand):
     psi_accuracy_norm: float
 
     @property
-    def command(self) -> PcmdCommand:
+    def command(self) -> TiltCommand:
         """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
         return _pcmd_meaning(self.flag, self)
 
 
-def _pcmd_meaning(flag: int, event: AtPcmd | AtPcmdMag) -> PcmdCommand:
+def _pcmd_meaning(flag: int, event: AtPcmd | AtPcmdMag) -> TiltCommand:
     if not flag & _PCMD_FLAG_PROGRESSIVE:
-        return PCMD_HOVER
-    return PcmdCommand(
+        return HOVER
+    return TiltCommand(
         roll_cmd_norm=_clamp_norm(event.roll_cmd_norm, "roll"),
         pitch_cmd_norm=_clamp_norm(event.pitch_cmd_norm, "pitch"),
         gaz_cmd_norm=_clamp_norm(event.gaz_cmd_norm, "gaz"),

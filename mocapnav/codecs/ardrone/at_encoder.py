@@ -20,11 +20,11 @@ from mocapnav.codecs.ardrone.common import (
     MAX_DATAGRAM_BYTES,
     REF_BASE,
     ArdroneError,
-    PcmdCommand,
     _int_in,
     _norm,
     float_to_at_int,
 )
+from mocapnav.core.tilt import TiltCommand
 
 # ---------------------------------------------------------------------------------------------
 # AT command encoder
@@ -44,6 +44,9 @@ def _quoted(value: object, what: str) -> str:
             f"an AT string (quotes and control characters end the command), got {value!r}"
         )
     return f'"{value}"'
+
+
+_PCMD_VALUES = ("roll_cmd_norm", "pitch_cmd_norm", "gaz_cmd_norm", "yaw_cmd_norm")
 
 
 class AtEncoder:
@@ -98,13 +101,13 @@ class AtEncoder:
         landed."""
         return self.ref(fly=False, emergency=True)
 
-    def pcmd(self, cmd: PcmdCommand) -> bytes:
+    def pcmd(self, cmd: TiltCommand) -> bytes:
         """``AT*PCMD=seq,flag,roll,pitch,gaz,yaw``; zeros and flag 0 when ``cmd.hover``."""
         return self._emit("PCMD", self._pcmd_args(cmd, absolute=False))
 
     def pcmd_mag(
         self,
-        cmd: PcmdCommand,
+        cmd: TiltCommand,
         psi_norm: float,
         psi_accuracy_norm: float,
         *,
@@ -122,13 +125,15 @@ class AtEncoder:
         return self._emit("PCMD_MAG", args)
 
     @staticmethod
-    def _pcmd_args(cmd: PcmdCommand, *, absolute: bool) -> list[str]:
-        if not isinstance(cmd, PcmdCommand):
-            raise ArdroneError(f"expected a PcmdCommand, got {type(cmd).__name__}")
+    def _pcmd_args(cmd: TiltCommand, *, absolute: bool) -> list[str]:
+        if not isinstance(cmd, TiltCommand):
+            raise ArdroneError(f"expected a TiltCommand, got {type(cmd).__name__}")
+        if not isinstance(cmd.hover, bool):
+            raise ArdroneError(f"hover: expected a bool, got {type(cmd.hover).__name__}")
+        values = [_norm(getattr(cmd, name), name) for name in _PCMD_VALUES]
         if cmd.hover:
             return ["0", "0", "0", "0", "0"]
         flag = _PCMD_FLAG_PROGRESSIVE | (_PCMD_FLAG_ABSOLUTE if absolute else 0)
-        values = (cmd.roll_cmd_norm, cmd.pitch_cmd_norm, cmd.gaz_cmd_norm, cmd.yaw_cmd_norm)
         return [str(flag)] + [str(float_to_at_int(v)) for v in values]
 
     def ftrim(self) -> bytes:

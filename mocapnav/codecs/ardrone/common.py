@@ -1,8 +1,9 @@
-"""AR.Drone 2.0 codec, shared part: ports, limits, the error, argument checks, PCMD values.
+"""AR.Drone 2.0 codec, shared part: ports, limits, the error, argument checks.
 
 Everything both directions need lives here: the UDP ports and size limits, the ``AT*REF`` and
 ``AT*PCMD`` bit fields, :class:`ArdroneError`, the checks that turn any bad argument into that
-error, the float-as-int32 spelling of AT float arguments, and :class:`PcmdCommand`.
+error, and the float-as-int32 spelling of AT float arguments. A PCMD's values are
+:class:`mocapnav.core.tilt.TiltCommand` (the velocity loop makes them, the encoder checks them).
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import math
 import numbers
 import struct
-from dataclasses import dataclass
 
 from mocapnav.errors import CodecError
 
@@ -94,54 +94,8 @@ def at_int_to_float(value: int) -> float:
     return struct.unpack("<f", struct.pack("<I", i & _UINT32_MAX))[0]
 
 
-@dataclass(frozen=True, slots=True)
-class PcmdCommand:
-    """One progressive command, each value a fraction in [-1, 1] of the drone's limit.
-
-    roll: -left / +right, of ``euler_angle_max``; pitch: -forward (nose down) / +back, of
-    ``euler_angle_max``; gaz: +up, of ``control_vz_max``; yaw: +clockwise seen from above, of
-    ``control_yaw``. ``hover=True`` asks for the drone's own optical-flow hover (flag 0): the
-    values are then ignored and sent as zeros. ``hover=False`` with zeros means zero tilt, and
-    the drone drifts. Non-finite or out-of-range values raise :class:`ArdroneError`.
-    """
-
-    roll_cmd_norm: float = 0.0
-    pitch_cmd_norm: float = 0.0
-    gaz_cmd_norm: float = 0.0
-    yaw_cmd_norm: float = 0.0
-    hover: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("roll_cmd_norm", "pitch_cmd_norm", "gaz_cmd_norm", "yaw_cmd_norm"):
-            object.__setattr__(self, name, _norm(getattr(self, name), name))
-        if not isinstance(self.hover, bool):
-            raise ArdroneError(f"hover: expected a bool, got {type(self.hover).__name__}")
-
-
-PCMD_HOVER = PcmdCommand(hover=True)
-
-
 def _clamp_norm(value: object, what: str) -> float:
     return min(1.0, max(-1.0, _finite_real(value, what)))
-
-
-def pcmd_from_body_twist(
-    vx_b_frac: float, vy_b_frac: float, vz_b_frac: float, yaw_rate_b_frac: float
-) -> PcmdCommand:
-    """Map a REP-103 body twist, given as fractions of the drone's limits, to AR.Drone signs.
-
-    Body frame: x forward, y left, z up, yaw rate counter-clockwise from above. As the
-    ardrone_autonomy ROS driver does: roll = -v_y, pitch = -v_x, gaz = v_z, yaw = -yaw_rate.
-    Each result is clamped to [-1, 1]; a non-finite input raises :class:`ArdroneError`. The
-    result has ``hover=False`` (the values are used, even when all zero).
-    """
-    return PcmdCommand(
-        roll_cmd_norm=-_clamp_norm(vy_b_frac, "vy_b_frac"),
-        pitch_cmd_norm=-_clamp_norm(vx_b_frac, "vx_b_frac"),
-        gaz_cmd_norm=_clamp_norm(vz_b_frac, "vz_b_frac"),
-        yaw_cmd_norm=-_clamp_norm(yaw_rate_b_frac, "yaw_rate_b_frac"),
-        hover=False,
-    )
 
 
 def _as_bytes(data: object, what: str) -> bytes:

@@ -22,6 +22,7 @@ from mocapnav.codecs.ardrone.common import (
     _finite_real,
     _int_in,
 )
+from mocapnav.core.types import DroneMode
 
 # ---------------------------------------------------------------------------------------------
 # Navdata
@@ -67,6 +68,31 @@ class ControlState(IntEnum):
     GOTO_FIX = 7
     LANDING = 8
     LOOPING = 9
+
+
+NAVDATA_DEMO_KEY = "general:navdata_demo"
+"""The configuration key that switches navdata from bootstrap to the demo option."""
+
+_MODE_OF_STATE: dict[ControlState, DroneMode] = {
+    ControlState.LANDED: DroneMode.LANDED,
+    ControlState.TAKING_OFF: DroneMode.TAKING_OFF,
+    ControlState.FLYING: DroneMode.FLYING,
+    ControlState.HOVERING: DroneMode.HOVERING,
+    ControlState.LANDING: DroneMode.LANDING,
+}
+_STATE_OF_MODE = {mode: state for state, mode in _MODE_OF_STATE.items()}
+
+
+def mode_of_control_state(state: int) -> DroneMode:
+    """The vehicle mode a demo option's control state means (UNKNOWN for the states mocapnav
+    does not fly in)."""
+    return _MODE_OF_STATE.get(state, DroneMode.UNKNOWN)  # type: ignore[call-overload]
+
+
+def control_state_of_mode(mode: DroneMode) -> ControlState:
+    """The control state a drone in ``mode`` reports; EMERGENCY (motors stopped) reports
+    DEFAULT, the state word's emergency bit says why."""
+    return _STATE_OF_MODE.get(mode, ControlState.DEFAULT)
 
 
 @dataclass(frozen=True, slots=True)

@@ -29,6 +29,7 @@ from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     CTRL_MODE_ACK,
+    NAVDATA_DEMO_KEY,
     NAVDATA_PORT,
     ArdroneError,
     AtCommand,
@@ -39,13 +40,12 @@ from mocapnav.codecs.ardrone import (
     AtPcmd,
     AtPcmdMag,
     AtRef,
-    ControlState,
     DroneStateBit,
     NavdataDemo,
     NavdataPacket,
+    control_state_of_mode,
     encode_navdata,
 )
-from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.peer import SimPeer
@@ -68,18 +68,6 @@ CLIENT_TIMEOUT_S = 2.0
 
 BATTERY_LOW_PCT = 20.0
 """Below this the drone raises the battery-low state bit."""
-
-NAVDATA_DEMO_KEY = "general:navdata_demo"
-
-_STATE_OF_MODE: dict[DroneMode, ControlState] = {
-    DroneMode.LANDED: ControlState.LANDED,
-    DroneMode.TAKING_OFF: ControlState.TAKING_OFF,
-    DroneMode.FLYING: ControlState.FLYING,
-    DroneMode.HOVERING: ControlState.HOVERING,
-    DroneMode.LANDING: ControlState.LANDING,
-}
-# EMERGENCY (motors stopped) reports ControlState.DEFAULT; the state word's bit 31 says why.
-
 
 class NavdataStream(enum.Enum):
     """What the drone is sending on its navdata port."""
@@ -188,9 +176,7 @@ class ArdroneEndpoint:
             case AtRef():
                 self._on_ref(command)
             case AtPcmd() | AtPcmdMag():
-                c = command.command
-                self.peer.receive_pcmd(TiltCommand(c.roll_cmd_norm, c.pitch_cmd_norm,
-                                                   c.gaz_cmd_norm, c.yaw_cmd_norm, c.hover))
+                self.peer.receive_pcmd(command.command)
             case AtConfig(key=key, value=value):
                 self.stats.config[key] = value
                 if key == NAVDATA_DEMO_KEY:
@@ -294,7 +280,7 @@ class ArdroneEndpoint:
         what the drone's optical flow measures (biased, noisy), not the truth."""
         v_fwd, v_left, _ = vehicle.measured_velocity_b()
         return NavdataDemo(
-            ctrl_state=_STATE_OF_MODE.get(vehicle.mode, ControlState.DEFAULT),
+            ctrl_state=control_state_of_mode(vehicle.mode),
             ctrl_minor=0,
             battery_pct=round(min(100.0, max(0.0, vehicle.battery_pct))),
             theta_rad=-vehicle.pitch_fwd_rad,

@@ -134,8 +134,8 @@ class ArdroneVehicle(VehicleModel):
             self.mode = DroneMode.HOVERING
         else:
             onboard = False
-            vz_ref = cmd.gaz * p.vz_max_mps
-            r_ref = -cmd.yaw * p.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
+            vz_ref = cmd.gaz_cmd_norm * p.vz_max_mps
+            r_ref = -cmd.yaw_cmd_norm * p.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
             self.mode = DroneMode.FLYING
         if onboard:
             vbx, vby = self.v_body()
@@ -145,8 +145,8 @@ class ArdroneVehicle(VehicleModel):
             fwd_ref = _clamp(-math.atan(ex / k), p.tilt_max_rad)
             left_ref = _clamp(-math.atan(ey / k), p.tilt_max_rad)
         else:
-            fwd_ref = -cmd.pitch * p.tilt_max_rad
-            left_ref = -cmd.roll * p.tilt_max_rad
+            fwd_ref = -cmd.pitch_cmd_norm * p.tilt_max_rad
+            left_ref = -cmd.roll_cmd_norm * p.tilt_max_rad
         if self.z_w_m >= p.altitude_max_m and vz_ref > 0.0:
             vz_ref = 0.0
         self.pitch_fwd_rad += (fwd_ref - self.pitch_fwd_rad) * dt / p.tau_tilt_s
