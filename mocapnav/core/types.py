@@ -23,10 +23,11 @@ class BodyPose:
 
 @dataclass(frozen=True, slots=True)
 class MocapFrame:
-    """A mocap frame: capture time on the daemon's clock (seconds) and the bodies seen."""
+    """A mocap frame: capture time on the daemon's clock (seconds), the mocap system's frame
+    counter, and the bodies seen."""
 
     t_s: float
-    frame: int
+    frame_number: int
     bodies: tuple[BodyPose, ...]
 
     def body(self, name: str) -> BodyPose | None:

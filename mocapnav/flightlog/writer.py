@@ -242,7 +242,7 @@ def encode_payload(payload: Any) -> bytes:
 # -- payloads of the core types -----------------------------------------------------------------
 
 def frame_payload(frame: MocapFrame) -> dict[str, Any]:
-    return {"frame": frame.frame, "bodies": [
+    return {"frame": frame.frame_number, "bodies": [
         {"name": b.name, "p_w_m": b.p_w_m, "q_wb_xyzw": b.q_wb_xyzw, "yaw_w_rad": b.yaw_w_rad,
          "tracking_valid": b.tracking_valid} for b in frame.bodies]}
 

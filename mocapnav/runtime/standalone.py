@@ -42,13 +42,13 @@ def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:
     for b in frame.bodies:
         if as_json:
             out.append(json.dumps({
-                "name": b.name, "id": b.id, "frame": frame.frame, "t_s": round(frame.t_s, 6),
+                "name": b.name, "id": b.id, "frame": frame.frame_number, "t_s": round(frame.t_s, 6),
                 "p_w_m": [round(v, 6) for v in b.p_w_m],
                 "q_wb_xyzw": [round(v, 7) for v in b.q_wb_xyzw],
                 "yaw_w_rad": round(b.yaw_w_rad, 6), "tracking_valid": b.tracking_valid}))
         else:
             x, y, z = b.p_w_m
-            out.append(f"{frame.t_s:10.4f}  frame {frame.frame:8d}  {b.name:<16} id {b.id:3d}  "
+            out.append(f"{frame.t_s:10.4f}  frame {frame.frame_number:8d}  {b.name:<16} id {b.id:3d}  "
                        f"p_w ({x:+.4f}, {y:+.4f}, {z:+.4f}) m  "
                        f"yaw {math.degrees(b.yaw_w_rad):+7.2f} deg  "
                        f"{'tracked' if b.tracking_valid else 'NOT TRACKED'}")

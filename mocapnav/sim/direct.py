@@ -28,7 +28,7 @@ class SimMocapSource(MocapSource):
     async def run(self, out: Mailbox[MocapFrame]) -> None:
         def deliver(frame: SimFrame, t_capture_clock_s: float) -> None:
             self.stats.frames += 1
-            out.put(MocapFrame(t_capture_clock_s, frame.frame, frame.bodies))
+            out.put(MocapFrame(t_capture_clock_s, frame.frame_number, frame.bodies))
 
         self.peer.subscribe(deliver)
         await asyncio.Event().wait()  # frames arrive through the callback until cancelled

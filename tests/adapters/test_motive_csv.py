@@ -202,7 +202,7 @@ def test_replayed_poses_match_the_csv_in_the_z_up_world() -> None:
     checked = 0
     for (t_put, frame), row in zip(log, ref, strict=True):
         t_k = float(row[1])
-        assert frame.frame == int(row[0])
+        assert frame.frame_number == int(row[0])
         assert frame.t_s == pytest.approx(start + t_k, abs=1e-9)
         assert t_put == pytest.approx(frame.t_s, abs=1e-9)  # delivered at its capture time
         for name, first, body_id in (("drone", 2, 1), ("box", 10, 2)):
@@ -234,7 +234,7 @@ def test_up_axis_z_keeps_the_exported_axes() -> None:
 
 def test_streaming_follows_the_take_times_from_the_first_exported_frame() -> None:
     src, log, start = replay("range_100hz.csv")
-    assert [f.frame for _, f in log] == list(range(200, 210))
+    assert [f.frame_number for _, f in log] == list(range(200, 210))
     # frame 200 was recorded at 2.00 s of the take: it is delivered at once, the rest at 100 Hz
     np.testing.assert_allclose([t - start for t, _ in log], np.arange(10) * 0.01, atol=1e-9)
     np.testing.assert_allclose(np.diff([f.t_s for _, f in log]), 0.01, atol=1e-9)
@@ -261,7 +261,7 @@ def test_streaming_follows_irregular_times_not_the_nominal_rate(tmp_path: Path) 
 
 def test_loop_replays_with_increasing_times_and_frame_numbers() -> None:
     src, log, start = replay("range_100hz.csv", loop=True, stop_after_s=0.255)
-    frames = [f.frame for _, f in log]
+    frames = [f.frame_number for _, f in log]
     assert frames == list(range(200, 226))          # 2.5 plays: 200..209, 210..219, 220..225
     np.testing.assert_allclose([f.t_s - start for _, f in log], np.arange(26) * 0.01, atol=1e-9)
     assert src.passes == 2 and not src.finished.is_set()
@@ -281,7 +281,7 @@ def test_a_late_replay_skips_overtaken_frames_instead_of_bursting() -> None:
     src, log = run_virtual(main)  # type: ignore[misc]
     # at 35 ms frames 201 (10 ms) and 202 (20 ms) are overtaken by 203 (30 ms): only 203 goes,
     # stamped with its capture time
-    assert [f.frame for _, f in log] == [200, 203, *range(204, 210)]
+    assert [f.frame_number for _, f in log] == [200, 203, *range(204, 210)]
     assert log[1][0] == pytest.approx(0.035) and log[1][1].t_s == pytest.approx(0.03)
     assert src.skipped == 2 and src.stats.frames == 8
 

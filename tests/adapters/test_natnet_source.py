@@ -251,7 +251,7 @@ async def test_real_motive_session_over_sockets() -> None:
         await stop(*tasks)
     st = source.stats
     assert (st.frames, st.malformed, st.foreign, st.early) == (len(FRAMES), 0, 0, 0)
-    numbers = [f.frame for f in out.frames]
+    numbers = [f.frame_number for f in out.frames]
     assert numbers == list(range(162734, 162734 + len(FRAMES)))
 
     first = out.frames[0]
@@ -292,7 +292,7 @@ async def test_datagrams_from_other_addresses_are_ignored_and_counted(make) -> N
     finally:
         intruder.close()
         await stop(*tasks)
-    assert source.stats.foreign == 7 and out.frames[0].frame == 162734
+    assert source.stats.foreign == 7 and out.frames[0].frame_number == 162734
 
 
 def _mutations(n: int, seed: int) -> list[bytes]:
@@ -337,7 +337,7 @@ async def test_malformed_datagrams_are_counted_and_never_crash(make) -> None:
         assert source.state is SourceState.STREAMING and source.body_ids == {"RaceQuad": 2}
         before = len(out.frames)
         await feed(server, source, [FRAMES[3]])
-        assert len(out.frames) == before + 1 and out.frames[-1].frame == 162737
+        assert len(out.frames) == before + 1 and out.frames[-1].frame_number == 162737
         assert out.frames[-1].bodies[0].p_w_m == pytest.approx((0.17444, 0.73431, 1.44713),
                                                                abs=2e-5)
     finally:
@@ -363,7 +363,7 @@ def test_frames_before_the_model_are_counted_early() -> None:
         await until(lambda: len(out.frames) == 1, 1.0)
         await stop(t, s)
         assert source.stats.early == 1 and source.stats.malformed == 0
-        assert out.frames[0].frame == 162735
+        assert out.frames[0].frame_number == 162735
 
     run_virtual(main)
 
@@ -462,7 +462,7 @@ def test_a_silent_server_is_reconnected() -> None:
         await until(lambda: source.state is SourceState.STREAMING, 2.0)
         assert source.stats.sessions == 2 and source.stats.connects >= 2
         await feed(server, source, FRAMES[3:4])
-        assert out.frames[-1].frame == 162737
+        assert out.frames[-1].frame_number == 162737
         await stop(*tasks)
 
     run_virtual(main)
@@ -499,7 +499,7 @@ def test_disconnect_by_timeout_reconnects() -> None:
         assert source.stats.timeouts == 0
         assert sum(isinstance(e, N.Connect) for e in server.received) == 2
         await feed(server, source, FRAMES[:1])
-        assert [f.frame for f in out.frames] == [162734]
+        assert [f.frame_number for f in out.frames] == [162734]
         await stop(*tasks)
 
     run_virtual(main)
@@ -535,7 +535,7 @@ async def sim_served(net: Network, version: tuple[int, int], up_axis: str = "y")
     clock = Clock()
     peer = SimPeer(Simulator(SCENARIO, np.random.default_rng(4)), clock)
     sim_frames: dict[int, SimFrame] = {}
-    peer.subscribe(lambda f, t: sim_frames.__setitem__(f.frame, f))
+    peer.subscribe(lambda f, t: sim_frames.__setitem__(f.frame_number, f))
     ep = RecordingEndpoint(peer, net, command_port=1510, version=version, up_axis=up_axis)
     await ep.start()
     return clock, peer, ep, sim_frames
@@ -559,7 +559,7 @@ def test_endpoint_round_trip_gives_the_simulators_poses(version, up_axis) -> Non
         truth = peer.sim.truth
         modes = set()
         for f in out.frames:
-            sf = sim_frames[f.frame]
+            sf = sim_frames[f.frame_number]
             assert f.t_s == pytest.approx(peer.to_clock_s(sf.t_capture_s), abs=2e-6)
             assert [b.name for b in f.bodies] == [b.name for b in sf.bodies]
             for b, s in zip(f.bodies, sf.bodies):
@@ -568,7 +568,7 @@ def test_endpoint_round_trip_gives_the_simulators_poses(version, up_axis) -> Non
                 np.testing.assert_allclose(rotation(b.q_wb_xyzw), rotation(s.q_wb_xyzw),
                                            atol=1e-6)
                 assert wrap_to_pi(b.yaw_w_rad - s.yaw_w_rad) == pytest.approx(0.0, abs=1e-5)
-            ts = truth[f.frame - 1]
+            ts = truth[f.frame_number - 1]
             quad = f.body("quad")
             if quad is None:
                 modes.add("absent")

@@ -164,7 +164,7 @@ async def test_real_capture_spin0_yaw_follows_report_times() -> None:
         server.close()
     assert len(rec.frames) == len(expected) == src.stats.frames
     assert (src.stats.malformed, src.stats.ignored, src.stats.sessions) == (0, 0, 1)
-    assert [f.frame for f in rec.frames] == list(range(1, len(expected) + 1))
+    assert [f.frame_number for f in rec.frames] == list(range(1, len(expected) + 1))
     for f, rep, t_put in zip(rec.frames, expected, rec.put_s):
         (body,) = f.bodies
         assert body.name == "Spin0" and body.tracking_valid
@@ -385,7 +385,7 @@ def test_a_session_that_delivered_resets_the_backoff() -> None:
     assert np.diff(attempts) == pytest.approx([0.5] * 6, abs=1e-9)
     assert len(rec.frames) >= 6
     assert rec.frames[0].bodies[0].p_w_m == (1.0, -3.0, 2.0)   # Y-up by default
-    assert [f.frame for f in rec.frames] == list(range(1, len(rec.frames) + 1))
+    assert [f.frame_number for f in rec.frames] == list(range(1, len(rec.frames) + 1))
 
 
 def _valid_prefix() -> bytes:

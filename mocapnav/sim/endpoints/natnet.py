@@ -180,7 +180,7 @@ class NatNetServerEndpoint:
         t_tx = max(frame.t_deliver_s, self.peer.sim_time_s())
         t_rx = frame.t_capture_s + CAMERA_LATENCY_SHARE * (t_tx - frame.t_capture_s)
         bodies = tuple(rb for b in frame.bodies if (rb := self._rigid_body(b)) is not None)
-        wire = N.Frame(frame.frame, bodies, timestamp_s=frame.t_capture_s,
+        wire = N.Frame(frame.frame_number, bodies, timestamp_s=frame.t_capture_s,
                        mid_exposure_ticks=self._ticks(frame.t_capture_s),
                        data_received_ticks=self._ticks(t_rx),
                        transmit_ticks=self._ticks(t_tx))

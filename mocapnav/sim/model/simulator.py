@@ -50,7 +50,7 @@ class SimFrame:
     """One mocap frame as the simulated cameras saw it (world Z-up; the wire codecs convert
     to the mocap's native frame). ``t_deliver_s`` = capture + latency."""
 
-    frame: int
+    frame_number: int
     t_capture_s: float
     t_deliver_s: float
     bodies: tuple[BodyPose, ...]
