@@ -6,7 +6,9 @@ a user config may override any subset of keys. Units are in the key names.
 
 from __future__ import annotations
 
+import ipaddress
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -14,18 +16,55 @@ from typing import Any, Literal
 import yaml
 
 from mocapnav.core.avoidance import AvoidanceParams
-from mocapnav.core.checked import Checked, num
+from mocapnav.core.checked import (
+    ACCEL_MAX_MPS2,
+    DAY_S,
+    DELAY_MAX_S,
+    GAIN_MAX,
+    LENGTH_MAX_M,
+    PERIOD_MIN_S,
+    RATE_MAX_RADPS,
+    ROOM_Z_M,
+    SEED_MAX,
+    SIGMA_MIN,
+    SPEED_MAX_MPS,
+    SPEED_MIN_MPS,
+    Checked,
+    num,
+    oversized_integer,
+    valid,
+)
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.pid import PidGains
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
-from mocapnav.schema import Builder
+from mocapnav.schema import Builder, join_path
+
+MAX_DEPTH = 32
+"""The deepest nesting of lists and mappings a YAML file may have (ours need 4): deeper is
+refused before Python's recursion limit is anywhere near."""
+
+MAX_INT_CHARS = 100
+"""An integer literal longer than this is refused by the reader itself (Python's ``int()``
+refuses beyond 4300 digits); shorter ones are vetted with the rest of the numbers."""
 
 
 @dataclass(frozen=True, slots=True)
 class DroneConfig(Checked):
     rigid_body: str = "drone"
-    hull_radius_m: float = num(0.3, ge=0)
+    hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+
+
+def _multicast_problem(group: str | None) -> str | None:
+    """None for None (unicast) or an IPv4 multicast address (224.0.0.0/4), else why not."""
+    if group is None:
+        return None
+    try:
+        ok = ipaddress.IPv4Address(group).is_multicast
+    except ValueError:
+        ok = False
+    return None if ok else (f"expected an IPv4 multicast address (224.0.0.0 to "
+                            f"239.255.255.255) or null, got {group!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,20 +72,23 @@ class MocapConfig(Checked):
     """How the mocap system streams: Motive's default is Y-up (converted to Z-up on receipt)."""
 
     up_axis: Literal["y", "z"] = "y"
-    natnet_multicast_group: str | None = None   # e.g. 239.255.42.99 (Motive's); None: unicast
+    # e.g. 239.255.42.99 (Motive's); None: unicast
+    natnet_multicast_group: str | None = valid(None, _multicast_problem)
     natnet_data_port: int = num(1511, gt=0, lt=65536)
 
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig(Checked):
-    accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), gt=0)
-    accel_noise_yaw_radps2: float = num(0.5, gt=0)
-    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), gt=0)
-    meas_sigma_yaw_rad: float = num(0.01, gt=0)
-    coast_period_s: float = num(0.03, gt=0)
-    max_coast_s: float = num(3.0, gt=0)
+    accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), ge=SIGMA_MIN,
+                                                            le=ACCEL_MAX_MPS2)
+    accel_noise_yaw_radps2: float = num(0.5, ge=SIGMA_MIN, le=ACCEL_MAX_MPS2)
+    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), ge=SIGMA_MIN,
+                                                       le=LENGTH_MAX_M)
+    meas_sigma_yaw_rad: float = num(0.01, ge=SIGMA_MIN, le=math.pi)
+    coast_period_s: float = num(0.03, ge=PERIOD_MIN_S, le=DAY_S)
+    max_coast_s: float = num(3.0, gt=0, le=DAY_S)
     fuse_vehicle_velocity: bool = True
-    vehicle_velocity_sigma_mps: float = num(0.05, gt=0)
+    vehicle_velocity_sigma_mps: float = num(0.05, ge=SIGMA_MIN, le=SPEED_MAX_MPS)
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(
@@ -60,11 +102,11 @@ class EstimatorConfig(Checked):
 class LinearAxisGains(Checked):
     """Position axis: error in m -> velocity in m/s."""
 
-    kp_per_s: float = num(1.5, ge=0)
-    ki_per_s2: float = num(0.5, ge=0)
-    kd: float = num(0.0, ge=0)
-    i_max_mps: float = num(0.2, ge=0)
-    out_max_mps: float = num(0.5, gt=0)
+    kp_per_s: float = num(1.5, ge=0, le=GAIN_MAX)
+    ki_per_s2: float = num(0.5, ge=0, le=GAIN_MAX)
+    kd: float = num(0.0, ge=0, le=GAIN_MAX)
+    i_max_mps: float = num(0.2, ge=0, le=SPEED_MAX_MPS)
+    out_max_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
 
     def gains(self) -> PidGains:
         return PidGains(self.kp_per_s, self.ki_per_s2, self.kd, self.i_max_mps,
@@ -75,11 +117,11 @@ class LinearAxisGains(Checked):
 class YawAxisGains(Checked):
     """Yaw axis: error in rad -> yaw rate in rad/s."""
 
-    kp_per_s: float = num(1.5, ge=0)
-    ki_per_s2: float = num(0.0, ge=0)
-    kd: float = num(0.0, ge=0)
-    i_max_radps: float = num(0.1, ge=0)
-    out_max_radps: float = num(1.0, gt=0)
+    kp_per_s: float = num(1.5, ge=0, le=GAIN_MAX)
+    ki_per_s2: float = num(0.0, ge=0, le=GAIN_MAX)
+    kd: float = num(0.0, ge=0, le=GAIN_MAX)
+    i_max_radps: float = num(0.1, ge=0, le=RATE_MAX_RADPS)
+    out_max_radps: float = num(1.0, gt=0, le=RATE_MAX_RADPS)
 
     def gains(self) -> PidGains:
         return PidGains(self.kp_per_s, self.ki_per_s2, self.kd, self.i_max_radps,
@@ -97,66 +139,66 @@ class ControllerConfig:
 
 @dataclass(frozen=True, slots=True)
 class NavigatorConfig(Checked):
-    position_tolerance_m: float = num(0.20, gt=0)
+    position_tolerance_m: float = num(0.20, gt=0, le=LENGTH_MAX_M)
     yaw_tolerance_deg: float = num(8.6, gt=0, le=180)
-    nominal_speed_mps: float = num(0.2, gt=0)
-    timeout_margin_s: float = num(30.0, ge=0)
-    takeoff_timeout_s: float = num(15.0, gt=0)
-    landing_timeout_s: float = num(15.0, gt=0)
-    first_pose_timeout_s: float = num(5.0, gt=0)
+    nominal_speed_mps: float = num(0.2, ge=SPEED_MIN_MPS, le=SPEED_MAX_MPS)
+    timeout_margin_s: float = num(30.0, ge=0, le=DAY_S)
+    takeoff_timeout_s: float = num(15.0, gt=0, le=DAY_S)
+    landing_timeout_s: float = num(15.0, gt=0, le=DAY_S)
+    first_pose_timeout_s: float = num(5.0, gt=0, le=DAY_S)
 
 
 @dataclass(frozen=True, slots=True)
 class VehicleParams(Checked):
     """AR.Drone model constants (simulator-model.md); SI units in the names."""
 
-    tilt_max_rad: float = num(0.209, gt=0)
-    vz_max_mps: float = num(0.7, gt=0)
-    yaw_rate_max_radps: float = num(1.75, gt=0)
-    tau_tilt_s: float = num(0.10, gt=0)
-    tau_vz_s: float = num(0.71, gt=0)
-    tau_yaw_s: float = num(0.10, gt=0)
-    drag_per_s: float = num(0.58, ge=0)
-    command_delay_s: float = num(0.10, ge=0)
-    hover_brake_s: float = num(0.5, gt=0)
-    hover_bias_mps: float = num(0.03, ge=0)
-    hover_bias_period_s: float = num(5.0, gt=0)
-    hover_noise_mps: float = num(0.05, ge=0)
-    takeoff_altitude_m: float = num(0.8, gt=0)
-    land_speed_mps: float = num(0.5, gt=0)
-    altitude_max_m: float = num(3.0, gt=0)
-    link_timeout_s: float = num(2.0, gt=0)
-    battery_drain_pct_per_s: float = num(0.083333, ge=0)   # about 20 minutes of flight
-    substep_s: float = num(0.001, gt=0)
+    tilt_max_rad: float = num(0.209, gt=0, lt=math.pi / 2)
+    vz_max_mps: float = num(0.7, gt=0, le=SPEED_MAX_MPS)
+    yaw_rate_max_radps: float = num(1.75, gt=0, le=RATE_MAX_RADPS)
+    tau_tilt_s: float = num(0.10, ge=PERIOD_MIN_S, le=DAY_S)
+    tau_vz_s: float = num(0.71, ge=PERIOD_MIN_S, le=DAY_S)
+    tau_yaw_s: float = num(0.10, ge=PERIOD_MIN_S, le=DAY_S)
+    drag_per_s: float = num(0.58, ge=0, le=GAIN_MAX)
+    command_delay_s: float = num(0.10, ge=0, le=DELAY_MAX_S)
+    hover_brake_s: float = num(0.5, ge=PERIOD_MIN_S, le=DAY_S)
+    hover_bias_mps: float = num(0.03, ge=0, le=SPEED_MAX_MPS)
+    hover_bias_period_s: float = num(5.0, ge=PERIOD_MIN_S, le=DAY_S)
+    hover_noise_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
+    takeoff_altitude_m: float = num(0.8, gt=0, le=ROOM_Z_M)
+    land_speed_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
+    altitude_max_m: float = num(3.0, gt=0, le=ROOM_Z_M)
+    link_timeout_s: float = num(2.0, gt=0, le=DAY_S)
+    battery_drain_pct_per_s: float = num(0.083333, ge=0, le=100)   # about 20 minutes of flight
+    substep_s: float = num(0.001, ge=PERIOD_MIN_S, le=DAY_S)
 
 
 @dataclass(frozen=True, slots=True)
 class MocapParams(Checked):
     rate_hz: float = num(120.0, ge=100, le=360)
-    latency_s: float = num(0.005, ge=0)
-    latency_jitter_s: float = num(0.001, ge=0)
-    pos_noise_m: float = num(0.00015, ge=0)
-    pos_bias_sigma_m: float = num(0.0001, ge=0)
-    pos_bias_tau_s: float = num(1.0, gt=0)
-    yaw_noise_rad: float = num(0.001, ge=0)
+    latency_s: float = num(0.005, ge=0, le=DELAY_MAX_S)
+    latency_jitter_s: float = num(0.001, ge=0, le=DELAY_MAX_S)
+    pos_noise_m: float = num(0.00015, ge=0, le=LENGTH_MAX_M)
+    pos_bias_sigma_m: float = num(0.0001, ge=0, le=LENGTH_MAX_M)
+    pos_bias_tau_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
+    yaw_noise_rad: float = num(0.001, ge=0, le=math.pi)
     burst_p_lose: float = num(0.0, ge=0, le=1)      # random occlusion chain, per frame (0: off)
     burst_p_recover: float = num(0.2, gt=0, le=1)
     outlier_p: float = num(0.0, ge=0, le=1)         # rare jumps per frame (0: off)
-    outlier_m: float = num(0.5, ge=0)
+    outlier_m: float = num(0.5, ge=0, le=LENGTH_MAX_M)
 
 
 @dataclass(frozen=True, slots=True)
 class WindParams(Checked):
     """Ornstein-Uhlenbeck wind per horizontal axis (world frame)."""
 
-    sigma_mps: float = num(0.1, ge=0)
-    tau_s: float = num(2.0, gt=0)
-    mean_w_mps: tuple[float, float] = num((0.0, 0.0))
+    sigma_mps: float = num(0.1, ge=0, le=SPEED_MAX_MPS)
+    tau_s: float = num(2.0, ge=PERIOD_MIN_S, le=DAY_S)
+    mean_w_mps: tuple[float, float] = num((0.0, 0.0), ge=-SPEED_MAX_MPS, le=SPEED_MAX_MPS)
 
 
 @dataclass(frozen=True, slots=True)
 class SimConfig(Checked):
-    seed: int = num(0, ge=0)
+    seed: int = num(0, ge=0, le=SEED_MAX)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     wind: WindParams = field(default_factory=WindParams)
@@ -178,20 +220,130 @@ class Config:
         return math.radians(self.navigator.yaw_tolerance_deg)
 
 
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_INT_TAG = "tag:yaml.org,2002:int"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+_TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
+
+# YAML 1.1's floats (PyYAML's) plus YAML 1.2's: an exponent without a dot or without a sign
+# (1e3, -2E-4, 1.5e3) and a signed leading dot (-.5). Never a bare integer: ints stay ints.
+_FLOAT_RE = re.compile(r"""^(?:
+     [-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+    |[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.VERBOSE)
+
+
+class _Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with YAML 1.2 floats and a bounded nesting depth; errors are
+    ConfigErrors naming ``source`` and the key path. One instance per document."""
+
+    # YAML 1.2 floats in place of 1.1's; no implicit timestamps (1.2 has none, and no key is
+    # a date: ``name: 2024-01-31`` is a string)
+    yaml_implicit_resolvers = {
+        first: [(tag, _FLOAT_RE if tag == _FLOAT_TAG else rx) for tag, rx in resolvers
+                if tag != _TIMESTAMP_TAG]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+    def __init__(self, text: str, source: str) -> None:
+        super().__init__(text)
+        self.source = source
+        self._parts: list[str | int] = []    # key path of the node being composed
+        self._depth = 0                      # lists and mappings open around it
+
+    def fail(self, parts: list[str | int], message: str) -> ConfigError:
+        path = ""
+        for part in parts:
+            path = join_path(path, part)
+        return ConfigError(f"{self.source}: {path or '<top>'}: {message}")
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if parent is None:
+            return self._compose_counted(parent, index)
+        if isinstance(parent, yaml.SequenceNode):
+            self._parts.append(index)
+        else:   # a mapping: ``index`` is the key node (None while the key itself is composed)
+            self._parts.append(index.value if isinstance(index, yaml.ScalarNode) else "?")
+        try:
+            return self._compose_counted(parent, index)
+        finally:
+            self._parts.pop()
+
+    def _compose_counted(self, parent: Any, index: Any) -> Any:
+        if not self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):
+            return super().compose_node(parent, index)
+        if self._depth >= MAX_DEPTH:
+            mark = self.peek_event().start_mark
+            raise self.fail(self._parts, f"expected at most {MAX_DEPTH} levels of nested lists "
+                                         f"and mappings, got more (line {mark.line + 1}, "
+                                         f"column {mark.column + 1})")
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def vet(self, root: yaml.Node) -> None:
+        """Refuse duplicate keys (PyYAML keeps the last silently) and integer literals too long
+        to convert, with the key path. Iterative: aliases may nest deeper than the text."""
+        seen: set[int] = set()
+        todo: list[tuple[yaml.Node, list[str | int]]] = [(root, [])]
+        while todo:
+            node, parts = todo.pop()
+            if id(node) in seen:
+                continue
+            seen.add(id(node))
+            if isinstance(node, yaml.MappingNode):
+                lines: dict[tuple[str, str], int] = {}   # (tag, key) -> its line
+                for key, value in node.value:
+                    if not isinstance(key, yaml.ScalarNode) or key.tag == _MERGE_TAG:
+                        todo.append((value, [*parts, "<<" if key.tag == _MERGE_TAG else "?"]))
+                        continue    # a merge (<<) may override keys: YAML says so
+                    line = key.start_mark.line + 1
+                    ident = (key.tag, key.value)
+                    if ident in lines:
+                        raise self.fail([*parts, key.value],
+                                        f"expected each key once, got a duplicate key "
+                                        f"{key.value!r} (lines {lines[ident]} and {line})")
+                    lines[ident] = line
+                    todo.append((value, [*parts, key.value]))
+            elif isinstance(node, yaml.SequenceNode):
+                todo.extend((item, [*parts, i]) for i, item in enumerate(node.value))
+            elif node.tag == _INT_TAG and len(node.value) > MAX_INT_CHARS:
+                n_digits = sum(c.isdigit() for c in node.value)
+                raise self.fail(parts, oversized_integer(n_digits))
+
+
 def read_yaml(path: Path) -> Any:
-    """``yaml.safe_load`` a file; errors name the file (and line, when YAML gives one)."""
+    """Parse a YAML file (safe types only); errors name the file and the key path or line.
+
+    Beyond ``yaml.safe_load``: YAML 1.2 numbers (``1e3``, ``-2E-4``, ``-.5``) are floats,
+    duplicate keys are refused, and so is nesting deeper than :data:`MAX_DEPTH`."""
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: cannot read: {e}") from None
+    loader = _Loader(text, str(path))
     try:
-        return yaml.safe_load(text)
+        root = loader.get_single_node()
+        if root is None:
+            return None
+        loader.vet(root)
+        return loader.construct_document(root)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
         raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+    except ConfigError:
+        raise
+    except (ValueError, OverflowError) as e:   # a constructor's own complaint
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    finally:
+        loader.dispose()
 
 
 def load_config(path: str | Path | None = None) -> Config:

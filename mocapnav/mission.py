@@ -12,7 +12,17 @@ from pathlib import Path
 from typing import Literal
 
 from mocapnav.config import Config, read_yaml
-from mocapnav.core.checked import Checked, num
+from mocapnav.core.checked import (
+    DAY_S,
+    LENGTH_MAX_M,
+    PERIOD_MIN_S,
+    ROOM_XY_M,
+    ROOM_Z_M,
+    SEED_MAX,
+    SPEED_MAX_MPS,
+    Checked,
+    num,
+)
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.supervisor import OnFinish
 from mocapnav.core.types import Obstacle
@@ -71,16 +81,27 @@ class Occlusion:
 
 @dataclass(frozen=True, slots=True)
 class WaypointSpec(Checked):
-    x_m: float
-    y_m: float
-    z_m: float = num(..., ge=0)
+    """A waypoint as written (YAML, or a navigation list's line): the bounds of both."""
+
+    x_m: float = num(..., ge=-ROOM_XY_M, le=ROOM_XY_M)
+    y_m: float = num(..., ge=-ROOM_XY_M, le=ROOM_XY_M)
+    z_m: float = num(..., ge=0, le=ROOM_Z_M)
     yaw_deg: float | None = None
-    hold_s: float = num(0.0, ge=0)
+    hold_s: float = num(0.0, ge=0, le=DAY_S)
+
+    def waypoint(self) -> Waypoint:
+        return Waypoint((self.x_m, self.y_m, self.z_m),
+                        None if self.yaw_deg is None else math.radians(self.yaw_deg), self.hold_s)
+
+    @classmethod
+    def check(cls, w: Waypoint) -> None:
+        """Apply these bounds to a waypoint parsed elsewhere; raise RangeError if outside."""
+        cls(*w.p_w_m, None if w.yaw_w_rad is None else math.degrees(w.yaw_w_rad), w.hold_s)
 
 
 @dataclass(frozen=True, slots=True)
 class ToleranceSpec(Checked):
-    position_m: float = num(0.20, gt=0)
+    position_m: float = num(0.20, gt=0, le=LENGTH_MAX_M)
     yaw_deg: float = num(8.6, gt=0, le=180)
 
 
@@ -89,34 +110,34 @@ class ObstacleFileSpec(Checked):
     """Static (``x_m``, ``y_m``) or moving along ``path_m`` at ``speed_mps`` (simulator)."""
 
     name: str
-    size_m: tuple[float, float] = num(..., gt=0)
-    x_m: float | None = None
-    y_m: float | None = None
+    size_m: tuple[float, float] = num(..., gt=0, le=LENGTH_MAX_M)
+    x_m: float | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)
+    y_m: float | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)
     yaw_deg: float = 0.0
-    path_m: tuple[tuple[float, float], ...] | None = None
-    speed_mps: float = num(0.0, ge=0)
+    path_m: tuple[tuple[float, float], ...] | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)
+    speed_mps: float = num(0.0, ge=0, le=SPEED_MAX_MPS)
 
 
 @dataclass(frozen=True, slots=True)
 class StartSpec(Checked):
-    x_m: float = 0.0
-    y_m: float = 0.0
-    z_m: float = num(0.0, ge=0)
+    x_m: float = num(0.0, ge=-ROOM_XY_M, le=ROOM_XY_M)
+    y_m: float = num(0.0, ge=-ROOM_XY_M, le=ROOM_XY_M)
+    z_m: float = num(0.0, ge=0, le=ROOM_Z_M)
     yaw_deg: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
 class OcclusionSpec(Checked):
-    start_s: float = num(..., ge=0)
-    duration_s: float = num(..., gt=0)
+    start_s: float = num(..., ge=0, le=DAY_S)
+    duration_s: float = num(..., gt=0, le=DAY_S)
     mode: Literal["absent", "untracked"] = "absent"
 
 
 @dataclass(frozen=True, slots=True)
 class WindSpec(Checked):
-    sigma_mps: float | None = num(None, ge=0)
-    tau_s: float | None = num(None, gt=0)
-    mean_mps: tuple[float, float] = (0.0, 0.0)
+    sigma_mps: float | None = num(None, ge=0, le=SPEED_MAX_MPS)
+    tau_s: float | None = num(None, ge=PERIOD_MIN_S, le=DAY_S)
+    mean_mps: tuple[float, float] = num((0.0, 0.0), ge=-SPEED_MAX_MPS, le=SPEED_MAX_MPS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,7 +145,7 @@ class SimSpec(Checked):
     start: StartSpec = field(default_factory=StartSpec)
     occlusions: tuple[OcclusionSpec, ...] = ()
     wind: WindSpec = field(default_factory=WindSpec)
-    seed: int | None = num(None, ge=0)
+    seed: int | None = num(None, ge=0, le=SEED_MAX)
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,7 +155,7 @@ class MissionFile(Checked):
     navigation_list: str | None = None
     tolerance: ToleranceSpec | None = None
     on_finish: Literal["land", "hover"] = "land"
-    timeout_s: float | None = num(None, gt=0)
+    timeout_s: float | None = num(None, gt=0, le=DAY_S)
     obstacles: tuple[ObstacleFileSpec, ...] = ()
     sim: SimSpec = field(default_factory=SimSpec)
 
@@ -193,9 +214,7 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
     if mf.waypoints is not None:
         if not mf.waypoints:
             raise b.fail("waypoints", "expected at least one waypoint")
-        wps = [Waypoint((w.x_m, w.y_m, w.z_m),
-                        None if w.yaw_deg is None else math.radians(w.yaw_deg), w.hold_s)
-               for w in mf.waypoints]
+        wps = [w.waypoint() for w in mf.waypoints]
     else:
         nav = Path(mf.navigation_list)  # type: ignore[arg-type]
         if nav.is_absolute():
@@ -240,7 +259,7 @@ def _read_nav_list(p: Path) -> list[Waypoint]:
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{p}: cannot read: {e}") from None
     try:
-        return parse_navigation_list(text, str(p))
+        return parse_navigation_list(text, str(p), check=WaypointSpec.check)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 

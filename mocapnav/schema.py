@@ -3,7 +3,9 @@
 Every error names the file, the key path and what was expected, e.g.
 ``square.yaml: waypoints[3].yaw_deg: expected a number, got 'north'``. Unknown keys are errors.
 Supported field types: bool, int, float, str, Literal[...], fixed and variable tuples of those,
-nested dataclasses, tuples of dataclasses, and ``X | None``.
+nested dataclasses, tuples of dataclasses, and ``X | None``. A number must be finite and an
+integer of sane size (``checked.number_problem``) whatever the field; the field's own bounds are
+the dataclass's (:mod:`mocapnav.core.checked`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
-from mocapnav.core.checked import RangeError
+from mocapnav.core.checked import RangeError, digits, number_problem
 from mocapnav.errors import ConfigError
 
 T = TypeVar("T")
@@ -26,10 +28,13 @@ def _describe(value: Any) -> str:
         return "a list"
     if value is None:
         return "nothing (null)"
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return f"an integer of {digits(value)} digits"   # repr fails beyond 4300 digits
     return repr(value)
 
 
-def _join(path: str, key: str | int) -> str:
+def join_path(path: str, key: str | int) -> str:
+    """``path`` extended by a mapping key (``a.b``) or a list index (``a[3]``)."""
     if isinstance(key, int):
         return f"{path}[{key}]"
     return f"{path}.{key}" if path else key
@@ -53,11 +58,11 @@ class Builder:
         fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         unknown = [k for k in data if k not in fields]
         if unknown:
-            raise self.fail(_join(path, str(unknown[0])),
+            raise self.fail(join_path(path, str(unknown[0])),
                             f"unknown key (expected one of: {', '.join(sorted(fields))})")
         kwargs: dict[str, Any] = {}
         for name, f in fields.items():
-            sub = _join(path, name)
+            sub = join_path(path, name)
             if name in data:
                 current = getattr(base, name) if base is not None else None
                 kwargs[name] = self.value(hints[name], data[name], sub, current)
@@ -68,7 +73,7 @@ class Builder:
         try:
             return cls(**kwargs)
         except RangeError as e:
-            raise self.fail(_join(path, e.field), e.message) from None
+            raise self.fail(join_path(path, e.field), e.message) from None
         except (ValueError, TypeError) as e:
             raise self.fail(path, str(e)) from None
 
@@ -94,10 +99,11 @@ class Builder:
             if not isinstance(v, list):
                 raise self.fail(path, f"expected a list, got {_describe(v)}")
             if len(args) == 2 and args[1] is Ellipsis:
-                return tuple(self.value(args[0], x, _join(path, i)) for i, x in enumerate(v))
+                return tuple(self.value(args[0], x, join_path(path, i))
+                             for i, x in enumerate(v))
             if len(v) != len(args):
                 raise self.fail(path, f"expected a list of {len(args)} items, got {len(v)}")
-            return tuple(self.value(a, x, _join(path, i)) for i, (a, x) in
+            return tuple(self.value(a, x, join_path(path, i)) for i, (a, x) in
                          enumerate(zip(args, v)))
         if tp is bool:
             if not isinstance(v, bool):
@@ -106,10 +112,16 @@ class Builder:
         if tp is int:
             if isinstance(v, bool) or not isinstance(v, int):
                 raise self.fail(path, f"expected an integer, got {_describe(v)}")
+            problem = number_problem(v)
+            if problem:
+                raise self.fail(path, problem)
             return v
         if tp is float:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise self.fail(path, f"expected a number, got {_describe(v)}")
+            problem = number_problem(v)   # before float(): a huge integer overflows it
+            if problem:
+                raise self.fail(path, problem)
             return float(v)
         if tp is str:
             if not isinstance(v, str):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.frames import wrap_to_pi
@@ -99,11 +99,14 @@ class Navigator:
         return total
 
 
-def parse_navigation_list(text: str, source: str = "<text>") -> list[Waypoint]:
+def parse_navigation_list(text: str, source: str = "<text>",
+                          check: Callable[[Waypoint], object] | None = None) -> list[Waypoint]:
     """The thesis's navigation list: one waypoint ``x y z yaw_rad`` per line.
 
-    Blank lines and ``#`` comments are skipped; commas are accepted as separators. Raises
-    ValueError naming ``source`` and the line on anything else."""
+    Blank lines and ``#`` comments are skipped; commas are accepted as separators; every
+    number must be finite. ``check`` (the mission loader passes the bounds of a YAML waypoint)
+    is called with each waypoint and may raise ValueError. Raises ValueError naming ``source``
+    and the line on anything else."""
     out: list[Waypoint] = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].replace(",", " ").strip()
@@ -120,7 +123,13 @@ def parse_navigation_list(text: str, source: str = "<text>") -> list[Waypoint]:
         if not all(math.isfinite(v) for v in (x, y, z, yaw)):
             raise ValueError(f"{source}: line {lineno}: expected finite numbers, "
                              f"got {raw.strip()!r}")
-        out.append(Waypoint((x, y, z), yaw))
+        wp = Waypoint((x, y, z), yaw)
+        if check is not None:
+            try:
+                check(wp)
+            except ValueError as e:
+                raise ValueError(f"{source}: line {lineno}: {e}") from None
+        out.append(wp)
     if not out:
         raise ValueError(f"{source}: no waypoints")
     return out

@@ -47,7 +47,7 @@ def test_user_config_overrides_a_subset(tmp_path: Path) -> None:
         ("controller:\n  x: {kp_per_s: -1}\n", "controller.x.kp_per_s", ">= 0"),
         ("estimator: {accel_noise_xyz_mps2: [1, 2]}\n", "estimator.accel_noise_xyz_mps2",
          "3 items"),
-        ("estimator: {coast_period_s: 0}\n", "estimator.coast_period_s", "> 0"),
+        ("estimator: {coast_period_s: 0}\n", "estimator.coast_period_s", ">= 0.0001"),
         ("avoidance: {blend: 1.5}\n", "avoidance.blend", "<= 1"),
         ("sim: {seed: 1.5}\n", "sim.seed", "expected an integer"),
         ("sim: {mocap: {rate_hz: 50}}\n", "sim.mocap.rate_hz", ">= 100"),
