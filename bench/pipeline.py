@@ -208,7 +208,7 @@ def run_estimator(sc: Scenario, params: EstimatorParams) -> Timed:
 def run_matrix_form(sc: Scenario, params: EstimatorParams) -> Timed:
     kf = _estimator_after_first(sc, params).kf
     x, P = kf.x, kf.P
-    a, s = params.accel_noise, params.meas_sigma
+    a, s = params.accel_noise_per_axis, params.meas_sigma_per_axis
     t_prev = sc.t_s[0]
     ts, zs = sc.t_s[1:], sc.z_arr[1:]
     t0 = time.perf_counter_ns()
@@ -226,7 +226,7 @@ def _filterpy(sc: Scenario, params: EstimatorParams):  # -> filterpy KalmanFilte
     kf.x = ours.x.reshape(8, 1)
     kf.P = ours.P
     kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
-    kf.R = np.diag(np.square(params.meas_sigma))
+    kf.R = np.diag(np.square(params.meas_sigma_per_axis))
     return kf
 
 
@@ -235,7 +235,7 @@ def run_filterpy(sc: Scenario, params: EstimatorParams, fixed_dt: bool,
     """filterpy predict + update. The yaw measurement is unwrapped to within pi of the
     prediction and the fused yaw wrapped, as ours does, so both compute the same thing."""
     kf = _filterpy(sc, params)
-    accel = params.accel_noise
+    accel = params.accel_noise_per_axis
     if fixed_dt:
         kf.F, kf.Q = transition_matrices(1.0 / RATE_HZ, accel)
     predict, update = kf.predict, kf.update

@@ -92,8 +92,9 @@ class EstimatorConfig(Checked):
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(
-            accel_noise=(*self.accel_noise_xyz_mps2, self.accel_noise_yaw_radps2),
-            meas_sigma=(*self.meas_sigma_xyz_m, self.meas_sigma_yaw_rad),
+            accel_noise_xyz_mps2=self.accel_noise_xyz_mps2,
+            accel_noise_yaw_radps2=self.accel_noise_yaw_radps2,
+            meas_sigma_xyz_m=self.meas_sigma_xyz_m, meas_sigma_yaw_rad=self.meas_sigma_yaw_rad,
             coast_period_s=self.coast_period_s,
         )
 

@@ -35,13 +35,31 @@ VELOCITY_BIAS_TAU_S = 0.7  # optical-flow bias: learnt over ~10 demo navdata pac
 
 @dataclass(frozen=True, slots=True)
 class EstimatorParams(Checked):
-    """Noise and timing, per axis (x, y, z, yaw): ``accel_noise`` in m/s^2 (rad/s^2 for yaw),
-    ``meas_sigma`` in m (rad), ``initial_vel_sigma`` in m/s (rad/s)."""
+    """Noise and timing: white-acceleration noise, measurement noise and the initial velocity
+    uncertainty, for the position axes and for yaw; the coasting period."""
 
-    accel_noise: tuple[float, float, float, float] = num((0.2, 0.2, 0.2, 0.1), gt=0)
-    meas_sigma: tuple[float, float, float, float] = num((0.01, 0.01, 0.01, 0.01), gt=0)
+    accel_noise_xyz_mps2: tuple[float, float, float] = num((0.2, 0.2, 0.2), gt=0)
+    accel_noise_yaw_radps2: float = num(0.1, gt=0)
+    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), gt=0)
+    meas_sigma_yaw_rad: float = num(0.01, gt=0)
     coast_period_s: float = num(0.03, gt=0)
-    initial_vel_sigma: tuple[float, float, float, float] = num((1.0, 1.0, 1.0, 1.0), gt=0)
+    initial_vel_sigma_xyz_mps: tuple[float, float, float] = num((1.0, 1.0, 1.0), gt=0)
+    initial_vel_sigma_yaw_radps: float = num(1.0, gt=0)
+
+    @property
+    def accel_noise_per_axis(self) -> tuple[float, float, float, float]:
+        """(x, y, z) in m/s^2, then yaw in rad/s^2: the filter's state order."""
+        return (*self.accel_noise_xyz_mps2, self.accel_noise_yaw_radps2)
+
+    @property
+    def meas_sigma_per_axis(self) -> tuple[float, float, float, float]:
+        """(x, y, z) in m, then yaw in rad."""
+        return (*self.meas_sigma_xyz_m, self.meas_sigma_yaw_rad)
+
+    @property
+    def initial_vel_sigma_per_axis(self) -> tuple[float, float, float, float]:
+        """(x, y, z) in m/s, then the yaw rate in rad/s."""
+        return (*self.initial_vel_sigma_xyz_mps, self.initial_vel_sigma_yaw_radps)
 
 
 class ConstantVelocityKF:
@@ -50,13 +68,13 @@ class ConstantVelocityKF:
     __slots__ = ("_a2", "_p", "_pp", "_pv", "_r", "_v", "_vv", "initialized", "t_s")
 
     def __init__(self, params: EstimatorParams) -> None:
-        self._a2 = [a * a for a in params.accel_noise]
-        self._r = [s * s for s in params.meas_sigma]
+        self._a2 = [a * a for a in params.accel_noise_per_axis]
+        self._r = [s * s for s in params.meas_sigma_per_axis]
         self._p = [0.0] * N_AXES         # positions and yaw
         self._v = [0.0] * N_AXES         # velocities and yaw rate
         self._pp = [0.0] * N_AXES        # P[i, i]
         self._pv = [0.0] * N_AXES        # P[i, i+4] = P[i+4, i]
-        self._vv = [v * v for v in params.initial_vel_sigma]  # P[i+4, i+4]
+        self._vv = [v * v for v in params.initial_vel_sigma_per_axis]  # P[i+4, i+4]
         self.t_s = 0.0
         self.initialized = False
 
@@ -82,25 +100,18 @@ class ConstantVelocityKF:
             dt = 0.0
         else:
             self.t_s = t_s
-        dt2 = dt * dt
-        q_pp_f = 0.25 * dt2 * dt2
-        q_pv_f = 0.5 * dt2 * dt
-        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
+        p, v, pp, pv, vv, r = self._p, self._v, self._pp, self._pv, self._vv, self._r
+        self._predict_blocks(dt, p, pp, pv, vv)
         for i in range(N_AXES):
-            a = a2[i]
-            # predict: x = F x ; P = F P F' + Q
-            pi_ = p[i] + v[i] * dt
-            ppi = pp[i] + dt * (2.0 * pv[i] + dt * vv[i]) + a * q_pp_f
-            pvi = pv[i] + dt * vv[i] + a * q_pv_f
-            vvi = vv[i] + a * dt2
+            ppi, pvi, vvi = pp[i], pv[i], vv[i]
             # update: y = z - H x ; S = H P H' + R ; K = P H' / S
-            y = z[i] - pi_
+            y = z[i] - p[i]
             if i == YAW:
                 y = wrap_to_pi(y)
             s = ppi + r[i]
             k0 = ppi / s
             k1 = pvi / s
-            pi_ += k0 * y
+            pi_ = p[i] + k0 * y
             p[i] = wrap_to_pi(pi_) if i == YAW else pi_
             v[i] += k1 * y
             # P = (I - K H) P
@@ -133,33 +144,34 @@ class ConstantVelocityKF:
             pv[i] -= k0 * vv[i]
             vv[i] -= k1 * vv[i]
 
-    def _predict(self, dt: float) -> None:
+    def _predict_blocks(self, dt: float, p: list[float], pp: list[float], pv: list[float],
+                        vv: list[float]) -> None:
+        """The one predict step, in place on the given lists: ``x = F x ; P = F P F' + Q`` on
+        every axis's 2x2 block (positions, P[i, i], P[i, i+4], P[i+4, i+4]); yaw left
+        unwrapped."""
         dt2 = dt * dt
+        q_pp_f = 0.25 * dt2 * dt2
+        q_pv_f = 0.5 * dt2 * dt
+        v, a2 = self._v, self._a2
         for i in range(N_AXES):
-            a = self._a2[i]
-            self._p[i] += self._v[i] * dt
-            if i == YAW:
-                self._p[i] = wrap_to_pi(self._p[i])
-            self._pp[i] += dt * (2.0 * self._pv[i] + dt * self._vv[i]) + a * 0.25 * dt2 * dt2
-            self._pv[i] += dt * self._vv[i] + a * 0.5 * dt2 * dt
-            self._vv[i] += a * dt2
+            a, vvi = a2[i], vv[i]
+            p[i] += v[i] * dt
+            pp[i] += dt * (2.0 * pv[i] + dt * vvi) + a * q_pp_f
+            pv[i] += dt * vvi + a * q_pv_f
+            vv[i] = vvi + a * dt2
+
+    def _predict(self, dt: float) -> None:
+        self._predict_blocks(dt, self._p, self._pp, self._pv, self._vv)
+        self._p[YAW] = wrap_to_pi(self._p[YAW])
 
     def predicted(self, t_s: float) -> tuple[list[float], list[float], list[float], list[float]]:
         """State and diagonal covariance predicted to ``t_s`` without changing the filter.
 
         Returns (positions+yaw, velocities+yaw rate, var of the first, var of the second)."""
-        dt = max(0.0, t_s - self.t_s)
-        dt2 = dt * dt
-        p_out, v_out, vp_out, vv_out = [], [], [], []
-        for i in range(N_AXES):
-            a = self._a2[i]
-            pi_ = self._p[i] + self._v[i] * dt
-            p_out.append(wrap_to_pi(pi_) if i == YAW else pi_)
-            v_out.append(self._v[i])
-            vp_out.append(self._pp[i] + dt * (2.0 * self._pv[i] + dt * self._vv[i])
-                          + a * 0.25 * dt2 * dt2)
-            vv_out.append(self._vv[i] + a * dt2)
-        return p_out, v_out, vp_out, vv_out
+        p, pp, pv, vv = list(self._p), list(self._pp), list(self._pv), list(self._vv)
+        self._predict_blocks(max(0.0, t_s - self.t_s), p, pp, pv, vv)
+        p[YAW] = wrap_to_pi(p[YAW])
+        return p, list(self._v), pp, vv
 
     @property
     def x(self) -> np.ndarray:
@@ -265,7 +277,7 @@ class CoastingEstimator:
 
     def measurement(self, t_s: float, z: Sequence[float]) -> Estimate:
         if not self.kf.initialized:
-            self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma])
+            self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma_per_axis])
         else:
             self.kf.step(t_s, z)
         self._last_publish_s = t_s

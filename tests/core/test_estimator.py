@@ -25,6 +25,7 @@ from mocapnav.core.estimator import (
 from mocapnav.core.frames import wrap_to_pi
 
 PARAMS = EstimatorParams()
+ACCEL, SIGMA = PARAMS.accel_noise_per_axis, PARAMS.meas_sigma_per_axis
 RATE_HZ = 120.0
 
 
@@ -56,12 +57,13 @@ def thesis_R(sigma: tuple[float, ...]) -> np.ndarray:
 
 
 def initial_P(params: EstimatorParams) -> np.ndarray:
-    return np.diag([s**2 for s in params.meas_sigma] + [s**2 for s in params.initial_vel_sigma])
+    return np.diag([s**2 for s in params.meas_sigma_per_axis]
+                   + [s**2 for s in params.initial_vel_sigma_per_axis])
 
 
 def fresh_kf(params: EstimatorParams, t0: float, z0: np.ndarray) -> ConstantVelocityKF:
     kf = ConstantVelocityKF(params)
-    kf.reset(t0, z0, [s**2 for s in params.initial_vel_sigma])
+    kf.reset(t0, z0, [s**2 for s in params.initial_vel_sigma_per_axis])
     return kf
 
 
@@ -76,21 +78,21 @@ def jittered_times(rng: np.random.Generator, n: int) -> np.ndarray:
 # -- filterpy differential test ------------------------------------------------------------------
 def test_matches_filterpy_over_10000_jittered_steps() -> None:
     rng = np.random.default_rng(20170623)
-    params = EstimatorParams(accel_noise=(0.3, 0.2, 0.25, 0.1),
-                             meas_sigma=(0.01, 0.012, 0.008, 0.02))
+    params = EstimatorParams(accel_noise_xyz_mps2=(0.3, 0.2, 0.25), accel_noise_yaw_radps2=0.1,
+                             meas_sigma_xyz_m=(0.01, 0.012, 0.008), meas_sigma_yaw_rad=0.02)
     n = 10_000
     t = jittered_times(rng, n)
     truth = np.column_stack([
         1.5 * np.sin(0.4 * t), 1.0 * np.cos(0.3 * t), 1.0 + 0.3 * np.sin(0.7 * t),
         1.2 * np.sin(0.2 * t),                # yaw stays within +-1.2 rad: no wrap involved
     ])
-    z = truth + rng.normal(scale=params.meas_sigma, size=(n, 4))
+    z = truth + rng.normal(scale=params.meas_sigma_per_axis, size=(n, 4))
 
     ref = KalmanFilter(dim_x=8, dim_z=4)
     ref.x = np.concatenate([z[0], np.zeros(4)]).reshape(8, 1)
     ref.P = initial_P(params)
     ref.H = thesis_H()
-    ref.R = thesis_R(params.meas_sigma)
+    ref.R = thesis_R(params.meas_sigma_per_axis)
     kf = fresh_kf(params, t[0], z[0])
     np.testing.assert_allclose(kf.x, ref.x.ravel(), rtol=0, atol=1e-15)
     np.testing.assert_allclose(kf.P, ref.P, rtol=0, atol=0)
@@ -99,7 +101,7 @@ def test_matches_filterpy_over_10000_jittered_steps() -> None:
     for k in range(1, n):
         dt = t[k] - t[k - 1]
         ref.F = thesis_F(dt)
-        ref.Q = thesis_Q(dt, params.accel_noise)
+        ref.Q = thesis_Q(dt, params.accel_noise_per_axis)
         ref.predict()
         ref.update(z[k].reshape(4, 1))
         kf.step(t[k], z[k])
@@ -125,7 +127,7 @@ def test_class_agrees_with_matrix_form_across_yaw_wrap() -> None:
     kf = fresh_kf(PARAMS, t[0], z[0])
     x, P = kf.x.copy(), kf.P.copy()
     for k in range(1, n):
-        x, P = kf_step_matrix(x, P, z[k], t[k] - t[k - 1], PARAMS.accel_noise, PARAMS.meas_sigma)
+        x, P = kf_step_matrix(x, P, z[k], t[k] - t[k - 1], ACCEL, SIGMA)
         kf.step(t[k], z[k])
         d = kf.x - x
         d[3] = wrap_to_pi(d[3])
@@ -238,7 +240,7 @@ def test_coasting_timeline() -> None:
     # the published variances are the diagonal of F P F' + Q over the time since the last fusion
     for c in coasted[:: 10]:
         dt = c.t_s - pre_gap.t_s
-        P_pred = np.diag(thesis_F(dt) @ P_pre @ thesis_F(dt).T + thesis_Q(dt, PARAMS.accel_noise))
+        P_pred = np.diag(thesis_F(dt) @ P_pre @ thesis_F(dt).T + thesis_Q(dt, ACCEL))
         np.testing.assert_allclose((*c.var_p_m2, c.var_yaw_rad2, *c.var_v_m2ps2,
                                     c.var_yaw_rate_rad2ps2), P_pred, rtol=1e-9)
 
@@ -253,7 +255,7 @@ def test_coasting_timeline() -> None:
     back = fused_after[0]
     assert not back.coasting
     assert all(vb < vc for vb, vc in zip(back.var_p_m2, coasted[-1].var_p_m2))
-    assert fused_after[-1].var_p_m2[0] < 10 * PARAMS.meas_sigma[0] ** 2
+    assert fused_after[-1].var_p_m2[0] < 10 * PARAMS.meas_sigma_per_axis[0] ** 2
 
 
 def _walk(est: CoastingEstimator, t0: float, t1: float, rng: np.random.Generator) -> None:
@@ -275,7 +277,7 @@ def test_gap_is_bridged_with_dt_from_timestamps() -> None:
     np.testing.assert_array_equal(est.kf.x, x0)      # polling never touched the filter
     z = np.array([0.4 * (t_last + 1.5), 0.1, 1.0, 0.2])
     e = est.measurement(t_last + 1.5, z)
-    x_ref, P_ref = kf_step_matrix(x0, P0, z, 1.5, PARAMS.accel_noise, PARAMS.meas_sigma)
+    x_ref, P_ref = kf_step_matrix(x0, P0, z, 1.5, ACCEL, SIGMA)
     np.testing.assert_allclose(est.kf.x, x_ref, atol=1e-12)
     np.testing.assert_allclose(est.kf.P, P_ref, rtol=1e-9, atol=1e-18)
     assert not e.coasting and e.t_s == t_last + 1.5
@@ -291,7 +293,7 @@ def test_out_of_order_measurement_does_not_go_backwards() -> None:
     late = np.array([0.39, 0.1, 1.0, 0.2])
     e = est.measurement(t_last - 0.02, late)           # captured before the newest one
     assert est.kf.t_s == t_last and e.t_s == t_last
-    x_ref, P_ref = kf_step_matrix(x0, P0, late, 0.0, PARAMS.accel_noise, PARAMS.meas_sigma)
+    x_ref, P_ref = kf_step_matrix(x0, P0, late, 0.0, ACCEL, SIGMA)
     np.testing.assert_allclose(est.kf.x, x_ref, atol=1e-12)     # fused with dt = 0
     np.testing.assert_allclose(est.kf.P, P_ref, rtol=1e-9, atol=1e-18)
     # the pose's age still counts from the newest capture time
@@ -301,7 +303,7 @@ def test_out_of_order_measurement_does_not_go_backwards() -> None:
     x1, P1 = est.kf.x.copy(), est.kf.P.copy()
     z = np.array([0.4 * (t_last + 0.01), 0.1, 1.0, 0.2])
     est.measurement(t_last + 0.01, z)
-    x_ref, P_ref = kf_step_matrix(x1, P1, z, 0.01, PARAMS.accel_noise, PARAMS.meas_sigma)
+    x_ref, P_ref = kf_step_matrix(x1, P1, z, 0.01, ACCEL, SIGMA)
     np.testing.assert_allclose(est.kf.x, x_ref, atol=1e-12)
     np.testing.assert_allclose(est.kf.P, P_ref, rtol=1e-9, atol=1e-18)
 
@@ -318,7 +320,7 @@ def test_late_measurement_after_a_prediction_is_fused_forward() -> None:
     assert pred is not None and pred.coasting
     z = np.array([0.4 * (t_last + 0.15), 0.1, 1.0, 0.2])
     e = est.measurement(t_last + 0.15, z)
-    x_ref, _ = kf_step_matrix(x0, P0, z, 0.15, PARAMS.accel_noise, PARAMS.meas_sigma)
+    x_ref, _ = kf_step_matrix(x0, P0, z, 0.15, ACCEL, SIGMA)
     np.testing.assert_allclose(est.kf.x, x_ref, atol=1e-12)
     assert e.t_s == t_last + 0.15 and not e.coasting
 
@@ -361,7 +363,8 @@ sigma = st.tuples(*[st.floats(min_value=1e-3, max_value=1.0)] * 4)
 @given(steps, noise, sigma)
 @settings(max_examples=300, deadline=None)
 def test_covariance_stays_symmetric_psd(seq, accel, meas) -> None:
-    params = EstimatorParams(accel_noise=accel, meas_sigma=meas)
+    params = EstimatorParams(accel_noise_xyz_mps2=accel[:3], accel_noise_yaw_radps2=accel[3],
+                             meas_sigma_xyz_m=meas[:3], meas_sigma_yaw_rad=meas[3])
     kf = fresh_kf(params, 0.0, np.zeros(4))
     t = 0.0
     for dt, z in seq:
@@ -380,5 +383,5 @@ def test_covariance_stays_symmetric_psd(seq, accel, meas) -> None:
 def test_params_are_validated() -> None:
     with pytest.raises(RangeError, match="coast_period_s"):
         EstimatorParams(coast_period_s=0.0)
-    with pytest.raises(RangeError, match="meas_sigma"):
-        EstimatorParams(meas_sigma=(0.01, 0.01, -0.01, 0.01))
+    with pytest.raises(RangeError, match="meas_sigma_xyz_m"):
+        EstimatorParams(meas_sigma_xyz_m=(0.01, 0.01, -0.01))
