@@ -27,7 +27,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.checked import Checked, num
+from mocapnav.core.checked import (
+    DAY_S,
+    GAIN_MAX,
+    LENGTH_MAX_M,
+    PERIOD_MIN_S,
+    SPEED_MAX_MPS,
+    Checked,
+    num,
+)
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.types import Obstacle, VelocityCommand
 
@@ -41,16 +49,16 @@ ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the 
 class AvoidanceParams(Checked):
     """Distances are hull-to-surface clearances (metres); velocities m/s."""
 
-    hull_radius_m: float = num(0.3, ge=0)
-    slope_per_m: float = num(10.0, gt=0)
-    centre_m: float = num(0.45)
-    influence_m: float = num(0.9, gt=0)
-    repulsion_max_mps: float = num(0.8, ge=0)
+    hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+    slope_per_m: float = num(10.0, gt=0, le=GAIN_MAX)
+    centre_m: float = num(0.45, ge=-LENGTH_MAX_M, le=LENGTH_MAX_M)
+    influence_m: float = num(0.9, gt=0, le=LENGTH_MAX_M)
+    repulsion_max_mps: float = num(0.8, ge=0, le=SPEED_MAX_MPS)
     blend: float = num(0.65, ge=0, le=1)
-    out_max_mps: float = num(0.5, gt=0)
-    stall_window_s: float = num(1.0, gt=0)
-    stall_progress_m: float = num(0.05, ge=0)
-    tangent_mps: float = num(0.4, ge=0)
+    out_max_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
+    stall_window_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
+    stall_progress_m: float = num(0.05, ge=0, le=LENGTH_MAX_M)
+    tangent_mps: float = num(0.4, ge=0, le=SPEED_MAX_MPS)
 
 
 def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, float]:

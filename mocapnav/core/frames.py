@@ -26,12 +26,6 @@ def yaw_from_quat_xyzw(qx: float, qy: float, qz: float, qw: float) -> float:
     return wrap_to_pi(math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
 
 
-def quat_xyzw_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of a pure rotation by ``yaw_rad`` about +z."""
-    half = 0.5 * yaw_rad
-    return (0.0, 0.0, math.sin(half), math.cos(half))
-
-
 def yup_to_zup_position(x: float, y: float, z: float) -> tuple[float, float, float]:
     """Motive Y-up position to Z-up world: a +90 deg rotation about x, p_w = (x, -z, y)."""
     return (x, -z, y)

@@ -20,7 +20,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.checked import Checked, num
+from mocapnav.core.checked import GAIN_MAX, RATE_MAX_RADPS, SPEED_MAX_MPS, Checked, num
 from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 G_MPS2 = 9.81
@@ -52,11 +52,11 @@ class TiltParams(Checked):
     velocity-loop gains."""
 
     tilt_max_rad: float = num(0.209, gt=0, le=0.53)
-    vz_max_mps: float = num(0.7, gt=0)
-    yaw_rate_max_radps: float = num(1.75, gt=0)
-    drag_per_s: float = num(0.58, ge=0)
-    kv_per_s: float = num(2.5, ge=0)
-    kvz: float = num(0.5, ge=0)
+    vz_max_mps: float = num(0.7, gt=0, le=SPEED_MAX_MPS)
+    yaw_rate_max_radps: float = num(1.75, gt=0, le=RATE_MAX_RADPS)
+    drag_per_s: float = num(0.58, ge=0, le=GAIN_MAX)
+    kv_per_s: float = num(2.5, ge=0, le=GAIN_MAX)
+    kvz: float = num(0.5, ge=0, le=GAIN_MAX)
 
 
 def _clamp1(u: float) -> float:

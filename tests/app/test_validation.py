@@ -22,7 +22,6 @@ import pytest
 from mocapnav.cli import main
 from mocapnav.config import Config, load_config
 from mocapnav.core.avoidance import AvoidanceParams
-from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
@@ -63,13 +62,6 @@ NUMBER_KEYS = list(_number_keys(Config))
 FLOAT_KEYS = [(k, tp, d) for k, tp, d in NUMBER_KEYS if tp is not int]
 # Keys whose dataclasses live in core modules this change did not touch (core/avoidance.py,
 # core/tilt.py): they declare no upper bound yet.
-_NO_UPPER_BOUND_YET = {
-    f"{section}.{f.name}" for section, cls in (("avoidance", AvoidanceParams),
-                                               ("velocity_loop", TiltParams))
-    for f in dataclasses.fields(cls)
-    if not {"le", "lt"} & set(f.metadata.get("bounds", {}))}
-
-
 def _yaml_for(key: str, tp: Any, default: Any, literal: str) -> tuple[str, str]:
     """A config setting ``key`` to ``literal`` (the first item of a tuple key), and the key
     path an error must name."""
@@ -113,17 +105,7 @@ def test_every_config_float_refuses_non_finite(tmp_path: Path, key: str, tp: Any
     _refused(load_config, _write(tmp_path, "c.yaml", text), key, "expected a finite number")
 
 
-def _upper_cases() -> list[Any]:
-    cases = []
-    for key, tp, default in NUMBER_KEYS:
-        marks = ()
-        if key in _NO_UPPER_BOUND_YET:
-            marks = (pytest.mark.xfail(reason="no upper bound declared yet in its core module"),)
-        cases.append(pytest.param(key, tp, default, marks=marks, id=key))
-    return cases
-
-
-@pytest.mark.parametrize(("key", "tp", "default"), _upper_cases())
+@pytest.mark.parametrize(("key", "tp", "default"), NUMBER_KEYS, ids=[k for k, *_ in NUMBER_KEYS])
 def test_every_config_number_has_an_upper_bound(tmp_path: Path, key: str, tp: Any,
                                                 default: Any) -> None:
     literal = str(2**62) if tp is int else "1.0e+308"    # sane size, absurd value

@@ -15,7 +15,6 @@ from hypothesis import strategies as st
 
 from mocapnav.core.frames import (
     body_to_world_xy,
-    quat_xyzw_from_yaw,
     world_to_body_xy,
     wrap_to_pi,
     yaw_from_quat_xyzw,
@@ -92,6 +91,11 @@ def test_wrap_to_pi_table(a: float, expected: float) -> None:
 
 
 # -- yaw <-> quaternion ---------------------------------------------------------------------------
+def quat_xyzw_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a pure rotation by ``yaw_rad`` about +z (the reference)."""
+    return (0.0, 0.0, math.sin(0.5 * yaw_rad), math.cos(0.5 * yaw_rad))
+
+
 @given(st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False))
 @settings(max_examples=500, deadline=None)
 def test_yaw_quat_round_trip(yaw: float) -> None:
