@@ -52,6 +52,7 @@ class LinkStats:
     sent: int = 0
     received: int = 0
     malformed: int = 0
+    foreign: int = 0      # datagrams from anyone but the vehicle: ignored
 
 
 class DroneLink(abc.ABC):

@@ -40,6 +40,7 @@ class ExitReason(enum.Enum):
     INTERRUPTED = "interrupted"      # SIGINT (Ctrl-C)
     TERMINATED = "terminated"        # SIGTERM
     TASK_FAILED = "task_failed"      # a flight task raised: see the flight's failure
+    LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
     NO_POSE = "no_pose"
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
@@ -54,6 +55,10 @@ class Timeouts:
     landing_s: float = 15.0
     max_coast_s: float = 3.0      # flying on predictions longer than this: let the drone hover
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
+    link_lost_end_s: float = 10.0  # the link lost this long in the air: end the flight
+
+
+_AIRBORNE_PHASES = frozenset({Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING})
 
 
 class OnFinish(enum.Enum):
@@ -71,6 +76,8 @@ class EventKind(enum.Enum):
     TIMEOUT = "timeout"
     WARNING = "warning"
     VEHICLE_MODE = "vehicle_mode"            # detail: the link's new DroneMode
+    LINK_LOST = "link_lost"                  # the vehicle stopped answering
+    LINK_REGAINED = "link_regained"
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +118,7 @@ class Supervisor:
     _emergency: ExitReason | None = None
     _blind: bool = False
     _repelled: bool = False
+    _link_lost_s: float | None = None
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -138,13 +146,23 @@ class Supervisor:
         self._enter(t_s, Phase.LANDING, reason.value)
 
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
-             obstacles: Sequence[Obstacle]) -> SupervisorOutput:
+             obstacles: Sequence[Obstacle], link_up: bool = True) -> SupervisorOutput:
+        """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
+        reports, ``link_up`` False once the link has been silent longer than its timeout."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
             self.reason = self.reason or ExitReason.EMERGENCY
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        if self.phase in _AIRBORNE_PHASES:
+            if not link_up:
+                return self._link_lost(t_s)
+            if self._link_lost_s is not None:
+                self.events.append(Event(t_s, EventKind.LINK_REGAINED,
+                                         f"after {t_s - self._link_lost_s:.1f} s"))
+                self._link_lost_s = None
+                self.controller.reset()   # no integral wound up while nothing flew
         if self._emergency is not None:
             self.reason = self.reason or self._emergency
             self.events.append(Event(t_s, EventKind.WARNING, "emergency stop requested"))
@@ -161,6 +179,20 @@ class Supervisor:
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
             pass
         return out
+
+    def _link_lost(self, t_s: float) -> SupervisorOutput:
+        """No word from the vehicle: its own failsafe holds it (the AR.Drone hovers after its
+        command watchdog, PX4 leaves OFFBOARD); ask for a hover, so that the first command
+        after the link returns is not a stale one; give up after ``link_lost_end_s``."""
+        if self._link_lost_s is None:
+            self._link_lost_s = t_s
+            self.events.append(Event(t_s, EventKind.LINK_LOST,
+                                     "no navdata or heartbeat: the vehicle's own failsafe "
+                                     "holds it; commands resume when it answers"))
+        elif t_s - self._link_lost_s > self.timeouts.link_lost_end_s:
+            self.reason = self.reason or ExitReason.LINK_LOST
+            self._finish(t_s)
+        return SupervisorOutput(LinkCommand(LinkAction.HOVER))
 
     def flown_s(self, now_s: float) -> float:
         """Seconds from the take-off request to the end (or to ``now_s`` while flying)."""

@@ -13,8 +13,10 @@ Values pass through latest-value mailboxes; no task can pile up work for another
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import signal
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -25,6 +27,12 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
+from mocapnav.core.plausibility import (
+    PlausibilityParams,
+    battery_problem,
+    pose_problem,
+    velocity_problem,
+)
 from mocapnav.core.supervisor import (
     Event,
     EventKind,
@@ -44,7 +52,7 @@ from mocapnav.core.types import (
     Setpoint,
 )
 from mocapnav.flightlog.writer import FlightLog
-from mocapnav.interfaces import DroneLink, MocapSource
+from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
@@ -53,6 +61,9 @@ CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estim
 FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
+# The link counts as lost once the vehicle has not been heard for this long (the links' own
+# "connected" already needs a few missed navdata packets or heartbeats).
+LINK_TIMEOUT_S = 1.0
 
 
 class FlightEnded(Exception):
@@ -128,6 +139,11 @@ class Flight:
         self.failure: TaskFailure | None = None
         self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
+        self.plausibility = PlausibilityParams()
+        self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
+        self._status_seen: VehicleStatus | None = None
+        self._status_gated = VehicleStatus()
+        self._link_seen_s: float | None = None
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -139,8 +155,7 @@ class Flight:
             self._fuse_vehicle_velocity()
             if got:
                 seen = self.frames.version
-                frame = self.frames.value
-                assert frame is not None
+                frame = self._gated(self.frames.value)
                 if self.log is not None:
                     self.log.frame(frame)
                 self._track_obstacles(frame)
@@ -159,8 +174,37 @@ class Flight:
         if self.log is not None:
             self.log.estimate(est)
 
-    def _fuse_vehicle_velocity(self) -> None:
+    def _gated(self, frame: MocapFrame | None) -> MocapFrame:
+        """``frame`` without the bodies no real system could have tracked (counted)."""
+        assert frame is not None
+        problems = [pose_problem(b, self.plausibility) for b in frame.bodies]
+        if not any(problems):
+            return frame
+        for why in problems:
+            if why is not None:
+                self.rejected[f"pose:{why}"] += 1
+        return MocapFrame(frame.t_s, frame.frame_number,
+                          tuple(b for b, why in zip(frame.bodies, problems) if why is None))
+
+    def vehicle_status(self) -> VehicleStatus:
+        """The link's status with implausible fields dropped (each new report counted once)."""
         st = self.link.status
+        if st is self._status_seen:
+            return self._status_gated
+        self._status_seen = st
+        changes: dict = {}
+        if st.v_b_mps is not None and (why := velocity_problem(st.v_b_mps, self.plausibility)):
+            self.rejected[f"velocity:{why}"] += 1
+            changes.update(v_b_mps=None, t_v_b_s=None)
+        if st.battery_pct is not None and (
+                why := battery_problem(st.battery_pct, self.plausibility)):
+            self.rejected[f"battery:{why}"] += 1
+            changes["battery_pct"] = None
+        self._status_gated = dataclasses.replace(st, **changes) if changes else st
+        return self._status_gated
+
+    def _fuse_vehicle_velocity(self) -> None:
+        st = self.vehicle_status()
         if (not self.cfg.estimator.fuse_vehicle_velocity or st.v_b_mps is None
                 or st.t_v_b_s is None or st.t_v_b_s <= self._vehicle_t_v_b_s):
             return
@@ -191,11 +235,15 @@ class Flight:
             await self.estimates.wait_newer(seen, CONTROL_IDLE_S)
             seen = self.estimates.version
             now = self.clock.now_s()
-            mode = self.link.status.mode
+            status = self.vehicle_status()
+            mode = status.mode
             if mode is not self._last_mode:
                 sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
                 self._last_mode = mode
-            out = sup.step(now, self.estimates.value, mode, self.current_obstacles())
+            if status.connected:
+                self._link_seen_s = now
+            link_up = self._link_seen_s is None or now - self._link_seen_s <= LINK_TIMEOUT_S
+            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up)
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
                     self.min_clearance_est_m:
@@ -206,7 +254,7 @@ class Flight:
             snap.estimate, snap.command = self.estimates.value, out.command
             snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
             snap.waypoint_index = sup.navigator.reached
-            snap.battery_pct = self.link.status.battery_pct
+            snap.battery_pct = status.battery_pct
             snap.mocap_frames = self.source.stats.frames
             snap.coasted = self.estimator.coasted_outputs
             snap.events = sup.events

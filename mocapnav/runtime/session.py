@@ -24,9 +24,9 @@ from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
-from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
+from mocapnav.sim.peer import SimPeer
 
 
 @dataclass
@@ -68,6 +68,8 @@ class FlightResult:
             "link_malformed": self.flight.link.stats.malformed,
             "coasted_estimates": self.flight.estimator.coasted_outputs,
             "stalls_escaped": sup.avoider.stalls,
+            "rejected": dict(sorted(self.flight.rejected.items())),
+            "link_foreign": self.flight.link.stats.foreign,
             "error": str(self.flight.failure) if self.flight.failure else None,
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],

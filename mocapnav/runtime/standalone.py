@@ -48,7 +48,8 @@ def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:
                 "yaw_w_rad": round(b.yaw_w_rad, 6), "tracking_valid": b.tracking_valid}))
         else:
             x, y, z = b.p_w_m
-            out.append(f"{frame.t_s:10.4f}  frame {frame.frame_number:8d}  {b.name:<16} id {b.id:3d}  "
+            out.append(f"{frame.t_s:10.4f}  frame {frame.frame_number:8d}  {b.name:<16} "
+                       f"id {b.id:3d}  "
                        f"p_w ({x:+.4f}, {y:+.4f}, {z:+.4f}) m  "
                        f"yaw {math.degrees(b.yaw_w_rad):+7.2f} deg  "
                        f"{'tracked' if b.tracking_valid else 'NOT TRACKED'}")

@@ -1,0 +1,159 @@
+"""What crosses into the core is physically plausible, and a lost link ends the flight as the
+failsafe says: flights on the simulated clock with faults injected at the boundary."""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.config import Config
+from mocapnav.core.supervisor import EventKind
+from mocapnav.core.types import BodyPose, DroneMode, MocapFrame
+from mocapnav.interfaces import VehicleStatus
+from mocapnav.mission import load_mission
+from mocapnav.runtime.flight import Flight
+from mocapnav.runtime.session import FlightOptions, fly, fly_simulated
+from mocapnav.sim.direct import SimMocapSource
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _mission(tmp_path: Path, hold_s: float = 4.0):
+    m = tmp_path / "hold.yaml"
+    m.write_text(f"name: hold\nwaypoints:\n  - {{x_m: 0.5, y_m: 0, z_m: 1, hold_s: {hold_s}}}\n",
+                 encoding="utf-8")
+    return load_mission(m)
+
+
+def test_absurd_poses_never_reach_the_estimator(tmp_path: Path, monkeypatch) -> None:
+    """Every 25th frame the drone 'jumps' 2 000 km away or turns to NaN: those poses are dropped
+    and counted per reason, and the flown path is that of a few missing frames."""
+    real_run = SimMocapSource.run
+    injected = {"outside_room": 0, "non_finite": 0}
+
+    async def run(self, out) -> None:
+        class Corrupting:
+            def put(self, frame: MocapFrame) -> None:
+                if frame.frame_number % 25 == 0 and frame.body("drone") is not None:
+                    bad = (2.0e6, 0.0, 1.0) if frame.frame_number % 50 else (math.nan, 0.0, 1.0)
+                    injected["outside_room" if bad[0] == 2.0e6 else "non_finite"] += 1
+                    frame = MocapFrame(frame.t_s, frame.frame_number, tuple(
+                        BodyPose(b.name, bad, b.q_wb_xyzw, b.yaw_w_rad) if b.name == "drone"
+                        else b for b in frame.bodies))
+                out.put(frame)
+        await real_run(self, Corrupting())
+
+    monkeypatch.setattr(SimMocapSource, "run", run)
+    r = fly_simulated(Config(), _mission(tmp_path), fast=True, direct=True, seed=3)
+    s = r.summary()
+    assert s["completed"]
+    assert s["rejected"] == {f"pose:{k}": v for k, v in injected.items()}
+    assert min(injected.values()) > 10
+    est = r.flight.estimates.value
+    assert all(math.isfinite(c) and abs(c) < 5 for c in est.p_w_m)
+    tr = truth_arrays(r.sim)
+    assert np.max(np.abs(tr["p_w_m"][:, 0])) < 1.0     # it never chased the ghost
+
+
+class _FakeLink:
+    def __init__(self, status: VehicleStatus) -> None:
+        self.status = status
+
+
+def test_implausible_vehicle_reports_are_dropped_and_counted(tmp_path: Path) -> None:
+    loop = asyncio.new_event_loop()
+    try:
+        from mocapnav.aio.clock import Clock
+        from mocapnav.core.supervisor import Timeouts
+
+        clock = Clock(loop)
+        link = _FakeLink(VehicleStatus(DroneMode.FLYING, 140.0, 1.0, True, (150.0, 0.0, 0.0),
+                                       1.0))
+        f = Flight(Config(), _mission(tmp_path), None, link, clock, Timeouts())  # type: ignore
+        st = f.vehicle_status()
+        assert st.battery_pct is None and st.v_b_mps is None and st.t_v_b_s is None
+        assert st.mode is DroneMode.FLYING and st.connected
+        assert f.vehicle_status() is st                      # one report, counted once
+        link.status = VehicleStatus(DroneMode.FLYING, math.nan, 2.0, True,
+                                    (0.1, math.inf, 0.0), 2.0)
+        f.vehicle_status()
+        link.status = VehicleStatus(DroneMode.FLYING, 55.0, 3.0, True, (0.2, 0.1, 0.0), 3.0)
+        good = f.vehicle_status()
+        assert good is link.status                           # a sane report passes untouched
+        assert dict(f.rejected) == {"battery:battery_range": 1, "velocity:too_fast": 1,
+                                    "battery:non_finite": 1, "velocity:non_finite": 1}
+    finally:
+        loop.close()
+
+
+def test_a_lost_link_is_detected_and_ends_the_flight(tmp_path: Path) -> None:
+    """The simulated AR.Drone goes silent 6 s into the flight (its endpoint stops answering):
+    the daemon notices within a second, asks for a hover, and after link_lost_end_s ends the
+    flight with reason link_lost (exit 1); the drone is left hovering by its own watchdog."""
+    went_silent: list[float] = []
+
+    def on_start(flight: Flight) -> None:
+        serve = flight.extra_tasks["sim-ardrone"]
+
+        async def dies_quietly() -> None:
+            try:
+                async with asyncio.timeout(6.0):
+                    await serve()
+            except TimeoutError:
+                went_silent.append(flight.clock.now_s())
+                await asyncio.Event().wait()          # no error: just silence
+
+        flight.extra_tasks["sim-ardrone"] = dies_quietly
+
+    mission = _mission(tmp_path, hold_s=60.0)
+    r = fly(Config(), mission, FlightOptions(fast=True, seed=1), on_start=on_start)
+    s = r.summary()
+    assert s["reason"] == "link_lost" and not s["completed"] and r.exit_code == 1
+    (t_silent,) = went_silent
+    lost = [e for e in r.flight.supervisor.events if e.kind is EventKind.LINK_LOST]
+    assert len(lost) == 1 and t_silent < lost[0].t_s < t_silent + 2.0
+    end = r.flight.supervisor.t_end_s
+    assert end - lost[0].t_s == r.flight.supervisor.timeouts.link_lost_end_s or \
+        abs(end - lost[0].t_s - r.flight.supervisor.timeouts.link_lost_end_s) < 0.1
+    assert r.sim.vehicle.mode is DroneMode.HOVERING          # the AR.Drone's own watchdog
+    assert r.sim.vehicle.z_w_m > 0.5
+
+
+def test_the_link_coming_back_resumes_the_mission(tmp_path: Path) -> None:
+    """A 3 s silence: detected, then regained; the mission completes."""
+    def on_start(flight: Flight) -> None:
+        serve = flight.extra_tasks["sim-ardrone"]
+        endpoint = serve.__self__          # the simulated drone's AT/navdata endpoint
+
+        async def pauses() -> None:
+            # the drone answers, is silent for 3 s, then answers again on the same ports
+            try:
+                async with asyncio.timeout(5.0):
+                    await serve()
+            except TimeoutError:
+                pass
+            await asyncio.sleep(3.0)
+            endpoint.at_port, endpoint.navdata_port = endpoint.at_addr[1], endpoint.navdata_addr[1]
+            endpoint._at = endpoint._nav = None
+            await serve()
+
+        flight.extra_tasks["sim-ardrone"] = pauses
+
+    r = fly(Config(), _mission(tmp_path, hold_s=8.0), FlightOptions(fast=True, seed=1),
+            on_start=on_start)
+    kinds = [e.kind for e in r.flight.supervisor.events]
+    assert EventKind.LINK_LOST in kinds and EventKind.LINK_REGAINED in kinds
+    assert r.summary()["completed"], r.summary()
+
+
+def test_gates_do_not_touch_a_clean_flight() -> None:
+    cfg = Config()
+    mission = load_mission(ROOT / "missions" / "square_xy.yaml", cfg)
+    r = fly_simulated(cfg, mission, fast=True, seed=0)
+    assert r.summary()["rejected"] == {} and r.summary()["completed"]
+    assert dataclasses.asdict(r.flight.plausibility)["room_xy_m"] == 50.0
