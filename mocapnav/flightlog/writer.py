@@ -150,6 +150,9 @@ SUMMARY_SCHEMA = _obj("mocapnav.Summary", {
     "log": _obj("mocapnav.LogStats", {
         "messages": {"type": "object", "additionalProperties": {"type": "integer"},
                      "description": "messages written per channel (this one excluded)"},
+        "raw_bytes": {"type": "integer", "description": "raw datagram bytes stored"},
+        "raw_dropped": {"type": "integer",
+                        "description": "raw datagrams not stored: the log budget was spent"},
         "io_error": {"type": ["string", "null"],
                      "description": "an fsync that failed (the writes themselves worked)"},
     }),
@@ -346,6 +349,12 @@ class _Syncer:
         self._thread.join()
 
 
+RAW_BUDGET_BYTES = 128 * 1024 * 1024
+"""Raw datagrams a flight may store (about an hour of NatNet at 120 Hz with AR.Drone traffic);
+past it raw traffic is counted, not stored, and one /event says so. A flood cannot fill the
+disk, and every decoded channel (frames, estimates, commands, events) is still written."""
+
+
 class FlightLog:
     """Writes one run's log. Create with :meth:`open`; use as a context manager or call
     :meth:`close`.
@@ -371,6 +380,9 @@ class FlightLog:
         self._t_last_s = 0.0
         self._t_max_s = -math.inf
         self._ns_last = 0
+        self.raw_budget_bytes = RAW_BUDGET_BYTES
+        self.raw_bytes = 0
+        self.raw_dropped = 0
 
     @classmethod
     def open(cls, path: Path | str, *, config: Any, mission: Any, meta: Mapping[str, Any],
@@ -463,6 +475,13 @@ class FlightLog:
         if channel not in RAW_CHANNELS:
             raise FlightLogError(f"{channel} is not a raw-packet channel "
                                  f"({', '.join(sorted(RAW_CHANNELS))})")
+        if self.raw_bytes + len(data) > self.raw_budget_bytes:
+            if self.raw_dropped == 0:
+                self.event(t_s, "warning", f"log budget of {self.raw_budget_bytes} raw bytes "
+                           f"reached: raw traffic is counted from here, not stored")
+            self.raw_dropped += 1
+            return
+        self.raw_bytes += len(data)
         self.write(channel, t_s, packet_payload(channel, data, meta, t_s))
 
     # typed conveniences: each logs at the value's own time where it has one
@@ -510,7 +529,8 @@ class FlightLog:
         try:
             if self.error is None:
                 sync_error = self._syncer.error if self._syncer is not None else None
-                stats = {"messages": dict(self.messages),
+                stats = {"messages": dict(self.messages), "raw_bytes": self.raw_bytes,
+                         "raw_dropped": self.raw_dropped,
                          "io_error": None if sync_error is None else str(sync_error)}
                 if t_s is None:
                     t_s = self._t_max_s if math.isfinite(self._t_max_s) else 0.0

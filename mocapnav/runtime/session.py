@@ -165,11 +165,15 @@ def _lab_peer(choice: Choice) -> Peer | None:
 
 
 def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
-         protocol: str):
-    if log is None:
+         protocol: str, peer_host: str | None):
+    """Record the traffic with ``peer_host`` (the adapters count and drop anyone else's: a
+    flood from another host must not grow the log)."""
+    if log is None or peer_host is None:
         return None
 
     def tap(direction: str, data: bytes, peer: Addr) -> None:
+        if peer[0] != peer_host:
+            return
         ch = channel_rx if direction == "rx" else channel_tx
         log.write_bytes(ch, clock.now_s(), data, {"protocol": protocol, "peer": peer,
                                                    "direction": direction})
@@ -203,14 +207,17 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             if opts.builtin:
                 setup = await start_simulator(cfg, mission, seed, clock, net,
                                               opts.mocap.protocol, opts.link.protocol)
-            mnet = TapNetwork(net, t) if (t := _tap(log, clock, "/mocap/raw", "/mocap/raw",
-                                                    opts.mocap.protocol)) else net
-            lnet = TapNetwork(net, t) if (t := _tap(log, clock, "/link/rx", "/link/tx",
-                                                    opts.link.protocol)) else net
             peers = setup.peers if setup else {}
-            source = build_source(opts.mocap, mnet, clock, cfg, bodies,
-                                  peers.get(opts.mocap.protocol))
-            link = build_link(opts.link, lnet, clock, cfg, peers.get(opts.link.protocol))
+            mocap_peer = peers.get(opts.mocap.protocol) or _lab_peer(opts.mocap)
+            link_peer = peers.get(opts.link.protocol) or _lab_peer(opts.link)
+            mnet = TapNetwork(net, t) if (t := _tap(
+                log, clock, "/mocap/raw", "/mocap/raw", opts.mocap.protocol,
+                mocap_peer.host if mocap_peer else None)) else net
+            lnet = TapNetwork(net, t) if (t := _tap(
+                log, clock, "/link/rx", "/link/tx", opts.link.protocol,
+                link_peer.host if link_peer else None)) else net
+            source = build_source(opts.mocap, mnet, clock, cfg, bodies, mocap_peer)
+            link = build_link(opts.link, lnet, clock, cfg, link_peer)
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))

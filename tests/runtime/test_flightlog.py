@@ -138,7 +138,9 @@ def full_log(tmp_path: Path) -> tuple[Path, list[LogRecord]]:
     log.close(summary)
     stats = {"messages": {ch: sum(1 for r in expected if r.channel == ch)
                           for ch in dict.fromkeys(r.channel for r in expected)},
-             "io_error": None}
+             "raw_bytes": sum(len(base64.b64decode(r.payload["data"])) for r in expected
+                              if r.channel in fl.RAW_CHANNELS),
+             "raw_dropped": 0, "io_error": None}
     t_end = max(r.t_s for r in expected)
     expected.append(LogRecord("/summary", t_end, {"flight": summary, "log": stats}))
     return path, expected
@@ -723,3 +725,95 @@ def test_a_simulated_flight_logs_and_reads_back(tmp_path: Path) -> None:
     est = [r for r in records if r.channel == "/estimate"]
     assert len(est) > 100 and all(a.t_s <= b.t_s for a, b in itertools.pairwise(est))
     assert log_header(path)["mission"]["name"] == mission.name
+
+
+# -- damaged and hostile payloads (tests/fuzz found some of these) ------------------------------
+
+def _raw_log(path: Path, messages: list[tuple[str, bytes]],
+             header: dict[str, str] | None = None) -> Path:
+    """A log as the writer lays it out, with message payloads given as raw JSON text (the
+    writer itself would refuse what these tests need)."""
+    with open(path, "wb") as f:
+        w = Writer(f, use_chunking=False, compression=CompressionType.NONE)
+        w.start(profile="", library="test")
+        w.add_metadata(fl.HEADER_NAME, header or {"format": fl.FORMAT, "config": "{}",
+                                                  "mission": "{}", "meta": "{}"})
+        cids: dict[str, int] = {}
+        for i, (topic, data) in enumerate(messages):
+            if topic not in cids:
+                sid = w.register_schema(topic, fl.SCHEMA_ENCODING, b"{}")
+                cids[topic] = w.register_channel(topic, fl.MESSAGE_ENCODING, sid)
+            w.add_message(cids[topic], 1000 + i, data, 1000 + i, i)
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize("depth", [40, 950, 100_000])
+def test_a_deeply_nested_payload_is_a_flight_log_error(tmp_path: Path, capsys,
+                                                       depth: int) -> None:
+    """100 000 levels: json.loads raised RecursionError; 950: the export's flatten did."""
+    from mocapnav.cli import main
+
+    deep = b'{"kind": "x", "detail": ' + b"[" * depth + b"]" * depth + b"}"
+    path = _raw_log(tmp_path / "deep.mcap", [("/event", b'{"kind": "a", "detail": ""}'),
+                                             ("/event", deep)])
+    with pytest.raises(FlightLogError, match=r"deep\.mcap: the /event message at byte \d+: "
+                                             r"its JSON payload nests deeper than 32 levels"):
+        list(read_log(path))
+    with pytest.raises(FlightLogError, match="nests deeper"):
+        export_csv(path, tmp_path / "csv")
+    assert main(["log", "export", str(path), "--csv", str(tmp_path / "csv")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: {path}: the /event message") and "Traceback" not in err
+
+
+def test_flatten_takes_any_depth() -> None:
+    deep: dict[str, Any] = {"v": 1.5}
+    for _ in range(5000):
+        deep = {"a": deep}
+    assert flatten(deep) == {"a." * 5000 + "v": 1.5}
+    assert flatten({"p": [1, [2, {"q": 3}]], "z": None}) == {"p_0": 1, "p_1_0": 2,
+                                                              "p_1_1.q": 3, "z": None}
+
+
+@pytest.mark.parametrize("number", [b"NaN", b"Infinity", b"-Infinity", b"1e999", b"-1E+400"])
+def test_a_non_finite_number_makes_a_record_damaged(tmp_path: Path, number: bytes) -> None:
+    """JSON has no NaN and the writer logs non-finite floats as null: Python's json would
+    have handed these on as floats."""
+    good = b'{"kind": "a", "detail": "", "x": 1e300}'
+    path = _raw_log(tmp_path / "nan.mcap", [("/event", good),
+                                            ("/event", b'{"kind": "b", "x": ' + number + b"}"),
+                                            ("/event", good)])
+    reader = LogReader(path)
+    records = list(reader)
+    assert [r.payload["kind"] for r in records] == ["a", "a"] and reader.skipped == 1
+    header = {"format": fl.FORMAT, "config": '{"x": ' + number.decode() + "}", "mission": "{}",
+              "meta": "{}"}
+    with pytest.raises(NotAFlightLog, match="header field 'config' is not JSON"):
+        log_header(_raw_log(tmp_path / "nan-header.mcap", [], header))
+
+
+def test_a_header_nested_too_deep_is_not_a_flight_log(tmp_path: Path) -> None:
+    header = {"format": fl.FORMAT, "config": "{}", "mission": "[" * 100_000 + "]" * 100_000,
+              "meta": "{}"}
+    with pytest.raises(NotAFlightLog, match="header field 'mission' nests too deep"):
+        log_header(_raw_log(tmp_path / "deep-header.mcap", [], header))
+
+
+def test_raw_traffic_past_the_budget_is_counted_not_stored(tmp_path: Path) -> None:
+    """A flood cannot fill the disk: past the budget raw datagrams are counted, one warning
+    event says so, and the decoded channels are still written."""
+    log = FlightLog.open(tmp_path / "f.mcap", config={}, mission={}, meta={}, fsync=False)
+    log.raw_budget_bytes = 10_000
+    for i in range(100):
+        log.write_bytes("/mocap/raw", 0.01 * i, bytes(500),
+                        {"protocol": "natnet", "peer": ("127.0.0.1", 1510), "direction": "rx"})
+    log.event(1.0, "phase:done")
+    log.close({"completed": True})
+    records = list(read_log(tmp_path / "f.mcap"))
+    raw = [r for r in records if r.channel == "/mocap/raw"]
+    assert len(raw) == 20 and log.raw_dropped == 80 and log.raw_bytes == 10_000
+    warnings = [r for r in records if r.channel == "/event" and r.payload["kind"] == "warning"]
+    assert len(warnings) == 1 and "budget" in warnings[0].payload["detail"]
+    summary = records[-1].payload["log"]
+    assert summary["raw_dropped"] == 80 and summary["raw_bytes"] == 10_000

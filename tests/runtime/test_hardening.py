@@ -157,3 +157,30 @@ def test_gates_do_not_touch_a_clean_flight() -> None:
     r = fly_simulated(cfg, mission, fast=True, seed=0)
     assert r.summary()["rejected"] == {} and r.summary()["completed"]
     assert dataclasses.asdict(r.flight.plausibility)["room_xy_m"] == 50.0
+
+
+def test_a_flood_from_another_host_is_counted_not_logged(tmp_path: Path) -> None:
+    """2 000 datagrams from a stranger at the NatNet socket: counted as foreign in the summary,
+    none of them in the flight log (which records only the peer's traffic)."""
+    from mocapnav.flightlog.reader import read_log
+
+    def on_start(flight: Flight) -> None:
+        async def flood() -> None:
+            while flight.source.local_addr is None:
+                await asyncio.sleep(0.01)
+            ch = await flight.source.net.inner.datagram(("127.0.0.2", 0))
+            for _ in range(2000):
+                ch.send(b"\x07\x00junk", flight.source.local_addr)
+                await asyncio.sleep(0.001)
+            await asyncio.Event().wait()
+
+        flight.extra_tasks["flood"] = flood
+
+    log = tmp_path / "f.mcap"
+    r = fly(Config(), _mission(tmp_path), FlightOptions(fast=True, seed=1, log_path=log),
+            on_start=on_start)
+    s = r.summary()
+    assert s["completed"] and s["mocap_foreign"] == 2000
+    peers = {tuple(rec.payload["peer"].rsplit(":", 1))[0] for rec in read_log(log)
+             if rec.channel == "/mocap/raw"}
+    assert peers == {"127.0.0.1"}
