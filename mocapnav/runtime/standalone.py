@@ -56,10 +56,14 @@ def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:
     return out
 
 
+SILENCE_NOTICE_S = 3.0   # nothing received this long: say so (then every 10 s)
+
+
 async def listen(cfg: Config, choice: Choice, bodies: list[str] | None, as_json: bool,
                  count: int | None, out: TextIO = sys.stdout,
-                 net: Network | None = None) -> int:
-    """Print each rigid-body pose received, in the world frame; stop after ``count`` frames."""
+                 net: Network | None = None, err: TextIO = sys.stderr) -> int:
+    """Print each rigid-body pose received, in the world frame; stop after ``count`` frames.
+    While nothing arrives, say so on ``err`` after SILENCE_NOTICE_S and every 10 s."""
     clock = Clock()
     names = list(bodies or [])
     if choice.device:
@@ -69,12 +73,21 @@ async def listen(cfg: Config, choice: Choice, bodies: list[str] | None, as_json:
     printed = 0
     task = asyncio.create_task(source.run(frames), name="mocap")
     seen = 0
+    where = choice.path if choice.path is not None else f"{choice.protocol}://{choice.host}"
+    notice_s = clock.now_s() + SILENCE_NOTICE_S
     try:
         while count is None or printed < count:
             if task.done():
                 break
             await frames.wait_newer(seen, 0.5)
             if frames.version == seen:
+                if clock.now_s() >= notice_s:
+                    stats = source.stats
+                    print(f"mocapnav listen: no frames from {where} after "
+                          f"{clock.now_s():.0f} s (received: {stats.frames} frames, "
+                          f"{stats.malformed} malformed, {stats.foreign} from other senders); "
+                          f"is the server streaming to this machine?", file=err, flush=True)
+                    notice_s = clock.now_s() + 10.0
                 continue
             seen = frames.version
             assert frames.value is not None

@@ -134,3 +134,19 @@ def test_listen_refuses_a_bare_protocol(capsys) -> None:
 
     assert main(["listen", "--mocap", "natnet"]) == 2
     assert "listen needs a URL with a host" in capsys.readouterr().err
+
+
+def test_listen_says_so_when_nothing_answers() -> None:
+    """No server: listen keeps waiting, and says after a few seconds that nothing arrives."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mocapnav", "listen", "--mocap", "natnet://127.0.0.1:1",
+         "--count", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()           # blocks until the notice (about 3 s)
+        assert line.startswith("mocapnav listen: no frames from natnet://127.0.0.1"), line
+        assert proc.poll() is None              # still listening
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
