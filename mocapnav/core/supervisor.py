@@ -8,6 +8,7 @@ reached, tracking lost, ...) are collected for the log and the summary.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -41,6 +42,8 @@ class ExitReason(enum.Enum):
     TERMINATED = "terminated"        # SIGTERM
     TASK_FAILED = "task_failed"      # a flight task raised: see the flight's failure
     LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
+    TRACKING_LOST = "tracking_lost"  # no pose for Timeouts.lost_land_s: landed
+    BATTERY_LOW = "battery_low"      # below Timeouts.battery_land_pct: landed
     NO_POSE = "no_pose"
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
@@ -54,6 +57,10 @@ class Timeouts:
     mission_s: float = 120.0
     landing_s: float = 15.0
     max_coast_s: float = 3.0      # flying on predictions longer than this: let the drone hover
+    coast_sigma_max_m: float = math.inf  # ... or once the predicted position sigma exceeds this
+    lost_land_s: float | None = None     # still no pose this long after the last one: land
+    battery_warn_pct: float | None = None   # below: a warning event
+    battery_land_pct: float | None = None   # below: land
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
     link_lost_end_s: float = 10.0  # the link lost this long in the air: end the flight
 
@@ -119,6 +126,8 @@ class Supervisor:
     _blind: bool = False
     _repelled: bool = False
     _link_lost_s: float | None = None
+    _t_blind_s: float = 0.0
+    _battery_warned: bool = False
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -146,9 +155,11 @@ class Supervisor:
         self._enter(t_s, Phase.LANDING, reason.value)
 
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
-             obstacles: Sequence[Obstacle], link_up: bool = True) -> SupervisorOutput:
+             obstacles: Sequence[Obstacle], link_up: bool = True,
+             battery_pct: float | None = None) -> SupervisorOutput:
         """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
-        reports, ``link_up`` False once the link has been silent longer than its timeout."""
+        reports, ``link_up`` False once the link has been silent longer than its timeout,
+        ``battery_pct`` the vehicle's battery (None: unknown)."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
@@ -163,6 +174,8 @@ class Supervisor:
                                          f"after {t_s - self._link_lost_s:.1f} s"))
                 self._link_lost_s = None
                 self.controller.reset()   # no integral wound up while nothing flew
+        if battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD):
+            self._check_battery(t_s, battery_pct)
         if self._emergency is not None:
             self.reason = self.reason or self._emergency
             self.events.append(Event(t_s, EventKind.WARNING, "emergency stop requested"))
@@ -179,6 +192,16 @@ class Supervisor:
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
             pass
         return out
+
+    def _check_battery(self, t_s: float, pct: float) -> None:
+        warn, land = self.timeouts.battery_warn_pct, self.timeouts.battery_land_pct
+        if warn is not None and pct < warn and not self._battery_warned:
+            self._battery_warned = True
+            self.events.append(Event(t_s, EventKind.WARNING, f"battery low: {pct:.0f} %"))
+        if land is not None and pct < land:
+            self.events.append(Event(t_s, EventKind.WARNING,
+                                     f"battery at {pct:.0f} % (< {land:.0f} %): landing"))
+            self._land(t_s, ExitReason.BATTERY_LOW)
 
     def _link_lost(self, t_s: float) -> SupervisorOutput:
         """No word from the vehicle: its own failsafe holds it (the AR.Drone hovers after its
@@ -278,12 +301,19 @@ class Supervisor:
 
     def _fly(self, t_s: float, est: Estimate | None, obstacles: Sequence[Obstacle],
              track: bool) -> SupervisorOutput:
+        to = self.timeouts
         t_pose = None if est is None else (est.t_s if est.t_pose_s is None else est.t_pose_s)
-        if est is None or t_s - t_pose > self.timeouts.max_coast_s:
+        if (est is None or t_s - t_pose > to.max_coast_s
+                or (est.coasting and max(est.var_p_m2[0], est.var_p_m2[1])
+                    > to.coast_sigma_max_m ** 2)):
             if not self._blind:
                 self._blind = True
+                self._t_blind_s = t_s if t_pose is None else t_pose
                 self.events.append(Event(t_s, EventKind.TRACKING_LOST,
                                          "drone left to hover onboard"))
+            if (to.lost_land_s is not None and t_s - self._t_blind_s > to.lost_land_s
+                    and self.phase in (Phase.MISSION, Phase.HOLD)):
+                self._land(t_s, ExitReason.TRACKING_LOST)
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         if self._blind:
             self._blind = False

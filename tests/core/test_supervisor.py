@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -315,3 +316,51 @@ def test_long_coasting_from_the_estimator_hovers() -> None:
     t = t_gap + 5.01                                           # the pose returns
     out = sup.step(t, kf.measurement(t, (-1.0 + 0.1 * t, 0.0, 1.0, 0.0)), M.HOVERING, [])
     assert out.command.action is A.FLY
+
+
+# -- the failsafe ladder: mocap loss, battery ------------------------------------------------------
+def test_mocap_loss_coasts_then_hovers_then_lands() -> None:
+    """coast_s 0.5: fly on predictions, then hover; still lost 3 s after the last pose: land."""
+    sup = make(max_coast_s=0.5, lost_land_s=3.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    acts = {dt: sup.step(t0 + 0.1 + dt, est(t0 + 0.1 + dt, t_pose=t0 + 0.1), M.FLYING,
+                         []).command.action for dt in (0.4, 0.6, 2.0, 2.9)}
+    assert acts == {0.4: A.FLY, 0.6: A.HOVER, 2.0: A.HOVER, 2.9: A.HOVER}
+    assert sup.phase is Phase.MISSION
+    sup.step(t0 + 3.2, est(t0 + 3.2, t_pose=t0 + 0.1), M.HOVERING, [])
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.TRACKING_LOST
+    assert sup.step(t0 + 3.3, None, M.HOVERING, []).command.action is A.LAND
+
+
+def test_mocap_back_before_the_landing_resumes_the_mission() -> None:
+    sup = make(max_coast_s=0.5, lost_land_s=3.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    assert sup.step(t0 + 2.0, est(t0 + 2.0, t_pose=t0 + 0.1), M.FLYING,
+                    []).command.action is A.HOVER
+    assert sup.step(t0 + 2.5, est(t0 + 2.5), M.HOVERING, []).command.action is A.FLY
+    sup.step(t0 + 5.0, est(t0 + 5.0), M.FLYING, [])
+    assert sup.phase is Phase.MISSION and sup.reason is None
+
+
+def test_a_prediction_too_uncertain_hovers_early() -> None:
+    sup = make(max_coast_s=3.0, coast_sigma_max_m=0.1)
+    t0 = airborne(sup)
+    sure = dataclasses.replace(est(t0 + 0.2, t_pose=t0 + 0.1), var_p_m2=(0.05**2,) * 3)
+    unsure = dataclasses.replace(est(t0 + 0.3, t_pose=t0 + 0.1), var_p_m2=(0.2**2,) * 3)
+    assert sup.step(t0 + 0.2, sure, M.FLYING, []).command.action is A.FLY
+    assert sup.step(t0 + 0.3, unsure, M.FLYING, []).command.action is A.HOVER
+
+
+def test_low_battery_warns_then_lands() -> None:
+    sup = make(battery_warn_pct=20.0, battery_land_pct=10.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [], battery_pct=50.0)
+    sup.step(t0 + 0.2, est(t0 + 0.2), M.FLYING, [], battery_pct=19.0)
+    sup.step(t0 + 0.3, est(t0 + 0.3), M.FLYING, [], battery_pct=18.0)
+    warnings = [e.detail for e in sup.events if e.kind is EventKind.WARNING]
+    assert warnings == ["battery low: 19 %"] and sup.phase is Phase.MISSION
+    out = sup.step(t0 + 0.4, est(t0 + 0.4), M.FLYING, [], battery_pct=9.5)
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.BATTERY_LOW
+    assert out.command.action is A.LAND
