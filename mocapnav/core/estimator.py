@@ -45,6 +45,15 @@ class EstimatorParams(Checked):
     coast_period_s: float = num(0.03, gt=0)
     initial_vel_sigma_xyz_mps: tuple[float, float, float] = num((1.0, 1.0, 1.0), gt=0)
     initial_vel_sigma_yaw_radps: float = num(1.0, gt=0)
+    # the outlier gate: a pose is refused when its position innovation is both improbable
+    # (squared Mahalanobis distance over 3 degrees of freedom above gate_chi2) and large
+    # (farther than gate_min_m from the prediction), or its yaw differs by more than
+    # flip_max_rad (a flipped rigid body); after reset_after_rejections refusals in a row the
+    # next pose re-initialises the filter (the drone really is elsewhere)
+    gate_chi2: float = num(25.0, gt=0, le=1e6)
+    gate_min_m: float = num(0.2, ge=0, le=100.0)
+    flip_max_rad: float = num(0.8, gt=0, le=math.pi)
+    reset_after_rejections: int = num(12, ge=1, le=100_000)
 
     @property
     def accel_noise_per_axis(self) -> tuple[float, float, float, float]:
@@ -270,19 +279,40 @@ class CoastingEstimator:
         self.velocity_fusions = 0
         self.velocity_bias_b = (0.0, 0.0)
         self._bias_t_s: float | None = None
+        self.rejected = 0             # poses refused by the gate
+        self.resets = 0               # re-initialisations after a run of refusals
+        self._rejected_in_a_row = 0
 
     @property
     def initialized(self) -> bool:
         return self.kf.initialized
 
-    def measurement(self, t_s: float, z: Sequence[float]) -> Estimate:
-        if not self.kf.initialized:
+    def measurement(self, t_s: float, z: Sequence[float]) -> Estimate | None:
+        """Fuse the pose ``z = (x, y, z, yaw)`` captured at ``t_s``; None when the outlier gate
+        refused it (see :class:`EstimatorParams`)."""
+        if not self.kf.initialized or self._rejected_in_a_row >= self.params.reset_after_rejections:
+            if self.kf.initialized:
+                self.resets += 1
             self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma_per_axis])
+            self._rejected_in_a_row = 0
+        elif self._outlier(t_s, z):
+            self.rejected += 1
+            self._rejected_in_a_row += 1
+            return None
         else:
+            self._rejected_in_a_row = 0
             self.kf.step(t_s, z)
         self._last_publish_s = t_s
         self._last_pose_s = max(self._last_pose_s, t_s)
         return self.kf.estimate()
+
+    def _outlier(self, t_s: float, z: Sequence[float]) -> bool:
+        p, _, var_p, _ = self.kf.predicted(t_s)
+        r = self.kf._r
+        d2 = sum((z[i] - p[i]) ** 2 / (var_p[i] + r[i]) for i in range(3))  # y' S^-1 y
+        far = sum((z[i] - p[i]) ** 2 for i in range(3)) > self.params.gate_min_m ** 2
+        flipped = abs(wrap_to_pi(z[YAW] - p[YAW])) > self.params.flip_max_rad
+        return (d2 > self.params.gate_chi2 and far) or flipped
 
     def seconds_since_measurement(self, now_s: float) -> float:
         return now_s - self._last_pose_s if self.kf.initialized else math.inf

@@ -162,9 +162,12 @@ class Flight:
                 body = frame.body(name)
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
-                    self._publish(self.estimator.measurement(frame.t_s, z))
-                    self.link.on_pose(body, frame.t_s)
-                    continue
+                    est = self.estimator.measurement(frame.t_s, z)
+                    if est is not None:
+                        self._publish(est)
+                        self.link.on_pose(body, frame.t_s)
+                        continue
+                    self.rejected["pose:outlier"] += 1
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:
                 self._publish(est)

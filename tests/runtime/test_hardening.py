@@ -12,7 +12,7 @@ import numpy as np
 
 from mocapnav.analysis.metrics import truth_arrays
 from mocapnav.config import Config
-from mocapnav.core.supervisor import EventKind
+from mocapnav.core.supervisor import EventKind, Phase
 from mocapnav.core.types import BodyPose, DroneMode, MocapFrame
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
@@ -184,3 +184,59 @@ def test_a_flood_from_another_host_is_counted_not_logged(tmp_path: Path) -> None
     peers = {tuple(rec.payload["peer"].rsplit(":", 1))[0] for rec in read_log(log)
              if rec.channel == "/mocap/raw"}
     assert peers == {"127.0.0.1"}
+
+
+def _jumping(monkeypatch, frames: set[int]) -> dict:
+    """Make the drone's pose jump 1 m sideways in the given frame numbers."""
+    real_run = SimMocapSource.run
+    seen = {"jumps": 0}
+
+    async def run(self, out) -> None:
+        class Jumping:
+            def put(self, frame: MocapFrame) -> None:
+                d = frame.body("drone")
+                if frame.frame_number in frames and d is not None:
+                    seen["jumps"] += 1
+                    x, y, z = d.p_w_m
+                    frame = MocapFrame(frame.t_s, frame.frame_number, tuple(
+                        BodyPose(b.name, (x, y + 1.0, z), b.q_wb_xyzw, b.yaw_w_rad)
+                        if b.name == "drone" else b for b in frame.bodies))
+                out.put(frame)
+        await real_run(self, Jumping())
+
+    monkeypatch.setattr(SimMocapSource, "run", run)
+    return seen
+
+
+def test_pose_jumps_are_rejected_and_do_not_move_the_drone(tmp_path: Path, monkeypatch) -> None:
+    """Single-frame 1 m jumps and a burst of 6: all refused by the outlier gate; the flown
+    path stays within 5 cm of the same flight without them."""
+    mission = _mission(tmp_path, hold_s=6.0)
+    clean = fly_simulated(Config(), mission, fast=True, direct=True, seed=5)
+    jumps = set(range(400, 1300, 97)) | set(range(1000, 1006))
+    seen = _jumping(monkeypatch, jumps)
+    r = fly_simulated(Config(), mission, fast=True, direct=True, seed=5)
+    assert seen["jumps"] == len(jumps) and r.summary()["completed"]
+    assert r.summary()["rejected"] == {"pose:outlier": len(jumps)}
+    def until_landing(res):          # afterwards the drone lands on its own, drifting
+        t_land = next(e.t_s for e in res.flight.supervisor.events
+                      if e.phase is Phase.LANDING)
+        tr = truth_arrays(res.sim)
+        return tr["p_w_m"][tr["t_s"] < t_land]
+
+    a, b = until_landing(clean), until_landing(r)
+    n = min(len(a), len(b))
+    assert n > 1000 and float(np.max(np.linalg.norm(a[:n] - b[:n], axis=1))) < 0.05
+    assert r.flight.estimator.resets == 0
+
+
+def test_a_long_run_of_refusals_reinitialises_the_filter(tmp_path: Path, monkeypatch) -> None:
+    """The body really is elsewhere (40 frames in a row 1 m off): after reset_after_rejections
+    refusals the filter starts over at the new pose instead of refusing forever, and again
+    when the pose comes back."""
+    mission = _mission(tmp_path, hold_s=6.0)
+    _jumping(monkeypatch, set(range(900, 940)))
+    r = fly_simulated(Config(), mission, fast=True, direct=True, seed=5)
+    n = r.flight.estimator.params.reset_after_rejections
+    assert r.flight.estimator.resets == 2
+    assert r.summary()["rejected"]["pose:outlier"] == 2 * n
