@@ -51,6 +51,18 @@ avoidance:                   # potential field; distances are hull-to-surface cl
   stall_progress_m: 0.05
   tangent_mps: 0.4           # sliding speed around an obstacle when escaping
 
+geofence:                    # virtual walls: a box in the world frame (docs/configuration.md)
+  enabled: true              # false: no soft walls, no cut, missions not checked against it
+  x_min_m: -3.0
+  x_max_m: 3.0
+  y_min_m: -3.0
+  y_max_m: 3.0
+  z_min_m: 0.0               # the floor
+  z_max_m: 2.5               # the ceiling
+  margin_m: 0.3              # soft-wall band inside each wall: pushed inward, no outward motion
+  breach_m: 0.1              # further than this past a wall is a breach
+  repulsion_max_mps: 0.5     # the soft walls' push at the wall (0 at the band's inner edge)
+
 navigator:
   position_tolerance_m: 0.2  # per axis (thesis 0.20 m); a mission may override
   yaw_tolerance_deg: 8.6     # thesis 0.15 rad

@@ -35,6 +35,7 @@ from mocapnav.core.checked import (
     valid,
 )
 from mocapnav.core.estimator import EstimatorParams
+from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.pid import PidGains
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
@@ -213,6 +214,7 @@ class Config:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     velocity_loop: TiltParams = field(default_factory=TiltParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    geofence: GeofenceParams = field(default_factory=GeofenceParams)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 

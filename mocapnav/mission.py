@@ -6,7 +6,9 @@ and what was expected. Degrees in the file become radians here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -23,6 +25,7 @@ from mocapnav.core.checked import (
     Checked,
     num,
 )
+from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.supervisor import OnFinish
 from mocapnav.core.types import Obstacle
@@ -200,12 +203,19 @@ class Mission:
 
 
 def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
-    """Load a YAML mission or a navigation list (``.txt``); raise ConfigError when invalid."""
+    """Load a YAML mission or a navigation list (``.txt``); raise ConfigError when invalid.
+
+    With ``cfg`` and its ``geofence.enabled``, every waypoint, the simulator's start and every
+    obstacle position or path point must lie inside the fence box (walls included; the start
+    may stand on the ground, z = 0, below a raised fence floor). Without ``cfg`` the file is
+    checked against its own bounds only: the fence belongs to a config (the CLI always passes
+    one, the built-in defaults when no ``--config`` is given)."""
+    fence = Geofence(cfg.geofence) if cfg is not None and cfg.geofence.enabled else None
     cfg = cfg or Config()
     p = Path(path)
     default_tol = Tolerance(cfg.navigator.position_tolerance_m, cfg.yaw_tolerance_rad)
     if p.suffix.lower() in NAV_LIST_SUFFIXES:
-        return _mission_from_waypoints(p.stem, str(p), _read_nav_list(p), default_tol)
+        return _mission_from_waypoints(p.stem, str(p), _read_nav_list(p, fence), default_tol)
     data = read_yaml(p)
     b = Builder(str(p))
     mf = b.build(MissionFile, data)
@@ -219,7 +229,7 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
         nav = Path(mf.navigation_list)  # type: ignore[arg-type]
         if nav.is_absolute():
             raise b.fail("navigation_list", "expected a path relative to the mission file")
-        wps = _read_nav_list(p.parent / nav)
+        wps = _read_nav_list(p.parent / nav, fence)
     tol = default_tol if mf.tolerance is None else Tolerance(
         mf.tolerance.position_m, math.radians(mf.tolerance.yaw_deg))
     obstacles = []
@@ -245,13 +255,50 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
         obstacles.append(ObstacleSpec(o.name, o.size_m, path, o.speed_mps,
                                       math.radians(o.yaw_deg)))
     s = mf.sim
+    if fence is not None:
+        _check_fence(b, fence, mf)
     occl = tuple(Occlusion(o.start_s, o.duration_s, o.mode) for o in s.occlusions)
     return Mission(mf.name, str(p), tuple(wps), tol, OnFinish(mf.on_finish), mf.timeout_s,
                    tuple(obstacles), (s.start.x_m, s.start.y_m, s.start.z_m),
                    math.radians(s.start.yaw_deg), occl, s.wind, s.seed)
 
 
-def _read_nav_list(p: Path) -> list[Waypoint]:
+def _check_fence(b: Builder, fence: Geofence, mf: MissionFile) -> None:
+    """Refuse the first waypoint, start or obstacle point outside the fence box, naming its key
+    path (a navigation list's waypoints are checked line by line as it is read)."""
+    st = mf.sim.start
+    # standing on the ground is fine whatever the fence floor: the take-off climbs through it
+    ground = Geofence(dataclasses.replace(fence.p, z_min_m=0.0)) if st.z_m == 0.0 else fence
+    points: list[tuple[str, tuple[float, ...], Geofence]] = [
+        (f"waypoints[{i}]", (w.x_m, w.y_m, w.z_m), fence)
+        for i, w in enumerate(mf.waypoints or ())]
+    points.append(("sim.start", (st.x_m, st.y_m, st.z_m), ground))
+    for i, o in enumerate(mf.obstacles):    # boxes of unbounded height: x and y only
+        if o.path_m is not None:
+            points += [(f"obstacles[{i}].path_m[{j}]", q, fence) for j, q in enumerate(o.path_m)]
+        elif o.x_m is not None and o.y_m is not None:
+            points.append((f"obstacles[{i}]", (o.x_m, o.y_m), fence))
+    for key, q, f in points:
+        crossing = f.crossing(q)
+        if crossing is not None:
+            raise b.fail(key, f"{_OUTSIDE}{crossing}{_WHERE}")
+
+
+_OUTSIDE = "outside the geofence: "
+_WHERE = " (geofence in the config)"
+
+
+def _fence_check(fence: Geofence) -> Callable[[Waypoint], None]:
+    """A navigation list's per-line check: the YAML waypoint's bounds, then the fence."""
+    def check(w: Waypoint) -> None:
+        WaypointSpec.check(w)
+        crossing = fence.crossing(w.p_w_m)
+        if crossing is not None:
+            raise ValueError(f"{_OUTSIDE}{crossing}{_WHERE}")
+    return check
+
+
+def _read_nav_list(p: Path, fence: Geofence | None = None) -> list[Waypoint]:
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -259,7 +306,8 @@ def _read_nav_list(p: Path) -> list[Waypoint]:
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{p}: cannot read: {e}") from None
     try:
-        return parse_navigation_list(text, str(p), check=WaypointSpec.check)
+        check = WaypointSpec.check if fence is None else _fence_check(fence)
+        return parse_navigation_list(text, str(p), check=check)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
