@@ -21,9 +21,63 @@ estimator:                   # constant-velocity Kalman filter, one per tracked 
   meas_sigma_xyz_m: [0.01, 0.01, 0.01]   # thesis: 0.01 for all four measurements
   meas_sigma_yaw_rad: 0.01
   coast_period_s: 0.03       # publish a prediction every period while the body is lost
-  max_coast_s: 3.0           # beyond this the drone is left to its onboard hover
   fuse_vehicle_velocity: true      # while the pose is lost, fuse the vehicle's own velocity
   vehicle_velocity_sigma_mps: 0.05 # (AR.Drone optical flow, MAVLink local velocity)
+  # the outlier gate: a pose is refused when its innovation is improbable (squared
+  # Mahalanobis distance over x, y, z above gate_chi2) and large (> gate_min_m), or its yaw
+  # jumps by more than flip_max_rad; after reset_after_rejections refusals in a row the filter
+  # starts over at the new pose
+  gate_chi2: 25.0
+  gate_min_m: 0.2
+  flip_max_rad: 0.8
+  reset_after_rejections: 12
+
+failsafe:                    # the failsafe ladder (docs/safety.md)
+  coast_s: 0.5               # fly on the filter's prediction this long after the last pose...
+  coast_sigma_max_m: 0.15    # ...or until its position sigma passes this; then hover onboard
+  lost_land_s: 3.0           # still no pose this long after the last one: land
+  link_timeout_s: 1.0        # no navdata / heartbeat this long: the link is lost (hover asked)
+  link_lost_end_s: 10.0      # lost this long: the flight ends (the vehicle's failsafe holds it)
+  battery_warn_pct: 20.0     # below: a warning
+  battery_land_pct: 10.0     # below: land
+
+plausibility:                # what the mocap and the vehicle may report (else dropped, counted)
+  room_xy_m: 50.0            # |x|, |y| of a tracked pose, world frame
+  room_z_min_m: -5.0
+  room_z_max_m: 20.0
+  speed_max_mps: 10.0        # a vehicle-reported speed above this is refused
+  battery_min_pct: 0.0
+  battery_max_pct: 100.0
+
+operator:                    # the pilot (docs/safety.md): joystick and dashboard keys
+  joystick: null             # e.g. /dev/input/js0 (or --joystick); null: none
+  joystick_mapping:          # Logitech Extreme 3D Pro; buttons as printed, axes as the kernel's
+    manual_button: 1         # trigger: the pilot takes over
+    autonomous_button: 3     # back to the mission, from where the drone is
+    takeoff_combo: [6, 9]    # hold 6, press 9
+    land_combo: [6, 12]      # hold 6, press 12
+    emergency_button: 2      # thumb: motors off
+    roll_axis: 0             # stick left/right -> body y
+    pitch_axis: 1            # stick forward/back -> body x
+    yaw_axis: 2              # twist -> yaw rate
+    climb_axis: 3            # throttle -> climb rate
+    climb_from_hat: false
+    hat_climb_axis: 5
+    dead_zone: 0.1
+    expo: 0.3
+    v_xy_max_mps: 0.5
+    v_z_max_mps: 0.4
+    yaw_rate_max_radps: 1.0
+    invert_roll: false
+    invert_pitch: false
+    invert_yaw: false
+    invert_climb: false
+  keyboard:                  # in the dashboard: keys nudge a manual velocity that decays
+    step: 0.25               # each key press: this fraction of the limit
+    hold_s: 0.3              # an axis returns to zero this long after its last key
+    v_xy_max_mps: 0.5
+    v_z_max_mps: 0.4
+    yaw_rate_max_radps: 1.0
 
 controller:                  # four PIDs: error -> velocity demand (derivative on measurement)
   x: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}

@@ -36,7 +36,9 @@ from mocapnav.core.checked import (
 )
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
+from mocapnav.core.operator import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
+from mocapnav.core.plausibility import PlausibilityParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
 from mocapnav.schema import Builder, join_path
@@ -87,17 +89,45 @@ class EstimatorConfig(Checked):
                                                        le=LENGTH_MAX_M)
     meas_sigma_yaw_rad: float = num(0.01, ge=SIGMA_MIN, le=math.pi)
     coast_period_s: float = num(0.03, ge=PERIOD_MIN_S, le=DAY_S)
-    max_coast_s: float = num(3.0, gt=0, le=DAY_S)
     fuse_vehicle_velocity: bool = True
     vehicle_velocity_sigma_mps: float = num(0.05, ge=SIGMA_MIN, le=SPEED_MAX_MPS)
+    gate_chi2: float = num(25.0, gt=0, le=1e6)
+    gate_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
+    flip_max_rad: float = num(0.8, gt=0, le=math.pi)
+    reset_after_rejections: int = num(12, ge=1, le=100_000)
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(
             accel_noise_xyz_mps2=self.accel_noise_xyz_mps2,
             accel_noise_yaw_radps2=self.accel_noise_yaw_radps2,
             meas_sigma_xyz_m=self.meas_sigma_xyz_m, meas_sigma_yaw_rad=self.meas_sigma_yaw_rad,
-            coast_period_s=self.coast_period_s,
+            coast_period_s=self.coast_period_s, gate_chi2=self.gate_chi2,
+            gate_min_m=self.gate_min_m, flip_max_rad=self.flip_max_rad,
+            reset_after_rejections=self.reset_after_rejections,
         )
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeConfig(Checked):
+    """The failsafe ladder (docs/safety.md): mocap loss, link loss, battery."""
+
+    coast_s: float = num(0.5, gt=0, le=DAY_S)
+    coast_sigma_max_m: float = num(0.15, gt=0, le=LENGTH_MAX_M)
+    lost_land_s: float = num(3.0, gt=0, le=DAY_S)
+    link_timeout_s: float = num(1.0, ge=0.1, le=DAY_S)
+    link_lost_end_s: float = num(10.0, gt=0, le=DAY_S)
+    battery_warn_pct: float = num(20.0, ge=0, le=100)
+    battery_land_pct: float = num(10.0, ge=0, le=100)
+
+
+@dataclass(frozen=True, slots=True)
+class OperatorConfig(Checked):
+    """The pilot's devices: a joystick (Linux joystick interface, e.g. /dev/input/js0; null:
+    none) with its mapping, and the dashboard's keyboard."""
+
+    joystick: str | None = None
+    joystick_mapping: JoystickMapping = field(default_factory=JoystickMapping)
+    keyboard: KeyboardMapping = field(default_factory=KeyboardMapping)
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,6 +245,9 @@ class Config:
     velocity_loop: TiltParams = field(default_factory=TiltParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     geofence: GeofenceParams = field(default_factory=GeofenceParams)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 

@@ -13,16 +13,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.frames import world_to_body_xy
+from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.navigator import Navigator, NavState
+from mocapnav.core.operator import OperatorRequest
 from mocapnav.core.pid import PositionController
 from mocapnav.core.types import (
+    ZERO_COMMAND,
     DroneMode,
     Estimate,
     LinkAction,
     LinkCommand,
     Obstacle,
     Setpoint,
+    VelocityCommand,
 )
 
 
@@ -44,6 +47,8 @@ class ExitReason(enum.Enum):
     LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
     TRACKING_LOST = "tracking_lost"  # no pose for Timeouts.lost_land_s: landed
     BATTERY_LOW = "battery_low"      # below Timeouts.battery_land_pct: landed
+    OPERATOR_LAND = "operator_land"  # the pilot asked to land
+    OPERATOR_STOP = "operator_stop"  # the pilot's emergency stop
     NO_POSE = "no_pose"
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
@@ -85,6 +90,8 @@ class EventKind(enum.Enum):
     VEHICLE_MODE = "vehicle_mode"            # detail: the link's new DroneMode
     LINK_LOST = "link_lost"                  # the vehicle stopped answering
     LINK_REGAINED = "link_regained"
+    CONTROL_MODE = "control_mode"            # detail: "manual" or "autonomous"
+    OPERATOR = "operator"                    # a pilot's request, and what was done with it
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,12 +135,41 @@ class Supervisor:
     _link_lost_s: float | None = None
     _t_blind_s: float = 0.0
     _battery_warned: bool = False
+    manual: bool = False                       # the pilot flies (autonomous: the mission)
+    manual_twist_b: VelocityCommand = ZERO_COMMAND
+    operator_connected: bool = True            # False: the pilot's device is gone
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
         given is the one reported."""
         if self._abort is None:
             self._abort = reason
+
+    def operator(self, t_s: float, request: OperatorRequest) -> None:
+        """A pilot's request. MANUAL hands the drone to the pilot's stick while it flies;
+        AUTONOMOUS resumes the mission from where the drone is, toward the current waypoint;
+        LAND lands; EMERGENCY stops the motors; TAKEOFF starts a flight still waiting."""
+        if request is OperatorRequest.EMERGENCY:
+            self.events.append(Event(t_s, EventKind.OPERATOR, "emergency stop"))
+            self.request_emergency(ExitReason.OPERATOR_STOP)
+        elif request is OperatorRequest.LAND:
+            self.events.append(Event(t_s, EventKind.OPERATOR, "land"))
+            self.request_abort(ExitReason.OPERATOR_LAND)
+        elif request is OperatorRequest.MANUAL:
+            if self.phase in (Phase.MISSION, Phase.HOLD) and not self.manual:
+                self.manual = True
+                self.events.append(Event(t_s, EventKind.CONTROL_MODE, "manual"))
+            else:
+                self.events.append(Event(t_s, EventKind.OPERATOR,
+                                         f"manual refused in phase {self.phase.value}"))
+        elif request is OperatorRequest.AUTONOMOUS:
+            if self.manual:
+                self.manual = False
+                self.controller.reset()
+                self.avoider.reset()
+                self.events.append(Event(t_s, EventKind.CONTROL_MODE, "autonomous"))
+        elif request is OperatorRequest.TAKEOFF:
+            self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
 
     def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
@@ -319,6 +355,8 @@ class Supervisor:
             self._blind = False
             self.controller.reset()
             self.events.append(Event(t_s, EventKind.TRACKING_REGAINED))
+        if self.manual:
+            return self._manual(t_s, est, obstacles)
         if track:
             reached = self.navigator.update(est)
             if reached is not None:
@@ -333,3 +371,23 @@ class Supervisor:
             v_b_est = (vbx, vby, est.v_w_mps[2])
         lc = LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
+
+    def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
+                ) -> SupervisorOutput:
+        """The pilot's body-frame velocity, still through the obstacle field (the goal is where
+        the stick points, a metre ahead): a pilot cannot fly into an obstacle by mistake. A lost
+        device leaves the drone hovering."""
+        if not self.operator_connected:
+            return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+        cmd = self.manual_twist_b
+        vx_w, vy_w = body_to_world_xy(cmd.v_b_mps[0], cmd.v_b_mps[1], est.yaw_w_rad)
+        speed = math.hypot(vx_w, vy_w)
+        p = est.p_w_m
+        goal = p if speed < 1e-6 else (p[0] + vx_w / speed, p[1] + vy_w / speed, p[2])
+        av = self.avoider.update(t_s, p, est.yaw_w_rad, goal, cmd, obstacles)
+        v_b_est: tuple[float, float, float] | None = None
+        if not est.coasting:
+            vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
+            v_b_est = (vbx, vby, est.v_w_mps[2])
+        return SupervisorOutput(LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad),
+                                None, av)

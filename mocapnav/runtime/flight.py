@@ -28,7 +28,6 @@ from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
 from mocapnav.core.plausibility import (
-    PlausibilityParams,
     battery_problem,
     pose_problem,
     velocity_problem,
@@ -61,9 +60,6 @@ CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estim
 FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
-# The link counts as lost once the vehicle has not been heard for this long (the links' own
-# "connected" already needs a few missed navdata packets or heartbeats).
-LINK_TIMEOUT_S = 1.0
 
 
 class FlightEnded(Exception):
@@ -139,7 +135,7 @@ class Flight:
         self.failure: TaskFailure | None = None
         self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
-        self.plausibility = PlausibilityParams()
+        self.plausibility = cfg.plausibility
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self._status_seen: VehicleStatus | None = None
         self._status_gated = VehicleStatus()
@@ -245,7 +241,8 @@ class Flight:
                 self._last_mode = mode
             if status.connected:
                 self._link_seen_s = now
-            link_up = self._link_seen_s is None or now - self._link_seen_s <= LINK_TIMEOUT_S
+            link_up = (self._link_seen_s is None
+                       or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up)
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \

@@ -249,10 +249,13 @@ def _mission_text(mission: Mission) -> str | None:
 
 
 def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Timeouts:
-    nav = cfg.navigator
+    nav, fs = cfg.navigator, cfg.failsafe
     return Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                     mission_s=mission_timeout_s(cfg, mission), landing_s=nav.landing_timeout_s,
-                    max_coast_s=cfg.estimator.max_coast_s, hold_s=hold_s)
+                    max_coast_s=fs.coast_s, coast_sigma_max_m=fs.coast_sigma_max_m,
+                    lost_land_s=fs.lost_land_s, hold_s=hold_s,
+                    link_lost_end_s=fs.link_lost_end_s, battery_warn_pct=fs.battery_warn_pct,
+                    battery_land_pct=fs.battery_land_pct)
 
 
 def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,

@@ -59,9 +59,11 @@ def _number_keys(cls: type, prefix: str = "") -> Iterator[tuple[str, Any, Any]]:
 
 
 NUMBER_KEYS = list(_number_keys(Config))
-FLOAT_KEYS = [(k, tp, d) for k, tp, d in NUMBER_KEYS if tp is not int]
-# Keys whose dataclasses live in core modules this change did not touch (core/avoidance.py,
-# core/tilt.py): they declare no upper bound yet.
+FLOAT_KEYS = [(k, tp, d) for k, tp, d in NUMBER_KEYS
+              if tp is not int and not (get_origin(tp) is tuple
+                                        and all(a is int for a in get_args(tp)))]
+
+
 def _yaml_for(key: str, tp: Any, default: Any, literal: str) -> tuple[str, str]:
     """A config setting ``key`` to ``literal`` (the first item of a tuple key), and the key
     path an error must name."""
@@ -108,7 +110,8 @@ def test_every_config_float_refuses_non_finite(tmp_path: Path, key: str, tp: Any
 @pytest.mark.parametrize(("key", "tp", "default"), NUMBER_KEYS, ids=[k for k, *_ in NUMBER_KEYS])
 def test_every_config_number_has_an_upper_bound(tmp_path: Path, key: str, tp: Any,
                                                 default: Any) -> None:
-    literal = str(2**62) if tp is int else "1.0e+308"    # sane size, absurd value
+    ints = tp is int or (get_origin(tp) is tuple and all(a is int for a in get_args(tp)))
+    literal = str(2**62) if ints else "1.0e+308"    # sane size, absurd value
     text, key = _yaml_for(key, tp, default, literal)
     _refused(load_config, _write(tmp_path, "c.yaml", text), key, "<")
 
@@ -394,6 +397,7 @@ def test_typing_helpers_are_exhaustive() -> None:
         if get_origin(tp) in (typing.Union, types.UnionType):
             assert all(a in (str, type(None)) for a in get_args(tp)), name
         elif get_origin(tp) is tuple:
-            assert all(a is float for a in get_args(tp)), name
+            args = get_args(tp)
+            assert all(a is float for a in args) or all(a is int for a in args), name
         else:
             assert tp in (int, float, bool, str) or get_origin(tp) is typing.Literal, name

@@ -364,3 +364,56 @@ def test_low_battery_warns_then_lands() -> None:
     out = sup.step(t0 + 0.4, est(t0 + 0.4), M.FLYING, [], battery_pct=9.5)
     assert sup.phase is Phase.LANDING and sup.reason is ExitReason.BATTERY_LOW
     assert out.command.action is A.LAND
+
+
+# -- the pilot -------------------------------------------------------------------------------------
+def test_manual_mode_flies_the_pilots_stick_and_autonomous_resumes() -> None:
+    from mocapnav.core.operator import OperatorRequest as R
+    from mocapnav.core.types import VelocityCommand
+
+    sup = make()
+    t0 = airborne(sup)
+    sup.operator(t0 + 0.05, R.MANUAL)
+    assert sup.manual
+    sup.manual_twist_b = VelocityCommand((0.3, -0.2, 0.1), 0.5)
+    out = sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    assert out.command.action is A.FLY and out.setpoint is None
+    assert out.command.twist_b.v_b_mps == pytest.approx((0.3, -0.2, 0.1))
+    assert out.command.twist_b.yaw_rate_radps == pytest.approx(0.5)
+    sup.operator_connected = False                    # the joystick unplugged: hover
+    assert sup.step(t0 + 0.2, est(t0 + 0.2), M.FLYING, []).command.action is A.HOVER
+    sup.operator_connected = True
+    sup.operator(t0 + 0.3, R.AUTONOMOUS)
+    out = sup.step(t0 + 0.4, est(t0 + 0.4), M.FLYING, [])
+    assert not sup.manual and out.setpoint is not None
+    assert out.command.twist_b.v_b_mps[0] > 0.0       # toward the waypoint again
+    modes = [e.detail for e in sup.events if e.kind is EventKind.CONTROL_MODE]
+    assert modes == ["manual", "autonomous"]
+
+
+def test_manual_mode_keeps_the_obstacle_field() -> None:
+    from mocapnav.core.operator import OperatorRequest as R
+    from mocapnav.core.types import Obstacle, VelocityCommand
+
+    sup = make()
+    t0 = airborne(sup)
+    sup.operator(t0, R.MANUAL)
+    sup.manual_twist_b = VelocityCommand((0.5, 0.0, 0.0), 0.0)   # straight at a box 0.8 m ahead
+    box = Obstacle("box", (0.8, 0.0), (0.4, 0.4))
+    out = sup.step(t0 + 0.1, est(t0 + 0.1, (0.0, 0.0, 1.0)), M.FLYING, [box])
+    assert out.command.twist_b.v_b_mps[0] < 0.5 and out.avoidance.weight > 0.0
+
+
+def test_pilot_requests_land_and_stop() -> None:
+    from mocapnav.core.operator import OperatorRequest as R
+
+    sup = make()
+    t0 = airborne(sup)
+    sup.operator(t0, R.LAND)
+    assert sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, []).command.action is A.LAND
+    assert sup.reason is ExitReason.OPERATOR_LAND
+    sup2 = make()
+    t1 = airborne(sup2)
+    sup2.operator(t1, R.EMERGENCY)
+    assert sup2.step(t1 + 0.1, est(t1 + 0.1), M.FLYING, []).command.action is A.EMERGENCY
+    assert sup2.done and sup2.reason is ExitReason.OPERATOR_STOP
