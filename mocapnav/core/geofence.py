@@ -183,8 +183,8 @@ class Geofence:
               cmd: VelocityCommand) -> VelocityCommand:
         """The soft walls and the hard cut applied to a body-frame command (x forward, y left,
         z up) at world position ``p_w_m`` and yaw ``yaw_w_rad``; the yaw rate passes through.
-        A disabled fence returns ``cmd`` itself."""
-        if not self.p.enabled:
+        A disabled fence, or a position in no wall's band, returns ``cmd`` itself."""
+        if not self.p.enabled or not any(self.in_band(p_w_m)):
             return cmd
         vx_w, vy_w = body_to_world_xy(cmd.v_b_mps[0], cmd.v_b_mps[1], yaw_w_rad)
         lx, ly, lz = self.limit_w(p_w_m, (vx_w, vy_w, cmd.v_b_mps[2]))

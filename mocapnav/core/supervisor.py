@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator, NavState
 from mocapnav.core.operator import OperatorRequest
 from mocapnav.core.pid import PositionController
@@ -46,6 +47,7 @@ class ExitReason(enum.Enum):
     TASK_FAILED = "task_failed"      # a flight task raised: see the flight's failure
     LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
     TRACKING_LOST = "tracking_lost"  # no pose for Timeouts.lost_land_s: landed
+    GEOFENCE_BREACH = "geofence_breach"  # past a virtual wall by more than breach_m: landed
     BATTERY_LOW = "battery_low"      # below Timeouts.battery_land_pct: landed
     OPERATOR_LAND = "operator_land"  # the pilot asked to land
     OPERATOR_STOP = "operator_stop"  # the pilot's emergency stop
@@ -92,6 +94,7 @@ class EventKind(enum.Enum):
     LINK_REGAINED = "link_regained"
     CONTROL_MODE = "control_mode"            # detail: "manual" or "autonomous"
     OPERATOR = "operator"                    # a pilot's request, and what was done with it
+    GEOFENCE = "geofence"                    # the drone broke through a virtual wall
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +138,7 @@ class Supervisor:
     _link_lost_s: float | None = None
     _t_blind_s: float = 0.0
     _battery_warned: bool = False
+    geofence: Geofence | None = None           # the virtual walls (None: none)
     manual: bool = False                       # the pilot flies (autonomous: the mission)
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
@@ -355,6 +359,12 @@ class Supervisor:
             self._blind = False
             self.controller.reset()
             self.events.append(Event(t_s, EventKind.TRACKING_REGAINED))
+        fence = self.geofence
+        if fence is not None and fence.breached(est.p_w_m):
+            self.events.append(Event(t_s, EventKind.GEOFENCE,
+                                     f"breach: {fence.crossing(est.p_w_m)}; hover, then land"))
+            self._land(t_s, ExitReason.GEOFENCE_BREACH)
+            return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         if self.manual:
             return self._manual(t_s, est, obstacles)
         if track:
@@ -369,8 +379,13 @@ class Supervisor:
         if not est.coasting:
             vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
             v_b_est = (vbx, vby, est.v_w_mps[2])
-        lc = LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad)
+        lc = LinkCommand(LinkAction.FLY, self._fenced(est, av.command), v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
+
+    def _fenced(self, est: Estimate, cmd: VelocityCommand) -> VelocityCommand:
+        """The virtual walls' push and cut, applied last: nothing may point out of the fence."""
+        return cmd if self.geofence is None else self.geofence.limit(est.p_w_m, est.yaw_w_rad,
+                                                                      cmd)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -389,5 +404,5 @@ class Supervisor:
         if not est.coasting:
             vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
             v_b_est = (vbx, vby, est.v_w_mps[2])
-        return SupervisorOutput(LinkCommand(LinkAction.FLY, av.command, v_b_est, est.yaw_w_rad),
-                                None, av)
+        return SupervisorOutput(LinkCommand(LinkAction.FLY, self._fenced(est, av.command),
+                                            v_b_est, est.yaw_w_rad), None, av)

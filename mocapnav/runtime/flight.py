@@ -25,6 +25,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.config import Config
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
+from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
 from mocapnav.core.plausibility import (
@@ -124,6 +125,7 @@ class Flight:
             PotentialField(cfg.avoidance),
             timeouts,
             mission.on_finish,
+            geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
         )
         self.obstacles: dict[str, tuple[float, Obstacle]] = {}
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
