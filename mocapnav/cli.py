@@ -52,6 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--link", default="ardrone", metavar="URL",
                      help="ardrone | mavlink (built-in simulator) | ardrone://HOST | "
                           "mavlink://udpout:HOST:PORT  (default: ardrone)")
+    fly.add_argument("--joystick", type=Path, metavar="DEVICE",
+                     help="the pilot's joystick, e.g. /dev/input/js0 (default: operator.joystick "
+                          "in the config); button 1 manual, 3 autonomous, 2 emergency stop")
     fly.add_argument("--log", type=Path, help="flight log (MCAP); default logs/MISSION-TIME.mcap")
     fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
 
@@ -87,6 +90,14 @@ def _parser() -> argparse.ArgumentParser:
     plot = logsub.add_parser("plot", help="the experiment figures from a log")
     plot.add_argument("log", type=Path)
     plot.add_argument("--out", type=Path, help="PNG path (default: next to the log)")
+
+    joy = sub.add_parser("joystick", help="test the pilot's joystick mapping without flying")
+    joy.add_argument("device", type=Path, nargs="?", help="e.g. /dev/input/js0 (default: "
+                     "operator.joystick in the config)")
+    joy.add_argument("--show", action="store_true",
+                     help="print each event and what it maps to (the default)")
+    joy.add_argument("--count", type=int, help="stop after this many events")
+    joy.add_argument("--config", type=Path)
 
     chk = sub.add_parser("check", help="validate a mission and config without flying")
     chk.add_argument("mission", type=Path)
@@ -166,7 +177,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         _writable_file(log_path, "--log", create_parent=args.log is None)
     if args.summary_json is not None:
         _writable_file(args.summary_json, "--summary-json")
-    opts = FlightOptions(mocap, link, args.fast, args.seed, log_path)
+    if args.joystick is not None and not args.joystick.exists():
+        raise ConfigError(f"--joystick: {args.joystick}: no such device")
+    opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
+                         keyboard=not args.headless and sys.stdin.isatty())
     dash = None if args.headless else Dashboard(mission)
     try:
         if dash is not None:
@@ -270,7 +284,28 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_joystick(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    from mocapnav.core.operator import help_lines
+    from mocapnav.operator.show import show
+
+    device = args.device or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
+    if device is None:
+        raise ConfigError("joystick: give a DEVICE (e.g. /dev/input/js0) or set "
+                          "operator.joystick in the config")
+    if not device.exists():
+        raise ConfigError(f"joystick: {device}: no such device")
+    if args.count is not None and args.count < 1:
+        raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
+    mapping = cfg.operator.joystick_mapping
+    for line in [*mapping.help_lines(), "keys in the dashboard:", *help_lines()]:
+        print(line)
+    return asyncio.run(show(device, mapping, count=args.count))
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.command == "joystick":
+        return _cmd_joystick(args)
     if args.command == "check":
         return _cmd_check(args)
     if args.command == "sim":

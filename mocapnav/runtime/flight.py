@@ -17,8 +17,9 @@ import dataclasses
 import math
 import signal
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
@@ -54,6 +55,7 @@ from mocapnav.core.types import (
 from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
+from mocapnav.operator.input import OperatorInput
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is
@@ -61,6 +63,12 @@ CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estim
 FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
+
+
+class OperatorSource(Protocol):
+    """A pilot's device: publishes its inputs into the flight's mailbox until it ends."""
+
+    async def run(self, out: Mailbox[OperatorInput]) -> None: ...
 
 
 class FlightEnded(Exception):
@@ -105,13 +113,17 @@ class Flight:
                  clock: Clock, timeouts: Timeouts,
                  extra_tasks: dict[str, Callable[[], object]] | None = None,
                  on_snapshot: Callable[[Snapshot], None] | None = None,
-                 log: FlightLog | None = None) -> None:
+                 log: FlightLog | None = None,
+                 operators: Sequence[OperatorSource] = ()) -> None:
         self.cfg = cfg
         self.mission = mission
         self.source = source
         self.link = link
         self.clock = clock
         self.extra_tasks = extra_tasks or {}
+        self.operators = list(operators)          # the pilot's devices (joystick, keyboard)
+        self.operator_inputs: Mailbox[OperatorInput] = Mailbox("operator")
+        self.operator_device: str | None = None   # the device of the pilot's latest input
         self.on_snapshot = on_snapshot
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
@@ -228,6 +240,37 @@ class Flight:
         # a stale obstacle is kept where it was last seen: forgetting it would be worse
         return [ob for _, ob in self.obstacles.values()]
 
+    async def _operator_task(self) -> None:
+        """The pilot's inputs into the supervisor: each device publishes its changes (requests
+        are edges) into one mailbox; a device that is lost leaves the drone hovering while the
+        pilot flies it."""
+        seen = 0
+        seqs: dict[str, int] = {}
+        sup = self.supervisor
+        while True:
+            await self.operator_inputs.wait_newer(seen)
+            seen = self.operator_inputs.version
+            inp = self.operator_inputs.value
+            assert inp is not None
+            now = self.clock.now_s()
+            missed = inp.request_seq - seqs.get(inp.device, 0) - len(inp.requests)
+            seqs[inp.device] = inp.request_seq
+            if missed > 0:
+                sup.events.append(Event(now, EventKind.WARNING,
+                                        f"{missed} request(s) from {inp.device} missed"))
+            if not inp.connected:
+                sup.events.append(Event(now, EventKind.WARNING, f"{inp.device} lost"))
+                if inp.device == self.operator_device or self.operator_device is None:
+                    sup.operator_connected = False
+                continue
+            if inp.requests or self.operator_device is None:
+                self.operator_device = inp.device
+            if inp.device == self.operator_device:
+                sup.operator_connected = True
+                sup.manual_twist_b = inp.twist_b
+            for request in inp.requests:
+                sup.operator(now, request)
+
     async def _control_task(self) -> None:
         seen = 0
         sup = self.supervisor
@@ -317,6 +360,10 @@ class Flight:
         tasks = {"mocap": lambda: self.source.run(self.frames),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
+        if self.operators:
+            tasks["operator"] = self._operator_task
+            for i, device in enumerate(self.operators):
+                tasks[f"operator-{i}"] = (lambda d=device: d.run(self.operator_inputs))
         try:
             async with asyncio.TaskGroup() as tg:
                 for name, factory in tasks.items():

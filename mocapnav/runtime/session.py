@@ -105,6 +105,8 @@ class FlightOptions:
     seed: int | None = None
     log_path: Path | None = None
     direct: bool = False
+    joystick: Path | None = None       # the pilot's joystick (Linux joystick interface)
+    keyboard: bool = False             # the pilot's keys (the dashboard's terminal)
 
     @property
     def builtin(self) -> bool:
@@ -223,7 +225,8 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
         timeouts = flight_timeouts(cfg, mission, 0.0 if setup is not None else None)
         flight = Flight(cfg, mission, source, link, clock, timeouts,
-                        setup.tasks if setup else None, on_snapshot, log)
+                        setup.tasks if setup else None, on_snapshot, log,
+                        operators=_operators(cfg, opts, clock))
         if on_start is not None:
             on_start(flight)
         # everything built so far lives for the whole flight: keep the cyclic collector from
@@ -238,6 +241,21 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     if log is not None:
         log.close(result.summary(), clock.now_s())
     return result
+
+
+def _operators(cfg: Config, opts: FlightOptions, clock: Clock) -> list:
+    """The pilot's devices: the joystick (``--joystick`` or ``operator.joystick``) and the
+    dashboard's keyboard."""
+    from mocapnav.operator.joystick import JoystickReader
+    from mocapnav.operator.keyboard import KeyboardReader
+
+    devices: list = []
+    path = opts.joystick or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
+    if path is not None:
+        devices.append(JoystickReader(path, cfg.operator.joystick_mapping, clock))
+    if opts.keyboard:
+        devices.append(KeyboardReader(mapping=cfg.operator.keyboard, clock=clock))
+    return devices
 
 
 def _mission_text(mission: Mission) -> str | None:
