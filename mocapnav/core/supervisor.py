@@ -184,6 +184,11 @@ class Supervisor:
     def done(self) -> bool:
         return self.phase is Phase.DONE
 
+    @property
+    def tracking_lost(self) -> bool:
+        """The drone's pose is lost: it is left to its onboard hover."""
+        return self._blind
+
     def _enter(self, t_s: float, phase: Phase, detail: str = "") -> None:
         self.phase = phase
         self._t_phase_s = t_s

@@ -16,7 +16,7 @@ import asyncio
 import dataclasses
 import math
 import signal
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -28,6 +28,7 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
+from mocapnav.core.operator import help_lines as key_help_lines
 from mocapnav.core.pid import PositionController
 from mocapnav.core.plausibility import (
     battery_problem,
@@ -56,6 +57,7 @@ from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import OperatorInput
+from mocapnav.operator.keyboard import KeyboardReader
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is
@@ -103,6 +105,17 @@ class Snapshot:
     mocap_frames: int = 0
     coasted: int = 0
     events: list = field(default_factory=list)
+    # for the pilot (docs/safety.md, "The dashboard")
+    control_mode: str = "autonomous"        # or "manual"
+    input_device: str | None = None         # the pilot's device in use (None: none)
+    link_age_s: float | None = None         # since the vehicle was last heard
+    mocap_rate_hz: float = 0.0              # drone poses received over the last second
+    frame_age_s: float | None = None        # since the last drone pose was captured
+    sigma_p_m: float | None = None          # the estimate's horizontal position sigma
+    stage: str = "ok"                       # the failsafe ladder's stage
+    fence_m: float | None = None            # distance to the nearest virtual wall (<0: past)
+    rejected: int = 0                       # implausible or outlier inputs dropped
+    keys: tuple[str, ...] = ()              # the pilot's keys, when the keyboard is live
 
 
 class Flight:
@@ -154,6 +167,9 @@ class Flight:
         self._status_seen: VehicleStatus | None = None
         self._status_gated = VehicleStatus()
         self._link_seen_s: float | None = None
+        self._pose_times: deque[float] = deque()
+        self._keys = (tuple(key_help_lines())
+                      if any(isinstance(d, KeyboardReader) for d in self.operators) else ())
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -173,6 +189,7 @@ class Flight:
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
                     est = self.estimator.measurement(frame.t_s, z)
+                    self._pose_times.append(frame.t_s)
                     if est is not None:
                         self._publish(est)
                         self.link.on_pose(body, frame.t_s)
@@ -240,6 +257,38 @@ class Flight:
         # a stale obstacle is kept where it was last seen: forgetting it would be worse
         return [ob for _, ob in self.obstacles.values()]
 
+    def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
+                    link_up: bool) -> None:
+        """The dashboard's view of the failsafes and the pilot's inputs."""
+        sup = self.supervisor
+        times = self._pose_times
+        while times and times[0] < now - 1.0:
+            times.popleft()
+        snap.mocap_rate_hz = float(len(times))
+        snap.frame_age_s = now - times[-1] if times else None
+        snap.link_age_s = None if self._link_seen_s is None else now - self._link_seen_s
+        est = snap.estimate
+        snap.sigma_p_m = (None if est is None
+                          else math.sqrt(max(est.var_p_m2[0], est.var_p_m2[1])))
+        snap.control_mode = "manual" if sup.manual else "autonomous"
+        snap.input_device = self.operator_device
+        snap.fence_m = (None if sup.geofence is None or est is None
+                        else -sup.geofence.outside_m(est.p_w_m))
+        snap.rejected = sum(self.rejected.values())
+        if not link_up:
+            snap.stage = "link lost: the vehicle's failsafe holds it"
+        elif sup.reason is not None and sup.phase.value == "landing":
+            snap.stage = f"landing: {sup.reason.value}"
+        elif est is None or sup.tracking_lost:
+            snap.stage = "mocap lost: hovering onboard"
+        elif est.coasting:
+            snap.stage = "coasting on the filter"
+        elif sup.manual and not sup.operator_connected:
+            snap.stage = "pilot's device lost: hovering"
+        else:
+            snap.stage = "ok"
+        snap.keys = self._keys
+
     async def _operator_task(self) -> None:
         """The pilot's inputs into the supervisor: each device publishes its changes (requests
         are edges) into one mailbox; a device that is lost leaves the drone hovering while the
@@ -303,6 +352,7 @@ class Flight:
             snap.mocap_frames = self.source.stats.frames
             snap.coasted = self.estimator.coasted_outputs
             snap.events = sup.events
+            self._pilot_view(snap, now, status, link_up)
             if self.on_snapshot is not None:
                 self.on_snapshot(snap)
             if sup.done:

@@ -26,15 +26,27 @@ def render(snap: Snapshot, mission_name: str = "") -> Table:
     t.add_column("value")
     t.add_row("time", f"{snap.t_s:7.2f} s")
     t.add_row("phase / vehicle", f"{snap.phase.value} / {snap.mode.value}")
+    t.add_row("control", snap.control_mode + (f"  ({snap.input_device})"
+                                               if snap.input_device else ""))
+    t.add_row("failsafe", snap.stage)
+    t.add_row("link", "-" if snap.link_age_s is None else f"heard {snap.link_age_s:.2f} s ago")
+    t.add_row("mocap", f"{snap.mocap_rate_hz:.0f} Hz" + (
+        "" if snap.frame_age_s is None else f"  last pose {snap.frame_age_s * 1000:.0f} ms ago")
+        + (f"  {snap.rejected} dropped" if snap.rejected else ""))
     t.add_row("waypoints", f"{snap.waypoint_index} / {snap.waypoints_total}")
     e = snap.estimate
     if e is not None:
         t.add_row("position w (m)", "  ".join(_fmt(v) for v in e.p_w_m))
         t.add_row("yaw w (deg)", _fmt(math.degrees(e.yaw_w_rad), 1))
         t.add_row("velocity w (m/s)", "  ".join(_fmt(v) for v in e.v_w_mps))
-        t.add_row("estimate", "coasting" if e.coasting else "measured")
+        t.add_row("estimate", ("coasting" if e.coasting else "measured")
+                  + ("" if snap.sigma_p_m is None else f"  sigma {snap.sigma_p_m:.3f} m"))
     if snap.setpoint is not None:
         t.add_row("setpoint w (m)", "  ".join(_fmt(v) for v in snap.setpoint.p_w_m))
+        if e is not None:
+            err = [s - p for s, p in zip(snap.setpoint.p_w_m, e.p_w_m)]
+            t.add_row("error to setpoint (m)", "  ".join(_fmt(v) for v in err)
+                      + f"  distance {math.dist(snap.setpoint.p_w_m, e.p_w_m):.2f} m")
     if snap.command is not None:
         c = snap.command
         t.add_row("command", f"{c.action.value}  v_b " + " ".join(_fmt(v) for v in
@@ -43,11 +55,19 @@ def render(snap: Snapshot, mission_name: str = "") -> Table:
     if a is not None and math.isfinite(a.min_clearance_m):
         t.add_row("avoidance", f"weight {a.weight:.2f}  clearance {a.min_clearance_m:.2f} m"
                   + ("  escaping" if a.escaping else ""))
+    if snap.fence_m is not None:
+        t.add_row("geofence", f"{snap.fence_m:.2f} m to the nearest wall" if snap.fence_m >= 0
+                  else f"{-snap.fence_m:.2f} m PAST a wall")
     t.add_row("battery", "-" if snap.battery_pct is None else f"{snap.battery_pct:.0f} %")
     t.add_row("mocap frames / coasted", f"{snap.mocap_frames} / {snap.coasted}")
     if snap.events:
         last = snap.events[-1]
         t.add_row("last event", f"{last.t_s:.2f} s {last.label} {last.detail}")
+        warnings = [e for e in snap.events if e.label == "warning"][-3:]
+        for w in warnings:
+            t.add_row("warning", f"{w.t_s:.2f} s {w.detail}")
+    if snap.keys:
+        t.add_row("keys", "\n".join(snap.keys))
     return t
 
 

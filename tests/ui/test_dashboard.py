@@ -55,3 +55,22 @@ def test_summary_table_leaves_events_out() -> None:
     print_summary({"completed": True, "collisions": 0, "events": [{"kind": "x"}]}, console)
     text = console.export_text()
     assert "completed" in text and "True" in text and "events" not in text
+
+
+def test_render_shows_the_pilot_what_the_daemon_sees() -> None:
+    from mocapnav.core.operator import help_lines
+
+    est = Estimate(3.0, (0.5, 0.0, 1.0), 0.0, (0.0,) * 3, 0.0, (0.04, 0.09, 0.01), 0.0,
+                   (0.0,) * 3, 0.0, coasting=True, t_pose_s=2.2)
+    snap = Snapshot(t_s=3.0, phase=Phase.MISSION, mode=DroneMode.HOVERING, estimate=est,
+                    setpoint=Setpoint((1.0, 0.0, 1.0), 0.0), control_mode="manual",
+                    input_device="/dev/input/js0", link_age_s=0.04, mocap_rate_hz=118.0,
+                    frame_age_s=0.8, sigma_p_m=0.3, stage="mocap lost: hovering onboard",
+                    fence_m=0.42, rejected=3, keys=tuple(help_lines()),
+                    events=[Event(2.9, EventKind.WARNING, "battery low: 19 %")])
+    text = _text(render(snap, "hold"))
+    assert "manual  (/dev/input/js0)" in text and "mocap lost: hovering onboard" in text
+    assert "heard 0.04 s ago" in text and "118 Hz  last pose 800 ms ago  3 dropped" in text
+    assert "sigma 0.300 m" in text and "+0.50  +0.00  +0.00  distance 0.50 m" in text
+    assert "0.42 m to the nearest wall" in text and "battery low: 19 %" in text
+    assert "space  EMERGENCY stop" in text and "m      manual mode" in text
