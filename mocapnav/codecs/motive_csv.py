@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterator, Mapping
+from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -62,6 +63,7 @@ GLOBAL_SPACE = "global"
 AXIS_ROW_FIRST = "frame"
 HEADER_LABELS = ("type", "name", "id", "parent")
 MAX_HEADER_ROWS = 16         # Motive writes 5 or 6 rows; more means this is not its header
+MAX_FRAME_DIGITS = 18        # Motive's frame numbers are int32; this many digits is an int64
 QUAT_NORM_TOLERANCE = 0.01   # Motive writes 6 decimals: a real quaternion is unit to ~1e-5
 POSE_FIELDS = (("Rotation", "X"), ("Rotation", "Y"), ("Rotation", "Z"), ("Rotation", "W"),
                ("Position", "X"), ("Position", "Y"), ("Position", "Z"))
@@ -366,12 +368,17 @@ def _rigid_body_columns(
         out.append(_BodyColumns(RigidBody(name, _body_id(id_text)),
                                 tuple(cols[f] for f in POSE_FIELDS),
                                 errors.get((name, id_text))))
-    names_seen = [b.body.name for b in out]
-    dupes = sorted({n for n in names_seen if names_seen.count(n) > 1})
+    dupes = _duplicates(b.body.name for b in out)
     if dupes:
         raise MotiveCsvError(f"{source}: rigid body name {dupes[0]!r} is used by two rigid "
                              f"bodies")
     return out
+
+
+def _duplicates(names: Iterable[str]) -> list[str]:
+    """The names that occur more than once, sorted; one hash per name (a take may have
+    thousands of rigid bodies: counting each name in the list was quadratic)."""
+    return sorted(name for name, n in Counter(names).items() if n > 1)
 
 
 # -- frames ---------------------------------------------------------------------------------------
@@ -402,9 +409,12 @@ def _read_frames(
             raise MotiveCsvError(f"{source}:{line}: expected {width} columns as in the "
                                  f"header, got {got}")
         frame_cell = row[0].strip()
-        if not frame_cell.isdigit() or not frame_cell.isascii():
+        # the length bound keeps int() off Python's 4300-digit limit (a ValueError)
+        if (not frame_cell.isdigit() or not frame_cell.isascii()
+                or len(frame_cell) > MAX_FRAME_DIGITS):
             raise MotiveCsvError(f"{source}:{line}: column 1 (Frame): expected a frame "
-                                 f"number, got {frame_cell[:20]!r}")
+                                 f"number of at most {MAX_FRAME_DIGITS} digits, got "
+                                 f"{frame_cell[:20]!r}")
         t_s = _number(row[1].strip(), source, line, 1, "Time (Seconds)")
         if t_s < last_t:
             raise MotiveCsvError(f"{source}:{line}: Time (Seconds) {t_s} goes back from "

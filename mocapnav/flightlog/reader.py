@@ -5,6 +5,13 @@ against the bytes that are really there before handing it to the ``mcap`` librar
 parsers. So a log cut at any byte (a crash, a power loss, a copy of a log still being
 written) yields every record that is complete and then stops, without an exception and
 without ever allocating what a garbled length asks for.
+
+Whatever the bytes, the reader raises only :class:`FlightLogError` (and its subclass
+:class:`NotAFlightLog`). Payloads are JSON as RFC 8259 has it, into finite doubles: the
+``NaN`` and ``Infinity`` that Python's ``json`` would accept, and numbers like ``1e999``,
+make a record damaged (the writer logs non-finite floats as null). A payload nested deeper
+than :data:`MAX_PAYLOAD_DEPTH` levels is refused with an error, rather than left to exhaust
+the interpreter's recursion limit in whatever walks it next.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import csv
 import io
 import itertools
 import json
+import math
 import os
 import struct
 from collections.abc import Iterator, Mapping
@@ -37,9 +45,50 @@ _RECORD_HEAD = struct.Struct("<BQ")         # opcode, body length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")      # channel id, sequence, log time, publish time
 T_S_COLUMN = "t_s"
 PAYLOAD_T_S_COLUMN = "payload_t_s"           # a payload's own "t_s" field, renamed in CSVs
+MAX_PAYLOAD_DEPTH = 32   # the writer's payloads nest 4 deep; Python's recursion limit is ~1000
+_OPEN_BRACKETS = (b"[", b"{")
 
 __all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name",
            "export_csv", "flatten", "log_header", "read_log"]
+
+
+def _not_json(constant: str) -> Any:
+    raise ValueError(f"{constant} is not JSON")
+
+
+def _finite_float(text: str) -> float:
+    x = float(text)
+    if x - x != 0.0:  # inf (1e999 is JSON, but no double) or NaN
+        raise ValueError(f"{text[:20]} is out of a double's range")
+    return x
+
+
+# RFC 8259 JSON, into finite doubles: json.loads alone turns NaN, Infinity and 1e999 into
+# non-finite floats
+_JSON = json.JSONDecoder(parse_constant=_not_json, parse_float=_finite_float)
+
+
+def _loads(data: bytes | str) -> Any:
+    """``data`` as JSON; ValueError if it is not JSON (or not UTF-8), RecursionError if it
+    nests deeper than the C scanner can go."""
+    if isinstance(data, bytes):
+        data = data.decode("utf-8")  # UnicodeDecodeError is a ValueError
+    return _JSON.decode(data)
+
+
+def _depth_over(value: Any, limit: int) -> bool:
+    """Whether ``value`` nests lists and dicts more than ``limit`` deep (iterative)."""
+    stack = [(value, 1)]
+    while stack:
+        v, depth = stack.pop()
+        if isinstance(v, dict):
+            v = list(v.values())
+        elif not isinstance(v, list):
+            continue
+        if depth > limit:
+            return True
+        stack.extend((x, depth + 1) for x in v if isinstance(x, (dict, list)))
+    return False
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,8 +137,8 @@ class LogReader:
             raise NotAFlightLog(f"{self.path}: not an MCAP file (the record at offset 8 has "
                                 f"opcode {rest[0]:#04x}, expected a Header)")
 
-    def _records(self) -> Iterator[tuple[int, bytes]]:
-        """The complete top-level records, (opcode, body), up to the end or the cut."""
+    def _records(self) -> Iterator[tuple[int, bytes, int]]:
+        """The complete top-level records, (opcode, body, offset), up to the end or the cut."""
         with self._open() as f:
             size = os.fstat(f.fileno()).st_size  # a file still growing is read to here
             f.seek(len(MAGIC))
@@ -108,25 +157,25 @@ class LogReader:
                 if len(body) < length:
                     self.truncated_at = pos
                     return
+                yield opcode, body, pos
                 pos += _RECORD_HEAD.size + length
-                yield opcode, body
 
     def __iter__(self) -> Iterator[LogRecord]:
         channels: dict[int, str] = {}
-        for opcode, body in self._records():
+        for opcode, body, pos in self._records():
             if opcode == Opcode.MESSAGE:
                 if len(body) < _MESSAGE_HEAD.size:
                     self.skipped += 1
                     continue
                 cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
-                record = self._message(channels, cid, log_time, body[_MESSAGE_HEAD.size:])
+                record = self._message(channels, cid, log_time, body[_MESSAGE_HEAD.size:], pos)
                 if record is not None:
                     yield record
             elif opcode == Opcode.CHANNEL:
                 self._channel(channels, body)
             elif opcode == Opcode.CHUNK:
                 # this writer never chunks; a log re-written by other MCAP tools may
-                yield from self._chunk(channels, body)
+                yield from self._chunk(channels, body, pos)
             elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
                 self.finished = True
                 return
@@ -144,22 +193,30 @@ class LogReader:
         channels[ch.id] = ch.topic
 
     def _message(self, channels: dict[int, str], cid: int, log_time_ns: int,
-                 data: bytes) -> LogRecord | None:
+                 data: bytes, pos: int) -> LogRecord | None:
         topic = channels.get(cid)
         if topic is None:
             self.skipped += 1
             return None
         try:
-            payload = json.loads(data)
-        except ValueError:  # JSONDecodeError and UnicodeDecodeError
+            payload = _loads(data)
+            too_deep = (sum(map(data.count, _OPEN_BRACKETS)) > MAX_PAYLOAD_DEPTH
+                        and _depth_over(payload, MAX_PAYLOAD_DEPTH))
+        except ValueError:  # JSONDecodeError, UnicodeDecodeError, NaN/Infinity
             self.skipped += 1
             return None
+        except RecursionError:  # deeper than the C scanner goes
+            too_deep = True
+        if too_deep:
+            raise FlightLogError(f"{self.path}: the {topic} message at byte {pos}: its JSON "
+                                 f"payload nests deeper than {MAX_PAYLOAD_DEPTH} levels; "
+                                 "no flight log's does")
         if not isinstance(payload, dict):
             self.skipped += 1
             return None
         return LogRecord(topic, log_time_ns / 1e9, payload)
 
-    def _chunk(self, channels: dict[int, str], body: bytes) -> Iterator[LogRecord]:
+    def _chunk(self, channels: dict[int, str], body: bytes, pos: int) -> Iterator[LogRecord]:
         try:
             chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
             inner = breakup_chunk(chunk, validate_crc=True)
@@ -173,13 +230,13 @@ class LogReader:
                                         f"encoding {rec.message_encoding!r}")
                 channels[rec.id] = rec.topic
             elif isinstance(rec, Message):
-                record = self._message(channels, rec.channel_id, rec.log_time, rec.data)
+                record = self._message(channels, rec.channel_id, rec.log_time, rec.data, pos)
                 if record is not None:
                     yield record
 
     def header(self) -> dict[str, Any]:
         """The header record: ``format``, ``config``, ``mission``, ``meta``."""
-        for opcode, body in self._records():
+        for opcode, body, _ in self._records():
             if opcode == Opcode.METADATA:
                 try:
                     md = Metadata.read(ReadDataStream(io.BytesIO(body)))
@@ -191,10 +248,13 @@ class LogReader:
                 out: dict[str, Any] = {"format": md.metadata.get("format")}
                 for key in ("config", "mission", "meta"):
                     try:
-                        out[key] = json.loads(md.metadata.get(key, "null"))
+                        out[key] = _loads(md.metadata.get(key, "null"))
                     except ValueError:
                         raise NotAFlightLog(f"{self.path}: header field {key!r} is not "
                                             "JSON") from None
+                    except RecursionError:
+                        raise NotAFlightLog(f"{self.path}: header field {key!r} nests too "
+                                            "deep to read") from None
                 return out
             if opcode in (Opcode.MESSAGE, Opcode.CHUNK, Opcode.DATA_END, Opcode.FOOTER):
                 break
@@ -223,27 +283,70 @@ class LoggedRun:
     meta: dict[str, Any]
 
 
+_META_TYPES: Mapping[str, tuple[str, tuple[type, ...]]] = {
+    # the header's meta keys that replay and plot read: what the daemon writes for each
+    "mission_text": ("text", (str,)),
+    "mission_file": ("text or null", (str, type(None))),
+    "mocap": ("text or null", (str, type(None))),
+    "link": ("text or null", (str, type(None))),
+    "timeouts_hold_s": ("a number >= 0 or null", (int, float, type(None))),
+}
+_JSON_NAMES = {dict: "an object", list: "a list", str: "text", bool: "a boolean",
+               int: "a number", float: "a number", type(None): "null"}
+
+
+def _logged_meta(path: Path | str, meta: Any) -> dict[str, Any]:
+    """The header's meta, checked to hold what the daemon writes where replay reads it."""
+    if not isinstance(meta, dict):
+        raise FlightLogError(f"{path}: the header's meta is {_JSON_NAMES.get(type(meta))}, "
+                             "expected an object")
+    for key, (expected, types) in _META_TYPES.items():
+        value = meta.get(key)
+        if key in meta and (not isinstance(value, types) or isinstance(value, bool)):
+            raise FlightLogError(f"{path}: the header's meta.{key} is "
+                                 f"{_JSON_NAMES.get(type(value))}, expected {expected}")
+    hold = meta.get("timeouts_hold_s")
+    try:
+        bad = hold is not None and not (math.isfinite(hold) and hold >= 0.0)
+    except OverflowError:   # an integer no double holds
+        bad = True
+    if bad:
+        raise FlightLogError(f"{path}: the header's meta.timeouts_hold_s is "
+                             f"{repr(hold)[:40]}, expected a number >= 0 or null")
+    return meta
+
+
 def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
     """Rebuild the config and the mission a flight log was recorded with (``config``: use this
     config instead of the logged one); FlightLogError when the log does not carry them (a log
-    written by something other than ``mocapnav fly``)."""
+    written by something other than ``mocapnav fly``) or carries them damaged, ConfigError
+    (naming ``LOG:config`` or ``LOG:mission``) when they do not validate."""
     import tempfile
 
     from mocapnav.config import Config
-    from mocapnav.mission import load_mission
+    from mocapnav.errors import ConfigError
+    from mocapnav.mission import NAV_LIST_SUFFIXES, load_mission
     from mocapnav.schema import Builder
 
     header = log_header(path)
-    meta = header.get("meta") or {}
+    meta = _logged_meta(path, header.get("meta") or {})
     if not header.get("config") or not meta.get("mission_text"):
         raise FlightLogError(f"{path}: the log carries no config or mission file")
     cfg = config if config is not None else Builder(f"{path}:config").build(Config,
                                                                              header["config"])
+    suffix = Path(meta.get("mission_file") or "m.yaml").suffix.lower()
     with tempfile.TemporaryDirectory() as d:
-        suffix = Path(meta.get("mission_file") or "m.yaml").suffix or ".yaml"
-        mp = Path(d) / f"mission{suffix}"
-        mp.write_text(meta["mission_text"], encoding="utf-8")
-        mission = load_mission(mp, cfg)
+        # only the suffix of the logged name is used: it says YAML or navigation list
+        mp = Path(d) / f"mission{suffix if suffix in NAV_LIST_SUFFIXES else '.yaml'}"
+        mp.write_text(meta["mission_text"], encoding="utf-8", errors="surrogatepass")
+        try:
+            mission = load_mission(mp, cfg)
+        except ConfigError as e:
+            raise ConfigError(str(e).replace(str(mp), f"{path}:mission")) from None
+        except (RecursionError, ValueError) as e:
+            # the YAML loader lets these out on some texts (deep nesting, a 5000-digit int)
+            raise FlightLogError(f"{path}: the logged mission file cannot be read: "
+                                 f"{type(e).__name__}: {e}") from None
     return LoggedRun(cfg, mission, meta)
 
 
@@ -251,21 +354,23 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
 
 def flatten(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Nested values as columns: ``{"p_w_m": [1, 2, 3]}`` -> ``p_w_m_0, p_w_m_1, p_w_m_2``;
-    nested objects join with a dot: ``bodies_0.name``."""
+    nested objects join with a dot: ``bodies_0.name``. Iterative, so any depth is fine."""
     out: dict[str, Any] = {}
-    _flatten_into(out, "", payload)
+    stack: list[tuple[str, Any]] = [("", payload)]
+    while stack:
+        prefix, value = stack.pop()
+        if value is None or isinstance(value, (str, int, float)):
+            out[prefix] = value
+            continue
+        if isinstance(value, list):
+            items = [(f"{prefix}_{i}", v) for i, v in enumerate(value)]
+        elif isinstance(value, Mapping):
+            items = [(f"{prefix}.{k}" if prefix else str(k), v) for k, v in value.items()]
+        else:
+            out[prefix] = value
+            continue
+        stack.extend(reversed(items))  # depth first, in order: the columns keep their order
     return out
-
-
-def _flatten_into(out: dict[str, Any], prefix: str, value: Any) -> None:
-    if isinstance(value, Mapping):
-        for k, v in value.items():
-            _flatten_into(out, f"{prefix}.{k}" if prefix else str(k), v)
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            _flatten_into(out, f"{prefix}_{i}", v)
-    else:
-        out[prefix] = value
 
 
 def _cell(v: Any) -> str:

@@ -68,7 +68,8 @@ def _addr(peer: str) -> Addr:
     # isascii + isdigit: int() would also take " 1", "1_0" and other scripts' digits
     if not (host and port.isascii() and port.isdigit() and len(port) <= 5
             and int(port) <= MAX_PORT):
-        raise ReplayError(f"peer {peer!r} is not 'host:port' with a port 0..{MAX_PORT}")
+        raise ReplayError(f"peer {repr(peer)[:60]} is not 'host:port' with a port "
+                          f"0..{MAX_PORT}")
     return (host, int(port))
 
 
@@ -159,13 +160,17 @@ def _raw_packet(r: LogRecord) -> tuple[str, str, float, bytes]:
     p = r.payload
     direction, peer, data = p.get("direction"), p.get("peer"), p.get("data")
     if direction not in ("rx", "tx"):
-        raise ReplayError(f"direction {direction!r}, expected 'rx' or 'tx'")
+        raise ReplayError(f"direction {repr(direction)[:40]}, expected 'rx' or 'tx'")
     _addr(peer)
     t = p.get("t_wire_s")
     if t is None:   # absent in older logs, null when the daemon's clock gave no finite time
         t = r.t_s
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-        raise ReplayError(f"t_wire_s {t!r}, expected a finite number of seconds")
+    try:
+        ok = not isinstance(t, bool) and isinstance(t, (int, float)) and math.isfinite(t)
+    except OverflowError:   # an integer no double holds
+        ok = False
+    if not ok:
+        raise ReplayError(f"t_wire_s {repr(t)[:40]}, expected a finite number of seconds")
     if not isinstance(data, str):
         raise ReplayError(f"data is {type(data).__name__}, expected base64 text")
     try:

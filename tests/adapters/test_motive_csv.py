@@ -567,3 +567,66 @@ def test_fuzz_raises_only_motive_csv_error() -> None:
             for p in f.poses:
                 assert p is None or all(math.isfinite(v) for v in (*p.p_mc_m, *p.q_mc_xyzw))
     assert outcomes["ok"] > 5_000 and outcomes["error"] > 20_000, outcomes
+
+
+# -- hardening: found by tests/fuzz and by review -----------------------------------------------
+def test_a_frame_number_too_long_for_int_is_a_motive_csv_error() -> None:
+    """4301 digits: int() raised ValueError (Python's digit limit) out of _read_frames."""
+    for digits in (19, 4301, 100_000):
+        text = edit_line(FIRST_ROW_LINE, _cell_edit(0, "9" * digits))
+        with pytest.raises(MotiveCsvError, match=r"^take\.csv:8: column 1 \(Frame\): expected "
+                                                 r"a frame number of at most 18 digits"):
+            parse_take(text, "take.csv")
+    assert parse_take(edit_line(FIRST_ROW_LINE, _cell_edit(0, "9" * 18)),
+                      "take.csv").frames[0].frame == 10**18 - 1
+
+
+def wide_take(n_bodies: int, duplicate: str | None = None) -> str:
+    """A take of ``n_bodies`` rigid bodies, one frame; ``duplicate`` names the last body
+    like the first (as two bodies, with their own ids)."""
+    names = [f"b{i}" for i in range(n_bodies)]
+    if duplicate is not None:
+        names[-1] = duplicate
+    head = MINI_HEAD.split("\n", 2)[0] + "\n\n"
+    rows = [",Type" + ",Rigid Body" * (8 * n_bodies),
+            ",Name" + "".join(f",{name}" * 8 for name in names),
+            ",ID" + "".join(f",{i}" * 8 for i in range(n_bodies)),
+            ",," + ("Rotation," * 4 + "Position," * 3 + "Mean Marker Error,") * n_bodies,
+            "Frame,Time (Seconds)" + ",X,Y,Z,W,X,Y,Z," * n_bodies,
+            "0,0.000000" + ",0,0,0,1,0.1,1.0,0.2,0.0001" * n_bodies]
+    return head + "\n".join(rows) + "\n"
+
+
+def test_a_take_with_thousands_of_rigid_bodies_parses() -> None:
+    take = parse_take(wide_take(2000), "wide.csv")
+    assert [b.name for b in take.rigid_bodies] == [f"b{i}" for i in range(2000)]
+    assert take.rigid_bodies[1999].id == 1999
+    assert take.frames[0].poses[1999] == take.frames[0].poses[0]
+    with pytest.raises(MotiveCsvError, match="rigid body name 'b0' is used by two"):
+        parse_take(wide_take(2000, duplicate="b0"), "wide.csv")
+
+
+class CountingName(str):
+    """A name that counts how often it is hashed or compared."""
+
+    calls = 0
+
+    def __hash__(self) -> int:
+        CountingName.calls += 1
+        return str.__hash__(self)
+
+    def __eq__(self, other: object) -> bool:
+        CountingName.calls += 1
+        return str.__eq__(self, other)
+
+
+@pytest.mark.parametrize("n", [500, 5000])
+def test_the_duplicate_name_check_does_linear_work(n: int) -> None:
+    """The header parse was quadratic (10 000 bodies took 4 s): each name was counted in the
+    list of all names. Now each is hashed once; compare the work, not the time."""
+    from mocapnav.codecs.motive_csv import _duplicates
+
+    names = [CountingName(f"body{i}") for i in range(n)] + [CountingName("body7")]
+    CountingName.calls = 0
+    assert _duplicates(names) == ["body7"]
+    assert CountingName.calls <= 3 * len(names)
