@@ -32,6 +32,18 @@ estimator:                   # constant-velocity Kalman filter, one per tracked 
   flip_max_rad: 0.8
   reset_after_rejections: 12
 
+preflight:                   # checked before every take-off and in the air (docs/safety.md)
+  enabled: true
+  window_s: 1.0              # the drone tracked for this long before take-off...
+  rate_min_hz: 20.0          # ...at least this often
+  steady_m: 0.05             # and at rest: its pose within this
+  floor_z_max_m: 0.3         # on the floor: |z| within this (a Y-up stream read as Z-up is not)
+  battery_takeoff_pct: 30.0
+  climb_check_m: 0.3         # take-off: after this much motion most of it must be +z
+  heading_tolerance_rad: 0.5235987755982988   # first horizontal motion within 30 deg...
+  heading_check_m: 0.3       # ...of the commanded direction, over this distance
+  heading_min_mps: 0.2       # measured while at least this fast a demand holds
+
 failsafe:                    # the failsafe ladder (docs/safety.md)
   coast_s: 0.5               # fly on the filter's prediction this long after the last pose...
   coast_sigma_max_m: 0.15    # ...or until its position sigma passes this; then hover onboard
@@ -159,6 +171,8 @@ sim:                         # the built-in simulator (docs/simulator.md)
     burst_p_recover: 0.2
     outlier_p: 0.0           # rare position jumps, 0 = off
     outlier_m: 0.5
+    stream_up_axis: null     # test faults: the simulated Motive's own up axis (null: as mocap.up_axis)
+    body_yaw_offset_deg: 0.0 # the drone's rigid body x axis this far off its nose
   wind:                      # Ornstein-Uhlenbeck per horizontal axis
     sigma_mps: 0.1
     tau_s: 2.0

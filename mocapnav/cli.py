@@ -195,8 +195,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     print_summary(summary)
     if log_path is not None:
         print(f"flight log: {log_path}")
-    if result.flight.failure is not None:
-        print(f"mocapnav: error: {result.flight.failure}", file=sys.stderr)
+    if summary["error"] is not None:
+        print(f"mocapnav: error: {summary['error']}", file=sys.stderr)
     return result.exit_code
 
 

@@ -39,6 +39,7 @@ from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.operator import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
+from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
 from mocapnav.schema import Builder, join_path
@@ -217,6 +218,11 @@ class MocapParams(Checked):
     burst_p_recover: float = num(0.2, gt=0, le=1)
     outlier_p: float = num(0.0, ge=0, le=1)         # rare jumps per frame (0: off)
     outlier_m: float = num(0.5, ge=0, le=LENGTH_MAX_M)
+    # faults of a lab's set-up, for testing the daemon's checks: the simulated Motive streams
+    # with this up axis (null: as the daemon's mocap.up_axis expects), and the drone's rigid
+    # body is defined with its x axis this far off the nose (counter-clockwise, degrees)
+    stream_up_axis: Literal["y", "z"] | None = None
+    body_yaw_offset_deg: float = num(0.0, ge=-180, le=180)
 
 
 @dataclass(frozen=True, slots=True)
@@ -245,6 +251,7 @@ class Config:
     velocity_loop: TiltParams = field(default_factory=TiltParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     geofence: GeofenceParams = field(default_factory=GeofenceParams)
+    preflight: PreflightParams = field(default_factory=PreflightParams)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
     operator: OperatorConfig = field(default_factory=OperatorConfig)

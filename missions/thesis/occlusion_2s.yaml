@@ -1,4 +1,4 @@
-# Thesis experiment 5: the pose stream cut for 2 s during the single-axis move (from 6 s after
+# Thesis experiment 5: the pose stream cut for 2 s during the single-axis move (from 7 s after
 # the simulator starts, while the drone flies toward y = 1.5).
 name: occlusion_2s
 waypoints:
@@ -8,4 +8,4 @@ waypoints:
 on_finish: land
 sim:
   start: {x_m: 0.0, y_m: -1.5, z_m: 0.0, yaw_deg: 0}
-  occlusions: [{start_s: 6.0, duration_s: 2.0, mode: absent}]
+  occlusions: [{start_s: 7.0, duration_s: 2.0, mode: absent}]

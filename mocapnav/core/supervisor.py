@@ -18,6 +18,7 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator, NavState
 from mocapnav.core.operator import OperatorRequest
 from mocapnav.core.pid import PositionController
+from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams
 from mocapnav.core.types import (
     ZERO_COMMAND,
     DroneMode,
@@ -48,6 +49,9 @@ class ExitReason(enum.Enum):
     LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
     TRACKING_LOST = "tracking_lost"  # no pose for Timeouts.lost_land_s: landed
     GEOFENCE_BREACH = "geofence_breach"  # past a virtual wall by more than breach_m: landed
+    PREFLIGHT_FAILED = "preflight_failed"  # refused to take off: see Supervisor.problem
+    UP_AXIS_MISMATCH = "up_axis_mismatch"  # the climb showed on another axis: landed
+    HEADING_MISMATCH = "heading_mismatch"  # the drone moved off the commanded way: landed
     BATTERY_LOW = "battery_low"      # below Timeouts.battery_land_pct: landed
     OPERATOR_LAND = "operator_land"  # the pilot asked to land
     OPERATOR_STOP = "operator_stop"  # the pilot's emergency stop
@@ -138,10 +142,21 @@ class Supervisor:
     _link_lost_s: float | None = None
     _t_blind_s: float = 0.0
     _battery_warned: bool = False
+    _link_up: bool = True
+    _battery_pct: float | None = None
     geofence: Geofence | None = None           # the virtual walls (None: none)
+    preflight: PreflightParams | None = None   # the gate before take-off (None: none)
+    problem: str | None = None                 # what a failed check found, for the pilot
     manual: bool = False                       # the pilot flies (autonomous: the mission)
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
+
+    def __post_init__(self) -> None:
+        p = self.preflight
+        on = p is not None and p.enabled
+        self._gate = Preflight(p) if on else None  # type: ignore[arg-type]
+        self._climb = ClimbCheck(p) if on else None  # type: ignore[arg-type]
+        self._heading = HeadingCheck(p) if on else None  # type: ignore[arg-type]
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -219,6 +234,7 @@ class Supervisor:
                                          f"after {t_s - self._link_lost_s:.1f} s"))
                 self._link_lost_s = None
                 self.controller.reset()   # no integral wound up while nothing flew
+        self._link_up, self._battery_pct = link_up, battery_pct
         if battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD):
             self._check_battery(t_s, battery_pct)
         if self._emergency is not None:
@@ -272,6 +288,20 @@ class Supervisor:
     def _wait_pose(self, t_s: float, est: Estimate | None, mode: DroneMode,
                    obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
+        if est is not None and self.preflight is not None and self.preflight.enabled:
+            gate = self._gate
+            if not est.coasting:
+                gate.add(est.t_s if est.t_pose_s is None else est.t_pose_s, est.p_w_m)
+            fence = None if self.geofence is None else self.geofence.crossing(est.p_w_m[:2])
+            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence)
+            if problems:
+                return self._refuse(t_s, ExitReason.PREFLIGHT_FAILED,
+                                    "preflight: " + "; ".join(problems))
+            if not ready:
+                if elapsed > self.timeouts.first_pose_s + self.preflight.window_s:
+                    return self._refuse(t_s, ExitReason.PREFLIGHT_FAILED,
+                                        "preflight: the link to the vehicle is not up")
+                return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if est is not None:
             self.t_takeoff_s = t_s
             self._enter(t_s, Phase.TAKEOFF)
@@ -280,9 +310,28 @@ class Supervisor:
             self._finish(t_s)
         return SupervisorOutput(LinkCommand(LinkAction.IDLE))
 
+    def _refuse(self, t_s: float, reason: ExitReason, problem: str) -> SupervisorOutput:
+        """A check failed on the ground: say why and end without flying."""
+        self.problem = problem
+        self.reason = reason
+        self.events.append(Event(t_s, EventKind.WARNING, problem))
+        self._finish(t_s)
+        return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+
+    def _abort_in_air(self, t_s: float, reason: ExitReason, problem: str) -> SupervisorOutput:
+        """A check failed in the air: hover now, then land, and say why."""
+        self.problem = problem
+        self.events.append(Event(t_s, EventKind.WARNING, problem))
+        self._land(t_s, reason)
+        return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+
     def _takeoff(self, t_s: float, est: Estimate | None, mode: DroneMode,
                  obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
+        if est is not None and not est.coasting and self._climb is not None:
+            problem = self._climb.problem(est.p_w_m)
+            if problem is not None:
+                return self._abort_in_air(t_s, ExitReason.UP_AXIS_MISMATCH, problem)
         if mode in (DroneMode.HOVERING, DroneMode.FLYING):
             self.controller.reset()
             self.avoider.reset()
@@ -384,7 +433,14 @@ class Supervisor:
         if not est.coasting:
             vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
             v_b_est = (vbx, vby, est.v_w_mps[2])
-        lc = LinkCommand(LinkAction.FLY, self._fenced(est, av.command), v_b_est, est.yaw_w_rad)
+        twist = self._fenced(est, av.command)
+        if self._heading is not None and self._repelled:
+            self._heading.restart()
+        elif self._heading is not None and not est.coasting:
+            problem = self._heading.problem(est.p_w_m, est.yaw_w_rad, twist.v_b_mps)
+            if problem is not None:
+                return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
+        lc = LinkCommand(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
 
     def _fenced(self, est: Estimate, cmd: VelocityCommand) -> VelocityCommand:

@@ -151,6 +151,7 @@ class Flight:
             timeouts,
             mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
+            preflight=cfg.preflight,
         )
         self.obstacles: dict[str, tuple[float, Obstacle]] = {}
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
@@ -337,7 +338,8 @@ class Flight:
                 self._link_seen_s = now
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up)
+            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up,
+                           status.battery_pct)
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
                     self.min_clearance_est_m:

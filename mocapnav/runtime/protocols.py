@@ -273,11 +273,16 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
 
 # -- the simulator's endpoints -------------------------------------------------------------------
 
+def _streamed_up(cfg: Config) -> str:
+    """The up axis the simulated mocap streams: the daemon's, unless a test fault says."""
+    return cfg.sim.mocap.stream_up_axis or cfg.mocap.up_axis
+
+
 async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                         cfg: Config) -> Served:
     from mocapnav.sim.endpoints.natnet import NatNetServerEndpoint
 
-    ep = NatNetServerEndpoint(peer, net, host, ports["command"], up_axis=cfg.mocap.up_axis)
+    ep = NatNetServerEndpoint(peer, net, host, ports["command"], up_axis=_streamed_up(cfg))
     return Served({"command": (await ep.start())[1]}, ep.run)
 
 
@@ -285,7 +290,7 @@ async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str
                       cfg: Config) -> Served:
     from mocapnav.sim.endpoints.vrpn import VrpnServerEndpoint
 
-    ep = VrpnServerEndpoint(peer, net, host, ports["tcp"], up_axis=cfg.mocap.up_axis)
+    ep = VrpnServerEndpoint(peer, net, host, ports["tcp"], up_axis=_streamed_up(cfg))
     return Served({"tcp": (await ep.start())[1]}, ep.run)
 
 

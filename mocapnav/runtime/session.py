@@ -70,7 +70,8 @@ class FlightResult:
             "stalls_escaped": sup.avoider.stalls,
             "rejected": dict(sorted(self.flight.rejected.items())),
             "link_foreign": self.flight.link.stats.foreign,
-            "error": str(self.flight.failure) if self.flight.failure else None,
+            "error": (str(self.flight.failure) if self.flight.failure
+                      else self.flight.supervisor.problem),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }

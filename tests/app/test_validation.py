@@ -395,7 +395,8 @@ def test_typing_helpers_are_exhaustive() -> None:
                 yield name, tp
     for name, tp in leaves(Config):
         if get_origin(tp) in (typing.Union, types.UnionType):
-            assert all(a in (str, type(None)) for a in get_args(tp)), name
+            assert all(a in (str, type(None)) or get_origin(a) is typing.Literal
+                       for a in get_args(tp)), name
         elif get_origin(tp) is tuple:
             args = get_args(tp)
             assert all(a is float for a in args) or all(a is int for a in args), name

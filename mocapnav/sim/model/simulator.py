@@ -163,7 +163,8 @@ class Simulator:
             pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[2]
             if m.outlier_p > 0.0 and rng.random() < m.outlier_p:
                 px += m.outlier_m
-            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3])
+            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3]
+                             + math.radians(m.body_yaw_offset_deg))
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
             bodies.append(BodyPose(self.scenario.drone_name, (px, py, pz), q, yaw,
                                    tracking_valid=occluded_mode is None))

@@ -1,0 +1,161 @@
+"""The preflight gate and the two checks in the air that no anchor automates (pure).
+
+Before take-off (:class:`Preflight`): the drone's rigid body tracked at the expected rate for the
+last ``window_s``, its pose steady (the drone at rest), its height that of a drone on the floor,
+inside the geofence, the link up, the battery above the take-off threshold. A Y-up stream read
+as Z-up puts a Motive horizontal coordinate into the height: that shows here, and the message
+points at ``mocap.up_axis``.
+
+In the air (:class:`ClimbCheck`, :class:`HeadingCheck`): during the take-off the mocap must see
+the climb on +z (a wrong up axis shows it on another axis); on the first commanded horizontal
+motion the mocap must see the drone move within ``heading_tolerance_rad`` of the commanded
+direction (a rigid body defined with its x axis off the drone's nose shows here).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.checked import LENGTH_MAX_M, Checked, num
+from mocapnav.core.frames import body_to_world_xy
+
+
+@dataclass(frozen=True, slots=True)
+class PreflightParams(Checked):
+    """Seconds, metres, hertz, percent, radians."""
+
+    enabled: bool = True
+    window_s: float = num(1.0, ge=0.1, le=60.0)
+    rate_min_hz: float = num(20.0, gt=0, le=10_000)
+    steady_m: float = num(0.05, gt=0, le=LENGTH_MAX_M)
+    floor_z_max_m: float = num(0.3, gt=0, le=LENGTH_MAX_M)
+    battery_takeoff_pct: float = num(30.0, ge=0, le=100)
+    climb_check_m: float = num(0.3, gt=0, le=LENGTH_MAX_M)
+    heading_tolerance_rad: float = num(math.radians(30.0), gt=0, le=math.pi)
+    heading_check_m: float = num(0.3, gt=0, le=LENGTH_MAX_M)
+    heading_min_mps: float = num(0.2, gt=0, le=20.0)
+
+
+class Preflight:
+    """Feed the drone's measured poses with :meth:`add`; :meth:`verdict` says whether it may
+    take off: ``(ready, problems)``. Not ready and no problem: keep waiting (the window is not
+    full yet, or the link is still coming up)."""
+
+    def __init__(self, p: PreflightParams) -> None:
+        self.p = p
+        self._poses: deque[tuple[float, tuple[float, float, float]]] = deque()
+        self._first_s: float | None = None
+
+    def add(self, t_s: float, p_w_m: tuple[float, float, float]) -> None:
+        if self._first_s is None:
+            self._first_s = t_s
+        poses = self._poses
+        if poses and t_s <= poses[-1][0]:
+            return
+        poses.append((t_s, p_w_m))
+        while poses and poses[0][0] < t_s - self.p.window_s:
+            poses.popleft()
+
+    def verdict(self, now_s: float, link_up: bool, battery_pct: float | None,
+                fence_problem: str | None) -> tuple[bool, list[str]]:
+        p = self.p
+        if self._first_s is None or now_s - self._first_s < p.window_s:
+            return False, []
+        poses = [q for t, q in self._poses if t >= now_s - p.window_s]
+        problems = []
+        rate = len(poses) / p.window_s
+        if rate < p.rate_min_hz:
+            problems.append(f"the drone's rigid body was tracked at {rate:.0f} Hz over the last "
+                            f"{p.window_s:g} s (expected >= {p.rate_min_hz:g} Hz): check "
+                            f"that Motive tracks and streams it")
+        if poses:
+            mean = [sum(q[i] for q in poses) / len(poses) for i in range(3)]
+            spread = max(math.dist(q, mean) for q in poses)
+            if spread > p.steady_m:
+                problems.append(f"the drone is not at rest: its pose moved {spread:.3f} m over "
+                                f"the last {p.window_s:g} s (expected <= {p.steady_m:g} m)")
+            z = mean[2]
+            if abs(z) > p.floor_z_max_m:
+                problems.append(
+                    f"the drone's height is {z:+.2f} m, not that of a drone on the floor "
+                    f"(|z| <= {p.floor_z_max_m:g} m): if the mocap streams Y-up (Motive's "
+                    f"default), set mocap.up_axis: y; if Z-up, mocap.up_axis: z")
+        if fence_problem is not None:
+            problems.append(f"the drone is outside the geofence: {fence_problem}")
+        if battery_pct is not None and battery_pct < p.battery_takeoff_pct:
+            problems.append(f"battery at {battery_pct:.0f} % (take-off needs >= "
+                            f"{p.battery_takeoff_pct:g} %)")
+        if problems:
+            return False, problems
+        return link_up, []
+
+
+class ClimbCheck:
+    """During the take-off the estimate must rise: once the drone has moved ``climb_check_m``
+    from where it took off, most of that must be up (+z)."""
+
+    def __init__(self, p: PreflightParams) -> None:
+        self.p = p
+        self._start: tuple[float, float, float] | None = None
+        self.done = False
+
+    def problem(self, p_w_m: tuple[float, float, float]) -> str | None:
+        if self.done:
+            return None
+        if self._start is None:
+            self._start = p_w_m
+            return None
+        d = [p_w_m[i] - self._start[i] for i in range(3)]
+        moved = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        if moved < self.p.climb_check_m:
+            return None
+        self.done = True
+        if d[2] >= 0.7 * moved:
+            return None
+        axis = max(range(3), key=lambda i: abs(d[i]))
+        return (f"the mocap saw the take-off climb on {'+-'[d[axis] < 0]}{'xyz'[axis]} "
+                f"(moved {d[0]:+.2f}, {d[1]:+.2f}, {d[2]:+.2f} m), not on +z: mocap.up_axis "
+                f"does not match the stream (Motive streams Y-up by default: mocap.up_axis: y)")
+
+
+class HeadingCheck:
+    """On the first commanded horizontal motion the drone must move the way it was told: the
+    commanded body velocity, turned by the estimated yaw, against the displacement the mocap
+    sees over the next ``heading_check_m``."""
+
+    def __init__(self, p: PreflightParams) -> None:
+        self.p = p
+        self._start: tuple[float, float] | None = None
+        self._cmd_w = (0.0, 0.0)
+        self.done = False
+
+    def restart(self) -> None:
+        """Something else steers (the obstacle field): measure again from the next command."""
+        self._start, self._cmd_w = None, (0.0, 0.0)
+
+    def problem(self, p_w_m: Sequence[float], yaw_w_rad: float,
+                v_b_cmd: Sequence[float]) -> str | None:
+        if self.done:
+            return None
+        if math.hypot(v_b_cmd[0], v_b_cmd[1]) < self.p.heading_min_mps:
+            self.restart()          # only a clear, sustained demand says where it should go
+            return None
+        if self._start is None:
+            self._start = (p_w_m[0], p_w_m[1])
+        vx, vy = body_to_world_xy(v_b_cmd[0], v_b_cmd[1], yaw_w_rad)
+        # the commanded direction, averaged (the loop turns it as the drone moves)
+        self._cmd_w = (self._cmd_w[0] + vx, self._cmd_w[1] + vy)
+        dx, dy = p_w_m[0] - self._start[0], p_w_m[1] - self._start[1]
+        if math.hypot(dx, dy) < self.p.heading_check_m:
+            return None
+        self.done = True
+        off = math.atan2(dx * self._cmd_w[1] - dy * self._cmd_w[0],
+                         dx * self._cmd_w[0] + dy * self._cmd_w[1])
+        if abs(off) <= self.p.heading_tolerance_rad:
+            return None
+        return (f"the drone moved {math.degrees(off):+.0f} deg off the commanded direction: "
+                f"the rigid body's x axis is not along the drone's nose (redefine the rigid "
+                f"body in Motive with x forward)")
