@@ -370,8 +370,13 @@ def read_yaml(path: Path) -> Any:
         raise ConfigError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: cannot read: {e}") from None
-    loader = _Loader(text, str(path))
+    deep = _flow_depth_line(text)
+    if deep is not None:
+        raise ConfigError(f"{path}: expected at most {MAX_DEPTH} levels of nested lists and "
+                          f"mappings, got more (line {deep})")
+    loader: _Loader | None = None
     try:
+        loader = _Loader(text, str(path))
         root = loader.get_single_node()
         if root is None:
             return None
@@ -383,10 +388,41 @@ def read_yaml(path: Path) -> Any:
         raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
     except ConfigError:
         raise
-    except (ValueError, OverflowError) as e:   # a constructor's own complaint
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    except (ValueError, OverflowError, IndexError, KeyError, AttributeError, TypeError) as e:
+        # a constructor's own complaint (PyYAML's raise these on, e.g., "!!int" with no value)
+        raise ConfigError(f"{path}: not valid YAML: {type(e).__name__}: {e}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
+
+
+def _flow_depth_line(text: str) -> int | None:
+    """The line where ``[``/``{`` flow nesting first goes deeper than ``4 * MAX_DEPTH``
+    (outside quotes and comments), else None: PyYAML scans nested flow collections in
+    quadratic time, so a pathological depth is refused before it sees it (moderately deep
+    nesting is refused by the loader, naming the key path)."""
+    depth, line, quote, comment = 0, 1, "", False
+    prev = " "
+    for ch in text:
+        if ch == "\n":
+            line, comment = line + 1, False
+        elif comment:
+            pass
+        elif quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "'\"" and prev in " \t[{,:":
+            quote = ch
+        elif ch == "#" and prev in " \t":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            if depth > 4 * MAX_DEPTH:
+                return line
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+        prev = ch
+    return None
 
 
 def load_config(path: str | Path | None = None) -> Config:

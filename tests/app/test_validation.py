@@ -282,10 +282,21 @@ def test_a_merge_key_may_still_override(tmp_path: Path) -> None:
 
 # -- nesting depth ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("opener", ["[", "{a: "])
-def test_deep_nesting_is_refused_with_the_line(tmp_path: Path, opener: str) -> None:
+def test_pathological_nesting_is_refused_before_parsing(tmp_path: Path, opener: str) -> None:
+    """5000 levels (PyYAML's scanner is quadratic in them) are counted before it runs."""
     closer = "]" if opener == "[" else "}"
     p = _write(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 5000 + "0"
                + closer * 5000 + "\n")
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(p))}: expected at most 32 levels "
+                                          r".*\(line 2\)$"):
+        load_config(p)
+
+
+@pytest.mark.parametrize("opener", ["[", "{a: "])
+def test_deep_nesting_is_refused_with_the_line(tmp_path: Path, opener: str) -> None:
+    closer = "]" if opener == "[" else "}"
+    p = _write(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 100 + "0"
+               + closer * 100 + "\n")
     part = r"\[0\]" if opener == "[" else r"\.a"
     pattern = (rf"^{re.escape(str(p))}: drone\.rigid_body({part}){{30}}: "
                r"expected at most 32 levels .*\(line 2, column \d+\)$")
@@ -327,7 +338,7 @@ def test_multicast_group_accepted(tmp_path: Path, group: str) -> None:
 CLI_CASES = [
     # (config text or None, mission file name, mission text, which file is bad, key path)
     (f"controller:\n  x: {{kp_per_s: {HUGE}}}\n", "m.yaml", GOOD, "c", "controller.x.kp_per_s"),
-    ("drone:\n  rigid_body: " + "[" * 5000 + "]" * 5000 + "\n", "m.yaml", GOOD, "c",
+    ("drone:\n  rigid_body: " + "[" * 100 + "]" * 100 + "\n", "m.yaml", GOOD, "c",
      "drone.rigid_body" + "[0]" * 30),
     (None, "m.yaml", GOOD.replace("x_m: 1.0", "x_m: .nan"), "m", "waypoints[0].x_m"),
     (None, "m.yaml", GOOD.replace("x_m: 1.0", "x_m: 1.0e+308"), "m", "waypoints[0].x_m"),

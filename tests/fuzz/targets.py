@@ -483,7 +483,7 @@ class Known:
 
 
 _MISSION = b"name: fuzz\nwaypoints:\n  - {x_m: 0.0, y_m: 0.0, z_m: 1.0}\n"
-KNOWN: tuple[Known, ...] = (
+REGRESSIONS: tuple[Known, ...] = (   # found by fuzzing, fixed: each must now pass
     *(Known(t, "error", r"^ReaderError: unacceptable character", "mocapnav/config.py", repro,
             "read_yaml builds its _Loader outside the try: PyYAML's Reader checks the text "
             "for unprintable characters (NUL, DEL, most C0 controls) in its constructor, "
@@ -503,6 +503,8 @@ KNOWN: tuple[Known, ...] = (
       for t, repro in (("mission", _MISSION + b"sim: " + b"[" * 2000 + b"]" * 2000),
                        ("config", b"drone: " + b"[" * 2000 + b"]" * 2000))),
 )
+
+KNOWN: tuple[Known, ...] = ()       # open defects in other files (none)
 
 
 def known(target: str, problem: str, description: str) -> Known | None:

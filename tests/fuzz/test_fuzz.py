@@ -52,3 +52,11 @@ def test_known_defect_of_another_file(k: T.Known) -> None:
     the owner fixes it this passes, and strict xfail fails: delete the KNOWN entry."""
     outcome = T.replay_input(T.BY_NAME[k.target], k.reproducer)
     assert not outcome.problem, f"{outcome.problem}: {outcome.detail}"
+
+
+@pytest.mark.parametrize("k", T.REGRESSIONS,
+                         ids=[f"{k.target}-{k.problem}-{i}" for i, k in enumerate(T.REGRESSIONS)])
+def test_fixed_defects_stay_fixed(k: T.Known) -> None:
+    """Inputs the fuzzing once broke a loader with: refused cleanly, in time, now."""
+    outcome = T.replay_input(T.BY_NAME[k.target], k.reproducer)
+    assert not outcome.problem, f"{outcome.problem}: {outcome.detail}"
