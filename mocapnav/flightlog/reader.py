@@ -22,8 +22,9 @@ import itertools
 import json
 import math
 import os
+import re
 import struct
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -48,7 +49,7 @@ PAYLOAD_T_S_COLUMN = "payload_t_s"           # a payload's own "t_s" field, rena
 MAX_PAYLOAD_DEPTH = 32   # the writer's payloads nest 4 deep; Python's recursion limit is ~1000
 _OPEN_BRACKETS = (b"[", b"{")
 
-__all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name",
+__all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name", "csv_names",
            "export_csv", "flatten", "log_header", "read_log"]
 
 
@@ -386,8 +387,25 @@ def _cell(v: Any) -> str:
 
 
 def csv_name(channel: str) -> str:
-    """``/mocap/frame`` -> ``mocap_frame.csv``."""
-    return channel.strip("/").replace("/", "_") + ".csv"
+    """``/mocap/frame`` -> ``mocap_frame.csv``: a plain file name (letters, digits, ``_.-``;
+    never a path, never hidden)."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", channel.strip("/").replace("/", "_")).lstrip(".")
+    return (stem[:100] or "channel") + ".csv"
+
+
+def csv_names(channels: Iterable[str]) -> dict[str, str]:
+    """A distinct file name per channel: ``/a/b`` and ``/a_b`` would both be ``a_b.csv``, so
+    the second becomes ``a_b-2.csv`` (first come, first served)."""
+    out: dict[str, str] = {}
+    used: set[str] = set()
+    for ch in channels:
+        name, n = csv_name(ch), 1
+        while name.lower() in used:
+            n += 1
+            name = f"{csv_name(ch)[:-4]}-{n}.csv"
+        used.add(name.lower())
+        out[ch] = name
+    return out
 
 
 def _row(rec: LogRecord) -> dict[str, Any]:
@@ -413,7 +431,7 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise FlightLogError(f"{out}: cannot create the export folder: {e}") from None
-    files = {ch: out / csv_name(ch) for ch in columns}
+    files = {ch: out / name for ch, name in csv_names(columns).items()}
     handles: dict[str, IO[str]] = {}
     try:
         writers = {}

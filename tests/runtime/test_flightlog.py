@@ -817,3 +817,13 @@ def test_raw_traffic_past_the_budget_is_counted_not_stored(tmp_path: Path) -> No
     assert len(warnings) == 1 and "budget" in warnings[0].payload["detail"]
     summary = records[-1].payload["log"]
     assert summary["raw_dropped"] == 80 and summary["raw_bytes"] == 10_000
+
+
+def test_csv_export_names_are_plain_and_distinct() -> None:
+    from mocapnav.flightlog.reader import csv_names
+
+    names = csv_names(["/a/b", "/a_b", "/A_B", "/../../etc/x", "/", "/mocap/frame"])
+    assert names == {"/a/b": "a_b.csv", "/a_b": "a_b-2.csv", "/A_B": "A_B-3.csv",
+                     "/../../etc/x": "_.._etc_x.csv", "/": "channel.csv",
+                     "/mocap/frame": "mocap_frame.csv"}
+    assert all("/" not in n and not n.startswith(".") for n in names.values())
