@@ -67,7 +67,8 @@ def render(snap: Snapshot, mission_name: str = "") -> Table:
         for w in warnings:
             t.add_row("warning", f"{w.t_s:.2f} s {w.detail}")
     if snap.keys:
-        t.add_row("keys", "\n".join(snap.keys))
+        keys = [" ".join(k.split()) for k in snap.keys]     # "w forward", "space EMERGENCY stop"
+        t.add_row("keys", "\n".join("   ".join(keys[i:i + 3]) for i in range(0, len(keys), 3)))
     return t
 
 

@@ -73,4 +73,4 @@ def test_render_shows_the_pilot_what_the_daemon_sees() -> None:
     assert "heard 0.04 s ago" in text and "118 Hz  last pose 800 ms ago  3 dropped" in text
     assert "sigma 0.300 m" in text and "+0.50  +0.00  +0.00  distance 0.50 m" in text
     assert "0.42 m to the nearest wall" in text and "battery low: 19 %" in text
-    assert "space  EMERGENCY stop" in text and "m      manual mode" in text
+    assert "space EMERGENCY stop" in text and "m manual mode" in text
