@@ -144,9 +144,11 @@ class Supervisor:
     _battery_warned: bool = False
     _link_up: bool = True
     _battery_pct: float | None = None
+    _takeoff_requested: bool = False
     geofence: Geofence | None = None           # the virtual walls (None: none)
     preflight: PreflightParams | None = None   # the gate before take-off (None: none)
     problem: str | None = None                 # what a failed check found, for the pilot
+    takeoff_on_request: bool = False           # wait for the pilot's take-off (a joystick)
     manual: bool = False                       # the pilot flies (autonomous: the mission)
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
@@ -189,6 +191,7 @@ class Supervisor:
                 self.events.append(Event(t_s, EventKind.CONTROL_MODE, "autonomous"))
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
+            self._takeoff_requested = True
 
     def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
@@ -302,6 +305,8 @@ class Supervisor:
                     return self._refuse(t_s, ExitReason.PREFLIGHT_FAILED,
                                         "preflight: the link to the vehicle is not up")
                 return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        if est is not None and self.takeoff_on_request and not self._takeoff_requested:
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))   # ready: the pilot decides
         if est is not None:
             self.t_takeoff_s = t_s
             self._enter(t_s, Phase.TAKEOFF)

@@ -57,6 +57,7 @@ from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import OperatorInput
+from mocapnav.operator.joystick import JoystickReader
 from mocapnav.operator.keyboard import KeyboardReader
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
@@ -152,6 +153,7 @@ class Flight:
             mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
             preflight=cfg.preflight,
+            takeoff_on_request=any(isinstance(d, JoystickReader) for d in operators),
         )
         self.obstacles: dict[str, tuple[float, Obstacle]] = {}
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
@@ -276,7 +278,9 @@ class Flight:
         snap.fence_m = (None if sup.geofence is None or est is None
                         else -sup.geofence.outside_m(est.p_w_m))
         snap.rejected = sum(self.rejected.values())
-        if not link_up:
+        if sup.phase.value == "wait_pose" and sup.takeoff_on_request:
+            snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
+        elif not link_up:
             snap.stage = "link lost: the vehicle's failsafe holds it"
         elif sup.reason is not None and sup.phase.value == "landing":
             snap.stage = f"landing: {sup.reason.value}"

@@ -28,9 +28,10 @@ def _axis(number: int, value: int) -> bytes:
     return encode_js_event(0, value, "axis", number)
 
 
-def _fly(tmp_path: Path, script, hold_s: float = 30.0):
+def _fly(tmp_path: Path, script, hold_s: float = 30.0, takeoff: bool = True):
     """Fly a hold mission with a FIFO joystick; ``script(write, sleep_until, flight)`` plays
-    the pilot (times on the flight's clock)."""
+    the pilot (times on the flight's clock). With a joystick the drone waits for the pilot's
+    take-off: ``takeoff`` presses 6+9 at 1.5 s (after the 1 s preflight)."""
     fifo = tmp_path / "js0"
     os.mkfifo(fifo)
     writer = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)   # a writer before the reader opens
@@ -45,6 +46,10 @@ def _fly(tmp_path: Path, script, hold_s: float = 30.0):
                 os.close(writer)
                 closed.append(True)
 
+            if takeoff:
+                await flight.clock.sleep_until(1.5)
+                write(_button(6, True) + _button(9, True) + _button(9, False)
+                      + _button(6, False))
             await script(write, flight.clock.sleep_until, flight, unplug)
             await asyncio.Event().wait()
 
@@ -115,15 +120,26 @@ def test_the_emergency_button_stops_the_motors(tmp_path: Path) -> None:
     assert r.sim.vehicle.mode is DroneMode.EMERGENCY
 
 
+def test_without_the_pilots_take_off_the_drone_waits(tmp_path: Path) -> None:
+    async def script(write, until, flight, unplug) -> None:
+        await until(6.0)
+        flight.phase_at_6 = flight.supervisor.phase
+        write(_button(6, True) + _button(12, True))           # land: ends the wait
+
+    r = _fly(tmp_path, script, takeoff=False)
+    assert r.flight.phase_at_6.value == "wait_pose" and r.flight.supervisor.t_takeoff_s is None
+
+
 @pytest.mark.parametrize("combo", [(6, 9)])
-def test_take_off_combo_is_reported(tmp_path: Path, combo) -> None:
+def test_take_off_combo_starts_the_flight(tmp_path: Path, combo) -> None:
     async def script(write, until, flight, unplug) -> None:
         await until(0.5)
         write(_button(combo[0], True) + _button(combo[1], True))
         await until(9.0)
         write(_button(6, False) + _button(9, False) + _button(6, True) + _button(12, True))
 
-    r = _fly(tmp_path, script)
+    r = _fly(tmp_path, script, takeoff=False)
     kinds = [(e.kind, e.detail) for e in r.flight.supervisor.events]
     assert (EventKind.OPERATOR, "take off") in kinds
+    assert r.flight.supervisor.t_takeoff_s >= 1.0          # after the preflight
     assert r.summary()["final_state"] == "landed"
