@@ -11,6 +11,7 @@ the dataclass's (:mod:`mocapnav.core.checked`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
@@ -40,6 +41,12 @@ def join_path(path: str, key: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
+@functools.lru_cache(maxsize=None)
+def _hints(cls: type) -> dict[str, Any]:
+    """``get_type_hints`` once per class (it re-evaluates the annotations every call)."""
+    return get_type_hints(cls)
+
+
 class Builder:
     """Converts plain data to typed values for one ``source`` (a file name for messages)."""
 
@@ -54,7 +61,7 @@ class Builder:
         (an instance to override) or from the field defaults."""
         if not isinstance(data, dict):
             raise self.fail(path, f"expected a mapping, got {_describe(data)}")
-        hints = get_type_hints(cls)
+        hints = _hints(cls)
         fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         unknown = [k for k in data if k not in fields]
         if unknown:

@@ -507,7 +507,7 @@ async def fly_wire(cfg: Config, mission_path: Path, net: Network, seed: int = 0,
     timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                         mission_s=mission_timeout_s(cfg, mission),
                         landing_s=nav.landing_timeout_s,
-                        max_coast_s=cfg.failsafe.coast_s, hold_s=0.0)
+                        max_coast_s=3.0, hold_s=0.0)
     flight = Flight(cfg, mission, SimMocapSource(peer), link, clock, timeouts,
                     {"sim": peer.run, "drone": endpoint.run})
     await flight.run()

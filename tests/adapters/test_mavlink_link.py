@@ -150,7 +150,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
                         takeoff_s=takeoff_timeout_s or nav.takeoff_timeout_s,
                         mission_s=mission_timeout_s(cfg, mission),
                         landing_s=nav.landing_timeout_s,
-                        max_coast_s=cfg.failsafe.coast_s, hold_s=0.0)
+                        max_coast_s=3.0, hold_s=0.0)
     flight = Flight(cfg, mission, SimMocapSource(peer), link, clock, timeouts,
                     {"sim": peer.run, "px4": endpoint.run})
     async with asyncio.timeout(120.0):   # a flight that hangs fails instead

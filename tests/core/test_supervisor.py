@@ -417,3 +417,32 @@ def test_pilot_requests_land_and_stop() -> None:
     sup2.operator(t1, R.EMERGENCY)
     assert sup2.step(t1 + 0.1, est(t1 + 0.1), M.FLYING, []).command.action is A.EMERGENCY
     assert sup2.done and sup2.reason is ExitReason.OPERATOR_STOP
+
+
+def test_a_geofence_breach_hovers_then_lands() -> None:
+    """Past a wall by more than breach_m (wind, a pilot pushed by an obstacle): one hover
+    command, then the landing, reason geofence_breach; the message names the wall."""
+    from mocapnav.core.geofence import Geofence, GeofenceParams
+
+    sup = make()
+    sup.geofence = Geofence(GeofenceParams(y_max_m=1.0))
+    t0 = airborne(sup)
+    assert sup.step(t0 + 0.1, est(t0 + 0.1, (0.0, 1.05, 1.0)), M.FLYING,
+                    []).command.action is A.FLY                  # 5 cm past: not yet
+    out = sup.step(t0 + 0.2, est(t0 + 0.2, (0.0, 1.2, 1.0)), M.FLYING, [])
+    assert out.command.action is A.HOVER
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.GEOFENCE_BREACH
+    fence = [e.detail for e in sup.events if e.kind is EventKind.GEOFENCE]
+    assert len(fence) == 1 and "y_max_m" in fence[0]
+    assert sup.step(t0 + 0.3, est(t0 + 0.3, (0.0, 1.2, 1.0)), M.FLYING,
+                    []).command.action is A.LAND
+
+
+def test_the_fence_cuts_outward_commands_near_a_wall() -> None:
+    from mocapnav.core.geofence import Geofence, GeofenceParams
+
+    sup = make(waypoints=[Waypoint((0.0, 3.0, 1.0))])            # a goal beyond the wall
+    sup.geofence = Geofence(GeofenceParams(y_max_m=1.0))
+    t0 = airborne(sup)
+    out = sup.step(t0 + 0.1, est(t0 + 0.1, (0.0, 0.85, 1.0)), M.FLYING, [])
+    assert out.command.twist_b.v_b_mps[1] <= 0.0                 # nothing further out (+y)

@@ -258,19 +258,3 @@ def test_an_obstacle_pushing_toward_the_fence_never_gets_it_past(tmp_path: Path)
     assert r.summary()["collisions"] == 0
     assert float(np.max(tr["p_w_m"][:, 1])) < 1.0 + 0.1
     assert r.summary()["reason"] != "geofence_breach"
-
-
-def test_a_breach_hovers_then_lands(tmp_path: Path) -> None:
-    """Wind blows the drone through a wall (the cut cannot pull it back against 5 m/s of
-    wind): a breach event, and the flight ends landed with reason geofence_breach."""
-    from mocapnav.core.geofence import GeofenceParams
-
-    m = tmp_path / "windy.yaml"
-    m.write_text("name: windy\nwaypoints:\n  - {x_m: 0, y_m: 0.4, z_m: 1, hold_s: 20}\n"
-                 "sim: {wind: {mean_mps: [0.0, 5.0], sigma_mps: 0.0}}\n", encoding="utf-8")
-    cfg = dataclasses.replace(Config(), geofence=GeofenceParams(y_max_m=1.0))
-    r = fly_simulated(cfg, load_mission(m, cfg), fast=True, seed=2)
-    s = r.summary()
-    kinds = [e.kind for e in r.flight.supervisor.events]
-    assert EventKind.GEOFENCE in kinds
-    assert s["reason"] == "geofence_breach" and s["final_state"] == "landed", s
