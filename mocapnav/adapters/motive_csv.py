@@ -38,7 +38,6 @@ from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource
 
 
-
 def world_pose(name: str, body_id: int, pose: RigidBodyPose, up_axis: str) -> BodyPose:
     """A take pose (native frame) as a world-frame :class:`BodyPose`, quaternion normalised."""
     p = pose.p_mc_m

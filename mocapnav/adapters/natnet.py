@@ -59,16 +59,10 @@ SourceState = N.SessionState
 
 
 @dataclass
-class NatNetSourceStats(SourceStats):
-    """:class:`SourceStats` plus the session's history and the per-frame latency. The session's
-    counters are copied from :attr:`NatNetClientSession.stats` after every call into it."""
+class NatNetSourceStats(N.SessionStats, SourceStats):
+    """:class:`SourceStats` plus the session's history (the session counts into this object:
+    :class:`NatNetClientSession`'s ``stats``) and the per-frame latency."""
 
-    connects: int = 0           # CONNECT messages sent
-    sessions: int = 0           # handshakes completed (SERVERINFO then MODELDEF)
-    timeouts: int = 0           # streaming sessions given up after SERVER_SILENCE_S
-    modeldefs: int = 0          # MODELDEF messages received
-    modeldef_requests: int = 0  # REQUEST_MODELDEF messages sent
-    early: int = 0              # frames before the first SERVERINFO/MODELDEF (cannot be named)
     bad_poses: int = 0          # bodies with a non-finite pose or a non-unit quaternion
     latency_rejected: int = 0   # frames whose tick stamps gave an implausible latency
     latency_last_s: float | None = None  # system latency of the last frame (s)
@@ -113,7 +107,7 @@ class NatNetSource(MocapSource):
         self.stats: NatNetSourceStats = NatNetSourceStats()
         self.session = N.NatNetClientSession(self.server, multicast=multicast_group is not None,
                                              retry_start_s=BACKOFF_START_S,
-                                             retry_max_s=BACKOFF_MAX_S)
+                                             retry_max_s=BACKOFF_MAX_S, stats=self.stats)
         self._cmd: DatagramChannel | None = None
         self._data: DatagramChannel | None = None
         self._armed_s = math.inf        # the session deadline the timer task sleeps towards
@@ -170,7 +164,6 @@ class NatNetSource(MocapSource):
             self._cmd = self._data = None
             self.session.stop(self.clock.now_s())
             self._armed_s = math.inf
-            self._sync_stats()
 
     async def _open_multicast(self, group: str) -> DatagramChannel:
         # Linux delivers a group's datagrams to a socket bound to the group address, and only
@@ -222,18 +215,11 @@ class NatNetSource(MocapSource):
         return False
 
     def _after_call(self) -> None:
-        """Send what the session queued; show its counters."""
+        """Send what the session queued."""
         cmd = self._cmd
         for data, addr in self.session.datagrams_to_send():
             if cmd is not None:
                 cmd.send(data, addr)
-        self._sync_stats()
-
-    def _sync_stats(self) -> None:
-        s, st = self.session.stats, self.stats
-        st.connects, st.sessions, st.timeouts = s.connects, s.sessions, s.timeouts
-        st.modeldefs, st.modeldef_requests = s.modeldefs, s.modeldef_requests
-        st.early, st.malformed, st.foreign = s.early, s.malformed, s.foreign
 
     # -- receiving -------------------------------------------------------------------------------
     async def _receive(self, ch: DatagramChannel, out: Mailbox[MocapFrame],
@@ -253,8 +239,7 @@ class NatNetSource(MocapSource):
         delivered = False
         for event in events:
             if isinstance(event, N.FrameReceived):
-                out.put(self._mocap_frame(event))
-                self.stats.frames += 1
+                out.put(self._mocap_frame(event))  # the session counted it in stats.frames
                 delivered = True
         self._after_call()
         if self.session.next_deadline_s() != self._armed_s:

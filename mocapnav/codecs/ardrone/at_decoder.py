@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from mocapnav.codecs.ardrone.common import (
     _INT32_MIN,
@@ -51,8 +51,9 @@ class AtRef(AtCommand):
 
 
 @dataclass(frozen=True, slots=True)
-class AtPcmd(AtCommand):
-    """``AT*PCMD`` as sent: flag and the four values (finite, possibly out of [-1, 1])."""
+class _PcmdArgs(AtCommand):
+    """What ``AT*PCMD`` and ``AT*PCMD_MAG`` share: the flag, the four values and what the
+    drone makes of them."""
 
     flag: int
     roll_cmd_norm: float
@@ -63,37 +64,28 @@ class AtPcmd(AtCommand):
     @property
     def command(self) -> TiltCommand:
         """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
-        return _pcmd_meaning(self.flag, self)
+        if not self.flag & _PCMD_FLAG_PROGRESSIVE:
+            return HOVER
+        return TiltCommand(
+            roll_cmd_norm=_clamp_norm(self.roll_cmd_norm, "roll"),
+            pitch_cmd_norm=_clamp_norm(self.pitch_cmd_norm, "pitch"),
+            gaz_cmd_norm=_clamp_norm(self.gaz_cmd_norm, "gaz"),
+            yaw_cmd_norm=_clamp_norm(self.yaw_cmd_norm, "yaw"),
+            hover=False,
+        )
 
 
 @dataclass(frozen=True, slots=True)
-class AtPcmdMag(AtCommand):
+class AtPcmd(_PcmdArgs):
+    """``AT*PCMD`` as sent: flag and the four values (finite, possibly out of [-1, 1])."""
+
+
+@dataclass(frozen=True, slots=True)
+class AtPcmdMag(_PcmdArgs):
     """``AT*PCMD_MAG``: as :class:`AtPcmd` plus the magnetometer heading and its accuracy."""
 
-    flag: int
-    roll_cmd_norm: float
-    pitch_cmd_norm: float
-    gaz_cmd_norm: float
-    yaw_cmd_norm: float
     psi_norm: float
     psi_accuracy_norm: float
-
-    @property
-    def command(self) -> TiltCommand:
-        """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
-        return _pcmd_meaning(self.flag, self)
-
-
-def _pcmd_meaning(flag: int, event: AtPcmd | AtPcmdMag) -> TiltCommand:
-    if not flag & _PCMD_FLAG_PROGRESSIVE:
-        return HOVER
-    return TiltCommand(
-        roll_cmd_norm=_clamp_norm(event.roll_cmd_norm, "roll"),
-        pitch_cmd_norm=_clamp_norm(event.pitch_cmd_norm, "pitch"),
-        gaz_cmd_norm=_clamp_norm(event.gaz_cmd_norm, "gaz"),
-        yaw_cmd_norm=_clamp_norm(event.yaw_cmd_norm, "yaw"),
-        hover=False,
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,17 +141,24 @@ class AtUnknown(AtCommand):
 _AT_HEAD = re.compile(rb"AT\*([A-Z][A-Z0-9_]*)=")
 _AT_TOKEN = re.compile(rb'-?[0-9]{1,10}|"[\x20\x21\x23-\x7e]*"')
 
-# Argument kinds after the sequence number: i = integer, f = float as int32, s = string.
-_SIGNATURES: dict[str, str] = {
-    "REF": "i",
-    "PCMD": "iffff",
-    "PCMD_MAG": "iffffff",
-    "FTRIM": "",
-    "CALIB": "i",
-    "CONFIG": "ss",
-    "CONFIG_IDS": "sss",
-    "CTRL": "ii",
-    "COMWDG": "",
+# The commands this codec models, by name. A command's arguments after the sequence number
+# are its class's fields after ``seq``, in order; their kinds (i = integer, f = float sent as
+# its int32 bit pattern, s = quoted string) come from the fields' annotations, which are
+# strings in this module (``from __future__ import annotations``).
+_ARG_KINDS = {"int": "i", "float": "f", "str": "s"}
+_COMMANDS: dict[str, tuple[type[AtCommand], str]] = {
+    name: (cls, "".join(_ARG_KINDS[f.type] for f in fields(cls)[1:]))  # type: ignore[index]
+    for name, cls in (
+        ("REF", AtRef),
+        ("PCMD", AtPcmd),
+        ("PCMD_MAG", AtPcmdMag),
+        ("FTRIM", AtFtrim),
+        ("CALIB", AtCalib),
+        ("CONFIG", AtConfig),
+        ("CONFIG_IDS", AtConfigIds),
+        ("CTRL", AtCtrl),
+        ("COMWDG", AtComwdg),
+    )
 }
 
 
@@ -199,9 +198,10 @@ def _parse_args(body: bytes, base: int) -> list[int | str]:
 
 
 def _build_command(name: str, seq: int, args: list[int | str], offset: int) -> AtCommand:
-    signature = _SIGNATURES.get(name)
-    if signature is None:
+    command = _COMMANDS.get(name)
+    if command is None:
         return AtUnknown(seq=seq, name=name, args=tuple(args))
+    cls, signature = command
     if len(args) != len(signature):
         raise ArdroneError(
             f"AT*{name} at offset {offset}: expected {len(signature)} arguments after the "
@@ -228,25 +228,7 @@ def _build_command(name: str, seq: int, args: list[int | str], offset: int) -> A
             values.append(x)
         else:
             values.append(arg)
-    match name:
-        case "REF":
-            return AtRef(seq, *values)  # type: ignore[arg-type]
-        case "PCMD":
-            return AtPcmd(seq, *values)  # type: ignore[arg-type]
-        case "PCMD_MAG":
-            return AtPcmdMag(seq, *values)  # type: ignore[arg-type]
-        case "FTRIM":
-            return AtFtrim(seq)
-        case "CALIB":
-            return AtCalib(seq, *values)  # type: ignore[arg-type]
-        case "CONFIG":
-            return AtConfig(seq, *values)  # type: ignore[arg-type]
-        case "CONFIG_IDS":
-            return AtConfigIds(seq, *values)  # type: ignore[arg-type]
-        case "CTRL":
-            return AtCtrl(seq, *values)  # type: ignore[arg-type]
-        case _:
-            return AtComwdg(seq)
+    return cls(seq, *values)  # type: ignore[call-arg]
 
 
 class AtDecoder:

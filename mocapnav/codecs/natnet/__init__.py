@@ -33,33 +33,10 @@ split into modules is not part of the API.
 
 from __future__ import annotations
 
+from mocapnav.codecs.natnet import events, session, wire
 from mocapnav.codecs.natnet.decoder import decode
 from mocapnav.codecs.natnet.encoder import encode
-from mocapnav.codecs.natnet.events import (
-    Connect,
-    Description,
-    Disconnect,
-    DisconnectByTimeout,
-    Discovery,
-    EchoRequest,
-    EchoResponse,
-    Frame,
-    KeepAlive,
-    MarkerSetDescription,
-    MessageString,
-    ModelDef,
-    NatNetEvent,
-    OpaqueDescription,
-    Request,
-    RequestFrameOfData,
-    RequestModelDef,
-    Response,
-    RigidBody,
-    RigidBodyDescription,
-    ServerInfo,
-    UnknownMessage,
-    UnrecognizedRequest,
-)
+from mocapnav.codecs.natnet.events import *  # noqa: F403
 
 # Internals the tests reach for (the fast path is checked against the careful decoder):
 from mocapnav.codecs.natnet.frames import _FRAME_SETTERS as _FRAME_SETTERS
@@ -69,78 +46,12 @@ from mocapnav.codecs.natnet.frames import _new_frame as _new_frame
 from mocapnav.codecs.natnet.frames import _new_rigid_body as _new_rigid_body
 
 # The client session, sans-I/O:
-from mocapnav.codecs.natnet.session import (
-    KEEPALIVE_PERIOD_S,
-    MODELDEF_RETRY_S,
-    MODELDEF_TYPE_MASK,
-    SERVER_SILENCE_S,
-    FrameReceived,
-    ModelDefReceived,
-    NatNetClientSession,
-    ProblemKind,
-    ServerInfoReceived,
-    ServerProblem,
-    SessionEvent,
-    SessionState,
-    SessionStats,
-    StateChanged,
-)
-from mocapnav.codecs.natnet.wire import (
-    COMMAND_PORT,
-    DATA_PORT,
-    NAME_FIELD_BYTES,
-    DatasetType,
-    MessageId,
-    NatNetError,
-    Version4,
-)
+from mocapnav.codecs.natnet.session import *  # noqa: F403
+from mocapnav.codecs.natnet.wire import *  # noqa: F403
 from mocapnav.codecs.natnet.wire import _layout as _layout  # for the tests too
 
-__all__ = [
-    "COMMAND_PORT",
-    "DATA_PORT",
-    "KEEPALIVE_PERIOD_S",
-    "MODELDEF_RETRY_S",
-    "MODELDEF_TYPE_MASK",
-    "SERVER_SILENCE_S",
-    "NAME_FIELD_BYTES",
-    "Connect",
-    "DatasetType",
-    "Description",
-    "Disconnect",
-    "DisconnectByTimeout",
-    "Discovery",
-    "EchoRequest",
-    "EchoResponse",
-    "Frame",
-    "FrameReceived",
-    "KeepAlive",
-    "MarkerSetDescription",
-    "MessageId",
-    "MessageString",
-    "ModelDef",
-    "ModelDefReceived",
-    "NatNetClientSession",
-    "NatNetError",
-    "NatNetEvent",
-    "OpaqueDescription",
-    "ProblemKind",
-    "Request",
-    "RequestFrameOfData",
-    "RequestModelDef",
-    "Response",
-    "RigidBody",
-    "RigidBodyDescription",
-    "ServerInfo",
-    "ServerInfoReceived",
-    "ServerProblem",
-    "SessionEvent",
-    "SessionState",
-    "SessionStats",
-    "StateChanged",
-    "UnknownMessage",
-    "UnrecognizedRequest",
-    "Version4",
-    "decode",
-    "encode",
-]
+# Each submodule lists its public names in its own __all__; the package offers their union.
+__all__ = ["decode", "encode"]
+__all__ += events.__all__
+__all__ += session.__all__
+__all__ += wire.__all__

@@ -13,6 +13,32 @@ from mocapnav.codecs.natnet.wire import (
     _pack,
 )
 
+__all__ = [
+    "Connect",
+    "Description",
+    "Disconnect",
+    "DisconnectByTimeout",
+    "Discovery",
+    "EchoRequest",
+    "EchoResponse",
+    "Frame",
+    "KeepAlive",
+    "MarkerSetDescription",
+    "MessageString",
+    "ModelDef",
+    "NatNetEvent",
+    "OpaqueDescription",
+    "Request",
+    "RequestFrameOfData",
+    "RequestModelDef",
+    "Response",
+    "RigidBody",
+    "RigidBodyDescription",
+    "ServerInfo",
+    "UnknownMessage",
+    "UnrecognizedRequest",
+]
+
 # Assigned, not imported by name, so calls on them compile to LOAD_METHOD (see wire.py).
 _F32 = _wire._F32
 _I32 = _wire._I32

@@ -170,7 +170,12 @@ def _decode_frame_any(data: bytes, end: int, version: tuple[int, int] | None) ->
 def _decode_frame_fast(data: bytes, lay: _Layout) -> Frame | None:
     """A 3.0+ frame filling all of ``data``, or None when anything is off (then the careful
     decoder finds and reports the fault). Reads past the end raise struct.error. Every count
-    and size is checked to be non-negative: a negative one would move the offset backwards."""
+    and size is checked to be non-negative: a negative one would move the offset backwards.
+
+    Every section starts with an int32 count; in 4.1+ (``sizes``) an int32 byte size follows,
+    which alone says where the section ends. Each count is read as a pair with the next int32:
+    the size in 4.1+, before that the section's first item or the next section's count, which
+    a well-formed frame always has."""
     i32 = _I32.unpack_from
     sizes = lay.sizes
     frame_number, n = _I32X2.unpack_from(data, 4)
@@ -189,16 +194,10 @@ def _decode_frame_fast(data: bytes, lay: _Layout) -> Frame | None:
             if m < 0:
                 return None
             o += 4 + 12 * m
-    (n_unlabeled,) = i32(data, o)
-    if sizes:
-        (size,) = i32(data, o + 4)
-        if n_unlabeled < 0 or size < 0:
-            return None
-        o += 8 + size
-    else:
-        if n_unlabeled < 0:
-            return None
-        o += 4 + 12 * n_unlabeled
+    n_unlabeled, size = _I32X2.unpack_from(data, o)
+    if n_unlabeled < 0 or (sizes and size < 0):
+        return None
+    o += 8 + size if sizes else 4 + 12 * n_unlabeled
     (n,) = i32(data, o)
     o += 4
     if sizes:
@@ -215,15 +214,12 @@ def _decode_frame_fast(data: bytes, lay: _Layout) -> Frame | None:
         o += 38
     if sizes and o != rb_end:
         return None
-    (n,) = i32(data, o)
-    if n < 0:
+    n, size = _I32X2.unpack_from(data, o)  # skeletons: an id and its rigid bodies each
+    if n < 0 or (sizes and size < 0):
         return None
     if sizes:
-        (size,) = i32(data, o + 4)
-        if size < 0:
-            return None
         o += 8 + size
-        n, size = _I32X2.unpack_from(data, o)  # assets
+        n, size = _I32X2.unpack_from(data, o)  # assets (4.1+, as are sizes)
         if n < 0 or size < 0:
             return None
         o += 8 + size
@@ -234,27 +230,18 @@ def _decode_frame_fast(data: bytes, lay: _Layout) -> Frame | None:
             if bones < 0:
                 return None
             o += 8 + 38 * bones
-    (n_labeled,) = i32(data, o)
-    if sizes:
-        (size,) = i32(data, o + 4)
-        if n_labeled < 0 or size < 0:
-            return None
-        o += 8 + size
-    else:
-        if n_labeled < 0:
-            return None
-        o += 4 + 26 * n_labeled
+    n_labeled, size = _I32X2.unpack_from(data, o)
+    if n_labeled < 0 or (sizes and size < 0):
+        return None
+    o += 8 + size if sizes else 4 + 26 * n_labeled
     if not sizes and _I32X2.unpack_from(data, o) == (0, 0):
         o += 8  # the common case: no force plates, no devices
     else:
-        for _ in range(2):  # force plates, devices
-            (n,) = i32(data, o)
-            if n < 0:
+        for _ in range(2):  # force plates, devices: an id and its channels each
+            n, size = _I32X2.unpack_from(data, o)
+            if n < 0 or (sizes and size < 0):
                 return None
             if sizes:
-                (size,) = i32(data, o + 4)
-                if size < 0:
-                    return None
                 o += 8 + size
                 continue
             o += 4

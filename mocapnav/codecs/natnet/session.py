@@ -62,6 +62,23 @@ from mocapnav.codecs.natnet.events import (
 )
 from mocapnav.codecs.natnet.wire import NatNetError, Version4
 
+__all__ = [
+    "KEEPALIVE_PERIOD_S",
+    "MODELDEF_RETRY_S",
+    "MODELDEF_TYPE_MASK",
+    "SERVER_SILENCE_S",
+    "FrameReceived",
+    "ModelDefReceived",
+    "NatNetClientSession",
+    "ProblemKind",
+    "ServerInfoReceived",
+    "ServerProblem",
+    "SessionEvent",
+    "SessionState",
+    "SessionStats",
+    "StateChanged",
+]
+
 Address = tuple[str, int]
 """(IPv4 dotted quad, UDP port)."""
 
@@ -174,7 +191,8 @@ class NatNetClientSession:
     ``multicast``: frames come to a multicast group the caller listens to (no KEEPALIVE;
     feed those datagrams with ``multicast=True``); False (default) for unicast, where frames
     come to the socket that sent CONNECT. ``retry_start_s``/``retry_max_s``: the handshake's
-    capped exponential back-off (s).
+    capped exponential back-off (s). ``stats``: the counters to count into (default: new
+    ones; a caller may pass a subclass of :class:`SessionStats` with counters of its own).
 
     Public state: :attr:`state`, :attr:`server_info`, :attr:`model`, :attr:`body_names`,
     :attr:`last_error`, :attr:`stats`.
@@ -183,7 +201,8 @@ class NatNetClientSession:
     def __init__(self, server: Address, *, multicast: bool = False,
                  retry_start_s: float = 0.5, retry_max_s: float = 8.0,
                  client_name: str = CLIENT_NAME,
-                 client_app_version: Version4 = CLIENT_APP_VERSION) -> None:
+                 client_app_version: Version4 = CLIENT_APP_VERSION,
+                 stats: SessionStats | None = None) -> None:
         if not 0.0 < retry_start_s <= retry_max_s < math.inf:
             raise ValueError(f"need 0 < retry_start_s <= retry_max_s < inf, got "
                              f"{retry_start_s} and {retry_max_s}")
@@ -193,7 +212,7 @@ class NatNetClientSession:
         self.retry_max_s = float(retry_max_s)
         self.client_name = client_name
         self.client_app_version = client_app_version
-        self.stats = SessionStats()
+        self.stats = stats if stats is not None else SessionStats()
         self.server_info: ServerInfo | None = None
         self.model: ModelDef | None = None
         self.last_error: str | None = None

@@ -16,6 +16,16 @@ from types import MappingProxyType
 
 from mocapnav.errors import CodecError
 
+__all__ = [
+    "COMMAND_PORT",
+    "DATA_PORT",
+    "NAME_FIELD_BYTES",
+    "DatasetType",
+    "MessageId",
+    "NatNetError",
+    "Version4",
+]
+
 COMMAND_PORT = 1510   # the server's command socket (Motive's default)
 DATA_PORT = 1511      # where a multicasting server sends frames
 

@@ -21,132 +21,17 @@ client/server roles). Import from ``mocapnav.codecs.vrpn``; the submodules are n
 
 from __future__ import annotations
 
-from mocapnav.codecs.vrpn.connection import (
-    ConnectionState,
-    VrpnClient,
-    VrpnConnection,
-    VrpnServer,
-)
-from mocapnav.codecs.vrpn.constants import (
-    ACCELERATION,
-    ALIGN_BYTES,
-    BASE_TYPES,
-    CONNECTION_TYPES,
-    CONTROL_SENDER,
-    COOKIE_BYTES,
-    DEFAULT_PORT,
-    DISCONNECT,
-    HEADER_BYTES,
-    LOG_DESCRIPTION,
-    MAX_IDS,
-    MAX_LOB_BYTES,
-    MAX_MESSAGE_BYTES,
-    MAX_NAME_BYTES,
-    MAX_NAME_PAYLOAD_BYTES,
-    MAX_OUTGOING_BYTES,
-    PING,
-    PONG,
-    PONG_BACKLOG_BYTES,
-    POS_QUAT,
-    SENDER_DESCRIPTION,
-    STANDARD_TYPES,
-    TEXT,
-    TRACKER_TYPES,
-    TYPE_DESCRIPTION,
-    UDP_DESCRIPTION,
-    VELOCITY,
-    VERSION_MAJOR,
-    VERSION_MINOR,
-    VrpnError,
-)
-from mocapnav.codecs.vrpn.encoder import VrpnEncoder
-from mocapnav.codecs.vrpn.events import (
-    Cookie,
-    Disconnect,
-    LobRequest,
-    LogDescription,
-    Message,
-    Ping,
-    Pong,
-    RawMessage,
-    SenderDescription,
-    TrackerAcceleration,
-    TrackerPose,
-    TrackerVelocity,
-    TypeDescription,
-    UdpDescription,
-    VrpnEvent,
-)
-from mocapnav.codecs.vrpn.wire import (
-    MessageFramer,
-    decode_cookie,
-    decode_lob_request,
-    decode_name,
-    encode_cookie,
-    encode_lob_request,
-    encode_message,
-    encode_name,
-    split_datagram,
-)
+from mocapnav.codecs.vrpn import connection, constants, encoder, events, wire
+from mocapnav.codecs.vrpn.connection import *  # noqa: F403
+from mocapnav.codecs.vrpn.constants import *  # noqa: F403
+from mocapnav.codecs.vrpn.encoder import *  # noqa: F403
+from mocapnav.codecs.vrpn.events import *  # noqa: F403
+from mocapnav.codecs.vrpn.wire import *  # noqa: F403
 
-__all__ = [
-    "DEFAULT_PORT",
-    "ACCELERATION",
-    "ALIGN_BYTES",
-    "BASE_TYPES",
-    "CONNECTION_TYPES",
-    "CONTROL_SENDER",
-    "COOKIE_BYTES",
-    "DISCONNECT",
-    "HEADER_BYTES",
-    "LOG_DESCRIPTION",
-    "MAX_IDS",
-    "MAX_LOB_BYTES",
-    "MAX_MESSAGE_BYTES",
-    "MAX_NAME_BYTES",
-    "MAX_NAME_PAYLOAD_BYTES",
-    "MAX_OUTGOING_BYTES",
-    "PING",
-    "PONG",
-    "PONG_BACKLOG_BYTES",
-    "POS_QUAT",
-    "SENDER_DESCRIPTION",
-    "STANDARD_TYPES",
-    "TEXT",
-    "TRACKER_TYPES",
-    "TYPE_DESCRIPTION",
-    "UDP_DESCRIPTION",
-    "VELOCITY",
-    "VERSION_MAJOR",
-    "VERSION_MINOR",
-    "ConnectionState",
-    "Cookie",
-    "Disconnect",
-    "LobRequest",
-    "LogDescription",
-    "Message",
-    "MessageFramer",
-    "Ping",
-    "Pong",
-    "RawMessage",
-    "SenderDescription",
-    "TrackerAcceleration",
-    "TrackerPose",
-    "TrackerVelocity",
-    "TypeDescription",
-    "UdpDescription",
-    "VrpnClient",
-    "VrpnConnection",
-    "VrpnEncoder",
-    "VrpnError",
-    "VrpnEvent",
-    "VrpnServer",
-    "decode_cookie",
-    "decode_lob_request",
-    "decode_name",
-    "encode_cookie",
-    "encode_lob_request",
-    "encode_message",
-    "encode_name",
-    "split_datagram",
-]
+# Each submodule lists its public names in its own __all__; the package offers their union.
+__all__ = []
+__all__ += constants.__all__
+__all__ += events.__all__
+__all__ += wire.__all__
+__all__ += encoder.__all__
+__all__ += connection.__all__

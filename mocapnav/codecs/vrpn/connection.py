@@ -42,6 +42,8 @@ from mocapnav.codecs.vrpn.events import (
 )
 from mocapnav.codecs.vrpn.wire import MessageFramer, _cstring, decode_name, split_datagram
 
+__all__ = ["ConnectionState", "VrpnClient", "VrpnConnection", "VrpnServer"]
+
 
 class ConnectionState(enum.Enum):
     """Lifecycle of a :class:`VrpnConnection`."""

@@ -6,6 +6,39 @@ import struct
 
 from mocapnav.errors import CodecError
 
+__all__ = [
+    "ACCELERATION",
+    "ALIGN_BYTES",
+    "BASE_TYPES",
+    "CONNECTION_TYPES",
+    "CONTROL_SENDER",
+    "COOKIE_BYTES",
+    "DEFAULT_PORT",
+    "DISCONNECT",
+    "HEADER_BYTES",
+    "LOG_DESCRIPTION",
+    "MAX_IDS",
+    "MAX_LOB_BYTES",
+    "MAX_MESSAGE_BYTES",
+    "MAX_NAME_BYTES",
+    "MAX_NAME_PAYLOAD_BYTES",
+    "MAX_OUTGOING_BYTES",
+    "PING",
+    "PONG",
+    "PONG_BACKLOG_BYTES",
+    "POS_QUAT",
+    "SENDER_DESCRIPTION",
+    "STANDARD_TYPES",
+    "TEXT",
+    "TRACKER_TYPES",
+    "TYPE_DESCRIPTION",
+    "UDP_DESCRIPTION",
+    "VELOCITY",
+    "VERSION_MAJOR",
+    "VERSION_MINOR",
+    "VrpnError",
+]
+
 
 class VrpnError(CodecError):
     """VRPN bytes could not be decoded, or a message could not be encoded."""

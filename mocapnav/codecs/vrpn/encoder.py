@@ -35,6 +35,8 @@ from mocapnav.codecs.vrpn.wire import (
     encode_name,
 )
 
+__all__ = ["VrpnEncoder"]
+
 
 def _unique(names: Sequence[str]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))

@@ -6,6 +6,24 @@ from dataclasses import dataclass, field
 
 from mocapnav.codecs.vrpn.constants import VERSION_MINOR
 
+__all__ = [
+    "Cookie",
+    "Disconnect",
+    "LobRequest",
+    "LogDescription",
+    "Message",
+    "Ping",
+    "Pong",
+    "RawMessage",
+    "SenderDescription",
+    "TrackerAcceleration",
+    "TrackerPose",
+    "TrackerVelocity",
+    "TypeDescription",
+    "UdpDescription",
+    "VrpnEvent",
+]
+
 
 @dataclass(frozen=True, slots=True)
 class Cookie:

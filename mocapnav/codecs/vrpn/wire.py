@@ -23,6 +23,18 @@ from mocapnav.codecs.vrpn.constants import (
 )
 from mocapnav.codecs.vrpn.events import Cookie, LobRequest, RawMessage
 
+__all__ = [
+    "MessageFramer",
+    "decode_cookie",
+    "decode_lob_request",
+    "decode_name",
+    "encode_cookie",
+    "encode_lob_request",
+    "encode_message",
+    "encode_name",
+    "split_datagram",
+]
+
 # Module-level assignments, not imports: CPython 3.11 compiles ``name.method()`` on an imported
 # name as an attribute load plus call (slower than LOAD_METHOD), and these are per-message.
 _HEADER = struct.Struct(">IIIiiI")
