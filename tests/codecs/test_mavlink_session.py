@@ -696,3 +696,22 @@ def test_the_session_imports_only_the_pure_layers() -> None:
     assert ours and all(m.split(".")[1] in ("codecs", "core", "errors") for m in ours), ours
     banned = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
     assert not {m.split(".")[0] for m in imported} & banned
+
+
+def test_a_nan_altitude_does_not_end_the_climb() -> None:
+    """LOCAL_POSITION_NED with a valid CRC and NaN z once ended the take-off climb at once."""
+    rig = connected_rig()
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    rig.t = 0.52
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.advance(0.5 + OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    assert rig.s.state is SessionState.TAKING_OFF
+    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)   # a vehicle that sends NaN
+    for z in (math.nan, math.inf):
+        rig.feed(mav.local_position_ned_encode(int(rig.t * 1000), 0.0, 0.0, z, 0.0, 0.0,
+                                               0.0).pack(mav))
+    rig.advance(rig.t + 0.1)
+    assert rig.s.state is SessionState.TAKING_OFF          # still climbing
+    assert rig.s.stats.implausible == 2

@@ -307,6 +307,10 @@ SessionEvent: TypeAlias = (
 )
 
 
+MAX_ALTITUDE_M = 1000.0
+"""A local altitude beyond this (either way) is a broken message, not a position indoors."""
+
+
 @dataclass
 class SessionStats:
     """Counters; a caller may pass a subclass of its own to share them.
@@ -322,6 +326,7 @@ class SessionStats:
     setpoints: int = 0
     poses: int = 0
     pose_errors: int = 0        # poses the wire cannot carry (e.g. a zero quaternion)
+    implausible: int = 0        # telemetry with a valid CRC carrying NaN/inf or an absurd value
     commands: int = 0
     resends: int = 0
     rejections: int = 0         # TEMPORARILY_REJECTED answers (retried)
@@ -858,11 +863,19 @@ class VehicleSession:
         if isinstance(msg, CommandAck):
             self._on_ack(msg, now_s)
         elif isinstance(msg, LocalPosition):
-            self._local_z = msg.p_w_m[2]
+            z = msg.p_w_m[2]
+            if math.isfinite(z) and abs(z) <= MAX_ALTITUDE_M:   # NaN would end a climb at once
+                self._local_z = z
+            else:
+                self.stats.implausible += 1
         elif isinstance(msg, LandedStateReport):
             self._landed = msg.landed_state
         elif isinstance(msg, BatteryStatus) and msg.remaining_pct is not None:
-            self._battery = float(msg.remaining_pct)
+            pct = float(msg.remaining_pct)
+            if math.isfinite(pct) and 0.0 <= pct <= 100.0:
+                self._battery = pct
+            else:
+                self.stats.implausible += 1
 
     def _on_ack(self, ack: CommandAck, now_s: float) -> None:
         ex = self._step
