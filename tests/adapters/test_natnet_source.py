@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import asyncio
+import contextlib
 import importlib.util
 import math
 import re
@@ -764,3 +765,32 @@ def test_hover_mission_over_natnet_real_sockets(tmp_path: Path) -> None:
     assert source.stats.latency_max_s is not None and source.stats.latency_max_s > 0.003
     assert source.stats.latency_rejected == 0
     assert ep.stats.clients_dropped == 0
+
+
+def test_the_simulator_serves_a_bounded_number_of_clients() -> None:
+    """500 CONNECTs from different addresses: the simulated Motive keeps MAX_CLIENTS, the
+    ones heard from most recently, instead of streaming to all of them."""
+    from mocapnav.sim.endpoints import natnet as NE
+
+    async def scenario() -> None:
+        net = MemoryNetwork()
+        clock = Clock()
+        cfg = Config()
+        mission = Mission.hover()
+        sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(0), cfg.sim.vehicle,
+                        cfg.sim.mocap, cfg.drone.hull_radius_m)
+        ep = NE.NatNetServerEndpoint(SimPeer(sim, clock), net, "127.0.0.1", 0)
+        addr = await ep.start()
+        task = asyncio.create_task(ep.run())
+        chans = [await net.datagram(("127.0.0.1", 0)) for _ in range(500)]
+        for ch in chans:
+            ch.send(N.encode(N.Connect("flood", (1, 0, 0, 0), (3, 0, 0, 0))), addr)
+            await asyncio.sleep(0.001)
+        await asyncio.sleep(0.05)
+        assert len(ep.clients) == NE.MAX_CLIENTS
+        assert set(ep.clients) == {ch.local_addr for ch in chans[-NE.MAX_CLIENTS:]}
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+    run_virtual(scenario)

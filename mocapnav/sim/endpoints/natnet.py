@@ -15,7 +15,10 @@ A body the simulator reports occluded is absent, or present with tracking-valid 
 the simulator says.
 
 NatNet 4.x unicast: a client not heard from (KEEPALIVE or any other message) for
-``CLIENT_TIMEOUT_S`` is dropped and told so with DISCONNECTBYTIMEOUT.
+``CLIENT_TIMEOUT_S`` is dropped and told so with DISCONNECTBYTIMEOUT. At most ``MAX_CLIENTS``
+are served (a 3.x client never speaks again after CONNECT, so it cannot time out): a new one
+past that replaces the one heard from longest ago, so a flood of CONNECTs cannot make the
+simulator stream to every address it was sent from.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ DRONE_ID = 1
 # Motive forgets a NatNet 4.x unicast client it has not heard from for a few seconds; the SDK
 # client sends KEEPALIVE every second, so three missed ones mean it is gone.
 CLIENT_TIMEOUT_S = 3.0
+MAX_CLIENTS = 8
 # Motive's mean marker error for a well-calibrated rigid body (metres); reported for tracked
 # bodies only, as Motive reports 0 for a lost one.
 MEAN_ERROR_M = 0.0005
@@ -143,6 +147,10 @@ class NatNetServerEndpoint:
             client.last_heard_s = now
         reply: N.NatNetEvent | None = None
         if isinstance(event, N.Connect):
+            if sender not in self.clients and len(self.clients) >= MAX_CLIENTS:
+                oldest = min(self.clients.values(), key=lambda c: c.last_heard_s)
+                del self.clients[oldest.addr]
+                self.stats.clients_dropped += 1
             self.clients[sender] = _Client(sender, now)
             reply = self._server_info(ch)
         elif isinstance(event, N.RequestModelDef):
