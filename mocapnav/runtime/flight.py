@@ -275,8 +275,8 @@ class Flight:
                           else math.sqrt(max(est.var_p_m2[0], est.var_p_m2[1])))
         snap.control_mode = "manual" if sup.manual else "autonomous"
         snap.input_device = self.operator_device
-        snap.fence_m = (None if sup.geofence is None or est is None
-                        else -sup.geofence.outside_m(est.p_w_m))
+        snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
+                        else -sup.geofence.outside_m(est.p_w_m[:2]))
         snap.rejected = sum(self.rejected.values())
         if sup.phase.value == "wait_pose" and sup.takeoff_on_request:
             snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
