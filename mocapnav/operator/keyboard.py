@@ -21,6 +21,7 @@ import asyncio
 import contextlib
 import enum
 import os
+import select
 import sys
 import termios
 import tty
@@ -153,6 +154,10 @@ class KeyboardReader:
             self._publish_if_changed(out, clock, (), max(clock.now_s(), deadline))
             return None
         readable.clear()
+        # the reader callback is level-triggered and may have been queued before the last
+        # read emptied the terminal: look again, so that a blocking read never waits
+        if not select.select([fd], [], [], 0.0)[0]:
+            return None
         try:
             data = os.read(fd, READ_BYTES)
         except (BlockingIOError, InterruptedError):

@@ -143,3 +143,48 @@ def test_take_off_combo_starts_the_flight(tmp_path: Path, combo) -> None:
     assert (EventKind.OPERATOR, "take off") in kinds
     assert r.flight.supervisor.t_takeoff_s >= 1.0          # after the preflight
     assert r.summary()["final_state"] == "landed"
+
+
+def test_the_dashboards_keys_fly_it_too(tmp_path: Path) -> None:
+    """The keyboard reader over a pty (the dashboard's terminal): m takes over, w nudges it
+    forward, o hands back to the mission, space stops the motors; the terminal is restored."""
+    import termios
+
+    from mocapnav.operator.keyboard import KeyboardReader
+
+    master, slave = os.openpty()
+    before = termios.tcgetattr(slave)
+
+    def on_start(flight: Flight) -> None:
+        flight.operators.append(KeyboardReader(stdin=slave, clock=flight.clock))
+
+        async def typist() -> None:
+            await flight.clock.sleep_until(7.0)
+            os.write(master, b"m")
+            for k in range(12):                                   # hold w for 1.2 s
+                await flight.clock.sleep_until(7.1 + 0.1 * k)
+                os.write(master, b"w")
+            await flight.clock.sleep_until(9.0)
+            flight.x_manual = flight.estimates.value.p_w_m[0]
+            os.write(master, b"o")
+            await flight.clock.sleep_until(14.0)
+            os.write(master, b" ")
+            await asyncio.Event().wait()
+
+        flight.extra_tasks["typist"] = typist
+
+    m = tmp_path / "hold.yaml"
+    m.write_text("name: hold\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, hold_s: 30}\n",
+                 encoding="utf-8")
+    try:
+        r = fly(Config(), load_mission(m), FlightOptions(fast=True, seed=1), on_start=on_start)
+        after = termios.tcgetattr(slave)
+    finally:
+        os.close(master)
+        os.close(slave)
+    sup = r.flight.supervisor
+    assert [e.detail for e in sup.events if e.kind is EventKind.CONTROL_MODE] == \
+        ["manual", "autonomous"]
+    assert r.flight.x_manual > 0.3                             # the keys flew it forward
+    assert sup.reason is ExitReason.OPERATOR_STOP
+    assert after == before                                     # the terminal restored
