@@ -66,6 +66,7 @@ CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estim
 FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
+POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 kHz stream
 
 
 class OperatorSource(Protocol):
@@ -170,7 +171,9 @@ class Flight:
         self._status_seen: VehicleStatus | None = None
         self._status_gated = VehicleStatus()
         self._link_seen_s: float | None = None
-        self._pose_times: deque[float] = deque()
+        # capture times of the drone's poses over about the last second, for the dashboard's
+        # rate (bounded: trimmed only when someone looks at the snapshot)
+        self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = (tuple(key_help_lines())
                       if any(isinstance(d, KeyboardReader) for d in self.operators) else ())
 
@@ -358,7 +361,8 @@ class Flight:
             snap.mocap_frames = self.source.stats.frames
             snap.coasted = self.estimator.coasted_outputs
             snap.events = sup.events
-            self._pilot_view(snap, now, status, link_up)
+            if self.on_snapshot is not None:      # the pilot's view: only if someone looks
+                self._pilot_view(snap, now, status, link_up)
             if self.on_snapshot is not None:
                 self.on_snapshot(snap)
             if sup.done:
