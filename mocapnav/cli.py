@@ -164,10 +164,6 @@ def _choices(args: argparse.Namespace):
 
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
-    from mocapnav.core.checked import SEED_MAX  # the rule of sim.seed in files
-
-    if args.seed is not None and not 0 <= args.seed <= SEED_MAX:
-        raise ConfigError(f"--seed: expected an integer from 0 to {SEED_MAX}, got {args.seed}")
     from mocapnav.runtime.session import FlightOptions, fly
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
@@ -303,7 +299,17 @@ def _cmd_joystick(args: argparse.Namespace) -> int:
     return asyncio.run(show(device, mapping, count=args.count))
 
 
+def _check_seed(seed: int | None) -> None:
+    """--seed obeys the rule of sim.seed in files (fly, sim and experiments alike)."""
+    from mocapnav.core.checked import SEED_MAX
+
+    if seed is not None and not 0 <= seed <= SEED_MAX:
+        raise ConfigError(f"--seed: expected an integer from 0 to {SEED_MAX}, got {seed}")
+
+
 def _run(args: argparse.Namespace) -> int:
+    if getattr(args, "seed", None) is not None:
+        _check_seed(args.seed)
     if args.command == "joystick":
         return _cmd_joystick(args)
     if args.command == "check":

@@ -142,3 +142,10 @@ def test_default_log_names_stay_inside_logs(name: str, expected: str) -> None:
     assert p.parent == Path("logs")
     assert p.name.startswith(expected + "-") and p.name.endswith(".mcap")
     assert "/" not in p.name and not p.name.startswith(".")
+
+
+@pytest.mark.parametrize("command", [["sim"], ["experiments", "--no-log"],
+                                     ["fly", HOVER, "--fast", "--headless"]])
+def test_every_seed_flag_is_checked(command: list[str], capsys) -> None:
+    assert main([*command, "--seed", "-1"]) == 2
+    assert "--seed: expected an integer from 0 to 4294967295" in capsys.readouterr().err
