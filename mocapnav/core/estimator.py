@@ -71,6 +71,22 @@ class EstimatorParams(Checked):
         return (*self.initial_vel_sigma_xyz_mps, self.initial_vel_sigma_yaw_radps)
 
 
+@dataclass(frozen=True, slots=True)
+class Gate:
+    """The outlier gate of :class:`EstimatorParams`, on one step's innovations: refused when
+    the position innovation is both improbable (``d2``, squared Mahalanobis distance over 3
+    degrees of freedom, above ``chi2``) and large (``e2``, its squared length in m^2, above
+    ``min_m``^2), or the yaw innovation exceeds ``flip_max_rad`` (a flipped rigid body)."""
+
+    chi2: float
+    min_m: float
+    flip_max_rad: float
+
+    def refuses(self, d2: float, e2: float, yaw_innov_rad: float) -> bool:
+        return ((d2 > self.chi2 and e2 > self.min_m * self.min_m)
+                or abs(yaw_innov_rad) > self.flip_max_rad)
+
+
 class ConstantVelocityKF:
     """The 8-state filter as four 2x2 blocks. Not thread-safe; one per tracked body."""
 
@@ -97,45 +113,77 @@ class ConstantVelocityKF:
         self.t_s = t_s
         self.initialized = True
 
-    def step(self, t_s: float, z: Sequence[float]) -> None:
-        """Predict to the measurement time ``t_s`` and fuse ``z = (x, y, z, yaw)``.
+    def step(self, t_s: float, z: Sequence[float] | None, gate: Gate | None = None) -> bool:
+        """Predict to the measurement time ``t_s`` and fuse ``z = (x, y, z, yaw)``; with
+        ``z`` None, only predict (the one predict step of the filter, also used by
+        :meth:`predicted` and :meth:`velocity_step`).
 
         A measurement older than the state (``t_s`` earlier) is fused without prediction.
         The yaw measurement is unwrapped to within pi of the prediction before fusing, and the
-        fused yaw is wrapped back into (-pi, pi].
+        fused (or predicted) yaw is wrapped back into (-pi, pi].
+
+        With a ``gate``, the innovations of this very step decide: a refused measurement leaves
+        the filter exactly as it was and the call returns False. The gate costs no second
+        prediction; the state is copied before and put back only on a refusal (rare).
+
+        One loop over the four independent 2x2 blocks (positions, P[i, i], P[i, i+4],
+        P[i+4, i+4]), with no call inside: the filter's hot path.
         """
-        dt = t_s - self.t_s
+        t_prev_s = self.t_s
+        dt = t_s - t_prev_s
         if dt < 0.0:
             dt = 0.0
         else:
             self.t_s = t_s
-        p, v, pp, pv, vv, r = self._p, self._v, self._pp, self._pv, self._vv, self._r
-        self._predict_blocks(dt, p, pp, pv, vv)
+        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
+        if gate is not None:
+            saved = (p[:], v[:], pp[:], pv[:], vv[:])
+        dt2 = dt * dt
+        q_pp_f = 0.25 * dt2 * dt2
+        q_pv_f = 0.5 * dt2 * dt
+        d2 = e2 = y = 0.0   # position innovation: y' S^-1 y and |y|^2 (m^2); yaw innovation
         for i in range(N_AXES):
-            ppi, pvi, vvi = pp[i], pv[i], vv[i]
+            a, vi, pvi, vvi = a2[i], v[i], pv[i], vv[i]
+            # predict: x = F x ; P = F P F' + Q
+            pi_ = p[i] + vi * dt
+            ppi = pp[i] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+            pvi += dt * vvi + a * q_pv_f
+            vvi += a * dt2
+            if z is None:
+                p[i], pp[i], pv[i], vv[i] = pi_, ppi, pvi, vvi
+                continue
             # update: y = z - H x ; S = H P H' + R ; K = P H' / S
-            y = z[i] - p[i]
+            y = z[i] - pi_
+            s = ppi + r[i]
             if i == YAW:
                 y = wrap_to_pi(y)
-            s = ppi + r[i]
+            elif gate is not None:
+                y2 = y * y
+                d2 += y2 / s
+                e2 += y2
             k0 = ppi / s
             k1 = pvi / s
-            pi_ = p[i] + k0 * y
+            pi_ += k0 * y
             p[i] = wrap_to_pi(pi_) if i == YAW else pi_
-            v[i] += k1 * y
+            v[i] = vi + k1 * y
             # P = (I - K H) P
             pp[i] = ppi - k0 * ppi
             pv[i] = pvi - k0 * pvi
             vv[i] = vvi - k1 * pvi
+        if z is None:
+            p[YAW] = wrap_to_pi(p[YAW])
+        elif gate is not None and gate.refuses(d2, e2, y):
+            self._p, self._v, self._pp, self._pv, self._vv = saved
+            self.t_s = t_prev_s
+            return False
+        return True
 
     def velocity_step(self, t_s: float, v: Sequence[float | None], sigma: float) -> None:
         """Predict to ``t_s`` and fuse a measured velocity per axis (None: not measured).
 
         ``H = [0 1]`` on each measured axis's block; ``sigma`` in the axis's velocity unit."""
-        dt = t_s - self.t_s
-        if dt > 0.0:
-            self._predict(dt)
-            self.t_s = t_s
+        if t_s > self.t_s:
+            self.step(t_s, None)
         r = sigma * sigma
         p, vel, pp, pv, vv = self._p, self._v, self._pp, self._pv, self._vv
         for i, zi in enumerate(v):
@@ -153,33 +201,15 @@ class ConstantVelocityKF:
             pv[i] -= k0 * vv[i]
             vv[i] -= k1 * vv[i]
 
-    def _predict_blocks(self, dt: float, p: list[float], pp: list[float], pv: list[float],
-                        vv: list[float]) -> None:
-        """The one predict step, in place on the given lists: ``x = F x ; P = F P F' + Q`` on
-        every axis's 2x2 block (positions, P[i, i], P[i, i+4], P[i+4, i+4]); yaw left
-        unwrapped."""
-        dt2 = dt * dt
-        q_pp_f = 0.25 * dt2 * dt2
-        q_pv_f = 0.5 * dt2 * dt
-        v, a2 = self._v, self._a2
-        for i in range(N_AXES):
-            a, vvi = a2[i], vv[i]
-            p[i] += v[i] * dt
-            pp[i] += dt * (2.0 * pv[i] + dt * vvi) + a * q_pp_f
-            pv[i] += dt * vvi + a * q_pv_f
-            vv[i] = vvi + a * dt2
-
-    def _predict(self, dt: float) -> None:
-        self._predict_blocks(dt, self._p, self._pp, self._pv, self._vv)
-        self._p[YAW] = wrap_to_pi(self._p[YAW])
-
     def predicted(self, t_s: float) -> tuple[list[float], list[float], list[float], list[float]]:
         """State and diagonal covariance predicted to ``t_s`` without changing the filter.
 
         Returns (positions+yaw, velocities+yaw rate, var of the first, var of the second)."""
-        p, pp, pv, vv = list(self._p), list(self._pp), list(self._pv), list(self._vv)
-        self._predict_blocks(max(0.0, t_s - self.t_s), p, pp, pv, vv)
-        p[YAW] = wrap_to_pi(p[YAW])
+        state = self._p, self._v, self._pp, self._pv, self._vv, self.t_s
+        self._p, self._pp, self._pv, self._vv = state[0][:], state[2][:], state[3][:], state[4][:]
+        self.step(t_s, None)
+        p, pp, vv = self._p, self._pp, self._vv
+        self._p, self._v, self._pp, self._pv, self._vv, self.t_s = state
         return p, list(self._v), pp, vv
 
     @property
@@ -273,6 +303,7 @@ class CoastingEstimator:
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
         self.kf = ConstantVelocityKF(params)
+        self._gate = Gate(params.gate_chi2, params.gate_min_m, params.flip_max_rad)
         self._last_publish_s = -math.inf
         self._last_pose_s = -math.inf
         self.coasted_outputs = 0
@@ -295,24 +326,15 @@ class CoastingEstimator:
                 self.resets += 1
             self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma_per_axis])
             self._rejected_in_a_row = 0
-        elif self._outlier(t_s, z):
+        elif not self.kf.step(t_s, z, self._gate):
             self.rejected += 1
             self._rejected_in_a_row += 1
             return None
         else:
             self._rejected_in_a_row = 0
-            self.kf.step(t_s, z)
         self._last_publish_s = t_s
         self._last_pose_s = max(self._last_pose_s, t_s)
         return self.kf.estimate()
-
-    def _outlier(self, t_s: float, z: Sequence[float]) -> bool:
-        p, _, var_p, _ = self.kf.predicted(t_s)
-        r = self.kf._r
-        d2 = sum((z[i] - p[i]) ** 2 / (var_p[i] + r[i]) for i in range(3))  # y' S^-1 y
-        far = sum((z[i] - p[i]) ** 2 for i in range(3)) > self.params.gate_min_m ** 2
-        flipped = abs(wrap_to_pi(z[YAW] - p[YAW])) > self.params.flip_max_rad
-        return (d2 > self.params.gate_chi2 and far) or flipped
 
     def seconds_since_measurement(self, now_s: float) -> float:
         return now_s - self._last_pose_s if self.kf.initialized else math.inf
