@@ -61,6 +61,17 @@ plausibility:                # what the mocap and the vehicle may report (else d
   battery_min_pct: 0.0
   battery_max_pct: 100.0
 
+link:                        # the link to the drone; the --link URL picks the protocol
+  ardrone:
+    command_rate_hz: 30.0      # AT REF/PCMD rate, from the latest control output (SDK: ~30 Hz)
+    send_control_limits: true  # CONFIG control:* from velocity_loop at start-up, acknowledged
+    no_navdata_warn_s: 2.0     # no navdata this long: say so (is the drone's Wi-Fi joined?)
+  mavlink:
+    flavour: px4               # px4 (OFFBOARD) or ardupilot (GUIDED); ?flavour= in the URL wins
+    position_message: vision_position_estimate   # or odometry, or att_pos_mocap (not fused)
+    position_rate_hz: 30.0     # steady external-position rate (PX4 asks 30-50 Hz)
+    serial_baud: 921600        # serial: links without a baud in the URL
+
 operator:                    # the pilot (docs/safety.md): joystick and dashboard keys
   joystick: null             # e.g. /dev/input/js0 (or --joystick); null: none
   joystick_mapping:          # Logitech Extreme 3D Pro; buttons as printed, axes as the kernel's

@@ -122,6 +122,38 @@ class FailsafeConfig(Checked):
 
 
 @dataclass(frozen=True, slots=True)
+class ArdroneLinkConfig(Checked):
+    """The AR.Drone link: AT commands at a fixed rate from the latest control output (the SDK's
+    ~30 Hz), the ``control:*`` limits sent at start-up (from ``velocity_loop``), and how long
+    without navdata before the user is told."""
+
+    command_rate_hz: float = num(30.0, ge=10, le=100)
+    send_control_limits: bool = True
+    no_navdata_warn_s: float = num(2.0, gt=0, le=60)
+
+
+@dataclass(frozen=True, slots=True)
+class MavlinkLinkConfig(Checked):
+    """A MAVLink vehicle: which autopilot (its modes, arming and take-off sequence), how the
+    external position reaches its estimator and at which steady rate (PX4 asks 30-50 Hz), and
+    the serial baud rate when the URL names none."""
+
+    flavour: Literal["px4", "ardupilot"] = "px4"
+    position_message: Literal["vision_position_estimate", "odometry", "att_pos_mocap"] = (
+        "vision_position_estimate")
+    position_rate_hz: float = num(30.0, ge=1, le=100)
+    serial_baud: int = num(921600, ge=1200, le=12_000_000)
+
+
+@dataclass(frozen=True, slots=True)
+class LinkConfig(Checked):
+    """Per-protocol settings of the link to the drone (the URL chooses which is used)."""
+
+    ardrone: ArdroneLinkConfig = field(default_factory=ArdroneLinkConfig)
+    mavlink: MavlinkLinkConfig = field(default_factory=MavlinkLinkConfig)
+
+
+@dataclass(frozen=True, slots=True)
 class OperatorConfig(Checked):
     """The pilot's devices: a joystick (Linux joystick interface, e.g. /dev/input/js0; null:
     none) with its mapping, and the dashboard's keyboard."""
@@ -255,6 +287,7 @@ class Config:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     plausibility: PlausibilityParams = field(default_factory=PlausibilityParams)
     operator: OperatorConfig = field(default_factory=OperatorConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
