@@ -4,7 +4,12 @@ The reader walks the file's top-level MCAP records itself, checking each record'
 against the bytes that are really there before handing it to the ``mcap`` library's record
 parsers. So a log cut at any byte (a crash, a power loss, a copy of a log still being
 written) yields every record that is complete and then stops, without an exception and
-without ever allocating what a garbled length asks for.
+without ever allocating what a garbled length asks for. The writer's logs are zstd chunks
+(older ones, and ``chunked=False``, top-level messages): a cut inside a chunk loses that chunk
+and nothing before it. A chunk is decompressed only if the size it declares is at most
+:data:`MAX_CHUNK_BYTES`, and never into more than that size: the declared size (and a zstd
+frame's own content size) is checked, not trusted, so a hostile file cannot make the reader
+allocate without bound.
 
 Whatever the bytes, the reader raises only :class:`FlightLogError` (and its subclass
 :class:`NotAFlightLog`). Payloads are JSON as RFC 8259 has it, into finite doubles: the
@@ -34,6 +39,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import breakup_chunk
 
+from mocapnav.flightlog.foxglove import TOPIC_PREFIX
 from mocapnav.flightlog.writer import (
     HEADER_NAME,
     MESSAGE_ENCODING,
@@ -47,6 +53,8 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")      # channel id, sequence, log time, pu
 T_S_COLUMN = "t_s"
 PAYLOAD_T_S_COLUMN = "payload_t_s"           # a payload's own "t_s" field, renamed in CSVs
 MAX_PAYLOAD_DEPTH = 32   # the writer's payloads nest 4 deep; Python's recursion limit is ~1000
+MAX_CHUNK_BYTES = 64 << 20   # uncompressed; the writer's are <= 4 MiB, `mcap` tools' 4-8 MiB
+_READ_STEP = 1 << 20
 _OPEN_BRACKETS = (b"[", b"{")
 
 __all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name", "csv_names",
@@ -75,6 +83,55 @@ def _loads(data: bytes | str) -> Any:
     if isinstance(data, bytes):
         data = data.decode("utf-8")  # UnicodeDecodeError is a ValueError
     return _JSON.decode(data)
+
+
+class _Damaged(ValueError):
+    """A chunk that cannot be decoded within the limits (counted as skipped, not raised)."""
+
+
+def decompress_chunk(compression: str, data: bytes, uncompressed_size: int,
+                     limit: int = MAX_CHUNK_BYTES) -> bytes:
+    """A chunk's records: ``data`` decompressed into exactly ``uncompressed_size`` bytes.
+    Raises ValueError if that size is over ``limit``, if the data holds less or more than it
+    declares, or if it is not valid zstd/lz4; never allocates much more than ``limit``."""
+    if uncompressed_size > limit:
+        raise _Damaged(f"chunk of {uncompressed_size} bytes uncompressed, over the limit of "
+                       f"{limit}")
+    if compression == "":
+        out = data
+    elif compression == "zstd":
+        import zstandard
+
+        # streaming with a read limit: one-shot decompress() would allocate whatever the
+        # frame header claims as its content size
+        dctx = zstandard.ZstdDecompressor(max_window_size=1 << max(10, (limit - 1).bit_length()))
+        parts: list[bytes] = []
+        got = 0
+        try:
+            with dctx.stream_reader(data, read_across_frames=True) as r:
+                while got <= uncompressed_size:
+                    part = r.read(min(_READ_STEP, uncompressed_size + 1 - got))
+                    if not part:
+                        break
+                    parts.append(part)
+                    got += len(part)
+        except zstandard.ZstdError as e:
+            raise _Damaged(f"zstd: {e}") from None
+        out = b"".join(parts)
+    elif compression == "lz4":
+        import lz4.frame
+
+        try:
+            out = lz4.frame.LZ4FrameDecompressor().decompress(data,
+                                                             max_length=uncompressed_size + 1)
+        except RuntimeError as e:
+            raise _Damaged(f"lz4: {e}") from None
+    else:
+        raise _Damaged(f"unknown chunk compression {compression[:20]!r}")
+    if len(out) != uncompressed_size:
+        raise _Damaged(f"chunk declares {uncompressed_size} bytes, holds "
+                       f"{'more' if len(out) > uncompressed_size else len(out)}")
+    return out
 
 
 def _depth_over(value: Any, limit: int) -> bool:
@@ -175,7 +232,7 @@ class LogReader:
             elif opcode == Opcode.CHANNEL:
                 self._channel(channels, body)
             elif opcode == Opcode.CHUNK:
-                # this writer never chunks; a log re-written by other MCAP tools may
+                # the writer's default; older logs and chunked=False have none
                 yield from self._chunk(channels, body, pos)
             elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
                 self.finished = True
@@ -220,6 +277,11 @@ class LogReader:
     def _chunk(self, channels: dict[int, str], body: bytes, pos: int) -> Iterator[LogRecord]:
         try:
             chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            raw = decompress_chunk(chunk.compression, chunk.data, chunk.uncompressed_size)
+            chunk = Chunk(compression="", data=raw, message_end_time=chunk.message_end_time,
+                          message_start_time=chunk.message_start_time,
+                          uncompressed_crc=chunk.uncompressed_crc,
+                          uncompressed_size=chunk.uncompressed_size)
             inner = breakup_chunk(chunk, validate_crc=True)
         except Exception:  # noqa: BLE001 - CRC, decompression or parse failure: damage
             self.skipped += 1
@@ -418,12 +480,16 @@ def _row(rec: LogRecord) -> dict[str, Any]:
 def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
     """Write one CSV per channel into ``out_dir`` (created): a ``t_s`` column (log time, s)
     first, then the flattened payload; floats as ``repr`` (they parse back exactly), booleans
-    ``true``/``false``, null as an empty cell. Returns the files, in order of first message."""
+    ``true``/``false``, null as an empty cell. Returns the files, in order of first message.
+    The ``/foxglove/...`` channels are left out: they are drawn from the others (a scene
+    flattened would be thousands of columns)."""
     out = Path(out_dir)
     columns: dict[str, dict[str, None]] = {}
     n = 0
     for rec in read_log(path):  # pass 1: the union of columns (bodies come and go)
         n += 1
+        if rec.channel.startswith(TOPIC_PREFIX):
+            continue
         cols = columns.setdefault(rec.channel, {})
         for k in _row(rec):
             cols.setdefault(k, None)
@@ -441,6 +507,8 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
             writers[ch].writerow([T_S_COLUMN, *columns[ch]])
         # pass 2: the rows; a log still being written is read only as far as pass 1 read it
         for rec in itertools.islice(read_log(path), n):
+            if rec.channel.startswith(TOPIC_PREFIX):
+                continue
             row = _row(rec)
             writers[rec.channel].writerow(
                 [repr(rec.t_s), *(_cell(row.get(c)) for c in columns[rec.channel])])

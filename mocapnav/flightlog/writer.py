@@ -3,15 +3,19 @@
 Every message carries ``log_time`` = the time given to :meth:`FlightLog.write` on the daemon's
 clock (``Clock.now_s()``, seconds) in nanoseconds; ``publish_time`` is the same and ``sequence``
 counts the messages of each channel from 0. Each channel has a JSON schema (encoding
-``jsonschema``), so Foxglove Studio can open the file and offer the fields for plotting. The run's
-config, mission and metadata are an MCAP Metadata record named :data:`HEADER_NAME`, written first.
+``jsonschema``): mocapnav's own ``mocapnav.*`` schemas (:data:`CHANNELS`), and beside them
+channels in Foxglove's well-known schemas (:data:`FOXGLOVE_CHANNELS`, derived by
+:mod:`mocapnav.flightlog.foxglove`) that Foxglove's 3-D and Log panels draw. The run's config,
+mission and metadata are an MCAP Metadata record named :data:`HEADER_NAME`, written first.
 
-The file survives a crash. Records are not chunked: each message is a complete MCAP record as
-soon as it reaches the file, so a file cut at any byte is a valid prefix (the reader in
-:mod:`mocapnav.flightlog.reader` stops at the last complete record). Buffered records reach the
-operating system at least every :data:`FLUSH_PERIOD_S` of log time and on every ``/event``
-(enough for ``kill -9``); a worker thread then ``fsync``s the file, so a power loss costs about
-the same and the event loop never waits for the disk. See docs/flight-log.md.
+The file survives a crash. Messages go into zstd-compressed MCAP chunks, and a chunk is closed
+and handed to the operating system at least every :data:`FLUSH_PERIOD_S` of log time and on
+every ``/event`` (enough for ``kill -9``); a worker thread then ``fsync``s the file, so a power
+loss costs about the same and the event loop never waits for the disk. A file cut at any byte
+is a valid prefix: the reader in :mod:`mocapnav.flightlog.reader` stops at the last complete
+chunk, so a cut loses at most the chunk being written, one flush period. ``chunked=False``
+writes the older layout (every message a top-level record, uncompressed), which the reader reads
+as well. See docs/flight-log.md.
 """
 
 from __future__ import annotations
@@ -35,9 +39,12 @@ from mcap.writer import CompressionType, IndexType, Writer
 from mocapnav import __version__
 from mocapnav.core.types import Estimate, LinkCommand, MocapFrame, Setpoint
 from mocapnav.errors import MocapnavError
+from mocapnav.flightlog import foxglove
+from mocapnav.flightlog.foxglove import FoxgloveView, SceneSpec
 
 FLUSH_PERIOD_S = 0.5          # at most this much log time is lost on a crash
 BUFFER_BYTES = 1 << 20        # >> one flush period at ~1000 msg/s * ~300 B: one write(2) each
+CHUNK_BYTES = 4 << 20         # a chunk closes at a flush; this only caps one (uncompressed)
 HEADER_NAME = "mocapnav.header"
 FORMAT = "mocapnav-flightlog/1"
 PROFILE = ""                  # MCAP's "custom" profile: no ROS conventions apply
@@ -161,12 +168,19 @@ SUMMARY_SCHEMA = _obj("mocapnav.Summary", {
 
 @dataclass(frozen=True, slots=True)
 class ChannelSpec:
-    """One documented channel: its topic, the name of its schema and the JSON schema."""
+    """One documented channel: its topic, the name of its schema and the JSON schema;
+    ``schema_data`` the bytes of the Schema record (None: ``schema`` as compact JSON)."""
 
     topic: str
     schema_name: str
     schema: Mapping[str, Any]
     description: str
+    schema_data: bytes | None = None
+
+    def data(self) -> bytes:
+        if self.schema_data is not None:
+            return self.schema_data
+        return json.dumps(self.schema, separators=(",", ":")).encode()
 
 
 def _spec(topic: str, schema: dict[str, Any], description: str) -> ChannelSpec:
@@ -186,6 +200,17 @@ CHANNELS: Mapping[str, ChannelSpec] = MappingProxyType({s.topic: s for s in (
     _spec("/summary", SUMMARY_SCHEMA, "written once, at close"),
 )})
 RAW_CHANNELS = frozenset(t for t, s in CHANNELS.items() if s.schema is RAW_PACKET_SCHEMA)
+
+
+def _foxglove_spec(topic: str, schema_name: str, description: str) -> ChannelSpec:
+    data = foxglove.schema_bytes(schema_name)
+    return ChannelSpec(topic, schema_name, json.loads(data), description, data)
+
+
+FOXGLOVE_CHANNELS: Mapping[str, ChannelSpec] = MappingProxyType({
+    t: _foxglove_spec(t, name, desc) for t, (name, desc) in foxglove.TOPICS.items()})
+"""The channels in Foxglove's well-known schemas; their schema data is the vendored file."""
+ALL_CHANNELS: Mapping[str, ChannelSpec] = MappingProxyType({**CHANNELS, **FOXGLOVE_CHANNELS})
 FLUSH_CHANNELS = frozenset({"/event", "/summary"})
 _RAW_DIRECTION = {"/mocap/raw": "rx", "/link/rx": "rx", "/link/tx": "tx"}
 _RAW_META_KEYS = frozenset({"protocol", "peer", "direction"})
@@ -365,11 +390,14 @@ class FlightLog:
     :class:`FlightLogError`. Not thread-safe: call it from the event loop's thread."""
 
     def __init__(self, path: Path, file: IO[bytes], writer: Writer,
-                 syncer: _Syncer | None) -> None:
+                 syncer: _Syncer | None, scene: SceneSpec | None = None,
+                 chunked: bool = False) -> None:
         self.path = path
         self._file = file
         self._writer = writer
         self._syncer = syncer
+        self._chunked = chunked
+        self._fox = None if scene is None else FoxgloveView(scene, self.write)
         self._channel_ids: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
         self.messages: dict[str, int] = {}
@@ -386,11 +414,17 @@ class FlightLog:
 
     @classmethod
     def open(cls, path: Path | str, *, config: Any, mission: Any, meta: Mapping[str, Any],
-             fsync: bool = True, overwrite: bool = False) -> FlightLog:
+             fsync: bool = True, overwrite: bool = False, foxglove: bool = True,
+             chunked: bool = True) -> FlightLog:
         """Create the log at ``path`` (and its parent folders) and write the header: ``config``,
         ``mission`` and ``meta`` as JSON (dicts or dataclasses). An existing file is an error
-        unless ``overwrite``. ``fsync=False`` skips the disk syncs (tests, ``--fast``)."""
+        unless ``overwrite``. ``fsync=False`` skips the disk syncs (tests, ``--fast``).
+        ``foxglove``: also write the Foxglove channels (the scene comes from ``config`` and
+        ``mission``: fence, waypoints, obstacle sizes). ``chunked``: zstd chunks closed at
+        every flush (False: every message a top-level record, uncompressed)."""
         path = Path(path)
+        if chunked and not hasattr(Writer, "flush"):
+            raise FlightLogError("chunked flight logs need mcap >= 1.5 (Writer.flush)")
         header = {"format": FORMAT, "config": encode_payload(config).decode(),
                   "mission": encode_payload(mission).decode(),
                   "meta": encode_payload(meta).decode()}
@@ -403,8 +437,12 @@ class FlightLog:
         except OSError as e:
             raise FlightLogError(f"{path}: cannot create the flight log: {e}") from None
         try:
-            writer = Writer(file, use_chunking=False, compression=CompressionType.NONE,
-                            index_types=IndexType.METADATA)
+            if chunked:
+                writer = Writer(file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
+                                index_types=IndexType.ALL)
+            else:
+                writer = Writer(file, use_chunking=False, compression=CompressionType.NONE,
+                                index_types=IndexType.METADATA)
             writer.start(profile=PROFILE, library=f"mocapnav {__version__}")
             writer.add_metadata(HEADER_NAME, header)
             file.flush()
@@ -414,7 +452,12 @@ class FlightLog:
             with contextlib.suppress(OSError):  # closing flushes the same unwritable bytes
                 file.close()
             raise FlightLogError(f"{path}: cannot write the flight log: {e}") from None
-        return cls(path, file, writer, _Syncer(file.fileno()) if fsync else None)
+        scene = None
+        if foxglove:
+            scene = SceneSpec.from_header(json.loads(header["config"]),
+                                          json.loads(header["mission"]))
+        return cls(path, file, writer, _Syncer(file.fileno()) if fsync else None, scene,
+                   chunked)
 
     def __enter__(self) -> Self:
         return self
@@ -426,14 +469,13 @@ class FlightLog:
         cid = self._channel_ids.get(channel)
         if cid is not None:
             return cid
-        spec = CHANNELS.get(channel)
+        spec = ALL_CHANNELS.get(channel)
         if spec is None:
             raise FlightLogError(f"unknown log channel {channel!r}; the channels are "
-                                 f"{', '.join(CHANNELS)}")
+                                 f"{', '.join(ALL_CHANNELS)}")
         sid = self._schema_ids.get(spec.schema_name)
         if sid is None:
-            data = json.dumps(spec.schema, separators=(",", ":")).encode()
-            sid = self._writer.register_schema(spec.schema_name, SCHEMA_ENCODING, data)
+            sid = self._writer.register_schema(spec.schema_name, SCHEMA_ENCODING, spec.data())
             self._schema_ids[spec.schema_name] = sid
         cid = self._writer.register_channel(channel, MESSAGE_ENCODING, sid)
         self._channel_ids[channel] = cid
@@ -484,12 +526,17 @@ class FlightLog:
         self.raw_bytes += len(data)
         self.write(channel, t_s, packet_payload(channel, data, meta, t_s))
 
-    # typed conveniences: each logs at the value's own time where it has one
+    # typed conveniences: each logs at the value's own time where it has one, and feeds the
+    # Foxglove channels (which decimate: most calls write nothing more)
     def frame(self, frame: MocapFrame) -> None:
         self.write("/mocap/frame", frame.t_s, frame_payload(frame))
+        if self._fox is not None and self.error is None:
+            self._fox.frame(frame.t_s, frame.bodies)
 
     def estimate(self, est: Estimate) -> None:
         self.write("/estimate", est.t_s, estimate_payload(est))
+        if self._fox is not None and self.error is None:
+            self._fox.estimate(est.t_s, est.p_w_m, est.yaw_w_rad)
 
     def setpoint(self, t_s: float, sp: Setpoint, waypoint_index: int | None = None) -> None:
         self.write("/setpoint", t_s, setpoint_payload(sp, waypoint_index))
@@ -498,14 +545,21 @@ class FlightLog:
         self.write("/command", t_s, command_payload(cmd))
 
     def event(self, t_s: float, kind: str, detail: str = "") -> None:
+        if self._fox is not None and self.error is None and not self.closed:
+            self._fox.event(t_s, kind, detail)  # first: the /event's flush takes it along
         self.write("/event", t_s, {"kind": kind, "detail": detail})
 
     def truth(self, sample: TruthLike, v_w_mps: tuple[float, float, float] | None = None,
               min_clearance_m: float | None = None) -> None:
         self.write("/truth", sample.t_s, truth_payload(sample, v_w_mps, min_clearance_m))
+        if self._fox is not None and self.error is None:
+            self._fox.truth(sample.t_s, sample.p_w_m, sample.yaw_w_rad)
 
     def _flush(self) -> None:
-        self._file.flush()
+        if self._chunked:
+            self._writer.flush()  # closes the chunk (compressed), then flushes the file
+        else:
+            self._file.flush()
         self._t_flush_s = self._t_max_s
         self.flushes += 1
         if self._syncer is not None:
@@ -534,6 +588,9 @@ class FlightLog:
                          "io_error": None if sync_error is None else str(sync_error)}
                 if t_s is None:
                     t_s = self._t_max_s if math.isfinite(self._t_max_s) else 0.0
+                if self._fox is not None:
+                    self._fox.finish(t_s)  # the last scene: the whole path
+                    stats["messages"] = dict(self.messages)
                 try:
                     self.write("/summary", t_s, {"flight": summary, "log": stats})
                 except FlightLogError as e:

@@ -523,6 +523,7 @@ def yaml_nest(rng: np.random.Generator, data: bytes, seed: Seed,
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")
 OP_HEADER, OP_METADATA, OP_MESSAGE, OP_CHANNEL, OP_SCHEMA, OP_DATA_END = 1, 12, 5, 4, 3, 15
+OP_CHUNK = 6
 
 
 def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
@@ -553,13 +554,33 @@ def _mcap_seed(name: str, data: bytes) -> Seed:
     return Seed(name, data, "", tuple(lengths), (), tuple(parts))
 
 
+def unchunked(data: bytes) -> bytes:
+    """The same log with every record at the top level (the writer's ``chunked=False``
+    layout), so that mutations reach single messages; the summary section is left out."""
+    from io import BytesIO
+
+    from mcap import records as R
+    from mcap.data_stream import RecordBuilder
+    from mcap.stream_reader import StreamReader
+
+    out = RecordBuilder()
+    keep = (R.Header, R.Schema, R.Channel, R.Message, R.Metadata, R.Attachment)
+    for rec in StreamReader(BytesIO(data), emit_chunks=False).records:
+        if isinstance(rec, keep):
+            rec.write(out)
+    R.DataEnd(0).write(out)
+    R.Footer(0, 0, 0).write(out)
+    return data[:8] + out.end() + data[:8]
+
+
 def flight_log_seeds(head_records: int = 40, window: int = 15) -> list[Seed]:
     """Excerpts of the recorded hover flight, each a log the writer could have left: its
     first records (header, then channels and messages as they came: a log cut by a crash),
     the same with a window of mid-flight messages and the closed log's tail (data end,
     summary section, footer), and the start with the tail only. The whole 1.9 MB log takes
     about 70 ms to read: the per-input budget is for inputs of a few kB."""
-    data = FLIGHT_LOG.read_bytes()
+    raw = FLIGHT_LOG.read_bytes()
+    data = unchunked(raw)
     recs = mcap_records(data)
     head_end = recs[head_records][0]
     mid = next(i for i, r in enumerate(recs) if r[0] > len(data) // 2 and r[1] == OP_MESSAGE)
@@ -567,9 +588,12 @@ def flight_log_seeds(head_records: int = 40, window: int = 15) -> list[Seed]:
     data_end = next(r[0] for r in recs if r[1] == OP_DATA_END)
     tail = data[data_end:]
     head = data[:head_end]
+    chunks = [r for r in mcap_records(raw) if r[1] == OP_CHUNK]
+    first_chunk_end = chunks[0][0] + chunks[0][2] if chunks else len(raw)
     return [_mcap_seed("replay_hover.mcap: first records (cut)", head),
             _mcap_seed("replay_hover.mcap: start, mid-flight, closed", head + mid_span + tail),
-            _mcap_seed("replay_hover.mcap: start, closed", head + tail)]
+            _mcap_seed("replay_hover.mcap: start, closed", head + tail),
+            _mcap_seed("replay_hover.mcap: zstd chunked, first chunk", raw[:first_chunk_end])]
 
 
 def _record(op: int, body: bytes) -> bytes:

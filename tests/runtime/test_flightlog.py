@@ -1,6 +1,8 @@
-"""The flight log: every channel round-trips, a log cut at any byte still reads as a prefix,
-the CSV export is exact, the file is readable while open and after kill -9, and the schemas
-describe the payloads."""
+"""The flight log: every channel round-trips, a log cut at any byte still reads as a prefix
+(in both layouts: zstd chunks, the default, and top-level records), a chunk is decompressed
+only within bounds, the CSV export is exact, the file is readable while open and after kill
+-9, and the schemas describe the payloads. These tests are about mocapnav's own channels, so
+they open logs without the Foxglove channels (tests/runtime/test_foxglove_log.py has those)."""
 
 from __future__ import annotations
 
@@ -125,14 +127,15 @@ def _write_every_channel(log: FlightLog, t0_s: float = 10.0, n: int = 12) -> lis
 
 
 def _open(path: Path, **kw: Any) -> FlightLog:
+    kw.setdefault("foxglove", False)
     return FlightLog.open(path, config=Config(), mission={"name": "square", "waypoints": 4},
                           meta={"argv": ["mocapnav", "fly", "--sim"], "simulated": True}, **kw)
 
 
-@pytest.fixture
-def full_log(tmp_path: Path) -> tuple[Path, list[LogRecord]]:
+@pytest.fixture(params=["zstd-chunks", "records"])
+def full_log(tmp_path: Path, request: pytest.FixtureRequest) -> tuple[Path, list[LogRecord]]:
     path = tmp_path / "logs" / "deep" / "flight.mcap"
-    log = _open(path, fsync=False)
+    log = _open(path, fsync=False, chunked=request.param == "zstd-chunks")
     expected = _write_every_channel(log)
     summary = {"completed": True, "events": [{"t_s": 1.0, "kind": "phase:done"}]}
     log.close(summary)
@@ -226,26 +229,74 @@ def _record_ends(data: bytes) -> list[tuple[int, int]]:
     return ends
 
 
+def _message_units(data: bytes) -> list[tuple[int, int, int]]:
+    """(start, end, messages held) of each top-level Message or Chunk record, in order; a
+    chunk's messages are counted by the ``mcap`` library, not by the reader under test."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    units, start = [], len(MCAP_MAGIC)
+    for opcode, end in _record_ends(data):
+        if opcode == 0x05:
+            units.append((start, end, 1))
+        elif opcode == 0x06:
+            import io
+
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(data[start + 9:end])))
+            units.append((start, end, sum(isinstance(r, Message)
+                                          for r in breakup_chunk(chunk))))
+        start = end
+    return units
+
+
+def test_the_default_log_is_zstd_chunks_closed_at_every_flush(tmp_path: Path) -> None:
+    path = tmp_path / "c.mcap"
+    log = _open(path, fsync=False)
+    for i in range(400):   # 4 s of estimates at 100 Hz: a chunk per flush period
+        log.estimate(_estimate(0.01 * i))
+    log.event(4.0, "warning", "x")     # an event closes the chunk at once
+    flushes = log.flushes
+    log.close()
+    data = path.read_bytes()
+    opcodes = [op for op, _ in _record_ends(data)]
+    assert 0x05 not in opcodes         # no message outside a chunk
+    units = _message_units(data)
+    assert len(units) == flushes + 1   # + the chunk holding /summary, closed at the end
+    assert sum(n for _, _, n in units) == 402
+    assert all(n <= FLUSH_PERIOD_S / 0.01 + 1 for _, _, n in units)
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        assert len(summary.chunk_indexes) == len(units)
+        assert sum(1 for _ in reader.iter_messages()) == 402
+
+
 def test_a_log_cut_at_any_byte_reads_as_its_complete_prefix(
         full_log: tuple[Path, list[LogRecord]], tmp_path: Path) -> None:
     path, expected = full_log
     data = path.read_bytes()
     records = _record_ends(data)
-    ends = [end for opcode, end in records if opcode == 0x05]
+    units = _message_units(data)
+    ends = [end for _, end, _ in units]
+    data_end = next(end for opcode, end in records if opcode == 0x0F)
     boundaries = {len(MCAP_MAGIC)} | {end for _, end in records}
-    assert len(ends) == len(expected)
+    assert sum(n for _, _, n in units) == len(expected)
     rng = random.Random(20240611)
     cuts = {0, 1, 7, 8, 9, 16, 17, len(data) - 1, len(data), ends[0] - 1, ends[0], ends[-1]}
     cuts |= {rng.randrange(len(data) + 1) for _ in range(200)}
+    cuts |= {rng.randrange(s + 1, e) for s, e, _ in units}   # inside every chunk or record
     cut_path = tmp_path / "cut.mcap"
     for cut in sorted(cuts):
         cut_path.write_bytes(data[:cut])
         reader = LogReader(cut_path)
         got = list(reader)
-        n_complete = sum(1 for e in ends if e <= cut)
+        n_complete = sum(n for _, e, n in units if e <= cut)
         assert got == expected[:n_complete], cut
         assert reader.skipped == 0
-        if cut >= ends[-1] + 9 + 4:  # past the DataEnd record
+        if cut >= data_end:
             assert reader.finished
         else:
             assert not reader.finished
@@ -260,14 +311,16 @@ def test_a_garbled_length_is_a_cut_not_an_allocation(
         full_log: tuple[Path, list[LogRecord]], tmp_path: Path) -> None:
     path, expected = full_log
     data = path.read_bytes()
-    records = _record_ends(data)
-    ends = [end for opcode, end in records if opcode == 0x05]
+    units = _message_units(data)
+    assert len(units) >= 4
+    start, opcode = units[2][0], data[units[2][0]]
+    before = sum(n for _, _, n in units[:2])
     bad = tmp_path / "garbled.mcap"
     for length in (2 ** 62, 2 ** 64 - 1, len(data)):
-        bad.write_bytes(data[:ends[3]] + struct.pack("<BQ", 0x05, length) + data[ends[3] + 9:])
+        bad.write_bytes(data[:start] + struct.pack("<BQ", opcode, length) + data[start + 9:])
         reader = LogReader(bad)
-        assert list(reader) == expected[:4]
-        assert reader.truncated_at == ends[3]
+        assert list(reader) == expected[:before]
+        assert reader.truncated_at == start
 
 
 def test_a_cut_log_still_exports(full_log: tuple[Path, list[LogRecord]],
@@ -717,6 +770,10 @@ def test_a_simulated_flight_logs_and_reads_back(tmp_path: Path) -> None:
     assert "vehicle_mode" in kinds                 # the vehicle's own mode changes are events
     assert records[-1].channel == "/summary"
     assert records[-1].payload["flight"]["mission"] == mission.name
+    # the Foxglove channels are derived beside them (test_foxglove_log.py checks them)
+    assert {r.channel for r in records if r.channel.startswith("/foxglove/")} == {
+        "/foxglove/tf/estimate", "/foxglove/tf/truth", "/foxglove/scene", "/foxglove/log"}
+    records = [r for r in records if not r.channel.startswith("/foxglove/")]
     sample = records[::17] + [r for r in records if r.channel in ("/event", "/summary")]
     assert {r.channel for r in sample} == {"/estimate", "/setpoint", "/command", "/event",
                                            "/truth", "/summary"}
