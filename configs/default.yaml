@@ -63,7 +63,7 @@ plausibility:                # what the mocap and the vehicle may report (else d
 
 link:                        # the link to the drone; the --link URL picks the protocol
   ardrone:
-    command_rate_hz: 30.0      # AT REF/PCMD rate, from the latest control output (SDK: ~30 Hz)
+    command_rate_hz: 100.0     # AT REF/PCMD rate from the latest control output (SDK: ~30 Hz; see docs/lab.md)
     send_control_limits: true  # CONFIG control:* from velocity_loop at start-up, acknowledged
     no_navdata_warn_s: 2.0     # no navdata this long: say so (is the drone's Wi-Fi joined?)
   mavlink:
@@ -71,6 +71,9 @@ link:                        # the link to the drone; the --link URL picks the p
     position_message: vision_position_estimate   # or odometry, or att_pos_mocap (not fused)
     position_rate_hz: 30.0     # steady external-position rate (PX4 asks 30-50 Hz)
     serial_baud: 921600        # serial: links without a baud in the URL
+    ekf_origin_lat_deg: 47.397742   # ArduPilot's EKF origin without GPS (any plausible point)
+    ekf_origin_lon_deg: 8.545594
+    ekf_origin_alt_m: 488.0         # above mean sea level
 
 operator:                    # the pilot (docs/safety.md): joystick and dashboard keys
   joystick: null             # e.g. /dev/input/js0 (or --joystick); null: none

@@ -24,7 +24,7 @@ from mocapnav import __version__
 from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.mission import Mission, load_mission
-from mocapnav.runtime.protocols import PROTOCOLS, parse, simulated
+from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -159,6 +159,9 @@ def _choices(args: argparse.Namespace):
     for c in (mocap, link):
         if c.path is not None and not c.path.is_file():
             raise ConfigError(f"--{c.row.role}: {c.path}: file not found")
+        if c.serial is not None and not os.path.exists(c.serial):
+            raise ConfigError(f"--{c.row.role}: {c.serial}: no such serial device (is the "
+                              f"flight controller plugged in?)")
     return mocap, link
 
 
@@ -168,6 +171,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
     mocap, link = _choices(args)
+    cfg = configured(link, cfg)
     log_path = None if args.no_log else (args.log or _default_log_path(mission))
     if log_path is not None:
         _writable_file(log_path, "--log", create_parent=args.log is None)

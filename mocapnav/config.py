@@ -127,7 +127,7 @@ class ArdroneLinkConfig(Checked):
     ~30 Hz), the ``control:*`` limits sent at start-up (from ``velocity_loop``), and how long
     without navdata before the user is told."""
 
-    command_rate_hz: float = num(30.0, ge=10, le=100)
+    command_rate_hz: float = num(100.0, ge=10, le=100)
     send_control_limits: bool = True
     no_navdata_warn_s: float = num(2.0, gt=0, le=60)
 
@@ -143,6 +143,10 @@ class MavlinkLinkConfig(Checked):
         "vision_position_estimate")
     position_rate_hz: float = num(30.0, ge=1, le=100)
     serial_baud: int = num(921600, ge=1200, le=12_000_000)
+    # ArduPilot without GPS needs an EKF origin: WGS84 degrees, metres above mean sea level
+    ekf_origin_lat_deg: float = num(47.397742, ge=-90, le=90)
+    ekf_origin_lon_deg: float = num(8.545594, ge=-180, le=180)
+    ekf_origin_alt_m: float = num(488.0, ge=-1000, le=10000)
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,5 +1,17 @@
 """The MAVLink link: fly a PX4 or ArduPilot multicopter (or the simulator's
-:class:`~mocapnav.sim.endpoints.mavlink.MavlinkVehicleEndpoint`) over UDP.
+:class:`~mocapnav.sim.endpoints.mavlink.MavlinkVehicleEndpoint`).
+
+Transports (``transport``), as pymavlink names them:
+
+- ``udpout``: we send to ``remote`` from an ephemeral port (the vehicle replies there; PX4
+  SITL's offboard port 14580, a MAVLink router's forward);
+- ``udpin``: we bind ``local`` and talk to whoever sends first (PX4 SITL streams to 14540
+  unprompted; a router configured to send to us); later senders are foreign;
+- ``tcp``: we connect to ``remote`` (ArduPilot SITL's 5760, a router's TCP server);
+- ``serial``: ``device`` at ``baud`` (a companion computer wired to the flight controller).
+
+Over UDP a frame never spans datagrams; over TCP and serial the session's parser keeps its
+state between reads (:class:`~mocapnav.codecs.mavlink.endpoint.StreamParser`).
 
 The protocol is :class:`~mocapnav.codecs.mavlink.session.VehicleSession` (sans-I/O: the
 heartbeat, the setpoint stream, ATT_POS_MOCAP and the command sequences, see its module); this
@@ -19,7 +31,9 @@ from dataclasses import dataclass
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
-from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
+from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, DatagramChannel, NetError, Network
+from mocapnav.aio.serial import open_serial
+from mocapnav.codecs.mavlink.endpoint import StreamParser
 from mocapnav.codecs.mavlink.session import (  # noqa: F401 - re-exported: the link's contract
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -39,6 +53,7 @@ from mocapnav.codecs.mavlink.session import (  # noqa: F401 - re-exported: the l
     REJECT_RETRIES,
     REJECT_RETRY_S,
     SETPOINT_PERIOD_S,
+    PositionMessage,
     SessionEvent,
     SessionFailed,
     SessionState,
@@ -79,29 +94,58 @@ class MavlinkLinkStats(SessionStats, LinkStats):
     from another address than ``remote``."""
 
 
+Transport = str
+TRANSPORTS = ("udpout", "udpin", "tcp", "serial")
+
+
 class MavlinkLink(DroneLink):
-    """Flies a PX4 (``flavour="px4"``) or ArduCopter (``"ardupilot"``) vehicle at ``remote``."""
+    """Flies a PX4 (``flavour="px4"``) or ArduCopter (``"ardupilot"``) vehicle over
+    ``transport`` (see the module doc); ``session_options`` go to :class:`VehicleSession`
+    (position message and rate, measurement variances, EKF origin)."""
 
     name = "mavlink"
 
-    def __init__(self, net: Network, clock: Clock, remote: Addr = DEFAULT_REMOTE, *,
+    def __init__(self, net: Network, clock: Clock, remote: Addr | None = DEFAULT_REMOTE, *,
                  flavour: str = "px4", takeoff_alt_m: float = 1.0,
                  local: Addr = (LOOPBACK, 0), system_id: int = 255,
-                 component_id: int = 191) -> None:
+                 component_id: int = 191, transport: Transport = "udpout",
+                 device: str | None = None, baud: int = 921600,
+                 position_message: PositionMessage | str = PositionMessage.VISION_POSITION_ESTIMATE,
+                 **session_options: object) -> None:
         super().__init__()
+        if transport not in TRANSPORTS:
+            raise ValueError(f"transport: expected one of {', '.join(TRANSPORTS)}, "
+                             f"got {transport!r}")
+        if transport == "serial" and not device:
+            raise ValueError("transport serial: a device is needed")
+        if transport in ("udpout", "tcp") and remote is None:
+            raise ValueError(f"transport {transport}: a remote address is needed")
+        self.transport = transport
+        self.device = device
+        self.baud = baud
+        if transport == "serial":
+            peer = f"{device} at {baud} baud"
+        elif transport == "udpin":
+            peer = f"the first sender to {local[0]}:{local[1]}"
+        else:
+            assert remote is not None
+            peer = f"{remote[0]}:{remote[1]}"
         self.stats: MavlinkLinkStats = MavlinkLinkStats()
-        self.session = VehicleSession(flavour, takeoff_alt_m, system_id=system_id,
-                                      component_id=component_id,
-                                      peer=f"{remote[0]}:{remote[1]}", stats=self.stats)
+        self.session = VehicleSession(
+            flavour, takeoff_alt_m, system_id=system_id, component_id=component_id,
+            peer=peer, stats=self.stats, position_message=position_message,
+            parser=StreamParser() if transport in ("tcp", "serial") else None,
+            **session_options)  # type: ignore[arg-type]
         self.flavour = self.session.flavour
         self.takeoff_alt_m = self.session.takeoff_alt_m
         self.net = net
         self.clock = clock
-        self.remote = remote
+        self.remote = None if transport == "udpin" else remote
         self.local = local
         self.events: list[LinkEvent] = []
         self.errors: list[LinkError] = []
         self._chan: DatagramChannel | None = None
+        self._stream: ByteStream | None = None
         self._wake = asyncio.Event()          # the session's next deadline may have moved
         self._timer_at_s: float | None = None  # what the timer task sleeps until
 
@@ -121,27 +165,54 @@ class MavlinkLink(DroneLink):
     # -- the task ---------------------------------------------------------------------------
     async def run(self, commands: Mailbox[LinkCommand]) -> None:
         try:
-            self._chan = await self.net.datagram(self.local)
+            if self.transport == "serial":
+                assert self.device is not None
+                self._stream = await open_serial(self.device, self.baud)
+            elif self.transport == "tcp":
+                assert self.remote is not None
+                self._stream = await self.net.connect(self.remote)
+            else:
+                self._chan = await self.net.datagram(self.local)
         except NetError as e:
             raise LinkError(f"MAVLink link: {e}") from e
-        chan = self._chan
+        chan, stream = self._chan, self._stream
         self._absorb(self.session.start(self.clock.now_s()))
         try:
             async with asyncio.TaskGroup() as tg:
-                tg.create_task(self._rx_loop(chan), name="mavlink-rx")
+                if stream is not None:
+                    tg.create_task(self._stream_rx_loop(stream), name="mavlink-rx")
+                else:
+                    assert chan is not None
+                    tg.create_task(self._rx_loop(chan), name="mavlink-rx")
                 tg.create_task(self._timer_loop(), name="mavlink-timer")
                 tg.create_task(self._command_loop(commands), name="mavlink-commands")
         finally:
             self.session.close()
-            self._chan = None
-            chan.close()
+            self._chan = self._stream = None
+            if chan is not None:
+                chan.close()
+            if stream is not None:
+                stream.close()
 
     async def _rx_loop(self, chan: DatagramChannel) -> None:
         while True:
             data, sender = await chan.recv()
-            if sender != self.remote:
+            if self.remote is None:            # udpin: the first sender is the vehicle
+                self.remote = sender
+                _log.info("MAVLink link: the vehicle is %s:%s", sender[0], sender[1])
+            elif sender != self.remote:
                 self.stats.foreign += 1
                 continue
+            self._absorb(self.session.feed(data, self.clock.now_s()))
+
+    async def _stream_rx_loop(self, stream: ByteStream) -> None:
+        while True:
+            try:
+                data = await stream.read()
+            except NetError as e:
+                raise LinkError(f"MAVLink link: {e}") from e
+            if not data:
+                raise LinkError(f"MAVLink link: {self.session.peer} closed the connection")
             self._absorb(self.session.feed(data, self.clock.now_s()))
 
     async def _command_loop(self, commands: Mailbox[LinkCommand]) -> None:
@@ -174,10 +245,12 @@ class MavlinkLink(DroneLink):
     # -- after every session call -----------------------------------------------------------
     def _absorb(self, events: list[SessionEvent]) -> None:
         """Send what the session queued, keep what it reported, refresh the status."""
-        chan = self._chan
+        chan, stream, remote = self._chan, self._stream, self.remote
         for data in self.session.datagrams_to_send():
-            if chan is not None:
-                chan.send(data, self.remote)
+            if stream is not None:
+                stream.write(data)
+            elif chan is not None and remote is not None:
+                chan.send(data, remote)     # udpin: nothing goes out before the vehicle spoke
         for ev in events:
             if isinstance(ev, StatusChanged):
                 continue

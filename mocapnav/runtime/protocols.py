@@ -18,6 +18,10 @@ URL forms (``HOST`` is a name, an IPv4 address or a bracketed IPv6 address ``[::
     --mocap motive-csv:PATH                         a take exported by Motive as CSV
     --link ardrone | ardrone://HOST                 an AR.Drone 2.0 (AT 5556, navdata 5554)
     --link mavlink | mavlink://[udpout:]HOST[:PORT] a MAVLink vehicle we send to (port 14580)
+           mavlink://udpin:HOST[:PORT]              ... that sends to us first (we bind; 14540)
+           mavlink://tcp:HOST[:PORT]                ... over TCP (we connect; port 5760)
+           mavlink://serial:DEVICE[:BAUD]           ... on a serial port (baud: link.mavlink)
+    any MAVLink form may end in ?flavour=px4|ardupilot (else link.mavlink.flavour)
 
 A bare name means the built-in simulator serves that protocol over loopback.
 """
@@ -68,6 +72,11 @@ class Choice:
     ports: tuple[tuple[str, int], ...] = ()   # the ports the URL named (others: standard)
     device: str | None = None                 # VRPN: the drone's device name
     path: Path | None = None                  # motive-csv: the take
+    serial: str | None = None                 # a serial device (MAVLink)
+    options: tuple[tuple[str, str], ...] = () # transport, baud, flavour (MAVLink)
+
+    def option(self, name: str, default: str | None = None) -> str | None:
+        return dict(self.options).get(name, default)
 
     @property
     def row(self) -> Protocol:
@@ -75,7 +84,7 @@ class Choice:
 
     @property
     def builtin(self) -> bool:
-        return self.host is None and self.path is None
+        return self.host is None and self.path is None and self.serial is None
 
     def resolved(self) -> Choice:
         """This choice with its host resolved to a numeric address (IPv4 preferred); a host
@@ -213,14 +222,68 @@ def _parse_ardrone(rest: str) -> Choice:
     return Choice("ardrone", host)
 
 
+MAVLINK_FLAVOURS = ("px4", "ardupilot")
+MAVLINK_TCP_PORT = 5760        # ArduPilot SITL's (and most routers') MAVLink TCP server
+MAVLINK_UDPIN_PORT = 14540     # where PX4 SITL streams to the offboard API unprompted
+
+
+def _mavlink_query(query: str, url: str) -> tuple[tuple[str, str], ...]:
+    opts: list[tuple[str, str]] = []
+    for part in filter(None, query.split("&")):
+        key, eq, value = part.partition("=")
+        if key != "flavour" or not eq:
+            raise ConfigError(f"--link: {url!r}: unknown option {part!r} (expected "
+                              f"?flavour=px4 or ?flavour=ardupilot)")
+        if value not in MAVLINK_FLAVOURS:
+            raise ConfigError(f"--link: {url!r}: flavour must be px4 or ardupilot, got "
+                              f"{value!r}")
+        opts.append(("flavour", value))
+    return tuple(opts)
+
+
 def _parse_mavlink(rest: str) -> Choice:
     url = "mavlink://" + rest
-    if rest.startswith(("udpin:", "udp:", "tcp:", "tcpin:", "serial:", "/dev/")):
-        raise ConfigError(f"--link: only udpout:HOST:PORT (we send to the vehicle) is supported, "
-                          f"got {url!r}")
+    rest, _, query = rest.partition("?")
+    opts = _mavlink_query(query, url)
+    if rest.startswith("serial:") or rest.startswith("/dev/"):
+        spec = rest.removeprefix("serial:")
+        device, sep, baud_text = spec.rpartition(":") if ":" in spec else (spec, "", "")
+        if not device:
+            raise ConfigError(f"--link: expected mavlink://serial:DEVICE[:BAUD], got {url!r}")
+        if sep:
+            if not baud_text.isdigit() or not 1200 <= int(baud_text) <= 12_000_000:
+                raise ConfigError(f"--link: {url!r}: the baud rate must be an integer "
+                                  f"1200..12000000, got {baud_text!r}")
+            opts += (("baud", baud_text),)
+        return Choice("mavlink", serial=device, options=(("transport", "serial"), *opts))
+    for transport, port_name, default in (("udpin", "udp", MAVLINK_UDPIN_PORT),
+                                          ("tcp", "tcp", MAVLINK_TCP_PORT)):
+        if rest.startswith(transport + ":"):
+            host, port = _host_port(rest[len(transport) + 1:], "--link", url)
+            return Choice("mavlink", host, ((port_name, default if port is None else port),),
+                          options=(("transport", transport), *opts))
+    if rest.startswith(("udp:", "tcpin:", "udpbcast:")):
+        raise ConfigError(f"--link: {url!r}: expected udpout:, udpin:, tcp: or serial: "
+                          f"(udp: is ambiguous; tcpin: and broadcast are not supported)")
     rest = rest.removeprefix("udpout:")
     host, port = _host_port(rest, "--link", url)
-    return Choice("mavlink", host, () if port is None else (("udp", port),))
+    return Choice("mavlink", host, () if port is None else (("udp", port),),
+                  options=(("transport", "udpout"), *opts))
+
+
+def mavlink_flavour(choice: Choice, cfg: Config) -> str:
+    """The autopilot a MAVLink choice flies: the URL's ?flavour=, else link.mavlink.flavour."""
+    return choice.option("flavour") or cfg.link.mavlink.flavour
+
+
+def configured(choice: Choice, cfg: Config) -> Config:
+    """``cfg`` with what the ``--link`` URL chose over it (the MAVLink flavour), so that the
+    daemon and the built-in simulator agree."""
+    flavour = choice.option("flavour")
+    if choice.protocol != "mavlink" or flavour is None:
+        return cfg
+    mav = dataclasses.replace(cfg.link.mavlink, flavour=flavour)
+    return dataclasses.replace(cfg, link=dataclasses.replace(cfg.link, mavlink=mav))
 
 
 # -- adapters (imported when built: a flight loads only the protocols it speaks) -----------------
@@ -259,16 +322,44 @@ def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock
     from mocapnav.adapters.ardrone import ArdroneLink
 
     assert peer is not None
+    a = cfg.link.ardrone
     return ArdroneLink(net, clock, peer.host, cfg.velocity_loop, at_port=peer.ports["at"],
-                       navdata_port=peer.ports["navdata"])
+                       navdata_port=peer.ports["navdata"], command_rate_hz=a.command_rate_hz,
+                       send_control_limits=a.send_control_limits,
+                       no_navdata_warn_s=a.no_navdata_warn_s,
+                       altitude_max_m=cfg.geofence.z_max_m if cfg.geofence.enabled else None)
 
 
 def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
                    bodies: Sequence[str] | None) -> DroneLink:
     from mocapnav.adapters.mavlink import MavlinkLink
 
+    m = cfg.link.mavlink
+    e = cfg.estimator
+    options: dict[str, Any] = dict(
+        flavour=mavlink_flavour(choice, cfg), position_message=m.position_message,
+        position_rate_hz=m.position_rate_hz,
+        pose_var_xyz_m2=tuple(s * s for s in e.meas_sigma_xyz_m),
+        pose_var_attitude_rad2=e.meas_sigma_yaw_rad ** 2,
+        ekf_origin_deg_m=(m.ekf_origin_lat_deg, m.ekf_origin_lon_deg, m.ekf_origin_alt_m))
+    transport = choice.option("transport", "udpout")
+    if peer is not None and peer.ours:
+        # the built-in simulator or a replay stand-in: always the plain udpout form
+        return MavlinkLink(net, clock, peer.addr("udp"), local=(bind_address(peer.host), 0),
+                           **options)
+    if transport == "serial":
+        assert choice.serial is not None
+        baud = int(choice.option("baud") or m.serial_baud)
+        return MavlinkLink(net, clock, None, transport="serial", device=choice.serial,
+                           baud=baud, **options)
     assert peer is not None
-    return MavlinkLink(net, clock, peer.addr("udp"), local=(bind_address(peer.host), 0))
+    if transport == "udpin":
+        return MavlinkLink(net, clock, None, transport="udpin", local=peer.addr("udp"),
+                           **options)
+    if transport == "tcp":
+        return MavlinkLink(net, clock, peer.addr("tcp"), transport="tcp", **options)
+    return MavlinkLink(net, clock, peer.addr("udp"), local=(bind_address(peer.host), 0),
+                       **options)
 
 
 # -- the simulator's endpoints -------------------------------------------------------------------
@@ -305,9 +396,14 @@ async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[
 
 async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.endpoints.mavlink import MavlinkVehicleEndpoint
+    from mocapnav.sim.endpoints.mavlink import DEFAULT_DESTINATIONS, MavlinkVehicleEndpoint
 
-    ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"])  # type: ignore
+    # mocapnav sim (its standard port) streams unprompted to 14540/14550 as PX4 SITL does; a
+    # flight's own simulator (an ephemeral port) talks only to the daemon
+    standalone = ports["udp"] != 0
+    ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"],  # type: ignore
+                                flavour=cfg.link.mavlink.flavour,
+                                destinations=DEFAULT_DESTINATIONS if standalone else ())
     return Served({"udp": (await ep.bind())[1]}, ep.run)
 
 
@@ -351,7 +447,9 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
              url=lambda p: f"ardrone://{_url_host(p.host)}",
              stand_in="datagram", recorded_peer=_ardrone_peer, vehicle="ardrone", ipv6=False),
     Protocol("mavlink", "link", {"udp": PX4_SITL_OFFBOARD_PORT},
-             "mavlink://udpout:HOST[:PORT]", _parse_mavlink, _build_mavlink, _serve_mavlink,
+             "mavlink://udpout:HOST[:PORT], mavlink://udpin:HOST[:PORT], "
+             "mavlink://tcp:HOST[:PORT], mavlink://serial:DEVICE[:BAUD] (?flavour=px4|ardupilot)",
+             _parse_mavlink, _build_mavlink, _serve_mavlink,
              url=lambda p: f"mavlink://udpout:{_url_host(p.host)}:{p.ports['udp']}",
              stand_in="datagram", recorded_peer=_one_peer("udp"), vehicle="px4"),
 )}
@@ -372,6 +470,8 @@ def parse(text: str, role: Role) -> Choice:
     for p in protocols(role):
         if text == p.name and p.serve is not None:
             return Choice(p.name)
+        if p.name == "mavlink" and text.startswith("mavlink?"):   # the simulator, a flavour
+            return Choice(p.name, options=_mavlink_query(text[len("mavlink?"):], text))
         for sep in ("://", ":"):
             if text.startswith(p.name + sep):
                 rest = text[len(p.name) + len(sep):]

@@ -14,7 +14,7 @@ import numpy as np
 
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork, TapNetwork
-from mocapnav.config import Config
+from mocapnav.config import Config, VehicleParams
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
@@ -24,6 +24,7 @@ from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
+from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
@@ -282,8 +283,11 @@ def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
     """The simulator for ``mission`` running on ``clock``: the AR.Drone model, or a PX4-like
     vehicle when ``vehicle`` is "px4"."""
     scenario = SimScenario.of(mission, cfg)
-    model = (Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
-             if vehicle == "px4" else cfg.sim.vehicle)
+    model: Px4Vehicle | VehicleParams = cfg.sim.vehicle
+    if vehicle == "px4" and cfg.link.mavlink.flavour == "ardupilot":
+        model = ArduCopterVehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
+    elif vehicle == "px4":
+        model = Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
     sim = Simulator(scenario, np.random.default_rng(seed), model, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)

@@ -10,6 +10,8 @@ ArdroneLink + ArdroneEndpoint on memory (virtual time) and on real loopback sock
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import logging
 import struct
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -19,11 +21,15 @@ import numpy as np
 import pytest
 
 from mocapnav.adapters.ardrone import (
+    COMMAND_RATE_HZ,
+    CONFIG_TRIES,
     NAVDATA_TIMEOUT_S,
-    RESEND_S,
+    STARTUP_RESEND_S,
     WAKEUP_RESEND_S,
     ArdroneLink,
+    LinkEvent,
     LinkPhase,
+    control_limits,
 )
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
@@ -32,6 +38,10 @@ from mocapnav.analysis.metrics import truth_arrays
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     NAVDATA_PORT,
+    AtConfig,
+    AtConfigIds,
+    AtPcmd,
+    AtRef,
     ControlState,
     DroneStateBit,
     NavdataDemo,
@@ -43,6 +53,7 @@ from mocapnav.config import Config, WindParams
 from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.tilt import TiltParams, velocity_to_tilt
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityCommand
+from mocapnav.errors import LinkError
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
@@ -64,6 +75,12 @@ BOOT = int(DroneStateBit.NAVDATA_BOOTSTRAP)
 DEMO = int(DroneStateBit.NAVDATA_DEMO)
 ACK = int(DroneStateBit.COMMAND_ACK)
 RX_TIMEOUT_S = 1.0   # virtual seconds: a link that went quiet fails the test, it does not hang
+PERIOD_S = 1.0 / COMMAND_RATE_HZ
+IDS = '"c6f52afb","43106e2c","eb987cec"'   # mocapnav's session, profile and application ids
+SETTINGS = [("custom:session_id", "c6f52afb"), ("custom:profile_id", "43106e2c"),
+            ("custom:application_id", "eb987cec"), ("control:euler_angle_max", "0.209"),
+            ("control:control_vz_max", "700"), ("control:control_yaw", "1.75")]
+"""What the link sets at start-up with the default velocity loop, in order."""
 
 
 def run_virtual(scenario: Callable[[], Awaitable[Any]]) -> Any:
@@ -115,11 +132,32 @@ class FakeDrone:
         return out
 
 
+def setting(seq: int, key: str, value: str) -> bytes:
+    """One setting of the start-up: CONFIG_IDS and CONFIG in one datagram."""
+    return f'AT*CONFIG_IDS={seq},{IDS}\rAT*CONFIG={seq + 1},"{key}","{value}"\r'.encode()
+
+
+async def ack_settings(drone: FakeDrone, seq: int,
+                       settings: list[tuple[str, str]] = SETTINGS) -> int:
+    """Play the drone through the link's settings, checking every byte: each CONFIG is
+    acknowledged (ACK bit), the link answers CTRL 5, the bit clears. Returns the next seq."""
+    for key, value in settings:
+        _, data = await drone.at_rx()
+        assert data == setting(seq, key, value)
+        drone.send(DEMO | ACK, demo())
+        _, data = await drone.at_rx()
+        assert data == f"AT*CTRL={seq + 2},5,0\r".encode()
+        drone.send(DEMO, demo())
+        seq += 3
+    return seq
+
+
 async def start_link(net: Network, clock: Clock, tilt: TiltParams | None = None
                      ) -> tuple[ArdroneLink, FakeDrone, Mailbox[LinkCommand], asyncio.Task]:
-    """A link brought up to STREAMING through the whole start-up (bytes checked in test a)."""
+    """A link brought up to STREAMING through the start-up without the control limits (the
+    whole start-up's bytes are checked in test a)."""
     drone = await FakeDrone(net, clock).open()
-    link = ArdroneLink(net, clock, LOOPBACK, tilt or TiltParams())
+    link = ArdroneLink(net, clock, LOOPBACK, tilt or TiltParams(), send_control_limits=False)
     box: Mailbox[LinkCommand] = Mailbox("commands")
     task = asyncio.create_task(link.run(box))
     await drone.nav_rx()
@@ -141,7 +179,7 @@ async def stop(task: asyncio.Task) -> None:
 
 
 # -- (a) start-up bytes and timing ---------------------------------------------------------------
-def test_startup_is_byte_exact_and_resends_every_30_ms() -> None:
+def test_startup_is_byte_exact_and_commands_go_out_at_the_command_rate() -> None:
     async def scenario() -> None:
         net, clock = MemoryNetwork(), Clock()
         drone = await FakeDrone(net, clock).open()
@@ -171,29 +209,50 @@ def test_startup_is_byte_exact_and_resends_every_30_ms() -> None:
         assert t == pytest.approx(0.24, abs=1e-9)
         assert not link.status.connected
 
+        # demo navdata: the limits, one acknowledged setting at a time; no REF in between
         await asyncio.sleep(0.02)
         drone.send(DEMO, demo(ControlState.LANDED, 87))
+        assert (await drone.at_rx())[1] == setting(3, *SETTINGS[0])
+        assert link.phase is LinkPhase.LIMITS and not link.status.connected
+        await asyncio.sleep(0.05)
+        drone.send(DEMO, demo())                # not acknowledged yet: nothing to say
+        await asyncio.sleep(0.001)
+        assert drone.drain_at() == []
+        drone.send(DEMO | ACK, demo())
+        assert (await drone.at_rx())[1] == b"AT*CTRL=5,5,0\r"
+        drone.send(DEMO | ACK, demo())          # our CTRL not read yet: wait
+        await asyncio.sleep(0.001)
+        assert drone.drain_at() == []
+        drone.send(DEMO, demo())
+        seq = await ack_settings(drone, 6, SETTINGS[1:])
+        assert seq == 21
         t0, data = await drone.at_rx()
-        assert data == cycle(3, REF_LAND)       # IDLE: land level, PCMD flag 0 (hover)
-        assert t0 == pytest.approx(0.26, abs=1e-9)
+        assert data == cycle(21, REF_LAND)      # IDLE: land level, PCMD flag 0 (hover)
+        assert t0 == pytest.approx(0.312, abs=1e-9)
         # the demo's velocities (front-right-down) are reported in the daemon's body frame (FLU)
         assert link.status == VehicleStatus(DroneMode.LANDED, 87.0, t0, True, (0.0, 0.0, 0.0),
                                             t0)
 
         for k in range(1, 6):
             t, data = await drone.at_rx()
-            assert data == cycle(3 + 2 * k, REF_LAND)
-            assert t - t0 == pytest.approx(k * RESEND_S, abs=1e-9)
+            assert data == cycle(21 + 2 * k, REF_LAND)
+            assert t - t0 == pytest.approx(k * PERIOD_S, abs=1e-9)
 
-        # a new command goes out at once and restarts the 30 ms cadence from there
+        # a new velocity waits for the next cycle; a new REF level (take off) goes out at once
+        # and restarts the period from there
         await asyncio.sleep(0.01)
         t_cmd = clock.now_s()
         box.put(LinkCommand(LinkAction.TAKEOFF))
         t, data = await drone.at_rx()
-        assert data == cycle(15, REF_TAKEOFF) and t == pytest.approx(t_cmd, abs=1e-9)
+        assert data == cycle(33, REF_TAKEOFF) and t == pytest.approx(t_cmd, abs=1e-9)
+        await asyncio.sleep(0.01)
+        box.put(LinkCommand(LinkAction.HOVER))  # the same level: no datagram now
+        await asyncio.sleep(0.001)
+        assert drone.drain_at() == []
         t, data = await drone.at_rx()
-        assert data == cycle(17, REF_TAKEOFF) and t == pytest.approx(t_cmd + RESEND_S, abs=1e-9)
-        assert link.stats.sent == 2 + 2 + 8     # wake-ups, CONFIG + CTRL, cycles
+        assert data == cycle(35, REF_TAKEOFF) and t == pytest.approx(t_cmd + PERIOD_S, abs=1e-9)
+        assert link.stats.sent == 2 + 2 + 2 * len(SETTINGS) + 8   # wake-ups, start-up, cycles
+        assert link.stats.cycles == 8 and link.events == []
         await stop(task)
 
     run_virtual(scenario)
@@ -308,16 +367,14 @@ def test_navdata_timeout_disconnects_and_restarts_with_seq_1() -> None:
         net, clock = MemoryNetwork(), Clock()
         link, drone, box, task = await start_link(net, clock)
         t_last = clock.now_s()
-        box.put(LinkCommand(LinkAction.HOVER))
-        n_cycles = 0
-        while True:                             # cycles continue until the timeout
+        box.put(LinkCommand(LinkAction.HOVER))  # a new level: at once, then every period
+        n_cycles = round(NAVDATA_TIMEOUT_S / PERIOD_S)
+        for k in range(n_cycles):               # cycles continue until the timeout
             t, data = await drone.at_rx()
-            if t > t_last + NAVDATA_TIMEOUT_S - RESEND_S:
-                break
             assert data.startswith(b"AT*REF=") and str(REF_TAKEOFF).encode() in data
-            n_cycles += 1
-        assert n_cycles == 16
+            assert t - t_last == pytest.approx(k * PERIOD_S, abs=1e-9)
         t, data = await drone.nav_rx()
+        assert drone.drain_at() == []           # none at the timeout itself
         assert data == WAKEUP and t == pytest.approx(t_last + NAVDATA_TIMEOUT_S, abs=1e-9)
         assert link.status == VehicleStatus(DroneMode.UNKNOWN, None, t, False)
         assert link.phase is LinkPhase.WAKING and link.stats.timeouts == 1
@@ -461,7 +518,7 @@ def test_endpoint_emergency_is_a_toggle() -> None:
             for _ in range(n):
                 seq += 1
                 me.send(f"AT*REF={seq},{bits}\r".encode(), (LOOPBACK, AT_PORT))
-                await asyncio.sleep(RESEND_S)
+                await asyncio.sleep(PERIOD_S)
 
         await ref(REF_EMERGENCY, 5)           # held for several cycles: one toggle
         assert v.mode is DroneMode.EMERGENCY and endpoint.stats.emergency_toggles == 1
@@ -492,14 +549,15 @@ async def fly_wire(cfg: Config, mission_path: Path, net: Network, seed: int = 0,
                    ephemeral: bool = False
                    ) -> tuple[FlightResult, ArdroneLink, ArdroneEndpoint]:
     """Like ``runtime.session._fly_sim``, with the AR.Drone wire link and endpoint between the
-    daemon and the simulator; mocap still comes from SimMocapSource."""
+    daemon and the simulator; mocap still comes from SimMocapSource (at the simulator's
+    120 Hz). The endpoint records every AT command it accepts, with its arrival time."""
     mission = load_mission(mission_path, cfg)
     clock = Clock()
     sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     ports = {"at_port": 0, "navdata_port": 0} if ephemeral else {}
-    endpoint = ArdroneEndpoint(peer, net, LOOPBACK, **ports)
+    endpoint = ArdroneEndpoint(peer, net, LOOPBACK, **ports, record=True)
     await endpoint.bind()
     link = ArdroneLink(net, clock, LOOPBACK, cfg.velocity_loop,
                        at_port=endpoint.at_addr[1], navdata_port=endpoint.navdata_addr[1])
@@ -534,9 +592,9 @@ def test_hover_mission_end_to_end_in_memory(tmp_path: Path) -> None:
         lambda: fly_wire(Config(), _mission_file(tmp_path, hold_s), MemoryNetwork()))
     _check_flight(result, link, endpoint, hold_s)
     duration = result.summary()["duration_s"]
-    # demo navdata at 15 Hz over the whole flight, REF/PCMD at least every 30 ms
+    # demo navdata at 15 Hz over the whole flight, REF/PCMD at the command rate
     assert link.stats.received >= 0.9 * DEMO_RATE_HZ * duration
-    assert endpoint.stats.commands >= 2 * duration / RESEND_S
+    assert link.stats.cycles == pytest.approx(COMMAND_RATE_HZ * duration, rel=0.05)
 
 
 @pytest.mark.asyncio
@@ -547,3 +605,208 @@ async def test_hover_mission_end_to_end_on_sockets(tmp_path: Path) -> None:
                                                 SocketNetwork(), ephemeral=True)
     assert endpoint.at_addr[1] != AT_PORT and endpoint.navdata_addr[1] != NAVDATA_PORT
     _check_flight(result, link, endpoint, hold_s)
+
+
+# -- (g) the command rate, measured where the drone reads it --------------------------------------
+def _in_flight(endpoint: ArdroneEndpoint) -> tuple[list[float], list[float]]:
+    """Arrival times (clock) of the REFs and PCMDs the simulated drone read from its first
+    take-off REF to its last one."""
+    refs = [(t, c) for t, c in endpoint.received if isinstance(c, AtRef)]
+    flying = [t for t, c in refs if c.fly]
+    t0, t1 = flying[0], flying[-1]
+    ref_t = [t for t, _ in refs if t0 <= t <= t1]
+    pcmd_t = [t for t, c in endpoint.received if isinstance(c, AtPcmd) and t0 <= t <= t1]
+    return ref_t, pcmd_t
+
+
+def _check_rate(result: FlightResult, endpoint: ArdroneEndpoint) -> float:
+    ref_t, pcmd_t = _in_flight(endpoint)
+    span_s = ref_t[-1] - ref_t[0]
+    assert span_s > 5.0
+    rate_hz = (len(ref_t) - 1) / span_s
+    assert 27.0 <= rate_hz <= 33.0, rate_hz
+    assert len(pcmd_t) == len(ref_t)            # REF and PCMD travel together
+    # ... while the mocap (and the control loop with it) ran at 120 Hz
+    assert result.flight.cfg.sim.mocap.rate_hz == 120.0
+    assert result.flight.source.stats.frames >= 110.0 * span_s
+    return rate_hz
+
+
+def test_at_stream_is_30_hz_with_120_hz_mocap_in_memory(tmp_path: Path) -> None:
+    result, link, endpoint = run_virtual(
+        lambda: fly_wire(Config(), _mission_file(tmp_path, 5.0), MemoryNetwork()))
+    _check_flight(result, link, endpoint, 5.0)
+    rate_hz = _check_rate(result, endpoint)
+    assert rate_hz == pytest.approx(COMMAND_RATE_HZ, abs=0.1)   # the simulated clock is exact
+    ref_t, _ = _in_flight(endpoint)
+    gaps = np.diff(ref_t)
+    assert gaps.max() == pytest.approx(PERIOD_S, abs=1e-6)      # never a late cycle
+
+
+@pytest.mark.asyncio
+async def test_at_stream_is_30_hz_with_120_hz_mocap_on_sockets(tmp_path: Path) -> None:
+    async with asyncio.timeout(30.0):
+        result, link, endpoint = await fly_wire(Config(), _mission_file(tmp_path, 3.0),
+                                                SocketNetwork(), ephemeral=True)
+    _check_flight(result, link, endpoint, 3.0)
+    _check_rate(result, endpoint)
+
+
+def test_the_command_rate_is_a_parameter(tmp_path: Path) -> None:
+    async def scenario() -> None:
+        net, clock = MemoryNetwork(), Clock()
+        drone = await FakeDrone(net, clock).open()
+        link = ArdroneLink(net, clock, LOOPBACK, command_rate_hz=50.0,
+                           send_control_limits=False)
+        task = asyncio.create_task(link.run(Mailbox("commands")))
+        await drone.nav_rx()
+        drone.send(BOOT)
+        await drone.at_rx()
+        drone.send(BOOT | ACK)
+        await drone.at_rx()
+        drone.send(DEMO, demo())
+        t0, _ = await drone.at_rx()
+        t1, _ = await drone.at_rx()
+        assert t1 - t0 == pytest.approx(0.02, abs=1e-9)
+        await stop(task)
+
+    run_virtual(scenario)
+
+
+# -- (h) the control limits, set and acknowledged before the take-off -----------------------------
+def test_limits_from_the_velocity_loop_reach_the_simulator_before_the_take_off(
+        tmp_path: Path) -> None:
+    tilt = TiltParams(tilt_max_rad=0.25, vz_max_mps=0.9, yaw_rate_max_radps=2.0)
+    cfg = dataclasses.replace(Config(), velocity_loop=tilt)
+    result, link, endpoint = run_virtual(
+        lambda: fly_wire(cfg, _mission_file(tmp_path, 2.0), MemoryNetwork()))
+    _check_flight(result, link, endpoint, 2.0)
+    expected = {"control:euler_angle_max": "0.25", "control:control_vz_max": "900",
+                "control:control_yaw": "2"}
+    assert control_limits(tilt) == list(expected.items())
+    commands = [c for _, c in endpoint.received]
+    takeoff = next(i for i, c in enumerate(commands) if isinstance(c, AtRef) and c.fly)
+    configs = [(i, c) for i, c in enumerate(commands) if isinstance(c, AtConfig)]
+    keys = [c.key for _, c in configs]
+    assert keys == ["general:navdata_demo", "custom:session_id", "custom:profile_id",
+                    "custom:application_id", *expected]
+    for i, c in configs[1:]:
+        before = commands[i - 1]                # each one right after its CONFIG_IDS
+        assert before == AtConfigIds(c.seq - 1, "c6f52afb", "43106e2c", "eb987cec")
+        assert i < takeoff
+    assert {c.key: c.value for _, c in configs[4:]} == expected
+    # no REF at all before the last setting was acknowledged (CTRL 5 after it)
+    assert not any(isinstance(c, AtRef) for c in commands[:configs[-1][0]])
+    # the simulated drone took them: its model flew with the configured limits
+    assert endpoint.limits == expected and endpoint.stats.config_ignored == []
+    assert endpoint.config_ids == ("c6f52afb", "43106e2c", "eb987cec")
+    v = result.sim.vehicle
+    assert (v.tilt_max_rad, v.vz_max_mps, v.yaw_rate_max_radps) == (0.25, 0.9, 2.0)
+    assert link.stats.config_sent == 6
+
+
+def test_an_unacknowledged_setting_fails_the_link_naming_it() -> None:
+    async def scenario() -> None:
+        net, clock = MemoryNetwork(), Clock()
+        drone = await FakeDrone(net, clock).open()
+        link = ArdroneLink(net, clock, LOOPBACK, TiltParams())
+        box: Mailbox[LinkCommand] = Mailbox("commands")
+        box.put(LinkCommand(LinkAction.TAKEOFF))   # asked for at once: must wait for the limits
+        task = asyncio.create_task(link.run(box))
+        await drone.nav_rx()
+        drone.send(BOOT)
+        await drone.at_rx()
+        drone.send(BOOT | ACK)
+        await drone.at_rx()
+        drone.send(DEMO, demo())
+        await ack_settings(drone, 3, SETTINGS[:4])  # the ids and euler_angle_max: fine
+        t_first = clock.now_s()
+
+        async def navdata_without_ack() -> None:   # the drone is there, it just never acks
+            while True:
+                await asyncio.sleep(1 / DEMO_RATE_HZ)
+                drone.send(DEMO, demo())
+
+        feeder = asyncio.create_task(navdata_without_ack())
+        with pytest.raises(LinkError, match="control:control_vz_max") as failed:
+            await asyncio.wait_for(task, 5.0)
+        t_failed = clock.now_s()
+        feeder.cancel()
+        assert "did not acknowledge" in str(failed.value) and "'700'" in str(failed.value)
+        assert t_failed - t_first == pytest.approx(CONFIG_TRIES * STARTUP_RESEND_S, abs=1e-6)
+        sent = drone.drain_at()
+        assert len(sent) == CONFIG_TRIES
+        assert sent[0] == setting(15, "control:control_vz_max", "700")
+        assert all(b'"control:control_vz_max","700"' in d for d in sent)
+        assert not any(b"AT*REF" in d for d in sent)   # never took off
+        assert link.phase is LinkPhase.LIMITS and not link.status.connected
+
+    run_virtual(scenario)
+
+
+def test_a_reconnect_sets_the_limits_again() -> None:
+    async def scenario() -> None:
+        net, clock = MemoryNetwork(), Clock()
+        drone = await FakeDrone(net, clock).open()
+        link = ArdroneLink(net, clock, LOOPBACK, TiltParams())
+        task = asyncio.create_task(link.run(Mailbox("commands")))
+        for _ in range(2):
+            await drone.nav_rx()
+            drone.send(DEMO, demo(), seq=1)      # demo already on: straight to the limits
+            assert await ack_settings(drone, 1) == 19
+            assert (await drone.at_rx())[1] == cycle(19, REF_LAND)
+            await asyncio.sleep(NAVDATA_TIMEOUT_S)   # silence: lost, start over
+            drone.drain_at()
+        assert link.stats.timeouts == 2 and link.stats.config_sent == 12
+        await stop(task)
+
+    run_virtual(scenario)
+
+
+# -- (i) no navdata: the user is told, once --------------------------------------------------------
+NO_NAVDATA = "AR.Drone link: no navdata from 127.0.0.1:{port} — is the drone's Wi-Fi joined?"
+
+
+def test_no_navdata_within_2_s_warns_once_naming_host_and_port(caplog) -> None:
+    async def scenario() -> ArdroneLink:
+        net, clock = MemoryNetwork(), Clock()
+        link = ArdroneLink(net, clock, LOOPBACK, TiltParams())   # nobody at the drone's ports
+        task = asyncio.create_task(link.run(Mailbox("commands")))
+        await asyncio.sleep(1.99)
+        assert link.events == []
+        await asyncio.sleep(10.0)
+        await stop(task)
+        return link
+
+    with caplog.at_level(logging.WARNING, logger="mocapnav.adapters.ardrone"):
+        link = run_virtual(scenario)
+    records = [r for r in caplog.records if r.name == "mocapnav.adapters.ardrone"]
+    assert [r.getMessage() for r in records] == [NO_NAVDATA.format(port=NAVDATA_PORT)]
+    assert records[0].levelno == logging.WARNING
+    message = NO_NAVDATA.format(port=NAVDATA_PORT).removeprefix("AR.Drone link: ")
+    assert link.events == [LinkEvent(pytest.approx(2.0, abs=1e-6), "warning", message)]
+    assert link.stats.wakeups > 50                  # it kept asking all along
+
+
+def test_navdata_in_time_gives_no_warning_and_a_silence_later_warns_again(caplog) -> None:
+    async def scenario() -> ArdroneLink:
+        net, clock = MemoryNetwork(), Clock()
+        drone = await FakeDrone(net, clock).open(nav_port=15554)
+        link = ArdroneLink(net, clock, LOOPBACK, TiltParams(), navdata_port=15554,
+                           send_control_limits=False, no_navdata_warn_s=1.0)
+        task = asyncio.create_task(link.run(Mailbox("commands")))
+        await drone.nav_rx()
+        await asyncio.sleep(0.9)
+        drone.send(DEMO, demo())                 # just in time
+        await asyncio.sleep(0.9)
+        assert link.events == []
+        await asyncio.sleep(0.2)                 # 1 s since that packet: told once more
+        assert [e.t_s for e in link.events] == [pytest.approx(1.9, abs=1e-6)]
+        await asyncio.sleep(5.0)
+        await stop(task)
+        return link
+
+    with caplog.at_level(logging.WARNING, logger="mocapnav.adapters.ardrone"):
+        link = run_virtual(scenario)
+    assert [r.getMessage() for r in caplog.records] == [NO_NAVDATA.format(port=15554)]
+    assert len(link.events) == 1

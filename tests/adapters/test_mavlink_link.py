@@ -12,7 +12,7 @@ import asyncio
 import math
 import random
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,8 +128,12 @@ def mission_file(tmp_path: Path, hold_s: float, z_m: float = 1.0) -> Path:
 
 async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
                       takeoff_alt_m: float = 1.0, takeoff_timeout_s: float | None = None,
-                      setup: Callable[[Px4Vehicle], None] | None = None) -> Flown:
-    """``runtime.session._fly_sim`` with the wire-level MAVLink link and the PX4 endpoint."""
+                      setup: Callable[[Px4Vehicle], None] | None = None,
+                      connect: Callable[..., Awaitable[tuple[MavlinkLink, dict]]] | None = None,
+                      ) -> Flown:
+    """``runtime.session._fly_sim`` with the wire-level MAVLink link and the PX4 endpoint;
+    ``connect(net, clock, endpoint_addr, takeoff_alt_m)`` may build the link another way (and
+    the tasks that carry its bytes to the endpoint)."""
     cfg = Config()
     mission = load_mission(mission_path, cfg)
     clock = Clock()
@@ -143,8 +147,12 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
     if setup is not None:
         setup(vehicle)
     peer = SimPeer(sim, clock)
-    endpoint = MavlinkVehicleEndpoint(peer, vehicle, net, port=0)
-    link = MavlinkLink(net, clock, await endpoint.bind(), takeoff_alt_m=takeoff_alt_m)
+    endpoint = MavlinkVehicleEndpoint(peer, vehicle, net, port=0, destinations=())
+    extra: dict = {}
+    if connect is None:
+        link = MavlinkLink(net, clock, await endpoint.bind(), takeoff_alt_m=takeoff_alt_m)
+    else:
+        link, extra = await connect(net, clock, await endpoint.bind(), takeoff_alt_m)
     nav = cfg.navigator
     timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s,
                         takeoff_s=takeoff_timeout_s or nav.takeoff_timeout_s,
@@ -152,7 +160,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
                         landing_s=nav.landing_timeout_s,
                         max_coast_s=3.0, hold_s=0.0)
     flight = Flight(cfg, mission, SimMocapSource(peer), link, clock, timeouts,
-                    {"sim": peer.run, "px4": endpoint.run})
+                    {"sim": peer.run, "px4": endpoint.run, **extra})
     async with asyncio.timeout(120.0):   # a flight that hangs fails instead
         await flight.run()
     return Flown(FlightResult(flight, sim, mission), link, endpoint, vehicle, clock)
@@ -167,6 +175,7 @@ class Companion:
         self.heartbeats: list[Heartbeat] = []
         self.acks: list[CommandAck] = []
         self.raw: list[bytes] = []
+        self.truth = None      # a vehicle model: stream() then also sends its pose as vision
 
     async def __aenter__(self) -> Companion:  # noqa: PYI034
         self.chan = await self.net.datagram()
@@ -203,16 +212,19 @@ class Companion:
     async def stream(self, seconds: float, rate_hz: float, v_b=(0.0, 0.0, 0.0)) -> None:
         for _ in range(round(seconds * rate_hz)):
             self.send(self.mav.encode_velocity_body(v_b))
+            if self.truth is not None:            # a mocap bridge: the vehicle's true position
+                v = self.truth
+                self.pose((v.x_w_m, v.y_w_m, v.z_w_m))
             await asyncio.sleep(1.0 / rate_hz)
 
     def pose(self, p=(0.0, 0.0, 0.0)) -> None:
-        self.send(self.mav.encode_att_pos_mocap(0.0, p, (0.0, 0.0, 0.0, 1.0)))
+        self.send(self.mav.encode_vision_position_estimate(0.0, p, (0.0, 0.0, 0.0, 1.0)))
 
 
 async def serve(sim: Simulator, net: Network):
     """Start the simulator and its endpoint; returns (endpoint, tasks)."""
     peer = SimPeer(sim, Clock())
-    ep = MavlinkVehicleEndpoint(peer, sim.vehicle, net, port=0)
+    ep = MavlinkVehicleEndpoint(peer, sim.vehicle, net, port=0, destinations=())
     await ep.bind()
     loop = asyncio.get_running_loop()
     return ep, [loop.create_task(peer.run()), loop.create_task(ep.run())]
@@ -353,6 +365,7 @@ def test_endpoint_refuses_offboard_before_the_warm_up_and_accepts_after() -> Non
             await asyncio.sleep(0.1)
             assert gcs.heartbeats and gcs.heartbeats[-1].autopilot_id == mavcommon.MAV_AUTOPILOT_PX4
             offboard = (1.0, 6.0, 0.0)
+            gcs.truth = sim.vehicle
             assert await gcs.command(MavCmd.COMPONENT_ARM_DISARM, (1.0,)) \
                 is MavResult.TEMPORARILY_REJECTED                     # no mocap yet
             gcs.pose()
@@ -370,7 +383,9 @@ def test_endpoint_refuses_offboard_before_the_warm_up_and_accepts_after() -> Non
             await gcs.stream(1.1, 20.0)                                # a heartbeat in OFFBOARD
             assert gcs.heartbeats[-1].custom_mode == PX4_CUSTOM_MODE_OFFBOARD
             assert gcs.heartbeats[-1].armed
-            await asyncio.sleep(1.5)                                   # the stream stopped
+            for _ in range(15):                                        # the stream stopped
+                gcs.pose((sim.vehicle.x_w_m, sim.vehicle.y_w_m, sim.vehicle.z_w_m))
+                await asyncio.sleep(0.1)                               # (the mocap goes on)
             assert sim.vehicle.failsafes == 1 and sim.vehicle.mode is DroneMode.HOVERING
             assert gcs.heartbeats[-1].custom_mode == px4_custom_mode(4, 3)   # AUTO.LOITER
             assert [r[2] for r in ep.stats.refusals] == ["TEMPORARILY_REJECTED"] * 3
@@ -450,7 +465,9 @@ def test_hover_mission_completes_over_mavlink(hover_flight) -> None:
     assert s["completed"] and s["reason"] == "completed" and s["final_state"] == "landed", s
     assert f.link.errors == [] and f.endpoint.stats.malformed == 0
     assert f.endpoint.stats.refusals == []
-    assert f.endpoint.stats.mocap_poses == f.link.stats.poses > 0.9 * s["mocap_frames"]
+    # the external position at the steady 30 Hz, not at the mocap's 120 Hz
+    assert f.endpoint.stats.mocap_poses == f.link.stats.poses
+    assert 0.9 * s["mocap_frames"] / 4 < f.link.stats.poses <= s["mocap_frames"] / 4 + 5
     tr = truth_arrays(f.result.sim)
     t0 = f.result.flight.supervisor.t_mission_s + 1.0
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t0 + 4.0)
@@ -479,7 +496,8 @@ def test_setpoint_stream_never_lapses_and_leads_offboard(hover_flight) -> None:
                   and m.command == MavCmd.DO_SET_MODE and m.param2 == 6.0]
     assert len(offboard_t) == 1 and offboard_t[0] - sp_t[0] >= 1.0
     kinds = [m.get_type() for _, m in msgs]
-    assert kinds.count("ATT_POS_MOCAP") == f.link.stats.poses and "HEARTBEAT" in kinds
+    assert kinds.count("VISION_POSITION_ESTIMATE") == f.link.stats.poses and "HEARTBEAT" in kinds
+    assert "ATT_POS_MOCAP" not in kinds
 
 
 def test_stock_parser_decodes_all_the_vehicle_sends(hover_flight) -> None:
@@ -686,7 +704,10 @@ def test_rejections_are_retried_and_a_refused_land_descends_on_setpoints() -> No
         assert link.state is LinkState.AIRBORNE and v.z_w_m == pytest.approx(0.8, abs=0.08)
         v.land = lambda t_s: CommandReply(Verdict.DENIED, "test: no landing here")
         box.put(LinkCommand(LinkAction.LAND))
-        await asyncio.sleep(4.0)
+        for _ in range(400):            # the mocap goes on while it lands
+            link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
+                                  v.yaw_w_rad), clock.now_s())
+            await asyncio.sleep(0.01)
         warnings = [e.detail for e in link.events if e.kind == "warning"]
         assert link.errors == [] and len(warnings) == 1
         assert "refused NAV_LAND with DENIED" in warnings[0] and "velocity" in warnings[0]
@@ -713,6 +734,9 @@ async def _fake_arducopter(chan, log: list[tuple[float, object]]) -> None:
                 data, peer = await chan.recv()
             for m in parser.parse_buffer(data) or []:
                 log.append((loop.time(), m))
+                if m.get_type() == "SET_GPS_GLOBAL_ORIGIN":      # the EKF origin, echoed
+                    chan.send(mav.gps_global_origin_encode(m.latitude, m.longitude, m.altitude,
+                                                           0).pack(mav), peer)
                 if m.get_type() != "COMMAND_LONG":
                     continue
                 ok = True
@@ -802,5 +826,202 @@ async def test_hover_over_real_sockets_on_the_wall_clock(tmp_path: Path) -> None
     s = f.result.summary()
     assert s["completed"] and s["final_state"] == "landed", s
     assert f.link.errors == [] and f.endpoint.stats.malformed == 0
-    assert f.endpoint.stats.setpoints > 50 and f.endpoint.stats.mocap_poses > 300
+    assert f.endpoint.stats.setpoints > 50 and f.endpoint.stats.mocap_poses > 100   # 30 Hz
     assert time.perf_counter() - t0 < 15.0
+
+
+# -- other transports: serial (a pty pair), TCP, udpin ------------------------------------------
+def _frames(parser: mavcommon.MAVLink, data: bytes) -> list[bytes]:
+    """Whole MAVLink frames in a chunk of a byte stream (pymavlink's own stream parser)."""
+    return [bytes(m.get_msgbuf()) for m in parser.parse_buffer(data) or []]
+
+
+async def _udp_to_stream(chan, endpoint: Addr, write: Callable[[bytes], None]) -> None:
+    while True:
+        data, sender = await chan.recv()
+        if sender == endpoint:
+            write(data)
+
+
+def _hover_ok(f: Flown) -> None:
+    s = f.result.summary()
+    assert s["completed"] and s["final_state"] == "landed", s
+    assert f.link.errors == [] and f.endpoint.stats.malformed == 0
+    assert f.endpoint.stats.mocap_poses > 100 and f.endpoint.stats.setpoints > 50
+
+
+@pytest.mark.asyncio
+async def test_hover_over_a_serial_port(tmp_path: Path) -> None:
+    """The link opens a pty's slave end as the flight controller's serial port; the test
+    carries the master end's byte stream, frame by frame, to the simulated PX4's UDP port."""
+    import os
+
+    master, slave = os.openpty()
+    device = os.ttyname(slave)
+    loop = asyncio.get_running_loop()
+    os.set_blocking(master, False)
+    bridge: dict = {}
+
+    async def connect(net, clock, ep_addr, alt):
+        chan = await net.datagram()
+        parser = mavcommon.MAVLink(None)
+
+        def on_master() -> None:
+            try:
+                data = os.read(master, 4096)
+            except BlockingIOError:
+                return
+            for frame in _frames(parser, data):
+                chan.send(frame, ep_addr)
+
+        def write(data: bytes) -> None:
+            os.write(master, data)
+
+        async def carry() -> None:
+            loop.add_reader(master, on_master)
+            try:
+                await _udp_to_stream(chan, ep_addr, write)
+            finally:
+                loop.remove_reader(master)
+
+        bridge["chan"] = chan
+        link = MavlinkLink(net, clock, None, transport="serial", device=device, baud=57600,
+                           takeoff_alt_m=alt)
+        return link, {"serial-bridge": carry}
+
+    try:
+        f = await fly_mavlink(mission_file(tmp_path, hold_s=1.0, z_m=0.6), SocketNetwork(),
+                              takeoff_alt_m=0.6, connect=connect)
+    finally:
+        os.close(master)
+        os.close(slave)
+        bridge["chan"].close()
+    _hover_ok(f)
+    assert f.link.stats.malformed == 0 and f.link.session.stats.received > 100
+
+
+@pytest.mark.asyncio
+async def test_hover_over_tcp(tmp_path: Path) -> None:
+    """The link connects to a TCP server (as to ArduPilot SITL's 5760 or a router)."""
+    servers: list = []
+
+    async def connect(net, clock, ep_addr, alt):
+        chan = await net.datagram()
+
+        async def on_client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            parser = mavcommon.MAVLink(None)
+            back = asyncio.get_running_loop().create_task(
+                _udp_to_stream(chan, ep_addr, writer.write))
+            try:
+                while data := await reader.read(4096):
+                    for frame in _frames(parser, data):
+                        chan.send(frame, ep_addr)
+            finally:
+                back.cancel()
+                writer.close()
+
+        server = await asyncio.start_server(on_client, LOOPBACK, 0)
+        servers.append((server, chan))
+        port = server.sockets[0].getsockname()[1]
+        link = MavlinkLink(net, clock, (LOOPBACK, port), transport="tcp", takeoff_alt_m=alt)
+        return link, {}
+
+    try:
+        f = await fly_mavlink(mission_file(tmp_path, hold_s=1.0, z_m=0.6), SocketNetwork(),
+                              takeoff_alt_m=0.6, connect=connect)
+    finally:
+        for server, chan in servers:
+            server.close()
+            chan.close()
+    _hover_ok(f)
+
+
+@pytest.mark.asyncio
+async def test_hover_over_udpin(tmp_path: Path) -> None:
+    """The link binds a port and flies whoever sends to it first (as PX4 SITL streams to
+    14540); a later stranger on the same port is foreign."""
+    import socket
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind((LOOPBACK, 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    chans: list = []
+
+    async def connect(net, clock, ep_addr, alt):
+        relay = await net.datagram()          # the vehicle's side: sends to our bound port
+        chans.append(relay)
+        link = MavlinkLink(net, clock, None, transport="udpin", local=(LOOPBACK, port),
+                           takeoff_alt_m=alt)
+
+        async def carry() -> None:
+            relay.send(CompanionEndpoint().encode_heartbeat(), ep_addr)  # wake the endpoint
+            stranger = await net.datagram()
+            chans.append(stranger)
+            while True:
+                data, sender = await relay.recv()
+                if sender == ep_addr:
+                    relay.send(data, (LOOPBACK, port))
+                    if link.remote is not None and stranger is not None:
+                        stranger.send(VehicleEndpoint(7, 1).encode_heartbeat(0, False),
+                                      (LOOPBACK, port))
+                        stranger = None
+                else:
+                    relay.send(data, ep_addr)
+
+        return link, {"udpin-relay": carry}
+
+    try:
+        f = await fly_mavlink(mission_file(tmp_path, hold_s=1.0, z_m=0.6), SocketNetwork(),
+                              takeoff_alt_m=0.6, connect=connect)
+    finally:
+        for c in chans:
+            c.close()
+    _hover_ok(f)
+    assert f.link.remote == chans[0].local_addr and f.link.stats.foreign >= 1
+
+
+@pytest.mark.parametrize("url,expect", [
+    ("mavlink://serial:/dev/ttyACM0:57600", ("serial", "/dev/ttyACM0", 57600)),
+    ("mavlink://serial:/dev/ttyUSB1", ("serial", "/dev/ttyUSB1", 921600)),
+    ("mavlink://tcp:127.0.0.1", ("tcp", ("127.0.0.1", 5760), None)),
+    ("mavlink://udpin:127.0.0.1:14541", ("udpin", ("127.0.0.1", 14541), None)),
+    ("mavlink://udpout:127.0.0.1", ("udpout", ("127.0.0.1", 14580), None)),
+])
+@pytest.mark.asyncio
+async def test_urls_build_the_transport(url: str, expect) -> None:
+    from mocapnav.runtime.protocols import parse
+    from mocapnav.runtime.session import build_link
+
+    link = build_link(parse(url, "link").resolved(), MemoryNetwork(), Clock(), Config())
+    transport, where, baud = expect
+    assert link.transport == transport
+    if transport == "serial":
+        assert (link.device, link.baud) == (where, baud)
+    elif transport == "udpin":
+        assert link.local == where and link.remote is None
+    else:
+        assert link.remote == where
+    assert link.session.position_message.value == "vision_position_estimate"
+
+
+@pytest.mark.asyncio
+async def test_the_url_flavour_wins_over_the_config() -> None:
+    from mocapnav.runtime.protocols import configured, parse
+    from mocapnav.runtime.session import build_link
+
+    choice = parse("mavlink://udpout:127.0.0.1?flavour=ardupilot", "link").resolved()
+    link = build_link(choice, MemoryNetwork(), Clock(), Config())
+    assert link.flavour.value == "ardupilot"
+    assert configured(choice, Config()).link.mavlink.flavour == "ardupilot"
+    plain = build_link(parse("mavlink://127.0.0.1", "link").resolved(), MemoryNetwork(),
+                       Clock(), Config())
+    assert plain.flavour.value == "px4"
+
+
+@pytest.mark.asyncio
+async def test_a_missing_serial_device_is_a_link_error() -> None:
+    link = MavlinkLink(SocketNetwork(), Clock(), None, transport="serial",
+                       device="/dev/mocapnav-no-such-tty", baud=57600)
+    with pytest.raises(LinkError, match="cannot open serial /dev/mocapnav-no-such-tty"):
+        await link.run(Mailbox("commands"))

@@ -41,7 +41,9 @@ def _short(tmp_path: Path) -> str:
     (["--mocap", "natnet://h:99999", "--link", "ardrone://127.0.0.1"], "1..65535"),
     (["--mocap", "vrpn://d@udp://h", "--link", "ardrone://127.0.0.1"], "TCP only"),
     (["--mocap", "carrier-pigeon://h"], "--mocap: expected one of natnet, vrpn"),
-    (["--link", "mavlink://serial:/dev/ttyACM0"], "only udpout:HOST:PORT"),
+    (["--link", "mavlink://serial:/dev/mocapnav-no-such-tty"], "no such serial device"),
+    (["--link", "mavlink://udp:127.0.0.1:14550"], "udp: is ambiguous"),
+    (["--link", "mavlink://127.0.0.1?flavour=apm"], "flavour must be px4 or ardupilot"),
     (["--mocap", "motive-csv:/nonexistent/take.csv", "--link", "ardrone://127.0.0.1"],
      "/nonexistent/take.csv: file not found"),
     # outputs that could not be written are refused before the flight, not after it

@@ -156,6 +156,47 @@ def test_other_commands_byte_exact() -> None:
     assert enc.comwdg() == b"AT*COMWDG=8\r"
 
 
+def test_multiconfig_session_and_limits_byte_exact() -> None:
+    """The start-up's settings as the SDK spells them (ARDroneLib's ardrone_at_set_*:
+    ``AT*CONFIG_IDS=%d,"%s","%s","%s"\r`` then ``AT*CONFIG=%d,"%s","%s"\r``), sharing one
+    datagram, with ids made as the SDK makes them (CRC-32, 8 lowercase hex digits)."""
+    assert ardrone.config_id("123456789") == "cbf43926"   # the CRC-32 check value
+    ids = tuple(ardrone.config_id(f"mocapnav {n}") for n in ("session", "user", "application"))
+    assert ids == ("c6f52afb", "43106e2c", "eb987cec")
+    enc = AtEncoder()
+    head = enc.config_ids(*ids)
+    assert head == b'AT*CONFIG_IDS=1,"c6f52afb","43106e2c","eb987cec"\r'
+    body = enc.config("custom:session_id", ids[0])
+    assert body == b'AT*CONFIG=2,"custom:session_id","c6f52afb"\r'
+    assert pack_datagrams([head, body]) == [head + body]
+    f = ardrone.config_float
+    assert enc.config(ardrone.EULER_ANGLE_MAX_KEY, f(0.209)) == (
+        b'AT*CONFIG=3,"control:euler_angle_max","0.209"\r')
+    assert enc.config(ardrone.CONTROL_VZ_MAX_KEY, f(0.7 * 1000.0)) == (
+        b'AT*CONFIG=4,"control:control_vz_max","700"\r')
+    assert enc.config(ardrone.CONTROL_YAW_KEY, f(1.75)) == (
+        b'AT*CONFIG=5,"control:control_yaw","1.75"\r')
+    assert enc.config(ardrone.ALTITUDE_MAX_KEY, "2500") == (
+        b'AT*CONFIG=6,"control:altitude_max","2500"\r')
+    assert AtDecoder().feed(head + body) == [
+        AtConfigIds(1, "c6f52afb", "43106e2c", "eb987cec"),
+        AtConfig(2, "custom:session_id", "c6f52afb")]
+
+
+@pytest.mark.parametrize(("value", "text"), [(0.209, "0.209"), (700.0, "700"), (1.75, "1.75"),
+                                             (2.0, "2"), (0.5235987756, "0.523599"),
+                                             (2000.0, "2000"), (0.1 + 0.2, "0.3")])
+def test_config_float_spelling(value: float, text: str) -> None:
+    assert ardrone.config_float(value) == text
+    assert float(text) == pytest.approx(value, rel=1e-5)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, "0.2", True])
+def test_config_float_refuses_what_is_not_a_finite_number(bad: object) -> None:
+    with pytest.raises(ArdroneError):
+        ardrone.config_float(bad)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     "bad", ['say "hi"', "two\rlines", "line\n", "caf\u00e9", "tab\there", "nul\x00", 42]
 )

@@ -85,8 +85,8 @@ def ardupilot_heartbeat(custom_mode: int = 0, armed: bool = False) -> bytes:
 class Rig:
     """A session, a vehicle endpoint and a clock that moves only when told."""
 
-    def __init__(self, flavour: str = "px4", takeoff_alt_m: float = ALT_M) -> None:
-        self.s = VehicleSession(flavour, takeoff_alt_m, peer="test-vehicle")
+    def __init__(self, flavour: str = "px4", takeoff_alt_m: float = ALT_M, **kw) -> None:
+        self.s = VehicleSession(flavour, takeoff_alt_m, peer="test-vehicle", **kw)
         self.v = VehicleEndpoint(1, 1)
         self.t = 0.0
         self.sent: list[tuple[float, mavcommon.MAVLink_message]] = []
@@ -341,8 +341,46 @@ def test_px4_takeoff_skips_arming_when_armed_and_times_out_a_stuck_climb() -> No
     assert all(m.vz == 0.0 for m in rig.messages(SP, failure.t_s))  # holding, no more climb
 
 
+def gps_global_origin(lat_deg: float = 47.397742, lon_deg: float = 8.545594,
+                      alt_m: float = 488.0) -> bytes:
+    """ArduPilot's answer to SET_GPS_GLOBAL_ORIGIN."""
+    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)
+    return mav.gps_global_origin_encode(round(lat_deg * 1e7), round(lon_deg * 1e7),
+                                        round(alt_m * 1e3), 0).pack(mav)
+
+
+def test_ardupilot_takeoff_sets_the_ekf_origin_first() -> None:
+    rig = connected_rig("ardupilot")
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP, "SET_GPS_GLOBAL_ORIGIN"]
+    (origin,) = rig.messages("SET_GPS_GLOBAL_ORIGIN")
+    assert (origin.latitude, origin.longitude, origin.altitude) == (473977420, 85455940, 488000)
+    assert origin.target_system == 1
+    assert rig.s.state is SessionState.ORIGIN
+    rig.advance(0.5 + session_module.ORIGIN_RESEND_S + 0.01)     # unanswered: again, and asked
+    again = [m.get_type() for t, m in rig.sent if t > 0.5]
+    assert again.count("SET_GPS_GLOBAL_ORIGIN") == 1
+    request = rig.last_command()
+    assert (request.command, request.param1) == (int(MavCmd.REQUEST_MESSAGE), 49.0)
+    rig.feed(gps_global_origin())
+    assert rig.s.state is SessionState.MODE_REQUEST
+    assert (rig.last_command().command, rig.last_command().param2) == (176, 4.0)
+
+
+def test_ardupilot_without_an_origin_fails_naming_it() -> None:
+    rig = connected_rig("ardupilot")
+    rig.request(LinkAction.TAKEOFF)
+    rig.advance(session_module.ORIGIN_TIMEOUT_S + 1.0)
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert "no GPS_GLOBAL_ORIGIN" in str(failure.error)
+    assert rig.s.state is SessionState.FAILED and not rig.s.streaming   # on the ground: stop
+    assert not [c for _, c in rig.commands() if c.command == int(MavCmd.COMPONENT_ARM_DISARM)]
+
+
 def test_ardupilot_takeoff_guided_arm_nav_takeoff_with_the_stream_paused() -> None:
     rig = connected_rig("ardupilot")
+    rig.feed(gps_global_origin())          # the origin was confirmed before: straight to GUIDED
     rig.t = 0.5
     rig.request(LinkAction.TAKEOFF)
     assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP, "COMMAND_LONG"]
@@ -616,23 +654,103 @@ def test_a_velocity_the_wire_cannot_carry_goes_out_as_zero_with_a_warning() -> N
                for e in rig.events if isinstance(e, SessionWarning))
 
 
-def test_poses_go_out_as_att_pos_mocap_in_ned() -> None:
-    rig = connected_rig()
-    q = (0.0, 0.0, math.sin(0.25), math.cos(0.25))           # yaw 0.5 rad in ENU
-    pose = BodyPose("drone", (1.0, 2.0, 0.5), q, 0.5)
-    rig.t = 0.7
-    rig._take(rig.s.send_pose(pose, 0.65, rig.t))
-    (m,) = rig.messages("ATT_POS_MOCAP")
-    assert (m.x, m.y, m.z) == pytest.approx((2.0, 1.0, -0.5))  # north, east, down
-    assert m.time_usec == 650_000
+def fly_poses(rig: Rig, t0: float, t1: float, rate_hz: float = 120.0,
+              pose: BodyPose | None = None) -> None:
+    """Mocap poses at ``rate_hz`` from ``t0`` to ``t1``, the session's timers run between."""
+    pose = pose or BodyPose("drone", (1.0, 2.0, 0.5), YAW_HALF_Q, 0.5)
+    n = round((t1 - t0) * rate_hz)
+    for k in range(n):
+        t = t0 + k / rate_hz
+        rig.advance(t)
+        rig._take(rig.s.send_pose(pose, t - 0.005, t))    # 5 ms of mocap latency
+    rig.advance(t1)
+
+
+YAW_HALF_Q = (0.0, 0.0, math.sin(0.25), math.cos(0.25))      # yaw 0.5 rad in ENU
+
+
+def test_vision_position_estimate_at_a_steady_30_hz_in_ned_with_the_mocap_covariance() -> None:
+    rig = Rig(pose_var_xyz_m2=(1e-4, 4e-4, 9e-4), pose_var_attitude_rad2=2.5e-5)
+    rig.start()
+    rig.heartbeat()
+    fly_poses(rig, 1.0, 3.0)                                   # 240 poses in 2 s
+    msgs = rig.messages("VISION_POSITION_ESTIMATE")
+    times = [t for t, m in rig.sent if m.get_type() == "VISION_POSITION_ESTIMATE"]
+    assert 59 <= len(msgs) <= 61                               # 30 Hz, not 120
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert max(gaps) == pytest.approx(1 / 30, abs=1e-6) and min(gaps) == pytest.approx(1 / 30)
+    m = msgs[-1]
+    assert (m.x, m.y, m.z) == pytest.approx((2.0, 1.0, -0.5))   # north, east, down
+    assert m.yaw == pytest.approx(math.pi / 2 - 0.5) and (m.roll, m.pitch) == pytest.approx((0, 0))
+    cov = list(m.covariance)
+    assert [cov[i] for i in (0, 6, 11)] == pytest.approx([4e-4, 1e-4, 9e-4])  # NED x = ENU y
+    assert [cov[i] for i in (15, 18, 20)] == pytest.approx([2.5e-5] * 3)
+    assert m.reset_counter == 0
+    assert abs(m.usec / 1e6 - (times[-1] - 0.005)) < 1 / 120 + 1e-6   # the latest pose's time
+    assert rig.messages("ATT_POS_MOCAP") == [] and rig.messages("ODOMETRY") == []
+
+
+def test_odometry_in_local_frd_as_px4_fuses_it() -> None:
+    rig = Rig(position_message="odometry", position_rate_hz=50.0)
+    rig.start()
+    fly_poses(rig, 1.0, 2.0)
+    msgs = rig.messages("ODOMETRY")
+    assert 49 <= len(msgs) <= 51
+    m = msgs[-1]
+    assert (m.frame_id, m.child_frame_id) == (mavcommon.MAV_FRAME_LOCAL_FRD,
+                                              mavcommon.MAV_FRAME_BODY_FRD)
+    assert (m.x, m.y, m.z) == pytest.approx((2.0, 1.0, -0.5))
     yaw_ned = math.atan2(2 * (m.q[0] * m.q[3] + m.q[1] * m.q[2]),
                          1 - 2 * (m.q[2] ** 2 + m.q[3] ** 2))
     assert yaw_ned == pytest.approx(math.pi / 2 - 0.5)
-    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), q, 0.0, tracking_valid=False),
-                              0.7, rig.t))
-    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), (0, 0, 0, 0), 0.0), 0.7, rig.t))
-    assert len(rig.messages("ATT_POS_MOCAP")) == 1
-    assert (rig.s.stats.poses, rig.s.stats.pose_errors) == (1, 1)
+    assert math.isnan(m.vx) and math.isnan(m.velocity_covariance[0])
+    assert m.pose_covariance[0] == pytest.approx(1e-4)
+    assert m.estimator_type == mavcommon.MAV_ESTIMATOR_TYPE_VISION   # what PX4 fuses
+
+
+def test_att_pos_mocap_only_where_chosen() -> None:
+    rig = Rig(position_message="att_pos_mocap")
+    rig.start()
+    fly_poses(rig, 1.0, 1.5)
+    (first, *_) = msgs = rig.messages("ATT_POS_MOCAP")
+    assert 14 <= len(msgs) <= 16 and rig.messages("VISION_POSITION_ESTIMATE") == []
+    assert (first.x, first.y, first.z) == pytest.approx((2.0, 1.0, -0.5))
+
+
+def test_a_lost_pose_is_not_repeated_and_its_return_counts_a_reset() -> None:
+    rig = Rig()
+    rig.start()
+    fly_poses(rig, 1.0, 2.0)
+    n = len(rig.messages("VISION_POSITION_ESTIMATE"))
+    rig.advance(3.0)                                           # the mocap lost the drone
+    stale = [t for t, m in rig.sent if m.get_type() == "VISION_POSITION_ESTIMATE" and t > 2.0]
+    assert stale and max(stale) <= 2.0 + session_module.POSE_STALE_S
+    assert len(rig.messages("VISION_POSITION_ESTIMATE")) <= n + 4
+    fly_poses(rig, 3.0, 3.5)                                   # back after 1 s
+    assert rig.messages("VISION_POSITION_ESTIMATE")[-1].reset_counter == 1
+    assert rig.s.stats.position_resets == 1
+    fly_poses(rig, 3.5, 4.0)                                   # no gap: no new reset
+    assert rig.messages("VISION_POSITION_ESTIMATE")[-1].reset_counter == 1
+
+
+def test_untracked_and_unencodable_poses_are_not_sent() -> None:
+    rig = Rig()
+    rig.start()
+    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), YAW_HALF_Q, 0.0,
+                                       tracking_valid=False), 0.1, 0.1))
+    rig.advance(0.5)
+    assert rig.messages("VISION_POSITION_ESTIMATE") == []
+    rig._take(rig.s.send_pose(BodyPose("drone", (0, 0, 0), (0, 0, 0, 0), 0.0), 0.5, 0.5))
+    rig.advance(0.6)
+    assert rig.messages("VISION_POSITION_ESTIMATE") == []
+    assert rig.s.stats.poses == 0 and rig.s.stats.pose_errors >= 1
+
+
+def test_bad_position_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match="position_rate_hz"):
+        VehicleSession(position_rate_hz=0.0)
+    with pytest.raises(ValueError):
+        VehicleSession(position_message="pose")
 
 
 def test_the_mocap_height_stands_in_without_local_position() -> None:

@@ -37,18 +37,29 @@ from mocapnav.codecs.ardrone.at_decoder import (
 )
 from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
 from mocapnav.codecs.ardrone.common import (
+    ALTITUDE_MAX_KEY,
+    APPLICATION_ID_KEY,
     AT_PORT,
+    CONTROL_VZ_MAX_KEY,
+    CONTROL_YAW_KEY,
     CTRL_MODE_ACK,
     CTRL_MODE_CFG_GET,
+    DEFAULT_CONFIG_ID,
+    EULER_ANGLE_MAX_KEY,
     MAX_DATAGRAM_BYTES,
+    MULTICONFIG_KEYS,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
+    PROFILE_ID_KEY,
     REF_BASE,
     REF_EMERGENCY,
     REF_LAND,
     REF_TAKEOFF,
+    SESSION_ID_KEY,
     ArdroneError,
     at_int_to_float,
+    config_float,
+    config_id,
     float_to_at_int,
 )
 from mocapnav.codecs.ardrone.navdata import (
@@ -68,6 +79,17 @@ from mocapnav.codecs.ardrone.navdata import (
 )
 
 __all__ = [
+    "ALTITUDE_MAX_KEY",
+    "APPLICATION_ID_KEY",
+    "CONTROL_VZ_MAX_KEY",
+    "CONTROL_YAW_KEY",
+    "DEFAULT_CONFIG_ID",
+    "EULER_ANGLE_MAX_KEY",
+    "MULTICONFIG_KEYS",
+    "PROFILE_ID_KEY",
+    "SESSION_ID_KEY",
+    "config_float",
+    "config_id",
     "NAVDATA_DEMO_KEY",
     "control_state_of_mode",
     "mode_of_control_state",

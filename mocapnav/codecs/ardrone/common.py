@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 import struct
+import zlib
 
 from mocapnav.errors import CodecError
 
@@ -35,6 +36,23 @@ _PCMD_FLAG_ABSOLUTE = 1 << 2  # PCMD_MAG: yaw relative to magnetic north
 CTRL_MODE_CFG_GET = 4
 CTRL_MODE_ACK = 5
 """``AT*CTRL=seq,5,0`` acknowledges a CONFIG (clears the command-ACK state bit)."""
+
+# Configuration keys (the SDK's config_keys.h). The drone keeps per-application, per-user and
+# per-session values of some keys (multi-configuration): an AT*CONFIG of such a key applies only
+# when the AT*CONFIG_IDS before it names the drone's current ids. Its ids are selected with the
+# three custom:* keys, each CONFIG of them preceded by a CONFIG_IDS carrying the new ids.
+DEFAULT_CONFIG_ID = "00000000"
+"""The drone's ids before any session is selected (its default configuration)."""
+SESSION_ID_KEY = "custom:session_id"
+PROFILE_ID_KEY = "custom:profile_id"
+APPLICATION_ID_KEY = "custom:application_id"
+EULER_ANGLE_MAX_KEY = "control:euler_angle_max"   # radians
+CONTROL_VZ_MAX_KEY = "control:control_vz_max"     # millimetres per second
+CONTROL_YAW_KEY = "control:control_yaw"           # radians per second
+ALTITUDE_MAX_KEY = "control:altitude_max"         # millimetres (an integer)
+MULTICONFIG_KEYS = frozenset({EULER_ANGLE_MAX_KEY, CONTROL_VZ_MAX_KEY, CONTROL_YAW_KEY})
+"""The keys modelled here that are user settings (CAT_USER) rather than common to all
+(altitude_max and navdata_demo are common)."""
 
 _INT32_MIN = -(2**31)
 _INT32_MAX = 2**31 - 1
@@ -102,3 +120,17 @@ def _as_bytes(data: object, what: str) -> bytes:
     if not isinstance(data, bytes | bytearray | memoryview):
         raise ArdroneError(f"{what}: expected bytes, got {type(data).__name__}")
     return bytes(data)
+
+
+def config_id(name: str) -> str:
+    """A multi-configuration id as the SDK makes them: the CRC-32 of a name as 8 lowercase hex
+    digits (``config_id("mocapnav session") == "c6f52afb"``)."""
+    if not isinstance(name, str) or not name.isascii():
+        raise ArdroneError(f"config id name: expected an ASCII str, got {name!r}")
+    return f"{zlib.crc32(name.encode('ascii')):08x}"
+
+
+def config_float(value: float) -> str:
+    """A float configuration value as the drone's strtof reads it: 6 significant digits, no
+    trailing zeros (0.209 -> "0.209", 700.0 -> "700", 1.75 -> "1.75")."""
+    return f"{_finite_real(value, 'config value'):.6g}"

@@ -172,3 +172,52 @@ __all__ = [
     "yaw_enu_to_ned",
     "yaw_ned_to_enu",
 ]
+
+# --- appended (issue 10): the simulated vehicles' messages -----------------------------------
+from mocapnav.codecs.mavlink.constants import (  # noqa: E402
+    COPTER_MODE_LOITER,
+    COPTER_MODE_RTL,
+    COPTER_MODE_STABILIZE,
+    PX4_MAIN_MODE_AUTO,
+    PX4_MAIN_MODE_POSCTL,
+    TYPE_MASK_POSITION,
+    TYPE_MASK_POSITION_VELOCITY_YAW,
+    TYPE_MASK_POSITION_YAW,
+    TYPE_MASK_VELOCITY_YAW,
+)
+from mocapnav.codecs.mavlink.events import (  # noqa: E402
+    GpsGlobalOrigin,
+    Odometry,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    Ping,
+    SetGpsGlobalOrigin,
+    StatusText,
+    TimeSync,
+    param_from_wire,
+    param_to_wire,
+)
+
+__all__ += [
+    "COPTER_MODE_LOITER",
+    "COPTER_MODE_RTL",
+    "COPTER_MODE_STABILIZE",
+    "PX4_MAIN_MODE_AUTO",
+    "PX4_MAIN_MODE_POSCTL",
+    "TYPE_MASK_POSITION",
+    "TYPE_MASK_POSITION_VELOCITY_YAW",
+    "TYPE_MASK_POSITION_YAW",
+    "TYPE_MASK_VELOCITY_YAW",
+    "GpsGlobalOrigin",
+    "Odometry",
+    "ParamRequestList",
+    "ParamRequestRead",
+    "ParamSet",
+    "Ping",
+    "SetGpsGlobalOrigin",
+    "StatusText",
+    "TimeSync",
+    "param_from_wire",
+    "param_to_wire",
+]

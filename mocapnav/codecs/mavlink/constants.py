@@ -63,6 +63,9 @@ class MavCmd(enum.IntEnum):
     COMPONENT_ARM_DISARM = 400
     REQUEST_MESSAGE = 512
     REQUEST_AUTOPILOT_CAPABILITIES = 520
+    GET_HOME_POSITION = 410
+    SET_MESSAGE_INTERVAL = 511
+    DO_SET_HOME = 179
 
 
 class MavFrame(enum.IntEnum):
@@ -175,3 +178,35 @@ def _mode_name(flavour: AutopilotFlavour, custom_mode: int) -> str:
         return _COPTER_MODE_NAMES.get(custom_mode, f"MODE_{custom_mode}")
     return f"CUSTOM_{custom_mode}"
 
+
+
+# --- appended for the simulated vehicles (issue 10) ------------------------------------------
+
+#: SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK): a set bit = ignore.
+TYPEMASK_X_IGNORE: Final = 0x0001
+TYPEMASK_Y_IGNORE: Final = 0x0002
+TYPEMASK_Z_IGNORE: Final = 0x0004
+TYPEMASK_VX_IGNORE: Final = 0x0008
+TYPEMASK_VY_IGNORE: Final = 0x0010
+TYPEMASK_VZ_IGNORE: Final = 0x0020
+TYPEMASK_AX_IGNORE: Final = 0x0040
+TYPEMASK_AY_IGNORE: Final = 0x0080
+TYPEMASK_AZ_IGNORE: Final = 0x0100
+TYPEMASK_FORCE_SET: Final = 0x0200
+TYPEMASK_YAW_IGNORE: Final = 0x0400
+TYPEMASK_YAW_RATE_IGNORE: Final = 0x0800
+#: velocity + yaw (MAVSDK's offboard.set_velocity_ned): 0x09C7.
+TYPE_MASK_VELOCITY_YAW: Final = 0x09C7
+#: position + yaw: 0x09F8; position alone (yaw and yaw rate ignored): 0x0DF8.
+TYPE_MASK_POSITION_YAW: Final = 0x09F8
+TYPE_MASK_POSITION: Final = 0x0DF8
+#: position + velocity (feed-forward) + yaw (MAVSDK's set_position_velocity_ned): 0x09C0.
+TYPE_MASK_POSITION_VELOCITY_YAW: Final = 0x09C0
+
+COPTER_MODE_STABILIZE: Final = 0
+COPTER_MODE_LOITER: Final = 5
+COPTER_MODE_RTL: Final = 6
+
+#: PX4 main modes a ground station sets besides OFFBOARD (custom_mode = main << 16 | sub << 24).
+PX4_MAIN_MODE_POSCTL: Final = 3
+PX4_MAIN_MODE_AUTO: Final = 4

@@ -233,3 +233,21 @@ class DatagramParser:
         if self._ep.buffered_bytes > 0:
             self._ep = MavlinkEndpoint(1, 1)
         return events, junk
+
+
+class StreamParser:
+    """MAVLink over a byte stream (TCP, a serial port): frames may span reads, so the parser's
+    state is kept from one chunk to the next; junk between frames is skipped and counted."""
+
+    def __init__(self) -> None:
+        self._ep = MavlinkEndpoint(1, 1)
+
+    def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
+        """The messages completed by ``data``, and whether any bytes were not a valid frame."""
+        before = self._ep.stats
+        events = self._ep.feed(data)
+        after = self._ep.stats
+        junk = (after.frames_bad > before.frames_bad
+                or after.frames_unknown > before.frames_unknown
+                or after.bytes_dropped > before.bytes_dropped)
+        return events, junk

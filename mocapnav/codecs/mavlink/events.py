@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import struct
 from dataclasses import dataclass
 from typing import Final, TypeAlias
 
@@ -30,6 +32,7 @@ from mocapnav.codecs.mavlink.frames import (
     ned_to_enu,
     quat_ned_to_enu,
     quat_wxyz_from_euler,
+    yaw_ned_to_enu,
 )
 
 # --- events -----------------------------------------------------------------------------------
@@ -128,6 +131,12 @@ class VelocitySetpoint:
     v_w_mps: Vec3 | None
     v_b_mps: Vec3 | None
     yaw_rate_radps: float
+    p_w_m: Vec3 | None = None
+    """The position target (LOCAL_NED -> world ENU; body frames -> body FLU offset), m;
+    None for other frames. Which fields count is the ``type_mask``'s business."""
+    yaw_w_rad: float = math.nan
+    """The yaw target converted to about z up from east (``yaw_ned`` for LOCAL_NED; a body
+    frame's yaw is relative: minus the wire value), rad."""
 
     @property
     def is_velocity_yaw_rate(self) -> bool:
@@ -162,19 +171,11 @@ class MocapPose:
     p_w_m: Vec3
     q_wb_xyzw: Quat
     source: str
-
-
-MavlinkEvent: TypeAlias = (
-    Heartbeat
-    | CommandAck
-    | LocalPosition
-    | Attitude
-    | BatteryStatus
-    | LandedStateReport
-    | VelocitySetpoint
-    | CommandLong
-    | MocapPose
-)
+    reset_counter: int | None = None
+    """VISION_POSITION_ESTIMATE's reset_counter (None for ATT_POS_MOCAP, which has none)."""
+    covariance: tuple[float, ...] | None = None
+    """The 21-element upper triangle as sent (NED/FRD, m^2 and rad^2); None when its first
+    element is NaN (unknown)."""
 
 
 def is_offboard_or_guided(hb: Heartbeat) -> bool:
@@ -306,6 +307,10 @@ def _decode_position_target(
         v_w_mps=ned_to_enu(v) if frame in _WORLD_FRAMES else None,
         v_b_mps=frd_to_flu(v) if frame in _BODY_FRAMES else None,
         yaw_rate_radps=-m.yaw_rate,
+        p_w_m=(ned_to_enu((m.x, m.y, m.z)) if frame in _WORLD_FRAMES
+               else frd_to_flu((m.x, m.y, m.z)) if frame in _BODY_FRAMES else None),
+        yaw_w_rad=(yaw_ned_to_enu(m.yaw) if frame in _WORLD_FRAMES and math.isfinite(m.yaw)
+                   else -m.yaw if frame in _BODY_FRAMES else math.nan),
     )
 
 
@@ -343,6 +348,8 @@ def _decode_vision_position(
         p_w_m=ned_to_enu((m.x, m.y, m.z)),
         q_wb_xyzw=quat_ned_to_enu(q_ned),
         source="VISION_POSITION_ESTIMATE",
+        reset_counter=m.reset_counter,
+        covariance=_known_covariance(m.covariance),
     )
 
 
@@ -359,3 +366,272 @@ _DECODERS: Final = {
     "VISION_POSITION_ESTIMATE": _decode_vision_position,
 }
 
+
+
+# --- appended (issue 10): the origin, ODOMETRY, parameters, time sync, ping, status text -------
+
+
+def _known_covariance(values: object) -> tuple[float, ...] | None:
+    cov = tuple(float(v) for v in values)  # type: ignore[attr-defined]
+    return None if not cov or math.isnan(cov[0]) else cov
+
+
+@dataclass(frozen=True, slots=True)
+class GpsGlobalOrigin:
+    """GPS_GLOBAL_ORIGIN: where the vehicle's local NED origin is (WGS84 degrees, metres AMSL);
+    the vehicle's echo of SET_GPS_GLOBAL_ORIGIN. ``t_s`` is time_usec in s (None if 0)."""
+
+    sys_id: int
+    comp_id: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    t_s: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class SetGpsGlobalOrigin:
+    """SET_GPS_GLOBAL_ORIGIN as the vehicle sees it (WGS84 degrees, metres AMSL)."""
+
+    sys_id: int
+    comp_id: int
+    target_system: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """ODOMETRY converted to our frames, as the vehicle sees it.
+
+    ``frame_id`` MAV_FRAME_LOCAL_NED (1) or MAV_FRAME_LOCAL_FRD (20): ``p_w_m`` and
+    ``q_wb_xyzw`` are the pose converted NED -> ENU / FRD -> FLU (an FRD local frame is taken
+    as NED: PX4 aligns it with its own heading); any other frame gives None for both.
+    ``v_b_mps`` is the body-FLU velocity when ``child_frame_id`` is MAV_FRAME_BODY_FRD (12)
+    and all three are finite, else None. ``estimator_type`` is MAV_ESTIMATOR_TYPE (PX4 fuses
+    VISION 3, VIO 4 and UNKNOWN 0; MOCAP 6 is routed away from its estimator).
+    """
+
+    sys_id: int
+    comp_id: int
+    t_s: float
+    frame_id: int
+    child_frame_id: int
+    p_w_m: Vec3 | None
+    q_wb_xyzw: Quat | None
+    v_b_mps: Vec3 | None
+    estimator_type: int
+    reset_counter: int
+    quality: int
+    pose_covariance: tuple[float, ...] | None
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestList:
+    """PARAM_REQUEST_LIST: send every parameter."""
+
+    sys_id: int
+    comp_id: int
+    target_system: int
+    target_component: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestRead:
+    """PARAM_REQUEST_READ: by ``param_id``, or by ``param_index`` when that is >= 0."""
+
+    sys_id: int
+    comp_id: int
+    target_system: int
+    target_component: int
+    param_id: str
+    param_index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """PARAM_SET; ``value`` is the float on the wire, see :func:`param_from_wire`."""
+
+    sys_id: int
+    comp_id: int
+    target_system: int
+    target_component: int
+    param_id: str
+    value: float
+    param_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class TimeSync:
+    """TIMESYNC in nanoseconds: a request has ``tc1_ns`` 0, the answer echoes ``ts1_ns``."""
+
+    sys_id: int
+    comp_id: int
+    tc1_ns: int
+    ts1_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class Ping:
+    """PING: a request has target 0/0; an answer is addressed to the requester."""
+
+    sys_id: int
+    comp_id: int
+    time_usec: int
+    seq: int
+    target_system: int
+    target_component: int
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """STATUSTEXT: MAV_SEVERITY (0 emergency .. 7 debug) and the text (one chunk)."""
+
+    sys_id: int
+    comp_id: int
+    severity: int
+    text: str
+
+
+_INT_PARAM_FORMATS: Final = {
+    mavcommon.MAV_PARAM_TYPE_UINT8: "<B",
+    mavcommon.MAV_PARAM_TYPE_INT8: "<b",
+    mavcommon.MAV_PARAM_TYPE_UINT16: "<H",
+    mavcommon.MAV_PARAM_TYPE_INT16: "<h",
+    mavcommon.MAV_PARAM_TYPE_UINT32: "<I",
+    mavcommon.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def param_to_wire(value: float, param_type: int, *, bytewise: bool) -> float:
+    """The PARAM_VALUE/PARAM_SET float carrying ``value`` of ``param_type``: REAL32 as is;
+    integers either bytewise (their bytes in the float's four: PX4,
+    MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) or cast to float (ArduPilot, C_CAST)."""
+    fmt = _INT_PARAM_FORMATS.get(param_type)
+    if fmt is None:
+        return float(value)
+    if not bytewise:
+        return float(int(value))
+    raw = struct.pack(fmt, int(value)).ljust(4, b"\0")
+    return float(struct.unpack("<f", raw)[0])
+
+
+def param_from_wire(value: float, param_type: int, *, bytewise: bool) -> float | int:
+    """Inverse of :func:`param_to_wire` (NaN or inf in a cast integer gives 0)."""
+    fmt = _INT_PARAM_FORMATS.get(param_type)
+    if fmt is None:
+        return float(value)
+    if not bytewise:
+        return int(value) if math.isfinite(value) else 0
+    raw = struct.pack("<f", value)[: struct.calcsize(fmt)]
+    return int(struct.unpack(fmt, raw)[0])
+
+
+def _decode_gps_global_origin(
+    m: mavcommon.MAVLink_gps_global_origin_message, s: int, c: int
+) -> GpsGlobalOrigin:
+    t = getattr(m, "time_usec", 0) or 0
+    return GpsGlobalOrigin(sys_id=s, comp_id=c, lat_deg=m.latitude / 1e7,
+                           lon_deg=m.longitude / 1e7, alt_m=m.altitude / 1e3,
+                           t_s=t / 1e6 if t else None)
+
+
+def _decode_set_gps_global_origin(
+    m: mavcommon.MAVLink_set_gps_global_origin_message, s: int, c: int
+) -> SetGpsGlobalOrigin:
+    return SetGpsGlobalOrigin(sys_id=s, comp_id=c, target_system=m.target_system,
+                              lat_deg=m.latitude / 1e7, lon_deg=m.longitude / 1e7,
+                              alt_m=m.altitude / 1e3)
+
+
+_ODOM_LOCAL_FRAMES: Final = frozenset({mavcommon.MAV_FRAME_LOCAL_NED,
+                                       mavcommon.MAV_FRAME_LOCAL_FRD})
+
+
+def _decode_odometry(m: mavcommon.MAVLink_odometry_message, s: int, c: int) -> Odometry:
+    local = m.frame_id in _ODOM_LOCAL_FRAMES
+    v = (m.vx, m.vy, m.vz)
+    body_v = m.child_frame_id == mavcommon.MAV_FRAME_BODY_FRD and all(
+        math.isfinite(x) for x in v)
+    return Odometry(
+        sys_id=s, comp_id=c, t_s=m.time_usec / 1e6, frame_id=m.frame_id,
+        child_frame_id=m.child_frame_id,
+        p_w_m=ned_to_enu((m.x, m.y, m.z)) if local else None,
+        q_wb_xyzw=quat_ned_to_enu(m.q) if local else None,
+        v_b_mps=frd_to_flu(v) if body_v else None,
+        estimator_type=m.estimator_type, reset_counter=m.reset_counter, quality=m.quality,
+        pose_covariance=_known_covariance(m.pose_covariance),
+    )
+
+
+def _decode_param_request_list(
+    m: mavcommon.MAVLink_param_request_list_message, s: int, c: int
+) -> ParamRequestList:
+    return ParamRequestList(s, c, m.target_system, m.target_component)
+
+
+def _param_id(raw: object) -> str:
+    if isinstance(raw, (bytes, bytearray)):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\0", 1)[0]
+
+
+def _decode_param_request_read(
+    m: mavcommon.MAVLink_param_request_read_message, s: int, c: int
+) -> ParamRequestRead:
+    return ParamRequestRead(s, c, m.target_system, m.target_component, _param_id(m.param_id),
+                            m.param_index)
+
+
+def _decode_param_set(m: mavcommon.MAVLink_param_set_message, s: int, c: int) -> ParamSet:
+    return ParamSet(s, c, m.target_system, m.target_component, _param_id(m.param_id),
+                    m.param_value, m.param_type)
+
+
+def _decode_timesync(m: mavcommon.MAVLink_timesync_message, s: int, c: int) -> TimeSync:
+    return TimeSync(s, c, m.tc1, m.ts1)
+
+
+def _decode_ping(m: mavcommon.MAVLink_ping_message, s: int, c: int) -> Ping:
+    return Ping(s, c, m.time_usec, m.seq, m.target_system, m.target_component)
+
+
+def _decode_statustext(m: mavcommon.MAVLink_statustext_message, s: int, c: int) -> StatusText:
+    return StatusText(s, c, m.severity, _param_id(m.text))
+
+
+_DECODERS.update({
+    "GPS_GLOBAL_ORIGIN": _decode_gps_global_origin,
+    "SET_GPS_GLOBAL_ORIGIN": _decode_set_gps_global_origin,
+    "ODOMETRY": _decode_odometry,
+    "PARAM_REQUEST_LIST": _decode_param_request_list,
+    "PARAM_REQUEST_READ": _decode_param_request_read,
+    "PARAM_SET": _decode_param_set,
+    "TIMESYNC": _decode_timesync,
+    "PING": _decode_ping,
+    "STATUSTEXT": _decode_statustext,
+})
+
+
+MavlinkEvent: TypeAlias = (
+    Heartbeat
+    | CommandAck
+    | LocalPosition
+    | Attitude
+    | BatteryStatus
+    | LandedStateReport
+    | VelocitySetpoint
+    | CommandLong
+    | MocapPose
+    | GpsGlobalOrigin
+    | SetGpsGlobalOrigin
+    | Odometry
+    | ParamRequestList
+    | ParamRequestRead
+    | ParamSet
+    | TimeSync
+    | Ping
+    | StatusText
+)
+"""Every typed event the MAVLink decoders produce (others arrive as pymavlink messages)."""

@@ -122,6 +122,52 @@ class CompanionEndpoint(MavlinkEndpoint):
             )
         )
 
+    def encode_odometry(
+        self,
+        t_s: float,
+        p_w_m: Sequence[float],
+        q_wb_xyzw: Sequence[float],
+        pose_covariance: Sequence[float] | None = None,
+        reset_counter: int = 0,
+        *,
+        estimator_type: int = mavcommon.MAV_ESTIMATOR_TYPE_VISION,
+    ) -> bytes:
+        """ODOMETRY of a world-ENU/body-FLU pose as PX4 fuses it (``frame_id``
+        MAV_FRAME_LOCAL_FRD, ``child_frame_id`` MAV_FRAME_BODY_FRD: the pose in the
+        external frame, which mocapnav's world gives as NED), velocities unknown (NaN);
+        ``pose_covariance`` the 21-element upper triangle in NED/FRD (None: unknown)."""
+        q_ned = quat_enu_to_ned(_unit_quat_xyzw(q_wb_xyzw, "q_wb_xyzw"))
+        x, y, z = enu_to_ned(_vec3(p_w_m, "p_w_m"))
+        nan = math.nan
+        return self._emit(
+            self._tx.odometry_encode(
+                _int_in(t_s, "t_s", 0, 2**64 - 1, 1e6),
+                mavcommon.MAV_FRAME_LOCAL_FRD,
+                mavcommon.MAV_FRAME_BODY_FRD,
+                x, y, z, list(q_ned),
+                nan, nan, nan, nan, nan, nan,
+                _covariance(pose_covariance),
+                _covariance(None),
+                _int_in(reset_counter, "reset_counter", 0, 255),
+                _int_in(estimator_type, "estimator_type", 0, 255),
+                0,
+            )
+        )
+
+    def encode_set_gps_global_origin(self, lat_deg: float, lon_deg: float,
+                                     alt_amsl_m: float) -> bytes:
+        """SET_GPS_GLOBAL_ORIGIN: where the vehicle's local NED origin is on the earth (WGS84
+        degrees, metres above mean sea level); ArduPilot needs it to navigate without GPS."""
+        return self._emit(
+            self._tx.set_gps_global_origin_encode(
+                self.target_system,
+                _int_in(lat_deg, "lat_deg", -900_000_000, 900_000_000, 1e7),
+                _int_in(lon_deg, "lon_deg", -1_800_000_000, 1_800_000_000, 1e7),
+                _int_in(alt_amsl_m, "alt_amsl_m", -2**31, 2**31 - 1, 1e3),
+                0,
+            )
+        )
+
     def _velocity_target(
         self, frame: MavFrame, v_ned: Vec3, yaw_rate_radps: float, t_boot_s: float
     ) -> bytes:
@@ -227,24 +273,38 @@ SIM_CAPABILITIES: Final = (
 )
 
 
-class VehicleEndpoint(MavlinkEndpoint):
-    """The simulator's side: speaks as a PX4 quadrotor autopilot."""
+# The vehicle side's extra encoders (issue 10) need these; imported here to keep the edit
+# inside this class's part of the file.
+from mocapnav.codecs.mavlink.events import param_to_wire  # noqa: E402
+from mocapnav.codecs.mavlink.frames import quat_wxyz_from_euler  # noqa: E402
 
-    def __init__(self, system_id: int = 1, component_id: int = 1) -> None:
+
+class VehicleEndpoint(MavlinkEndpoint):
+    """The simulator's side: speaks as a quadrotor autopilot, PX4 unless ``autopilot`` says
+    otherwise (MAV_AUTOPILOT_ARDUPILOTMEGA for the simulated ArduCopter)."""
+
+    def __init__(
+        self, system_id: int = 1, component_id: int = 1, *,
+        autopilot: int = mavcommon.MAV_AUTOPILOT_PX4,
+    ) -> None:
         super().__init__(system_id, component_id)
+        self.autopilot = _int_in(autopilot, "autopilot", 0, 255)
 
     def encode_heartbeat(
-        self, custom_mode: int, armed: bool, system_status: int | None = None
+        self, custom_mode: int, armed: bool, system_status: int | None = None,
+        *, extra_base_mode: int = 0,
     ) -> bytes:
-        """HEARTBEAT: quadrotor, autopilot PX4, base_mode custom-mode-enabled (+ armed);
-        ``system_status`` defaults to ACTIVE when armed, STANDBY otherwise."""
-        base_mode = _MODE_FLAG_CUSTOM | (_MODE_FLAG_ARMED if armed else 0)
+        """HEARTBEAT: quadrotor, our autopilot, base_mode custom-mode-enabled (+ armed, +
+        ``extra_base_mode`` flags); ``system_status`` defaults to ACTIVE when armed, STANDBY
+        otherwise."""
+        base_mode = (_MODE_FLAG_CUSTOM | (_MODE_FLAG_ARMED if armed else 0)
+                     | _int_in(extra_base_mode, "extra_base_mode", 0, 255))
         if system_status is None:
             system_status = mavcommon.MAV_STATE_ACTIVE if armed else mavcommon.MAV_STATE_STANDBY
         return self._emit(
             self._tx.heartbeat_encode(
                 mavcommon.MAV_TYPE_QUADROTOR,
-                mavcommon.MAV_AUTOPILOT_PX4,
+                self.autopilot,
                 base_mode,
                 _int_in(custom_mode, "custom_mode", 0, 2**32 - 1),
                 system_status,
@@ -281,17 +341,23 @@ class VehicleEndpoint(MavlinkEndpoint):
             )
         )
 
-    def encode_sys_status(self, remaining_pct: int | None, voltage_v: float | None = None) -> bytes:
-        """SYS_STATUS carrying only battery remaining (%, None: -1) and voltage (V, None: not
-        sent)."""
+    def encode_sys_status(
+        self, remaining_pct: int | None, voltage_v: float | None = None, *,
+        present: int = 0, enabled: int = 0, health: int = 0, current_a: float | None = None,
+    ) -> bytes:
+        """SYS_STATUS: battery remaining (%, None: -1), voltage (V, None: not sent), current
+        (A, None: -1) and the MAV_SYS_STATUS_SENSOR bits present / enabled / healthy (MAVSDK
+        reads ``health & MAV_SYS_STATUS_PREARM_CHECK`` as "armable")."""
         remaining = -1 if remaining_pct is None else _int_in(remaining_pct, "remaining_pct", 0, 100)
         voltage = (
             _UINT16_MAX
             if voltage_v is None
             else _int_in(voltage_v, "voltage_v", 0, _UINT16_MAX - 1, 1e3)
         )
+        current = -1 if current_a is None else _int_in(current_a, "current_a", 0, 32767, 100.0)
+        bits = [_int_in(b, "sensor bits", 0, 2**32 - 1) for b in (present, enabled, health)]
         return self._emit(
-            self._tx.sys_status_encode(0, 0, 0, 0, voltage, -1, remaining, 0, 0, 0, 0, 0, 0)
+            self._tx.sys_status_encode(*bits, 0, voltage, current, remaining, 0, 0, 0, 0, 0, 0)
         )
 
     def encode_extended_sys_state(self, landed_state: LandedState) -> bytes:
@@ -354,5 +420,121 @@ class VehicleEndpoint(MavlinkEndpoint):
                 0,
                 0,
                 _int_in(uid, "uid", 0, 2**64 - 1),
+            )
+        )
+
+    # -- appended (issue 10): what a ground station asks a PX4 / ArduPilot vehicle for -----
+    def encode_attitude_quaternion(
+        self,
+        t_boot_s: float,
+        roll_rad: float,
+        pitch_rad: float,
+        yaw_w_rad: float,
+        omega_b_radps: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> bytes:
+        """ATTITUDE_QUATERNION of ENU/FLU ZYX Euler angles (rad; as :meth:`encode_attitude`),
+        sent as the NED/FRD quaternion [w, x, y, z] and FRD body rates (rad/s)."""
+        r, p, y = _floats((roll_rad, pitch_rad, yaw_w_rad), 3, "roll/pitch/yaw")
+        q = quat_wxyz_from_euler(*euler_enu_to_ned(r, p, y))
+        return self._emit(
+            self._tx.attitude_quaternion_encode(
+                _int_in(t_boot_s, "t_boot_s", 0, 2**32 - 1, 1e3),
+                *q,
+                *flu_to_frd(_vec3(omega_b_radps, "omega_b_radps")),
+                [0.0, 0.0, 0.0, 0.0],
+            )
+        )
+
+    def encode_battery_status(
+        self, remaining_pct: int | None, voltage_v: float, current_a: float | None = None
+    ) -> bytes:
+        """BATTERY_STATUS of one pack: total voltage in cell 1 (V), current (A, None: -1),
+        remaining (%, None: -1); temperature unknown."""
+        volts = [_int_in(voltage_v, "voltage_v", 0, _UINT16_MAX - 1, 1e3)] + [_UINT16_MAX] * 9
+        remaining = -1 if remaining_pct is None else _int_in(remaining_pct, "remaining_pct", 0, 100)
+        current = -1 if current_a is None else _int_in(current_a, "current_a", 0, 32767, 100.0)
+        return self._emit(
+            self._tx.battery_status_encode(
+                0, mavcommon.MAV_BATTERY_FUNCTION_ALL, mavcommon.MAV_BATTERY_TYPE_LIPO, 32767,
+                volts, current, -1, -1, remaining,
+            )
+        )
+
+    def encode_home_position(
+        self, t_s: float, lat_deg: float, lon_deg: float, alt_amsl_m: float,
+        p_w_m: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> bytes:
+        """HOME_POSITION: WGS84 degrees / m AMSL and the local position of home (world ENU m,
+        sent NED); ``t_s`` becomes time_usec."""
+        x, y, z = enu_to_ned(_vec3(p_w_m, "p_w_m"))
+        return self._emit(
+            self._tx.home_position_encode(
+                _int_in(lat_deg, "lat_deg", -900_000_000, 900_000_000, 1e7),
+                _int_in(lon_deg, "lon_deg", -1_800_000_000, 1_800_000_000, 1e7),
+                _int_in(alt_amsl_m, "alt_amsl_m", -(2**31), 2**31 - 1, 1e3),
+                x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                _int_in(t_s, "t_s", 0, 2**64 - 1, 1e6),
+            )
+        )
+
+    def encode_gps_global_origin(
+        self, lat_deg: float, lon_deg: float, alt_amsl_m: float, t_s: float = 0.0
+    ) -> bytes:
+        """GPS_GLOBAL_ORIGIN (the answer to SET_GPS_GLOBAL_ORIGIN): WGS84 degrees, m AMSL."""
+        return self._emit(
+            self._tx.gps_global_origin_encode(
+                _int_in(lat_deg, "lat_deg", -900_000_000, 900_000_000, 1e7),
+                _int_in(lon_deg, "lon_deg", -1_800_000_000, 1_800_000_000, 1e7),
+                _int_in(alt_amsl_m, "alt_amsl_m", -(2**31), 2**31 - 1, 1e3),
+                _int_in(t_s, "t_s", 0, 2**64 - 1, 1e6),
+            )
+        )
+
+    def encode_param_value(
+        self, param_id: str, value: float, param_type: int, count: int, index: int, *,
+        bytewise: bool = True,
+    ) -> bytes:
+        """PARAM_VALUE; integer types are packed bytewise (PX4) or cast (ArduPilot, ``bytewise``
+        False), see :func:`~mocapnav.codecs.mavlink.events.param_to_wire`."""
+        name = str(param_id)
+        if not 0 < len(name) <= 16 or not name.isascii():
+            raise MavlinkCodecError(f"param_id: 1..16 ASCII characters, got {param_id!r}")
+        return self._emit(
+            self._tx.param_value_encode(
+                name.encode("ascii"),
+                param_to_wire(value, _int_in(param_type, "param_type", 1, 10), bytewise=bytewise),
+                param_type,
+                _int_in(count, "count", 0, 65535),
+                _int_in(index, "index", 0, 65535),
+            )
+        )
+
+    def encode_statustext(self, severity: int, text: str) -> bytes:
+        """STATUSTEXT (MAV_SEVERITY 0..7); text of more than 50 characters is cut."""
+        raw = str(text).encode("ascii", "replace")[:50]
+        return self._emit(
+            self._tx.statustext_encode(_int_in(severity, "severity", 0, 7), raw, 0, 0)
+        )
+
+    def encode_timesync(self, tc1_ns: int, ts1_ns: int) -> bytes:
+        """TIMESYNC (nanoseconds): the answer to a request carries our time in ``tc1_ns`` and
+        the request's ``ts1_ns``."""
+        return self._emit(
+            self._tx.timesync_encode(
+                _int_in(tc1_ns, "tc1_ns", -(2**63), 2**63 - 1),
+                _int_in(ts1_ns, "ts1_ns", -(2**63), 2**63 - 1),
+            )
+        )
+
+    def encode_ping(
+        self, time_usec: int, seq: int, target_system: int, target_component: int
+    ) -> bytes:
+        """PING (an answer: the request's time and sequence, addressed to its sender)."""
+        return self._emit(
+            self._tx.ping_encode(
+                _int_in(time_usec, "time_usec", 0, 2**64 - 1),
+                _int_in(seq, "seq", 0, 2**32 - 1),
+                _int_in(target_system, "target_system", 0, 255),
+                _int_in(target_component, "target_component", 0, 255),
             )
         )

@@ -8,7 +8,7 @@ caller's clock) and returns the events it caused, and the bytes to send wait in
     session.start(now_s)                      # our first HEARTBEAT
     session.feed(datagram, now_s)             # one datagram from the vehicle
     session.request(link_command, now_s)      # what the daemon wants (a level: repeat freely)
-    session.send_pose(pose, t_s, now_s)       # a fused mocap pose -> ATT_POS_MOCAP
+    session.send_pose(pose, t_s, now_s)       # a fused mocap pose (sent at a steady rate)
     session.handle_timer(now_s)               # at (or after) session.next_deadline_s()
     for data in session.datagrams_to_send(): ...
 
@@ -18,7 +18,15 @@ What the session sends (protocols.md section 4):
 - A velocity-setpoint stream (SET_POSITION_TARGET_LOCAL_NED, BODY_NED, velocity + yaw rate)
   every ``SETPOINT_PERIOD_S`` from the start of a takeoff until the vehicle is disarmed on
   the ground: zero unless FLY asks for a velocity, so it never lapses while flying.
-- Every valid mocap pose as ATT_POS_MOCAP (ENU -> NED in the encoder).
+- The external position, at a steady ``position_rate_hz`` (PX4 asks 30-50 Hz; ArduPilot 4 Hz
+  or more) from the latest tracked pose: VISION_POSITION_ESTIMATE (default) or ODOMETRY
+  (``frame_id`` MAV_FRAME_LOCAL_FRD), which PX4's EKF2 and ArduPilot's EKF3 fuse, or
+  ATT_POS_MOCAP where chosen (EKF2 does not fuse it). World ENU / body FLU become NED / FRD in
+  the encoder (x north = our y, y east = our x, z down = -our z; yaw_ned = pi/2 - yaw_enu).
+  The covariance is the mocap's measurement noise (the filter's R, ``pose_var_*``), not the
+  filter's posterior: the autopilot fuses the measurement itself. A pose older than
+  ``POSE_STALE_S`` is not repeated (the autopilot's own vision timeout takes over), and a pose
+  that returns after more than ``POSE_GAP_RESET_S`` increments ``reset_counter``.
 
 Command sequences (a change of ``LinkCommand.action`` starts one and abandons the running one;
 each step waits for its COMMAND_ACK ``ACK_TIMEOUT_S``, resends ``ACK_RETRIES`` times, retries a
@@ -27,8 +35,10 @@ TEMPORARILY_REJECTED after ``REJECT_RETRY_S``; a refusal or silence is a :class:
 
     TAKEOFF  PX4:       stream, ARM, wait OFFBOARD_LEAD_S of stream, DO_SET_MODE OFFBOARD,
                         climb with +z velocity to takeoff_alt_m
-             ArduPilot: stream, DO_SET_MODE GUIDED, ARM, NAV_TAKEOFF takeoff_alt_m (the
-                        stream pauses during this climb), wait for the altitude
+             ArduPilot: SET_GPS_GLOBAL_ORIGIN (until GPS_GLOBAL_ORIGIN confirms it, asked
+                        with REQUEST_MESSAGE), stream, DO_SET_MODE GUIDED, ARM, NAV_TAKEOFF
+                        takeoff_alt_m (the stream pauses during this climb), wait for the
+                        altitude
     FLY      body-frame velocity and yaw rate setpoints    HOVER  zero velocity setpoints
     LAND     NAV_LAND (refused in the air: descend with velocity setpoints)
     IDLE     on the ground: disarm, stop the stream (heartbeats only)
@@ -81,6 +91,7 @@ from mocapnav.codecs.mavlink.endpoint import DatagramParser
 from mocapnav.codecs.mavlink.events import (
     BatteryStatus,
     CommandAck,
+    GpsGlobalOrigin,
     Heartbeat,
     LandedStateReport,
     LocalPosition,
@@ -143,6 +154,43 @@ GROUND_ALT_M = 0.1
 """An armed vehicle higher than this above where its takeoff started is in the air, whatever
 the (slower) landed state still says; without EXTENDED_SYS_STATE, lower is on the ground."""
 
+POSITION_RATE_HZ = 30.0
+"""External-position rate: PX4's EKF2 wants 30-50 Hz ("if the rate is too low, EKF2 will not
+fuse"), ArduPilot 4 Hz or more; the mocap's 120 Hz would only load the radio link."""
+
+POSE_STALE_S = 0.1
+"""A pose older than this is not sent again: the mocap lost the drone, and repeating the last
+pose would tell the autopilot it is not moving."""
+
+POSE_GAP_RESET_S = 0.5
+"""A pose back after a gap longer than this increments reset_counter (the autopilot then resets
+its vision fusion rather than rejecting the jump)."""
+
+POSE_VAR_XYZ_M2 = (1e-4, 1e-4, 1e-4)
+POSE_VAR_ATTITUDE_RAD2 = 1e-4
+"""Default measurement variances (the estimator's default 0.01 m / 0.01 rad sigmas)."""
+
+EKF_ORIGIN_DEG_M = (47.397742, 8.545594, 488.0)
+"""Where ArduPilot's EKF origin is set when none is configured (lat deg, lon deg, m AMSL): PX4
+SITL's default home. Indoors any plausible point works; it only anchors the local frame."""
+
+ORIGIN_TIMEOUT_S = 3.0
+"""ArduPilot answers SET_GPS_GLOBAL_ORIGIN with GPS_GLOBAL_ORIGIN; silence this long fails."""
+
+ORIGIN_RESEND_S = 0.5
+"""SET_GPS_GLOBAL_ORIGIN carries no acknowledgement: resent at this period until confirmed."""
+
+MSG_ID_GPS_GLOBAL_ORIGIN = 49
+
+
+class PositionMessage(enum.Enum):
+    """How the external position reaches the autopilot."""
+
+    VISION_POSITION_ESTIMATE = "vision_position_estimate"
+    ODOMETRY = "odometry"
+    ATT_POS_MOCAP = "att_pos_mocap"
+
+
 TIMER_SLACK_S = 1e-6
 """A deadline this close ahead counts as reached: a caller woken "at" a deadline may read a
 clock a rounding error short of it (asyncio runs timers within its clock resolution early
@@ -166,6 +214,7 @@ class SessionState(enum.Enum):
     CONNECTING = "connecting"      # waiting for the vehicle's first heartbeat
     ARMING = "arming"
     WARMING_UP = "warming_up"      # armed, streaming setpoints before OFFBOARD
+    ORIGIN = "origin"              # ArduPilot: setting the EKF origin
     MODE_REQUEST = "mode_request"  # DO_SET_MODE OFFBOARD / GUIDED sent
     TAKING_OFF = "taking_off"      # climbing to the takeoff altitude
     AIRBORNE = "airborne"          # following FLY / HOVER
@@ -175,7 +224,7 @@ class SessionState(enum.Enum):
     FAILED = "failed"              # a sequence was refused or timed out: see the error event
 
 
-_TAKEOFF_STATES = frozenset({SessionState.CONNECTING, SessionState.ARMING,
+_TAKEOFF_STATES = frozenset({SessionState.CONNECTING, SessionState.ORIGIN, SessionState.ARMING,
                              SessionState.WARMING_UP, SessionState.MODE_REQUEST,
                              SessionState.TAKING_OFF})
 
@@ -326,6 +375,7 @@ class SessionStats:
     setpoints: int = 0
     poses: int = 0
     pose_errors: int = 0        # poses the wire cannot carry (e.g. a zero quaternion)
+    position_resets: int = 0    # reset_counter increments (the pose back after a gap)
     implausible: int = 0        # telemetry with a valid CRC carrying NaN/inf or an absurd value
     commands: int = 0
     resends: int = 0
@@ -422,8 +472,24 @@ class VehicleSession:
     def __init__(self, flavour: AutopilotFlavour | str = AutopilotFlavour.PX4,
                  takeoff_alt_m: float = 1.0, *, system_id: int = 255, component_id: int = 191,
                  peer: str = "the vehicle", parser: MessageParser | None = None,
-                 stats: SessionStats | None = None) -> None:
+                 stats: SessionStats | None = None,
+                 position_message: PositionMessage | str = PositionMessage.VISION_POSITION_ESTIMATE,
+                 position_rate_hz: float = POSITION_RATE_HZ,
+                 pose_var_xyz_m2: tuple[float, float, float] = POSE_VAR_XYZ_M2,
+                 pose_var_attitude_rad2: float = POSE_VAR_ATTITUDE_RAD2,
+                 ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M) -> None:
         self.flavour = _checked_flavour(flavour)
+        self.position_message = PositionMessage(position_message)
+        if not (math.isfinite(position_rate_hz) and 0.0 < position_rate_hz <= 1000.0):
+            raise ValueError(f"position_rate_hz: expected 0 < rate <= 1000, got "
+                             f"{position_rate_hz}")
+        vx, vy, vz = (float(v) for v in pose_var_xyz_m2)
+        va = float(pose_var_attitude_rad2)
+        # NED/FRD upper triangle of the 6x6 (x, y, z, roll, pitch, yaw): ENU x <-> NED y
+        self._pose_cov = [0.0] * 21
+        for i, v in zip((0, 6, 11, 15, 18, 20), (vy, vx, vz, va, va, va)):
+            self._pose_cov[i] = v
+        self.ekf_origin_deg_m = tuple(float(v) for v in ekf_origin_deg_m)
         if not (math.isfinite(takeoff_alt_m) and takeoff_alt_m > 0.0):
             raise ValueError(f"takeoff_alt_m: expected a number > 0, got {takeoff_alt_m}")
         self.takeoff_alt_m = float(takeoff_alt_m)
@@ -457,10 +523,17 @@ class VehicleSession:
         self._z_ground = 0.0
         self._battery: float | None = None
         self._warned_flavour = False
+        self._pose: BodyPose | None = None          # the latest tracked pose, world ENU
+        self._pose_t_s = -math.inf                  # its capture time
+        self._reset_counter = 0
+        self._origin_confirmed = False
+        self._origin_deadline_s = math.inf
         self._heartbeat = _Periodic(HEARTBEAT_PERIOD_S, self._send_heartbeat, lambda: True)
         self._setpoints = _Periodic(SETPOINT_PERIOD_S, self._send_setpoint,
                                     lambda: self._streaming and not self._stream_paused)
-        self._periodic = (self._heartbeat, self._setpoints)
+        self._positions = _Periodic(1.0 / position_rate_hz, self._send_position,
+                                    lambda: self._pose is not None)
+        self._periodic = (self._heartbeat, self._setpoints, self._positions)
 
     # -- what the caller reads --------------------------------------------------------------
     @property
@@ -508,6 +581,7 @@ class VehicleSession:
             self._send_heartbeat(now_s)
             self._heartbeat.next_s = now_s + HEARTBEAT_PERIOD_S
             self._setpoints.next_s = now_s + SETPOINT_PERIOD_S
+            self._positions.next_s = now_s + self._positions.period_s
         return self._finish(now_s)
 
     def close(self) -> None:
@@ -539,19 +613,16 @@ class VehicleSession:
         return self._finish(now_s)
 
     def send_pose(self, pose: BodyPose, t_s: float, now_s: float) -> list[SessionEvent]:
-        """A fused mocap pose (world ENU, capture time ``t_s``): ATT_POS_MOCAP when tracked;
-        its height also stands in for LOCAL_POSITION_NED until the vehicle sends one."""
+        """A fused mocap pose (world ENU, capture time ``t_s`` on the caller's clock): the
+        latest tracked one goes out at the steady position rate (see the module doc); its
+        height also stands in for LOCAL_POSITION_NED until the vehicle sends one."""
         self._begin(now_s)
         self._pose_z = pose.p_w_m[2]
-        if self._live and pose.tracking_valid:
-            try:
-                data = self._mav.encode_att_pos_mocap(max(0.0, t_s), pose.p_w_m,
-                                                      pose.q_wb_xyzw)
-            except MavlinkCodecError:
-                self.stats.pose_errors += 1
-            else:
-                self._queue(data)
-                self.stats.poses += 1
+        if pose.tracking_valid and t_s >= self._pose_t_s:
+            if self._pose is not None and t_s - self._pose_t_s > POSE_GAP_RESET_S:
+                self._reset_counter = (self._reset_counter + 1) % 256
+                self.stats.position_resets += 1
+            self._pose, self._pose_t_s = pose, t_s
         return self._finish(now_s)
 
     def handle_timer(self, now_s: float) -> list[SessionEvent]:
@@ -637,10 +708,41 @@ class VehicleSession:
                 self._set_state(SessionState.ARMING, now_s)
                 self._command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 0.0), "arm", now_s,
                               self._px4_armed)
+        elif self._origin_confirmed:
+            self._ardupilot_request_guided(now_s)
         else:
-            self._set_state(SessionState.MODE_REQUEST, now_s)
-            self._command(MavCmd.DO_SET_MODE, (1.0, float(COPTER_MODE_GUIDED)),
-                          "switch to GUIDED", now_s, self._ardupilot_guided)
+            self._set_state(SessionState.ORIGIN, now_s)
+            self._send_origin(now_s)
+            self._origin_deadline_s = now_s + ORIGIN_TIMEOUT_S
+            self._step = _Wait(now_s + ORIGIN_RESEND_S, self._ardupilot_origin_again,
+                               lambda _now: self._origin_confirmed)
+
+    def _ardupilot_origin_again(self, now_s: float) -> None:
+        """No GPS_GLOBAL_ORIGIN yet: set the origin again and ask for it (REQUEST_MESSAGE; a
+        vehicle that answers only the request is as good)."""
+        if self._origin_confirmed:
+            self._ardupilot_request_guided(now_s)
+            return
+        self._send_origin(now_s)
+        self._queue(self._mav.encode_command_long(int(MavCmd.REQUEST_MESSAGE),
+                                                  (float(MSG_ID_GPS_GLOBAL_ORIGIN),)))
+        self.stats.commands += 1
+        if _reached(now_s, self._origin_deadline_s):
+            self._sequence_failed(LinkError(self._origin_expired()), now_s)
+            return
+        self._step = _Wait(min(now_s + ORIGIN_RESEND_S, self._origin_deadline_s),
+                           self._ardupilot_origin_again, lambda _now: self._origin_confirmed)
+
+    def _origin_expired(self) -> str:
+        lat, lon, alt = self.ekf_origin_deg_m
+        return (f"set EKF origin: no GPS_GLOBAL_ORIGIN from {self.peer} within "
+                f"{ORIGIN_TIMEOUT_S:g} s of SET_GPS_GLOBAL_ORIGIN ({lat:.6f}, {lon:.6f}, "
+                f"{alt:g} m)")
+
+    def _ardupilot_request_guided(self, now_s: float) -> None:
+        self._set_state(SessionState.MODE_REQUEST, now_s)
+        self._command(MavCmd.DO_SET_MODE, (1.0, float(COPTER_MODE_GUIDED)),
+                      "switch to GUIDED", now_s, self._ardupilot_guided)
 
     def _px4_armed(self, now_s: float) -> None:
         self._armed_by_ack = True
@@ -870,6 +972,8 @@ class VehicleSession:
                 self.stats.implausible += 1
         elif isinstance(msg, LandedStateReport):
             self._landed = msg.landed_state
+        elif isinstance(msg, GpsGlobalOrigin):
+            self._origin_confirmed = True
         elif isinstance(msg, BatteryStatus) and msg.remaining_pct is not None:
             pct = float(msg.remaining_pct)
             if math.isfinite(pct) and 0.0 <= pct <= 100.0:
@@ -998,6 +1102,32 @@ class VehicleSession:
             data = self._mav.encode_velocity_body((0.0, 0.0, 0.0), 0.0, now_s)
         self._queue(data)
         self.stats.setpoints += 1
+
+    def _send_position(self, now_s: float) -> None:
+        pose, t_s = self._pose, self._pose_t_s
+        assert pose is not None
+        if now_s - t_s > POSE_STALE_S:
+            return
+        t_s = max(0.0, t_s)
+        try:
+            if self.position_message is PositionMessage.VISION_POSITION_ESTIMATE:
+                data = self._mav.encode_vision_position_estimate(
+                    t_s, pose.p_w_m, pose.q_wb_xyzw, self._pose_cov, self._reset_counter)
+            elif self.position_message is PositionMessage.ODOMETRY:
+                data = self._mav.encode_odometry(t_s, pose.p_w_m, pose.q_wb_xyzw,
+                                                 self._pose_cov, self._reset_counter)
+            else:
+                data = self._mav.encode_att_pos_mocap(t_s, pose.p_w_m, pose.q_wb_xyzw,
+                                                      self._pose_cov)
+        except MavlinkCodecError:
+            self.stats.pose_errors += 1
+            return
+        self._queue(data)
+        self.stats.poses += 1
+
+    def _send_origin(self, now_s: float) -> None:
+        lat, lon, alt = self.ekf_origin_deg_m
+        self._queue(self._mav.encode_set_gps_global_origin(lat, lon, alt))
 
     # -- events -----------------------------------------------------------------------------
     def _set_state(self, state: SessionState, now_s: float) -> None:

@@ -7,6 +7,20 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   dropped, seq 1 resets the counter; a malformed datagram is counted and dropped whole).
   REF levels and PCMD go to the vehicle; CONFIG sets the command-ACK bit until ``CTRL 5``;
   COMWDG clears the com-watchdog bit, which is set after ``COM_WATCHDOG_S`` without commands.
+- Configuration, with the SDK's multi-configuration rule (see below): ``general:navdata_demo``
+  switches the navdata, and the limits ``control:euler_angle_max`` (rad),
+  ``control:control_vz_max`` (mm/s), ``control:control_yaw`` (rad/s) and
+  ``control:altitude_max`` (mm) become the vehicle model's limits (:attr:`limits` holds what
+  was applied, as sent). Every CONFIG sets the command-ACK bit, applied or not: the bit says the
+  drone read it, not that it took the value.
+- Multi-configuration: the drone has current ids (session, profile, application), all
+  ``"00000000"`` at power-up. ``AT*CONFIG_IDS`` names ids for the next CONFIG only (other
+  commands in between do not clear them). A CONFIG of ``custom:session_id``,
+  ``custom:profile_id`` or ``custom:application_id`` needs a CONFIG_IDS before it and makes its
+  value the current id; a CONFIG of a per-user key (``MULTICONFIG_KEYS``: the three control
+  limits above) applies only when the CONFIG_IDS before it names exactly the current ids, and
+  is otherwise ignored (``stats.config_ignored``). Any other key (common to all: navdata_demo,
+  altitude_max) applies with or without CONFIG_IDS.
 - Emergency: REF bit 8 is a toggle, as on the real drone. A rising edge stops the motors of a
   drone that is not landed, or clears an emergency; while in emergency every other REF level
   is ignored, so a crashed drone stays down until it is toggled out.
@@ -15,8 +29,9 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   ``DEMO_RATE_HZ`` from the vehicle's true state. The stream stops after
   ``CLIENT_TIMEOUT_S`` without a datagram from the client's host on either port.
 
-Not modelled: full navdata (navdata_demo FALSE means bootstrap packets here), multi-config
-sessions (CONFIG_IDS), FTRIM/CALIB (accepted and counted as ignored).
+Not modelled: full navdata (navdata_demo FALSE means bootstrap packets here), the drone's
+stored per-session settings (switching back to an earlier session does not restore its values),
+the firmware's range limits on the values, FTRIM/CALIB (accepted and counted as ignored).
 """
 
 from __future__ import annotations
@@ -27,14 +42,24 @@ from dataclasses import dataclass, field
 
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs.ardrone import (
+    ALTITUDE_MAX_KEY,
+    APPLICATION_ID_KEY,
     AT_PORT,
+    CONTROL_VZ_MAX_KEY,
+    CONTROL_YAW_KEY,
     CTRL_MODE_ACK,
+    DEFAULT_CONFIG_ID,
+    EULER_ANGLE_MAX_KEY,
+    MULTICONFIG_KEYS,
     NAVDATA_DEMO_KEY,
     NAVDATA_PORT,
+    PROFILE_ID_KEY,
+    SESSION_ID_KEY,
     ArdroneError,
     AtCommand,
     AtComwdg,
     AtConfig,
+    AtConfigIds,
     AtCtrl,
     AtDecoder,
     AtPcmd,
@@ -69,6 +94,16 @@ CLIENT_TIMEOUT_S = 2.0
 BATTERY_LOW_PCT = 20.0
 """Below this the drone raises the battery-low state bit."""
 
+_ID_KEYS = (SESSION_ID_KEY, PROFILE_ID_KEY, APPLICATION_ID_KEY)   # in CONFIG_IDS order
+
+# a limit's key -> (the vehicle model's keyword, the factor from the drone's unit to SI)
+_LIMITS: dict[str, tuple[str, float]] = {
+    EULER_ANGLE_MAX_KEY: ("tilt_max_rad", 1.0),
+    CONTROL_VZ_MAX_KEY: ("vz_max_mps", 1e-3),
+    CONTROL_YAW_KEY: ("yaw_rate_max_radps", 1.0),
+    ALTITUDE_MAX_KEY: ("altitude_max_m", 1e-3),
+}
+
 class NavdataStream(enum.Enum):
     """What the drone is sending on its navdata port."""
 
@@ -87,7 +122,8 @@ class EndpointStats:
     wakeups: int = 0
     client_timeouts: int = 0
     emergency_toggles: int = 0
-    config: dict[str, str] = field(default_factory=dict)
+    config: dict[str, str] = field(default_factory=dict)         # applied, newest value per key
+    config_ignored: list[str] = field(default_factory=list)      # keys of CONFIGs not applied
 
 
 class ArdroneEndpoint:
@@ -95,10 +131,13 @@ class ArdroneEndpoint:
 
     Ports may be 0 (ephemeral): :meth:`bind` first, then read :attr:`at_addr` and
     :attr:`navdata_addr`. :meth:`run` binds if needed and serves until cancelled.
+    ``record`` keeps every accepted AT command with its arrival time on the clock in
+    :attr:`received` (for tests: what reached the drone, and when).
     """
 
     def __init__(self, peer: SimPeer, net: Network, host: str = LOOPBACK,
-                 at_port: int = AT_PORT, navdata_port: int = NAVDATA_PORT) -> None:
+                 at_port: int = AT_PORT, navdata_port: int = NAVDATA_PORT, *,
+                 record: bool = False) -> None:
         self.peer = peer
         self.net = net
         self.host = host
@@ -111,6 +150,14 @@ class ArdroneEndpoint:
         self.ack_pending = False
         self.watchdog = False
         self.emergency = False
+        self.config_ids: tuple[str, str, str] = (DEFAULT_CONFIG_ID,) * 3
+        """The current session, profile and application ids."""
+        self.limits: dict[str, str] = {}
+        """The control limits applied, by key, as sent (e.g. ``"control:control_vz_max"``:
+        ``"700"``)."""
+        self.record = record
+        self.received: list[tuple[float, AtCommand]] = []
+        self._pending_ids: tuple[str, str, str] | None = None
         self._at: DatagramChannel | None = None
         self._nav: DatagramChannel | None = None
         self._client: Addr | None = None
@@ -169,6 +216,8 @@ class ArdroneEndpoint:
                 self._last_command_s = now
             for command in commands:
                 self.stats.commands += 1
+                if self.record:
+                    self.received.append((now, command))
                 self._handle(command)
 
     def _handle(self, command: AtCommand) -> None:
@@ -177,17 +226,47 @@ class ArdroneEndpoint:
                 self._on_ref(command)
             case AtPcmd() | AtPcmdMag():
                 self.peer.receive_pcmd(command.command)
+            case AtConfigIds():
+                self._pending_ids = (command.session_id, command.user_id,
+                                     command.application_id)
             case AtConfig(key=key, value=value):
-                self.stats.config[key] = value
-                if key == NAVDATA_DEMO_KEY:
-                    self.navdata_demo = value.upper() == "TRUE"
-                self.ack_pending = True
+                self._on_config(key, value)
             case AtCtrl(mode=mode) if mode == CTRL_MODE_ACK:
                 self.ack_pending = False
             case AtComwdg():
                 self.watchdog = False
             case _:
                 self.stats.ignored += 1
+
+    def _on_config(self, key: str, value: str) -> None:
+        """One CONFIG, with the multi-configuration rule of the module docstring."""
+        ids, self._pending_ids = self._pending_ids, None
+        self.ack_pending = True   # read, whether applied or not
+        if key in _ID_KEYS:
+            if ids is None:
+                self.stats.config_ignored.append(key)
+                return
+            current = list(self.config_ids)
+            current[_ID_KEYS.index(key)] = value
+            self.config_ids = (current[0], current[1], current[2])
+        elif key in MULTICONFIG_KEYS and ids != self.config_ids:
+            self.stats.config_ignored.append(key)
+            return
+        if key in _LIMITS:
+            name, to_si = _LIMITS[key]
+            try:
+                limit = float(value) * to_si
+            except ValueError:
+                limit = float("nan")
+            if not limit > 0.0 or limit == float("inf"):
+                self.stats.config_ignored.append(key)   # not a value the drone could take
+                return
+            self.peer.catch_up()   # the physics so far ran with the old limit
+            self.peer.sim.vehicle.configure(**{name: limit})
+            self.limits[key] = value
+        elif key == NAVDATA_DEMO_KEY:
+            self.navdata_demo = value.upper() == "TRUE"
+        self.stats.config[key] = value
 
     def _on_ref(self, ref: AtRef) -> None:
         rising = ref.emergency and not self._ref_bit8

@@ -9,9 +9,13 @@ Per substep (semi-implicit Euler, >= 1 kHz)::
     a_xy_w = R(yaw) g (tan(pitch_fwd), tan(roll_left)) - drag (v_xy_w - wind_xy_w)
     vz' = (u_gaz vz_max - vz) / tau_vz        r' = (u_yaw_ccw r_max - r) / tau_r      yaw' = r
 
-Commands act ``command_delay_s`` after they are received. All-zero with the hover flag (PCMD
-flag 0) is the onboard optical-flow hover: ``tilt_ref = -atan(v_est_b / (g t_brake))`` with a
-biased, noisy velocity estimate. After ``link_timeout_s`` without a command the drone hovers.
+The drone's configurable limits (``tilt_max_rad``, ``vz_max_mps``, ``yaw_rate_max_radps``,
+``altitude_max_m``: control:euler_angle_max, control_vz_max, control_yaw, altitude_max) start
+at the factory values of ``params`` and change with :meth:`configure`, as an AT*CONFIG changes
+them on the drone. Commands act ``command_delay_s`` after they are received. All-zero with the
+hover flag (PCMD flag 0) is the onboard optical-flow hover:
+``tilt_ref = -atan(v_est_b / (g t_brake))`` with a biased, noisy velocity estimate. After
+``link_timeout_s`` without a command the drone hovers.
 """
 
 from __future__ import annotations
@@ -47,6 +51,24 @@ class ArdroneVehicle(VehicleModel):
         self._next_bias_s = 0.0
         self._hover_noise = (0.0, 0.0)
         self.commands_received = 0
+        self.tilt_max_rad = params.tilt_max_rad
+        self.vz_max_mps = params.vz_max_mps
+        self.yaw_rate_max_radps = params.yaw_rate_max_radps
+        self.altitude_max_m = params.altitude_max_m
+
+    def configure(self, *, tilt_max_rad: float | None = None, vz_max_mps: float | None = None,
+                  yaw_rate_max_radps: float | None = None,
+                  altitude_max_m: float | None = None) -> None:
+        """Set the limits a configuration changed (None: unchanged); PCMD fractions scale with
+        them from the next substep on."""
+        if tilt_max_rad is not None:
+            self.tilt_max_rad = tilt_max_rad
+        if vz_max_mps is not None:
+            self.vz_max_mps = vz_max_mps
+        if yaw_rate_max_radps is not None:
+            self.yaw_rate_max_radps = yaw_rate_max_radps
+        if altitude_max_m is not None:
+            self.altitude_max_m = altitude_max_m
 
     # -- inputs (AR.Drone semantics) -------------------------------------------------------
     def receive_pcmd(self, t_s: float, cmd: TiltCommand) -> None:
@@ -124,7 +146,7 @@ class ArdroneVehicle(VehicleModel):
         if mode is DroneMode.TAKING_OFF:
             # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
             onboard, r_ref = True, 0.0
-            vz_ref = min(p.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z_w_m)))
+            vz_ref = min(self.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z_w_m)))
             if self.z_w_m >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
                 self.mode = DroneMode.HOVERING
         elif mode is DroneMode.LANDING:
@@ -134,20 +156,20 @@ class ArdroneVehicle(VehicleModel):
             self.mode = DroneMode.HOVERING
         else:
             onboard = False
-            vz_ref = cmd.gaz_cmd_norm * p.vz_max_mps
-            r_ref = -cmd.yaw_cmd_norm * p.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
+            vz_ref = cmd.gaz_cmd_norm * self.vz_max_mps
+            r_ref = -cmd.yaw_cmd_norm * self.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
             self.mode = DroneMode.FLYING
         if onboard:
             vbx, vby = self.v_body()
             ex = vbx + self._hover_bias[0] + self._hover_noise[0]
             ey = vby + self._hover_bias[1] + self._hover_noise[1]
             k = G_MPS2 * p.hover_brake_s
-            fwd_ref = _clamp(-math.atan(ex / k), p.tilt_max_rad)
-            left_ref = _clamp(-math.atan(ey / k), p.tilt_max_rad)
+            fwd_ref = _clamp(-math.atan(ex / k), self.tilt_max_rad)
+            left_ref = _clamp(-math.atan(ey / k), self.tilt_max_rad)
         else:
-            fwd_ref = -cmd.pitch_cmd_norm * p.tilt_max_rad
-            left_ref = -cmd.roll_cmd_norm * p.tilt_max_rad
-        if self.z_w_m >= p.altitude_max_m and vz_ref > 0.0:
+            fwd_ref = -cmd.pitch_cmd_norm * self.tilt_max_rad
+            left_ref = -cmd.roll_cmd_norm * self.tilt_max_rad
+        if self.z_w_m >= self.altitude_max_m and vz_ref > 0.0:
             vz_ref = 0.0
         self.pitch_fwd_rad += (fwd_ref - self.pitch_fwd_rad) * dt / p.tau_tilt_s
         self.roll_left_rad += (left_ref - self.roll_left_rad) * dt / p.tau_tilt_s

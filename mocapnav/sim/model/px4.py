@@ -42,6 +42,7 @@ return a :class:`CommandReply`.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -98,6 +99,10 @@ class Px4Params(Checked):
     disarm_preflight_s: float = num(10.0, gt=0)      # COM_DISARM_PRFLT
     require_mocap_to_arm: bool = True
     mocap_timeout_s: float = num(0.5, gt=0)          # EKF2 drops external vision after this
+    position_loss_failsafe: bool = False             # in the air without a fused position:
+    # descend (PX4's failsafe without a local position). Off in the bare model so a test can
+    # fly it without feeding it poses; the MAVLink endpoint turns it on.
+    yaw_gain_per_s: float = num(2.0, gt=0)           # MC_YAW_P: yaw error -> yaw rate
     battery_drain_pct_per_s: float = num(0.083333, ge=0)   # about 20 minutes of flight
     substep_s: float = num(0.001, gt=0)
 
@@ -117,6 +122,7 @@ class Px4Nav(enum.Enum):
     """The PX4 flight mode the heartbeat reports, as (main mode, sub mode)."""
 
     LOITER = (4, 3)     # AUTO.LOITER, "Hold"
+    POSCTL = (3, 0)     # Position: with centred sticks (none here) it holds, like Hold
     TAKEOFF = (4, 2)    # AUTO.TAKEOFF
     LAND = (4, 6)       # AUTO.LAND
     OFFBOARD = (6, 0)
@@ -145,6 +151,7 @@ class Verdict(enum.Enum):
     ACCEPTED = "accepted"
     TEMPORARILY_REJECTED = "temporarily_rejected"   # may succeed later (asked too early)
     DENIED = "denied"                               # not in this state
+    FAILED = "failed"                               # tried and failed (ArduPilot's pre-arm)
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,6 +179,15 @@ def _clamp(v: float, lo: float, hi: float) -> float:
     return max(lo, min(v, hi))
 
 
+class Severity(enum.IntEnum):
+    """How loud a notice is, numbered as MAVLink's MAV_SEVERITY (the endpoint's STATUSTEXT)."""
+
+    CRITICAL = 2
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
 class Px4Vehicle(VehicleModel):
     """One simulated PX4 multicopter. Command it with the methods below, advance it with
     :meth:`step_to`."""
@@ -186,7 +202,12 @@ class Px4Vehicle(VehicleModel):
         self.crashed = False
         self.arming_refusal: str | None = None   # set it to make arming fail with this reason
         self.failsafes = 0                       # offboard-loss failsafes triggered
+        self.position_failsafes = 0              # position-loss failsafes triggered
         self.setpoints_received = 0
+        self.notices: list[tuple[float, Severity, str]] = []
+        """What the autopilot prints (PX4's mavlink_log / STATUSTEXT): the endpoint drains it."""
+        self._sp_p_w: _Vec3 | None = None        # position target (offboard), world ENU m
+        self._sp_yaw = math.nan                  # yaw target, rad (NaN: none)
         self._d_xy = (0.0, 0.0)
         self._hold_p: _Vec3 = (self.x_w_m, self.y_w_m, self.z_w_m)
         self._takeoff_alt_m = self.p.takeoff_altitude_m
@@ -241,10 +262,12 @@ class Px4Vehicle(VehicleModel):
 
     # -- inputs ---------------------------------------------------------------------------
     def receive_velocity(self, t_s: float, *, v_w_mps: _Vec3 | None = None,
-                         v_b_mps: _Vec3 | None = None, yaw_rate_radps: float = 0.0) -> None:
+                         v_b_mps: _Vec3 | None = None, yaw_rate_radps: float = 0.0,
+                         yaw_w_rad: float = math.nan) -> None:
         """A velocity setpoint: world ENU (LOCAL_NED) or body FLU relative to the heading
         (BODY_NED; turned into the world frame now, as PX4 does on receipt), m/s; yaw rate
-        rad/s about z up. Non-finite values are ignored (PX4 treats NaN as "not set")."""
+        rad/s about z up, or a yaw to turn to (``yaw_w_rad``, world, rad; it wins over the
+        rate). Non-finite values are ignored (PX4 treats NaN as "not set")."""
         if v_w_mps is None and v_b_mps is None:
             return
         if v_b_mps is not None:
@@ -253,18 +276,50 @@ class Px4Vehicle(VehicleModel):
         else:
             assert v_w_mps is not None
             v = (float(v_w_mps[0]), float(v_w_mps[1]), float(v_w_mps[2]))
-        if not all(math.isfinite(c) for c in v) or not math.isfinite(yaw_rate_radps):
+        if not all(math.isfinite(c) for c in v):
             return
+        rate = float(yaw_rate_radps) if math.isfinite(yaw_rate_radps) else 0.0
+        self._take_setpoint(t_s, None, v, float(yaw_w_rad), rate)
+
+    def receive_position(self, t_s: float, p_w_m: _Vec3, *, v_ff_w_mps: _Vec3 | None = None,
+                         yaw_w_rad: float = math.nan, yaw_rate_radps: float = 0.0) -> None:
+        """A position setpoint (world ENU, m), with an optional velocity feed-forward (m/s)
+        and a yaw (rad) or yaw rate (rad/s) target: flown by a P loop with the speed limits."""
+        p = tuple(float(c) for c in p_w_m)
+        v = (0.0, 0.0, 0.0) if v_ff_w_mps is None else tuple(float(c) for c in v_ff_w_mps)
+        if not all(math.isfinite(c) for c in (*p, *v)):
+            return
+        rate = float(yaw_rate_radps) if math.isfinite(yaw_rate_radps) else 0.0
+        self._take_setpoint(t_s, p, v, float(yaw_w_rad), rate)  # type: ignore[arg-type]
+
+    def _take_setpoint(self, t_s: float, p: _Vec3 | None, v: _Vec3, yaw: float,
+                       rate: float) -> None:
         if t_s - self._last_sp_s > 1.0 / SETPOINT_MIN_RATE_HZ:
             self._stream_since_s = t_s
         self._last_sp_s = t_s
+        self._sp_p_w = p
         self._sp_v_w = v
-        self._sp_r = float(yaw_rate_radps)
+        self._sp_yaw = yaw
+        self._sp_r = rate
         self.setpoints_received += 1
 
+    def set_params(self, **changes: object) -> None:
+        """Change parameters in flight (a PARAM_SET): validated like the constructor's."""
+        self.p = dataclasses.replace(self.p, **changes)  # type: ignore[arg-type]
+
+    def position_valid(self, t_s: float) -> bool:
+        """Whether the estimator has a position: external vision fused recently."""
+        return t_s - self._last_mocap_s <= self.p.mocap_timeout_s
+
+    def notice(self, t_s: float, severity: Severity, text: str) -> None:
+        self.notices.append((t_s, severity, text))
+        del self.notices[:-64]          # bounded: nobody may be listening
+
     def receive_mocap(self, t_s: float) -> None:
-        """A mocap pose arrived (the position estimate the arming check wants)."""
+        """An external position was fused (the position estimate the arming check wants)."""
         self._last_mocap_s = t_s
+
+    receive_vision = receive_mocap
 
     def arm(self, t_s: float) -> CommandReply:
         if self.armed:
@@ -272,9 +327,12 @@ class Px4Vehicle(VehicleModel):
         if self.state is Px4State.FALLING:
             return _denied("falling")
         if self.arming_refusal:
+            self.notice(t_s, Severity.CRITICAL, f"Arming denied: {self.arming_refusal}")
             return _denied(self.arming_refusal)
-        if self.p.require_mocap_to_arm and t_s - self._last_mocap_s > self.p.mocap_timeout_s:
-            return _later("no position estimate (no mocap pose)")
+        if self.p.require_mocap_to_arm and not self.position_valid(t_s):
+            self.notice(t_s, Severity.CRITICAL, "Arming denied: no external vision position")
+            return _later("no position estimate (no external vision fused)")
+        self.notice(t_s, Severity.INFO, "Armed by external command")
         self.crashed = False
         self._ground_since_s = t_s
         self._flown = not self.on_ground
@@ -297,19 +355,22 @@ class Px4Vehicle(VehicleModel):
             return _later("not armed")
         age = self.stream_age_s(t_s)
         if age < self.p.offboard_warmup_s:
+            self.notice(t_s, Severity.CRITICAL, "Switching to Offboard is currently not available")
             return _later(f"offboard setpoints for {age:.2f} s, need {self.p.offboard_warmup_s:g}"
                           f" s at > {SETPOINT_MIN_RATE_HZ:g} Hz")
         self.state = Px4State.OFFBOARD
         self.nav = Px4Nav.OFFBOARD
         return _OK
 
-    def hold(self, t_s: float) -> CommandReply:
+    def hold(self, t_s: float, nav: Px4Nav = Px4Nav.LOITER) -> CommandReply:
+        """AUTO.LOITER (Hold), or POSCTL with ``nav``: both hold the position here."""
         if self.state is Px4State.FALLING:
             return _denied("falling")
+        if self.armed and not self.position_valid(t_s) and self.p.position_loss_failsafe:
+            return _denied("no local position estimate")
         if self.armed:
             self._enter_hold()
-        else:
-            self.nav = Px4Nav.LOITER
+        self.nav = nav
         return _OK
 
     def takeoff(self, t_s: float, altitude_m: float | None = None) -> CommandReply:
@@ -361,13 +422,29 @@ class Px4Vehicle(VehicleModel):
         return (_clamp(k * (hx - self.x_w_m), -lim, lim), _clamp(k * (hy - self.y_w_m), -lim, lim),
                 _clamp(k * (hz - self.z_w_m), -lim, lim))
 
+    def _offboard_reference(self) -> tuple[_Vec3, float]:
+        """The setpoint's velocity (world, m/s) and yaw rate (rad/s): a position target
+        through the P loop plus its feed-forward; a yaw target through the yaw P loop."""
+        p = self.p
+        vx, vy, vz = self._sp_v_w
+        if self._sp_p_w is not None:
+            k = p.pos_gain_per_s
+            tx, ty, tz = self._sp_p_w
+            vx += k * (tx - self.x_w_m)
+            vy += k * (ty - self.y_w_m)
+            vz += k * (tz - self.z_w_m)
+        if math.isfinite(self._sp_yaw):
+            r = p.yaw_gain_per_s * wrap_to_pi(self._sp_yaw - self.yaw_w_rad)
+        else:
+            r = self._sp_r
+        return (vx, vy, vz), _clamp(r, -p.yaw_rate_max_radps, p.yaw_rate_max_radps)
+
     def _reference(self) -> tuple[_Vec3, float]:
         """Velocity reference (world, m/s) and yaw-rate reference (rad/s) of this state."""
         p = self.p
         st = self.state
         if st is Px4State.OFFBOARD:
-            vx, vy, vz = self._sp_v_w
-            r = _clamp(self._sp_r, -p.yaw_rate_max_radps, p.yaw_rate_max_radps)
+            (vx, vy, vz), r = self._offboard_reference()
         elif st is Px4State.TAKING_OFF:
             vx, vy, _ = self._hold_velocity()
             vz = _clamp(p.pos_gain_per_s * (self._takeoff_alt_m - self.z_w_m),
@@ -394,13 +471,11 @@ class Px4Vehicle(VehicleModel):
             self._pin_to_ground()
             return
         if st is Px4State.OFFBOARD and t - self._last_sp_s > p.offboard_loss_s:
-            self.failsafes += 1
-            if p.offboard_loss_lands and not self.on_ground:
-                self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
-                self.state = Px4State.LANDING
-                self.nav = Px4Nav.LAND
-            else:
-                self._enter_hold()
+            self._offboard_lost(t)
+            st = self.state
+        if (p.position_loss_failsafe and not self.on_ground and st is not Px4State.LANDING
+                and not self.position_valid(t)):
+            self._position_lost(t)
             st = self.state
         if st is Px4State.TAKING_OFF and self.z_w_m >= self._takeoff_alt_m - _TAKEOFF_DONE_M:
             self._enter_hold()
@@ -439,6 +514,26 @@ class Px4Vehicle(VehicleModel):
         self.yaw_w_rad = wrap_to_pi(self.yaw_w_rad + self.yaw_rate_radps * dt)
         if self.z_w_m <= 0.0:
             self._touch_down(t)
+
+    def _offboard_lost(self, t_s: float) -> None:
+        self.failsafes += 1
+        if self.p.offboard_loss_lands and not self.on_ground:
+            self.notice(t_s, Severity.WARNING, "Failsafe: no offboard, landing")
+            self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
+            self.state = Px4State.LANDING
+            self.nav = Px4Nav.LAND
+        else:
+            self.notice(t_s, Severity.WARNING, "Failsafe: no offboard, holding")
+            self._enter_hold()
+
+    def _position_lost(self, t_s: float) -> None:
+        """PX4 without a local position in the air: the failsafe descends (Land mode without
+        position control; here: landing with the horizontal velocity braked to zero)."""
+        self.position_failsafes += 1
+        self.notice(t_s, Severity.CRITICAL, "Failsafe: no local position, descending")
+        self.state = Px4State.LANDING
+        self.nav = Px4Nav.LAND
+        self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
 
     def _touch_down(self, t_s: float) -> None:
         self._pin_to_ground()
