@@ -58,15 +58,36 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--log", type=Path, help="flight log (MCAP); default logs/MISSION-TIME.mcap")
     fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
 
-    sim = sub.add_parser("sim", help="run the simulator alone, as a peer on the standard ports")
-    sim.add_argument("--mission", type=Path, help="start pose, obstacles, occlusions, wind")
+    sim = sub.add_parser(
+        "sim", help="run the simulator alone, as a peer on the standard ports",
+        description="Serve the simulated mocap and vehicle on their standard ports (NatNet 1510, "
+                    "VRPN 3883, AR.Drone 5556/5554, MAVLink 14580; a MAVLink vehicle also "
+                    "streams to 14540 and 14550 as PX4 SITL does), for a mocapnav fly in "
+                    "another terminal or a ground station. It prints the fly command that "
+                    "flies it. Ctrl-C stops it.")
+    sim.add_argument("--mission", type=Path,
+                     help="the mission whose start pose, obstacles, occlusions and wind to "
+                          "simulate (default: a hover at the origin)")
     sim.add_argument("--mocap", choices=simulated("mocap"), default="natnet",
                      help="the mocap protocol to serve (default: natnet)")
     sim.add_argument("--link", choices=simulated("link"), default="ardrone",
-                     help="the vehicle to simulate: ardrone (AT/navdata) or mavlink (PX4-like)")
-    sim.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
-    sim.add_argument("--seed", type=int)
-    sim.add_argument("--config", type=Path)
+                     help="the vehicle to simulate: ardrone (AT/navdata) or mavlink (a PX4 or "
+                          "ArduCopter autopilot, see --flavour)")
+    sim.add_argument("--flavour", choices=("px4", "ardupilot"),
+                     help="with --link mavlink: the autopilot to simulate (default: "
+                          "link.mavlink.flavour of the config, px4)")
+    sim.add_argument("--vision", action="store_true",
+                     help="with --link mavlink: the autopilot fuses its own true position as "
+                          "external vision (a mocap bridge built in), so MAVSDK or QGroundControl "
+                          "alone can arm and fly it, as PX4 SITL flies on its simulated GPS")
+    sim.add_argument("--host", default="127.0.0.1",
+                     help="address to bind (default: 127.0.0.1, loopback only)")
+    sim.add_argument("--seed", type=int,
+                     help="random seed of the noise, wind and occlusions (default: the "
+                          "mission's seed, else sim.seed of the config)")
+    sim.add_argument("--config", type=Path,
+                     help="a config file overriding configs/default.yaml (the sim: section "
+                          "sets the vehicle, mocap and wind models)")
 
     lis = sub.add_parser("listen", help="print the rigid-body poses a mocap system streams")
     lis.add_argument("--mocap", required=True, metavar="URL",
@@ -75,7 +96,7 @@ def _parser() -> argparse.ArgumentParser:
                                       "needs names)")
     lis.add_argument("--json", action="store_true", help="one JSON object per line")
     lis.add_argument("--count", type=int, help="stop after this many frames")
-    lis.add_argument("--config", type=Path)
+    lis.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
 
     rep = sub.add_parser("replay", help="replay a flight log's inputs and compare the commands")
     rep.add_argument("log", type=Path)
@@ -97,19 +118,20 @@ def _parser() -> argparse.ArgumentParser:
     joy.add_argument("--show", action="store_true",
                      help="print each event and what it maps to (the default)")
     joy.add_argument("--count", type=int, help="stop after this many events")
-    joy.add_argument("--config", type=Path)
+    joy.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
 
     chk = sub.add_parser("check", help="validate a mission and config without flying")
     chk.add_argument("mission", type=Path)
-    chk.add_argument("--config", type=Path)
+    chk.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
 
     exp = sub.add_parser("experiments", help="fly the thesis's experiments and report")
     exp.add_argument("--out", type=Path, default=Path("report"), help="output directory")
     exp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
-    exp.add_argument("--seed", type=int, default=0)
+    exp.add_argument("--seed", type=int, default=0,
+                     help="simulator seed of every experiment (default: 0)")
     exp.add_argument("--missions", type=Path, default=Path("missions/thesis"),
                      help="directory of the experiment missions")
-    exp.add_argument("--config", type=Path)
+    exp.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
     exp.add_argument("--no-log", action="store_true", help="no flight logs (OUT/logs/*.mcap)")
     return p
 
@@ -202,6 +224,12 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
+    if args.flavour is not None:
+        if args.link != "mavlink":
+            raise ConfigError(f"--flavour: only with --link mavlink, not --link {args.link}")
+        cfg = configured(parse(f"mavlink?flavour={args.flavour}", "link"), cfg)
+    if args.vision and args.link != "mavlink":
+        raise ConfigError(f"--vision: only with --link mavlink, not --link {args.link}")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
                else Mission.hover(name="sim"))
     seed = mission.seed_for(cfg, args.seed)
@@ -213,11 +241,13 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             ports = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
             print(f"mocapnav sim: {name} on {peer.host} ({ports})", flush=True)
         urls = {name: PROTOCOLS[name].url(peer) for name, peer in peers.items()}
+        if args.link == "mavlink" and cfg.link.mavlink.flavour != "px4":
+            urls["mavlink"] += f"?flavour={cfg.link.mavlink.flavour}"
         print(f"mocapnav sim: fly with: mocapnav fly {args.mission or 'MISSION'} "
               f"--mocap {urls[args.mocap]} --link {urls[args.link]}", flush=True)
 
     asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
-                                on_ready=ready))
+                                on_ready=ready, vision=args.vision))
     return 0
 
 

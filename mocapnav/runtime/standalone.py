@@ -15,26 +15,48 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import Network, SocketNetwork
 from mocapnav.config import Config
 from mocapnav.core.types import MocapFrame
+from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 from mocapnav.runtime.protocols import Choice, Peer
 from mocapnav.runtime.session import build_source, standard_ports, start_simulator
+from mocapnav.sim.model.px4 import Px4Vehicle
+from mocapnav.sim.peer import SimPeer
 
 
 async def serve_simulator(cfg: Config, mission: Mission, seed: int, mocap_kind: str,
                           link_kind: str, host: str, net: Network | None = None,
                           ports: dict[str, dict[str, int]] | None = None,
-                          on_ready: Callable[[dict[str, Peer]], None] | None = None) -> None:
+                          on_ready: Callable[[dict[str, Peer]], None] | None = None,
+                          vision: bool = False) -> None:
     """Run the simulator as a peer until cancelled, on ``ports`` (per protocol and port
     name; default: the standard ones, NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink
-    14580). ``on_ready`` gets the peers it serves, by protocol."""
+    14580). ``on_ready`` gets the peers it serves, by protocol. ``vision``: a MAVLink vehicle
+    fuses its own true position as external vision at 30 Hz (the lab's mocap bridge built in,
+    so a ground station alone can fly it, as PX4 SITL flies on its simulated GPS)."""
     clock = Clock()
     setup = await start_simulator(cfg, mission, seed, clock, net or SocketNetwork(), mocap_kind,
                                   link_kind, host, standard_ports() if ports is None else ports)
+    if vision:
+        vehicle = setup.sim.vehicle
+        if not hasattr(vehicle, "receive_vision"):
+            raise ConfigError(f"--vision: the {link_kind} vehicle takes no external vision")
+        setup.tasks["sim-vision"] = lambda: _vision_bridge(setup.peer, vehicle, clock)
     if on_ready is not None:
         on_ready(setup.peers)
     async with asyncio.TaskGroup() as tg:
         for name, factory in setup.tasks.items():
             tg.create_task(factory(), name=name)  # type: ignore[arg-type]
+
+
+VISION_BRIDGE_HZ = 30.0
+
+
+async def _vision_bridge(peer: SimPeer, vehicle: Px4Vehicle, clock: Clock) -> None:
+    """Tell the simulated autopilot, at VISION_BRIDGE_HZ, that external vision arrived."""
+    while True:
+        peer.catch_up()
+        vehicle.receive_vision(peer.sim.t_s)
+        await asyncio.sleep(1.0 / VISION_BRIDGE_HZ)
 
 
 def _pose_line(frame: MocapFrame, as_json: bool) -> list[str]:

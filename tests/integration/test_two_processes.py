@@ -150,3 +150,28 @@ def test_listen_says_so_when_nothing_answers() -> None:
     finally:
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=10)
+
+
+def _docs_mavsdk_script() -> str:
+    """The MAVSDK script of docs/lab.md, on loopback (the docs bind 0.0.0.0, as for SITL)."""
+    text = (ROOT / "docs" / "lab.md").read_text(encoding="utf-8")
+    start = text.index("```python", text.index("mocapnav sim --link mavlink --vision"))
+    body = text[start + len("```python"):text.index("```", start + 9)]
+    assert "udpin://0.0.0.0:14540" in body
+    return body.replace("udpin://0.0.0.0:14540", "udpin://127.0.0.1:14540")
+
+
+def test_the_docs_mavsdk_script_flies_mocapnav_sim(tmp_path: Path) -> None:
+    pytest.importorskip("mavsdk.asyncio")
+    script = tmp_path / "mavsdk_takeoff.py"
+    script.write_text(_docs_mavsdk_script(), encoding="utf-8")
+    sim = _start_sim(_mission(tmp_path), "natnet", "mavlink", "--vision")
+    try:
+        out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                             timeout=60, cwd=tmp_path)
+    finally:
+        _stop(sim)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    (down,) = [float(x.split()[1]) for x in lines if x.startswith("down_m ")]
+    assert -1.2 < down < -0.8 and "landed and disarmed" in lines
