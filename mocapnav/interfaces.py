@@ -47,6 +47,16 @@ class VehicleStatus:
     t_v_b_s: float | None = None                          # when it was measured (daemon clock)
 
 
+@dataclass(frozen=True, slots=True)
+class LinkEvent:
+    """Something a link did or was told, for its event log (``kind``: connected, request,
+    state, stream, ack, warning, error; the AR.Drone link reports warnings)."""
+
+    t_s: float
+    kind: str
+    detail: str = ""
+
+
 @dataclass
 class LinkStats:
     sent: int = 0

@@ -76,7 +76,7 @@ from mocapnav.codecs.ardrone import (
 from mocapnav.core.tilt import TiltParams, ardrone_inputs
 from mocapnav.core.types import DroneMode, LinkCommand
 from mocapnav.errors import LinkError
-from mocapnav.interfaces import DroneLink, LinkStats, VehicleStatus
+from mocapnav.interfaces import DroneLink, LinkEvent, LinkStats, VehicleStatus
 
 _log = logging.getLogger(__name__)
 
@@ -117,15 +117,6 @@ class LinkPhase(enum.Enum):
     ACKNOWLEDGING = "acknowledging"
     LIMITS = "limits"
     STREAMING = "streaming"
-
-
-@dataclass(frozen=True, slots=True)
-class LinkEvent:
-    """Something the link did or was told (``kind``: warning); as the MAVLink link's."""
-
-    t_s: float
-    kind: str
-    detail: str = ""
 
 
 @dataclass

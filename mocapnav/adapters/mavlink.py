@@ -64,7 +64,7 @@ from mocapnav.codecs.mavlink.session import (  # noqa: F401 - re-exported: the l
 )
 from mocapnav.core.types import BodyPose, LinkCommand
 from mocapnav.errors import LinkError
-from mocapnav.interfaces import DroneLink, LinkStats, VehicleStatus
+from mocapnav.interfaces import DroneLink, LinkEvent, LinkStats, VehicleStatus
 
 _log = logging.getLogger(__name__)
 
@@ -76,16 +76,6 @@ COMMAND_POLL_S = 0.05
 
 LinkState = SessionState
 """Where the link is in its command sequences (the session's state)."""
-
-
-@dataclass(frozen=True, slots=True)
-class LinkEvent:
-    """Something the link did or was told (``kind``: connected, request, state, stream, ack,
-    warning, error)."""
-
-    t_s: float
-    kind: str
-    detail: str = ""
 
 
 @dataclass

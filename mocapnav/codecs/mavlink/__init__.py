@@ -173,7 +173,7 @@ __all__ = [
     "yaw_ned_to_enu",
 ]
 
-# --- appended (issue 10): the simulated vehicles' messages -----------------------------------
+# --- the simulated vehicles' messages (kept apart from the list above) ------------------
 from mocapnav.codecs.mavlink.constants import (  # noqa: E402
     COPTER_MODE_LOITER,
     COPTER_MODE_RTL,

@@ -180,7 +180,7 @@ def _mode_name(flavour: AutopilotFlavour, custom_mode: int) -> str:
 
 
 
-# --- appended for the simulated vehicles (issue 10) ------------------------------------------
+# --- what the simulated vehicles need besides ----------------------------------------------
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK): a set bit = ignore.
 TYPEMASK_X_IGNORE: Final = 0x0001

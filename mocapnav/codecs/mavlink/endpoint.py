@@ -213,6 +213,16 @@ class MavlinkEndpoint:
         )
 
 
+def _feed_counting_junk(ep: MavlinkEndpoint, data: bytes) -> tuple[list, bool]:
+    """``ep.feed(data)`` and whether it dropped bytes or refused a frame doing so."""
+    before = ep.stats
+    events = ep.feed(data)
+    after = ep.stats
+    junk = (after.frames_bad > before.frames_bad or after.frames_unknown > before.frames_unknown
+            or after.bytes_dropped > before.bytes_dropped)
+    return events, junk
+
+
 class DatagramParser:
     """MAVLink over UDP, one datagram at a time (the link and the simulated vehicle use it).
 
@@ -224,14 +234,10 @@ class DatagramParser:
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
         """The messages of one datagram, and whether any of its bytes were not a valid frame."""
-        before = self._ep.stats
-        events = self._ep.feed(data)
-        after = self._ep.stats
-        junk = (after.frames_bad > before.frames_bad
-                or after.frames_unknown > before.frames_unknown
-                or after.bytes_dropped > before.bytes_dropped or self._ep.buffered_bytes > 0)
+        events, junk = _feed_counting_junk(self._ep, data)
         if self._ep.buffered_bytes > 0:
             self._ep = MavlinkEndpoint(1, 1)
+            junk = True
         return events, junk
 
 
@@ -244,10 +250,4 @@ class StreamParser:
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
         """The messages completed by ``data``, and whether any bytes were not a valid frame."""
-        before = self._ep.stats
-        events = self._ep.feed(data)
-        after = self._ep.stats
-        junk = (after.frames_bad > before.frames_bad
-                or after.frames_unknown > before.frames_unknown
-                or after.bytes_dropped > before.bytes_dropped)
-        return events, junk
+        return _feed_counting_junk(self._ep, data)

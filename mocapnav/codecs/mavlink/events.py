@@ -368,7 +368,7 @@ _DECODERS: Final = {
 
 
 
-# --- appended (issue 10): the origin, ODOMETRY, parameters, time sync, ping, status text -------
+# --- the origin, ODOMETRY, parameters, time sync, ping, status text ---------------------------
 
 
 def _known_covariance(values: object) -> tuple[float, ...] | None:

@@ -32,12 +32,14 @@ from mocapnav.codecs.mavlink.endpoint import (
     _unit_quat_xyzw,
     _vec3,
 )
+from mocapnav.codecs.mavlink.events import param_to_wire
 from mocapnav.codecs.mavlink.frames import (
     enu_to_ned,
     euler_enu_to_ned,
     euler_from_quat_wxyz,
     flu_to_frd,
     quat_enu_to_ned,
+    quat_wxyz_from_euler,
     yaw_enu_to_ned,
 )
 
@@ -275,8 +277,6 @@ SIM_CAPABILITIES: Final = (
 
 # The vehicle side's extra encoders (issue 10) need these; imported here to keep the edit
 # inside this class's part of the file.
-from mocapnav.codecs.mavlink.events import param_to_wire  # noqa: E402
-from mocapnav.codecs.mavlink.frames import quat_wxyz_from_euler  # noqa: E402
 
 
 class VehicleEndpoint(MavlinkEndpoint):
@@ -423,7 +423,7 @@ class VehicleEndpoint(MavlinkEndpoint):
             )
         )
 
-    # -- appended (issue 10): what a ground station asks a PX4 / ArduPilot vehicle for -----
+    # -- what a ground station asks a PX4 / ArduPilot vehicle for ---------------------------
     def encode_attitude_quaternion(
         self,
         t_boot_s: float,
