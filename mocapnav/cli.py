@@ -14,6 +14,7 @@ import argparse
 import asyncio
 import datetime
 import json
+import logging
 import os
 import re
 import sys
@@ -399,6 +400,10 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
+    # the links' and adapters' warnings ("no navdata from ...") reach the user as
+    # "mocapnav: ..." on stderr (a caller that set up logging keeps its own)
+    logging.basicConfig(format="mocapnav: %(message)s",
+                        level=logging.DEBUG if args.debug else logging.WARNING)
     try:
         return _run(args)
     except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary
