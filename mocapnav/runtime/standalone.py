@@ -82,10 +82,13 @@ SILENCE_NOTICE_S = 3.0   # nothing received this long: say so (then every 10 s)
 
 
 async def listen(cfg: Config, choice: Choice, bodies: list[str] | None, as_json: bool,
-                 count: int | None, out: TextIO = sys.stdout,
-                 net: Network | None = None, err: TextIO = sys.stderr) -> int:
+                 count: int | None, out: TextIO | None = None,
+                 net: Network | None = None, err: TextIO | None = None) -> int:
     """Print each rigid-body pose received, in the world frame; stop after ``count`` frames.
-    While nothing arrives, say so on ``err`` after SILENCE_NOTICE_S and every 10 s."""
+    While nothing arrives, say so on ``err`` after SILENCE_NOTICE_S and every 10 s.
+    ``out``/``err`` default to the process's stdout/stderr as they are at the call."""
+    out = sys.stdout if out is None else out
+    err = sys.stderr if err is None else err
     clock = Clock()
     names = list(bodies or [])
     if choice.device:
