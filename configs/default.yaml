@@ -18,7 +18,7 @@ estimator:                   # constant-velocity Kalman filter, one per tracked 
   # less damped. 1.0 keeps the velocity honest with mocap noise of 0.15 mm.
   accel_noise_xyz_mps2: [1.0, 1.0, 1.0]
   accel_noise_yaw_radps2: 0.5
-  meas_sigma_xyz_m: [0.01, 0.01, 0.01]   # thesis: 0.01 for all four measurements
+  meas_sigma_xyz_m: [0.003, 0.003, 0.003]   # thesis: 0.01; a mocap is better (see docs/configuration.md)
   meas_sigma_yaw_rad: 0.01
   coast_period_s: 0.03       # publish a prediction every period while the body is lost
   fuse_vehicle_velocity: true      # while the pose is lost, fuse the vehicle's own velocity
@@ -63,7 +63,7 @@ plausibility:                # what the mocap and the vehicle may report (else d
 
 link:                        # the link to the drone; the --link URL picks the protocol
   ardrone:
-    command_rate_hz: 100.0     # AT REF/PCMD rate from the latest control output (SDK: ~30 Hz; see docs/lab.md)
+    command_rate_hz: 30.0      # AT REF/PCMD rate from the latest control output (SDK: ~30 Hz; see docs/lab.md)
     send_control_limits: true  # CONFIG control:* from velocity_loop at start-up, acknowledged
     no_navdata_warn_s: 2.0     # no navdata this long: say so (is the drone's Wi-Fi joined?)
   mavlink:

@@ -86,7 +86,7 @@ class EstimatorConfig(Checked):
     accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), ge=SIGMA_MIN,
                                                             le=ACCEL_MAX_MPS2)
     accel_noise_yaw_radps2: float = num(0.5, ge=SIGMA_MIN, le=ACCEL_MAX_MPS2)
-    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), ge=SIGMA_MIN,
+    meas_sigma_xyz_m: tuple[float, float, float] = num((0.003, 0.003, 0.003), ge=SIGMA_MIN,
                                                        le=LENGTH_MAX_M)
     meas_sigma_yaw_rad: float = num(0.01, ge=SIGMA_MIN, le=math.pi)
     coast_period_s: float = num(0.03, ge=PERIOD_MIN_S, le=DAY_S)
@@ -127,7 +127,7 @@ class ArdroneLinkConfig(Checked):
     ~30 Hz), the ``control:*`` limits sent at start-up (from ``velocity_loop``), and how long
     without navdata before the user is told."""
 
-    command_rate_hz: float = num(100.0, ge=10, le=100)
+    command_rate_hz: float = num(30.0, ge=10, le=100)
     send_control_limits: bool = True
     no_navdata_warn_s: float = num(2.0, gt=0, le=60)
 
