@@ -22,6 +22,7 @@ import traceback
 from pathlib import Path
 
 from mocapnav import __version__
+from mocapnav.aio.tasks import leaves as task_leaves
 from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.mission import Mission, load_mission
@@ -365,16 +366,9 @@ def _run(args: argparse.Namespace) -> int:
     return _cmd_fly(args)
 
 
-def _leaves(exc: BaseException) -> list[BaseException]:
-    """The exceptions inside (nested) exception groups, in order."""
-    if isinstance(exc, BaseExceptionGroup):
-        return [leaf for e in exc.exceptions for leaf in _leaves(e)]
-    return [exc]
-
-
 def _error(exc: BaseException, debug: bool) -> int:
     """The one line and exit code for ``exc`` (the first meaningful cause of a group)."""
-    leaves = _leaves(exc)
+    leaves = task_leaves(exc)
     leaf = next((e for e in leaves if isinstance(e, ConfigError)),
                 next((e for e in leaves if isinstance(e, (MocapnavError, OSError))), leaves[0]))
     if isinstance(leaf, KeyboardInterrupt):

@@ -32,8 +32,8 @@ ALLOWED: dict[str, set[str]] = {
     "analysis": {"runtime", "sim", "sim.model", "flightlog", "config", "mission", "core",
                  "errors"},
     "ui": {"runtime", "mission", "core"},
-    "cli": {"version", "runtime", "analysis", "flightlog", "ui", "config", "mission", "schema",
-            "core", "errors", "operator"},
+    "cli": {"version", "runtime", "analysis", "flightlog", "ui", "aio", "config", "mission",
+            "schema", "core", "errors", "operator"},
     "__main__": {"cli"},
     "version": set(),
 }

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
+from mocapnav.aio.tasks import first_leaf
 from mocapnav.codecs.ardrone import (
     ALTITUDE_MAX_KEY,
     APPLICATION_ID_KEY,
@@ -253,12 +254,9 @@ class ArdroneLink(DroneLink):
                 tg.create_task(self._output_loop(commands), name="ardrone-at")
         except ExceptionGroup as group:
             # a LinkError of a child task is the link's own failure: raise it as itself
-            failed = group.subgroup(LinkError)
-            if failed is None:
+            error = first_leaf(group, LinkError)
+            if error is None:
                 raise
-            error = failed.exceptions[0]
-            while isinstance(error, ExceptionGroup):
-                error = error.exceptions[0]
             raise error from None
         finally:
             at.close()

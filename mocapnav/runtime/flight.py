@@ -23,6 +23,7 @@ from typing import Protocol
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
@@ -399,8 +400,8 @@ class Flight:
         except (FlightEnded, asyncio.CancelledError):
             raise
         except Exception as exc:  # noqa: BLE001 - any task's failure ends the flight safely
-            if self.failure is None:
-                self.failure = TaskFailure(name, exc)
+            if self.failure is None:   # the failure itself, not the group around it
+                self.failure = TaskFailure(name, first_leaf(exc, Exception) or exc)
             self.supervisor.events.append(Event(self.clock.now_s(), EventKind.WARNING,
                                                 str(self.failure)))
             self.supervisor.request_abort(ExitReason.TASK_FAILED)
