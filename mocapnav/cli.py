@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import re
+import stat
 import sys
 import traceback
 from pathlib import Path
@@ -186,6 +187,9 @@ def _choices(args: argparse.Namespace):
         if c.serial is not None and not os.path.exists(c.serial):
             raise ConfigError(f"--{c.row.role}: {c.serial}: no such serial device (is the "
                               f"flight controller plugged in?)")
+        if c.serial is not None and not stat.S_ISCHR(os.stat(c.serial).st_mode):
+            raise ConfigError(f"--{c.row.role}: {c.serial} is not a serial device (expected "
+                              f"e.g. /dev/ttyACM0 or /dev/ttyUSB0)")
     return mocap, link
 
 

@@ -237,6 +237,8 @@ def _mavlink_query(query: str, url: str) -> tuple[tuple[str, str], ...]:
         if value not in MAVLINK_FLAVOURS:
             raise ConfigError(f"--link: {url!r}: flavour must be px4 or ardupilot, got "
                               f"{value!r}")
+        if opts:
+            raise ConfigError(f"--link: {url!r}: the flavour is given twice")
         opts.append(("flavour", value))
     return tuple(opts)
 

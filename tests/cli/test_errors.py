@@ -44,6 +44,8 @@ def _short(tmp_path: Path) -> str:
     (["--link", "mavlink://serial:/dev/mocapnav-no-such-tty"], "no such serial device"),
     (["--link", "mavlink://udp:127.0.0.1:14550"], "udp: is ambiguous"),
     (["--link", "mavlink://127.0.0.1?flavour=apm"], "flavour must be px4 or ardupilot"),
+    (["--link", "mavlink://127.0.0.1?flavour=px4&flavour=ardupilot"], "the flavour is given twice"),
+    (["--link", "mavlink://serial:/proc/version"], "/proc/version is not a serial device"),
     (["--mocap", "motive-csv:/nonexistent/take.csv", "--link", "ardrone://127.0.0.1"],
      "/nonexistent/take.csv: file not found"),
     # outputs that could not be written are refused before the flight, not after it
