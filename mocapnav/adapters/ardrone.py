@@ -74,6 +74,7 @@ from mocapnav.codecs.ardrone import (
     mode_of_control_state,
     pack_datagrams,
 )
+from mocapnav.core.schedule import next_due_s
 from mocapnav.core.tilt import TiltParams, ardrone_inputs
 from mocapnav.core.types import DroneMode, LinkCommand
 from mocapnav.errors import LinkError
@@ -490,8 +491,8 @@ class ArdroneLink(DroneLink):
         period after this one was, a late one skips ahead); any other restarts the period."""
         self._send_at((prefix or []) + self._levels())
         self.stats.cycles += 1
-        next_s = self._next_cycle_s + self.period_s if scheduled else now + self.period_s
-        self._next_cycle_s = next_s if next_s > now + _EPS_S else now + self.period_s
+        self._next_cycle_s = (next_due_s(self._next_cycle_s, self.period_s, now, _EPS_S)
+                              if scheduled else now + self.period_s)
 
     def _send_at(self, commands: list[bytes]) -> None:
         at = self._at

@@ -98,6 +98,7 @@ from mocapnav.codecs.mavlink.events import (
     is_offboard_or_guided,
 )
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
+from mocapnav.core.schedule import next_due_s
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand
 from mocapnav.errors import LinkError
 
@@ -437,9 +438,7 @@ class _Periodic:
             self.catch_up(now_s)
             return
         self.emit(now_s)
-        self.next_s += self.period_s
-        if _reached(now_s, self.next_s):
-            self.next_s = now_s + self.period_s
+        self.next_s = next_due_s(self.next_s, self.period_s, now_s, TIMER_SLACK_S)
 
     def catch_up(self, now_s: float) -> None:
         """Move an idle grid past ``now_s`` (it wakes nobody while inactive)."""

@@ -87,6 +87,7 @@ from mocapnav.codecs.mavlink import (
 )
 from mocapnav.codecs.mavlink.frames import wrap_to_pi
 from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.schedule import next_due_s
 from mocapnav.sim.model import ardupilot as apm
 from mocapnav.sim.model.px4 import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
 from mocapnav.sim.peer import SimPeer
@@ -705,9 +706,7 @@ class MavlinkVehicleEndpoint:
                 due = self._next_s.get(msg_id, now)
                 if due <= now + 1e-9:
                     self._send_message(msg_id)
-                    due += 1.0 / rate             # drift-free; a late tick skips, not bunches
-                    if due <= now:
-                        due = now + 1.0 / rate
+                    due = next_due_s(due, 1.0 / rate, now)
                     self._next_s[msg_id] = due
                 wake = min(wake, due)
             self._flush_notices()
