@@ -1,7 +1,7 @@
 """Mocap datagram in -> AR.Drone command datagram out: the daemon's latency over real sockets.
 
 A real flight, wired as ``mocapnav fly`` wires one against the built-in simulator
-(``runtime/session.py``: ``start_simulator``, ``build_source``, ``build_link``, ``Flight``;
+(``runtime/assembly.py``: ``start_simulator``, ``build_source``, ``build_link``, ``Flight``;
 the flight log off): the simulator's NatNet 3.0 endpoint and AR.Drone endpoint on
 ``SocketNetwork``, 127.0.0.1 and ephemeral ports only, and the daemon's NatNet source and
 AR.Drone link talking to them. The drone takes off and hovers at 1 m; once it is in the air,
@@ -80,7 +80,7 @@ from mocapnav.core.types import DroneMode
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.protocols import Choice
-from mocapnav.runtime.session import build_link, build_source, start_simulator
+from mocapnav.runtime.assembly import build_link, build_source, start_simulator
 
 REPO = Path(__file__).resolve().parent.parent
 MISSION = REPO / "missions" / "hover.yaml"

@@ -195,7 +195,7 @@ def _choices(args: argparse.Namespace):
 
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
-    from mocapnav.runtime.session import FlightOptions, fly
+    from mocapnav.runtime.assembly import FlightOptions, fly
     from mocapnav.ui.dashboard import Dashboard, print_summary
 
     mocap, link = _choices(args)
@@ -285,7 +285,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.config is not None:
         from mocapnav.config import Config
         from mocapnav.flightlog.reader import logged_run
-        from mocapnav.schema import Builder
+        from mocapnav.yaml_binding import Builder
 
         logged = logged_run(args.log).config
         cfg = Builder(str(args.config)).build(Config, _read_mapping(args.config), base=logged)
@@ -322,7 +322,7 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 def _cmd_joystick(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    from mocapnav.core.operator import help_lines
+    from mocapnav.core.pilot import help_lines
     from mocapnav.operator.show import show
 
     device = args.device or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)

@@ -36,13 +36,13 @@ from mocapnav.core.checked import (
 )
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
-from mocapnav.core.operator import JoystickMapping, KeyboardMapping
+from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
-from mocapnav.schema import Builder, join_path
+from mocapnav.yaml_binding import Builder, join_path
 
 MAX_DEPTH = 32
 """The deepest nesting of lists and mappings a YAML file may have (ours need 4): deeper is

@@ -30,7 +30,7 @@ from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.supervisor import OnFinish
 from mocapnav.core.types import Obstacle
 from mocapnav.errors import ConfigError
-from mocapnav.schema import Builder
+from mocapnav.yaml_binding import Builder
 
 NAV_LIST_SUFFIXES = (".txt", ".nav", ".list")
 

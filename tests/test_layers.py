@@ -18,14 +18,14 @@ ALLOWED: dict[str, set[str]] = {
     "core": {"errors"},
     "codecs": {"core", "errors"},
     "aio": set(),
-    "schema": {"core", "errors"},
-    "config": {"core", "schema", "errors"},
-    "mission": {"config", "core", "schema", "errors"},
+    "yaml_binding": {"core", "errors"},
+    "config": {"core", "yaml_binding", "errors"},
+    "mission": {"config", "core", "yaml_binding", "errors"},
     "interfaces": {"aio", "core"},
     "sim.model": {"config", "mission", "core", "errors"},
     "sim": {"sim.model", "aio", "codecs", "core", "config", "mission", "interfaces", "errors"},
     "adapters": {"aio", "codecs", "core", "interfaces", "errors"},
-    "flightlog": {"version", "config", "mission", "schema", "core", "errors"},
+    "flightlog": {"version", "config", "mission", "yaml_binding", "core", "errors"},
     "operator": {"aio", "codecs", "core", "interfaces", "errors"},
     "runtime": {"adapters", "sim", "sim.model", "flightlog", "aio", "codecs", "interfaces",
                 "config", "mission", "core", "errors", "operator"},
@@ -33,7 +33,7 @@ ALLOWED: dict[str, set[str]] = {
                  "errors"},
     "ui": {"runtime", "mission", "core"},
     "cli": {"version", "runtime", "analysis", "flightlog", "ui", "aio", "config", "mission",
-            "schema", "core", "errors", "operator"},
+            "yaml_binding", "core", "errors", "operator"},
     "__main__": {"cli"},
     "version": set(),
 }
@@ -172,7 +172,7 @@ def test_the_table_is_acyclic() -> None:
 def test_a_wrong_edge_is_caught(tmp_path: Path) -> None:
     """The checker itself: a core module importing the runtime is reported."""
     bad = tmp_path / "bad.py"
-    bad.write_text("from mocapnav.runtime.session import fly\n", encoding="utf-8")
+    bad.write_text("from mocapnav.runtime.assembly import fly\n", encoding="utf-8")
     found = imports("mocapnav.core.bad", bad)
-    assert found == [(1, "mocapnav.runtime.session")]
+    assert found == [(1, "mocapnav.runtime.assembly")]
     assert layer(found[0][1]) not in ALLOWED["core"]

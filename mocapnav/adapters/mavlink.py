@@ -1,5 +1,5 @@
 """The MAVLink link: fly a PX4 or ArduPilot multicopter (or the simulator's
-:class:`~mocapnav.sim.endpoints.mavlink.MavlinkVehicleEndpoint`).
+:class:`~mocapnav.sim.servers.mavlink.MavlinkVehicleEndpoint`).
 
 Transports (``transport``), as pymavlink names them:
 
@@ -11,7 +11,7 @@ Transports (``transport``), as pymavlink names them:
 - ``serial``: ``device`` at ``baud`` (a companion computer wired to the flight controller).
 
 Over UDP a frame never spans datagrams; over TCP and serial the session's parser keeps its
-state between reads (:class:`~mocapnav.codecs.mavlink.endpoint.StreamParser`).
+state between reads (:class:`~mocapnav.codecs.mavlink.wire.StreamParser`).
 
 The protocol is :class:`~mocapnav.codecs.mavlink.session.VehicleSession` (sans-I/O: the
 heartbeat, the setpoint stream, ATT_POS_MOCAP and the command sequences, see its module); this
@@ -33,7 +33,7 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, ByteStream, DatagramChannel, NetError, Network
 from mocapnav.aio.serial import open_serial
-from mocapnav.codecs.mavlink.endpoint import StreamParser
+from mocapnav.codecs.mavlink.wire import StreamParser
 from mocapnav.codecs.mavlink.session import (  # noqa: F401 - re-exported: the link's contract
     ACK_RETRIES,
     ACK_TIMEOUT_S,

@@ -22,7 +22,7 @@ from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.supervisor import EventKind, Phase
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.flight import Snapshot
-from mocapnav.runtime.session import FlightResult, fly_simulated
+from mocapnav.runtime.assembly import FlightResult, fly_simulated
 
 SETTLE_S = 10.0           # hover: judged from this long after the mission starts
 HOVER_RMS_M = 0.02

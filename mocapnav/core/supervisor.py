@@ -16,7 +16,7 @@ from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialFie
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator, NavState
-from mocapnav.core.operator import OperatorRequest
+from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.pid import PositionController
 from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams
 from mocapnav.core.types import (

@@ -389,7 +389,7 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
     from mocapnav.config import Config
     from mocapnav.errors import ConfigError
     from mocapnav.mission import NAV_LIST_SUFFIXES, load_mission
-    from mocapnav.schema import Builder
+    from mocapnav.yaml_binding import Builder
 
     header = log_header(path)
     meta = _logged_meta(path, header.get("meta") or {})

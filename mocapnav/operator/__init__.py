@@ -1,7 +1,7 @@
 """The pilot's input devices at run time: joystick and keyboard readers (asyncio I/O only).
 
 Each reader publishes :class:`OperatorInput` values into a ``Mailbox``; the mapping from device
-state to requests and velocity is pure (:mod:`mocapnav.core.operator`), the joystick's bytes go
+state to requests and velocity is pure (:mod:`mocapnav.core.pilot`), the joystick's bytes go
 through :mod:`mocapnav.codecs.joystick`.
 """
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mocapnav.core.operator import OperatorRequest
+from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.types import ZERO_COMMAND, VelocityCommand
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.joystick import JS_EVENT_SIZE, JoystickDecoder, JoystickError, JsEvent
-from mocapnav.core.operator import JoystickMapping, JoystickState, OperatorRequest
+from mocapnav.core.pilot import JoystickMapping, JoystickState, OperatorRequest
 from mocapnav.core.types import ZERO_COMMAND, VelocityCommand
 from mocapnav.operator.input import OperatorInput, disconnected
 

@@ -8,7 +8,7 @@ never blocks. stdin is *not* switched to O_NONBLOCK: that flag belongs to the op
 description the terminal's stdout shares, and would make the dashboard's writes fail with
 EAGAIN.
 
-Keys and what they do: :data:`mocapnav.core.operator.KEYS`. The velocity the movement keys
+Keys and what they do: :data:`mocapnav.core.pilot.KEYS`. The velocity the movement keys
 command (:class:`KeyboardTwist`) drops back to zero ``hold_s`` after the last key; a timer
 publishes that change too. Like the joystick, a lost terminal (end of file, read error)
 publishes ``connected=False`` once and ends :meth:`run` normally. Not a TTY: :meth:`run`
@@ -31,7 +31,7 @@ from typing import Any, Literal, TextIO
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
-from mocapnav.core.operator import (
+from mocapnav.core.pilot import (
     KeyboardMapping,
     KeyboardTwist,
     OperatorRequest,

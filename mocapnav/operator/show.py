@@ -12,7 +12,7 @@ from typing import TextIO
 
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.joystick import JsEvent
-from mocapnav.core.operator import JoystickMapping, OperatorRequest
+from mocapnav.core.pilot import JoystickMapping, OperatorRequest
 from mocapnav.core.types import VelocityCommand
 from mocapnav.operator.input import OperatorInput
 from mocapnav.operator.joystick import JoystickReader, ReaderStatus

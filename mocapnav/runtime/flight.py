@@ -29,7 +29,7 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
-from mocapnav.core.operator import help_lines as key_help_lines
+from mocapnav.core.pilot import help_lines as key_help_lines
 from mocapnav.core.pid import PositionController
 from mocapnav.core.plausibility import (
     battery_problem,

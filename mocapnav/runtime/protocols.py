@@ -373,7 +373,7 @@ def _streamed_up(cfg: Config) -> str:
 
 async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                         cfg: Config) -> Served:
-    from mocapnav.sim.endpoints.natnet import NatNetServerEndpoint
+    from mocapnav.sim.servers.natnet import NatNetServerEndpoint
 
     ep = NatNetServerEndpoint(peer, net, host, ports["command"], up_axis=_streamed_up(cfg))
     return Served({"command": (await ep.start())[1]}, ep.run)
@@ -381,7 +381,7 @@ async def _serve_natnet(peer: SimPeer, net: Network, host: str, ports: Mapping[s
 
 async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                       cfg: Config) -> Served:
-    from mocapnav.sim.endpoints.vrpn import VrpnServerEndpoint
+    from mocapnav.sim.servers.vrpn import VrpnServerEndpoint
 
     ep = VrpnServerEndpoint(peer, net, host, ports["tcp"], up_axis=_streamed_up(cfg))
     return Served({"tcp": (await ep.start())[1]}, ep.run)
@@ -389,7 +389,7 @@ async def _serve_vrpn(peer: SimPeer, net: Network, host: str, ports: Mapping[str
 
 async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.endpoints.ardrone import ArdroneEndpoint
+    from mocapnav.sim.servers.ardrone import ArdroneEndpoint
 
     ep = ArdroneEndpoint(peer, net, host, ports["at"], ports["navdata"])
     await ep.bind()
@@ -398,7 +398,7 @@ async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[
 
 async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.endpoints.mavlink import DEFAULT_DESTINATIONS, MavlinkVehicleEndpoint
+    from mocapnav.sim.servers.mavlink import DEFAULT_DESTINATIONS, MavlinkVehicleEndpoint
 
     # mocapnav sim (its standard port) streams unprompted to 14540/14550 as PX4 SITL does; a
     # flight's own simulator (an ephemeral port) talks only to the daemon

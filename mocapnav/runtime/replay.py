@@ -25,7 +25,7 @@ from mocapnav.flightlog.reader import LogRecord, logged_run, read_log
 from mocapnav.flightlog.writer import command_payload
 from mocapnav.runtime.flight import Flight, Snapshot
 from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer, Recorded
-from mocapnav.runtime.session import build_link, build_source, flight_timeouts
+from mocapnav.runtime.assembly import build_link, build_source, flight_timeouts
 
 TIME_TOLERANCE_S = 1e-9
 AFTER_LAST_INPUT_S = 2.0   # the replay ends this long after the last recorded input

@@ -18,7 +18,7 @@ from mocapnav.core.types import MocapFrame
 from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 from mocapnav.runtime.protocols import Choice, Peer
-from mocapnav.runtime.session import build_source, standard_ports, start_simulator
+from mocapnav.runtime.assembly import build_source, standard_ports, start_simulator
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.peer import SimPeer
 

@@ -57,9 +57,9 @@ from mocapnav.errors import LinkError
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult
+from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.direct import SimMocapSource
-from mocapnav.sim.endpoints.ardrone import (
+from mocapnav.sim.servers.ardrone import (
     CLIENT_TIMEOUT_S,
     DEMO_RATE_HZ,
     ArdroneEndpoint,
@@ -548,7 +548,7 @@ def _mission_file(tmp_path: Path, hold_s: float) -> Path:
 async def fly_wire(cfg: Config, mission_path: Path, net: Network, seed: int = 0,
                    ephemeral: bool = False
                    ) -> tuple[FlightResult, ArdroneLink, ArdroneEndpoint]:
-    """Like ``runtime.session._fly_sim``, with the AR.Drone wire link and endpoint between the
+    """Like ``runtime.assembly._fly_sim``, with the AR.Drone wire link and endpoint between the
     daemon and the simulator; mocap still comes from SimMocapSource (at the simulator's
     120 Hz). The endpoint records every AT command it accepts, with its arrival time."""
     mission = load_mission(mission_path, cfg)

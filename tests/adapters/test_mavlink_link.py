@@ -48,9 +48,9 @@ from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand, Ve
 from mocapnav.errors import LinkError
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult
+from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.direct import SimMocapSource
-from mocapnav.sim.endpoints.mavlink import MavlinkVehicleEndpoint
+from mocapnav.sim.servers.mavlink import MavlinkVehicleEndpoint
 from mocapnav.sim.model.px4 import (
     OFFBOARD_LOSS_S,
     CommandReply,
@@ -131,7 +131,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
                       setup: Callable[[Px4Vehicle], None] | None = None,
                       connect: Callable[..., Awaitable[tuple[MavlinkLink, dict]]] | None = None,
                       ) -> Flown:
-    """``runtime.session._fly_sim`` with the wire-level MAVLink link and the PX4 endpoint;
+    """``runtime.assembly._fly_sim`` with the wire-level MAVLink link and the PX4 endpoint;
     ``connect(net, clock, endpoint_addr, takeoff_alt_m)`` may build the link another way (and
     the tasks that carry its bytes to the endpoint)."""
     cfg = Config()
@@ -991,7 +991,7 @@ async def test_hover_over_udpin(tmp_path: Path) -> None:
 @pytest.mark.asyncio
 async def test_urls_build_the_transport(url: str, expect) -> None:
     from mocapnav.runtime.protocols import parse
-    from mocapnav.runtime.session import build_link
+    from mocapnav.runtime.assembly import build_link
 
     link = build_link(parse(url, "link").resolved(), MemoryNetwork(), Clock(), Config())
     transport, where, baud = expect
@@ -1008,7 +1008,7 @@ async def test_urls_build_the_transport(url: str, expect) -> None:
 @pytest.mark.asyncio
 async def test_the_url_flavour_wins_over_the_config() -> None:
     from mocapnav.runtime.protocols import configured, parse
-    from mocapnav.runtime.session import build_link
+    from mocapnav.runtime.assembly import build_link
 
     choice = parse("mavlink://udpout:127.0.0.1?flavour=ardupilot", "link").resolved()
     link = build_link(choice, MemoryNetwork(), Clock(), Config())

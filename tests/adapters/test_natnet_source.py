@@ -33,10 +33,10 @@ from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult
+from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
-from mocapnav.sim.endpoints import natnet as NE
-from mocapnav.sim.endpoints.natnet import NatNetServerEndpoint
+from mocapnav.sim.servers import natnet as NE
+from mocapnav.sim.servers.natnet import NatNetServerEndpoint
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
@@ -685,7 +685,7 @@ def test_zup_yup_conversions_are_inverse() -> None:
 async def fly_natnet(cfg: Config, mission: Mission, net: Network, version: tuple[int, int],
                      command_port: int, seed: int = 0
                      ) -> tuple[FlightResult, NatNetSource, NatNetServerEndpoint, Recorder]:
-    """runtime/session.py's _fly_sim with NatNet (server endpoint + source) as the mocap."""
+    """runtime/assembly.py's _fly_sim with NatNet (server endpoint + source) as the mocap."""
     clock = Clock()
     sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
@@ -770,7 +770,7 @@ def test_hover_mission_over_natnet_real_sockets(tmp_path: Path) -> None:
 def test_the_simulator_serves_a_bounded_number_of_clients() -> None:
     """500 CONNECTs from different addresses: the simulated Motive keeps MAX_CLIENTS, the
     ones heard from most recently, instead of streaming to all of them."""
-    from mocapnav.sim.endpoints import natnet as NE
+    from mocapnav.sim.servers import natnet as NE
 
     async def scenario() -> None:
         net = MemoryNetwork()

@@ -33,11 +33,11 @@ from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
-from mocapnav.runtime.session import FlightResult
+from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
-from mocapnav.sim.endpoints.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
+from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client
@@ -670,7 +670,7 @@ def test_endpoint_drops_a_client_sending_garbage() -> None:
 
 async def fly_vrpn(cfg: Config, mission: Mission, net: Network, seed: int = 0
                    ) -> tuple[FlightResult, VrpnSource, VrpnServerEndpoint]:
-    """``runtime.session._fly_sim`` with the simulator behind a VRPN server and VrpnSource."""
+    """``runtime.assembly._fly_sim`` with the simulator behind a VRPN server and VrpnSource."""
     clock = Clock()
     sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)

@@ -368,7 +368,7 @@ def test_low_battery_warns_then_lands() -> None:
 
 # -- the pilot -------------------------------------------------------------------------------------
 def test_manual_mode_flies_the_pilots_stick_and_autonomous_resumes() -> None:
-    from mocapnav.core.operator import OperatorRequest as R
+    from mocapnav.core.pilot import OperatorRequest as R
     from mocapnav.core.types import VelocityCommand
 
     sup = make()
@@ -392,7 +392,7 @@ def test_manual_mode_flies_the_pilots_stick_and_autonomous_resumes() -> None:
 
 
 def test_manual_mode_keeps_the_obstacle_field() -> None:
-    from mocapnav.core.operator import OperatorRequest as R
+    from mocapnav.core.pilot import OperatorRequest as R
     from mocapnav.core.types import Obstacle, VelocityCommand
 
     sup = make()
@@ -405,7 +405,7 @@ def test_manual_mode_keeps_the_obstacle_field() -> None:
 
 
 def test_pilot_requests_land_and_stop() -> None:
-    from mocapnav.core.operator import OperatorRequest as R
+    from mocapnav.core.pilot import OperatorRequest as R
 
     sup = make()
     t0 = airborne(sup)

@@ -15,7 +15,7 @@ from mocapnav.analysis.metrics import truth_arrays
 from mocapnav.config import Config
 from mocapnav.mission import load_mission
 from mocapnav.runtime.protocols import configured, parse
-from mocapnav.runtime.session import FlightOptions, fly
+from mocapnav.runtime.assembly import FlightOptions, fly
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 

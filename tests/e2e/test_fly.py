@@ -13,7 +13,7 @@ from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.cli import main
 from mocapnav.config import Config
 from mocapnav.mission import load_mission
-from mocapnav.runtime.session import fly_simulated
+from mocapnav.runtime.assembly import fly_simulated
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "missions"

@@ -17,7 +17,7 @@ from mocapnav.core.supervisor import EventKind, ExitReason
 from mocapnav.core.types import DroneMode, LinkAction
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight
-from mocapnav.runtime.session import FlightOptions, fly
+from mocapnav.runtime.assembly import FlightOptions, fly
 
 
 def _button(n_printed: int, down: bool) -> bytes:

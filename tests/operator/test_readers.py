@@ -16,7 +16,7 @@ import pytest
 
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.joystick import encode_js_event
-from mocapnav.core.operator import KeyboardMapping, OperatorRequest
+from mocapnav.core.pilot import KeyboardMapping, OperatorRequest
 from mocapnav.core.types import ZERO_COMMAND
 from mocapnav.operator import (
     JoystickReader,

@@ -10,7 +10,7 @@ from mocapnav.cli import main
 from mocapnav.config import Config, MocapParams, SimConfig, VehicleParams
 from mocapnav.core.supervisor import EventKind, ExitReason
 from mocapnav.mission import load_mission
-from mocapnav.runtime.session import fly_simulated
+from mocapnav.runtime.assembly import fly_simulated
 
 
 def _write(tmp_path: Path, name: str, text: str) -> Path:

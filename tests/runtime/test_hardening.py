@@ -17,7 +17,7 @@ from mocapnav.core.types import BodyPose, DroneMode, MocapFrame
 from mocapnav.interfaces import VehicleStatus
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight
-from mocapnav.runtime.session import FlightOptions, fly, fly_simulated
+from mocapnav.runtime.assembly import FlightOptions, fly, fly_simulated
 from mocapnav.sim.direct import SimMocapSource
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,8 +16,8 @@ from mocapnav.flightlog.writer import FlightLog
 from mocapnav.mission import load_mission
 from mocapnav.runtime.protocols import Choice
 from mocapnav.runtime.replay import ReplayError, _addr, _split, compare, replay
-from mocapnav.runtime.session import FlightOptions, fly, fly_simulated
-from mocapnav.schema import Builder
+from mocapnav.runtime.assembly import FlightOptions, fly, fly_simulated
+from mocapnav.yaml_binding import Builder
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LOG = DATA / "replay_hover.mcap"

@@ -13,7 +13,7 @@ from mocapnav.aio.clock import VirtualTimeLoop
 from mocapnav.aio.net import Addr, Network
 from mocapnav.codecs.mavlink import enu_to_ned
 from mocapnav.config import WindParams
-from mocapnav.sim.endpoints.mavlink import MavlinkVehicleEndpoint
+from mocapnav.sim.servers.mavlink import MavlinkVehicleEndpoint
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator

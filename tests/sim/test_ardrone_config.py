@@ -1,5 +1,5 @@
 """The simulated AR.Drone's configuration: the multi-configuration rule of
-``sim.endpoints.ardrone`` (a per-user key needs a CONFIG_IDS naming the drone's current ids; the
+``sim.servers.ardrone`` (a per-user key needs a CONFIG_IDS naming the drone's current ids; the
 ids are switched with custom:*; common keys need nothing), the command-ACK bit for every CONFIG,
 and the limits applied to the vehicle model. AT bytes are written out literally."""
 
@@ -16,7 +16,7 @@ from mocapnav.aio.net import LOOPBACK, MemoryNetwork
 from mocapnav.config import VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import DroneMode
-from mocapnav.sim.endpoints.ardrone import ArdroneEndpoint
+from mocapnav.sim.servers.ardrone import ArdroneEndpoint
 from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavcommon
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.net import LOOPBACK, MemoryNetwork, SocketNetwork
 from mocapnav.codecs.mavlink import MavCmd, MavResult, px4_custom_mode
-from mocapnav.sim.endpoints.mavlink import MSG_LOCAL_POSITION_NED, PX4_CAPABILITIES
+from mocapnav.sim.servers.mavlink import MSG_LOCAL_POSITION_NED, PX4_CAPABILITIES
 from mocapnav.sim.model.px4 import Px4State
 
 M = mavcommon

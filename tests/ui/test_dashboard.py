@@ -58,7 +58,7 @@ def test_summary_table_leaves_events_out() -> None:
 
 
 def test_render_shows_the_pilot_what_the_daemon_sees() -> None:
-    from mocapnav.core.operator import help_lines
+    from mocapnav.core.pilot import help_lines
 
     est = Estimate(3.0, (0.5, 0.0, 1.0), 0.0, (0.0,) * 3, 0.0, (0.04, 0.09, 0.01), 0.0,
                    (0.0,) * 3, 0.0, coasting=True, t_pose_s=2.2)

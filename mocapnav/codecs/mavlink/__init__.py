@@ -66,7 +66,7 @@ from mocapnav.codecs.mavlink.constants import (
     px4_custom_mode,
     px4_split_custom_mode,
 )
-from mocapnav.codecs.mavlink.endpoint import DatagramParser, MavlinkEndpoint
+from mocapnav.codecs.mavlink.wire import DatagramParser, MavlinkEndpoint
 from mocapnav.codecs.mavlink.events import (
     Attitude,
     BatteryStatus,

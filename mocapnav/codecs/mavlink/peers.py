@@ -23,7 +23,7 @@ from mocapnav.codecs.mavlink.constants import (
     MavlinkCodecError,
     Vec3,
 )
-from mocapnav.codecs.mavlink.endpoint import (
+from mocapnav.codecs.mavlink.wire import (
     MavlinkEndpoint,
     _check_id,
     _covariance,

@@ -87,7 +87,7 @@ from mocapnav.codecs.mavlink.constants import (
     MavlinkCodecError,
     MavResult,
 )
-from mocapnav.codecs.mavlink.endpoint import DatagramParser
+from mocapnav.codecs.mavlink.wire import DatagramParser
 from mocapnav.codecs.mavlink.events import (
     BatteryStatus,
     CommandAck,

@@ -39,11 +39,11 @@ from mocapnav.codecs.natnet.encoder import encode
 from mocapnav.codecs.natnet.events import *  # noqa: F403
 
 # Internals the tests reach for (the fast path is checked against the careful decoder):
-from mocapnav.codecs.natnet.frames import _FRAME_SETTERS as _FRAME_SETTERS
-from mocapnav.codecs.natnet.frames import _decode_frame as _decode_frame
-from mocapnav.codecs.natnet.frames import _decode_frame_fast as _decode_frame_fast
-from mocapnav.codecs.natnet.frames import _new_frame as _new_frame
-from mocapnav.codecs.natnet.frames import _new_rigid_body as _new_rigid_body
+from mocapnav.codecs.natnet.frame_layout import _FRAME_SETTERS as _FRAME_SETTERS
+from mocapnav.codecs.natnet.frame_layout import _decode_frame as _decode_frame
+from mocapnav.codecs.natnet.frame_layout import _decode_frame_fast as _decode_frame_fast
+from mocapnav.codecs.natnet.frame_layout import _new_frame as _new_frame
+from mocapnav.codecs.natnet.frame_layout import _new_rigid_body as _new_rigid_body
 
 # The client session, sans-I/O:
 from mocapnav.codecs.natnet.session import *  # noqa: F403

@@ -29,7 +29,7 @@ from mocapnav.codecs.natnet.events import (
     UnrecognizedRequest,
     _Hello,
 )
-from mocapnav.codecs.natnet.frames import _decode_frame_any
+from mocapnav.codecs.natnet.frame_layout import _decode_frame_any
 from mocapnav.codecs.natnet.wire import (
     NAME_FIELD_BYTES,
     DatasetType,

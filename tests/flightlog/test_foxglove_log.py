@@ -138,7 +138,7 @@ def test_the_channel_registry_uses_the_vendored_files() -> None:
 @pytest.fixture(scope="module")
 def flight_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[LogRecord], Any]:
     """obstacle_in_path flown in fast mode through the daemon's own logging (session.py)."""
-    from mocapnav.runtime.session import fly_simulated
+    from mocapnav.runtime.assembly import fly_simulated
 
     path = tmp_path_factory.mktemp("fox") / "flight.mcap"
     cfg = Config()

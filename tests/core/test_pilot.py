@@ -11,7 +11,7 @@ import pytest
 
 from mocapnav.codecs.joystick import JsEvent
 from mocapnav.core.checked import RangeError
-from mocapnav.core.operator import (
+from mocapnav.core.pilot import (
     KEYS,
     JoystickMapping,
     JoystickState,

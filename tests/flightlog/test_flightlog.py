@@ -739,7 +739,7 @@ def test_the_schemas_reject_wrong_payloads(channel: str, payload: dict[str, Any]
 
 def test_a_simulated_flight_logs_and_reads_back(tmp_path: Path) -> None:
     from mocapnav.mission import load_mission
-    from mocapnav.runtime.session import fly_simulated
+    from mocapnav.runtime.assembly import fly_simulated
 
     path = tmp_path / "flight.mcap"
     cfg = Config()
