@@ -14,7 +14,16 @@ TWO_PI = 2.0 * math.pi
 
 
 def wrap_to_pi(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi]. Idempotent."""
+    """Wrap an angle to (-pi, pi] radians: the one wrap every module uses.
+
+    ``+pi`` and ``-pi`` both become ``+pi``. The result differs from the input by whole turns
+    and is idempotent (wrapping a wrapped angle returns it bit for bit). A non-finite angle
+    (NaN or +-inf) becomes NaN: it propagates as arithmetic does, for the plausibility checks
+    to catch, instead of raising inside a control loop. The fmod form (not ``math.remainder``)
+    is kept on purpose: committed flight logs replay bit for bit through it.
+    """
+    if not math.isfinite(angle_rad):
+        return math.nan
     a = math.fmod(angle_rad + math.pi, TWO_PI)
     if a <= 0.0:
         a += TWO_PI

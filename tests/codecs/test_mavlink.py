@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega, common
 from pymavlink.generator.mavcrc import x25crc
 
 from mocapnav.codecs import mavlink as mv
+from mocapnav.core.frames import wrap_to_pi
 from mocapnav.errors import CodecError
 
 NAN = math.nan
@@ -137,24 +138,16 @@ def test_yaw_conversion_table(yaw_enu: float, yaw_ned: float) -> None:
     assert math.cos(mv.yaw_ned_to_enu(yaw_ned) - yaw_enu) == pytest.approx(1.0)
 
 
-@given(st.floats(min_value=-1e4, max_value=1e4, allow_nan=False))
-def test_wrap_to_pi_range_and_idempotent(angle: float) -> None:
-    w = mv.wrap_to_pi(angle)
-    assert -math.pi < w <= math.pi
-    assert mv.wrap_to_pi(w) == w
-    assert math.cos(w - angle) == pytest.approx(1.0, abs=1e-9)
-
-
 @given(st.floats(min_value=-math.pi, max_value=math.pi, exclude_min=True))
 def test_yaw_round_trip(yaw: float) -> None:
     back = mv.yaw_ned_to_enu(mv.yaw_enu_to_ned(yaw))
     assert -math.pi < back <= math.pi
-    assert abs(mv.wrap_to_pi(back - yaw)) < 1e-12  # -pi + eps may come back as pi
+    assert abs(wrap_to_pi(back - yaw)) < 1e-12  # -pi + eps may come back as pi
 
 
-def test_wrap_non_finite_is_nan() -> None:
-    assert math.isnan(mv.wrap_to_pi(math.inf))
+def test_yaw_non_finite_is_nan() -> None:
     assert math.isnan(mv.yaw_enu_to_ned(NAN))
+    assert math.isnan(mv.yaw_ned_to_enu(math.inf))
 
 
 @pytest.mark.parametrize(

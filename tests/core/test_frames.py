@@ -90,6 +90,65 @@ def test_wrap_to_pi_table(a: float, expected: float) -> None:
     assert wrap_to_pi(a) == pytest.approx(expected, abs=1e-12)
 
 
+any_finite = st.floats(allow_nan=False, allow_infinity=False)
+
+
+@given(any_finite)
+@settings(max_examples=2000, deadline=None)
+def test_wrap_to_pi_over_every_finite_float(a: float) -> None:
+    """The whole double range, not only plausible angles: range and exact idempotence."""
+    w = wrap_to_pi(a)
+    assert -math.pi < w <= math.pi
+    assert wrap_to_pi(w) == w
+
+
+@given(st.floats(min_value=-1e4, max_value=1e4, allow_nan=False))
+@settings(max_examples=2000, deadline=None)
+def test_wrap_to_pi_agrees_with_atan2_of_sin_cos(a: float) -> None:
+    """The independent reference: atan2(sin a, cos a) names the same direction. Near the cut
+    the two may land on opposite sides (pi vs -pi + eps), so compare on the circle."""
+    w = wrap_to_pi(a)
+    ref = math.atan2(math.sin(a), math.cos(a))
+    d = abs(w - ref)
+    assert min(d, 2.0 * math.pi - d) < 1e-9 * max(1.0, abs(a))
+    if abs(abs(ref) - math.pi) > 1e-6:                    # away from the cut: the same number
+        assert w == pytest.approx(ref, abs=1e-9 * max(1.0, abs(a)))
+
+
+def test_wrap_to_pi_boundary() -> None:
+    """(-pi, pi]: both ends map to +pi; one step past either end crosses over."""
+    assert wrap_to_pi(math.pi) == math.pi
+    assert wrap_to_pi(-math.pi) == math.pi
+    assert wrap_to_pi(3.0 * math.pi) == pytest.approx(math.pi)
+    assert wrap_to_pi(-3.0 * math.pi) == pytest.approx(math.pi)
+    just_below_minus_pi = math.nextafter(-math.pi, -math.inf)
+    assert wrap_to_pi(just_below_minus_pi) == pytest.approx(math.pi, abs=1e-15)
+    assert wrap_to_pi(just_below_minus_pi) <= math.pi
+    assert wrap_to_pi(math.nextafter(math.pi, math.inf)) == math.pi   # an ulp out: onto the cut
+    assert wrap_to_pi(math.pi + 1e-9) == pytest.approx(-math.pi + 1e-9, abs=1e-15)
+    just_above_minus_pi = math.nextafter(-math.pi, 0.0)
+    assert wrap_to_pi(just_above_minus_pi) == just_above_minus_pi
+    assert wrap_to_pi(-0.0) == 0.0
+
+
+@pytest.mark.parametrize("a", [math.nan, math.inf, -math.inf])
+def test_wrap_to_pi_non_finite_is_nan(a: float) -> None:
+    """Decided: NaN out, never an exception (math.fmod would raise on inf)."""
+    assert math.isnan(wrap_to_pi(a))
+
+
+def test_one_wrap_to_pi_in_the_package() -> None:
+    """Every module uses core.frames.wrap_to_pi; no second definition creeps back."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "mocapnav"
+    defs = [str(p.relative_to(root)) for p in root.rglob("*.py")
+            for n in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+            if isinstance(n, ast.FunctionDef) and n.name == "wrap_to_pi"]
+    assert defs == ["core/frames.py"]
+
+
 # -- yaw <-> quaternion ---------------------------------------------------------------------------
 def quat_xyzw_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
     """Quaternion (x, y, z, w) of a pure rotation by ``yaw_rad`` about +z (the reference)."""

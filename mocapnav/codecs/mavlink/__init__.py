@@ -103,7 +103,6 @@ from mocapnav.codecs.mavlink.frames import (
     quat_enu_to_ned,
     quat_ned_to_enu,
     quat_wxyz_from_euler,
-    wrap_to_pi,
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
@@ -188,7 +187,6 @@ __all__ = [
     "quat_enu_to_ned",
     "quat_ned_to_enu",
     "quat_wxyz_from_euler",
-    "wrap_to_pi",
     "yaw_enu_to_ned",
     "yaw_ned_to_enu",
     "COPTER_MODE_LOITER",

@@ -9,16 +9,9 @@ import math
 from collections.abc import Sequence
 
 from mocapnav.codecs.mavlink.constants import Quat, Vec3
+from mocapnav.core.frames import wrap_to_pi
 
 # --- ENU <-> NED ------------------------------------------------------------------------------
-
-
-def wrap_to_pi(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi] radians; a non-finite angle becomes NaN."""
-    if not math.isfinite(angle_rad):
-        return math.nan
-    r = math.remainder(angle_rad, 2.0 * math.pi)
-    return math.pi if r <= -math.pi else r
 
 
 def enu_to_ned(p: Sequence[float]) -> Vec3:

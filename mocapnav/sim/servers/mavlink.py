@@ -85,8 +85,7 @@ from mocapnav.codecs.mavlink import (
     param_from_wire,
     px4_custom_mode,
 )
-from mocapnav.codecs.mavlink.frames import wrap_to_pi
-from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.frames import body_to_world_xy, wrap_to_pi
 from mocapnav.core.schedule import next_due_s
 from mocapnav.sim.model import ardupilot as apm
 from mocapnav.sim.model.px4 import CommandReply, Px4Nav, Px4State, Px4Vehicle, Verdict
