@@ -42,6 +42,7 @@ from mocapnav.core.plausibility import PlausibilityParams
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
+from mocapnav.files import read_text_file
 from mocapnav.yaml_binding import Builder, join_path
 
 MAX_DEPTH = 32
@@ -401,12 +402,7 @@ def read_yaml(path: Path) -> Any:
 
     Beyond ``yaml.safe_load``: YAML 1.2 numbers (``1e3``, ``-2E-4``, ``-.5``) are floats,
     duplicate keys are refused, and so is nesting deeper than :data:`MAX_DEPTH`."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read: {e}") from None
+    text = read_text_file(path)
     deep = _flow_depth_line(text)
     if deep is not None:
         raise ConfigError(f"{path}: expected at most {MAX_DEPTH} levels of nested lists and "

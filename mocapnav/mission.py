@@ -30,6 +30,7 @@ from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.supervisor import OnFinish
 from mocapnav.core.types import Obstacle
 from mocapnav.errors import ConfigError
+from mocapnav.files import read_text_file
 from mocapnav.yaml_binding import Builder
 
 NAV_LIST_SUFFIXES = (".txt", ".nav", ".list")
@@ -299,12 +300,7 @@ def _fence_check(fence: Geofence) -> Callable[[Waypoint], None]:
 
 
 def _read_nav_list(p: Path, fence: Geofence | None = None) -> list[Waypoint]:
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{p}: cannot read: {e}") from None
+    text = read_text_file(p)
     try:
         check = WaypointSpec.check if fence is None else _fence_check(fence)
         return parse_navigation_list(text, str(p), check=check)
