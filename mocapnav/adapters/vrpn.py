@@ -127,14 +127,6 @@ class VrpnSource(MocapSource):
         self._vrpn_base_s: float | None = None
         self._last_t_s: dict[str, float] = {}
 
-    @property
-    def latency_offset_s(self) -> float | None:
-        """This connection's ``c = min(t_rx - t_vrpn)``, so that ``t_s = t_vrpn + c`` (None
-        before its first report). For display: c is about -1.8e9 s, resolved to 0.24 us."""
-        if self._offset_s is None or self._vrpn_base_s is None:
-            return None
-        return self._offset_s - self._vrpn_base_s
-
     # -- the task -------------------------------------------------------------------------------
     async def run(self, out: Mailbox[MocapFrame]) -> None:
         backoff = Backoff()

@@ -89,15 +89,6 @@ class Navigator:
             self.index += 1
         return done
 
-    def remaining_path_m(self, p_w_m: Sequence[float]) -> float:
-        """Straight-line length from ``p_w_m`` through the remaining waypoints."""
-        total = 0.0
-        prev = tuple(p_w_m)
-        for sp in self._setpoints[self.index:]:
-            total += math.dist(prev, sp.p_w_m)
-            prev = sp.p_w_m
-        return total
-
 
 def parse_navigation_list(text: str, source: str = "<text>",
                           check: Callable[[Waypoint], object] | None = None) -> list[Waypoint]:

@@ -27,7 +27,6 @@ files once, no clock; the caller hands in log times (daemon clock, seconds).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -432,8 +431,3 @@ class FoxgloveView:
 def _finite(p: Sequence[float], yaw: float) -> bool:
     return math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2]) and \
         math.isfinite(yaw)
-
-
-def load_schema(name: str) -> dict[str, Any]:
-    """The vendored schema of ``name`` as a JSON value."""
-    return json.loads(schema_bytes(name))

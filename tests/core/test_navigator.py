@@ -124,11 +124,6 @@ def test_empty_mission_is_refused() -> None:
         Navigator([], TOL)
 
 
-def test_remaining_path() -> None:
-    nav = Navigator([Waypoint((3.0, 0.0, 1.0)), Waypoint((3.0, 4.0, 1.0))], TOL)
-    assert nav.remaining_path_m((0.0, 0.0, 1.0)) == pytest.approx(7.0)
-
-
 # -- navigation list -----------------------------------------------------------------------------
 THESIS_LIST = """\
 # square in XY at 1 m

@@ -169,17 +169,9 @@ class VrpnConnection:
                 events.append(event)
         return events
 
-    def send_message(self, sender: str, type_name: str, payload: bytes, t_s: float) -> bool:
-        """Queue a user message on TCP; False (dropped, as VRPN does) before the handshake."""
-        return self._queue(lambda seq: self.encoder.message(sender, type_name, payload, t_s, seq))
-
     def send_ping(self, sender: str, t_s: float) -> bool:
         """Queue a ping to the peer's device ``sender`` (must be one of our senders too)."""
         return self._queue(lambda seq: self.encoder.ping(sender, t_s, seq))
-
-    def send_udp_description(self, port: int, host: str, t_s: float) -> bool:
-        """Queue "send unreliable messages to UDP host:port" (default mode)."""
-        return self._queue(lambda seq: self.encoder.udp_description(port, host, t_s, seq))
 
     # -- internals ---------------------------------------------------------------------------
 
