@@ -19,12 +19,10 @@ from mocapnav.core.avoidance import AvoidanceParams
 from mocapnav.core.checked import (
     ACCEL_MAX_MPS2,
     DAY_S,
-    DELAY_MAX_S,
     GAIN_MAX,
     LENGTH_MAX_M,
     PERIOD_MIN_S,
     RATE_MAX_RADPS,
-    ROOM_Z_M,
     SEED_MAX,
     SIGMA_MIN,
     SPEED_MAX_MPS,
@@ -40,6 +38,7 @@ from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
 from mocapnav.core.preflight import PreflightParams
+from mocapnav.core.simparams import MocapParams, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
 from mocapnav.files import read_text_file
@@ -216,59 +215,6 @@ class NavigatorConfig(Checked):
     takeoff_timeout_s: float = num(15.0, gt=0, le=DAY_S)
     landing_timeout_s: float = num(15.0, gt=0, le=DAY_S)
     first_pose_timeout_s: float = num(5.0, gt=0, le=DAY_S)
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleParams(Checked):
-    """AR.Drone model constants (simulator-model.md); SI units in the names."""
-
-    tilt_max_rad: float = num(0.209, gt=0, lt=math.pi / 2)
-    vz_max_mps: float = num(0.7, gt=0, le=SPEED_MAX_MPS)
-    yaw_rate_max_radps: float = num(1.75, gt=0, le=RATE_MAX_RADPS)
-    tau_tilt_s: float = num(0.10, ge=PERIOD_MIN_S, le=DAY_S)
-    tau_vz_s: float = num(0.71, ge=PERIOD_MIN_S, le=DAY_S)
-    tau_yaw_s: float = num(0.10, ge=PERIOD_MIN_S, le=DAY_S)
-    drag_per_s: float = num(0.58, ge=0, le=GAIN_MAX)
-    command_delay_s: float = num(0.10, ge=0, le=DELAY_MAX_S)
-    hover_brake_s: float = num(0.5, ge=PERIOD_MIN_S, le=DAY_S)
-    hover_bias_mps: float = num(0.03, ge=0, le=SPEED_MAX_MPS)
-    hover_bias_period_s: float = num(5.0, ge=PERIOD_MIN_S, le=DAY_S)
-    hover_noise_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
-    takeoff_altitude_m: float = num(0.8, gt=0, le=ROOM_Z_M)
-    land_speed_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
-    altitude_max_m: float = num(3.0, gt=0, le=ROOM_Z_M)
-    link_timeout_s: float = num(2.0, gt=0, le=DAY_S)
-    battery_drain_pct_per_s: float = num(0.083333, ge=0, le=100)   # about 20 minutes of flight
-    substep_s: float = num(0.001, ge=PERIOD_MIN_S, le=DAY_S)
-
-
-@dataclass(frozen=True, slots=True)
-class MocapParams(Checked):
-    rate_hz: float = num(120.0, ge=100, le=360)
-    latency_s: float = num(0.005, ge=0, le=DELAY_MAX_S)
-    latency_jitter_s: float = num(0.001, ge=0, le=DELAY_MAX_S)
-    pos_noise_m: float = num(0.00015, ge=0, le=LENGTH_MAX_M)
-    pos_bias_sigma_m: float = num(0.0001, ge=0, le=LENGTH_MAX_M)
-    pos_bias_tau_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
-    yaw_noise_rad: float = num(0.001, ge=0, le=math.pi)
-    burst_p_lose: float = num(0.0, ge=0, le=1)      # random occlusion chain, per frame (0: off)
-    burst_p_recover: float = num(0.2, gt=0, le=1)
-    outlier_p: float = num(0.0, ge=0, le=1)         # rare jumps per frame (0: off)
-    outlier_m: float = num(0.5, ge=0, le=LENGTH_MAX_M)
-    # faults of a lab's set-up, for testing the daemon's checks: the simulated Motive streams
-    # with this up axis (null: as the daemon's mocap.up_axis expects), and the drone's rigid
-    # body is defined with its x axis this far off the nose (counter-clockwise, degrees)
-    stream_up_axis: Literal["y", "z"] | None = None
-    body_yaw_offset_deg: float = num(0.0, ge=-180, le=180)
-
-
-@dataclass(frozen=True, slots=True)
-class WindParams(Checked):
-    """Ornstein-Uhlenbeck wind per horizontal axis (world frame)."""
-
-    sigma_mps: float = num(0.1, ge=0, le=SPEED_MAX_MPS)
-    tau_s: float = num(2.0, ge=PERIOD_MIN_S, le=DAY_S)
-    mean_w_mps: tuple[float, float] = num((0.0, 0.0), ge=-SPEED_MAX_MPS, le=SPEED_MAX_MPS)
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,60 +27,13 @@ from mocapnav.core.checked import (
 )
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
+from mocapnav.core.simparams import ObstacleSpec, Occlusion
 from mocapnav.core.supervisor import OnFinish
-from mocapnav.core.types import Obstacle
 from mocapnav.errors import ConfigError
 from mocapnav.files import read_text_file
 from mocapnav.yaml_binding import Builder
 
 NAV_LIST_SUFFIXES = (".txt", ".nav", ".list")
-
-
-@dataclass(frozen=True, slots=True)
-class ObstacleSpec:
-    """A box: static at ``path_m[0]`` or moving back and forth along ``path_m`` at
-    ``speed_mps`` (world frame, metres)."""
-
-    name: str
-    size_m: tuple[float, float]
-    path_m: tuple[tuple[float, float], ...]
-    speed_mps: float = 0.0
-    yaw_w_rad: float = 0.0
-
-    def at(self, t_s: float) -> Obstacle:
-        return Obstacle(self.name, self.position(t_s), self.size_m, self.yaw_w_rad)
-
-    def position(self, t_s: float) -> tuple[float, float]:
-        pts = self.path_m
-        if len(pts) == 1 or self.speed_mps <= 0.0:
-            return pts[0]
-        legs = [math.dist(a, b) for a, b in zip(pts, pts[1:])]
-        length = sum(legs)
-        if length <= 0.0:
-            return pts[0]
-        s = math.fmod(self.speed_mps * max(0.0, t_s), 2.0 * length)
-        if s > length:  # ping-pong: come back along the same path
-            s = 2.0 * length - s
-        for (a, b), leg in zip(zip(pts, pts[1:]), legs):
-            if s <= leg or leg == legs[-1]:
-                f = 0.0 if leg == 0.0 else min(1.0, s / leg)
-                return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
-            s -= leg
-        return pts[-1]
-
-
-@dataclass(frozen=True, slots=True)
-class Occlusion:
-    """The drone's rigid body is lost from ``start_s`` for ``duration_s`` (seconds since the
-    simulator started). ``mode`` "absent": missing from the frame; "untracked": present with
-    the tracking-valid flag cleared, as Motive does."""
-
-    start_s: float
-    duration_s: float
-    mode: str = "absent"
-
-    def covers(self, t_s: float) -> bool:
-        return self.start_s <= t_s < self.start_s + self.duration_s
 
 
 @dataclass(frozen=True, slots=True)

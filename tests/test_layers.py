@@ -23,7 +23,7 @@ ALLOWED: dict[str, set[str]] = {
     "config": {"core", "yaml_binding", "files", "errors"},
     "mission": {"config", "core", "yaml_binding", "files", "errors"},
     "interfaces": {"aio", "core"},
-    "sim.model": {"config", "mission", "core", "errors"},
+    "sim.model": {"core", "errors"},      # plain parameters (core/simparams.py), no config
     "sim": {"sim.model", "aio", "codecs", "core", "config", "mission", "interfaces", "errors"},
     "adapters": {"aio", "codecs", "core", "interfaces", "errors"},
     "flightlog": {"version", "config", "mission", "yaml_binding", "core", "errors"},
@@ -37,6 +37,13 @@ ALLOWED: dict[str, set[str]] = {
             "yaml_binding", "core", "errors", "operator"},
     "__main__": {"cli"},
     "version": set(),
+}
+# Edges the table forbids that another change in flight is removing, each with the fix. Only
+# these exact (module, target) pairs are let through; an empty dict is the goal.
+PENDING: dict[tuple[str, str], str] = {
+    ("mocapnav.sim.model.ardrone", "mocapnav.config"):
+        "VehicleParams now lives in mocapnav.core.simparams (config re-exports it); the "
+        "import line changes with the concurrent speed-up of sim/model/ardrone.py",
 }
 PURE = {"core", "codecs"}                 # no I/O, no clock: the house style's first rule
 PURE_FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
@@ -109,8 +116,16 @@ def test_imports_point_down(module: str) -> None:
     me = layer(module)
     bad = [f"line {line}: {module} imports {target} ({layer(target)})"
            for line, target in EDGES[module]
-           if layer(target) != me and layer(target) not in ALLOWED[me]]
+           if layer(target) != me and layer(target) not in ALLOWED[me]
+           and (module, target) not in PENDING]
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("edge", sorted(PENDING))
+def test_pending_edges_still_exist(edge: tuple[str, str]) -> None:
+    """A pending exception that is no longer needed must be deleted, not kept as a loophole."""
+    module, target = edge
+    assert target in {t for _, t in EDGES[module]}, f"{edge} is gone: delete it from PENDING"
 
 
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if layer(m) in PURE))
@@ -177,3 +192,30 @@ def test_a_wrong_edge_is_caught(tmp_path: Path) -> None:
     found = imports("mocapnav.core.bad", bad)
     assert found == [(1, "mocapnav.runtime.assembly")]
     assert layer(found[0][1]) not in ALLOWED["core"]
+
+
+def _loaded_after_import(module: str) -> set[str]:
+    import subprocess
+    import sys
+    code = f"import sys, {module}; print(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=PKG.parent)
+    return set(out.stdout.split())
+
+
+@pytest.mark.parametrize("module", ["mocapnav.sim.model.world", "mocapnav.sim.model.px4",
+                                    "mocapnav.sim.model.ardupilot", "mocapnav.core.simparams"])
+def test_pure_model_loads_no_yaml(module: str) -> None:
+    """What the table says, at run time: the model's modules load neither YAML nor the config
+    and mission files (a fresh interpreter, so nothing else has imported them first)."""
+    loaded = _loaded_after_import(module)
+    assert not {"yaml", "mocapnav.config", "mocapnav.mission"} & loaded
+
+
+@pytest.mark.xfail(strict=True, reason=PENDING[("mocapnav.sim.model.ardrone",
+                                                 "mocapnav.config")])
+def test_whole_model_loads_no_yaml() -> None:
+    """Importing the simulator (and so the AR.Drone model) loads no YAML. Strict: when the
+    pending import is fixed this passes, and the marker and the PENDING entry must go."""
+    loaded = _loaded_after_import("mocapnav.sim.model.simulator")
+    assert not {"yaml", "mocapnav.config", "mocapnav.mission"} & loaded

@@ -14,7 +14,8 @@ import numpy as np
 
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork, TapNetwork
-from mocapnav.config import Config, VehicleParams
+from mocapnav.config import Config
+from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
@@ -26,8 +27,9 @@ from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
-from mocapnav.sim.model.simulator import SimScenario, Simulator
+from mocapnav.sim.model.simulator import Simulator
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.scenario import scenario_of
 
 
 @dataclass
@@ -282,7 +284,7 @@ def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
                vehicle: str | None = None) -> SimSetup:
     """The simulator for ``mission`` running on ``clock``: the AR.Drone model, or a PX4-like
     vehicle when ``vehicle`` is "px4"."""
-    scenario = SimScenario.of(mission, cfg)
+    scenario = scenario_of(mission, cfg)
     model: Px4Vehicle | VehicleParams = cfg.sim.vehicle
     if vehicle == "px4" and cfg.link.mavlink.flavour == "ardupilot":
         model = ArduCopterVehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)

@@ -66,6 +66,7 @@ from mocapnav.sim.servers.ardrone import (
 )
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.scenario import scenario_of
 
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND = 290717696
@@ -553,7 +554,7 @@ async def fly_wire(cfg: Config, mission_path: Path, net: Network, seed: int = 0,
     120 Hz). The endpoint records every AT command it accepts, with its arrival time."""
     mission = load_mission(mission_path, cfg)
     clock = Clock()
-    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(scenario_of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     ports = {"at_port": 0, "navdata_port": 0} if ephemeral else {}

@@ -61,6 +61,7 @@ from mocapnav.sim.model.px4 import (
 )
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.scenario import scenario_of
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
 
@@ -139,7 +140,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
     clock = Clock()
     if isinstance(net, RecordingNetwork):
         net.clock = clock
-    scenario = SimScenario.of(mission, cfg)
+    scenario = scenario_of(mission, cfg)
     sim = Simulator(scenario, np.random.default_rng(seed), cfg.sim.vehicle, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)
     vehicle = Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)

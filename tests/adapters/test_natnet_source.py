@@ -39,6 +39,7 @@ from mocapnav.sim.servers import natnet as NE
 from mocapnav.sim.servers.natnet import NatNetServerEndpoint
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.scenario import scenario_of
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
@@ -687,7 +688,7 @@ async def fly_natnet(cfg: Config, mission: Mission, net: Network, version: tuple
                      ) -> tuple[FlightResult, NatNetSource, NatNetServerEndpoint, Recorder]:
     """runtime/assembly.py's _fly_sim with NatNet (server endpoint + source) as the mocap."""
     clock = Clock()
-    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(scenario_of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     ep = NatNetServerEndpoint(peer, net, command_port=command_port, version=version,
@@ -777,7 +778,7 @@ def test_the_simulator_serves_a_bounded_number_of_clients() -> None:
         clock = Clock()
         cfg = Config()
         mission = Mission.hover()
-        sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(0), cfg.sim.vehicle,
+        sim = Simulator(scenario_of(mission, cfg), np.random.default_rng(0), cfg.sim.vehicle,
                         cfg.sim.mocap, cfg.drone.hull_radius_m)
         ep = NE.NatNetServerEndpoint(SimPeer(sim, clock), net, "127.0.0.1", 0)
         addr = await ep.start()

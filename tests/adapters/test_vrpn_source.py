@@ -37,6 +37,7 @@ from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
+from mocapnav.sim.scenario import scenario_of
 from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
@@ -672,7 +673,7 @@ async def fly_vrpn(cfg: Config, mission: Mission, net: Network, seed: int = 0
                    ) -> tuple[FlightResult, VrpnSource, VrpnServerEndpoint]:
     """``runtime.assembly._fly_sim`` with the simulator behind a VRPN server and VrpnSource."""
     clock = Clock()
-    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+    sim = Simulator(scenario_of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
                     cfg.sim.mocap, cfg.drone.hull_radius_m)
     peer = SimPeer(sim, clock)
     endpoint = VrpnServerEndpoint(peer, net, port=0 if isinstance(net, SocketNetwork) else 3883,

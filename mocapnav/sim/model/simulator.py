@@ -12,11 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mocapnav.config import Config, MocapParams, VehicleParams, WindParams
 from mocapnav.core.frames import wrap_to_pi
+from mocapnav.core.simparams import MocapParams, ObstacleSpec, Occlusion, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle
-from mocapnav.mission import Mission, ObstacleSpec, Occlusion
 from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
@@ -24,7 +23,8 @@ from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
 
 @dataclass(frozen=True, slots=True)
 class SimScenario:
-    """What a mission tells the simulator (world frame, metres, radians, seconds)."""
+    """What a mission tells the simulator (world frame, metres, radians, seconds); built from
+    a mission and a config by :func:`mocapnav.sim.scenario.scenario_of`."""
 
     start_p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_yaw_w_rad: float = 0.0
@@ -32,17 +32,6 @@ class SimScenario:
     occlusions: tuple[Occlusion, ...] = ()
     wind: WindParams = field(default_factory=WindParams)
     drone_name: str = "drone"
-
-    @classmethod
-    def of(cls, mission: Mission, cfg: Config) -> SimScenario:
-        """The room ``mission`` describes, with ``cfg.sim.wind`` for what it leaves out."""
-        w = mission.wind
-        base = cfg.sim.wind
-        wind = WindParams(sigma_mps=base.sigma_mps if w.sigma_mps is None else w.sigma_mps,
-                          tau_s=base.tau_s if w.tau_s is None else w.tau_s,
-                          mean_w_mps=w.mean_mps)
-        return cls(mission.start_p_w_m, mission.start_yaw_w_rad, mission.obstacles,
-                   mission.occlusions, wind, cfg.drone.rigid_body)
 
 
 @dataclass(frozen=True, slots=True)
