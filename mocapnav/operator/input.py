@@ -1,9 +1,12 @@
-"""What every pilot input device publishes: :class:`OperatorInput`."""
+"""What every pilot input device is to the flight (:class:`InputDevice`) and what it
+publishes (:class:`OperatorInput`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
+from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.types import ZERO_COMMAND, VelocityCommand
 
@@ -33,3 +36,22 @@ class OperatorInput:
 def disconnected(device: str, t_s: float, request_seq: int = 0) -> OperatorInput:
     """The last value a reader publishes: no requests, zero velocity, ``connected=False``."""
     return OperatorInput((), ZERO_COMMAND, device, False, t_s, request_seq)
+
+
+class InputDevice(Protocol):
+    """A pilot's input device (the joystick and keyboard readers) as the flight uses it: the
+    flight asks these, never which class a device is."""
+
+    @property
+    def takes_off_on_request(self) -> bool:
+        """True: with this device attached the flight waits on the ground for the pilot's
+        take-off request (a joystick's combo); False: the mission takes off by itself."""
+        ...
+
+    def dashboard_keys(self) -> tuple[str, ...]:
+        """Lines the dashboard shows to explain the device's controls (empty: none)."""
+        ...
+
+    async def run(self, out: Mailbox[OperatorInput]) -> None:
+        """Publish the device's inputs into ``out`` until it is lost or cancelled."""
+        ...

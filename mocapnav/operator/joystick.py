@@ -78,6 +78,15 @@ class JoystickReader:
     def mapping(self) -> JoystickMapping:
         return self.joystick.mapping
 
+    @property
+    def takes_off_on_request(self) -> bool:
+        """A joystick pilot takes off with the combo: the flight waits for it."""
+        return True
+
+    def dashboard_keys(self) -> tuple[str, ...]:
+        """None: the buttons are the pilot's to know (``mocapnav joystick --show`` lists them)."""
+        return ()
+
     def stop(self) -> None:
         """End :meth:`run` (without publishing ``connected=False``)."""
         if self._done is not None and not self._done.done():

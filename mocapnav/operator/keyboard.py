@@ -35,6 +35,7 @@ from mocapnav.core.pilot import (
     KeyboardMapping,
     KeyboardTwist,
     OperatorRequest,
+    help_lines,
     key_requests,
     split_keys,
 )
@@ -104,6 +105,15 @@ class KeyboardReader:
         self._clock = clock
         self._twist_b = ZERO_COMMAND
         self._request_seq = 0
+
+    @property
+    def takes_off_on_request(self) -> bool:
+        """The mission takes off by itself; the keyboard can still land or take over."""
+        return False
+
+    def dashboard_keys(self) -> tuple[str, ...]:
+        """The key table, one line per key."""
+        return tuple(help_lines())
 
     def _fd(self) -> int | None:
         stdin = sys.stdin if self.stdin is None else self.stdin

@@ -247,13 +247,13 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     return result
 
 
-def _operators(cfg: Config, opts: FlightOptions, clock: Clock) -> list:
+def _operators(cfg: Config, opts: FlightOptions, clock: Clock) -> list[InputDevice]:
     """The pilot's devices: the joystick (``--joystick`` or ``operator.joystick``) and the
     dashboard's keyboard."""
     from mocapnav.operator.joystick import JoystickReader
     from mocapnav.operator.keyboard import KeyboardReader
 
-    devices: list = []
+    devices: list[InputDevice] = []
     path = opts.joystick or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
     if path is not None:
         devices.append(JoystickReader(path, cfg.operator.joystick_mapping, clock))

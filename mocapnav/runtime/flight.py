@@ -19,7 +19,6 @@ import signal
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
@@ -29,7 +28,6 @@ from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
-from mocapnav.core.pilot import help_lines as key_help_lines
 from mocapnav.core.pid import PositionController
 from mocapnav.core.plausibility import (
     battery_problem,
@@ -57,9 +55,7 @@ from mocapnav.core.types import (
 from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
-from mocapnav.operator.input import OperatorInput
-from mocapnav.operator.joystick import JoystickReader
-from mocapnav.operator.keyboard import KeyboardReader
+from mocapnav.operator.input import InputDevice, OperatorInput
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is
@@ -68,12 +64,6 @@ FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
 POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 kHz stream
-
-
-class OperatorSource(Protocol):
-    """A pilot's device: publishes its inputs into the flight's mailbox until it ends."""
-
-    async def run(self, out: Mailbox[OperatorInput]) -> None: ...
 
 
 class FlightEnded(Exception):
@@ -130,7 +120,7 @@ class Flight:
                  extra_tasks: dict[str, Callable[[], object]] | None = None,
                  on_snapshot: Callable[[Snapshot], None] | None = None,
                  log: FlightLog | None = None,
-                 operators: Sequence[OperatorSource] = ()) -> None:
+                 operators: Sequence[InputDevice] = ()) -> None:
         self.cfg = cfg
         self.mission = mission
         self.source = source
@@ -155,7 +145,7 @@ class Flight:
             mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
             preflight=cfg.preflight,
-            takeoff_on_request=any(isinstance(d, JoystickReader) for d in operators),
+            takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
         self.obstacles: dict[str, tuple[float, Obstacle]] = {}
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
@@ -175,8 +165,7 @@ class Flight:
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
-        self._keys = (tuple(key_help_lines())
-                      if any(isinstance(d, KeyboardReader) for d in self.operators) else ())
+        self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:

@@ -392,3 +392,68 @@ def test_keyboard_not_a_tty_returns_at_once(stdin: str, monkeypatch: pytest.Monk
     finally:
         os.close(r)
         os.close(w)
+
+
+# -- the interface the flight uses ----------------------------------------------------------------
+def _flight_with(tmp_path: Path, devices: list) -> Any:
+    from mocapnav.aio.clock import Clock
+    from mocapnav.config import Config
+    from mocapnav.core.supervisor import Timeouts
+    from mocapnav.mission import load_mission
+    from mocapnav.runtime.flight import Flight
+
+    m = tmp_path / "hold.yaml"
+    m.write_text("name: hold\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1}\n", encoding="utf-8")
+    loop = asyncio.new_event_loop()
+    try:
+        return Flight(Config(), load_mission(m), None, None, Clock(loop),  # type: ignore[arg-type]
+                      Timeouts(), operators=devices)
+    finally:
+        loop.close()
+
+
+class ScriptedPad:
+    """A third kind of device, written only against InputDevice: the flight must treat it by
+    what it says, as it treats the two readers."""
+
+    takes_off_on_request = True
+
+    def dashboard_keys(self) -> tuple[str, ...]:
+        return ("pad    take off",)
+
+    async def run(self, out: Mailbox[OperatorInput]) -> None:
+        await asyncio.Event().wait()
+
+
+def test_flight_asks_each_device_not_its_class(tmp_path: Path) -> None:
+    joystick = JoystickReader(tmp_path / "js0")
+    keyboard = KeyboardReader(stdin=io.StringIO())
+    assert joystick.takes_off_on_request and joystick.dashboard_keys() == ()
+    assert not keyboard.takes_off_on_request
+    assert keyboard.dashboard_keys() and all(isinstance(k, str) for k in keyboard.dashboard_keys())
+
+    none = _flight_with(tmp_path, [])
+    assert not none.supervisor.takeoff_on_request and none._keys == ()
+    js = _flight_with(tmp_path, [joystick])
+    assert js.supervisor.takeoff_on_request and js._keys == ()
+    kb = _flight_with(tmp_path, [keyboard])
+    assert not kb.supervisor.takeoff_on_request and kb._keys == keyboard.dashboard_keys()
+    both = _flight_with(tmp_path, [joystick, keyboard])
+    assert both.supervisor.takeoff_on_request and both._keys == keyboard.dashboard_keys()
+    pad = _flight_with(tmp_path, [ScriptedPad(), keyboard])
+    assert pad.supervisor.takeoff_on_request
+    assert pad._keys == ("pad    take off", *keyboard.dashboard_keys())
+
+
+def test_flight_names_no_concrete_device() -> None:
+    """runtime/flight.py imports no reader class and tests no device with isinstance."""
+    import ast
+
+    import mocapnav.runtime.flight as flight_module
+
+    tree = ast.parse(Path(flight_module.__file__).read_text(encoding="utf-8"))
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                and (n.module or "").startswith("mocapnav.operator") for a in n.names}
+    assert imported <= {"InputDevice", "OperatorInput"}, imported
+    names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+    assert not {"JoystickReader", "KeyboardReader"} & names
