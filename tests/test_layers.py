@@ -38,13 +38,6 @@ ALLOWED: dict[str, set[str]] = {
     "__main__": {"cli"},
     "version": set(),
 }
-# Edges the table forbids that another change in flight is removing, each with the fix. Only
-# these exact (module, target) pairs are let through; an empty dict is the goal.
-PENDING: dict[tuple[str, str], str] = {
-    ("mocapnav.sim.model.ardrone", "mocapnav.config"):
-        "VehicleParams now lives in mocapnav.core.simparams (config re-exports it); the "
-        "import line changes with the concurrent speed-up of sim/model/ardrone.py",
-}
 PURE = {"core", "codecs"}                 # no I/O, no clock: the house style's first rule
 PURE_FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
 
@@ -116,16 +109,8 @@ def test_imports_point_down(module: str) -> None:
     me = layer(module)
     bad = [f"line {line}: {module} imports {target} ({layer(target)})"
            for line, target in EDGES[module]
-           if layer(target) != me and layer(target) not in ALLOWED[me]
-           and (module, target) not in PENDING]
+           if layer(target) != me and layer(target) not in ALLOWED[me]]
     assert not bad, "\n".join(bad)
-
-
-@pytest.mark.parametrize("edge", sorted(PENDING))
-def test_pending_edges_still_exist(edge: tuple[str, str]) -> None:
-    """A pending exception that is no longer needed must be deleted, not kept as a loophole."""
-    module, target = edge
-    assert target in {t for _, t in EDGES[module]}, f"{edge} is gone: delete it from PENDING"
 
 
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if layer(m) in PURE))
@@ -203,19 +188,20 @@ def _loaded_after_import(module: str) -> set[str]:
     return set(out.stdout.split())
 
 
-@pytest.mark.parametrize("module", ["mocapnav.sim.model.world", "mocapnav.sim.model.px4",
-                                    "mocapnav.sim.model.ardupilot", "mocapnav.core.simparams"])
+MODEL_MODULES = sorted([m for m in MODULES if layer(m) == "sim.model"]
+                       + ["mocapnav.core.simparams"])
+
+
+def test_the_model_modules_are_found() -> None:
+    assert {"mocapnav.sim.model.ardrone", "mocapnav.sim.model.simulator",
+            "mocapnav.sim.model.world"} <= set(MODEL_MODULES)
+
+
+@pytest.mark.parametrize("module", MODEL_MODULES)
 def test_pure_model_loads_no_yaml(module: str) -> None:
-    """What the table says, at run time: the model's modules load neither YAML nor the config
-    and mission files (a fresh interpreter, so nothing else has imported them first)."""
+    """What the table says, at run time: each of the model's modules (the AR.Drone and
+    multicopter models, the simulator that assembles them, their parameters) loads neither
+    YAML nor the config and mission files (a fresh interpreter, so nothing else has imported
+    them first)."""
     loaded = _loaded_after_import(module)
-    assert not {"yaml", "mocapnav.config", "mocapnav.mission"} & loaded
-
-
-@pytest.mark.xfail(strict=True, reason=PENDING[("mocapnav.sim.model.ardrone",
-                                                 "mocapnav.config")])
-def test_whole_model_loads_no_yaml() -> None:
-    """Importing the simulator (and so the AR.Drone model) loads no YAML. Strict: when the
-    pending import is fixed this passes, and the marker and the PENDING entry must go."""
-    loaded = _loaded_after_import("mocapnav.sim.model.simulator")
     assert not {"yaml", "mocapnav.config", "mocapnav.mission"} & loaded

@@ -1,7 +1,7 @@
 """The AR.Drone 2.0 link over real AT-command and navdata datagrams.
 
 Every byte goes through :mod:`mocapnav.codecs.ardrone`; this module owns the two UDP channels,
-the clock and the start-up state machine (protocols.md section 3)::
+the clock and the start-up state machine (docs/protocols.md section 3)::
 
     WAKING         01 00 00 00 -> drone:5554, resent until navdata arrives
     CONFIGURING    bootstrap navdata: AT*CONFIG "general:navdata_demo","TRUE" (resent)

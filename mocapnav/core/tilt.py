@@ -1,6 +1,6 @@
 """Velocity demand -> AR.Drone normalized command (the inner velocity loop).
 
-The AR.Drone takes tilt fractions, not velocities (see docs/simulator-model): pitch/roll are
+The AR.Drone takes tilt fractions, not velocities (see docs/simulator.md): pitch/roll are
 fractions of ``tilt_max_rad``, gaz of ``vz_max_mps`` and yaw of ``yaw_rate_max_radps``. At a
 steady horizontal speed v the drag balance is ``g tan(tilt) = drag v``, so the loop feeds that
 tilt forward and corrects the velocity error with gain ``kv`` (1/s)::
@@ -29,12 +29,12 @@ G_MPS2 = 9.81
 @dataclass(frozen=True, slots=True)
 class TiltCommand:
     """One AR.Drone progressive command (PCMD), each value a fraction in [-1, 1] of the drone's
-    limit, AR.Drone sign conventions (protocols.md): roll + right, of ``euler_angle_max``;
-    pitch + nose up (backwards), of ``euler_angle_max``; gaz + up, of ``control_vz_max``; yaw +
-    clockwise seen from above, of ``control_yaw``. ``hover`` True asks for the drone's own
-    optical-flow hover (PCMD flag 0; the values are ignored and sent as zeros); False with
-    zeros means zero tilt, and the drone drifts. The AT encoder refuses non-finite or
-    out-of-range values."""
+    limit, AR.Drone sign conventions (docs/protocols.md section 3): roll + right, of
+    ``euler_angle_max``; pitch + nose up (backwards), of ``euler_angle_max``; gaz + up, of
+    ``control_vz_max``; yaw + clockwise seen from above, of ``control_yaw``. ``hover`` True
+    asks for the drone's own optical-flow hover (PCMD flag 0; the values are ignored and sent
+    as zeros); False with zeros means zero tilt, and the drone drifts. The AT encoder refuses
+    non-finite or out-of-range values."""
 
     roll_cmd_norm: float = 0.0
     pitch_cmd_norm: float = 0.0

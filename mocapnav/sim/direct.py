@@ -15,7 +15,7 @@ from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
 
-ARDRONE_RESEND_S = 0.03   # the drone wants a command at least every ~30 ms (protocols.md)
+ARDRONE_RESEND_S = 0.03   # a command at least every ~30 ms (docs/protocols.md section 3)
 
 
 class SimMocapSource(MocapSource):

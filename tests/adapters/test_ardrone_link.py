@@ -2,7 +2,7 @@
 
 Link tests drive :class:`ArdroneLink` against a hand-driven fake drone on a MemoryNetwork under
 VirtualTimeLoop, so byte order and timing are asserted on the simulated clock. Expected AT bytes
-are spelled out literally (protocols.md section 3); the endpoint's navdata is checked with
+are spelled out literally (docs/protocols.md section 3); the endpoint's navdata is checked with
 struct, not with the codec's decoder. End to end, a short hover mission is flown through
 ArdroneLink + ArdroneEndpoint on memory (virtual time) and on real loopback sockets (wall time).
 """

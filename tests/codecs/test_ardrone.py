@@ -1,6 +1,6 @@
 """Tests of the AR.Drone 2.0 codec: AT commands both ways, navdata both ways.
 
-Expected AT bytes are the SDK values from protocols.md section 3; the real navdata packet is
+Expected AT bytes are the SDK values from docs/protocols.md section 3; the real navdata packet is
 node-ar-drone's capture (tests/fixtures/node-ar-drone-0.3.3/), checked against the values that
 project's own test asserts. Hand-built packets are packed with struct here, not by the encoder.
 """
@@ -532,7 +532,7 @@ def _walk_options(data: bytes) -> list[tuple[int, int, int]]:
 def test_real_navdata_layout_is_what_the_decoder_must_skip() -> None:
     options = _walk_options(REAL_NAVDATA)
     assert [tag for _, tag, _ in options] == [*range(28), 0xFFFF]
-    assert (1896, 27, 216) in options  # the firmware 2.4 option protocols.md warns about
+    assert (1896, 27, 216) in options  # the firmware 2.4 option docs/protocols.md warns about
     assert any(size % 4 for _, _, size in options)  # later options are unaligned
     offset, _, _ = options[-1]
     (checksum,) = struct.unpack_from("<I", REAL_NAVDATA, offset + 4)

@@ -1,7 +1,7 @@
 """The constant-velocity Kalman filter and the coasting estimator.
 
 The reference is filterpy's ``KalmanFilter`` fed F, Q, H, R built here from the thesis formulas
-(docs/thesis.md, "State estimator"), not from mocapnav's own helpers.
+(the thesis's filter, docs/architecture.md "The core"), not from mocapnav's own helpers.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The AR.Drone model against the checks in the simulator spec (shared simulator-model.md),
+"""The AR.Drone model against the checks in docs/simulator.md ("Checks of the model"),
 derived independently from the identified constants."""
 
 from __future__ import annotations

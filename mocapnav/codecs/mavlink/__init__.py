@@ -27,7 +27,7 @@ frame, losing any real frame that begins inside them; parsing recovers after tha
 bytes, or asking an encoder for a value the wire cannot carry.
 
 Layout: :mod:`.constants` (constants, the error, enums, autopilot modes), :mod:`.frames`
-(ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.endpoint` (argument checks,
+(ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.wire` (argument checks,
 :class:`MavlinkEndpoint`), :mod:`.peers` (:class:`CompanionEndpoint`, :class:`VehicleEndpoint`),
 :mod:`.session` (:class:`VehicleSession`: the command sequences, sans-I/O).
 """

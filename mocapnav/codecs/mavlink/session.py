@@ -12,7 +12,7 @@ caller's clock) and returns the events it caused, and the bytes to send wait in
     session.handle_timer(now_s)               # at (or after) session.next_deadline_s()
     for data in session.datagrams_to_send(): ...
 
-What the session sends (protocols.md section 4):
+What the session sends (docs/protocols.md section 4):
 
 - HEARTBEAT every ``HEARTBEAT_PERIOD_S`` (onboard controller), always.
 - A velocity-setpoint stream (SET_POSITION_TARGET_LOCAL_NED, BODY_NED, velocity + yaw rate)

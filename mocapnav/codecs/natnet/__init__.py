@@ -24,7 +24,7 @@ Markers are counted and skipped, never turned into objects: the flight daemon ne
 bodies only, and skipping keeps a 3.x frame decode to a few microseconds.
 
 The package: :mod:`.wire` (the error, message ids, struct and version layouts), :mod:`.events`
-(the frozen event classes), :mod:`.frames` (FRAMEOFDATA decoding, the hot path),
+(the frozen event classes), :mod:`.frame_layout` (FRAMEOFDATA decoding, the hot path),
 :mod:`.decoder` (:func:`decode` and every other message), :mod:`.encoder` (:func:`encode`) and
 :mod:`.session` (:class:`NatNetClientSession`, the client's handshake, keep-alive, MODELDEF
 requests and silence watchdog as a sans-I/O state machine). Import the names from here; the

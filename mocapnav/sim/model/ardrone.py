@@ -25,7 +25,7 @@ from collections import deque
 
 import numpy as np
 
-from mocapnav.config import VehicleParams
+from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode

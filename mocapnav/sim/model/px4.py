@@ -54,7 +54,8 @@ from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.vehicle import VehicleModel
 
 OFFBOARD_WARMUP_S = 1.0
-"""PX4 accepts OFFBOARD only after setpoints have streamed for about 1 s (protocols.md)."""
+"""PX4 accepts OFFBOARD only after setpoints have streamed for about 1 s (docs/protocols.md
+section 4)."""
 
 SETPOINT_MIN_RATE_HZ = 2.0
 """A stream slower than this is no stream: PX4 wants offboard setpoints faster than 2 Hz."""

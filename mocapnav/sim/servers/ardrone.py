@@ -1,7 +1,7 @@
 """The simulated AR.Drone's network side: AT commands in on one port, navdata out of another.
 
 It plays the drone's firmware around the vehicle model, with the same codec the link uses
-(protocols.md section 3):
+(docs/protocols.md section 3):
 
 - AT (port 5556): each datagram is decoded as the drone would (a stale sequence number is
   dropped, seq 1 resets the counter; a malformed datagram is counted and dropped whole).
@@ -82,7 +82,8 @@ BOOTSTRAP_RATE_HZ = 15.0
 """Bootstrap packets only carry the state word; the demo rate is plenty for a start-up."""
 
 COM_WATCHDOG_S = 0.05
-"""The drone sets its com-watchdog bit after ~50 ms without a command (protocols.md)."""
+"""The drone sets its com-watchdog bit after ~50 ms without a command (docs/protocols.md
+section 3)."""
 
 COM_LOST_S = 2.0
 """After 2 s without a command the drone considers the link lost (the vehicle model then

@@ -4,7 +4,7 @@ seen by ground stations and offboard APIs.
 It plays the autopilot's MAVLink module and estimator around a
 :class:`~mocapnav.sim.model.px4.Px4Vehicle` (``flavour="px4"``) or an
 :class:`~mocapnav.sim.model.ardupilot.ArduCopterVehicle` (``flavour="ardupilot"``), with the
-codec the link uses (protocols.md section 4; every byte through pymavlink):
+codec the link uses (docs/protocols.md section 4; every byte through pymavlink):
 
 - Who hears it: the configured ``destinations`` from the start, unprompted (PX4 SITL's
   127.0.0.1:14540 offboard API and 127.0.0.1:14550 ground station by default), and every
