@@ -99,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
                                       "needs names)")
     lis.add_argument("--json", action="store_true", help="one JSON object per line")
     lis.add_argument("--count", type=int, help="stop after this many frames")
+    lis.add_argument("--timeout-s", type=float, default=10.0, metavar="S",
+                     help="give up (exit 1) after this long without a frame (default: 10)")
     lis.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
 
     rep = sub.add_parser("replay", help="replay a flight log's inputs and compare the commands")
@@ -132,8 +134,9 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
     exp.add_argument("--seed", type=int, default=0,
                      help="simulator seed of every experiment (default: 0)")
-    exp.add_argument("--missions", type=Path, default=Path("missions/thesis"),
-                     help="directory of the experiment missions")
+    exp.add_argument("--missions", type=Path,
+                     help="directory of the experiment missions (default: missions/thesis of "
+                          "the current folder, else of the repository mocapnav runs from)")
     exp.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
     exp.add_argument("--no-log", action="store_true", help="no flight logs (OUT/logs/*.mcap)")
     return p
@@ -146,6 +149,7 @@ def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
+    _check_joystick(None, cfg, args.config)
     from mocapnav.runtime.flight import mission_timeout_s
 
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
@@ -177,6 +181,22 @@ def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
         raise ConfigError(f"{arg}: {path} is not writable")
 
 
+def _check_joystick(device: Path | None, cfg: Config, config_path: Path | None) -> None:
+    """Refuse, before any work, a pilot's joystick that cannot be one: ``--joystick`` when
+    given, else ``operator.joystick`` of the config file."""
+    from mocapnav.operator.joystick import joystick_problem
+
+    if device is not None:
+        where = "--joystick"
+    elif cfg.operator.joystick:
+        device, where = Path(cfg.operator.joystick), f"{config_path}: operator.joystick"
+    else:
+        return
+    problem = joystick_problem(device)
+    if problem is not None:
+        raise ConfigError(f"{where}: {problem}")
+
+
 def _choices(args: argparse.Namespace):
     """The --mocap and --link choices, hosts resolved and files checked (ConfigError)."""
     mocap = parse(args.mocap, "mocap").resolved()
@@ -205,8 +225,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         _writable_file(log_path, "--log", create_parent=args.log is None)
     if args.summary_json is not None:
         _writable_file(args.summary_json, "--summary-json")
-    if args.joystick is not None and not args.joystick.exists():
-        raise ConfigError(f"--joystick: {args.joystick}: no such device")
+    _check_joystick(args.joystick, cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
     dash = None if args.headless else Dashboard(mission)
@@ -271,11 +290,14 @@ def _cmd_listen(args: argparse.Namespace) -> int:
                           "vrpn://NAME@tcp://HOST:PORT) or motive-csv:PATH")
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
+    if not 0 < args.timeout_s < float("inf"):
+        raise ConfigError(f"--timeout-s: expected a number of seconds > 0, got {args.timeout_s}")
     bodies = [b for b in (args.bodies or "").split(",") if b]
     if choice.protocol == "vrpn" and not bodies and not choice.device:
         raise ConfigError("--mocap: VRPN needs a device name (vrpn://NAME@tcp://HOST:PORT or "
                           "--bodies)")
-    return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count))
+    return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count,
+                              timeout_s=args.timeout_s))
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -323,20 +345,44 @@ def _cmd_log(args: argparse.Namespace) -> int:
 def _cmd_joystick(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     from mocapnav.core.pilot import help_lines
+    from mocapnav.operator.joystick import joystick_problem
     from mocapnav.operator.show import show
 
     device = args.device or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
     if device is None:
         raise ConfigError("joystick: give a DEVICE (e.g. /dev/input/js0) or set "
                           "operator.joystick in the config")
-    if not device.exists():
-        raise ConfigError(f"joystick: {device}: no such device")
+    problem = joystick_problem(device)
+    if problem is not None:
+        where = ("joystick" if args.device is not None
+                 else f"{args.config}: operator.joystick")
+        raise ConfigError(f"{where}: {problem}")
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
     mapping = cfg.operator.joystick_mapping
     for line in [*mapping.help_lines(), "keys in the dashboard:", *help_lines()]:
         print(line)
     return asyncio.run(show(device, mapping, count=args.count))
+
+
+THESIS_MISSIONS = Path("missions") / "thesis"
+
+
+def _experiment_missions(given: Path | None,
+                         repo_root: Path = Path(__file__).resolve().parents[1]) -> Path:
+    """``--missions``, else ``missions/thesis`` in the current folder, else in ``repo_root``
+    (the clone mocapnav runs from); neither: say so (the missions are not in the package)."""
+    if given is not None:
+        if not given.is_dir():
+            raise ConfigError(f"--missions: {given}: no such folder")
+        return given
+    repo = repo_root / THESIS_MISSIONS
+    for candidate in (THESIS_MISSIONS, repo):
+        if candidate.is_dir():
+            return candidate
+    raise ConfigError(f"experiments: the thesis's missions are not in {THESIS_MISSIONS} here nor "
+                      f"in {repo}: run from the root of a mocapnav clone, or give --missions DIR "
+                      f"(its missions/thesis folder)")
 
 
 def _check_seed(seed: int | None) -> None:
@@ -365,8 +411,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
 
-        return run_all(args.missions, args.out, load_config(args.config), args.seed,
-                       args.only, flight_logs=not args.no_log)
+        return run_all(_experiment_missions(args.missions), args.out,
+                       load_config(args.config), args.seed, args.only,
+                       flight_logs=not args.no_log)
     return _cmd_fly(args)
 
 

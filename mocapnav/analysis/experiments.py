@@ -247,6 +247,9 @@ def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
     unknown = [n for n in names if not (mission_dir / f"{n}.yaml").exists()]
     if unknown:
         from mocapnav.errors import ConfigError
+        if not only:     # the folder lacks experiments: not the user's --only
+            raise ConfigError(f"--missions: {mission_dir} lacks the experiments' missions "
+                              f"{', '.join(f'{n}.yaml' for n in unknown)}")
         raise ConfigError(f"--only: no mission {', '.join(unknown)} in {mission_dir} "
                           f"(expected one of: {', '.join(JUDGES)})")
     out.mkdir(parents=True, exist_ok=True)

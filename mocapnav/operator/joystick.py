@@ -18,6 +18,7 @@ import asyncio
 import enum
 import errno
 import os
+import stat
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,6 +28,9 @@ from mocapnav.codecs.joystick import JS_EVENT_SIZE, JoystickDecoder, JoystickErr
 from mocapnav.core.pilot import JoystickMapping, JoystickState, OperatorRequest
 from mocapnav.core.types import ZERO_COMMAND, VelocityCommand
 from mocapnav.operator.input import OperatorInput, disconnected
+
+# Linux input devices (/dev/input/jsN, eventN) are character devices of this major number.
+INPUT_MAJOR = 13
 
 # One read takes what a stick sends in a burst (the init burst of a 12-button, 6-axis stick is
 # 18 records); more waits for the next readiness, so a flooding device cannot starve the loop.
@@ -98,12 +102,19 @@ class JoystickReader:
             self.stats.errors += 1
             self._lose(out, clock, f"cannot open {self.path}: {_describe(e)}")
             return
+        try:
+            loop.add_reader(fd, self._on_readable, fd, out, clock)
+        except OSError as e:    # e.g. /dev/null: epoll refuses to wait on it (EPERM)
+            os.close(fd)
+            self.stats.errors += 1
+            self._lose(out, clock, f"cannot wait on {self.path} ({_describe(e)}): "
+                                   f"not a joystick")
+            return
         done: asyncio.Future[str | None] = loop.create_future()
         self._done = done
         self.status = ReaderStatus.RUNNING
         try:
             self._publish(out, clock, ())       # connected, nothing pressed yet
-            loop.add_reader(fd, self._on_readable, fd, out, clock)
             reason = await done
         finally:
             self._done = None
@@ -166,6 +177,34 @@ class JoystickReader:
         self._twist_b = ZERO_COMMAND
         out.put(disconnected(self.path, clock.now_s(), self._request_seq))
         self.stats.published += 1
+
+
+def joystick_problem(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` cannot be the pilot's joystick (None: it can): missing, not readable, or
+    not a Linux input device (a character device of major INPUT_MAJOR, e.g. /dev/input/js0).
+    A FIFO is accepted: it carries recorded ``js_event`` records (as the tests feed them)."""
+    name = os.fspath(path)
+    try:
+        st = os.stat(name)
+    except FileNotFoundError:
+        return f"{name}: no such device (is the joystick plugged in? ls /dev/input/js*)"
+    except OSError as e:
+        return f"{name}: {_describe(e)}"
+    if stat.S_ISFIFO(st.st_mode):
+        kind_ok = True
+    elif stat.S_ISCHR(st.st_mode):
+        kind_ok = os.major(st.st_rdev) == INPUT_MAJOR
+    else:
+        kind_ok = False
+    if not kind_ok:
+        what = ("a character device, but not an input device" if stat.S_ISCHR(st.st_mode)
+                else "a folder" if stat.S_ISDIR(st.st_mode) else "not a character device")
+        return (f"{name} is not a joystick: {what} (expected a Linux joystick device, e.g. "
+                f"/dev/input/js0)")
+    if not os.access(name, os.R_OK):
+        return (f"{name}: not readable by this user (on most systems: join the 'input' "
+                f"group, then log in again)")
+    return None
 
 
 def _describe(e: OSError) -> str:

@@ -177,6 +177,9 @@ class Flight:
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = (tuple(key_help_lines())
                       if any(isinstance(d, KeyboardReader) for d in self.operators) else ())
+        # what the mocap carried before the first estimate, to say why none came (no_pose)
+        self._heard: set[str] = set()
+        self._drone_heard = 0     # frames that named the drone's body (tracked or not)
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -188,11 +191,16 @@ class Flight:
             self._fuse_vehicle_velocity()
             if got:
                 seen = self.frames.version
-                frame = self._gated(self.frames.value)
+                raw = self.frames.value
+                frame = self._gated(raw)
                 if self.log is not None:
                     self.log.frame(frame)
                 self._track_obstacles(frame)
                 body = frame.body(name)
+                if self.estimates.version == 0:     # no pose yet: note what was heard
+                    assert raw is not None
+                    self._heard.update(b.name for b in raw.bodies)
+                    self._drone_heard += raw.body(name) is not None
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
                     est = self.estimator.measurement(frame.t_s, z)
@@ -282,7 +290,11 @@ class Flight:
         snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
                         else -sup.geofence.outside_m(est.p_w_m[:2]))
         snap.rejected = sum(self.rejected.values())
-        if sup.phase.value == "wait_pose" and sup.takeoff_on_request:
+        if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
+            snap.stage = sup.problem
+        elif sup.phase.value == "wait_pose" and est is None:
+            snap.stage = self.heard_so_far()
+        elif sup.phase.value == "wait_pose" and sup.takeoff_on_request:
             snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
         elif not link_up:
             snap.stage = "link lost: the vehicle's failsafe holds it"
@@ -348,6 +360,9 @@ class Flight:
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up,
                            status.battery_pct)
+            if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
+                sup.problem = self.no_pose_problem()
+                sup.events.append(Event(now, EventKind.WARNING, sup.problem))
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
                     self.min_clearance_est_m:
@@ -382,6 +397,51 @@ class Flight:
         for e in events[self._events_logged:]:
             log.event(e.t_s, e.label, e.detail)
         self._events_logged = len(events)
+
+    # -- why no pose came -------------------------------------------------------------------
+    def heard_so_far(self) -> str:
+        """What the mocap carried while no pose of the drone arrived (the dashboard's line)."""
+        frames = self.source.stats.frames
+        where = _mocap_where(self.source)
+        names = self._names_heard()
+        want = f"waiting for rigid body {self.cfg.drone.rigid_body!r}"
+        if not frames:
+            return f"{want}: no frames from {where} yet"
+        return (f"{want}: {frames} frames from {where}, bodies "
+                + (", ".join(map(repr, names)) if names else "none"))
+
+    def no_pose_problem(self) -> str:
+        """Why the flight ended without a pose: what was heard from whom, against the body
+        expected (``drone.rigid_body``), and what to check."""
+        name = self.cfg.drone.rigid_body
+        src = self.source
+        frames = src.stats.frames
+        where = _mocap_where(src)
+        head = (f"no pose of rigid body {name!r} in "
+                f"{self.supervisor.timeouts.first_pose_s:.1f} s")
+        if not frames:
+            answered = getattr(src, "server_info", None) is not None
+            return (f"{head}: no frames from {where} "
+                    + ("(the server answered but streamed no frames: is it streaming?)"
+                       if answered else "(no answer: is the mocap system running and "
+                       "streaming to this machine, and does the firewall let it in?)"))
+        if self._drone_heard:
+            dropped = sum(v for k, v in self.rejected.items() if k.startswith("pose:"))
+            why = (f"{dropped} poses dropped as implausible ({', '.join(sorted(self.rejected))})"
+                   if dropped else "never tracked (is it in the cameras' view?)")
+            return f"{head}: {frames} frames from {where} carried it, but {why}"
+        names = self._names_heard()
+        if not names:
+            return (f"{head}: {frames} frames from {where} carried no rigid bodies (are rigid "
+                    f"bodies enabled in the server's streaming settings?)")
+        return (f"{head}: {frames} frames from {where} carried bodies "
+                f"{', '.join(map(repr, names))}; set drone.rigid_body to the drone's name")
+
+    def _names_heard(self) -> list[str]:
+        """The bodies the mocap named: in frames, and every body a NatNet server described
+        (its adapter passes on only the bodies asked for)."""
+        described = getattr(self.source, "body_ids", None) or {}
+        return sorted(self._heard | set(described))
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
@@ -438,6 +498,15 @@ class Flight:
     @property
     def reason(self) -> ExitReason | None:
         return self.supervisor.reason
+
+
+def _mocap_where(source: MocapSource) -> str:
+    """The mocap server (``HOST:PORT``) or recording a source reads, for a message."""
+    server = getattr(source, "server", None)
+    if isinstance(server, tuple) and len(server) == 2:
+        return f"{server[0]}:{server[1]}"
+    path = getattr(source, "path", None)
+    return str(path) if path is not None else source.name
 
 
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:

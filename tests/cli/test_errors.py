@@ -69,7 +69,8 @@ def test_a_hostname_resolves(tmp_path: Path, capsys) -> None:
                  str(summary), "--config", str(_fast_timeouts(tmp_path))])
     assert code == 1
     s = json.loads(summary.read_text())
-    assert s["reason"] == "no_pose" and s["error"] is None
+    assert s["reason"] == "no_pose"
+    assert s["error"].startswith("no pose of rigid body 'drone' in 0.5 s: no frames from ")
     assert "Traceback" not in capsys.readouterr().err
 
 
