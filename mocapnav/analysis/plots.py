@@ -46,27 +46,40 @@ def _box(ax, ob, t: float, **kw) -> None:
     ax.fill(xy[:, 0], xy[:, 1], **kw)
 
 
-def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.ndarray],
-         extra: dict, path: Path) -> None:
-    """One experiment figure. ``tr``: ground truth arrays (t_s, p_w_m, yaw_w_rad, occluded);
-    ``rec``: the estimates (t_s, p_w_m, yaw_w_rad, coasting); ``extra``: hover errors
-    (``hover_err_w_m``, ``hover_yaw_err_rad``) or the occlusion ``gap`` (t0, t1)."""
+def coast_spans(t_s: np.ndarray, coasting: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) time of each run of consecutive coasted estimates (s), in order."""
+    c = np.asarray(coasting, dtype=bool)
+    if not c.any():
+        return []
+    edges = np.diff(np.concatenate(([False], c, [False])).astype(np.int8))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return [(float(t_s[a]), float(t_s[b])) for a, b in zip(starts, ends)]
+
+
+def figure(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.ndarray],
+           extra: dict, truth: bool = True):
+    """One experiment figure (a matplotlib Figure). ``tr``: the flown path (t_s, p_w_m,
+    yaw_w_rad, occluded): the simulator's ground truth, or with ``truth`` False the estimate
+    itself (a lab flight), labelled so; ``rec``: the estimates (t_s, p_w_m, yaw_w_rad,
+    coasting); ``extra``: hover errors (``hover_err_w_m``, ``hover_yaw_err_rad``) or the
+    occlusion ``gap`` (t0, t1). Metres and degrees never share an axis."""
     import matplotlib.pyplot as plt
 
     kind = panel_kind(name, m, extra)
-    extra_panel = kind is not None
-    fig, axes = plt.subplots(1, 2 if extra_panel else 1, figsize=(12 if extra_panel else 6, 5.5))
-    ax = axes[0] if extra_panel else axes
+    panels = 1 + {None: 0, "hover": 2}.get(kind, 1)
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 5.5), squeeze=False)
+    ax = axes[0][0]
     side = _is_vertical(m)
     i, j = (1, 2) if side else (0, 1)
     labels = ("y (m)", "z (m)") if side else ("x (m)", "y (m)")
     wps = np.array([m.start_p_w_m] + [w.p_w_m for w in m.waypoints])
     ax.plot(wps[:, i], wps[:, j], "k--", lw=1, label="desired path")
-    ax.plot(tr["p_w_m"][:, i], tr["p_w_m"][:, j], "b-", lw=1.2, label="flown (truth)")
+    ax.plot(tr["p_w_m"][:, i], tr["p_w_m"][:, j], "b-", lw=1.2,
+            label="flown (truth)" if truth else "flown (estimate)")
     occ = tr["occluded"]
     if occ.any():
         ax.plot(np.where(occ, tr["p_w_m"][:, i], np.nan), np.where(occ, tr["p_w_m"][:, j], np.nan),
-                "r-", lw=3, alpha=0.6, label="occluded")
+                "r-", lw=3, alpha=0.6, label="occluded" if truth else "coasted")
     if not side:
         t_end = tr["t_s"][-1]
         for spec in m.obstacles:
@@ -86,34 +99,55 @@ def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.nda
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{name}: {'side' if side else 'top-down'} view")
-    if extra_panel:
-        ax2 = axes[1]
-        if kind == "hover":
-            err = extra["hover_err_w_m"]
-            bins = np.linspace(-0.1, 0.1, 41)
-            for k, lab in enumerate("xyz"):
-                ax2.hist(err[:, k], bins=bins, alpha=0.5, label=f"{lab} error (m)")
-            ax2.hist(extra["hover_yaw_err_rad"], bins=bins, alpha=0.5, label="yaw error (rad)")
-            ax2.set_xlabel("error")
-            ax2.set_title("hover error histograms")
-        elif kind == "yaw":
-            ax2.plot(rec["t_s"], np.degrees(rec["yaw_w_rad"]), "b.", ms=2, label="yaw estimate")
-            ax2.set_xlabel("t (s)")
-            ax2.set_ylabel("yaw (deg)")
-            ax2.set_title("yaw over time (wraps at +-180 deg)")
-        elif kind == "occlusion":
-            t0, t1 = extra["gap"]
-            sel = (rec["t_s"] >= t0 - 1.0) & (rec["t_s"] <= t1 + 1.0)
+    more = list(axes[0][1:])
+    if kind == "hover":
+        ax2, ax3 = more
+        err = extra["hover_err_w_m"]
+        bins = np.linspace(-0.1, 0.1, 41)
+        for k, lab in enumerate("xyz"):
+            ax2.hist(err[:, k], bins=bins, alpha=0.5, label=f"{lab} error")
+        ax2.set_xlabel("position error (m)")
+        ax2.set_title("hover position error" + ("" if truth else " (estimate)"))
+        ax3.hist(np.degrees(extra["hover_yaw_err_rad"]), bins=np.linspace(-5.0, 5.0, 41),
+                 alpha=0.5, color="purple", label="yaw error")
+        ax3.set_xlabel("yaw error (deg)")
+        ax3.set_title("hover yaw error" + ("" if truth else " (estimate)"))
+    elif kind == "yaw":
+        ax2 = more[0]
+        ax2.plot(rec["t_s"], np.degrees(rec["yaw_w_rad"]), "b.", ms=2, label="yaw estimate")
+        ax2.set_xlabel("t (s)")
+        ax2.set_ylabel("yaw (deg)")
+        ax2.set_title("yaw over time (wraps at +-180 deg)")
+    elif kind == "occlusion":
+        ax2 = more[0]
+        spans = (coast_spans(rec["t_s"], rec["coasting"]) if "coasting" in rec
+                 else []) or [extra["gap"]]
+        t0, t1 = spans[0][0], spans[-1][1]
+        sel = (rec["t_s"] >= t0 - 1.0) & (rec["t_s"] <= t1 + 1.0)
+        if truth:
             tsel = (tr["t_s"] >= t0 - 1.0) & (tr["t_s"] <= t1 + 1.0)
             ax2.plot(tr["t_s"][tsel], tr["p_w_m"][tsel, 1], "k-", label="truth y")
-            ax2.plot(rec["t_s"][sel], rec["p_w_m"][sel, 1], "b.", ms=2, label="estimate y")
-            ax2.axvspan(t0, t1, color="r", alpha=0.15, label="gap (prediction)")
-            ax2.set_xlabel("t (s)")
-            ax2.set_ylabel("y (m)")
-            ax2.set_title("prediction across the occlusion")
-        ax2.grid(True, alpha=0.3)
-        ax2.legend(fontsize=8)
+        ax2.plot(rec["t_s"][sel], rec["p_w_m"][sel, 1], "b.", ms=2, label="estimate y")
+        for k, (a, b) in enumerate(spans):   # one band per run of coasted estimates
+            ax2.axvspan(a, b, color="r", alpha=0.15,
+                        label="coasted (prediction)" if k == 0 else None)
+        ax2.set_xlabel("t (s)")
+        ax2.set_ylabel("y (m)")
+        ax2.set_title("prediction across the occlusion" if len(spans) == 1
+                      else f"prediction across {len(spans)} coasts")
+    for a in more:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.ndarray],
+         extra: dict, path: Path, truth: bool = True) -> None:
+    """:func:`figure`, written to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(name, m, tr, rec, extra, truth)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -121,15 +155,28 @@ def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.nda
 def plot_log(log_path: Path, out: Path | None = None) -> Path:
     """The experiment figure of a flight log: the mission comes from the log's header, the
     flown path from ``/truth`` (simulated flights) or else from ``/estimate``."""
-    from mocapnav.core.frames import wrap_to_pi
     from mocapnav.errors import MocapnavError
-    from mocapnav.flightlog.reader import logged_run, read_log
 
     if not available():
         raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")
     import matplotlib
 
     matplotlib.use("Agg")
+    mission, tr, rec_a, extra, truth = log_arrays(log_path)
+    out = out or Path(log_path).with_suffix(".png")
+    draw(mission.name, mission, tr, rec_a, extra, out, truth=truth)
+    return out
+
+
+def log_arrays(log_path: Path) -> tuple[Mission, dict[str, np.ndarray], dict[str, np.ndarray],
+                                        dict, bool]:
+    """What :func:`figure` draws of a flight log: the mission, the flown path, the estimates,
+    the extra panel's data, and whether the path is the ground truth (a simulated flight)
+    or the estimate (a lab flight)."""
+    from mocapnav.core.frames import wrap_to_pi
+    from mocapnav.errors import MocapnavError
+    from mocapnav.flightlog.reader import logged_run, read_log
+
     mission = logged_run(log_path).mission
     truth: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "occluded": []}
     est: dict[str, list] = {"t_s": [], "p_w_m": [], "yaw_w_rad": [], "coasting": []}
@@ -159,9 +206,9 @@ def plot_log(log_path: Path, out: Path | None = None) -> Path:
         tr = {"t_s": rec_a["t_s"], "p_w_m": rec_a["p_w_m"], "yaw_w_rad": rec_a["yaw_w_rad"],
               "occluded": rec_a["coasting"]}
     extra: dict = {}
-    coast = np.flatnonzero(rec_a["coasting"])
-    if coast.size:
-        extra["gap"] = (float(rec_a["t_s"][coast[0]]), float(rec_a["t_s"][coast[-1]]))
+    spans = coast_spans(rec_a["t_s"], rec_a["coasting"])
+    if spans:
+        extra["gap"] = (spans[0][0], spans[-1][1])
     elif len(mission.waypoints) == 1 and mission.waypoints[0].hold_s >= 10.0:
         wp = mission.waypoints[0]
         t0 = phases.get("phase:mission", 0.0) + 10.0
@@ -170,6 +217,4 @@ def plot_log(log_path: Path, out: Path | None = None) -> Path:
         extra["hover_err_w_m"] = tr["p_w_m"][sel] - np.array(wp.p_w_m)
         extra["hover_yaw_err_rad"] = np.array([wrap_to_pi(y - (wp.yaw_w_rad or 0.0))
                                                for y in tr["yaw_w_rad"][sel]])
-    out = out or Path(log_path).with_suffix(".png")
-    draw(mission.name, mission, tr, rec_a, extra, out)
-    return out
+    return mission, tr, rec_a, extra, bool(truth["t_s"])
