@@ -1,4 +1,5 @@
-# A 1.5 m square in the XY plane at 1 m height (thesis experiment 4, first part).
+# A 1.0 m square in the XY plane at 1 m height (thesis experiment 4, first part, is the
+# 1.5 m square of missions/thesis/square_xy.yaml).
 name: square_xy
 waypoints:                      # visited in order; yaw optional (default: keep)
   - {x_m: 0.0, y_m: 0.0, z_m: 1.0, yaw_deg: 0, hold_s: 1.0}
