@@ -164,9 +164,9 @@ def _silence(where: object, stats: SourceStats, timeout_s: float, printed: int,
     """Why ``listen`` gave up: the URL, what came, and what to check."""
     what = (f"no frames from {where} in {timeout_s:g} s" if not printed
             else f"no frames from {where} for {timeout_s:g} s (after {printed})")
-    check = ("is Motive running with data streaming on, to an interface this machine reaches "
-             "(its streaming settings), and does the firewall let UDP 1510/1511 in?"
-             if protocol == "natnet" else
+    check = ("is Motive running with Broadcast Frame Data on and its Local Interface facing "
+             "this machine (Edit > Settings > Streaming), and does the firewall let UDP "
+             "1510/1511 in?" if protocol == "natnet" else
              "is the VRPN server running on that host and port, and is the tracker name "
              "right?" if protocol == "vrpn" else "is the server streaming to this machine?")
     return (f"{what} (received: {stats.frames} frames, {stats.malformed} malformed, "

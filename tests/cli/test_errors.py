@@ -62,15 +62,22 @@ def test_bad_arguments_exit_2_before_any_work(args: list[str], message: str, cap
 
 def test_a_hostname_resolves(tmp_path: Path, capsys) -> None:
     """``localhost`` is resolved (the NatNet adapter once refused anything but IPv4
-    literals): with nothing listening the flight ends for want of a pose, not a crash."""
+    literals): with nothing answering the flight ends for want of a pose, not a crash. The
+    mocap port is a silent socket of this test's (a running ``mocapnav sim`` holds 1510)."""
+    import socket
+
     summary = tmp_path / "s.json"
-    code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
-                 "natnet://localhost", "--link", "ardrone://localhost", "--summary-json",
-                 str(summary), "--config", str(_fast_timeouts(tmp_path))])
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
+        code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
+                     f"natnet://localhost:{port}", "--link", "ardrone://localhost",
+                     "--summary-json", str(summary), "--config", str(_fast_timeouts(tmp_path))])
     assert code == 1
     s = json.loads(summary.read_text())
     assert s["reason"] == "no_pose"
-    assert s["error"].startswith("no pose of rigid body 'drone' in 0.5 s: no frames from ")
+    assert s["error"].startswith(f"no pose of rigid body 'drone' in 0.5 s: no frames from "
+                                 f"127.0.0.1:{port}")
     assert "Traceback" not in capsys.readouterr().err
 
 

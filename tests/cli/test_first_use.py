@@ -138,7 +138,7 @@ def test_listen_without_a_server_gives_up_naming_the_url(capsys) -> None:
     err = capsys.readouterr().err
     assert code == 1
     assert err.startswith(f"mocapnav: error: no frames from natnet://127.0.0.1:{port} in 1 s")
-    assert "streaming" in err and "--timeout-s" in err and "Traceback" not in err
+    assert "Broadcast Frame Data" in err and "--timeout-s" in err and "Traceback" not in err
 
 
 @pytest.mark.parametrize("value", ["0", "-1", "inf", "nan"])
