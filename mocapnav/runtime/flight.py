@@ -426,9 +426,9 @@ class Flight:
                        if answered else "(no answer: is the mocap system running and "
                        "streaming to this machine, and does the firewall let it in?)"))
         if self._drone_heard:
-            dropped = sum(v for k, v in self.rejected.items() if k.startswith("pose:"))
-            why = (f"{dropped} poses dropped as implausible ({', '.join(sorted(self.rejected))})"
-                   if dropped else "never tracked (is it in the cameras' view?)")
+            pose = {k: v for k, v in self.rejected.items() if k.startswith("pose:")}
+            why = (f"{sum(pose.values())} poses were dropped ({', '.join(sorted(pose))})"
+                   if pose else "never tracked (is it in the cameras' view?)")
             return f"{head}: {frames} frames from {where} carried it, but {why}"
         names = self._names_heard()
         if not names:

@@ -106,6 +106,19 @@ def test_no_answer_at_all_says_so(tmp_path: Path, capsys) -> None:
             f"127.0.0.1:{port} (no answer: is the mocap system running") in err
 
 
+def test_a_body_seen_but_never_tracked_is_said_so(tmp_path: Path, capsys) -> None:
+    """The drone's body is in every frame but untracked (the simulator occludes it from the
+    start): the message says it was carried, not that the name is wrong."""
+    mission = _write(tmp_path / "m.yaml",
+                     "name: hidden\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1}\nsim:\n"
+                     "  occlusions: [{start_s: 0.0, duration_s: 100.0, mode: untracked}]\n")
+    fly_cfg = _write(tmp_path / "fly.yaml", "navigator: {first_pose_timeout_s: 1.0}\n")
+    assert main(["fly", mission, "--fast", "--headless", "--no-log", "--config", fly_cfg]) == 1
+    err = capsys.readouterr().err
+    assert "mocapnav: error: no pose of rigid body 'drone' in 1.0 s: " in err
+    assert "carried it, but never tracked" in err and "set drone.rigid_body" not in err
+
+
 def test_the_dashboard_says_what_is_heard_while_waiting(tmp_path: Path) -> None:
     """Before the first pose, the dashboard's failsafe line names the body awaited and the
     bodies heard from whom."""
