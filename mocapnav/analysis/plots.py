@@ -108,8 +108,10 @@ def figure(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.n
             ax2.hist(err[:, k], bins=bins, alpha=0.5, label=f"{lab} error")
         ax2.set_xlabel("position error (m)")
         ax2.set_title("hover position error" + ("" if truth else " (estimate)"))
-        ax3.hist(np.degrees(extra["hover_yaw_err_rad"]), bins=np.linspace(-5.0, 5.0, 41),
-                 alpha=0.5, color="purple", label="yaw error")
+        yaw_deg = np.degrees(extra["hover_yaw_err_rad"])
+        lim_deg = max(0.5, 1.1 * float(np.max(np.abs(yaw_deg), initial=0.0)))
+        ax3.hist(yaw_deg, bins=np.linspace(-lim_deg, lim_deg, 41), alpha=0.5, color="purple",
+                 label="yaw error")
         ax3.set_xlabel("yaw error (deg)")
         ax3.set_title("hover yaw error" + ("" if truth else " (estimate)"))
     elif kind == "yaw":

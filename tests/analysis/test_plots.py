@@ -85,6 +85,7 @@ def test_hover_errors_keep_metres_and_degrees_apart(tmp_path: Path) -> None:
     assert sorted(_labels(pos_ax)) == ["x error", "y error", "z error"]
     assert yaw_ax.get_xlabel() == "yaw error (deg)" and _labels(yaw_ax) == ["yaw error"]
     # the yaw errors are drawn in degrees: 0.01 rad of sine is about 0.57 deg at most
-    lo, hi = yaw_ax.patches[0].get_x(), yaw_ax.patches[-1].get_x()
-    assert lo >= -5.0 and hi <= 5.0
+    lo = yaw_ax.patches[0].get_x()
+    hi = yaw_ax.patches[-1].get_x() + yaw_ax.patches[-1].get_width()
+    assert -1.0 < lo < 0.0 < hi < 1.0
     plt.close(fig)
