@@ -739,7 +739,7 @@ def test_an_unacknowledged_setting_fails_the_link_naming_it() -> None:
         assert sent[0] == setting(15, "control:control_vz_max", "700")
         assert all(b'"control:control_vz_max","700"' in d for d in sent)
         assert not any(b"AT*REF" in d for d in sent)   # never took off
-        assert link.phase is LinkPhase.LIMITS and not link.status.connected
+        assert link.phase is LinkPhase.FAILED and not link.status.connected
 
     run_virtual(scenario)
 
