@@ -14,9 +14,11 @@ Every failure on any input, local misuse or remote garbage, raises :class:`Ardro
 
 The package: :mod:`.common` (ports, limits, the error, argument checks),
 :mod:`.at_encoder` (:class:`AtEncoder`, :func:`pack_datagrams`), :mod:`.at_decoder` (the
-:class:`AtCommand` events and :class:`AtDecoder`) and :mod:`.navdata` (navdata packets, their
-decoder, encoder and :class:`NavdataReceiver`). Import the names from here; the split into
-modules is not part of the API.
+:class:`AtCommand` events and :class:`AtDecoder`), :mod:`.navdata` (navdata packets, their
+decoder, encoder and :class:`NavdataReceiver`), :mod:`.session` (:class:`ArdroneSession`, the
+client's start-up, navdata watchdog and command cycle as a sans-I/O state machine) and
+:mod:`.startup` (its states and every transition, in one table). Import the names from here;
+the split into modules is not part of the API.
 """
 
 from __future__ import annotations
@@ -77,6 +79,30 @@ from mocapnav.codecs.ardrone.navdata import (
     encode_navdata,
     mode_of_control_state,
 )
+from mocapnav.codecs.ardrone.session import (
+    COMMAND_RATE_HZ,
+    CONFIG_IDS,
+    CONFIG_TRIES,
+    NAVDATA_TIMEOUT_S,
+    NO_NAVDATA_WARN_S,
+    STARTUP_RESEND_S,
+    WAKEUP_RESEND_S,
+    ArdroneSession,
+    NoNavdata,
+    Origin,
+    Port,
+    SessionEvent,
+    SessionFailed,
+    SessionState,
+    SessionStats,
+    SessionUsageError,
+    SettingNotAcknowledged,
+    StateChanged,
+    StatusChanged,
+    control_limits,
+    mode_from_navdata,
+)
+from mocapnav.codecs.ardrone.startup import TRANSITIONS, Input, Step
 
 __all__ = [
     "ALTITUDE_MAX_KEY",
@@ -130,4 +156,29 @@ __all__ = [
     "encode_navdata",
     "float_to_at_int",
     "pack_datagrams",
+    # the client session
+    "COMMAND_RATE_HZ",
+    "CONFIG_IDS",
+    "CONFIG_TRIES",
+    "NAVDATA_TIMEOUT_S",
+    "NO_NAVDATA_WARN_S",
+    "STARTUP_RESEND_S",
+    "TRANSITIONS",
+    "WAKEUP_RESEND_S",
+    "ArdroneSession",
+    "Input",
+    "NoNavdata",
+    "Origin",
+    "Port",
+    "SessionEvent",
+    "SessionFailed",
+    "SessionState",
+    "SessionStats",
+    "SessionUsageError",
+    "SettingNotAcknowledged",
+    "StateChanged",
+    "StatusChanged",
+    "Step",
+    "control_limits",
+    "mode_from_navdata",
 ]
