@@ -45,7 +45,7 @@ from mocapnav.core.tilt import TiltParams
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityCommand
 from mocapnav.errors import LinkError
 
-FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "node-ar-drone-0.3.3" / "navdata.bin"
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "node-ar-drone-0.3.3" / "navdata.bin"
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND, REF_TAKEOFF, REF_EMERGENCY = 290717696, 290718208, 290717952
 BOOT = int(DroneStateBit.NAVDATA_BOOTSTRAP)
@@ -336,8 +336,8 @@ def test_no_navdata_for_2_s_warns_once_naming_host_and_port() -> None:
     sent(session)
     run = drive(session, 10.0)
     assert len(run.datagrams) == round(10.0 / WAKEUP_RESEND_S)     # it kept asking
-    assert run.of(NoNavdata) == [NoNavdata(pytest.approx(2.0), "no navdata from 192.168.1.1:15554 — is "
-                                                     "the drone's Wi-Fi joined?")]
+    message = "no navdata from 192.168.1.1:15554 — is the drone's Wi-Fi joined?"
+    assert run.of(NoNavdata) == [NoNavdata(pytest.approx(2.0), message)]
 
 
 def test_the_warning_counts_from_the_last_packet_and_comes_again_after_navdata() -> None:
