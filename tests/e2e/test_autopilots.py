@@ -51,7 +51,7 @@ def test_square_xy_over_loopback_with_vision_fused(link: str, model: type) -> No
 def test_ardupilot_needed_the_origin_and_got_it() -> None:
     r = _fly("mavlink?flavour=ardupilot", mission="hover.yaml", fast=True)
     assert r.summary()["completed"]
-    assert r.flight.link.session._origin_confirmed
+    assert r.flight.link.session.view.origin_known
     assert r.flight.link.session.flavour.value == "ardupilot"
 
 
