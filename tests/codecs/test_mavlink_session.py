@@ -805,15 +805,30 @@ def test_junk_and_torn_frames_are_counted_and_never_raise() -> None:
     assert rig.s.state is SessionState.WARMING_UP
 
 
-def test_the_session_imports_only_the_pure_layers() -> None:
-    tree = ast.parse(Path(session_module.__file__).read_text(encoding="utf-8"))
+SESSION_PARTS = ("session", "session_events", "deadlines", "exchange", "vehicle_view",
+                 "streams", "sequences", "sequencer", "px4_sequence", "ardupilot_sequence")
+
+
+@pytest.mark.parametrize("part", SESSION_PARTS)
+def test_the_session_imports_only_the_pure_layers(part: str) -> None:
+    path = Path(session_module.__file__).with_name(f"{part}.py")
+    tree = ast.parse(path.read_text(encoding="utf-8"))
     imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     imported |= {n.module for n in ast.walk(tree)
                  if isinstance(n, ast.ImportFrom) and n.module and not n.level}
     ours = {m for m in imported if m.split(".")[0] == "mocapnav"}
-    assert ours and all(m.split(".")[1] in ("codecs", "core", "errors") for m in ours), ours
+    assert imported and all(m.split(".")[1] in ("codecs", "core", "errors") for m in ours), ours
     banned = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
     assert not {m.split(".")[0] for m in imported} & banned
+
+
+@pytest.mark.parametrize("part", SESSION_PARTS)
+def test_no_class_of_the_session_is_over_300_lines(part: str) -> None:
+    path = Path(session_module.__file__).with_name(f"{part}.py")
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    sizes = {n.name: n.end_lineno - n.lineno + 1 for n in tree.body
+             if isinstance(n, ast.ClassDef) and n.end_lineno is not None}
+    assert all(size <= 300 for size in sizes.values()), sizes
 
 
 def test_a_nan_altitude_does_not_end_the_climb() -> None:
