@@ -1,4 +1,5 @@
-"""The command sequences as transition tables, and the one engine that runs them.
+"""The command sequences as transition tables: their vocabulary, the rows both flavours share
+and the requests that start a sequence (the engine is :mod:`.sequencer`).
 
 A flavour's sequences are a :class:`FlightTable`: the *phases* (each reports a
 :class:`SessionState` on entry, may do entry actions, then waits on one *step*) and the *rows*
@@ -16,6 +17,11 @@ A request (:data:`REQUEST_ROWS`: action, the states it is taken in, first phase)
 running sequence and starts another. The rows shared by both flavours (landing, disarming,
 the emergency stop, failure) are :data:`COMMON_ROWS`; the take-off sequences are in
 :mod:`.px4_sequence` and :mod:`.ardupilot_sequence`.
+
+A new rule is a new row (and, if it waits on something new, a phase): e.g. readiness before
+arming is a ``Wait(ready)`` phase between CONNECTING and ARMING whose condition reads the
+:class:`~mocapnav.codecs.mavlink.vehicle_view.VehicleView`; a table that does not name every
+outcome of every phase is refused when it is built (:class:`FlightTable`).
 """
 
 from __future__ import annotations
