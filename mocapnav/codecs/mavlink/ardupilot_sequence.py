@@ -19,6 +19,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
+
 from mocapnav.codecs.mavlink.constants import COPTER_MODE_GUIDED, MavCmd
 from mocapnav.codecs.mavlink.deadlines import reached
 from mocapnav.codecs.mavlink.sequences import (
@@ -131,7 +134,7 @@ C = CommonPhase
 S = SessionState
 O = Outcome  # noqa: E741 - a column of the table
 
-ARDUPILOT_PHASES: dict[enum.Enum, PhaseSpec] = {
+ARDUPILOT_PHASES: Mapping[enum.Enum, PhaseSpec] = MappingProxyType({
     A.CONNECTING: PhaseSpec(S.CONNECTING, Wait(after(CONNECT_TIMEOUT_S), connected)),
     A.ORIGIN_CHECK: PhaseSpec(None, Check(origin_known)),
     A.ORIGIN: PhaseSpec(S.ORIGIN, Wait(origin_resend_due, origin_known)),
@@ -144,7 +147,7 @@ ARDUPILOT_PHASES: dict[enum.Enum, PhaseSpec] = {
     A.TAKEOFF: PhaseSpec(S.TAKING_OFF, Command(MavCmd.NAV_TAKEOFF, takeoff_params, "take off"),
                          entry=(pause_stream,)),
     A.CLIMBING: PhaseSpec(None, Wait(climb_deadline, climbed)),
-}
+})
 
 ARDUPILOT_ROWS: tuple[Row, ...] = (
     # phase                   outcome     do                                  next

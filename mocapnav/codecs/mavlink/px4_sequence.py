@@ -21,6 +21,9 @@ setpoints to ``takeoff_alt_m``. What PX4 asks for, row by row:
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
+from types import MappingProxyType
+
 from mocapnav.codecs.mavlink.constants import PX4_MAIN_MODE_OFFBOARD, MavCmd
 from mocapnav.codecs.mavlink.sequences import (
     COMMON_PHASES,
@@ -87,7 +90,7 @@ C = CommonPhase
 S = SessionState
 O = Outcome  # noqa: E741 - a column of the table
 
-PX4_PHASES: dict[enum.Enum, PhaseSpec] = {
+PX4_PHASES: Mapping[enum.Enum, PhaseSpec] = MappingProxyType({
     P.CONNECTING: PhaseSpec(S.CONNECTING, Wait(after(CONNECT_TIMEOUT_S), connected)),
     P.ARMED_CHECK: PhaseSpec(None, Check(armed)),
     P.ARMING: PhaseSpec(S.ARMING, Command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 0.0), "arm")),
@@ -96,7 +99,7 @@ PX4_PHASES: dict[enum.Enum, PhaseSpec] = {
     P.OFFBOARD: PhaseSpec(S.MODE_REQUEST, Command(
         MavCmd.DO_SET_MODE, (1.0, float(PX4_MAIN_MODE_OFFBOARD), 0.0), "switch to OFFBOARD")),
     P.CLIMBING: PhaseSpec(S.TAKING_OFF, Wait(climb_deadline, climbed), entry=(climb,)),
-}
+})
 
 PX4_ROWS: tuple[Row, ...] = (
     # phase          outcome     do                          next

@@ -28,8 +28,9 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Protocol, TypeAlias
 
 from mocapnav.codecs.mavlink.constants import FORCE_ARM_MAGIC, MavCmd
@@ -161,10 +162,10 @@ class FlightTable:
     exactly one row, and every row's phases exist."""
 
     name: str
-    phases: dict[Phase, PhaseSpec]
+    phases: Mapping[Phase, PhaseSpec]
     rows: tuple[Row, ...]
     takeoff: Phase
-    transitions: dict[tuple[Phase, Outcome], tuple[tuple[Action, ...], Phase]] = field(
+    transitions: Mapping[tuple[Phase, Outcome], tuple[tuple[Action, ...], Phase]] = field(
         init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -181,7 +182,8 @@ class FlightTable:
             for outcome in spec.outcomes:
                 if (phase, outcome) not in transitions:
                     raise ValueError(f"{self.name}: no row for {phase.name} {outcome.name}")
-        object.__setattr__(self, "transitions", transitions)
+        object.__setattr__(self, "phases", MappingProxyType(dict(self.phases)))
+        object.__setattr__(self, "transitions", MappingProxyType(transitions))
 
 
 # --- actions and conditions (each one line of what a row does) --------------------------------
@@ -310,7 +312,7 @@ C = CommonPhase
 S = SessionState
 O = Outcome  # noqa: E741 - a column of the tables
 
-COMMON_PHASES: dict[Phase, PhaseSpec] = {
+COMMON_PHASES: Mapping[Phase, PhaseSpec] = MappingProxyType({
     C.AIRBORNE: PhaseSpec(S.AIRBORNE, None),
     C.LAND_CHECK: PhaseSpec(None, Check(on_ground)),
     # MAV_CMD_NAV_LAND: PX4 lands in AUTO.LAND, ArduCopter in LAND; both disarm on touchdown
@@ -335,7 +337,7 @@ COMMON_PHASES: dict[Phase, PhaseSpec] = {
     C.DISARM_AFTER_FAILURE: PhaseSpec(None, Command(MavCmd.COMPONENT_ARM_DISARM, (0.0, 0.0),
                                                     "disarm after the failure")),
     C.FAILED_REST: PhaseSpec(None, None),
-}
+})
 
 COMMON_ROWS: tuple[Row, ...] = (
     # phase                  outcome     do                                         next

@@ -58,6 +58,8 @@ stream parser for serial/TCP).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Protocol
 
 from mocapnav.codecs.mavlink.ardupilot_sequence import (  # noqa: F401 - the session's contract
@@ -134,10 +136,10 @@ from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
 from mocapnav.codecs.mavlink.wire import DatagramParser
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand
 
-TABLES: dict[AutopilotFlavour, FlightTable] = {
+TABLES: Mapping[AutopilotFlavour, FlightTable] = MappingProxyType({
     AutopilotFlavour.PX4: PX4,
     AutopilotFlavour.ARDUPILOT: ARDUPILOT,
-}
+})
 """The command sequences of each flavour the session flies."""
 
 
@@ -162,7 +164,8 @@ class VehicleSession:
 
     ``peer`` names the vehicle in error messages (e.g. its address); ``parser`` frames the
     inbound bytes (default: one MAVLink datagram at a time); ``stats`` are the counters to count
-    into. Nothing is queued before :meth:`start` or after :meth:`close`.
+    into. Nothing is queued before :meth:`start` or after :meth:`close`. ``view`` is what the
+    vehicle reported (:class:`~mocapnav.codecs.mavlink.vehicle_view.VehicleView`), to read.
     """
 
     def __init__(self, flavour: AutopilotFlavour | str = AutopilotFlavour.PX4,
