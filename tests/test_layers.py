@@ -12,7 +12,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "mocapnav"
 
 # layer -> the layers it may import (besides itself). A layer is a module or package of
-# mocapnav; "sim.model" is the simulator's pure model, "sim" its endpoints and peers.
+# mocapnav; "sim.model" is the simulator's pure model, "sim.autopilot" the simulated autopilots'
+# sans-I/O MAVLink side, "sim" its endpoints and peers.
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "core": {"errors"},
@@ -23,7 +24,9 @@ ALLOWED: dict[str, set[str]] = {
     "mission": {"config", "core", "yaml_binding", "errors"},
     "interfaces": {"aio", "core"},
     "sim.model": {"config", "mission", "core", "errors"},
-    "sim": {"sim.model", "aio", "codecs", "core", "config", "mission", "interfaces", "errors"},
+    "sim.autopilot": {"sim.model", "codecs", "core", "errors"},
+    "sim": {"sim.autopilot", "sim.model", "aio", "codecs", "core", "config", "mission",
+            "interfaces", "errors"},
     "adapters": {"aio", "codecs", "core", "interfaces", "errors"},
     "flightlog": {"version", "config", "mission", "yaml_binding", "core", "errors"},
     "operator": {"aio", "codecs", "core", "interfaces", "errors"},
@@ -37,7 +40,7 @@ ALLOWED: dict[str, set[str]] = {
     "__main__": {"cli"},
     "version": set(),
 }
-PURE = {"core", "codecs"}                 # no I/O, no clock: the house style's first rule
+PURE = {"core", "codecs", "sim.autopilot"}   # no I/O, no clock: the house style's first rule
 PURE_FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
 
 
@@ -61,8 +64,8 @@ def layer(module: str) -> str:
     bits = module.split(".")[1:]
     if not bits:
         return "version"
-    if bits[0] == "sim" and len(bits) > 1 and bits[1] == "model":
-        return "sim.model"
+    if bits[0] == "sim" and len(bits) > 1 and bits[1] in ("model", "autopilot"):
+        return f"sim.{bits[1]}"
     return bits[0]
 
 

@@ -447,8 +447,7 @@ def test_posctl_and_hold_accepted_and_clients_expire() -> None:
             bridge.cancel()
             assert len(ep.clients) == 1
             await asyncio.sleep(6.0)
-            ep._audience()
-            assert ep.clients == []                          # forgotten after silence
+            assert ep.clients == []            # the timer forgot it after 5 s of silence
         for t in tasks:
             t.cancel()
 

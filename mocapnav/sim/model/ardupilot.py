@@ -1,5 +1,6 @@
-"""An ArduCopter-like multicopter for the simulator: the PX4 model's airframe and onboard loops
-(:class:`~mocapnav.sim.model.px4.Px4Vehicle`) with ArduCopter's modes and rules.
+"""An ArduCopter-like multicopter for the simulator: the shared
+:class:`~mocapnav.sim.model.multicopter.MulticopterDynamics` composed with ArduCopter's modes and
+rules (:class:`ArduCopterCommander`, a pure state machine).
 
 What differs from PX4 (ArduPilot Copter documentation: flight modes, GUIDED mode, "Non-GPS
 navigation", pre-arm checks):
@@ -20,27 +21,43 @@ navigation", pre-arm checks):
   for DISARM_DELAY (10 s) it disarms itself.
 - Losing the external position in the air (EKF failsafe) switches to LAND.
 
-States reuse :class:`~mocapnav.sim.model.px4.Px4State` (OFFBOARD stands for "GUIDED,
-following a target"); :attr:`ArduCopterVehicle.copter_mode` is the mode the heartbeat reports.
+The firmware source beside each rule names Copter-4.5's file and function (paths under
+``ArduCopter/``); the model follows the rule, not the implementation.
+:attr:`ArduCopterCommander.copter_mode` is the mode the heartbeat reports, :class:`CopterState`
+what the vehicle is doing in it.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 
-from mocapnav.sim.model.px4 import (
+from mocapnav.sim.model.commanding import (
+    OK,
+    Body,
     CommandReply,
-    Px4Params,
-    Px4State,
-    Px4Vehicle,
+    GroundIdle,
+    Guidance,
+    Law,
+    Notices,
     Severity,
-    Verdict,
+    Target,
+    TargetStream,
+    denied,
+    failed,
+    on_ground,
+)
+from mocapnav.sim.model.multicopter import (
+    TAKEOFF_DONE_M,
+    MulticopterDynamics,
+    MulticopterParams,
 )
 
 STABILIZE, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 4, 5, 6, 9, 17
 MODE_NAMES = {STABILIZE: "STABILIZE", GUIDED: "GUIDED", LOITER: "LOITER", RTL: "RTL",
               LAND: "LAND", BRAKE: "BRAKE"}
 _NEEDS_POSITION = frozenset({GUIDED, LOITER, RTL, BRAKE})
+"""Modes whose requires_position() is true (mode.h, each mode's class)."""
 
 GUIDED_TIMEOUT_S = 3.0
 """GUID_TIMEOUT: a GUIDED velocity target older than this stops the vehicle."""
@@ -52,7 +69,7 @@ NEED_POSITION = "Need Position Estimate"
 """ArduCopter's pre-arm failure without a position (prefixed "Arm: " on an arming attempt)."""
 
 
-def ardupilot_params(**overrides: object) -> Px4Params:
+def ardupilot_params(**overrides: object) -> MulticopterParams:
     """The airframe constants with ArduCopter's timeouts (GUID_TIMEOUT, DISARM_DELAY)."""
     base: dict[str, object] = {
         "offboard_warmup_s": 0.0, "offboard_loss_s": GUIDED_TIMEOUT_S,
@@ -60,139 +77,258 @@ def ardupilot_params(**overrides: object) -> Px4Params:
         "disarm_after_landing_s": 1.0,
     }
     base.update(overrides)
-    return Px4Params(**base)  # type: ignore[arg-type]
+    return MulticopterParams(**base)  # type: ignore[arg-type]
 
 
-def _failed(reason: str) -> CommandReply:
-    return CommandReply(Verdict.FAILED, reason)
+class CopterState(enum.Enum):
+    """What the copter is doing in its mode."""
+
+    DISARMED = "disarmed"
+    HOLDING = "holding"          # armed: idle on the ground, or stopped in the air
+    TAKING_OFF = "taking_off"    # GUIDED, climbing after NAV_TAKEOFF
+    FOLLOWING = "following"      # GUIDED, flying the last target
+    LANDING = "landing"          # LAND (or RTL, which lands where it is indoors)
+    FALLING = "falling"          # force-disarmed in the air
 
 
-class ArduCopterVehicle(Px4Vehicle):
-    """One simulated ArduCopter. Same interface as :class:`Px4Vehicle`, plus
-    :meth:`set_mode`, :meth:`set_origin` and :attr:`copter_mode`."""
+_LAW = {CopterState.DISARMED: Law.OFF, CopterState.HOLDING: Law.HOLD,
+        CopterState.TAKING_OFF: Law.TAKEOFF, CopterState.FOLLOWING: Law.TRACK,
+        CopterState.LANDING: Law.LAND, CopterState.FALLING: Law.FALL}
 
-    def __init__(self, params: Px4Params | None = None,
-                 p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0), yaw_w_rad: float = 0.0
-                 ) -> None:
-        super().__init__(params or ardupilot_params(), p_w_m, yaw_w_rad)
+
+class ArduCopterCommander:
+    """ArduCopter's arming, mode and failsafe rules for one vehicle: fed commands, targets,
+    fused positions and the EKF origin with the time, it keeps :attr:`copter_mode` and
+    :attr:`state` and tells the dynamics what to fly (:attr:`guidance`)."""
+
+    def __init__(self, params: MulticopterParams | None = None) -> None:
+        self.p = params or ardupilot_params()
+        self._state = CopterState.DISARMED
         self.copter_mode = STABILIZE
         self.origin: tuple[float, float, float] | None = None
         """The EKF origin (lat deg, lon deg, m AMSL), None until SET_GPS_GLOBAL_ORIGIN."""
+        self.guidance = Guidance(Law.OFF, takeoff_alt_m=self.p.takeoff_altitude_m)
+        self.stream = TargetStream()
+        self.notices = Notices()
+        self.idle = GroundIdle()
+        self.crashed = False
+        self.arming_refusal: str | None = None
+        self.failsafes = 0                        # GUID_TIMEOUT stops are no failsafe
+        self.position_failsafes = 0               # EKF failsafes
+        self._last_mocap_s = -math.inf
+
+    @property
+    def state(self) -> CopterState:
+        return self._state
+
+    @state.setter
+    def state(self, state: CopterState) -> None:
+        self._state = state
+        self.guidance.law = _LAW[state]
+
+    @property
+    def armed(self) -> bool:
+        return self._state not in (CopterState.DISARMED, CopterState.FALLING)
+
+    def note(self, t_s: float, severity: Severity, text: str) -> None:
+        self.notices.add(t_s, severity, text)
 
     # -- position ---------------------------------------------------------------------------
     def set_origin(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
-        """SET_GPS_GLOBAL_ORIGIN: taken once (ArduPilot ignores a second origin); True if
-        this call set it."""
+        """SET_GPS_GLOBAL_ORIGIN: taken once (GCS_Mavlink.cpp handle_set_gps_global_origin
+        -> AP_AHRS::set_origin, which the EKF refuses once it has one); True if this call
+        set it."""
         if self.origin is not None:
             return False
         if not all(math.isfinite(v) for v in (lat_deg, lon_deg, alt_m)):
             return False
         self.origin = (float(lat_deg), float(lon_deg), float(alt_m))
-        self.notice(t_s, Severity.INFO, "EKF3 IMU0 origin set")
+        self.note(t_s, Severity.INFO, "EKF3 IMU0 origin set")
         return True
 
+    def fuse_position(self, t_s: float) -> None:
+        self._last_mocap_s = t_s
+
     def position_valid(self, t_s: float) -> bool:
-        return self.origin is not None and super().position_valid(t_s)
+        """A position needs the EKF origin and external navigation fused recently."""
+        return (self.origin is not None
+                and t_s - self._last_mocap_s <= self.p.mocap_timeout_s)
+
+    def take_target(self, t_s: float, target: Target, body: Body) -> None:
+        """GCS_Mavlink.cpp handle_message_set_position_target_local_ned: ignored unless the
+        mode is GUIDED; in the air a target ends the takeoff (mode_guided.cpp)."""
+        if self.copter_mode != GUIDED:
+            return
+        self.stream.take(t_s)
+        self.guidance.target = target
+        if self.armed and not on_ground(body) and self._state in (
+                CopterState.HOLDING, CopterState.TAKING_OFF, CopterState.FOLLOWING):
+            self.state = CopterState.FOLLOWING
 
     # -- commands ---------------------------------------------------------------------------
-    def arm(self, t_s: float) -> CommandReply:
+    def arm(self, t_s: float, body: Body) -> CommandReply:
+        """AP_Arming.cpp (Copter) arm_checks / mandatory_gps_checks: a mode that needs a
+        position needs one ("Need Position Estimate"); refusals are MAV_RESULT_FAILED."""
         if self.armed:
-            return CommandReply(Verdict.ACCEPTED)
-        if self.state is Px4State.FALLING:
-            return _failed("falling")
+            return OK
+        if self._state is CopterState.FALLING:
+            return failed("falling")
         if self.arming_refusal:
-            self.notice(t_s, Severity.CRITICAL, f"Arm: {self.arming_refusal}")
-            return _failed(self.arming_refusal)
+            self.note(t_s, Severity.CRITICAL, f"Arm: {self.arming_refusal}")
+            return failed(self.arming_refusal)
         if self.copter_mode in _NEEDS_POSITION and not self.position_valid(t_s):
-            self.notice(t_s, Severity.CRITICAL, f"Arm: {NEED_POSITION}")
-            return _failed(NEED_POSITION if self.origin is not None
-                           else f"{NEED_POSITION} (no EKF origin: SET_GPS_GLOBAL_ORIGIN)")
-        self.notice(t_s, Severity.INFO, "Arming motors")
+            self.note(t_s, Severity.CRITICAL, f"Arm: {NEED_POSITION}")
+            return failed(NEED_POSITION if self.origin is not None
+                          else f"{NEED_POSITION} (no EKF origin: SET_GPS_GLOBAL_ORIGIN)")
+        self.note(t_s, Severity.INFO, "Arming motors")
         self.crashed = False
-        self._ground_since_s = t_s
-        self._flown = not self.on_ground
-        self._enter_hold()
-        return CommandReply(Verdict.ACCEPTED)
+        self.idle.armed(t_s, body)
+        self._hold(body)
+        return OK
 
-    def disarm(self, t_s: float, force: bool = False) -> CommandReply:
-        was = self.armed
-        reply = super().disarm(t_s, force)
-        if reply.accepted and was and not self.armed:
-            self.notice(t_s, Severity.INFO, "Disarming motors")
-        return reply
+    def disarm(self, t_s: float, body: Body, force: bool = False) -> CommandReply:
+        """GCS_Mavlink.cpp handle_command_component_arm_disarm: in the air only forced
+        (21196), and then the motors stop."""
+        if not self.armed:
+            return OK
+        if not on_ground(body):
+            if not force:
+                return denied("in the air (force to stop the motors)")
+            self.state = CopterState.FALLING
+        else:
+            self.state = CopterState.DISARMED
+        self.note(t_s, Severity.INFO, "Disarming motors")
+        return OK
+
+    def set_mode(self, t_s: float, body: Body, mode: int) -> CommandReply:
+        """mode.cpp Copter::set_mode: unknown modes fail; armed, a mode that requires a
+        position fails without one ("Flight mode change failed")."""
+        if mode not in MODE_NAMES:
+            return failed(f"mode {mode} not simulated")
+        if self._state is CopterState.FALLING:
+            return failed("falling")
+        if self.armed and mode in _NEEDS_POSITION and not self.position_valid(t_s):
+            self.note(t_s, Severity.WARNING, "Flight mode change failed")
+            return failed(f"{MODE_NAMES[mode]} requires position")
+        self.copter_mode = mode
+        if mode in (LAND, RTL):
+            # RTL is not modelled as a flight home: it descends where it is (home is the
+            # start, indoors)
+            return self._start_landing(body)
+        if self.armed:
+            self._hold(body)
+        return OK
+
+    def takeoff(self, t_s: float, body: Body, altitude_m: float | None = None
+                ) -> CommandReply:
+        """NAV_TAKEOFF (mode_guided.cpp ModeGuided::do_user_takeoff_start via
+        Mode::do_user_takeoff): only in GUIDED, armed, on the ground; climb to ``altitude_m``
+        above home (None: PILOT_TKOFF_ALT, here the takeoff_altitude_m parameter)."""
+        if self.copter_mode != GUIDED:
+            return failed("takeoff only in GUIDED")
+        if not self.armed:
+            return failed("not armed")
+        if not on_ground(body):
+            return failed("already in the air")
+        alt = self.p.takeoff_altitude_m if altitude_m is None else float(altitude_m)
+        if not math.isfinite(alt) or alt <= 0.0:
+            return denied(f"takeoff altitude {alt:g} m is not above the ground")
+        self.guidance.takeoff_alt_m = alt
+        self.guidance.hold_p_w_m = (body.x_w_m, body.y_w_m, alt)
+        self.state = CopterState.TAKING_OFF
+        return OK
+
+    def land(self, t_s: float, body: Body) -> CommandReply:
+        """NAV_LAND: switch to LAND (GCS_Mavlink.cpp handle_command_long -> set_mode(LAND))."""
+        self.copter_mode = LAND
+        return self._start_landing(body)
+
+    # -- what the dynamics report, every substep ----------------------------------------------
+    def tick(self, t_s: float, body: Body) -> None:
+        p = self.p
+        if self._state is CopterState.FOLLOWING and self.stream.stale(t_s, p.offboard_loss_s):
+            self._hold(body)      # mode_guided.cpp: a target older than GUID_TIMEOUT stops
+        if (p.position_loss_failsafe and not on_ground(body)
+                and self._state is not CopterState.LANDING and not self.position_valid(t_s)):
+            self._position_lost(t_s, body)
+        if (self._state is CopterState.TAKING_OFF
+                and body.z_w_m >= self.guidance.takeoff_alt_m - TAKEOFF_DONE_M):
+            self._hold(body)
+
+    def idle_on_ground(self, t_s: float) -> None:
+        """motors.cpp Copter::auto_disarm_check: landed and idle for DISARM_DELAY (after a
+        landing, the LAND mode's own disarm: mode_land.cpp, after touchdown)."""
+        if self.idle.expired(t_s, self.p.disarm_after_landing_s, self.p.disarm_preflight_s):
+            self.state = CopterState.DISARMED
+
+    def lifted(self) -> None:
+        self.idle.flown = True
+
+    def touched_down(self, t_s: float, body: Body) -> None:
+        self.idle.since_s = t_s
+        if self._state is CopterState.LANDING:
+            self.state = CopterState.HOLDING
+            self.guidance.hold_p_w_m = (body.x_w_m, body.y_w_m, 0.0)
+            self.note(t_s, Severity.INFO, "Land complete")
+
+    def crashed_down(self) -> None:
+        self.state = CopterState.DISARMED
+        self.crashed = True
+
+    # -- rules ------------------------------------------------------------------------------
+    def _hold(self, body: Body) -> None:
+        self.guidance.hold_here(body)
+        self._state = CopterState.HOLDING
+
+    def _start_landing(self, body: Body) -> CommandReply:
+        if self.armed and not on_ground(body):
+            self.guidance.descend_here(body)
+            self._state = CopterState.LANDING
+        elif self.armed:
+            self._hold(body)
+        return OK
+
+    def _position_lost(self, t_s: float, body: Body) -> None:
+        """ekf_check.cpp failsafe_ekf_event: the EKF failsafe switches to LAND."""
+        self.position_failsafes += 1
+        self.note(t_s, Severity.CRITICAL, "EKF Failsafe: changed to LAND Mode")
+        self.copter_mode = LAND
+        self._start_landing(body)
+
+
+class ArduCopterVehicle(MulticopterDynamics):
+    """One simulated ArduCopter: the shared dynamics flying an :class:`ArduCopterCommander`.
+    The same interface as :class:`~mocapnav.sim.model.px4.Px4Vehicle` where the firmware
+    agree, plus :meth:`set_mode`, :meth:`set_origin`, :attr:`copter_mode`, :attr:`origin`."""
+
+    commander: ArduCopterCommander
+
+    def __init__(self, params: MulticopterParams | None = None,
+                 p_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0), yaw_w_rad: float = 0.0
+                 ) -> None:
+        super().__init__(ArduCopterCommander(params), p_w_m, yaw_w_rad)
+
+    @property
+    def state(self) -> CopterState:
+        return self.commander.state
+
+    @property
+    def copter_mode(self) -> int:
+        return self.commander.copter_mode
+
+    @property
+    def origin(self) -> tuple[float, float, float] | None:
+        return self.commander.origin
+
+    def set_origin(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
+        return self.commander.set_origin(t_s, lat_deg, lon_deg, alt_m)
 
     def set_mode(self, t_s: float, mode: int) -> CommandReply:
-        if mode not in MODE_NAMES:
-            return _failed(f"mode {mode} not simulated")
-        if self.state is Px4State.FALLING:
-            return _failed("falling")
-        if self.armed and mode in _NEEDS_POSITION and not self.position_valid(t_s):
-            self.notice(t_s, Severity.WARNING, "Flight mode change failed")
-            return _failed(f"{MODE_NAMES[mode]} requires position")
-        self.copter_mode = mode
-        if mode == LAND:
-            return self._start_landing()
-        if mode == RTL:
-            # not modelled as a flight home: descend where it is (home is the start, indoors)
-            return self._start_landing()
-        if self.armed and self.state is not Px4State.DISARMED:
-            self._enter_hold()
-        return CommandReply(Verdict.ACCEPTED)
+        return self.commander.set_mode(t_s, self, mode)
 
     def request_offboard(self, t_s: float) -> CommandReply:
+        """The companion's "fly my targets": GUIDED."""
         return self.set_mode(t_s, GUIDED)
 
     def hold(self, t_s: float, nav: object = None) -> CommandReply:
         return self.set_mode(t_s, LOITER)
-
-    def takeoff(self, t_s: float, altitude_m: float | None = None) -> CommandReply:
-        """NAV_TAKEOFF in GUIDED: climb to ``altitude_m`` above home (None: PILOT_TKOFF_ALT,
-        here the takeoff_altitude_m parameter)."""
-        if self.copter_mode != GUIDED:
-            return _failed("takeoff only in GUIDED")
-        if not self.armed:
-            return _failed("not armed")
-        if not self.on_ground:
-            return _failed("already in the air")
-        return super().takeoff(t_s, altitude_m)
-
-    def land(self, t_s: float) -> CommandReply:
-        self.copter_mode = LAND
-        return self._start_landing()
-
-    def _start_landing(self) -> CommandReply:
-        if self.armed and not self.on_ground:
-            self._hold_p = (self.x_w_m, self.y_w_m, 0.0)
-            self.state = Px4State.LANDING
-        elif self.armed:
-            self._enter_hold()
-        return CommandReply(Verdict.ACCEPTED)
-
-    # -- targets ----------------------------------------------------------------------------
-    def _take_setpoint(self, t_s: float, p: tuple[float, float, float] | None,
-                       v: tuple[float, float, float], yaw: float, rate: float) -> None:
-        if self.copter_mode != GUIDED:
-            return                      # ArduCopter ignores targets outside GUIDED
-        super()._take_setpoint(t_s, p, v, yaw, rate)
-        if self.armed and not self.on_ground and self.state in (
-                Px4State.ARMED, Px4State.TAKING_OFF, Px4State.OFFBOARD):
-            self.state = Px4State.OFFBOARD   # a target ends the takeoff, as in GUIDED
-
-    # -- hooks of the PX4 model ------------------------------------------------------------
-    def _enter_hold(self) -> None:
-        super()._enter_hold()           # PX4's model sets nav = LOITER; copter_mode stays
-
-    def _offboard_lost(self, t_s: float) -> None:
-        self._enter_hold()              # GUID_TIMEOUT: stop and hold, still in GUIDED
-
-    def _position_lost(self, t_s: float) -> None:
-        self.position_failsafes += 1
-        self.notice(t_s, Severity.CRITICAL, "EKF Failsafe: changed to LAND Mode")
-        self.copter_mode = LAND
-        self._start_landing()
-
-    def _touch_down(self, t_s: float) -> None:
-        landing = self.state is Px4State.LANDING
-        super()._touch_down(t_s)
-        if landing:
-            self.notice(t_s, Severity.INFO, "Land complete")

@@ -1,0 +1,356 @@
+"""The simulated autopilot's MAVLink side, sans-I/O: fed datagrams with their sender and the
+time, it returns the datagrams to send and their destinations; :meth:`SimAutopilot.handle_timer`
+at :meth:`SimAutopilot.next_deadline_s` sends the streams and forgets silent clients.
+
+It plays the autopilot's MAVLink module and estimator around a
+:class:`~mocapnav.sim.model.px4.Px4Vehicle` (``flavour="px4"``) or an
+:class:`~mocapnav.sim.model.ardupilot.ArduCopterVehicle` (``flavour="ardupilot"``) flown by a
+:class:`~mocapnav.sim.model.simulator.Simulator`, with the codec the link uses (protocols.md
+section 4; every byte through pymavlink). Times: ``now_s`` is the caller's clock, ``t0_s`` the
+clock time of simulator time 0; before handing the vehicle anything the simulator is advanced
+to ``now_s - t0_s``.
+
+- Who hears it: the configured ``destinations`` from the start, unprompted, and every client
+  that has sent a datagram (up to ``MAX_CLIENTS``; one silent for ``CLIENT_TIMEOUT_S`` is
+  forgotten). Streams and STATUSTEXT go to all of them; the answer to a request
+  (COMMAND_ACK, PARAM_VALUE of a read or list, TIMESYNC, PING, a requested message) to the
+  requester.
+- Streams and requestable messages: :mod:`~mocapnav.sim.autopilot.telemetry`; commands:
+  :mod:`~mocapnav.sim.autopilot.commands`; parameters: :mod:`~mocapnav.sim.autopilot.params`;
+  setpoints: :mod:`~mocapnav.sim.autopilot.targets`.
+- External position: VISION_POSITION_ESTIMATE and ODOMETRY (frame LOCAL_NED or LOCAL_FRD;
+  PX4 fuses estimator types VISION, VIO and UNKNOWN) give the vehicle its position (older
+  than ``mocap_timeout_s`` the position is invalid, and in the air the failsafe descends
+  (PX4) or switches to LAND (ArduCopter)). ATT_POS_MOCAP and ODOMETRY of estimator type MOCAP
+  are counted but not fused by PX4 (its receiver routes them to ``vehicle_mocap_odometry``,
+  which EKF2 up to v1.15 does not read) unless ``fuse_att_pos_mocap``; ArduPilot fuses all
+  three (VISO_TYPE 1).
+- SET_GPS_GLOBAL_ORIGIN sets the origin and is answered with GPS_GLOBAL_ORIGIN; TIMESYNC
+  requests (tc1 0) are answered with the simulator time in ns; PING requests are echoed.
+- STATUSTEXT carries what the commander prints (arming and its denials, failsafes, modes).
+- Malformed datagrams are counted and dropped; nothing raises out of :meth:`feed`.
+
+Not modelled: missions, COMMAND_INT, signing, PARAM_EXT, RC.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavcommon
+
+from mocapnav.codecs.mavlink import (
+    CommandLong,
+    DatagramParser,
+    Heartbeat,
+    MavlinkCodecError,
+    MavResult,
+    MocapPose,
+    Odometry,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    Ping,
+    SetGpsGlobalOrigin,
+    TimeSync,
+    VehicleEndpoint,
+    VelocitySetpoint,
+)
+from mocapnav.sim.autopilot.commands import CommandHandler
+from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTable
+from mocapnav.sim.autopilot.streams import StreamSchedule
+from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
+from mocapnav.sim.autopilot.telemetry import (
+    MSG_GPS_GLOBAL_ORIGIN,
+    MSG_HEARTBEAT,
+    PX4_SITL_ORIGIN,
+    Telemetry,
+)
+from mocapnav.sim.model import ardupilot as apm
+from mocapnav.sim.model.simulator import Simulator
+
+Addr = tuple[str, int]
+Datagram = tuple[bytes, Addr]
+"""A datagram to send and its destination."""
+
+CLIENT_TIMEOUT_S = 5.0
+"""A client silent this long is forgotten (MAVLink's heartbeat timeout is a few seconds)."""
+
+MAX_CLIENTS = 8
+"""Clients served at once; a new one beyond this replaces the longest-silent."""
+
+_PX4_FUSED_ESTIMATORS = frozenset({mavcommon.MAV_ESTIMATOR_TYPE_UNKNOWN,
+                                   mavcommon.MAV_ESTIMATOR_TYPE_VISION,
+                                   mavcommon.MAV_ESTIMATOR_TYPE_VIO})
+
+
+@dataclass
+class EndpointStats:
+    datagrams: int = 0
+    malformed: int = 0           # datagrams with a bad, unknown or truncated frame
+    not_for_us: int = 0          # commands/setpoints addressed to another system/component
+    setpoints: int = 0           # setpoints handed to the vehicle
+    setpoints_ignored: int = 0   # masks, frames or modes the autopilot would not fly
+    mocap_poses: int = 0         # every external pose (ATT_POS_MOCAP, VISION_..., ODOMETRY)
+    att_pos_mocap: int = 0
+    vision_poses: int = 0        # VISION_POSITION_ESTIMATE
+    odometry: int = 0
+    fused: int = 0               # external poses the estimator took
+    commands: int = 0
+    companion_heartbeats: int = 0
+    params_set: int = 0
+    timesyncs: int = 0
+    ignored: int = 0             # other valid messages
+    sent: int = 0
+    statustexts: list[str] = field(default_factory=list)
+    refusals: list[tuple[float, int, str, str]] = field(default_factory=list)
+    """(time s, MAV_CMD, MAV_RESULT name, reason) of every command not accepted."""
+
+
+class SimAutopilot:
+    """The MAVLink side of ``sim``'s vehicle (see the module docstring for the keywords)."""
+
+    def __init__(self, sim: Simulator, *, t0_s: float = 0.0, flavour: str = "px4",
+                 system_id: int = 1, component_id: int = 1,
+                 destinations: Iterable[Addr] = (), fuse_att_pos_mocap: bool = False,
+                 position_loss_failsafe: bool = True,
+                 origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN) -> None:
+        if flavour not in ("px4", "ardupilot"):
+            raise ValueError(f"flavour: expected 'px4' or 'ardupilot', got {flavour!r}")
+        vehicle = sim.vehicle
+        self.apm = flavour == "ardupilot"
+        if self.apm and not isinstance(vehicle, apm.ArduCopterVehicle):
+            raise ValueError("flavour 'ardupilot' needs an ArduCopterVehicle")
+        self.flavour = flavour
+        self.sim = sim
+        self.vehicle = vehicle
+        self.t0_s = t0_s
+        self.destinations = tuple((str(h), int(p)) for h, p in destinations)
+        self.fuse_att_pos_mocap = fuse_att_pos_mocap
+        self.stats = EndpointStats()
+        autopilot = (mavcommon.MAV_AUTOPILOT_ARDUPILOTMEGA if self.apm
+                     else mavcommon.MAV_AUTOPILOT_PX4)
+        self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot)
+        self._parser = DatagramParser()
+        self.telemetry = Telemetry(self._tx, vehicle, ardupilot=self.apm, origin=origin)
+        self.streams = StreamSchedule()
+        self.params = ParamTable(ARDUPILOT_PARAMS if self.apm else PX4_PARAMS, vehicle,
+                                 bytewise=not self.apm)
+        self._commands = CommandHandler(vehicle, self.telemetry, self.streams,
+                                        ardupilot=self.apm)
+        self.remote: Addr | None = None
+        """The sender of the last datagram (None before the first)."""
+        self._clients: dict[Addr, float] = {}
+        self._now_s = t0_s
+        self._out: list[Datagram] = []
+        vehicle.set_params(position_loss_failsafe=position_loss_failsafe)
+
+    @property
+    def clients(self) -> list[Addr]:
+        """The clients currently served (besides :attr:`destinations`)."""
+        return list(self._clients)
+
+    @property
+    def origin(self) -> tuple[float, float, float] | None:
+        return self.telemetry.origin
+
+    def rate_hz(self, msg_id: int) -> float:
+        """The current stream rate of ``msg_id`` (0: not streamed)."""
+        return self.streams.rate_hz(msg_id)
+
+    # -- the caller's side ------------------------------------------------------------------
+    def feed(self, data: bytes, sender: Addr, now_s: float) -> list[Datagram]:
+        """One datagram from ``sender`` at clock time ``now_s``: what to send in answer."""
+        self._now_s = now_s
+        self._out = []
+        self._heard(sender)
+        self.stats.datagrams += 1
+        events, junk = self._parser.feed(data)
+        if junk:
+            self.stats.malformed += 1
+        for event in events:
+            self._handle(event, sender)
+        self._flush_notices()
+        return self._take_out()
+
+    def handle_timer(self, now_s: float) -> list[Datagram]:
+        """The streams due at clock time ``now_s``, and what the commander printed; clients
+        silent for ``CLIENT_TIMEOUT_S`` are forgotten."""
+        self._now_s = now_s
+        self._out = []
+        self.expire_clients(now_s)
+        t = self._sim_now()
+        for msg_id in self.streams.due(now_s):
+            self._send_message(msg_id, t)
+        self._flush_notices()
+        return self._take_out()
+
+    def next_deadline_s(self) -> float:
+        """When :meth:`handle_timer` wants to run next (clock seconds; -inf: now)."""
+        return self.streams.next_deadline_s()
+
+    def expire_clients(self, now_s: float) -> None:
+        for a in [a for a, t in self._clients.items() if now_s - t > CLIENT_TIMEOUT_S]:
+            del self._clients[a]
+
+    # -- receiving ------------------------------------------------------------------------
+    def _sim_now(self) -> float:
+        """Advance the simulation to the clock's now; its time (s)."""
+        t = self._now_s - self.t0_s
+        if t > self.sim.t_s:
+            self.sim.advance_to(t)
+        return self.sim.t_s
+
+    def _heard(self, sender: Addr) -> None:
+        self.remote = sender
+        if sender not in self._clients and len(self._clients) >= MAX_CLIENTS:
+            del self._clients[min(self._clients, key=self._clients.__getitem__)]
+        new = sender not in self._clients
+        self._clients[sender] = self._now_s
+        if new and sender not in self.destinations:
+            self._send_message(MSG_HEARTBEAT, self.sim.t_s, [sender])   # need not wait 1 s
+
+    def _for_us(self, target_system: int, target_component: int) -> bool:
+        ok = (target_system in (0, self._tx.system_id)
+              and target_component in (0, self._tx.component_id))
+        if not ok:
+            self.stats.not_for_us += 1
+        return ok
+
+    def _handle(self, event: object, sender: Addr) -> None:
+        match event:
+            case VelocitySetpoint():
+                if self._for_us(event.target_system, event.target_component):
+                    self._on_setpoint(event)
+            case CommandLong():
+                if self._for_us(event.target_system, event.target_component):
+                    self._on_command(event, sender)
+            case MocapPose():
+                self.stats.mocap_poses += 1
+                if event.source == "ATT_POS_MOCAP":
+                    self.stats.att_pos_mocap += 1
+                    self._fuse(self.apm or self.fuse_att_pos_mocap)
+                else:
+                    self.stats.vision_poses += 1
+                    self._fuse(self._vision_enabled())
+            case Odometry():
+                self.stats.mocap_poses += 1
+                self.stats.odometry += 1
+                usable = event.p_w_m is not None and all(math.isfinite(c) for c in event.p_w_m)
+                kind_ok = (self.apm or event.estimator_type in _PX4_FUSED_ESTIMATORS
+                           or (event.estimator_type == mavcommon.MAV_ESTIMATOR_TYPE_MOCAP
+                               and self.fuse_att_pos_mocap))
+                self._fuse(usable and kind_ok and self._vision_enabled())
+            case ParamRequestList():
+                if self._for_us(event.target_system, event.target_component):
+                    for i, name in enumerate(self.params.names):
+                        self._send_param(name, i, [sender])
+            case ParamRequestRead():
+                if self._for_us(event.target_system, event.target_component):
+                    names = self.params.names
+                    name = (names[event.param_index]
+                            if 0 <= event.param_index < len(names) else event.param_id)
+                    if name in self.params:
+                        self._send_param(name, self.params.index(name), [sender])
+            case ParamSet():
+                if self._for_us(event.target_system, event.target_component):
+                    self._on_param_set(event)
+            case TimeSync():
+                if event.tc1_ns == 0:
+                    self.stats.timesyncs += 1
+                    now_ns = round(self._sim_now() * 1e9)
+                    self._send(self._tx.encode_timesync(now_ns, event.ts1_ns), [sender])
+            case Ping():
+                if event.target_system == 0 and event.target_component == 0:
+                    self._send(self._tx.encode_ping(event.time_usec, event.seq, event.sys_id,
+                                                    event.comp_id), [sender])
+            case SetGpsGlobalOrigin():
+                if event.target_system == self._tx.system_id:
+                    self.telemetry.set_origin(self._sim_now(), event.lat_deg, event.lon_deg,
+                                              event.alt_m)
+                self._send_message(MSG_GPS_GLOBAL_ORIGIN, self.sim.t_s, [sender])
+            case Heartbeat():
+                self.stats.companion_heartbeats += 1
+            case _:
+                self.stats.ignored += 1
+
+    def _vision_enabled(self) -> bool:
+        if self.apm:
+            return self.params.stored("VISO_TYPE", 1) != 0
+        return int(self.params.stored("EKF2_EV_CTRL", 15)) & 0x3 != 0   # hpos/vpos fused
+
+    def _fuse(self, fused: bool) -> None:
+        if not fused:
+            return
+        t = self._sim_now()
+        self.stats.fused += 1
+        self.vehicle.receive_vision(t)
+        if self.telemetry.home is None and self.telemetry.origin is not None:
+            self.telemetry.set_home()
+
+    def _on_setpoint(self, sp: VelocitySetpoint) -> None:
+        how = read_setpoint(sp, ardupilot=self.apm)
+        if how is None:
+            self.stats.setpoints_ignored += 1
+            return
+        t = self._sim_now()
+        self.stats.setpoints += 1
+        fly_setpoint(self.vehicle, sp, how, t, ardupilot=self.apm)
+
+    def _on_param_set(self, ev: ParamSet) -> None:
+        if ev.param_id not in self.params:
+            return                                   # PX4 and ArduPilot stay silent
+        if self.params.set_from_wire(ev.param_id, ev.value):
+            self.stats.params_set += 1
+        self._send_param(ev.param_id, self.params.index(ev.param_id), None)   # to everyone
+
+    def _on_command(self, cmd: CommandLong, sender: Addr) -> None:
+        self.stats.commands += 1
+        t = self._sim_now()
+        result, reason, then_send = self._commands.execute(t, cmd, self._now_s)
+        if result is not MavResult.ACCEPTED:
+            self.stats.refusals.append((t, cmd.command, result.name, reason))
+        self._send(self._tx.encode_command_ack(cmd.command, result, target_system=cmd.sys_id,
+                                               target_component=cmd.comp_id), [sender])
+        if then_send is not None:
+            self._send_message(then_send, self.sim.t_s, [sender])
+
+    # -- sending --------------------------------------------------------------------------
+    def _audience(self) -> list[Addr]:
+        self.expire_clients(self._now_s)
+        return list(dict.fromkeys([*self.destinations, *self._clients]))
+
+    def _send(self, data: bytes, to: list[Addr] | None = None) -> None:
+        """To ``to``, or (None) to every destination and client."""
+        for addr in self._audience() if to is None else to:
+            self._out.append((data, addr))
+            self.stats.sent += 1
+
+    def _take_out(self) -> list[Datagram]:
+        out, self._out = self._out, []
+        return out
+
+    def _send_param(self, name: str, index: int, to: list[Addr] | None) -> None:
+        spec = self.params.spec(name)
+        self._send(self._tx.encode_param_value(name, self.params.wire_value(name),
+                                               spec.param_type, len(self.params), index,
+                                               bytewise=not self.apm), to)
+
+    def _send_message(self, msg_id: int, t_s: float, to: list[Addr] | None = None) -> None:
+        if not self.telemetry.available(msg_id, t_s):
+            return
+        try:
+            self._send(self.telemetry.encode(msg_id, t_s), to)
+        except MavlinkCodecError:
+            # a state the wire cannot carry (e.g. a diverged simulation): skip this one
+            self.stats.ignored += 1
+
+    def _flush_notices(self) -> None:
+        notes = self.vehicle.notices
+        while notes:
+            _, severity, text = notes.pop(0)
+            self.stats.statustexts.append(text)
+            del self.stats.statustexts[:-200]
+            self._send(self._tx.encode_statustext(int(severity), text))
