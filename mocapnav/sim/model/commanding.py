@@ -9,6 +9,11 @@ law the :class:`~mocapnav.sim.model.multicopter.MulticopterDynamics` flies now (
 commander's states; a commander never integrates anything.
 
 World frame ENU (x east, y north, z up), metres, radians, seconds; the ground is ``z = 0``.
+
+A stricter firmware rule lands in one commander as a small addition with its source beside
+it: a boot or calibration phase is one more member of the commander's state enum (flying
+``Law.OFF``) left in :meth:`tick`; a settling time or another pre-arm check one more
+condition in ``arm``; the dynamics and the MAVLink side stay as they are.
 """
 
 from __future__ import annotations
