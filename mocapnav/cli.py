@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import re
+import shlex
 import stat
 import sys
 import traceback
@@ -65,9 +66,10 @@ def _parser() -> argparse.ArgumentParser:
         "sim", help="run the simulator alone, as a peer on the standard ports",
         description="Serve the simulated mocap and vehicle on their standard ports (NatNet 1510, "
                     "VRPN 3883, AR.Drone 5556/5554, MAVLink 14580; a MAVLink vehicle also "
-                    "streams to 14540 and 14550 as PX4 SITL does), for a mocapnav fly in "
-                    "another terminal or a ground station. It prints the fly command that "
-                    "flies it. Ctrl-C stops it.")
+                    "streams to 14540 and 14550 as PX4 SITL does), or on other ports "
+                    "(--ports auto, --port-base), for a mocapnav fly in another terminal or a "
+                    "ground station. It prints the ports and the fly command that flies it. "
+                    "Ctrl-C stops it.")
     sim.add_argument("--mission", type=Path,
                      help="the mission whose start pose, obstacles, occlusions and wind to "
                           "simulate (default: a hover at the origin)")
@@ -85,6 +87,17 @@ def _parser() -> argparse.ArgumentParser:
                           "alone can arm and fly it, as PX4 SITL flies on its simulated GPS")
     sim.add_argument("--host", default="127.0.0.1",
                      help="address to bind (default: 127.0.0.1, loopback only)")
+    sim.add_argument("--ports", choices=("standard", "auto"), default="standard",
+                     help="standard (default): the ports above; auto: every port chosen by the "
+                          "system (free ports, printed with the fly command; a MAVLink vehicle "
+                          "then streams to nobody unprompted)")
+    sim.add_argument("--port-base", metavar="N",
+                     help="every port at a fixed offset from N: NatNet command N (N+1 left for "
+                          "its data port), AR.Drone navdata N+2 and AT N+4, VRPN N+3, MAVLink "
+                          "N+5, streaming to N+6 and N+7 (as 14540 and 14550)")
+    sim.add_argument("--ports-json", type=Path, metavar="FILE",
+                     help="once bound, write the ports, the URLs and the fly command to FILE "
+                          "as JSON (for scripts and tests)")
     sim.add_argument("--seed", type=int,
                      help="random seed of the noise, wind and occlusions (default: the "
                           "mission's seed, else sim.seed of the config)")
@@ -236,6 +249,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         cfg = configured(parse(f"mavlink?flavour={args.flavour}", "link"), cfg)
     if args.vision and args.link != "mavlink":
         raise ConfigError(f"--vision: only with --link mavlink, not --link {args.link}")
+    ports = _sim_ports(args)
+    if args.ports_json is not None:
+        _writable_file(args.ports_json, "--ports-json")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
                else Mission.hover(name="sim"))
     seed = mission.seed_for(cfg, args.seed)
@@ -243,18 +259,47 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     def ready(peers: dict) -> None:
         print(f"mocapnav sim: mission {mission.name!r}, seed {seed}", flush=True)
+        streams = {name: [p for k, p in ports[name].items() if k in PROTOCOLS[name].streams_to
+                          and p] for name in peers}
         for name, peer in peers.items():
-            ports = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
-            print(f"mocapnav sim: {name} on {peer.host} ({ports})", flush=True)
+            bound = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
+            also = (f"; streams to 127.0.0.1 ports {', '.join(map(str, streams[name]))}"
+                    if streams[name] else "")
+            print(f"mocapnav sim: {name} on {peer.host} ({bound}{also})", flush=True)
         urls = {name: PROTOCOLS[name].url(peer) for name, peer in peers.items()}
         if args.link == "mavlink" and cfg.link.mavlink.flavour != "px4":
             urls["mavlink"] += f"?flavour={cfg.link.mavlink.flavour}"
-        print(f"mocapnav sim: fly with: mocapnav fly {args.mission or 'MISSION'} "
-              f"--mocap {urls[args.mocap]} --link {urls[args.link]}", flush=True)
+        command = (f"mocapnav fly {shlex.quote(str(args.mission or 'MISSION'))} --mocap "
+                   f"{shlex.quote(urls[args.mocap])} --link {shlex.quote(urls[args.link])}")
+        record = {"host": args.host, "mocap": urls[args.mocap], "link": urls[args.link],
+                  "ports": {name: dict(peer.ports) for name, peer in peers.items()},
+                  "streams_to": {name: s for name, s in streams.items() if s},
+                  "fly": command}
+        print(f"mocapnav sim: json {json.dumps(record)}", flush=True)   # for scripts
+        if args.ports_json is not None:   # whole or not at all, for a reader polling for it
+            tmp = args.ports_json.with_name(args.ports_json.name + ".tmp")
+            tmp.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, args.ports_json)
+        print(f"mocapnav sim: fly with: {command}", flush=True)
 
     asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
-                                on_ready=ready, vision=args.vision))
+                                ports=ports, on_ready=ready, vision=args.vision))
     return 0
+
+
+def _sim_ports(args: argparse.Namespace) -> dict[str, dict[str, int]]:
+    """The ports ``mocapnav sim`` binds: standard, system-chosen (--ports auto) or from
+    --port-base N (ConfigError for a bad N, or for both)."""
+    from mocapnav.runtime.assembly import auto_ports, based_ports, standard_ports
+
+    if args.port_base is None:
+        return auto_ports() if args.ports == "auto" else standard_ports()
+    if args.ports != "standard":
+        raise ConfigError(f"--port-base: not with --ports {args.ports} (choose one)")
+    text = args.port_base.strip()
+    if not (text.isascii() and text.isdigit()):
+        raise ConfigError(f"--port-base: expected a port number, got {args.port_base!r}")
+    return based_ports(int(text))
 
 
 def _cmd_listen(args: argparse.Namespace) -> int:

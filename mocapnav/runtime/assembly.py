@@ -22,7 +22,7 @@ from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
-from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer
+from mocapnav.runtime.protocols import PORT_BASE_SPAN, PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
@@ -125,16 +125,42 @@ class SimSetup:
     peers: dict[str, Peer] = dataclasses.field(default_factory=dict)
 
 
-def standard_ports() -> dict[str, dict[str, int]]:
-    """Every simulated protocol's standard ports (what ``mocapnav sim`` binds)."""
-    return {p.name: dict(p.ports) for p in PROTOCOLS.values() if p.serve is not None}
+Ports = dict[str, dict[str, int]]
+"""Per protocol, per port name (a protocol's ``ports`` and ``streams_to``): a port number;
+0 binds an ephemeral port, or streams nowhere."""
+
+
+def standard_ports() -> Ports:
+    """Every simulated protocol's standard ports (what ``mocapnav sim`` binds, and where a
+    simulated PX4 streams unprompted: 14540, 14550)."""
+    return {p.name: {**p.ports, **p.streams_to} for p in PROTOCOLS.values()
+            if p.serve is not None}
+
+
+def auto_ports() -> Ports:
+    """Every port chosen by the system when bound (``mocapnav sim --ports auto``); nothing is
+    streamed unprompted, as no port of a listener is known."""
+    return {name: {k: 0 for k in ports} for name, ports in standard_ports().items()}
+
+
+def based_ports(base: int) -> Ports:
+    """Every port at a fixed offset from ``base`` (``mocapnav sim --port-base N``): NatNet
+    command N (N+1 left for its data port), AR.Drone navdata N+2 and AT N+4, VRPN N+3,
+    MAVLink N+5, streaming to N+6 (offboard API) and N+7 (ground station)."""
+    top = 65535 - PORT_BASE_SPAN + 1
+    if isinstance(base, bool) or not isinstance(base, int) or not 1 <= base <= top:
+        raise ConfigError(f"--port-base: expected a port in 1..{top} (it uses "
+                          f"{PORT_BASE_SPAN} ports from there), got {base!r}")
+    return {p.name: {k: base + off for k, off in p.base_offsets.items()}
+            for p in PROTOCOLS.values() if p.serve is not None}
 
 
 async def start_simulator(cfg: Config, mission: Mission, seed: int, clock: Clock, net: Network,
                           mocap: str, link: str, host: str = LOOPBACK,
-                          ports: dict[str, dict[str, int]] | None = None) -> SimSetup:
+                          ports: Ports | None = None) -> SimSetup:
     """Build the simulator for ``mission`` and bind the endpoints of the ``mocap`` and ``link``
-    protocols on ``net`` (``ports`` per protocol and port name; absent = ephemeral)."""
+    protocols on ``net`` (``ports`` per protocol and port name; absent = ephemeral, and no
+    unprompted streams)."""
     ports = ports or {}
     rows = [PROTOCOLS[mocap], PROTOCOLS[link]]
     for row in rows:
@@ -143,7 +169,8 @@ async def start_simulator(cfg: Config, mission: Mission, seed: int, clock: Clock
     setup = _sim_setup(cfg, mission, seed, clock, PROTOCOLS[link].vehicle)
     for row in rows:
         assert row.serve is not None
-        want = {name: ports.get(row.name, {}).get(name, 0) for name in row.ports}
+        want = {name: ports.get(row.name, {}).get(name, 0)
+                for name in (*row.ports, *row.streams_to)}
         served = await row.serve(setup.peer, net, host, want, cfg)
         setup.peers[row.name] = Peer(host, served.ports, ours=True)
         setup.tasks[f"sim-{row.name}"] = served.run

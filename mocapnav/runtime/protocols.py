@@ -12,11 +12,15 @@ docs/architecture.md, "How to add a protocol".
 
 URL forms (``HOST`` is a name, an IPv4 address or a bracketed IPv6 address ``[::1]``)::
 
-    --mocap natnet | natnet://HOST[:COMMAND_PORT]   Motive (NatNet; command port 1510)
+    --mocap natnet | natnet://HOST[:COMMAND_PORT][?data_port=PORT]
+                                                    Motive (NatNet; command port 1510; the
+                                                    multicast data port: mocap.natnet_data_port)
     --mocap vrpn | vrpn://[NAME@]tcp://HOST[:PORT]  a VRPN server, TCP-only (port 3883);
                                                     NAME overrides the drone's rigid-body name
     --mocap motive-csv:PATH                         a take exported by Motive as CSV
-    --link ardrone | ardrone://HOST                 an AR.Drone 2.0 (AT 5556, navdata 5554)
+    --link ardrone | ardrone://HOST[:AT_PORT][?navdata_port=PORT]
+                                                    an AR.Drone 2.0 (AT 5556, navdata 5554;
+                                                    navdata defaults to AT_PORT - 2)
     --link mavlink | mavlink://[udpout:]HOST[:PORT] a MAVLink vehicle we send to (port 14580)
            mavlink://udpin:HOST[:PORT]              ... that sends to us first (we bind; 14540)
            mavlink://tcp:HOST[:PORT]                ... over TCP (we connect; port 5760)
@@ -35,7 +39,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from mocapnav.aio.clock import Clock
-from mocapnav.aio.net import Addr, NetError, Network, bind_address, is_ipv6, resolve_host
+from mocapnav.aio.net import (LOOPBACK, Addr, NetError, Network, bind_address, is_ipv6,
+                              resolve_host)
 from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
 from mocapnav.codecs.mavlink import PX4_SITL_OFFBOARD_PORT
 from mocapnav.codecs.natnet import COMMAND_PORT as NATNET_COMMAND_PORT
@@ -149,6 +154,13 @@ class Protocol:
     recorded_peer: Callable[[Recorded], Peer] | None = None
     vehicle: Literal["ardrone", "px4"] | None = None
     ipv6: bool = True
+    streams_to: Mapping[str, int] = dataclasses.field(default_factory=dict)
+    """Ports on loopback the simulated peer streams to unprompted when ``mocapnav sim`` serves
+    it on its standard ports (MAVLink: PX4 SITL's offboard API 14540 and a ground station
+    14550), by name; a port of 0 means nowhere (a flight's own simulator, ``--ports auto``)."""
+    base_offsets: Mapping[str, int] = dataclasses.field(default_factory=dict)
+    """``mocapnav sim --port-base N``: each port (of ``ports`` and ``streams_to``) at N plus
+    its offset; the offsets of all rows are distinct and below PORT_BASE_SPAN."""
 
 
 # -- URL grammar ---------------------------------------------------------------------------------
@@ -185,9 +197,30 @@ def _url_host(host: str) -> str:
     return f"[{host}]" if ":" in host else host
 
 
+def _port_query(query: str, names: tuple[str, ...], arg: str, url: str) -> dict[str, int]:
+    """``NAME=PORT&...`` (each of ``names`` at most once) -> {name: port}."""
+    found: dict[str, int] = {}
+    for part in filter(None, query.split("&")):
+        key, eq, value = part.partition("=")
+        if key not in names or not eq:
+            raise ConfigError(f"{arg}: {url!r}: unknown option {part!r} (expected "
+                              + " or ".join(f"?{n}=PORT" for n in names) + ")")
+        if key in found:
+            raise ConfigError(f"{arg}: {url!r}: {key} is given twice")
+        if not (value.isascii() and value.isdigit()) or not 0 < int(value) < 65536:
+            raise ConfigError(f"{arg}: {url!r}: {key}: expected a port in 1..65535, got "
+                              f"{value!r}")
+        found[key] = int(value)
+    return found
+
+
 def _parse_natnet(rest: str) -> Choice:
-    host, port = _host_port(rest, "--mocap", "natnet://" + rest)
-    return Choice("natnet", host, () if port is None else (("command", port),))
+    url = "natnet://" + rest
+    rest, _, query = rest.partition("?")
+    host, port = _host_port(rest, "--mocap", url)
+    data = _port_query(query, ("data_port",), "--mocap", url).get("data_port")
+    return Choice("natnet", host, (*(() if port is None else (("command", port),)),
+                                   *(() if data is None else (("data", data),))))
 
 
 def _parse_vrpn(rest: str) -> Choice:
@@ -213,18 +246,30 @@ def _parse_motive_csv(rest: str) -> Choice:
     return Choice("motive-csv", path=Path(rest))
 
 
+ARDRONE_NAVDATA_BELOW_AT = AT_PORT - NAVDATA_PORT   # the drone's own spacing: 5556 - 5554
+
+
 def _parse_ardrone(rest: str) -> Choice:
+    """A real drone listens on 5556/5554; another port (``mocapnav sim --ports auto``, a
+    forwarded drone) is AT_PORT, with navdata at AT_PORT - 2 unless ?navdata_port= says."""
     url = "ardrone://" + rest
-    host, port = _host_port(rest, "--link", url)
-    if port is not None:
-        raise ConfigError(f"--link: an AR.Drone's ports are fixed (AT {AT_PORT}, navdata "
-                          f"{NAVDATA_PORT}): write ardrone://{_url_host(host)}, not {url!r}")
-    return Choice("ardrone", host)
+    rest, _, query = rest.partition("?")
+    host, at = _host_port(rest, "--link", url)
+    nav = _port_query(query, ("navdata_port",), "--link", url).get("navdata_port")
+    if at is not None and nav is None:
+        nav = at - ARDRONE_NAVDATA_BELOW_AT
+        if nav < 1:
+            raise ConfigError(f"--link: {url!r}: no navdata port below AT port {at}; add "
+                              f"?navdata_port=PORT")
+    ports = (*(() if at is None else (("at", at),)),
+             *(() if nav is None else (("navdata", nav),)))
+    return Choice("ardrone", host, ports)
 
 
 MAVLINK_FLAVOURS = ("px4", "ardupilot")
 MAVLINK_TCP_PORT = 5760        # ArduPilot SITL's (and most routers') MAVLink TCP server
 MAVLINK_UDPIN_PORT = 14540     # where PX4 SITL streams to the offboard API unprompted
+MAVLINK_GCS_PORT = 14550       # ... and to a ground station (QGroundControl)
 
 
 def _mavlink_query(query: str, url: str) -> tuple[tuple[str, str], ...]:
@@ -299,7 +344,8 @@ def _build_natnet(choice: Choice, peer: Peer | None, net: Network, clock: Clock,
     return NatNetSource(net, clock, peer.host, bodies, command_port=peer.ports["command"],
                         up_axis=m.up_axis,
                         multicast_group=None if peer.ours else m.natnet_multicast_group,
-                        data_port=m.natnet_data_port, local_host=bind_address(peer.host))
+                        data_port=peer.ports.get("data", m.natnet_data_port),
+                        local_host=bind_address(peer.host))
 
 
 def _build_vrpn(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
@@ -398,14 +444,13 @@ async def _serve_ardrone(peer: SimPeer, net: Network, host: str, ports: Mapping[
 
 async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[str, int],
                          cfg: Config) -> Served:
-    from mocapnav.sim.servers.mavlink import DEFAULT_DESTINATIONS, MavlinkVehicleEndpoint
+    from mocapnav.sim.servers.mavlink import MavlinkVehicleEndpoint
 
-    # mocapnav sim (its standard port) streams unprompted to 14540/14550 as PX4 SITL does; a
-    # flight's own simulator (an ephemeral port) talks only to the daemon
-    standalone = ports["udp"] != 0
+    # mocapnav sim streams unprompted to the offboard API and ground-station ports as PX4 SITL
+    # does (standard: 14540/14550); a flight's own simulator and --ports auto (0) to nobody
+    streams = tuple((LOOPBACK, ports[name]) for name in ("api", "gcs") if ports.get(name))
     ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"],  # type: ignore
-                                flavour=cfg.link.mavlink.flavour,
-                                destinations=DEFAULT_DESTINATIONS if standalone else ())
+                                flavour=cfg.link.mavlink.flavour, destinations=streams)
     return Served({"udp": (await ep.bind())[1]}, ep.run)
 
 
@@ -430,31 +475,54 @@ def _ardrone_peer(rec: Recorded) -> Peer:
     return Peer(nav[0], {"at": at[1], "navdata": nav[1]}, ours=True)
 
 
+# -- the URL that names a peer (what ``mocapnav sim`` prints) -----------------------------------
+
+def _natnet_url(p: Peer) -> str:
+    command = p.ports["command"]
+    url = f"natnet://{_url_host(p.host)}" + ("" if command == NATNET_COMMAND_PORT
+                                            else f":{command}")
+    return url + (f"?data_port={p.ports['data']}" if "data" in p.ports else "")
+
+
+def _ardrone_url(p: Peer) -> str:
+    at, nav = p.ports["at"], p.ports["navdata"]
+    url = f"ardrone://{_url_host(p.host)}"
+    if (at, nav) == (AT_PORT, NAVDATA_PORT):
+        return url
+    return f"{url}:{at}" + ("" if nav == at - ARDRONE_NAVDATA_BELOW_AT
+                            else f"?navdata_port={nav}")
+
+
 # -- the table -----------------------------------------------------------------------------------
 
 PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
-    Protocol("natnet", "mocap", {"command": NATNET_COMMAND_PORT}, "natnet://HOST[:PORT]",
-             _parse_natnet, _build_natnet, _serve_natnet,
-             url=lambda p: f"natnet://{_url_host(p.host)}"
-             + ("" if p.ports["command"] == NATNET_COMMAND_PORT else f":{p.ports['command']}"),
+    Protocol("natnet", "mocap", {"command": NATNET_COMMAND_PORT},
+             "natnet://HOST[:PORT][?data_port=PORT]",
+             _parse_natnet, _build_natnet, _serve_natnet, url=_natnet_url,
+             base_offsets={"command": 0},   # +1 stays free for NatNet's data port (1511)
              stand_in="datagram", recorded_peer=_one_peer("command")),
     Protocol("vrpn", "mocap", {"tcp": VRPN_PORT}, "vrpn://NAME@tcp://HOST[:PORT]",
-             _parse_vrpn, _build_vrpn, _serve_vrpn,
+             _parse_vrpn, _build_vrpn, _serve_vrpn, base_offsets={"tcp": 3},
              url=lambda p: f"vrpn://tcp://{_url_host(p.host)}:{p.ports['tcp']}",
              stand_in="stream", recorded_peer=_one_peer("tcp")),
     Protocol("motive-csv", "mocap", {}, "motive-csv:PATH", _parse_motive_csv,
              _build_motive_csv),
-    Protocol("ardrone", "link", {"at": AT_PORT, "navdata": NAVDATA_PORT}, "ardrone://HOST",
-             _parse_ardrone, _build_ardrone, _serve_ardrone,
-             url=lambda p: f"ardrone://{_url_host(p.host)}",
+    Protocol("ardrone", "link", {"at": AT_PORT, "navdata": NAVDATA_PORT},
+             "ardrone://HOST[:AT_PORT][?navdata_port=PORT]",
+             _parse_ardrone, _build_ardrone, _serve_ardrone, url=_ardrone_url,
+             base_offsets={"navdata": 2, "at": 4},   # the drone's own spacing, 5554/5556
              stand_in="datagram", recorded_peer=_ardrone_peer, vehicle="ardrone", ipv6=False),
     Protocol("mavlink", "link", {"udp": PX4_SITL_OFFBOARD_PORT},
              "mavlink://udpout:HOST[:PORT], mavlink://udpin:HOST[:PORT], "
              "mavlink://tcp:HOST[:PORT], mavlink://serial:DEVICE[:BAUD] (?flavour=px4|ardupilot)",
              _parse_mavlink, _build_mavlink, _serve_mavlink,
              url=lambda p: f"mavlink://udpout:{_url_host(p.host)}:{p.ports['udp']}",
-             stand_in="datagram", recorded_peer=_one_peer("udp"), vehicle="px4"),
+             stand_in="datagram", recorded_peer=_one_peer("udp"), vehicle="px4",
+             streams_to={"api": MAVLINK_UDPIN_PORT, "gcs": MAVLINK_GCS_PORT},
+             base_offsets={"udp": 5, "api": 6, "gcs": 7}),
 )}
+PORT_BASE_SPAN = 8
+"""``mocapnav sim --port-base N`` uses N .. N + PORT_BASE_SPAN - 1."""
 
 
 def protocols(role: Role) -> list[Protocol]:

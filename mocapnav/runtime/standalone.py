@@ -1,5 +1,5 @@
-"""``mocapnav sim`` (the simulator alone, serving the standard ports) and ``mocapnav listen``
-(print what a mocap system streams)."""
+"""``mocapnav sim`` (the simulator alone, serving the standard ports or others) and
+``mocapnav listen`` (print what a mocap system streams)."""
 
 from __future__ import annotations
 
@@ -18,19 +18,20 @@ from mocapnav.core.types import MocapFrame
 from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 from mocapnav.runtime.protocols import Choice, Peer
-from mocapnav.runtime.assembly import build_source, standard_ports, start_simulator
+from mocapnav.runtime.assembly import Ports, build_source, standard_ports, start_simulator
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.peer import SimPeer
 
 
 async def serve_simulator(cfg: Config, mission: Mission, seed: int, mocap_kind: str,
                           link_kind: str, host: str, net: Network | None = None,
-                          ports: dict[str, dict[str, int]] | None = None,
+                          ports: Ports | None = None,
                           on_ready: Callable[[dict[str, Peer]], None] | None = None,
                           vision: bool = False) -> None:
     """Run the simulator as a peer until cancelled, on ``ports`` (per protocol and port
-    name; default: the standard ones, NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink
-    14580). ``on_ready`` gets the peers it serves, by protocol. ``vision``: a MAVLink vehicle
+    name, 0 for one the system chooses, see assembly.auto_ports and based_ports; default: the
+    standard ones, NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink 14580 streaming to
+    14540 and 14550). ``on_ready`` gets the peers it serves, by protocol, once bound. ``vision``: a MAVLink vehicle
     fuses its own true position as external vision at 30 Hz (the lab's mocap bridge built in,
     so a ground station alone can fly it, as PX4 SITL flies on its simulated GPS)."""
     clock = Clock()
