@@ -13,9 +13,7 @@ import asyncio
 import dataclasses
 import logging
 import struct
-from collections.abc import Awaitable, Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -31,7 +29,7 @@ from mocapnav.adapters.ardrone import (
     LinkPhase,
     control_limits,
 )
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.analysis.metrics import truth_arrays
@@ -67,6 +65,8 @@ from mocapnav.sim.servers.ardrone import (
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
+from helpers import run_virtual, stop_cancelled
+
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND = 290717696
 REF_TAKEOFF = 290718208
@@ -81,11 +81,6 @@ SETTINGS = [("custom:session_id", "c6f52afb"), ("custom:profile_id", "43106e2c")
             ("custom:application_id", "eb987cec"), ("control:euler_angle_max", "0.209"),
             ("control:control_vz_max", "700"), ("control:control_yaw", "1.75")]
 """What the link sets at start-up with the default velocity loop, in order."""
-
-
-def run_virtual(scenario: Callable[[], Awaitable[Any]]) -> Any:
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(scenario())
 
 
 def cycle(seq: int, ref: int, pcmd: str = "0,0,0,0,0") -> bytes:
@@ -172,12 +167,6 @@ async def start_link(net: Network, clock: Clock, tilt: TiltParams | None = None
     return link, drone, box, task
 
 
-async def stop(task: asyncio.Task) -> None:
-    task.cancel()
-    with pytest.raises(asyncio.CancelledError):
-        await task
-
-
 # -- (a) start-up bytes and timing ---------------------------------------------------------------
 def test_startup_is_byte_exact_and_commands_go_out_at_the_command_rate() -> None:
     async def scenario() -> None:
@@ -253,7 +242,7 @@ def test_startup_is_byte_exact_and_commands_go_out_at_the_command_rate() -> None
         assert data == cycle(35, REF_TAKEOFF) and t == pytest.approx(t_cmd + PERIOD_S, abs=1e-9)
         assert link.stats.sent == 2 + 2 + 2 * len(SETTINGS) + 8   # wake-ups, start-up, cycles
         assert link.stats.cycles == 8 and link.events == []
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -269,7 +258,7 @@ def test_com_watchdog_is_answered_at_once() -> None:
         _, data = await drone.at_rx()           # the cadence is untouched
         assert data == cycle(6, REF_LAND)
         assert link.stats.comwdg == 1
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -307,7 +296,7 @@ def test_fly_command_becomes_the_expected_pcmd_ints() -> None:
         box.put(LinkCommand(LinkAction.LAND))
         _, data = await drone.at_rx()
         assert data == cycle(9, REF_LAND)
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -325,7 +314,7 @@ def test_emergency_bit_is_held_only_until_navdata_shows_it() -> None:
         assert link.status.mode is DroneMode.EMERGENCY
         _, data = await drone.at_rx()
         assert data == cycle(11, REF_LAND)      # toggling again would clear the emergency
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -356,7 +345,7 @@ def test_foreign_and_malformed_navdata_are_counted_and_ignored() -> None:
         assert link.status == before and link.stats.last_navdata.sequence == 3
         _, data = await drone.at_rx()           # still streaming, cadence unchanged
         assert data == cycle(5, REF_LAND)
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -388,7 +377,7 @@ def test_navdata_timeout_disconnects_and_restarts_with_seq_1() -> None:
         drone.send(DEMO, demo(ControlState.HOVERING), seq=3)
         assert (await drone.at_rx())[1] == cycle(3, REF_TAKEOFF)
         assert link.status.connected and link.status.mode is DroneMode.HOVERING
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -467,7 +456,7 @@ def test_endpoint_navdata_checked_with_struct() -> None:
         t2, pkt = await _packet(me)
         assert t2 - t == pytest.approx(1 / DEMO_RATE_HZ)
         assert not struct.unpack_from("<I", pkt, 4)[0] & (1 << 30)
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -499,7 +488,7 @@ def test_endpoint_malformed_at_and_stream_timeout() -> None:
         _, pkt = await _packet(me)
         assert struct.unpack_from("<I", pkt, 8)[0] == 1
         assert endpoint.stats.client_timeouts == 1
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -529,7 +518,7 @@ def test_endpoint_emergency_is_a_toggle() -> None:
         assert v.mode is DroneMode.LANDED and endpoint.stats.emergency_toggles == 2
         await ref(REF_TAKEOFF, 5)
         assert v.mode is DroneMode.TAKING_OFF
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -668,7 +657,7 @@ def test_the_command_rate_is_a_parameter(tmp_path: Path) -> None:
         t0, _ = await drone.at_rx()
         t1, _ = await drone.at_rx()
         assert t1 - t0 == pytest.approx(0.02, abs=1e-9)
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -758,7 +747,7 @@ def test_a_reconnect_sets_the_limits_again() -> None:
             await asyncio.sleep(NAVDATA_TIMEOUT_S)   # silence: lost, start over
             drone.drain_at()
         assert link.stats.timeouts == 2 and link.stats.config_sent == 12
-        await stop(task)
+        await stop_cancelled(task)
 
     run_virtual(scenario)
 
@@ -775,7 +764,7 @@ def test_no_navdata_within_2_s_warns_once_naming_host_and_port(caplog) -> None:
         await asyncio.sleep(1.99)
         assert link.events == []
         await asyncio.sleep(10.0)
-        await stop(task)
+        await stop_cancelled(task)
         return link
 
     with caplog.at_level(logging.WARNING, logger="mocapnav.adapters.ardrone"):
@@ -803,7 +792,7 @@ def test_navdata_in_time_gives_no_warning_and_a_silence_later_warns_again(caplog
         await asyncio.sleep(0.2)                 # 1 s since that packet: told once more
         assert [e.t_s for e in link.events] == [pytest.approx(1.9, abs=1e-6)]
         await asyncio.sleep(5.0)
-        await stop(task)
+        await stop_cancelled(task)
         return link
 
     with caplog.at_level(logging.WARNING, logger="mocapnav.adapters.ardrone"):

@@ -27,7 +27,7 @@ from mocapnav.adapters.mavlink import (
     LinkState,
     MavlinkLink,
 )
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.analysis.metrics import rms, truth_arrays
@@ -62,12 +62,9 @@ from mocapnav.sim.model.px4 import (
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
+from helpers import run_virtual
+
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
-
-
-def run_virtual(coro):
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(coro)
 
 
 # -- helpers ------------------------------------------------------------------------------------

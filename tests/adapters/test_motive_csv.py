@@ -18,12 +18,14 @@ import numpy as np
 import pytest
 
 from mocapnav.adapters.motive_csv import MotiveCsvSource
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.codecs.motive_csv import MotiveCsvError, Take, parse_take, parse_take_bytes
 from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
 from mocapnav.core.types import Estimate, MocapFrame
 from mocapnav.errors import CodecError, LinkError
+
+from helpers import Recorder, run_virtual
 
 FIXTURES = Path(__file__).parents[1] / "fixtures" / "motive-csv"
 UNITS = {"m": "units_m.csv", "cm": "units_cm.csv", "mm": "units_mm.csv"}
@@ -74,24 +76,6 @@ def angle_diff(a: float, b: float) -> float:
 
 
 # -- the runtime around a source ----------------------------------------------------------------
-class RecordingMailbox(Mailbox[MocapFrame]):
-    """Keeps every frame put, with the clock at that moment."""
-
-    def __init__(self, clock: Clock) -> None:
-        super().__init__("frames")
-        self.clock = clock
-        self.log: list[tuple[float, MocapFrame]] = []
-
-    def put(self, value: MocapFrame) -> None:
-        self.log.append((self.clock.now_s(), value))
-        super().put(value)
-
-
-def run_virtual(main: Callable[[], object]) -> object:
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(main())  # type: ignore[arg-type]
-
-
 def replay(name: str, bodies: list[str] | None = None, *, up_axis: str = "y",
            stop_after_s: float | None = None, loop: bool = False,
            ) -> tuple[MotiveCsvSource, list[tuple[float, MocapFrame]], float]:
@@ -102,7 +86,7 @@ def replay(name: str, bodies: list[str] | None = None, *, up_axis: str = "y",
         clock = Clock()
         await asyncio.sleep(1.25)      # the source must stamp from its own start, not zero
         src = MotiveCsvSource(FIXTURES / name, clock, bodies, up_axis=up_axis, loop=loop)
-        box = RecordingMailbox(clock)
+        box = Recorder(clock)
         start = clock.now_s()
         if stop_after_s is None:
             await src.run(box)
@@ -248,7 +232,7 @@ def test_streaming_follows_irregular_times_not_the_nominal_rate(tmp_path: Path) 
 
     async def main() -> tuple[list[float], float]:
         clock = Clock()
-        box = RecordingMailbox(clock)
+        box = Recorder(clock)
         src = MotiveCsvSource(tmp_path / "irregular.csv", clock, None)
         start = clock.now_s()
         await src.run(box)
@@ -271,7 +255,7 @@ def test_a_late_replay_skips_overtaken_frames_instead_of_bursting() -> None:
     async def main() -> tuple[MotiveCsvSource, list[tuple[float, MocapFrame]]]:
         clock = Clock()
         src = MotiveCsvSource(FIXTURES / "range_100hz.csv", clock, None)
-        box = RecordingMailbox(clock)
+        box = Recorder(clock)
         task = asyncio.create_task(src.run(box))
         await asyncio.sleep(0.005)
         asyncio.get_running_loop().advance(0.03)   # the process stalls for 30 ms

@@ -10,27 +10,22 @@ from __future__ import annotations
 import ast
 import asyncio
 import contextlib
-import importlib.util
 import math
 import re
 import struct
-from collections.abc import Awaitable, Callable
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
 
 from mocapnav.adapters import natnet as NS
 from mocapnav.adapters.natnet import NatNetSource, SourceState
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
-from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.net import Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs import natnet as N
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.supervisor import Timeouts
-from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.assembly import FlightResult
@@ -40,6 +35,8 @@ from mocapnav.sim.servers.natnet import NatNetServerEndpoint
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
+from helpers import Recorder, pcapng, run_virtual, stop, until
+
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
 MODELDEF = (FIXTURES / "modeldef_packet_v3.bin").read_bytes()
@@ -47,17 +44,7 @@ MOTIVE_CLOCK_HZ = 3312787            # the fixtures README: SERVERINFO of Motive
 NETS = [pytest.param(SocketNetwork, id="sockets"), pytest.param(MemoryNetwork, id="memory")]
 
 
-def _load_pcapng() -> ModuleType:
-    """tests/codecs/pcapng.py, loaded by path as tests/codecs/test_natnet.py does."""
-    path = Path(__file__).resolve().parents[1] / "codecs" / "pcapng.py"
-    spec = importlib.util.spec_from_file_location("natnet_source_test_pcapng", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-TRAFFIC = list(_load_pcapng().read_udp(FIXTURES / "traffic.pcapng"))
+TRAFFIC = list(pcapng().read_udp(FIXTURES / "traffic.pcapng"))
 FRAMES = [d.payload for d in TRAFFIC if d.payload[:2] == b"\x07\x00"]  # 162734..163251
 
 
@@ -82,49 +69,6 @@ def rotation(q_xyzw: tuple[float, ...]) -> np.ndarray:
 
 # Y-up -> Z-up is the frame change C = Rx(+90 deg): p_w = C p_mc, R_w = C R_mc C^T
 C_YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-
-
-class Recorder(Mailbox[MocapFrame]):
-    """A mailbox that also keeps every frame and the clock time it was put."""
-
-    def __init__(self, clock: Clock | None = None) -> None:
-        super().__init__("frames")
-        self.clock = clock
-        self.frames: list[MocapFrame] = []
-        self.put_s: list[float] = []
-
-    def put(self, value: MocapFrame) -> None:
-        self.frames.append(value)
-        self.put_s.append(self.clock.now_s() if self.clock else 0.0)
-        super().put(value)
-
-
-def run_virtual(main: Callable[[], Awaitable]) -> object:
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(main())
-
-
-async def until(cond: Callable[[], bool], timeout_s: float, what: str = "") -> None:
-    """Poll ``cond`` on the running loop's clock (virtual or wall)."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while not cond():
-        if loop.time() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what or cond}")
-        await asyncio.sleep(0.002)
-
-
-async def stop(*tasks: asyncio.Task) -> None:
-    """Cancel tasks; a task that already failed re-raises its error here."""
-    for t in tasks:
-        if t.done() and not t.cancelled() and t.exception() is not None:
-            raise t.exception()  # type: ignore[misc]
-        t.cancel()
-    for t in tasks:
-        try:
-            await t
-        except asyncio.CancelledError:
-            pass
 
 
 class FakeMotive:

@@ -21,8 +21,7 @@ from mocapnav.adapters.vrpn import (
     VrpnSource,
 )
 from mocapnav.aio.backoff import BACKOFF_MAX_S, BACKOFF_START_S
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
-from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.net import Addr, ByteStream, MemoryNetwork, Network, SocketNetwork
 from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.codecs import vrpn as V
@@ -38,6 +37,8 @@ from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
+
+from helpers import Recorder, run_virtual, stop, until
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client
@@ -61,24 +62,6 @@ def capture_messages() -> tuple[bytes, list[tuple[bytes, V.RawMessage]]]:
     return SERVER_TCP[: V.COOKIE_BYTES], [(SERVER_TCP[r.offset:e], r) for r, e in zip(raws, ends)]
 
 
-class Recorder(Mailbox[MocapFrame]):
-    """A mailbox that also keeps every frame and the clock time it was put."""
-
-    def __init__(self, clock: Clock | None = None) -> None:
-        super().__init__("frames")
-        self.clock = clock
-        self.frames: list[MocapFrame] = []
-        self.put_s: list[float] = []
-
-    def put(self, value: MocapFrame) -> None:
-        self.frames.append(value)
-        self.put_s.append(self.clock.now_s() if self.clock else 0.0)
-        super().put(value)
-
-    def of(self, name: str) -> list[MocapFrame]:
-        return [f for f in self.frames if f.bodies[0].name == name]
-
-
 class AttemptsNet(MemoryNetwork):
     """A memory network that notes the loop time of every connection attempt."""
 
@@ -89,26 +72,6 @@ class AttemptsNet(MemoryNetwork):
     async def connect(self, remote: Addr) -> ByteStream:
         self.attempts.append(asyncio.get_running_loop().time())
         return await super().connect(remote)
-
-
-def run_virtual(main: Callable[[], Awaitable]) -> object:
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(main())
-
-
-async def stop(*tasks: asyncio.Task) -> None:
-    for t in tasks:
-        t.cancel()
-    results = await asyncio.gather(*tasks, return_exceptions=True)
-    for r in results:  # a task that died of something else than our cancel is a failure
-        if isinstance(r, BaseException) and not isinstance(r, asyncio.CancelledError):
-            raise r
-
-
-async def until(cond: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> None:
-    async with asyncio.timeout(timeout_s):
-        while not cond():
-            await asyncio.sleep(poll_s)
 
 
 async def drain(stream: ByteStream) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import importlib.util
 import re
 import struct
 import subprocess
@@ -14,7 +13,6 @@ import sys
 from collections.abc import Iterator
 from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -23,24 +21,12 @@ from mocapnav.codecs import natnet as N
 from mocapnav.codecs.natnet import NatNetError
 from mocapnav.errors import CodecError
 
+from helpers import pcapng
+
 FIXTURES = Path(__file__).parents[1] / "fixtures" / "natnet-motive-2.1"
 CLOCK_HZ = 3312787
 ENCODABLE = [(3, 0), (3, 1), (4, 0), (4, 1)]
 DECODABLE = [(2, 0), (2, 2), (2, 5), (2, 6), (2, 8), (2, 10), (2, 12), *ENCODABLE, (4, 2)]
-
-
-def _load_pcapng() -> ModuleType:
-    """The reader beside this file, loaded by path: works with or without test packages."""
-    spec = importlib.util.spec_from_file_location(
-        "natnet_test_pcapng", Path(__file__).with_name("pcapng.py")
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-pcapng = _load_pcapng()
 
 
 def fixture(name: str) -> bytes:
@@ -62,7 +48,7 @@ def message(message_id: int, payload: bytes) -> bytes:
 
 @pytest.fixture(scope="module")
 def traffic() -> list:
-    return list(pcapng.read_udp(FIXTURES / "traffic.pcapng"))
+    return list(pcapng().read_udp(FIXTURES / "traffic.pcapng"))
 
 
 def _hand_decode(label: str) -> object:

@@ -6,11 +6,9 @@ malformed and early datagrams, and the silence watchdog. Time is a float we pass
 from __future__ import annotations
 
 import ast
-import importlib.util
 import math
 import struct
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 from hypothesis import given, settings
@@ -30,6 +28,8 @@ from mocapnav.codecs.natnet import (
     StateChanged,
 )
 
+from helpers import pcapng
+
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
 MODELDEF = (FIXTURES / "modeldef_packet_v3.bin").read_bytes()
@@ -45,16 +45,7 @@ IDLE, CONNECTING, DESCRIBING, STREAMING = (SessionState.IDLE, SessionState.CONNE
                                            SessionState.DESCRIBING, SessionState.STREAMING)
 
 
-def _load_pcapng() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("natnet_session_test_pcapng",
-                                                  Path(__file__).with_name("pcapng.py"))
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-TRAFFIC = list(_load_pcapng().read_udp(FIXTURES / "traffic.pcapng"))
+TRAFFIC = list(pcapng().read_udp(FIXTURES / "traffic.pcapng"))
 FRAMES = [d.payload for d in TRAFFIC if d.payload[:2] == b"\x07\x00"]  # 162734..163251
 
 RACEQUAD = N.RigidBody(2, (0.1, 1.2, -0.3), (0.0, 0.0, 0.0, 1.0))

@@ -14,13 +14,9 @@ from mocapnav.core.supervisor import OnFinish
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
+from helpers import write_file
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _write(tmp_path: Path, name: str, text: str) -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def test_default_yaml_equals_builtin_defaults() -> None:
@@ -28,7 +24,7 @@ def test_default_yaml_equals_builtin_defaults() -> None:
 
 
 def test_user_config_overrides_a_subset(tmp_path: Path) -> None:
-    p = _write(tmp_path, "c.yaml", "controller:\n  x: {kp_per_s: 0.7}\nsim: {seed: 5}\n")
+    p = write_file(tmp_path, "c.yaml", "controller:\n  x: {kp_per_s: 0.7}\nsim: {seed: 5}\n")
     cfg = load_config(p)
     assert cfg.controller.x.kp_per_s == 0.7
     assert cfg.controller.x.ki_per_s2 == Config().controller.x.ki_per_s2   # untouched siblings
@@ -59,7 +55,7 @@ def test_user_config_overrides_a_subset(tmp_path: Path) -> None:
 )
 def test_bad_config_names_file_and_key(tmp_path: Path, text: str, key: str,
                                        expected: str) -> None:
-    p = _write(tmp_path, "bad.yaml", text)
+    p = write_file(tmp_path, "bad.yaml", text)
     with pytest.raises(ConfigError) as e:
         load_config(p)
     msg = str(e.value)
@@ -68,7 +64,7 @@ def test_bad_config_names_file_and_key(tmp_path: Path, text: str, key: str,
 
 
 def test_config_not_yaml_names_line(tmp_path: Path) -> None:
-    p = _write(tmp_path, "broken.yaml", "drone:\n  rigid_body: [unclosed\n")
+    p = write_file(tmp_path, "broken.yaml", "drone:\n  rigid_body: [unclosed\n")
     with pytest.raises(ConfigError, match=r"broken.yaml: not valid YAML \(line \d+"):
         load_config(p)
 
@@ -87,7 +83,7 @@ waypoints:
 
 
 def test_good_mission_units_converted(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "m.yaml", GOOD))
+    m = load_mission(write_file(tmp_path, "m.yaml", GOOD))
     assert m.waypoints[0].p_w_m == (1.0, 0.0, 1.0)
     assert m.waypoints[0].yaw_w_rad == pytest.approx(math.pi / 2)
     assert m.waypoints[1].yaw_w_rad is None and m.waypoints[1].hold_s == 0.0
@@ -129,7 +125,7 @@ def test_good_mission_units_converted(tmp_path: Path) -> None:
 )
 def test_bad_mission_names_file_and_key(tmp_path: Path, text: str, key: str,
                                         expected: str) -> None:
-    p = _write(tmp_path, "bad.yaml", text)
+    p = write_file(tmp_path, "bad.yaml", text)
     with pytest.raises(ConfigError) as e:
         load_mission(p)
     msg = str(e.value)
@@ -138,20 +134,20 @@ def test_bad_mission_names_file_and_key(tmp_path: Path, text: str, key: str,
 
 
 def test_navigation_list_mission(tmp_path: Path) -> None:
-    p = _write(tmp_path, "path.txt", "0 0 1 0\n1 0 1 1.5708\n\n# back\n0 0 1 0")
+    p = write_file(tmp_path, "path.txt", "0 0 1 0\n1 0 1 1.5708\n\n# back\n0 0 1 0")
     m = load_mission(p)
     assert [w.p_w_m for w in m.waypoints] == [(0, 0, 1), (1, 0, 1), (0, 0, 1)]
     assert m.waypoints[1].yaw_w_rad == pytest.approx(1.5708)
 
 
 def test_navigation_list_referenced_from_yaml(tmp_path: Path) -> None:
-    _write(tmp_path, "path.txt", "0 0 1 0\n0.5 0 1 0\n")
-    m = load_mission(_write(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n"))
+    write_file(tmp_path, "path.txt", "0 0 1 0\n0.5 0 1 0\n")
+    m = load_mission(write_file(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n"))
     assert len(m.waypoints) == 2
 
 
 def test_bad_navigation_list_names_line(tmp_path: Path) -> None:
-    p = _write(tmp_path, "path.txt", "0 0 1 0\n1 0 one 0\n")
+    p = write_file(tmp_path, "path.txt", "0 0 1 0\n1 0 one 0\n")
     with pytest.raises(ConfigError, match=r"path.txt: line 2: expected numbers"):
         load_mission(p)
 

@@ -25,15 +25,11 @@ from mocapnav.core.avoidance import AvoidanceParams
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
+from helpers import write_file
+
 ROOT = Path(__file__).resolve().parents[2]
 HUGE = "9" * 400                     # a 400-digit integer
 GOOD = "name: t\nwaypoints:\n  - {x_m: 1.0, y_m: 0.0, z_m: 1.0, hold_s: 1.0}\n"
-
-
-def _write(tmp_path: Path, name: str, text: str) -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def _refused(load: Any, p: Path, key: str, expected: str = "expected") -> str:
@@ -88,14 +84,14 @@ def test_the_number_keys_are_found() -> None:
 def test_every_config_number_refuses_a_400_digit_integer(tmp_path: Path, key: str, tp: Any,
                                                          default: Any) -> None:
     text, key = _yaml_for(key, tp, default, HUGE)
-    _refused(load_config, _write(tmp_path, "c.yaml", text), key,
+    _refused(load_config, write_file(tmp_path, "c.yaml", text), key,
              "expected a number of sane size (|n| < 2**63), got an integer of 400 digits")
 
 
 def test_a_5000_digit_integer_is_refused_without_converting_it(tmp_path: Path) -> None:
-    p = _write(tmp_path, "c.yaml", f"controller:\n  x: {{kp_per_s: {'9' * 5000}}}\n")
+    p = write_file(tmp_path, "c.yaml", f"controller:\n  x: {{kp_per_s: {'9' * 5000}}}\n")
     _refused(load_config, p, "controller.x.kp_per_s", "an integer of 5000 digits")
-    p = _write(tmp_path, "m.yaml", GOOD + f"sim: {{seed: -{'1' * 5000}}}\n")
+    p = write_file(tmp_path, "m.yaml", GOOD + f"sim: {{seed: -{'1' * 5000}}}\n")
     _refused(load_mission, p, "sim.seed", "an integer of 5000 digits")
 
 
@@ -104,7 +100,7 @@ def test_a_5000_digit_integer_is_refused_without_converting_it(tmp_path: Path) -
 def test_every_config_float_refuses_non_finite(tmp_path: Path, key: str, tp: Any, default: Any,
                                                literal: str) -> None:
     text, key = _yaml_for(key, tp, default, literal)
-    _refused(load_config, _write(tmp_path, "c.yaml", text), key, "expected a finite number")
+    _refused(load_config, write_file(tmp_path, "c.yaml", text), key, "expected a finite number")
 
 
 @pytest.mark.parametrize(("key", "tp", "default"), NUMBER_KEYS, ids=[k for k, *_ in NUMBER_KEYS])
@@ -113,7 +109,7 @@ def test_every_config_number_has_an_upper_bound(tmp_path: Path, key: str, tp: An
     ints = tp is int or (get_origin(tp) is tuple and all(a is int for a in get_args(tp)))
     literal = str(2**62) if ints else "1.0e+308"    # sane size, absurd value
     text, key = _yaml_for(key, tp, default, literal)
-    _refused(load_config, _write(tmp_path, "c.yaml", text), key, "<")
+    _refused(load_config, write_file(tmp_path, "c.yaml", text), key, "<")
 
 
 @pytest.mark.parametrize(("text", "key", "expected"), [
@@ -131,11 +127,11 @@ def test_every_config_number_has_an_upper_bound(tmp_path: Path, key: str, tp: An
     ("sim: {wind: {mean_w_mps: [.nan, 0]}}\n", "sim.wind.mean_w_mps[0]", "finite"),
 ])
 def test_config_bounds(tmp_path: Path, text: str, key: str, expected: str) -> None:
-    _refused(load_config, _write(tmp_path, "c.yaml", text), key, expected)
+    _refused(load_config, write_file(tmp_path, "c.yaml", text), key, expected)
 
 
 def test_config_bounds_are_inclusive_where_documented(tmp_path: Path) -> None:
-    cfg = load_config(_write(tmp_path, "c.yaml", (
+    cfg = load_config(write_file(tmp_path, "c.yaml", (
         "estimator: {coast_period_s: 0.0001}\nsim: {seed: 4294967295, vehicle: "
         "{altitude_max_m: 20}}\nnavigator: {takeoff_timeout_s: 86400}\n")))
     assert cfg.estimator.coast_period_s == 1e-4 and cfg.sim.seed == 2**32 - 1
@@ -185,11 +181,11 @@ def test_checked_refuses_non_finite_even_without_bounds() -> None:
 ])
 def test_mission_numbers_finite_and_bounded(tmp_path: Path, text: str, key: str,
                                             expected: str) -> None:
-    _refused(load_mission, _write(tmp_path, "m.yaml", text), key, expected)
+    _refused(load_mission, write_file(tmp_path, "m.yaml", text), key, expected)
 
 
 def test_mission_bounds_admit_a_large_room(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "m.yaml", (
+    m = load_mission(write_file(tmp_path, "m.yaml", (
         "name: hall\nwaypoints:\n  - {x_m: -100, y_m: 100, z_m: 20, hold_s: 86400}\n"
         "  - {x_m: 100, y_m: -100, z_m: 0}\ntimeout_s: 86400\n"
         "obstacles:\n  - {name: w, size_m: [100, 0.4], path_m: [[-100, 0], [100, 0]]}\n")))
@@ -206,24 +202,24 @@ def test_mission_bounds_admit_a_large_room(tmp_path: Path) -> None:
 ])
 def test_navigation_list_bounds_name_the_line(tmp_path: Path, text: str, line: int,
                                               expected: str) -> None:
-    p = _write(tmp_path, "path.txt", text)
+    p = write_file(tmp_path, "path.txt", text)
     with pytest.raises(ConfigError) as e:
         load_mission(p)
     assert str(e.value).startswith(f"{p}: line {line}: "), str(e.value)
     assert expected in str(e.value)
-    yaml_mission = _write(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n")
+    yaml_mission = write_file(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n")
     with pytest.raises(ConfigError, match=rf"path\.txt: line {line}: "):
         load_mission(yaml_mission)
 
 
 def test_navigation_list_within_bounds_loads(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "path.txt", "-100 100 20 3.1416\n0 0 0 -7\n"))
+    m = load_mission(write_file(tmp_path, "path.txt", "-100 100 20 3.1416\n0 0 0 -7\n"))
     assert [w.p_w_m for w in m.waypoints] == [(-100.0, 100.0, 20.0), (0.0, 0.0, 0.0)]
 
 
 # -- YAML 1.2 numbers ------------------------------------------------------------------------------
 def test_yaml_1_2_numbers_are_numbers(tmp_path: Path) -> None:
-    cfg = load_config(_write(tmp_path, "c.yaml", (
+    cfg = load_config(write_file(tmp_path, "c.yaml", (
         "controller:\n  x: {kp_per_s: 1e0, ki_per_s2: 5E-1, kd: .5, out_max_mps: 1.5e0}\n"
         "avoidance: {centre_m: -2E-4}\nsim: {seed: 12, vehicle: {hover_bias_period_s: 1e1}}\n"
         "estimator: {coast_period_s: 3e-2}\n")))
@@ -232,23 +228,23 @@ def test_yaml_1_2_numbers_are_numbers(tmp_path: Path) -> None:
     assert cfg.avoidance.centre_m == -2e-4
     assert cfg.sim.vehicle.hover_bias_period_s == 10.0 and cfg.estimator.coast_period_s == 0.03
     assert cfg.sim.seed == 12 and isinstance(cfg.sim.seed, int)     # integers stay integers
-    m = load_mission(_write(tmp_path, "m.yaml",
+    m = load_mission(write_file(tmp_path, "m.yaml",
                             "name: t\nwaypoints:\n  - {x_m: -1.5e0, y_m: -.5, z_m: 1e0}\n"))
     assert m.waypoints[0].p_w_m == (-1.5, -0.5, 1.0)
 
 
 def test_a_quoted_number_is_still_a_string(tmp_path: Path) -> None:
-    _refused(load_config, _write(tmp_path, "c.yaml", "controller:\n  x: {kp_per_s: '1e3'}\n"),
+    _refused(load_config, write_file(tmp_path, "c.yaml", "controller:\n  x: {kp_per_s: '1e3'}\n"),
              "controller.x.kp_per_s", "expected a number, got '1e3'")
 
 
 def test_a_1e3_seed_is_not_an_integer(tmp_path: Path) -> None:
-    _refused(load_config, _write(tmp_path, "c.yaml", "sim: {seed: 1e3}\n"), "sim.seed",
+    _refused(load_config, write_file(tmp_path, "c.yaml", "sim: {seed: 1e3}\n"), "sim.seed",
              "expected an integer, got 1000.0")
 
 
 def test_a_date_like_name_is_a_string(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "m.yaml", GOOD.replace("name: t", "name: 2024-13-45")))
+    m = load_mission(write_file(tmp_path, "m.yaml", GOOD.replace("name: t", "name: 2024-13-45")))
     assert m.name == "2024-13-45"
 
 
@@ -264,18 +260,18 @@ def test_a_date_like_name_is_a_string(tmp_path: Path) -> None:
 def test_duplicate_mission_keys_are_refused(tmp_path: Path, text: str, key: str,
                                             lines: tuple[int, int]) -> None:
     name = key.rsplit(".", 1)[-1].split("[")[0]
-    _refused(load_mission, _write(tmp_path, "m.yaml", text), key,
+    _refused(load_mission, write_file(tmp_path, "m.yaml", text), key,
              f"duplicate key {name!r} (lines {lines[0]} and {lines[1]})")
 
 
 def test_duplicate_config_keys_are_refused_at_any_depth(tmp_path: Path) -> None:
-    _refused(load_config, _write(tmp_path, "c.yaml", "sim:\n  vehicle:\n    tau_vz_s: 0.7\n"
+    _refused(load_config, write_file(tmp_path, "c.yaml", "sim:\n  vehicle:\n    tau_vz_s: 0.7\n"
                                                      "    tau_vz_s: 0.8\n"),
              "sim.vehicle.tau_vz_s", "duplicate key 'tau_vz_s' (lines 3 and 4)")
 
 
 def test_a_merge_key_may_still_override(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "m.yaml", (
+    m = load_mission(write_file(tmp_path, "m.yaml", (
         "name: t\nwaypoints:\n  - &w {x_m: 0, y_m: 0, z_m: 1}\n  - {<<: *w, x_m: 1}\n")))
     assert [w.p_w_m for w in m.waypoints] == [(0.0, 0.0, 1.0), (1.0, 0.0, 1.0)]
 
@@ -285,7 +281,7 @@ def test_a_merge_key_may_still_override(tmp_path: Path) -> None:
 def test_pathological_nesting_is_refused_before_parsing(tmp_path: Path, opener: str) -> None:
     """5000 levels (PyYAML's scanner is quadratic in them) are counted before it runs."""
     closer = "]" if opener == "[" else "}"
-    p = _write(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 5000 + "0"
+    p = write_file(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 5000 + "0"
                + closer * 5000 + "\n")
     with pytest.raises(ConfigError, match=rf"^{re.escape(str(p))}: expected at most 32 levels "
                                           r".*\(line 2\)$"):
@@ -295,7 +291,7 @@ def test_pathological_nesting_is_refused_before_parsing(tmp_path: Path, opener: 
 @pytest.mark.parametrize("opener", ["[", "{a: "])
 def test_deep_nesting_is_refused_with_the_line(tmp_path: Path, opener: str) -> None:
     closer = "]" if opener == "[" else "}"
-    p = _write(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 100 + "0"
+    p = write_file(tmp_path, "deep.yaml", "drone:\n  rigid_body: " + opener * 100 + "0"
                + closer * 100 + "\n")
     part = r"\[0\]" if opener == "[" else r"\.a"
     pattern = (rf"^{re.escape(str(p))}: drone\.rigid_body({part}){{30}}: "
@@ -310,11 +306,11 @@ def test_deep_block_nesting_is_refused(tmp_path: Path) -> None:
     text = "".join("  " * i + "a:\n" for i in range(2000)) + "  " * 2000 + "a: 1\n"
     with pytest.raises(ConfigError, match=r"deep\.yaml: a(\.a)+: expected at most 32 levels.*"
                                           r"\(line 33, "):
-        load_config(_write(tmp_path, "deep.yaml", text))
+        load_config(write_file(tmp_path, "deep.yaml", text))
 
 
 def test_32_levels_are_fine(tmp_path: Path) -> None:
-    p = _write(tmp_path, "ok.yaml", "drone:\n  rigid_body: " + "[" * 30 + "]" * 30 + "\n")
+    p = write_file(tmp_path, "ok.yaml", "drone:\n  rigid_body: " + "[" * 30 + "]" * 30 + "\n")
     _refused(load_config, p, "drone.rigid_body", "expected a string, got a list")
 
 
@@ -322,7 +318,7 @@ def test_32_levels_are_fine(tmp_path: Path) -> None:
 @pytest.mark.parametrize("group", ["x", "10.0.0.1", "240.0.0.1", "239.255.42", "ff02::1",
                                    "239.255.42.99 "])
 def test_multicast_group_must_be_ipv4_multicast(tmp_path: Path, group: str) -> None:
-    p = _write(tmp_path, "c.yaml", f"mocap: {{natnet_multicast_group: '{group}'}}\n")
+    p = write_file(tmp_path, "c.yaml", f"mocap: {{natnet_multicast_group: '{group}'}}\n")
     _refused(load_config, p, "mocap.natnet_multicast_group",
              f"expected an IPv4 multicast address (224.0.0.0 to 239.255.255.255) or null, "
              f"got {group!r}")
@@ -330,7 +326,7 @@ def test_multicast_group_must_be_ipv4_multicast(tmp_path: Path, group: str) -> N
 
 @pytest.mark.parametrize("group", ["239.255.42.99", "224.0.0.0", "239.255.255.255"])
 def test_multicast_group_accepted(tmp_path: Path, group: str) -> None:
-    cfg = load_config(_write(tmp_path, "c.yaml", f"mocap: {{natnet_multicast_group: {group}}}\n"))
+    cfg = load_config(write_file(tmp_path, "c.yaml", f"mocap: {{natnet_multicast_group: {group}}}\n"))
     assert cfg.mocap.natnet_multicast_group == group
 
 
@@ -361,8 +357,8 @@ CLI_CASES = [
 def test_check_refuses_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         cfg_text: str | None, mission_name: str,
                                         mission_text: str, bad: str, key: str) -> None:
-    cfg = _write(tmp_path, "c.yaml", cfg_text or "drone: {rigid_body: drone}\n")
-    mission = _write(tmp_path, mission_name, mission_text)
+    cfg = write_file(tmp_path, "c.yaml", cfg_text or "drone: {rigid_body: drone}\n")
+    mission = write_file(tmp_path, mission_name, mission_text)
     assert main(["check", str(mission), "--config", str(cfg)]) == 2
     out, err = capsys.readouterr()
     culprit = cfg if bad == "c" else mission
@@ -371,8 +367,8 @@ def test_check_refuses_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_check_accepts_yaml_1_2_numbers(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    cfg = _write(tmp_path, "c.yaml", "navigator: {nominal_speed_mps: 2e-1}\n")
-    mission = _write(tmp_path, "m.yaml", "name: t\nwaypoints:\n  - {x_m: 1e0, y_m: 0, z_m: 1}\n")
+    cfg = write_file(tmp_path, "c.yaml", "navigator: {nominal_speed_mps: 2e-1}\n")
+    mission = write_file(tmp_path, "m.yaml", "name: t\nwaypoints:\n  - {x_m: 1e0, y_m: 0, z_m: 1}\n")
     assert main(["check", str(mission), "--config", str(cfg)]) == 0
     assert ": ok: mission 't'" in capsys.readouterr().out
 

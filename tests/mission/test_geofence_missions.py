@@ -14,6 +14,8 @@ from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
+from helpers import write_file
+
 ROOT = Path(__file__).resolve().parents[2]
 CFG = Config()
 FAR = ("name: far\nwaypoints:\n  - {x_m: 0.0, y_m: 0.0, z_m: 1.0}\n"
@@ -23,12 +25,6 @@ FAR_MSG = ("waypoints[1]: outside the geofence: (50.0, 0.0, 1.0) is 47.0 m past 
 OK = "name: ok\nwaypoints:\n  - {x_m: 1.0, y_m: 0.0, z_m: 1.0}\n"
 SHIPPED = sorted([*(ROOT / "missions").rglob("*.yaml"), ROOT / "tests" / "data" /
                   "replay_hover.yaml"])
-
-
-def _write(tmp_path: Path, name: str, text: str) -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def _refused(p: Path, key: str, expected: str, cfg: Config = CFG) -> str:
@@ -41,13 +37,13 @@ def _refused(p: Path, key: str, expected: str, cfg: Config = CFG) -> str:
 
 
 def test_a_far_waypoint_is_refused(tmp_path: Path) -> None:
-    p = _write(tmp_path, "far.yaml", FAR)
+    p = write_file(tmp_path, "far.yaml", FAR)
     assert _refused(p, "waypoints[1]", "47.0 m past x_max_m 3.0") == f"{p}: {FAR_MSG}"
 
 
 def test_check_refuses_a_far_waypoint_with_exit_code_2(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    p = _write(tmp_path, "far.yaml", FAR)
+    p = write_file(tmp_path, "far.yaml", FAR)
     assert main(["check", str(p)]) == 2
     out, err = capsys.readouterr()
     assert err == f"mocapnav: error: {p}: {FAR_MSG}\n" and out == ""
@@ -67,7 +63,7 @@ def test_check_refuses_a_far_waypoint_with_exit_code_2(
 ])
 def test_obstacles_and_the_start_outside_are_refused(tmp_path: Path, extra: str, key: str,
                                                      expected: str) -> None:
-    _refused(_write(tmp_path, "m.yaml", OK + extra), key, expected)
+    _refused(write_file(tmp_path, "m.yaml", OK + extra), key, expected)
 
 
 @pytest.mark.parametrize(("waypoint", "expected"), [
@@ -76,13 +72,13 @@ def test_obstacles_and_the_start_outside_are_refused(tmp_path: Path, extra: str,
 ])
 def test_waypoint_z_and_corners_are_checked(tmp_path: Path, waypoint: str,
                                             expected: str) -> None:
-    p = _write(tmp_path, "m.yaml", f"name: m\nwaypoints:\n  - {{x_m: 0, y_m: 0, z_m: 1}}\n"
+    p = write_file(tmp_path, "m.yaml", f"name: m\nwaypoints:\n  - {{x_m: 0, y_m: 0, z_m: 1}}\n"
                                    f"  - {waypoint}\n")
     _refused(p, "waypoints[1]", expected)
 
 
 def test_the_walls_themselves_are_inside(tmp_path: Path) -> None:
-    m = load_mission(_write(tmp_path, "m.yaml", (
+    m = load_mission(write_file(tmp_path, "m.yaml", (
         "name: edge\nwaypoints:\n  - {x_m: 3, y_m: -3, z_m: 2.5}\n  - {x_m: -3, y_m: 3, z_m: 0}\n"
         "obstacles:\n  - {name: w, size_m: [0.4, 0.4], path_m: [[-3, -3], [3, 3]]}\n"
         "sim: {start: {x_m: 3, y_m: 3, z_m: 0}}\n")), CFG)
@@ -90,47 +86,47 @@ def test_the_walls_themselves_are_inside(tmp_path: Path) -> None:
 
 
 def test_the_start_may_stand_on_the_ground_below_a_raised_floor(tmp_path: Path) -> None:
-    cfg = load_config(_write(tmp_path, "c.yaml", "geofence: {z_min_m: 0.5}\n"))
-    m = load_mission(_write(tmp_path, "m.yaml", OK + "sim: {start: {x_m: 0, y_m: 0}}\n"), cfg)
+    cfg = load_config(write_file(tmp_path, "c.yaml", "geofence: {z_min_m: 0.5}\n"))
+    m = load_mission(write_file(tmp_path, "m.yaml", OK + "sim: {start: {x_m: 0, y_m: 0}}\n"), cfg)
     assert m.start_p_w_m == (0.0, 0.0, 0.0)
-    p = _write(tmp_path, "low.yaml", OK + "sim: {start: {z_m: 0.2}}\n")   # not on the ground
+    p = write_file(tmp_path, "low.yaml", OK + "sim: {start: {z_m: 0.2}}\n")   # not on the ground
     _refused(p, "sim.start", "0.3 m past z_min_m 0.5", cfg)
-    p = _write(tmp_path, "wp.yaml", "name: w\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 0.25}\n")
+    p = write_file(tmp_path, "wp.yaml", "name: w\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 0.25}\n")
     _refused(p, "waypoints[0]", "0.25 m past z_min_m 0.5", cfg)
 
 
 def test_a_bigger_fence_accepts_and_check_exits_0(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    p = _write(tmp_path, "far.yaml", FAR + "obstacles:\n  - {name: w, size_m: [0.4, 0.4], "
+    p = write_file(tmp_path, "far.yaml", FAR + "obstacles:\n  - {name: w, size_m: [0.4, 0.4], "
                                            "path_m: [[0, 0], [40, 0]]}\n")
-    c = _write(tmp_path, "hall.yaml", "geofence: {x_max_m: 60.0}\n")
+    c = write_file(tmp_path, "hall.yaml", "geofence: {x_max_m: 60.0}\n")
     assert load_mission(p, load_config(c)).waypoints[1].p_w_m == (50.0, 0.0, 1.0)
     assert main(["check", str(p), "--config", str(c)]) == 0
     assert ": ok: mission 'far'" in capsys.readouterr().out
 
 
 def test_a_disabled_fence_accepts(tmp_path: Path) -> None:
-    p = _write(tmp_path, "far.yaml", FAR + "sim: {start: {x_m: -40, y_m: 10}}\n")
-    cfg = load_config(_write(tmp_path, "c.yaml", "geofence: {enabled: false}\n"))
+    p = write_file(tmp_path, "far.yaml", FAR + "sim: {start: {x_m: -40, y_m: 10}}\n")
+    cfg = load_config(write_file(tmp_path, "c.yaml", "geofence: {enabled: false}\n"))
     assert load_mission(p, cfg).start_p_w_m == (-40.0, 10.0, 0.0)
 
 
 def test_without_a_config_only_the_files_own_bounds_apply(tmp_path: Path) -> None:
     """The fence is the config's: ``load_mission(path)`` alone does not apply it (the CLI
     always passes a config, the built-in defaults without ``--config``)."""
-    assert load_mission(_write(tmp_path, "far.yaml", FAR)).waypoints[1].p_w_m[0] == 50.0
+    assert load_mission(write_file(tmp_path, "far.yaml", FAR)).waypoints[1].p_w_m[0] == 50.0
 
 
 # -- navigation lists: checked line by line ------------------------------------------------------
 def test_a_navigation_list_outside_names_the_line(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    nav = _write(tmp_path, "path.txt", "0 0 1 0\n# far\n0 5 1 0\n")
+    nav = write_file(tmp_path, "path.txt", "0 0 1 0\n# far\n0 5 1 0\n")
     msg = (f"{nav}: line 3: outside the geofence: (0.0, 5.0, 1.0) is 2.0 m past y_max_m 3.0 "
            "(geofence in the config)")
     with pytest.raises(ConfigError) as e:
         load_mission(nav, CFG)
     assert str(e.value) == msg
-    m = _write(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n")
+    m = write_file(tmp_path, "m.yaml", "name: n\nnavigation_list: path.txt\n")
     with pytest.raises(ConfigError) as e:
         load_mission(m, CFG)
     assert str(e.value) == msg
@@ -139,7 +135,7 @@ def test_a_navigation_list_outside_names_the_line(tmp_path: Path,
 
 
 def test_a_navigation_list_keeps_its_own_bounds_first(tmp_path: Path) -> None:
-    nav = _write(tmp_path, "path.txt", "0 0 -1 0\n")
+    nav = write_file(tmp_path, "path.txt", "0 0 -1 0\n")
     with pytest.raises(ConfigError, match=r"line 1: z_m: expected a number >= 0"):
         load_mission(nav, CFG)
 
@@ -156,7 +152,7 @@ def test_a_navigation_list_keeps_its_own_bounds_first(tmp_path: Path) -> None:
 ])
 def test_bad_fence_config_names_the_key(tmp_path: Path, text: str, key: str,
                                         expected: str) -> None:
-    p = _write(tmp_path, "c.yaml", text)
+    p = write_file(tmp_path, "c.yaml", text)
     with pytest.raises(ConfigError) as e:
         load_config(p)
     assert str(e.value).startswith(f"{p}: {key}: ") and expected in str(e.value), str(e.value)

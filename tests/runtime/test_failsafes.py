@@ -12,11 +12,7 @@ from mocapnav.core.supervisor import EventKind, ExitReason
 from mocapnav.mission import load_mission
 from mocapnav.runtime.assembly import fly_simulated
 
-
-def _write(tmp_path: Path, name: str, text: str) -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
+from helpers import write_file
 
 
 def _sim(cfg: Config, **mocap) -> Config:
@@ -30,7 +26,7 @@ def _events(r, kind: EventKind) -> list:
 
 def test_a_1s_occlusion_is_coasted_and_hovered_through_and_the_mission_resumes(
         tmp_path: Path) -> None:
-    m = _write(tmp_path, "o1.yaml", "name: o1\nwaypoints:\n  - {x_m: 0, y_m: -1, z_m: 1}\n"
+    m = write_file(tmp_path, "o1.yaml", "name: o1\nwaypoints:\n  - {x_m: 0, y_m: -1, z_m: 1}\n"
                "  - {x_m: 0, y_m: 1, z_m: 1}\nsim: {occlusions: [{start_s: 8, duration_s: 1}]}\n")
     cfg = Config()
     r = fly_simulated(cfg, load_mission(m, cfg), fast=True, seed=1)
@@ -43,7 +39,7 @@ def test_a_1s_occlusion_is_coasted_and_hovered_through_and_the_mission_resumes(
 
 
 def test_a_5s_occlusion_ends_landed_without_collision(tmp_path: Path) -> None:
-    m = _write(tmp_path, "o5.yaml", "name: o5\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, "
+    m = write_file(tmp_path, "o5.yaml", "name: o5\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, "
                "hold_s: 20}\nsim: {occlusions: [{start_s: 8, duration_s: 5}]}\n")
     cfg = Config()
     r = fly_simulated(cfg, load_mission(m, cfg), fast=True, seed=1)
@@ -56,7 +52,7 @@ def test_a_5s_occlusion_ends_landed_without_collision(tmp_path: Path) -> None:
 
 
 def test_a_drained_battery_warns_then_lands(tmp_path: Path) -> None:
-    m = _write(tmp_path, "b.yaml", "name: b\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, "
+    m = write_file(tmp_path, "b.yaml", "name: b\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, "
                "hold_s: 60}\n")
     cfg = Config()
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, vehicle=dataclasses.replace(
@@ -72,9 +68,9 @@ def test_a_drained_battery_warns_then_lands(tmp_path: Path) -> None:
 def test_a_y_up_stream_read_as_z_up_is_refused_before_take_off(tmp_path: Path, capsys) -> None:
     """Motive streams Y-up, the config says z, the drone sits off the axes: its 'height' is
     a horizontal coordinate; the preflight refuses, naming mocap.up_axis; exit 1."""
-    m = _write(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1, y_m: 0.5, z_m: 1}\n"
+    m = write_file(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1, y_m: 0.5, z_m: 1}\n"
                "sim: {start: {x_m: 1.0, y_m: 0.5}}\n")
-    c = _write(tmp_path, "c.yaml", "mocap: {up_axis: z}\nsim: {mocap: {stream_up_axis: y}}\n")
+    c = write_file(tmp_path, "c.yaml", "mocap: {up_axis: z}\nsim: {mocap: {stream_up_axis: y}}\n")
     assert main(["fly", str(m), "--config", str(c), "--fast", "--headless", "--no-log"]) == 1
     err = capsys.readouterr().err
     assert "mocapnav: error: preflight:" in err and "mocap.up_axis" in err
@@ -83,7 +79,7 @@ def test_a_y_up_stream_read_as_z_up_is_refused_before_take_off(tmp_path: Path, c
 def test_a_y_up_stream_on_the_axis_is_caught_during_the_climb(tmp_path: Path) -> None:
     """On the y axis the height reads right (0), but the climb shows on +y: the take-off is
     cut and the drone landed, naming mocap.up_axis."""
-    m = _write(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1, y_m: 0, z_m: 1}\n"
+    m = write_file(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1, y_m: 0, z_m: 1}\n"
                "sim: {start: {x_m: 1.0, y_m: 0.0}}\n")
     cfg = _sim(dataclasses.replace(Config(), mocap=dataclasses.replace(Config().mocap,
                                                                         up_axis="z")),
@@ -96,7 +92,7 @@ def test_a_y_up_stream_on_the_axis_is_caught_during_the_climb(tmp_path: Path) ->
 
 
 def test_a_rigid_body_yawed_off_the_nose_is_caught_on_the_first_motion(tmp_path: Path) -> None:
-    m = _write(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1.0, y_m: 0, z_m: 1}\n")
+    m = write_file(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1.0, y_m: 0, z_m: 1}\n")
     cfg = _sim(Config(), body_yaw_offset_deg=90.0)
     r = fly_simulated(cfg, load_mission(m, cfg), fast=True, seed=1)
     s = r.summary()
@@ -107,7 +103,7 @@ def test_a_rigid_body_yawed_off_the_nose_is_caught_on_the_first_motion(tmp_path:
 
 def test_a_correct_set_up_passes_every_check(tmp_path: Path) -> None:
     cfg = Config()
-    m = _write(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1.0, y_m: 0.5, z_m: 1}\n"
+    m = write_file(tmp_path, "m.yaml", "name: m\nwaypoints:\n  - {x_m: 1.0, y_m: 0.5, z_m: 1}\n"
                "sim: {start: {x_m: -0.5, y_m: 0.3, yaw_deg: 40}}\n")
     r = fly_simulated(cfg, load_mission(m, cfg), fast=True, seed=1)
     s = r.summary()

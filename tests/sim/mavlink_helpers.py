@@ -9,7 +9,6 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavcommon
 
-from mocapnav.aio.clock import VirtualTimeLoop
 from mocapnav.aio.net import Addr, Network
 from mocapnav.codecs.mavlink import enu_to_ned
 from mocapnav.config import WindParams
@@ -18,11 +17,6 @@ from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
-
-
-def run_virtual(coro):
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(coro)
 
 
 def make_sim(flavour: str = "px4") -> Simulator:

@@ -11,7 +11,7 @@ import struct
 import numpy as np
 import pytest
 
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.net import LOOPBACK, MemoryNetwork
 from mocapnav.config import VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
@@ -21,16 +21,13 @@ from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
+from helpers import run_virtual, stop_cancelled
+
 AT = (LOOPBACK, 5556)
 NAV = (LOOPBACK, 5554)
 ZEROS = '"00000000","00000000","00000000"'
 OURS = '"c6f52afb","43106e2c","eb987cec"'
 EULER = "control:euler_angle_max"
-
-
-def _run(scenario):
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(scenario())
 
 
 async def _drone() -> tuple[ArdroneEndpoint, asyncio.Task, object]:
@@ -56,12 +53,6 @@ async def _state(me) -> int:
         return state
 
 
-async def _stop(task: asyncio.Task) -> None:
-    task.cancel()
-    with pytest.raises(asyncio.CancelledError):
-        await task
-
-
 def test_a_per_user_key_without_config_ids_is_read_but_not_applied() -> None:
     async def scenario() -> None:
         endpoint, task, me = await _drone()
@@ -81,9 +72,9 @@ def test_a_per_user_key_without_config_ids_is_read_but_not_applied() -> None:
         # a common key needs no ids
         await _say(me, 'AT*CONFIG=7,"control:altitude_max","2500"\r')
         assert v.altitude_max_m == 2.5
-        await _stop(task)
+        await stop_cancelled(task)
 
-    _run(scenario)
+    run_virtual(scenario)
 
 
 def test_the_session_switch_then_the_limits_apply() -> None:
@@ -120,9 +111,9 @@ def test_the_session_switch_then_the_limits_apply() -> None:
         assert v.tilt_max_rad == 0.25
         await _say(me, f'AT*CONFIG_IDS={seq + 1},{OURS}\rAT*CONFIG={seq + 2},"{EULER}","abc"\r')
         assert v.tilt_max_rad == 0.25                   # not a number: not taken
-        await _stop(task)
+        await stop_cancelled(task)
 
-    _run(scenario)
+    run_virtual(scenario)
 
 
 def test_the_model_flies_with_the_configured_limits() -> None:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import asyncio
 
 import pytest
-from mavlink_helpers import Gcs, feed_vision, make_sim, run_virtual, serve
+from mavlink_helpers import Gcs, feed_vision, make_sim, serve
+from helpers import run_virtual
 from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.aio.net import MemoryNetwork

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import socket
 
 import numpy as np
 import pytest
@@ -22,11 +21,7 @@ from mavsdk.plugins.offboard import VelocityNedYaw  # noqa: E402
 
 from mocapnav.aio.net import LOOPBACK, SocketNetwork  # noqa: E402
 
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((LOOPBACK, 0))
-        return s.getsockname()[1]
+from helpers import free_udp_port
 
 
 async def _until(pred, timeout_s: float, poll_s: float = 0.1):
@@ -37,7 +32,7 @@ async def _until(pred, timeout_s: float, poll_s: float = 0.1):
 
 
 def test_mavsdk_flies_the_simulated_px4() -> None:
-    port = _free_udp_port()
+    port = free_udp_port()
 
     async def main() -> dict:
         net = SocketNetwork()

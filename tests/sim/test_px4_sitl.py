@@ -9,7 +9,8 @@ import math
 import struct
 
 import pytest
-from mavlink_helpers import Gcs, feed_vision, make_sim, run_virtual, serve
+from mavlink_helpers import Gcs, feed_vision, make_sim, serve
+from helpers import run_virtual
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavcommon
 
@@ -19,15 +20,10 @@ from mocapnav.codecs.mavlink import MavCmd, MavResult, px4_custom_mode
 from mocapnav.sim.servers.mavlink import MSG_LOCAL_POSITION_NED, PX4_CAPABILITIES
 from mocapnav.sim.model.px4 import Px4State
 
+from helpers import free_udp_port
+
 M = mavcommon
 OFFBOARD = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
-
-
-def _free_udp_port() -> int:
-    import socket
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((LOOPBACK, 0))
-        return s.getsockname()[1]
 
 
 def test_att_pos_mocap_alone_is_not_fused_and_vision_arms() -> None:
@@ -124,7 +120,7 @@ def test_stale_vision_in_the_air_descends() -> None:
 
 def test_unprompted_heartbeats_reach_a_listening_port() -> None:
     """Real loopback sockets: PX4 SITL streams to 14540/14550 before anyone speaks."""
-    port = _free_udp_port()
+    port = free_udp_port()
 
     async def main() -> list[str]:
         net = SocketNetwork()
@@ -151,7 +147,7 @@ def test_unprompted_heartbeats_reach_a_listening_port() -> None:
 
 def test_two_clients_at_once_one_flies_the_other_watches() -> None:
     """A pymavlink udpin ground station listens on its port while another client flies."""
-    gcs_port = _free_udp_port()
+    gcs_port = free_udp_port()
 
     async def main() -> tuple[list, float]:
         net = SocketNetwork()

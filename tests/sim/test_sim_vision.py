@@ -5,7 +5,6 @@ without --vision it refuses, as a mocap lab's PX4 does before the mocap bridge r
 from __future__ import annotations
 
 import asyncio
-import socket
 
 import pytest
 from mavlink_helpers import Gcs
@@ -16,15 +15,11 @@ from mocapnav.config import Config
 from mocapnav.mission import Mission
 from mocapnav.runtime.standalone import serve_simulator
 
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((LOOPBACK, 0))
-        return s.getsockname()[1]
+from helpers import free_udp_port
 
 
 async def _arm_result(vision: bool) -> int:
-    port = _free_udp_port()
+    port = free_udp_port()
     net = SocketNetwork()
     ready = asyncio.Event()
     task = asyncio.get_running_loop().create_task(serve_simulator(

@@ -1,0 +1,195 @@
+"""Helpers shared by the test files (imported as ``helpers``: tests/conftest.py puts this
+folder on the path). One copy of each: running a scenario on virtual time, stopping tasks,
+polling a condition, free loopback ports, a mailbox that records what it was given, the
+pcapng reader beside the codec tests, and ``mocapnav sim`` as a separate process on ports
+chosen at run time."""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+import inspect
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Awaitable, Callable
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import LOOPBACK
+from mocapnav.core.types import MocapFrame
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The repository (the working directory of every ``mocapnav`` process a test starts)."""
+
+
+# -- asyncio -------------------------------------------------------------------------------------
+
+def run_virtual(main: Callable[[], Awaitable[Any]] | Awaitable[Any]) -> Any:
+    """Run ``main`` (a coroutine, or a function returning one) on a virtual-time loop: every
+    sleep ends at once, the loop's clock jumps to it."""
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
+        return runner.run(main if inspect.isawaitable(main) else main())  # type: ignore
+
+
+async def stop(*tasks: asyncio.Task) -> None:
+    """Cancel ``tasks`` and wait for them; a task that died of something other than our
+    cancel re-raises its error here (a test must not pass over a crashed task)."""
+    for t in tasks:
+        t.cancel()
+    results = await asyncio.gather(*tasks, return_exceptions=True)
+    for r in results:
+        if isinstance(r, BaseException) and not isinstance(r, asyncio.CancelledError):
+            raise r
+
+
+async def stop_cancelled(task: asyncio.Task) -> None:
+    """Cancel ``task`` and check that it ends *by* the cancel (it does not swallow
+    ``CancelledError``, nor end first of something else)."""
+    task.cancel()
+    try:
+        await task
+    except asyncio.CancelledError:
+        return
+    raise AssertionError(f"task {task.get_name()!r} swallowed its cancellation")
+
+
+async def until(cond: Callable[[], bool], timeout_s: float, what: str = "",
+                poll_s: float = 0.002) -> None:
+    """Poll ``cond`` every ``poll_s`` on the running loop's clock (virtual or wall); an
+    AssertionError naming ``what`` after ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while not cond():
+        if loop.time() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what or cond}")
+        await asyncio.sleep(poll_s)
+
+
+class Recorder(Mailbox[MocapFrame]):
+    """A mailbox that also keeps every frame and the clock time it was put (0 without a
+    clock)."""
+
+    def __init__(self, clock: Clock | None = None) -> None:
+        super().__init__("frames")
+        self.clock = clock
+        self.frames: list[MocapFrame] = []
+        self.put_s: list[float] = []
+
+    def put(self, value: MocapFrame) -> None:
+        self.frames.append(value)
+        self.put_s.append(self.clock.now_s() if self.clock else 0.0)
+        super().put(value)
+
+    @property
+    def log(self) -> list[tuple[float, MocapFrame]]:
+        """(time put, frame), in order."""
+        return list(zip(self.put_s, self.frames))
+
+    def of(self, name: str) -> list[MocapFrame]:
+        """The frames whose first body is ``name``."""
+        return [f for f in self.frames if f.bodies[0].name == name]
+
+
+# -- files and ports -----------------------------------------------------------------------------
+
+def write_file(tmp_path: Path, name: str, text: str) -> Path:
+    """``text`` written to ``tmp_path/name`` (UTF-8); its path."""
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def free_udp_port(host: str = LOOPBACK) -> int:
+    """A UDP port free on ``host`` a moment ago (bound to port 0, then released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port(host: str = LOOPBACK) -> int:
+    """A TCP port free on ``host`` a moment ago (bound to port 0, then released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+@cache
+def pcapng() -> ModuleType:
+    """tests/codecs/pcapng.py (the capture reader), loaded by path: its folder's name,
+    ``codecs``, is also the standard library's."""
+    path = ROOT / "tests" / "codecs" / "pcapng.py"
+    spec = importlib.util.spec_from_file_location("mocapnav_tests_pcapng", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# -- mocapnav sim in its own process -------------------------------------------------------------
+
+SIM_START_TIMEOUT_S = 20.0   # a cold interpreter importing numpy and pymavlink on a busy machine
+
+
+class SimProcess:
+    """``mocapnav sim --ports auto`` in its own process: every port chosen by the system, so
+    that it runs beside a ``mocapnav sim`` on the standard ports and beside another test run.
+    ``info`` is what it wrote to --ports-json (ports, URLs, the fly command); ``startup`` its
+    output up to the fly command. Use as a context manager (Ctrl-C at the end)."""
+
+    def __init__(self, tmp_path: Path, *args: str, ports: tuple[str, ...] = ("--ports", "auto"),
+                 ) -> None:
+        self.json_path = tmp_path / "sim-ports.json"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "mocapnav", "sim", *ports, "--ports-json",
+             str(self.json_path), *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.startup: list[str] = []
+        self.info: dict[str, Any] = {}
+        try:
+            self._wait_ready()
+        except BaseException:
+            self.close()
+            raise
+
+    def _wait_ready(self) -> None:
+        deadline = time.monotonic() + SIM_START_TIMEOUT_S
+        assert self.proc.stdout is not None
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            self.startup.append(line)
+            if "fly with:" in line:
+                self.info = json.loads(self.json_path.read_text(encoding="utf-8"))
+                return
+        raise AssertionError("mocapnav sim did not start:\n" + "".join(self.startup))
+
+    @property
+    def text(self) -> str:
+        return "".join(self.startup)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+
+    def __enter__(self) -> SimProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
