@@ -4,7 +4,6 @@ summaries belong in ``tmp_path``)."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -14,25 +13,9 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-from helpers import ROOT  # noqa: E402
-
-# what the tools themselves keep in the tree (caches of Python, pytest, hypothesis, the
-# virtual environment CI makes there, an installed package's build files)
-TOOL_DIRS = {".git", ".venv", "venv", "__pycache__", ".pytest_cache", ".hypothesis",
-             ".ruff_cache", ".mypy_cache", "build", "dist"}
-TOOL_SUFFIXES = (".pyc", ".egg-info")
+from helpers import ROOT, repository_files  # noqa: E402
 
 BEFORE = pytest.StashKey[set[str]]()
-
-
-def repository_files(root: Path = ROOT) -> set[str]:
-    """Every file under ``root`` (relative paths) but the tools' own caches."""
-    found: set[str] = set()
-    for folder, dirs, files in os.walk(root):
-        dirs[:] = [d for d in dirs if d not in TOOL_DIRS and not d.endswith(TOOL_SUFFIXES)]
-        rel = Path(folder).relative_to(root)
-        found.update(str(rel / f) for f in files if not f.endswith(TOOL_SUFFIXES))
-    return found
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -51,6 +34,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
                f"(write them under tmp_path):\n  {shown}")
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
+        reporter.ensure_newline()
+        reporter.write_sep("=", "files left in the repository", red=True)
         reporter.write_line(message, red=True)
     else:
         print(message, file=sys.stderr)

@@ -108,6 +108,23 @@ def write_file(tmp_path: Path, name: str, text: str) -> Path:
     return p
 
 
+TOOL_DIRS = frozenset({".git", ".venv", "venv", "__pycache__", ".pytest_cache", ".hypothesis",
+                       ".ruff_cache", ".mypy_cache", "build", "dist"})
+"""What the tools keep in a working tree (caches of Python, pytest and hypothesis, the virtual
+environment CI makes there, a package build): not a test's output."""
+TOOL_SUFFIXES = (".pyc", ".egg-info")
+
+
+def repository_files(root: Path = ROOT) -> set[str]:
+    """Every file under ``root`` (paths relative to it) but the tools' own (TOOL_DIRS)."""
+    found: set[str] = set()
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = [d for d in dirs if d not in TOOL_DIRS and not d.endswith(TOOL_SUFFIXES)]
+        rel = Path(folder).relative_to(root)
+        found.update(str(rel / f) for f in files if not f.endswith(TOOL_SUFFIXES))
+    return found
+
+
 def free_udp_port(host: str = LOOPBACK) -> int:
     """A UDP port free on ``host`` a moment ago (bound to port 0, then released)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -120,6 +137,28 @@ def free_tcp_port(host: str = LOOPBACK) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
+
+
+def free_port_base(host: str = LOOPBACK, tries: int = 50) -> int:
+    """A base N for ``mocapnav sim --port-base N`` whose ports N..N+7 were all free, UDP and
+    TCP, a moment ago: N is a port the system handed out (bind port 0), kept if the seven
+    above it are free too."""
+    from mocapnav.runtime.protocols import PORT_BASE_SPAN
+
+    for _ in range(tries):
+        base = free_udp_port(host)
+        if base + PORT_BASE_SPAN - 1 > 65535:
+            continue
+        try:
+            for port in range(base, base + PORT_BASE_SPAN):
+                for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                    with socket.socket(socket.AF_INET, kind) as s:
+                        s.bind((host, port))
+        except OSError:
+            continue
+        return base
+    raise AssertionError(f"no {PORT_BASE_SPAN} free ports in a row on {host} after {tries} "
+                         f"tries")
 
 
 @cache

@@ -73,13 +73,14 @@ def test_flights_are_deterministic() -> None:
 def test_cli_fly_writes_summary(tmp_path: Path) -> None:
     out = tmp_path / "s.json"
     code = main(["fly", str(MISSIONS / "square_xy.yaml"), "--fast", "--headless",
-                 "--summary-json", str(out)])
+                 "--summary-json", str(out), "--log", str(tmp_path / "flight.mcap")])
     s = json.loads(out.read_text())
     assert code == 0
     for key in ("completed", "waypoints_reached", "waypoints_total", "collisions",
                 "min_clearance_m", "duration_s", "final_state"):
         assert key in s
     assert s["completed"] is True and s["collisions"] == 0 and s["min_clearance_m"] is None
+    assert (tmp_path / "flight.mcap").stat().st_size > 0
 
 
 def test_cli_bad_mission_exit_2_names_key(tmp_path: Path, capsys) -> None:
@@ -100,7 +101,8 @@ def test_timeout_lands_and_exits_1(tmp_path: Path) -> None:
     m = tmp_path / "far.yaml"
     m.write_text("name: far\ntimeout_s: 5\nwaypoints:\n  - {x_m: 3, y_m: 0, z_m: 1}\n")
     out = tmp_path / "s.json"
-    assert main(["fly", str(m), "--fast", "--headless", "--summary-json", str(out)]) == 1
+    assert main(["fly", str(m), "--fast", "--headless", "--summary-json", str(out),
+                 "--log", str(tmp_path / "flight.mcap")]) == 1
     s = json.loads(out.read_text())
     assert s["completed"] is False and s["reason"] == "timeout"
     assert s["final_state"] == "landed"

@@ -14,9 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from helpers import ROOT
 from mocapnav.flightlog.reader import read_log
-
-ROOT = Path(__file__).resolve().parents[2]
 AIRBORNE_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 30.0
 
