@@ -16,6 +16,7 @@ import pytest
 
 from helpers import ROOT
 from mocapnav.flightlog.reader import read_log
+
 AIRBORNE_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 30.0
 
