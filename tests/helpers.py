@@ -1,8 +1,9 @@
 """Helpers shared by the test files (imported as ``helpers``: tests/conftest.py puts this
 folder on the path). One copy of each: running a scenario on virtual time, stopping tasks,
-polling a condition, free loopback ports, a mailbox that records what it was given, the
-pcapng reader beside the codec tests, and ``mocapnav sim`` as a separate process on ports
-chosen at run time."""
+polling a condition, a mailbox that records what it was given, a simulated flight with its
+mocap over a wire protocol, free loopback ports, the pcapng reader beside the codec tests, the
+files of the repository, and ``mocapnav sim`` as a separate process on ports chosen at run
+time."""
 
 from __future__ import annotations
 
@@ -22,10 +23,20 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import numpy as np
+
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK
+from mocapnav.config import Config
+from mocapnav.core.supervisor import Timeouts
 from mocapnav.core.types import MocapFrame
+from mocapnav.interfaces import MocapSource
+from mocapnav.mission import Mission
+from mocapnav.runtime.flight import Flight, mission_timeout_s
+from mocapnav.sim.direct import SimArdroneLink
+from mocapnav.sim.model.simulator import SimScenario, Simulator
+from mocapnav.sim.peer import SimPeer
 
 ROOT = Path(__file__).resolve().parents[1]
 """The repository (the working directory of every ``mocapnav`` process a test starts)."""
@@ -97,6 +108,31 @@ class Recorder(Mailbox[MocapFrame]):
     def of(self, name: str) -> list[MocapFrame]:
         """The frames whose first body is ``name``."""
         return [f for f in self.frames if f.bodies[0].name == name]
+
+
+# -- a simulated flight with its mocap over a wire protocol --------------------------------------
+
+async def mocap_flight(cfg: Config, mission: Mission, seed: int,
+                       serve: Callable[[SimPeer], Awaitable[tuple[MocapSource, Any]]],
+                       server_task: str) -> tuple[Flight, Simulator, Any, Any]:
+    """runtime/assembly.py's simulated flight with the mocap over a wire protocol, not yet
+    run: ``serve(peer)`` starts the simulator's server endpoint and returns the daemon's source
+    for it and the endpoint (its ``run`` becomes the flight's task ``server_task``); the link
+    is the direct simulator link; coasting is allowed for 3 s and the mission holds 0 s.
+    Returns the flight, the simulator, the source and the endpoint."""
+    clock = Clock()
+    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
+                    cfg.sim.mocap, cfg.drone.hull_radius_m)
+    peer = SimPeer(sim, clock)
+    source, endpoint = await serve(peer)
+    link = SimArdroneLink(peer, cfg.velocity_loop)
+    nav = cfg.navigator
+    timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
+                        mission_s=mission_timeout_s(cfg, mission),
+                        landing_s=nav.landing_timeout_s, max_coast_s=3.0, hold_s=0.0)
+    flight = Flight(cfg, mission, source, link, clock, timeouts,
+                    {"sim": peer.run, server_task: endpoint.run})
+    return flight, sim, source, endpoint
 
 
 # -- files and ports -----------------------------------------------------------------------------

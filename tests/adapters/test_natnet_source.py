@@ -25,17 +25,14 @@ from mocapnav.aio.net import Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.codecs import natnet as N
 from mocapnav.config import Config
 from mocapnav.core.frames import wrap_to_pi
-from mocapnav.core.supervisor import Timeouts
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
-from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.assembly import FlightResult
-from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.servers import natnet as NE
 from mocapnav.sim.servers.natnet import NatNetServerEndpoint
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 
-from helpers import Recorder, pcapng, run_virtual, stop, until
+from helpers import Recorder, mocap_flight, pcapng, run_virtual, stop, until
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "natnet-motive-2.1"
 SERVERINFO = (FIXTURES / "serverinfo_packet_v3.bin").read_bytes()
@@ -630,25 +627,17 @@ async def fly_natnet(cfg: Config, mission: Mission, net: Network, version: tuple
                      command_port: int, seed: int = 0
                      ) -> tuple[FlightResult, NatNetSource, NatNetServerEndpoint, Recorder]:
     """runtime/assembly.py's _fly_sim with NatNet (server endpoint + source) as the mocap."""
-    clock = Clock()
-    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
-                    cfg.sim.mocap, cfg.drone.hull_radius_m)
-    peer = SimPeer(sim, clock)
-    ep = NatNetServerEndpoint(peer, net, command_port=command_port, version=version,
+    async def serve(peer: SimPeer):
+        ep = NatNetServerEndpoint(peer, net, command_port=command_port, version=version,
+                                  up_axis=cfg.mocap.up_axis)
+        host, port = await ep.start()
+        bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
+        source = NatNetSource(net, peer.clock, host, bodies, command_port=port,
                               up_axis=cfg.mocap.up_axis)
-    host, port = await ep.start()
-    bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
-    source = NatNetSource(net, clock, host, bodies, command_port=port,
-                          up_axis=cfg.mocap.up_axis)
-    link = SimArdroneLink(peer, cfg.velocity_loop)
-    nav = cfg.navigator
-    timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
-                        mission_s=mission_timeout_s(cfg, mission),
-                        landing_s=nav.landing_timeout_s,
-                        max_coast_s=3.0, hold_s=0.0)
-    flight = Flight(cfg, mission, source, link, clock, timeouts,
-                    {"sim": peer.run, "natnet-server": ep.run})
-    flight.frames = frames = Recorder(clock)
+        return source, ep
+
+    flight, sim, source, ep = await mocap_flight(cfg, mission, seed, serve, "natnet-server")
+    flight.frames = frames = Recorder(flight.clock)
     await flight.run()
     return FlightResult(flight, sim, mission), source, ep, frames
 

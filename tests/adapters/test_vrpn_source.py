@@ -27,18 +27,16 @@ from mocapnav.analysis.metrics import rms, truth_arrays
 from mocapnav.codecs import vrpn as V
 from mocapnav.config import Config, MocapParams
 from mocapnav.core.frames import wrap_to_pi, yaw_from_quat_xyzw, yup_to_zup_quat
-from mocapnav.core.supervisor import EventKind, Timeouts
+from mocapnav.core.supervisor import EventKind
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import MocapFrame
 from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
-from mocapnav.runtime.flight import Flight, mission_timeout_s
 from mocapnav.runtime.assembly import FlightResult
-from mocapnav.sim.direct import SimArdroneLink
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
-from helpers import Recorder, run_virtual, stop, until
+from helpers import Recorder, mocap_flight, run_virtual, stop, until
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client
@@ -634,23 +632,17 @@ def test_endpoint_drops_a_client_sending_garbage() -> None:
 async def fly_vrpn(cfg: Config, mission: Mission, net: Network, seed: int = 0
                    ) -> tuple[FlightResult, VrpnSource, VrpnServerEndpoint]:
     """``runtime.assembly._fly_sim`` with the simulator behind a VRPN server and VrpnSource."""
-    clock = Clock()
-    sim = Simulator(SimScenario.of(mission, cfg), np.random.default_rng(seed), cfg.sim.vehicle,
-                    cfg.sim.mocap, cfg.drone.hull_radius_m)
-    peer = SimPeer(sim, clock)
-    endpoint = VrpnServerEndpoint(peer, net, port=0 if isinstance(net, SocketNetwork) else 3883,
-                                  up_axis=cfg.mocap.up_axis)
-    addr = await endpoint.start()
-    bodies = [cfg.drone.rigid_body, *(ob.name for ob in mission.obstacles)]
-    source = VrpnSource(net, clock, addr, bodies, up_axis=cfg.mocap.up_axis)
-    link = SimArdroneLink(peer, cfg.velocity_loop)
-    nav = cfg.navigator
-    timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
-                        mission_s=mission_timeout_s(cfg, mission),
-                        landing_s=nav.landing_timeout_s,
-                        max_coast_s=3.0, hold_s=0.0)
-    flight = Flight(cfg, mission, source, link, clock, timeouts,
-                    {"sim": peer.run, "vrpn-server": endpoint.run})
+    async def serve(peer: SimPeer):
+        endpoint = VrpnServerEndpoint(peer, net,
+                                      port=0 if isinstance(net, SocketNetwork) else 3883,
+                                      up_axis=cfg.mocap.up_axis)
+        addr = await endpoint.start()
+        bodies = [cfg.drone.rigid_body, *(ob.name for ob in mission.obstacles)]
+        source = VrpnSource(net, peer.clock, addr, bodies, up_axis=cfg.mocap.up_axis)
+        return source, endpoint
+
+    flight, sim, source, endpoint = await mocap_flight(cfg, mission, seed, serve,
+                                                       "vrpn-server")
     await flight.run()
     return FlightResult(flight, sim, mission), source, endpoint
 
