@@ -12,6 +12,8 @@ import pytest
 from mocapnav.cli import _default_log_path, main
 from mocapnav.mission import Mission
 
+from helpers import free_udp_port
+
 ROOT = Path(__file__).resolve().parents[2]
 HOVER = str(ROOT / "missions" / "hover.yaml")
 
@@ -66,10 +68,13 @@ def test_bad_arguments_exit_2_before_any_work(args: list[str], message: str, cap
 
 def test_a_hostname_resolves(tmp_path: Path, capsys) -> None:
     """``localhost`` is resolved (the NatNet adapter once refused anything but IPv4
-    literals): with nothing listening the flight ends for want of a pose, not a crash."""
+    literals): with nothing listening the flight ends for want of a pose, not a crash. The
+    ports are free ones, not the standard ones a ``mocapnav sim`` beside the suite serves."""
     summary = tmp_path / "s.json"
+    natnet, at, navdata = free_udp_port(), free_udp_port(), free_udp_port()
     code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
-                 "natnet://localhost", "--link", "ardrone://localhost", "--summary-json",
+                 f"natnet://localhost:{natnet}", "--link",
+                 f"ardrone://localhost:{at}?navdata_port={navdata}", "--summary-json",
                  str(summary), "--config", str(_fast_timeouts(tmp_path))])
     assert code == 1
     s = json.loads(summary.read_text())

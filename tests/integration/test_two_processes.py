@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ROOT, SimProcess, free_port_base
+from helpers import ROOT, SimProcess, free_port_base, free_udp_port
 
 FLIGHT_TIMEOUT_S = 90.0
 
@@ -141,8 +141,9 @@ def test_listen_refuses_a_bare_protocol(capsys) -> None:
 
 def test_listen_says_so_when_nothing_answers() -> None:
     """No server: listen keeps waiting, and says after a few seconds that nothing arrives."""
+    port = free_udp_port()                      # nobody's: not a simulator's standard port
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mocapnav", "listen", "--mocap", "natnet://127.0.0.1:1",
+        [sys.executable, "-m", "mocapnav", "listen", "--mocap", f"natnet://127.0.0.1:{port}",
          "--count", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
