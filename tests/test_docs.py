@@ -127,6 +127,7 @@ CAMEL = re.compile(r"(?<![\w.])([A-Z][a-z0-9]+(?:[A-Z][a-z0-9]*)+)\b")
 DOTTED = re.compile(r"(?<![\w.])([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+)")
 # capitalised words in the drawings that are not classes: names of things outside the code
 NOT_CLASSES = {"NatNet", "ArduCopter", "ArduPilot", "OptiTrack", "AR.Drone"}
+PLACEHOLDER = re.compile(r"\S*<\w+>\S*")   # `<Name>LinkConfig`, `codecs/<name>/`
 EXTERNAL_MODULES = {"asyncio", "numpy", "pymavlink", "rich", "yaml", "mcap"}
 
 
@@ -138,12 +139,13 @@ def _code_spans(text: str) -> tuple[list[str], list[str]]:
 
 
 def _class_index() -> dict[str, list[tuple[str, ast.ClassDef]]]:
-    """Class name -> (module path relative to mocapnav/, its definition), top level only."""
+    """Class name -> (its file, its definition), top level only: mocapnav's classes and the
+    shared test helpers' (the checklists name ``SimProcess``)."""
     index: dict[str, list[tuple[str, ast.ClassDef]]] = {}
-    for p in sorted(PKG.rglob("*.py")):
+    for p in [*sorted(PKG.rglob("*.py")), ROOT / "tests" / "helpers.py"]:
         for node in ast.parse(p.read_text(encoding="utf-8")).body:
             if isinstance(node, ast.ClassDef):
-                index.setdefault(node.name, []).append((p.relative_to(PKG).as_posix(), node))
+                index.setdefault(node.name, []).append((p.relative_to(ROOT).as_posix(), node))
     return index
 
 
@@ -227,6 +229,7 @@ def class_problems(text: str) -> list[str]:
             bad.append(f"{name}.{member}")
 
     for chunk, words in [*((f, CAMEL) for f in fences), *((s, CAPITALISED) for s in spans)]:
+        chunk = PLACEHOLDER.sub("", chunk)
         dotted_spans = []
         for m in DOTTED.finditer(chunk):
             parts = m.group(1).split(".")
@@ -312,7 +315,8 @@ def test_the_architecture_checks_catch_what_is_gone() -> None:
     """The checkers themselves, on a page naming parts that do not exist."""
     text = ("see `runtime/session.py` and `codecs/natnet/frames.py`, `adapters/natnet.py`,\n"
             "`ArdroneLink.run`, `ArdroneLink.nothing`, `PcmdCommand`, `aio.net.Nowhere`,\n"
-            "`sim.servers.natnet.NatNetServerEndpoint`, `asyncio.TaskGroup`, `ExceptionGroup`\n"
+            "`sim.servers.natnet.NatNetServerEndpoint`, `asyncio.TaskGroup`, `ExceptionGroup`,\n"
+            "`<Name>LinkConfig`, `adapters/<name>.py`, `SimProcess`\n"
             "```\n adapters/natnet.py NatNetSource, sim/endpoints/mavlink.py VehicleSessionX\n"
             " I/O, ENU/NED, NatNet, sans-I/O, vehicle.py\n```\n")
     assert path_problems(text) == ["codecs/natnet/frames.py", "runtime/session.py",

@@ -7,8 +7,9 @@ serves it, and how replay stands in for the recorded peer. The rest of the daemo
 none of these names.
 
 Adding a protocol or a vehicle is one codec (``mocapnav/codecs/``), one adapter
-(``mocapnav/adapters/``), one simulator endpoint (``mocapnav/sim/``) and one row here; see
-docs/architecture.md, "How to add a protocol".
+(``mocapnav/adapters/``), one simulator server (``mocapnav/sim/servers/``) and one row here,
+plus the few places that still name protocols by hand; see docs/architecture.md, "How to add
+a mocap protocol" and "How to add a vehicle".
 
 URL forms (``HOST`` is a name, an IPv4 address or a bracketed IPv6 address ``[::1]``)::
 
