@@ -324,3 +324,53 @@ def test_the_architecture_checks_catch_what_is_gone() -> None:
     assert class_problems(text) == ["ArdroneLink.nothing", "PcmdCommand", "VehicleSessionX",
                                     "aio.net.Nowhere"]
     assert _documented_layers()["core"] == {"errors"}
+
+
+XREF = re.compile(r":(?:class|mod|func|meth|attr|data|exc):`~?(mocapnav(?:\.\w+)+)`")
+
+
+def xref_problems(text: str) -> list[str]:
+    """The ``mocapnav.``-qualified cross-references (``:class:`~mocapnav.x.Y```) that name no
+    module, or nothing in it (a member a class sets in ``__init__`` counts)."""
+    import importlib
+
+    bad = []
+    for name in XREF.findall(text):
+        parts = name.split(".")
+        for k in range(len(parts), 0, -1):
+            try:
+                obj: object = importlib.import_module(".".join(parts[:k]))
+                break
+            except ImportError:
+                continue
+        for i, part in enumerate(parts[k:], k):
+            found = getattr(obj, part, None)
+            if found is None and isinstance(obj, type) and obj.__name__ in CLASSES:
+                if any(part in _members(c) for _, c in CLASSES[obj.__name__]):
+                    break   # an instance attribute: nothing further to look into
+            if found is None:
+                bad.append(name)
+                break
+            obj = found
+    return bad
+
+
+def test_every_qualified_cross_reference_resolves() -> None:
+    bad = [f"{rel}: {name}" for rel, text in TEXTS if rel.startswith("mocapnav/")
+           for name in xref_problems(text)]
+    assert not bad, "cross-references to nothing:\n" + "\n".join(bad)
+
+
+def test_the_shared_notes_are_not_cited() -> None:
+    """The notes the project was started from are not in the repository: the code cites
+    docs/ instead (docs/simulator.md for the simulator's model)."""
+    found = [rel for rel, text in TEXTS for note in ("simulator-model", "house-style")
+             if note in text]
+    assert not found, f"the shared notes are cited in {found}"
+
+
+def test_the_cross_reference_check_sees_a_gone_name() -> None:
+    text = (":class:`~mocapnav.sim.model.ardrone.Vehicle`, :mod:`mocapnav.sim.endpoints`, "
+            ":class:`~mocapnav.sim.model.ardrone.ArdroneVehicle`, "
+            ":attr:`mocapnav.interfaces.DroneLink.status`")
+    assert xref_problems(text) == ["mocapnav.sim.model.ardrone.Vehicle", "mocapnav.sim.endpoints"]

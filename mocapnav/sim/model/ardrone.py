@@ -1,4 +1,4 @@
-"""AR.Drone 2.0 flight model (docs: shared simulator-model, identified by Engel et al. 2012).
+"""AR.Drone 2.0 flight model (docs/simulator.md, "The model"; identified by Engel et al. 2012).
 
 Pure and deterministic: no clock, no I/O; randomness only from the ``numpy.random.Generator``
 passed in. State is world frame (x forward/east, y left/north, z up), metres, radians, seconds.

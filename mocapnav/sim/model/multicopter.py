@@ -1,11 +1,12 @@
-"""The multicopter the simulated autopilots fly (docs: simulator-model, "What a MAVLink vehicle
-does differently"): airframe, onboard loops, ground and battery, composed with a commander.
+"""The multicopter the simulated autopilots fly (docs/simulator.md, "The MAVLink vehicles"):
+airframe, onboard loops, ground and battery, composed with a commander.
 
 Pure and deterministic: no clock, no I/O, no randomness (wind arrives through ``wind_xy_w``,
 set by the :class:`~mocapnav.sim.model.simulator.Simulator` like for the AR.Drone model). State is
 world frame ENU (x east, y north, z up), metres, radians, seconds; the ground is ``z = 0``.
-It exposes what the Simulator reads from the AR.Drone :class:`~mocapnav.sim.model.ardrone.Vehicle`
-(``x y z yaw vx vy vz roll_left pitch_fwd mode battery_pct wind_xy_w t_s step_to airborne``).
+It exposes what the Simulator reads from the AR.Drone's
+:class:`~mocapnav.sim.model.ardrone.ArdroneVehicle` (``x y z yaw vx vy vz roll_left pitch_fwd
+mode battery_pct wind_xy_w t_s step_to airborne``).
 
 Unlike the AR.Drone it flies true velocity references with its own onboard loops, modelled as a
 first-order velocity servo with an acceleration limit, a wind estimate that rejects a steady
@@ -53,7 +54,8 @@ from mocapnav.sim.model.commanding import (
 from mocapnav.sim.model.vehicle import VehicleModel
 
 OFFBOARD_WARMUP_S = 1.0
-"""PX4 accepts OFFBOARD only after setpoints have streamed for about 1 s (protocols.md)."""
+"""PX4 accepts OFFBOARD only after setpoints have streamed for about 1 s (docs/protocols.md
+section 4)."""
 
 OFFBOARD_LOSS_S = 0.5
 """Setpoints older than this in OFFBOARD trip the offboard-loss failsafe (PX4 COM_OF_LOSS_T,
