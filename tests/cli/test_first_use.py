@@ -12,11 +12,13 @@ import threading
 from pathlib import Path
 
 import pytest
+from helpers import free_udp_port
 
 from mocapnav.cli import _experiment_missions, main
 from mocapnav.config import Config, load_config
 from mocapnav.mission import load_mission
 from mocapnav.runtime.assembly import standard_ports
+from mocapnav.runtime.protocols import PROTOCOLS
 from mocapnav.runtime.standalone import serve_simulator
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,6 +62,11 @@ class SimThread:
         assert self._ready.wait(10.0), "the simulator did not start"
         return self
 
+    def url(self, protocol: str) -> str:
+        """The URL of this simulator's ``protocol`` server (its ports, not the standard ones a
+        ``mocapnav sim`` beside the suite may serve)."""
+        return PROTOCOLS[protocol].url(self.peers[protocol])  # type: ignore[misc]
+
     def __exit__(self, *exc) -> None:
         assert self._loop is not None and self._task is not None
         self._loop.call_soon_threadsafe(self._task.cancel)
@@ -78,7 +85,7 @@ def test_a_wrong_rigid_body_names_the_bodies_seen(tmp_path: Path, capsys) -> Non
     with SimThread(sim_cfg, mission) as sim:
         port = sim.peers["natnet"].ports["command"]
         code = main(["fly", mission, "--headless", "--no-log", "--config", fly_cfg,
-                     "--mocap", f"natnet://127.0.0.1:{port}", "--link", "ardrone://127.0.0.1",
+                     "--mocap", f"natnet://127.0.0.1:{port}", "--link", sim.url("ardrone"),
                      "--summary-json", str(summary)])
     captured = capsys.readouterr()
     assert code == 1
@@ -98,8 +105,10 @@ def test_no_answer_at_all_says_so(tmp_path: Path, capsys) -> None:
         silent.bind(("127.0.0.1", 0))
         port = silent.getsockname()[1]
         fly_cfg = _write(tmp_path / "fly.yaml", "navigator: {first_pose_timeout_s: 0.5}\n")
+        at, navdata = free_udp_port(), free_udp_port()   # no drone there either
         code = main(["fly", HOVER, "--headless", "--no-log", "--config", fly_cfg, "--mocap",
-                     f"natnet://127.0.0.1:{port}", "--link", "ardrone://127.0.0.1"])
+                     f"natnet://127.0.0.1:{port}", "--link",
+                     f"ardrone://127.0.0.1:{at}?navdata_port={navdata}"])
     err = capsys.readouterr().err
     assert code == 1
     assert (f"mocapnav: error: no pose of rigid body 'drone' in 0.5 s: no frames from "
@@ -132,7 +141,7 @@ def test_the_dashboard_says_what_is_heard_while_waiting(tmp_path: Path) -> None:
     with SimThread(sim_cfg, mission) as sim:
         port = sim.peers["natnet"].ports["command"]
         opts = FlightOptions(parse(f"natnet://127.0.0.1:{port}", "mocap"),
-                             parse("ardrone://127.0.0.1", "link"))
+                             parse(sim.url("ardrone"), "link"))
         result = fly(cfg, load_mission(mission, cfg), opts,
                      on_snapshot=lambda snap: stages.append(snap.stage))
     assert result.summary()["reason"] == "no_pose"
