@@ -1,0 +1,42 @@
+"""An obstacle body the mocap does not track (``tracking_valid`` false) is not an obstacle where
+the frame puts it: the last tracked position is kept, and a body never tracked is none."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+from mocapnav.aio.clock import Clock
+from mocapnav.config import Config
+from mocapnav.core.supervisor import Timeouts
+from mocapnav.core.types import BodyPose, MocapFrame
+from mocapnav.interfaces import VehicleStatus
+from mocapnav.mission import load_mission
+from mocapnav.runtime.flight import Flight
+
+ROOT = Path(__file__).resolve().parents[2]
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+class _StatusOnly:
+    status = VehicleStatus()
+
+
+def _box(x: float, tracked: bool) -> BodyPose:
+    return BodyPose("box1", (x, 0.0, 0.5), LEVEL, 0.0, tracking_valid=tracked)
+
+
+def test_untracked_obstacle_bodies_are_not_used_as_obstacles() -> None:
+    loop = asyncio.new_event_loop()
+    try:
+        mission = load_mission(ROOT / "missions" / "obstacle_in_path.yaml")
+        f = Flight(Config(), mission, None, _StatusOnly(), Clock(loop),  # type: ignore[arg-type]
+                   Timeouts())
+        f._track_obstacles(MocapFrame(0.0, 1, (_box(2.0, tracked=False),)))
+        assert f.current_obstacles() == []            # never tracked: no obstacle
+        f._track_obstacles(MocapFrame(0.1, 2, (_box(0.3, tracked=True),)))
+        f._track_obstacles(MocapFrame(0.2, 3, (_box(2.0, tracked=False),)))
+        (ob,) = f.current_obstacles()
+        assert ob.name == "box1" and ob.c_w_m == (0.3, 0.0)   # where it was last tracked
+    finally:
+        loop.close()
