@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
+from mocapnav.core.events import Event, EventKind, Phase
+from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator, NavState
@@ -29,15 +31,6 @@ from mocapnav.core.types import (
     Setpoint,
     VelocityCommand,
 )
-
-
-class Phase(enum.Enum):
-    WAIT_POSE = "wait_pose"
-    TAKEOFF = "takeoff"
-    MISSION = "mission"
-    HOLD = "hold"            # mission finished with on_finish: hover
-    LANDING = "landing"
-    DONE = "done"
 
 
 class ExitReason(enum.Enum):
@@ -86,34 +79,6 @@ class OnFinish(enum.Enum):
     HOVER = "hover"
 
 
-class EventKind(enum.Enum):
-    PHASE = "phase"                          # entered ``Event.phase``
-    WAYPOINT_REACHED = "waypoint_reached"    # detail: the waypoint's index
-    TRACKING_LOST = "tracking_lost"
-    TRACKING_REGAINED = "tracking_regained"
-    TIMEOUT = "timeout"
-    WARNING = "warning"
-    VEHICLE_MODE = "vehicle_mode"            # detail: the link's new DroneMode
-    LINK_LOST = "link_lost"                  # the vehicle stopped answering
-    LINK_REGAINED = "link_regained"
-    CONTROL_MODE = "control_mode"            # detail: "manual" or "autonomous"
-    OPERATOR = "operator"                    # a pilot's request, and what was done with it
-    GEOFENCE = "geofence"                    # the drone broke through a virtual wall
-
-
-@dataclass(frozen=True, slots=True)
-class Event:
-    t_s: float
-    kind: EventKind
-    detail: str = ""
-    phase: Phase | None = None    # for EventKind.PHASE
-
-    @property
-    def label(self) -> str:
-        """The name the log and the summary give it: ``phase:<phase>`` or the kind."""
-        return f"phase:{self.phase.value}" if self.phase is not None else self.kind.value
-
-
 @dataclass
 class SupervisorOutput:
     command: LinkCommand
@@ -137,11 +102,7 @@ class Supervisor:
     _t_phase_s: float = 0.0
     _abort: ExitReason | None = None
     _emergency: ExitReason | None = None
-    _blind: bool = False
     _repelled: bool = False
-    _link_lost_s: float | None = None
-    _t_blind_s: float = 0.0
-    _battery_warned: bool = False
     _link_up: bool = True
     _battery_pct: float | None = None
     _takeoff_requested: bool = False
@@ -159,6 +120,10 @@ class Supervisor:
         self._gate = Preflight(p) if on else None  # type: ignore[arg-type]
         self._climb = ClimbCheck(p) if on else None  # type: ignore[arg-type]
         self._heading = HeadingCheck(p) if on else None  # type: ignore[arg-type]
+        to = self.timeouts
+        self._link = LinkWatch(to.link_lost_end_s, self.events)
+        self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
+        self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events)
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -205,7 +170,7 @@ class Supervisor:
     @property
     def tracking_lost(self) -> bool:
         """The drone's pose is lost: it is left to its onboard hover."""
-        return self._blind
+        return self._tracking.blind
 
     def _enter(self, t_s: float, phase: Phase, detail: str = "") -> None:
         self.phase = phase
@@ -232,14 +197,12 @@ class Supervisor:
         if self.phase in _AIRBORNE_PHASES:
             if not link_up:
                 return self._link_lost(t_s)
-            if self._link_lost_s is not None:
-                self.events.append(Event(t_s, EventKind.LINK_REGAINED,
-                                         f"after {t_s - self._link_lost_s:.1f} s"))
-                self._link_lost_s = None
-                self.controller.reset()   # no integral wound up while nothing flew
+            if self._link.lost:
+                self._link_regained(t_s)
         self._link_up, self._battery_pct = link_up, battery_pct
-        if battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD):
-            self._check_battery(t_s, battery_pct)
+        if (battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD)
+                and self._battery.check(t_s, battery_pct)):
+            self._land(t_s, ExitReason.BATTERY_LOW)
         if self._emergency is not None:
             self.reason = self.reason or self._emergency
             self.events.append(Event(t_s, EventKind.WARNING, "emergency stop requested"))
@@ -257,29 +220,18 @@ class Supervisor:
             pass
         return out
 
-    def _check_battery(self, t_s: float, pct: float) -> None:
-        warn, land = self.timeouts.battery_warn_pct, self.timeouts.battery_land_pct
-        if warn is not None and pct < warn and not self._battery_warned:
-            self._battery_warned = True
-            self.events.append(Event(t_s, EventKind.WARNING, f"battery low: {pct:.0f} %"))
-        if land is not None and pct < land:
-            self.events.append(Event(t_s, EventKind.WARNING,
-                                     f"battery at {pct:.0f} % (< {land:.0f} %): landing"))
-            self._land(t_s, ExitReason.BATTERY_LOW)
-
     def _link_lost(self, t_s: float) -> SupervisorOutput:
         """No word from the vehicle: its own failsafe holds it (the AR.Drone hovers after its
         command watchdog, PX4 leaves OFFBOARD); ask for a hover, so that the first command
         after the link returns is not a stale one; give up after ``link_lost_end_s``."""
-        if self._link_lost_s is None:
-            self._link_lost_s = t_s
-            self.events.append(Event(t_s, EventKind.LINK_LOST,
-                                     "no navdata or heartbeat: the vehicle's own failsafe "
-                                     "holds it; commands resume when it answers"))
-        elif t_s - self._link_lost_s > self.timeouts.link_lost_end_s:
+        if self._link.silent(t_s):
             self.reason = self.reason or ExitReason.LINK_LOST
             self._finish(t_s)
         return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+
+    def _link_regained(self, t_s: float) -> None:
+        self._link.regained(t_s)
+        self.controller.reset()   # no integral wound up while nothing flew
 
     def flown_s(self, now_s: float) -> float:
         """Seconds from the take-off request to the end (or to ``now_s`` while flying)."""
@@ -400,24 +352,15 @@ class Supervisor:
 
     def _fly(self, t_s: float, est: Estimate | None, obstacles: Sequence[Obstacle],
              track: bool) -> SupervisorOutput:
-        to = self.timeouts
-        t_pose = None if est is None else (est.t_s if est.t_pose_s is None else est.t_pose_s)
-        if (est is None or t_s - t_pose > to.max_coast_s
-                or (est.coasting and max(est.var_p_m2[0], est.var_p_m2[1])
-                    > to.coast_sigma_max_m ** 2)):
-            if not self._blind:
-                self._blind = True
-                self._t_blind_s = t_s if t_pose is None else t_pose
-                self.events.append(Event(t_s, EventKind.TRACKING_LOST,
-                                         "drone left to hover onboard"))
-            if (to.lost_land_s is not None and t_s - self._t_blind_s > to.lost_land_s
+        lost_land_s = self.timeouts.lost_land_s
+        blind_s = self._tracking.blind_s(t_s, est)
+        if blind_s is not None or est is None:
+            if (lost_land_s is not None and blind_s is not None and blind_s > lost_land_s
                     and self.phase in (Phase.MISSION, Phase.HOLD)):
                 self._land(t_s, ExitReason.TRACKING_LOST)
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
-        if self._blind:
-            self._blind = False
+        if self._tracking.regained(t_s):
             self.controller.reset()
-            self.events.append(Event(t_s, EventKind.TRACKING_REGAINED))
         fence = self.geofence
         if fence is not None and fence.breached(est.p_w_m):
             self.events.append(Event(t_s, EventKind.GEOFENCE,
@@ -434,24 +377,14 @@ class Supervisor:
         cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.weight >= ACTIVE_WEIGHT
-        v_b_est: tuple[float, float, float] | None = None
-        if not est.coasting:
-            vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
-            v_b_est = (vbx, vby, est.v_w_mps[2])
-        twist = self._fenced(est, av.command)
+        lc = fenced_fly(est, av.command, self.geofence)
         if self._heading is not None and self._repelled:
             self._heading.restart()
         elif self._heading is not None and not est.coasting:
-            problem = self._heading.problem(est.p_w_m, est.yaw_w_rad, twist.v_b_mps)
+            problem = self._heading.problem(est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps)
             if problem is not None:
                 return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        lc = LinkCommand(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
         return SupervisorOutput(lc, sp, av)
-
-    def _fenced(self, est: Estimate, cmd: VelocityCommand) -> VelocityCommand:
-        """The virtual walls' push and cut, applied last: nothing may point out of the fence."""
-        return cmd if self.geofence is None else self.geofence.limit(est.p_w_m, est.yaw_w_rad,
-                                                                      cmd)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -461,14 +394,28 @@ class Supervisor:
         if not self.operator_connected:
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         cmd = self.manual_twist_b
-        vx_w, vy_w = body_to_world_xy(cmd.v_b_mps[0], cmd.v_b_mps[1], est.yaw_w_rad)
-        speed = math.hypot(vx_w, vy_w)
-        p = est.p_w_m
-        goal = p if speed < 1e-6 else (p[0] + vx_w / speed, p[1] + vy_w / speed, p[2])
-        av = self.avoider.update(t_s, p, est.yaw_w_rad, goal, cmd, obstacles)
-        v_b_est: tuple[float, float, float] | None = None
-        if not est.coasting:
-            vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
-            v_b_est = (vbx, vby, est.v_w_mps[2])
-        return SupervisorOutput(LinkCommand(LinkAction.FLY, self._fenced(est, av.command),
-                                            v_b_est, est.yaw_w_rad), None, av)
+        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
+                                 obstacles)
+        return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
+
+
+def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:
+    """FLY ``cmd`` (body frame) through the virtual walls' push and cut, applied last (nothing
+    may point out of the fence), with the estimate's body-frame velocity for the velocity loop
+    (None while coasting) and its yaw."""
+    twist = cmd if fence is None else fence.limit(est.p_w_m, est.yaw_w_rad, cmd)
+    v_b_est: tuple[float, float, float] | None = None
+    if not est.coasting:
+        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
+        v_b_est = (vbx, vby, est.v_w_mps[2])
+    return LinkCommand(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
+
+
+def stick_goal_w_m(est: Estimate, twist_b: VelocityCommand) -> tuple[float, float, float]:
+    """Where the pilot's stick points, a metre ahead of the drone (world frame): the goal the
+    obstacle field steers toward in manual flight (the drone itself when the stick is
+    centred)."""
+    vx_w, vy_w = body_to_world_xy(twist_b.v_b_mps[0], twist_b.v_b_mps[1], est.yaw_w_rad)
+    speed = math.hypot(vx_w, vy_w)
+    p = est.p_w_m
+    return p if speed < 1e-6 else (p[0] + vx_w / speed, p[1] + vy_w / speed, p[2])

@@ -13,7 +13,6 @@ Values pass through latest-value mailboxes; no task can pile up work for another
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import math
 import signal
 from collections import Counter, deque
@@ -31,11 +30,6 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pilot import help_lines as key_help_lines
 from mocapnav.core.pid import PositionController
-from mocapnav.core.plausibility import (
-    battery_problem,
-    pose_problem,
-    velocity_problem,
-)
 from mocapnav.core.supervisor import (
     Event,
     EventKind,
@@ -60,6 +54,8 @@ from mocapnav.mission import Mission
 from mocapnav.operator.input import OperatorInput
 from mocapnav.operator.joystick import JoystickReader
 from mocapnav.operator.keyboard import KeyboardReader
+from mocapnav.runtime.gates import InputGate
+from mocapnav.runtime.heard import HeardBodies
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is
@@ -167,10 +163,9 @@ class Flight:
         self.failure: TaskFailure | None = None
         self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
-        self.plausibility = cfg.plausibility
+        self.plausibility = cfg.plausibility   # the gate's bounds (the summary shows them)
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
-        self._status_seen: VehicleStatus | None = None
-        self._status_gated = VehicleStatus()
+        self.gate = InputGate(cfg.plausibility, self.rejected)
         self._link_seen_s: float | None = None
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
@@ -178,8 +173,8 @@ class Flight:
         self._keys = (tuple(key_help_lines())
                       if any(isinstance(d, KeyboardReader) for d in self.operators) else ())
         # what the mocap carried before the first estimate, to say why none came (no_pose)
-        self._heard: set[str] = set()
-        self._drone_heard = 0     # frames that named the drone's body (tracked or not)
+        self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
+                                 timeouts.first_pose_s)
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -192,15 +187,14 @@ class Flight:
             if got:
                 seen = self.frames.version
                 raw = self.frames.value
-                frame = self._gated(raw)
+                assert raw is not None
+                frame = self.gate.frame(raw)
                 if self.log is not None:
                     self.log.frame(frame)
                 self._track_obstacles(frame)
                 body = frame.body(name)
                 if self.estimates.version == 0:     # no pose yet: note what was heard
-                    assert raw is not None
-                    self._heard.update(b.name for b in raw.bodies)
-                    self._drone_heard += raw.body(name) is not None
+                    self.heard.note(raw)
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
                     est = self.estimator.measurement(frame.t_s, z)
@@ -219,34 +213,9 @@ class Flight:
         if self.log is not None:
             self.log.estimate(est)
 
-    def _gated(self, frame: MocapFrame | None) -> MocapFrame:
-        """``frame`` without the bodies no real system could have tracked (counted)."""
-        assert frame is not None
-        problems = [pose_problem(b, self.plausibility) for b in frame.bodies]
-        if not any(problems):
-            return frame
-        for why in problems:
-            if why is not None:
-                self.rejected[f"pose:{why}"] += 1
-        return MocapFrame(frame.t_s, frame.frame_number,
-                          tuple(b for b, why in zip(frame.bodies, problems) if why is None))
-
     def vehicle_status(self) -> VehicleStatus:
         """The link's status with implausible fields dropped (each new report counted once)."""
-        st = self.link.status
-        if st is self._status_seen:
-            return self._status_gated
-        self._status_seen = st
-        changes: dict = {}
-        if st.v_b_mps is not None and (why := velocity_problem(st.v_b_mps, self.plausibility)):
-            self.rejected[f"velocity:{why}"] += 1
-            changes.update(v_b_mps=None, t_v_b_s=None)
-        if st.battery_pct is not None and (
-                why := battery_problem(st.battery_pct, self.plausibility)):
-            self.rejected[f"battery:{why}"] += 1
-            changes["battery_pct"] = None
-        self._status_gated = dataclasses.replace(st, **changes) if changes else st
-        return self._status_gated
+        return self.gate.status(self.link.status)
 
     def _fuse_vehicle_velocity(self) -> None:
         st = self.vehicle_status()
@@ -293,7 +262,7 @@ class Flight:
         if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
             snap.stage = sup.problem
         elif sup.phase.value == "wait_pose" and est is None:
-            snap.stage = self.heard_so_far()
+            snap.stage = self.heard.so_far()
         elif sup.phase.value == "wait_pose" and sup.takeoff_on_request:
             snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
         elif not link_up:
@@ -361,7 +330,7 @@ class Flight:
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up,
                            status.battery_pct)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
-                sup.problem = self.no_pose_problem()
+                sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
             self.commands.put(out.command)
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
@@ -397,51 +366,6 @@ class Flight:
         for e in events[self._events_logged:]:
             log.event(e.t_s, e.label, e.detail)
         self._events_logged = len(events)
-
-    # -- why no pose came -------------------------------------------------------------------
-    def heard_so_far(self) -> str:
-        """What the mocap carried while no pose of the drone arrived (the dashboard's line)."""
-        frames = self.source.stats.frames
-        where = _mocap_where(self.source)
-        names = self._names_heard()
-        want = f"waiting for rigid body {self.cfg.drone.rigid_body!r}"
-        if not frames:
-            return f"{want}: no frames from {where} yet"
-        return (f"{want}: {frames} frames from {where}, bodies "
-                + (", ".join(map(repr, names)) if names else "none"))
-
-    def no_pose_problem(self) -> str:
-        """Why the flight ended without a pose: what was heard from whom, against the body
-        expected (``drone.rigid_body``), and what to check."""
-        name = self.cfg.drone.rigid_body
-        src = self.source
-        frames = src.stats.frames
-        where = _mocap_where(src)
-        head = (f"no pose of rigid body {name!r} in "
-                f"{self.supervisor.timeouts.first_pose_s:.1f} s")
-        if not frames:
-            answered = getattr(src, "server_info", None) is not None
-            return (f"{head}: no frames from {where} "
-                    + ("(the server answered but streamed no frames: is it streaming?)"
-                       if answered else "(no answer: is the mocap system running and "
-                       "streaming to this machine, and does the firewall let it in?)"))
-        if self._drone_heard:
-            pose = {k: v for k, v in self.rejected.items() if k.startswith("pose:")}
-            why = (f"{sum(pose.values())} poses were dropped ({', '.join(sorted(pose))})"
-                   if pose else "never tracked (is it in the cameras' view?)")
-            return f"{head}: {frames} frames from {where} carried it, but {why}"
-        names = self._names_heard()
-        if not names:
-            return (f"{head}: {frames} frames from {where} carried no rigid bodies (are rigid "
-                    f"bodies enabled in the server's streaming settings?)")
-        return (f"{head}: {frames} frames from {where} carried bodies "
-                f"{', '.join(map(repr, names))}; set drone.rigid_body to the drone's name")
-
-    def _names_heard(self) -> list[str]:
-        """The bodies the mocap named: in frames, and every body a NatNet server described
-        (its adapter passes on only the bodies asked for)."""
-        described = getattr(self.source, "body_ids", None) or {}
-        return sorted(self._heard | set(described))
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
@@ -498,15 +422,6 @@ class Flight:
     @property
     def reason(self) -> ExitReason | None:
         return self.supervisor.reason
-
-
-def _mocap_where(source: MocapSource) -> str:
-    """The mocap server (``HOST:PORT``) or recording a source reads, for a message."""
-    server = getattr(source, "server", None)
-    if isinstance(server, tuple) and len(server) == 2:
-        return f"{server[0]}:{server[1]}"
-    path = getattr(source, "path", None)
-    return str(path) if path is not None else source.name
 
 
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:

@@ -1,0 +1,100 @@
+"""The watches of the supervisor, pure: the lost link, the battery and the mocap tracking.
+
+Each keeps its own clock readings and appends its events to the supervisor's list; the
+supervisor decides what a finding does to the flight (hover, land, end). Times are seconds on
+the caller's clock (``t_s``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mocapnav.core.events import Event, EventKind
+from mocapnav.core.types import Estimate
+
+
+@dataclass
+class LinkWatch:
+    """Since when the vehicle has been silent; ``end_s``: silent this long and the flight
+    gives up on it."""
+
+    end_s: float
+    events: list[Event] = field(default_factory=list)
+    lost_s: float | None = None      # when the link was lost (None: up)
+
+    @property
+    def lost(self) -> bool:
+        return self.lost_s is not None
+
+    def silent(self, t_s: float) -> bool:
+        """The link is down at ``t_s``; True once it has been down longer than ``end_s``."""
+        if self.lost_s is None:
+            self.lost_s = t_s
+            self.events.append(Event(t_s, EventKind.LINK_LOST,
+                                     "no navdata or heartbeat: the vehicle's own failsafe "
+                                     "holds it; commands resume when it answers"))
+        return t_s - self.lost_s > self.end_s
+
+    def regained(self, t_s: float) -> None:
+        assert self.lost_s is not None
+        self.events.append(Event(t_s, EventKind.LINK_REGAINED,
+                                 f"after {t_s - self.lost_s:.1f} s"))
+        self.lost_s = None
+
+
+@dataclass
+class BatteryWatch:
+    """One warning below ``warn_pct``; :meth:`check` says land below ``land_pct`` (None:
+    never)."""
+
+    warn_pct: float | None
+    land_pct: float | None
+    events: list[Event] = field(default_factory=list)
+    warned: bool = False
+
+    def check(self, t_s: float, pct: float) -> bool:
+        """The battery at ``pct`` %: True when the drone must land."""
+        if self.warn_pct is not None and pct < self.warn_pct and not self.warned:
+            self.warned = True
+            self.events.append(Event(t_s, EventKind.WARNING, f"battery low: {pct:.0f} %"))
+        if self.land_pct is not None and pct < self.land_pct:
+            self.events.append(Event(t_s, EventKind.WARNING,
+                                     f"battery at {pct:.0f} % (< {self.land_pct:.0f} %): "
+                                     f"landing"))
+            return True
+        return False
+
+
+@dataclass
+class TrackingWatch:
+    """Whether the drone flies blind: no estimate, one older than ``max_coast_s`` since its
+    last pose, or a prediction whose horizontal sigma passed ``coast_sigma_max_m``. Events on
+    the way in (tracking lost: the drone hovers onboard) and out (regained)."""
+
+    max_coast_s: float
+    coast_sigma_max_m: float
+    events: list[Event] = field(default_factory=list)
+    blind: bool = False
+    t_blind_s: float = 0.0     # the last pose's time when it went blind
+
+    def blind_s(self, t_s: float, est: Estimate | None) -> float | None:
+        """Seconds without a usable pose at ``t_s`` (None: tracked)."""
+        t_pose = None if est is None else (est.t_s if est.t_pose_s is None else est.t_pose_s)
+        if (est is None or t_pose is None or t_s - t_pose > self.max_coast_s
+                or (est.coasting and max(est.var_p_m2[0], est.var_p_m2[1])
+                    > self.coast_sigma_max_m ** 2)):
+            if not self.blind:
+                self.blind = True
+                self.t_blind_s = t_s if t_pose is None else t_pose
+                self.events.append(Event(t_s, EventKind.TRACKING_LOST,
+                                         "drone left to hover onboard"))
+            return t_s - self.t_blind_s
+        return None
+
+    def regained(self, t_s: float) -> bool:
+        """Called with a usable pose: True the first time after being blind."""
+        if not self.blind:
+            return False
+        self.blind = False
+        self.events.append(Event(t_s, EventKind.TRACKING_REGAINED))
+        return True

@@ -1,0 +1,56 @@
+"""The plausibility gate on the flight's inputs: mocap bodies no real system could have tracked
+and vehicle reports no real vehicle could have sent are dropped before they reach the filter or
+the supervisor, each counted by reason (``pose:outside_room``, ``velocity:...``,
+``battery:...``) in the flight's ``rejected`` counter."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+
+from mocapnav.core.plausibility import (
+    PlausibilityParams,
+    battery_problem,
+    pose_problem,
+    velocity_problem,
+)
+from mocapnav.core.types import MocapFrame
+from mocapnav.interfaces import VehicleStatus
+
+
+class InputGate:
+    """Gates frames and vehicle status against ``params``; counts what it drops in
+    ``rejected``."""
+
+    def __init__(self, params: PlausibilityParams, rejected: Counter[str]) -> None:
+        self.params = params
+        self.rejected = rejected
+        self._status_seen: VehicleStatus | None = None
+        self._status_gated = VehicleStatus()
+
+    def frame(self, frame: MocapFrame) -> MocapFrame:
+        """``frame`` without the bodies no real system could have tracked (counted)."""
+        problems = [pose_problem(b, self.params) for b in frame.bodies]
+        if not any(problems):
+            return frame
+        for why in problems:
+            if why is not None:
+                self.rejected[f"pose:{why}"] += 1
+        return MocapFrame(frame.t_s, frame.frame_number,
+                          tuple(b for b, why in zip(frame.bodies, problems) if why is None))
+
+    def status(self, st: VehicleStatus) -> VehicleStatus:
+        """``st`` with implausible fields dropped (each new report counted once)."""
+        if st is self._status_seen:
+            return self._status_gated
+        self._status_seen = st
+        changes: dict = {}
+        if st.v_b_mps is not None and (why := velocity_problem(st.v_b_mps, self.params)):
+            self.rejected[f"velocity:{why}"] += 1
+            changes.update(v_b_mps=None, t_v_b_s=None)
+        if st.battery_pct is not None and (why := battery_problem(st.battery_pct,
+                                                                  self.params)):
+            self.rejected[f"battery:{why}"] += 1
+            changes["battery_pct"] = None
+        self._status_gated = dataclasses.replace(st, **changes) if changes else st
+        return self._status_gated
