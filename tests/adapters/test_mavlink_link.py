@@ -27,7 +27,7 @@ from mocapnav.adapters.mavlink import (
     LinkState,
     MavlinkLink,
 )
-from mocapnav.aio.clock import Clock, VirtualTimeLoop
+from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.analysis.metrics import rms, truth_arrays
@@ -61,13 +61,11 @@ from mocapnav.sim.model.px4 import (
 )
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
+from mocapnav.sim.scenario import scenario_of
+
+from helpers import run_virtual
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
-
-
-def run_virtual(coro):
-    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
-        return runner.run(coro)
 
 
 # -- helpers ------------------------------------------------------------------------------------
@@ -139,7 +137,7 @@ async def fly_mavlink(mission_path: Path, net: Network, *, seed: int = 0,
     clock = Clock()
     if isinstance(net, RecordingNetwork):
         net.clock = clock
-    scenario = SimScenario.of(mission, cfg)
+    scenario = scenario_of(mission, cfg)
     sim = Simulator(scenario, np.random.default_rng(seed), cfg.sim.vehicle, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)
     vehicle = Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)

@@ -17,8 +17,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.codecs.mavlink import VelocitySetpoint
-from mocapnav.codecs.mavlink.frames import wrap_to_pi
-from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.frames import body_to_world_xy, wrap_to_pi
 from mocapnav.sim.model.multicopter import MulticopterDynamics
 
 _M = mavcommon
