@@ -130,3 +130,37 @@ class LinkCommand:
     twist_b: VelocityCommand = ZERO_COMMAND
     v_b_est_mps: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
     yaw_w_rad: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSample:
+    """What the vehicle's own sensors and estimator reported in one message, each part None
+    when that message did not carry it (AR.Drone demo navdata has no rates or accelerations).
+
+    ``t_s``: when it was received, on the daemon's clock (seconds); ``t_vehicle_s``: the
+    vehicle's own timestamp when it sends one (seconds on its clock, which wraps on the AR.Drone
+    every 2048 s), for measuring latency, never for ordering.
+
+    Frames (REP 103): the body frame is FLU (x forward, y left, z up); the world frame is the
+    vehicle's own level frame, z up, its yaw origin the vehicle's own (AR.Drone: the take-off
+    heading; MAVLink: its local frame), not necessarily the mocap world's.
+
+    - ``roll_pitch_yaw_rad``: the body's attitude as intrinsic Z-Y-X Euler angles of the FLU
+      body in that level frame: roll + right side down, pitch + nose down, yaw + counter-
+      clockwise seen from above.
+    - ``rates_b_flu_radps``: the body rates about body x, y, z (gyroscopes).
+    - ``specific_force_b_flu_mps2``: what the accelerometers read (m/s^2, body FLU): the
+      acceleration minus gravity, so about (0, 0, +9.81) at rest.
+    - ``v_b_flu_mps``: the vehicle's velocity estimate in the body frame (AR.Drone: optical
+      flow).
+    - ``altitude_m``: height above whatever is below the vehicle (AR.Drone: ultrasound, which
+      reads the top of an obstacle flown over), + up.
+    """
+
+    t_s: float
+    roll_pitch_yaw_rad: tuple[float, float, float] | None = None
+    rates_b_flu_radps: tuple[float, float, float] | None = None
+    specific_force_b_flu_mps2: tuple[float, float, float] | None = None
+    v_b_flu_mps: tuple[float, float, float] | None = None
+    altitude_m: float | None = None
+    t_vehicle_s: float | None = None

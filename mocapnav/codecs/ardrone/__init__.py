@@ -79,6 +79,17 @@ from mocapnav.codecs.ardrone.navdata import (
     encode_navdata,
     mode_of_control_state,
 )
+from mocapnav.codecs.ardrone.navdata_options import (
+    NAVDATA_OPTIONS_KEY,
+    NavdataAltitude,
+    NavdataEulerAngles,
+    NavdataPhysMeasures,
+    NavdataTag,
+    NavdataTime,
+    NavdataVision,
+    options_mask,
+    tags_of_mask,
+)
 from mocapnav.codecs.ardrone.session import (
     COMMAND_RATE_HZ,
     CONFIG_IDS,
@@ -103,6 +114,7 @@ from mocapnav.codecs.ardrone.session import (
     mode_from_navdata,
 )
 from mocapnav.codecs.ardrone.startup import TRANSITIONS, Input, Step
+from mocapnav.codecs.ardrone.vehicle_sample import vehicle_sample_of
 
 __all__ = [
     "ALTITUDE_MAX_KEY",
@@ -117,6 +129,7 @@ __all__ = [
     "config_float",
     "config_id",
     "NAVDATA_DEMO_KEY",
+    "NAVDATA_OPTIONS_KEY",
     "control_state_of_mode",
     "mode_of_control_state",
     "AT_PORT",
@@ -151,6 +164,15 @@ __all__ = [
     "NavdataDemo",
     "NavdataPacket",
     "NavdataReceiver",
+    "NavdataAltitude",
+    "NavdataEulerAngles",
+    "NavdataPhysMeasures",
+    "NavdataTag",
+    "NavdataTime",
+    "NavdataVision",
+    "options_mask",
+    "tags_of_mask",
+    "vehicle_sample_of",
     "at_int_to_float",
     "decode_navdata",
     "encode_navdata",

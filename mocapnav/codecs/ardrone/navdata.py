@@ -1,8 +1,10 @@
 """AR.Drone 2.0 codec, navdata from the drone: packets, their decoder, encoder and receiver.
 
 Little-endian: a 16-byte header, then options ``uint16 tag, uint16 size`` (size counts the
-4-byte option header), last a checksum option. Only the demo option is decoded; values stay in
-the drone's body frame (front-right-down signs), units converted to SI.
+4-byte option header), last a checksum option. Decoded: the demo option here, and the full
+navdata options time, physical measures, Euler angles, altitude and vision
+(:mod:`.navdata_options`); the others are skipped by their size. Values stay in the drone's body
+frame (front-right-down signs), units converted to SI.
 """
 
 from __future__ import annotations
@@ -21,6 +23,18 @@ from mocapnav.codecs.ardrone.common import (
     _as_bytes,
     _finite_real,
     _int_in,
+)
+from mocapnav.codecs.ardrone.navdata_options import (
+    SIZES,
+    NavdataAltitude,
+    NavdataEulerAngles,
+    NavdataOption,
+    NavdataPhysMeasures,
+    NavdataTag,
+    NavdataTime,
+    NavdataVision,
+    decode_option,
+    encode_option,
 )
 from mocapnav.core.types import DroneMode
 
@@ -118,14 +132,26 @@ class NavdataDemo:
 
 @dataclass(frozen=True, slots=True)
 class NavdataPacket:
-    """One navdata datagram: the header, and the demo option when present (not in bootstrap
-    packets). Unknown options are skipped and not kept."""
+    """One navdata datagram: the header, and each option decoded here when present (demo
+    packets carry the demo option only, bootstrap packets none, full navdata what
+    ``general:navdata_options`` chose). Other options are skipped and not kept."""
 
     drone_state: int
     sequence: int
     vision_flag: int
     demo: NavdataDemo | None = None
     magic: int = NAVDATA_MAGIC
+    time: NavdataTime | None = None
+    phys: NavdataPhysMeasures | None = None
+    euler: NavdataEulerAngles | None = None
+    altitude: NavdataAltitude | None = None
+    vision: NavdataVision | None = None
+
+    @property
+    def options(self) -> tuple[NavdataOption, ...]:
+        """The full-navdata options present, in tag order (the demo option not among them)."""
+        return tuple(o for o in (self.time, self.phys, self.euler, self.altitude, self.vision)
+                     if o is not None)
 
     def _bit(self, bit: DroneStateBit) -> bool:
         return bool(self.drone_state & bit)
@@ -181,6 +207,7 @@ def decode_navdata(datagram: bytes) -> NavdataPacket:
         raise ArdroneError(f"navdata magic at offset 0 is {magic:#010x}, not {NAVDATA_MAGIC:#x}")
     offset = _HEADER.size
     demo_offset: int | None = None
+    found: dict[int, tuple[int, int]] = {}   # tag -> (offset, size) of the options decoded here
     while True:
         if offset + _OPTION.size > n:
             raise ArdroneError(
@@ -212,6 +239,10 @@ def decode_navdata(datagram: bytes) -> NavdataPacket:
                     f"navdata demo option at offset {offset} has size {size}, not {_DEMO_SIZE}"
                 )
             demo_offset = offset
+        elif tag in SIZES:
+            if tag in found:
+                raise ArdroneError(f"navdata has a second option tag {tag} at offset {offset}")
+            found[tag] = (offset, size)
         offset += size
     if size != _CHECKSUM.size:
         raise ArdroneError(f"navdata checksum option at offset {offset} has size {size}, not 8")
@@ -227,7 +258,14 @@ def decode_navdata(datagram: bytes) -> NavdataPacket:
             f"{expected:#x}, bytes sum to {actual:#x}"
         )
     demo = None if demo_offset is None else _decode_demo(data, demo_offset)
-    return NavdataPacket(state, sequence, vision, demo, magic)
+    options = {tag: decode_option(data, at, tag, size) for tag, (at, size) in found.items()}
+    return NavdataPacket(
+        state, sequence, vision, demo, magic,
+        time=options.get(NavdataTag.TIME),                # type: ignore[arg-type]
+        phys=options.get(NavdataTag.PHYS_MEASURES),       # type: ignore[arg-type]
+        euler=options.get(NavdataTag.EULER_ANGLES),       # type: ignore[arg-type]
+        altitude=options.get(NavdataTag.ALTITUDE),        # type: ignore[arg-type]
+        vision=options.get(NavdataTag.VISION))            # type: ignore[arg-type]
 
 
 def _decode_demo(data: bytes, offset: int) -> NavdataDemo:
@@ -298,9 +336,10 @@ def _encode_demo(demo: NavdataDemo) -> bytes:
 
 
 def encode_navdata(packet: NavdataPacket, extra_options: Sequence[tuple[int, bytes]] = ()) -> bytes:
-    """Encode a packet as the drone would: header, demo option (if any), ``extra_options``
-    (tag, payload without the 4-byte option header; they exercise a reader's skipping), then
-    the checksum. Without demo and extras this is a 24-byte bootstrap packet."""
+    """Encode a packet as the drone would: header, demo option (if any), the full-navdata
+    options present (tag order), ``extra_options`` (tag, payload without the 4-byte option
+    header; they exercise a reader's skipping), then the checksum. Without options and extras
+    this is a 24-byte bootstrap packet."""
     if not isinstance(packet, NavdataPacket):
         raise ArdroneError(f"expected a NavdataPacket, got {type(packet).__name__}")
     magic = packet.magic
@@ -316,6 +355,8 @@ def encode_navdata(packet: NavdataPacket, extra_options: Sequence[tuple[int, byt
     )
     if packet.demo is not None:
         out += _encode_demo(packet.demo)
+    for option in packet.options:
+        out += encode_option(option)[1]
     for index, option in enumerate(extra_options):
         if not isinstance(option, tuple) or len(option) != 2:
             raise ArdroneError(f"extra_options[{index}]: expected (tag, payload), got {option!r}")
