@@ -50,6 +50,7 @@ from mocapnav.codecs.ardrone.common import (
     EULER_ANGLE_MAX_KEY,
     MAX_DATAGRAM_BYTES,
     MULTICONFIG_KEYS,
+    NAVDATA_OPTIONS_KEY,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
     PROFILE_ID_KEY,
@@ -80,7 +81,6 @@ from mocapnav.codecs.ardrone.navdata import (
     mode_of_control_state,
 )
 from mocapnav.codecs.ardrone.navdata_options import (
-    NAVDATA_OPTIONS_KEY,
     NavdataAltitude,
     NavdataEulerAngles,
     NavdataPhysMeasures,

@@ -50,9 +50,12 @@ EULER_ANGLE_MAX_KEY = "control:euler_angle_max"   # radians
 CONTROL_VZ_MAX_KEY = "control:control_vz_max"     # millimetres per second
 CONTROL_YAW_KEY = "control:control_yaw"           # radians per second
 ALTITUDE_MAX_KEY = "control:altitude_max"         # millimetres (an integer)
-MULTICONFIG_KEYS = frozenset({EULER_ANGLE_MAX_KEY, CONTROL_VZ_MAX_KEY, CONTROL_YAW_KEY})
-"""The keys modelled here that are user settings (CAT_USER) rather than common to all
-(altitude_max and navdata_demo are common)."""
+NAVDATA_OPTIONS_KEY = "general:navdata_options"   # a bit mask of 1 << tag, in decimal
+MULTICONFIG_KEYS = frozenset({EULER_ANGLE_MAX_KEY, CONTROL_VZ_MAX_KEY, CONTROL_YAW_KEY,
+                              NAVDATA_OPTIONS_KEY})
+"""The keys modelled here that are user settings (CAT_USER: the three limits) or application
+settings (CAT_APPLI: navdata_options) rather than common to all (altitude_max and
+navdata_demo are common)."""
 
 _INT32_MIN = -(2**31)
 _INT32_MAX = 2**31 - 1

@@ -7,7 +7,7 @@ option may be longer than the layout here (the SDK lets options grow at the end)
 shorter. Values are converted to SI and stay in the drone's conventions: the body frame is
 front-right-down (FRD), angles + nose up (theta) and + right wing down (phi).
 
-``general:navdata_options`` (:data:`NAVDATA_OPTIONS_KEY`) is a bit mask of ``1 << tag``
+``general:navdata_options`` (``common.NAVDATA_OPTIONS_KEY``) is a bit mask of ``1 << tag``
 (:func:`options_mask`), sent as a decimal integer.
 """
 
@@ -27,9 +27,6 @@ from mocapnav.codecs.ardrone.common import (
     _finite_real,
     _int_in,
 )
-
-NAVDATA_OPTIONS_KEY = "general:navdata_options"
-"""The configuration key choosing the options sent (a per-application key: CAT_APPLI)."""
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 """One g: the accelerometers report milli-g."""

@@ -8,7 +8,8 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   REF levels and PCMD go to the vehicle; CONFIG sets the command-ACK bit until ``CTRL 5``;
   COMWDG clears the com-watchdog bit, which is set after ``COM_WATCHDOG_S`` without commands.
 - Configuration, with the SDK's multi-configuration rule (see below): ``general:navdata_demo``
-  switches the navdata, and the limits ``control:euler_angle_max`` (rad),
+  switches the navdata (and ends bootstrap mode, TRUE or FALSE), ``general:navdata_options``
+  (a decimal bit mask of ``1 << tag``) chooses the options sent, and the limits ``control:euler_angle_max`` (rad),
   ``control:control_vz_max`` (mm/s), ``control:control_yaw`` (rad/s) and
   ``control:altitude_max`` (mm) become the vehicle model's limits (:attr:`limits` holds what
   was applied, as sent). Every CONFIG sets the command-ACK bit, applied or not: the bit says the
@@ -17,20 +18,24 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   ``"00000000"`` at power-up. ``AT*CONFIG_IDS`` names ids for the next CONFIG only (other
   commands in between do not clear them). A CONFIG of ``custom:session_id``,
   ``custom:profile_id`` or ``custom:application_id`` needs a CONFIG_IDS before it and makes its
-  value the current id; a CONFIG of a per-user key (``MULTICONFIG_KEYS``: the three control
-  limits above) applies only when the CONFIG_IDS before it names exactly the current ids, and
+  value the current id; a CONFIG of a per-user or per-application key (``MULTICONFIG_KEYS``:
+  the three control limits above, navdata_options) applies only when the CONFIG_IDS before it names exactly the current ids, and
   is otherwise ignored (``stats.config_ignored``). Any other key (common to all: navdata_demo,
   altitude_max) applies with or without CONFIG_IDS.
 - Emergency: REF bit 8 is a toggle, as on the real drone. A rising edge stops the motors of a
   drone that is not landed, or clears an emergency; while in emergency every other REF level
   is ignored, so a crashed drone stays down until it is toggled out.
 - Navdata (port 5554): any datagram there (the wake-up) makes the drone stream to its sender:
-  bootstrap packets until ``general:navdata_demo`` is TRUE, then demo packets at
-  ``DEMO_RATE_HZ`` from the vehicle's true state. The stream stops after
-  ``CLIENT_TIMEOUT_S`` without a datagram from the client's host on either port.
+  bootstrap packets until a ``general:navdata_demo`` CONFIG; then with TRUE demo packets at
+  ``DEMO_RATE_HZ`` (the demo option, plus any modelled option navdata_options selects), with
+  FALSE full navdata at ``FULL_RATE_HZ`` (the modelled options navdata_options selects, all of
+  them while it was never set). Modelled options: demo (0), time (1), physical measures (3),
+  Euler angles (5), altitude (10), vision (13), from the vehicle's state and the sensor model
+  :mod:`mocapnav.sim.model.ardrone_sensors`. The stream stops after ``CLIENT_TIMEOUT_S``
+  without a datagram from the client's host on either port.
 
-Not modelled: full navdata (navdata_demo FALSE means bootstrap packets here), the drone's
-stored per-session settings (switching back to an earlier session does not restore its values),
+Not modelled: the other full-navdata options (a real drone in full mode sends all 28: the
+2120-byte packet), the drone's stored per-session settings (switching back to an earlier session does not restore its values),
 the firmware's range limits on the values, FTRIM/CALIB (accepted and counted as ignored).
 """
 
@@ -52,6 +57,7 @@ from mocapnav.codecs.ardrone import (
     EULER_ANGLE_MAX_KEY,
     MULTICONFIG_KEYS,
     NAVDATA_DEMO_KEY,
+    NAVDATA_OPTIONS_KEY,
     NAVDATA_PORT,
     PROFILE_ID_KEY,
     SESSION_ID_KEY,
@@ -66,17 +72,40 @@ from mocapnav.codecs.ardrone import (
     AtPcmdMag,
     AtRef,
     DroneStateBit,
+    NavdataAltitude,
     NavdataDemo,
+    NavdataEulerAngles,
     NavdataPacket,
+    NavdataPhysMeasures,
+    NavdataTag,
+    NavdataTime,
+    NavdataVision,
     control_state_of_mode,
     encode_navdata,
+    tags_of_mask,
 )
 from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.ardrone import ArdroneVehicle
+from mocapnav.sim.model.ardrone_sensors import (
+    ArdroneSensors,
+    SensorParams,
+    SensorReading,
+    Surface,
+)
 from mocapnav.sim.peer import SimPeer
 
 DEMO_RATE_HZ = 15.0
-"""The real drone sends demo navdata at ~15 Hz (full navdata at ~200 Hz, not modelled)."""
+"""The real drone sends demo navdata at ~15 Hz."""
+
+FULL_RATE_HZ = 200.0
+"""...and full navdata (navdata_demo FALSE) at ~200 Hz."""
+
+MODELLED_TAGS = frozenset({NavdataTag.DEMO, NavdataTag.TIME, NavdataTag.PHYS_MEASURES,
+                           NavdataTag.EULER_ANGLES, NavdataTag.ALTITUDE, NavdataTag.VISION})
+"""The navdata options the simulated drone can send."""
+
+VISION_STATE_TRACKING = 2
+"""The vision state the real capture shows for a drone whose optical flow runs."""
 
 BOOTSTRAP_RATE_HZ = 15.0
 """Bootstrap packets only carry the state word; the demo rate is plenty for a start-up."""
@@ -111,6 +140,7 @@ class NavdataStream(enum.Enum):
     SILENT = "silent"          # no client (never woken, or timed out)
     BOOTSTRAP = "bootstrap"    # header-only packets, state bit 11
     DEMO = "demo"              # demo option, state bit 10
+    FULL = "full"              # full navdata: the options navdata_options chose
 
 
 @dataclass
@@ -133,12 +163,16 @@ class ArdroneEndpoint:
     Ports may be 0 (ephemeral): :meth:`bind` first, then read :attr:`at_addr` and
     :attr:`navdata_addr`. :meth:`run` binds if needed and serves until cancelled.
     ``record`` keeps every accepted AT command with its arrival time on the clock in
-    :attr:`received` (for tests: what reached the drone, and when).
+    :attr:`received` (for tests: what reached the drone, and when). ``sensors`` and
+    ``surfaces`` set the sensor model of full navdata (its noise draws come from a stream of
+    their own, spawned from the simulator's generator, so the flight is the same whatever the
+    navdata mode).
     """
 
     def __init__(self, peer: SimPeer, net: Network, host: str = LOOPBACK,
                  at_port: int = AT_PORT, navdata_port: int = NAVDATA_PORT, *,
-                 record: bool = False) -> None:
+                 record: bool = False, sensors: SensorParams | None = None,
+                 surfaces: tuple[Surface, ...] = ()) -> None:
         self.peer = peer
         self.net = net
         self.host = host
@@ -147,7 +181,12 @@ class ArdroneEndpoint:
         self.stats = EndpointStats()
         self.decoder = AtDecoder()
         self.stream = NavdataStream.SILENT
+        self.bootstrap = True
         self.navdata_demo = False
+        self.navdata_options: int | None = None
+        """The mask navdata_options set (None: never set)."""
+        self.sensors = ArdroneSensors(sensors or SensorParams(), peer.sim.rng.spawn(1)[0],
+                                      surfaces)
         self.ack_pending = False
         self.watchdog = False
         self.emergency = False
@@ -267,6 +306,13 @@ class ArdroneEndpoint:
             self.limits[key] = value
         elif key == NAVDATA_DEMO_KEY:
             self.navdata_demo = value.upper() == "TRUE"
+            self.bootstrap = False
+        elif key == NAVDATA_OPTIONS_KEY:
+            try:
+                self.navdata_options = int(value) & 0xFFFFFFFF
+            except ValueError:
+                self.stats.config_ignored.append(key)   # not an integer: the drone keeps its own
+                return
         self.stats.config[key] = value
 
     def _on_ref(self, ref: AtRef) -> None:
@@ -322,7 +368,8 @@ class ArdroneEndpoint:
                 continue
             nav.send(self._packet(now), client)
             self.stats.navdata_sent += 1
-            rate_hz = DEMO_RATE_HZ if self.navdata_demo else BOOTSTRAP_RATE_HZ
+            rate_hz = (BOOTSTRAP_RATE_HZ if self.bootstrap
+                       else DEMO_RATE_HZ if self.navdata_demo else FULL_RATE_HZ)
             next_s = max(next_s + 1.0 / rate_hz, now)   # a late tick is not bunched up
             await clock.sleep_until(next_s)
 
@@ -332,10 +379,33 @@ class ArdroneEndpoint:
         if self._last_command_s is not None and now - self._last_command_s > COM_WATCHDOG_S:
             self.watchdog = True
         self._sequence += 1
-        demo = self._demo(vehicle) if self.navdata_demo else None
-        self.stream = NavdataStream.DEMO if demo is not None else NavdataStream.BOOTSTRAP
-        return encode_navdata(NavdataPacket(self._state_word(vehicle, now), self._sequence, 0,
-                                            demo))
+        state = self._state_word(vehicle, now)
+        if self.bootstrap:
+            self.stream = NavdataStream.BOOTSTRAP
+            return encode_navdata(NavdataPacket(state, self._sequence, 0))
+        tags = self.tags_sent()
+        self.stream = NavdataStream.DEMO if self.navdata_demo else NavdataStream.FULL
+        demo = self._demo(vehicle) if NavdataTag.DEMO in tags else None
+        if not tags - {NavdataTag.DEMO}:
+            return encode_navdata(NavdataPacket(state, self._sequence, 0, demo))
+        r = self.sensors.read(vehicle, now)
+        return encode_navdata(NavdataPacket(
+            state, self._sequence, 1, demo,
+            time=NavdataTime(r.t_s % 2048.0) if NavdataTag.TIME in tags else None,
+            phys=NavdataPhysMeasures(r.specific_force_b_frd_mps2, r.rates_b_frd_radps)
+            if NavdataTag.PHYS_MEASURES in tags else None,
+            euler=NavdataEulerAngles(r.tilt_theta_rad, r.tilt_phi_rad)
+            if NavdataTag.EULER_ANGLES in tags else None,
+            altitude=_altitude(r) if NavdataTag.ALTITUDE in tags else None,
+            vision=_vision(r) if NavdataTag.VISION in tags else None))
+
+    def tags_sent(self) -> frozenset[int]:
+        """The options a packet carries now (after bootstrap): demo mode, the demo option and
+        what navdata_options adds; full mode, what it selects (all modelled while unset)."""
+        if self.navdata_options is None:
+            return frozenset({NavdataTag.DEMO}) if self.navdata_demo else MODELLED_TAGS
+        chosen = tags_of_mask(self.navdata_options) & MODELLED_TAGS
+        return chosen | {NavdataTag.DEMO} if self.navdata_demo else chosen
 
     def _state_word(self, vehicle: ArdroneVehicle, now: float) -> int:
         bits = DroneStateBit(0)
@@ -347,7 +417,10 @@ class ArdroneEndpoint:
             bits |= DroneStateBit.BATTERY_LOW
         if self.ack_pending:
             bits |= DroneStateBit.COMMAND_ACK
-        bits |= DroneStateBit.NAVDATA_DEMO if self.navdata_demo else DroneStateBit.NAVDATA_BOOTSTRAP
+        if self.bootstrap:
+            bits |= DroneStateBit.NAVDATA_BOOTSTRAP
+        elif self.navdata_demo:
+            bits |= DroneStateBit.NAVDATA_DEMO
         if self.watchdog:
             bits |= DroneStateBit.COM_WATCHDOG
         if self._last_command_s is not None and now - self._last_command_s > COM_LOST_S:
@@ -370,3 +443,13 @@ class ArdroneEndpoint:
             v_b_frd_mps=(v_fwd, -v_left, -vehicle.vz_w_mps),
             frame_count=self._sequence,
         )
+
+
+def _altitude(r: SensorReading) -> NavdataAltitude:
+    """The altitude option: the ultrasound's reading as both the raw and the fused altitude."""
+    return NavdataAltitude(r.ultrasound_m, r.vz_up_mps, 0.0, r.ultrasound_m)
+
+
+def _vision(r: SensorReading) -> NavdataVision:
+    return NavdataVision(VISION_STATE_TRACKING, r.theta_rad, r.phi_rad, r.psi_rad,
+                         r.ultrasound_m, r.v_flow_b_frd_mps)
