@@ -66,6 +66,7 @@ link:                        # the link to the drone; the --link URL picks the p
     command_rate_hz: 30.0      # AT REF/PCMD rate from the latest control output (SDK: ~30 Hz; see docs/lab.md)
     send_control_limits: true  # CONFIG control:* from velocity_loop at start-up, acknowledged
     no_navdata_warn_s: 2.0     # no navdata this long: say so (is the drone's Wi-Fi joined?)
+    navdata: demo              # demo (15 Hz) or full (200 Hz: IMU, ultrasound, optical flow)
   mavlink:
     flavour: px4               # px4 (OFFBOARD) or ardupilot (GUIDED); ?flavour= in the URL wins
     position_message: vision_position_estimate   # or odometry, or att_pos_mocap (not fused)

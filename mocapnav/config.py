@@ -125,11 +125,14 @@ class FailsafeConfig(Checked):
 class ArdroneLinkConfig(Checked):
     """The AR.Drone link: AT commands at a fixed rate from the latest control output (the SDK's
     ~30 Hz), the ``control:*`` limits sent at start-up (from ``velocity_loop``), and how long
-    without navdata before the user is told."""
+    without navdata before the user is told. ``navdata``: ``demo`` (15 Hz, attitude, altitude
+    and velocity) or ``full`` (200 Hz, the inertial sensors, ultrasound and optical flow too:
+    docs/protocols.md section 3)."""
 
     command_rate_hz: float = num(30.0, ge=10, le=100)
     send_control_limits: bool = True
     no_navdata_warn_s: float = num(2.0, gt=0, le=60)
+    navdata: Literal["demo", "full"] = "demo"
 
 
 @dataclass(frozen=True, slots=True)

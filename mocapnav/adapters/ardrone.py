@@ -81,8 +81,9 @@ class ArdroneLink(DroneLink):
     ``host`` must be the drone's IP address as it appears as the sender of its navdata
     (datagrams from any other address are counted in ``stats.foreign`` and ignored). The local
     channels bind ephemeral ports on ``bind_host`` (loopback for a loopback drone, else all
-    interfaces). ``tilt``, ``command_rate_hz``, ``send_control_limits``, ``altitude_max_m``
-    and ``no_navdata_warn_s`` go to :class:`ArdroneSession` (see its module). Warnings are
+    interfaces). ``tilt``, ``command_rate_hz``, ``send_control_limits``, ``altitude_max_m``,
+    ``no_navdata_warn_s`` and ``navdata_options`` (None: demo navdata; a mask: full navdata)
+    go to :class:`ArdroneSession` (see its module). Warnings are
     logged and kept in :attr:`events`.
     """
 
@@ -93,13 +94,14 @@ class ArdroneLink(DroneLink):
                  navdata_port: int = NAVDATA_PORT, bind_host: str | None = None,
                  command_rate_hz: float = COMMAND_RATE_HZ, send_control_limits: bool = True,
                  no_navdata_warn_s: float = NO_NAVDATA_WARN_S,
-                 altitude_max_m: float | None = None) -> None:
+                 altitude_max_m: float | None = None,
+                 navdata_options: int | None = None) -> None:
         super().__init__()
         self.stats: ArdroneLinkStats = ArdroneLinkStats()
         self.session = ArdroneSession(
             host, tilt, navdata_port=navdata_port, command_rate_hz=command_rate_hz,
             send_control_limits=send_control_limits, no_navdata_warn_s=no_navdata_warn_s,
-            altitude_max_m=altitude_max_m, stats=self.stats)
+            altitude_max_m=altitude_max_m, stats=self.stats, navdata_options=navdata_options)
         self.net = net
         self.clock = clock
         self.tilt = self.session.tilt

@@ -369,6 +369,7 @@ def _build_motive_csv(choice: Choice, peer: Peer | None, net: Network, clock: Cl
 def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
                    bodies: Sequence[str] | None) -> DroneLink:
     from mocapnav.adapters.ardrone import ArdroneLink
+    from mocapnav.codecs.ardrone import DECODED_TAGS, options_mask
 
     assert peer is not None
     a = cfg.link.ardrone
@@ -376,7 +377,9 @@ def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock
                        navdata_port=peer.ports["navdata"], command_rate_hz=a.command_rate_hz,
                        send_control_limits=a.send_control_limits,
                        no_navdata_warn_s=a.no_navdata_warn_s,
-                       altitude_max_m=cfg.geofence.z_max_m if cfg.geofence.enabled else None)
+                       altitude_max_m=cfg.geofence.z_max_m if cfg.geofence.enabled else None,
+                       navdata_options=options_mask(DECODED_TAGS) if a.navdata == "full"
+                       else None)
 
 
 def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,

@@ -81,6 +81,7 @@ from mocapnav.codecs.ardrone.navdata import (
     mode_of_control_state,
 )
 from mocapnav.codecs.ardrone.navdata_options import (
+    DECODED_TAGS,
     NavdataAltitude,
     NavdataEulerAngles,
     NavdataPhysMeasures,
@@ -130,6 +131,7 @@ __all__ = [
     "config_id",
     "NAVDATA_DEMO_KEY",
     "NAVDATA_OPTIONS_KEY",
+    "DECODED_TAGS",
     "control_state_of_mode",
     "mode_of_control_state",
     "AT_PORT",

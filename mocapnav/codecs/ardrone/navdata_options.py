@@ -86,6 +86,12 @@ def tags_of_mask(mask: int) -> frozenset[int]:
     return frozenset(t for t in range(32) if m >> t & 1)
 
 
+DECODED_TAGS = (NavdataTag.DEMO, NavdataTag.TIME, NavdataTag.PHYS_MEASURES,
+                NavdataTag.EULER_ANGLES, NavdataTag.ALTITUDE, NavdataTag.VISION)
+"""The options mocapnav decodes (the demo option is :mod:`.navdata`'s); the link asks for
+these in full navdata."""
+
+
 @dataclass(frozen=True, slots=True)
 class NavdataTime:
     """Tag 1: the drone's clock, seconds (it wraps every 2048 s)."""

@@ -20,7 +20,8 @@ there).
 Start-up (the states and every transition: :mod:`.startup`)::
 
     WAKING                01 00 00 00 -> drone:5554, resent until navdata arrives
-    CONFIGURING           bootstrap navdata: AT*CONFIG "general:navdata_demo","TRUE" (resent)
+    CONFIGURING           bootstrap navdata: AT*CONFIG "general:navdata_demo","TRUE" (resent;
+                          "FALSE" for full navdata, with ``navdata_options``)
     ACKNOWLEDGING         command-ACK bit seen: AT*CTRL=seq,5,0, until demo packets arrive
     LIMITS                demo navdata: one setting sent, until the drone shows the ACK bit
     LIMITS_ACKNOWLEDGING  its ACK answered with AT*CTRL=seq,5,0, until the bit clears
@@ -33,6 +34,7 @@ given), each as one datagram ``AT*CONFIG_IDS=seq,"session","profile","applicatio
 ``AT*CONFIG=seq+1,"key","value"``, in this order::
 
     custom:session_id, custom:profile_id, custom:application_id     (the ids: CONFIG_IDS)
+    general:navdata_options (the mask, only for full navdata: a per-application key)
     control:euler_angle_max (rad), control:control_vz_max (mm/s), control:control_yaw (rad/s)
     control:altitude_max (mm, only with altitude_max_m)
 
@@ -73,6 +75,7 @@ from mocapnav.codecs.ardrone.common import (
     CONTROL_YAW_KEY,
     CTRL_MODE_ACK,
     EULER_ANGLE_MAX_KEY,
+    NAVDATA_OPTIONS_KEY,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
     PROFILE_ID_KEY,
@@ -197,7 +200,8 @@ class ArdroneSession:
     def __init__(self, host: str = "127.0.0.1", tilt: TiltParams | None = None, *,
                  navdata_port: int = NAVDATA_PORT, command_rate_hz: float = COMMAND_RATE_HZ,
                  send_control_limits: bool = True, no_navdata_warn_s: float = NO_NAVDATA_WARN_S,
-                 altitude_max_m: float | None = None, stats: SessionStats | None = None) -> None:
+                 altitude_max_m: float | None = None, stats: SessionStats | None = None,
+                 navdata_options: int | None = None) -> None:
         if not command_rate_hz > 0.0:
             raise ValueError(f"command_rate_hz: expected > 0, got {command_rate_hz!r}")
         if not no_navdata_warn_s > 0.0:
@@ -207,13 +211,19 @@ class ArdroneSession:
         self.period_s = 1.0 / command_rate_hz
         self.no_navdata_warn_s = no_navdata_warn_s
         self.stats = stats if stats is not None else SessionStats()
+        self.navdata_options = navdata_options
+        """None: demo navdata; a ``general:navdata_options`` mask: full navdata with it."""
         self.settings: list[tuple[str, str]] = []
-        """What LIMITS sends, in order: the ids, then the limits (empty: LIMITS is skipped)."""
-        if send_control_limits:
+        """What LIMITS sends, in order: the ids, the navdata options (full navdata only), then
+        the limits (empty: LIMITS is skipped)."""
+        if send_control_limits or navdata_options is not None:
             session, profile, application = CONFIG_IDS
             self.settings = [(SESSION_ID_KEY, session), (PROFILE_ID_KEY, profile),
-                             (APPLICATION_ID_KEY, application),
-                             *control_limits(self.tilt, altitude_max_m)]
+                             (APPLICATION_ID_KEY, application)]
+        if navdata_options is not None:
+            self.settings.append((NAVDATA_OPTIONS_KEY, str(navdata_options)))
+        if send_control_limits:
+            self.settings += control_limits(self.tilt, altitude_max_m)
         self.error: SettingNotAcknowledged | None = None
         self._state = SessionState.WAKING
         self._started = False
@@ -388,7 +398,8 @@ class ArdroneSession:
 
     def _configure(self, now_s: float) -> list[bytes]:
         self._next_retry_s = now_s + STARTUP_RESEND_S
-        return [self._encoder.config(NAVDATA_DEMO_KEY, "TRUE")]
+        return [self._encoder.config(NAVDATA_DEMO_KEY,
+                                     "TRUE" if self.navdata_options is None else "FALSE")]
 
     def _acknowledge(self, now_s: float) -> list[bytes]:
         self._next_retry_s = now_s + STARTUP_RESEND_S

@@ -8,7 +8,8 @@ handshake (a CONFIG, the command-ACK bit ``ARDRONE_COMMAND_MASK`` (bit 6) in the
 word, ``AT*CTRL=seq,5,0`` (``ACK_CONTROL_MODE``), the bit clearing).
 
 A navdata packet is one of four :class:`Input` values: demo navdata or not (the demo option
-present and the bootstrap bit clear) times the command-ACK bit. The resend timer is an input
+present and the bootstrap bit clear: full navdata that carries the demo option counts as demo)
+times the command-ACK bit. The resend timer is an input
 too, split by the ACK bit of the newest packet, and so is the navdata timeout.
 """
 
@@ -26,6 +27,8 @@ class SessionState(enum.Enum):
 
     WAKING = "waking"                # 01 00 00 00 -> 5554, resent until navdata arrives
     CONFIGURING = "configuring"      # bootstrap navdata: CONFIG general:navdata_demo sent
+                                     # (TRUE; FALSE for full navdata, whose navdata_options
+                                     # mask is then the first setting after the ids)
     ACKNOWLEDGING = "acknowledging"  # its ACK bit seen: CTRL 5 sent, until demo navdata
     LIMITS = "limits"                # one setting's CONFIG_IDS + CONFIG sent, until its ACK bit
     LIMITS_ACKNOWLEDGING = "limits_acknowledging"  # its ACK seen: CTRL 5 sent, until it clears
@@ -50,7 +53,7 @@ class Step(enum.Enum):
 
     NOTHING = "nothing"
     WAKE = "wake"                      # the wake-up to the navdata port
-    CONFIGURE = "configure"            # AT*CONFIG "general:navdata_demo","TRUE"
+    CONFIGURE = "configure"            # AT*CONFIG "general:navdata_demo","TRUE" (or "FALSE")
     ACKNOWLEDGE = "acknowledge"        # AT*CTRL=seq,5,0
     FIRST_SETTING = "first_setting"    # AT*CONFIG_IDS + AT*CONFIG of the first setting
     SETTING_AGAIN = "setting_again"    # the same again (CONFIG_TRIES sends: FAILED)
