@@ -13,6 +13,7 @@ mocap:
   natnet_data_port: 1511     # the multicast data port
 
 estimator:                   # constant-velocity Kalman filter, one per tracked body
+  kind: cv                   # the estimator: cv (constant velocity; the only one today)
   # White-acceleration process noise. The thesis used 0.2 m/s^2 and 0.1 rad/s^2; the AR.Drone
   # accelerates at up to 2 m/s^2, so the filter's velocity lags with those and the loop is
   # less damped. 1.0 keeps the velocity honest with mocap noise of 0.15 mm.

@@ -32,6 +32,7 @@ from mocapnav.core.checked import (
     oversized_integer,
     valid,
 )
+from mocapnav.core.estimation import EstimatorKind
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
@@ -83,6 +84,10 @@ class MocapConfig(Checked):
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig(Checked):
+    """``kind``: which estimator (:data:`mocapnav.core.estimation.ESTIMATOR_KINDS`; ``cv``, the
+    constant-velocity filter, is the only one today); the rest are its parameters."""
+
+    kind: EstimatorKind = "cv"
     accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), ge=SIGMA_MIN,
                                                             le=ACCEL_MAX_MPS2)
     accel_noise_yaw_radps2: float = num(0.5, ge=SIGMA_MIN, le=ACCEL_MAX_MPS2)
@@ -105,6 +110,7 @@ class EstimatorConfig(Checked):
             coast_period_s=self.coast_period_s, gate_chi2=self.gate_chi2,
             gate_min_m=self.gate_min_m, flip_max_rad=self.flip_max_rad,
             reset_after_rejections=self.reset_after_rejections,
+            vehicle_velocity_sigma_mps=self.vehicle_velocity_sigma_mps,
         )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from mocapnav.core.checked import Checked, num
 from mocapnav.core.frames import wrap_to_pi
-from mocapnav.core.types import Estimate
+from mocapnav.core.types import Estimate, VehicleSample
 
 N_AXES = 4
 YAW = 3
@@ -54,6 +54,8 @@ class EstimatorParams(Checked):
     gate_min_m: float = num(0.2, ge=0, le=100.0)
     flip_max_rad: float = num(0.8, gt=0, le=math.pi)
     reset_after_rejections: int = num(12, ge=1, le=100_000)
+    # the vehicle's own velocity measurement's noise (m/s), for CoastingEstimator.vehicle_sample
+    vehicle_velocity_sigma_mps: float = num(0.05, gt=0, le=100.0)
 
     @property
     def accel_noise_per_axis(self) -> tuple[float, float, float, float]:
@@ -364,6 +366,17 @@ class CoastingEstimator:
         self.kf.velocity_step(t_s, (c * bx - s * by, s * bx + c * by, vz_mps, None), sigma_mps)
         self.velocity_fusions += 1
         return True
+
+    def vehicle_sample(self, sample: VehicleSample) -> bool:
+        """The estimator interface's per-sample call (:mod:`mocapnav.core.estimation`): the
+        sample's body velocity (x, y, and z as the climb rate) through
+        :meth:`vehicle_velocity`, rotated by the filter's own yaw, with
+        ``params.vehicle_velocity_sigma_mps``; the other parts are not used by this filter."""
+        v = sample.v_b_flu_mps
+        if v is None:
+            return False
+        return self.vehicle_velocity(sample.t_s, (v[0], v[1]), self.kf._p[YAW],
+                                     self.params.vehicle_velocity_sigma_mps, v[2])
 
     def poll(self, now_s: float) -> Estimate | None:
         if not self.kf.initialized:
