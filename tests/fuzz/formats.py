@@ -39,8 +39,13 @@ from mocapnav.codecs import vrpn as V
 from mocapnav.codecs.ardrone import (
     AtEncoder,
     ControlState,
+    NavdataAltitude,
     NavdataDemo,
+    NavdataEulerAngles,
     NavdataPacket,
+    NavdataPhysMeasures,
+    NavdataTime,
+    NavdataVision,
     encode_navdata,
 )
 from mocapnav.core.tilt import TiltCommand
@@ -258,10 +263,17 @@ def _navdata_fields(data: bytes) -> tuple[list, list]:
         lengths.append(Field.of(off + 2, "<H"))
         if tag == 0 and size == 148:                      # demo: theta phi psi, (alt), vx vy vz
             floats += [Field.of(off + o, "<f") for o in (12, 16, 20, 28, 32, 36)]
+        # the full-navdata floats decoded: phys accs and gyros, Euler angles, altitude vz,
+        # vision capture angles and body velocity (offsets from the option's start)
+        floats += [Field.of(off + o, "<f") for o in _FULL_FLOATS.get((tag, size), ())]
         if size < 4 or tag == 0xFFFF:
             break
         off += size
     return lengths, floats
+
+
+_FULL_FLOATS = {(3, 46): (10, 14, 18, 22, 26, 30), (5, 12): (4, 8), (10, 56): (8,),
+                (13, 92): (32, 36, 40, 52, 56, 60)}
 
 
 def navdata_seeds() -> list[Seed]:
@@ -273,7 +285,13 @@ def navdata_seeds() -> list[Seed]:
                ("encode(demo)", encode_navdata(NavdataPacket(0x0F800D5, 47, 1, demo))),
                ("encode(demo + option 16)", encode_navdata(
                    NavdataPacket(0x0F800D5, 48, 1, demo), [(16, bytes(range(40)))])),
-               ("encode(bootstrap)", encode_navdata(NavdataPacket(1 << 11, 1, 0)))]
+               ("encode(bootstrap)", encode_navdata(NavdataPacket(1 << 11, 1, 0))),
+               ("encode(full: demo 1 3 5 10 13)", encode_navdata(NavdataPacket(
+                   0x0F800D1, 49, 1, demo, time=NavdataTime(12.5),
+                   phys=NavdataPhysMeasures((0.3, -0.2, -9.7), (0.01, -0.02, 0.3)),
+                   euler=NavdataEulerAngles(0.03, -0.02),
+                   altitude=NavdataAltitude(0.81, 0.05, 0.8, 0.812),
+                   vision=NavdataVision(2, 0.02, -0.01, 1.5, 0.812, (0.25, 0.125, 0.0)))))]
     out = []
     for name, data in packets:
         lengths, floats = _navdata_fields(data)

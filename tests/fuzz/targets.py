@@ -190,6 +190,8 @@ def _navdata_check(p: NavdataPacket) -> None:
     if p.demo is not None:
         _well(isinstance(p.demo.ctrl_state, ControlState), "control state")
         _all_finite(p.demo, "demo")   # the codec refuses non-finite demo values
+    for option in p.options:          # and non-finite values in the full-navdata options
+        _all_finite(option, type(option).__name__)
 
 
 def _at_run(data: bytes) -> Any:
