@@ -10,7 +10,7 @@ import abc
 from dataclasses import dataclass
 
 from mocapnav.aio.mailbox import Mailbox
-from mocapnav.core.types import BodyPose, DroneMode, LinkCommand, MocapFrame
+from mocapnav.core.types import BodyPose, DroneMode, LinkCommand, MocapFrame, VehicleSample
 
 
 @dataclass
@@ -76,6 +76,9 @@ class DroneLink(abc.ABC):
     def __init__(self) -> None:
         self.stats = LinkStats()
         self.status = VehicleStatus()
+        self.sample: VehicleSample | None = None
+        """What the vehicle's own sensors said last (None: nothing yet, or a link that does
+        not report it); for the estimator's per-vehicle-sample call."""
 
     @abc.abstractmethod
     async def run(self, commands: Mailbox[LinkCommand]) -> None: ...

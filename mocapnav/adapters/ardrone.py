@@ -29,7 +29,7 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, NetError, Network
 from mocapnav.aio.tasks import first_leaf
-from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
+from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT, vehicle_sample_of
 from mocapnav.codecs.ardrone.session import (  # noqa: F401 - re-exported: the link's contract
     COMMAND_RATE_HZ,
     CONFIG_IDS,
@@ -200,6 +200,9 @@ class ArdroneLink(DroneLink):
             if isinstance(ev, StatusChanged):
                 self.status = VehicleStatus(ev.mode, ev.battery_pct, ev.t_s, ev.connected,
                                             ev.v_b_mps, ev.t_v_b_s)
+                packet = self.stats.last_navdata
+                if ev.connected and packet is not None:
+                    self.sample = vehicle_sample_of(packet, ev.t_s)
             elif isinstance(ev, StateChanged):
                 if ev.new is LinkPhase.STREAMING:
                     self._streaming.set()

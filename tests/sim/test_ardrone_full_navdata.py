@@ -256,3 +256,8 @@ def test_a_hover_flown_on_full_navdata(tmp_path: Path) -> None:
     assert link.stats.received >= 0.9 * FULL_RATE_HZ * s["duration_s"]
     packet = link.stats.last_navdata
     assert packet is not None and packet.phys is not None and packet.vision is not None
+    sample = link.sample                          # the newest, as the estimator will get it
+    assert sample is not None and sample.t_s == link.status.t_s
+    assert sample.rates_b_flu_radps is not None and sample.specific_force_b_flu_mps2 is not None
+    assert sample.specific_force_b_flu_mps2[2] > 9.0    # landed at the end: +g up in FLU
+    assert sample.altitude_m == 0.25 and sample.t_vehicle_s is not None
