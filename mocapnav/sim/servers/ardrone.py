@@ -165,8 +165,8 @@ class ArdroneEndpoint:
     ``record`` keeps every accepted AT command with its arrival time on the clock in
     :attr:`received` (for tests: what reached the drone, and when). ``sensors`` and
     ``surfaces`` set the sensor model of full navdata (its noise draws come from a stream of
-    their own, spawned from the simulator's generator, so the flight is the same whatever the
-    navdata mode).
+    their own, spawned from the simulator's generator: reading the sensors takes no draw from
+    the flight's).
     """
 
     def __init__(self, peer: SimPeer, net: Network, host: str = LOOPBACK,
