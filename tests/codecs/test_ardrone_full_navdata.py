@@ -17,6 +17,8 @@ import struct
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mocapnav.codecs.ardrone import (
     DECODED_TAGS,
@@ -261,3 +263,31 @@ def test_the_session_counts_and_drops_a_garbled_full_packet() -> None:
     assert session.stats.malformed == 1 and session.stats.received == 0
     assert session.feed(REAL, 0.2) != []                 # the real one goes through
     assert session.stats.received == 1
+
+
+# -- any values the drone could send round-trip (float32 and mm resolution) ----------------------
+
+_F = st.floats(-50.0, 50.0, allow_nan=False)
+_V3 = st.tuples(_F, _F, _F)
+_M = st.floats(0.0, 10.0, allow_nan=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(t=st.floats(0.0, 2047.999, allow_nan=False), f=_V3, w=_V3, tilt=st.tuples(_F, _F),
+       alt=st.tuples(_M, _F, _M, _M), angles=_V3, v=_V3, state=st.integers(0, 2**32 - 1))
+def test_any_options_round_trip(t, f, w, tilt, alt, angles, v, state) -> None:  # noqa: ANN001
+    packet = NavdataPacket(
+        0, 7, 1, None, time=NavdataTime(t), phys=NavdataPhysMeasures(f, w),
+        euler=NavdataEulerAngles(*tilt), altitude=NavdataAltitude(*alt),
+        vision=NavdataVision(state, *angles, alt[0], v))
+    back = decode_navdata(encode_navdata(packet))
+    assert back.time.drone_time_s == pytest.approx(t, abs=1e-6)               # microseconds
+    assert back.phys.specific_force_b_frd_mps2 == pytest.approx(f, rel=1e-6, abs=1e-9)
+    assert back.phys.rates_b_frd_radps == pytest.approx(w, rel=1e-6, abs=1e-9)
+    assert (back.euler.theta_rad, back.euler.phi_rad) == pytest.approx(tilt, rel=1e-6, abs=1e-9)
+    assert back.altitude.altitude_raw_m == pytest.approx(alt[3], abs=5e-4)    # whole mm
+    assert back.altitude.altitude_vz_mps == pytest.approx(alt[1], rel=1e-6, abs=1e-9)
+    assert back.vision.vision_state == state
+    assert back.vision.v_b_frd_mps == pytest.approx(v, rel=1e-6, abs=1e-9)
+    assert (back.vision.theta_capture_rad, back.vision.phi_capture_rad,
+            back.vision.psi_capture_rad) == pytest.approx(angles, rel=1e-6, abs=1e-9)
