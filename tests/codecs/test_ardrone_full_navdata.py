@@ -291,3 +291,27 @@ def test_any_options_round_trip(t, f, w, tilt, alt, angles, v, state) -> None:  
     assert back.vision.v_b_frd_mps == pytest.approx(v, rel=1e-6, abs=1e-9)
     assert (back.vision.theta_capture_rad, back.vision.phi_capture_rad,
             back.vision.psi_capture_rad) == pytest.approx(angles, rel=1e-6, abs=1e-9)
+
+
+# -- the session asks for full navdata -------------------------------------------------------
+
+def test_the_session_asks_for_full_navdata_with_the_mask_after_the_ids() -> None:
+    ids = [("custom:session_id", "c6f52afb"), ("custom:profile_id", "43106e2c"),
+           ("custom:application_id", "eb987cec")]
+    demo = ArdroneSession()
+    assert demo.navdata_options is None and ("general:navdata_options", "9259") not in \
+        demo.settings
+    full = ArdroneSession(navdata_options=options_mask(DECODED_TAGS))
+    assert full.settings[:4] == [*ids, ("general:navdata_options", "9259")]
+    assert [k for k, _ in full.settings[4:]] == ["control:euler_angle_max",
+                                                 "control:control_vz_max", "control:control_yaw"]
+    # without the limits the mask still needs mocapnav's ids (a per-application key)
+    bare = ArdroneSession(navdata_options=9259, send_control_limits=False)
+    assert bare.settings == [*ids, ("general:navdata_options", "9259")]
+    assert ArdroneSession(send_control_limits=False).settings == []
+    # bootstrap navdata is answered with navdata_demo FALSE
+    full.start(0.0)
+    full.datagrams_to_send()
+    full.feed(encode_navdata(NavdataPacket(1 << 11, 1, 0)), 0.1)
+    assert [d for _, d in full.datagrams_to_send()] == [
+        b'AT*CONFIG=1,"general:navdata_demo","FALSE"\r']
