@@ -261,3 +261,18 @@ def test_a_hover_flown_on_full_navdata(tmp_path: Path) -> None:
     assert sample.rates_b_flu_radps is not None and sample.specific_force_b_flu_mps2 is not None
     assert sample.specific_force_b_flu_mps2[2] > 9.0    # landed at the end: +g up in FLU
     assert sample.altitude_m == 0.25 and sample.t_vehicle_s is not None
+
+
+def test_the_config_key_reaches_the_session_through_the_url() -> None:
+    from mocapnav.runtime.assembly import build_link
+    from mocapnav.runtime.protocols import parse
+
+    cfg = Config()
+    full = dataclasses.replace(cfg, link=dataclasses.replace(
+        cfg.link, ardrone=dataclasses.replace(cfg.link.ardrone, navdata="full")))
+    choice = parse("ardrone://127.0.0.1", "link").resolved()
+    link = build_link(choice, MemoryNetwork(), Clock(), full)
+    assert isinstance(link, ArdroneLink) and link.session.navdata_options == 9259
+    assert ("general:navdata_options", "9259") in link.settings
+    plain = build_link(choice, MemoryNetwork(), Clock(), cfg)
+    assert plain.session.navdata_options is None                # type: ignore[attr-defined]
