@@ -263,7 +263,8 @@ def test_a_hover_flown_on_full_navdata(tmp_path: Path) -> None:
     assert sample.altitude_m == 0.25 and sample.t_vehicle_s is not None
 
 
-def test_the_config_key_reaches_the_session_through_the_url() -> None:
+@pytest.mark.asyncio
+async def test_the_config_key_reaches_the_session_through_the_url() -> None:
     from mocapnav.runtime.assembly import build_link
     from mocapnav.runtime.protocols import parse
 
