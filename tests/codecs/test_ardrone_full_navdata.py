@@ -7,7 +7,7 @@ Three sources, none of them the codec's own encoder alone:
   them);
 - packets built here with ``struct`` from navdata_common.h's layouts, truncated or garbled;
 - pyardrone (an independent decoder, its ctypes structures transcribe navdata_common.h) on
-  packets captured from the simulator: tests/sim/test_ardrone_full_navdata.py.
+  packets captured from the simulator: tests/sim/test_sim_full_navdata.py.
 """
 
 from __future__ import annotations
