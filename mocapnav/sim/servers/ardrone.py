@@ -34,8 +34,9 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   :mod:`mocapnav.sim.model.ardrone_sensors`. The stream stops after ``CLIENT_TIMEOUT_S``
   without a datagram from the client's host on either port.
 
-Not modelled: the other full-navdata options (a real drone in full mode sends all 28: the
-2120-byte packet), the drone's stored per-session settings (switching back to an earlier session does not restore its values),
+Not modelled: the other full-navdata options (the capture of a real drone in full mode carries
+all 28: the 2120-byte packet), the drone's stored per-session settings (switching back to an
+earlier session does not restore its values),
 the firmware's range limits on the values, FTRIM/CALIB (accepted and counted as ignored).
 """
 
