@@ -172,7 +172,7 @@ sim:                         # the built-in simulator (docs/simulator.md)
     altitude_max_m: 3.0
     link_timeout_s: 2.0
     battery_drain_pct_per_s: 0.083333
-    substep_s: 0.001
+    substep_s: 0.01
   mocap:
     rate_hz: 120.0
     latency_s: 0.005

@@ -238,7 +238,7 @@ class VehicleParams(Checked):
     altitude_max_m: float = num(3.0, gt=0, le=ROOM_Z_M)
     link_timeout_s: float = num(2.0, gt=0, le=DAY_S)
     battery_drain_pct_per_s: float = num(0.083333, ge=0, le=100)   # about 20 minutes of flight
-    substep_s: float = num(0.001, ge=PERIOD_MIN_S, le=DAY_S)
+    substep_s: float = num(0.01, ge=PERIOD_MIN_S, le=DAY_S)   # AR.Drone: longest exact step
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,10 +11,16 @@ works in both modes.
 from __future__ import annotations
 
 import asyncio
-import heapq
-import itertools
 import selectors
+from collections.abc import Callable
 from typing import Any
+
+
+REAL_POLL_EVERY = 64
+"""While callbacks are ready (the loop asks with timeout 0), the real file descriptors (the
+signal wake-up pipe, sockets) are polled on every 64th ask and at every jump of the virtual
+clock: one ``epoll`` call per loop iteration was a tenth of a simulated flight's time, and a
+Ctrl-C still lands within a few hundred microseconds of wall time."""
 
 
 class _VirtualSelector(selectors.BaseSelector):
@@ -23,6 +29,7 @@ class _VirtualSelector(selectors.BaseSelector):
     def __init__(self, loop: VirtualTimeLoop) -> None:
         self._real = selectors.DefaultSelector()
         self._loop = loop
+        self._skipped = 0
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.register(fileobj, events, data)
@@ -34,6 +41,11 @@ class _VirtualSelector(selectors.BaseSelector):
         return self._real.modify(fileobj, events, data)
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        if timeout == 0:
+            self._skipped += 1
+            if self._skipped < REAL_POLL_EVERY:
+                return []
+        self._skipped = 0
         ready = self._real.select(0)
         if ready:
             return ready
@@ -59,31 +71,25 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self) -> None:
         self._virtual_time_s = 0.0
-        # our own record of the timers' deadlines (asyncio's heap is private): (when, seq, handle)
-        self._deadlines: list[tuple[float, int, asyncio.TimerHandle]] = []
-        self._seq = itertools.count()
         super().__init__(selector=_VirtualSelector(self))
 
     def time(self) -> float:
         return self._virtual_time_s
-
-    def call_at(self, when, callback, *args, context=None) -> asyncio.TimerHandle:  # type: ignore[override]
-        handle = super().call_at(when, callback, *args, context=context)
-        heapq.heappush(self._deadlines, (handle.when(), next(self._seq), handle))
-        return handle
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s
 
     def advance_to_next_timer(self, timeout_s: float) -> None:
         """Jump exactly to the earliest timer's deadline (not now + timeout: a sum of floats
-        depends on the path taken, and replay must reach the same instants bit for bit)."""
-        heap = self._deadlines
-        # a timer due by now has run already (the loop polls with timeout 0 while any is ready)
-        while heap and (heap[0][2].cancelled() or heap[0][0] <= self._virtual_time_s):
-            heapq.heappop(heap)
-        if heap:
-            self._virtual_time_s = heap[0][0]
+        depends on the path taken, and replay must reach the same instants bit for bit).
+
+        The deadline is read from the loop's own timer heap (``BaseEventLoop._scheduled``,
+        which asyncio has just cleared of cancelled timers at its head before asking the
+        selector to wait): a second heap of every timer, kept beside it, cost a push and a pop
+        per timer."""
+        heap = self._scheduled  # type: ignore[attr-defined]
+        if heap and heap[0].when() > self._virtual_time_s:
+            self._virtual_time_s = heap[0].when()
             return
         self._virtual_time_s += timeout_s
 
@@ -97,6 +103,12 @@ class Clock:
 
     def now_s(self) -> float:
         return self._loop.time() - self._t0
+
+    def call_at(self, t_s: float, callback: Callable[..., object], *args: object
+                ) -> asyncio.TimerHandle:
+        """Call ``callback(*args)`` from the loop at clock time ``t_s`` (a plain timer: no task
+        wakes up for it, which halves a periodic peer's loop iterations)."""
+        return self._loop.call_at(self._t0 + t_s, callback, *args)
 
     async def sleep_until(self, t_s: float) -> None:
         delay = t_s - self.now_s()

@@ -35,17 +35,22 @@ class Mailbox(Generic[T]):
         """Wait until ``version > seen_version``; False if ``timeout_s`` passed first."""
         if self.version > seen_version:
             return True
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[None] = loop.create_future()
         self._waiters.append(fut)
+        # one timer that resolves the future, not asyncio.timeout: that builds a context
+        # manager, a timer and a cancel/uncancel round per wait, three waits a mocap frame
+        timer = None if timeout_s is None else loop.call_later(timeout_s, _expire, fut)
         try:
-            if timeout_s is None:
-                await fut
-            else:
-                async with asyncio.timeout(timeout_s):
-                    await fut
-        except TimeoutError:
-            return False
+            await fut
         finally:
+            if timer is not None:
+                timer.cancel()
             if not fut.done():
                 fut.cancel()
-        return True
+        return self.version > seen_version
+
+
+def _expire(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_result(None)

@@ -20,6 +20,8 @@ class SimPeer:
         self.clock = clock
         self._t0_s = clock.now_s()
         self._subscribers: list[Callable[[SimFrame, float], None]] = []
+        self._done: asyncio.Future[None] | None = None
+        self._timer: asyncio.TimerHandle | None = None
 
     def sim_time_s(self) -> float:
         return self.clock.now_s() - self._t0_s
@@ -47,12 +49,41 @@ class SimPeer:
         self.sim.receive_ref(fly, emergency)
 
     async def run(self) -> None:
-        while True:
-            t_cap = self.sim.next_capture_s
-            await self.clock.sleep_until(self.to_clock_s(t_cap))
-            self.sim.advance_to(max(t_cap, self.sim.t_s))
+        """Capture each frame at its time and deliver it when its latency has elapsed, until
+        cancelled. Both are plain timers of the loop (a chain: each schedules the next), not a
+        task sleeping twice a frame; an error in the physics or in a subscriber ends ``run``
+        with that error."""
+        done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._done = done
+        self._timer = self.clock.call_at(self.to_clock_s(self.sim.next_capture_s),
+                                         self._capture)
+        try:
+            await done
+        finally:
+            if self._timer is not None:
+                self._timer.cancel()
+
+    def _capture(self) -> None:
+        try:
+            self.sim.advance_to(max(self.sim.next_capture_s, self.sim.t_s))
             frame = self.sim.capture()
-            await self.clock.sleep_until(self.to_clock_s(frame.t_deliver_s))
+        except Exception as exc:  # noqa: BLE001 - handed to the task awaiting run()
+            self._fail(exc)
+            return
+        self._timer = self.clock.call_at(self.to_clock_s(frame.t_deliver_s),
+                                         self._deliver, frame)
+
+    def _deliver(self, frame: SimFrame) -> None:
+        try:
+            t_capture = self.to_clock_s(frame.t_capture_s)
             for cb in self._subscribers:
-                cb(frame, self.to_clock_s(frame.t_capture_s))
-            await asyncio.sleep(0)
+                cb(frame, t_capture)
+        except Exception as exc:  # noqa: BLE001 - handed to the task awaiting run()
+            self._fail(exc)
+            return
+        self._timer = self.clock.call_at(self.to_clock_s(self.sim.next_capture_s),
+                                         self._capture)
+
+    def _fail(self, exc: Exception) -> None:
+        if self._done is not None and not self._done.done():
+            self._done.set_exception(exc)

@@ -3,11 +3,20 @@
 Pure and deterministic: no clock, no I/O; randomness only from the ``numpy.random.Generator``
 passed in. State is world frame (x forward/east, y left/north, z up), metres, radians, seconds.
 
-Per substep (semi-implicit Euler, >= 1 kHz)::
+Between two events (a command taking effect, the link timing out) the inputs are constant and
+the first-order parts are integrated exactly (``e = exp(-h / tau)``), in steps ``h`` of at most
+``substep_s``::
 
-    tilt' = (tilt_ref - tilt) / tau_tilt                      roll and pitch, tilt_ref = u tilt_max
-    a_xy_w = R(yaw) g (tan(pitch_fwd), tan(roll_left)) - drag (v_xy_w - wind_xy_w)
-    vz' = (u_gaz vz_max - vz) / tau_vz        r' = (u_yaw_ccw r_max - r) / tau_r      yaw' = r
+    tilt(h) = tilt_ref + (tilt - tilt_ref) e_tilt              roll and pitch, tilt_ref = u tilt_max
+    r(h) = r_ref + (r - r_ref) e_yaw       yaw(h) = yaw + r_ref h + (r - r_ref) tau_yaw (1 - e_yaw)
+    vz(h) = vz_ref + (vz - vz_ref) e_vz    z(h) = z + vz_ref h + (vz - vz_ref) tau_vz (1 - e_vz)
+    v_xy' = a_f - drag (v_xy - wind_xy),   a_f = R(yaw) g (tan(pitch_fwd), tan(roll_left))
+
+with the tilt forcing ``a_f`` taken at the step's midpoint (tilt and yaw exact there) and the
+drag solved exactly around it. The drone's own closed loops (the onboard hover, the take-off
+climb, the altitude limit) read the state at the start of each step, so ``substep_s`` (10 ms
+by default, against tilt and yaw time constants of 100 ms) bounds their delay; the fixed 1 kHz
+semi-implicit Euler grid this replaces cost ten times as much for the same flights.
 
 The drone's configurable limits (``tilt_max_rad``, ``vz_max_mps``, ``yaw_rate_max_radps``,
 ``altitude_max_m``: control:euler_angle_max, control_vz_max, control_yaw, altitude_max) start
@@ -60,7 +69,7 @@ class ArdroneVehicle(VehicleModel):
                   yaw_rate_max_radps: float | None = None,
                   altitude_max_m: float | None = None) -> None:
         """Set the limits a configuration changed (None: unchanged); PCMD fractions scale with
-        them from the next substep on."""
+        them from the next step on."""
         if tilt_max_rad is not None:
             self.tilt_max_rad = tilt_max_rad
         if vz_max_mps is not None:
@@ -95,13 +104,27 @@ class ArdroneVehicle(VehicleModel):
     def draining(self) -> bool:
         return self.mode is not DroneMode.LANDED and self.mode is not DroneMode.EMERGENCY
 
-    def _integrate(self, t_s: float, n: int, dt_s: float) -> None:
+    def _integrate_span(self, t_s: float, span_s: float) -> None:
+        """Exact steps to ``t_s``: split where a command takes effect or the link times out,
+        and at most ``substep_s`` long."""
         self._draw_hover_noise(t_s)
-        for _ in range(n):
-            self.t_s += dt_s
-            while self._pending and self._pending[0][0] <= self.t_s:
-                self._apply(self._pending.popleft()[1])
-            self._substep(dt_s)
+        pending = self._pending
+        max_h = self.p.substep_s
+        while True:
+            while pending and pending[0][0] <= self.t_s:
+                self._apply(pending.popleft()[1])
+            t_end = t_s
+            if pending and pending[0][0] < t_end:
+                t_end = pending[0][0]
+            t_lost = self._last_rx_s + self.p.link_timeout_s
+            if self.t_s < t_lost < t_end:
+                t_end = t_lost
+            if t_end - self.t_s > max_h:
+                t_end = self.t_s + max_h
+            self._step(t_end - self.t_s, t_end)
+            self.t_s = t_end
+            if t_end >= t_s:
+                return
 
     def _apply(self, item: object) -> None:
         if isinstance(item, TiltCommand):
@@ -130,7 +153,8 @@ class ArdroneVehicle(VehicleModel):
         n = self.rng.uniform(-p.hover_noise_mps, p.hover_noise_mps, 2)
         self._hover_noise = (float(n[0]), float(n[1]))
 
-    def _substep(self, dt: float) -> None:
+    def _step(self, h: float, t_end_s: float) -> None:
+        """One exact step of ``h`` seconds with the inputs held (see the module docstring)."""
         p = self.p
         mode = self.mode
         if mode is DroneMode.LANDED:
@@ -139,9 +163,9 @@ class ArdroneVehicle(VehicleModel):
             self.z_w_m = 0.0
             return
         if mode is DroneMode.EMERGENCY:
-            self._emergency_substep(dt)
+            self._emergency_step(h)
             return
-        link_lost = self.t_s - self._last_rx_s > p.link_timeout_s
+        link_lost = t_end_s - self._last_rx_s > p.link_timeout_s
         cmd = self._cmd
         if mode is DroneMode.TAKING_OFF:
             # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
@@ -171,38 +195,72 @@ class ArdroneVehicle(VehicleModel):
             left_ref = -cmd.roll_cmd_norm * self.tilt_max_rad
         if self.z_w_m >= self.altitude_max_m and vz_ref > 0.0:
             vz_ref = 0.0
-        self.pitch_fwd_rad += (fwd_ref - self.pitch_fwd_rad) * dt / p.tau_tilt_s
-        self.roll_left_rad += (left_ref - self.roll_left_rad) * dt / p.tau_tilt_s
-        c, s = math.cos(self.yaw_w_rad), math.sin(self.yaw_w_rad)
-        afx = G_MPS2 * math.tan(self.pitch_fwd_rad)
-        afy = G_MPS2 * math.tan(self.roll_left_rad)
-        ax = c * afx - s * afy - p.drag_per_s * (self.vx_w_mps - self.wind_xy_w[0])
-        ay = s * afx + c * afy - p.drag_per_s * (self.vy_w_mps - self.wind_xy_w[1])
-        self.vx_w_mps += ax * dt
-        self.vy_w_mps += ay * dt
-        self.vz_w_mps += (vz_ref - self.vz_w_mps) * dt / p.tau_vz_s
-        self.yaw_rate_radps += (r_ref - self.yaw_rate_radps) * dt / p.tau_yaw_s
-        self.x_w_m += self.vx_w_mps * dt
-        self.y_w_m += self.vy_w_mps * dt
-        self.z_w_m += self.vz_w_mps * dt
-        self.yaw_w_rad = wrap_to_pi(self.yaw_w_rad + self.yaw_rate_radps * dt)
+        exp = math.exp
+        # tilt: first order, exact; its midpoint value drives the horizontal acceleration
+        tau = p.tau_tilt_s
+        e_half = exp(-0.5 * h / tau)
+        dfwd, dleft = self.pitch_fwd_rad - fwd_ref, self.roll_left_rad - left_ref
+        fwd_mid, left_mid = fwd_ref + dfwd * e_half, left_ref + dleft * e_half
+        e_tilt = e_half * e_half
+        self.pitch_fwd_rad = fwd_ref + dfwd * e_tilt
+        self.roll_left_rad = left_ref + dleft * e_tilt
+        # yaw rate: first order, exact; yaw its integral
+        tau_r = p.tau_yaw_s
+        dr = self.yaw_rate_radps - r_ref
+        e_r_half = exp(-0.5 * h / tau_r)
+        e_r = e_r_half * e_r_half
+        yaw0 = self.yaw_w_rad
+        yaw_mid = yaw0 + 0.5 * r_ref * h + dr * tau_r * (1.0 - e_r_half)
+        self.yaw_rate_radps = r_ref + dr * e_r
+        self.yaw_w_rad = wrap_to_pi(yaw0 + r_ref * h + dr * tau_r * (1.0 - e_r))
+        # horizontal: v' = a_f - drag (v - wind), a_f held at its midpoint value
+        c, s = math.cos(yaw_mid), math.sin(yaw_mid)
+        afx = G_MPS2 * math.tan(fwd_mid)
+        afy = G_MPS2 * math.tan(left_mid)
+        ax = c * afx - s * afy
+        ay = s * afx + c * afy
+        d = p.drag_per_s
+        if d > 0.0:
+            e_d = exp(-d * h)
+            g1 = (1.0 - e_d) / d                       # integral of e^(-d t) over the step
+            vx_eq = self.wind_xy_w[0] + ax / d
+            vy_eq = self.wind_xy_w[1] + ay / d
+            self.x_w_m += vx_eq * h + (self.vx_w_mps - vx_eq) * g1
+            self.y_w_m += vy_eq * h + (self.vy_w_mps - vy_eq) * g1
+            self.vx_w_mps = vx_eq + (self.vx_w_mps - vx_eq) * e_d
+            self.vy_w_mps = vy_eq + (self.vy_w_mps - vy_eq) * e_d
+        else:
+            self.x_w_m += (self.vx_w_mps + 0.5 * ax * h) * h
+            self.y_w_m += (self.vy_w_mps + 0.5 * ay * h) * h
+            self.vx_w_mps += ax * h
+            self.vy_w_mps += ay * h
+        # vertical: first order, exact
+        tau_z = p.tau_vz_s
+        e_z = exp(-h / tau_z)
+        dvz = self.vz_w_mps - vz_ref
+        self.z_w_m += vz_ref * h + dvz * tau_z * (1.0 - e_z)
+        self.vz_w_mps = vz_ref + dvz * e_z
         if self.z_w_m <= 0.0:
             self.z_w_m = 0.0
             if self.mode is DroneMode.LANDING:
                 self.mode = DroneMode.LANDED
             self.vz_w_mps = max(0.0, self.vz_w_mps)
 
-    def _emergency_substep(self, dt: float) -> None:
+    def _emergency_step(self, h: float) -> None:
+        """Motors off: a fall under gravity with drag on the horizontal speed, exact."""
         if self.z_w_m <= 0.0:
             self.z_w_m = 0.0
             self.vx_w_mps = self.vy_w_mps = self.vz_w_mps = self.yaw_rate_radps = 0.0
             return
-        self.vz_w_mps -= G_MPS2 * dt
-        self.vx_w_mps -= self.p.drag_per_s * self.vx_w_mps * dt
-        self.vy_w_mps -= self.p.drag_per_s * self.vy_w_mps * dt
-        self.x_w_m += self.vx_w_mps * dt
-        self.y_w_m += self.vy_w_mps * dt
-        self.z_w_m = max(0.0, self.z_w_m + self.vz_w_mps * dt)
+        d = self.p.drag_per_s
+        e_d = math.exp(-d * h)
+        g1 = (1.0 - e_d) / d if d > 0.0 else h
+        self.x_w_m += self.vx_w_mps * g1
+        self.y_w_m += self.vy_w_mps * g1
+        self.vx_w_mps *= e_d
+        self.vy_w_mps *= e_d
+        self.z_w_m = max(0.0, self.z_w_m + (self.vz_w_mps - 0.5 * G_MPS2 * h) * h)
+        self.vz_w_mps -= G_MPS2 * h
 
 
 def _clamp(v: float, lim: float) -> float:

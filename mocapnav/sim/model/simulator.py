@@ -129,7 +129,7 @@ class Simulator:
             return
         w = self.wind.step(dt)
         mean = self.scenario.wind.mean_w_mps
-        self.vehicle.wind_xy_w = (mean[0] + float(w[0]), mean[1] + float(w[1]))
+        self.vehicle.wind_xy_w = (mean[0] + w[0], mean[1] + w[1])
         self.vehicle.step_to(t_s)
         self.t_s = t_s
         v = self.vehicle
@@ -142,7 +142,7 @@ class Simulator:
         m = self.mocap
         rng = self.rng
         v = self.vehicle
-        bias = self.bias.step(self.period_s).tolist()
+        bias = self.bias.step(self.period_s)
         noise = rng.standard_normal(4).tolist()   # Python floats: the core runs faster on them
         occluded_mode = None
         for occ in self.scenario.occlusions:

@@ -2,7 +2,8 @@
 
 State is world frame ENU (x east/forward, y north/left, z up; the ground is z = 0), metres,
 radians, seconds. A model fills in how one substep integrates (:meth:`VehicleModel._integrate`)
-and what its mode is; the substep grid and the battery drain are the same for all.
+and what its mode is (or replaces the substep grid with :meth:`VehicleModel._integrate_span`);
+the battery drain is the same for all.
 """
 
 from __future__ import annotations
@@ -41,22 +42,29 @@ class VehicleModel(abc.ABC):
         return world_to_body_xy(self.vx_w_mps, self.vy_w_mps, self.yaw_w_rad)
 
     def step_to(self, t_s: float) -> None:
-        """Integrate from the current time to ``t_s`` (seconds) in equal substeps of at most
-        ``substep_s``; the battery drains while :attr:`draining`."""
+        """Integrate from the current time to ``t_s`` (seconds); the battery drains while
+        :attr:`draining`."""
         span = t_s - self.t_s
         if span <= 0.0:
             return
-        n = max(1, math.ceil(span / self.p.substep_s - 1e-9))  # type: ignore[attr-defined]
-        self._integrate(t_s, n, span / n)
+        self._integrate_span(t_s, span)
         if self.draining:
             self.battery_pct = max(0.0, self.battery_pct
                                    - self.p.battery_drain_pct_per_s * span)  # type: ignore
+
+    def _integrate_span(self, t_s: float, span_s: float) -> None:
+        """Advance the state by ``span_s`` to ``t_s``. By default in equal substeps of at most
+        ``substep_s`` (:meth:`_integrate`); a model with an exact discretisation overrides
+        this."""
+        n = max(1, math.ceil(span_s / self.p.substep_s - 1e-9))  # type: ignore[attr-defined]
+        self._integrate(t_s, n, span_s / n)
 
     @property
     @abc.abstractmethod
     def draining(self) -> bool:
         """Whether the motors draw current."""
 
-    @abc.abstractmethod
     def _integrate(self, t_s: float, n: int, dt_s: float) -> None:
-        """``n`` substeps of ``dt_s`` from ``self.t_s`` to ``t_s``."""
+        """``n`` substeps of ``dt_s`` from ``self.t_s`` to ``t_s`` (models that keep the
+        default :meth:`_integrate_span`)."""
+        raise NotImplementedError

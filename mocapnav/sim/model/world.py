@@ -17,18 +17,24 @@ from mocapnav.core.types import Obstacle
 
 class OrnsteinUhlenbeck:
     """Exact discretisation of an OU process per axis: x' = -x / tau + noise, stationary
-    standard deviation ``sigma``."""
+    standard deviation ``sigma``. The state is a list of Python floats (numpy's per-call cost
+    on a 2- or 3-vector was most of a step; the arithmetic is the same, bit for bit)."""
 
     def __init__(self, sigma: float, tau_s: float, n: int, rng: np.random.Generator) -> None:
         self.sigma, self.tau_s, self.rng = sigma, tau_s, rng
-        self.x = np.zeros(n) if sigma <= 0.0 else rng.normal(0.0, sigma, n)
+        self.x: list[float] = [0.0] * n if sigma <= 0.0 else rng.normal(0.0, sigma, n).tolist()
+        self._dt_s = math.nan
+        self._a = self._k = 0.0
 
-    def step(self, dt_s: float) -> np.ndarray:
+    def step(self, dt_s: float) -> list[float]:
         if self.sigma <= 0.0 or dt_s <= 0.0:
             return self.x
-        a = math.exp(-dt_s / self.tau_s)
-        self.x = a * self.x + self.sigma * math.sqrt(1.0 - a * a) * self.rng.standard_normal(
-            self.x.shape[0])
+        if dt_s != self._dt_s:
+            a = math.exp(-dt_s / self.tau_s)
+            self._dt_s, self._a, self._k = dt_s, a, self.sigma * math.sqrt(1.0 - a * a)
+        a, k = self._a, self._k
+        noise = self.rng.standard_normal(len(self.x)).tolist()
+        self.x = [a * x + k * e for x, e in zip(self.x, noise)]
         return self.x
 
 
