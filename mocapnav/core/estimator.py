@@ -22,11 +22,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from mocapnav.core.checked import Checked, num
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.types import Estimate
+
+if TYPE_CHECKING:
+    import numpy as np   # the matrix forms only; imported where used (not for the config)
 
 N_AXES = 4
 YAW = 3
@@ -124,23 +127,49 @@ class ConstantVelocityKF:
 
         With a ``gate``, the innovations of this very step decide: a refused measurement leaves
         the filter exactly as it was and the call returns False. The gate costs no second
-        prediction; the state is copied before and put back only on a refusal (rare).
+        prediction and no copy: a measurement step writes into new lists, kept only when the
+        gate accepts (:meth:`fuse`).
 
         One loop over the four independent 2x2 blocks (positions, P[i, i], P[i, i+4],
         P[i+4, i+4]), with no call inside: the filter's hot path.
         """
-        t_prev_s = self.t_s
-        dt = t_s - t_prev_s
+        if z is not None:
+            return self.fuse(t_s, z, gate)
+        dt = t_s - self.t_s
         if dt < 0.0:
             dt = 0.0
         else:
             self.t_s = t_s
-        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
-        if gate is not None:
-            saved = (p[:], v[:], pp[:], pv[:], vv[:])
+        p, v, pp, pv, vv, a2 = self._p, self._v, self._pp, self._pv, self._vv, self._a2
         dt2 = dt * dt
         q_pp_f = 0.25 * dt2 * dt2
         q_pv_f = 0.5 * dt2 * dt
+        for i in range(N_AXES):
+            a, pvi, vvi = a2[i], pv[i], vv[i]
+            # predict: x = F x ; P = F P F' + Q
+            p[i] += v[i] * dt
+            pp[i] = pp[i] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+            pv[i] = pvi + (dt * vvi + a * q_pv_f)
+            vv[i] = vvi + a * dt2
+        p[YAW] = wrap_to_pi(p[YAW])
+        return True
+
+    def fuse(self, t_s: float, z: Sequence[float], gate: Gate | None = None) -> bool:
+        """:meth:`step` with a measurement: predict to ``t_s`` and fuse ``z`` into new state
+        lists, kept unless ``gate`` refuses (then the filter is untouched and the result
+        False)."""
+        dt = t_s - self.t_s
+        if dt < 0.0:
+            dt = 0.0
+        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
+        dt2 = dt * dt
+        q_pp_f = 0.25 * dt2 * dt2
+        q_pv_f = 0.5 * dt2 * dt
+        n_p = [0.0, 0.0, 0.0, 0.0]
+        n_v = [0.0, 0.0, 0.0, 0.0]
+        n_pp = [0.0, 0.0, 0.0, 0.0]
+        n_pv = [0.0, 0.0, 0.0, 0.0]
+        n_vv = [0.0, 0.0, 0.0, 0.0]
         d2 = e2 = y = 0.0   # position innovation: y' S^-1 y and |y|^2 (m^2); yaw innovation
         for i in range(N_AXES):
             a, vi, pvi, vvi = a2[i], v[i], pv[i], vv[i]
@@ -149,33 +178,30 @@ class ConstantVelocityKF:
             ppi = pp[i] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
             pvi += dt * vvi + a * q_pv_f
             vvi += a * dt2
-            if z is None:
-                p[i], pp[i], pv[i], vv[i] = pi_, ppi, pvi, vvi
-                continue
             # update: y = z - H x ; S = H P H' + R ; K = P H' / S
             y = z[i] - pi_
             s = ppi + r[i]
+            k0 = ppi / s
+            k1 = pvi / s
             if i == YAW:
                 y = wrap_to_pi(y)
-            elif gate is not None:
+                n_p[i] = wrap_to_pi(pi_ + k0 * y)
+            else:
                 y2 = y * y
                 d2 += y2 / s
                 e2 += y2
-            k0 = ppi / s
-            k1 = pvi / s
-            pi_ += k0 * y
-            p[i] = wrap_to_pi(pi_) if i == YAW else pi_
-            v[i] = vi + k1 * y
+                n_p[i] = pi_ + k0 * y
+            n_v[i] = vi + k1 * y
             # P = (I - K H) P
-            pp[i] = ppi - k0 * ppi
-            pv[i] = pvi - k0 * pvi
-            vv[i] = vvi - k1 * pvi
-        if z is None:
-            p[YAW] = wrap_to_pi(p[YAW])
-        elif gate is not None and gate.refuses(d2, e2, y):
-            self._p, self._v, self._pp, self._pv, self._vv = saved
-            self.t_s = t_prev_s
+            n_pp[i] = ppi - k0 * ppi
+            n_pv[i] = pvi - k0 * pvi
+            n_vv[i] = vvi - k1 * pvi
+        if gate is not None and ((d2 > gate.chi2 and e2 > gate.min_m * gate.min_m)
+                                 or abs(y) > gate.flip_max_rad):   # Gate.refuses, inlined
             return False
+        self._p, self._v, self._pp, self._pv, self._vv = n_p, n_v, n_pp, n_pv, n_vv
+        if dt > 0.0:
+            self.t_s = t_s
         return True
 
     def velocity_step(self, t_s: float, v: Sequence[float | None], sigma: float) -> None:
@@ -215,11 +241,15 @@ class ConstantVelocityKF:
     @property
     def x(self) -> np.ndarray:
         """State vector (8,)."""
+        import numpy as np
+
         return np.array(self._p + self._v)
 
     @property
     def P(self) -> np.ndarray:
         """Full 8x8 covariance (symmetric)."""
+        import numpy as np
+
         P = np.zeros((8, 8))
         for i in range(N_AXES):
             P[i, i] = self._pp[i]
@@ -231,8 +261,11 @@ class ConstantVelocityKF:
                  t_pose_s: float | None = None) -> Estimate:
         """The state as an :class:`Estimate`, predicted to ``t_s`` when given (the per-frame
         call passes none: the state is read as it is, no zero-length prediction)."""
-        if t_s is None:
+        if t_s is None:   # the per-frame call: positional arguments, read in place
             p, v, vp, vv = self._p, self._v, self._pp, self._vv
+            return Estimate(self.t_s, (p[0], p[1], p[2]), p[3], (v[0], v[1], v[2]), v[3],
+                            (vp[0], vp[1], vp[2]), vp[3], (vv[0], vv[1], vv[2]), vv[3],
+                            coasting, self.t_s if t_pose_s is None else t_pose_s)
         else:
             p, v, vp, vv = self.predicted(t_s)
         return Estimate(
@@ -254,6 +287,8 @@ def transition_matrices(
     dt: float, accel_noise: Sequence[float]
 ) -> tuple[np.ndarray, np.ndarray]:
     """F (8x8) and Q (8x8) of the constant-velocity model for one step of ``dt`` seconds."""
+    import numpy as np
+
     F = np.eye(8)
     F[:4, 4:] = dt * np.eye(4)
     Q = np.zeros((8, 8))
@@ -270,6 +305,8 @@ def kf_step_matrix(
     meas_sigma: Sequence[float],
 ) -> tuple[np.ndarray, np.ndarray]:
     """One predict + update in matrix form (the reference for :class:`ConstantVelocityKF`)."""
+    import numpy as np
+
     F, Q = transition_matrices(dt, accel_noise)
     H = np.hstack([np.eye(4), np.zeros((4, 4))])
     R = np.diag(np.square(meas_sigma))
@@ -313,6 +350,7 @@ class CoastingEstimator:
         self.rejected = 0             # poses refused by the gate
         self.resets = 0               # re-initialisations after a run of refusals
         self._rejected_in_a_row = 0
+        self._reset_after = params.reset_after_rejections
 
     @property
     def initialized(self) -> bool:
@@ -321,20 +359,22 @@ class CoastingEstimator:
     def measurement(self, t_s: float, z: Sequence[float]) -> Estimate | None:
         """Fuse the pose ``z = (x, y, z, yaw)`` captured at ``t_s``; None when the outlier gate
         refused it (see :class:`EstimatorParams`)."""
-        if not self.kf.initialized or self._rejected_in_a_row >= self.params.reset_after_rejections:
-            if self.kf.initialized:
-                self.resets += 1
-            self.kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma_per_axis])
+        kf = self.kf
+        if kf.initialized and self._rejected_in_a_row < self._reset_after:
+            if not kf.fuse(t_s, z, self._gate):
+                self.rejected += 1
+                self._rejected_in_a_row += 1
+                return None
             self._rejected_in_a_row = 0
-        elif not self.kf.step(t_s, z, self._gate):
-            self.rejected += 1
-            self._rejected_in_a_row += 1
-            return None
         else:
+            if kf.initialized:
+                self.resets += 1
+            kf.reset(t_s, z, [s * s for s in self.params.initial_vel_sigma_per_axis])
             self._rejected_in_a_row = 0
         self._last_publish_s = t_s
-        self._last_pose_s = max(self._last_pose_s, t_s)
-        return self.kf.estimate()
+        if t_s > self._last_pose_s:
+            self._last_pose_s = t_s
+        return kf.estimate()
 
     def seconds_since_measurement(self, now_s: float) -> float:
         return now_s - self._last_pose_s if self.kf.initialized else math.inf
