@@ -11,23 +11,24 @@ second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for
 from __future__ import annotations
 
 import argparse
-import asyncio
-import datetime
-import json
 import logging
 import os
 import re
 import stat
 import sys
-import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
-from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
-from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
+
+# Each command imports what it needs when it runs (the config, the mission, asyncio, the
+# runtime): --help and check start without numpy, asyncio, the codecs or the simulator.
+if TYPE_CHECKING:
+    from mocapnav.config import Config
+    from mocapnav.mission import Mission
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -140,22 +141,28 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
+    from mocapnav.config import load_config
+    from mocapnav.mission import load_mission
+
     cfg = load_config(args.config)
     return cfg, load_mission(args.mission, cfg)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
-    from mocapnav.runtime.flight import mission_timeout_s
-
+    # runtime.flight.mission_timeout_s, without importing the flight (asyncio, the log writer)
+    timeout_s = (mission.timeout_s if mission.timeout_s is not None
+                 else mission.default_timeout_s(cfg))
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
           f"{len(mission.obstacles)} obstacles, on_finish {mission.on_finish.value}, "
-          f"timeout {mission_timeout_s(cfg, mission):.0f} s")
+          f"timeout {timeout_s:.0f} s")
     return 0
 
 
 def _default_log_path(mission: Mission) -> Path:
     """``logs/NAME-TIME.mcap``, the mission's name reduced to a file name inside ``logs/``."""
+    import datetime
+
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", mission.name).strip("._")[:64] or "flight"
     return Path("logs") / f"{name}-{stamp}.mcap"
@@ -219,6 +226,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             dash.stop()
     summary = result.summary()
     if args.summary_json:
+        import json
+
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print_summary(summary)
     if log_path is not None:
@@ -229,6 +238,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+    from mocapnav.mission import Mission, load_mission
+
     cfg = load_config(args.config)
     if args.flavour is not None:
         if args.link != "mavlink":
@@ -258,6 +272,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_listen(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.runtime.standalone import listen
 
@@ -321,6 +339,10 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 
 def _cmd_joystick(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.core.pilot import help_lines
     from mocapnav.operator.show import show
@@ -364,6 +386,7 @@ def _run(args: argparse.Namespace) -> int:
         return _cmd_replay(args)
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
+        from mocapnav.config import load_config
 
         return run_all(args.missions, args.out, load_config(args.config), args.seed,
                        args.only, flight_logs=not args.no_log)
@@ -379,6 +402,8 @@ def _error(exc: BaseException, debug: bool) -> int:
         print("mocapnav: interrupted", file=sys.stderr)
         return 130
     if debug:
+        import traceback
+
         traceback.print_exception(exc)
     if isinstance(leaf, ConfigError):
         print(f"mocapnav: error: {leaf}", file=sys.stderr)

@@ -32,18 +32,26 @@ import dataclasses
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from mocapnav.aio.clock import Clock
-from mocapnav.aio.net import Addr, NetError, Network, bind_address, is_ipv6, resolve_host
-from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
-from mocapnav.codecs.mavlink import PX4_SITL_OFFBOARD_PORT
-from mocapnav.codecs.natnet import COMMAND_PORT as NATNET_COMMAND_PORT
-from mocapnav.codecs.vrpn import DEFAULT_PORT as VRPN_PORT
-from mocapnav.config import Config
 from mocapnav.errors import ConfigError
-from mocapnav.interfaces import DroneLink, MocapSource
-from mocapnav.sim.peer import SimPeer
+
+if TYPE_CHECKING:
+    # the table is read by every command, --help included: the network, the codecs, the
+    # simulator and the config are imported where a row's function runs, not here
+    from mocapnav.aio.clock import Clock
+    from mocapnav.aio.net import Addr, Network
+    from mocapnav.config import Config
+    from mocapnav.interfaces import DroneLink, MocapSource
+    from mocapnav.sim.peer import SimPeer
+
+# The standard ports, as the codecs name them (tests/cli/test_startup.py holds them equal):
+# written out so that reading the table does not import every codec package.
+NATNET_COMMAND_PORT = 1510      # mocapnav.codecs.natnet.COMMAND_PORT
+VRPN_PORT = 3883                # mocapnav.codecs.vrpn.DEFAULT_PORT
+AT_PORT = 5556                  # mocapnav.codecs.ardrone.AT_PORT
+NAVDATA_PORT = 5554             # mocapnav.codecs.ardrone.NAVDATA_PORT
+PX4_SITL_OFFBOARD_PORT = 14580  # mocapnav.codecs.mavlink.PX4_SITL_OFFBOARD_PORT
 
 Role = Literal["mocap", "link"]
 
@@ -91,6 +99,8 @@ class Choice:
         that does not resolve, or a family the protocol cannot use, is a ConfigError."""
         if self.host is None:
             return self
+        from mocapnav.aio.net import NetError, is_ipv6, resolve_host
+
         arg = f"--{self.row.role}"
         try:
             addr = resolve_host(self.host)
@@ -125,8 +135,9 @@ class Recorded:
     tx: Sequence[Addr]
 
 
-BuildFn = Callable[[Choice, Peer | None, Network, Clock, Config, Sequence[str] | None], Any]
-ServeFn = Callable[[SimPeer, Network, str, Mapping[str, int], Config], Awaitable[Served]]
+if TYPE_CHECKING:
+    BuildFn = Callable[[Choice, Peer | None, Network, Clock, Config, Sequence[str] | None], Any]
+    ServeFn = Callable[[SimPeer, Network, str, Mapping[str, int], Config], Awaitable[Served]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,6 +304,7 @@ def configured(choice: Choice, cfg: Config) -> Config:
 def _build_natnet(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
                   bodies: Sequence[str] | None) -> MocapSource:
     from mocapnav.adapters.natnet import NatNetSource
+    from mocapnav.aio.net import bind_address
 
     assert peer is not None
     m = cfg.mocap
@@ -335,6 +347,7 @@ def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock
 def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
                    bodies: Sequence[str] | None) -> DroneLink:
     from mocapnav.adapters.mavlink import MavlinkLink
+    from mocapnav.aio.net import bind_address
 
     m = cfg.link.mavlink
     e = cfg.estimator

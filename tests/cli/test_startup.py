@@ -1,0 +1,55 @@
+"""Start-up stays light: the CLI module, --help and check import no numpy, no asyncio, no
+codec and no simulator (each command imports what it needs when it runs), and the protocol
+registry's standard ports, written out so that reading it imports no codec, are the codecs'."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+HEAVY = ("numpy", "asyncio", "mocapnav.codecs", "mocapnav.sim", "mocapnav.adapters",
+         "mocapnav.runtime.flight", "pymavlink", "mcap")
+
+
+def _loaded_after(code: str) -> list[str]:
+    probe = (f"import sys, json\n{code}\n"
+             f"print(json.dumps(sorted({{m.split('.')[0] if not m.startswith('mocapnav') else "
+             f"'.'.join(m.split('.')[:2]) for m in sys.modules}})))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=60)
+    loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
+    return sorted(h for h in HEAVY if h in loaded or any(m.startswith(h + ".") for m in loaded))
+
+
+def test_cli_module_and_help_import_nothing_heavy() -> None:
+    assert _loaded_after("import mocapnav.cli") == []
+    code = ("import contextlib, io\nfrom mocapnav.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    assert main(['--help']) == 0")
+    assert _loaded_after(code) == []
+
+
+def test_check_imports_nothing_heavy() -> None:
+    code = ("import contextlib, io\nfrom mocapnav.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['check', 'missions/hover.yaml']) == 0")
+    assert _loaded_after(code) == []
+
+
+def test_fly_still_imports_what_it_needs() -> None:
+    """The probe can fail: a command that runs a flight does load the codecs and asyncio."""
+    code = "from mocapnav.runtime.assembly import fly"
+    assert {"asyncio", "mocapnav.codecs", "mocapnav.sim"} <= set(_loaded_after(code))
+
+
+def test_registry_ports_are_the_codecs() -> None:
+    from mocapnav.codecs.ardrone import AT_PORT, NAVDATA_PORT
+    from mocapnav.codecs.mavlink import PX4_SITL_OFFBOARD_PORT
+    from mocapnav.codecs.natnet import COMMAND_PORT
+    from mocapnav.codecs.vrpn import DEFAULT_PORT
+    from mocapnav.runtime import protocols as P
+
+    assert P.PROTOCOLS["natnet"].ports == {"command": COMMAND_PORT}
+    assert P.PROTOCOLS["vrpn"].ports == {"tcp": DEFAULT_PORT}
+    assert P.PROTOCOLS["ardrone"].ports == {"at": AT_PORT, "navdata": NAVDATA_PORT}
+    assert P.PROTOCOLS["mavlink"].ports == {"udp": PX4_SITL_OFFBOARD_PORT}
