@@ -9,8 +9,15 @@ AR.Drone link talking to them. The drone takes off and hovers at 1 m; once it is
 
 What is timed, with ``time.perf_counter_ns``:
 
-* **daemon** (the issue's number): for every FRAMEOFDATA datagram the NatNet source takes,
-  the time until the next AT datagram carrying a PCMD leaves the AR.Drone link. The daemon's
+* **processing** (the target's number): for every FRAMEOFDATA datagram the NatNet source
+  takes, the time until the command it causes is ready (put into the commands mailbox the
+  AR.Drone link reads): decode, three task hops, the estimator and the supervisor.
+* **command age at send**: for every PCMD datagram the link sends, how old the command it
+  carries is (send - that command's put). AR.Drone commands go out on a fixed 30 Hz cycle
+  (``link.ardrone.command_rate_hz``), so this is up to one period, 33 ms.
+* **frame -> next PCMD**: for every frame taken, the time until the next AT datagram carrying
+  a PCMD leaves the AR.Drone link; the two above together, so mostly the wait for the cycle
+  (median about half a period). Before the 30 Hz cycle this was the headline. The daemon's
   network is wrapped in ``TapNetwork`` (``aio/net.py``), whose tap sees a datagram at the
   moment the adapter takes it (rx) and at the moment the adapter sends it (tx, just before
   ``sendto``). In between: decode, the mocap -> estimate -> control -> output mailboxes (four
@@ -42,6 +49,7 @@ Percentiles are nearest-rank. The target is printed as met / not met, never asse
 Run from the repository root::
 
     python bench/loop_latency.py [--seconds N] [--sim-process] [--gc-freeze] [--json PATH]
+    python bench/loop_latency.py --smoke     # a fraction of a second: proves it still runs
 """
 
 from __future__ import annotations
@@ -75,12 +83,12 @@ from mocapnav.aio.net import (
 )
 from mocapnav.config import Config
 from mocapnav.core.navigator import Waypoint
-from mocapnav.core.supervisor import Phase, Timeouts
+from mocapnav.core.supervisor import Phase
 from mocapnav.core.types import DroneMode
 from mocapnav.mission import Mission, load_mission
-from mocapnav.runtime.flight import Flight, mission_timeout_s
+from mocapnav.runtime.assembly import build_link, build_source, flight_timeouts, start_simulator
+from mocapnav.runtime.flight import Flight
 from mocapnav.runtime.protocols import Choice
-from mocapnav.runtime.assembly import build_link, build_source, start_simulator
 
 REPO = Path(__file__).resolve().parent.parent
 MISSION = REPO / "missions" / "hover.yaml"
@@ -125,6 +133,7 @@ class Stamps:
     frames_per_pcmd: collections.Counter[int] = field(default_factory=collections.Counter)
     mailboxes: list = field(default_factory=list)   # StampedMailbox: frames, estimates, commands
     sendto_ns: list[int] = field(default_factory=list)  # the PCMD datagrams' sendto calls
+    pcmd_sent: list[int] = field(default_factory=list)  # when each PCMD datagram was sent
     gc_pauses: list[tuple[int, int, int]] = field(default_factory=list)  # (gen, start, end)
     _gc_t0: int = 0
 
@@ -147,6 +156,7 @@ class Stamps:
             self.pending.clear()
             return
         self.pcmd_tx += 1
+        self.pcmd_sent.append(t)
         if not self.pending:
             self.pcmd_without_frame += 1
         self.frames_per_pcmd[len(self.pending)] += 1
@@ -333,11 +343,7 @@ async def fly_and_record(args, stamps: Stamps) -> FlightInfo:
     bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
     source = build_source(Choice("natnet"), mnet, clock, cfg, bodies, mocap_peer)
     link = build_link(Choice("ardrone"), lnet, clock, cfg, link_peer)
-    nav = cfg.navigator
-    timeouts = Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
-                        mission_s=mission_timeout_s(cfg, mission),
-                        landing_s=nav.landing_timeout_s, max_coast_s=cfg.estimator.max_coast_s,
-                        hold_s=0.0)
+    timeouts = flight_timeouts(cfg, mission, 0.0)   # as mocapnav fly sets them
     flight = Flight(cfg, mission, source, link, clock, timeouts, sim_tasks, None, None)
     # the tasks read these attributes when they start, so replacing them here is enough
     flight.frames = StampedMailbox("frames", stamps)
@@ -421,7 +427,7 @@ STAGE_NAMES = (
     "  1 taken -> frames mailbox (decode, adapter)",
     "  2 -> estimates mailbox (wake, estimator)",
     "  3 -> commands mailbox (wake, supervisor)",
-    "  4 -> PCMD sent (wake, tilt, AT encode)",
+    "  4 -> PCMD sent (cycle wait, tilt, AT)",
 )
 
 
@@ -446,6 +452,44 @@ def stages(stamps: Stamps) -> list[list[int]]:
         marks.append(tx)
         for i in range(4):
             out[i].append(marks[i + 1] - marks[i])
+    return out
+
+
+def processing(stamps: Stamps) -> list[int]:
+    """Frame taken -> its command ready: the first put into the commands mailbox after the
+    frame's estimate (stages 1 to 3 of :func:`stages`)."""
+    return [ready - rx for rx, ready in processing_spans(stamps)]
+
+
+def processing_spans(stamps: Stamps) -> list[tuple[int, int]]:
+    """(frame taken, its command ready) for every frame whose command was put."""
+    out: list[tuple[int, int]] = []
+    if len(stamps.mailboxes) != 3:
+        return out
+    puts = [mb.stamps for mb in stamps.mailboxes]
+    for _, _, rx, _ in stamps.samples:
+        t = rx
+        for p in puts:
+            k = bisect.bisect_left(p, t)
+            if k == len(p):
+                break
+            t = p[k]
+        else:
+            out.append((rx, t))
+    return out
+
+
+def command_age(stamps: Stamps) -> list[int]:
+    """Each PCMD sent -> how long ago the command it carries was put (the latest put into
+    the commands mailbox before the send)."""
+    if len(stamps.mailboxes) != 3:
+        return []
+    puts = stamps.mailboxes[2].stamps
+    out = []
+    for tx in stamps.pcmd_sent:
+        k = bisect.bisect_right(puts, tx)
+        if k:
+            out.append(tx - puts[k - 1])
     return out
 
 
@@ -482,7 +526,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="gc.collect() and gc.freeze() once the flight is wired, before it runs")
     ap.add_argument("--seed", type=int, default=SEED)
     ap.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a tiny run that only proves the script works (CI): 0.3 s recorded, "
+                         "no settling, 0.1 s of echo")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.seconds, args.settle, args.echo_seconds = 0.3, 0.0, 0.1
     if args.seconds <= 0 or args.settle < 0 or args.echo_seconds <= 0:
         ap.error("need --seconds > 0, --settle >= 0, --echo-seconds > 0")
 
@@ -504,9 +553,13 @@ def main(argv: list[str] | None = None) -> int:
                 wire.append(arr - sent)
                 total.append(tx - sent)
     stage_ns = stages(stamps)
-    rows = [("daemon: frame taken -> PCMD sent", summary_us(daemon))]
-    for name, v in zip(STAGE_NAMES, stage_ns):
+    proc = processing(stamps)
+    rows = [("processing: frame taken -> command ready", summary_us(proc))]
+    for name, v in zip(STAGE_NAMES[:3], stage_ns):
         rows.append((name, summary_us(v)))
+    rows.append(("command age at PCMD send (30 Hz cycle)", summary_us(command_age(stamps))))
+    rows.append(("frame taken -> next PCMD sent", summary_us(daemon)))
+    rows.append((STAGE_NAMES[3], summary_us(stage_ns[3])))
     rows.append(("  before it: socket read -> taken (queue)", summary_us(queue)))
     rows.append(("  after it: the PCMD's sendto call", summary_us(stamps.sendto_ns)))
     if wire:
@@ -536,9 +589,10 @@ def main(argv: list[str] | None = None) -> int:
           f"pauses while recording: {len(gcp)} ("
           + ", ".join(f"gen {g}: {n}" for g, n in sorted(per_gen.items())) + ")"
           + (f", max {gcp[-1] / 1000:.0f} us, total {sum(gcp) / 1e6:.2f} ms" if gcp else ""))
-    slow = [(rx, tx) for _, _, rx, tx in stamps.samples if tx - rx > SLOW_NS]
-    in_gc = sum(1 for rx, tx in slow if overlaps_gc(rx, tx, stamps.gc_pauses))
-    print(f"frames slower than {SLOW_NS / 1e6:g} ms (taken -> PCMD): {len(slow)}, of them "
+    slow = [(rx, t) for rx, t in processing_spans(stamps) if t - rx > SLOW_NS]
+    in_gc = sum(1 for rx, t in slow if overlaps_gc(rx, t, stamps.gc_pauses))
+    print(f"frames slower than {SLOW_NS / 1e6:g} ms (taken -> command ready): {len(slow)}, "
+          f"of them "
           f"{in_gc} with a gc pause inside")
     print()
     head = (f"{'latency':<46} {'count':>6} {'median us':>10} {'p90 us':>8} {'p99 us':>8} "
@@ -551,11 +605,11 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("both baselines together: "
           f"hop median {hop['median_us']:.1f} us, round trip median {rtt['median_us']:.1f} us")
-    print(f"daemon / bare asyncio hop: median {d['median_us'] / hop['median_us']:.1f}x, "
-          f"p99 {d['p99_us'] / hop['p99_us']:.1f}x; daemon / bare round trip: median "
+    print(f"processing / bare asyncio hop: median {d['median_us'] / hop['median_us']:.1f}x, "
+          f"p99 {d['p99_us'] / hop['p99_us']:.1f}x; processing / bare round trip: median "
           f"{d['median_us'] / rtt['median_us']:.1f}x, p99 {d['p99_us'] / rtt['p99_us']:.1f}x")
-    ok = d["p99_us"] <= 1000.0 * TARGET_P99_MS
-    print(f"target p99 <= {TARGET_P99_MS:g} ms (frame taken -> PCMD sent): "
+    ok = d["p99_us"] <= 1000.0 * TARGET_P99_MS   # the processing latency
+    print(f"target p99 <= {TARGET_P99_MS:g} ms (processing: frame taken -> command ready): "
           f"{'met' if ok else 'NOT met'} (p99 {d['p99_us'] / 1000:.3f} ms)")
 
     if args.json:
@@ -574,7 +628,8 @@ def main(argv: list[str] | None = None) -> int:
                                      for g, a, b in stamps.gc_pauses],
                        "slow_frames": len(slow), "slow_frames_in_gc": in_gc},
             "rows": {name.strip(): s for name, s in rows},
-            "daemon_us": [x / 1000 for x in daemon],
+            "processing_us": [x / 1000 for x in proc],
+            "frame_to_pcmd_us": [x / 1000 for x in daemon],
             "target": {"p99_ms": TARGET_P99_MS, "met": ok},
         }
         with open(args.json, "w", encoding="utf-8") as f:
