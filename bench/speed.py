@@ -161,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--smoke", action="store_true",
                     help="a tiny run that only proves the script works (CI): the hover "
                          "mission, one seed, one repeat of everything")
+    ap.add_argument("--start-up-only", action="store_true", help="no flights: --help and check")
     ap.add_argument("--quiet", action="store_true", help="no per-run progress on stderr")
     ap.add_argument("--json", metavar="PATH", help="also write every sample as JSON")
     args = ap.parse_args(argv)
@@ -188,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         for tree in trees.values():
             warm(tree)
         measure(start_up, trees, args.startup_repeat, not args.quiet)
-        measure(flights, trees, args.repeat, not args.quiet)
+        if not args.start_up_only:
+            measure(flights, trees, args.repeat, not args.quiet)
 
     t0 = time.perf_counter()
     head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
@@ -211,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for line in table("start-up", start_up, names, "ms"):
         print(line)
-    print()
-    for line in table("fly --fast --headless --no-log", flights, names, "s"):
-        print(line)
+    if args.start_up_only:
+        flights = []
+    else:
+        print()
+        for line in table("fly --fast --headless --no-log", flights, names, "s"):
+            print(line)
     failed = [f"{c.name}: {', '.join(c.failed())}" for c in start_up + flights if c.failed()]
     if failed:
         print()

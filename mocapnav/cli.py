@@ -11,7 +11,6 @@ second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import re
 import stat
@@ -31,8 +30,40 @@ if TYPE_CHECKING:
     from mocapnav.mission import Mission
 
 
+def _columns() -> int:
+    """The terminal's width as ``shutil.get_terminal_size()`` finds it: ``COLUMNS``, else
+    stdout's terminal, else 80."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns or 80
+
+
+class _Formatter(argparse.HelpFormatter):
+    """argparse's layout and width, without the ``import shutil`` (and with it bz2 and lzma)
+    that argparse's own formatter does for every argument added: 3 ms of each start."""
+
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
+                 width: int | None = None) -> None:
+        super().__init__(prog, indent_increment, max_help_position,
+                         _columns() - 2 if width is None else width)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too."""
+
+    def __init__(self, *args, formatter_class: type = _Formatter, **kwargs) -> None:
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="mocapnav", description=__doc__.splitlines()[0],
         epilog="Quick start: mocapnav fly missions/square_xy.yaml (the built-in simulator). "
                "Lab: mocapnav fly MISSION --mocap natnet://HOST --link ardrone://HOST. "
@@ -417,16 +448,23 @@ def _error(exc: BaseException, debug: bool) -> int:
     return 1
 
 
+def _warnings_to_stderr(debug: bool) -> None:
+    """The links' and adapters' warnings ("no navdata from ...") reach the user as
+    "mocapnav: ..." on stderr (a caller that set up logging keeps its own)."""
+    import logging
+
+    logging.basicConfig(format="mocapnav: %(message)s",
+                        level=logging.DEBUG if debug else logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
-    # the links' and adapters' warnings ("no navdata from ...") reach the user as
-    # "mocapnav: ..." on stderr (a caller that set up logging keeps its own)
-    logging.basicConfig(format="mocapnav: %(message)s",
-                        level=logging.DEBUG if args.debug else logging.WARNING)
+    if args.command != "check":   # check opens no link: it starts without logging
+        _warnings_to_stderr(args.debug)
     try:
         return _run(args)
     except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary
