@@ -12,14 +12,14 @@ HEAVY = ("numpy", "asyncio", "mocapnav.codecs", "mocapnav.sim", "mocapnav.adapte
          "mocapnav.runtime.flight", "pymavlink", "mcap")
 
 
-def _loaded_after(code: str) -> list[str]:
+def _loaded_after(code: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
     probe = (f"import sys, json\n{code}\n"
              f"print(json.dumps(sorted({{m.split('.')[0] if not m.startswith('mocapnav') else "
              f"'.'.join(m.split('.')[:2]) for m in sys.modules}})))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, timeout=60)
     loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
-    return sorted(h for h in HEAVY if h in loaded or any(m.startswith(h + ".") for m in loaded))
+    return sorted(h for h in heavy if h in loaded or any(m.startswith(h + ".") for m in loaded))
 
 
 def test_cli_module_and_help_import_nothing_heavy() -> None:
@@ -34,6 +34,27 @@ def test_check_imports_nothing_heavy() -> None:
             "with contextlib.redirect_stdout(io.StringIO()):\n"
             "    assert main(['check', 'missions/hover.yaml']) == 0")
     assert _loaded_after(code) == []
+
+
+def test_check_starts_without_logging_or_shutil() -> None:
+    """check opens no link, so it sets up no logging; no command imports shutil (argparse's
+    own formatter does, with bz2 and lzma, for every argument added)."""
+    code = ("import contextlib, io\nfrom mocapnav.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['check', 'missions/hover.yaml']) == 0")
+    assert _loaded_after(code, ("logging", "shutil")) == []
+
+
+def test_help_width_is_shutils(monkeypatch) -> None:
+    import shutil
+
+    from mocapnav.cli import _columns
+
+    for columns in ("57", "213"):
+        monkeypatch.setenv("COLUMNS", columns)
+        assert _columns() == shutil.get_terminal_size().columns == int(columns)
+    monkeypatch.delenv("COLUMNS")
+    assert _columns() == shutil.get_terminal_size().columns
 
 
 def test_fly_still_imports_what_it_needs() -> None:
