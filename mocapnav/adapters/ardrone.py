@@ -75,7 +75,7 @@ from mocapnav.codecs.ardrone import (
     pack_datagrams,
 )
 from mocapnav.core.schedule import next_due_s
-from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import DroneMode, LinkCommand
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import DroneLink, LinkEvent, LinkStats, VehicleStatus
@@ -268,10 +268,13 @@ class ArdroneLink(DroneLink):
         while True:
             timeout_s = max(0.0, self._next_deadline_s() - self.clock.now_s())
             if self.phase is LinkPhase.STREAMING:
-                if await commands.wait_newer(seen, timeout_s):
-                    seen = commands.version
-                    if self.phase is LinkPhase.STREAMING and self._inputs_level() != self._level:
-                        self._send_cycle(self.clock.now_s())   # take off, land, emergency
+                # woken early only by a command that changes the REF level (take off, land,
+                # emergency): any other goes out with the next cycle
+                changed = await commands.wait_newer(seen, timeout_s, self._changes_level)
+                seen = commands.version
+                if changed and self.phase is LinkPhase.STREAMING and \
+                        self._inputs_level() != self._level:
+                    self._send_cycle(self.clock.now_s())
             else:
                 # commands are only kept until streaming starts; wake at once when it does
                 self._streaming.clear()
@@ -467,9 +470,10 @@ class ArdroneLink(DroneLink):
     # -- AT commands ------------------------------------------------------------------------
     def _inputs_level(self) -> tuple[bool, bool]:
         """The REF level the newest command asks for: (fly, emergency)."""
-        cmd = self._commands.value if self._commands is not None else None
-        inputs = ardrone_inputs(cmd, self.tilt)
-        return inputs.fly, inputs.emergency
+        return ardrone_level(self._commands.value if self._commands is not None else None)
+
+    def _changes_level(self, cmd: LinkCommand) -> bool:
+        return ardrone_level(cmd) != self._level
 
     def _levels(self) -> list[bytes]:
         """REF and PCMD for the current command: both are levels, resent every cycle."""

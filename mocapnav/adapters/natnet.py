@@ -226,9 +226,10 @@ class NatNetSource(MocapSource):
                        multicast: bool) -> None:
         while True:
             payload, sender = await ch.recv()
-            if self._on_datagram(payload, sender, multicast, out):
-                # let a waiting reader take this frame before the next replaces it in the
-                # latest-value mailbox (datagrams may have queued up)
+            if self._on_datagram(payload, sender, multicast, out) and ch.queued:
+                # let a waiting reader take this frame before the next, already queued,
+                # replaces it in the latest-value mailbox (with none queued, the next recv()
+                # waits anyway: one loop iteration a frame fewer)
                 await asyncio.sleep(0)
 
     def _on_datagram(self, payload: bytes, sender: Addr, multicast: bool,

@@ -92,6 +92,11 @@ class DatagramChannel(abc.ABC):
     def recv_nowait(self) -> tuple[bytes, Addr] | None:
         return self._rx.popleft() if self._rx else None
 
+    @property
+    def queued(self) -> int:
+        """Datagrams received and not yet read."""
+        return len(self._rx)
+
     def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
         """Join an IPv4 multicast group on the interface with address ``iface``; False when
         the channel has no kernel socket (in memory, a group is just an address)."""
@@ -435,6 +440,10 @@ class _TapDatagram(DatagramChannel):
         if got is not None:
             self._tap("rx", got[0], got[1])
         return got
+
+    @property
+    def queued(self) -> int:
+        return self._inner.queued
 
     def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
         return self._inner.join_multicast(group, iface)

@@ -100,6 +100,13 @@ class ArdroneInputs:
     tilt: TiltCommand
 
 
+def ardrone_level(cmd: LinkCommand | None) -> tuple[bool, bool]:
+    """The REF level ``cmd`` asks for, (fly, emergency): :func:`ardrone_inputs` without the
+    tilt."""
+    action = cmd.action if cmd is not None else LinkAction.IDLE
+    return action in _FLY_LEVEL, action is LinkAction.EMERGENCY
+
+
 def ardrone_inputs(cmd: LinkCommand | None, p: TiltParams) -> ArdroneInputs:
     """REF and PCMD for ``cmd`` (None: nothing asked yet, as IDLE): REF asks to fly while
     taking off, flying or hovering; PCMD is the velocity loop's output while FLY, else the

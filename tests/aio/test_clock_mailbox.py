@@ -68,3 +68,31 @@ def test_mailbox_latest_value_and_timeout() -> None:
         got_new, v1, timed_out, woke, value, waiters = r.run(main())
     assert got_new and v1 == (5, 4)
     assert timed_out and woke and value == 42 and waiters == 0
+
+
+def test_wake_if_wakes_only_for_an_accepted_value() -> None:
+    """``wake_if`` is asked in ``put``: refused values leave the waiter asleep (no loop
+    iteration), the first accepted one wakes it; a timeout with only refused values is False."""
+    async def main() -> tuple:
+        mb: Mailbox[int] = Mailbox("x")
+        woken: list[float] = []
+        loop = asyncio.get_running_loop()
+
+        async def writer() -> None:
+            for v in (1, 3, 5, 8, 9):
+                await asyncio.sleep(0.1)
+                mb.put(v)
+
+        task = asyncio.create_task(writer())
+        got = await mb.wait_newer(0, 5.0, lambda v: v % 2 == 0)
+        woken.append(loop.time())
+        value = mb.value
+        await task
+        refused_only = await mb.wait_newer(mb.version, 0.5, lambda v: v > 100)
+        mb.put(7)   # nothing waits: the expired waiter is dropped
+        return got, value, woken[0], refused_only, len(mb._waiters)
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        got, value, t_woken, refused_only, waiters = r.run(main())
+    assert got and value == 8 and abs(t_woken - 0.4) < 1e-9
+    assert not refused_only and waiters == 0

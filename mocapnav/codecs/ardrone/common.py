@@ -69,6 +69,8 @@ class ArdroneError(CodecError):
 
 
 def _finite_real(value: object, what: str) -> float:
+    if type(value) is float and -math.inf < value < math.inf:   # the hot path: a plain float
+        return value + 0.0  # type: ignore[operator]
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ArdroneError(f"{what}: expected a real number, got {type(value).__name__}")
     try:
@@ -88,6 +90,8 @@ def _norm(value: object, what: str) -> float:
 
 
 def _int_in(value: object, lo: int, hi: int, what: str) -> int:
+    if type(value) is int and lo <= value <= hi:   # the hot path: a plain int in range
+        return value  # type: ignore[return-value]
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ArdroneError(f"{what}: expected an integer, got {type(value).__name__}")
     i = int(value)
