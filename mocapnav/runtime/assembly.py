@@ -9,6 +9,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,7 +19,6 @@ from mocapnav.config import Config, VehicleParams
 from mocapnav.core.supervisor import ExitReason, Timeouts
 from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
-from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
@@ -28,6 +28,9 @@ from mocapnav.sim.model.ardupilot import ArduCopterVehicle
 from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
+
+if TYPE_CHECKING:   # the writer (mcap, 30 ms of start-up) is imported only to write a log
+    from mocapnav.flightlog.writer import FlightLog
 
 
 @dataclass
@@ -194,6 +197,8 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
     bodies = [cfg.drone.rigid_body, *(o.name for o in mission.obstacles)]
     log = None
     if opts.log_path is not None:
+        from mocapnav.flightlog.writer import FlightLog
+
         log = FlightLog.open(opts.log_path, config=cfg, mission=mission, overwrite=True,
                              meta={"mocap": opts.mocap.protocol, "link": opts.link.protocol,
                                    "builtin_sim": opts.builtin, "fast": opts.fast,

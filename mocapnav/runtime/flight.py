@@ -19,7 +19,7 @@ import signal
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
@@ -54,12 +54,14 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
 )
-from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import OperatorInput
 from mocapnav.operator.joystick import JoystickReader
 from mocapnav.operator.keyboard import KeyboardReader
+
+if TYPE_CHECKING:
+    from mocapnav.flightlog.writer import FlightLog
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is
