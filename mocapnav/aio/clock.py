@@ -17,10 +17,10 @@ from typing import Any
 
 
 REAL_POLL_EVERY = 64
-"""While callbacks are ready (the loop asks with timeout 0), the real file descriptors (the
-signal wake-up pipe, sockets) are polled on every 64th ask and at every jump of the virtual
-clock: one ``epoll`` call per loop iteration was a tenth of a simulated flight's time, and a
-Ctrl-C still lands within a few hundred microseconds of wall time."""
+"""The real file descriptors (the signal wake-up pipe, sockets) are polled on every 64th loop
+iteration, whether callbacks are ready or the virtual clock jumps: one ``epoll`` call per
+iteration (or per jump, two a mocap frame) was a tenth of a simulated flight's time, and a
+Ctrl-C still lands within a millisecond of wall time."""
 
 
 class _VirtualSelector(selectors.BaseSelector):
@@ -41,17 +41,16 @@ class _VirtualSelector(selectors.BaseSelector):
         return self._real.modify(fileobj, events, data)
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
-        if timeout == 0:
-            self._skipped += 1
-            if self._skipped < REAL_POLL_EVERY:
-                return []
-        self._skipped = 0
-        ready = self._real.select(0)
-        if ready:
-            return ready
         if timeout is None:
             # nothing scheduled at all: only outside I/O can make progress; wait for it
+            self._skipped = 0
             return self._real.select(None)
+        self._skipped += 1
+        if self._skipped >= REAL_POLL_EVERY:
+            self._skipped = 0
+            ready = self._real.select(0)
+            if ready:
+                return ready
         if timeout > 0.0:
             self._loop.advance_to_next_timer(timeout)
         return []

@@ -9,29 +9,47 @@ from typing import Generic, TypeVar
 T = TypeVar("T")
 
 
-class Mailbox(Generic[T]):
-    """Holds the newest value and its version (0 = nothing yet). Readers wait for a newer one."""
+class _Waiter:
+    """One task waiting: its future, its deadline (loop time; None: none) and ``wake_if``."""
 
-    __slots__ = ("_value", "_waiters", "name", "version")
+    __slots__ = ("deadline", "fut", "wake_if")
+
+    def __init__(self, fut: asyncio.Future[None], deadline: float | None,
+                 wake_if: Callable | None) -> None:
+        self.fut, self.deadline, self.wake_if = fut, deadline, wake_if
+
+
+class Mailbox(Generic[T]):
+    """Holds the newest value and its version (0 = nothing yet). Readers wait for a newer one.
+
+    The waits' timeouts share one timer, armed at the earliest deadline and left running when
+    a value wakes its waiter: a timer armed and cancelled per wait (a mocap frame's estimate
+    and control steps each wait with a timeout) left a cancelled handle per wait in the loop's
+    timer heap. The timer expires exactly the waits whose deadline has come, at the instant a
+    timer of their own would have (the deadline is ``loop.time() + timeout_s``, as
+    ``call_later`` computes it)."""
+
+    __slots__ = ("_timer", "_timer_s", "_value", "_waiters", "name", "version")
 
     def __init__(self, name: str) -> None:
         self.name = name
         self._value: T | None = None
         self.version = 0
-        # (future, wake_if): wake_if None wakes for any newer value
-        self._waiters: list[tuple[asyncio.Future[None], Callable[[T], bool] | None]] = []
+        self._waiters: list[_Waiter] = []
+        self._timer: asyncio.TimerHandle | None = None
+        self._timer_s = 0.0   # the loop time self._timer is armed at
 
     def put(self, value: T) -> None:
         self._value = value
         self.version += 1
         waiters, self._waiters = self._waiters, []
-        for w, wake_if in waiters:
-            if w.done():
+        for w in waiters:
+            if w.fut.done():
                 continue
-            if wake_if is None or wake_if(value):
-                w.set_result(None)
+            if w.wake_if is None or w.wake_if(value):
+                w.fut.set_result(None)
             else:
-                self._waiters.append((w, wake_if))
+                self._waiters.append(w)
 
     @property
     def value(self) -> T | None:
@@ -49,23 +67,39 @@ class Mailbox(Generic[T]):
             return True
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
-        self._waiters.append((fut, wake_if))
+        deadline = None if timeout_s is None else loop.time() + timeout_s
+        self._waiters.append(_Waiter(fut, deadline, wake_if))
+        if deadline is not None and (self._timer is None or deadline < self._timer_s):
+            if self._timer is not None:
+                self._timer.cancel()
+            self._arm(loop, deadline)
         accepted_before = self.version
-        # one timer that resolves the future, not asyncio.timeout: that builds a context
-        # manager, a timer and a cancel/uncancel round per wait, three waits a mocap frame
-        timer = None if timeout_s is None else loop.call_later(timeout_s, _expire, fut)
         try:
             await fut
         finally:
-            if timer is not None:
-                timer.cancel()
             if not fut.done():
                 fut.cancel()
         if wake_if is None:
             return self.version > seen_version
         return self.version > accepted_before and wake_if(self._value)
 
+    def _arm(self, loop: asyncio.AbstractEventLoop, when_s: float) -> None:
+        self._timer = loop.call_at(when_s, self._expire, loop)
+        self._timer_s = when_s
 
-def _expire(fut: asyncio.Future[None]) -> None:
-    if not fut.done():
-        fut.set_result(None)
+    def _expire(self, loop: asyncio.AbstractEventLoop) -> None:
+        """The timer: wake the waits whose deadline has come; re-arm for the next one."""
+        now_s, self._timer = self._timer_s, None
+        waiters, self._waiters = self._waiters, []
+        nxt = None
+        for w in waiters:
+            if w.fut.done():
+                continue
+            if w.deadline is not None and w.deadline <= now_s:
+                w.fut.set_result(None)
+                continue
+            self._waiters.append(w)
+            if w.deadline is not None and (nxt is None or w.deadline < nxt):
+                nxt = w.deadline
+        if nxt is not None:
+            self._arm(loop, nxt)
