@@ -102,10 +102,12 @@ class Geofence:
     Positions are world-frame metres, 3-D ``(x, y, z)`` or 2-D ``(x, y)`` (horizontal walls
     only). A disabled fence contains everything and leaves commands unchanged."""
 
-    __slots__ = ("p",)
+    __slots__ = ("_x", "_y", "_z", "p")
 
     def __init__(self, params: GeofenceParams) -> None:
         self.p = params
+        # (min, max) per axis, read once: depths_m runs a few times a control step
+        self._x, self._y, self._z = (params.bounds(a) for a in AXES)
 
     @property
     def enabled(self) -> bool:
@@ -115,13 +117,15 @@ class Geofence:
         """``d_k`` for each wall of the point's axes, in :data:`WALLS` order (4 for a 2-D
         point, 6 for 3-D): positive inside, negative past the wall, metres."""
         n = len(p_w_m)
-        if n not in (2, 3):
-            raise ValueError(f"expected a 2-D or 3-D position, got {n} components")
-        out: list[float] = []
-        for axis, v in zip(AXES, p_w_m):
-            lo, hi = self.p.bounds(axis)
-            out += (v - lo, hi - v)
-        return tuple(out)
+        (x_lo, x_hi), (y_lo, y_hi) = self._x, self._y
+        if n == 3:
+            x, y, z = p_w_m
+            z_lo, z_hi = self._z
+            return (x - x_lo, x_hi - x, y - y_lo, y_hi - y, z - z_lo, z_hi - z)
+        if n == 2:
+            x, y = p_w_m
+            return (x - x_lo, x_hi - x, y - y_lo, y_hi - y)
+        raise ValueError(f"expected a 2-D or 3-D position, got {n} components")
 
     def outside_m(self, p_w_m: Sequence[float]) -> float:
         """How far past the wall it is furthest past (metres): ``max_k -d_k``. Negative inside:
