@@ -79,7 +79,10 @@ def run_once(tree: Path, argv: list[str]) -> Sample:
 
 
 def warm(tree: Path) -> None:
-    """Compile the tree's modules once, so that no timed run pays for writing .pyc files."""
+    """Compile the tree's modules once, so that no timed run pays for writing .pyc files
+    (not under ``python -B``: the CI smoke writes nothing into the tree)."""
+    if sys.dont_write_bytecode:
+        return
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "mocapnav")],
                    check=False, stdout=subprocess.DEVNULL)
 
