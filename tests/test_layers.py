@@ -12,18 +12,22 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "mocapnav"
 
 # layer -> the layers it may import (besides itself). A layer is a module or package of
-# mocapnav; "sim.model" is the simulator's pure model, "sim" its endpoints and peers.
+# mocapnav; "sim.model" is the simulator's pure model, "sim.autopilot" the simulated autopilots'
+# sans-I/O MAVLink side, "sim" its endpoints and peers.
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "core": {"errors"},
     "codecs": {"core", "errors"},
     "aio": set(),
     "yaml_binding": {"core", "errors"},
-    "config": {"core", "yaml_binding", "errors"},
-    "mission": {"config", "core", "yaml_binding", "errors"},
+    "files": {"errors"},
+    "config": {"core", "yaml_binding", "files", "errors"},
+    "mission": {"config", "core", "yaml_binding", "files", "errors"},
     "interfaces": {"aio", "core"},
-    "sim.model": {"config", "mission", "core", "errors"},
-    "sim": {"sim.model", "aio", "codecs", "core", "config", "mission", "interfaces", "errors"},
+    "sim.model": {"core", "errors"},      # plain parameters (core/simparams.py), no config
+    "sim.autopilot": {"sim.model", "codecs", "core", "errors"},
+    "sim": {"sim.autopilot", "sim.model", "aio", "codecs", "core", "config", "mission",
+            "interfaces", "errors"},
     "adapters": {"aio", "codecs", "core", "interfaces", "errors"},
     "flightlog": {"version", "config", "mission", "yaml_binding", "core", "errors"},
     "operator": {"aio", "codecs", "core", "interfaces", "errors"},
@@ -37,7 +41,7 @@ ALLOWED: dict[str, set[str]] = {
     "__main__": {"cli"},
     "version": set(),
 }
-PURE = {"core", "codecs"}                 # no I/O, no clock: the house style's first rule
+PURE = {"core", "codecs", "sim.autopilot"}   # no I/O, no clock: the house style's first rule
 PURE_FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
 
 
@@ -61,8 +65,8 @@ def layer(module: str) -> str:
     bits = module.split(".")[1:]
     if not bits:
         return "version"
-    if bits[0] == "sim" and len(bits) > 1 and bits[1] == "model":
-        return "sim.model"
+    if bits[0] == "sim" and len(bits) > 1 and bits[1] in ("model", "autopilot"):
+        return f"sim.{bits[1]}"
     return bits[0]
 
 
@@ -176,3 +180,31 @@ def test_a_wrong_edge_is_caught(tmp_path: Path) -> None:
     found = imports("mocapnav.core.bad", bad)
     assert found == [(1, "mocapnav.runtime.assembly")]
     assert layer(found[0][1]) not in ALLOWED["core"]
+
+
+def _loaded_after_import(module: str) -> set[str]:
+    import subprocess
+    import sys
+    code = f"import sys, {module}; print(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=PKG.parent)
+    return set(out.stdout.split())
+
+
+MODEL_MODULES = sorted([m for m in MODULES if layer(m) == "sim.model"]
+                       + ["mocapnav.core.simparams"])
+
+
+def test_the_model_modules_are_found() -> None:
+    assert {"mocapnav.sim.model.ardrone", "mocapnav.sim.model.simulator",
+            "mocapnav.sim.model.world"} <= set(MODEL_MODULES)
+
+
+@pytest.mark.parametrize("module", MODEL_MODULES)
+def test_pure_model_loads_no_yaml(module: str) -> None:
+    """What the table says, at run time: each of the model's modules (the AR.Drone and
+    multicopter models, the simulator that assembles them, their parameters) loads neither
+    YAML nor the config and mission files (a fresh interpreter, so nothing else has imported
+    them first)."""
+    loaded = _loaded_after_import(module)
+    assert not {"yaml", "mocapnav.config", "mocapnav.mission"} & loaded

@@ -27,7 +27,7 @@ frame, losing any real frame that begins inside them; parsing recovers after tha
 bytes, or asking an encoder for a value the wire cannot carry.
 
 Layout: :mod:`.constants` (constants, the error, enums, autopilot modes), :mod:`.frames`
-(ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.endpoint` (argument checks,
+(ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.wire` (argument checks,
 :class:`MavlinkEndpoint`), :mod:`.peers` (:class:`CompanionEndpoint`, :class:`VehicleEndpoint`),
 :mod:`.session` (:class:`VehicleSession`: the command sequences, sans-I/O).
 """
@@ -103,7 +103,6 @@ from mocapnav.codecs.mavlink.frames import (
     quat_enu_to_ned,
     quat_ned_to_enu,
     quat_wxyz_from_euler,
-    wrap_to_pi,
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
@@ -188,7 +187,6 @@ __all__ = [
     "quat_enu_to_ned",
     "quat_ned_to_enu",
     "quat_wxyz_from_euler",
-    "wrap_to_pi",
     "yaw_enu_to_ned",
     "yaw_ned_to_enu",
     "COPTER_MODE_LOITER",

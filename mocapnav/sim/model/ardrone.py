@@ -1,4 +1,4 @@
-"""AR.Drone 2.0 flight model (docs: shared simulator-model, identified by Engel et al. 2012).
+"""AR.Drone 2.0 flight model (docs/simulator.md, "The model"; identified by Engel et al. 2012).
 
 Pure and deterministic: no clock, no I/O; randomness only from the ``numpy.random.Generator``
 passed in. State is world frame (x forward/east, y left/north, z up), metres, radians, seconds.
@@ -34,7 +34,7 @@ from collections import deque
 
 import numpy as np
 
-from mocapnav.config import VehicleParams
+from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
