@@ -29,7 +29,7 @@ class Mailbox(Generic[T]):
     timer of their own would have (the deadline is ``loop.time() + timeout_s``, as
     ``call_later`` computes it)."""
 
-    __slots__ = ("_timer", "_timer_s", "_value", "_waiters", "name", "version")
+    __slots__ = ("_timer", "_timer_loop", "_timer_s", "_value", "_waiters", "name", "version")
 
     def __init__(self, name: str) -> None:
         self.name = name
@@ -38,6 +38,7 @@ class Mailbox(Generic[T]):
         self._waiters: list[_Waiter] = []
         self._timer: asyncio.TimerHandle | None = None
         self._timer_s = 0.0   # the loop time self._timer is armed at
+        self._timer_loop: asyncio.AbstractEventLoop | None = None   # (a box may outlive a loop)
 
     def put(self, value: T) -> None:
         self._value = value
@@ -69,9 +70,11 @@ class Mailbox(Generic[T]):
         fut: asyncio.Future[None] = loop.create_future()
         deadline = None if timeout_s is None else loop.time() + timeout_s
         self._waiters.append(_Waiter(fut, deadline, wake_if))
-        if deadline is not None and (self._timer is None or deadline < self._timer_s):
-            if self._timer is not None:
-                self._timer.cancel()
+        timer = self._timer
+        if deadline is not None and (timer is None or deadline < self._timer_s
+                                     or self._timer_loop is not loop):
+            if timer is not None:
+                timer.cancel()
             self._arm(loop, deadline)
         accepted_before = self.version
         try:
@@ -85,7 +88,7 @@ class Mailbox(Generic[T]):
 
     def _arm(self, loop: asyncio.AbstractEventLoop, when_s: float) -> None:
         self._timer = loop.call_at(when_s, self._expire, loop)
-        self._timer_s = when_s
+        self._timer_s, self._timer_loop = when_s, loop
 
     def _expire(self, loop: asyncio.AbstractEventLoop) -> None:
         """The timer: wake the waits whose deadline has come; re-arm for the next one."""

@@ -96,3 +96,21 @@ def test_wake_if_wakes_only_for_an_accepted_value() -> None:
         got, value, t_woken, refused_only, waiters = r.run(main())
     assert got and value == 8 and abs(t_woken - 0.4) < 1e-9
     assert not refused_only and waiters == 0
+
+
+def test_a_mailbox_outliving_its_loop_still_times_out_on_the_next() -> None:
+    """The shared timeout timer belongs to a loop: a box whose loop closed with the timer
+    pending arms a new one on the next loop, instead of waiting for one that never fires."""
+    mb: Mailbox[int] = Mailbox("x")
+
+    async def first() -> None:
+        asyncio.get_running_loop().create_task(mb.wait_newer(mb.version, 0.5))
+        await asyncio.sleep(0)   # armed at t = 0.5 s; the loop ends at t = 0
+
+    async def second() -> bool:
+        return await mb.wait_newer(mb.version, 1.0)
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        r.run(first())
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        assert r.run(asyncio.wait_for(second(), 10.0)) is False
