@@ -79,3 +79,17 @@ def test_against_the_thesis_quotes_the_results_table() -> None:
     shown = float(re.search(r"overshoot <= (\d\.\d+) m \(seed 0\)",
                             row["single-axis, squares, double square"]).group(1))
     assert overshoot <= shown < overshoot + 0.01
+
+
+def test_ci_runs_the_readmes_test_command_exactly() -> None:
+    """CI (.ci/run) runs the README's quick-start test command, character for character, and
+    the README's quick start has exactly two commands (fly on the simulator, the tests)."""
+    readme = _read("README.md")
+    quick = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = [line.strip() for line in quick.splitlines() if line.startswith("    ")]
+    assert len(commands) == 2, commands
+    fly, test = commands
+    assert "mocapnav fly" in fly and "pytest" in test
+    ci = [line for line in _read(".ci/run").splitlines()
+          if line.strip() and not line.startswith(("#", "set ", "cd "))]
+    assert ci == [test], ci
