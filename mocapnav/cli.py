@@ -179,15 +179,18 @@ def _default_log_path(mission: Mission) -> Path:
 
 
 def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
-    """Refuse, before any work, an output path that cannot be written as a file."""
+    """Refuse, before any work, an output path that cannot be written as a file.
+    ``create_parent``: a missing folder is fine if it could be made (the flight log makes it
+    when the flight starts, so a refused run leaves no empty folder behind)."""
     if path.is_dir():
         raise ConfigError(f"{arg}: {path} is a directory, expected a file path")
     parent = path.parent if str(path.parent) else Path(".")
     if create_parent and not parent.exists():
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise ConfigError(f"{arg}: cannot create {parent}: {e.strerror or e}") from None
+        nearest = next((p for p in parent.parents if p.exists()), Path("."))
+        if not nearest.is_dir() or not os.access(nearest, os.W_OK | os.X_OK):
+            raise ConfigError(f"{arg}: cannot create {parent}: {nearest} is not a writable "
+                              f"folder")
+        return
     if not parent.is_dir():
         raise ConfigError(f"{arg}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):

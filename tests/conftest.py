@@ -19,18 +19,18 @@ BEFORE = pytest.StashKey[set[str]]()
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    session.config.stash[BEFORE] = repository_files()
+    session.config.stash[BEFORE] = repository_files(folders=True)
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     before = session.config.stash.get(BEFORE, None)
     if before is None:
         return
-    created = sorted(repository_files() - before)
+    created = sorted(repository_files(folders=True) - before)
     if not created:
         return
     shown = "\n  ".join(created[:20]) + ("\n  ..." if len(created) > 20 else "")
-    message = (f"the tests created {len(created)} file(s) in the repository {ROOT} "
+    message = (f"the tests created {len(created)} file(s) or folder(s) in the repository {ROOT} "
                f"(write them under tmp_path):\n  {shown}")
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:

@@ -152,13 +152,17 @@ environment CI makes there, a package build): not a test's output."""
 TOOL_SUFFIXES = (".pyc", ".egg-info")
 
 
-def repository_files(root: Path = ROOT) -> set[str]:
-    """Every file under ``root`` (paths relative to it) but the tools' own (TOOL_DIRS)."""
+def repository_files(root: Path = ROOT, folders: bool = False) -> set[str]:
+    """Every file under ``root`` (paths relative to it) but the tools' own (TOOL_DIRS);
+    ``folders``: every folder too, each ending in ``/`` (an empty ``logs/`` a refused run
+    made is a trace as well)."""
     found: set[str] = set()
     for folder, dirs, files in os.walk(root):
         dirs[:] = [d for d in dirs if d not in TOOL_DIRS and not d.endswith(TOOL_SUFFIXES)]
         rel = Path(folder).relative_to(root)
         found.update(str(rel / f) for f in files if not f.endswith(TOOL_SUFFIXES))
+        if folders:
+            found.update(f"{rel / d}/" for d in dirs)
     return found
 
 

@@ -170,3 +170,22 @@ def test_default_log_names_stay_inside_logs(name: str, expected: str) -> None:
 def test_every_seed_flag_is_checked(command: list[str], capsys) -> None:
     assert main([*command, "--seed", "-1"]) == 2
     assert "--seed: expected an integer from 0 to 4294967295" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["--summary-json", "/nonexistent/folder/s.json"],
+                                  ["--link", "ardrone://127.0.0.1"]])
+def test_a_refused_flight_leaves_no_logs_folder(args: list[str], tmp_path: Path, monkeypatch,
+                                                capsys) -> None:
+    """Refused before the flight (by the CLI, or by the assembly's wiring check): the default
+    log's folder is not made, only checked."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["fly", HOVER, "--headless", "--fast", *args]) == 2
+    assert "mocapnav: error: " in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_a_flight_makes_its_default_logs_folder(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["fly", HOVER, "--headless", "--fast"]) == 0
+    logs = list((tmp_path / "logs").iterdir())
+    assert len(logs) == 1 and logs[0].name.startswith("hover-") and logs[0].suffix == ".mcap"

@@ -150,5 +150,7 @@ def test_the_repository_check_sees_a_new_file_and_not_the_tools_caches(tmp_path:
     (tmp_path / "tests" / "m.pyc").write_text("x")
     assert repository_files(tmp_path) == before == {"README.md"}
     (tmp_path / "logs").mkdir()
+    assert repository_files(tmp_path, folders=True) - repository_files(tmp_path) == {
+        "tests/", "logs/"}
     (tmp_path / "logs" / "hover-20261223.mcap").write_bytes(b"\x89MCAP")
     assert repository_files(tmp_path) - before == {"logs/hover-20261223.mcap"}
