@@ -374,3 +374,11 @@ def test_the_cross_reference_check_sees_a_gone_name() -> None:
             ":class:`~mocapnav.sim.model.ardrone.ArdroneVehicle`, "
             ":attr:`mocapnav.interfaces.DroneLink.status`")
     assert xref_problems(text) == ["mocapnav.sim.model.ardrone.Vehicle", "mocapnav.sim.endpoints"]
+
+
+def test_every_document_is_listed_in_the_readme() -> None:
+    """A user finds the docs from the README's "Documentation" list."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    listed = readme.split("## Documentation", 1)[1].split("\n## ", 1)[0]
+    missing = [p.name for p in sorted(DOCS.glob("*.md")) if f"(docs/{p.name})" not in listed]
+    assert not missing, f"docs not in the README's Documentation list: {missing}"
