@@ -154,7 +154,10 @@ class ArdroneLink(DroneLink):
         while True:
             timeout_s = max(0.0, session.next_deadline_s() - self.clock.now_s())
             if session.state is LinkPhase.STREAMING:
-                if await commands.wait_newer(seen, timeout_s):
+                # woken early only by a command the session would send at once (a change of
+                # the REF level): any other goes out with the next cycle, as request() would
+                # have it, without a loop iteration per control step
+                if await commands.wait_newer(seen, timeout_s, session.changes_level):
                     seen = commands.version
                     self._absorb(session.request(commands.value, self.clock.now_s()))
             else:
