@@ -33,6 +33,7 @@ from mocapnav.sim.scenario import scenario_of
 
 if TYPE_CHECKING:   # the writer (mcap, 30 ms of start-up) is imported only to write a log
     from mocapnav.flightlog.writer import FlightLog
+    from mocapnav.operator.input import InputDevice
 
 
 @dataclass
