@@ -52,6 +52,7 @@ class ExitReason(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
+    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: reset or landed
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,6 +215,11 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if self._abort is not None and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
             self._land(t_s, self._abort)
+        if mode is DroneMode.LANDED and self.phase in (Phase.MISSION, Phase.HOLD):
+            self.reason = ExitReason.VEHICLE_RESET   # a landed vehicle ends even a HOLD
+            self._abort_in_air(t_s, ExitReason.VEHICLE_RESET,
+                               "the vehicle reports landed mid-mission (a reset, a fresh boot "
+                               "or its own landing): the mission ends, no new take-off")
 
         # a handler returns the command, or None when it moved to a phase that acts now
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:

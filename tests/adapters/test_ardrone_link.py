@@ -33,6 +33,7 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.net import LOOPBACK, Addr, MemoryNetwork, Network, SocketNetwork
 from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.codecs.ardrone.session import FLY_NAVDATA_MAX_AGE_S
 from mocapnav.codecs.ardrone import (
     AT_PORT,
     NAVDATA_PORT,
@@ -235,6 +236,7 @@ def test_startup_is_byte_exact_and_commands_go_out_at_the_command_rate() -> None
         box.put(LinkCommand(LinkAction.TAKEOFF))
         t, data = await drone.at_rx()
         assert data == cycle(33, REF_TAKEOFF) and t == pytest.approx(t_cmd, abs=1e-9)
+        drone.send(DEMO, demo(ControlState.TAKING_OFF))   # in the air: HOVER keeps the fly bit
         await asyncio.sleep(0.01)
         box.put(LinkCommand(LinkAction.HOVER))  # the same level: no datagram now
         await asyncio.sleep(0.001)
@@ -288,6 +290,8 @@ def test_fly_command_becomes_the_expected_pcmd_ints() -> None:
     async def scenario() -> None:
         net, clock = MemoryNetwork(), Clock()
         _link, drone, box, task = await start_link(net, clock, tilt)
+        drone.send(DEMO, demo(ControlState.HOVERING))   # in the air: FLY carries the fly bit
+        await asyncio.sleep(0.001)
         box.put(LinkCommand(LinkAction.FLY, vel, v_est))
         _, data = await drone.at_rx()
         assert data == cycle(5, REF_TAKEOFF, "1," + ",".join(map(str, ints)))
@@ -356,16 +360,22 @@ def test_navdata_timeout_disconnects_and_restarts_with_seq_1() -> None:
     async def scenario() -> None:
         net, clock = MemoryNetwork(), Clock()
         link, drone, box, task = await start_link(net, clock)
+        t_nav = clock.now_s()
+        drone.send(DEMO, demo(ControlState.HOVERING))   # in the air, then silent
+        await asyncio.sleep(0.001)
         t_last = clock.now_s()
         box.put(LinkCommand(LinkAction.HOVER))  # a new level: at once, then every period
-        n_cycles = round(NAVDATA_TIMEOUT_S / PERIOD_S)
+        n_cycles = round((NAVDATA_TIMEOUT_S - 0.001) / PERIOD_S)
         for k in range(n_cycles):               # cycles continue until the timeout
             t, data = await drone.at_rx()
-            assert data.startswith(b"AT*REF=") and str(REF_TAKEOFF).encode() in data
+            if t - t_nav <= FLY_NAVDATA_MAX_AGE_S - 1e-6:
+                assert data.startswith(b"AT*REF=") and str(REF_TAKEOFF).encode() in data
+            else:                               # stale navdata: PCMD only, no REF either way
+                assert data.startswith(b"AT*PCMD=") and b"AT*REF" not in data
             assert t - t_last == pytest.approx(k * PERIOD_S, abs=1e-9)
         t, data = await drone.nav_rx()
         assert drone.drain_at() == []           # none at the timeout itself
-        assert data == WAKEUP and t == pytest.approx(t_last + NAVDATA_TIMEOUT_S, abs=1e-9)
+        assert data == WAKEUP and t == pytest.approx(t_nav + NAVDATA_TIMEOUT_S, abs=1e-9)
         assert link.status == VehicleStatus(DroneMode.UNKNOWN, None, t, False)
         assert link.phase is LinkPhase.WAKING and link.stats.timeouts == 1
         await asyncio.sleep(0.1)

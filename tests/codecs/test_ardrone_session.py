@@ -41,6 +41,7 @@ from mocapnav.codecs.ardrone import (
     Step,
     encode_navdata,
 )
+from mocapnav.codecs.ardrone.session import FLY_NAVDATA_MAX_AGE_S
 from mocapnav.core.tilt import TiltParams
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, VelocityCommand
 from mocapnav.errors import LinkError
@@ -354,7 +355,7 @@ def test_the_warning_counts_from_the_last_packet_and_comes_again_after_navdata()
 @pytest.mark.parametrize("rate_hz", [30.0, 50.0, 12.5])
 def test_exactly_n_cycles_over_t_seconds(rate_hz: float) -> None:
     session, drone, t0 = streaming(command_rate_hz=rate_hz)
-    session.request(LinkCommand(LinkAction.HOVER), t0)     # take off: at once, the period anew
+    session.request(LinkCommand(LinkAction.TAKEOFF), t0)   # take off: at once, the period anew
     assert at(session) == [cycle(5, REF_TAKEOFF)]
     duration_s = 4.0
     run = drive(session, t0 + duration_s + 1e-9, navdata=lambda t: drone.demo(),
@@ -398,6 +399,7 @@ def test_an_emergency_mid_cycle_goes_out_at_once_and_restarts_the_period() -> No
 def test_a_new_velocity_waits_for_the_cycle_and_before_streaming_only_the_newest_is_kept(
         ) -> None:
     session, drone, t0 = streaming()
+    session.feed(drone.demo(ctrl=ControlState.HOVERING), t0)   # in the air
     session.request(LinkCommand(LinkAction.HOVER), t0 + 0.001)
     assert at(session) == [cycle(5, REF_TAKEOFF)]
     fly = LinkCommand(LinkAction.FLY, VelocityCommand((0.4, 0.0, 0.0), 0.0), (0.0, 0.0, 0.0))
@@ -414,6 +416,45 @@ def test_a_new_velocity_waits_for_the_cycle_and_before_streaming_only_the_newest
     assert sent(waking) == []                               # nothing before navdata
     waking.feed(Drone().demo(), 0.03)
     assert at(waking) == [cycle(1, REF_LAND)]               # the newest one
+
+
+# -- the REF fly bit: only a TAKEOFF takes a landed drone off (issue 16, finding 1) ---------------
+FLY = LinkCommand(LinkAction.FLY, VelocityCommand((0.4, 0.0, 0.0), 0.0), (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("command", [LinkCommand(LinkAction.HOVER), FLY], ids=["hover", "fly"])
+def test_a_velocity_command_never_takes_a_landed_drone_off(command: LinkCommand) -> None:
+    """A drone that reports landed mid-flight (a reset, its own landing) gets FLY and HOVER
+    without the fly bit; TAKEOFF still sets it."""
+    session, drone, t0 = streaming()
+    session.feed(drone.demo(ctrl=ControlState.HOVERING), t0)
+    session.request(command, t0)
+    assert f"AT*REF=5,{REF_TAKEOFF}".encode() in at(session)[0]          # in the air: flies
+    session.feed(drone.demo(ctrl=ControlState.LANDED), t0 + 0.05)         # reset: landed
+    session.request(command, t0 + 0.05)
+    assert at(session)[0].startswith(f"AT*REF=7,{REF_LAND}\r".encode())
+    session.handle_timer(t0 + 0.05 + PERIOD_S)
+    assert at(session)[0].startswith(f"AT*REF=9,{REF_LAND}\r".encode())
+    session.request(LinkCommand(LinkAction.TAKEOFF), t0 + 0.1)
+    assert at(session) == [cycle(11, REF_TAKEOFF)]
+
+
+def test_stale_navdata_sends_no_ref_so_a_fresh_drone_on_a_dead_ones_address_stays_down(
+        ) -> None:
+    """The drone stops answering mid-flight; before the navdata timeout its address may
+    already be a fresh drone's. Past FLY_NAVDATA_MAX_AGE_S the cycle carries PCMD only: no fly
+    bit (a take-off for a landed drone), and no REF without it (a landing for a flying one)."""
+    session, drone, t0 = streaming()
+    session.feed(drone.demo(ctrl=ControlState.FLYING), t0)
+    session.request(FLY, t0)
+    assert f"AT*REF=5,{REF_TAKEOFF}".encode() in at(session)[0]
+    t = t0 + FLY_NAVDATA_MAX_AGE_S + 0.01                                 # silent since t0
+    session.handle_timer(t)
+    (data,) = at(session)
+    assert data.startswith(b"AT*PCMD=7,1,") and b"AT*REF" not in data
+    session.feed(drone.demo(ctrl=ControlState.FLYING), t + 0.01)          # it answers again
+    session.handle_timer(t + 0.01 + PERIOD_S)
+    assert f"AT*REF=8,{REF_TAKEOFF}".encode() in at(session)[-1]
 
 
 def test_the_com_watchdog_is_answered_in_the_same_datagram_as_a_first_cycle() -> None:

@@ -446,3 +446,27 @@ def test_the_fence_cuts_outward_commands_near_a_wall() -> None:
     t0 = airborne(sup)
     out = sup.step(t0 + 0.1, est(t0 + 0.1, (0.0, 0.85, 1.0)), M.FLYING, [])
     assert out.command.twist_b.v_b_mps[1] <= 0.0                 # nothing further out (+y)
+
+
+# -- a vehicle reset mid-mission (issue 16, finding 1) ------------------------------------------
+@pytest.mark.parametrize("on_finish", ["land", "hover"])
+def test_a_vehicle_that_reports_landed_mid_mission_ends_it_without_a_take_off(
+        on_finish: str) -> None:
+    """A reset, a fresh boot or the vehicle's own landing: the mission ends (vehicle_reset),
+    and nothing but IDLE goes out; no TAKEOFF outside the take-off phase."""
+    sup = make(on_finish=on_finish)
+    t0 = airborne(sup)
+    if on_finish == "hover":
+        sup.step(t0 + 0.1, est(t0 + 0.1, WP), M.HOVERING, [])   # finished: holding
+        assert sup.phase is Phase.HOLD
+    actions = [sup.step(t, est(t), M.LANDED, []).command.action for t in (t0 + 0.5, t0 + 0.6)]
+    assert sup.done and sup.reason is ExitReason.VEHICLE_RESET
+    assert actions == [A.IDLE, A.IDLE]
+    assert "reset" in (sup.problem or "")
+
+
+def test_landed_during_the_take_off_is_not_a_reset() -> None:
+    sup = make()
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    assert sup.step(0.1, est(0.1), M.LANDED, []).command.action is A.TAKEOFF
+    assert sup.phase is Phase.TAKEOFF and sup.reason is None

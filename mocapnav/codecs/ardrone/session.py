@@ -51,7 +51,11 @@ In every state a packet with the com-watchdog bit is answered with AT*COMWDG. No
 navdata for ``NAVDATA_TIMEOUT_S``: the session reports the drone disconnected and starts over
 from WAKING with the AT sequence back at 1 (which resets the drone's counter), setting the
 limits again. While not STREAMING no REF/PCMD is sent: a drone without our commands hovers on
-its own after 2 s, which is safer than steering it blind. No navdata at all for
+its own after 2 s, which is safer than steering it blind; but a LAND or EMERGENCY command goes
+out as a REF with every navdata packet of the reconnect, before the settings are set again.
+The REF fly bit (which takes a landed drone off) goes out for TAKEOFF, and for FLY and HOVER
+only while navdata at most ``FLY_NAVDATA_MAX_AGE_S`` old says the drone is in the air; navdata
+saying landed clears it, staler navdata sends PCMD without a REF. No navdata at all for
 ``no_navdata_warn_s`` (since the start, or since the last packet): one :class:`NoNavdata`
 warning, until navdata arrives again.
 
@@ -109,7 +113,7 @@ from mocapnav.codecs.ardrone.startup import (
 )
 from mocapnav.core.schedule import next_due_s
 from mocapnav.core.tilt import TiltParams, ardrone_inputs
-from mocapnav.core.types import DroneMode, LinkCommand
+from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
 
 __all__ = [
     "COMMAND_RATE_HZ", "CONFIG_IDS", "CONFIG_TRIES", "NAVDATA_TIMEOUT_S", "NO_NAVDATA_WARN_S",
@@ -144,6 +148,11 @@ WAKEUP_RESEND_S = 0.2
 
 STARTUP_RESEND_S = 0.2
 """A CONFIG or its CTRL acknowledgement may be lost: ask again after a few navdata periods."""
+
+FLY_NAVDATA_MAX_AGE_S = 0.2
+"""Three demo navdata periods at 15 Hz: the newest navdata must be this fresh for a FLY or HOVER
+to carry the REF fly bit. A drone gone silent longer may have been replaced (a reboot, a fresh
+drone on the same address) by one sitting landed, which the fly bit would take off."""
 
 _EPS_S = 1e-6
 """Timers may fire an ulp early on a virtual clock; a deadline this close counts as due."""
@@ -224,7 +233,8 @@ class ArdroneSession:
         self._last_rx_s = 0.0
         self._next_retry_s = 0.0
         self._next_cycle_s = 0.0
-        self._level: tuple[bool, bool] | None = None   # the REF level last sent (fly, emergency)
+        # the REF level last sent: (fly bit, None when no REF went; emergency)
+        self._level: tuple[bool | None, bool] | None = None
         self._setting = 0          # LIMITS: the index in self.settings being set
         self._tries = 0            # LIMITS: sends of the current CONFIG (or of its CTRL)
         self._silent_since_s = 0.0
@@ -304,7 +314,7 @@ class ArdroneSession:
         the next cycle, and before STREAMING only the newest command is kept."""
         self._check_usable("request")
         self._command = command
-        if self._state is SessionState.STREAMING and self._inputs_level() != self._level:
+        if self._state is SessionState.STREAMING and self._inputs_level(now_s) != self._level:
             self._send_cycle(now_s)
         return self._take_events()
 
@@ -436,31 +446,62 @@ class ArdroneSession:
                 return
         elif was_streaming:
             self._events.append(StatusChanged(now_s))
+        if self._state is not SessionState.STREAMING and self._stops():
+            ref = self._ref(now_s)   # land or stop now, not after the settings
+            commands += [] if ref is None else [ref]
         self._send_at(commands)
 
-    def _inputs_level(self) -> tuple[bool, bool]:
-        """The REF level the newest command asks for: (fly, emergency)."""
-        inputs = ardrone_inputs(self._command, self.tilt)
-        return inputs.fly, inputs.emergency
+    def _stops(self) -> bool:
+        """The newest command lands or stops the motors: it goes out with every navdata
+        packet while the session reconnects (a REF that does not fly is safe at any time)."""
+        return self._command is not None and self._command.action in (LinkAction.LAND,
+                                                                      LinkAction.EMERGENCY)
 
-    def _levels(self) -> list[bytes]:
-        """REF and PCMD for the newest command: both are levels, resent every cycle."""
-        enc = self._encoder
+    def _inputs_level(self, now_s: float) -> tuple[bool | None, bool]:
+        """The REF level the newest command asks for: (fly bit, emergency); a fly bit of None
+        sends no REF (see :meth:`_fly_bit`)."""
+        inputs = ardrone_inputs(self._command, self.tilt)
+        return self._fly_bit(inputs.fly, now_s), inputs.emergency
+
+    def _fly_bit(self, fly: bool, now_s: float) -> bool | None:
+        """The REF fly bit takes a landed drone off, and its absence lands a flying one. It is
+        set for a TAKEOFF; for FLY or HOVER only while the newest navdata, at most
+        ``FLY_NAVDATA_MAX_AGE_S`` old, says the drone is in the air, and cleared when it says
+        landed or stopped. Navdata older than that, or a state we do not fly in: no REF at all
+        (None), the drone keeps its state. So a drone that reset or landed mid-flight, or a
+        fresh one on the address of a dead one, is never taken off by a velocity command."""
+        if not fly or (self._command is not None and self._command.action is LinkAction.TAKEOFF):
+            return fly
+        mode = DroneMode.UNKNOWN if self._packet is None else mode_from_navdata(self._packet)
+        if mode in (DroneMode.LANDED, DroneMode.EMERGENCY):
+            return False
+        if mode.airborne and now_s - self._last_rx_s <= FLY_NAVDATA_MAX_AGE_S + _EPS_S:
+            return True
+        return None
+
+    def _levels(self, now_s: float) -> list[bytes]:
+        """REF and PCMD for the newest command: both are levels, resent every cycle (the REF
+        left out while :meth:`_fly_bit` is unsure)."""
         inputs = ardrone_inputs(self._command, self.tilt)   # clamps and zeroes NaN
-        self._level = (inputs.fly, inputs.emergency)
+        self._level = self._inputs_level(now_s)
+        ref = self._ref(now_s)
+        return ([] if ref is None else [ref]) + [self._encoder.pcmd(inputs.tilt)]
+
+    def _ref(self, now_s: float) -> bytes | None:
+        """The REF of the newest command's level (None: none, see :meth:`_fly_bit`)."""
+        inputs = ardrone_inputs(self._command, self.tilt)
         if inputs.emergency:
             # bit 8 toggles the drone's emergency state: hold it only until navdata shows it
             in_emergency = self._packet is not None and self._packet.emergency
-            ref = enc.ref(fly=False, emergency=not in_emergency)
-        else:
-            ref = enc.ref(fly=inputs.fly)
-        return [ref, enc.pcmd(inputs.tilt)]
+            return self._encoder.ref(fly=False, emergency=not in_emergency)
+        fly = self._fly_bit(inputs.fly, now_s)
+        return None if fly is None else self._encoder.ref(fly=fly)
 
     def _send_cycle(self, now_s: float, prefix: list[bytes] | None = None, *,
                     scheduled: bool = False) -> None:
         """One REF + PCMD. A scheduled cycle keeps the drift-free grid (the next is due one
         period after this one was, a late one skips ahead); any other restarts the period."""
-        self._send_at((prefix or []) + self._levels())
+        self._send_at((prefix or []) + self._levels(now_s))
         self.stats.cycles += 1
         self._next_cycle_s = (next_due_s(self._next_cycle_s, self.period_s, now_s, _EPS_S)
                               if scheduled else now_s + self.period_s)

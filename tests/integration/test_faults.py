@@ -1,0 +1,123 @@
+"""Faults in the air (issue 16), each in the set-up where it was found: ``mocapnav sim`` in one
+process, ``mocapnav fly`` in another over loopback sockets on ports chosen at run time, the
+fault injected while the drone flies (the simulator killed and restarted, real signals)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from helpers import ROOT, SimProcess, free_port_base, write_file
+from mocapnav.flightlog.reader import read_log
+
+AIRBORNE_TIMEOUT_S = 40.0
+EXIT_TIMEOUT_S = 60.0
+REF_FLY_BIT = 1 << 9         # AT*REF: take off / stay in the air
+# a long leg, so that the drone is mid-mission whenever the fault comes
+MISSION = ("name: long_leg\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 0}\n"
+           "  - {x_m: 1.5, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 4}\n"
+           "  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 4}\n"
+           "on_finish: land\ntimeout_s: 120\n")
+
+
+def _records(log: Path) -> list:
+    """What the (maybe still growing) log holds so far."""
+    try:
+        return list(read_log(log))
+    except Exception:   # noqa: BLE001 - the file may not hold a whole record yet
+        return []
+
+
+def _events(log: Path) -> list[tuple[float, str, str]]:
+    return [(r.t_s, r.payload["kind"], r.payload.get("detail", ""))
+            for r in _records(log) if r.channel == "/event"]
+
+
+class Fly:
+    """``mocapnav fly`` (headless, its log and summary in ``tmp``) against ``sim``'s printed
+    command, with ``config`` (YAML text) as its --config."""
+
+    def __init__(self, tmp: Path, sim: SimProcess, config: str = "") -> None:
+        self.log, self.summary_path = tmp / "flight.mcap", tmp / "s.json"
+        argv = shlex.split(sim.info["fly"])[2:]
+        cfg = write_file(tmp, "fly.yaml", config or "{}\n")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "mocapnav", "fly", *argv, "--config", str(cfg),
+             "--headless", "--log", str(self.log), "--summary-json", str(self.summary_path)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.out = self.err = ""
+
+    def wait_for(self, kind: str, after_s: float = 0.0) -> None:
+        """Until the log holds an event ``kind``, then ``after_s`` more seconds."""
+        deadline = time.monotonic() + AIRBORNE_TIMEOUT_S
+        while not any(k == kind for _, k, _ in _events(self.log)):
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                self.proc.kill()
+                out, err = self.proc.communicate()
+                raise AssertionError(f"the flight never logged {kind}:\n{out}\n{err}")
+            time.sleep(0.1)
+        time.sleep(after_s)
+
+    def finish(self) -> int:
+        try:
+            self.out, self.err = self.proc.communicate(timeout=EXIT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.out, self.err = self.proc.communicate()
+            raise AssertionError(f"the flight did not end:\n{self.out}\n{self.err}") from None
+        assert "Traceback" not in self.err, self.err
+        return self.proc.returncode
+
+    @property
+    def summary(self) -> dict:
+        return json.loads(self.summary_path.read_text())
+
+
+def _sim(tmp: Path, mission: Path, base: int, *args: str) -> SimProcess:
+    tmp.mkdir(exist_ok=True)
+    return SimProcess(tmp, "--mission", str(mission), *args,
+                      ports=("--port-base", str(base)))
+
+
+# -- finding 1: a vehicle reset mid-mission ---------------------------------------------------
+def test_a_vehicle_reset_mid_mission_ends_it_without_a_new_take_off(tmp_path: Path) -> None:
+    """The simulator killed mid-leg and a fresh one started on the same ports: its drone sits
+    landed. The flight ends (``vehicle_reset``, exit 1) and the fresh drone never takes off:
+    the link sends no REF fly bit to a drone that reports landed. The failsafe's own deadlines
+    are longer than the restart, so that it is the reset that ends the flight."""
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    base = free_port_base()
+    first = _sim(tmp_path / "a", mission, base)
+    try:
+        fly = Fly(tmp_path, first, "failsafe: {lost_land_s: 60, link_lost_end_s: 60}\n")
+        fly.wait_for("phase:mission", after_s=1.0)
+    finally:
+        first.proc.kill()          # a reset: no goodbye
+        first.close()
+    t_killed = time.monotonic()
+    with _sim(tmp_path / "b", mission, base):
+        code = fly.finish()
+    assert time.monotonic() - t_killed < EXIT_TIMEOUT_S
+    s = fly.summary
+    assert code == 1, fly.out + fly.err
+    assert s["reason"] == "vehicle_reset" and not s["completed"]
+    assert s["final_state"] == "landed"
+    events = _events(fly.log)
+    regained = max(t for t, k, _ in events if k == "link_regained")
+    after = [d for t, k, d in events if k == "vehicle_mode" and t >= regained]
+    assert after and not {"taking_off", "flying", "hovering"} & set(after), after
+    # on the wire: from the moment the link was lost, no REF carried the fly bit (bit 9)
+    lost = min(t for t, k, _ in events if k == "link_lost")
+    refs = [int(cmd.split(b",")[1]) for r in _records(fly.log)
+            if r.channel == "/link/tx" and r.t_s >= lost
+            for cmd in base64.b64decode(r.payload["data"]).split(b"\r")
+            if cmd.startswith(b"AT*REF=")]
+    assert refs and not any(ref & REF_FLY_BIT for ref in refs)
