@@ -21,6 +21,7 @@ import shlex
 import stat
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 from mocapnav import __version__
@@ -248,16 +249,35 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         result = fly(cfg, mission, opts, on_snapshot=dash.update if dash else None)
     finally:
         if dash is not None:
-            dash.stop()
+            _to_terminal(dash.stop)
     summary = result.summary()
     if args.summary_json:
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    print_summary(summary)
-    if log_path is not None:
-        print(f"flight log: {log_path}")
-    if summary["error"] is not None:
-        print(f"mocapnav: error: {summary['error']}", file=sys.stderr)
+
+    def tell() -> None:
+        print_summary(summary)
+        if log_path is not None:
+            print(f"flight log: {log_path}")
+        if summary["error"] is not None:
+            print(f"mocapnav: error: {summary['error']}", file=sys.stderr)
+
+    _to_terminal(tell)
     return result.exit_code
+
+
+def _to_terminal(write: Callable[[], object]) -> None:
+    """``write()`` to the terminal; a terminal that is gone (SIGHUP: it closed, the SSH session
+    dropped) is not an error of the flight, which has landed and logged its summary: stdout
+    and stderr go to the null device, so that the exit code stays the flight's."""
+    try:
+        write()
+    except OSError:
+        null = os.open(os.devnull, os.O_WRONLY)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                os.dup2(null, stream.fileno())
+            except (OSError, ValueError):
+                pass
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:

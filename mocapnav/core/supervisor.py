@@ -38,6 +38,7 @@ class ExitReason(enum.Enum):
     TIMEOUT = "timeout"
     INTERRUPTED = "interrupted"      # SIGINT (Ctrl-C)
     TERMINATED = "terminated"        # SIGTERM
+    HANGUP = "hangup"                # SIGHUP (the terminal closed, the SSH session dropped)
     TASK_FAILED = "task_failed"      # a flight task raised: see the flight's failure
     LINK_LOST = "link_lost"          # no navdata / heartbeat for Timeouts.link_lost_end_s
     TRACKING_LOST = "tracking_lost"  # no pose for Timeouts.lost_land_s: landed

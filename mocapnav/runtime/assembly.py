@@ -22,7 +22,7 @@ from mocapnav.errors import ConfigError
 from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
-from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
+from mocapnav.runtime.flight import EXIT_CODES, Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PORT_BASE_SPAN, PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
@@ -75,6 +75,8 @@ class FlightResult:
             "link_foreign": self.flight.link.stats.foreign,
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem),
+            "signal": (None if self.flight.signalled is None
+                       else self.flight.signalled.value),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }
@@ -86,13 +88,14 @@ class FlightResult:
 
     @property
     def exit_code(self) -> int:
-        """0 completed without collision; 130 SIGINT, 143 SIGTERM (128 + the signal);
-        otherwise 1."""
-        reason = self.flight.supervisor.reason
-        if reason is ExitReason.INTERRUPTED:
-            return 130
-        if reason is ExitReason.TERMINATED:
-            return 143
+        """130 SIGINT, 143 SIGTERM, 129 SIGHUP (128 + the first signal, also when it came
+        during the landing); 0 completed without collision; otherwise 1."""
+        flight = self.flight
+        signalled = flight.signalled
+        if signalled is None and flight.supervisor.reason in EXIT_CODES:
+            signalled = flight.supervisor.reason
+        if signalled is not None:
+            return EXIT_CODES[signalled]
         s = self.summary()
         return 0 if s["completed"] and not s["collisions"] else 1
 

@@ -60,6 +60,11 @@ FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
 POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 kHz stream
+# The signals that land the drone, and the exit code each gives (128 + the signal): SIGHUP is
+# the terminal closing or the SSH session dropping, which must not leave the drone flying.
+SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.TERMINATED),
+           (signal.SIGHUP, ExitReason.HANGUP))
+EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
 
 
 class FlightEnded(Exception):
@@ -150,6 +155,7 @@ class Flight:
         self._events_logged = 0
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
+        self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
         self.failure: TaskFailure | None = None
         self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
@@ -338,12 +344,23 @@ class Flight:
             if self.on_snapshot is not None:      # the pilot's view: only if someone looks
                 self._pilot_view(snap, now, status, link_up)
             if self.on_snapshot is not None:
-                self.on_snapshot(snap)
+                self._show(now, snap)
             if sup.done:
                 if out.command.action is LinkAction.EMERGENCY:
                     # let the link put the emergency stop on the wire before it is cancelled
                     await asyncio.sleep(FINAL_COMMAND_FLUSH_S)
                 raise FlightEnded
+
+    def _show(self, now: float, snap: Snapshot) -> None:
+        """The dashboard's update; a terminal that is gone (SIGHUP, a closed SSH session) is a
+        warning, not the end of the control task: the flight goes on and lands."""
+        assert self.on_snapshot is not None
+        try:
+            self.on_snapshot(snap)
+        except OSError as e:
+            self.on_snapshot = None
+            self.supervisor.events.append(Event(now, EventKind.WARNING,
+                                                f"dashboard stopped: {e}"))
 
     def _log_step(self, now: float, out: SupervisorOutput) -> None:
         log = self.log
@@ -358,8 +375,11 @@ class Flight:
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
-        """SIGINT or SIGTERM: land. A second one: emergency stop (motors off) and end."""
+        """SIGINT, SIGTERM or SIGHUP: land (a landing under way goes on). A second one:
+        emergency stop (motors off) and end. The first one's exit code is the flight's."""
         self.interrupted += 1
+        if self.signalled is None:
+            self.signalled = reason
         if self.interrupted == 1:
             self.supervisor.request_abort(reason)
         else:
@@ -384,8 +404,7 @@ class Flight:
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
         installed = []
-        for signum, reason in ((signal.SIGINT, ExitReason.INTERRUPTED),
-                               (signal.SIGTERM, ExitReason.TERMINATED)):
+        for signum, reason in SIGNALS:
             try:
                 loop.add_signal_handler(signum, self.interrupt, reason)
                 installed.append(signum)

@@ -5,14 +5,20 @@ fault injected while the drone flies (the simulator killed and restarted, real s
 from __future__ import annotations
 
 import base64
+import fcntl
 import json
 import os
+import select
 import shlex
 import signal
 import subprocess
 import sys
+import termios
+import threading
 import time
 from pathlib import Path
+
+import pytest
 
 from helpers import ROOT, SimProcess, free_port_base, write_file
 from mocapnav.flightlog.reader import read_log
@@ -121,3 +127,96 @@ def test_a_vehicle_reset_mid_mission_ends_it_without_a_new_take_off(tmp_path: Pa
             for cmd in base64.b64decode(r.payload["data"]).split(b"\r")
             if cmd.startswith(b"AT*REF=")]
     assert refs and not any(ref & REF_FLY_BIT for ref in refs)
+
+
+# -- finding 2: SIGHUP, and signals during the landing ----------------------------------------
+SHORT = ("name: short\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 1}\n"
+         "on_finish: land\n")
+
+
+class Terminal:
+    """A pseudo-terminal that ``mocapnav fly`` has as its controlling terminal (stdin, stdout,
+    stderr), its output drained by a thread; :meth:`hang_up` closes it as a terminal window
+    or a dropped SSH session does (the kernel then sends SIGHUP)."""
+
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        self.output = bytearray()
+        self._open = True
+        self._reader = threading.Thread(target=self._drain, daemon=True)
+        self._reader.start()
+
+    def _drain(self) -> None:
+        while self._open:
+            ready, _, _ = select.select([self.master], [], [], 0.05)
+            if ready and self._open:
+                try:
+                    self.output += os.read(self.master, 65536)
+                except OSError:
+                    return
+
+    def popen(self, argv: list[str]) -> subprocess.Popen:
+        def controlling_terminal() -> None:      # in the child, a session leader already
+            fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+        proc = subprocess.Popen(argv, stdin=self.slave, stdout=self.slave, stderr=self.slave,
+                                cwd=ROOT, start_new_session=True,
+                                preexec_fn=controlling_terminal,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1", "TERM": "xterm"})
+        os.close(self.slave)
+        return proc
+
+    def hang_up(self) -> None:
+        self._open = False
+        self._reader.join()
+        os.close(self.master)
+
+
+def test_the_terminal_closing_lands_the_drone(tmp_path: Path) -> None:
+    """``mocapnav fly`` with its dashboard on a terminal that closes mid-mission (SIGHUP, and
+    every later write to it fails): the drone lands, the summary and the log are written, exit
+    129 (128 + SIGHUP), no traceback."""
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        log, summary = tmp_path / "flight.mcap", tmp_path / "s.json"
+        term = Terminal()
+        proc = term.popen([sys.executable, "-m", "mocapnav", "fly",
+                           *shlex.split(sim.info["fly"])[2:], "--log", str(log),
+                           "--summary-json", str(summary)])
+        try:
+            deadline = time.monotonic() + AIRBORNE_TIMEOUT_S
+            while not any(k == "phase:mission" for _, k, _ in _events(log)):
+                assert time.monotonic() < deadline and proc.poll() is None, term.output[-2000:]
+                time.sleep(0.1)
+            time.sleep(1.0)
+            assert b"mocapnav" in term.output           # the dashboard was drawn
+        finally:
+            term.hang_up()
+        code = proc.wait(EXIT_TIMEOUT_S)
+    assert code == 129, code
+    s = json.loads(summary.read_text())
+    assert s["reason"] == "hangup" and s["signal"] == "hangup"
+    assert s["final_state"] == "landed"
+    records = _records(log)
+    phases = [r.payload["kind"] for r in records if r.channel == "/event"
+              and r.payload["kind"].startswith("phase:")]
+    assert phases[-2:] == ["phase:landing", "phase:done"]
+    assert any(r.channel == "/summary" for r in records)        # the log closed whole
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143),
+                                              (signal.SIGHUP, 129)],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
+def test_a_signal_during_the_final_landing_keeps_its_exit_code(tmp_path: Path, signum: int,
+                                                               code: int) -> None:
+    """The mission completed and the drone is landing when the signal comes: the landing goes
+    on, and the exit code is the signal's, not 0."""
+    mission = write_file(tmp_path, "m.yaml", SHORT)
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        fly = Fly(tmp_path, sim)
+        fly.wait_for("phase:landing")
+        fly.proc.send_signal(signum)
+        assert fly.finish() == code, fly.out + fly.err
+    s = fly.summary
+    assert s["reason"] == "completed" and s["final_state"] == "landed"
+    assert s["signal"] is not None
