@@ -49,7 +49,8 @@ failsafe:                    # the failsafe ladder (docs/safety.md)
   coast_sigma_max_m: 0.15    # ...or until its position sigma passes this; then hover onboard
   lost_land_s: 3.0           # still no pose this long after the last one: land
   link_timeout_s: 1.0        # no navdata / heartbeat this long: the link is lost (hover asked)
-  link_lost_end_s: 10.0      # lost this long: the flight ends (the vehicle's failsafe holds it)
+  link_lost_end_s: 10.0      # lost this long: land (queued until the vehicle answers)
+  land_retry_s: 20.0         # a land / emergency queued on a lost link: kept this long, then the flight ends unconfirmed
   battery_warn_pct: 20.0     # below: a warning
   battery_land_pct: 10.0     # below: land
 

@@ -117,6 +117,7 @@ class FailsafeConfig(Checked):
     lost_land_s: float = num(3.0, gt=0, le=DAY_S)
     link_timeout_s: float = num(1.0, ge=0.1, le=DAY_S)
     link_lost_end_s: float = num(10.0, gt=0, le=DAY_S)
+    land_retry_s: float = num(20.0, gt=0, le=DAY_S)
     battery_warn_pct: float = num(20.0, ge=0, le=100)
     battery_land_pct: float = num(10.0, ge=0, le=100)
 

@@ -10,17 +10,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from mocapnav.core.events import Event, EventKind
-from mocapnav.core.types import Estimate
+from mocapnav.core.types import Estimate, LinkAction
 
 
 @dataclass
 class LinkWatch:
-    """Since when the vehicle has been silent; ``end_s``: silent this long and the flight
-    gives up on it."""
+    """Since when the vehicle has been silent, and since when a land or emergency stop has
+    waited for it to answer. ``end_s``: silent this long and the flight lands (the LAND is
+    queued); ``retry_s``: a queued command is kept this long before the flight gives up."""
 
     end_s: float
+    retry_s: float
     events: list[Event] = field(default_factory=list)
     lost_s: float | None = None      # when the link was lost (None: up)
+    queued_s: float | None = None    # when a land / emergency was first queued on it
 
     @property
     def lost(self) -> bool:
@@ -35,11 +38,35 @@ class LinkWatch:
                                      "holds it; commands resume when it answers"))
         return t_s - self.lost_s > self.end_s
 
+    def command(self, t_s: float, emergency: bool, landing: bool) -> tuple[LinkAction,
+                                                                           str | None]:
+        """What goes out while the link is down, and the problem to end with (else None): an
+        emergency stop or a landing, when asked, is queued (the link sends it the moment the
+        vehicle answers) until it has waited longer than ``retry_s``; else a hover."""
+        if emergency:
+            return LinkAction.EMERGENCY, self.queue(t_s, "emergency stop")
+        if landing:
+            return LinkAction.LAND, self.queue(t_s, "landing")
+        return LinkAction.HOVER, None
+
+    def queue(self, t_s: float, what: str) -> str | None:
+        """``what`` (the landing, the emergency stop) waits for the link; the problem to end
+        with once it has waited longer than ``retry_s``, else None."""
+        assert self.lost_s is not None
+        if self.queued_s is None:
+            self.queued_s = t_s
+            self.events.append(Event(t_s, EventKind.WARNING, f"{what} queued: it goes out "
+                                     f"the moment the vehicle answers"))
+        elif t_s - self.queued_s > self.retry_s:
+            return (f"the {what} could not be confirmed: the vehicle has not answered for "
+                    f"{t_s - self.lost_s:.1f} s (it may still be in the air)")
+        return None
+
     def regained(self, t_s: float) -> None:
         assert self.lost_s is not None
         self.events.append(Event(t_s, EventKind.LINK_REGAINED,
                                  f"after {t_s - self.lost_s:.1f} s"))
-        self.lost_s = None
+        self.lost_s = self.queued_s = None
 
 
 @dataclass

@@ -68,7 +68,8 @@ class Timeouts:
     battery_warn_pct: float | None = None   # below: a warning event
     battery_land_pct: float | None = None   # below: land
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
-    link_lost_end_s: float = 10.0  # the link lost this long in the air: end the flight
+    link_lost_end_s: float = 10.0  # the link lost this long in the air: land (queued)
+    land_retry_s: float = 20.0    # a land or emergency queued on a lost link: kept this long
 
 
 _AIRBORNE_PHASES = frozenset({Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING})
@@ -115,6 +116,7 @@ class Supervisor:
     manual: bool = False                       # the pilot flies (autonomous: the mission)
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
+    unconfirmed: bool = False                  # ended without the vehicle confirming it
 
     def __post_init__(self) -> None:
         p = self.preflight
@@ -123,7 +125,7 @@ class Supervisor:
         self._climb = ClimbCheck(p) if on else None  # type: ignore[arg-type]
         self._heading = HeadingCheck(p) if on else None  # type: ignore[arg-type]
         to = self.timeouts
-        self._link = LinkWatch(to.link_lost_end_s, self.events)
+        self._link = LinkWatch(to.link_lost_end_s, to.land_retry_s, self.events)
         self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
         self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events)
 
@@ -229,16 +231,25 @@ class Supervisor:
 
     def _link_lost(self, t_s: float) -> SupervisorOutput:
         """No word from the vehicle: its own failsafe holds it (the AR.Drone hovers after its
-        command watchdog, PX4 leaves OFFBOARD); ask for a hover, so that the first command
-        after the link returns is not a stale one; give up after ``link_lost_end_s``."""
-        if self._link.silent(t_s):
-            self.reason = self.reason or ExitReason.LINK_LOST
-            self._finish(t_s)
-        return SupervisorOutput(LinkCommand(LinkAction.HOVER))
+        command watchdog, PX4 leaves OFFBOARD). Ask for a hover, so that the first command
+        after the link returns is not a stale one; an emergency stop or a landing (asked, or
+        after ``link_lost_end_s``) is queued instead, to go out the moment the vehicle answers,
+        for ``land_retry_s``; past that the flight ends, unconfirmed."""
+        overdue = self._link.silent(t_s)
+        if self._emergency is None and self.phase is not Phase.LANDING and (
+                self._abort is not None or overdue):
+            self._land(t_s, self._abort or ExitReason.LINK_LOST)
+        action, problem = self._link.command(t_s, self._emergency is not None,
+                                             self.phase is Phase.LANDING)
+        if problem is not None:
+            self._end(t_s, ExitReason.LINK_LOST, problem, unconfirmed=True)
+        return SupervisorOutput(LinkCommand(action))
 
     def _link_regained(self, t_s: float) -> None:
         self._link.regained(t_s)
         self.controller.reset()   # no integral wound up while nothing flew
+        if self.phase is Phase.LANDING:
+            self._t_phase_s = t_s   # the landing's time counts from when it can be heard
 
     def flown_s(self, now_s: float) -> float:
         """Seconds from the take-off request to the end (or to ``now_s`` while flying)."""
@@ -257,12 +268,12 @@ class Supervisor:
             fence = None if self.geofence is None else self.geofence.crossing(est.p_w_m[:2])
             ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence)
             if problems:
-                return self._refuse(t_s, ExitReason.PREFLIGHT_FAILED,
-                                    "preflight: " + "; ".join(problems))
+                return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
+                                 "preflight: " + "; ".join(problems))
             if not ready:
                 if elapsed > self.timeouts.first_pose_s + self.preflight.window_s:
-                    return self._refuse(t_s, ExitReason.PREFLIGHT_FAILED,
-                                        "preflight: the link to the vehicle is not up")
+                    return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
+                                     "preflight: the link to the vehicle is not up")
                 return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if est is not None and self.takeoff_on_request and not self._takeoff_requested:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))   # ready: the pilot decides
@@ -274,10 +285,13 @@ class Supervisor:
             self._finish(t_s)
         return SupervisorOutput(LinkCommand(LinkAction.IDLE))
 
-    def _refuse(self, t_s: float, reason: ExitReason, problem: str) -> SupervisorOutput:
-        """A check failed on the ground: say why and end without flying."""
-        self.problem = problem
-        self.reason = reason
+    def _end(self, t_s: float, reason: ExitReason, problem: str, *,
+             unconfirmed: bool = False) -> SupervisorOutput:
+        """End now and say why: a check failed on the ground (``reason``, nothing flew), or
+        ``unconfirmed``: the vehicle never reported landed or stopped (exit 1; the reason
+        given first is kept, ``reason`` else)."""
+        self.problem, self.unconfirmed = problem, unconfirmed
+        self.reason = (self.reason or reason) if unconfirmed else reason
         self.events.append(Event(t_s, EventKind.WARNING, problem))
         self._finish(t_s)
         return SupervisorOutput(LinkCommand(LinkAction.IDLE))
@@ -339,10 +353,11 @@ class Supervisor:
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if elapsed > self.timeouts.landing_s:
-            self.events.append(Event(t_s, EventKind.WARNING, "landing timed out"))
             if self.reason is ExitReason.COMPLETED:
                 self.reason = ExitReason.LANDING_TIMEOUT
-            self._finish(t_s)
+            self._end(t_s, ExitReason.LANDING_TIMEOUT, f"landing timed out: the landing could "
+                      f"not be confirmed (the vehicle reports {mode.value} after "
+                      f"{self.timeouts.landing_s:g} s)", unconfirmed=True)
         return SupervisorOutput(LinkCommand(LinkAction.LAND))
 
     def _done(self, t_s: float, est: Estimate | None, mode: DroneMode,

@@ -75,6 +75,7 @@ class FlightResult:
             "link_foreign": self.flight.link.stats.foreign,
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem),
+            "end_confirmed": not self.flight.supervisor.unconfirmed,
             "signal": (None if self.flight.signalled is None
                        else self.flight.signalled.value),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
@@ -88,9 +89,12 @@ class FlightResult:
 
     @property
     def exit_code(self) -> int:
-        """130 SIGINT, 143 SIGTERM, 129 SIGHUP (128 + the first signal, also when it came
-        during the landing); 0 completed without collision; otherwise 1."""
+        """1 when the end could not be confirmed (the vehicle never reported landed or
+        stopped); else 130 SIGINT, 143 SIGTERM, 129 SIGHUP (128 + the first signal, also when
+        it came during the landing); 0 completed without collision; otherwise 1."""
         flight = self.flight
+        if flight.supervisor.unconfirmed:
+            return 1
         signalled = flight.signalled
         if signalled is None and flight.supervisor.reason in EXIT_CODES:
             signalled = flight.supervisor.reason
@@ -306,7 +310,8 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
                     mission_s=mission_timeout_s(cfg, mission), landing_s=nav.landing_timeout_s,
                     max_coast_s=fs.coast_s, coast_sigma_max_m=fs.coast_sigma_max_m,
                     lost_land_s=fs.lost_land_s, hold_s=hold_s,
-                    link_lost_end_s=fs.link_lost_end_s, battery_warn_pct=fs.battery_warn_pct,
+                    link_lost_end_s=fs.link_lost_end_s, land_retry_s=fs.land_retry_s,
+                    battery_warn_pct=fs.battery_warn_pct,
                     battery_land_pct=fs.battery_land_pct)
 
 

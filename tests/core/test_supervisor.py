@@ -177,7 +177,9 @@ def test_landing_timeout() -> None:
     assert sup.step(t0 + 3.5, est(t0 + 3.5), M.LANDING, []).command.action is A.LAND
     sup.step(t0 + 4.5, est(t0 + 4.5), M.LANDING, [])
     assert sup.done and sup.reason is ExitReason.LANDING_TIMEOUT
-    assert any(e.detail == "landing timed out" for e in sup.events)
+    assert any(e.detail.startswith("landing timed out: the landing could not be confirmed")
+               for e in sup.events)
+    assert sup.unconfirmed
 
 
 # -- operator and vehicle -------------------------------------------------------------------------
@@ -470,3 +472,50 @@ def test_landed_during_the_take_off_is_not_a_reset() -> None:
     sup.step(0.0, est(0.0), M.LANDED, [])
     assert sup.step(0.1, est(0.1), M.LANDED, []).command.action is A.TAKEOFF
     assert sup.phase is Phase.TAKEOFF and sup.reason is None
+
+
+# -- an abort or an emergency stop while the link is down (issue 16, finding 3) ----------------
+@pytest.mark.parametrize(("ask", "action", "reason"), [
+    ("abort", A.LAND, ExitReason.INTERRUPTED),
+    ("emergency", A.EMERGENCY, ExitReason.INTERRUPTED),
+    ("pilot_stop", A.EMERGENCY, ExitReason.OPERATOR_STOP),
+])
+def test_a_stop_asked_while_the_link_is_down_is_queued_not_dropped(ask: str, action, reason
+                                                                   ) -> None:
+    """Ctrl-C (land), a second Ctrl-C or the pilot's button (emergency) with the link down:
+    the command to send is the landing or the motor cut from that step on, never a hover; it is
+    still the command when the link answers."""
+    from mocapnav.core.pilot import OperatorRequest
+
+    sup = make(link_lost_end_s=10.0, land_retry_s=20.0)
+    t0 = airborne(sup)
+    assert sup.step(t0 + 1.0, est(t0 + 1.0), M.FLYING, [], link_up=False).command.action is A.HOVER
+    if ask == "abort":
+        sup.request_abort()
+    elif ask == "emergency":
+        sup.request_emergency()
+    else:
+        sup.operator(t0 + 1.2, OperatorRequest.EMERGENCY)
+    for t in (t0 + 1.5, t0 + 5.0, t0 + 12.0):              # past link_lost_end_s too
+        assert sup.step(t, est(t), M.FLYING, [], link_up=False).command.action is action
+        assert not sup.done
+    assert any("queued" in e.detail for e in sup.events)
+    out = sup.step(t0 + 13.0, est(t0 + 13.0), M.FLYING, [], link_up=True)   # it answers
+    assert out.command.action is action and sup.reason is reason
+    if action is A.LAND:
+        assert sup.phase is Phase.LANDING
+        assert sup.step(t0 + 14.0, est(t0 + 14.0), M.LANDED, []).command.action is A.IDLE
+    assert sup.done and not sup.unconfirmed
+
+
+def test_the_link_down_past_its_end_lands_and_gives_up_unconfirmed_after_the_retry() -> None:
+    sup = make(link_lost_end_s=2.0, land_retry_s=3.0)
+    t0 = airborne(sup)
+    acts = [sup.step(t, est(t), M.FLYING, [], link_up=False).command.action
+            for t in (t0 + 1.0, t0 + 2.5, t0 + 3.5, t0 + 3.6)]
+    assert acts == [A.HOVER, A.HOVER, A.LAND, A.LAND]
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.LINK_LOST
+    sup.step(t0 + 6.0, est(t0 + 6.0), M.FLYING, [], link_up=False)
+    assert not sup.done                                   # queued 3.5, retry until 6.5
+    sup.step(t0 + 6.6, est(t0 + 6.6), M.FLYING, [], link_up=False)
+    assert sup.done and sup.unconfirmed and "could not be confirmed" in (sup.problem or "")

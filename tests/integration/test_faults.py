@@ -26,6 +26,7 @@ from mocapnav.flightlog.reader import read_log
 AIRBORNE_TIMEOUT_S = 40.0
 EXIT_TIMEOUT_S = 60.0
 REF_FLY_BIT = 1 << 9         # AT*REF: take off / stay in the air
+REF_EMERGENCY_BIT = 1 << 8   # AT*REF: toggles the emergency state (motors cut)
 # a long leg, so that the drone is mid-mission whenever the fault comes
 MISSION = ("name: long_leg\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 0}\n"
            "  - {x_m: 1.5, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 4}\n"
@@ -220,3 +221,86 @@ def test_a_signal_during_the_final_landing_keeps_its_exit_code(tmp_path: Path, s
     s = fly.summary
     assert s["reason"] == "completed" and s["final_state"] == "landed"
     assert s["signal"] is not None
+
+
+# -- finding 3: Ctrl-C and the emergency stop while the link is down ----------------------------
+OUTAGE = "failsafe: {link_lost_end_s: 3.0}\n"   # past it the old code gave up without landing
+
+
+def _outage(tmp_path: Path, signals: int, outage_s: float, config: str = OUTAGE
+            ) -> tuple[Fly, float]:
+    """The simulator frozen (SIGSTOP: no mocap, no navdata) mid-mission for ``outage_s``;
+    ``signals`` SIGINTs to the flight 1.5 s into it. Returns the flight (ended) and the
+    log time at which the simulator was frozen (about: the last navdata received)."""
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        fly = Fly(tmp_path, sim, config)
+        fly.wait_for("phase:mission", after_s=1.0)
+        sim.proc.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(1.5)
+            for _ in range(signals):
+                fly.proc.send_signal(signal.SIGINT)
+                time.sleep(0.3)
+            time.sleep(max(0.0, outage_s - 1.5 - 0.3 * signals))
+        finally:
+            sim.proc.send_signal(signal.SIGCONT)
+        fly.finish()
+    rx = [r.t_s for r in _records(fly.log) if r.channel == "/link/rx"]
+    lost = min(t for t, k, _ in _events(fly.log) if k == "link_lost")
+    return fly, max(t for t in rx if t < lost)
+
+
+def _refs_after(log: Path, t_s: float) -> list[tuple[float, int]]:
+    """(log time, REF argument) of every AT*REF sent after ``t_s``."""
+    return [(r.t_s, int(cmd.split(b",")[1])) for r in _records(log)
+            if r.channel == "/link/tx" and r.t_s > t_s
+            for cmd in base64.b64decode(r.payload["data"]).split(b"\r")
+            if cmd.startswith(b"AT*REF=")]
+
+
+def _first_rx_after(log: Path, t_s: float) -> float:
+    return min(r.t_s for r in _records(log) if r.channel == "/link/rx" and r.t_s > t_s)
+
+
+def test_ctrl_c_during_a_link_outage_lands_the_drone_when_it_answers(tmp_path: Path) -> None:
+    """A 6 s outage (longer than link_lost_end_s, 3 s here), Ctrl-C 1.5 s into it: the landing
+    is queued and goes out with the first navdata after the outage (no fly bit); the drone
+    lands; exit 130. Before: the flight ended at link_lost_end_s (link_lost, exit 1) with the
+    drone in the air and nobody in control."""
+    fly, frozen = _outage(tmp_path, signals=1, outage_s=6.0)
+    s = fly.summary
+    assert fly.proc.returncode == 130, fly.out + fly.err
+    assert s["reason"] == "interrupted" and s["final_state"] == "landed", s
+    assert s["end_confirmed"] is True
+    assert any("landing queued" in d for _, k, d in _events(fly.log))
+    back = _first_rx_after(fly.log, frozen + 3.0)
+    refs = _refs_after(fly.log, back - 1e-3)
+    assert refs and refs[0][0] - back < 0.1                    # with the first navdata
+    assert not any(ref & REF_FLY_BIT for _, ref in refs)        # a landing, from then on
+
+
+def test_an_emergency_stop_during_a_link_outage_goes_out_when_it_answers(tmp_path: Path
+                                                                         ) -> None:
+    """Two Ctrl-Cs during the outage: the motor cut goes out with the first navdata after it
+    (REF emergency bit), exit 130, the drone in emergency. Before: nothing was sent and the
+    flight ended at link_lost_end_s."""
+    fly, frozen = _outage(tmp_path, signals=2, outage_s=6.0)
+    s = fly.summary
+    assert fly.proc.returncode == 130, fly.out + fly.err
+    assert s["reason"] == "interrupted" and s["final_state"] == "emergency", s
+    back = _first_rx_after(fly.log, frozen + 3.0)
+    refs = _refs_after(fly.log, back - 1e-3)
+    assert refs and refs[0][0] - back < 0.1 and refs[0][1] & REF_EMERGENCY_BIT
+
+
+def test_a_landing_the_vehicle_never_confirms_ends_with_a_message_and_exit_1(tmp_path: Path
+                                                                            ) -> None:
+    """The outage outlasts the retry (failsafe.land_retry_s, 2 s here): the flight ends saying
+    the landing could not be confirmed, exit 1 (not 130), summary end_confirmed false."""
+    fly, _ = _outage(tmp_path, signals=1, outage_s=7.0,
+                     config="failsafe: {link_lost_end_s: 3.0, land_retry_s: 2.0}\n")
+    s = fly.summary
+    assert fly.proc.returncode == 1, fly.out + fly.err
+    assert s["end_confirmed"] is False and "could not be confirmed" in s["error"]
+    assert "could not be confirmed" in fly.err

@@ -93,8 +93,10 @@ def test_implausible_vehicle_reports_are_dropped_and_counted(tmp_path: Path) -> 
 
 def test_a_lost_link_is_detected_and_ends_the_flight(tmp_path: Path) -> None:
     """The simulated AR.Drone goes silent 6 s into the flight (its endpoint stops answering):
-    the daemon notices within a second, asks for a hover, and after link_lost_end_s ends the
-    flight with reason link_lost (exit 1); the drone is left hovering by its own watchdog."""
+    the daemon notices within a second, asks for a hover, after link_lost_end_s queues a
+    landing, and when that has waited land_retry_s with no answer ends the flight with reason
+    link_lost, saying the end could not be confirmed (exit 1); the drone is left hovering by its
+    own watchdog."""
     went_silent: list[float] = []
 
     def on_start(flight: Flight) -> None:
@@ -114,12 +116,12 @@ def test_a_lost_link_is_detected_and_ends_the_flight(tmp_path: Path) -> None:
     r = fly(Config(), mission, FlightOptions(fast=True, seed=1), on_start=on_start)
     s = r.summary()
     assert s["reason"] == "link_lost" and not s["completed"] and r.exit_code == 1
+    assert s["end_confirmed"] is False and "could not be confirmed" in s["error"]
     (t_silent,) = went_silent
     lost = [e for e in r.flight.supervisor.events if e.kind is EventKind.LINK_LOST]
     assert len(lost) == 1 and t_silent < lost[0].t_s < t_silent + 2.0
-    end = r.flight.supervisor.t_end_s
-    assert end - lost[0].t_s == r.flight.supervisor.timeouts.link_lost_end_s or \
-        abs(end - lost[0].t_s - r.flight.supervisor.timeouts.link_lost_end_s) < 0.1
+    end, to = r.flight.supervisor.t_end_s, r.flight.supervisor.timeouts
+    assert abs(end - lost[0].t_s - to.link_lost_end_s - to.land_retry_s) < 0.1
     assert r.sim.vehicle.mode is DroneMode.HOVERING          # the AR.Drone's own watchdog
     assert r.sim.vehicle.z_w_m > 0.5
 
