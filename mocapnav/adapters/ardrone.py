@@ -119,6 +119,11 @@ class ArdroneLink(DroneLink):
     def phase(self) -> LinkPhase:
         return self.session.state
 
+    def accepts_sender(self, sender: Addr) -> bool:
+        """Whether a datagram from ``sender`` is read as the drone's: its navdata port only
+        (the flight log records only these; the rest is counted foreign)."""
+        return sender == self.navdata_addr
+
     # -- the task ---------------------------------------------------------------------------
     async def run(self, commands: Mailbox[LinkCommand]) -> None:
         try:

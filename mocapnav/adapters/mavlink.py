@@ -235,6 +235,11 @@ class MavlinkLink(DroneLink):
     def on_pose(self, pose: BodyPose, t_s: float) -> None:
         self._absorb(self.session.send_pose(pose, t_s, self.clock.now_s()))
 
+    def accepts_sender(self, sender: Addr) -> bool:
+        """Whether a datagram from ``sender`` is read as the vehicle's (address and port; with
+        udpin the first sender is): the flight log records only these."""
+        return self.remote is None or sender == self.remote
+
     # -- after every session call -----------------------------------------------------------
     def _absorb(self, events: list[SessionEvent]) -> None:
         """Send what the session queued, keep what it reported, refresh the status."""

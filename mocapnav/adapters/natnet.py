@@ -146,6 +146,13 @@ class NatNetSource(MocapSource):
         """The command socket's address while running."""
         return None if self._cmd is None else self._cmd.local_addr
 
+    def accepts_sender(self, sender: Addr) -> bool:
+        """Whether a datagram from ``sender`` is read as the server's (address and port; the
+        rest is counted foreign and dropped): the flight log records only these."""
+        s = self.session
+        return s.from_server(sender, False) or (self.multicast_group is not None
+                                                and s.from_server(sender, True))
+
     # -- the task ------------------------------------------------------------------------------
     async def run(self, out: Mailbox[MocapFrame]) -> None:
         self._cmd = await self.net.datagram((self.local_host, 0))

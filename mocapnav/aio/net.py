@@ -6,7 +6,10 @@ Both implement :class:`Network`: datagram channels (UDP) and byte streams (TCP).
 ``--fast`` runs the very same codecs and adapters on a simulated clock.
 
 Buffers are bounded: a datagram channel keeps at most ``RX_QUEUE_DATAGRAMS`` unread datagrams
-(the oldest is dropped and counted, like a full socket buffer); a memory stream at most
+(when full, the oldest of the sender holding most of them is dropped and counted, like a full
+socket buffer, but a flood from one sender evicts its own datagrams, not the real stream's),
+and its reader yields to the event loop after ``RX_BURST`` datagrams in a row; a memory
+stream at most
 ``STREAM_BUFFER_BYTES`` unread bytes (the writer is then told the peer is too slow).
 """
 
@@ -21,6 +24,7 @@ from collections.abc import Awaitable, Callable
 Addr = tuple[str, int]
 
 RX_QUEUE_DATAGRAMS = 256
+RX_BURST = 64   # datagrams read in a row from a busy channel before recv() yields once
 STREAM_BUFFER_BYTES = 1 << 20
 LOOPBACK = "127.0.0.1"
 
@@ -58,6 +62,8 @@ class DatagramChannel(abc.ABC):
 
     def __init__(self) -> None:
         self._rx: collections.deque[tuple[bytes, Addr]] = collections.deque()
+        self._held: dict[Addr, int] = {}   # datagrams in the queue, per sender
+        self._burst = 0                    # read in a row without waiting
         self._waiter: asyncio.Future[None] | None = None
         self.dropped = 0
         self.closed = False
@@ -73,24 +79,54 @@ class DatagramChannel(abc.ABC):
         if self.closed:
             return
         if len(self._rx) >= RX_QUEUE_DATAGRAMS:
-            self._rx.popleft()
+            self._make_room()
             self.dropped += 1
         self._rx.append((data, addr))
+        self._held[addr] = self._held.get(addr, 0) + 1
         w = self._waiter
         if w is not None and not w.done():
             w.set_result(None)
 
+    def _make_room(self) -> None:
+        """The queue is full: drop the oldest datagram of the sender holding most of it."""
+        held, rx = self._held, self._rx
+        top = max(held, key=held.__getitem__)
+        for i, (_, sender) in enumerate(rx):
+            if sender == top:
+                del rx[i]
+                break
+        self._release(top)
+
+    def _release(self, addr: Addr) -> None:
+        n = self._held[addr] - 1
+        if n:
+            self._held[addr] = n
+        else:
+            del self._held[addr]
+
+    def _take(self) -> tuple[bytes, Addr]:
+        got = self._rx.popleft()
+        self._release(got[1])
+        return got
+
     async def recv(self) -> tuple[bytes, Addr]:
-        """The next datagram and its sender; raises NetError once closed."""
+        """The next datagram and its sender; raises NetError once closed. After ``RX_BURST``
+        datagrams in a row with no wait, the event loop runs once first (bounded reads per
+        wake-up: a flood cannot keep the other tasks from running)."""
+        if self._burst >= RX_BURST and self._rx:
+            self._burst = 0
+            await asyncio.sleep(0)
         while not self._rx:
+            self._burst = 0
             if self.closed:
                 raise NetError("datagram channel closed")
             self._waiter = asyncio.get_running_loop().create_future()
             await self._waiter
-        return self._rx.popleft()
+        self._burst += 1
+        return self._take()
 
     def recv_nowait(self) -> tuple[bytes, Addr] | None:
-        return self._rx.popleft() if self._rx else None
+        return self._take() if self._rx else None
 
     def join_multicast(self, group: str, iface: str = "0.0.0.0") -> bool:
         """Join an IPv4 multicast group on the interface with address ``iface``; False when

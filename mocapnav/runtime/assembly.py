@@ -204,20 +204,32 @@ def _lab_peer(choice: Choice) -> Peer | None:
     return None if choice.host is None else choice.peer()
 
 
+class _Tap:
+    """Records the traffic with the peer at ``peer_host`` in the log: every datagram sent, and
+    a received one only when the adapter reads it as its peer's (``accepts``, the adapter's
+    ``accepts_sender``: address *and* port), checked before anything is written. Foreign
+    traffic, even from the peer's own host on another port, is counted by the adapter and
+    never stored: a flood must not grow the log nor slow the flight down."""
+
+    def __init__(self, log: FlightLog, clock: Clock, channel_rx: str, channel_tx: str,
+                 protocol: str, peer_host: str) -> None:
+        self.log, self.clock, self.protocol, self.peer_host = log, clock, protocol, peer_host
+        self.channels = {"rx": channel_rx, "tx": channel_tx}
+        self.accepts: Callable[[Addr], bool] | None = None   # set once the adapter is built
+
+    def __call__(self, direction: str, data: bytes, peer: Addr) -> None:
+        if direction == "rx" and not (peer[0] == self.peer_host if self.accepts is None
+                                      else self.accepts(peer)):
+            return
+        self.log.write_bytes(self.channels[direction], self.clock.now_s(), data,
+                             {"protocol": self.protocol, "peer": peer, "direction": direction})
+
+
 def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
-         protocol: str, peer_host: str | None):
-    """Record the traffic with ``peer_host`` (the adapters count and drop anyone else's: a
-    flood from another host must not grow the log)."""
+         protocol: str, peer_host: str | None) -> _Tap | None:
     if log is None or peer_host is None:
         return None
-
-    def tap(direction: str, data: bytes, peer: Addr) -> None:
-        if peer[0] != peer_host:
-            return
-        ch = channel_rx if direction == "rx" else channel_tx
-        log.write_bytes(ch, clock.now_s(), data, {"protocol": protocol, "peer": peer,
-                                                   "direction": direction})
-    return tap
+    return _Tap(log, clock, channel_rx, channel_tx, protocol, peer_host)
 
 
 async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
@@ -250,14 +262,17 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             peers = setup.peers if setup else {}
             mocap_peer = peers.get(opts.mocap.protocol) or _lab_peer(opts.mocap)
             link_peer = peers.get(opts.link.protocol) or _lab_peer(opts.link)
-            mnet = TapNetwork(net, t) if (t := _tap(
-                log, clock, "/mocap/raw", "/mocap/raw", opts.mocap.protocol,
-                mocap_peer.host if mocap_peer else None)) else net
-            lnet = TapNetwork(net, t) if (t := _tap(
-                log, clock, "/link/rx", "/link/tx", opts.link.protocol,
-                link_peer.host if link_peer else None)) else net
-            source = build_source(opts.mocap, mnet, clock, cfg, bodies, mocap_peer)
-            link = build_link(opts.link, lnet, clock, cfg, link_peer)
+            mtap = _tap(log, clock, "/mocap/raw", "/mocap/raw", opts.mocap.protocol,
+                        mocap_peer.host if mocap_peer else None)
+            ltap = _tap(log, clock, "/link/rx", "/link/tx", opts.link.protocol,
+                        link_peer.host if link_peer else None)
+            source = build_source(opts.mocap, TapNetwork(net, mtap) if mtap else net, clock,
+                                  cfg, bodies, mocap_peer)
+            link = build_link(opts.link, TapNetwork(net, ltap) if ltap else net, clock, cfg,
+                              link_peer)
+            for tap, adapter in ((mtap, source), (ltap, link)):
+                if tap is not None:
+                    tap.accepts = getattr(adapter, "accepts_sender", None)
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))

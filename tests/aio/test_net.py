@@ -8,6 +8,7 @@ import asyncio
 import pytest
 
 from mocapnav.aio.net import (
+    RX_BURST,
     RX_QUEUE_DATAGRAMS,
     MemoryNetwork,
     NetError,
@@ -52,6 +53,54 @@ async def test_receive_queue_is_bounded(make) -> None:
         assert b.dropped == 10 and len(b._rx) == RX_QUEUE_DATAGRAMS
         first, _ = b.recv_nowait()
         assert int.from_bytes(first, "little") == 10   # the oldest were dropped
+    a.close()
+    b.close()
+
+
+@pytest.mark.asyncio
+async def test_a_flood_from_one_sender_evicts_its_own_datagrams_not_the_stream() -> None:
+    """Issue 16, finding 6: a full queue drops the oldest datagram of the sender holding most
+    of it, so one real datagram amid a flood survives it."""
+    net = MemoryNetwork()
+    flood, real, me = await net.datagram(), await net.datagram(), await net.datagram()
+    for _ in range(RX_QUEUE_DATAGRAMS - 1):
+        flood.send(b"junk", me.local_addr)
+    real.send(b"frame", me.local_addr)
+    for _ in range(5 * RX_QUEUE_DATAGRAMS):       # the flood goes on, the queue stays full
+        flood.send(b"junk", me.local_addr)
+    await asyncio.sleep(0)                        # delivered (in order) by the loop
+    assert me.dropped == 5 * RX_QUEUE_DATAGRAMS
+    got = [me.recv_nowait() for _ in range(RX_QUEUE_DATAGRAMS)]
+    assert [d for d, a in got if a == real.local_addr] == [b"frame"]
+    assert me.recv_nowait() is None
+    for ch in (flood, real, me):
+        ch.close()
+
+
+@pytest.mark.asyncio
+async def test_a_busy_channel_lets_the_other_tasks_run() -> None:
+    """A reader of a channel that never runs dry yields to the event loop every RX_BURST
+    datagrams: another task gets its turn amid a flood."""
+    net = MemoryNetwork()
+    a, b = await net.datagram(), await net.datagram()
+    for _ in range(RX_QUEUE_DATAGRAMS):
+        a.send(b"x", b.local_addr)
+    await asyncio.sleep(0)
+    turns = 0
+
+    async def other() -> None:
+        nonlocal turns
+        while True:
+            turns += 1
+            await asyncio.sleep(0)
+
+    task = asyncio.create_task(other())
+    await asyncio.sleep(0)
+    before = turns
+    for _ in range(4 * RX_BURST):
+        await b.recv()
+    assert turns - before >= 3
+    task.cancel()
     a.close()
     b.close()
 

@@ -11,6 +11,7 @@ import os
 import select
 import shlex
 import signal
+import socket
 import subprocess
 import sys
 import termios
@@ -304,3 +305,52 @@ def test_a_landing_the_vehicle_never_confirms_ends_with_a_message_and_exit_1(tmp
     assert fly.proc.returncode == 1, fly.out + fly.err
     assert s["end_confirmed"] is False and "could not be confirmed" in s["error"]
     assert "could not be confirmed" in fly.err
+
+
+# -- finding 6: a flood from the same host ------------------------------------------------------
+def _udp_ports(pid: int) -> set[int]:
+    """The local ports of the UDP sockets process ``pid`` holds (IPv4, from /proc)."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[len("socket:["):-1])
+    with open("/proc/net/udp", encoding="ascii") as f:
+        rows = [line.split() for line in f.readlines()[1:]]
+    return {int(r[1].split(":")[1], 16) for r in rows if r[9] in inodes}
+
+
+def test_a_flood_from_the_same_host_is_counted_and_never_logged(tmp_path: Path) -> None:
+    """Datagrams from 127.0.0.1 on a port that is neither the mocap server's nor the drone's,
+    sent to every UDP socket of the flight: all counted as foreign, none written to the log
+    (the tap checks address and port before it writes); the flight completes."""
+    mission = write_file(tmp_path, "m.yaml", SHORT.replace("hold_s: 1", "hold_s: 6"))
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        fly = Fly(tmp_path, sim)
+        fly.wait_for("phase:mission")
+        ports = _udp_ports(fly.proc.pid)
+        assert len(ports) >= 3, ports                 # NatNet, navdata, AT
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flood:
+            flood.bind(("127.0.0.1", 0))
+            flooder = flood.getsockname()[1]
+            sent = 0
+            for _ in range(40):                          # ~4 s, 8 000 datagrams a port
+                for _ in range(200):
+                    for port in ports:
+                        try:
+                            flood.sendto(b"\x07\x00" + b"x" * 200, ("127.0.0.1", port))
+                            sent += 1
+                        except OSError:
+                            pass
+                time.sleep(0.1)
+        code = fly.finish()
+    s = fly.summary
+    assert code == 0 and s["completed"], fly.out + fly.err
+    foreign = s["mocap_foreign"] + s["link_foreign"]
+    assert foreign > sent // 10, (foreign, sent)       # the kernel may drop some of them
+    peers = {r.payload["peer"] for r in _records(fly.log)
+             if r.channel in ("/mocap/raw", "/link/rx") and r.payload["direction"] == "rx"}
+    assert peers and f"127.0.0.1:{flooder}" not in peers, peers

@@ -289,7 +289,7 @@ class NatNetClientSession:
         """One datagram from ``sender``, received at ``now_s`` on the command socket (or, with
         ``multicast``, on the multicast data socket). Never raises on its content. While IDLE
         it is checked, decoded and counted, but moves no state."""
-        if not self._from_server(sender, multicast):
+        if not self.from_server(sender, multicast):
             self.stats.foreign += 1
             return []
         if self.server_info is None and data[:2] in _VERSIONED_IDS:
@@ -427,7 +427,9 @@ class NatNetClientSession:
             self._request_modeldef(now_s)
 
     # -- receiving ---------------------------------------------------------------------------
-    def _from_server(self, sender: Address, multicast: bool) -> bool:
+    def from_server(self, sender: Address, multicast: bool) -> bool:
+        """Whether a datagram from ``sender`` is the server's: its command or data endpoint
+        (with ``multicast``, on the group's socket: its host); anyone else's is foreign."""
         if multicast:
             return sender[0] == self.server[0]
         return sender == self.server or sender == self._server_data
