@@ -54,6 +54,7 @@ class ExitReason(enum.Enum):
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
     VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: reset or landed
+    MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,6 +24,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -65,6 +66,7 @@ POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 
 SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.TERMINATED),
            (signal.SIGHUP, ExitReason.HANGUP))
 EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
+IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
 class FlightEnded(Exception):
@@ -168,6 +170,7 @@ class Flight:
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
         # what the mocap carried before the first estimate, to say why none came (no_pose)
+        self.consistency = MocapConsistency()
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
 
@@ -183,6 +186,7 @@ class Flight:
                 seen = self.frames.version
                 raw = self.frames.value
                 assert raw is not None
+                self._conflict(raw.t_s, self.consistency.frame(raw.t_s, raw.frame_number))
                 frame = self.gate.frame(raw)
                 if self.log is not None:
                     self.log.frame(frame)
@@ -192,7 +196,11 @@ class Flight:
                     self.heard.note(raw)
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
+                    resets = self.estimator.resets
                     est = self.estimator.measurement(frame.t_s, z)
+                    if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
+                        self._conflict(frame.t_s, self.consistency.reanchored(
+                            frame.t_s, self.cfg.estimator.reset_after_rejections))
                     self._pose_times.append(frame.t_s)
                     if est is not None:
                         self._publish(est)
@@ -202,6 +210,16 @@ class Flight:
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:
                 self._publish(est)
+
+    def _conflict(self, t_s: float, problem: str | None) -> None:
+        """A mocap conflict (core/consistency.py): the stream is not trusted; land (before
+        the take-off: do not take off), once, saying why."""
+        sup = self.supervisor
+        if problem is None or sup.phase in (Phase.LANDING, Phase.DONE) or sup.problem:
+            return
+        sup.problem = problem
+        sup.events.append(Event(t_s, EventKind.WARNING, problem))
+        sup.request_abort(ExitReason.MOCAP_CONFLICT)
 
     def _publish(self, est: Estimate) -> None:
         self.estimates.put(est)
@@ -254,24 +272,7 @@ class Flight:
         snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
                         else -sup.geofence.outside_m(est.p_w_m[:2]))
         snap.rejected = sum(self.rejected.values())
-        if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
-            snap.stage = sup.problem
-        elif sup.phase.value == "wait_pose" and est is None:
-            snap.stage = self.heard.so_far()
-        elif sup.phase.value == "wait_pose" and sup.takeoff_on_request:
-            snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
-        elif not link_up:
-            snap.stage = "link lost: the vehicle's failsafe holds it"
-        elif sup.reason is not None and sup.phase.value == "landing":
-            snap.stage = f"landing: {sup.reason.value}"
-        elif est is None or sup.tracking_lost:
-            snap.stage = "mocap lost: hovering onboard"
-        elif est.coasting:
-            snap.stage = "coasting on the filter"
-        elif sup.manual and not sup.operator_connected:
-            snap.stage = "pilot's device lost: hovering"
-        else:
-            snap.stage = "ok"
+        snap.stage = failsafe_stage(sup, est, link_up, self.heard)
         snap.keys = self._keys
 
     async def _operator_task(self) -> None:
@@ -430,6 +431,30 @@ class Flight:
     @property
     def reason(self) -> ExitReason | None:
         return self.supervisor.reason
+
+
+def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
+                   heard: HeardBodies) -> str:
+    """The failsafe ladder's stage, for the dashboard (docs/safety.md, "The dashboard")."""
+    if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
+        return sup.problem
+    if sup.phase is Phase.WAIT_POSE and est is None:
+        return heard.so_far()
+    if sup.phase is Phase.WAIT_POSE and sup.takeoff_on_request:
+        return "on the ground: the pilot takes off (button 6 held + 9)"
+    if not link_up:
+        if sup.phase is Phase.LANDING:
+            return "link lost: landing queued, sent when the vehicle answers"
+        return "link lost: the vehicle's failsafe holds it"
+    if sup.reason is not None and sup.phase is Phase.LANDING:
+        return f"landing: {sup.reason.value}"
+    if est is None or sup.tracking_lost:
+        return "mocap lost: hovering onboard"
+    if est.coasting:
+        return "coasting on the filter"
+    if sup.manual and not sup.operator_connected:
+        return "pilot's device lost: hovering"
+    return "ok"
 
 
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:

@@ -12,6 +12,7 @@ import select
 import shlex
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import termios
@@ -354,3 +355,54 @@ def test_a_flood_from_the_same_host_is_counted_and_never_logged(tmp_path: Path) 
     peers = {r.payload["peer"] for r in _records(fly.log)
              if r.channel in ("/mocap/raw", "/link/rx") and r.payload["direction"] == "rx"}
     assert peers and f"127.0.0.1:{flooder}" not in peers, peers
+
+
+# -- finding 4: forged Motive frames from the server's own address and port ---------------------
+def _raw_udp_socket() -> socket.socket | None:
+    """A raw IPv4 socket (to forge a datagram's source address and port), or None without
+    the privilege (CAP_NET_RAW)."""
+    try:
+        return socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+    except PermissionError:
+        return None
+
+
+def _spoofed(src: tuple[str, int], dst: tuple[str, int], payload: bytes) -> bytes:
+    """An IPv4 + UDP datagram from ``src`` to ``dst`` (the kernel fills the IP checksum; a
+    zero UDP checksum means none)."""
+    udp = struct.pack("!HHHH", src[1], dst[1], 8 + len(payload), 0) + payload
+    ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0x4000, 64,
+                     socket.IPPROTO_UDP, 0, socket.inet_aton(src[0]), socket.inet_aton(dst[0]))
+    return ip + udp
+
+
+def test_forged_frames_from_the_servers_address_are_a_conflict_and_the_drone_lands(
+        tmp_path: Path) -> None:
+    """20 forged NatNet frames per real one from the server's own address and port (a raw
+    socket), the body 2 m away, with their own frame counter: the flight reports
+    mocap_conflict and lands (exit 1). Before: the drone flew to the ghost and the flight
+    reported completed, exit 0."""
+    from mocapnav.codecs import natnet as N
+
+    raw = _raw_udp_socket()
+    if raw is None:
+        pytest.skip("forging a source address needs a raw socket (CAP_NET_RAW)")
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    with raw, _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        server = ("127.0.0.1", sim.info["ports"]["natnet"]["command"])
+        fly = Fly(tmp_path, sim)
+        fly.wait_for("waypoint_reached")
+        targets = _udp_ports(fly.proc.pid)
+        n, t_end = 0, time.monotonic() + 6.0
+        while time.monotonic() < t_end and fly.proc.poll() is None:
+            n += 1
+            frame = N.Frame(n, (N.RigidBody(1, (-2.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)),))
+            payload = N.encode(frame, (3, 0))
+            for port in targets:
+                raw.sendto(_spoofed(server, ("127.0.0.1", port), payload), ("127.0.0.1", 0))
+            time.sleep(0.0005)
+        code = fly.finish()
+    s = fly.summary
+    assert n > 200
+    assert code == 1 and s["reason"] == "mocap_conflict", (code, s["reason"], fly.err)
+    assert s["final_state"] == "landed" and "mocap conflict" in fly.err

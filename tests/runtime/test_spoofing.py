@@ -1,0 +1,61 @@
+"""Forged mocap frames in the air (issue 16, finding 4), in-process on the simulated clock: a
+second stream of the drone's body 2 m off, with its own frame counter, interleaved with the
+real one. The flight detects the conflict and lands instead of flying to the ghost."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import numpy as np
+
+from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.config import Config
+from mocapnav.core.types import BodyPose, MocapFrame
+from mocapnav.mission import load_mission
+from mocapnav.runtime.assembly import fly_simulated
+from mocapnav.sim.direct import SimMocapSource
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+def _mission(tmp_path: Path):
+    m = tmp_path / "leg.yaml"
+    m.write_text("name: leg\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, hold_s: 1}\n"
+                 "  - {x_m: 1, y_m: 0, z_m: 1, hold_s: 4}\non_finish: land\n", encoding="utf-8")
+    return load_mission(m)
+
+
+def test_an_interleaved_forged_stream_is_a_conflict_and_the_drone_lands(tmp_path: Path,
+                                                                       monkeypatch) -> None:
+    real_run = SimMocapSource.run
+    forged_frames = [0]
+
+    async def run(self, out) -> None:
+        async def forger() -> None:
+            clock = self.peer.clock
+            while clock.now_s() < 6.0:                 # the drone is up by then
+                await asyncio.sleep(0.05)
+            n = 0
+            while True:                                # 20 forged frames per real one
+                n += 1
+                forged_frames[0] += 1
+                out.put(MocapFrame(clock.now_s(), n, (
+                    BodyPose("drone", (-2.0, 0.0, 1.0), LEVEL, 0.0),)))
+                await asyncio.sleep(0.0005)
+
+        task = asyncio.ensure_future(forger())
+        try:
+            await real_run(self, out)
+        finally:
+            task.cancel()
+
+    monkeypatch.setattr(SimMocapSource, "run", run)
+    r = fly_simulated(Config(), _mission(tmp_path), fast=True, direct=True, seed=2)
+    s = r.summary()
+    assert forged_frames[0] > 100
+    assert s["reason"] == "mocap_conflict" and not s["completed"], s
+    assert "mocap conflict" in s["error"]
+    assert s["final_state"] == "landed"
+    tr = truth_arrays(r.sim)
+    assert np.min(tr["p_w_m"][:, 0]) > -0.3             # it never chased the ghost
