@@ -251,18 +251,29 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         if dash is not None:
             _to_terminal(dash.stop)
     summary = result.summary()
-    if args.summary_json:
-        args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    code = result.exit_code
+    problems = [] if summary["error"] is None else [f"error: {summary['error']}"]
+    if summary["log_complete"] is False:   # a warning: the flight itself went as reported
+        problems.append(f"warning: the flight log {log_path} is incomplete: a write failed "
+                        f"({result.flight.log.error}); it ends there")
+    if args.summary_json:        # a full disk here cannot keep the summary from stdout
+        try:
+            args.summary_json.write_text(json.dumps(summary, indent=2) + "\n",
+                                         encoding="utf-8")
+        except OSError as e:
+            problems.append(f"error: --summary-json: cannot write {args.summary_json}: "
+                            f"{e.strerror or e}")
+            code = code or 1
 
     def tell() -> None:
         print_summary(summary)
         if log_path is not None:
             print(f"flight log: {log_path}")
-        if summary["error"] is not None:
-            print(f"mocapnav: error: {summary['error']}", file=sys.stderr)
+        for problem in problems:
+            print(f"mocapnav: {problem}", file=sys.stderr)
 
     _to_terminal(tell)
-    return result.exit_code
+    return code
 
 
 def _to_terminal(write: Callable[[], object]) -> None:

@@ -76,6 +76,8 @@ class FlightResult:
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem),
             "end_confirmed": not self.flight.supervisor.unconfirmed,
+            # False: a write failed (disk full, ...) and the log stops there; None: no log
+            "log_complete": None if self.flight.log is None else self.flight.log.error is None,
             "signal": (None if self.flight.signalled is None
                        else self.flight.signalled.value),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}

@@ -155,6 +155,7 @@ class Flight:
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
         self.log = log
         self._events_logged = 0
+        self._log_failed = False
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
         self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
@@ -373,6 +374,10 @@ class Flight:
         for e in events[self._events_logged:]:
             log.event(e.t_s, e.label, e.detail)
         self._events_logged = len(events)
+        if log.error is not None and not self._log_failed:   # the disk is full, ...: say so
+            self._log_failed = True
+            events.append(Event(now, EventKind.WARNING, f"flight log incomplete: {log.error}; "
+                                                        f"the flight goes on"))
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:

@@ -8,6 +8,7 @@ import base64
 import fcntl
 import json
 import os
+import resource
 import select
 import shlex
 import signal
@@ -406,3 +407,40 @@ def test_forged_frames_from_the_servers_address_are_a_conflict_and_the_drone_lan
     assert n > 200
     assert code == 1 and s["reason"] == "mocap_conflict", (code, s["reason"], fly.err)
     assert s["final_state"] == "landed" and "mocap conflict" in fly.err
+
+
+# -- finding 9: disk faults ---------------------------------------------------------------------
+def test_a_full_disk_mid_flight_is_reported_and_the_flight_lands(tmp_path: Path) -> None:
+    """The fly process may write at most 300 kB per file (RLIMIT_FSIZE, a disk that fills up
+    mid-flight: writes fail with EFBIG): the flight goes on and lands, the summary says
+    log_complete false and stderr warns; the summary JSON (small) is still written."""
+    mission = write_file(tmp_path, "m.yaml", SHORT)
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        log, summary = tmp_path / "flight.mcap", tmp_path / "s.json"
+        proc = subprocess.run(
+            [sys.executable, "-m", "mocapnav", "fly", *shlex.split(sim.info["fly"])[2:],
+             "--headless", "--log", str(log), "--summary-json", str(summary)],
+            capture_output=True, text=True, cwd=ROOT, timeout=EXIT_TIMEOUT_S,
+            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000)))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    s = json.loads(summary.read_text())
+    assert s["completed"] and s["final_state"] == "landed" and s["log_complete"] is False
+    assert any(e["detail"].startswith("flight log incomplete") for e in s["events"])
+    assert "warning: the flight log" in proc.stderr and "incomplete" in proc.stderr
+    assert log.stat().st_size <= 300_000
+
+
+def test_a_summary_json_that_cannot_be_written_still_prints_the_summary(tmp_path: Path
+                                                                        ) -> None:
+    """--summary-json on a full device (/dev/full): the summary still reaches stdout, the
+    error is one line, exit 1, no traceback."""
+    mission = write_file(tmp_path, "m.yaml", SHORT)
+    with _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        proc = subprocess.run(
+            [sys.executable, "-m", "mocapnav", "fly", *shlex.split(sim.info["fly"])[2:],
+             "--headless", "--no-log", "--summary-json", "/dev/full"],
+            capture_output=True, text=True, cwd=ROOT, timeout=EXIT_TIMEOUT_S)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "flight summary" in proc.stdout and "completed" in proc.stdout
+    assert "--summary-json: cannot write /dev/full" in proc.stderr
