@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -25,6 +25,7 @@ from mocapnav.core.checked import (
     Checked,
     num,
 )
+from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.simparams import ObstacleSpec, Occlusion
@@ -211,6 +212,7 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
     s = mf.sim
     if fence is not None:
         _check_fence(b, fence, mf)
+    _check_obstacles(b, cfg, tuple(obstacles), wps, (s.start.x_m, s.start.y_m))
     occl = tuple(Occlusion(o.start_s, o.duration_s, o.mode) for o in s.occlusions)
     return Mission(mf.name, str(p), tuple(wps), tol, OnFinish(mf.on_finish), mf.timeout_s,
                    tuple(obstacles), (s.start.x_m, s.start.y_m, s.start.z_m),
@@ -236,6 +238,30 @@ def _check_fence(b: Builder, fence: Geofence, mf: MissionFile) -> None:
         crossing = f.crossing(q)
         if crossing is not None:
             raise b.fail(key, f"{_OUTSIDE}{crossing}{_WHERE}")
+
+
+def _check_obstacles(b: Builder, cfg: Config, obstacles: tuple[ObstacleSpec, ...],
+                     wps: Sequence[Waypoint], start_xy_m: tuple[float, float]) -> None:
+    """Refuse what cannot be flown around: the start or a waypoint whose hull
+    (``avoidance.hull_radius_m``) overlaps a static obstacle (the drone would take off or hold
+    inside it), and an obstacle that moves faster than the drone may fly away from it
+    (``avoidance.out_max_mps``)."""
+    hull, fastest = cfg.avoidance.hull_radius_m, cfg.avoidance.out_max_mps
+    for i, ob in enumerate(obstacles):
+        if ob.speed_mps > fastest and len(ob.path_m) > 1:
+            raise b.fail(f"obstacles[{i}].speed_mps", f"expected at most {fastest:g} m/s (the "
+                         f"fastest the drone flees, avoidance.out_max_mps), got {ob.speed_mps:g}")
+        if len(ob.path_m) > 1 and ob.speed_mps > 0.0:
+            continue                  # a moving box: the field steers round it in flight
+        box = ob.at(0.0)
+        points = [("sim.start", start_xy_m)] + [(f"waypoints[{j}]", w.p_w_m[:2])
+                                                for j, w in enumerate(wps)]
+        for key, (x, y) in points:
+            c = clearance_m(x, y, box, hull)
+            if c < 0.0:
+                raise b.fail(key, f"expected a point the drone can reach: its hull overlaps "
+                             f"obstacle {ob.name!r} (clearance {c:.2f} m, hull radius "
+                             f"{hull:g} m)")
 
 
 _OUTSIDE = "outside the geofence: "

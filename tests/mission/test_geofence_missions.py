@@ -98,7 +98,7 @@ def test_the_start_may_stand_on_the_ground_below_a_raised_floor(tmp_path: Path) 
 def test_a_bigger_fence_accepts_and_check_exits_0(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     p = write_file(tmp_path, "far.yaml", FAR + "obstacles:\n  - {name: w, size_m: [0.4, 0.4], "
-                                           "path_m: [[0, 0], [40, 0]]}\n")
+                                           "path_m: [[0, 1], [40, 1]]}\n")
     c = write_file(tmp_path, "hall.yaml", "geofence: {x_max_m: 60.0}\n")
     assert load_mission(p, load_config(c)).waypoints[1].p_w_m == (50.0, 0.0, 1.0)
     assert main(["check", str(p), "--config", str(c)]) == 0
