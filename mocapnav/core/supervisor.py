@@ -55,6 +55,7 @@ class ExitReason(enum.Enum):
     EMERGENCY = "emergency"
     VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: reset or landed
     MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
+    LIMIT_CYCLE = "limit_cycle"      # a controlled axis kept overshooting: landed
 
 
 @dataclass(frozen=True, slots=True)

@@ -23,11 +23,12 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
-from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
 from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
+from mocapnav.core.oscillation import LimitCycleWatch
 from mocapnav.core.pid import PositionController
 from mocapnav.core.supervisor import (
     Event,
@@ -171,7 +172,7 @@ class Flight:
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
         # what the mocap carried before the first estimate, to say why none came (no_pose)
-        self.consistency = MocapConsistency()
+        self.consistency, self.cycles = MocapConsistency(), LimitCycleWatch()   # in the air
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
 
@@ -187,7 +188,8 @@ class Flight:
                 seen = self.frames.version
                 raw = self.frames.value
                 assert raw is not None
-                self._conflict(raw.t_s, self.consistency.frame(raw.t_s, raw.frame_number))
+                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
+                            self.consistency.frame(raw.t_s, raw.frame_number))
                 frame = self.gate.frame(raw)
                 if self.log is not None:
                     self.log.frame(frame)
@@ -200,7 +202,8 @@ class Flight:
                     resets = self.estimator.resets
                     est = self.estimator.measurement(frame.t_s, z)
                     if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
-                        self._conflict(frame.t_s, self.consistency.reanchored(
+                        self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
+                                    self.consistency.reanchored(
                             frame.t_s, self.cfg.estimator.reset_after_rejections))
                     self._pose_times.append(frame.t_s)
                     if est is not None:
@@ -212,15 +215,17 @@ class Flight:
             if est is not None:
                 self._publish(est)
 
-    def _conflict(self, t_s: float, problem: str | None) -> None:
-        """A mocap conflict (core/consistency.py): the stream is not trusted; land (before
-        the take-off: do not take off), once, saying why."""
+    def _abort(self, t_s: float, reason: ExitReason, problem: str | None,
+               land: bool = True) -> None:
+        """A mocap conflict (core/consistency.py) or a limit cycle (core/oscillation.py):
+        say why and land (before the take-off: do not take off), once; else a warning."""
         sup = self.supervisor
         if problem is None or sup.phase in (Phase.LANDING, Phase.DONE) or sup.problem:
             return
-        sup.problem = problem
         sup.events.append(Event(t_s, EventKind.WARNING, problem))
-        sup.request_abort(ExitReason.MOCAP_CONFLICT)
+        if land:
+            sup.problem = problem
+            sup.request_abort(reason)
 
     def _publish(self, est: Estimate) -> None:
         self.estimates.put(est)
@@ -330,6 +335,10 @@ class Flight:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
             self.commands.put(out.command)
+            av = out.avoidance
+            if (found := self.cycles.step(now, self.estimates.value, out.setpoint, sup.manual or (
+                    av is not None and av.weight >= ACTIVE_WEIGHT))) is not None:
+                self._abort(now, ExitReason.LIMIT_CYCLE, found[1], land=found[0])
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
                     self.min_clearance_est_m:
                 self.min_clearance_est_m = out.avoidance.min_clearance_m

@@ -59,3 +59,23 @@ def test_an_interleaved_forged_stream_is_a_conflict_and_the_drone_lands(tmp_path
     assert s["final_state"] == "landed"
     tr = truth_arrays(r.sim)
     assert np.min(tr["p_w_m"][:, 0]) > -0.3             # it never chased the ghost
+
+
+def test_a_yaw_limit_cycle_lands_the_drone(tmp_path: Path) -> None:
+    """Issue 16, finding 10: the yaw gain 10x the default makes the yaw oscillate about
+    +-15 deg for the whole mission (timeout, before); now a warning, then a landing."""
+    import dataclasses
+
+    from mocapnav.mission import load_mission as load
+
+    cfg = Config()
+    ctl = cfg.controller
+    cfg = dataclasses.replace(cfg, controller=dataclasses.replace(
+        ctl, yaw=dataclasses.replace(ctl.yaw, kp_per_s=10 * ctl.yaw.kp_per_s)))
+    r = fly_simulated(cfg, load(Path("missions/square_xy.yaml")), fast=True, direct=True,
+                      seed=0)
+    s = r.summary()
+    assert s["reason"] == "limit_cycle" and s["final_state"] == "landed", s["reason"]
+    assert "controller.yaw" in s["error"]
+    assert any(e["detail"].startswith("limit cycle") and "landing" not in e["detail"]
+               for e in s["events"])                     # the warning came first
