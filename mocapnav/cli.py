@@ -27,6 +27,7 @@ from pathlib import Path
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
 from mocapnav.config import Config, load_config
+from mocapnav.core.checked import name_problem
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
@@ -216,6 +217,8 @@ def _choices(args: argparse.Namespace):
     mocap = parse(args.mocap, "mocap").resolved()
     link = parse(args.link, "link").resolved()
     for c in (mocap, link):
+        if c.device and (problem := name_problem(c.device)):   # vrpn://NAME@...: the body
+            raise ConfigError(f"--{c.row.role}: the device name: {problem}")
         if c.path is not None and not c.path.is_file():
             raise ConfigError(f"--{c.row.role}: {c.path}: file not found")
         if c.serial is not None and not os.path.exists(c.serial):

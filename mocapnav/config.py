@@ -28,6 +28,7 @@ from mocapnav.core.checked import (
     SPEED_MAX_MPS,
     SPEED_MIN_MPS,
     Checked,
+    name_problem,
     num,
     oversized_integer,
     valid,
@@ -55,7 +56,7 @@ refuses beyond 4300 digits); shorter ones are vetted with the rest of the number
 
 @dataclass(frozen=True, slots=True)
 class DroneConfig(Checked):
-    rigid_body: str = "drone"
+    rigid_body: str = valid("drone", name_problem)
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
 
 

@@ -23,7 +23,9 @@ from mocapnav.core.checked import (
     SEED_MAX,
     SPEED_MAX_MPS,
     Checked,
+    name_problem,
     num,
+    valid,
 )
 from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.geofence import Geofence
@@ -67,7 +69,7 @@ class ToleranceSpec(Checked):
 class ObstacleFileSpec(Checked):
     """Static (``x_m``, ``y_m``) or moving along ``path_m`` at ``speed_mps`` (simulator)."""
 
-    name: str
+    name: str = valid(..., name_problem)
     size_m: tuple[float, float] = num(..., gt=0, le=LENGTH_MAX_M)
     x_m: float | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)
     y_m: float | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)

@@ -58,8 +58,25 @@ def num(default: Any, *, ge: float | None = None, gt: float | None = None,
 
 def valid(default: Any, check: Callable[[Any], str | None]) -> Any:
     """A dataclass field vetted by ``check(value)``, which returns None when the value is
-    acceptable, else what was expected (``"expected ..., got ..."``)."""
+    acceptable, else what was expected (``"expected ..., got ..."``). ``default`` ``...``
+    makes the field required."""
+    if default is Ellipsis:
+        return dataclasses.field(metadata={"check": check})
     return dataclasses.field(default=default, metadata={"check": check})
+
+
+NAME_MAX_CHARS = 255   # a rigid-body name as NatNet carries it (256-byte fields before 3.0)
+
+
+def name_problem(name: Any) -> str | None:
+    """None for a rigid-body name the mocap can stream (1 to ``NAME_MAX_CHARS`` characters,
+    none of them a control character), else what was expected."""
+    if not isinstance(name, str) or not 1 <= len(name) <= NAME_MAX_CHARS:
+        size = f"{len(name)} characters" if isinstance(name, str) else type(name).__name__
+        return f"expected a rigid-body name of 1 to {NAME_MAX_CHARS} characters, got {size}"
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        return f"expected a rigid-body name without control characters, got {name!r}"
+    return None
 
 
 def digits(n: int) -> int:

@@ -46,3 +46,27 @@ def test_an_obstacle_faster_than_the_drone_flees_is_refused_by_check(
     assert main(["check", str(p)]) == 2
     err = capsys.readouterr().err
     assert "obstacles[0].speed_mps: expected at most 0.5 m/s" in err and "got 3" in err
+
+
+# -- names as the flight will use them --------------------------------------------------------
+def test_a_rigid_body_name_no_mocap_can_stream_is_refused_by_check(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = write_file(tmp_path, "c.yaml", "drone:\n  rigid_body: " + "a" * 100_000 + "\n")
+    assert main(["check", "missions/hover.yaml", "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "drone.rigid_body: expected a rigid-body name of 1 to 255 characters, got 100000" \
+        in err
+    p = write_file(tmp_path, "m.yaml", HEAD + 'obstacles:\n  - {name: "a\\tb", size_m: [0.4, '
+                   '0.4], x_m: 2, y_m: 2}\n')
+    assert main(["check", str(p)]) == 2
+    assert "obstacles[0].name: expected a rigid-body name without control characters" in \
+        capsys.readouterr().err
+
+
+def test_a_vrpn_device_name_too_long_is_refused_before_the_flight(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    name = "a" * 300
+    assert main(["fly", "missions/hover.yaml", "--headless", "--no-log", "--mocap",
+                 f"vrpn://{name}@tcp://127.0.0.1:9", "--link", "ardrone://127.0.0.1:9"]) == 2
+    assert "--mocap: the device name: expected a rigid-body name of 1 to 255" in \
+        capsys.readouterr().err
