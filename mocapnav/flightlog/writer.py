@@ -38,7 +38,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from mocapnav import __version__
 from mocapnav.core.types import Estimate, LinkCommand, MocapFrame, Setpoint
-from mocapnav.errors import MocapnavError
+from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.flightlog import foxglove
 from mocapnav.flightlog.foxglove import FoxgloveView, SceneSpec
 
@@ -55,6 +55,11 @@ SCHEMA_ENCODING = "jsonschema"
 class FlightLogError(MocapnavError):
     """A flight log could not be created or read, or was used wrongly (unknown channel, write
     after close, a value that has no JSON form)."""
+
+
+class FlightLogOpenError(FlightLogError, ConfigError):
+    """The log could not be created or its header written (a path that cannot be written, a
+    full disk): bad input, refused before anything flies (exit 2)."""
 
 
 class NotAFlightLog(FlightLogError, ValueError):
@@ -435,7 +440,7 @@ class FlightLog:
         except FileExistsError:
             raise FlightLogError(f"{path}: already exists (refusing to overwrite a log)") from None
         except OSError as e:
-            raise FlightLogError(f"{path}: cannot create the flight log: {e}") from None
+            raise FlightLogOpenError(f"{path}: cannot create the flight log: {e}") from None
         try:
             if chunked:
                 writer = Writer(file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
@@ -451,7 +456,7 @@ class FlightLog:
         except OSError as e:
             with contextlib.suppress(OSError):  # closing flushes the same unwritable bytes
                 file.close()
-            raise FlightLogError(f"{path}: cannot write the flight log: {e}") from None
+            raise FlightLogOpenError(f"{path}: cannot write the flight log: {e}") from None
         scene = None
         if foxglove:
             scene = SceneSpec.from_header(json.loads(header["config"]),

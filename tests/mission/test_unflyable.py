@@ -70,3 +70,12 @@ def test_a_vrpn_device_name_too_long_is_refused_before_the_flight(
                  f"vrpn://{name}@tcp://127.0.0.1:9", "--link", "ardrone://127.0.0.1:9"]) == 2
     assert "--mocap: the device name: expected a rigid-body name of 1 to 255" in \
         capsys.readouterr().err
+
+
+def test_a_log_that_cannot_be_created_is_refused_with_exit_2(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 16 (finding 9): docs/safety.md says a --log that cannot be written is bad input
+    (exit 2, before anything flies); /dev/full takes the header and fails it."""
+    assert main(["fly", "missions/hover.yaml", "--fast", "--headless", "--log", "/dev/full"]) \
+        == 2
+    assert "/dev/full: cannot write the flight log" in capsys.readouterr().err
