@@ -112,7 +112,7 @@ from mocapnav.codecs.ardrone.startup import (
     resend_input,
 )
 from mocapnav.core.schedule import next_due_s
-from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
 
 __all__ = [
@@ -153,6 +153,10 @@ FLY_NAVDATA_MAX_AGE_S = 0.2
 """Three demo navdata periods at 15 Hz: the newest navdata must be this fresh for a FLY or HOVER
 to carry the REF fly bit. A drone gone silent longer may have been replaced (a reboot, a fresh
 drone on the same address) by one sitting landed, which the fly bit would take off."""
+
+_STOPS = (LinkAction.LAND, LinkAction.EMERGENCY)
+"""Commands sent as a REF with every navdata packet of a reconnect (a REF that does not fly is
+safe at any time), before the settings are set again."""
 
 _EPS_S = 1e-6
 """Timers may fire an ulp early on a virtual clock; a deadline this close counts as due."""
@@ -446,30 +450,28 @@ class ArdroneSession:
                 return
         elif was_streaming:
             self._events.append(StatusChanged(now_s))
-        if self._state is not SessionState.STREAMING and self._stops():
-            ref = self._ref(now_s)   # land or stop now, not after the settings
+        if self._state is not SessionState.STREAMING and self._command is not None and \
+                self._command.action in _STOPS:   # land or stop now, not after the settings
+            ref = self._ref(now_s)
             commands += [] if ref is None else [ref]
         self._send_at(commands)
 
-    def _stops(self) -> bool:
-        """The newest command lands or stops the motors: it goes out with every navdata
-        packet while the session reconnects (a REF that does not fly is safe at any time)."""
-        return self._command is not None and self._command.action in (LinkAction.LAND,
-                                                                      LinkAction.EMERGENCY)
+    def changes_level(self, command: LinkCommand | None) -> bool:
+        """Would :meth:`request` with ``command`` send at once (a caller that need not wake
+        for any other command: it goes out with the next cycle)? True unless STREAMING; a wake
+        that :meth:`_fly_bit` finds needless sends nothing."""
+        return self._state is not SessionState.STREAMING or ardrone_level(command) != self._level
 
     def _inputs_level(self, now_s: float) -> tuple[bool | None, bool]:
-        """The REF level the newest command asks for: (fly bit, emergency); a fly bit of None
-        sends no REF (see :meth:`_fly_bit`)."""
+        """The REF level of the newest command: (fly bit, None: no REF; emergency)."""
         inputs = ardrone_inputs(self._command, self.tilt)
         return self._fly_bit(inputs.fly, now_s), inputs.emergency
 
     def _fly_bit(self, fly: bool, now_s: float) -> bool | None:
-        """The REF fly bit takes a landed drone off, and its absence lands a flying one. It is
-        set for a TAKEOFF; for FLY or HOVER only while the newest navdata, at most
-        ``FLY_NAVDATA_MAX_AGE_S`` old, says the drone is in the air, and cleared when it says
-        landed or stopped. Navdata older than that, or a state we do not fly in: no REF at all
-        (None), the drone keeps its state. So a drone that reset or landed mid-flight, or a
-        fresh one on the address of a dead one, is never taken off by a velocity command."""
+        """The fly bit (it takes a landed drone off; its absence lands a flying one): set for
+        TAKEOFF; for FLY/HOVER only while navdata at most ``FLY_NAVDATA_MAX_AGE_S`` old says
+        airborne, cleared when it says landed or stopped; else None: no REF, the drone keeps
+        its state. A reset drone, or a fresh one on a dead one's address, is never taken off."""
         if not fly or (self._command is not None and self._command.action is LinkAction.TAKEOFF):
             return fly
         mode = DroneMode.UNKNOWN if self._packet is None else mode_from_navdata(self._packet)
