@@ -37,6 +37,7 @@ from mocapnav.core.checked import (
     num,
 )
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.route import RouteFollower, RouteParams
 from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
@@ -47,7 +48,7 @@ ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the 
 
 @dataclass(frozen=True, slots=True)
 class AvoidanceParams(Checked):
-    """Distances are hull-to-surface clearances (metres); velocities m/s."""
+    """Distances are hull-to-surface clearances (metres); velocities m/s; times seconds."""
 
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
     slope_per_m: float = num(10.0, gt=0, le=GAIN_MAX)
@@ -59,6 +60,20 @@ class AvoidanceParams(Checked):
     stall_window_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
     stall_progress_m: float = num(0.05, ge=0, le=LENGTH_MAX_M)
     tangent_mps: float = num(0.4, ge=0, le=SPEED_MAX_MPS)
+    moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
+    threat_horizon_s: float = num(4.0, gt=0, le=DAY_S)
+    threat_full_s: float = num(1.5, ge=0, le=DAY_S)
+    plan_routes: bool = True
+    route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    route_clearance_min_m: float = num(0.1, ge=0, le=LENGTH_MAX_M)
+    replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
+    route_predict_s: float = num(1.5, ge=0, le=DAY_S)
+    route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+
+    def route(self) -> RouteParams:
+        return RouteParams(self.hull_radius_m, self.route_clearance_m,
+                           self.route_clearance_min_m, self.replan_period_s,
+                           self.route_predict_s, self.moving_min_mps, self.route_switch_m)
 
 
 def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, float]:
@@ -128,6 +143,115 @@ def _repulsion(
     return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
 
 
+def _sigmoid(d: float, p: AvoidanceParams) -> float:
+    """The thesis's weight of a clearance ``d`` (m): 1 - 1 / (1 + exp(-slope (d - centre)))."""
+    if d >= p.influence_m:
+        return 0.0
+    e = -p.slope_per_m * (d - p.centre_m)
+    return 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Threat:
+    """A moving obstacle's predicted closest approach: when (``t_s`` from now), the hull's
+    clearance then (m), the weight ``w`` and the unit push ``n_w`` (world frame,
+    perpendicular to the relative path)."""
+
+    name: str
+    t_s: float
+    clearance_m: float
+    w: float
+    n_w: tuple[float, float]
+
+
+def closest_approach(px: float, py: float, v_w_mps: Sequence[float], ob: Obstacle,
+                     p: AvoidanceParams) -> tuple[float, float, float, float] | None:
+    """Time (s) to the closest approach of ``ob`` to the drone at ``(px, py)`` moving at
+    ``v_w_mps`` (both straight on), the hull's clearance then (m) and the drone's offset
+    from the box centre then (world, m); None when they are not closing or ``ob`` is still.
+
+    ``r0 = p - c``, ``v_r = v_ob - v_drone``, ``t* = min(r0 . v_r / |v_r|^2, horizon)``; the
+    clearance is the box's, moved by ``v_r t*``, to the drone where it is."""
+    vox, voy = ob.v_w_mps
+    if vox * vox + voy * voy < p.moving_min_mps * p.moving_min_mps:
+        return None
+    vrx, vry = vox - v_w_mps[0], voy - v_w_mps[1]
+    vv = vrx * vrx + vry * vry
+    rx, ry = px - ob.c_w_m[0], py - ob.c_w_m[1]
+    closing = rx * vrx + ry * vry
+    if vv < 1e-12 or closing <= 0.0:
+        return None
+    t = min(closing / vv, p.threat_horizon_s)
+    moved = Obstacle(ob.name, (ob.c_w_m[0] + vrx * t, ob.c_w_m[1] + vry * t), ob.size_m,
+                     ob.yaw_w_rad)
+    return t, clearance_m(px, py, moved, p.hull_radius_m), rx - vrx * t, ry - vry * t
+
+
+def urgency(t_s: float, p: AvoidanceParams) -> float:
+    """1 up to ``threat_full_s`` before the closest approach, falling linearly to 0 at
+    ``threat_horizon_s``."""
+    if t_s <= p.threat_full_s:
+        return 1.0
+    span = p.threat_horizon_s - p.threat_full_s
+    return max(0.0, (p.threat_horizon_s - t_s) / span) if span > 0.0 else 0.0
+
+
+def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: AvoidanceParams) -> float:
+    """The hull's clearance (m) at ``(qx, qy)`` to the still obstacles (inf without)."""
+    still = [o for o in obstacles if math.hypot(*o.v_w_mps) < p.moving_min_mps]
+    return min((clearance_m(qx, qy, o, p.hull_radius_m) for o in still), default=math.inf)
+
+
+DODGE_PROBE_M = 0.6     # the side to dodge to is judged by the room this far out
+MISS_DEAD_M = 0.05      # a predicted miss within this of the path is dead ahead
+
+
+def threats(px: float, py: float, v_w_mps: Sequence[float], goal_w_m: Sequence[float],
+            obstacles: Sequence[Obstacle], p: AvoidanceParams, sides: dict[str, int]
+            ) -> list[Threat]:
+    """Every moving obstacle closing on the drone, with its push. ``sides`` (name -> +1 left
+    of the relative path, -1 right) keeps the side chosen while an obstacle stays a threat;
+    it is updated in place. A new threat's side: away from the still obstacles when one side
+    has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else the side
+    the predicted miss already lies on, else toward the goal, else left."""
+    out = []
+    for ob in obstacles:
+        ca = closest_approach(px, py, v_w_mps, ob, p)
+        w = 0.0
+        if ca is not None:
+            t, d, mx, my = ca
+            w = _sigmoid(d, p) * urgency(t, p)
+        if w <= 0.0:
+            sides.pop(ob.name, None)
+            continue
+        assert ca is not None
+        t, d, mx, my = ca
+        vrx, vry = ob.v_w_mps[0] - v_w_mps[0], ob.v_w_mps[1] - v_w_mps[1]
+        norm = math.hypot(vrx, vry)
+        lx, ly = -vry / norm, vrx / norm            # left of the relative path
+        side = sides.get(ob.name)
+        if side is None:
+            side = _choose_side(px, py, lx, ly, mx, my, goal_w_m, obstacles, p)
+            sides[ob.name] = side
+        out.append(Threat(ob.name, t, d, w, (side * lx, side * ly)))
+    return out
+
+
+def _choose_side(px: float, py: float, lx: float, ly: float, mx: float, my: float,
+                 goal_w_m: Sequence[float], obstacles: Sequence[Obstacle],
+                 p: AvoidanceParams) -> int:
+    room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p)
+    room_r = _free_room(px - DODGE_PROBE_M * lx, py - DODGE_PROBE_M * ly, obstacles, p)
+    tight = p.route_clearance_min_m
+    if (room_l < tight) != (room_r < tight):
+        return 1 if room_l > room_r else -1
+    miss = mx * lx + my * ly
+    if abs(miss) > MISS_DEAD_M:
+        return 1 if miss > 0.0 else -1
+    toward = (goal_w_m[0] - px) * lx + (goal_w_m[1] - py) * ly
+    return -1 if toward < -MISS_DEAD_M else 1
+
+
 @dataclass(frozen=True, slots=True)
 class AvoidanceOutput:
     command: VelocityCommand
@@ -135,13 +259,17 @@ class AvoidanceOutput:
     weight: float
     escaping: bool
     min_clearance_m: float
+    route_w_m: tuple[tuple[float, float], ...] = ()   # corners ahead, then the goal
+    threats: tuple[Threat, ...] = ()
 
 
 class PotentialField:
-    """Stateful only for the stall detector and the escape; one per drone."""
+    """Stateful for the route, the threats' sides, the stall detector and the escape; one per
+    drone."""
 
     def __init__(self, params: AvoidanceParams) -> None:
         self.p = params
+        self.router = RouteFollower(params.route())
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
@@ -149,6 +277,7 @@ class PotentialField:
         self.escape_from: str | None = None   # the obstacle being slid around
         self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
+        self._threat_sides: dict[str, int] = {}
         self.stalls = 0
         self.escape_flips = 0
 
@@ -156,6 +285,8 @@ class PotentialField:
         self._goal = None
         self._stop_escape()
         self._leg_sides = {}
+        self._threat_sides = {}
+        self.router.reset()
 
     def _stop_escape(self) -> None:
         self.escape_side = 0
@@ -164,33 +295,69 @@ class PotentialField:
     def update(
         self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
         goal_w_m: Sequence[float], cmd_b: VelocityCommand, obstacles: Sequence[Obstacle],
+        v_w_mps: Sequence[float] = (0.0, 0.0), route: bool = True,
     ) -> AvoidanceOutput:
-        """Blend the controller's body-frame command with the repulsion of ``obstacles``."""
+        """Blend the controller's body-frame command with the repulsion of ``obstacles``;
+        ``v_w_mps``: the drone's estimated world velocity (for the moving obstacles' closest
+        approach); ``route`` False: no route to the goal (a pilot's stick goal)."""
         p = self.p
         px, py = p_w_m[0], p_w_m[1]
         rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
-        gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
+        goal = (goal_w_m[0], goal_w_m[1])
+        gx, gy = goal[0] - px, goal[1] - py
         dist = math.hypot(gx, gy)
-        self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), dist, s, rx, ry, gx, gy,
-                             strongest, px, py)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
-        esc = self._escape_direction(px, py, obstacles, gx, gy)
-        if esc is not None:
-            # slide around the obstacle: keep the controller's radial part (it balances the
-            # repulsion, so the distance holds) and replace its tangential part by tangent_mps
-            ux, uy = esc
-            tx, ty = -uy * self.escape_side, ux * self.escape_side
-            radial = cx * ux + cy * uy
-            cx = radial * ux + p.tangent_mps * tx
-            cy = radial * uy + p.tangent_mps * ty
+        carrot = None
+        if p.plan_routes and route:
+            carrot = self.router.update(t_s, (px, py), goal, obstacles)
+        else:
+            self.router.reset()
+        self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
+                             carrot is not None)
+        if carrot is not None:
+            # track the route: the controller's speed, toward the next corner; the repulsion
+            # may push sideways but not back along a route known to be free
+            ux, uy = carrot[0] - px, carrot[1] - py
+            n = math.hypot(ux, uy)
+            ux, uy = ux / n, uy / n
+            speed = math.hypot(cx, cy)
+            cx, cy = speed * ux, speed * uy
+            back = rx * ux + ry * uy
+            if back < 0.0:
+                rx, ry = rx - back * ux, ry - back * uy
+        else:
+            esc = self._escape_direction(px, py, obstacles, gx, gy)
+            if esc is not None:
+                # slide around the obstacle: keep the controller's radial part (it balances
+                # the repulsion, so the distance holds), its tangential part is tangent_mps
+                ux, uy = esc
+                tx, ty = -uy * self.escape_side, ux * self.escape_side
+                radial = cx * ux + cy * uy
+                cx = radial * ux + p.tangent_mps * tx
+                cy = radial * uy + p.tangent_mps * ty
+        found = threats(px, py, v_w_mps, goal, obstacles, p, self._threat_sides)
+        vr = p.repulsion_max_mps
+        for th in found:
+            # the predicted approach pushes aside, and has priority over the goal: the share
+            # w of the command's part toward the walker's path is dropped
+            nx, ny = th.n_w
+            rx += vr * th.w * nx
+            ry += vr * th.w * ny
+            into = cx * nx + cy * ny
+            if into < 0.0:
+                cx, cy = cx - th.w * into * nx, cy - th.w * into * ny
+            s = max(s, th.w)
+        s = min(1.0, s)
         k = 1.0 - p.blend * s
         vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
         lim = p.out_max_mps
         vx_b = lim if vx_b > lim else (max(vx_b, -lim))
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
-        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
+        route = tuple(self.router.route) if carrot is not None and self.router.route else ()
+        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, route,
+                               tuple(found))
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:
@@ -212,14 +379,25 @@ class PotentialField:
 
     def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float, s: float,
                         rx: float, ry: float, gx: float, gy: float,
-                        strongest: Obstacle | None, px: float, py: float) -> None:
+                        strongest: Obstacle | None, px: float, py: float,
+                        routed: bool) -> None:
         """Stall detection: repelled (``s``) without getting closer to the goal for
-        ``stall_window_s``. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector."""
+        ``stall_window_s``. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector. On a
+        route the remedy is a fresh route; without one, the escape."""
         if goal != self._goal:
             self._goal = goal
             self._ref_dist, self._ref_t = dist, t_s
             self._stop_escape()
             self._leg_sides = {}
+        if routed:
+            self._stop_escape()
+            if s < ACTIVE_WEIGHT or dist < self._ref_dist - self.p.stall_progress_m:
+                self._ref_dist, self._ref_t = dist, t_s
+            elif t_s - self._ref_t >= ESCAPE_STUCK_WINDOWS * self.p.stall_window_s:
+                self._ref_dist, self._ref_t = dist, t_s
+                self.router.force_replan()
+                self.stalls += 1
+            return
         if self.escape_side:
             self._ref_dist, self._ref_t = dist, t_s
             self._check_escape_moving(t_s, px, py)

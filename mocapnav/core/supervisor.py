@@ -375,7 +375,8 @@ class Supervisor:
                 self.events.append(Event(t_s, EventKind.WAYPOINT_REACHED, str(reached)))
         sp = self.navigator.setpoint
         cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
-        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
+        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles,
+                                 est.v_w_mps)
         self._repelled = av.weight >= ACTIVE_WEIGHT
         lc = fenced_fly(est, av.command, self.geofence)
         if self._heading is not None and self._repelled:
@@ -395,7 +396,7 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         cmd = self.manual_twist_b
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
-                                 obstacles)
+                                 obstacles, est.v_w_mps, route=False)
         return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
 
 

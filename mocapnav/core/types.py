@@ -82,12 +82,15 @@ ZERO_COMMAND = VelocityCommand((0.0, 0.0, 0.0), 0.0)
 class Obstacle:
     """An obstacle box in the world frame: centre, horizontal size (full lengths) and yaw.
 
-    Boxes have unbounded height (the thesis's obstacles reach the ceiling)."""
+    Boxes have unbounded height (the thesis's obstacles reach the ceiling). ``v_w_mps`` is
+    the centre's estimated horizontal velocity (world frame, m/s; zero for a static box),
+    from its track (:mod:`mocapnav.core.tracks`)."""
 
     name: str
     c_w_m: tuple[float, float]
     size_m: tuple[float, float]
     yaw_w_rad: float = 0.0
+    v_w_mps: tuple[float, float] = (0.0, 0.0)
 
 
 class DroneMode(enum.Enum):

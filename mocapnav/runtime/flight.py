@@ -37,6 +37,7 @@ from mocapnav.core.supervisor import (
     SupervisorOutput,
     Timeouts,
 )
+from mocapnav.core.tracks import ObstacleTracks
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
@@ -143,7 +144,7 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
-        self.obstacles: dict[str, tuple[float, Obstacle]] = {}
+        self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
         self.log = log
@@ -223,12 +224,11 @@ class Flight:
         for b in frame.bodies:
             size = self._sizes.get(b.name)
             if size is not None and b.tracking_valid:
-                self.obstacles[b.name] = (frame.t_s, Obstacle(b.name, b.p_w_m[:2], size,
-                                                              b.yaw_w_rad))
+                self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
-    def current_obstacles(self) -> list[Obstacle]:
-        # a stale obstacle is kept where it was last seen: forgetting it would be worse
-        return [ob for _, ob in self.obstacles.values()]
+    def current_obstacles(self, now_s: float) -> list[Obstacle]:
+        # a stale obstacle is kept where it was last seen (with no velocity)
+        return self.obstacles.obstacles(now_s)
 
     def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
                     link_up: bool) -> None:
@@ -316,7 +316,7 @@ class Flight:
                 self._link_seen_s = now
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up,
+            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                            status.battery_pct)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()

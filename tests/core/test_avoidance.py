@@ -24,6 +24,7 @@ from mocapnav.core.types import Estimate, Obstacle, Setpoint, VelocityCommand
 P = AvoidanceParams(hull_radius_m=0.3, slope_per_m=10.0, centre_m=0.35, influence_m=0.8,
                     repulsion_max_mps=0.6, blend=0.65, out_max_mps=0.5)
 DEFAULT = AvoidanceParams()
+FIELD_ONLY = AvoidanceParams(plan_routes=False)     # the thesis field and its escape, no route
 BOX = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
 
 
@@ -254,7 +255,8 @@ def fly(params: AvoidanceParams, yaw: float, t_end_s: float = 40.0, dt: float = 
 
 @pytest.mark.parametrize("yaw", [0.0, math.pi / 2])
 def test_stalls_in_front_of_the_obstacle_without_the_escape(yaw: float) -> None:
-    traj, min_clear, arrived, _ = fly(AvoidanceParams(tangent_mps=0.0), yaw, t_end_s=20.0)
+    traj, min_clear, arrived, _ = fly(AvoidanceParams(tangent_mps=0.0, plan_routes=False), yaw,
+                                      t_end_s=20.0)
     assert arrived is None
     x, y = traj[-1]
     assert abs(x) < 1e-9                                  # stuck on the line...
@@ -265,11 +267,11 @@ def test_stalls_in_front_of_the_obstacle_without_the_escape(yaw: float) -> None:
 
 @pytest.mark.parametrize("yaw", [0.0, math.pi / 2])
 def test_escape_goes_around_and_reaches_the_goal(yaw: float) -> None:
-    traj, min_clear, arrived, field = fly(DEFAULT, yaw)
+    traj, min_clear, arrived, field = fly(FIELD_ONLY, yaw)
     assert arrived is not None and arrived < 30.0
     assert field.stalls >= 1
     assert min_clear > 0.0                                # never touched the box
     assert max(abs(x) for x, _ in traj) > 0.2 + DEFAULT.hull_radius_m   # went around, not through
     assert math.dist(traj[-1], (0.0, 1.5)) < 0.05
-    again = fly(DEFAULT, yaw)
+    again = fly(FIELD_ONLY, yaw)
     assert again[0] == traj and again[1] == min_clear and again[2] == arrived   # deterministic

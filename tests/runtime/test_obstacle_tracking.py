@@ -33,10 +33,26 @@ def test_untracked_obstacle_bodies_are_not_used_as_obstacles() -> None:
         f = Flight(Config(), mission, None, _StatusOnly(), Clock(loop),  # type: ignore[arg-type]
                    Timeouts())
         f._track_obstacles(MocapFrame(0.0, 1, (_box(2.0, tracked=False),)))
-        assert f.current_obstacles() == []            # never tracked: no obstacle
+        assert f.current_obstacles(0.0) == []            # never tracked: no obstacle
         f._track_obstacles(MocapFrame(0.1, 2, (_box(0.3, tracked=True),)))
         f._track_obstacles(MocapFrame(0.2, 3, (_box(2.0, tracked=False),)))
-        (ob,) = f.current_obstacles()
+        (ob,) = f.current_obstacles(0.2)
         assert ob.name == "box1" and ob.c_w_m == (0.3, 0.0)   # where it was last tracked
+    finally:
+        loop.close()
+
+
+def test_a_walking_obstacle_body_gets_its_velocity() -> None:
+    loop = asyncio.new_event_loop()
+    try:
+        mission = load_mission(ROOT / "missions" / "obstacle_in_path.yaml")
+        f = Flight(Config(), mission, None, _StatusOnly(), Clock(loop),  # type: ignore[arg-type]
+                   Timeouts())
+        for k in range(240):                          # 2 s at 120 Hz, walking +x at 0.3 m/s
+            f._track_obstacles(MocapFrame(k / 120.0, k, (_box(0.3 * k / 120.0, True),)))
+        (ob,) = f.current_obstacles(2.0)
+        assert abs(ob.v_w_mps[0] - 0.3) < 0.01 and abs(ob.v_w_mps[1]) < 1e-9
+        (ob,) = f.current_obstacles(3.0)              # not seen for a second: no prediction
+        assert ob.v_w_mps == (0.0, 0.0)
     finally:
         loop.close()

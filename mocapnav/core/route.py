@@ -1,0 +1,271 @@
+"""Collision-free routes around the obstacle map, re-planned at a few Hz (pure, deterministic).
+
+The field alone has local minima: two boxes either side of the path repel the drone back
+along it, the escape slides it around one, the goal pulls it back, and it circles until the
+mission's time limit. A route gives it somewhere to go that is known to be free.
+
+**The map.** Each box is inflated by ``r = hull + clearance`` (a box of half sizes
+``hx + r, hy + r`` in its own frame: the rounded Minkowski sum's bounding box, conservative at
+the corners). A moving box (``|v| >= moving_min_mps``) is planned around as the box it sweeps
+over the next ``predict_s``: aligned with its velocity, centred at ``c + v predict_s / 2``,
+``|v| predict_s`` longer.
+
+**The graph.** Visibility graph: the drone, the goal and every inflated corner (pushed out by
+``CORNER_PAD_M``; corners inside another inflated box dropped); an edge wherever the segment
+does not enter an inflated box's interior (slab clipping in the box frame). A segment from the
+drone, or to the goal, tests a box that point is already closer than ``r`` to with the
+inflation shrunk to just under that point's own distance (it may leave, not go deeper), and
+ignores a box the point is inside of. A* with the straight-line distance as heuristic, edges
+tested lazily. A route is the polyline of corners from the drone to the goal.
+
+**The follower** (:class:`RouteFollower`). A leg is one goal (a waypoint); its route is
+planned when the leg starts and every ``replan_period_s`` after, from
+where the drone is, with the walkers where they are now. No route while the straight line is
+free. At ``clearance_m`` first; when no route exists at it, at ``clearance_min_m`` (a gap
+that only admits the hull with little to spare); with none at either the field is left alone
+(its escape is the fallback). Hysteresis: a new route replaces the one being flown only when
+it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so
+two routes of about the same length around either side of an obstacle never take turns. A
+corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
+asked for none.)
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.checked import DAY_S, LENGTH_MAX_M, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
+from mocapnav.core.types import Obstacle
+
+CORNER_PAD_M = 0.01    # a corner node sits this far outside its inflated box
+INSIDE_PAD_M = 0.01    # a point closer than r keeps this much of its own distance
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class RouteParams(Checked):
+    """Clearances are hull-to-surface (metres), times seconds."""
+
+    hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+    clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    clearance_min_m: float = num(0.1, ge=0, le=LENGTH_MAX_M)
+    replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
+    predict_s: float = num(1.5, ge=0, le=DAY_S)
+    moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
+    switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+    reach_m: float = num(0.15, ge=0, le=LENGTH_MAX_M)
+
+
+@dataclass(frozen=True, slots=True)
+class _Box:
+    """An inflated box in the form the segment test wants: centre, rotation, half sizes of the
+    raw box and the inflation."""
+
+    cx: float
+    cy: float
+    c: float
+    s: float
+    hx: float
+    hy: float
+    r: float
+
+    def local(self, x: float, y: float) -> Point:
+        dx, dy = x - self.cx, y - self.cy
+        return self.c * dx + self.s * dy, -self.s * dx + self.c * dy
+
+    def distance(self, x: float, y: float) -> float:
+        """Rectangle-metric distance of ``(x, y)`` outside the raw box (max over the axes,
+        negative inside): the inflation that just reaches the point."""
+        lx, ly = self.local(x, y)
+        return max(abs(lx) - self.hx, abs(ly) - self.hy)
+
+    def corners(self) -> list[Point]:
+        ex, ey = self.hx + self.r + CORNER_PAD_M, self.hy + self.r + CORNER_PAD_M
+        return [(self.cx + self.c * lx - self.s * ly, self.cy + self.s * lx + self.c * ly)
+                for lx, ly in ((ex, ey), (-ex, ey), (-ex, -ey), (ex, -ey))]
+
+
+def _blocks(b: _Box, a: Point, e: Point, r: float) -> bool:
+    """Does segment a-e enter the open interior of ``b`` inflated by ``r``? (Liang-Barsky.)"""
+    ax, ay = b.local(a[0], a[1])
+    ex, ey = b.local(e[0], e[1])
+    dx, dy = ex - ax, ey - ay
+    t0, t1 = 0.0, 1.0
+    for p0, d, h in ((ax, dx, b.hx + r), (ay, dy, b.hy + r)):
+        if d == 0.0:
+            if not -h < p0 < h:
+                return False
+            continue
+        ta, tb = (-h - p0) / d, (h - p0) / d
+        if ta > tb:
+            ta, tb = tb, ta
+        t0, t1 = max(t0, ta), min(t1, tb)
+        if t0 >= t1:
+            return False
+    return True
+
+
+def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: float
+                   ) -> list[_Box]:
+    """The inflated map: static boxes as they are, moving ones as the box they sweep."""
+    r = p.hull_radius_m + clearance_m
+    out = []
+    for ob in obstacles:
+        vx, vy = ob.v_w_mps
+        speed = math.hypot(vx, vy)
+        hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+        if speed < p.moving_min_mps or p.predict_s == 0.0:
+            out.append(_Box(ob.c_w_m[0], ob.c_w_m[1], math.cos(ob.yaw_w_rad),
+                            math.sin(ob.yaw_w_rad), hx, hy, r))
+            continue
+        ux, uy = vx / speed, vy / speed
+        a = ob.yaw_w_rad - math.atan2(uy, ux)          # the box's x axis in the sweep frame
+        along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
+        across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+        half_sweep = 0.5 * speed * p.predict_s
+        out.append(_Box(ob.c_w_m[0] + ux * half_sweep, ob.c_w_m[1] + uy * half_sweep, ux, uy,
+                        along + half_sweep, across, r))
+    return out
+
+
+def _free(boxes: Sequence[_Box], a: Point, e: Point, shrink: Sequence[Point]) -> bool:
+    """Segment a-e is free of every box; for each point of ``shrink`` among its ends, a box
+    that point is closer than r to is tested only as far as that point (see the module)."""
+    for b in boxes:
+        r = b.r
+        for q in shrink:
+            d = b.distance(q[0], q[1])
+            if d <= 0.0:
+                r = -1.0
+                break
+            if d < r + INSIDE_PAD_M:
+                r = min(r, d - INSIDE_PAD_M)
+        if r >= 0.0 and _blocks(b, a, e, r):
+            return False
+    return True
+
+
+def plan(start: Point, goal: Point, boxes: Sequence[_Box]) -> list[Point] | None:
+    """Shortest visibility-graph route ``[corner, ..., goal]`` (the start left out) from
+    ``start`` to ``goal`` around ``boxes``; ``[goal]`` when the straight line is free, None
+    when no route exists."""
+    if _free(boxes, start, goal, (start, goal)):
+        return [goal]
+    nodes: list[Point] = [start, goal]
+    for b in boxes:
+        for q in b.corners():
+            if all(o.distance(q[0], q[1]) >= o.r for o in boxes):
+                nodes.append(q)
+    n = len(nodes)
+    g = [math.inf] * n
+    parent = [-1] * n
+    g[0] = 0.0
+    heap = [(math.dist(start, goal), 0)]
+    closed = [False] * n
+    while heap:
+        _, i = heapq.heappop(heap)
+        if closed[i]:
+            continue
+        if i == 1:
+            out = []
+            while i != 0:
+                out.append(nodes[i])
+                i = parent[i]
+            return out[::-1]
+        closed[i] = True
+        a = nodes[i]
+        for j in range(1, n):
+            if closed[j]:
+                continue
+            e = nodes[j]
+            cost = g[i] + math.dist(a, e)
+            if cost >= g[j]:
+                continue
+            ends = ((a,) if i == 0 else ()) + ((e,) if j == 1 else ())
+            if not _free(boxes, a, e, ends):
+                continue
+            g[j], parent[j] = cost, i
+            heapq.heappush(heap, (cost + math.dist(e, goal), j))
+    return None
+
+
+def route_length(start: Point, route: Sequence[Point]) -> float:
+    pts = [start, *route]
+    return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+
+
+class RouteFollower:
+    """The route of the current leg and its next corner (see the module docstring)."""
+
+    def __init__(self, params: RouteParams) -> None:
+        self.p = params
+        self.route: list[Point] | None = None   # corners ahead, then the goal
+        self._goal: Point | None = None
+        self._t_plan_s = -math.inf
+        self.plans = 0          # routes adopted (a new one, not a kept one)
+
+    def reset(self) -> None:
+        self.route = None
+        self._goal = None
+
+    def force_replan(self) -> None:
+        """Re-plan at the next update, without hysteresis (the progress monitor's call)."""
+        self._t_plan_s = -math.inf
+        self.route = None
+
+    def update(self, t_s: float, p_w_m: Point, goal_w_m: Point,
+               obstacles: Sequence[Obstacle]) -> Point | None:
+        """The point to steer for (world frame, metres), or None to fly straight at the goal."""
+        if goal_w_m != self._goal:
+            self._goal = goal_w_m
+            self.route = None
+            self._t_plan_s = -math.inf
+        if obstacles and t_s - self._t_plan_s >= self.p.replan_period_s:
+            self._t_plan_s = t_s
+            self._replan(p_w_m, goal_w_m, obstacles)
+        elif not obstacles:
+            self.route = None
+        route = self.route
+        if route is None:
+            return None
+        while len(route) > 1 and math.dist(p_w_m, route[0]) < self.p.reach_m:
+            route.pop(0)
+        if len(route) == 1:         # only the goal is left: the straight line is free
+            self.route = None
+            return None
+        return route[0]
+
+    def _replan(self, start: Point, goal: Point, obstacles: Sequence[Obstacle]) -> None:
+        p = self.p
+        boxes = planning_boxes(obstacles, p, p.clearance_m)
+        new = plan(start, goal, boxes)
+        fallback = None
+        if new is None or (self.route is not None and p.clearance_min_m < p.clearance_m):
+            fallback = planning_boxes(obstacles, p, p.clearance_min_m)
+        if new is None and fallback is not None:
+            new = plan(start, goal, fallback)
+        if new is None or len(new) == 1:
+            self.route = None if new is not None else self._still_free(start, fallback)
+            return
+        old = self.route
+        if old is not None and self._still_free(start, fallback) is not None and \
+                route_length(start, new) > route_length(start, old) - p.switch_m:
+            return
+        self.route = new
+        self.plans += 1
+
+    def _still_free(self, start: Point, boxes: Sequence[_Box] | None) -> list[Point] | None:
+        """The route being flown, if every leg of it is still free of ``boxes``."""
+        old = self.route
+        if old is None or boxes is None:
+            return None
+        pts = [start, *old]
+        for k, (a, e) in enumerate(zip(pts, pts[1:])):
+            ends = ((a,) if k == 0 else ()) + ((e,) if k == len(old) - 1 else ())
+            if not _free(boxes, a, e, ends):
+                return None
+        return old

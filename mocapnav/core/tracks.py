@@ -1,0 +1,89 @@
+"""Obstacle tracks: each mocap-tracked obstacle's position and a filtered, bounded velocity.
+
+Pure; time is an argument (the mocap capture time, seconds). Per obstacle, on each tracked pose
+at ``t`` after the previous one at ``t_prev`` (``dt = t - t_prev``)::
+
+    v_raw = (c - c_prev) / dt                      finite difference of the centre, m/s
+    a     = 1 - exp(-dt / tau)                     first-order low pass, time constant tau
+    v     = v + a (v_raw - v),  then |v| <= v_max  (scaled down along its direction)
+
+The first pose of a track gives ``v = 0``. Poses closer than ``min_dt_s`` to the previous one
+are kept for the position but wait to be differenced (a mocap's jitter would otherwise
+divide sub-millimetre noise by microseconds). A track not updated for ``stale_s`` keeps its
+last position (forgetting an obstacle would be worse) and reports ``v = 0``: an unseen box is
+not predicted to walk on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mocapnav.core.checked import DAY_S, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
+from mocapnav.core.types import Obstacle
+
+
+@dataclass(frozen=True, slots=True)
+class TrackParams(Checked):
+    """Velocity filter of the obstacle tracks (seconds, m/s)."""
+
+    tau_s: float = num(0.3, ge=PERIOD_MIN_S, le=DAY_S)
+    v_max_mps: float = num(1.5, ge=0, le=SPEED_MAX_MPS)
+    min_dt_s: float = num(0.02, ge=0, le=DAY_S)
+    stale_s: float = num(0.5, gt=0, le=DAY_S)
+
+
+@dataclass(slots=True)
+class _Track:
+    t_s: float                      # last pose
+    c_w_m: tuple[float, float]
+    t_ref_s: float                  # last differenced pose
+    c_ref_w_m: tuple[float, float]
+    v_w_mps: tuple[float, float]
+    size_m: tuple[float, float]
+    yaw_w_rad: float
+
+
+class ObstacleTracks:
+    """One track per obstacle name; :meth:`obstacles` gives the boxes with their velocities."""
+
+    def __init__(self, params: TrackParams | None = None) -> None:
+        self.p = params if params is not None else TrackParams()
+        self._tracks: dict[str, _Track] = {}
+
+    def update(self, t_s: float, name: str, c_w_m: tuple[float, float],
+               size_m: tuple[float, float], yaw_w_rad: float) -> None:
+        """Fold in a tracked pose of ``name`` (world frame, metres) captured at ``t_s``.
+        A pose not newer than the track's last is ignored."""
+        c = (float(c_w_m[0]), float(c_w_m[1]))
+        tr = self._tracks.get(name)
+        if tr is None:
+            self._tracks[name] = _Track(t_s, c, t_s, c, (0.0, 0.0), size_m, yaw_w_rad)
+            return
+        if t_s <= tr.t_s:
+            return
+        tr.t_s, tr.c_w_m, tr.size_m, tr.yaw_w_rad = t_s, c, size_m, yaw_w_rad
+        dt = t_s - tr.t_ref_s
+        if dt < self.p.min_dt_s:
+            return
+        rx = (c[0] - tr.c_ref_w_m[0]) / dt
+        ry = (c[1] - tr.c_ref_w_m[1]) / dt
+        a = 1.0 - math.exp(-dt / self.p.tau_s)
+        vx = tr.v_w_mps[0] + a * (rx - tr.v_w_mps[0])
+        vy = tr.v_w_mps[1] + a * (ry - tr.v_w_mps[1])
+        speed = math.hypot(vx, vy)
+        if speed > self.p.v_max_mps:
+            k = self.p.v_max_mps / speed
+            vx, vy = vx * k, vy * k
+        tr.v_w_mps, tr.t_ref_s, tr.c_ref_w_m = (vx, vy), t_s, c
+
+    def obstacles(self, now_s: float) -> list[Obstacle]:
+        """Every tracked box as last seen, with its velocity (zero once stale at ``now_s``)."""
+        out = []
+        for name, tr in self._tracks.items():
+            v = tr.v_w_mps if now_s - tr.t_s <= self.p.stale_s else (0.0, 0.0)
+            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v))
+        return out
+
+    def __len__(self) -> int:
+        return len(self._tracks)
