@@ -37,7 +37,7 @@ from mocapnav.core.checked import (
     num,
 )
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
-from mocapnav.core.route import RouteFollower, RouteParams
+from mocapnav.core.route import Room, RouteFollower, RouteParams
 from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
@@ -65,9 +65,9 @@ class AvoidanceParams(Checked):
     threat_full_s: float = num(1.5, ge=0, le=DAY_S)
     plan_routes: bool = True
     route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
-    route_clearance_min_m: float = num(0.1, ge=0, le=LENGTH_MAX_M)
+    route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
-    route_predict_s: float = num(1.5, ge=0, le=DAY_S)
+    route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
 
     def route(self) -> RouteParams:
@@ -262,14 +262,20 @@ class AvoidanceOutput:
     route_w_m: tuple[tuple[float, float], ...] = ()   # corners ahead, then the goal
     threats: tuple[Threat, ...] = ()
 
+    @property
+    def steered(self) -> bool:
+        """The field bends the controller's command: repelled, or on a route."""
+        return self.weight >= ACTIVE_WEIGHT or bool(self.route_w_m)
+
 
 class PotentialField:
     """Stateful for the route, the threats' sides, the stall detector and the escape; one per
     drone."""
 
-    def __init__(self, params: AvoidanceParams) -> None:
+    def __init__(self, params: AvoidanceParams, room_w_m: Room | None = None) -> None:
+        """``room_w_m``: (x_min, x_max, y_min, y_max), world metres, where a route may go."""
         self.p = params
-        self.router = RouteFollower(params.route())
+        self.router = RouteFollower(params.route(), room_w_m)
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0

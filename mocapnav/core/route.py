@@ -21,9 +21,11 @@ tested lazily. A route is the polyline of corners from the drone to the goal.
 **The follower** (:class:`RouteFollower`). A leg is one goal (a waypoint); its route is
 planned when the leg starts and every ``replan_period_s`` after, from
 where the drone is, with the walkers where they are now. No route while the straight line is
-free. At ``clearance_m`` first; when no route exists at it, at ``clearance_min_m`` (a gap
-that only admits the hull with little to spare); with none at either the field is left alone
-(its escape is the fallback). Hysteresis: a new route replaces the one being flown only when
+free at ``clearance_m``. The route at ``clearance_m`` is flown unless the one at
+``clearance_min_m`` (through a gap that admits the hull with little to spare, or the straight
+line) is shorter than ``NARROW_GAIN`` times it; with none at either the route being flown is
+kept while it is free at ``clearance_min_m``, else the field is left alone (its escape is the
+fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
 it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so
 two routes of about the same length around either side of an obstacle never take turns. A
 corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
@@ -38,9 +40,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.checked import DAY_S, LENGTH_MAX_M, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
+from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.types import Obstacle
 
 CORNER_PAD_M = 0.01    # a corner node sits this far outside its inflated box
+NARROW_GAIN = 0.8      # a route at clearance_min_m is flown only when this much shorter
 INSIDE_PAD_M = 0.01    # a point closer than r keeps this much of its own distance
 
 Point = tuple[float, float]
@@ -52,9 +56,9 @@ class RouteParams(Checked):
 
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
     clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
-    clearance_min_m: float = num(0.1, ge=0, le=LENGTH_MAX_M)
+    clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
-    predict_s: float = num(1.5, ge=0, le=DAY_S)
+    predict_s: float = num(3.0, ge=0, le=DAY_S)
     moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
     switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
     reach_m: float = num(0.15, ge=0, le=LENGTH_MAX_M)
@@ -149,15 +153,22 @@ def _free(boxes: Sequence[_Box], a: Point, e: Point, shrink: Sequence[Point]) ->
     return True
 
 
-def plan(start: Point, goal: Point, boxes: Sequence[_Box]) -> list[Point] | None:
+Room = tuple[float, float, float, float]      # x_min, x_max, y_min, y_max (world, metres)
+
+
+def plan(start: Point, goal: Point, boxes: Sequence[_Box], room: Room | None = None
+         ) -> list[Point] | None:
     """Shortest visibility-graph route ``[corner, ..., goal]`` (the start left out) from
-    ``start`` to ``goal`` around ``boxes``; ``[goal]`` when the straight line is free, None
-    when no route exists."""
+    ``start`` to ``goal`` around ``boxes``, through corners inside ``room``; ``[goal]`` when
+    the straight line is free, None when no route exists."""
     if _free(boxes, start, goal, (start, goal)):
         return [goal]
     nodes: list[Point] = [start, goal]
     for b in boxes:
         for q in b.corners():
+            if room is not None and not (room[0] <= q[0] <= room[1]
+                                         and room[2] <= q[1] <= room[3]):
+                continue
             if all(o.distance(q[0], q[1]) >= o.r for o in boxes):
                 nodes.append(q)
     n = len(nodes)
@@ -193,6 +204,15 @@ def plan(start: Point, goal: Point, boxes: Sequence[_Box]) -> list[Point] | None
     return None
 
 
+def fence_room(fence: GeofenceParams) -> Room | None:
+    """Where a route's corners may be: inside the fence, clear of its soft walls (None when
+    the fence is off)."""
+    if not fence.enabled:
+        return None
+    m = fence.margin_m
+    return (fence.x_min_m + m, fence.x_max_m - m, fence.y_min_m + m, fence.y_max_m - m)
+
+
 def route_length(start: Point, route: Sequence[Point]) -> float:
     pts = [start, *route]
     return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
@@ -201,8 +221,9 @@ def route_length(start: Point, route: Sequence[Point]) -> float:
 class RouteFollower:
     """The route of the current leg and its next corner (see the module docstring)."""
 
-    def __init__(self, params: RouteParams) -> None:
+    def __init__(self, params: RouteParams, room_w_m: Room | None = None) -> None:
         self.p = params
+        self.room = room_w_m        # where corners may be (inside the fence's soft walls)
         self.route: list[Point] | None = None   # corners ahead, then the goal
         self._goal: Point | None = None
         self._t_plan_s = -math.inf
@@ -241,18 +262,24 @@ class RouteFollower:
 
     def _replan(self, start: Point, goal: Point, obstacles: Sequence[Obstacle]) -> None:
         p = self.p
-        boxes = planning_boxes(obstacles, p, p.clearance_m)
-        new = plan(start, goal, boxes)
-        fallback = None
-        if new is None or (self.route is not None and p.clearance_min_m < p.clearance_m):
-            fallback = planning_boxes(obstacles, p, p.clearance_min_m)
-        if new is None and fallback is not None:
-            new = plan(start, goal, fallback)
-        if new is None or len(new) == 1:
-            self.route = None if new is not None else self._still_free(start, fallback)
+        wide = planning_boxes(obstacles, p, p.clearance_m)
+        new = plan(start, goal, wide, self.room)
+        if new is not None and len(new) == 1:
+            self.route = None           # the straight line is free
+            return
+        narrow = planning_boxes(obstacles, p, p.clearance_min_m)
+        alt = plan(start, goal, narrow, self.room)
+        if alt is not None and (new is None or route_length(start, alt)
+                                < NARROW_GAIN * route_length(start, new)):
+            new = alt
+        if new is None:                 # boxed in: keep the route while it is free
+            self.route = self._still_free(start, narrow)
+            return
+        if len(new) == 1:               # straight, close by: the field bends it
+            self.route = None
             return
         old = self.route
-        if old is not None and self._still_free(start, fallback) is not None and \
+        if old is not None and self._still_free(start, narrow) is not None and \
                 route_length(start, new) > route_length(start, old) - p.switch_m:
             return
         self.route = new

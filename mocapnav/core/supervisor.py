@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
+from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.events import Event, EventKind, Phase
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
@@ -377,7 +377,7 @@ class Supervisor:
         cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles,
                                  est.v_w_mps)
-        self._repelled = av.weight >= ACTIVE_WEIGHT
+        self._repelled = av.steered
         lc = fenced_fly(est, av.command, self.geofence)
         if self._heading is not None and self._repelled:
             self._heading.restart()

@@ -28,6 +28,7 @@ from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.pid import PositionController
+from mocapnav.core.route import fence_room
 from mocapnav.core.supervisor import (
     Event,
     EventKind,
@@ -137,7 +138,7 @@ class Flight:
             Navigator(mission.waypoints, mission.tolerance),
             PositionController(gains.x.gains(), gains.y.gains(), gains.z.gains(),
                                gains.yaw.gains()),
-            PotentialField(cfg.avoidance),
+            PotentialField(cfg.avoidance, fence_room(cfg.geofence)),
             timeouts,
             mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
