@@ -44,6 +44,7 @@ ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic 
 DEAD_AHEAD = 0.05     # sin of the angle within which an obstacle counts as dead ahead (~3 deg)
 ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
+STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,8 +62,10 @@ class AvoidanceParams(Checked):
     stall_progress_m: float = num(0.05, ge=0, le=LENGTH_MAX_M)
     tangent_mps: float = num(0.4, ge=0, le=SPEED_MAX_MPS)
     moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
-    threat_horizon_s: float = num(4.0, gt=0, le=DAY_S)
-    threat_full_s: float = num(1.5, ge=0, le=DAY_S)
+    threat_horizon_s: float = num(5.0, gt=0, le=DAY_S)
+    threat_full_s: float = num(2.5, ge=0, le=DAY_S)
+    threat_horizon_m: float = num(2.0, gt=0, le=LENGTH_MAX_M)
+    threat_full_m: float = num(1.0, ge=0, le=LENGTH_MAX_M)
     plan_routes: bool = True
     route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
@@ -134,13 +137,32 @@ def _repulsion(
             continue
         e = -slope * (d - centre)
         f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
-        rx += f * ux / norm
-        ry += f * uy / norm
+        ux, uy = ux / norm, uy / norm
+        vx, vy = ob.v_w_mps
+        moving = vx * vx + vy * vy >= p.moving_min_mps * p.moving_min_mps
+        if moving:
+            ux, uy = _aside(ux, uy, vx, vy, px - ob.c_w_m[0], py - ob.c_w_m[1])
+        rx += f * ux
+        ry += f * uy
         if f > s_max:
             s_max = f
-            strongest = ob
+            # the escape slides around still boxes only: around a walker it would follow it
+            strongest = None if moving else ob
     v = p.repulsion_max_mps
     return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
+
+
+def _aside(ux: float, uy: float, vx: float, vy: float, rx: float, ry: float
+           ) -> tuple[float, float]:
+    """The push ``u`` (unit, world) of an obstacle moving at ``v`` toward the drone (``r``:
+    from its centre to the drone) without its part along ``v``: fleeing ahead of a walker
+    only delays it, stepping aside ends it (the threat term says which side when ``u`` is
+    along ``v``). Unchanged for a receding obstacle."""
+    vv = vx * vx + vy * vy
+    if rx * vx + ry * vy <= 0.0:
+        return ux, uy
+    along = (ux * vx + uy * vy) / vv
+    return ux - along * vx, uy - along * vy
 
 
 def _sigmoid(d: float, p: AvoidanceParams) -> float:
@@ -155,7 +177,7 @@ def _sigmoid(d: float, p: AvoidanceParams) -> float:
 class Threat:
     """A moving obstacle's predicted closest approach: when (``t_s`` from now), the hull's
     clearance then (m), the weight ``w`` and the unit push ``n_w`` (world frame,
-    perpendicular to the relative path)."""
+    perpendicular to the obstacle's path)."""
 
     name: str
     t_s: float
@@ -164,36 +186,46 @@ class Threat:
     n_w: tuple[float, float]
 
 
-def closest_approach(px: float, py: float, v_w_mps: Sequence[float], ob: Obstacle,
-                     p: AvoidanceParams) -> tuple[float, float, float, float] | None:
-    """Time (s) to the closest approach of ``ob`` to the drone at ``(px, py)`` moving at
-    ``v_w_mps`` (both straight on), the hull's clearance then (m) and the drone's offset
-    from the box centre then (world, m); None when they are not closing or ``ob`` is still.
+def closest_approach(px: float, py: float, ob: Obstacle, p: AvoidanceParams
+                     ) -> tuple[float, float] | None:
+    """Time (s) until moving ``ob`` comes closest to the drone at ``(px, py)``, and the hull's
+    clearance then (m); None when ``ob`` is still or moving away.
 
-    ``r0 = p - c``, ``v_r = v_ob - v_drone``, ``t* = min(r0 . v_r / |v_r|^2, horizon)``; the
-    clearance is the box's, moved by ``v_r t*``, to the drone where it is."""
-    vox, voy = ob.v_w_mps
-    if vox * vox + voy * voy < p.moving_min_mps * p.moving_min_mps:
+    The obstacle goes straight on; the drone is taken to stay where it is (its own motion is
+    the field's to choose: a drone fleeing ahead of a walker at the walker's speed is not out
+    of its way, and a dodge already under way must not switch the threat off). So the
+    relative velocity is the obstacle's, ``v_r = v_ob``, and with ``r0 = p - c``::
+
+        t* = min(r0 . v_r / |v_r|^2, horizon)        (closing: r0 . v_r > 0)
+        d* = clearance of the box moved to c + v_r t*
+    """
+    vx, vy = ob.v_w_mps
+    vv = vx * vx + vy * vy
+    if vv < p.moving_min_mps * p.moving_min_mps:
         return None
-    vrx, vry = vox - v_w_mps[0], voy - v_w_mps[1]
-    vv = vrx * vrx + vry * vry
-    rx, ry = px - ob.c_w_m[0], py - ob.c_w_m[1]
-    closing = rx * vrx + ry * vry
-    if vv < 1e-12 or closing <= 0.0:
+    closing = (px - ob.c_w_m[0]) * vx + (py - ob.c_w_m[1]) * vy
+    if closing <= 0.0:
         return None
     t = min(closing / vv, p.threat_horizon_s)
-    moved = Obstacle(ob.name, (ob.c_w_m[0] + vrx * t, ob.c_w_m[1] + vry * t), ob.size_m,
+    moved = Obstacle(ob.name, (ob.c_w_m[0] + vx * t, ob.c_w_m[1] + vy * t), ob.size_m,
                      ob.yaw_w_rad)
-    return t, clearance_m(px, py, moved, p.hull_radius_m), rx - vrx * t, ry - vry * t
+    return t, clearance_m(px, py, moved, p.hull_radius_m)
 
 
-def urgency(t_s: float, p: AvoidanceParams) -> float:
-    """1 up to ``threat_full_s`` before the closest approach, falling linearly to 0 at
-    ``threat_horizon_s``."""
-    if t_s <= p.threat_full_s:
+def _ramp(x: float, full: float, horizon: float) -> float:
+    """1 up to ``full``, falling linearly to 0 at ``horizon``."""
+    if x <= full:
         return 1.0
-    span = p.threat_horizon_s - p.threat_full_s
-    return max(0.0, (p.threat_horizon_s - t_s) / span) if span > 0.0 else 0.0
+    return max(0.0, (horizon - x) / (horizon - full)) if horizon > full else 0.0
+
+
+def urgency(t_s: float, speed_mps: float, p: AvoidanceParams) -> float:
+    """How soon a closest approach ``t_s`` ahead is: 1 within ``threat_full_s`` or within
+    ``threat_full_m`` of the obstacle's walk (``speed_mps t_s``), falling linearly to 0 at
+    ``threat_horizon_s`` and ``threat_horizon_m`` (the larger of the two: a slow walker
+    close by is as urgent as a fast one far away)."""
+    return max(_ramp(t_s, p.threat_full_s, p.threat_horizon_s),
+               _ramp(speed_mps * t_s, p.threat_full_m, p.threat_horizon_m))
 
 
 def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: AvoidanceParams) -> float:
@@ -203,41 +235,47 @@ def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: Avoidance
 
 
 DODGE_PROBE_M = 0.6     # the side to dodge to is judged by the room this far out
-MISS_DEAD_M = 0.05      # a predicted miss within this of the path is dead ahead
+MISS_DEAD_M = 0.05      # a drone within this of a walker's path is dead ahead of it
+SIDE_HOLD_S = 2.0       # a dodge's side is kept this long after the threat last showed
 
 
-def threats(px: float, py: float, v_w_mps: Sequence[float], goal_w_m: Sequence[float],
-            obstacles: Sequence[Obstacle], p: AvoidanceParams, sides: dict[str, int]
-            ) -> list[Threat]:
-    """Every moving obstacle closing on the drone, with its push. ``sides`` (name -> +1 left
-    of the relative path, -1 right) keeps the side chosen while an obstacle stays a threat;
-    it is updated in place. A new threat's side: away from the still obstacles when one side
-    has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else the side
-    the predicted miss already lies on, else toward the goal, else left."""
+def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
+            obstacles: Sequence[Obstacle], p: AvoidanceParams,
+            sides: dict[str, tuple[int, float]]) -> list[Threat]:
+    """Every moving obstacle closing on the drone, with its push (perpendicular to the
+    obstacle's own path: the relative one turns as the drone dodges). ``sides`` (name ->
+    (+1 left of that path or -1 right, when last a threat)) keeps the side chosen until the
+    obstacle has been no threat for ``SIDE_HOLD_S`` (a dodge can make it stop closing for a
+    moment); it is updated in place. A new threat's side: away from the still obstacles when
+    one side has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else
+    the side of its path the drone is on, else toward the goal, else left."""
     out = []
     for ob in obstacles:
-        ca = closest_approach(px, py, v_w_mps, ob, p)
+        ca = closest_approach(px, py, ob, p)
         w = 0.0
         if ca is not None:
-            t, d, mx, my = ca
-            w = _sigmoid(d, p) * urgency(t, p)
+            t, d = ca
+            w = _sigmoid(d, p) * urgency(t, math.hypot(*ob.v_w_mps), p)
+        kept = sides.get(ob.name)
         if w <= 0.0:
-            sides.pop(ob.name, None)
+            if kept is not None and t_s - kept[1] > SIDE_HOLD_S:
+                del sides[ob.name]
             continue
         assert ca is not None
-        t, d, mx, my = ca
-        vrx, vry = ob.v_w_mps[0] - v_w_mps[0], ob.v_w_mps[1] - v_w_mps[1]
-        norm = math.hypot(vrx, vry)
-        lx, ly = -vry / norm, vrx / norm            # left of the relative path
-        side = sides.get(ob.name)
-        if side is None:
-            side = _choose_side(px, py, lx, ly, mx, my, goal_w_m, obstacles, p)
-            sides[ob.name] = side
+        t, d = ca
+        vox, voy = ob.v_w_mps
+        norm = math.hypot(vox, voy)
+        lx, ly = -voy / norm, vox / norm            # left of the obstacle's path
+        if kept is None:
+            side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p)
+        else:
+            side = kept[0]
+        sides[ob.name] = (side, t_s)
         out.append(Threat(ob.name, t, d, w, (side * lx, side * ly)))
     return out
 
 
-def _choose_side(px: float, py: float, lx: float, ly: float, mx: float, my: float,
+def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
                  goal_w_m: Sequence[float], obstacles: Sequence[Obstacle],
                  p: AvoidanceParams) -> int:
     room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p)
@@ -245,9 +283,9 @@ def _choose_side(px: float, py: float, lx: float, ly: float, mx: float, my: floa
     tight = p.route_clearance_min_m
     if (room_l < tight) != (room_r < tight):
         return 1 if room_l > room_r else -1
-    miss = mx * lx + my * ly
-    if abs(miss) > MISS_DEAD_M:
-        return 1 if miss > 0.0 else -1
+    offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
+    if abs(offset) > MISS_DEAD_M:
+        return 1 if offset > 0.0 else -1
     toward = (goal_w_m[0] - px) * lx + (goal_w_m[1] - py) * ly
     return -1 if toward < -MISS_DEAD_M else 1
 
@@ -261,11 +299,8 @@ class AvoidanceOutput:
     min_clearance_m: float
     route_w_m: tuple[tuple[float, float], ...] = ()   # corners ahead, then the goal
     threats: tuple[Threat, ...] = ()
-
-    @property
-    def steered(self) -> bool:
-        """The field bends the controller's command: repelled, or on a route."""
-        return self.weight >= ACTIVE_WEIGHT or bool(self.route_w_m)
+    steered: bool = False   # the field bends the command (repelled or routed), or did so
+    #                         within STEER_SETTLE_S (the drone still carries that motion)
 
 
 class PotentialField:
@@ -283,7 +318,8 @@ class PotentialField:
         self.escape_from: str | None = None   # the obstacle being slid around
         self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
-        self._threat_sides: dict[str, int] = {}
+        self._threat_sides: dict[str, tuple[int, float]] = {}
+        self._t_steered_s = -math.inf
         self.stalls = 0
         self.escape_flips = 0
 
@@ -301,11 +337,10 @@ class PotentialField:
     def update(
         self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
         goal_w_m: Sequence[float], cmd_b: VelocityCommand, obstacles: Sequence[Obstacle],
-        v_w_mps: Sequence[float] = (0.0, 0.0), route: bool = True,
+        route: bool = True,
     ) -> AvoidanceOutput:
         """Blend the controller's body-frame command with the repulsion of ``obstacles``;
-        ``v_w_mps``: the drone's estimated world velocity (for the moving obstacles' closest
-        approach); ``route`` False: no route to the goal (a pilot's stick goal)."""
+        ``route`` False: no route to the goal (a pilot's stick goal)."""
         p = self.p
         px, py = p_w_m[0], p_w_m[1]
         rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
@@ -314,9 +349,12 @@ class PotentialField:
         dist = math.hypot(gx, gy)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
+        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides)
         carrot = None
         if p.plan_routes and route:
             carrot = self.router.update(t_s, (px, py), goal, obstacles)
+            if any(th.w >= ACTIVE_WEIGHT for th in found):
+                carrot = None       # a walker closing in has priority over the way to the goal
         else:
             self.router.reset()
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
@@ -342,7 +380,6 @@ class PotentialField:
                 radial = cx * ux + cy * uy
                 cx = radial * ux + p.tangent_mps * tx
                 cy = radial * uy + p.tangent_mps * ty
-        found = threats(px, py, v_w_mps, goal, obstacles, p, self._threat_sides)
         vr = p.repulsion_max_mps
         for th in found:
             # the predicted approach pushes aside, and has priority over the goal: the share
@@ -362,8 +399,11 @@ class PotentialField:
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         route = tuple(self.router.route) if carrot is not None and self.router.route else ()
+        if s >= ACTIVE_WEIGHT or route:
+            self._t_steered_s = t_s
+        steered = t_s - self._t_steered_s < STEER_SETTLE_S
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, route,
-                               tuple(found))
+                               tuple(found), steered)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:

@@ -375,8 +375,7 @@ class Supervisor:
                 self.events.append(Event(t_s, EventKind.WAYPOINT_REACHED, str(reached)))
         sp = self.navigator.setpoint
         cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
-        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles,
-                                 est.v_w_mps)
+        av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
         lc = fenced_fly(est, av.command, self.geofence)
         if self._heading is not None and self._repelled:
@@ -396,7 +395,7 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
         cmd = self.manual_twist_b
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
-                                 obstacles, est.v_w_mps, route=False)
+                                 obstacles, route=False)
         return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
 
 

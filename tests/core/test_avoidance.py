@@ -21,8 +21,9 @@ from mocapnav.core.pid import PidGains, PositionController
 from mocapnav.core.types import Estimate, Obstacle, Setpoint, VelocityCommand
 
 # unit tests pin their numbers (the thesis-like tuning); the closed-loop tests use the defaults
+# (without the route: these pin the thesis field; tests/core/test_route.py has the route)
 P = AvoidanceParams(hull_radius_m=0.3, slope_per_m=10.0, centre_m=0.35, influence_m=0.8,
-                    repulsion_max_mps=0.6, blend=0.65, out_max_mps=0.5)
+                    repulsion_max_mps=0.6, blend=0.65, out_max_mps=0.5, plan_routes=False)
 DEFAULT = AvoidanceParams()
 FIELD_ONLY = AvoidanceParams(plan_routes=False)     # the thesis field and its escape, no route
 BOX = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
