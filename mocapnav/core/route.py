@@ -26,8 +26,9 @@ free at ``clearance_m``. The route at ``clearance_m`` is flown unless the one at
 line) is shorter than ``NARROW_GAIN`` times it; with none at either the route being flown is
 kept while it is free at ``clearance_min_m``, else the field is left alone (its escape is the
 fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
-it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so
-two routes of about the same length around either side of an obstacle never take turns. A
+it is shorter by ``switch_m`` or the old one is no longer free of the still boxes at
+``clearance_min_m``, so two routes of about the same length around either side of an
+obstacle never take turns, nor does a walker pacing across one of them flip the drone. A
 corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
 asked for none.)
 """
@@ -279,11 +280,22 @@ class RouteFollower:
             self.route = None
             return
         old = self.route
-        if old is not None and self._still_free(start, narrow) is not None and \
-                route_length(start, new) > route_length(start, old) - p.switch_m:
+        if old is not None and self._still_free(start, self._still_boxes(obstacles)) \
+                is not None and route_length(start, new) > route_length(start, old) - p.switch_m:
             return
         self.route = new
         self.plans += 1
+
+    def _still_boxes(self, obstacles: Sequence[Obstacle]) -> list[_Box]:
+        """The still boxes at ``clearance_min_m``: what a route being flown must stay free
+        of. A walker crossing it is no reason to leave it (the dodge is the field's; the walker
+        has passed by the time the drone gets there), else a walker pacing across one way
+        round an obstacle flips the drone between it and the other way, as often as it
+        turns."""
+        p = self.p
+        moving = p.moving_min_mps * p.moving_min_mps
+        still = [o for o in obstacles if o.v_w_mps[0] ** 2 + o.v_w_mps[1] ** 2 < moving]
+        return planning_boxes(still, p, p.clearance_min_m)
 
     def _still_free(self, start: Point, boxes: Sequence[_Box] | None) -> list[Point] | None:
         """The route being flown, if every leg of it is still free of ``boxes``."""

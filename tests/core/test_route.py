@@ -1,0 +1,154 @@
+"""Routes around the obstacle map: the visibility-graph planner and the follower's re-planning,
+hysteresis and corners; checked against Euclidean clearances computed independently."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from mocapnav.core.avoidance import clearance_m
+from mocapnav.core.geofence import GeofenceParams
+from mocapnav.core.route import (
+    RouteFollower,
+    RouteParams,
+    fence_room,
+    plan,
+    planning_boxes,
+    route_length,
+)
+from mocapnav.core.types import Obstacle
+
+P = RouteParams()
+BOX = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
+START, GOAL = (0.0, -1.6), (0.0, 1.6)
+
+
+def samples(start, route, step_m: float = 0.01):
+    pts = [start, *route]
+    for a, b in zip(pts, pts[1:]):
+        n = max(1, math.ceil(math.dist(a, b) / step_m))
+        for k in range(n + 1):
+            yield (a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
+
+
+def min_clearance(start, route, obstacles, hull=P.hull_radius_m) -> float:
+    return min(clearance_m(x, y, ob, hull) for x, y in samples(start, route) for ob in obstacles)
+
+
+def test_a_free_straight_line_is_the_route() -> None:
+    assert plan(START, GOAL, planning_boxes([Obstacle("b", (2.0, 0.0), (0.4, 0.4))], P, 0.35)) \
+        == [GOAL]
+
+
+def test_a_box_dead_ahead_is_passed_at_the_planned_clearance() -> None:
+    route = plan(START, GOAL, planning_boxes([BOX], P, 0.35))
+    assert route is not None and len(route) == 3 and route[-1] == GOAL
+    # around one side, by two corners of the inflated box (0.2 + 0.3 + 0.35, plus the pad)
+    e = round(0.2 + 0.65 + 0.01, 6)
+    assert {(round(abs(x), 6), round(y, 6)) for x, y in route[:2]} == {(e, -e), (e, e)}
+    assert route[0][0] == route[1][0]
+    assert route_length(START, route) == pytest.approx(2 * math.hypot(e, 1.6 - e) + 2 * e)
+    assert min_clearance(START, route, [BOX]) >= 0.35 - 1e-9
+
+
+def test_no_route_out_of_an_enclosure() -> None:
+    walls = [Obstacle(f"w{i}", c, s) for i, (c, s) in enumerate([
+        ((0.0, 1.0), (2.4, 0.2)), ((0.0, -1.0), (2.4, 0.2)),
+        ((1.0, 0.0), (0.2, 2.4)), ((-1.0, 0.0), (0.2, 2.4))])]
+    assert plan((0.0, 0.0), (0.0, 2.5), planning_boxes(walls, P, 0.1)) is None
+
+
+def test_the_room_keeps_corners_inside_the_fence() -> None:
+    near_wall = Obstacle("b", (1.9, 0.0), (0.4, 0.4))
+    free = plan((1.9, -1.6), (1.9, 1.6), planning_boxes([near_wall], P, 0.35))
+    assert free is not None and max(x for x, _ in free) > 2.7      # the short way: by the wall
+    room = fence_room(GeofenceParams())
+    assert room == (-2.7, 2.7, -2.7, 2.7)
+    inside = plan((1.9, -1.6), (1.9, 1.6), planning_boxes([near_wall], P, 0.35), room)
+    assert inside is not None and all(x < 1.9 for x, _ in inside[:-1])
+    assert fence_room(GeofenceParams(enabled=False)) is None
+
+
+def test_a_start_closer_than_the_clearance_may_leave_but_not_go_deeper() -> None:
+    start = (0.0, -0.6)                         # 0.1 m hull clearance to BOX's face at -0.2
+    route = plan(start, GOAL, planning_boxes([BOX], P, 0.35))
+    assert route is not None
+    first = list(samples(start, route[:1]))
+    assert min(clearance_m(x, y, BOX, 0.3) for x, y in first) >= 0.1 - 0.011
+
+
+def test_a_walker_is_planned_around_as_the_box_it_sweeps() -> None:
+    walker = Obstacle("w", (-1.0, 0.0), (0.4, 0.4), 0.0, (0.5, 0.0))
+    (b,) = planning_boxes([walker], P, 0.35)
+    # aligned with +x, 0.5 m/s x 3 s ahead: centre 0.75 m on, 0.75 m longer each way / 2
+    assert (b.cx, b.cy, b.c, b.s) == pytest.approx((-0.25, 0.0, 1.0, 0.0))
+    assert (b.hx, b.hy) == pytest.approx((0.2 + 0.75, 0.2))
+    still = Obstacle("w", (-1.0, 0.0), (0.4, 0.4), 0.0, (0.01, 0.0))
+    (s,) = planning_boxes([still], P, 0.35)
+    assert (s.cx, s.hx) == (-1.0, 0.2)
+
+
+boxes = st.lists(st.builds(
+    lambda cx, cy, sx, sy, yaw: Obstacle("b", (cx, cy), (sx, sy), yaw),
+    st.floats(-1.2, 1.2), st.floats(-0.9, 0.9), st.floats(0.1, 0.6), st.floats(0.1, 0.6),
+    st.floats(-math.pi, math.pi)), min_size=1, max_size=5)
+
+
+@given(boxes)
+@settings(max_examples=150, deadline=None)
+def test_every_route_keeps_the_clearance_it_was_planned_with(obstacles) -> None:
+    assume(all(clearance_m(*q, ob, 0.3) > 0.4 for q in (START, GOAL) for ob in obstacles))
+    route = plan(START, GOAL, planning_boxes(obstacles, P, 0.2))
+    if route is None:
+        return
+    assert route[-1] == GOAL
+    assert min_clearance(START, route, obstacles) >= 0.2 - 1e-6
+    assert route_length(START, route) >= math.dist(START, GOAL) - 1e-9
+
+
+def test_the_follower_steers_by_the_next_corner_and_passes_it() -> None:
+    f = RouteFollower(P)
+    carrot = f.update(0.0, START, GOAL, [BOX])
+    assert carrot is not None and f.plans == 1 and carrot == f.route[0]
+    # within reach_m of the corner it steers for the next one
+    near = (carrot[0], carrot[1] - 0.5 * P.reach_m)
+    nxt = f.update(0.01, near, GOAL, [BOX])
+    assert nxt is not None and nxt != carrot and nxt[1] > carrot[1]
+    # once the goal is in plain sight there is no route
+    assert f.update(1.0, (carrot[0], 1.5), GOAL, [BOX]) is None
+
+
+def test_the_follower_replans_at_its_period_and_keeps_its_side() -> None:
+    f = RouteFollower(P)
+    first = f.update(0.0, START, GOAL, [BOX])
+    assert first is not None
+    side = math.copysign(1.0, first[0])
+    # the drone drifts toward the other side, where a route would now be a little shorter:
+    # hysteresis keeps the side chosen (switch_m)
+    t = 0.0
+    for k in range(1, 40):
+        t = k * 0.05
+        carrot = f.update(t, (-side * 0.05, -1.6 + 0.005 * k), GOAL, [BOX])
+        assert carrot is not None and math.copysign(1.0, carrot[0]) == side
+    assert f.plans == 1
+
+
+def test_the_follower_drops_a_route_an_obstacle_now_blocks() -> None:
+    f = RouteFollower(P)
+    first = f.update(0.0, START, GOAL, [BOX])
+    assert first is not None
+    side = math.copysign(1.0, first[0])
+    blocker = Obstacle("blk", (side * 0.9, 0.0), (0.6, 2.5))
+    carrot = f.update(P.replan_period_s, START, GOAL, [BOX, blocker])
+    assert carrot is not None and math.copysign(1.0, carrot[0]) == -side
+    assert f.plans == 2
+
+
+def test_a_new_goal_is_planned_at_once_and_no_obstacles_means_no_route() -> None:
+    f = RouteFollower(P)
+    assert f.update(0.0, START, (0.0, -1.0), [BOX]) is None          # free
+    assert f.update(0.01, START, GOAL, [BOX]) is not None           # new leg, planned at once
+    assert f.update(0.02, START, GOAL, []) is None
