@@ -130,6 +130,19 @@ avoidance:                   # potential field; distances are hull-to-surface cl
   stall_window_s: 1.0        # no progress for this long while repelled = a local minimum
   stall_progress_m: 0.05
   tangent_mps: 0.4           # sliding speed around an obstacle when escaping
+  # moving obstacles (velocity from their tracks): repelled by their predicted closest approach
+  moving_min_mps: 0.05       # slower than this an obstacle is still
+  threat_horizon_s: 5.0      # a closest approach this far ahead starts to push aside...
+  threat_full_s: 2.5         # ...fully this close ahead
+  threat_horizon_m: 2.0      # or by the walker's distance to go: starts at this...
+  threat_full_m: 1.0         # ...fully at this (a slow walker close by)
+  # routes around the obstacle map (visibility graph), re-planned at a few Hz
+  plan_routes: true          # false: the thesis field and its escape alone
+  route_clearance_m: 0.35    # planned hull-to-surface clearance...
+  route_clearance_min_m: 0.2 # ...or this through a gap, when that is 20 % shorter
+  replan_period_s: 0.25
+  route_predict_s: 3.0       # a walker is planned around as the box it sweeps in this time
+  route_switch_m: 0.3        # a new route must be this much shorter to replace the current
 
 geofence:                    # virtual walls: a box in the world frame (docs/configuration.md)
   enabled: true              # false: no soft walls, no cut, missions not checked against it
