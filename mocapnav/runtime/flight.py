@@ -18,6 +18,7 @@ import signal
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
@@ -48,12 +49,14 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
 )
-from mocapnav.flightlog.writer import FlightLog
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.heard import HeardBodies
+
+if TYPE_CHECKING:
+    from mocapnav.flightlog.writer import FlightLog
 
 CONTROL_IDLE_S = 0.05   # the supervisor steps at least this often without estimates
 # After an emergency stop the link gets this long to put it on the wire before its task is

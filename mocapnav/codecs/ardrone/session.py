@@ -108,7 +108,7 @@ from mocapnav.codecs.ardrone.startup import (
     resend_input,
 )
 from mocapnav.core.schedule import next_due_s
-from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import DroneMode, LinkCommand
 
 __all__ = [
@@ -440,8 +440,12 @@ class ArdroneSession:
 
     def _inputs_level(self) -> tuple[bool, bool]:
         """The REF level the newest command asks for: (fly, emergency)."""
-        inputs = ardrone_inputs(self._command, self.tilt)
-        return inputs.fly, inputs.emergency
+        return ardrone_level(self._command)
+
+    def changes_level(self, command: LinkCommand | None) -> bool:
+        """Would :meth:`request` with ``command`` send at once (a caller that need not wake
+        for any other command: it goes out with the next cycle)? True unless STREAMING."""
+        return self._state is not SessionState.STREAMING or ardrone_level(command) != self._level
 
     def _levels(self) -> list[bytes]:
         """REF and PCMD for the newest command: both are levels, resent every cycle."""
