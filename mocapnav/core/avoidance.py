@@ -349,13 +349,14 @@ class PotentialField:
         dist = math.hypot(gx, gy)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
-        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides)
+        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides) if obstacles \
+            else []
         carrot = None
-        if p.plan_routes and route:
+        if p.plan_routes and route and obstacles:
             carrot = self.router.update(t_s, (px, py), goal, obstacles)
-            if any(th.w >= ACTIVE_WEIGHT for th in found):
+            if found and any(th.w >= ACTIVE_WEIGHT for th in found):
                 carrot = None       # a walker closing in has priority over the way to the goal
-        else:
+        elif self.router.route is not None:
             self.router.reset()
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
@@ -365,7 +366,7 @@ class PotentialField:
             ux, uy = carrot[0] - px, carrot[1] - py
             n = math.hypot(ux, uy)
             ux, uy = ux / n, uy / n
-            speed = math.hypot(cx, cy)
+            speed = 0.0 if self.router.waiting else math.hypot(cx, cy)
             cx, cy = speed * ux, speed * uy
             back = rx * ux + ry * uy
             if back < 0.0:
@@ -437,7 +438,8 @@ class PotentialField:
             self._leg_sides = {}
         if routed:
             self._stop_escape()
-            if s < ACTIVE_WEIGHT or dist < self._ref_dist - self.p.stall_progress_m:
+            if s < ACTIVE_WEIGHT or dist < self._ref_dist - self.p.stall_progress_m or \
+                    self.router.waiting:
                 self._ref_dist, self._ref_t = dist, t_s
             elif t_s - self._ref_t >= ESCAPE_STUCK_WINDOWS * self.p.stall_window_s:
                 self._ref_dist, self._ref_t = dist, t_s

@@ -26,9 +26,9 @@ free at ``clearance_m``. The route at ``clearance_m`` is flown unless the one at
 line) is shorter than ``NARROW_GAIN`` times it; with none at either the route being flown is
 kept while it is free at ``clearance_min_m``, else the field is left alone (its escape is the
 fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
-it is shorter by ``switch_m`` or the old one is no longer free of the still boxes at
-``clearance_min_m``, so two routes of about the same length around either side of an
-obstacle never take turns, nor does a walker pacing across one of them flip the drone. A
+it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m`` (with
+the walkers' sweeps: keeping a route a walker is crossing flies the drone into it), so two
+routes of about the same length around either side of an obstacle never take turns. A
 corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
 asked for none.)
 """
@@ -46,6 +46,7 @@ from mocapnav.core.types import Obstacle
 
 CORNER_PAD_M = 0.01    # a corner node sits this far outside its inflated box
 NARROW_GAIN = 0.8      # a route at clearance_min_m is flown only when this much shorter
+WAIT_MAX_S = 6.0       # the longest wait for a walker across the route before turning round
 INSIDE_PAD_M = 0.01    # a point closer than r keeps this much of its own distance
 
 Point = tuple[float, float]
@@ -228,11 +229,13 @@ class RouteFollower:
         self.route: list[Point] | None = None   # corners ahead, then the goal
         self._goal: Point | None = None
         self._t_plan_s = -math.inf
+        self._t_wait_s: float | None = None
         self.plans = 0          # routes adopted (a new one, not a kept one)
 
     def reset(self) -> None:
         self.route = None
         self._goal = None
+        self._t_wait_s = None
 
     def force_replan(self) -> None:
         """Re-plan at the next update, without hysteresis (the progress monitor's call)."""
@@ -248,7 +251,7 @@ class RouteFollower:
             self._t_plan_s = -math.inf
         if obstacles and t_s - self._t_plan_s >= self.p.replan_period_s:
             self._t_plan_s = t_s
-            self._replan(p_w_m, goal_w_m, obstacles)
+            self._replan(t_s, p_w_m, goal_w_m, obstacles)
         elif not obstacles:
             self.route = None
         route = self.route
@@ -261,12 +264,18 @@ class RouteFollower:
             return None
         return route[0]
 
-    def _replan(self, start: Point, goal: Point, obstacles: Sequence[Obstacle]) -> None:
+    @property
+    def waiting(self) -> bool:
+        """The route being flown has a walker's sweep across it: hold, let it pass."""
+        return self._t_wait_s is not None
+
+    def _replan(self, t_s: float, start: Point, goal: Point, obstacles: Sequence[Obstacle]
+                ) -> None:
         p = self.p
         wide = planning_boxes(obstacles, p, p.clearance_m)
         new = plan(start, goal, wide, self.room)
         if new is not None and len(new) == 1:
-            self.route = None           # the straight line is free
+            self.route, self._t_wait_s = None, None     # the straight line is free
             return
         narrow = planning_boxes(obstacles, p, p.clearance_min_m)
         alt = plan(start, goal, narrow, self.room)
@@ -280,21 +289,27 @@ class RouteFollower:
             self.route = None
             return
         old = self.route
-        if old is not None and self._still_free(start, self._still_boxes(obstacles)) \
-                is not None and route_length(start, new) > route_length(start, old) - p.switch_m:
-            return
+        if old is not None:
+            if self._still_free(start, narrow) is not None:
+                self._t_wait_s = None
+                if route_length(start, new) > route_length(start, old) - p.switch_m:
+                    return
+            elif self._still_free(start, self._still_boxes(obstacles)) is not None:
+                # only a walker's sweep is across it: wait for the walker to pass rather than
+                # turn round (it would pace after the drone), for at most WAIT_MAX_S
+                if self._t_wait_s is None:
+                    self._t_wait_s = t_s
+                if t_s - self._t_wait_s < WAIT_MAX_S:
+                    return
+        self._t_wait_s = None
         self.route = new
         self.plans += 1
 
     def _still_boxes(self, obstacles: Sequence[Obstacle]) -> list[_Box]:
-        """The still boxes at ``clearance_min_m``: what a route being flown must stay free
-        of. A walker crossing it is no reason to leave it (the dodge is the field's; the walker
-        has passed by the time the drone gets there), else a walker pacing across one way
-        round an obstacle flips the drone between it and the other way, as often as it
-        turns."""
+        """The still obstacles' boxes at ``clearance_min_m``."""
         p = self.p
-        moving = p.moving_min_mps * p.moving_min_mps
-        still = [o for o in obstacles if o.v_w_mps[0] ** 2 + o.v_w_mps[1] ** 2 < moving]
+        slow = p.moving_min_mps * p.moving_min_mps
+        still = [o for o in obstacles if o.v_w_mps[0] ** 2 + o.v_w_mps[1] ** 2 < slow]
         return planning_boxes(still, p, p.clearance_min_m)
 
     def _still_free(self, start: Point, boxes: Sequence[_Box] | None) -> list[Point] | None:
