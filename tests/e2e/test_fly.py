@@ -54,7 +54,8 @@ def test_missions_complete_without_collision(mission: str) -> None:
 def test_obstacle_in_path_goes_around_and_keeps_clearance() -> None:
     r = _fly("obstacle_in_path.yaml")
     s = r.summary()
-    assert s["stalls_escaped"] >= 2                  # dead ahead there and back
+    # dead ahead there and back: a route round it each way, planned before any stall
+    assert s["stalls_escaped"] == 0
     assert s["min_clearance_m"] >= 0.15
     tr = truth_arrays(r.sim)
     # reached both ends of the 3 m path, passing beside (not through) the box at the origin
