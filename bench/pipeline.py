@@ -132,6 +132,21 @@ def obstacles(n: int, rng: np.random.Generator, hull_m: float, influence_m: floa
     return out
 
 
+def crowd_obstacles() -> list[Obstacle]:
+    """Five 0.4 m boxes 0.75 m from the centre, between the path and the square of corner
+    setpoints, so the straight line to the next corner is blocked and the field plans a route
+    at every re-plan; two of them walk (0.3 m/s, tangential), so the closest-approach terms
+    run too. The cost of issue 18's field where it does the most (the drone's poses are the
+    circle's: a timing scenario, not a flight)."""
+    out = []
+    for i in range(5):
+        a = 2.0 * math.pi * i / 5 + 0.3
+        c = (0.75 * math.cos(a), 0.75 * math.sin(a))
+        v = (-0.3 * math.sin(a), 0.3 * math.cos(a)) if i < 2 else (0.0, 0.0)
+        out.append(Obstacle(f"crowd{i}", c, (0.4, 0.4), 0.0, v))
+    return out
+
+
 def corner_setpoint(x: float, y: float) -> Setpoint:
     """The next corner of the square inscribed in the circle: the goal is constant for a
     quarter lap, as a waypoint would be."""
@@ -417,6 +432,9 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
         obs = sc.obstacles[n]
         rows.append(Row("core via Supervisor.step (+navigator)", n,
                         lambda obs=obs: run_supervisor_core(sc, cfg, obs), f"sup_{n}", []))
+    crowd = crowd_obstacles()
+    rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
+                    lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))
     n = counts[min(1, len(counts) - 1)]
     sc_np = with_numpy_scalars(sc)
     rows.append(Row("  same, poses as numpy.float64 scalars", n,

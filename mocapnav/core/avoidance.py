@@ -250,7 +250,11 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
     one side has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else
     the side of its path the drone is on, else toward the goal, else left."""
     out = []
+    slow = p.moving_min_mps * p.moving_min_mps
     for ob in obstacles:
+        vx, vy = ob.v_w_mps
+        if vx * vx + vy * vy < slow and ob.name not in sides:
+            continue                                    # still: no threat (the common case)
         ca = closest_approach(px, py, ob, p)
         w = 0.0
         if ca is not None:
