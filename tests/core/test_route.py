@@ -152,3 +152,24 @@ def test_a_new_goal_is_planned_at_once_and_no_obstacles_means_no_route() -> None
     assert f.update(0.0, START, (0.0, -1.0), [BOX]) is None          # free
     assert f.update(0.01, START, GOAL, [BOX]) is not None           # new leg, planned at once
     assert f.update(0.02, START, GOAL, []) is None
+
+
+def test_the_field_tracks_the_route_and_a_stick_goal_gets_none() -> None:
+    from mocapnav.core.avoidance import AvoidanceParams, PotentialField
+    from mocapnav.core.types import VelocityCommand
+
+    ahead = VelocityCommand((0.0, 0.4, 0.0), 0.0)          # yaw 0: body y is world y
+    field = PotentialField(AvoidanceParams())
+    out = field.update(0.0, (*START, 1.0), 0.0, (*GOAL, 1.0), ahead, [BOX])
+    assert out.route_w_m and out.route_w_m[-1] == GOAL and out.steered
+    corner = out.route_w_m[0]
+    vx, vy = out.command.v_b_mps[:2]
+    heading = math.atan2(corner[1] - START[1], corner[0] - START[0])
+    assert math.atan2(vy, vx) == pytest.approx(heading, abs=1e-9)   # along the route
+    assert math.hypot(vx, vy) == pytest.approx(0.4)               # at the controller's speed
+    stick = PotentialField(AvoidanceParams()).update(0.0, (*START, 1.0), 0.0, (*GOAL, 1.0),
+                                                     ahead, [BOX], route=False)
+    assert stick.route_w_m == () and stick.command.v_b_mps[:2] == (0.0, 0.4)
+    off = PotentialField(AvoidanceParams(plan_routes=False)).update(
+        0.0, (*START, 1.0), 0.0, (*GOAL, 1.0), ahead, [BOX])
+    assert off.route_w_m == ()
