@@ -241,10 +241,10 @@ SIDE_HOLD_S = 2.0       # a dodge's side is kept this long after the threat last
 
 def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             obstacles: Sequence[Obstacle], p: AvoidanceParams,
-            sides: dict[str, tuple[int, float]]) -> list[Threat]:
+            sides: dict[str, tuple[tuple[float, float], float]]) -> list[Threat]:
     """Every moving obstacle closing on the drone, with its push (perpendicular to the
     obstacle's own path: the relative one turns as the drone dodges). ``sides`` (name ->
-    (+1 left of that path or -1 right, when last a threat)) keeps the side chosen until the
+    (the push, world frame; when last a threat)) keeps the side of the room chosen until the
     obstacle has been no threat for ``SIDE_HOLD_S`` (a dodge can make it stop closing for a
     moment); it is updated in place. A new threat's side: away from the still obstacles when
     one side has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else
@@ -272,10 +272,11 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
         lx, ly = -voy / norm, vox / norm            # left of the obstacle's path
         if kept is None:
             side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p)
-        else:
-            side = kept[0]
-        sides[ob.name] = (side, t_s)
-        out.append(Threat(ob.name, t, d, w, (side * lx, side * ly)))
+        else:       # the same side of the room (a walker that turned round flips its left)
+            side = 1 if lx * kept[0][0] + ly * kept[0][1] >= 0.0 else -1
+        n = (side * lx, side * ly)
+        sides[ob.name] = (n, t_s)
+        out.append(Threat(ob.name, t, d, w, n))
     return out
 
 
@@ -322,7 +323,7 @@ class PotentialField:
         self.escape_from: str | None = None   # the obstacle being slid around
         self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
-        self._threat_sides: dict[str, tuple[int, float]] = {}
+        self._threat_sides: dict[str, tuple[tuple[float, float], float]] = {}
         self._t_steered_s = -math.inf
         self.stalls = 0
         self.escape_flips = 0

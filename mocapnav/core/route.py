@@ -26,9 +26,11 @@ free at ``clearance_m``. The route at ``clearance_m`` is flown unless the one at
 line) is shorter than ``NARROW_GAIN`` times it; with none at either the route being flown is
 kept while it is free at ``clearance_min_m``, else the field is left alone (its escape is the
 fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
-it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m`` (with
-the walkers' sweeps: keeping a route a walker is crossing flies the drone into it), so two
-routes of about the same length around either side of an obstacle never take turns. A
+it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so two
+routes of about the same length around either side of an obstacle never take turns. When only
+a walker's sweep is across the old one, it is kept and :attr:`RouteFollower.waiting` asks the
+field to hold until the walker has passed (at most ``WAIT_MAX_S``): the other way round is
+where a walker pacing across the room goes next. A
 corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
 asked for none.)
 """

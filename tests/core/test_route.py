@@ -173,3 +173,34 @@ def test_the_field_tracks_the_route_and_a_stick_goal_gets_none() -> None:
     off = PotentialField(AvoidanceParams(plan_routes=False)).update(
         0.0, (*START, 1.0), 0.0, (*GOAL, 1.0), ahead, [BOX])
     assert off.route_w_m == ()
+
+
+def test_a_walker_across_the_route_is_waited_for_not_turned_from() -> None:
+    f = RouteFollower(P)
+    first = f.update(0.0, START, GOAL, [BOX])
+    assert first is not None and not f.waiting
+    side = math.copysign(1.0, first[0])
+    route = list(f.route)
+    # a walker steps across the first leg, heading for the far side
+    w = Obstacle("w", (side * 0.4, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
+    assert f.update(P.replan_period_s, START, GOAL, [BOX, w]) == first
+    assert f.waiting and f.route == route
+    # it is gone: on we go, same way round
+    gone = Obstacle("w", (side * 2.6, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
+    assert f.update(2 * P.replan_period_s, START, GOAL, [BOX, gone]) == first
+    assert not f.waiting
+
+
+def test_a_walker_that_stays_across_the_route_is_waited_for_at_most_a_while() -> None:
+    from mocapnav.core.route import WAIT_MAX_S
+
+    f = RouteFollower(P)
+    first = f.update(0.0, START, GOAL, [BOX])
+    side = math.copysign(1.0, first[0])
+    w = Obstacle("w", (side * 0.4, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
+    t = P.replan_period_s
+    f.update(t, START, GOAL, [BOX, w])
+    assert f.waiting
+    carrot = f.update(t + WAIT_MAX_S, START, GOAL, [BOX, w])
+    assert not f.waiting and carrot is not None
+    assert math.copysign(1.0, carrot[0]) == -side        # the other way round now

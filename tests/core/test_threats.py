@@ -153,3 +153,12 @@ def test_a_hovering_point_keeps_out_of_a_walkers_way(heading_deg: float,
     clear, side = hover_against(math.radians(heading_deg), speed_mps)
     assert clear >= 0.10, clear
     assert side > 0.2 + 0.3                      # it stepped aside, past the walker's half width
+
+
+def test_a_walker_that_turns_round_keeps_the_drone_on_its_side_of_the_room() -> None:
+    sides: dict = {}
+    (th,) = threats(0.0, 0.1, 0.0, (0.0, 0.0), [walker((0.0, 1.5), (0.0, -0.4))], P, sides)
+    assert th.n_w == pytest.approx((1.0, 0.0))
+    # it turns round below the drone and comes back up: its left is now the other way
+    (th,) = threats(0.5, 0.1, 0.0, (0.0, 0.0), [walker((0.0, -1.5), (0.0, 0.4))], P, sides)
+    assert th.n_w == pytest.approx((1.0, 0.0))
