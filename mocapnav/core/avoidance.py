@@ -473,6 +473,7 @@ class PotentialField:
             self.escape_side = side
             self.escape_from = strongest.name
             self._esc_ref = (px, py, t_s)
+            self._ref_dist, self._ref_t = dist, t_s   # the next stall needs a window of its own
             self.stalls += 1
 
     def _check_escape_moving(self, t_s: float, px: float, py: float) -> None:
