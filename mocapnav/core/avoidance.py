@@ -1,4 +1,5 @@
-"""Potential-field obstacle avoidance (repulsion only) with local-minimum escape.
+"""Potential-field obstacle avoidance: repulsion, moving obstacles by their predicted closest
+approach, a route to track, and the local-minimum escape.
 
 For each obstacle box (thesis, "Obstacle avoidance", over any number of obstacles)::
 
@@ -19,6 +20,13 @@ the distance holds), passing the most repelling obstacle on the side away from i
 the line to the goal (counter-clockwise when it is dead ahead; the side is kept for the rest of
 that leg, so the drone never dithers). It slides
 around until the goal no longer lies behind the obstacle or the repulsion fades. Deterministic.
+The escape is the fallback: the field first flies a route around the obstacles
+(:mod:`mocapnav.core.route`), and the escape acts only without one, around still boxes.
+
+Moving obstacles (a velocity from their tracks, :mod:`mocapnav.core.tracks`): the predicted
+closest approach pushes the drone aside, perpendicular to the walker's path, with priority
+over the goal (:func:`threats`); a closing walker's static push loses its part along the
+walker's path. docs/architecture.md, "Moving obstacles and routes", has the equations.
 """
 
 from __future__ import annotations
@@ -404,11 +412,11 @@ class PotentialField:
         vx_b = lim if vx_b > lim else (max(vx_b, -lim))
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
-        route = tuple(self.router.route) if carrot is not None and self.router.route else ()
-        if s >= ACTIVE_WEIGHT or route:
+        ahead = tuple(self.router.route) if carrot is not None and self.router.route else ()
+        if s >= ACTIVE_WEIGHT or ahead:
             self._t_steered_s = t_s
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
-        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, route,
+        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
                                tuple(found), steered)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
