@@ -16,7 +16,8 @@ from mocapnav.config import Config
 from mocapnav.core.avoidance import clearance_m
 from mocapnav.mission import load_mission
 from mocapnav.runtime.assembly import fly_simulated
-from tests.helpers import write_file
+
+from helpers import write_file
 
 WALKER_FROM_M = 2.9          # the walker turns toward the hover point this far from it
 WALKER_SIDE_M = 1.2
