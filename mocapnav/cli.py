@@ -27,6 +27,8 @@ from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
 # Each command imports what it needs when it runs (the config, the mission, asyncio, the
 # runtime): --help and check start without numpy, asyncio, the codecs or the simulator.
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from mocapnav.config import Config
     from mocapnav.mission import Mission
 
@@ -256,7 +258,11 @@ def _choices(args: argparse.Namespace):
     """The --mocap and --link choices, hosts resolved and files checked (ConfigError)."""
     mocap = parse(args.mocap, "mocap").resolved()
     link = parse(args.link, "link").resolved()
+    from mocapnav.core.checked import name_problem
+
     for c in (mocap, link):
+        if c.device and (problem := name_problem(c.device)):   # vrpn://NAME@...: the body
+            raise ConfigError(f"--{c.row.role}: the device name: {problem}")
         if c.path is not None and not c.path.is_file():
             raise ConfigError(f"--{c.row.role}: {c.path}: file not found")
         if c.serial is not None and not os.path.exists(c.serial):
@@ -290,18 +296,48 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         result = fly(cfg, mission, opts, on_snapshot=dash.update if dash else None)
     finally:
         if dash is not None:
-            dash.stop()
+            _to_terminal(dash.stop)
     summary = result.summary()
-    if args.summary_json:
+    code = result.exit_code
+    problems = [] if summary["error"] is None else [f"error: {summary['error']}"]
+    if summary["log_complete"] is False:   # a warning: the flight itself went as reported
+        problems.append(f"warning: the flight log {log_path} is incomplete: a write failed "
+                        f"({result.flight.log.error}); it ends there")
+    if args.summary_json:        # a full disk here cannot keep the summary from stdout
         import json
 
-        args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    print_summary(summary)
-    if log_path is not None:
-        print(f"flight log: {log_path}")
-    if summary["error"] is not None:
-        print(f"mocapnav: error: {summary['error']}", file=sys.stderr)
-    return result.exit_code
+        try:
+            args.summary_json.write_text(json.dumps(summary, indent=2) + "\n",
+                                         encoding="utf-8")
+        except OSError as e:
+            problems.append(f"error: --summary-json: cannot write {args.summary_json}: "
+                            f"{e.strerror or e}")
+            code = code or 1
+
+    def tell() -> None:
+        print_summary(summary)
+        if log_path is not None:
+            print(f"flight log: {log_path}")
+        for problem in problems:
+            print(f"mocapnav: {problem}", file=sys.stderr)
+
+    _to_terminal(tell)
+    return code
+
+
+def _to_terminal(write: Callable[[], object]) -> None:
+    """``write()`` to the terminal; a terminal that is gone (SIGHUP: it closed, the SSH session
+    dropped) is not an error of the flight, which has landed and logged its summary: stdout
+    and stderr go to the null device, so that the exit code stays the flight's."""
+    try:
+        write()
+    except OSError:
+        null = os.open(os.devnull, os.O_WRONLY)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                os.dup2(null, stream.fileno())
+            except (OSError, ValueError):
+                pass
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:

@@ -28,6 +28,7 @@ from mocapnav.core.checked import (
     SPEED_MAX_MPS,
     SPEED_MIN_MPS,
     Checked,
+    name_problem,
     num,
     oversized_integer,
     valid,
@@ -56,7 +57,7 @@ refuses beyond 4300 digits); shorter ones are vetted with the rest of the number
 
 @dataclass(frozen=True, slots=True)
 class DroneConfig(Checked):
-    rigid_body: str = "drone"
+    rigid_body: str = valid("drone", name_problem)
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
 
 
@@ -123,6 +124,7 @@ class FailsafeConfig(Checked):
     lost_land_s: float = num(3.0, gt=0, le=DAY_S)
     link_timeout_s: float = num(1.0, ge=0.1, le=DAY_S)
     link_lost_end_s: float = num(10.0, gt=0, le=DAY_S)
+    land_retry_s: float = num(20.0, gt=0, le=DAY_S)
     battery_warn_pct: float = num(20.0, ge=0, le=100)
     battery_land_pct: float = num(10.0, ge=0, le=100)
 
