@@ -32,10 +32,13 @@ def make_sim(flavour: str = "px4") -> Simulator:
 
 
 async def serve(sim: Simulator, net: Network, clock=None, **kw):
-    """The endpoint on an ephemeral port and its tasks (cancel them at the end)."""
+    """The endpoint on an ephemeral port and its tasks (cancel them at the end). Without
+    ``settle_s`` the vehicle is ready at once (tests of other rules); pass it to test the
+    settling after boot."""
     from mocapnav.aio.clock import Clock
     peer = SimPeer(sim, clock or Clock())
     kw.setdefault("destinations", ())
+    kw.setdefault("settle_s", 0.0)
     ep = MavlinkVehicleEndpoint(peer, sim.vehicle, net, port=0, **kw)
     await ep.bind()
     loop = asyncio.get_running_loop()

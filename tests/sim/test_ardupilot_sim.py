@@ -31,7 +31,7 @@ def test_arming_refused_without_origin_then_guided_takeoff_velocity_and_land() -
             assert await gcs.command(MavCmd.DO_SET_MODE, FLAG, apm.GUIDED) == MavResult.ACCEPTED
             assert await gcs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.FAILED
             text = await gcs.wait_for("STATUSTEXT", since=0)
-            assert text.text == "Arm: Need Position Estimate"
+            assert text.text == "Arm: AHRS: waiting for home"     # no origin: no home
             assert not gcs.of("GLOBAL_POSITION_INT")
             gcs.send(gcs.mav.set_gps_global_origin_encode(1, 473977420, 85455940, 488000, 0))
             origin = await gcs.wait_for("GPS_GLOBAL_ORIGIN")

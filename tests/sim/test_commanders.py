@@ -58,7 +58,7 @@ def test_px4_arming_needs_a_fused_position_and_passing_checks() -> None:
     here = Pose(1.0, 2.0, 0.0)
     r = c.arm(0.0, here)
     assert r.verdict is Verdict.TEMPORARILY_REJECTED and c.state is Px4State.DISARMED
-    assert texts(c) == ["Arming denied: no external vision position"]
+    assert texts(c) == ["Preflight Fail: No valid local position estimate"]
     c.fuse_position(0.1)
     c.arming_refusal = "accelerometer not calibrated"
     assert c.arm(0.2, here).verdict is Verdict.DENIED
@@ -195,7 +195,7 @@ def test_arducopter_mode_changes_ekf_failsafe_and_land_disarms() -> None:
     c.set_origin(0.0, 47.4, 8.5, 488.0)
     c.fuse_position(0.0)
     assert c.set_mode(0.0, air, LOITER).accepted and c.arm(0.0, air).accepted
-    assert c.set_mode(0.1, air, 3).verdict is Verdict.FAILED        # AUTO: not simulated
+    assert c.set_mode(0.1, air, 7).verdict is Verdict.FAILED        # CIRCLE: not simulated
     c.tick(0.6, air)                                                 # vision 0.6 s old
     assert c.copter_mode == LAND and c.state is CopterState.LANDING
     assert c.position_failsafes == 1 and texts(c)[-1] == "EKF Failsafe: changed to LAND Mode"

@@ -41,9 +41,9 @@ def test_att_pos_mocap_alone_is_not_fused_and_vision_arms() -> None:
                 await asyncio.sleep(0.03)
             assert await gcs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0) \
                 == MavResult.TEMPORARILY_REJECTED
-            text = await gcs.wait_for("STATUSTEXT", lambda m: "Arming denied" in m.text,
+            text = await gcs.wait_for("STATUSTEXT", lambda m: "Preflight Fail" in m.text,
                                      since=0)
-            assert "position" in text.text and "vision" in text.text
+            assert text.text == "Preflight Fail: No valid local position estimate"
             assert ep.stats.att_pos_mocap == 20 and ep.stats.fused == 0
             assert not gcs.of("LOCAL_POSITION_NED")          # no estimate: not streamed
             sys_status = gcs.of("SYS_STATUS")[-1]

@@ -55,6 +55,7 @@ def kinds(rows, to=None) -> list[str]:
 
 
 def px4(**kw) -> SimAutopilot:
+    kw.setdefault("settle_s", 0.0)        # ready at once: these test other rules
     return SimAutopilot(make_sim("px4"), **kw)
 
 
@@ -77,7 +78,7 @@ def test_a_new_client_gets_a_heartbeat_and_its_answers_alone() -> None:
         ("COMMAND_ACK", GCS), ("STATUSTEXT", QGC), ("STATUSTEXT", GCS)]
     assert rows[0][0].result == MavResult.TEMPORARILY_REJECTED
     assert rows[0][0].target_system == 255
-    assert rows[1][0].text == "Arming denied: no external vision position"
+    assert rows[1][0].text == "Preflight Fail: No valid local position estimate"
     assert ap.stats.refusals[-1][1:3] == (MavCmd.COMPONENT_ARM_DISARM, "TEMPORARILY_REJECTED")
 
 
@@ -185,7 +186,7 @@ def test_silent_clients_are_forgotten_by_the_timer() -> None:
 
 
 def test_ardupilot_needs_an_origin_to_arm_in_guided() -> None:
-    ap = SimAutopilot(make_sim("ardupilot"), flavour="ardupilot")
+    ap = SimAutopilot(make_sim("ardupilot"), flavour="ardupilot", settle_s=0.0)
     gs = Station()
     rows = parse(ap.feed(gs.command(MavCmd.DO_SET_MODE, FLAG, apm.GUIDED), GCS, 0.0))
     assert kinds(rows) == ["HEARTBEAT", "COMMAND_ACK"] and rows[1][0].result == 0
@@ -193,11 +194,12 @@ def test_ardupilot_needs_an_origin_to_arm_in_guided() -> None:
     ap.feed(gs.vision(), GCS, 0.1)
     rows = parse(ap.feed(gs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0), GCS, 0.2))
     assert rows[0][0].result == MavResult.FAILED
-    assert rows[1][0].text == "Arm: Need Position Estimate"
+    assert rows[1][0].text == "Arm: AHRS: waiting for home"
     rows = parse(ap.feed(gs.pack(gs.mav.set_gps_global_origin_encode(
         1, 473977420, 85455940, 488000, 0)), GCS, 0.3))
     assert [(m.get_type(), a) for m, a in rows] == [("GPS_GLOBAL_ORIGIN", GCS),
-                                                     ("STATUSTEXT", GCS)]
+                                                     ("STATUSTEXT", GCS), ("STATUSTEXT", GCS)]
+    assert [m.text for m, _ in rows[1:]] == ["EKF3 IMU0 origin set", "Field Elevation Set: 0m"]
     ap.feed(gs.vision(), GCS, 0.35)
     rows = parse(ap.feed(gs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0), GCS, 0.4))
     assert rows[0][0].result == MavResult.ACCEPTED and rows[1][0].text == "Arming motors"

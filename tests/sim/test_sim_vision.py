@@ -15,6 +15,7 @@ from mocapnav.aio.net import LOOPBACK, SocketNetwork
 from mocapnav.config import Config
 from mocapnav.mission import Mission
 from mocapnav.runtime.standalone import serve_simulator
+from mocapnav.sim.model.px4 import HEADING_SETTLE_S
 
 
 def _free_udp_port() -> int:
@@ -38,7 +39,7 @@ async def _arm_result(vision: bool) -> int:
             gcs.send(gcs.mav.heartbeat_encode(mavcommon.MAV_TYPE_GCS,
                                               mavcommon.MAV_AUTOPILOT_INVALID, 0, 0, 0))
             await gcs.wait_for("HEARTBEAT", timeout_s=3.0)
-            await asyncio.sleep(0.5)
+            await asyncio.sleep(HEADING_SETTLE_S + 0.5)     # PX4's heading settles first
             return await gcs.command(mavcommon.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
     finally:
         task.cancel()

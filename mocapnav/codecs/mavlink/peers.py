@@ -229,6 +229,28 @@ class CompanionEndpoint(MavlinkEndpoint):
             )
         )
 
+    def encode_request_data_stream(self, stream_id: int, rate_hz: int, start: bool = True
+                                   ) -> bytes:
+        """REQUEST_DATA_STREAM (deprecated, ArduPilot's SRn_* groups): ``stream_id`` a
+        MAV_DATA_STREAM at ``rate_hz`` (0-65535 Hz), started or stopped."""
+        return self._emit(
+            self._tx.request_data_stream_encode(
+                self.target_system, self.target_component,
+                _int_in(stream_id, "stream_id", 0, 255), _int_in(rate_hz, "rate_hz", 0, 65535),
+                1 if start else 0,
+            )
+        )
+
+    def encode_timesync_answer(self, tc1_ns: int, ts1_ns: int) -> bytes:
+        """TIMESYNC answering a vehicle's request: our time in ``tc1_ns`` (ns), its ``ts1_ns``
+        echoed (mavlink.io, "Time Synchronization")."""
+        return self._emit(
+            self._tx.timesync_encode(
+                _int_in(tc1_ns, "tc1_ns", -(2**63), 2**63 - 1),
+                _int_in(ts1_ns, "ts1_ns", -(2**63), 2**63 - 1),
+            )
+        )
+
     def encode_arm(self, arm: bool, *, force: bool = False) -> bytes:
         """COMPONENT_ARM_DISARM (400): param1 1 to arm, 0 to disarm; ``force`` skips checks."""
         return self.encode_command_long(

@@ -63,12 +63,15 @@ from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTab
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
 from mocapnav.sim.autopilot.telemetry import (
+    ARDUPILOT_DEFAULT_RATES_HZ,
+    DATA_STREAMS,
     MSG_GPS_GLOBAL_ORIGIN,
     MSG_HEARTBEAT,
     PX4_SITL_ORIGIN,
     Telemetry,
 )
 from mocapnav.sim.model import ardupilot as apm
+from mocapnav.sim.model import px4 as px4m
 from mocapnav.sim.model.simulator import Simulator
 
 Addr = tuple[str, int]
@@ -116,7 +119,8 @@ class SimAutopilot:
                  system_id: int = 1, component_id: int = 1,
                  destinations: Iterable[Addr] = (), fuse_att_pos_mocap: bool = False,
                  position_loss_failsafe: bool = True,
-                 origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN) -> None:
+                 origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
+                 settle_s: float | None = None) -> None:
         if flavour not in ("px4", "ardupilot"):
             raise ValueError(f"flavour: expected 'px4' or 'ardupilot', got {flavour!r}")
         vehicle = sim.vehicle
@@ -135,7 +139,7 @@ class SimAutopilot:
         self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot)
         self._parser = DatagramParser()
         self.telemetry = Telemetry(self._tx, vehicle, ardupilot=self.apm, origin=origin)
-        self.streams = StreamSchedule()
+        self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None)
         self.params = ParamTable(ARDUPILOT_PARAMS if self.apm else PX4_PARAMS, vehicle,
                                  bytewise=not self.apm)
         self._commands = CommandHandler(vehicle, self.telemetry, self.streams,
@@ -146,6 +150,21 @@ class SimAutopilot:
         self._now_s = t0_s
         self._out: list[Datagram] = []
         vehicle.set_params(position_loss_failsafe=position_loss_failsafe)
+        self._make_strict(settle_s)
+
+    def _make_strict(self, settle_s: float | None) -> None:
+        """The firmware's boot and readiness rules, which the bare vehicle model leaves out:
+        ArduCopter boots (MAV_STATE_BOOT), settles ``settle_s`` (default apm.SETTLE_S) and
+        checks VisOdom and AHRS home (VISO_TYPE 1); PX4's heading settles ``settle_s``
+        (default px4.HEADING_SETTLE_S) after vision starts, and Hold needs the origin."""
+        c = self.vehicle.commander
+        if isinstance(c, apm.ArduCopterCommander):
+            c.boot_s = min(apm.BOOT_S, apm.SETTLE_S if settle_s is None else settle_s)
+            c.settle_s = apm.SETTLE_S if settle_s is None else settle_s
+            c.external_nav = self._vision_enabled()
+        elif isinstance(c, px4m.Px4Commander):
+            c.heading_settle_s = px4m.HEADING_SETTLE_S if settle_s is None else settle_s
+            c.global_origin = self.telemetry.origin is not None
 
     @property
     def clients(self) -> list[Addr]:
@@ -184,6 +203,7 @@ class SimAutopilot:
         t = self._sim_now()
         for msg_id in self.streams.due(now_s):
             self._send_message(msg_id, t)
+        self.vehicle.commander.prearm_report(t, self.vehicle)  # type: ignore[attr-defined]
         self._flush_notices()
         return self._take_out()
 
@@ -273,8 +293,24 @@ class SimAutopilot:
                 self._send_message(MSG_GPS_GLOBAL_ORIGIN, self.sim.t_s, [sender])
             case Heartbeat():
                 self.stats.companion_heartbeats += 1
+            case _ if getattr(event, "get_type", lambda: "")() == "REQUEST_DATA_STREAM":
+                self._on_request_data_stream(event)
             case _:
                 self.stats.ignored += 1
+
+    def _on_request_data_stream(self, m: object) -> None:
+        """REQUEST_DATA_STREAM (ArduPilot only; PX4's receiver ignores it): each message of
+        the group at ``req_message_rate`` Hz, or off (GCS_Common.cpp
+        GCS_MAVLINK::handle_request_data_stream)."""
+        if not self.apm or not self._for_us(m.target_system, m.target_component):  # type: ignore
+            self.stats.ignored += 1
+            return
+        sid, rate = int(m.req_stream_id), float(m.req_message_rate)  # type: ignore[attr-defined]
+        on = bool(m.start_stop)  # type: ignore[attr-defined]
+        groups = DATA_STREAMS.values() if sid == mavcommon.MAV_DATA_STREAM_ALL else (
+            [DATA_STREAMS[sid]] if sid in DATA_STREAMS else [])
+        for msg_id in (i for g in groups for i in g):
+            self.streams.set_rate(msg_id, rate if on else 0.0, self._now_s)
 
     def _vision_enabled(self) -> bool:
         if self.apm:

@@ -83,6 +83,10 @@ class CommandHandler:
             if msg_id not in REQUESTABLE:
                 return MavResult.UNSUPPORTED, f"message {msg_id} not simulated", None
             if not self.telemetry.available(msg_id, t):
+                if self.apm:
+                    # GCS_Common.cpp handle_command_request_message: ACCEPTED, and the
+                    # message goes out only if it can (no origin yet: nothing)
+                    return MavResult.ACCEPTED, "", None
                 return MavResult.FAILED, f"message {msg_id} not available yet", None
             return MavResult.ACCEPTED, "", msg_id
         elif c == MavCmd.SET_MESSAGE_INTERVAL:

@@ -23,8 +23,9 @@ _DUE_SLACK_S = 1e-9
 class StreamSchedule:
     """Rates (Hz, 0: off) and next due times of the streamed messages."""
 
-    def __init__(self) -> None:
-        self.rates_hz = dict(DEFAULT_RATES_HZ)
+    def __init__(self, defaults_hz: dict[int, float] | None = None) -> None:
+        self.defaults_hz = dict(DEFAULT_RATES_HZ if defaults_hz is None else defaults_hz)
+        self.rates_hz = dict(self.defaults_hz)
         self._next_s: dict[int, float] = {}
         self._wake_s = -math.inf
 
@@ -63,11 +64,15 @@ class StreamSchedule:
         if msg_id not in REQUESTABLE or msg_id == MSG_AUTOPILOT_VERSION:
             return MavResult.UNSUPPORTED, f"message {msg_id} not simulated"
         if interval_us == 0:
-            rate = DEFAULT_RATES_HZ.get(msg_id, 0.0)
+            rate = self.defaults_hz.get(msg_id, 0.0)
         elif interval_us < 0:
             rate = 0.0
         else:
             rate = min(1e6 / interval_us, MAX_RATE_HZ)
-        self.rates_hz[msg_id] = rate
-        self._next_s[msg_id] = now_s
+        self.set_rate(msg_id, rate, now_s)
         return MavResult.ACCEPTED, ""
+
+    def set_rate(self, msg_id: int, rate_hz: float, now_s: float) -> None:
+        """``msg_id`` at ``rate_hz`` (0: off), restarting at ``now_s``."""
+        self.rates_hz[msg_id] = min(max(0.0, rate_hz), MAX_RATE_HZ)
+        self._next_s[msg_id] = now_s

@@ -44,6 +44,9 @@ STATUS_HZ = 5.0
 """SYS_STATUS, EXTENDED_SYS_STATE and GLOBAL_POSITION_INT: slow state, a few Hz is enough."""
 
 DEFAULT_RATES_HZ: dict[int, float] = {
+    # PX4's onboard/offboard-API link (mavlink_main.cpp Mavlink::configure_streams_to_default,
+    # MAVLINK_MODE_ONBOARD) streams these unprompted; the real rates are higher (ATTITUDE 100,
+    # GLOBAL_POSITION_INT 50, EXTENDED_SYS_STATE 5, BATTERY_STATUS 0.5, HOME_POSITION 0.5 Hz)
     MSG_HEARTBEAT: HEARTBEAT_HZ,
     MSG_LOCAL_POSITION_NED: TELEMETRY_HZ,
     MSG_ATTITUDE: TELEMETRY_HZ,
@@ -54,7 +57,23 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_BATTERY_STATUS: 1.0,
     MSG_HOME_POSITION: 0.5,
 }
-"""Streams and their default rates (Hz); SET_MESSAGE_INTERVAL may add others it can encode."""
+"""PX4's streams and their default rates (Hz); SET_MESSAGE_INTERVAL may add others it can
+encode."""
+
+ARDUPILOT_DEFAULT_RATES_HZ: dict[int, float] = {MSG_HEARTBEAT: HEARTBEAT_HZ}
+"""ArduCopter streams nothing but HEARTBEAT (and STATUSTEXT) until asked: every SRn_* stream
+rate defaults to 0 (GCS_Common.cpp GCS_MAVLINK::var_info, ``streamRates[...]`` default 0)."""
+
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (MSG_SYS_STATUS,),
+    _M.MAV_DATA_STREAM_POSITION: (MSG_GLOBAL_POSITION_INT, MSG_LOCAL_POSITION_NED),
+    _M.MAV_DATA_STREAM_EXTRA1: (MSG_ATTITUDE,),
+    _M.MAV_DATA_STREAM_EXTRA3: (MSG_BATTERY_STATUS,),
+}
+"""REQUEST_DATA_STREAM as ArduCopter groups its messages (ArduCopter/GCS_Mavlink.cpp
+STREAM_EXTENDED_STATUS_msgs, STREAM_POSITION_msgs, STREAM_EXTRA1_msgs, STREAM_EXTRA3_msgs),
+only those the simulator encodes; MAV_DATA_STREAM_ALL is all of them. EXTENDED_SYS_STATE and
+HOME_POSITION are in no group: only SET_MESSAGE_INTERVAL (or REQUEST_MESSAGE) brings them."""
 
 REQUESTABLE = frozenset({*DEFAULT_RATES_HZ, MSG_GPS_GLOBAL_ORIGIN, MSG_AUTOPILOT_VERSION})
 
@@ -128,6 +147,7 @@ class Telemetry:
                 self.set_home()
         elif not v.armed and all(math.isfinite(c) for c in (lat_deg, lon_deg, alt_m)):
             self._px4_origin = (lat_deg, lon_deg, alt_m)
+            v.commander.global_origin = True     # type: ignore[attr-defined]
             self.set_home()
 
     def _latlon(self, x_w_m: float, y_w_m: float) -> tuple[float, float]:
@@ -157,7 +177,7 @@ class Telemetry:
         tx = self.tx
         t = t_s
         encoders: dict[int, Callable[[], bytes]] = {
-            MSG_HEARTBEAT: self._heartbeat,
+            MSG_HEARTBEAT: lambda: self._heartbeat(t),
             MSG_LOCAL_POSITION_NED: lambda: tx.encode_local_position_ned(
                 t, (v.x_w_m, v.y_w_m, v.z_w_m), (v.vx_w_mps, v.vy_w_mps, v.vz_w_mps)),
             # FLU roll is + right side down; the model's roll_left is + left side down
@@ -180,11 +200,16 @@ class Telemetry:
         }
         return encoders[msg_id]()
 
-    def _heartbeat(self) -> bytes:
+    def _heartbeat(self, t_s: float) -> bytes:
         v = self.vehicle
-        status = mavcommon.MAV_STATE_EMERGENCY if v.law is Law.FALL else None
+        status = (mavcommon.MAV_STATE_EMERGENCY if v.law is Law.FALL
+                  else v.commander.system_status(t_s, v))  # type: ignore[attr-defined]
         if isinstance(v, apm.ArduCopterVehicle):
-            extra = mavcommon.MAV_MODE_FLAG_STABILIZE_ENABLED
+            # GCS_Common.cpp GCS_MAVLINK::send_heartbeat / ArduCopter GCS_Mavlink.cpp
+            # base_mode: CUSTOM_MODE | STABILIZE | MANUAL_INPUT (0x51), + GUIDED in GUIDED
+            # (0x59), + SAFETY_ARMED armed (0xd9)
+            extra = (mavcommon.MAV_MODE_FLAG_STABILIZE_ENABLED
+                     | mavcommon.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
             if v.copter_mode == apm.GUIDED:
                 extra |= mavcommon.MAV_MODE_FLAG_GUIDED_ENABLED
             return self.tx.encode_heartbeat(v.copter_mode, v.armed, status,
@@ -204,8 +229,11 @@ class Telemetry:
         health = _ALWAYS_HEALTHY
         if v.position_valid(t_s):
             health |= _M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
-            if not v.arming_refusal:
-                health |= _M.MAV_SYS_STATUS_PREARM_CHECK
+        # both firmwares set PREARM_CHECK healthy when arming would pass (PX4
+        # HealthAndArmingChecks::report; ArduPilot GCS_MAVLINK::send_sys_status via
+        # AP_Arming::get_last_prearm_checks_result)
+        if v.commander.prearm_problem(t_s, v) is None:  # type: ignore[attr-defined]
+            health |= _M.MAV_SYS_STATUS_PREARM_CHECK
         return self.tx.encode_sys_status(round(v.battery_pct), self._volts(),
                                          present=_SENSORS_PRESENT, enabled=_SENSORS_PRESENT,
                                          health=health, current_a=self._amps())

@@ -6,8 +6,16 @@ What differs from PX4 (ArduPilot Copter documentation: flight modes, GUIDED mode
 navigation", pre-arm checks):
 
 - Modes are ArduCopter's numbers (``custom_mode`` in HEARTBEAT and DO_SET_MODE):
-  STABILIZE 0, GUIDED 4, LOITER 5, RTL 6, LAND 9, BRAKE 17 (others are refused). Disarmed,
-  any of them may be chosen; armed, a mode that needs a position needs one.
+  STABILIZE 0, ALT_HOLD 2, AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9, POSHOLD 16, BRAKE 17
+  (others are refused; AUTO and POSHOLD hold where they are). Disarmed, any of them may be
+  chosen (mode.cpp Copter::set_mode: ``ignore_checks = !motors->armed()``); armed, a mode that
+  needs a position needs one.
+- Boot and readiness: MAV_STATE_BOOT for ``boot_s``, then STANDBY (ACTIVE in the air); the
+  pre-arm checks (:meth:`ArduCopterCommander.prearm_problem`) fail with "Gyros inconsistent"
+  for ``settle_s`` after boot, then "VisOdom: not healthy" without external vision, "AHRS:
+  waiting for home" without an origin and a position, "Need Position Estimate" in a mode that
+  needs one; an arming attempt prints "Arm: <reason>" and is answered FAILED, and disarmed the
+  first failure is printed as "PreArm: <reason>" every 30 s.
 - No position without an EKF origin: with external navigation and no GPS, ArduPilot's EKF
   has no origin until a ground station sends SET_GPS_GLOBAL_ORIGIN; until then, and while
   no external vision arrives, arming in a position mode fails with "Arm: Need Position
@@ -53,11 +61,28 @@ from mocapnav.sim.model.multicopter import (
     MulticopterParams,
 )
 
-STABILIZE, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 4, 5, 6, 9, 17
-MODE_NAMES = {STABILIZE: "STABILIZE", GUIDED: "GUIDED", LOITER: "LOITER", RTL: "RTL",
-              LAND: "LAND", BRAKE: "BRAKE"}
-_NEEDS_POSITION = frozenset({GUIDED, LOITER, RTL, BRAKE})
-"""Modes whose requires_position() is true (mode.h, each mode's class)."""
+STABILIZE, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, LAND, POSHOLD, BRAKE = 0, 2, 3, 4, 5, 6, 9, 16, 17
+MODE_NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", AUTO: "AUTO", GUIDED: "GUIDED",
+              LOITER: "LOITER", RTL: "RTL", LAND: "LAND", POSHOLD: "POSHOLD", BRAKE: "BRAKE"}
+_NEEDS_POSITION = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE})
+"""Modes whose requires_GPS() is true (mode.h, each mode's class); ALT_HOLD needs none."""
+
+BOOT_S = 1.0
+"""ArduCopter reports MAV_STATE_BOOT until its initialisation is done (GCS_Mavlink.cpp
+GCS_MAVLINK_Copter::vehicle_system_status: ``!copter.ap.initialised``)."""
+
+SETTLE_S = 3.0
+"""After boot the IMUs settle: until then every arming attempt fails with "Gyros
+inconsistent" (AP_Arming.cpp AP_Arming::ins_checks, ``ins.gyros_consistent``). Real
+ArduCopter SITL needs 20-60 s; the simulator's default is short so tests stay quick, and a
+test may set :attr:`ArduCopterCommander.settle_s` to the real length."""
+
+GYROS_INCONSISTENT = "Gyros inconsistent"
+VISODOM_UNHEALTHY = "VisOdom: not healthy"
+WAITING_FOR_HOME = "AHRS: waiting for home"
+PREARM_DISPLAY_PERIOD_S = 30.0
+"""AP_Arming.cpp AP_Arming::update: disarmed, the pre-arm checks are run and their first
+failure printed ("PreArm: ...") every PREARM_DISPLAY_PERIOD (30 s)."""
 
 GUIDED_TIMEOUT_S = 3.0
 """GUID_TIMEOUT: a GUIDED velocity target older than this stops the vehicle."""
@@ -116,6 +141,15 @@ class ArduCopterCommander:
         self.failsafes = 0                        # GUID_TIMEOUT stops are no failsafe
         self.position_failsafes = 0               # EKF failsafes
         self._last_mocap_s = -math.inf
+        self.boot_s = 0.0
+        self.settle_s = 0.0
+        self.external_nav = False
+        """VISO_TYPE set: VisOdom and AHRS home are pre-arm checks. The bare model arms at
+        once without them; the MAVLink autopilot sets these (BOOT_S, SETTLE_S, True)."""
+        self.home_set = False
+        self._ext_nav_announced = False
+        """AHRS home: set once the EKF has an origin and a position (AP_AHRS::update_home)."""
+        self._prearm_shown_s = -math.inf
 
     @property
     def state(self) -> CopterState:
@@ -144,10 +178,58 @@ class ArduCopterCommander:
             return False
         self.origin = (float(lat_deg), float(lon_deg), float(alt_m))
         self.note(t_s, Severity.INFO, "EKF3 IMU0 origin set")
+        self._update_home(t_s)
         return True
 
     def fuse_position(self, t_s: float) -> None:
+        if t_s - self._last_mocap_s > self.p.mocap_timeout_s:
+            self._ext_nav_announced = False
         self._last_mocap_s = t_s
+        if self.external_nav and self.origin is not None and not self._ext_nav_announced:
+            self._ext_nav_announced = True
+            self.note(t_s, Severity.INFO, "EKF3 IMU0 is using external nav data")
+        self._update_home(t_s)
+
+    def _update_home(self, t_s: float) -> None:
+        if not self.home_set and self.position_valid(t_s):
+            self.home_set = True
+            self.note(t_s, Severity.INFO, "Field Elevation Set: 0m")
+
+    # -- readiness --------------------------------------------------------------------------
+    def system_status(self, t_s: float, body: Body) -> int:
+        """GCS_Mavlink.cpp GCS_MAVLINK_Copter::vehicle_system_status: BOOT until initialised,
+        CRITICAL in a failsafe, STANDBY landed (land_complete), ACTIVE in the air
+        (MAV_STATE numbers)."""
+        if t_s < self.boot_s:
+            return 1                                   # MAV_STATE_BOOT
+        if self.position_failsafes and self.armed and self._state is CopterState.LANDING:
+            return 5                                   # MAV_STATE_CRITICAL
+        if not self.armed or on_ground(body):
+            return 3                                   # MAV_STATE_STANDBY
+        return 4                                       # MAV_STATE_ACTIVE
+
+    def prearm_problem(self, t_s: float, body: Body) -> str | None:
+        """The first failing pre-arm check, in AP_Arming.cpp AP_Arming::pre_arm_checks'
+        order (ins_checks, visodom_checks, then AP_Arming_Copter.cpp's ahrs home and
+        mandatory_position_checks), None when arming would pass."""
+        if t_s < self.settle_s:
+            return GYROS_INCONSISTENT
+        if self.external_nav and t_s - self._last_mocap_s > self.p.mocap_timeout_s:
+            return VISODOM_UNHEALTHY
+        if self.external_nav and not self.home_set:
+            return WAITING_FOR_HOME
+        if self.copter_mode in _NEEDS_POSITION and not self.position_valid(t_s):
+            return NEED_POSITION
+        return self.arming_refusal
+
+    def prearm_report(self, t_s: float, body: Body) -> None:
+        """AP_Arming::update: disarmed, print the first pre-arm failure every 30 s."""
+        if self.armed or t_s < self.boot_s or t_s - self._prearm_shown_s < PREARM_DISPLAY_PERIOD_S:
+            return
+        problem = self.prearm_problem(t_s, body)
+        if problem is not None:
+            self._prearm_shown_s = t_s
+            self.note(t_s, Severity.CRITICAL, f"PreArm: {problem}")
 
     def position_valid(self, t_s: float) -> bool:
         """A position needs the EKF origin and external navigation fused recently."""
@@ -167,19 +249,20 @@ class ArduCopterCommander:
 
     # -- commands ---------------------------------------------------------------------------
     def arm(self, t_s: float, body: Body) -> CommandReply:
-        """AP_Arming.cpp (Copter) arm_checks / mandatory_gps_checks: a mode that needs a
-        position needs one ("Need Position Estimate"); refusals are MAV_RESULT_FAILED."""
+        """AP_Arming.cpp AP_Arming::arm -> pre_arm_checks(true) and arm_checks: the first
+        failing check (:meth:`prearm_problem`) refuses with MAV_RESULT_FAILED."""
         if self.armed:
             return OK
         if self._state is CopterState.FALLING:
             return failed("falling")
-        if self.arming_refusal:
-            self.note(t_s, Severity.CRITICAL, f"Arm: {self.arming_refusal}")
-            return failed(self.arming_refusal)
-        if self.copter_mode in _NEEDS_POSITION and not self.position_valid(t_s):
-            self.note(t_s, Severity.CRITICAL, f"Arm: {NEED_POSITION}")
-            return failed(NEED_POSITION if self.origin is not None
-                          else f"{NEED_POSITION} (no EKF origin: SET_GPS_GLOBAL_ORIGIN)")
+        problem = self.prearm_problem(t_s, body)
+        if problem is not None:
+            # GCS_Common.cpp handle_command_component_arm_disarm -> AP_Arming::arm: the
+            # checks report with the "Arm: " prefix and the answer is MAV_RESULT_FAILED
+            self.note(t_s, Severity.CRITICAL, f"Arm: {problem}")
+            if problem == NEED_POSITION and self.origin is None:
+                return failed(f"{NEED_POSITION} (no EKF origin: SET_GPS_GLOBAL_ORIGIN)")
+            return failed(problem)
         self.note(t_s, Severity.INFO, "Arming motors")
         self.crashed = False
         self.idle.armed(t_s, body)
@@ -193,7 +276,9 @@ class ArduCopterCommander:
             return OK
         if not on_ground(body):
             if not force:
-                return denied("in the air (force to stop the motors)")
+                # AP_Arming_Copter.cpp AP_Arming_Copter::disarm: a MAVLink disarm is refused
+                # unless landed (ap.land_complete); the ack is FAILED
+                return failed("not landed (force to stop the motors)")
             self.state = CopterState.FALLING
         else:
             self.state = CopterState.DISARMED

@@ -9,10 +9,13 @@ Lifecycle (:class:`Px4State`) and the PX4 rules it follows::
     OFFBOARD, setpoints older than OFFBOARD_LOSS_S --> ARMED (hold) or LANDING (failsafe)
     armed on the ground too long --> DISARMED (auto-disarm)     force disarm in the air --> FALLING
 
-- OFFBOARD is refused unless armed and velocity setpoints have streamed faster than
+- OFFBOARD is refused unless velocity setpoints have streamed faster than
   ``SETPOINT_MIN_RATE_HZ`` for ``OFFBOARD_WARMUP_S``.
-- Arming is refused without a recent mocap pose (PX4 has no position estimate without one)
-  and whenever :attr:`Px4Vehicle.arming_refusal` is set (a failed pre-arm check, for tests).
+- Arming is refused (TEMPORARILY_REJECTED, "Preflight Fail: ...") without a recent mocap
+  pose (PX4 has no position estimate without one), for ``heading_settle_s`` after vision
+  starts (the heading is not stable yet), and in Hold without a global origin; OFFBOARD may
+  be chosen disarmed and then needs only the local position; and (DENIED) whenever
+  :attr:`Px4Vehicle.arming_refusal` is set (a failed pre-arm check, for tests).
 - In OFFBOARD on the ground the vehicle lifts off only when asked to climb.
 
 The firmware source beside each rule names PX4 v1.14's file and function (paths under
@@ -94,6 +97,17 @@ class Px4Nav(enum.Enum):
         return self.value[1]
 
 
+HEADING_SETTLE_S = 2.0
+"""EKF2 declares its heading stable this long after external vision starts (with EV yaw
+fused); before that every arming attempt is refused with "Preflight Fail: heading estimate
+not stable" (commander/HealthAndArmingChecks/checks/estimatorCheck.cpp checkEstimatorStatus,
+``heading_not_stable``). A real PX4 SITL took about 3 s."""
+
+HEADING_UNSTABLE = "heading estimate not stable"
+NO_GLOBAL_POSITION = "No valid global position estimate"
+NO_LOCAL_POSITION = "No valid local position estimate"
+
+
 class Px4Commander:
     """PX4's commander, navigator mode and failsafe rules for one vehicle: fed commands,
     setpoints and fused positions with the time, it keeps :attr:`state` and :attr:`nav` and
@@ -112,6 +126,12 @@ class Px4Commander:
         self.failsafes = 0                       # offboard-loss failsafes triggered
         self.position_failsafes = 0              # position-loss failsafes triggered
         self._last_mocap_s = -math.inf
+        self._vision_since_s = math.inf          # when the current run of fusion started
+        self.heading_settle_s = 0.0
+        """The bare model arms at once; the MAVLink autopilot sets HEADING_SETTLE_S."""
+        self.global_origin = True
+        """Whether EKF2 has a global origin (GPS, or SET_GPS_GLOBAL_ORIGIN): Hold needs one
+        (the bare model has one; the MAVLink autopilot says whether it has)."""
 
     @property
     def state(self) -> Px4State:
@@ -138,7 +158,34 @@ class Px4Commander:
         self.guidance.target = target
 
     def fuse_position(self, t_s: float) -> None:
+        if t_s - self._last_mocap_s > self.p.mocap_timeout_s:
+            self._vision_since_s = t_s           # EV fusion (re)starts: the heading settles
         self._last_mocap_s = t_s
+
+    # -- readiness --------------------------------------------------------------------------
+    def system_status(self, t_s: float, body: Body) -> int:
+        """mavlink/streams/HEARTBEAT.hpp: STANDBY disarmed, ACTIVE armed, CRITICAL in a
+        failsafe (MAV_STATE numbers)."""
+        if self.armed and (self.failsafes or self.position_failsafes) \
+                and self._state is Px4State.LANDING:
+            return 5
+        return 4 if self.armed else 3
+
+    def prearm_problem(self, t_s: float, body: Body) -> str | None:
+        """The first failing health and arming check (commander/HealthAndArmingChecks:
+        estimatorCheck.cpp for the local position and the heading, modeCheck.cpp for the
+        intended mode's requirements: Hold needs a global position, OFFBOARD a local one),
+        None when arming would pass."""
+        if self.p.require_mocap_to_arm and not self.position_valid(t_s):
+            return NO_LOCAL_POSITION
+        if t_s - self._vision_since_s < self.heading_settle_s:
+            return HEADING_UNSTABLE
+        if self.nav is Px4Nav.LOITER and not self.global_origin:
+            return NO_GLOBAL_POSITION
+        return self.arming_refusal
+
+    def prearm_report(self, t_s: float, body: Body) -> None:
+        """PX4 reports its checks as events when they change (not modelled here)."""
 
     def position_valid(self, t_s: float) -> bool:
         """External vision fused within EKF2's timeout (ekf2: EV fusion times out, the local
@@ -153,16 +200,25 @@ class Px4Commander:
             return OK
         if self._state is Px4State.FALLING:
             return denied("falling")
+        if self.nav is Px4Nav.OFFBOARD and self.stream.stale(t_s, self.p.offboard_loss_s):
+            self.nav = Px4Nav.LOITER            # offboard lost while disarmed: back to Hold
         if self.arming_refusal:
             self.note(t_s, Severity.CRITICAL, f"Arming denied: {self.arming_refusal}")
             return denied(self.arming_refusal)
-        if self.p.require_mocap_to_arm and not self.position_valid(t_s):
-            self.note(t_s, Severity.CRITICAL, "Arming denied: no external vision position")
-            return later("no position estimate (no external vision fused)")
+        problem = self.prearm_problem(t_s, body)
+        if problem is not None:
+            # Commander.cpp handle_command VEHICLE_CMD_COMPONENT_ARM_DISARM: a failed check
+            # is TEMPORARILY_REJECTED; the check prints "Preflight Fail: ..." (and an event)
+            self.note(t_s, Severity.CRITICAL, f"Preflight Fail: {problem}")
+            return later(problem)
         self.note(t_s, Severity.INFO, "Armed by external command")
         self.crashed = False
         self.idle.armed(t_s, body)
-        self._hold(body)
+        if self.nav is Px4Nav.OFFBOARD:
+            self.guidance.hold_here(body)       # on the ground it lifts only when asked
+            self.state = Px4State.OFFBOARD
+        else:
+            self._hold(body)
         return OK
 
     def disarm(self, t_s: float, body: Body, force: bool = False) -> CommandReply:
@@ -181,15 +237,17 @@ class Px4Commander:
     def request_offboard(self, t_s: float) -> CommandReply:
         """commander/HealthAndArmingChecks/checks/offboardCheck.cpp: OFFBOARD is available
         only while setpoints stream (younger than COM_OF_LOSS_T); the warm-up is the
-        offboard API's rule (a second of setpoints before switching)."""
-        if not self.armed:
-            return later("not armed")
+        offboard API's rule (a second of setpoints before switching). Disarmed it is taken
+        as the mode to arm in (OFFBOARD needs a local position only, Hold a global one)."""
+        if self._state is Px4State.FALLING:
+            return denied("falling")
         age = self.stream.age_s(t_s, self.p.offboard_loss_s)
         if age < self.p.offboard_warmup_s:
             self.note(t_s, Severity.CRITICAL, "Switching to Offboard is currently not available")
             return later(f"offboard setpoints for {age:.2f} s, need {self.p.offboard_warmup_s:g}"
                          f" s at > {SETPOINT_MIN_RATE_HZ:g} Hz")
-        self.state = Px4State.OFFBOARD
+        if self.armed:            # disarmed, the mode is taken and flown once armed
+            self.state = Px4State.OFFBOARD
         self.nav = Px4Nav.OFFBOARD
         return OK
 

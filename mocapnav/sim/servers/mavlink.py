@@ -57,7 +57,8 @@ class MavlinkVehicleEndpoint:
     ``fuse_att_pos_mocap`` lets PX4 fuse ATT_POS_MOCAP / ODOMETRY-MOCAP (the pre-issue-10
     behaviour); ``position_loss_failsafe`` the in-air failsafe on a stale position; ``origin``
     the PX4 flavour's global origin (lat deg, lon deg, m AMSL; None: none until
-    SET_GPS_GLOBAL_ORIGIN; ArduCopter always starts without one).
+    SET_GPS_GLOBAL_ORIGIN; ArduCopter always starts without one); ``settle_s`` the settling
+    time after boot (ArduCopter) or after vision starts (PX4's heading), None: the default.
     """
 
     def __init__(self, peer: SimPeer, vehicle: MulticopterDynamics, net: Network,
@@ -65,7 +66,8 @@ class MavlinkVehicleEndpoint:
                  system_id: int = 1, component_id: int = 1, flavour: str = "px4",
                  destinations: Iterable[Addr] = DEFAULT_DESTINATIONS,
                  fuse_att_pos_mocap: bool = False, position_loss_failsafe: bool = True,
-                 origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN) -> None:
+                 origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
+                 settle_s: float | None = None) -> None:
         if peer.sim.vehicle is not vehicle:
             raise ValueError("the endpoint must serve the vehicle the simulator flies "
                              "(peer.sim.vehicle)")
@@ -73,7 +75,7 @@ class MavlinkVehicleEndpoint:
             peer.sim, t0_s=peer.to_clock_s(0.0), flavour=flavour, system_id=system_id,
             component_id=component_id, destinations=destinations,
             fuse_att_pos_mocap=fuse_att_pos_mocap,
-            position_loss_failsafe=position_loss_failsafe, origin=origin)
+            position_loss_failsafe=position_loss_failsafe, origin=origin, settle_s=settle_s)
         self.flavour = flavour
         self.peer = peer
         self.vehicle = vehicle
