@@ -147,6 +147,8 @@ class MavlinkLinkConfig(Checked):
     ekf_origin_lat_deg: float = num(47.397742, ge=-90, le=90)
     ekf_origin_lon_deg: float = num(8.545594, ge=-180, le=180)
     ekf_origin_alt_m: float = num(488.0, ge=-1000, le=10000)
+    # how long a take-off asks a vehicle that refuses to arm (settling after boot, no vision)
+    arm_timeout_s: float = num(60.0, ge=1, le=3600)
 
 
 @dataclass(frozen=True, slots=True)

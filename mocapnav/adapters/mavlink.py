@@ -131,6 +131,9 @@ class MavlinkLink(DroneLink):
             **session_options)  # type: ignore[arg-type]
         self.flavour = self.session.flavour
         self.takeoff_alt_m = self.session.takeoff_alt_m
+        self.arm_timeout_s = self.session.arm_timeout_s
+        """A take-off may wait this long for the vehicle to arm (the flight's take-off timeout
+        counts after it)."""
         self.net = net
         self.clock = clock
         self.remote = None if transport == "udpin" else remote

@@ -72,10 +72,15 @@ class FlightResult:
             "rejected": dict(sorted(self.flight.rejected.items())),
             "link_foreign": self.flight.link.stats.foreign,
             "error": (str(self.flight.failure) if self.flight.failure
-                      else self.flight.supervisor.problem),
+                      else self.flight.supervisor.problem or self._link_error()),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }
+
+    def _link_error(self) -> str | None:
+        """The link's last failure (e.g. the vehicle's own reason for refusing to arm)."""
+        error = getattr(self.flight.link, "last_error", None)
+        return None if error is None else str(error)
 
     def final_mode(self) -> DroneMode:
         if self.sim is not None:
@@ -226,6 +231,9 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
         timeouts = flight_timeouts(cfg, mission, 0.0 if setup is not None else None)
+        # a MAVLink vehicle may refuse to arm for arm_timeout_s (settling after boot)
+        timeouts = dataclasses.replace(
+            timeouts, takeoff_s=timeouts.takeoff_s + getattr(link, "arm_timeout_s", 0.0))
         flight = Flight(cfg, mission, source, link, clock, timeouts,
                         setup.tasks if setup else None, on_snapshot, log,
                         operators=_operators(cfg, opts, clock))

@@ -343,7 +343,8 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
         position_rate_hz=m.position_rate_hz,
         pose_var_xyz_m2=tuple(s * s for s in e.meas_sigma_xyz_m),
         pose_var_attitude_rad2=e.meas_sigma_yaw_rad ** 2,
-        ekf_origin_deg_m=(m.ekf_origin_lat_deg, m.ekf_origin_lon_deg, m.ekf_origin_alt_m))
+        ekf_origin_deg_m=(m.ekf_origin_lat_deg, m.ekf_origin_lon_deg, m.ekf_origin_alt_m),
+        arm_timeout_s=m.arm_timeout_s)
     transport = choice.option("transport", "udpout")
     if peer is not None and peer.ours:
         # the built-in simulator or a replay stand-in: always the plain udpout form

@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import common as mavcommon
 from mocapnav.adapters.mavlink import (
     ACK_RETRIES,
     CONNECT_TIMEOUT_S,
+    REJECT_RETRIES,
     SETPOINT_PERIOD_S,
     LinkState,
     MavlinkLink,
@@ -222,9 +223,10 @@ class Companion:
 
 
 async def serve(sim: Simulator, net: Network):
-    """Start the simulator and its endpoint; returns (endpoint, tasks)."""
+    """Start the simulator and its endpoint; returns (endpoint, tasks). The vehicle is ready
+    at once (``settle_s`` 0): the settling after boot is tested in tests/sim."""
     peer = SimPeer(sim, Clock())
-    ep = MavlinkVehicleEndpoint(peer, sim.vehicle, net, port=0, destinations=())
+    ep = MavlinkVehicleEndpoint(peer, sim.vehicle, net, port=0, destinations=(), settle_s=0.0)
     await ep.bind()
     loop = asyncio.get_running_loop()
     return ep, [loop.create_task(peer.run()), loop.create_task(ep.run())]
@@ -296,21 +298,22 @@ def test_wind_is_rejected_by_the_velocity_loop() -> None:
     assert abs(trace[-1][1]) < 0.005   # ...then the wind estimate holds it
 
 
-def test_offboard_needs_arming_and_a_warm_stream_and_fails_safe() -> None:
+def test_offboard_needs_a_warm_stream_is_chosen_disarmed_and_fails_safe() -> None:
     v = Px4Vehicle()
     v.receive_mocap(0.0)
     t = 0.0
-    for _ in range(30):                          # streaming, but disarmed
+    for _ in range(30):                          # streaming, disarmed
         t += 0.05
         v.receive_velocity(t, v_w_mps=(0.0, 0.0, 0.0))
     v.step_to(t)
-    reply = v.request_offboard(t)
-    assert reply.verdict is Verdict.TEMPORARILY_REJECTED and "armed" in reply.reason
+    # docs.px4.io Offboard Mode: setpoints must stream "before arming in offboard mode or
+    # switching to offboard mode": disarmed, OFFBOARD is the mode it will arm in
+    assert v.request_offboard(t).accepted        # 1.5 s of stream: warm
+    assert v.nav.main_mode == 6 and not v.armed
     assert v.arm(t).verdict is Verdict.TEMPORARILY_REJECTED   # the last pose is 1.5 s old
     v.receive_mocap(t)
     assert v.arm(t).accepted
-    assert v.request_offboard(t).accepted        # 1.5 s of stream: warm
-    assert v.nav.main_mode == 6
+    assert v.state is Px4State.OFFBOARD and v.nav.main_mode == 6
     v.step_to(t + OFFBOARD_LOSS_S * 0.9)         # on the ground, silent: still offboard
     assert v.state is Px4State.OFFBOARD
     v.step_to(t + OFFBOARD_LOSS_S * 1.1)
@@ -473,7 +476,8 @@ def test_hover_mission_completes_over_mavlink(hover_flight) -> None:
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t0 + 4.0)
     err = np.linalg.norm(tr["p_w_m"][sel] - np.array([0.0, 0.0, 1.0]), axis=1)
     assert sel.sum() > 400 and rms(err) < 0.05, rms(err)
-    assert f.vehicle.state is Px4State.ARMED and f.vehicle.z_w_m == 0.0   # landed, motors idle
+    # landed and disarmed by the vehicle itself (PX4's auto-disarm after touchdown)
+    assert f.vehicle.state is Px4State.DISARMED and f.vehicle.z_w_m == 0.0
 
 
 def _sent_by(net: RecordingNetwork, src: Addr) -> list[tuple[float, object]]:
@@ -525,8 +529,11 @@ def test_stock_parser_decodes_all_the_vehicle_sends(hover_flight) -> None:
     glob = [m for t, m in msgs if t_air + 2.0 < t < t_land and
             m.get_type() == "GLOBAL_POSITION_INT"]
     assert np.mean([m.relative_alt for m in glob]) == pytest.approx(1000, abs=50)  # mm
-    acks = [m for _, m in msgs if m.get_type() == "COMMAND_ACK"]
-    assert [a.command for a in acks] == [400, 176, 21] and all(a.result == 0 for a in acks)
+    acks = [m for _, m in msgs if m.get_type() == "COMMAND_ACK"
+            and m.command != MavCmd.SET_MESSAGE_INTERVAL]      # the telemetry asked for
+    # the origin asked for (the vehicle has one), OFFBOARD disarmed, ARM, land: no disarm,
+    # the vehicle disarms itself after touchdown
+    assert [a.command for a in acks] == [512, 176, 400, 21] and all(a.result == 0 for a in acks)
 
 
 def test_refused_arm_is_a_clear_error_and_the_flight_ends(tmp_path: Path) -> None:
@@ -544,7 +551,8 @@ def test_refused_arm_is_a_clear_error_and_the_flight_ends(tmp_path: Path) -> Non
     states = [(e.t_s, e.detail) for e in f.link.events if e.kind in ("state", "request")]
     i = states.index(next(s for s in states if s[1] == "failed"))
     assert states[i + 1][1] in ("land", "idle")
-    assert states[i + 1][0] - states[i][0] == pytest.approx(5.0, abs=0.1)
+    t_request = next(t for t, detail in states if detail == "takeoff")
+    assert states[i + 1][0] - t_request == pytest.approx(5.0, abs=0.1)
     assert f.link.state is LinkState.IDLE              # on the ground there was nothing to do
     err = f.link.last_error
     assert isinstance(err, LinkError) and "arm" in str(err) and "DENIED" in str(err)
@@ -604,10 +612,12 @@ def test_silent_vehicle_and_missing_acks_time_out() -> None:
     link, link2, commands = run_virtual(main())
     assert link.state is LinkState.FAILED and "no HEARTBEAT" in str(link.last_error)
     assert link2.state is LinkState.FAILED
-    assert "no COMMAND_ACK for COMPONENT_ARM_DISARM" in str(link2.last_error)
-    arms = [c for c in commands if c.command == MavCmd.COMPONENT_ARM_DISARM]
-    assert [c.confirmation for c in arms] == list(range(ACK_RETRIES + 1))   # then it gave up
-    assert all(c.params[0] == 1.0 for c in arms)
+    # PX4's origin is asked for first (REQUEST_MESSAGE, resent unanswered), then set; the
+    # vehicle never confirms it: the take-off fails before any ARM
+    assert "no GPS_GLOBAL_ORIGIN" in str(link2.last_error)
+    asks = [c for c in commands if c.command == MavCmd.REQUEST_MESSAGE and c.params[0] == 49.0]
+    assert [c.confirmation for c in asks[:ACK_RETRIES + 1]] == list(range(ACK_RETRIES + 1))
+    assert not [c for c in commands if c.command == MavCmd.COMPONENT_ARM_DISARM]
 
 
 def test_idle_disarms_after_landing_and_emergency_forces_disarm() -> None:
@@ -635,8 +645,10 @@ def test_idle_disarms_after_landing_and_emergency_forces_disarm() -> None:
         await fly_for(2.0, LinkCommand(LinkAction.FLY, VelocityCommand((0.3, 0.0, 0.0), 0.0)))
         assert sim.vehicle.vx_w_mps == pytest.approx(0.3, abs=0.03)         # yaw 0: forward is east
         await fly_for(3.0, LinkCommand(LinkAction.LAND))
-        assert link.status.mode is DroneMode.LANDED and sim.vehicle.armed
-        await fly_for(0.5, LinkCommand(LinkAction.IDLE))
+        # down, but armed: not landed until the vehicle says disarmed
+        assert sim.vehicle.z_w_m == 0.0 and sim.vehicle.armed
+        assert link.status.mode is DroneMode.LANDING
+        await fly_for(1.5, LinkCommand(LinkAction.IDLE))   # the disarm, then its heartbeat
         assert not sim.vehicle.armed and link.state is LinkState.IDLE
         assert not link.session.streaming
         assert any(e.detail == "disarm: accepted" for e in link.events)   # not auto-disarm
@@ -693,26 +705,28 @@ def test_rejections_are_retried_and_a_refused_land_descends_on_setpoints() -> No
         tasks.append(asyncio.get_running_loop().create_task(link.run(box)))
         v = sim.vehicle
         box.put(LinkCommand(LinkAction.TAKEOFF))
-        await asyncio.sleep(1.0)        # no mocap yet: arming is temporarily rejected
+        await asyncio.sleep(2.0)        # OFFBOARD chosen; no mocap yet: ARM temporarily rejected
         assert link.state is LinkState.ARMING and not v.armed
         for _ in range(600):
             link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
                                       v.yaw_w_rad),
                          clock.now_s())
             await asyncio.sleep(0.01)
-        assert link.stats.rejections >= 2 and link.errors == []
+        # it waited for the vehicle's pre-arm bit (SYS_STATUS) rather than arming blindly
+        assert link.stats.rejections <= REJECT_RETRIES and link.errors == []
         assert link.state is LinkState.AIRBORNE and v.z_w_m == pytest.approx(0.8, abs=0.08)
         v.land = lambda t_s: CommandReply(Verdict.DENIED, "test: no landing here")
         box.put(LinkCommand(LinkAction.LAND))
-        for _ in range(400):            # the mocap goes on while it lands
+        for _ in range(800):            # the mocap goes on while it lands
             link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
                                   v.yaw_w_rad), clock.now_s())
             await asyncio.sleep(0.01)
         warnings = [e.detail for e in link.events if e.kind == "warning"]
         assert link.errors == [] and len(warnings) == 1
         assert "refused NAV_LAND with DENIED" in warnings[0] and "velocity" in warnings[0]
+        # down on setpoints, then disarmed by the vehicle (its land detector) before LANDED
         assert v.z_w_m == 0.0 and link.status.mode is DroneMode.LANDED
-        assert v.state is Px4State.OFFBOARD      # it came down on setpoints, still in OFFBOARD
+        assert v.state is Px4State.DISARMED
         for t in tasks:
             t.cancel()
 
@@ -793,20 +807,23 @@ def test_ardupilot_flavour_guided_arm_takeoff_land() -> None:
         await asyncio.sleep(0.5)
         seen["landing"] = link.status.mode
         await asyncio.sleep(3.0)
-        seen["landed"] = link.status.mode
+        seen["down, armed"] = link.status.mode    # this fake never disarms by itself...
+        await asyncio.sleep(3.5)
+        seen["landed"] = link.status.mode         # ... so the session disarmed it
         task.cancel()
         fake.cancel()
         return link, log, seen, t_fly
 
     link, log, seen, t_fly = run_virtual(main())
     assert link.errors == [], link.errors
-    cmds = [(t, m) for t, m in log if m.get_type() == "COMMAND_LONG"]
-    assert [(m.command, m.param1, m.param2) for _, m in cmds[:3]] == [
-        (176, 1.0, 4.0), (400, 1.0, 0.0), (22, 0.0, 0.0)]
-    assert cmds[2][1].param7 == 1.0 and cmds[3][1].command == 21
+    cmds = [(t, m) for t, m in log if m.get_type() == "COMMAND_LONG"
+            and m.command != MavCmd.SET_MESSAGE_INTERVAL]      # the telemetry asked for
+    assert [(m.command, m.param1, m.param2) for _, m in cmds] == [
+        (176, 1.0, 4.0), (400, 1.0, 0.0), (22, 0.0, 0.0), (21, 0.0, 0.0), (400, 0.0, 0.0)]
+    assert cmds[2][1].param7 == 1.0
     sps = [(t, m) for t, m in log if m.get_type() == SET_POSITION_TARGET]
-    order = [m.get_type() for _, m in log]
-    assert order.index(SET_POSITION_TARGET) < order.index("COMMAND_LONG")   # stream, then GUIDED
+    first_mode = next(t for t, m in cmds if m.command == MavCmd.DO_SET_MODE)
+    assert sps[0][0] <= first_mode                          # stream, then GUIDED
     t_takeoff = cmds[2][0]
     after = [t for t, _ in sps if t > t_takeoff]
     assert after[0] - t_takeoff > 0.8                      # paused while ArduCopter climbs
@@ -815,7 +832,11 @@ def test_ardupilot_flavour_guided_arm_takeoff_land() -> None:
     assert flying and all(m.vx == pytest.approx(0.2) and m.yaw_rate == pytest.approx(-0.1)
                           for m in flying)                 # FRD / NED yaw rate on the wire
     assert seen == {"climbing": DroneMode.TAKING_OFF, "airborne": DroneMode.FLYING,
-                    "landing": DroneMode.LANDING, "landed": DroneMode.LANDED}
+                    "landing": DroneMode.LANDING, "down, armed": DroneMode.LANDING,
+                    "landed": DroneMode.LANDED}
+    asked = {round(m.param1) for _, m in log if m.get_type() == "COMMAND_LONG"
+             and m.command == MavCmd.SET_MESSAGE_INTERVAL}
+    assert asked == {1, 32, 245}             # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE
 
 
 @pytest.mark.asyncio

@@ -87,7 +87,7 @@ def test_every_session_state_is_reported_by_a_phase() -> None:
     assert reported - {None} == set(SessionState)
     px4 = {spec.reports for spec in PX4.phases.values()}
     ardupilot = {spec.reports for spec in ARDUPILOT.phases.values()}
-    assert SessionState.ORIGIN not in px4 and SessionState.WARMING_UP not in ardupilot
+    assert SessionState.ORIGIN in px4 and SessionState.WARMING_UP not in ardupilot
 
 
 class _Toy(enum.Enum):
@@ -105,7 +105,7 @@ _TOY_PHASES = {_Toy.ASK: PhaseSpec(None, Check(lambda s, now_s: True)),
       (_Toy.ASK, O.YES, (stream_off,), _Toy.END)), "two rows for ASK YES"),
     (((_Toy.ASK, O.YES, (), _Toy.END), (_Toy.ASK, O.NO, (), _Toy.END),
       (_Toy.ASK, O.ACCEPTED, (), _Toy.END)), "ASK never ends ACCEPTED"),
-    (((_Toy.ASK, O.YES, (), _Toy.END), (_Toy.ASK, O.NO, (), P.ARMING)), "no such phase"),
+    (((_Toy.ASK, O.YES, (), _Toy.END), (_Toy.ASK, O.NO, (), C.ARMING)), "no such phase"),
 ])
 def test_a_table_with_a_hole_or_a_clash_is_refused(rows: tuple, message: str) -> None:
     with pytest.raises(ValueError, match=message):
@@ -168,8 +168,8 @@ class ScriptedVehicle:
             (msg,) = parser.parse_buffer(data)
             kind = msg.get_type()
             if kind == "COMMAND_LONG":
-                if msg.confirmation == 0:
-                    self.commands.append(msg.command)
+                if msg.confirmation == 0 and msg.command != MavCmd.SET_MESSAGE_INTERVAL:
+                    self.commands.append(msg.command)       # the telemetry asked aside
                 result = self.answer(msg.command)
                 if result is MavResult.ACCEPTED:
                     self._obey(msg)
@@ -214,11 +214,14 @@ def fly(flavour: str, answer: Callable[[int], MavResult], until_s: float = 20.0)
     return s, v, events
 
 
-PX4_HAPPY = {P.CONNECTING: O.DONE, P.ARMED_CHECK: O.NO, P.ARMING: O.ACCEPTED,
-             P.WARMING_UP: O.ELAPSED, P.OFFBOARD: O.ACCEPTED, P.CLIMBING: O.DONE}
+# the scripted vehicle accepts REQUEST_MESSAGE but sends no origin: the session sets one
+PX4_TO_OFFBOARD = {P.CONNECTING: O.DONE, P.ORIGIN_CHECK: O.NO, P.ORIGIN_ASK: O.ACCEPTED,
+                   P.ORIGIN_HEARD: O.ELAPSED, P.ORIGIN: O.DONE, P.WARMING_UP: O.ELAPSED}
+PX4_HAPPY = {**PX4_TO_OFFBOARD, P.OFFBOARD: O.ACCEPTED, P.ARMED_CHECK: O.NO,
+             C.READY: O.DONE, C.ARMING: O.ACCEPTED, P.CLIMBING: O.DONE}
 ARDUPILOT_HAPPY = {A.CONNECTING: O.DONE, A.ORIGIN_CHECK: O.NO, A.ORIGIN: O.DONE,
-                   A.GUIDED: O.ACCEPTED, A.ARMED_CHECK: O.NO, A.ARMING: O.ACCEPTED,
-                   A.TAKEOFF: O.ACCEPTED, A.CLIMBING: O.DONE}
+                   A.GUIDED: O.ACCEPTED, A.ARMED_CHECK: O.NO, C.READY: O.DONE,
+                   C.ARMING: O.ACCEPTED, A.TAKEOFF: O.ACCEPTED, A.CLIMBING: O.DONE}
 
 
 @pytest.mark.parametrize(("flavour", "choose"), [("px4", PX4_HAPPY),
@@ -236,14 +239,16 @@ def test_the_happy_take_off_is_the_tables_path(flavour: str, choose: dict) -> No
 
 
 _REFUSED_ARM = {C.FAILED: O.YES, C.FAILED_DISARM_CHECK: O.NO}
+_ARM_DENIED = {C.READY: O.DONE, C.ARMING: O.REFUSED, C.ARM_RETRY_CHECK: O.NO,
+               C.ARM_GIVE_UP: O.ELAPSED}
 
 
 @pytest.mark.parametrize(("flavour", "refused", "choose"), [
-    ("px4", MavCmd.COMPONENT_ARM_DISARM,
-     {P.CONNECTING: O.DONE, P.ARMED_CHECK: O.NO, P.ARMING: O.REFUSED, **_REFUSED_ARM}),
-    ("px4", MavCmd.DO_SET_MODE,   # armed by then: the failure disarms
-     {**PX4_HAPPY, P.OFFBOARD: O.REFUSED, C.FAILED: O.YES, C.FAILED_DISARM_CHECK: O.YES,
-      C.DISARM_AFTER_FAILURE: O.ACCEPTED}),
+    ("px4", MavCmd.COMPONENT_ARM_DISARM,   # DENIED is final: not asked again
+     {**PX4_TO_OFFBOARD, P.OFFBOARD: O.ACCEPTED, P.ARMED_CHECK: O.NO, **_ARM_DENIED,
+      **_REFUSED_ARM}),
+    ("px4", MavCmd.DO_SET_MODE,   # OFFBOARD comes before ARM: nothing to disarm
+     {**PX4_TO_OFFBOARD, P.OFFBOARD: O.REFUSED, **_REFUSED_ARM}),
     ("ardupilot", MavCmd.DO_SET_MODE,
      {A.CONNECTING: O.DONE, A.ORIGIN_CHECK: O.NO, A.ORIGIN: O.DONE, A.GUIDED: O.REFUSED,
       **_REFUSED_ARM}),

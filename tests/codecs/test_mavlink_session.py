@@ -31,6 +31,7 @@ from mocapnav.codecs.mavlink import (
     px4_custom_mode,
 )
 from mocapnav.codecs.mavlink import session as session_module
+from mocapnav.codecs.mavlink.sequences import REASON_WAIT_S
 from mocapnav.codecs.mavlink.session import (
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -41,6 +42,9 @@ from mocapnav.codecs.mavlink.session import (
     HEARTBEAT_PERIOD_S,
     LAND_FALLBACK_SPEED_MPS,
     OFFBOARD_LEAD_S,
+    ARM_RETRY_S,
+    ARM_TIMEOUT_S,
+    AUTO_DISARM_WAIT_S,
     REJECT_RETRIES,
     REJECT_RETRY_S,
     SETPOINT_PERIOD_S,
@@ -142,7 +146,14 @@ class Rig:
         return [t for t, m in self.sent if m.get_type() == kind]
 
     def commands(self) -> list[tuple[float, mavcommon.MAVLink_message]]:
-        return [(t, m) for t, m in self.sent if m.get_type() == "COMMAND_LONG"]
+        """The sequences' COMMAND_LONGs (the telemetry requests aside: see test_telemetry_*)."""
+        return [(t, m) for t, m in self.sent if m.get_type() == "COMMAND_LONG"
+                and m.command != MavCmd.SET_MESSAGE_INTERVAL]
+
+    def interval_requests(self) -> list[tuple[float, int, float]]:
+        """SET_MESSAGE_INTERVAL sent: (time, message id, interval in us)."""
+        return [(t, round(m.param1), m.param2) for t, m in self.sent
+                if m.get_type() == "COMMAND_LONG" and m.command == MavCmd.SET_MESSAGE_INTERVAL]
 
     def last_command(self) -> mavcommon.MAVLink_message:
         return self.commands()[-1][1]
@@ -154,11 +165,22 @@ class Rig:
         return self.s.status(self.t)
 
 
-def connected_rig(flavour: str = "px4") -> Rig:
+def gps_global_origin(lat_deg: float = 47.397742, lon_deg: float = 8.545594,
+                      alt_m: float = 488.0) -> bytes:
+    """ArduPilot's answer to SET_GPS_GLOBAL_ORIGIN."""
+    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)
+    return mav.gps_global_origin_encode(round(lat_deg * 1e7), round(lon_deg * 1e7),
+                                        round(alt_m * 1e3), 0).pack(mav)
+
+
+def connected_rig(flavour: str = "px4", origin: bool = True) -> Rig:
+    """Connected, on the ground; a PX4 whose GPS_GLOBAL_ORIGIN was heard (``origin``)."""
     rig = Rig(flavour)
     rig.start()
     if flavour == "px4":
         rig.heartbeat()
+        if origin:
+            rig.feed(gps_global_origin())
     else:
         rig.feed(ardupilot_heartbeat())
     rig.at(0.0, LandedState.ON_GROUND)
@@ -170,9 +192,9 @@ def airborne_px4() -> Rig:
     rig = connected_rig()
     rig.t = 0.5
     rig.request(LinkAction.TAKEOFF)
-    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
     rig.advance(rig.t + OFFBOARD_LEAD_S)
     rig.ack(MavCmd.DO_SET_MODE)
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
     rig.advance(rig.t + 0.5)
     rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
     rig.at(ALT_M, LandedState.IN_AIR)
@@ -261,27 +283,22 @@ def test_takeoff_waits_for_the_first_heartbeat() -> None:
     rig.advance(2.0)
     assert rig.commands() == [] and rig.messages(SP) == []
     rig.heartbeat()
-    assert rig.s.state is SessionState.ARMING
-    assert [m.get_type() for _, m in rig.sent[-2:]] == [SP, "COMMAND_LONG"]
+    assert rig.s.state is SessionState.ORIGIN                # PX4: its origin asked for first
+    assert rig.last_command().command == MavCmd.REQUEST_MESSAGE
+    assert rig.messages(SP) == []
 
 
 # -- takeoff -----------------------------------------------------------------------------------
-def test_px4_takeoff_arm_warm_up_offboard_climb_airborne() -> None:
+def test_px4_takeoff_warm_up_offboard_arm_climb_airborne() -> None:
     rig = connected_rig()
     rig.t = 0.5
     rig.request(LinkAction.TAKEOFF)
-    # the stream starts, then ARM, both at once
-    assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP, "COMMAND_LONG"]
-    arm = rig.last_command()
-    assert (arm.command, arm.param1, arm.param2, arm.confirmation) == (400, 1.0, 0.0, 0)
-    assert (arm.target_system, arm.target_component) == (1, 1)
-    assert rig.s.state is SessionState.ARMING and rig.status().mode is DroneMode.TAKING_OFF
-    rig.t = 0.52
-    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
-    assert rig.s.state is SessionState.WARMING_UP
+    # the origin is known: the stream starts at once, nothing else
+    assert [m.get_type() for t, m in rig.sent if t == 0.5] == [SP]
+    assert rig.s.state is SessionState.WARMING_UP and rig.status().mode is DroneMode.TAKING_OFF
     # OFFBOARD only after OFFBOARD_LEAD_S of stream, which never lapses meanwhile
     rig.advance(0.5 + OFFBOARD_LEAD_S - 0.01)
-    assert len(rig.commands()) == 1
+    assert rig.commands() == []
     rig.advance(0.5 + OFFBOARD_LEAD_S)
     t_mode, mode = rig.commands()[-1]
     assert t_mode == pytest.approx(0.5 + OFFBOARD_LEAD_S)
@@ -292,6 +309,12 @@ def test_px4_takeoff_arm_warm_up_offboard_climb_airborne() -> None:
     assert len(sp_t) >= OFFBOARD_LEAD_S / SETPOINT_PERIOD_S
     assert all(m.vz == 0.0 for m in rig.messages(SP))            # on the ground: zero
     rig.ack(MavCmd.DO_SET_MODE)
+    # disarmed in OFFBOARD (it needs a local position only, Hold a global one), then ARM
+    arm = rig.last_command()
+    assert (arm.command, arm.param1, arm.param2, arm.confirmation) == (400, 1.0, 0.0, 0)
+    assert (arm.target_system, arm.target_component) == (1, 1)
+    assert rig.s.state is SessionState.ARMING
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
     assert rig.s.state is SessionState.TAKING_OFF
     # the climb: full speed low down, slowed near the top, airborne within CLIMB_DONE_M
     t_climb = rig.t
@@ -309,15 +332,40 @@ def test_px4_takeoff_arm_warm_up_offboard_climb_airborne() -> None:
     t_air = rig.t
     rig.advance(t_air + 0.2)
     assert all(m.vz == 0.0 for m in rig.messages(SP, t_air))
-    assert rig.states() == [SessionState.CONNECTING, SessionState.ARMING,
-                            SessionState.WARMING_UP, SessionState.MODE_REQUEST,
+    assert rig.states() == [SessionState.CONNECTING, SessionState.WARMING_UP,
+                            SessionState.MODE_REQUEST, SessionState.ARMING,
                             SessionState.TAKING_OFF, SessionState.AIRBORNE]
     acks = [e.detail for e in rig.events if isinstance(e, CommandAnswered)]
-    assert acks == ["arm: accepted", "switch to OFFBOARD: accepted"]
+    assert acks == ["switch to OFFBOARD: accepted", "arm: accepted"]
     assert rig.status().mode is DroneMode.FLYING           # OFFBOARD (by its ack), in the air
     rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
     assert rig.status().mode is DroneMode.FLYING           # ... and by the heartbeat
-    assert rig.s.stats.commands == 2 and rig.s.stats.resends == 0
+    assert len(rig.commands()) == 2 and rig.s.stats.resends == 0
+
+
+def test_px4_without_an_origin_gets_one_before_the_stream_starts() -> None:
+    rig = connected_rig(origin=False)
+    rig.t = 0.5
+    rig.request(LinkAction.TAKEOFF)
+    ask = rig.last_command()
+    assert (ask.command, ask.param1) == (int(MavCmd.REQUEST_MESSAGE), 49.0)
+    assert rig.s.state is SessionState.ORIGIN
+    rig.ack(MavCmd.REQUEST_MESSAGE, MavResult.FAILED)       # EKF2 has no origin
+    (origin,) = rig.messages("SET_GPS_GLOBAL_ORIGIN")
+    assert (origin.latitude, origin.longitude, origin.altitude) == (473977420, 85455940, 488000)
+    assert rig.messages(SP) == []                           # no stream before the origin
+    rig.t = 0.6
+    rig.feed(gps_global_origin())
+    assert rig.s.state is SessionState.WARMING_UP and rig.times(SP) == [0.6]
+
+
+def test_px4_with_an_origin_is_not_given_another() -> None:
+    rig = connected_rig(origin=False)
+    rig.request(LinkAction.TAKEOFF)
+    rig.ack(MavCmd.REQUEST_MESSAGE)
+    rig.feed(gps_global_origin(47.0, 8.0, 400.0))           # the answer: it has one
+    assert rig.s.state is SessionState.WARMING_UP
+    assert rig.messages("SET_GPS_GLOBAL_ORIGIN") == []
 
 
 def test_px4_takeoff_skips_arming_when_armed_and_times_out_a_stuck_climb() -> None:
@@ -325,10 +373,12 @@ def test_px4_takeoff_skips_arming_when_armed_and_times_out_a_stuck_climb() -> No
     rig.start()
     rig.heartbeat(armed=True)
     rig.at(0.0, LandedState.ON_GROUND)
+    rig.feed(gps_global_origin())
     rig.request(LinkAction.TAKEOFF)
     assert rig.s.state is SessionState.WARMING_UP and rig.commands() == []
     rig.advance(OFFBOARD_LEAD_S)
     rig.ack(MavCmd.DO_SET_MODE)
+    assert [c.command for _, c in rig.commands()] == [176]     # armed already: no ARM
     rig.at(0.4, LandedState.IN_AIR)
     timeout_s = ALT_M / CLIMB_MIN_SPEED_MPS + 10.0
     rig.advance(OFFBOARD_LEAD_S + timeout_s - 0.1)
@@ -339,14 +389,6 @@ def test_px4_takeoff_skips_arming_when_armed_and_times_out_a_stuck_climb() -> No
     assert rig.s.state is SessionState.FAILED and rig.s.streaming   # in the air: keep streaming
     rig.advance(rig.t + 0.2)
     assert all(m.vz == 0.0 for m in rig.messages(SP, failure.t_s))  # holding, no more climb
-
-
-def gps_global_origin(lat_deg: float = 47.397742, lon_deg: float = 8.545594,
-                      alt_m: float = 488.0) -> bytes:
-    """ArduPilot's answer to SET_GPS_GLOBAL_ORIGIN."""
-    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)
-    return mav.gps_global_origin_encode(round(lat_deg * 1e7), round(lon_deg * 1e7),
-                                        round(alt_m * 1e3), 0).pack(mav)
 
 
 def test_ardupilot_takeoff_sets_the_ekf_origin_first() -> None:
@@ -435,94 +477,181 @@ def test_bad_construction_is_a_value_error(flavour: str, alt: float, message: st
 
 
 # -- answers: refusals, silence, rejections ----------------------------------------------------
-@pytest.mark.parametrize("result", [MavResult.DENIED, MavResult.FAILED, MavResult.UNSUPPORTED])
-def test_a_refused_command_fails_with_an_error_naming_it(result: MavResult) -> None:
-    rig = connected_rig()
+def arming_rig(local_position: bool = True, **kw) -> Rig:
+    """A PX4 rig whose take-off has reached ARM (origin heard, OFFBOARD accepted)."""
+    rig = Rig(**kw)
+    rig.start()
+    rig.heartbeat()
+    rig.feed(gps_global_origin())
+    if local_position:
+        rig.at(0.0, LandedState.ON_GROUND)
     rig.request(LinkAction.TAKEOFF)
-    rig.t = 0.1
+    rig.advance(OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    assert rig.s.state is SessionState.ARMING and rig.last_command().command == 400
+    return rig
+
+
+@pytest.mark.parametrize("result", [MavResult.DENIED, MavResult.UNSUPPORTED])
+def test_a_final_refusal_fails_with_an_error_naming_it(result: MavResult) -> None:
+    rig = arming_rig()
+    t_arm = rig.t
     rig.ack(MavCmd.COMPONENT_ARM_DISARM, result)
+    rig.feed(rig.v.encode_statustext(2, "Arming denied: manual control lost"))
+    rig.advance(t_arm + REASON_WAIT_S)                       # the text follows the ack
     (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
     assert isinstance(failure.error, LinkError)
     assert str(failure.error) == (f"arm: the vehicle refused COMPONENT_ARM_DISARM with "
-                                  f"{result.name} (MAV_RESULT {int(result)})")
+                                  f"{result.name} (MAV_RESULT {int(result)}): the vehicle "
+                                  f"says 'Arming denied: manual control lost'")
     assert rig.s.state is SessionState.FAILED
     # on the ground and disarmed: nothing to undo but the stream
     assert [e.on for e in rig.events if isinstance(e, StreamChanged)] == [True, False]
     n = len(rig.sent)
-    rig.advance(3.0)
-    assert {m.get_type() for _, m in rig.sent[n:]} == {"HEARTBEAT"}
+    rig.advance(rig.t + 3.0)
+    assert {m.get_type() for _, m in rig.sent[n:]} <= {"HEARTBEAT", "COMMAND_LONG"}
+    assert len(rig.commands()) == 2                          # DO_SET_MODE, ARM: no retry
     rig.request(LinkAction.TAKEOFF)                          # the same request: nothing new
-    assert len(rig.commands()) == 1
+    assert len(rig.commands()) == 2
     rig.request(LinkAction.IDLE)
     assert rig.s.state is SessionState.IDLE
     rig.heartbeat()
     rig.request(LinkAction.TAKEOFF)                          # a new request: a new try
-    assert len(rig.commands()) == 2 and rig.s.state is SessionState.ARMING
+    assert rig.s.state is SessionState.WARMING_UP
+
+
+def test_a_failed_arm_with_a_prearm_text_is_asked_again_until_it_passes() -> None:
+    """ArduPilot's answer to a pre-arm failure: FAILED plus "Arm: ..." (AP_Arming::arm)."""
+    rig = arming_rig()
+    t_arm = rig.t
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.FAILED)
+    rig.feed(rig.v.encode_statustext(2, "Arm: Gyros inconsistent"))
+    assert rig.s.state is SessionState.ARMING and len(rig.commands()) == 2
+    rig.advance(t_arm + ARM_RETRY_S)
+    assert len(rig.commands()) == 3 and rig.last_command().command == 400
+    (warning,) = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert warning == ("the vehicle refuses to arm (Arm: Gyros inconsistent); asking again "
+                       f"until {ARM_TIMEOUT_S:g} s")
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    assert rig.s.state is SessionState.TAKING_OFF
+    assert not [e for e in rig.events if isinstance(e, SessionFailed)]
+
+
+def test_arming_waits_while_the_vehicle_boots_or_its_prearm_checks_fail() -> None:
+    rig = Rig()
+    rig.start()
+    rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))
+    rig.feed(gps_global_origin())
+    rig.request(LinkAction.TAKEOFF)
+    rig.advance(OFFBOARD_LEAD_S)
+    rig.ack(MavCmd.DO_SET_MODE)
+    assert rig.s.state is SessionState.ARMING and rig.last_command().command == 176
+    bit = mavcommon.MAV_SYS_STATUS_PREARM_CHECK
+    rig.feed(rig.v.encode_sys_status(90, present=bit, enabled=bit, health=0))
+    rig.heartbeat()                                              # booted: checks still fail
+    t_ready = rig.t
+    rig.advance(t_ready + ARM_RETRY_S - 0.1)
+    assert rig.last_command().command == 176                     # no ARM yet
+    rig.feed(rig.v.encode_sys_status(90, present=bit, enabled=bit, health=bit))
+    assert rig.last_command().command == 400                     # ready: at once
+
+
+def test_a_vehicle_not_ready_is_asked_anyway_every_arm_retry_to_learn_why() -> None:
+    rig = arming_rig()
+    bit = mavcommon.MAV_SYS_STATUS_PREARM_CHECK
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.FAILED)
+    rig.feed(rig.v.encode_sys_status(90, present=bit, enabled=bit, health=0))
+    t0 = rig.t
+    rig.advance(t0 + ARM_RETRY_S + 0.01)                         # the back-off
+    n = len(rig.commands())
+    rig.advance(t0 + 2 * ARM_RETRY_S + 0.01)                     # not ready: probe anyway
+    assert len(rig.commands()) == n + 1 and rig.last_command().command == 400
+
+
+def test_a_vehicle_that_never_becomes_ready_fails_with_its_own_reason() -> None:
+    rig = arming_rig(arm_timeout_s=5.0)
+    t_arm = rig.t
+    while not [e for e in rig.events if isinstance(e, SessionFailed)]:
+        if rig.last_command().command == 400 and rig.s._exchange.busy:
+            rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.FAILED)
+            rig.feed(rig.v.encode_statustext(2, "PreArm: VisOdom: not healthy"))
+        rig.advance(rig.t + 0.1)
+        assert rig.t < t_arm + 10.0
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert t_arm + 5.0 <= failure.t_s <= t_arm + 5.0 + ARM_RETRY_S + REASON_WAIT_S + 0.2
+    assert str(failure.error) == ("arm: the vehicle refused COMPONENT_ARM_DISARM with FAILED "
+                                  "(MAV_RESULT 4) (asked until arm_timeout_s 5 s): the vehicle "
+                                  "says 'PreArm: VisOdom: not healthy'")
+    arms = [t for t, m in rig.commands() if m.command == 400]
+    assert len(arms) == 1 + math.ceil(5.0 / (ARM_RETRY_S + 0.1))  # every ARM_RETRY_S
+    assert rig.s.state is SessionState.FAILED and not rig.s.streaming
 
 
 def test_an_unanswered_command_is_resent_then_times_out() -> None:
-    rig = connected_rig()
-    rig.t = 1.0
-    rig.request(LinkAction.TAKEOFF)
-    rig.advance(10.0)
-    arms = rig.commands()
+    rig = arming_rig()
+    t0 = rig.t
+    rig.advance(t0 + 10.0)
+    arms = [(t, m) for t, m in rig.commands() if m.command == 400]
     assert [t for t, _ in arms] == pytest.approx(
-        [1.0 + i * ACK_TIMEOUT_S for i in range(ACK_RETRIES + 1)])
+        [t0 + i * ACK_TIMEOUT_S for i in range(ACK_RETRIES + 1)])
     assert [m.confirmation for _, m in arms] == list(range(ACK_RETRIES + 1))
     assert all((m.command, m.param1) == (400, 1.0) for _, m in arms)
     (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
-    assert failure.t_s == pytest.approx(1.0 + (ACK_RETRIES + 1) * ACK_TIMEOUT_S)
+    assert failure.t_s == pytest.approx(t0 + (ACK_RETRIES + 1) * ACK_TIMEOUT_S + REASON_WAIT_S)
     assert str(failure.error) == ("arm: no COMMAND_ACK for COMPONENT_ARM_DISARM from "
                                   "test-vehicle after 4 attempts of 0.5 s")
     assert rig.s.state is SessionState.FAILED and not rig.s.streaming
     st = rig.s.stats
-    assert (st.commands, st.resends) == (ACK_RETRIES + 1, ACK_RETRIES)
+    assert st.resends == ACK_RETRIES
     rig.ack(MavCmd.COMPONENT_ARM_DISARM)                     # too late
     assert st.late_acks == 1 and rig.s.state is SessionState.FAILED
 
 
-def test_temporary_rejections_are_asked_again_then_the_refusal_stands() -> None:
-    rig = connected_rig()
-    rig.request(LinkAction.TAKEOFF)
+def test_temporary_rejections_are_asked_again_then_after_a_back_off() -> None:
+    rig = arming_rig()
     for i in range(REJECT_RETRIES):
         rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.TEMPORARILY_REJECTED)
-        assert len(rig.commands()) == i + 1                  # not at once...
+        assert len(rig.commands()) == i + 2                  # not at once...
         rig.advance(rig.t + REJECT_RETRY_S)
-        assert len(rig.commands()) == i + 2                  # ... but REJECT_RETRY_S later
+        assert len(rig.commands()) == i + 3                  # ... but REJECT_RETRY_S later
         assert rig.last_command().confirmation == 0
     assert rig.s.stats.rejections == REJECT_RETRIES and rig.s.state is SessionState.ARMING
     answers = [e.detail for e in rig.events if isinstance(e, CommandAnswered)]
-    assert answers == ["arm: temporarily rejected, asking again"] * REJECT_RETRIES
+    assert answers[1:] == ["arm: temporarily rejected, asking again"] * REJECT_RETRIES
     rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.TEMPORARILY_REJECTED)
-    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
-    assert "refused COMPONENT_ARM_DISARM with TEMPORARILY_REJECTED" in str(failure.error)
+    rig.feed(rig.v.encode_statustext(2, "Preflight Fail: heading estimate not stable"))
+    n = len(rig.commands())
+    rig.advance(rig.t + ARM_RETRY_S)                         # still in time: the back-off
+    assert len(rig.commands()) == n + 1 and not [
+        e for e in rig.events if isinstance(e, SessionFailed)]
+    assert "heading estimate not stable" in [
+        e.message for e in rig.events if isinstance(e, SessionWarning)][-1]
 
 
 def test_in_progress_extends_the_wait_and_stray_acks_are_counted() -> None:
-    rig = connected_rig()
-    rig.request(LinkAction.TAKEOFF)
-    rig.ack(MavCmd.DO_SET_MODE)                              # not the pending command
+    rig = arming_rig()
+    t0 = rig.t
+    rig.ack(MavCmd.NAV_LAND)                                 # not the pending command
     assert rig.s.stats.late_acks == 1
-    rig.t = 0.2
+    rig.t = t0 + 0.2
     rig.ack(MavCmd.COMPONENT_ARM_DISARM, MavResult.IN_PROGRESS)
-    rig.advance(5.1)
-    assert len(rig.commands()) == 1 and rig.s.state is SessionState.ARMING
-    rig.advance(5.2)                                         # IN_PROGRESS_TIMEOUT_S after it
-    assert len(rig.commands()) == 2 and rig.last_command().confirmation == 1
+    rig.advance(t0 + 5.1)
+    assert len(rig.commands()) == 2 and rig.s.state is SessionState.ARMING
+    rig.advance(t0 + 5.2)                                    # IN_PROGRESS_TIMEOUT_S after it
+    assert len(rig.commands()) == 3 and rig.last_command().confirmation == 1
 
 
 def test_a_second_ack_in_one_datagram_is_late_and_acks_wait_for_the_whole_datagram() -> None:
-    rig = connected_rig()
-    rig.request(LinkAction.TAKEOFF)
+    rig = arming_rig()
     ack = rig.v.encode_command_ack(400, MavResult.ACCEPTED, target_system=255,
                                    target_component=191)
     # the ack, then an older heartbeat that still says disarmed: the ack's word stands
     rig.feed(ack + ack + rig.v.encode_heartbeat(0, False))
-    assert rig.s.stats.late_acks == 1 and rig.s.state is SessionState.WARMING_UP
+    assert rig.s.stats.late_acks == 1 and rig.s.state is SessionState.TAKING_OFF
 
 
 # -- landing, idle, emergency ------------------------------------------------------------------
-def test_land_then_landed_then_idle_disarms_and_stops_the_stream() -> None:
+def test_land_waits_for_the_landed_state_and_the_vehicles_own_disarm() -> None:
     rig = airborne_px4()
     rig.request(LinkAction.LAND)
     land = rig.last_command()
@@ -530,24 +659,55 @@ def test_land_then_landed_then_idle_disarms_and_stops_the_stream() -> None:
     assert rig.s.state is SessionState.LANDING and rig.status().mode is DroneMode.LANDING
     rig.ack(MavCmd.NAV_LAND)
     rig.advance(rig.t + 2.0)
-    assert rig.s.state is SessionState.LANDING
-    rig.at(0.02, LandedState.ON_GROUND)
-    assert rig.s.state is SessionState.IDLE and rig.s.streaming   # landed, still armed
-    assert rig.status().mode is DroneMode.LANDED
-    rig.advance(rig.t + 0.5)
-    rig.request(LinkAction.IDLE)
-    disarm = rig.last_command()
-    assert (disarm.command, disarm.param1, disarm.param2) == (400, 0.0, 0.0)
-    assert rig.s.state is SessionState.DISARMING
-    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    rig.at(0.02, LandedState.IN_AIR)                         # low, still descending
+    assert rig.s.state is SessionState.LANDING and rig.status().mode is DroneMode.LANDING
+    rig.at(0.0, LandedState.ON_GROUND)                       # touchdown, still armed
+    assert rig.s.state is SessionState.LANDING and rig.s.streaming
+    assert rig.status().mode is DroneMode.LANDING            # not landed while armed
+    rig.advance(rig.t + 1.0)
+    rig.heartbeat(px4_custom_mode(4, 6), armed=False)        # its own auto-disarm
     assert rig.s.state is SessionState.IDLE and not rig.s.streaming
+    assert rig.status().mode is DroneMode.LANDED
+    assert [c.command for _, c in rig.commands()][-1] == 21   # no disarm of ours
     t_off = rig.t
     rig.advance(t_off + 3.0)
-    assert rig.messages(SP, t_off + 0.001) == [] and len(rig.messages("HEARTBEAT", t_off)) == 3
-    assert [e.detail for e in rig.events if isinstance(e, CommandAnswered)][-2:] == [
-        "land: accepted", "disarm: accepted"]
-    assert rig.states()[-4:] == [SessionState.LANDING, SessionState.IDLE,
-                                 SessionState.DISARMING, SessionState.IDLE]
+    assert rig.messages(SP, t_off + 0.001) == []
+
+
+def test_a_vehicle_that_does_not_disarm_itself_is_disarmed_after_touchdown() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.LAND)
+    rig.ack(MavCmd.NAV_LAND)
+    rig.at(0.0, LandedState.ON_GROUND)
+    t_down = rig.t
+    rig.advance(t_down + 2.0)
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)      # still armed
+    rig.advance(t_down + AUTO_DISARM_WAIT_S - 0.01)
+    assert rig.last_command().command == 21
+    rig.advance(t_down + AUTO_DISARM_WAIT_S)
+    disarm = rig.last_command()
+    assert (disarm.command, disarm.param1, disarm.param2) == (400, 0.0, 0.0)
+    assert "did not disarm itself" in [
+        e.message for e in rig.events if isinstance(e, SessionWarning)][-1]
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
+    assert rig.status().mode is DroneMode.LANDING            # accepted, not yet reported
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=False)
+    assert rig.s.state is SessionState.IDLE and rig.status().mode is DroneMode.LANDED
+    assert rig.states()[-3:] == [SessionState.LANDING, SessionState.DISARMING,
+                                 SessionState.IDLE]
+
+
+def test_a_disarm_refused_in_the_air_is_never_sent_before_touchdown() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.LAND)
+    rig.ack(MavCmd.NAV_LAND)
+    for i in range(40):                                      # 4 s of descent at 10 Hz
+        rig.at(max(0.0, ALT_M - 0.05 * i), LandedState.LANDING)
+        if i % 10 == 0:
+            rig.heartbeat(px4_custom_mode(4, 6), armed=True)
+        rig.advance(rig.t + 0.1)
+    assert [c.command for _, c in rig.commands()][-1] == 21
+    assert rig.status().mode is DroneMode.LANDING
 
 
 def test_a_refused_land_descends_on_setpoints() -> None:
@@ -561,9 +721,10 @@ def test_a_refused_land_descends_on_setpoints() -> None:
     descent = [m.vz for m in rig.messages(SP, t0 + 0.001)]
     assert len(descent) >= 9 and descent == pytest.approx([LAND_FALLBACK_SPEED_MPS] * len(descent))
     rig.at(0.0, LandedState.ON_GROUND)
-    assert rig.s.state is SessionState.IDLE
     rig.advance(rig.t + 0.2)
     assert rig.messages(SP)[-1].vz == 0.0
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=False)
+    assert rig.s.state is SessionState.IDLE
     assert not [e for e in rig.events if isinstance(e, SessionFailed)]
 
 
@@ -596,11 +757,8 @@ def test_emergency_force_disarms_and_stops_the_stream() -> None:
 
 
 def test_land_during_the_climb_abandons_it() -> None:
-    rig = connected_rig()
-    rig.request(LinkAction.TAKEOFF)
+    rig = arming_rig()
     rig.ack(MavCmd.COMPONENT_ARM_DISARM)
-    rig.advance(OFFBOARD_LEAD_S)
-    rig.ack(MavCmd.DO_SET_MODE)
     rig.at(0.5, LandedState.IN_AIR)
     rig.advance(rig.t + 0.1)
     assert rig.messages(SP)[-1].vz == -CLIMB_SPEED_MPS
@@ -754,13 +912,8 @@ def test_bad_position_settings_are_refused() -> None:
 
 
 def test_the_mocap_height_stands_in_without_local_position() -> None:
-    rig = Rig()
-    rig.start()
-    rig.heartbeat()
-    rig.request(LinkAction.TAKEOFF)
+    rig = arming_rig(local_position=False)
     rig.ack(MavCmd.COMPONENT_ARM_DISARM)
-    rig.advance(OFFBOARD_LEAD_S)
-    rig.ack(MavCmd.DO_SET_MODE)
     assert rig.s.state is SessionState.TAKING_OFF
     pose = BodyPose("drone", (0.0, 0.0, ALT_M), (0.0, 0.0, 0.0, 1.0), 0.0)
     rig._take(rig.s.send_pose(pose, rig.t, rig.t))
@@ -773,7 +926,6 @@ def test_deadlines_cover_every_timed_step() -> None:
     rig.t = 0.4
     rig.request(LinkAction.TAKEOFF)
     assert rig.s.next_deadline_s() == pytest.approx(0.45)     # setpoint grid (start + n/20)
-    rig.ack(MavCmd.COMPONENT_ARM_DISARM)
     rig.advance(1.599)
     assert rig.s.state is SessionState.WARMING_UP
     rig.advance(1.6)                                          # 0.4 + OFFBOARD_LEAD_S
@@ -782,8 +934,8 @@ def test_deadlines_cover_every_timed_step() -> None:
 
 # -- robustness and purity ---------------------------------------------------------------------
 def test_junk_and_torn_frames_are_counted_and_never_raise() -> None:
-    rig = connected_rig()
-    rig.request(LinkAction.TAKEOFF)
+    rig = arming_rig()
+    received = rig.s.stats.received
     good = rig.v.encode_command_ack(400, MavResult.ACCEPTED, target_system=255,
                                     target_component=191)
     rng = random.Random(7)
@@ -798,15 +950,16 @@ def test_junk_and_torn_frames_are_counted_and_never_raise() -> None:
             b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
             junk = bytes(b)
         rig.feed(junk)
-    assert rig.s.stats.malformed == n and rig.s.stats.received == n + 3   # + connected_rig
+    assert rig.s.stats.malformed == n and rig.s.stats.received == n + received
     assert rig.s.state is SessionState.ARMING                 # nothing in the junk was an ack
     rig.feed(good[:7])                     # a torn frame must not swallow the next datagram
     rig.feed(good)
-    assert rig.s.state is SessionState.WARMING_UP
+    assert rig.s.state is SessionState.TAKING_OFF
 
 
 SESSION_PARTS = ("session", "session_events", "deadlines", "exchange", "vehicle_view",
-                 "streams", "sequences", "sequencer", "px4_sequence", "ardupilot_sequence")
+                 "streams", "sequences", "sequencer", "px4_sequence", "ardupilot_sequence",
+                 "telemetry")
 
 
 @pytest.mark.parametrize("part", SESSION_PARTS)
@@ -833,13 +986,8 @@ def test_no_class_of_the_session_is_over_300_lines(part: str) -> None:
 
 def test_a_nan_altitude_does_not_end_the_climb() -> None:
     """LOCAL_POSITION_NED with a valid CRC and NaN z once ended the take-off climb at once."""
-    rig = connected_rig()
-    rig.t = 0.5
-    rig.request(LinkAction.TAKEOFF)
-    rig.t = 0.52
+    rig = arming_rig()
     rig.ack(MavCmd.COMPONENT_ARM_DISARM)
-    rig.advance(0.5 + OFFBOARD_LEAD_S)
-    rig.ack(MavCmd.DO_SET_MODE)
     assert rig.s.state is SessionState.TAKING_OFF
     mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)   # a vehicle that sends NaN
     for z in (math.nan, math.inf):

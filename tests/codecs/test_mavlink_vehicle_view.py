@@ -23,6 +23,7 @@ from mocapnav.codecs.mavlink.session_events import SessionStats
 from mocapnav.codecs.mavlink.vehicle_view import (
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
+    LINK_SILENCE_S,
     HeartbeatNews,
     VehicleView,
 )
@@ -49,8 +50,8 @@ class Sky:
         hb = decoded((vehicle or self.v).encode_heartbeat(custom_mode, armed))
         return self.view.on_heartbeat(hb, t_s)   # type: ignore[arg-type]
 
-    def tell(self, data: bytes) -> None:
-        self.view.on_telemetry(decoded(data))
+    def tell(self, data: bytes, t_s: float = 0.0) -> None:
+        self.view.on_telemetry(decoded(data), t_s)
 
     def at(self, z_m: float) -> None:
         self.tell(self.v.encode_local_position_ned(0.0, (0.0, 0.0, z_m), (0.0, 0.0, 0.0)))
@@ -150,13 +151,13 @@ def test_heights_count_from_the_ground_and_the_mocap_stands_in() -> None:
     assert sky.view.altitude_m() == pytest.approx(1.0)
 
 
-def test_on_ground_from_the_landed_state_or_the_height() -> None:
+def test_on_ground_from_the_landed_state_never_from_the_height_alone() -> None:
     sky = Sky()
     sky.heartbeat(armed=False)
     assert sky.view.on_ground()                    # disarmed, nothing else known
     sky.heartbeat(armed=True, t_s=1.0)
     sky.at(GROUND_ALT_M / 2)
-    assert sky.view.on_ground()                    # armed, low, no landed state
+    assert not sky.view.on_ground()                # armed and low: may still be descending
     sky.at(GROUND_ALT_M * 3)
     assert not sky.view.on_ground()
     sky.tell(sky.v.encode_extended_sys_state(LandedState.ON_GROUND))
@@ -165,3 +166,55 @@ def test_on_ground_from_the_landed_state_or_the_height() -> None:
     assert sky.view.on_ground()
     sky.tell(sky.v.encode_extended_sys_state(LandedState.TAKEOFF))
     assert not sky.view.on_ground()                # taking off is not on the ground
+
+
+def test_arducopter_standby_while_armed_is_its_land_complete() -> None:
+    """GCS_MAVLINK_Copter::vehicle_system_status: STANDBY when ap.land_complete, armed or not;
+    without EXTENDED_SYS_STATE that is the landed state."""
+    copter = Sky(mavcommon.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    copter.view.on_heartbeat(decoded(copter.v.encode_heartbeat(   # type: ignore[arg-type]
+        COPTER_MODE_LAND, True, mavcommon.MAV_STATE_ACTIVE)), 0.0)
+    copter.at(0.05)
+    assert not copter.view.on_ground()
+    copter.view.on_heartbeat(decoded(copter.v.encode_heartbeat(   # type: ignore[arg-type]
+        COPTER_MODE_LAND, True, mavcommon.MAV_STATE_STANDBY)), 1.0)
+    assert copter.view.on_ground() and copter.view.reported_armed()
+
+
+def test_ready_to_arm_from_the_boot_state_and_the_prearm_bit() -> None:
+    sky = Sky()
+    assert not sky.view.ready_to_arm()                       # nothing heard
+    sky.view.on_heartbeat(decoded(sky.v.encode_heartbeat(    # type: ignore[arg-type]
+        0, False, mavcommon.MAV_STATE_BOOT)), 0.0)
+    assert sky.view.booting() and not sky.view.ready_to_arm()
+    sky.heartbeat(t_s=1.0)                                   # STANDBY, no SYS_STATUS yet
+    assert sky.view.ready_to_arm()
+    bit = mavcommon.MAV_SYS_STATUS_PREARM_CHECK
+    sky.tell(sky.v.encode_sys_status(90, present=bit, enabled=bit, health=0))
+    assert sky.view.prearm_ok is False and not sky.view.ready_to_arm()
+    sky.tell(sky.v.encode_sys_status(90, present=bit, enabled=bit, health=bit))
+    assert sky.view.ready_to_arm()
+
+
+def test_the_latest_refusal_text_is_kept() -> None:
+    sky = Sky()
+    sky.tell(sky.v.encode_statustext(6, "EKF3 IMU0 is using external nav data"))
+    assert sky.view.refusal is None
+    sky.tell(sky.v.encode_statustext(2, "PreArm: Gyros inconsistent"))
+    sky.tell(sky.v.encode_statustext(6, "Field Elevation Set: 0m"))
+    assert sky.view.refusal == "PreArm: Gyros inconsistent"
+    sky.tell(sky.v.encode_statustext(2, "Preflight Fail: heading estimate not stable"))
+    assert sky.view.refusal == "Preflight Fail: heading estimate not stable"
+
+
+def test_silence_after_the_fast_telemetry_is_a_lost_link() -> None:
+    sky = Sky()
+    sky.heartbeat(t_s=0.0)
+    assert sky.view.connected(2.0)                 # heartbeats only: three periods
+    sky.tell(sky.v.encode_extended_sys_state(LandedState.ON_GROUND), t_s=1.5)
+    assert sky.view.connected(2.5)                 # one message is no stream yet
+    sky.tell(sky.v.encode_extended_sys_state(LandedState.ON_GROUND), t_s=1.7)
+    sky.tell(sky.v.encode_sys_status(80), t_s=2.0)         # any message counts
+    assert sky.view.connected(2.0 + LINK_SILENCE_S - 0.01)
+    assert not sky.view.connected(2.0 + LINK_SILENCE_S)
+    assert sky.view.silent_until_s() == pytest.approx(2.0 + LINK_SILENCE_S)

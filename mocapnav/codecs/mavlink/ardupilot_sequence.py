@@ -2,8 +2,9 @@
 shared: :data:`~mocapnav.codecs.mavlink.sequences.COMMON_ROWS`).
 
 SET_GPS_GLOBAL_ORIGIN (until GPS_GLOBAL_ORIGIN confirms it, asked with REQUEST_MESSAGE),
-stream, DO_SET_MODE GUIDED, ARM, NAV_TAKEOFF ``takeoff_alt_m`` (the stream pauses during this
-climb), wait for the altitude. What ArduCopter asks for, row by row:
+stream, DO_SET_MODE GUIDED, wait until ready and ARM (the shared arming rows: a "PreArm:"
+refusal asked again until ``arm_timeout_s``), NAV_TAKEOFF ``takeoff_alt_m`` (the stream pauses
+during this climb), wait for the altitude. What ArduCopter asks for, row by row:
 
 - Non-GPS navigation (ardupilot.org, "Copter: Non-GPS Navigation" / "EKF Origin"): the EKF
   needs an origin before it can use an external position; a GCS sets it with
@@ -23,11 +24,13 @@ from collections.abc import Mapping
 from types import MappingProxyType
 
 from mocapnav.codecs.mavlink.constants import COPTER_MODE_GUIDED, MavCmd
-from mocapnav.codecs.mavlink.deadlines import reached
-from mocapnav.codecs.mavlink.sequences import (
+from mocapnav.codecs.mavlink.sequences import (  # noqa: F401 - origin names re-exported
     COMMON_PHASES,
     COMMON_ROWS,
     CONNECT_TIMEOUT_S,
+    MSG_ID_GPS_GLOBAL_ORIGIN,
+    ORIGIN_RESEND_S,
+    ORIGIN_TIMEOUT_S,
     Check,
     Command,
     CommonPhase,
@@ -48,7 +51,15 @@ from mocapnav.codecs.mavlink.sequences import (
     fail,
     no_heartbeat,
     note_ground,
+    origin_known,
+    origin_out_of_time,
+    origin_resend_due,
+    origin_unconfirmed,
     report_error,
+    request_origin,
+    send_origin,
+    start_arm_clock,
+    start_origin_clock,
     stream_on,
 )
 from mocapnav.codecs.mavlink.session_events import SessionState
@@ -57,14 +68,6 @@ EKF_ORIGIN_DEG_M = (47.397742, 8.545594, 488.0)
 """Where ArduPilot's EKF origin is set when none is configured (lat deg, lon deg, m AMSL): PX4
 SITL's default home. Indoors any plausible point works; it only anchors the local frame."""
 
-ORIGIN_TIMEOUT_S = 3.0
-"""ArduPilot answers SET_GPS_GLOBAL_ORIGIN with GPS_GLOBAL_ORIGIN; silence this long fails."""
-
-ORIGIN_RESEND_S = 0.5
-"""SET_GPS_GLOBAL_ORIGIN carries no acknowledgement: resent at this period until confirmed."""
-
-MSG_ID_GPS_GLOBAL_ORIGIN = 49
-
 
 class ArduPilotPhase(enum.Enum):
     CONNECTING = "connecting"      # waiting for the first heartbeat
@@ -72,48 +75,14 @@ class ArduPilotPhase(enum.Enum):
     ORIGIN = "origin"              # SET_GPS_GLOBAL_ORIGIN sent, waiting for GPS_GLOBAL_ORIGIN
     ORIGIN_TIMEOUT_CHECK = "origin_timeout_check"   # sent again: out of time?
     GUIDED = "guided"              # DO_SET_MODE GUIDED sent
-    ARMED_CHECK = "armed_check"    # in GUIDED: armed already?
-    ARMING = "arming"              # COMPONENT_ARM_DISARM 1 sent
+    ARMED_CHECK = "armed_check"    # in GUIDED: armed already? (no: the shared arming rows)
     TAKEOFF = "takeoff"            # NAV_TAKEOFF sent (the setpoint stream paused)
     CLIMBING = "climbing"          # waiting for the takeoff altitude
-
-
-def send_origin(s: Crew, now_s: float) -> None:
-    lat, lon, alt = s.ekf_origin_deg_m
-    s.outbox.queue(s.mav.encode_set_gps_global_origin(lat, lon, alt))
-
-
-def start_origin_clock(s: Crew, now_s: float) -> None:
-    s.origin_deadline_s = now_s + ORIGIN_TIMEOUT_S
-
-
-def request_origin(s: Crew, now_s: float) -> None:
-    """REQUEST_MESSAGE GPS_GLOBAL_ORIGIN: a vehicle that answers only the request is as good."""
-    s.exchange.post(MavCmd.REQUEST_MESSAGE, (float(MSG_ID_GPS_GLOBAL_ORIGIN),))
 
 
 def pause_stream(s: Crew, now_s: float) -> None:
     """ArduCopter would take a setpoint as the end of its take-off."""
     s.streams.paused = True
-
-
-def origin_known(s: Crew, now_s: float) -> bool:
-    return s.view.origin_known
-
-
-def origin_out_of_time(s: Crew, now_s: float) -> bool:
-    return reached(now_s, s.origin_deadline_s)
-
-
-def origin_resend_due(s: Crew, entered_s: float) -> float:
-    return min(entered_s + ORIGIN_RESEND_S, s.origin_deadline_s)
-
-
-def origin_unconfirmed(s: Crew) -> str:
-    lat, lon, alt = s.ekf_origin_deg_m
-    return (f"set EKF origin: no GPS_GLOBAL_ORIGIN from {s.peer} within "
-            f"{ORIGIN_TIMEOUT_S:g} s of SET_GPS_GLOBAL_ORIGIN ({lat:.6f}, {lon:.6f}, "
-            f"{alt:g} m)")
 
 
 def takeoff_params(s: Crew) -> tuple[float, ...]:
@@ -143,7 +112,6 @@ ARDUPILOT_PHASES: Mapping[enum.Enum, PhaseSpec] = MappingProxyType({
     A.GUIDED: PhaseSpec(S.MODE_REQUEST, Command(
         MavCmd.DO_SET_MODE, (1.0, float(COPTER_MODE_GUIDED)), "switch to GUIDED")),
     A.ARMED_CHECK: PhaseSpec(None, Check(armed)),
-    A.ARMING: PhaseSpec(S.ARMING, Command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 0.0), "arm")),
     A.TAKEOFF: PhaseSpec(S.TAKING_OFF, Command(MavCmd.NAV_TAKEOFF, takeoff_params, "take off"),
                          entry=(pause_stream,)),
     A.CLIMBING: PhaseSpec(None, Wait(climb_deadline, climbed)),
@@ -162,9 +130,8 @@ ARDUPILOT_ROWS: tuple[Row, ...] = (
     (A.GUIDED,                O.ACCEPTED, (assume_guided,),                   A.ARMED_CHECK),
     (A.GUIDED,                O.REFUSED,  (report_error,),                    C.FAILED),
     (A.ARMED_CHECK,           O.YES,      (),                                 A.TAKEOFF),
-    (A.ARMED_CHECK,           O.NO,       (),                                 A.ARMING),
-    (A.ARMING,                O.ACCEPTED, (assume_armed,),                    A.TAKEOFF),
-    (A.ARMING,                O.REFUSED,  (report_error,),                    C.FAILED),
+    (A.ARMED_CHECK,           O.NO,       (start_arm_clock,),                 C.READY),
+    (C.ARMING,                O.ACCEPTED, (assume_armed,),                    A.TAKEOFF),
     (A.TAKEOFF,               O.ACCEPTED, (),                                 A.CLIMBING),
     (A.TAKEOFF,               O.REFUSED,  (report_error,),                    C.FAILED),
     (A.CLIMBING,              O.DONE,     (end_takeoff,),                     C.AIRBORNE),

@@ -95,12 +95,16 @@ class Attitude:
 
 @dataclass(frozen=True, slots=True)
 class BatteryStatus:
-    """SYS_STATUS battery fields; None where the vehicle says 'not sent'."""
+    """SYS_STATUS battery fields; None where the vehicle says 'not sent'. ``prearm_ok``: the
+    MAV_SYS_STATUS_PREARM_CHECK bit (health, when present): True when the vehicle's pre-arm
+    checks pass (PX4 HealthAndArmingChecks; ArduPilot AP_Arming's last result), None when the
+    vehicle does not report it."""
 
     sys_id: int
     comp_id: int
     remaining_pct: int | None
     voltage_v: float | None
+    prearm_ok: bool | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -278,7 +282,11 @@ def _decode_attitude(m: mavcommon.MAVLink_attitude_message, s: int, c: int) -> A
 def _decode_sys_status(m: mavcommon.MAVLink_sys_status_message, s: int, c: int) -> BatteryStatus:
     remaining = None if m.battery_remaining < 0 else m.battery_remaining
     voltage = None if m.voltage_battery == _UINT16_MAX else m.voltage_battery / 1e3
-    return BatteryStatus(sys_id=s, comp_id=c, remaining_pct=remaining, voltage_v=voltage)
+    bit = mavcommon.MAV_SYS_STATUS_PREARM_CHECK
+    prearm = (bool(m.onboard_control_sensors_health & bit)
+              if m.onboard_control_sensors_present & bit else None)
+    return BatteryStatus(sys_id=s, comp_id=c, remaining_pct=remaining, voltage_v=voltage,
+                         prearm_ok=prearm)
 
 
 def _decode_extended_sys_state(

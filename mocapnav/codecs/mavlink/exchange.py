@@ -122,6 +122,7 @@ class CommandExchange:
         self._stats = outbox.stats
         self.peer = peer
         self._pending: _Pending | None = None
+        self._posted: set[int] = set()     # commands sent with post(): their acks are no news
 
     @property
     def busy(self) -> bool:
@@ -142,6 +143,7 @@ class CommandExchange:
         """A COMMAND_LONG whose answer nobody waits for (its ack counts as late)."""
         self._out.queue(self._encode(int(command), params, 0))
         self._stats.commands += 1
+        self._posted.add(int(command))
 
     def cancel(self) -> None:
         """Forget the command in flight (its answer, if any, will be a late ack)."""
@@ -152,7 +154,8 @@ class CommandExchange:
         flight; IN_PROGRESS only extends the wait; anything else is a late ack."""
         p = self._pending
         if p is None or p.command != ack.command or not p.awaiting_ack or p.ack is not None:
-            self._stats.late_acks += 1
+            if ack.command not in self._posted:
+                self._stats.late_acks += 1
         elif ack.result is MavResult.IN_PROGRESS:
             p.deadline_s = now_s + IN_PROGRESS_TIMEOUT_S
         else:

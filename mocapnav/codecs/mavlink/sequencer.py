@@ -16,6 +16,7 @@ from mocapnav.codecs.mavlink.deadlines import reached
 from mocapnav.codecs.mavlink.exchange import CommandExchange
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.sequences import (
+    ARM_TIMEOUT_S,
     CLIMB_GAIN_PER_S,
     CLIMB_MIN_SPEED_MPS,
     CLIMB_SPEED_MPS,
@@ -48,7 +49,8 @@ class Sequencer:
     def __init__(self, table: FlightTable, *, view: VehicleView, exchange: CommandExchange,
                  streams: Streams, outbox: Outbox, mav: CompanionEndpoint,
                  takeoff_alt_m: float, peer: str,
-                 ekf_origin_deg_m: tuple[float, ...]) -> None:
+                 ekf_origin_deg_m: tuple[float, ...], arm_timeout_s: float = ARM_TIMEOUT_S
+                 ) -> None:
         self.table = table
         self.view = view
         self.exchange = exchange
@@ -63,7 +65,9 @@ class Sequencer:
         self.error: LinkError | None = None      # the last failure, for the row reporting it
         self.climbing = False                    # PX4: the setpoints climb
         self.land_by_velocity = False            # NAV_LAND refused: the setpoints descend
-        self.origin_deadline_s = math.inf        # ArduPilot: the EKF origin's time is up
+        self.origin_deadline_s = math.inf        # the global origin's time is up
+        self.arm_timeout_s = arm_timeout_s
+        self.arm_deadline_s = math.inf           # ARM refused after this: the take-off failed
         self._wait_until_s = math.inf
 
     # -- the interface ----------------------------------------------------------------------

@@ -18,10 +18,23 @@ running sequence and starts another. The rows shared by both flavours (landing, 
 the emergency stop, failure) are :data:`COMMON_ROWS`; the take-off sequences are in
 :mod:`.px4_sequence` and :mod:`.ardupilot_sequence`.
 
-A new rule is a new row (and, if it waits on something new, a phase): e.g. readiness before
-arming is a ``Wait(ready)`` phase between CONNECTING and ARMING whose condition reads the
+A new rule is a new row (and, if it waits on something new, a phase): readiness before arming
+is the ``Wait(ready)`` phase READY before ARMING, whose condition reads the
 :class:`~mocapnav.codecs.mavlink.vehicle_view.VehicleView`; a table that does not name every
 outcome of every phase is refused when it is built (:class:`FlightTable`).
+
+Arming (shared: READY, ARMING, ARM_RETRY_CHECK, ARM_BACKOFF, ARM_GIVE_UP): wait until the
+vehicle is ready (booted, SYS_STATUS pre-arm bit healthy), at most ARM_RETRY_S (then ask
+anyway: the refusal says why), arm; a refusal
+that may pass later (ArduPilot's FAILED with a "PreArm:"/"Arm:" STATUSTEXT, GCS_Common.cpp
+``handle_command_component_arm_disarm`` -> AP_Arming::arm; PX4's TEMPORARILY_REJECTED,
+Commander.cpp ``handle_command`` VEHICLE_CMD_COMPONENT_ARM_DISARM -> arm()) is asked again
+every ARM_RETRY_S until ``arm_timeout_s``; then the failure quotes the vehicle's own reason.
+
+Landing (shared): NAV_LAND, wait for the vehicle's landed state (EXTENDED_SYS_STATE), then for
+its own disarm (ArduCopter's LAND disarms on land_complete, mode_land.cpp ModeLand::run; PX4's
+auto-disarm COM_DISARM_LAND, Commander.cpp) for AUTO_DISARM_WAIT_S; only then a disarm of ours,
+and the session is IDLE only when a heartbeat says disarmed.
 """
 
 from __future__ import annotations
@@ -34,7 +47,8 @@ from types import MappingProxyType
 from typing import Protocol, TypeAlias
 
 from mocapnav.codecs.mavlink.constants import FORCE_ARM_MAGIC, MavCmd
-from mocapnav.codecs.mavlink.exchange import CommandExchange
+from mocapnav.codecs.mavlink.deadlines import reached
+from mocapnav.codecs.mavlink.exchange import CommandError, CommandExchange, CommandResult
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.session_events import Outbox, SessionState
 from mocapnav.codecs.mavlink.streams import Streams
@@ -64,6 +78,31 @@ LANDING_TIMEOUT_S = 60.0
 LAND_FALLBACK_SPEED_MPS = 0.4
 """Descent rate when the vehicle refuses NAV_LAND and the session lands it with setpoints."""
 
+ARM_TIMEOUT_S = 60.0
+"""How long a take-off waits for the vehicle to accept ARM (``link.mavlink.arm_timeout_s``): a
+real ArduCopter SITL refused ("Gyros inconsistent") for 20-60 s after boot."""
+
+ARM_RETRY_S = 2.0
+"""A refused ARM is asked again after this (the vehicle reruns its checks about every 1 s)."""
+
+REASON_WAIT_S = 0.3
+"""After a final refusal, this long for the STATUSTEXT that explains it (it follows the ack)."""
+
+AUTO_DISARM_WAIT_S = 4.0
+"""After touchdown, this long for the vehicle's own disarm before the session sends one
+(PX4 COM_DISARM_LAND default 2 s; ArduCopter's LAND disarms at once)."""
+
+DISARM_CONFIRM_S = 3.0
+"""An accepted disarm must show in a heartbeat within this (three heartbeat periods)."""
+
+ORIGIN_TIMEOUT_S = 3.0
+"""SET_GPS_GLOBAL_ORIGIN is confirmed by GPS_GLOBAL_ORIGIN; silence this long fails."""
+
+ORIGIN_RESEND_S = 0.5
+"""SET_GPS_GLOBAL_ORIGIN carries no acknowledgement: resent at this period until confirmed."""
+
+MSG_ID_GPS_GLOBAL_ORIGIN = 49
+
 
 class Crew(Protocol):
     """What the rows' actions and conditions reach (the :class:`~.sequencer.Sequencer`): the
@@ -78,6 +117,8 @@ class Crew(Protocol):
     peer: str
     ekf_origin_deg_m: tuple[float, ...]
     error: LinkError | None       # the failure a REFUSED outcome or ``fail`` reports
+    arm_timeout_s: float          # how long ARM may be refused before the take-off fails
+    arm_deadline_s: float         # ... counted from the first READY
     climbing: bool                # PX4: the setpoints climb
     land_by_velocity: bool        # NAV_LAND refused: the setpoints descend
     origin_deadline_s: float      # ArduPilot: when the EKF origin's time is up
@@ -251,6 +292,102 @@ def end_descent(s: Crew, now_s: float) -> None:
     s.land_by_velocity = False
 
 
+# arming
+def start_arm_clock(s: Crew, now_s: float) -> None:
+    s.arm_deadline_s = now_s + s.arm_timeout_s
+    s.view.refusal = None
+
+
+def ready(s: Crew, now_s: float) -> bool:
+    return s.view.ready_to_arm()
+
+
+def ready_probe_due(s: Crew, entered_s: float) -> float:
+    """Not ready yet: ask anyway after ARM_RETRY_S (its refusal says why), or at the end."""
+    return min(entered_s + ARM_RETRY_S, max(entered_s, s.arm_deadline_s))
+
+
+def arm_may_pass_later(s: Crew, now_s: float) -> bool:
+    """A refusal the vehicle may lift (FAILED, TEMPORARILY_REJECTED) with time left."""
+    e = s.error
+    return (isinstance(e, CommandError) and e.result in (CommandResult.FAILED, CommandResult.BUSY)
+            and now_s < s.arm_deadline_s)
+
+
+def arm_retry_due(s: Crew, entered_s: float) -> float:
+    return entered_s + ARM_RETRY_S
+
+
+def warn_arm_refused(s: Crew, now_s: float) -> None:
+    reason = s.view.refusal or "no reason given"
+    s.outbox.warn(f"the vehicle refuses to arm ({reason}); asking again until "
+                  f"{s.arm_timeout_s:g} s", now_s)
+
+
+def report_arm_refusal(s: Crew, now_s: float) -> None:
+    """The final refusal, with the vehicle's own words (its latest STATUSTEXT) appended."""
+    e = s.error
+    reason = s.view.refusal
+    if isinstance(e, CommandError) and reason:
+        waited = (f" (asked until arm_timeout_s {s.arm_timeout_s:g} s)"
+                  if e.result in (CommandResult.FAILED, CommandResult.BUSY) else "")
+        s.error = CommandError(f"{e}{waited}: the vehicle says {reason!r}", command=e.command,
+                               result=e.result, origin=e.origin, mav_result=e.mav_result)
+    report_error(s, now_s)
+
+
+def after_reason(s: Crew, entered_s: float) -> float:
+    return entered_s + REASON_WAIT_S
+
+
+# the global origin (no GPS: the estimator has none until we set it)
+def send_origin(s: Crew, now_s: float) -> None:
+    lat, lon, alt = s.ekf_origin_deg_m
+    s.outbox.queue(s.mav.encode_set_gps_global_origin(lat, lon, alt))
+
+
+def start_origin_clock(s: Crew, now_s: float) -> None:
+    s.origin_deadline_s = now_s + ORIGIN_TIMEOUT_S
+
+
+def request_origin(s: Crew, now_s: float) -> None:
+    """REQUEST_MESSAGE GPS_GLOBAL_ORIGIN: a vehicle that answers only the request is as good."""
+    s.exchange.post(MavCmd.REQUEST_MESSAGE, (float(MSG_ID_GPS_GLOBAL_ORIGIN),))
+
+
+def origin_known(s: Crew, now_s: float) -> bool:
+    return s.view.origin_known
+
+
+def origin_out_of_time(s: Crew, now_s: float) -> bool:
+    return reached(now_s, s.origin_deadline_s)
+
+
+def origin_resend_due(s: Crew, entered_s: float) -> float:
+    return min(entered_s + ORIGIN_RESEND_S, s.origin_deadline_s)
+
+
+def origin_unconfirmed(s: Crew) -> str:
+    lat, lon, alt = s.ekf_origin_deg_m
+    return (f"set EKF origin: no GPS_GLOBAL_ORIGIN from {s.peer} within "
+            f"{ORIGIN_TIMEOUT_S:g} s of SET_GPS_GLOBAL_ORIGIN ({lat:.6f}, {lon:.6f}, "
+            f"{alt:g} m)")
+
+
+# landing
+def disarmed_reported(s: Crew, now_s: float) -> bool:
+    return not s.view.reported_armed()
+
+
+def still_armed(s: Crew) -> str:
+    return f"disarm accepted, but the vehicle still reports armed after {DISARM_CONFIRM_S:g} s"
+
+
+def warn_no_auto_disarm(s: Crew, now_s: float) -> None:
+    s.outbox.warn(f"landed, but the vehicle did not disarm itself within "
+                  f"{AUTO_DISARM_WAIT_S:g} s: disarming", now_s)
+
+
 def warn_idle_in_air(s: Crew, now_s: float) -> None:
     s.outbox.warn("IDLE requested in the air: holding with zero setpoints instead", now_s)
 
@@ -295,6 +432,13 @@ class CommonPhase(enum.Enum):
     LAND_CHECK = "land_check"            # LAND asked: on the ground already?
     LANDING = "landing"                  # NAV_LAND sent
     DESCENDING = "descending"            # waiting to be on the ground
+    TOUCHED_DOWN = "touched_down"        # landed: waiting for the vehicle's own disarm
+    DISARM_CONFIRM = "disarm_confirm"    # our disarm accepted: waiting for a heartbeat
+    READY = "ready"                      # take-off: waiting until the vehicle may arm
+    ARMING = "arming"                    # COMPONENT_ARM_DISARM 1 sent
+    ARM_RETRY_CHECK = "arm_retry_check"  # refused: may it pass later, with time left?
+    ARM_BACKOFF = "arm_backoff"          # ... wait, then ask again
+    ARM_GIVE_UP = "arm_give_up"          # refused for good: wait for the reason's text
     IDLE_CHECK = "idle_check"            # IDLE asked: on the ground?
     HOLDING = "holding"                  # IDLE asked in the air: nothing to do
     DISARM_CHECK = "disarm_check"        # on the ground: armed?
@@ -319,6 +463,13 @@ COMMON_PHASES: Mapping[Phase, PhaseSpec] = MappingProxyType({
     C.LANDING: PhaseSpec(S.LANDING, Command(MavCmd.NAV_LAND, (0.0, 0.0, 0.0, math.nan),
                                             "land")),
     C.DESCENDING: PhaseSpec(None, Wait(after(LANDING_TIMEOUT_S), on_ground)),
+    C.TOUCHED_DOWN: PhaseSpec(None, Wait(after(AUTO_DISARM_WAIT_S), disarmed_reported)),
+    C.DISARM_CONFIRM: PhaseSpec(None, Wait(after(DISARM_CONFIRM_S), disarmed_reported)),
+    C.READY: PhaseSpec(S.ARMING, Wait(ready_probe_due, ready)),
+    C.ARMING: PhaseSpec(S.ARMING, Command(MavCmd.COMPONENT_ARM_DISARM, (1.0, 0.0), "arm")),
+    C.ARM_RETRY_CHECK: PhaseSpec(None, Check(arm_may_pass_later)),
+    C.ARM_BACKOFF: PhaseSpec(None, Wait(arm_retry_due)),
+    C.ARM_GIVE_UP: PhaseSpec(None, Wait(after_reason)),
     C.IDLE_CHECK: PhaseSpec(None, Check(on_ground)),
     C.HOLDING: PhaseSpec(None, None),
     C.DISARM_CHECK: PhaseSpec(None, Check(armed)),
@@ -346,13 +497,24 @@ COMMON_ROWS: tuple[Row, ...] = (
     (C.LANDING,              O.ACCEPTED, (),                                        C.DESCENDING),
     (C.LANDING,              O.REFUSED,  (warn_land_by_setpoints, stream_on,
                                           descend_by_setpoints),                    C.DESCENDING),
-    (C.DESCENDING,           O.DONE,     (end_descent,),                            C.IDLE),
+    (C.DESCENDING,           O.DONE,     (end_descent,),                            C.TOUCHED_DOWN),
+    (C.TOUCHED_DOWN,         O.DONE,     (stream_off,),                             C.IDLE),
+    (C.TOUCHED_DOWN,         O.ELAPSED,  (warn_no_auto_disarm,),                    C.DISARM_CHECK),
     (C.DESCENDING,           O.ELAPSED,  (fail(landing_not_done),),                 C.FAILED),
     (C.IDLE_CHECK,           O.YES,      (),                                        C.DISARM_CHECK),
     (C.IDLE_CHECK,           O.NO,       (warn_idle_in_air,),                       C.HOLDING),
     (C.DISARM_CHECK,         O.YES,      (),                                        C.DISARMING),
     (C.DISARM_CHECK,         O.NO,       (stream_off,),                             C.IDLE),
-    (C.DISARMING,            O.ACCEPTED, (assume_disarmed, stream_off),             C.IDLE),
+    (C.DISARMING,            O.ACCEPTED, (assume_disarmed, stream_off),             C.DISARM_CONFIRM),
+    (C.DISARM_CONFIRM,       O.DONE,     (),                                        C.IDLE),
+    (C.DISARM_CONFIRM,       O.ELAPSED,  (fail(still_armed),),                      C.FAILED),
+    (C.READY,                O.DONE,     (),                                        C.ARMING),
+    (C.READY,                O.ELAPSED,  (),                                        C.ARMING),
+    (C.ARMING,               O.REFUSED,  (),                                        C.ARM_RETRY_CHECK),
+    (C.ARM_RETRY_CHECK,      O.YES,      (),                                        C.ARM_BACKOFF),
+    (C.ARM_RETRY_CHECK,      O.NO,       (),                                        C.ARM_GIVE_UP),
+    (C.ARM_BACKOFF,          O.ELAPSED,  (warn_arm_refused,),                       C.READY),
+    (C.ARM_GIVE_UP,          O.ELAPSED,  (report_arm_refusal,),                     C.FAILED),
     (C.DISARMING,            O.REFUSED,  (report_error,),                           C.FAILED),
     (C.EMERGENCY,            O.ACCEPTED, (assume_disarmed,),                        C.FORCE_DISARMED),
     (C.EMERGENCY,            O.REFUSED,  (report_error,),                           C.FORCE_DISARMED),

@@ -71,7 +71,7 @@ from mocapnav.codecs.mavlink.ardupilot_sequence import (  # noqa: F401 - the ses
 )
 from mocapnav.codecs.mavlink.constants import AutopilotFlavour, CompanionKind, LandedState
 from mocapnav.codecs.mavlink.deadlines import TIMER_SLACK_S  # noqa: F401
-from mocapnav.codecs.mavlink.events import CommandAck, Heartbeat
+from mocapnav.codecs.mavlink.events import CommandAck, Heartbeat, TimeSync
 from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -86,6 +86,9 @@ from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.px4_sequence import OFFBOARD_LEAD_S, PX4  # noqa: F401
 from mocapnav.codecs.mavlink.sequencer import Sequencer
 from mocapnav.codecs.mavlink.sequences import (  # noqa: F401
+    ARM_RETRY_S,
+    ARM_TIMEOUT_S,
+    AUTO_DISARM_WAIT_S,
     CLIMB_DONE_M,
     CLIMB_GAIN_PER_S,
     CLIMB_MARGIN_S,
@@ -126,9 +129,11 @@ from mocapnav.codecs.mavlink.streams import (  # noqa: F401
     Streams,
     pose_covariance,
 )
+from mocapnav.codecs.mavlink.telemetry import WANTED_HZ, TelemetryRequests  # noqa: F401
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
+    LINK_SILENCE_S,
     MAX_ALTITUDE_M,
     HeartbeatNews,
     VehicleView,
@@ -176,7 +181,8 @@ class VehicleSession:
                  position_rate_hz: float = POSITION_RATE_HZ,
                  pose_var_xyz_m2: tuple[float, float, float] = POSE_VAR_XYZ_M2,
                  pose_var_attitude_rad2: float = POSE_VAR_ATTITUDE_RAD2,
-                 ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M) -> None:
+                 ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M,
+                 arm_timeout_s: float = ARM_TIMEOUT_S) -> None:
         self.flavour = _checked_flavour(flavour)
         self.position_message = PositionMessage(position_message)
         if not (math.isfinite(position_rate_hz) and 0.0 < position_rate_hz <= 1000.0):
@@ -187,6 +193,9 @@ class VehicleSession:
         if not (math.isfinite(takeoff_alt_m) and takeoff_alt_m > 0.0):
             raise ValueError(f"takeoff_alt_m: expected a number > 0, got {takeoff_alt_m}")
         self.takeoff_alt_m = float(takeoff_alt_m)
+        if not (math.isfinite(arm_timeout_s) and arm_timeout_s > 0.0):
+            raise ValueError(f"arm_timeout_s: expected a number > 0, got {arm_timeout_s}")
+        self.arm_timeout_s = float(arm_timeout_s)
         self.peer = peer
         self.stats = stats if stats is not None else SessionStats()
         self._mav = CompanionEndpoint(system_id, component_id,
@@ -195,12 +204,14 @@ class VehicleSession:
         self._out = Outbox(self.stats)
         self.view = VehicleView(self.stats)
         self._exchange = CommandExchange(self._mav.encode_command_long, self._out, peer)
+        self._telemetry = TelemetryRequests(self._exchange, self._mav, self._out, self.flavour)
         self._streams = Streams(self._mav, self._out, self._setpoint, self.position_message,
                                 position_rate_hz, pose_cov)
         self._seq = Sequencer(TABLES[self.flavour], view=self.view, exchange=self._exchange,
                               streams=self._streams, outbox=self._out, mav=self._mav,
                               takeoff_alt_m=self.takeoff_alt_m, peer=peer,
-                              ekf_origin_deg_m=self.ekf_origin_deg_m)
+                              ekf_origin_deg_m=self.ekf_origin_deg_m,
+                              arm_timeout_s=float(arm_timeout_s))
         self._status = SessionStatus()
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
@@ -240,9 +251,11 @@ class VehicleSession:
         step_s = self._seq.deadline_s
         if step_s is not None:
             times.append(step_s)
-        heard_s = self.view.heartbeat_t_s
-        if self._status.connected and heard_s is not None:
-            times.append(heard_s + CONNECTED_TIMEOUT_S)   # when "connected" ends
+        silent_s = self.view.silent_until_s()
+        if self._status.connected and silent_s is not None:
+            times.append(silent_s)                        # when "connected" ends
+        if math.isfinite(self._telemetry.deadline_s):
+            times.append(self._telemetry.deadline_s)
         return min(times) if times else None
 
     # -- inputs -----------------------------------------------------------------------------
@@ -294,6 +307,7 @@ class VehicleSession:
         """Do what is due by ``now_s``: heartbeat, setpoint, resend, timeout, next step."""
         if self._out.live:
             self._streams.tick(now_s)
+            self._telemetry.tick(now_s)
         return self._finish(now_s)
 
     # -- around every input -----------------------------------------------------------------
@@ -316,8 +330,15 @@ class VehicleSession:
             self.stats.foreign += 1
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
+        elif isinstance(msg, TimeSync) and msg.tc1_ns == 0:
+            # the vehicle's TIMESYNC request: our time (ns, the clock the vision messages are
+            # stamped on) and its own echoed; PX4 then converts our stamps to its time base
+            # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
+            self.view.heard_t_s = now_s
+            self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
         else:
-            self.view.on_telemetry(msg)
+            self.view.on_telemetry(msg, now_s)
+            self._telemetry.heard(msg)
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
@@ -327,6 +348,7 @@ class VehicleSession:
             self._mav.target_system, self._mav.target_component = hb.sys_id, hb.comp_id
             self._out.report(VehicleConnected(now_s, hb.sys_id, hb.comp_id, hb.flavour,
                                               hb.mode_name))
+            self._telemetry.start(now_s)
         if hb.flavour is not self.flavour and not self._warned_flavour:
             self._warned_flavour = True
             self._out.warn(f"configured for {self.flavour.value} but the vehicle is "
@@ -344,7 +366,8 @@ class VehicleSession:
         if state in TAKEOFF_STATES:
             return DroneMode.TAKING_OFF
         if view.on_ground():
-            return DroneMode.LANDED
+            # landed only once the vehicle itself says it is disarmed (not an accepted ack)
+            return DroneMode.LANDING if view.reported_armed() else DroneMode.LANDED
         if view.landed is LandedState.TAKEOFF:
             return DroneMode.TAKING_OFF
         if (view.landed is LandedState.LANDING or state is SessionState.LANDING

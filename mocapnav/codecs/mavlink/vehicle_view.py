@@ -23,6 +23,7 @@ from mocapnav.codecs.mavlink.events import (
     Heartbeat,
     LandedStateReport,
     LocalPosition,
+    StatusText,
     is_offboard_or_guided,
 )
 from mocapnav.codecs.mavlink.session_events import SessionStats
@@ -32,7 +33,26 @@ CONNECTED_TIMEOUT_S = 3.0
 
 GROUND_ALT_M = 0.1
 """An armed vehicle higher than this above where its takeoff started is in the air, whatever
-the (slower) landed state still says; without EXTENDED_SYS_STATE, lower is on the ground."""
+the (slower) landed state still says. Lower is *not* on the ground by itself: only the
+vehicle's landed state (or its disarm) says that."""
+
+LINK_SILENCE_S = 0.3
+"""Once the vehicle streams EXTENDED_SYS_STATE (asked at 10 Hz: two in a row less than
+STREAM_GAP_S apart), this long without any message from it is a lost link (before that, and
+for a vehicle that does not stream it, three missed heartbeats: CONNECTED_TIMEOUT_S)."""
+
+STREAM_GAP_S = 0.25
+
+MAV_STATE_BOOT = 1
+MAV_STATE_STANDBY = 3
+"""HEARTBEAT system_status: BOOT while the autopilot initialises (ArduCopter
+GCS_MAVLINK_Copter::vehicle_system_status: ``!ap.initialised``); ArduCopter's STANDBY is
+``ap.land_complete`` (its land detector), armed or not."""
+
+REFUSAL_PREFIXES = ("PreArm:", "Arm:", "Preflight Fail", "Preflight:", "Arming denied")
+"""STATUSTEXT that explain a refused arm: ArduPilot's AP_Arming::check_failed prefixes
+"PreArm: " (the periodic checks) or "Arm: " (an arming attempt); PX4's commander prints
+"Preflight Fail: ..." (HealthAndArmingChecks) or "Arming denied: ..."."""
 
 MAX_ALTITUDE_M = 1000.0
 """A local altitude beyond this (either way) is a broken message, not a position indoors."""
@@ -62,6 +82,11 @@ class VehicleView:
         self.landed = LandedState.UNDEFINED
         self.battery_pct: float | None = None
         self.origin_known = False
+        self.prearm_ok: bool | None = None         # SYS_STATUS PREARM_CHECK (None: unreported)
+        self.refusal: str | None = None            # the latest pre-arm / arm refusal text
+        self.heard_t_s: float | None = None        # the latest message of the target
+        self._streaming = False                    # EXTENDED_SYS_STATE streams: silence is loss
+        self._landed_t_s: float | None = None
         self._local_z_m: float | None = None
         self._pose_z_m: float | None = None
         self._z_ground_m = 0.0
@@ -82,7 +107,7 @@ class VehicleView:
             return HeartbeatNews.FOREIGN
         self._stats.heartbeats += 1
         self.heartbeat = hb
-        self.heartbeat_t_s = now_s
+        self.heartbeat_t_s = self.heard_t_s = now_s
         self._armed_by_ack = None
         self._guided_by_ack = None
         return news
@@ -90,9 +115,13 @@ class VehicleView:
     def is_target(self, sys_id: int) -> bool:
         return self.target is not None and sys_id == self.target[0]
 
-    def on_telemetry(self, msg: object) -> None:
+    def on_telemetry(self, msg: object, now_s: float) -> None:
         """A message of the target system (other than HEARTBEAT and COMMAND_ACK)."""
-        if isinstance(msg, LocalPosition):
+        self.heard_t_s = now_s
+        if isinstance(msg, StatusText):
+            if msg.text.startswith(REFUSAL_PREFIXES):
+                self.refusal = msg.text
+        elif isinstance(msg, LocalPosition):
             z = msg.p_w_m[2]
             if math.isfinite(z) and abs(z) <= MAX_ALTITUDE_M:   # NaN would end a climb at once
                 self._local_z_m = z
@@ -100,9 +129,14 @@ class VehicleView:
                 self._stats.implausible += 1
         elif isinstance(msg, LandedStateReport):
             self.landed = msg.landed_state
+            last, self._landed_t_s = self._landed_t_s, now_s
+            self._streaming = last is not None and 0.0 < now_s - last <= STREAM_GAP_S
         elif isinstance(msg, GpsGlobalOrigin):
             self.origin_known = True
-        elif isinstance(msg, BatteryStatus) and msg.remaining_pct is not None:
+        elif isinstance(msg, BatteryStatus):
+            self.prearm_ok = msg.prearm_ok
+            if msg.remaining_pct is None:
+                return
             pct = float(msg.remaining_pct)
             if math.isfinite(pct) and 0.0 <= pct <= 100.0:
                 self.battery_pct = pct
@@ -128,12 +162,38 @@ class VehicleView:
     # -- questions --------------------------------------------------------------------------
     def connected(self, now_s: float) -> bool:
         t = self.heartbeat_t_s
-        return t is not None and not reached(now_s, t + CONNECTED_TIMEOUT_S)
+        if t is None or reached(now_s, t + CONNECTED_TIMEOUT_S):
+            return False
+        heard = self.heard_t_s
+        return not (self._streaming and heard is not None
+                    and reached(now_s, heard + LINK_SILENCE_S))
+
+    def silent_until_s(self) -> float | None:
+        """When :meth:`connected` turns false without another message (None: it will not)."""
+        if self.heartbeat_t_s is None:
+            return None
+        t = self.heartbeat_t_s + CONNECTED_TIMEOUT_S
+        if self._streaming and self.heard_t_s is not None:
+            t = min(t, self.heard_t_s + LINK_SILENCE_S)
+        return t
 
     def armed(self) -> bool:
         if self._armed_by_ack is not None:
             return self._armed_by_ack
+        return self.reported_armed()
+
+    def reported_armed(self) -> bool:
+        """Armed as the latest heartbeat says (an accepted command not believed yet)."""
         return self.heartbeat is not None and self.heartbeat.armed
+
+    def booting(self) -> bool:
+        """The heartbeat says the autopilot is still initialising (MAV_STATE_BOOT or before)."""
+        return self.heartbeat is None or self.heartbeat.system_status <= MAV_STATE_BOOT
+
+    def ready_to_arm(self) -> bool:
+        """Booted, and its pre-arm checks pass as far as it reports them (SYS_STATUS
+        PREARM_CHECK; a vehicle that does not report them is tried)."""
+        return not self.booting() and self.prearm_ok is not False
 
     def guided(self) -> bool:
         """In OFFBOARD (PX4) or GUIDED (ArduPilot): following our setpoints."""
@@ -156,13 +216,18 @@ class VehicleView:
         return 0.0 if z is None else z - self._z_ground_m
 
     def on_ground(self) -> bool:
+        """On the ground as the vehicle judges it: EXTENDED_SYS_STATE's landed state (PX4's
+        land_detector, ArduCopter's land_complete); without one, disarmed, or ArduCopter's
+        heartbeat STANDBY (its land_complete). A low altitude alone is never landed."""
         if self.armed() and self.altitude_m() >= GROUND_ALT_M:
             return False   # LOCAL_POSITION (30 Hz) is fresher than the landed state (a few Hz)
-        if self.landed is LandedState.ON_GROUND:
-            return True
         if self.landed is not LandedState.UNDEFINED:
-            return False
-        return not self.armed() or self.altitude_m() < GROUND_ALT_M
+            return self.landed is LandedState.ON_GROUND
+        if not self.armed():
+            return True
+        hb = self.heartbeat
+        return (hb is not None and hb.flavour is AutopilotFlavour.ARDUPILOT
+                and hb.system_status == MAV_STATE_STANDBY)
 
     def _altitude_raw_m(self) -> float | None:
         return self._local_z_m if self._local_z_m is not None else self._pose_z_m
