@@ -16,8 +16,8 @@ from mocapnav.config import Config
 from mocapnav.mission import load_mission
 from mocapnav.runtime.protocols import configured, parse
 from mocapnav.runtime.assembly import FlightOptions, fly
-from mocapnav.sim.model.ardupilot import ArduCopterVehicle
-from mocapnav.sim.model.px4 import Px4Vehicle
+from mocapnav.sim.model.ardupilot import SETTLE_S, ArduCopterVehicle
+from mocapnav.sim.model.px4 import HEADING_SETTLE_S, Px4Vehicle
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -65,4 +65,41 @@ def test_att_pos_mocap_alone_is_not_fused_and_the_take_off_is_refused() -> None:
     assert not s["completed"] and s["final_state"] == "landed", s
     errors = [str(e) for e in r.flight.link.errors]
     assert errors and "arm" in errors[0] and "TEMPORARILY_REJECTED" in errors[0], errors
+    # a vehicle that never becomes ready: asked until arm_timeout_s, then its own reason
+    assert "the vehicle says 'Preflight Fail: No valid local position estimate'" in errors[0]
+    assert "arm_timeout_s 60 s" in errors[0] and s["error"] == errors[0]
+    assert r.exit_code == 1
     assert not r.sim.vehicle.armed and np.max(truth_arrays(r.sim)["p_w_m"][:, 2]) < 0.05
+
+
+def _acks(r, what: str) -> list[float]:
+    return [e.t_s for e in r.flight.link.events if e.kind == "ack" and e.detail == what]
+
+
+@pytest.mark.parametrize("link,settle_s", [("mavlink", HEADING_SETTLE_S),
+                                           ("mavlink?flavour=ardupilot", SETTLE_S)])
+def test_a_flight_started_while_the_vehicle_settles_arms_once_ready(link: str,
+                                                                   settle_s: float) -> None:
+    """The strict simulators refuse to arm for their settling time (ArduCopter "Gyros
+    inconsistent" after boot, PX4's heading after vision starts): the session waits for the
+    vehicle's pre-arm bit, arms, flies, lands and ends only with the vehicle disarmed."""
+    r = _fly(link, mission="hover.yaml", fast=True)
+    s = r.summary()
+    assert s["completed"] and s["final_state"] == "landed", s
+    t_connected = next(e.t_s for e in r.flight.link.events if e.kind == "connected")
+    (t_arm,) = _acks(r, "arm: accepted")
+    assert t_arm - t_connected >= settle_s - 0.2
+    assert r.flight.link.errors == [] and not r.sim.vehicle.armed   # disarmed by the vehicle
+    assert r.exit_code == 0
+
+
+def test_arducopter_streams_only_what_was_asked_and_the_battery_failsafe_uses_it() -> None:
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, failsafe=dataclasses.replace(
+        cfg.failsafe, battery_warn_pct=99.9, battery_land_pct=99.8))
+    r = _fly("mavlink?flavour=ardupilot", cfg, mission="hover.yaml", fast=True)
+    s = r.summary()
+    assert s["reason"] == "battery_low" and s["final_state"] == "landed", s
+    view = r.flight.link.session.view
+    assert view.battery_pct is not None and view.landed.name == "ON_GROUND"
+    assert not r.flight.link.session._telemetry.missing()   # everything asked for came

@@ -1,0 +1,97 @@
+"""The daemon's MAVLink link against the strict simulated autopilots (issue 17): real datagrams
+through the in-memory network on the simulated clock, the vehicle with its settling time, its
+stream rates at zero until asked, its origin rules and its land detector."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from mocapnav.adapters.mavlink import LinkState, MavlinkLink
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import MemoryNetwork
+from mocapnav.codecs.mavlink.telemetry import MSG_EXTENDED_SYS_STATE, MSG_SYS_STATUS
+from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand
+from mocapnav.sim.autopilot.telemetry import MSG_LOCAL_POSITION_NED
+from mocapnav.sim.model.px4 import Px4State
+from tests.sim.mavlink_helpers import make_sim, run_virtual, serve
+
+
+async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], **serve_kw):
+    """Serve a strict simulated vehicle, fly ``plan`` ((seconds, action), ...) with the mocap
+    pose fed at 100 Hz; returns (link, endpoint, simulator, modes seen at each step's end)."""
+    net = MemoryNetwork()
+    sim = make_sim(flavour)
+    serve_kw.setdefault("settle_s", None)            # the real settling rules
+    ep, tasks = await serve(sim, net, flavour=flavour, **serve_kw)
+    clock = Clock()
+    link = MavlinkLink(net, clock, ep.addr, flavour=flavour, takeoff_alt_m=0.8)
+    box: Mailbox[LinkCommand] = Mailbox("c")
+    tasks.append(asyncio.get_running_loop().create_task(link.run(box)))
+    seen = []
+    for seconds, action in plan:
+        for _ in range(round(seconds / 0.01)):
+            v = sim.vehicle
+            link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
+                                  v.yaw_w_rad), clock.now_s())
+            box.put(LinkCommand(action))
+            await asyncio.sleep(0.01)
+        seen.append((link.state, link.status.mode))
+    for t in tasks:
+        t.cancel()
+    return link, ep, sim, seen
+
+
+def test_px4_without_gps_gets_its_origin_then_arms_in_offboard() -> None:
+    link, ep, sim, seen = run_virtual(_fly(
+        "px4", [(8.0, LinkAction.TAKEOFF), (8.0, LinkAction.LAND)], origin=None))
+    assert seen[0] == (LinkState.AIRBORNE, DroneMode.FLYING), (seen, link.errors)
+    assert link.errors == []
+    assert link.session.view.origin_known
+    assert sim.vehicle.commander.global_origin               # EKF2 has one now
+    # down and disarmed by PX4 itself: only then landed
+    assert seen[1] == (LinkState.IDLE, DroneMode.LANDED)
+    assert sim.vehicle.state is Px4State.DISARMED and sim.vehicle.z_w_m == 0.0
+
+
+def test_arducopter_arms_after_its_settling_time_and_is_never_disarmed_in_the_air() -> None:
+    link, ep, sim, seen = run_virtual(_fly(
+        "ardupilot", [(10.0, LinkAction.TAKEOFF), (10.0, LinkAction.LAND)], settle_s=4.0))
+    assert seen[0] == (LinkState.AIRBORNE, DroneMode.FLYING), (seen, link.errors)
+    arms = [e.t_s for e in link.events if e.detail == "arm: accepted"]
+    connected = next(e.t_s for e in link.events if e.kind == "connected")
+    assert len(arms) == 1 and arms[0] - connected >= 4.0 - 0.2
+    assert seen[1] == (LinkState.IDLE, DroneMode.LANDED) and not sim.vehicle.armed
+    # probed during the settling: refused with the real text; no disarm ever refused (none
+    # was sent in the air: AP_Arming_Copter::disarm refuses it unless landed)
+    assert {r[3] for r in ep.stats.refusals if r[1] == 400} == {"Gyros inconsistent"}
+    assert link.errors == []
+
+
+def test_arducopter_telemetry_only_after_the_session_asked() -> None:
+    link, ep, sim, seen = run_virtual(_fly("ardupilot", [(3.0, LinkAction.IDLE)]))
+    rates = ep.autopilot.streams.rates_hz
+    assert link.session.view.battery_pct is not None          # SYS_STATUS came, once asked
+    assert link.session.view.landed.name == "ON_GROUND"        # EXTENDED_SYS_STATE too
+    assert rates[MSG_SYS_STATUS] == pytest.approx(2.0)
+    assert rates[MSG_EXTENDED_SYS_STATE] == pytest.approx(10.0)
+    assert rates[MSG_LOCAL_POSITION_NED] == pytest.approx(30.0)
+
+
+def test_an_arducopter_nobody_asks_sends_only_heartbeats() -> None:
+    async def main():
+        net = MemoryNetwork()
+        sim = make_sim("ardupilot")
+        ep, tasks = await serve(sim, net, flavour="ardupilot")
+        from tests.sim.mavlink_helpers import Gcs
+        async with Gcs(net, ep.addr) as gcs:
+            gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
+            await asyncio.sleep(3.0)
+            kinds = {m.get_type() for _, m in gcs.msgs}
+        for t in tasks:
+            t.cancel()
+        return kinds
+
+    assert run_virtual(main()) <= {"HEARTBEAT", "STATUSTEXT"}   # every SRn_* rate is 0
