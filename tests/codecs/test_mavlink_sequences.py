@@ -123,9 +123,10 @@ def test_the_common_rows_alone_miss_the_take_off() -> None:
 def walk(table: FlightTable, start: enum.Enum,
          choose: dict[enum.Enum, Outcome]) -> list[enum.Enum]:
     """The phases entered from ``start``, following the row for the outcome ``choose`` gives
-    each phase, until a phase that rests."""
+    each phase, until a phase that rests (or AIRBORNE, which waits only for the vehicle's own
+    failsafe)."""
     path = [start]
-    while table.phases[path[-1]].step is not None:
+    while table.phases[path[-1]].step is not None and path[-1] is not C.AIRBORNE:
         _actions, nxt = table.transitions[(path[-1], choose[path[-1]])]
         path.append(nxt)
         assert len(path) < 50, path

@@ -32,6 +32,7 @@ from mocapnav.codecs.mavlink import (
 )
 from mocapnav.codecs.mavlink import session as session_module
 from mocapnav.codecs.mavlink.sequences import REASON_WAIT_S
+from mocapnav.codecs.mavlink.telemetry import CHECK_PERIOD_S
 from mocapnav.codecs.mavlink.session import (
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -996,3 +997,61 @@ def test_a_nan_altitude_does_not_end_the_climb() -> None:
     rig.advance(rig.t + 0.1)
     assert rig.s.state is SessionState.TAKING_OFF          # still climbing
     assert rig.s.stats.implausible == 2
+
+
+# -- telemetry asked for, time synchronised ----------------------------------------------------
+def test_telemetry_is_asked_for_on_connect_and_again_while_it_does_not_come() -> None:
+    rig = Rig("ardupilot")
+    rig.start()
+    rig.t = 0.2
+    rig.feed(ardupilot_heartbeat())
+    asked = rig.interval_requests()
+    assert [(m, round(us)) for _, m, us in asked] == [(1, 500000), (32, 33333), (245, 100000)]
+    assert rig.messages("REQUEST_DATA_STREAM") == []            # not at first
+    rig.feed(rig.v.encode_sys_status(80))                       # SYS_STATUS arrives
+    rig.advance(0.2 + CHECK_PERIOD_S)
+    rig.feed(ardupilot_heartbeat())
+    again = [m for t, m, _ in rig.interval_requests() if t > 0.2]
+    assert sorted(again) == [32, 245]                           # only what did not come
+    streams = rig.messages("REQUEST_DATA_STREAM")               # ArduPilot's old way too
+    assert [(m.req_stream_id, m.req_message_rate, m.start_stop) for m in streams] == [
+        (mavcommon.MAV_DATA_STREAM_POSITION, 30, 1)]
+    for i in range(3):
+        rig.advance(rig.t + CHECK_PERIOD_S)
+        rig.feed(ardupilot_heartbeat())
+        rig.feed(rig.v.encode_sys_status(80))
+    warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert any("sends no LOCAL_POSITION_NED" in w for w in warnings)
+    assert not any("SYS_STATUS" in w for w in warnings)
+    assert rig.s.stats.late_acks == 0
+    rig.ack(MavCmd.SET_MESSAGE_INTERVAL)                        # the acks are no news
+    assert rig.s.stats.late_acks == 0
+
+
+def test_a_timesync_request_is_answered_on_our_clock() -> None:
+    rig = connected_rig()
+    rig.t = 12.5
+    rig.feed(rig.v.encode_timesync(0, 987_654_321))
+    (ts,) = rig.messages("TIMESYNC")
+    assert (ts.tc1, ts.ts1) == (12_500_000_000, 987_654_321)
+    rig.feed(rig.v.encode_timesync(5, 987_654_321))            # an answer: not answered
+    assert len(rig.messages("TIMESYNC")) == 1
+
+
+def test_the_vehicles_own_failsafe_in_the_air_is_reported_with_its_mode() -> None:
+    rig = airborne_px4()
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    assert rig.s.state is SessionState.AIRBORNE
+    rig.heartbeat(px4_custom_mode(4, 6), armed=True)         # AUTO.LAND, not asked by us
+    (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert str(failure.error) == "vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on its own"
+    assert rig.s.state is SessionState.FAILED and rig.s.streaming   # in the air: stream on
+    assert rig.status().mode is DroneMode.LANDING
+
+
+def test_landing_by_our_request_is_no_failsafe() -> None:
+    rig = airborne_px4()
+    rig.request(LinkAction.LAND)
+    rig.ack(MavCmd.NAV_LAND)
+    rig.heartbeat(px4_custom_mode(4, 6), armed=True)
+    assert not [e for e in rig.events if isinstance(e, SessionFailed)]

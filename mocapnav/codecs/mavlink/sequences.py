@@ -388,6 +388,20 @@ def warn_no_auto_disarm(s: Crew, now_s: float) -> None:
                   f"{AUTO_DISARM_WAIT_S:g} s: disarming", now_s)
 
 
+# the vehicle's own failsafe
+def left_guided(s: Crew, now_s: float) -> bool:
+    """The vehicle's heartbeat no longer says OFFBOARD / GUIDED: its own failsafe took over
+    (PX4 Commander's offboard-loss or position-loss failsafe, ArduCopter's EKF failsafe)."""
+    return s.view.heartbeat is not None and not s.view.guided()
+
+
+def vehicle_failsafe(s: Crew) -> str:
+    hb = s.view.heartbeat
+    mode = hb.mode_name if hb is not None else "?"
+    return (f"vehicle failsafe: the vehicle left {'GUIDED' if s.view.ardupilot() else 'OFFBOARD'}"
+            f" for {mode} on its own")
+
+
 def warn_idle_in_air(s: Crew, now_s: float) -> None:
     s.outbox.warn("IDLE requested in the air: holding with zero setpoints instead", now_s)
 
@@ -457,7 +471,9 @@ S = SessionState
 O = Outcome  # noqa: E741 - a column of the tables
 
 COMMON_PHASES: Mapping[Phase, PhaseSpec] = MappingProxyType({
-    C.AIRBORNE: PhaseSpec(S.AIRBORNE, None),
+    # airborne: following FLY / HOVER until asked otherwise, or until the vehicle leaves
+    # OFFBOARD / GUIDED on its own
+    C.AIRBORNE: PhaseSpec(S.AIRBORNE, Wait(after(math.inf), left_guided)),
     C.LAND_CHECK: PhaseSpec(None, Check(on_ground)),
     # MAV_CMD_NAV_LAND: PX4 lands in AUTO.LAND, ArduCopter in LAND; both disarm on touchdown
     C.LANDING: PhaseSpec(S.LANDING, Command(MavCmd.NAV_LAND, (0.0, 0.0, 0.0, math.nan),
@@ -492,6 +508,8 @@ COMMON_PHASES: Mapping[Phase, PhaseSpec] = MappingProxyType({
 
 COMMON_ROWS: tuple[Row, ...] = (
     # phase                  outcome     do                                         next
+    (C.AIRBORNE,             O.DONE,     (fail(vehicle_failsafe),),                 C.FAILED),
+    (C.AIRBORNE,             O.ELAPSED,  (),                                        C.AIRBORNE),
     (C.LAND_CHECK,           O.YES,      (),                                        C.IDLE_CHECK),
     (C.LAND_CHECK,           O.NO,       (),                                        C.LANDING),
     (C.LANDING,              O.ACCEPTED, (),                                        C.DESCENDING),

@@ -201,6 +201,9 @@ class VehicleView:
             return self._guided_by_ack
         return self.heartbeat is not None and is_offboard_or_guided(self.heartbeat)
 
+    def ardupilot(self) -> bool:
+        return self.heartbeat is not None and self.heartbeat.flavour is AutopilotFlavour.ARDUPILOT
+
     def landing_mode(self) -> bool:
         """In AUTO.LAND (PX4) or LAND (ArduCopter)."""
         hb = self.heartbeat
