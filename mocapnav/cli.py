@@ -11,27 +11,60 @@ second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for
 from __future__ import annotations
 
 import argparse
-import asyncio
-import datetime
-import json
-import logging
 import os
 import re
+import shlex
 import stat
 import sys
-import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
-from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
-from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
+
+# Each command imports what it needs when it runs (the config, the mission, asyncio, the
+# runtime): --help and check start without numpy, asyncio, the codecs or the simulator.
+if TYPE_CHECKING:
+    from mocapnav.config import Config
+    from mocapnav.mission import Mission
+
+
+def _columns() -> int:
+    """The terminal's width as ``shutil.get_terminal_size()`` finds it: ``COLUMNS``, else
+    stdout's terminal, else 80."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns or 80
+
+
+class _Formatter(argparse.HelpFormatter):
+    """argparse's layout and width, without the ``import shutil`` (and with it bz2 and lzma)
+    that argparse's own formatter does for every argument added: 3 ms of each start."""
+
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
+                 width: int | None = None) -> None:
+        super().__init__(prog, indent_increment, max_help_position,
+                         _columns() - 2 if width is None else width)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too."""
+
+    def __init__(self, *args, formatter_class: type = _Formatter, **kwargs) -> None:
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="mocapnav", description=__doc__.splitlines()[0],
         epilog="Quick start: mocapnav fly missions/square_xy.yaml (the built-in simulator). "
                "Lab: mocapnav fly MISSION --mocap natnet://HOST --link ardrone://HOST. "
@@ -65,9 +98,10 @@ def _parser() -> argparse.ArgumentParser:
         "sim", help="run the simulator alone, as a peer on the standard ports",
         description="Serve the simulated mocap and vehicle on their standard ports (NatNet 1510, "
                     "VRPN 3883, AR.Drone 5556/5554, MAVLink 14580; a MAVLink vehicle also "
-                    "streams to 14540 and 14550 as PX4 SITL does), for a mocapnav fly in "
-                    "another terminal or a ground station. It prints the fly command that "
-                    "flies it. Ctrl-C stops it.")
+                    "streams to 14540 and 14550 as PX4 SITL does), or on other ports "
+                    "(--ports auto, --port-base), for a mocapnav fly in another terminal or a "
+                    "ground station. It prints the ports and the fly command that flies it. "
+                    "Ctrl-C stops it.")
     sim.add_argument("--mission", type=Path,
                      help="the mission whose start pose, obstacles, occlusions and wind to "
                           "simulate (default: a hover at the origin)")
@@ -85,6 +119,17 @@ def _parser() -> argparse.ArgumentParser:
                           "alone can arm and fly it, as PX4 SITL flies on its simulated GPS")
     sim.add_argument("--host", default="127.0.0.1",
                      help="address to bind (default: 127.0.0.1, loopback only)")
+    sim.add_argument("--ports", choices=("standard", "auto"), default="standard",
+                     help="standard (default): the ports above; auto: every port chosen by the "
+                          "system (free ports, printed with the fly command; a MAVLink vehicle "
+                          "then streams to nobody unprompted)")
+    sim.add_argument("--port-base", metavar="N",
+                     help="every port at a fixed offset from N: NatNet command N (N+1 left for "
+                          "its data port), AR.Drone navdata N+2 and AT N+4, VRPN N+3, MAVLink "
+                          "N+5, streaming to N+6 and N+7 (as 14540 and 14550)")
+    sim.add_argument("--ports-json", type=Path, metavar="FILE",
+                     help="once bound, write the ports, the URLs and the fly command to FILE "
+                          "as JSON (for scripts and tests)")
     sim.add_argument("--seed", type=int,
                      help="random seed of the noise, wind and occlusions (default: the "
                           "mission's seed, else sim.seed of the config)")
@@ -143,6 +188,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
+    from mocapnav.config import load_config
+    from mocapnav.mission import load_mission
+
     cfg = load_config(args.config)
     return cfg, load_mission(args.mission, cfg)
 
@@ -150,16 +198,19 @@ def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     _check_joystick(None, cfg, args.config)
-    from mocapnav.runtime.flight import mission_timeout_s
-
+    # runtime.flight.mission_timeout_s, without importing the flight (asyncio, the log writer)
+    timeout_s = (mission.timeout_s if mission.timeout_s is not None
+                 else mission.default_timeout_s(cfg))
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
           f"{len(mission.obstacles)} obstacles, on_finish {mission.on_finish.value}, "
-          f"timeout {mission_timeout_s(cfg, mission):.0f} s")
+          f"timeout {timeout_s:.0f} s")
     return 0
 
 
 def _default_log_path(mission: Mission) -> Path:
     """``logs/NAME-TIME.mcap``, the mission's name reduced to a file name inside ``logs/``."""
+    import datetime
+
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", mission.name).strip("._")[:64] or "flight"
     return Path("logs") / f"{name}-{stamp}.mcap"
@@ -184,14 +235,15 @@ def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
 def _check_joystick(device: Path | None, cfg: Config, config_path: Path | None) -> None:
     """Refuse, before any work, a pilot's joystick that cannot be one: ``--joystick`` when
     given, else ``operator.joystick`` of the config file."""
-    from mocapnav.operator.joystick import joystick_problem
-
     if device is not None:
         where = "--joystick"
     elif cfg.operator.joystick:
         device, where = Path(cfg.operator.joystick), f"{config_path}: operator.joystick"
     else:
         return
+    # only now: the operator package brings asyncio (check names no joystick in most runs)
+    from mocapnav.operator.joystick import joystick_problem
+
     problem = joystick_problem(device)
     if problem is not None:
         raise ConfigError(f"{where}: {problem}")
@@ -238,6 +290,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             dash.stop()
     summary = result.summary()
     if args.summary_json:
+        import json
+
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print_summary(summary)
     if log_path is not None:
@@ -248,6 +302,12 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
+    import asyncio
+    import json
+
+    from mocapnav.config import load_config
+    from mocapnav.mission import Mission, load_mission
+
     cfg = load_config(args.config)
     if args.flavour is not None:
         if args.link != "mavlink":
@@ -255,6 +315,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         cfg = configured(parse(f"mavlink?flavour={args.flavour}", "link"), cfg)
     if args.vision and args.link != "mavlink":
         raise ConfigError(f"--vision: only with --link mavlink, not --link {args.link}")
+    ports = _sim_ports(args)
+    if args.ports_json is not None:
+        _writable_file(args.ports_json, "--ports-json")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
                else Mission.hover(name="sim"))
     seed = mission.seed_for(cfg, args.seed)
@@ -262,21 +325,54 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     def ready(peers: dict) -> None:
         print(f"mocapnav sim: mission {mission.name!r}, seed {seed}", flush=True)
+        streams = {name: [p for k, p in ports[name].items() if k in PROTOCOLS[name].streams_to
+                          and p] for name in peers}
         for name, peer in peers.items():
-            ports = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
-            print(f"mocapnav sim: {name} on {peer.host} ({ports})", flush=True)
+            bound = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
+            also = (f"; streams to 127.0.0.1 ports {', '.join(map(str, streams[name]))}"
+                    if streams[name] else "")
+            print(f"mocapnav sim: {name} on {peer.host} ({bound}{also})", flush=True)
         urls = {name: PROTOCOLS[name].url(peer) for name, peer in peers.items()}
         if args.link == "mavlink" and cfg.link.mavlink.flavour != "px4":
             urls["mavlink"] += f"?flavour={cfg.link.mavlink.flavour}"
-        print(f"mocapnav sim: fly with: mocapnav fly {args.mission or 'MISSION'} "
-              f"--mocap {urls[args.mocap]} --link {urls[args.link]}", flush=True)
+        command = (f"mocapnav fly {shlex.quote(str(args.mission or 'MISSION'))} --mocap "
+                   f"{shlex.quote(urls[args.mocap])} --link {shlex.quote(urls[args.link])}")
+        record = {"host": args.host, "mocap": urls[args.mocap], "link": urls[args.link],
+                  "ports": {name: dict(peer.ports) for name, peer in peers.items()},
+                  "streams_to": {name: s for name, s in streams.items() if s},
+                  "fly": command}
+        print(f"mocapnav sim: json {json.dumps(record)}", flush=True)   # for scripts
+        if args.ports_json is not None:   # whole or not at all, for a reader polling for it
+            tmp = args.ports_json.with_name(args.ports_json.name + ".tmp")
+            tmp.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, args.ports_json)
+        print(f"mocapnav sim: fly with: {command}", flush=True)
 
     asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
-                                on_ready=ready, vision=args.vision))
+                                ports=ports, on_ready=ready, vision=args.vision))
     return 0
 
 
+def _sim_ports(args: argparse.Namespace) -> dict[str, dict[str, int]]:
+    """The ports ``mocapnav sim`` binds: standard, system-chosen (--ports auto) or from
+    --port-base N (ConfigError for a bad N, or for both)."""
+    from mocapnav.runtime.assembly import auto_ports, based_ports, standard_ports
+
+    if args.port_base is None:
+        return auto_ports() if args.ports == "auto" else standard_ports()
+    if args.ports != "standard":
+        raise ConfigError(f"--port-base: not with --ports {args.ports} (choose one)")
+    text = args.port_base.strip()
+    if not (text.isascii() and text.isdigit()):
+        raise ConfigError(f"--port-base: expected a port number, got {args.port_base!r}")
+    return based_ports(int(text))
+
+
 def _cmd_listen(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.runtime.standalone import listen
 
@@ -343,6 +439,10 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 
 def _cmd_joystick(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.core.pilot import help_lines
     from mocapnav.operator.joystick import joystick_problem
@@ -410,6 +510,7 @@ def _run(args: argparse.Namespace) -> int:
         return _cmd_replay(args)
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
+        from mocapnav.config import load_config
 
         return run_all(_experiment_missions(args.missions), args.out,
                        load_config(args.config), args.seed, args.only,
@@ -426,6 +527,8 @@ def _error(exc: BaseException, debug: bool) -> int:
         print("mocapnav: interrupted", file=sys.stderr)
         return 130
     if debug:
+        import traceback
+
         traceback.print_exception(exc)
     if isinstance(leaf, ConfigError):
         print(f"mocapnav: error: {leaf}", file=sys.stderr)
@@ -439,16 +542,23 @@ def _error(exc: BaseException, debug: bool) -> int:
     return 1
 
 
+def _warnings_to_stderr(debug: bool) -> None:
+    """The links' and adapters' warnings ("no navdata from ...") reach the user as
+    "mocapnav: ..." on stderr (a caller that set up logging keeps its own)."""
+    import logging
+
+    logging.basicConfig(format="mocapnav: %(message)s",
+                        level=logging.DEBUG if debug else logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
-    # the links' and adapters' warnings ("no navdata from ...") reach the user as
-    # "mocapnav: ..." on stderr (a caller that set up logging keeps its own)
-    logging.basicConfig(format="mocapnav: %(message)s",
-                        level=logging.DEBUG if args.debug else logging.WARNING)
+    if args.command != "check":   # check opens no link: it starts without logging
+        _warnings_to_stderr(args.debug)
     try:
         return _run(args)
     except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary

@@ -12,7 +12,8 @@ caller's clock) and returns the events it caused, and the bytes to send wait in
     session.handle_timer(now_s)               # at (or after) session.next_deadline_s()
     for data in session.datagrams_to_send(): ...
 
-The session is a thin composition of parts with one job each, all sans-I/O:
+The session is a thin composition of parts with one job each, all sans-I/O (what goes on the
+wire: docs/protocols.md section 4):
 
 - :mod:`.streams`: the fixed-rate outputs (HEARTBEAT; the velocity-setpoint stream, on from
   the start of a takeoff until the vehicle is disarmed on the ground, zero unless FLY asks for
