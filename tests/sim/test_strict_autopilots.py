@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 
 import pytest
+from helpers import run_virtual
+from mavlink_helpers import Gcs, make_sim, serve
 
 from mocapnav.adapters.mavlink import LinkState, MavlinkLink
 from mocapnav.aio.clock import Clock
@@ -16,7 +18,6 @@ from mocapnav.codecs.mavlink.telemetry import MSG_EXTENDED_SYS_STATE, MSG_SYS_ST
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, LinkCommand
 from mocapnav.sim.autopilot.telemetry import MSG_LOCAL_POSITION_NED
 from mocapnav.sim.model.px4 import Px4State
-from tests.sim.mavlink_helpers import make_sim, run_virtual, serve
 
 
 async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], **serve_kw):
@@ -85,7 +86,6 @@ def test_an_arducopter_nobody_asks_sends_only_heartbeats() -> None:
         net = MemoryNetwork()
         sim = make_sim("ardupilot")
         ep, tasks = await serve(sim, net, flavour="ardupilot")
-        from tests.sim.mavlink_helpers import Gcs
         async with Gcs(net, ep.addr) as gcs:
             gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
             await asyncio.sleep(3.0)
