@@ -160,6 +160,7 @@ class Flight:
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
         self._link_seen_s: float | None = None
+        self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
@@ -302,6 +303,15 @@ class Flight:
             for request in inp.requests:
                 sup.operator(now, request)
 
+    def _link_warnings(self) -> None:
+        """The link's warnings and errors (e.g. the vehicle's reason for refusing to arm) join
+        the flight's events, which the dashboard and the summary show."""
+        events = getattr(self.link, "events", ())
+        for e in events[self._link_events_seen:]:
+            if e.kind in ("warning", "error"):
+                self.supervisor.events.append(Event(e.t_s, EventKind.WARNING, f"link: {e.detail}"))
+        self._link_events_seen = len(events)
+
     async def _control_task(self) -> None:
         seen = 0
         sup = self.supervisor
@@ -317,6 +327,7 @@ class Flight:
                 self._last_mode = mode
             if status.connected:
                 self._link_seen_s = now
+            self._link_warnings()
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(), link_up,
