@@ -1055,3 +1055,17 @@ def test_landing_by_our_request_is_no_failsafe() -> None:
     rig.ack(MavCmd.NAV_LAND)
     rig.heartbeat(px4_custom_mode(4, 6), armed=True)
     assert not [e for e in rig.events if isinstance(e, SessionFailed)]
+
+
+def test_a_command_the_vehicle_sends_us_is_answered_unsupported() -> None:
+    rig = connected_rig()
+    mav = mavcommon.MAVLink(None, srcSystem=1, srcComponent=1)
+    # PX4's gimbal manager asks companions for their gimbal (MAV_CMD_REQUEST_MESSAGE 280)
+    ask = mav.command_long_encode(255, 191, 512, 0, 280.0, 0, 0, 0, 0, 0, 0).pack(mav)
+    rig.feed(ask)
+    (ack,) = rig.messages("COMMAND_ACK")
+    assert (ack.command, ack.result, ack.target_system, ack.target_component) == (
+        512, MavResult.UNSUPPORTED, 1, 1)
+    rig.feed(mav.command_long_encode(255, 191, 512, 1, 280.0, 0, 0, 0, 0, 0, 0).pack(mav))
+    rig.feed(mav.command_long_encode(7, 1, 512, 0, 280.0, 0, 0, 0, 0, 0, 0).pack(mav))
+    assert len(rig.messages("COMMAND_ACK")) == 2     # the resend too; not one for someone else

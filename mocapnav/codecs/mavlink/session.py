@@ -32,24 +32,38 @@ Command sequences (a change of ``LinkCommand.action`` starts one and abandons th
 a refusal or silence is a :class:`LinkError` in a :class:`SessionFailed` event and leaves the
 session FAILED: nothing waits forever)::
 
-    TAKEOFF  PX4:       stream, ARM, wait OFFBOARD_LEAD_S of stream, DO_SET_MODE OFFBOARD,
-                        climb with +z velocity to takeoff_alt_m
+    TAKEOFF  PX4:       REQUEST_MESSAGE GPS_GLOBAL_ORIGIN (none: SET_GPS_GLOBAL_ORIGIN until
+                        confirmed), stream, wait OFFBOARD_LEAD_S of stream, DO_SET_MODE
+                        OFFBOARD (disarmed), wait until ready and ARM, climb with +z velocity
+                        to takeoff_alt_m
              ArduPilot: SET_GPS_GLOBAL_ORIGIN (until GPS_GLOBAL_ORIGIN confirms it, asked
-                        with REQUEST_MESSAGE), stream, DO_SET_MODE GUIDED, ARM, NAV_TAKEOFF
-                        takeoff_alt_m (the stream pauses during this climb), wait for the
-                        altitude
+                        with REQUEST_MESSAGE), stream, DO_SET_MODE GUIDED, wait until ready
+                        and ARM, NAV_TAKEOFF takeoff_alt_m (the stream pauses during this
+                        climb), wait for the altitude
+             ready:     the heartbeat past MAV_STATE_BOOT and the SYS_STATUS pre-arm bit
+                        healthy (asked anyway every ARM_RETRY_S); a refusal that may pass
+                        (FAILED, TEMPORARILY_REJECTED) asked again until arm_timeout_s, the
+                        failure then quoting the vehicle's STATUSTEXT
     FLY      body-frame velocity and yaw rate setpoints    HOVER  zero velocity setpoints
-    LAND     NAV_LAND (refused in the air: descend with velocity setpoints)
+             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure)
+    LAND     NAV_LAND (refused in the air: descend with velocity setpoints), wait for the
+             landed state, then AUTO_DISARM_WAIT_S for the vehicle's own disarm, else disarm
     IDLE     on the ground: disarm, stop the stream (heartbeats only)
     EMERGENCY  force disarm (param2 21196): the motors stop, the vehicle falls
+
+Alongside: the telemetry the session reads is asked for on the first heartbeat
+(:mod:`.telemetry`), the vehicle's TIMESYNC requests are answered, and a command the vehicle
+sends us (PX4's gimbal manager) is answered UNSUPPORTED.
 
 A failed sequence on the ground disarms (if armed) and stops the stream; in the air the stream
 goes on and keeps the vehicle under control.
 
 Status mode: EMERGENCY after a forced disarm; UNKNOWN without a heartbeat for
-``CONNECTED_TIMEOUT_S``; TAKING_OFF during the takeoff sequence; then from EXTENDED_SYS_STATE
-(or, without it, the armed flag): LANDED on the ground, TAKING_OFF, LANDING (also in AUTO.LAND
-/ LAND), FLYING in OFFBOARD/GUIDED in the air, otherwise HOVERING (the vehicle holds itself).
+``CONNECTED_TIMEOUT_S`` (or, once EXTENDED_SYS_STATE streams, without any message for
+``LINK_SILENCE_S``); TAKING_OFF during the takeoff sequence; then from EXTENDED_SYS_STATE (or,
+without it, the disarm; ArduCopter's STANDBY): on the ground LANDED once a heartbeat says
+disarmed (LANDING while still armed), TAKING_OFF, LANDING (also in AUTO.LAND / LAND), FLYING
+in OFFBOARD/GUIDED in the air, otherwise HOVERING (the vehicle holds itself).
 
 Every input first updates the view (or the exchange, for COMMAND_ACK), then the sequencer ends
 whatever step that finished; the inbound framing is the ``parser`` (per datagram for UDP; a
@@ -70,9 +84,14 @@ from mocapnav.codecs.mavlink.ardupilot_sequence import (  # noqa: F401 - the ses
     ORIGIN_RESEND_S,
     ORIGIN_TIMEOUT_S,
 )
-from mocapnav.codecs.mavlink.constants import AutopilotFlavour, CompanionKind, LandedState
+from mocapnav.codecs.mavlink.constants import (
+    AutopilotFlavour,
+    CompanionKind,
+    LandedState,
+    MavResult,
+)
 from mocapnav.codecs.mavlink.deadlines import TIMER_SLACK_S  # noqa: F401
-from mocapnav.codecs.mavlink.events import CommandAck, Heartbeat, TimeSync
+from mocapnav.codecs.mavlink.events import CommandAck, CommandLong, Heartbeat, TimeSync
 from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -337,9 +356,23 @@ class VehicleSession:
             # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
             self.view.heard_t_s = now_s
             self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
+        elif isinstance(msg, CommandLong):
+            self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg)
+
+    def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
+        """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
+        resends three times unanswered): we implement none, so UNSUPPORTED at once (a resend
+        too: our answer may have been lost)."""
+        self.view.heard_t_s = now_s
+        mav = self._mav
+        if cmd.target_system in (0, mav.system_id) and cmd.target_component in (
+                0, mav.component_id):
+            self._out.queue(mav.encode_command_ack(
+                cmd.command, MavResult.UNSUPPORTED, target_system=cmd.sys_id,
+                target_component=cmd.comp_id))
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
