@@ -1069,3 +1069,23 @@ def test_a_command_the_vehicle_sends_us_is_answered_unsupported() -> None:
     rig.feed(mav.command_long_encode(255, 191, 512, 1, 280.0, 0, 0, 0, 0, 0, 0).pack(mav))
     rig.feed(mav.command_long_encode(7, 1, 512, 0, 280.0, 0, 0, 0, 0, 0, 0).pack(mav))
     assert len(rig.messages("COMMAND_ACK")) == 2     # the resend too; not one for someone else
+
+
+def test_the_px4_climb_holds_the_take_off_point_against_drift() -> None:
+    """A real PX4 drifted 0.3-0.5 m sideways on a climb with zero horizontal velocity and the
+    move back tripped the heading check: the climb's setpoints pull back to where it began."""
+    rig = arming_rig()
+    yaw = math.pi / 2                                        # nose north: body x is north
+    pose = lambda x, y: BodyPose("drone", (x, y, 0.3), (0.0, 0.0, 0.0, 1.0), yaw)  # noqa: E731
+    rig._take(rig.s.send_pose(pose(1.0, 2.0), rig.t, rig.t))
+    rig.ack(MavCmd.COMPONENT_ARM_DISARM)                     # the climb starts at (1, 2)
+    rig._take(rig.s.send_pose(pose(1.1, 2.0), rig.t, rig.t))  # drifted 0.1 m east
+    rig.advance(rig.t + 0.1)
+    sp = rig.messages(SP)[-1]
+    # back west at 0.1 m/s: west is the body's left (FLU +y), on the wire (FRD) vy = -0.1
+    assert sp.vx == pytest.approx(0.0, abs=1e-6) and sp.vy == pytest.approx(-0.1)
+    rig._take(rig.s.send_pose(pose(1.0, 1.0), rig.t, rig.t))  # 1 m south: capped
+    rig.advance(rig.t + 0.1)
+    sp = rig.messages(SP)[-1]
+    assert sp.vx == pytest.approx(0.2) and sp.vy == pytest.approx(0.0, abs=1e-6)
+    assert sp.vz == -CLIMB_SPEED_MPS

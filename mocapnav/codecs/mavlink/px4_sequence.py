@@ -96,8 +96,11 @@ class Px4Phase(enum.Enum):
 
 
 def climb(s: Crew, now_s: float) -> None:
-    """The setpoints climb (the sequencer's setpoint) until the take-off ends."""
+    """The setpoints climb (the sequencer's setpoint) until the take-off ends, holding the
+    point where the climb starts (the mocap's x, y)."""
     s.climbing = True
+    pose = s.view.pose_xy_yaw
+    s.view.hold_xy_m = None if pose is None else (pose[0], pose[1])
 
 
 def offboard_lead_over(s: Crew, entered_s: float) -> float:

@@ -18,6 +18,8 @@ from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.sequences import (
     ARM_TIMEOUT_S,
     CLIMB_GAIN_PER_S,
+    CLIMB_HOLD_GAIN_PER_S,
+    CLIMB_HOLD_MAX_MPS,
     CLIMB_MIN_SPEED_MPS,
     CLIMB_SPEED_MPS,
     LAND_FALLBACK_SPEED_MPS,
@@ -37,6 +39,7 @@ from mocapnav.codecs.mavlink.session_events import (
 )
 from mocapnav.codecs.mavlink.streams import ZERO_SETPOINT, Setpoint, Streams
 from mocapnav.codecs.mavlink.vehicle_view import VehicleView
+from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.types import LinkAction
 from mocapnav.errors import LinkError
 
@@ -123,13 +126,27 @@ class Sequencer:
             if not self.climbing:
                 return ZERO_SETPOINT
             remaining = self.takeoff_alt_m - self.view.altitude_m()
-            return (0.0, 0.0, min(CLIMB_SPEED_MPS, max(CLIMB_MIN_SPEED_MPS,
-                                                       CLIMB_GAIN_PER_S * remaining))), 0.0
+            vx_b, vy_b = self._hold_takeoff_point()
+            return (vx_b, vy_b, min(CLIMB_SPEED_MPS, max(CLIMB_MIN_SPEED_MPS,
+                                                         CLIMB_GAIN_PER_S * remaining))), 0.0
         if st is SessionState.LANDING and self.land_by_velocity:
             return (0.0, 0.0, -LAND_FALLBACK_SPEED_MPS), 0.0
         if action is LinkAction.FLY and st in (SessionState.AIRBORNE, SessionState.FAILED):
             return fly
         return ZERO_SETPOINT
+
+    def _hold_takeoff_point(self) -> tuple[float, float]:
+        """Body-FLU horizontal velocity (m/s) back to where the climb started (0 without a
+        pose): CLIMB_HOLD_GAIN_PER_S times the offset, at most CLIMB_HOLD_MAX_MPS."""
+        hold, pose = self.view.hold_xy_m, self.view.pose_xy_yaw
+        if hold is None or pose is None:
+            return 0.0, 0.0
+        vx_w = CLIMB_HOLD_GAIN_PER_S * (hold[0] - pose[0])
+        vy_w = CLIMB_HOLD_GAIN_PER_S * (hold[1] - pose[1])
+        speed = math.hypot(vx_w, vy_w)
+        if speed > CLIMB_HOLD_MAX_MPS:
+            vx_w, vy_w = vx_w * CLIMB_HOLD_MAX_MPS / speed, vy_w * CLIMB_HOLD_MAX_MPS / speed
+        return world_to_body_xy(vx_w, vy_w, pose[2])
 
     # -- the engine -------------------------------------------------------------------------
     def _enter(self, phase: enum.Enum, now_s: float) -> None:

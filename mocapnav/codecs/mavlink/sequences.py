@@ -69,6 +69,13 @@ CLIMB_MIN_SPEED_MPS = 0.15
 CLIMB_DONE_M = 0.05
 """Within this of the takeoff altitude the takeoff is complete."""
 
+CLIMB_HOLD_GAIN_PER_S = 1.0
+CLIMB_HOLD_MAX_MPS = 0.2
+"""During PX4's climb the setpoints also hold the take-off point: a horizontal velocity of
+CLIMB_HOLD_GAIN_PER_S times the mocap's offset from it, at most CLIMB_HOLD_MAX_MPS (a real PX4
+drifted 0.3-0.5 m sideways on a climb commanded with zero horizontal velocity, and the move
+back tripped the heading check)."""
+
 CLIMB_MARGIN_S = 10.0
 """A climb may take this much longer than altitude / CLIMB_MIN_SPEED_MPS before it failed."""
 

@@ -319,7 +319,7 @@ class VehicleSession:
         latest tracked one goes out at the steady position rate (see the module doc); its
         height also stands in for LOCAL_POSITION_NED until the vehicle sends one."""
         self._streams.catch_up(now_s)
-        self.view.on_pose_height(pose.p_w_m[2])
+        self.view.on_pose(pose.p_w_m, pose.yaw_w_rad)
         self._streams.track(pose, t_s)
         return self._finish(now_s)
 

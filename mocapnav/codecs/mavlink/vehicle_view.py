@@ -89,6 +89,8 @@ class VehicleView:
         self._landed_t_s: float | None = None
         self._local_z_m: float | None = None
         self._pose_z_m: float | None = None
+        self.pose_xy_yaw: tuple[float, float, float] | None = None   # the mocap's x, y (m), yaw
+        self.hold_xy_m: tuple[float, float] | None = None   # where the climb started (world)
         self._z_ground_m = 0.0
         self._armed_by_ack: bool | None = None     # until the next heartbeat confirms it
         self._guided_by_ack: bool | None = None
@@ -146,6 +148,12 @@ class VehicleView:
     def on_pose_height(self, z_m: float) -> None:
         """The mocap's height of the vehicle: the altitude until LOCAL_POSITION_NED says."""
         self._pose_z_m = z_m
+
+    def on_pose(self, p_w_m: tuple[float, float, float], yaw_w_rad: float) -> None:
+        """The mocap's pose of the vehicle (world ENU, m; yaw about z up, rad)."""
+        self.on_pose_height(p_w_m[2])
+        if all(math.isfinite(c) for c in (p_w_m[0], p_w_m[1], yaw_w_rad)):
+            self.pose_xy_yaw = (p_w_m[0], p_w_m[1], yaw_w_rad)
 
     def assume_armed(self, armed: bool) -> None:
         """An accepted (dis)arm: believed until the next heartbeat says."""
