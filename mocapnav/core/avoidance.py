@@ -1,4 +1,5 @@
-"""Potential-field obstacle avoidance (repulsion only) with local-minimum escape.
+"""Potential-field obstacle avoidance: repulsion, moving obstacles by their predicted closest
+approach, a route to track, and the local-minimum escape.
 
 For each obstacle box (thesis, "Obstacle avoidance", over any number of obstacles)::
 
@@ -19,6 +20,13 @@ the distance holds), passing the most repelling obstacle on the side away from i
 the line to the goal (counter-clockwise when it is dead ahead; the side is kept for the rest of
 that leg, so the drone never dithers). It slides
 around until the goal no longer lies behind the obstacle or the repulsion fades. Deterministic.
+The escape is the fallback: the field first flies a route around the obstacles
+(:mod:`mocapnav.core.route`), and the escape acts only without one, around still boxes.
+
+Moving obstacles (a velocity from their tracks, :mod:`mocapnav.core.tracks`): the predicted
+closest approach pushes the drone aside, perpendicular to the walker's path, with priority
+over the goal (:func:`threats`); a closing walker's static push loses its part along the
+walker's path. docs/architecture.md, "Moving obstacles and routes", has the equations.
 """
 
 from __future__ import annotations
@@ -37,17 +45,19 @@ from mocapnav.core.checked import (
     num,
 )
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.route import Room, RouteFollower, RouteParams
 from mocapnav.core.types import Obstacle, VelocityCommand
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
 DEAD_AHEAD = 0.05     # sin of the angle within which an obstacle counts as dead ahead (~3 deg)
 ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
+STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 
 
 @dataclass(frozen=True, slots=True)
 class AvoidanceParams(Checked):
-    """Distances are hull-to-surface clearances (metres); velocities m/s."""
+    """Distances are hull-to-surface clearances (metres); velocities m/s; times seconds."""
 
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
     slope_per_m: float = num(10.0, gt=0, le=GAIN_MAX)
@@ -59,6 +69,22 @@ class AvoidanceParams(Checked):
     stall_window_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
     stall_progress_m: float = num(0.05, ge=0, le=LENGTH_MAX_M)
     tangent_mps: float = num(0.4, ge=0, le=SPEED_MAX_MPS)
+    moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
+    threat_horizon_s: float = num(5.0, gt=0, le=DAY_S)
+    threat_full_s: float = num(2.5, ge=0, le=DAY_S)
+    threat_horizon_m: float = num(2.0, gt=0, le=LENGTH_MAX_M)
+    threat_full_m: float = num(1.0, ge=0, le=LENGTH_MAX_M)
+    plan_routes: bool = True
+    route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
+    replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
+    route_predict_s: float = num(3.0, ge=0, le=DAY_S)
+    route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+
+    def route(self) -> RouteParams:
+        return RouteParams(self.hull_radius_m, self.route_clearance_m,
+                           self.route_clearance_min_m, self.replan_period_s,
+                           self.route_predict_s, self.moving_min_mps, self.route_switch_m)
 
 
 def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, float]:
@@ -119,13 +145,162 @@ def _repulsion(
             continue
         e = -slope * (d - centre)
         f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
-        rx += f * ux / norm
-        ry += f * uy / norm
+        ux, uy = ux / norm, uy / norm
+        vx, vy = ob.v_w_mps
+        moving = vx * vx + vy * vy >= p.moving_min_mps * p.moving_min_mps
+        if moving:
+            ux, uy = _aside(ux, uy, vx, vy, px - ob.c_w_m[0], py - ob.c_w_m[1])
+        rx += f * ux
+        ry += f * uy
         if f > s_max:
             s_max = f
-            strongest = ob
+            # the escape slides around still boxes only: around a walker it would follow it
+            strongest = None if moving else ob
     v = p.repulsion_max_mps
     return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
+
+
+def _aside(ux: float, uy: float, vx: float, vy: float, rx: float, ry: float
+           ) -> tuple[float, float]:
+    """The push ``u`` (unit, world) of an obstacle moving at ``v`` toward the drone (``r``:
+    from its centre to the drone) without its part along ``v``: fleeing ahead of a walker
+    only delays it, stepping aside ends it (the threat term says which side when ``u`` is
+    along ``v``). Unchanged for a receding obstacle."""
+    vv = vx * vx + vy * vy
+    if rx * vx + ry * vy <= 0.0:
+        return ux, uy
+    along = (ux * vx + uy * vy) / vv
+    return ux - along * vx, uy - along * vy
+
+
+def _sigmoid(d: float, p: AvoidanceParams) -> float:
+    """The thesis's weight of a clearance ``d`` (m): 1 - 1 / (1 + exp(-slope (d - centre)))."""
+    if d >= p.influence_m:
+        return 0.0
+    e = -p.slope_per_m * (d - p.centre_m)
+    return 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Threat:
+    """A moving obstacle's predicted closest approach: when (``t_s`` from now), the hull's
+    clearance then (m), the weight ``w`` and the unit push ``n_w`` (world frame,
+    perpendicular to the obstacle's path)."""
+
+    name: str
+    t_s: float
+    clearance_m: float
+    w: float
+    n_w: tuple[float, float]
+
+
+def closest_approach(px: float, py: float, ob: Obstacle, p: AvoidanceParams
+                     ) -> tuple[float, float] | None:
+    """Time (s) until moving ``ob`` comes closest to the drone at ``(px, py)``, and the hull's
+    clearance then (m); None when ``ob`` is still or moving away.
+
+    The obstacle goes straight on; the drone is taken to stay where it is (its own motion is
+    the field's to choose: a drone fleeing ahead of a walker at the walker's speed is not out
+    of its way, and a dodge already under way must not switch the threat off). So the
+    relative velocity is the obstacle's, ``v_r = v_ob``, and with ``r0 = p - c``::
+
+        t* = min(r0 . v_r / |v_r|^2, horizon)        (closing: r0 . v_r > 0)
+        d* = clearance of the box moved to c + v_r t*
+    """
+    vx, vy = ob.v_w_mps
+    vv = vx * vx + vy * vy
+    if vv < p.moving_min_mps * p.moving_min_mps:
+        return None
+    closing = (px - ob.c_w_m[0]) * vx + (py - ob.c_w_m[1]) * vy
+    if closing <= 0.0:
+        return None
+    t = min(closing / vv, p.threat_horizon_s)
+    moved = Obstacle(ob.name, (ob.c_w_m[0] + vx * t, ob.c_w_m[1] + vy * t), ob.size_m,
+                     ob.yaw_w_rad)
+    return t, clearance_m(px, py, moved, p.hull_radius_m)
+
+
+def _ramp(x: float, full: float, horizon: float) -> float:
+    """1 up to ``full``, falling linearly to 0 at ``horizon``."""
+    if x <= full:
+        return 1.0
+    return max(0.0, (horizon - x) / (horizon - full)) if horizon > full else 0.0
+
+
+def urgency(t_s: float, speed_mps: float, p: AvoidanceParams) -> float:
+    """How soon a closest approach ``t_s`` ahead is: 1 within ``threat_full_s`` or within
+    ``threat_full_m`` of the obstacle's walk (``speed_mps t_s``), falling linearly to 0 at
+    ``threat_horizon_s`` and ``threat_horizon_m`` (the larger of the two: a slow walker
+    close by is as urgent as a fast one far away)."""
+    return max(_ramp(t_s, p.threat_full_s, p.threat_horizon_s),
+               _ramp(speed_mps * t_s, p.threat_full_m, p.threat_horizon_m))
+
+
+def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: AvoidanceParams) -> float:
+    """The hull's clearance (m) at ``(qx, qy)`` to the still obstacles (inf without)."""
+    still = [o for o in obstacles if math.hypot(*o.v_w_mps) < p.moving_min_mps]
+    return min((clearance_m(qx, qy, o, p.hull_radius_m) for o in still), default=math.inf)
+
+
+DODGE_PROBE_M = 0.6     # the side to dodge to is judged by the room this far out
+MISS_DEAD_M = 0.05      # a drone within this of a walker's path is dead ahead of it
+SIDE_HOLD_S = 2.0       # a dodge's side is kept this long after the threat last showed
+
+
+def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
+            obstacles: Sequence[Obstacle], p: AvoidanceParams,
+            sides: dict[str, tuple[tuple[float, float], float]]) -> list[Threat]:
+    """Every moving obstacle closing on the drone, with its push (perpendicular to the
+    obstacle's own path: the relative one turns as the drone dodges). ``sides`` (name ->
+    (the push, world frame; when last a threat)) keeps the side of the room chosen until the
+    obstacle has been no threat for ``SIDE_HOLD_S`` (a dodge can make it stop closing for a
+    moment); it is updated in place. A new threat's side: away from the still obstacles when
+    one side has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else
+    the side of its path the drone is on, else toward the goal, else left."""
+    out = []
+    slow = p.moving_min_mps * p.moving_min_mps
+    for ob in obstacles:
+        vx, vy = ob.v_w_mps
+        if vx * vx + vy * vy < slow and ob.name not in sides:
+            continue                                    # still: no threat (the common case)
+        ca = closest_approach(px, py, ob, p)
+        w = 0.0
+        if ca is not None:
+            t, d = ca
+            w = _sigmoid(d, p) * urgency(t, math.hypot(*ob.v_w_mps), p)
+        kept = sides.get(ob.name)
+        if w <= 0.0:
+            if kept is not None and t_s - kept[1] > SIDE_HOLD_S:
+                del sides[ob.name]
+            continue
+        assert ca is not None
+        t, d = ca
+        vox, voy = ob.v_w_mps
+        norm = math.hypot(vox, voy)
+        lx, ly = -voy / norm, vox / norm            # left of the obstacle's path
+        if kept is None:
+            side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p)
+        else:       # the same side of the room (a walker that turned round flips its left)
+            side = 1 if lx * kept[0][0] + ly * kept[0][1] >= 0.0 else -1
+        n = (side * lx, side * ly)
+        sides[ob.name] = (n, t_s)
+        out.append(Threat(ob.name, t, d, w, n))
+    return out
+
+
+def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
+                 goal_w_m: Sequence[float], obstacles: Sequence[Obstacle],
+                 p: AvoidanceParams) -> int:
+    room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p)
+    room_r = _free_room(px - DODGE_PROBE_M * lx, py - DODGE_PROBE_M * ly, obstacles, p)
+    tight = p.route_clearance_min_m
+    if (room_l < tight) != (room_r < tight):
+        return 1 if room_l > room_r else -1
+    offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
+    if abs(offset) > MISS_DEAD_M:
+        return 1 if offset > 0.0 else -1
+    toward = (goal_w_m[0] - px) * lx + (goal_w_m[1] - py) * ly
+    return -1 if toward < -MISS_DEAD_M else 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,13 +310,20 @@ class AvoidanceOutput:
     weight: float
     escaping: bool
     min_clearance_m: float
+    route_w_m: tuple[tuple[float, float], ...] = ()   # corners ahead, then the goal
+    threats: tuple[Threat, ...] = ()
+    steered: bool = False   # the field bends the command (repelled or routed), or did so
+    #                         within STEER_SETTLE_S (the drone still carries that motion)
 
 
 class PotentialField:
-    """Stateful only for the stall detector and the escape; one per drone."""
+    """Stateful for the route, the threats' sides, the stall detector and the escape; one per
+    drone."""
 
-    def __init__(self, params: AvoidanceParams) -> None:
+    def __init__(self, params: AvoidanceParams, room_w_m: Room | None = None) -> None:
+        """``room_w_m``: (x_min, x_max, y_min, y_max), world metres, where a route may go."""
         self.p = params
+        self.router = RouteFollower(params.route(), room_w_m)
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
@@ -149,6 +331,8 @@ class PotentialField:
         self.escape_from: str | None = None   # the obstacle being slid around
         self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
+        self._threat_sides: dict[str, tuple[tuple[float, float], float]] = {}
+        self._t_steered_s = -math.inf
         self.stalls = 0
         self.escape_flips = 0
 
@@ -156,6 +340,8 @@ class PotentialField:
         self._goal = None
         self._stop_escape()
         self._leg_sides = {}
+        self._threat_sides = {}
+        self.router.reset()
 
     def _stop_escape(self) -> None:
         self.escape_side = 0
@@ -164,33 +350,74 @@ class PotentialField:
     def update(
         self, t_s: float, p_w_m: Sequence[float], yaw_w_rad: float,
         goal_w_m: Sequence[float], cmd_b: VelocityCommand, obstacles: Sequence[Obstacle],
+        route: bool = True,
     ) -> AvoidanceOutput:
-        """Blend the controller's body-frame command with the repulsion of ``obstacles``."""
+        """Blend the controller's body-frame command with the repulsion of ``obstacles``;
+        ``route`` False: no route to the goal (a pilot's stick goal)."""
         p = self.p
         px, py = p_w_m[0], p_w_m[1]
         rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
-        gx, gy = goal_w_m[0] - px, goal_w_m[1] - py
+        goal = (goal_w_m[0], goal_w_m[1])
+        gx, gy = goal[0] - px, goal[1] - py
         dist = math.hypot(gx, gy)
-        self._track_progress(t_s, (goal_w_m[0], goal_w_m[1]), dist, s, rx, ry, gx, gy,
-                             strongest, px, py)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
-        esc = self._escape_direction(px, py, obstacles, gx, gy)
-        if esc is not None:
-            # slide around the obstacle: keep the controller's radial part (it balances the
-            # repulsion, so the distance holds) and replace its tangential part by tangent_mps
-            ux, uy = esc
-            tx, ty = -uy * self.escape_side, ux * self.escape_side
-            radial = cx * ux + cy * uy
-            cx = radial * ux + p.tangent_mps * tx
-            cy = radial * uy + p.tangent_mps * ty
+        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides) if obstacles \
+            else []
+        carrot = None
+        if p.plan_routes and route and obstacles:
+            carrot = self.router.update(t_s, (px, py), goal, obstacles)
+            if found and any(th.w >= ACTIVE_WEIGHT for th in found):
+                carrot = None       # a walker closing in has priority over the way to the goal
+        elif self.router.route is not None:
+            self.router.reset()
+        self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
+                             carrot is not None)
+        if carrot is not None:
+            # track the route: the controller's speed, toward the next corner; the repulsion
+            # may push sideways but not back along a route known to be free
+            ux, uy = carrot[0] - px, carrot[1] - py
+            n = math.hypot(ux, uy)
+            ux, uy = ux / n, uy / n
+            speed = 0.0 if self.router.waiting else math.hypot(cx, cy)
+            cx, cy = speed * ux, speed * uy
+            back = rx * ux + ry * uy
+            if back < 0.0:
+                rx, ry = rx - back * ux, ry - back * uy
+        else:
+            esc = self._escape_direction(px, py, obstacles, gx, gy)
+            if esc is not None:
+                # slide around the obstacle: keep the controller's radial part (it balances
+                # the repulsion, so the distance holds), its tangential part is tangent_mps
+                ux, uy = esc
+                tx, ty = -uy * self.escape_side, ux * self.escape_side
+                radial = cx * ux + cy * uy
+                cx = radial * ux + p.tangent_mps * tx
+                cy = radial * uy + p.tangent_mps * ty
+        vr = p.repulsion_max_mps
+        for th in found:
+            # the predicted approach pushes aside, and has priority over the goal: the share
+            # w of the command's part toward the walker's path is dropped
+            nx, ny = th.n_w
+            rx += vr * th.w * nx
+            ry += vr * th.w * ny
+            into = cx * nx + cy * ny
+            if into < 0.0:
+                cx, cy = cx - th.w * into * nx, cy - th.w * into * ny
+            s = max(s, th.w)
+        s = min(1.0, s)
         k = 1.0 - p.blend * s
         vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
         lim = p.out_max_mps
         vx_b = lim if vx_b > lim else (max(vx_b, -lim))
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
-        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear)
+        ahead = tuple(self.router.route) if carrot is not None and self.router.route else ()
+        if s >= ACTIVE_WEIGHT or ahead:
+            self._t_steered_s = t_s
+        steered = t_s - self._t_steered_s < STEER_SETTLE_S
+        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
+                               tuple(found), steered)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:
@@ -212,14 +439,26 @@ class PotentialField:
 
     def _track_progress(self, t_s: float, goal: tuple[float, float], dist: float, s: float,
                         rx: float, ry: float, gx: float, gy: float,
-                        strongest: Obstacle | None, px: float, py: float) -> None:
+                        strongest: Obstacle | None, px: float, py: float,
+                        routed: bool) -> None:
         """Stall detection: repelled (``s``) without getting closer to the goal for
-        ``stall_window_s``. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector."""
+        ``stall_window_s``. ``(rx, ry)`` repulsion, ``(gx, gy)`` drone-to-goal vector. On a
+        route the remedy is a fresh route; without one, the escape."""
         if goal != self._goal:
             self._goal = goal
             self._ref_dist, self._ref_t = dist, t_s
             self._stop_escape()
             self._leg_sides = {}
+        if routed:
+            self._stop_escape()
+            if s < ACTIVE_WEIGHT or dist < self._ref_dist - self.p.stall_progress_m or \
+                    self.router.waiting:
+                self._ref_dist, self._ref_t = dist, t_s
+            elif t_s - self._ref_t >= ESCAPE_STUCK_WINDOWS * self.p.stall_window_s:
+                self._ref_dist, self._ref_t = dist, t_s
+                self.router.force_replan()
+                self.stalls += 1
+            return
         if self.escape_side:
             self._ref_dist, self._ref_t = dist, t_s
             self._check_escape_moving(t_s, px, py)
@@ -242,6 +481,7 @@ class PotentialField:
             self.escape_side = side
             self.escape_from = strongest.name
             self._esc_ref = (px, py, t_s)
+            self._ref_dist, self._ref_t = dist, t_s   # the next stall needs a window of its own
             self.stalls += 1
 
     def _check_escape_moving(self, t_s: float, px: float, py: float) -> None:
