@@ -22,7 +22,7 @@ from mocapnav.core.types import DroneMode
 from mocapnav.errors import ConfigError
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
-from mocapnav.runtime.flight import Flight, Snapshot, mission_timeout_s
+from mocapnav.runtime.flight import EXIT_CODES, Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PORT_BASE_SPAN, PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.model.ardupilot import ArduCopterVehicle
@@ -79,6 +79,11 @@ class FlightResult:
             "link_foreign": self.flight.link.stats.foreign,
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem or self._link_error()),
+            "end_confirmed": not self.flight.supervisor.unconfirmed,
+            # False: a write failed (disk full, ...) and the log stops there; None: no log
+            "log_complete": None if self.flight.log is None else self.flight.log.error is None,
+            "signal": (None if self.flight.signalled is None
+                       else self.flight.signalled.value),
             "events": [{"t_s": round(e.t_s, 3), "kind": e.label, "detail": e.detail}
                        for e in sup.events],
         }
@@ -95,13 +100,17 @@ class FlightResult:
 
     @property
     def exit_code(self) -> int:
-        """0 completed without collision; 130 SIGINT, 143 SIGTERM (128 + the signal);
-        otherwise 1."""
-        reason = self.flight.supervisor.reason
-        if reason is ExitReason.INTERRUPTED:
-            return 130
-        if reason is ExitReason.TERMINATED:
-            return 143
+        """1 when the end could not be confirmed (the vehicle never reported landed or
+        stopped); else 130 SIGINT, 143 SIGTERM, 129 SIGHUP (128 + the first signal, also when
+        it came during the landing); 0 completed without collision; otherwise 1."""
+        flight = self.flight
+        if flight.supervisor.unconfirmed:
+            return 1
+        signalled = flight.signalled
+        if signalled is None and flight.supervisor.reason in EXIT_CODES:
+            signalled = flight.supervisor.reason
+        if signalled is not None:
+            return EXIT_CODES[signalled]
         s = self.summary()
         return 0 if s["completed"] and not s["collisions"] else 1
 
@@ -206,20 +215,32 @@ def _lab_peer(choice: Choice) -> Peer | None:
     return None if choice.host is None else choice.peer()
 
 
+class _Tap:
+    """Records the traffic with the peer at ``peer_host`` in the log: every datagram sent, and
+    a received one only when the adapter reads it as its peer's (``accepts``, the adapter's
+    ``accepts_sender``: address *and* port), checked before anything is written. Foreign
+    traffic, even from the peer's own host on another port, is counted by the adapter and
+    never stored: a flood must not grow the log nor slow the flight down."""
+
+    def __init__(self, log: FlightLog, clock: Clock, channel_rx: str, channel_tx: str,
+                 protocol: str, peer_host: str) -> None:
+        self.log, self.clock, self.protocol, self.peer_host = log, clock, protocol, peer_host
+        self.channels = {"rx": channel_rx, "tx": channel_tx}
+        self.accepts: Callable[[Addr], bool] | None = None   # set once the adapter is built
+
+    def __call__(self, direction: str, data: bytes, peer: Addr) -> None:
+        if direction == "rx" and not (peer[0] == self.peer_host if self.accepts is None
+                                      else self.accepts(peer)):
+            return
+        self.log.write_bytes(self.channels[direction], self.clock.now_s(), data,
+                             {"protocol": self.protocol, "peer": peer, "direction": direction})
+
+
 def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
-         protocol: str, peer_host: str | None):
-    """Record the traffic with ``peer_host`` (the adapters count and drop anyone else's: a
-    flood from another host must not grow the log)."""
+         protocol: str, peer_host: str | None) -> _Tap | None:
     if log is None or peer_host is None:
         return None
-
-    def tap(direction: str, data: bytes, peer: Addr) -> None:
-        if peer[0] != peer_host:
-            return
-        ch = channel_rx if direction == "rx" else channel_tx
-        log.write_bytes(ch, clock.now_s(), data, {"protocol": protocol, "peer": peer,
-                                                   "direction": direction})
-    return tap
+    return _Tap(log, clock, channel_rx, channel_tx, protocol, peer_host)
 
 
 async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
@@ -254,14 +275,17 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             peers = setup.peers if setup else {}
             mocap_peer = peers.get(opts.mocap.protocol) or _lab_peer(opts.mocap)
             link_peer = peers.get(opts.link.protocol) or _lab_peer(opts.link)
-            mnet = TapNetwork(net, t) if (t := _tap(
-                log, clock, "/mocap/raw", "/mocap/raw", opts.mocap.protocol,
-                mocap_peer.host if mocap_peer else None)) else net
-            lnet = TapNetwork(net, t) if (t := _tap(
-                log, clock, "/link/rx", "/link/tx", opts.link.protocol,
-                link_peer.host if link_peer else None)) else net
-            source = build_source(opts.mocap, mnet, clock, cfg, bodies, mocap_peer)
-            link = build_link(opts.link, lnet, clock, cfg, link_peer)
+            mtap = _tap(log, clock, "/mocap/raw", "/mocap/raw", opts.mocap.protocol,
+                        mocap_peer.host if mocap_peer else None)
+            ltap = _tap(log, clock, "/link/rx", "/link/tx", opts.link.protocol,
+                        link_peer.host if link_peer else None)
+            source = build_source(opts.mocap, TapNetwork(net, mtap) if mtap else net, clock,
+                                  cfg, bodies, mocap_peer)
+            link = build_link(opts.link, TapNetwork(net, ltap) if ltap else net, clock, cfg,
+                              link_peer)
+            for tap, adapter in ((mtap, source), (ltap, link)):
+                if tap is not None:
+                    tap.accepts = getattr(adapter, "accepts_sender", None)
         if log is not None and setup is not None:
             sim = setup.sim
             setup.peer.subscribe(lambda frame, t: log.truth(sim.truth[-1]))
@@ -317,7 +341,8 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
                     mission_s=mission_timeout_s(cfg, mission), landing_s=nav.landing_timeout_s,
                     max_coast_s=fs.coast_s, coast_sigma_max_m=fs.coast_sigma_max_m,
                     lost_land_s=fs.lost_land_s, hold_s=hold_s,
-                    link_lost_end_s=fs.link_lost_end_s, battery_warn_pct=fs.battery_warn_pct,
+                    link_lost_end_s=fs.link_lost_end_s, land_retry_s=fs.land_retry_s,
+                    battery_warn_pct=fs.battery_warn_pct,
                     battery_land_pct=fs.battery_land_pct)
 
 
