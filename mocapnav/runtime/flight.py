@@ -75,6 +75,17 @@ EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
 IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
+
+def link_warnings(link: DroneLink, events: list[Event], seen: int) -> int:
+    """The link's warnings and errors after the first ``seen`` of its events (e.g. the
+    vehicle's reason for refusing to arm) join the flight's ``events``, which the dashboard
+    and the summary show; returns how many of the link's events are seen now."""
+    link_events = getattr(link, "events", ())
+    for e in link_events[seen:]:
+        if e.kind in ("warning", "error"):
+            events.append(Event(e.t_s, EventKind.WARNING, f"link: {e.detail}"))
+    return len(link_events)
+
 class FlightEnded(Exception):
     """Raised by the control task when the supervisor is done; ends the TaskGroup."""
 
@@ -172,6 +183,7 @@ class Flight:
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
         self._link_seen_s: float | None = None
+        self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
@@ -331,6 +343,7 @@ class Flight:
                 self._last_mode = mode
             if status.connected:
                 self._link_seen_s = now
+            self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,

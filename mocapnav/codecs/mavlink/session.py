@@ -32,24 +32,38 @@ Command sequences (a change of ``LinkCommand.action`` starts one and abandons th
 a refusal or silence is a :class:`LinkError` in a :class:`SessionFailed` event and leaves the
 session FAILED: nothing waits forever)::
 
-    TAKEOFF  PX4:       stream, ARM, wait OFFBOARD_LEAD_S of stream, DO_SET_MODE OFFBOARD,
-                        climb with +z velocity to takeoff_alt_m
+    TAKEOFF  PX4:       REQUEST_MESSAGE GPS_GLOBAL_ORIGIN (none: SET_GPS_GLOBAL_ORIGIN until
+                        confirmed), stream, wait OFFBOARD_LEAD_S of stream, DO_SET_MODE
+                        OFFBOARD (disarmed), wait until ready and ARM, climb with +z velocity
+                        to takeoff_alt_m
              ArduPilot: SET_GPS_GLOBAL_ORIGIN (until GPS_GLOBAL_ORIGIN confirms it, asked
-                        with REQUEST_MESSAGE), stream, DO_SET_MODE GUIDED, ARM, NAV_TAKEOFF
-                        takeoff_alt_m (the stream pauses during this climb), wait for the
-                        altitude
+                        with REQUEST_MESSAGE), stream, DO_SET_MODE GUIDED, wait until ready
+                        and ARM, NAV_TAKEOFF takeoff_alt_m (the stream pauses during this
+                        climb), wait for the altitude
+             ready:     the heartbeat past MAV_STATE_BOOT and the SYS_STATUS pre-arm bit
+                        healthy (asked anyway every ARM_RETRY_S); a refusal that may pass
+                        (FAILED, TEMPORARILY_REJECTED) asked again until arm_timeout_s, the
+                        failure then quoting the vehicle's STATUSTEXT
     FLY      body-frame velocity and yaw rate setpoints    HOVER  zero velocity setpoints
-    LAND     NAV_LAND (refused in the air: descend with velocity setpoints)
+             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure)
+    LAND     NAV_LAND (refused in the air: descend with velocity setpoints), wait for the
+             landed state, then AUTO_DISARM_WAIT_S for the vehicle's own disarm, else disarm
     IDLE     on the ground: disarm, stop the stream (heartbeats only)
     EMERGENCY  force disarm (param2 21196): the motors stop, the vehicle falls
+
+Alongside: the telemetry the session reads is asked for on the first heartbeat
+(:mod:`.telemetry`), the vehicle's TIMESYNC requests are answered, and a command the vehicle
+sends us (PX4's gimbal manager) is answered UNSUPPORTED.
 
 A failed sequence on the ground disarms (if armed) and stops the stream; in the air the stream
 goes on and keeps the vehicle under control.
 
 Status mode: EMERGENCY after a forced disarm; UNKNOWN without a heartbeat for
-``CONNECTED_TIMEOUT_S``; TAKING_OFF during the takeoff sequence; then from EXTENDED_SYS_STATE
-(or, without it, the armed flag): LANDED on the ground, TAKING_OFF, LANDING (also in AUTO.LAND
-/ LAND), FLYING in OFFBOARD/GUIDED in the air, otherwise HOVERING (the vehicle holds itself).
+``CONNECTED_TIMEOUT_S`` (or, once EXTENDED_SYS_STATE streams, without any message for
+``LINK_SILENCE_S``); TAKING_OFF during the takeoff sequence; then from EXTENDED_SYS_STATE (or,
+without it, the disarm; ArduCopter's STANDBY): on the ground LANDED once a heartbeat says
+disarmed (LANDING while still armed), TAKING_OFF, LANDING (also in AUTO.LAND / LAND), FLYING
+in OFFBOARD/GUIDED in the air, otherwise HOVERING (the vehicle holds itself).
 
 Every input first updates the view (or the exchange, for COMMAND_ACK), then the sequencer ends
 whatever step that finished; the inbound framing is the ``parser`` (per datagram for UDP; a
@@ -70,9 +84,14 @@ from mocapnav.codecs.mavlink.ardupilot_sequence import (  # noqa: F401 - the ses
     ORIGIN_RESEND_S,
     ORIGIN_TIMEOUT_S,
 )
-from mocapnav.codecs.mavlink.constants import AutopilotFlavour, CompanionKind, LandedState
+from mocapnav.codecs.mavlink.constants import (
+    AutopilotFlavour,
+    CompanionKind,
+    LandedState,
+    MavResult,
+)
 from mocapnav.codecs.mavlink.deadlines import TIMER_SLACK_S  # noqa: F401
-from mocapnav.codecs.mavlink.events import CommandAck, Heartbeat
+from mocapnav.codecs.mavlink.events import CommandAck, CommandLong, Heartbeat, TimeSync
 from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -87,6 +106,9 @@ from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.px4_sequence import OFFBOARD_LEAD_S, PX4  # noqa: F401
 from mocapnav.codecs.mavlink.sequencer import Sequencer
 from mocapnav.codecs.mavlink.sequences import (  # noqa: F401
+    ARM_RETRY_S,
+    ARM_TIMEOUT_S,
+    AUTO_DISARM_WAIT_S,
     CLIMB_DONE_M,
     CLIMB_GAIN_PER_S,
     CLIMB_MARGIN_S,
@@ -127,9 +149,11 @@ from mocapnav.codecs.mavlink.streams import (  # noqa: F401
     Streams,
     pose_covariance,
 )
+from mocapnav.codecs.mavlink.telemetry import WANTED_HZ, TelemetryRequests  # noqa: F401
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
+    LINK_SILENCE_S,
     MAX_ALTITUDE_M,
     HeartbeatNews,
     VehicleView,
@@ -177,7 +201,8 @@ class VehicleSession:
                  position_rate_hz: float = POSITION_RATE_HZ,
                  pose_var_xyz_m2: tuple[float, float, float] = POSE_VAR_XYZ_M2,
                  pose_var_attitude_rad2: float = POSE_VAR_ATTITUDE_RAD2,
-                 ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M) -> None:
+                 ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M,
+                 arm_timeout_s: float = ARM_TIMEOUT_S) -> None:
         self.flavour = _checked_flavour(flavour)
         self.position_message = PositionMessage(position_message)
         if not (math.isfinite(position_rate_hz) and 0.0 < position_rate_hz <= 1000.0):
@@ -188,6 +213,9 @@ class VehicleSession:
         if not (math.isfinite(takeoff_alt_m) and takeoff_alt_m > 0.0):
             raise ValueError(f"takeoff_alt_m: expected a number > 0, got {takeoff_alt_m}")
         self.takeoff_alt_m = float(takeoff_alt_m)
+        if not (math.isfinite(arm_timeout_s) and arm_timeout_s > 0.0):
+            raise ValueError(f"arm_timeout_s: expected a number > 0, got {arm_timeout_s}")
+        self.arm_timeout_s = float(arm_timeout_s)
         self.peer = peer
         self.stats = stats if stats is not None else SessionStats()
         self._mav = CompanionEndpoint(system_id, component_id,
@@ -196,12 +224,14 @@ class VehicleSession:
         self._out = Outbox(self.stats)
         self.view = VehicleView(self.stats)
         self._exchange = CommandExchange(self._mav.encode_command_long, self._out, peer)
+        self._telemetry = TelemetryRequests(self._exchange, self._mav, self._out, self.flavour)
         self._streams = Streams(self._mav, self._out, self._setpoint, self.position_message,
                                 position_rate_hz, pose_cov)
         self._seq = Sequencer(TABLES[self.flavour], view=self.view, exchange=self._exchange,
                               streams=self._streams, outbox=self._out, mav=self._mav,
                               takeoff_alt_m=self.takeoff_alt_m, peer=peer,
-                              ekf_origin_deg_m=self.ekf_origin_deg_m)
+                              ekf_origin_deg_m=self.ekf_origin_deg_m,
+                              arm_timeout_s=float(arm_timeout_s))
         self._status = SessionStatus()
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
@@ -241,9 +271,11 @@ class VehicleSession:
         step_s = self._seq.deadline_s
         if step_s is not None:
             times.append(step_s)
-        heard_s = self.view.heartbeat_t_s
-        if self._status.connected and heard_s is not None:
-            times.append(heard_s + CONNECTED_TIMEOUT_S)   # when "connected" ends
+        silent_s = self.view.silent_until_s()
+        if self._status.connected and silent_s is not None:
+            times.append(silent_s)                        # when "connected" ends
+        if math.isfinite(self._telemetry.deadline_s):
+            times.append(self._telemetry.deadline_s)
         return min(times) if times else None
 
     # -- inputs -----------------------------------------------------------------------------
@@ -287,7 +319,7 @@ class VehicleSession:
         latest tracked one goes out at the steady position rate (see the module doc); its
         height also stands in for LOCAL_POSITION_NED until the vehicle sends one."""
         self._streams.catch_up(now_s)
-        self.view.on_pose_height(pose.p_w_m[2])
+        self.view.on_pose(pose.p_w_m, pose.yaw_w_rad)
         self._streams.track(pose, t_s)
         return self._finish(now_s)
 
@@ -295,6 +327,7 @@ class VehicleSession:
         """Do what is due by ``now_s``: heartbeat, setpoint, resend, timeout, next step."""
         if self._out.live:
             self._streams.tick(now_s)
+            self._telemetry.tick(now_s)
         return self._finish(now_s)
 
     # -- around every input -----------------------------------------------------------------
@@ -317,8 +350,29 @@ class VehicleSession:
             self.stats.foreign += 1
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
+        elif isinstance(msg, TimeSync) and msg.tc1_ns == 0:
+            # the vehicle's TIMESYNC request: our time (ns, the clock the vision messages are
+            # stamped on) and its own echoed; PX4 then converts our stamps to its time base
+            # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
+            self.view.heard_t_s = now_s
+            self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
+        elif isinstance(msg, CommandLong):
+            self._refuse_command(msg, now_s)
         else:
-            self.view.on_telemetry(msg)
+            self.view.on_telemetry(msg, now_s)
+            self._telemetry.heard(msg)
+
+    def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
+        """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
+        resends three times unanswered): we implement none, so UNSUPPORTED at once (a resend
+        too: our answer may have been lost)."""
+        self.view.heard_t_s = now_s
+        mav = self._mav
+        if cmd.target_system in (0, mav.system_id) and cmd.target_component in (
+                0, mav.component_id):
+            self._out.queue(mav.encode_command_ack(
+                cmd.command, MavResult.UNSUPPORTED, target_system=cmd.sys_id,
+                target_component=cmd.comp_id))
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
@@ -328,6 +382,7 @@ class VehicleSession:
             self._mav.target_system, self._mav.target_component = hb.sys_id, hb.comp_id
             self._out.report(VehicleConnected(now_s, hb.sys_id, hb.comp_id, hb.flavour,
                                               hb.mode_name))
+            self._telemetry.start(now_s)
         if hb.flavour is not self.flavour and not self._warned_flavour:
             self._warned_flavour = True
             self._out.warn(f"configured for {self.flavour.value} but the vehicle is "
@@ -345,7 +400,8 @@ class VehicleSession:
         if state in TAKEOFF_STATES:
             return DroneMode.TAKING_OFF
         if view.on_ground():
-            return DroneMode.LANDED
+            # landed only once the vehicle itself says it is disarmed (not an accepted ack)
+            return DroneMode.LANDING if view.reported_armed() else DroneMode.LANDED
         if view.landed is LandedState.TAKEOFF:
             return DroneMode.TAKING_OFF
         if (view.landed is LandedState.LANDING or state is SessionState.LANDING
