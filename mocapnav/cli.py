@@ -136,7 +136,61 @@ def _parser() -> argparse.ArgumentParser:
                      help="directory of the experiment missions")
     exp.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
     exp.add_argument("--no-log", action="store_true", help="no flight logs (OUT/logs/*.mcap)")
+    _campaign_parser(sub)
     return p
+
+
+def _campaign_parser(sub) -> None:
+    cam = sub.add_parser(
+        "campaign", help="fly a mission or the thesis suite over many seeds, layouts and "
+                         "config overrides; pass rates and distributions",
+        description="Fly MISSION (or --thesis) on the simulated clock once per seed, override "
+                    "set and generated layout, and write DIR/campaign.json, DIR/campaign.md, "
+                    "distribution PNGs and the failing runs' flight logs (docs/campaigns.md). "
+                    "Exit 0 when every run was flown (failing runs are results), 1 when a run "
+                    "crashed, 2 for bad input, 130 on Ctrl-C (the finished runs are written, "
+                    "marked incomplete).")
+    cam.add_argument("mission", type=Path, nargs="?", help="the mission file to fly")
+    cam.add_argument("--thesis", action="store_true",
+                     help="fly the thesis suite (--missions) with its own criteria")
+    cam.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    cam.add_argument("--seeds", metavar="LIST",
+                     help="simulator seeds: 0-63, 7, 0,3,5-9 (default: 0-7; with --layouts 0)")
+    cam.add_argument("--set", action="append", default=[], dest="sets",
+                     metavar="KEY=V1,V2,...",
+                     help="config override values (repeatable: the cartesian product), e.g. "
+                          "controller.x.kp_per_s=1.0,1.5,2.0")
+    cam.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
+    cam.add_argument("--jobs", type=int, help="local processes (default: the local cores)")
+    cam.add_argument("--executor", default="local", metavar="URL",
+                     help="local (default) or dask://HOST[:PORT] (a Dask scheduler; pip "
+                          "install 'mocapnav[cluster]')")
+    cam.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    cam.add_argument("--no-logs", action="store_true", help="keep no flight log of failing runs")
+    cam.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    cam.add_argument("--missions", type=Path, default=Path("missions/thesis"), metavar="DIR",
+                     help="with --thesis: the suite's directory (default: missions/thesis)")
+    cam.add_argument("--only", nargs="+", metavar="NAME", help="with --thesis: these only")
+    lay = cam.add_argument_group("generated layouts (around MISSION's path)")
+    lay.add_argument("--layouts", type=int, metavar="N", help="fly N random obstacle layouts")
+    lay.add_argument("--layout-seed", type=int, default=0, help="seed of the family (default 0)")
+    lay.add_argument("--boxes", default="2-5", metavar="A-B", help="boxes per layout (2-5)")
+    lay.add_argument("--box-size-m", default="0.4", metavar="A-B",
+                     help="side of a (square) box, metres (0.4)")
+    lay.add_argument("--box-yaw-deg", default="0-90", metavar="A-B", help="box yaw (0-90)")
+    lay.add_argument("--near-m", type=float, default=0.8,
+                     help="box centres within this of the path, metres (0.8)")
+    lay.add_argument("--walkers", type=float, default=0.6, metavar="P",
+                     help="probability of a walker crossing the path (0.6)")
+    lay.add_argument("--walker-speed-mps", default="0.2-0.4", metavar="A-B",
+                     help="the walker's speed (0.2-0.4)")
+    lay.add_argument("--walker-reach-m", type=float, default=1.2,
+                     help="the walker goes this far either side of the path (1.2)")
+    lay.add_argument("--yaw-change-deg", default="0", metavar="A-B",
+                     help="a new heading at each waypoint after the first, turned by this "
+                          "either way (default 0: the mission's headings)")
+    lay.add_argument("--keepout-m", type=float, default=0.6,
+                     help="nothing within this of the start or a waypoint, metres (0.6)")
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
@@ -339,6 +393,56 @@ def _cmd_joystick(args: argparse.Namespace) -> int:
     return asyncio.run(show(device, mapping, count=args.count))
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from mocapnav.campaign import Campaign, LayoutOptions, parse_range, parse_seeds, run_campaign
+    from mocapnav.campaign.progress import RunProgress
+    from mocapnav.campaign.report import rich_table
+
+    if args.thesis == (args.mission is not None):
+        raise ConfigError("campaign: expected a MISSION or --thesis (one of the two)")
+    layouts = None
+    if args.layouts is not None:
+        if args.layouts < 1:
+            raise ConfigError(f"--layouts: expected an integer >= 1, got {args.layouts}")
+        _check_seed(args.layout_seed)
+        for name in ("near_m", "walker_reach_m", "keepout_m"):
+            if not 0.0 <= getattr(args, name) <= 100.0:
+                raise ConfigError(f"--{name.replace('_', '-')}: expected metres from 0 to "
+                                  f"100, got {getattr(args, name)}")
+        if not 0.0 <= args.walkers <= 1.0:
+            raise ConfigError(f"--walkers: expected a probability from 0 to 1, got "
+                              f"{args.walkers}")
+        layouts = LayoutOptions(
+            count=args.layouts, seed=args.layout_seed,
+            boxes=parse_range(args.boxes, "--boxes", integer=True, hi_max=100),
+            box_size_m=parse_range(args.box_size_m, "--box-size-m", lo_min=0.01, hi_max=10),
+            box_yaw_deg=parse_range(args.box_yaw_deg, "--box-yaw-deg", hi_max=360),
+            near_m=args.near_m, walkers=args.walkers,
+            walker_speed_mps=parse_range(args.walker_speed_mps, "--walker-speed-mps",
+                                         hi_max=20),
+            walker_reach_m=args.walker_reach_m,
+            yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
+            keepout_m=args.keepout_m)
+    seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
+    c = Campaign(args.out, mission=args.mission, thesis=args.missions if args.thesis else None,
+                 only=tuple(args.only or ()), seeds=seeds, sets=tuple(args.sets),
+                 config=args.config, layouts=layouts, keep_logs=not args.no_logs)
+    progress = RunProgress(quiet=args.quiet)
+    result = run_campaign(c, jobs=args.jobs, executor=args.executor, progress=progress,
+                          plot=not args.no_plots)
+    from rich.console import Console
+
+    Console().print(rich_table(result.doc))
+    d = result.doc
+    print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
+          f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")
+    if not result.complete:
+        print("mocapnav: interrupted: the finished runs are written, marked incomplete",
+              file=sys.stderr)
+        return 130
+    return 1 if result.errors else 0
+
+
 def _check_seed(seed: int | None) -> None:
     """--seed obeys the rule of sim.seed in files (fly, sim and experiments alike)."""
     from mocapnav.core.checked import SEED_MAX
@@ -362,6 +466,8 @@ def _run(args: argparse.Namespace) -> int:
         return _cmd_log(args)
     if args.command == "replay":
         return _cmd_replay(args)
+    if args.command == "campaign":
+        return _cmd_campaign(args)
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
 

@@ -1,0 +1,113 @@
+"""Where the runs fly: this process, a pool of local processes, or a Dask cluster.
+
+Every executor calls :func:`mocapnav.campaign.runner.run_one` on the same specs and hands each
+outcome to ``on_done`` as it arrives (in any order: the report orders the runs by id). On
+Ctrl-C the runs in flight are stopped and :class:`Interrupted` carries what finished.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import re
+import signal
+from collections.abc import Callable, Sequence
+
+from mocapnav.campaign.runner import RunInterrupted, RunOutcome, RunSpec, run_one
+from mocapnav.errors import ConfigError
+
+DASK_PORT = 8786
+_DASK_URL = re.compile(r"^dask://(?P<host>\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+)(?::(?P<port>\d+))?/?$")
+
+OnDone = Callable[[RunOutcome], None]
+
+
+class Interrupted(Exception):
+    """Ctrl-C: the runs that finished were handed to ``on_done``; the others were dropped."""
+
+
+def default_jobs() -> int:
+    """The local cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:   # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def dask_address(url: str) -> str:
+    """``dask://HOST[:PORT]`` (port 8786 by default, as ``dask scheduler``) -> the scheduler's
+    ``tcp://HOST:PORT``; ConfigError for anything else."""
+    m = _DASK_URL.match(url)
+    if m is None:
+        raise ConfigError(f"--executor: expected dask://HOST[:PORT] (a Dask scheduler, port "
+                          f"{DASK_PORT} by default) or local, got {url!r}")
+    port = int(m.group("port") or DASK_PORT)
+    if not 0 < port < 65536:
+        raise ConfigError(f"--executor: expected a port from 1 to 65535, got {port}")
+    return f"tcp://{m.group('host')}:{port}"
+
+
+def check_dask() -> None:
+    """Refuse ``--executor dask://`` before any work when the extra is not installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ConfigError("--executor dask://: needs Dask's distributed scheduler client: "
+                          "pip install 'mocapnav[cluster]'") from None
+
+
+def run_serial(specs: Sequence[RunSpec], on_done: OnDone) -> None:
+    """In this process, one after the other (a flight catches SIGINT itself: it lands and
+    ends as interrupted, which stops the campaign here)."""
+    try:
+        for spec in specs:
+            on_done(run_one(spec))
+    except (KeyboardInterrupt, RunInterrupted):
+        raise Interrupted from None
+
+
+def _worker_init() -> None:
+    # a pool worker leaves Ctrl-C to the campaign: in a process group of its own, the
+    # terminal's SIGINT reaches only the parent, which stops the pool
+    os.setpgrp()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_pool(specs: Sequence[RunSpec], jobs: int, on_done: OnDone) -> None:
+    """``jobs`` local processes (spawned: nothing of this process's state is inherited)."""
+    ctx = multiprocessing.get_context("spawn")
+    pool = ctx.Pool(jobs, initializer=_worker_init, maxtasksperchild=None)
+    try:
+        for outcome in pool.imap_unordered(run_one, specs, chunksize=1):
+            on_done(outcome)
+    except (KeyboardInterrupt, RunInterrupted):
+        pool.terminate()
+        pool.join()
+        raise Interrupted from None
+    except BaseException:
+        pool.terminate()
+        pool.join()
+        raise
+    pool.close()
+    pool.join()
+
+
+def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
+    """On the Dask scheduler at ``address``: one task per run (every worker needs ``pip install 'mocapnav[cluster]'`` of the same version)."""
+    from distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as e:
+        raise ConfigError(f"--executor: no Dask scheduler at {address}: {e}") from None
+    futures = []
+    try:
+        # pure=False: a fresh key per task (two campaigns on one cluster never share results)
+        futures = [client.submit(run_one, s, pure=False) for s in specs]
+        for fut in as_completed(futures):
+            on_done(fut.result())
+    except (KeyboardInterrupt, RunInterrupted):
+        client.cancel(futures)
+        raise Interrupted from None
+    finally:
+        client.close()

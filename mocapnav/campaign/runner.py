@@ -1,0 +1,206 @@
+"""One run of a campaign: fly a mission on the simulated clock, measure it, judge it.
+
+:func:`run_one` is what every executor calls (in this process, in a pool worker or on a Dask
+worker): its argument and its result are plain picklable data, and its result depends only on
+the :class:`RunSpec` (the mission, the config and the seed), never on where it runs.
+"""
+
+from __future__ import annotations
+
+import gc
+import hashlib
+import json
+import math
+import re
+import tempfile
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mocapnav.analysis.experiments import (
+    CLEARANCE_M,
+    JUDGES,
+    OVERSHOOT_M,
+    Check,
+    Outcome,
+    Recorder,
+    waypoint_overshoot_m,
+)
+from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.campaign.shortest import footprint, shortest_path_m
+from mocapnav.config import Config
+from mocapnav.core.supervisor import EventKind, ExitReason, Phase
+from mocapnav.mission import Mission
+from mocapnav.runtime.assembly import FlightResult, fly_simulated
+
+EFFICIENCY_MIN_PATH_M = 0.5
+"""Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
+not the path: path efficiency is left out (null)."""
+
+# events that are a failsafe or an in-air check acting (the rest narrate the flight)
+FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
+               EventKind.TIMEOUT, EventKind.WARNING}
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+
+DURATION = "duration (s)"
+EFFICIENCY = "path efficiency (flown / shortest)"
+
+
+class RunInterrupted(Exception):
+    """The flight was interrupted (SIGINT reached it): the run is not a result."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run needs, picklable: ``judge`` names the thesis experiment whose
+    criteria apply (None: the mission criteria); ``keep_log`` returns the flight log of a
+    failing run."""
+
+    run_id: str
+    mission: Mission
+    cfg: Config
+    seed: int
+    judge: str | None = None
+    keep_log: bool = True
+    meta: dict = field(default_factory=dict)   # copied into the row: set, layout, command
+
+
+@dataclass
+class RunOutcome:
+    row: dict
+    log: bytes | None = None
+
+
+def mission_checks(o: Outcome) -> list[Check]:
+    """Completed, every waypoint, overshoot; with obstacles, no collision and the clearance
+    (the thesis's thresholds)."""
+    s = o.result.summary()
+    over = waypoint_overshoot_m(o)
+    checks = [Check("completed", "true", s["completed"], bool(s["completed"])),
+              Check("waypoints reached", f"= {s['waypoints_total']}", s["waypoints_reached"],
+                    s["waypoints_reached"] == s["waypoints_total"]),
+              Check("max waypoint overshoot (m)", f"<= {OVERSHOOT_M}", over, over <= OVERSHOOT_M)]
+    if o.mission.obstacles:
+        c = s["min_clearance_m"]
+        checks += [Check("collisions", "= 0", s["collisions"], s["collisions"] == 0),
+                   Check("min hull clearance (m)", f">= {CLEARANCE_M}", c,
+                         c is not None and c >= CLEARANCE_M)]
+    return checks
+
+
+def fired(result: FlightResult, summary: dict) -> dict[str, int]:
+    """Every failsafe or in-air check that acted, by reason, and how often: the events that
+    are not the flight's narrative (a warning's numbers become '#', so that one reason is one
+    key), the inputs the plausibility checks dropped, the escapes from a local minimum."""
+    out: Counter[str] = Counter()
+    for e in result.flight.supervisor.events:
+        if e.kind in FIRED_KINDS:
+            key = e.kind.value if e.kind is not EventKind.WARNING else (
+                "warning: " + _NUMBER.sub("#", e.detail))
+            out[key] += 1
+    for k, n in summary["rejected"].items():
+        out[f"rejected {k}"] += n
+    if summary["stalls_escaped"]:
+        out["stall escaped"] += summary["stalls_escaped"]
+    return dict(sorted(out.items()))
+
+
+def path_lengths(result: FlightResult, mission: Mission, cfg: Config
+                 ) -> tuple[float | None, float | None]:
+    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
+    the ground truth's length, and the shortest path from where the mission started through
+    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
+    sup = result.flight.supervisor
+    if result.sim is None or sup.t_mission_s is None:
+        return None, None
+    tr = truth_arrays(result.sim)
+    t0 = sup.t_mission_s
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING and e.t_s >= t0]
+    t1 = land[0] if land else float(tr["t_s"][-1])
+    sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
+    if sel.sum() < 2:
+        return None, None
+    p = tr["p_w_m"][sel]
+    flown = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
+    polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
+             for o in statics]
+    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
+    return flown, shortest_path_m(pts, polys)
+
+
+def summary_digest(summary: dict) -> str:
+    """SHA-256 of the summary as canonical JSON: a run flown again alone (``mocapnav fly
+    --summary-json``) is the same flight when its summary has the same digest."""
+    text = json.dumps(summary, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _fly(spec: RunSpec, log_path: Path | None) -> tuple[FlightResult, Recorder]:
+    rec = Recorder()
+    try:
+        result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
+                               on_snapshot=rec, log_path=log_path)
+    finally:
+        # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
+        # many: let the collector have the last flight's cycles back
+        gc.unfreeze()
+        gc.collect()
+    if result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
+        raise RunInterrupted(spec.run_id)
+    return result, rec
+
+
+def run_one(spec: RunSpec) -> RunOutcome:
+    """Fly ``spec`` and measure it (the row of campaign.json); a failing run is flown again
+    with a flight log (the same seed is the same flight) when ``keep_log``."""
+    try:
+        result, rec = _fly(spec, None)
+        row = measure(spec, result, rec)
+    except RunInterrupted:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one run's crash is that run's result
+        row = {**_base(spec), "passed": False, "completed": False, "reason": "error",
+               "error": f"{type(exc).__name__}: {exc}", "checks": [], "fired": {}}
+        return RunOutcome(row)
+    log = None
+    if not row["passed"] and spec.keep_log:
+        with tempfile.TemporaryDirectory(prefix="mocapnav-campaign-") as d:
+            path = Path(d) / "flight.mcap"
+            again, _ = _fly(spec, path)
+            log = path.read_bytes()
+            if summary_digest(again.summary()) != row["summary_sha256"]:
+                row["error"] = "not reproducible: the run flown again differed"
+    return RunOutcome(row, log)
+
+
+def _base(spec: RunSpec) -> dict:
+    return {"id": spec.run_id, "mission": spec.mission.name, "seed": spec.seed, **spec.meta}
+
+
+def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
+    """The row of one run: the summary's outcome, the path measures, the checks."""
+    s = result.summary()
+    o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
+    judge = JUDGES.get(spec.judge) if spec.judge else None
+    checks = judge(o) if judge else mission_checks(o)
+    flown, shortest = path_lengths(result, spec.mission, spec.cfg)
+    eff = None
+    if (s["completed"] and flown is not None and shortest is not None
+            and math.isfinite(shortest) and shortest >= EFFICIENCY_MIN_PATH_M):
+        eff = flown / shortest
+    over = waypoint_overshoot_m(o) if result.sim is not None else None
+    return {**_base(spec),
+            "passed": all(c.passed for c in checks),
+            "completed": s["completed"], "reason": s["reason"],
+            "waypoints_reached": s["waypoints_reached"],
+            "waypoints_total": s["waypoints_total"],
+            "collisions": s["collisions"], "min_clearance_m": s["min_clearance_m"],
+            "duration_s": s["duration_s"], "overshoot_m": over,
+            "flown_m": flown, "shortest_m": shortest, "path_efficiency": eff,
+            "fired": fired(result, s), "error": s["error"],
+            "checks": [{"metric": c.metric, "threshold": c.threshold,
+                        "measured": c.measured, "passed": c.passed} for c in checks],
+            "summary_sha256": summary_digest(s)}
