@@ -11,6 +11,7 @@ import multiprocessing
 import os
 import re
 import signal
+import threading
 from collections.abc import Callable, Sequence
 
 from mocapnav.campaign.runner import RunInterrupted, RunOutcome, RunSpec, run_one
@@ -73,12 +74,33 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _run_off_main(spec: RunSpec) -> RunOutcome:
+    """``run_one`` in a thread of the pool worker, as on a Dask worker: a flight off the main
+    thread leaves the signals alone (it catches SIGINT and SIGTERM to land only in the main
+    thread), so the pool's SIGTERM on Ctrl-C ends the worker instead of landing its flight and
+    leaving the worker waiting for work that never comes."""
+    box: list = []
+
+    def target() -> None:
+        try:
+            box.append(run_one(spec))
+        except BaseException as exc:  # noqa: BLE001 - handed back to the pool below
+            box.append(exc)
+
+    t = threading.Thread(target=target, name=f"run {spec.run_id}", daemon=True)
+    t.start()
+    t.join()
+    if isinstance(box[0], BaseException):
+        raise box[0]
+    return box[0]
+
+
 def run_pool(specs: Sequence[RunSpec], jobs: int, on_done: OnDone) -> None:
     """``jobs`` local processes (spawned: nothing of this process's state is inherited)."""
     ctx = multiprocessing.get_context("spawn")
     pool = ctx.Pool(jobs, initializer=_worker_init, maxtasksperchild=None)
     try:
-        for outcome in pool.imap_unordered(run_one, specs, chunksize=1):
+        for outcome in pool.imap_unordered(_run_off_main, specs, chunksize=1):
             on_done(outcome)
     except (KeyboardInterrupt, RunInterrupted):
         pool.terminate()
@@ -97,7 +119,7 @@ def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
     from distributed import Client, as_completed
 
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = Client(address, timeout="10s")
     except (OSError, TimeoutError) as e:
         raise ConfigError(f"--executor: no Dask scheduler at {address}: {e}") from None
     futures = []

@@ -2,7 +2,8 @@
 
 Layout ``i`` of a family is drawn from ``numpy.random.default_rng([layout_seed, i])`` alone,
 so it does not depend on how many layouts are drawn or in which order. A layout is the base
-mission (waypoints, start, occlusions, wind) plus ``boxes`` static boxes whose centres lie
+mission's path (waypoints, start, occlusions, wind; its own obstacles are left out) with
+``boxes`` static boxes whose centres lie
 within ``near_m`` of the path (start, then the waypoints, in the plan), with probability
 ``walkers`` one walker crossing the path at right angles at a speed drawn from
 ``walker_speed_mps``, and, with ``yaw_change_deg``, a new heading at every waypoint after the
@@ -199,7 +200,8 @@ def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> 
 
 
 def document(mission: Mission, layout: Layout, name: str) -> dict:
-    """The mission file of ``layout``: ``mission`` with the layout's obstacles and headings."""
+    """The mission file of ``layout``: ``mission``'s path with the layout's obstacles (in
+    place of the mission's own) and headings."""
     wps = []
     for w, yaw in zip(mission.waypoints, layout.yaw_deg):
         d = {"x_m": w.p_w_m[0], "y_m": w.p_w_m[1], "z_m": w.p_w_m[2]}
@@ -208,22 +210,12 @@ def document(mission: Mission, layout: Layout, name: str) -> dict:
         if w.hold_s:
             d["hold_s"] = w.hold_s
         wps.append(d)
-    obstacles = []
-    for o in mission.obstacles:
-        d = {"name": o.name, "size_m": list(o.size_m)}
-        if len(o.path_m) == 1 or o.speed_mps <= 0.0:
-            d.update(x_m=o.path_m[0][0], y_m=o.path_m[0][1])
-        else:
-            d.update(path_m=[list(p) for p in o.path_m], speed_mps=o.speed_mps)
-        if o.yaw_w_rad:
-            d["yaw_deg"] = math.degrees(o.yaw_w_rad)
-        obstacles.append(d)
-    taken = {o.name for o in mission.obstacles}
+    obstacles: list[dict] = []
     for k, b in enumerate(layout.boxes):
-        obstacles.append({"name": _free(f"box{k + 1}", taken), "size_m": [b.side_m, b.side_m],
+        obstacles.append({"name": f"box{k + 1}", "size_m": [b.side_m, b.side_m],
                           "x_m": b.c_w_m[0], "y_m": b.c_w_m[1], "yaw_deg": b.yaw_deg})
     for k, w in enumerate(layout.walkers):
-        obstacles.append({"name": _free(f"walker{k + 1}", taken), "size_m": [w.side_m] * 2,
+        obstacles.append({"name": f"walker{k + 1}", "size_m": [w.side_m] * 2,
                           "path_m": [list(w.a_w_m), list(w.b_w_m)], "speed_mps": w.speed_mps})
     doc: dict = {"name": name, "waypoints": wps,
                  "tolerance": {"position_m": mission.tolerance.position_m,
@@ -246,13 +238,6 @@ def document(mission: Mission, layout: Layout, name: str) -> dict:
         sim["wind"] = wind
     doc["sim"] = sim
     return doc
-
-
-def _free(name: str, taken: set[str]) -> str:
-    while name in taken:
-        name += "_"
-    taken.add(name)
-    return name
 
 
 def write(path: Path, doc: dict, comment: str) -> None:

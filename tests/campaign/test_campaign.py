@@ -1,0 +1,133 @@
+"""Campaigns flown end to end on the simulated clock: the same campaign.json whatever flies
+it (this process, a pool of two, a Dask cluster), a generated layout flown again alone, a bad
+override refused before anything flies, Ctrl-C keeping the finished runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mocapnav.campaign.runner import summary_digest
+from mocapnav.cli import main
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+SHORT = HERE / "short.yaml"
+
+
+def _campaign(out: Path, *extra: str) -> int:
+    return main(["campaign", str(SHORT), "--out", str(out), "--seeds", "0,5", "--quiet",
+                 "--no-plots", *extra])
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    out = tmp_path_factory.mktemp("serial")
+    assert _campaign(out, "--jobs", "1") == 0
+    return (out / "campaign.json").read_bytes()
+
+
+def test_serial_campaign_reports_every_run(serial: bytes) -> None:
+    doc = json.loads(serial)
+    assert doc["complete"] and doc["runs_planned"] == doc["runs_done"] == 2
+    assert [r["id"] for r in doc["runs"]] == ["short-s0", "short-s5"]
+    for r in doc["runs"]:
+        assert r["completed"] and r["collisions"] == 0
+        assert r["min_clearance_m"] > 0.15
+        assert 1.0 <= r["path_efficiency"] < 2.0
+        assert r["shortest_m"] >= 1.0    # the hop is 1 m in the plan, from where it started
+        assert r["command"].endswith(f"--fast --seed {r['seed']}")
+    names = {c["metric"] for c in doc["criteria"]}
+    assert {"completed", "collisions", "min hull clearance (m)", "duration (s)",
+            "path efficiency (flown / shortest)", "max waypoint overshoot (m)"} <= names
+    clear = next(c for c in doc["criteria"] if c["metric"] == "min hull clearance (m)")
+    low = min(doc["runs"], key=lambda r: r["min_clearance_m"])
+    assert clear["worst"] == {"run": low["id"], "value": low["min_clearance_m"]}
+    assert clear["pass_rate"] == 1.0 and clear["p5"] <= clear["p50"] <= clear["p95"]
+    assert "wall" not in serial.decode() and "elapsed" not in serial.decode()
+
+
+def test_a_pool_of_two_writes_the_same_bytes(serial: bytes, tmp_path: Path) -> None:
+    assert _campaign(tmp_path, "--jobs", "2") == 0
+    assert (tmp_path / "campaign.json").read_bytes() == serial
+
+
+def test_a_dask_cluster_writes_the_same_bytes(serial: bytes, tmp_path: Path) -> None:
+    import distributed   # the test extra installs it (the cluster extra for users)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", scheduler_port=0,
+                                  dashboard_address=None) as cluster:
+        address = cluster.scheduler_address.replace("tcp://", "dask://")
+        assert _campaign(tmp_path, "--executor", address) == 0
+    assert (tmp_path / "campaign.json").read_bytes() == serial
+
+
+def test_a_generated_layout_flies_again_alone(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    assert main(["campaign", str(SHORT), "--out", str(out), "--layouts", "1", "--seeds", "3",
+                 "--boxes", "1", "--box-size-m", "0.2", "--near-m", "0.6", "--keepout-m", "0.2",
+                 "--walkers", "1",
+                 "--quiet", "--no-plots", "--no-logs"]) == 0
+    doc = json.loads((out / "campaign.json").read_text())
+    (row,) = doc["runs"]
+    layout = out / "layouts" / "layout_000.yaml"
+    assert row["layout"] == layout.as_posix() and layout.is_file()
+    summary = tmp_path / "summary.json"
+    main(["fly", str(layout), "--fast", "--seed", "3", "--headless", "--no-log",
+          "--summary-json", str(summary)])
+    s = json.loads(summary.read_text())
+    assert summary_digest(s) == row["summary_sha256"]
+    assert (s["completed"], s["reason"], s["collisions"], s["min_clearance_m"],
+            s["duration_s"]) == (row["completed"], row["reason"], row["collisions"],
+                                 row["min_clearance_m"], row["duration_s"])
+    assert s["mission"] == "short-layout_000"
+
+
+@pytest.mark.parametrize("opt, key", [("controller.x.kp=1.0", "controller.x.kp"),
+                                      ("controller.x.kp_per_s=1.0,-2", "controller.x.kp_per_s")])
+def test_a_bad_override_is_refused_before_anything_flies(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], opt: str, key: str) -> None:
+    out = tmp_path / "c"
+    assert _campaign(out, "--set", "avoidance.blend=0.5,0.65", "--set", opt) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: --set {key}: ")
+    assert "Traceback" not in err
+    assert not (out / "campaign.json").exists() and not (out / "logs").exists()
+
+
+def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path) -> None:
+    """A real SIGINT to a campaign flying in a pool of two: exit 130, the finished runs
+    written and the campaign marked incomplete."""
+    out = tmp_path / "c"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "mocapnav", "campaign", str(SHORT), "--out",
+                          str(out), "--seeds", "0-11", "--jobs", "2", "--no-plots"],
+                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stderr is not None
+        deadline = time.monotonic() + 120
+        line = ""
+        while time.monotonic() < deadline and "/12 " not in line:
+            line = p.stderr.readline()
+            assert line or p.poll() is None, "the campaign ended before a run finished"
+        p.send_signal(signal.SIGINT)
+        rest_err = p.stderr.read()
+        rc = p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert rc == 130, rest_err
+    assert "Traceback" not in rest_err
+    doc = json.loads((out / "campaign.json").read_text())
+    assert doc["complete"] is False and doc["runs_planned"] == 12
+    assert 1 <= doc["runs_done"] < 12 == doc["runs_planned"]
+    assert all(r["reason"] != "interrupted" for r in doc["runs"])
+    assert "incomplete" in (out / "campaign.md").read_text()

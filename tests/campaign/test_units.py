@@ -1,0 +1,149 @@
+"""The campaign's parts that fly nothing: seed lists, ranges, --set parsing, layouts, the
+shortest collision-free path."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapnav.campaign import LayoutOptions, format_seeds, generate, parse_range, parse_seeds
+from mocapnav.campaign.layouts import _box_point_dist, _seg_dist, document
+from mocapnav.campaign.overrides import parse_sets
+from mocapnav.campaign.shortest import footprint, shortest_path_m
+from mocapnav.config import Config
+from mocapnav.errors import ConfigError
+from mocapnav.mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[2]
+CROWDED = ROOT / "missions" / "crowded.yaml"
+
+
+@pytest.mark.parametrize("text, seeds", [
+    ("0-3", (0, 1, 2, 3)), ("7", (7,)), ("0,3,5-9", (0, 3, 5, 6, 7, 8, 9)),
+    ("5-6,0,5", (0, 5, 6)), (" 1 - 2 , 4 ", (1, 2, 4)), ("4294967295", (4294967295,))])
+def test_seed_lists(text: str, seeds: tuple[int, ...]) -> None:
+    assert parse_seeds(text) == seeds
+    assert parse_seeds(format_seeds(seeds)) == seeds
+
+
+@pytest.mark.parametrize("text", ["", "a", "3-1", "1,,2", "-1", "0-4294967296", "1.5",
+                                  "0-99999999"])
+def test_bad_seed_lists_are_refused(text: str) -> None:
+    with pytest.raises(ConfigError, match="^--seeds"):
+        parse_seeds(text)
+
+
+def test_ranges() -> None:
+    assert parse_range("2-5", "--boxes", integer=True) == (2, 5)
+    assert parse_range("0.4", "--box-size-m") == (0.4, 0.4)
+    assert parse_range("0.2-0.4", "--walker-speed-mps") == (0.2, 0.4)
+    for bad in ("5-2", "x", "1.5", "-1"):
+        with pytest.raises(ConfigError, match="^--boxes"):
+            parse_range(bad, "--boxes", integer=True)
+
+
+def test_set_product_in_order() -> None:
+    sets = parse_sets(["controller.x.kp_per_s=1.0,2", "avoidance.blend=0.5,0.65"], Config())
+    assert [s.as_dict() for s in sets] == [
+        {"controller.x.kp_per_s": 1.0, "avoidance.blend": 0.5},
+        {"controller.x.kp_per_s": 1.0, "avoidance.blend": 0.65},
+        {"controller.x.kp_per_s": 2, "avoidance.blend": 0.5},
+        {"controller.x.kp_per_s": 2, "avoidance.blend": 0.65}]
+    cfg = sets[3].apply(Config())
+    assert cfg.controller.x.kp_per_s == 2.0 and cfg.avoidance.blend == 0.65
+    assert cfg.controller.y == Config().controller.y     # the rest untouched
+    tup = parse_sets(["estimator.meas_sigma_xyz_m=[0.003, 0.003, 0.004],[0.01,0.01,0.01]"],
+                     Config())
+    assert tup[0].apply(Config()).estimator.meas_sigma_xyz_m == (0.003, 0.003, 0.004)
+    assert len(tup) == 2
+
+
+@pytest.mark.parametrize("opt, message", [
+    ("controller.x.kp=1.0", r"^--set controller\.x\.kp: unknown key"),
+    ("controller.x.kp_per_s=1.0,-1", r"^--set controller\.x\.kp_per_s: expected a number >= 0"),
+    ("controller.x.kp_per_s=fast", r"^--set controller\.x\.kp_per_s: expected a number"),
+    ("controller.x.kp_per_s=nan", r"^--set controller\.x\.kp_per_s: expected a finite"),
+    ("nosuch=1", r"^--set nosuch: unknown key"),
+    ("controller.x.kp_per_s", r"^--set controller\.x\.kp_per_s: expected KEY=VALUE"),
+    ("controller.x.kp_per_s=", r"^--set controller\.x\.kp_per_s: expected a value"),
+])
+def test_bad_sets_name_the_key(opt: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_sets([opt], Config())
+
+
+def _keep_points(m) -> list[np.ndarray]:
+    return [np.array(m.start_p_w_m[:2])] + [np.array(w.p_w_m[:2]) for w in m.waypoints]
+
+
+def test_layouts_are_deterministic_and_keep_out() -> None:
+    cfg = Config()
+    m = load_mission(CROWDED, cfg)
+    opts = LayoutOptions(count=40, seed=3)
+    walkers = 0
+    for i in range(opts.count):
+        lay = generate(m, cfg, opts, i)
+        assert lay == generate(m, cfg, opts, i)
+        # layout i is its own draw: the family's size does not change it
+        assert lay == generate(m, cfg, LayoutOptions(count=5, seed=3), i) if i < 5 else True
+        assert 2 <= len(lay.boxes) <= 5
+        walkers += len(lay.walkers)
+        for b in lay.boxes:
+            for k in _keep_points(m):
+                assert _box_point_dist(b, k) >= opts.keepout_m - 1e-9
+            # near the path (x = 0 from y = -1.6 to 1.6) and inside the fence less its margin
+            assert abs(b.c_w_m[0]) <= opts.near_m + 1e-3
+            assert max(abs(b.c_w_m[0]), abs(b.c_w_m[1])) + b.radius_m <= 3.0 - 0.3 + 1e-3
+        for a in lay.boxes:
+            assert all(a is b or math.dist(a.c_w_m, b.c_w_m) >= a.radius_m + b.radius_m - 1e-3
+                       for b in lay.boxes)
+        for w in lay.walkers:
+            assert 0.2 <= w.speed_mps <= 0.4
+            for k in _keep_points(m):
+                assert _seg_dist(k, np.array(w.a_w_m), np.array(w.b_w_m)) - \
+                    w.side_m * math.sqrt(0.5) >= opts.keepout_m - 2e-3
+    assert 0.3 * opts.count <= walkers <= 0.9 * opts.count     # 60 % expected
+    assert generate(m, cfg, opts, 0) != generate(m, cfg, LayoutOptions(count=40, seed=4), 0)
+
+
+def test_a_layout_file_loads_as_written(tmp_path: Path) -> None:
+    from mocapnav.campaign.layouts import write
+
+    cfg = Config()
+    m = load_mission(CROWDED, cfg)
+    lay = generate(m, cfg, LayoutOptions(count=1, seed=0, yaw_change_deg=(30.0, 90.0)), 0)
+    path = tmp_path / "layout_000.yaml"
+    write(path, document(m, lay, "crowded-layout_000"), "test")
+    again = load_mission(path, cfg)
+    assert again.waypoints[0].p_w_m == m.waypoints[0].p_w_m
+    assert len(again.obstacles) == len(lay.boxes) + len(lay.walkers)
+    assert [o.path_m[0] for o in again.obstacles[:len(lay.boxes)]] == [b.c_w_m for b in lay.boxes]
+    yaws = [w.yaw_w_rad for w in again.waypoints[1:]]
+    assert all(y is not None for y in yaws)
+
+
+def test_impossible_keepout_is_refused() -> None:
+    cfg = Config()
+    m = load_mission(CROWDED, cfg)
+    with pytest.raises(ConfigError, match="^--layouts: cannot place"):
+        generate(m, cfg, LayoutOptions(count=1, boxes=(5, 5), walkers=0.0, keepout_m=2.0), 0)
+
+
+def test_shortest_path_around_a_post() -> None:
+    """A post of radius r (a point box inflated by r) between two points 2a apart: the exact
+    length is two tangents and an arc; the polygon is a little longer, never shorter."""
+    a, r = 1.5, 0.3
+    post = footprint((0.0, 0.0), (1e-9, 1e-9), 0.0, r)
+    exact = 2 * math.sqrt(a * a - r * r) + r * (math.pi - 2 * math.acos(r / a))
+    got = shortest_path_m([(0.0, -a, 1.0), (0.0, a, 1.0)], [post])
+    assert exact <= got <= exact + 0.01
+    assert shortest_path_m([(0.0, -a, 1.0), (0.0, a, 1.0)], []) == pytest.approx(2 * a)
+    # a climb along the way: the plan length and the climb, Pythagoras
+    climb = shortest_path_m([(0.0, -a, 0.0), (0.0, a, 1.0)], [post])
+    assert climb == pytest.approx(math.hypot(got, 1.0))
+    # a box beside the line does not lengthen it
+    aside = footprint((1.0, 0.0), (0.4, 0.4), 0.3, r)
+    assert shortest_path_m([(0.0, -a, 1.0), (0.0, a, 1.0)], [aside]) == pytest.approx(2 * a)
