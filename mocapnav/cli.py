@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import re
+import shlex
 import stat
 import sys
 import traceback
@@ -65,9 +66,10 @@ def _parser() -> argparse.ArgumentParser:
         "sim", help="run the simulator alone, as a peer on the standard ports",
         description="Serve the simulated mocap and vehicle on their standard ports (NatNet 1510, "
                     "VRPN 3883, AR.Drone 5556/5554, MAVLink 14580; a MAVLink vehicle also "
-                    "streams to 14540 and 14550 as PX4 SITL does), for a mocapnav fly in "
-                    "another terminal or a ground station. It prints the fly command that "
-                    "flies it. Ctrl-C stops it.")
+                    "streams to 14540 and 14550 as PX4 SITL does), or on other ports "
+                    "(--ports auto, --port-base), for a mocapnav fly in another terminal or a "
+                    "ground station. It prints the ports and the fly command that flies it. "
+                    "Ctrl-C stops it.")
     sim.add_argument("--mission", type=Path,
                      help="the mission whose start pose, obstacles, occlusions and wind to "
                           "simulate (default: a hover at the origin)")
@@ -85,6 +87,17 @@ def _parser() -> argparse.ArgumentParser:
                           "alone can arm and fly it, as PX4 SITL flies on its simulated GPS")
     sim.add_argument("--host", default="127.0.0.1",
                      help="address to bind (default: 127.0.0.1, loopback only)")
+    sim.add_argument("--ports", choices=("standard", "auto"), default="standard",
+                     help="standard (default): the ports above; auto: every port chosen by the "
+                          "system (free ports, printed with the fly command; a MAVLink vehicle "
+                          "then streams to nobody unprompted)")
+    sim.add_argument("--port-base", metavar="N",
+                     help="every port at a fixed offset from N: NatNet command N (N+1 left for "
+                          "its data port), AR.Drone navdata N+2 and AT N+4, VRPN N+3, MAVLink "
+                          "N+5, streaming to N+6 and N+7 (as 14540 and 14550)")
+    sim.add_argument("--ports-json", type=Path, metavar="FILE",
+                     help="once bound, write the ports, the URLs and the fly command to FILE "
+                          "as JSON (for scripts and tests)")
     sim.add_argument("--seed", type=int,
                      help="random seed of the noise, wind and occlusions (default: the "
                           "mission's seed, else sim.seed of the config)")
@@ -99,6 +112,8 @@ def _parser() -> argparse.ArgumentParser:
                                       "needs names)")
     lis.add_argument("--json", action="store_true", help="one JSON object per line")
     lis.add_argument("--count", type=int, help="stop after this many frames")
+    lis.add_argument("--timeout-s", type=float, default=10.0, metavar="S",
+                     help="give up (exit 1) after this long without a frame (default: 10)")
     lis.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
 
     rep = sub.add_parser("replay", help="replay a flight log's inputs and compare the commands")
@@ -132,8 +147,9 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
     exp.add_argument("--seed", type=int, default=0,
                      help="simulator seed of every experiment (default: 0)")
-    exp.add_argument("--missions", type=Path, default=Path("missions/thesis"),
-                     help="directory of the experiment missions")
+    exp.add_argument("--missions", type=Path,
+                     help="directory of the experiment missions (default: missions/thesis of "
+                          "the current folder, else of the repository mocapnav runs from)")
     exp.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
     exp.add_argument("--no-log", action="store_true", help="no flight logs (OUT/logs/*.mcap)")
     _campaign_parser(sub)
@@ -168,8 +184,9 @@ def _campaign_parser(sub) -> None:
     cam.add_argument("--quiet", action="store_true", help="no progress on stderr")
     cam.add_argument("--no-logs", action="store_true", help="keep no flight log of failing runs")
     cam.add_argument("--no-plots", action="store_true", help="write no PNGs")
-    cam.add_argument("--missions", type=Path, default=Path("missions/thesis"), metavar="DIR",
-                     help="with --thesis: the suite's directory (default: missions/thesis)")
+    cam.add_argument("--missions", type=Path, metavar="DIR",
+                     help="with --thesis: the suite's directory (default: missions/thesis of "
+                          "the current folder, else of the repository mocapnav runs from)")
     cam.add_argument("--only", nargs="+", metavar="NAME", help="with --thesis: these only")
     lay = cam.add_argument_group("generated layouts (around MISSION's path)")
     lay.add_argument("--layouts", type=int, metavar="N", help="fly N random obstacle layouts")
@@ -200,6 +217,7 @@ def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
+    _check_joystick(None, cfg, args.config)
     from mocapnav.runtime.flight import mission_timeout_s
 
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
@@ -231,6 +249,22 @@ def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
         raise ConfigError(f"{arg}: {path} is not writable")
 
 
+def _check_joystick(device: Path | None, cfg: Config, config_path: Path | None) -> None:
+    """Refuse, before any work, a pilot's joystick that cannot be one: ``--joystick`` when
+    given, else ``operator.joystick`` of the config file."""
+    from mocapnav.operator.joystick import joystick_problem
+
+    if device is not None:
+        where = "--joystick"
+    elif cfg.operator.joystick:
+        device, where = Path(cfg.operator.joystick), f"{config_path}: operator.joystick"
+    else:
+        return
+    problem = joystick_problem(device)
+    if problem is not None:
+        raise ConfigError(f"{where}: {problem}")
+
+
 def _choices(args: argparse.Namespace):
     """The --mocap and --link choices, hosts resolved and files checked (ConfigError)."""
     mocap = parse(args.mocap, "mocap").resolved()
@@ -259,8 +293,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         _writable_file(log_path, "--log", create_parent=args.log is None)
     if args.summary_json is not None:
         _writable_file(args.summary_json, "--summary-json")
-    if args.joystick is not None and not args.joystick.exists():
-        raise ConfigError(f"--joystick: {args.joystick}: no such device")
+    _check_joystick(args.joystick, cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
     dash = None if args.headless else Dashboard(mission)
@@ -290,6 +323,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         cfg = configured(parse(f"mavlink?flavour={args.flavour}", "link"), cfg)
     if args.vision and args.link != "mavlink":
         raise ConfigError(f"--vision: only with --link mavlink, not --link {args.link}")
+    ports = _sim_ports(args)
+    if args.ports_json is not None:
+        _writable_file(args.ports_json, "--ports-json")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
                else Mission.hover(name="sim"))
     seed = mission.seed_for(cfg, args.seed)
@@ -297,18 +333,47 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     def ready(peers: dict) -> None:
         print(f"mocapnav sim: mission {mission.name!r}, seed {seed}", flush=True)
+        streams = {name: [p for k, p in ports[name].items() if k in PROTOCOLS[name].streams_to
+                          and p] for name in peers}
         for name, peer in peers.items():
-            ports = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
-            print(f"mocapnav sim: {name} on {peer.host} ({ports})", flush=True)
+            bound = ", ".join(f"{k} {v}" for k, v in peer.ports.items())
+            also = (f"; streams to 127.0.0.1 ports {', '.join(map(str, streams[name]))}"
+                    if streams[name] else "")
+            print(f"mocapnav sim: {name} on {peer.host} ({bound}{also})", flush=True)
         urls = {name: PROTOCOLS[name].url(peer) for name, peer in peers.items()}
         if args.link == "mavlink" and cfg.link.mavlink.flavour != "px4":
             urls["mavlink"] += f"?flavour={cfg.link.mavlink.flavour}"
-        print(f"mocapnav sim: fly with: mocapnav fly {args.mission or 'MISSION'} "
-              f"--mocap {urls[args.mocap]} --link {urls[args.link]}", flush=True)
+        command = (f"mocapnav fly {shlex.quote(str(args.mission or 'MISSION'))} --mocap "
+                   f"{shlex.quote(urls[args.mocap])} --link {shlex.quote(urls[args.link])}")
+        record = {"host": args.host, "mocap": urls[args.mocap], "link": urls[args.link],
+                  "ports": {name: dict(peer.ports) for name, peer in peers.items()},
+                  "streams_to": {name: s for name, s in streams.items() if s},
+                  "fly": command}
+        print(f"mocapnav sim: json {json.dumps(record)}", flush=True)   # for scripts
+        if args.ports_json is not None:   # whole or not at all, for a reader polling for it
+            tmp = args.ports_json.with_name(args.ports_json.name + ".tmp")
+            tmp.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, args.ports_json)
+        print(f"mocapnav sim: fly with: {command}", flush=True)
 
     asyncio.run(serve_simulator(cfg, mission, seed, args.mocap, args.link, args.host,
-                                on_ready=ready, vision=args.vision))
+                                ports=ports, on_ready=ready, vision=args.vision))
     return 0
+
+
+def _sim_ports(args: argparse.Namespace) -> dict[str, dict[str, int]]:
+    """The ports ``mocapnav sim`` binds: standard, system-chosen (--ports auto) or from
+    --port-base N (ConfigError for a bad N, or for both)."""
+    from mocapnav.runtime.assembly import auto_ports, based_ports, standard_ports
+
+    if args.port_base is None:
+        return auto_ports() if args.ports == "auto" else standard_ports()
+    if args.ports != "standard":
+        raise ConfigError(f"--port-base: not with --ports {args.ports} (choose one)")
+    text = args.port_base.strip()
+    if not (text.isascii() and text.isdigit()):
+        raise ConfigError(f"--port-base: expected a port number, got {args.port_base!r}")
+    return based_ports(int(text))
 
 
 def _cmd_listen(args: argparse.Namespace) -> int:
@@ -325,11 +390,14 @@ def _cmd_listen(args: argparse.Namespace) -> int:
                           "vrpn://NAME@tcp://HOST:PORT) or motive-csv:PATH")
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
+    if not 0 < args.timeout_s < float("inf"):
+        raise ConfigError(f"--timeout-s: expected a number of seconds > 0, got {args.timeout_s}")
     bodies = [b for b in (args.bodies or "").split(",") if b]
     if choice.protocol == "vrpn" and not bodies and not choice.device:
         raise ConfigError("--mocap: VRPN needs a device name (vrpn://NAME@tcp://HOST:PORT or "
                           "--bodies)")
-    return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count))
+    return asyncio.run(listen(cfg, choice, bodies or None, args.json, args.count,
+                              timeout_s=args.timeout_s))
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -377,14 +445,18 @@ def _cmd_log(args: argparse.Namespace) -> int:
 def _cmd_joystick(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     from mocapnav.core.pilot import help_lines
+    from mocapnav.operator.joystick import joystick_problem
     from mocapnav.operator.show import show
 
     device = args.device or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
     if device is None:
         raise ConfigError("joystick: give a DEVICE (e.g. /dev/input/js0) or set "
                           "operator.joystick in the config")
-    if not device.exists():
-        raise ConfigError(f"joystick: {device}: no such device")
+    problem = joystick_problem(device)
+    if problem is not None:
+        where = ("joystick" if args.device is not None
+                 else f"{args.config}: operator.joystick")
+        raise ConfigError(f"{where}: {problem}")
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: expected an integer >= 1, got {args.count}")
     mapping = cfg.operator.joystick_mapping
@@ -424,7 +496,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
             keepout_m=args.keepout_m)
     seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
-    c = Campaign(args.out, mission=args.mission, thesis=args.missions if args.thesis else None,
+    c = Campaign(args.out, mission=args.mission,
+                 thesis=_experiment_missions(args.missions) if args.thesis else None,
                  only=tuple(args.only or ()), seeds=seeds, sets=tuple(args.sets),
                  config=args.config, layouts=layouts, keep_logs=not args.no_logs)
     progress = RunProgress(quiet=args.quiet)
@@ -441,6 +514,26 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 130
     return 1 if result.errors else 0
+
+
+THESIS_MISSIONS = Path("missions") / "thesis"
+
+
+def _experiment_missions(given: Path | None,
+                         repo_root: Path = Path(__file__).resolve().parents[1]) -> Path:
+    """``--missions``, else ``missions/thesis`` in the current folder, else in ``repo_root``
+    (the clone mocapnav runs from); neither: say so (the missions are not in the package)."""
+    if given is not None:
+        if not given.is_dir():
+            raise ConfigError(f"--missions: {given}: no such folder")
+        return given
+    repo = repo_root / THESIS_MISSIONS
+    for candidate in (THESIS_MISSIONS, repo):
+        if candidate.is_dir():
+            return candidate
+    raise ConfigError(f"experiments: the thesis's missions are not in {THESIS_MISSIONS} here nor "
+                      f"in {repo}: run from the root of a mocapnav clone, or give --missions DIR "
+                      f"(its missions/thesis folder)")
 
 
 def _check_seed(seed: int | None) -> None:
@@ -471,8 +564,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
 
-        return run_all(args.missions, args.out, load_config(args.config), args.seed,
-                       args.only, flight_logs=not args.no_log)
+        return run_all(_experiment_missions(args.missions), args.out,
+                       load_config(args.config), args.seed, args.only,
+                       flight_logs=not args.no_log)
     return _cmd_fly(args)
 
 

@@ -12,6 +12,8 @@ import pytest
 from mocapnav.cli import _default_log_path, main
 from mocapnav.mission import Mission
 
+from helpers import free_udp_port
+
 ROOT = Path(__file__).resolve().parents[2]
 HOVER = str(ROOT / "missions" / "hover.yaml")
 
@@ -36,8 +38,12 @@ def _short(tmp_path: Path) -> str:
      "--link: cannot resolve host"),
     (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://[::1]"], "IPv4 only"),
     (["--mocap", "natnet://::1", "--link", "ardrone://127.0.0.1"], "IPv6 host in brackets"),
-    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://127.0.0.1:5556"],
-     "an AR.Drone's ports are fixed"),
+    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://127.0.0.1:5556?at=1"],
+     "unknown option 'at=1' (expected ?navdata_port=PORT)"),
+    (["--mocap", "natnet://127.0.0.1", "--link", "ardrone://127.0.0.1:1"],
+     "no navdata port below AT port 1"),
+    (["--mocap", "natnet://127.0.0.1?data_port=70000", "--link", "ardrone://127.0.0.1"],
+     "data_port: expected a port in 1..65535"),
     (["--mocap", "natnet://h:99999", "--link", "ardrone://127.0.0.1"], "1..65535"),
     (["--mocap", "vrpn://d@udp://h", "--link", "ardrone://127.0.0.1"], "TCP only"),
     (["--mocap", "carrier-pigeon://h"], "--mocap: expected one of natnet, vrpn"),
@@ -62,14 +68,25 @@ def test_bad_arguments_exit_2_before_any_work(args: list[str], message: str, cap
 
 def test_a_hostname_resolves(tmp_path: Path, capsys) -> None:
     """``localhost`` is resolved (the NatNet adapter once refused anything but IPv4
-    literals): with nothing listening the flight ends for want of a pose, not a crash."""
+    literals): with nothing answering the flight ends for want of a pose, not a crash. The
+    mocap port is a silent socket of this test's and the AR.Drone ports are free ones, not
+    the standard ones a ``mocapnav sim`` beside the suite serves."""
+    import socket
+
     summary = tmp_path / "s.json"
-    code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
-                 "natnet://localhost", "--link", "ardrone://localhost", "--summary-json",
-                 str(summary), "--config", str(_fast_timeouts(tmp_path))])
+    at, navdata = free_udp_port(), free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
+        code = main(["fly", _short(tmp_path), "--headless", "--no-log", "--mocap",
+                     f"natnet://localhost:{port}", "--link",
+                     f"ardrone://localhost:{at}?navdata_port={navdata}",
+                     "--summary-json", str(summary), "--config", str(_fast_timeouts(tmp_path))])
     assert code == 1
     s = json.loads(summary.read_text())
-    assert s["reason"] == "no_pose" and s["error"] is None
+    assert s["reason"] == "no_pose"
+    assert s["error"].startswith(f"no pose of rigid body 'drone' in 0.5 s: no frames from "
+                                 f"127.0.0.1:{port}")
     assert "Traceback" not in capsys.readouterr().err
 
 

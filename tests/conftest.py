@@ -1,0 +1,42 @@
+"""The suite's shared setup: tests/helpers.py importable as ``helpers`` from every test file,
+and a session-end check that no test left a file in the repository (flight logs, reports and
+summaries belong in ``tmp_path``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+from helpers import ROOT, repository_files  # noqa: E402
+
+BEFORE = pytest.StashKey[set[str]]()
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    session.config.stash[BEFORE] = repository_files()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    before = session.config.stash.get(BEFORE, None)
+    if before is None:
+        return
+    created = sorted(repository_files() - before)
+    if not created:
+        return
+    shown = "\n  ".join(created[:20]) + ("\n  ..." if len(created) > 20 else "")
+    message = (f"the tests created {len(created)} file(s) in the repository {ROOT} "
+               f"(write them under tmp_path):\n  {shown}")
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.ensure_newline()
+        reporter.write_sep("=", "files left in the repository", red=True)
+        reporter.write_line(message, red=True)
+    else:
+        print(message, file=sys.stderr)
+    session.exitstatus = pytest.ExitCode.TESTS_FAILED
