@@ -20,7 +20,7 @@ TEXT_SUFFIXES = {".py", ".md", ".toml", ".yaml", ".txt", ".json"}
 SKIPPED = {"tests/fixtures", "tests/data"}   # captured third-party bytes, recorded logs
 
 # Names ending in .md that are not documents of this repository: files the code writes.
-GENERATED = {"report.md"}
+GENERATED = {"report.md", "campaign.md"}   # written by experiments and campaign
 
 DOC_PATH = re.compile(r"(?<![\w/.-])docs/([\w.-]+\.md)\b")
 BARE_MD = re.compile(r"(?<![\w/.-])([\w-]+\.md)\b")

@@ -37,8 +37,8 @@ ALLOWED: dict[str, set[str]] = {
                  "errors"},
     "ui": {"runtime", "mission", "core"},
     "campaign": {"runtime", "analysis", "config", "mission", "yaml_binding", "core", "errors"},
-    "cli": {"version", "runtime", "analysis", "campaign", "flightlog", "ui", "aio", "config", "mission",
-            "yaml_binding", "core", "errors", "operator"},
+    "cli": {"version", "runtime", "analysis", "campaign", "flightlog", "ui", "aio", "config",
+            "mission", "yaml_binding", "core", "errors", "operator"},
     "__main__": {"cli"},
     "version": set(),
 }
