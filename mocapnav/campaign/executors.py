@@ -119,6 +119,7 @@ def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
     from distributed import Client, as_completed
 
     try:
+        # the default client while it runs: distributed.as_completed looks it up
         client = Client(address, timeout="10s")
     except (OSError, TimeoutError) as e:
         raise ConfigError(f"--executor: no Dask scheduler at {address}: {e}") from None
