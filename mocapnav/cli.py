@@ -11,28 +11,60 @@ second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for
 from __future__ import annotations
 
 import argparse
-import asyncio
-import datetime
-import json
-import logging
 import os
 import re
 import shlex
 import stat
 import sys
-import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
-from mocapnav.config import Config, load_config
 from mocapnav.errors import ConfigError, MocapnavError
-from mocapnav.mission import Mission, load_mission
 from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
+
+# Each command imports what it needs when it runs (the config, the mission, asyncio, the
+# runtime): --help and check start without numpy, asyncio, the codecs or the simulator.
+if TYPE_CHECKING:
+    from mocapnav.config import Config
+    from mocapnav.mission import Mission
+
+
+def _columns() -> int:
+    """The terminal's width as ``shutil.get_terminal_size()`` finds it: ``COLUMNS``, else
+    stdout's terminal, else 80."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns or 80
+
+
+class _Formatter(argparse.HelpFormatter):
+    """argparse's layout and width, without the ``import shutil`` (and with it bz2 and lzma)
+    that argparse's own formatter does for every argument added: 3 ms of each start."""
+
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
+                 width: int | None = None) -> None:
+        super().__init__(prog, indent_increment, max_help_position,
+                         _columns() - 2 if width is None else width)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too."""
+
+    def __init__(self, *args, formatter_class: type = _Formatter, **kwargs) -> None:
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="mocapnav", description=__doc__.splitlines()[0],
         epilog="Quick start: mocapnav fly missions/square_xy.yaml (the built-in simulator). "
                "Lab: mocapnav fly MISSION --mocap natnet://HOST --link ardrone://HOST. "
@@ -211,6 +243,9 @@ def _campaign_parser(sub) -> None:
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
+    from mocapnav.config import load_config
+    from mocapnav.mission import load_mission
+
     cfg = load_config(args.config)
     return cfg, load_mission(args.mission, cfg)
 
@@ -218,16 +253,19 @@ def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     _check_joystick(None, cfg, args.config)
-    from mocapnav.runtime.flight import mission_timeout_s
-
+    # runtime.flight.mission_timeout_s, without importing the flight (asyncio, the log writer)
+    timeout_s = (mission.timeout_s if mission.timeout_s is not None
+                 else mission.default_timeout_s(cfg))
     print(f"{args.mission}: ok: mission {mission.name!r}, {len(mission.waypoints)} waypoints, "
           f"{len(mission.obstacles)} obstacles, on_finish {mission.on_finish.value}, "
-          f"timeout {mission_timeout_s(cfg, mission):.0f} s")
+          f"timeout {timeout_s:.0f} s")
     return 0
 
 
 def _default_log_path(mission: Mission) -> Path:
     """``logs/NAME-TIME.mcap``, the mission's name reduced to a file name inside ``logs/``."""
+    import datetime
+
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", mission.name).strip("._")[:64] or "flight"
     return Path("logs") / f"{name}-{stamp}.mcap"
@@ -252,14 +290,15 @@ def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
 def _check_joystick(device: Path | None, cfg: Config, config_path: Path | None) -> None:
     """Refuse, before any work, a pilot's joystick that cannot be one: ``--joystick`` when
     given, else ``operator.joystick`` of the config file."""
-    from mocapnav.operator.joystick import joystick_problem
-
     if device is not None:
         where = "--joystick"
     elif cfg.operator.joystick:
         device, where = Path(cfg.operator.joystick), f"{config_path}: operator.joystick"
     else:
         return
+    # only now: the operator package brings asyncio (check names no joystick in most runs)
+    from mocapnav.operator.joystick import joystick_problem
+
     problem = joystick_problem(device)
     if problem is not None:
         raise ConfigError(f"{where}: {problem}")
@@ -306,6 +345,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             dash.stop()
     summary = result.summary()
     if args.summary_json:
+        import json
+
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print_summary(summary)
     if log_path is not None:
@@ -316,6 +357,12 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
+    import asyncio
+    import json
+
+    from mocapnav.config import load_config
+    from mocapnav.mission import Mission, load_mission
+
     cfg = load_config(args.config)
     if args.flavour is not None:
         if args.link != "mavlink":
@@ -377,6 +424,10 @@ def _sim_ports(args: argparse.Namespace) -> dict[str, dict[str, int]]:
 
 
 def _cmd_listen(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.runtime.standalone import listen
 
@@ -443,6 +494,10 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 
 def _cmd_joystick(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from mocapnav.config import load_config
+
     cfg = load_config(args.config)
     from mocapnav.core.pilot import help_lines
     from mocapnav.operator.joystick import joystick_problem
@@ -563,6 +618,7 @@ def _run(args: argparse.Namespace) -> int:
         return _cmd_campaign(args)
     if args.command == "experiments":
         from mocapnav.analysis.experiments import run_all
+        from mocapnav.config import load_config
 
         return run_all(_experiment_missions(args.missions), args.out,
                        load_config(args.config), args.seed, args.only,
@@ -579,6 +635,8 @@ def _error(exc: BaseException, debug: bool) -> int:
         print("mocapnav: interrupted", file=sys.stderr)
         return 130
     if debug:
+        import traceback
+
         traceback.print_exception(exc)
     if isinstance(leaf, ConfigError):
         print(f"mocapnav: error: {leaf}", file=sys.stderr)
@@ -592,16 +650,23 @@ def _error(exc: BaseException, debug: bool) -> int:
     return 1
 
 
+def _warnings_to_stderr(debug: bool) -> None:
+    """The links' and adapters' warnings ("no navdata from ...") reach the user as
+    "mocapnav: ..." on stderr (a caller that set up logging keeps its own)."""
+    import logging
+
+    logging.basicConfig(format="mocapnav: %(message)s",
+                        level=logging.DEBUG if debug else logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
-    # the links' and adapters' warnings ("no navdata from ...") reach the user as
-    # "mocapnav: ..." on stderr (a caller that set up logging keeps its own)
-    logging.basicConfig(format="mocapnav: %(message)s",
-                        level=logging.DEBUG if args.debug else logging.WARNING)
+    if args.command != "check":   # check opens no link: it starts without logging
+        _warnings_to_stderr(args.debug)
     try:
         return _run(args)
     except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary
