@@ -42,7 +42,8 @@ def test_serial_campaign_reports_every_run(serial: bytes) -> None:
         assert r["completed"] and r["collisions"] == 0
         assert r["min_clearance_m"] > 0.15
         assert 1.0 <= r["path_efficiency"] < 2.0
-        assert r["shortest_m"] >= 1.0    # the hop is 1 m in the plan, from where it started
+        # the hop: 1 m in the plan from the take-off spot, from wherever the take-off ended
+        assert 0.8 <= r["shortest_m"] <= r["flown_m"]
         assert r["command"].endswith(f"--fast --seed {r['seed']}")
     names = {c["metric"] for c in doc["criteria"]}
     assert {"completed", "collisions", "min hull clearance (m)", "duration (s)",
