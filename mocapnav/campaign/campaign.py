@@ -191,8 +191,8 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     """Plan and fly ``c``, then write ``out/campaign.json``, ``campaign.md``, the plots and
     the failing runs' flight logs (``out/logs/ID.mcap``). ``executor``: "local" (``jobs``
     processes, default the local cores; 1: in this process) or ``dask://HOST[:PORT]``.
-    ``progress`` sees the number of runs, then each finished run's row. Ctrl-C: the finished runs are written, marked
-    incomplete (``result.complete`` is False)."""
+    ``progress`` sees the number of runs, then each finished run's row. Ctrl-C: the finished
+    runs are written, marked incomplete (``result.complete`` is False)."""
     address = None
     if executor != "local":
         address = executors.dask_address(executor)

@@ -115,7 +115,8 @@ def run_pool(specs: Sequence[RunSpec], jobs: int, on_done: OnDone) -> None:
 
 
 def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
-    """On the Dask scheduler at ``address``: one task per run (every worker needs ``pip install 'mocapnav[cluster]'`` of the same version)."""
+    """On the Dask scheduler at ``address``: one task per run (every worker needs ``pip
+    install 'mocapnav[cluster]'`` of the same version)."""
     from distributed import Client, as_completed
 
     try:
