@@ -24,10 +24,12 @@ from mocapnav.aio.clock import Clock
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
-from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
+from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
+from mocapnav.core.oscillation import LimitCycleWatch
 from mocapnav.core.pid import PositionController
 from mocapnav.core.route import fence_room
 from mocapnav.core.supervisor import (
@@ -65,6 +67,12 @@ FINAL_COMMAND_FLUSH_S = 0.15
 # Tasks without which the vehicle cannot be commanded or the supervisor cannot step.
 ESSENTIAL_TASKS = ("estimate", "control", "output")
 POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 kHz stream
+# The signals that land the drone, and the exit code each gives (128 + the signal): SIGHUP is
+# the terminal closing or the SSH session dropping, which must not leave the drone flying.
+SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.TERMINATED),
+           (signal.SIGHUP, ExitReason.HANGUP))
+EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
+IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
 class FlightEnded(Exception):
@@ -153,8 +161,10 @@ class Flight:
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
         self.log = log
         self._events_logged = 0
+        self._log_failed = False
         self.min_clearance_est_m = math.inf
         self.interrupted = 0
+        self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
         self.failure: TaskFailure | None = None
         self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
@@ -167,6 +177,7 @@ class Flight:
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
         # what the mocap carried before the first estimate, to say why none came (no_pose)
+        self.consistency, self.cycles = MocapConsistency(), LimitCycleWatch()   # in the air
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
 
@@ -182,6 +193,8 @@ class Flight:
                 seen = self.frames.version
                 raw = self.frames.value
                 assert raw is not None
+                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
+                            self.consistency.frame(raw.t_s, raw.frame_number))
                 frame = self.gate.frame(raw)
                 if self.log is not None:
                     self.log.frame(frame)
@@ -191,7 +204,12 @@ class Flight:
                     self.heard.note(raw)
                 if body is not None and body.tracking_valid:
                     z = (*body.p_w_m, body.yaw_w_rad)
+                    resets = self.estimator.resets
                     est = self.estimator.measurement(frame.t_s, z)
+                    if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
+                        self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
+                                    self.consistency.reanchored(
+                            frame.t_s, self.cfg.estimator.reset_after_rejections))
                     self._pose_times.append(frame.t_s)
                     if est is not None:
                         self._publish(est)
@@ -201,6 +219,18 @@ class Flight:
             est = self.estimator.poll(self.clock.now_s())
             if est is not None:
                 self._publish(est)
+
+    def _abort(self, t_s: float, reason: ExitReason, problem: str | None,
+               land: bool = True) -> None:
+        """A mocap conflict (core/consistency.py) or a limit cycle (core/oscillation.py):
+        say why and land (before the take-off: do not take off), once; else a warning."""
+        sup = self.supervisor
+        if problem is None or sup.phase in (Phase.LANDING, Phase.DONE) or sup.problem:
+            return
+        sup.events.append(Event(t_s, EventKind.WARNING, problem))
+        if land:
+            sup.problem = problem
+            sup.request_abort(reason)
 
     def _publish(self, est: Estimate) -> None:
         self.estimates.put(est)
@@ -252,24 +282,7 @@ class Flight:
         snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
                         else -sup.geofence.outside_m(est.p_w_m[:2]))
         snap.rejected = sum(self.rejected.values())
-        if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
-            snap.stage = sup.problem
-        elif sup.phase.value == "wait_pose" and est is None:
-            snap.stage = self.heard.so_far()
-        elif sup.phase.value == "wait_pose" and sup.takeoff_on_request:
-            snap.stage = "on the ground: the pilot takes off (button 6 held + 9)"
-        elif not link_up:
-            snap.stage = "link lost: the vehicle's failsafe holds it"
-        elif sup.reason is not None and sup.phase.value == "landing":
-            snap.stage = f"landing: {sup.reason.value}"
-        elif est is None or sup.tracking_lost:
-            snap.stage = "mocap lost: hovering onboard"
-        elif est.coasting:
-            snap.stage = "coasting on the filter"
-        elif sup.manual and not sup.operator_connected:
-            snap.stage = "pilot's device lost: hovering"
-        else:
-            snap.stage = "ok"
+        snap.stage = failsafe_stage(sup, est, link_up, self.heard)
         snap.keys = self._keys
 
     async def _operator_task(self) -> None:
@@ -326,6 +339,10 @@ class Flight:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
             self.commands.put(out.command)
+            av = out.avoidance
+            if (found := self.cycles.step(now, self.estimates.value, out.setpoint, sup.manual or (
+                    av is not None and av.weight >= ACTIVE_WEIGHT))) is not None:
+                self._abort(now, ExitReason.LIMIT_CYCLE, found[1], land=found[0])
             if out.avoidance is not None and out.avoidance.min_clearance_m < \
                     self.min_clearance_est_m:
                 self.min_clearance_est_m = out.avoidance.min_clearance_m
@@ -342,12 +359,23 @@ class Flight:
             if self.on_snapshot is not None:      # the pilot's view: only if someone looks
                 self._pilot_view(snap, now, status, link_up)
             if self.on_snapshot is not None:
-                self.on_snapshot(snap)
+                self._show(now, snap)
             if sup.done:
                 if out.command.action is LinkAction.EMERGENCY:
                     # let the link put the emergency stop on the wire before it is cancelled
                     await asyncio.sleep(FINAL_COMMAND_FLUSH_S)
                 raise FlightEnded
+
+    def _show(self, now: float, snap: Snapshot) -> None:
+        """The dashboard's update; a terminal that is gone (SIGHUP, a closed SSH session) is a
+        warning, not the end of the control task: the flight goes on and lands."""
+        assert self.on_snapshot is not None
+        try:
+            self.on_snapshot(snap)
+        except OSError as e:
+            self.on_snapshot = None
+            self.supervisor.events.append(Event(now, EventKind.WARNING,
+                                                f"dashboard stopped: {e}"))
 
     def _log_step(self, now: float, out: SupervisorOutput) -> None:
         log = self.log
@@ -359,11 +387,18 @@ class Flight:
         for e in events[self._events_logged:]:
             log.event(e.t_s, e.label, e.detail)
         self._events_logged = len(events)
+        if log.error is not None and not self._log_failed:   # the disk is full, ...: say so
+            self._log_failed = True
+            events.append(Event(now, EventKind.WARNING, f"flight log incomplete: {log.error}; "
+                                                        f"the flight goes on"))
 
     # -- the flight -------------------------------------------------------------------------
     def interrupt(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
-        """SIGINT or SIGTERM: land. A second one: emergency stop (motors off) and end."""
+        """SIGINT, SIGTERM or SIGHUP: land (a landing under way goes on). A second one:
+        emergency stop (motors off) and end. The first one's exit code is the flight's."""
         self.interrupted += 1
+        if self.signalled is None:
+            self.signalled = reason
         if self.interrupted == 1:
             self.supervisor.request_abort(reason)
         else:
@@ -388,8 +423,7 @@ class Flight:
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
         installed = []
-        for signum, reason in ((signal.SIGINT, ExitReason.INTERRUPTED),
-                               (signal.SIGTERM, ExitReason.TERMINATED)):
+        for signum, reason in SIGNALS:
             try:
                 loop.add_signal_handler(signum, self.interrupt, reason)
                 installed.append(signum)
@@ -415,6 +449,30 @@ class Flight:
     @property
     def reason(self) -> ExitReason | None:
         return self.supervisor.reason
+
+
+def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
+                   heard: HeardBodies) -> str:
+    """The failsafe ladder's stage, for the dashboard (docs/safety.md, "The dashboard")."""
+    if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
+        return sup.problem
+    if sup.phase is Phase.WAIT_POSE and est is None:
+        return heard.so_far()
+    if sup.phase is Phase.WAIT_POSE and sup.takeoff_on_request:
+        return "on the ground: the pilot takes off (button 6 held + 9)"
+    if not link_up:
+        if sup.phase is Phase.LANDING:
+            return "link lost: landing queued, sent when the vehicle answers"
+        return "link lost: the vehicle's failsafe holds it"
+    if sup.reason is not None and sup.phase is Phase.LANDING:
+        return f"landing: {sup.reason.value}"
+    if est is None or sup.tracking_lost:
+        return "mocap lost: hovering onboard"
+    if est.coasting:
+        return "coasting on the filter"
+    if sup.manual and not sup.operator_connected:
+        return "pilot's device lost: hovering"
+    return "ok"
 
 
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:
