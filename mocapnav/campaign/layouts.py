@@ -105,6 +105,9 @@ def _round(x: float) -> float:
 class _Drawer:
     def __init__(self, mission: Mission, cfg: Config, opts: LayoutOptions) -> None:
         self.opts = opts
+        # a box may come no nearer a point the drone holds than its hull: the mission loader
+        # refuses a start or waypoint whose hull overlaps a static obstacle
+        self.box_keepout_m = max(opts.keepout_m, cfg.avoidance.hull_radius_m)
         pts = [mission.start_p_w_m[:2]] + [w.p_w_m[:2] for w in mission.waypoints]
         self.keep = [np.array(p, float) for p in pts]
         self.legs = [(np.array(a, float), np.array(b, float)) for a, b in zip(pts, pts[1:])
@@ -161,7 +164,7 @@ class _Drawer:
             cc = np.array(box.c_w_m)
             if not self.inside(cc, box.radius_m):
                 continue
-            if any(_box_point_dist(box, k) < o.keepout_m for k in self.keep):
+            if any(_box_point_dist(box, k) < self.box_keepout_m for k in self.keep):
                 continue
             if any(math.dist(box.c_w_m, q.c_w_m) < box.radius_m + q.radius_m for q in placed):
                 continue
