@@ -36,8 +36,9 @@ ALLOWED: dict[str, set[str]] = {
     "analysis": {"runtime", "sim", "sim.model", "flightlog", "config", "mission", "core",
                  "errors"},
     "ui": {"runtime", "mission", "core"},
-    "cli": {"version", "runtime", "analysis", "flightlog", "ui", "aio", "config", "mission",
-            "yaml_binding", "core", "errors", "operator"},
+    "campaign": {"runtime", "analysis", "config", "mission", "yaml_binding", "core", "errors"},
+    "cli": {"version", "runtime", "analysis", "campaign", "flightlog", "ui", "aio", "config",
+            "mission", "yaml_binding", "core", "errors", "operator"},
     "__main__": {"cli"},
     "version": set(),
 }
