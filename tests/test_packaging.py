@@ -47,3 +47,17 @@ def test_the_built_package_carries_the_schemas(tmp_path: Path) -> None:
         built = out / "mocapnav" / "flightlog" / "schemas" / name
         assert built.read_bytes() == (ROOT / "mocapnav/flightlog/schemas" / name).read_bytes()
     assert (out / "mocapnav" / "cli.py").is_file()
+
+
+def test_tests_import_each_other_as_a_fresh_install_runs_them() -> None:
+    """After ``pip install '.[test]' && pytest`` the repository root is not on sys.path, so
+    ``from tests.x import ...`` fails at collection (it did once, for test_safety_pins.py,
+    while every run with PYTHONPATH set passed). Tests import shared code as top-level
+    modules: ``helpers`` (tests/conftest.py puts tests/ on the path) or a sibling by name."""
+    import re
+
+    tests = Path(__file__).resolve().parent
+    bad = [f"{p.relative_to(tests)}:{n}" for p in sorted(tests.rglob("*.py"))
+           for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+           if re.match(r"\s*(from|import)\s+tests(\.|\s|$)", line)]
+    assert not bad, bad

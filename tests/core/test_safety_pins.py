@@ -14,7 +14,7 @@ from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.plausibility import PlausibilityParams, pose_problem
 from mocapnav.core.preflight import HeadingCheck, Preflight, PreflightParams
 from mocapnav.core.types import BodyPose, DroneMode, LinkAction, VelocityCommand
-from tests.core.test_supervisor import airborne, est, make
+from test_supervisor import airborne, est, make
 
 LEVEL = (0.0, 0.0, 0.0, 1.0)
 
