@@ -1,0 +1,144 @@
+"""Mutation testing of the safety modules with mutmut 3 (docs/safety.md, "Mutation testing").
+
+Not part of CI: a full run takes the better part of an hour on two loaded cores.
+
+    python bench/mutation.py                       # every group, smallest first
+    python bench/mutation.py --groups plausibility,failsafe --workdir /tmp/mocapnav-mut
+
+The tree (the files git knows, as they are in the work tree) is copied to a directory outside
+the repository (``--workdir``; a fresh temporary one by default) and mutmut runs there, so its
+working copy (``mutants/``) never lands in the repository. The configuration is
+``[tool.mutmut]`` in pyproject.toml: the safety modules to mutate and the fast unit tests that
+may kill a mutant (tests/core, tests/operator, tests/runtime). Each group below is one mutmut run
+over the mutant names of its functions, under ``nice -n 19``; after each group its counts are
+printed (and added to ``--json``), so numbers arrive while the rest still runs. Giving the same
+``--workdir`` again reuses mutmut's cached verdicts for unchanged functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# group -> mutmut mutant-name patterns (fnmatch; "xǁClassǁmethod" is mutmut's name for a method)
+GROUPS: dict[str, list[str]] = {
+    "plausibility": ["mocapnav.core.plausibility.*"],
+    "failsafe": ["mocapnav.core.failsafe.*"],
+    "signals": ["mocapnav.runtime.flight.xǁFlightǁinterrupt__mutmut_*",
+                "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_*",
+                "mocapnav.runtime.assembly.xǁFlightResultǁexit_code__mutmut_*"],
+    "gate": ["mocapnav.core.estimator.xǁGateǁ*"],
+    "preflight": ["mocapnav.core.preflight.*"],
+    "geofence": ["mocapnav.core.geofence.*"],
+    "pilot": ["mocapnav.core.pilot.*"],
+    "supervisor": ["mocapnav.core.supervisor.*"],
+}
+
+
+def copy_tree(dest: Path) -> None:
+    """The files git tracks or would track (not ignored), from the work tree, into ``dest``."""
+    listed = subprocess.run(["git", "ls-files", "-z", "-co", "--exclude-standard"], cwd=ROOT,
+                            check=True, capture_output=True).stdout.split(b"\0")
+    for raw in listed:
+        if not raw:
+            continue
+        src = ROOT / raw.decode()
+        if src.is_file():
+            target = dest / raw.decode()
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if not target.exists() or target.read_bytes() != src.read_bytes():
+                shutil.copy2(src, target)
+
+
+def verdicts(workdir: Path) -> dict[str, str]:
+    """Every mutant mutmut has generated, by name, with its status ("killed", "survived", ...)."""
+    from mutmut.stats import status_by_exit_code
+    out: dict[str, str] = {}
+    for meta in (workdir / "mutants").rglob("*.meta"):
+        data = json.loads(meta.read_text())
+        for name, code in data.get("exit_code_by_key", {}).items():
+            out[name] = status_by_exit_code[code]
+    return out
+
+
+def matching(names: dict[str, str], patterns: list[str]) -> dict[str, str]:
+    import fnmatch
+    return {n: s for n, s in names.items() if any(fnmatch.fnmatch(n, p) for p in patterns)}
+
+
+def run_group(workdir: Path, patterns: list[str], max_children: int) -> int:
+    cmd = ["nice", "-n", "19", sys.executable, "-m", "mutmut", "run",
+           "--max-children", str(max_children), *patterns]
+    env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
+    return subprocess.run(cmd, cwd=workdir, env=env, stdout=subprocess.DEVNULL).returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--groups", default=",".join(GROUPS),
+                    help=f"comma-separated, in this order (default: {','.join(GROUPS)})")
+    ap.add_argument("--workdir", type=Path, default=None,
+                    help="where the copy and mutmut's mutants/ go (default: a new temporary dir)")
+    ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
+    ap.add_argument("--json", type=Path, default=None, help="write the counts and survivors")
+    args = ap.parse_args(argv)
+    groups = [g.strip() for g in args.groups.split(",") if g.strip()]
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        print(f"mutation: error: unknown group(s) {', '.join(unknown)}; "
+              f"known: {', '.join(GROUPS)}", file=sys.stderr)
+        return 2
+    try:
+        import mutmut  # noqa: F401
+    except ImportError:
+        print("mutation: error: mutmut is not installed (pip install 'mutmut>=3')", file=sys.stderr)
+        return 2
+    workdir = args.workdir or Path(tempfile.mkdtemp(prefix="mocapnav-mutation-"))
+    workdir = workdir.resolve()
+    if workdir.is_relative_to(ROOT):
+        print("mutation: error: --workdir must be outside the repository", file=sys.stderr)
+        return 2
+    workdir.mkdir(parents=True, exist_ok=True)
+    copy_tree(workdir)
+    print(f"working copy: {workdir}  (mutmut {version()})")
+    report: dict[str, dict] = {}
+    print(f"{'group':<14}{'mutants':>8}{'killed':>8}{'survived':>9}{'timeout':>8}{'other':>7}"
+          f"{'kill %':>8}{'s':>7}")
+    for g in groups:
+        t0 = time.monotonic()
+        rc = run_group(workdir, GROUPS[g], args.max_children)
+        got = matching(verdicts(workdir), GROUPS[g])
+        c = Counter(got.values())
+        other = len(got) - c["killed"] - c["survived"] - c["timeout"]
+        rate = 100.0 * (c["killed"] + c["timeout"]) / len(got) if got else 0.0
+        print(f"{g:<14}{len(got):>8}{c['killed']:>8}{c['survived']:>9}{c['timeout']:>8}"
+              f"{other:>7}{rate:>7.1f}%{time.monotonic() - t0:>7.0f}"
+              + ("" if rc == 0 else f"  (mutmut exit {rc})"), flush=True)
+        report[g] = {"mutants": len(got), "counts": dict(c), "kill_rate_pct": round(rate, 1),
+                     "survivors": sorted(n for n, s in got.items() if s != "killed"),
+                     "mutmut_exit": rc}
+        if args.json:
+            args.json.write_text(json.dumps(report, indent=2))
+    for g, r in report.items():
+        for n in r["survivors"]:
+            print(f"  {g}: {n}  ({matching(verdicts(workdir), [n]).get(n)})")
+    print(f"inspect one: cd {workdir} && python -m mutmut show NAME")
+    return 0
+
+
+def version() -> str:
+    from importlib.metadata import version as v
+    return v("mutmut")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

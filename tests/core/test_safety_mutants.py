@@ -1,0 +1,109 @@
+"""Tests that kill the mutants mutmut left alive in the safety modules (bench/mutation.py;
+docs/safety.md, "Mutation testing"). Each pins a behaviour the rest of the suite did not: a
+bound that is inclusive, a reason that is named, an axis that counts."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mocapnav.core.events import EventKind
+from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
+from mocapnav.core.plausibility import (PlausibilityParams, battery_problem, pose_problem,
+                                        velocity_problem)
+from mocapnav.core.types import BodyPose, Estimate
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+def pose(p_w_m: tuple[float, float, float], q: tuple[float, float, float, float] = LEVEL
+         ) -> BodyPose:
+    return BodyPose("drone", p_w_m, q, 0.0)
+
+
+# -- plausibility: the room, the quaternion, the speed and the battery ---------------------
+@pytest.mark.parametrize("p_w_m", [(50.0, 0.0, 1.0), (-50.0, 0.0, 1.0), (0.0, 50.0, 1.0),
+                                   (0.0, -50.0, 1.0), (0.0, 0.0, -5.0), (0.0, 0.0, 20.0)])
+def test_a_pose_on_the_rooms_edge_is_inside_it(p_w_m: tuple[float, float, float]) -> None:
+    p = PlausibilityParams()        # |x|, |y| <= 50 m, z in [-5, 20] m: the bounds belong to the room
+    assert pose_problem(pose(p_w_m), p) is None
+
+
+@pytest.mark.parametrize("p_w_m", [(50.01, 0.0, 1.0), (0.0, -50.01, 1.0), (0.0, 0.0, -5.01),
+                                   (0.0, 0.0, 20.01)])
+def test_a_pose_just_past_the_rooms_edge_is_outside_it(p_w_m: tuple[float, float, float]) -> None:
+    assert pose_problem(pose(p_w_m), PlausibilityParams()) == "outside_room"
+
+
+@pytest.mark.parametrize("q", [(0.6, 0.8, 0.0, 0.0), (0.0, 0.6, 0.8, 0.0), (0.0, 0.0, 0.6, 0.8),
+                               (0.8, 0.0, 0.6, 0.0), (0.5, 0.5, 0.5, 0.5)])
+def test_every_unit_quaternion_is_a_plausible_attitude(q: tuple[float, ...]) -> None:
+    assert pose_problem(pose((0.0, 0.0, 1.0), q), PlausibilityParams()) is None
+
+
+@pytest.mark.parametrize("q", [(0.0, 0.0, 0.0, 1.02), (0.6, 0.8, 0.2, 0.0), (0.0, 0.0, 0.0, 0.5)])
+def test_a_quaternion_off_unit_norm_is_a_bad_attitude(q: tuple[float, ...]) -> None:
+    assert pose_problem(pose((0.0, 0.0, 1.0), q), PlausibilityParams()) == "bad_attitude"
+
+
+@pytest.mark.parametrize("v", [(11.0, 0.0, 0.0), (0.0, 11.0, 0.0), (0.0, 0.0, -11.0),
+                               (6.0, 6.0, 6.0)])
+def test_a_velocity_over_the_limit_on_any_axis_is_too_fast(v: tuple[float, float, float]) -> None:
+    assert velocity_problem(v, PlausibilityParams()) == "too_fast"   # limit 10 m/s
+
+
+def test_a_velocity_at_the_limit_is_accepted() -> None:
+    p = PlausibilityParams()
+    assert velocity_problem((10.0, 0.0, 0.0), p) is None
+    assert velocity_problem((0.0, 6.0, 8.0), p) is None          # |v| = 10 m/s exactly
+    assert velocity_problem((0.0, math.nan, 0.0), p) == "non_finite"
+
+
+@pytest.mark.parametrize("pct, problem", [(0.0, None), (100.0, None), (50.0, None),
+                                          (-0.5, "battery_range"), (100.5, "battery_range"),
+                                          (math.inf, "non_finite")])
+def test_the_battery_range_includes_its_ends(pct: float, problem: str | None) -> None:
+    assert battery_problem(pct, PlausibilityParams()) == problem
+
+
+# -- failsafe: the link, the battery and the tracking watches ------------------------------
+def test_the_link_is_given_up_only_after_more_than_its_end_time() -> None:
+    watch = LinkWatch(end_s=5.0)
+    assert not watch.silent(10.0)          # lost at 10 s
+    assert not watch.silent(15.0)          # silent exactly 5 s: not yet given up
+    assert watch.silent(15.01)
+
+
+def test_link_loss_and_return_are_told_with_what_happens_and_for_how_long() -> None:
+    watch = LinkWatch(end_s=5.0)
+    watch.silent(10.0)
+    watch.silent(11.0)                     # still lost: no second event
+    watch.regained(12.5)
+    assert [e.kind for e in watch.events] == [EventKind.LINK_LOST, EventKind.LINK_REGAINED]
+    lost, back = watch.events
+    assert lost.t_s == 10.0 and back.t_s == 12.5
+    assert "no navdata or heartbeat" in lost.detail
+    assert "commands resume when it answers" in lost.detail
+    assert back.detail == "after 2.5 s"
+    assert not watch.lost
+
+
+def test_the_battery_warns_and_lands_strictly_below_its_thresholds() -> None:
+    watch = BatteryWatch(warn_pct=30.0, land_pct=15.0)
+    assert not watch.check(0.0, 30.0) and watch.events == []      # at the warning level: quiet
+    assert not watch.check(1.0, 15.0)                             # at the landing level: flies
+    assert len(watch.events) == 1 and "battery low: 15 %" in watch.events[0].detail
+    assert watch.check(2.0, 14.9)
+
+
+def estimate(t_s: float, t_pose_s: float | None) -> Estimate:
+    return Estimate(t_s, (0.0, 0.0, 1.0), 0.0, (0.0, 0.0, 0.0), 0.0, (1e-4,) * 3, 1e-4,
+                    (1e-3,) * 3, 1e-3, False, t_pose_s)
+
+
+def test_an_estimate_measured_now_is_tracked_whatever_came_before() -> None:
+    watch = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert watch.blind_s(10.0, estimate(10.0, None)) is None      # t_pose_s None: measured at t_s
+    assert watch.blind_s(10.0, estimate(10.0, 9.0)) == pytest.approx(1.0)   # a pose 1 s old
+    assert [e.kind for e in watch.events] == [EventKind.TRACKING_LOST]
