@@ -44,6 +44,17 @@ GROUPS: dict[str, list[str]] = {
 }
 
 
+# Survivors no test can kill: the mutated code behaves the same for every input the flight can
+# give it (docs/safety.md, "Mutation testing", says why for each). Names hold for the source
+# as it was measured; mutmut renumbers a function's mutants when the function changes.
+EQUIVALENT: dict[str, str] = {
+    "mocapnav.core.failsafe.xǁTrackingWatchǁblind_s__mutmut_10":
+        "t_pose is None only when est is None (Estimate.t_s is a float), so 'or' and 'and' agree",
+    "mocapnav.core.plausibility.x_pose_problem__mutmut_47":
+        "abs(norm - 1.0) is exact near 1 and a multiple of 2^-53; 0.01 is not, so > and >= agree",
+}
+
+
 def copy_tree(dest: Path) -> None:
     """The files git tracks or would track (not ignored), from the work tree, into ``dest``."""
     listed = subprocess.run(["git", "ls-files", "-z", "-co", "--exclude-standard"], cwd=ROOT,
@@ -82,6 +93,30 @@ def run_group(workdir: Path, patterns: list[str], max_children: int) -> int:
     return subprocess.run(cmd, cwd=workdir, env=env, stdout=subprocess.DEVNULL).returncode
 
 
+def verify(workdir: Path, test_file: Path, names: list[str]) -> dict[str, bool]:
+    """Each of ``names`` run against ``test_file`` alone, as mutmut runs a mutant (the
+    trampoline picks it from MUTANT_UNDER_TEST): True when the tests kill it."""
+    import os
+    mutants = workdir / "mutants"
+    rel = test_file.resolve().relative_to(ROOT)
+    (mutants / rel).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(test_file, mutants / rel)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(mutants)
+    killed: dict[str, bool] = {}
+    for name in ["", *names]:        # "" first: the unmutated code must pass
+        rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
+                             "-p", "no:cacheprovider", str(rel)], cwd=mutants,
+                            env={**env, "MUTANT_UNDER_TEST": name},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+        if name == "":
+            if rc != 0:
+                raise SystemExit(f"mutation: error: {rel} fails on the unmutated code")
+            continue
+        killed[name] = rc != 0
+    return killed
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--groups", default=",".join(GROUPS),
@@ -90,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the copy and mutmut's mutants/ go (default: a new temporary dir)")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
     ap.add_argument("--json", type=Path, default=None, help="write the counts and survivors")
+    ap.add_argument("--verify", type=Path, default=None, metavar="TEST_FILE",
+                    help="no mutmut run: each recorded survivor of the groups against this "
+                         "test file alone; prints the counts after it")
     args = ap.parse_args(argv)
     groups = [g.strip() for g in args.groups.split(",") if g.strip()]
     unknown = [g for g in groups if g not in GROUPS]
@@ -110,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     workdir.mkdir(parents=True, exist_ok=True)
     copy_tree(workdir)
     print(f"working copy: {workdir}  (mutmut {version()})")
+    if args.verify is not None:
+        return after(workdir, groups, args.verify, args.json)
     report: dict[str, dict] = {}
     print(f"{'group':<14}{'mutants':>8}{'killed':>8}{'survived':>9}{'timeout':>8}{'other':>7}"
           f"{'kill %':>8}{'s':>7}")
@@ -132,6 +172,38 @@ def main(argv: list[str] | None = None) -> int:
         for n in r["survivors"]:
             print(f"  {g}: {n}  ({matching(verdicts(workdir), [n]).get(n)})")
     print(f"inspect one: cd {workdir} && python -m mutmut show NAME")
+    return 0
+
+
+def after(workdir: Path, groups: list[str], test_file: Path, json_path: Path | None) -> int:
+    """The kill counts once ``test_file`` joins the suite: mutmut's verdicts, with each
+    survivor run again against the new tests (equivalent ones named in EQUIVALENT)."""
+    print(f"{'group':<14}{'mutants':>8}{'killed':>8}{'by new':>8}{'equiv':>7}{'left':>6}"
+          f"{'not run':>8}{'kill % before':>15}{'after':>7}")
+    report: dict[str, dict] = {}
+    for g in groups:
+        got = matching(verdicts(workdir), GROUPS[g])
+        unrun = sorted(n for n, s in got.items() if s == "not checked")
+        survivors = sorted(n for n, s in got.items() if s == "survived")
+        killed = sum(1 for s in got.values() if s in ("killed", "timeout"))
+        now = verify(workdir, test_file, survivors)
+        new = [n for n in survivors if now[n]]
+        equiv = [n for n in survivors if not now[n] and n in EQUIVALENT]
+        left = [n for n in survivors if not now[n] and n not in EQUIVALENT]
+        run = len(got) - len(unrun)
+        before = 100.0 * killed / run if run else 0.0
+        after_pct = 100.0 * (killed + len(new)) / (run - len(equiv)) if run - len(equiv) else 0.0
+        print(f"{g:<14}{len(got):>8}{killed:>8}{len(new):>8}{len(equiv):>7}{len(left):>6}"
+              f"{len(unrun):>8}{before:>14.1f}%{after_pct:>6.1f}%", flush=True)
+        report[g] = {"mutants": len(got), "killed": killed, "killed_by_new": new,
+                     "equivalent": equiv, "left": left, "not_run": unrun,
+                     "kill_rate_before_pct": round(before, 1),
+                     "kill_rate_after_pct": round(after_pct, 1)}
+        if json_path:
+            json_path.write_text(json.dumps(report, indent=2))
+    for g, r in report.items():
+        for n in r["left"]:
+            print(f"  {g}: left alive: {n}")
     return 0
 
 

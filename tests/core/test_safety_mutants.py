@@ -83,8 +83,8 @@ def test_link_loss_and_return_are_told_with_what_happens_and_for_how_long() -> N
     assert [e.kind for e in watch.events] == [EventKind.LINK_LOST, EventKind.LINK_REGAINED]
     lost, back = watch.events
     assert lost.t_s == 10.0 and back.t_s == 12.5
-    assert "no navdata or heartbeat" in lost.detail
-    assert "commands resume when it answers" in lost.detail
+    assert lost.detail == ("no navdata or heartbeat: the vehicle's own failsafe holds it; "
+                           "commands resume when it answers")
     assert back.detail == "after 2.5 s"
     assert not watch.lost
 
@@ -102,8 +102,41 @@ def estimate(t_s: float, t_pose_s: float | None) -> Estimate:
                     (1e-3,) * 3, 1e-3, False, t_pose_s)
 
 
+def coasting(t_s: float, var_p_m2: tuple[float, float, float]) -> Estimate:
+    return Estimate(t_s, (0.0, 0.0, 1.0), 0.0, (0.0, 0.0, 0.0), 0.0, var_p_m2, 1e-4,
+                    (1e-3,) * 3, 1e-3, True, t_s - 0.1)
+
+
 def test_an_estimate_measured_now_is_tracked_whatever_came_before() -> None:
     watch = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
     assert watch.blind_s(10.0, estimate(10.0, None)) is None      # t_pose_s None: measured at t_s
+    assert watch.blind_s(10.5, estimate(10.5, 10.0)) is None      # a pose exactly 0.5 s old
     assert watch.blind_s(10.0, estimate(10.0, 9.0)) == pytest.approx(1.0)   # a pose 1 s old
     assert [e.kind for e in watch.events] == [EventKind.TRACKING_LOST]
+    lost = watch.events[0]
+    assert lost.t_s == 10.0 and lost.detail == "drone left to hover onboard"
+
+
+def test_blind_time_counts_from_the_last_pose_and_is_told_once() -> None:
+    watch = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert watch.blind_s(20.0, estimate(20.0, 19.0)) == pytest.approx(1.0)
+    assert watch.blind_s(21.0, estimate(21.0, 19.0)) == pytest.approx(2.0)
+    assert watch.blind_s(22.0, None) == pytest.approx(3.0)       # no estimate at all: still blind
+    assert len(watch.events) == 1
+    assert watch.regained(22.5) and not watch.regained(22.6)
+    assert watch.blind is False             # Supervisor.tracking_lost hands it on as a bool
+    fresh = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert fresh.blind_s(5.0, None) == 0.0                       # never had a pose: from now
+    assert fresh.events[0].kind is EventKind.TRACKING_LOST
+
+
+@pytest.mark.parametrize("var_p_m2", [(0.1, 1e-4, 1e-4), (1e-4, 0.1, 1e-4)])
+def test_a_prediction_too_uncertain_in_x_or_y_is_blind(var_p_m2: tuple[float, ...]) -> None:
+    watch = TrackingWatch(max_coast_s=5.0, coast_sigma_max_m=0.3)   # sigma 0.3 m: var 0.09 m^2
+    assert watch.blind_s(10.0, coasting(10.0, var_p_m2)) is not None
+
+
+def test_a_prediction_at_the_sigma_bound_or_uncertain_only_in_z_is_tracked() -> None:
+    watch = TrackingWatch(max_coast_s=5.0, coast_sigma_max_m=0.3)
+    assert watch.blind_s(10.0, coasting(10.0, (0.3 ** 2, 0.3 ** 2, 1e-4))) is None
+    assert watch.blind_s(10.0, coasting(10.0, (1e-4, 1e-4, 1.0))) is None
