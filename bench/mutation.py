@@ -93,25 +93,27 @@ def run_group(workdir: Path, patterns: list[str], max_children: int) -> int:
     return subprocess.run(cmd, cwd=workdir, env=env, stdout=subprocess.DEVNULL).returncode
 
 
-def verify(workdir: Path, test_file: Path, names: list[str]) -> dict[str, bool]:
-    """Each of ``names`` run against ``test_file`` alone, as mutmut runs a mutant (the
-    trampoline picks it from MUTANT_UNDER_TEST): True when the tests kill it."""
+def verify(workdir: Path, test_files: list[Path], names: list[str]) -> dict[str, bool]:
+    """Each of ``names`` run against ``test_files`` alone, as mutmut runs a mutant (the
+    trampoline picks it from MUTANT_UNDER_TEST): True when the tests kill it. The files are
+    copied beside mutmut's working copy, not into its tests/, so its cached verdicts stay."""
     import os
     mutants = workdir / "mutants"
-    rel = test_file.resolve().relative_to(ROOT)
-    (mutants / rel).parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy2(test_file, mutants / rel)
+    here = workdir / "verify"
+    here.mkdir(exist_ok=True)
+    for f in test_files:
+        shutil.copy2(f, here / f.name)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(mutants)
     killed: dict[str, bool] = {}
     for name in ["", *names]:        # "" first: the unmutated code must pass
         rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
-                             "-p", "no:cacheprovider", str(rel)], cwd=mutants,
-                            env={**env, "MUTANT_UNDER_TEST": name},
+                             "-p", "no:cacheprovider", *(str(here / f.name) for f in test_files)],
+                            cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
         if name == "":
             if rc != 0:
-                raise SystemExit(f"mutation: error: {rel} fails on the unmutated code")
+                raise SystemExit("mutation: error: the new tests fail on the unmutated code")
             continue
         killed[name] = rc != 0
     return killed
@@ -125,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the copy and mutmut's mutants/ go (default: a new temporary dir)")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
     ap.add_argument("--json", type=Path, default=None, help="write the counts and survivors")
-    ap.add_argument("--verify", type=Path, default=None, metavar="TEST_FILE",
+    ap.add_argument("--verify", type=Path, nargs="+", default=None, metavar="TEST_FILE",
                     help="no mutmut run: each recorded survivor of the groups against this "
                          "test file alone; prints the counts after it")
     args = ap.parse_args(argv)
@@ -175,28 +177,30 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def after(workdir: Path, groups: list[str], test_file: Path, json_path: Path | None) -> int:
-    """The kill counts once ``test_file`` joins the suite: mutmut's verdicts, with each
-    survivor run again against the new tests (equivalent ones named in EQUIVALENT)."""
+def after(workdir: Path, groups: list[str], test_files: list[Path], json_path: Path | None
+          ) -> int:
+    """The kill counts once ``test_files`` join the suite: mutmut's verdicts, with each mutant
+    it did not see killed run again against the new tests (equivalent ones named in
+    EQUIVALENT). mutmut forgets a survivor's verdict when a test file it knows changes, so
+    "survived" and "not checked" are both taken as not killed by the old suite."""
     print(f"{'group':<14}{'mutants':>8}{'killed':>8}{'by new':>8}{'equiv':>7}{'left':>6}"
-          f"{'not run':>8}{'kill % before':>15}{'after':>7}")
+          f"{'kill % before':>15}{'after':>7}")
     report: dict[str, dict] = {}
     for g in groups:
         got = matching(verdicts(workdir), GROUPS[g])
-        unrun = sorted(n for n, s in got.items() if s == "not checked")
-        survivors = sorted(n for n, s in got.items() if s == "survived")
+        survivors = sorted(n for n, s in got.items() if s in ("survived", "not checked"))
         killed = sum(1 for s in got.values() if s in ("killed", "timeout"))
-        now = verify(workdir, test_file, survivors)
+        now = verify(workdir, test_files, survivors)
         new = [n for n in survivors if now[n]]
         equiv = [n for n in survivors if not now[n] and n in EQUIVALENT]
         left = [n for n in survivors if not now[n] and n not in EQUIVALENT]
-        run = len(got) - len(unrun)
+        run = len(got)
         before = 100.0 * killed / run if run else 0.0
         after_pct = 100.0 * (killed + len(new)) / (run - len(equiv)) if run - len(equiv) else 0.0
         print(f"{g:<14}{len(got):>8}{killed:>8}{len(new):>8}{len(equiv):>7}{len(left):>6}"
-              f"{len(unrun):>8}{before:>14.1f}%{after_pct:>6.1f}%", flush=True)
+              f"{before:>14.1f}%{after_pct:>6.1f}%", flush=True)
         report[g] = {"mutants": len(got), "killed": killed, "killed_by_new": new,
-                     "equivalent": equiv, "left": left, "not_run": unrun,
+                     "equivalent": equiv, "left": left,
                      "kill_rate_before_pct": round(before, 1),
                      "kill_rate_after_pct": round(after_pct, 1)}
         if json_path:

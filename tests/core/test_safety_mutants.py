@@ -8,7 +8,9 @@ import math
 
 import pytest
 
+from mocapnav.core.estimator import Gate
 from mocapnav.core.events import EventKind
+from mocapnav.core.geofence import Geofence, GeofenceParams, _fmt
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.plausibility import (PlausibilityParams, battery_problem, pose_problem,
                                         velocity_problem)
@@ -140,3 +142,34 @@ def test_a_prediction_at_the_sigma_bound_or_uncertain_only_in_z_is_tracked() -> 
     watch = TrackingWatch(max_coast_s=5.0, coast_sigma_max_m=0.3)
     assert watch.blind_s(10.0, coasting(10.0, (0.3 ** 2, 0.3 ** 2, 1e-4))) is None
     assert watch.blind_s(10.0, coasting(10.0, (1e-4, 1e-4, 1.0))) is None
+
+
+# -- the estimator's outlier gate --------------------------------------------------------------
+def test_the_gate_refuses_a_jump_that_is_improbable_and_large() -> None:
+    gate = Gate(chi2=25.0, min_m=0.2, flip_max_rad=0.8)
+    assert gate.refuses(30.0, 0.25, 0.0)               # d2 > chi2 and |e| = 0.5 m > 0.2 m
+    assert not gate.refuses(30.0, 0.03, 0.0)           # improbable but 0.17 m: noise, kept
+    assert not gate.refuses(10.0, 1.0, 0.0)            # 1 m but probable (wide covariance)
+
+
+def test_the_gates_bounds_are_accepted() -> None:
+    gate = Gate(chi2=25.0, min_m=0.5, flip_max_rad=0.8)
+    assert not gate.refuses(25.0, 1.0, 0.0)            # d2 at chi2
+    assert not gate.refuses(30.0, 0.25, 0.0)           # |e| at min_m (0.5 m, e2 0.25 m^2)
+    assert gate.refuses(30.0, 0.2501, 0.0)
+    assert not gate.refuses(0.0, 0.0, 0.8) and not gate.refuses(0.0, 0.0, -0.8)
+    assert gate.refuses(0.0, 0.0, 0.8001) and gate.refuses(30.0, 1.0, -0.9)
+
+
+# -- the geofence: where the breach and the band begin, and the messages' lengths -------------
+def test_a_breach_begins_past_breach_m_and_the_band_inside_margin_m() -> None:
+    fence = Geofence(GeofenceParams(margin_m=0.5, breach_m=0.5))     # x in [-3, 3] m
+    assert not fence.breached((3.5, 0.0, 1.0))          # exactly breach_m past: not yet
+    assert fence.breached((3.5001, 0.0, 1.0))
+    assert fence.in_band((2.5, 0.0, 1.0))[1] is False   # exactly margin_m inside: outside the band
+    assert fence.in_band((2.5001, 0.0, 1.0))[1] is True
+
+
+def test_lengths_in_messages_are_millimetres_and_never_negative_zero() -> None:
+    assert _fmt(1.23456) == "1.235"
+    assert _fmt(-0.0) == "0.0" and _fmt(-0.0004) == "0.0"
