@@ -1,0 +1,175 @@
+"""Tests that kill the mutants mutmut left alive in the safety modules (bench/mutation.py;
+docs/safety.md, "Mutation testing"). Each pins a behaviour the rest of the suite did not: a
+bound that is inclusive, a reason that is named, an axis that counts."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mocapnav.core.estimator import Gate
+from mocapnav.core.events import EventKind
+from mocapnav.core.geofence import Geofence, GeofenceParams, _fmt
+from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
+from mocapnav.core.plausibility import (PlausibilityParams, battery_problem, pose_problem,
+                                        velocity_problem)
+from mocapnav.core.types import BodyPose, Estimate
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+def pose(p_w_m: tuple[float, float, float], q: tuple[float, float, float, float] = LEVEL
+         ) -> BodyPose:
+    return BodyPose("drone", p_w_m, q, 0.0)
+
+
+# -- plausibility: the room, the quaternion, the speed and the battery ---------------------
+@pytest.mark.parametrize("p_w_m", [(50.0, 0.0, 1.0), (-50.0, 0.0, 1.0), (0.0, 50.0, 1.0),
+                                   (0.0, -50.0, 1.0), (0.0, 0.0, -5.0), (0.0, 0.0, 20.0)])
+def test_a_pose_on_the_rooms_edge_is_inside_it(p_w_m: tuple[float, float, float]) -> None:
+    p = PlausibilityParams()        # |x|, |y| <= 50 m, z in [-5, 20] m: the bounds belong to the room
+    assert pose_problem(pose(p_w_m), p) is None
+
+
+@pytest.mark.parametrize("p_w_m", [(50.01, 0.0, 1.0), (0.0, -50.01, 1.0), (0.0, 0.0, -5.01),
+                                   (0.0, 0.0, 20.01)])
+def test_a_pose_just_past_the_rooms_edge_is_outside_it(p_w_m: tuple[float, float, float]) -> None:
+    assert pose_problem(pose(p_w_m), PlausibilityParams()) == "outside_room"
+
+
+@pytest.mark.parametrize("q", [(0.6, 0.8, 0.0, 0.0), (0.0, 0.6, 0.8, 0.0), (0.0, 0.0, 0.6, 0.8),
+                               (0.8, 0.0, 0.6, 0.0), (0.5, 0.5, 0.5, 0.5)])
+def test_every_unit_quaternion_is_a_plausible_attitude(q: tuple[float, ...]) -> None:
+    assert pose_problem(pose((0.0, 0.0, 1.0), q), PlausibilityParams()) is None
+
+
+@pytest.mark.parametrize("q", [(0.0, 0.0, 0.0, 1.02), (0.6, 0.8, 0.2, 0.0), (0.0, 0.0, 0.0, 0.5)])
+def test_a_quaternion_off_unit_norm_is_a_bad_attitude(q: tuple[float, ...]) -> None:
+    assert pose_problem(pose((0.0, 0.0, 1.0), q), PlausibilityParams()) == "bad_attitude"
+
+
+@pytest.mark.parametrize("v", [(11.0, 0.0, 0.0), (0.0, 11.0, 0.0), (0.0, 0.0, -11.0),
+                               (6.0, 6.0, 6.0)])
+def test_a_velocity_over_the_limit_on_any_axis_is_too_fast(v: tuple[float, float, float]) -> None:
+    assert velocity_problem(v, PlausibilityParams()) == "too_fast"   # limit 10 m/s
+
+
+def test_a_velocity_at_the_limit_is_accepted() -> None:
+    p = PlausibilityParams()
+    assert velocity_problem((10.0, 0.0, 0.0), p) is None
+    assert velocity_problem((0.0, 6.0, 8.0), p) is None          # |v| = 10 m/s exactly
+    assert velocity_problem((0.0, math.nan, 0.0), p) == "non_finite"
+
+
+@pytest.mark.parametrize("pct, problem", [(0.0, None), (100.0, None), (50.0, None),
+                                          (-0.5, "battery_range"), (100.5, "battery_range"),
+                                          (math.inf, "non_finite")])
+def test_the_battery_range_includes_its_ends(pct: float, problem: str | None) -> None:
+    assert battery_problem(pct, PlausibilityParams()) == problem
+
+
+# -- failsafe: the link, the battery and the tracking watches ------------------------------
+def test_the_link_is_given_up_only_after_more_than_its_end_time() -> None:
+    watch = LinkWatch(end_s=5.0)
+    assert not watch.silent(10.0)          # lost at 10 s
+    assert not watch.silent(15.0)          # silent exactly 5 s: not yet given up
+    assert watch.silent(15.01)
+
+
+def test_link_loss_and_return_are_told_with_what_happens_and_for_how_long() -> None:
+    watch = LinkWatch(end_s=5.0)
+    watch.silent(10.0)
+    watch.silent(11.0)                     # still lost: no second event
+    watch.regained(12.5)
+    assert [e.kind for e in watch.events] == [EventKind.LINK_LOST, EventKind.LINK_REGAINED]
+    lost, back = watch.events
+    assert lost.t_s == 10.0 and back.t_s == 12.5
+    assert lost.detail == ("no navdata or heartbeat: the vehicle's own failsafe holds it; "
+                           "commands resume when it answers")
+    assert back.detail == "after 2.5 s"
+    assert not watch.lost
+
+
+def test_the_battery_warns_and_lands_strictly_below_its_thresholds() -> None:
+    watch = BatteryWatch(warn_pct=30.0, land_pct=15.0)
+    assert not watch.check(0.0, 30.0) and watch.events == []      # at the warning level: quiet
+    assert not watch.check(1.0, 15.0)                             # at the landing level: flies
+    assert len(watch.events) == 1 and "battery low: 15 %" in watch.events[0].detail
+    assert watch.check(2.0, 14.9)
+
+
+def estimate(t_s: float, t_pose_s: float | None) -> Estimate:
+    return Estimate(t_s, (0.0, 0.0, 1.0), 0.0, (0.0, 0.0, 0.0), 0.0, (1e-4,) * 3, 1e-4,
+                    (1e-3,) * 3, 1e-3, False, t_pose_s)
+
+
+def coasting(t_s: float, var_p_m2: tuple[float, float, float]) -> Estimate:
+    return Estimate(t_s, (0.0, 0.0, 1.0), 0.0, (0.0, 0.0, 0.0), 0.0, var_p_m2, 1e-4,
+                    (1e-3,) * 3, 1e-3, True, t_s - 0.1)
+
+
+def test_an_estimate_measured_now_is_tracked_whatever_came_before() -> None:
+    watch = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert watch.blind_s(10.0, estimate(10.0, None)) is None      # t_pose_s None: measured at t_s
+    assert watch.blind_s(10.5, estimate(10.5, 10.0)) is None      # a pose exactly 0.5 s old
+    assert watch.blind_s(10.0, estimate(10.0, 9.0)) == pytest.approx(1.0)   # a pose 1 s old
+    assert [e.kind for e in watch.events] == [EventKind.TRACKING_LOST]
+    lost = watch.events[0]
+    assert lost.t_s == 10.0 and lost.detail == "drone left to hover onboard"
+
+
+def test_blind_time_counts_from_the_last_pose_and_is_told_once() -> None:
+    watch = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert watch.blind_s(20.0, estimate(20.0, 19.0)) == pytest.approx(1.0)
+    assert watch.blind_s(21.0, estimate(21.0, 19.0)) == pytest.approx(2.0)
+    assert watch.blind_s(22.0, None) == pytest.approx(3.0)       # no estimate at all: still blind
+    assert len(watch.events) == 1
+    assert watch.regained(22.5) and not watch.regained(22.6)
+    assert watch.blind is False             # Supervisor.tracking_lost hands it on as a bool
+    fresh = TrackingWatch(max_coast_s=0.5, coast_sigma_max_m=0.3)
+    assert fresh.blind_s(5.0, None) == 0.0                       # never had a pose: from now
+    assert fresh.events[0].kind is EventKind.TRACKING_LOST
+
+
+@pytest.mark.parametrize("var_p_m2", [(0.1, 1e-4, 1e-4), (1e-4, 0.1, 1e-4)])
+def test_a_prediction_too_uncertain_in_x_or_y_is_blind(var_p_m2: tuple[float, ...]) -> None:
+    watch = TrackingWatch(max_coast_s=5.0, coast_sigma_max_m=0.3)   # sigma 0.3 m: var 0.09 m^2
+    assert watch.blind_s(10.0, coasting(10.0, var_p_m2)) is not None
+
+
+def test_a_prediction_at_the_sigma_bound_or_uncertain_only_in_z_is_tracked() -> None:
+    watch = TrackingWatch(max_coast_s=5.0, coast_sigma_max_m=0.3)
+    assert watch.blind_s(10.0, coasting(10.0, (0.3 ** 2, 0.3 ** 2, 1e-4))) is None
+    assert watch.blind_s(10.0, coasting(10.0, (1e-4, 1e-4, 1.0))) is None
+
+
+# -- the estimator's outlier gate --------------------------------------------------------------
+def test_the_gate_refuses_a_jump_that_is_improbable_and_large() -> None:
+    gate = Gate(chi2=25.0, min_m=0.2, flip_max_rad=0.8)
+    assert gate.refuses(30.0, 0.25, 0.0)               # d2 > chi2 and |e| = 0.5 m > 0.2 m
+    assert not gate.refuses(30.0, 0.03, 0.0)           # improbable but 0.17 m: noise, kept
+    assert not gate.refuses(10.0, 1.0, 0.0)            # 1 m but probable (wide covariance)
+
+
+def test_the_gates_bounds_are_accepted() -> None:
+    gate = Gate(chi2=25.0, min_m=0.5, flip_max_rad=0.8)
+    assert not gate.refuses(25.0, 1.0, 0.0)            # d2 at chi2
+    assert not gate.refuses(30.0, 0.25, 0.0)           # |e| at min_m (0.5 m, e2 0.25 m^2)
+    assert gate.refuses(30.0, 0.2501, 0.0)
+    assert not gate.refuses(0.0, 0.0, 0.8) and not gate.refuses(0.0, 0.0, -0.8)
+    assert gate.refuses(0.0, 0.0, 0.8001) and gate.refuses(30.0, 1.0, -0.9)
+
+
+# -- the geofence: where the breach and the band begin, and the messages' lengths -------------
+def test_a_breach_begins_past_breach_m_and_the_band_inside_margin_m() -> None:
+    fence = Geofence(GeofenceParams(margin_m=0.5, breach_m=0.5))     # x in [-3, 3] m
+    assert not fence.breached((3.5, 0.0, 1.0))          # exactly breach_m past: not yet
+    assert fence.breached((3.5001, 0.0, 1.0))
+    assert fence.in_band((2.5, 0.0, 1.0))[1] is False   # exactly margin_m inside: outside the band
+    assert fence.in_band((2.5001, 0.0, 1.0))[1] is True
+
+
+def test_lengths_in_messages_are_millimetres_and_never_negative_zero() -> None:
+    assert _fmt(1.23456) == "1.235"
+    assert _fmt(-0.0) == "0.0" and _fmt(-0.0004) == "0.0"
