@@ -45,6 +45,8 @@ class VehicleStatus:
     connected: bool = False
     v_b_mps: tuple[float, float, float] | None = None  # the vehicle's own velocity (body FLU)
     t_v_b_s: float | None = None                          # when it was measured (daemon clock)
+    ready_to_arm: bool | None = None   # the vehicle may be asked to arm (None: the link can't say)
+    refusal: str | None = None         # the vehicle's latest reason for refusing to arm
 
 
 @dataclass(frozen=True, slots=True)

@@ -206,8 +206,9 @@ class ArdroneLink(DroneLink):
                 nav.send(datagram, self.navdata_addr)
         for ev in events:
             if isinstance(ev, StatusChanged):
+                # the AR.Drone has no pre-arm checks: ready once its navdata comes
                 self.status = VehicleStatus(ev.mode, ev.battery_pct, ev.t_s, ev.connected,
-                                            ev.v_b_mps, ev.t_v_b_s)
+                                            ev.v_b_mps, ev.t_v_b_s, ev.connected)
                 packet = self.stats.last_navdata
                 if ev.connected and packet is not None:
                     self.sample = vehicle_sample_of(packet, ev.t_s)

@@ -2,7 +2,8 @@
 
 Before take-off (:class:`Preflight`): the drone's rigid body tracked at the expected rate for the
 last ``window_s``, its pose steady (the drone at rest), its height that of a drone on the floor,
-inside the geofence, the link up, the battery above the take-off threshold. A Y-up stream read
+inside the geofence, the link up, the vehicle ready to arm (a MAVLink autopilot past its boot,
+an AR.Drone once its navdata comes), the battery above the take-off threshold. A Y-up stream read
 as Z-up puts a Motive horizontal coordinate into the height: that shows here, and the message
 points at ``mocap.up_axis``.
 
@@ -60,7 +61,9 @@ class Preflight:
             poses.popleft()
 
     def verdict(self, now_s: float, link_up: bool, battery_pct: float | None,
-                fence_problem: str | None) -> tuple[bool, list[str]]:
+                fence_problem: str | None, vehicle_ready: bool = True) -> tuple[bool, list[str]]:
+        """``vehicle_ready``: the link says the vehicle may be asked to arm (not ready is a
+        wait, not a problem: a vehicle settling after boot becomes ready by itself)."""
         p = self.p
         if self._first_s is None or now_s - self._first_s < p.window_s:
             return False, []
@@ -90,7 +93,15 @@ class Preflight:
                             f"{p.battery_takeoff_pct:g} %)")
         if problems:
             return False, problems
-        return link_up, []
+        return link_up and vehicle_ready, []
+
+    @staticmethod
+    def waited_for(link_up: bool, vehicle_ready: bool, refusal: str | None) -> str:
+        """What the gate still waited for when its time ran out, in the vehicle's words."""
+        if not link_up:
+            return "the link to the vehicle is not up"
+        said = f": it says {refusal!r}" if refusal else ""
+        return f"the vehicle is not ready to arm{said}" if not vehicle_ready else "nothing"
 
 
 class ClimbCheck:

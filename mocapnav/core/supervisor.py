@@ -110,6 +110,7 @@ class Supervisor:
     _repelled: bool = False
     _link_up: bool = True
     _battery_pct: float | None = None
+    _vehicle: tuple[bool, str | None] = (True, None)   # ready to arm, the latest refusal
     _takeoff_requested: bool = False
     geofence: Geofence | None = None           # the virtual walls (None: none)
     preflight: PreflightParams | None = None   # the gate before take-off (None: none)
@@ -190,10 +191,11 @@ class Supervisor:
 
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
              obstacles: Sequence[Obstacle], link_up: bool = True,
-             battery_pct: float | None = None) -> SupervisorOutput:
+             battery_pct: float | None = None,
+             vehicle: tuple[bool, str | None] = (True, None)) -> SupervisorOutput:
         """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
         reports, ``link_up`` False once the link has been silent longer than its timeout,
-        ``battery_pct`` the vehicle's battery (None: unknown)."""
+        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
@@ -205,7 +207,7 @@ class Supervisor:
                 return self._link_lost(t_s)
             if self._link.lost:
                 self._link_regained(t_s)
-        self._link_up, self._battery_pct = link_up, battery_pct
+        self._link_up, self._battery_pct, self._vehicle = link_up, battery_pct, vehicle
         if (battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD)
                 and self._battery.check(t_s, battery_pct)):
             self._land(t_s, ExitReason.BATTERY_LOW)
@@ -268,14 +270,15 @@ class Supervisor:
             if not est.coasting:
                 gate.add(est.t_s if est.t_pose_s is None else est.t_pose_s, est.p_w_m)
             fence = None if self.geofence is None else self.geofence.crossing(est.p_w_m[:2])
-            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence)
+            vehicle_ready, refusal = self._vehicle
+            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence, vehicle_ready)
             if problems:
                 return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
                                  "preflight: " + "; ".join(problems))
             if not ready:
                 if elapsed > self.timeouts.first_pose_s + self.preflight.window_s:
-                    return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
-                                     "preflight: the link to the vehicle is not up")
+                    return self._end(t_s, ExitReason.PREFLIGHT_FAILED, "preflight: " +
+                                     gate.waited_for(self._link_up, vehicle_ready, refusal))
                 return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if est is not None and self.takeoff_on_request and not self._takeoff_requested:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))   # ready: the pilot decides

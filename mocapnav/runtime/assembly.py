@@ -80,6 +80,8 @@ class FlightResult:
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem or self._link_error()),
             "end_confirmed": not self.flight.supervisor.unconfirmed,
+            # the vehicle's latest reason for refusing to arm (None: it gave none)
+            "vehicle_refusal": self.flight.link.status.refusal,
             # False: a write failed (disk full, ...) and the log stops there; None: no log
             "log_complete": None if self.flight.log is None else self.flight.log.error is None,
             "signal": (None if self.flight.signalled is None

@@ -294,7 +294,7 @@ class Flight:
         snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
                         else -sup.geofence.outside_m(est.p_w_m[:2]))
         snap.rejected = sum(self.rejected.values())
-        snap.stage = failsafe_stage(sup, est, link_up, self.heard)
+        snap.stage = failsafe_stage(sup, est, link_up, self.heard, status.refusal)
         snap.keys = self._keys
 
     async def _operator_task(self) -> None:
@@ -347,7 +347,7 @@ class Flight:
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct)
+                           status.battery_pct, (status.ready_to_arm is not False, status.refusal))
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
@@ -465,14 +465,17 @@ class Flight:
 
 
 def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
-                   heard: HeardBodies) -> str:
-    """The failsafe ladder's stage, for the dashboard (docs/safety.md, "The dashboard")."""
+                   heard: HeardBodies, refusal: str | None = None) -> str:
+    """The failsafe ladder's stage, for the dashboard (docs/safety.md, "The dashboard");
+    ``refusal``: the vehicle's latest reason for refusing to arm, shown while it waits."""
     if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
         return sup.problem
     if sup.phase is Phase.WAIT_POSE and est is None:
         return heard.so_far()
     if sup.phase is Phase.WAIT_POSE and sup.takeoff_on_request:
         return "on the ground: the pilot takes off (button 6 held + 9)"
+    if refusal and sup.phase in (Phase.WAIT_POSE, Phase.TAKEOFF) and link_up:
+        return f"waiting for the vehicle to arm: it says {refusal!r}"
     if not link_up:
         if sup.phase is Phase.LANDING:
             return "link lost: landing queued, sent when the vehicle answers"

@@ -221,8 +221,9 @@ def test_startup_is_byte_exact_and_commands_go_out_at_the_command_rate() -> None
         assert data == cycle(21, REF_LAND)      # IDLE: land level, PCMD flag 0 (hover)
         assert t0 == pytest.approx(0.312, abs=1e-9)
         # the demo's velocities (front-right-down) are reported in the daemon's body frame (FLU)
+        # ... and, navdata in, it is ready to arm (an AR.Drone has no pre-arm checks)
         assert link.status == VehicleStatus(DroneMode.LANDED, 87.0, t0, True, (0.0, 0.0, 0.0),
-                                            t0)
+                                            t0, True)
 
         for k in range(1, 6):
             t, data = await drone.at_rx()
@@ -376,7 +377,8 @@ def test_navdata_timeout_disconnects_and_restarts_with_seq_1() -> None:
         t, data = await drone.nav_rx()
         assert drone.drain_at() == []           # none at the timeout itself
         assert data == WAKEUP and t == pytest.approx(t_nav + NAVDATA_TIMEOUT_S, abs=1e-9)
-        assert link.status == VehicleStatus(DroneMode.UNKNOWN, None, t, False)
+        assert link.status == VehicleStatus(DroneMode.UNKNOWN, None, t, False,
+                                            ready_to_arm=False)   # no navdata: not ready
         assert link.phase is LinkPhase.WAKING and link.stats.timeouts == 1
         await asyncio.sleep(0.1)
         assert drone.drain_at() == []           # no steering without navdata

@@ -241,7 +241,7 @@ def test_first_heartbeat_connects_and_three_silent_seconds_disconnect() -> None:
     assert len(connected) == 1 and connected[0].detail == "vehicle 1/1 px4 MANUAL"
     assert rig.s.target == (1, 1)
     assert [e.status for e in events if isinstance(e, StatusChanged)] == [
-        SessionStatus(DroneMode.LANDED, None, True)]
+        SessionStatus(DroneMode.LANDED, None, True, True)]   # past BOOT: ready
     rig.feed(rig.v.encode_sys_status(87, 15.9))
     assert rig.status().battery_pct == 87.0
     # other talkers are counted, not followed

@@ -20,9 +20,10 @@ from mocapnav.sim.autopilot.telemetry import MSG_LOCAL_POSITION_NED
 from mocapnav.sim.model.px4 import Px4State
 
 
-async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], **serve_kw):
+async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], statuses=None, **serve_kw):
     """Serve a strict simulated vehicle, fly ``plan`` ((seconds, action), ...) with the mocap
-    pose fed at 100 Hz; returns (link, endpoint, simulator, modes seen at each step's end)."""
+    pose fed at 100 Hz; returns (link, endpoint, simulator, modes seen at each step's end);
+    the link's status at each step's end goes into ``statuses`` if given."""
     net = MemoryNetwork()
     sim = make_sim(flavour)
     serve_kw.setdefault("settle_s", None)            # the real settling rules
@@ -40,6 +41,8 @@ async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], **serve_kw):
             box.put(LinkCommand(action))
             await asyncio.sleep(0.01)
         seen.append((link.state, link.status.mode))
+        if statuses is not None:
+            statuses.append(link.status)
     for t in tasks:
         t.cancel()
     return link, ep, sim, seen
@@ -95,3 +98,16 @@ def test_an_arducopter_nobody_asks_sends_only_heartbeats() -> None:
         return kinds
 
     assert run_virtual(main()) <= {"HEARTBEAT", "STATUSTEXT"}   # every SRn_* rate is 0
+
+
+def test_arducopter_is_not_ready_to_arm_while_booting_and_says_why_while_settling() -> None:
+    statuses: list = []
+    run_virtual(_fly("ardupilot", [(0.5, LinkAction.IDLE), (2.0, LinkAction.IDLE),
+                                   (2.0, LinkAction.IDLE)], statuses))
+    booting, settling, settled = statuses
+    assert booting.connected and booting.ready_to_arm is False      # MAV_STATE_BOOT
+    # past BOOT: the gate lets the take-off start (its arming rows wait for the pre-arm
+    # checks); the vehicle's own refusal is there for the dashboard and the summary
+    assert settling.ready_to_arm is True
+    assert settling.refusal == "PreArm: Gyros inconsistent"
+    assert settled.ready_to_arm is True

@@ -257,7 +257,9 @@ class VehicleSession:
 
     def status(self, now_s: float) -> SessionStatus:
         connected = self.connected(now_s)
-        return SessionStatus(self._mode(connected), self.view.battery_pct, connected)
+        view = self.view
+        return SessionStatus(self._mode(connected), view.battery_pct, connected,
+                             connected and not view.booting(), view.refusal)
 
     def datagrams_to_send(self) -> list[bytes]:
         """Every frame queued since the last call, in order (one datagram each)."""

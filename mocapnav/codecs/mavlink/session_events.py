@@ -133,11 +133,16 @@ class SessionFailed:
 
 @dataclass(frozen=True, slots=True)
 class SessionStatus:
-    """What the session knows of the vehicle; ``battery_pct`` None until SYS_STATUS says."""
+    """What the session knows of the vehicle; ``battery_pct`` None until SYS_STATUS says;
+    ``ready_to_arm``: connected and past MAV_STATE_BOOT (the pre-arm checks that need the
+    origin or OFFBOARD/GUIDED only pass once the take-off sequence set them: that sequence
+    waits for them); ``refusal``: the vehicle's latest pre-arm / arm refusal text."""
 
     mode: DroneMode = DroneMode.UNKNOWN
     battery_pct: float | None = None
     connected: bool = False
+    ready_to_arm: bool = False
+    refusal: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
