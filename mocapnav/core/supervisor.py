@@ -270,15 +270,15 @@ class Supervisor:
             if not est.coasting:
                 gate.add(est.t_s if est.t_pose_s is None else est.t_pose_s, est.p_w_m)
             fence = None if self.geofence is None else self.geofence.crossing(est.p_w_m[:2])
-            vehicle_ready, refusal = self._vehicle
-            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence, vehicle_ready)
+            armable, refusal = self._vehicle
+            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence, armable)
             if problems:
                 return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
                                  "preflight: " + "; ".join(problems))
             if not ready:
                 if elapsed > self.timeouts.first_pose_s + self.preflight.window_s:
                     return self._end(t_s, ExitReason.PREFLIGHT_FAILED, "preflight: " +
-                                     gate.waited_for(self._link_up, vehicle_ready, refusal))
+                                     gate.waited_for(self._link_up, armable, refusal))
                 return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if est is not None and self.takeoff_on_request and not self._takeoff_requested:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))   # ready: the pilot decides
