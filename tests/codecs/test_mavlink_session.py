@@ -1022,7 +1022,11 @@ def test_telemetry_is_asked_for_on_connect_and_again_while_it_does_not_come() ->
         rig.feed(rig.v.encode_sys_status(80))
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("sends no LOCAL_POSITION_NED" in w for w in warnings)
-    assert not any("SYS_STATUS" in w for w in warnings)
+    assert not any("sends no SYS_STATUS" in w for w in warnings)
+    # ... but one SYS_STATUS per 2 s check is 0.5 Hz against the 2 Hz asked: too slow, once
+    slow = [w for w in warnings if w.startswith("SYS_STATUS arrives at")]
+    assert slow == ["SYS_STATUS arrives at 0.5 Hz, less than half the 2 Hz asked for: the "
+                    "link or the vehicle is overloaded (see docs/lab.md, stream rates)"]
     assert rig.s.stats.late_acks == 0
     rig.ack(MavCmd.SET_MESSAGE_INTERVAL)                        # the acks are no news
     assert rig.s.stats.late_acks == 0
@@ -1089,3 +1093,22 @@ def test_the_px4_climb_holds_the_take_off_point_against_drift() -> None:
     sp = rig.messages(SP)[-1]
     assert sp.vx == pytest.approx(0.2) and sp.vy == pytest.approx(0.0, abs=1e-6)
     assert sp.vz == -CLIMB_SPEED_MPS
+
+
+def test_a_vehicle_back_in_boot_has_rebooted_and_every_stream_is_asked_for_again() -> None:
+    rig = Rig()
+    rig.start()
+    rig.t = 0.2
+    rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))
+    assert len(rig.interval_requests()) == 3                     # the first heartbeat
+    rig.t = 1.2
+    rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # still booting
+    rig.t = 2.1
+    rig.feed(rig.v.encode_heartbeat(0, False))                   # STANDBY: booted
+    assert len(rig.interval_requests()) == 3                     # no reboot: nothing asked
+    rig.t = 3.1
+    rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # rebooted
+    again = [m for t, m, _ in rig.interval_requests() if t > 3.0]
+    assert sorted(again) == [1, 32, 245]
+    warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert any("the vehicle rebooted" in w for w in warnings)

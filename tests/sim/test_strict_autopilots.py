@@ -20,10 +20,12 @@ from mocapnav.sim.autopilot.telemetry import MSG_LOCAL_POSITION_NED
 from mocapnav.sim.model.px4 import Px4State
 
 
-async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], statuses=None, **serve_kw):
+async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], statuses=None, before=None,
+               **serve_kw):
     """Serve a strict simulated vehicle, fly ``plan`` ((seconds, action), ...) with the mocap
     pose fed at 100 Hz; returns (link, endpoint, simulator, modes seen at each step's end);
-    the link's status at each step's end goes into ``statuses`` if given."""
+    the link's status at each step's end goes into ``statuses`` if given; ``before`` maps a
+    step's index to ``f(endpoint)``, called as the step starts."""
     net = MemoryNetwork()
     sim = make_sim(flavour)
     serve_kw.setdefault("settle_s", None)            # the real settling rules
@@ -33,7 +35,9 @@ async def _fly(flavour: str, plan: list[tuple[float, LinkAction]], statuses=None
     box: Mailbox[LinkCommand] = Mailbox("c")
     tasks.append(asyncio.get_running_loop().create_task(link.run(box)))
     seen = []
-    for seconds, action in plan:
+    for i, (seconds, action) in enumerate(plan):
+        if before and i in before:
+            before[i](ep)
         for _ in range(round(seconds / 0.01)):
             v = sim.vehicle
             link.on_pose(BodyPose("drone", (v.x_w_m, v.y_w_m, v.z_w_m), (0.0, 0.0, 0.0, 1.0),
@@ -111,3 +115,20 @@ def test_arducopter_is_not_ready_to_arm_while_booting_and_says_why_while_settlin
     assert settling.ready_to_arm is True
     assert settling.refusal == "PreArm: Gyros inconsistent"
     assert settled.ready_to_arm is True
+
+
+def test_a_stream_slower_than_half_the_rate_asked_is_warned_about() -> None:
+    def overload(ep) -> None:        # the vehicle sends SYS_STATUS at 0.5 Hz of the 2 asked
+        ep.autopilot.streams.rates_hz[MSG_SYS_STATUS] = 0.5
+
+    link, ep, sim, seen = run_virtual(_fly("ardupilot", [(5.0, LinkAction.IDLE),
+                                                         (6.0, LinkAction.IDLE)],
+                                           before={1: overload}))
+    slow = [e for e in link.events if e.kind == "warning" and "arrives at" in e.detail]
+    assert len(slow) == 1, [e.detail for e in link.events if e.kind == "warning"]
+    assert slow[0].detail.startswith("SYS_STATUS arrives at 0.5 Hz, less than half "
+                                     "the 2 Hz asked for")
+    assert slow[0].t_s > 5.0                 # not while it streamed at the rate asked
+    rates = link.session._telemetry.rates_hz
+    assert rates[MSG_SYS_STATUS] == pytest.approx(0.5, abs=0.3)
+    assert rates[MSG_EXTENDED_SYS_STATE] == pytest.approx(10.0, abs=1.0)

@@ -385,6 +385,7 @@ class VehicleSession:
             self._out.report(VehicleConnected(now_s, hb.sys_id, hb.comp_id, hb.flavour,
                                               hb.mode_name))
             self._telemetry.start(now_s)
+        self._telemetry.heartbeat(hb.system_status, now_s)
         if hb.flavour is not self.flavour and not self._warned_flavour:
             self._warned_flavour = True
             self._out.warn(f"configured for {self.flavour.value} but the vehicle is "

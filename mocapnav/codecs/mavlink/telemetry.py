@@ -10,7 +10,11 @@ MAV_CMD_SET_MESSAGE_INTERVAL (GCS_Common.cpp ``handle_command_set_message_interv
 arrived since it was asked for is asked for again (a rebooted vehicle forgets the intervals),
 ArduPilot then also with REQUEST_DATA_STREAM for its group (the deprecated message older
 firmware knows, GCS_Common.cpp ``handle_request_data_stream``); after ``WARN_AFTER`` unanswered
-requests the session warns once per message. Fire-and-forget: the acks are no news.
+requests the session warns once per message. The rate of each message is measured over every
+check period (not the first after a request: the stream starts then); one arriving at less
+than ``SLOW_FRACTION`` of the rate asked for is warned about once. A vehicle that reboots
+(its heartbeat back to MAV_STATE_BOOT after it had left it) has forgotten every interval: all
+are asked for again at once. Fire-and-forget: the acks are no news.
 """
 
 from __future__ import annotations
@@ -56,6 +60,11 @@ _EVENT_IDS = {BatteryStatus: MSG_SYS_STATUS, LocalPosition: MSG_LOCAL_POSITION_N
 CHECK_PERIOD_S = 2.0
 """How often the arrivals are checked (and missing messages asked for again)."""
 
+SLOW_FRACTION = 0.5
+"""A message measured below this fraction of the rate asked for is too slow (warned once)."""
+
+MAV_STATE_BOOT = 1
+
 WARN_AFTER = 3
 """Requests without an answer before the session warns that a message does not come."""
 
@@ -72,19 +81,40 @@ class TelemetryRequests:
         self._heard: dict[int, bool] = {}
         self._asked: dict[int, int] = {}
         self._warned: set[int] = set()
+        self._count: dict[int, int] = {}       # arrivals in this check period
+        self._fresh: set[int] = set()          # asked for in this period: its rate not judged
+        self._slow: set[int] = set()           # warned as too slow
+        self._booted = False                   # a heartbeat past MAV_STATE_BOOT was heard
+        self.rates_hz: dict[int, float] = {}   # the latest measured rate of each message
         self.deadline_s = math.inf
+        self._period_s = 0.0                   # when this check period started
 
     def start(self, now_s: float) -> None:
-        """The vehicle's first heartbeat: ask for everything."""
+        """The vehicle's first heartbeat (or its reboot): ask for everything."""
         for msg_id in WANTED_HZ:
             self._ask(msg_id)
         self.deadline_s = now_s + CHECK_PERIOD_S
+        self._period_s = now_s
+        self._count.clear()
+
+    def heartbeat(self, system_status: int, now_s: float) -> None:
+        """The target's heartbeat: back in MAV_STATE_BOOT after it had left it, it rebooted."""
+        if system_status > MAV_STATE_BOOT:
+            self._booted = True
+        elif self._booted:
+            self._booted = False
+            self._out.warn("the vehicle rebooted (its heartbeat says BOOT again): asking "
+                           "again for every telemetry stream", now_s)
+            self._warned.clear()
+            self._slow.clear()
+            self.start(now_s)
 
     def heard(self, event: object) -> None:
         """A message of the target (decoded): note it if it is one asked for."""
         msg_id = _EVENT_IDS.get(type(event))
         if msg_id is not None:
             self._heard[msg_id] = True
+            self._count[msg_id] = self._count.get(msg_id, 0) + 1
 
     def missing(self) -> list[str]:
         """The names of the messages asked for that have not arrived since."""
@@ -94,7 +124,12 @@ class TelemetryRequests:
         if not reached(now_s, self.deadline_s):
             return
         self.deadline_s = now_s + CHECK_PERIOD_S
+        elapsed_s, self._period_s = now_s - self._period_s, now_s
+        fresh, self._fresh = self._fresh, set()
         for msg_id in WANTED_HZ:
+            count = self._count.pop(msg_id, 0)
+            if msg_id not in fresh and elapsed_s > 0.0:
+                self._judge_rate(msg_id, count / elapsed_s, now_s)
             if self._heard.get(msg_id):
                 self._heard[msg_id] = False        # it must come again by the next check
                 self._asked[msg_id] = 1
@@ -106,6 +141,15 @@ class TelemetryRequests:
                                f"(SET_MESSAGE_INTERVAL); see docs/lab.md, stream rates", now_s)
             self._ask(msg_id, again=True)
 
+    def _judge_rate(self, msg_id: int, rate_hz: float, now_s: float) -> None:
+        self.rates_hz[msg_id] = rate_hz
+        wanted = WANTED_HZ[msg_id]
+        if 0.0 < rate_hz < SLOW_FRACTION * wanted and msg_id not in self._slow:
+            self._slow.add(msg_id)
+            self._out.warn(f"{NAMES[msg_id]} arrives at {rate_hz:.1f} Hz, less than half the "
+                           f"{wanted:g} Hz asked for: the link or the vehicle is overloaded "
+                           f"(see docs/lab.md, stream rates)", now_s)
+
     def _ask(self, msg_id: int, again: bool = False) -> None:
         rate = WANTED_HZ[msg_id]
         # param1 message id, param2 interval in microseconds (MAV_CMD_SET_MESSAGE_INTERVAL)
@@ -114,3 +158,4 @@ class TelemetryRequests:
             self._out.queue(self._mav.encode_request_data_stream(
                 DATA_STREAM_OF[msg_id], max(1, round(rate))))
         self._asked[msg_id] = self._asked.get(msg_id, 0) + 1
+        self._fresh.add(msg_id)
