@@ -1112,3 +1112,19 @@ def test_a_vehicle_back_in_boot_has_rebooted_and_every_stream_is_asked_for_again
     assert sorted(again) == [1, 32, 245]
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("the vehicle rebooted" in w for w in warnings)
+
+
+def test_a_boot_time_gone_back_is_a_reboot() -> None:
+    rig = Rig()
+    rig.start()
+    rig.t = 0.2
+    rig.heartbeat()
+    rig.feed(rig.v.encode_local_position_ned(100.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    rig.feed(rig.v.encode_local_position_ned(99.5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    assert len(rig.interval_requests()) == 3              # reordered by 0.5 s: not a reboot
+    rig.t = 0.3
+    rig.feed(rig.v.encode_local_position_ned(2.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    again = [m for t, m, _ in rig.interval_requests() if t > 0.25]
+    assert sorted(again) == [1, 32, 245]
+    warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
+    assert any("boot time went back from 99.5 s to 2.0 s" in w for w in warnings)

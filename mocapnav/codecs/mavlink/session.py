@@ -362,7 +362,7 @@ class VehicleSession:
             self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
-            self._telemetry.heard(msg)
+            self._telemetry.heard(msg, now_s)
 
     def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
         """A command the vehicle sends us (PX4's gimbal manager asks every companion, and

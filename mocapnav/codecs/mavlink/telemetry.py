@@ -13,8 +13,9 @@ firmware knows, GCS_Common.cpp ``handle_request_data_stream``); after ``WARN_AFT
 requests the session warns once per message. The rate of each message is measured over every
 check period (not the first after a request: the stream starts then); one arriving at less
 than ``SLOW_FRACTION`` of the rate asked for is warned about once. A vehicle that reboots
-(its heartbeat back to MAV_STATE_BOOT after it had left it) has forgotten every interval: all
-are asked for again at once. Fire-and-forget: the acks are no news.
+(its heartbeat back to MAV_STATE_BOOT after it had left it, or a message's boot time, e.g.
+LOCAL_POSITION_NED ``time_boot_ms``, more than ``BOOT_BACK_S`` behind the latest) has
+forgotten every interval: all are asked for again at once. Fire-and-forget: the acks are no news.
 """
 
 from __future__ import annotations
@@ -65,6 +66,9 @@ SLOW_FRACTION = 0.5
 
 MAV_STATE_BOOT = 1
 
+BOOT_BACK_S = 1.0
+"""A boot time this far behind the latest one is a new boot, not a reordered datagram."""
+
 WARN_AFTER = 3
 """Requests without an answer before the session warns that a message does not come."""
 
@@ -85,6 +89,7 @@ class TelemetryRequests:
         self._fresh: set[int] = set()          # asked for in this period: its rate not judged
         self._slow: set[int] = set()           # warned as too slow
         self._booted = False                   # a heartbeat past MAV_STATE_BOOT was heard
+        self._boot_s: float | None = None      # the latest boot time a message carried, s
         self.rates_hz: dict[int, float] = {}   # the latest measured rate of each message
         self.deadline_s = math.inf
         self._period_s = 0.0                   # when this check period started
@@ -103,14 +108,24 @@ class TelemetryRequests:
             self._booted = True
         elif self._booted:
             self._booted = False
-            self._out.warn("the vehicle rebooted (its heartbeat says BOOT again): asking "
-                           "again for every telemetry stream", now_s)
-            self._warned.clear()
-            self._slow.clear()
-            self.start(now_s)
+            self._rebooted("its heartbeat says BOOT again", now_s)
 
-    def heard(self, event: object) -> None:
-        """A message of the target (decoded): note it if it is one asked for."""
+    def _rebooted(self, why: str, now_s: float) -> None:
+        self._out.warn(f"the vehicle rebooted ({why}): asking again for every telemetry "
+                       f"stream", now_s)
+        self._warned.clear()
+        self._slow.clear()
+        self.start(now_s)
+
+    def heard(self, event: object, now_s: float) -> None:
+        """A message of the target (decoded): note it if it is one asked for; a boot time
+        gone back is a reboot."""
+        boot_s = getattr(event, "t_boot_s", None)
+        if boot_s is not None:
+            last, self._boot_s = self._boot_s, boot_s
+            if last is not None and boot_s < last - BOOT_BACK_S:
+                self._rebooted(f"its boot time went back from {last:.1f} s to {boot_s:.1f} s",
+                               now_s)
         msg_id = _EVENT_IDS.get(type(event))
         if msg_id is not None:
             self._heard[msg_id] = True
