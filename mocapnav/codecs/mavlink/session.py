@@ -257,7 +257,9 @@ class VehicleSession:
 
     def status(self, now_s: float) -> SessionStatus:
         connected = self.connected(now_s)
-        return SessionStatus(self._mode(connected), self.view.battery_pct, connected)
+        view = self.view
+        return SessionStatus(self._mode(connected), view.battery_pct, connected,
+                             connected and not view.booting(), view.refusal)
 
     def datagrams_to_send(self) -> list[bytes]:
         """Every frame queued since the last call, in order (one datagram each)."""
@@ -360,7 +362,7 @@ class VehicleSession:
             self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
-            self._telemetry.heard(msg)
+            self._telemetry.heard(msg, now_s)
 
     def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
         """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
@@ -383,6 +385,7 @@ class VehicleSession:
             self._out.report(VehicleConnected(now_s, hb.sys_id, hb.comp_id, hb.flavour,
                                               hb.mode_name))
             self._telemetry.start(now_s)
+        self._telemetry.heartbeat(hb.system_status, now_s)
         if hb.flavour is not self.flavour and not self._warned_flavour:
             self._warned_flavour = True
             self._out.warn(f"configured for {self.flavour.value} but the vehicle is "
