@@ -71,14 +71,14 @@ def test_the_battery_range_includes_its_ends(pct: float, problem: str | None) ->
 
 # -- failsafe: the link, the battery and the tracking watches ------------------------------
 def test_the_link_is_given_up_only_after_more_than_its_end_time() -> None:
-    watch = LinkWatch(end_s=5.0)
+    watch = LinkWatch(end_s=5.0, retry_s=20.0)
     assert not watch.silent(10.0)          # lost at 10 s
     assert not watch.silent(15.0)          # silent exactly 5 s: not yet given up
     assert watch.silent(15.01)
 
 
 def test_link_loss_and_return_are_told_with_what_happens_and_for_how_long() -> None:
-    watch = LinkWatch(end_s=5.0)
+    watch = LinkWatch(end_s=5.0, retry_s=20.0)
     watch.silent(10.0)
     watch.silent(11.0)                     # still lost: no second event
     watch.regained(12.5)
