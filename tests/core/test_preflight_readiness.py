@@ -8,7 +8,7 @@ import dataclasses
 from mocapnav.core.preflight import Preflight, PreflightParams
 from mocapnav.core.supervisor import ExitReason, Phase
 from mocapnav.core.types import DroneMode, LinkAction
-from tests.core.test_supervisor import est, make
+from test_supervisor import est, make
 
 ON_FLOOR = (0.0, 0.0, 0.0)
 GYROS = "PreArm: Gyros inconsistent"
