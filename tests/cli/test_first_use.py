@@ -207,8 +207,11 @@ def test_a_fifo_still_serves_as_a_recorded_joystick(tmp_path: Path) -> None:
 # -- 4: experiments from another folder ---------------------------------------------------------
 def test_experiments_find_their_missions_from_another_folder(tmp_path: Path,
                                                              monkeypatch) -> None:
+    """From another folder the clone's missions are found (repo_root is the clone mocapnav
+    runs from; with ``pip install .`` it is site-packages, which holds no missions, so the
+    clone is passed as it would be for a run from the clone)."""
     monkeypatch.chdir(tmp_path)
-    assert _experiment_missions(None) == ROOT / "missions" / "thesis"
+    assert _experiment_missions(None, repo_root=ROOT) == ROOT / "missions" / "thesis"
 
 
 def test_experiments_say_honestly_what_is_missing(tmp_path: Path, monkeypatch,
