@@ -122,13 +122,20 @@ class ClimbCheck:
 
 
 class HeadingCheck:
-    """On the first commanded horizontal motion the drone must move the way it was told: the
-    commanded body velocity, turned by the estimated yaw, against the displacement the mocap
-    sees over the next ``heading_check_m``."""
+    """The drone must move the way it was told. Judged against the command that goes to the
+    vehicle (after the obstacle field and the fence), turned to the world by the estimated yaw,
+    against the displacement the mocap sees over the next ``heading_check_m``. A window opens
+    only on a clear demand (at least ``heading_min_mps``) while the vehicle is not still moving
+    across the command (its measured velocity across it under half of that: no momentum from the
+    previous leg or a dodge);
+    it closes unjudged when the command stops being steady (it turns more than 1.5 times the
+    tolerance from where the window began, or drops) or the field steers. Judged once; re-armed
+    by :meth:`rearm` after a mode change (manual to autonomous, coast to tracked)."""
 
     def __init__(self, p: PreflightParams) -> None:
         self.p = p
         self._start: tuple[float, float] | None = None
+        self._dir0_w = (0.0, 0.0)     # the window's first commanded direction (world, unit)
         self._cmd_w = (0.0, 0.0)
         self.done = False
 
@@ -136,26 +143,51 @@ class HeadingCheck:
         """Something else steers (the obstacle field): measure again from the next command."""
         self._start, self._cmd_w = None, (0.0, 0.0)
 
-    def problem(self, p_w_m: Sequence[float], yaw_w_rad: float,
-                v_b_cmd: Sequence[float]) -> str | None:
+    def rearm(self) -> None:
+        """A mode change (the pilot hands back, tracking returns): judge the next move again."""
+        self.restart()
+        self.done = False
+
+    def problem(self, p_w_m: Sequence[float], yaw_w_rad: float, v_b_cmd: Sequence[float],
+                v_w_mps: Sequence[float] | None = None, *, steered: bool = False,
+                coasting: bool = False) -> str | None:
+        """One step: ``v_b_cmd`` the body-frame command sent (m/s), ``v_w_mps`` the estimated
+        world velocity (None: at rest), ``steered`` the field bends the command, ``coasting``
+        the pose is extrapolated (re-arms)."""
+        if coasting:
+            self.rearm()
+            return None
         if self.done:
             return None
-        if math.hypot(v_b_cmd[0], v_b_cmd[1]) < self.p.heading_min_mps:
+        p = self.p
+        vx, vy = body_to_world_xy(v_b_cmd[0], v_b_cmd[1], yaw_w_rad)
+        speed = math.hypot(vx, vy)
+        if steered or speed < p.heading_min_mps:
             self.restart()          # only a clear, sustained demand says where it should go
             return None
+        ux, uy = vx / speed, vy / speed
+        if self._start is not None and abs(_angle(self._dir0_w, (ux, uy))) > 1.5 * \
+                p.heading_tolerance_rad:
+            self.restart()          # the command turned: not steady, begin again
         if self._start is None:
-            self._start = (p_w_m[0], p_w_m[1])
-        vx, vy = body_to_world_xy(v_b_cmd[0], v_b_cmd[1], yaw_w_rad)
+            v = (0.0, 0.0) if v_w_mps is None else (v_w_mps[0], v_w_mps[1])
+            if abs(ux * v[1] - uy * v[0]) >= 0.5 * p.heading_min_mps:
+                return None         # still carried across it by the previous leg or a dodge
+            self._start, self._dir0_w = (p_w_m[0], p_w_m[1]), (ux, uy)
         # the commanded direction, averaged (the loop turns it as the drone moves)
         self._cmd_w = (self._cmd_w[0] + vx, self._cmd_w[1] + vy)
         dx, dy = p_w_m[0] - self._start[0], p_w_m[1] - self._start[1]
-        if math.hypot(dx, dy) < self.p.heading_check_m:
+        if math.hypot(dx, dy) < p.heading_check_m:
             return None
         self.done = True
-        off = math.atan2(dx * self._cmd_w[1] - dy * self._cmd_w[0],
-                         dx * self._cmd_w[0] + dy * self._cmd_w[1])
-        if abs(off) <= self.p.heading_tolerance_rad:
+        off = _angle(self._cmd_w, (dx, dy))
+        if abs(off) <= p.heading_tolerance_rad:
             return None
         return (f"the drone moved {math.degrees(off):+.0f} deg off the commanded direction: "
                 f"the rigid body's x axis is not along the drone's nose (redefine the rigid "
                 f"body in Motive with x forward)")
+
+
+def _angle(a: Sequence[float], b: Sequence[float]) -> float:
+    """The signed angle from direction ``a`` to direction ``b`` (radians, counter-clockwise)."""
+    return math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])

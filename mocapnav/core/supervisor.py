@@ -159,6 +159,8 @@ class Supervisor:
                 self.manual = False
                 self.controller.reset()
                 self.avoider.reset()
+                if self._heading is not None:
+                    self._heading.rearm()   # judge the first move after the hand-back afresh
                 self.events.append(Event(t_s, EventKind.CONTROL_MODE, "autonomous"))
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
@@ -402,12 +404,10 @@ class Supervisor:
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
         lc = fenced_fly(est, av.command, self.geofence)
-        if self._heading is not None and self._repelled:
-            self._heading.restart()
-        elif self._heading is not None and not est.coasting:
-            problem = self._heading.problem(est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps)
-            if problem is not None:
-                return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
+        if self._heading is not None and (problem := self._heading.problem(
+                est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
+                steered=self._repelled, coasting=est.coasting)) is not None:
+            return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
         return SupervisorOutput(lc, sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]

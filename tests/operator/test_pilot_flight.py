@@ -28,9 +28,10 @@ def _axis(number: int, value: int) -> bytes:
     return encode_js_event(0, value, "axis", number)
 
 
-def _fly(tmp_path: Path, script, hold_s: float = 30.0, takeoff: bool = True):
+def _fly(tmp_path: Path, script, hold_s: float = 30.0, takeoff: bool = True,
+         x_m: float = 0.0):
     """Fly a hold mission with a FIFO joystick; ``script(write, sleep_until, flight)`` plays
-    the pilot (times on the flight's clock). With a joystick the drone waits for the pilot's
+    the pilot (times on the flight's clock), the hold point ``x_m`` ahead. With a joystick the drone waits for the pilot's
     take-off: ``takeoff`` presses 6+9 at 1.5 s (after the 1 s preflight)."""
     fifo = tmp_path / "js0"
     os.mkfifo(fifo)
@@ -56,7 +57,7 @@ def _fly(tmp_path: Path, script, hold_s: float = 30.0, takeoff: bool = True):
         flight.extra_tasks["pilot"] = pilot
 
     m = tmp_path / "hold.yaml"
-    m.write_text(f"name: hold\nwaypoints:\n  - {{x_m: 0, y_m: 0, z_m: 1, hold_s: {hold_s}}}\n",
+    m.write_text(f"name: hold\nwaypoints:\n  - {{x_m: {x_m}, y_m: 0, z_m: 1, hold_s: {hold_s}}}\n",
                  encoding="utf-8")
     try:
         return fly(Config(), load_mission(m), FlightOptions(fast=True, seed=1, joystick=fifo),
@@ -188,3 +189,31 @@ def test_the_dashboards_keys_fly_it_too(tmp_path: Path) -> None:
     assert r.flight.x_manual > 0.3                             # the keys flew it forward
     assert sup.reason is ExitReason.OPERATOR_STOP
     assert after == before                                     # the terminal restored
+
+
+def test_a_sideways_manual_flight_handed_back_while_moving_resumes_without_an_alarm(
+        tmp_path: Path) -> None:
+    """The pilot takes over on the first leg, 0.1 m into it, flies sideways and hands back at
+    once, the drone still sliding across: the heading check re-arms at the hand-back, waits out
+    that slide, and judges the way back toward the waypoint (issue 18: the alarm used to land
+    the drone here, judging the sideways flight against the mission's direction)."""
+    async def script(write, until, flight, unplug) -> None:
+        await until(5.2)
+        write(_button(1, True) + _button(1, False))           # trigger: manual
+        write(_axis(0, 32767))                                # stick fully right
+        await until(7.0)
+        write(_axis(0, 0) + _button(3, True) + _button(3, False))   # centred, back at once
+        await until(20.0)
+        write(_button(6, True) + _button(12, True))           # 6 held + 12: land
+
+    r = _fly(tmp_path, script, x_m=1.5)
+    sup = r.flight.supervisor
+    modes = [e.detail for e in sup.events if e.kind is EventKind.CONTROL_MODE]
+    assert modes == ["manual", "autonomous"]
+    tr = truth_arrays(r.sim)
+    at_back = tr["p_w_m"][tr["t_s"] <= 7.0][-1]
+    assert abs(at_back[1]) > 0.4 and at_back[0] < 0.6         # it flew sideways
+    assert sup.reason is ExitReason.OPERATOR_LAND, sup.problem
+    assert sup._heading is not None and sup._heading.done    # the way back was judged
+    back = tr["p_w_m"][(tr["t_s"] > 18.0) & (tr["t_s"] < 20.0)]
+    assert np.max(np.abs(back[:, :2] - (1.5, 0.0))) < 0.15   # the mission took it there
