@@ -84,6 +84,51 @@ def test_the_heading_check_passes_a_small_offset_either_way() -> None:
         assert hc.done
 
 
+def test_the_heading_check_waits_out_motion_across_the_command() -> None:
+    """Commanded +y while the drone still slides -x from the previous leg at 0.5 m/s, decaying:
+    no window opens until the slide is under half of heading_min_mps; from there the drone
+    goes +y and passes. The same slide judged from the first command reads +42 deg off."""
+    hc, p, t = HeadingCheck(PreflightParams()), [0.0, 0.0], 0.0
+    vx = -0.5
+    while not hc.done and t < 5.0:
+        vy = min(0.5, 0.5 * t)
+        p = [p[0] + vx * 0.02, p[1] + vy * 0.02]
+        assert hc.problem((p[0], p[1], 1.0), 0.0, (0.0, 0.5, 0.0), (vx, vy, 0.0)) is None
+        vx *= 0.96
+        t += 0.02
+    assert hc.done and p[1] > 0.3
+
+
+def test_the_heading_check_restarts_when_the_command_turns() -> None:
+    """A command that swings from +x to +y before 0.3 m is no steady demand: the window that
+    opened on +x closes unjudged, and the drone that then flies +y passes."""
+    hc = HeadingCheck(PreflightParams())
+    for i in range(20):                          # 0.19 m along +x, commanded +x
+        assert hc.problem((0.01 * i, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0)) is None
+    for i in range(1, 40):                       # then +y, commanded +y
+        assert hc.problem((0.19, 0.01 * i, 1.0), 0.0, (0.0, 0.5, 0.0)) is None
+    assert hc.done
+
+
+def test_the_heading_check_judges_again_after_a_mode_change() -> None:
+    """Passed once; re-armed (a hand-back), the next move 90 deg off is caught; coasting
+    re-arms it too."""
+    hc = HeadingCheck(PreflightParams())
+    for i in range(40):
+        hc.problem((0.01 * i, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0))
+    assert hc.done
+    assert hc.problem((0.4, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0), coasting=True) is None
+    assert not hc.done
+    problem = None
+    for i in range(40):
+        problem = hc.problem((0.4, 0.01 * i, 1.0), 0.0, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))
+        if hc.done:
+            break
+    assert problem is not None and "+90 deg off" in problem
+    hc.rearm()
+    assert not hc.done
+
+
 # -- the geofence under manual flight ---------------------------------------------------------
 def test_the_pilots_stick_cannot_push_through_a_wall() -> None:
     """Manual flight, 0.15 m inside the y = 1 m wall, the stick full toward it: the command

@@ -4,7 +4,6 @@ the whole daemon (NatNet in, AR.Drone out) and judged on the simulator's ground 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -22,11 +21,6 @@ from helpers import write_file
 WALKER_FROM_M = 2.9          # the walker turns toward the hover point this far from it
 WALKER_SIDE_M = 1.2
 REACHED_S = 5.0              # about when the drone holds at its waypoint after take-off
-# The in-air heading check still judges the first move after a dodge while the drone carries
-# the dodge's motion, and can land it (issue 18 item 3, not this module's). These flights
-# judge the avoidance: the check is told to accept any direction.
-ANY_HEADING = dataclasses.replace(
-    Config(), preflight=dataclasses.replace(Config().preflight, heading_tolerance_rad=math.pi))
 
 
 def _fly(tmp_path: Path, text: str, seed: int, cfg: Config | None = None):
@@ -69,8 +63,7 @@ def _crossing_s(speed_mps: float) -> float:
                          [(0.0, 0.2), (90.0, 0.3), (225.0, 0.4), (150.0, 0.25)])
 def test_a_walker_heading_for_a_hovering_drone_pushes_it_aside(
         tmp_path: Path, heading_deg: float, speed_mps: float) -> None:
-    mission, r = _fly(tmp_path, _walker_at_hover(heading_deg, speed_mps), seed=1,
-                      cfg=ANY_HEADING)
+    mission, r = _fly(tmp_path, _walker_at_hover(heading_deg, speed_mps), seed=1)
     s = r.summary()
     assert s["completed"] and s["collisions"] == 0, s
     tr = truth_arrays(r.sim)

@@ -6,7 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mocapnav.analysis.experiments import JUDGES
+import pytest
+
+from mocapnav.analysis.experiments import JUDGES, run_experiment
+from mocapnav.config import Config
+from mocapnav.core.supervisor import ExitReason
 from mocapnav.cli import main
 from mocapnav.flightlog.reader import read_log
 
@@ -59,3 +63,12 @@ def test_log_export_writes_a_csv_per_channel(tmp_path: Path) -> None:
                  str(csv_dir)]) == 0
     names = {p.name for p in csv_dir.iterdir()}
     assert {"estimate.csv", "command.csv", "mocap_raw.csv", "link_tx.csv", "truth.csv"} <= names
+
+
+@pytest.mark.parametrize("seed", [17, 36])
+def test_moving_obstacle_is_not_landed_by_a_false_heading_alarm(seed: int) -> None:
+    """Seeds the 64-seed campaign lost to heading_mismatch on the first leg (issue 18): the
+    drone still carried the take-off's drift across the first command."""
+    o = run_experiment(ROOT / "missions/thesis/moving_obstacle.yaml", Config(), seed)
+    assert o.result.flight.supervisor.reason is ExitReason.COMPLETED, o.result.summary()["error"]
+    assert o.passed, [(c.metric, c.measured) for c in o.checks if not c.passed]
