@@ -7,9 +7,11 @@ as Z-up puts a Motive horizontal coordinate into the height: that shows here, an
 points at ``mocap.up_axis``.
 
 In the air (:class:`ClimbCheck`, :class:`HeadingCheck`): during the take-off the mocap must see
-the climb on +z (a wrong up axis shows it on another axis); on the first commanded horizontal
-motion the mocap must see the drone move within ``heading_tolerance_rad`` of the commanded
-direction (a rigid body defined with its x axis off the drone's nose shows here).
+the climb on +z (a wrong up axis shows it on another axis); on the first steady horizontal
+command sent to the vehicle (after the obstacle field and the fence), begun while the vehicle
+is not still moving across it, the mocap must see the drone move within
+``heading_tolerance_rad`` of it (a rigid body defined with its x axis off the drone's nose
+shows here); judged again after every mode change.
 """
 
 from __future__ import annotations
@@ -150,11 +152,11 @@ class HeadingCheck:
 
     def problem(self, p_w_m: Sequence[float], yaw_w_rad: float, v_b_cmd: Sequence[float],
                 v_w_mps: Sequence[float] | None = None, *, steered: bool = False,
-                coasting: bool = False) -> str | None:
+                rearm: bool = False) -> str | None:
         """One step: ``v_b_cmd`` the body-frame command sent (m/s), ``v_w_mps`` the estimated
-        world velocity (None: at rest), ``steered`` the field bends the command, ``coasting``
-        the pose is extrapolated (re-arms)."""
-        if coasting:
+        world velocity (m/s; None: at rest), ``steered`` the field bends the command,
+        ``rearm`` the pose is extrapolated or tracking just came back (judge afresh)."""
+        if rearm:
             self.rearm()
             return None
         if self.done:

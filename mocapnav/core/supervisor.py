@@ -385,7 +385,7 @@ class Supervisor:
                     and self.phase in (Phase.MISSION, Phase.HOLD)):
                 self._land(t_s, ExitReason.TRACKING_LOST)
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
-        if self._tracking.regained(t_s):
+        if regained := self._tracking.regained(t_s):
             self.controller.reset()
         fence = self.geofence
         if fence is not None and fence.breached(est.p_w_m):
@@ -406,7 +406,7 @@ class Supervisor:
         lc = fenced_fly(est, av.command, self.geofence)
         if self._heading is not None and (problem := self._heading.problem(
                 est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
-                steered=self._repelled, coasting=est.coasting)) is not None:
+                steered=self._repelled, rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
         return SupervisorOutput(lc, sp, av)
 

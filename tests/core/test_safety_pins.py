@@ -117,7 +117,7 @@ def test_the_heading_check_judges_again_after_a_mode_change() -> None:
     for i in range(40):
         hc.problem((0.01 * i, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0))
     assert hc.done
-    assert hc.problem((0.4, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0), coasting=True) is None
+    assert hc.problem((0.4, 0.0, 1.0), 0.0, (0.5, 0.0, 0.0), rearm=True) is None
     assert not hc.done
     problem = None
     for i in range(40):
