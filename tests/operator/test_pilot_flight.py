@@ -31,8 +31,9 @@ def _axis(number: int, value: int) -> bytes:
 def _fly(tmp_path: Path, script, hold_s: float = 30.0, takeoff: bool = True,
          x_m: float = 0.0):
     """Fly a hold mission with a FIFO joystick; ``script(write, sleep_until, flight)`` plays
-    the pilot (times on the flight's clock), the hold point ``x_m`` ahead. With a joystick the drone waits for the pilot's
-    take-off: ``takeoff`` presses 6+9 at 1.5 s (after the 1 s preflight)."""
+    the pilot (times on the flight's clock), the hold point ``x_m`` ahead. With a joystick
+    the drone waits for the pilot's take-off: ``takeoff`` presses 6+9 at 1.5 s (after the
+    1 s preflight)."""
     fifo = tmp_path / "js0"
     os.mkfifo(fifo)
     writer = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)   # a writer before the reader opens
