@@ -160,6 +160,8 @@ class Supervisor:
                 self.manual = False
                 self.controller.reset()
                 self.avoider.reset()
+                if self._heading is not None:
+                    self._heading.rearm()   # judge the first move after the hand-back afresh
                 self.events.append(Event(t_s, EventKind.CONTROL_MODE, "autonomous"))
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
@@ -386,7 +388,7 @@ class Supervisor:
                     and self.phase in (Phase.MISSION, Phase.HOLD)):
                 self._land(t_s, ExitReason.TRACKING_LOST)
             return SupervisorOutput(LinkCommand(LinkAction.HOVER))
-        if self._tracking.regained(t_s):
+        if regained := self._tracking.regained(t_s):
             self.controller.reset()
         fence = self.geofence
         if fence is not None and fence.breached(est.p_w_m):
@@ -405,12 +407,10 @@ class Supervisor:
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
         lc = fenced_fly(est, av.command, self.geofence)
-        if self._heading is not None and self._repelled:
-            self._heading.restart()
-        elif self._heading is not None and not est.coasting:
-            problem = self._heading.problem(est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps)
-            if problem is not None:
-                return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
+        if self._heading is not None and (problem := self._heading.problem(
+                est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
+                steered=self._repelled, rearm=est.coasting or regained)) is not None:
+            return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
         return SupervisorOutput(lc, sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
