@@ -198,8 +198,7 @@ class ConstantVelocityKF:
             n_pp[i] = ppi - k0 * ppi
             n_pv[i] = pvi - k0 * pvi
             n_vv[i] = vvi - k1 * pvi
-        if gate is not None and ((d2 > gate.chi2 and e2 > gate.min_m * gate.min_m)
-                                 or abs(y) > gate.flip_max_rad):   # Gate.refuses, inlined
+        if gate is not None and gate.refuses(d2, e2, y):   # y: the yaw innovation (rad)
             return False
         self._p, self._v, self._pp, self._pv, self._vv = n_p, n_v, n_pp, n_pv, n_vv
         if dt > 0.0:
