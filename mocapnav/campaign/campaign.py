@@ -131,7 +131,10 @@ def plan(c: Campaign) -> Plan:
     base = load_config(c.config)
     sets: tuple[OverrideSet, ...] = parse_sets(list(c.sets), base)
     cfgs = [s.apply(base) for s in sets] or [base]
-    c.out.mkdir(parents=True, exist_ok=True)
+    try:
+        c.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"--out: {c.out}: cannot make the folder ({e.strerror})") from None
     _clear(c.out)
     entries = _entries(c, base)
     set_files: list[Path | None] = [c.config]

@@ -103,6 +103,17 @@ def test_a_bad_override_is_refused_before_anything_flies(
     assert not (out / "campaign.json").exists() and not (out / "logs").exists()
 
 
+def test_an_out_folder_that_cannot_be_made_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--out under a file: exit 2 naming --out, before anything flies (was an errno text, exit 1)."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    assert _campaign(blocker / "c") == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: --out: {blocker / 'c'}: cannot make the folder")
+    assert "Traceback" not in err
+
+
 def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path) -> None:
     """A real SIGINT to a campaign flying in a pool of two: exit 130, the finished runs
     written and the campaign marked incomplete."""
