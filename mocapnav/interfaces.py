@@ -47,6 +47,8 @@ class VehicleStatus:
     t_v_b_s: float | None = None                          # when it was measured (daemon clock)
     ready_to_arm: bool | None = None   # the vehicle may be asked to arm (None: the link can't say)
     refusal: str | None = None         # the vehicle's latest reason for refusing to arm
+    failsafe: str | None = None        # what the vehicle did on its own in the air, e.g. "left
+    # OFFBOARD for AUTO.LAND" (None: nothing, or the link cannot tell it from a reset)
 
 
 @dataclass(frozen=True, slots=True)

@@ -264,7 +264,8 @@ class MavlinkLink(DroneLink):
         now = self.clock.now_s()
         s = self.session.status(now)
         self.status = VehicleStatus(s.mode, s.battery_pct, now, s.connected,
-                                    ready_to_arm=s.ready_to_arm, refusal=s.refusal)
+                                    ready_to_arm=s.ready_to_arm, refusal=s.refusal,
+                                    failsafe=s.failsafe)
         deadline = self.session.next_deadline_s()
         if deadline is not None and (self._timer_at_s is None or deadline < self._timer_at_s):
             self._wake.set()

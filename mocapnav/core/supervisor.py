@@ -53,7 +53,8 @@ class ExitReason(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
-    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: reset or landed
+    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: a reset
+    VEHICLE_FAILSAFE = "vehicle_failsafe"  # it left OFFBOARD/GUIDED or landed on its own
     MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
     LIMIT_CYCLE = "limit_cycle"      # a controlled axis kept overshooting: landed
 
@@ -194,10 +195,12 @@ class Supervisor:
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
              obstacles: Sequence[Obstacle], link_up: bool = True,
              battery_pct: float | None = None,
-             vehicle: tuple[bool, str | None] = (True, None)) -> SupervisorOutput:
+             vehicle: tuple[bool, str | None] = (True, None),
+             failsafe: str | None = None) -> SupervisorOutput:
         """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
         reports, ``link_up`` False once the link has been silent longer than its timeout,
-        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``."""
+        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``,
+        ``failsafe`` what the vehicle did on its own in the air (VehicleStatus.failsafe)."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
@@ -224,11 +227,10 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if self._abort is not None and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
             self._land(t_s, self._abort)
-        if mode is DroneMode.LANDED and self.phase in (Phase.MISSION, Phase.HOLD):
-            self.reason = ExitReason.VEHICLE_RESET   # a landed vehicle ends even a HOLD
-            self._abort_in_air(t_s, ExitReason.VEHICLE_RESET,
-                               "the vehicle reports landed mid-mission (a reset, a fresh boot "
-                               "or its own landing): the mission ends, no new take-off")
+        if self.phase in (Phase.MISSION, Phase.HOLD) and (
+                mode is DroneMode.LANDED or failsafe is not None):
+            self.reason, problem = vehicle_own_end(failsafe)   # ends even a HOLD
+            self._abort_in_air(t_s, self.reason, problem)
 
         # a handler returns the command, or None when it moved to a phase that acts now
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
@@ -424,6 +426,19 @@ class Supervisor:
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
                                  obstacles, route=False)
         return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
+
+
+def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
+    """Why the mission ends on the vehicle's word: its own failsafe (``failsafe``, what it
+    did, from a link that can tell it from a reset), else a reset (a reboot, a fresh vehicle
+    on the same address, or a landing the link cannot attribute)."""
+    if failsafe is not None:
+        own = "" if failsafe == "landed itself" else " on its own"
+        return ExitReason.VEHICLE_FAILSAFE, (f"vehicle failsafe: the vehicle {failsafe}{own}: "
+                                             f"the mission ends, landing")
+    return ExitReason.VEHICLE_RESET, ("the vehicle reports landed mid-mission (a reset, a fresh "
+                                      "boot or its own landing): the mission ends, no new "
+                                      "take-off")
 
 
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:

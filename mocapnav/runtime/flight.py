@@ -347,7 +347,8 @@ class Flight:
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct, (status.ready_to_arm is not False, status.refusal))
+                           status.battery_pct, (status.ready_to_arm is not False, status.refusal),
+                           status.failsafe)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
@@ -480,6 +481,8 @@ def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
         if sup.phase is Phase.LANDING:
             return "link lost: landing queued, sent when the vehicle answers"
         return "link lost: the vehicle's failsafe holds it"
+    if sup.reason is ExitReason.VEHICLE_FAILSAFE and sup.problem is not None:
+        return sup.problem
     if sup.reason is not None and sup.phase is Phase.LANDING:
         return f"landing: {sup.reason.value}"
     if est is None or sup.tracking_lost:

@@ -1051,6 +1051,30 @@ def test_the_vehicles_own_failsafe_in_the_air_is_reported_with_its_mode() -> Non
     assert str(failure.error) == "vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on its own"
     assert rig.s.state is SessionState.FAILED and rig.s.streaming   # in the air: stream on
     assert rig.status().mode is DroneMode.LANDING
+    assert rig.status().failsafe == "left OFFBOARD for AUTO.LAND"   # for vehicle_failsafe
+    rig.at(0.0, LandedState.ON_GROUND)
+    assert rig.status().failsafe == "left OFFBOARD for AUTO.LAND"   # kept once it has landed
+
+
+def test_a_vehicle_that_lands_while_still_in_offboard_landed_itself() -> None:
+    rig = airborne_px4()
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    rig.at(0.0, LandedState.ON_GROUND)
+    assert rig.status().failsafe == "landed itself"
+
+
+def test_a_reboot_or_a_vehicle_heard_again_after_a_silence_is_no_failsafe() -> None:
+    """A fresh boot (back in MAV_STATE_BOOT) or a heartbeat after more than 3 s of silence
+    (maybe a fresh vehicle on the same address) is a reset: no failsafe, vehicle_reset."""
+    rig = airborne_px4()
+    rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # rebooted
+    rig.at(0.0, LandedState.ON_GROUND)
+    assert rig.s.stats.reboots == 1 and rig.status().failsafe is None
+    rig = airborne_px4()
+    rig.t += 3.5                                             # silent, then in Hold, landed
+    rig.heartbeat(px4_custom_mode(4, 3), armed=False)
+    rig.at(0.0, LandedState.ON_GROUND)
+    assert rig.status().failsafe is None
 
 
 def test_landing_by_our_request_is_no_failsafe() -> None:
@@ -1059,6 +1083,7 @@ def test_landing_by_our_request_is_no_failsafe() -> None:
     rig.ack(MavCmd.NAV_LAND)
     rig.heartbeat(px4_custom_mode(4, 6), armed=True)
     assert not [e for e in rig.events if isinstance(e, SessionFailed)]
+    assert rig.status().failsafe is None
 
 
 def test_a_command_the_vehicle_sends_us_is_answered_unsupported() -> None:

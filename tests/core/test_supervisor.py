@@ -467,6 +467,32 @@ def test_a_vehicle_that_reports_landed_mid_mission_ends_it_without_a_take_off(
     assert "reset" in (sup.problem or "")
 
 
+def test_the_vehicles_own_failsafe_mid_mission_lands_with_its_own_reason() -> None:
+    """The vehicle left OFFBOARD for AUTO.LAND on its own (the link says so, not a reset):
+    the mission ends at once (a landing is asked), reason vehicle_failsafe naming what it
+    did; it ends once the vehicle reports landed."""
+    sup = make()
+    t0 = airborne(sup)
+    what = "left OFFBOARD for AUTO.LAND"
+    out = sup.step(t0 + 0.1, est(t0 + 0.1), M.LANDING, [], failsafe=what)
+    assert out.command.action is A.LAND and sup.phase is Phase.LANDING
+    assert sup.reason is ExitReason.VEHICLE_FAILSAFE
+    assert sup.problem == ("vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on its "
+                           "own: the mission ends, landing")
+    assert sup.step(t0 + 0.2, est(t0 + 0.2), M.LANDING, [], failsafe=what).command.action \
+        is A.LAND
+    sup.step(t0 + 0.3, est(t0 + 0.3), M.LANDED, [], failsafe=what)
+    assert sup.done and sup.reason is ExitReason.VEHICLE_FAILSAFE
+
+
+def test_a_vehicle_that_landed_itself_ends_vehicle_failsafe_not_reset() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.step(t0 + 0.5, est(t0 + 0.5), M.LANDED, [], failsafe="landed itself")
+    assert sup.reason is ExitReason.VEHICLE_FAILSAFE
+    assert sup.problem is not None and "the vehicle landed itself:" in sup.problem
+
+
 def test_landed_during_the_take_off_is_not_a_reset() -> None:
     sup = make()
     sup.step(0.0, est(0.0), M.LANDED, [])

@@ -133,6 +133,34 @@ def test_a_vehicle_reset_mid_mission_ends_it_without_a_new_take_off(tmp_path: Pa
     assert refs and not any(ref & REF_FLY_BIT for ref in refs)
 
 
+# -- item 4: the vehicle's own failsafe --------------------------------------------------------
+def test_the_vehicles_own_failsafe_ends_the_flight_with_its_own_reason(tmp_path: Path) -> None:
+    """A simulated PX4 (``mocapnav sim --link mavlink``) and ``mocapnav fly``; the fly process
+    frozen (SIGSTOP) for 1.5 s mid-mission: no setpoints and no vision, so the vehicle's own
+    failsafe takes it out of OFFBOARD (its position lost after 0.5 s without vision: "Failsafe:
+    no local position, descending", AUTO.LAND). Once the daemon runs again it sees
+    that the vehicle left OFFBOARD on its own: the flight lands and ends ``vehicle_failsafe``
+    naming the mode (exit 1), not ``vehicle_reset``: nothing rebooted."""
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    with _sim(tmp_path / "a", mission, free_port_base(), "--link", "mavlink") as sim:
+        fly = Fly(tmp_path, sim, "failsafe: {lost_land_s: 60, link_lost_end_s: 60}\n")
+        fly.wait_for("phase:mission", after_s=1.0)
+        fly.proc.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(1.5)
+        finally:
+            fly.proc.send_signal(signal.SIGCONT)
+        code = fly.finish()
+    s = fly.summary
+    assert code == 1, fly.out + fly.err
+    assert s["reason"] == "vehicle_failsafe" and not s["completed"], s["reason"]
+    assert s["error"].startswith("vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on "
+                                 "its own"), s["error"]
+    assert s["final_state"] == "landed"
+    assert any(d.startswith("vehicle failsafe") for _, k, d in _events(fly.log)
+               if k == "warning")
+
+
 # -- finding 2: SIGHUP, and signals during the landing ----------------------------------------
 SHORT = ("name: short\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 1}\n"
          "on_finish: land\n")

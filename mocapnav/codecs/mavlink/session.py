@@ -45,7 +45,8 @@ session FAILED: nothing waits forever)::
                         (FAILED, TEMPORARILY_REJECTED) asked again until arm_timeout_s, the
                         failure then quoting the vehicle's STATUSTEXT
     FLY      body-frame velocity and yaw rate setpoints    HOVER  zero velocity setpoints
-             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure)
+             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure, and
+             the status's ``failsafe`` says what it did: :mod:`.own_failsafe`)
     LAND     NAV_LAND (refused in the air: descend with velocity setpoints), wait for the
              landed state, then AUTO_DISARM_WAIT_S for the vehicle's own disarm, else disarm
     IDLE     on the ground: disarm, stop the stream (heartbeats only)
@@ -102,6 +103,7 @@ from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     CommandExchange,
     CommandResult,
 )
+from mocapnav.codecs.mavlink.own_failsafe import OwnFailsafe
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.px4_sequence import OFFBOARD_LEAD_S, PX4  # noqa: F401
 from mocapnav.codecs.mavlink.sequencer import Sequencer
@@ -232,6 +234,7 @@ class VehicleSession:
                               takeoff_alt_m=self.takeoff_alt_m, peer=peer,
                               ekf_origin_deg_m=self.ekf_origin_deg_m,
                               arm_timeout_s=float(arm_timeout_s))
+        self._own = OwnFailsafe(self.stats)
         self._status = SessionStatus()
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
@@ -259,7 +262,7 @@ class VehicleSession:
         connected = self.connected(now_s)
         view = self.view
         return SessionStatus(self._mode(connected), view.battery_pct, connected,
-                             connected and not view.booting(), view.refusal)
+                             connected and not view.booting(), view.refusal, self._own.what)
 
     def datagrams_to_send(self) -> list[bytes]:
         """Every frame queued since the last call, in order (one datagram each)."""
@@ -334,6 +337,7 @@ class VehicleSession:
 
     # -- around every input -----------------------------------------------------------------
     def _finish(self, now_s: float) -> list[SessionEvent]:
+        self._own.observe(self._seq.state is SessionState.AIRBORNE, self.view)
         self._seq.advance(now_s)
         status = self.status(now_s)
         if status != self._status:

@@ -143,6 +143,7 @@ class SessionStatus:
     connected: bool = False
     ready_to_arm: bool = False
     refusal: str | None = None
+    failsafe: str | None = None     # what the vehicle did on its own in the air (own_failsafe)
 
 
 @dataclass(frozen=True, slots=True)
@@ -184,6 +185,7 @@ class SessionStats:
     resends: int = 0
     rejections: int = 0         # TEMPORARILY_REJECTED answers (retried)
     late_acks: int = 0          # acks for nothing pending (after a timeout)
+    reboots: int = 0            # the vehicle rebooted (heartbeat BOOT again, boot time back)
 
 
 class Outbox:

@@ -111,6 +111,7 @@ class TelemetryRequests:
             self._rebooted("its heartbeat says BOOT again", now_s)
 
     def _rebooted(self, why: str, now_s: float) -> None:
+        self._out.stats.reboots += 1
         self._out.warn(f"the vehicle rebooted ({why}): asking again for every telemetry "
                        f"stream", now_s)
         self._warned.clear()
