@@ -510,7 +510,7 @@ def test_a_final_refusal_fails_with_an_error_naming_it(result: MavResult) -> Non
     assert [e.on for e in rig.events if isinstance(e, StreamChanged)] == [True, False]
     n = len(rig.sent)
     rig.advance(rig.t + 3.0)
-    assert {m.get_type() for _, m in rig.sent[n:]} <= {"HEARTBEAT", "COMMAND_LONG"}
+    assert {m.get_type() for _, m in rig.sent[n:]} <= {"HEARTBEAT", "COMMAND_LONG", "TIMESYNC"}
     assert len(rig.commands()) == 2                          # DO_SET_MODE, ARM: no retry
     rig.request(LinkAction.TAKEOFF)                          # the same request: nothing new
     assert len(rig.commands()) == 2
@@ -794,7 +794,8 @@ def test_fly_setpoints_carry_the_body_velocity_in_frd(v_b, rate, v_frd, rate_ned
     t_last = [t for t, m in rig.sent if m is flying[-1]][0]
     assert flying[-1].time_boot_ms == round(t_last * 1000)
     # the vehicle's own decoder reads back what was asked
-    (sp,) = [e for e in VehicleEndpoint().feed(rig.raw[-1]) if isinstance(e, VelocitySetpoint)]
+    last = next(i for i, (_, m) in enumerate(rig.sent) if m is flying[-1])
+    (sp,) = [e for e in VehicleEndpoint().feed(rig.raw[last]) if isinstance(e, VelocitySetpoint)]
     assert sp.v_b_mps == pytest.approx(v_b) and sp.yaw_rate_radps == pytest.approx(rate)
     # HOVER: zero again
     t1 = rig.t
@@ -1036,10 +1037,65 @@ def test_a_timesync_request_is_answered_on_our_clock() -> None:
     rig = connected_rig()
     rig.t = 12.5
     rig.feed(rig.v.encode_timesync(0, 987_654_321))
-    (ts,) = rig.messages("TIMESYNC")
+    (ts,) = rig.messages("TIMESYNC", since_s=12.0)
     assert (ts.tc1, ts.ts1) == (12_500_000_000, 987_654_321)
     rig.feed(rig.v.encode_timesync(5, 987_654_321))            # an answer: not answered
-    assert len(rig.messages("TIMESYNC")) == 1
+    assert len(rig.messages("TIMESYNC", since_s=12.0)) == 1
+    assert rig.s.timesync.answered == 1
+
+
+def test_our_timesync_requests_estimate_the_vehicles_clock() -> None:
+    """A request of ours on the first heartbeat and every second; the vehicle's clock 100 s
+    behind ours, answers after 4 ms: the offset from the round trip, converged after three;
+    PX4 warned about once when the round trip is over its 10 ms."""
+    rig = Rig()
+    rig.start()
+    rig.heartbeat()
+    for k in range(3):
+        (ask,) = [m for m in rig.messages("TIMESYNC", since_s=rig.t) if m.tc1 == 0]
+        assert ask.ts1 == round(rig.t * 1e9)
+        rig.t += 0.004
+        rig.feed(rig.v.encode_timesync(round((rig.t - 0.002 - 100.0) * 1e9), ask.ts1))
+        assert rig.s.timesync.rtt_s == pytest.approx(0.004)
+        rig.advance(rig.t + 0.996)
+    ts = rig.s.timesync
+    assert ts.converged and ts.offset_s == pytest.approx(-100.0, abs=1e-6)
+    assert ts.to_vehicle_s(50.0) == pytest.approx(-50.0, abs=1e-6)
+    assert not [e for e in rig.events if isinstance(e, SessionWarning) and "TIMESYNC" in e.message]
+    for _ in range(3):                                          # now 30 ms round trips
+        (ask,) = [m for m in rig.messages("TIMESYNC", since_s=rig.t) if m.tc1 == 0]
+        rig.t += 0.030
+        rig.feed(rig.v.encode_timesync(round((rig.t - 100.0) * 1e9), ask.ts1))
+        rig.advance(rig.t + 0.970)
+    assert ts.slow == 3 and ts.offset_s == pytest.approx(-100.0, abs=1e-6)   # not used
+    (w,) = [e.message for e in rig.events if isinstance(e, SessionWarning) and "TIMESYNC" in
+            e.message]
+    assert "round trip 30 ms: above PX4's 10 ms" in w and "EKF2_EV_DELAY" in w
+
+
+def test_vision_stamps_are_the_capture_time_on_our_clock_for_both_flavours() -> None:
+    """PX4 converts our stamps (sync_stamp, with the offset it learns from our answers) and
+    ArduPilot's jitter correction takes any clock: both get the capture time on our clock,
+    whatever the vehicle's clock (100 s ahead here) says; the vehicle's base (for a firmware
+    that would not convert) once our estimate has converged."""
+    from mocapnav.codecs.mavlink.timesync import VISION_TIME_BASE, TimeBase
+
+    assert set(VISION_TIME_BASE.values()) == {TimeBase.OWN}
+    for base, expected_s in ((None, 9.96), ("vehicle", 9.96 + 100.0)):
+        rig = Rig(vision_time_base=base)
+        rig.start()
+        rig.heartbeat()
+        (ask,) = [m for m in rig.messages("TIMESYNC") if m.tc1 == 0]
+        for k in range(3):
+            rig.feed(rig.v.encode_timesync(round((rig.t + 100.0) * 1e9), ask.ts1))
+            rig.advance(rig.t + 1.0)
+            (ask,) = [m for m in rig.messages("TIMESYNC", since_s=rig.t) if m.tc1 == 0]
+        rig.t = 10.0
+        pose = BodyPose("drone", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0)
+        rig._take(rig.s.send_pose(pose, 9.96, rig.t))
+        rig.advance(10.1)
+        vpe = rig.messages("VISION_POSITION_ESTIMATE")[-1]
+        assert vpe.usec == round(expected_s * 1e6)
 
 
 def test_the_vehicles_own_failsafe_in_the_air_is_reported_with_its_mode() -> None:

@@ -251,6 +251,10 @@ class CompanionEndpoint(MavlinkEndpoint):
             )
         )
 
+    def encode_timesync_request(self, ts1_ns: int) -> bytes:
+        """TIMESYNC asking the vehicle's time: ``tc1`` 0, our time in ``ts1_ns`` (ns)."""
+        return self._emit(self._tx.timesync_encode(0, _int_in(ts1_ns, "ts1_ns", 0, 2**63 - 1)))
+
     def encode_arm(self, arm: bool, *, force: bool = False) -> bytes:
         """COMPONENT_ARM_DISARM (400): param1 1 to arm, 0 to disarm; ``force`` skips checks."""
         return self.encode_command_long(

@@ -53,8 +53,11 @@ session FAILED: nothing waits forever)::
     EMERGENCY  force disarm (param2 21196): the motors stop, the vehicle falls
 
 Alongside: the telemetry the session reads is asked for on the first heartbeat
-(:mod:`.telemetry`), the vehicle's TIMESYNC requests are answered, and a command the vehicle
-sends us (PX4's gimbal manager) is answered UNSUPPORTED.
+(:mod:`.telemetry`); TIMESYNC (:mod:`.timesync`): the vehicle's requests are answered on our
+clock, ours go out every REQUEST_PERIOD_S and estimate its clock, and the external position
+carries the capture time on the clock the flavour expects (``vision_time_base``, default
+:data:`~.timesync.VISION_TIME_BASE`: our own for both, which both convert); a command the
+vehicle sends us (PX4's gimbal manager) is answered UNSUPPORTED.
 
 A failed sequence on the ground disarms (if armed) and stops the stream; in the air the stream
 goes on and keeps the vehicle under control.
@@ -92,7 +95,8 @@ from mocapnav.codecs.mavlink.constants import (
     MavResult,
 )
 from mocapnav.codecs.mavlink.deadlines import TIMER_SLACK_S  # noqa: F401
-from mocapnav.codecs.mavlink.events import CommandAck, CommandLong, Heartbeat, TimeSync
+from mocapnav.codecs.mavlink.events import CommandAck, CommandLong, Heartbeat
+from mocapnav.codecs.mavlink.events import TimeSync as TimeSyncMessage
 from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     ACK_RETRIES,
     ACK_TIMEOUT_S,
@@ -152,6 +156,13 @@ from mocapnav.codecs.mavlink.streams import (  # noqa: F401
     pose_covariance,
 )
 from mocapnav.codecs.mavlink.telemetry import WANTED_HZ, TelemetryRequests  # noqa: F401
+from mocapnav.codecs.mavlink.timesync import (  # noqa: F401
+    MAX_RTT_S,
+    REQUEST_PERIOD_S,
+    VISION_TIME_BASE,
+    TimeBase,
+    TimeSync,
+)
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
@@ -204,8 +215,11 @@ class VehicleSession:
                  pose_var_xyz_m2: tuple[float, float, float] = POSE_VAR_XYZ_M2,
                  pose_var_attitude_rad2: float = POSE_VAR_ATTITUDE_RAD2,
                  ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M,
-                 arm_timeout_s: float = ARM_TIMEOUT_S) -> None:
+                 arm_timeout_s: float = ARM_TIMEOUT_S,
+                 vision_time_base: TimeBase | str | None = None) -> None:
         self.flavour = _checked_flavour(flavour)
+        self.vision_time_base = (VISION_TIME_BASE[self.flavour] if vision_time_base is None
+                                 else TimeBase(vision_time_base))
         self.position_message = PositionMessage(position_message)
         if not (math.isfinite(position_rate_hz) and 0.0 < position_rate_hz <= 1000.0):
             raise ValueError(f"position_rate_hz: expected 0 < rate <= 1000, got "
@@ -234,6 +248,12 @@ class VehicleSession:
                               takeoff_alt_m=self.takeoff_alt_m, peer=peer,
                               ekf_origin_deg_m=self.ekf_origin_deg_m,
                               arm_timeout_s=float(arm_timeout_s))
+        self.timesync = TimeSync()
+        """The vehicle's clock against ours (:mod:`.timesync`), from TIMESYNC round trips."""
+        self._timesync_next_s = math.inf
+        self._warned_rtt = False
+        if self.vision_time_base is TimeBase.VEHICLE:
+            self._streams.stamp = self.timesync.to_vehicle_s
         self._own = OwnFailsafe(self.stats)
         self._status = SessionStatus()
         self._action: LinkAction | None = None
@@ -281,6 +301,8 @@ class VehicleSession:
             times.append(silent_s)                        # when "connected" ends
         if math.isfinite(self._telemetry.deadline_s):
             times.append(self._telemetry.deadline_s)
+        if math.isfinite(self._timesync_next_s):
+            times.append(self._timesync_next_s)
         return min(times) if times else None
 
     # -- inputs -----------------------------------------------------------------------------
@@ -333,6 +355,8 @@ class VehicleSession:
         if self._out.live:
             self._streams.tick(now_s)
             self._telemetry.tick(now_s)
+            if now_s + TIMER_SLACK_S >= self._timesync_next_s:
+                self._ask_time(now_s)
         return self._finish(now_s)
 
     # -- around every input -----------------------------------------------------------------
@@ -356,17 +380,38 @@ class VehicleSession:
             self.stats.foreign += 1
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
-        elif isinstance(msg, TimeSync) and msg.tc1_ns == 0:
-            # the vehicle's TIMESYNC request: our time (ns, the clock the vision messages are
-            # stamped on) and its own echoed; PX4 then converts our stamps to its time base
-            # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
+        elif isinstance(msg, TimeSyncMessage):
             self.view.heard_t_s = now_s
-            self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
+            self._on_timesync(msg, now_s)
         elif isinstance(msg, CommandLong):
             self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg, now_s)
+
+    def _ask_time(self, now_s: float) -> None:
+        self._timesync_next_s = now_s + REQUEST_PERIOD_S
+        self._out.queue(self._mav.encode_timesync_request(self.timesync.request(now_s)))
+
+    def _on_timesync(self, msg: TimeSyncMessage, now_s: float) -> None:
+        """The vehicle's request: answered with our time (ns, the clock the vision messages
+        are stamped on) and its own echoed; PX4 then converts our stamps to its time base
+        (mavlink_timesync.cpp MavlinkTimesync::handle_message, Timesync::sync_stamp). An
+        answer to one of ours: a round trip for our estimate of its clock."""
+        if msg.tc1_ns == 0:
+            # never tc1 0 (a clock at 0 s): that is a request, and two such would ping-pong
+            self._out.queue(self._mav.encode_timesync_answer(max(1, round(now_s * 1e9)),
+                                                             msg.ts1_ns))
+            self.timesync.on_request(now_s)
+            return
+        ts = self.timesync
+        if (ts.on_answer(msg.tc1_ns, msg.ts1_ns, now_s) and self.flavour is AutopilotFlavour.PX4
+                and ts.slow >= 3 and ts.rtt_s is not None and ts.rtt_s >= MAX_RTT_S
+                and not self._warned_rtt):
+            self._warned_rtt = True
+            self._out.warn(f"TIMESYNC round trip {ts.rtt_s * 1e3:.0f} ms: above PX4's "
+                           f"{MAX_RTT_S * 1e3:.0f} ms, so PX4 times the vision messages on "
+                           f"arrival (EKF2_EV_DELAY must cover the whole mocap latency)", now_s)
 
     def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
         """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
@@ -389,6 +434,7 @@ class VehicleSession:
             self._out.report(VehicleConnected(now_s, hb.sys_id, hb.comp_id, hb.flavour,
                                               hb.mode_name))
             self._telemetry.start(now_s)
+            self._ask_time(now_s)                  # our first TIMESYNC request
         self._telemetry.heartbeat(hb.system_status, now_s)
         if hb.flavour is not self.flavour and not self._warned_flavour:
             self._warned_flavour = True

@@ -120,6 +120,8 @@ class Streams:
         self._pose: BodyPose | None = None          # the latest tracked pose, world ENU
         self._pose_t_s = -math.inf                  # its capture time
         self._reset_counter = 0
+        self.stamp: Callable[[float], float | None] = lambda t_s: t_s
+        """A capture time (our clock) as the position message carries it (None: not now)."""
         self._heartbeat = Periodic(HEARTBEAT_PERIOD_S, self._send_heartbeat, lambda: True)
         self._setpoints = Periodic(SETPOINT_PERIOD_S, self._send_setpoint,
                                    lambda: self.streaming and not self.paused)
@@ -184,7 +186,10 @@ class Streams:
         assert pose is not None
         if now_s - t_s > POSE_STALE_S:
             return
-        t_s = max(0.0, t_s)
+        wire_t_s = self.stamp(t_s)
+        if wire_t_s is None:
+            return
+        t_s = max(0.0, wire_t_s)
         try:
             if self.position_message is PositionMessage.VISION_POSITION_ESTIMATE:
                 data = self._mav.encode_vision_position_estimate(

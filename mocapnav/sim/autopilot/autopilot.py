@@ -26,7 +26,11 @@ to ``now_s - t0_s``.
   which EKF2 up to v1.15 does not read) unless ``fuse_att_pos_mocap``; ArduPilot fuses all
   three (VISO_TYPE 1).
 - SET_GPS_GLOBAL_ORIGIN sets the origin and is answered with GPS_GLOBAL_ORIGIN; TIMESYNC
-  requests (tc1 0) are answered with the simulator time in ns; PING requests are echoed.
+  requests (tc1 0) are answered with the simulator time in ns; PX4 sends its own at 10 Hz to
+  its clients and learns their clock from the answers; a vision sample is fused at the time
+  the firmware gives its stamp (:mod:`~mocapnav.sim.autopilot.timesync`,
+  :mod:`~mocapnav.sim.autopilot.vision_fusion`: PX4's sync_stamp, ArduPilot's jitter
+  correction, less EKF2_EV_DELAY / VISO_DELAY_MS); PING requests are echoed.
 - STATUSTEXT carries what the commander prints (arming and its denials, failsafes, modes).
 - Malformed datagrams are counted and dropped; nothing raises out of :meth:`feed`.
 
@@ -62,6 +66,8 @@ from mocapnav.sim.autopilot.commands import CommandHandler
 from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTable
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
+from mocapnav.sim.autopilot.timesync import PX4_TIMESYNC_PERIOD_S, JitterCorrection, Px4Timesync
+from mocapnav.sim.autopilot.vision_fusion import VisionFusion
 from mocapnav.sim.autopilot.telemetry import (
     ARDUPILOT_DEFAULT_RATES_HZ,
     DATA_STREAMS,
@@ -146,6 +152,10 @@ class SimAutopilot:
                                         ardupilot=self.apm)
         self.remote: Addr | None = None
         """The sender of the last datagram (None before the first)."""
+        self.timesync = Px4Timesync()          # PX4: the companion's clock (sim.autopilot.timesync)
+        self.jitter = JitterCorrection()       # ArduPilot: vision stamps to its clock
+        self.fusion = VisionFusion(clamp_old=self.apm)
+        self._timesync_next_s = t0_s
         self._clients: dict[Addr, float] = {}
         self._now_s = t0_s
         self._out: list[Datagram] = []
@@ -203,13 +213,19 @@ class SimAutopilot:
         t = self._sim_now()
         for msg_id in self.streams.due(now_s):
             self._send_message(msg_id, t)
+        if not self.apm and now_s >= self._timesync_next_s - 1e-6:   # a rounding early too
+            # PX4 on an onboard link: TIMESYNC requests at 10 Hz (mavlink_main.cpp)
+            self._timesync_next_s = now_s + PX4_TIMESYNC_PERIOD_S
+            if self._clients:
+                self._send(self._tx.encode_timesync(0, round(t * 1e9)), list(self._clients))
         self.vehicle.commander.prearm_report(t, self.vehicle)  # type: ignore[attr-defined]
         self._flush_notices()
         return self._take_out()
 
     def next_deadline_s(self) -> float:
         """When :meth:`handle_timer` wants to run next (clock seconds; -inf: now)."""
-        return self.streams.next_deadline_s()
+        due = self.streams.next_deadline_s()
+        return due if self.apm else min(due, self._timesync_next_s)
 
     def expire_clients(self, now_s: float) -> None:
         for a in [a for a, t in self._clients.items() if now_s - t > CLIENT_TIMEOUT_S]:
@@ -221,6 +237,8 @@ class SimAutopilot:
         t = self._now_s - self.t0_s
         if t > self.sim.t_s:
             self.sim.advance_to(t)
+        v = self.vehicle
+        self.fusion.record(self.sim.t_s, (v.x_w_m, v.y_w_m, v.z_w_m))
         return self.sim.t_s
 
     def _heard(self, sender: Addr) -> None:
@@ -254,7 +272,7 @@ class SimAutopilot:
                     self._fuse(self.apm or self.fuse_att_pos_mocap)
                 else:
                     self.stats.vision_poses += 1
-                    self._fuse(self._vision_enabled())
+                    self._fuse(self._vision_enabled() and self._timed(event.t_s, event.p_w_m))
             case Odometry():
                 self.stats.mocap_poses += 1
                 self.stats.odometry += 1
@@ -262,7 +280,8 @@ class SimAutopilot:
                 kind_ok = (self.apm or event.estimator_type in _PX4_FUSED_ESTIMATORS
                            or (event.estimator_type == mavcommon.MAV_ESTIMATOR_TYPE_MOCAP
                                and self.fuse_att_pos_mocap))
-                self._fuse(usable and kind_ok and self._vision_enabled())
+                self._fuse(usable and kind_ok and self._vision_enabled()
+                           and self._timed(event.t_s, event.p_w_m))  # type: ignore[arg-type]
             case ParamRequestList():
                 if self._for_us(event.target_system, event.target_component):
                     for i, name in enumerate(self.params.names):
@@ -280,8 +299,10 @@ class SimAutopilot:
             case TimeSync():
                 if event.tc1_ns == 0:
                     self.stats.timesyncs += 1
-                    now_ns = round(self._sim_now() * 1e9)
+                    now_ns = max(1, round(self._sim_now() * 1e9))   # tc1 0 is a request
                     self._send(self._tx.encode_timesync(now_ns, event.ts1_ns), [sender])
+                elif not self.apm:       # an answer to ours: mavlink_timesync.cpp tc1 > 0
+                    self.timesync.update(self._sim_now(), event.tc1_ns, event.ts1_ns)
             case Ping():
                 if event.target_system == 0 and event.target_component == 0:
                     self._send(self._tx.encode_ping(event.time_usec, event.seq, event.sys_id,
@@ -311,6 +332,17 @@ class SimAutopilot:
             [DATA_STREAMS[sid]] if sid in DATA_STREAMS else [])
         for msg_id in (i for g in groups for i in g):
             self.streams.set_rate(msg_id, rate if on else 0.0, self._now_s)
+
+    def _timed(self, usec_s: float, p_w_m: tuple[float, float, float]) -> bool:
+        """A vision sample stamped ``usec_s`` (the sender's clock) at the time the firmware
+        gives it (sim.autopilot.timesync), fused into the estimate: False if dropped."""
+        now = self._sim_now()
+        if self.apm:
+            t = self.jitter.correct(usec_s, now) - self.params.stored("VISO_DELAY_MS", 10) / 1e3
+        else:
+            t = (self.timesync.sync_stamp(usec_s, now)
+                 - self.params.stored("EKF2_EV_DELAY", 0.0) / 1e3)
+        return self.fusion.fuse(now, t, p_w_m)
 
     def _vision_enabled(self) -> bool:
         if self.apm:
