@@ -157,7 +157,7 @@ def draw(name: str, m: Mission, tr: dict[str, np.ndarray], rec: dict[str, np.nda
 def plot_log(log_path: Path, out: Path | None = None) -> Path:
     """The experiment figure of a flight log: the mission comes from the log's header, the
     flown path from ``/truth`` (simulated flights) or else from ``/estimate``."""
-    from mocapnav.errors import MocapnavError
+    from mocapnav.errors import ConfigError, MocapnavError
 
     if not available():
         raise MocapnavError("mocapnav log plot needs matplotlib: pip install mocapnav[plot]")
@@ -166,7 +166,11 @@ def plot_log(log_path: Path, out: Path | None = None) -> Path:
     matplotlib.use("Agg")
     mission, tr, rec_a, extra, truth = log_arrays(log_path)
     out = out or Path(log_path).with_suffix(".png")
-    draw(mission.name, mission, tr, rec_a, extra, out, truth=truth)
+    try:
+        draw(mission.name, mission, tr, rec_a, extra, out, truth=truth)
+    except OSError as e:   # a folder that does not exist, a read-only place: bad input
+        raise ConfigError(f"--out {out}: cannot write the figure: "
+                          f"{e.strerror or e}") from None
     return out
 
 

@@ -11,7 +11,8 @@ and nothing before it. A chunk is decompressed only if the size it declares is a
 frame's own content size) is checked, not trusted, so a hostile file cannot make the reader
 allocate without bound.
 
-Whatever the bytes, the reader raises only :class:`FlightLogError` (and its subclass
+Whatever the bytes, the reader raises only :class:`LogReadError` (a :class:`FlightLogError` and a
+:class:`ConfigError`: bad input, exit 2 from the CLI; and its subclass
 :class:`NotAFlightLog`). Payloads are JSON as RFC 8259 has it, into finite doubles: the
 ``NaN`` and ``Infinity`` that Python's ``json`` would accept, and numbers like ``1e999``,
 make a record damaged (the writer logs non-finite floats as null). A payload nested deeper
@@ -44,6 +45,7 @@ from mocapnav.flightlog.writer import (
     HEADER_NAME,
     MESSAGE_ENCODING,
     FlightLogError,
+    LogReadError,
     NotAFlightLog,
 )
 
@@ -57,8 +59,8 @@ MAX_CHUNK_BYTES = 64 << 20   # uncompressed; the writer's are <= 4 MiB, `mcap` t
 _READ_STEP = 1 << 20
 _OPEN_BRACKETS = (b"[", b"{")
 
-__all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name", "csv_names",
-           "export_csv", "flatten", "log_header", "read_log"]
+__all__ = ["FlightLogError", "LogReadError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name",
+           "csv_names", "export_csv", "flatten", "log_header", "read_log"]
 
 
 def _not_json(constant: str) -> Any:
@@ -180,9 +182,9 @@ class LogReader:
         try:
             return open(self.path, "rb")
         except FileNotFoundError:
-            raise FlightLogError(f"{self.path}: file not found") from None
+            raise LogReadError(f"{self.path}: file not found") from None
         except OSError as e:
-            raise FlightLogError(f"{self.path}: cannot read: {e}") from None
+            raise LogReadError(f"{self.path}: cannot read: {e}") from None
 
     def _check_start(self, head: bytes) -> None:
         magic = head[:len(MAGIC)]
@@ -266,9 +268,9 @@ class LogReader:
         except RecursionError:  # deeper than the C scanner goes
             too_deep = True
         if too_deep:
-            raise FlightLogError(f"{self.path}: the {topic} message at byte {pos}: its JSON "
-                                 f"payload nests deeper than {MAX_PAYLOAD_DEPTH} levels; "
-                                 "no flight log's does")
+            raise LogReadError(f"{self.path}: the {topic} message at byte {pos}: its JSON "
+                               f"payload nests deeper than {MAX_PAYLOAD_DEPTH} levels; "
+                               "no flight log's does")
         if not isinstance(payload, dict):
             self.skipped += 1
             return None
@@ -361,21 +363,21 @@ _JSON_NAMES = {dict: "an object", list: "a list", str: "text", bool: "a boolean"
 def _logged_meta(path: Path | str, meta: Any) -> dict[str, Any]:
     """The header's meta, checked to hold what the daemon writes where replay reads it."""
     if not isinstance(meta, dict):
-        raise FlightLogError(f"{path}: the header's meta is {_JSON_NAMES.get(type(meta))}, "
-                             "expected an object")
+        raise LogReadError(f"{path}: the header's meta is {_JSON_NAMES.get(type(meta))}, "
+                           "expected an object")
     for key, (expected, types) in _META_TYPES.items():
         value = meta.get(key)
         if key in meta and (not isinstance(value, types) or isinstance(value, bool)):
-            raise FlightLogError(f"{path}: the header's meta.{key} is "
-                                 f"{_JSON_NAMES.get(type(value))}, expected {expected}")
+            raise LogReadError(f"{path}: the header's meta.{key} is "
+                               f"{_JSON_NAMES.get(type(value))}, expected {expected}")
     hold = meta.get("timeouts_hold_s")
     try:
         bad = hold is not None and not (math.isfinite(hold) and hold >= 0.0)
     except OverflowError:   # an integer no double holds
         bad = True
     if bad:
-        raise FlightLogError(f"{path}: the header's meta.timeouts_hold_s is "
-                             f"{repr(hold)[:40]}, expected a number >= 0 or null")
+        raise LogReadError(f"{path}: the header's meta.timeouts_hold_s is "
+                           f"{repr(hold)[:40]}, expected a number >= 0 or null")
     return meta
 
 
@@ -394,7 +396,7 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
     header = log_header(path)
     meta = _logged_meta(path, header.get("meta") or {})
     if not header.get("config") or not meta.get("mission_text"):
-        raise FlightLogError(f"{path}: the log carries no config or mission file")
+        raise LogReadError(f"{path}: the log carries no config or mission file")
     cfg = config if config is not None else Builder(f"{path}:config").build(Config,
                                                                              header["config"])
     suffix = Path(meta.get("mission_file") or "m.yaml").suffix.lower()
@@ -408,8 +410,8 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
             raise ConfigError(str(e).replace(str(mp), f"{path}:mission")) from None
         except (RecursionError, ValueError) as e:
             # the YAML loader lets these out on some texts (deep nesting, a 5000-digit int)
-            raise FlightLogError(f"{path}: the logged mission file cannot be read: "
-                                 f"{type(e).__name__}: {e}") from None
+            raise LogReadError(f"{path}: the logged mission file cannot be read: "
+                               f"{type(e).__name__}: {e}") from None
     return LoggedRun(cfg, mission, meta)
 
 
@@ -496,7 +498,7 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise FlightLogError(f"{out}: cannot create the export folder: {e}") from None
+        raise LogReadError(f"{out}: cannot create the export folder: {e}") from None
     files = {ch: out / name for ch, name in csv_names(columns).items()}
     handles: dict[str, IO[str]] = {}
     try:
@@ -513,7 +515,7 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
             writers[rec.channel].writerow(
                 [repr(rec.t_s), *(_cell(row.get(c)) for c in columns[rec.channel])])
     except OSError as e:
-        raise FlightLogError(f"{out}: cannot write the export: {e}") from None
+        raise LogReadError(f"{out}: cannot write the export: {e}") from None
     finally:
         for h in handles.values():
             h.close()

@@ -62,7 +62,12 @@ class FlightLogOpenError(FlightLogError, ConfigError):
     full disk): bad input, refused before anything flies (exit 2)."""
 
 
-class NotAFlightLog(FlightLogError, ValueError):
+class LogReadError(FlightLogError, ConfigError):
+    """A log given to read (``replay``, ``log export``, ``log plot``) is missing, unreadable or
+    damaged, or an export cannot be written where asked: bad input, exit 2 from the CLI."""
+
+
+class NotAFlightLog(LogReadError, ValueError):
     """The file is not MCAP, or not an MCAP file mocapnav can read (e.g. non-JSON channels)."""
 
 

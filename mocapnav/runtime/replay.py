@@ -20,7 +20,7 @@ from typing import Any
 from mocapnav.aio.clock import Clock, VirtualTimeLoop
 from mocapnav.aio.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, Network
 from mocapnav.config import Config
-from mocapnav.errors import ConfigError, MocapnavError
+from mocapnav.errors import ConfigError
 from mocapnav.flightlog.reader import LogRecord, logged_run, read_log
 from mocapnav.flightlog.writer import command_payload
 from mocapnav.runtime.flight import Flight, Snapshot
@@ -31,8 +31,10 @@ TIME_TOLERANCE_S = 1e-9
 AFTER_LAST_INPUT_S = 2.0   # the replay ends this long after the last recorded input
 
 
-class ReplayError(MocapnavError):
-    """The log cannot be replayed (no config, no mission, an unknown protocol)."""
+class ReplayError(ConfigError):
+    """The log cannot be replayed (no config, no mission, an unknown protocol, a damaged
+    packet record): bad input, exit 2 from the CLI. A replay that runs and diverges is not an
+    error: :class:`ReplayResult` says so, and the CLI exits 1."""
 
 
 @dataclass

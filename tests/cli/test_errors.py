@@ -189,3 +189,35 @@ def test_a_flight_makes_its_default_logs_folder(tmp_path: Path, monkeypatch) -> 
     assert main(["fly", HOVER, "--headless", "--fast"]) == 0
     logs = list((tmp_path / "logs").iterdir())
     assert len(logs) == 1 and logs[0].name.startswith("hover-") and logs[0].suffix == ".mcap"
+
+
+LOG = ROOT / "tests" / "data" / "replay_hover.mcap"
+
+
+@pytest.mark.parametrize("command", [["replay"], ["log", "export"], ["log", "plot"]])
+@pytest.mark.parametrize(("content", "words"), [
+    (None, "file not found"),
+    (b"not an mcap file", "not an MCAP file"),
+])
+def test_a_log_that_is_missing_or_not_mcap_is_bad_input(tmp_path: Path, capsys, command,
+                                                        content, words) -> None:
+    """A log given to read is input: missing or not MCAP is exit 2, like a bad mission."""
+    path = tmp_path / "flight.mcap"
+    if content is not None:
+        path.write_bytes(content)
+    extra = {"export": ["--csv", str(tmp_path / "csv")],
+             "plot": ["--out", str(tmp_path / "f.png")]}.get(command[-1], [])
+    assert main([*command, str(path), *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: {path}: {words}"), err
+    assert "Traceback" not in err
+
+
+def test_a_figure_that_cannot_be_written_names_out(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    out = blocker / "f.png"
+    assert main(["log", "plot", str(LOG), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: --out {out}: cannot write the figure"), err

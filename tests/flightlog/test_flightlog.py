@@ -819,7 +819,7 @@ def test_a_deeply_nested_payload_is_a_flight_log_error(tmp_path: Path, capsys,
         list(read_log(path))
     with pytest.raises(FlightLogError, match="nests deeper"):
         export_csv(path, tmp_path / "csv")
-    assert main(["log", "export", str(path), "--csv", str(tmp_path / "csv")]) == 1
+    assert main(["log", "export", str(path), "--csv", str(tmp_path / "csv")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"mocapnav: error: {path}: the /event message") and "Traceback" not in err
 

@@ -115,7 +115,7 @@ RAW = {"direction": "rx", "protocol": "natnet", "peer": "127.0.0.1:40000", "size
 def test_a_damaged_packet_record_is_a_replay_error(tmp_path: Path, capsys, packet: dict,
                                                    words: str) -> None:
     path = _damaged_log(tmp_path, [("/mocap/raw", packet)])
-    assert main(["replay", str(path)]) == 1
+    assert main(["replay", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"mocapnav: error: {path}: message ") and "/mocap/raw" in err, err
     assert words in err and "Traceback" not in err, err
@@ -131,7 +131,7 @@ def test_a_damaged_packet_record_is_a_replay_error(tmp_path: Path, capsys, packe
 def test_a_damaged_header_meta_is_a_flight_log_error(tmp_path: Path, capsys,
                                                       meta_change: dict, words: str) -> None:
     path = _damaged_log(tmp_path, meta={**log_header(LOG)["meta"], **meta_change})
-    assert main(["replay", str(path)]) == 1
+    assert main(["replay", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"mocapnav: error: {path}: the header's meta") and words in err, err
     assert "Traceback" not in err
@@ -139,7 +139,7 @@ def test_a_damaged_header_meta_is_a_flight_log_error(tmp_path: Path, capsys,
 
 def test_a_header_meta_that_is_not_an_object_is_an_error(tmp_path: Path, capsys) -> None:
     path = _damaged_log(tmp_path, meta=["not", "an", "object"])                     # Attribute
-    assert main(["replay", str(path)]) == 1
+    assert main(["replay", str(path)]) == 2
     err = capsys.readouterr().err
     assert "the header's meta is a list, expected an object" in err, err
 
