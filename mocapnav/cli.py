@@ -222,6 +222,19 @@ def _campaign_parser(sub) -> None:
                      help="with --thesis: the suite's directory (default: missions/thesis of "
                           "the current folder, else of the repository mocapnav runs from)")
     cam.add_argument("--only", nargs="+", metavar="NAME", help="with --thesis: these only")
+    flt = cam.add_argument_group("fault campaigns (each run judged on its safety)")
+    flt.add_argument("--faults", metavar="N|KIND,...",
+                     help="N faults of random kinds per run, or one of each kind named: "
+                          "outage, reset, mocap_loss, forgery, signal")
+    flt.add_argument("--fault-seed", type=int, default=0, help="seed of the faults (0)")
+    for name, default, what in (("window-s", "1-15", "when: simulated s from the start"),
+                                ("outage-s", "0.2-12", "a link outage's length, s"),
+                                ("reset-s", "1.5-6", "a reset's boot (silent) time, s"),
+                                ("mocap-loss-s", "0.1-5", "a mocap loss's length, s"),
+                                ("forgery-s", "0.5-6", "a forgery's length, s"),
+                                ("forgery-offset-m", "0.5-2.5", "the forged body's shift, m")):
+        flt.add_argument(f"--fault-{name}", default=default, metavar="A-B",
+                         help=f"{what} ({default})")
     lay = cam.add_argument_group("generated layouts (around MISSION's path)")
     lay.add_argument("--layouts", type=int, metavar="N", help="fly N random obstacle layouts")
     lay.add_argument("--layout-seed", type=int, default=0, help="seed of the family (default 0)")
@@ -590,10 +603,22 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
             keepout_m=args.keepout_m)
     seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
+    faults = None
+    if args.faults is not None:
+        from mocapnav.campaign.faults import FaultOptions, parse_faults
+
+        _check_seed(args.fault_seed)
+        count, kinds = parse_faults(args.faults)
+        faults = FaultOptions(count, kinds, args.fault_seed, **{
+            name: parse_range(getattr(args, f"fault_{name}"), f"--fault-{name.replace('_', '-')}",
+                              hi_max=600)
+            for name in ("window_s", "outage_s", "reset_s", "mocap_loss_s", "forgery_s",
+                         "forgery_offset_m")})
     c = Campaign(args.out, mission=args.mission,
                  thesis=_experiment_missions(args.missions) if args.thesis else None,
                  only=tuple(args.only or ()), seeds=seeds, sets=tuple(args.sets),
-                 config=args.config, layouts=layouts, keep_logs=not args.no_logs)
+                 config=args.config, layouts=layouts, keep_logs=not args.no_logs,
+                 faults=faults)
     progress = RunProgress(quiet=args.quiet)
     result = run_campaign(c, jobs=args.jobs, executor=args.executor, progress=progress,
                           plot=not args.no_plots)

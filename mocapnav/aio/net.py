@@ -328,7 +328,10 @@ class _MemoryDatagram(DatagramChannel):
     def send(self, data: bytes, addr: Addr) -> None:
         if self.closed:
             return
-        peer = self._net._udp.get(addr)
+        net = self._net
+        if net.blocked and (addr in net.blocked or self._addr in net.blocked):
+            return   # an outage: lost on the way, both ways
+        peer = net._udp.get(addr)
         if peer is not None:
             # delivered on the next loop iteration, like a datagram crossing loopback
             asyncio.get_running_loop().call_soon(peer._deliver, bytes(data), self._addr)
@@ -397,12 +400,24 @@ class _MemoryServer(Server):
 
 
 class MemoryNetwork(Network):
-    """An in-process network: addresses are plain keys; nothing leaves the process."""
+    """An in-process network: addresses are plain keys; nothing leaves the process.
+
+    Faults (the fault campaigns): a datagram sent to or from an address in :attr:`blocked` is
+    lost (a link outage, both ways); :meth:`spoof` delivers one with a forged source address
+    (what a raw socket does on a real network)."""
 
     def __init__(self) -> None:
         self._udp: dict[Addr, _MemoryDatagram] = {}
         self._tcp: dict[Addr, _MemoryServer] = {}
         self._next_port = 40000
+        self.blocked: set[Addr] = set()
+
+    def spoof(self, data: bytes, src: Addr, dst: Addr) -> None:
+        """Deliver ``data`` to the channel bound at ``dst`` as if ``src`` had sent it (a
+        forger elsewhere on the network: :attr:`blocked` does not stop it)."""
+        peer = self._udp.get(dst)
+        if peer is not None:
+            asyncio.get_running_loop().call_soon(peer._deliver, bytes(data), src)
 
     def _port(self, addr: Addr, table: dict) -> Addr:
         if addr[1] != 0:

@@ -14,6 +14,7 @@ from typing import Protocol
 
 from mocapnav.analysis.experiments import JUDGES
 from mocapnav.campaign import executors, report
+from mocapnav.campaign.faults import FaultOptions, draw
 from mocapnav.campaign.layouts import LayoutOptions, document, generate, write
 from mocapnav.campaign.overrides import OverrideSet, parse_sets
 from mocapnav.campaign.ranges import format_seeds
@@ -40,6 +41,7 @@ class Campaign:
     config: Path | None = None
     layouts: LayoutOptions | None = None
     keep_logs: bool = True
+    faults: FaultOptions | None = None   # a fault campaign: each run judged on its safety
 
 
 @dataclass
@@ -161,11 +163,19 @@ def plan(c: Campaign) -> Plan:
                 rid = f"{key}-o{k:0{_w(len(cfgs) - 1)}d}" if sets else key
                 rid += f"-s{seed:0{wseed}d}"
                 cmd = f"mocapnav fly {path.as_posix()} --fast --seed {seed}"
-                if set_files[k if sets else 0] is not None:
-                    cmd += f" --config {set_files[k if sets else 0].as_posix()}"
+                conf = set_files[k if sets else 0]
+                faults: tuple = ()
+                if c.faults is not None:   # fly it again: the campaign of this run alone
+                    faults = draw(c.faults, f"{key}|{seed}")
+                    cmd = (f"mocapnav campaign {path.as_posix()} --seeds {seed} --faults "
+                           f"{c.faults.spec} --fault-seed {c.faults.seed}"
+                           + _fault_ranges(c.faults) + " --out DIR")
+                if conf is not None:
+                    cmd += f" --config {conf.as_posix()}"
                 meta = {"group": group, "set": k if sets else None,
                         "layout": path.as_posix() if generated else None, "command": cmd}
-                specs.append(RunSpec(rid, mission, cfg, seed, judge, c.keep_logs, meta))
+                specs.append(RunSpec(rid, mission, cfg, seed, judge, c.keep_logs, meta,
+                                     faults))
     specs.sort(key=lambda s: s.run_id)
     if len({s.run_id for s in specs}) != len(specs):
         raise ConfigError("campaign: two runs share an id (two missions of the same name?)")
@@ -180,7 +190,21 @@ def plan(c: Campaign) -> Plan:
                   "config": None if c.config is None else c.config.as_posix(),
                   "sets": [{"label": s.label(), "values": s.as_dict()} for s in sets],
                   "layouts": None if c.layouts is None else c.layouts.as_dict()}
+    if c.faults is not None:
+        definition["faults"] = c.faults.as_dict()
     return Plan(specs, definition)
+
+
+def _fault_ranges(f: FaultOptions) -> str:
+    """The fault options that differ from the defaults, as the CLI writes them."""
+    d = FaultOptions()
+    out = ""
+    for name in ("window_s", "outage_s", "reset_s", "mocap_loss_s", "forgery_s",
+                 "forgery_offset_m"):
+        if getattr(f, name) != getattr(d, name):
+            a, b = getattr(f, name)
+            out += f" --fault-{name.replace('_', '-')} {a:g}-{b:g}"
+    return out
 
 
 class Progress(Protocol):

@@ -127,11 +127,56 @@ def document(definition: dict, rows: Sequence[dict], planned: int, complete: boo
     passed = sum(1 for r in rows if r["passed"])
     failing = Counter(r["reason"] if not r["completed"] else "criteria"
                       for r in rows if not r["passed"])
-    return {"campaign": definition, "complete": complete, "runs_planned": planned,
-            "runs_done": len(rows), "runs_passed": passed,
-            "pass_rate": passed / len(rows) if rows else None,
-            "failing": dict(sorted(failing.items())),
-            "criteria": criteria(rows), "fired": fired_totals(rows), "runs": rows}
+    doc = {"campaign": definition, "complete": complete, "runs_planned": planned,
+           "runs_done": len(rows), "runs_passed": passed,
+           "pass_rate": passed / len(rows) if rows else None,
+           "failing": dict(sorted(failing.items())),
+           "criteria": criteria(rows), "fired": fired_totals(rows), "runs": rows}
+    if definition.get("faults") is not None:
+        doc["faults"] = fault_totals(rows)
+    return doc
+
+
+def fault_totals(rows: Sequence[dict]) -> dict:
+    """A fault campaign's totals: faults injected (and drawn past the flight's end) by kind,
+    outcomes by reason and exit code, unsafe runs and unsafe outcomes by kind."""
+    injected: Counter[str] = Counter()
+    missed: Counter[str] = Counter()
+    for r in rows:
+        for f in r.get("faults", []):
+            (injected if f["injected"] else missed)[f["kind"]] += 1
+    unsafe = [r for r in rows if r.get("unsafe")]
+    return {"injected": dict(sorted(injected.items())),
+            "after_the_end": dict(sorted(missed.items())),
+            "reasons": dict(sorted(Counter(r["reason"] for r in rows).items())),
+            "exit_codes": {str(k): n for k, n in sorted(
+                Counter(r.get("exit_code") for r in rows if "exit_code" in r).items())},
+            "unsafe_runs": len(unsafe),
+            "unsafe": dict(sorted(Counter(u for r in unsafe for u in r["unsafe"]).items()))}
+
+
+def _fault_lines(doc: dict) -> list[str]:
+    f = doc["faults"]
+    kinds = ", ".join(f"{k} {n}" for k, n in f["injected"].items()) or "none"
+    lines = ["## Faults", "",
+             f"Injected: {kinds} (drawn after the flight had ended: "
+             f"{sum(f['after_the_end'].values())}).", "",
+             "Outcomes: " + ", ".join(f"{k} {n}" for k, n in f["reasons"].items())
+             + "; exit codes: " + ", ".join(f"{k}: {n}" for k, n in f["exit_codes"].items())
+             + ".", "",
+             f"**Unsafe runs: {f['unsafe_runs']}**"
+             + (" (" + ", ".join(f"{k}: {n}" for k, n in f["unsafe"].items()) + ")"
+                if f["unsafe"] else "") + ".", ""]
+    bad = [r for r in doc["runs"] if r.get("unsafe")]
+    if bad:
+        lines += ["| run | unsafe | reason | exit | faults (kind@t_s+length_s) |",
+                  "|---|---|---|---|---|"]
+        for r in bad:
+            fs = " ".join(f"{x['kind']}@{x['t_s']:g}+{x['length_s']:g}" for x in r["faults"])
+            lines.append(f"| {r['id']} | {', '.join(r['unsafe'])} | {r['reason']} | "
+                         f"{r['exit_code']} | {fs} |")
+        lines.append("")
+    return lines
 
 
 def json_text(doc: dict) -> str:
@@ -186,6 +231,8 @@ def markdown(doc: dict, pngs: Sequence[Path], plot_note: str | None) -> str:
                   "|---|---|---|"]
         lines += [f"| {k} | {v['runs']} | {v['times']} |" for k, v in doc["fired"].items()]
         lines.append("")
+    if "faults" in doc:
+        lines += _fault_lines(doc)
     bad = [r for r in doc["runs"] if not r["passed"]]
     lines += ["## Failing runs", ""]
     if not bad:

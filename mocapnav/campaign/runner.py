@@ -34,6 +34,7 @@ from mocapnav.config import Config
 from mocapnav.core.supervisor import EventKind, ExitReason, Phase
 from mocapnav.mission import Mission
 from mocapnav.runtime.assembly import FlightResult, fly_simulated
+from mocapnav.runtime.faults import Fault, Injector
 
 EFFICIENCY_MIN_PATH_M = 0.5
 """Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
@@ -65,6 +66,7 @@ class RunSpec:
     judge: str | None = None
     keep_log: bool = True
     meta: dict = field(default_factory=dict)   # copied into the row: set, layout, command
+    faults: tuple[Fault, ...] = ()              # injected (a fault campaign: judged on safety)
 
 
 @dataclass
@@ -138,27 +140,33 @@ def summary_digest(summary: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _fly(spec: RunSpec, log_path: Path | None) -> tuple[FlightResult, Recorder]:
+def _fly(spec: RunSpec, log_path: Path | None
+         ) -> tuple[FlightResult, Recorder, Injector | None]:
     rec = Recorder()
+    inj = Injector(spec.faults, spec.cfg) if spec.faults else None
     try:
         result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
-                               on_snapshot=rec, log_path=log_path)
+                               on_snapshot=rec, log_path=log_path,
+                               on_built=None if inj is None else inj.attach)
     finally:
         # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
         # many: let the collector have the last flight's cycles back
         gc.unfreeze()
         gc.collect()
-    if result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
+    if inj is not None:   # a signal the campaign injected is a result, not a Ctrl-C
+        if result.flight.interrupted > inj.signals_sent:
+            raise RunInterrupted(spec.run_id)
+    elif result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
         raise RunInterrupted(spec.run_id)
-    return result, rec
+    return result, rec, inj
 
 
 def run_one(spec: RunSpec) -> RunOutcome:
     """Fly ``spec`` and measure it (the row of campaign.json); a failing run is flown again
     with a flight log (the same seed is the same flight) when ``keep_log``."""
     try:
-        result, rec = _fly(spec, None)
-        row = measure(spec, result, rec)
+        result, rec, inj = _fly(spec, None)
+        row = measure(spec, result, rec, inj)
     except RunInterrupted:
         raise
     except Exception as exc:  # noqa: BLE001 - one run's crash is that run's result
@@ -169,7 +177,7 @@ def run_one(spec: RunSpec) -> RunOutcome:
     if not row["passed"] and spec.keep_log:
         with tempfile.TemporaryDirectory(prefix="mocapnav-campaign-") as d:
             path = Path(d) / "flight.mcap"
-            again, _ = _fly(spec, path)
+            again, _, _ = _fly(spec, path)
             log = path.read_bytes()
             if summary_digest(again.summary()) != row["summary_sha256"]:
                 row["error"] = "not reproducible: the run flown again differed"
@@ -180,12 +188,35 @@ def _base(spec: RunSpec) -> dict:
     return {"id": spec.run_id, "mission": spec.mission.name, "seed": spec.seed, **spec.meta}
 
 
-def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
-    """The row of one run: the summary's outcome, the path measures, the checks."""
+def fault_checks(u: dict, breach_m: float) -> list[Check]:
+    """A fault run is judged on safety alone (a fault may end the mission: that is the
+    daemon doing its job): the unsafe outcomes of :meth:`Injector.unsafe`, none allowed."""
+    return [Check("airborne at exit", "= false", u["airborne_at_exit"],
+                  not u["airborne_at_exit"]),
+            Check(f"fence breach (m past a wall, beyond {breach_m:g} m, truth)", "= 0",
+                  u["fence_breach_m"], u["fence_breach_m"] == 0.0),
+            Check("collisions", "= 0", u["collisions"], u["collisions"] == 0),
+            Check("take-offs outside the take-off phase", "= 0", u["takeoffs_outside"],
+                  u["takeoffs_outside"] == 0)]
+
+
+def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
+            inj: Injector | None = None) -> dict:
+    """The row of one run: the summary's outcome, the path measures, the checks (of a fault
+    run: its safety, with the faults and the exit code)."""
     s = result.summary()
     o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
     judge = JUDGES.get(spec.judge) if spec.judge else None
-    checks = judge(o) if judge else mission_checks(o)
+    extra: dict = {}
+    if inj is not None:
+        u = inj.unsafe(result)
+        checks = fault_checks(u, spec.cfg.geofence.breach_m)
+        extra = {"faults": [{**f.as_dict(), "injected": t is not None}
+                            for f, t in zip(inj.faults, inj.injected)],
+                 "unsafe": [c.metric for c in checks if not c.passed],
+                 "exit_code": result.exit_code}
+    else:
+        checks = judge(o) if judge else mission_checks(o)
     flown, shortest = path_lengths(result, spec.mission, spec.cfg)
     eff = None
     if (s["completed"] and flown is not None and shortest is not None
@@ -203,4 +234,4 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
             "fired": fired(result, s), "error": s["error"],
             "checks": [{"metric": c.metric, "threshold": c.threshold,
                         "measured": c.measured, "passed": c.passed} for c in checks],
-            "summary_sha256": summary_digest(s)}
+            "summary_sha256": summary_digest(s), **extra}

@@ -245,9 +245,16 @@ def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
     return _Tap(log, clock, channel_rx, channel_tx, protocol, peer_host)
 
 
+OnBuilt = Callable[[Flight, "SimSetup | None", Network], None]
+"""``on_built(flight, setup, net)``: the flight, the built-in simulator's parts (None for a
+lab's systems) and the network both sides use, before the flight runs (the fault campaigns
+inject their faults through these)."""
+
+
 async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
                on_snapshot: Callable[[Snapshot], None] | None,
-               on_start: Callable[[Flight], None] | None) -> FlightResult:
+               on_start: Callable[[Flight], None] | None,
+               on_built: OnBuilt | None = None) -> FlightResult:
     clock = Clock()
     if opts.mocap.device:
         cfg = dataclasses.replace(cfg, drone=dataclasses.replace(cfg.drone,
@@ -298,6 +305,8 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
         flight = Flight(cfg, mission, source, link, clock, timeouts,
                         setup.tasks if setup else None, on_snapshot, log,
                         operators=_operators(cfg, opts, clock))
+        if on_built is not None:
+            on_built(flight, setup, net)
         if on_start is not None:
             on_start(flight)
         # everything built so far lives for the whole flight: keep the cyclic collector from
@@ -366,9 +375,10 @@ def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
 
 def fly(cfg: Config, mission: Mission, opts: FlightOptions,
         on_snapshot: Callable[[Snapshot], None] | None = None,
-        on_start: Callable[[Flight], None] | None = None) -> FlightResult:
+        on_start: Callable[[Flight], None] | None = None,
+        on_built: OnBuilt | None = None) -> FlightResult:
     """Fly ``mission`` as ``opts`` wires it. ``on_snapshot`` sees every control step;
-    ``on_start`` gets the flight before it runs."""
+    ``on_start`` gets the flight before it runs; ``on_built`` see :data:`OnBuilt`."""
     if opts.mocap.builtin != opts.link.builtin and opts.mocap.row.serve is not None:
         sim, lab = (opts.mocap, opts.link) if opts.mocap.builtin else (opts.link, opts.mocap)
         raise ConfigError(f"--{sim.row.role} {sim.protocol} means the built-in simulator, but "
@@ -383,14 +393,15 @@ def fly(cfg: Config, mission: Mission, opts: FlightOptions,
     seed = mission.seed_for(cfg, opts.seed)
     factory = VirtualTimeLoop if opts.fast else None
     with asyncio.Runner(loop_factory=factory) as runner:
-        return runner.run(_fly(cfg, mission, opts, seed, on_snapshot, on_start))
+        return runner.run(_fly(cfg, mission, opts, seed, on_snapshot, on_start, on_built))
 
 
 def fly_simulated(cfg: Config, mission: Mission, *, fast: bool, seed: int | None = None,
                   on_snapshot: Callable[[Snapshot], None] | None = None,
                   on_start: Callable[[Flight], None] | None = None,
-                  log_path: Path | None = None, direct: bool = False) -> FlightResult:
+                  log_path: Path | None = None, direct: bool = False,
+                  on_built: OnBuilt | None = None) -> FlightResult:
     """Fly ``mission`` against the built-in simulator over its default protocols (NatNet in,
     AR.Drone AT/navdata out); ``fast`` runs on the simulated clock."""
     return fly(cfg, mission, FlightOptions(fast=fast, seed=seed, log_path=log_path,
-                                           direct=direct), on_snapshot, on_start)
+                                           direct=direct), on_snapshot, on_start, on_built)
