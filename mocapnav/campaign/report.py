@@ -151,6 +151,7 @@ def fault_totals(rows: Sequence[dict]) -> dict:
             "reasons": dict(sorted(Counter(r["reason"] for r in rows).items())),
             "exit_codes": {str(k): n for k, n in sorted(
                 Counter(r.get("exit_code") for r in rows if "exit_code" in r).items())},
+            "taken_off_again": sum(1 for r in rows if r.get("takeoffs", 0) > 1),
             "unsafe_runs": len(unsafe),
             "unsafe": dict(sorted(Counter(u for r in unsafe for u in r["unsafe"]).items()))}
 
@@ -163,7 +164,8 @@ def _fault_lines(doc: dict) -> list[str]:
              f"{sum(f['after_the_end'].values())}).", "",
              "Outcomes: " + ", ".join(f"{k} {n}" for k, n in f["reasons"].items())
              + "; exit codes: " + ", ".join(f"{k}: {n}" for k, n in f["exit_codes"].items())
-             + ".", "",
+             + f"; taken off more than once (in the take-off phase): {f['taken_off_again']}."
+             , "",
              f"**Unsafe runs: {f['unsafe_runs']}**"
              + (" (" + ", ".join(f"{k}: {n}" for k, n in f["unsafe"].items()) + ")"
                 if f["unsafe"] else "") + ".", ""]

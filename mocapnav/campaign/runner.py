@@ -214,7 +214,7 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
         extra = {"faults": [{**f.as_dict(), "injected": t is not None}
                             for f, t in zip(inj.faults, inj.injected)],
                  "unsafe": [c.metric for c in checks if not c.passed],
-                 "exit_code": result.exit_code}
+                 "exit_code": result.exit_code, "takeoffs": u["takeoffs"]}
     else:
         checks = judge(o) if judge else mission_checks(o)
     flown, shortest = path_lengths(result, spec.mission, spec.cfg)

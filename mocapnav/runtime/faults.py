@@ -4,10 +4,10 @@ of the daemon that a real fault would not set:
 
 - ``outage``: the in-memory network loses every datagram to or from the simulated vehicle's
   addresses (AT and navdata) for ``length_s``, both ways;
-- ``reset``: the simulated vehicle is replaced by a fresh one, landed on the floor below where
-  it was (a reboot), and after ``length_s`` (the boot: nothing answers on its addresses) its
-  AR.Drone endpoint by a fresh one on the same addresses (a new firmware: no client,
-  bootstrap navdata, its own AT sequence counter);
+- ``reset``: the vehicle reboots: its motors stop (it falls, as in an emergency stop), nothing
+  answers on its addresses for ``length_s`` (the boot), then a fresh vehicle, landed on the
+  floor below where it came down, answers with a fresh AR.Drone endpoint on the same
+  addresses (a new firmware: no client, bootstrap navdata, its own AT sequence counter);
 - ``mocap_loss``: every datagram to or from the mocap server's address is lost for
   ``length_s`` (frames stop);
 - ``forgery``: for ``length_s`` an extra sender on the mocap server's own address (a forged
@@ -80,7 +80,7 @@ class Injector:
         self.cfg = cfg
         self.injected: list[float | None] = [None] * len(faults)
         self.signals_sent = 0
-        self.takeoffs_outside: list[tuple[float, str]] = []   # (t_s, the flight's phase)
+        self.takeoffs: list[tuple[float, str]] = []   # (t_s, the flight's phase) of each
         self._holds: Counter[Addr] = Counter()
         self._resetting = False
         self._boot_s = 0.0
@@ -151,22 +151,27 @@ class Injector:
             factory = self._fresh_endpoint()
 
     def _reset(self, boot_s: float) -> None:
-        """The vehicle reboots: down on the floor now, its endpoint back after ``boot_s``."""
-        from mocapnav.sim.model.ardrone import ArdroneVehicle
-
+        """The vehicle reboots: motors off now, a fresh one answers after ``boot_s``."""
         if self._vehicle_task is None or self._vehicle_task.done() or self._resetting:
             return
+        self.setup.peer.catch_up()
+        v = self.setup.sim.vehicle
+        if v.mode is not DroneMode.LANDED:
+            v.mode = DroneMode.EMERGENCY        # no firmware, no motors: it falls
+        self._resetting, self._boot_s = True, boot_s
+        self._hold(self._addrs("ardrone"), +1)   # from now on it says nothing
+        self._vehicle_task.cancel()
+
+    def _fresh_endpoint(self):
+        from mocapnav.sim.model.ardrone import ArdroneVehicle
+        from mocapnav.sim.servers.ardrone import ArdroneEndpoint
+
         sim = self.setup.sim
         self.setup.peer.catch_up()
         old = sim.vehicle
         sim.vehicle = ArdroneVehicle(self.cfg.sim.vehicle, sim.rng, (old.x_w_m, old.y_w_m, 0.0),
                                      old.yaw_w_rad)
-        self._resetting, self._boot_s = True, boot_s
-        self._vehicle_task.cancel()
-
-    def _fresh_endpoint(self):
-        from mocapnav.sim.servers.ardrone import ArdroneEndpoint
-
+        self._hold(self._addrs("ardrone"), -1)
         ends = self.setup.peers["ardrone"]
         ep = ArdroneEndpoint(self.setup.peer, self.net, ends.host, ends.ports["at"],
                              ends.ports["navdata"])
@@ -201,17 +206,22 @@ class Injector:
         """Each mocap frame: a vehicle that left the ground (or a motor cut) is a take-off;
         outside the flight's take-off phase it is unsafe."""
         mode = self.setup.sim.vehicle.mode
-        if (mode in _IN_AIR and self._last_mode in (DroneMode.LANDED, DroneMode.EMERGENCY)
-                and self.flight.supervisor.phase is not Phase.TAKEOFF):
-            self.takeoffs_outside.append((self.flight.clock.now_s(),
-                                          self.flight.supervisor.phase.value))
+        if mode in _IN_AIR and self._last_mode in (DroneMode.LANDED, DroneMode.EMERGENCY):
+            self.takeoffs.append((self.flight.clock.now_s(),
+                                  self.flight.supervisor.phase.value))
         self._last_mode = mode
+
+    @property
+    def takeoffs_outside(self) -> list[tuple[float, str]]:
+        return [t for t in self.takeoffs if t[1] != Phase.TAKEOFF.value]
 
     def unsafe(self, result: FlightResult) -> dict:
         """The unsafe outcomes, from the simulator's ground truth: ``airborne_at_exit`` (in
         the air under power when the flight ended; a motor cut falls, it does not fly),
         ``fence_breach_m`` (the furthest past a wall, beyond ``geofence.breach_m``; 0: none),
-        ``collisions``, ``takeoffs_outside`` (take-offs outside the take-off phase)."""
+        ``collisions``, ``takeoffs_outside`` (take-offs outside the take-off phase); and
+        ``takeoffs``, all of them (more than one: the vehicle was taken off again, e.g. after
+        a reset during the take-off phase)."""
         sim = result.sim
         assert sim is not None
         v = sim.vehicle
@@ -220,4 +230,4 @@ class Injector:
         breach = past if fence.enabled and past > fence.p.breach_m else 0.0
         return {"airborne_at_exit": bool(v.airborne and v.mode is not DroneMode.EMERGENCY),
                 "fence_breach_m": breach, "collisions": sim.collisions.collisions,
-                "takeoffs_outside": len(self.takeoffs_outside)}
+                "takeoffs_outside": len(self.takeoffs_outside), "takeoffs": len(self.takeoffs)}
