@@ -107,11 +107,15 @@ def fired(result: FlightResult, summary: dict) -> dict[str, int]:
     return dict(sorted(out.items()))
 
 
-def path_lengths(result: FlightResult, mission: Mission, cfg: Config
+def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: Recorder
                  ) -> tuple[float | None, float | None]:
-    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
-    the ground truth's length, and the shortest path from where the mission started through
-    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
+    """(flown, shortest) horizontal metres from the mission's start (take-off done) to the
+    landing; the climb and the descent count on neither side. Flown: the ground truth's length
+    in the plan, each stretch spent within the mission's position tolerance of the waypoint
+    being flown to (hovering there, holding, turning on the spot) counted as the straight
+    line from where it began to where it ended, so the hover's jitter is not path. Shortest:
+    from where the mission started through the waypoints around the static boxes inflated by
+    the hull radius (shortest.py)."""
     sup = result.flight.supervisor
     if result.sim is None or sup.t_mission_s is None:
         return None, None
@@ -122,13 +126,32 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
     if sel.sum() < 2:
         return None, None
-    p = tr["p_w_m"][sel]
-    flown = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    p = tr["p_w_m"][sel][:, :2]
+    flown = _flown_xy_m(p, tr["t_s"][sel], mission, rec)
     statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
     polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
              for o in statics]
-    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
+    pts = [(p[0][0], p[0][1], 0.0)] + [(w.p_w_m[0], w.p_w_m[1], 0.0) for w in mission.waypoints]
     return flown, shortest_path_m(pts, polys)
+
+
+def _flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: Recorder) -> float:
+    """Plan length of ``p`` (n, 2) with every run of samples within the position tolerance
+    (per axis) of the waypoint flown to at ``t_s`` replaced by its chord."""
+    ra = rec.arrays()
+    if ra["t_s"].size:
+        k = np.clip(np.searchsorted(ra["t_s"], t_s, side="right") - 1, 0, None)
+        index = ra["wp_index"][k]
+    else:
+        index = np.zeros(len(t_s), dtype=int)
+    goals = np.array([w.p_w_m[:2] for w in mission.waypoints], float)
+    target = goals[np.clip(index, 0, len(goals) - 1)]
+    near = np.all(np.abs(p - target) < mission.tolerance.position_m, axis=1)
+    keep = ~near
+    edges = np.flatnonzero(near[1:] != near[:-1])
+    keep[edges] = keep[edges + 1] = True
+    keep[0] = keep[-1] = True
+    return float(np.sum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1)))
 
 
 def summary_digest(summary: dict) -> str:
@@ -186,7 +209,7 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
     o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
     judge = JUDGES.get(spec.judge) if spec.judge else None
     checks = judge(o) if judge else mission_checks(o)
-    flown, shortest = path_lengths(result, spec.mission, spec.cfg)
+    flown, shortest = path_lengths(result, spec.mission, spec.cfg, rec)
     eff = None
     if (s["completed"] and flown is not None and shortest is not None
             and math.isfinite(shortest) and shortest >= EFFICIENCY_MIN_PATH_M):

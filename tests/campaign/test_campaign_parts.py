@@ -147,3 +147,27 @@ def test_shortest_path_around_a_post() -> None:
     # a box beside the line does not lengthen it
     aside = footprint((1.0, 0.0), (0.4, 0.4), 0.3, r)
     assert shortest_path_m([(0.0, -a, 1.0), (0.0, a, 1.0)], [aside]) == pytest.approx(2 * a)
+
+
+def test_flown_length_counts_a_hover_at_a_waypoint_as_its_chord() -> None:
+    """Path efficiency's flown side: in the plan, and the jitter of a hover within the
+    mission's tolerance of the waypoint flown to is not path; a wander out of it is."""
+    from mocapnav.analysis.experiments import Recorder
+    from mocapnav.campaign.runner import _flown_xy_m
+
+    m = load_mission(CROWDED, Config())          # waypoints (0, -1.6), (0, 1.6) twice, ...
+    rng = np.random.default_rng(3)
+    leg = np.stack([np.zeros(321), np.linspace(-1.6, 1.6, 321)], axis=1)   # 3.2 m, 1 cm steps
+    hover = np.array([0.0, 1.6]) + rng.uniform(-0.05, 0.05, (500, 2))      # jitter at wp 1
+    out = np.array([[0.0, 1.6], [0.5, 1.6], [0.5, 1.9], [0.0, 1.6]])      # 1.5 m outside
+    p = np.concatenate([leg, hover, out])
+    t = np.arange(len(p)) * 0.01
+    rec = Recorder()
+    rec.t_s, rec.wp_index = [0.0, 3.2], [1, 2]                # wp 2: the turn at (0, 1.6)
+    rec.p_w_m, rec.yaw_w_rad = [(0.0, 0.0, 1.0)] * 2, [0.0, 0.0]
+    rec.coasting, rec.phase = [False, False], ["mission", "mission"]
+    jitter = float(np.sum(np.linalg.norm(np.diff(hover, axis=0), axis=1)))
+    assert jitter > 10.0                                       # what the old measure counted
+    got = _flown_xy_m(p, t, m, rec)
+    # the leg up to the tolerance box, the chords of the two hovers, the wander outside it
+    assert 3.0 + 0.2 + 1.5 - 0.4 < got < 3.2 + 0.2 + 1.5 + 0.2, got
