@@ -509,6 +509,11 @@ def test_stock_parser_decodes_all_the_vehicle_sends(hover_flight) -> None:
     kinds = {m.get_type() for _, m in msgs}
     assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
             "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds
+    # all but the events protocol (CURRENT_EVENT_SEQUENCE every 3 s, EVENT), which MAVLink
+    # has in common.xml and this pymavlink's common dialect lacks (UNKNOWN_411 to it)
+    unknown = {m.get_type() for _, m in msgs if isinstance(m, mavcommon.MAVLink_unknown)}
+    assert unknown <= {"UNKNOWN_410", "UNKNOWN_411", "UNKNOWN_413"} and "UNKNOWN_411" in unknown
+    msgs = [(t, m) for t, m in msgs if not isinstance(m, mavcommon.MAVLink_unknown)]
     assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for _, m in msgs)
     ev = f.link.events
     t_air = next(e.t_s for e in ev if e.detail == "airborne")
@@ -834,7 +839,7 @@ def test_ardupilot_flavour_guided_arm_takeoff_land() -> None:
                     "landed": DroneMode.LANDED}
     asked = {round(m.param1) for _, m in log if m.get_type() == "COMMAND_LONG"
              and m.command == MavCmd.SET_MESSAGE_INTERVAL}
-    assert asked == {1, 32, 245}             # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE
+    assert asked == {1, 32, 245, 193}   # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE, EKF
 
 
 @pytest.mark.asyncio

@@ -951,7 +951,12 @@ def test_junk_and_torn_frames_are_counted_and_never_raise() -> None:
             b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
             junk = bytes(b)
         rig.feed(junk)
-    assert rig.s.stats.malformed == n and rig.s.stats.received == n + received
+    # every junk datagram is malformed, or held a frame of a message id the codec does not
+    # know (a flipped id byte: without its CRC extra such a frame cannot be told from a real
+    # message of another dialect), counted apart
+    stats = rig.s.stats
+    assert stats.malformed <= n and stats.malformed + stats.unknown >= n
+    assert stats.unknown > 0 and stats.received == n + received
     assert rig.s.state is SessionState.ARMING                 # nothing in the junk was an ack
     rig.feed(good[:7])                     # a torn frame must not swallow the next datagram
     rig.feed(good)
@@ -1006,16 +1011,18 @@ def test_telemetry_is_asked_for_on_connect_and_again_while_it_does_not_come() ->
     rig.t = 0.2
     rig.feed(ardupilot_heartbeat())
     asked = rig.interval_requests()
-    assert [(m, round(us)) for _, m, us in asked] == [(1, 500000), (32, 33333), (245, 100000)]
+    # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE and ArduPilot's EKF_STATUS_REPORT
+    assert [(m, round(us)) for _, m, us in asked] == [(1, 500000), (32, 33333), (245, 100000),
+                                                      (193, 500000)]
     assert rig.messages("REQUEST_DATA_STREAM") == []            # not at first
     rig.feed(rig.v.encode_sys_status(80))                       # SYS_STATUS arrives
     rig.advance(0.2 + CHECK_PERIOD_S)
     rig.feed(ardupilot_heartbeat())
     again = [m for t, m, _ in rig.interval_requests() if t > 0.2]
-    assert sorted(again) == [32, 245]                           # only what did not come
+    assert sorted(again) == [32, 193, 245]                      # only what did not come
     streams = rig.messages("REQUEST_DATA_STREAM")               # ArduPilot's old way too
     assert [(m.req_stream_id, m.req_message_rate, m.start_stop) for m in streams] == [
-        (mavcommon.MAV_DATA_STREAM_POSITION, 30, 1)]
+        (mavcommon.MAV_DATA_STREAM_POSITION, 30, 1), (mavcommon.MAV_DATA_STREAM_EXTRA3, 2, 1)]
     for i in range(3):
         rig.advance(rig.t + CHECK_PERIOD_S)
         rig.feed(ardupilot_heartbeat())
@@ -1100,16 +1107,16 @@ def test_a_vehicle_back_in_boot_has_rebooted_and_every_stream_is_asked_for_again
     rig.start()
     rig.t = 0.2
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))
-    assert len(rig.interval_requests()) == 3                     # the first heartbeat
+    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS                     # the first heartbeat
     rig.t = 1.2
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # still booting
     rig.t = 2.1
     rig.feed(rig.v.encode_heartbeat(0, False))                   # STANDBY: booted
-    assert len(rig.interval_requests()) == 3                     # no reboot: nothing asked
+    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS                     # no reboot: nothing asked
     rig.t = 3.1
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # rebooted
     again = [m for t, m, _ in rig.interval_requests() if t > 3.0]
-    assert sorted(again) == [1, 32, 245]
+    assert sorted(again) == [1, 32, 230, 245]
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("the vehicle rebooted" in w for w in warnings)
 
@@ -1121,10 +1128,10 @@ def test_a_boot_time_gone_back_is_a_reboot() -> None:
     rig.heartbeat()
     rig.feed(rig.v.encode_local_position_ned(100.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     rig.feed(rig.v.encode_local_position_ned(99.5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
-    assert len(rig.interval_requests()) == 3              # reordered by 0.5 s: not a reboot
+    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS              # reordered by 0.5 s: not a reboot
     rig.t = 0.3
     rig.feed(rig.v.encode_local_position_ned(2.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     again = [m for t, m, _ in rig.interval_requests() if t > 0.25]
-    assert sorted(again) == [1, 32, 245]
+    assert sorted(again) == [1, 32, 230, 245]
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("boot time went back from 99.5 s to 2.0 s" in w for w in warnings)

@@ -66,11 +66,13 @@ def test_att_pos_mocap_alone_is_not_fused_and_the_take_off_is_refused() -> None:
     errors = [str(e) for e in r.flight.link.errors]
     assert errors and "arm" in errors[0] and "TEMPORARILY_REJECTED" in errors[0], errors
     # a vehicle that never becomes ready: asked until arm_timeout_s, then its own reason
-    assert "the vehicle says 'Preflight Fail: No valid local position estimate'" in errors[0]
+    # (PX4's EVENT for the failed check, decoded from its id; the STATUSTEXT says the same)
+    assert "the vehicle says 'PX4: No valid local position estimate'" in errors[0]
     assert "arm_timeout_s 60 s" in errors[0] and s["error"] == errors[0]
+    assert s["vehicle_refusal"] == "PX4: No valid local position estimate"
     # each refusal was on the flight's event list (the dashboard's warnings, the summary)
     said = [e["detail"] for e in s["events"] if e["kind"] == "warning"]
-    assert any("the vehicle refuses to arm (Preflight Fail: No valid local position estimate)"
+    assert any("the vehicle refuses to arm (PX4: No valid local position estimate)"
                in d for d in said), said
     assert r.exit_code == 1
     assert not r.sim.vehicle.armed and np.max(truth_arrays(r.sim)["p_w_m"][:, 2]) < 0.05

@@ -10,7 +10,7 @@ import pytest
 from mavlink_helpers import make_sim
 from pymavlink.dialects.v20 import common as mavcommon
 
-from mocapnav.codecs.mavlink import MavCmd, MavResult, enu_to_ned, px4_custom_mode
+from mocapnav.codecs.mavlink import DatagramParser, MavCmd, MavResult, enu_to_ned, px4_custom_mode
 from mocapnav.sim.autopilot import CLIENT_TIMEOUT_S, PX4_PARAMS, SimAutopilot
 from mocapnav.sim.model import ardupilot as apm
 
@@ -73,12 +73,21 @@ def test_a_new_client_gets_a_heartbeat_and_its_answers_alone() -> None:
     assert rows[0][0].autopilot == M.MAV_AUTOPILOT_PX4
     assert ap.clients == [GCS] and ap.stats.companion_heartbeats == 1
     # arming without a fused position: the ack to the asker, the text to everyone
-    rows = parse(ap.feed(gs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0), GCS, 0.1))
+    out = ap.feed(gs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0), GCS, 0.1)
+    rows = parse(out)
+    # ... and PX4's two events (the failed check, the denial) to everyone: EVENT is not in
+    # pymavlink's common dialect (UNKNOWN_410 to it), our codec reads it
     assert [(m.get_type(), a) for m, a in rows] == [
-        ("COMMAND_ACK", GCS), ("STATUSTEXT", QGC), ("STATUSTEXT", GCS)]
+        ("COMMAND_ACK", GCS), ("STATUSTEXT", QGC), ("STATUSTEXT", GCS),
+        ("UNKNOWN_410", QGC), ("UNKNOWN_410", GCS), ("UNKNOWN_410", QGC),
+        ("UNKNOWN_410", GCS)]
     assert rows[0][0].result == MavResult.TEMPORARILY_REJECTED
     assert rows[0][0].target_system == 255
     assert rows[1][0].text == "Preflight Fail: No valid local position estimate"
+    events = [DatagramParser().feed(d)[0][0] for d, a in out[3:] if a == GCS]
+    assert [(e.text, e.sequence) for e in events] == [
+        ("No valid local position estimate", 65526),
+        ("Arming denied: Resolve system health failures first", 65527)]
     assert ap.stats.refusals[-1][1:3] == (MavCmd.COMPONENT_ARM_DISARM, "TEMPORARILY_REJECTED")
 
 

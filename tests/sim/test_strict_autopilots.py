@@ -132,3 +132,78 @@ def test_a_stream_slower_than_half_the_rate_asked_is_warned_about() -> None:
     rates = link.session._telemetry.rates_hz
     assert rates[MSG_SYS_STATUS] == pytest.approx(0.5, abs=0.3)
     assert rates[MSG_EXTENDED_SYS_STATE] == pytest.approx(10.0, abs=1.0)
+
+
+def test_px4_refusals_arrive_as_events_and_are_shown_in_words() -> None:
+    statuses: list = []
+    link, ep, sim, seen = run_virtual(_fly(
+        "px4", [(4.0, LinkAction.TAKEOFF), (8.0, LinkAction.TAKEOFF)], statuses,
+        origin=None, settle_s=6.0))
+    probing, flying = statuses
+    # started while EKF2's heading settles: PX4 refuses (TEMPORARILY_REJECTED) and explains
+    # itself in EVENT messages (decoded from their ids), not only in STATUSTEXT
+    assert probing.refusal == "PX4: Heading estimate not stable", probing
+    assert ep.autopilot.events.sent >= 2
+    assert link.session.stats.unknown == 0 and link.session.stats.malformed == 0
+    assert seen[1] == (LinkState.AIRBORNE, DroneMode.FLYING), (seen, link.errors)
+    assert link.errors == []
+
+
+def test_lost_px4_events_are_asked_for_again_and_resent() -> None:
+    """A datagram lost on the way (the link drops the first EVENT it sees): the next event's
+    sequence number shows the gap, the session sends REQUEST_EVENT, the vehicle resends."""
+    from mocapnav.codecs.mavlink.dialect import decode_extra
+
+    def drop_one_event(ep) -> None:
+        autopilot = ep.autopilot
+        real = autopilot._send
+        state = {"dropped": 0, "resent": 0}
+
+        def lossy(data, to=None):
+            extra = decode_extra(data)
+            if extra is not None and extra.spec.name == "EVENT":
+                if not state["dropped"]:
+                    state["dropped"] = extra.sequence
+                    return
+                if extra.sequence == state["dropped"]:
+                    state["resent"] += 1
+            real(data, to)
+        autopilot._send = lossy
+        ep.dropped = state
+
+    link, ep, sim, seen = run_virtual(_fly(
+        "px4", [(1.0, LinkAction.IDLE), (4.0, LinkAction.TAKEOFF)], before={0: drop_one_event},
+        origin=None, settle_s=6.0))
+    assert ep.dropped["dropped"] == 65526                        # PX4's first event
+    assert link.session.stats.events_requested == 1
+    assert link.session._telemetry.events.lost == 1
+    assert ep.dropped["resent"] == 1                             # REQUEST_EVENT answered
+    assert link.status.refusal == "PX4: Heading estimate not stable"
+
+
+@pytest.mark.parametrize("flavour,source", [("px4", "ESTIMATOR_STATUS"),
+                                            ("ardupilot", "EKF_STATUS_REPORT")])
+def test_the_estimator_report_comes_when_asked_and_turns_good_after_settling(
+        flavour: str, source: str) -> None:
+    link, ep, sim, seen = run_virtual(_fly(flavour, [(6.0, LinkAction.IDLE)], settle_s=3.0))
+    view = link.session.view
+    assert view.estimator is not None and view.estimator.source == source
+    assert ep.autopilot.rate_hz(230 if flavour == "px4" else 193) == pytest.approx(2.0)
+    assert view.estimator_ok() is True, view.estimator
+    # PX4 (with its SITL origin) is ready now; ArduCopter still waits for its origin and home
+    # (its SYS_STATUS pre-arm bit), which the take-off sequence sets
+    assert view.ready_to_arm() is (flavour == "px4")
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_the_estimator_is_not_ready_while_it_settles(flavour: str) -> None:
+    link, ep, sim, seen = run_virtual(_fly(flavour, [(2.0, LinkAction.IDLE)], settle_s=30.0))
+    view = link.session.view
+    # asked for and arriving, but the vehicle has not settled: not usable, not ready
+    assert view.estimator is not None
+    assert view.estimator_ok() is False and not view.ready_to_arm()
+    if flavour == "px4":
+        assert view.estimator.flags & 0x01 == 0            # no yaw alignment yet
+        assert view.estimator.flags & 0x0A == 0x0A         # vision fused: velocity, position
+    else:
+        assert view.estimator.flags == 0x400               # EKF_UNINITIALIZED

@@ -19,15 +19,19 @@ Frames (the one place in mocapnav where ENU <-> NED happens):
   minus NED/FRD pitch (positive FLU pitch puts the nose down).
 
 Junk policy: the parser runs with pymavlink's ``robust_parsing``; bad prefixes, bad CRCs, bad
-lengths and frames of message ids outside the common dialect are counted and dropped
-(:class:`MavlinkStats`), never raised. As in the MAVLink C library, a corrupt frame is dropped
+lengths and frames of message ids outside the common dialect (and :mod:`.dialect`'s few
+extra messages: PX4's events protocol, ArduPilot's EKF_STATUS_REPORT) are counted and dropped
+(:class:`MavlinkStats`; unknown ids apart from bad frames), never raised. As in the MAVLink C library, a corrupt frame is dropped
 whole: a false start byte in junk makes the parser take up to 280 following bytes as one bad
 frame, losing any real frame that begins inside them; parsing recovers after that.
 :class:`MavlinkCodecError` is raised only for local misuse: feeding something that is not
 bytes, or asking an encoder for a value the wire cannot carry.
 
 Layout: :mod:`.constants` (constants, the error, enums, autopilot modes), :mod:`.frames`
-(ENU <-> NED), :mod:`.events` (events and their decoders), :mod:`.wire` (argument checks,
+(ENU <-> NED), :mod:`.events` (events and their decoders; :mod:`.event_messages` the events
+protocol's and the estimator reports', :mod:`.px4_events` PX4's event ids in words),
+:mod:`.dialect` and :mod:`.event_wire` (the messages beyond pymavlink's common dialect and
+their encoders), :mod:`.wire` (argument checks,
 :class:`MavlinkEndpoint`), :mod:`.peers` (:class:`CompanionEndpoint`, :class:`VehicleEndpoint`),
 :mod:`.session` (:class:`VehicleSession`: the command sequences, sans-I/O).
 """
@@ -72,6 +76,9 @@ from mocapnav.codecs.mavlink.events import (
     BatteryStatus,
     CommandAck,
     CommandLong,
+    CurrentEventSequence,
+    EstimatorReport,
+    EventUnavailable,
     GpsGlobalOrigin,
     Heartbeat,
     LandedStateReport,
@@ -84,9 +91,11 @@ from mocapnav.codecs.mavlink.events import (
     ParamRequestRead,
     ParamSet,
     Ping,
+    RequestEvent,
     SetGpsGlobalOrigin,
     StatusText,
     TimeSync,
+    VehicleEventMessage,
     VelocitySetpoint,
     is_offboard_or_guided,
     param_from_wire,
@@ -209,4 +218,9 @@ __all__ = [
     "TimeSync",
     "param_from_wire",
     "param_to_wire",
+    "CurrentEventSequence",
+    "EstimatorReport",
+    "EventUnavailable",
+    "RequestEvent",
+    "VehicleEventMessage",
 ]

@@ -26,6 +26,16 @@ from mocapnav.codecs.mavlink.constants import (
     _mode_name,
     px4_split_custom_mode,
 )
+from mocapnav.codecs.mavlink.event_messages import (
+    DECODERS as _EVENT_PROTOCOL_DECODERS,
+)
+from mocapnav.codecs.mavlink.event_messages import (
+    CurrentEventSequence,
+    EstimatorReport,
+    EventUnavailable,
+    RequestEvent,
+    VehicleEventMessage,
+)
 from mocapnav.codecs.mavlink.frames import (
     euler_ned_to_enu,
     frd_to_flu,
@@ -620,6 +630,7 @@ _DECODERS.update({
     "PING": _decode_ping,
     "STATUSTEXT": _decode_statustext,
 })
+_DECODERS.update(_EVENT_PROTOCOL_DECODERS)
 
 
 MavlinkEvent: TypeAlias = (
@@ -641,5 +652,10 @@ MavlinkEvent: TypeAlias = (
     | TimeSync
     | Ping
     | StatusText
+    | VehicleEventMessage
+    | CurrentEventSequence
+    | RequestEvent
+    | EventUnavailable
+    | EstimatorReport
 )
 """Every typed event the MAVLink decoders produce (others arrive as pymavlink messages)."""

@@ -297,9 +297,11 @@ class VehicleSession:
         """One datagram from the vehicle (the caller drops those from other addresses)."""
         self._streams.catch_up(now_s)
         self.stats.received += 1
+        before = getattr(self._parser, "unknown", 0)
         messages, junk = self._parser.feed(data)
         if junk:
             self.stats.malformed += 1
+        self.stats.unknown += getattr(self._parser, "unknown", 0) - before
         for msg in messages:
             self._on_message(msg, now_s)
         return self._finish(now_s)
@@ -350,6 +352,10 @@ class VehicleSession:
             return   # a valid message this session does not use (pymavlink's own object)
         if not self.view.is_target(sys_id):
             self.stats.foreign += 1
+        elif isinstance(msg, CommandLong):
+            self._refuse_command(msg, now_s)
+        elif not self.view.is_target_component(getattr(msg, "comp_id", -1)):
+            self.stats.components += 1    # another component of the vehicle: not its autopilot
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
         elif isinstance(msg, TimeSync) and msg.tc1_ns == 0:
@@ -358,8 +364,6 @@ class VehicleSession:
             # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
             self.view.heard_t_s = now_s
             self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
-        elif isinstance(msg, CommandLong):
-            self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg, now_s)
@@ -378,7 +382,7 @@ class VehicleSession:
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
-        if news is HeartbeatNews.FOREIGN:
+        if news in (HeartbeatNews.FOREIGN, HeartbeatNews.COMPONENT):
             return
         if news is HeartbeatNews.FIRST:
             self._mav.target_system, self._mav.target_component = hb.sys_id, hb.comp_id

@@ -167,13 +167,18 @@ SessionEvent: TypeAlias = (
 class SessionStats:
     """Counters; a caller may pass a subclass of its own to share them.
 
-    ``received``/``malformed``: datagrams fed, and those with bytes that were no valid frame;
-    ``foreign``: messages from another system and other companions' heartbeats."""
+    ``received``/``malformed``: datagrams fed, and those with bytes that were no valid frame
+    (a bad CRC or length, junk); ``unknown``: valid-looking frames of a message id the codec
+    does not know (another dialect's, or a newer one), skipped; ``foreign``: messages from
+    another system and other companions' heartbeats (another component of the vehicle's own
+    system is not foreign: its messages are read or skipped like the autopilot's)."""
 
     sent: int = 0
     received: int = 0
     malformed: int = 0
+    unknown: int = 0
     foreign: int = 0
+    components: int = 0         # messages of the vehicle's other components (gimbal, camera)
     heartbeats: int = 0
     setpoints: int = 0
     poses: int = 0
@@ -184,6 +189,7 @@ class SessionStats:
     resends: int = 0
     rejections: int = 0         # TEMPORARILY_REJECTED answers (retried)
     late_acks: int = 0          # acks for nothing pending (after a timeout)
+    events_requested: int = 0   # REQUEST_EVENTs for PX4 events lost on the way
 
 
 class Outbox:

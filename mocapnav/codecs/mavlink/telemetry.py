@@ -16,6 +16,11 @@ than ``SLOW_FRACTION`` of the rate asked for is warned about once. A vehicle tha
 (its heartbeat back to MAV_STATE_BOOT after it had left it, or a message's boot time, e.g.
 LOCAL_POSITION_NED ``time_boot_ms``, more than ``BOOT_BACK_S`` behind the latest) has
 forgotten every interval: all are asked for again at once. Fire-and-forget: the acks are no news.
+
+Besides :data:`WANTED_HZ`, each flavour's estimator report is asked for (:data:`ESTIMATOR_OF`:
+PX4's ESTIMATOR_STATUS, ArduPilot's EKF_STATUS_REPORT, in its SRn_EXTRA3 group), read as part
+of the readiness to arm; and PX4's events lost on the way are asked for again
+(:mod:`.event_requests`).
 """
 
 from __future__ import annotations
@@ -28,7 +33,16 @@ from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.codecs.mavlink.constants import AutopilotFlavour, MavCmd
 from mocapnav.codecs.mavlink.deadlines import reached
-from mocapnav.codecs.mavlink.events import BatteryStatus, LandedStateReport, LocalPosition
+from mocapnav.codecs.mavlink.event_requests import EventGaps
+from mocapnav.codecs.mavlink.event_wire import encode_request_event
+from mocapnav.codecs.mavlink.events import (
+    BatteryStatus,
+    CurrentEventSequence,
+    EstimatorReport,
+    LandedStateReport,
+    LocalPosition,
+    VehicleEventMessage,
+)
 from mocapnav.codecs.mavlink.exchange import CommandExchange
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.session_events import Outbox
@@ -36,6 +50,8 @@ from mocapnav.codecs.mavlink.session_events import Outbox
 MSG_SYS_STATUS = 1
 MSG_LOCAL_POSITION_NED = 32
 MSG_EXTENDED_SYS_STATE = 245
+MSG_ESTIMATOR_STATUS = 230
+MSG_EKF_STATUS_REPORT = 193
 
 WANTED_HZ: Mapping[int, float] = MappingProxyType({
     MSG_SYS_STATUS: 2.0,              # battery, pre-arm check bit
@@ -44,19 +60,31 @@ WANTED_HZ: Mapping[int, float] = MappingProxyType({
 })
 """What the session reads, at the rate (Hz) it asks for."""
 
+ESTIMATOR_HZ = 2.0
+ESTIMATOR_OF: Mapping[AutopilotFlavour, int] = MappingProxyType({
+    AutopilotFlavour.PX4: MSG_ESTIMATOR_STATUS,          # EKF2's solution status flags
+    AutopilotFlavour.ARDUPILOT: MSG_EKF_STATUS_REPORT,   # EKF3's filter status flags
+})
+"""Each flavour's estimator report, asked for at ``ESTIMATOR_HZ`` with the rest."""
+
 NAMES: Mapping[int, str] = MappingProxyType({
     MSG_SYS_STATUS: "SYS_STATUS", MSG_LOCAL_POSITION_NED: "LOCAL_POSITION_NED",
-    MSG_EXTENDED_SYS_STATE: "EXTENDED_SYS_STATE"})
+    MSG_EXTENDED_SYS_STATE: "EXTENDED_SYS_STATE", MSG_ESTIMATOR_STATUS: "ESTIMATOR_STATUS",
+    MSG_EKF_STATUS_REPORT: "EKF_STATUS_REPORT"})
 
 DATA_STREAM_OF: Mapping[int, int] = MappingProxyType({
     MSG_SYS_STATUS: mavcommon.MAV_DATA_STREAM_EXTENDED_STATUS,   # SRn_EXT_STAT
     MSG_LOCAL_POSITION_NED: mavcommon.MAV_DATA_STREAM_POSITION,  # SRn_POSITION
+    MSG_EKF_STATUS_REPORT: mavcommon.MAV_DATA_STREAM_EXTRA3,     # SRn_EXTRA3
 })
 """ArduCopter's REQUEST_DATA_STREAM groups (ArduCopter/GCS_Mavlink.cpp
-STREAM_EXTENDED_STATUS_msgs, STREAM_POSITION_msgs); EXTENDED_SYS_STATE is in none."""
+STREAM_EXTENDED_STATUS_msgs, STREAM_POSITION_msgs, STREAM_EXTRA3_msgs); EXTENDED_SYS_STATE
+is in none."""
 
 _EVENT_IDS = {BatteryStatus: MSG_SYS_STATUS, LocalPosition: MSG_LOCAL_POSITION_NED,
               LandedStateReport: MSG_EXTENDED_SYS_STATE}
+_ESTIMATOR_IDS = {"ESTIMATOR_STATUS": MSG_ESTIMATOR_STATUS,
+                  "EKF_STATUS_REPORT": MSG_EKF_STATUS_REPORT}
 
 CHECK_PERIOD_S = 2.0
 """How often the arrivals are checked (and missing messages asked for again)."""
@@ -82,6 +110,10 @@ class TelemetryRequests:
         self._mav = mav
         self._out = outbox
         self._ardupilot = flavour is AutopilotFlavour.ARDUPILOT
+        self.wanted_hz: dict[int, float] = dict(WANTED_HZ)
+        if flavour in ESTIMATOR_OF:
+            self.wanted_hz[ESTIMATOR_OF[flavour]] = ESTIMATOR_HZ
+        self.events = EventGaps()
         self._heard: dict[int, bool] = {}
         self._asked: dict[int, int] = {}
         self._warned: set[int] = set()
@@ -96,7 +128,7 @@ class TelemetryRequests:
 
     def start(self, now_s: float) -> None:
         """The vehicle's first heartbeat (or its reboot): ask for everything."""
-        for msg_id in WANTED_HZ:
+        for msg_id in self.wanted_hz:
             self._ask(msg_id)
         self.deadline_s = now_s + CHECK_PERIOD_S
         self._period_s = now_s
@@ -126,14 +158,28 @@ class TelemetryRequests:
             if last is not None and boot_s < last - BOOT_BACK_S:
                 self._rebooted(f"its boot time went back from {last:.1f} s to {boot_s:.1f} s",
                                now_s)
-        msg_id = _EVENT_IDS.get(type(event))
+        if isinstance(event, (VehicleEventMessage, CurrentEventSequence)):
+            self._check_events(event)
+            return
+        msg_id = (_ESTIMATOR_IDS.get(event.source) if isinstance(event, EstimatorReport)
+                  else _EVENT_IDS.get(type(event)))
         if msg_id is not None:
             self._heard[msg_id] = True
             self._count[msg_id] = self._count.get(msg_id, 0) + 1
 
+    def _check_events(self, event: VehicleEventMessage | CurrentEventSequence) -> None:
+        """Ask again for the events a sequence number says were lost."""
+        if isinstance(event, VehicleEventMessage):
+            gap = self.events.on_event(event.sequence)
+        else:
+            gap = self.events.on_current(event.sequence, event.reset)
+        if gap is not None:
+            self._out.queue(encode_request_event(self._mav, event.sys_id, event.comp_id, *gap))
+            self._out.stats.events_requested += 1
+
     def missing(self) -> list[str]:
         """The names of the messages asked for that have not arrived since."""
-        return [NAMES[m] for m in WANTED_HZ if m in self._asked and not self._heard.get(m)]
+        return [NAMES[m] for m in self.wanted_hz if m in self._asked and not self._heard.get(m)]
 
     def tick(self, now_s: float) -> None:
         if not reached(now_s, self.deadline_s):
@@ -141,7 +187,7 @@ class TelemetryRequests:
         self.deadline_s = now_s + CHECK_PERIOD_S
         elapsed_s, self._period_s = now_s - self._period_s, now_s
         fresh, self._fresh = self._fresh, set()
-        for msg_id in WANTED_HZ:
+        for msg_id in self.wanted_hz:
             count = self._count.pop(msg_id, 0)
             if msg_id not in fresh and elapsed_s > 0.0:
                 self._judge_rate(msg_id, count / elapsed_s, now_s)
@@ -152,13 +198,13 @@ class TelemetryRequests:
             if self._asked.get(msg_id, 0) >= WARN_AFTER and msg_id not in self._warned:
                 self._warned.add(msg_id)
                 self._out.warn(f"the vehicle sends no {NAMES[msg_id]} although asked "
-                               f"{self._asked[msg_id]} times at {WANTED_HZ[msg_id]:g} Hz "
+                               f"{self._asked[msg_id]} times at {self.wanted_hz[msg_id]:g} Hz "
                                f"(SET_MESSAGE_INTERVAL); see docs/lab.md, stream rates", now_s)
             self._ask(msg_id, again=True)
 
     def _judge_rate(self, msg_id: int, rate_hz: float, now_s: float) -> None:
         self.rates_hz[msg_id] = rate_hz
-        wanted = WANTED_HZ[msg_id]
+        wanted = self.wanted_hz[msg_id]
         if 0.0 < rate_hz < SLOW_FRACTION * wanted and msg_id not in self._slow:
             self._slow.add(msg_id)
             self._out.warn(f"{NAMES[msg_id]} arrives at {rate_hz:.1f} Hz, less than half the "
@@ -166,7 +212,7 @@ class TelemetryRequests:
                            f"(see docs/lab.md, stream rates)", now_s)
 
     def _ask(self, msg_id: int, again: bool = False) -> None:
-        rate = WANTED_HZ[msg_id]
+        rate = self.wanted_hz[msg_id]
         # param1 message id, param2 interval in microseconds (MAV_CMD_SET_MESSAGE_INTERVAL)
         self._exchange.post(MavCmd.SET_MESSAGE_INTERVAL, (float(msg_id), 1e6 / rate))
         if again and self._ardupilot and msg_id in DATA_STREAM_OF:

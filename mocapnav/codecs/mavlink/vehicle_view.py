@@ -19,13 +19,16 @@ from mocapnav.codecs.mavlink.constants import (
 from mocapnav.codecs.mavlink.deadlines import reached
 from mocapnav.codecs.mavlink.events import (
     BatteryStatus,
+    EstimatorReport,
     GpsGlobalOrigin,
     Heartbeat,
     LandedStateReport,
     LocalPosition,
     StatusText,
+    VehicleEventMessage,
     is_offboard_or_guided,
 )
+from mocapnav.codecs.mavlink.px4_events import is_refusal
 from mocapnav.codecs.mavlink.session_events import SessionStats
 
 CONNECTED_TIMEOUT_S = 3.0
@@ -54,6 +57,13 @@ REFUSAL_PREFIXES = ("PreArm:", "Arm:", "Preflight Fail", "Preflight:", "Arming d
 "PreArm: " (the periodic checks) or "Arm: " (an arming attempt); PX4's commander prints
 "Preflight Fail: ..." (HealthAndArmingChecks) or "Arming denied: ..."."""
 
+GENERIC_REFUSALS = ("Arming denied: Resolve system health failures first",)
+"""PX4's denial that only says some check failed (Commander.cpp Commander::arm): it follows
+the failed check's own report, so it does not replace that more telling reason."""
+
+EVENT_PREFIX = "PX4: "
+"""How a refusal from PX4's EVENT messages (decoded, :mod:`.px4_events`) is shown."""
+
 MAX_ALTITUDE_M = 1000.0
 """A local altitude beyond this (either way) is a broken message, not a position indoors."""
 
@@ -65,6 +75,7 @@ class HeartbeatNews(enum.Enum):
     """What a heartbeat meant to the view."""
 
     FOREIGN = "foreign"    # another companion, or another system than the target: ignored
+    COMPONENT = "component"  # another component of the target's system (camera, gimbal, ...)
     FIRST = "first"        # the first vehicle heard: now the target
     AGAIN = "again"        # the target, once more
 
@@ -72,7 +83,8 @@ class HeartbeatNews(enum.Enum):
 class VehicleView:
     """The vehicle as last reported: its ids (from the first heartbeat), heartbeat (mode,
     armed), landed state, local altitude (m, z up), battery (%), whether the EKF origin is
-    known; counts ``heartbeats``, ``foreign`` and ``implausible`` into ``stats``."""
+    known; counts ``heartbeats``, ``foreign``, ``components`` and ``implausible`` into
+    ``stats``."""
 
     def __init__(self, stats: SessionStats) -> None:
         self._stats = stats
@@ -84,6 +96,7 @@ class VehicleView:
         self.origin_known = False
         self.prearm_ok: bool | None = None         # SYS_STATUS PREARM_CHECK (None: unreported)
         self.refusal: str | None = None            # the latest pre-arm / arm refusal text
+        self.estimator: EstimatorReport | None = None   # ESTIMATOR_STATUS / EKF_STATUS_REPORT
         self.heard_t_s: float | None = None        # the latest message of the target
         self._streaming = False                    # EXTENDED_SYS_STATE streams: silence is loss
         self._landed_t_s: float | None = None
@@ -97,6 +110,10 @@ class VehicleView:
 
     # -- updates ----------------------------------------------------------------------------
     def on_heartbeat(self, hb: Heartbeat, now_s: float) -> HeartbeatNews:
+        if self.target is not None and hb.sys_id == self.target[0] \
+                and hb.comp_id != self.target[1]:
+            self._stats.components += 1    # the vehicle's camera, gimbal, companion, ...
+            return HeartbeatNews.COMPONENT
         if hb.autopilot_id == MAV_AUTOPILOT_INVALID:
             self._stats.foreign += 1
             return HeartbeatNews.FOREIGN
@@ -117,12 +134,21 @@ class VehicleView:
     def is_target(self, sys_id: int) -> bool:
         return self.target is not None and sys_id == self.target[0]
 
+    def is_target_component(self, comp_id: int) -> bool:
+        """The target's own component (its other components' messages are not its say)."""
+        return self.target is not None and comp_id == self.target[1]
+
     def on_telemetry(self, msg: object, now_s: float) -> None:
         """A message of the target system (other than HEARTBEAT and COMMAND_ACK)."""
         self.heard_t_s = now_s
         if isinstance(msg, StatusText):
             if msg.text.startswith(REFUSAL_PREFIXES):
-                self.refusal = msg.text
+                self._refused(msg.text)
+        elif isinstance(msg, VehicleEventMessage):
+            if is_refusal(msg.event_id, msg.log_levels, msg.arguments):
+                self._refused(EVENT_PREFIX + msg.text)
+        elif isinstance(msg, EstimatorReport):
+            self.estimator = msg
         elif isinstance(msg, LocalPosition):
             z = msg.p_w_m[2]
             if math.isfinite(z) and abs(z) <= MAX_ALTITUDE_M:   # NaN would end a climb at once
@@ -144,6 +170,11 @@ class VehicleView:
                 self.battery_pct = pct
             else:
                 self._stats.implausible += 1
+
+    def _refused(self, text: str) -> None:
+        generic = text.removeprefix(EVENT_PREFIX) in GENERIC_REFUSALS
+        if not generic or self.refusal is None:
+            self.refusal = text
 
     def on_pose_height(self, z_m: float) -> None:
         """The mocap's height of the vehicle: the altitude until LOCAL_POSITION_NED says."""
@@ -199,9 +230,18 @@ class VehicleView:
         return self.heartbeat is None or self.heartbeat.system_status <= MAV_STATE_BOOT
 
     def ready_to_arm(self) -> bool:
-        """Booted, and its pre-arm checks pass as far as it reports them (SYS_STATUS
-        PREARM_CHECK; a vehicle that does not report them is tried)."""
-        return not self.booting() and self.prearm_ok is not False
+        """Booted, its pre-arm checks pass as far as it reports them (SYS_STATUS
+        PREARM_CHECK) and its estimator has a position (:meth:`estimator_ok`); a vehicle
+        that reports neither is tried."""
+        return (not self.booting() and self.prearm_ok is not False
+                and self.estimator_ok() is not False)
+
+    def estimator_ok(self) -> bool | None:
+        """Whether the latest ESTIMATOR_STATUS / EKF_STATUS_REPORT flags mean a position
+        the vehicle flies by (:func:`~.event_messages.estimator_position_ok`, judged for the
+        armed state the heartbeat reports); None before the first."""
+        est = self.estimator
+        return None if est is None else est.position_ok(self.reported_armed())
 
     def guided(self) -> bool:
         """In OFFBOARD (PX4) or GUIDED (ArduPilot): following our setpoints."""

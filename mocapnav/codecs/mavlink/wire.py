@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.codecs.mavlink.constants import MavlinkCodecError, MavResult, Quat, Vec3
+from mocapnav.codecs.mavlink.dialect import BadExtraFrame, decode_extra
 from mocapnav.codecs.mavlink.events import _DECODERS, MavlinkEvent, MavlinkStats
 
 # --- argument checks (local misuse -> MavlinkCodecError) --------------------------------------
@@ -108,6 +109,7 @@ class MavlinkEndpoint:
         self._frames_decoded = 0
         self._frames_bad = 0
         self._frames_unknown = 0
+        self._bytes_unknown = 0          # the part of bytes_dropped that was unknown frames
         self._bytes_dropped = 0
         self._parser_resets = 0
 
@@ -172,10 +174,20 @@ class MavlinkEndpoint:
                 self._frames_bad += 1
             return
         if isinstance(msg, mavcommon.MAVLink_unknown):
-            # Another dialect's message (or junk): its CRC cannot be checked without its XML.
-            self._bytes_dropped += len(msg.data)
-            self._frames_unknown += 1
-            return
+            try:
+                extra = decode_extra(bytes(msg.data))
+            except BadExtraFrame:
+                self._bytes_dropped += len(msg.data)
+                self._frames_bad += 1
+                return
+            if extra is None:
+                # Another dialect's message (or junk): its CRC cannot be checked without its
+                # XML. Counted apart from bad frames: a valid message of an id we do not know.
+                self._bytes_dropped += len(msg.data)
+                self._bytes_unknown += len(msg.data)
+                self._frames_unknown += 1
+                return
+            msg = extra
         self._frames_decoded += 1
         decode = _DECODERS.get(msg.get_type())
         if decode is None:
@@ -213,14 +225,17 @@ class MavlinkEndpoint:
         )
 
 
-def _feed_counting_junk(ep: MavlinkEndpoint, data: bytes) -> tuple[list, bool]:
-    """``ep.feed(data)`` and whether it dropped bytes or refused a frame doing so."""
-    before = ep.stats
+def _feed_counting_junk(ep: MavlinkEndpoint, data: bytes) -> tuple[list, bool, int]:
+    """``ep.feed(data)``, whether it dropped bytes or refused a frame doing so (a frame of a
+    message id the codec does not know is not junk), and how many such frames it skipped."""
+    before, unknown_before = ep.stats, ep._bytes_unknown
     events = ep.feed(data)
     after = ep.stats
-    junk = (after.frames_bad > before.frames_bad or after.frames_unknown > before.frames_unknown
-            or after.bytes_dropped > before.bytes_dropped)
-    return events, junk
+    unknown = after.frames_unknown - before.frames_unknown
+    junk = (after.frames_bad > before.frames_bad or after.parser_resets > before.parser_resets
+            or after.bytes_dropped - before.bytes_dropped
+            > ep._bytes_unknown - unknown_before)
+    return events, junk, unknown
 
 
 class DatagramParser:
@@ -231,10 +246,14 @@ class DatagramParser:
 
     def __init__(self) -> None:
         self._ep = MavlinkEndpoint(1, 1)   # ids only matter for sending; this one never sends
+        self.unknown = 0
+        """Valid-looking frames of a message id the codec does not know, skipped so far."""
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
-        """The messages of one datagram, and whether any of its bytes were not a valid frame."""
-        events, junk = _feed_counting_junk(self._ep, data)
+        """The messages of one datagram, and whether any of its bytes were not a valid frame
+        (a frame of an unknown message id is counted in :attr:`unknown` instead)."""
+        events, junk, unknown = _feed_counting_junk(self._ep, data)
+        self.unknown += unknown
         if self._ep.buffered_bytes > 0:
             self._ep = MavlinkEndpoint(1, 1)
             junk = True
@@ -247,7 +266,12 @@ class StreamParser:
 
     def __init__(self) -> None:
         self._ep = MavlinkEndpoint(1, 1)
+        self.unknown = 0
+        """Frames of a message id the codec does not know, skipped so far."""
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
-        """The messages completed by ``data``, and whether any bytes were not a valid frame."""
-        return _feed_counting_junk(self._ep, data)
+        """The messages completed by ``data``, and whether any bytes were not a valid frame
+        (a frame of an unknown message id is counted in :attr:`unknown` instead)."""
+        events, junk, unknown = _feed_counting_junk(self._ep, data)
+        self.unknown += unknown
+        return events, junk

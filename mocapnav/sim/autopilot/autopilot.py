@@ -55,18 +55,22 @@ from mocapnav.codecs.mavlink import (
     Ping,
     SetGpsGlobalOrigin,
     TimeSync,
+    RequestEvent,
     VehicleEndpoint,
     VelocitySetpoint,
 )
 from mocapnav.sim.autopilot.commands import CommandHandler
+from mocapnav.sim.autopilot.events import EventSender
 from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTable
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
 from mocapnav.sim.autopilot.telemetry import (
     ARDUPILOT_DEFAULT_RATES_HZ,
+    ARDUPILOT_REQUESTABLE,
     DATA_STREAMS,
     MSG_GPS_GLOBAL_ORIGIN,
     MSG_HEARTBEAT,
+    PX4_REQUESTABLE,
     PX4_SITL_ORIGIN,
     Telemetry,
 )
@@ -139,11 +143,14 @@ class SimAutopilot:
         self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot)
         self._parser = DatagramParser()
         self.telemetry = Telemetry(self._tx, vehicle, ardupilot=self.apm, origin=origin)
-        self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None)
+        self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None,
+                                      ARDUPILOT_REQUESTABLE if self.apm else PX4_REQUESTABLE)
         self.params = ParamTable(ARDUPILOT_PARAMS if self.apm else PX4_PARAMS, vehicle,
                                  bytewise=not self.apm)
         self._commands = CommandHandler(vehicle, self.telemetry, self.streams,
                                         ardupilot=self.apm)
+        self.events = None if self.apm else EventSender(self._tx)
+        """PX4's events protocol (ArduPilot has none: it explains itself in STATUSTEXT)."""
         self.remote: Addr | None = None
         """The sender of the last datagram (None before the first)."""
         self._clients: dict[Addr, float] = {}
@@ -203,6 +210,9 @@ class SimAutopilot:
         t = self._sim_now()
         for msg_id in self.streams.due(now_s):
             self._send_message(msg_id, t)
+        current = self.events.current_due(now_s) if self.events is not None else None
+        if current is not None:
+            self._send(current)
         self.vehicle.commander.prearm_report(t, self.vehicle)  # type: ignore[attr-defined]
         self._flush_notices()
         return self._take_out()
@@ -286,6 +296,12 @@ class SimAutopilot:
                 if event.target_system == 0 and event.target_component == 0:
                     self._send(self._tx.encode_ping(event.time_usec, event.seq, event.sys_id,
                                                     event.comp_id), [sender])
+            case RequestEvent():
+                if self.events is not None and self._for_us(event.target_system,
+                                                            event.target_component):
+                    for frame in self.events.resend(event.first_sequence, event.last_sequence,
+                                                    event.sys_id, event.comp_id):
+                        self._send(frame, [sender])
             case SetGpsGlobalOrigin():
                 if event.target_system == self._tx.system_id:
                     self.telemetry.set_origin(self._sim_now(), event.lat_deg, event.lon_deg,
@@ -390,3 +406,7 @@ class SimAutopilot:
             self.stats.statustexts.append(text)
             del self.stats.statustexts[:-200]
             self._send(self._tx.encode_statustext(int(severity), text))
+        events = getattr(self.vehicle.commander, "events", None)
+        while events and self.events is not None:
+            t_s, name, levels, args = events.pop(0)
+            self._send(self.events.publish(t_s, name, levels, args))

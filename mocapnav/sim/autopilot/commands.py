@@ -18,7 +18,6 @@ from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.telemetry import (
     MSG_AUTOPILOT_VERSION,
     MSG_HOME_POSITION,
-    REQUESTABLE,
     Telemetry,
 )
 from mocapnav.sim.model import ardupilot as apm
@@ -80,7 +79,7 @@ class CommandHandler:
             reply = v.land(t)
         elif c in (MavCmd.REQUEST_MESSAGE, MavCmd.GET_HOME_POSITION):
             msg_id = int(p[0]) if c == MavCmd.REQUEST_MESSAGE else MSG_HOME_POSITION
-            if msg_id not in REQUESTABLE:
+            if msg_id not in self.streams.requestable:
                 return MavResult.UNSUPPORTED, f"message {msg_id} not simulated", None
             if not self.telemetry.available(msg_id, t):
                 if self.apm:

@@ -23,8 +23,10 @@ _DUE_SLACK_S = 1e-9
 class StreamSchedule:
     """Rates (Hz, 0: off) and next due times of the streamed messages."""
 
-    def __init__(self, defaults_hz: dict[int, float] | None = None) -> None:
+    def __init__(self, defaults_hz: dict[int, float] | None = None,
+                 requestable: frozenset[int] = REQUESTABLE) -> None:
         self.defaults_hz = dict(DEFAULT_RATES_HZ if defaults_hz is None else defaults_hz)
+        self.requestable = requestable
         self.rates_hz = dict(self.defaults_hz)
         self._next_s: dict[int, float] = {}
         self._wake_s = -math.inf
@@ -61,7 +63,7 @@ class StreamSchedule:
                      ) -> tuple[MavResult, str]:
         """MAV_CMD_SET_MESSAGE_INTERVAL: 0 the default rate, < 0 off; the stream restarts
         at ``now_s``."""
-        if msg_id not in REQUESTABLE or msg_id == MSG_AUTOPILOT_VERSION:
+        if msg_id not in self.requestable or msg_id == MSG_AUTOPILOT_VERSION:
             return MavResult.UNSUPPORTED, f"message {msg_id} not simulated"
         if interval_us == 0:
             rate = self.defaults_hz.get(msg_id, 0.0)

@@ -6,7 +6,9 @@ LOCAL_POSITION_NED and GLOBAL_POSITION_INT (only while the estimator has a posit
 one only with a global origin), ATTITUDE, ATTITUDE_QUATERNION, SYS_STATUS (sensor
 present/enabled/health bits, MAV_SYS_STATUS_PREARM_CHECK healthy when arming would pass,
 battery), BATTERY_STATUS, EXTENDED_SYS_STATE, HOME_POSITION (once home is known),
-GPS_GLOBAL_ORIGIN and AUTOPILOT_VERSION (on request).
+GPS_GLOBAL_ORIGIN and AUTOPILOT_VERSION (on request); the estimator's report, only when asked
+for: ESTIMATOR_STATUS (PX4) or EKF_STATUS_REPORT (ArduCopter, also in SRn_EXTRA3), with the
+flags the firmware's estimator sets (:meth:`Telemetry.estimator_flags`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.codecs.mavlink import LandedState, VehicleEndpoint, px4_custom_mode
+from mocapnav.codecs.mavlink.event_wire import encode_ekf_status_report, encode_estimator_status
 from mocapnav.sim.model import ardupilot as apm
 from mocapnav.sim.model.commanding import Law
 from mocapnav.sim.model.multicopter import MulticopterDynamics
@@ -33,6 +36,8 @@ MSG_BATTERY_STATUS = _M.MAVLINK_MSG_ID_BATTERY_STATUS
 MSG_HOME_POSITION = _M.MAVLINK_MSG_ID_HOME_POSITION
 MSG_GPS_GLOBAL_ORIGIN = _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
 MSG_AUTOPILOT_VERSION = _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_ESTIMATOR_STATUS = _M.MAVLINK_MSG_ID_ESTIMATOR_STATUS          # 230, PX4
+MSG_EKF_STATUS_REPORT = 193                                        # ardupilotmega.xml
 
 TELEMETRY_HZ = 30.0
 """LOCAL_POSITION_NED and ATTITUDE rate (PX4's onboard-link default is 30-50 Hz)."""
@@ -68,7 +73,7 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
     _M.MAV_DATA_STREAM_EXTENDED_STATUS: (MSG_SYS_STATUS,),
     _M.MAV_DATA_STREAM_POSITION: (MSG_GLOBAL_POSITION_INT, MSG_LOCAL_POSITION_NED),
     _M.MAV_DATA_STREAM_EXTRA1: (MSG_ATTITUDE,),
-    _M.MAV_DATA_STREAM_EXTRA3: (MSG_BATTERY_STATUS,),
+    _M.MAV_DATA_STREAM_EXTRA3: (MSG_BATTERY_STATUS, MSG_EKF_STATUS_REPORT),
 }
 """REQUEST_DATA_STREAM as ArduCopter groups its messages (ArduCopter/GCS_Mavlink.cpp
 STREAM_EXTENDED_STATUS_msgs, STREAM_POSITION_msgs, STREAM_EXTRA1_msgs, STREAM_EXTRA3_msgs),
@@ -76,6 +81,15 @@ only those the simulator encodes; MAV_DATA_STREAM_ALL is all of them. EXTENDED_S
 HOME_POSITION are in no group: only SET_MESSAGE_INTERVAL (or REQUEST_MESSAGE) brings them."""
 
 REQUESTABLE = frozenset({*DEFAULT_RATES_HZ, MSG_GPS_GLOBAL_ORIGIN, MSG_AUTOPILOT_VERSION})
+"""What both flavours send on request (or SET_MESSAGE_INTERVAL)."""
+PX4_REQUESTABLE = REQUESTABLE | {MSG_ESTIMATOR_STATUS}
+ARDUPILOT_REQUESTABLE = REQUESTABLE | {MSG_EKF_STATUS_REPORT}
+
+# ESTIMATOR_STATUS_FLAGS / EKF_STATUS_FLAGS (the same bits)
+EST_ATTITUDE, EST_VEL_HORIZ, EST_VEL_VERT = 0x01, 0x02, 0x04
+EST_POS_HORIZ_REL, EST_POS_HORIZ_ABS, EST_POS_VERT_ABS = 0x08, 0x10, 0x20
+EST_CONST_POS_MODE, EST_PRED_POS_HORIZ_REL, EST_PRED_POS_HORIZ_ABS = 0x80, 0x100, 0x200
+EKF_UNINITIALIZED = 0x400      # ArduPilot only
 
 HOME_LAT_DEG = 47.397742
 HOME_LON_DEG = 8.545594
@@ -168,7 +182,41 @@ class Telemetry:
             return self.home is not None and self.origin is not None
         if msg_id == MSG_GPS_GLOBAL_ORIGIN:
             return self.origin is not None
+        if msg_id == MSG_ESTIMATOR_STATUS:
+            return not self.apm
+        if msg_id == MSG_EKF_STATUS_REPORT:
+            return self.apm
         return True
+
+    def estimator_flags(self, t_s: float) -> int:
+        """The estimator's status flags now.
+
+        PX4 (ekf2 ``Ekf::get_ekf_soln_status``): attitude = tilt and yaw aligned, which with
+        vision yaw (no magnetometer) is once the heading has settled; horizontal and vertical
+        velocity, relative and absolute horizontal position and vertical position while
+        external vision is fused (``ev_pos``, ``ev_hgt``); const_pos_mode without it.
+        ArduCopter (EKF3 ``NavEKF3_core::getFilterStatus``): uninitialised while the IMUs
+        settle, then attitude; with external navigation fused the velocities and the
+        relative position (and the predicted one), with an EKF origin also the absolute
+        position; const_pos_mode without an aiding source."""
+        c = self.vehicle.commander
+        fused = c.vision_fresh(t_s)  # type: ignore[attr-defined]
+        if self.apm:
+            if t_s < c.settle_s:  # type: ignore[attr-defined]
+                return EKF_UNINITIALIZED
+            flags = EST_ATTITUDE
+            if not fused:
+                return flags | EST_CONST_POS_MODE
+            flags |= (EST_VEL_HORIZ | EST_VEL_VERT | EST_POS_HORIZ_REL | EST_POS_VERT_ABS
+                      | EST_PRED_POS_HORIZ_REL)
+            if self.origin is not None:
+                flags |= EST_POS_HORIZ_ABS | EST_PRED_POS_HORIZ_ABS
+            return flags
+        flags = EST_ATTITUDE if c.heading_settled(t_s) else 0  # type: ignore[attr-defined]
+        if not fused:
+            return flags | EST_CONST_POS_MODE
+        return flags | (EST_VEL_HORIZ | EST_VEL_VERT | EST_POS_HORIZ_REL | EST_POS_HORIZ_ABS
+                        | EST_POS_VERT_ABS | EST_PRED_POS_HORIZ_REL | EST_PRED_POS_HORIZ_ABS)
 
     def encode(self, msg_id: int, t_s: float) -> bytes:
         """``msg_id`` at simulator time ``t_s`` (raises MavlinkCodecError for a state the
@@ -194,6 +242,10 @@ class Telemetry:
             MSG_HOME_POSITION: lambda: self._home_position(t),
             MSG_GPS_GLOBAL_ORIGIN: lambda: tx.encode_gps_global_origin(
                 *self.origin, t),  # type: ignore[misc]
+            MSG_ESTIMATOR_STATUS: lambda: encode_estimator_status(
+                tx, t, self.estimator_flags(t)),
+            MSG_EKF_STATUS_REPORT: lambda: encode_ekf_status_report(
+                tx, self.estimator_flags(t)),
             MSG_AUTOPILOT_VERSION: lambda: tx.encode_autopilot_version(
                 ARDUCOPTER_FLIGHT_SW_VERSION if self.apm else PX4_FLIGHT_SW_VERSION, SIM_UID,
                 ARDUPILOT_CAPABILITIES if self.apm else PX4_CAPABILITIES),

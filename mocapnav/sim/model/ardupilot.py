@@ -231,6 +231,10 @@ class ArduCopterCommander:
             self._prearm_shown_s = t_s
             self.note(t_s, Severity.CRITICAL, f"PreArm: {problem}")
 
+    def vision_fresh(self, t_s: float) -> bool:
+        """External navigation (VISO_TYPE) fused within the EKF's timeout."""
+        return self.external_nav and t_s - self._last_mocap_s <= self.p.mocap_timeout_s
+
     def position_valid(self, t_s: float) -> bool:
         """A position needs the EKF origin and external navigation fused recently."""
         return (self.origin is not None

@@ -107,6 +107,29 @@ HEADING_UNSTABLE = "heading estimate not stable"
 NO_GLOBAL_POSITION = "No valid global position estimate"
 NO_LOCAL_POSITION = "No valid local position estimate"
 
+_LOCAL_POSITION_MODES = sum(1 << n for n in (2, 3, 4, 5, 14, 17, 18, 19, 20, 21))
+_GLOBAL_POSITION_MODES = sum(1 << n for n in (3, 4, 5, 17))
+"""navigation_mode_group_t bits (bit n: PX4 nav_state n; POSCTL 2, MISSION 3, LOITER 4, RTL
+5, OFFBOARD 14, TAKEOFF 17, LAND 18, FOLLOW 19, PRECLAND 20, ORBIT 21) of the multicopter
+modes that need a local / a global position: the simulator's reading of PX4's mode
+requirements, the first argument of the arming check event."""
+
+_HEALTH_LOCAL_POSITION, _HEALTH_SYSTEM = 17, 20
+"""health_component_t bit indices (src/lib/events/enums.json)."""
+
+LOG_ERROR = 0x33          # events::Log::Error, internal the same
+LOG_CRITICAL_INFO = 0x62  # {events::Log::Critical, events::LogInternal::Info}
+
+CHECK_EVENTS = {
+    # commander/HealthAndArmingChecks/checks/estimatorCheck.cpp checkEstimatorStatus
+    HEADING_UNSTABLE: ("check_estimator_heading_not_stable", _LOCAL_POSITION_MODES,
+                       _HEALTH_LOCAL_POSITION),
+    # commander/HealthAndArmingChecks/checks/modeCheck.cpp ModeChecks::checkAndReport
+    NO_GLOBAL_POSITION: ("check_modes_global_pos", _GLOBAL_POSITION_MODES, _HEALTH_SYSTEM),
+    NO_LOCAL_POSITION: ("check_modes_local_pos", _LOCAL_POSITION_MODES, _HEALTH_SYSTEM),
+}
+"""The event PX4 sends for each failed check the model has: (name, modes, component)."""
+
 
 class Px4Commander:
     """PX4's commander, navigator mode and failsafe rules for one vehicle: fed commands,
@@ -120,6 +143,9 @@ class Px4Commander:
         self.guidance = Guidance(Law.OFF, takeoff_alt_m=self.p.takeoff_altitude_m)
         self.stream = TargetStream()
         self.notices = Notices()
+        self.events: list[tuple[float, str, int, bytes]] = []
+        """What the commander reports as events (t_s, PX4 event name, log levels, arguments),
+        drained by the MAVLink side (PX4's events::send); bounded like the notices."""
         self.idle = GroundIdle()
         self.crashed = False
         self.arming_refusal: str | None = None   # set it to make arming fail with this reason
@@ -185,7 +211,29 @@ class Px4Commander:
         return self.arming_refusal
 
     def prearm_report(self, t_s: float, body: Body) -> None:
-        """PX4 reports its checks as events when they change (not modelled here)."""
+        """PX4 reports its checks as events when they change; the model reports them at an
+        arming attempt (:meth:`_report_check`), as the attempt's forced report does."""
+
+    def _report_check(self, t_s: float, problem: str) -> None:
+        """The failed check's event (arguments: modes uint32, health component uint8,
+        HealthAndArmingChecks/Common.hpp Report::armingCheckFailure), then Commander::arm's
+        "commander_arm_denied_resolve_failures"."""
+        check = CHECK_EVENTS.get(problem)
+        if check is not None:
+            name, modes, component = check
+            self.events.append((t_s, name, LOG_ERROR,
+                                modes.to_bytes(4, "little") + bytes([component])))
+        self.events.append((t_s, "commander_arm_denied_resolve_failures", LOG_CRITICAL_INFO,
+                            b""))
+        del self.events[:-64]
+
+    def vision_fresh(self, t_s: float) -> bool:
+        """External vision fused within EKF2's timeout."""
+        return self.position_valid(t_s)
+
+    def heading_settled(self, t_s: float) -> bool:
+        """Vision fused long enough for EKF2's yaw to align (``heading_settle_s``)."""
+        return self.position_valid(t_s) and t_s - self._vision_since_s >= self.heading_settle_s
 
     def position_valid(self, t_s: float) -> bool:
         """External vision fused within EKF2's timeout (ekf2: EV fusion times out, the local
@@ -208,8 +256,10 @@ class Px4Commander:
         problem = self.prearm_problem(t_s, body)
         if problem is not None:
             # Commander.cpp handle_command VEHICLE_CMD_COMPONENT_ARM_DISARM: a failed check
-            # is TEMPORARILY_REJECTED; the check prints "Preflight Fail: ..." (and an event)
+            # is TEMPORARILY_REJECTED; the check prints "Preflight Fail: ..." and reports its
+            # event (an arming attempt forces the report), then Commander::arm its denial
             self.note(t_s, Severity.CRITICAL, f"Preflight Fail: {problem}")
+            self._report_check(t_s, problem)
             return later(problem)
         self.note(t_s, Severity.INFO, "Armed by external command")
         self.crashed = False
