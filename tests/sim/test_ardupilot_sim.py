@@ -52,7 +52,7 @@ def test_arming_refused_without_origin_then_guided_takeoff_velocity_and_land() -
                 await asyncio.sleep(0.05)
             assert v.y_w_m - y0 > 0.7
             assert await gcs.command(MavCmd.NAV_LAND) == MavResult.ACCEPTED
-            await asyncio.sleep(4.0)
+            await asyncio.sleep(5.0)                              # 1.5 m at LAND_SPEED 50 cm/s
             assert v.z_w_m == 0.0 and not v.armed               # LAND disarms on touchdown
             assert any("Land complete" in m.text for m in gcs.of("STATUSTEXT"))
             bridge.cancel()

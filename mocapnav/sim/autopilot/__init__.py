@@ -9,7 +9,8 @@ from mocapnav.sim.autopilot.autopilot import (
     EndpointStats,
     SimAutopilot,
 )
-from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamSpec, ParamTable
+from mocapnav.sim.autopilot.arducopter_params import ARDUPILOT_PARAMS, LAB_PARAMS
+from mocapnav.sim.autopilot.params import PX4_PARAMS, ParamSpec, ParamTable
 from mocapnav.sim.autopilot.streams import MAX_SLEEP_S, StreamSchedule
 from mocapnav.sim.autopilot.telemetry import (
     ARDUPILOT_CAPABILITIES,
@@ -21,6 +22,7 @@ from mocapnav.sim.autopilot.telemetry import (
 )
 
 __all__ = ["ARDUPILOT_CAPABILITIES", "ARDUPILOT_PARAMS", "CLIENT_TIMEOUT_S", "DEFAULT_RATES_HZ",
+           "LAB_PARAMS",
            "MAX_CLIENTS", "MAX_SLEEP_S", "MSG_LOCAL_POSITION_NED", "PX4_CAPABILITIES",
            "PX4_PARAMS", "PX4_SITL_ORIGIN", "Datagram", "EndpointStats", "ParamSpec",
            "ParamTable", "SimAutopilot", "StreamSchedule", "Telemetry"]

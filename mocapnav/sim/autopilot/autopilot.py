@@ -61,7 +61,8 @@ from mocapnav.codecs.mavlink import (
 )
 from mocapnav.sim.autopilot.commands import CommandHandler
 from mocapnav.sim.autopilot.events import EventSender
-from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTable
+from mocapnav.sim.autopilot.arducopter_params import ARDUPILOT_PARAMS, LAB_PARAMS
+from mocapnav.sim.autopilot.params import PX4_PARAMS, ParamTable
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
 from mocapnav.sim.autopilot.telemetry import (
@@ -87,6 +88,12 @@ CLIENT_TIMEOUT_S = 5.0
 
 MAX_CLIENTS = 8
 """Clients served at once; a new one beyond this replaces the longest-silent."""
+
+_SR_GROUPS = {"EXT_STAT": mavcommon.MAV_DATA_STREAM_EXTENDED_STATUS,
+              "POSITION": mavcommon.MAV_DATA_STREAM_POSITION,
+              "EXTRA1": mavcommon.MAV_DATA_STREAM_EXTRA1,
+              "EXTRA3": mavcommon.MAV_DATA_STREAM_EXTRA3}
+"""The SRn_* groups whose messages the simulator encodes (telemetry.DATA_STREAMS)."""
 
 _PX4_FUSED_ESTIMATORS = frozenset({mavcommon.MAV_ESTIMATOR_TYPE_UNKNOWN,
                                    mavcommon.MAV_ESTIMATOR_TYPE_VISION,
@@ -124,7 +131,8 @@ class SimAutopilot:
                  destinations: Iterable[Addr] = (), fuse_att_pos_mocap: bool = False,
                  position_loss_failsafe: bool = True,
                  origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
-                 settle_s: float | None = None) -> None:
+                 settle_s: float | None = None,
+                 boot_params: dict[str, float] | None = None) -> None:
         if flavour not in ("px4", "ardupilot"):
             raise ValueError(f"flavour: expected 'px4' or 'ardupilot', got {flavour!r}")
         vehicle = sim.vehicle
@@ -146,7 +154,9 @@ class SimAutopilot:
         self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None,
                                       ARDUPILOT_REQUESTABLE if self.apm else PX4_REQUESTABLE)
         self.params = ParamTable(ARDUPILOT_PARAMS if self.apm else PX4_PARAMS, vehicle,
-                                 bytewise=not self.apm)
+                                 bytewise=not self.apm,
+                                 boot_values={**LAB_PARAMS, **(boot_params or {})}
+                                 if self.apm else boot_params)
         self._commands = CommandHandler(vehicle, self.telemetry, self.streams,
                                         ardupilot=self.apm)
         self.events = None if self.apm else EventSender(self._tx)
@@ -158,6 +168,18 @@ class SimAutopilot:
         self._out: list[Datagram] = []
         vehicle.set_params(position_loss_failsafe=position_loss_failsafe)
         self._make_strict(settle_s)
+        self._boot_stream_rates()
+
+    def _boot_stream_rates(self) -> None:
+        """ArduCopter streams at boot what the port's SRn_* parameters say (SR0: the port
+        played here; all 0 unless a lab set them): GCS_MAVLINK::initialise_message_intervals
+        _from_streamrates, one rate per REQUEST_DATA_STREAM group."""
+        if not self.apm:
+            return
+        for group, stream_id in _SR_GROUPS.items():
+            rate = self.params.stored(f"SR0_{group}", 0.0)
+            for msg_id in DATA_STREAMS.get(stream_id, ()) if rate > 0 else ():
+                self.streams.set_rate(msg_id, rate, self._now_s)
 
     def _make_strict(self, settle_s: float | None) -> None:
         """The firmware's boot and readiness rules, which the bare vehicle model leaves out:

@@ -1,5 +1,6 @@
 """The simulated autopilots' parameters: a small table of each firmware's real names, types and
-units, and how each one reads and drives the vehicle model.
+units, and how each one reads and drives the vehicle model (ArduCopter's table, with its real
+defaults, is :mod:`.arducopter_params`).
 
 Several drive the model (MIS_TAKEOFF_ALT the takeoff altitude, MPC_XY_VEL_MAX the speed limit,
 COM_OF_LOSS_T the offboard loss time, ...); the others are plain stored values a ground station
@@ -10,6 +11,7 @@ AUTOPILOT_VERSION announces: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE / _C_
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavcommon
@@ -32,6 +34,9 @@ class ParamSpec:
     default: float = 0.0
     field: str | None = None
     scale: float = 1.0
+    boot: bool = False
+    """A ``field`` parameter whose ``default`` is the firmware's: the model takes it at
+    boot (False: the model's own value stands until a PARAM_SET)."""
 
 
 PX4_PARAMS: tuple[ParamSpec, ...] = (
@@ -56,24 +61,7 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
 )
 """A small, real PX4 parameter table (names, types and units as PX4 v1.14 has them)."""
 
-ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("ARMING_CHECK", _INT32, 1),
-    ParamSpec("DISARM_DELAY", _INT8, field="disarm_preflight_s"),
-    ParamSpec("EK3_SRC1_POSXY", _INT8, 6),                              # 6: ExternalNav
-    ParamSpec("EK3_SRC1_POSZ", _INT8, 6),
-    ParamSpec("EK3_SRC1_VELXY", _INT8, 6),
-    ParamSpec("EK3_SRC1_YAW", _INT8, 6),
-    ParamSpec("FRAME_CLASS", _INT8, 1),
-    ParamSpec("GUID_TIMEOUT", _REAL32, field="offboard_loss_s"),
-    ParamSpec("LAND_SPEED", _INT16, field="land_speed_mps", scale=0.01),    # cm/s
-    ParamSpec("PILOT_TKOFF_ALT", _REAL32, field="takeoff_altitude_m", scale=0.01),  # cm
-    ParamSpec("SYSID_THISMAV", _INT16, 1),
-    ParamSpec("VISO_TYPE", _INT8, 1),                                   # 1: MAVLink
-    ParamSpec("WPNAV_SPEED", _REAL32, field="v_max_xy_mps", scale=0.01),
-    ParamSpec("WPNAV_SPEED_DN", _REAL32, field="v_max_down_mps", scale=0.01),
-    ParamSpec("WPNAV_SPEED_UP", _REAL32, field="v_max_up_mps", scale=0.01),
-)
-"""A small, real ArduCopter parameter table (4.5 names, types and units)."""
+
 
 _LOSS_ACTION_LAND, _LOSS_ACTION_HOLD = 4.0, 5.0
 """COM_OBL_RC_ACT's values for the two offboard-loss actions the model has."""
@@ -84,12 +72,22 @@ class ParamTable:
     station's PARAM_REQUEST_LIST sees), read in their own units, set from the wire."""
 
     def __init__(self, specs: tuple[ParamSpec, ...], vehicle: MulticopterDynamics, *,
-                 bytewise: bool) -> None:
+                 bytewise: bool, boot_values: Mapping[str, float] | None = None) -> None:
+        """``boot_values``: parameters set before boot (a lab's parameter file), by name."""
         self.vehicle = vehicle
         self.bytewise = bytewise
         self._specs = {s.name: s for s in specs}
         self.names = sorted(self._specs)
         self._stored = {s.name: float(s.default) for s in specs if not s.field}
+        for s in specs:
+            if s.field and s.boot:
+                self.vehicle.set_params(**{s.field: s.default * s.scale})
+        for name, value in (boot_values or {}).items():
+            spec = self._specs[name]
+            if spec.field is None:
+                self._stored[name] = float(value)
+            else:
+                self.vehicle.set_params(**{spec.field: float(value) * spec.scale})
 
     def __contains__(self, name: object) -> bool:
         return name in self._specs
