@@ -11,6 +11,10 @@ mocap:
   up_axis: y                 # Motive streams Y-up by default; z if its stream is set to Z-up
   natnet_multicast_group: null   # unicast (recommended); Motive's multicast: 239.255.42.99
   natnet_data_port: 1511     # the multicast data port
+  # the rate the mocap streams at, Hz; 0: the rate a NatNet server declares (its answer to
+  # "FrameRate"), else the rate measured on the ground. Frames arriving more than 1.6 times
+  # as fast for a second are a mocap_conflict (forged frames mixed in)
+  expected_rate_hz: 0.0
 
 estimator:                   # constant-velocity Kalman filter, one per tracked body
   kind: cv                   # the estimator: cv (constant velocity; the only one today)

@@ -81,6 +81,9 @@ class MocapConfig(Checked):
     # e.g. 239.255.42.99 (Motive's); None: unicast
     natnet_multicast_group: str | None = valid(None, _multicast_problem)
     natnet_data_port: int = num(1511, gt=0, lt=65536)
+    # the rate the mocap streams at (Hz); 0: the rate a NatNet server declares, else the rate
+    # measured on the ground. Frames arriving much faster are a mocap_conflict
+    expected_rate_hz: float = num(0.0, ge=0, le=10_000)
 
 
 @dataclass(frozen=True, slots=True)

@@ -127,6 +127,11 @@ class NatNetSource(MocapSource):
         return self.session.model
 
     @property
+    def declared_rate_hz(self) -> float | None:
+        """The frame rate the server declares (its answer to "FrameRate"), Hz."""
+        return self.session.declared_rate_hz
+
+    @property
     def last_error(self) -> str | None:
         return self.session.last_error
 
@@ -265,7 +270,8 @@ class NatNetSource(MocapSource):
             if name is not None and (wanted is None or name in wanted):
                 bodies.append(self._body(name, rb))
         latency_s = self._latency_s(frame, event.clock_hz)
-        return MocapFrame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies))
+        return MocapFrame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies),
+                          frame.timestamp_s)
 
     def _body(self, name: str, rb: N.RigidBody) -> BodyPose:
         p, q = rb.p_mc_m, rb.q_mc_xyzw

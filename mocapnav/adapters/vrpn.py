@@ -228,7 +228,7 @@ class VrpnSource(MocapSource):
         t_s = self._capture_time_s(ev.sender, ev.t_s, t_rx_s)
         self._frame += 1
         body = BodyPose(ev.sender, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True)
-        out.put(MocapFrame(t_s, self._frame, (body,)))
+        out.put(MocapFrame(t_s, self._frame, (body,), ev.t_s))
         self.stats.frames += 1
         return True
 

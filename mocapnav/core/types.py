@@ -24,11 +24,13 @@ class BodyPose:
 @dataclass(frozen=True, slots=True)
 class MocapFrame:
     """A mocap frame: capture time on the daemon's clock (seconds), the mocap system's frame
-    counter, and the bodies seen."""
+    counter, and the bodies seen; ``t_source_s`` the frame's own time stamp on the mocap
+    system's clock (seconds; NatNet's timestamp, VRPN's time), None when it carries none."""
 
     t_s: float
     frame_number: int
     bodies: tuple[BodyPose, ...]
+    t_source_s: float | None = None
 
     def body(self, name: str) -> BodyPose | None:
         for b in self.bodies:

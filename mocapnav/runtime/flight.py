@@ -25,7 +25,6 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.estimator import CoastingEstimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -56,6 +55,7 @@ from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.trust import MocapTrust
 
 if TYPE_CHECKING:
     from mocapnav.flightlog.writer import FlightLog
@@ -188,8 +188,8 @@ class Flight:
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
+        self.trust, self.cycles = MocapTrust(source, cfg.mocap.expected_rate_hz), LimitCycleWatch()
         # what the mocap carried before the first estimate, to say why none came (no_pose)
-        self.consistency, self.cycles = MocapConsistency(), LimitCycleWatch()   # in the air
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
 
@@ -206,7 +206,7 @@ class Flight:
                 raw = self.frames.value
                 assert raw is not None
                 self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
-                            self.consistency.frame(raw.t_s, raw.frame_number))
+                            self.trust.frame(raw, self.clock.now_s()))
                 frame = self.gate.frame(raw)
                 if self.log is not None:
                     self.log.frame(frame)
@@ -220,7 +220,7 @@ class Flight:
                     est = self.estimator.measurement(frame.t_s, z)
                     if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
                         self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    self.consistency.reanchored(
+                                    self.trust.reanchored(
                             frame.t_s, self.cfg.estimator.reset_after_rejections))
                     self._pose_times.append(frame.t_s)
                     if est is not None:

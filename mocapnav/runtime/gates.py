@@ -37,7 +37,8 @@ class InputGate:
             if why is not None:
                 self.rejected[f"pose:{why}"] += 1
         return MocapFrame(frame.t_s, frame.frame_number,
-                          tuple(b for b, why in zip(frame.bodies, problems) if why is None))
+                          tuple(b for b, why in zip(frame.bodies, problems) if why is None),
+                          frame.t_source_s)
 
     def status(self, st: VehicleStatus) -> VehicleStatus:
         """``st`` with implausible fields dropped (each new report counted once)."""

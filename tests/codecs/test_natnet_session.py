@@ -36,6 +36,9 @@ MODELDEF = (FIXTURES / "modeldef_packet_v3.bin").read_bytes()
 CAPTURED_CONNECT = (FIXTURES / "connect_packet_v3.bin").read_bytes()
 CAPTURED_REQUEST_MODELDEF = (FIXTURES / "requestmodeldef_packet_v3.bin").read_bytes()
 MOTIVE_CLOCK_HZ = 3312787
+# NatNetLib's "FrameRate" request and Motive's float32 answer, as in traffic.pcapng
+CAPTURED_FRAMERATE_REQUEST = b"\x02\x00\n\x00FrameRate\x00"
+CAPTURED_FRAMERATE_ANSWER = b"\x03\x00\x04\x00\x00\x00\xf0B"
 
 HOST = "10.0.0.5"
 SERVER = (HOST, 1510)      # Motive's command socket
@@ -166,8 +169,11 @@ def test_the_real_motive_session_at_its_captured_times(multicast: bool) -> None:
     t_model = next(t for t, p in fed if p == MODELDEF)
     assert 0 < t_info < 0.001 < 0.04 < t_model < 0.05
 
-    # what we sent: CONNECT, then at SERVERINFO the very REQUEST_MODELDEF NatNetLib sent
-    assert w.sent == [(0.0, connect), (t_info, CAPTURED_REQUEST_MODELDEF)]
+    # what we sent: CONNECT, then at SERVERINFO the very REQUEST_MODELDEF NatNetLib sent, and
+    # at MODELDEF the very "FrameRate" request it sent (Motive answered 120.0 in the capture)
+    assert w.sent == [(0.0, connect), (t_info, CAPTURED_REQUEST_MODELDEF),
+                      (t_model, CAPTURED_FRAMERATE_REQUEST)]
+    assert N.decode(CAPTURED_FRAMERATE_ANSWER).float_value == 120.0
     info = N.decode(SERVERINFO)
     expected = [StateChanged(IDLE, CONNECTING, 0.0), ServerInfoReceived(info, t_info)]
     if not multicast:  # the server says it streams to a group; the frames came to us anyway
@@ -391,6 +397,17 @@ def test_datagrams_from_anyone_but_the_server_are_counted_and_ignored() -> None:
     assert w2.session.stats.foreign == 0
 
 
+def test_the_frame_rate_the_server_declares_is_kept() -> None:
+    """Streaming starts with the "FrameRate" request NatNetLib sends; Motive's float32
+    answer (120 Hz in the capture) is the declared rate; a reply nobody asked for is not."""
+    w = streaming()
+    assert w.sent[-1][1] == CAPTURED_FRAMERATE_REQUEST and w.session.declared_rate_hz is None
+    w.rx(0.1, CAPTURED_FRAMERATE_ANSWER)
+    assert w.session.declared_rate_hz == 120.0
+    w.rx(0.2, N.encode(N.Response.from_float(500.0)))       # unasked: ignored
+    assert w.session.declared_rate_hz == 120.0
+
+
 def test_malformed_datagrams_are_counted_and_reported() -> None:
     frame = FRAMES[0]
     longer = struct.pack("<HH", 7, len(frame) - 4 + 10) + frame[4:]       # header overstates
@@ -406,7 +423,8 @@ def test_malformed_datagrams_are_counted_and_reported() -> None:
     assert w.session.last_error == problems[-1].message
     st = w.session.stats
     assert (st.malformed, st.frames, st.foreign) == (len(junk), 0, 0)
-    assert w.session.state is STREAMING and w.sent[2:] == []
+    # sent: CONNECT, REQUEST_MODELDEF, "FrameRate"; nothing for the junk
+    assert w.session.state is STREAMING and w.sent[3:] == []
     # trailing bytes after the declared payload are ignored, as by Motive's own clients
     (event,) = w.rx(0.5, frame + b"\xde\xad")
     assert event.frame == N.decode(frame, (3, 0)) and st.malformed == len(junk)

@@ -57,7 +57,9 @@ from mocapnav.codecs.natnet.events import (
     Frame,
     KeepAlive,
     ModelDef,
+    Request,
     RequestModelDef,
+    Response,
     ServerInfo,
 )
 from mocapnav.codecs.natnet.wire import NatNetError, Version4
@@ -215,6 +217,7 @@ class NatNetClientSession:
         self.stats = stats if stats is not None else SessionStats()
         self.server_info: ServerInfo | None = None
         self.model: ModelDef | None = None
+        self.declared_rate_hz: float | None = None   # Motive's answer to "FrameRate" (Hz)
         self.last_error: str | None = None
         self._state = SessionState.IDLE
         self._names: Mapping[int, str] | None = None
@@ -223,6 +226,7 @@ class NatNetClientSession:
         self._last_rx_s = -math.inf
         self._modeldef_wanted = False
         self._modeldef_asked_s = -math.inf
+        self._rate_asked = False                # a "FrameRate" request awaits its answer
         self._next_keepalive_s = -math.inf
         self._retry_s = self.retry_start_s      # the handshake's current back-off delay
         self._timer_s = math.inf                # when handle_timer is next due
@@ -309,6 +313,10 @@ class NatNetClientSession:
             self._on_serverinfo(event, now_s)
         elif isinstance(event, ModelDef):
             self._on_modeldef(event, now_s)
+        elif isinstance(event, Response) and self._rate_asked:
+            self._rate_asked = False            # the only request we send: its answer
+            rate = event.float_value
+            self.declared_rate_hz = rate if rate is not None and math.isfinite(rate) else None
         elif isinstance(event, DisconnectByTimeout):
             self._problem(ProblemKind.DROPPED, f"{self._where()} dropped us (timeout)", now_s)
             self._enter(SessionState.CONNECTING, now_s)
@@ -462,6 +470,8 @@ class NatNetClientSession:
         self._events.append(ModelDefReceived(model, now_s))
         if self._state is SessionState.DESCRIBING:
             self.stats.sessions += 1
+            self._send(Request("FrameRate"))    # the rate Motive streams at (the SDK asks so)
+            self._rate_asked = True
             self._enter(SessionState.STREAMING, now_s)
 
     def _on_frame(self, frame: Frame, now_s: float) -> None:
