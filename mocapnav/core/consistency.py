@@ -52,7 +52,11 @@ class MocapConsistency:
         return None
 
     @staticmethod
-    def reanchored(t_s: float, refused: int) -> str:
-        """The estimator started over at a pose ``refused`` poses in a row disagreed with."""
+    def reanchored(refused: int, in_air: bool = True) -> str:
+        """The estimator started over at a pose ``refused`` poses in a row disagreed with:
+        in the air a conflict, on the ground a warning."""
+        if not in_air:
+            return (f"mocap: the drone's pose jumped and stayed there for {refused} frames "
+                    f"on the ground: the filter re-anchored to it")
         return (f"mocap conflict: the drone's pose jumped and stayed there for {refused} "
                 f"frames (a teleport): the filter re-anchored, the stream is not trusted")

@@ -188,7 +188,8 @@ class Flight:
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
-        self.trust, self.cycles = MocapTrust(source, cfg.mocap.expected_rate_hz), LimitCycleWatch()
+        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor.events)
+        self.cycles = LimitCycleWatch()
         # what the mocap carried before the first estimate, to say why none came (no_pose)
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
@@ -214,14 +215,13 @@ class Flight:
                 body = frame.body(name)
                 if self.estimates.version == 0:     # no pose yet: note what was heard
                     self.heard.note(raw)
-                if body is not None and body.tracking_valid:
+                if body is not None and body.tracking_valid and not self.trust.refused:
                     z = (*body.p_w_m, body.yaw_w_rad)
                     resets = self.estimator.resets
                     est = self.estimator.measurement(frame.t_s, z)
-                    if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
+                    if self.estimator.resets != resets:   # a warning; in the air, a conflict
                         self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    self.trust.reanchored(
-                            frame.t_s, self.cfg.estimator.reset_after_rejections))
+                                    *self.trust.reanchored(self.supervisor.phase in IN_AIR))
                     self._pose_times.append(frame.t_s)
                     if est is not None:
                         self._publish(est)

@@ -1,0 +1,122 @@
+"""The mocap frames' own time stamps against the arrival clock, pure: a frame whose stamp goes
+back or jumps is refused, and repeated ones are a conflict.
+
+A mocap server stamps each frame on its own clock (NatNet: seconds since Motive started; VRPN:
+the server's time of the report). For one server the stamps go forward, and the arrival time
+minus the stamp (the *offset*: the clocks' difference plus the delivery delay) stays close to
+its smallest value, the fastest delivery (``base``). A frame is a *violation* when its stamp
+
+- **goes back**: earlier than the last accepted one by more than ``reorder_s`` (less is a
+  datagram the next ones overtook on the network, or a float stamp's rounding: accepted,
+  the reference unmoved);
+- **jumps ahead**: its offset is below ``base`` by more than ``jump_s`` (it claims a capture
+  later than it could have arrived);
+- **is late**: its offset is above ``base`` by more than ``late_s`` (an old frame replayed, or
+  a clock far behind; a stalled receiver's frames are late by the stall, hence the margin).
+
+A violation is counted and the frame refused (not fused). The reference moves only with
+accepted frames (``base`` follows the smallest offset, so a slow drift of the two clocks is
+followed), except after a restart: ``restart_frames`` violations in a row that agree with each
+other (stamps forward, offsets within ``jump_s``) are the server's new clock, and the check
+re-anchors to it, never silently: :meth:`SourceClock.frame` says so. More than
+``max_violations`` within ``window_s`` seconds is two clocks interleaving: a conflict.
+
+Times are seconds: ``t_rx_s`` on the daemon's clock, ``t_source_s`` on the server's.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass, field
+
+CLOCK_REORDER_S = 0.05      # a few frames overtaken on the network
+CLOCK_JUMP_S = 0.25
+CLOCK_LATE_S = 2.0
+CLOCK_RESTART_FRAMES = 3
+CLOCK_MAX_VIOLATIONS = 5
+CLOCK_WINDOW_S = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class ClockVerdict:
+    """``refused``: the frame is not to be fused (``why``: back, ahead, late); ``conflict``:
+    the stream is not one server's (a sentence); ``note``: the check re-anchored (a sentence
+    for the event log)."""
+
+    refused: bool = False
+    why: str | None = None
+    conflict: str | None = None
+    note: str | None = None
+
+
+ACCEPTED = ClockVerdict()
+
+
+@dataclass
+class SourceClock:
+    """Feeds on each frame's stamp and arrival time (:meth:`frame`)."""
+
+    reorder_s: float = CLOCK_REORDER_S
+    jump_s: float = CLOCK_JUMP_S
+    late_s: float = CLOCK_LATE_S
+    restart_frames: int = CLOCK_RESTART_FRAMES
+    max_violations: int = CLOCK_MAX_VIOLATIONS
+    window_s: float = CLOCK_WINDOW_S
+    violations: int = 0            # in all, for the summary
+    reanchors: int = 0
+    last_s: float | None = None    # the last accepted stamp (server's clock)
+    base_s: float | None = None    # the smallest offset of accepted frames
+    _run: list[tuple[float, float]] = field(default_factory=list)   # (stamp, offset)
+    _recent: collections.deque[float] = field(default_factory=collections.deque)
+    _fired: bool = False
+
+    def frame(self, t_rx_s: float, t_source_s: float) -> ClockVerdict:
+        """A frame stamped ``t_source_s`` arrived at ``t_rx_s``."""
+        offset = t_rx_s - t_source_s
+        if self.last_s is None or self.base_s is None:
+            self.last_s, self.base_s = t_source_s, offset
+            return ACCEPTED
+        why = self._violation(t_source_s, offset)
+        if why is None:
+            self._run.clear()
+            self.last_s = max(self.last_s, t_source_s)
+            self.base_s = min(self.base_s, offset)
+            return ACCEPTED
+        self.violations += 1
+        recent = self._recent
+        recent.append(t_rx_s)
+        while recent and recent[0] < t_rx_s - self.window_s:
+            recent.popleft()
+        conflict = None
+        if len(recent) > self.max_violations and not self._fired:
+            self._fired = True
+            conflict = (f"mocap conflict: {len(recent)} frames in {self.window_s:g} s whose "
+                        f"own time stamps went back or jumped (the last {why}): two clocks "
+                        f"interleave, one stream forged")
+        return ClockVerdict(True, why, conflict, self._restart(t_source_s, offset))
+
+    def _violation(self, t_source_s: float, offset: float) -> str | None:
+        assert self.last_s is not None and self.base_s is not None
+        if t_source_s < self.last_s - self.reorder_s:
+            return f"went back {self.last_s - t_source_s:.3f} s"
+        if offset < self.base_s - self.jump_s:
+            return f"jumped {self.base_s - offset:.3f} s ahead of its arrival"
+        if offset > self.base_s + self.late_s:
+            return f"arrived {offset - self.base_s:.3f} s late"
+        return None
+
+    def _restart(self, t_source_s: float, offset: float) -> str | None:
+        """Violations in a row that agree among themselves: the server's clock restarted."""
+        run = self._run
+        if run and (t_source_s < run[-1][0] - self.reorder_s
+                    or abs(offset - run[0][1]) > self.jump_s):
+            run.clear()
+        run.append((t_source_s, offset))
+        if len(run) < self.restart_frames:
+            return None
+        old = self.last_s
+        self.last_s, self.base_s = t_source_s, min(o for _, o in run)
+        run.clear()
+        self.reanchors += 1
+        return (f"mocap clock restarted: the frames' own time stamps went from {old:.3f} s "
+                f"to {t_source_s:.3f} s and stayed there; re-anchored to the new clock")
