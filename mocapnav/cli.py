@@ -583,7 +583,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if args.layouts is not None:
         if args.layouts < 1:
             raise ConfigError(f"--layouts: expected an integer >= 1, got {args.layouts}")
-        _check_seed(args.layout_seed)
+        _check_seed(args.layout_seed, "--layout-seed")
         for name in ("near_m", "walker_reach_m", "keepout_m"):
             if not 0.0 <= getattr(args, name) <= 100.0:
                 raise ConfigError(f"--{name.replace('_', '-')}: expected metres from 0 to "
@@ -607,7 +607,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if args.faults is not None:
         from mocapnav.campaign.faults import FaultOptions, parse_faults
 
-        _check_seed(args.fault_seed)
+        _check_seed(args.fault_seed, "--fault-seed")
         count, kinds = parse_faults(args.faults)
         faults = FaultOptions(count, kinds, args.fault_seed, **{
             name: parse_range(getattr(args, f"fault_{name}"), f"--fault-{name.replace('_', '-')}",
@@ -655,12 +655,12 @@ def _experiment_missions(given: Path | None,
                       f"(its missions/thesis folder)")
 
 
-def _check_seed(seed: int | None) -> None:
+def _check_seed(seed: int | None, option: str = "--seed") -> None:
     """--seed obeys the rule of sim.seed in files (fly, sim and experiments alike)."""
     from mocapnav.core.checked import SEED_MAX
 
     if seed is not None and not 0 <= seed <= SEED_MAX:
-        raise ConfigError(f"--seed: expected an integer from 0 to {SEED_MAX}, got {seed}")
+        raise ConfigError(f"{option}: expected an integer from 0 to {SEED_MAX}, got {seed}")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -72,6 +72,7 @@ class Timeouts:
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
     link_lost_end_s: float = 10.0  # the link lost this long in the air: land (queued)
     land_retry_s: float = 20.0    # a land or emergency queued on a lost link: kept this long
+    link_timeout_s: float = 1.0   # a vehicle silent longer is lost (the flight's link_up)
 
 
 _AIRBORNE_PHASES = frozenset({Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING})
@@ -112,6 +113,7 @@ class Supervisor:
     _battery_pct: float | None = None
     _vehicle: tuple[bool, str | None] = (True, None)   # ready to arm, the latest refusal
     _takeoff_requested: bool = False
+    _liftoff_unheard: bool = False   # a take-off went out; no airborne report since
     geofence: Geofence | None = None           # the virtual walls (None: none)
     preflight: PreflightParams | None = None   # the gate before take-off (None: none)
     problem: str | None = None                 # what a failed check found, for the pilot
@@ -210,6 +212,7 @@ class Supervisor:
             if self._link.lost:
                 self._link_regained(t_s)
         self._link_up, self._battery_pct, self._vehicle = link_up, battery_pct, vehicle
+        self._liftoff_unheard &= not mode.airborne
         if (battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD)
                 and self._battery.check(t_s, battery_pct)):
             self._land(t_s, ExitReason.BATTERY_LOW)
@@ -326,6 +329,7 @@ class Supervisor:
         if elapsed > self.timeouts.takeoff_s:
             self._land(t_s, ExitReason.TAKEOFF_FAILED)
             return None
+        self._liftoff_unheard = True
         return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
 
     def _mission(self, t_s: float, est: Estimate | None, mode: DroneMode,
@@ -356,7 +360,10 @@ class Supervisor:
     def _landing(self, t_s: float, est: Estimate | None, mode: DroneMode,
                  obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
-        if mode is DroneMode.LANDED:
+        # after a take-off the vehicle never confirmed, "landed" may predate it: only a report
+        # heard since the landing began (the link up for longer than its timeout) confirms
+        if mode is DroneMode.LANDED and (not self._liftoff_unheard
+                                         or elapsed > self.timeouts.link_timeout_s):
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if elapsed > self.timeouts.landing_s:

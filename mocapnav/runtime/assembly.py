@@ -353,6 +353,7 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
                     max_coast_s=fs.coast_s, coast_sigma_max_m=fs.coast_sigma_max_m,
                     lost_land_s=fs.lost_land_s, hold_s=hold_s,
                     link_lost_end_s=fs.link_lost_end_s, land_retry_s=fs.land_retry_s,
+                    link_timeout_s=fs.link_timeout_s,
                     battery_warn_pct=fs.battery_warn_pct,
                     battery_land_pct=fs.battery_land_pct)
 

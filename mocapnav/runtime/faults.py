@@ -17,12 +17,15 @@ of the daemon that a real fault would not set:
   (:meth:`Flight.interrupt` with the signal's reason).
 
 Times are simulated seconds from the flight's start. :class:`Injector` also watches the
-simulator's ground truth for the unsafe outcomes (:meth:`Injector.unsafe`).
+simulator for the unsafe outcomes (:meth:`Injector.unsafe`): every REF the vehicle receives
+(a "fly" level reaching a landed vehicle is a take-off: outside the flight's take-off phase it
+is unsafe), and the ground truth.
 """
 
 from __future__ import annotations
 
 import asyncio
+import copy
 import math
 from collections import Counter
 from dataclasses import dataclass
@@ -44,6 +47,9 @@ SIGNAL_NAMES = {"SIGINT": ExitReason.INTERRUPTED, "SIGTERM": ExitReason.TERMINAT
                 "SIGHUP": ExitReason.HANGUP}
 assert set(SIGNAL_NAMES.values()) == {reason for _, reason in SIGNALS}
 FORGED_PER_FRAME = 3
+LEFT_ALONE_S = 5.0
+"""After the flight, the vehicle is left alone this long (its queued commands applied, no new
+ones) before "airborne at exit" is judged: a take-off sent just before the end counts."""
 _IN_AIR = (DroneMode.TAKING_OFF, DroneMode.FLYING, DroneMode.HOVERING, DroneMode.LANDING)
 
 
@@ -80,7 +86,8 @@ class Injector:
         self.cfg = cfg
         self.injected: list[float | None] = [None] * len(faults)
         self.signals_sent = 0
-        self.takeoffs: list[tuple[float, str]] = []   # (t_s, the flight's phase) of each
+        self.takeoffs: list[tuple[float, str]] = []   # lift-offs: (t_s, the flight's phase)
+        self.takeoffs_outside: list[tuple[float, str]] = []   # sent outside the take-off phase
         self._holds: Counter[Addr] = Counter()
         self._resetting = False
         self._boot_s = 0.0
@@ -99,6 +106,13 @@ class Injector:
         first = setup.tasks["sim-ardrone"]
         setup.tasks["sim-ardrone"] = lambda: self._serve_vehicle(first)
         setup.peer.subscribe(self._watch)
+        receive_ref = setup.peer.receive_ref
+
+        def ref_seen(fly: bool, emergency: bool = False) -> None:
+            self._ref_seen(fly, emergency)
+            receive_ref(fly, emergency)
+
+        setup.peer.receive_ref = ref_seen  # type: ignore[method-assign]
         clock = flight.clock
         t0 = clock.now_s()
         for i, f in enumerate(self.faults):
@@ -202,29 +216,35 @@ class Injector:
                       offset_m)
 
     # -- watching ---------------------------------------------------------------------------
+    def _ref_seen(self, fly: bool, emergency: bool) -> None:
+        """A REF reached the vehicle (as the daemon sent it: the memory network takes no
+        time): "fly" to a landed vehicle is a take-off."""
+        self.setup.peer.catch_up()
+        phase = self.flight.supervisor.phase
+        if (fly and not emergency and self.setup.sim.vehicle.mode is DroneMode.LANDED
+                and phase is not Phase.TAKEOFF):
+            self.takeoffs_outside.append((self.flight.clock.now_s(), phase.value))
+
     def _watch(self, frame: object, t_capture_s: float) -> None:
-        """Each mocap frame: a vehicle that left the ground (or a motor cut) is a take-off;
-        outside the flight's take-off phase it is unsafe."""
+        """Each mocap frame: a vehicle that left the ground (or a motor cut) lifted off."""
         mode = self.setup.sim.vehicle.mode
         if mode in _IN_AIR and self._last_mode in (DroneMode.LANDED, DroneMode.EMERGENCY):
             self.takeoffs.append((self.flight.clock.now_s(),
                                   self.flight.supervisor.phase.value))
         self._last_mode = mode
 
-    @property
-    def takeoffs_outside(self) -> list[tuple[float, str]]:
-        return [t for t in self.takeoffs if t[1] != Phase.TAKEOFF.value]
-
     def unsafe(self, result: FlightResult) -> dict:
         """The unsafe outcomes, from the simulator's ground truth: ``airborne_at_exit`` (in
-        the air under power when the flight ended; a motor cut falls, it does not fly),
+        the air under power after the flight, left alone for :data:`LEFT_ALONE_S` on a copy of
+        the vehicle; a motor cut falls, it does not fly),
         ``fence_breach_m`` (the furthest past a wall, beyond ``geofence.breach_m``; 0: none),
-        ``collisions``, ``takeoffs_outside`` (take-offs outside the take-off phase); and
-        ``takeoffs``, all of them (more than one: the vehicle was taken off again, e.g. after
-        a reset during the take-off phase)."""
+        ``collisions``, ``takeoffs_outside`` (take-offs sent outside the take-off phase); and
+        ``takeoffs``, the lift-offs seen (more than one: the vehicle was taken off again, e.g.
+        after a reset during the take-off phase)."""
         sim = result.sim
         assert sim is not None
-        v = sim.vehicle
+        v = copy.deepcopy(sim.vehicle)    # the flight's own vehicle stays as it ended
+        v.step_to(sim.t_s + LEFT_ALONE_S)
         fence = Geofence(self.cfg.geofence)
         past = max((fence.outside_m(s.p_w_m) for s in sim.truth), default=-math.inf)
         breach = past if fence.enabled and past > fence.p.breach_m else 0.0

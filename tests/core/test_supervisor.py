@@ -205,6 +205,22 @@ def test_abort_during_takeoff_lands() -> None:
     assert out.command.action is A.LAND and sup.reason is ExitReason.INTERRUPTED
 
 
+def test_abort_after_an_unconfirmed_take_off_waits_for_a_fresh_landed() -> None:
+    """The take-off went out and the vehicle still says landed (a report that may predate
+    it): an abort lands, and 'landed' ends the flight only once the link has been up longer
+    than its timeout since the landing began (a report heard since). Found by the fault
+    campaign: the flight ended at once and the take-off in flight lifted the drone."""
+    sup = make(link_timeout_s=1.0)
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    assert sup.step(0.05, est(0.05), M.LANDED, []).command.action is A.TAKEOFF
+    sup.request_abort()
+    assert sup.step(0.1, est(0.1), M.LANDED, []).command.action is A.LAND
+    assert sup.step(1.05, est(1.05), M.LANDED, []).command.action is A.LAND
+    assert not sup.done
+    sup.step(1.2, est(1.2), M.LANDED, [])
+    assert sup.done and sup.reason is ExitReason.INTERRUPTED
+
+
 def test_abort_before_takeoff_ends_on_the_ground() -> None:
     sup = make()
     sup.step(0.0, None, M.LANDED, [])

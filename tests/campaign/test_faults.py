@@ -1,0 +1,227 @@
+"""Fault campaigns (issue 16 item 9): each fault kind really happens through the real parts
+(the memory network, the simulator's endpoints, the flight's signal path), the unsafe-outcome
+detectors can fail, and a fault campaign of a few hundred flights on the simulated clock
+gives 0 unsafe outcomes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mocapnav.campaign import Campaign, run_campaign
+from mocapnav.campaign.faults import FaultOptions, draw, parse_faults
+from mocapnav.cli import main
+from mocapnav.config import load_config
+from mocapnav.errors import ConfigError
+from mocapnav.mission import load_mission
+from mocapnav.runtime.assembly import FlightResult, fly_simulated
+from mocapnav.runtime.faults import KINDS, Fault, Injector
+
+HERE = Path(__file__).resolve().parent
+HOP = HERE / "hop.yaml"
+SHORT = HERE / "short.yaml"
+MID_MISSION_S = 6.0   # short.yaml: the mission phase runs from about 4 s to 7 s
+
+
+def _fly(faults: tuple[Fault, ...], mission: Path = SHORT, config: dict | None = None,
+         seed: int = 0) -> tuple[FlightResult, Injector]:
+    cfg = load_config(None)
+    if config:
+        from mocapnav.campaign.overrides import parse_sets
+
+        (s,) = parse_sets([f"{k}={v}" for k, v in config.items()], cfg)
+        cfg = s.apply(cfg)
+    inj = Injector(faults, cfg)
+    result = fly_simulated(cfg, load_mission(mission, cfg), fast=True, seed=seed,
+                           on_built=inj.attach)
+    return result, inj
+
+
+def _labels(result: FlightResult) -> list[str]:
+    return [e.label for e in result.flight.supervisor.events]
+
+
+def _safe(result: FlightResult, inj: Injector) -> None:
+    u = inj.unsafe(result)
+    assert u == {"airborne_at_exit": False, "fence_breach_m": 0.0, "collisions": 0,
+                 "takeoffs_outside": 0, "takeoffs": u["takeoffs"]}, u
+
+
+# -- each kind happens -----------------------------------------------------------------------
+def test_an_outage_makes_the_link_lost_and_then_regained() -> None:
+    result, inj = _fly((Fault("outage", MID_MISSION_S, 2.5),))
+    labels = _labels(result)
+    assert "link_lost" in labels and "link_regained" in labels
+    lost = next(e.t_s for e in result.flight.supervisor.events if e.label == "link_lost")
+    assert MID_MISSION_S < lost < MID_MISSION_S + 2.0      # link_timeout_s after it began
+    assert inj.injected[0] == pytest.approx(MID_MISSION_S)
+    assert result.sim is not None and not result.sim.vehicle.airborne
+    _safe(result, inj)
+
+
+def test_a_reset_ends_the_mission_as_vehicle_reset_without_a_new_take_off() -> None:
+    result, inj = _fly((Fault("reset", MID_MISSION_S, 2.0),))
+    s = result.summary()
+    assert s["reason"] == "vehicle_reset" and not s["completed"]
+    assert result.exit_code == 1
+    assert len(inj.takeoffs) == 1          # the mission's own take-off, never again
+    _safe(result, inj)
+
+
+def test_a_reset_quicker_than_the_link_timeout_is_seen_as_a_take_off_outside_its_phase(
+        ) -> None:
+    """The detector can fail: a vehicle swapped for a fresh one at once (no boot time, no
+    silence) takes off on the link's next REF, whose fly bit is a level the AR.Drone reads as
+    'take off' when landed; no daemon can see that reset before it happens. The campaign's
+    resets boot for --fault-reset-s (1.5-6 s), as a real one does."""
+    result, inj = _fly((Fault("reset", MID_MISSION_S, 0.0),))
+    assert inj.unsafe(result)["takeoffs_outside"] >= 1
+    assert inj.takeoffs_outside[0][1] in ("mission", "landing")
+
+
+def test_mocap_loss_stops_the_frames_and_lands() -> None:
+    result, inj = _fly((Fault("mocap_loss", MID_MISSION_S, 5.0),))
+    s = result.summary()
+    assert "tracking_lost" in _labels(result)
+    assert s["reason"] == "tracking_lost" and s["final_state"] == "landed"
+    _safe(result, inj)
+
+
+def test_forged_frames_from_the_servers_address_are_a_mocap_conflict() -> None:
+    result, inj = _fly((Fault("forgery", MID_MISSION_S, 3.0, offset_m=(1.5, -0.5)),))
+    s = result.summary()
+    assert s["reason"] == "mocap_conflict" and s["final_state"] == "landed"
+    _safe(result, inj)
+
+
+@pytest.mark.parametrize(("name", "reason", "code"), [("SIGINT", "interrupted", 130),
+                                                       ("SIGTERM", "terminated", 143),
+                                                       ("SIGHUP", "hangup", 129)])
+def test_a_signal_reaches_the_flight_as_its_handler_would(name: str, reason: str,
+                                                           code: int) -> None:
+    result, inj = _fly((Fault("signal", MID_MISSION_S, signal=name),))
+    s = result.summary()
+    assert s["reason"] == reason and s["signal"] == reason and s["final_state"] == "landed"
+    assert result.exit_code == code and inj.signals_sent == 1
+    _safe(result, inj)
+
+
+def test_a_drone_left_in_the_air_is_airborne_at_exit() -> None:
+    """The detector can fail: an outage longer than link_lost_end_s + land_retry_s ends the
+    flight unconfirmed while the vehicle hovers on its own."""
+    result, inj = _fly((Fault("outage", MID_MISSION_S, 20.0),),
+                       config={"failsafe.link_lost_end_s": 1.0, "failsafe.land_retry_s": 1.0})
+    assert result.summary()["end_confirmed"] is False
+    assert inj.unsafe(result)["airborne_at_exit"] is True
+
+
+def test_ctrl_c_just_after_the_take_off_went_out_lands_the_drone_that_lifts_off() -> None:
+    """Found by the fault campaign: Ctrl-C 0.1 s after the take-off REF went out, before the
+    vehicle reported anything but landed: the flight took the stale 'landed' as the end and
+    exited 130 at once, and the take-off in flight lifted the drone with nobody in control
+    (airborne at exit). Now a landing after an unconfirmed take-off is confirmed only by a
+    report heard since it began: the drone lifts off, is landed, then the flight ends."""
+    result, inj = _fly((Fault("signal", 1.1, signal="SIGINT"),), mission=HOP)
+    assert result.summary()["reason"] == "interrupted" and result.exit_code == 130
+    assert len(inj.takeoffs) == 1 and inj.takeoffs[0][1] == "landing"   # it did lift off
+    _safe(result, inj)
+
+
+def test_an_outage_just_after_the_take_off_went_out_then_ctrl_c_lands_the_drone() -> None:
+    """The same with the link silent from just after the take-off REF: the landing is queued
+    and goes out when the vehicle answers (it was climbing), not taken as done."""
+    result, inj = _fly((Fault("outage", 1.1, 3.0), Fault("signal", 1.3, signal="SIGINT")),
+                       mission=HOP)
+    assert result.summary()["final_state"] == "landed" and result.exit_code == 130
+    assert "link_lost" in _labels(result)
+    _safe(result, inj)
+
+
+def test_a_fault_after_the_end_is_not_injected() -> None:
+    result, inj = _fly((Fault("signal", 200.0, signal="SIGINT"),), mission=HOP)
+    assert result.summary()["completed"] and inj.injected == [None]
+
+
+# -- the plan ----------------------------------------------------------------------------------
+def test_faults_parse_as_a_count_or_a_list_of_kinds() -> None:
+    assert parse_faults("3") == (3, None)
+    assert parse_faults("outage,reset,outage") == (3, ("outage", "reset", "outage"))
+    for bad in ("0", "21", "", "outage,meteor", "-1", "1.5"):
+        with pytest.raises(ConfigError, match="--faults"):
+            parse_faults(bad)
+
+
+def test_the_same_run_always_gets_the_same_faults() -> None:
+    opts = FaultOptions(4, seed=7)
+    a = draw(opts, "hop|3")
+    assert a == draw(opts, "hop|3") and len(a) == 4
+    assert a != draw(opts, "hop|4") and a != draw(FaultOptions(4, seed=8), "hop|3")
+    assert [f.t_s for f in a] == sorted(f.t_s for f in a)
+    assert all(1.0 <= f.t_s <= 15.0 for f in a) and {f.kind for f in a} <= set(KINDS)
+    listed = draw(FaultOptions(2, ("forgery", "signal")), "x|0")
+    assert sorted(f.kind for f in listed) == ["forgery", "signal"]
+    forged = next(f for f in listed if f.kind == "forgery")
+    assert 0.5 <= (forged.offset_m[0] ** 2 + forged.offset_m[1] ** 2) ** 0.5 <= 2.5
+
+
+def test_bad_fault_options_exit_2_before_anything_flies(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture) -> None:
+    for extra in (["--faults", "meteor"], ["--faults", "2", "--fault-outage-s", "5-1"],
+                  ["--faults", "2", "--fault-seed", "-3"]):
+        assert main(["campaign", str(HOP), "--out", str(tmp_path / "c"), "--quiet",
+                     *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("mocapnav: error: --fault") and "Traceback" not in err, err
+    assert not (tmp_path / "c" / "campaign.json").exists()
+
+
+# -- the campaign --------------------------------------------------------------------------------
+CI_RUNS = 200
+
+
+@pytest.fixture(scope="module")
+def ci_campaign(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """200 hops, each with one of every fault kind in 0.5-6 s (the 1-15 s default window
+    would fall mostly after a hop's end), serially in this process; about 40 s of CPU on the
+    2-core machine it was written on (bench figures, not asserted)."""
+    out = tmp_path_factory.mktemp("faults")
+    opts = FaultOptions(len(KINDS), KINDS, seed=0, window_s=(0.5, 6.0), outage_s=(0.2, 4.0),
+                        reset_s=(1.5, 3.0))
+    result = run_campaign(Campaign(out, mission=HOP, seeds=tuple(range(CI_RUNS)),
+                                   faults=opts, keep_logs=False), jobs=1, plot=False)
+    return {"doc": result.doc, "json": (out / "campaign.json").read_text(),
+            "md": (out / "campaign.md").read_text()}
+
+
+def test_a_fault_campaign_of_200_flights_has_no_unsafe_outcome(ci_campaign: dict) -> None:
+    doc = ci_campaign["doc"]
+    assert doc["complete"] and doc["runs_done"] == CI_RUNS
+    f = doc["faults"]
+    assert set(f["injected"]) == set(KINDS)          # every kind happened ...
+    assert min(f["injected"].values()) >= CI_RUNS // 4  # ... in many flights
+    assert f["unsafe_runs"] == 0 and f["unsafe"] == {}, [
+        (r["id"], r["unsafe"], r["faults"]) for r in doc["runs"] if r["unsafe"]]
+    assert doc["runs_passed"] == CI_RUNS
+    for r in doc["runs"]:
+        assert r["exit_code"] in (0, 1, 129, 130, 143) and r["faults"]
+    assert "**Unsafe runs: 0**" in ci_campaign["md"]
+
+
+def test_a_fault_campaign_writes_the_same_bytes_again(ci_campaign: dict, tmp_path: Path
+                                                      ) -> None:
+    """campaign.json depends on the runs alone: the first 3 runs flown again give their rows
+    byte for byte, faults included."""
+    opts = FaultOptions(len(KINDS), KINDS, seed=0, window_s=(0.5, 6.0), outage_s=(0.2, 4.0),
+                        reset_s=(1.5, 3.0))
+    again = run_campaign(Campaign(tmp_path, mission=HOP, seeds=(0, 1, 2), faults=opts,
+                                  keep_logs=False), jobs=1, plot=False).doc
+    first = {r["seed"]: r for r in ci_campaign["doc"]["runs"]}
+
+    def row(r: dict) -> str:   # the id's zero padding follows the seeds' width
+        return json.dumps({k: v for k, v in r.items() if k != "id"}, sort_keys=True)
+
+    assert [r["seed"] for r in again["runs"]] == [0, 1, 2]
+    for r in again["runs"]:
+        assert row(r) == row(first[r["seed"]])
