@@ -1,6 +1,8 @@
 """The suite's shared setup: tests/helpers.py importable as ``helpers`` from every test file,
 and a session-end check that no test left a file in the repository (flight logs, reports and
-summaries belong in ``tmp_path``)."""
+summaries belong in ``tmp_path``). Under pytest-xdist the check runs once, in the controlling
+process, before the first worker starts and after the last one ends: a worker's own session
+ends while the others still run, so it could not tell their tests' files from its own."""
 
 from __future__ import annotations
 
@@ -18,7 +20,13 @@ from helpers import ROOT, repository_files  # noqa: E402
 BEFORE = pytest.StashKey[set[str]]()
 
 
+def _is_xdist_worker(config: pytest.Config) -> bool:
+    return hasattr(config, "workerinput")
+
+
 def pytest_sessionstart(session: pytest.Session) -> None:
+    if _is_xdist_worker(session.config):
+        return
     session.config.stash[BEFORE] = repository_files(folders=True)
 
 
