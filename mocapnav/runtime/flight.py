@@ -1,7 +1,7 @@
 """The flight: one asyncio TaskGroup of named tasks around the pure core.
 
-    mocap    source.run(frames)            frames   -> Mailbox[MocapFrame]
-    estimate filter + coasting             frames   -> Mailbox[Estimate]
+    mocap    source.run(frames), filter    frames   -> Mailbox[Estimate]
+    estimate coasting, no frame for a while         -> Mailbox[Estimate]
     control  supervisor (nav, PID, field)  estimate -> Mailbox[LinkCommand]
     output   link.run(commands)            commands -> the vehicle
     sim      the built-in simulator        (only when it is the peer)
@@ -55,6 +55,7 @@ from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
+from mocapnav.runtime.handoff import FrameHandoff
 from mocapnav.runtime.heard import HeardBodies
 
 if TYPE_CHECKING:
@@ -195,42 +196,43 @@ class Flight:
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
-        name = self.cfg.drone.rigid_body
+        """Coasting: no frame for ``coast_period_s``, the estimator's prediction (each frame
+        goes through ``_frame_step`` in the mocap task: runtime/handoff.py)."""
         period = self.cfg.estimator.coast_period_s
-        seen = 0
         while True:
-            got = await self.frames.wait_newer(seen, period)
-            self._fuse_vehicle_velocity()
-            if got:
-                seen = self.frames.version
-                raw = self.frames.value
-                assert raw is not None
-                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
-                            self.consistency.frame(raw.t_s, raw.frame_number))
-                frame = self.gate.frame(raw)
-                if self.log is not None:
-                    self.log.frame(frame)
-                self._track_obstacles(frame)
-                body = frame.body(name)
-                if self.estimates.version == 0:     # no pose yet: note what was heard
-                    self.heard.note(raw)
-                if body is not None and body.tracking_valid:
-                    z = (*body.p_w_m, body.yaw_w_rad)
-                    resets = self.estimator.resets
-                    est = self.estimator.measurement(frame.t_s, z)
-                    if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
-                        self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    self.consistency.reanchored(
-                            frame.t_s, self.cfg.estimator.reset_after_rejections))
-                    self._pose_times.append(frame.t_s)
-                    if est is not None:
-                        self._publish(est)
-                        self.link.on_pose(body, frame.t_s)
-                        continue
-                    self.rejected["pose:outlier"] += 1
-            est = self.estimator.poll(self.clock.now_s())
-            if est is not None:
-                self._publish(est)
+            await self._handoff.quiet(period)
+            self._frame_step(None)
+
+    def _frame_step(self, raw: MocapFrame | None) -> None:
+        """One frame into the estimate (None: none came; coast if it is time)."""
+        self._fuse_vehicle_velocity()
+        if raw is not None:
+            self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
+                        self.consistency.frame(raw.t_s, raw.frame_number))
+            frame = self.gate.frame(raw)
+            if self.log is not None:
+                self.log.frame(frame)
+            self._track_obstacles(frame)
+            body = frame.body(self.cfg.drone.rigid_body)
+            if self.estimates.version == 0:     # no pose yet: note what was heard
+                self.heard.note(raw)
+            if body is not None and body.tracking_valid:
+                z = (*body.p_w_m, body.yaw_w_rad)
+                resets = self.estimator.resets
+                est = self.estimator.measurement(frame.t_s, z)
+                if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
+                    self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
+                                self.consistency.reanchored(
+                        frame.t_s, self.cfg.estimator.reset_after_rejections))
+                self._pose_times.append(frame.t_s)
+                if est is not None:
+                    self._publish(est)
+                    self.link.on_pose(body, frame.t_s)
+                    return
+                self.rejected["pose:outlier"] += 1
+        est = self.estimator.poll(self.clock.now_s())
+        if est is not None:
+            self._publish(est)
 
     def _abort(self, t_s: float, reason: ExitReason, problem: str | None,
                land: bool = True) -> None:
@@ -442,7 +444,8 @@ class Flight:
                 installed.append(signum)
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests): signal handling is the caller's
-        tasks = {"mocap": lambda: self.source.run(self.frames),
+        self._handoff = FrameHandoff(self.frames, self._frame_step)
+        tasks = {"mocap": lambda: self.source.run(self._handoff),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
         if self.operators:
