@@ -34,10 +34,13 @@ class SimScenario:
     drone_name: str = "drone"
 
 
-@dataclass(frozen=True, slots=True)
+# SimFrame and TruthSample are built every frame and never changed: plain slotted classes,
+# as a frozen dataclass's __init__ (a object.__setattr__ per field) costs about five times
+# as much to build.
+@dataclass(slots=True)
 class SimFrame:
     """One mocap frame as the simulated cameras saw it (world Z-up; the wire codecs convert
-    to the mocap's native frame). ``t_deliver_s`` = capture + latency."""
+    to the mocap's native frame). ``t_deliver_s`` = capture + latency. Not to be changed."""
 
     frame_number: int
     t_capture_s: float
@@ -48,8 +51,10 @@ class SimFrame:
         return next((b for b in self.bodies if b.name == name), None)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TruthSample:
+    """The simulated vehicle's true state at a capture (not to be changed)."""
+
     t_s: float
     p_w_m: tuple[float, float, float]
     yaw_w_rad: float
