@@ -7,10 +7,15 @@ Implementations: the built-in simulator in memory (``sim.direct``); wire-protoco
 from __future__ import annotations
 
 import abc
+from collections import deque
 from dataclasses import dataclass
 
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.types import BodyPose, DroneMode, LinkCommand, MocapFrame, VehicleSample
+
+
+SAMPLES_KEPT = 64
+"""Vehicle samples a link keeps for the flight (a third of a second of 200 Hz navdata)."""
 
 
 @dataclass
@@ -80,7 +85,18 @@ class DroneLink(abc.ABC):
         self.status = VehicleStatus()
         self.sample: VehicleSample | None = None
         """What the vehicle's own sensors said last (None: nothing yet, or a link that does
-        not report it); for the estimator's per-vehicle-sample call."""
+        not report it)."""
+        self.samples: deque[VehicleSample] = deque(maxlen=SAMPLES_KEPT)
+        """The samples not yet taken by the flight (oldest first; the flight's
+        :class:`~mocapnav.runtime.vehicle_feed.VehicleFeed` drains it into the estimator and
+        the log). Bounded: a flight that stops taking them keeps only the newest."""
+        self.samples_delivered = 0
+
+    def deliver_sample(self, sample: VehicleSample) -> None:
+        """A new sample from the vehicle (the link's receive path calls this)."""
+        self.sample = sample
+        self.samples.append(sample)
+        self.samples_delivered += 1
 
     @abc.abstractmethod
     async def run(self, commands: Mailbox[LinkCommand]) -> None: ...

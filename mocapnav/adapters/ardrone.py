@@ -211,7 +211,7 @@ class ArdroneLink(DroneLink):
                                             ev.v_b_mps, ev.t_v_b_s, ev.connected)
                 packet = self.stats.last_navdata
                 if ev.connected and packet is not None:
-                    self.sample = vehicle_sample_of(packet, ev.t_s)
+                    self.deliver_sample(vehicle_sample_of(packet, ev.t_s))
             elif isinstance(ev, StateChanged):
                 if ev.new is LinkPhase.STREAMING:
                     self._streaming.set()

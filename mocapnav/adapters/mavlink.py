@@ -261,6 +261,8 @@ class MavlinkLink(DroneLink):
             elif isinstance(ev, SessionWarning):
                 _log.warning("MAVLink link: %s", ev.message)
             self.events.append(LinkEvent(ev.t_s, ev.kind, ev.detail))
+        for sample in self.session.samples.take():
+            self.deliver_sample(sample)
         now = self.clock.now_s()
         s = self.session.status(now)
         self.status = VehicleStatus(s.mode, s.battery_pct, now, s.connected,

@@ -43,6 +43,12 @@ class StateEstimator(Protocol):
         """Predictions published by :meth:`poll` so far (the flight's statistics)."""
         ...
 
+    @property
+    def resets(self) -> int:
+        """Re-initialisations after a run of refused poses so far (the flight lands on one in
+        the air: the mocap and the filter disagree about where the drone is)."""
+        ...
+
     def measurement(self, t_s: float, z: Sequence[float]) -> Estimate | None:
         """Fuse the pose ``z = (x, y, z, yaw)`` (world, m and rad) captured at ``t_s``; the
         estimate at ``t_s``, or None when the pose was refused."""

@@ -352,6 +352,7 @@ class CoastingEstimator:
         self.resets = 0               # re-initialisations after a run of refusals
         self._rejected_in_a_row = 0
         self._reset_after = params.reset_after_rejections
+        self._published_yaw_rad: float | None = None   # of the newest estimate returned
 
     @property
     def initialized(self) -> bool:
@@ -375,7 +376,9 @@ class CoastingEstimator:
         self._last_publish_s = t_s
         if t_s > self._last_pose_s:
             self._last_pose_s = t_s
-        return kf.estimate()
+        est = kf.estimate()
+        self._published_yaw_rad = est.yaw_w_rad
+        return est
 
     def seconds_since_measurement(self, now_s: float) -> float:
         return now_s - self._last_pose_s if self.kf.initialized else math.inf
@@ -409,12 +412,14 @@ class CoastingEstimator:
     def vehicle_sample(self, sample: VehicleSample) -> bool:
         """The estimator interface's per-sample call (:mod:`mocapnav.core.estimation`): the
         sample's body velocity (x, y, and z as the climb rate) through
-        :meth:`vehicle_velocity`, rotated by the filter's own yaw, with
-        ``params.vehicle_velocity_sigma_mps``; the other parts are not used by this filter."""
+        :meth:`vehicle_velocity`, rotated by the yaw of the newest estimate this estimator
+        returned (what the flight last published), with ``params.vehicle_velocity_sigma_mps``;
+        the other parts are not used by this filter. Nothing before the first estimate."""
         v = sample.v_b_flu_mps
-        if v is None:
+        yaw = self._published_yaw_rad
+        if v is None or yaw is None:
             return False
-        return self.vehicle_velocity(sample.t_s, (v[0], v[1]), self.kf._p[YAW],
+        return self.vehicle_velocity(sample.t_s, (v[0], v[1]), yaw,
                                      self.params.vehicle_velocity_sigma_mps, v[2])
 
     def poll(self, now_s: float) -> Estimate | None:
@@ -425,4 +430,6 @@ class CoastingEstimator:
             return None
         self._last_publish_s = now_s
         self.coasted_outputs += 1
-        return self.kf.estimate(now_s, coasting=True, t_pose_s=self._last_pose_s)
+        est = self.kf.estimate(now_s, coasting=True, t_pose_s=self._last_pose_s)
+        self._published_yaw_rad = est.yaw_w_rad
+        return est

@@ -39,6 +39,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import breakup_chunk
 
+from mocapnav.core.types import VehicleSample
 from mocapnav.flightlog.foxglove import TOPIC_PREFIX
 from mocapnav.flightlog.writer import (
     HEADER_NAME,
@@ -411,6 +412,39 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
             raise FlightLogError(f"{path}: the logged mission file cannot be read: "
                                  f"{type(e).__name__}: {e}") from None
     return LoggedRun(cfg, mission, meta)
+
+
+# -- typed records ------------------------------------------------------------------------------
+
+def _vec3_or_none(v: Any) -> tuple[float, float, float] | None:
+    if v is None:
+        return None
+    if not (isinstance(v, list) and len(v) == 3):
+        raise NotAFlightLog(f"expected 3 numbers or null, got {repr(v)[:40]}")
+    return tuple(math.nan if c is None else float(c) for c in v)  # type: ignore[return-value]
+
+
+def vehicle_sample_of(record: LogRecord) -> VehicleSample:
+    """A ``/vehicle/sample`` record as the :class:`VehicleSample` the flight received (its
+    ``t_s`` at full precision; a value logged as null, NaN); NotAFlightLog when it is not one."""
+    p = record.payload
+    if record.channel != "/vehicle/sample" or not isinstance(p, Mapping):
+        raise NotAFlightLog(f"not a /vehicle/sample record: {record.channel}")
+    try:
+        t = p.get("t_rx_s", record.t_s)
+        alt, tv = p.get("altitude_m"), p.get("t_vehicle_s")
+        return VehicleSample(
+            float(record.t_s if t is None else t),
+            _vec3_or_none(p.get("roll_pitch_yaw_rad")), _vec3_or_none(p.get("rates_b_flu_radps")),
+            _vec3_or_none(p.get("specific_force_b_flu_mps2")), _vec3_or_none(p.get("v_b_flu_mps")),
+            None if alt is None else float(alt), None if tv is None else float(tv))
+    except (TypeError, ValueError) as e:
+        raise NotAFlightLog(f"/vehicle/sample at {record.t_s:.6f} s: {e}") from None
+
+
+def vehicle_samples(path: Path | str) -> list[VehicleSample]:
+    """Every vehicle sample of the log at ``path``, in the order the flight received them."""
+    return [vehicle_sample_of(r) for r in read_log(path) if r.channel == "/vehicle/sample"]
 
 
 # -- CSV ----------------------------------------------------------------------------------------

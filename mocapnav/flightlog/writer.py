@@ -37,7 +37,7 @@ from typing import IO, Any, Protocol, Self
 from mcap.writer import CompressionType, IndexType, Writer
 
 from mocapnav import __version__
-from mocapnav.core.types import Estimate, LinkCommand, MocapFrame, Setpoint
+from mocapnav.core.types import Estimate, LinkCommand, MocapFrame, Setpoint, VehicleSample
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.flightlog import foxglove
 from mocapnav.flightlog.foxglove import FoxgloveView, SceneSpec
@@ -147,6 +147,22 @@ EVENT_SCHEMA = _obj("mocapnav.Event", {
     "detail": {"type": "string", "description": "free text, e.g. the waypoint index"},
 })
 
+def _opt_vec(n: int, desc: str) -> dict[str, Any]:
+    return {**_vec(n, desc), "type": ["array", "null"]}
+
+
+VEHICLE_SAMPLE_SCHEMA = _obj("mocapnav.VehicleSample", {
+    "t_rx_s": _num("when it was received, daemon clock, s, at full float precision"),
+    "roll_pitch_yaw_rad": _opt_vec(3, "attitude, ZYX Euler of the FLU body in the vehicle's "
+                                      "level frame (roll + right down, pitch + nose down, yaw + "
+                                      "counter-clockwise), rad; null: not in this message"),
+    "rates_b_flu_radps": _opt_vec(3, "body rates about x fwd, y left, z up, rad/s"),
+    "specific_force_b_flu_mps2": _opt_vec(3, "accelerometers, body FLU, m/s^2 (+9.81 z at rest)"),
+    "v_b_flu_mps": _opt_vec(3, "the vehicle's velocity (x fwd, y left, z up), m/s"),
+    "altitude_m": _num("height above what is below (AR.Drone ultrasound), m"),
+    "t_vehicle_s": _num("the vehicle's own timestamp, s on its clock"),
+})
+
 TRUTH_SCHEMA = _obj("mocapnav.Truth", {
     "p_w_m": _vec(3, "true position, world, m"),
     "yaw_w_rad": _num("true yaw, world, rad"),
@@ -201,6 +217,8 @@ CHANNELS: Mapping[str, ChannelSpec] = MappingProxyType({s.topic: s for s in (
     _spec("/setpoint", SETPOINT_SCHEMA, "the navigator's desired pose"),
     _spec("/command", COMMAND_SCHEMA, "the LinkCommand the control task published"),
     _spec("/event", EVENT_SCHEMA, "phase changes, waypoints, failsafes, warnings"),
+    _spec("/vehicle/sample", VEHICLE_SAMPLE_SCHEMA,
+          "what the vehicle's own sensors reported, one message each (VehicleSample)"),
     _spec("/truth", TRUTH_SCHEMA, "simulator ground truth (simulated flights only)"),
     _spec("/summary", SUMMARY_SCHEMA, "written once, at close"),
 )})
@@ -285,6 +303,14 @@ def estimate_payload(est: Estimate) -> dict[str, Any]:
             "yaw_rate_radps": est.yaw_rate_radps, "var_p_m2": est.var_p_m2,
             "var_yaw_rad2": est.var_yaw_rad2, "var_v_m2ps2": est.var_v_m2ps2,
             "var_yaw_rate_rad2ps2": est.var_yaw_rate_rad2ps2, "coasting": est.coasting}
+
+
+def vehicle_sample_payload(s: VehicleSample) -> dict[str, Any]:
+    return {"t_rx_s": s.t_s, "roll_pitch_yaw_rad": s.roll_pitch_yaw_rad,
+            "rates_b_flu_radps": s.rates_b_flu_radps,
+            "specific_force_b_flu_mps2": s.specific_force_b_flu_mps2,
+            "v_b_flu_mps": s.v_b_flu_mps, "altitude_m": s.altitude_m,
+            "t_vehicle_s": s.t_vehicle_s}
 
 
 def setpoint_payload(sp: Setpoint, waypoint_index: int | None = None) -> dict[str, Any]:
@@ -542,6 +568,9 @@ class FlightLog:
         self.write("/estimate", est.t_s, estimate_payload(est))
         if self._fox is not None and self.error is None:
             self._fox.estimate(est.t_s, est.p_w_m, est.yaw_w_rad)
+
+    def vehicle_sample(self, sample: VehicleSample) -> None:
+        self.write("/vehicle/sample", sample.t_s, vehicle_sample_payload(sample))
 
     def setpoint(self, t_s: float, sp: Setpoint, waypoint_index: int | None = None) -> None:
         self.write("/setpoint", t_s, setpoint_payload(sp, waypoint_index))

@@ -26,7 +26,7 @@ from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
 from mocapnav.core.consistency import MocapConsistency
-from mocapnav.core.estimator import CoastingEstimator
+from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.oscillation import LimitCycleWatch
@@ -56,6 +56,7 @@ from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.vehicle_feed import VehicleFeed
 
 if TYPE_CHECKING:
     from mocapnav.flightlog.writer import FlightLog
@@ -154,7 +155,7 @@ class Flight:
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
         self.commands: Mailbox[LinkCommand] = Mailbox("commands")
-        self.estimator = CoastingEstimator(cfg.estimator.params())
+        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params())
         gains = cfg.controller
         self.supervisor = Supervisor(
             Navigator(mission.waypoints, mission.tolerance),
@@ -177,11 +178,12 @@ class Flight:
         self.interrupted = 0
         self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
         self.failure: TaskFailure | None = None
-        self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
         self.plausibility = cfg.plausibility   # the gate's bounds (the summary shows them)
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
+        self.feed = VehicleFeed(link, self.estimator, self.gate, log,
+                                cfg.estimator.fuse_vehicle_velocity)
         self._link_seen_s: float | None = None
         self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
@@ -200,7 +202,7 @@ class Flight:
         seen = 0
         while True:
             got = await self.frames.wait_newer(seen, period)
-            self._fuse_vehicle_velocity()
+            self.feed.step()
             if got:
                 seen = self.frames.version
                 raw = self.frames.value
@@ -252,19 +254,6 @@ class Flight:
     def vehicle_status(self) -> VehicleStatus:
         """The link's status with implausible fields dropped (each new report counted once)."""
         return self.gate.status(self.link.status)
-
-    def _fuse_vehicle_velocity(self) -> None:
-        st = self.vehicle_status()
-        if (not self.cfg.estimator.fuse_vehicle_velocity or st.v_b_mps is None
-                or st.t_v_b_s is None or st.t_v_b_s <= self._vehicle_t_v_b_s):
-            return
-        self._vehicle_t_v_b_s = st.t_v_b_s
-        est = self.estimates.value
-        if est is None:
-            return
-        self.estimator.vehicle_velocity(st.t_v_b_s, (st.v_b_mps[0], st.v_b_mps[1]), est.yaw_w_rad,
-                                        self.cfg.estimator.vehicle_velocity_sigma_mps,
-                                        st.v_b_mps[2])
 
     def _track_obstacles(self, frame: MocapFrame) -> None:
         for b in frame.bodies:

@@ -1,11 +1,13 @@
 """The plausibility gate on the flight's inputs: mocap bodies no real system could have tracked
 and vehicle reports no real vehicle could have sent are dropped before they reach the filter or
 the supervisor, each counted by reason (``pose:outside_room``, ``velocity:...``,
-``battery:...``) in the flight's ``rejected`` counter."""
+``battery:...``, ``sample:<part>:<why>`` for a vehicle sample's part) in the flight's
+``rejected`` counter."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter
 
 from mocapnav.core.plausibility import (
@@ -14,8 +16,10 @@ from mocapnav.core.plausibility import (
     pose_problem,
     velocity_problem,
 )
-from mocapnav.core.types import MocapFrame
+from mocapnav.core.types import MocapFrame, VehicleSample
 from mocapnav.interfaces import VehicleStatus
+
+_SAMPLE_VECTORS = ("roll_pitch_yaw_rad", "rates_b_flu_radps", "specific_force_b_flu_mps2")
 
 
 class InputGate:
@@ -54,3 +58,21 @@ class InputGate:
             changes["battery_pct"] = None
         self._status_gated = dataclasses.replace(st, **changes) if changes else st
         return self._status_gated
+
+    def sample(self, s: VehicleSample) -> VehicleSample:
+        """``s`` with the parts no real vehicle could have reported dropped (counted as
+        ``sample:<part>:<why>``): a velocity :func:`velocity_problem` refuses, a vector or an
+        altitude that is not finite."""
+        changes: dict = {}
+        if s.v_b_flu_mps is not None and (why := velocity_problem(s.v_b_flu_mps, self.params)):
+            self.rejected[f"sample:v_b_flu_mps:{why}"] += 1
+            changes["v_b_flu_mps"] = None
+        for name in _SAMPLE_VECTORS:
+            v = getattr(s, name)
+            if v is not None and not all(math.isfinite(c) for c in v):
+                self.rejected[f"sample:{name}:non_finite"] += 1
+                changes[name] = None
+        if s.altitude_m is not None and not math.isfinite(s.altitude_m):
+            self.rejected["sample:altitude_m:non_finite"] += 1
+            changes["altitude_m"] = None
+        return dataclasses.replace(s, **changes) if changes else s

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import dataclasses
 import math
 from collections import defaultdict
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from mocapnav.aio.net import Addr, ByteStream, DatagramChannel, MemoryNetwork, N
 from mocapnav.config import Config
 from mocapnav.errors import ConfigError, MocapnavError
 from mocapnav.flightlog.reader import LogRecord, logged_run, read_log
-from mocapnav.flightlog.writer import command_payload
+from mocapnav.flightlog.writer import command_payload, vehicle_sample_payload
 from mocapnav.runtime.flight import Flight, Snapshot
 from mocapnav.runtime.protocols import PROTOCOLS, Choice, Peer, Recorded
 from mocapnav.runtime.assembly import build_link, build_source, flight_timeouts
@@ -42,17 +43,23 @@ class Divergence:
     field: str
     recorded: Any
     replayed: Any
+    what: str = "command"      # or "vehicle sample"
 
     def __str__(self) -> str:
-        return (f"command {self.index} at t = {self.t_s:.6f} s: {self.field}: recorded "
+        return (f"{self.what} {self.index} at t = {self.t_s:.6f} s: {self.field}: recorded "
                 f"{self.recorded!r}, replayed {self.replayed!r}")
 
 
 @dataclass
 class ReplayResult:
+    """``samples_*``: the vehicle samples the flight took (``/vehicle/sample``); a log from
+    before they were recorded has none, and its samples are not compared."""
+
     commands_recorded: int
     commands_replayed: int
     divergence: Divergence | None
+    samples_recorded: int = 0
+    samples_replayed: int = 0
 
     @property
     def identical(self) -> bool:
@@ -218,6 +225,7 @@ async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
     cfg, mission, meta = run.config, run.mission, run.meta
     records = list(read_log(log_path))
     mocap_rx, link_rx, tx_peers, cmd_records = _split(records, log_path)
+    sample_records = [r for r in records if r.channel == "/vehicle/sample"]
     recorded = [(r.t_s, r.payload) for r in cmd_records]
     rows = [PROTOCOLS.get(meta.get("mocap")), PROTOCOLS.get(meta.get("link"))]  # type: ignore
     if any(row is None or row.stand_in is None for row in rows):
@@ -271,12 +279,26 @@ async def _run(log_path: Path, cfg_override: Config | None) -> ReplayResult:
     flight = Flight(cfg, mission, source, link, clock,
                     flight_timeouts(cfg, mission, meta.get("timeouts_hold_s")), tasks,
                     on_snapshot)
+    samples: list[tuple[float, dict]] = []
+    flight.feed.on_sample = lambda s: samples.append((s.t_s, vehicle_sample_payload(s)))
     try:
         await flight.run()
     except* _Ended:
         pass
     replayed = [(t, _roundtrip(p)) for t, p in replayed]
-    return ReplayResult(len(recorded), len(replayed), compare(recorded, replayed))
+    divergence = compare(recorded, replayed)
+    if divergence is None and sample_records:   # the same samples reached the estimator
+        recorded_samples = [(r.t_s, r.payload) for r in sample_records]
+        replayed_samples = [(t, _roundtrip(p)) for t, p in samples]
+        # a sample's log time is rounded to ns: compare its exact time, in the payload
+        divergence = compare([(0.0, p) for _, p in recorded_samples],
+                             [(0.0, p) for _, p in replayed_samples])
+        if divergence is not None:
+            i = divergence.index
+            t = recorded_samples[i][0] if i < len(recorded_samples) else replayed_samples[i][0]
+            divergence = dataclasses.replace(divergence, t_s=t, what="vehicle sample")
+    return ReplayResult(len(recorded), len(replayed), divergence, len(sample_records),
+                        len(samples))
 
 
 class _Ended(Exception):

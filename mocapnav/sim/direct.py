@@ -10,7 +10,7 @@ import asyncio
 
 from mocapnav.aio.mailbox import Mailbox
 from mocapnav.core.tilt import TiltParams, ardrone_inputs
-from mocapnav.core.types import LinkCommand, MocapFrame
+from mocapnav.core.types import LinkCommand, MocapFrame, VehicleSample
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
@@ -51,8 +51,13 @@ class SimArdroneLink(DroneLink):
         self.stats.sent += 1
         v = self.peer.sim.vehicle
         now = self.peer.clock.now_s()
-        self.status = VehicleStatus(v.mode, v.battery_pct, now, True, v.measured_velocity_b(),
-                                    now)
+        v_b = v.measured_velocity_b()
+        self.status = VehicleStatus(v.mode, v.battery_pct, now, True, v_b, now)
+        # what demo navdata would carry: attitude (REP 103: roll + right side down, pitch +
+        # nose down), the optical-flow velocity and the height
+        self.deliver_sample(VehicleSample(
+            now, (-v.roll_left_rad, v.pitch_fwd_rad, v.yaw_w_rad), v_b_flu_mps=v_b,
+            altitude_m=v.z_w_m))
 
     async def run(self, commands: Mailbox[LinkCommand]) -> None:
         seen = 0

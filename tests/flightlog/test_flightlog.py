@@ -36,6 +36,7 @@ from mocapnav.core.types import (
     LinkCommand,
     MocapFrame,
     Setpoint,
+    VehicleSample,
     VelocityCommand,
 )
 from mocapnav.errors import MocapnavError
@@ -48,6 +49,7 @@ from mocapnav.flightlog.reader import (
     flatten,
     log_header,
     read_log,
+    vehicle_sample_of,
 )
 from mocapnav.flightlog.writer import (
     CHANNELS,
@@ -118,6 +120,14 @@ def _write_every_channel(log: FlightLog, t0_s: float = 10.0, n: int = 12) -> lis
         put("/setpoint", t, fl.setpoint_payload(SETPOINT, i % 3))
         log.command(t, COMMAND)
         put("/command", t, fl.command_payload(COMMAND))
+        sample = VehicleSample(t, (0.01, -0.02, 1.5), None if i % 2 else (0.1, 0.0, -0.1),
+                               None, (0.2, math.nan, 0.0), 0.9, 4.25 + i)
+        log.vehicle_sample(sample)
+        put("/vehicle/sample", t, fl.vehicle_sample_payload(sample))
+        got = vehicle_sample_of(LogRecord("/vehicle/sample", t,
+                                          to_jsonable(fl.vehicle_sample_payload(sample))))
+        assert got.t_s == t and got.v_b_flu_mps[0] == 0.2 and math.isnan(got.v_b_flu_mps[1])
+        assert got.specific_force_b_flu_mps2 is None and got.t_vehicle_s == 4.25 + i
         log.truth(TRUTH, v_w_mps=(0.1, 0.0, math.nan), min_clearance_m=math.inf)
         put("/truth", TRUTH.t_s, fl.truth_payload(TRUTH, (0.1, 0.0, math.nan), math.inf))
         if i % 4 == 0:

@@ -150,6 +150,7 @@ from mocapnav.codecs.mavlink.streams import (  # noqa: F401
     pose_covariance,
 )
 from mocapnav.codecs.mavlink.telemetry import WANTED_HZ, TelemetryRequests  # noqa: F401
+from mocapnav.codecs.mavlink.vehicle_sample import VehicleSamples
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
@@ -236,6 +237,7 @@ class VehicleSession:
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
         self._warned_flavour = False
+        self.samples = VehicleSamples()   # ATTITUDE, LOCAL_POSITION_NED for the estimator
 
     # -- what the caller reads --------------------------------------------------------------
     @property
@@ -363,6 +365,7 @@ class VehicleSession:
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg, now_s)
+            self.samples.on_message(msg, now_s)
 
     def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
         """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
