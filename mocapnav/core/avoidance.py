@@ -126,18 +126,25 @@ def repulsion_w(
 
 
 def _repulsion(
-    px: float, py: float, obstacles: Sequence[Obstacle], p: AvoidanceParams
+    px: float, py: float, obstacles: Sequence[Obstacle], p: AvoidanceParams,
+    still_shift_m: float = 0.0,
 ) -> tuple[float, float, float, float, Obstacle | None]:
-    """:func:`repulsion_w` plus the obstacle with the strongest weight."""
+    """:func:`repulsion_w` plus the obstacle with the strongest weight; a still obstacle's
+    weight is that of a clearance ``still_shift_m`` larger (metres)."""
     rx = ry = 0.0
     s_max = 0.0
     min_clear = math.inf
     strongest: Obstacle | None = None
     slope, centre, infl, hull = p.slope_per_m, p.centre_m, p.influence_m, p.hull_radius_m
+    slow = p.moving_min_mps * p.moving_min_mps
     for ob in obstacles:
         ux, uy, dist = surface_offset(px, py, ob)
         d = dist - hull
         min_clear = min(min_clear, d)
+        vx, vy = ob.v_w_mps
+        moving = vx * vx + vy * vy >= slow
+        if not moving:
+            d += still_shift_m
         if d >= infl:
             continue
         norm = math.hypot(ux, uy)
@@ -146,8 +153,6 @@ def _repulsion(
         e = -slope * (d - centre)
         f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
         ux, uy = ux / norm, uy / norm
-        vx, vy = ob.v_w_mps
-        moving = vx * vx + vy * vy >= p.moving_min_mps * p.moving_min_mps
         if moving:
             ux, uy = _aside(ux, uy, vx, vy, px - ob.c_w_m[0], py - ob.c_w_m[1])
         rx += f * ux
@@ -245,18 +250,23 @@ def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: Avoidance
 DODGE_PROBE_M = 0.6     # the side to dodge to is judged by the room this far out
 MISS_DEAD_M = 0.05      # a drone within this of a walker's path is dead ahead of it
 SIDE_HOLD_S = 2.0       # a dodge's side is kept this long after the threat last showed
+SIDE_FLIP_M = 0.1       # a kept side is given up when the drone is this far across the path
+THREAT_TAKEOVER = 0.5   # a threat this strong drops the route (a fainter one bends it)
+GOAL_NEAR_M = 0.3       # this close to its goal the drone holds it: no stall, no escape
 
 
 def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             obstacles: Sequence[Obstacle], p: AvoidanceParams,
-            sides: dict[str, tuple[tuple[float, float], float]]) -> list[Threat]:
+            sides: dict[str, tuple[tuple[float, float], float, bool]]) -> list[Threat]:
     """Every moving obstacle closing on the drone, with its push (perpendicular to the
     obstacle's own path: the relative one turns as the drone dodges). ``sides`` (name ->
-    (the push, world frame; when last a threat)) keeps the side of the room chosen until the
-    obstacle has been no threat for ``SIDE_HOLD_S`` (a dodge can make it stop closing for a
-    moment); it is updated in place. A new threat's side: away from the still obstacles when
-    one side has no room (clearance < ``route_clearance_min_m`` at ``DODGE_PROBE_M``), else
-    the side of its path the drone is on, else toward the goal, else left."""
+    (the push, world frame; when last a threat; changed once already)) keeps the side of the
+    room chosen until the obstacle has been no threat for ``SIDE_HOLD_S`` (a dodge can make it
+    stop closing for a moment); it is updated in place. A new threat's side: away from the
+    still obstacles when one side has no room (clearance < ``route_clearance_min_m`` at
+    ``DODGE_PROBE_M``), else the side of its path the drone is on, else toward the goal, else
+    left. A kept side changes once per encounter, to a side with room, when the drone is
+    ``SIDE_FLIP_M`` across the walker's path from it or it has no room left."""
     out = []
     slow = p.moving_min_mps * p.moving_min_mps
     for ob in obstacles:
@@ -278,14 +288,32 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
         vox, voy = ob.v_w_mps
         norm = math.hypot(vox, voy)
         lx, ly = -voy / norm, vox / norm            # left of the obstacle's path
+        flipped = False
         if kept is None:
             side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p)
         else:       # the same side of the room (a walker that turned round flips its left)
             side = 1 if lx * kept[0][0] + ly * kept[0][1] >= 0.0 else -1
+            # ... unless the drone is now clearly on the other side of the walker's path
+            # (the goal drew it across while the threat was faint), or the kept side has no
+            # room left (the dodge drifted toward a box): the other side, if it has room
+            # (once per encounter: two reasons taking turns would dither)
+            offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
+            flipped = kept[2]
+            if not flipped and (offset * side < -SIDE_FLIP_M
+                    or not _room(px, py, side * lx, side * ly, obstacles, p)) \
+                    and _room(px, py, -side * lx, -side * ly, obstacles, p):
+                side, flipped = -side, True
         n = (side * lx, side * ly)
-        sides[ob.name] = (n, t_s)
+        sides[ob.name] = (n, t_s, flipped)
         out.append(Threat(ob.name, t, d, w, n))
     return out
+
+
+def _room(px: float, py: float, nx: float, ny: float, obstacles: Sequence[Obstacle],
+          p: AvoidanceParams) -> bool:
+    """Is there room to dodge along unit ``n`` (``DODGE_PROBE_M`` out, still obstacles)?"""
+    return _free_room(px + DODGE_PROBE_M * nx, py + DODGE_PROBE_M * ny, obstacles, p) \
+        >= p.route_clearance_min_m
 
 
 def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
@@ -331,7 +359,7 @@ class PotentialField:
         self.escape_from: str | None = None   # the obstacle being slid around
         self._leg_sides: dict[str, int] = {}  # side chosen per obstacle on this leg
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
-        self._threat_sides: dict[str, tuple[tuple[float, float], float]] = {}
+        self._threat_sides: dict[str, tuple[tuple[float, float], float, bool]] = {}
         self._t_steered_s = -math.inf
         self.stalls = 0
         self.escape_flips = 0
@@ -356,7 +384,6 @@ class PotentialField:
         ``route`` False: no route to the goal (a pilot's stick goal)."""
         p = self.p
         px, py = p_w_m[0], p_w_m[1]
-        rx, ry, s, min_clear, strongest = _repulsion(px, py, obstacles, p)
         goal = (goal_w_m[0], goal_w_m[1])
         gx, gy = goal[0] - px, goal[1] - py
         dist = math.hypot(gx, gy)
@@ -367,10 +394,19 @@ class PotentialField:
         carrot = None
         if p.plan_routes and route and obstacles:
             carrot = self.router.update(t_s, (px, py), goal, obstacles)
-            if found and any(th.w >= ACTIVE_WEIGHT for th in found):
+            if found and any(th.w >= THREAT_TAKEOVER for th in found):
                 carrot = None       # a walker closing in has priority over the way to the goal
         elif self.router.route is not None:
             self.router.reset()
+        # on a way known to be free (a route planned route_clearance_m clear of the still
+        # boxes, or the straight line to the goal when it is free) their push starts that
+        # much nearer: it acts on what the tracking misses, not on the way itself (it held
+        # a drone off a waypoint 0.3 m from two boxes until the mission's time limit)
+        known = not any(th.w >= ACTIVE_WEIGHT for th in found) and (
+            carrot is not None or (p.plan_routes and route and bool(obstacles)
+                                   and self.router.clear))
+        rx, ry, s, min_clear, strongest = _repulsion(
+            px, py, obstacles, p, p.route_clearance_m if known else 0.0)
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
         if carrot is not None:
@@ -458,6 +494,11 @@ class PotentialField:
                 self._ref_dist, self._ref_t = dist, t_s
                 self.router.force_replan()
                 self.stalls += 1
+            return
+        if dist < GOAL_NEAR_M:
+            # holding the waypoint (a box's push only offsets the hold): no local minimum
+            self._stop_escape()
+            self._ref_dist, self._ref_t = dist, t_s
             return
         if self.escape_side:
             self._ref_dist, self._ref_t = dist, t_s

@@ -4,15 +4,18 @@ The field alone has local minima: two boxes either side of the path repel the dr
 along it, the escape slides it around one, the goal pulls it back, and it circles until the
 mission's time limit. A route gives it somewhere to go that is known to be free.
 
-**The map.** Each box is inflated by ``r = hull + clearance`` (a box of half sizes
-``hx + r, hy + r`` in its own frame: the rounded Minkowski sum's bounding box, conservative at
-the corners). A moving box (``|v| >= moving_min_mps``) is planned around as the box it sweeps
+**The map.** Each box is inflated by ``r = hull + clearance``: the points closer than ``r`` to
+the box (its Minkowski sum with a disc, a rectangle with rounded corners; until issue 18's
+targets it was that shape's bounding box, which made every route round a corner about
+``0.41 r`` longer than it needs to be). A moving box (``|v| >= moving_min_mps``) is planned around as the box it sweeps
 over the next ``predict_s``: aligned with its velocity, centred at ``c + v predict_s / 2``,
 ``|v| predict_s`` longer.
 
-**The graph.** Visibility graph: the drone, the goal and every inflated corner (pushed out by
-``CORNER_PAD_M``; corners inside another inflated box dropped); an edge wherever the segment
-does not enter an inflated box's interior (slab clipping in the box frame). A segment from the
+**The graph.** Visibility graph: the drone, the goal and, per corner of every box,
+``ARC_NODES`` points of the polygon circumscribing its rounded corner at ``r + CORNER_PAD_M``
+(nodes inside another inflated box dropped); an edge wherever the segment does not come closer
+than ``r`` to a box (slab clipping against the inflated box's bounding rectangle in the box
+frame, then the distance to the box's corner for a segment that only cuts a rounded corner). A segment from the
 drone, or to the goal, tests a box that point is already closer than ``r`` to with the
 inflation shrunk to just under that point's own distance (it may leave, not go deeper), and
 ignores a box the point is inside of. A* with the straight-line distance as heuristic, edges
@@ -28,9 +31,11 @@ kept while it is free at ``clearance_min_m``, else the field is left alone (its 
 fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
 it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so two
 routes of about the same length around either side of an obstacle never take turns. When only
-a walker's sweep is across the old one, it is kept and :attr:`RouteFollower.waiting` asks the
-field to hold until the walker has passed (at most ``WAIT_MAX_S``): the other way round is
-where a walker pacing across the room goes next. A
+a walker's sweep is across the old one, the new one (clear of the sweep: it passes behind the
+walker) is taken unless it is more than ``DETOUR_MAX`` times longer; then the old one is kept
+and :attr:`RouteFollower.waiting` asks the field to hold until the walker has passed (at most
+``WAIT_MAX_S``). (Waiting for a walker pacing to and fro along the way round kept the drone
+waiting behind it until the mission's time limit.) A
 corner closer than ``reach_m`` is passed. (A pilot's stick goal gets no route: the field is
 asked for none.)
 """
@@ -47,8 +52,11 @@ from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.types import Obstacle
 
 CORNER_PAD_M = 0.01    # a corner node sits this far outside its inflated box
+ARC_NODES = 2          # nodes per rounded corner of an inflated box
 NARROW_GAIN = 0.8      # a route at clearance_min_m is flown only when this much shorter
 WAIT_MAX_S = 6.0       # the longest wait for a walker across the route before turning round
+DETOUR_MAX = 1.5       # a route clear of a walker's sweep this much longer is waited for, not
+#                        taken (a shorter one is taken at once: it passes behind the walker)
 INSIDE_PAD_M = 0.01    # a point closer than r keeps this much of its own distance
 
 Point = tuple[float, float]
@@ -86,19 +94,35 @@ class _Box:
         return self.c * dx + self.s * dy, -self.s * dx + self.c * dy
 
     def distance(self, x: float, y: float) -> float:
-        """Rectangle-metric distance of ``(x, y)`` outside the raw box (max over the axes,
-        negative inside): the inflation that just reaches the point."""
+        """Euclidean distance of ``(x, y)`` to the raw box (negative inside: minus the depth):
+        the inflation that just reaches the point."""
         lx, ly = self.local(x, y)
-        return max(abs(lx) - self.hx, abs(ly) - self.hy)
+        ox, oy = abs(lx) - self.hx, abs(ly) - self.hy
+        if ox <= 0.0 and oy <= 0.0:
+            return max(ox, oy)
+        return math.hypot(max(ox, 0.0), max(oy, 0.0))
 
     def corners(self) -> list[Point]:
-        ex, ey = self.hx + self.r + CORNER_PAD_M, self.hy + self.r + CORNER_PAD_M
-        return [(self.cx + self.c * lx - self.s * ly, self.cy + self.s * lx + self.c * ly)
-                for lx, ly in ((ex, ey), (-ex, ey), (-ex, -ey), (ex, -ey))]
+        """The nodes around the inflated box: per corner of the raw box, ``ARC_NODES`` points
+        of the polygon circumscribing the quarter circle of radius ``r + CORNER_PAD_M`` (its
+        edges, and the lines between neighbouring corners' nodes, clear the box by that)."""
+        step = (math.pi / 2.0) / ARC_NODES
+        rr = (self.r + CORNER_PAD_M) / math.cos(step / 2.0)
+        out = []
+        for k, (sx, sy) in enumerate(((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))):
+            a0 = k * math.pi / 2.0
+            for j in range(ARC_NODES):
+                a = a0 + (j + 0.5) * step
+                lx, ly = sx * self.hx + rr * math.cos(a), sy * self.hy + rr * math.sin(a)
+                out.append((self.cx + self.c * lx - self.s * ly,
+                            self.cy + self.s * lx + self.c * ly))
+        return out
 
 
 def _blocks(b: _Box, a: Point, e: Point, r: float) -> bool:
-    """Does segment a-e enter the open interior of ``b`` inflated by ``r``? (Liang-Barsky.)"""
+    """Does segment a-e come closer than ``r`` to the raw box ``b`` (enter the open interior
+    of the box inflated by ``r``, rounded at its corners)? The inflated box's bounding
+    rectangle first (Liang-Barsky); only a segment through it is measured exactly."""
     ax, ay = b.local(a[0], a[1])
     ex, ey = b.local(e[0], e[1])
     dx, dy = ex - ax, ey - ay
@@ -114,7 +138,20 @@ def _blocks(b: _Box, a: Point, e: Point, r: float) -> bool:
         t0, t1 = max(t0, ta), min(t1, tb)
         if t0 >= t1:
             return False
-    return True
+    # the part inside the bounding rectangle: blocked unless it only cuts a rounded corner,
+    # i.e. unless it stays r or more from the corner point of that quadrant
+    px, py = ax + t0 * dx, ay + t0 * dy
+    qx, qy = ax + t1 * dx, ay + t1 * dy
+    hx, hy = b.hx, b.hy
+    if (abs(px) <= hx or abs(py) <= hy) or (abs(qx) <= hx or abs(qy) <= hy):
+        return True
+    if (px > 0.0) != (qx > 0.0) or (py > 0.0) != (qy > 0.0):
+        return True             # from one corner region to another: across a side band
+    cx, cy = math.copysign(hx, px), math.copysign(hy, py)
+    sx, sy = qx - px, qy - py
+    n2 = sx * sx + sy * sy
+    u = 0.0 if n2 == 0.0 else min(1.0, max(0.0, ((cx - px) * sx + (cy - py) * sy) / n2))
+    return math.hypot(px + u * sx - cx, py + u * sy - cy) < r
 
 
 def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: float
@@ -233,11 +270,13 @@ class RouteFollower:
         self._t_plan_s = -math.inf
         self._t_wait_s: float | None = None
         self.plans = 0          # routes adopted (a new one, not a kept one)
+        self.clear = False      # no route because the straight line to the goal is free
 
     def reset(self) -> None:
         self.route = None
         self._goal = None
         self._t_wait_s = None
+        self.clear = False
 
     def force_replan(self) -> None:
         """Re-plan at the next update, without hysteresis (the progress monitor's call)."""
@@ -253,16 +292,17 @@ class RouteFollower:
             self._t_plan_s = -math.inf
         if obstacles and t_s - self._t_plan_s >= self.p.replan_period_s:
             self._t_plan_s = t_s
+            self.clear = False
             self._replan(t_s, p_w_m, goal_w_m, obstacles)
         elif not obstacles:
-            self.route = None
+            self.route, self.clear = None, True
         route = self.route
         if route is None:
             return None
         while len(route) > 1 and math.dist(p_w_m, route[0]) < self.p.reach_m:
             route.pop(0)
         if len(route) == 1:         # only the goal is left: the straight line is free
-            self.route = None
+            self.route, self.clear = None, True
             return None
         return route[0]
 
@@ -278,6 +318,7 @@ class RouteFollower:
         new = plan(start, goal, wide, self.room)
         if new is not None and len(new) == 1:
             self.route, self._t_wait_s = None, None     # the straight line is free
+            self.clear = True
             return
         narrow = planning_boxes(obstacles, p, p.clearance_min_m)
         alt = plan(start, goal, narrow, self.room)
@@ -288,7 +329,7 @@ class RouteFollower:
             self.route = self._still_free(start, narrow)
             return
         if len(new) == 1:               # straight, close by: the field bends it
-            self.route = None
+            self.route, self.clear = None, True
             return
         old = self.route
         if old is not None:
@@ -296,9 +337,10 @@ class RouteFollower:
                 self._t_wait_s = None
                 if route_length(start, new) > route_length(start, old) - p.switch_m:
                     return
-            elif self._still_free(start, self._still_boxes(obstacles)) is not None:
-                # only a walker's sweep is across it: wait for the walker to pass rather than
-                # turn round (it would pace after the drone), for at most WAIT_MAX_S
+            elif (self._still_free(start, self._still_boxes(obstacles)) is not None
+                  and route_length(start, new) > DETOUR_MAX * route_length(start, old)):
+                # only a walker's sweep is across it and the way clear of the sweep (behind
+                # the walker) is much longer: wait for the walker to pass, at most WAIT_MAX_S
                 if self._t_wait_s is None:
                     self._t_wait_s = t_s
                 if t_s - self._t_wait_s < WAIT_MAX_S:

@@ -276,3 +276,29 @@ def test_escape_goes_around_and_reaches_the_goal(yaw: float) -> None:
     assert math.dist(traj[-1], (0.0, 1.5)) < 0.05
     again = fly(FIELD_ONLY, yaw)
     assert again[0] == traj and again[1] == min_clear and again[2] == arrived   # deterministic
+
+
+@pytest.mark.parametrize("params", [FIELD_ONLY, DEFAULT])
+def test_holding_a_waypoint_beside_a_box_is_no_local_minimum(params: AvoidanceParams) -> None:
+    """A waypoint 0.6 m from a box (the campaign's keep-out): its push offsets the hold, which
+    no window of
+    'no progress' may take for a local minimum (the escape then dragged a drone turning on
+    the spot metres round the room)."""
+    lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
+    ctl = PositionController(lin, lin, PidGains(1.5, 0.2, 0.0, 0.1, 0.5),
+                             PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+    field = PotentialField(params)
+    goal = (0.0, -0.2 - 0.6, 1.0)               # the hull's edge 0.3 m from the box
+    p, v = np.array(goal[:2]), np.zeros(2)
+    worst = 0.0
+    for k in range(3000):                        # 30 s, turning on the spot
+        t = k * 0.01
+        yaw = math.pi * min(1.0, t / 10.0)
+        e = est(t, p, yaw, v)
+        out = field.update(t, e.p_w_m, yaw, goal, ctl.update(Setpoint(goal, yaw), e), [BOX])
+        assert not out.escaping
+        v = rot(yaw) @ np.array(out.command.v_b_mps[:2])
+        p = p + v * 0.01
+        worst = max(worst, math.dist(p, goal[:2]))
+    assert field.stalls == 0
+    assert worst < 0.25, worst                   # held beside it

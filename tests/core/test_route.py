@@ -46,11 +46,15 @@ def test_a_free_straight_line_is_the_route() -> None:
 def test_a_box_dead_ahead_is_passed_at_the_planned_clearance() -> None:
     route = plan(START, GOAL, planning_boxes([BOX], P, 0.35))
     assert route is not None and len(route) == 3 and route[-1] == GOAL
-    # around one side, by two corners of the inflated box (0.2 + 0.3 + 0.35, plus the pad)
-    e = round(0.2 + 0.65 + 0.01, 6)
-    assert {(round(abs(x), 6), round(y, 6)) for x, y in route[:2]} == {(e, -e), (e, e)}
-    assert route[0][0] == route[1][0]
-    assert route_length(START, route) == pytest.approx(2 * math.hypot(e, 1.6 - e) + 2 * e)
+    # around one side, by the two nodes of the rounded corners next to that side: the
+    # polygon around each corner's quarter circle of 0.3 + 0.35 + the pad meets the side's
+    # parallel at 0.2 + 0.66 out and 0.2 + 0.66 tan(22.5 deg) along (a bounding-box corner,
+    # 0.2 + 0.66 along, made every such route longer)
+    r = 0.3 + 0.35 + 0.01
+    e, f = round(0.2 + r, 6), round(0.2 + r * math.tan(math.pi / 8), 6)
+    assert {(round(abs(x), 6), round(y, 6)) for x, y in route[:2]} == {(e, -f), (e, f)}
+    assert route[0][0] == pytest.approx(route[1][0])
+    assert route_length(START, route) == pytest.approx(2 * math.hypot(e, 1.6 - f) + 2 * f)
     assert min_clearance(START, route, [BOX]) >= 0.35 - 1e-9
 
 
@@ -175,32 +179,45 @@ def test_the_field_tracks_the_route_and_a_stick_goal_gets_none() -> None:
     assert off.route_w_m == ()
 
 
-def test_a_walker_across_the_route_is_waited_for_not_turned_from() -> None:
+def test_a_walker_across_the_route_is_passed_behind_when_that_way_is_not_much_longer(
+        ) -> None:
     f = RouteFollower(P)
     first = f.update(0.0, START, GOAL, [BOX])
     assert first is not None and not f.waiting
     side = math.copysign(1.0, first[0])
-    route = list(f.route)
-    # a walker steps across the first leg, heading for the far side
+    # a walker steps across the first leg, heading for the far side: the other way round,
+    # behind it, is as long, and taken at once (waiting for a walker pacing to and fro along
+    # the way round kept the drone behind it until the mission's time limit)
     w = Obstacle("w", (side * 0.4, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
-    assert f.update(P.replan_period_s, START, GOAL, [BOX, w]) == first
-    assert f.waiting and f.route == route
-    # it is gone: on we go, same way round
-    gone = Obstacle("w", (side * 2.6, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
-    assert f.update(2 * P.replan_period_s, START, GOAL, [BOX, gone]) == first
-    assert not f.waiting
+    carrot = f.update(P.replan_period_s, START, GOAL, [BOX, w])
+    assert not f.waiting and carrot is not None
+    assert math.copysign(1.0, carrot[0]) == -side
 
 
-def test_a_walker_that_stays_across_the_route_is_waited_for_at_most_a_while() -> None:
-    from mocapnav.core.route import WAIT_MAX_S
+# a wall left of the box: the way round the left is more than DETOUR_MAX times the right's
+WALL = Obstacle("wall", (-1.2, 0.0), (2.2, 0.4))
+
+
+def test_a_walker_across_the_route_is_waited_for_when_the_way_behind_it_is_much_longer(
+        ) -> None:
+    from mocapnav.core.route import DETOUR_MAX, WAIT_MAX_S
 
     f = RouteFollower(P)
-    first = f.update(0.0, START, GOAL, [BOX])
-    side = math.copysign(1.0, first[0])
-    w = Obstacle("w", (side * 0.4, -1.3), (0.4, 0.4), 0.0, (side * 0.3, 0.0))
+    first = f.update(0.0, START, GOAL, [BOX, WALL])
+    assert first is not None and first[0] > 0.0
+    route = list(f.route)
+    w = Obstacle("w", (0.4, -1.3), (0.4, 0.4), 0.0, (0.3, 0.0))
+    left = plan(START, GOAL, planning_boxes([BOX, WALL, w], P, P.clearance_m))
+    assert route_length(START, left) > DETOUR_MAX * route_length(START, route)
     t = P.replan_period_s
-    f.update(t, START, GOAL, [BOX, w])
+    assert f.update(t, START, GOAL, [BOX, WALL, w]) == first
+    assert f.waiting and f.route == route
+    # it is gone: on we go, same way round
+    gone = Obstacle("w", (2.6, -1.3), (0.4, 0.4), 0.0, (0.3, 0.0))
+    assert f.update(2 * t, START, GOAL, [BOX, WALL, gone]) == first
+    assert not f.waiting
+    # one that stays across it is waited for at most WAIT_MAX_S, then the long way it is
+    f.update(3 * t, START, GOAL, [BOX, WALL, w])
     assert f.waiting
-    carrot = f.update(t + WAIT_MAX_S, START, GOAL, [BOX, w])
-    assert not f.waiting and carrot is not None
-    assert math.copysign(1.0, carrot[0]) == -side        # the other way round now
+    carrot = f.update(3 * t + WAIT_MAX_S, START, GOAL, [BOX, WALL, w])
+    assert not f.waiting and carrot is not None and carrot[0] < 0.0

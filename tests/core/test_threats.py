@@ -68,8 +68,21 @@ def test_the_side_is_kept_while_it_matters_and_released_after() -> None:
     sides: dict = {}
     w = walker((0.0, 1.5), (0.0, -0.4))
     threats(0.0, 0.1, 0.0, (0.0, 0.0), [w], P, sides)
-    (th,) = threats(0.1, -0.3, 0.0, (0.0, 0.0), [w], P, sides)      # crossed the line
+    (th,) = threats(0.1, -0.05, 0.0, (0.0, 0.0), [w], P, sides)     # on the line, about
     assert th.n_w == pytest.approx((1.0, 0.0))                      # still the first side
+    # clearly across it (the goal drew it over while the threat was faint): pushing it back
+    # would cross the walker's path, so the side it is on is taken, if it has room ...
+    (th,) = threats(0.1, -0.3, 0.0, (0.0, 0.0), [w], P, sides)
+    assert th.n_w == pytest.approx((-1.0, 0.0))
+    # ... and kept from then on
+    (th,) = threats(0.1, -0.05, 0.0, (0.0, 0.0), [w], P, sides)
+    assert th.n_w == pytest.approx((-1.0, 0.0))
+    # with a wall on the side it crossed to, the first side stays
+    wall = Obstacle("wall", (-0.9, 0.0), (0.3, 3.0))
+    kept: dict = {}
+    threats(0.0, 0.1, 0.0, (0.0, 0.0), [w, wall], P, kept)
+    (th,) = threats(0.1, -0.3, 0.0, (0.0, 0.0), [w, wall], P, kept)
+    assert th.n_w == pytest.approx((1.0, 0.0))
     gone = walker((0.0, -1.5), (0.0, -0.4))                         # passed: no threat
     assert threats(0.2, 0.0, 0.0, (0.0, 0.0), [gone], P, sides) == []
     assert "walker" in sides
