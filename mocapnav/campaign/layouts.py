@@ -8,8 +8,9 @@ within ``near_m`` of the path (start, then the waypoints, in the plan), with pro
 ``walkers`` one walker crossing the path at right angles at a speed drawn from
 ``walker_speed_mps``, and, with ``yaw_change_deg``, a new heading at every waypoint after the
 first. Nothing is placed within ``keepout_m`` of the start or a waypoint (footprint edge to
-point, in the plan), boxes do not overlap one another or a walker's track, and everything
-stays inside the config's geofence less its margin.
+point, in the plan), boxes do not overlap one another or a walker's track, everything
+stays inside the config's geofence less its margin, and the boxes leave a way from the start
+through the waypoints with ``PASS_CLEARANCE_M`` of hull clearance (else they are drawn again).
 """
 
 from __future__ import annotations
@@ -22,11 +23,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mocapnav.campaign.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
 from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 
 ATTEMPTS = 400   # draws per box or walker before the layout is declared impossible
+PASS_CLEARANCE_M = 0.10   # a layout leaves a way through its boxes with this hull clearance
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,7 @@ class _Drawer:
         # a box may come no nearer a point the drone holds than its hull: the mission loader
         # refuses a start or waypoint whose hull overlaps a static obstacle
         self.box_keepout_m = max(opts.keepout_m, cfg.avoidance.hull_radius_m)
+        self.hull_m = cfg.avoidance.hull_radius_m
         pts = [mission.start_p_w_m[:2]] + [w.p_w_m[:2] for w in mission.waypoints]
         self.keep = [np.array(p, float) for p in pts]
         self.legs = [(np.array(a, float), np.array(b, float)) for a, b in zip(pts, pts[1:])
@@ -129,6 +133,16 @@ class _Drawer:
         a, b = self.legs[i]
         u = (b - a) / lengths[i]
         return a + rng.uniform(0.0, 1.0) * (b - a), np.array([-u[1], u[0]])
+
+    def passable(self, boxes: Sequence[Box]) -> bool:
+        """Is there a way from the start through the waypoints around ``boxes`` that keeps
+        the hull ``PASS_CLEARANCE_M`` clear (boxes of unbounded height, in the plan)? The
+        issue's targets ask every run for that clearance: a layout without such a way (a
+        gap narrower than the hull, boxes closing the path) no drone could fly."""
+        polys = [footprint(b.c_w_m, (b.side_m, b.side_m), math.radians(b.yaw_deg),
+                           self.hull_m + PASS_CLEARANCE_M) for b in boxes]
+        pts = [(float(k[0]), float(k[1]), 0.0) for k in self.keep]
+        return math.isfinite(shortest_path_m(pts, polys))
 
     def inside(self, p: np.ndarray, radius_m: float) -> bool:
         return bool(np.all(p - radius_m >= self.lo) and np.all(p + radius_m <= self.hi))
@@ -184,9 +198,15 @@ def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> 
     d = _Drawer(mission, cfg, opts)
     walkers = (d.walker(rng),) if rng.uniform() < opts.walkers else ()
     n = int(rng.integers(opts.boxes[0], opts.boxes[1] + 1))
-    boxes: list[Box] = []
-    for _ in range(n):
-        boxes.append(d.box(rng, boxes, walkers))
+    for _ in range(ATTEMPTS):
+        boxes: list[Box] = []
+        for _ in range(n):
+            boxes.append(d.box(rng, boxes, walkers))
+        if d.passable(boxes):
+            break
+    else:
+        raise ConfigError(f"--layouts: no draw of {n} boxes leaves a way along the path with "
+                          f"{PASS_CLEARANCE_M:g} m of clearance (lower --boxes)")
     yaws: list[float | None] = [None if w.yaw_w_rad is None else math.degrees(w.yaw_w_rad)
                                 for w in mission.waypoints]
     if opts.yaw_change_deg[1] > 0.0:

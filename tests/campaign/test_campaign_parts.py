@@ -171,3 +171,28 @@ def test_flown_length_counts_a_hover_at_a_waypoint_as_its_chord() -> None:
     got = _flown_xy_m(p, t, m, rec)
     # the leg up to the tolerance box, the chords of the two hovers, the wander outside it
     assert 3.0 + 0.2 + 1.5 - 0.4 < got < 3.2 + 0.2 + 1.5 + 0.2, got
+
+
+def test_a_layout_no_drone_could_fly_is_not_drawn() -> None:
+    """The generator's feasibility check: boxes that close every way from the start at the
+    targets' 0.10 m of hull clearance are drawn again; the default family needs no redraw
+    (its first 30 layouts: the boxes of the first draw)."""
+    from mocapnav.campaign.layouts import Box, _Drawer
+
+    cfg = Config()
+    m = load_mission(CROWDED, cfg)
+    d = _Drawer(m, cfg, LayoutOptions(count=1))
+    ring = [Box(c, 0.8, 0.0) for c in ((0.9, -1.6), (-0.9, -1.6), (0.0, -0.7), (0.0, -2.5))]
+    assert not d.passable(ring)                                 # the start walled in
+    assert d.passable(ring[:3])                                 # a way out backwards
+    assert d.passable([Box((0.0, 0.0), 0.4, 0.0)])              # round a box on the path
+    for i in range(30):
+        rng = np.random.default_rng([0, i])
+        lay = generate(m, cfg, LayoutOptions(count=30), i)
+        assert d.passable(lay.boxes)
+        walkers = (d.walker(rng),) if rng.uniform() < 0.6 else ()
+        n = int(rng.integers(2, 6))
+        first: list[Box] = []
+        for _ in range(n):
+            first.append(d.box(rng, first, walkers))
+        assert tuple(first) == lay.boxes and walkers == lay.walkers
