@@ -562,7 +562,9 @@ def test_refused_arm_is_a_clear_error_and_the_flight_ends(tmp_path: Path) -> Non
     assert [e.kind for e in f.link.events].count("error") == 1
     assert f.endpoint.stats.refusals[0][1:3] == (400, "DENIED")
     assert f.vehicle.state is Px4State.DISARMED
-    assert f.result.flight.supervisor.t_end_s < 7.0
+    # the take-off was never confirmed: the landing ends on a "landed" heard after it began
+    # (core/supervisor.py, a fresh EXTENDED_SYS_STATE), not on the one from before the request
+    assert f.result.flight.supervisor.t_end_s < 7.5
     assert not f.link.session.streaming                # back to heartbeats only
 
 
