@@ -509,6 +509,11 @@ def test_stock_parser_decodes_all_the_vehicle_sends(hover_flight) -> None:
     kinds = {m.get_type() for _, m in msgs}
     assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
             "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds
+    # all but the events protocol (CURRENT_EVENT_SEQUENCE every 3 s, EVENT), which MAVLink
+    # has in common.xml and this pymavlink's common dialect lacks (UNKNOWN_411 to it)
+    unknown = {m.get_type() for _, m in msgs if isinstance(m, mavcommon.MAVLink_unknown)}
+    assert unknown <= {"UNKNOWN_410", "UNKNOWN_411", "UNKNOWN_413"} and "UNKNOWN_411" in unknown
+    msgs = [(t, m) for t, m in msgs if not isinstance(m, mavcommon.MAVLink_unknown)]
     assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for _, m in msgs)
     ev = f.link.events
     t_air = next(e.t_s for e in ev if e.detail == "airborne")
@@ -557,7 +562,9 @@ def test_refused_arm_is_a_clear_error_and_the_flight_ends(tmp_path: Path) -> Non
     assert [e.kind for e in f.link.events].count("error") == 1
     assert f.endpoint.stats.refusals[0][1:3] == (400, "DENIED")
     assert f.vehicle.state is Px4State.DISARMED
-    assert f.result.flight.supervisor.t_end_s < 7.0
+    # the take-off was never confirmed: the landing ends on a "landed" heard after it began
+    # (core/supervisor.py, a fresh EXTENDED_SYS_STATE), not on the one from before the request
+    assert f.result.flight.supervisor.t_end_s < 7.5
     assert not f.link.session.streaming                # back to heartbeats only
 
 
@@ -834,7 +841,7 @@ def test_ardupilot_flavour_guided_arm_takeoff_land() -> None:
                     "landed": DroneMode.LANDED}
     asked = {round(m.param1) for _, m in log if m.get_type() == "COMMAND_LONG"
              and m.command == MavCmd.SET_MESSAGE_INTERVAL}
-    assert asked == {1, 32, 245}             # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE
+    assert asked == {1, 32, 245, 193}   # SYS_STATUS, LOCAL_POSITION_NED, EXTENDED_SYS_STATE, EKF
 
 
 @pytest.mark.asyncio

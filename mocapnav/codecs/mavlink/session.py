@@ -163,6 +163,7 @@ from mocapnav.codecs.mavlink.timesync import (  # noqa: F401
     TimeBase,
     TimeSync,
 )
+from mocapnav.codecs.mavlink.vehicle_sample import VehicleSamples
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
@@ -259,6 +260,7 @@ class VehicleSession:
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
         self._warned_flavour = False
+        self.samples = VehicleSamples()   # ATTITUDE, LOCAL_POSITION_NED for the estimator
 
     # -- what the caller reads --------------------------------------------------------------
     @property
@@ -322,9 +324,11 @@ class VehicleSession:
         """One datagram from the vehicle (the caller drops those from other addresses)."""
         self._streams.catch_up(now_s)
         self.stats.received += 1
+        before = getattr(self._parser, "unknown", 0)
         messages, junk = self._parser.feed(data)
         if junk:
             self.stats.malformed += 1
+        self.stats.unknown += getattr(self._parser, "unknown", 0) - before
         for msg in messages:
             self._on_message(msg, now_s)
         return self._finish(now_s)
@@ -378,16 +382,19 @@ class VehicleSession:
             return   # a valid message this session does not use (pymavlink's own object)
         if not self.view.is_target(sys_id):
             self.stats.foreign += 1
+        elif isinstance(msg, CommandLong):
+            self._refuse_command(msg, now_s)
+        elif not self.view.is_target_component(getattr(msg, "comp_id", -1)):
+            self.stats.components += 1    # another component of the vehicle: not its autopilot
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
         elif isinstance(msg, TimeSyncMessage):
             self.view.heard_t_s = now_s
             self._on_timesync(msg, now_s)
-        elif isinstance(msg, CommandLong):
-            self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg, now_s)
+            self.samples.on_message(msg, now_s)
 
     def _ask_time(self, now_s: float) -> None:
         self._timesync_next_s = now_s + REQUEST_PERIOD_S
@@ -427,7 +434,7 @@ class VehicleSession:
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
-        if news is HeartbeatNews.FOREIGN:
+        if news in (HeartbeatNews.FOREIGN, HeartbeatNews.COMPONENT):
             return
         if news is HeartbeatNews.FIRST:
             self._mav.target_system, self._mav.target_component = hb.sys_id, hb.comp_id
