@@ -11,6 +11,7 @@ second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import re
 import shlex
@@ -115,6 +116,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--flavour", choices=("px4", "ardupilot"),
                      help="with --link mavlink: the autopilot to simulate (default: "
                           "link.mavlink.flavour of the config, px4)")
+    sim.add_argument("--mavlink-signing-key-file", type=Path, metavar="FILE",
+                     help="with --link mavlink: the vehicle signs its messages and accepts "
+                          "only signed ones, with the 32-byte key in FILE (64 hex digits or "
+                          "raw), as PX4 and ArduPilot do once given a key (default: "
+                          "link.mavlink.signing_key_file of the config, else unsigned)")
     sim.add_argument("--vision", action="store_true",
                      help="with --link mavlink: the autopilot fuses its own true position as "
                           "external vision (a mocap bridge built in), so MAVSDK or QGroundControl "
@@ -268,6 +274,7 @@ def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
 def _cmd_check(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     _check_joystick(None, cfg, args.config)
+    signing_key(cfg, args.config)
     # runtime.flight.mission_timeout_s, without importing the flight (asyncio, the log writer)
     timeout_s = (mission.timeout_s if mission.timeout_s is not None
                  else mission.default_timeout_s(cfg))
@@ -303,6 +310,18 @@ def _writable_file(path: Path, arg: str, create_parent: bool = False) -> None:
         raise ConfigError(f"{arg}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise ConfigError(f"{arg}: {path} is not writable")
+
+
+def signing_key(cfg: Config, config_path: Path | None) -> bytes | None:
+    """``link.mavlink.signing_key_file``'s key (None: not set), ConfigError when it is not
+    one."""
+    name = cfg.link.mavlink.signing_key_file
+    if not name:
+        return None
+    from mocapnav.config import read_signing_key
+
+    return read_signing_key(Path(name), f"{config_path or 'config'}: "
+                                         f"link.mavlink.signing_key_file")
 
 
 def _check_joystick(device: Path | None, cfg: Config, config_path: Path | None) -> None:
@@ -355,6 +374,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     if args.summary_json is not None:
         _writable_file(args.summary_json, "--summary-json")
     _check_joystick(args.joystick, cfg, args.config)
+    signing_key(cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
     dash = None if args.headless else Dashboard(mission)
@@ -422,6 +442,18 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         cfg = configured(parse(f"mavlink?flavour={args.flavour}", "link"), cfg)
     if args.vision and args.link != "mavlink":
         raise ConfigError(f"--vision: only with --link mavlink, not --link {args.link}")
+    if args.mavlink_signing_key_file is not None:
+        if args.link != "mavlink":
+            raise ConfigError(f"--mavlink-signing-key-file: only with --link mavlink, not "
+                              f"--link {args.link}")
+        from mocapnav.config import read_signing_key
+
+        read_signing_key(args.mavlink_signing_key_file, "--mavlink-signing-key-file")
+        cfg = dataclasses.replace(cfg, link=dataclasses.replace(cfg.link, mavlink=(
+            dataclasses.replace(cfg.link.mavlink,
+                                signing_key_file=str(args.mavlink_signing_key_file)))))
+    else:
+        signing_key(cfg, args.config)
     ports = _sim_ports(args)
     if args.ports_json is not None:
         _writable_file(args.ports_json, "--ports-json")

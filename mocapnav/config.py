@@ -43,7 +43,7 @@ from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.simparams import MocapParams, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError
-from mocapnav.files import read_text_file
+from mocapnav.files import read_signing_key, read_text_file  # noqa: F401 - the key re-exported
 from mocapnav.yaml_binding import Builder, join_path
 
 MAX_DEPTH = 32
@@ -163,6 +163,9 @@ class MavlinkLinkConfig(Checked):
     ekf_origin_alt_m: float = num(488.0, ge=-1000, le=10000)
     # how long a take-off asks a vehicle that refuses to arm (settling after boot, no vision)
     arm_timeout_s: float = num(60.0, ge=1, le=3600)
+    # MAVLink 2 signing: a file holding the vehicle's 32-byte secret (64 hex digits or raw);
+    # null: unsigned (docs/safety.md, "Faults during a flight")
+    signing_key_file: str | None = None
 
 
 @dataclass(frozen=True, slots=True)

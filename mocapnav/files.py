@@ -53,3 +53,31 @@ def _size(path: Path) -> str:
     except OSError:
         return "more"
     return f"{size}" if size > MAX_FILE_BYTES else "more"
+
+
+SIGNING_KEY_BYTES = 32
+
+
+def read_signing_key(path: Path, where: str) -> bytes:
+    """The MAVLink 2 signing secret in ``path``: 32 raw bytes, or 64 hex digits (surrounding
+    whitespace allowed). Refused with a :class:`ConfigError` naming ``where`` (the config key
+    or option), the file and what was expected."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(4097)
+    except FileNotFoundError:
+        raise ConfigError(f"{where}: {path}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{where}: {path}: expected a file, got a directory") from None
+    except OSError as e:
+        raise ConfigError(f"{where}: {path}: cannot read: {e.strerror or e}") from None
+    text = data.strip()
+    if len(text) == 2 * SIGNING_KEY_BYTES:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(data) == SIGNING_KEY_BYTES:
+        return data
+    raise ConfigError(f"{where}: {path}: expected a 32-byte MAVLink signing key (32 raw bytes "
+                      f"or 64 hex digits), got {len(data)} bytes")

@@ -127,7 +127,8 @@ class MavlinkLink(DroneLink):
         self.session = VehicleSession(
             flavour, takeoff_alt_m, system_id=system_id, component_id=component_id,
             peer=peer, stats=self.stats, position_message=position_message,
-            parser=StreamParser() if transport in ("tcp", "serial") else None,
+            parser=(StreamParser(session_options.get("signing_key"))  # type: ignore[arg-type]
+                    if transport in ("tcp", "serial") else None),
             **session_options)  # type: ignore[arg-type]
         self.flavour = self.session.flavour
         self.takeoff_alt_m = self.session.takeoff_alt_m

@@ -77,6 +77,10 @@ class FlightResult:
             "stalls_escaped": sup.avoider.stalls,
             "rejected": dict(sorted(self.flight.rejected.items())),
             "link_foreign": self.flight.link.stats.foreign,
+            # MAVLink signing on: vehicle frames refused unsigned or wrongly signed (else None)
+            "link_unsigned": (getattr(self.flight.link.stats, "unsigned", None)
+                              if getattr(getattr(self.flight.link, "session", None), "signing",
+                                         False) else None),
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem or self._link_error()),
             "end_confirmed": not self.flight.supervisor.unconfirmed,

@@ -406,7 +406,7 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
         pose_var_xyz_m2=tuple(s * s for s in e.meas_sigma_xyz_m),
         pose_var_attitude_rad2=e.meas_sigma_yaw_rad ** 2,
         ekf_origin_deg_m=(m.ekf_origin_lat_deg, m.ekf_origin_lon_deg, m.ekf_origin_alt_m),
-        arm_timeout_s=m.arm_timeout_s)
+        arm_timeout_s=m.arm_timeout_s, **_signing(cfg))
     transport = choice.option("transport", "udpout")
     if peer is not None and peer.ours:
         # the built-in simulator or a replay stand-in: always the plain udpout form
@@ -425,6 +425,20 @@ def _build_mavlink(choice: Choice, peer: Peer | None, net: Network, clock: Clock
         return MavlinkLink(net, clock, peer.addr("tcp"), transport="tcp", **options)
     return MavlinkLink(net, clock, peer.addr("udp"), local=(bind_address(peer.host), 0),
                        **options)
+
+
+def _signing(cfg: Config) -> dict[str, Any]:
+    """MAVLink 2 signing options (none without ``link.mavlink.signing_key_file``): the key,
+    and the wall clock the signing timestamps start from."""
+    import time
+
+    from mocapnav.config import read_signing_key
+
+    name = cfg.link.mavlink.signing_key_file
+    if not name:
+        return {}
+    return {"signing_key": read_signing_key(Path(name), "link.mavlink.signing_key_file"),
+            "signing_unix_s": time.time()}
 
 
 # -- the simulator's endpoints -------------------------------------------------------------------
@@ -468,7 +482,8 @@ async def _serve_mavlink(peer: SimPeer, net: Network, host: str, ports: Mapping[
     # does (standard: 14540/14550); a flight's own simulator and --ports auto (0) to nobody
     streams = tuple((LOOPBACK, ports[name]) for name in ("api", "gcs") if ports.get(name))
     ep = MavlinkVehicleEndpoint(peer, peer.sim.vehicle, net, host, ports["udp"],  # type: ignore
-                                flavour=cfg.link.mavlink.flavour, destinations=streams)
+                                flavour=cfg.link.mavlink.flavour, destinations=streams,
+                                **_signing(cfg))
     return Served({"udp": (await ep.bind())[1]}, ep.run)
 
 

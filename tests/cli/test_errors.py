@@ -221,3 +221,25 @@ def test_a_figure_that_cannot_be_written_names_out(tmp_path: Path, capsys) -> No
     assert main(["log", "plot", str(LOG), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"mocapnav: error: --out {out}: cannot write the figure"), err
+
+
+@pytest.mark.parametrize("command", ["check", "fly", "sim"])
+def test_a_signing_key_file_that_holds_no_key_is_bad_input(command: str, tmp_path: Path,
+                                                           capsys) -> None:
+    """link.mavlink.signing_key_file (and sim's --mavlink-signing-key-file) is read before any
+    work: the file, what it holds and what was expected are named, exit 2."""
+    key = tmp_path / "short.key"
+    key.write_text("abcd\n")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"link: {{mavlink: {{signing_key_file: {key}}}}}\n")
+    mission = str(Path(__file__).resolve().parents[2] / "missions" / "hover.yaml")
+    argv = {"check": ["check", mission, "--config", str(cfg)],
+            "fly": ["fly", mission, "--config", str(cfg), "--headless", "--no-log",
+                    "--link", "mavlink://udpout:127.0.0.1:9"],
+            "sim": ["sim", "--link", "mavlink", "--mavlink-signing-key-file", str(key)]}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"{key}: expected a 32-byte MAVLink signing key (32 raw bytes or 64 hex digits), " \
+           f"got 5 bytes" in err, err
+    assert ("--mavlink-signing-key-file" if command == "sim"
+            else "link.mavlink.signing_key_file") in err

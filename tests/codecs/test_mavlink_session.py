@@ -1216,3 +1216,41 @@ def test_a_boot_time_gone_back_is_a_reboot() -> None:
     assert sorted(again) == [1, 32, 230, 245]
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("boot time went back from 99.5 s to 2.0 s" in w for w in warnings)
+
+
+# -- MAVLink 2 signing (issue 16, item 3) ------------------------------------------------------
+KEY = bytes(range(32))
+
+
+def test_with_a_signing_key_every_frame_is_signed_and_unsigned_ones_are_refused() -> None:
+    """pymavlink's signing: our frames carry a signature the vehicle's key checks; a forged
+    unsigned HEARTBEAT (disarmed) and EXTENDED_SYS_STATE (on the ground) from the vehicle's ids
+    change nothing and are counted in stats.unsigned; a frame signed with another key too."""
+    rig = Rig(signing_key=KEY, signing_unix_s=1.7e9)
+    signed_vehicle = VehicleEndpoint(1, 1, signing_key=KEY, signing_unix_s=1.7e9)
+    rig.v = signed_vehicle
+    rig.start()
+    for data in rig.raw:
+        assert data[2] & 0x01 and len(data) > 13 + 2       # MAVLINK_IFLAG_SIGNED, a signature
+    checker = VehicleEndpoint(1, 1, signing_key=KEY)
+    assert [type(e).__name__ for e in checker.feed(rig.raw[0])] == ["Heartbeat"]
+    assert checker.unsigned == 0
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    assert rig.s.target == (1, 1) and rig.s.stats.unsigned == 0
+    rig.at(ALT_M, LandedState.IN_AIR)
+    forger = VehicleEndpoint(1, 1)                              # no key
+    rig.feed(forger.encode_heartbeat(0, False))
+    rig.feed(forger.encode_extended_sys_state(LandedState.ON_GROUND))
+    other = VehicleEndpoint(1, 1, signing_key=bytes(32))       # another key
+    rig.feed(other.encode_extended_sys_state(LandedState.ON_GROUND))
+    assert rig.s.stats.unsigned == 3 and rig.s.stats.malformed == 0
+    assert rig.s.view.reported_armed() and rig.s.view.landed is LandedState.IN_AIR
+
+
+def test_without_a_key_a_forged_heartbeat_is_believed() -> None:
+    """Signing off (the default): UDP cannot tell the sender, and the forgery is the
+    vehicle's word (docs/safety.md says so)."""
+    rig = connected_rig()
+    rig.heartbeat(PX4_CUSTOM_MODE_OFFBOARD, armed=True)
+    rig.feed(VehicleEndpoint(1, 1).encode_heartbeat(0, False))
+    assert not rig.s.view.reported_armed() and rig.s.stats.unsigned == 0

@@ -94,3 +94,23 @@ def test_navigation_list_named_by_mission_is_read_the_same_way(tmp_path: Path) -
         load_mission(tmp_path / "m.yaml")
     msg = str(e.value)
     assert msg == f"{tmp_path / 'wps'}: expected a file, got a directory"
+
+
+def test_a_signing_key_file_is_read_as_hex_or_raw_and_refused_otherwise(tmp_path) -> None:
+    from mocapnav.errors import ConfigError
+    from mocapnav.files import read_signing_key
+
+    key = bytes(range(32))
+    (tmp_path / "hex").write_text(key.hex().upper() + "\n")
+    (tmp_path / "raw").write_bytes(key)
+    (tmp_path / "short").write_text("abcd\n")
+    assert read_signing_key(tmp_path / "hex", "k") == key
+    assert read_signing_key(tmp_path / "raw", "k") == key
+    for name, said in (("short", "got 5 bytes"), ("none", "file not found"),
+                       (".", "expected a file")):
+        with pytest.raises(ConfigError) as e:
+            read_signing_key(tmp_path / name, "link.mavlink.signing_key_file")
+        assert str(e.value).startswith("link.mavlink.signing_key_file: ") and said in str(e.value)
+        if name == "short":
+            assert "expected a 32-byte MAVLink signing key (32 raw bytes or 64 hex digits)" \
+                in str(e.value)

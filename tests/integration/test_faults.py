@@ -472,3 +472,59 @@ def test_a_summary_json_that_cannot_be_written_still_prints_the_summary(tmp_path
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert "flight summary" in proc.stdout and "completed" in proc.stdout
     assert "--summary-json: cannot write /dev/full" in proc.stderr
+
+
+# -- finding 7: a forged HEARTBEAT / EXTENDED_SYS_STATE from the vehicle's address --------------
+SIGNED_MISSION = ("name: signed\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0, hold_s: 6}"
+                  "\non_finish: land\n")
+
+
+def _forge_landed(raw: socket.socket, vehicle: tuple[str, int], ports: set[int],
+                  seconds: float) -> int:
+    """Unsigned HEARTBEAT (PX4, disarmed, Hold) and EXTENDED_SYS_STATE (on the ground) from
+    the vehicle's own address and port, to every UDP port of the flight, 50 a second."""
+    from mocapnav.codecs.mavlink import LandedState, VehicleEndpoint
+
+    forger = VehicleEndpoint(1, 1)
+    n, t_end = 0, time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        for data in (forger.encode_heartbeat(4 << 16 | 3 << 24, False),
+                     forger.encode_extended_sys_state(LandedState.ON_GROUND)):
+            for port in ports:
+                raw.sendto(_spoofed(vehicle, ("127.0.0.1", port), data), ("127.0.0.1", 0))
+                n += 1
+        time.sleep(0.02)
+    return n
+
+
+@pytest.mark.parametrize("signed", [True, False], ids=["signing", "no-signing"])
+def test_a_forged_landed_from_the_vehicles_address(tmp_path: Path, signed: bool) -> None:
+    """Finding 7 with MAVLink 2 signing on (the same key for ``mocapnav sim
+    --mavlink-signing-key-file`` and ``link.mavlink.signing_key_file``): 3 s of forged
+    "disarmed, on the ground" from the vehicle's address and port mid-mission are refused and
+    counted (``link_unsigned``), the flight completes (exit 0). Signing off, the documented
+    behaviour: the forgery is the vehicle's word and ends the mission (not completed)."""
+    raw = _raw_udp_socket()
+    if raw is None:
+        pytest.skip("forging a source address needs a raw socket (CAP_NET_RAW)")
+    key = tmp_path / "key.hex"
+    key.write_text(bytes(range(1, 33)).hex() + "\n")
+    mission = write_file(tmp_path, "m.yaml", SIGNED_MISSION)
+    sim_args = ("--link", "mavlink", *(("--mavlink-signing-key-file", str(key)) if signed
+                                       else ()))
+    config = f"link: {{mavlink: {{signing_key_file: {key}}}}}\n" if signed else ""
+    with raw, _sim(tmp_path / "a", mission, free_port_base(), *sim_args) as sim:
+        vehicle = ("127.0.0.1", sim.info["ports"]["mavlink"]["udp"])
+        fly = Fly(tmp_path, sim, config)
+        fly.wait_for("phase:mission", after_s=1.0)        # holding the waypoint for 6 s
+        sent = _forge_landed(raw, vehicle, _udp_ports(fly.proc.pid), 3.0)
+        code = fly.finish()
+    s = fly.summary
+    assert sent > 100
+    if signed:
+        assert code == 0 and s["completed"] and s["reason"] == "completed", (code, s["reason"],
+                                                                            fly.err)
+        assert s["link_unsigned"] > 50 and s["final_state"] == "landed"
+    else:
+        assert code == 1 and not s["completed"], (code, s["reason"])
+        assert s["reason"] in ("vehicle_failsafe", "vehicle_reset") and s["link_unsigned"] is None

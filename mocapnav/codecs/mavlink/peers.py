@@ -59,8 +59,11 @@ class CompanionEndpoint(MavlinkEndpoint):
         kind: CompanionKind = CompanionKind.GCS,
         target_system: int = 1,
         target_component: int = 1,
+        signing_key: bytes | None = None,
+        signing_unix_s: float = 0.0,
     ) -> None:
-        super().__init__(system_id, component_id)
+        super().__init__(system_id, component_id, signing_key=signing_key,
+                         signing_unix_s=signing_unix_s)
         self.kind = CompanionKind(kind)
         self.target_system = _check_id("target_system", target_system, 0)
         self.target_component = _check_id("target_component", target_component, 0)
@@ -312,8 +315,10 @@ class VehicleEndpoint(MavlinkEndpoint):
     def __init__(
         self, system_id: int = 1, component_id: int = 1, *,
         autopilot: int = mavcommon.MAV_AUTOPILOT_PX4,
+        signing_key: bytes | None = None, signing_unix_s: float = 0.0,
     ) -> None:
-        super().__init__(system_id, component_id)
+        super().__init__(system_id, component_id, signing_key=signing_key,
+                         signing_unix_s=signing_unix_s)
         self.autopilot = _int_in(autopilot, "autopilot", 0, 255)
 
     def encode_heartbeat(

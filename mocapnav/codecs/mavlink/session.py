@@ -202,7 +202,10 @@ class VehicleSession:
     """Flies a PX4 (``flavour="px4"``) or ArduCopter (``"ardupilot"``) vehicle, sans-I/O.
 
     ``peer`` names the vehicle in error messages (e.g. its address); ``parser`` frames the
-    inbound bytes (default: one MAVLink datagram at a time); ``stats`` are the counters to count
+    inbound bytes (default: one MAVLink datagram at a time); ``signing_key`` (32 bytes) signs
+    every frame sent (MAVLink 2 signing, timestamps from ``signing_unix_s``) and refuses every
+    frame received unsigned or wrongly signed, counted in ``stats.unsigned`` (a forged
+    HEARTBEAT or EXTENDED_SYS_STATE then changes nothing); ``stats`` are the counters to count
     into. Nothing is queued before :meth:`start` or after :meth:`close`. ``view`` is what the
     vehicle reported (:class:`~mocapnav.codecs.mavlink.vehicle_view.VehicleView`), to read.
     """
@@ -217,7 +220,8 @@ class VehicleSession:
                  pose_var_attitude_rad2: float = POSE_VAR_ATTITUDE_RAD2,
                  ekf_origin_deg_m: tuple[float, float, float] = EKF_ORIGIN_DEG_M,
                  arm_timeout_s: float = ARM_TIMEOUT_S,
-                 vision_time_base: TimeBase | str | None = None) -> None:
+                 vision_time_base: TimeBase | str | None = None,
+                 signing_key: bytes | None = None, signing_unix_s: float = 0.0) -> None:
         self.flavour = _checked_flavour(flavour)
         self.vision_time_base = (VISION_TIME_BASE[self.flavour] if vision_time_base is None
                                  else TimeBase(vision_time_base))
@@ -236,8 +240,11 @@ class VehicleSession:
         self.peer = peer
         self.stats = stats if stats is not None else SessionStats()
         self._mav = CompanionEndpoint(system_id, component_id,
-                                      kind=CompanionKind.ONBOARD_CONTROLLER)
-        self._parser: MessageParser = parser if parser is not None else DatagramParser()
+                                      kind=CompanionKind.ONBOARD_CONTROLLER,
+                                      signing_key=signing_key, signing_unix_s=signing_unix_s)
+        self.signing = signing_key is not None
+        self._parser: MessageParser = (parser if parser is not None
+                                       else DatagramParser(signing_key))
         self._out = Outbox(self.stats)
         self.view = VehicleView(self.stats)
         self._exchange = CommandExchange(self._mav.encode_command_long, self._out, peer)
@@ -328,6 +335,7 @@ class VehicleSession:
         messages, junk = self._parser.feed(data)
         if junk:
             self.stats.malformed += 1
+        self.stats.unsigned = getattr(self._parser, "unsigned", 0)
         self.stats.unknown += getattr(self._parser, "unknown", 0) - before
         for msg in messages:
             self._on_message(msg, now_s)

@@ -191,6 +191,7 @@ class SessionStats:
     rejections: int = 0         # TEMPORARILY_REJECTED answers (retried)
     late_acks: int = 0          # acks for nothing pending (after a timeout)
     reboots: int = 0            # the vehicle rebooted (heartbeat BOOT again, boot time back)
+    unsigned: int = 0           # signing on: frames refused, unsigned or wrongly signed
     events_requested: int = 0   # REQUEST_EVENTs for PX4 events lost on the way
 
 

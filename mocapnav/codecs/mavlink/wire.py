@@ -85,10 +85,33 @@ class _ByteSink:
         return out
 
 
-def _new_parser() -> mavcommon.MAVLink:
+SIGNING_EPOCH_UNIX_S = 1420070400
+"""MAVLink 2 signing timestamps count 10 us units from 2015-01-01 00:00 UTC (mavlink.io,
+"Message Signing"); a receiver refuses one older than the last it accepted on the link."""
+
+INVALID_SIGNATURE = "Invalid signature"
+"""pymavlink's reason for a frame it refused for its signature (or for having none)."""
+
+
+def _new_parser(signing_key: bytes | None = None) -> mavcommon.MAVLink:
     rx = mavcommon.MAVLink(None)
     rx.robust_parsing = True  # bad data comes back as MAVLink_bad_data instead of MAVError
+    if signing_key is not None:
+        rx.signing.secret_key = signing_key     # unsigned or wrongly signed: refused
     return rx
+
+
+def signing_timestamp(unix_s: float) -> int:
+    """The signing timestamp of ``unix_s`` (seconds since 1970): 10 us units since 2015."""
+    return max(0, int((unix_s - SIGNING_EPOCH_UNIX_S) * 1e5))
+
+
+def check_signing_key(key: bytes) -> bytes:
+    """``key`` if it is a MAVLink 2 signing secret (32 bytes), else MavlinkCodecError."""
+    if not isinstance(key, (bytes, bytearray)) or len(key) != 32:
+        raise MavlinkCodecError(f"signing key: expected 32 bytes, got "
+                                f"{len(key) if isinstance(key, (bytes, bytearray)) else key!r}")
+    return bytes(key)
 
 
 class MavlinkEndpoint:
@@ -99,12 +122,26 @@ class MavlinkEndpoint:
     the pymavlink message object for any other valid common-dialect message.
     """
 
-    def __init__(self, system_id: int, component_id: int) -> None:
+    def __init__(self, system_id: int, component_id: int, *, signing_key: bytes | None = None,
+                 signing_unix_s: float = 0.0) -> None:
+        """``signing_key``: MAVLink 2 signing (pymavlink's ``MAVLink.signing``): every frame
+        sent is signed (link id 0, timestamps from ``signing_unix_s``, the wall clock at the
+        start), and a received frame unsigned or wrongly signed is refused and counted in
+        :attr:`unsigned`."""
         self.system_id = _check_id("system_id", system_id, 1)
         self.component_id = _check_id("component_id", component_id, 1)
+        self._key = None if signing_key is None else check_signing_key(signing_key)
         self._sink = _ByteSink()
         self._tx = mavcommon.MAVLink(self._sink, srcSystem=system_id, srcComponent=component_id)
-        self._rx = _new_parser()
+        if self._key is not None:
+            sig = self._tx.signing
+            sig.secret_key, sig.link_id = self._key, 0
+            sig.timestamp = signing_timestamp(signing_unix_s)
+            sig.sign_outgoing = True
+        self.unsigned = 0
+        """Received frames refused for their signature (or for having none)."""
+        self._bytes_unsigned = 0
+        self._rx = _new_parser(self._key)
         self._bytes_received = 0
         self._frames_decoded = 0
         self._frames_bad = 0
@@ -159,7 +196,7 @@ class MavlinkEndpoint:
         except Exception:  # noqa: BLE001 - third-party parser on untrusted bytes: never crash
             self._bytes_dropped += self._rx.buf_len()
             self._parser_resets += 1
-            self._rx = _new_parser()
+            self._rx = _new_parser(self._key)
         return found
 
     def _take(
@@ -167,6 +204,10 @@ class MavlinkEndpoint:
     ) -> None:
         if isinstance(msg, mavcommon.MAVLink_bad_data):
             self._bytes_dropped += len(msg.data)
+            if getattr(msg, "reason", "") == INVALID_SIGNATURE:
+                self.unsigned += 1                 # a valid frame, but not signed with our key
+                self._bytes_unsigned += len(msg.data)
+                return
             if msg.data and msg.data[0] in (
                 mavcommon.PROTOCOL_MARKER_V1,
                 mavcommon.PROTOCOL_MARKER_V2,
@@ -228,13 +269,13 @@ class MavlinkEndpoint:
 def _feed_counting_junk(ep: MavlinkEndpoint, data: bytes) -> tuple[list, bool, int]:
     """``ep.feed(data)``, whether it dropped bytes or refused a frame doing so (a frame of a
     message id the codec does not know is not junk), and how many such frames it skipped."""
-    before, unknown_before = ep.stats, ep._bytes_unknown
+    before, skipped_before = ep.stats, ep._bytes_unknown + ep._bytes_unsigned
     events = ep.feed(data)
     after = ep.stats
     unknown = after.frames_unknown - before.frames_unknown
     junk = (after.frames_bad > before.frames_bad or after.parser_resets > before.parser_resets
             or after.bytes_dropped - before.bytes_dropped
-            > ep._bytes_unknown - unknown_before)
+            > ep._bytes_unknown + ep._bytes_unsigned - skipped_before)
     return events, junk, unknown
 
 
@@ -244,10 +285,17 @@ class DatagramParser:
     A frame never spans datagrams, so whatever a datagram leaves unfinished is junk: it is
     dropped with the parser's state instead of swallowing the start of the next datagram."""
 
-    def __init__(self) -> None:
-        self._ep = MavlinkEndpoint(1, 1)   # ids only matter for sending; this one never sends
+    def __init__(self, signing_key: bytes | None = None) -> None:
+        self._key = signing_key
+        self._ep = MavlinkEndpoint(1, 1, signing_key=signing_key)   # never sends
         self.unknown = 0
         """Valid-looking frames of a message id the codec does not know, skipped so far."""
+        self._unsigned = 0
+
+    @property
+    def unsigned(self) -> int:
+        """Frames refused for their signature (signing on: unsigned or wrongly signed)."""
+        return self._unsigned + self._ep.unsigned
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
         """The messages of one datagram, and whether any of its bytes were not a valid frame
@@ -255,7 +303,8 @@ class DatagramParser:
         events, junk, unknown = _feed_counting_junk(self._ep, data)
         self.unknown += unknown
         if self._ep.buffered_bytes > 0:
-            self._ep = MavlinkEndpoint(1, 1)
+            self._unsigned += self._ep.unsigned
+            self._ep = MavlinkEndpoint(1, 1, signing_key=self._key)
             junk = True
         return events, junk
 
@@ -264,10 +313,14 @@ class StreamParser:
     """MAVLink over a byte stream (TCP, a serial port): frames may span reads, so the parser's
     state is kept from one chunk to the next; junk between frames is skipped and counted."""
 
-    def __init__(self) -> None:
-        self._ep = MavlinkEndpoint(1, 1)
+    def __init__(self, signing_key: bytes | None = None) -> None:
+        self._ep = MavlinkEndpoint(1, 1, signing_key=signing_key)
         self.unknown = 0
         """Frames of a message id the codec does not know, skipped so far."""
+
+    @property
+    def unsigned(self) -> int:
+        return self._ep.unsigned
 
     def feed(self, data: bytes) -> tuple[list[MavlinkEvent | object], bool]:
         """The messages completed by ``data``, and whether any bytes were not a valid frame

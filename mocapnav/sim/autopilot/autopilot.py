@@ -138,7 +138,8 @@ class SimAutopilot:
                  position_loss_failsafe: bool = True,
                  origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
                  settle_s: float | None = None,
-                 boot_params: dict[str, float] | None = None) -> None:
+                 boot_params: dict[str, float] | None = None,
+                 signing_key: bytes | None = None, signing_unix_s: float = 0.0) -> None:
         if flavour not in ("px4", "ardupilot"):
             raise ValueError(f"flavour: expected 'px4' or 'ardupilot', got {flavour!r}")
         vehicle = sim.vehicle
@@ -154,8 +155,12 @@ class SimAutopilot:
         self.stats = EndpointStats()
         autopilot = (mavcommon.MAV_AUTOPILOT_ARDUPILOTMEGA if self.apm
                      else mavcommon.MAV_AUTOPILOT_PX4)
-        self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot)
-        self._parser = DatagramParser()
+        # signing: PX4 (a key on its SD card, "MAVLink Message Signing") and ArduPilot
+        # (GCS_Signing.cpp) sign every frame once given a key and refuse unsigned ones (the
+        # firmware let a few through, e.g. RADIO_STATUS; this one none)
+        self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot,
+                                   signing_key=signing_key, signing_unix_s=signing_unix_s)
+        self._parser = DatagramParser(signing_key)
         self.telemetry = Telemetry(self._tx, vehicle, ardupilot=self.apm, origin=origin)
         self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None,
                                       ARDUPILOT_REQUESTABLE if self.apm else PX4_REQUESTABLE)

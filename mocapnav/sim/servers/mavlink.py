@@ -58,7 +58,8 @@ class MavlinkVehicleEndpoint:
     behaviour); ``position_loss_failsafe`` the in-air failsafe on a stale position; ``origin``
     the PX4 flavour's global origin (lat deg, lon deg, m AMSL; None: none until
     SET_GPS_GLOBAL_ORIGIN; ArduCopter always starts without one); ``settle_s`` the settling
-    time after boot (ArduCopter) or after vision starts (PX4's heading), None: the default.
+    time after boot (ArduCopter) or after vision starts (PX4's heading), None: the default;
+    ``signing_key`` MAVLink 2 signing (every frame signed, unsigned ones refused).
     """
 
     def __init__(self, peer: SimPeer, vehicle: MulticopterDynamics, net: Network,
@@ -67,7 +68,8 @@ class MavlinkVehicleEndpoint:
                  destinations: Iterable[Addr] = DEFAULT_DESTINATIONS,
                  fuse_att_pos_mocap: bool = False, position_loss_failsafe: bool = True,
                  origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
-                 settle_s: float | None = None) -> None:
+                 settle_s: float | None = None, signing_key: bytes | None = None,
+                 signing_unix_s: float = 0.0) -> None:
         if peer.sim.vehicle is not vehicle:
             raise ValueError("the endpoint must serve the vehicle the simulator flies "
                              "(peer.sim.vehicle)")
@@ -75,7 +77,8 @@ class MavlinkVehicleEndpoint:
             peer.sim, t0_s=peer.to_clock_s(0.0), flavour=flavour, system_id=system_id,
             component_id=component_id, destinations=destinations,
             fuse_att_pos_mocap=fuse_att_pos_mocap,
-            position_loss_failsafe=position_loss_failsafe, origin=origin, settle_s=settle_s)
+            position_loss_failsafe=position_loss_failsafe, origin=origin, settle_s=settle_s,
+            signing_key=signing_key, signing_unix_s=signing_unix_s)
         self.flavour = flavour
         self.peer = peer
         self.vehicle = vehicle
