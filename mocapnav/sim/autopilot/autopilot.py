@@ -385,7 +385,10 @@ class SimAutopilot:
         else:
             t = (self.timesync.sync_stamp(usec_s, now)
                  - self.params.stored("EKF2_EV_DELAY", 0.0) / 1e3)
-        return self.fusion.fuse(now, t, p_w_m)
+        fused = self.fusion.fuse(now, t, p_w_m)
+        # ArduPilot's VisOdom is healthy on arrival (AP_VisualOdom_MAV.cpp _last_update_ms),
+        # whatever EKF3 makes of the time; PX4's position comes only from what EKF2 fused
+        return fused or self.apm
 
     def _vision_enabled(self) -> bool:
         if self.apm:
