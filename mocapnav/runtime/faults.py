@@ -77,9 +77,9 @@ class Fault:
 
 class Injector:
     """Injects ``faults`` into one flight (:meth:`attach` is the ``on_built`` hook of
-    :func:`mocapnav.runtime.assembly.fly`) and watches the ground truth for take-offs outside
-    the take-off phase. :attr:`injected` holds each fault's start time on the flight's clock
-    (None: the flight had ended before it)."""
+    :func:`mocapnav.runtime.assembly.fly`) and watches the simulator for its unsafe outcomes.
+    :attr:`injected` holds each fault's start time on the flight's clock (None: the flight
+    had ended before it)."""
 
     def __init__(self, faults: tuple[Fault, ...], cfg: Config) -> None:
         self.faults = faults
