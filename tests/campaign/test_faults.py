@@ -21,11 +21,11 @@ from mocapnav.runtime.faults import KINDS, Fault, Injector
 
 HERE = Path(__file__).resolve().parent
 HOP = HERE / "hop.yaml"
-SHORT = HERE / "short.yaml"
-MID_MISSION_S = 6.0   # short.yaml: the mission phase runs from about 4 s to 7 s
+HOLD = HERE / "hold.yaml"
+MID_MISSION_S = 6.0   # hold.yaml: the mission phase runs from about 4 s to 12 s
 
 
-def _fly(faults: tuple[Fault, ...], mission: Path = SHORT, config: dict | None = None,
+def _fly(faults: tuple[Fault, ...], mission: Path = HOLD, config: dict | None = None,
          seed: int = 0) -> tuple[FlightResult, Injector]:
     cfg = load_config(None)
     if config:
