@@ -52,6 +52,8 @@ EQUIVALENT: dict[str, str] = {
         "t_pose is None only when est is None (Estimate.t_s is a float), so 'or' and 'and' agree",
     "mocapnav.core.plausibility.x_pose_problem__mutmut_47":
         "abs(norm - 1.0) is exact near 1 and a multiple of 2^-53; 0.01 is not, so > and >= agree",
+    "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_1":
+        "done = None instead of False: done is only ever read for its truth, and both are false",
 }
 
 

@@ -173,3 +173,113 @@ def test_a_breach_begins_past_breach_m_and_the_band_inside_margin_m() -> None:
 def test_lengths_in_messages_are_millimetres_and_never_negative_zero() -> None:
     assert _fmt(1.23456) == "1.235"
     assert _fmt(-0.0) == "0.0" and _fmt(-0.0004) == "0.0"
+
+
+# -- preflight: the climb and heading checks, the gate's message ----------------------------
+from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams  # noqa: E402
+
+FWD = (0.5, 0.0, 0.0)      # a clear demand along body +x (yaw 0: world +x), m/s
+
+
+@pytest.mark.parametrize(("moved", "axis"), [((-0.5, 0.0, 0.05), "-x"),
+                                             ((0.0, -0.5, 0.05), "-y"),
+                                             ((0.05, 0.0, -0.5), "-z")])
+def test_a_take_off_climb_along_a_negative_axis_is_named(moved: tuple[float, float, float],
+                                                         axis: str) -> None:
+    """The climb check measures every axis, either way (a move along one alone is a move)."""
+    c = ClimbCheck(PreflightParams())
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    found = c.problem(moved)
+    assert found is not None and f"on {axis}" in found and c.done
+
+
+def _judge(check: HeadingCheck, steps: list[tuple[tuple[float, float], tuple[float, float]]],
+           v_w: tuple[float, float] | None = None, **kw) -> list[str | None]:
+    """(position, world command) per step at yaw 0; the verdict of each."""
+    return [check.problem((p[0], p[1], 1.0), 0.0, (cmd[0], cmd[1], 0.0),
+                          None if v_w is None else (v_w[0], v_w[1], 0.0), **kw)
+            for p, cmd in steps]
+
+
+def test_a_steered_command_is_never_judged() -> None:
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, y), FWD[:2]) for y in (0.0, 0.2, 0.4, 0.6)], steered=True)
+    assert got == [None] * 4 and not h.done
+
+
+def test_a_demand_of_exactly_heading_min_mps_is_judged() -> None:
+    h = HeadingCheck(PreflightParams())            # heading_min_mps 0.2: the bound demands
+    got = _judge(h, [((0.0, 0.0), (0.2, 0.0)), ((0.0, 0.4), (0.2, 0.0))])
+    assert got[0] is None and got[1] is not None and "+90 deg" in got[1]
+
+
+@pytest.mark.parametrize("turn_deg", [60.0, 90.0])
+def test_a_command_that_turns_past_one_and_a_half_tolerances_starts_the_window_again(
+        turn_deg: float) -> None:
+    """Five steps of +x at rest, then the command turns 60 or 90 deg (tolerance 30: more than
+    45) and the drone goes that way: judged on the new command alone, no alarm. Without the
+    restart the old +x steps would pull the averaged command off the move."""
+    h = HeadingCheck(PreflightParams())
+    a = math.radians(turn_deg)
+    turned = (0.5 * math.cos(a), 0.5 * math.sin(a))
+    steps = [((0.0, 0.0), FWD[:2])] * 5 + [((0.0, 0.0), turned),
+                                           ((0.4 * math.cos(a), 0.4 * math.sin(a)), turned)]
+    assert _judge(h, steps) == [None] * 7 and h.done
+
+
+def test_a_command_that_turns_exactly_one_and_a_half_tolerances_keeps_the_window() -> None:
+    """45 deg exactly (1.5 x 30) is not past the bound: the window goes on, the averaged
+    command (mostly +x) is 32.6 deg off the move along 45 deg, so it is judged a mismatch."""
+    h = HeadingCheck(PreflightParams())
+    diag = (0.5 * math.sqrt(0.5), 0.5 * math.sqrt(0.5))
+    steps = [((0.0, 0.0), FWD[:2])] * 5 + [((0.0, 0.0), diag),
+                                           ((0.3 * math.sqrt(0.5), 0.3 * math.sqrt(0.5)), diag)]
+    got = _judge(h, steps)
+    assert got[:6] == [None] * 6 and got[6] is not None and "+33 deg" in got[6]
+
+
+def test_momentum_along_a_diagonal_command_does_not_block_the_window() -> None:
+    """Moving along the command (here 45 deg) is not being carried across it: the window
+    opens and a move 90 deg off is judged."""
+    h = HeadingCheck(PreflightParams())
+    diag = (0.5 * math.sqrt(0.5), 0.5 * math.sqrt(0.5))
+    steps = [((0.0, 0.0), diag), ((-0.3, 0.3), diag)]
+    got = _judge(h, steps, v_w=(0.2, 0.2))
+    assert got[0] is None and got[1] is not None and "+90 deg" in got[1]
+
+
+@pytest.mark.parametrize("across_mps", [0.1, 0.2])
+def test_momentum_across_the_command_of_half_heading_min_mps_blocks_the_window(
+        across_mps: float) -> None:
+    """Still carried across the command at 0.1 m/s (half of heading_min_mps: the bound
+    blocks) or 0.2: no window opens, nothing is judged."""
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.0, 0.4), FWD[:2])], v_w=(0.0, across_mps))
+    assert got == [None, None] and not h.done
+
+
+def test_a_move_of_exactly_heading_check_m_is_judged() -> None:
+    h = HeadingCheck(PreflightParams())            # heading_check_m 0.3
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.0, 0.3), FWD[:2])])
+    assert got[1] is not None and h.done
+
+
+def test_a_move_exactly_heading_tolerance_off_passes() -> None:
+    """atan2(0.25, 0.43301270189221935) is radians(30) to the last bit: on the tolerance is
+    within it."""
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.43301270189221935, 0.25), FWD[:2])])
+    assert got == [None, None] and h.done
+
+
+def test_after_a_restart_the_averaged_command_starts_from_nothing() -> None:
+    """A dropped demand restarts the window: the +y steps after it are judged on +y alone."""
+    h = HeadingCheck(PreflightParams())
+    up = (0.0, 0.5)
+    got = _judge(h, [((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), up), ((0.0, 0.35), up)])
+    assert got == [None, None, None] and h.done
+
+
+def test_the_gate_that_waited_for_nothing_says_so() -> None:
+    assert Preflight.waited_for(True, True, None) == "nothing"
+    assert Preflight.waited_for(True, False, "busy") == "the vehicle is not ready to arm: it says 'busy'"
