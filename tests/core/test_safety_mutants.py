@@ -283,3 +283,98 @@ def test_after_a_restart_the_averaged_command_starts_from_nothing() -> None:
 def test_the_gate_that_waited_for_nothing_says_so() -> None:
     assert Preflight.waited_for(True, True, None) == "nothing"
     assert Preflight.waited_for(True, False, "busy") == "the vehicle is not ready to arm: it says 'busy'"
+
+
+# -- pilot: the operator mapping (joystick and keyboard) ---------------------------------------
+from mocapnav.core.checked import RangeError  # noqa: E402
+from mocapnav.core.pilot import (JoystickMapping, KeyboardMapping, KeyboardTwist,  # noqa: E402
+                                 _limit_xy, shape_axis, split_keys)
+
+
+def test_a_horizontal_speed_of_exactly_one_is_still_limited() -> None:
+    assert _limit_xy(0.6, 0.8, 0.5) == pytest.approx((0.3, 0.4))
+
+
+def test_an_axis_past_full_deflection_is_clamped() -> None:
+    assert shape_axis(1.5, 0.1, 0.3) == shape_axis(1.0, 0.1, 0.3) == 1.0
+    assert shape_axis(-1.5, 0.1, 0.3) == -1.0
+
+
+def test_an_axis_on_the_dead_zone_gives_a_positive_zero() -> None:
+    out = shape_axis(-0.1, 0.1, 0.3)
+    assert out == 0.0 and math.copysign(1.0, out) == 1.0
+
+
+@pytest.mark.parametrize(("data", "keys"), [
+    (b"\x1b[@w", ["w"]),        # '@' (0x40), the lowest final byte, ends the sequence
+    (b"\x1b[5~w", ["w"]),       # '~' (0x7E), the highest, too
+    (b"\x1b[12~w", ["w"]),      # parameters, then the final byte
+    (b"\x1b[\x7fw", []),        # DEL is no final byte: the sequence runs on to 'w'
+    (b"\x1bOPw", ["w"]),        # ESC O x: three bytes
+    (b"~", ["~"]),              # '~' typed alone is a key
+    (b"wa", ["w", "a"]),
+    (b"ab\x1b[Aw", ["a", "b", "w"]),
+])
+def test_escape_sequences_are_dropped_whole_and_keys_kept(data: bytes, keys: list[str]) -> None:
+    assert split_keys(data) == keys
+
+
+def test_a_land_combo_equal_to_the_take_off_combo_is_refused_by_name() -> None:
+    with pytest.raises(RangeError, match="land_combo"):
+        JoystickMapping(takeoff_combo=(6, 9), land_combo=(6, 9))
+
+
+def test_a_button_used_twice_names_the_first_use() -> None:
+    with pytest.raises(RangeError, match="other than manual_button"):
+        JoystickMapping(manual_button=2, autonomous_button=2)
+
+
+def test_an_axis_used_twice_names_the_first_use() -> None:
+    with pytest.raises(RangeError, match="other than roll_axis"):
+        JoystickMapping(roll_axis=0, pitch_axis=0)
+
+
+def test_the_hat_axis_may_match_another_when_the_hat_does_not_climb() -> None:
+    JoystickMapping(climb_from_hat=False, hat_climb_axis=0)      # not used: no clash
+    with pytest.raises(RangeError, match="hat_climb_axis"):
+        JoystickMapping(climb_from_hat=True, hat_climb_axis=0)
+
+
+def test_the_help_names_each_combos_buttons_in_order_and_the_hat() -> None:
+    text = "\n".join(JoystickMapping(takeoff_combo=(6, 9), land_combo=(7, 12),
+                                     climb_from_hat=True, hat_climb_axis=5).help_lines())
+    assert "take off (6 held, then 9)" in text and "land (7 held, then 12)" in text
+    assert "throttle (axis 3) or hat (axis 5)  climb/descend" in text
+
+
+def test_a_fresh_or_stopped_keyboard_has_no_deadline() -> None:
+    k = KeyboardTwist()
+    assert k.deadline_s() is None
+    k.key("w", 0.0)
+    assert k.deadline_s() == pytest.approx(0.3)
+    k.stop()
+    assert k.deadline_s() is None
+
+
+def test_the_keyboard_clamps_every_axis_both_ways() -> None:
+    k = KeyboardTwist()
+    for i in range(6):
+        k.key("f", 0.01 * i)             # down: -0.25 each, clamped at -1
+    assert k.twist_b(0.06).v_b_mps[2] == pytest.approx(-0.4)
+
+
+def test_the_keyboards_yaw_scales_with_its_limit() -> None:
+    k = KeyboardTwist(KeyboardMapping(yaw_rate_max_radps=2.0))
+    k.key("q", 0.0)
+    assert k.twist_b(0.0).yaw_rate_radps == pytest.approx(0.5)
+
+
+def test_the_keyboards_command_has_no_negative_zero() -> None:
+    """Zero limits and keys pushing every axis negative: each component is +0.0 (a -0.0
+    would print as '-0.0' in the log and the dashboard)."""
+    k = KeyboardTwist(KeyboardMapping(v_xy_max_mps=0.0, v_z_max_mps=0.0,
+                                      yaw_rate_max_radps=0.0))
+    for key in "sdfe":
+        k.key(key, 0.0)
+    t = k.twist_b(0.0)
+    assert all(math.copysign(1.0, v) == 1.0 for v in (*t.v_b_mps, t.yaw_rate_radps))
