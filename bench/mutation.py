@@ -54,6 +54,14 @@ EQUIVALENT: dict[str, str] = {
         "abs(norm - 1.0) is exact near 1 and a multiple of 2^-53; 0.01 is not, so > and >= agree",
     "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_1":
         "done = None instead of False: done is only ever read for its truth, and both are false",
+    "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
+        "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
+    "mocapnav.core.pilot.x__binding__mutmut_2":
+        "every key of KEYS is its own lower case: the exact lookup finds nothing .lower() misses",
+    "mocapnav.core.pilot.x__limit_xy__mutmut_7":
+        "speed == v_max scales by v_max / speed == 1.0 exactly: the same values either way",
+    "mocapnav.core.pilot.x_normalise_axis__mutmut_11":
+        "an int16 axis value over 32767 is at most 1.0: min(2.0, .) and min(1.0, .) agree",
 }
 
 

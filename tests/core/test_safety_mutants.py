@@ -191,6 +191,21 @@ def test_a_take_off_climb_along_a_negative_axis_is_named(moved: tuple[float, flo
     assert c.problem((0.0, 0.0, 0.0)) is None
     found = c.problem(moved)
     assert found is not None and f"on {axis}" in found and c.done
+    assert "(moved {:+.2f}, {:+.2f}, {:+.2f} m)".format(*moved) in found
+
+
+def test_a_climb_of_exactly_climb_check_m_is_judged_once() -> None:
+    c = ClimbCheck(PreflightParams(climb_check_m=0.5))
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    assert c.problem((0.0, 0.0, 0.5)) is None and c.done is True     # judged: a climb
+    assert c.problem((1.0, 0.0, 0.5)) is None                        # and never again
+
+
+def test_a_climb_of_exactly_seven_tenths_up_passes() -> None:
+    """Moved 1.0 m exactly, 0.7 m of it up: on the bound is a climb."""
+    c = ClimbCheck(PreflightParams())
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    assert c.problem((0.0, 0.714142842854285, 0.7)) is None and c.done
 
 
 def _judge(check: HeadingCheck, steps: list[tuple[tuple[float, float], tuple[float, float]]],
@@ -320,8 +335,9 @@ def test_escape_sequences_are_dropped_whole_and_keys_kept(data: bytes, keys: lis
 
 
 def test_a_land_combo_equal_to_the_take_off_combo_is_refused_by_name() -> None:
-    with pytest.raises(RangeError, match="land_combo"):
+    with pytest.raises(RangeError, match="land_combo") as e:
         JoystickMapping(takeoff_combo=(6, 9), land_combo=(6, 9))
+    assert e.value.field == "land_combo"
 
 
 def test_a_button_used_twice_names_the_first_use() -> None:
@@ -378,3 +394,51 @@ def test_the_keyboards_command_has_no_negative_zero() -> None:
         k.key(key, 0.0)
     t = k.twist_b(0.0)
     assert all(math.copysign(1.0, v) == 1.0 for v in (*t.v_b_mps, t.yaw_rate_radps))
+
+
+def _gate_after(times: list[float], **params) -> list[str]:
+    gate = Preflight(PreflightParams(**params))
+    for t in times:
+        gate.add(t, (0.0, 0.0, 0.0))
+    return gate.verdict(times[-1], True, None, None)[1]
+
+
+def test_a_pose_exactly_one_window_old_still_counts_for_the_rate() -> None:
+    """21 poses at 20 Hz over [0, 1] s exactly: the one at t - window_s belongs to it."""
+    assert _gate_after([k / 20 for k in range(21)], rate_min_hz=21.0) == []
+
+
+def test_a_repeated_timestamp_is_one_pose_for_the_rate() -> None:
+    """Every pose twice at the same time (a duplicated stream) does not double the rate."""
+    times = [k / 15 for k in range(16) for _ in range(2)]
+    found = _gate_after(times)
+    assert len(found) == 1 and "tracked at 16 Hz" in found[0]   # 16 poses in [0, 1] s
+
+
+def test_a_joystick_at_rest_commands_positive_zeros() -> None:
+    """Every kernel axis is negated, so a centred stick shapes to -0.0: the command is +0.0
+    on every component."""
+    from mocapnav.core.pilot import JoystickState
+
+    t = JoystickState().twist_b()
+    assert all(math.copysign(1.0, v) == 1.0 for v in (*t.v_b_mps, t.yaw_rate_radps))
+
+
+def test_an_inverted_climb_inverts_the_hat_too() -> None:
+    from dataclasses import dataclass as _dc
+
+    from mocapnav.core.pilot import JoystickState
+
+    @_dc(frozen=True)
+    class Axis:
+        number: int
+        value: int
+        kind: str = "axis"
+        init: bool = False
+
+    plain = JoystickState(JoystickMapping(climb_from_hat=True))
+    inverted = JoystickState(JoystickMapping(climb_from_hat=True, invert_climb=True))
+    for s in (plain, inverted):
+        s.update(Axis(5, -32767))                 # hat up (kernel: negative)
+    assert plain.twist_b().v_b_mps[2] == pytest.approx(0.4)
+    assert inverted.twist_b().v_b_mps[2] == pytest.approx(-0.4)
