@@ -370,7 +370,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             code = code or 1
 
     def tell() -> None:
-        print_summary(summary)
+        from rich.console import Console
+
+        # emoji=False: a summary's text is printed as it is (":x:" stays ":x:"), and rich's
+        # emoji table (16 ms of start-up) is never loaded
+        print_summary(summary, Console(emoji=False))
         if log_path is not None:
             print(f"flight log: {log_path}")
         for problem in problems:

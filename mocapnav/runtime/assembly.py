@@ -25,8 +25,6 @@ from mocapnav.mission import Mission
 from mocapnav.runtime.flight import EXIT_CODES, Flight, Snapshot, mission_timeout_s
 from mocapnav.runtime.protocols import PORT_BASE_SPAN, PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
-from mocapnav.sim.model.ardupilot import ArduCopterVehicle
-from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.simulator import Simulator
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.scenario import scenario_of
@@ -34,6 +32,7 @@ from mocapnav.sim.scenario import scenario_of
 if TYPE_CHECKING:   # the writer (mcap, 30 ms of start-up) is imported only to write a log
     from mocapnav.flightlog.writer import FlightLog
     from mocapnav.operator.input import InputDevice
+    from mocapnav.sim.model.px4 import Px4Vehicle
 
 
 @dataclass
@@ -317,14 +316,15 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
 def _operators(cfg: Config, opts: FlightOptions, clock: Clock) -> list[InputDevice]:
     """The pilot's devices: the joystick (``--joystick`` or ``operator.joystick``) and the
     dashboard's keyboard."""
-    from mocapnav.operator.joystick import JoystickReader
-    from mocapnav.operator.keyboard import KeyboardReader
-
     devices: list[InputDevice] = []
     path = opts.joystick or (Path(cfg.operator.joystick) if cfg.operator.joystick else None)
-    if path is not None:
+    if path is not None:   # each reader imported only when its device is used
+        from mocapnav.operator.joystick import JoystickReader
+
         devices.append(JoystickReader(path, cfg.operator.joystick_mapping, clock))
     if opts.keyboard:
+        from mocapnav.operator.keyboard import KeyboardReader
+
         devices.append(KeyboardReader(mapping=cfg.operator.keyboard, clock=clock))
     return devices
 
@@ -355,8 +355,12 @@ def _sim_setup(cfg: Config, mission: Mission, seed: int, clock: Clock,
     scenario = scenario_of(mission, cfg)
     model: Px4Vehicle | VehicleParams = cfg.sim.vehicle
     if vehicle == "px4" and cfg.link.mavlink.flavour == "ardupilot":
+        from mocapnav.sim.model.ardupilot import ArduCopterVehicle   # only when flown
+
         model = ArduCopterVehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
     elif vehicle == "px4":
+        from mocapnav.sim.model.px4 import Px4Vehicle
+
         model = Px4Vehicle(None, scenario.start_p_w_m, scenario.start_yaw_w_rad)
     sim = Simulator(scenario, np.random.default_rng(seed), model, cfg.sim.mocap,
                     cfg.drone.hull_radius_m)

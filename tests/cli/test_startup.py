@@ -58,9 +58,10 @@ def test_help_width_is_shutils(monkeypatch) -> None:
 
 
 def test_fly_still_imports_what_it_needs() -> None:
-    """The probe can fail: a command that runs a flight does load the codecs and asyncio."""
+    """The probe can fail: a command that runs a flight does load asyncio and the simulator
+    (the codecs come with the flight's protocols, when it is built)."""
     code = "from mocapnav.runtime.assembly import fly"
-    assert {"asyncio", "mocapnav.codecs", "mocapnav.sim"} <= set(_loaded_after(code))
+    assert {"asyncio", "mocapnav.sim", "numpy"} <= set(_loaded_after(code))
 
 
 def test_registry_ports_are_the_codecs() -> None:
@@ -74,3 +75,24 @@ def test_registry_ports_are_the_codecs() -> None:
     assert P.PROTOCOLS["vrpn"].ports == {"tcp": DEFAULT_PORT}
     assert P.PROTOCOLS["ardrone"].ports == {"at": AT_PORT, "navdata": NAVDATA_PORT}
     assert P.PROTOCOLS["mavlink"].ports == {"udp": PX4_SITL_OFFBOARD_PORT}
+
+
+def test_a_simulated_ardrone_flight_loads_no_other_vehicle_nor_reader() -> None:
+    """``fly --fast --headless`` on the AR.Drone simulator imports neither the PX4 nor the
+    ArduCopter model, nor the joystick's or keyboard's reader, nor rich's emoji table (the
+    summary is printed with emoji off): start-up is a share of every short simulated flight."""
+    from pathlib import Path
+
+    mission = Path(__file__).resolve().parents[2] / "missions" / "square_xy.yaml"
+    probe = ("import contextlib, io, json, sys\nfrom mocapnav.cli import main\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             f"    code = main(['fly', {str(mission)!r}, '--fast', '--headless', '--no-log'])\n"
+             "print(json.dumps([code, sorted(sys.modules)]))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=120)
+    code, loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert code == 0
+    assert "mocapnav.sim.model.ardrone" in loaded and "mocapnav.operator.input" in loaded
+    unwanted = ("mocapnav.sim.model.px4", "mocapnav.sim.model.ardupilot",
+                "mocapnav.operator.joystick", "mocapnav.operator.keyboard", "rich._emoji_codes")
+    assert [m for m in unwanted if m in loaded] == []

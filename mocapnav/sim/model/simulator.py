@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,8 +18,10 @@ from mocapnav.core.simparams import MocapParams, ObstacleSpec, Occlusion, Vehicl
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle
 from mocapnav.sim.model.ardrone import ArdroneVehicle
-from mocapnav.sim.model.px4 import Px4Vehicle
 from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
+
+if TYPE_CHECKING:   # a PX4 model is handed in ready made; an AR.Drone flight never loads it
+    from mocapnav.sim.model.px4 import Px4Vehicle
 
 
 @dataclass(frozen=True, slots=True)
