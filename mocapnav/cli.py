@@ -603,7 +603,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           plot=not args.no_plots)
     from rich.console import Console
 
-    Console().print(rich_table(result.doc))
+    console = Console()
+    console.print(rich_table(result.doc, console.width))
     d = result.doc
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
           f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")

@@ -207,15 +207,71 @@ def markdown(doc: dict, pngs: Sequence[Path], plot_note: str | None) -> str:
     return "\n".join(lines)
 
 
-def rich_table(doc: dict):
-    from rich.table import Table
+# The terminal's table: each mission (and override set) a heading row above its criteria,
+# not columns of their own; then these columns left out, in this order, until it fits the
+# width (campaign.md keeps them all); a criterion's words wrap.
+TERMINAL_DROP = ("mean", "p5", "p95", "n", "threshold")
+WRAPPED_CRITERION = 26   # a criterion wraps to this width before a column is left out
+NUMERIC = ("n", "pass", "mean", "p5", "p50", "p95")
 
-    t = Table(title="mocapnav campaign" + ("" if doc["complete"] else " (incomplete)"))
-    for h in HEADER:
-        t.add_column(h, justify="right" if h in ("n", "pass", "mean", "p5", "p50", "p95")
-                     else "left", overflow="fold")
-    for r in criteria_rows(doc):
-        t.add_row(*r)
+
+def terminal_columns(rows: Sequence[Sequence[str]], width: int) -> list[int]:
+    """The indices of HEADER the terminal table shows at ``width`` columns: all but the
+    mission and the set (heading rows) less TERMINAL_DROP's first ones until the cells fit:
+    each column's widest cell or header (the criterion's at most WRAPPED_CRITERION) plus 2
+    of padding, plus 2 for the table's edges."""
+    keep = list(range(2, len(HEADER)))
+
+    def need(cols: list[int]) -> int:
+        total = 2
+        for i in cols:
+            w = max([len(HEADER[i]), *(len(r[i]) for r in rows)])
+            total += 2 + (min(w, WRAPPED_CRITERION) if HEADER[i] == "criterion" else w)
+        return total
+
+    for name in TERMINAL_DROP:
+        if need(keep) <= width:
+            break
+        keep.remove(HEADER.index(name))
+    return keep
+
+
+def _short_run(run: str, group: str) -> str:
+    """A worst cell's run id without its mission's name, which heads its rows:
+    "0.144 (double_square-s20)" -> "0.144 (s20)"."""
+    return run.replace(f"({group}-", "(", 1)
+
+
+def rich_table(doc: dict, width: int = 80):
+    """The criteria table for a terminal of ``width`` columns: each mission, with its
+    override set's number, a heading row; the columns that fit (terminal_columns), numbers
+    never wrapped; a caption with the sets' labels and the columns left out."""
+    from rich import box
+    from rich.table import Table
+    from rich.text import Text
+
+    sets = [s["label"] for s in doc["campaign"].get("sets") or []]
+    index = {label: i for i, label in enumerate(sets)}
+    rows = [[*r[:-1], _short_run(r[-1], r[0])] for r in criteria_rows(doc)]
+    cols = terminal_columns(rows, width)
+    left_out = [h for i, h in enumerate(HEADER) if i > 1 and i not in cols]
+    notes = [f"set {i}: {label}" for i, label in enumerate(sets)]
+    if left_out:
+        notes.append(f"left out at {width} columns: {', '.join(left_out)} "
+                     f"(campaign.md has them)")
+    t = Table(title="mocapnav campaign" + ("" if doc["complete"] else " (incomplete)"),
+              box=box.SIMPLE_HEAD, caption="\n".join(notes) or None, caption_justify="left")
+    for i in cols:
+        h = HEADER[i]
+        t.add_column(h, justify="right" if h in NUMERIC else "left",
+                     overflow="fold", no_wrap=h in NUMERIC)
+    heading = None
+    for r in rows:
+        here = r[0] if r[1] not in index else f"{r[0]}, set {index[r[1]]}"
+        if here != heading:
+            heading = here
+            t.add_row(Text(here, style="bold"), *[""] * (len(cols) - 1))
+        t.add_row(*[r[i] for i in cols])
     return t
 
 
