@@ -196,8 +196,7 @@ class Flight:
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
-        """Coasting: no frame for ``coast_period_s``, the estimator's prediction (each frame
-        goes through ``_frame_step`` in the mocap task: runtime/handoff.py)."""
+        """Coasting only: each frame goes through _frame_step in the mocap task (handoff.py)."""
         period = self.cfg.estimator.coast_period_s
         while True:
             await self._handoff.quiet(period)
