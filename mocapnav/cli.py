@@ -383,7 +383,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             code = code or 1
 
     def tell() -> None:
-        print_summary(summary)
+        from rich.console import Console
+
+        # emoji=False: a summary's text is printed as it is (":x:" stays ":x:"), and rich's
+        # emoji table (16 ms of start-up) is never loaded
+        print_summary(summary, Console(emoji=False))
         if log_path is not None:
             print(f"flight log: {log_path}")
         for problem in problems:
@@ -624,7 +628,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           plot=not args.no_plots)
     from rich.console import Console
 
-    Console().print(rich_table(result.doc))
+    console = Console()
+    console.print(rich_table(result.doc, console.width))
     d = result.doc
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
           f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")
