@@ -72,7 +72,6 @@ POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 
 SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.TERMINATED),
            (signal.SIGHUP, ExitReason.HANGUP))
 EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
-IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
 
@@ -144,8 +143,7 @@ class Flight:
         self.cfg = cfg
         self.mission = mission
         self.source = source
-        self.link = link
-        self.clock = clock
+        self.link, self.clock = link, clock
         self.extra_tasks = extra_tasks or {}
         self.operators = list(operators)          # the pilot's devices (joystick, keyboard)
         self.operator_inputs: Mailbox[OperatorInput] = Mailbox("operator")
@@ -161,8 +159,7 @@ class Flight:
             PositionController(gains.x.gains(), gains.y.gains(), gains.z.gains(),
                                gains.yaw.gains()),
             PotentialField(cfg.avoidance, fence_room(cfg.geofence)),
-            timeouts,
-            mission.on_finish,
+            timeouts, mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
@@ -188,7 +185,7 @@ class Flight:
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
-        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor.events)
+        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor)   # forged frames
         self.cycles = LimitCycleWatch()
         # what the mocap carried before the first estimate, to say why none came (no_pose)
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
@@ -202,6 +199,8 @@ class Flight:
         while True:
             got = await self.frames.wait_newer(seen, period)
             self._fuse_vehicle_velocity()
+            self._abort(*self.trust.motion(self.clock.now_s(), self.estimates.value,
+                                           self.vehicle_status()))   # vs the vehicle's motion
             if got:
                 seen = self.frames.version
                 raw = self.frames.value
@@ -221,7 +220,7 @@ class Flight:
                     est = self.estimator.measurement(frame.t_s, z)
                     if self.estimator.resets != resets:   # a warning; in the air, a conflict
                         self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    *self.trust.reanchored(self.supervisor.phase in IN_AIR))
+                                    *self.trust.reanchored())
                     self._pose_times.append(frame.t_s)
                     if est is not None:
                         self._publish(est)

@@ -1,38 +1,51 @@
 """Is the mocap stream to be trusted, judged on every frame the flight reads: the pure checks
 of core/consistency.py (frame order, re-anchoring), core/stream_rate.py (declared against
-observed rate) and core/stream_clock.py (the frames' own time stamps) fed from the source.
-A finding is a ``mocap_conflict`` sentence for the flight to land on; a frame whose stamp went
-back or jumped is refused and counted (``pose:clock``); a re-anchoring is a warning in the
-event log, never silent (docs/safety.md, "Faults during a flight")."""
+observed rate) and core/stream_clock.py (the frames' own time stamps) fed from the source,
+and core/agreement.py (the mocap's motion against the vehicle's own velocity) fed from the
+estimates and the link's status. A finding is a ``mocap_conflict`` sentence for the flight to
+land on; a frame whose stamp went back or jumped is refused and counted (``pose:clock``); a
+re-anchoring is a warning in the event log, never silent; while the mocap is in doubt the
+geofence is judged on the dead-reckoned position too (docs/safety.md, "Forged mocap
+frames")."""
 
 from __future__ import annotations
 
 from collections import Counter
 
 from mocapnav.config import Config
+from mocapnav.core.agreement import MotionAgreement
 from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.events import Event, EventKind
+from mocapnav.core.geofence import Geofence
 from mocapnav.core.stream_clock import SourceClock
 from mocapnav.core.stream_rate import FrameRateWatch
-from mocapnav.core.types import MocapFrame
-from mocapnav.interfaces import MocapSource
+from mocapnav.core.supervisor import ExitReason, Phase, Supervisor
+from mocapnav.core.types import Estimate, MocapFrame
+from mocapnav.interfaces import MocapSource, VehicleStatus
+
+JUDGED = (Phase.MISSION, Phase.HOLD)   # the motion is compared here (not climbing, landing)
+IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
 class MocapTrust:
     """The checks on ``source``'s stream of the drone's body (``cfg.drone.rigid_body``) at the
     configured rate (``mocap.expected_rate_hz``; 0: the server's declared rate, else the one
-    measured); refusals counted in ``rejected``, warnings appended to ``events``."""
+    measured); refusals counted in ``rejected``, warnings appended to ``supervisor``'s events
+    and its phase read (what is judged when)."""
 
     def __init__(self, source: MocapSource, cfg: Config, rejected: Counter[str],
-                 events: list[Event]) -> None:
+                 supervisor: Supervisor) -> None:
         self.source, self.body = source, cfg.drone.rigid_body
-        self.rejected, self.events = rejected, events
+        self.rejected, self.supervisor = rejected, supervisor
         self.reset_after = cfg.estimator.reset_after_rejections
         self.order = MocapConsistency()
         self.rate = FrameRateWatch()
         self.rate.declare(cfg.mocap.expected_rate_hz)
         self.clock = SourceClock()
         self.refused = False    # the last frame's stamp went back or jumped: not to be fused
+        self.agreement = MotionAgreement()
+        self.fence = Geofence(cfg.geofence) if cfg.geofence.enabled else None
+        self._seen: tuple[Estimate | None, float | None] = (None, None)
 
     def frame(self, raw: MocapFrame, now_s: float) -> str | None:
         """One frame as the source delivered it, read at ``now_s`` (the daemon's clock): the
@@ -48,11 +61,39 @@ class MocapTrust:
                 self.refused, clock = True, verdict.conflict
                 self.rejected["pose:clock"] += 1
             if verdict.note is not None:
-                self.events.append(Event(raw.t_s, EventKind.WARNING, verdict.note))
+                self.supervisor.events.append(Event(raw.t_s, EventKind.WARNING, verdict.note))
         return order or rate or clock
 
-    def reanchored(self, in_air: bool) -> tuple[str, bool]:
+    def reanchored(self) -> tuple[str, bool]:
         """The estimator started over at a pose its last ``reset_after_rejections`` poses
         disagreed with: what to say, and whether to land (in the air: a conflict; on the
         ground a warning, never silent)."""
+        in_air = self.supervisor.phase in IN_AIR
         return self.order.reanchored(self.reset_after, in_air), in_air
+
+    def motion(self, t_s: float, est: Estimate | None,
+               status: VehicleStatus) -> tuple[float, ExitReason, str | None]:
+        """The mocap's motion against the vehicle's own (core/agreement.py) at ``t_s``, in the
+        mission and the hold: a ``mocap_conflict`` when they part for good; while they part,
+        a ``geofence_breach`` when the dead-reckoned position is past a wall."""
+        agree = self.agreement
+        if self.supervisor.phase not in JUDGED:
+            agree.reset()
+            return t_s, ExitReason.MOCAP_CONFLICT, None
+        last_est, last_t_v = self._seen
+        if est is not None and est is not last_est and not est.coasting:
+            agree.fix(est.t_s, est.p_w_m, est.yaw_w_rad)
+        if status.v_b_mps is not None and status.t_v_b_s not in (None, last_t_v):
+            agree.vehicle(status.t_v_b_s, status.v_b_mps)
+        self._seen = (est, status.t_v_b_s)
+        if (problem := agree.judge(t_s)) is not None:
+            return t_s, ExitReason.MOCAP_CONFLICT, problem
+        dr = agree.dead_reckoned(t_s)
+        if dr is None or est is None or self.fence is None:
+            return t_s, ExitReason.GEOFENCE_BREACH, None
+        p = (dr[0], dr[1], est.p_w_m[2])
+        if not self.fence.breached(p):
+            return t_s, ExitReason.GEOFENCE_BREACH, None
+        return t_s, ExitReason.GEOFENCE_BREACH, (
+            f"geofence breach of the dead-reckoned position: the mocap is in doubt (it "
+            f"disagrees with the vehicle's own velocity) and {self.fence.crossing(p)}")

@@ -409,6 +409,51 @@ def test_forged_frames_from_the_servers_address_are_a_conflict_and_the_drone_lan
     assert s["final_state"] == "landed" and "mocap conflict" in fly.err
 
 
+
+NEAR_WALL = ("name: near_wall\nwaypoints:\n  - {x_m: 0, y_m: 2, z_m: 1, yaw_deg: 0, hold_s: 25}\n"
+             "on_finish: land\ntimeout_s: 120\nsim:\n"
+             "  start: {x_m: 0.0, y_m: 2.0, z_m: 0.0, yaw_deg: 0}\n")
+FORGED_FRAME_BASE = 10_000_000   # the forger's frame numbers: none of the simulator's
+
+
+def test_a_forged_stream_2_5_m_off_in_y_never_pulls_the_drone_through_the_wall(
+        tmp_path: Path) -> None:
+    """Finding 4's second forgery: for 12 s, 20 frames per real one from the server's own
+    address and port with the drone's body 2.5 m toward -y of where it hovers (y = 2 m, the
+    wall at y = 3 m). Before, the real drone went 0.6 m past the wall for 8 s and the breach
+    fired only when the forgery stopped. Now the flight lands (mocap_conflict) and the real
+    drone, as its own frames in the log show, never reaches the wall."""
+    from mocapnav.codecs import natnet as N
+
+    raw = _raw_udp_socket()
+    if raw is None:
+        pytest.skip("forging a source address needs a raw socket (CAP_NET_RAW)")
+    mission = write_file(tmp_path, "m.yaml", NEAR_WALL)
+    with raw, _sim(tmp_path / "a", mission, free_port_base()) as sim:
+        server = ("127.0.0.1", sim.info["ports"]["natnet"]["command"])
+        fly = Fly(tmp_path, sim)
+        fly.wait_for("phase:mission", after_s=3.0)        # holding at y = 2 m
+        targets = _udp_ports(fly.proc.pid)
+        n, t_end = FORGED_FRAME_BASE, time.monotonic() + 12.0
+        # Motive's Y-up frame: world (0, -0.5, 1) is (x, y_up, z) = (0, 1, 0.5)
+        body = N.RigidBody(1, (0.0, 1.0, 0.5), (0.0, 0.0, 0.0, 1.0))
+        while time.monotonic() < t_end and fly.proc.poll() is None:
+            n += 1
+            payload = N.encode(N.Frame(n, (body,)), (3, 0))
+            for port in targets:
+                raw.sendto(_spoofed(server, ("127.0.0.1", port), payload), ("127.0.0.1", 0))
+            time.sleep(0.0005)
+        code = fly.finish()
+    s = fly.summary
+    real_y = [b["p_w_m"][1] for r in _records(fly.log) if r.channel == "/mocap/frame"
+              and r.payload["frame"] < FORGED_FRAME_BASE for b in r.payload["bodies"]
+              if b["name"] == "drone"]
+    assert n > FORGED_FRAME_BASE + 200
+    assert code == 1 and s["reason"] == "mocap_conflict", (code, s["reason"], fly.err)
+    assert s["final_state"] == "landed"
+    assert len(real_y) > 500 and max(real_y) < 3.0, max(real_y)
+
+
 # -- finding 9: disk faults ---------------------------------------------------------------------
 def test_a_full_disk_mid_flight_is_reported_and_the_flight_lands(tmp_path: Path) -> None:
     """The fly process may write at most 300 kB per file (RLIMIT_FSIZE, a disk that fills up

@@ -154,3 +154,63 @@ def test_the_filter_reanchoring_on_the_ground_is_a_warning(tmp_path: Path,
     assert notes and "on the ground" in notes[0], [e["detail"] for e in s["events"]]
     assert s["reason"] != "mocap_conflict"
 
+
+NEAR_WALL = ("name: near_wall\nwaypoints:\n  - {x_m: 0, y_m: 2, z_m: 1, yaw_deg: 0, hold_s: 25}\n"
+             "on_finish: land\nsim:\n  start: {x_m: 0.0, y_m: 2.0, z_m: 0.0, yaw_deg: 0}\n")
+
+
+def _taken_over(monkeypatch, t0_s: float = 8.0, rate_mps: float = 0.25,
+                shift_m: float = -2.5) -> None:
+    """A man in the middle: from ``t0_s`` every frame the flight reads is the real one with
+    the drone's body moved along y by ``rate_mps`` up to ``shift_m`` (finding 4's -2.5 m),
+    frame numbers and rate untouched, slow enough for the outlier gate to follow."""
+    real_run = SimMocapSource.run
+
+    async def run(self, out) -> None:
+        inner: Mailbox[MocapFrame] = Mailbox("inner")
+
+        async def shift() -> None:
+            seen = 0
+            while True:
+                await inner.wait_newer(seen)
+                seen = inner.version
+                f = inner.value
+                dy = max(shift_m, -rate_mps * (f.t_s - t0_s)) if f.t_s > t0_s else 0.0
+                out.put(MocapFrame(f.t_s, f.frame_number, tuple(
+                    BodyPose(b.name, (b.p_w_m[0], b.p_w_m[1] + dy, b.p_w_m[2]), b.q_wb_xyzw,
+                             b.yaw_w_rad) for b in f.bodies)))
+
+        task = asyncio.ensure_future(shift())
+        try:
+            await real_run(self, inner)
+        finally:
+            task.cancel()
+
+    monkeypatch.setattr(SimMocapSource, "run", run)
+
+
+def test_a_forged_stream_pulling_the_drone_through_the_y_wall_is_caught_by_its_own_velocity(
+        tmp_path: Path, monkeypatch) -> None:
+    """Finding 4's -2.5 m in y, as a seamless takeover (in memory on the simulated clock:
+    only the vehicle's own velocity can tell). Without the agreement check the real drone is
+    pulled 2.5 m toward +y, through the y = 3 m wall, the flight none the wiser; with it the
+    mocap's motion and the navdata velocity part, mocap_conflict, and the drone lands inside."""
+    from mocapnav.core.agreement import MotionAgreement
+
+    mission = tmp_path / "m.yaml"
+    mission.write_text(NEAR_WALL, encoding="utf-8")
+    _taken_over(monkeypatch)
+    blind = monkeypatch.context()
+    with blind as m:                                  # the same flight, the check blinded
+        m.setattr(MotionAgreement, "judge", lambda self, t_s: None)
+        m.setattr(MotionAgreement, "dead_reckoned", lambda self, t_s: None)
+        before = fly_simulated(Config(), load_mission(mission), fast=True, direct=True, seed=5)
+    y_before = truth_arrays(before.sim)["p_w_m"][:, 1]
+    assert np.max(y_before) > 3.5 and before.summary()["reason"] != "mocap_conflict"
+
+    r = fly_simulated(Config(), load_mission(mission), fast=True, direct=True, seed=5)
+    s = r.summary()
+    y = truth_arrays(r.sim)["p_w_m"][:, 1]
+    assert s["reason"] == "mocap_conflict" and s["final_state"] == "landed", s["reason"]
+    assert "its own velocity says" in s["error"]
+    assert np.max(y) < 3.0, np.max(y)                  # never past the wall
