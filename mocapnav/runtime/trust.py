@@ -5,8 +5,8 @@ and core/agreement.py (the mocap's motion against the vehicle's own velocity) fe
 estimates and the link's status. A finding is a ``mocap_conflict`` sentence for the flight to
 land on; a frame whose stamp went back or jumped is refused and counted (``pose:clock``); a
 re-anchoring is a warning in the event log, never silent; while the mocap is in doubt the
-geofence is judged on the dead-reckoned position too (docs/safety.md, "Forged mocap
-frames")."""
+geofence is judged on the dead-reckoned position too
+(docs/safety.md, "Forged mocap frames")."""
 
 from __future__ import annotations
 
