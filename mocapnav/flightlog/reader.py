@@ -11,7 +11,8 @@ and nothing before it. A chunk is decompressed only if the size it declares is a
 frame's own content size) is checked, not trusted, so a hostile file cannot make the reader
 allocate without bound.
 
-Whatever the bytes, the reader raises only :class:`FlightLogError` (and its subclass
+Whatever the bytes, the reader raises only :class:`LogReadError` (a :class:`FlightLogError` and a
+:class:`ConfigError`: bad input, exit 2 from the CLI; and its subclass
 :class:`NotAFlightLog`). Payloads are JSON as RFC 8259 has it, into finite doubles: the
 ``NaN`` and ``Infinity`` that Python's ``json`` would accept, and numbers like ``1e999``,
 make a record damaged (the writer logs non-finite floats as null). A payload nested deeper
@@ -39,11 +40,13 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import breakup_chunk
 
+from mocapnav.core.types import VehicleSample
 from mocapnav.flightlog.foxglove import TOPIC_PREFIX
 from mocapnav.flightlog.writer import (
     HEADER_NAME,
     MESSAGE_ENCODING,
     FlightLogError,
+    LogReadError,
     NotAFlightLog,
 )
 
@@ -57,8 +60,8 @@ MAX_CHUNK_BYTES = 64 << 20   # uncompressed; the writer's are <= 4 MiB, `mcap` t
 _READ_STEP = 1 << 20
 _OPEN_BRACKETS = (b"[", b"{")
 
-__all__ = ["FlightLogError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name", "csv_names",
-           "export_csv", "flatten", "log_header", "read_log"]
+__all__ = ["FlightLogError", "LogReadError", "LogReader", "LogRecord", "NotAFlightLog", "csv_name",
+           "csv_names", "export_csv", "flatten", "log_header", "read_log"]
 
 
 def _not_json(constant: str) -> Any:
@@ -180,9 +183,9 @@ class LogReader:
         try:
             return open(self.path, "rb")
         except FileNotFoundError:
-            raise FlightLogError(f"{self.path}: file not found") from None
+            raise LogReadError(f"{self.path}: file not found") from None
         except OSError as e:
-            raise FlightLogError(f"{self.path}: cannot read: {e}") from None
+            raise LogReadError(f"{self.path}: cannot read: {e}") from None
 
     def _check_start(self, head: bytes) -> None:
         magic = head[:len(MAGIC)]
@@ -266,9 +269,9 @@ class LogReader:
         except RecursionError:  # deeper than the C scanner goes
             too_deep = True
         if too_deep:
-            raise FlightLogError(f"{self.path}: the {topic} message at byte {pos}: its JSON "
-                                 f"payload nests deeper than {MAX_PAYLOAD_DEPTH} levels; "
-                                 "no flight log's does")
+            raise LogReadError(f"{self.path}: the {topic} message at byte {pos}: its JSON "
+                               f"payload nests deeper than {MAX_PAYLOAD_DEPTH} levels; "
+                               "no flight log's does")
         if not isinstance(payload, dict):
             self.skipped += 1
             return None
@@ -361,21 +364,21 @@ _JSON_NAMES = {dict: "an object", list: "a list", str: "text", bool: "a boolean"
 def _logged_meta(path: Path | str, meta: Any) -> dict[str, Any]:
     """The header's meta, checked to hold what the daemon writes where replay reads it."""
     if not isinstance(meta, dict):
-        raise FlightLogError(f"{path}: the header's meta is {_JSON_NAMES.get(type(meta))}, "
-                             "expected an object")
+        raise LogReadError(f"{path}: the header's meta is {_JSON_NAMES.get(type(meta))}, "
+                           "expected an object")
     for key, (expected, types) in _META_TYPES.items():
         value = meta.get(key)
         if key in meta and (not isinstance(value, types) or isinstance(value, bool)):
-            raise FlightLogError(f"{path}: the header's meta.{key} is "
-                                 f"{_JSON_NAMES.get(type(value))}, expected {expected}")
+            raise LogReadError(f"{path}: the header's meta.{key} is "
+                               f"{_JSON_NAMES.get(type(value))}, expected {expected}")
     hold = meta.get("timeouts_hold_s")
     try:
         bad = hold is not None and not (math.isfinite(hold) and hold >= 0.0)
     except OverflowError:   # an integer no double holds
         bad = True
     if bad:
-        raise FlightLogError(f"{path}: the header's meta.timeouts_hold_s is "
-                             f"{repr(hold)[:40]}, expected a number >= 0 or null")
+        raise LogReadError(f"{path}: the header's meta.timeouts_hold_s is "
+                           f"{repr(hold)[:40]}, expected a number >= 0 or null")
     return meta
 
 
@@ -394,7 +397,7 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
     header = log_header(path)
     meta = _logged_meta(path, header.get("meta") or {})
     if not header.get("config") or not meta.get("mission_text"):
-        raise FlightLogError(f"{path}: the log carries no config or mission file")
+        raise LogReadError(f"{path}: the log carries no config or mission file")
     cfg = config if config is not None else Builder(f"{path}:config").build(Config,
                                                                              header["config"])
     suffix = Path(meta.get("mission_file") or "m.yaml").suffix.lower()
@@ -408,9 +411,42 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
             raise ConfigError(str(e).replace(str(mp), f"{path}:mission")) from None
         except (RecursionError, ValueError) as e:
             # the YAML loader lets these out on some texts (deep nesting, a 5000-digit int)
-            raise FlightLogError(f"{path}: the logged mission file cannot be read: "
-                                 f"{type(e).__name__}: {e}") from None
+            raise LogReadError(f"{path}: the logged mission file cannot be read: "
+                               f"{type(e).__name__}: {e}") from None
     return LoggedRun(cfg, mission, meta)
+
+
+# -- typed records ------------------------------------------------------------------------------
+
+def _vec3_or_none(v: Any) -> tuple[float, float, float] | None:
+    if v is None:
+        return None
+    if not (isinstance(v, list) and len(v) == 3):
+        raise NotAFlightLog(f"expected 3 numbers or null, got {repr(v)[:40]}")
+    return tuple(math.nan if c is None else float(c) for c in v)  # type: ignore[return-value]
+
+
+def vehicle_sample_of(record: LogRecord) -> VehicleSample:
+    """A ``/vehicle/sample`` record as the :class:`VehicleSample` the flight received (its
+    ``t_s`` at full precision; a value logged as null, NaN); NotAFlightLog when it is not one."""
+    p = record.payload
+    if record.channel != "/vehicle/sample" or not isinstance(p, Mapping):
+        raise NotAFlightLog(f"not a /vehicle/sample record: {record.channel}")
+    try:
+        t = p.get("t_rx_s", record.t_s)
+        alt, tv = p.get("altitude_m"), p.get("t_vehicle_s")
+        return VehicleSample(
+            float(record.t_s if t is None else t),
+            _vec3_or_none(p.get("roll_pitch_yaw_rad")), _vec3_or_none(p.get("rates_b_flu_radps")),
+            _vec3_or_none(p.get("specific_force_b_flu_mps2")), _vec3_or_none(p.get("v_b_flu_mps")),
+            None if alt is None else float(alt), None if tv is None else float(tv))
+    except (TypeError, ValueError) as e:
+        raise NotAFlightLog(f"/vehicle/sample at {record.t_s:.6f} s: {e}") from None
+
+
+def vehicle_samples(path: Path | str) -> list[VehicleSample]:
+    """Every vehicle sample of the log at ``path``, in the order the flight received them."""
+    return [vehicle_sample_of(r) for r in read_log(path) if r.channel == "/vehicle/sample"]
 
 
 # -- CSV ----------------------------------------------------------------------------------------
@@ -496,7 +532,7 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise FlightLogError(f"{out}: cannot create the export folder: {e}") from None
+        raise LogReadError(f"{out}: cannot create the export folder: {e}") from None
     files = {ch: out / name for ch, name in csv_names(columns).items()}
     handles: dict[str, IO[str]] = {}
     try:
@@ -513,7 +549,7 @@ def export_csv(path: Path | str, out_dir: Path | str) -> list[Path]:
             writers[rec.channel].writerow(
                 [repr(rec.t_s), *(_cell(row.get(c)) for c in columns[rec.channel])])
     except OSError as e:
-        raise FlightLogError(f"{out}: cannot write the export: {e}") from None
+        raise LogReadError(f"{out}: cannot write the export: {e}") from None
     finally:
         for h in handles.values():
             h.close()

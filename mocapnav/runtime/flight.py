@@ -1,7 +1,7 @@
 """The flight: one asyncio TaskGroup of named tasks around the pure core.
 
-    mocap    source.run(frames)            frames   -> Mailbox[MocapFrame]
-    estimate filter + coasting             frames   -> Mailbox[Estimate]
+    mocap    source.run(frames), filter    frames   -> Mailbox[Estimate]
+    estimate coasting, no frame for a while         -> Mailbox[Estimate]
     control  supervisor (nav, PID, field)  estimate -> Mailbox[LinkCommand]
     output   link.run(commands)            commands -> the vehicle
     sim      the built-in simulator        (only when it is the peer)
@@ -25,7 +25,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.estimator import CoastingEstimator
+from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.oscillation import LimitCycleWatch
@@ -54,8 +54,10 @@ from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
+from mocapnav.runtime.handoff import FrameHandoff
 from mocapnav.runtime.heard import HeardBodies
 from mocapnav.runtime.trust import MocapTrust
+from mocapnav.runtime.vehicle_feed import VehicleFeed
 
 if TYPE_CHECKING:
     from mocapnav.flightlog.writer import FlightLog
@@ -152,7 +154,7 @@ class Flight:
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
         self.commands: Mailbox[LinkCommand] = Mailbox("commands")
-        self.estimator = CoastingEstimator(cfg.estimator.params())
+        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params())
         gains = cfg.controller
         self.supervisor = Supervisor(
             Navigator(mission.waypoints, mission.tolerance),
@@ -174,11 +176,12 @@ class Flight:
         self.interrupted = 0
         self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
         self.failure: TaskFailure | None = None
-        self._vehicle_t_v_b_s = -math.inf
         self._last_mode: DroneMode | None = None
         self.plausibility = cfg.plausibility   # the gate's bounds (the summary shows them)
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
+        self.feed = VehicleFeed(link, self.estimator, self.gate, log,
+                                cfg.estimator.fuse_vehicle_velocity)
         self._link_seen_s: float | None = None
         self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
@@ -193,43 +196,44 @@ class Flight:
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
-        name = self.cfg.drone.rigid_body
+        """Coasting: no frame for ``coast_period_s``, the estimator's prediction (each frame
+        goes through ``_frame_step`` in the mocap task: runtime/handoff.py)."""
         period = self.cfg.estimator.coast_period_s
-        seen = 0
         while True:
-            got = await self.frames.wait_newer(seen, period)
-            self._fuse_vehicle_velocity()
-            self._abort(*self.trust.motion(self.clock.now_s(), self.estimates.value,
-                                           self.vehicle_status()))   # vs the vehicle's motion
-            if got:
-                seen = self.frames.version
-                raw = self.frames.value
-                assert raw is not None
-                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
-                            self.trust.frame(raw, self.clock.now_s()))
-                frame = self.gate.frame(raw)
-                if self.log is not None:
-                    self.log.frame(frame)
-                self._track_obstacles(frame)
-                body = frame.body(name)
-                if self.estimates.version == 0:     # no pose yet: note what was heard
-                    self.heard.note(raw)
-                if body is not None and body.tracking_valid and not self.trust.refused:
-                    z = (*body.p_w_m, body.yaw_w_rad)
-                    resets = self.estimator.resets
-                    est = self.estimator.measurement(frame.t_s, z)
-                    if self.estimator.resets != resets:   # a warning; in the air, a conflict
-                        self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    *self.trust.reanchored())
-                    self._pose_times.append(frame.t_s)
-                    if est is not None:
-                        self._publish(est)
-                        self.link.on_pose(body, frame.t_s)
-                        continue
-                    self.rejected["pose:outlier"] += 1
-            est = self.estimator.poll(self.clock.now_s())
-            if est is not None:
-                self._publish(est)
+            await self._handoff.quiet(period)
+            self._frame_step(None)
+
+    def _frame_step(self, raw: MocapFrame | None) -> None:
+        """One frame into the estimate (None: none came; coast if it is time)."""
+        self.feed.step()
+        self._abort(*self.trust.motion(self.clock.now_s(), self.estimates.value,
+                                       self.vehicle_status()))   # vs the vehicle's own motion
+        if raw is not None:
+            self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
+                        self.trust.frame(raw, self.clock.now_s()))
+            frame = self.gate.frame(raw)
+            if self.log is not None:
+                self.log.frame(frame)
+            self._track_obstacles(frame)
+            body = frame.body(self.cfg.drone.rigid_body)
+            if self.estimates.version == 0:     # no pose yet: note what was heard
+                self.heard.note(raw)
+            if body is not None and body.tracking_valid and not self.trust.refused:
+                z = (*body.p_w_m, body.yaw_w_rad)
+                resets = self.estimator.resets
+                est = self.estimator.measurement(frame.t_s, z)
+                if self.estimator.resets != resets:   # a warning; in the air, a conflict
+                    self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
+                                *self.trust.reanchored())
+                self._pose_times.append(frame.t_s)
+                if est is not None:
+                    self._publish(est)
+                    self.link.on_pose(body, frame.t_s)
+                    return
+                self.rejected["pose:outlier"] += 1
+        est = self.estimator.poll(self.clock.now_s())
+        if est is not None:
+            self._publish(est)
 
     def _abort(self, t_s: float, reason: ExitReason, problem: str | None,
                land: bool = True) -> None:
@@ -251,19 +255,6 @@ class Flight:
     def vehicle_status(self) -> VehicleStatus:
         """The link's status with implausible fields dropped (each new report counted once)."""
         return self.gate.status(self.link.status)
-
-    def _fuse_vehicle_velocity(self) -> None:
-        st = self.vehicle_status()
-        if (not self.cfg.estimator.fuse_vehicle_velocity or st.v_b_mps is None
-                or st.t_v_b_s is None or st.t_v_b_s <= self._vehicle_t_v_b_s):
-            return
-        self._vehicle_t_v_b_s = st.t_v_b_s
-        est = self.estimates.value
-        if est is None:
-            return
-        self.estimator.vehicle_velocity(st.t_v_b_s, (st.v_b_mps[0], st.v_b_mps[1]), est.yaw_w_rad,
-                                        self.cfg.estimator.vehicle_velocity_sigma_mps,
-                                        st.v_b_mps[2])
 
     def _track_obstacles(self, frame: MocapFrame) -> None:
         for b in frame.bodies:
@@ -346,7 +337,8 @@ class Flight:
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct, (status.ready_to_arm is not False, status.refusal))
+                           status.battery_pct, (status.ready_to_arm is not False, status.refusal),
+                           status.failsafe)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
@@ -441,7 +433,8 @@ class Flight:
                 installed.append(signum)
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests): signal handling is the caller's
-        tasks = {"mocap": lambda: self.source.run(self.frames),
+        self._handoff = FrameHandoff(self.frames, self._frame_step)
+        tasks = {"mocap": lambda: self.source.run(self._handoff),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
         if self.operators:
@@ -479,6 +472,8 @@ def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
         if sup.phase is Phase.LANDING:
             return "link lost: landing queued, sent when the vehicle answers"
         return "link lost: the vehicle's failsafe holds it"
+    if sup.reason is ExitReason.VEHICLE_FAILSAFE and sup.problem is not None:
+        return sup.problem
     if sup.reason is not None and sup.phase is Phase.LANDING:
         return f"landing: {sup.reason.value}"
     if est is None or sup.tracking_lost:
