@@ -1,0 +1,73 @@
+"""runtime/trust.py's motion hook (issue 16 item 3): while the mocap and the vehicle's own
+velocity part, the geofence is judged on the dead-reckoned position, before the 1-s hold makes
+the disagreement a mocap_conflict; nothing is judged outside the mission and the hold."""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+from collections import Counter
+from pathlib import Path
+
+from helpers import ROOT
+from mocapnav.adapters.motive_csv import MotiveCsvSource
+from mocapnav.aio.clock import Clock
+from mocapnav.config import Config
+from mocapnav.core.supervisor import ExitReason, Phase
+from mocapnav.interfaces import VehicleStatus
+from mocapnav.runtime.trust import MocapTrust
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
+from test_supervisor import airborne, est, make  # noqa: E402
+
+TAKE = ROOT / "tests" / "fixtures" / "motive-csv" / "range_100hz.csv"
+
+
+def _trust():
+    sup = make()
+    t0 = airborne(sup)
+    loop = asyncio.new_event_loop()
+    source = MotiveCsvSource(TAKE, Clock(loop))          # never run: only its stats are read
+    loop.close()
+    return MocapTrust(source, Config(), Counter(), sup), sup, t0
+
+
+def _hover_then_drift(trust: MocapTrust, t0: float, t1: float, v_after_s: float = 3.0):
+    """The mocap holds the drone at y = 2.8 m (a forgery) while from ``t0 + v_after_s`` the
+    vehicle's navdata says it flies +y (body left, yaw 0) at 0.5 m/s: the first finding."""
+    k, t = 0, t0
+    while t < t1:
+        v = (0.0, 0.5 if t > t0 + v_after_s else 0.0, 0.0)
+        st = VehicleStatus(t_s=t, connected=True, v_b_mps=v,
+                           t_v_b_s=t0 + (k // 8) * 8 / 120)      # navdata at 15 Hz
+        found = trust.motion(t, est(t, (0.0, 2.8, 1.0)), st)
+        if found[2] is not None:
+            return found
+        k += 1
+        t = t0 + k / 120
+    return None
+
+
+def test_the_dead_reckoned_position_past_a_wall_is_a_breach_before_the_conflict() -> None:
+    trust, _sup, t0 = _trust()
+    found = _hover_then_drift(trust, t0, t0 + 10.0)
+    assert found is not None
+    t, reason, problem = found
+    assert reason is ExitReason.GEOFENCE_BREACH and "dead-reckoned" in problem
+    assert "y_max_m" in problem and t - t0 < 3.0 + 1.5      # well before the conflict's hold
+    assert trust.agreement.in_doubt
+
+
+def test_far_from_a_wall_the_parting_is_a_conflict() -> None:
+    trust, _sup, t0 = _trust()
+    trust.fence = None                               # no wall to reach: only the agreement
+    found = _hover_then_drift(trust, t0, t0 + 10.0)
+    assert found is not None and found[1] is ExitReason.MOCAP_CONFLICT
+    assert "its own velocity says" in found[2]
+
+
+def test_nothing_is_judged_outside_the_mission_and_the_hold() -> None:
+    trust, sup, t0 = _trust()
+    sup.phase = Phase.LANDING
+    assert _hover_then_drift(trust, t0, t0 + 10.0) is None
+    assert not trust.agreement.in_doubt
