@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mocapnav.analysis.metrics import truth_arrays
+from mocapnav.codecs.mavlink import sequencer
 from mocapnav.config import Config
 from mocapnav.mission import load_mission
 from mocapnav.runtime.protocols import configured, parse
@@ -23,12 +24,12 @@ MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
 
 def _fly(link: str, cfg: Config | None = None, mission: str = "square_xy.yaml",
-         fast: bool = False):
+         fast: bool = False, seed: int = 0):
     """``fast``: the same codecs on the simulated clock over the in-memory network."""
     choice = parse(link, "link")
     cfg = configured(choice, cfg or Config())
     m = load_mission(MISSIONS / mission, cfg)
-    return fly(cfg, m, FlightOptions(link=choice, fast=fast, seed=0))
+    return fly(cfg, m, FlightOptions(link=choice, fast=fast, seed=seed))
 
 
 @pytest.mark.parametrize("link,model", [("mavlink", Px4Vehicle),
@@ -109,3 +110,29 @@ def test_arducopter_streams_only_what_was_asked_and_the_battery_failsafe_uses_it
     view = r.flight.link.session.view
     assert view.battery_pct is not None and view.landed.name == "ON_GROUND"
     assert not r.flight.link.session._telemetry.missing()   # everything asked for came
+
+
+@pytest.mark.parametrize("climb_hold,seed", [(True, 0), (False, 1)])
+def test_px4s_sideways_drift_on_the_climb_does_not_trip_the_heading_check(
+        monkeypatch: pytest.MonkeyPatch, climb_hold: bool, seed: int) -> None:
+    """The simulated PX4 drifts sideways on a climb with zero horizontal velocity setpoints
+    (0.3-0.5 m per metre climbed, seeded: sim/model/px4.py ClimbDrift), as a real one did;
+    with the session's hold of the take-off point (and without it, the real flight's case)
+    the square is flown to the end and the first move back is no heading mismatch."""
+    if not climb_hold:
+        monkeypatch.setattr(sequencer, "CLIMB_HOLD_MAX_MPS", 0.0)
+    r = _fly("mavlink", seed=seed, fast=True)
+    s = r.summary()
+    drift = r.sim.vehicle.commander.climb_drift
+    assert drift is not None and 0.3 <= drift.per_m <= 0.5
+    p = truth_arrays(r.sim)["p_w_m"]
+    lift = int(np.argmax(p[:, 2] > 0.02))
+    top = lift + int(np.argmax(p[lift:, 2] > 0.9))
+    sideways = float(np.max(np.hypot(p[lift:top, 0] - p[lift, 0], p[lift:top, 1] - p[lift, 1])))
+    if climb_hold:
+        assert 0.1 < sideways < 0.3, sideways        # drifted, and held back
+    else:
+        assert 0.3 <= sideways <= 0.5, sideways      # the real PX4's 0.3-0.5 m
+    assert s["completed"] and s["reason"] == "completed", s
+    assert s["waypoints_reached"] == s["waypoints_total"] == 5
+    assert not any("heading" in e["kind"] or "heading" in e["detail"] for e in s["events"])

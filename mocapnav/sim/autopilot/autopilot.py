@@ -194,6 +194,8 @@ class SimAutopilot:
         elif isinstance(c, px4m.Px4Commander):
             c.heading_settle_s = px4m.HEADING_SETTLE_S if settle_s is None else settle_s
             c.global_origin = self.telemetry.origin is not None
+            # seeded from the simulator's generator without drawing from it (spawn)
+            c.climb_drift = px4m.ClimbDrift.seeded(self.sim.rng.spawn(1)[0])
 
     @property
     def clients(self) -> list[Addr]:

@@ -240,6 +240,10 @@ class ArduCopterCommander:
         return (self.origin is not None
                 and t_s - self._last_mocap_s <= self.p.mocap_timeout_s)
 
+    def velocity_offset(self, body: Body) -> tuple[float, float]:
+        """No tracking error modelled: GUIDED holds the take-off point itself."""
+        return (0.0, 0.0)
+
     def take_target(self, t_s: float, target: Target, body: Body) -> None:
         """GCS_Mavlink.cpp handle_message_set_position_target_local_ned: ignored unless the
         mode is GUIDED; in the air a target ends the takeoff (mode_guided.cpp)."""

@@ -131,6 +131,39 @@ CHECK_EVENTS = {
 """The event PX4 sends for each failed check the model has: (name, modes, component)."""
 
 
+CLIMB_DRIFT_PER_M = (0.3, 0.5)
+"""Sideways drift per metre climbed in OFFBOARD with zero horizontal velocity setpoints: a
+real PX4 (SITL, SIH physics) drifted 0.3-0.5 m on the way to 1 m."""
+
+CLIMB_DRIFT_CEILING_M = 1.0
+"""The drift happens on the way up to this height (lift-off and the first metre)."""
+
+
+class ClimbDrift:
+    """PX4's position controller in OFFBOARD with velocity setpoints only: no position is
+    held (mc_pos_control's PositionControl tracks the velocity setpoint alone, position NaN),
+    so the lift-off transient's lateral velocity error (thrust asymmetry, ground effect) is
+    never pulled back and integrates into a sideways offset. Modelled as a velocity offset
+    ``per_m`` times the climb rate, in the world direction ``heading_rad``, while climbing
+    below ``CLIMB_DRIFT_CEILING_M``: ``per_m`` metres sideways per metre climbed."""
+
+    def __init__(self, per_m: float, heading_rad: float) -> None:
+        self.per_m = float(per_m)
+        self.heading_rad = float(heading_rad)
+
+    @classmethod
+    def seeded(cls, rng) -> ClimbDrift:  # noqa: ANN001 - a numpy Generator
+        """Drift size in CLIMB_DRIFT_PER_M and direction drawn from ``rng``."""
+        lo, hi = CLIMB_DRIFT_PER_M
+        return cls(float(rng.uniform(lo, hi)), float(rng.uniform(-math.pi, math.pi)))
+
+    def velocity(self, z_m: float, vz_mps: float) -> tuple[float, float]:
+        if not (0.0 < z_m < CLIMB_DRIFT_CEILING_M and vz_mps > 0.0):
+            return (0.0, 0.0)
+        s = self.per_m * vz_mps
+        return (s * math.cos(self.heading_rad), s * math.sin(self.heading_rad))
+
+
 class Px4Commander:
     """PX4's commander, navigator mode and failsafe rules for one vehicle: fed commands,
     setpoints and fused positions with the time, it keeps :attr:`state` and :attr:`nav` and
@@ -158,6 +191,9 @@ class Px4Commander:
         self.global_origin = True
         """Whether EKF2 has a global origin (GPS, or SET_GPS_GLOBAL_ORIGIN): Hold needs one
         (the bare model has one; the MAVLink autopilot says whether it has)."""
+        self.climb_drift: ClimbDrift | None = None
+        """The climb's sideways drift with velocity-only setpoints (None: the bare model
+        climbs straight; the MAVLink autopilot sets a seeded one)."""
 
     @property
     def state(self) -> Px4State:
@@ -182,6 +218,15 @@ class Px4Commander:
         publishes trajectory_setpoint whatever the mode)."""
         self.stream.take(t_s)
         self.guidance.target = target
+
+    def velocity_offset(self, body: Body) -> tuple[float, float]:
+        """The drift of :class:`ClimbDrift` in OFFBOARD on velocity setpoints alone (a
+        position setpoint is held: no drift)."""
+        d = self.climb_drift
+        if d is None or self._state is not Px4State.OFFBOARD \
+                or self.guidance.target.p_w_m is not None:
+            return (0.0, 0.0)
+        return d.velocity(body.z_w_m, getattr(body, "vz_w_mps", 0.0))
 
     def fuse_position(self, t_s: float) -> None:
         if t_s - self._last_mocap_s > self.p.mocap_timeout_s:
