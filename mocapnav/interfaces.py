@@ -65,6 +65,8 @@ class LinkStats:
     received: int = 0
     malformed: int = 0
     foreign: int = 0      # datagrams from anyone but the vehicle: ignored
+    unknown: int = 0      # valid-looking messages of a kind the codec does not know: skipped
+    components: int = 0   # messages of the vehicle's other components (its camera, gimbal)
 
 
 class DroneLink(abc.ABC):

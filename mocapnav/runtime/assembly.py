@@ -77,6 +77,10 @@ class FlightResult:
             "stalls_escaped": sup.avoider.stalls,
             "rejected": dict(sorted(self.flight.rejected.items())),
             "link_foreign": self.flight.link.stats.foreign,
+            # MAVLink: messages of ids the codec does not know, and of the vehicle's other
+            # components (neither malformed nor foreign; docs/lab.md says what each counts)
+            "link_unknown": self.flight.link.stats.unknown,
+            "link_components": self.flight.link.stats.components,
             "error": (str(self.flight.failure) if self.flight.failure
                       else self.flight.supervisor.problem or self._link_error()),
             "end_confirmed": not self.flight.supervisor.unconfirmed,

@@ -36,7 +36,7 @@ from mocapnav.codecs.mavlink.px4_events import (
     px4_event_id,
 )
 
-# The four messages as MAVLink's common.xml defines them (fields in XML order; the generator
+# The events protocol and the standard modes' broadcasts as MAVLink's common.xml defines them (fields in XML order; the generator
 # sorts them for the wire).
 EVENTS_XML = """<?xml version="1.0"?>
 <mavlink>
@@ -72,6 +72,16 @@ EVENTS_XML = """<?xml version="1.0"?>
       <field type="uint16_t" name="sequence">Sequence number.</field>
       <field type="uint16_t" name="sequence_oldest_available">Oldest.</field>
       <field type="uint8_t" name="reason">Error reason.</field>
+    </message>
+    <message id="436" name="CURRENT_MODE">
+      <description>Current mode.</description>
+      <field type="uint8_t" name="standard_mode">Standard mode.</field>
+      <field type="uint32_t" name="custom_mode">Custom mode.</field>
+      <field type="uint32_t" name="intended_custom_mode">Intended.</field>
+    </message>
+    <message id="437" name="AVAILABLE_MODES_MONITOR">
+      <description>Modes changed.</description>
+      <field type="uint8_t" name="seq">Sequence number.</field>
     </message>
   </messages>
 </mavlink>
@@ -222,3 +232,14 @@ def test_event_arguments_longer_than_the_field_are_refused() -> None:
         ew.encode_event(VehicleEndpoint(), 1, 0.0, 0, 0, b"\0" * 41)
     assert struct.calcsize("<IIHBBB40s") == 53 == SPECS[410].struct.size
     assert mavcommon.MAVLINK_MSG_ID_ESTIMATOR_STATUS == 230
+
+
+def test_px4s_mode_broadcasts_are_read_not_unknown(reference) -> None:
+    ref = reference.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = (ref.current_mode_encode(0, 6 << 16, 6 << 16).pack(ref)
+              + ref.available_modes_monitor_encode(3).pack(ref))
+    p = DatagramParser()
+    msgs, junk = p.feed(frames)
+    assert not junk and p.unknown == 0
+    assert [m.get_type() for m in msgs] == ["CURRENT_MODE", "AVAILABLE_MODES_MONITOR"]
+    assert msgs[0].custom_mode == 6 << 16 and msgs[1].seq == 3

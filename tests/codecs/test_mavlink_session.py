@@ -1135,3 +1135,30 @@ def test_a_boot_time_gone_back_is_a_reboot() -> None:
     assert sorted(again) == [1, 32, 230, 245]
     warnings = [e.message for e in rig.events if isinstance(e, SessionWarning)]
     assert any("boot time went back from 99.5 s to 2.0 s" in w for w in warnings)
+
+
+def test_what_a_real_px4_sends_is_counted_as_what_it_is() -> None:
+    """Against a real PX4 the summary counted link_malformed and link_foreign that were
+    neither: frames of ids pymavlink's common dialect lacks, and other senders' messages."""
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    rig = connected_rig()
+    base = (rig.s.stats.malformed, rig.s.stats.foreign)
+    # a message of an id the codec does not know (here ardupilotmega's AHRS): unknown
+    apm = ardupilotmega.MAVLink(None, srcSystem=1, srcComponent=1)
+    rig.feed(apm.ahrs_encode(0.1, 0.2, 0.3, 0.0, 0.0, 0.01, 0.02).pack(apm))
+    # the vehicle's gimbal (component 154, same system): its heartbeat and telemetry are
+    # the vehicle's other component, not foreign; its command is still answered
+    gimbal = mavcommon.MAVLink(None, srcSystem=1, srcComponent=154)
+    rig.feed(gimbal.heartbeat_encode(26, 8, 0, 0, 4).pack(gimbal))
+    rig.feed(gimbal.sys_status_encode(0, 0, 0, 0, 11000, -1, 50, 0, 0, 0, 0, 0, 0).pack(gimbal))
+    rig.feed(gimbal.command_long_encode(0, 0, 512, 0, 283.0, 0, 0, 0, 0, 0, 0).pack(gimbal))
+    # a ground station PX4 forwards to us (system 255): foreign
+    gcs = mavcommon.MAVLink(None, srcSystem=255, srcComponent=190)
+    rig.feed(gcs.heartbeat_encode(6, 8, 0, 0, 4).pack(gcs))
+    s = rig.s.stats
+    assert (s.malformed, s.foreign) == (base[0], base[1] + 1)
+    assert s.unknown == 1 and s.components == 2              # (the command is answered)
+    assert rig.s.view.battery_pct is None                   # the gimbal's battery is not ours
+    (ack,) = rig.messages("COMMAND_ACK")
+    assert (ack.command, ack.result, ack.target_component) == (512, MavResult.UNSUPPORTED, 154)

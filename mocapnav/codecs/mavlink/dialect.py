@@ -1,9 +1,10 @@
 """The MAVLink messages the codec reads and writes beyond pymavlink's common dialect.
 
-pymavlink's common dialect (the one every endpoint parses with) lacks two groups the vehicles
+pymavlink's common dialect (the one every endpoint parses with) lacks messages the vehicles
 send: the events protocol of MAVLink's common.xml (EVENT 410, CURRENT_EVENT_SEQUENCE 411,
 REQUEST_EVENT 412, RESPONSE_EVENT_ERROR 413, marked work-in-progress there and not yet in the
-pymavlink release we use), which PX4 uses for its arming-check reports, and ArduPilot's
+pymavlink release we use), which PX4 uses for its arming-check reports; the standard modes'
+CURRENT_MODE 436 and AVAILABLE_MODES_MONITOR 437, which PX4 broadcasts; and ArduPilot's
 EKF_STATUS_REPORT 193 (ardupilotmega.xml). Without them a frame of these ids is "unknown" and
 its CRC cannot be checked. Each is declared here as the generator would declare it: the fields
 in wire order (MAVLink 2 sorts them by element size, largest first, stably), and the CRC extra
@@ -78,6 +79,12 @@ RESPONSE_EVENT_ERROR = ExtraSpec(413, "RESPONSE_EVENT_ERROR", (
     ("uint16_t", "sequence", 0), ("uint16_t", "sequence_oldest_available", 0),
     ("uint8_t", "target_system", 0), ("uint8_t", "target_component", 0),
     ("uint8_t", "reason", 0)))
+CURRENT_MODE = ExtraSpec(436, "CURRENT_MODE", (
+    ("uint32_t", "custom_mode", 0), ("uint32_t", "intended_custom_mode", 0),
+    ("uint8_t", "standard_mode", 0)))
+AVAILABLE_MODES_MONITOR = ExtraSpec(437, "AVAILABLE_MODES_MONITOR", (("uint8_t", "seq", 0),))
+"""PX4 (main) broadcasts these (standard modes protocol, common.xml): CURRENT_MODE at 0.5 Hz
+and on every mode change; known here so they are read (and skipped), not counted unknown."""
 EKF_STATUS_REPORT = ExtraSpec(193, "EKF_STATUS_REPORT", (
     ("float", "velocity_variance", 0), ("float", "pos_horiz_variance", 0),
     ("float", "pos_vert_variance", 0), ("float", "compass_variance", 0),
@@ -85,7 +92,8 @@ EKF_STATUS_REPORT = ExtraSpec(193, "EKF_STATUS_REPORT", (
     extensions=(("float", "airspeed_variance", 0),))
 
 SPECS: Mapping[int, ExtraSpec] = MappingProxyType({s.msg_id: s for s in (
-    EVENT, CURRENT_EVENT_SEQUENCE, REQUEST_EVENT, RESPONSE_EVENT_ERROR, EKF_STATUS_REPORT)})
+    EVENT, CURRENT_EVENT_SEQUENCE, REQUEST_EVENT, RESPONSE_EVENT_ERROR, CURRENT_MODE,
+    AVAILABLE_MODES_MONITOR, EKF_STATUS_REPORT)})
 """The extra messages by id."""
 
 MAV_EVENT_ERROR_REASON_UNAVAILABLE = 0
