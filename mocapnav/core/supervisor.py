@@ -53,7 +53,8 @@ class ExitReason(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
-    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: reset or landed
+    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: a reset
+    VEHICLE_FAILSAFE = "vehicle_failsafe"  # it left OFFBOARD/GUIDED or landed on its own
     MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
     LIMIT_CYCLE = "limit_cycle"      # a controlled axis kept overshooting: landed
 
@@ -72,6 +73,7 @@ class Timeouts:
     hold_s: float | None = None   # after on_finish: hover, end after this long (None: never)
     link_lost_end_s: float = 10.0  # the link lost this long in the air: land (queued)
     land_retry_s: float = 20.0    # a land or emergency queued on a lost link: kept this long
+    link_timeout_s: float = 1.0   # a vehicle silent longer is lost (the flight's link_up)
 
 
 _AIRBORNE_PHASES = frozenset({Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING})
@@ -112,6 +114,7 @@ class Supervisor:
     _battery_pct: float | None = None
     _vehicle: tuple[bool, str | None] = (True, None)   # ready to arm, the latest refusal
     _takeoff_requested: bool = False
+    _liftoff_unheard: bool = False   # a take-off went out; no airborne report since
     geofence: Geofence | None = None           # the virtual walls (None: none)
     preflight: PreflightParams | None = None   # the gate before take-off (None: none)
     problem: str | None = None                 # what a failed check found, for the pilot
@@ -194,10 +197,12 @@ class Supervisor:
     def step(self, t_s: float, est: Estimate | None, mode: DroneMode,
              obstacles: Sequence[Obstacle], link_up: bool = True,
              battery_pct: float | None = None,
-             vehicle: tuple[bool, str | None] = (True, None)) -> SupervisorOutput:
+             vehicle: tuple[bool, str | None] = (True, None),
+             failsafe: str | None = None) -> SupervisorOutput:
         """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
         reports, ``link_up`` False once the link has been silent longer than its timeout,
-        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``."""
+        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``,
+        ``failsafe`` what the vehicle did on its own in the air (VehicleStatus.failsafe)."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
         if mode is DroneMode.EMERGENCY and self.phase is not Phase.WAIT_POSE:
@@ -210,6 +215,7 @@ class Supervisor:
             if self._link.lost:
                 self._link_regained(t_s)
         self._link_up, self._battery_pct, self._vehicle = link_up, battery_pct, vehicle
+        self._liftoff_unheard &= not mode.airborne
         if (battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD)
                 and self._battery.check(t_s, battery_pct)):
             self._land(t_s, ExitReason.BATTERY_LOW)
@@ -224,11 +230,10 @@ class Supervisor:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if self._abort is not None and self.phase in (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD):
             self._land(t_s, self._abort)
-        if mode is DroneMode.LANDED and self.phase in (Phase.MISSION, Phase.HOLD):
-            self.reason = ExitReason.VEHICLE_RESET   # a landed vehicle ends even a HOLD
-            self._abort_in_air(t_s, ExitReason.VEHICLE_RESET,
-                               "the vehicle reports landed mid-mission (a reset, a fresh boot "
-                               "or its own landing): the mission ends, no new take-off")
+        if self.phase in (Phase.MISSION, Phase.HOLD) and (
+                mode is DroneMode.LANDED or failsafe is not None):
+            self.reason, problem = vehicle_own_end(failsafe)   # ends even a HOLD
+            self._abort_in_air(t_s, self.reason, problem)
 
         # a handler returns the command, or None when it moved to a phase that acts now
         while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
@@ -326,6 +331,7 @@ class Supervisor:
         if elapsed > self.timeouts.takeoff_s:
             self._land(t_s, ExitReason.TAKEOFF_FAILED)
             return None
+        self._liftoff_unheard = True
         return SupervisorOutput(LinkCommand(LinkAction.TAKEOFF))
 
     def _mission(self, t_s: float, est: Estimate | None, mode: DroneMode,
@@ -356,7 +362,10 @@ class Supervisor:
     def _landing(self, t_s: float, est: Estimate | None, mode: DroneMode,
                  obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
-        if mode is DroneMode.LANDED:
+        # after a take-off the vehicle never confirmed, "landed" may predate it: only a report
+        # heard since the landing began (the link up for longer than its timeout) confirms
+        if mode is DroneMode.LANDED and (not self._liftoff_unheard
+                                         or elapsed > self.timeouts.link_timeout_s):
             self._finish(t_s)
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if elapsed > self.timeouts.landing_s:
@@ -424,6 +433,19 @@ class Supervisor:
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
                                  obstacles, route=False)
         return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
+
+
+def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
+    """Why the mission ends on the vehicle's word: its own failsafe (``failsafe``, what it
+    did, from a link that can tell it from a reset), else a reset (a reboot, a fresh vehicle
+    on the same address, or a landing the link cannot attribute)."""
+    if failsafe is not None:
+        own = "" if failsafe == "landed itself" else " on its own"
+        return ExitReason.VEHICLE_FAILSAFE, (f"vehicle failsafe: the vehicle {failsafe}{own}: "
+                                             f"the mission ends, landing")
+    return ExitReason.VEHICLE_RESET, ("the vehicle reports landed mid-mission (a reset, a fresh "
+                                      "boot or its own landing): the mission ends, no new "
+                                      "take-off")
 
 
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:

@@ -205,6 +205,22 @@ def test_abort_during_takeoff_lands() -> None:
     assert out.command.action is A.LAND and sup.reason is ExitReason.INTERRUPTED
 
 
+def test_abort_after_an_unconfirmed_take_off_waits_for_a_fresh_landed() -> None:
+    """The take-off went out and the vehicle still says landed (a report that may predate
+    it): an abort lands, and 'landed' ends the flight only once the link has been up longer
+    than its timeout since the landing began (a report heard since). Found by the fault
+    campaign: the flight ended at once and the take-off in flight lifted the drone."""
+    sup = make(link_timeout_s=1.0)
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    assert sup.step(0.05, est(0.05), M.LANDED, []).command.action is A.TAKEOFF
+    sup.request_abort()
+    assert sup.step(0.1, est(0.1), M.LANDED, []).command.action is A.LAND
+    assert sup.step(1.05, est(1.05), M.LANDED, []).command.action is A.LAND
+    assert not sup.done
+    sup.step(1.2, est(1.2), M.LANDED, [])
+    assert sup.done and sup.reason is ExitReason.INTERRUPTED
+
+
 def test_abort_before_takeoff_ends_on_the_ground() -> None:
     sup = make()
     sup.step(0.0, None, M.LANDED, [])
@@ -465,6 +481,32 @@ def test_a_vehicle_that_reports_landed_mid_mission_ends_it_without_a_take_off(
     assert sup.done and sup.reason is ExitReason.VEHICLE_RESET
     assert actions == [A.IDLE, A.IDLE]
     assert "reset" in (sup.problem or "")
+
+
+def test_the_vehicles_own_failsafe_mid_mission_lands_with_its_own_reason() -> None:
+    """The vehicle left OFFBOARD for AUTO.LAND on its own (the link says so, not a reset):
+    the mission ends at once (a landing is asked), reason vehicle_failsafe naming what it
+    did; it ends once the vehicle reports landed."""
+    sup = make()
+    t0 = airborne(sup)
+    what = "left OFFBOARD for AUTO.LAND"
+    out = sup.step(t0 + 0.1, est(t0 + 0.1), M.LANDING, [], failsafe=what)
+    assert out.command.action is A.LAND and sup.phase is Phase.LANDING
+    assert sup.reason is ExitReason.VEHICLE_FAILSAFE
+    assert sup.problem == ("vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on its "
+                           "own: the mission ends, landing")
+    assert sup.step(t0 + 0.2, est(t0 + 0.2), M.LANDING, [], failsafe=what).command.action \
+        is A.LAND
+    sup.step(t0 + 0.3, est(t0 + 0.3), M.LANDED, [], failsafe=what)
+    assert sup.done and sup.reason is ExitReason.VEHICLE_FAILSAFE
+
+
+def test_a_vehicle_that_landed_itself_ends_vehicle_failsafe_not_reset() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.step(t0 + 0.5, est(t0 + 0.5), M.LANDED, [], failsafe="landed itself")
+    assert sup.reason is ExitReason.VEHICLE_FAILSAFE
+    assert sup.problem is not None and "the vehicle landed itself:" in sup.problem
 
 
 def test_landed_during_the_take_off_is_not_a_reset() -> None:
