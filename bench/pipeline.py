@@ -220,6 +220,24 @@ def run_estimator(sc: Scenario, params: EstimatorParams) -> Timed:
     return time.perf_counter_ns() - t0, len(ts)
 
 
+def run_ekf(sc: Scenario, params: EstimatorParams) -> Timed:
+    """``estimator.kind: ekf`` per frame: EkfEstimator.measurement (predict driven by an
+    attitude, fuse the pose, gate, build the Estimate)."""
+    from mocapnav.core.ekf import EkfEstimator
+    from mocapnav.core.ekf_params import EkfParams
+    from mocapnav.core.types import VehicleSample
+
+    est = EkfEstimator(params, EkfParams(attitude_timeout_s=60.0))   # one attitude, held
+    est.vehicle_sample(VehicleSample(sc.t_s[0], (0.02, -0.03, 0.0)))
+    est.measurement(sc.t_s[0], sc.z[0])
+    meas = est.measurement
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        meas(t, z)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
 def run_matrix_form(sc: Scenario, params: EstimatorParams) -> Timed:
     kf = _estimator_after_first(sc, params).kf
     x, P = kf.x, kf.P
@@ -411,6 +429,8 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
             "kf_step", []),
         Row("estimator: CoastingEstimator.measurement", None, lambda: run_estimator(sc, ep),
             "estimator", []),
+        Row("estimator: EkfEstimator.measurement (ekf)", None, lambda: run_ekf(sc, ep),
+            "ekf", []),
         Row("filterpy KalmanFilter, F/Q per dt", None,
             lambda: run_filterpy(sc, ep, fixed_dt=False), "filterpy_dt", []),
         Row("filterpy KalmanFilter, fixed dt", None,
@@ -598,6 +618,11 @@ def main(argv: list[str] | None = None) -> int:
          f"{kf_us:.2f} us; with the Estimate built: {by['estimator'].median_us:.2f} us"),
         (f"core <= {TARGET_CORE_5_US:g} us with {n5} obstacles", core5 <= TARGET_CORE_5_US,
          f"{core5:.2f} us; via Supervisor.step: {sup5:.2f} us"),
+        ("ekf per frame below one filterpy KalmanFilter step (same run)",
+         by["ekf"].median_us < by["filterpy_dt"].median_us,
+         f"EkfEstimator.measurement {by['ekf'].median_us:.2f} us, filterpy predict+update "
+         f"{by['filterpy_dt'].median_us:.2f} us (F/Q per dt), "
+         f"{by['filterpy_fixed'].median_us:.2f} us (fixed dt)"),
         ("cost linear in the obstacle count", field_fit["linear"],
          (f"potential field {field_fit['slope_us_per_obstacle']:.3f} us/obstacle, "
           f"R^2 {field_fit['r2']:.5f}, need >= {LINEAR_MIN_R2}")),

@@ -12,8 +12,8 @@ mocap:
   natnet_multicast_group: null   # unicast (recommended); Motive's multicast: 239.255.42.99
   natnet_data_port: 1511     # the multicast data port
 
-estimator:                   # constant-velocity Kalman filter, one per tracked body
-  kind: cv                   # the estimator: cv (constant velocity; the only one today)
+estimator:                   # the drone's state estimator (docs/architecture.md, "The core")
+  kind: cv                   # cv: constant-velocity Kalman filter; ekf: attitude-driven EKF
   # White-acceleration process noise. The thesis used 0.2 m/s^2 and 0.1 rad/s^2; the AR.Drone
   # accelerates at up to 2 m/s^2, so the filter's velocity lags with those and the loop is
   # less damped. 1.0 keeps the velocity honest with mocap noise of 0.15 mm.
@@ -32,6 +32,19 @@ estimator:                   # constant-velocity Kalman filter, one per tracked 
   gate_min_m: 0.2
   flip_max_rad: 0.8
   reset_after_rejections: 12
+  ekf:                       # kind ekf only: its motion model and the vehicle's sensors
+    drag_per_s: 0.58         # v' = R(yaw) g tan(tilt) - drag v (the AR.Drone's, identified)
+    accel_psd_xy_m2ps3: 0.05 # what the model misses (wind, the tilt between samples)
+    accel_psd_z_m2ps3: 1.0   # no climb model: constant climb rate
+    yaw_accel_psd_rad2ps3: 0.25
+    tilt_bias_sigma_mps2: 0.3            # the attitude's trim error, as an acceleration
+    tilt_bias_walk_mps2_per_sqrt_s: 0.02
+    flow_bias_sigma_mps: 0.05            # the optical flow's bias
+    flow_bias_walk_mps_per_sqrt_s: 0.02
+    altitude_sigma_m: 0.03   # ultrasound, fused while the pose is lost...
+    altitude_gate_m: 0.15    # ...unless this far off the prediction (an obstacle below)
+    attitude_timeout_s: 0.5  # an older attitude no longer drives the model
+    max_step_s: 0.02         # the prediction's longest integration step
 
 preflight:                   # checked before every take-off and in the air (docs/safety.md)
   enabled: true

@@ -34,6 +34,7 @@ from mocapnav.core.checked import (
     valid,
 )
 from mocapnav.core.estimation import EstimatorKind
+from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
@@ -85,8 +86,9 @@ class MocapConfig(Checked):
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig(Checked):
-    """``kind``: which estimator (:data:`mocapnav.core.estimation.ESTIMATOR_KINDS`; ``cv``, the
-    constant-velocity filter, is the only one today); the rest are its parameters."""
+    """``kind``: which estimator (:data:`mocapnav.core.estimation.ESTIMATOR_KINDS`): ``cv``, the
+    constant-velocity filter, or ``ekf``, the attitude-driven EKF (its model's own parameters
+    in ``ekf``); the rest are shared by both (docs/configuration.md)."""
 
     kind: EstimatorKind = "cv"
     accel_noise_xyz_mps2: tuple[float, float, float] = num((1.0, 1.0, 1.0), ge=SIGMA_MIN,
@@ -102,6 +104,7 @@ class EstimatorConfig(Checked):
     gate_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     flip_max_rad: float = num(0.8, gt=0, le=math.pi)
     reset_after_rejections: int = num(12, ge=1, le=100_000)
+    ekf: EkfParams = field(default_factory=EkfParams)
 
     def params(self) -> EstimatorParams:
         return EstimatorParams(

@@ -11,8 +11,10 @@ in (seconds on the daemon's clock), never read from a clock:
 - per control tick: :meth:`StateEstimator.poll`, which returns a prediction while the pose is
   lost (at most once per coasting period) and None otherwise.
 
-``estimator.kind`` in the config picks the implementation (:data:`ESTIMATOR_KINDS`); ``cv`` is
-:class:`~mocapnav.core.estimator.CoastingEstimator`, the thesis's constant-velocity filter.
+``estimator.kind`` in the config picks the implementation (:data:`ESTIMATOR_KINDS`): ``cv`` is
+:class:`~mocapnav.core.estimator.CoastingEstimator`, the thesis's constant-velocity filter;
+``ekf`` is :class:`~mocapnav.core.ekf.EkfEstimator`, the attitude-driven extended Kalman
+filter (numpy; imported only when asked for).
 """
 
 from __future__ import annotations
@@ -20,13 +22,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Literal, Protocol, runtime_checkable
 
+from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
 from mocapnav.core.types import Estimate, VehicleSample
 
-EstimatorKind = Literal["cv"]
-"""The estimators that exist: ``cv`` (constant velocity)."""
+EstimatorKind = Literal["cv", "ekf"]
+"""The estimators that exist: ``cv`` (constant velocity), ``ekf`` (attitude-driven EKF)."""
 
-ESTIMATOR_KINDS: tuple[str, ...] = ("cv",)
+ESTIMATOR_KINDS: tuple[str, ...] = ("cv", "ekf")
 
 
 @runtime_checkable
@@ -68,9 +71,15 @@ class StateEstimator(Protocol):
         ...
 
 
-def make_estimator(kind: str, params: EstimatorParams) -> StateEstimator:
-    """The estimator ``kind`` names (one of :data:`ESTIMATOR_KINDS`); ValueError otherwise."""
+def make_estimator(kind: str, params: EstimatorParams,
+                   ekf: EkfParams | None = None) -> StateEstimator:
+    """The estimator ``kind`` names (one of :data:`ESTIMATOR_KINDS`; ``ekf`` takes its model's
+    parameters from ``ekf``, default :class:`EkfParams`); ValueError otherwise."""
     if kind == "cv":
         return CoastingEstimator(params)
+    if kind == "ekf":
+        from mocapnav.core.ekf import EkfEstimator
+
+        return EkfEstimator(params, ekf)
     raise ValueError(f"estimator.kind: expected one of {', '.join(ESTIMATOR_KINDS)}, "
                      f"got {kind!r}")

@@ -155,7 +155,8 @@ class Flight:
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
         self.commands: Mailbox[LinkCommand] = Mailbox("commands")
-        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params())
+        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params(),
+                                        cfg.estimator.ekf)
         gains = cfg.controller
         self.supervisor = Supervisor(
             Navigator(mission.waypoints, mission.tolerance),
@@ -183,7 +184,7 @@ class Flight:
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
         self.feed = VehicleFeed(link, self.estimator, self.gate, log,
-                                cfg.estimator.fuse_vehicle_velocity)
+                                cfg.estimator.fuse_vehicle_velocity, cfg.estimator.kind == "ekf")
         self._link_seen_s: float | None = None
         self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
@@ -336,7 +337,8 @@ class Flight:
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct, (status.ready_to_arm is not False, status.refusal))
+                           status.battery_pct,
+                           self.feed.readiness((status.ready_to_arm is not False, status.refusal)))
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))

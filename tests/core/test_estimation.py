@@ -1,5 +1,5 @@
-"""The estimator interface (core/estimation.py): today's CoastingEstimator satisfies it, the
-factory builds only kinds that exist, ``estimator.kind`` refuses the others (as the CLI says
+"""The estimator interface (core/estimation.py): the CoastingEstimator satisfies it, the
+factory builds only kinds that exist (cv, ekf), ``estimator.kind`` refuses the others (as the CLI says
 it: exit 2, one line), and the per-vehicle-sample call fuses a sample's velocity while the pose
 is lost."""
 
@@ -42,28 +42,31 @@ def test_something_without_the_calls_is_not_one() -> None:
 
 
 def test_the_factory_builds_only_the_kinds_that_exist() -> None:
-    assert ESTIMATOR_KINDS == ("cv",)
+    assert ESTIMATOR_KINDS == ("cv", "ekf")
     assert isinstance(make_estimator("cv", EstimatorParams()), CoastingEstimator)
-    with pytest.raises(ValueError, match="expected one of cv, got 'ekf'"):
-        make_estimator("ekf", EstimatorParams())
+    assert isinstance(make_estimator("ekf", EstimatorParams()), StateEstimator)
+    with pytest.raises(ValueError, match="expected one of cv, ekf, got 'ukf'"):
+        make_estimator("ukf", EstimatorParams())
 
 
 def test_the_config_kind_defaults_to_cv_and_refuses_others(tmp_path: Path) -> None:
     assert Config().estimator.kind == "cv"
-    ok = write_file(tmp_path, "ok.yaml", "estimator: {kind: cv}\n")
-    assert load_config(ok).estimator.kind == "cv"
-    bad = write_file(tmp_path, "bad.yaml", "estimator: {kind: ekf}\n")
+    for kind in ESTIMATOR_KINDS:
+        ok = write_file(tmp_path, "ok.yaml", f"estimator: {{kind: {kind}}}\n")
+        assert load_config(ok).estimator.kind == kind
+    bad = write_file(tmp_path, "bad.yaml", "estimator: {kind: ukf}\n")
     with pytest.raises(ConfigError) as e:
         load_config(bad)
-    assert str(e.value) == f"{bad}: estimator.kind: expected one of cv, got 'ekf'"
+    assert str(e.value) == f"{bad}: estimator.kind: expected one of cv, ekf, got 'ukf'"
 
 
 def test_check_refuses_an_unknown_kind_with_exit_2(tmp_path: Path, capsys) -> None:
-    cfg = write_file(tmp_path, "c.yaml", "estimator: {kind: ekf}\n")
+    cfg = write_file(tmp_path, "c.yaml", "estimator: {kind: ukf}\n")
     mission = write_file(tmp_path, "m.yaml", GOOD)
     assert main(["check", str(mission), "--config", str(cfg)]) == 2
     out, err = capsys.readouterr()
-    assert err == f"mocapnav: error: {cfg}: estimator.kind: expected one of cv, got 'ekf'\n"
+    assert err == (f"mocapnav: error: {cfg}: estimator.kind: expected one of cv, ekf, got "
+                   f"'ukf'\n")
     assert out == ""
 
 
