@@ -26,7 +26,9 @@ Measurements (``y = z - h(x)``, ``S = H P H' + R``, ``K = P H' S^-1``, ``x += K 
   :class:`~mocapnav.core.estimator.Gate` on the position's Mahalanobis distance and the yaw;
 - the vehicle's velocity ``z = (Rz(yaw)' v_xy + b_f, vz)`` (heading frame, as
   :class:`~mocapnav.core.types.VehicleSample` carries it): with the pose tracked it teaches
-  ``b_f``; while the pose is lost it holds the velocity;
+  ``b_f`` only (a consider update: the gain's other rows zero, P by the Joseph form; the flow's
+  noise is slow, not white, and must not shake the velocity the controller damps with); while
+  the pose is lost it holds the velocity;
 - the vehicle's altitude ``z = pz`` (the mocap world's z = 0 is the floor), only while the pose
   is lost, refused farther than ``altitude_gate_m`` (and 3 sigma) from the prediction: the
   ultrasound reads the top of an obstacle flown over;
@@ -62,6 +64,8 @@ def tilt_acceleration(roll_rad: float, pitch_rad: float) -> tuple[float, float]:
     speeds to the right)."""
     return (G_MPS2 * math.tan(pitch_rad), -G_MPS2 * math.tan(roll_rad))
 
+
+FLOW_BIAS = slice(BFX, BFY + 1)
 
 _F_ENTRIES = ((PX, VX), (PY, VY), (PZ, VZ), (YAW, RATE),            # always
               (VX, VX), (VY, VY), (PX, YAW), (VX, YAW), (PX, BAX), (VX, BAX),  # with a tilt
@@ -251,9 +255,13 @@ class AttitudeEkf:
             self.t_s = t_s
         return True
 
-    def fuse(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, gate: Gate | None) -> bool:
+    def fuse(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, gate: Gate | None,
+             only: slice | None = None) -> bool:
         """Fuse the innovation ``y = z - h(x)`` with ``H`` and ``R`` at the state's time; refused
-        when ``gate`` refuses its Mahalanobis distance and length (then untouched)."""
+        when ``gate`` refuses its Mahalanobis distance and length (then untouched). ``only``:
+        the states the measurement may change (the gain's other rows are zero, a Schmidt
+        "consider" update, and P follows the Joseph form ``(I - K H) P (I - K H)' + K R K'``,
+        right for any gain)."""
         P = self.P
         PHt = P @ H.T
         S = H @ PHt + R                              # S = H P H' + R
@@ -262,9 +270,16 @@ class AttitudeEkf:
             if gate.refuses(d2, float(y @ y), 0.0):
                 return False
         K = np.linalg.solve(S, PHt.T).T              # K = P H' S^-1
+        if only is None:
+            P = P - K @ S @ K.T
+        else:
+            kept = np.zeros_like(K)
+            kept[only] = K[only]
+            K = kept
+            A = self._eye - K @ H
+            P = A @ P @ A.T + K @ R @ K.T
         x = self.x + K @ y
         x[YAW] = wrap_to_pi(x[YAW])
-        P = P - K @ S @ K.T
         self.x, self.P = x, 0.5 * (P + P.T)
         return True
 
@@ -357,9 +372,9 @@ class EkfEstimator:
         if lost:
             f.advance(sample.t_s, self.attitude_input(sample.t_s))
         v = sample.v_b_flu_mps
-        if v is not None:
+        if v is not None:   # tracked: it teaches the flow bias only (its noise is not white)
             if f.fuse(np.array(v, dtype=float) - flow_model(f.x), flow_jacobian(f.x),
-                      f._r_flow, self._flow_gate):
+                      f._r_flow, self._flow_gate, None if lost else FLOW_BIAS):
                 self.flow_fusions += 1
                 used = True
             else:

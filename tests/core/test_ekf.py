@@ -156,8 +156,8 @@ def _fly(est: StateEstimator, gap=(4.0, 6.0), t_end: float = 6.05,  # noqa: ANN0
 def test_coasting_on_the_attitude_beats_constant_velocity_by_ten(seed: int) -> None:
     """A 2 s occlusion while the drone brakes and speeds up again, no velocity sensor: the
     prediction driven by the reported attitude (15 Hz, as demo navdata) ends the gap more than
-    ten times closer than constant velocity (measured on seeds 1-3: 1.8-2.5 cm against
-    67 cm, 26-37 times)."""
+    ten times closer than constant velocity (measured on seeds 1-3: 1.9-3.9 cm against
+    67 cm, 17-36 times)."""
     p = EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3)
     e_ekf, _ = _fly(EkfEstimator(p), seed=seed)
     e_cv, _ = _fly(CoastingEstimator(p), seed=seed)
@@ -168,7 +168,7 @@ def test_coasting_on_the_attitude_beats_constant_velocity_by_ten(seed: int) -> N
 def test_with_the_optical_flow_too_the_ekf_still_wins() -> None:
     """Both fuse the same biased flow (15 Hz) across the gap: the EKF, its flow bias learnt
     while the pose was tracked, ends it within 2 cm, more than ten times closer than the
-    constant-velocity filter (measured on seed 1: 1.0 cm against 34 cm)."""
+    constant-velocity filter (measured on seeds 1-3: 0.3-0.7 cm against 34 cm)."""
     p = EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3)
     e_ekf, _ = _fly(EkfEstimator(p), flow_bias=(0.03, -0.02))
     e_cv, _ = _fly(CoastingEstimator(p), flow_bias=(0.03, -0.02))
@@ -177,7 +177,7 @@ def test_with_the_optical_flow_too_the_ekf_still_wins() -> None:
 
 def test_the_biases_converge_while_the_pose_is_tracked() -> None:
     est = EkfEstimator(EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3))
-    _fly(est, gap=(100.0, 101.0), t_end=12.0, flow_bias=(0.03, -0.02), attitude_bias=0.01)
+    _fly(est, gap=(100.0, 101.0), t_end=30.0, flow_bias=(0.03, -0.02), attitude_bias=0.01)
     bfx, bfy = est.flow_bias_b_mps
     assert abs(bfx - 0.03) < 0.008 and abs(bfy + 0.02) < 0.008
     # a pitch and roll read 0.01 rad too high: the tilt's acceleration is off by about
