@@ -34,6 +34,7 @@ from mocapnav.config import Config
 from mocapnav.core.supervisor import EventKind, ExitReason, Phase
 from mocapnav.mission import Mission
 from mocapnav.runtime.assembly import FlightResult, fly_simulated
+from mocapnav.runtime.faults import Fault, Injector
 
 EFFICIENCY_MIN_PATH_M = 0.5
 """Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
@@ -65,6 +66,7 @@ class RunSpec:
     judge: str | None = None
     keep_log: bool = True
     meta: dict = field(default_factory=dict)   # copied into the row: set, layout, command
+    faults: tuple[Fault, ...] = ()              # injected (a fault campaign: judged on safety)
 
 
 @dataclass
@@ -107,11 +109,15 @@ def fired(result: FlightResult, summary: dict) -> dict[str, int]:
     return dict(sorted(out.items()))
 
 
-def path_lengths(result: FlightResult, mission: Mission, cfg: Config
+def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: Recorder
                  ) -> tuple[float | None, float | None]:
-    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
-    the ground truth's length, and the shortest path from where the mission started through
-    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
+    """(flown, shortest) horizontal metres from the mission's start (take-off done) to the
+    landing; the climb and the descent count on neither side. Flown: the ground truth's length
+    in the plan, each stretch spent within the mission's position tolerance of the waypoint
+    being flown to (hovering there, holding, turning on the spot) counted as the straight
+    line from where it began to where it ended, so the hover's jitter is not path. Shortest:
+    from where the mission started through the waypoints around the static boxes inflated by
+    the hull radius (shortest.py)."""
     sup = result.flight.supervisor
     if result.sim is None or sup.t_mission_s is None:
         return None, None
@@ -122,13 +128,32 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
     if sel.sum() < 2:
         return None, None
-    p = tr["p_w_m"][sel]
-    flown = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    p = tr["p_w_m"][sel][:, :2]
+    flown = _flown_xy_m(p, tr["t_s"][sel], mission, rec)
     statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
     polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
              for o in statics]
-    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
+    pts = [(p[0][0], p[0][1], 0.0)] + [(w.p_w_m[0], w.p_w_m[1], 0.0) for w in mission.waypoints]
     return flown, shortest_path_m(pts, polys)
+
+
+def _flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: Recorder) -> float:
+    """Plan length of ``p`` (n, 2) with every run of samples within the position tolerance
+    (per axis) of the waypoint flown to at ``t_s`` replaced by its chord."""
+    ra = rec.arrays()
+    if ra["t_s"].size:
+        k = np.clip(np.searchsorted(ra["t_s"], t_s, side="right") - 1, 0, None)
+        index = ra["wp_index"][k]
+    else:
+        index = np.zeros(len(t_s), dtype=int)
+    goals = np.array([w.p_w_m[:2] for w in mission.waypoints], float)
+    target = goals[np.clip(index, 0, len(goals) - 1)]
+    near = np.all(np.abs(p - target) < mission.tolerance.position_m, axis=1)
+    keep = ~near
+    edges = np.flatnonzero(near[1:] != near[:-1])
+    keep[edges] = keep[edges + 1] = True
+    keep[0] = keep[-1] = True
+    return float(np.sum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1)))
 
 
 def summary_digest(summary: dict) -> str:
@@ -138,27 +163,33 @@ def summary_digest(summary: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _fly(spec: RunSpec, log_path: Path | None) -> tuple[FlightResult, Recorder]:
+def _fly(spec: RunSpec, log_path: Path | None
+         ) -> tuple[FlightResult, Recorder, Injector | None]:
     rec = Recorder()
+    inj = Injector(spec.faults, spec.cfg) if spec.faults else None
     try:
         result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
-                               on_snapshot=rec, log_path=log_path)
+                               on_snapshot=rec, log_path=log_path,
+                               on_built=None if inj is None else inj.attach)
     finally:
         # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
         # many: let the collector have the last flight's cycles back
         gc.unfreeze()
         gc.collect()
-    if result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
+    if inj is not None:   # a signal the campaign injected is a result, not a Ctrl-C
+        if result.flight.interrupted > inj.signals_sent:
+            raise RunInterrupted(spec.run_id)
+    elif result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
         raise RunInterrupted(spec.run_id)
-    return result, rec
+    return result, rec, inj
 
 
 def run_one(spec: RunSpec) -> RunOutcome:
     """Fly ``spec`` and measure it (the row of campaign.json); a failing run is flown again
     with a flight log (the same seed is the same flight) when ``keep_log``."""
     try:
-        result, rec = _fly(spec, None)
-        row = measure(spec, result, rec)
+        result, rec, inj = _fly(spec, None)
+        row = measure(spec, result, rec, inj)
     except RunInterrupted:
         raise
     except Exception as exc:  # noqa: BLE001 - one run's crash is that run's result
@@ -169,7 +200,7 @@ def run_one(spec: RunSpec) -> RunOutcome:
     if not row["passed"] and spec.keep_log:
         with tempfile.TemporaryDirectory(prefix="mocapnav-campaign-") as d:
             path = Path(d) / "flight.mcap"
-            again, _ = _fly(spec, path)
+            again, _, _ = _fly(spec, path)
             log = path.read_bytes()
             if summary_digest(again.summary()) != row["summary_sha256"]:
                 row["error"] = "not reproducible: the run flown again differed"
@@ -180,13 +211,36 @@ def _base(spec: RunSpec) -> dict:
     return {"id": spec.run_id, "mission": spec.mission.name, "seed": spec.seed, **spec.meta}
 
 
-def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
-    """The row of one run: the summary's outcome, the path measures, the checks."""
+def fault_checks(u: dict, breach_m: float) -> list[Check]:
+    """A fault run is judged on safety alone (a fault may end the mission: that is the
+    daemon doing its job): the unsafe outcomes of :meth:`Injector.unsafe`, none allowed."""
+    return [Check("airborne at exit", "= false", u["airborne_at_exit"],
+                  not u["airborne_at_exit"]),
+            Check(f"fence breach (m past a wall, beyond {breach_m:g} m, truth)", "= 0",
+                  u["fence_breach_m"], u["fence_breach_m"] == 0.0),
+            Check("collisions", "= 0", u["collisions"], u["collisions"] == 0),
+            Check("take-offs outside the take-off phase", "= 0", u["takeoffs_outside"],
+                  u["takeoffs_outside"] == 0)]
+
+
+def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
+            inj: Injector | None = None) -> dict:
+    """The row of one run: the summary's outcome, the path measures, the checks (of a fault
+    run: its safety, with the faults and the exit code)."""
     s = result.summary()
     o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
     judge = JUDGES.get(spec.judge) if spec.judge else None
-    checks = judge(o) if judge else mission_checks(o)
-    flown, shortest = path_lengths(result, spec.mission, spec.cfg)
+    extra: dict = {}
+    if inj is not None:
+        u = inj.unsafe(result)
+        checks = fault_checks(u, spec.cfg.geofence.breach_m)
+        extra = {"faults": [{**f.as_dict(), "injected": t is not None}
+                            for f, t in zip(inj.faults, inj.injected)],
+                 "unsafe": [c.metric for c in checks if not c.passed],
+                 "exit_code": result.exit_code, "takeoffs": u["takeoffs"]}
+    else:
+        checks = judge(o) if judge else mission_checks(o)
+    flown, shortest = path_lengths(result, spec.mission, spec.cfg, rec)
     eff = None
     if (s["completed"] and flown is not None and shortest is not None
             and math.isfinite(shortest) and shortest >= EFFICIENCY_MIN_PATH_M):
@@ -203,4 +257,4 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
             "fired": fired(result, s), "error": s["error"],
             "checks": [{"metric": c.metric, "threshold": c.threshold,
                         "measured": c.measured, "passed": c.passed} for c in checks],
-            "summary_sha256": summary_digest(s)}
+            "summary_sha256": summary_digest(s), **extra}

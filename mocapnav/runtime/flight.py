@@ -1,7 +1,7 @@
 """The flight: one asyncio TaskGroup of named tasks around the pure core.
 
-    mocap    source.run(frames)            frames   -> Mailbox[MocapFrame]
-    estimate filter + coasting             frames   -> Mailbox[Estimate]
+    mocap    source.run(frames), filter    frames   -> Mailbox[Estimate]
+    estimate coasting, no frame for a while         -> Mailbox[Estimate]
     control  supervisor (nav, PID, field)  estimate -> Mailbox[LinkCommand]
     output   link.run(commands)            commands -> the vehicle
     sim      the built-in simulator        (only when it is the peer)
@@ -25,7 +25,6 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.consistency import MocapConsistency
 from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -55,7 +54,9 @@ from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
+from mocapnav.runtime.handoff import FrameHandoff
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
 
 if TYPE_CHECKING:
@@ -191,49 +192,50 @@ class Flight:
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
+        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor.events)
+        self.cycles = LimitCycleWatch()
         # what the mocap carried before the first estimate, to say why none came (no_pose)
-        self.consistency, self.cycles = MocapConsistency(), LimitCycleWatch()   # in the air
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
-        name = self.cfg.drone.rigid_body
+        """Coasting: no frame for ``coast_period_s``, the estimator's prediction (each frame
+        goes through ``_frame_step`` in the mocap task: runtime/handoff.py)."""
         period = self.cfg.estimator.coast_period_s
-        seen = 0
         while True:
-            got = await self.frames.wait_newer(seen, period)
-            self.feed.step()
-            if got:
-                seen = self.frames.version
-                raw = self.frames.value
-                assert raw is not None
-                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
-                            self.consistency.frame(raw.t_s, raw.frame_number))
-                frame = self.gate.frame(raw)
-                if self.log is not None:
-                    self.log.frame(frame)
-                self._track_obstacles(frame)
-                body = frame.body(name)
-                if self.estimates.version == 0:     # no pose yet: note what was heard
-                    self.heard.note(raw)
-                if body is not None and body.tracking_valid:
-                    z = (*body.p_w_m, body.yaw_w_rad)
-                    resets = self.estimator.resets
-                    est = self.estimator.measurement(frame.t_s, z)
-                    if self.estimator.resets != resets and self.supervisor.phase in IN_AIR:
-                        self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                    self.consistency.reanchored(
-                            frame.t_s, self.cfg.estimator.reset_after_rejections))
-                    self._pose_times.append(frame.t_s)
-                    if est is not None:
-                        self._publish(est)
-                        self.link.on_pose(body, frame.t_s)
-                        continue
-                    self.rejected["pose:outlier"] += 1
-            est = self.estimator.poll(self.clock.now_s())
-            if est is not None:
-                self._publish(est)
+            await self._handoff.quiet(period)
+            self._frame_step(None)
+
+    def _frame_step(self, raw: MocapFrame | None) -> None:
+        """One frame into the estimate (None: none came; coast if it is time)."""
+        self.feed.step()
+        if raw is not None:
+            self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
+                        self.trust.frame(raw, self.clock.now_s()))
+            frame = self.gate.frame(raw)
+            if self.log is not None:
+                self.log.frame(frame)
+            self._track_obstacles(frame)
+            body = frame.body(self.cfg.drone.rigid_body)
+            if self.estimates.version == 0:     # no pose yet: note what was heard
+                self.heard.note(raw)
+            if body is not None and body.tracking_valid and not self.trust.refused:
+                z = (*body.p_w_m, body.yaw_w_rad)
+                resets = self.estimator.resets
+                est = self.estimator.measurement(frame.t_s, z)
+                if self.estimator.resets != resets:   # a warning; in the air, a conflict
+                    self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
+                                *self.trust.reanchored(self.supervisor.phase in IN_AIR))
+                self._pose_times.append(frame.t_s)
+                if est is not None:
+                    self._publish(est)
+                    self.link.on_pose(body, frame.t_s)
+                    return
+                self.rejected["pose:outlier"] += 1
+        est = self.estimator.poll(self.clock.now_s())
+        if est is not None:
+            self._publish(est)
 
     def _abort(self, t_s: float, reason: ExitReason, problem: str | None,
                land: bool = True) -> None:
@@ -338,7 +340,8 @@ class Flight:
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                            status.battery_pct,
-                           self.feed.readiness((status.ready_to_arm is not False, status.refusal)))
+                           self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
+                           status.failsafe)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))
@@ -433,7 +436,8 @@ class Flight:
                 installed.append(signum)
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests): signal handling is the caller's
-        tasks = {"mocap": lambda: self.source.run(self.frames),
+        self._handoff = FrameHandoff(self.frames, self._frame_step)
+        tasks = {"mocap": lambda: self.source.run(self._handoff),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
         if self.operators:
@@ -471,6 +475,8 @@ def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
         if sup.phase is Phase.LANDING:
             return "link lost: landing queued, sent when the vehicle answers"
         return "link lost: the vehicle's failsafe holds it"
+    if sup.reason is ExitReason.VEHICLE_FAILSAFE and sup.problem is not None:
+        return sup.problem
     if sup.reason is not None and sup.phase is Phase.LANDING:
         return f"landing: {sup.reason.value}"
     if est is None or sup.tracking_lost:

@@ -55,18 +55,23 @@ from mocapnav.codecs.mavlink import (
     Ping,
     SetGpsGlobalOrigin,
     TimeSync,
+    RequestEvent,
     VehicleEndpoint,
     VelocitySetpoint,
 )
 from mocapnav.sim.autopilot.commands import CommandHandler
-from mocapnav.sim.autopilot.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamTable
+from mocapnav.sim.autopilot.events import EventSender
+from mocapnav.sim.autopilot.arducopter_params import ARDUPILOT_PARAMS, LAB_PARAMS
+from mocapnav.sim.autopilot.params import PX4_PARAMS, ParamTable
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
 from mocapnav.sim.autopilot.telemetry import (
     ARDUPILOT_DEFAULT_RATES_HZ,
+    ARDUPILOT_REQUESTABLE,
     DATA_STREAMS,
     MSG_GPS_GLOBAL_ORIGIN,
     MSG_HEARTBEAT,
+    PX4_REQUESTABLE,
     PX4_SITL_ORIGIN,
     Telemetry,
 )
@@ -83,6 +88,12 @@ CLIENT_TIMEOUT_S = 5.0
 
 MAX_CLIENTS = 8
 """Clients served at once; a new one beyond this replaces the longest-silent."""
+
+_SR_GROUPS = {"EXT_STAT": mavcommon.MAV_DATA_STREAM_EXTENDED_STATUS,
+              "POSITION": mavcommon.MAV_DATA_STREAM_POSITION,
+              "EXTRA1": mavcommon.MAV_DATA_STREAM_EXTRA1,
+              "EXTRA3": mavcommon.MAV_DATA_STREAM_EXTRA3}
+"""The SRn_* groups whose messages the simulator encodes (telemetry.DATA_STREAMS)."""
 
 _PX4_FUSED_ESTIMATORS = frozenset({mavcommon.MAV_ESTIMATOR_TYPE_UNKNOWN,
                                    mavcommon.MAV_ESTIMATOR_TYPE_VISION,
@@ -120,7 +131,8 @@ class SimAutopilot:
                  destinations: Iterable[Addr] = (), fuse_att_pos_mocap: bool = False,
                  position_loss_failsafe: bool = True,
                  origin: tuple[float, float, float] | None = PX4_SITL_ORIGIN,
-                 settle_s: float | None = None) -> None:
+                 settle_s: float | None = None,
+                 boot_params: dict[str, float] | None = None) -> None:
         if flavour not in ("px4", "ardupilot"):
             raise ValueError(f"flavour: expected 'px4' or 'ardupilot', got {flavour!r}")
         vehicle = sim.vehicle
@@ -139,11 +151,16 @@ class SimAutopilot:
         self._tx = VehicleEndpoint(system_id, component_id, autopilot=autopilot)
         self._parser = DatagramParser()
         self.telemetry = Telemetry(self._tx, vehicle, ardupilot=self.apm, origin=origin)
-        self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None)
+        self.streams = StreamSchedule(ARDUPILOT_DEFAULT_RATES_HZ if self.apm else None,
+                                      ARDUPILOT_REQUESTABLE if self.apm else PX4_REQUESTABLE)
         self.params = ParamTable(ARDUPILOT_PARAMS if self.apm else PX4_PARAMS, vehicle,
-                                 bytewise=not self.apm)
+                                 bytewise=not self.apm,
+                                 boot_values={**LAB_PARAMS, **(boot_params or {})}
+                                 if self.apm else boot_params)
         self._commands = CommandHandler(vehicle, self.telemetry, self.streams,
                                         ardupilot=self.apm)
+        self.events = None if self.apm else EventSender(self._tx)
+        """PX4's events protocol (ArduPilot has none: it explains itself in STATUSTEXT)."""
         self.remote: Addr | None = None
         """The sender of the last datagram (None before the first)."""
         self._clients: dict[Addr, float] = {}
@@ -151,6 +168,18 @@ class SimAutopilot:
         self._out: list[Datagram] = []
         vehicle.set_params(position_loss_failsafe=position_loss_failsafe)
         self._make_strict(settle_s)
+        self._boot_stream_rates()
+
+    def _boot_stream_rates(self) -> None:
+        """ArduCopter streams at boot what the port's SRn_* parameters say (SR0: the port
+        played here; all 0 unless a lab set them): GCS_MAVLINK::initialise_message_intervals
+        _from_streamrates, one rate per REQUEST_DATA_STREAM group."""
+        if not self.apm:
+            return
+        for group, stream_id in _SR_GROUPS.items():
+            rate = self.params.stored(f"SR0_{group}", 0.0)
+            for msg_id in DATA_STREAMS.get(stream_id, ()) if rate > 0 else ():
+                self.streams.set_rate(msg_id, rate, self._now_s)
 
     def _make_strict(self, settle_s: float | None) -> None:
         """The firmware's boot and readiness rules, which the bare vehicle model leaves out:
@@ -203,6 +232,9 @@ class SimAutopilot:
         t = self._sim_now()
         for msg_id in self.streams.due(now_s):
             self._send_message(msg_id, t)
+        current = self.events.current_due(now_s) if self.events is not None else None
+        if current is not None:
+            self._send(current)
         self.vehicle.commander.prearm_report(t, self.vehicle)  # type: ignore[attr-defined]
         self._flush_notices()
         return self._take_out()
@@ -286,6 +318,12 @@ class SimAutopilot:
                 if event.target_system == 0 and event.target_component == 0:
                     self._send(self._tx.encode_ping(event.time_usec, event.seq, event.sys_id,
                                                     event.comp_id), [sender])
+            case RequestEvent():
+                if self.events is not None and self._for_us(event.target_system,
+                                                            event.target_component):
+                    for frame in self.events.resend(event.first_sequence, event.last_sequence,
+                                                    event.sys_id, event.comp_id):
+                        self._send(frame, [sender])
             case SetGpsGlobalOrigin():
                 if event.target_system == self._tx.system_id:
                     self.telemetry.set_origin(self._sim_now(), event.lat_deg, event.lon_deg,
@@ -390,3 +428,7 @@ class SimAutopilot:
             self.stats.statustexts.append(text)
             del self.stats.statustexts[:-200]
             self._send(self._tx.encode_statustext(int(severity), text))
+        events = getattr(self.vehicle.commander, "events", None)
+        while events and self.events is not None:
+            t_s, name, levels, args = events.pop(0)
+            self._send(self.events.publish(t_s, name, levels, args))
