@@ -50,3 +50,18 @@ def test_without_an_attitude_the_ekf_does_not_take_off(tmp_path: Path, monkeypat
     assert sup.reason is ExitReason.PREFLIGHT_FAILED and sup.t_takeoff_s is None
     assert sup.problem == f"preflight: the vehicle is not ready to arm: it says {NO_ATTITUDE!r}"
     assert r.flight.feed.taken > 10 and r.flight.feed.attitudes == 0
+
+
+def test_the_ekf_flies_a_mavlink_vehicle_on_its_attitude(tmp_path: Path) -> None:
+    """PX4's ATTITUDE (30 Hz here) drives the model the same way; LOCAL_POSITION_NED's velocity
+    teaches the flow bias (a MAVLink vehicle's own estimate, nearly unbiased)."""
+    from mocapnav.runtime.assembly import FlightOptions, fly
+    from mocapnav.runtime.protocols import Choice
+
+    cfg = _ekf()
+    r = fly(cfg, load_mission(MISSIONS / "hover.yaml", cfg),
+            FlightOptions(Choice("natnet"), Choice("mavlink"), fast=True, seed=2))
+    est = r.flight.estimator
+    assert isinstance(est, EkfEstimator) and r.summary()["completed"]
+    assert est.attitude_samples > 100 and est.flow_fusions > 100
+    assert all(abs(b) < 0.05 for b in est.flow_bias_b_mps)
