@@ -44,7 +44,7 @@ estimator:                   # the drone's state estimator (docs/architecture.md
     tilt_bias_sigma_mps2: 0.3            # the attitude's trim error, as an acceleration
     tilt_bias_walk_mps2_per_sqrt_s: 0.02
     flow_bias_sigma_mps: 0.05            # the optical flow's bias
-    flow_bias_walk_mps_per_sqrt_s: 0.02
+    flow_bias_walk_mps_per_sqrt_s: 0.1   # learnt within ~1 s (the AR.Drone redraws it)
     altitude_sigma_m: 0.03   # ultrasound, fused while the pose is lost...
     altitude_gate_m: 0.15    # ...unless this far off the prediction (an obstacle below)
     attitude_timeout_s: 0.5  # an older attitude no longer drives the model

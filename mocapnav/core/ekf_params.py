@@ -41,7 +41,7 @@ class EkfParams(Checked):
     tilt_bias_sigma_mps2: float = num(0.3, gt=0.0, le=100.0)
     tilt_bias_walk_mps2_per_sqrt_s: float = num(0.02, gt=0.0, le=100.0)
     flow_bias_sigma_mps: float = num(0.05, gt=0.0, le=100.0)
-    flow_bias_walk_mps_per_sqrt_s: float = num(0.02, gt=0.0, le=100.0)
+    flow_bias_walk_mps_per_sqrt_s: float = num(0.1, gt=0.0, le=100.0)
     altitude_sigma_m: float = num(0.03, gt=0.0, le=100.0)
     altitude_gate_m: float = num(0.15, gt=0.0, le=100.0)
     attitude_timeout_s: float = num(0.5, gt=0.0, le=60.0)
