@@ -31,8 +31,9 @@ kept while it is free at ``clearance_min_m``, else the field is left alone (its 
 fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
 it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so two
 routes of about the same length around either side of an obstacle never take turns. When only
-a walker's sweep is across the old one, the new one (clear of the sweep: it passes behind the
-walker) is taken unless it is more than ``DETOUR_MAX`` times longer; then the old one is kept
+a walker's sweep is across the old one, the new one (clear of the sweep) is taken if it passes
+behind the walker (:func:`crosses_ahead`) and is at most ``DETOUR_MAX`` times longer; else the
+old one is kept
 and :attr:`RouteFollower.waiting` asks the field to hold until the walker has passed (at most
 ``WAIT_MAX_S``). (Waiting for a walker pacing to and fro along the way round kept the drone
 waiting behind it until the mission's time limit.) A
@@ -254,6 +255,29 @@ def fence_room(fence: GeofenceParams) -> Room | None:
     return (fence.x_min_m + m, fence.x_max_m - m, fence.y_min_m + m, fence.y_max_m - m)
 
 
+def crosses_ahead(start: Point, route: Sequence[Point], obstacles: Sequence[Obstacle],
+                  moving_min_mps: float) -> bool:
+    """Does the polyline ``start, *route`` cross the line a moving obstacle walks along
+    ahead of it (where it is going, not behind it)? A route round the front of a walker's
+    sweep races the walker: the sweep moves on with it."""
+    pts = [start, *route]
+    for ob in obstacles:
+        vx, vy = ob.v_w_mps
+        if math.hypot(vx, vy) < moving_min_mps:
+            continue
+        cx, cy = ob.c_w_m
+        for a, e in zip(pts, pts[1:]):
+            sa = (a[0] - cx) * vy - (a[1] - cy) * vx        # side of the walker's line
+            se = (e[0] - cx) * vy - (e[1] - cy) * vx
+            if (sa > 0.0) == (se > 0.0) or sa == se:
+                continue
+            k = sa / (sa - se)
+            qx, qy = a[0] + k * (e[0] - a[0]), a[1] + k * (e[1] - a[1])
+            if (qx - cx) * vx + (qy - cy) * vy > 0.0:
+                return True
+    return False
+
+
 def route_length(start: Point, route: Sequence[Point]) -> float:
     pts = [start, *route]
     return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
@@ -338,9 +362,11 @@ class RouteFollower:
                 if route_length(start, new) > route_length(start, old) - p.switch_m:
                     return
             elif (self._still_free(start, self._still_boxes(obstacles)) is not None
-                  and route_length(start, new) > DETOUR_MAX * route_length(start, old)):
-                # only a walker's sweep is across it and the way clear of the sweep (behind
-                # the walker) is much longer: wait for the walker to pass, at most WAIT_MAX_S
+                  and (route_length(start, new) > DETOUR_MAX * route_length(start, old)
+                       or crosses_ahead(start, new, obstacles, p.moving_min_mps))):
+                # only a walker's sweep is across it and the way clear of the sweep is much
+                # longer or races the walker across its path: wait for the walker to pass,
+                # at most WAIT_MAX_S
                 if self._t_wait_s is None:
                     self._t_wait_s = t_s
                 if t_s - self._t_wait_s < WAIT_MAX_S:

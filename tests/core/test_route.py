@@ -221,3 +221,29 @@ def test_a_walker_across_the_route_is_waited_for_when_the_way_behind_it_is_much_
     assert f.waiting
     carrot = f.update(3 * t + WAIT_MAX_S, START, GOAL, [BOX, WALL, w])
     assert not f.waiting and carrot is not None and carrot[0] < 0.0
+
+
+def test_a_route_round_the_front_of_a_walker_is_not_taken_for_one_behind_it() -> None:
+    """A walker pacing along the way: the route clear of its sweep round the front of it
+    races it (the sweep moves on with the walker); only a route behind it replaces the one
+    it is across, else the drone waits (the thesis's moving_obstacle timed out chasing the
+    front of the sweep)."""
+    from mocapnav.core.route import crosses_ahead
+
+    w = Obstacle("w", (1.0, 0.0), (0.4, 0.4), 0.0, (-0.3, 0.0))      # heading -x along y = 0
+    start = (0.0, 0.9)
+    assert crosses_ahead(start, [(-0.4, 0.4), (-0.4, -0.4), (0.0, -1.5)], [w], 0.05)
+    assert not crosses_ahead(start, [(1.9, 0.4), (1.9, -0.4), (0.0, -1.5)], [w], 0.05)
+    assert not crosses_ahead(start, [(2.0, 1.5)], [w], 0.05)          # never crosses its line
+    still = Obstacle("w", (1.0, 0.0), (0.4, 0.4))
+    assert not crosses_ahead(start, [(0.0, -1.5)], [still], 0.05)
+    # the follower: flying a route the walker's sweep now covers, it waits rather than swap
+    # to the way round the front of the walker
+    f = RouteFollower(P)
+    box = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
+    first = f.update(0.0, start, (0.0, -1.5), [box])
+    assert first is not None
+    side = math.copysign(1.0, first[0])
+    walker = Obstacle("w", (side * 1.2, 0.0), (0.4, 0.4), 0.0, (-side * 0.3, 0.0))
+    f.update(P.replan_period_s, start, (0.0, -1.5), [box, walker])
+    assert f.waiting
