@@ -45,7 +45,8 @@ session FAILED: nothing waits forever)::
                         (FAILED, TEMPORARILY_REJECTED) asked again until arm_timeout_s, the
                         failure then quoting the vehicle's STATUSTEXT
     FLY      body-frame velocity and yaw rate setpoints    HOVER  zero velocity setpoints
-             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure)
+             (airborne: a vehicle leaving OFFBOARD/GUIDED on its own is a failure, and
+             the status's ``failsafe`` says what it did: :mod:`.own_failsafe`)
     LAND     NAV_LAND (refused in the air: descend with velocity setpoints), wait for the
              landed state, then AUTO_DISARM_WAIT_S for the vehicle's own disarm, else disarm
     IDLE     on the ground: disarm, stop the stream (heartbeats only)
@@ -102,6 +103,7 @@ from mocapnav.codecs.mavlink.exchange import (  # noqa: F401
     CommandExchange,
     CommandResult,
 )
+from mocapnav.codecs.mavlink.own_failsafe import OwnFailsafe
 from mocapnav.codecs.mavlink.peers import CompanionEndpoint
 from mocapnav.codecs.mavlink.px4_sequence import OFFBOARD_LEAD_S, PX4  # noqa: F401
 from mocapnav.codecs.mavlink.sequencer import Sequencer
@@ -150,6 +152,7 @@ from mocapnav.codecs.mavlink.streams import (  # noqa: F401
     pose_covariance,
 )
 from mocapnav.codecs.mavlink.telemetry import WANTED_HZ, TelemetryRequests  # noqa: F401
+from mocapnav.codecs.mavlink.vehicle_sample import VehicleSamples
 from mocapnav.codecs.mavlink.vehicle_view import (  # noqa: F401
     CONNECTED_TIMEOUT_S,
     GROUND_ALT_M,
@@ -232,10 +235,12 @@ class VehicleSession:
                               takeoff_alt_m=self.takeoff_alt_m, peer=peer,
                               ekf_origin_deg_m=self.ekf_origin_deg_m,
                               arm_timeout_s=float(arm_timeout_s))
+        self._own = OwnFailsafe(self.stats)
         self._status = SessionStatus()
         self._action: LinkAction | None = None
         self._fly: Setpoint = ZERO_SETPOINT
         self._warned_flavour = False
+        self.samples = VehicleSamples()   # ATTITUDE, LOCAL_POSITION_NED for the estimator
 
     # -- what the caller reads --------------------------------------------------------------
     @property
@@ -259,7 +264,7 @@ class VehicleSession:
         connected = self.connected(now_s)
         view = self.view
         return SessionStatus(self._mode(connected), view.battery_pct, connected,
-                             connected and not view.booting(), view.refusal)
+                             connected and not view.booting(), view.refusal, self._own.what)
 
     def datagrams_to_send(self) -> list[bytes]:
         """Every frame queued since the last call, in order (one datagram each)."""
@@ -297,9 +302,11 @@ class VehicleSession:
         """One datagram from the vehicle (the caller drops those from other addresses)."""
         self._streams.catch_up(now_s)
         self.stats.received += 1
+        before = getattr(self._parser, "unknown", 0)
         messages, junk = self._parser.feed(data)
         if junk:
             self.stats.malformed += 1
+        self.stats.unknown += getattr(self._parser, "unknown", 0) - before
         for msg in messages:
             self._on_message(msg, now_s)
         return self._finish(now_s)
@@ -334,6 +341,7 @@ class VehicleSession:
 
     # -- around every input -----------------------------------------------------------------
     def _finish(self, now_s: float) -> list[SessionEvent]:
+        self._own.observe(self._seq.state is SessionState.AIRBORNE, self.view)
         self._seq.advance(now_s)
         status = self.status(now_s)
         if status != self._status:
@@ -350,6 +358,10 @@ class VehicleSession:
             return   # a valid message this session does not use (pymavlink's own object)
         if not self.view.is_target(sys_id):
             self.stats.foreign += 1
+        elif isinstance(msg, CommandLong):
+            self._refuse_command(msg, now_s)
+        elif not self.view.is_target_component(getattr(msg, "comp_id", -1)):
+            self.stats.components += 1    # another component of the vehicle: not its autopilot
         elif isinstance(msg, CommandAck):
             self._exchange.on_ack(msg, now_s)
         elif isinstance(msg, TimeSync) and msg.tc1_ns == 0:
@@ -358,11 +370,10 @@ class VehicleSession:
             # (mavlink_timesync.cpp MavlinkTimesync::handle_timesync, sync_stamp)
             self.view.heard_t_s = now_s
             self._out.queue(self._mav.encode_timesync_answer(round(now_s * 1e9), msg.ts1_ns))
-        elif isinstance(msg, CommandLong):
-            self._refuse_command(msg, now_s)
         else:
             self.view.on_telemetry(msg, now_s)
             self._telemetry.heard(msg, now_s)
+            self.samples.on_message(msg, now_s)
 
     def _refuse_command(self, cmd: CommandLong, now_s: float) -> None:
         """A command the vehicle sends us (PX4's gimbal manager asks every companion, and
@@ -378,7 +389,7 @@ class VehicleSession:
 
     def _on_heartbeat(self, hb: Heartbeat, now_s: float) -> None:
         news = self.view.on_heartbeat(hb, now_s)
-        if news is HeartbeatNews.FOREIGN:
+        if news in (HeartbeatNews.FOREIGN, HeartbeatNews.COMPONENT):
             return
         if news is HeartbeatNews.FIRST:
             self._mav.target_system, self._mav.target_component = hb.sys_id, hb.comp_id
