@@ -345,10 +345,13 @@ class RouteFollower:
             self.clear = True
             return
         narrow = planning_boxes(obstacles, p, p.clearance_min_m)
-        alt = plan(start, goal, narrow, self.room)
-        if alt is not None and (new is None or route_length(start, alt)
-                                < NARROW_GAIN * route_length(start, new)):
-            new = alt
+        # the narrow route is no shorter than the straight line: when that is not
+        # NARROW_GAIN of the wide route, the narrow one cannot win and is not planned
+        if new is None or math.dist(start, goal) < NARROW_GAIN * route_length(start, new):
+            alt = plan(start, goal, narrow, self.room)
+            if alt is not None and (new is None or route_length(start, alt)
+                                    < NARROW_GAIN * route_length(start, new)):
+                new = alt
         if new is None:                 # boxed in: keep the route while it is free
             self.route = self._still_free(start, narrow)
             return
