@@ -29,7 +29,7 @@ from mocapnav.analysis.experiments import (
     waypoint_overshoot_m,
 )
 from mocapnav.analysis.metrics import truth_arrays
-from mocapnav.campaign.shortest import footprint, shortest_path_m
+from mocapnav.analysis.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
 from mocapnav.core.supervisor import EventKind, ExitReason, Phase
 from mocapnav.mission import Mission

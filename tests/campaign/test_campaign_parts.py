@@ -12,7 +12,7 @@ import pytest
 from mocapnav.campaign import LayoutOptions, format_seeds, generate, parse_range, parse_seeds
 from mocapnav.campaign.layouts import _box_point_dist, _seg_dist, document
 from mocapnav.campaign.overrides import parse_sets
-from mocapnav.campaign.shortest import footprint, shortest_path_m
+from mocapnav.analysis.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
