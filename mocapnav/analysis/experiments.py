@@ -16,8 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from mocapnav.analysis import plots
-from mocapnav.analysis.metrics import rms, truth_arrays
+from mocapnav.analysis.metrics import (
+    lateral_velocity_mps,
+    oscillation,
+    path_efficiency,
+    path_lengths,
+    rms,
+    truth_arrays,
+)
 from mocapnav.config import Config
+from mocapnav.core.avoidance import ACTIVE_WEIGHT
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.supervisor import EventKind, Phase
 from mocapnav.mission import Mission, load_mission
@@ -34,6 +42,14 @@ YAW_360_POS_M = 0.1
 OCCLUSION_END_M = 0.05
 OCCLUSION_PATH_M = 0.3
 CLEARANCE_M = 0.15
+# (path efficiency at most, oscillation at most 1/s): the 64-seed distributions' worst with a
+# margin, docs/experiments.md "Smoothness" has the numbers and the command
+SMOOTHNESS: dict[str, tuple[float, float]] = {
+    "obstacle_in_path": (1.4, 0.3),
+    "moving_obstacle": (2.2, 0.8),
+}
+EFFICIENCY = "path efficiency (flown / shortest)"
+OSCILLATION = "oscillation (lateral sign changes / s repelled)"
 
 
 @dataclass
@@ -60,6 +76,8 @@ class Recorder:
     coasting: list[bool] = field(default_factory=list)
     phase: list[str] = field(default_factory=list)
     wp_index: list[int] = field(default_factory=list)
+    goal_xy_w_m: list[tuple[float, float]] = field(default_factory=list)   # the setpoint's
+    repelled: list[bool] = field(default_factory=list)   # the field's weight >= ACTIVE_WEIGHT
 
     def __call__(self, snap: Snapshot) -> None:
         e = snap.estimate
@@ -71,11 +89,18 @@ class Recorder:
         self.coasting.append(e.coasting)
         self.phase.append(snap.phase.value)
         self.wp_index.append(snap.waypoint_index)
+        sp = snap.setpoint
+        self.goal_xy_w_m.append((sp.p_w_m[0], sp.p_w_m[1]) if sp is not None else
+                                (math.nan, math.nan))
+        av = snap.avoidance
+        self.repelled.append(av is not None and av.weight >= ACTIVE_WEIGHT)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"t_s": np.array(self.t_s), "p_w_m": np.array(self.p_w_m).reshape(-1, 3),
                 "yaw_w_rad": np.array(self.yaw_w_rad), "coasting": np.array(self.coasting),
-                "phase": np.array(self.phase), "wp_index": np.array(self.wp_index)}
+                "phase": np.array(self.phase), "wp_index": np.array(self.wp_index),
+                "goal_xy_w_m": np.array(self.goal_xy_w_m).reshape(-1, 2),
+                "repelled": np.array(self.repelled, dtype=bool)}
 
 
 @dataclass
@@ -90,6 +115,37 @@ class Outcome:
     @property
     def passed(self) -> bool:
         return all(c.passed for c in self.checks)
+
+
+def smoothness(o: Outcome) -> dict:
+    """Path efficiency and oscillation of the mission phase (ground truth, at the control
+    steps; analysis/metrics.py), kept in ``o.extra["smoothness"]``."""
+    if "smoothness" in o.extra:
+        return o.extra["smoothness"]
+    s = o.result.summary()
+    flown, shortest = path_lengths(o.result, o.mission, o.result.flight.cfg)
+    eff = path_efficiency(flown, shortest) if s["completed"] else None
+    rate, changes, held = 0.0, 0, 0.0
+    rec = o.rec.arrays()
+    fly = rec["phase"] == "mission"
+    if o.result.sim is not None and fly.sum() >= 2:
+        tr = truth_arrays(o.result.sim)
+        t = rec["t_s"][fly]
+        p = np.stack([np.interp(t, tr["t_s"], tr["p_w_m"][:, k]) for k in (0, 1)], axis=1)
+        lat = lateral_velocity_mps(t, p, rec["goal_xy_w_m"][fly])
+        rate, changes, held = oscillation(t, lat, rec["repelled"][fly])
+    o.extra["smoothness"] = {"flown_m": flown, "shortest_m": shortest, "path_efficiency": eff,
+                             "oscillation_hz": rate, "oscillation_changes": changes,
+                             "repelled_s": held}
+    return o.extra["smoothness"]
+
+
+def smoothness_checks(m: dict, eff_max: float, osc_max: float) -> list[Check]:
+    """The two criteria on the measures ``m`` (:func:`smoothness`'s dict): an unknown path
+    efficiency (the flight did not complete) fails."""
+    eff, osc = m["path_efficiency"], m["oscillation_hz"]
+    return [Check(EFFICIENCY, f"<= {eff_max:g}", eff, eff is not None and eff <= eff_max),
+            Check(OSCILLATION, f"<= {osc_max:g}", osc, osc <= osc_max)]
 
 
 def _interp(t: np.ndarray, x: np.ndarray, at: float) -> np.ndarray:
@@ -206,10 +262,11 @@ def _occlusion(o: Outcome) -> list[Check]:
 def _obstacles(o: Outcome) -> list[Check]:
     s = o.result.summary()
     c = s["min_clearance_m"]
+    smooth = smoothness_checks(smoothness(o), *SMOOTHNESS[o.name]) if o.name in SMOOTHNESS else []
     return _mission_checks(o) + [
         Check("collisions", "= 0", s["collisions"], s["collisions"] == 0),
         Check("min hull clearance (m)", f">= {CLEARANCE_M}", c, c is not None and c >=
-              CLEARANCE_M)]
+              CLEARANCE_M)] + smooth
 
 
 JUDGES: dict[str, Callable[[Outcome], list[Check]]] = {
@@ -275,6 +332,17 @@ def write_report(outcomes: list[Outcome], out: Path, seed: int, pngs: dict[str, 
              "|---|---|---|---|---|"]
     for o in outcomes:
         lines += [c.row(o.name) for c in o.checks]
+    lines += ["", "Smoothness of every flight (judged where the table above has it): path "
+              "efficiency (flown / shortest collision-free length, from the mission's start to "
+              "the landing) and oscillation (sign changes of the lateral velocity per second "
+              "while the obstacle field repels).", "",
+              "| experiment | path efficiency | oscillation (1/s) | sign changes | repelled (s) |",
+              "|---|---|---|---|---|"]
+    for o in outcomes:
+        m = smoothness(o)
+        eff = "-" if m["path_efficiency"] is None else f"{m['path_efficiency']:.3f}"
+        lines.append(f"| {o.name} | {eff} | {m['oscillation_hz']:.3f} | "
+                     f"{m['oscillation_changes']} | {m['repelled_s']:.1f} |")
     lines.append("")
     for o in outcomes:
         if o.name in pngs:
@@ -284,6 +352,9 @@ def write_report(outcomes: list[Outcome], out: Path, seed: int, pngs: dict[str, 
     (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
     metrics = {o.name: {"passed": o.passed,
                         "duration_s": o.result.summary()["duration_s"],
+                        "smoothness": {k: v for k, v in smoothness(o).items()
+                                       if k in ("path_efficiency", "oscillation_hz",
+                                                "oscillation_changes", "repelled_s")},
                         "checks": [{"metric": c.metric, "threshold": c.threshold,
                                     "measured": c.measured, "passed": c.passed}
                                    for c in o.checks]}

@@ -1,12 +1,38 @@
-"""Measures of a flight against the simulator's ground truth."""
+"""Measures of a flight against the simulator's ground truth.
+
+Smoothness (issue 18): *path efficiency* is the flown length over the shortest collision-free
+length (:mod:`mocapnav.analysis.shortest`); *oscillation* counts how often the drone's lateral
+velocity changes sign while the obstacle field repels it, per second of being repelled::
+
+    u      = (g - p) / |g - p|              unit vector from the drone to its setpoint (plan)
+    v_lat  = u_x v_y - u_y v_x              lateral velocity, m/s (+ to the left of u)
+    change = v_lat passing from beyond +band to beyond -band or back (hysteresis: noise
+             around zero is no change); the side is forgotten whenever the field lets go
+    rate   = changes / max(repelled time, OSCILLATION_MIN_S)      1/s
+
+A drone that slides once around a box changes side once or twice; one that dances between
+two boxes, reaching for the goal and escaping left then right, changes side every second.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from mocapnav.analysis.shortest import footprint, shortest_path_m
+from mocapnav.config import Config
+from mocapnav.core.supervisor import Phase
+from mocapnav.mission import Mission
+from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.model.simulator import Simulator
+
+EFFICIENCY_MIN_PATH_M = 0.5
+"""Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
+not the path: path efficiency is left out (None)."""
+OSCILLATION_BAND_MPS = 0.05   # the lateral velocity's hysteresis band, each side of zero
+OSCILLATION_MIN_S = 1.0       # a shorter repelled time is counted as this long
 
 
 def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:
@@ -23,3 +49,85 @@ def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:
 def rms(values: np.ndarray) -> float:
     """Root mean square of ``values`` (NaN when empty)."""
     return float(math.sqrt(np.mean(np.square(values)))) if values.size else math.nan
+
+
+def path_lengths(result: FlightResult, mission: Mission, cfg: Config
+                 ) -> tuple[float | None, float | None]:
+    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
+    the ground truth's length, and the shortest path from where the mission started through
+    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
+    sup = result.flight.supervisor
+    if result.sim is None or sup.t_mission_s is None:
+        return None, None
+    tr = truth_arrays(result.sim)
+    t0 = sup.t_mission_s
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING and e.t_s >= t0]
+    t1 = land[0] if land else float(tr["t_s"][-1])
+    sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
+    if sel.sum() < 2:
+        return None, None
+    p = tr["p_w_m"][sel]
+    flown = flown_m(p)
+    statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
+    polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
+             for o in statics]
+    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
+    return flown, shortest_path_m(pts, polys)
+
+
+def flown_m(p_w_m: np.ndarray) -> float:
+    """Length (metres) of the polyline through the positions ``p_w_m`` (n, 2 or 3)."""
+    p = np.asarray(p_w_m, float)
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
+
+
+def path_efficiency(flown_m: float | None, shortest_m: float | None) -> float | None:
+    """flown / shortest; None when either is unknown, the way is closed (inf) or the
+    shortest path is below EFFICIENCY_MIN_PATH_M."""
+    if flown_m is None or shortest_m is None or not math.isfinite(shortest_m) \
+            or shortest_m < EFFICIENCY_MIN_PATH_M:
+        return None
+    return flown_m / shortest_m
+
+
+def lateral_velocity_mps(t_s: np.ndarray, p_xy_w_m: np.ndarray, goal_xy_w_m: np.ndarray
+                         ) -> np.ndarray:
+    """Per sample, the plan velocity across the line to the goal (m/s, + to its left): the
+    positions (n, 2) differenced over ``t_s`` (seconds); 0 where the goal is under the
+    drone (within a millimetre) or fewer than two samples exist."""
+    t = np.asarray(t_s, float)
+    p = np.asarray(p_xy_w_m, float).reshape(-1, 2)
+    g = np.asarray(goal_xy_w_m, float).reshape(-1, 2)
+    if t.size < 2:
+        return np.zeros(t.size)
+    v = np.gradient(p, t, axis=0)
+    to = g - p
+    n = np.linalg.norm(to, axis=1)
+    far = n > 1e-3
+    u = np.zeros_like(to)
+    u[far] = to[far] / n[far, None]
+    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+
+def oscillation(t_s: Sequence[float] | np.ndarray, lateral_mps: Sequence[float] | np.ndarray,
+                repelled: Sequence[bool] | np.ndarray, band_mps: float = OSCILLATION_BAND_MPS
+                ) -> tuple[float, int, float]:
+    """(rate 1/s, sign changes, repelled seconds): sign changes of ``lateral_mps`` beyond
+    ``band_mps`` each way, counted only over samples where ``repelled``; a sample's time is
+    up to the next sample."""
+    t = np.asarray(t_s, float)
+    lat = np.asarray(lateral_mps, float)
+    rep = np.asarray(repelled, bool)
+    changes, side, held_s = 0, 0, 0.0
+    for k in range(t.size):
+        if not rep[k] or not math.isfinite(lat[k]):
+            side = 0
+            continue
+        if k + 1 < t.size:
+            held_s += float(t[k + 1] - t[k])
+        now = 1 if lat[k] > band_mps else (-1 if lat[k] < -band_mps else 0)
+        if now == 0 or now == side:
+            continue
+        changes += side != 0
+        side = now
+    return changes / max(held_s, OSCILLATION_MIN_S), changes, held_s

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from mocapnav.campaign.runner import DURATION, EFFICIENCY
+from mocapnav.analysis.experiments import EFFICIENCY, OSCILLATION
+from mocapnav.campaign.runner import DURATION
 
 DECIMALS = 6
 OVERSHOOT = "max waypoint overshoot (m)"
@@ -51,14 +52,16 @@ def _worst_rule(threshold: str | None) -> str:
 
 def _measures(row: dict) -> list[tuple[str, str | None, Any, bool | None]]:
     """(metric, threshold, measured, passed) of one run: its checks, then the measures
-    without a threshold (duration, path efficiency, overshoot when no check has it)."""
+    without a threshold (duration; path efficiency, oscillation and overshoot when no check
+    has them)."""
     out = [(c["metric"], c["threshold"], c["measured"], c["passed"]) for c in row["checks"]]
     names = {m for m, *_ in out}
     if "duration_s" in row:
         out.append((DURATION, None, row["duration_s"], None))
-        out.append((EFFICIENCY, None, row["path_efficiency"], None))
-        if OVERSHOOT not in names:
-            out.append((OVERSHOOT, None, row["overshoot_m"], None))
+        for name, key in ((EFFICIENCY, "path_efficiency"), (OSCILLATION, "oscillation_hz"),
+                          (OVERSHOOT, "overshoot_m")):
+            if name not in names and key in row:
+                out.append((name, None, row[key], None))
     return out
 
 

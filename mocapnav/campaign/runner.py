@@ -10,14 +10,11 @@ from __future__ import annotations
 import gc
 import hashlib
 import json
-import math
 import re
 import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
 
 from mocapnav.analysis.experiments import (
     CLEARANCE_M,
@@ -26,18 +23,13 @@ from mocapnav.analysis.experiments import (
     Check,
     Outcome,
     Recorder,
+    smoothness,
     waypoint_overshoot_m,
 )
-from mocapnav.analysis.metrics import truth_arrays
-from mocapnav.analysis.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
-from mocapnav.core.supervisor import EventKind, ExitReason, Phase
+from mocapnav.core.supervisor import EventKind, ExitReason
 from mocapnav.mission import Mission
 from mocapnav.runtime.assembly import FlightResult, fly_simulated
-
-EFFICIENCY_MIN_PATH_M = 0.5
-"""Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
-not the path: path efficiency is left out (null)."""
 
 # events that are a failsafe or an in-air check acting (the rest narrate the flight)
 FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
@@ -45,7 +37,6 @@ FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 
 DURATION = "duration (s)"
-EFFICIENCY = "path efficiency (flown / shortest)"
 
 
 class RunInterrupted(Exception):
@@ -107,30 +98,6 @@ def fired(result: FlightResult, summary: dict) -> dict[str, int]:
     return dict(sorted(out.items()))
 
 
-def path_lengths(result: FlightResult, mission: Mission, cfg: Config
-                 ) -> tuple[float | None, float | None]:
-    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
-    the ground truth's length, and the shortest path from where the mission started through
-    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
-    sup = result.flight.supervisor
-    if result.sim is None or sup.t_mission_s is None:
-        return None, None
-    tr = truth_arrays(result.sim)
-    t0 = sup.t_mission_s
-    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING and e.t_s >= t0]
-    t1 = land[0] if land else float(tr["t_s"][-1])
-    sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
-    if sel.sum() < 2:
-        return None, None
-    p = tr["p_w_m"][sel]
-    flown = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
-    statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
-    polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
-             for o in statics]
-    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
-    return flown, shortest_path_m(pts, polys)
-
-
 def summary_digest(summary: dict) -> str:
     """SHA-256 of the summary as canonical JSON: a run flown again alone (``mocapnav fly
     --summary-json``) is the same flight when its summary has the same digest."""
@@ -186,11 +153,7 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
     o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
     judge = JUDGES.get(spec.judge) if spec.judge else None
     checks = judge(o) if judge else mission_checks(o)
-    flown, shortest = path_lengths(result, spec.mission, spec.cfg)
-    eff = None
-    if (s["completed"] and flown is not None and shortest is not None
-            and math.isfinite(shortest) and shortest >= EFFICIENCY_MIN_PATH_M):
-        eff = flown / shortest
+    m = smoothness(o)
     over = waypoint_overshoot_m(o) if result.sim is not None else None
     return {**_base(spec),
             "passed": all(c.passed for c in checks),
@@ -199,7 +162,8 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder) -> dict:
             "waypoints_total": s["waypoints_total"],
             "collisions": s["collisions"], "min_clearance_m": s["min_clearance_m"],
             "duration_s": s["duration_s"], "overshoot_m": over,
-            "flown_m": flown, "shortest_m": shortest, "path_efficiency": eff,
+            "flown_m": m["flown_m"], "shortest_m": m["shortest_m"],
+            "path_efficiency": m["path_efficiency"], "oscillation_hz": m["oscillation_hz"],
             "fired": fired(result, s), "error": s["error"],
             "checks": [{"metric": c.metric, "threshold": c.threshold,
                         "measured": c.measured, "passed": c.passed} for c in checks],
