@@ -344,7 +344,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     _check_joystick(args.joystick, cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
-    dash = None if args.headless else Dashboard(mission)
+    dash = None if args.headless else Dashboard(mission, fence=cfg.geofence)
     try:
         if dash is not None:
             dash.start()

@@ -129,6 +129,7 @@ class Snapshot:
     fence_m: float | None = None            # distance to the nearest virtual wall (<0: past)
     rejected: int = 0                       # implausible or outlier inputs dropped
     keys: tuple[str, ...] = ()              # the pilot's keys, when the keyboard is live
+    obstacles: Sequence[Obstacle] = ()      # tracked, with velocities, as the field saw them
 
 
 class Flight:
@@ -346,7 +347,8 @@ class Flight:
             self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
+            obs = self.current_obstacles(now)        # the field's, and the dashboard's map
+            out = sup.step(now, self.estimates.value, mode, obs, link_up,
                            status.battery_pct, (status.ready_to_arm is not False, status.refusal))
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
@@ -363,7 +365,7 @@ class Flight:
                 self._log_step(now, out)
             snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
             snap.estimate, snap.command = self.estimates.value, out.command
-            snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
+            snap.setpoint, snap.avoidance, snap.obstacles = out.setpoint, out.avoidance, obs
             snap.waypoint_index = sup.navigator.reached
             snap.battery_pct = status.battery_pct
             snap.mocap_frames = self.source.stats.frames
