@@ -2,7 +2,8 @@
 # boxes of 0.4 m near the path and a walker crossing it at 0.3 m/s. Its path is the base of the
 # crowded layout family: 'mocapnav campaign missions/crowded.yaml --layouts 200 --out
 # runs/crowded' replaces these obstacles by 2-5 boxes of 0.4 m near the path and, in 60 % of
-# the layouts, a walker crossing it at 0.2-0.4 m/s (docs/campaigns.md).
+# the layouts, a walker crossing it at 0.2-0.4 m/s (docs/campaigns.md); '--family two_walkers',
+# 'stopping_walker' or 'narrow_gap' draws the harder families around the same path.
 name: crowded
 waypoints:
   - {x_m: 0.0, y_m: -1.6, z_m: 1.0, yaw_deg: 90, hold_s: 0.5}

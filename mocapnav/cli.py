@@ -242,6 +242,11 @@ def _campaign_parser(sub) -> None:
                           "either way (default 0: the mission's headings)")
     lay.add_argument("--keepout-m", type=float, default=0.6,
                      help="nothing within this of the start or a waypoint, metres (0.6)")
+    lay.add_argument("--family", default="crowded",
+                     choices=("crowded", "two_walkers", "stopping_walker", "narrow_gap"),
+                     help="what a layout holds (crowded; docs/campaigns.md)")
+    lay.add_argument("--gap-m", default="0.7-1.0", metavar="A-B",
+                     help="narrow_gap: the gaps between the wall's boxes, metres (0.7-1.0)")
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
@@ -588,7 +593,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                                          hi_max=20),
             walker_reach_m=args.walker_reach_m,
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
-            keepout_m=args.keepout_m)
+            keepout_m=args.keepout_m, family=args.family,
+            gap_m=parse_range(args.gap_m, "--gap-m", lo_min=0.01, hi_max=10))
     seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
     c = Campaign(args.out, mission=args.mission,
                  thesis=_experiment_missions(args.missions) if args.thesis else None,

@@ -76,6 +76,7 @@ class ObstacleFileSpec(Checked):
     yaw_deg: float = 0.0
     path_m: tuple[tuple[float, float], ...] | None = num(None, ge=-ROOM_XY_M, le=ROOM_XY_M)
     speed_mps: float = num(0.0, ge=0, le=SPEED_MAX_MPS)
+    stops: bool = False      # along path_m once, then still at its end (else back and forth)
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,7 +211,7 @@ def load_mission(path: str | Path, cfg: Config | None = None) -> Mission:
                 raise b.fail(f"{key}.path_m", "expected at least one [x, y] point")
             path = o.path_m
         obstacles.append(ObstacleSpec(o.name, o.size_m, path, o.speed_mps,
-                                      math.radians(o.yaw_deg)))
+                                      math.radians(o.yaw_deg), o.stops))
     s = mf.sim
     if fence is not None:
         _check_fence(b, fence, mf)
@@ -253,9 +254,9 @@ def _check_obstacles(b: Builder, cfg: Config, obstacles: tuple[ObstacleSpec, ...
         if ob.speed_mps > fastest and len(ob.path_m) > 1:
             raise b.fail(f"obstacles[{i}].speed_mps", f"expected at most {fastest:g} m/s (the "
                          f"fastest the drone flees, avoidance.out_max_mps), got {ob.speed_mps:g}")
-        if len(ob.path_m) > 1 and ob.speed_mps > 0.0:
+        if not ob.still_at_end:
             continue                  # a moving box: the field steers round it in flight
-        box = ob.at(0.0)
+        box = ob.at(math.inf) if ob.stops else ob.at(0.0)   # where it stays
         points = [("sim.start", start_xy_m)] + [(f"waypoints[{j}]", w.p_w_m[:2])
                                                 for j, w in enumerate(wps)]
         for key, (x, y) in points:

@@ -55,7 +55,8 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config
                  ) -> tuple[float | None, float | None]:
     """(flown, shortest) metres from the mission's start (take-off done) to the landing:
     the ground truth's length, and the shortest path from where the mission started through
-    the waypoints around the static boxes inflated by the hull radius (shortest.py)."""
+    the waypoints around the static boxes inflated by the hull radius (shortest.py); a walker
+    that stops counts as a box where it stops."""
     sup = result.flight.supervisor
     if result.sim is None or sup.t_mission_s is None:
         return None, None
@@ -68,8 +69,9 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config
         return None, None
     p = tr["p_w_m"][sel]
     flown = flown_m(p)
-    statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
-    polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
+    # the still boxes, and a walker that stops where it stays (the drone must pass it there)
+    statics = [o for o in mission.obstacles if o.still_at_end]
+    polys = [footprint(o.position(math.inf), o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
              for o in statics]
     pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
     return flown, shortest_path_m(pts, polys)

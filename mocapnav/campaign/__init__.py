@@ -8,7 +8,8 @@ seeds and config overrides, with pass rates and distributions (``mocapnav campai
 """
 
 from mocapnav.campaign.campaign import Campaign, CampaignResult, Plan, plan, run_campaign
-from mocapnav.campaign.layouts import LayoutOptions, generate
+from mocapnav.campaign.families import generate
+from mocapnav.campaign.layouts import LayoutOptions
 from mocapnav.campaign.overrides import OverrideSet, parse_sets
 from mocapnav.campaign.ranges import format_seeds, parse_range, parse_seeds
 from mocapnav.campaign.runner import RunSpec, run_one

@@ -14,7 +14,8 @@ from typing import Protocol
 
 from mocapnav.analysis.experiments import JUDGES
 from mocapnav.campaign import executors, report
-from mocapnav.campaign.layouts import LayoutOptions, document, generate, write
+from mocapnav.campaign.families import generate
+from mocapnav.campaign.layouts import LayoutOptions, document, write
 from mocapnav.campaign.overrides import OverrideSet, parse_sets
 from mocapnav.campaign.ranges import format_seeds
 from mocapnav.campaign.runner import RunOutcome, RunSpec

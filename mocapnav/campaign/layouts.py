@@ -10,6 +10,21 @@ within ``near_m`` of the path (start, then the waypoints, in the plan), with pro
 first. Nothing is placed within ``keepout_m`` of the start or a waypoint (footprint edge to
 point, in the plan), boxes do not overlap one another or a walker's track, and everything
 stays inside the config's geofence less its margin.
+
+That is the ``crowded`` family. The harder ones (``family``, drawn by campaign/families.py
+with the same drawer):
+
+- ``two_walkers``: the boxes and always two walkers, their tracks apart (box radius to box
+  radius);
+- ``stopping_walker``: the boxes and one walker that walks in from ``walker_reach_m`` aside
+  and stops on the path for good (``stops``);
+- ``narrow_gap``: a wall of ``boxes`` boxes (at least two) in a row across the path, face to
+  face, with gaps of ``gap_m`` between them (each wider than the hull, ``2 hull_radius_m``),
+  somewhere across the path within ``near_m``; no walker.
+
+Every layout of these families is checked feasible: a path from the start through the
+waypoints exists around the still boxes (a stopped walker where it stops) grown by the hull,
+inside the fence less its margin (analysis/shortest.py); a draw that fails is drawn again.
 """
 
 from __future__ import annotations
@@ -27,6 +42,7 @@ from mocapnav.errors import ConfigError
 from mocapnav.mission import Mission
 
 ATTEMPTS = 400   # draws per box or walker before the layout is declared impossible
+FAMILIES = ("crowded", "two_walkers", "stopping_walker", "narrow_gap")
 
 
 @dataclass(frozen=True)
@@ -44,6 +60,8 @@ class LayoutOptions:
     walker_reach_m: float = 1.2
     yaw_change_deg: tuple[float, float] = (0.0, 0.0)
     keepout_m: float = 0.6
+    family: str = "crowded"
+    gap_m: tuple[float, float] = (0.7, 1.0)     # narrow_gap: face to face between boxes
 
     def as_dict(self) -> dict:
         return {"count": self.count, "seed": self.seed, "boxes": list(self.boxes),
@@ -51,7 +69,8 @@ class LayoutOptions:
                 "near_m": self.near_m, "walkers": self.walkers,
                 "walker_speed_mps": list(self.walker_speed_mps),
                 "walker_reach_m": self.walker_reach_m,
-                "yaw_change_deg": list(self.yaw_change_deg), "keepout_m": self.keepout_m}
+                "yaw_change_deg": list(self.yaw_change_deg), "keepout_m": self.keepout_m,
+                "family": self.family, "gap_m": list(self.gap_m)}
 
 
 @dataclass(frozen=True)
@@ -72,6 +91,7 @@ class Walker:
     b_w_m: tuple[float, float]
     side_m: float
     speed_mps: float
+    stops: bool = False      # from a to b once, then still at b
 
 
 @dataclass(frozen=True)
@@ -179,7 +199,8 @@ class _Drawer:
 
 
 def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> Layout:
-    """Layout ``index`` of the family ``opts`` around ``mission`` (deterministic)."""
+    """Layout ``index`` of the crowded family ``opts`` around ``mission`` (deterministic;
+    campaign/families.py draws the others)."""
     rng = np.random.default_rng([opts.seed, index])
     d = _Drawer(mission, cfg, opts)
     walkers = (d.walker(rng),) if rng.uniform() < opts.walkers else ()
@@ -187,6 +208,13 @@ def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> 
     boxes: list[Box] = []
     for _ in range(n):
         boxes.append(d.box(rng, boxes, walkers))
+    return Layout(index, tuple(boxes), walkers, headings(mission, opts, rng))
+
+
+def headings(mission: Mission, opts: LayoutOptions, rng: np.random.Generator
+             ) -> tuple[float | None, ...]:
+    """Per waypoint the heading to hold (degrees; None: the mission's), turned at each
+    waypoint after the first by ``yaw_change_deg`` either way."""
     yaws: list[float | None] = [None if w.yaw_w_rad is None else math.degrees(w.yaw_w_rad)
                                 for w in mission.waypoints]
     if opts.yaw_change_deg[1] > 0.0:
@@ -199,7 +227,7 @@ def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> 
                 yaws[i] = _round(heading)
             elif yaws[i] is not None:
                 heading = yaws[i]
-    return Layout(index, tuple(boxes), walkers, tuple(yaws))
+    return tuple(yaws)
 
 
 def document(mission: Mission, layout: Layout, name: str) -> dict:
@@ -219,7 +247,8 @@ def document(mission: Mission, layout: Layout, name: str) -> dict:
                           "x_m": b.c_w_m[0], "y_m": b.c_w_m[1], "yaw_deg": b.yaw_deg})
     for k, w in enumerate(layout.walkers):
         obstacles.append({"name": f"walker{k + 1}", "size_m": [w.side_m] * 2,
-                          "path_m": [list(w.a_w_m), list(w.b_w_m)], "speed_mps": w.speed_mps})
+                          "path_m": [list(w.a_w_m), list(w.b_w_m)], "speed_mps": w.speed_mps,
+                          **({"stops": True} if w.stops else {})})
     doc: dict = {"name": name, "waypoints": wps,
                  "tolerance": {"position_m": mission.tolerance.position_m,
                                "yaw_deg": math.degrees(mission.tolerance.yaw_rad)},

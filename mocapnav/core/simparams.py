@@ -84,13 +84,20 @@ class WindParams(Checked):
 @dataclass(frozen=True, slots=True)
 class ObstacleSpec:
     """A box: static at ``path_m[0]`` or moving back and forth along ``path_m`` at
-    ``speed_mps`` (world frame, metres)."""
+    ``speed_mps`` (world frame, metres); with ``stops``, along it once, then still at its
+    last point."""
 
     name: str
     size_m: tuple[float, float]
     path_m: tuple[tuple[float, float], ...]
     speed_mps: float = 0.0
     yaw_w_rad: float = 0.0
+    stops: bool = False
+
+    @property
+    def still_at_end(self) -> bool:
+        """It ends still: it never moves, or it stops at the end of its path."""
+        return len(self.path_m) == 1 or self.speed_mps <= 0.0 or self.stops
 
     def at(self, t_s: float) -> Obstacle:
         return Obstacle(self.name, self.position(t_s), self.size_m, self.yaw_w_rad)
@@ -103,9 +110,12 @@ class ObstacleSpec:
         length = sum(legs)
         if length <= 0.0:
             return pts[0]
-        s = math.fmod(self.speed_mps * max(0.0, t_s), 2.0 * length)
-        if s > length:  # ping-pong: come back along the same path
-            s = 2.0 * length - s
+        if self.stops:
+            s = min(self.speed_mps * max(0.0, t_s), length)
+        else:
+            s = math.fmod(self.speed_mps * max(0.0, t_s), 2.0 * length)
+            if s > length:  # ping-pong: come back along the same path
+                s = 2.0 * length - s
         for (a, b), leg in zip(zip(pts, pts[1:]), legs):
             if s <= leg or leg == legs[-1]:
                 f = 0.0 if leg == 0.0 else min(1.0, s / leg)
