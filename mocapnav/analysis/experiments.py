@@ -123,7 +123,7 @@ def smoothness(o: Outcome) -> dict:
     if "smoothness" in o.extra:
         return o.extra["smoothness"]
     s = o.result.summary()
-    flown, shortest = path_lengths(o.result, o.mission, o.result.flight.cfg)
+    flown, shortest = path_lengths(o.result, o.mission, o.result.flight.cfg, o.rec)
     eff = path_efficiency(flown, shortest) if s["completed"] else None
     rate, changes, held = 0.0, 0, 0.0
     rec = o.rec.arrays()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -33,6 +34,13 @@ EFFICIENCY_MIN_PATH_M = 0.5
 not the path: path efficiency is left out (None)."""
 OSCILLATION_BAND_MPS = 0.05   # the lateral velocity's hysteresis band, each side of zero
 OSCILLATION_MIN_S = 1.0       # a shorter repelled time is counted as this long
+
+
+class _Recorded(Protocol):
+    """What a flight's recorder gives (analysis/experiments.py ``Recorder``): per control
+    step ``t_s`` and ``wp_index`` arrays."""
+
+    def arrays(self) -> dict[str, np.ndarray]: ...
 
 
 def truth_arrays(sim: Simulator) -> dict[str, np.ndarray]:
@@ -51,12 +59,16 @@ def rms(values: np.ndarray) -> float:
     return float(math.sqrt(np.mean(np.square(values)))) if values.size else math.nan
 
 
-def path_lengths(result: FlightResult, mission: Mission, cfg: Config
+def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: _Recorded
                  ) -> tuple[float | None, float | None]:
-    """(flown, shortest) metres from the mission's start (take-off done) to the landing:
-    the ground truth's length, and the shortest path from where the mission started through
-    the waypoints around the static boxes inflated by the hull radius (shortest.py); a walker
-    that stops counts as a box where it stops."""
+    """(flown, shortest) horizontal metres from the mission's start (take-off done) to the
+    landing; the climb and the descent count on neither side. Flown: the ground truth's length
+    in the plan, each stretch spent within the mission's position tolerance of the waypoint
+    being flown to (hovering there, holding, turning on the spot) counted as the straight
+    line from where it began to where it ended, so the hover's jitter is not path
+    (:func:`flown_xy_m`; ``rec``: the flight's recorder, for the waypoint flown to). Shortest:
+    from where the mission started through the waypoints around the static boxes inflated by
+    the hull radius (shortest.py); a walker that stops counts as a box where it stops."""
     sup = result.flight.supervisor
     if result.sim is None or sup.t_mission_s is None:
         return None, None
@@ -67,14 +79,33 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config
     sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
     if sel.sum() < 2:
         return None, None
-    p = tr["p_w_m"][sel]
-    flown = flown_m(p)
+    p = tr["p_w_m"][sel][:, :2]
+    flown = flown_xy_m(p, tr["t_s"][sel], mission, rec)
     # the still boxes, and a walker that stops where it stays (the drone must pass it there)
     statics = [o for o in mission.obstacles if o.still_at_end]
     polys = [footprint(o.position(math.inf), o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
              for o in statics]
-    pts = [tuple(p[0])] + [w.p_w_m for w in mission.waypoints]
+    pts = [(p[0][0], p[0][1], 0.0)] + [(w.p_w_m[0], w.p_w_m[1], 0.0) for w in mission.waypoints]
     return flown, shortest_path_m(pts, polys)
+
+
+def flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: _Recorded) -> float:
+    """Plan length of ``p`` (n, 2) with every run of samples within the position tolerance
+    (per axis) of the waypoint flown to at ``t_s`` replaced by its chord."""
+    ra = rec.arrays()
+    if ra["t_s"].size:
+        k = np.clip(np.searchsorted(ra["t_s"], t_s, side="right") - 1, 0, None)
+        index = ra["wp_index"][k]
+    else:
+        index = np.zeros(len(t_s), dtype=int)
+    goals = np.array([w.p_w_m[:2] for w in mission.waypoints], float)
+    target = goals[np.clip(index, 0, len(goals) - 1)]
+    near = np.all(np.abs(p - target) < mission.tolerance.position_m, axis=1)
+    keep = ~near
+    edges = np.flatnonzero(near[1:] != near[:-1])
+    keep[edges] = keep[edges + 1] = True
+    keep[0] = keep[-1] = True
+    return float(np.sum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1)))
 
 
 def flown_m(p_w_m: np.ndarray) -> float:
