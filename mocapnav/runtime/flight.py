@@ -276,8 +276,9 @@ class Flight:
                 self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
     def current_obstacles(self, now_s: float) -> list[Obstacle]:
-        # a stale obstacle is kept where it was last seen (with no velocity)
-        return self.obstacles.obstacles(now_s)
+        """The tracked obstacles (a stale one where last seen, no velocity), kept for the map."""
+        self.snapshot.obstacles = found = self.obstacles.obstacles(now_s)
+        return found
 
     def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
                     link_up: bool) -> None:
@@ -349,8 +350,7 @@ class Flight:
             self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            obs = self.current_obstacles(now)        # the field's, and the dashboard's map
-            out = sup.step(now, self.estimates.value, mode, obs, link_up,
+            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                            status.battery_pct, (status.ready_to_arm is not False, status.refusal),
                            status.failsafe)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
@@ -368,7 +368,7 @@ class Flight:
                 self._log_step(now, out)
             snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
             snap.estimate, snap.command = self.estimates.value, out.command
-            snap.setpoint, snap.avoidance, snap.obstacles = out.setpoint, out.avoidance, obs
+            snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
             snap.waypoint_index = sup.navigator.reached
             snap.battery_pct = status.battery_pct
             snap.mocap_frames = self.source.stats.frames
