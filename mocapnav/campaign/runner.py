@@ -10,14 +10,11 @@ from __future__ import annotations
 import gc
 import hashlib
 import json
-import math
 import re
 import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
 
 from mocapnav.analysis.experiments import (
     CLEARANCE_M,
@@ -26,19 +23,14 @@ from mocapnav.analysis.experiments import (
     Check,
     Outcome,
     Recorder,
+    smoothness,
     waypoint_overshoot_m,
 )
-from mocapnav.analysis.metrics import truth_arrays
-from mocapnav.campaign.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
-from mocapnav.core.supervisor import EventKind, ExitReason, Phase
+from mocapnav.core.supervisor import EventKind, ExitReason
 from mocapnav.mission import Mission
 from mocapnav.runtime.assembly import FlightResult, fly_simulated
 from mocapnav.runtime.faults import Fault, Injector
-
-EFFICIENCY_MIN_PATH_M = 0.5
-"""Below this shortest length (a hover, a turn on the spot) the ratio measures hover jitter,
-not the path: path efficiency is left out (null)."""
 
 # events that are a failsafe or an in-air check acting (the rest narrate the flight)
 FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
@@ -46,7 +38,6 @@ FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 
 DURATION = "duration (s)"
-EFFICIENCY = "path efficiency (flown / shortest)"
 
 
 class RunInterrupted(Exception):
@@ -107,53 +98,6 @@ def fired(result: FlightResult, summary: dict) -> dict[str, int]:
     if summary["stalls_escaped"]:
         out["stall escaped"] += summary["stalls_escaped"]
     return dict(sorted(out.items()))
-
-
-def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: Recorder
-                 ) -> tuple[float | None, float | None]:
-    """(flown, shortest) horizontal metres from the mission's start (take-off done) to the
-    landing; the climb and the descent count on neither side. Flown: the ground truth's length
-    in the plan, each stretch spent within the mission's position tolerance of the waypoint
-    being flown to (hovering there, holding, turning on the spot) counted as the straight
-    line from where it began to where it ended, so the hover's jitter is not path. Shortest:
-    from where the mission started through the waypoints around the static boxes inflated by
-    the hull radius (shortest.py)."""
-    sup = result.flight.supervisor
-    if result.sim is None or sup.t_mission_s is None:
-        return None, None
-    tr = truth_arrays(result.sim)
-    t0 = sup.t_mission_s
-    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING and e.t_s >= t0]
-    t1 = land[0] if land else float(tr["t_s"][-1])
-    sel = (tr["t_s"] >= t0) & (tr["t_s"] <= t1)
-    if sel.sum() < 2:
-        return None, None
-    p = tr["p_w_m"][sel][:, :2]
-    flown = _flown_xy_m(p, tr["t_s"][sel], mission, rec)
-    statics = [o for o in mission.obstacles if len(o.path_m) == 1 or o.speed_mps <= 0.0]
-    polys = [footprint(o.path_m[0], o.size_m, o.yaw_w_rad, cfg.drone.hull_radius_m)
-             for o in statics]
-    pts = [(p[0][0], p[0][1], 0.0)] + [(w.p_w_m[0], w.p_w_m[1], 0.0) for w in mission.waypoints]
-    return flown, shortest_path_m(pts, polys)
-
-
-def _flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: Recorder) -> float:
-    """Plan length of ``p`` (n, 2) with every run of samples within the position tolerance
-    (per axis) of the waypoint flown to at ``t_s`` replaced by its chord."""
-    ra = rec.arrays()
-    if ra["t_s"].size:
-        k = np.clip(np.searchsorted(ra["t_s"], t_s, side="right") - 1, 0, None)
-        index = ra["wp_index"][k]
-    else:
-        index = np.zeros(len(t_s), dtype=int)
-    goals = np.array([w.p_w_m[:2] for w in mission.waypoints], float)
-    target = goals[np.clip(index, 0, len(goals) - 1)]
-    near = np.all(np.abs(p - target) < mission.tolerance.position_m, axis=1)
-    keep = ~near
-    edges = np.flatnonzero(near[1:] != near[:-1])
-    keep[edges] = keep[edges + 1] = True
-    keep[0] = keep[-1] = True
-    return float(np.sum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1)))
 
 
 def summary_digest(summary: dict) -> str:
@@ -240,11 +184,7 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
                  "exit_code": result.exit_code, "takeoffs": u["takeoffs"]}
     else:
         checks = judge(o) if judge else mission_checks(o)
-    flown, shortest = path_lengths(result, spec.mission, spec.cfg, rec)
-    eff = None
-    if (s["completed"] and flown is not None and shortest is not None
-            and math.isfinite(shortest) and shortest >= EFFICIENCY_MIN_PATH_M):
-        eff = flown / shortest
+    m = smoothness(o)
     over = waypoint_overshoot_m(o) if result.sim is not None else None
     return {**_base(spec),
             "passed": all(c.passed for c in checks),
@@ -253,7 +193,8 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
             "waypoints_total": s["waypoints_total"],
             "collisions": s["collisions"], "min_clearance_m": s["min_clearance_m"],
             "duration_s": s["duration_s"], "overshoot_m": over,
-            "flown_m": flown, "shortest_m": shortest, "path_efficiency": eff,
+            "flown_m": m["flown_m"], "shortest_m": m["shortest_m"],
+            "path_efficiency": m["path_efficiency"], "oscillation_hz": m["oscillation_hz"],
             "fired": fired(result, s), "error": s["error"],
             "checks": [{"metric": c.metric, "threshold": c.threshold,
                         "measured": c.measured, "passed": c.passed} for c in checks],

@@ -130,6 +130,7 @@ class Snapshot:
     fence_m: float | None = None            # distance to the nearest virtual wall (<0: past)
     rejected: int = 0                       # implausible or outlier inputs dropped
     keys: tuple[str, ...] = ()              # the pilot's keys, when the keyboard is live
+    obstacles: Sequence[Obstacle] = ()      # tracked, with velocities, as the field saw them
 
 
 class Flight:
@@ -263,8 +264,9 @@ class Flight:
                 self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
     def current_obstacles(self, now_s: float) -> list[Obstacle]:
-        # a stale obstacle is kept where it was last seen (with no velocity)
-        return self.obstacles.obstacles(now_s)
+        """The tracked obstacles (a stale one where last seen, no velocity), kept for the map."""
+        self.snapshot.obstacles = found = self.obstacles.obstacles(now_s)
+        return found
 
     def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
                     link_up: bool) -> None:
