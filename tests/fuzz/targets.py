@@ -680,6 +680,11 @@ def scratch() -> tempfile.TemporaryDirectory:
 
 
 def replay_input(target: Target, data: bytes, kind: str = "") -> Outcome:
-    """A saved input again (``kind``: its seed's, e.g. the NatNet version "3.0")."""
+    """A saved input again (``kind``: its seed's, e.g. the NatNet version "3.0"). Judged as
+    :func:`fuzz` judges its reruns: over the budget in wall time but not in this thread's CPU
+    time is the machine's load (other processes had the CPU), not the input."""
     with scratch() as d:
-        return run_input(target, data, M.Seed("saved input", data, kind), Path(d))
+        o = run_input(target, data, M.Seed("saved input", data, kind), Path(d))
+    if o.problem == "slow" and o.cpu_seconds <= M.BUDGET_S:
+        o = replace(o, problem="")
+    return o

@@ -159,14 +159,20 @@ def test_the_loop_reports_a_malformed_result(tmp_path: Path) -> None:
 
 
 def test_the_loop_reports_an_input_over_the_budget_twice(tmp_path: Path) -> None:
+    slow_calls: list[bytes] = []
+
     def run(data: bytes) -> bytes:
-        if data not in (b"abc", b"xyz"):
-            end = time.perf_counter() + 5 * M.BUDGET_S
-            while time.perf_counter() < end:
+        if data not in (b"abc", b"xyz"):   # over the budget in this thread's CPU time, so
+            slow_calls.append(data)         # even a loaded machine cannot excuse it
+            end = time.thread_time() + 5 * M.BUDGET_S
+            while time.thread_time() < end:
                 pass
         return data
     report = T.fuzz(_fake(run), 10, tmp_path)
-    assert report.reruns > 0 and report.n_failures == report.reruns
+    # each slow input ran twice (once more at the end) and failed both times; an input equal
+    # to a seed may be over the budget in wall time on a loaded machine, and is rerun, not failed
+    assert slow_calls and report.n_failures == len(slow_calls) // 2
+    assert report.reruns >= report.n_failures
     assert {f.problem for f in report.failures} == {"slow"}
 
 
