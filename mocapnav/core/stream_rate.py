@@ -2,15 +2,16 @@
 stream, or a second stream interleaved with it, make it arrive faster than the mocap system
 streams.
 
-The rate expected is, in this order: the rate the server declares (NatNet answers the
-``FrameRate`` request with Motive's camera rate), the configured ``mocap.expected_rate_hz``,
-else the largest rate measured over a whole window within the first ``learn_s`` seconds of
-frames (on the ground, before the take-off). The rate observed is the source's frame count over the last ``window_s``
-seconds. A real stream's count over a second is steady even when its datagrams are jittery or
-arrive in bursts after a stall (a burst only delivers frames the stall held back); to fire,
-the observed rate must stay above ``factor`` times the rate expected for ``hold_s`` seconds
-in a row, and it re-arms only below ``release`` times it (hysteresis). A stream slower than
-expected is not a conflict: that is the mocap-loss failsafe's business.
+The rate expected is, in this order: the configured ``mocap.expected_rate_hz``, the rate the
+server declares (NatNet answers the ``FrameRate`` request with Motive's camera rate), else
+the largest rate measured over a whole window within the first ``learn_s`` seconds of
+frames (on the ground, before the take-off). The rate observed is the source's frame count
+over the last ``window_s`` seconds. A real stream's count over a second is steady even when
+its datagrams are jittery or arrive in bursts after a stall (a burst only delivers frames the
+stall held back); to fire, the observed rate must stay above ``factor`` times the rate
+expected for ``hold_s`` seconds in a row, and it re-arms only below ``release`` times it
+(hysteresis). A stream slower than expected is not a conflict: that is the mocap-loss
+failsafe's business.
 
 Times are seconds on the caller's clock (``t_s``); frame counts are the source's running total
 (``frames``), so frames the flight never looked at (a latest-value mailbox keeps only the

@@ -12,7 +12,7 @@ import pytest
 from mocapnav.campaign import LayoutOptions, format_seeds, generate, parse_range, parse_seeds
 from mocapnav.campaign.layouts import _box_point_dist, _seg_dist, document
 from mocapnav.campaign.overrides import parse_sets
-from mocapnav.campaign.shortest import footprint, shortest_path_m
+from mocapnav.analysis.shortest import footprint, shortest_path_m
 from mocapnav.config import Config
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
@@ -153,7 +153,7 @@ def test_flown_length_counts_a_hover_at_a_waypoint_as_its_chord() -> None:
     """Path efficiency's flown side: in the plan, and the jitter of a hover within the
     mission's tolerance of the waypoint flown to is not path; a wander out of it is."""
     from mocapnav.analysis.experiments import Recorder
-    from mocapnav.campaign.runner import _flown_xy_m
+    from mocapnav.analysis.metrics import flown_xy_m
 
     m = load_mission(CROWDED, Config())          # waypoints (0, -1.6), (0, 1.6) twice, ...
     rng = np.random.default_rng(3)
@@ -168,7 +168,7 @@ def test_flown_length_counts_a_hover_at_a_waypoint_as_its_chord() -> None:
     rec.coasting, rec.phase = [False, False], ["mission", "mission"]
     jitter = float(np.sum(np.linalg.norm(np.diff(hover, axis=0), axis=1)))
     assert jitter > 10.0                                       # what the old measure counted
-    got = _flown_xy_m(p, t, m, rec)
+    got = flown_xy_m(p, t, m, rec)
     # the leg up to the tolerance box, the chords of the two hovers, the wander outside it
     assert 3.0 + 0.2 + 1.5 - 0.4 < got < 3.2 + 0.2 + 1.5 + 0.2, got
 
