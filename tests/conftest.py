@@ -30,6 +30,21 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     session.config.stash[BEFORE] = repository_files(folders=True)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """For pytest-xdist's ``--dist loadgroup`` (pyproject addopts): the tests of a file that
+    share a module-scoped fixture of that file (a 200-flight fault campaign, a campaign, a
+    flight) form one group, run by one worker, so the fixture is built once, not once per
+    worker that gets one of them."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        module = item.nodeid.split("::")[0]
+        if any(d.scope == "module" and d.baseid == module
+               for defs in info.name2fixturedefs.values() for d in defs):
+            item.add_marker(pytest.mark.xdist_group(module))
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     before = session.config.stash.get(BEFORE, None)
     if before is None:
