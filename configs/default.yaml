@@ -38,7 +38,7 @@ estimator:                   # the drone's state estimator (docs/architecture.md
   reset_after_rejections: 12
   ekf:                       # kind ekf only: its motion model and the vehicle's sensors
     drag_per_s: 0.58         # v' = R(yaw) g tan(tilt) - drag v (the AR.Drone's, identified)
-    accel_psd_xy_m2ps3: 0.5  # what the model misses (wind, the tilt between samples)
+    accel_psd_xy_m2ps3: 5.0  # what the model misses (wind, the tilt between samples)
     accel_psd_z_m2ps3: 1.0   # no climb model: constant climb rate
     yaw_accel_psd_rad2ps3: 0.25
     tilt_bias_sigma_mps2: 0.3            # the attitude's trim error, as an acceleration

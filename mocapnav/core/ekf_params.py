@@ -35,7 +35,7 @@ class EkfParams(Checked):
     """
 
     drag_per_s: float = num(DRAG_PER_S, ge=0.0, le=20.0)
-    accel_psd_xy_m2ps3: float = num(0.5, gt=0.0, le=1e4)
+    accel_psd_xy_m2ps3: float = num(5.0, gt=0.0, le=1e4)
     accel_psd_z_m2ps3: float = num(1.0, gt=0.0, le=1e4)
     yaw_accel_psd_rad2ps3: float = num(0.25, gt=0.0, le=1e4)
     tilt_bias_sigma_mps2: float = num(0.3, gt=0.0, le=100.0)

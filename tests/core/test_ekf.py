@@ -156,34 +156,42 @@ def _fly(est: StateEstimator, gap=(4.0, 6.0), t_end: float = 6.05,  # noqa: ANN0
 def test_coasting_on_the_attitude_beats_constant_velocity_by_ten(seed: int) -> None:
     """A 2 s occlusion while the drone brakes and speeds up again, no velocity sensor: the
     prediction driven by the reported attitude (15 Hz, as demo navdata) ends the gap more than
-    ten times closer than constant velocity (measured on seeds 1-3: 1.9-3.9 cm against
-    67 cm, 17-36 times)."""
+    ten times closer than constant velocity (measured on seeds 1-3: 1.9-4.6 cm against
+    67 cm, 15-35 times)."""
     p = EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3)
     e_ekf, _ = _fly(EkfEstimator(p), seed=seed)
     e_cv, _ = _fly(CoastingEstimator(p), seed=seed)
-    assert e_ekf < 0.04
+    assert e_ekf < 0.05
     assert e_cv > 10.0 * e_ekf
 
 
 def test_with_the_optical_flow_too_the_ekf_still_wins() -> None:
     """Both fuse the same biased flow (15 Hz) across the gap: the EKF, its flow bias learnt
     while the pose was tracked, ends it within 2 cm, more than ten times closer than the
-    constant-velocity filter (measured on seeds 1-3: 0.3-0.7 cm against 34 cm)."""
+    constant-velocity filter (measured on seeds 1-3: 0.25-0.51 cm against 34 cm)."""
     p = EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3)
     e_ekf, _ = _fly(EkfEstimator(p), flow_bias=(0.03, -0.02))
     e_cv, _ = _fly(CoastingEstimator(p), flow_bias=(0.03, -0.02))
     assert e_ekf < 0.02 and e_cv > 10.0 * e_ekf
 
 
-def test_the_biases_converge_while_the_pose_is_tracked() -> None:
-    est = EkfEstimator(EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3))
+@pytest.mark.parametrize("psd", [EkfParams().accel_psd_xy_m2ps3, 0.5])
+def test_the_biases_converge_while_the_pose_is_tracked(psd: float) -> None:
+    """The flow bias with the defaults; the tilt bias is learnt through the dynamics, slowly
+    when the model is trusted little (the default 5.0, chosen in flight: after 30 s a third
+    of it), within 0.03 m/s^2 with ``accel_psd_xy_m2ps3`` 0.5."""
+    est = EkfEstimator(EstimatorParams(meas_sigma_xyz_m=(0.003,) * 3),
+                       EkfParams(accel_psd_xy_m2ps3=psd))
     _fly(est, gap=(100.0, 101.0), t_end=30.0, flow_bias=(0.03, -0.02), attitude_bias=0.01)
     bfx, bfy = est.flow_bias_b_mps
     assert abs(bfx - 0.03) < 0.008 and abs(bfy + 0.02) < 0.008
     # a pitch and roll read 0.01 rad too high: the tilt's acceleration is off by about
     # (-g 0.01, +g 0.01) in the heading frame; the filter's bias takes it back
     bax, bay = est.tilt_bias_mps2
-    assert abs(bax + G * 0.01) < 0.03 and abs(bay - G * 0.01) < 0.03
+    if psd <= 0.5:
+        assert abs(bax + G * 0.01) < 0.03 and abs(bay - G * 0.01) < 0.03
+    else:
+        assert -G * 0.01 < bax < -0.2 * G * 0.01 and 0.2 * G * 0.01 < bay < G * 0.01
 
 
 def test_outliers_are_refused_by_the_gate_and_a_run_of_them_resets() -> None:
