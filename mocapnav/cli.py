@@ -261,6 +261,11 @@ def _campaign_parser(sub) -> None:
                           "either way (default 0: the mission's headings)")
     lay.add_argument("--keepout-m", type=float, default=0.6,
                      help="nothing within this of the start or a waypoint, metres (0.6)")
+    lay.add_argument("--family", default="crowded",
+                     choices=("crowded", "two_walkers", "stopping_walker", "narrow_gap"),
+                     help="what a layout holds (crowded; docs/campaigns.md)")
+    lay.add_argument("--gap-m", default="0.7-1.0", metavar="A-B",
+                     help="narrow_gap: the gaps between the wall's boxes, metres (0.7-1.0)")
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:
@@ -377,7 +382,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     signing_key(cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
-    dash = None if args.headless else Dashboard(mission)
+    dash = None if args.headless else Dashboard(mission, fence=cfg.geofence)
     try:
         if dash is not None:
             dash.start()
@@ -403,7 +408,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             code = code or 1
 
     def tell() -> None:
-        print_summary(summary)
+        from rich.console import Console
+
+        # emoji=False: a summary's text is printed as it is (":x:" stays ":x:"), and rich's
+        # emoji table (16 ms of start-up) is never loaded
+        print_summary(summary, Console(emoji=False))
         if log_path is not None:
             print(f"flight log: {log_path}")
         for problem in problems:
@@ -633,7 +642,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                                          hi_max=20),
             walker_reach_m=args.walker_reach_m,
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
-            keepout_m=args.keepout_m)
+            keepout_m=args.keepout_m, family=args.family,
+            gap_m=parse_range(args.gap_m, "--gap-m", lo_min=0.01, hi_max=10))
     seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
     faults = None
     if args.faults is not None:
@@ -656,7 +666,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                           plot=not args.no_plots)
     from rich.console import Console
 
-    Console().print(rich_table(result.doc))
+    console = Console()
+    console.print(rich_table(result.doc, console.width))
     d = result.doc
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
           f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")

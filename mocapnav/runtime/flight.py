@@ -74,7 +74,6 @@ POSE_RATE_WINDOW = 4096   # poses kept for the rate shown: a second of even a 4 
 SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.TERMINATED),
            (signal.SIGHUP, ExitReason.HANGUP))
 EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
-IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
 
@@ -131,6 +130,7 @@ class Snapshot:
     fence_m: float | None = None            # distance to the nearest virtual wall (<0: past)
     rejected: int = 0                       # implausible or outlier inputs dropped
     keys: tuple[str, ...] = ()              # the pilot's keys, when the keyboard is live
+    obstacles: Sequence[Obstacle] = ()      # tracked, with velocities, as the field saw them
 
 
 class Flight:
@@ -146,8 +146,7 @@ class Flight:
         self.cfg = cfg
         self.mission = mission
         self.source = source
-        self.link = link
-        self.clock = clock
+        self.link, self.clock = link, clock
         self.extra_tasks = extra_tasks or {}
         self.operators = list(operators)          # the pilot's devices (joystick, keyboard)
         self.operator_inputs: Mailbox[OperatorInput] = Mailbox("operator")
@@ -156,15 +155,15 @@ class Flight:
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
         self.commands: Mailbox[LinkCommand] = Mailbox("commands")
-        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params())
+        self.estimator = make_estimator(cfg.estimator.kind, cfg.estimator.params(),
+                                        cfg.estimator.ekf)
         gains = cfg.controller
         self.supervisor = Supervisor(
             Navigator(mission.waypoints, mission.tolerance),
             PositionController(gains.x.gains(), gains.y.gains(), gains.z.gains(),
                                gains.yaw.gains()),
             PotentialField(cfg.avoidance, fence_room(cfg.geofence)),
-            timeouts,
-            mission.on_finish,
+            timeouts, mission.on_finish,
             geofence=Geofence(cfg.geofence) if cfg.geofence.enabled else None,
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
@@ -184,14 +183,14 @@ class Flight:
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
         self.feed = VehicleFeed(link, self.estimator, self.gate, log,
-                                cfg.estimator.fuse_vehicle_velocity)
+                                cfg.estimator.fuse_vehicle_velocity, cfg.estimator.kind == "ekf")
         self._link_seen_s: float | None = None
         self._link_events_seen = 0
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
-        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor.events)
+        self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor)   # forged frames
         self.cycles = LimitCycleWatch()
         # what the mocap carried before the first estimate, to say why none came (no_pose)
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
@@ -199,8 +198,7 @@ class Flight:
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
-        """Coasting: no frame for ``coast_period_s``, the estimator's prediction (each frame
-        goes through ``_frame_step`` in the mocap task: runtime/handoff.py)."""
+        """Coasting only: each frame goes through _frame_step in the mocap task (handoff.py)."""
         period = self.cfg.estimator.coast_period_s
         while True:
             await self._handoff.quiet(period)
@@ -209,6 +207,8 @@ class Flight:
     def _frame_step(self, raw: MocapFrame | None) -> None:
         """One frame into the estimate (None: none came; coast if it is time)."""
         self.feed.step()
+        self._abort(*self.trust.motion(self.clock.now_s(), self.estimates.value,
+                                       self.vehicle_status()))   # vs the vehicle's own motion
         if raw is not None:
             self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
                         self.trust.frame(raw, self.clock.now_s()))
@@ -225,7 +225,7 @@ class Flight:
                 est = self.estimator.measurement(frame.t_s, z)
                 if self.estimator.resets != resets:   # a warning; in the air, a conflict
                     self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                *self.trust.reanchored(self.supervisor.phase in IN_AIR))
+                                *self.trust.reanchored())
                 self._pose_times.append(frame.t_s)
                 if est is not None:
                     self._publish(est)
@@ -264,8 +264,9 @@ class Flight:
                 self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
     def current_obstacles(self, now_s: float) -> list[Obstacle]:
-        # a stale obstacle is kept where it was last seen (with no velocity)
-        return self.obstacles.obstacles(now_s)
+        """The tracked obstacles (a stale one where last seen, no velocity), kept for the map."""
+        self.snapshot.obstacles = found = self.obstacles.obstacles(now_s)
+        return found
 
     def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
                     link_up: bool) -> None:
@@ -338,7 +339,8 @@ class Flight:
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct, (status.ready_to_arm is not False, status.refusal),
+                           status.battery_pct,
+                           self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
                            status.failsafe)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()

@@ -173,3 +173,272 @@ def test_a_breach_begins_past_breach_m_and_the_band_inside_margin_m() -> None:
 def test_lengths_in_messages_are_millimetres_and_never_negative_zero() -> None:
     assert _fmt(1.23456) == "1.235"
     assert _fmt(-0.0) == "0.0" and _fmt(-0.0004) == "0.0"
+
+
+# -- preflight: the climb and heading checks, the gate's message ----------------------------
+from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams  # noqa: E402
+
+FWD = (0.5, 0.0, 0.0)      # a clear demand along body +x (yaw 0: world +x), m/s
+
+
+@pytest.mark.parametrize(("moved", "axis"), [((-0.5, 0.0, 0.05), "-x"),
+                                             ((0.0, -0.5, 0.05), "-y"),
+                                             ((0.05, 0.0, -0.5), "-z")])
+def test_a_take_off_climb_along_a_negative_axis_is_named(moved: tuple[float, float, float],
+                                                         axis: str) -> None:
+    """The climb check measures every axis, either way (a move along one alone is a move)."""
+    c = ClimbCheck(PreflightParams())
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    found = c.problem(moved)
+    assert found is not None and f"on {axis}" in found and c.done
+    assert "(moved {:+.2f}, {:+.2f}, {:+.2f} m)".format(*moved) in found
+
+
+def test_a_climb_of_exactly_climb_check_m_is_judged_once() -> None:
+    c = ClimbCheck(PreflightParams(climb_check_m=0.5))
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    assert c.problem((0.0, 0.0, 0.5)) is None and c.done is True     # judged: a climb
+    assert c.problem((1.0, 0.0, 0.5)) is None                        # and never again
+
+
+def test_a_climb_of_exactly_seven_tenths_up_passes() -> None:
+    """Moved 1.0 m exactly, 0.7 m of it up: on the bound is a climb."""
+    c = ClimbCheck(PreflightParams())
+    assert c.problem((0.0, 0.0, 0.0)) is None
+    assert c.problem((0.0, 0.714142842854285, 0.7)) is None and c.done
+
+
+def _judge(check: HeadingCheck, steps: list[tuple[tuple[float, float], tuple[float, float]]],
+           v_w: tuple[float, float] | None = None, **kw) -> list[str | None]:
+    """(position, world command) per step at yaw 0; the verdict of each."""
+    return [check.problem((p[0], p[1], 1.0), 0.0, (cmd[0], cmd[1], 0.0),
+                          None if v_w is None else (v_w[0], v_w[1], 0.0), **kw)
+            for p, cmd in steps]
+
+
+def test_a_steered_command_is_never_judged() -> None:
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, y), FWD[:2]) for y in (0.0, 0.2, 0.4, 0.6)], steered=True)
+    assert got == [None] * 4 and not h.done
+
+
+def test_a_demand_of_exactly_heading_min_mps_is_judged() -> None:
+    h = HeadingCheck(PreflightParams())            # heading_min_mps 0.2: the bound demands
+    got = _judge(h, [((0.0, 0.0), (0.2, 0.0)), ((0.0, 0.4), (0.2, 0.0))])
+    assert got[0] is None and got[1] is not None and "+90 deg" in got[1]
+
+
+@pytest.mark.parametrize("turn_deg", [60.0, 90.0])
+def test_a_command_that_turns_past_one_and_a_half_tolerances_starts_the_window_again(
+        turn_deg: float) -> None:
+    """Five steps of +x at rest, then the command turns 60 or 90 deg (tolerance 30: more than
+    45) and the drone goes that way: judged on the new command alone, no alarm. Without the
+    restart the old +x steps would pull the averaged command off the move."""
+    h = HeadingCheck(PreflightParams())
+    a = math.radians(turn_deg)
+    turned = (0.5 * math.cos(a), 0.5 * math.sin(a))
+    steps = [((0.0, 0.0), FWD[:2])] * 5 + [((0.0, 0.0), turned),
+                                           ((0.4 * math.cos(a), 0.4 * math.sin(a)), turned)]
+    assert _judge(h, steps) == [None] * 7 and h.done
+
+
+def test_a_command_that_turns_exactly_one_and_a_half_tolerances_keeps_the_window() -> None:
+    """45 deg exactly (1.5 x 30) is not past the bound: the window goes on, the averaged
+    command (mostly +x) is 32.6 deg off the move along 45 deg, so it is judged a mismatch."""
+    h = HeadingCheck(PreflightParams())
+    diag = (0.5 * math.sqrt(0.5), 0.5 * math.sqrt(0.5))
+    steps = [((0.0, 0.0), FWD[:2])] * 5 + [((0.0, 0.0), diag),
+                                           ((0.3 * math.sqrt(0.5), 0.3 * math.sqrt(0.5)), diag)]
+    got = _judge(h, steps)
+    assert got[:6] == [None] * 6 and got[6] is not None and "+33 deg" in got[6]
+
+
+def test_momentum_along_a_diagonal_command_does_not_block_the_window() -> None:
+    """Moving along the command (here 45 deg) is not being carried across it: the window
+    opens and a move 90 deg off is judged."""
+    h = HeadingCheck(PreflightParams())
+    diag = (0.5 * math.sqrt(0.5), 0.5 * math.sqrt(0.5))
+    steps = [((0.0, 0.0), diag), ((-0.3, 0.3), diag)]
+    got = _judge(h, steps, v_w=(0.2, 0.2))
+    assert got[0] is None and got[1] is not None and "+90 deg" in got[1]
+
+
+@pytest.mark.parametrize("across_mps", [0.1, 0.2])
+def test_momentum_across_the_command_of_half_heading_min_mps_blocks_the_window(
+        across_mps: float) -> None:
+    """Still carried across the command at 0.1 m/s (half of heading_min_mps: the bound
+    blocks) or 0.2: no window opens, nothing is judged."""
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.0, 0.4), FWD[:2])], v_w=(0.0, across_mps))
+    assert got == [None, None] and not h.done
+
+
+def test_a_move_of_exactly_heading_check_m_is_judged() -> None:
+    h = HeadingCheck(PreflightParams())            # heading_check_m 0.3
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.0, 0.3), FWD[:2])])
+    assert got[1] is not None and h.done
+
+
+def test_a_move_exactly_heading_tolerance_off_passes() -> None:
+    """atan2(0.25, 0.43301270189221935) is radians(30) to the last bit: on the tolerance is
+    within it."""
+    h = HeadingCheck(PreflightParams())
+    got = _judge(h, [((0.0, 0.0), FWD[:2]), ((0.43301270189221935, 0.25), FWD[:2])])
+    assert got == [None, None] and h.done
+
+
+def test_after_a_restart_the_averaged_command_starts_from_nothing() -> None:
+    """A dropped demand restarts the window: the +y steps after it are judged on +y alone."""
+    h = HeadingCheck(PreflightParams())
+    up = (0.0, 0.5)
+    got = _judge(h, [((0.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), up), ((0.0, 0.35), up)])
+    assert got == [None, None, None] and h.done
+
+
+def test_the_gate_that_waited_for_nothing_says_so() -> None:
+    assert Preflight.waited_for(True, True, None) == "nothing"
+    assert Preflight.waited_for(True, False, "busy") == "the vehicle is not ready to arm: it says 'busy'"
+
+
+# -- pilot: the operator mapping (joystick and keyboard) ---------------------------------------
+from mocapnav.core.checked import RangeError  # noqa: E402
+from mocapnav.core.pilot import (JoystickMapping, KeyboardMapping, KeyboardTwist,  # noqa: E402
+                                 _limit_xy, shape_axis, split_keys)
+
+
+def test_a_horizontal_speed_of_exactly_one_is_still_limited() -> None:
+    assert _limit_xy(0.6, 0.8, 0.5) == pytest.approx((0.3, 0.4))
+
+
+def test_an_axis_past_full_deflection_is_clamped() -> None:
+    assert shape_axis(1.5, 0.1, 0.3) == shape_axis(1.0, 0.1, 0.3) == 1.0
+    assert shape_axis(-1.5, 0.1, 0.3) == -1.0
+
+
+def test_an_axis_on_the_dead_zone_gives_a_positive_zero() -> None:
+    out = shape_axis(-0.1, 0.1, 0.3)
+    assert out == 0.0 and math.copysign(1.0, out) == 1.0
+
+
+@pytest.mark.parametrize(("data", "keys"), [
+    (b"\x1b[@w", ["w"]),        # '@' (0x40), the lowest final byte, ends the sequence
+    (b"\x1b[5~w", ["w"]),       # '~' (0x7E), the highest, too
+    (b"\x1b[12~w", ["w"]),      # parameters, then the final byte
+    (b"\x1b[\x7fw", []),        # DEL is no final byte: the sequence runs on to 'w'
+    (b"\x1bOPw", ["w"]),        # ESC O x: three bytes
+    (b"~", ["~"]),              # '~' typed alone is a key
+    (b"wa", ["w", "a"]),
+    (b"ab\x1b[Aw", ["a", "b", "w"]),
+])
+def test_escape_sequences_are_dropped_whole_and_keys_kept(data: bytes, keys: list[str]) -> None:
+    assert split_keys(data) == keys
+
+
+def test_a_land_combo_equal_to_the_take_off_combo_is_refused_by_name() -> None:
+    with pytest.raises(RangeError, match="land_combo") as e:
+        JoystickMapping(takeoff_combo=(6, 9), land_combo=(6, 9))
+    assert e.value.field == "land_combo"
+
+
+def test_a_button_used_twice_names_the_first_use() -> None:
+    with pytest.raises(RangeError, match="other than manual_button"):
+        JoystickMapping(manual_button=2, autonomous_button=2)
+
+
+def test_an_axis_used_twice_names_the_first_use() -> None:
+    with pytest.raises(RangeError, match="other than roll_axis"):
+        JoystickMapping(roll_axis=0, pitch_axis=0)
+
+
+def test_the_hat_axis_may_match_another_when_the_hat_does_not_climb() -> None:
+    JoystickMapping(climb_from_hat=False, hat_climb_axis=0)      # not used: no clash
+    with pytest.raises(RangeError, match="hat_climb_axis"):
+        JoystickMapping(climb_from_hat=True, hat_climb_axis=0)
+
+
+def test_the_help_names_each_combos_buttons_in_order_and_the_hat() -> None:
+    text = "\n".join(JoystickMapping(takeoff_combo=(6, 9), land_combo=(7, 12),
+                                     climb_from_hat=True, hat_climb_axis=5).help_lines())
+    assert "take off (6 held, then 9)" in text and "land (7 held, then 12)" in text
+    assert "throttle (axis 3) or hat (axis 5)  climb/descend" in text
+
+
+def test_a_fresh_or_stopped_keyboard_has_no_deadline() -> None:
+    k = KeyboardTwist()
+    assert k.deadline_s() is None
+    k.key("w", 0.0)
+    assert k.deadline_s() == pytest.approx(0.3)
+    k.stop()
+    assert k.deadline_s() is None
+
+
+def test_the_keyboard_clamps_every_axis_both_ways() -> None:
+    k = KeyboardTwist()
+    for i in range(6):
+        k.key("f", 0.01 * i)             # down: -0.25 each, clamped at -1
+    assert k.twist_b(0.06).v_b_mps[2] == pytest.approx(-0.4)
+
+
+def test_the_keyboards_yaw_scales_with_its_limit() -> None:
+    k = KeyboardTwist(KeyboardMapping(yaw_rate_max_radps=2.0))
+    k.key("q", 0.0)
+    assert k.twist_b(0.0).yaw_rate_radps == pytest.approx(0.5)
+
+
+def test_the_keyboards_command_has_no_negative_zero() -> None:
+    """Zero limits and keys pushing every axis negative: each component is +0.0 (a -0.0
+    would print as '-0.0' in the log and the dashboard)."""
+    k = KeyboardTwist(KeyboardMapping(v_xy_max_mps=0.0, v_z_max_mps=0.0,
+                                      yaw_rate_max_radps=0.0))
+    for key in "sdfe":
+        k.key(key, 0.0)
+    t = k.twist_b(0.0)
+    assert all(math.copysign(1.0, v) == 1.0 for v in (*t.v_b_mps, t.yaw_rate_radps))
+
+
+def _gate_after(times: list[float], **params) -> list[str]:
+    gate = Preflight(PreflightParams(**params))
+    for t in times:
+        gate.add(t, (0.0, 0.0, 0.0))
+    return gate.verdict(times[-1], True, None, None)[1]
+
+
+def test_a_pose_exactly_one_window_old_still_counts_for_the_rate() -> None:
+    """21 poses at 20 Hz over [0, 1] s exactly: the one at t - window_s belongs to it."""
+    assert _gate_after([k / 20 for k in range(21)], rate_min_hz=21.0) == []
+
+
+def test_a_repeated_timestamp_is_one_pose_for_the_rate() -> None:
+    """Every pose twice at the same time (a duplicated stream) does not double the rate."""
+    times = [k / 15 for k in range(16) for _ in range(2)]
+    found = _gate_after(times)
+    assert len(found) == 1 and "tracked at 16 Hz" in found[0]   # 16 poses in [0, 1] s
+
+
+def test_a_joystick_at_rest_commands_positive_zeros() -> None:
+    """Every kernel axis is negated, so a centred stick shapes to -0.0: the command is +0.0
+    on every component."""
+    from mocapnav.core.pilot import JoystickState
+
+    t = JoystickState().twist_b()
+    assert all(math.copysign(1.0, v) == 1.0 for v in (*t.v_b_mps, t.yaw_rate_radps))
+
+
+def test_an_inverted_climb_inverts_the_hat_too() -> None:
+    from dataclasses import dataclass as _dc
+
+    from mocapnav.core.pilot import JoystickState
+
+    @_dc(frozen=True)
+    class Axis:
+        number: int
+        value: int
+        kind: str = "axis"
+        init: bool = False
+
+    plain = JoystickState(JoystickMapping(climb_from_hat=True))
+    inverted = JoystickState(JoystickMapping(climb_from_hat=True, invert_climb=True))
+    for s in (plain, inverted):
+        s.update(Axis(5, -32767))                 # hat up (kernel: negative)
+    assert plain.twist_b().v_b_mps[2] == pytest.approx(0.4)
+    assert inverted.twist_b().v_b_mps[2] == pytest.approx(-0.4)
