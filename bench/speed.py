@@ -130,7 +130,8 @@ def table(title: str, cases: list[Case], trees: list[str], unit: str) -> list[st
         head += f" {'old/new wall':>12} {'old/new cpu':>11}"
     lines = [head, "-" * len(head)]
     for c in cases:
-        row = f"{c.name:<40}" + "".join(f" {c.median(t) * k:>13.2f} {c.median(t, 'cpu_s') * k:>12.2f}"
+        row = f"{c.name:<40}" + "".join(f" {c.median(t) * k:>13.2f}"
+                                        f" {c.median(t, 'cpu_s') * k:>12.2f}"
                                         for t in trees)
         if both:
             row += (f" {c.median('old') / c.median('new'):>11.2f}x"

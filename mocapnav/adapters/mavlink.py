@@ -15,12 +15,12 @@ state between reads (:class:`~mocapnav.codecs.mavlink.wire.StreamParser`).
 
 The protocol is :class:`~mocapnav.codecs.mavlink.session.VehicleSession` (sans-I/O: the
 heartbeat, the setpoint stream, the external position and the command sequences, see its
-module); this module only owns the channel and the clock: datagrams from ``remote`` go to ``session.feed``,
-the commands mailbox to ``session.request``, a timer wakes ``session.handle_timer`` at
-``session.next_deadline_s()``, and whatever the session queues is sent to ``remote``.
-``status`` is rebuilt from the session after each of those; ``events``/``errors`` keep what it
-reported (a :class:`LinkError` is logged, kept in ``last_error`` and leaves the link FAILED;
-a refused or unanswered command's is a :class:`CommandError` with a typed ``result``).
+module); this module only owns the channel and the clock: datagrams from ``remote`` go to
+``session.feed``, the commands mailbox to ``session.request``, a timer wakes
+``session.handle_timer`` at ``session.next_deadline_s()``, and whatever the session queues is sent
+to ``remote``. ``status`` is rebuilt from the session after each of those; ``events``/``errors``
+keep what it reported (a :class:`LinkError` is logged, kept in ``last_error`` and leaves the link
+FAILED; a refused or unanswered command's is a :class:`CommandError` with a typed ``result``).
 Datagrams from any address but ``remote`` are counted in ``stats.foreign`` and ignored.
 """
 

@@ -7,17 +7,17 @@ mission's time limit. A route gives it somewhere to go that is known to be free.
 **The map.** Each box is inflated by ``r = hull + clearance``: the points closer than ``r`` to
 the box (its Minkowski sum with a disc, a rectangle with rounded corners; until issue 18's
 targets it was that shape's bounding box, which made every route round a corner about
-``0.41 r`` longer than it needs to be). A moving box (``|v| >= moving_min_mps``) is planned around as the box it sweeps
-over the next ``predict_s``: aligned with its velocity, centred at ``c + v predict_s / 2``,
-``|v| predict_s`` longer.
+``0.41 r`` longer than it needs to be). A moving box (``|v| >= moving_min_mps``) is planned around
+as the box it sweeps over the next ``predict_s``: aligned with its velocity, centred at
+``c + v predict_s / 2``, ``|v| predict_s`` longer.
 
 **The graph.** Visibility graph: the drone, the goal and, per corner of every box,
 ``ARC_NODES`` points of the polygon circumscribing its rounded corner at ``r + CORNER_PAD_M``
 (nodes inside another inflated box dropped); an edge wherever the segment does not come closer
 than ``r`` to a box (slab clipping against the inflated box's bounding rectangle in the box
-frame, then the distance to the box's corner for a segment that only cuts a rounded corner). A segment from the
-drone, or to the goal, tests a box that point is already closer than ``r`` to with the
-inflation shrunk to just under that point's own distance (it may leave, not go deeper), and
+frame, then the distance to the box's corner for a segment that only cuts a rounded corner). A
+segment from the drone, or to the goal, tests a box that point is already closer than ``r`` to with
+the inflation shrunk to just under that point's own distance (it may leave, not go deeper), and
 ignores a box the point is inside of. A* with the straight-line distance as heuristic, edges
 tested lazily. A route is the polyline of corners from the drone to the goal.
 
@@ -28,12 +28,12 @@ free at ``clearance_m``. The route at ``clearance_m`` is flown unless the one at
 ``clearance_min_m`` (through a gap that admits the hull with little to spare, or the straight
 line) is shorter than ``NARROW_GAIN`` times it; with none at either the route being flown is
 kept while it is free at ``clearance_min_m``, else the field is left alone (its escape is the
-fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route replaces the one being flown only when
-it is shorter by ``switch_m`` or the old one is no longer free at ``clearance_min_m``, so two
-routes of about the same length around either side of an obstacle never take turns. When only
-a walker's sweep is across the old one, the new one (clear of the sweep) is taken if it passes
-behind the walker (:func:`crosses_ahead`) and is at most ``DETOUR_MAX`` times longer; else the
-old one is kept
+fallback). Corners lie inside ``room_w_m`` (the fence less its soft walls). Hysteresis: a new route
+replaces the one being flown only when it is shorter by ``switch_m`` or the old one is no longer
+free at ``clearance_min_m``, so two routes of about the same length around either side of an
+obstacle never take turns. When only a walker's sweep is across the old one, the new one (clear of
+the sweep) is taken if it passes behind the walker (:func:`crosses_ahead`) and is at most
+``DETOUR_MAX`` times longer; else the old one is kept
 and :attr:`RouteFollower.waiting` asks the field to hold until the walker has passed (at most
 ``WAIT_MAX_S``). (Waiting for a walker pacing to and fro along the way round kept the drone
 waiting behind it until the mission's time limit.) A

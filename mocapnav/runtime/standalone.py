@@ -34,9 +34,9 @@ async def serve_simulator(cfg: Config, mission: Mission, seed: int, mocap_kind: 
     """Run the simulator as a peer until cancelled, on ``ports`` (per protocol and port
     name, 0 for one the system chooses, see assembly.auto_ports and based_ports; default: the
     standard ones, NatNet 1510, VRPN 3883, AR.Drone 5556/5554, MAVLink 14580 streaming to
-    14540 and 14550). ``on_ready`` gets the peers it serves, by protocol, once bound. ``vision``: a MAVLink vehicle
-    fuses its own true position as external vision at 30 Hz (the lab's mocap bridge built in,
-    so a ground station alone can fly it, as PX4 SITL flies on its simulated GPS)."""
+    14540 and 14550). ``on_ready`` gets the peers it serves, by protocol, once bound. ``vision``: a
+    MAVLink vehicle fuses its own true position as external vision at 30 Hz (the lab's mocap bridge
+    built in, so a ground station alone can fly it, as PX4 SITL flies on its simulated GPS)."""
     clock = Clock()
     try:
         setup = await start_simulator(cfg, mission, seed, clock, net or SocketNetwork(),

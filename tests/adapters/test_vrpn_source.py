@@ -34,7 +34,6 @@ from mocapnav.mission import Mission, ObstacleSpec, Occlusion, load_mission
 from mocapnav.runtime.assembly import FlightResult
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
-from mocapnav.sim.scenario import scenario_of
 from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
 from helpers import Recorder, mocap_flight, run_virtual, stop, until

@@ -106,7 +106,8 @@ def test_a_bad_override_is_refused_before_anything_flies(
 
 def test_an_out_folder_that_cannot_be_made_is_refused(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """--out under a file: exit 2 naming --out, before anything flies (was an errno text, exit 1)."""
+    """--out under a file: exit 2 naming --out, before anything flies (was an errno text,
+    exit 1)."""
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
     assert _campaign(blocker / "c") == 2

@@ -36,8 +36,8 @@ from mocapnav.codecs.mavlink.px4_events import (
     px4_event_id,
 )
 
-# The events protocol and the standard modes' broadcasts as MAVLink's common.xml defines them (fields in XML order; the generator
-# sorts them for the wire).
+# The events protocol and the standard modes' broadcasts as MAVLink's common.xml defines them
+# (fields in XML order; the generator sorts them for the wire).
 EVENTS_XML = """<?xml version="1.0"?>
 <mavlink>
   <version>3</version>

@@ -37,7 +37,12 @@ from mocapnav.codecs.mavlink.sequences import (
     Wait,
     stream_off,
 )
-from mocapnav.codecs.mavlink.session import SessionFailed, SessionState, StateChanged, VehicleSession
+from mocapnav.codecs.mavlink.session import (
+    SessionFailed,
+    SessionState,
+    StateChanged,
+    VehicleSession,
+)
 from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 O = Outcome  # noqa: E741

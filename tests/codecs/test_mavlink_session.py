@@ -1111,7 +1111,8 @@ def test_the_vehicles_own_failsafe_in_the_air_is_reported_with_its_mode() -> Non
     assert rig.s.state is SessionState.AIRBORNE
     rig.heartbeat(px4_custom_mode(4, 6), armed=True)         # AUTO.LAND, not asked by us
     (failure,) = [e for e in rig.events if isinstance(e, SessionFailed)]
-    assert str(failure.error) == "vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on its own"
+    assert str(failure.error) == ("vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND"
+                                  " on its own")
     assert rig.s.state is SessionState.FAILED and rig.s.streaming   # in the air: stream on
     assert rig.status().mode is DroneMode.LANDING
     assert rig.status().failsafe == "left OFFBOARD for AUTO.LAND"   # for vehicle_failsafe
@@ -1188,12 +1189,12 @@ def test_a_vehicle_back_in_boot_has_rebooted_and_every_stream_is_asked_for_again
     rig.start()
     rig.t = 0.2
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))
-    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS                     # the first heartbeat
+    assert len(rig.interval_requests()) == 4   # the first heartbeat (+ ESTIMATOR_STATUS)
     rig.t = 1.2
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # still booting
     rig.t = 2.1
     rig.feed(rig.v.encode_heartbeat(0, False))                   # STANDBY: booted
-    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS                     # no reboot: nothing asked
+    assert len(rig.interval_requests()) == 4   # no reboot: nothing asked (+ ESTIMATOR_STATUS)
     rig.t = 3.1
     rig.feed(rig.v.encode_heartbeat(0, False, mavcommon.MAV_STATE_BOOT))   # rebooted
     again = [m for t, m, _ in rig.interval_requests() if t > 3.0]
@@ -1209,7 +1210,7 @@ def test_a_boot_time_gone_back_is_a_reboot() -> None:
     rig.heartbeat()
     rig.feed(rig.v.encode_local_position_ned(100.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     rig.feed(rig.v.encode_local_position_ned(99.5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
-    assert len(rig.interval_requests()) == 4   # + ESTIMATOR_STATUS              # reordered by 0.5 s: not a reboot
+    assert len(rig.interval_requests()) == 4   # reordered by 0.5 s, no reboot (+ ESTIMATOR_STATUS)
     rig.t = 0.3
     rig.feed(rig.v.encode_local_position_ned(2.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     again = [m for t, m, _ in rig.interval_requests() if t > 0.25]

@@ -326,7 +326,8 @@ def test_multicast_group_must_be_ipv4_multicast(tmp_path: Path, group: str) -> N
 
 @pytest.mark.parametrize("group", ["239.255.42.99", "224.0.0.0", "239.255.255.255"])
 def test_multicast_group_accepted(tmp_path: Path, group: str) -> None:
-    cfg = load_config(write_file(tmp_path, "c.yaml", f"mocap: {{natnet_multicast_group: {group}}}\n"))
+    cfg = load_config(write_file(tmp_path, "c.yaml",
+                                 f"mocap: {{natnet_multicast_group: {group}}}\n"))
     assert cfg.mocap.natnet_multicast_group == group
 
 
@@ -368,7 +369,8 @@ def test_check_refuses_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFi
 
 def test_check_accepts_yaml_1_2_numbers(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     cfg = write_file(tmp_path, "c.yaml", "navigator: {nominal_speed_mps: 2e-1}\n")
-    mission = write_file(tmp_path, "m.yaml", "name: t\nwaypoints:\n  - {x_m: 1e0, y_m: 0, z_m: 1}\n")
+    mission = write_file(tmp_path, "m.yaml",
+                         "name: t\nwaypoints:\n  - {x_m: 1e0, y_m: 0, z_m: 1}\n")
     assert main(["check", str(mission), "--config", str(cfg)]) == 0
     assert ": ok: mission 't'" in capsys.readouterr().out
 

@@ -79,8 +79,9 @@ def test_the_real_drone_moving_while_the_mocap_holds_it_still_is_a_conflict() ->
     """The controller chasing a forged pose: the real drone moves +y at 0.25 m/s, the mocap
     (forged to cancel it) shows it still."""
     a = MotionAgreement()
-    path = (lambda t: (0.0, 2.0 + 0.25 * max(0.0, t - 5.0), 0.0, 0.0,
-                       0.25 if t > 5.0 else 0.0))
+
+    def path(t: float):
+        return (0.0, 2.0 + 0.25 * max(0.0, t - 5.0), 0.0, 0.0, 0.25 if t > 5.0 else 0.0)
     found = _fly(a, path, 20.0, random.Random(2),
                  forged=lambda t: (0.0, -0.25 * max(0.0, t - 5.0)))
     assert found and 6.0 < found[0][0] < 10.0
@@ -108,9 +109,12 @@ def test_while_in_doubt_the_position_is_dead_reckoned_from_the_last_trusted_fix(
     """The real drone flies +y at 0.25 m/s from t = 5 s while the mocap holds it at y = 2:
     in doubt, the dead-reckoned position follows the vehicle's own track."""
     a = MotionAgreement()
-    path = (lambda t: (0.0, 2.0 + 0.25 * max(0.0, t - 5.0), 0.0, 0.0,
-                       0.25 if t > 5.0 else 0.0))
-    forged = (lambda t: (0.0, -0.25 * max(0.0, t - 5.0)))
+
+    def path(t: float):
+        return (0.0, 2.0 + 0.25 * max(0.0, t - 5.0), 0.0, 0.0, 0.25 if t > 5.0 else 0.0)
+
+    def forged(t: float):
+        return (0.0, -0.25 * max(0.0, t - 5.0))
     assert a.dead_reckoned(0.0) is None
     assert _fly(a, path, 7.2, random.Random(4), bias_mps=0.0, noise_mps=0.0,
                 forged=forged) == []                      # parting, not yet a conflict

@@ -1,6 +1,6 @@
 """The estimator interface (core/estimation.py): the CoastingEstimator satisfies it, the
-factory builds only kinds that exist (cv, ekf), ``estimator.kind`` refuses the others (as the CLI says
-it: exit 2, one line), and the per-vehicle-sample call fuses a sample's velocity while the pose
+factory builds only kinds that exist (cv, ekf), ``estimator.kind`` refuses the others (as the CLI
+says it: exit 2, one line), and the per-vehicle-sample call fuses a sample's velocity while the pose
 is lost."""
 
 from __future__ import annotations

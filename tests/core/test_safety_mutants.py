@@ -28,7 +28,7 @@ def pose(p_w_m: tuple[float, float, float], q: tuple[float, float, float, float]
 @pytest.mark.parametrize("p_w_m", [(50.0, 0.0, 1.0), (-50.0, 0.0, 1.0), (0.0, 50.0, 1.0),
                                    (0.0, -50.0, 1.0), (0.0, 0.0, -5.0), (0.0, 0.0, 20.0)])
 def test_a_pose_on_the_rooms_edge_is_inside_it(p_w_m: tuple[float, float, float]) -> None:
-    p = PlausibilityParams()        # |x|, |y| <= 50 m, z in [-5, 20] m: the bounds belong to the room
+    p = PlausibilityParams()   # |x|, |y| <= 50 m, z in [-5, 20] m: the bounds belong to the room
     assert pose_problem(pose(p_w_m), p) is None
 
 
@@ -297,7 +297,8 @@ def test_after_a_restart_the_averaged_command_starts_from_nothing() -> None:
 
 def test_the_gate_that_waited_for_nothing_says_so() -> None:
     assert Preflight.waited_for(True, True, None) == "nothing"
-    assert Preflight.waited_for(True, False, "busy") == "the vehicle is not ready to arm: it says 'busy'"
+    assert (Preflight.waited_for(True, False, "busy")
+            == "the vehicle is not ready to arm: it says 'busy'")
 
 
 # -- pilot: the operator mapping (joystick and keyboard) ---------------------------------------

@@ -112,7 +112,8 @@ def test_a_source_whose_count_restarts_is_counted_afresh() -> None:
 def test_the_real_motive_capture_streams_at_the_rate_motive_declared() -> None:
     """traffic.pcapng: Motive 2.1 declared 120 Hz (its answer to "FrameRate"); its frames as
     captured (arrival times from the capture) are at that rate and raise nothing."""
-    traffic = list(pcapng().read_udp(ROOT / "tests" / "fixtures" / "natnet-motive-2.1" / "traffic.pcapng"))
+    capture = ROOT / "tests" / "fixtures" / "natnet-motive-2.1" / "traffic.pcapng"
+    traffic = list(pcapng().read_udp(capture))
     answer = next(N.decode(d.payload) for d in traffic if d.payload[:2] == b"\x03\x00"
                   and len(d.payload) == 8 and d.src_port == 1510 and d.t_s > traffic[0].t_s
                   and N.decode(d.payload).float_value == 120.0)

@@ -9,19 +9,20 @@ import math
 
 import numpy as np
 import pytest
+from mavlink_helpers import Gcs, feed_vision, make_sim, serve
+
+from mocapnav.aio.net import LOOPBACK, SocketNetwork
+
+from helpers import free_udp_port
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 
-from mavlink_helpers import Gcs, feed_vision, make_sim, serve  # noqa: E402
+# after the importorskip above, which skips the module without MAVSDK: hence E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.offboard import VelocityNedYaw  # noqa: E402
-
-from mocapnav.aio.net import LOOPBACK, SocketNetwork  # noqa: E402
-
-from helpers import free_udp_port
 
 
 async def _until(pred, timeout_s: float, poll_s: float = 0.1):

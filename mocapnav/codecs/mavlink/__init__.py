@@ -21,11 +21,11 @@ Frames (the one place in mocapnav where ENU <-> NED happens):
 Junk policy: the parser runs with pymavlink's ``robust_parsing``; bad prefixes, bad CRCs, bad
 lengths and frames of message ids outside the common dialect (and :mod:`.dialect`'s few
 extra messages: PX4's events protocol, ArduPilot's EKF_STATUS_REPORT) are counted and dropped
-(:class:`MavlinkStats`; unknown ids apart from bad frames), never raised. As in the MAVLink C library, a corrupt frame is dropped
-whole: a false start byte in junk makes the parser take up to 280 following bytes as one bad
-frame, losing any real frame that begins inside them; parsing recovers after that.
-:class:`MavlinkCodecError` is raised only for local misuse: feeding something that is not
-bytes, or asking an encoder for a value the wire cannot carry.
+(:class:`MavlinkStats`; unknown ids apart from bad frames), never raised. As in the MAVLink C
+library, a corrupt frame is dropped whole: a false start byte in junk makes the parser take up to
+280 following bytes as one bad frame, losing any real frame that begins inside them; parsing
+recovers after that. :class:`MavlinkCodecError` is raised only for local misuse: feeding something
+that is not bytes, or asking an encoder for a value the wire cannot carry.
 
 Layout: :mod:`.constants` (constants, the error, enums, autopilot modes), :mod:`.frames`
 (ENU <-> NED), :mod:`.events` (events and their decoders; :mod:`.event_messages` the events

@@ -118,24 +118,24 @@ ARDUPILOT_PHASES: Mapping[enum.Enum, PhaseSpec] = MappingProxyType({
 })
 
 ARDUPILOT_ROWS: tuple[Row, ...] = (
-    # phase                   outcome     do                                  next
-    (A.CONNECTING,            O.DONE,     (note_ground, stream_on),           A.ORIGIN_CHECK),
-    (A.CONNECTING,            O.ELAPSED,  (fail(no_heartbeat),),              C.FAILED),
-    (A.ORIGIN_CHECK,          O.YES,      (),                                 A.GUIDED),
-    (A.ORIGIN_CHECK,          O.NO,       (send_origin, start_origin_clock),  A.ORIGIN),
-    (A.ORIGIN,                O.DONE,     (),                                 A.GUIDED),
-    (A.ORIGIN,                O.ELAPSED,  (send_origin, request_origin),      A.ORIGIN_TIMEOUT_CHECK),
-    (A.ORIGIN_TIMEOUT_CHECK,  O.YES,      (fail(origin_unconfirmed),),        C.FAILED),
-    (A.ORIGIN_TIMEOUT_CHECK,  O.NO,       (),                                 A.ORIGIN),
-    (A.GUIDED,                O.ACCEPTED, (assume_guided,),                   A.ARMED_CHECK),
-    (A.GUIDED,                O.REFUSED,  (report_error,),                    C.FAILED),
-    (A.ARMED_CHECK,           O.YES,      (),                                 A.TAKEOFF),
-    (A.ARMED_CHECK,           O.NO,       (start_arm_clock,),                 C.READY),
-    (C.ARMING,                O.ACCEPTED, (assume_armed,),                    A.TAKEOFF),
-    (A.TAKEOFF,               O.ACCEPTED, (),                                 A.CLIMBING),
-    (A.TAKEOFF,               O.REFUSED,  (report_error,),                    C.FAILED),
-    (A.CLIMBING,              O.DONE,     (end_takeoff,),                     C.AIRBORNE),
-    (A.CLIMBING,              O.ELAPSED,  (fail(climb_not_done),),            C.FAILED),
+    # phase                  outcome     do                                 next
+    (A.CONNECTING,           O.DONE,     (note_ground, stream_on),          A.ORIGIN_CHECK),
+    (A.CONNECTING,           O.ELAPSED,  (fail(no_heartbeat),),             C.FAILED),
+    (A.ORIGIN_CHECK,         O.YES,      (),                                A.GUIDED),
+    (A.ORIGIN_CHECK,         O.NO,       (send_origin, start_origin_clock), A.ORIGIN),
+    (A.ORIGIN,               O.DONE,     (),                                A.GUIDED),
+    (A.ORIGIN,               O.ELAPSED,  (send_origin, request_origin),     A.ORIGIN_TIMEOUT_CHECK),
+    (A.ORIGIN_TIMEOUT_CHECK, O.YES,      (fail(origin_unconfirmed),),       C.FAILED),
+    (A.ORIGIN_TIMEOUT_CHECK, O.NO,       (),                                A.ORIGIN),
+    (A.GUIDED,               O.ACCEPTED, (assume_guided,),                  A.ARMED_CHECK),
+    (A.GUIDED,               O.REFUSED,  (report_error,),                   C.FAILED),
+    (A.ARMED_CHECK,          O.YES,      (),                                A.TAKEOFF),
+    (A.ARMED_CHECK,          O.NO,       (start_arm_clock,),                C.READY),
+    (C.ARMING,               O.ACCEPTED, (assume_armed,),                   A.TAKEOFF),
+    (A.TAKEOFF,              O.ACCEPTED, (),                                A.CLIMBING),
+    (A.TAKEOFF,              O.REFUSED,  (report_error,),                   C.FAILED),
+    (A.CLIMBING,             O.DONE,     (end_takeoff,),                    C.AIRBORNE),
+    (A.CLIMBING,             O.ELAPSED,  (fail(climb_not_done),),           C.FAILED),
 )
 
 ARDUPILOT = FlightTable("ardupilot", {**COMMON_PHASES, **ARDUPILOT_PHASES},

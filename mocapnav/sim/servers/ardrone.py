@@ -9,19 +9,19 @@ It plays the drone's firmware around the vehicle model, with the same codec the 
   COMWDG clears the com-watchdog bit, which is set after ``COM_WATCHDOG_S`` without commands.
 - Configuration, with the SDK's multi-configuration rule (see below): ``general:navdata_demo``
   switches the navdata (and ends bootstrap mode, TRUE or FALSE), ``general:navdata_options``
-  (a decimal bit mask of ``1 << tag``) chooses the options sent, and the limits ``control:euler_angle_max`` (rad),
-  ``control:control_vz_max`` (mm/s), ``control:control_yaw`` (rad/s) and
-  ``control:altitude_max`` (mm) become the vehicle model's limits (:attr:`limits` holds what
-  was applied, as sent). Every CONFIG sets the command-ACK bit, applied or not: the bit says the
-  drone read it, not that it took the value.
+  (a decimal bit mask of ``1 << tag``) chooses the options sent, and the limits
+  ``control:euler_angle_max`` (rad), ``control:control_vz_max`` (mm/s), ``control:control_yaw``
+  (rad/s) and ``control:altitude_max`` (mm) become the vehicle model's limits (:attr:`limits` holds
+  what was applied, as sent). Every CONFIG sets the command-ACK bit, applied or not: the bit says
+  the drone read it, not that it took the value.
 - Multi-configuration: the drone has current ids (session, profile, application), all
   ``"00000000"`` at power-up. ``AT*CONFIG_IDS`` names ids for the next CONFIG only (other
   commands in between do not clear them). A CONFIG of ``custom:session_id``,
   ``custom:profile_id`` or ``custom:application_id`` needs a CONFIG_IDS before it and makes its
   value the current id; a CONFIG of a per-user or per-application key (``MULTICONFIG_KEYS``:
-  the three control limits above, navdata_options) applies only when the CONFIG_IDS before it names exactly the current ids, and
-  is otherwise ignored (``stats.config_ignored``). Any other key (common to all: navdata_demo,
-  altitude_max) applies with or without CONFIG_IDS.
+  the three control limits above, navdata_options) applies only when the CONFIG_IDS before it names
+  exactly the current ids, and is otherwise ignored (``stats.config_ignored``). Any other key
+  (common to all: navdata_demo, altitude_max) applies with or without CONFIG_IDS.
 - Emergency: REF bit 8 is a toggle, as on the real drone. A rising edge stops the motors of a
   drone that is not landed, or clears an emergency; while in emergency every other REF level
   is ignored, so a crashed drone stays down until it is toggled out.
