@@ -103,9 +103,13 @@ class FlightResult:
         return None if error is None else str(error)
 
     def final_mode(self) -> DroneMode:
-        if self.sim is not None:
+        """What the vehicle last said it is doing (``final_state``): the link's report, so a
+        MAVLink vehicle down but still armed is LANDING, not LANDED. Against the simulator,
+        its ground truth when the link has reported nothing."""
+        said = self.flight.link.status.mode
+        if self.sim is not None and said is DroneMode.UNKNOWN:
             return self.sim.vehicle.mode
-        return self.flight.link.status.mode
+        return said
 
     @property
     def exit_code(self) -> int:

@@ -60,6 +60,7 @@ from mocapnav.sim.model.px4 import (
     Px4Vehicle,
     Verdict,
 )
+from mocapnav.sim.model.commanding import denied
 from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.scenario import scenario_of
@@ -1051,3 +1052,22 @@ async def test_a_missing_serial_device_is_a_link_error() -> None:
                        device="/dev/mocapnav-no-such-tty", baud=57600)
     with pytest.raises(LinkError, match="cannot open serial /dev/mocapnav-no-such-tty"):
         await link.run(Mailbox("commands"))
+
+
+def test_a_vehicle_that_stays_armed_after_landing_is_no_completed_flight(tmp_path: Path) -> None:
+    """Landing as the autopilot sees it: a PX4 that touches down but never disarms (its
+    auto-disarm off, every disarm refused) leaves a flight that is not completed, whose
+    final state says the vehicle is still armed, and whose exit code is not 0."""
+    def stuck_armed(v: Px4Vehicle) -> None:
+        v.set_params(disarm_after_landing_s=1e6, disarm_preflight_s=1e6)   # never by itself
+        def refuse(t_s: float, body: object, force: bool = False) -> object:
+            return denied("a test: the vehicle never disarms")
+        v.commander.disarm = refuse  # type: ignore[method-assign,assignment]
+
+    f = run_virtual(fly_mavlink(mission_file(tmp_path, 3.0), RecordingNetwork(),
+                                setup=stuck_armed))
+    s = f.result.summary()
+    assert f.vehicle.armed and f.vehicle.z_w_m == 0.0            # down, and still armed
+    assert not s["completed"], s
+    assert s["final_state"] != "landed", s
+    assert f.result.exit_code != 0
