@@ -39,7 +39,6 @@ Not modelled: missions, COMMAND_INT, signing, PARAM_EXT, RC.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -69,8 +68,8 @@ from mocapnav.sim.autopilot.arducopter_params import ARDUPILOT_PARAMS, LAB_PARAM
 from mocapnav.sim.autopilot.params import PX4_PARAMS, ParamTable
 from mocapnav.sim.autopilot.streams import StreamSchedule
 from mocapnav.sim.autopilot.targets import fly_setpoint, read_setpoint
-from mocapnav.sim.autopilot.timesync import PX4_TIMESYNC_PERIOD_S, JitterCorrection, Px4Timesync
-from mocapnav.sim.autopilot.vision_fusion import VisionFusion
+from mocapnav.sim.autopilot.timesync import PX4_TIMESYNC_PERIOD_S
+from mocapnav.sim.autopilot.vision_intake import VisionIntake
 from mocapnav.sim.autopilot.telemetry import (
     ARDUPILOT_DEFAULT_RATES_HZ,
     ARDUPILOT_REQUESTABLE,
@@ -100,11 +99,6 @@ _SR_GROUPS = {"EXT_STAT": mavcommon.MAV_DATA_STREAM_EXTENDED_STATUS,
               "EXTRA1": mavcommon.MAV_DATA_STREAM_EXTRA1,
               "EXTRA3": mavcommon.MAV_DATA_STREAM_EXTRA3}
 """The SRn_* groups whose messages the simulator encodes (telemetry.DATA_STREAMS)."""
-
-_PX4_FUSED_ESTIMATORS = frozenset({mavcommon.MAV_ESTIMATOR_TYPE_UNKNOWN,
-                                   mavcommon.MAV_ESTIMATOR_TYPE_VISION,
-                                   mavcommon.MAV_ESTIMATOR_TYPE_VIO})
-
 
 @dataclass
 class EndpointStats:
@@ -151,7 +145,6 @@ class SimAutopilot:
         self.vehicle = vehicle
         self.t0_s = t0_s
         self.destinations = tuple((str(h), int(p)) for h, p in destinations)
-        self.fuse_att_pos_mocap = fuse_att_pos_mocap
         self.stats = EndpointStats()
         autopilot = (mavcommon.MAV_AUTOPILOT_ARDUPILOTMEGA if self.apm
                      else mavcommon.MAV_AUTOPILOT_PX4)
@@ -174,9 +167,11 @@ class SimAutopilot:
         """PX4's events protocol (ArduPilot has none: it explains itself in STATUSTEXT)."""
         self.remote: Addr | None = None
         """The sender of the last datagram (None before the first)."""
-        self.timesync = Px4Timesync()          # PX4: the companion's clock (sim.autopilot.timesync)
-        self.jitter = JitterCorrection()       # ArduPilot: vision stamps to its clock
-        self.fusion = VisionFusion(clamp_old=self.apm)
+        self.vision = VisionIntake(self.params, ardupilot=self.apm,
+                                   fuse_att_pos_mocap=fuse_att_pos_mocap)
+        """Which external poses are fused, and when (sim.autopilot.vision_intake)."""
+        self.timesync, self.jitter, self.fusion = (self.vision.timesync, self.vision.jitter,
+                                                   self.vision.fusion)
         self._timesync_next_s = t0_s
         self._clients: dict[Addr, float] = {}
         self._now_s = t0_s
@@ -205,7 +200,7 @@ class SimAutopilot:
         if isinstance(c, apm.ArduCopterCommander):
             c.boot_s = min(apm.BOOT_S, apm.SETTLE_S if settle_s is None else settle_s)
             c.settle_s = apm.SETTLE_S if settle_s is None else settle_s
-            c.external_nav = self._vision_enabled()
+            c.external_nav = self.vision.enabled()
         elif isinstance(c, px4m.Px4Commander):
             c.heading_settle_s = px4m.HEADING_SETTLE_S if settle_s is None else settle_s
             c.global_origin = self.telemetry.origin is not None
@@ -216,6 +211,10 @@ class SimAutopilot:
     def clients(self) -> list[Addr]:
         """The clients currently served (besides :attr:`destinations`)."""
         return list(self._clients)
+
+    @property
+    def fuse_att_pos_mocap(self) -> bool:
+        return self.vision.fuse_att_pos_mocap
 
     @property
     def origin(self) -> tuple[float, float, float] | None:
@@ -304,23 +303,8 @@ class SimAutopilot:
             case CommandLong():
                 if self._for_us(event.target_system, event.target_component):
                     self._on_command(event, sender)
-            case MocapPose():
-                self.stats.mocap_poses += 1
-                if event.source == "ATT_POS_MOCAP":
-                    self.stats.att_pos_mocap += 1
-                    self._fuse(self.apm or self.fuse_att_pos_mocap)
-                else:
-                    self.stats.vision_poses += 1
-                    self._fuse(self._vision_enabled() and self._timed(event.t_s, event.p_w_m))
-            case Odometry():
-                self.stats.mocap_poses += 1
-                self.stats.odometry += 1
-                usable = event.p_w_m is not None and all(math.isfinite(c) for c in event.p_w_m)
-                kind_ok = (self.apm or event.estimator_type in _PX4_FUSED_ESTIMATORS
-                           or (event.estimator_type == mavcommon.MAV_ESTIMATOR_TYPE_MOCAP
-                               and self.fuse_att_pos_mocap))
-                self._fuse(usable and kind_ok and self._vision_enabled()
-                           and self._timed(event.t_s, event.p_w_m))  # type: ignore[arg-type]
+            case MocapPose() | Odometry():
+                self._fuse(self.vision.takes(event, self.stats, self._sim_now))
             case ParamRequestList():
                 if self._for_us(event.target_system, event.target_component):
                     for i, name in enumerate(self.params.names):
@@ -377,25 +361,6 @@ class SimAutopilot:
             [DATA_STREAMS[sid]] if sid in DATA_STREAMS else [])
         for msg_id in (i for g in groups for i in g):
             self.streams.set_rate(msg_id, rate if on else 0.0, self._now_s)
-
-    def _timed(self, usec_s: float, p_w_m: tuple[float, float, float]) -> bool:
-        """A vision sample stamped ``usec_s`` (the sender's clock) at the time the firmware
-        gives it (sim.autopilot.timesync), fused into the estimate: False if dropped."""
-        now = self._sim_now()
-        if self.apm:
-            t = self.jitter.correct(usec_s, now) - self.params.stored("VISO_DELAY_MS", 10) / 1e3
-        else:
-            t = (self.timesync.sync_stamp(usec_s, now)
-                 - self.params.stored("EKF2_EV_DELAY", 0.0) / 1e3)
-        fused = self.fusion.fuse(now, t, p_w_m)
-        # ArduPilot's VisOdom is healthy on arrival (AP_VisualOdom_MAV.cpp _last_update_ms),
-        # whatever EKF3 makes of the time; PX4's position comes only from what EKF2 fused
-        return fused or self.apm
-
-    def _vision_enabled(self) -> bool:
-        if self.apm:
-            return self.params.stored("VISO_TYPE", 1) != 0
-        return int(self.params.stored("EKF2_EV_CTRL", 15)) & 0x3 != 0   # hpos/vpos fused
 
     def _fuse(self, fused: bool) -> None:
         if not fused:
