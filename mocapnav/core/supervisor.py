@@ -20,7 +20,8 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator, NavState
 from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.pid import PositionController
-from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams
+from mocapnav.core.preflight import PreflightParams
+from mocapnav.core.preflight_checks import PreflightChecks
 from mocapnav.core.types import (
     ZERO_COMMAND,
     DroneMode,
@@ -110,9 +111,6 @@ class Supervisor:
     _abort: ExitReason | None = None
     _emergency: ExitReason | None = None
     _repelled: bool = False
-    _link_up: bool = True
-    _battery_pct: float | None = None
-    _vehicle: tuple[bool, str | None] = (True, None)   # ready to arm, the latest refusal
     _takeoff_requested: bool = False
     _liftoff_unheard: bool = False   # a take-off went out; no airborne report since
     geofence: Geofence | None = None           # the virtual walls (None: none)
@@ -125,11 +123,8 @@ class Supervisor:
     unconfirmed: bool = False                  # ended without the vehicle confirming it
 
     def __post_init__(self) -> None:
-        p = self.preflight
-        on = p is not None and p.enabled
-        self._gate = Preflight(p) if on else None  # type: ignore[arg-type]
-        self._climb = ClimbCheck(p) if on else None  # type: ignore[arg-type]
-        self._heading = HeadingCheck(p) if on else None  # type: ignore[arg-type]
+        self._checks = PreflightChecks(self.preflight, self.timeouts.first_pose_s)
+        self._heading = self._checks.heading              # None: no preflight
         to = self.timeouts
         self._link = LinkWatch(to.link_lost_end_s, to.land_retry_s, self.events)
         self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
@@ -163,8 +158,7 @@ class Supervisor:
                 self.manual = False
                 self.controller.reset()
                 self.avoider.reset()
-                if self._heading is not None:
-                    self._heading.rearm()   # judge the first move after the hand-back afresh
+                self._checks.rearm_heading()   # judge the first move after the hand-back afresh
                 self.events.append(Event(t_s, EventKind.CONTROL_MODE, "autonomous"))
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
@@ -201,7 +195,7 @@ class Supervisor:
              failsafe: str | None = None) -> SupervisorOutput:
         """One control step at ``t_s``: ``est`` the latest estimate, ``mode`` what the vehicle
         reports, ``link_up`` False once the link has been silent longer than its timeout,
-        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` ``_vehicle``,
+        ``battery_pct`` the vehicle's battery (None: unknown), ``vehicle`` (armable, the refusal),
         ``failsafe`` what the vehicle did on its own in the air (VehicleStatus.failsafe)."""
         if self.phase is Phase.DONE:
             return self._done(t_s, est, mode, obstacles)  # type: ignore[return-value]
@@ -214,7 +208,7 @@ class Supervisor:
                 return self._link_lost(t_s)
             if self._link.lost:
                 self._link_regained(t_s)
-        self._link_up, self._battery_pct, self._vehicle = link_up, battery_pct, vehicle
+        self._checks.heard(link_up, battery_pct, vehicle)
         self._liftoff_unheard &= not mode.airborne
         if (battery_pct is not None and self.phase in (Phase.MISSION, Phase.HOLD)
                 and self._battery.check(t_s, battery_pct)):
@@ -272,21 +266,11 @@ class Supervisor:
     def _wait_pose(self, t_s: float, est: Estimate | None, mode: DroneMode,
                    obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
-        if est is not None and self.preflight is not None and self.preflight.enabled:
-            gate = self._gate
-            if not est.coasting:
-                gate.add(est.t_s if est.t_pose_s is None else est.t_pose_s, est.p_w_m)
-            fence = None if self.geofence is None else self.geofence.crossing(est.p_w_m[:2])
-            armable, refusal = self._vehicle
-            ready, problems = gate.verdict(t_s, self._link_up, self._battery_pct, fence, armable)
-            if problems:
-                return self._end(t_s, ExitReason.PREFLIGHT_FAILED,
-                                 "preflight: " + "; ".join(problems))
-            if not ready:
-                if elapsed > self.timeouts.first_pose_s + self.preflight.window_s:
-                    return self._end(t_s, ExitReason.PREFLIGHT_FAILED, "preflight: " +
-                                     gate.waited_for(self._link_up, armable, refusal))
-                return SupervisorOutput(LinkCommand(LinkAction.IDLE))
+        ready, problem = self._checks.ground(t_s, elapsed, est, self.geofence)
+        if problem is not None:
+            return self._end(t_s, ExitReason.PREFLIGHT_FAILED, problem)
+        if not ready:
+            return SupervisorOutput(LinkCommand(LinkAction.IDLE))
         if est is not None and self.takeoff_on_request and not self._takeoff_requested:
             return SupervisorOutput(LinkCommand(LinkAction.IDLE))   # ready: the pilot decides
         if est is not None:
@@ -318,10 +302,8 @@ class Supervisor:
     def _takeoff(self, t_s: float, est: Estimate | None, mode: DroneMode,
                  obstacles: Sequence[Obstacle]) -> SupervisorOutput | None:
         elapsed = t_s - self._t_phase_s
-        if est is not None and not est.coasting and self._climb is not None:
-            problem = self._climb.problem(est.p_w_m)
-            if problem is not None:
-                return self._abort_in_air(t_s, ExitReason.UP_AXIS_MISMATCH, problem)
+        if est is not None and (problem := self._checks.climb_problem(est)) is not None:
+            return self._abort_in_air(t_s, ExitReason.UP_AXIS_MISMATCH, problem)
         if mode in (DroneMode.HOVERING, DroneMode.FLYING):
             self.controller.reset()
             self.avoider.reset()
@@ -416,9 +398,8 @@ class Supervisor:
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
         lc = fenced_fly(est, av.command, self.geofence)
-        if self._heading is not None and (problem := self._heading.problem(
-                est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
-                steered=self._repelled, rearm=est.coasting or regained)) is not None:
+        if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
+                                                    rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
         return SupervisorOutput(lc, sp, av)
 
