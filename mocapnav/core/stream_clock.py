@@ -11,14 +11,19 @@ its smallest value, the fastest delivery (``base``). A frame is a *violation* wh
   the reference unmoved);
 - **jumps ahead**: its offset is below ``base`` by more than ``jump_s`` (it claims a capture
   later than it could have arrived);
-- **is late**: its offset is above ``base`` by more than ``late_s`` (an old frame replayed, or
-  a clock far behind; a stalled receiver's frames are late by the stall, hence the margin).
+- **is late**: its offset is above ``base`` by more than ``late_s`` while its stamp goes
+  forward: the backlog of a receiver that stalled longer than ``late_s`` (a frozen process, a
+  loaded machine), or a server clock running slow. Such a frame is stale: refused (not fused)
+  and counted in :attr:`SourceClock.stale`, but it is no sign of a second clock (a replayed or
+  second stream's stamps go back) and never counts toward a conflict; a backlog drains within
+  a moment, and only late frames for ``window_s`` of arrival time in a row (a slow clock)
+  re-anchor the reference, with a note.
 
-A violation is counted and the frame refused (not fused). The reference moves only with
-accepted frames (``base`` follows the smallest offset, so a slow drift of the two clocks is
-followed), except after a restart: ``restart_frames`` violations in a row that agree with each
-other (stamps forward, offsets within ``jump_s``) are the server's new clock, and the check
-re-anchors to it, never silently: :meth:`SourceClock.frame` says so. More than
+A violation (back or ahead) is counted and the frame refused (not fused). The reference
+moves only with accepted frames (``base`` follows the smallest offset, so a slow drift of the
+two clocks is followed), except after a restart: ``restart_frames`` violations in a row that
+agree with each other (stamps forward, offsets within ``jump_s``) are the server's new clock,
+and the check re-anchors to it, never silently: :meth:`SourceClock.frame` says so. More than
 ``max_violations`` within ``window_s`` seconds is two clocks interleaving: a conflict.
 
 Times are seconds: ``t_rx_s`` on the daemon's clock, ``t_source_s`` on the server's.
@@ -63,12 +68,14 @@ class SourceClock:
     max_violations: int = CLOCK_MAX_VIOLATIONS
     window_s: float = CLOCK_WINDOW_S
     violations: int = 0            # in all, for the summary
+    stale: int = 0                 # late frames refused (a stalled receiver's backlog)
     reanchors: int = 0
     last_s: float | None = None    # the last accepted stamp (server's clock)
     base_s: float | None = None    # the smallest offset of accepted frames
     _run: list[tuple[float, float]] = field(default_factory=list)   # (stamp, offset)
     _recent: collections.deque[float] = field(default_factory=collections.deque)
     _fired: bool = False
+    _late_since_s: float | None = None   # arrival time of the first of the late frames in a row
 
     def frame(self, t_rx_s: float, t_source_s: float) -> ClockVerdict:
         """A frame stamped ``t_source_s`` arrived at ``t_rx_s``."""
@@ -79,9 +86,13 @@ class SourceClock:
         why = self._violation(t_source_s, offset)
         if why is None:
             self._run.clear()
+            self._late_since_s = None
             self.last_s = max(self.last_s, t_source_s)
             self.base_s = min(self.base_s, offset)
             return ACCEPTED
+        if why.startswith("arrived"):
+            return self._late(t_rx_s, t_source_s, offset, why)
+        self._late_since_s = None
         self.violations += 1
         recent = self._recent
         recent.append(t_rx_s)
@@ -104,6 +115,23 @@ class SourceClock:
         if offset > self.base_s + self.late_s:
             return f"arrived {offset - self.base_s:.3f} s late"
         return None
+
+    def _late(self, t_rx_s: float, t_source_s: float, offset: float, why: str) -> ClockVerdict:
+        """A stale frame (late, its stamp forward): refused, no conflict; late for
+        ``window_s`` in a row, the clock is slow: re-anchored to it, with a note."""
+        self.stale += 1
+        self._run.clear()
+        if self._late_since_s is None:
+            self._late_since_s = t_rx_s
+        if t_rx_s - self._late_since_s < self.window_s:
+            return ClockVerdict(True, why)
+        old = self.base_s
+        self.last_s, self.base_s, self._late_since_s = t_source_s, offset, None
+        self.reanchors += 1
+        return ClockVerdict(True, why, None,
+                            f"mocap clock re-anchored: the frames arrived late for "
+                            f"{self.window_s:g} s in a row (the server's clock runs slow: its "
+                            f"offset went from {old:.3f} s to {offset:.3f} s)")
 
     def _restart(self, t_source_s: float, offset: float) -> str | None:
         """Violations in a row that agree among themselves: the server's clock restarted."""

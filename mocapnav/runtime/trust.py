@@ -59,7 +59,8 @@ class MocapTrust:
             verdict = self.clock.frame(now_s, raw.t_source_s)
             if verdict.refused:
                 self.refused, clock = True, verdict.conflict
-                self.rejected["pose:clock"] += 1
+                stale = verdict.why is not None and verdict.why.startswith("arrived")
+                self.rejected["pose:stale" if stale else "pose:clock"] += 1
             if verdict.note is not None:
                 self.supervisor.events.append(Event(raw.t_s, EventKind.WARNING, verdict.note))
         return order or rate or clock

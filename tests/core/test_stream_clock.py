@@ -110,3 +110,23 @@ def test_a_clock_drifting_past_the_bound_is_refused_and_each_reanchor_said() -> 
     late = [v for v in verdicts if v.refused]
     assert late and all("late" in v.why for v in late)
     assert c.reanchors >= 1 and sum(1 for v in verdicts if v.note) == c.reanchors
+
+
+@pytest.mark.parametrize("stall_s", [2.5, 4.0])
+def test_a_receiver_stalled_past_late_s_drops_its_backlog_without_a_conflict(
+        stall_s: float) -> None:
+    """The daemon frozen for longer than ``late_s`` (SIGSTOP, a loaded machine): the frames the
+    socket held arrive at once, their stamps forward but late by the stall. They are stale,
+    refused, and no sign of a second clock: no conflict, no re-anchor; the frames after the
+    backlog are accepted against the old reference."""
+    c = SourceClock()
+    frames = [(k / 120.0 + 0.004, 100.0 + k / 120.0) for k in range(600)]        # 5 s
+    t_resume = 5.0 + stall_s
+    held = [(t_resume + 0.0001 * i, 100.0 + (600 + i) / 120.0)
+            for i in range(int(stall_s * 120))]                                  # the backlog
+    after = [(t_resume + 0.05 + k / 120.0, 100.0 + (600 + len(held)) / 120.0 + k / 120.0)
+             for k in range(240)]                                                # 2 s more
+    verdicts = [c.frame(t, stamp) for t, stamp in frames + held + after]
+    assert not any(v.conflict for v in verdicts) and c.reanchors == 0 and c.violations == 0
+    assert c.stale > 0 and all(v.refused and "late" in v.why for v in verdicts if v.refused)
+    assert not any(v.refused for v in verdicts[-200:])
