@@ -69,6 +69,7 @@ class SourceClock:
     window_s: float = CLOCK_WINDOW_S
     violations: int = 0            # in all, for the summary
     stale: int = 0                 # late frames refused (a stalled receiver's backlog)
+    delay_s: float = 0.0           # the last frame's delay beyond the fastest delivery
     reanchors: int = 0
     last_s: float | None = None    # the last accepted stamp (server's clock)
     base_s: float | None = None    # the smallest offset of accepted frames
@@ -78,11 +79,13 @@ class SourceClock:
     _late_since_s: float | None = None   # arrival time of the first of the late frames in a row
 
     def frame(self, t_rx_s: float, t_source_s: float) -> ClockVerdict:
-        """A frame stamped ``t_source_s`` arrived at ``t_rx_s``."""
+        """A frame stamped ``t_source_s`` arrived at ``t_rx_s``. :attr:`delay_s` is then how
+        much later than the fastest delivery it arrived (seconds, >= 0 for one server's)."""
         offset = t_rx_s - t_source_s
         if self.last_s is None or self.base_s is None:
             self.last_s, self.base_s = t_source_s, offset
             return ACCEPTED
+        self.delay_s = offset - self.base_s
         why = self._violation(t_source_s, offset)
         if why is None:
             self._run.clear()

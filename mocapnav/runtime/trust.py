@@ -24,6 +24,8 @@ from mocapnav.core.types import Estimate, MocapFrame
 from mocapnav.interfaces import MocapSource, VehicleStatus
 
 JUDGED = (Phase.MISSION, Phase.HOLD)   # the motion is compared here (not climbing, landing)
+BACKLOG_DELAY_S = 0.3    # no frame read for this long, then one this late: the daemon stalled
+BACKLOG_MEMORY_S = 1.0   # a re-anchor within this long after such a stall is the stall's
 IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 
 
@@ -46,10 +48,14 @@ class MocapTrust:
         self.agreement = MotionAgreement()
         self.fence = Geofence(cfg.geofence) if cfg.geofence.enabled else None
         self._seen: tuple[Estimate | None, float | None] = (None, None)
+        self._backlog_s: float | None = None   # when a frame last arrived as a backlog's
+        self._now_s = 0.0                        # when the last frame was read
+        self._read_s = float("inf")              # ... and the drone's last stamped one
 
     def frame(self, raw: MocapFrame, now_s: float) -> str | None:
         """One frame as the source delivered it, read at ``now_s`` (the daemon's clock): the
         conflict it shows, or None. Sets :attr:`refused`."""
+        self._now_s = now_s
         self.rate.declare(getattr(self.source, "declared_rate_hz", None))
         order = self.order.frame(raw.t_s, raw.frame_number)
         rate = self.rate.sample(now_s, self.source.stats.frames)
@@ -57,6 +63,13 @@ class MocapTrust:
         # the drone's own stamps (a VRPN frame is one body's report, on that body's clock)
         if raw.t_source_s is not None and raw.body(self.body) is not None:
             verdict = self.clock.frame(now_s, raw.t_source_s)
+            # the daemon's own stall: it read nothing for a while, and what it reads now is
+            # late, its stamps forward (a forger's go back or jump; an occlusion's are on time)
+            clean = not verdict.refused or (verdict.why or "").startswith("arrived")
+            if (clean and self.clock.delay_s > BACKLOG_DELAY_S
+                    and now_s - self._read_s > BACKLOG_DELAY_S):
+                self._backlog_s = now_s
+            self._read_s = now_s
             if verdict.refused:
                 self.refused, clock = True, verdict.conflict
                 stale = verdict.why is not None and verdict.why.startswith("arrived")
@@ -70,6 +83,15 @@ class MocapTrust:
         disagreed with: what to say, and whether to land (in the air: a conflict; on the
         ground a warning, never silent)."""
         in_air = self.supervisor.phase in IN_AIR
+        backlog = self._backlog_s
+        if in_air and backlog is not None:
+            if self._now_s - backlog <= BACKLOG_MEMORY_S:
+                # the refused poses were frames the daemon read late, after its own stall (a
+                # frozen process, a loaded machine): their capture times were lost, not the
+                # stream's trust; the filter restarts at the pose, and says so
+                return (f"mocap: the drone's pose was re-anchored after {self.reset_after} "
+                        f"frames that arrived late (the daemon stalled): the filter restarted "
+                        f"at the mocap's pose"), False
         return self.order.reanchored(self.reset_after, in_air), in_air
 
     def motion(self, t_s: float, est: Estimate | None,

@@ -153,7 +153,7 @@ def test_the_vehicles_own_failsafe_ends_the_flight_with_its_own_reason(tmp_path:
         code = fly.finish()
     s = fly.summary
     assert code == 1, fly.out + fly.err
-    assert s["reason"] == "vehicle_failsafe" and not s["completed"], s["reason"]
+    assert s["reason"] == "vehicle_failsafe" and not s["completed"], (s["reason"], s.get("error"))
     assert s["error"].startswith("vehicle failsafe: the vehicle left OFFBOARD for AUTO.LAND on "
                                  "its own"), s["error"]
     assert s["final_state"] == "landed"

@@ -71,3 +71,48 @@ def test_nothing_is_judged_outside_the_mission_and_the_hold() -> None:
     sup.phase = Phase.LANDING
     assert _hover_then_drift(trust, t0, t0 + 10.0) is None
     assert not trust.agreement.in_doubt
+
+
+def _frame(t_rx: float, n: int, stamp: float) -> tuple:
+    from mocapnav.core.types import BodyPose, MocapFrame
+    body = BodyPose(Config().drone.rigid_body, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), 0.0)
+    return MocapFrame(t_rx, n, (body,), t_source_s=stamp), t_rx
+
+
+def test_a_reanchor_right_after_the_daemons_own_stall_is_a_warning_not_a_conflict() -> None:
+    """The daemon frozen 1.5 s in the air (SIGSTOP, a loaded machine): the frames the socket
+    held arrive at once, late by up to the stall, and the filter refuses them as jumps and
+    re-anchors. That is the daemon's stall, not a teleport: a warning, no landing. The same
+    re-anchor with the frames on time is a conflict, as before."""
+    trust, _, t0 = _trust()
+    n = 0
+    for k in range(240):                                         # 2 s on time, 120 Hz
+        n += 1
+        assert trust.frame(*_frame(t0 + k / 120 + 0.004, n, 50.0 + k / 120)) is None
+    on_time, land = trust.reanchored()
+    assert land and "teleport" in on_time
+    t_resume = t0 + 2.0 + 1.5
+    for i in range(180):                                         # the backlog, at once
+        n += 1
+        trust.frame(*_frame(t_resume + 0.0001 * i, n, 50.0 + 2.0 + i / 120))
+    said, land = trust.reanchored()
+    assert not land and "daemon stalled" in said, said
+    for k in range(240):                                         # 2 s on time again
+        n += 1
+        trust.frame(*_frame(t_resume + 0.1 + k / 120, n, 50.0 + 3.5 + 0.1 + k / 120))
+    later, land = trust.reanchored()
+    assert land and "teleport" in later
+
+
+def test_forged_frames_read_without_a_stall_keep_the_reanchor_a_conflict() -> None:
+    """Frames whose stamps lie far behind (a forger's own clock) arrive "late" too, but the
+    daemon never stopped reading: the re-anchor they cause stays a conflict."""
+    trust, _, t0 = _trust()
+    n = 0
+    for k in range(240):
+        n += 1
+        trust.frame(*_frame(t0 + k / 120 + 0.004, n, 50.0 + k / 120))
+        n += 1
+        trust.frame(*_frame(t0 + k / 120 + 0.005, n, 0.0))         # stamped 0: went back
+    said, land = trust.reanchored()
+    assert land and "teleport" in said, said
