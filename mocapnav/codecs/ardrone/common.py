@@ -85,6 +85,16 @@ def _finite_real(value: object, what: str) -> float:
     return x + 0.0  # -0.0 would print as int32 -2147483648
 
 
+def _f32(value: object, what: str) -> float:
+    """``value`` as a finite real that a float32 field holds (ArdroneError otherwise)."""
+    x = _finite_real(value, what)
+    try:
+        struct.pack("<f", x)
+    except OverflowError:
+        raise ArdroneError(f"{what}: {x!r} does not fit a float32") from None
+    return x
+
+
 def _norm(value: object, what: str) -> float:
     x = _finite_real(value, what)
     if not -1.0 <= x <= 1.0:

@@ -21,6 +21,7 @@ from mocapnav.codecs.ardrone.common import (
     _UINT32_MAX,
     ArdroneError,
     _as_bytes,
+    _f32,
     _finite_real,
     _int_in,
 )
@@ -299,15 +300,6 @@ def _decode_demo(data: bytes, offset: int) -> NavdataDemo:
         v_b_frd_mps=(vx / 1000.0, vy / 1000.0, vz / 1000.0),
         frame_count=frames,
     )
-
-
-def _f32(value: object, what: str) -> float:
-    x = _finite_real(value, what)
-    try:
-        struct.pack("<f", x)
-    except OverflowError:
-        raise ArdroneError(f"{what}: {x!r} does not fit a float32") from None
-    return x
 
 
 def _encode_demo(demo: NavdataDemo) -> bytes:

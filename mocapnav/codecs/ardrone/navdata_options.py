@@ -24,6 +24,7 @@ from mocapnav.codecs.ardrone.common import (
     _INT32_MIN,
     _UINT32_MAX,
     ArdroneError,
+    _f32,
     _finite_real,
     _int_in,
 )
@@ -203,15 +204,6 @@ def decode_option(data: bytes, offset: int, tag: int, size: int) -> NavdataOptio
     _finite((theta, phi, psi, vx, vy, vz), tag, offset)
     return NavdataVision(state, theta, phi, psi, alt_mm / 1000.0,
                          (vx / 1000.0, vy / 1000.0, vz / 1000.0))
-
-
-def _f32(value: object, what: str) -> float:
-    x = _finite_real(value, what)
-    try:
-        struct.pack("<f", x)
-    except OverflowError:
-        raise ArdroneError(f"{what}: {x!r} does not fit a float32") from None
-    return x
 
 
 def _mm(value: object, what: str) -> int:
