@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.envelope import WatchdogEnvelope
 from mocapnav.core.events import Event, EventKind, Phase
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
@@ -121,6 +122,7 @@ class Supervisor:
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
     unconfirmed: bool = False                  # ended without the vehicle confirming it
+    envelope: WatchdogEnvelope | None = None   # bounds FLY for the vehicle's own failsafe
 
     def __post_init__(self) -> None:
         self._checks = PreflightChecks(self.preflight, self.timeouts.first_pose_s)
@@ -401,7 +403,12 @@ class Supervisor:
         if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
                                                     rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        return SupervisorOutput(lc, sp, av)
+        return SupervisorOutput(self._bounded(est, lc, obstacles), sp, av)
+
+    def _bounded(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
+                 ) -> LinkCommand:
+        """The final command: safe to be the vehicle's last (core/envelope.py)."""
+        return lc if self.envelope is None else self.envelope.bound(est, lc, obstacles)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -413,7 +420,8 @@ class Supervisor:
         cmd = self.manual_twist_b
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
                                  obstacles, route=False)
-        return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
+        return SupervisorOutput(self._bounded(est, fenced_fly(est, av.command, self.geofence),
+                                              obstacles), None, av)
 
 
 def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:

@@ -25,6 +25,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
+from mocapnav.core.envelope import for_link
 from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -168,6 +169,9 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
+        self.supervisor.envelope = for_link(link.name, getattr(link, "flavour", None),
+                                            cfg.velocity_loop, cfg.sim.vehicle,
+                                            cfg.avoidance.hull_radius_m, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))

@@ -139,6 +139,20 @@ def test_an_outage_just_after_the_take_off_went_out_then_ctrl_c_lands_the_drone(
     _safe(result, inj)
 
 
+def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box() -> None:
+    """obstacle_in_path-s196 of the 500-flight campaign: the link lost mid-dodge round the box;
+    the AR.Drone flew its last tilt until its 2 s watchdog and the hull met the box 1.44 s in
+    (collisions 1, min clearance -0.04 m). The watchdog envelope (core/envelope.py) bounds
+    each command so that, were it the last, the drone would stop clear."""
+    mission = HERE.parents[1] / "missions" / "obstacle_in_path.yaml"
+    result, inj = _fly((Fault("outage", 14.275, 7.542), Fault("signal", 14.375, signal="SIGINT")),
+                       mission=mission, seed=196)
+    s = result.summary()
+    assert "link_lost" in _labels(result) and s["reason"] == "interrupted"
+    assert s["min_clearance_m"] > 0.1, s["min_clearance_m"]
+    _safe(result, inj)
+
+
 def test_a_fault_after_the_end_is_not_injected() -> None:
     result, inj = _fly((Fault("signal", 200.0, signal="SIGINT"),), mission=HOP)
     assert result.summary()["completed"] and inj.injected == [None]

@@ -1,0 +1,340 @@
+"""The watchdog envelope: every command sent is one the vehicle could fly as its last.
+
+A link can fall silent at any moment (Wi-Fi, a radio, a frozen daemon). What the vehicle flies
+then is its own failsafe applied to the last command it received, and nothing the daemon sends
+afterwards reaches it:
+
+- **AR.Drone** (docs/simulator.md, the tilt model): it holds the last PCMD's tilt until its
+  command watchdog fires, ``watchdog_s`` (2 s) after the last command arrived; the PCMD acts
+  ``command_delay_s`` after it arrives. A constant tilt is a constant acceleration
+  ``g tan(tilt)`` against the drag ``drag_per_s``. Then its optical-flow hover brakes it,
+  ``tilt_ref = -atan(v_b / (g hover_brake_s))``; tilt is first order (``tau_tilt_s``).
+- **MAVLink**: the velocity setpoint is followed (a first-order servo, ``tau_v_s``) until the
+  autopilot's offboard timeout, ``timeout_s`` (PX4 ``COM_OF_LOSS_T``, default 1 s; ArduCopter
+  ``GUID_TIMEOUT``, 3 s: mode_guided.cpp stops the vehicle once the target is older), then the
+  vehicle brakes to a stop (``brake_mps2``, below the autopilots' default horizontal
+  acceleration limits, e.g. PX4 ``MPC_ACC_HOR`` 3 m/s^2).
+
+:meth:`WatchdogEnvelope.bound` predicts that stopping path for a FLY command (world frame,
+from the estimate's position and velocity) and judges it: the hull (``hull_radius_m``) must
+stay ``margin_m`` clear of every known box, each moved along its tracked velocity for the
+time into the path, and the drone ``margin_m`` short of a fence breach (``breach_m`` past a
+wall or the ceiling; ``fence_margin_m`` sets another depth).
+A command whose path is clear is returned unchanged (the same object: open-space flight is
+not touched). Otherwise it is replaced by the first clear one of a ladder of gentler commands:
+the command's own held acceleration blended toward the one that stops the drone by the
+watchdog (3/4, 1/2, 1/4, none of the command's), then (AR.Drone) the onboard hover, whose
+brake is the vehicle's own closed loop. When none is clear, the one whose path keeps the
+largest clearance. Pure: the time is the estimate's, no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.avoidance import clearance_m
+from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.geofence import Geofence
+from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
+from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+
+BLENDS = (0.75, 0.5, 0.25, 0.0)
+"""The ladder: the share of the command's own held acceleration kept in each gentler one."""
+FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
+STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
+PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
+ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
+
+_Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
+
+
+@dataclass(frozen=True, slots=True)
+class TiltHold:
+    """An AR.Drone's failsafe on its last PCMD (the tilt model's constants: VehicleParams)."""
+
+    tilt: TiltParams            # the velocity loop the link applies (drag, kv, limits)
+    watchdog_s: float = 2.0     # VehicleParams.link_timeout_s
+    command_delay_s: float = 0.10
+    tau_tilt_s: float = 0.10
+    tau_vz_s: float = 0.71
+    tau_yaw_s: float = 0.10
+    hover_brake_s: float = 0.5
+    brake_max_s: float = 3.0    # the hover's brake is followed this long at most
+
+    @classmethod
+    def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
+        return cls(tilt, vehicle.link_timeout_s, vehicle.command_delay_s, vehicle.tau_tilt_s,
+                   vehicle.tau_vz_s, vehicle.tau_yaw_s, vehicle.hover_brake_s)
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityHold:
+    """A MAVLink autopilot's failsafe on its last velocity setpoint."""
+
+    timeout_s: float            # COM_OF_LOSS_T / GUID_TIMEOUT
+    tau_v_s: float = 0.3        # the velocity servo's time constant
+    brake_mps2: float = 2.0     # the stop after the timeout
+
+    @classmethod
+    def of(cls, flavour: str) -> VelocityHold:
+        return cls(ARDUPILOT_GUIDED_TIMEOUT_S if flavour == "ardupilot" else PX4_OFFBOARD_LOSS_S)
+
+
+@dataclass(frozen=True, slots=True)
+class EnvelopeParams:
+    hull_radius_m: float = 0.3
+    margin_m: float = 0.05        # hull to box surface, at every point of the stopping path
+    # the path's depth inside the walls and under the ceiling, at least (negative: past the
+    # wall); None: margin_m short of a breach (-(breach_m - margin_m), -0.05 m by default)
+    fence_margin_m: float | None = None
+    step_s: float = 0.2           # the prediction's step (margin_m covers its sampling)
+
+
+class WatchdogEnvelope:
+    """Bounds each FLY command so that its stopping path, were it the last command the vehicle
+    got, is clear (module docstring). :attr:`bounded` counts the commands it changed."""
+
+    def __init__(self, model: TiltHold | VelocityHold, params: EnvelopeParams,
+                 fence: Geofence | None = None) -> None:
+        self.model, self.p = model, params
+        self.fence = fence if fence is not None and fence.enabled else None
+        self._walls = (tuple(fence.p.bounds(a) for a in "xyz") if self.fence is not None
+                       else ())
+        fm = params.fence_margin_m
+        if fm is None:
+            fm = params.margin_m - (fence.p.breach_m if self.fence is not None else 0.0)
+        self._fence_shift = params.margin_m - fm     # depth + this is judged against margin_m
+        self.bounded = 0
+        self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
+
+    # -- the decision -------------------------------------------------------------------------
+    def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
+              ) -> LinkCommand:
+        """``lc`` itself when its stopping path is clear, else the gentlest clear candidate
+        (or the one with the largest clearance). Only FLY commands are bounded."""
+        if lc.action is not LinkAction.FLY:
+            return lc
+        best, best_clear = lc, self.clearance_m(self.path(est, lc), obstacles)
+        if best_clear < self.p.margin_m:
+            for cand in self._ladder(est, lc):
+                c = self.clearance_m(self.path(est, cand), obstacles)
+                if c > best_clear:
+                    best, best_clear = cand, c
+                if c >= self.p.margin_m:
+                    best = cand
+                    break
+            if best is not lc:
+                self.bounded += 1
+        self._remember(best)
+        return best
+
+    def _ladder(self, est: Estimate, lc: LinkCommand) -> list[LinkCommand]:
+        if isinstance(self.model, VelocityHold):
+            tw = lc.twist_b
+            return [LinkCommand(LinkAction.FLY, _scaled(tw, k), lc.v_b_est_mps, lc.yaw_w_rad)
+                    for k in BLENDS]
+        fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
+        af, al = G_MPS2 * math.tan(fwd), G_MPS2 * math.tan(left)
+        sf, sl = self._stop_forcing(est)
+        out = [self._tilt_command(lc, k * af + (1.0 - k) * sf, k * al + (1.0 - k) * sl,
+                                  k * vz_ref, k * r_ref) for k in BLENDS]
+        out = [c for c in out if c is not None]
+        out.append(LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad))
+        return out
+
+    def _remember(self, lc: LinkCommand) -> None:
+        if isinstance(self.model, TiltHold):
+            self._prev_tilt = self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY else (0.0,
+                                                                                          0.0)
+
+    # -- the AR.Drone: tilt ---------------------------------------------------------------------
+    def _tilt_refs(self, lc: LinkCommand) -> tuple[float, float, float, float]:
+        """The held (fwd tilt rad, left tilt rad, vz_ref m/s, yaw rate rad/s) of a FLY command,
+        as the link's velocity loop makes them (core/tilt.py)."""
+        t = self.model.tilt  # type: ignore[union-attr]
+        tc = velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, t)
+        return (-tc.pitch_cmd_norm * t.tilt_max_rad, -tc.roll_cmd_norm * t.tilt_max_rad,
+                tc.gaz_cmd_norm * t.vz_max_mps, -tc.yaw_cmd_norm * t.yaw_rate_max_radps)
+
+    def _stop_forcing(self, est: Estimate) -> tuple[float, float]:
+        """The body-frame forcing (m/s^2) that, held from the command's effect to the watchdog,
+        brings the horizontal velocity to zero there: ``-d v e^(-dT) / (1 - e^(-dT))``."""
+        m = self.model
+        assert isinstance(m, TiltHold)
+        d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
+        k = d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
+        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
+        return -k * vbx, -k * vby
+
+    def _tilt_command(self, lc: LinkCommand, af: float, al: float, vz_ref: float,
+                      r_ref: float) -> LinkCommand | None:
+        """The FLY command whose velocity loop (core/tilt.py) gives the forcing ``(af, al)``
+        (body frame, m/s^2, within the tilt limit), climb ``vz_ref`` and yaw rate ``r_ref``;
+        None when the loop cannot express it (no drag and no velocity gain)."""
+        t = self.model.tilt  # type: ignore[union-attr]
+        a_max = G_MPS2 * math.tan(t.tilt_max_rad)
+        af, al = max(-a_max, min(a_max, af)), max(-a_max, min(a_max, al))
+        v = lc.v_b_est_mps
+        gain = t.drag_per_s + (t.kv_per_s if v is not None else 0.0)
+        if gain <= 0.0:
+            return None
+        ex, ey, ez = (0.0, 0.0, 0.0) if v is None else (t.kv_per_s * v[0], t.kv_per_s * v[1],
+                                                        t.kvz * v[2])
+        vz = (vz_ref + ez) / (1.0 + (t.kvz if v is not None else 0.0))
+        return LinkCommand(LinkAction.FLY, VelocityCommand(((af + ex) / gain, (al + ey) / gain,
+                                                            vz), r_ref),
+                           v, lc.yaw_w_rad)
+
+    def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
+        m = self.model
+        assert isinstance(m, TiltHold)
+        if lc.action is LinkAction.FLY:
+            fwd_c, left_c, vz_c, r_c = self._tilt_refs(lc)
+            hover_from = m.watchdog_s
+        else:   # HOVER: the onboard brake from the moment it acts
+            fwd_c = left_c = vz_c = r_c = 0.0
+            hover_from = m.command_delay_s
+        tmax = m.tilt.tilt_max_rad
+        x, y, z = est.p_w_m
+        vx, vy, vz = est.v_w_mps
+        yaw, r = est.yaw_w_rad, est.yaw_rate_radps
+        fwd, left = self._prev_tilt
+        d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
+        t, end = 0.0, hover_from + m.brake_max_s
+        pts: list[_Point] = [(0.0, x, y, z)]
+        exp = math.exp
+        while t < end - 1e-9:
+            if t < m.command_delay_s - 1e-9:
+                h = m.command_delay_s - t
+                fr, lr, vzr, rr = fwd, left, vz, r       # the previous command still acts
+            elif t < hover_from - 1e-9:
+                h = min(self.p.step_s, hover_from - t)
+                fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
+            else:
+                if vx * vx + vy * vy < STOPPED_MPS * STOPPED_MPS:
+                    break
+                h = self.p.step_s
+                vbx, vby = world_to_body_xy(vx, vy, yaw)
+                fr = max(-tmax, min(tmax, -math.atan(vbx / k_hover)))
+                lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
+                vzr = rr = 0.0
+            h = min(h, self.p.step_s)
+            e_half = exp(-0.5 * h / m.tau_tilt_s)
+            fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
+            fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
+            e_r = exp(-h / m.tau_yaw_s)
+            ymid = yaw + 0.5 * h * (r + rr)
+            yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
+            r = rr + (r - rr) * e_r
+            ax, ay = body_to_world_xy(G_MPS2 * math.tan(fmid), G_MPS2 * math.tan(lmid), ymid)
+            if d > 0.0:
+                e_d = exp(-d * h)
+                g1 = (1.0 - e_d) / d
+                ex_, ey_ = ax / d, ay / d
+                x += ex_ * h + (vx - ex_) * g1
+                y += ey_ * h + (vy - ey_) * g1
+                vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
+            else:
+                x += (vx + 0.5 * ax * h) * h
+                y += (vy + 0.5 * ay * h) * h
+                vx, vy = vx + ax * h, vy + ay * h
+            e_z = exp(-h / m.tau_vz_s)
+            z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
+            vz = vzr + (vz - vzr) * e_z
+            t += h
+            pts.append((t, x, y, z))
+        return pts
+
+    # -- MAVLink: velocity ------------------------------------------------------------------------
+    def _velocity_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
+        m = self.model
+        assert isinstance(m, VelocityHold)
+        tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
+                                                                             0.0)
+        cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
+        cz = tw.v_b_mps[2]
+        x, y, z = est.p_w_m
+        vx, vy, vz = est.v_w_mps
+        pts: list[_Point] = [(0.0, x, y, z)]
+        t, e = 0.0, math.exp(-self.p.step_s / m.tau_v_s)
+        while t < m.timeout_s - 1e-9:
+            h = min(self.p.step_s, m.timeout_s - t)
+            e_h = e if h == self.p.step_s else math.exp(-h / m.tau_v_s)
+            g = m.tau_v_s * (1.0 - e_h)
+            x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
+                vz - cz) * g
+            vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
+            t += h
+            pts.append((t, x, y, z))
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        stop_s = speed / m.brake_mps2
+        n = max(1, math.ceil(stop_s / self.p.step_s))
+        for i in range(1, n + 1):     # a straight deceleration at brake_mps2
+            s = stop_s * i / n
+            f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
+            pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
+        return pts
+
+    # -- the judgement ---------------------------------------------------------------------------
+    def path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
+        """The stopping path of ``lc`` were it the last command received now: (t_s from now,
+        x, y, z), world frame, metres."""
+        if isinstance(self.model, VelocityHold):
+            return self._velocity_path(est, lc)
+        return self._tilt_path(est, lc)
+
+    def clearance_m(self, path: list[_Point], obstacles: Sequence[Obstacle]) -> float:
+        """The smallest of: the hull's clearance to each box (moved at its velocity) and the
+        depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
+        (so that both are judged against ``margin_m``), over the path (metres). Capped at
+        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point."""
+        _, x0, y0, z0 = path[0]
+        reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
+        t_end = path[-1][0]
+        best = self.p.margin_m + FAR_M
+        hull = self.p.hull_radius_m
+        for ob in obstacles:
+            vox, voy = ob.v_w_mps
+            moving = vox != 0.0 or voy != 0.0
+            if clearance_m(x0, y0, ob, hull) - reach - math.hypot(vox, voy) * t_end >= best:
+                continue
+            for t, px, py, _ in path:
+                o = ob if not moving else Obstacle(ob.name, (ob.c_w_m[0] + vox * t,
+                                                             ob.c_w_m[1] + voy * t),
+                                                   ob.size_m, ob.yaw_w_rad)
+                c = clearance_m(px, py, o, hull)
+                if c < best:
+                    best = c
+        fence = self.fence
+        if fence is not None:
+            (xl, xh), (yl, yh), (_, zh) = self._walls
+            shift = self._fence_shift
+            climb = max(pz for _, _, _, pz in path) - z0
+            if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + shift < best or (
+                    zh - z0 - climb + shift < best):
+                for _, px, py, pz in path:
+                    depth = min(px - xl, xh - px, py - yl, yh - py, zh - pz) + shift
+                    if depth < best:
+                        best = depth
+        return best
+
+
+def _scaled(tw: VelocityCommand, k: float) -> VelocityCommand:
+    v = tw.v_b_mps
+    return VelocityCommand((k * v[0], k * v[1], k * v[2]), k * tw.yaw_rate_radps)
+
+
+def for_link(link_name: str, flavour: str | None, tilt: TiltParams, vehicle: VehicleParams,
+             hull_radius_m: float, fence: Geofence | None) -> WatchdogEnvelope | None:
+    """The envelope of a flight over the link called ``link_name`` ("ardrone": the tilt
+    model with ``tilt``, the velocity loop, and ``vehicle``'s identified constants;
+    "mavlink": the autopilot ``flavour``'s timeout); None for any other link (a replay)."""
+    params = EnvelopeParams(hull_radius_m)
+    if link_name == "ardrone":
+        return WatchdogEnvelope(TiltHold.of(tilt, vehicle), params, fence)
+    if link_name == "mavlink":
+        return WatchdogEnvelope(VelocityHold.of(flavour or "px4"), params, fence)
+    return None

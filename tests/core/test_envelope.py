@@ -1,0 +1,155 @@
+"""The watchdog envelope (core/envelope.py): a command whose stopping path, were it the
+vehicle's last, meets a box or breaches the fence is bounded; any other is left alone."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mocapnav.core.envelope import (
+    EnvelopeParams,
+    TiltHold,
+    VelocityHold,
+    WatchdogEnvelope,
+    for_link,
+)
+from mocapnav.core.geofence import Geofence, GeofenceParams
+from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.tilt import TiltCommand, TiltParams, velocity_to_tilt
+from mocapnav.core.types import (
+    DroneMode,
+    Estimate,
+    LinkAction,
+    LinkCommand,
+    Obstacle,
+    VelocityCommand,
+)
+from mocapnav.sim.model.ardrone import ArdroneVehicle
+
+BOX = Obstacle("box1", (0.0, 0.0), (0.4, 0.4))
+FENCE = Geofence(GeofenceParams())
+
+
+def _est(p: tuple[float, float, float], v: tuple[float, float, float], yaw: float = 0.0,
+         t_s: float = 0.0) -> Estimate:
+    return Estimate(t_s, p, yaw, v, 0.0, (1e-6,) * 3, 1e-6, (1e-4,) * 3, 1e-4, False)
+
+
+def _fly(v_b: tuple[float, float, float], v_est_b: tuple[float, float, float]) -> LinkCommand:
+    return LinkCommand(LinkAction.FLY, VelocityCommand(v_b, 0.0), v_est_b, 0.0)
+
+
+def _ardrone(fence: Geofence | None = FENCE) -> WatchdogEnvelope:
+    env = for_link("ardrone", None, TiltParams(), VehicleParams(), 0.3, fence)
+    assert env is not None
+    return env
+
+
+# obstacle_in_path-s196 at the outage (14.28 s): passing the box on its +x side, moving -y
+# at 0.48 m/s and still +x at 0.3 m/s; the field asks (-0.03, -0.5) m/s, and the velocity loop
+# turns the +x velocity's braking into a tilt toward the box
+S196_EST = _est((0.917, 0.454, 1.0), (0.295, -0.48, 0.0))
+S196_CMD = _fly((-0.03, -0.5, 0.0), (0.295, -0.48, 0.0))
+
+
+def test_the_s196_command_held_to_the_watchdog_meets_the_box_and_is_bounded() -> None:
+    env = _ardrone()
+    env.bound(S196_EST, S196_CMD, [BOX])     # the previous command: the same one
+    env.bounded = 0
+    raw = env.clearance_m(env.path(S196_EST, S196_CMD), [BOX])
+    assert raw < 0.0                         # the simulator's contact: -0.04 m
+    out = env.bound(S196_EST, S196_CMD, [BOX])
+    assert out is not S196_CMD and env.bounded == 1
+    check = _ardrone()                       # judged as bound judged it: after S196_CMD
+    check.bound(S196_EST, S196_CMD, [])
+    assert check.clearance_m(check.path(S196_EST, out), [BOX]) >= env.p.margin_m
+    # the same drone with the box 2 m away: left alone, the very same command
+    far = Obstacle("box1", (-1.5, 0.0), (0.4, 0.4))
+    assert env.bound(S196_EST, S196_CMD, [far]) is S196_CMD and env.bounded == 1
+
+
+def test_open_space_commands_are_left_alone() -> None:
+    env = _ardrone()
+    for v in ((0.5, 0.0, 0.0), (0.0, -0.5, 0.2), (0.3, 0.3, 0.0)):
+        lc = _fly(v, (0.0, 0.0, 0.0))
+        assert env.bound(_est((0.0, 0.0, 1.0), (0.0, 0.0, 0.0)), lc, []) is lc
+    hover = LinkCommand(LinkAction.HOVER)
+    assert env.bound(_est((0.0, 0.0, 1.0), (0.0, 0.0, 0.0)), hover, [BOX]) is hover
+    assert env.bounded == 0
+
+
+def test_a_full_tilt_toward_a_wall_is_bounded_short_of_a_breach() -> None:
+    """2 s of full tilt from rest is about 3 m, the hover's brake 1 m more: 2 m from the
+    x = 3 m wall it would breach; bounded, its path stays short of breach_m past the wall."""
+    env = _ardrone()
+    est = _est((1.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    lc = _fly((0.5, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert max(p[1] for p in env.path(est, lc)) > 3.0 + FENCE.p.breach_m
+    out = env.bound(est, lc, [])
+    assert out is not lc
+    assert max(p[1] for p in _ardrone().path(est, out)) < 3.0 + FENCE.p.breach_m - 0.04
+    assert out.twist_b.v_b_mps[0] < lc.twist_b.v_b_mps[0]     # the same way, gentler
+    # without a fence the same command is free
+    assert _ardrone(None).bound(est, lc, []) is lc
+
+
+def test_a_walker_is_judged_where_it_will_be() -> None:
+    env = _ardrone(None)
+    est = _est((0.0, 0.0, 1.0), (0.3, 0.0, 0.0))
+    lc = _fly((0.3, 0.0, 0.0), (0.3, 0.0, 0.0))
+    still = Obstacle("walker", (0.8, 1.5), (0.4, 0.4))
+    assert env.bound(est, lc, [still]) is lc
+    coming = Obstacle("walker", (0.8, 1.5), (0.4, 0.4), v_w_mps=(0.0, -1.0))
+    assert env.clearance_m(env.path(est, lc), [coming]) < 0.0
+    assert env.bound(est, lc, [coming]) is not lc
+
+
+@pytest.mark.parametrize(("flavour", "timeout_s"), [("px4", 1.0), ("ardupilot", 3.0)])
+def test_mavlink_holds_the_setpoint_for_the_autopilots_timeout(flavour: str,
+                                                               timeout_s: float) -> None:
+    env = for_link("mavlink", flavour, TiltParams(), VehicleParams(), 0.3, None)
+    assert env is not None and isinstance(env.model, VelocityHold)
+    assert env.model.timeout_s == timeout_s
+    est = _est((-2.0, 0.0, 1.0), (0.8, 0.0, 0.0))
+    lc = _fly((0.8, 0.0, 0.0), (0.8, 0.0, 0.0))
+    path = env.path(est, lc)
+    stop_m = 0.8 * 0.8 / (2 * env.model.brake_mps2)
+    assert path[-1][1] == pytest.approx(-2.0 + 0.8 * timeout_s + stop_m, abs=0.02)
+    out = env.bound(est, lc, [BOX])         # the box 1.5 m from the hull
+    if flavour == "px4":                    # 0.8 + 0.16 m: clear
+        assert out is lc
+    else:                                   # 2.4 + 0.16 m: into the box; slower
+        assert out is not lc and out.twist_b.v_b_mps[0] < 0.8
+        assert env.clearance_m(env.path(est, out), [BOX]) >= env.p.margin_m
+
+
+def test_other_links_have_no_envelope() -> None:
+    assert for_link("replay", None, TiltParams(), VehicleParams(), 0.3, FENCE) is None
+
+
+def test_the_ardrone_prediction_follows_the_simulated_drone() -> None:
+    """The path predicted for the last PCMD against the simulator's AR.Drone given that PCMD
+    and nothing more (no wind, no hover noise): within 5 cm and 3 % of the way flown at every
+    point."""
+    vp = VehicleParams(hover_bias_mps=0.0, hover_noise_mps=0.0)
+    tp = TiltParams()
+    env = WatchdogEnvelope(TiltHold.of(tp, vp), EnvelopeParams(0.3))
+    for yaw, v, cmd in ((0.0, (0.3, -0.5, 0.0), (-0.03, -0.5, 0.1)),
+                        (1.0, (0.0, 0.0, 0.0), (0.5, 0.2, 0.0)),
+                        (-2.0, (0.6, 0.1, 0.0), (0.0, 0.0, 0.0))):
+        vb = (math.cos(yaw) * v[0] + math.sin(yaw) * v[1],
+              -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2])
+        lc = LinkCommand(LinkAction.FLY, VelocityCommand(cmd, 0.0), vb, yaw)
+        env._prev_tilt = (0.0, 0.0)
+        path = env.path(_est((0.0, 0.0, 1.0), v, yaw), lc)
+        drone = ArdroneVehicle(vp, np.random.default_rng(0), (0.0, 0.0, 1.0), yaw)
+        drone.mode = DroneMode.FLYING
+        drone._cmd = TiltCommand()   # flying level before: the prediction's previous tilt, 0
+        drone.vx_w_mps, drone.vy_w_mps, drone.vz_w_mps = v
+        drone.receive_pcmd(0.0, velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp))
+        for t, x, y, _ in path[1:]:
+            drone.step_to(t)
+            tol_m = 0.05 + 0.03 * math.hypot(x, y)     # 5 cm and 3 % of the way
+            assert math.hypot(drone.x_w_m - x, drone.y_w_m - y) < tol_m, (yaw, t)
