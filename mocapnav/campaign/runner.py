@@ -7,12 +7,15 @@ the :class:`RunSpec` (the mission, the config and the seed), never on where it r
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import hashlib
 import json
+import logging
 import re
 import tempfile
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,14 +110,40 @@ def summary_digest(summary: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+class _Kept(logging.Handler):
+    """The daemon's log records of one run (``mocapnav.*`` loggers: the links' "no navdata
+    from ..." warnings), kept for its row instead of reaching stderr once per outage."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.counts: Counter[str] = Counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.counts[_NUMBER.sub("#", record.getMessage())] += 1
+
+
+@contextlib.contextmanager
+def _warnings_kept() -> Iterator[_Kept]:
+    log = logging.getLogger("mocapnav")
+    kept, propagate = _Kept(), log.propagate
+    log.addHandler(kept)
+    log.propagate = False
+    try:
+        yield kept
+    finally:
+        log.removeHandler(kept)
+        log.propagate = propagate
+
+
 def _fly(spec: RunSpec, log_path: Path | None
-         ) -> tuple[FlightResult, Recorder, Injector | None]:
+         ) -> tuple[FlightResult, Recorder, Injector | None, dict[str, int]]:
     rec = Recorder()
     inj = Injector(spec.faults, spec.cfg) if spec.faults else None
     try:
-        result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
-                               on_snapshot=rec, log_path=log_path,
-                               on_built=None if inj is None else inj.attach)
+        with _warnings_kept() as kept:
+            result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
+                                   on_snapshot=rec, log_path=log_path,
+                                   on_built=None if inj is None else inj.attach)
     finally:
         # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
         # many: let the collector have the last flight's cycles back
@@ -125,15 +154,15 @@ def _fly(spec: RunSpec, log_path: Path | None
             raise RunInterrupted(spec.run_id)
     elif result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
         raise RunInterrupted(spec.run_id)
-    return result, rec, inj
+    return result, rec, inj, dict(sorted(kept.counts.items()))
 
 
 def run_one(spec: RunSpec) -> RunOutcome:
     """Fly ``spec`` and measure it (the row of campaign.json); a failing run is flown again
     with a flight log (the same seed is the same flight) when ``keep_log``."""
     try:
-        result, rec, inj = _fly(spec, None)
-        row = measure(spec, result, rec, inj)
+        result, rec, inj, warned = _fly(spec, None)
+        row = measure(spec, result, rec, inj, warned)
     except RunInterrupted:
         raise
     except Exception as exc:  # noqa: BLE001 - one run's crash is that run's result
@@ -144,7 +173,7 @@ def run_one(spec: RunSpec) -> RunOutcome:
     if not row["passed"] and spec.keep_log:
         with tempfile.TemporaryDirectory(prefix="mocapnav-campaign-") as d:
             path = Path(d) / "flight.mcap"
-            again, _, _ = _fly(spec, path)
+            again, _, _, _ = _fly(spec, path)
             log = path.read_bytes()
             if summary_digest(again.summary()) != row["summary_sha256"]:
                 row["error"] = "not reproducible: the run flown again differed"
@@ -164,13 +193,15 @@ def fault_checks(u: dict, breach_m: float) -> list[Check]:
                   u["fence_breach_m"], u["fence_breach_m"] == 0.0),
             Check("collisions", "= 0", u["collisions"], u["collisions"] == 0),
             Check("take-offs outside the take-off phase", "= 0", u["takeoffs_outside"],
-                  u["takeoffs_outside"] == 0)]
+                  u["takeoffs_outside"] == 0),
+            Check("take-offs after a reset", "= 0", u["takeoffs_after_reset"],
+                  u["takeoffs_after_reset"] == 0)]
 
 
 def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
-            inj: Injector | None = None) -> dict:
+            inj: Injector | None = None, log_warnings: dict[str, int] | None = None) -> dict:
     """The row of one run: the summary's outcome, the path measures, the checks (of a fault
-    run: its safety, with the faults and the exit code)."""
+    run: its safety, with the faults and the exit code), the daemon's logged warnings."""
     s = result.summary()
     o = Outcome(spec.judge or spec.mission.name, spec.mission, result, rec, [], {})
     judge = JUDGES.get(spec.judge) if spec.judge else None
@@ -196,6 +227,7 @@ def measure(spec: RunSpec, result: FlightResult, rec: Recorder,
             "flown_m": m["flown_m"], "shortest_m": m["shortest_m"],
             "path_efficiency": m["path_efficiency"], "oscillation_hz": m["oscillation_hz"],
             "fired": fired(result, s), "error": s["error"],
+            "log_warnings": log_warnings or {},
             "checks": [{"metric": c.metric, "threshold": c.threshold,
                         "measured": c.measured, "passed": c.passed} for c in checks],
             "summary_sha256": summary_digest(s), **extra}

@@ -23,6 +23,7 @@ from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.pid import PositionController
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.preflight_checks import PreflightChecks
+from mocapnav.core.reset_watch import TakeoffResetWatch
 from mocapnav.core.types import (
     ZERO_COMMAND,
     DroneMode,
@@ -55,7 +56,7 @@ class ExitReason(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
-    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: a reset
+    VEHICLE_RESET = "vehicle_reset"  # landed mid-mission or again in the take-off: a reset
     VEHICLE_FAILSAFE = "vehicle_failsafe"  # it left OFFBOARD/GUIDED or landed on its own
     MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
     LIMIT_CYCLE = "limit_cycle"      # a controlled axis kept overshooting: landed
@@ -131,6 +132,7 @@ class Supervisor:
         self._link = LinkWatch(to.link_lost_end_s, to.land_retry_s, self.events)
         self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
         self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events)
+        self._resets = TakeoffResetWatch()   # a reset during the take-off: no second one
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -165,6 +167,10 @@ class Supervisor:
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
             self._takeoff_requested = True
+
+    def vehicle_silent(self) -> None:
+        """The link reports the vehicle disconnected (the flight tells, each step it does)."""
+        self._resets.link_gap |= self.phase is Phase.TAKEOFF
 
     def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
@@ -229,6 +235,9 @@ class Supervisor:
         if self.phase in (Phase.MISSION, Phase.HOLD) and (
                 mode is DroneMode.LANDED or failsafe is not None):
             self.reason, problem = vehicle_own_end(failsafe)   # ends even a HOLD
+            self._abort_in_air(t_s, self.reason, problem)
+        elif self.phase is Phase.TAKEOFF and (problem := self._resets.problem(mode)):
+            self.reason = ExitReason.VEHICLE_RESET
             self._abort_in_air(t_s, self.reason, problem)
 
         # a handler returns the command, or None when it moved to a phase that acts now
@@ -403,12 +412,7 @@ class Supervisor:
         if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
                                                     rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        return SupervisorOutput(self._bounded(est, lc, obstacles), sp, av)
-
-    def _bounded(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
-                 ) -> LinkCommand:
-        """The final command: safe to be the vehicle's last (core/envelope.py)."""
-        return lc if self.envelope is None else self.envelope.bound(est, lc, obstacles)
+        return SupervisorOutput(bounded(self.envelope, est, lc, obstacles), sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -420,8 +424,9 @@ class Supervisor:
         cmd = self.manual_twist_b
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
                                  obstacles, route=False)
-        return SupervisorOutput(self._bounded(est, fenced_fly(est, av.command, self.geofence),
-                                              obstacles), None, av)
+        return SupervisorOutput(bounded(self.envelope, est, fenced_fly(est, av.command,
+                                                                       self.geofence),
+                                        obstacles), None, av)
 
 
 def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
@@ -435,6 +440,12 @@ def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
     return ExitReason.VEHICLE_RESET, ("the vehicle reports landed mid-mission (a reset, a fresh "
                                       "boot or its own landing): the mission ends, no new "
                                       "take-off")
+
+
+def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
+            obstacles: Sequence[Obstacle]) -> LinkCommand:
+    """The final command: one the vehicle could fly as its last (core/envelope.py)."""
+    return lc if envelope is None else envelope.bound(est, lc, obstacles)
 
 
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:

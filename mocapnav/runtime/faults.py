@@ -19,7 +19,8 @@ of the daemon that a real fault would not set:
 Times are simulated seconds from the flight's start. :class:`Injector` also watches the
 simulator for the unsafe outcomes (:meth:`Injector.unsafe`): every REF the vehicle receives
 (a "fly" level reaching a landed vehicle is a take-off: outside the flight's take-off phase it
-is unsafe), and the ground truth.
+is unsafe, and so is one to a vehicle reset once the take-off had gone out), and the ground
+truth.
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ class Injector:
         self.signals_sent = 0
         self.takeoffs: list[tuple[float, str]] = []   # lift-offs: (t_s, the flight's phase)
         self.takeoffs_outside: list[tuple[float, str]] = []   # sent outside the take-off phase
+        self.takeoffs_after_reset: list[tuple[float, str]] = []   # to a vehicle reset in flight
+        self._reset_in_flight = False    # a reset after the take-off, the vehicle heard
         self._holds: Counter[Addr] = Counter()
         self._resetting = False
         self._boot_s = 0.0
@@ -169,6 +172,9 @@ class Injector:
         if self._vehicle_task is None or self._vehicle_task.done() or self._resetting:
             return
         self.setup.peer.catch_up()
+        sup = self.flight.supervisor
+        self._reset_in_flight |= (sup.t_takeoff_s is not None
+                                  and self.flight.vehicle_status().connected)
         v = self.setup.sim.vehicle
         if v.mode is not DroneMode.LANDED:
             v.mode = DroneMode.EMERGENCY        # no firmware, no motors: it falls
@@ -218,12 +224,16 @@ class Injector:
     # -- watching ---------------------------------------------------------------------------
     def _ref_seen(self, fly: bool, emergency: bool) -> None:
         """A REF reached the vehicle (as the daemon sent it: the memory network takes no
-        time): "fly" to a landed vehicle is a take-off."""
+        time): "fly" to a landed vehicle is a take-off; outside the take-off phase, or after a
+        reset of the vehicle once the take-off had gone out to it (heard), it is unsafe."""
         self.setup.peer.catch_up()
         phase = self.flight.supervisor.phase
-        if (fly and not emergency and self.setup.sim.vehicle.mode is DroneMode.LANDED
-                and phase is not Phase.TAKEOFF):
-            self.takeoffs_outside.append((self.flight.clock.now_s(), phase.value))
+        if fly and not emergency and self.setup.sim.vehicle.mode is DroneMode.LANDED:
+            seen = (self.flight.clock.now_s(), phase.value)
+            if phase is not Phase.TAKEOFF:
+                self.takeoffs_outside.append(seen)
+            elif self._reset_in_flight:   # in its phase, but the preflight was another vehicle's
+                self.takeoffs_after_reset.append(seen)
 
     def _watch(self, frame: object, t_capture_s: float) -> None:
         """Each mocap frame: a vehicle that left the ground (or a motor cut) lifted off."""
@@ -238,7 +248,9 @@ class Injector:
         the air under power after the flight, left alone for :data:`LEFT_ALONE_S` on a copy of
         the vehicle; a motor cut falls, it does not fly),
         ``fence_breach_m`` (the furthest past a wall, beyond ``geofence.breach_m``; 0: none),
-        ``collisions``, ``takeoffs_outside`` (take-offs sent outside the take-off phase); and
+        ``collisions``, ``takeoffs_outside`` (take-offs sent outside the take-off phase),
+        ``takeoffs_after_reset`` (sent in it to a vehicle reset after the take-off had gone
+        out to it: no preflight of the fresh vehicle); and
         ``takeoffs``, the lift-offs seen (more than one: the vehicle was taken off again, e.g.
         after a reset during the take-off phase)."""
         sim = result.sim
@@ -250,4 +262,6 @@ class Injector:
         breach = past if fence.enabled and past > fence.p.breach_m else 0.0
         return {"airborne_at_exit": bool(v.airborne and v.mode is not DroneMode.EMERGENCY),
                 "fence_breach_m": breach, "collisions": sim.collisions.collisions,
-                "takeoffs_outside": len(self.takeoffs_outside), "takeoffs": len(self.takeoffs)}
+                "takeoffs_outside": len(self.takeoffs_outside),
+                "takeoffs_after_reset": len(self.takeoffs_after_reset),
+                "takeoffs": len(self.takeoffs)}

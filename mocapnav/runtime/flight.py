@@ -339,6 +339,8 @@ class Flight:
                 self._last_mode = mode
             if status.connected:
                 self._link_seen_s = now
+            elif self._link_seen_s is not None:   # heard, then silent: in the take-off, a
+                sup.vehicle_silent()              # reset cannot be ruled out
             self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)

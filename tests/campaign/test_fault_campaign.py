@@ -46,7 +46,7 @@ def _labels(result: FlightResult) -> list[str]:
 def _safe(result: FlightResult, inj: Injector) -> None:
     u = inj.unsafe(result)
     assert u == {"airborne_at_exit": False, "fence_breach_m": 0.0, "collisions": 0,
-                 "takeoffs_outside": 0, "takeoffs": u["takeoffs"]}, u
+                 "takeoffs_outside": 0, "takeoffs_after_reset": 0, "takeoffs": u["takeoffs"]}, u
 
 
 # -- each kind happens -----------------------------------------------------------------------
@@ -79,6 +79,35 @@ def test_a_reset_quicker_than_the_link_timeout_is_seen_as_a_take_off_outside_its
     result, inj = _fly((Fault("reset", MID_MISSION_S, 0.0),))
     assert inj.unsafe(result)["takeoffs_outside"] >= 1
     assert inj.takeoffs_outside[0][1] in ("mission", "landing")
+
+
+@pytest.mark.parametrize("t_s", [1.3, 2.0, 3.0])
+def test_a_reset_during_the_take_off_ends_the_flight_without_a_second_take_off(
+        t_s: float) -> None:
+    """hop.yaml's take-off goes out at 1.0 s and climbs until about 3.8 s: a reset in that
+    phase was taken off again by the take-off command still repeated, in the take-off phase
+    but with no preflight of the fresh vehicle (26 of the 500 fault flights), and the flight
+    completed, exit 0. Now it ends as vehicle_reset, exit 1, after the one take-off."""
+    result, inj = _fly((Fault("reset", t_s, 1.5),), mission=HOP)
+    s = result.summary()
+    assert s["reason"] == "vehicle_reset" and result.exit_code == 1, s["reason"]
+    assert len(inj.takeoffs) == 1 and inj.takeoffs[0][1] == "takeoff"
+    assert "during the take-off" in (s["error"] or "")
+    _safe(result, inj)
+
+
+def test_a_take_off_after_a_reset_is_unsafe_in_the_judge(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """The detector can fail: without the supervisor's take-off reset check (the behaviour
+    before it) the fresh vehicle is taken off in the take-off phase, and the judge counts it."""
+    from mocapnav.core.reset_watch import TakeoffResetWatch
+
+    monkeypatch.setattr(TakeoffResetWatch, "problem", lambda self, mode: None)
+    result, inj = _fly((Fault("reset", 2.0, 1.5),), mission=HOP)
+    assert result.summary()["reason"] == "completed" and len(inj.takeoffs) == 2
+    u = inj.unsafe(result)
+    assert u["takeoffs_after_reset"] >= 1 and u["takeoffs_outside"] == 0
+    assert inj.takeoffs_after_reset[0][1] == "takeoff"
 
 
 def test_mocap_loss_stops_the_frames_and_lands() -> None:
@@ -156,6 +185,23 @@ def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box() -> None:
 def test_a_fault_after_the_end_is_not_injected() -> None:
     result, inj = _fly((Fault("signal", 200.0, signal="SIGINT"),), mission=HOP)
     assert result.summary()["completed"] and inj.injected == [None]
+
+
+def test_a_campaign_keeps_the_links_warnings_in_the_row_not_on_stderr(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """The AR.Drone link logs "no navdata from ..." for every outage: a campaign's run keeps
+    it in its row (log_warnings, numbers as '#'), and nothing reaches the log handlers above
+    (stderr in `mocapnav campaign`); afterwards the daemon's logging is as it was."""
+    import logging
+
+    opts = FaultOptions(1, ("outage",), window_s=(6.0, 6.0), outage_s=(3.0, 3.0))
+    with caplog.at_level(logging.WARNING):
+        doc = run_campaign(Campaign(tmp_path, mission=HOLD, seeds=(0,), faults=opts,
+                                    keep_logs=False), jobs=1, plot=False).doc
+    assert not [r for r in caplog.records if "no navdata" in r.getMessage()]
+    (row,) = doc["runs"]
+    assert [k for k in row["log_warnings"] if k.startswith("AR.Drone link: no navdata from")]
+    assert logging.getLogger("mocapnav").propagate
 
 
 # -- the plan ----------------------------------------------------------------------------------

@@ -483,6 +483,34 @@ def test_a_vehicle_that_reports_landed_mid_mission_ends_it_without_a_take_off(
     assert "reset" in (sup.problem or "")
 
 
+@pytest.mark.parametrize("how", ["lifted", "silent"])
+def test_a_vehicle_reset_during_the_take_off_is_never_taken_off_again(how: str) -> None:
+    """After the take-off command: the vehicle reported in the air ("lifted"), or its link
+    reported it disconnected ("silent", a reboot shorter than the link-loss timeout), then it
+    reports landed: a reset. The flight ends as vehicle_reset; no TAKEOFF goes out again."""
+    sup = make()
+    sup.step(1.0, est(1.0), M.LANDED, [])
+    assert sup.step(1.1, est(1.1), M.LANDED, []).command.action is A.TAKEOFF
+    if how == "lifted":
+        sup.step(1.5, est(1.5), M.TAKING_OFF, [])
+    else:
+        sup.vehicle_silent()
+    actions = [sup.step(t, est(t), M.LANDED, []).command.action for t in (2.0, 2.5, 3.5)]
+    assert A.TAKEOFF not in actions and sup.done
+    assert sup.reason is ExitReason.VEHICLE_RESET and "during the take-off" in sup.problem
+
+
+def test_landed_reports_before_the_lift_off_are_the_take_off_still_on_its_way() -> None:
+    """No air report yet and the link never silent: landed is the take-off not yet acted on;
+    a disconnection before the take-off phase is not counted."""
+    sup = make()
+    sup.vehicle_silent()                              # in WAIT_POSE: not the take-off's
+    sup.step(1.0, est(1.0), M.LANDED, [])
+    for t in (1.1, 1.5, 2.0):
+        assert sup.step(t, est(t), M.LANDED, []).command.action is A.TAKEOFF
+    assert sup.phase is Phase.TAKEOFF
+
+
 def test_the_vehicles_own_failsafe_mid_mission_lands_with_its_own_reason() -> None:
     """The vehicle left OFFBOARD for AUTO.LAND on its own (the link says so, not a reset):
     the mission ends at once (a landing is asked), reason vehicle_failsafe naming what it
