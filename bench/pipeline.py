@@ -57,9 +57,11 @@ from mocapnav.core.estimator import (
 from mocapnav.core.frames import world_to_body_xy, wrap_to_pi
 from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
 from mocapnav.core.pid import PositionController
+from mocapnav.core.envelope import WatchdogEnvelope, for_link
+from mocapnav.core.geofence import Geofence
 from mocapnav.core.supervisor import Phase, Supervisor, Timeouts
 from mocapnav.core.tilt import velocity_to_tilt
-from mocapnav.core.types import DroneMode, LinkAction, Obstacle, Setpoint
+from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, Obstacle, Setpoint
 
 RATE_HZ = 120.0             # Motive's default rate, the thesis's setup
 PATH_RADIUS_M = 1.0
@@ -367,15 +369,37 @@ def run_core(sc: Scenario, cfg: Config, obs: list[Obstacle]) -> Timed:
     return time.perf_counter_ns() - t0, len(ts)
 
 
+def envelope(cfg: Config) -> WatchdogEnvelope:
+    """The AR.Drone flight's watchdog envelope, as runtime/flight.py builds it."""
+    env = for_link("ardrone", None, cfg.velocity_loop, cfg.sim.vehicle,
+                   cfg.avoidance.hull_radius_m, Geofence(cfg.geofence))
+    assert env is not None
+    return env
+
+
+def run_envelope(cfg: Config, inp: Inputs, obs: list[Obstacle]) -> Timed:
+    """``WatchdogEnvelope.bound`` on each frame's final FLY command."""
+    bound = envelope(cfg).bound
+    lcs = [LinkCommand(LinkAction.FLY, c, vb, e.yaw_w_rad)
+           for c, vb, e in zip(inp.avoided, inp.v_b_est, inp.estimates)]
+    ests = inp.estimates
+    t0 = time.perf_counter_ns()
+    for e, lc in zip(ests, lcs):
+        bound(e, lc, obs)
+    return time.perf_counter_ns() - t0, len(lcs)
+
+
 def supervisor_in_mission(sc: Scenario, cfg: Config, est: CoastingEstimator,
-                          obs: list[Obstacle]) -> Supervisor:
-    """A supervisor past takeoff, flying the square's corners (repeated so it never ends)."""
+                          obs: list[Obstacle], with_envelope: bool = False) -> Supervisor:
+    """A supervisor past takeoff, flying the square's corners (repeated so it never ends),
+    with the AR.Drone's watchdog envelope or without."""
     r = PATH_RADIUS_M
     corners = [(r, 0.0), (0.0, r), (-r, 0.0), (0.0, -r)]
     wps = [Waypoint((x, y, ALTITUDE_M)) for _ in range(1000) for x, y in corners]
     nav = Navigator(wps, Tolerance(cfg.navigator.position_tolerance_m, cfg.yaw_tolerance_rad))
     sup = Supervisor(nav, controller(cfg), PotentialField(cfg.avoidance),
-                     Timeouts(mission_s=1e9), "hover")
+                     Timeouts(mission_s=1e9), "hover",
+                     envelope=envelope(cfg) if with_envelope else None)
     e = est.kf.estimate()
     t = sc.t_s[0]
     sup.step(t, e, DroneMode.HOVERING, obs)   # WAIT_POSE -> TAKEOFF
@@ -385,10 +409,10 @@ def supervisor_in_mission(sc: Scenario, cfg: Config, est: CoastingEstimator,
 
 
 def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
-                        check: bool = False) -> Timed:
-    """Estimator + ``Supervisor.step`` (navigator, controller, field) + tilt."""
+                        check: bool = False, with_envelope: bool = False) -> Timed:
+    """Estimator + ``Supervisor.step`` (navigator, controller, field; the envelope) + tilt."""
     est = _estimator_after_first(sc, cfg.estimator.params())
-    sup = supervisor_in_mission(sc, cfg, est, obs)
+    sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope)
     meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, DroneMode.FLYING
     ts, zs = sc.t_s[1:], sc.z[1:]
     t0 = time.perf_counter_ns()
@@ -452,6 +476,15 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
         obs = sc.obstacles[n]
         rows.append(Row("core via Supervisor.step (+navigator)", n,
                         lambda obs=obs: run_supervisor_core(sc, cfg, obs), f"sup_{n}", []))
+    for n in counts:
+        obs = sc.obstacles[n]
+        rows.append(Row("watchdog envelope: WatchdogEnvelope.bound", n,
+                        lambda obs=obs: run_envelope(cfg, inp, obs), f"envelope_{n}", []))
+    for n in counts:
+        obs = sc.obstacles[n]
+        rows.append(Row("  Supervisor.step with the envelope", n,
+                        lambda obs=obs: run_supervisor_core(sc, cfg, obs, with_envelope=True),
+                        f"sup_env_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
                     lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))

@@ -21,17 +21,19 @@ stay ``margin_m`` clear of every known box, each moved along its tracked velocit
 time into the path, and the drone ``margin_m`` short of a fence breach (``breach_m`` past a
 wall or the ceiling; ``fence_margin_m`` sets another depth).
 A command whose path is clear is returned unchanged (the same object: open-space flight is
-not touched). Otherwise it is replaced by the first clear one of a ladder of gentler commands:
-the command's own held acceleration blended toward the one that stops the drone by the
-watchdog (3/4, 1/2, 1/4, none of the command's), then (AR.Drone) the onboard hover, whose
-brake is the vehicle's own closed loop. When none is clear, the one whose path keeps the
-largest clearance. Pure: the time is the estimate's, no clock, no I/O.
+not touched; the path is not even computed while a bound on its reach, :meth:`reach_m`, keeps
+away from everything). Otherwise it is replaced by a gentler one: the command's own held
+acceleration blended toward the one that stops the drone by the watchdog (MAVLink: the
+setpoint scaled), keeping 3/4 of it if that is clear, else 1/2, else the first clear of 1/4,
+none of it, and (AR.Drone) the onboard hover, whose brake is the vehicle's own closed loop.
+When none is clear, the one whose path keeps the largest clearance. Pure: the time is the
+estimate's, no clock, no I/O.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.avoidance import clearance_m
@@ -41,8 +43,6 @@ from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
 
-BLENDS = (0.75, 0.5, 0.25, 0.0)
-"""The ladder: the share of the command's own held acceleration kept in each gentler one."""
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
 STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
 PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
@@ -109,41 +109,112 @@ class WatchdogEnvelope:
         self._fence_shift = params.margin_m - fm     # depth + this is judged against margin_m
         self.bounded = 0
         self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
+        self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
+        self._decay: dict[float, tuple[float, float, float, float, float]] = {}
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
               ) -> LinkCommand:
         """``lc`` itself when its stopping path is clear, else the gentlest clear candidate
-        (or the one with the largest clearance). Only FLY commands are bounded."""
+        (or the one with the largest clearance). Only FLY commands are bounded. The path is
+        computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
         if lc.action is not LinkAction.FLY:
+            return lc
+        if self._far(est, lc, obstacles):
+            self._remember(lc)
             return lc
         best, best_clear = lc, self.clearance_m(self.path(est, lc), obstacles)
         if best_clear < self.p.margin_m:
-            for cand in self._ladder(est, lc):
-                c = self.clearance_m(self.path(est, cand), obstacles)
+            for k in _search_order(lambda k: self._clear(est, lc, k, obstacles)):
+                cand, c = self._tried[k]
                 if c > best_clear:
                     best, best_clear = cand, c
                 if c >= self.p.margin_m:
                     best = cand
                     break
-            if best is not lc:
-                self.bounded += 1
+            self._tried.clear()
+            self.bounded += best is not lc
         self._remember(best)
         return best
 
-    def _ladder(self, est: Estimate, lc: LinkCommand) -> list[LinkCommand]:
+    def _clear(self, est: Estimate, lc: LinkCommand, k: float | None,
+               obstacles: Sequence[Obstacle]) -> bool:
+        """Candidate ``k`` (a blend, None: the onboard hover) judged and kept in ``_tried``."""
+        if k is None:
+            cand: LinkCommand | None = LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad)
+        else:
+            cand = self._candidate(est, lc, k)
+        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles)
+        self._tried[k] = (cand or lc, c)
+        return c >= self.p.margin_m
+
+    def _candidate(self, est: Estimate, lc: LinkCommand, k: float) -> LinkCommand | None:
+        """The command keeping the share ``k`` of ``lc``'s held acceleration (AR.Drone: blended
+        toward the stop by the watchdog; MAVLink: the setpoint scaled)."""
         if isinstance(self.model, VelocityHold):
-            tw = lc.twist_b
-            return [LinkCommand(LinkAction.FLY, _scaled(tw, k), lc.v_b_est_mps, lc.yaw_w_rad)
-                    for k in BLENDS]
+            return LinkCommand(LinkAction.FLY, _scaled(lc.twist_b, k), lc.v_b_est_mps,
+                               lc.yaw_w_rad)
         fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
-        af, al = G_MPS2 * math.tan(fwd), G_MPS2 * math.tan(left)
         sf, sl = self._stop_forcing(est)
-        out = [self._tilt_command(lc, k * af + (1.0 - k) * sf, k * al + (1.0 - k) * sl,
-                                  k * vz_ref, k * r_ref) for k in BLENDS]
-        out = [c for c in out if c is not None]
-        out.append(LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad))
-        return out
+        return self._tilt_command(lc, k * G_MPS2 * math.tan(fwd) + (1.0 - k) * sf,
+                                  k * G_MPS2 * math.tan(left) + (1.0 - k) * sl,
+                                  k * vz_ref, k * r_ref)
+
+    def _far(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]) -> bool:
+        """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``): clear unseen."""
+        horizontal_m, up_m, t_end_s = self.reach_m(est, lc)
+        x0, y0, z0 = est.p_w_m
+        m = self.p.margin_m
+        hull = self.p.hull_radius_m
+        for ob in obstacles:
+            if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
+                    * t_end_s < m:
+                return False
+        if self.fence is not None:
+            (xl, xh), (yl, yh), (_, zh) = self._walls
+            shift = self._fence_shift
+            if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - horizontal_m + shift < m
+                    or zh - z0 - up_m + shift < m):
+                return False
+        return True
+
+    def reach_m(self, est: Estimate, lc: LinkCommand) -> tuple[float, float, float]:
+        """Bounds on the stopping path of ``lc`` (FLY): how far it can go horizontally and up
+        (metres), and how long it lasts (seconds). Under a forcing of at most ``|a|`` (the held
+        tilt, the previous one) and the drag ``d``, ``|v(t)| <= e^(-dt) |v0| + |a| (1 - e^(-dt))
+        / d``, whatever its direction does; the brake from ``v`` covers at most
+        ``v tb / (1 + d tb)`` unsaturated (decel >= v / tb + d v), ``v^2 / (2 a_max)`` more
+        above ``a_max tb``, and ``2 tau_tilt`` of the end speed while its tilt comes in."""
+        vx, vy, vz = est.v_w_mps
+        v0 = math.hypot(vx, vy)
+        m = self.model
+        if isinstance(m, VelocityHold):
+            tw = lc.twist_b.v_b_mps
+            v = max(v0, math.hypot(tw[0], tw[1]))
+            horizontal = v * (m.timeout_s + m.tau_v_s) + v * v / (2.0 * m.brake_mps2)
+            up = max(vz, tw[2], 0.0) * (m.timeout_s + m.tau_v_s + 1.0)
+            return horizontal, up, m.timeout_s + v / m.brake_mps2 + m.tau_v_s
+        fwd, left, vz_c, _ = self._tilt_refs(lc)
+        pf, pl = self._prev_tilt
+        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)),
+                         math.hypot(math.tan(pf), math.tan(pl)))
+        hold = m.watchdog_s
+        tb, d = m.hover_brake_s, m.tilt.drag_per_s
+        t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
+        if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
+            g1 = -math.expm1(-d * t_f) / d
+            v_end = v0 * math.exp(-d * t_f) + a * g1
+            horizontal = v0 * g1 + a / d * (t_f - g1)
+        else:
+            v_end = v0 + a * t_f
+            horizontal = v0 * t_f + 0.5 * a * t_f * t_f
+        a_max = G_MPS2 * math.tan(m.tilt.tilt_max_rad)
+        v_sat = a_max * tb
+        horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
+        if v_end > v_sat:
+            horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
+        up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
+        return horizontal, up, hold + m.brake_max_s
 
     def _remember(self, lc: LinkCommand) -> None:
         if isinstance(self.model, TiltHold):
@@ -188,6 +259,21 @@ class WatchdogEnvelope:
                                                             vz), r_ref),
                            v, lc.yaw_w_rad)
 
+    def _decays(self, h: float) -> tuple[float, float, float, float, float]:
+        """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag
+        and its integral, climb rate), computed once per step length."""
+        got = self._decay.get(h)
+        if got is None:
+            m = self.model
+            assert isinstance(m, TiltHold)
+            d = m.tilt.drag_per_s
+            e_d = math.exp(-d * h)
+            got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
+                   (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
+            if len(self._decay) < 16:
+                self._decay[h] = got
+        return got
+
     def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
         m = self.model
         assert isinstance(m, TiltHold)
@@ -205,7 +291,7 @@ class WatchdogEnvelope:
         d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
         t, end = 0.0, hover_from + m.brake_max_s
         pts: list[_Point] = [(0.0, x, y, z)]
-        exp = math.exp
+        tan, cos, sin = math.tan, math.cos, math.sin
         while t < end - 1e-9:
             if t < m.command_delay_s - 1e-9:
                 h = m.command_delay_s - t
@@ -222,17 +308,16 @@ class WatchdogEnvelope:
                 lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
                 vzr = rr = 0.0
             h = min(h, self.p.step_s)
-            e_half = exp(-0.5 * h / m.tau_tilt_s)
+            e_half, e_r, e_d, g1, e_z = self._decays(h)
             fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
             fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
-            e_r = exp(-h / m.tau_yaw_s)
             ymid = yaw + 0.5 * h * (r + rr)
             yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
             r = rr + (r - rr) * e_r
-            ax, ay = body_to_world_xy(G_MPS2 * math.tan(fmid), G_MPS2 * math.tan(lmid), ymid)
+            afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
+            c, sn = cos(ymid), sin(ymid)
+            ax, ay = c * afx - sn * afy, sn * afx + c * afy
             if d > 0.0:
-                e_d = exp(-d * h)
-                g1 = (1.0 - e_d) / d
                 ex_, ey_ = ax / d, ay / d
                 x += ex_ * h + (vx - ex_) * g1
                 y += ey_ * h + (vy - ey_) * g1
@@ -241,7 +326,6 @@ class WatchdogEnvelope:
                 x += (vx + 0.5 * ax * h) * h
                 y += (vy + 0.5 * ay * h) * h
                 vx, vy = vx + ax * h, vy + ay * h
-            e_z = exp(-h / m.tau_vz_s)
             z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
             vz = vzr + (vz - vzr) * e_z
             t += h
@@ -320,6 +404,18 @@ class WatchdogEnvelope:
                     if depth < best:
                         best = depth
         return best
+
+
+def _search_order(clear: Callable[[float | None], bool]) -> Iterator[float | None]:
+    """The ladder searched from its middle: 1/2; clear, 3/4 (kept if clear too); else 1/4, 0,
+    the hover (None), gentler and gentler. ``clear(k)`` judges (and keeps) candidate k."""
+    if clear(0.5):
+        yield 0.75 if clear(0.75) else 0.5
+        return
+    for k in (0.25, 0.0, None):
+        clear(k)
+        yield k
+    yield 0.5
 
 
 def _scaled(tw: VelocityCommand, k: float) -> VelocityCommand:
