@@ -153,3 +153,28 @@ def test_the_ardrone_prediction_follows_the_simulated_drone() -> None:
             drone.step_to(t)
             tol_m = 0.05 + 0.03 * math.hypot(x, y)     # 5 cm and 3 % of the way
             assert math.hypot(drone.x_w_m - x, drone.y_w_m - y) < tol_m, (yaw, t)
+
+
+@pytest.mark.parametrize("link", ["ardrone", "mavlink"])
+def test_the_reach_bound_holds_the_computed_path(link: str) -> None:
+    """reach_m decides that a path need not be computed: it must never be shorter than the
+    path (horizontally from the start, up, in time), over random states and commands."""
+    env = for_link(link, "ardupilot", TiltParams(), VehicleParams(), 0.3, None)
+    assert env is not None
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        v = rng.uniform(-2.0, 2.0, 3) * rng.uniform(0.0, 1.0) * (1.0, 1.0, 0.3)
+        cmd = rng.uniform(-1.5, 1.5, 3) * rng.uniform(0.0, 1.0) * (1.0, 1.0, 0.5)
+        yaw = float(rng.uniform(-3.0, 3.0))
+        vb = (math.cos(yaw) * v[0] + math.sin(yaw) * v[1],
+              -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2])
+        lc = LinkCommand(LinkAction.FLY, VelocityCommand(tuple(cmd), float(rng.uniform(-1, 1))),
+                         vb if rng.random() < 0.9 else None, yaw)
+        if rng.random() < 0.5:
+            env._prev_tilt = tuple(rng.uniform(-0.2, 0.2, 2))
+        est = _est((0.0, 0.0, 1.0), tuple(v), yaw)
+        horizontal_m, up_m, t_end_s = env.reach_m(est, lc)
+        path = env.path(est, lc)
+        assert max(math.hypot(x, y) for _, x, y, _ in path) <= horizontal_m + 1e-9
+        assert max(z for *_, z in path) - 1.0 <= up_m + 1e-9
+        assert path[-1][0] <= t_end_s + 1e-9
