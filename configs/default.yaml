@@ -71,6 +71,7 @@ failsafe:                    # the failsafe ladder (docs/safety.md)
   land_retry_s: 20.0         # a land / emergency queued on a lost link: kept this long, then the flight ends unconfirmed
   battery_warn_pct: 20.0     # below: a warning
   battery_land_pct: 10.0     # below: land
+  watchdog_envelope: true    # each command safe to be the vehicle's last (docs/safety.md)
 
 plausibility:                # what the mocap and the vehicle may report (else dropped, counted)
   room_xy_m: 50.0            # |x|, |y| of a tracked pose, world frame

@@ -133,6 +133,9 @@ class FailsafeConfig(Checked):
     land_retry_s: float = num(20.0, gt=0, le=DAY_S)
     battery_warn_pct: float = num(20.0, ge=0, le=100)
     battery_land_pct: float = num(10.0, ge=0, le=100)
+    # bound each command so the vehicle's own failsafe on it, were it the last, stays clear of
+    # the boxes and the fence (core/envelope.py, docs/safety.md)
+    watchdog_envelope: bool = True
 
 
 @dataclass(frozen=True, slots=True)

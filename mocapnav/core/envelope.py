@@ -91,6 +91,10 @@ class EnvelopeParams:
     # wall); None: margin_m short of a breach (-(breach_m - margin_m), -0.05 m by default)
     fence_margin_m: float | None = None
     step_s: float = 0.2           # the prediction's step (margin_m covers its sampling)
+    # boxes moving faster than this (their tracked speed, m/s) are the obstacle field's alone,
+    # unless ``walkers``: then they are judged where their tracked velocity takes them
+    moving_min_mps: float = 0.05
+    walkers: bool = False
 
 
 class WatchdogEnvelope:
@@ -120,6 +124,10 @@ class WatchdogEnvelope:
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
         if lc.action is not LinkAction.FLY:
             return lc
+        if not self.p.walkers:
+            slow = self.p.moving_min_mps ** 2
+            obstacles = [o for o in obstacles
+                         if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         if self._far(est, lc, obstacles):
             self._remember(lc)
             return lc

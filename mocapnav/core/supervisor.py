@@ -412,7 +412,7 @@ class Supervisor:
         if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
                                                     rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        return SupervisorOutput(bounded(self.envelope, est, lc, obstacles), sp, av)
+        return SupervisorOutput(bounded(self.envelope, est, lc, obstacles, av), sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -426,7 +426,7 @@ class Supervisor:
                                  obstacles, route=False)
         return SupervisorOutput(bounded(self.envelope, est, fenced_fly(est, av.command,
                                                                        self.geofence),
-                                        obstacles), None, av)
+                                        obstacles, av), None, av)
 
 
 def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
@@ -443,9 +443,12 @@ def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
 
 
 def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
-            obstacles: Sequence[Obstacle]) -> LinkCommand:
-    """The final command: one the vehicle could fly as its last (core/envelope.py)."""
-    return lc if envelope is None else envelope.bound(est, lc, obstacles)
+            obstacles: Sequence[Obstacle], av: AvoidanceOutput) -> LinkCommand:
+    """The final command: one the vehicle could fly as its last (core/envelope.py), unless
+    the obstacle field is dodging a moving obstacle (a threat): that dodge comes first."""
+    if envelope is None or any(th.w > 0.0 for th in av.threats):
+        return lc
+    return envelope.bound(est, lc, obstacles)
 
 
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:

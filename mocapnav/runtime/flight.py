@@ -169,9 +169,10 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
-        self.supervisor.envelope = for_link(link.name, getattr(link, "flavour", None),
-                                            cfg.velocity_loop, cfg.sim.vehicle,
-                                            cfg.avoidance.hull_radius_m, self.supervisor.geofence)
+        self.supervisor.envelope = for_link(   # "off": failsafe.watchdog_envelope false
+            link.name if cfg.failsafe.watchdog_envelope else "off",
+            getattr(link, "flavour", None), cfg.velocity_loop, cfg.sim.vehicle,
+            cfg.avoidance.hull_radius_m, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))

@@ -95,15 +95,34 @@ def test_a_full_tilt_toward_a_wall_is_bounded_short_of_a_breach() -> None:
     assert _ardrone(None).bound(est, lc, []) is lc
 
 
-def test_a_walker_is_judged_where_it_will_be() -> None:
-    env = _ardrone(None)
+def test_a_walker_is_the_fields_unless_asked_then_judged_where_it_will_be() -> None:
     est = _est((0.0, 0.0, 1.0), (0.3, 0.0, 0.0))
     lc = _fly((0.3, 0.0, 0.0), (0.3, 0.0, 0.0))
     still = Obstacle("walker", (0.8, 1.5), (0.4, 0.4))
-    assert env.bound(est, lc, [still]) is lc
     coming = Obstacle("walker", (0.8, 1.5), (0.4, 0.4), v_w_mps=(0.0, -1.0))
+    default = _ardrone(None)
+    assert default.bound(est, lc, [coming]) is lc      # moving: the obstacle field's
+    env = WatchdogEnvelope(TiltHold.of(TiltParams(), VehicleParams()),
+                           EnvelopeParams(0.3, walkers=True))
+    assert env.bound(est, lc, [still]) is lc
     assert env.clearance_m(env.path(est, lc), [coming]) < 0.0
     assert env.bound(est, lc, [coming]) is not lc
+
+
+def test_a_dodge_of_a_moving_obstacle_is_never_bounded() -> None:
+    """While the field dodges a walker (a threat with weight) its command goes out as it is:
+    the dodge comes first, the envelope protects against the still boxes and the walls."""
+    from mocapnav.core.avoidance import AvoidanceOutput, Threat
+    from mocapnav.core.supervisor import bounded
+
+    env = _ardrone()
+    env.bound(S196_EST, S196_CMD, [])
+    calm = AvoidanceOutput(S196_CMD.twist_b, (0.0, 0.0), 0.5, False, 0.3)
+    dodging = AvoidanceOutput(S196_CMD.twist_b, (0.0, 0.0), 0.5, False, 0.3,
+                              threats=(Threat("walker", 1.0, 0.1, 0.8, (1.0, 0.0)),))
+    assert bounded(env, S196_EST, S196_CMD, [BOX], calm) is not S196_CMD
+    assert bounded(env, S196_EST, S196_CMD, [BOX], dodging) is S196_CMD
+    assert bounded(None, S196_EST, S196_CMD, [BOX], calm) is S196_CMD
 
 
 @pytest.mark.parametrize(("flavour", "timeout_s"), [("px4", 1.0), ("ardupilot", 3.0)])
