@@ -672,9 +672,12 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
           f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")
     if not result.complete:
-        print("mocapnav: interrupted: the finished runs are written, marked incomplete",
-              file=sys.stderr)
-        return 130
+        import signal
+
+        signum = result.stopped_by or signal.SIGINT
+        print(f"mocapnav: interrupted by {signal.Signals(signum).name}: the finished runs are "
+              f"written, marked incomplete", file=sys.stderr)
+        return 128 + int(signum)
     return 1 if result.errors else 0
 
 

@@ -56,6 +56,7 @@ class CampaignResult:
     doc: dict
     out: Path
     pngs: list[Path] = field(default_factory=list)
+    stopped_by: int | None = None   # the signal that cut it short (SIGINT, SIGTERM, SIGHUP)
 
     @property
     def complete(self) -> bool:
@@ -219,8 +220,9 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     """Plan and fly ``c``, then write ``out/campaign.json``, ``campaign.md``, the plots and
     the failing runs' flight logs (``out/logs/ID.mcap``). ``executor``: "local" (``jobs``
     processes, default the local cores; 1: in this process) or ``dask://HOST[:PORT]``.
-    ``progress`` sees the number of runs, then each finished run's row. Ctrl-C: the finished
-    runs are written, marked incomplete (``result.complete`` is False)."""
+    ``progress`` sees the number of runs, then each finished run's row. Ctrl-C, SIGTERM or
+    SIGHUP: the finished runs are written, marked incomplete (``result.complete`` is False,
+    ``result.stopped_by`` the signal)."""
     address = None
     if executor != "local":
         address = executors.dask_address(executor)
@@ -240,24 +242,27 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
         if progress is not None:
             progress.advance(row)
 
-    complete = True
+    stopped_by = None
     if progress is not None:
         progress.start(len(p.specs))
     try:
-        if address is not None:
-            executors.run_dask(p.specs, address, done)
-        else:
-            n = min(jobs or executors.default_jobs(), len(p.specs))
-            if n <= 1:
-                executors.run_serial(p.specs, done)
+        with executors.stopping_on_signals():
+            if address is not None:
+                executors.run_dask(p.specs, address, done)
             else:
-                executors.run_pool(p.specs, n, done)
-    except executors.Interrupted:
-        complete = False
+                n = min(jobs or executors.default_jobs(), len(p.specs))
+                if n <= 1:
+                    executors.run_serial(p.specs, done)
+                else:
+                    executors.run_pool(p.specs, n, done)
+    except executors.Interrupted as exc:
+        stopped_by = exc.signum
     finally:
         if progress is not None:
             progress.stop()
-    return write_report(c.out, p, rows, complete, plot)
+    result = write_report(c.out, p, rows, stopped_by is None, plot)
+    result.stopped_by = stopped_by
+    return result
 
 
 def write_report(out: Path, p: Plan, rows: list[dict], complete: bool,

@@ -2,7 +2,8 @@
 
 Every executor calls :func:`mocapnav.campaign.runner.run_one` on the same specs and hands each
 outcome to ``on_done`` as it arrives (in any order: the report orders the runs by id). On
-Ctrl-C the runs in flight are stopped and :class:`Interrupted` carries what finished.
+Ctrl-C, SIGTERM or SIGHUP (:func:`stopping_on_signals`) the runs in flight are stopped and
+:class:`Interrupted` says which signal it was; the finished runs were handed on already.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import os
 import re
 import signal
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 from mocapnav.campaign.runner import RunInterrupted, RunOutcome, RunSpec, run_one
 from mocapnav.errors import ConfigError
@@ -24,7 +26,50 @@ OnDone = Callable[[RunOutcome], None]
 
 
 class Interrupted(Exception):
-    """Ctrl-C: the runs that finished were handed to ``on_done``; the others were dropped."""
+    """Ctrl-C, SIGTERM or SIGHUP (``signum``): the runs that finished were handed to
+    ``on_done``; the others were dropped."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+class StopSignal(KeyboardInterrupt):
+    """SIGTERM or SIGHUP reached the campaign's process between flights (or its pool's
+    parent): stop as for Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+# a background job (``mocapnav campaign ... &``) has SIGINT ignored by the shell: ``kill PID``
+# (SIGTERM) or a closed terminal (SIGHUP) must stop it as cleanly as Ctrl-C does
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+@contextmanager
+def stopping_on_signals() -> Iterator[None]:
+    """While it lasts, SIGTERM and SIGHUP raise :class:`StopSignal` in the main thread (a
+    flight flown in this process catches them itself meanwhile, lands and ends as terminated
+    or hangup); the handlers before are put back after. Off the main thread: nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, _frame: object) -> None:
+        raise StopSignal(signum)
+
+    before = {s: signal.signal(s, stop) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def _interrupted(exc: BaseException) -> Interrupted:
+    return Interrupted(getattr(exc, "signum", signal.SIGINT))
 
 
 def default_jobs() -> int:
@@ -63,8 +108,8 @@ def run_serial(specs: Sequence[RunSpec], on_done: OnDone) -> None:
     try:
         for spec in specs:
             on_done(run_one(spec))
-    except (KeyboardInterrupt, RunInterrupted):
-        raise Interrupted from None
+    except (KeyboardInterrupt, RunInterrupted) as exc:
+        raise _interrupted(exc) from None
 
 
 def _worker_init() -> None:
@@ -102,10 +147,10 @@ def run_pool(specs: Sequence[RunSpec], jobs: int, on_done: OnDone) -> None:
     try:
         for outcome in pool.imap_unordered(_run_off_main, specs, chunksize=1):
             on_done(outcome)
-    except (KeyboardInterrupt, RunInterrupted):
+    except (KeyboardInterrupt, RunInterrupted) as exc:
         pool.terminate()
         pool.join()
-        raise Interrupted from None
+        raise _interrupted(exc) from None
     except BaseException:
         pool.terminate()
         pool.join()
@@ -130,8 +175,8 @@ def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
         futures = [client.submit(run_one, s, pure=False) for s in specs]
         for fut in as_completed(futures):
             on_done(fut.result())
-    except (KeyboardInterrupt, RunInterrupted):
+    except (KeyboardInterrupt, RunInterrupted) as exc:
         client.cancel(futures)
-        raise Interrupted from None
+        raise _interrupted(exc) from None
     finally:
         client.close()

@@ -11,6 +11,7 @@ import gc
 import hashlib
 import json
 import re
+import signal
 import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
@@ -41,7 +42,17 @@ DURATION = "duration (s)"
 
 
 class RunInterrupted(Exception):
-    """The flight was interrupted (SIGINT reached it): the run is not a result."""
+    """The flight was interrupted (SIGINT, SIGTERM or SIGHUP reached it and it landed): the
+    run is not a result. ``signum`` is the signal, for the campaign's exit code."""
+
+    def __init__(self, run_id: str, signum: int = signal.SIGINT) -> None:
+        super().__init__(run_id)
+        self.signum = int(signum)
+
+
+# the flight's reason for a signal it caught -> the signal (runtime/flight.py's SIGNALS)
+_SIGNAL_OF = {ExitReason.INTERRUPTED: signal.SIGINT, ExitReason.TERMINATED: signal.SIGTERM,
+              ExitReason.HANGUP: signal.SIGHUP}
 
 
 @dataclass(frozen=True)
@@ -120,11 +131,12 @@ def _fly(spec: RunSpec, log_path: Path | None
         # many: let the collector have the last flight's cycles back
         gc.unfreeze()
         gc.collect()
+    reason = result.flight.supervisor.reason
     if inj is not None:   # a signal the campaign injected is a result, not a Ctrl-C
         if result.flight.interrupted > inj.signals_sent:
-            raise RunInterrupted(spec.run_id)
-    elif result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
-        raise RunInterrupted(spec.run_id)
+            raise RunInterrupted(spec.run_id, _SIGNAL_OF.get(reason, signal.SIGINT))
+    elif reason in _SIGNAL_OF:
+        raise RunInterrupted(spec.run_id, _SIGNAL_OF[reason])
     return result, rec, inj
 
 

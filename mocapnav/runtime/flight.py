@@ -429,11 +429,12 @@ class Flight:
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
-        installed = []
+        installed = []   # (signal, the Python handler before: put back after the flight)
         for signum, reason in SIGNALS:
             try:
+                before = signal.getsignal(signum)
                 loop.add_signal_handler(signum, self.interrupt, reason)
-                installed.append(signum)
+                installed.append((signum, before))
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests): signal handling is the caller's
         self._handoff = FrameHandoff(self.frames, self._frame_step)
@@ -451,8 +452,9 @@ class Flight:
         except* FlightEnded:
             pass
         finally:
-            for signum in installed:
-                loop.remove_signal_handler(signum)
+            for signum, before in installed:
+                loop.remove_signal_handler(signum)   # leaves SIG_DFL: the caller's comes back
+                signal.signal(signum, before if before is not None else signal.SIG_DFL)
 
     @property
     def reason(self) -> ExitReason | None:

@@ -116,15 +116,21 @@ def test_an_out_folder_that_cannot_be_made_is_refused(
     assert "Traceback" not in err
 
 
-def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path) -> None:
-    """A real SIGINT to a campaign flying in a pool of two: exit 130, the finished runs
-    written and the campaign marked incomplete."""
+def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = False
+                 ) -> tuple[int, str, Path]:
+    """A real campaign of 12 runs, ``signum`` sent once a run has finished: (exit code,
+    stderr after the signal, the output folder). ``background``: started with SIGINT
+    ignored, as a shell's ``&`` job is."""
     out = tmp_path / "c"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def ignore_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     p = subprocess.Popen([sys.executable, "-m", "mocapnav", "campaign", str(SHORT), "--out",
-                          str(out), "--seeds", "0-11", "--jobs", "2", "--no-plots"],
+                          str(out), "--seeds", "0-11", "--jobs", str(jobs), "--no-plots"],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=ignore_sigint if background else None)
     try:
         assert p.stderr is not None
         deadline = time.monotonic() + 120
@@ -132,16 +138,42 @@ def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path) -> None:
         while time.monotonic() < deadline and "/12 " not in line:
             line = p.stderr.readline()
             assert line or p.poll() is None, "the campaign ended before a run finished"
-        p.send_signal(signal.SIGINT)
+        p.send_signal(signum)
         rest_err = p.stderr.read()
         rc = p.wait(timeout=60)
     finally:
         if p.poll() is None:
             p.kill()
-    assert rc == 130, rest_err
-    assert "Traceback" not in rest_err
+    return rc, rest_err, out
+
+
+def _assert_kept_the_finished_runs(out: Path) -> None:
     doc = json.loads((out / "campaign.json").read_text())
     assert doc["complete"] is False and doc["runs_planned"] == 12
     assert 1 <= doc["runs_done"] < 12 == doc["runs_planned"]
-    assert all(r["reason"] != "interrupted" for r in doc["runs"])
+    assert all(r["reason"] not in ("interrupted", "terminated", "hangup") for r in doc["runs"])
     assert "incomplete" in (out / "campaign.md").read_text()
+
+
+def test_ctrl_c_keeps_the_finished_runs(tmp_path: Path) -> None:
+    """A real SIGINT to a campaign flying in a pool of two: exit 130, the finished runs
+    written and the campaign marked incomplete."""
+    rc, err, out = _stop_midway(tmp_path, signal.SIGINT, jobs=2)
+    assert rc == 130, err
+    assert "Traceback" not in err
+    _assert_kept_the_finished_runs(out)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_background_campaign_stops_on_sigterm_or_sighup_and_keeps_the_finished_runs(
+        tmp_path: Path, signum: int, jobs: int) -> None:
+    """A campaign started in the background (SIGINT ignored, as a shell's ``&`` job) stopped
+    with ``kill`` (SIGTERM) or by its terminal closing (SIGHUP), flying in this process or
+    in a pool: exit 128 + the signal, the finished runs written and marked incomplete. Before,
+    the signal's default action killed it and nothing was written."""
+    rc, err, out = _stop_midway(tmp_path, signum, jobs=jobs, background=True)
+    assert rc == 128 + int(signum), err
+    assert "Traceback" not in err
+    assert f"interrupted by {signal.Signals(signum).name}" in err
+    _assert_kept_the_finished_runs(out)
