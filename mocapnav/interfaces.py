@@ -54,6 +54,8 @@ class VehicleStatus:
     refusal: str | None = None         # the vehicle's latest reason for refusing to arm
     failsafe: str | None = None        # what the vehicle did on its own in the air, e.g. "left
     # OFFBOARD for AUTO.LAND" (None: nothing, or the link cannot tell it from a reset)
+    p_w_m: tuple[float, float, float] | None = None   # the vehicle's own position estimate at
+    # t_v_b_s (its local frame turned to ENU, m: MAVLink's LOCAL_POSITION_NED; None: none)
 
 
 @dataclass(frozen=True, slots=True)

@@ -266,7 +266,10 @@ class MavlinkLink(DroneLink):
             self.deliver_sample(sample)
         now = self.clock.now_s()
         s = self.session.status(now)
-        self.status = VehicleStatus(s.mode, s.battery_pct, now, s.connected,
+        own = self.session.samples.own     # LOCAL_POSITION_NED: for core/agreement.py
+        t_own, p_own, v_own = own if own is not None else (None, None, None)
+        self.status = VehicleStatus(s.mode, s.battery_pct, now, s.connected, v_b_mps=v_own,
+                                    t_v_b_s=t_own, p_w_m=p_own,
                                     ready_to_arm=s.ready_to_arm, refusal=s.refusal,
                                     failsafe=s.failsafe)
         deadline = self.session.next_deadline_s()

@@ -52,7 +52,10 @@ class InputGate:
         changes: dict = {}
         if st.v_b_mps is not None and (why := velocity_problem(st.v_b_mps, self.params)):
             self.rejected[f"velocity:{why}"] += 1
-            changes.update(v_b_mps=None, t_v_b_s=None)
+            changes.update(v_b_mps=None, t_v_b_s=None, p_w_m=None)
+        elif st.p_w_m is not None and not all(math.isfinite(c) for c in st.p_w_m):
+            self.rejected["position:non_finite"] += 1
+            changes["p_w_m"] = None
         if st.battery_pct is not None and (why := battery_problem(st.battery_pct,
                                                                   self.params)):
             self.rejected[f"battery:{why}"] += 1

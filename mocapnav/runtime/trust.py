@@ -1,12 +1,12 @@
 """Is the mocap stream to be trusted, judged on every frame the flight reads: the pure checks
 of core/consistency.py (frame order, re-anchoring), core/stream_rate.py (declared against
 observed rate) and core/stream_clock.py (the frames' own time stamps) fed from the source,
-and core/agreement.py (the mocap's motion against the vehicle's own velocity) fed from the
-estimates and the link's status. A finding is a ``mocap_conflict`` sentence for the flight to
-land on; a frame whose stamp went back or jumped is refused and counted (``pose:clock``); a
-re-anchoring is a warning in the event log, never silent; while the mocap is in doubt the
-geofence is judged on the dead-reckoned position too
-(docs/safety.md, "Forged mocap frames")."""
+and core/agreement.py (the mocap's motion against the vehicle's own velocity, and its position
+where the link reports one: MAVLink) fed from the estimates and the link's status. A finding
+is a ``mocap_conflict`` sentence for the flight to land on; a frame whose stamp went back or
+jumped is refused and counted (``pose:clock``); a re-anchoring is a warning in the event log,
+never silent; while the mocap is in doubt the geofence is judged on the dead-reckoned
+position too (docs/safety.md, "Forged mocap frames")."""
 
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ class MocapTrust:
         if est is not None and est is not last_est and not est.coasting:
             agree.fix(est.t_s, est.p_w_m, est.yaw_w_rad)
         if status.v_b_mps is not None and status.t_v_b_s not in (None, last_t_v):
-            agree.vehicle(status.t_v_b_s, status.v_b_mps)
+            agree.vehicle(status.t_v_b_s, status.v_b_mps, status.p_w_m)
         self._seen = (est, status.t_v_b_s)
         if (problem := agree.judge(t_s)) is not None:
             return t_s, ExitReason.MOCAP_CONFLICT, problem
@@ -119,4 +119,4 @@ class MocapTrust:
             return t_s, ExitReason.GEOFENCE_BREACH, None
         return t_s, ExitReason.GEOFENCE_BREACH, (
             f"geofence breach of the dead-reckoned position: the mocap is in doubt (it "
-            f"disagrees with the vehicle's own velocity) and {self.fence.crossing(p)}")
+            f"disagrees with the vehicle's own motion) and {self.fence.crossing(p)}")

@@ -12,6 +12,10 @@ frame. One message is one sample, each with only the parts its message carries:
   is; none before an ATTITUDE came), and ``altitude_m``: the local frame's up coordinate (m,
   above the vehicle's EKF origin, not above what is below it).
 
+The newest LOCAL_POSITION_NED is also kept whole (:attr:`VehicleSamples.own`: its arrival
+time, the position in the ENU local frame and the heading-frame velocity) for the check of the
+vehicle's own motion against the mocap (core/agreement.py).
+
 ``t_vehicle_s`` is the message's ``time_boot_ms`` in seconds. HIGHRES_IMU / SCALED_IMU are not
 asked for (the session's telemetry requests do not include them), so no sample carries a
 specific force yet.
@@ -41,6 +45,10 @@ class VehicleSamples:
     def __init__(self) -> None:
         self._yaw_enu_rad: float | None = None
         self._new: list[VehicleSample] = []
+        self.own: tuple[float, tuple[float, float, float], tuple[float, float, float]] | None
+        self.own = None
+        """The newest LOCAL_POSITION_NED after an ATTITUDE: (arrival time s, daemon clock;
+        position m, ENU local frame; velocity m/s, heading frame FLU)."""
 
     def on_message(self, msg: object, now_s: float) -> None:
         """One decoded message of the target system, received at ``now_s`` (daemon clock)."""
@@ -51,10 +59,11 @@ class VehicleSamples:
                 rates_b_flu_radps=msg.omega_b_radps, t_vehicle_s=msg.t_boot_s))
         elif isinstance(msg, LocalPosition):
             yaw = self._yaw_enu_rad
-            self._new.append(VehicleSample(
-                now_s, v_b_flu_mps=None if yaw is None else heading_frame_of_enu(
-                    msg.v_w_mps, yaw),
-                altitude_m=msg.p_w_m[2], t_vehicle_s=msg.t_boot_s))
+            v_h = None if yaw is None else heading_frame_of_enu(msg.v_w_mps, yaw)
+            self._new.append(VehicleSample(now_s, v_b_flu_mps=v_h, altitude_m=msg.p_w_m[2],
+                                           t_vehicle_s=msg.t_boot_s))
+            if v_h is not None:
+                self.own = (now_s, msg.p_w_m, v_h)
 
     def take(self) -> list[VehicleSample]:
         """The samples made since the last call, oldest first."""

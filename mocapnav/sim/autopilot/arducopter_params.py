@@ -43,6 +43,9 @@ ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("EK3_SRC1_VELXY", _INT8, 3),
     ParamSpec("EK3_SRC1_VELZ", _INT8, 3),
     ParamSpec("EK3_SRC1_YAW", _INT8, 1),
+    # libraries/AP_NavEKF3/AP_NavEKF3.cpp: POS_I_GATE and HGT_I_GATE 500 (5 sd, in percent)
+    ParamSpec("EK3_POS_I_GATE", _INT16, 500),
+    ParamSpec("EK3_HGT_I_GATE", _INT16, 500),
     # libraries/AP_GPS/AP_GPS_Params.cpp "TYPE": HAL_GPS1_TYPE_DEFAULT, 1 (Auto); 4.5 name
     ParamSpec("GPS1_TYPE", _INT8, 1),
     # libraries/AP_Compass/AP_Compass.cpp "USE", "USE2", "USE3": 1
@@ -54,6 +57,8 @@ ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("VISO_POS_X", _REAL32, 0.0),
     ParamSpec("VISO_POS_Y", _REAL32, 0.0),
     ParamSpec("VISO_POS_Z", _REAL32, 0.0),
+    # libraries/AP_VisualOdom/AP_VisualOdom.cpp "POS_M_NSE" 0.2 m
+    ParamSpec("VISO_POS_M_NSE", _REAL32, 0.2),
     # ArduCopter/Parameters.cpp: FS_EKF_ACTION FS_EKF_ACTION_DEFAULT (1, Land), FS_EKF_THRESH
     # FS_EKF_THRESHOLD_DEFAULT (0.8), FRAME_CLASS 0 (Undefined), SYSID_THISMAV 1,
     # PILOT_TKOFF_ALT PILOT_TKOFF_ALT_DEFAULT (0 cm: the pilot's take-off; NAV_TAKEOFF

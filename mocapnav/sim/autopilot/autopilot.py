@@ -168,10 +168,12 @@ class SimAutopilot:
         self.remote: Addr | None = None
         """The sender of the last datagram (None before the first)."""
         self.vision = VisionIntake(self.params, ardupilot=self.apm,
-                                   fuse_att_pos_mocap=fuse_att_pos_mocap)
+                                   fuse_att_pos_mocap=fuse_att_pos_mocap,
+                                   in_air=lambda: vehicle.airborne)
         """Which external poses are fused, and when (sim.autopilot.vision_intake)."""
         self.timesync, self.jitter, self.fusion = (self.vision.timesync, self.vision.jitter,
                                                    self.vision.fusion)
+        self.telemetry.fusion = self.fusion     # LOCAL_POSITION_NED: the estimate, not the truth
         self._timesync_next_s = t0_s
         self._clients: dict[Addr, float] = {}
         self._now_s = t0_s

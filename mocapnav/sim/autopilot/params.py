@@ -48,6 +48,8 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_RC_IN_MODE", _INT32, 4),                             # 4: no RC
     ParamSpec("EKF2_EV_CTRL", _INT32, 15),                              # hpos|vpos|vel|yaw
     ParamSpec("EKF2_EV_DELAY", _REAL32, 0.0),
+    ParamSpec("EKF2_EVP_GATE", _REAL32, 5.0),                           # SD (vision_fusion)
+    ParamSpec("EKF2_EVP_NOISE", _REAL32, 0.1),                          # m
     ParamSpec("EKF2_HGT_REF", _INT32, 3),                               # 3: vision
     ParamSpec("MC_YAWRATE_MAX", _REAL32, field="yaw_rate_max_radps", scale=math.pi / 180),
     ParamSpec("MIS_TAKEOFF_ALT", _REAL32, field="takeoff_altitude_m"),

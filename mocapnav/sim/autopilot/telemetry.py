@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavcommon
 
 from mocapnav.codecs.mavlink import LandedState, VehicleEndpoint, px4_custom_mode
 from mocapnav.codecs.mavlink.event_wire import encode_ekf_status_report, encode_estimator_status
+from mocapnav.sim.autopilot.vision_fusion import VisionFusion
 from mocapnav.sim.model import ardupilot as apm
 from mocapnav.sim.model.commanding import Law
 from mocapnav.sim.model.multicopter import MulticopterDynamics
@@ -141,6 +142,9 @@ class Telemetry:
         self.apm = ardupilot
         self._px4_origin = None if ardupilot else origin
         self.home: _Vec3 | None = None        # world ENU m
+        self.fusion: VisionFusion | None = None
+        """The estimator's errors (sim.autopilot.vision_fusion): LOCAL_POSITION_NED reports the
+        truth plus them, the vehicle's own estimate (None: the truth)."""
 
     # -- the global frame -----------------------------------------------------------------
     @property
@@ -226,8 +230,7 @@ class Telemetry:
         t = t_s
         encoders: dict[int, Callable[[], bytes]] = {
             MSG_HEARTBEAT: lambda: self._heartbeat(t),
-            MSG_LOCAL_POSITION_NED: lambda: tx.encode_local_position_ned(
-                t, (v.x_w_m, v.y_w_m, v.z_w_m), (v.vx_w_mps, v.vy_w_mps, v.vz_w_mps)),
+            MSG_LOCAL_POSITION_NED: lambda: tx.encode_local_position_ned(t, *self.local()),
             # FLU roll is + right side down; the model's roll_left is + left side down
             MSG_ATTITUDE: lambda: tx.encode_attitude(
                 t, -v.roll_left_rad, v.pitch_fwd_rad, v.yaw_w_rad, (0.0, 0.0, v.yaw_rate_radps)),
@@ -251,6 +254,19 @@ class Telemetry:
                 ARDUPILOT_CAPABILITIES if self.apm else PX4_CAPABILITIES),
         }
         return encoders[msg_id]()
+
+    def local(self) -> tuple[_Vec3, _Vec3]:
+        """The estimator's local position (m) and velocity (m/s), world ENU: the vehicle's
+        true state plus the vision fusion's errors (a forged vision sample its innovation gate
+        refused does not move it)."""
+        v = self.vehicle
+        p, vel = (v.x_w_m, v.y_w_m, v.z_w_m), (v.vx_w_mps, v.vy_w_mps, v.vz_w_mps)
+        f = self.fusion
+        if f is None:
+            return p, vel
+        ep, ev = f.error_p_w_m, f.error_v_w_mps
+        return ((p[0] + ep[0], p[1] + ep[1], p[2] + ep[2]),
+                (vel[0] + ev[0], vel[1] + ev[1], vel[2] + ev[2]))
 
     def _heartbeat(self, t_s: float) -> bytes:
         v = self.vehicle
