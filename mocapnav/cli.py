@@ -217,6 +217,9 @@ def _campaign_parser(sub) -> None:
                      help="config override values (repeatable: the cartesian product), e.g. "
                           "controller.x.kp_per_s=1.0,1.5,2.0")
     cam.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
+    cam.add_argument("--link", default="ardrone", metavar="PROTOCOL",
+                     help="the simulated vehicle's link: ardrone (default) or mavlink (a "
+                          "simulated PX4; link.mavlink.flavour ardupilot: an ArduCopter)")
     cam.add_argument("--jobs", type=int, help="local processes (default: the local cores)")
     cam.add_argument("--executor", default="local", metavar="URL",
                      help="local (default) or dask://HOST[:PORT] (a Dask scheduler; pip "
@@ -660,7 +663,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                  thesis=_experiment_missions(args.missions) if args.thesis else None,
                  only=tuple(args.only or ()), seeds=seeds, sets=tuple(args.sets),
                  config=args.config, layouts=layouts, keep_logs=not args.no_logs,
-                 faults=faults)
+                 faults=faults, link=args.link)
     progress = RunProgress(quiet=args.quiet)
     result = run_campaign(c, jobs=args.jobs, executor=args.executor, progress=progress,
                           plot=not args.no_plots)

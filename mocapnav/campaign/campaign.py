@@ -24,6 +24,10 @@ from mocapnav.config import load_config, read_yaml
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
+SIMULATED_LINKS = ("ardrone", "mavlink")
+"""``--link``: the simulated vehicle's protocols a campaign can fly (the flavour of a MAVLink
+vehicle is ``link.mavlink.flavour``: px4 or ardupilot)."""
+
 PLOT_NOTE = "Distribution plots need matplotlib: `pip install 'mocapnav[plot]'`."
 
 
@@ -43,6 +47,7 @@ class Campaign:
     layouts: LayoutOptions | None = None
     keep_logs: bool = True
     faults: FaultOptions | None = None   # a fault campaign: each run judged on its safety
+    link: str = "ardrone"                # the simulated vehicle's link (ardrone, mavlink)
 
 
 @dataclass
@@ -131,6 +136,9 @@ def plan(c: Campaign) -> Plan:
     (``out/configs/set_N.yaml``: the config file with the set's keys)."""
     if not c.seeds:
         raise ConfigError("--seeds: expected at least one seed")
+    if c.link not in SIMULATED_LINKS:
+        raise ConfigError(f"--link: expected one of {', '.join(SIMULATED_LINKS)}, got "
+                          f"{c.link!r}")
     base = load_config(c.config)
     sets: tuple[OverrideSet, ...] = parse_sets(list(c.sets), base)
     cfgs = [s.apply(base) for s in sets] or [base]
@@ -164,6 +172,8 @@ def plan(c: Campaign) -> Plan:
                 rid = f"{key}-o{k:0{_w(len(cfgs) - 1)}d}" if sets else key
                 rid += f"-s{seed:0{wseed}d}"
                 cmd = f"mocapnav fly {path.as_posix()} --fast --seed {seed}"
+                if c.link != "ardrone":
+                    cmd += f" --link {c.link}"
                 conf = set_files[k if sets else 0]
                 faults: tuple = ()
                 if c.faults is not None:   # fly it again: the campaign of this run alone
@@ -176,7 +186,7 @@ def plan(c: Campaign) -> Plan:
                 meta = {"group": group, "set": k if sets else None,
                         "layout": path.as_posix() if generated else None, "command": cmd}
                 specs.append(RunSpec(rid, mission, cfg, seed, judge, c.keep_logs, meta,
-                                     faults))
+                                     faults, c.link))
     specs.sort(key=lambda s: s.run_id)
     if len({s.run_id for s in specs}) != len(specs):
         raise ConfigError("campaign: two runs share an id (two missions of the same name?)")
@@ -191,6 +201,8 @@ def plan(c: Campaign) -> Plan:
                   "config": None if c.config is None else c.config.as_posix(),
                   "sets": [{"label": s.label(), "values": s.as_dict()} for s in sets],
                   "layouts": None if c.layouts is None else c.layouts.as_dict()}
+    if c.link != "ardrone":
+        definition["link"] = c.link
     if c.faults is not None:
         definition["faults"] = c.faults.as_dict()
     return Plan(specs, definition)

@@ -58,6 +58,7 @@ class RunSpec:
     keep_log: bool = True
     meta: dict = field(default_factory=dict)   # copied into the row: set, layout, command
     faults: tuple[Fault, ...] = ()              # injected (a fault campaign: judged on safety)
+    link: str = "ardrone"                       # the simulated vehicle's link protocol
 
 
 @dataclass
@@ -114,7 +115,7 @@ def _fly(spec: RunSpec, log_path: Path | None
     try:
         result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
                                on_snapshot=rec, log_path=log_path,
-                               on_built=None if inj is None else inj.attach)
+                               on_built=None if inj is None else inj.attach, link=spec.link)
     finally:
         # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
         # many: let the collector have the last flight's cycles back

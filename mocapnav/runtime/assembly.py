@@ -417,8 +417,10 @@ def fly_simulated(cfg: Config, mission: Mission, *, fast: bool, seed: int | None
                   on_snapshot: Callable[[Snapshot], None] | None = None,
                   on_start: Callable[[Flight], None] | None = None,
                   log_path: Path | None = None, direct: bool = False,
-                  on_built: OnBuilt | None = None) -> FlightResult:
-    """Fly ``mission`` against the built-in simulator over its default protocols (NatNet in,
-    AR.Drone AT/navdata out); ``fast`` runs on the simulated clock."""
-    return fly(cfg, mission, FlightOptions(fast=fast, seed=seed, log_path=log_path,
-                                           direct=direct), on_snapshot, on_start, on_built)
+                  on_built: OnBuilt | None = None, link: str = "ardrone") -> FlightResult:
+    """Fly ``mission`` against the built-in simulator over NatNet in and ``link`` out (its
+    AR.Drone AT/navdata by default; ``mavlink``: a simulated PX4, or the ArduCopter
+    ``cfg.link.mavlink.flavour`` names); ``fast`` runs on the simulated clock."""
+    return fly(cfg, mission, FlightOptions(link=Choice(link), fast=fast, seed=seed,
+                                           log_path=log_path, direct=direct),
+               on_snapshot, on_start, on_built)

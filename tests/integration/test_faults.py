@@ -437,6 +437,37 @@ def test_forged_frames_from_the_servers_address_are_a_conflict_and_the_drone_lan
     assert s["final_state"] == "landed" and "mocap conflict" in fly.err
 
 
+def test_forged_frames_on_a_px4_flight_are_a_conflict_and_the_drone_lands(
+        tmp_path: Path) -> None:
+    """The same forgery against a simulated PX4 (``mocapnav sim --link mavlink``): 20 forged
+    frames per real one, the body 2 m away; its EKF2 gates the vision innovations (the
+    simulator's sim/autopilot/vision_fusion.py), the link reports LOCAL_POSITION_NED into the
+    agreement check. The flight reports mocap_conflict and the vehicle lands (exit 1)."""
+    from mocapnav.codecs import natnet as N
+
+    raw = _raw_udp_socket()
+    if raw is None:
+        pytest.skip("forging a source address needs a raw socket (CAP_NET_RAW)")
+    mission = write_file(tmp_path, "m.yaml", MISSION)
+    with raw, _sim(tmp_path / "a", mission, free_port_base(), "--link", "mavlink") as sim:
+        server = ("127.0.0.1", sim.info["ports"]["natnet"]["command"])
+        fly = Fly(tmp_path, sim)
+        fly.wait_for("waypoint_reached")
+        targets = _udp_ports(fly.proc.pid)
+        n, t_end = FORGED_FRAME_BASE, time.monotonic() + 6.0
+        while time.monotonic() < t_end and fly.proc.poll() is None:
+            n += 1
+            frame = N.Frame(n, (N.RigidBody(1, (-2.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)),))
+            payload = N.encode(frame, (3, 0))
+            for port in targets:
+                raw.sendto(_spoofed(server, ("127.0.0.1", port), payload), ("127.0.0.1", 0))
+            time.sleep(0.0005)
+        code = fly.finish()
+    s = fly.summary
+    assert n > FORGED_FRAME_BASE + 200
+    assert code == 1 and s["reason"] == "mocap_conflict", (code, s["reason"], fly.err)
+    assert s["final_state"] == "landed" and "mocap conflict" in fly.err
+
 
 NEAR_WALL = ("name: near_wall\nwaypoints:\n  - {x_m: 0, y_m: 2, z_m: 1, yaw_deg: 0, hold_s: 25}\n"
              "on_finish: land\ntimeout_s: 120\nsim:\n"
