@@ -26,6 +26,15 @@ agree with each other (stamps forward, offsets within ``jump_s``) are the server
 and the check re-anchors to it, never silently: :meth:`SourceClock.frame` says so. More than
 ``max_violations`` within ``window_s`` seconds is two clocks interleaving: a conflict.
 
+**A late frame's own time.** A frame read late (the daemon stalled, the socket's backlog read
+at once) carries its capture time in its stamp: :meth:`SourceClock.capture_s` maps a stamp to
+the daemon's clock through the smallest ``t_capture_s - t_source_s`` of the accepted frames
+(the source's own capture time, e.g. NatNet's arrival less its latency fields, less the stamp:
+the clocks' difference plus the fastest delivery; let rise by 1 ms per second at most, as the
+clocks drift apart), so a backlog is fused as the old frames it is, at their real times, not
+as a pose that jumped. A forged frame gains nothing from it: its
+stamp still goes back or jumps ahead, and is refused first.
+
 Times are seconds: ``t_rx_s`` on the daemon's clock, ``t_source_s`` on the server's.
 """
 
@@ -40,6 +49,7 @@ CLOCK_LATE_S = 2.0
 CLOCK_RESTART_FRAMES = 3
 CLOCK_MAX_VIOLATIONS = 5
 CLOCK_WINDOW_S = 2.0
+CAPTURE_DRIFT = 1e-3        # the capture offset may rise this fast (s/s): clocks drifting apart
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,17 +83,22 @@ class SourceClock:
     reanchors: int = 0
     last_s: float | None = None    # the last accepted stamp (server's clock)
     base_s: float | None = None    # the smallest offset of accepted frames
+    capture_base_s: float | None = None   # the smallest t_capture_s - t_source_s of them
+    _capture_t_s: float = 0.0      # (the stamp it was last learnt at)
     _run: list[tuple[float, float]] = field(default_factory=list)   # (stamp, offset)
     _recent: collections.deque[float] = field(default_factory=collections.deque)
     _fired: bool = False
     _late_since_s: float | None = None   # arrival time of the first of the late frames in a row
 
-    def frame(self, t_rx_s: float, t_source_s: float) -> ClockVerdict:
-        """A frame stamped ``t_source_s`` arrived at ``t_rx_s``. :attr:`delay_s` is then how
+    def frame(self, t_rx_s: float, t_source_s: float,
+              t_capture_s: float | None = None) -> ClockVerdict:
+        """A frame stamped ``t_source_s`` arrived at ``t_rx_s`` (``t_capture_s``: the capture
+        time its source gave it, daemon clock; None: ``t_rx_s``). :attr:`delay_s` is then how
         much later than the fastest delivery it arrived (seconds, >= 0 for one server's)."""
         offset = t_rx_s - t_source_s
         if self.last_s is None or self.base_s is None:
             self.last_s, self.base_s = t_source_s, offset
+            self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
             return ACCEPTED
         self.delay_s = offset - self.base_s
         why = self._violation(t_source_s, offset)
@@ -92,6 +107,7 @@ class SourceClock:
             self._late_since_s = None
             self.last_s = max(self.last_s, t_source_s)
             self.base_s = min(self.base_s, offset)
+            self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
             return ACCEPTED
         if why.startswith("arrived"):
             return self._late(t_rx_s, t_source_s, offset, why)
@@ -108,6 +124,23 @@ class SourceClock:
                         f"own time stamps went back or jumped (the last {why}): two clocks "
                         f"interleave, one stream forged")
         return ClockVerdict(True, why, conflict, self._restart(t_source_s, offset))
+
+    def capture_s(self, t_source_s: float) -> float | None:
+        """The capture time on the daemon's clock of a frame stamped ``t_source_s`` (seconds;
+        None before a frame was accepted)."""
+        base = self.capture_base_s
+        return None if base is None else t_source_s + base
+
+    def _learn_capture(self, t_source_s: float, t_capture_s: float) -> None:
+        """The smallest offset, let rise by at most ``CAPTURE_DRIFT`` per second of stamps
+        (the two clocks drift apart by tens of ppm; a backlog of a second moves it 1 ms)."""
+        c, base = t_capture_s - t_source_s, self.capture_base_s
+        if base is None or c < base:
+            self.capture_base_s = c
+        else:
+            rise = CAPTURE_DRIFT * max(0.0, t_source_s - self._capture_t_s)
+            self.capture_base_s = base + min(c - base, rise)
+        self._capture_t_s = t_source_s
 
     def _violation(self, t_source_s: float, offset: float) -> str | None:
         assert self.last_s is not None and self.base_s is not None
@@ -130,6 +163,7 @@ class SourceClock:
             return ClockVerdict(True, why)
         old = self.base_s
         self.last_s, self.base_s, self._late_since_s = t_source_s, offset, None
+        self.capture_base_s = None          # learnt again from the next accepted frame
         self.reanchors += 1
         return ClockVerdict(True, why, None,
                             f"mocap clock re-anchored: the frames arrived late for "
@@ -147,6 +181,7 @@ class SourceClock:
             return None
         old = self.last_s
         self.last_s, self.base_s = t_source_s, min(o for _, o in run)
+        self.capture_base_s = None          # a new clock: learnt again
         run.clear()
         self.reanchors += 1
         return (f"mocap clock restarted: the frames' own time stamps went from {old:.3f} s "

@@ -212,6 +212,7 @@ class Flight:
         if raw is not None:
             self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
                         self.trust.frame(raw, self.clock.now_s()))
+            raw = self.trust.timed or raw    # a late frame at its stamp's capture time
             frame = self.gate.frame(raw)
             if self.log is not None:
                 self.log.frame(frame)

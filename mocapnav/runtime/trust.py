@@ -10,6 +10,7 @@ position too (docs/safety.md, "Forged mocap frames")."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 
 from mocapnav.config import Config
@@ -27,6 +28,7 @@ JUDGED = (Phase.MISSION, Phase.HOLD)   # the motion is compared here (not climbi
 BACKLOG_DELAY_S = 0.3    # no frame read for this long, then one this late: the daemon stalled
 BACKLOG_MEMORY_S = 1.0   # a re-anchor within this long after such a stall is the stall's
 IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
+RETIME_DELAY_S = 0.01    # a frame this much later than its stamp says: timed by its stamp
 
 
 class MocapTrust:
@@ -45,6 +47,8 @@ class MocapTrust:
         self.rate.declare(cfg.mocap.expected_rate_hz)
         self.clock = SourceClock()
         self.refused = False    # the last frame's stamp went back or jumped: not to be fused
+        self.timed: MocapFrame | None = None   # the last frame, at its capture time (frame)
+        self.retimed = 0        # frames read late, timed by their own stamps
         self.agreement = MotionAgreement()
         self.fence = Geofence(cfg.geofence) if cfg.geofence.enabled else None
         self._seen: tuple[Estimate | None, float | None] = (None, None)
@@ -54,15 +58,24 @@ class MocapTrust:
 
     def frame(self, raw: MocapFrame, now_s: float) -> str | None:
         """One frame as the source delivered it, read at ``now_s`` (the daemon's clock): the
-        conflict it shows, or None. Sets :attr:`refused`."""
+        conflict it shows, or None. Sets :attr:`refused` and :attr:`timed`: the frame, or,
+        its stamp accepted and its source's capture time more than ``RETIME_DELAY_S`` later
+        than the one its stamp says (a backlog read after the daemon's own stall), the frame
+        at its stamp's capture time (core/stream_clock.py), so the estimator sees old frames
+        at their real times, not a jump."""
         self._now_s = now_s
+        self.timed = raw
         self.rate.declare(getattr(self.source, "declared_rate_hz", None))
         order = self.order.frame(raw.t_s, raw.frame_number)
         rate = self.rate.sample(now_s, self.source.stats.frames)
         self.refused, clock = False, None
         # the drone's own stamps (a VRPN frame is one body's report, on that body's clock)
         if raw.t_source_s is not None and raw.body(self.body) is not None:
-            verdict = self.clock.frame(now_s, raw.t_source_s)
+            verdict = self.clock.frame(now_s, raw.t_source_s, raw.t_s)
+            t = None if verdict.refused else self.clock.capture_s(raw.t_source_s)
+            if t is not None and raw.t_s - t > RETIME_DELAY_S:
+                self.timed = dataclasses.replace(raw, t_s=t)
+                self.retimed += 1
             # the daemon's own stall: it read nothing for a while, and what it reads now is
             # late, its stamps forward (a forger's go back or jump; an occlusion's are on time)
             clean = not verdict.refused or (verdict.why or "").startswith("arrived")

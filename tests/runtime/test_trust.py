@@ -116,3 +116,70 @@ def test_forged_frames_read_without_a_stall_keep_the_reanchor_a_conflict() -> No
         trust.frame(*_frame(t0 + k / 120 + 0.005, n, 0.0))         # stamped 0: went back
     said, land = trust.reanchored()
     assert land and "teleport" in said, said
+
+
+def _moving_frame(t_rx: float, n: int, stamp: float, latency_s: float = 0.002) -> tuple:
+    """The drone flying +x at 0.5 m/s (its pose at the stamp's time); the source's capture
+    time is the arrival less NatNet's latency, as the adapter gives it."""
+    from mocapnav.core.types import BodyPose, MocapFrame
+    body = BodyPose(Config().drone.rigid_body, (0.5 * (stamp - 50.0), 0.0, 1.0),
+                    (0.0, 0.0, 0.0, 1.0), 0.0)
+    return MocapFrame(t_rx - latency_s, n, (body,), t_source_s=stamp), t_rx
+
+
+def test_a_backlog_after_the_daemons_own_stall_is_fused_at_its_own_times() -> None:
+    """The daemon frozen 1.5 s while the drone flies on at 0.5 m/s: the socket's backlog is
+    read at once. Timed by arrival, the first old frame sits 0.75 m behind the prediction:
+    the filter refuses the backlog and re-anchors (a teleport). Timed by the frames' own
+    stamps through the learnt offset, they are the old frames they are, each accepted."""
+    from mocapnav.core.estimation import make_estimator
+
+    cfg = Config()
+    t0 = 10.0
+
+    def fly(use_timed: bool) -> tuple[int, int, list[float]]:
+        trust, _, _ = _trust()
+        kf = make_estimator(cfg.estimator.kind, cfg.estimator.params(), cfg.estimator.ekf)
+        n, refused, times = 0, 0, []
+
+        def feed(frame_now: tuple) -> None:
+            nonlocal refused
+            assert trust.frame(*frame_now) is None and not trust.refused
+            f = trust.timed if use_timed else frame_now[0]
+            times.append(f.t_s)
+            b = f.bodies[0]
+            if kf.measurement(f.t_s, (*b.p_w_m, b.yaw_w_rad)) is None:
+                refused += 1
+
+        for k in range(240):                                     # 2 s on time, 120 Hz
+            n += 1
+            feed(_moving_frame(t0 + k / 120 + 0.004, n, 50.0 + k / 120))
+        t_resume = t0 + 2.0 + 1.5
+        for i in range(180):                                     # the backlog, at once
+            n += 1
+            feed(_moving_frame(t_resume + 0.0001 * i, n, 50.0 + 2.0 + i / 120))
+        return refused, kf.resets, times
+
+    refused, resets, _ = fly(use_timed=False)
+    assert refused >= 12 and resets >= 1                         # before: a teleport
+    refused, resets, times = fly(use_timed=True)
+    assert refused == 0 and resets == 0, (refused, resets)
+    backlog = times[240:]
+    for i, t in enumerate(backlog):                 # their capture times, within 2 ms
+        assert abs(t - (t0 + 2.0 + i / 120 + 0.002)) < 2e-3, (i, t)
+
+
+def test_forged_frames_gain_nothing_from_the_stamp_timing() -> None:
+    """A forger's frames whose stamps go back are refused before any timing; the timed frame
+    of an on-time one is the frame itself."""
+    trust, _, t0 = _trust()
+    n = 0
+    for k in range(240):
+        n += 1
+        f, now = _frame(t0 + k / 120 + 0.004, n, 50.0 + k / 120)
+        trust.frame(f, now)
+        assert trust.timed is f
+        n += 1
+        trust.frame(*_frame(t0 + k / 120 + 0.005, n, 0.0))       # stamped 0: went back
+        assert trust.refused
+    assert trust.retimed == 0
