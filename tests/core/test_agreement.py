@@ -128,3 +128,47 @@ def test_while_in_doubt_the_position_is_dead_reckoned_from_the_last_trusted_fix(
     assert _fly(b, path, 10.0, random.Random(4), bias_mps=0.0, noise_mps=0.0, forged=forged)
     b.reset()
     assert b.in_doubt and b.dead_reckoned(10.0) is not None
+
+
+def _fly_mavlink(a: MotionAgreement, t1_s: float, *, forged=None,
+                 frame_offset=(0.0, 0.0), circle: bool = True):
+    """A MAVLink vehicle: it reports its own local position (its EKF's, in its local frame,
+    here ``frame_offset`` from the mocap's world) and velocity at 30 Hz, 40 ms after the mocap
+    frame of the same instant. Returns the conflicts as (t, sentence)."""
+    found, t, next_nav = [], 0.0, 0.0
+
+    def path(t: float):
+        if not circle:
+            return 0.0, 0.0, 0.0, 0.0
+        w = 0.5
+        return (math.cos(w * t), math.sin(w * t), -w * math.sin(w * t), w * math.cos(w * t))
+
+    while t < t1_s:
+        x, y, _, _ = path(t)
+        dx, dy = forged(t) if forged else (0.0, 0.0)
+        a.fix(t, (x + dx, y + dy, 1.0), 0.0)
+        if t >= next_nav:
+            px, py, vx, vy = path(t - 0.04)
+            a.vehicle(t, (vx, vy, 0.0), (px + frame_offset[0], py + frame_offset[1], 1.0))
+            next_nav += 1 / 30
+        if (p := a.judge(t)) is not None:
+            found.append((t, p))
+        t += DT_MOCAP_S
+    return found
+
+
+def test_a_mavlink_vehicles_own_position_agrees_in_any_constant_frame_offset() -> None:
+    a = MotionAgreement()
+    assert _fly_mavlink(a, 30.0, frame_offset=(1.5, -0.7)) == []
+    assert a.worst_m < -0.3
+
+
+def test_a_teleport_its_ekf_refused_is_a_conflict_by_its_own_position_before_a_horizon() -> None:
+    """The mocap jumps 2 m at 1 s; the vehicle's EKF refused it (its position and velocity
+    stay): the position check fires after its 1 s hold, before the displacement check has a
+    whole 3 s horizon."""
+    a = MotionAgreement()
+    found = _fly_mavlink(a, 6.0, forged=lambda t: (2.0, 0.0) if t > 1.0 else (0.0, 0.0),
+                         circle=False)
+    assert found and 1.9 < found[0][0] < 2.2, found
+    assert "own position estimate" in found[0][1]
