@@ -61,19 +61,24 @@ def _teleported(monkeypatch, t0_s: float = 12.0, rate_mps: float = 4.0,
     monkeypatch.setattr(NatNetSource, "run", run)
 
 
-def _fly_px4(mission: Path, seed: int, autopilots: list | None = None):
-    if autopilots is not None:
-        real_init = autopilot_module.SimAutopilot.__init__
-
-        def init(self, *a, **k) -> None:
-            real_init(self, *a, **k)
-            autopilots.append(self)
-
-        autopilot_module.SimAutopilot.__init__ = init       # undone by the caller's context
-    choice = parse("mavlink", "link")
+def _fly_px4(mission: Path, seed: int, link: str = "mavlink"):
+    choice = parse(link, "link")
     cfg = configured(choice, Config())
     return fly(cfg, load_mission(mission, cfg), FlightOptions(link=choice, fast=True,
                                                               seed=seed))
+
+
+def _autopilots(monkeypatch) -> list:
+    """The simulated autopilots built from now on (their estimators' counts)."""
+    made: list = []
+    real_init = autopilot_module.SimAutopilot.__init__
+
+    def init(self, *a, **k) -> None:
+        real_init(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(autopilot_module.SimAutopilot, "__init__", init)
+    return made
 
 
 def test_a_forged_teleport_on_a_px4_flight_is_a_conflict_by_the_vehicles_own_motion(
@@ -88,13 +93,11 @@ def test_a_forged_teleport_on_a_px4_flight_is_a_conflict_by_the_vehicles_own_mot
     mission = tmp_path / "m.yaml"
     mission.write_text(NEAR_WALL, encoding="utf-8")
     _teleported(monkeypatch)
-    aps: list = []
+    aps = _autopilots(monkeypatch)
     with monkeypatch.context() as m:                   # the same flight, the check blinded
         m.setattr(MotionAgreement, "judge", lambda self, t_s: None)
         m.setattr(MotionAgreement, "dead_reckoned", lambda self, t_s: None)
-        m.setattr(autopilot_module.SimAutopilot, "__init__",
-                  autopilot_module.SimAutopilot.__init__)
-        before = _fly_px4(mission, 5, aps)
+        before = _fly_px4(mission, 5)
     y_before = truth_arrays(before.sim)["p_w_m"][:, 1]
     sb = before.summary()
     assert np.max(y_before) > 3.5 and sb["reason"] != "mocap_conflict", (sb["reason"],
@@ -109,3 +112,4 @@ def test_a_forged_teleport_on_a_px4_flight_is_a_conflict_by_the_vehicles_own_mot
     assert "its own" in s["error"], s["error"]
     assert not any("re-anchored" in e["detail"] for e in s["events"])   # not the teleport check
     assert np.max(y) < 3.0, np.max(y)                  # never past the wall
+
