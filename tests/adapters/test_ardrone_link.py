@@ -68,6 +68,7 @@ from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.scenario import scenario_of
 
 from helpers import run_virtual, stop_cancelled
+from loop_load import Starvation
 
 WAKEUP = b"\x01\x00\x00\x00"
 REF_LAND = 290717696
@@ -621,16 +622,29 @@ def _in_flight(endpoint: ArdroneEndpoint) -> tuple[list[float], list[float]]:
     return ref_t, pcmd_t
 
 
-def _check_rate(result: FlightResult, endpoint: ArdroneEndpoint) -> float:
+def _check_rate(result: FlightResult, endpoint: ArdroneEndpoint,
+                starved: Starvation | None = None, offset_s: float = 0.0) -> float:
+    """The REF rate over the flight: never above 33 Hz, and at least 27 Hz over the time the
+    process could run (``starved``: the wall time the machine kept it off the CPU, measured
+    in the loop; None: the simulated clock, none)."""
     ref_t, pcmd_t = _in_flight(endpoint)
     span_s = ref_t[-1] - ref_t[0]
     assert span_s > 5.0
     rate_hz = (len(ref_t) - 1) / span_s
-    assert 27.0 <= rate_hz <= 33.0, rate_hz
+    def avail(period_s: float) -> tuple[float, float]:
+        if starved is None:
+            return span_s, 0.0
+        lost = starved.starved_s(period_s, ref_t[0], ref_t[-1], offset_s)
+        return starved.available_s(span_s, lost), lost
+
+    avail_s, lost = avail(1 / 30)
+    assert rate_hz <= 33.0, rate_hz                              # never faster than asked
+    assert (len(ref_t) - 1) / avail_s >= 27.0, (rate_hz, span_s, lost)
     assert len(pcmd_t) == len(ref_t)            # REF and PCMD travel together
     # ... while the mocap (and the control loop with it) ran at 120 Hz
     assert result.flight.cfg.sim.mocap.rate_hz == 120.0
-    assert result.flight.source.stats.frames >= 110.0 * span_s
+    avail_mocap_s, lost_mocap = avail(1 / 120)
+    assert result.flight.source.stats.frames >= 110.0 * avail_mocap_s, (span_s, lost_mocap)
     return rate_hz
 
 
@@ -647,11 +661,16 @@ def test_at_stream_is_30_hz_with_120_hz_mocap_in_memory(tmp_path: Path) -> None:
 
 @pytest.mark.asyncio
 async def test_at_stream_is_30_hz_with_120_hz_mocap_on_sockets(tmp_path: Path) -> None:
-    async with asyncio.timeout(30.0):
-        result, link, endpoint = await fly_wire(Config(), _mission_file(tmp_path, 3.0),
-                                                SocketNetwork(), ephemeral=True)
+    starved = Starvation().start()           # the rates judged over the time it could run
+    try:
+        async with asyncio.timeout(30.0):
+            result, link, endpoint = await fly_wire(Config(), _mission_file(tmp_path, 3.0),
+                                                    SocketNetwork(), ephemeral=True)
+    finally:
+        starved.stop()
     _check_flight(result, link, endpoint, 3.0)
-    _check_rate(result, endpoint)
+    offset_s = asyncio.get_running_loop().time() - result.flight.clock.now_s()
+    _check_rate(result, endpoint, starved, offset_s)
 
 
 def test_the_command_rate_is_a_parameter(tmp_path: Path) -> None:

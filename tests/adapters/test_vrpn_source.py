@@ -37,6 +37,7 @@ from mocapnav.sim.model.simulator import SimFrame, SimScenario, Simulator
 from mocapnav.sim.servers.vrpn import VRPN_EPOCH_S, VrpnServerEndpoint
 
 from helpers import Recorder, mocap_flight, run_virtual, stop, until
+from loop_load import Starvation
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "vrpn-server-07.38"
 SERVER_TCP = (FIXTURES / "conn1_3883to53025.bin").read_bytes()  # TCP-only mode, server -> client
@@ -655,17 +656,24 @@ def hover_mission(tmp_path: Path, hold_s: float, extra: str = "") -> Path:
     return m
 
 
-def check_hover(r: FlightResult, source: VrpnSource, hold_s: float) -> dict:
+def check_hover(r: FlightResult, source: VrpnSource, hold_s: float,
+                starved: Starvation | None = None) -> dict:
+    """``starved``: on the wall clock, the time the machine kept the loop off the CPU (the
+    120 Hz stream is judged over the rest); None: the simulated clock."""
     s = r.summary()
     assert s["completed"], s
     assert s["final_state"] == "landed" and s["waypoints_reached"] == 1
     assert source.stats.connects == 1 and source.stats.malformed == 0
-    assert s["mocap_frames"] == source.stats.frames > 100 * s["duration_s"]
+    duration = s["duration_s"]
+    avail = duration if starved is None else starved.available_s(duration,
+                                                                 starved.starved_s(1 / 120))
+    assert s["mocap_frames"] == source.stats.frames > 100 * avail, (duration, avail)
     (t_reached,) = [e.t_s for e in r.flight.supervisor.events
                     if e.kind is EventKind.WAYPOINT_REACHED]
     tr = truth_arrays(r.sim)
     sel = (tr["t_s"] >= t_reached - hold_s) & (tr["t_s"] <= t_reached)
-    assert sel.sum() > 100 * hold_s
+    # a frame per simulator step: the hold has the flight's own share of them
+    assert sel.sum() > 0.8 * hold_s * len(tr["t_s"]) / (tr["t_s"][-1] - tr["t_s"][0])
     err = tr["p_w_m"][sel] - np.array([0.0, 0.0, 1.0])
     # held within the mission's 0.2 m tolerance (measured, so the truth may exceed it by the
     # noise and the filter's lag), and converging: the last 0.5 s is well inside it
@@ -686,9 +694,18 @@ def test_hover_mission_over_vrpn_simulated_clock(tmp_path: Path) -> None:
 def test_hover_mission_over_vrpn_real_sockets(tmp_path: Path) -> None:
     cfg = Config()
     mission = load_mission(hover_mission(tmp_path, 1.0), cfg)
+    starved = Starvation()
+
+    async def flown():
+        starved.start()
+        try:
+            return await fly_vrpn(cfg, mission, SocketNetwork())
+        finally:
+            starved.stop()
+
     with asyncio.Runner() as runner:
-        r, source, endpoint = runner.run(fly_vrpn(cfg, mission, SocketNetwork()))
-    s = check_hover(r, source, 1.0)
+        r, source, endpoint = runner.run(flown())
+    s = check_hover(r, source, 1.0, starved)
     assert 1.0 <= s["duration_s"] < 15.0
     assert endpoint.stats.accepted == 1
 

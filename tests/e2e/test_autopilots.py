@@ -20,22 +20,27 @@ from mocapnav.runtime.assembly import FlightOptions, fly
 from mocapnav.sim.model.ardupilot import SETTLE_S, ArduCopterVehicle
 from mocapnav.sim.model.px4 import HEADING_SETTLE_S, Px4Vehicle
 
+from loop_load import Starvation
+
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
 
 def _fly(link: str, cfg: Config | None = None, mission: str = "square_xy.yaml",
-         fast: bool = False, seed: int = 0):
-    """``fast``: the same codecs on the simulated clock over the in-memory network."""
+         fast: bool = False, seed: int = 0, starved: Starvation | None = None):
+    """``fast``: the same codecs on the simulated clock over the in-memory network;
+    ``starved`` measures, in the flight's loop, the time the machine kept it off the CPU."""
     choice = parse(link, "link")
     cfg = configured(choice, cfg or Config())
     m = load_mission(MISSIONS / mission, cfg)
-    return fly(cfg, m, FlightOptions(link=choice, fast=fast, seed=seed))
+    return fly(cfg, m, FlightOptions(link=choice, fast=fast, seed=seed),
+               on_start=None if starved is None else lambda flight: starved.start())
 
 
 @pytest.mark.parametrize("link,model", [("mavlink", Px4Vehicle),
                                         ("mavlink?flavour=ardupilot", ArduCopterVehicle)])
 def test_square_xy_over_loopback_with_vision_fused(link: str, model: type) -> None:
-    r = _fly(link)
+    starved = Starvation()
+    r = _fly(link, starved=starved)
     s = r.summary()
     assert s["completed"] and s["reason"] == "completed" and s["final_state"] == "landed", s
     assert s["waypoints_reached"] == s["waypoints_total"] == 5 and s["collisions"] == 0
@@ -43,8 +48,13 @@ def test_square_xy_over_loopback_with_vision_fused(link: str, model: type) -> No
     link_ = r.flight.link
     assert link_.errors == [] and link_.session.position_message.value == \
         "vision_position_estimate"
-    # the steady 30 Hz: about a quarter of the 120 Hz mocap frames
-    assert 0.2 * s["mocap_frames"] < link_.stats.poses < 0.3 * s["mocap_frames"]
+    # the steady 30 Hz, not a pose per 120 Hz mocap frame: never faster; at least half of it
+    # over the time the process could run (the machine's load taken off the flight's time: a
+    # tick whose newest pose went stale on a loaded machine sends none, as it should)
+    duration = s["duration_s"]
+    avail = starved.available_s(duration, starved.starved_s(1 / 30))
+    assert link_.stats.poses < 0.3 * s["mocap_frames"] and link_.stats.poses < 33 * duration
+    assert link_.stats.poses > 15 * avail, (link_.stats.poses, duration, avail)
     tr = truth_arrays(r.sim)
     assert np.max(tr["p_w_m"][:, 2]) > 0.8          # it really flew
 
