@@ -13,6 +13,7 @@ import hashlib
 import json
 import logging
 import re
+import signal
 import tempfile
 from collections import Counter
 from collections.abc import Iterator
@@ -44,7 +45,17 @@ DURATION = "duration (s)"
 
 
 class RunInterrupted(Exception):
-    """The flight was interrupted (SIGINT reached it): the run is not a result."""
+    """The flight was interrupted (SIGINT, SIGTERM or SIGHUP reached it and it landed): the
+    run is not a result. ``signum`` is the signal, for the campaign's exit code."""
+
+    def __init__(self, run_id: str, signum: int = signal.SIGINT) -> None:
+        super().__init__(run_id)
+        self.signum = int(signum)
+
+
+# the flight's reason for a signal it caught -> the signal (runtime/flight.py's SIGNALS)
+_SIGNAL_OF = {ExitReason.INTERRUPTED: signal.SIGINT, ExitReason.TERMINATED: signal.SIGTERM,
+              ExitReason.HANGUP: signal.SIGHUP}
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,7 @@ class RunSpec:
     keep_log: bool = True
     meta: dict = field(default_factory=dict)   # copied into the row: set, layout, command
     faults: tuple[Fault, ...] = ()              # injected (a fault campaign: judged on safety)
+    link: str = "ardrone"                       # the simulated vehicle's link protocol
 
 
 @dataclass
@@ -143,17 +155,18 @@ def _fly(spec: RunSpec, log_path: Path | None
         with _warnings_kept() as kept:
             result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
                                    on_snapshot=rec, log_path=log_path,
-                                   on_built=None if inj is None else inj.attach)
+                                   on_built=None if inj is None else inj.attach, link=spec.link)
     finally:
         # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
         # many: let the collector have the last flight's cycles back
         gc.unfreeze()
         gc.collect()
+    reason = result.flight.supervisor.reason
     if inj is not None:   # a signal the campaign injected is a result, not a Ctrl-C
         if result.flight.interrupted > inj.signals_sent:
-            raise RunInterrupted(spec.run_id)
-    elif result.flight.supervisor.reason in (ExitReason.INTERRUPTED, ExitReason.TERMINATED):
-        raise RunInterrupted(spec.run_id)
+            raise RunInterrupted(spec.run_id, _SIGNAL_OF.get(reason, signal.SIGINT))
+    elif reason in _SIGNAL_OF:
+        raise RunInterrupted(spec.run_id, _SIGNAL_OF[reason])
     return result, rec, inj, dict(sorted(kept.counts.items()))
 
 
