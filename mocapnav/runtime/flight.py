@@ -25,7 +25,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.envelope import for_link
+from mocapnav.core.envelope import WatchdogEnvelope, for_link
 from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -134,6 +134,16 @@ class Snapshot:
     obstacles: Sequence[Obstacle] = ()      # tracked, with velocities, as the field saw them
 
 
+def watchdog_envelope(cfg: Config, link: DroneLink, fence: Geofence | None
+                      ) -> WatchdogEnvelope | None:
+    """The flight's watchdog envelope for ``link`` (core/envelope.py; None: off by
+    ``failsafe.watchdog_envelope``, or a link that has none)."""
+    if not cfg.failsafe.watchdog_envelope:
+        return None
+    return for_link(link.name, getattr(link, "flavour", None), cfg.velocity_loop,
+                    cfg.sim.vehicle, cfg.avoidance.hull_radius_m, fence)
+
+
 class Flight:
     """Owns the tasks of one flight. ``extra_tasks`` (name -> coroutine factory) run beside
     them, e.g. the built-in simulator."""
@@ -169,10 +179,7 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
-        self.supervisor.envelope = for_link(   # "off": failsafe.watchdog_envelope false
-            link.name if cfg.failsafe.watchdog_envelope else "off",
-            getattr(link, "flavour", None), cfg.velocity_loop, cfg.sim.vehicle,
-            cfg.avoidance.hull_radius_m, self.supervisor.geofence)
+        self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
