@@ -258,15 +258,14 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     if progress is not None:
         progress.start(len(p.specs))
     try:
-        with executors.stopping_on_signals():
+        n = min(jobs or executors.default_jobs(), len(p.specs))
+        with executors.stopping_on_signals(address is not None or n > 1) as stop:
             if address is not None:
                 executors.run_dask(p.specs, address, done)
+            elif n <= 1:
+                executors.run_serial(p.specs, done, stop)
             else:
-                n = min(jobs or executors.default_jobs(), len(p.specs))
-                if n <= 1:
-                    executors.run_serial(p.specs, done)
-                else:
-                    executors.run_pool(p.specs, n, done)
+                executors.run_pool(p.specs, n, done)
     except executors.Interrupted as exc:
         stopped_by = exc.signum
     finally:

@@ -48,21 +48,40 @@ class StopSignal(KeyboardInterrupt):
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
+class SignalStop:
+    """What :func:`stopping_on_signals` caught: ``signum`` (None: nothing yet)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def check(self) -> None:
+        """Between two runs: stop if a signal came meanwhile."""
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+
 @contextmanager
-def stopping_on_signals() -> Iterator[None]:
-    """While it lasts, SIGTERM and SIGHUP raise :class:`StopSignal` in the main thread (a
-    flight flown in this process catches them itself meanwhile, lands and ends as terminated
-    or hangup); the handlers before are put back after. Off the main thread: nothing."""
+def stopping_on_signals(raise_at_once: bool) -> Iterator[SignalStop]:
+    """While it lasts, SIGTERM and SIGHUP stop the campaign as Ctrl-C does; the handlers
+    before are put back after. ``raise_at_once`` (a pool's or Dask's parent, which only waits
+    for results): :class:`StopSignal` is raised in the main thread. Otherwise (runs flown in
+    this process) the signal is noted for :meth:`SignalStop.check` between runs: raised at
+    any instant it could cut through a flight's set-up or its event loop's teardown, and a
+    flight running catches the signal itself meanwhile, lands and ends as terminated or
+    hangup. Off the main thread: nothing is installed."""
+    stop = SignalStop()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield stop
         return
 
-    def stop(signum: int, _frame: object) -> None:
-        raise StopSignal(signum)
+    def note(signum: int, _frame: object) -> None:
+        stop.signum = signum
+        if raise_at_once:
+            raise StopSignal(signum)
 
-    before = {s: signal.signal(s, stop) for s in STOP_SIGNALS}
+    before = {s: signal.signal(s, note) for s in STOP_SIGNALS}
     try:
-        yield
+        yield stop
     finally:
         for s, handler in before.items():
             signal.signal(s, handler)
@@ -102,12 +121,16 @@ def check_dask() -> None:
                           "pip install 'mocapnav[cluster]'") from None
 
 
-def run_serial(specs: Sequence[RunSpec], on_done: OnDone) -> None:
+def run_serial(specs: Sequence[RunSpec], on_done: OnDone, stop: SignalStop | None = None
+               ) -> None:
     """In this process, one after the other (a flight catches SIGINT itself: it lands and
-    ends as interrupted, which stops the campaign here)."""
+    ends as interrupted, which stops the campaign here); ``stop``: SIGTERM or SIGHUP noted
+    while a run was set up or torn down stops it after that run."""
     try:
         for spec in specs:
             on_done(run_one(spec))
+            if stop is not None:
+                stop.check()
     except (KeyboardInterrupt, RunInterrupted) as exc:
         raise _interrupted(exc) from None
 

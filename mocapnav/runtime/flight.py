@@ -169,7 +169,8 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
-        self.supervisor.envelope = for_link(link.name, getattr(link, "flavour", None),
+        link_name = getattr(link, "name", "link")   # a test's stand-in may have none
+        self.supervisor.envelope = for_link(link_name, getattr(link, "flavour", None),
                                             cfg.velocity_loop, cfg.sim.vehicle,
                                             cfg.avoidance.hull_radius_m, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
