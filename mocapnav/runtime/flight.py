@@ -1,8 +1,9 @@
 """The flight: one asyncio TaskGroup of named tasks around the pure core.
 
     mocap    source.run(frames), filter    frames   -> Mailbox[Estimate]
+             and the control step          estimate -> Mailbox[LinkCommand]
     estimate coasting, no frame for a while         -> Mailbox[Estimate]
-    control  supervisor (nav, PID, field)  estimate -> Mailbox[LinkCommand]
+    control  supervisor (nav, PID, field)  no estimate for a while, or a coasted one
     output   link.run(commands)            commands -> the vehicle
     sim      the built-in simulator        (only when it is the peer)
     ui       dashboard at 10 Hz            (optional)
@@ -54,8 +55,9 @@ from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
-from mocapnav.runtime.handoff import FrameHandoff
+from mocapnav.runtime.handoff import FrameHandoff, Handoff
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.pilot_view import pilot_view
 from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
 
@@ -203,6 +205,12 @@ class Flight:
         while True:
             await self._handoff.quiet(period)
             self._frame_step(None)
+            self._estimated()
+
+    def _estimated(self) -> None:
+        """After a frame step: a new estimate goes through the control step at once."""
+        if self.estimates.version != self._stepped:
+            self._control.put(None)
 
     def _frame_step(self, raw: MocapFrame | None) -> None:
         """One frame into the estimate (None: none came; coast if it is time)."""
@@ -268,27 +276,6 @@ class Flight:
         self.snapshot.obstacles = found = self.obstacles.obstacles(now_s)
         return found
 
-    def _pilot_view(self, snap: Snapshot, now: float, status: VehicleStatus,
-                    link_up: bool) -> None:
-        """The dashboard's view of the failsafes and the pilot's inputs."""
-        sup = self.supervisor
-        times = self._pose_times
-        while times and times[0] < now - 1.0:
-            times.popleft()
-        snap.mocap_rate_hz = float(len(times))
-        snap.frame_age_s = now - times[-1] if times else None
-        snap.link_age_s = None if self._link_seen_s is None else now - self._link_seen_s
-        est = snap.estimate
-        snap.sigma_p_m = (None if est is None
-                          else math.sqrt(max(est.var_p_m2[0], est.var_p_m2[1])))
-        snap.control_mode = "manual" if sup.manual else "autonomous"
-        snap.input_device = self.operator_device
-        snap.fence_m = (None if sup.geofence is None or est is None     # the walls, not the floor
-                        else -sup.geofence.outside_m(est.p_w_m[:2]))
-        snap.rejected = sum(self.rejected.values())
-        snap.stage = failsafe_stage(sup, est, link_up, self.heard, status.refusal)
-        snap.keys = self._keys
-
     async def _operator_task(self) -> None:
         """The pilot's inputs into the supervisor: each device publishes its changes (requests
         are edges) into one mailbox; a device that is lost leaves the drone hovering while the
@@ -321,57 +308,67 @@ class Flight:
                 sup.operator(now, request)
 
     async def _control_task(self) -> None:
-        seen = 0
+        """The supervisor's step when no estimate came for CONTROL_IDLE_S (each estimate is
+        stepped at once by the task that made it: _estimated); the flight's end."""
+        try:
+            while True:
+                await self._control.quiet(CONTROL_IDLE_S)
+                self._control_step(None)
+        except FlightEnded:
+            if self.commands.value is not None and \
+                    self.commands.value.action is LinkAction.EMERGENCY:
+                # let the link put the emergency stop on the wire before it is cancelled
+                await asyncio.sleep(FINAL_COMMAND_FLUSH_S)
+            raise
+
+    def _control_step(self, _: None) -> None:
+        """One supervisor step on the newest estimate; FlightEnded when it is done."""
+        self._stepped = self.estimates.version
         sup = self.supervisor
         snap = self.snapshot
-        while True:
-            await self.estimates.wait_newer(seen, CONTROL_IDLE_S)
-            seen = self.estimates.version
-            now = self.clock.now_s()
-            status = self.vehicle_status()
-            mode = status.mode
-            if mode is not self._last_mode:
-                sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
-                self._last_mode = mode
-            if status.connected:
-                self._link_seen_s = now
-            self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
-            link_up = (self._link_seen_s is None
-                       or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
-                           status.battery_pct,
-                           self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
-                           status.failsafe)
-            if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
-                sup.problem = self.heard.no_pose_problem()
-                sup.events.append(Event(now, EventKind.WARNING, sup.problem))
-            self.commands.put(out.command)
-            av = out.avoidance
-            if (found := self.cycles.step(now, self.estimates.value, out.setpoint, sup.manual or (
-                    av is not None and av.weight >= ACTIVE_WEIGHT))) is not None:
-                self._abort(now, ExitReason.LIMIT_CYCLE, found[1], land=found[0])
-            if out.avoidance is not None and out.avoidance.min_clearance_m < \
-                    self.min_clearance_est_m:
-                self.min_clearance_est_m = out.avoidance.min_clearance_m
-            if self.log is not None:
-                self._log_step(now, out)
-            snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
-            snap.estimate, snap.command = self.estimates.value, out.command
-            snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
-            snap.waypoint_index = sup.navigator.reached
-            snap.battery_pct = status.battery_pct
-            snap.mocap_frames = self.source.stats.frames
-            snap.coasted = self.estimator.coasted_outputs
-            snap.events = sup.events
-            if self.on_snapshot is not None:      # the pilot's view: only if someone looks
-                self._pilot_view(snap, now, status, link_up)
-            if self.on_snapshot is not None:
-                self._show(now, snap)
-            if sup.done:
-                if out.command.action is LinkAction.EMERGENCY:
-                    # let the link put the emergency stop on the wire before it is cancelled
-                    await asyncio.sleep(FINAL_COMMAND_FLUSH_S)
-                raise FlightEnded
+        now = self.clock.now_s()
+        status = self.vehicle_status()
+        mode = status.mode
+        if mode is not self._last_mode:
+            sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
+            self._last_mode = mode
+        if status.connected:
+            self._link_seen_s = now
+        self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
+        link_up = (self._link_seen_s is None
+                   or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
+        out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
+                       status.battery_pct,
+                       self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
+                       status.failsafe)
+        if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
+            sup.problem = self.heard.no_pose_problem()
+            sup.events.append(Event(now, EventKind.WARNING, sup.problem))
+        self.commands.put(out.command)
+        av = out.avoidance
+        if (found := self.cycles.step(now, self.estimates.value, out.setpoint, sup.manual or (
+                av is not None and av.weight >= ACTIVE_WEIGHT))) is not None:
+            self._abort(now, ExitReason.LIMIT_CYCLE, found[1], land=found[0])
+        if out.avoidance is not None and out.avoidance.min_clearance_m < \
+                self.min_clearance_est_m:
+            self.min_clearance_est_m = out.avoidance.min_clearance_m
+        if self.log is not None:
+            self._log_step(now, out)
+        snap.t_s, snap.phase, snap.mode = now, sup.phase, mode
+        snap.estimate, snap.command = self.estimates.value, out.command
+        snap.setpoint, snap.avoidance = out.setpoint, out.avoidance
+        snap.waypoint_index = sup.navigator.reached
+        snap.battery_pct = status.battery_pct
+        snap.mocap_frames = self.source.stats.frames
+        snap.coasted = self.estimator.coasted_outputs
+        snap.events = sup.events
+        if self.on_snapshot is not None:      # the pilot's view: only if someone looks
+            pilot_view(snap, now, status, link_up, sup, self._pose_times, self._link_seen_s,
+                       self.operator_device, self.rejected, self.heard, self._keys)
+        if self.on_snapshot is not None:
+            self._show(now, snap)
+        if sup.done:
+            raise FlightEnded
 
     def _show(self, now: float, snap: Snapshot) -> None:
         """The dashboard's update; a terminal that is gone (SIGHUP, a closed SSH session) is a
@@ -436,7 +433,9 @@ class Flight:
                 installed.append(signum)
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests): signal handling is the caller's
-        self._handoff = FrameHandoff(self.frames, self._frame_step)
+        self._stepped = 0     # the estimates' version the control step last saw
+        self._control: Handoff[None] = Handoff(self._control_step)
+        self._handoff = FrameHandoff(self.frames, self._frame_step, self._estimated)
         tasks = {"mocap": lambda: self.source.run(self._handoff),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
@@ -457,35 +456,6 @@ class Flight:
     @property
     def reason(self) -> ExitReason | None:
         return self.supervisor.reason
-
-
-def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
-                   heard: HeardBodies, refusal: str | None = None) -> str:
-    """The failsafe ladder's stage, for the dashboard (docs/safety.md, "The dashboard");
-    ``refusal``: the vehicle's latest reason for refusing to arm, shown while it waits."""
-    if sup.reason is ExitReason.NO_POSE and sup.problem is not None:
-        return sup.problem
-    if sup.phase is Phase.WAIT_POSE and est is None:
-        return heard.so_far()
-    if sup.phase is Phase.WAIT_POSE and sup.takeoff_on_request:
-        return "on the ground: the pilot takes off (button 6 held + 9)"
-    if refusal and sup.phase in (Phase.WAIT_POSE, Phase.TAKEOFF) and link_up:
-        return f"waiting for the vehicle to arm: it says {refusal!r}"
-    if not link_up:
-        if sup.phase is Phase.LANDING:
-            return "link lost: landing queued, sent when the vehicle answers"
-        return "link lost: the vehicle's failsafe holds it"
-    if sup.reason is ExitReason.VEHICLE_FAILSAFE and sup.problem is not None:
-        return sup.problem
-    if sup.reason is not None and sup.phase is Phase.LANDING:
-        return f"landing: {sup.reason.value}"
-    if est is None or sup.tracking_lost:
-        return "mocap lost: hovering onboard"
-    if est.coasting:
-        return "coasting on the filter"
-    if sup.manual and not sup.operator_connected:
-        return "pilot's device lost: hovering"
-    return "ok"
 
 
 def mission_timeout_s(cfg: Config, mission: Mission) -> float:

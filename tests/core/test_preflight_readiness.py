@@ -67,7 +67,7 @@ def test_a_vehicle_never_ready_ends_the_flight_with_its_reason() -> None:
 def test_the_dashboard_shows_the_vehicles_refusal_while_it_waits() -> None:
     from collections import Counter
 
-    from mocapnav.runtime.flight import failsafe_stage
+    from mocapnav.runtime.pilot_view import failsafe_stage
     from mocapnav.runtime.heard import HeardBodies
 
     sup = _gated()

@@ -104,3 +104,71 @@ def test_a_failing_frame_step_ends_the_flight_as_the_estimate_tasks_failure(
     assert str(r.flight.failure) == "flight task 'estimate' failed: OSError: injected"
     assert r.exit_code == 1
     assert r.flight.supervisor._abort is ExitReason.TASK_FAILED
+
+
+def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_it(
+        tmp_path: Path) -> None:
+    """The control step runs for every new estimate, once, right after the step that made it:
+    in the mocap task for a frame's, in the estimate task for a coasted one (here 0.3 s
+    without a pose); the control task itself steps only when no estimate came for its idle
+    period."""
+    m = tmp_path / "hop.yaml"
+    m.write_text("name: hop\nwaypoints:\n  - {x_m: 0.5, y_m: 0, z_m: 1, hold_s: 1}\n",
+                 encoding="utf-8")
+    steps: list[tuple[str, int, int]] = []
+
+    def on_start(flight: Flight) -> None:
+        step, run = flight._control_step, flight.source.run
+
+        class Blind:                              # 0.3 s without a frame: coasting
+            def __init__(self, out: FrameHandoff) -> None:
+                self.out = out
+
+            def put(self, frame: MocapFrame) -> None:
+                if not 3.0 < frame.t_s < 3.3:
+                    self.out.put(frame)
+
+        def recorded(arg: None) -> None:
+            task = asyncio.current_task()
+            steps.append((task.get_name() if task else "?", flight.estimates.version,
+                          flight.frames.version))
+            step(arg)
+        flight._control_step = recorded            # type: ignore[method-assign]
+        flight.source.run = lambda out: run(Blind(out))   # type: ignore[method-assign]
+    r = fly_simulated(Config(), load_mission(m), fast=True, seed=1, on_start=on_start)
+    assert r.flight.reason is ExitReason.COMPLETED
+    by_mocap = [s for s in steps if s[0] == "natnet-command"]   # the NatNet source's reader
+    assert len(by_mocap) > 1000
+    tail = by_mocap[-100:]                         # after the gap: a frame, an estimate
+    assert len({frames - est for _, est, frames in tail}) == 1
+    assert [f for _, _, f in tail] == list(range(tail[0][2], tail[0][2] + 100))
+    coasted = [v for name, v, _ in steps if name == "estimate"]
+    assert 3 <= len(coasted) <= 30                  # the coasted estimates of the gap
+    assert {name for name, _, _ in steps} <= {"natnet-command", "estimate", "control"}
+    versions = [v for name, v, _ in steps if name != "control"]
+    assert versions == list(range(1, r.flight.estimates.version + 1))   # each once, in order
+    idle = [v for name, v, _ in steps if name == "control"]   # no estimate for 50 ms:
+    assert idle and set(idle) <= set(versions)                 # the newest one stepped again
+
+
+def test_a_failing_control_step_ends_the_flight_as_the_control_tasks_failure(
+        tmp_path: Path) -> None:
+    m = tmp_path / "hold.yaml"
+    m.write_text("name: hold\nwaypoints:\n  - {x_m: 0.5, y_m: 0, z_m: 1, hold_s: 30}\n",
+                 encoding="utf-8")
+    failed_in: list[str] = []
+
+    def on_start(flight: Flight) -> None:
+        step = flight._control_step
+
+        def failing(arg: None) -> None:
+            if flight.clock.now_s() > 5.0:
+                task = asyncio.current_task()
+                failed_in.append(task.get_name() if task else "?")
+                raise OSError("injected")
+            step(arg)
+        flight._control_step = failing             # type: ignore[method-assign]
+    r = fly_simulated(Config(), load_mission(m), fast=True, seed=2, on_start=on_start)
+    assert failed_in == ["natnet-command"]         # raised once, in the mocap task ...
+    assert str(r.flight.failure) == "flight task 'control' failed: OSError: injected"
+    assert r.exit_code == 1                        # ... the control task's failure
