@@ -42,7 +42,7 @@ from mocapnav.codecs.natnet import MODELDEF_RETRY_S as MODELDEF_RETRY_S
 from mocapnav.codecs.natnet import MODELDEF_TYPE_MASK as MODELDEF_TYPE_MASK
 from mocapnav.codecs.natnet import SERVER_SILENCE_S as SERVER_SILENCE_S
 from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
-from mocapnav.core.types import BodyPose, MocapFrame
+from mocapnav.core.types import BodyPose, MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource, SourceStats
 
@@ -270,8 +270,8 @@ class NatNetSource(MocapSource):
             if name is not None and (wanted is None or name in wanted):
                 bodies.append(self._body(name, rb))
         latency_s = self._latency_s(frame, event.clock_hz)
-        return MocapFrame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies),
-                          frame.timestamp_s)
+        return new_mocap_frame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies),
+                               frame.timestamp_s)
 
     def _body(self, name: str, rb: N.RigidBody) -> BodyPose:
         p, q = rb.p_mc_m, rb.q_mc_xyzw
@@ -285,7 +285,7 @@ class NatNetSource(MocapSource):
             valid = False
         p, q = mocap_to_world(p, q, self.up_axis)
         yaw = yaw_from_quat_xyzw(*q) if finite else math.nan
-        return BodyPose(name, p, q, yaw, tracking_valid=valid, id=rb.id)
+        return new_body_pose(name, p, q, yaw, valid, rb.id)
 
     def _latency_s(self, frame: N.Frame, clock_hz: int | None) -> float:
         """The frame's system latency from its tick stamps (0 when it has none we trust)."""

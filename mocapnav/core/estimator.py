@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 from mocapnav.core.checked import Checked, num
 from mocapnav.core.frames import wrap_to_pi
-from mocapnav.core.types import Estimate, VehicleSample
+from mocapnav.core.types import Estimate, VehicleSample, new_estimate
 
 if TYPE_CHECKING:
     import numpy as np   # the matrix forms only; imported where used (not for the config)
@@ -264,9 +264,9 @@ class ConstantVelocityKF:
         call passes none: the state is read as it is, no zero-length prediction)."""
         if t_s is None:   # the per-frame call: positional arguments, read in place
             p, v, vp, vv = self._p, self._v, self._pp, self._vv
-            return Estimate(self.t_s, (p[0], p[1], p[2]), p[3], (v[0], v[1], v[2]), v[3],
-                            (vp[0], vp[1], vp[2]), vp[3], (vv[0], vv[1], vv[2]), vv[3],
-                            coasting, self.t_s if t_pose_s is None else t_pose_s)
+            return new_estimate(self.t_s, (p[0], p[1], p[2]), p[3], (v[0], v[1], v[2]), v[3],
+                                (vp[0], vp[1], vp[2]), vp[3], (vv[0], vv[1], vv[2]), vv[3],
+                                coasting, self.t_s if t_pose_s is None else t_pose_s)
         else:
             p, v, vp, vv = self.predicted(t_s)
         return Estimate(

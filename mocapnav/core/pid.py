@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mocapnav.core.frames import world_to_body_xy, wrap_to_pi
-from mocapnav.core.types import Estimate, Setpoint, VelocityCommand
+from mocapnav.core.types import Estimate, Setpoint, VelocityCommand, new_velocity_command
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +84,7 @@ class PositionController:
         vx_b, vy_b = world_to_body_xy(vx_w, vy_w, est.yaw_w_rad)
         vx_b = _clamp(vx_b, self.x.gains.out_max)
         vy_b = _clamp(vy_b, self.y.gains.out_max)
-        return VelocityCommand((vx_b, vy_b, vz), r)
+        return new_velocity_command((vx_b, vy_b, vz), r)
 
 
 def _clamp(v: float, limit: float) -> float:

@@ -31,6 +31,7 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
     VelocityCommand,
+    new_link_command,
 )
 
 
@@ -438,7 +439,7 @@ def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> L
     if not est.coasting:
         vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
         v_b_est = (vbx, vby, est.v_w_mps[2])
-    return LinkCommand(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
+    return new_link_command(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
 
 
 def stick_goal_w_m(est: Estimate, twist_b: VelocityCommand) -> tuple[float, float, float]:

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mocapnav.core.checked import GAIN_MAX, RATE_MAX_RADPS, SPEED_MAX_MPS, Checked, num
+from mocapnav.core.records import fast_new
 from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 G_MPS2 = 9.81
@@ -44,6 +45,7 @@ class TiltCommand:
 
 
 HOVER = TiltCommand(hover=True)
+new_tilt_command = fast_new(TiltCommand)   # (roll, pitch, gaz, yaw, hover): per command
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,11 +81,12 @@ def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float] | None,
     ay = p.drag_per_s * vy + p.kv_per_s * (vy - v_b_est_mps[1])
     tilt_fwd = math.atan(ax / G_MPS2)
     tilt_left = math.atan(ay / G_MPS2)
-    return TiltCommand(
-        roll_cmd_norm=_clamp1(-tilt_left / p.tilt_max_rad),
-        pitch_cmd_norm=_clamp1(-tilt_fwd / p.tilt_max_rad),
-        gaz_cmd_norm=_clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),
-        yaw_cmd_norm=_clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),
+    return new_tilt_command(
+        _clamp1(-tilt_left / p.tilt_max_rad),                        # roll
+        _clamp1(-tilt_fwd / p.tilt_max_rad),                         # pitch
+        _clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),  # gaz
+        _clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),         # yaw
+        False,
     )
 
 
@@ -100,6 +103,9 @@ class ArdroneInputs:
     tilt: TiltCommand
 
 
+_new_ardrone_inputs = fast_new(ArdroneInputs)
+
+
 def ardrone_level(cmd: LinkCommand | None) -> tuple[bool, bool]:
     """The REF level ``cmd`` asks for, (fly, emergency): :func:`ardrone_inputs` without the
     tilt."""
@@ -114,4 +120,4 @@ def ardrone_inputs(cmd: LinkCommand | None, p: TiltParams) -> ArdroneInputs:
     action = cmd.action if cmd is not None else LinkAction.IDLE
     tilt = (velocity_to_tilt(cmd.twist_b, cmd.v_b_est_mps, p)
             if cmd is not None and action is LinkAction.FLY else HOVER)
-    return ArdroneInputs(action in _FLY_LEVEL, action is LinkAction.EMERGENCY, tilt)
+    return _new_ardrone_inputs(action in _FLY_LEVEL, action is LinkAction.EMERGENCY, tilt)

@@ -1,12 +1,15 @@
 """Value types that flow between the core, the runtime and the adapters.
 
-All are frozen; units and frames are in the field names (house style).
+All are frozen; units and frames are in the field names (house style). The ``new_*``
+functions at the end build the per-frame ones fast (core/records.py).
 """
 
 from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+
+from mocapnav.core.records import fast_new
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,3 +172,12 @@ class VehicleSample:
     v_b_flu_mps: tuple[float, float, float] | None = None
     altitude_m: float | None = None
     t_vehicle_s: float | None = None
+
+
+# The per-frame paths' constructors (core/records.py): every field, positionally; the same
+# frozen values as the classes' own __init__ makes.
+new_body_pose = fast_new(BodyPose)
+new_mocap_frame = fast_new(MocapFrame)
+new_estimate = fast_new(Estimate)
+new_velocity_command = fast_new(VelocityCommand)
+new_link_command = fast_new(LinkCommand)

@@ -898,3 +898,37 @@ def test_codec_does_not_import_forbidden_modules() -> None:
     )
     loaded = {name.split(".")[0] for name in result.stdout.split()}
     assert "mocapnav" in loaded and not loaded & FORBIDDEN
+
+
+@pytest.mark.parametrize("version", [*ENCODABLE, (2, 12), None])
+def test_encode_frame_of_data_is_encode_of_the_frame_byte_for_byte(version) -> None:
+    """The server's per-frame path (plain values, no event objects) writes the datagram
+    encode(Frame(...)) does, for every version; a version it cannot write is refused alike."""
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 3):
+        bodies = [(int(rng.integers(1, 500)), tuple(map(float, rng.normal(size=3))),
+                   tuple(map(float, rng.normal(size=4))), float(rng.uniform(0, 0.01)),
+                   int(rng.integers(0, 2))) for _ in range(n)]
+        t, mid, rx, tx = float(rng.uniform(0, 99)), 123456789, 123456999, 123457111
+        frame = N.Frame(42 + n, tuple(N.RigidBody(*b) for b in bodies), timestamp_s=t,
+                        mid_exposure_ticks=mid, data_received_ticks=rx, transmit_ticks=tx)
+        try:
+            want: bytes | str = N.encode(frame, version)
+        except NatNetError as e:
+            want = str(e)
+        try:
+            got: bytes | str = N.encode_frame_of_data(version, 42 + n, bodies, t, mid, rx, tx)
+        except NatNetError as e:
+            got = str(e)
+        assert got == want
+        if isinstance(want, bytes):
+            back = N.decode(want, version)
+            assert back.rigid_bodies == tuple(N.decode(got, version).rigid_bodies)
+
+
+def test_encode_frame_of_data_refuses_what_does_not_fit() -> None:
+    with pytest.raises(NatNetError):
+        N.encode_frame_of_data((3, 0), 2**31, [], 0.0, 0, 0, 0)       # int32 frame number
+    with pytest.raises(NatNetError):
+        N.encode_frame_of_data((3, 0), 1, [(1, (0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, 1)],
+                               0.0, 0, 0, 0)                          # a 2-vector position

@@ -22,7 +22,7 @@ from mocapnav.codecs.ardrone.common import (
     _clamp_norm,
     at_int_to_float,
 )
-from mocapnav.core.tilt import HOVER, TiltCommand
+from mocapnav.core.tilt import HOVER, TiltCommand, new_tilt_command
 
 # ---------------------------------------------------------------------------------------------
 # AT command decoder (the drone's side)
@@ -66,12 +66,12 @@ class _PcmdArgs(AtCommand):
         """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
         if not self.flag & _PCMD_FLAG_PROGRESSIVE:
             return HOVER
-        return TiltCommand(
-            roll_cmd_norm=_clamp_norm(self.roll_cmd_norm, "roll"),
-            pitch_cmd_norm=_clamp_norm(self.pitch_cmd_norm, "pitch"),
-            gaz_cmd_norm=_clamp_norm(self.gaz_cmd_norm, "gaz"),
-            yaw_cmd_norm=_clamp_norm(self.yaw_cmd_norm, "yaw"),
-            hover=False,
+        return new_tilt_command(
+            _clamp_norm(self.roll_cmd_norm, "roll"),
+            _clamp_norm(self.pitch_cmd_norm, "pitch"),
+            _clamp_norm(self.gaz_cmd_norm, "gaz"),
+            _clamp_norm(self.yaw_cmd_norm, "yaw"),
+            False,
         )
 
 

@@ -1,8 +1,9 @@
 """OptiTrack NatNet (Motive streaming) codec: datagrams in, frozen events out, and back.
 
 Sans-I/O: :func:`decode` turns one UDP datagram into one event; :func:`encode` turns an event
-into one datagram. No sockets, no clock. Every message is ``uint16 id, uint16 payload bytes``
-then the payload, little-endian and packed (see docs/protocols.md section 1).
+into one datagram (:func:`encode_frame_of_data`: a frame of rigid bodies from plain values,
+a server's per-frame path). No sockets, no clock. Every message is ``uint16 id, uint16
+payload bytes`` then the payload, little-endian and packed (see docs/protocols.md section 1).
 
 Versions. FRAMEOFDATA and MODELDEF change layout with the NatNet version, which the server
 announces in SERVERINFO (:attr:`ServerInfo.version`); pass it to :func:`decode` and
@@ -35,7 +36,7 @@ from __future__ import annotations
 
 from mocapnav.codecs.natnet import events, session, wire
 from mocapnav.codecs.natnet.decoder import decode
-from mocapnav.codecs.natnet.encoder import encode
+from mocapnav.codecs.natnet.encoder import encode, encode_frame_of_data
 from mocapnav.codecs.natnet.events import *  # noqa: F403
 
 # Internals the tests reach for (the fast path is checked against the careful decoder):
@@ -51,7 +52,7 @@ from mocapnav.codecs.natnet.wire import *  # noqa: F403
 from mocapnav.codecs.natnet.wire import _layout as _layout  # for the tests too
 
 # Each submodule lists its public names in its own __all__; the package offers their union.
-__all__ = ["decode", "encode"]
+__all__ = ["decode", "encode", "encode_frame_of_data"]
 __all__ += events.__all__
 __all__ += session.__all__
 __all__ += wire.__all__

@@ -72,13 +72,43 @@ def encode(event: NatNetEvent, version: tuple[int, int] | None = None) -> bytes:
         message_id = int(event.message_id)
         if isinstance(event, UnknownMessage) and message_id in _KNOWN_IDS:
             raise NatNetError(f"message id {message_id} is known: use its own event class")
-        if len(payload) > _MAX_PAYLOAD:
-            raise NatNetError(f"payload of {len(payload)} bytes exceeds {_MAX_PAYLOAD}")
-        return _HEADER.pack(message_id, len(payload)) + payload
+        return _datagram(message_id, payload)
     except NatNetError:
         raise
     except (struct.error, TypeError, ValueError, OverflowError) as exc:
         raise NatNetError(f"cannot encode {type(event).__name__}: {exc}") from exc
+
+
+def _datagram(message_id: int, payload: bytes) -> bytes:
+    if len(payload) > _MAX_PAYLOAD:
+        raise NatNetError(f"payload of {len(payload)} bytes exceeds {_MAX_PAYLOAD}")
+    return _HEADER.pack(message_id, len(payload)) + payload
+
+
+def encode_frame_of_data(version: tuple[int, int] | None, frame_number: int,
+                         rigid_bodies: list[tuple], timestamp_s: float,
+                         mid_exposure_ticks: int, data_received_ticks: int,
+                         transmit_ticks: int) -> bytes:
+    """The datagram ``encode(Frame(frame_number, ...), version)`` gives, byte for byte, for a
+    frame of rigid bodies only (no markers, timecode 0, no precision timestamp, params 0),
+    from plain values: each rigid body ``(id, (x, y, z), (qx, qy, qz, qw), mean_error_m,
+    params)`` in the mocap frame (m). A server's per-frame path: no event object per body
+    or frame. Raises :class:`NatNetError` as :func:`encode` does."""
+    try:
+        lay = _version_layout(version, "FRAMEOFDATA")
+        if not lay.hires:
+            raise NatNetError("FRAMEOFDATA encoding needs NatNet 3.0 or later")
+        pack = _RB_3X.pack
+        bodies = b"".join([pack(i, p[0], p[1], p[2], q[0], q[1], q[2], q[3], e, f)
+                           for i, p, q, e, f in rigid_bodies])
+        payload = _frame_payload(lay, frame_number, len(rigid_bodies), bodies, 0, 0,
+                                 timestamp_s, mid_exposure_ticks, data_received_ticks,
+                                 transmit_ticks, None, 0)
+        return _datagram(int(MessageId.FRAMEOFDATA), payload)
+    except NatNetError:
+        raise
+    except (struct.error, TypeError, ValueError, OverflowError, IndexError) as exc:
+        raise NatNetError(f"cannot encode Frame: {exc}") from exc
 
 
 def _name_field(name: str, what: str) -> bytes:
@@ -126,33 +156,34 @@ def _encode_frame(frame: Frame, version: tuple[int, int] | None) -> bytes:
         raise NatNetError("FRAMEOFDATA encoding needs NatNet 3.0 or later")
     if frame.n_unlabeled_markers or frame.n_labeled_markers:
         raise NatNetError("cannot encode markers: frames carry only their counts")
-    empty = b"\0" * (8 if lay.sizes else 4)  # count 0 (and its size 0)
     bodies = b"".join(
         _RB_3X.pack(b.id, *b.p_mc_m, *b.q_mc_xyzw, b.mean_error_m, b.params)
         for b in frame.rigid_bodies
     )
-    parts = [_pack(_I32, frame.frame_number), empty, empty, _I32.pack(len(frame.rigid_bodies))]
+    return _frame_payload(lay, frame.frame_number, len(frame.rigid_bodies), bodies,
+                          frame.timecode, frame.timecode_subframe, frame.timestamp_s,
+                          frame.mid_exposure_ticks, frame.data_received_ticks,
+                          frame.transmit_ticks, frame.precision_timestamp, frame.params)
+
+
+def _frame_payload(lay: _Layout, frame_number: int, n_bodies: int, bodies: bytes,
+                   timecode: int, subframe: int, timestamp_s: float, mid: int, received: int,
+                   transmit: int, precision: tuple[int, int] | None, params: int) -> bytes:
+    """FRAMEOFDATA's payload around its packed rigid bodies (``n_bodies`` of them)."""
+    empty = b"\0" * (8 if lay.sizes else 4)  # count 0 (and its size 0)
+    parts = [_pack(_I32, frame_number), empty, empty, _I32.pack(n_bodies)]
     if lay.sizes:
         parts.append(_I32.pack(len(bodies)))
     parts += [bodies, empty]  # rigid bodies, skeletons
     if lay.assets:
         parts.append(empty)
     parts += [empty, empty, empty]  # labeled markers, force plates, devices
-    parts.append(
-        _SUFFIX_3X.pack(
-            frame.timecode,
-            frame.timecode_subframe,
-            frame.timestamp_s,
-            frame.mid_exposure_ticks,
-            frame.data_received_ticks,
-            frame.transmit_ticks,
-        )
-    )
-    if lay.precision or (lay.precision is None and frame.precision_timestamp is not None):
-        parts.append(_U32X2.pack(*(frame.precision_timestamp or (0, 0))))
-    elif frame.precision_timestamp is not None:
+    parts.append(_SUFFIX_3X.pack(timecode, subframe, timestamp_s, mid, received, transmit))
+    if lay.precision or (lay.precision is None and precision is not None):
+        parts.append(_U32X2.pack(*(precision or (0, 0))))
+    elif precision is not None:
         raise NatNetError(f"NatNet {lay.major}.{lay.minor} frames have no precision timestamp")
-    parts.append(_TAIL.pack(frame.params, 0))
+    parts.append(_TAIL.pack(params, 0))
     return b"".join(parts)
 
 

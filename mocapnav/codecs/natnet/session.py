@@ -63,6 +63,7 @@ from mocapnav.codecs.natnet.events import (
     ServerInfo,
 )
 from mocapnav.codecs.natnet.wire import NatNetError, Version4
+from mocapnav.core.records import fast_new
 
 __all__ = [
     "KEEPALIVE_PERIOD_S",
@@ -158,6 +159,9 @@ class FrameReceived:
     body_names: Mapping[int, str]
     t_rx_s: float
     clock_hz: int | None
+
+
+_new_frame_received = fast_new(FrameReceived)   # one a frame
 
 
 @dataclass(frozen=True, slots=True)
@@ -487,5 +491,5 @@ class NatNetClientSession:
                 break
         self.stats.frames += 1
         info = self.server_info
-        self._events.append(FrameReceived(frame, names, now_s,
-                                          None if info is None else info.clock_hz))
+        self._events.append(_new_frame_received(frame, names, now_s,
+                                                None if info is None else info.clock_hz))

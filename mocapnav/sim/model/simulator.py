@@ -16,7 +16,7 @@ import numpy as np
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.simparams import MocapParams, ObstacleSpec, Occlusion, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
-from mocapnav.core.types import BodyPose, DroneMode, Obstacle
+from mocapnav.core.types import BodyPose, DroneMode, Obstacle, new_body_pose
 from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
 
@@ -163,11 +163,12 @@ class Simulator:
             yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3]
                              + math.radians(m.body_yaw_offset_deg))
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
-            bodies.append(BodyPose(self.scenario.drone_name, (px, py, pz), q, yaw,
-                                   tracking_valid=occluded_mode is None))
+            bodies.append(new_body_pose(self.scenario.drone_name, (px, py, pz), q, yaw,
+                                        occluded_mode is None, -1))
         for ob in self.obstacles_at(t):
             q = quat_from_euler_zyx(ob.yaw_w_rad, 0.0, 0.0)
-            bodies.append(BodyPose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q, ob.yaw_w_rad))
+            bodies.append(new_body_pose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q,
+                                        ob.yaw_w_rad, True, -1))
         latency = max(0.0, min(self.period_s * 0.9, m.latency_s + m.latency_jitter_s *
                                float(rng.uniform(-1.0, 1.0))))
         return SimFrame(self.frame, t, t + latency, tuple(bodies))

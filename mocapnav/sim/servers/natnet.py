@@ -187,24 +187,24 @@ class NatNetServerEndpoint:
             self._drop_silent(ch, now)
         t_tx = max(frame.t_deliver_s, self.peer.sim_time_s())
         t_rx = frame.t_capture_s + CAMERA_LATENCY_SHARE * (t_tx - frame.t_capture_s)
-        bodies = tuple(rb for b in frame.bodies if (rb := self._rigid_body(b)) is not None)
-        wire = N.Frame(frame.frame_number, bodies, timestamp_s=frame.t_capture_s,
-                       mid_exposure_ticks=self._ticks(frame.t_capture_s),
-                       data_received_ticks=self._ticks(t_rx),
-                       transmit_ticks=self._ticks(t_tx))
-        data = N.encode(wire, self.version)
+        bodies = [rb for b in frame.bodies if (rb := self._rigid_body(b)) is not None]
+        data = N.encode_frame_of_data(self.version, frame.frame_number, bodies,
+                                      frame.t_capture_s, self._ticks(frame.t_capture_s),
+                                      self._ticks(t_rx), self._ticks(t_tx))
         for addr in self.clients:
             ch.send(data, addr)
             self.stats.frames_sent += 1
 
-    def _rigid_body(self, body: BodyPose) -> N.RigidBody | None:
+    def _rigid_body(self, body: BodyPose) -> tuple | None:
+        """A body as encode_frame_of_data takes it: (id, p, q, mean error, params), the
+        fields of the N.RigidBody it stands for, in the mocap frame; None: not streamed."""
         rb_id = self.body_ids.get(body.name)
         if rb_id is None:
             return None
         p, q = body.p_w_m, body.q_wb_xyzw
         p, q = world_to_mocap(p, q, self.up_axis)
         valid = body.tracking_valid
-        return N.RigidBody(rb_id, p, q, MEAN_ERROR_M if valid else 0.0, 0x01 if valid else 0x00)
+        return (rb_id, p, q, MEAN_ERROR_M if valid else 0.0, 0x01 if valid else 0x00)
 
     def _drop_silent(self, ch: DatagramChannel, now: float) -> None:
         for addr, client in list(self.clients.items()):
