@@ -369,7 +369,7 @@ def _choices(args: argparse.Namespace):
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     from mocapnav.runtime.assembly import FlightOptions, fly
-    from mocapnav.ui.dashboard import Dashboard, print_summary
+    from mocapnav.ui.summary import print_summary
 
     mocap, link = _choices(args)
     cfg = configured(link, cfg)
@@ -382,7 +382,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     signing_key(cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
-    dash = None if args.headless else Dashboard(mission, fence=cfg.geofence)
+    dash = None
+    if not args.headless:        # rich, the dashboard's library: only for the dashboard
+        from mocapnav.ui.dashboard import Dashboard
+
+        dash = Dashboard(mission, fence=cfg.geofence)
     try:
         if dash is not None:
             dash.start()
@@ -408,11 +412,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             code = code or 1
 
     def tell() -> None:
-        from rich.console import Console
-
-        # emoji=False: a summary's text is printed as it is (":x:" stays ":x:"), and rich's
-        # emoji table (16 ms of start-up) is never loaded
-        print_summary(summary, Console(emoji=False))
+        print_summary(summary, columns=_columns())   # as it is: ":x:" stays ":x:"
         if log_path is not None:
             print(f"flight log: {log_path}")
         for problem in problems:

@@ -217,15 +217,3 @@ class Dashboard:
         if self._live is not None:
             self._live.stop()
             self._live = None
-
-
-def print_summary(summary: dict, console: Console | None = None) -> None:
-    console = console or Console()
-    t = Table(title="flight summary")
-    t.add_column("key", style="bold")
-    t.add_column("value")
-    for k, v in summary.items():
-        if k == "events":
-            continue
-        t.add_row(k, str(v))
-    console.print(t)

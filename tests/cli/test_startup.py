@@ -79,8 +79,9 @@ def test_registry_ports_are_the_codecs() -> None:
 
 def test_a_simulated_ardrone_flight_loads_no_other_vehicle_nor_reader() -> None:
     """``fly --fast --headless`` on the AR.Drone simulator imports neither the PX4 nor the
-    ArduCopter model, nor the joystick's or keyboard's reader, nor rich's emoji table (the
-    summary is printed with emoji off): start-up is a share of every short simulated flight."""
+    ArduCopter model, nor the joystick's or keyboard's reader, nor rich nor the dashboard (the
+    summary is printed without it, ui/summary.py): start-up is a share of every short
+    simulated flight."""
     from pathlib import Path
 
     mission = Path(__file__).resolve().parents[2] / "missions" / "square_xy.yaml"
@@ -94,5 +95,7 @@ def test_a_simulated_ardrone_flight_loads_no_other_vehicle_nor_reader() -> None:
     assert code == 0
     assert "mocapnav.sim.model.ardrone" in loaded and "mocapnav.operator.input" in loaded
     unwanted = ("mocapnav.sim.model.px4", "mocapnav.sim.model.ardupilot",
-                "mocapnav.operator.joystick", "mocapnav.operator.keyboard", "rich._emoji_codes")
+                "mocapnav.operator.joystick", "mocapnav.operator.keyboard", "rich._emoji_codes",
+                "mocapnav.ui.dashboard", "mocapnav.ui.map")
     assert [m for m in unwanted if m in loaded] == []
+    assert [m for m in loaded if m == "rich" or m.startswith("rich.")] == []

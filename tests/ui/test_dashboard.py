@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import math
 
+import pytest
 from rich.console import Console
 
 from mocapnav.core.avoidance import AvoidanceOutput
@@ -17,7 +19,8 @@ from mocapnav.core.types import (
     VelocityCommand,
 )
 from mocapnav.runtime.flight import Snapshot
-from mocapnav.ui.dashboard import print_summary, render
+from mocapnav.ui.dashboard import render
+from mocapnav.ui.summary import summary_lines
 
 
 def _text(renderable) -> str:
@@ -52,10 +55,39 @@ def test_render_before_any_estimate() -> None:
 
 
 def test_summary_table_leaves_events_out() -> None:
-    console = Console(width=80, color_system=None, record=True)
-    print_summary({"completed": True, "collisions": 0, "events": [{"kind": "x"}]}, console)
-    text = console.export_text()
+    text = "\n".join(summary_lines({"completed": True, "collisions": 0,
+                                    "events": [{"kind": "x"}]}, 80))
     assert "completed" in text and "True" in text and "events" not in text
+
+
+SUMMARY = {"mission": "hover", "completed": True, "reason": "completed", "collisions": 0,
+           "rejected": {"pose:outlier": 12}, "error": None, ":x:": "[bold]as it is[/bold]"}
+
+
+@pytest.mark.parametrize("columns", [120, 80, 40])
+def test_summary_table_is_the_one_rich_draws(columns: int) -> None:
+    """Printed without rich (a headless flight loads none of it), the same table as a rich
+    Table of the two columns on a plain terminal of that width."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    t = Table(title="flight summary")
+    t.add_column("key", style="bold")
+    t.add_column("value")
+    for k, v in SUMMARY.items():
+        t.add_row(escape(k), escape(str(v)))
+    console = Console(width=columns, color_system=None, record=True, emoji=False,
+                      file=io.StringIO())
+    console.print(t)
+    assert "\n".join(summary_lines(SUMMARY, columns)) + "\n" == console.export_text()
+
+
+def test_a_long_value_wraps_inside_its_cell() -> None:
+    lines = summary_lines({"error": "word " * 40, "reason": "x"}, 60)
+    assert max(len(line) for line in lines) == 60
+    assert sum("│ " in line and "word" in line for line in lines) >= 4
+    assert all(line.startswith("│ error ") or line.startswith("│       ")
+               for line in lines if "word" in line)
 
 
 def test_render_shows_the_pilot_what_the_daemon_sees() -> None:
