@@ -16,6 +16,7 @@ task raises as its own (both are essential tasks; the mocap task goes on reading
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
@@ -29,13 +30,14 @@ class Handoff(Generic[T]):
     """``put(value)`` runs ``step(value)`` at once; the task that owns the step waits in
     :meth:`quiet` for a period without input, or for the step's failure."""
 
-    __slots__ = ("_mark_s", "_step", "_waiter", "error")
+    __slots__ = ("_mark_s", "_step", "_timer", "_waiter", "error")
 
     def __init__(self, step: Callable[[T], None]) -> None:
         self._step = step
         self.error: Exception | None = None   # the step's failure (no step after it)
         self._mark_s: float | None = None      # loop time of the last input or quiet return
-        self._waiter: asyncio.Future[None] | None = None
+        self._waiter: asyncio.Future[float] | None = None
+        self._timer: asyncio.TimerHandle | None = None
 
     def put(self, value: T) -> None:
         self._mark_s = asyncio.get_running_loop().time()
@@ -47,15 +49,16 @@ class Handoff(Generic[T]):
             self.error = exc
             w = self._waiter
             if w is not None and not w.done():
-                w.set_result(None)
+                w.set_result(math.nan)     # no mark: not quiet; quiet() raises the error
 
     async def quiet(self, period_s: float) -> None:
         """Return once ``period_s`` of loop time has passed with no input, counted from the
         last input or the previous return (as a wait for the next input with that timeout,
         restarted at every input, would time out); raise the step's failure.
 
-        One timer a period rather than a wake-up an input: the timer is armed at the mark's
-        deadline and, when inputs came meanwhile, armed again at the newest one's."""
+        One timer a period and no wake-up of the waiting task until it is due: the timer is
+        armed at the mark's deadline and, when inputs came meanwhile, armed again from its
+        own callback at the newest one's (the task sleeps through)."""
         loop = asyncio.get_running_loop()
         if self._mark_s is None:
             self._mark_s = loop.time()
@@ -63,17 +66,29 @@ class Handoff(Generic[T]):
             if self.error is not None:
                 raise self.error
             mark = self._mark_s
-            fut: asyncio.Future[None] = loop.create_future()
+            fut: asyncio.Future[float] = loop.create_future()
             self._waiter = fut
-            timer = loop.call_at(mark + period_s, _wake, fut)
+            self._timer = loop.call_at(mark + period_s, self._due, fut, mark, period_s)
             try:
                 await fut
             finally:
-                timer.cancel()
+                self._timer.cancel()
                 self._waiter = None
-            if self.error is None and self._mark_s == mark:   # no input since: quiet
+            if self.error is None and self._mark_s == fut.result():   # no input since
                 self._mark_s = loop.time()
                 return
+
+    def _due(self, fut: asyncio.Future[float], mark: float, period_s: float) -> None:
+        """The timer: wake the task if no input came since ``mark``; else re-arm."""
+        if fut.done():
+            return
+        if self._mark_s != mark and self.error is None:
+            new = self._mark_s
+            assert new is not None
+            self._timer = asyncio.get_running_loop().call_at(new + period_s, self._due, fut,
+                                                             new, period_s)
+            return
+        fut.set_result(mark)
 
 
 class FrameHandoff(Handoff[MocapFrame]):
@@ -95,7 +110,3 @@ class FrameHandoff(Handoff[MocapFrame]):
         if self._then is not None:
             self._then()
 
-
-def _wake(fut: asyncio.Future[None]) -> None:
-    if not fut.done():
-        fut.set_result(None)

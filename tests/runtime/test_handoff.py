@@ -60,6 +60,46 @@ def test_quiet_ends_a_period_after_the_last_frame_not_before() -> None:
     assert loop_times == pytest.approx([0.13, 0.16, 0.19], abs=1e-12)
 
 
+class _Resumes:
+    """Awaits ``aw``, counting how often the awaiting task is resumed inside it."""
+
+    def __init__(self, aw: object) -> None:
+        self.aw, self.n = aw, 0
+
+    def __await__(self):  # type: ignore[no-untyped-def]
+        gen = self.aw.__await__()  # type: ignore[attr-defined]
+        value = None
+        while True:
+            try:
+                item = gen.send(value)
+            except StopIteration as stop:
+                return stop.value
+            value = yield item
+            self.n += 1
+
+
+def test_the_waiting_task_sleeps_through_the_inputs_until_it_is_due() -> None:
+    """While inputs keep coming the timer re-arms itself; the task in quiet() is woken once,
+    when the period has passed without one (not once a period)."""
+    box: Mailbox[MocapFrame] = Mailbox("frames")
+    handoff = FrameHandoff(box, lambda f: None)
+
+    async def frames() -> None:
+        for n in range(1, 101):          # every 10 ms for a second
+            await asyncio.sleep(0.01)
+            handoff.put(_frame(n))
+
+    async def main() -> tuple[int, float]:
+        feeder = asyncio.create_task(frames())
+        waiting = _Resumes(handoff.quiet(0.03))
+        await waiting
+        t = asyncio.get_running_loop().time()
+        await feeder
+        return waiting.n, t
+    resumes, t = run_virtual(main)
+    assert t == pytest.approx(1.03, abs=1e-9) and resumes == 1
+
+
 def test_a_failed_step_is_raised_by_quiet_and_no_step_runs_after_it() -> None:
     box: Mailbox[MocapFrame] = Mailbox("frames")
     calls: list[int] = []
