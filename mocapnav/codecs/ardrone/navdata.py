@@ -155,7 +155,7 @@ class NavdataPacket:
                      if o is not None)
 
     def _bit(self, bit: DroneStateBit) -> bool:
-        return bool(self.drone_state & bit)
+        return bool(self.drone_state & bit._value_)   # int & int: no new IntFlag object
 
     @property
     def flying(self) -> bool:

@@ -409,24 +409,27 @@ class ArdroneEndpoint:
         return chosen | {NavdataTag.DEMO} if self.navdata_demo else chosen
 
     def _state_word(self, vehicle: ArdroneVehicle, now: float) -> int:
-        bits = DroneStateBit(0)
+        """The navdata state word (DroneStateBit's bits, or-ed as plain ints: an IntFlag's
+        ``|`` makes a new flag object each time)."""
+        B = DroneStateBit
+        bits = 0
         if vehicle.mode.airborne:
-            bits |= DroneStateBit.FLYING
+            bits |= B.FLYING._value_
         if self.emergency or vehicle.mode is DroneMode.EMERGENCY:
-            bits |= DroneStateBit.EMERGENCY
+            bits |= B.EMERGENCY._value_
         if vehicle.battery_pct < BATTERY_LOW_PCT:
-            bits |= DroneStateBit.BATTERY_LOW
+            bits |= B.BATTERY_LOW._value_
         if self.ack_pending:
-            bits |= DroneStateBit.COMMAND_ACK
+            bits |= B.COMMAND_ACK._value_
         if self.bootstrap:
-            bits |= DroneStateBit.NAVDATA_BOOTSTRAP
+            bits |= B.NAVDATA_BOOTSTRAP._value_
         elif self.navdata_demo:
-            bits |= DroneStateBit.NAVDATA_DEMO
+            bits |= B.NAVDATA_DEMO._value_
         if self.watchdog:
-            bits |= DroneStateBit.COM_WATCHDOG
+            bits |= B.COM_WATCHDOG._value_
         if self._last_command_s is not None and now - self._last_command_s > COM_LOST_S:
-            bits |= DroneStateBit.COM_LOST
-        return int(bits)
+            bits |= B.COM_LOST._value_
+        return bits
 
     def _demo(self, vehicle: ArdroneVehicle) -> NavdataDemo:
         """The demo option from the true state, in the drone's conventions: theta + nose up,
