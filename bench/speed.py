@@ -79,12 +79,14 @@ def run_once(tree: Path, argv: list[str]) -> Sample:
 
 
 def warm(tree: Path) -> None:
-    """Compile the tree's modules once, so that no timed run pays for writing .pyc files
-    (not under ``python -B``: the CI smoke writes nothing into the tree)."""
-    if sys.dont_write_bytecode:
-        return
+    """Compile the tree's modules once, so that no timed run compiles them (the timed runs
+    write no .pyc: a tree without them would be compiled from source in every run, the old
+    one, fresh from git, more than the new). Done whatever PYTHONDONTWRITEBYTECODE or
+    ``python -B`` say for this process (they made a fresh baseline pay ~0.1 s of compiling per
+    run); only ``--smoke`` (the CI run) skips it and writes nothing into the tree."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "mocapnav")],
-                   check=False, stdout=subprocess.DEVNULL)
+                   check=False, stdout=subprocess.DEVNULL, env=env)
 
 
 class Baseline:
@@ -191,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def run(trees: dict[str, Path]) -> None:
         for tree in trees.values():
-            warm(tree)
+            if not args.smoke:
+                warm(tree)
         measure(start_up, trees, args.startup_repeat, not args.quiet)
         if not args.start_up_only:
             measure(flights, trees, args.repeat, not args.quiet)

@@ -276,10 +276,14 @@ class NatNetSource(MocapSource):
     def _body(self, name: str, rb: N.RigidBody) -> BodyPose:
         p, q = rb.p_mc_m, rb.q_mc_xyzw
         valid = rb.tracking_valid
-        finite = all(map(math.isfinite, p)) and all(map(math.isfinite, q))
-        norm = math.sqrt(sum(c * c for c in q)) if finite else math.nan
+        qx, qy, qz, qw = q
+        fin = math.isfinite
+        finite = (fin(p[0]) and fin(p[1]) and fin(p[2]) and fin(qx) and fin(qy) and fin(qz)
+                  and fin(qw))
+        # the sum in this order, as sum() of the squares adds them
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
         if QUAT_NORM_MIN < norm < QUAT_NORM_MAX:
-            q = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
+            q = (qx / norm, qy / norm, qz / norm, qw / norm)
         elif valid:
             self.stats.bad_poses += 1
             valid = False
