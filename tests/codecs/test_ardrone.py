@@ -1015,3 +1015,23 @@ def test_fuzz_at_decoder() -> None:
             assert all(isinstance(e, ardrone.AtCommand) for e in events)
             outcomes["ok"] += 1
     assert outcomes["ok"] > 1000 and outcomes["error"] > 1000, outcomes
+
+
+_ARG_PIECES = st.sampled_from([b"0", b"1", b"-1", b"5", b"1045220557", b"-1102263091",
+                               b"4294967295", b"4294967296", b"-2147483648", b"-2147483649",
+                               b"12345678901", b'"general:navdata_demo"', b'""', b",", b",,",
+                               b"+5", b" 5", b"-", b"x", b"\xff"])
+
+
+@given(st.lists(_ARG_PIECES, max_size=8).map(b"".join))
+def test_the_integer_fast_path_reads_arguments_as_token_by_token_does(body: bytes) -> None:
+    """AT arguments that are all integers are read with one split; whatever the bytes, the
+    result (or the error, with its offset) is the careful token-by-token reader's."""
+    from mocapnav.codecs.ardrone.at_decoder import _parse_args, _parse_tokens
+
+    def read(f):  # type: ignore[no-untyped-def]
+        try:
+            return f(body, 8)
+        except ArdroneError as e:
+            return str(e)
+    assert read(_parse_args) == read(_parse_tokens)

@@ -140,6 +140,9 @@ class AtUnknown(AtCommand):
 
 _AT_HEAD = re.compile(rb"AT\*([A-Z][A-Z0-9_]*)=")
 _AT_TOKEN = re.compile(rb'-?[0-9]{1,10}|"[\x20\x21\x23-\x7e]*"')
+# Arguments that are all integers (REF, PCMD, COMWDG: nearly every command), by _AT_TOKEN's
+# integer syntax, a single trailing comma tolerated: read with one split
+_AT_INTS = re.compile(rb"-?[0-9]{1,10}(?:,-?[0-9]{1,10})*,?")
 
 # The commands this codec models, by name. A command's arguments after the sequence number
 # are its class's fields after ``seq``, in order; their kinds (i = integer, f = float sent as
@@ -167,6 +170,15 @@ def _parse_args(body: bytes, base: int) -> list[int | str]:
 
     A single trailing comma is tolerated: several clients send ``AT*FTRIM=5,``.
     """
+    if _AT_INTS.fullmatch(body) is not None:
+        ints: list[int | str] = [int(t) for t in body.split(b",") if t]
+        if all(_INT32_MIN <= v <= _UINT32_MAX for v in ints):  # type: ignore[operator]
+            return ints
+    return _parse_tokens(body, base)   # strings, or a value out of range: token by token
+
+
+def _parse_tokens(body: bytes, base: int) -> list[int | str]:
+    """:func:`_parse_args` token by token, with the offset of what is wrong."""
     tokens: list[int | str] = []
     pos = 0
     while True:
