@@ -173,6 +173,11 @@ class Supervisor:
         """The link reports the vehicle disconnected (the flight tells, each step it does)."""
         self._resets.link_gap |= self.phase is Phase.TAKEOFF
 
+    def link_failed(self) -> None:
+        """The link reports an error (a refused arm, a sequence that failed): in the take-off,
+        a "landed" after it is that failure, not a reset (the take-off timeout ends it)."""
+        self._resets.failed |= self.phase is Phase.TAKEOFF
+
     def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
         if self._emergency is None:

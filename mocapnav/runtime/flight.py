@@ -342,7 +342,10 @@ class Flight:
             self._link_seen_s = now
         elif self._link_seen_s is not None:   # heard, then silent: in the take-off, a
             sup.vehicle_silent()              # reset cannot be ruled out
-        self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
+        seen = self._link_events_seen
+        self._link_events_seen = link_warnings(self.link, sup.events, seen)
+        if any(e.kind == "error" for e in getattr(self.link, "events", ())[seen:]):
+            sup.link_failed()                 # e.g. arming refused: a failed take-off
         link_up = (self._link_seen_s is None
                    or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
         out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
