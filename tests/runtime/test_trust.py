@@ -32,14 +32,18 @@ def _trust():
     return MocapTrust(source, Config(), Counter(), sup), sup, t0
 
 
-def _hover_then_drift(trust: MocapTrust, t0: float, t1: float, v_after_s: float = 3.0):
+def _hover_then_drift(trust: MocapTrust, t0: float, t1: float, v_after_s: float = 3.0,
+                     mavlink: bool = False):
     """The mocap holds the drone at y = 2.8 m (a forgery) while from ``t0 + v_after_s`` the
-    vehicle's navdata says it flies +y (body left, yaw 0) at 0.5 m/s: the first finding."""
+    vehicle's navdata says it flies +y (body left, yaw 0) at 0.5 m/s: the first finding.
+    ``mavlink``: the vehicle reports its own position too (LOCAL_POSITION_NED at 30 Hz)."""
     k, t = 0, t0
     while t < t1:
         v = (0.0, 0.5 if t > t0 + v_after_s else 0.0, 0.0)
-        st = VehicleStatus(t_s=t, connected=True, v_b_mps=v,
-                           t_v_b_s=t0 + (k // 8) * 8 / 120)      # navdata at 15 Hz
+        t_v = t0 + (k // 4) * 4 / 120 if mavlink else t0 + (k // 8) * 8 / 120   # 30 / 15 Hz
+        own_y = 2.8 + 0.5 * max(0.0, t_v - t0 - v_after_s)
+        st = VehicleStatus(t_s=t, connected=True, v_b_mps=v, t_v_b_s=t_v,
+                           p_w_m=(0.0, own_y, 1.0) if mavlink else None)
         found = trust.motion(t, est(t, (0.0, 2.8, 1.0)), st)
         if found[2] is not None:
             return found
@@ -56,6 +60,26 @@ def test_the_dead_reckoned_position_past_a_wall_is_a_breach_before_the_conflict(
     assert reason is ExitReason.GEOFENCE_BREACH and "dead-reckoned" in problem
     assert "y_max_m" in problem and t - t0 < 3.0 + 1.5      # well before the conflict's hold
     assert trust.agreement.in_doubt
+
+
+def test_on_mavlink_the_dead_reckoned_breach_comes_before_the_position_conflict() -> None:
+    """The same forgery against a MAVLink vehicle, whose own position goes with the real
+    drone: the dead-reckoned fence is judged for it too, and fires first."""
+    trust, _sup, t0 = _trust()
+    found = _hover_then_drift(trust, t0, t0 + 10.0, mavlink=True)
+    assert found is not None
+    t, reason, problem = found
+    assert reason is ExitReason.GEOFENCE_BREACH and "dead-reckoned" in problem, problem
+    assert t - t0 < 3.0 + 1.5
+
+
+def test_on_mavlink_far_from_a_wall_its_own_position_parts_and_is_a_conflict() -> None:
+    trust, _sup, t0 = _trust()
+    trust.fence = None
+    found = _hover_then_drift(trust, t0, t0 + 10.0, mavlink=True)
+    assert found is not None and found[1] is ExitReason.MOCAP_CONFLICT
+    assert "own position estimate" in found[2] or "its own velocity says" in found[2]
+    assert found[0] - t0 < 3.0 + 2.5
 
 
 def test_far_from_a_wall_the_parting_is_a_conflict() -> None:
