@@ -37,7 +37,7 @@ GROUPS: dict[str, list[str]] = {
                 "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_*",
                 "mocapnav.runtime.assembly.xǁFlightResultǁexit_code__mutmut_*"],
     "gate": ["mocapnav.core.estimator.xǁGateǁ*"],
-    "preflight": ["mocapnav.core.preflight.*"],
+    "preflight": ["mocapnav.core.preflight.*", "mocapnav.core.preflight_checks.*"],
     "geofence": ["mocapnav.core.geofence.*"],
     "pilot": ["mocapnav.core.pilot.*"],
     "supervisor": ["mocapnav.core.supervisor.*"],
@@ -78,6 +78,19 @@ def copy_tree(dest: Path) -> None:
             target.parent.mkdir(parents=True, exist_ok=True)
             if not target.exists() or target.read_bytes() != src.read_bytes():
                 shutil.copy2(src, target)
+
+
+def leave_out(workdir: Path, test_files: list[str]) -> None:
+    """The copy's mutmut configuration with ``test_files`` not collected (``--ignore``): they
+    neither kill a mutant nor count in its time. For the long flights that cover almost every
+    function of the supervisor and the preflight without judging them (docs/safety.md)."""
+    cfg = workdir / "pyproject.toml"
+    key = "pytest_add_cli_args = ["
+    text = cfg.read_text()
+    if key not in text:
+        raise SystemExit(f"mutation: error: no '{key}...]' in [tool.mutmut] to add --ignore to")
+    extra = "".join(f'"--ignore={f}", ' for f in test_files)
+    cfg.write_text(text.replace(key, key + extra, 1))
 
 
 def verdicts(workdir: Path) -> dict[str, str]:
@@ -137,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the copy and mutmut's mutants/ go (default: a new temporary dir)")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
     ap.add_argument("--json", type=Path, default=None, help="write the counts and survivors")
+    ap.add_argument("--leave-out", default="", metavar="TEST_FILE[,TEST_FILE]",
+                    help="test files (paths from the repository root) mutmut does not run; give "
+                         "the same again with the same --workdir, or its verdicts are redone")
     ap.add_argument("--verify", type=Path, nargs="+", default=None, metavar="TEST_FILE",
                     help="no mutmut run: each recorded survivor of the groups against this "
                          "test file alone; prints the counts after it")
@@ -159,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     workdir.mkdir(parents=True, exist_ok=True)
     copy_tree(workdir)
+    left_out = [f.strip() for f in args.leave_out.split(",") if f.strip()]
+    if left_out:
+        missing = [f for f in left_out if not (ROOT / f).is_file()]
+        if missing:
+            print(f"mutation: error: no such test file: {', '.join(missing)}", file=sys.stderr)
+            return 2
+        leave_out(workdir, left_out)
     print(f"working copy: {workdir}  (mutmut {version()})")
     if args.verify is not None:
         return after(workdir, groups, args.verify, args.json)

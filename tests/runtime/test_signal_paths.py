@@ -12,10 +12,11 @@ import pytest
 
 from mocapnav.config import Config
 from mocapnav.core.supervisor import ExitReason
+from mocapnav.core.events import Phase
 from mocapnav.core.types import DroneMode
 from mocapnav.mission import load_mission
 from mocapnav.runtime.flight import Flight
-from mocapnav.runtime.assembly import FlightResult, fly_simulated
+from mocapnav.runtime.assembly import FlightOptions, FlightResult, fly, fly_simulated
 
 
 def _mission(tmp_path: Path):
@@ -74,3 +75,53 @@ def test_a_failed_task_is_named_and_an_essential_one_ends_the_flight(
     assert str(r.flight.failure) == f"flight task {task!r} failed: OSError: injected"
     assert r.exit_code == 1
     assert r.flight.supervisor._abort is ExitReason.TASK_FAILED   # the reason to be reported
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_during_the_final_landing_keeps_its_exit_code(
+        tmp_path: Path, signum: int, code: int) -> None:
+    """The mission completed and the drone lands: the supervisor's reason stays 'completed',
+    so only the flight's record of the signal (Flight.signalled) gives 143 or 130, not 0."""
+    m = tmp_path / "short.yaml"
+    m.write_text("name: short\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, hold_s: 1}\n"
+                 "on_finish: land\n", encoding="utf-8")
+    sent: list[float] = []
+
+    def on_start(flight: Flight) -> None:
+        def watch() -> None:
+            if flight.supervisor.phase is Phase.LANDING and not sent:
+                sent.append(flight.clock.now_s())
+                os.kill(os.getpid(), signum)
+            elif not sent:
+                flight.clock.call_at(flight.clock.now_s() + 0.05, watch)
+        watch()
+    r = fly_simulated(Config(), load_mission(m), fast=True, seed=2, on_start=on_start)
+    assert sent, "the flight never reached its landing"
+    assert r.flight.interrupted == 1
+    assert r.flight.reason is ExitReason.COMPLETED            # the mission's own end stands
+    assert r.flight.signalled is not None and r.exit_code == code
+    assert r.sim.vehicle.mode is DroneMode.LANDED
+
+
+def test_a_failed_operator_task_is_named_and_the_flight_ends_on_the_ground(
+        tmp_path: Path) -> None:
+    """The pilot's task (it exists only with a device: here a joystick FIFO that never
+    speaks) fails: the failure names 'operator'; the flight, still waiting for the pilot's
+    take-off, ends with the task's reason, exit 1."""
+    fifo = tmp_path / "js0"
+    os.mkfifo(fifo)
+    writer = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)   # a writer before the reader opens
+
+    async def fails(*_args: object) -> None:
+        raise OSError("injected")
+
+    def on_start(flight: Flight) -> None:
+        flight._operator_task = fails                    # type: ignore[method-assign]
+    try:
+        r = fly(Config(), _mission(tmp_path), FlightOptions(fast=True, seed=2, joystick=fifo),
+                on_start=on_start)
+    finally:
+        os.close(writer)
+    assert str(r.flight.failure) == "flight task 'operator' failed: OSError: injected"
+    assert r.flight.reason is ExitReason.TASK_FAILED and r.exit_code == 1
+    assert r.sim.vehicle.mode is DroneMode.LANDED
