@@ -62,6 +62,15 @@ EQUIVALENT: dict[str, str] = {
         "speed == v_max scales by v_max / speed == 1.0 exactly: the same values either way",
     "mocapnav.core.pilot.x_normalise_axis__mutmut_11":
         "an int16 axis value over 32767 is at most 1.0: min(2.0, .) and min(1.0, .) agree",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_end__mutmut_5":
+        "a confirmed _end is only the ground gate's, where no reason is set yet: "
+        "'self.reason or reason' is reason",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_hold__mutmut_13":
+        "track=None for False: HOLD follows a FINISHED navigator, whose update returns at once",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_hold__mutmut_18":
+        "track=True for False: HOLD follows a FINISHED navigator, whose update returns at once",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_manual__mutmut_12":
+        "route=None for False: the field only reads route for its truth",
 }
 
 
@@ -131,7 +140,7 @@ def verify(workdir: Path, test_files: list[Path], names: list[str]) -> dict[str,
     killed: dict[str, bool] = {}
     for name in ["", *names]:        # "" first: the unmutated code must pass
         rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
-                             "-p", "no:cacheprovider", *(str(here / f.name) for f in test_files)],
+                             "-n", "0", "-p", "no:cacheprovider", *(str(here / f.name) for f in test_files)],
                             cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
         if name == "":

@@ -1,0 +1,240 @@
+"""Tests that kill the mutants mutmut left alive in core/supervisor.py (bench/mutation.py group
+supervisor; docs/safety.md, "Mutation testing"): the reason kept when the end cannot be
+confirmed, the command and the message of each early end, the landing's clock after an
+outage, the pilot's stick goal and the field without a route in manual flight."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mocapnav.core.avoidance import AvoidanceParams, PotentialField
+from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
+from mocapnav.core.pid import PidGains, PositionController
+from mocapnav.core.pilot import OperatorRequest
+from mocapnav.core.preflight import PreflightParams
+from mocapnav.core.supervisor import (
+    EventKind,
+    ExitReason,
+    OnFinish,
+    Phase,
+    Supervisor,
+    Timeouts,
+    stick_goal_w_m,
+    vehicle_own_end,
+)
+from mocapnav.core.types import DroneMode, Estimate, LinkAction, Obstacle, VelocityCommand
+
+M = DroneMode
+A = LinkAction
+WP = (1.0, 0.0, 1.0)
+FAR = (-1.0, 0.0, 1.0)
+
+
+def est(t: float, p=FAR, yaw: float = 0.0, v=(0.0, 0.0, 0.0)) -> Estimate:
+    """A measured estimate at ``t`` (world frame, metres, radians, m/s)."""
+    return Estimate(t, tuple(p), yaw, tuple(v), 0.0, (0.0,) * 3, 0.0, (0.0,) * 3, 0.0,
+                    coasting=False, t_pose_s=t)
+
+
+def make(preflight: PreflightParams | None = None, on_finish: str = "land",
+         **timeouts: float) -> Supervisor:
+    lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
+    ctl = PositionController(lin, lin, lin, PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+    return Supervisor(Navigator([Waypoint(WP, 0.0)], Tolerance()), ctl,
+                      PotentialField(AvoidanceParams()), Timeouts(**timeouts),
+                      OnFinish(on_finish), preflight=preflight)
+
+
+def airborne(sup: Supervisor, t0: float = 0.0) -> float:
+    """WAIT_POSE -> TAKEOFF -> MISSION; returns the mission's start."""
+    sup.step(t0, est(t0), M.LANDED, [])
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.TAKING_OFF, [])
+    sup.step(t0 + 0.2, est(t0 + 0.2), M.HOVERING, [])
+    assert sup.phase is Phase.MISSION
+    return t0 + 0.2
+
+
+def warnings(sup: Supervisor) -> list[str]:
+    return [e.detail for e in sup.events if e.kind is EventKind.WARNING]
+
+
+# -- an end that cannot be confirmed keeps the reason given first ------------------------------
+def test_a_landing_after_the_mission_timeout_that_times_out_keeps_the_reason_timeout() -> None:
+    """The mission timed out (reason timeout), then the landing was never confirmed: the end
+    is unconfirmed and still says timeout, the first reason (not landing_timeout)."""
+    sup = make(mission_s=5.0, landing_s=3.0)
+    t0 = airborne(sup)
+    assert sup.step(t0 + 5.5, est(t0 + 5.5), M.FLYING, []).command.action is A.LAND
+    assert sup.reason is ExitReason.TIMEOUT
+    sup.step(t0 + 9.0, est(t0 + 9.0), M.FLYING, [])              # 3.5 s into the landing
+    assert sup.done and sup.unconfirmed
+    assert sup.reason is ExitReason.TIMEOUT
+
+
+def test_a_stop_never_heard_on_a_lost_link_ends_unconfirmed_with_the_stops_reason() -> None:
+    """Ctrl-C with the link down and the vehicle never answering: after the retry the flight
+    ends unconfirmed, reason interrupted (the stop's), not link_lost."""
+    sup = make(link_lost_end_s=10.0, land_retry_s=2.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.5, est(t0 + 0.5), M.FLYING, [], link_up=False)
+    sup.request_abort(ExitReason.INTERRUPTED)
+    for t in (t0 + 1.0, t0 + 2.0, t0 + 3.1):
+        sup.step(t, est(t), M.FLYING, [], link_up=False)
+    assert sup.done and sup.unconfirmed and sup.reason is ExitReason.INTERRUPTED
+
+
+def test_an_emergency_never_heard_on_a_lost_link_ends_unconfirmed_link_lost() -> None:
+    """A motor cut queued on a lost link (no landing asked, so no reason yet) and never heard:
+    the end is unconfirmed, reason link_lost, and the message says so."""
+    sup = make(link_lost_end_s=10.0, land_retry_s=2.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.5, est(t0 + 0.5), M.FLYING, [], link_up=False)
+    sup.request_emergency()
+    for t in (t0 + 1.0, t0 + 2.0, t0 + 3.1):
+        assert sup.step(t, est(t), M.FLYING, [], link_up=False).command.action is A.EMERGENCY
+    assert sup.done and sup.unconfirmed and sup.reason is ExitReason.LINK_LOST
+    assert sup.problem is not None and warnings(sup)[-1] == sup.problem
+
+
+def test_a_preflight_failure_is_confirmed_idle_and_says_why() -> None:
+    """A check failed on the ground: nothing flew, so nothing is unconfirmed; the command is
+    IDLE and the warning is the problem."""
+    sup = make(preflight=PreflightParams(window_s=0.5))
+    out = None
+    for k in range(30):                      # 40 Hz for 0.75 s, 1.5 m up: not on the floor
+        t = 0.025 * k
+        out = sup.step(t, est(t, (0.0, 0.0, 1.5)), M.LANDED, [])
+        if sup.done:
+            break                            # out: the failing step's own command
+    assert sup.done and sup.reason is ExitReason.PREFLIGHT_FAILED
+    assert sup.unconfirmed is False
+    assert out is not None and out.command.action is A.IDLE
+    assert sup.problem is not None and sup.problem.startswith("preflight: the drone's height")
+    assert warnings(sup) == [sup.problem]
+
+
+# -- a check failed in the air: hover now, with the problem as the warning --------------------
+def test_a_climb_off_the_up_axis_hovers_and_warns_with_the_problem() -> None:
+    sup = make(preflight=PreflightParams(window_s=0.5))
+    t = 0.0
+    while sup.phase is Phase.WAIT_POSE:      # 40 Hz at rest on the floor: the gate passes
+        sup.step(t, est(t, (0.0, 0.0, 0.0)), M.LANDED, [])
+        t += 0.025
+    assert sup.phase is Phase.TAKEOFF
+    sup.step(t, est(t, (0.0, 0.0, 0.0)), M.TAKING_OFF, [])
+    out = sup.step(t + 0.1, est(t + 0.1, (0.4, 0.0, 0.05)), M.TAKING_OFF, [])   # along +x
+    assert out.command.action is A.HOVER
+    assert sup.reason is ExitReason.UP_AXIS_MISMATCH and sup.phase is Phase.LANDING
+    assert sup.problem is not None and "+x" in sup.problem
+    assert warnings(sup) == [sup.problem]
+
+
+def test_a_reset_mid_mission_says_so_in_full() -> None:
+    reason, problem = vehicle_own_end(None)
+    assert reason is ExitReason.VEHICLE_RESET
+    assert problem == ("the vehicle reports landed mid-mission (a reset, a fresh boot or its "
+                       "own landing): the mission ends, no new take-off")
+
+
+# -- the landing's clock after the link came back ----------------------------------------------
+def test_the_landing_is_timed_from_when_the_link_came_back() -> None:
+    """A landing asked, then the link lost longer than landing_s: once the vehicle answers
+    the landing gets its landing_s afresh (it could not be heard before), not a timeout at
+    once."""
+    sup = make(landing_s=3.0, link_lost_end_s=10.0, land_retry_s=30.0)
+    t0 = airborne(sup)
+    sup.request_abort()
+    assert sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, []).command.action is A.LAND
+    for t in (t0 + 1.0, t0 + 5.0, t0 + 8.0):
+        assert sup.step(t, est(t), M.FLYING, [], link_up=False).command.action is A.LAND
+    out = sup.step(t0 + 8.5, est(t0 + 8.5), M.FLYING, [])          # it answers
+    assert out.command.action is A.LAND and not sup.done
+    assert sup.step(t0 + 11.0, est(t0 + 11.0), M.LANDING, []).command.action is A.LAND
+    assert not sup.done                                             # 2.5 s of its 3 s
+    sup.step(t0 + 11.6, est(t0 + 11.6), M.LANDING, [])
+    assert sup.done and sup.unconfirmed                             # 3.1 s: timed out
+
+
+def test_a_take_off_is_not_timed_afresh_when_the_link_comes_back() -> None:
+    """Only the landing's clock restarts after an outage: a take-off lost for a while still
+    fails after takeoff_s from its start."""
+    sup = make(takeoff_s=5.0, link_lost_end_s=30.0)
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    assert sup.phase is Phase.TAKEOFF
+    sup.step(1.0, est(1.0), M.TAKING_OFF, [], link_up=False)
+    sup.step(4.0, est(4.0), M.TAKING_OFF, [])                     # back, still climbing
+    sup.step(5.5, est(5.5), M.TAKING_OFF, [])
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.TAKEOFF_FAILED
+
+
+# -- the hold's end ----------------------------------------------------------------------------
+def test_the_hold_ends_at_hold_s_with_its_time() -> None:
+    sup = make(on_finish="hover", hold_s=2.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1, WP), M.HOVERING, [])
+    assert sup.phase is Phase.HOLD
+    out = sup.step(t0 + 2.2, est(t0 + 2.2, WP), M.HOVERING, [])
+    assert sup.done and sup.t_end_s == pytest.approx(t0 + 2.2)
+    assert out.command.action is A.HOVER
+    assert sup.flown_s(t0 + 99.0) == pytest.approx(t0 + 2.2)
+
+
+# -- manual flight: where the stick points, and no route around what is in the way -------------
+@pytest.mark.parametrize(("v_b", "yaw", "goal"), [
+    ((0.6, 0.0, 0.8), 0.0, (2.0, -1.0, 1.0)),          # a climb does not count: 1 m ahead
+    ((0.0, 0.3, -0.5), 0.0, (1.0, 0.0, 1.0)),           # left, descending: 1 m left
+    ((0.3, 0.0, 0.0), math.pi / 2, (1.0, 0.0, 1.0)),    # forward, yawed to +y
+    ((1e-6, 0.0, 0.0), 0.0, (2.0, -1.0, 1.0)),          # 1e-6 m/s is a direction already
+    ((0.0, 0.0, 0.5), 0.0, (1.0, -1.0, 1.0)),           # centred (a climb only): the drone
+])
+def test_the_stick_goal_is_a_metre_along_the_sticks_horizontal_direction(
+        v_b: tuple[float, float, float], yaw: float, goal: tuple[float, float, float]) -> None:
+    e = est(0.0, (1.0, -1.0, 1.0), yaw)
+    assert stick_goal_w_m(e, VelocityCommand(v_b, 0.0)) == pytest.approx(goal, abs=1e-9)
+
+
+def test_the_pilots_stick_at_a_box_is_held_back_not_routed_around_it() -> None:
+    """In manual flight the field repels but plans no route to the stick's goal: straight at
+    a box the drone is held back, not sent sideways round it (the pilot steers)."""
+    sup = make()
+    t0 = airborne(sup)
+    sup.operator(t0, OperatorRequest.MANUAL)
+    sup.manual_twist_b = VelocityCommand((0.5, 0.0, 0.0), 0.0)
+    box = Obstacle("box", (0.6, 0.0), (0.3, 0.3))
+    out = sup.step(t0 + 0.1, est(t0 + 0.1, (0.0, 0.0, 1.0)), M.FLYING, [box])
+    assert out.avoidance is not None and out.avoidance.route_w_m == ()
+    assert out.command.twist_b.v_b_mps[1] == 0.0 and out.command.twist_b.v_b_mps[0] < 0.0
+
+
+# -- the pilot's requests, each an event with its time ------------------------------------------
+def test_every_pilot_request_is_an_event_at_its_time() -> None:
+    from mocapnav.core.events import Event
+
+    R = OperatorRequest
+    sup = make()
+    sup.takeoff_on_request = True
+    sup.operator(0.5, R.MANUAL)                      # on the ground: refused
+    sup.operator(0.6, R.TAKEOFF)
+    assert sup._takeoff_requested
+    sup.step(0.7, est(0.7), M.LANDED, [])
+    sup.step(0.8, est(0.8), M.HOVERING, [])
+    assert sup.phase is Phase.MISSION
+    sup.operator(1.0, R.MANUAL)
+    sup.operator(1.1, R.MANUAL)                      # already manual: refused, said so
+    sup.operator(1.2, R.AUTONOMOUS)
+    sup.operator(1.3, R.AUTONOMOUS)                  # already autonomous: nothing
+    sup.operator(1.4, R.LAND)
+    sup.operator(1.5, R.EMERGENCY)
+    mine = [e for e in sup.events if e.kind in (EventKind.OPERATOR, EventKind.CONTROL_MODE)]
+    assert mine == [
+        Event(0.5, EventKind.OPERATOR, "manual refused in phase wait_pose"),
+        Event(0.6, EventKind.OPERATOR, "take off"),
+        Event(1.0, EventKind.CONTROL_MODE, "manual"),
+        Event(1.1, EventKind.OPERATOR, "manual refused in phase mission"),
+        Event(1.2, EventKind.CONTROL_MODE, "autonomous"),
+        Event(1.4, EventKind.OPERATOR, "land"),
+        Event(1.5, EventKind.OPERATOR, "emergency stop"),
+    ]
+    assert sup._abort is ExitReason.OPERATOR_LAND and sup._emergency is ExitReason.OPERATOR_STOP
