@@ -139,8 +139,9 @@ def verify(workdir: Path, test_files: list[Path], names: list[str]) -> dict[str,
     env["PYTHONPATH"] = str(mutants)
     killed: dict[str, bool] = {}
     for name in ["", *names]:        # "" first: the unmutated code must pass
+        files = [str(here / f.name) for f in test_files]
         rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
-                             "-n", "0", "-p", "no:cacheprovider", *(str(here / f.name) for f in test_files)],
+                             "-n", "0", "-p", "no:cacheprovider", *files],
                             cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
         if name == "":
