@@ -238,3 +238,51 @@ def test_every_pilot_request_is_an_event_at_its_time() -> None:
         Event(1.5, EventKind.OPERATOR, "emergency stop"),
     ]
     assert sup._abort is ExitReason.OPERATOR_LAND and sup._emergency is ExitReason.OPERATOR_STOP
+
+
+def test_a_drone_ready_for_the_pilots_take_off_is_kept_idle_until_then() -> None:
+    sup = make()
+    sup.takeoff_on_request = True
+    for t in (0.0, 0.1, 30.0):                       # no time limit on the pilot
+        out = sup.step(t, est(t), M.LANDED, [])
+        assert out.command.action is A.IDLE and sup.phase is Phase.WAIT_POSE
+    sup.operator(30.1, OperatorRequest.TAKEOFF)
+    sup.step(30.2, est(30.2), M.LANDED, [])
+    assert sup.phase is Phase.TAKEOFF
+
+
+def test_the_phases_entered_on_their_own_carry_no_detail() -> None:
+    """A take-off and a mission are entered without a detail; a landing names its reason."""
+    sup = make()
+    t0 = airborne(sup)
+    sup.request_abort()
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    details = [(e.phase, e.detail) for e in sup.events if e.kind is EventKind.PHASE]
+    assert details == [(Phase.TAKEOFF, ""), (Phase.MISSION, ""), (Phase.LANDING, "interrupted")]
+
+
+def test_a_vehicle_in_emergency_ends_the_flight_at_that_step() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    out = sup.step(t0 + 0.5, est(t0 + 0.5), M.EMERGENCY, [])
+    assert out.command.action is A.IDLE
+    assert sup.done and sup.reason is ExitReason.EMERGENCY
+    assert sup.t_end_s == pytest.approx(t0 + 0.5)
+
+
+def test_a_vehicle_in_emergency_before_the_take_off_is_left_to_the_gate() -> None:
+    """Still waiting on the ground, an emergency report is the vehicle's state before arming
+    (an AR.Drone not yet reset): the flight does not end on it."""
+    sup = make()
+    out = sup.step(0.0, None, M.EMERGENCY, [])
+    assert out.command.action is A.IDLE and sup.phase is Phase.WAIT_POSE and sup.reason is None
+
+
+def test_an_emergency_stop_is_a_warning_at_its_step() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.request_emergency()
+    assert sup.step(t0 + 0.3, est(t0 + 0.3), M.FLYING, []).command.action is A.EMERGENCY
+    stops = [e for e in sup.events if e.kind is EventKind.WARNING]
+    assert [(e.t_s, e.detail) for e in stops] == [(t0 + 0.3, "emergency stop requested")]
+    assert sup.t_end_s == pytest.approx(t0 + 0.3)
