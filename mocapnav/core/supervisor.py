@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
+from mocapnav.core.envelope import WatchdogEnvelope
 from mocapnav.core.events import Event, EventKind, Phase
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
@@ -22,6 +23,7 @@ from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.pid import PositionController
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.preflight_checks import PreflightChecks
+from mocapnav.core.reset_watch import TakeoffResetWatch
 from mocapnav.core.types import (
     ZERO_COMMAND,
     DroneMode,
@@ -31,6 +33,7 @@ from mocapnav.core.types import (
     Obstacle,
     Setpoint,
     VelocityCommand,
+    new_link_command,
 )
 
 
@@ -54,7 +57,7 @@ class ExitReason(enum.Enum):
     TAKEOFF_FAILED = "takeoff_failed"
     LANDING_TIMEOUT = "landing_timeout"
     EMERGENCY = "emergency"
-    VEHICLE_RESET = "vehicle_reset"  # the vehicle reported landed mid-mission: a reset
+    VEHICLE_RESET = "vehicle_reset"  # landed mid-mission or again in the take-off: a reset
     VEHICLE_FAILSAFE = "vehicle_failsafe"  # it left OFFBOARD/GUIDED or landed on its own
     MOCAP_CONFLICT = "mocap_conflict"  # the mocap stream is not one server's: landed
     LIMIT_CYCLE = "limit_cycle"      # a controlled axis kept overshooting: landed
@@ -121,6 +124,7 @@ class Supervisor:
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
     unconfirmed: bool = False                  # ended without the vehicle confirming it
+    envelope: WatchdogEnvelope | None = None   # bounds FLY for the vehicle's own failsafe
 
     def __post_init__(self) -> None:
         self._checks = PreflightChecks(self.preflight, self.timeouts.first_pose_s)
@@ -129,6 +133,7 @@ class Supervisor:
         self._link = LinkWatch(to.link_lost_end_s, to.land_retry_s, self.events)
         self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
         self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events)
+        self._resets = TakeoffResetWatch()   # a reset during the take-off: no second one
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Stop the mission (Ctrl-C, SIGTERM, a failed task): land now. The first reason
@@ -163,6 +168,10 @@ class Supervisor:
         elif request is OperatorRequest.TAKEOFF:
             self.events.append(Event(t_s, EventKind.OPERATOR, "take off"))
             self._takeoff_requested = True
+
+    def vehicle_silent(self) -> None:
+        """The link reports the vehicle disconnected (the flight tells, each step it does)."""
+        self._resets.link_gap |= self.phase is Phase.TAKEOFF
 
     def request_emergency(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
         """Cut the motors now (a second Ctrl-C): the next step sends EMERGENCY and ends."""
@@ -227,6 +236,9 @@ class Supervisor:
         if self.phase in (Phase.MISSION, Phase.HOLD) and (
                 mode is DroneMode.LANDED or failsafe is not None):
             self.reason, problem = vehicle_own_end(failsafe)   # ends even a HOLD
+            self._abort_in_air(t_s, self.reason, problem)
+        elif self.phase is Phase.TAKEOFF and (problem := self._resets.problem(mode)):
+            self.reason = ExitReason.VEHICLE_RESET
             self._abort_in_air(t_s, self.reason, problem)
 
         # a handler returns the command, or None when it moved to a phase that acts now
@@ -401,7 +413,7 @@ class Supervisor:
         if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
                                                     rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        return SupervisorOutput(lc, sp, av)
+        return SupervisorOutput(bounded(self.envelope, est, lc, obstacles), sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:
@@ -413,7 +425,9 @@ class Supervisor:
         cmd = self.manual_twist_b
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, stick_goal_w_m(est, cmd), cmd,
                                  obstacles, route=False)
-        return SupervisorOutput(fenced_fly(est, av.command, self.geofence), None, av)
+        return SupervisorOutput(bounded(self.envelope, est, fenced_fly(est, av.command,
+                                                                       self.geofence),
+                                        obstacles), None, av)
 
 
 def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
@@ -429,6 +443,12 @@ def vehicle_own_end(failsafe: str | None) -> tuple[ExitReason, str]:
                                       "take-off")
 
 
+def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
+            obstacles: Sequence[Obstacle]) -> LinkCommand:
+    """The final command: one the vehicle could fly as its last (core/envelope.py)."""
+    return lc if envelope is None else envelope.bound(est, lc, obstacles)
+
+
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:
     """FLY ``cmd`` (body frame) through the virtual walls' push and cut, applied last (nothing
     may point out of the fence), with the estimate's body-frame velocity for the velocity loop
@@ -438,7 +458,7 @@ def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> L
     if not est.coasting:
         vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
         v_b_est = (vbx, vby, est.v_w_mps[2])
-    return LinkCommand(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
+    return new_link_command(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)
 
 
 def stick_goal_w_m(est: Estimate, twist_b: VelocityCommand) -> tuple[float, float, float]:
