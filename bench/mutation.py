@@ -62,6 +62,10 @@ EQUIVALENT: dict[str, str] = {
         "speed == v_max scales by v_max / speed == 1.0 exactly: the same values either way",
     "mocapnav.core.pilot.x_normalise_axis__mutmut_11":
         "an int16 axis value over 32767 is at most 1.0: min(2.0, .) and min(1.0, .) agree",
+    "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_36":
+        "a task's asyncio name dropped (name=None): nothing reads the tasks' names",
+    "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_38":
+        "a task's asyncio name dropped (no name=): nothing reads the tasks' names",
     "mocapnav.core.supervisor.xǁSupervisorǁ_end__mutmut_5":
         "a confirmed _end is only the ground gate's, where no reason is set yet: "
         "'self.reason or reason' is reason",
