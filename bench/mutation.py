@@ -78,6 +78,12 @@ EQUIVALENT: dict[str, str] = {
 }
 
 
+# --verify: a mutant whose run of the new tests takes this long hangs (the unit tests take
+# seconds; a mutated phase handler that never returns loops for ever): a kill, as mutmut counts
+# a timeout
+VERIFY_HANG_S = 300.0
+
+
 def copy_tree(dest: Path) -> None:
     """The files git tracks or would track (not ignored), from the work tree, into ``dest``."""
     listed = subprocess.run(["git", "ls-files", "-z", "-co", "--exclude-standard"], cwd=ROOT,
@@ -144,10 +150,14 @@ def verify(workdir: Path, test_files: list[Path], names: list[str]) -> dict[str,
     killed: dict[str, bool] = {}
     for name in ["", *names]:        # "" first: the unmutated code must pass
         files = [str(here / f.name) for f in test_files]
-        rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
-                             "-n", "0", "-p", "no:cacheprovider", *files],
-                            cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+        try:
+            rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
+                                 "-n", "0", "-p", "no:cacheprovider", *files],
+                                cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                timeout=None if name == "" else VERIFY_HANG_S).returncode
+        except subprocess.TimeoutExpired:   # a hang (the handler loop never returning): killed
+            rc = -1
         if name == "":
             if rc != 0:
                 raise SystemExit("mutation: error: the new tests fail on the unmutated code")

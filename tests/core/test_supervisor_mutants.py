@@ -286,3 +286,89 @@ def test_an_emergency_stop_is_a_warning_at_its_step() -> None:
     stops = [e for e in sup.events if e.kind is EventKind.WARNING]
     assert [(e.t_s, e.detail) for e in stops] == [(t0 + 0.3, "emergency stop requested")]
     assert sup.t_end_s == pytest.approx(t0 + 0.3)
+
+
+# -- the times and details of the ends (mutants mutmut cut off under load, read and killed) ----
+def test_the_end_says_its_reason_in_the_done_phase() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.request_abort()
+    sup.step(t0 + 0.1, est(t0 + 0.1), M.FLYING, [])
+    sup.step(t0 + 0.5, est(t0 + 0.5), M.LANDED, [])
+    done = [e for e in sup.events if e.phase is Phase.DONE]
+    assert [(e.t_s, e.detail) for e in done] == [(t0 + 0.5, "interrupted")]
+
+
+def test_no_pose_ends_at_its_step() -> None:
+    sup = make(first_pose_s=2.0)
+    sup.step(0.0, None, M.LANDED, [])
+    sup.step(2.5, None, M.LANDED, [])
+    assert sup.reason is ExitReason.NO_POSE and sup.t_end_s == 2.5
+
+
+def test_the_mission_timeout_is_an_event_at_its_step_naming_the_limit() -> None:
+    sup = make(mission_s=5.0)
+    t0 = airborne(sup)
+    assert sup.step(t0 + 5.0, est(t0 + 5.0), M.FLYING, []).command.action is A.FLY   # on it
+    sup.step(t0 + 5.5, est(t0 + 5.5), M.FLYING, [])
+    timeouts = [(e.t_s, e.detail) for e in sup.events if e.kind is EventKind.TIMEOUT]
+    assert timeouts == [(t0 + 5.5, "5.0 s")]
+
+
+def test_a_late_start_counts_the_mission_and_take_off_from_their_own_start() -> None:
+    """A flight whose first pose comes at 100 s: the take-off (15 s) and the mission (20 s)
+    are timed from when each began, not from the clock's zero."""
+    sup = make(mission_s=20.0, takeoff_s=15.0, first_pose_s=200.0)
+    sup.step(100.0, est(100.0), M.LANDED, [])
+    assert sup.step(100.5, est(100.5), M.TAKING_OFF, []).command.action is A.TAKEOFF
+    sup.step(101.0, est(101.0), M.HOVERING, [])
+    assert sup.phase is Phase.MISSION
+    assert sup.step(102.0, est(102.0), M.FLYING, []).command.action is A.FLY
+
+
+def test_a_completed_mission_whose_landing_times_out_says_landing_timeout() -> None:
+    sup = make(landing_s=3.0)
+    t0 = airborne(sup)
+    sup.step(t0 + 0.1, est(t0 + 0.1, WP), M.HOVERING, [])
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.COMPLETED
+    landing_s = sup._t_phase_s
+    sup.step(landing_s + 3.0, est(landing_s + 3.0, WP), M.HOVERING, [])
+    assert not sup.done                                  # exactly landing_s: not yet
+    sup.step(landing_s + 3.5, est(landing_s + 3.5, WP), M.HOVERING, [])
+    assert sup.done and sup.unconfirmed and sup.reason is ExitReason.LANDING_TIMEOUT
+    assert sup.t_end_s == landing_s + 3.5
+
+
+def test_a_geofence_breach_is_an_event_at_its_step() -> None:
+    from mocapnav.core.geofence import Geofence, GeofenceParams
+
+    sup = make()
+    sup.geofence = Geofence(GeofenceParams(y_max_m=1.0))
+    t0 = airborne(sup)
+    sup.step(t0 + 0.2, est(t0 + 0.2, (0.0, 1.2, 1.0)), M.FLYING, [])
+    assert [e.t_s for e in sup.events if e.kind is EventKind.GEOFENCE] == [t0 + 0.2]
+
+
+def test_the_ground_gate_judges_the_fence_and_the_battery_the_supervisor_hears() -> None:
+    from mocapnav.core.geofence import Geofence, GeofenceParams
+
+    for fence, battery, said in ((Geofence(GeofenceParams(x_max_m=1.0)), None, "geofence"),
+                                 (None, 10.0, "battery at 10 %")):
+        sup = make(preflight=PreflightParams(window_s=0.5))
+        sup.geofence = fence
+        for k in range(30):
+            t = 0.025 * k
+            sup.step(t, est(t, (2.0, 0.0, 0.0)), M.LANDED, [], battery_pct=battery)
+        assert sup.reason is ExitReason.PREFLIGHT_FAILED and said in (sup.problem or "")
+
+
+def test_tracking_regained_is_an_event_at_its_step() -> None:
+    sup = make()
+    t0 = airborne(sup)
+    sup.step(t0 + 1.0, est(t0 + 1.0), M.FLYING, [])
+    e = est(t0 + 5.0)
+    blind = Estimate(e.t_s, e.p_w_m, 0.0, e.v_w_mps, 0.0, (0.0,) * 3, 0.0, (0.0,) * 3, 0.0,
+                     coasting=True, t_pose_s=t0 + 1.0)        # 4 s on predictions: blind
+    assert sup.step(t0 + 5.0, blind, M.FLYING, []).command.action is A.HOVER
+    sup.step(t0 + 5.1, est(t0 + 5.1), M.FLYING, [])
+    assert [ev.t_s for ev in sup.events if ev.kind is EventKind.TRACKING_REGAINED] == [t0 + 5.1]
