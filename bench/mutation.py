@@ -73,6 +73,28 @@ EQUIVALENT: dict[str, str] = {
         "track=None for False: HOLD follows a FINISHED navigator, whose update returns at once",
     "mocapnav.core.supervisor.xǁSupervisorǁ_hold__mutmut_18":
         "track=True for False: HOLD follows a FINISHED navigator, whose update returns at once",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_3":
+        "_done(None, ...) for t_s: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_4":
+        "_done(.., None, ..) for est: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_6":
+        "_done(.., None) for obstacles: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_finish__mutmut_9":
+        "'or True': every path to DONE sets a reason first, so reason.value it is",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_finish__mutmut_10":
+        "'XXXX' for '': every path to DONE sets a reason first",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_landing__mutmut_15":
+        "_end(t_s, None, .., unconfirmed=True): LANDING is entered only through _land, "
+        "which sets a reason, and an unconfirmed end keeps it",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_landing__mutmut_13":
+        "reason None for landing_timeout: the unconfirmed _end after it gives landing_timeout "
+        "when no reason is set",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_mission__mutmut_3":
+        "'or True': t_mission_s is set on entering MISSION, the only way into it",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_wait_pose__mutmut_2":
+        "t_s + _t_phase_s: _t_phase_s is 0.0 through WAIT_POSE (never entered again)",
+    "mocapnav.core.supervisor.xǁSupervisorǁoperator__mutmut_46":
+        "manual = None for False: manual is only read for its truth",
     "mocapnav.core.supervisor.xǁSupervisorǁ_manual__mutmut_12":
         "route=None for False: the field only reads route for its truth",
 }
