@@ -372,3 +372,33 @@ def test_tracking_regained_is_an_event_at_its_step() -> None:
     assert sup.step(t0 + 5.0, blind, M.FLYING, []).command.action is A.HOVER
     sup.step(t0 + 5.1, est(t0 + 5.1), M.FLYING, [])
     assert [ev.t_s for ev in sup.events if ev.kind is EventKind.TRACKING_REGAINED] == [t0 + 5.1]
+
+
+def test_blind_for_exactly_lost_land_s_still_hovers() -> None:
+    sup = make(max_coast_s=0.5, lost_land_s=2.0)
+    airborne(sup)
+    sup.step(1.0, est(1.0), M.FLYING, [])
+
+    def predicted(t: float) -> Estimate:                 # from the pose of t = 1.0 s
+        e = est(t)
+        return Estimate(t, e.p_w_m, 0.0, e.v_w_mps, 0.0, (0.0,) * 3, 0.0, (0.0,) * 3, 0.0,
+                        coasting=True, t_pose_s=1.0)
+    assert sup.step(2.0, predicted(2.0), M.FLYING, []).command.action is A.HOVER
+    assert sup.step(3.0, predicted(3.0), M.FLYING, []).command.action is A.HOVER
+    assert sup.phase is Phase.MISSION                     # blind 2.0 s: on the bound
+    sup.step(3.25, predicted(3.25), M.FLYING, [])
+    assert sup.phase is Phase.LANDING and sup.reason is ExitReason.TRACKING_LOST
+
+
+def test_after_an_unheard_take_off_landed_counts_only_past_the_link_timeout() -> None:
+    """A take-off sent, never heard airborne, then a stop: 'landed' may predate the take-off,
+    so it ends the landing only once the link has been up longer than link_timeout_s."""
+    sup = make(link_timeout_s=1.0)
+    sup.step(0.0, est(0.0), M.LANDED, [])
+    assert sup.step(0.5, est(0.5), M.LANDED, []).command.action is A.TAKEOFF
+    sup.request_abort()
+    sup.step(1.0, est(1.0), M.LANDED, [])
+    assert sup.phase is Phase.LANDING
+    assert sup.step(2.0, est(2.0), M.LANDED, []).command.action is A.LAND   # exactly 1.0 s
+    sup.step(2.25, est(2.25), M.LANDED, [])
+    assert sup.done and not sup.unconfirmed
