@@ -402,3 +402,53 @@ def test_after_an_unheard_take_off_landed_counts_only_past_the_link_timeout() ->
     assert sup.step(2.0, est(2.0), M.LANDED, []).command.action is A.LAND   # exactly 1.0 s
     sup.step(2.25, est(2.25), M.LANDED, [])
     assert sup.done and not sup.unconfirmed
+
+
+# -- the heading check in the mission: not while the field steers, afresh after a coast -------
+def _in_mission_with_preflight() -> tuple[Supervisor, float]:
+    """Through the gate (at rest on the floor), a climb on +z, airborne: (sup, the time)."""
+    sup = make(preflight=PreflightParams(window_s=0.5))
+    t = 0.0
+    while sup.phase is Phase.WAIT_POSE:
+        sup.step(t, est(t, (0.0, 0.0, 0.0)), M.LANDED, [])
+        t += 0.025
+    for k in range(10):
+        sup.step(t, est(t, (0.0, 0.0, 0.1 * k)), M.TAKING_OFF, [])
+        t += 0.1
+    sup.step(t, est(t, (0.0, 0.0, 1.0)), M.HOVERING, [])
+    assert sup.phase is Phase.MISSION
+    return sup, t + 0.1
+
+
+def test_the_heading_check_does_not_judge_while_the_field_steers() -> None:
+    """Routed round a box (the command mostly +y), the drone drifting -x: the field steers,
+    so the move is not the command's and nothing is judged."""
+    sup, t = _in_mission_with_preflight()
+    box = Obstacle("box", (0.6, 0.0), (0.3, 0.3))
+    for k in range(15):
+        out = sup.step(t, est(t, (-0.05 * k, 0.0, 1.0)), M.FLYING, [box])
+        assert out.avoidance is not None and out.avoidance.steered
+        t += 0.1
+    assert sup.phase is Phase.MISSION and sup.reason is None
+
+
+def test_the_heading_check_judges_afresh_after_a_prediction() -> None:
+    """Judged once on a good move toward the waypoint; then one predicted estimate (a frame
+    missed) re-arms it, and the next move, the wrong way, is a heading mismatch."""
+    sup, t = _in_mission_with_preflight()
+    x = 0.0
+    for _ in range(8):                                  # +x toward the waypoint: 0.4 m, fine
+        sup.step(t, est(t, (x, 0.0, 1.0)), M.FLYING, [])
+        x += 0.05
+        t += 0.1
+    assert sup._heading is not None and sup._heading.done and sup.reason is None
+    e = est(t, (x, 0.0, 1.0))
+    sup.step(t, Estimate(t, e.p_w_m, 0.0, e.v_w_mps, 0.0, (0.0,) * 3, 0.0, (0.0,) * 3, 0.0,
+                         coasting=True, t_pose_s=t - 0.1), M.FLYING, [])
+    t += 0.1
+    y = 0.0
+    for _ in range(10):                                 # commanded +x, moving +y
+        sup.step(t, est(t, (x, y, 1.0)), M.FLYING, [])
+        y += 0.05
+        t += 0.1
+    assert sup.reason is ExitReason.HEADING_MISMATCH
