@@ -264,8 +264,8 @@ def _campaign_parser(sub) -> None:
     lay.add_argument("--family", default="crowded",
                      choices=("crowded", "two_walkers", "stopping_walker", "narrow_gap"),
                      help="what a layout holds (crowded; docs/campaigns.md)")
-    lay.add_argument("--gap-m", default="0.7-1.0", metavar="A-B",
-                     help="narrow_gap: the gaps between the wall's boxes, metres (0.7-1.0)")
+    lay.add_argument("--gap-m", default="0.9-1.2", metavar="A-B",
+                     help="narrow_gap: the gaps between the wall's boxes, metres (0.9-1.2)")
 
 
 def _load(args: argparse.Namespace) -> tuple[Config, Mission]:

@@ -65,7 +65,8 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: _Reco
     landing; the climb and the descent count on neither side. Flown: the ground truth's length
     in the plan, each stretch spent within the mission's position tolerance of the waypoint
     being flown to (hovering there, holding, turning on the spot) counted as the straight
-    line from where it began to where it ended, so the hover's jitter is not path
+    lines from where it began to the waypoint and on to where it ended, so the hover's jitter
+    is not path and the flown path, like the shortest, runs through every waypoint
     (:func:`flown_xy_m`; ``rec``: the flight's recorder, for the waypoint flown to). Shortest:
     from where the mission started through the waypoints around the static boxes inflated by
     the hull radius (shortest.py); a walker that stops counts as a box where it stops."""
@@ -91,7 +92,12 @@ def path_lengths(result: FlightResult, mission: Mission, cfg: Config, rec: _Reco
 
 def flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: _Recorded) -> float:
     """Plan length of ``p`` (n, 2) with every run of samples within the position tolerance
-    (per axis) of the waypoint flown to at ``t_s`` replaced by its chord."""
+    (per axis) of the waypoint flown to at ``t_s`` replaced by the two straight lines from
+    where it began to that waypoint's centre and from there to where it ended. The hover's
+    jitter is not path, and the flown path is closed to each waypoint as the shortest path
+    (which runs through the centres) is: a waypoint reached on entering its tolerance, with
+    no hold, and the mission's last, where the flight ends on entering it, count to their
+    centre, so flown / shortest >= 1 up to the shortest path's few millimetres."""
     ra = rec.arrays()
     if ra["t_s"].size:
         k = np.clip(np.searchsorted(ra["t_s"], t_s, side="right") - 1, 0, None)
@@ -99,13 +105,24 @@ def flown_xy_m(p: np.ndarray, t_s: np.ndarray, mission: Mission, rec: _Recorded)
     else:
         index = np.zeros(len(t_s), dtype=int)
     goals = np.array([w.p_w_m[:2] for w in mission.waypoints], float)
-    target = goals[np.clip(index, 0, len(goals) - 1)]
+    which = np.clip(index, 0, len(goals) - 1)
+    target = goals[which]
     near = np.all(np.abs(p - target) < mission.tolerance.position_m, axis=1)
-    keep = ~near
-    edges = np.flatnonzero(near[1:] != near[:-1])
-    keep[edges] = keep[edges + 1] = True
-    keep[0] = keep[-1] = True
-    return float(np.sum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1)))
+    pts: list[np.ndarray] = []
+    i, n = 0, len(p)
+    while i < n:
+        if not near[i]:
+            pts.append(p[i])
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and near[j + 1] and which[j + 1] == which[i]:
+            j += 1
+        # the flight ends in the last one: its path ends at the centre
+        pts.extend((p[i], target[i]) if j == n - 1 else (p[i], target[i], p[j]))
+        i = j + 1
+    q = np.asarray(pts, float).reshape(-1, 2)
+    return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
 
 
 def flown_m(p_w_m: np.ndarray) -> float:

@@ -20,8 +20,9 @@ with the same drawer):
 - ``stopping_walker``: the boxes and one walker that walks in from ``walker_reach_m`` aside
   and stops on the path for good (``stops``);
 - ``narrow_gap``: a wall of ``boxes`` boxes (at least two) in a row across the path, face to
-  face, with gaps of ``gap_m`` between them (each wider than the hull, ``2 hull_radius_m``),
-  somewhere across the path within ``near_m``; no walker.
+  face, with gaps of ``gap_m`` between them (each wider than the hull, ``2 hull_radius_m``;
+  by default 0.9-1.2 m, the hull's 0.6 m and ``PASS_CLEARANCE_M`` each side with 0.1 m to
+  spare), somewhere across the path within ``near_m``; no walker.
 
 Every layout of these families is checked feasible: a path from the start through the
 waypoints exists around the still boxes (a stopped walker where it stops) grown by the hull,
@@ -64,7 +65,7 @@ class LayoutOptions:
     yaw_change_deg: tuple[float, float] = (0.0, 0.0)
     keepout_m: float = 0.6
     family: str = "crowded"
-    gap_m: tuple[float, float] = (0.7, 1.0)     # narrow_gap: face to face between boxes
+    gap_m: tuple[float, float] = (0.9, 1.2)     # narrow_gap: face to face between boxes
 
     def as_dict(self) -> dict:
         return {"count": self.count, "seed": self.seed, "boxes": list(self.boxes),

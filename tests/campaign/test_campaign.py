@@ -42,9 +42,10 @@ def test_serial_campaign_reports_every_run(serial: bytes) -> None:
         assert r["completed"] and r["collisions"] == 0
         assert r["min_clearance_m"] > 0.15
         # the hop: 1 m in the plan from wherever the take-off ended; it ends (no hold) on
-        # entering the 0.2 m tolerance, so the flown side can be up to 0.2 m short of it
-        assert 0.8 <= r["path_efficiency"] < 2.0
-        assert 0.8 <= r["shortest_m"] <= r["flown_m"] + 0.2 + 0.05
+        # entering the 0.2 m tolerance, and the flown side is closed to the waypoint's centre
+        # as the shortest side runs to it: no shorter than the shortest, up to its millimetres
+        assert 0.995 <= r["path_efficiency"] < 1.5
+        assert 0.8 <= r["shortest_m"] <= r["flown_m"] + 0.005
         assert r["command"].endswith(f"--fast --seed {r['seed']}")
     names = {c["metric"] for c in doc["criteria"]}
     assert {"completed", "collisions", "min hull clearance (m)", "duration (s)",

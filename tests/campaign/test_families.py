@@ -12,7 +12,14 @@ import pytest
 from mocapnav.analysis.shortest import _halfplanes, blocked, footprint
 from mocapnav.campaign import LayoutOptions, generate
 from mocapnav.campaign.families import feasible
-from mocapnav.campaign.layouts import Box, Walker, _box_point_dist, _Drawer, _seg_dist
+from mocapnav.campaign.layouts import (
+    PASS_CLEARANCE_M,
+    Box,
+    Walker,
+    _box_point_dist,
+    _Drawer,
+    _seg_dist,
+)
 from mocapnav.campaign.layouts import document, write
 from mocapnav.cli import main
 from mocapnav.config import Config
@@ -96,8 +103,9 @@ def test_the_narrow_gap_wall_admits_the_hull_and_blocks_the_line() -> None:
         ys = {b.c_w_m[1] for b in lay.boxes}
         assert len(ys) == 1                                  # a row across the path (y const)
         gaps = _wall_gaps(lay)
-        assert all(0.7 - 2e-3 <= g <= 1.0 + 2e-3 for g in gaps), gaps
-        assert all(g > 2 * HULL for g in gaps)
+        assert all(0.9 - 2e-3 <= g <= 1.2 + 2e-3 for g in gaps), gaps
+        # the hull with the targets' 0.10 m of clearance each side, and 0.1 m to spare
+        assert all(g >= 2 * (HULL + PASS_CLEARANCE_M) + 0.1 - 2e-3 for g in gaps)
         xs = sorted(b.c_w_m[0] for b in lay.boxes)
         assert xs[0] - lay.boxes[0].side_m / 2 < 0.0 < xs[-1] + lay.boxes[0].side_m / 2
         # every gap lets the hull through straight across the wall
