@@ -47,12 +47,14 @@ from mocapnav.core.checked import (
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.route import Room, RouteFollower, RouteParams
 from mocapnav.core.types import Obstacle, VelocityCommand
+from mocapnav.core.yielding import NO_YIELD, Yielder
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
 DEAD_AHEAD = 0.05     # sin of the angle within which an obstacle counts as dead ahead (~3 deg)
 ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
+YIELD_SAFE_M = 0.10     # a walker waited for that comes nearer than this pushes in full
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +82,10 @@ class AvoidanceParams(Checked):
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
+    yield_walkers: bool = True
+    yield_clearance_m: float = num(0.15, ge=0, le=LENGTH_MAX_M)
+    yield_margin_s: float = num(0.5, ge=0, le=DAY_S)
+    yield_lookahead_m: float = num(3.0, gt=0, le=LENGTH_MAX_M)
 
     def route(self) -> RouteParams:
         return RouteParams(self.hull_radius_m, self.route_clearance_m,
@@ -127,10 +133,14 @@ def repulsion_w(
 
 def _repulsion(
     px: float, py: float, obstacles: Sequence[Obstacle], p: AvoidanceParams,
-    still_shift_m: float = 0.0,
+    still_shift_m: float = 0.0, yielded: frozenset[str] = frozenset(),
+    safe_m: float = YIELD_SAFE_M,
 ) -> tuple[float, float, float, float, Obstacle | None]:
     """:func:`repulsion_w` plus the obstacle with the strongest weight; a still obstacle's
-    weight is that of a clearance ``still_shift_m`` larger (metres)."""
+    weight is that of a clearance ``still_shift_m`` larger (metres), a walker's in
+    ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) that of a clearance
+    ``influence_m - yield_clearance_m`` larger (none at the lane's edge) while the clearance
+    is ``safe_m`` or more (the drone waits for it; crossing ahead of it, -inf: always)."""
     rx = ry = 0.0
     s_max = 0.0
     min_clear = math.inf
@@ -145,6 +155,8 @@ def _repulsion(
         moving = vx * vx + vy * vy >= slow
         if not moving:
             d += still_shift_m
+        elif ob.name in yielded and d >= safe_m:
+            d += p.influence_m - p.yield_clearance_m
         if d >= infl:
             continue
         norm = math.hypot(ux, uy)
@@ -257,7 +269,9 @@ GOAL_NEAR_M = 0.3       # this close to its goal the drone holds it: no stall, n
 
 def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             obstacles: Sequence[Obstacle], p: AvoidanceParams,
-            sides: dict[str, tuple[tuple[float, float], float, bool]]) -> list[Threat]:
+            sides: dict[str, tuple[tuple[float, float], float, bool]],
+            yielded: frozenset[str] = frozenset(), safe_m: float = YIELD_SAFE_M
+            ) -> list[Threat]:
     """Every moving obstacle closing on the drone, with its push (perpendicular to the
     obstacle's own path: the relative one turns as the drone dodges). ``sides`` (name ->
     (the push, world frame; when last a threat; changed once already)) keeps the side of the
@@ -266,7 +280,10 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
     still obstacles when one side has no room (clearance < ``route_clearance_min_m`` at
     ``DODGE_PROBE_M``), else the side of its path the drone is on, else toward the goal, else
     left. A kept side changes once per encounter, to a side with room, when the drone is
-    ``SIDE_FLIP_M`` across the walker's path from it or it has no room left."""
+    ``SIDE_FLIP_M`` across the walker's path from it or it has no room left. A walker in
+    ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) whose
+    closest approach keeps ``safe_m`` (-inf: the drone crosses ahead of it at full speed)
+    weighs as one ``influence_m - yield_clearance_m`` farther."""
     out = []
     slow = p.moving_min_mps * p.moving_min_mps
     for ob in obstacles:
@@ -277,7 +294,9 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
         w = 0.0
         if ca is not None:
             t, d = ca
-            w = _sigmoid(d, p) * urgency(t, math.hypot(*ob.v_w_mps), p)
+            shift = p.influence_m - p.yield_clearance_m \
+                if ob.name in yielded and d >= safe_m else 0.0
+            w = _sigmoid(d + shift, p) * urgency(t, math.hypot(*ob.v_w_mps), p)
         kept = sides.get(ob.name)
         if w <= 0.0:
             if kept is not None and t_s - kept[1] > SIDE_HOLD_S:
@@ -331,6 +350,26 @@ def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
     return -1 if toward < -MISS_DEAD_M else 1
 
 
+def _still(obstacles: Sequence[Obstacle], p: AvoidanceParams) -> list[Obstacle]:
+    slow = p.moving_min_mps * p.moving_min_mps
+    return [o for o in obstacles if o.v_w_mps[0] ** 2 + o.v_w_mps[1] ** 2 < slow]
+
+
+def _limit_along(cx: float, cy: float, px: float, py: float, q: Sequence[float],
+                 limit_mps: float) -> tuple[float, float]:
+    """The world command ``c`` when its part toward ``q`` (from the drone at ``p``) is at
+    most ``limit_mps``, else ``limit_mps`` toward ``q`` alone (a part across, left after the
+    cut, would drift the waiting drone off its way: the controller's axes saturate apart)."""
+    ux, uy = q[0] - px, q[1] - py
+    n = math.hypot(ux, uy)
+    if n == 0.0:
+        return cx, cy
+    ux, uy = ux / n, uy / n
+    if cx * ux + cy * uy <= limit_mps:
+        return cx, cy
+    return limit_mps * ux, limit_mps * uy
+
+
 @dataclass(frozen=True, slots=True)
 class AvoidanceOutput:
     command: VelocityCommand
@@ -342,6 +381,7 @@ class AvoidanceOutput:
     threats: tuple[Threat, ...] = ()
     steered: bool = False   # the field bends the command (repelled or routed), or did so
     #                         within STEER_SETTLE_S (the drone still carries that motion)
+    yield_mps: float | None = None   # the speed limit along the way for a walker's crossing
 
 
 class PotentialField:
@@ -352,6 +392,10 @@ class PotentialField:
         """``room_w_m``: (x_min, x_max, y_min, y_max), world metres, where a route may go."""
         self.p = params
         self.router = RouteFollower(params.route(), room_w_m)
+        self.yielder = Yielder(params.hull_radius_m, params.yield_clearance_m,
+                               params.yield_margin_s, params.yield_lookahead_m,
+                               params.moving_min_mps)
+        self._yielding = False
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
@@ -370,6 +414,7 @@ class PotentialField:
         self._leg_sides = {}
         self._threat_sides = {}
         self.router.reset()
+        self.yielder.reset()
 
     def _stop_escape(self) -> None:
         self.escape_side = 0
@@ -389,15 +434,24 @@ class PotentialField:
         dist = math.hypot(gx, gy)
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
-        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides) if obstacles \
-            else []
         carrot = None
         if p.plan_routes and route and obstacles:
-            carrot = self.router.update(t_s, (px, py), goal, obstacles)
-            if found and any(th.w >= THREAT_TAKEOVER for th in found):
-                carrot = None       # a walker closing in has priority over the way to the goal
+            # yielding to walkers, routes go round the still boxes only (the walkers are
+            # waited for along the way)
+            carrot = self.router.update(t_s, (px, py), goal,
+                                        _still(obstacles, p) if p.yield_walkers else obstacles)
         elif self.router.route is not None:
             self.router.reset()
+        yo = NO_YIELD
+        if p.yield_walkers and route and obstacles and dist > 0.0:
+            path = self.router.route if carrot is not None and self.router.route else [goal]
+            yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
+        self._yielding = yo.limit_mps is not None
+        safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
+        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,
+                        yo.planned, safe) if obstacles else []
+        if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
+            carrot = None           # a walker closing in has priority over the way to the goal
         # on a way known to be free (a route planned route_clearance_m clear of the still
         # boxes, or the straight line to the goal when it is free) their push starts that
         # much nearer: it acts on what the tracking misses, not on the way itself (it held
@@ -406,7 +460,7 @@ class PotentialField:
             carrot is not None or (p.plan_routes and route and bool(obstacles)
                                    and self.router.clear))
         rx, ry, s, min_clear, strongest = _repulsion(
-            px, py, obstacles, p, p.route_clearance_m if known else 0.0)
+            px, py, obstacles, p, p.route_clearance_m if known else 0.0, yo.planned, safe)
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
         if carrot is not None:
@@ -430,6 +484,9 @@ class PotentialField:
                 radial = cx * ux + cy * uy
                 cx = radial * ux + p.tangent_mps * tx
                 cy = radial * uy + p.tangent_mps * ty
+        if yo.limit_mps is not None:
+            cx, cy = _limit_along(cx, cy, px, py, carrot if carrot is not None else goal,
+                                  yo.limit_mps)
         vr = p.repulsion_max_mps
         for th in found:
             # the predicted approach pushes aside, and has priority over the goal: the share
@@ -449,11 +506,11 @@ class PotentialField:
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         ahead = tuple(self.router.route) if carrot is not None and self.router.route else ()
-        if s >= ACTIVE_WEIGHT or ahead:
+        if s >= ACTIVE_WEIGHT or ahead or self._yielding:
             self._t_steered_s = t_s
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
-                               tuple(found), steered)
+                               tuple(found), steered, yo.limit_mps)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:
@@ -488,15 +545,15 @@ class PotentialField:
         if routed:
             self._stop_escape()
             if s < ACTIVE_WEIGHT or dist < self._ref_dist - self.p.stall_progress_m or \
-                    self.router.waiting:
+                    self.router.waiting or self._yielding:
                 self._ref_dist, self._ref_t = dist, t_s
             elif t_s - self._ref_t >= ESCAPE_STUCK_WINDOWS * self.p.stall_window_s:
                 self._ref_dist, self._ref_t = dist, t_s
                 self.router.force_replan()
                 self.stalls += 1
             return
-        if dist < GOAL_NEAR_M:
-            # holding the waypoint (a box's push only offsets the hold): no local minimum
+        if dist < GOAL_NEAR_M or self._yielding:
+            # holding the waypoint, or waiting for a walker to pass (a box's push only offsets the hold): no local minimum
             self._stop_escape()
             self._ref_dist, self._ref_t = dist, t_s
             return

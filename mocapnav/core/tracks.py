@@ -12,6 +12,12 @@ are kept for the position but wait to be differenced (a mocap's jitter would oth
 divide sub-millimetre noise by microseconds). A track not updated for ``stale_s`` keeps its
 last position (forgetting an obstacle would be worse) and reports ``v = 0``: an unseen box is
 not predicted to walk on.
+
+Turning round: while a track moves (``|v| >= moving_min_mps``) its direction of motion is kept;
+when the velocity turns against it (``v . u < 0``, moving) the track's position is a *turn*,
+kept as the latest turn on that side (``u`` then the new direction). A walker pacing to and
+fro between two points shows both after its first two turns; the field predicts it back from
+them (:mod:`mocapnav.core.yielding`).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ class TrackParams(Checked):
     v_max_mps: float = num(1.5, ge=0, le=SPEED_MAX_MPS)
     min_dt_s: float = num(0.02, ge=0, le=DAY_S)
     stale_s: float = num(0.5, gt=0, le=DAY_S)
+    moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
 
 
 @dataclass(slots=True)
@@ -42,6 +49,8 @@ class _Track:
     v_w_mps: tuple[float, float]
     size_m: tuple[float, float]
     yaw_w_rad: float
+    u: tuple[float, float] = (0.0, 0.0)      # direction of motion (unit; 0 until it moved)
+    turns: tuple[tuple[float, float], ...] = ()   # the latest turn each way
 
 
 class ObstacleTracks:
@@ -76,13 +85,22 @@ class ObstacleTracks:
             k = self.p.v_max_mps / speed
             vx, vy = vx * k, vy * k
         tr.v_w_mps, tr.t_ref_s, tr.c_ref_w_m = (vx, vy), t_s, c
+        speed = math.hypot(vx, vy)
+        if speed >= self.p.moving_min_mps:
+            u = (vx / speed, vy / speed)
+            if vx * tr.u[0] + vy * tr.u[1] < 0.0:
+                # turned round: keep this turn and the last one on the other side
+                old = [q for q in tr.turns
+                       if (q[0] - c[0]) * u[0] + (q[1] - c[1]) * u[1] > 0.0]
+                tr.turns = (c, *old[-1:])
+            tr.u = u
 
     def obstacles(self, now_s: float) -> list[Obstacle]:
         """Every tracked box as last seen, with its velocity (zero once stale at ``now_s``)."""
         out = []
         for name, tr in self._tracks.items():
             v = tr.v_w_mps if now_s - tr.t_s <= self.p.stale_s else (0.0, 0.0)
-            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v))
+            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v, tr.turns))
         return out
 
     def __len__(self) -> int:

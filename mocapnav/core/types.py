@@ -86,13 +86,15 @@ class Obstacle:
 
     Boxes have unbounded height (the thesis's obstacles reach the ceiling). ``v_w_mps`` is
     the centre's estimated horizontal velocity (world frame, m/s; zero for a static box),
-    from its track (:mod:`mocapnav.core.tracks`)."""
+    from its track (:mod:`mocapnav.core.tracks`); ``turns_w_m`` where the track last turned
+    round (at most one point each way along its motion: a walker pacing to and fro)."""
 
     name: str
     c_w_m: tuple[float, float]
     size_m: tuple[float, float]
     yaw_w_rad: float = 0.0
     v_w_mps: tuple[float, float] = (0.0, 0.0)
+    turns_w_m: tuple[tuple[float, float], ...] = ()
 
 
 class DroneMode(enum.Enum):

@@ -1,0 +1,304 @@
+"""Yielding to walkers along the way: a speed limit on the path ahead from each walker's
+predicted comings and goings across it (planning in space and time along the path; pure,
+deterministic, time passed in; world frame, metres, seconds).
+
+Stepping aside from a walker that crosses the way costs path; slowing down or waiting so that
+it passes first costs none. The path ahead is the polyline from the drone through the route's
+corners to the goal (``s``: arc length along it from the drone, up to ``lookahead_m``).
+
+**A walker's lane.** Walker ``j`` (centre ``c``, velocity ``v``, ``e = v / |v|``, ``n`` its
+left) walks along its line. With ``a_j``, ``b_j`` its box's half extents across and along
+its path, ``W = a_j + hull + clear`` and ``L = b_j + hull + clear``, the drone at ``q`` is
+clear of it when ``|(q - c) . n| >= W`` (outside its lane) or ``|(q - c) . e - x_j(t)| >= L``
+(``x_j(t)``: where the walker is along its line at time ``t``; a box metric, a little
+conservative at the corners). ``x_j(t)`` walks on at ``|v|`` and turns round at the track's
+last turns (:mod:`mocapnav.core.tracks`), the one ahead (or, when it has walked past it, at
+once) and then the one behind: a walker pacing to and fro is predicted back. Without a turn
+ahead it walks on.
+
+**Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
+out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
+
+**The crossing.** The stretch ``[s_in, s_out]`` of the path inside any walker's lane, lanes
+less than ``GAP_M`` apart along the path taken as one (the drone could not wait between
+them). The drone flies on at the controller's speed ``V`` to the lane's edge, arriving at
+``ta = s_in / V``, and crosses at ``V`` from a start ``T >= ta``; ``T`` is the first of ``ta,
+ta + STEP_S, ...`` up to ``HORIZON_S`` for which every point of the crossing, sampled every
+``SAMPLE_S``, is clear of every walker at its time, each ``L`` grown by the walker's walk in
+``margin_s`` and half a sample::
+
+    T = ta:   on at full speed (it is across first, or the walker has gone)
+    T > ta:   the speed along the path is at most  s_in / (T - now)   (0 at the lane's edge)
+    none:     wait at the lane's edge (0), looked at again at the next plan
+
+``T`` is searched every ``PLAN_S`` (and when the walkers crossed change) and kept as a time,
+so the limit between plans follows the drone's progress. Inside a lane the drone goes on at
+full speed (it cannot wait there), unless it was waiting for that walker and drifted in: it
+holds. A walker heading at a drone inside its lane is the threats' (the sideways move of
+:func:`mocapnav.core.avoidance.threats`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.types import Obstacle
+
+GAP_M = 0.3         # lanes nearer than this along the path are one crossing
+SPEED_MIN_MPS = 0.15  # the speed assumed along the path when the controller asks for less
+TURN_PAST_M = 0.3   # a turn this far behind a walker is the end it walks away from
+HORIZON_S = 12.0    # the latest start of a crossing looked for
+STEP_S = 0.25       # between the starts tried
+SAMPLE_S = 0.2      # between the crossing's points checked
+PLAN_S = 0.25       # between searches for the start
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Lane:
+    """A walker's lane (module docstring): its line (``c``, ``e``, ``n``), half widths ``w``
+    (across) and ``half`` (along, m), speed (m/s), its turns along ``e`` ahead (> 0) and
+    behind (< 0) (None: unknown), and the path's stretch in it (arc lengths, m)."""
+
+    name: str
+    c: Point
+    e: Point
+    n: Point
+    w: float
+    half: float
+    speed: float
+    ahead: float | None
+    behind: float | None
+    s_in_m: float
+    s_out_m: float
+
+    def along_at(self, t_s: float) -> float:
+        """Where the walker is along ``e`` at ``t_s`` from now (m from where it is)."""
+        v, a, b = self.speed, self.ahead, self.behind
+        if a is None:
+            return v * t_s
+        t1 = a / v
+        if t_s <= t1:
+            return v * t_s
+        if b is None:
+            return a - v * (t_s - t1)
+        leg = (a - b) / v
+        r = (t_s - t1) % (2.0 * leg)
+        return a - v * r if r <= leg else b + v * (r - leg)
+
+
+def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: float,
+         lookahead_m: float) -> Lane | None:
+    """Moving ``ob``'s lane and the stretch of the polyline ``p, *path`` in it (the first
+    entry to the last exit within ``lookahead_m``); None when the path stays out of it."""
+    vx, vy = ob.v_w_mps
+    speed = math.hypot(vx, vy)
+    if speed == 0.0:
+        return None
+    ex, ey = vx / speed, vy / speed
+    nx, ny = -ey, ex
+    a = ob.yaw_w_rad - math.atan2(ey, ex)
+    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+    ca, sa = abs(math.cos(a)), abs(math.sin(a))
+    w = hx * sa + hy * ca + hull_m + clear_m
+    cx, cy = ob.c_w_m
+    s0 = 0.0
+    s_in, s_out = math.inf, -math.inf
+    prev = p
+    for q in path:
+        seg = math.dist(prev, q)
+        if seg > 0.0:
+            ya = (prev[0] - cx) * nx + (prev[1] - cy) * ny
+            yb = (q[0] - cx) * nx + (q[1] - cy) * ny
+            if yb == ya:
+                lo, hi = (0.0, 1.0) if abs(ya) < w else (1.0, 0.0)
+            else:
+                u1, u2 = (-w - ya) / (yb - ya), (w - ya) / (yb - ya)
+                lo, hi = max(0.0, min(u1, u2)), min(1.0, max(u1, u2))
+            if lo < hi:
+                s_in, s_out = min(s_in, s0 + lo * seg), max(s_out, s0 + hi * seg)
+        s0 += seg
+        prev = q
+        if s0 >= lookahead_m:
+            break
+    if s_in > s_out:
+        return None
+    along = sorted((q[0] - cx) * ex + (q[1] - cy) * ey for q in ob.turns_w_m)
+    ahead = behind = None
+    if along and along[-1] > -TURN_PAST_M:
+        ahead = max(along[-1], 1e-3)        # the end it walks to (past it: turning now)
+        rest = [x for x in along[:-1] if x < ahead - 2.0 * TURN_PAST_M]
+        behind = rest[0] if rest else None
+    elif along:
+        behind = along[-1]                  # the end it walks away from
+    return Lane(ob.name, (cx, cy), (ex, ey), (nx, ny), w,
+                hx * ca + hy * sa + hull_m + clear_m, speed, ahead,
+                min(behind, -1e-3) if behind is not None else None, s_in, s_out)
+
+
+def first_crossing(lanes: Sequence[Lane]) -> list[Lane]:
+    """The lanes of the first crossing along the path (those less than ``GAP_M`` apart)."""
+    out: list[Lane] = []
+    end = -math.inf
+    for ln in sorted(lanes, key=lambda ln: (ln.s_in_m, ln.name)):
+        if out and ln.s_in_m > end + GAP_M:
+            break
+        out.append(ln)
+        end = max(end, ln.s_out_m)
+    return out
+
+
+def _points(p: Point, path: Sequence[Point], s_from: float, s_to: float, ds: float
+            ) -> list[Point]:
+    """Points of the polyline ``p, *path`` every ``ds`` from arc length ``s_from`` to
+    ``s_to`` (both ends included)."""
+    out: list[Point] = []
+    want = s_from
+    s0 = 0.0
+    prev = p
+    for q in path:
+        seg = math.dist(prev, q)
+        while seg > 0.0 and want <= s0 + seg and want <= s_to + 1e-9:
+            k = (want - s0) / seg
+            out.append((prev[0] + k * (q[0] - prev[0]), prev[1] + k * (q[1] - prev[1])))
+            want += ds
+        s0 += seg
+        prev = q
+        if want > s_to + 1e-9:
+            break
+    return out
+
+
+def crossing_start(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed_mps: float,
+                   margin_s: float) -> tuple[float, float, float | None]:
+    """(s_in, ta, T) of the first crossing: the arc length of its entry, when the drone
+    arrives there at ``speed_mps`` and the first clear start (s from now; None: none within
+    the horizon)."""
+    s_in = max(0.0, min(ln.s_in_m for ln in lanes))
+    s_out = max(ln.s_out_m for ln in lanes)
+    ta = s_in / speed_mps
+    rel = _in_lanes(_points(p, path, s_in, s_out, speed_mps * SAMPLE_S), lanes, margin_s)
+    start = ta
+    while start <= ta + HORIZON_S:
+        if _clear(rel, start):
+            return s_in, ta, start
+        start += STEP_S
+    return s_in, ta, None
+
+
+def _in_lanes(pts: Sequence[Point], lanes: Sequence[Lane], margin_s: float
+              ) -> list[tuple[Lane, float, float, float]]:
+    """Per point ``k`` (reached ``k SAMPLE_S`` after the first) inside a lane: the lane, that
+    time, the point's place along the walker's line and the lane's half length grown by the
+    walker's walk in ``margin_s`` and half a sample."""
+    rel = []
+    for ln in lanes:
+        cx, cy = ln.c
+        grow = ln.half + ln.speed * (margin_s + 0.5 * SAMPLE_S)
+        for k, q in enumerate(pts):
+            dx, dy = q[0] - cx, q[1] - cy
+            if abs(dx * ln.n[0] + dy * ln.n[1]) < ln.w:
+                rel.append((ln, k * SAMPLE_S, dx * ln.e[0] + dy * ln.e[1], grow))
+    return rel
+
+
+def _clear(rel: Sequence[tuple[Lane, float, float, float]], start: float) -> bool:
+    return all(abs(x - ln.along_at(start + u)) >= grow for ln, u, x, grow in rel)
+
+
+def back_out_clear(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed_mps: float,
+                   margin_s: float) -> bool:
+    """Inside a crossing: is backing straight out (opposite the way ahead, at
+    ``speed_mps``, until out of every lane of it) clear of the walkers now?"""
+    ux, uy = path[0][0] - p[0], path[0][1] - p[1]
+    n = math.hypot(ux, uy)
+    if n == 0.0:
+        return False
+    ux, uy = -ux / n, -uy / n
+    back = 0.0
+    for ln in lanes:
+        y0 = (p[0] - ln.c[0]) * ln.n[0] + (p[1] - ln.c[1]) * ln.n[1]
+        rate = ux * ln.n[0] + uy * ln.n[1]
+        if abs(y0) >= ln.w:
+            continue
+        if abs(rate) < 0.2:
+            return False                    # along the lane: no quick way out backward
+        back = max(back, ((ln.w if rate > 0 else -ln.w) - y0) / rate)
+    ds = speed_mps * SAMPLE_S
+    pts = [(p[0] + ux * k * ds, p[1] + uy * k * ds) for k in range(int(back / ds) + 2)]
+    return _clear(_in_lanes(pts, lanes, margin_s), 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class YieldOutput:
+    """The speed limit along the path (m/s; None: none) and the walkers the plan keeps clear
+    of: waited for outside their lanes, or crossed ahead of at full speed (they pass the
+    drone by the lane's clearance if it flies the plan)."""
+
+    limit_mps: float | None
+    planned: frozenset[str] = frozenset()
+
+
+NO_YIELD = YieldOutput(None)
+
+
+class Yielder:
+    """Stateful for the crossing's start (kept as a time between plans); one per drone."""
+
+    def __init__(self, hull_m: float, clear_m: float, margin_s: float, lookahead_m: float,
+                 moving_min_mps: float) -> None:
+        self.hull_m, self.clear_m = hull_m, clear_m
+        self.margin_s, self.lookahead_m = margin_s, lookahead_m
+        self.moving_min_mps = moving_min_mps
+        self._names: frozenset[str] = frozenset()
+        self._t_plan_s = -math.inf
+        self._start_s: float | None = None      # absolute; None: no clear start found
+        self._waiting: frozenset[str] = frozenset()
+        self.yields = 0      # crossings waited for
+
+    def reset(self) -> None:
+        self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
+
+    def update(self, t_s: float, p: Point, path: Sequence[Point],
+               obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
+        """The limit for the drone at ``p`` flying ``path`` (corners, then the goal) at
+        ``speed_mps``."""
+        slow = self.moving_min_mps * self.moving_min_mps
+        lanes = []
+        for ob in obstacles:
+            if ob.v_w_mps[0] ** 2 + ob.v_w_mps[1] ** 2 < slow:
+                continue
+            ln = lane(p, path, ob, self.hull_m, self.clear_m, self.lookahead_m)
+            if ln is not None:
+                lanes.append(ln)
+        if not lanes:
+            self.reset()
+            return NO_YIELD
+        first = first_crossing(lanes)
+        names = frozenset(ln.name for ln in first)
+        v = max(speed_mps, SPEED_MIN_MPS)
+        s_in = max(0.0, min(ln.s_in_m for ln in first))
+        if names != self._names or t_s - self._t_plan_s >= PLAN_S:
+            _, ta, start = crossing_start(p, path, first, v, self.margin_s)
+            self._names, self._t_plan_s = names, t_s
+            # kept as a time; -inf: clear at full speed now
+            self._start_s = None if start is None else (
+                -math.inf if start <= ta else t_s + start)
+        start_s = self._start_s
+        if start_s is not None and start_s - t_s <= s_in / v:
+            self._waiting = frozenset()
+            return YieldOutput(None, names)       # on at full speed
+        if s_in <= 0.0:
+            # inside the lane and not clear ahead: back out if that is clear, else on, unless
+            # this was a wait and the drone drifted in (hold)
+            if back_out_clear(p, path, first, v, self.margin_s):
+                return YieldOutput(-v, names)
+            return YieldOutput(0.0) if names & self._waiting else NO_YIELD
+        if not self._waiting:
+            self.yields += 1
+        self._waiting = names
+        limit = 0.0 if start_s is None else s_in / max(start_s - t_s, 1e-6)
+        return YieldOutput(min(limit, v), names)

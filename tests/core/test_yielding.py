@@ -1,0 +1,89 @@
+"""Yielding to walkers along the way (core/yielding.py) and the turns of a pacing track."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mocapnav.core.avoidance import AvoidanceParams, PotentialField
+from mocapnav.core.tracks import ObstacleTracks
+from mocapnav.core.types import Obstacle, VelocityCommand
+from mocapnav.core.yielding import Lane, Yielder, crossing_start, lane
+
+HULL = 0.3
+
+
+def _walker(x: float, y: float, vx: float, turns: tuple = ()) -> Obstacle:
+    return Obstacle("walker1", (x, y), (0.4, 0.4), 0.0, (vx, 0.0), turns)
+
+
+def test_a_pacing_walker_is_predicted_back_from_its_turns() -> None:
+    ln = Lane("w", (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 0.65, 0.65, 0.5, 1.0, -1.0, 0.0, 1.0)
+    assert ln.along_at(1.0) == pytest.approx(0.5)
+    assert ln.along_at(2.0) == pytest.approx(1.0)          # at the turn ahead
+    assert ln.along_at(4.0) == pytest.approx(0.0)          # back through where it was
+    assert ln.along_at(6.0) == pytest.approx(-1.0)         # the turn behind
+    assert ln.along_at(8.0) == pytest.approx(0.0)
+    on = Lane("w", (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 0.65, 0.65, 0.5, None, None, 0.0, 1.0)
+    assert on.along_at(10.0) == pytest.approx(5.0)         # no turn known: it walks on
+
+
+def test_the_tracks_learn_where_a_walker_turns_round() -> None:
+    tr = ObstacleTracks()
+    t, x, v = 0.0, 0.0, 0.3
+    for _ in range(3000):              # 0.01 s frames, pacing between -1 and 1 for 30 s
+        t += 0.01
+        x += v * 0.01
+        if abs(x) >= 1.0:
+            x, v = math.copysign(1.0, x), -v
+        tr.update(t, "w", (x, 0.5), (0.4, 0.4), 0.0)
+    (ob,) = tr.obstacles(t)
+    turns = sorted(q[0] for q in ob.turns_w_m)
+    assert len(turns) == 2
+    assert -1.0 <= turns[0] < -0.85 and 0.85 < turns[1] <= 1.0   # just inside the true ends
+
+
+def test_the_drone_waits_at_the_lane_for_a_walker_crossing_its_way() -> None:
+    """A walker at 0.3 m/s about to cross the straight way 1 m ahead: the drone slows to
+    arrive as it has gone; once past (moving away, no turn known) the way is clear."""
+    p, path = (0.0, -1.6), [(0.0, 1.6)]
+    y = Yielder(HULL, 0.15, 0.5, 3.0, 0.05)
+    coming = _walker(-0.8, -0.6, 0.3)
+    out = y.update(0.0, p, path, [coming], 0.5)
+    assert out.limit_mps is not None and out.limit_mps < 0.2
+    assert out.planned == frozenset({"walker1"})
+    ln = lane(p, path, coming, HULL, 0.15, 3.0)
+    assert ln is not None and ln.s_in_m == pytest.approx(1.0 - 0.65, abs=1e-6)
+    s_in, ta, start = crossing_start(p, path, [ln], 0.5, 0.5)
+    assert start is not None and start > ta
+    gone = _walker(0.9, -0.6, 0.3)
+    later = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [gone], 0.5)
+    assert later.limit_mps is None
+    # a pacing walker about to turn back toward the way is waited for again
+    back = _walker(0.9, -0.6, 0.3, turns=((1.0, -0.6), (-1.0, -0.6)))
+    again = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [back], 0.5)
+    assert again.limit_mps is not None
+
+
+def test_far_ahead_of_the_walker_the_drone_crosses_at_full_speed() -> None:
+    y = Yielder(HULL, 0.15, 0.5, 3.0, 0.05)
+    far = _walker(-3.0, -0.6, 0.2)         # 12 s from the way
+    out = y.update(0.0, (0.0, -1.6), [(0.0, 1.6)], [far], 0.5)
+    assert out.limit_mps is None and out.planned == frozenset({"walker1"})
+
+
+def test_the_field_slows_along_its_way_rather_than_stepping_aside() -> None:
+    """Flying +y at 0.5 m/s toward a walker's lane: the command keeps its heading (no
+    sideways part) and loses speed; the controller's command is the thesis's."""
+    field = PotentialField(AvoidanceParams())
+    cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)              # body x = world +y at yaw 90
+    out = field.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
+                       [_walker(-0.8, -0.6, 0.3)])
+    vx_b, vy_b, _ = out.command.v_b_mps
+    assert out.yield_mps is not None and 0.0 <= vx_b < 0.2 and abs(vy_b) < 0.02
+    assert not out.threats or max(t.w for t in out.threats) < 0.05
+    plain = PotentialField(AvoidanceParams(yield_walkers=False))
+    old = plain.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
+                       [_walker(-0.8, -0.6, 0.3)])
+    assert old.yield_mps is None
