@@ -12,9 +12,11 @@ its path, ``W = a_j + hull + clear`` and ``L = b_j + hull + clear``, the drone a
 clear of it when ``|(q - c) . n| >= W`` (outside its lane) or ``|(q - c) . e - x_j(t)| >= L``
 (``x_j(t)``: where the walker is along its line at time ``t``; a box metric, a little
 conservative at the corners). ``x_j(t)`` walks on at ``|v|`` and turns round at the track's
-last turns (:mod:`mocapnav.core.tracks`), the one ahead (or, when it has walked past it, at
-once) and then the one behind: a walker pacing to and fro is predicted back. Without a turn
-ahead it walks on.
+turns (:mod:`mocapnav.core.tracks`): the one before the latest (the end it walks to; at once
+when it has walked past it) and then the latest (the end it walks away from): a walker pacing to and fro is predicted back. Without a turn
+ahead it is taken to turn ``TURN_GUESS_M`` past the far side of the crossing, at once when it
+is past that place (it may come back until its turn is seen; it is never taken to stop short
+of the way).
 
 **Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
 out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
@@ -48,11 +50,12 @@ from mocapnav.core.types import Obstacle
 
 GAP_M = 0.3         # lanes nearer than this along the path are one crossing
 SPEED_MIN_MPS = 0.15  # the speed assumed along the path when the controller asks for less
-TURN_PAST_M = 0.3   # a turn this far behind a walker is the end it walks away from
+TURN_GUESS_M = 0.5  # a walker not seen turning may turn round this far past the crossing
 HORIZON_S = 12.0    # the latest start of a crossing looked for
 STEP_S = 0.25       # between the starts tried
 SAMPLE_S = 0.2      # between the crossing's points checked
 PLAN_S = 0.25       # between searches for the start
+HOLD_SHORT_M = 0.1  # a wait aims to arrive this far short of the lane
 
 Point = tuple[float, float]
 
@@ -74,6 +77,7 @@ class Lane:
     behind: float | None
     s_in_m: float
     s_out_m: float
+    r: float = 0.0          # hull + clear: the lane is the box grown by it
 
     def along_at(self, t_s: float) -> float:
         """Where the walker is along ``e`` at ``t_s`` from now (m from where it is)."""
@@ -107,6 +111,7 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
     cx, cy = ob.c_w_m
     s0 = 0.0
     s_in, s_out = math.inf, -math.inf
+    x_hi = -math.inf
     prev = p
     for q in path:
         seg = math.dist(prev, q)
@@ -120,23 +125,31 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
                 lo, hi = max(0.0, min(u1, u2)), min(1.0, max(u1, u2))
             if lo < hi:
                 s_in, s_out = min(s_in, s0 + lo * seg), max(s_out, s0 + hi * seg)
+                xa = (prev[0] - cx) * ex + (prev[1] - cy) * ey
+                xb = (q[0] - cx) * ex + (q[1] - cy) * ey
+                x_hi = max(x_hi, xa + lo * (xb - xa), xa + hi * (xb - xa))
         s0 += seg
         prev = q
         if s0 >= lookahead_m:
             break
     if s_in > s_out:
         return None
-    along = sorted((q[0] - cx) * ex + (q[1] - cy) * ey for q in ob.turns_w_m)
-    ahead = behind = None
-    if along and along[-1] > -TURN_PAST_M:
-        ahead = max(along[-1], 1e-3)        # the end it walks to (past it: turning now)
-        rest = [x for x in along[:-1] if x < ahead - 2.0 * TURN_PAST_M]
-        behind = rest[0] if rest else None
-    elif along:
-        behind = along[-1]                  # the end it walks away from
+    # the track's latest turn is the end it walks away from, the one before it the end it
+    # walks to (past it already: it turns now)
+    along = [(q[0] - cx) * ex + (q[1] - cy) * ey for q in ob.turns_w_m[:2]]
+    behind = along[0] if along else None
+    ahead = max(along[1], 1e-3) if len(along) > 1 else None
+    if behind is not None and ahead is not None and behind >= ahead:
+        behind = None
+    half = hx * ca + hy * sa + hull_m + clear_m
+    if ahead is None:
+        # not seen turning that way: it may turn round TURN_GUESS_M past the far side of the
+        # crossing (a place, not a time: at once when it is past it), never short of the way
+        ahead = max(x_hi + half + TURN_GUESS_M, 1e-3)
     return Lane(ob.name, (cx, cy), (ex, ey), (nx, ny), w,
-                hx * ca + hy * sa + hull_m + clear_m, speed, ahead,
-                min(behind, -1e-3) if behind is not None else None, s_in, s_out)
+                half, speed, ahead,
+                min(behind, -1e-3) if behind is not None else None, s_in, s_out,
+                hull_m + clear_m)
 
 
 def first_crossing(lanes: Sequence[Lane]) -> list[Lane]:
@@ -192,21 +205,30 @@ def crossing_start(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed
 def _in_lanes(pts: Sequence[Point], lanes: Sequence[Lane], margin_s: float
               ) -> list[tuple[Lane, float, float, float]]:
     """Per point ``k`` (reached ``k SAMPLE_S`` after the first) inside a lane: the lane, that
-    time, the point's place along the walker's line and the lane's half length grown by the
-    walker's walk in ``margin_s`` and half a sample."""
+    time, the point's place along the walker's line, how far it is outside the box's side
+    (``|y| - a``, m) and the box's half length grown by the walker's walk in ``margin_s`` and
+    half a sample."""
     rel = []
     for ln in lanes:
         cx, cy = ln.c
-        grow = ln.half + ln.speed * (margin_s + 0.5 * SAMPLE_S)
+        grow = ln.half - ln.r + ln.speed * (margin_s + 0.5 * SAMPLE_S)
         for k, q in enumerate(pts):
             dx, dy = q[0] - cx, q[1] - cy
-            if abs(dx * ln.n[0] + dy * ln.n[1]) < ln.w:
-                rel.append((ln, k * SAMPLE_S, dx * ln.e[0] + dy * ln.e[1], grow))
+            y = abs(dx * ln.n[0] + dy * ln.n[1])
+            if y < ln.w:
+                rel.append((ln, k * SAMPLE_S, dx * ln.e[0] + dy * ln.e[1],
+                            max(0.0, y - (ln.w - ln.r)), grow))
     return rel
 
 
-def _clear(rel: Sequence[tuple[Lane, float, float, float]], start: float) -> bool:
-    return all(abs(x - ln.along_at(start + u)) >= grow for ln, u, x, grow in rel)
+def _clear(rel: Sequence[tuple[Lane, float, float, float, float]], start: float) -> bool:
+    """Every point clear of its walker's (grown) box by the lane's ``r`` at its time (the
+    box grown by a disc: rounded at the corners)."""
+    for ln, u, x, side, grow in rel:
+        along = abs(x - ln.along_at(start + u)) - grow
+        if along < ln.r and (along <= 0.0 or math.hypot(along, side) < ln.r):
+            return False
+    return True
 
 
 def back_out_clear(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed_mps: float,
@@ -294,11 +316,14 @@ class Yielder:
         if s_in <= 0.0:
             # inside the lane and not clear ahead: back out if that is clear, else on, unless
             # this was a wait and the drone drifted in (hold)
+            if names & self._waiting:
+                return YieldOutput(0.0)
             if back_out_clear(p, path, first, v, self.margin_s):
                 return YieldOutput(-v, names)
-            return YieldOutput(0.0) if names & self._waiting else NO_YIELD
+            return NO_YIELD
         if not self._waiting:
             self.yields += 1
         self._waiting = names
-        limit = 0.0 if start_s is None else s_in / max(start_s - t_s, 1e-6)
+        limit = 0.0 if start_s is None else max(0.0, s_in - HOLD_SHORT_M) / max(
+            start_s - t_s, 1e-6)
         return YieldOutput(min(limit, v), names)

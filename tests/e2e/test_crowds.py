@@ -108,3 +108,43 @@ def test_a_layout_the_field_circled_in_completes_in_its_time_limit(tmp_path: Pat
     assert s["min_clearance_m"] >= 0.10
     limit = mission.default_timeout_s(Config())
     assert s["duration_s"] < 0.5 * limit, (s["duration_s"], limit)
+
+
+# A 3.2 m leg with a walker pacing across its middle at 0.3 m/s (issue 18's path efficiency):
+# the drone waits for it along the way, so the walker costs time, not path.
+CROSSED = """name: crossed_leg
+waypoints:
+  - {x_m: 0.0, y_m: -1.6, z_m: 1.0, yaw_deg: 90, hold_s: 0.5}
+  - {x_m: 0.0, y_m: 1.6, z_m: 1.0, hold_s: 0.5}
+on_finish: land
+obstacles:
+  - {name: walker, size_m: [0.4, 0.4], speed_mps: 0.3, path_m: [[-1.2, 0.2], [1.2, 0.2]]}
+sim:
+  start: {x_m: 0.0, y_m: -1.6, z_m: 0.0, yaw_deg: 90}
+"""
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_walker_across_the_way_is_waited_for_not_stepped_round(tmp_path: Path,
+                                                                 seed: int) -> None:
+    from mocapnav.analysis.experiments import Recorder
+    from mocapnav.analysis.metrics import path_efficiency, path_lengths
+
+    effs = {}
+    for wait in (True, False):
+        cfg = _with_yield(Config(), wait)
+        mission = load_mission(write_file(tmp_path, "m.yaml", CROSSED), cfg)
+        rec = Recorder()
+        r = fly_simulated(cfg, mission, fast=True, seed=seed, on_snapshot=rec)
+        s = r.summary()
+        assert s["completed"] and s["collisions"] == 0, s
+        if wait:
+            assert s["min_clearance_m"] >= 0.10, s["min_clearance_m"]
+        effs[wait] = path_efficiency(*path_lengths(r, mission, cfg, rec))
+    assert effs[True] < 1.8, effs                  # 1.48 and 1.73 on seeds 0 and 3
+    assert effs[True] < effs[False], effs          # stepping round cost more
+
+
+def _with_yield(cfg: Config, wait: bool) -> Config:
+    from dataclasses import replace
+    return replace(cfg, avoidance=replace(cfg.avoidance, yield_walkers=wait))
