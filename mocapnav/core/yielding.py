@@ -37,7 +37,7 @@ ta + STEP_S, ...`` up to ``HORIZON_S`` for which every point of the crossing, sa
 so the limit between plans follows the drone's progress. Inside a lane the drone goes on at
 full speed (it cannot wait there), unless it was waiting for that walker and drifted in: it
 holds. A walker heading at a drone inside its lane is the threats' (the sideways move of
-:func:`mocapnav.core.avoidance.threats`).
+:func:`mocapnav.core.avoidance.threats`), and so is a goal inside a lane: no waiting there.
 """
 
 from __future__ import annotations
@@ -300,6 +300,13 @@ class Yielder:
             self.reset()
             return NO_YIELD
         first = first_crossing(lanes)
+        g = path[-1]
+        if any(abs((g[0] - ln.c[0]) * ln.n[0] + (g[1] - ln.c[1]) * ln.n[1]) < ln.w
+               for ln in first):
+            # the goal is in the lane: the drone would stay in the walker's way there; the
+            # threats' sideways move is for that (a hovering drone yields)
+            self.reset()
+            return NO_YIELD
         names = frozenset(ln.name for ln in first)
         v = max(speed_mps, SPEED_MIN_MPS)
         s_in = max(0.0, min(ln.s_in_m for ln in first))

@@ -57,11 +57,17 @@ def test_the_drone_waits_at_the_lane_for_a_walker_crossing_its_way() -> None:
     assert ln is not None and ln.s_in_m == pytest.approx(1.0 - 0.65, abs=1e-6)
     s_in, ta, start = crossing_start(p, path, [ln], 0.5, 0.5)
     assert start is not None and start > ta
-    gone = _walker(0.9, -0.6, 0.3)
+    # past, and walking on to a turn far away: the way is clear
+    gone = _walker(0.9, -0.6, 0.3, turns=((-1.0, -0.6), (6.0, -0.6)))
     later = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [gone], 0.5)
     assert later.limit_mps is None
+    # past, its turn that way unseen: it may come back 0.5 m past the crossing, so it is
+    # waited for
+    unseen = _walker(0.9, -0.6, 0.3)
+    assert Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [unseen], 0.5).limit_mps \
+        is not None
     # a pacing walker about to turn back toward the way is waited for again
-    back = _walker(0.9, -0.6, 0.3, turns=((1.0, -0.6), (-1.0, -0.6)))
+    back = _walker(0.9, -0.6, 0.3, turns=((-1.0, -0.6), (1.0, -0.6)))
     again = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [back], 0.5)
     assert again.limit_mps is not None
 
@@ -87,3 +93,11 @@ def test_the_field_slows_along_its_way_rather_than_stepping_aside() -> None:
     old = plain.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
                        [_walker(-0.8, -0.6, 0.3)])
     assert old.yield_mps is None
+
+
+def test_a_goal_inside_a_walkers_lane_is_left_to_the_threats() -> None:
+    """Hovering beside its goal in a walker's lane the drone cannot wait there: no limit."""
+    out = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(
+        0.0, (0.4, 0.0), [(0.0, 0.0)], [Obstacle("w", (0.0, 1.0), (0.4, 0.4), 0.0,
+                                                  (0.0, -0.4))], 0.4)
+    assert out.limit_mps is None and not out.planned
