@@ -82,7 +82,7 @@ class AvoidanceParams(Checked):
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
-    yield_walkers: bool = True
+    yield_walkers: bool = False
     yield_clearance_m: float = num(0.15, ge=0, le=LENGTH_MAX_M)
     yield_margin_s: float = num(0.5, ge=0, le=DAY_S)
     yield_lookahead_m: float = num(3.0, gt=0, le=LENGTH_MAX_M)

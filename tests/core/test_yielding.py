@@ -82,14 +82,14 @@ def test_far_ahead_of_the_walker_the_drone_crosses_at_full_speed() -> None:
 def test_the_field_slows_along_its_way_rather_than_stepping_aside() -> None:
     """Flying +y at 0.5 m/s toward a walker's lane: the command keeps its heading (no
     sideways part) and loses speed; the controller's command is the thesis's."""
-    field = PotentialField(AvoidanceParams())
+    field = PotentialField(AvoidanceParams(yield_walkers=True))
     cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)              # body x = world +y at yaw 90
     out = field.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
                        [_walker(-0.8, -0.6, 0.3)])
     vx_b, vy_b, _ = out.command.v_b_mps
     assert out.yield_mps is not None and 0.0 <= vx_b < 0.2 and abs(vy_b) < 0.02
     assert not out.threats or max(t.w for t in out.threats) < 0.05
-    plain = PotentialField(AvoidanceParams(yield_walkers=False))
+    plain = PotentialField(AvoidanceParams())                   # the default: no waiting
     old = plain.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
                        [_walker(-0.8, -0.6, 0.3)])
     assert old.yield_mps is None

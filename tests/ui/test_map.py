@@ -152,28 +152,24 @@ def test_map_scene_reads_the_snapshot() -> None:
 
 
 def test_a_flight_snapshot_carries_the_tracked_walker_and_the_route() -> None:
-    """moving_obstacle and obstacle_in_path flown: what the map draws comes from the flight
-    (the walker's track velocity, the field's route round the box; the walker is waited for
-    along the way, not routed round)."""
+    """moving_obstacle flown: what the map draws comes from the flight (the walker's track
+    velocity and the field's route)."""
     cfg = Config()
-    seen = {"walker_mps": 0.0, "route": 0, "yield": 0}
+    mission = load_mission(ROOT / "missions/thesis/moving_obstacle.yaml", cfg)
+    seen = {"walker_mps": 0.0, "route": 0}
 
     def look(snap: Snapshot) -> None:
         for ob in snap.obstacles:
             seen["walker_mps"] = max(seen["walker_mps"], math.hypot(*ob.v_w_mps))
-        if snap.avoidance is not None and snap.avoidance.yield_mps is not None:
-            seen["yield"] += 1
         if snap.avoidance is not None and len(snap.avoidance.route_w_m) > 1:
             seen["route"] += 1
             if seen["route"] == 1:
                 lines, _, _ = cells(map_scene(snap, fence_box(cfg.geofence)), 40, 20)
                 assert "@" in "\n".join(lines) and "o" in "\n".join(lines)
 
-    for name in ("moving_obstacle", "obstacle_in_path"):
-        mission = load_mission(ROOT / f"missions/thesis/{name}.yaml", cfg)
-        fly_simulated(cfg, mission, fast=True, seed=0, on_snapshot=look)
+    fly_simulated(cfg, mission, fast=True, seed=0, on_snapshot=look)
     assert 0.2 < seen["walker_mps"] < 0.4            # it walks at 0.3 m/s
-    assert seen["route"] > 0 and seen["yield"] > 0
+    assert seen["route"] > 0
 
 
 def test_the_live_dashboard_draws_the_map_at_the_terminal_size() -> None:
