@@ -253,10 +253,23 @@ def urgency(t_s: float, speed_mps: float, p: AvoidanceParams) -> float:
                _ramp(speed_mps * t_s, p.threat_full_m, p.threat_horizon_m))
 
 
-def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: AvoidanceParams) -> float:
-    """The hull's clearance (m) at ``(qx, qy)`` to the still obstacles (inf without)."""
-    still = [o for o in obstacles if math.hypot(*o.v_w_mps) < p.moving_min_mps]
-    return min((clearance_m(qx, qy, o, p.hull_radius_m) for o in still), default=math.inf)
+def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: AvoidanceParams,
+               threat: str | None = None) -> float:
+    """The hull's clearance (m) at ``(qx, qy)`` to the still obstacles and to the lanes of
+    the moving ones but ``threat`` (the strip a walker walks along: its line, its box's half
+    width across it; a dodge into another walker's way is none), inf without."""
+    out = math.inf
+    for o in obstacles:
+        vx, vy = o.v_w_mps
+        speed = math.hypot(vx, vy)
+        if speed < p.moving_min_mps:
+            out = min(out, clearance_m(qx, qy, o, p.hull_radius_m))
+        elif o.name != threat:
+            a = o.yaw_w_rad - math.atan2(vy, vx)
+            across = 0.5 * (o.size_m[0] * abs(math.sin(a)) + o.size_m[1] * abs(math.cos(a)))
+            off = abs((qx - o.c_w_m[0]) * vy - (qy - o.c_w_m[1]) * vx) / speed
+            out = min(out, off - across - p.hull_radius_m)
+    return out
 
 
 DODGE_PROBE_M = 0.6     # the side to dodge to is judged by the room this far out
@@ -319,8 +332,8 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
             flipped = kept[2]
             if not flipped and (offset * side < -SIDE_FLIP_M
-                    or not _room(px, py, side * lx, side * ly, obstacles, p)) \
-                    and _room(px, py, -side * lx, -side * ly, obstacles, p):
+                    or not _room(px, py, side * lx, side * ly, obstacles, p, ob.name)) \
+                    and _room(px, py, -side * lx, -side * ly, obstacles, p, ob.name):
                 side, flipped = -side, True
         n = (side * lx, side * ly)
         sides[ob.name] = (n, t_s, flipped)
@@ -329,17 +342,18 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
 
 
 def _room(px: float, py: float, nx: float, ny: float, obstacles: Sequence[Obstacle],
-          p: AvoidanceParams) -> bool:
-    """Is there room to dodge along unit ``n`` (``DODGE_PROBE_M`` out, still obstacles)?"""
-    return _free_room(px + DODGE_PROBE_M * nx, py + DODGE_PROBE_M * ny, obstacles, p) \
+          p: AvoidanceParams, threat: str | None = None) -> bool:
+    """Is there room to dodge along unit ``n`` (``DODGE_PROBE_M`` out, still obstacles and
+    the other walkers' lanes)?"""
+    return _free_room(px + DODGE_PROBE_M * nx, py + DODGE_PROBE_M * ny, obstacles, p, threat) \
         >= p.route_clearance_min_m
 
 
 def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
                  goal_w_m: Sequence[float], obstacles: Sequence[Obstacle],
                  p: AvoidanceParams) -> int:
-    room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p)
-    room_r = _free_room(px - DODGE_PROBE_M * lx, py - DODGE_PROBE_M * ly, obstacles, p)
+    room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p, ob.name)
+    room_r = _free_room(px - DODGE_PROBE_M * lx, py - DODGE_PROBE_M * ly, obstacles, p, ob.name)
     tight = p.route_clearance_min_m
     if (room_l < tight) != (room_r < tight):
         return 1 if room_l > room_r else -1

@@ -175,3 +175,15 @@ def test_a_walker_that_turns_round_keeps_the_drone_on_its_side_of_the_room() -> 
     # it turns round below the drone and comes back up: its left is now the other way
     (th,) = threats(0.5, 0.1, 0.0, (0.0, 0.0), [walker((0.0, -1.5), (0.0, 0.4))], P, sides)
     assert th.n_w == pytest.approx((1.0, 0.0))
+
+
+def test_the_side_in_another_walkers_way_is_avoided() -> None:
+    """Two walkers side by side (two_walkers): dodging the one closing in toward the other's
+    lane is no room; the dodge goes the other way. One walker alone: the side it is on."""
+    w = walker((0.0, 1.5), (0.0, -0.4))                     # closing along x = 0
+    other = Obstacle("walker2", (0.9, -1.0), (0.4, 0.4), 0.0, (0.0, 0.3))   # along x = 0.9
+    (th, _) = sorted(threats(0.0, 0.1, 0.0, (0.0, 0.0), [w, other], P, {}),
+                     key=lambda t: t.name != "walker")
+    assert th.name == "walker" and th.n_w == pytest.approx((-1.0, 0.0))
+    (alone,) = threats(0.0, 0.1, 0.0, (0.0, 0.0), [w], P, {})
+    assert alone.n_w == pytest.approx((1.0, 0.0))
