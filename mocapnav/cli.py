@@ -217,6 +217,9 @@ def _campaign_parser(sub) -> None:
                      help="config override values (repeatable: the cartesian product), e.g. "
                           "controller.x.kp_per_s=1.0,1.5,2.0")
     cam.add_argument("--config", type=Path, help="YAML overriding configs/default.yaml")
+    cam.add_argument("--link", default="ardrone", metavar="PROTOCOL",
+                     help="the simulated vehicle's link: ardrone (default) or mavlink (a "
+                          "simulated PX4; link.mavlink.flavour ardupilot: an ArduCopter)")
     cam.add_argument("--jobs", type=int, help="local processes (default: the local cores)")
     cam.add_argument("--executor", default="local", metavar="URL",
                      help="local (default) or dask://HOST[:PORT] (a Dask scheduler; pip "
@@ -369,7 +372,7 @@ def _choices(args: argparse.Namespace):
 def _cmd_fly(args: argparse.Namespace) -> int:
     cfg, mission = _load(args)
     from mocapnav.runtime.assembly import FlightOptions, fly
-    from mocapnav.ui.dashboard import Dashboard, print_summary
+    from mocapnav.ui.summary import print_summary
 
     mocap, link = _choices(args)
     cfg = configured(link, cfg)
@@ -382,7 +385,11 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     signing_key(cfg, args.config)
     opts = FlightOptions(mocap, link, args.fast, args.seed, log_path, joystick=args.joystick,
                          keyboard=not args.headless and sys.stdin.isatty())
-    dash = None if args.headless else Dashboard(mission, fence=cfg.geofence)
+    dash = None
+    if not args.headless:        # rich, the dashboard's library: only for the dashboard
+        from mocapnav.ui.dashboard import Dashboard
+
+        dash = Dashboard(mission, fence=cfg.geofence)
     try:
         if dash is not None:
             dash.start()
@@ -408,11 +415,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
             code = code or 1
 
     def tell() -> None:
-        from rich.console import Console
-
-        # emoji=False: a summary's text is printed as it is (":x:" stays ":x:"), and rich's
-        # emoji table (16 ms of start-up) is never loaded
-        print_summary(summary, Console(emoji=False))
+        print_summary(summary, columns=_columns())   # as it is: ":x:" stays ":x:"
         if log_path is not None:
             print(f"flight log: {log_path}")
         for problem in problems:
@@ -660,7 +663,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                  thesis=_experiment_missions(args.missions) if args.thesis else None,
                  only=tuple(args.only or ()), seeds=seeds, sets=tuple(args.sets),
                  config=args.config, layouts=layouts, keep_logs=not args.no_logs,
-                 faults=faults)
+                 faults=faults, link=args.link)
     progress = RunProgress(quiet=args.quiet)
     result = run_campaign(c, jobs=args.jobs, executor=args.executor, progress=progress,
                           plot=not args.no_plots)
@@ -672,9 +675,12 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
           f"{args.out / 'campaign.md'}, {args.out / 'campaign.json'}")
     if not result.complete:
-        print("mocapnav: interrupted: the finished runs are written, marked incomplete",
-              file=sys.stderr)
-        return 130
+        import signal
+
+        signum = result.stopped_by or signal.SIGINT
+        print(f"mocapnav: interrupted by {signal.Signals(signum).name}: the finished runs are "
+              f"written, marked incomplete", file=sys.stderr)
+        return 128 + int(signum)
     return 1 if result.errors else 0
 
 
