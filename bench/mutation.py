@@ -37,7 +37,7 @@ GROUPS: dict[str, list[str]] = {
                 "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_*",
                 "mocapnav.runtime.assembly.xǁFlightResultǁexit_code__mutmut_*"],
     "gate": ["mocapnav.core.estimator.xǁGateǁ*"],
-    "preflight": ["mocapnav.core.preflight.*"],
+    "preflight": ["mocapnav.core.preflight.*", "mocapnav.core.preflight_checks.*"],
     "geofence": ["mocapnav.core.geofence.*"],
     "pilot": ["mocapnav.core.pilot.*"],
     "supervisor": ["mocapnav.core.supervisor.*"],
@@ -62,7 +62,48 @@ EQUIVALENT: dict[str, str] = {
         "speed == v_max scales by v_max / speed == 1.0 exactly: the same values either way",
     "mocapnav.core.pilot.x_normalise_axis__mutmut_11":
         "an int16 axis value over 32767 is at most 1.0: min(2.0, .) and min(1.0, .) agree",
+    "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_36":
+        "a task's asyncio name dropped (name=None): nothing reads the tasks' names",
+    "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_38":
+        "a task's asyncio name dropped (no name=): nothing reads the tasks' names",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_end__mutmut_5":
+        "a confirmed _end is only the ground gate's, where no reason is set yet: "
+        "'self.reason or reason' is reason",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_hold__mutmut_13":
+        "track=None for False: HOLD follows a FINISHED navigator, whose update returns at once",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_hold__mutmut_18":
+        "track=True for False: HOLD follows a FINISHED navigator, whose update returns at once",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_3":
+        "_done(None, ...) for t_s: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_4":
+        "_done(.., None, ..) for est: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁstep__mutmut_6":
+        "_done(.., None) for obstacles: _done reads only the mode",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_finish__mutmut_9":
+        "'or True': every path to DONE sets a reason first, so reason.value it is",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_finish__mutmut_10":
+        "'XXXX' for '': every path to DONE sets a reason first",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_landing__mutmut_15":
+        "_end(t_s, None, .., unconfirmed=True): LANDING is entered only through _land, "
+        "which sets a reason, and an unconfirmed end keeps it",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_landing__mutmut_13":
+        "reason None for landing_timeout: the unconfirmed _end after it gives landing_timeout "
+        "when no reason is set",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_mission__mutmut_3":
+        "'or True': t_mission_s is set on entering MISSION, the only way into it",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_wait_pose__mutmut_2":
+        "t_s + _t_phase_s: _t_phase_s is 0.0 through WAIT_POSE (never entered again)",
+    "mocapnav.core.supervisor.xǁSupervisorǁoperator__mutmut_46":
+        "manual = None for False: manual is only read for its truth",
+    "mocapnav.core.supervisor.xǁSupervisorǁ_manual__mutmut_12":
+        "route=None for False: the field only reads route for its truth",
 }
+
+
+# --verify: a mutant whose run of the new tests takes this long hangs (the unit tests take
+# seconds; a mutated phase handler that never returns loops for ever): a kill, as mutmut counts
+# a timeout
+VERIFY_HANG_S = 300.0
 
 
 def copy_tree(dest: Path) -> None:
@@ -78,6 +119,19 @@ def copy_tree(dest: Path) -> None:
             target.parent.mkdir(parents=True, exist_ok=True)
             if not target.exists() or target.read_bytes() != src.read_bytes():
                 shutil.copy2(src, target)
+
+
+def leave_out(workdir: Path, test_files: list[str]) -> None:
+    """The copy's mutmut configuration with ``test_files`` not collected (``--ignore``): they
+    neither kill a mutant nor count in its time. For the long flights that cover almost every
+    function of the supervisor and the preflight without judging them (docs/safety.md)."""
+    cfg = workdir / "pyproject.toml"
+    key = "pytest_add_cli_args = ["
+    text = cfg.read_text()
+    if key not in text:
+        raise SystemExit(f"mutation: error: no '{key}...]' in [tool.mutmut] to add --ignore to")
+    extra = "".join(f'"--ignore={f}", ' for f in test_files)
+    cfg.write_text(text.replace(key, key + extra, 1))
 
 
 def verdicts(workdir: Path) -> dict[str, str]:
@@ -117,10 +171,15 @@ def verify(workdir: Path, test_files: list[Path], names: list[str]) -> dict[str,
     env["PYTHONPATH"] = str(mutants)
     killed: dict[str, bool] = {}
     for name in ["", *names]:        # "" first: the unmutated code must pass
-        rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
-                             "-p", "no:cacheprovider", *(str(here / f.name) for f in test_files)],
-                            cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+        files = [str(here / f.name) for f in test_files]
+        try:
+            rc = subprocess.run(["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q",
+                                 "-n", "0", "-p", "no:cacheprovider", *files],
+                                cwd=mutants, env={**env, "MUTANT_UNDER_TEST": name},
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                timeout=None if name == "" else VERIFY_HANG_S).returncode
+        except subprocess.TimeoutExpired:   # a hang (the handler loop never returning): killed
+            rc = -1
         if name == "":
             if rc != 0:
                 raise SystemExit("mutation: error: the new tests fail on the unmutated code")
@@ -137,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the copy and mutmut's mutants/ go (default: a new temporary dir)")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1)")
     ap.add_argument("--json", type=Path, default=None, help="write the counts and survivors")
+    ap.add_argument("--leave-out", default="", metavar="TEST_FILE[,TEST_FILE]",
+                    help="test files (paths from the repository root) mutmut does not run; give "
+                         "the same again with the same --workdir, or its verdicts are redone")
     ap.add_argument("--verify", type=Path, nargs="+", default=None, metavar="TEST_FILE",
                     help="no mutmut run: each recorded survivor of the groups against this "
                          "test file alone; prints the counts after it")
@@ -159,6 +221,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     workdir.mkdir(parents=True, exist_ok=True)
     copy_tree(workdir)
+    left_out = [f.strip() for f in args.leave_out.split(",") if f.strip()]
+    if left_out:
+        missing = [f for f in left_out if not (ROOT / f).is_file()]
+        if missing:
+            print(f"mutation: error: no such test file: {', '.join(missing)}", file=sys.stderr)
+            return 2
+        leave_out(workdir, left_out)
     print(f"working copy: {workdir}  (mutmut {version()})")
     if args.verify is not None:
         return after(workdir, groups, args.verify, args.json)
