@@ -138,9 +138,10 @@ def _repulsion(
 ) -> tuple[float, float, float, float, Obstacle | None]:
     """:func:`repulsion_w` plus the obstacle with the strongest weight; a still obstacle's
     weight is that of a clearance ``still_shift_m`` larger (metres), a walker's in
-    ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) that of a clearance
-    ``influence_m - yield_clearance_m`` larger (none at the lane's edge) while the clearance
-    is ``safe_m`` or more (the drone waits for it; crossing ahead of it, -inf: always)."""
+    ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) that of a
+    clearance ``influence_m - yield_clearance_m`` larger (none at the lane's edge) while the
+    clearance is ``safe_m`` or more (the drone waits for it; crossing ahead of it, -inf:
+    always)."""
     rx = ry = 0.0
     s_max = 0.0
     min_clear = math.inf
@@ -567,7 +568,8 @@ class PotentialField:
                 self.stalls += 1
             return
         if dist < GOAL_NEAR_M or self._yielding:
-            # holding the waypoint, or waiting for a walker to pass (a box's push only offsets the hold): no local minimum
+            # holding the waypoint, or waiting for a walker to pass (a box's push only offsets
+            # the hold): no local minimum
             self._stop_escape()
             self._ref_dist, self._ref_t = dist, t_s
             return

@@ -13,10 +13,10 @@ clear of it when ``|(q - c) . n| >= W`` (outside its lane) or ``|(q - c) . e - x
 (``x_j(t)``: where the walker is along its line at time ``t``; a box metric, a little
 conservative at the corners). ``x_j(t)`` walks on at ``|v|`` and turns round at the track's
 turns (:mod:`mocapnav.core.tracks`): the one before the latest (the end it walks to; at once
-when it has walked past it) and then the latest (the end it walks away from): a walker pacing to and fro is predicted back. Without a turn
-ahead it is taken to turn ``TURN_GUESS_M`` past the far side of the crossing, at once when it
-is past that place (it may come back until its turn is seen; it is never taken to stop short
-of the way).
+when it has walked past it) and then the latest (the end it walks away from): a walker
+pacing to and fro is predicted back. Without a turn ahead it is taken to turn
+``TURN_GUESS_M`` past the far side of the crossing, at once when it is past that place (it
+may come back until its turn is seen; it is never taken to stop short of the way).
 
 **Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
 out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
