@@ -165,7 +165,9 @@ def _mission_checks(o: Outcome) -> list[Check]:
 
 def waypoint_overshoot_m(o: Outcome) -> float:
     """Largest distance the drone went past a waypoint along its leg's direction, between first
-    entering the waypoint's tolerance and moving on (ground truth)."""
+    entering the waypoint's tolerance while flying to it and moving on (ground truth). A
+    waypoint where the drone passed earlier (square_yz ends where it began: the take-off's
+    climb crossed it) counts only from when it became the one flown to."""
     tr = truth_arrays(o.result.sim)
     rec = o.rec.arrays()
     wps = [w.p_w_m for w in o.mission.waypoints]
@@ -184,7 +186,8 @@ def waypoint_overshoot_m(o: Outcome) -> float:
             continue
         t_end = t_on[-1]
         err = tr["p_w_m"] - np.array(wp)
-        inside = np.all(np.abs(err) < tol, axis=1) & (tr["t_s"] <= t_end)
+        inside = (np.all(np.abs(err) < tol, axis=1) & (tr["t_s"] >= t_on[0])
+                  & (tr["t_s"] <= t_end))
         if not inside.any():
             continue
         t_first = tr["t_s"][np.argmax(inside)]
