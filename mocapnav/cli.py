@@ -161,7 +161,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--config", type=Path,
                      help="fly the replay with this config instead of the logged one")
 
-    log = sub.add_parser("log", help="flight logs: export, plot")
+    log = sub.add_parser("log", help="flight logs: export, plot, identify")
     logsub = log.add_subparsers(dest="log_command", required=True)
     exp_ = logsub.add_parser("export", help="one CSV per channel")
     exp_.add_argument("log", type=Path)
@@ -169,6 +169,9 @@ def _parser() -> argparse.ArgumentParser:
     plot = logsub.add_parser("plot", help="the experiment figures from a log")
     plot.add_argument("log", type=Path)
     plot.add_argument("--out", type=Path, help="PNG path (default: next to the log)")
+    ident = logsub.add_parser("identify", help="fit the AR.Drone's command delay, drag and time "
+                              "constants from a log; print the config block to paste")
+    ident.add_argument("log", type=Path)
 
     joy = sub.add_parser("joystick", help="test the pilot's joystick mapping without flying")
     joy.add_argument("device", type=Path, nargs="?", help="e.g. /dev/input/js0 (default: "
@@ -579,6 +582,10 @@ def _cmd_log(args: argparse.Namespace) -> int:
         for p in paths:
             print(p)
         return 0
+    if args.log_command == "identify":
+        from mocapnav.analysis.identify import identify_cli
+
+        return identify_cli(args.log)
     from mocapnav.analysis.plots import plot_log
 
     out = plot_log(args.log, args.out)

@@ -37,6 +37,7 @@ from mocapnav.core.estimation import EstimatorKind
 from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
+from mocapnav.core.latency import LatencyParams
 from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
@@ -193,8 +194,8 @@ class OperatorConfig(Checked):
 class LinearAxisGains(Checked):
     """Position axis: error in m -> velocity in m/s."""
 
-    kp_per_s: float = num(1.5, ge=0, le=GAIN_MAX)
-    ki_per_s2: float = num(0.5, ge=0, le=GAIN_MAX)
+    kp_per_s: float = num(3.0, ge=0, le=GAIN_MAX)
+    ki_per_s2: float = num(1.0, ge=0, le=GAIN_MAX)
     kd: float = num(0.0, ge=0, le=GAIN_MAX)
     i_max_mps: float = num(0.2, ge=0, le=SPEED_MAX_MPS)
     out_max_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
@@ -254,6 +255,7 @@ class Config:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     velocity_loop: TiltParams = field(default_factory=TiltParams)
+    latency: LatencyParams = field(default_factory=LatencyParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     geofence: GeofenceParams = field(default_factory=GeofenceParams)
     preflight: PreflightParams = field(default_factory=PreflightParams)

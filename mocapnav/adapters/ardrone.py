@@ -121,6 +121,13 @@ class ArdroneLink(DroneLink):
     def phase(self) -> LinkPhase:
         return self.session.state
 
+    def next_send_s(self, now_s: float) -> float:
+        """When a command put in the mailbox at ``now_s`` leaves: the session's next cycle
+        while streaming (the command waits for it), else ``now_s``."""
+        if self.session.state is not LinkPhase.STREAMING:
+            return now_s
+        return max(now_s, self.session.next_deadline_s())
+
     def accepts_sender(self, sender: Addr) -> bool:
         """Whether a datagram from ``sender`` is read as the drone's: its navdata port only
         (the flight log records only these; the rest is counted foreign)."""

@@ -121,6 +121,7 @@ class Supervisor:
     manual_twist_b: VelocityCommand = ZERO_COMMAND
     operator_connected: bool = True            # False: the pilot's device is gone
     unconfirmed: bool = False                  # ended without the vehicle confirming it
+    lead: Estimate | None = None   # the estimate predicted to when the drone obeys (latency.py)
 
     def __post_init__(self) -> None:
         self._checks = PreflightChecks(self.preflight, self.timeouts.first_pose_s)
@@ -394,10 +395,11 @@ class Supervisor:
             if reached is not None:
                 self.events.append(Event(t_s, EventKind.WAYPOINT_REACHED, str(reached)))
         sp = self.navigator.setpoint
-        cmd = self.controller.update(sp, est, integrate_xy=not self._repelled)
+        ctl = self.lead if self.lead is not None and self.lead.t_s == est.t_s else est
+        cmd = self.controller.update(sp, ctl, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
-        lc = fenced_fly(est, av.command, self.geofence)
+        lc = fenced_fly(ctl, av.command, self.geofence)
         if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
                                                     rearm=est.coasting or regained)) is not None:
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)

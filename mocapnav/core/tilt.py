@@ -55,7 +55,7 @@ class TiltParams(Checked):
     vz_max_mps: float = num(0.7, gt=0, le=SPEED_MAX_MPS)
     yaw_rate_max_radps: float = num(1.75, gt=0, le=RATE_MAX_RADPS)
     drag_per_s: float = num(0.58, ge=0, le=GAIN_MAX)
-    kv_per_s: float = num(2.5, ge=0, le=GAIN_MAX)
+    kv_per_s: float = num(4.0, ge=0, le=GAIN_MAX)
     kvz: float = num(0.5, ge=0, le=GAIN_MAX)
 
 

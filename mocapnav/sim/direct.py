@@ -44,6 +44,10 @@ class SimArdroneLink(DroneLink):
         self.peer = peer
         self.tilt = tilt
 
+    def next_send_s(self, now_s: float) -> float:
+        """A new command goes to the vehicle at once (as the latency compensation asks)."""
+        return now_s
+
     def _send(self, cmd: LinkCommand | None) -> None:
         inputs = ardrone_inputs(cmd, self.tilt)
         self.peer.receive_ref(inputs.fly, emergency=inputs.emergency)
