@@ -1,8 +1,8 @@
 """``mocapnav log identify LOG``: the AR.Drone's command delay, tilt and climb time constants
 and horizontal drag, fitted from one flight log, as the config block to paste.
 
-What the log holds (docs/flightlog.md): ``/link/tx``, every AT datagram sent with its time
-(the PCMDs: the commanded tilt and climb fractions), ``/vehicle/sample``, the drone's navdata
+What the log holds (docs/flight-log.md): ``/link/tx``, every AT datagram sent with its time,
+``/command``, what each carried (the PCMD's tilt and climb fractions), ``/vehicle/sample``, the drone's navdata
 attitude (roll + right side down, pitch + nose down) and ``/estimate``, the filtered state
 (world frame ENU, velocity m/s). The model fitted is the one the latency compensation predicts
 with (core/latency.py, docs/simulator.md "The model")::
@@ -27,14 +27,15 @@ the log carries.
 
 from __future__ import annotations
 
-import base64
+import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mocapnav.core.tilt import G_MPS2, TiltParams
+from mocapnav.core.tilt import G_MPS2, TiltParams, ardrone_inputs
+from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 GRID_S = 0.005              # the fit's time grid
 DELAYS_S = np.arange(0.0, 0.3001, 0.005)
@@ -99,29 +100,23 @@ class _Series:
 
 
 def read_series(path: Path, tilt: TiltParams) -> _Series:
-    """The PCMDs, the attitude and the estimates of the log at ``path``."""
-    from mocapnav.codecs.ardrone.at_decoder import AtDecoder, AtPcmd, AtPcmdMag
-    from mocapnav.codecs.ardrone.common import ArdroneError
+    """The PCMDs, the attitude and the estimates of the log at ``path``. The PCMD each AT
+    datagram carried is the one the link built from the newest ``/command`` before it
+    (:func:`~mocapnav.core.tilt.ardrone_inputs`, as the link's session does)."""
     from mocapnav.flightlog.reader import read_log
 
-    decoder = AtDecoder()
-    cmd: list[tuple[float, bool, float, float, float]] = []
+    commands: list[tuple[float, LinkCommand]] = []
+    sends: list[float] = []
     att: list[tuple[float, float, float]] = []
     est: list[tuple[float, float, float, float, float]] = []
     for r in read_log(path):
         p = r.payload
         if r.channel == "/link/tx" and p.get("protocol") == "ardrone":
-            try:
-                events = decoder.feed(base64.b64decode(p.get("data", "")))
-            except (ArdroneError, ValueError):
-                continue
-            t = float(p.get("t_wire_s", r.t_s))
-            for ev in events:
-                if isinstance(ev, (AtPcmd, AtPcmdMag)):
-                    c = ev.command
-                    cmd.append((t, not c.hover, -c.pitch_cmd_norm * tilt.tilt_max_rad,
-                                -c.roll_cmd_norm * tilt.tilt_max_rad,
-                                c.gaz_cmd_norm * tilt.vz_max_mps))
+            sends.append(float(p.get("t_wire_s", r.t_s)))
+        elif r.channel == "/command":
+            c = _command_of(p)
+            if c is not None:
+                commands.append((r.t_s, c))
         elif r.channel == "/vehicle/sample":
             rpy = p.get("roll_pitch_yaw_rad")
             if isinstance(rpy, list) and len(rpy) == 3 and None not in rpy:
@@ -131,17 +126,41 @@ def read_series(path: Path, tilt: TiltParams) -> _Series:
             if isinstance(v, list) and len(v) == 3 and None not in v:
                 est.append((r.t_s, float(v[0]), float(v[1]), float(v[2]),
                             float(p.get("yaw_w_rad", 0.0))))
-    if not cmd:
-        raise IdentifyError("no AR.Drone PCMD in /link/tx (a log of an AR.Drone flight "
-                            "flown with the wire codecs is needed)")
+    if not sends or not commands:
+        raise IdentifyError("no AR.Drone PCMD in the log (/link/tx and /command of an AR.Drone "
+                            "flight flown with the wire codecs are needed)")
     if not att:
         raise IdentifyError("no /vehicle/sample with an attitude")
     if len(est) < 10:
         raise IdentifyError("fewer than 10 /estimate records")
+    commands.sort(key=lambda tc: tc[0])
+    t_commands = [t for t, _ in commands]
+    cmd = []
+    for t in sorted(sends):
+        i = bisect.bisect_right(t_commands, t) - 1
+        if i < 0:
+            continue
+        u = ardrone_inputs(commands[i][1], tilt).tilt
+        cmd.append((t, not u.hover, -u.pitch_cmd_norm * tilt.tilt_max_rad,
+                    -u.roll_cmd_norm * tilt.tilt_max_rad, u.gaz_cmd_norm * tilt.vz_max_mps))
+    if not cmd:
+        raise IdentifyError("no AT datagram after the first /command")
     c, a, e = np.array(cmd, dtype=float), np.array(att), np.array(est)
-    c = c[np.argsort(c[:, 0], kind="stable")]
     return _Series(c[:, 0], c[:, 1] > 0.5, c[:, 2], c[:, 3], c[:, 4], a[:, 0], a[:, 1], a[:, 2],
                    e[:, 0], e[:, 1:4], e[:, 4])
+
+
+def _command_of(p: dict) -> LinkCommand | None:
+    """A ``/command`` payload as the LinkCommand it logged (None: not one)."""
+    try:
+        action = LinkAction(p["action"])
+        vx, vy, vz = (float(c) for c in p["v_b_mps"])
+        est = p.get("v_b_est_mps")
+        v_est = None if est is None else tuple(float(c) for c in est)
+        return LinkCommand(action, VelocityCommand((vx, vy, vz), float(p["yaw_rate_radps"])),
+                           v_est, float(p.get("yaw_w_rad", 0.0)))  # type: ignore[arg-type]
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _held(t_cmd: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -264,14 +283,13 @@ def identify_log(path: Path, tilt: TiltParams | None = None) -> Identified:
 
 
 def _logged_tilt(path: Path) -> TiltParams:
-    from mocapnav.config import Config
-    from mocapnav.flightlog.reader import log_header
-    from mocapnav.yaml_binding import Builder
+    """The ``velocity_loop`` the log flew with (the defaults when it carries no config)."""
+    from mocapnav.flightlog.reader import LogReadError, logged_run
 
-    cfg = log_header(path).get("config")
-    if not cfg:
+    try:
+        return logged_run(path).config.velocity_loop
+    except LogReadError:
         return TiltParams()
-    return Builder(f"{path}:config").build(Config, cfg).velocity_loop
 
 
 def identify_cli(path: Path) -> int:
@@ -283,8 +301,10 @@ def identify_cli(path: Path) -> int:
         raise ConfigError(f"log identify: {path}: no such file")
     try:
         result = identify_log(path)
-    except (IdentifyError, MocapnavError, OSError) as e:
+    except IdentifyError as e:
         raise ConfigError(f"log identify: {path}: {e}") from None
+    except (MocapnavError, OSError) as e:      # the reader's: they name the file
+        raise ConfigError(f"log identify: {e}") from None
     print(result.config_block(), end="")
     print(result.fit_line())
     return 0

@@ -23,6 +23,7 @@ the interpreter's recursion limit in whatever walks it next.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import itertools
 import json
@@ -400,6 +401,9 @@ def logged_run(path: Path | str, config: Any = None) -> LoggedRun:
         raise LogReadError(f"{path}: the log carries no config or mission file")
     cfg = config if config is not None else Builder(f"{path}:config").build(Config,
                                                                              header["config"])
+    if config is None and isinstance(header["config"], dict) and "latency" not in header["config"]:
+        # written before the latency compensation existed: the flight had none
+        cfg = dataclasses.replace(cfg, latency=dataclasses.replace(cfg.latency, enabled=False))
     suffix = Path(meta.get("mission_file") or "m.yaml").suffix.lower()
     with tempfile.TemporaryDirectory() as d:
         # only the suffix of the logged name is used: it says YAML or navigation list

@@ -27,7 +27,6 @@ from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
 from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
-from mocapnav.core.latency import LatencyCompensator
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.oscillation import LimitCycleWatch
 from mocapnav.core.pid import PositionController
@@ -57,6 +56,7 @@ from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.handoff import FrameHandoff
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.lead import CommandLead
 from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
 
@@ -169,10 +169,7 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
-        # the controller acts on the state predicted to when the drone obeys (core/latency.py;
-        # a tilt-commanded link only: it says when a command leaves)
-        self.latency = (LatencyCompensator(cfg.latency, cfg.velocity_loop)
-                        if cfg.latency.enabled and hasattr(link, "next_send_s") else None)
+        self.lead = CommandLead(cfg, link)   # the state when the drone obeys (latency.py)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
@@ -343,17 +340,12 @@ class Flight:
             self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
             link_up = (self._link_seen_s is None
                        or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
-            send_s = now
-            if self.latency is not None:
-                send_s = self.link.next_send_s(now)  # type: ignore[attr-defined]
-                sup.lead = self.latency.predict(self.estimates.value,
-                                                self.latency.act_time_s(send_s))
+            sup.lead = self.lead.before(self.estimates.value, now)
             out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                            status.battery_pct,
                            self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
                            status.failsafe)
-            if self.latency is not None:
-                self.latency.sent(out.command, send_s)
+            self.lead.after(out.command)
             if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
                 sup.problem = self.heard.no_pose_problem()
                 sup.events.append(Event(now, EventKind.WARNING, sup.problem))

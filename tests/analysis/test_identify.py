@@ -64,7 +64,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
         path.write_bytes(content)
     assert main(["log", "identify", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("mocapnav: error: log identify:") and message in err
+    assert err.startswith("mocapnav: error: log identify: ") and message in err
     assert len(err.strip().splitlines()) == 1
 
 
