@@ -2,9 +2,9 @@
 and horizontal drag, fitted from one flight log, as the config block to paste.
 
 What the log holds (docs/flight-log.md): ``/link/tx``, every AT datagram sent with its time,
-``/command``, what each carried (the PCMD's tilt and climb fractions), ``/vehicle/sample``, the drone's navdata
-attitude (roll + right side down, pitch + nose down) and ``/estimate``, the filtered state
-(world frame ENU, velocity m/s). The model fitted is the one the latency compensation predicts
+``/command``, what each carried (the PCMD's tilt and climb fractions), ``/vehicle/sample``,
+the drone's navdata attitude (roll + right side down, pitch + nose down) and ``/estimate``,
+the filtered state (world frame ENU, velocity m/s). The model fitted is the one the latency compensation predicts
 with (core/latency.py, docs/simulator.md "The model")::
 
     tilt(t)' = (tilt_ref(t - d) - tilt(t)) / tau_tilt     tilt_ref = -u tilt_max (pitch, roll)
@@ -79,7 +79,8 @@ class Identified:
     def fit_line(self) -> str:
         return (f"# fit: R^2 tilt {self.r2_tilt:.3f} ({self.samples} attitude samples), "
                 f"horizontal {self.r2_horizontal:.3f}, climb {self.r2_climb:.3f}; "
-                f"{self.flown_s:.1f} s of PCMD flight, estimate lag {self.estimate_lag_s * 1e3:.0f} ms")
+                f"{self.flown_s:.1f} s of PCMD flight, "
+                f"estimate lag {self.estimate_lag_s * 1e3:.0f} ms")
 
 
 @dataclass
