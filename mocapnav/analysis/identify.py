@@ -4,8 +4,8 @@ and horizontal drag, fitted from one flight log, as the config block to paste.
 What the log holds (docs/flight-log.md): ``/link/tx``, every AT datagram sent with its time,
 ``/command``, what each carried (the PCMD's tilt and climb fractions), ``/vehicle/sample``,
 the drone's navdata attitude (roll + right side down, pitch + nose down) and ``/estimate``,
-the filtered state (world frame ENU, velocity m/s). The model fitted is the one the latency compensation predicts
-with (core/latency.py, docs/simulator.md "The model")::
+the filtered state (world frame ENU, velocity m/s). The model fitted is the one the latency
+compensation predicts with (core/latency.py, docs/simulator.md "The model")::
 
     tilt(t)' = (tilt_ref(t - d) - tilt(t)) / tau_tilt     tilt_ref = -u tilt_max (pitch, roll)
     v_xy'    = R(yaw) g tan(tilt) - drag v_xy              (world; the wind is the residual)
