@@ -253,8 +253,12 @@ def _occlusion(o: Outcome) -> list[Check]:
     truth_at = _interp(tr["t_s"], tr["p_w_m"], float(rec["t_s"][last]))
     err = float(np.linalg.norm(rec["p_w_m"][last] - truth_at))
     o.extra["gap"] = (float(rec["t_s"][idx[0]]), float(rec["t_s"][last]))
-    fly = (tr["t_s"] >= (o.result.flight.supervisor.t_mission_s or 0.0))
-    dev = float(np.max(np.abs(tr["p_w_m"][fly, 0])))   # the path is the line x = 0
+    sup = o.result.flight.supervisor
+    # the mission's path, not the landing: the drone descends on its own optical-flow hover
+    # (up to 15 cm of drift on seed 0, after the mission ended)
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING]
+    fly = (tr["t_s"] >= (sup.t_mission_s or 0.0)) & (tr["t_s"] < (land[0] if land else np.inf))
+    dev = float(np.max(np.abs(tr["p_w_m"][fly, 0]), initial=0.0))   # the path: the line x = 0
     return checks + [
         Check("estimate error at gap end (m)", f"<= {OCCLUSION_END_M}", err,
               err <= OCCLUSION_END_M),
