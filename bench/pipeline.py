@@ -238,6 +238,29 @@ def run_ekf(sc: Scenario, params: EstimatorParams) -> Timed:
     return time.perf_counter_ns() - t0, len(ts)
 
 
+def run_latency(sc: Scenario, cfg: Config, params: EstimatorParams) -> Timed:
+    """``latency.enabled`` per control step: LatencyCompensator.predict of the frame's
+    estimate to the next command's effect (about 0.1 s ahead) and .sent of a FLY command, on a
+    30 Hz send cycle."""
+    from mocapnav.core.latency import LatencyCompensator
+    from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
+
+    comp = LatencyCompensator(cfg.latency, cfg.velocity_loop)
+    est = _estimator_after_first(sc, params)
+    ests = [est.measurement(t, z) for t, z in zip(sc.t_s[1:], sc.z[1:])]
+    cmd = LinkCommand(LinkAction.FLY, VelocityCommand((0.2, -0.1, 0.05), 0.0), (0.1, 0.0, 0.0))
+    period = 1.0 / cfg.link.ardrone.command_rate_hz
+    sends = [math.ceil(e.t_s / period) * period for e in ests]
+    for e, send in zip(ests[:30], sends[:30]):      # a history before the timing
+        comp.sent(cmd, send - 1.0)
+    predict, sent, act = comp.predict, comp.sent, comp.act_time_s
+    t0 = time.perf_counter_ns()
+    for e, send in zip(ests, sends):
+        predict(e, act(send))
+        sent(cmd, send)
+    return time.perf_counter_ns() - t0, len(ests)
+
+
 def run_matrix_form(sc: Scenario, params: EstimatorParams) -> Timed:
     kf = _estimator_after_first(sc, params).kf
     x, P = kf.x, kf.P
@@ -438,6 +461,8 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
         Row("numpy matrix form: kf_step_matrix", None, lambda: run_matrix_form(sc, ep),
             "kf_matrix", []),
         Row("position controller", None, lambda: run_controller(sc, cfg, inp), "controller", []),
+        Row("latency compensation: predict + sent", None, lambda: run_latency(sc, cfg, ep),
+            "latency", []),
         Row("tilt mapping: velocity_to_tilt", None, lambda: run_tilt(cfg, inp), "tilt", []),
     ]
     for n in counts:
