@@ -126,10 +126,10 @@ operator:                    # the pilot (docs/safety.md): joystick and dashboar
     yaw_rate_max_radps: 1.0
 
 controller:                  # four PIDs: error -> velocity demand (derivative on measurement)
-  # x, y: with the latency compensation below (without it, 1.5 / 0.5 and kv_per_s 2.5: these
-  # gains limit-cycle on the AR.Drone's 0.1 s command delay)
-  x: {kp_per_s: 3.0, ki_per_s2: 1.0, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
-  y: {kp_per_s: 3.0, ki_per_s2: 1.0, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
+  # x, y: with the latency compensation below (without it, 1.5 / 0.5 / 0.0 and kv_per_s 2.5:
+  # these gains limit-cycle on the AR.Drone's 0.1 s command delay)
+  x: {kp_per_s: 3.0, ki_per_s2: 1.0, kd: 0.3, i_max_mps: 0.2, out_max_mps: 0.5}
+  y: {kp_per_s: 3.0, ki_per_s2: 1.0, kd: 0.3, i_max_mps: 0.2, out_max_mps: 0.5}
   z: {kp_per_s: 1.0, ki_per_s2: 0.2, kd: 0.0, i_max_mps: 0.1, out_max_mps: 0.5}
   yaw: {kp_per_s: 1.5, ki_per_s2: 0.0, kd: 0.0, i_max_radps: 0.1, out_max_radps: 1.0}
 

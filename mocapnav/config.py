@@ -196,7 +196,7 @@ class LinearAxisGains(Checked):
 
     kp_per_s: float = num(3.0, ge=0, le=GAIN_MAX)
     ki_per_s2: float = num(1.0, ge=0, le=GAIN_MAX)
-    kd: float = num(0.0, ge=0, le=GAIN_MAX)
+    kd: float = num(0.3, ge=0, le=GAIN_MAX)
     i_max_mps: float = num(0.2, ge=0, le=SPEED_MAX_MPS)
     out_max_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
 
@@ -225,7 +225,7 @@ class ControllerConfig:
     x: LinearAxisGains = field(default_factory=LinearAxisGains)
     y: LinearAxisGains = field(default_factory=LinearAxisGains)
     z: LinearAxisGains = field(default_factory=lambda: LinearAxisGains(
-        kp_per_s=1.0, ki_per_s2=0.2, i_max_mps=0.1))
+        kp_per_s=1.0, ki_per_s2=0.2, kd=0.0, i_max_mps=0.1))
     yaw: YawAxisGains = field(default_factory=YawAxisGains)
 
 
