@@ -126,10 +126,8 @@ operator:                    # the pilot (docs/safety.md): joystick and dashboar
     yaw_rate_max_radps: 1.0
 
 controller:                  # four PIDs: error -> velocity demand (derivative on measurement)
-  # x, y: with the latency compensation below (without it, 1.5 / 0.5 / 0.0: these gains
-  # limit-cycle on the AR.Drone's 0.1 s command delay)
-  x: {kp_per_s: 4.0, ki_per_s2: 1.0, kd: 1.0, i_max_mps: 0.2, out_max_mps: 0.5}
-  y: {kp_per_s: 4.0, ki_per_s2: 1.0, kd: 1.0, i_max_mps: 0.2, out_max_mps: 0.5}
+  x: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
+  y: {kp_per_s: 1.5, ki_per_s2: 0.5, kd: 0.0, i_max_mps: 0.2, out_max_mps: 0.5}
   z: {kp_per_s: 1.0, ki_per_s2: 0.2, kd: 0.0, i_max_mps: 0.1, out_max_mps: 0.5}
   yaw: {kp_per_s: 1.5, ki_per_s2: 0.0, kd: 0.0, i_max_radps: 0.1, out_max_radps: 1.0}
 
@@ -142,7 +140,8 @@ velocity_loop:               # AR.Drone only: velocity demand -> tilt/climb/yaw 
   kvz: 0.5
 
 latency:                     # AR.Drone: the controller acts on the state predicted to when the
-  enabled: true              # drone obeys (core/latency.py; docs/architecture.md, "The core")
+  enabled: false             # drone obeys (core/latency.py; docs/architecture.md, "The core");
+                             # configs/latency.yaml turns it on with the gains it allows
   command_delay_s: 0.1       # from `mocapnav log identify LOG` (the AR.Drone's ~100 ms)
   tau_tilt_s: 0.1            # first-order tilt response
   tau_vz_s: 0.71             # first-order climb-rate response

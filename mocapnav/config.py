@@ -194,9 +194,9 @@ class OperatorConfig(Checked):
 class LinearAxisGains(Checked):
     """Position axis: error in m -> velocity in m/s."""
 
-    kp_per_s: float = num(4.0, ge=0, le=GAIN_MAX)
-    ki_per_s2: float = num(1.0, ge=0, le=GAIN_MAX)
-    kd: float = num(1.0, ge=0, le=GAIN_MAX)
+    kp_per_s: float = num(1.5, ge=0, le=GAIN_MAX)
+    ki_per_s2: float = num(0.5, ge=0, le=GAIN_MAX)
+    kd: float = num(0.0, ge=0, le=GAIN_MAX)
     i_max_mps: float = num(0.2, ge=0, le=SPEED_MAX_MPS)
     out_max_mps: float = num(0.5, gt=0, le=SPEED_MAX_MPS)
 

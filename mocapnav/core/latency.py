@@ -54,7 +54,7 @@ class LatencyParams(Checked):
     - ``max_step_s``: the prediction's longest step.
     The drag is ``velocity_loop.drag_per_s`` (the same identified model)."""
 
-    enabled: bool = True
+    enabled: bool = False
     command_delay_s: float = num(COMMAND_DELAY_S, ge=0.0, le=1.0)
     tau_tilt_s: float = num(0.10, ge=0.001, le=10.0)
     tau_vz_s: float = num(0.71, ge=0.001, le=10.0)

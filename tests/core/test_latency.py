@@ -45,7 +45,7 @@ def test_the_prediction_is_where_the_simulated_drone_is_when_it_obeys() -> None:
     the true state at a send instant to the next command's effect matches the simulator's
     state there within a millimetre, where the unpredicted estimate is centimetres off."""
     v = _flying()
-    comp = LatencyCompensator(LatencyParams(), TILT)
+    comp = LatencyCompensator(LatencyParams(enabled=True), TILT)
     t = v.t_s
     errors, naive = [], []
     for k in range(90):
@@ -79,7 +79,7 @@ def _future(v: ArdroneVehicle, t_s: float) -> tuple[float, float, float]:
 
 
 def test_a_newer_command_for_the_same_cycle_replaces_the_older() -> None:
-    comp = LatencyCompensator(LatencyParams(), TILT)
+    comp = LatencyCompensator(LatencyParams(enabled=True), TILT)
     hover = LinkCommand(LinkAction.FLY, VelocityCommand((0.0, 0.0, 0.0), 0.0))
     comp.sent(LinkCommand(LinkAction.HOVER), 1.0)
     comp.sent(hover, 1.0)                            # the cycle carries this one
@@ -106,7 +106,7 @@ def test_the_estimate_is_left_alone_where_the_model_does_not_reach(case: str) ->
 def test_a_steady_demand_predicts_the_drag_balanced_motion() -> None:
     """At the drag-balancing tilt for 0.5 m/s forward, held long, the prediction moves the
     drone 0.5 m/s times the horizon along its heading and keeps the speed."""
-    comp = LatencyCompensator(LatencyParams(), TILT)
+    comp = LatencyCompensator(LatencyParams(enabled=True), TILT)
     yaw = 0.7
     cmd = LinkCommand(LinkAction.FLY, VelocityCommand((0.5, 0.0, 0.0), 0.0), (0.5, 0.0, 0.0))
     for k in range(100):
