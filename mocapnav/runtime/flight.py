@@ -26,7 +26,7 @@ from mocapnav.aio.mailbox import Mailbox
 from mocapnav.aio.tasks import first_leaf
 from mocapnav.config import Config
 from mocapnav.core.avoidance import ACTIVE_WEIGHT, AvoidanceOutput, PotentialField
-from mocapnav.core.envelope import for_link
+from mocapnav.core.envelope import WatchdogEnvelope, for_link
 from mocapnav.core.estimation import make_estimator
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
@@ -137,6 +137,17 @@ class Snapshot:
     obstacles: Sequence[Obstacle] = ()      # tracked, with velocities, as the field saw them
 
 
+def watchdog_envelope(cfg: Config, link: DroneLink, fence: Geofence | None
+                      ) -> WatchdogEnvelope | None:
+    """The flight's watchdog envelope for ``link`` (core/envelope.py; None: off by
+    ``failsafe.watchdog_envelope``, or a link that has none)."""
+    if not cfg.failsafe.watchdog_envelope:
+        return None
+    name = getattr(link, "name", "link")   # a test's stand-in may have none
+    return for_link(name, getattr(link, "flavour", None), cfg.velocity_loop,
+                    cfg.sim.vehicle, cfg.avoidance.hull_radius_m, fence)
+
+
 class Flight:
     """Owns the tasks of one flight. ``extra_tasks`` (name -> coroutine factory) run beside
     them, e.g. the built-in simulator."""
@@ -173,10 +184,7 @@ class Flight:
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
         self.lead = CommandLead(cfg, link)   # the state when the drone obeys (latency.py)
-        link_name = getattr(link, "name", "link")   # a test's stand-in may have none
-        self.supervisor.envelope = for_link(link_name, getattr(link, "flavour", None),
-                                            cfg.velocity_loop, cfg.sim.vehicle,
-                                            cfg.avoidance.hull_radius_m, self.supervisor.geofence)
+        self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
@@ -344,7 +352,10 @@ class Flight:
             self._link_seen_s = now
         elif self._link_seen_s is not None:   # heard, then silent: in the take-off, a
             sup.vehicle_silent()              # reset cannot be ruled out
-        self._link_events_seen = link_warnings(self.link, sup.events, self._link_events_seen)
+        seen = self._link_events_seen
+        self._link_events_seen = link_warnings(self.link, sup.events, seen)
+        if any(e.kind == "error" for e in getattr(self.link, "events", ())[seen:]):
+            sup.link_failed()                 # e.g. arming refused: a failed take-off
         link_up = (self._link_seen_s is None
                    or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
         sup.lead = self.lead.before(self.estimates.value, now)

@@ -182,6 +182,20 @@ def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box() -> None:
     _safe(result, inj)
 
 
+@pytest.mark.parametrize("mission", [HOP, HOLD])
+def test_open_space_flights_are_the_same_with_the_envelope_or_without(mission: Path) -> None:
+    """Far from boxes and walls the envelope changes nothing: the same summary, byte for
+    byte, and no command bounded (failsafe.watchdog_envelope false: none at all)."""
+    from mocapnav.campaign.runner import summary_digest
+
+    on, _ = _fly((), mission=mission)
+    off, _ = _fly((), mission=mission, config={"failsafe.watchdog_envelope": "false"})
+    assert off.flight.supervisor.envelope is None
+    env = on.flight.supervisor.envelope
+    assert env is not None and env.bounded == 0
+    assert summary_digest(on.summary()) == summary_digest(off.summary())
+
+
 def test_a_fault_after_the_end_is_not_injected() -> None:
     result, inj = _fly((Fault("signal", 200.0, signal="SIGINT"),), mission=HOP)
     assert result.summary()["completed"] and inj.injected == [None]
