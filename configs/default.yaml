@@ -140,6 +140,14 @@ velocity_loop:               # AR.Drone only: velocity demand -> tilt/climb/yaw 
   kv_per_s: 2.5              # velocity-error gain
   kvz: 0.5
 
+latency:                     # AR.Drone: the controller acts on the state predicted to when the
+  enabled: false             # drone obeys (core/latency.py; docs/architecture.md, "The core");
+                             # configs/latency.yaml turns it on with the gains it allows
+  command_delay_s: 0.1       # from `mocapnav log identify LOG` (the AR.Drone's ~100 ms)
+  tau_tilt_s: 0.1            # first-order tilt response
+  tau_vz_s: 0.71             # first-order climb-rate response
+  max_step_s: 0.01           # the prediction's longest step
+
 avoidance:                   # potential field; distances are hull-to-surface clearances
   hull_radius_m: 0.3
   slope_per_m: 10.0          # inverse-sigmoid slope (thesis example: 10)

@@ -37,6 +37,7 @@ from mocapnav.core.estimation import EstimatorKind
 from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
+from mocapnav.core.latency import LatencyParams
 from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
@@ -227,7 +228,7 @@ class ControllerConfig:
     x: LinearAxisGains = field(default_factory=LinearAxisGains)
     y: LinearAxisGains = field(default_factory=LinearAxisGains)
     z: LinearAxisGains = field(default_factory=lambda: LinearAxisGains(
-        kp_per_s=1.0, ki_per_s2=0.2, i_max_mps=0.1))
+        kp_per_s=1.0, ki_per_s2=0.2, kd=0.0, i_max_mps=0.1))
     yaw: YawAxisGains = field(default_factory=YawAxisGains)
 
 
@@ -257,6 +258,7 @@ class Config:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     velocity_loop: TiltParams = field(default_factory=TiltParams)
+    latency: LatencyParams = field(default_factory=LatencyParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     geofence: GeofenceParams = field(default_factory=GeofenceParams)
     preflight: PreflightParams = field(default_factory=PreflightParams)

@@ -165,7 +165,9 @@ def _mission_checks(o: Outcome) -> list[Check]:
 
 def waypoint_overshoot_m(o: Outcome) -> float:
     """Largest distance the drone went past a waypoint along its leg's direction, between first
-    entering the waypoint's tolerance and moving on (ground truth)."""
+    entering the waypoint's tolerance while flying to it and moving on (ground truth). A
+    waypoint where the drone passed earlier (square_yz ends where it began: the take-off's
+    climb crossed it) counts only from when it became the one flown to."""
     tr = truth_arrays(o.result.sim)
     rec = o.rec.arrays()
     wps = [w.p_w_m for w in o.mission.waypoints]
@@ -184,7 +186,8 @@ def waypoint_overshoot_m(o: Outcome) -> float:
             continue
         t_end = t_on[-1]
         err = tr["p_w_m"] - np.array(wp)
-        inside = np.all(np.abs(err) < tol, axis=1) & (tr["t_s"] <= t_end)
+        inside = (np.all(np.abs(err) < tol, axis=1) & (tr["t_s"] >= t_on[0])
+                  & (tr["t_s"] <= t_end))
         if not inside.any():
             continue
         t_first = tr["t_s"][np.argmax(inside)]
@@ -250,8 +253,12 @@ def _occlusion(o: Outcome) -> list[Check]:
     truth_at = _interp(tr["t_s"], tr["p_w_m"], float(rec["t_s"][last]))
     err = float(np.linalg.norm(rec["p_w_m"][last] - truth_at))
     o.extra["gap"] = (float(rec["t_s"][idx[0]]), float(rec["t_s"][last]))
-    fly = (tr["t_s"] >= (o.result.flight.supervisor.t_mission_s or 0.0))
-    dev = float(np.max(np.abs(tr["p_w_m"][fly, 0])))   # the path is the line x = 0
+    sup = o.result.flight.supervisor
+    # the mission's path, not the landing: the drone descends on its own optical-flow hover
+    # (up to 15 cm of drift on seed 0, after the mission ended)
+    land = [e.t_s for e in sup.events if e.phase is Phase.LANDING]
+    fly = (tr["t_s"] >= (sup.t_mission_s or 0.0)) & (tr["t_s"] < (land[0] if land else np.inf))
+    dev = float(np.max(np.abs(tr["p_w_m"][fly, 0]), initial=0.0))   # the path: the line x = 0
     return checks + [
         Check("estimate error at gap end (m)", f"<= {OCCLUSION_END_M}", err,
               err <= OCCLUSION_END_M),

@@ -58,6 +58,7 @@ from mocapnav.operator.input import InputDevice, OperatorInput
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.handoff import FrameHandoff, Handoff
 from mocapnav.runtime.heard import HeardBodies
+from mocapnav.runtime.lead import CommandLead
 from mocapnav.runtime.pilot_view import pilot_view
 from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
@@ -182,6 +183,7 @@ class Flight:
             preflight=cfg.preflight,
             takeoff_on_request=any(d.takes_off_on_request for d in operators),
         )
+        self.lead = CommandLead(cfg, link)   # the state when the drone obeys (latency.py)
         self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
@@ -356,10 +358,12 @@ class Flight:
             sup.link_failed()                 # e.g. arming refused: a failed take-off
         link_up = (self._link_seen_s is None
                    or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
+        sup.lead = self.lead.before(self.estimates.value, now)
         out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                        status.battery_pct,
                        self.feed.readiness((status.ready_to_arm is not False, status.refusal)),
                        status.failsafe)
+        self.lead.after(out.command)
         if sup.done and sup.reason is ExitReason.NO_POSE and sup.problem is None:
             sup.problem = self.heard.no_pose_problem()
             sup.events.append(Event(now, EventKind.WARNING, sup.problem))
