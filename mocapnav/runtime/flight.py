@@ -349,7 +349,9 @@ class Flight:
             sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
             self._last_mode = mode
         if status.connected:
-            self._link_seen_s = now
+            # the report's own time (an AR.Drone's last navdata; its session calls the drone
+            # disconnected 0.5 s after it): lost link_timeout_s after the vehicle's last word
+            self._link_seen_s = min(now, status.t_s) if status.t_s > 0.0 else now
         elif self._link_seen_s is not None:   # heard, then silent: in the take-off, a
             sup.vehicle_silent()              # reset cannot be ruled out
         seen = self._link_events_seen

@@ -119,8 +119,11 @@ def test_a_lost_link_is_detected_and_ends_the_flight(tmp_path: Path) -> None:
     assert s["end_confirmed"] is False and "could not be confirmed" in s["error"]
     (t_silent,) = went_silent
     lost = [e for e in r.flight.supervisor.events if e.kind is EventKind.LINK_LOST]
-    assert len(lost) == 1 and t_silent < lost[0].t_s < t_silent + 2.0
     end, to = r.flight.supervisor.t_end_s, r.flight.supervisor.timeouts
+    # lost failsafe.link_timeout_s after the last navdata (15 Hz: up to 1/15 s before the
+    # silence), seen at the next control step; it took 1.5 s, the session's 0.5 s navdata
+    # timeout before the 1 s began
+    assert len(lost) == 1 and t_silent < lost[0].t_s <= t_silent + to.link_timeout_s + 0.1
     assert abs(end - lost[0].t_s - to.link_lost_end_s - to.land_retry_s) < 0.1
     assert r.sim.vehicle.mode is DroneMode.HOVERING          # the AR.Drone's own watchdog
     assert r.sim.vehicle.z_w_m > 0.5
