@@ -36,7 +36,7 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.avoidance import clearance_m
+from mocapnav.core.avoidance import clearance_m, surface_offset
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
@@ -47,6 +47,9 @@ FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactl
 STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
 PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
 ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
+# the sidestep's shares: how far the part toward the threat goes to the stop's (1: all of the
+# way, beyond: pushing away by that much more of the stop's)
+SIDESTEP_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 
 _Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 
@@ -131,7 +134,10 @@ class WatchdogEnvelope:
         if self._far(est, lc, obstacles):
             self._remember(lc)
             return lc
-        best, best_clear = lc, self.clearance_m(self.path(est, lc), obstacles)
+        lc_path = self.path(est, lc)
+        best, best_clear = lc, self.clearance_m(lc_path, obstacles)
+        if best_clear < self.p.margin_m:
+            best, best_clear = self._sidestep(est, lc, lc_path, obstacles, best, best_clear)
         if best_clear < self.p.margin_m:
             for k in _search_order(lambda k: self._clear(est, lc, k, obstacles)):
                 cand, c = self._tried[k]
@@ -141,9 +147,82 @@ class WatchdogEnvelope:
                     best = cand
                     break
             self._tried.clear()
-            self.bounded += best is not lc
+        self.bounded += best is not lc
         self._remember(best)
         return best
+
+    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[_Point],
+                  obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
+                  ) -> tuple[LinkCommand, float]:
+        """The first clear of the candidates that keep ``lc``'s part across the threat (the
+        box the path comes nearest, :meth:`_threats`: the dodge goes on) and take away more
+        and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
+        it."""
+        for toward in self._threats(est, lc_path, obstacles):
+            for s in SIDESTEP_SHARES:
+                cand = self._toward_removed(est, lc, toward, s)
+                if cand is None:
+                    break
+                c = self.clearance_m(self.path(est, cand), obstacles)
+                if c > best_clear:
+                    best, best_clear = cand, c
+                if c >= self.p.margin_m:
+                    return cand, c
+        return best, best_clear
+
+    def _threats(self, est: Estimate, path: list[_Point], obstacles: Sequence[Obstacle]
+                 ) -> list[tuple[float, float]]:
+        """World-frame unit vectors toward the box the path comes nearest (within
+        ``margin_m``; each box moved at its velocity): from the path's nearest point to the
+        box's nearest point, then from the drone now to the box's point nearest it (where the
+        box is at that time). None when the nearest is not such a box (the fence)."""
+        worst, hit = self.p.margin_m, None
+        hull = self.p.hull_radius_m
+        for ob in obstacles:
+            vox, voy = ob.v_w_mps
+            for t, px, py, _ in path:
+                o = ob if vox == 0.0 and voy == 0.0 else Obstacle(
+                    ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
+                    ob.yaw_w_rad)
+                ux, uy, dist = surface_offset(px, py, o)
+                if dist - hull < worst:
+                    worst, hit = dist - hull, (ux, uy, o)
+        if hit is None:
+            return []
+        ux, uy, o = hit
+        ax, ay, _ = surface_offset(est.p_w_m[0], est.p_w_m[1], o)
+        out = []
+        for vx, vy in ((ux, uy), (ax, ay)):
+            n = math.hypot(vx, vy)
+            if n > 0.0:
+                out.append((-vx / n, -vy / n))
+        return out
+
+    def _toward_removed(self, est: Estimate, lc: LinkCommand, toward: tuple[float, float],
+                        s: float) -> LinkCommand | None:
+        """``lc`` with its held acceleration's (MAVLink: setpoint's) component along ``toward``
+        (world frame, unit) moved the share ``s`` of the way to the stop's (AR.Drone: the
+        forcing that stops the drone by the watchdog; MAVLink: zero), the part across kept;
+        None when that component is already no nearer the box than the stop's."""
+        nx, ny = world_to_body_xy(toward[0], toward[1], est.yaw_w_rad)
+        if isinstance(self.model, VelocityHold):
+            v = lc.twist_b.v_b_mps
+            vn = v[0] * nx + v[1] * ny
+            if vn <= 0.0:
+                return None
+            cut = min(s, 1.0) * vn
+            return LinkCommand(LinkAction.FLY, VelocityCommand(
+                (v[0] - cut * nx, v[1] - cut * ny, v[2]), lc.twist_b.yaw_rate_radps),
+                lc.v_b_est_mps, lc.yaw_w_rad)
+        fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
+        af, al = G_MPS2 * math.tan(fwd), G_MPS2 * math.tan(left)
+        sf, sl = self._stop_forcing(est)
+        # the stop's part toward the box, none of it when the drone moves away from the box
+        stop_n = min(sf * nx + sl * ny, 0.0)
+        cut = s * (af * nx + al * ny - stop_n)
+        if cut <= 0.0:
+            return None
+        return self._tilt_command(lc, af - cut * nx, al - cut * ny, vz_ref, r_ref)
 
     def _clear(self, est: Estimate, lc: LinkCommand, k: float | None,
                obstacles: Sequence[Obstacle]) -> bool:

@@ -62,8 +62,8 @@ def test_the_s196_command_held_to_the_watchdog_meets_the_box_and_is_bounded() ->
     assert raw < 0.0                         # the simulator's contact: -0.04 m
     out = env.bound(S196_EST, S196_CMD, [BOX])
     assert out is not S196_CMD and env.bounded == 1
-    check = _ardrone()                       # judged as bound judged it: after S196_CMD
-    check.bound(S196_EST, S196_CMD, [])
+    check = _ardrone()      # judged as bound judged it: after the first call's bounded command
+    check.bound(S196_EST, S196_CMD, [BOX])
     assert check.clearance_m(check.path(S196_EST, out), [BOX]) >= env.p.margin_m
     # the same drone with the box 2 m away: left alone, the very same command
     far = Obstacle("box1", (-1.5, 0.0), (0.4, 0.4))
