@@ -50,6 +50,7 @@ ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
 # the sidestep's shares: how far the part toward the threat goes to the stop's (1: all of the
 # way, beyond: pushing away by that much more of the stop's)
 SIDESTEP_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
+SIDESTEP_EXTRA_M = 0.05   # a sidestep must keep this much more than margin_m (m)
 
 _Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 
@@ -166,7 +167,7 @@ class WatchdogEnvelope:
                 c = self.clearance_m(self.path(est, cand), obstacles)
                 if c > best_clear:
                     best, best_clear = cand, c
-                if c >= self.p.margin_m:
+                if c >= self.p.margin_m + SIDESTEP_EXTRA_M:
                     return cand, c
         return best, best_clear
 
