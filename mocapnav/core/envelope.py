@@ -22,10 +22,14 @@ time into the path, and the drone ``margin_m`` short of a fence breach (``breach
 wall or the ceiling; ``fence_margin_m`` sets another depth).
 A command whose path is clear is returned unchanged (the same object: open-space flight is
 not touched; the path is not even computed while a bound on its reach, :meth:`reach_m`, keeps
-away from everything). Otherwise it is replaced by a gentler one: the command's own held
-acceleration blended toward the one that stops the drone by the watchdog (MAVLink: the
-setpoint scaled), keeping 3/4 of it if that is clear, else 1/2, else the first clear of 1/4,
-none of it, and (AR.Drone) the onboard hover, whose brake is the vehicle's own closed loop.
+away from everything). Otherwise it is replaced by a gentler one. First a sidestep: the
+command's part across the box its path comes nearest kept (the dodge goes on, no weave) and
+its held acceleration (MAVLink: setpoint) toward that box taken away, 1/4 of the way to the
+stop's, 1/2, ... up to 3 times it, the first whose path keeps ``margin_m`` + 0.05 m. Else the
+command's own held acceleration blended toward the one that stops the drone by the watchdog
+(MAVLink: the setpoint scaled), keeping 3/4 of it if that is clear, else 1/2, else the first
+clear of 1/4, none of it, and (AR.Drone) the onboard hover, whose brake is the vehicle's own
+closed loop.
 When none is clear, the one whose path keeps the largest clearance. Pure: the time is the
 estimate's, no clock, no I/O.
 """
@@ -156,10 +160,11 @@ class WatchdogEnvelope:
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
                   ) -> tuple[LinkCommand, float]:
         """The first clear of the candidates that keep ``lc``'s part across the threat (the
-        box the path comes nearest, :meth:`_threats`: the dodge goes on) and take away more
+        box the path comes nearest, :func:`_threats`: the dodge goes on) and take away more
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
-        for toward in self._threats(est, lc_path, obstacles):
+        for toward in _threats(est.p_w_m[0], est.p_w_m[1], lc_path, obstacles,
+                               self.p.hull_radius_m, self.p.margin_m):
             for s in SIDESTEP_SHARES:
                 cand = self._toward_removed(est, lc, toward, s)
                 if cand is None:
@@ -171,34 +176,6 @@ class WatchdogEnvelope:
                     return cand, c
         return best, best_clear
 
-    def _threats(self, est: Estimate, path: list[_Point], obstacles: Sequence[Obstacle]
-                 ) -> list[tuple[float, float]]:
-        """World-frame unit vectors toward the box the path comes nearest (within
-        ``margin_m``; each box moved at its velocity): from the path's nearest point to the
-        box's nearest point, then from the drone now to the box's point nearest it (where the
-        box is at that time). None when the nearest is not such a box (the fence)."""
-        worst, hit = self.p.margin_m, None
-        hull = self.p.hull_radius_m
-        for ob in obstacles:
-            vox, voy = ob.v_w_mps
-            for t, px, py, _ in path:
-                o = ob if vox == 0.0 and voy == 0.0 else Obstacle(
-                    ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
-                    ob.yaw_w_rad)
-                ux, uy, dist = surface_offset(px, py, o)
-                if dist - hull < worst:
-                    worst, hit = dist - hull, (ux, uy, o)
-        if hit is None:
-            return []
-        ux, uy, o = hit
-        ax, ay, _ = surface_offset(est.p_w_m[0], est.p_w_m[1], o)
-        out = []
-        for vx, vy in ((ux, uy), (ax, ay)):
-            n = math.hypot(vx, vy)
-            if n > 0.0:
-                out.append((-vx / n, -vy / n))
-        return out
-
     def _toward_removed(self, est: Estimate, lc: LinkCommand, toward: tuple[float, float],
                         s: float) -> LinkCommand | None:
         """``lc`` with its held acceleration's (MAVLink: setpoint's) component along ``toward``
@@ -207,14 +184,7 @@ class WatchdogEnvelope:
         None when that component is already no nearer the box than the stop's."""
         nx, ny = world_to_body_xy(toward[0], toward[1], est.yaw_w_rad)
         if isinstance(self.model, VelocityHold):
-            v = lc.twist_b.v_b_mps
-            vn = v[0] * nx + v[1] * ny
-            if vn <= 0.0:
-                return None
-            cut = min(s, 1.0) * vn
-            return LinkCommand(LinkAction.FLY, VelocityCommand(
-                (v[0] - cut * nx, v[1] - cut * ny, v[2]), lc.twist_b.yaw_rate_radps),
-                lc.v_b_est_mps, lc.yaw_w_rad)
+            return _setpoint_removed(lc, nx, ny, s)
         fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
         af, al = G_MPS2 * math.tan(fwd), G_MPS2 * math.tan(left)
         sf, sl = self._stop_forcing(est)
@@ -420,42 +390,12 @@ class WatchdogEnvelope:
             pts.append((t, x, y, z))
         return pts
 
-    # -- MAVLink: velocity ------------------------------------------------------------------------
-    def _velocity_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
-        m = self.model
-        assert isinstance(m, VelocityHold)
-        tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
-                                                                             0.0)
-        cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
-        cz = tw.v_b_mps[2]
-        x, y, z = est.p_w_m
-        vx, vy, vz = est.v_w_mps
-        pts: list[_Point] = [(0.0, x, y, z)]
-        t, e = 0.0, math.exp(-self.p.step_s / m.tau_v_s)
-        while t < m.timeout_s - 1e-9:
-            h = min(self.p.step_s, m.timeout_s - t)
-            e_h = e if h == self.p.step_s else math.exp(-h / m.tau_v_s)
-            g = m.tau_v_s * (1.0 - e_h)
-            x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
-                vz - cz) * g
-            vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
-            t += h
-            pts.append((t, x, y, z))
-        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-        stop_s = speed / m.brake_mps2
-        n = max(1, math.ceil(stop_s / self.p.step_s))
-        for i in range(1, n + 1):     # a straight deceleration at brake_mps2
-            s = stop_s * i / n
-            f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
-            pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
-        return pts
-
     # -- the judgement ---------------------------------------------------------------------------
     def path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
         """The stopping path of ``lc`` were it the last command received now: (t_s from now,
         x, y, z), world frame, metres."""
         if isinstance(self.model, VelocityHold):
-            return self._velocity_path(est, lc)
+            return _velocity_path(self.model, self.p.step_s, est, lc)
         return self._tilt_path(est, lc)
 
     def clearance_m(self, path: list[_Point], obstacles: Sequence[Obstacle]) -> float:
@@ -492,6 +432,74 @@ class WatchdogEnvelope:
                     if depth < best:
                         best = depth
         return best
+
+
+def _velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
+                   ) -> list[_Point]:
+    """MAVLink: the stopping path of ``lc`` (:meth:`WatchdogEnvelope.path`), steps of
+    ``step_s``."""
+    tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
+                                                                         0.0)
+    cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
+    cz = tw.v_b_mps[2]
+    x, y, z = est.p_w_m
+    vx, vy, vz = est.v_w_mps
+    pts: list[_Point] = [(0.0, x, y, z)]
+    t, e = 0.0, math.exp(-step_s / m.tau_v_s)
+    while t < m.timeout_s - 1e-9:
+        h = min(step_s, m.timeout_s - t)
+        e_h = e if h == step_s else math.exp(-h / m.tau_v_s)
+        g = m.tau_v_s * (1.0 - e_h)
+        x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
+            vz - cz) * g
+        vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
+        t += h
+        pts.append((t, x, y, z))
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    stop_s = speed / m.brake_mps2
+    n = max(1, math.ceil(stop_s / step_s))
+    for i in range(1, n + 1):     # a straight deceleration at brake_mps2
+        s = stop_s * i / n
+        f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
+        pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
+    return pts
+
+
+def _threats(x_w_m: float, y_w_m: float, path: list[_Point], obstacles: Sequence[Obstacle],
+             hull_m: float, margin_m: float) -> list[tuple[float, float]]:
+    """World-frame unit vectors toward the box the path comes nearest (its hull within
+    ``margin_m``; each box moved at its velocity): from the path's nearest point to the box's
+    nearest point, then from the drone now, ``(x_w_m, y_w_m)``, to the box's point nearest it
+    (where the box is at that time). Empty when the nearest is not such a box (the fence)."""
+    worst, hit = margin_m, None
+    for ob in obstacles:
+        vox, voy = ob.v_w_mps
+        for t, px, py, _ in path:
+            o = ob if vox == 0.0 and voy == 0.0 else Obstacle(
+                ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
+                ob.yaw_w_rad)
+            ux, uy, dist = surface_offset(px, py, o)
+            if dist - hull_m < worst:
+                worst, hit = dist - hull_m, (ux, uy, o)
+    if hit is None:
+        return []
+    ux, uy, o = hit
+    ax, ay, _ = surface_offset(x_w_m, y_w_m, o)
+    return [(-vx / n, -vy / n) for vx, vy in ((ux, uy), (ax, ay))
+            if (n := math.hypot(vx, vy)) > 0.0]
+
+
+def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:
+    """MAVLink: ``lc`` with the share ``s`` (up to all) of its setpoint's part along the body
+    frame unit vector ``(nx, ny)`` taken away; None when that part is not toward it or
+    ``s`` is past all of it (nothing new)."""
+    v = lc.twist_b.v_b_mps
+    vn = v[0] * nx + v[1] * ny
+    if vn <= 0.0 or s > 1.0:
+        return None
+    return LinkCommand(LinkAction.FLY, VelocityCommand(
+        (v[0] - s * vn * nx, v[1] - s * vn * ny, v[2]), lc.twist_b.yaw_rate_radps),
+        lc.v_b_est_mps, lc.yaw_w_rad)
 
 
 def _search_order(clear: Callable[[float | None], bool]) -> Iterator[float | None]:

@@ -197,3 +197,27 @@ def test_the_reach_bound_holds_the_computed_path(link: str) -> None:
         assert max(math.hypot(x, y) for _, x, y, _ in path) <= horizontal_m + 1e-9
         assert max(z for *_, z in path) - 1.0 <= up_m + 1e-9
         assert path[-1][0] <= t_end_s + 1e-9
+
+
+# obstacle_in_path passing the box's corner diagonally (seeds 6 and 24 of the thesis suite,
+# 7.2-7.3 s): the velocity loop's braking of the lateral speed, held for 2 s, would turn the
+# drone back into the box; blending the whole forcing toward the stop braked the +y progress
+# too and the field's next push made the lateral velocity weave
+@pytest.mark.parametrize("p, v, cmd", [
+    ((0.78, -0.58, 1.0), (0.44, 0.50, 0.0), (0.07, 0.5, 0.0)),
+    ((-0.75, -0.57, 1.0), (-0.51, 0.50, 0.0), (-0.10, 0.5, 0.0)),
+])
+def test_a_bound_near_a_corner_keeps_the_part_across_the_box(
+        p: tuple[float, float, float], v: tuple[float, float, float],
+        cmd: tuple[float, float, float]) -> None:
+    env = _ardrone()
+    est, lc = _est(p, v), _fly(cmd, v)
+    env.bound(est, lc, [BOX])          # the previous command: the same one
+    assert env.clearance_m(env.path(est, lc), [BOX]) < 0.0
+    out = env.bound(est, lc, [BOX])
+    assert out is not lc and out.action is LinkAction.FLY
+    assert env.clearance_m(env.path(est, out), [BOX]) >= env.p.margin_m
+    # the +y progress past the box kept (the blend toward the stop asked 0.35-0.4 m/s)
+    assert out.twist_b.v_b_mps[1] >= cmd[1]
+    # only the part toward the box went: the lateral command moved away from it
+    assert abs(out.twist_b.v_b_mps[0]) > abs(cmd[0])
