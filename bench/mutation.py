@@ -56,6 +56,17 @@ EQUIVALENT: dict[str, str] = {
         "done = None instead of False: done is only ever read for its truth, and both are false",
     "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
         "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
+    "mocapnav.core.preflight.xǁClimbCheckǁ__init____mutmut_3":
+        "done = None instead of False: done is only ever read for its truth, and both are false",
+    "mocapnav.core.preflight.xǁHeadingCheckǁ__init____mutmut_9":
+        "done = None instead of False: done is only ever read for its truth, and both are false",
+    "mocapnav.core.preflight.xǁHeadingCheckǁ__init____mutmut_3":
+        "_dir0_w's first value: read only while _start is set, and the two are set together",
+    "mocapnav.core.preflight.xǁHeadingCheckǁ__init____mutmut_4":
+        "_dir0_w's first value: read only while _start is set, and the two are set together",
+    "mocapnav.core.preflight_checks.xǁPreflightChecksǁground__mutmut_49":
+        "waited_for(.., None, ..) for armable: reached only not ready with the link up, i.e. "
+        "armable False, and waited_for reads it as 'not vehicle_ready' (None and False agree)",
     "mocapnav.core.pilot.x__binding__mutmut_2":
         "every key of KEYS is its own lower case: the exact lookup finds nothing .lower() misses",
     "mocapnav.core.pilot.x__limit_xy__mutmut_7":

@@ -443,3 +443,55 @@ def test_an_inverted_climb_inverts_the_hat_too() -> None:
         s.update(Axis(5, -32767))                 # hat up (kernel: negative)
     assert plain.twist_b().v_b_mps[2] == pytest.approx(0.4)
     assert inverted.twist_b().v_b_mps[2] == pytest.approx(-0.4)
+
+
+# -- preflight survivors of the run on c80b01b+ (docs/safety.md, "Mutation testing") ----------
+
+def _gate_with(poses: list[tuple[float, float, float]], battery_pct: float | None = None,
+               **params) -> tuple[bool, list[str]]:
+    """40 poses at 40 Hz filling one 1 s window (world frame, metres), ``poses`` in turn,
+    judged as the window closes: (ready, problems)."""
+    gate = Preflight(PreflightParams(**params))
+    for k in range(40):
+        gate.add(k / 40, poses[k % len(poses)])
+    return gate.verdict(1.0, True, battery_pct, None)
+
+
+def test_a_pose_spread_of_exactly_steady_m_is_at_rest() -> None:
+    """Two poses 2 x 0.0625 m apart (exact in binary), 20 of each: the mean between them,
+    the spread exactly 0.0625 m, which ``steady_m`` 0.0625 allows (``>`` not ``>=``)."""
+    poses = [(0.0625, 0.0, 0.0), (-0.0625, 0.0, 0.0)]
+    assert _gate_with(poses, steady_m=0.0625) == (True, [])
+    ready, found = _gate_with(poses, steady_m=0.0624)
+    assert not ready and "not at rest" in found[0]
+
+
+def test_a_drone_exactly_floor_z_max_m_high_is_on_the_floor() -> None:
+    """|z| exactly ``floor_z_max_m`` (0.25, exact) passes; a hair less allowed is refused."""
+    assert _gate_with([(0.0, 0.0, 0.25)], floor_z_max_m=0.25) == (True, [])
+    assert _gate_with([(0.0, 0.0, -0.25)], floor_z_max_m=0.25) == (True, [])
+    ready, found = _gate_with([(0.0, 0.0, 0.25)], floor_z_max_m=0.2499)
+    assert not ready and "height is" in found[0]
+
+
+def test_a_battery_exactly_at_the_take_off_level_may_take_off() -> None:
+    """``battery_takeoff_pct`` is the least it may take off with (``>=``)."""
+    assert _gate_with([(0.0, 0.0, 0.0)], battery_pct=30.0, battery_takeoff_pct=30.0) == (
+        True, [])
+    ready, found = _gate_with([(0.0, 0.0, 0.0)], battery_pct=29.9, battery_takeoff_pct=30.0)
+    assert not ready and "battery at" in found[0]
+
+
+def test_the_ground_gate_times_an_estimate_measured_now_by_its_own_time() -> None:
+    """``t_pose_s`` None means measured at ``t_s`` (core/types.py): PreflightChecks.ground
+    puts such an estimate in the gate at ``t_s``, and a drone at rest passes."""
+    from mocapnav.core.preflight_checks import PreflightChecks
+
+    c = PreflightChecks(PreflightParams(window_s=0.5), 5.0)
+    out = (False, None)
+    for k in range(25):
+        t = k / 40
+        e = Estimate(t, (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), 0.0, (1e-3,) * 3, 1e-3,
+                     (1e-3,) * 3, 1e-3, False, None)
+        out = c.ground(t, t, e, None)
+    assert out == (True, None)
