@@ -59,6 +59,7 @@ from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.handoff import FrameHandoff, Handoff
 from mocapnav.runtime.heard import HeardBodies
 from mocapnav.runtime.lead import CommandLead
+from mocapnav.runtime.link_reports import LinkReports
 from mocapnav.runtime.pilot_view import pilot_view
 from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
@@ -79,17 +80,6 @@ SIGNALS = ((signal.SIGINT, ExitReason.INTERRUPTED), (signal.SIGTERM, ExitReason.
            (signal.SIGHUP, ExitReason.HANGUP))
 EXIT_CODES = {reason: 128 + int(signum) for signum, reason in SIGNALS}
 
-
-
-def link_warnings(link: DroneLink, events: list[Event], seen: int) -> int:
-    """The link's warnings and errors after the first ``seen`` of its events (e.g. the
-    vehicle's reason for refusing to arm) join the flight's ``events``, which the dashboard
-    and the summary show; returns how many of the link's events are seen now."""
-    link_events = getattr(link, "events", ())
-    for e in link_events[seen:]:
-        if e.kind in ("warning", "error"):
-            events.append(Event(e.t_s, EventKind.WARNING, f"link: {e.detail}"))
-    return len(link_events)
 
 class FlightEnded(Exception):
     """Raised by the control task when the supervisor is done; ends the TaskGroup."""
@@ -195,14 +185,12 @@ class Flight:
         self.interrupted = 0
         self.signalled: ExitReason | None = None   # the first signal's reason (exit code)
         self.failure: TaskFailure | None = None
-        self._last_mode: DroneMode | None = None
         self.plausibility = cfg.plausibility   # the gate's bounds (the summary shows them)
         self.rejected: Counter[str] = Counter()   # "pose:outside_room" -> count, per reason
         self.gate = InputGate(cfg.plausibility, self.rejected)
         self.feed = VehicleFeed(link, self.estimator, self.gate, log,
                                 cfg.estimator.fuse_vehicle_velocity, cfg.estimator.kind == "ekf")
-        self._link_seen_s: float | None = None
-        self._link_events_seen = 0
+        self.reports = LinkReports(link, cfg.failsafe.link_timeout_s)   # mode, silence
         # capture times of the drone's poses over about the last second, for the dashboard's
         # rate (bounded: trimmed only when someone looks at the snapshot)
         self._pose_times: deque[float] = deque(maxlen=POSE_RATE_WINDOW)
@@ -345,21 +333,7 @@ class Flight:
         now = self.clock.now_s()
         status = self.vehicle_status()
         mode = status.mode
-        if mode is not self._last_mode:
-            sup.events.append(Event(now, EventKind.VEHICLE_MODE, mode.value))
-            self._last_mode = mode
-        if status.connected:
-            # the report's own time (an AR.Drone's last navdata; its session calls the drone
-            # disconnected 0.5 s after it): lost link_timeout_s after the vehicle's last word
-            self._link_seen_s = min(now, status.t_s) if status.t_s > 0.0 else now
-        elif self._link_seen_s is not None:   # heard, then silent: in the take-off, a
-            sup.vehicle_silent()              # reset cannot be ruled out
-        seen = self._link_events_seen
-        self._link_events_seen = link_warnings(self.link, sup.events, seen)
-        if any(e.kind == "error" for e in getattr(self.link, "events", ())[seen:]):
-            sup.link_failed()                 # e.g. arming refused: a failed take-off
-        link_up = (self._link_seen_s is None
-                   or now - self._link_seen_s <= self.cfg.failsafe.link_timeout_s)
+        link_up = self.reports.step(now, status, sup)
         sup.lead = self.lead.before(self.estimates.value, now)
         out = sup.step(now, self.estimates.value, mode, self.current_obstacles(now), link_up,
                        status.battery_pct,
@@ -388,7 +362,7 @@ class Flight:
         snap.coasted = self.estimator.coasted_outputs
         snap.events = sup.events
         if self.on_snapshot is not None:      # the pilot's view: only if someone looks
-            pilot_view(snap, now, status, link_up, sup, self._pose_times, self._link_seen_s,
+            pilot_view(snap, now, status, link_up, sup, self._pose_times, self.reports.seen_s,
                        self.operator_device, self.rejected, self.heard, self._keys)
         if self.on_snapshot is not None:
             self._show(now, snap)
