@@ -495,3 +495,25 @@ def test_the_ground_gate_times_an_estimate_measured_now_by_its_own_time() -> Non
                      (1e-3,) * 3, 1e-3, False, None)
         out = c.ground(t, t, e, None)
     assert out == (True, None)
+
+
+# -- failsafe survivors of the run on 95eb089 (docs/safety.md, "Mutation testing") ------------
+
+@pytest.mark.parametrize("emergency, what, action", [
+    (True, "emergency stop", "EMERGENCY"), (False, "landing", "LAND")])
+def test_a_queued_stop_or_landing_is_named_and_kept_exactly_retry_s(emergency: bool, what: str,
+                                                                      action: str) -> None:
+    """Lost at 1.0 s, the command queued at 1.5 s: its warning names it; at exactly
+    ``retry_s`` (2.0) after it is still waits (``>`` not ``>=``); past it, the problem names it
+    and the time since the link was lost (2.75 s at 3.75 s)."""
+    from mocapnav.core.types import LinkAction
+
+    w = LinkWatch(end_s=1.0, retry_s=2.0)
+    w.silent(1.0)
+    assert w.command(1.5, emergency, not emergency) == (LinkAction[action], None)
+    queued = [e.detail for e in w.events if e.kind is EventKind.WARNING]
+    assert queued == [f"{what} queued: it goes out the moment the vehicle answers"]
+    assert w.command(3.5, emergency, not emergency) == (LinkAction[action], None)
+    assert w.command(3.75, emergency, not emergency) == (
+        LinkAction[action], f"the {what} could not be confirmed: the vehicle has not answered "
+                            f"for 2.8 s (it may still be in the air)")
