@@ -67,6 +67,12 @@ EQUIVALENT: dict[str, str] = {
     "mocapnav.core.preflight_checks.xǁPreflightChecksǁground__mutmut_49":
         "waited_for(.., None, ..) for armable: reached only not ready with the link up, i.e. "
         "armable False, and waited_for reads it as 'not vehicle_ready' (None and False agree)",
+    "mocapnav.core.supervisor.xǁSupervisorǁvehicle_silent__mutmut_1":
+        "link_gap = (phase is TAKEOFF) for |=: the watch is read only in TAKEOFF, entered once, "
+        "and every call in it sets True",
+    "mocapnav.core.supervisor.xǁSupervisorǁlink_failed__mutmut_1":
+        "failed = (phase is TAKEOFF) for |=: the watch is read only in TAKEOFF, entered once, "
+        "and every call in it sets True",
     "mocapnav.core.pilot.x__binding__mutmut_2":
         "every key of KEYS is its own lower case: the exact lookup finds nothing .lower() misses",
     "mocapnav.core.pilot.x__limit_xy__mutmut_7":

@@ -221,3 +221,17 @@ def test_a_bound_near_a_corner_keeps_the_part_across_the_box(
     assert out.twist_b.v_b_mps[1] >= cmd[1]
     # only the part toward the box went: the lateral command moved away from it
     assert abs(out.twist_b.v_b_mps[0]) > abs(cmd[0])
+
+
+def test_a_threat_of_no_weight_is_no_dodge_and_the_command_is_bounded() -> None:
+    """A walker the field weighs 0 (out of its reach) is not being dodged: the envelope still
+    bounds the command (``w > 0``, not ``>= 0``)."""
+    from mocapnav.core.avoidance import AvoidanceOutput, Threat
+    from mocapnav.core.supervisor import bounded
+
+    env = _ardrone()
+    env.bound(S196_EST, S196_CMD, [])
+    idle = AvoidanceOutput(S196_CMD.twist_b, (0.0, 0.0), 0.5, False, 0.3,
+                           threats=(Threat("walker", 1.0, 3.0, 0.0, (1.0, 0.0)),))
+    assert bounded(env, S196_EST, S196_CMD, [BOX], idle) is not S196_CMD
+

@@ -500,6 +500,45 @@ def test_a_vehicle_reset_during_the_take_off_is_never_taken_off_again(how: str) 
     assert sup.reason is ExitReason.VEHICLE_RESET and "during the take-off" in sup.problem
 
 
+def test_a_link_error_in_the_take_off_makes_its_landed_a_failed_take_off_not_a_reset() -> None:
+    """A MAVLink link reports TAKING_OFF through its sequence and landed when the vehicle
+    refused to arm; it also reports the error (Supervisor.link_failed): the take-off goes on
+    to its timeout and ends takeoff_failed, not vehicle_reset. A link error before the
+    take-off phase is not the take-off's: a reset after it is still one."""
+    sup = make(takeoff_s=2.0)
+    sup.step(1.0, est(1.0), M.LANDED, [])
+    sup.step(1.1, est(1.1), M.TAKING_OFF, [])
+    sup.link_failed()
+    for t in (1.5, 2.0, 2.5):
+        sup.step(t, est(t), M.LANDED, [])
+    assert sup.reason is not ExitReason.VEHICLE_RESET
+    sup.step(3.5, est(3.5), M.LANDED, [])
+    assert sup.reason is ExitReason.TAKEOFF_FAILED
+
+    sup = make()
+    sup.link_failed()                                 # in WAIT_POSE: not the take-off's
+    sup.step(1.0, est(1.0), M.LANDED, [])
+    sup.step(1.1, est(1.1), M.TAKING_OFF, [])
+    sup.step(1.5, est(1.5), M.LANDED, [])
+    assert sup.reason is ExitReason.VEHICLE_RESET
+
+
+def test_the_controller_acts_on_the_lead_estimate_of_the_same_instant_only() -> None:
+    """``Supervisor.lead`` (the latency compensation's prediction) is what the PIDs act on
+    when it is of the estimate's own time; one of another time is ignored."""
+    def first_command(lead_p, lead_dt: float) -> tuple[float, float, float]:
+        sup = make()
+        t0 = airborne(sup)
+        e = est(t0 + 0.1)
+        sup.lead = None if lead_p is None else est(e.t_s + lead_dt, lead_p)
+        return sup.step(e.t_s, e, M.HOVERING, []).command.twist_b.v_b_mps
+
+    plain = first_command(None, 0.0)
+    ahead = first_command((0.9, 0.0, 1.0), 0.0)       # predicted 0.1 m from the waypoint
+    assert ahead[0] < plain[0] - 0.05
+    assert first_command((0.9, 0.0, 1.0), 0.05) == plain
+
+
 def test_landed_reports_before_the_lift_off_are_the_take_off_still_on_its_way() -> None:
     """No air report yet and the link never silent: landed is the take-off not yet acted on;
     a disconnection before the take-off phase is not counted."""
