@@ -235,3 +235,38 @@ def test_a_threat_of_no_weight_is_no_dodge_and_the_command_is_bounded() -> None:
                            threats=(Threat("walker", 1.0, 3.0, 0.0, (1.0, 0.0)),))
     assert bounded(env, S196_EST, S196_CMD, [BOX], idle) is not S196_CMD
 
+
+
+@pytest.mark.parametrize("manual", [False, True])
+def test_the_supervisor_sends_the_bounded_command_in_the_mission_and_in_manual(
+        manual: bool) -> None:
+    """Supervisor._fly and _manual pass their command through the envelope: in the s196
+    situation (passing the box's +x side, moving -y and still +x), the command that goes out
+    is the bounded one, not the field's."""
+    from mocapnav.core.avoidance import AvoidanceParams, PotentialField
+    from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
+    from mocapnav.core.pid import PidGains, PositionController
+    from mocapnav.core.pilot import OperatorRequest
+    from mocapnav.core.supervisor import OnFinish, Supervisor, Timeouts
+
+    def run(envelope: WatchdogEnvelope | None) -> tuple[float, ...]:
+        lin = PidGains(kp=1.0, ki=0.1, kd=0.0, i_max=0.1, out_max=0.5)
+        ctl = PositionController(lin, lin, lin, PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+        sup = Supervisor(Navigator([Waypoint((0.9, -2.0, 1.0), 0.0)], Tolerance()), ctl,
+                         PotentialField(AvoidanceParams()), Timeouts(), OnFinish("land"))
+        sup.envelope = envelope
+        p0 = S196_EST.p_w_m
+        for t, mode in ((0.0, DroneMode.LANDED), (0.1, DroneMode.TAKING_OFF),
+                        (0.2, DroneMode.HOVERING)):
+            sup.step(t, _est(p0, (0.0, 0.0, 0.0), t_s=t), mode, [BOX])
+        if manual:
+            sup.operator(0.25, OperatorRequest.MANUAL)
+            sup.manual_twist_b = VelocityCommand((-0.3, -0.5, 0.0), 0.0)   # toward the box
+        for t in (0.3, 0.35):
+            out = sup.step(t, _est(p0, S196_EST.v_w_mps, t_s=t), DroneMode.FLYING, [BOX])
+        assert sup.manual is manual
+        return out.command.twist_b.v_b_mps
+
+    free = run(None)
+    env = _ardrone(None)
+    assert run(env) != free and env.bounded >= 1

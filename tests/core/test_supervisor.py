@@ -628,3 +628,22 @@ def test_the_link_down_past_its_end_lands_and_gives_up_unconfirmed_after_the_ret
     assert not sup.done                                   # queued 3.5, retry until 6.5
     sup.step(t0 + 6.6, est(t0 + 6.6), M.FLYING, [], link_up=False)
     assert sup.done and sup.unconfirmed and "could not be confirmed" in (sup.problem or "")
+
+
+def test_the_horizontal_integrals_hold_while_the_field_steers() -> None:
+    """An obstacle pushing the drone off its setpoint is an error wanted, not a bias to
+    learn: after a step the field steered, the x and y integrals do not move; z's does."""
+    from mocapnav.core.types import Obstacle
+
+    box = Obstacle("box", (0.0, 0.0), (0.4, 0.4))
+    sup = make(waypoints=(Waypoint((0.9, -2.0, 1.0), 0.0),))
+    p = (0.65, 0.1, 0.9)                          # 0.15 m off the box, 0.1 m low
+    for t, mode in ((0.0, M.LANDED), (0.1, M.TAKING_OFF), (0.2, M.HOVERING)):
+        sup.step(t, est(t, p), mode, [box])
+    out = sup.step(0.3, est(0.3, p), M.FLYING, [box])
+    assert out.avoidance is not None and out.avoidance.steered
+    held = (sup.controller.x.integral, sup.controller.y.integral, sup.controller.z.integral)
+    sup.step(0.35, est(0.35, p), M.FLYING, [box])
+    c = sup.controller
+    assert (c.x.integral, c.y.integral) == held[:2]
+    assert c.z.integral != held[2]

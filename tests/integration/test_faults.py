@@ -604,3 +604,19 @@ def test_a_forged_landed_from_the_vehicles_address(tmp_path: Path, signed: bool)
     else:
         assert code == 1 and not s["completed"], (code, s["reason"])
         assert s["reason"] in ("vehicle_failsafe", "vehicle_reset") and s["link_unsigned"] is None
+
+
+# -- finding 10: a controller that limit-cycles ------------------------------------------------
+def test_a_yaw_limit_cycle_is_noticed_and_the_drone_landed(tmp_path: Path) -> None:
+    """The yaw gain 10x the default (``controller.yaw.kp_per_s`` 15 against 1.5) makes the yaw
+    oscillate for the whole mission; before, it reported completed after turning the yaw tens
+    of thousands of degrees. Now the flight warns, then lands with reason ``limit_cycle``,
+    naming the axis; exit 1."""
+    with SimProcess(tmp_path, "--mission", str(ROOT / "missions" / "square_xy.yaml")) as sim:
+        fly = Fly(tmp_path, sim, "controller: {yaw: {kp_per_s: 15.0}}\n")
+        code = fly.finish()
+    s = fly.summary
+    assert code == 1, fly.out + fly.err
+    assert s["reason"] == "limit_cycle" and not s["completed"], s["reason"]
+    assert s["final_state"] == "landed"
+    assert "controller.yaw" in (s["error"] or "")
