@@ -31,10 +31,11 @@ from mocapnav.analysis.experiments import (
     waypoint_overshoot_m,
 )
 from mocapnav.config import Config
-from mocapnav.core.supervisor import EventKind, ExitReason
+from mocapnav.core.supervisor import EventKind
 from mocapnav.mission import Mission
 from mocapnav.runtime.assembly import FlightResult, fly_simulated
 from mocapnav.runtime.faults import Fault, Injector
+from mocapnav.runtime.flight import SIGNALS
 
 # events that are a failsafe or an in-air check acting (the rest narrate the flight)
 FIRED_KINDS = {EventKind.TRACKING_LOST, EventKind.LINK_LOST, EventKind.GEOFENCE,
@@ -53,9 +54,8 @@ class RunInterrupted(Exception):
         self.signum = int(signum)
 
 
-# the flight's reason for a signal it caught -> the signal (runtime/flight.py's SIGNALS)
-_SIGNAL_OF = {ExitReason.INTERRUPTED: signal.SIGINT, ExitReason.TERMINATED: signal.SIGTERM,
-              ExitReason.HANGUP: signal.SIGHUP}
+# the flight's reason for a signal it caught -> the signal
+_SIGNAL_OF = {reason: signum for signum, reason in SIGNALS}
 
 
 @dataclass(frozen=True)
