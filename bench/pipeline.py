@@ -489,27 +489,20 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
             "latency", []),
         Row("tilt mapping: velocity_to_tilt", None, lambda: run_tilt(cfg, inp), "tilt", []),
     ]
-    for n in counts:
-        obs = sc.obstacles[n]
-        rows.append(Row("potential field", n, lambda obs=obs: run_field(sc, cfg, inp, obs),
-                        f"field_{n}", []))
-    for n in counts:
-        obs = sc.obstacles[n]
-        rows.append(Row("core: estimator+controller+field+tilt", n,
-                        lambda obs=obs: run_core(sc, cfg, obs), f"core_{n}", []))
-    for n in counts:
-        obs = sc.obstacles[n]
-        rows.append(Row("core via Supervisor.step (+navigator)", n,
-                        lambda obs=obs: run_supervisor_core(sc, cfg, obs), f"sup_{n}", []))
-    for n in counts:
-        obs = sc.obstacles[n]
-        rows.append(Row("watchdog envelope: WatchdogEnvelope.bound", n,
-                        lambda obs=obs: run_envelope(cfg, inp, obs), f"envelope_{n}", []))
-    for n in counts:
-        obs = sc.obstacles[n]
-        rows.append(Row("  Supervisor.step with the envelope", n,
-                        lambda obs=obs: run_supervisor_core(sc, cfg, obs, with_envelope=True),
-                        f"sup_env_{n}", []))
+    per_obstacle_count = (   # (label, result key, one run over the obstacles), in row order
+        ("potential field", "field", lambda obs: run_field(sc, cfg, inp, obs)),
+        ("core: estimator+controller+field+tilt", "core", lambda obs: run_core(sc, cfg, obs)),
+        ("core via Supervisor.step (+navigator)", "sup",
+         lambda obs: run_supervisor_core(sc, cfg, obs)),
+        ("watchdog envelope: WatchdogEnvelope.bound", "envelope",
+         lambda obs: run_envelope(cfg, inp, obs)),
+        ("  Supervisor.step with the envelope", "sup_env",
+         lambda obs: run_supervisor_core(sc, cfg, obs, with_envelope=True)),
+    )
+    for label, key, run in per_obstacle_count:
+        for n in counts:
+            rows.append(Row(label, n, lambda obs=sc.obstacles[n], run=run: run(obs),
+                            f"{key}_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
                     lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))
