@@ -8,8 +8,12 @@ the largest rate measured over a whole window within the first ``learn_s`` secon
 frames (on the ground, before the take-off). The rate observed is the source's frame count
 over the last ``window_s`` seconds. A real stream's count over a second is steady even when
 its datagrams are jittery or arrive in bursts after a stall (a burst only delivers frames the
-stall held back); to fire, the observed rate must stay above ``factor`` times the rate
-expected for ``hold_s`` seconds in a row, and it re-arms only below ``release`` times it
+stall held back). A receiver that stalled (no frame for ``STALL_GAP_S``) may take seconds to
+work through the backlog at well over the stream's rate, so after a stall, until the backlog
+is worked through (a whole window below ``release`` times the rate), the count reaches back
+to where the stall began: the frames held back are counted over the time they were captured
+in, and the rate is the stream's. To fire, the observed rate must stay above ``factor`` times
+the rate expected for ``hold_s`` seconds in a row, and it re-arms only below ``release`` times it
 (hysteresis). A stream slower than expected is not a conflict: that is the mocap-loss
 failsafe's business.
 
@@ -31,6 +35,7 @@ RATE_HOLD_S = 1.0      # too fast for this long in a row: a conflict
 RATE_LEARN_S = 3.0     # with no declared rate, the first this long of frames sets it
 RATE_MIN_HZ = 1.0      # a declared or learnt rate below this is no rate (ignored)
 RATE_MAX_HZ = 10_000.0
+STALL_GAP_S = 0.1      # no frame for this long: the receiver (or the stream) stalled
 
 
 def plausible_rate_hz(rate_hz: float | None) -> float | None:
@@ -60,6 +65,8 @@ class FrameRateWatch:
     _fast_since_s: float | None = None
     _fired: bool = False
     _learning_hz: float = 0.0
+    # the earliest stall still looked back to: (its start s, the frame total then, its end s)
+    _stall: tuple[float, int, float] | None = None
 
     def declare(self, rate_hz: float | None) -> None:
         """The server's (or configuration's) rate, replacing a learnt one; implausible: kept."""
@@ -74,7 +81,11 @@ class FrameRateWatch:
         samples = self._samples
         if samples and (t_s < samples[-1][0] or frames < samples[-1][1]):
             samples.clear()           # a restarted source or clock: count afresh
-            self._fast_since_s = None
+            self._fast_since_s, self._stall = None, None
+        if samples and t_s - samples[-1][0] > STALL_GAP_S:
+            last_s, last_n = samples[-1]
+            stall = self._stall
+            self._stall = (last_s, last_n, t_s) if stall is None else (stall[0], stall[1], t_s)
         samples.append((t_s, frames))
         while len(samples) > 2 and samples[1][0] <= t_s - self.window_s:
             samples.popleft()
@@ -82,6 +93,11 @@ class FrameRateWatch:
         if t_s - t0 < self.window_s:
             return None
         self.observed_hz = (frames - n0) / (t_s - t0)
+        if (stall := self._stall) is not None:
+            if self._caught_up(t_s, stall[2]):
+                self._stall = None
+            elif stall[0] < t0:           # the backlog over the time it was held back
+                self.observed_hz = (frames - stall[1]) / (t_s - stall[0])
         if self.expected_hz is None:
             self._learn(t_s)
             return None
@@ -101,6 +117,16 @@ class FrameRateWatch:
                 f"{t_s - self._fast_since_s:.1f} s, {ratio:.1f} times the "
                 f"{self.expected_hz:.0f} Hz {'measured at first' if self.learnt else 'declared'}"
                 f": a second stream (forged frames) is mixed into the mocap's")
+
+    def _caught_up(self, t_s: float, stall_end_s: float) -> bool:
+        """The backlog of the stall that ended at ``stall_end_s`` is worked through: the last
+        window, all of it after the stall, came at less than ``release`` times the rate (with
+        no rate yet, a window and a hold after the stall)."""
+        if t_s - stall_end_s < self.window_s:
+            return False
+        if self.expected_hz is None:
+            return t_s - stall_end_s > self.window_s + self.hold_s
+        return self.observed_hz is not None and self.observed_hz < self.release * self.expected_hz
 
     def _learn(self, t_s: float) -> None:
         """The largest whole-window rate within ``learn_s`` of the first frame (a stall only

@@ -122,3 +122,46 @@ def test_the_real_motive_capture_streams_at_the_rate_motive_declared() -> None:
     w.declare(answer.float_value)
     assert len(frames) > 200 and _feed(w, frames) == []
     assert w.observed_hz == pytest.approx(120.0, rel=0.1)
+
+
+def _drained(captures: list[float], stall_at_s: float, stall_s: float,
+             drain_hz: float) -> list[float]:
+    """A receiver that reads nothing for ``stall_s`` from ``stall_at_s`` (a loaded machine),
+    then works through the backlog at most ``drain_hz`` frames a second until it has caught
+    up: the frames held back arrive spread over a second or more, not in one burst."""
+    out: list[float] = []
+    for c in captures:
+        a = c if c < stall_at_s else max(c, stall_at_s + stall_s)
+        if out and c >= stall_at_s:
+            a = max(a, out[-1] + 1.0 / drain_hz)
+        out.append(a)
+    return out
+
+
+@pytest.mark.parametrize("rate, stall_s, drain_hz", [
+    (120.0, 1.6, 197.0),     # seen under load: 197 Hz for over 2 s after the stall
+    (120.0, 2.0, 200.0),     # 3 s of catching up at 1.67 times the rate
+    (100.0, 1.5, 170.0),     # 2.1 s at 1.7 times
+    (240.0, 1.5, 400.0),     # 2.3 s at 1.67 times
+    (120.0, 0.7, 197.0),     # 1.1 s: under the hold before as now
+])
+def test_a_backlog_read_slowly_after_a_stall_never_fires(rate: float, stall_s: float,
+                                                        drain_hz: float) -> None:
+    """A backlog that takes longer to drain than the hold (1 s) is still only what the stall
+    held back: counted over a window that reaches back to the stall, the rate is the stream's.
+    Counted over the last second alone it was 1.6-1.7 times the rate for over a second, a
+    false conflict."""
+    rng = random.Random(4)
+    arrivals = _drained(_stream(rate, 0.0, 20.0, rng), 8.0, stall_s, drain_hz)
+    assert _feed(FrameRateWatch(expected_hz=rate), arrivals) == []
+    assert _feed(FrameRateWatch(), arrivals) == []
+
+
+def test_a_forger_starting_right_after_a_stall_is_still_caught() -> None:
+    """The look back to a stall lasts a window and a hold: a second stream that starts as
+    the stream resumes is found soon after that."""
+    rng = random.Random(5)
+    real = _drained(_stream(120.0, 0.0, 20.0, rng), 8.0, 0.5, 240.0)
+    forged = [t + 0.003 for t in _stream(120.0, 8.5, 20.0, rng)]
+    found = _feed(FrameRateWatch(expected_hz=120.0), sorted(real + forged))
+    assert len(found) == 1 and 9.5 <= found[0][0] <= 12.0
