@@ -421,7 +421,11 @@ class Flight:
                                                 str(self.failure)))
             self.supervisor.request_abort(ExitReason.TASK_FAILED)
             if name in ESSENTIAL_TASKS:
-                raise FlightEnded from exc   # nothing left that could land it from here
+                # nothing left that could land it from here, nor step the supervisor to take
+                # the abort: the reason is the failure's (else the summary says "unknown")
+                if self.supervisor.reason is None:
+                    self.supervisor.reason = ExitReason.TASK_FAILED
+                raise FlightEnded from exc
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()

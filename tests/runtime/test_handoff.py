@@ -144,6 +144,7 @@ def test_a_failing_frame_step_ends_the_flight_as_the_estimate_tasks_failure(
     assert str(r.flight.failure) == "flight task 'estimate' failed: OSError: injected"
     assert r.exit_code == 1
     assert r.flight.supervisor._abort is ExitReason.TASK_FAILED
+    assert r.flight.reason is ExitReason.TASK_FAILED
 
 
 def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_it(

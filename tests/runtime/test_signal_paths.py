@@ -75,6 +75,9 @@ def test_a_failed_task_is_named_and_an_essential_one_ends_the_flight(
     assert str(r.flight.failure) == f"flight task {task!r} failed: OSError: injected"
     assert r.exit_code == 1
     assert r.flight.supervisor._abort is ExitReason.TASK_FAILED   # the reason to be reported
+    # ... and reported, even when the task that failed was one the supervisor needs to step
+    assert r.flight.reason is ExitReason.TASK_FAILED
+    assert r.summary()["reason"] == "task_failed"
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
