@@ -46,6 +46,7 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+from mocapnav.core.wind_observer import TiltHistory, WindObserver
 
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
 STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
@@ -71,6 +72,10 @@ class TiltHold:
     tau_yaw_s: float = 0.10
     hover_brake_s: float = 0.5
     brake_max_s: float = 3.0    # the hover's brake is followed this long at most
+    # what the model leaves out (the air observer's error, the estimate's velocity lag, the
+    # onboard hover's flow bias, the link's cycle) as a margin growing with the time into the
+    # path: this much per second (m/s)
+    residual_mps: float = 0.05
 
     @classmethod
     def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
@@ -120,9 +125,13 @@ class WatchdogEnvelope:
             fm = params.margin_m - (fence.p.breach_m if self.fence is not None else 0.0)
         self._fence_shift = params.margin_m - fm     # depth + this is judged against margin_m
         self.bounded = 0
-        self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
+        if isinstance(model, TiltHold):   # AR.Drone: the commands in flight, the air
+            self.tilts = TiltHistory(model.command_delay_s, model.tau_tilt_s)
+            self.air: WindObserver | None = WindObserver(self.tilts, model.tilt.drag_per_s)
+        else:
+            self.air = None
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
-        self._decay: dict[float, tuple[float, float, float, float, float]] = {}
+        self._decay: dict[float, _Decays] = {}   # the AR.Drone path's, per step length
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -130,14 +139,17 @@ class WatchdogEnvelope:
         """``lc`` itself when its stopping path is clear, else the gentlest clear candidate
         (or the one with the largest clearance). Only FLY commands are bounded. The path is
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
+        if self.air is not None:
+            self.air.update(est)
         if lc.action is not LinkAction.FLY:
+            self._remember(est, lc)
             return lc
         if not self.p.walkers:
             slow = self.p.moving_min_mps ** 2
             obstacles = [o for o in obstacles
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         if self._far(est, lc, obstacles):
-            self._remember(lc)
+            self._remember(est, lc)
             return lc
         lc_path = self.path(est, lc)
         best, best_clear = lc, self.clearance_m(lc_path, obstacles)
@@ -153,8 +165,14 @@ class WatchdogEnvelope:
                     break
             self._tried.clear()
         self.bounded += best is not lc
-        self._remember(best)
+        self._remember(est, best)
         return best
+
+    def passed(self, est: Estimate, lc: LinkCommand) -> None:
+        """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
+        if self.air is not None:
+            self.air.update(est)
+            self._remember(est, lc)
 
     def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[_Point],
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
@@ -224,8 +242,9 @@ class WatchdogEnvelope:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
         hull = self.p.hull_radius_m
+        res = self._residual_mps()
         for ob in obstacles:
-            if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
+            if clearance_m(x0, y0, ob, hull) - horizontal_m - (math.hypot(*ob.v_w_mps) + res) \
                     * t_end_s < m:
                 return False
         if self.fence is not None:
@@ -243,7 +262,7 @@ class WatchdogEnvelope:
         / d``, whatever its direction does; the brake from ``v`` covers at most
         ``v tb / (1 + d tb)`` unsaturated (decel >= v / tb + d v), ``v^2 / (2 a_max)`` more
         above ``a_max tb``, and ``2 tau_tilt`` of the end speed while its tilt comes in."""
-        vx, vy, vz = est.v_w_mps
+        (vx, vy), vz = self._v_w(est), est.v_w_mps[2]
         v0 = math.hypot(vx, vy)
         m = self.model
         if isinstance(m, VelocityHold):
@@ -253,11 +272,13 @@ class WatchdogEnvelope:
             up = max(vz, tw[2], 0.0) * (m.timeout_s + m.tau_v_s + 1.0)
             return horizontal, up, m.timeout_s + v / m.brake_mps2 + m.tau_v_s
         fwd, left, vz_c, _ = self._tilt_refs(lc)
-        pf, pl = self._prev_tilt
-        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)),
-                         math.hypot(math.tan(pf), math.tan(pl)))
-        hold = m.watchdog_s
-        tb, d = m.hover_brake_s, m.tilt.drag_per_s
+        d = m.tilt.drag_per_s
+        w = math.hypot(*self._air_mps())
+        # the held tilts and the air's drag, d |w|
+        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), self.tilts.max_tan()) \
+            + d * w
+        hold = m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
+        tb = m.hover_brake_s
         t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
         if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
             g1 = -math.expm1(-d * t_f) / d
@@ -271,13 +292,30 @@ class WatchdogEnvelope:
         horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
         if v_end > v_sat:
             horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
+        # the hover's drift in the air, d w tb / (1 + d tb)
+        t_end = hold + m.brake_max_s
+        horizontal += d * w * tb / (1.0 + d * tb) * t_end
         up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
-        return horizontal, up, hold + m.brake_max_s
+        return horizontal, up, t_end
 
-    def _remember(self, lc: LinkCommand) -> None:
-        if isinstance(self.model, TiltHold):
-            self._prev_tilt = self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY else (0.0,
-                                                                                          0.0)
+    def _air_mps(self) -> tuple[float, float]:
+        """The air velocity the observer holds (world frame, m/s; MAVLink: none)."""
+        return self.air.w_mps if self.air is not None else (0.0, 0.0)
+
+    def _v_w(self, est: Estimate) -> tuple[float, float]:
+        """The horizontal velocity the path starts from (world frame, m/s): the observer's
+        (the estimate's lags while the drone accelerates), else the estimate's."""
+        v = self.air.v_mps if self.air is not None else None
+        return v if v is not None else (est.v_w_mps[0], est.v_w_mps[1])
+
+    def _residual_mps(self) -> float:
+        return self.model.residual_mps if isinstance(self.model, TiltHold) else 0.0
+
+    def _remember(self, est: Estimate, lc: LinkCommand) -> None:
+        """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight."""
+        if self.air is not None:
+            self.tilts.sent(est.t_s, self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY
+                            else None)
 
     # -- the AR.Drone: tilt ---------------------------------------------------------------------
     def _tilt_refs(self, lc: LinkCommand) -> tuple[float, float, float, float]:
@@ -290,13 +328,15 @@ class WatchdogEnvelope:
 
     def _stop_forcing(self, est: Estimate) -> tuple[float, float]:
         """The body-frame forcing (m/s^2) that, held from the command's effect to the watchdog,
-        brings the horizontal velocity to zero there: ``-d v e^(-dT) / (1 - e^(-dT))``."""
+        brings the horizontal velocity to zero there against the drag on the air-relative
+        velocity: ``-d v e^(-dT) / (1 - e^(-dT)) - d w``."""
         m = self.model
         assert isinstance(m, TiltHold)
         d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
         k = d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
-        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
-        return -k * vbx, -k * vby
+        vbx, vby = world_to_body_xy(*self._v_w(est), est.yaw_w_rad)
+        wbx, wby = world_to_body_xy(*self._air_mps(), est.yaw_w_rad)
+        return -k * vbx - d * wbx, -k * vby - d * wby
 
     def _tilt_command(self, lc: LinkCommand, af: float, al: float, vz_ref: float,
                       r_ref: float) -> LinkCommand | None:
@@ -317,107 +357,46 @@ class WatchdogEnvelope:
                                                             vz), r_ref),
                            v, lc.yaw_w_rad)
 
-    def _decays(self, h: float) -> tuple[float, float, float, float, float]:
-        """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag
-        and its integral, climb rate), computed once per step length."""
-        got = self._decay.get(h)
-        if got is None:
-            m = self.model
-            assert isinstance(m, TiltHold)
-            d = m.tilt.drag_per_s
-            e_d = math.exp(-d * h)
-            got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
-                   (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
-            if len(self._decay) < 16:
-                self._decay[h] = got
-        return got
-
-    def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
-        m = self.model
-        assert isinstance(m, TiltHold)
-        if lc.action is LinkAction.FLY:
-            fwd_c, left_c, vz_c, r_c = self._tilt_refs(lc)
-            hover_from = m.watchdog_s
-        else:   # HOVER: the onboard brake from the moment it acts
-            fwd_c = left_c = vz_c = r_c = 0.0
-            hover_from = m.command_delay_s
-        tmax = m.tilt.tilt_max_rad
-        x, y, z = est.p_w_m
-        vx, vy, vz = est.v_w_mps
-        yaw, r = est.yaw_w_rad, est.yaw_rate_radps
-        fwd, left = self._prev_tilt
-        d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
-        t, end = 0.0, hover_from + m.brake_max_s
-        pts: list[_Point] = [(0.0, x, y, z)]
-        tan, cos, sin = math.tan, math.cos, math.sin
-        while t < end - 1e-9:
-            if t < m.command_delay_s - 1e-9:
-                h = m.command_delay_s - t
-                fr, lr, vzr, rr = fwd, left, vz, r       # the previous command still acts
-            elif t < hover_from - 1e-9:
-                h = min(self.p.step_s, hover_from - t)
-                fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
-            else:
-                if vx * vx + vy * vy < STOPPED_MPS * STOPPED_MPS:
-                    break
-                h = self.p.step_s
-                vbx, vby = world_to_body_xy(vx, vy, yaw)
-                fr = max(-tmax, min(tmax, -math.atan(vbx / k_hover)))
-                lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
-                vzr = rr = 0.0
-            h = min(h, self.p.step_s)
-            e_half, e_r, e_d, g1, e_z = self._decays(h)
-            fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
-            fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
-            ymid = yaw + 0.5 * h * (r + rr)
-            yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
-            r = rr + (r - rr) * e_r
-            afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
-            c, sn = cos(ymid), sin(ymid)
-            ax, ay = c * afx - sn * afy, sn * afx + c * afy
-            if d > 0.0:
-                ex_, ey_ = ax / d, ay / d
-                x += ex_ * h + (vx - ex_) * g1
-                y += ey_ * h + (vy - ey_) * g1
-                vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
-            else:
-                x += (vx + 0.5 * ax * h) * h
-                y += (vy + 0.5 * ay * h) * h
-                vx, vy = vx + ax * h, vy + ay * h
-            z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
-            vz = vzr + (vz - vzr) * e_z
-            t += h
-            pts.append((t, x, y, z))
-        return pts
-
     # -- the judgement ---------------------------------------------------------------------------
     def path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
         """The stopping path of ``lc`` were it the last command received now: (t_s from now,
         x, y, z), world frame, metres."""
         if isinstance(self.model, VelocityHold):
             return _velocity_path(self.model, self.p.step_s, est, lc)
-        return self._tilt_path(est, lc)
+        assert isinstance(self.model, TiltHold) and self.air is not None
+        m, tilts = self.model, self.tilts
+        tilt0 = tilts.tilt_at(est.t_s)
+        flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
+                  if tilt0 is not None else [(0.0, 0.0, 0.0)])
+        refs = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
+        return _tilt_path(m, self.p.step_s, est, refs, _Start(
+            tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est), self.air.w_mps),
+            self._decay)
 
     def clearance_m(self, path: list[_Point], obstacles: Sequence[Obstacle]) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
-        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point."""
+        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. The
+        AR.Drone's clearances to the boxes are less its residual margin, ``residual_mps``
+        times the time into the path (the fence's soft walls have ``breach_m`` of their own)."""
         _, x0, y0, z0 = path[0]
-        reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
         t_end = path[-1][0]
+        res = self._residual_mps()
+        reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
         best = self.p.margin_m + FAR_M
         hull = self.p.hull_radius_m
         for ob in obstacles:
             vox, voy = ob.v_w_mps
             moving = vox != 0.0 or voy != 0.0
-            if clearance_m(x0, y0, ob, hull) - reach - math.hypot(vox, voy) * t_end >= best:
+            if clearance_m(x0, y0, ob, hull) - reach - (math.hypot(vox, voy) + res) * t_end \
+                    >= best:
                 continue
             for t, px, py, _ in path:
                 o = ob if not moving else Obstacle(ob.name, (ob.c_w_m[0] + vox * t,
                                                              ob.c_w_m[1] + voy * t),
                                                    ob.size_m, ob.yaw_w_rad)
-                c = clearance_m(px, py, o, hull)
+                c = clearance_m(px, py, o, hull) - res * t
                 if c < best:
                     best = c
         fence = self.fence
@@ -432,6 +411,110 @@ class WatchdogEnvelope:
                     if depth < best:
                         best = depth
         return best
+
+
+_Decays = tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class _Start:
+    """Where an AR.Drone path starts besides the estimate: the tilt flown (fwd, left, rad),
+    the commands in flight (:meth:`TiltHistory.pending`, those acting before the new one),
+    when the new one acts (s), the horizontal velocity and the air's (world frame, m/s)."""
+
+    tilt: tuple[float, float]
+    flight: list[tuple[float, float, float]]
+    act_s: float
+    v_w_mps: tuple[float, float]
+    air_w_mps: tuple[float, float]
+
+
+def _decays(m: TiltHold, h: float, cache: dict[float, _Decays]) -> _Decays:
+    """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag
+    and its integral, climb rate), computed once per step length."""
+    got = cache.get(h)
+    if got is None:
+        d = m.tilt.drag_per_s
+        e_d = math.exp(-d * h)
+        got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
+               (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
+        if len(cache) < 16:
+            cache[h] = got
+    return got
+
+
+def _tilt_path(m: TiltHold, step_s: float, est: Estimate,
+               refs: tuple[float, float, float, float] | None, start: _Start,
+               cache: dict[float, _Decays]) -> list[_Point]:
+    """The AR.Drone's stopping path (:meth:`WatchdogEnvelope.path`) for a command of held
+    ``refs`` (fwd, left rad, vz m/s, yaw rate rad/s; None: the onboard HOVER): the commands in
+    flight act until it does (the tilt from the one flown), then it until the watchdog
+    (``watchdog_s`` from its arrival), then the onboard hover; the drag acts on the velocity
+    in the air (core/wind_observer.py)."""
+    act = start.act_s
+    if refs is not None:
+        fwd_c, left_c, vz_c, r_c = refs
+        hover_from = m.watchdog_s + act - m.command_delay_s
+    else:   # HOVER: the onboard brake from the moment it acts
+        fwd_c = left_c = vz_c = r_c = 0.0
+        hover_from = act
+    tmax = m.tilt.tilt_max_rad
+    x, y, z = est.p_w_m
+    (vx, vy), vz = start.v_w_mps, est.v_w_mps[2]
+    yaw, r = est.yaw_w_rad, est.yaw_rate_radps
+    fwd, left = start.tilt
+    flight = list(start.flight)
+    wx, wy = start.air_w_mps
+    d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
+    # the onboard hover's steady drift in the air: its brake on the flow velocity (-v / tb)
+    # against the drag on v - w
+    sx, sy = d * wx / (1.0 / m.hover_brake_s + d), d * wy / (1.0 / m.hover_brake_s + d)
+    t, end = 0.0, hover_from + m.brake_max_s
+    pts: list[_Point] = [(0.0, x, y, z)]
+    tan, cos, sin = math.tan, math.cos, math.sin
+    while t < end - 1e-9:
+        if t < act - 1e-9:      # the commands in flight still act
+            while len(flight) > 1 and flight[1][0] <= t + 1e-9:
+                flight.pop(0)
+            h = (flight[1][0] if len(flight) > 1 else act) - t
+            fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
+        elif t < hover_from - 1e-9:
+            h = min(step_s, hover_from - t)
+            fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
+        else:
+            if (vx - sx) ** 2 + (vy - sy) ** 2 < STOPPED_MPS * STOPPED_MPS:
+                if sx != 0.0 or sy != 0.0:   # then the drift, straight
+                    pts.append((end, x + sx * (end - t), y + sy * (end - t), z))
+                break
+            h = step_s
+            vbx, vby = world_to_body_xy(vx, vy, yaw)
+            fr = max(-tmax, min(tmax, -math.atan(vbx / k_hover)))
+            lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
+            vzr = rr = 0.0
+        h = min(h, step_s)
+        e_half, e_r, e_d, g1, e_z = _decays(m, h, cache)
+        fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
+        fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
+        ymid = yaw + 0.5 * h * (r + rr)
+        yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
+        r = rr + (r - rr) * e_r
+        afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d + wx, ay / d + wy
+            x += ex_ * h + (vx - ex_) * g1
+            y += ey_ * h + (vy - ey_) * g1
+            vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
+        vz = vzr + (vz - vzr) * e_z
+        t += h
+        pts.append((t, x, y, z))
+    return pts
 
 
 def _velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand

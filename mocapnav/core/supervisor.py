@@ -454,7 +454,10 @@ def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
             obstacles: Sequence[Obstacle], av: AvoidanceOutput) -> LinkCommand:
     """The final command: one the vehicle could fly as its last (core/envelope.py), unless
     the obstacle field is dodging a moving obstacle (a threat): that dodge comes first."""
-    if envelope is None or any(th.w > 0.0 for th in av.threats):
+    if envelope is None:
+        return lc
+    if any(th.w > 0.0 for th in av.threats):
+        envelope.passed(est, lc)      # what goes out, for the AR.Drone's history
         return lc
     return envelope.bound(est, lc, obstacles)
 

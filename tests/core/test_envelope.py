@@ -41,6 +41,14 @@ def _fly(v_b: tuple[float, float, float], v_est_b: tuple[float, float, float]) -
     return LinkCommand(LinkAction.FLY, VelocityCommand(v_b, 0.0), v_est_b, 0.0)
 
 
+def _flying(env: WatchdogEnvelope, est: Estimate, lc: LinkCommand) -> None:
+    """The AR.Drone has flown ``lc``'s tilt for the last half second (its commands sent at
+    the link's 30 Hz before ``est``)."""
+    refs = env._tilt_refs(lc)[:2]
+    for k in range(15, 0, -1):
+        env.tilts.sent(est.t_s - k / 30.0, refs)
+
+
 def _ardrone(fence: Geofence | None = FENCE) -> WatchdogEnvelope:
     env = for_link("ardrone", None, TiltParams(), VehicleParams(), 0.3, fence)
     assert env is not None
@@ -56,14 +64,13 @@ S196_CMD = _fly((-0.03, -0.5, 0.0), (0.295, -0.48, 0.0))
 
 def test_the_s196_command_held_to_the_watchdog_meets_the_box_and_is_bounded() -> None:
     env = _ardrone()
-    env.bound(S196_EST, S196_CMD, [BOX])     # the previous command: the same one
-    env.bounded = 0
+    _flying(env, S196_EST, S196_CMD)         # the previous commands: the same one
     raw = env.clearance_m(env.path(S196_EST, S196_CMD), [BOX])
     assert raw < 0.0                         # the simulator's contact: -0.04 m
     out = env.bound(S196_EST, S196_CMD, [BOX])
     assert out is not S196_CMD and env.bounded == 1
-    check = _ardrone()      # judged as bound judged it: after the first call's bounded command
-    check.bound(S196_EST, S196_CMD, [BOX])
+    check = _ardrone()      # judged as bound judged it
+    _flying(check, S196_EST, S196_CMD)
     assert check.clearance_m(check.path(S196_EST, out), [BOX]) >= env.p.margin_m
     # the same drone with the box 2 m away: left alone, the very same command
     far = Obstacle("box1", (-1.5, 0.0), (0.4, 0.4))
@@ -161,7 +168,7 @@ def test_the_ardrone_prediction_follows_the_simulated_drone() -> None:
         vb = (math.cos(yaw) * v[0] + math.sin(yaw) * v[1],
               -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2])
         lc = LinkCommand(LinkAction.FLY, VelocityCommand(cmd, 0.0), vb, yaw)
-        env._prev_tilt = (0.0, 0.0)
+        env.tilts.sent(-1.0, None)     # nothing in flight: level
         path = env.path(_est((0.0, 0.0, 1.0), v, yaw), lc)
         drone = ArdroneVehicle(vp, np.random.default_rng(0), (0.0, 0.0, 1.0), yaw)
         drone.mode = DroneMode.FLYING
@@ -189,8 +196,14 @@ def test_the_reach_bound_holds_the_computed_path(link: str) -> None:
               -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2])
         lc = LinkCommand(LinkAction.FLY, VelocityCommand(tuple(cmd), float(rng.uniform(-1, 1))),
                          vb if rng.random() < 0.9 else None, yaw)
-        if rng.random() < 0.5:
-            env._prev_tilt = tuple(rng.uniform(-0.2, 0.2, 2))
+        if link == "ardrone":
+            if rng.random() < 0.5:      # commands in flight, and an air velocity
+                for k in range(3, 0, -1):
+                    env.tilts.sent(-k / 30.0, tuple(rng.uniform(-0.2, 0.2, 2)))
+            else:
+                env.tilts.sent(-1.0, None)
+            assert env.air is not None
+            env.air.w_mps = tuple(rng.uniform(-0.5, 0.5, 2))
         est = _est((0.0, 0.0, 1.0), tuple(v), yaw)
         horizontal_m, up_m, t_end_s = env.reach_m(est, lc)
         path = env.path(est, lc)
@@ -212,7 +225,7 @@ def test_a_bound_near_a_corner_keeps_the_part_across_the_box(
         cmd: tuple[float, float, float]) -> None:
     env = _ardrone()
     est, lc = _est(p, v), _fly(cmd, v)
-    env.bound(est, lc, [BOX])          # the previous command: the same one
+    _flying(env, est, lc)              # the previous commands: the same one
     assert env.clearance_m(env.path(est, lc), [BOX]) < 0.0
     out = env.bound(est, lc, [BOX])
     assert out is not lc and out.action is LinkAction.FLY

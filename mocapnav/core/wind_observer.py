@@ -1,0 +1,191 @@
+"""The AR.Drone's tilt in effect and the air it flies in, from the commands sent and the
+estimate's velocity: what the watchdog envelope (core/envelope.py) predicts a stopping path
+with.
+
+**The tilt in effect.** A FLY command computed from the estimate of ``t_s`` (the pose's capture
+time) leaves with the link's next 30 Hz cycle and the drone obeys it ``command_delay_s``
+after it arrives: it acts at about ``t_s + send_lag_s + command_delay_s`` (``send_lag_s``: the
+mocap latency and half a link cycle, 0.02 s). :class:`TiltHistory` keeps the body-frame tilt
+references ``(fwd, left)`` (rad) of the commands still to act with those times, and follows
+the first-order response (``tau_tilt_s``, exact) over the ones that have::
+
+    tilt(t + h) = tilt_ref + (tilt(t) - tilt_ref) e^(-h / tau_tilt)
+
+Any other command (the onboard hover, a take-off, a landing) or a gap of more than ``gap_s``
+between two commands makes the tilt unknown until the next FLY, which starts from level (the
+onboard loops hold the drone near level): the observer resets there (a mode change).
+
+**The air.** The drone's horizontal dynamics (docs/simulator.md, world frame ENU)::
+
+    v' = Rz(yaw) g (tan fwd, tan left) - d (v - w)
+
+with ``d`` the linear drag (1/s) and ``w`` the air's velocity (m/s): a held tilt balances the
+drag on the *air-relative* velocity. Over one estimate step ``h`` with the tilt known, the
+no-wind model predicts from the last velocity ``v0`` (``a`` the forcing at the step's midpoint
+tilt, exact around it)::
+
+    v_pred = a / d + (v0 - a / d) e^(-d h)
+
+and a steady wind adds ``w (1 - e^(-d h))``, so each step's sample of the air velocity is
+``w_k = (v - v_pred) / (1 - e^(-d h))``. :class:`WindObserver` low-passes it (first order,
+``tau_s``, 1 s: a velocity noise of sigma_v gives about ``sqrt(2) sigma_v / (d tau)``, the
+simulator's wind has tau 2 s) and bounds it at ``max_mps``::
+
+    w_hat += (1 - e^(-h / tau)) (w_k - w_hat)        |w_hat| <= max_mps
+
+A coasting estimate (a prediction, not a measurement) is not used, and the step after it
+starts afresh; a reset (unknown tilt, a gap) forgets ``w_hat``.
+
+Pure: the time is the estimate's, no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from mocapnav.core.tilt import G_MPS2
+from mocapnav.core.types import Estimate
+
+SEND_LAG_S = 0.02
+"""From the estimate's capture time to the command leaving: the mocap latency (5 ms) and half
+of the AR.Drone link's 1/30 s cycle."""
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverParams:
+    rate_per_s: float = 5.0      # the observer's error poles, all at -rate_per_s (1/s)
+    max_mps: float = 0.5         # the air velocity's bound, each horizontal axis
+    gap_s: float = 0.1           # a longer pause between estimates starts afresh
+    diverged_mps: float = 0.5    # the observer's velocity this far from the estimate's: afresh
+
+
+class TiltHistory:
+    """The commands in flight and the tilt they leave (module doc). :meth:`sent` each command
+    as it goes out; :meth:`tilt_at` follows the response to a time (never back); then
+    :meth:`pending` lists the reference in effect and those still to act."""
+
+    def __init__(self, command_delay_s: float, tau_tilt_s: float, gap_s: float = 0.1,
+                 send_lag_s: float = SEND_LAG_S) -> None:
+        self.act_delay_s = command_delay_s + send_lag_s   # from an estimate's time to acting
+        self.tau_s, self.gap_s = tau_tilt_s, gap_s
+        self._refs: deque[tuple[float, float, float]] = deque()   # (t_act_s, fwd, left)
+        self._cur: tuple[float, float] = (0.0, 0.0)    # the reference in effect at _t_s
+        self._tilt: tuple[float, float] | None = None   # at _t_s; None: unknown
+        self._t_s = -math.inf
+        self._last_sent_s = -math.inf
+
+    def sent(self, t_s: float, refs: tuple[float, float] | None) -> None:
+        """The command computed from the estimate of ``t_s`` goes out: its tilt references
+        (fwd, left, rad), None for anything but FLY (the tilt becomes unknown)."""
+        if refs is None or t_s - self._last_sent_s > self.gap_s:
+            self._refs.clear()
+            self._tilt, self._cur = None, (0.0, 0.0)
+        self._last_sent_s = t_s
+        if refs is None:
+            return
+        if self._tilt is None:      # after the onboard loops: near level
+            self._tilt, self._t_s = (0.0, 0.0), t_s
+        t_act = t_s + self.act_delay_s
+        while self._refs and self._refs[-1][0] >= t_act:   # the same cycle, or time back
+            self._refs.pop()
+        self._refs.append((t_act, refs[0], refs[1]))
+
+    def tilt_at(self, t_s: float) -> tuple[float, float] | None:
+        """The tilt (fwd, left, rad) the drone flies at ``t_s``; None when unknown (no FLY
+        command since a reset, or none for ``gap_s``)."""
+        if self._tilt is None or t_s - self._last_sent_s > self.gap_s:
+            return None
+        refs = self._refs
+        while refs and refs[0][0] <= t_s:
+            t_act, f, lft = refs.popleft()
+            self._follow(t_act)
+            self._cur = (f, lft)
+        self._follow(t_s)
+        return self._tilt
+
+    def pending(self, t_s: float) -> list[tuple[float, float, float]]:
+        """After :meth:`tilt_at` ``(t_s)``: the reference in effect, then those still to act,
+        as (seconds from ``t_s``, fwd rad, left rad)."""
+        return [(0.0, *self._cur)] + [(t - t_s, f, lft) for t, f, lft in self._refs]
+
+    def max_tan(self) -> float:
+        """The largest ``|tan(tilt)|`` of the tilt now and of every reference kept."""
+        f0, l0 = self._tilt or (0.0, 0.0)
+        return max(math.hypot(math.tan(f), math.tan(lft))
+                   for f, lft in [(f0, l0), self._cur, *((f, lft) for _, f, lft in self._refs)])
+
+    def _follow(self, t_s: float) -> None:
+        if self._tilt is not None and t_s > self._t_s:
+            e = math.exp(-(t_s - self._t_s) / self.tau_s)
+            (f, lft), (rf, rl) = self._tilt, self._cur
+            self._tilt = (rf + (f - rf) * e, rl + (lft - rl) * e)
+            self._t_s = t_s
+
+
+class WindObserver:
+    """The horizontal air velocity and the drone's velocity (world frame, m/s) from the
+    estimates and the tilt in effect (module doc): :meth:`update` with every estimate, after
+    the history knows the commands sent before it; :attr:`w_mps`, :attr:`v_mps`."""
+
+    def __init__(self, history: TiltHistory, drag_per_s: float,
+                 params: ObserverParams | None = None) -> None:
+        self.history, self.drag_per_s = history, drag_per_s
+        self.p = params or ObserverParams()
+        lam, d = self.p.rate_per_s, drag_per_s
+        # the error's characteristic polynomial (s + lam)^3
+        self._gains = (3.0 * lam - d, 3.0 * lam * lam - d * (3.0 * lam - d),
+                       lam ** 3 / d if d > 0.0 else 0.0)
+        self.w_mps = (0.0, 0.0)
+        self.v_mps: tuple[float, float] | None = None    # None: not observing
+        self._p = (0.0, 0.0)
+        self._t_s = -math.inf
+        self._tilt = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self.w_mps, self.v_mps, self._t_s = (0.0, 0.0), None, -math.inf
+
+    def update(self, est: Estimate) -> tuple[float, float]:
+        """Predict to ``est.t_s`` over the tilt in effect, correct by its position (not while
+        it coasts); the air velocity after it (world frame, m/s)."""
+        tilt = self.history.tilt_at(est.t_s)
+        h = est.t_s - self._t_s
+        if tilt is None or self.drag_per_s <= 0.0 or not 0.0 <= h <= self.p.gap_s \
+                or self.v_mps is None:
+            self.reset()
+            if tilt is not None and not est.coasting:
+                self._start(est, tilt)
+            return self.w_mps
+        fm, lm = 0.5 * (self._tilt[0] + tilt[0]), 0.5 * (self._tilt[1] + tilt[1])
+        c, s = math.cos(est.yaw_w_rad), math.sin(est.yaw_w_rad)
+        afx, afy = G_MPS2 * math.tan(fm), G_MPS2 * math.tan(lm)
+        d = self.drag_per_s
+        e = math.exp(-d * h)
+        g1 = (1.0 - e) / d
+        l1, l2, l3 = self._gains
+        lim = self.p.max_mps
+        p, v, w = [], [], []
+        for i, a in ((0, c * afx - s * afy), (1, s * afx + c * afy)):
+            v_eq = a / d + self.w_mps[i]
+            pi = self._p[i] + v_eq * h + (self.v_mps[i] - v_eq) * g1
+            vi = v_eq + (self.v_mps[i] - v_eq) * e
+            wi = self.w_mps[i]
+            if not est.coasting:
+                err = est.p_w_m[i] - pi
+                pi, vi, wi = pi + l1 * h * err, vi + l2 * h * err, wi + l3 * h * err
+            p.append(pi)
+            v.append(vi)
+            w.append(max(-lim, min(lim, wi)))
+        self._t_s, self._tilt, self._p = est.t_s, tilt, (p[0], p[1])
+        self.v_mps, self.w_mps = (v[0], v[1]), (w[0], w[1])
+        if not est.coasting and math.hypot(v[0] - est.v_w_mps[0], v[1] - est.v_w_mps[1]) \
+                > self.p.diverged_mps:
+            self.reset()
+            self._start(est, tilt)
+        return self.w_mps
+
+    def _start(self, est: Estimate, tilt: tuple[float, float]) -> None:
+        self._t_s, self._tilt = est.t_s, tilt
+        self._p = (est.p_w_m[0], est.p_w_m[1])
+        self.v_mps = (est.v_w_mps[0], est.v_w_mps[1])
