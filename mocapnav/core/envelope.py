@@ -72,10 +72,11 @@ class TiltHold:
     tau_yaw_s: float = 0.10
     hover_brake_s: float = 0.5
     brake_max_s: float = 3.0    # the hover's brake is followed this long at most
-    # what the model leaves out (the air observer's error, the estimate's velocity lag, the
-    # onboard hover's flow bias, the link's cycle) as a margin growing with the time into the
-    # path: this much per second (m/s)
-    residual_mps: float = 0.05
+    # what the model leaves out (the air's changes, the onboard hover's flow bias, the link's
+    # cycle) as a margin growing with the time into the path: this much per second (m/s), up
+    # to residual_max_m
+    residual_mps: float = 0.01
+    residual_max_m: float = 0.05
 
     @classmethod
     def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
@@ -181,8 +182,10 @@ class WatchdogEnvelope:
         box the path comes nearest, :func:`_threats`: the dodge goes on) and take away more
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
+        m = self.model
+        res = (m.residual_mps, m.residual_max_m) if isinstance(m, TiltHold) else (0.0, 0.0)
         for toward in _threats(est.p_w_m[0], est.p_w_m[1], lc_path, obstacles,
-                               self.p.hull_radius_m, self.p.margin_m):
+                               self.p.hull_radius_m, self.p.margin_m, res):
             for s in SIDESTEP_SHARES:
                 cand = self._toward_removed(est, lc, toward, s)
                 if cand is None:
@@ -242,10 +245,10 @@ class WatchdogEnvelope:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
         hull = self.p.hull_radius_m
-        res = self._residual_mps()
+        res = self._residual_m(t_end_s)
         for ob in obstacles:
-            if clearance_m(x0, y0, ob, hull) - horizontal_m - (math.hypot(*ob.v_w_mps) + res) \
-                    * t_end_s < m:
+            if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
+                    * t_end_s - res < m:
                 return False
         if self.fence is not None:
             (xl, xh), (yl, yh), (_, zh) = self._walls
@@ -308,8 +311,10 @@ class WatchdogEnvelope:
         v = self.air.v_mps if self.air is not None else None
         return v if v is not None else (est.v_w_mps[0], est.v_w_mps[1])
 
-    def _residual_mps(self) -> float:
-        return self.model.residual_mps if isinstance(self.model, TiltHold) else 0.0
+    def _residual_m(self, t_s: float) -> float:
+        """The AR.Drone's residual margin ``t_s`` into the path (MAVLink: none)."""
+        m = self.model
+        return min(m.residual_mps * t_s, m.residual_max_m) if isinstance(m, TiltHold) else 0.0
 
     def _remember(self, est: Estimate, lc: LinkCommand) -> None:
         """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight."""
@@ -382,21 +387,22 @@ class WatchdogEnvelope:
         times the time into the path (the fence's soft walls have ``breach_m`` of their own)."""
         _, x0, y0, z0 = path[0]
         t_end = path[-1][0]
-        res = self._residual_mps()
+        res_end = self._residual_m(t_end)
+        res_rate = self.model.residual_mps if res_end > 0.0 else 0.0  # type: ignore[union-attr]
         reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
         best = self.p.margin_m + FAR_M
         hull = self.p.hull_radius_m
         for ob in obstacles:
             vox, voy = ob.v_w_mps
             moving = vox != 0.0 or voy != 0.0
-            if clearance_m(x0, y0, ob, hull) - reach - (math.hypot(vox, voy) + res) * t_end \
+            if clearance_m(x0, y0, ob, hull) - reach - math.hypot(vox, voy) * t_end - res_end \
                     >= best:
                 continue
             for t, px, py, _ in path:
                 o = ob if not moving else Obstacle(ob.name, (ob.c_w_m[0] + vox * t,
                                                              ob.c_w_m[1] + voy * t),
                                                    ob.size_m, ob.yaw_w_rad)
-                c = clearance_m(px, py, o, hull) - res * t
+                c = clearance_m(px, py, o, hull) - min(res_rate * t, res_end)
                 if c < best:
                     best = c
         fence = self.fence
@@ -549,12 +555,15 @@ def _velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkComman
 
 
 def _threats(x_w_m: float, y_w_m: float, path: list[_Point], obstacles: Sequence[Obstacle],
-             hull_m: float, margin_m: float) -> list[tuple[float, float]]:
+             hull_m: float, margin_m: float, residual: tuple[float, float] = (0.0, 0.0)
+             ) -> list[tuple[float, float]]:
     """World-frame unit vectors toward the box the path comes nearest (its hull within
-    ``margin_m``; each box moved at its velocity): from the path's nearest point to the box's
+    ``margin_m``, less the residual margin ``min(rate t, cap)``, ``residual`` = (rate m/s,
+    cap m); each box moved at its velocity): from the path's nearest point to the box's
     nearest point, then from the drone now, ``(x_w_m, y_w_m)``, to the box's point nearest it
     (where the box is at that time). Empty when the nearest is not such a box (the fence)."""
     worst, hit = margin_m, None
+    rate, cap = residual
     for ob in obstacles:
         vox, voy = ob.v_w_mps
         for t, px, py, _ in path:
@@ -562,8 +571,9 @@ def _threats(x_w_m: float, y_w_m: float, path: list[_Point], obstacles: Sequence
                 ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
                 ob.yaw_w_rad)
             ux, uy, dist = surface_offset(px, py, o)
-            if dist - hull_m < worst:
-                worst, hit = dist - hull_m, (ux, uy, o)
+            c = dist - hull_m - min(rate * t, cap)
+            if c < worst:
+                worst, hit = c, (ux, uy, o)
     if hit is None:
         return []
     ux, uy, o = hit

@@ -1,6 +1,6 @@
 """The AR.Drone's tilt in effect and the air it flies in, from the commands sent and the
-estimate's velocity: what the watchdog envelope (core/envelope.py) predicts a stopping path
-with.
+estimate's position: what the watchdog envelope (core/envelope.py) starts a stopping path
+from.
 
 **The tilt in effect.** A FLY command computed from the estimate of ``t_s`` (the pose's capture
 time) leaves with the link's next 30 Hz cycle and the drone obeys it ``command_delay_s``
@@ -15,26 +15,38 @@ Any other command (the onboard hover, a take-off, a landing) or a gap of more th
 between two commands makes the tilt unknown until the next FLY, which starts from level (the
 onboard loops hold the drone near level): the observer resets there (a mode change).
 
-**The air.** The drone's horizontal dynamics (docs/simulator.md, world frame ENU)::
+**The air.** The drone's horizontal dynamics (docs/simulator.md; world frame ENU, per axis)::
 
-    v' = Rz(yaw) g (tan fwd, tan left) - d (v - w)
+    p' = v
+    v' = u - d (v - w)          u = (Rz(yaw) g (tan fwd, tan left))_axis,  d the drag (1/s)
+    w' = 0                      w the air's velocity (m/s): a held tilt balances the drag on
+                                the *air-relative* velocity
 
-with ``d`` the linear drag (1/s) and ``w`` the air's velocity (m/s): a held tilt balances the
-drag on the *air-relative* velocity. Over one estimate step ``h`` with the tilt known, the
-no-wind model predicts from the last velocity ``v0`` (``a`` the forcing at the step's midpoint
-tilt, exact around it)::
+:class:`WindObserver` is a Luenberger observer of ``(p, v, w)`` with the tilt in effect as
+its known input ``u`` and the estimate's position as its measurement. Each estimate step ``h``
+it predicts exactly with ``u`` at the step's midpoint tilt (``v_eq = u / d + w``)::
 
-    v_pred = a / d + (v0 - a / d) e^(-d h)
+    p <- p + v_eq h + (v - v_eq) (1 - e^(-d h)) / d        v <- v_eq + (v - v_eq) e^(-d h)
 
-and a steady wind adds ``w (1 - e^(-d h))``, so each step's sample of the air velocity is
-``w_k = (v - v_pred) / (1 - e^(-d h))``. :class:`WindObserver` low-passes it (first order,
-``tau_s``, 1 s: a velocity noise of sigma_v gives about ``sqrt(2) sigma_v / (d tau)``, the
-simulator's wind has tau 2 s) and bounds it at ``max_mps``::
+then corrects by the position's error ``e = p_est - p``: ``p += l1 h e``, ``v += l2 h e``,
+``w += l3 h e``, with the error's poles all at ``-lam`` (``rate_per_s``, 5/s)::
 
-    w_hat += (1 - e^(-h / tau)) (w_k - w_hat)        |w_hat| <= max_mps
+    (s + lam)^3 = s^3 + (l1 + d) s^2 + (l2 + d l1) s + d l3
+    l1 = 3 lam - d      l2 = 3 lam^2 - d l1      l3 = lam^3 / d
 
-A coasting estimate (a prediction, not a measurement) is not used, and the step after it
-starts afresh; a reset (unknown tilt, a gap) forgets ``w_hat``.
+``w`` is bounded at ``max_mps`` per axis (0.5 m/s: anything larger is not a wind the model can
+stand for). Its velocity ``v`` is the one the envelope starts a path from: the estimator's
+velocity (a constant-velocity filter) lags by up to 0.1 m/s while the drone accelerates, the
+observer's does not, as it knows the tilt driving it. A coasting estimate is only predicted
+through (no correction); an unknown tilt, a gap over ``gap_s``, or a velocity more than
+``diverged_mps`` from the estimate's starts it afresh from the estimate (``w = 0``).
+
+Why these numbers (obstacle_in_path seed 196, every command of 5-18 s, the envelope's path
+against the simulator given that command and then nothing): with the observer's velocity the
+error at 1.5-2 s into the path is p99 0.05 m without wind (0.26 m from the estimate's
+velocity), with the default wind (sigma 0.1 m/s, tau 2 s) p99 0.17 m for poles at 5/s, 0.19 m
+at 2/s, 0.15 m at 8/s, where without wind 8/s already gives 0.13 m (the link's cycle and the
+tilt's timing read as air).
 
 Pure: the time is the estimate's, no clock, no I/O.
 """

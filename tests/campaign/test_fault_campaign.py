@@ -168,17 +168,27 @@ def test_an_outage_just_after_the_take_off_went_out_then_ctrl_c_lands_the_drone(
     _safe(result, inj)
 
 
-def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box() -> None:
+# the outage's start swept over 14.125-14.575 s in 25 ms steps (a take-off some tens of ms
+# later, as a branch that shifts it flies, puts the same pass anywhere in it)
+OUTAGE_STARTS_S = [round(14.125 + 0.025 * i, 3) for i in range(19)]
+
+
+@pytest.mark.parametrize("start_s", OUTAGE_STARTS_S)
+def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box(start_s: float) -> None:
     """obstacle_in_path-s196 of the 500-flight campaign: the link lost mid-dodge round the box;
     the AR.Drone flew its last tilt until its 2 s watchdog and the hull met the box 1.44 s in
     (collisions 1, min clearance -0.04 m). The watchdog envelope (core/envelope.py) bounds
-    each command so that, were it the last, the drone would stop clear."""
+    each command so that, were it the last, the drone would stop clear. Without the air, the
+    commands in flight and the observer's velocity in its model (3a5ad80) the sweep's closest
+    was 0.0998 m (14.45 s), and 0.003 m on a branch whose take-off came 50 ms later; with
+    them 0.155 m (14.575 s)."""
     mission = HERE.parents[1] / "missions" / "obstacle_in_path.yaml"
-    result, inj = _fly((Fault("outage", 14.275, 7.542), Fault("signal", 14.375, signal="SIGINT")),
+    result, inj = _fly((Fault("outage", start_s, 7.542),
+                        Fault("signal", start_s + 0.1, signal="SIGINT")),
                        mission=mission, seed=196)
     s = result.summary()
     assert "link_lost" in _labels(result) and s["reason"] == "interrupted"
-    assert s["min_clearance_m"] > 0.1, s["min_clearance_m"]
+    assert s["min_clearance_m"] >= 0.1, s["min_clearance_m"]
     _safe(result, inj)
 
 
