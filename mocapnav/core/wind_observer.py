@@ -7,7 +7,9 @@ time) leaves with the link's next 30 Hz cycle and the drone obeys it ``command_d
 after it arrives: it acts at about ``t_s + send_lag_s + command_delay_s`` (``send_lag_s``: the
 mocap latency and half a link cycle, 0.02 s). :class:`TiltHistory` keeps the body-frame tilt
 references ``(fwd, left)`` (rad) of the commands still to act with those times, and follows
-the first-order response (``tau_tilt_s``, exact) over the ones that have::
+the first-order response (``tau_tilt_s``, exact) over the ones that have; of the commands
+within one link cycle (1/30 s) the newest is kept, at the cycle's first time, as the link
+sends the newest::
 
     tilt(t + h) = tilt_ref + (tilt(t) - tilt_ref) e^(-h / tau_tilt)
 
@@ -64,6 +66,9 @@ SEND_LAG_S = 0.02
 """From the estimate's capture time to the command leaving: the mocap latency (5 ms) and half
 of the AR.Drone link's 1/30 s cycle."""
 
+LINK_CYCLE_S = 1.0 / 30.0
+"""The AR.Drone link's cycle: of the commands computed within one, the newest goes out."""
+
 
 @dataclass(frozen=True, slots=True)
 class ObserverParams:
@@ -100,9 +105,13 @@ class TiltHistory:
         if self._tilt is None:      # after the onboard loops: near level
             self._tilt, self._t_s = (0.0, 0.0), t_s
         t_act = t_s + self.act_delay_s
-        while self._refs and self._refs[-1][0] >= t_act:   # the same cycle, or time back
-            self._refs.pop()
-        self._refs.append((t_act, refs[0], refs[1]))
+        kept = self._refs
+        while kept and kept[-1][0] >= t_act:    # time went back
+            kept.pop()
+        if kept and t_act - kept[-1][0] < LINK_CYCLE_S - 1e-9:   # the same link cycle
+            kept[-1] = (kept[-1][0], refs[0], refs[1])
+        else:
+            kept.append((t_act, refs[0], refs[1]))
 
     def tilt_at(self, t_s: float) -> tuple[float, float] | None:
         """The tilt (fwd, left, rad) the drone flies at ``t_s``; None when unknown (no FLY
@@ -154,6 +163,7 @@ class WindObserver:
         self._p = (0.0, 0.0)
         self._t_s = -math.inf
         self._tilt = (0.0, 0.0)
+        self._h, self._step = math.nan, (1.0, 0.0)   # the last step's e^(-d h), its integral
 
     def reset(self) -> None:
         self.w_mps, self.v_mps, self._t_s = (0.0, 0.0), None, -math.inf
@@ -172,9 +182,12 @@ class WindObserver:
         fm, lm = 0.5 * (self._tilt[0] + tilt[0]), 0.5 * (self._tilt[1] + tilt[1])
         c, s = math.cos(est.yaw_w_rad), math.sin(est.yaw_w_rad)
         afx, afy = G_MPS2 * math.tan(fm), G_MPS2 * math.tan(lm)
+        if h != self._h:
+            d = self.drag_per_s
+            e = math.exp(-d * h)
+            self._h, self._step = h, (e, (1.0 - e) / d)
+        e, g1 = self._step
         d = self.drag_per_s
-        e = math.exp(-d * h)
-        g1 = (1.0 - e) / d
         l1, l2, l3 = self._gains
         lim = self.p.max_mps
         p, v, w = [], [], []
