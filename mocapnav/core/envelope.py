@@ -75,8 +75,8 @@ class TiltHold:
     # what the model leaves out (the air's changes, the onboard hover's flow bias, the link's
     # cycle) as a margin growing with the time into the path: this much per second (m/s), up
     # to residual_max_m
-    residual_mps: float = 0.01
-    residual_max_m: float = 0.05
+    residual_mps: float = 0.02
+    residual_max_m: float = 0.02
 
     @classmethod
     def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:

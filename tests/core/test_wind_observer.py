@@ -138,3 +138,21 @@ def test_the_air_is_bounded() -> None:
         air.update(Estimate(t, (1.5 * t * t, 0.0, 1.0), 0.0, (3.0 * t, 0.0, 0.0), 0.0,
                             (1e-6,) * 3, 1e-6, (1e-4,) * 3, 1e-4, False))
     assert abs(air.w_mps[0]) <= air.p.max_mps
+
+
+def test_a_command_the_field_dodges_with_still_goes_into_the_history() -> None:
+    """While the obstacle field dodges a walker the envelope is not asked to bound, but the
+    command goes out all the same: its tilt is in flight for the next path."""
+    from mocapnav.core.avoidance import AvoidanceOutput, Threat
+    from mocapnav.core.supervisor import bounded
+
+    env = WatchdogEnvelope(TiltHold.of(TP, VP), EnvelopeParams(0.3))
+    est = Estimate(1.0, (0.0, 0.0, 1.0), 0.0, (0.3, 0.0, 0.0), 0.0, (1e-6,) * 3, 1e-6,
+                   (1e-4,) * 3, 1e-4, False)
+    lc = LinkCommand(LinkAction.FLY, VelocityCommand((0.8, 0.0, 0.0), 0.0), (0.3, 0.0, 0.0),
+                     0.0)
+    dodge = AvoidanceOutput(lc.twist_b, (0.0, 0.0), 0.5, True, 0.3,
+                            threats=(Threat("walker", 1.0, 3.0, 0.5, (1.0, 0.0)),))
+    assert bounded(env, est, lc, [], dodge) is lc
+    (_, fwd, left), = env.tilts.pending(est.t_s)[1:]
+    assert (fwd, left) == env._tilt_refs(lc)[:2] and fwd > 0.0   # tilted forward
