@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 from mocapnav.core.checked import LENGTH_MAX_M, Checked, num
 from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.response import RESPONSE_WINDOW_S, Response, ResponseWindow
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,6 +151,7 @@ class HeadingCheck:
         self._start: tuple[float, float] | None = None
         self._dir0_w = (0.0, 0.0)     # the window's first commanded direction (world, unit)
         self._cmd_w = (0.0, 0.0)
+        self._window: ResponseWindow | None = None    # with the vehicle's response
         self.done = False
 
     def restart(self) -> None:
@@ -159,7 +161,37 @@ class HeadingCheck:
     def rearm(self) -> None:
         """A mode change (the pilot hands back, tracking returns): judge the next move again."""
         self.restart()
+        if self._window is not None:
+            self._window.clear()
         self.done = False
+
+    def response_problem(self, t_s: float, p_w_m: Sequence[float], v_w_mps: Sequence[float],
+                         yaw_w_rad: float, u_b: tuple[float, float] | None,
+                         response: Response, *, rearm: bool = False) -> str | None:
+        """One step judged by the vehicle's response (core/response.py): ``u_b`` the setpoint
+        of the command sent (body frame, m/s; None: no FLY, the window starts again),
+        ``v_w_mps`` the estimated world velocity, ``rearm`` the estimate is a prediction or
+        tracking just came back (judge afresh from measured steps). Judged once, on the first
+        stretch of the last :data:`RESPONSE_WINDOW_S` in which both what the commands explain
+        and what the mocap saw reach ``heading_check_m``."""
+        window = self._window
+        if window is None or window.r is not response:
+            window = self._window = ResponseWindow(response)
+        if rearm or u_b is None:
+            window.clear()
+            if rearm:
+                self.done = False
+            return None
+        if self.done:
+            return None
+        window.add(t_s, (p_w_m[0], p_w_m[1]), (v_w_mps[0], v_w_mps[1]),
+                   body_to_world_xy(u_b[0], u_b[1], yaw_w_rad))
+        got = window.sides()
+        need = 2.0 * self.p.heading_check_m
+        if got is None or math.hypot(*got[0]) < need or math.hypot(*got[1]) < need:
+            return None
+        self.done = True
+        return self._verdict(_angle(*got))
 
     def problem(self, p_w_m: Sequence[float], yaw_w_rad: float, v_b_cmd: Sequence[float],
                 v_w_mps: Sequence[float] | None = None, *, steered: bool = False,
@@ -193,8 +225,11 @@ class HeadingCheck:
         if math.hypot(dx, dy) < p.heading_check_m:
             return None
         self.done = True
-        off = _angle(self._cmd_w, (dx, dy))
-        if abs(off) <= p.heading_tolerance_rad:
+        return self._verdict(_angle(self._cmd_w, (dx, dy)))
+
+    def _verdict(self, off: float) -> str | None:
+        """The move ``off`` radians from the commanded direction judged."""
+        if abs(off) <= self.p.heading_tolerance_rad:
             return None
         return (f"the drone moved {math.degrees(off):+.0f} deg off the commanded direction: "
                 f"the rigid body's x axis is not along the drone's nose (redefine the rigid "

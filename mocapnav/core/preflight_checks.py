@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.preflight import ClimbCheck, HeadingCheck, Preflight, PreflightParams
+from mocapnav.core.response import Response
 from mocapnav.core.types import Estimate, LinkCommand
 
 
@@ -58,10 +59,17 @@ class PreflightChecks:
         return self.climb.problem(est.p_w_m)
 
     def heading_problem(self, est: Estimate, lc: LinkCommand, *, steered: bool,
-                        rearm: bool) -> str | None:
-        """In flight: the drone moving off the way ``lc`` commands (HeadingCheck), else None."""
+                        rearm: bool, response: Response | None = None) -> str | None:
+        """In flight: the drone moving off the way ``lc``, the command sent, commands
+        (HeadingCheck), else None. With the vehicle's ``response`` (core/response.py) the
+        check judges what the command makes the vehicle do, momentum and all; without, the
+        command's velocity from rest across it, while steady and not ``steered``."""
         if self.heading is None:
             return None
+        if response is not None:
+            return self.heading.response_problem(est.t_s, est.p_w_m, est.v_w_mps,
+                                                 est.yaw_w_rad, response.setpoint_b(lc),
+                                                 response, rearm=rearm)
         return self.heading.problem(est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
                                     steered=steered, rearm=rearm)
 

@@ -23,6 +23,7 @@ from mocapnav.core.pilot import OperatorRequest
 from mocapnav.core.pid import PositionController
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.preflight_checks import PreflightChecks
+from mocapnav.core.response import Response
 from mocapnav.core.reset_watch import TakeoffResetWatch
 from mocapnav.core.types import (
     ZERO_COMMAND,
@@ -126,6 +127,7 @@ class Supervisor:
     unconfirmed: bool = False                  # ended without the vehicle confirming it
     lead: Estimate | None = None   # the estimate predicted to when the drone obeys (latency.py)
     envelope: WatchdogEnvelope | None = None   # bounds FLY for the vehicle's own failsafe
+    response: Response | None = None   # how the vehicle answers FLY, for the heading check
 
     def __post_init__(self) -> None:
         self._checks = PreflightChecks(self.preflight, self.timeouts.first_pose_s)
@@ -416,11 +418,12 @@ class Supervisor:
         cmd = self.controller.update(sp, ctl, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
-        lc = fenced_fly(ctl, av.command, self.geofence)
-        if (problem := self._checks.heading_problem(est, lc, steered=self._repelled,
-                                                    rearm=est.coasting or regained)) is not None:
+        lc = bounded(self.envelope, est, fenced_fly(ctl, av.command, self.geofence), obstacles,
+                     av)     # what goes to the vehicle is what the heading check judges
+        if problem := self._checks.heading_problem(est, lc, steered=self._repelled, rearm=(
+                est.coasting or regained), response=self.response):
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
-        return SupervisorOutput(bounded(self.envelope, est, lc, obstacles, av), sp, av)
+        return SupervisorOutput(lc, sp, av)
 
     def _manual(self, t_s: float, est: Estimate, obstacles: Sequence[Obstacle]
                 ) -> SupervisorOutput:

@@ -32,6 +32,7 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.oscillation import LimitCycleWatch
 from mocapnav.core.pid import PositionController
+from mocapnav.core.response import for_link as response_for
 from mocapnav.core.route import fence_room
 from mocapnav.core.supervisor import (
     Event,
@@ -175,6 +176,8 @@ class Flight:
         )
         self.lead = CommandLead(cfg, link)   # the state when the drone obeys (latency.py)
         self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
+        self.supervisor.response = response_for(getattr(link, "name", "link"), getattr(
+            link, "flavour", None), cfg.velocity_loop, cfg.sim.vehicle)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))

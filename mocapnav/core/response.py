@@ -1,0 +1,130 @@
+"""How the vehicle's horizontal velocity answers the commands sent, for the in-air heading check
+(pure: the time is passed in).
+
+Both vehicles answer a FLY command as a first-order system in the world frame (ENU)::
+
+    v' = k (u - v)        so, over any stretch of time,   dp + dv / k = integral of u dt
+
+with ``u`` (m/s) the command's *setpoint*, turned into the world by the yaw the daemon
+estimates, and ``dp``, ``dv`` the displacement and velocity change the mocap sees:
+
+- **AR.Drone**: the link's velocity loop (core/tilt.py) turns the command into a held tilt, a
+  forcing ``a_f = g tan(tilt)`` against the drag (docs/simulator.md): ``k = drag_per_s`` and
+  ``u = a_f / drag``, acting ``command_delay_s + tau_tilt_s`` after it is sent (the delay and
+  the tilt's first-order lag, its centre).
+- **MAVLink**: the autopilot's velocity servo, ``k = 1 / tau_v_s`` and ``u`` the setpoint
+  itself.
+
+The identity holds whatever the drone was doing before (its momentum is in ``dv``) and
+whatever shaped the command (the obstacle field, the fence, the watchdog envelope): it is the
+command *sent* that is judged, as the vehicle got it. A rigid body defined off the nose by an
+angle turns the vehicle's true answer by that angle against the estimated frame, so the
+observed side ``dp + dv / k`` comes out turned by it from the commanded side.
+:class:`ResponseWindow` keeps both sides over the last ``span_s``. Not modelled: a steady
+push the vehicle does not know of (a wind ``w`` adds ``w t`` to the observed side).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from mocapnav.core.envelope import TiltHold, VelocityHold
+from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
+from mocapnav.core.types import LinkAction, LinkCommand
+
+RESPONSE_WINDOW_S = 0.5     # the stretch of flight the heading check judges (s)
+
+
+@dataclass(frozen=True, slots=True)
+class Response:
+    """``v' = k_per_s (u - v)``, ``u`` acting ``lag_s`` after it is sent; ``tilt`` the
+    AR.Drone link's velocity loop (None: ``u`` is the command's own velocity, MAVLink)."""
+
+    k_per_s: float
+    lag_s: float
+    tilt: TiltParams | None = None
+
+    @classmethod
+    def of(cls, model: TiltHold | VelocityHold) -> Response | None:
+        """The response of the vehicle the envelope's ``model`` describes (None: an AR.Drone
+        model without drag, whose tilt is no setpoint)."""
+        if isinstance(model, VelocityHold):
+            return cls(1.0 / model.tau_v_s, 0.0)
+        if model.tilt.drag_per_s <= 0.0:
+            return None
+        return cls(model.tilt.drag_per_s, model.command_delay_s + model.tau_tilt_s, model.tilt)
+
+    def setpoint_b(self, lc: LinkCommand) -> tuple[float, float] | None:
+        """``u`` of ``lc`` in the body frame (m/s, x forward, y left); None when ``lc`` is not
+        FLY (the onboard hover, a landing: the vehicle's own loops, not modelled)."""
+        if lc.action is not LinkAction.FLY:
+            return None
+        t = self.tilt
+        if t is None:
+            return lc.twist_b.v_b_mps[0], lc.twist_b.v_b_mps[1]
+        tc = velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, t)
+        g_k = G_MPS2 / self.k_per_s
+        return (g_k * math.tan(-tc.pitch_cmd_norm * t.tilt_max_rad),
+                g_k * math.tan(-tc.roll_cmd_norm * t.tilt_max_rad))
+
+
+def for_link(link_name: str, flavour: str | None, tilt: TiltParams, vehicle: VehicleParams
+             ) -> Response | None:
+    """The response of the vehicle behind the link called ``link_name`` (the watchdog
+    envelope's models: "ardrone" with the velocity loop ``tilt`` and ``vehicle``'s identified
+    constants, "mavlink" the autopilot ``flavour``'s servo); None for any other link."""
+    if link_name == "ardrone":
+        return Response.of(TiltHold.of(tilt, vehicle))
+    if link_name == "mavlink":
+        return Response.of(VelocityHold.of(flavour or "px4"))
+    return None
+
+
+class ResponseWindow:
+    """The last ``span_s`` of measured flight and the setpoints sent (world frame):
+    :meth:`sides` gives what the setpoints explain, ``integral of u dt`` over the stretch
+    (lagged), and what the mocap saw, ``dp + dv / k`` (metres, both)."""
+
+    def __init__(self, response: Response, span_s: float = RESPONSE_WINDOW_S) -> None:
+        self.r, self.span_s = response, span_s
+        self._sent: deque[tuple[float, float, float]] = deque()        # (t_s, ux, uy)
+        self._seen: deque[tuple[float, float, float, float, float]] = deque()  # t, p, v
+
+    def clear(self) -> None:
+        self._sent.clear()
+        self._seen.clear()
+
+    def add(self, t_s: float, p_w_m: tuple[float, float], v_w_mps: tuple[float, float],
+            u_w_mps: tuple[float, float]) -> None:
+        """The measured state at ``t_s`` and the setpoint sent then (world frame)."""
+        sent, seen = self._sent, self._seen
+        if seen and t_s <= seen[-1][0]:
+            return
+        sent.append((t_s, u_w_mps[0], u_w_mps[1]))
+        seen.append((t_s, p_w_m[0], p_w_m[1], v_w_mps[0], v_w_mps[1]))
+        while len(seen) > 2 and seen[1][0] <= t_s - self.span_s:
+            seen.popleft()
+        while len(sent) > 2 and sent[1][0] <= seen[0][0] - self.r.lag_s:
+            sent.popleft()
+
+    def sides(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """(commanded, observed), each (x, y) in metres, over the stretch from the oldest
+        state whose lagged setpoints are all known to now; None before there is one."""
+        sent, seen, lag = self._sent, self._seen, self.r.lag_s
+        first = next((s for s in seen if s[0] - lag >= sent[0][0]), None) if sent else None
+        if first is None or first is seen[-1]:
+            return None
+        last = seen[-1]
+        a_s, b_s = first[0] - lag, last[0] - lag     # the setpoints acting over the stretch
+        cx = cy = 0.0
+        for i, (t0, ux, uy) in enumerate(sent):
+            t1 = sent[i + 1][0] if i + 1 < len(sent) else math.inf
+            dt = min(t1, b_s) - max(t0, a_s)
+            if dt > 0.0:
+                cx, cy = cx + ux * dt, cy + uy * dt
+        k = self.r.k_per_s
+        return ((cx, cy), (last[1] - first[1] + (last[3] - first[3]) / k,
+                           last[2] - first[2] + (last[4] - first[4]) / k))
