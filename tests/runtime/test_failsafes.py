@@ -6,6 +6,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
+
 from mocapnav.cli import main
 from mocapnav.config import Config, MocapParams, SimConfig, VehicleParams
 from mocapnav.core.supervisor import EventKind, ExitReason
@@ -13,6 +15,8 @@ from mocapnav.mission import load_mission
 from mocapnav.runtime.assembly import fly_simulated
 
 from helpers import write_file
+
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def _sim(cfg: Config, **mocap) -> Config:
@@ -99,6 +103,30 @@ def test_a_rigid_body_yawed_off_the_nose_is_caught_on_the_first_motion(tmp_path:
     assert s["reason"] == "heading_mismatch" and s["final_state"] == "landed"
     assert "x axis is not along the drone's nose" in s["error"]
     assert r.flight.supervisor.reason is ExitReason.HEADING_MISMATCH
+
+
+@pytest.mark.parametrize("layout", ["030", "147"])
+def test_a_crowded_layout_bounded_by_the_envelope_raises_no_heading_alarm(layout: str) -> None:
+    """Two of the six crowded layouts that 630bbfa landed with a false heading_mismatch on a
+    right rigid body (030 after the turn-around at the far waypoint, where the envelope held
+    the command back from a box and the fence; 147 on its first leg): the watchdog envelope
+    bounds the command, the drone flies the bounded one, and the check judges that one, by
+    the vehicle's response to it. Both complete."""
+    cfg = Config()
+    r = fly_simulated(cfg, load_mission(DATA / f"crowded_layout_{layout}.yaml", cfg), fast=True,
+                      seed=0)
+    s = r.summary()
+    assert r.flight.supervisor.envelope is not None and r.flight.supervisor.envelope.bounded
+    assert s["reason"] == "completed" and s["completed"] and s["collisions"] == 0, s["error"]
+
+
+@pytest.mark.parametrize("offset_deg", [90.0, -90.0])
+def test_a_yawed_body_on_a_crowded_layout_is_caught_before_the_fence(offset_deg: float) -> None:
+    cfg = _sim(Config(), body_yaw_offset_deg=offset_deg)
+    r = fly_simulated(cfg, load_mission(DATA / "crowded_layout_147.yaml", cfg), fast=True, seed=0)
+    s = r.summary()
+    assert s["reason"] == "heading_mismatch" and s["final_state"] == "landed", s["error"]
+    assert s["collisions"] == 0
 
 
 def test_a_correct_set_up_passes_every_check(tmp_path: Path) -> None:
