@@ -8,11 +8,11 @@ as Z-up puts a Motive horizontal coordinate into the height: that shows here, an
 points at ``mocap.up_axis``.
 
 In the air (:class:`ClimbCheck`, :class:`HeadingCheck`): during the take-off the mocap must see
-the climb on +z (a wrong up axis shows it on another axis); on the first steady horizontal
-command sent to the vehicle (after the obstacle field and the fence), begun while the vehicle
-is not still moving across it, the mocap must see the drone move within
-``heading_tolerance_rad`` of it (a rigid body defined with its x axis off the drone's nose
-shows here); judged again after every mode change.
+the climb on +z (a wrong up axis shows it on another axis); on the first stretch of flight in
+which the commands sent to the vehicle (after the obstacle field, the fence and the watchdog
+envelope) clearly move it, the vehicle's response the mocap sees must be within
+``heading_tolerance_rad`` of what those commands make it do (core/response.py; a rigid body
+defined with its x axis off the drone's nose shows here); judged again after every mode change.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from mocapnav.core.checked import LENGTH_MAX_M, Checked, num
 from mocapnav.core.frames import body_to_world_xy
-from mocapnav.core.response import RESPONSE_WINDOW_S, Response, ResponseWindow
+from mocapnav.core.response import Response, ResponseWindow
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,15 +136,23 @@ class ClimbCheck:
 
 
 class HeadingCheck:
-    """The drone must move the way it was told. Judged against the command that goes to the
-    vehicle (after the obstacle field and the fence), turned to the world by the estimated yaw,
-    against the displacement the mocap sees over the next ``heading_check_m``. A window opens
-    only on a clear demand (at least ``heading_min_mps``) while the vehicle is not still moving
-    across the command (its measured velocity across it under half of that: no momentum from the
-    previous leg or a dodge);
-    it closes unjudged when the command stops being steady (it turns more than 1.5 times the
-    tolerance from where the window began, or drops) or the field steers. Judged once; re-armed
-    by :meth:`rearm` after a mode change (manual to autonomous, coast to tracked)."""
+    """The drone must move the way it was told, judged on the command that goes to the vehicle
+    (after the obstacle field, the fence and the watchdog envelope), turned to the world by the
+    estimated yaw. Two ways, judged once each time it is armed; re-armed by :meth:`rearm` after
+    a mode change (manual to autonomous, coast to tracked):
+
+    - :meth:`response_problem`, with the vehicle's response (core/response.py, what a flight
+      uses): over the last ``RESPONSE_WINDOW_S`` (0.5 s), the displacement the commands
+      sent explain against the one the mocap saw plus the velocity change over ``k``; judged
+      once both reach twice ``heading_check_m``. Momentum and a bounded or steered command
+      are in the model, so no window waits for them.
+    - :meth:`problem`, without one (a vehicle whose response is not modelled): the command's
+      velocity against the displacement over the next ``heading_check_m``. A window opens only
+      on a clear demand (at least ``heading_min_mps``) while the vehicle is not still moving
+      across the command (its measured velocity across it under half of that: no momentum from
+      the previous leg or a dodge); it closes unjudged when the command stops being steady (it
+      turns more than 1.5 times the tolerance from where the window began, or drops) or the
+      field steers."""
 
     def __init__(self, p: PreflightParams) -> None:
         self.p = p
@@ -172,8 +180,10 @@ class HeadingCheck:
         of the command sent (body frame, m/s; None: no FLY, the window starts again),
         ``v_w_mps`` the estimated world velocity, ``rearm`` the estimate is a prediction or
         tracking just came back (judge afresh from measured steps). Judged once, on the first
-        stretch of the last :data:`RESPONSE_WINDOW_S` in which both what the commands explain
-        and what the mocap saw reach ``heading_check_m``."""
+        stretch of the last ``RESPONSE_WINDOW_S`` (0.5 s) in which both what the commands
+        explain and what the mocap saw reach twice ``heading_check_m``: a short stretch of a
+        clear move, so that an unmodelled push (the room's air, 0.1 m/s) turns neither side
+        much."""
         window = self._window
         if window is None or window.r is not response:
             window = self._window = ResponseWindow(response)
