@@ -418,8 +418,7 @@ class Supervisor:
         cmd = self.controller.update(sp, ctl, integrate_xy=not self._repelled)
         av = self.avoider.update(t_s, est.p_w_m, est.yaw_w_rad, sp.p_w_m, cmd, obstacles)
         self._repelled = av.steered
-        lc = bounded(self.envelope, est, fenced_fly(ctl, av.command, self.geofence), obstacles,
-                     av)     # what goes to the vehicle is what the heading check judges
+        lc = bounded(self.envelope, est, fenced_fly(ctl, av.command, self.geofence), obstacles, av)
         if problem := self._checks.heading_problem(est, lc, steered=self._repelled, rearm=(
                 est.coasting or regained), response=self.response):
             return self._abort_in_air(t_s, ExitReason.HEADING_MISMATCH, problem)
