@@ -20,7 +20,8 @@ whatever shaped the command (the obstacle field, the fence, the watchdog envelop
 command *sent* that is judged, as the vehicle got it. A rigid body defined off the nose by an
 angle turns the vehicle's true answer by that angle against the estimated frame, so the
 observed side ``dp + dv / k`` comes out turned by it from the commanded side.
-:class:`ResponseWindow` keeps both sides over the last ``span_s``. Not modelled: a steady
+:class:`ResponseWindow` keeps both sides over the last ``span_s`` (0.5 s for the AR.Drone, 2 s
+for an autopilot). Not modelled: a steady
 push the vehicle does not know of (a wind ``w`` adds ``w t`` to the observed side).
 """
 
@@ -35,24 +36,30 @@ from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import LinkAction, LinkCommand
 
-RESPONSE_WINDOW_S = 0.5     # the stretch of flight the heading check judges (s)
+RESPONSE_WINDOW_S = 0.5     # the stretch of flight the heading check judges (s): AR.Drone
+SERVO_WINDOW_S = 2.0        # the same for an autopilot's velocity servo (u about v)
 
 
 @dataclass(frozen=True, slots=True)
 class Response:
     """``v' = k_per_s (u - v)``, ``u`` acting ``lag_s`` after it is sent; ``tilt`` the
-    AR.Drone link's velocity loop (None: ``u`` is the command's own velocity, MAVLink)."""
+    AR.Drone link's velocity loop (None: ``u`` is the command's own velocity, MAVLink);
+    ``span_s`` the stretch the heading check judges. An unmodelled push ``f`` (m/s^2) adds
+    ``f / k`` per second to the observed side: the AR.Drone's drag is weak (the room's air
+    moves it at the air's speed), so its stretch is short and its ``u``, a tilt over the drag,
+    large; an autopilot's servo is stiff, its ``u`` about its speed, its stretch longer."""
 
     k_per_s: float
     lag_s: float
     tilt: TiltParams | None = None
+    span_s: float = RESPONSE_WINDOW_S
 
     @classmethod
     def of(cls, model: TiltHold | VelocityHold) -> Response | None:
         """The response of the vehicle the envelope's ``model`` describes (None: an AR.Drone
         model without drag, whose tilt is no setpoint)."""
         if isinstance(model, VelocityHold):
-            return cls(1.0 / model.tau_v_s, 0.0)
+            return cls(1.0 / model.tau_v_s, 0.0, None, SERVO_WINDOW_S)
         if model.tilt.drag_per_s <= 0.0:
             return None
         return cls(model.tilt.drag_per_s, model.command_delay_s + model.tau_tilt_s, model.tilt)
@@ -88,8 +95,9 @@ class ResponseWindow:
     :meth:`sides` gives what the setpoints explain, ``integral of u dt`` over the stretch
     (lagged), and what the mocap saw, ``dp + dv / k`` (metres, both)."""
 
-    def __init__(self, response: Response, span_s: float = RESPONSE_WINDOW_S) -> None:
-        self.r, self.span_s = response, span_s
+    def __init__(self, response: Response, span_s: float | None = None) -> None:
+        self.r = response
+        self.span_s = response.span_s if span_s is None else span_s
         self._sent: deque[tuple[float, float, float]] = deque()        # (t_s, ux, uy)
         self._seen: deque[tuple[float, float, float, float, float]] = deque()  # t, p, v
 

@@ -9,6 +9,7 @@ import pytest
 from mocapnav.core.geofence import Geofence, GeofenceParams
 from mocapnav.core.preflight import PreflightParams
 from mocapnav.core.preflight_checks import PreflightChecks
+from mocapnav.core.response import Response
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, VelocityCommand
 
 
@@ -157,3 +158,28 @@ def test_the_heading_check_gets_the_command_sent_and_rearms() -> None:
     c.rearm_heading()
     assert run() is not None
     assert c.heading_problem(est(9.0), lc, steered=False, rearm=True) is None
+
+
+def test_with_a_response_the_check_judges_what_the_command_sent_makes_the_vehicle_do() -> None:
+    """An autopilot's servo (v' = (u - v) / 0.3 s) told +x at 1 m/s: flying +x passes, flying
+    +y (its x axis 90 deg off) is a mismatch; a command that is no FLY (the onboard hover)
+    starts the window again, and ``steered`` no longer matters."""
+    servo = Response(1.0 / 0.3, 0.0, None, 2.0)
+    lc = LinkCommand(LinkAction.FLY, VelocityCommand((1.0, 0.0, 0.0), 0.0))
+
+    def run(c: PreflightChecks, axis: int, cmd: LinkCommand = lc) -> str | None:
+        found, p, v = None, [0.0, 0.0], [0.0, 0.0]
+        for k in range(100):
+            e = est(0.02 * k, (p[0], p[1], 1.0), v=(v[0], v[1], 0.0))
+            found = found or c.heading_problem(e, cmd, steered=True, rearm=False,
+                                               response=servo)
+            v[axis] += (1.0 - v[axis]) * 0.02 / 0.3
+            p[axis] += v[axis] * 0.02
+        return found
+    right = PreflightChecks(P, 5.0)
+    assert run(right, 0) is None and right.heading is not None and right.heading.done
+    wrong = run(PreflightChecks(P, 5.0), 1)
+    assert wrong is not None and "+90 deg off the commanded direction" in wrong
+    hover = PreflightChecks(P, 5.0)
+    assert run(hover, 1, LinkCommand(LinkAction.HOVER)) is None
+    assert hover.heading is not None and not hover.heading.done

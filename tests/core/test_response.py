@@ -112,6 +112,7 @@ def test_a_hover_or_a_landing_has_no_setpoint_and_mavlink_flies_its_own() -> Non
     assert r.setpoint_b(LinkCommand(LinkAction.HOVER)) is None
     m = for_link("mavlink", "px4", TiltParams(), STILL)
     assert m is not None and m.tilt is None and math.isclose(m.k_per_s, 1.0 / 0.3)
+    assert r.span_s == 0.5 and m.span_s == 2.0
     assert m.setpoint_b(LinkCommand(LinkAction.FLY, VelocityCommand((0.4, -0.2, 0.1), 0.0))
                         ) == (0.4, -0.2)
     assert for_link("replay", None, TiltParams(), STILL) is None
