@@ -21,8 +21,8 @@ command *sent* that is judged, as the vehicle got it. A rigid body defined off t
 angle turns the vehicle's true answer by that angle against the estimated frame, so the
 observed side ``dp + dv / k`` comes out turned by it from the commanded side.
 :class:`ResponseWindow` keeps both sides over the last ``span_s`` (0.5 s for the AR.Drone, 2 s
-for an autopilot). Not modelled: a steady
-push the vehicle does not know of (a wind ``w`` adds ``w t`` to the observed side).
+for an autopilot). Not modelled: a push the vehicle does not know of (on the AR.Drone a wind
+``w`` adds ``w t`` to the observed side; an autopilot's servo rejects most of it).
 """
 
 from __future__ import annotations
