@@ -8,11 +8,11 @@ as Z-up puts a Motive horizontal coordinate into the height: that shows here, an
 points at ``mocap.up_axis``.
 
 In the air (:class:`ClimbCheck`, :class:`HeadingCheck`): during the take-off the mocap must see
-the climb on +z (a wrong up axis shows it on another axis); on the first steady horizontal
-command sent to the vehicle (after the obstacle field and the fence), begun while the vehicle
-is not still moving across it, the mocap must see the drone move within
-``heading_tolerance_rad`` of it (a rigid body defined with its x axis off the drone's nose
-shows here); judged again after every mode change.
+the climb on +z (a wrong up axis shows it on another axis); on the first stretch of flight in
+which the commands sent to the vehicle (after the obstacle field, the fence and the watchdog
+envelope) clearly move it, the vehicle's response the mocap sees must be within
+``heading_tolerance_rad`` of what those commands make it do (core/response.py; a rigid body
+defined with its x axis off the drone's nose shows here); judged again after every mode change.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 from mocapnav.core.checked import LENGTH_MAX_M, Checked, num
 from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.response import Response, ResponseWindow
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,21 +136,30 @@ class ClimbCheck:
 
 
 class HeadingCheck:
-    """The drone must move the way it was told. Judged against the command that goes to the
-    vehicle (after the obstacle field and the fence), turned to the world by the estimated yaw,
-    against the displacement the mocap sees over the next ``heading_check_m``. A window opens
-    only on a clear demand (at least ``heading_min_mps``) while the vehicle is not still moving
-    across the command (its measured velocity across it under half of that: no momentum from the
-    previous leg or a dodge);
-    it closes unjudged when the command stops being steady (it turns more than 1.5 times the
-    tolerance from where the window began, or drops) or the field steers. Judged once; re-armed
-    by :meth:`rearm` after a mode change (manual to autonomous, coast to tracked)."""
+    """The drone must move the way it was told, judged on the command that goes to the vehicle
+    (after the obstacle field, the fence and the watchdog envelope), turned to the world by the
+    estimated yaw. Two ways, judged once each time it is armed; re-armed by :meth:`rearm` after
+    a mode change (manual to autonomous, coast to tracked):
+
+    - :meth:`response_problem`, with the vehicle's response (core/response.py, what a flight
+      uses): over the last ``RESPONSE_WINDOW_S`` (0.5 s), the displacement the commands
+      sent explain against the one the mocap saw plus the velocity change over ``k``; judged
+      once both reach twice ``heading_check_m``. Momentum and a bounded or steered command
+      are in the model, so no window waits for them.
+    - :meth:`problem`, without one (a vehicle whose response is not modelled): the command's
+      velocity against the displacement over the next ``heading_check_m``. A window opens only
+      on a clear demand (at least ``heading_min_mps``) while the vehicle is not still moving
+      across the command (its measured velocity across it under half of that: no momentum from
+      the previous leg or a dodge); it closes unjudged when the command stops being steady (it
+      turns more than 1.5 times the tolerance from where the window began, or drops) or the
+      field steers."""
 
     def __init__(self, p: PreflightParams) -> None:
         self.p = p
         self._start: tuple[float, float] | None = None
         self._dir0_w = (0.0, 0.0)     # the window's first commanded direction (world, unit)
         self._cmd_w = (0.0, 0.0)
+        self._window: ResponseWindow | None = None    # with the vehicle's response
         self.done = False
 
     def restart(self) -> None:
@@ -159,7 +169,39 @@ class HeadingCheck:
     def rearm(self) -> None:
         """A mode change (the pilot hands back, tracking returns): judge the next move again."""
         self.restart()
+        if self._window is not None:
+            self._window.clear()
         self.done = False
+
+    def response_problem(self, t_s: float, p_w_m: Sequence[float], v_w_mps: Sequence[float],
+                         yaw_w_rad: float, u_b: tuple[float, float] | None,
+                         response: Response, *, rearm: bool = False) -> str | None:
+        """One step judged by the vehicle's response (core/response.py): ``u_b`` the setpoint
+        of the command sent (body frame, m/s; None: no FLY, the window starts again),
+        ``v_w_mps`` the estimated world velocity, ``rearm`` the estimate is a prediction or
+        tracking just came back (judge afresh from measured steps). Judged once, on the first
+        stretch of the last ``RESPONSE_WINDOW_S`` (0.5 s) in which both what the commands
+        explain and what the mocap saw reach twice ``heading_check_m``: a short stretch of a
+        clear move, so that an unmodelled push (the room's air, 0.1 m/s) turns neither side
+        much."""
+        window = self._window
+        if window is None or window.r is not response:
+            window = self._window = ResponseWindow(response)
+        if rearm or u_b is None:
+            window.clear()
+            if rearm:
+                self.done = False
+            return None
+        if self.done:
+            return None
+        window.add(t_s, (p_w_m[0], p_w_m[1]), (v_w_mps[0], v_w_mps[1]),
+                   body_to_world_xy(u_b[0], u_b[1], yaw_w_rad))
+        got = window.sides()
+        need = 2.0 * self.p.heading_check_m
+        if got is None or math.hypot(*got[0]) < need or math.hypot(*got[1]) < need:
+            return None
+        self.done = True
+        return self._verdict(_angle(*got))
 
     def problem(self, p_w_m: Sequence[float], yaw_w_rad: float, v_b_cmd: Sequence[float],
                 v_w_mps: Sequence[float] | None = None, *, steered: bool = False,
@@ -193,8 +235,11 @@ class HeadingCheck:
         if math.hypot(dx, dy) < p.heading_check_m:
             return None
         self.done = True
-        off = _angle(self._cmd_w, (dx, dy))
-        if abs(off) <= p.heading_tolerance_rad:
+        return self._verdict(_angle(self._cmd_w, (dx, dy)))
+
+    def _verdict(self, off: float) -> str | None:
+        """The move ``off`` radians from the commanded direction judged."""
+        if abs(off) <= self.p.heading_tolerance_rad:
             return None
         return (f"the drone moved {math.degrees(off):+.0f} deg off the commanded direction: "
                 f"the rigid body's x axis is not along the drone's nose (redefine the rigid "
