@@ -40,55 +40,31 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.avoidance import clearance_m, surface_offset
-from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.avoidance import clearance_m
+from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.stopping import (
+    Decays,
+    Point,
+    TiltHold,
+    VelocityHold,
+    nearest_box,
+    path_clearance,
+    tilt_path,
+    toward_box,
+    velocity_path,
+)
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
 
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
-STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
-PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
-ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
 # the sidestep's shares: how far the part toward the threat goes to the stop's (1: all of the
 # way, beyond: pushing away by that much more of the stop's)
 SIDESTEP_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 SIDESTEP_EXTRA_M = 0.05   # a sidestep must keep this much more than margin_m (m)
 
-_Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
-
-
-@dataclass(frozen=True, slots=True)
-class TiltHold:
-    """An AR.Drone's failsafe on its last PCMD (the tilt model's constants: VehicleParams)."""
-
-    tilt: TiltParams            # the velocity loop the link applies (drag, kv, limits)
-    watchdog_s: float = 2.0     # VehicleParams.link_timeout_s
-    command_delay_s: float = 0.10
-    tau_tilt_s: float = 0.10
-    tau_vz_s: float = 0.71
-    tau_yaw_s: float = 0.10
-    hover_brake_s: float = 0.5
-    brake_max_s: float = 3.0    # the hover's brake is followed this long at most
-
-    @classmethod
-    def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
-        return cls(tilt, vehicle.link_timeout_s, vehicle.command_delay_s, vehicle.tau_tilt_s,
-                   vehicle.tau_vz_s, vehicle.tau_yaw_s, vehicle.hover_brake_s)
-
-
-@dataclass(frozen=True, slots=True)
-class VelocityHold:
-    """A MAVLink autopilot's failsafe on its last velocity setpoint."""
-
-    timeout_s: float            # COM_OF_LOSS_T / GUID_TIMEOUT
-    tau_v_s: float = 0.3        # the velocity servo's time constant
-    brake_mps2: float = 2.0     # the stop after the timeout
-
-    @classmethod
-    def of(cls, flavour: str) -> VelocityHold:
-        return cls(ARDUPILOT_GUIDED_TIMEOUT_S if flavour == "ardupilot" else PX4_OFFBOARD_LOSS_S)
+__all__ = ["EnvelopeParams", "TiltHold", "VelocityHold", "WatchdogEnvelope", "for_link"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +98,7 @@ class WatchdogEnvelope:
         self.bounded = 0
         self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
-        self._decay: dict[float, tuple[float, float, float, float, float]] = {}
+        self._decay: dict[float, Decays] = {}
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -156,15 +132,17 @@ class WatchdogEnvelope:
         self._remember(best)
         return best
 
-    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[_Point],
+    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point],
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
                   ) -> tuple[LinkCommand, float]:
         """The first clear of the candidates that keep ``lc``'s part across the threat (the
         box the path comes nearest, :func:`_threats`: the dodge goes on) and take away more
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
-        for toward in _threats(est.p_w_m[0], est.p_w_m[1], lc_path, obstacles,
-                               self.p.hull_radius_m, self.p.margin_m):
+        near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m)
+        if near is None:    # the nearest is not a box (the fence)
+            return best, best_clear
+        for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
             for s in SIDESTEP_SHARES:
                 cand = self._toward_removed(est, lc, toward, s)
                 if cand is None:
@@ -317,176 +295,27 @@ class WatchdogEnvelope:
                                                             vz), r_ref),
                            v, lc.yaw_w_rad)
 
-    def _decays(self, h: float) -> tuple[float, float, float, float, float]:
-        """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag
-        and its integral, climb rate), computed once per step length."""
-        got = self._decay.get(h)
-        if got is None:
-            m = self.model
-            assert isinstance(m, TiltHold)
-            d = m.tilt.drag_per_s
-            e_d = math.exp(-d * h)
-            got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
-                   (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
-            if len(self._decay) < 16:
-                self._decay[h] = got
-        return got
-
-    def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
-        m = self.model
-        assert isinstance(m, TiltHold)
-        if lc.action is LinkAction.FLY:
-            fwd_c, left_c, vz_c, r_c = self._tilt_refs(lc)
-            hover_from = m.watchdog_s
-        else:   # HOVER: the onboard brake from the moment it acts
-            fwd_c = left_c = vz_c = r_c = 0.0
-            hover_from = m.command_delay_s
-        tmax = m.tilt.tilt_max_rad
-        x, y, z = est.p_w_m
-        vx, vy, vz = est.v_w_mps
-        yaw, r = est.yaw_w_rad, est.yaw_rate_radps
-        fwd, left = self._prev_tilt
-        d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
-        t, end = 0.0, hover_from + m.brake_max_s
-        pts: list[_Point] = [(0.0, x, y, z)]
-        tan, cos, sin = math.tan, math.cos, math.sin
-        while t < end - 1e-9:
-            if t < m.command_delay_s - 1e-9:
-                h = m.command_delay_s - t
-                fr, lr, vzr, rr = fwd, left, vz, r       # the previous command still acts
-            elif t < hover_from - 1e-9:
-                h = min(self.p.step_s, hover_from - t)
-                fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
-            else:
-                if vx * vx + vy * vy < STOPPED_MPS * STOPPED_MPS:
-                    break
-                h = self.p.step_s
-                vbx, vby = world_to_body_xy(vx, vy, yaw)
-                fr = max(-tmax, min(tmax, -math.atan(vbx / k_hover)))
-                lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
-                vzr = rr = 0.0
-            h = min(h, self.p.step_s)
-            e_half, e_r, e_d, g1, e_z = self._decays(h)
-            fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
-            fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
-            ymid = yaw + 0.5 * h * (r + rr)
-            yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
-            r = rr + (r - rr) * e_r
-            afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
-            c, sn = cos(ymid), sin(ymid)
-            ax, ay = c * afx - sn * afy, sn * afx + c * afy
-            if d > 0.0:
-                ex_, ey_ = ax / d, ay / d
-                x += ex_ * h + (vx - ex_) * g1
-                y += ey_ * h + (vy - ey_) * g1
-                vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
-            else:
-                x += (vx + 0.5 * ax * h) * h
-                y += (vy + 0.5 * ay * h) * h
-                vx, vy = vx + ax * h, vy + ay * h
-            z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
-            vz = vzr + (vz - vzr) * e_z
-            t += h
-            pts.append((t, x, y, z))
-        return pts
+    def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
+        assert isinstance(self.model, TiltHold)
+        held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
+        return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
 
     # -- the judgement ---------------------------------------------------------------------------
-    def path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
+    def path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
         """The stopping path of ``lc`` were it the last command received now: (t_s from now,
         x, y, z), world frame, metres."""
         if isinstance(self.model, VelocityHold):
-            return _velocity_path(self.model, self.p.step_s, est, lc)
+            return velocity_path(self.model, self.p.step_s, est, lc)
         return self._tilt_path(est, lc)
 
-    def clearance_m(self, path: list[_Point], obstacles: Sequence[Obstacle]) -> float:
+    def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle]) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
         ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point."""
-        _, x0, y0, z0 = path[0]
-        reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
-        t_end = path[-1][0]
-        best = self.p.margin_m + FAR_M
-        hull = self.p.hull_radius_m
-        for ob in obstacles:
-            vox, voy = ob.v_w_mps
-            moving = vox != 0.0 or voy != 0.0
-            if clearance_m(x0, y0, ob, hull) - reach - math.hypot(vox, voy) * t_end >= best:
-                continue
-            for t, px, py, _ in path:
-                o = ob if not moving else Obstacle(ob.name, (ob.c_w_m[0] + vox * t,
-                                                             ob.c_w_m[1] + voy * t),
-                                                   ob.size_m, ob.yaw_w_rad)
-                c = clearance_m(px, py, o, hull)
-                if c < best:
-                    best = c
-        fence = self.fence
-        if fence is not None:
-            (xl, xh), (yl, yh), (_, zh) = self._walls
-            shift = self._fence_shift
-            climb = max(pz for _, _, _, pz in path) - z0
-            if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + shift < best or (
-                    zh - z0 - climb + shift < best):
-                for _, px, py, pz in path:
-                    depth = min(px - xl, xh - px, py - yl, yh - py, zh - pz) + shift
-                    if depth < best:
-                        best = depth
-        return best
-
-
-def _velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
-                   ) -> list[_Point]:
-    """MAVLink: the stopping path of ``lc`` (:meth:`WatchdogEnvelope.path`), steps of
-    ``step_s``."""
-    tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
-                                                                         0.0)
-    cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
-    cz = tw.v_b_mps[2]
-    x, y, z = est.p_w_m
-    vx, vy, vz = est.v_w_mps
-    pts: list[_Point] = [(0.0, x, y, z)]
-    t, e = 0.0, math.exp(-step_s / m.tau_v_s)
-    while t < m.timeout_s - 1e-9:
-        h = min(step_s, m.timeout_s - t)
-        e_h = e if h == step_s else math.exp(-h / m.tau_v_s)
-        g = m.tau_v_s * (1.0 - e_h)
-        x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
-            vz - cz) * g
-        vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
-        t += h
-        pts.append((t, x, y, z))
-    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-    stop_s = speed / m.brake_mps2
-    n = max(1, math.ceil(stop_s / step_s))
-    for i in range(1, n + 1):     # a straight deceleration at brake_mps2
-        s = stop_s * i / n
-        f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
-        pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
-    return pts
-
-
-def _threats(x_w_m: float, y_w_m: float, path: list[_Point], obstacles: Sequence[Obstacle],
-             hull_m: float, margin_m: float) -> list[tuple[float, float]]:
-    """World-frame unit vectors toward the box the path comes nearest (its hull within
-    ``margin_m``; each box moved at its velocity): from the path's nearest point to the box's
-    nearest point, then from the drone now, ``(x_w_m, y_w_m)``, to the box's point nearest it
-    (where the box is at that time). Empty when the nearest is not such a box (the fence)."""
-    worst, hit = margin_m, None
-    for ob in obstacles:
-        vox, voy = ob.v_w_mps
-        for t, px, py, _ in path:
-            o = ob if vox == 0.0 and voy == 0.0 else Obstacle(
-                ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
-                ob.yaw_w_rad)
-            ux, uy, dist = surface_offset(px, py, o)
-            if dist - hull_m < worst:
-                worst, hit = dist - hull_m, (ux, uy, o)
-    if hit is None:
-        return []
-    ux, uy, o = hit
-    ax, ay, _ = surface_offset(x_w_m, y_w_m, o)
-    return [(-vx / n, -vy / n) for vx, vy in ((ux, uy), (ax, ay))
-            if (n := math.hypot(vx, vy)) > 0.0]
+        return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
+                              self._walls if self.fence is not None else None,
+                              self._fence_shift)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:

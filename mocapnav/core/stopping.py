@@ -1,0 +1,305 @@
+"""Stopping paths: what a vehicle flies on its last command, and how close that comes to the
+boxes and the fence (the arithmetic of the watchdog envelope, core/envelope.py).
+
+A path is a list of points ``(t_s from now, x_w_m, y_w_m, z_w_m)``, world frame: the
+AR.Drone's (:func:`tilt_path`: the held tilt to the watchdog, then its hover's brake) or a
+MAVLink autopilot's (:func:`velocity_path`: the setpoint to the offboard timeout, then a
+straight brake), time-stepped in steps of ``step_s``. :func:`path_clearance` is the smallest
+clearance of the hull to every box (each moved along its tracked velocity for the time into the
+path) and the smallest depth inside the walls over the path's points; :func:`nearest_box` the
+box the path comes nearest and where. These run several times for each bounded command, so
+they are written for plain-float speed: one box's geometry (its yaw's cosine and sine, its half
+sides) computed once per path, not once per point; boxes that cannot come nearer than what is
+already found are skipped by a bound on the path's reach (the signed distance to a box is
+1-Lipschitz in the point and in the box's shift). The numbers are those of
+:func:`mocapnav.core.avoidance.surface_offset` at every point, to the bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mocapnav.core.avoidance import clearance_m, surface_offset
+from mocapnav.core.frames import body_to_world_xy
+from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.tilt import G_MPS2, TiltParams
+from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+
+STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
+PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
+ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
+# a box is skipped when a bound on its clearance beats the best found by this much (m): far
+# above the bound's rounding (1e-15 m at room scale), far below anything judged
+SKIP_SLACK_M = 1e-9
+
+Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
+Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
+
+
+@dataclass(frozen=True, slots=True)
+class TiltHold:
+    """An AR.Drone's failsafe on its last PCMD (the tilt model's constants: VehicleParams)."""
+
+    tilt: TiltParams            # the velocity loop the link applies (drag, kv, limits)
+    watchdog_s: float = 2.0     # VehicleParams.link_timeout_s
+    command_delay_s: float = 0.10
+    tau_tilt_s: float = 0.10
+    tau_vz_s: float = 0.71
+    tau_yaw_s: float = 0.10
+    hover_brake_s: float = 0.5
+    brake_max_s: float = 3.0    # the hover's brake is followed this long at most
+
+    @classmethod
+    def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
+        return cls(tilt, vehicle.link_timeout_s, vehicle.command_delay_s, vehicle.tau_tilt_s,
+                   vehicle.tau_vz_s, vehicle.tau_yaw_s, vehicle.hover_brake_s)
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityHold:
+    """A MAVLink autopilot's failsafe on its last velocity setpoint."""
+
+    timeout_s: float            # COM_OF_LOSS_T / GUID_TIMEOUT
+    tau_v_s: float = 0.3        # the velocity servo's time constant
+    brake_mps2: float = 2.0     # the stop after the timeout
+
+    @classmethod
+    def of(cls, flavour: str) -> VelocityHold:
+        return cls(ARDUPILOT_GUIDED_TIMEOUT_S if flavour == "ardupilot" else PX4_OFFBOARD_LOSS_S)
+
+
+Decays = tuple[float, float, float, float, float]
+
+
+def step_decays(m: TiltHold, h: float, cache: dict[float, Decays]) -> Decays:
+    """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag and
+    its integral, climb rate), kept in ``cache`` (16 step lengths at most)."""
+    got = cache.get(h)
+    if got is None:
+        d = m.tilt.drag_per_s
+        e_d = math.exp(-d * h)
+        got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
+               (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
+        if len(cache) < 16:
+            cache[h] = got
+    return got
+
+
+def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float, float],
+              held: tuple[float, float, float, float] | None,
+              cache: dict[float, Decays]) -> list[Point]:
+    """The AR.Drone's stopping path from ``est``: the previous command's tilt ``prev_tilt``
+    (fwd, left, rad) for ``command_delay_s``, then the held (fwd tilt, left tilt, vz_ref,
+    yaw rate) ``held`` to the watchdog (None: the onboard hover from the command's effect),
+    then the hover's brake ``tilt_ref = -atan(v_b / (g hover_brake_s))`` until the drone is
+    still or ``brake_max_s`` has passed. Tilt, yaw rate and climb rate are first order."""
+    if held is not None:
+        fwd_c, left_c, vz_c, r_c = held
+        hover_from = m.watchdog_s
+    else:   # HOVER: the onboard brake from the moment it acts
+        fwd_c = left_c = vz_c = r_c = 0.0
+        hover_from = m.command_delay_s
+    tmax = m.tilt.tilt_max_rad
+    x, y, z = est.p_w_m
+    vx, vy, vz = est.v_w_mps
+    yaw, r = est.yaw_w_rad, est.yaw_rate_radps
+    fwd, left = prev_tilt
+    d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
+    delay, tau_yaw, tau_vz = m.command_delay_s, m.tau_yaw_s, m.tau_vz_s
+    t, end = 0.0, hover_from + m.brake_max_s
+    pts: list[Point] = [(0.0, x, y, z)]
+    tan, cos, sin, atan = math.tan, math.cos, math.sin, math.atan
+    stopped2 = STOPPED_MPS * STOPPED_MPS
+    get = cache.get
+    while t < end - 1e-9:
+        if t < delay - 1e-9:
+            h = delay - t
+            fr, lr, vzr, rr = fwd, left, vz, r       # the previous command still acts
+        elif t < hover_from - 1e-9:
+            h = hover_from - t
+            if h >= step_s:      # min(step_s, hover_from - t)
+                h = step_s
+            fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
+        else:
+            if vx * vx + vy * vy < stopped2:
+                break
+            h = step_s
+            c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
+            vbx, vby = c * vx + sn * vy, -sn * vx + c * vy
+            fr = -atan(vbx / k_hover)        # max(-tmax, min(tmax, .)), NaN alike
+            fr = tmax if not fr < tmax else fr
+            fr = -tmax if not fr > -tmax else fr
+            lr = -atan(vby / k_hover)
+            lr = tmax if not lr < tmax else lr
+            lr = -tmax if not lr > -tmax else lr
+            vzr = rr = 0.0
+        if step_s < h:
+            h = step_s
+        e_half, e_r, e_d, g1, e_z = get(h) or step_decays(m, h, cache)
+        fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
+        fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
+        ymid = yaw + 0.5 * h * (r + rr)
+        yaw += rr * h + (r - rr) * tau_yaw * (1.0 - e_r)
+        r = rr + (r - rr) * e_r
+        afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d, ay / d
+            x += ex_ * h + (vx - ex_) * g1
+            y += ey_ * h + (vy - ey_) * g1
+            vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        z += vzr * h + (vz - vzr) * tau_vz * (1.0 - e_z)
+        vz = vzr + (vz - vzr) * e_z
+        t += h
+        pts.append((t, x, y, z))
+    return pts
+
+
+def velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
+                  ) -> list[Point]:
+    """MAVLink: the stopping path of ``lc``: the setpoint followed (first order, ``tau_v_s``)
+    until ``timeout_s``, then a straight deceleration at ``brake_mps2``; steps of
+    ``step_s``."""
+    tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
+                                                                         0.0)
+    cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
+    cz = tw.v_b_mps[2]
+    x, y, z = est.p_w_m
+    vx, vy, vz = est.v_w_mps
+    pts: list[Point] = [(0.0, x, y, z)]
+    t, e = 0.0, math.exp(-step_s / m.tau_v_s)
+    while t < m.timeout_s - 1e-9:
+        h = min(step_s, m.timeout_s - t)
+        e_h = e if h == step_s else math.exp(-h / m.tau_v_s)
+        g = m.tau_v_s * (1.0 - e_h)
+        x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
+            vz - cz) * g
+        vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
+        t += h
+        pts.append((t, x, y, z))
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    stop_s = speed / m.brake_mps2
+    n = max(1, math.ceil(stop_s / step_s))
+    for i in range(1, n + 1):     # a straight deceleration at brake_mps2
+        s = stop_s * i / n
+        f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
+        pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
+    return pts
+
+
+def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float
+                 ) -> tuple[float, int]:
+    """The smallest hull clearance to ``ob`` (moved at its velocity) over ``path`` if below
+    ``best``, and the index of the first point that has it; else ``(best, -1)``. Each point's
+    clearance is :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation."""
+    c = math.cos(ob.yaw_w_rad)
+    s = math.sin(ob.yaw_w_rad)
+    cx, cy = ob.c_w_m
+    vox, voy = ob.v_w_mps
+    moving = vox != 0.0 or voy != 0.0
+    hx = 0.5 * ob.size_m[0]
+    hy = 0.5 * ob.size_m[1]
+    hypot = math.hypot
+    at = -1
+    for i, (t, px, py, _) in enumerate(path):
+        if moving:
+            dx = px - (cx + vox * t)
+            dy = py - (cy + voy * t)
+        else:
+            dx = px - cx
+            dy = py - cy
+        lx = c * dx + s * dy           # into the box frame: R(-yaw)
+        ly = -s * dx + c * dy
+        ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+        oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+        if ox == 0.0 and oy == 0.0:    # inside: the depth to the nearest face
+            px_in, py_in = hx - abs(lx), hy - abs(ly)
+            dist = -px_in if px_in < py_in else -py_in
+        else:
+            dist = hypot(ox, oy)
+        if dist - hull_m < best:
+            best, at = dist - hull_m, i
+    return best, at
+
+
+def path_reach(path: list[Point]) -> float:
+    """The largest horizontal distance of a point of ``path`` from its first (m)."""
+    _, x0, y0, _ = path[0]
+    hypot = math.hypot
+    return max(hypot(px - x0, py - y0) for _, px, py, _ in path)
+
+
+def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
+                   cap_m: float, walls: Walls | None, wall_shift_m: float) -> float:
+    """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
+    inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
+    (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
+    the path's reach and the box's travel) is not below what is found is not looked at point
+    by point."""
+    _, x0, y0, z0 = path[0]
+    reach = path_reach(path)
+    t_end = path[-1][0]
+    best = cap_m
+    for ob in obstacles:
+        vox, voy = ob.v_w_mps
+        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end >= best:
+            continue
+        best = _box_nearest(path, ob, hull_m, best)[0]
+    if walls is not None:
+        (xl, xh), (yl, yh), (_, zh) = walls
+        climb = max(pz for _, _, _, pz in path) - z0
+        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
+                zh - z0 - climb + wall_shift_m < best):
+            for _, px, py, pz in path:
+                depth = min(px - xl, xh - px, py - yl, yh - py, zh - pz) + wall_shift_m
+                if depth < best:
+                    best = depth
+    return best
+
+
+def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
+                below_m: float) -> tuple[Obstacle, int] | None:
+    """The box the path comes nearest, its hull within ``below_m`` (each box moved at its
+    velocity; the first box and point in order among equals), moved to where it is at that
+    point's time, and the point's index; None when no box comes within ``below_m``."""
+    if not obstacles:
+        return None
+    _, x0, y0, _ = path[0]
+    reach = path_reach(path)
+    t_end = path[-1][0]
+    worst, hit, at = below_m, None, -1
+    for ob in obstacles:
+        vox, voy = ob.v_w_mps
+        bound = clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end
+        if bound - SKIP_SLACK_M >= worst:
+            continue
+        c, i = _box_nearest(path, ob, hull_m, worst)
+        if i >= 0:
+            worst, hit, at = c, ob, i
+    if hit is None:
+        return None
+    vox, voy = hit.v_w_mps
+    if vox != 0.0 or voy != 0.0:
+        t = path[at][0]
+        hit = Obstacle(hit.name, (hit.c_w_m[0] + vox * t, hit.c_w_m[1] + voy * t), hit.size_m,
+                       hit.yaw_w_rad)
+    return hit, at
+
+
+def toward_box(x_w_m: float, y_w_m: float, path: list[Point], hit: Obstacle, at: int
+               ) -> list[tuple[float, float]]:
+    """World-frame unit vectors toward ``hit`` (where it is at point ``at`` of ``path``): from
+    that point to the box's nearest point, then from the drone now, ``(x_w_m, y_w_m)``, to
+    the box's point nearest it."""
+    _, px, py, _ = path[at]
+    ux, uy, _ = surface_offset(px, py, hit)
+    ax, ay, _ = surface_offset(x_w_m, y_w_m, hit)
+    return [(-vx / n, -vy / n) for vx, vy in ((ux, uy), (ax, ay))
+            if (n := math.hypot(vx, vy)) > 0.0]

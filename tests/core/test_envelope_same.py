@@ -1,0 +1,136 @@
+"""The fast watchdog envelope (core/envelope.py + core/stopping.py) bounds every command to the
+same bits as the envelope before the speed work (tests/envelope_reference.py, 630bbfa's code):
+seeded random flights of calls (the envelope keeps the previous command's tilt between calls),
+both links, with and without the fence and walkers, near boxes and walls so that every branch
+runs: the command left alone, a sidestep, the blend ladder, the hover, none clear."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import envelope_reference as ref
+import numpy as np
+import pytest
+
+from mocapnav.core import envelope as new
+from mocapnav.core.geofence import Geofence, GeofenceParams
+from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.tilt import TiltParams
+from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+
+FENCE = Geofence(GeofenceParams())
+
+
+def _bits(lc: LinkCommand) -> tuple:
+    """Every number of a link command as its exact bits (float.hex), and its action."""
+    def h(v: object) -> object:
+        if isinstance(v, float):
+            return v.hex()
+        if isinstance(v, tuple):
+            return tuple(h(x) for x in v)
+        return v
+    tw = lc.twist_b
+    return (lc.action, None if tw is None else (h(tw.v_b_mps), h(tw.yaw_rate_radps)),
+            h(lc.v_b_est_mps), h(lc.yaw_w_rad))
+
+
+def _boxes(rng: np.random.Generator, x: float, y: float, walkers: bool) -> list[Obstacle]:
+    """0-6 boxes, most within 1.5 m of the drone (some overlapping it), of 0-0.8 m sides and
+    any yaw; a third of them moving when walkers are judged, a few slow ones otherwise."""
+    out = []
+    for i in range(int(rng.integers(0, 7))):
+        r = float(rng.uniform(0.0, 1.5)) if rng.random() < 0.8 else float(rng.uniform(1.5, 5))
+        a = float(rng.uniform(-math.pi, math.pi))
+        v = (0.0, 0.0)
+        if rng.random() < (0.35 if walkers else 0.15):
+            s = 1.0 if walkers else 0.04
+            v = (float(rng.uniform(-s, s)), float(rng.uniform(-s, s)))
+        size = (float(rng.uniform(0.0, 0.8)), float(rng.uniform(0.05, 0.8)))
+        out.append(Obstacle(f"b{i}", (x + r * math.cos(a), y + r * math.sin(a)), size,
+                            float(rng.uniform(-math.pi, math.pi)), v))
+    return out
+
+
+def _call(rng: np.random.Generator, walkers: bool) -> tuple[Estimate, LinkCommand,
+                                                            list[Obstacle]]:
+    p = (float(rng.uniform(-3.2, 3.2)), float(rng.uniform(-3.2, 3.2)),
+         float(rng.uniform(0.2, 2.6)))
+    v = tuple(float(c) for c in rng.uniform(-1.5, 1.5, 3) * rng.uniform(0, 1) * (1, 1, 0.4))
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    est = Estimate(float(rng.uniform(0, 100)), p, yaw, v, float(rng.uniform(-1, 1)),
+                   (1e-6,) * 3, 1e-6, (1e-4,) * 3, 1e-4, False)
+    kind = rng.random()
+    if kind < 0.05:
+        lc = LinkCommand(LinkAction.HOVER, yaw_w_rad=yaw)
+    else:
+        cmd = tuple(float(c) for c in rng.uniform(-1.2, 1.2, 3) * (1, 1, 0.5))
+        vb = (math.cos(yaw) * v[0] + math.sin(yaw) * v[1],
+              -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2])
+        lc = LinkCommand(LinkAction.FLY, VelocityCommand(cmd, float(rng.uniform(-1.5, 1.5))),
+                         vb if kind < 0.9 else None, yaw)
+    return est, lc, _boxes(rng, p[0], p[1], walkers)
+
+
+def _pair(link: str, flavour: str | None, fence: bool, walkers: bool):
+    envs = []
+    for mod in (ref, new):
+        env = mod.for_link(link, flavour, TiltParams(), VehicleParams(), 0.3,
+                           FENCE if fence else None)
+        assert env is not None
+        if walkers:
+            env = mod.WatchdogEnvelope(env.model, mod.EnvelopeParams(0.3, walkers=True),
+                                       FENCE if fence else None)
+        envs.append(env)
+    return envs
+
+
+@pytest.mark.parametrize("link, flavour", [("ardrone", None), ("mavlink", "px4"),
+                                           ("mavlink", "ardupilot")])
+@pytest.mark.parametrize("fence", [True, False])
+@pytest.mark.parametrize("walkers", [False, True])
+def test_every_bounded_command_is_the_same_to_the_bit(link: str, flavour: str | None,
+                                                      fence: bool, walkers: bool) -> None:
+    rng = np.random.default_rng([18, len(link), fence, walkers, len(flavour or "")])
+    old_env, new_env = _pair(link, flavour, fence, walkers)
+    seen: Counter[str] = Counter()
+    for _ in range(600):
+        est, lc, obstacles = _call(rng, walkers)
+        a = old_env.bound(est, lc, obstacles)
+        b = new_env.bound(est, lc, obstacles)
+        assert _bits(a) == _bits(b), (est, lc, obstacles)
+        assert (a is lc) == (b is lc)
+        seen["alone" if a is lc else "hover" if a.action is LinkAction.HOVER else "bounded"] += 1
+        # the state carried to the next call
+        assert new_env._prev_tilt == old_env._prev_tilt
+    assert new_env.bounded == old_env.bounded
+    # every outcome was reached (the test judged something)
+    assert seen["alone"] > 50 and seen["bounded"] > 50, seen
+    if link == "ardrone":
+        assert seen["hover"] > 0, seen
+
+
+def test_paths_and_clearances_are_the_same_to_the_bit() -> None:
+    """The pieces the decision is made of: the stopping path of any command and its
+    clearance, for both links."""
+    rng = np.random.default_rng(1818)
+    for link, flavour in (("ardrone", None), ("mavlink", "px4")):
+        old_env, new_env = _pair(link, flavour, True, True)
+        for _ in range(300):
+            est, lc, obstacles = _call(rng, True)
+            old_env._prev_tilt = new_env._prev_tilt = tuple(
+                float(t) for t in rng.uniform(-0.2, 0.2, 2))
+            pa, pb = old_env.path(est, lc), new_env.path(est, lc)
+            assert [tuple(v.hex() for v in pt) for pt in pa] == \
+                   [tuple(v.hex() for v in pt) for pt in pb]
+            assert old_env.clearance_m(pa, obstacles).hex() == \
+                   new_env.clearance_m(pb, obstacles).hex()
+            assert ref._threats(est.p_w_m[0], est.p_w_m[1], pa, obstacles, 0.3, 0.05) == \
+                   _new_threats(est, pb, obstacles)
+
+
+def _new_threats(est: Estimate, path, obstacles) -> list[tuple[float, float]]:
+    from mocapnav.core.stopping import nearest_box, toward_box
+
+    near = nearest_box(path, obstacles, 0.3, 0.05)
+    return [] if near is None else toward_box(est.p_w_m[0], est.p_w_m[1], path, *near)
