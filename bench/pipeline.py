@@ -28,6 +28,11 @@ The targets of the issue are printed as met / not met, never asserted.
 Run from the repository root::
 
     python bench/pipeline.py [--frames N] [--repeat R] [--warmup W] [--json PATH]
+    python bench/pipeline.py --baseline 17af075 [--frames N] [--repeat R]
+
+``--baseline COMMIT`` times "core via Supervisor.step" (with and without the watchdog
+envelope where the tree has one) in COMMIT's tree and in this one, side by side in one run
+(bench/pipeline_baseline.py), and prints the ratios.
 """
 
 from __future__ import annotations
@@ -173,6 +178,45 @@ def with_numpy_scalars(sc: Scenario) -> Scenario:
     gives (the built-in simulator's poses are such scalars)."""
     z = [tuple(np.float64(v) for v in p) for p in sc.z]
     return Scenario(sc.t_s, z, sc.z_arr, sc.setpoints, sc.obstacles)  # type: ignore[arg-type]
+
+
+def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
+                ) -> list[tuple[float, float, float, float]]:
+    """The poses of a flight at the scenario's capture times: the simulator's AR.Drone model
+    (sim/model/ardrone.py: its optical-flow hover noise, no wind) flown from the circle's first
+    pose by :func:`supervisor_in_mission` with the envelope (each frame's command sent as its
+    PCMD, the hover for anything but FLY), measured with the circle's pose noise. The bench's
+    circle turns its yaw and never follows the commands, so the velocity loop holds a full
+    tilt much of the lap, the envelope's worst case (its path reaches 3 m); here the drone
+    follows them, as in the daemon. A timing input, not a flight judged."""
+    from mocapnav.sim.model.ardrone import ArdroneVehicle
+    from mocapnav.core.tilt import ardrone_inputs
+
+    rng = np.random.default_rng([20261224, len(obs)])
+    x0, y0, z0, yaw0 = sc.z[0]
+    drone = ArdroneVehicle(cfg.sim.vehicle, np.random.default_rng(len(obs)), (x0, y0, z0), yaw0)
+    drone.mode = DroneMode.FLYING
+    drone.t_s = sc.t_s[0]
+    est = _estimator_after_first(sc, cfg.estimator.params())
+    sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope=True)
+    tp = cfg.velocity_loop
+    poses = [sc.z[0]]
+    for t in sc.t_s[1:]:
+        drone.step_to(t)
+        n = rng.normal(0.0, 1.0, 4)
+        z = (drone.x_w_m + SIGMA_P_M * float(n[0]), drone.y_w_m + SIGMA_P_M * float(n[1]),
+             drone.z_w_m + SIGMA_P_M * float(n[2]),
+             wrap_to_pi(drone.yaw_w_rad + SIGMA_YAW_RAD * float(n[3])))
+        poses.append(z)
+        lc = sup.step(t, est.measurement(t, z), DroneMode.FLYING, obs).command
+        drone.receive_pcmd(t, ardrone_inputs(lc, tp).tilt)
+    return poses
+
+
+def with_poses(sc: Scenario, poses: Sequence[tuple[float, float, float, float]]) -> Scenario:
+    """``sc`` with other poses at the same capture times (setpoints from them)."""
+    return Scenario(sc.t_s, list(poses), np.asarray(poses, dtype=float),
+                    [corner_setpoint(p[0], p[1]) for p in poses], sc.obstacles)
 
 
 def active_per_frame(sc: Scenario, obs: Sequence[Obstacle], cfg: Config) -> float:
@@ -503,6 +547,14 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
         for n in counts:
             rows.append(Row(label, n, lambda obs=sc.obstacles[n], run=run: run(obs),
                             f"{key}_{n}", []))
+    for n in counts:     # the same step on a flight's own poses (flown_poses)
+        sc_f = with_poses(sc, flown_poses(sc, cfg, sc.obstacles[n]))
+        for label, key, env in (("core via Supervisor.step, a flight's poses", "sup_flown",
+                                 False),
+                                ("  same with the envelope", "sup_env_flown", True)):
+            rows.append(Row(label, n, lambda sc_f=sc_f, obs=sc.obstacles[n], env=env:
+                            run_supervisor_core(sc_f, cfg, obs, with_envelope=env),
+                            f"{key}_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
                     lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))
@@ -633,11 +685,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20261214)
     ap.add_argument("--gc", action="store_true", help="leave the garbage collector on")
     ap.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    ap.add_argument("--baseline", metavar="COMMIT",
+                    help="Supervisor.step only, COMMIT's tree beside this one (the ratios)")
     args = ap.parse_args(argv)
-    counts = sorted({int(c) for c in args.obstacles.split(",")})
+    try:
+        counts = sorted({int(c) for c in args.obstacles.split(",")})
+    except ValueError:
+        ap.error("--obstacles: comma-separated integers")
     if args.frames < 10 or args.repeat < 1 or args.warmup < 0 or len(counts) < 2 \
             or counts[0] < 0:
         ap.error("need --frames >= 10, --repeat >= 1, --warmup >= 0, >= 2 obstacle counts")
+    if args.baseline:
+        from pipeline_baseline import compare
+
+        return compare(args.baseline, args.frames, args.repeat, args.seed, counts, args.json)
 
     cfg = Config()
     info = machine_info()

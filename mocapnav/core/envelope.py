@@ -51,6 +51,8 @@ from mocapnav.core.stopping import (
     VelocityHold,
     nearest_box,
     path_clearance,
+    path_keeps,
+    capsule_keeps,
     tilt_path,
     toward_box,
     velocity_path,
@@ -116,11 +118,16 @@ class WatchdogEnvelope:
             self._remember(lc)
             return lc
         lc_path = self.path(est, lc)
+        if path_keeps(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+                      self._walls if self.fence is not None else None, self._fence_shift):
+            self._remember(lc)      # clear: what clearance_m would have said, sooner
+            return lc
         best, best_clear = lc, self.clearance_m(lc_path, obstacles)
         if best_clear < self.p.margin_m:
             best, best_clear = self._sidestep(est, lc, lc_path, obstacles, best, best_clear)
         if best_clear < self.p.margin_m:
-            for k in _search_order(lambda k: self._clear(est, lc, k, obstacles)):
+            floor = best_clear      # it only grows: below it a candidate changes nothing
+            for k in _search_order(lambda k: self._clear(est, lc, k, obstacles, floor)):
                 cand, c = self._tried[k]
                 if c > best_clear:
                     best, best_clear = cand, c
@@ -147,7 +154,8 @@ class WatchdogEnvelope:
                 cand = self._toward_removed(est, lc, toward, s)
                 if cand is None:
                     break
-                c = self.clearance_m(self.path(est, cand), obstacles)
+                # only a clearance above best_clear changes anything: exact above it
+                c = self.clearance_m(self.path(est, cand), obstacles, best_clear)
                 if c > best_clear:
                     best, best_clear = cand, c
                 if c >= self.p.margin_m + SIDESTEP_EXTRA_M:
@@ -174,13 +182,15 @@ class WatchdogEnvelope:
         return self._tilt_command(lc, af - cut * nx, al - cut * ny, vz_ref, r_ref)
 
     def _clear(self, est: Estimate, lc: LinkCommand, k: float | None,
-               obstacles: Sequence[Obstacle]) -> bool:
-        """Candidate ``k`` (a blend, None: the onboard hover) judged and kept in ``_tried``."""
+               obstacles: Sequence[Obstacle], floor_m: float) -> bool:
+        """Candidate ``k`` (a blend, None: the onboard hover) judged and kept in ``_tried``
+        (its clearance exact when above ``floor_m``)."""
         if k is None:
             cand: LinkCommand | None = LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad)
         else:
             cand = self._candidate(est, lc, k)
-        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles)
+        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles,
+                                                             floor_m)
         self._tried[k] = (cand or lc, c)
         return c >= self.p.margin_m
 
@@ -197,8 +207,33 @@ class WatchdogEnvelope:
                                   k * vz_ref, k * r_ref)
 
     def _far(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]) -> bool:
-        """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``): clear unseen."""
+        """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``), or (AR.Drone) of
+        the capsule round its own drift (:meth:`drift_s`): clear unseen."""
         horizontal_m, up_m, t_end_s = self.reach_m(est, lc)
+        if not self._far_disc(est, obstacles, horizontal_m, up_m, t_end_s):
+            if not isinstance(self.model, TiltHold):
+                return False
+            g = self.drift_s()
+            vx, vy, _ = est.v_w_mps
+            walls = self._walls if self.fence is not None else None
+            return capsule_keeps(est.p_w_m, (vx * g, vy * g),
+                                 horizontal_m - math.hypot(vx, vy) * g, up_m, t_end_s,
+                                 obstacles, self.p.hull_radius_m, self.p.margin_m, walls,
+                                 self._fence_shift)
+        return True
+
+    def drift_s(self) -> float:
+        """AR.Drone: how far the velocity now carries the drone under the drag to the end of
+        the held forcing, in seconds of it (``(1 - e^(-d t_f)) / d``): :meth:`reach_m`'s
+        bound is ``|v0|`` times this plus the reach of the forcing and of the brake, which
+        is the radius round that drift's segment the path stays in."""
+        m = self.model
+        assert isinstance(m, TiltHold)
+        d, t_f = m.tilt.drag_per_s, m.watchdog_s + m.tau_tilt_s
+        return -math.expm1(-d * t_f) / d if d > 0.0 else t_f
+
+    def _far_disc(self, est: Estimate, obstacles: Sequence[Obstacle], horizontal_m: float,
+                  up_m: float, t_end_s: float) -> bool:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
         hull = self.p.hull_radius_m
@@ -308,14 +343,16 @@ class WatchdogEnvelope:
             return velocity_path(self.model, self.p.step_s, est, lc)
         return self._tilt_path(est, lc)
 
-    def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle]) -> float:
+    def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle],
+                    floor_m: float = -math.inf) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
-        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point."""
+        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. Exact
+        above ``floor_m``; below it only known to be below (core/stopping.py)."""
         return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
                               self._walls if self.fence is not None else None,
-                              self._fence_shift)
+                              self._fence_shift, floor_m)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:

@@ -194,11 +194,12 @@ def velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
     return pts
 
 
-def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float
-                 ) -> tuple[float, int]:
+def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
+                 enough: float = -math.inf) -> tuple[float, int]:
     """The smallest hull clearance to ``ob`` (moved at its velocity) over ``path`` if below
     ``best``, and the index of the first point that has it; else ``(best, -1)``. Each point's
-    clearance is :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation."""
+    clearance is :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation.
+    Once one is below ``enough`` that one is returned at once (the rest are not looked at)."""
     c = math.cos(ob.yaw_w_rad)
     s = math.sin(ob.yaw_w_rad)
     cx, cy = ob.c_w_m
@@ -226,6 +227,8 @@ def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float
             dist = hypot(ox, oy)
         if dist - hull_m < best:
             best, at = dist - hull_m, i
+            if best < enough:
+                break
     return best, at
 
 
@@ -237,31 +240,106 @@ def path_reach(path: list[Point]) -> float:
 
 
 def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
-                   cap_m: float, walls: Walls | None, wall_shift_m: float) -> float:
+                   cap_m: float, walls: Walls | None, wall_shift_m: float,
+                   floor_m: float = -math.inf) -> float:
     """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
     inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
     (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
     the path's reach and the box's travel) is not below what is found is not looked at point
-    by point."""
+    by point. Exact when above ``floor_m``; else some value below ``floor_m`` (the search
+    stops at the first point ``SKIP_SLACK_M`` under it: a caller that only wants to know
+    whether the path beats ``floor_m`` learns that it does not)."""
     _, x0, y0, z0 = path[0]
     reach = path_reach(path)
     t_end = path[-1][0]
     best = cap_m
+    enough = floor_m - SKIP_SLACK_M
     for ob in obstacles:
         vox, voy = ob.v_w_mps
         if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end >= best:
             continue
-        best = _box_nearest(path, ob, hull_m, best)[0]
+        best = _box_nearest(path, ob, hull_m, best, enough)[0]
+        if best < enough:
+            return best
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
         climb = max(pz for _, _, _, pz in path) - z0
         if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
                 zh - z0 - climb + wall_shift_m < best):
             for _, px, py, pz in path:
-                depth = min(px - xl, xh - px, py - yl, yh - py, zh - pz) + wall_shift_m
+                depth = px - xl            # min(px - xl, xh - px, py - yl, yh - py, zh - pz)
+                if xh - px < depth:
+                    depth = xh - px
+                if py - yl < depth:
+                    depth = py - yl
+                if yh - py < depth:
+                    depth = yh - py
+                if zh - pz < depth:
+                    depth = zh - pz
+                depth += wall_shift_m
                 if depth < best:
                     best = depth
+                    if best < enough:
+                        return best
     return best
+
+
+def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
+               margin_m: float, walls: Walls | None, wall_shift_m: float) -> bool:
+    """True when every point of ``path`` keeps the hull ``margin_m`` clear of every box and
+    :func:`path_clearance`'s wall depth at ``margin_m`` or more: then ``path_clearance`` is
+    ``margin_m`` or more too, found with fewer points looked at (a box whose bound from the
+    start is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one within ``cap_m``). False
+    at the first point that does not (``path_clearance`` then says by how much)."""
+    _, x0, y0, z0 = path[0]
+    reach = path_reach(path)
+    t_end = path[-1][0]
+    need = margin_m + SKIP_SLACK_M
+    for ob in obstacles:
+        vox, voy = ob.v_w_mps
+        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end >= need:
+            continue
+        if _box_nearest(path, ob, hull_m, margin_m, math.inf)[1] >= 0:
+            return False
+    if walls is not None:
+        (xl, xh), (yl, yh), (_, zh) = walls
+        climb = max(pz for _, _, _, pz in path) - z0
+        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
+                zh - z0 - climb + wall_shift_m < need):
+            for _, px, py, pz in path:
+                if min(px - xl, xh - px, py - yl, yh - py, zh - pz) + wall_shift_m < margin_m:
+                    return False
+    return True
+
+
+def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, float],
+                  radius_m: float, up_m: float, t_end_s: float, obstacles: Sequence[Obstacle],
+                  hull_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
+                  ) -> bool:
+    """True when a path that stays within ``radius_m`` of the segment from ``p0_w_m`` to
+    ``p0_w_m + drift_w_m`` (horizontally; at most ``up_m`` higher; ``t_end_s`` long) keeps the
+    hull ``margin_m`` + ``SKIP_SLACK_M`` clear of every box (each within the circle round its
+    corners, moved at its speed for ``t_end_s``) and :func:`path_clearance`'s wall depth
+    that much or more: then such a path's clearance is ``margin_m`` or more."""
+    x0, y0, z0 = p0_w_m
+    dx, dy = drift_w_m
+    x1, y1 = x0 + dx, y0 + dy
+    l2 = dx * dx + dy * dy
+    need = margin_m + SKIP_SLACK_M
+    hypot = math.hypot
+    for ob in obstacles:
+        cx, cy = ob.c_w_m
+        u = ((cx - x0) * dx + (cy - y0) * dy) / l2 if l2 > 0.0 else 0.0
+        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+        if hypot(cx - x0 - u * dx, cy - y0 - u * dy) - 0.5 * hypot(*ob.size_m) - hull_m \
+                - radius_m - hypot(*ob.v_w_mps) * t_end_s < need:
+            return False
+    if walls is not None:
+        (xl, xh), (yl, yh), (_, zh) = walls
+        if (min(min(x0, x1) - xl, xh - max(x0, x1), min(y0, y1) - yl, yh - max(y0, y1))
+                - radius_m + wall_shift_m < need or zh - z0 - up_m + wall_shift_m < need):
+            return False
+    return True
 
 
 def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,

@@ -1,0 +1,111 @@
+"""``bench/pipeline.py --baseline COMMIT``: the core's per-frame cost, an old commit beside this
+tree, in one run.
+
+The common per-frame call of both trees is what ``bench/pipeline.py`` times as "core via
+Supervisor.step": the estimator's measurement, ``Supervisor.step`` (navigator, controller,
+obstacle field and, where the tree has it, the watchdog envelope) and the tilt mapping, over
+the bench's seeded 120 Hz circle with 0, 5 and 50 boxes. Each tree is timed by its own
+``bench/pipeline.py`` (``make_scenario``, ``run_supervisor_core``) in a fresh process, so each
+runs its own code on its own scenario; a digest of the scenario's poses and boxes is printed
+for each tree: the same digest, the same inputs. The baseline is checked out into a temporary
+git worktree (bench/speed.py's ``Baseline``) that is removed at the end. The trees alternate
+(old, new, old, new, ...) ``--repeat`` times, one warm-up loop before each timed one, the
+garbage collector off while timing; the median per tree is reported and the ratio new / old
+(below 1: this tree is faster). Printed, never judged against a threshold: on a shared machine
+only the ratios of one run mean anything.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+from speed import REPO, Baseline
+
+# run in the tree's root with the tree on sys.path: its own bench/pipeline.py and mocapnav
+CHILD = r"""
+import gc, hashlib, inspect, json, sys
+sys.path.insert(0, "bench")
+import pipeline as P
+from mocapnav.config import Config
+frames, seed, counts = json.loads(sys.argv[1])
+cfg = Config()
+sc = P.make_scenario(frames, counts, seed, cfg)
+boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
+digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
+has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
+us = {}
+for n in counts:
+    for env in ((False, True) if has_env else (False,)):
+        kw = {"with_envelope": True} if env else {}
+        P.run_supervisor_core(sc, cfg, sc.obstacles[n], **kw)        # warm-up
+        gc.collect()
+        gc.disable()
+        try:
+            ns, k = P.run_supervisor_core(sc, cfg, sc.obstacles[n], **kw)
+        finally:
+            gc.enable()
+        us[f"{n}{'+envelope' if env else ''}"] = ns / k / 1000.0
+print(json.dumps({"digest": digest, "us": us}))
+"""
+
+
+def run_child(tree: Path, frames: int, seed: int, counts: list[int]) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps([frames, seed, counts])],
+                          cwd=tree, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{tree}: exit {done.returncode}: {done.stderr.strip()[-400:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
+            json_path: str | None) -> int:
+    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True, check=False).stdout.strip()
+    samples: dict[str, dict[str, list[float]]] = {"old": {}, "new": {}}
+    digests: dict[str, set[str]] = {"old": set(), "new": set()}
+    load0 = os.getloadavg()[0]
+    try:
+        with Baseline(commit) as old:
+            trees = {"old": old, "new": REPO}
+            for _ in range(repeat):
+                for name, tree in trees.items():
+                    got = run_child(tree, frames, seed, counts)
+                    digests[name].add(got["digest"])
+                    for key, v in got["us"].items():
+                        samples[name].setdefault(key, []).append(v)
+    except (RuntimeError, subprocess.CalledProcessError) as exc:
+        print(f"pipeline --baseline: {exc}", file=sys.stderr)
+        return 1
+    med = {t: {k: statistics.median(v) for k, v in s.items()} for t, s in samples.items()}
+    same = digests["old"] == digests["new"]
+    print(f"core per frame via Supervisor.step (+ estimator + tilt): old = {commit}, new = this "
+          f"tree (HEAD {head or '?'}); python {platform.python_version()}, "
+          f"{os.cpu_count()} cpus, load {load0:.2f} -> {os.getloadavg()[0]:.2f}")
+    print(f"{frames} frames, seed {seed}, median of {repeat} runs per tree, interleaved; "
+          f"scenario digest old {','.join(sorted(digests['old']))}, new "
+          f"{','.join(sorted(digests['new']))}: "
+          f"{'the same inputs' if same else 'DIFFERENT inputs'}")
+    print()
+    head_row = f"{'obstacles':>9} {'old us':>9} {'new us':>9} {'new/old':>8}   " \
+               f"{'new + envelope us':>17} {'(+env)/old':>10}"
+    print(head_row)
+    print("-" * len(head_row))
+    for n in counts:
+        o, nw = med["old"][str(n)], med["new"][str(n)]
+        e = med["new"].get(f"{n}+envelope")
+        tail = f"   {e:>17.2f} {e / o:>9.2f}x" if e is not None else ""
+        print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
+    if json_path:
+        with open(json_path, "w", encoding="utf-8") as f:
+            json.dump({"baseline": commit, "head": head, "frames": frames, "seed": seed,
+                       "repeat": repeat, "digests": {k: sorted(v) for k, v in digests.items()},
+                       "samples_us": samples, "median_us": med}, f, indent=1)
+            f.write("\n")
+    return 0
