@@ -101,6 +101,8 @@ class WatchdogEnvelope:
         self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
         self._decay: dict[float, Decays] = {}
+        self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
+            None, (0.0, 0.0, 0.0, 0.0))
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -295,11 +297,16 @@ class WatchdogEnvelope:
     # -- the AR.Drone: tilt ---------------------------------------------------------------------
     def _tilt_refs(self, lc: LinkCommand) -> tuple[float, float, float, float]:
         """The held (fwd tilt rad, left tilt rad, vz_ref m/s, yaw rate rad/s) of a FLY command,
-        as the link's velocity loop makes them (core/tilt.py)."""
+        as the link's velocity loop makes them (core/tilt.py); the last command's kept (one
+        bound() asks for them up to three times: its reach, its path, the tilt it leaves)."""
+        if lc is self._refs[0]:
+            return self._refs[1]
         t = self.model.tilt  # type: ignore[union-attr]
         tc = velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, t)
-        return (-tc.pitch_cmd_norm * t.tilt_max_rad, -tc.roll_cmd_norm * t.tilt_max_rad,
+        refs = (-tc.pitch_cmd_norm * t.tilt_max_rad, -tc.roll_cmd_norm * t.tilt_max_rad,
                 tc.gaz_cmd_norm * t.vz_max_mps, -tc.yaw_cmd_norm * t.yaw_rate_max_radps)
+        self._refs = (lc, refs)
+        return refs
 
     def _stop_forcing(self, est: Estimate) -> tuple[float, float]:
         """The body-frame forcing (m/s^2) that, held from the command's effect to the watchdog,
