@@ -8,7 +8,10 @@ a seeded, noisy 120 Hz measurement sequence: a drone flying a 1 m circle (the de
 frames are one lap) with a turning yaw that crosses +-pi, capture-time jitter and dropped
 frames, so ``dt`` varies. It does so with 0, 5 and 50 obstacle boxes: 40 % of them on a ring
 just outside the path, each inside the influence distance for the same share of the lap, the
-rest far away, so both the cheap and the full per-obstacle paths run.
+rest far away, so both the cheap and the full per-obstacle paths run. The circle's poses never
+follow the commands, which holds the velocity loop at a full tilt much of the lap: the watchdog
+envelope's worst case. So ``Supervisor.step`` is also timed on a flight's own poses
+(:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on).
 
 The same filter step is done by ``filterpy.kalman.KalmanFilter`` (predict + update with the same
 F, Q, H, R and the same yaw unwrapping), once with F and Q rebuilt for each measured ``dt`` (what

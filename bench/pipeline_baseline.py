@@ -11,7 +11,9 @@ for each tree: the same digest, the same inputs. The baseline is checked out int
 git worktree (bench/speed.py's ``Baseline``) that is removed at the end. The trees alternate
 (old, new, old, new, ...) ``--repeat`` times, one warm-up loop before each timed one, the
 garbage collector off while timing; the median per tree is reported and the ratio new / old
-(below 1: this tree is faster). Printed, never judged against a threshold: on a shared machine
+(below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
+``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
+written to a temporary file that both children read), where the drone follows the commands. Printed, never judged against a threshold: on a shared machine
 only the ratios of one run mean anything.
 """
 
@@ -23,6 +25,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from speed import REPO, Baseline
@@ -33,9 +36,12 @@ import gc, hashlib, inspect, json, sys
 sys.path.insert(0, "bench")
 import pipeline as P
 from mocapnav.config import Config
-frames, seed, counts = json.loads(sys.argv[1])
+import dataclasses
+frames, seed, counts, flown_path = json.loads(sys.argv[1])
 cfg = Config()
 sc = P.make_scenario(frames, counts, seed, cfg)
+with open(flown_path, encoding="utf-8") as f:
+    flown = {int(n): [tuple(p) for p in poses] for n, poses in json.load(f).items()}
 boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
 digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
 has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
@@ -51,17 +57,42 @@ for n in counts:
         finally:
             gc.enable()
         us[f"{n}{'+envelope' if env else ''}"] = ns / k / 1000.0
+        sc_f = dataclasses.replace(sc, z=flown[n])
+        P.run_supervisor_core(sc_f, cfg, sc.obstacles[n], **kw)
+        gc.collect()
+        gc.disable()
+        try:
+            ns, k = P.run_supervisor_core(sc_f, cfg, sc.obstacles[n], **kw)
+        finally:
+            gc.enable()
+        us[f"flown {n}{'+envelope' if env else ''}"] = ns / k / 1000.0
 print(json.dumps({"digest": digest, "us": us}))
 """
 
 
-def run_child(tree: Path, frames: int, seed: int, counts: list[int]) -> dict:
+def run_child(tree: Path, frames: int, seed: int, counts: list[int], flown: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
-    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps([frames, seed, counts])],
+    done = subprocess.run([sys.executable, "-c", CHILD,
+                           json.dumps([frames, seed, counts, str(flown)])],
                           cwd=tree, env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"{tree}: exit {done.returncode}: {done.stderr.strip()[-400:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
+    """This tree's flight poses (pipeline.flown_poses) for each count, in a temporary JSON
+    file: both trees time their Supervisor.step on the same poses."""
+    import pipeline as P
+    from mocapnav.config import Config
+
+    cfg = Config()
+    sc = P.make_scenario(frames, counts, seed, cfg)
+    poses = {str(n): P.flown_poses(sc, cfg, sc.obstacles[n]) for n in counts}
+    fd, name = tempfile.mkstemp(prefix="mocapnav-flown-", suffix=".json")
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        json.dump(poses, f)
+    return Path(name)
 
 
 def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
@@ -71,18 +102,21 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
     samples: dict[str, dict[str, list[float]]] = {"old": {}, "new": {}}
     digests: dict[str, set[str]] = {"old": set(), "new": set()}
     load0 = os.getloadavg()[0]
+    flown = flown_file(frames, seed, counts)
     try:
         with Baseline(commit) as old:
             trees = {"old": old, "new": REPO}
             for _ in range(repeat):
                 for name, tree in trees.items():
-                    got = run_child(tree, frames, seed, counts)
+                    got = run_child(tree, frames, seed, counts, flown)
                     digests[name].add(got["digest"])
                     for key, v in got["us"].items():
                         samples[name].setdefault(key, []).append(v)
     except (RuntimeError, subprocess.CalledProcessError) as exc:
         print(f"pipeline --baseline: {exc}", file=sys.stderr)
         return 1
+    finally:
+        flown.unlink(missing_ok=True)
     med = {t: {k: statistics.median(v) for k, v in s.items()} for t, s in samples.items()}
     same = digests["old"] == digests["new"]
     print(f"core per frame via Supervisor.step (+ estimator + tilt): old = {commit}, new = this "
@@ -95,13 +129,20 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
     print()
     head_row = f"{'obstacles':>9} {'old us':>9} {'new us':>9} {'new/old':>8}   " \
                f"{'new + envelope us':>17} {'(+env)/old':>10}"
-    print(head_row)
-    print("-" * len(head_row))
-    for n in counts:
-        o, nw = med["old"][str(n)], med["new"][str(n)]
-        e = med["new"].get(f"{n}+envelope")
-        tail = f"   {e:>17.2f} {e / o:>9.2f}x" if e is not None else ""
-        print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
+    for title, pre in (("the bench's circle (the poses never follow the commands)", ""),
+                       ("a flight's own poses (flown_poses, this tree's flight)", "flown ")):
+        print(title)
+        print(head_row)
+        print("-" * len(head_row))
+        for n in counts:
+            o, nw = med["old"][f"{pre}{n}"], med["new"][f"{pre}{n}"]
+            e = med["new"].get(f"{pre}{n}+envelope")
+            eo = med["old"].get(f"{pre}{n}+envelope")
+            tail = f"   {e:>17.2f} {e / o:>9.2f}x" if e is not None else ""
+            if eo is not None and e is not None:
+                tail += f"   old + envelope {eo:.2f} us: new/old {e / eo:.2f}x"
+            print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
+        print()
     if json_path:
         with open(json_path, "w", encoding="utf-8") as f:
             json.dump({"baseline": commit, "head": head, "frames": frames, "seed": seed,
