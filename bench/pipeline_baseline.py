@@ -13,8 +13,9 @@ git worktree (bench/speed.py's ``Baseline``) that is removed at the end. The tre
 garbage collector off while timing; the median per tree is reported and the ratio new / old
 (below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
-written to a temporary file that both children read), where the drone follows the commands. Printed, never judged against a threshold: on a shared machine
-only the ratios of one run mean anything.
+written to a temporary file that both children read), where the drone follows the
+commands. Printed, never judged against a threshold: on a shared machine only the ratios of
+one run mean anything.
 """
 
 from __future__ import annotations
