@@ -134,3 +134,70 @@ def _new_threats(est: Estimate, path, obstacles) -> list[tuple[float, float]]:
 
     near = nearest_box(path, obstacles, 0.3, 0.05)
     return [] if near is None else toward_box(est.p_w_m[0], est.p_w_m[1], path, *near)
+
+
+@pytest.mark.parametrize("closed_loop", [True, False])
+def test_a_flown_mission_is_bounded_the_same(closed_loop: bool) -> None:
+    """Recorded inputs: the calls the supervisor makes in 20 s of a mission round boxes (the
+    corners of a 1 m square, 5 boxes on the ring outside it, the fence on), the drone the
+    simulator's AR.Drone model following the commands (closed loop) or a circle that never
+    does (open loop: the velocity loop holds a full tilt, most commands are bounded, the
+    ladder runs), replayed through the old and the new envelope."""
+    from mocapnav.config import Config
+    from mocapnav.core.avoidance import PotentialField
+    from mocapnav.core.estimator import CoastingEstimator
+    from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
+    from mocapnav.core.pid import PositionController
+    from mocapnav.core.supervisor import Phase, Supervisor, Timeouts
+    from mocapnav.core.tilt import ardrone_inputs
+    from mocapnav.core.types import DroneMode
+    from mocapnav.sim.model.ardrone import ArdroneVehicle
+
+    cfg = Config()
+    rng = np.random.default_rng(20261224)
+    boxes = [Obstacle(f"b{i}", (1.55 * math.cos(a), 1.55 * math.sin(a)), (0.4, 0.3), a)
+             for i, a in enumerate(2 * math.pi * k / 5 + 0.4 for k in range(5))]
+    corners = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)]
+    nav = Navigator([Waypoint((x, y, 1.0)) for _ in range(20) for x, y in corners],
+                    Tolerance(cfg.navigator.position_tolerance_m, cfg.yaw_tolerance_rad))
+    c = cfg.controller
+    env = new.for_link("ardrone", None, cfg.velocity_loop, cfg.sim.vehicle,
+                       cfg.avoidance.hull_radius_m, Geofence(cfg.geofence))
+    sup = Supervisor(nav, PositionController(c.x.gains(), c.y.gains(), c.z.gains(), c.yaw.gains()),
+                     PotentialField(cfg.avoidance), Timeouts(mission_s=1e9), "hover",
+                     envelope=env)
+    calls: list[tuple[Estimate, LinkCommand, list[Obstacle]]] = []
+    bound = env.bound
+
+    def recorded(est: Estimate, lc: LinkCommand, obstacles) -> LinkCommand:
+        calls.append((est, lc, list(obstacles)))
+        return bound(est, lc, obstacles)
+
+    env.bound = recorded  # type: ignore[method-assign]
+    est = CoastingEstimator(cfg.estimator.params())
+    drone = ArdroneVehicle(cfg.sim.vehicle, np.random.default_rng(5), (1.0, 0.0, 1.0), 2.5)
+    drone.mode = DroneMode.FLYING
+    for k in range(2400):
+        t = k / 120.0
+        if closed_loop:
+            drone.step_to(t)
+            x, y, z, yaw = drone.x_w_m, drone.y_w_m, drone.z_w_m, drone.yaw_w_rad
+        else:
+            a = 2 * math.pi * t / 20.0
+            x, y, z, yaw = math.cos(a), math.sin(a), 1.0, math.remainder(2.5 + 0.6 * t, 2 * math.pi)
+        n = rng.normal(0.0, 1.0, 4)
+        pose = (x + 5e-4 * float(n[0]), y + 5e-4 * float(n[1]), z + 5e-4 * float(n[2]),
+                math.remainder(yaw + 2e-3 * float(n[3]), 2 * math.pi))
+        e = est.measurement(t, pose)
+        out = sup.step(t, e, DroneMode.HOVERING if k < 2 else DroneMode.FLYING, boxes)
+        drone.receive_pcmd(t, ardrone_inputs(out.command, cfg.velocity_loop).tilt)
+    assert sup.phase is Phase.MISSION and len(calls) > 2000
+    old_env, new_env = _pair("ardrone", None, True, False)
+    changed = gentler = 0
+    for e, lc, obstacles in calls:
+        a, b = old_env.bound(e, lc, obstacles), new_env.bound(e, lc, obstacles)
+        assert _bits(a) == _bits(b) and (a is lc) == (b is lc), (e, lc)
+        changed += a is not lc
+        gentler += a is not lc and a.action is LinkAction.FLY     # a sidestep or a blend
+    assert new_env.bounded == old_env.bounded == changed == env.bounded
+    assert changed > 20 and gentler > 10, (changed, gentler)
