@@ -20,18 +20,18 @@ from the estimate's position and velocity) and judges it: the hull (``hull_radiu
 stay ``margin_m`` clear of every known box, each moved along its tracked velocity for the
 time into the path, and the drone ``margin_m`` short of a fence breach (``breach_m`` past a
 wall or the ceiling; ``fence_margin_m`` sets another depth).
-A command whose path is clear is returned unchanged (the same object: open-space flight is
-not touched; the path is not even computed while a bound on its reach, :meth:`reach_m`, keeps
-away from everything). Otherwise it is replaced by a gentler one. First a sidestep: the
-command's part across the box its path comes nearest kept (the dodge goes on, no weave) and
-its held acceleration (MAVLink: setpoint) toward that box taken away, 1/4 of the way to the
-stop's, 1/2, ... up to 3 times it, the first whose path keeps ``margin_m`` + 0.05 m. Else the
-command's own held acceleration blended toward the one that stops the drone by the watchdog
-(MAVLink: the setpoint scaled), keeping 3/4 of it if that is clear, else 1/2, else the first
-clear of 1/4, none of it, and (AR.Drone) the onboard hover, whose brake is the vehicle's own
-closed loop.
-When none is clear, the one whose path keeps the largest clearance. Pure: the time is the
-estimate's, no clock, no I/O.
+A command whose path is clear is returned unchanged (the same object: open-space flight is not
+touched; the path is not even computed while a bound on its reach, :meth:`reach_m` (a disc
+round the drone; AR.Drone: also a capsule round the drift of its velocity), keeps away from
+everything; core/stopping.py has the paths and these bounds). Otherwise it is replaced by a
+gentler one. First a sidestep: the command's part across the box its path comes nearest kept
+(the dodge goes on, no weave) and its held acceleration (MAVLink: setpoint) toward that box
+taken away, 1/4 of the way to the stop's, 1/2, ... up to 3 times it, the first whose path keeps
+``margin_m`` + 0.05 m. Else the command's own held acceleration blended toward the one that
+stops the drone by the watchdog (MAVLink: the setpoint scaled), keeping 3/4 of it if that is
+clear, else 1/2, else the first clear of 1/4, none of it, and (AR.Drone) the onboard hover,
+whose brake is the vehicle's own closed loop. When none is clear, the one whose path keeps the
+largest clearance. Pure: the time is the estimate's, no clock, no I/O.
 """
 
 from __future__ import annotations
