@@ -32,6 +32,7 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Navigator
 from mocapnav.core.oscillation import LimitCycleWatch
 from mocapnav.core.pid import PositionController
+from mocapnav.core.response import for_link as response_for
 from mocapnav.core.route import fence_room
 from mocapnav.core.supervisor import (
     Event,
@@ -175,6 +176,8 @@ class Flight:
         )
         self.lead = CommandLead(cfg, link)   # the state when the drone obeys (latency.py)
         self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
+        self.supervisor.response = response_for(getattr(link, "name", "link"), getattr(
+            link, "flavour", None), cfg.velocity_loop, cfg.sim.vehicle)
         self.obstacles = ObstacleTracks()        # positions and filtered velocities
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
@@ -421,7 +424,11 @@ class Flight:
                                                 str(self.failure)))
             self.supervisor.request_abort(ExitReason.TASK_FAILED)
             if name in ESSENTIAL_TASKS:
-                raise FlightEnded from exc   # nothing left that could land it from here
+                # nothing left that could land it from here, nor step the supervisor to take
+                # the abort: the reason is the failure's (else the summary says "unknown")
+                if self.supervisor.reason is None:
+                    self.supervisor.reason = ExitReason.TASK_FAILED
+                raise FlightEnded from exc
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
