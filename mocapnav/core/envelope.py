@@ -20,18 +20,18 @@ from the estimate's position and velocity) and judges it: the hull (``hull_radiu
 stay ``margin_m`` clear of every known box, each moved along its tracked velocity for the
 time into the path, and the drone ``margin_m`` short of a fence breach (``breach_m`` past a
 wall or the ceiling; ``fence_margin_m`` sets another depth).
-A command whose path is clear is returned unchanged (the same object: open-space flight is
-not touched; the path is not even computed while a bound on its reach, :meth:`reach_m`, keeps
-away from everything). Otherwise it is replaced by a gentler one. First a sidestep: the
-command's part across the box its path comes nearest kept (the dodge goes on, no weave) and
-its held acceleration (MAVLink: setpoint) toward that box taken away, 1/4 of the way to the
-stop's, 1/2, ... up to 3 times it, the first whose path keeps ``margin_m`` + 0.05 m. Else the
-command's own held acceleration blended toward the one that stops the drone by the watchdog
-(MAVLink: the setpoint scaled), keeping 3/4 of it if that is clear, else 1/2, else the first
-clear of 1/4, none of it, and (AR.Drone) the onboard hover, whose brake is the vehicle's own
-closed loop.
-When none is clear, the one whose path keeps the largest clearance. Pure: the time is the
-estimate's, no clock, no I/O.
+A command whose path is clear is returned unchanged (the same object: open-space flight is not
+touched; the path is not even computed while a bound on its reach, :meth:`reach_m` (a disc
+round the drone; AR.Drone: also a capsule round the drift of its velocity), keeps away from
+everything; core/stopping.py has the paths and these bounds). Otherwise it is replaced by a
+gentler one. First a sidestep: the command's part across the box its path comes nearest kept
+(the dodge goes on, no weave) and its held acceleration (MAVLink: setpoint) toward that box
+taken away, 1/4 of the way to the stop's, 1/2, ... up to 3 times it, the first whose path keeps
+``margin_m`` + 0.05 m. Else the command's own held acceleration blended toward the one that
+stops the drone by the watchdog (MAVLink: the setpoint scaled), keeping 3/4 of it if that is
+clear, else 1/2, else the first clear of 1/4, none of it, and (AR.Drone) the onboard hover,
+whose brake is the vehicle's own closed loop. When none is clear, the one whose path keeps the
+largest clearance. Pure: the time is the estimate's, no clock, no I/O.
 """
 
 from __future__ import annotations
@@ -40,61 +40,36 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.avoidance import clearance_m, surface_offset
-from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.avoidance import clearance_m
+from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
+from mocapnav.core.stopping import (
+    Decays,
+    PathStart,
+    Point,
+    Residual,
+    TiltHold,
+    VelocityHold,
+    nearest_box,
+    path_clearance,
+    path_keeps,
+    capsule_keeps,
+    tilt_path,
+    toward_box,
+    velocity_path,
+)
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
 from mocapnav.core.wind_observer import TiltHistory, WindObserver
 
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
-STOPPED_MPS = 0.02   # the stopping path ends once the horizontal speed is below this
-PX4_OFFBOARD_LOSS_S = 1.0      # COM_OF_LOSS_T default
-ARDUPILOT_GUIDED_TIMEOUT_S = 3.0   # GUID_TIMEOUT default
 # the sidestep's shares: how far the part toward the threat goes to the stop's (1: all of the
 # way, beyond: pushing away by that much more of the stop's)
 SIDESTEP_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 SIDESTEP_EXTRA_M = 0.05   # a sidestep must keep this much more than margin_m (m)
 
-_Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
-
-
-@dataclass(frozen=True, slots=True)
-class TiltHold:
-    """An AR.Drone's failsafe on its last PCMD (the tilt model's constants: VehicleParams)."""
-
-    tilt: TiltParams            # the velocity loop the link applies (drag, kv, limits)
-    watchdog_s: float = 2.0     # VehicleParams.link_timeout_s
-    command_delay_s: float = 0.10
-    tau_tilt_s: float = 0.10
-    tau_vz_s: float = 0.71
-    tau_yaw_s: float = 0.10
-    hover_brake_s: float = 0.5
-    brake_max_s: float = 3.0    # the hover's brake is followed this long at most
-    # what the model leaves out (the air's changes, the onboard hover's flow bias, the link's
-    # cycle) as a margin growing with the time into the path: this much per second (m/s), up
-    # to residual_max_m
-    residual_mps: float = 0.02
-    residual_max_m: float = 0.02
-
-    @classmethod
-    def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
-        return cls(tilt, vehicle.link_timeout_s, vehicle.command_delay_s, vehicle.tau_tilt_s,
-                   vehicle.tau_vz_s, vehicle.tau_yaw_s, vehicle.hover_brake_s)
-
-
-@dataclass(frozen=True, slots=True)
-class VelocityHold:
-    """A MAVLink autopilot's failsafe on its last velocity setpoint."""
-
-    timeout_s: float            # COM_OF_LOSS_T / GUID_TIMEOUT
-    tau_v_s: float = 0.3        # the velocity servo's time constant
-    brake_mps2: float = 2.0     # the stop after the timeout
-
-    @classmethod
-    def of(cls, flavour: str) -> VelocityHold:
-        return cls(ARDUPILOT_GUIDED_TIMEOUT_S if flavour == "ardupilot" else PX4_OFFBOARD_LOSS_S)
+__all__ = ["EnvelopeParams", "TiltHold", "VelocityHold", "WatchdogEnvelope", "for_link"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +84,10 @@ class EnvelopeParams:
     # unless ``walkers``: then they are judged where their tracked velocity takes them
     moving_min_mps: float = 0.05
     walkers: bool = False
+    # AR.Drone: the commands in flight, the observed velocity and air, the residual margin
+    # (core/wind_observer.py); False: the path from the estimate as it is, the last command's
+    # tilt for command_delay_s, no air (the model before them)
+    air: bool = True
 
 
 class WatchdogEnvelope:
@@ -126,13 +105,18 @@ class WatchdogEnvelope:
             fm = params.margin_m - (fence.p.breach_m if self.fence is not None else 0.0)
         self._fence_shift = params.margin_m - fm     # depth + this is judged against margin_m
         self.bounded = 0
-        if isinstance(model, TiltHold):   # AR.Drone: the commands in flight, the air
-            self.tilts = TiltHistory(model.command_delay_s, model.tau_tilt_s)
-            self.air: WindObserver | None = WindObserver(self.tilts, model.tilt.drag_per_s)
-        else:
-            self.air = None
+        self._prev_tilt = (0.0, 0.0)   # AR.Drone without the observer: the last command's tilt
+        self.air: WindObserver | None = None
+        self.tilts = TiltHistory(getattr(model, "command_delay_s", 0.0),
+                                 getattr(model, "tau_tilt_s", 1.0))
+        if isinstance(model, TiltHold) and params.air:   # the commands in flight, the air
+            self.air = WindObserver(self.tilts, model.tilt.drag_per_s)
+        self._res: Residual = ((model.residual_mps, model.residual_max_m)
+                               if self.air is not None else (0.0, 0.0))
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
-        self._decay: dict[float, _Decays] = {}   # the AR.Drone path's, per step length
+        self._decay: dict[float, Decays] = {}
+        self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
+            None, (0.0, 0.0, 0.0, 0.0))
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -143,21 +127,28 @@ class WatchdogEnvelope:
         if self.air is not None:
             self.air.update(est)
         if lc.action is not LinkAction.FLY:
-            self._remember(est, lc)
+            if self.air is not None:      # the onboard loops from here: tilt unknown
+                self._remember(lc, est)
             return lc
         if not self.p.walkers:
             slow = self.p.moving_min_mps ** 2
             obstacles = [o for o in obstacles
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         if self._far(est, lc, obstacles):
-            self._remember(est, lc)
+            self._remember(lc, est)
             return lc
         lc_path = self.path(est, lc)
+        if path_keeps(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+                      self._walls if self.fence is not None else None, self._fence_shift,
+                      self._res):
+            self._remember(lc, est)      # clear: what clearance_m would have said, sooner
+            return lc
         best, best_clear = lc, self.clearance_m(lc_path, obstacles)
         if best_clear < self.p.margin_m:
             best, best_clear = self._sidestep(est, lc, lc_path, obstacles, best, best_clear)
         if best_clear < self.p.margin_m:
-            for k in _search_order(lambda k: self._clear(est, lc, k, obstacles)):
+            floor = best_clear      # it only grows: below it a candidate changes nothing
+            for k in _search_order(lambda k: self._clear(est, lc, k, obstacles, floor)):
                 cand, c = self._tried[k]
                 if c > best_clear:
                     best, best_clear = cand, c
@@ -166,31 +157,33 @@ class WatchdogEnvelope:
                     break
             self._tried.clear()
         self.bounded += best is not lc
-        self._remember(est, best)
+        self._remember(best, est)
         return best
 
     def passed(self, est: Estimate, lc: LinkCommand) -> None:
         """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
         if self.air is not None:
             self.air.update(est)
-            self._remember(est, lc)
+            self._remember(lc, est)
 
-    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[_Point],
+    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point],
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
                   ) -> tuple[LinkCommand, float]:
         """The first clear of the candidates that keep ``lc``'s part across the threat (the
         box the path comes nearest, :func:`_threats`: the dodge goes on) and take away more
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
-        m = self.model
-        res = (m.residual_mps, m.residual_max_m) if isinstance(m, TiltHold) else (0.0, 0.0)
-        for toward in _threats(est.p_w_m[0], est.p_w_m[1], lc_path, obstacles,
-                               self.p.hull_radius_m, self.p.margin_m, res):
+        near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+                           self._res)
+        if near is None:    # the nearest is not a box (the fence)
+            return best, best_clear
+        for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
             for s in SIDESTEP_SHARES:
                 cand = self._toward_removed(est, lc, toward, s)
                 if cand is None:
                     break
-                c = self.clearance_m(self.path(est, cand), obstacles)
+                # only a clearance above best_clear changes anything: exact above it
+                c = self.clearance_m(self.path(est, cand), obstacles, best_clear)
                 if c > best_clear:
                     best, best_clear = cand, c
                 if c >= self.p.margin_m + SIDESTEP_EXTRA_M:
@@ -217,13 +210,15 @@ class WatchdogEnvelope:
         return self._tilt_command(lc, af - cut * nx, al - cut * ny, vz_ref, r_ref)
 
     def _clear(self, est: Estimate, lc: LinkCommand, k: float | None,
-               obstacles: Sequence[Obstacle]) -> bool:
-        """Candidate ``k`` (a blend, None: the onboard hover) judged and kept in ``_tried``."""
+               obstacles: Sequence[Obstacle], floor_m: float) -> bool:
+        """Candidate ``k`` (a blend, None: the onboard hover) judged and kept in ``_tried``
+        (its clearance exact when above ``floor_m``)."""
         if k is None:
             cand: LinkCommand | None = LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad)
         else:
             cand = self._candidate(est, lc, k)
-        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles)
+        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles,
+                                                             floor_m)
         self._tried[k] = (cand or lc, c)
         return c >= self.p.margin_m
 
@@ -240,12 +235,38 @@ class WatchdogEnvelope:
                                   k * vz_ref, k * r_ref)
 
     def _far(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]) -> bool:
-        """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``): clear unseen."""
+        """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``), or (AR.Drone) of
+        the capsule round its own drift (:meth:`drift_s`): clear unseen."""
         horizontal_m, up_m, t_end_s = self.reach_m(est, lc)
+        if not self._far_disc(est, obstacles, horizontal_m, up_m, t_end_s):
+            if not isinstance(self.model, TiltHold):
+                return False
+            g = self.drift_s()
+            vx, vy = self._v_w(est)
+            walls = self._walls if self.fence is not None else None
+            return capsule_keeps(est.p_w_m, (vx * g, vy * g),
+                                 horizontal_m - math.hypot(vx, vy) * g
+                                 + min(self._res[0] * t_end_s, self._res[1]), up_m, t_end_s,
+                                 obstacles, self.p.hull_radius_m, self.p.margin_m, walls,
+                                 self._fence_shift)
+        return True
+
+    def drift_s(self) -> float:
+        """AR.Drone: how far the velocity now carries the drone under the drag to the end of
+        the held forcing, in seconds of it (``(1 - e^(-d t_f)) / d``): :meth:`reach_m`'s
+        bound is ``|v0|`` times this plus the reach of the forcing and of the brake, which
+        is the radius round that drift's segment the path stays in."""
+        m = self.model
+        assert isinstance(m, TiltHold)
+        d, t_f = m.tilt.drag_per_s, m.watchdog_s + m.tau_tilt_s
+        return -math.expm1(-d * t_f) / d if d > 0.0 else t_f
+
+    def _far_disc(self, est: Estimate, obstacles: Sequence[Obstacle], horizontal_m: float,
+                  up_m: float, t_end_s: float) -> bool:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
         hull = self.p.hull_radius_m
-        res = self._residual_m(t_end_s)
+        res = min(self._res[0] * t_end_s, self._res[1])
         for ob in obstacles:
             if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
                     * t_end_s - res < m:
@@ -277,10 +298,13 @@ class WatchdogEnvelope:
         fwd, left, vz_c, _ = self._tilt_refs(lc)
         d = m.tilt.drag_per_s
         w = math.hypot(*self._air_mps())
-        # the held tilts and the air's drag, d |w|
-        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), self.tilts.max_tan()) \
-            + d * w
-        hold = m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
+        # the held tilts (the commands in flight too) and the air's drag, d |w|
+        pf, pl = self._prev_tilt
+        flying = (self.tilts.max_tan() if self.air is not None
+                  else math.hypot(math.tan(pf), math.tan(pl)))
+        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), flying) + d * w
+        hold = (m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
+                if self.air is not None else m.watchdog_s)
         tb = m.hover_brake_s
         t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
         if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
@@ -295,8 +319,7 @@ class WatchdogEnvelope:
         horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
         if v_end > v_sat:
             horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
-        # the hover's drift in the air, d w tb / (1 + d tb)
-        t_end = hold + m.brake_max_s
+        t_end = hold + m.brake_max_s    # and the hover's drift in the air, d w tb / (1 + d tb)
         horizontal += d * w * tb / (1.0 + d * tb) * t_end
         up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
         return horizontal, up, t_end
@@ -311,36 +334,39 @@ class WatchdogEnvelope:
         v = self.air.v_mps if self.air is not None else None
         return v if v is not None else (est.v_w_mps[0], est.v_w_mps[1])
 
-    def _residual_m(self, t_s: float) -> float:
-        """The AR.Drone's residual margin ``t_s`` into the path (MAVLink: none)."""
-        m = self.model
-        return min(m.residual_mps * t_s, m.residual_max_m) if isinstance(m, TiltHold) else 0.0
-
-    def _remember(self, est: Estimate, lc: LinkCommand) -> None:
-        """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight."""
+    def _remember(self, lc: LinkCommand, est: Estimate) -> None:
+        """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight (its
+        tilt alone without the observer)."""
         if self.air is not None:
             self.tilts.sent(est.t_s, self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY
                             else None)
+        elif isinstance(self.model, TiltHold):
+            self._prev_tilt = self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY else (0.0,
+                                                                                          0.0)
 
     # -- the AR.Drone: tilt ---------------------------------------------------------------------
     def _tilt_refs(self, lc: LinkCommand) -> tuple[float, float, float, float]:
         """The held (fwd tilt rad, left tilt rad, vz_ref m/s, yaw rate rad/s) of a FLY command,
-        as the link's velocity loop makes them (core/tilt.py)."""
+        as the link's velocity loop makes them (core/tilt.py); the last command's kept (one
+        bound() asks for them up to three times: its reach, its path, the tilt it leaves)."""
+        if lc is self._refs[0]:
+            return self._refs[1]
         t = self.model.tilt  # type: ignore[union-attr]
         tc = velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, t)
-        return (-tc.pitch_cmd_norm * t.tilt_max_rad, -tc.roll_cmd_norm * t.tilt_max_rad,
+        refs = (-tc.pitch_cmd_norm * t.tilt_max_rad, -tc.roll_cmd_norm * t.tilt_max_rad,
                 tc.gaz_cmd_norm * t.vz_max_mps, -tc.yaw_cmd_norm * t.yaw_rate_max_radps)
+        self._refs = (lc, refs)
+        return refs
 
     def _stop_forcing(self, est: Estimate) -> tuple[float, float]:
         """The body-frame forcing (m/s^2) that, held from the command's effect to the watchdog,
-        brings the horizontal velocity to zero there against the drag on the air-relative
-        velocity: ``-d v e^(-dT) / (1 - e^(-dT)) - d w``."""
+        brings the horizontal velocity to zero there: ``-d v e^(-dT) / (1 - e^(-dT))``."""
         m = self.model
         assert isinstance(m, TiltHold)
         d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
         k = d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
         vbx, vby = world_to_body_xy(*self._v_w(est), est.yaw_w_rad)
-        wbx, wby = world_to_body_xy(*self._air_mps(), est.yaw_w_rad)
+        wbx, wby = world_to_body_xy(*self._air_mps(), est.yaw_w_rad)   # against the air
         return -k * vbx - d * wbx, -k * vby - d * wby
 
     def _tilt_command(self, lc: LinkCommand, af: float, al: float, vz_ref: float,
@@ -362,224 +388,37 @@ class WatchdogEnvelope:
                                                             vz), r_ref),
                            v, lc.yaw_w_rad)
 
-    # -- the judgement ---------------------------------------------------------------------------
-    def path(self, est: Estimate, lc: LinkCommand) -> list[_Point]:
-        """The stopping path of ``lc`` were it the last command received now: (t_s from now,
-        x, y, z), world frame, metres."""
-        if isinstance(self.model, VelocityHold):
-            return _velocity_path(self.model, self.p.step_s, est, lc)
-        assert isinstance(self.model, TiltHold) and self.air is not None
-        m, tilts = self.model, self.tilts
+    def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
+        assert isinstance(self.model, TiltHold)
+        held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
+        if self.air is None:
+            return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
+        tilts = self.tilts
         tilt0 = tilts.tilt_at(est.t_s)
         flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
                   if tilt0 is not None else [(0.0, 0.0, 0.0)])
-        refs = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
-        return _tilt_path(m, self.p.step_s, est, refs, _Start(
-            tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est), self.air.w_mps),
-            self._decay)
+        return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
+                         PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s,
+                                   self._v_w(est), self._air_mps()))
 
-    def clearance_m(self, path: list[_Point], obstacles: Sequence[Obstacle]) -> float:
+    # -- the judgement ---------------------------------------------------------------------------
+    def path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
+        """The stopping path of ``lc`` were it the last command received now: (t_s from now,
+        x, y, z), world frame, metres."""
+        if isinstance(self.model, VelocityHold):
+            return velocity_path(self.model, self.p.step_s, est, lc)
+        return self._tilt_path(est, lc)
+
+    def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle],
+                    floor_m: float = -math.inf) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
-        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. The
-        AR.Drone's clearances to the boxes are less its residual margin, ``residual_mps``
-        times the time into the path (the fence's soft walls have ``breach_m`` of their own)."""
-        _, x0, y0, z0 = path[0]
-        t_end = path[-1][0]
-        res_end = self._residual_m(t_end)
-        res_rate = self.model.residual_mps if res_end > 0.0 else 0.0  # type: ignore[union-attr]
-        reach = max(math.hypot(px - x0, py - y0) for _, px, py, _ in path)
-        best = self.p.margin_m + FAR_M
-        hull = self.p.hull_radius_m
-        for ob in obstacles:
-            vox, voy = ob.v_w_mps
-            moving = vox != 0.0 or voy != 0.0
-            if clearance_m(x0, y0, ob, hull) - reach - math.hypot(vox, voy) * t_end - res_end \
-                    >= best:
-                continue
-            for t, px, py, _ in path:
-                o = ob if not moving else Obstacle(ob.name, (ob.c_w_m[0] + vox * t,
-                                                             ob.c_w_m[1] + voy * t),
-                                                   ob.size_m, ob.yaw_w_rad)
-                c = clearance_m(px, py, o, hull) - min(res_rate * t, res_end)
-                if c < best:
-                    best = c
-        fence = self.fence
-        if fence is not None:
-            (xl, xh), (yl, yh), (_, zh) = self._walls
-            shift = self._fence_shift
-            climb = max(pz for _, _, _, pz in path) - z0
-            if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + shift < best or (
-                    zh - z0 - climb + shift < best):
-                for _, px, py, pz in path:
-                    depth = min(px - xl, xh - px, py - yl, yh - py, zh - pz) + shift
-                    if depth < best:
-                        best = depth
-        return best
-
-
-_Decays = tuple[float, float, float, float, float]
-
-
-@dataclass(frozen=True, slots=True)
-class _Start:
-    """Where an AR.Drone path starts besides the estimate: the tilt flown (fwd, left, rad),
-    the commands in flight (:meth:`TiltHistory.pending`, those acting before the new one),
-    when the new one acts (s), the horizontal velocity and the air's (world frame, m/s)."""
-
-    tilt: tuple[float, float]
-    flight: list[tuple[float, float, float]]
-    act_s: float
-    v_w_mps: tuple[float, float]
-    air_w_mps: tuple[float, float]
-
-
-def _decays(m: TiltHold, h: float, cache: dict[float, _Decays]) -> _Decays:
-    """The first-order factors of a step of ``h`` s (tilt at its midpoint, yaw rate, drag
-    and its integral, climb rate), computed once per step length."""
-    got = cache.get(h)
-    if got is None:
-        d = m.tilt.drag_per_s
-        e_d = math.exp(-d * h)
-        got = (math.exp(-0.5 * h / m.tau_tilt_s), math.exp(-h / m.tau_yaw_s), e_d,
-               (1.0 - e_d) / d if d > 0.0 else h, math.exp(-h / m.tau_vz_s))
-        if len(cache) < 16:
-            cache[h] = got
-    return got
-
-
-def _tilt_path(m: TiltHold, step_s: float, est: Estimate,
-               refs: tuple[float, float, float, float] | None, start: _Start,
-               cache: dict[float, _Decays]) -> list[_Point]:
-    """The AR.Drone's stopping path (:meth:`WatchdogEnvelope.path`) for a command of held
-    ``refs`` (fwd, left rad, vz m/s, yaw rate rad/s; None: the onboard HOVER): the commands in
-    flight act until it does (the tilt from the one flown), then it until the watchdog
-    (``watchdog_s`` from its arrival), then the onboard hover; the drag acts on the velocity
-    in the air (core/wind_observer.py)."""
-    act = start.act_s
-    if refs is not None:
-        fwd_c, left_c, vz_c, r_c = refs
-        hover_from = m.watchdog_s + act - m.command_delay_s
-    else:   # HOVER: the onboard brake from the moment it acts
-        fwd_c = left_c = vz_c = r_c = 0.0
-        hover_from = act
-    tmax = m.tilt.tilt_max_rad
-    x, y, z = est.p_w_m
-    (vx, vy), vz = start.v_w_mps, est.v_w_mps[2]
-    yaw, r = est.yaw_w_rad, est.yaw_rate_radps
-    fwd, left = start.tilt
-    flight = list(start.flight)
-    wx, wy = start.air_w_mps
-    d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
-    # the onboard hover's steady drift in the air: its brake on the flow velocity (-v / tb)
-    # against the drag on v - w
-    sx, sy = d * wx / (1.0 / m.hover_brake_s + d), d * wy / (1.0 / m.hover_brake_s + d)
-    t, end = 0.0, hover_from + m.brake_max_s
-    pts: list[_Point] = [(0.0, x, y, z)]
-    tan, cos, sin = math.tan, math.cos, math.sin
-    while t < end - 1e-9:
-        if t < act - 1e-9:      # the commands in flight still act
-            while len(flight) > 1 and flight[1][0] <= t + 1e-9:
-                flight.pop(0)
-            h = (flight[1][0] if len(flight) > 1 else act) - t
-            fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
-        elif t < hover_from - 1e-9:
-            h = min(step_s, hover_from - t)
-            fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
-        else:
-            if (vx - sx) ** 2 + (vy - sy) ** 2 < STOPPED_MPS * STOPPED_MPS:
-                if sx != 0.0 or sy != 0.0:   # then the drift, straight
-                    pts.append((end, x + sx * (end - t), y + sy * (end - t), z))
-                break
-            h = step_s
-            vbx, vby = world_to_body_xy(vx, vy, yaw)
-            fr = max(-tmax, min(tmax, -math.atan(vbx / k_hover)))
-            lr = max(-tmax, min(tmax, -math.atan(vby / k_hover)))
-            vzr = rr = 0.0
-        h = min(h, step_s)
-        e_half, e_r, e_d, g1, e_z = _decays(m, h, cache)
-        fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
-        fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
-        ymid = yaw + 0.5 * h * (r + rr)
-        yaw += rr * h + (r - rr) * m.tau_yaw_s * (1.0 - e_r)
-        r = rr + (r - rr) * e_r
-        afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
-        c, sn = cos(ymid), sin(ymid)
-        ax, ay = c * afx - sn * afy, sn * afx + c * afy
-        if d > 0.0:
-            ex_, ey_ = ax / d + wx, ay / d + wy
-            x += ex_ * h + (vx - ex_) * g1
-            y += ey_ * h + (vy - ey_) * g1
-            vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
-        else:
-            x += (vx + 0.5 * ax * h) * h
-            y += (vy + 0.5 * ay * h) * h
-            vx, vy = vx + ax * h, vy + ay * h
-        z += vzr * h + (vz - vzr) * m.tau_vz_s * (1.0 - e_z)
-        vz = vzr + (vz - vzr) * e_z
-        t += h
-        pts.append((t, x, y, z))
-    return pts
-
-
-def _velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
-                   ) -> list[_Point]:
-    """MAVLink: the stopping path of ``lc`` (:meth:`WatchdogEnvelope.path`), steps of
-    ``step_s``."""
-    tw = lc.twist_b if lc.action is LinkAction.FLY else VelocityCommand((0.0, 0.0, 0.0),
-                                                                         0.0)
-    cx, cy = body_to_world_xy(tw.v_b_mps[0], tw.v_b_mps[1], est.yaw_w_rad)
-    cz = tw.v_b_mps[2]
-    x, y, z = est.p_w_m
-    vx, vy, vz = est.v_w_mps
-    pts: list[_Point] = [(0.0, x, y, z)]
-    t, e = 0.0, math.exp(-step_s / m.tau_v_s)
-    while t < m.timeout_s - 1e-9:
-        h = min(step_s, m.timeout_s - t)
-        e_h = e if h == step_s else math.exp(-h / m.tau_v_s)
-        g = m.tau_v_s * (1.0 - e_h)
-        x, y, z = x + cx * h + (vx - cx) * g, y + cy * h + (vy - cy) * g, z + cz * h + (
-            vz - cz) * g
-        vx, vy, vz = cx + (vx - cx) * e_h, cy + (vy - cy) * e_h, cz + (vz - cz) * e_h
-        t += h
-        pts.append((t, x, y, z))
-    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-    stop_s = speed / m.brake_mps2
-    n = max(1, math.ceil(stop_s / step_s))
-    for i in range(1, n + 1):     # a straight deceleration at brake_mps2
-        s = stop_s * i / n
-        f = (s - 0.5 * m.brake_mps2 * s * s / max(speed, 1e-9)) if speed > 0 else 0.0
-        pts.append((t + s, x + vx * f, y + vy * f, z + vz * f))
-    return pts
-
-
-def _threats(x_w_m: float, y_w_m: float, path: list[_Point], obstacles: Sequence[Obstacle],
-             hull_m: float, margin_m: float, residual: tuple[float, float] = (0.0, 0.0)
-             ) -> list[tuple[float, float]]:
-    """World-frame unit vectors toward the box the path comes nearest (its hull within
-    ``margin_m``, less the residual margin ``min(rate t, cap)``, ``residual`` = (rate m/s,
-    cap m); each box moved at its velocity): from the path's nearest point to the box's
-    nearest point, then from the drone now, ``(x_w_m, y_w_m)``, to the box's point nearest it
-    (where the box is at that time). Empty when the nearest is not such a box (the fence)."""
-    worst, hit = margin_m, None
-    rate, cap = residual
-    for ob in obstacles:
-        vox, voy = ob.v_w_mps
-        for t, px, py, _ in path:
-            o = ob if vox == 0.0 and voy == 0.0 else Obstacle(
-                ob.name, (ob.c_w_m[0] + vox * t, ob.c_w_m[1] + voy * t), ob.size_m,
-                ob.yaw_w_rad)
-            ux, uy, dist = surface_offset(px, py, o)
-            c = dist - hull_m - min(rate * t, cap)
-            if c < worst:
-                worst, hit = c, (ux, uy, o)
-    if hit is None:
-        return []
-    ux, uy, o = hit
-    ax, ay, _ = surface_offset(x_w_m, y_w_m, o)
-    return [(-vx / n, -vy / n) for vx, vy in ((ux, uy), (ax, ay))
-            if (n := math.hypot(vx, vy)) > 0.0]
+        ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. Exact
+        above ``floor_m``; below it only known to be below (core/stopping.py)."""
+        return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
+                              self._walls if self.fence is not None else None,
+                              self._fence_shift, floor_m, self._res)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:
