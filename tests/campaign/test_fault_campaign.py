@@ -181,7 +181,8 @@ def test_an_outage_mid_dodge_leaves_the_drone_clear_of_the_box(start_s: float) -
     each command so that, were it the last, the drone would stop clear. Without the air, the
     commands in flight and the observer's velocity in its model (3a5ad80) the sweep's closest
     was 0.0998 m (14.45 s), and 0.003 m on a branch whose take-off came 50 ms later; with
-    them 0.221 m (14.45 s)."""
+    them 0.221 m (14.45 s). Not robust yet (docs/safety.md): with every take-off 50 ms later
+    the same sweep gives 0.026-0.0998 m and one contact, so this holds for this timing only."""
     mission = HERE.parents[1] / "missions" / "obstacle_in_path.yaml"
     result, inj = _fly((Fault("outage", start_s, 7.542),
                         Fault("signal", start_s + 0.1, signal="SIGINT")),
