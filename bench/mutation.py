@@ -58,6 +58,11 @@ EQUIVALENT: dict[str, str] = {
         "abs(norm - 1.0) is exact near 1 and a multiple of 2^-53; 0.01 is not, so > and >= agree",
     "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_1":
         "done = None instead of False: done is only ever read for its truth, and both are false",
+    # the run of 2026-12-24 (second), on b3bc72c: rearm renumbered (the window's clear added)
+    "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_2":
+        "done = None instead of False: done is only ever read for its truth, and both are false",
+    "mocapnav.core.preflight.xǁHeadingCheckǁresponse_problem__mutmut_10":
+        "done = None instead of False on a rearm: done is only ever read for its truth",
     "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
         "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
     "mocapnav.core.preflight.xǁClimbCheckǁ__init____mutmut_3":
