@@ -63,6 +63,9 @@ EQUIVALENT: dict[str, str] = {
         "done = None instead of False: done is only ever read for its truth, and both are false",
     "mocapnav.core.preflight.xǁHeadingCheckǁresponse_problem__mutmut_10":
         "done = None instead of False on a rearm: done is only ever read for its truth",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_16":
+        "len(seen) >= 2 for > 2: with two states seen[1] is the one just added, at t_s, never "
+        "<= t_s - span_s (span_s > 0), so nothing more is dropped",
     "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
         "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
     "mocapnav.core.preflight.xǁClimbCheckǁ__init____mutmut_3":

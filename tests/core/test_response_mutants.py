@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from mocapnav.core.preflight import HeadingCheck, PreflightParams
-from mocapnav.core.response import Response
+from mocapnav.core.response import Response, ResponseWindow
 
 DT_S = 1.0 / 30.0
 
@@ -82,3 +82,34 @@ def test_both_sides_at_exactly_twice_heading_check_m_are_judged() -> None:
     assert got[:2] == [None, None] and got[2] is not None and "+90 deg off" in got[2]
     right = HeadingCheck(PreflightParams())
     assert _flown(right, r, times[:3], 1.2, (1.2, 0.0)) == [None] * 3 and right.done
+
+
+def test_a_window_ignores_a_second_state_of_the_same_time() -> None:
+    """A state of a time already held (a repeated estimate) changes neither side: the first
+    state of each time is kept."""
+    w = ResponseWindow(Response(1.0, 0.0, None, 0.5))
+    for t in (0.0, 0.25, 0.5):
+        w.add(t, (1.2 * t, 0.0), (1.2, 0.0), (1.2, 0.0))
+    before = w.sides()
+    w.add(0.5, (0.0, 0.6), (0.0, 1.2), (0.0, 1.2))
+    assert before == ((0.6, 0.0), (0.6, 0.0)) and w.sides() == before
+
+
+def test_a_window_far_from_the_origin_is_the_same_window() -> None:
+    """Positions of 5 m and more (beyond the times, in seconds): the same sides as at the
+    origin, the states ordered by their time, not their place."""
+    w = ResponseWindow(Response(1.0, 0.0, None, 0.5))
+    for t in (0.0, 0.25, 0.5):
+        w.add(t, (5.0 + 1.2 * t, -7.0), (1.2, 0.0), (1.2, 0.0))
+    got = w.sides()
+    assert got is not None and got[0] == (0.6, 0.0)
+    assert math.isclose(got[1][0], 0.6, abs_tol=1e-12) and got[1][1] == 0.0
+
+
+def test_a_window_keeps_only_the_last_span_after_a_gap() -> None:
+    """States at 0, 0.25, 0.5 and then 1.0 s (a 0.5 s span): the stretch judged is the last
+    0.5 s, 0.5 to 1.0 s (0.6 m at 1.2 m/s on both sides), not one reaching back further."""
+    w = ResponseWindow(Response(1.0, 0.0, None, 0.5))
+    for t in (0.0, 0.25, 0.5, 1.0):
+        w.add(t, (1.2 * t, 0.0), (1.2, 0.0), (1.2, 0.0))
+    assert w.sides() == ((0.6, 0.0), (0.6, 0.0))
