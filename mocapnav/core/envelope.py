@@ -46,7 +46,9 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.stopping import (
     Decays,
+    PathStart,
     Point,
+    Residual,
     TiltHold,
     VelocityHold,
     nearest_box,
@@ -59,6 +61,7 @@ from mocapnav.core.stopping import (
 )
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
 from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+from mocapnav.core.wind_observer import TiltHistory, WindObserver
 
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
 # the sidestep's shares: how far the part toward the threat goes to the stop's (1: all of the
@@ -81,6 +84,10 @@ class EnvelopeParams:
     # unless ``walkers``: then they are judged where their tracked velocity takes them
     moving_min_mps: float = 0.05
     walkers: bool = False
+    # AR.Drone: the commands in flight, the observed velocity and air, the residual margin
+    # (core/wind_observer.py); False: the path from the estimate as it is, the last command's
+    # tilt for command_delay_s, no air (the model before them)
+    air: bool = True
 
 
 class WatchdogEnvelope:
@@ -98,7 +105,14 @@ class WatchdogEnvelope:
             fm = params.margin_m - (fence.p.breach_m if self.fence is not None else 0.0)
         self._fence_shift = params.margin_m - fm     # depth + this is judged against margin_m
         self.bounded = 0
-        self._prev_tilt = (0.0, 0.0)   # AR.Drone: the last command's (fwd, left) tilt, rad
+        self._prev_tilt = (0.0, 0.0)   # AR.Drone without the observer: the last command's tilt
+        self.air: WindObserver | None = None
+        self.tilts = TiltHistory(getattr(model, "command_delay_s", 0.0),
+                                 getattr(model, "tau_tilt_s", 1.0))
+        if isinstance(model, TiltHold) and params.air:   # the commands in flight, the air
+            self.air = WindObserver(self.tilts, model.tilt.drag_per_s)
+        self._res: Residual = ((model.residual_mps, model.residual_max_m)
+                               if self.air is not None else (0.0, 0.0))
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
         self._decay: dict[float, Decays] = {}
         self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
@@ -110,19 +124,24 @@ class WatchdogEnvelope:
         """``lc`` itself when its stopping path is clear, else the gentlest clear candidate
         (or the one with the largest clearance). Only FLY commands are bounded. The path is
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
+        if self.air is not None:
+            self.air.update(est)
         if lc.action is not LinkAction.FLY:
+            if self.air is not None:      # the onboard loops from here: tilt unknown
+                self._remember(lc, est)
             return lc
         if not self.p.walkers:
             slow = self.p.moving_min_mps ** 2
             obstacles = [o for o in obstacles
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         if self._far(est, lc, obstacles):
-            self._remember(lc)
+            self._remember(lc, est)
             return lc
         lc_path = self.path(est, lc)
         if path_keeps(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
-                      self._walls if self.fence is not None else None, self._fence_shift):
-            self._remember(lc)      # clear: what clearance_m would have said, sooner
+                      self._walls if self.fence is not None else None, self._fence_shift,
+                      self._res):
+            self._remember(lc, est)      # clear: what clearance_m would have said, sooner
             return lc
         best, best_clear = lc, self.clearance_m(lc_path, obstacles)
         if best_clear < self.p.margin_m:
@@ -138,8 +157,14 @@ class WatchdogEnvelope:
                     break
             self._tried.clear()
         self.bounded += best is not lc
-        self._remember(best)
+        self._remember(best, est)
         return best
+
+    def passed(self, est: Estimate, lc: LinkCommand) -> None:
+        """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
+        if self.air is not None:
+            self.air.update(est)
+            self._remember(lc, est)
 
     def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point],
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
@@ -148,7 +173,8 @@ class WatchdogEnvelope:
         box the path comes nearest, :func:`_threats`: the dodge goes on) and take away more
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
-        near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m)
+        near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+                           self._res)
         if near is None:    # the nearest is not a box (the fence)
             return best, best_clear
         for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
@@ -216,10 +242,11 @@ class WatchdogEnvelope:
             if not isinstance(self.model, TiltHold):
                 return False
             g = self.drift_s()
-            vx, vy, _ = est.v_w_mps
+            vx, vy = self._v_w(est)
             walls = self._walls if self.fence is not None else None
             return capsule_keeps(est.p_w_m, (vx * g, vy * g),
-                                 horizontal_m - math.hypot(vx, vy) * g, up_m, t_end_s,
+                                 horizontal_m - math.hypot(vx, vy) * g
+                                 + min(self._res[0] * t_end_s, self._res[1]), up_m, t_end_s,
                                  obstacles, self.p.hull_radius_m, self.p.margin_m, walls,
                                  self._fence_shift)
         return True
@@ -239,9 +266,10 @@ class WatchdogEnvelope:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
         hull = self.p.hull_radius_m
+        res = min(self._res[0] * t_end_s, self._res[1])
         for ob in obstacles:
             if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
-                    * t_end_s < m:
+                    * t_end_s - res < m:
                 return False
         if self.fence is not None:
             (xl, xh), (yl, yh), (_, zh) = self._walls
@@ -258,7 +286,7 @@ class WatchdogEnvelope:
         / d``, whatever its direction does; the brake from ``v`` covers at most
         ``v tb / (1 + d tb)`` unsaturated (decel >= v / tb + d v), ``v^2 / (2 a_max)`` more
         above ``a_max tb``, and ``2 tau_tilt`` of the end speed while its tilt comes in."""
-        vx, vy, vz = est.v_w_mps
+        (vx, vy), vz = self._v_w(est), est.v_w_mps[2]
         v0 = math.hypot(vx, vy)
         m = self.model
         if isinstance(m, VelocityHold):
@@ -268,11 +296,16 @@ class WatchdogEnvelope:
             up = max(vz, tw[2], 0.0) * (m.timeout_s + m.tau_v_s + 1.0)
             return horizontal, up, m.timeout_s + v / m.brake_mps2 + m.tau_v_s
         fwd, left, vz_c, _ = self._tilt_refs(lc)
+        d = m.tilt.drag_per_s
+        w = math.hypot(*self._air_mps())
+        # the held tilts (the commands in flight too) and the air's drag, d |w|
         pf, pl = self._prev_tilt
-        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)),
-                         math.hypot(math.tan(pf), math.tan(pl)))
-        hold = m.watchdog_s
-        tb, d = m.hover_brake_s, m.tilt.drag_per_s
+        flying = (self.tilts.max_tan() if self.air is not None
+                  else math.hypot(math.tan(pf), math.tan(pl)))
+        a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), flying) + d * w
+        hold = (m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
+                if self.air is not None else m.watchdog_s)
+        tb = m.hover_brake_s
         t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
         if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
             g1 = -math.expm1(-d * t_f) / d
@@ -286,11 +319,28 @@ class WatchdogEnvelope:
         horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
         if v_end > v_sat:
             horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
+        t_end = hold + m.brake_max_s    # and the hover's drift in the air, d w tb / (1 + d tb)
+        horizontal += d * w * tb / (1.0 + d * tb) * t_end
         up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
-        return horizontal, up, hold + m.brake_max_s
+        return horizontal, up, t_end
 
-    def _remember(self, lc: LinkCommand) -> None:
-        if isinstance(self.model, TiltHold):
+    def _air_mps(self) -> tuple[float, float]:
+        """The air velocity the observer holds (world frame, m/s; MAVLink: none)."""
+        return self.air.w_mps if self.air is not None else (0.0, 0.0)
+
+    def _v_w(self, est: Estimate) -> tuple[float, float]:
+        """The horizontal velocity the path starts from (world frame, m/s): the observer's
+        (the estimate's lags while the drone accelerates), else the estimate's."""
+        v = self.air.v_mps if self.air is not None else None
+        return v if v is not None else (est.v_w_mps[0], est.v_w_mps[1])
+
+    def _remember(self, lc: LinkCommand, est: Estimate) -> None:
+        """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight (its
+        tilt alone without the observer)."""
+        if self.air is not None:
+            self.tilts.sent(est.t_s, self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY
+                            else None)
+        elif isinstance(self.model, TiltHold):
             self._prev_tilt = self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY else (0.0,
                                                                                           0.0)
 
@@ -315,8 +365,9 @@ class WatchdogEnvelope:
         assert isinstance(m, TiltHold)
         d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
         k = d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
-        vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
-        return -k * vbx, -k * vby
+        vbx, vby = world_to_body_xy(*self._v_w(est), est.yaw_w_rad)
+        wbx, wby = world_to_body_xy(*self._air_mps(), est.yaw_w_rad)   # against the air
+        return -k * vbx - d * wbx, -k * vby - d * wby
 
     def _tilt_command(self, lc: LinkCommand, af: float, al: float, vz_ref: float,
                       r_ref: float) -> LinkCommand | None:
@@ -340,7 +391,15 @@ class WatchdogEnvelope:
     def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
         assert isinstance(self.model, TiltHold)
         held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
-        return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
+        if self.air is None:
+            return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
+        tilts = self.tilts
+        tilt0 = tilts.tilt_at(est.t_s)
+        flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
+                  if tilt0 is not None else [(0.0, 0.0, 0.0)])
+        return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
+                         PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s,
+                                   self._v_w(est), self._air_mps()))
 
     # -- the judgement ---------------------------------------------------------------------------
     def path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
@@ -359,7 +418,7 @@ class WatchdogEnvelope:
         above ``floor_m``; below it only known to be below (core/stopping.py)."""
         return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
                               self._walls if self.fence is not None else None,
-                              self._fence_shift, floor_m)
+                              self._fence_shift, floor_m, self._res)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:

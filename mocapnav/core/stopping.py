@@ -50,6 +50,11 @@ class TiltHold:
     tau_yaw_s: float = 0.10
     hover_brake_s: float = 0.5
     brake_max_s: float = 3.0    # the hover's brake is followed this long at most
+    # what the model leaves out (the air's changes, the onboard hover's flow bias, the link's
+    # cycle) as a margin on the boxes growing with the time into the path: this much per
+    # second (m/s), up to residual_max_m (docs/safety.md has why these numbers)
+    residual_mps: float = 0.02
+    residual_max_m: float = 0.02
 
     @classmethod
     def of(cls, tilt: TiltParams, vehicle: VehicleParams) -> TiltHold:
@@ -71,6 +76,21 @@ class VelocityHold:
 
 
 Decays = tuple[float, float, float, float, float]
+Residual = tuple[float, float]   # (m/s into the path, at most m): min(rate t, cap)
+
+
+@dataclass(frozen=True, slots=True)
+class PathStart:
+    """Where an AR.Drone path starts besides the estimate (core/wind_observer.py): the tilt
+    flown (fwd, left, rad), the commands in flight (``TiltHistory.pending``: seconds from now,
+    fwd, left; those acting before the new one), when the new one acts (s), the horizontal
+    velocity and the air's (world frame, m/s)."""
+
+    tilt: tuple[float, float]
+    flight: list[tuple[float, float, float]]
+    act_s: float
+    v_w_mps: tuple[float, float]
+    air_w_mps: tuple[float, float]
 
 
 def step_decays(m: TiltHold, h: float, cache: dict[float, Decays]) -> Decays:
@@ -89,41 +109,58 @@ def step_decays(m: TiltHold, h: float, cache: dict[float, Decays]) -> Decays:
 
 def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float, float],
               held: tuple[float, float, float, float] | None,
-              cache: dict[float, Decays]) -> list[Point]:
+              cache: dict[float, Decays], start: PathStart | None = None) -> list[Point]:
     """The AR.Drone's stopping path from ``est``: the previous command's tilt ``prev_tilt``
     (fwd, left, rad) for ``command_delay_s``, then the held (fwd tilt, left tilt, vz_ref,
     yaw rate) ``held`` to the watchdog (None: the onboard hover from the command's effect),
     then the hover's brake ``tilt_ref = -atan(v_b / (g hover_brake_s))`` until the drone is
-    still or ``brake_max_s`` has passed. Tilt, yaw rate and climb rate are first order."""
+    still or ``brake_max_s`` has passed. Tilt, yaw rate and climb rate are first order.
+    With ``start`` (core/wind_observer.py): the commands in flight act until the new one
+    does (from the tilt flown), the watchdog counts from its arrival, the path starts from
+    the observer's velocity and the drag acts on the velocity in the air, ``v - w`` (the
+    hover then settles at the drift ``d w tb / (1 + d tb)``, followed straight)."""
+    act = m.command_delay_s if start is None else start.act_s
     if held is not None:
         fwd_c, left_c, vz_c, r_c = held
-        hover_from = m.watchdog_s
+        hover_from = m.watchdog_s if start is None else m.watchdog_s + act - m.command_delay_s
     else:   # HOVER: the onboard brake from the moment it acts
         fwd_c = left_c = vz_c = r_c = 0.0
-        hover_from = m.command_delay_s
+        hover_from = act
     tmax = m.tilt.tilt_max_rad
     x, y, z = est.p_w_m
     vx, vy, vz = est.v_w_mps
     yaw, r = est.yaw_w_rad, est.yaw_rate_radps
     fwd, left = prev_tilt
+    flight = [(0.0, fwd, left)]
+    wx = wy = sx = sy = 0.0
+    if start is not None:
+        fwd, left = start.tilt
+        flight = list(start.flight)
+        (vx, vy), (wx, wy) = start.v_w_mps, start.air_w_mps
+        kb = 1.0 / m.hover_brake_s + m.tilt.drag_per_s
+        sx, sy = m.tilt.drag_per_s * wx / kb, m.tilt.drag_per_s * wy / kb
     d, k_hover = m.tilt.drag_per_s, G_MPS2 * m.hover_brake_s
-    delay, tau_yaw, tau_vz = m.command_delay_s, m.tau_yaw_s, m.tau_vz_s
+    delay, tau_yaw, tau_vz = act, m.tau_yaw_s, m.tau_vz_s
     t, end = 0.0, hover_from + m.brake_max_s
     pts: list[Point] = [(0.0, x, y, z)]
     tan, cos, sin, atan = math.tan, math.cos, math.sin, math.atan
     stopped2 = STOPPED_MPS * STOPPED_MPS
     get = cache.get
     while t < end - 1e-9:
-        if t < delay - 1e-9:
-            h = delay - t
-            fr, lr, vzr, rr = fwd, left, vz, r       # the previous command still acts
+        if t < delay - 1e-9:     # the commands in flight (the previous one) still act
+            while len(flight) > 1 and flight[1][0] <= t + 1e-9:
+                flight.pop(0)
+            h = (flight[1][0] if len(flight) > 1 else delay) - t
+            fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
         elif t < hover_from - 1e-9:
             h = hover_from - t
             if h >= step_s:      # min(step_s, hover_from - t)
                 h = step_s
             fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
         else:
-            if vx * vx + vy * vy < stopped2:
+            if (vx - sx) * (vx - sx) + (vy - sy) * (vy - sy) < stopped2:
+                if sx != 0.0 or sy != 0.0:   # then the drift, straight
+                    pts.append((end, x + sx * (end - t), y + sy * (end - t), z))
                 break
             h = step_s
             c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
@@ -147,7 +184,7 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
         c, sn = cos(ymid), sin(ymid)
         ax, ay = c * afx - sn * afy, sn * afx + c * afy
         if d > 0.0:
-            ex_, ey_ = ax / d, ay / d
+            ex_, ey_ = ax / d + wx, ay / d + wy
             x += ex_ * h + (vx - ex_) * g1
             y += ey_ * h + (vy - ey_) * g1
             vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
@@ -195,11 +232,13 @@ def velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
 
 
 def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
-                 enough: float = -math.inf) -> tuple[float, int]:
+                 enough: float = -math.inf, residual: Residual = (0.0, 0.0)
+                 ) -> tuple[float, int]:
     """The smallest hull clearance to ``ob`` (moved at its velocity) over ``path`` if below
     ``best``, and the index of the first point that has it; else ``(best, -1)``. Each point's
     clearance is :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation.
-    Once one is below ``enough`` that one is returned at once (the rest are not looked at)."""
+    Once one is below ``enough`` that one is returned at once (the rest are not looked at).
+    Each clearance is less the residual margin ``min(rate t, cap)`` (``residual``)."""
     c = math.cos(ob.yaw_w_rad)
     s = math.sin(ob.yaw_w_rad)
     cx, cy = ob.c_w_m
@@ -209,6 +248,7 @@ def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
     hy = 0.5 * ob.size_m[1]
     hypot = math.hypot
     at = -1
+    rate, cap = residual
     for i, (t, px, py, _) in enumerate(path):
         if moving:
             dx = px - (cx + vox * t)
@@ -225,6 +265,8 @@ def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
             dist = -px_in if px_in < py_in else -py_in
         else:
             dist = hypot(ox, oy)
+        if rate > 0.0:
+            dist -= rate * t if rate * t < cap else cap
         if dist - hull_m < best:
             best, at = dist - hull_m, i
             if best < enough:
@@ -241,24 +283,27 @@ def path_reach(path: list[Point]) -> float:
 
 def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                    cap_m: float, walls: Walls | None, wall_shift_m: float,
-                   floor_m: float = -math.inf) -> float:
+                   floor_m: float = -math.inf, residual: Residual = (0.0, 0.0)) -> float:
     """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
     inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
     (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
     the path's reach and the box's travel) is not below what is found is not looked at point
     by point. Exact when above ``floor_m``; else some value below ``floor_m`` (the search
     stops at the first point ``SKIP_SLACK_M`` under it: a caller that only wants to know
-    whether the path beats ``floor_m`` learns that it does not)."""
+    whether the path beats ``floor_m`` learns that it does not). The boxes' clearances are
+    less the residual margin (``residual``, :func:`_box_nearest`); the walls' are not."""
     _, x0, y0, z0 = path[0]
     reach = path_reach(path)
     t_end = path[-1][0]
     best = cap_m
     enough = floor_m - SKIP_SLACK_M
+    res_end = min(residual[0] * t_end, residual[1])
     for ob in obstacles:
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end >= best:
+        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
+                - res_end >= best:
             continue
-        best = _box_nearest(path, ob, hull_m, best, enough)[0]
+        best = _box_nearest(path, ob, hull_m, best, enough, residual)[0]
         if best < enough:
             return best
     if walls is not None:
@@ -285,7 +330,8 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
 
 
 def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
-               margin_m: float, walls: Walls | None, wall_shift_m: float) -> bool:
+               margin_m: float, walls: Walls | None, wall_shift_m: float,
+               residual: Residual = (0.0, 0.0)) -> bool:
     """True when every point of ``path`` keeps the hull ``margin_m`` clear of every box and
     :func:`path_clearance`'s wall depth at ``margin_m`` or more: then ``path_clearance`` is
     ``margin_m`` or more too, found with fewer points looked at (a box whose bound from the
@@ -295,11 +341,13 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
     reach = path_reach(path)
     t_end = path[-1][0]
     need = margin_m + SKIP_SLACK_M
+    res_end = min(residual[0] * t_end, residual[1])
     for ob in obstacles:
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end >= need:
+        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
+                - res_end >= need:
             continue
-        if _box_nearest(path, ob, hull_m, margin_m, math.inf)[1] >= 0:
+        if _box_nearest(path, ob, hull_m, margin_m, math.inf, residual)[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -343,7 +391,8 @@ def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, fl
 
 
 def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
-                below_m: float) -> tuple[Obstacle, int] | None:
+                below_m: float, residual: Residual = (0.0, 0.0)
+                ) -> tuple[Obstacle, int] | None:
     """The box the path comes nearest, its hull within ``below_m`` (each box moved at its
     velocity; the first box and point in order among equals), moved to where it is at that
     point's time, and the point's index; None when no box comes within ``below_m``."""
@@ -353,12 +402,14 @@ def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
     reach = path_reach(path)
     t_end = path[-1][0]
     worst, hit, at = below_m, None, -1
+    res_end = min(residual[0] * t_end, residual[1])
     for ob in obstacles:
         vox, voy = ob.v_w_mps
-        bound = clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end
+        bound = clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
+            - res_end
         if bound - SKIP_SLACK_M >= worst:
             continue
-        c, i = _box_nearest(path, ob, hull_m, worst)
+        c, i = _box_nearest(path, ob, hull_m, worst, residual=residual)
         if i >= 0:
             worst, hit, at = c, ob, i
     if hit is None:

@@ -6,6 +6,7 @@ runs: the command left alone, a sidestep, the blend ladder, the hover, none clea
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 
@@ -72,6 +73,14 @@ def _call(rng: np.random.Generator, walkers: bool) -> tuple[Estimate, LinkComman
     return est, lc, _boxes(rng, p[0], p[1], walkers)
 
 
+def _without_air(env: new.WatchdogEnvelope) -> new.WatchdogEnvelope:
+    """The envelope with the AR.Drone's air observer, commands in flight and residual margin
+    off (EnvelopeParams.air, core/wind_observer.py): the model 630bbfa had, which the speed
+    work kept to the bit; with them on the AR.Drone's paths are meant to differ
+    (tests/core/test_wind_observer.py)."""
+    return new.WatchdogEnvelope(env.model, dataclasses.replace(env.p, air=False), env.fence)
+
+
 def _pair(link: str, flavour: str | None, fence: bool, walkers: bool):
     envs = []
     for mod in (ref, new):
@@ -81,6 +90,8 @@ def _pair(link: str, flavour: str | None, fence: bool, walkers: bool):
         if walkers:
             env = mod.WatchdogEnvelope(env.model, mod.EnvelopeParams(0.3, walkers=True),
                                        FENCE if fence else None)
+        if mod is new:
+            env = _without_air(env)
         envs.append(env)
     return envs
 
@@ -163,6 +174,8 @@ def test_a_flown_mission_is_bounded_the_same(closed_loop: bool) -> None:
     c = cfg.controller
     env = new.for_link("ardrone", None, cfg.velocity_loop, cfg.sim.vehicle,
                        cfg.avoidance.hull_radius_m, Geofence(cfg.geofence))
+    assert env is not None
+    env = _without_air(env)
     sup = Supervisor(nav, PositionController(c.x.gains(), c.y.gains(), c.z.gains(), c.yaw.gains()),
                      PotentialField(cfg.avoidance), Timeouts(mission_s=1e9), "hover",
                      envelope=env)
