@@ -66,6 +66,15 @@ EQUIVALENT: dict[str, str] = {
     "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_16":
         "len(seen) >= 2 for > 2: with two states seen[1] is the one just added, at t_s, never "
         "<= t_s - span_s (span_s > 0), so nothing more is dropped",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_23":
+        "len(sent) >= 2: the setpoint dropped ends at or before the stretch starts (dt <= 0 "
+        "in sides) and the one left still starts at or before it",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_24":
+        "len(sent) > 3: one more old setpoint kept, ending before the stretch: dt <= 0 in sides",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_25":
+        "sent[2] for sent[1]: fewer old setpoints dropped, each ending before the stretch",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_27":
+        "< for <=: a setpoint ending exactly where the stretch starts is kept, with dt = 0",
     "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
         "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
     "mocapnav.core.preflight.xǁClimbCheckǁ__init____mutmut_3":
