@@ -37,7 +37,11 @@ GROUPS: dict[str, list[str]] = {
                 "mocapnav.runtime.flight.xǁFlightǁrun__mutmut_*",
                 "mocapnav.runtime.assembly.xǁFlightResultǁexit_code__mutmut_*"],
     "gate": ["mocapnav.core.estimator.xǁGateǁ*"],
-    "preflight": ["mocapnav.core.preflight.*", "mocapnav.core.preflight_checks.*"],
+    "preflight": ["mocapnav.core.preflight.*", "mocapnav.core.preflight_checks.*",
+                  "mocapnav.core.response.*"],
+    "stream_rate": ["mocapnav.core.stream_rate.*"],
+    "reset_watch": ["mocapnav.core.reset_watch.*"],
+    "envelope": ["mocapnav.core.envelope.*", "mocapnav.core.stopping.*"],
     "geofence": ["mocapnav.core.geofence.*"],
     "pilot": ["mocapnav.core.pilot.*"],
     "supervisor": ["mocapnav.core.supervisor.*"],
@@ -54,6 +58,23 @@ EQUIVALENT: dict[str, str] = {
         "abs(norm - 1.0) is exact near 1 and a multiple of 2^-53; 0.01 is not, so > and >= agree",
     "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_1":
         "done = None instead of False: done is only ever read for its truth, and both are false",
+    # the run of 2026-12-24 (second), on b3bc72c: rearm renumbered (the window's clear added)
+    "mocapnav.core.preflight.xǁHeadingCheckǁrearm__mutmut_2":
+        "done = None instead of False: done is only ever read for its truth, and both are false",
+    "mocapnav.core.preflight.xǁHeadingCheckǁresponse_problem__mutmut_10":
+        "done = None instead of False on a rearm: done is only ever read for its truth",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_16":
+        "len(seen) >= 2 for > 2: with two states seen[1] is the one just added, at t_s, never "
+        "<= t_s - span_s (span_s > 0), so nothing more is dropped",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_23":
+        "len(sent) >= 2: the setpoint dropped ends at or before the stretch starts (dt <= 0 "
+        "in sides) and the one left still starts at or before it",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_24":
+        "len(sent) > 3: one more old setpoint kept, ending before the stretch: dt <= 0 in sides",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_25":
+        "sent[2] for sent[1]: fewer old setpoints dropped, each ending before the stretch",
+    "mocapnav.core.response.xǁResponseWindowǁadd__mutmut_27":
+        "< for <=: a setpoint ending exactly where the stretch starts is kept, with dt = 0",
     "mocapnav.core.preflight.xǁClimbCheckǁproblem__mutmut_37":
         "the sign of d[axis] with <= 0 for < 0: the largest |d| is never 0 once moved > 0",
     "mocapnav.core.preflight.xǁClimbCheckǁ__init____mutmut_3":
