@@ -173,7 +173,7 @@ avoidance:                   # potential field; distances are hull-to-surface cl
   route_predict_s: 3.0       # a walker is planned around as the box it sweeps in this time
   route_switch_m: 0.3        # a new route must be this much shorter to replace the current
   # walkers waited for along the way (core/yielding.py): routes go round the still boxes
-  yield_walkers: false       # true: wait for walkers (path efficiency 1.31, but see docs/campaigns.md)
+  yield_walkers: true        # false: step round every walker (docs/campaigns.md compares)
   yield_clearance_m: 0.15    # a walker's lane: its box, the hull and this much each side
   yield_margin_s: 0.5        # the walker's walk in this time is added to its lane's length
   yield_lookahead_m: 3.0     # the path ahead looked at for crossings

@@ -26,7 +26,10 @@ The escape is the fallback: the field first flies a route around the obstacles
 Moving obstacles (a velocity from their tracks, :mod:`mocapnav.core.tracks`): the predicted
 closest approach pushes the drone aside, perpendicular to the walker's path, with priority
 over the goal (:func:`threats`); a closing walker's static push loses its part along the
-walker's path. docs/architecture.md, "Moving obstacles and routes", has the equations.
+walker's path. With ``yield_walkers`` (the default) a walker crossing the way is waited for
+along it (:mod:`mocapnav.core.yielding`), and a leg held back by walkers for ``YIELD_MAX_S``
+steps round them instead (routes round their sweeps) for the rest of that leg.
+docs/architecture.md, "Moving obstacles and routes", has the equations.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 YIELD_SAFE_M = 0.10     # a walker waited for that comes nearer than this pushes in full
+YIELD_MAX_S = 30.0      # a leg held back by walkers this long steps round them instead
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +86,7 @@ class AvoidanceParams(Checked):
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
-    yield_walkers: bool = False
+    yield_walkers: bool = True
     yield_clearance_m: float = num(0.15, ge=0, le=LENGTH_MAX_M)
     yield_margin_s: float = num(0.5, ge=0, le=DAY_S)
     yield_lookahead_m: float = num(3.0, gt=0, le=LENGTH_MAX_M)
@@ -296,8 +300,9 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
     left. A kept side changes once per encounter, to a side with room, when the drone is
     ``SIDE_FLIP_M`` across the walker's path from it or it has no room left. A walker in
     ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) whose
-    closest approach keeps ``safe_m`` (-inf: the drone crosses ahead of it at full speed)
-    weighs as one ``influence_m - yield_clearance_m`` farther."""
+    closest approach keeps ``safe_m`` weighs as one ``influence_m - yield_clearance_m``
+    farther; with ``safe_m`` -inf (the drone crosses ahead of it at full speed, or backs out
+    of its way) it is no threat while the plan holds."""
     out = []
     slow = p.moving_min_mps * p.moving_min_mps
     for ob in obstacles:
@@ -306,6 +311,12 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             continue                                    # still: no threat (the common case)
         ca = closest_approach(px, py, ob, p)
         w = 0.0
+        if ob.name in yielded and safe_m == -math.inf:
+            # crossed ahead of (or backed out of the way of) by the yield's plan, which
+            # keeps clear of where it may be: the plan is re-checked every PLAN_S, and a plan
+            # that fails lets the threat back in (a threat on the drone taken as still broke
+            # off crossings the plan had clear, racing ahead of the walker along its lane)
+            ca = None
         if ca is not None:
             t, d = ca
             shift = p.influence_m - p.yield_clearance_m \
@@ -409,8 +420,10 @@ class PotentialField:
         self.router = RouteFollower(params.route(), room_w_m)
         self.yielder = Yielder(params.hull_radius_m, params.yield_clearance_m,
                                params.yield_margin_s, params.yield_lookahead_m,
-                               params.moving_min_mps)
+                               params.moving_min_mps, params.out_max_mps)
         self._yielding = False
+        self._t_unlimited_s = -math.inf   # when the yield last let the drone fly freely
+        self.yield_gave_up = False        # this leg steps round the walkers instead
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
@@ -430,6 +443,7 @@ class PotentialField:
         self._threat_sides = {}
         self.router.reset()
         self.yielder.reset()
+        self.yield_gave_up = False
 
     def _stop_escape(self) -> None:
         self.escape_side = 0
@@ -450,17 +464,31 @@ class PotentialField:
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
         carrot = None
+        if goal != self._goal:
+            self.yield_gave_up = False
+            self._t_unlimited_s = t_s
+        waits = p.yield_walkers and not self.yield_gave_up
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
             # waited for along the way)
             carrot = self.router.update(t_s, (px, py), goal,
-                                        _still(obstacles, p) if p.yield_walkers else obstacles)
+                                        _still(obstacles, p) if waits else obstacles)
         elif self.router.route is not None:
             self.router.reset()
         yo = NO_YIELD
-        if p.yield_walkers and route and obstacles and dist > 0.0:
+        if waits and route and obstacles and dist > 0.0:
             path = self.router.route if carrot is not None and self.router.route else [goal]
             yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
+            if yo.limit_mps is not None and yo.limit_mps >= 0.0 and \
+                    t_s - self._t_unlimited_s > YIELD_MAX_S:
+                # no crossing clear of the walkers' beats for YIELD_MAX_S: step round them
+                # for the rest of the leg (routes round their sweeps, the threats in full)
+                self.yield_gave_up = True
+                self.router.force_replan()
+                self.yielder.reset()
+                yo = NO_YIELD
+        if yo.limit_mps is None or yo.limit_mps < 0.0:
+            self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,
@@ -502,6 +530,12 @@ class PotentialField:
         if yo.limit_mps is not None:
             cx, cy = _limit_along(cx, cy, px, py, carrot if carrot is not None else goal,
                                   yo.limit_mps)
+        elif yo.planned and carrot is None and dist > 0.0:
+            # crossing a walker's lane as planned: along the planned way (the straight line
+            # to the goal), not the controller's diagonal (its axes saturate apart: it bowed
+            # toward a walker the plan had passed behind)
+            speed = math.hypot(cx, cy)
+            cx, cy = speed * gx / dist, speed * gy / dist
         vr = p.repulsion_max_mps
         for th in found:
             # the predicted approach pushes aside, and has priority over the goal: the share

@@ -7,6 +7,18 @@ at ``t`` after the previous one at ``t_prev`` (``dt = t - t_prev``)::
     a     = 1 - exp(-dt / tau)                     first-order low pass, time constant tau
     v     = v + a (v_raw - v),  then |v| <= v_max  (scaled down along its direction)
 
+A walker turning round reverses at once, and the filter would take about ``tau ln 2`` to
+pass through zero (the walker a still box for a moment, then slower than it walks): when the
+raw velocity is against the direction of motion ``u`` (below) and at least ``REVERSE_SHARE``
+of the filtered speed (and ``moving_min_mps``), the filter restarts from it, ``v = v_raw``.
+
+**How sure the velocity is.** A slower low pass of the same velocity, ``v_slow`` (time
+constant ``spread_tau_s``), lags every change; ``spread = |v - v_slow|`` (m/s) is the
+velocity's recent change: 0 on a steady walk, ``|v_slow|`` as a walker stops, decaying with
+``spread_tau_s`` once the motion is steady again. A turn round restarts both filters (the turn
+itself is predicted from the turns below). The field
+widens a walker's predicted place by it (:mod:`mocapnav.core.yielding`).
+
 The first pose of a track gives ``v = 0``. Poses closer than ``min_dt_s`` to the previous one
 are kept for the position but wait to be differenced (a mocap's jitter would otherwise
 divide sub-millimetre noise by microseconds). A track not updated for ``stale_s`` keeps its
@@ -28,6 +40,9 @@ from dataclasses import dataclass
 from mocapnav.core.checked import DAY_S, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
 from mocapnav.core.types import Obstacle
 
+TURN_APART_M = 0.1   # a turn this near the new one is the same end of the beat
+REVERSE_SHARE = 0.5  # a raw velocity against the motion this large (of |v|) is a turn
+
 
 @dataclass(frozen=True, slots=True)
 class TrackParams(Checked):
@@ -38,6 +53,7 @@ class TrackParams(Checked):
     min_dt_s: float = num(0.02, ge=0, le=DAY_S)
     stale_s: float = num(0.5, gt=0, le=DAY_S)
     moving_min_mps: float = num(0.05, ge=0, le=SPEED_MAX_MPS)
+    spread_tau_s: float = num(1.0, ge=PERIOD_MIN_S, le=DAY_S)
 
 
 @dataclass(slots=True)
@@ -51,6 +67,7 @@ class _Track:
     yaw_w_rad: float
     u: tuple[float, float] = (0.0, 0.0)      # direction of motion (unit; 0 until it moved)
     turns: tuple[tuple[float, float], ...] = ()   # the latest turn each way
+    v_slow_w_mps: tuple[float, float] = (0.0, 0.0)    # the slower low pass (spread)
 
 
 class ObstacleTracks:
@@ -80,27 +97,44 @@ class ObstacleTracks:
         a = 1.0 - math.exp(-dt / self.p.tau_s)
         vx = tr.v_w_mps[0] + a * (rx - tr.v_w_mps[0])
         vy = tr.v_w_mps[1] + a * (ry - tr.v_w_mps[1])
+        raw = math.hypot(rx, ry)
+        b = 1.0 - math.exp(-dt / self.p.spread_tau_s)
+        sx, sy = tr.v_slow_w_mps
+        sx, sy = sx + b * (vx - sx), sy + b * (vy - sy)
+        turned = rx * tr.u[0] + ry * tr.u[1] < 0.0 and raw >= self.p.moving_min_mps and \
+            raw >= REVERSE_SHARE * math.hypot(*tr.v_w_mps)
+        if turned:
+            vx, vy = rx, ry
         speed = math.hypot(vx, vy)
         if speed > self.p.v_max_mps:
             k = self.p.v_max_mps / speed
             vx, vy = vx * k, vy * k
+        # turned round: both filters restart from it (the turn is predicted from the turns
+        # kept below, it is not an uncertainty)
+        tr.v_slow_w_mps = (vx, vy) if turned else (sx, sy)
         tr.v_w_mps, tr.t_ref_s, tr.c_ref_w_m = (vx, vy), t_s, c
         speed = math.hypot(vx, vy)
         if speed >= self.p.moving_min_mps:
             u = (vx / speed, vy / speed)
             if vx * tr.u[0] + vy * tr.u[1] < 0.0:
-                # turned round: keep this turn and the last one on the other side
+                # turned round: keep this turn and the latest one on the other side, ahead
+                # of it by more than TURN_APART_M (the turn before it at this end is a few
+                # millimetres off this one, and is not the end it now walks to)
                 old = [q for q in tr.turns
-                       if (q[0] - c[0]) * u[0] + (q[1] - c[1]) * u[1] > 0.0]
-                tr.turns = (c, *old[-1:])
+                       if (q[0] - c[0]) * u[0] + (q[1] - c[1]) * u[1] > TURN_APART_M]
+                tr.turns = (c, *old[:1])
             tr.u = u
 
     def obstacles(self, now_s: float) -> list[Obstacle]:
         """Every tracked box as last seen, with its velocity (zero once stale at ``now_s``)."""
         out = []
         for name, tr in self._tracks.items():
-            v = tr.v_w_mps if now_s - tr.t_s <= self.p.stale_s else (0.0, 0.0)
-            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v, tr.turns))
+            if now_s - tr.t_s <= self.p.stale_s:
+                v = tr.v_w_mps
+                spread = math.hypot(v[0] - tr.v_slow_w_mps[0], v[1] - tr.v_slow_w_mps[1])
+            else:
+                v, spread = (0.0, 0.0), 0.0
+            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v, tr.turns, spread))
         return out
 
     def __len__(self) -> int:

@@ -90,7 +90,9 @@ class Obstacle:
     Boxes have unbounded height (the thesis's obstacles reach the ceiling). ``v_w_mps`` is
     the centre's estimated horizontal velocity (world frame, m/s; zero for a static box),
     from its track (:mod:`mocapnav.core.tracks`); ``turns_w_m`` where the track last turned
-    round (at most one point each way along its motion: a walker pacing to and fro)."""
+    round (at most one point each way along its motion: a walker pacing to and fro);
+    ``v_spread_mps`` how much that velocity changed lately (m/s, 0 on a steady walk: how far
+    the prediction from it may be off, per second ahead)."""
 
     name: str
     c_w_m: tuple[float, float]
@@ -98,6 +100,7 @@ class Obstacle:
     yaw_w_rad: float = 0.0
     v_w_mps: tuple[float, float] = (0.0, 0.0)
     turns_w_m: tuple[tuple[float, float], ...] = ()
+    v_spread_mps: float = 0.0
 
 
 class DroneMode(enum.Enum):

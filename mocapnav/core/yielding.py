@@ -10,24 +10,30 @@ corners to the goal (``s``: arc length along it from the drone, up to ``lookahea
 left) walks along its line. With ``a_j``, ``b_j`` its box's half extents across and along
 its path, ``W = a_j + hull + clear`` and ``L = b_j + hull + clear``, the drone at ``q`` is
 clear of it when ``|(q - c) . n| >= W`` (outside its lane) or ``|(q - c) . e - x_j(t)| >= L``
-(``x_j(t)``: where the walker is along its line at time ``t``; a box metric, a little
-conservative at the corners). ``x_j(t)`` walks on at ``|v|`` and turns round at the track's
-turns (:mod:`mocapnav.core.tracks`): the one before the latest (the end it walks to; at once
-when it has walked past it) and then the latest (the end it walks away from): a walker
-pacing to and fro is predicted back. Without a turn ahead it is taken to turn
-``TURN_GUESS_M`` past the far side of the crossing, at once when it is past that place (it
-may come back until its turn is seen; it is never taken to stop short of the way).
+(``x_j(t)``: where the walker may be along its line at time ``t``, an interval; the box
+grown by a disc). The nominal place ``x0(t)`` walks on at ``|v|`` and turns round at the
+track's turns (:mod:`mocapnav.core.tracks`): the one before the latest (the end it walks to;
+at once when it has walked past it) and then the latest (the end it walks away from): a
+walker pacing to and fro is predicted back. The interval is where it may be as well::
+
+    x_j(t) = [x0(t) - sigma t, x0(t) + sigma t]        sigma: the track's v_spread_mps
+    no turn ahead seen:  its low end  min(x0(t), max(-|v| t, behind)) - sigma t
+
+so a walker whose velocity changed lately (turning round, stopping, starting) takes more
+room the farther ahead, and one whose turn that way is unseen may turn round at once and
+walk back (until its turn is seen: the drone does not enter its lane behind it).
 
 **Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
 out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
 
 **The crossing.** The stretch ``[s_in, s_out]`` of the path inside any walker's lane, lanes
 less than ``GAP_M`` apart along the path taken as one (the drone could not wait between
-them). The drone flies on at the controller's speed ``V`` to the lane's edge, arriving at
-``ta = s_in / V``, and crosses at ``V`` from a start ``T >= ta``; ``T`` is the first of ``ta,
-ta + STEP_S, ...`` up to ``HORIZON_S`` for which every point of the crossing, sampled every
-``SAMPLE_S``, is clear of every walker at its time, each ``L`` grown by the walker's walk in
-``margin_s`` and half a sample::
+them). The drone flies on at the controller's speed ``V`` (at most the field's output bound)
+to the lane's edge, arriving at ``ta = s_in / V``, and crosses at ``V`` from a start ``T >=
+ta``; ``T`` is the first of ``ta, ta + STEP_S, ...`` up to ``HORIZON_S`` for which every point
+of the crossing, sampled every ``SAMPLE_S``, is clear of every walker at its time and at that
+time plus ``LAG_S`` (the drone there late: it speeds up from a wait), each ``L`` grown by the
+walker's walk in ``margin_s`` and half a sample::
 
     T = ta:   on at full speed (it is across first, or the walker has gone)
     T > ta:   the speed along the path is at most  s_in / (T - now)   (0 at the lane's edge)
@@ -50,12 +56,13 @@ from mocapnav.core.types import Obstacle
 
 GAP_M = 0.3         # lanes nearer than this along the path are one crossing
 SPEED_MIN_MPS = 0.15  # the speed assumed along the path when the controller asks for less
-TURN_GUESS_M = 0.5  # a walker not seen turning may turn round this far past the crossing
 HORIZON_S = 12.0    # the latest start of a crossing looked for
 STEP_S = 0.25       # between the starts tried
 SAMPLE_S = 0.2      # between the crossing's points checked
 PLAN_S = 0.25       # between searches for the start
 HOLD_SHORT_M = 0.1  # a wait aims to arrive this far short of the lane
+LAG_S = 0.5         # the drone is where the plan has it about this much later (it speeds up
+#                     from a wait, and flies a little under the speed asked for)
 
 Point = tuple[float, float]
 
@@ -78,6 +85,7 @@ class Lane:
     s_in_m: float
     s_out_m: float
     r: float = 0.0          # hull + clear: the lane is the box grown by it
+    spread: float = 0.0     # the track's v_spread_mps: the interval widens by it per second
 
     def along_at(self, t_s: float) -> float:
         """Where the walker is along ``e`` at ``t_s`` from now (m from where it is)."""
@@ -92,6 +100,17 @@ class Lane:
         leg = (a - b) / v
         r = (t_s - t1) % (2.0 * leg)
         return a - v * r if r <= leg else b + v * (r - leg)
+
+    def along_range(self, t_s: float) -> tuple[float, float]:
+        """Where the walker may be along ``e`` at ``t_s`` from now: (low, high), m from where
+        it is (module docstring)."""
+        x = self.along_at(t_s)
+        lo = x
+        if self.ahead is None:        # it may turn round at once
+            back = -self.speed * t_s
+            lo = min(x, back if self.behind is None else max(back, self.behind))
+        w = self.spread * t_s
+        return lo - w, x + w
 
 
 def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: float,
@@ -111,7 +130,6 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
     cx, cy = ob.c_w_m
     s0 = 0.0
     s_in, s_out = math.inf, -math.inf
-    x_hi = -math.inf
     prev = p
     for q in path:
         seg = math.dist(prev, q)
@@ -125,9 +143,6 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
                 lo, hi = max(0.0, min(u1, u2)), min(1.0, max(u1, u2))
             if lo < hi:
                 s_in, s_out = min(s_in, s0 + lo * seg), max(s_out, s0 + hi * seg)
-                xa = (prev[0] - cx) * ex + (prev[1] - cy) * ey
-                xb = (q[0] - cx) * ex + (q[1] - cy) * ey
-                x_hi = max(x_hi, xa + lo * (xb - xa), xa + hi * (xb - xa))
         s0 += seg
         prev = q
         if s0 >= lookahead_m:
@@ -142,14 +157,10 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
     if behind is not None and ahead is not None and behind >= ahead:
         behind = None
     half = hx * ca + hy * sa + hull_m + clear_m
-    if ahead is None:
-        # not seen turning that way: it may turn round TURN_GUESS_M past the far side of the
-        # crossing (a place, not a time: at once when it is past it), never short of the way
-        ahead = max(x_hi + half + TURN_GUESS_M, 1e-3)
     return Lane(ob.name, (cx, cy), (ex, ey), (nx, ny), w,
                 half, speed, ahead,
                 min(behind, -1e-3) if behind is not None else None, s_in, s_out,
-                hull_m + clear_m)
+                hull_m + clear_m, ob.v_spread_mps)
 
 
 def first_crossing(lanes: Sequence[Lane]) -> list[Lane]:
@@ -196,7 +207,7 @@ def crossing_start(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed
     rel = _in_lanes(_points(p, path, s_in, s_out, speed_mps * SAMPLE_S), lanes, margin_s)
     start = ta
     while start <= ta + HORIZON_S:
-        if _clear(rel, start):
+        if _clear(rel, start) and _clear(rel, start + LAG_S):
             return s_in, ta, start
         start += STEP_S
     return s_in, ta, None
@@ -225,7 +236,8 @@ def _clear(rel: Sequence[tuple[Lane, float, float, float, float]], start: float)
     """Every point clear of its walker's (grown) box by the lane's ``r`` at its time (the
     box grown by a disc: rounded at the corners)."""
     for ln, u, x, side, grow in rel:
-        along = abs(x - ln.along_at(start + u)) - grow
+        lo, hi = ln.along_range(start + u)
+        along = max(lo - x, x - hi, 0.0) - grow
         if along < ln.r and (along <= 0.0 or math.hypot(along, side) < ln.r):
             return False
     return True
@@ -251,7 +263,8 @@ def back_out_clear(p: Point, path: Sequence[Point], lanes: Sequence[Lane], speed
         back = max(back, ((ln.w if rate > 0 else -ln.w) - y0) / rate)
     ds = speed_mps * SAMPLE_S
     pts = [(p[0] + ux * k * ds, p[1] + uy * k * ds) for k in range(int(back / ds) + 2)]
-    return _clear(_in_lanes(pts, lanes, margin_s), 0.0)
+    rel = _in_lanes(pts, lanes, margin_s)
+    return _clear(rel, 0.0) and _clear(rel, LAG_S)
 
 
 @dataclass(frozen=True, slots=True)
@@ -271,8 +284,10 @@ class Yielder:
     """Stateful for the crossing's start (kept as a time between plans); one per drone."""
 
     def __init__(self, hull_m: float, clear_m: float, margin_s: float, lookahead_m: float,
-                 moving_min_mps: float) -> None:
+                 moving_min_mps: float, speed_max_mps: float = math.inf) -> None:
+        """``speed_max_mps``: the fastest the field lets the drone fly (its output bound)."""
         self.hull_m, self.clear_m = hull_m, clear_m
+        self.speed_max_mps = speed_max_mps
         self.margin_s, self.lookahead_m = margin_s, lookahead_m
         self.moving_min_mps = moving_min_mps
         self._names: frozenset[str] = frozenset()
@@ -308,7 +323,7 @@ class Yielder:
             self.reset()
             return NO_YIELD
         names = frozenset(ln.name for ln in first)
-        v = max(speed_mps, SPEED_MIN_MPS)
+        v = max(min(speed_mps, self.speed_max_mps), SPEED_MIN_MPS)
         s_in = max(0.0, min(ln.s_in_m for ln in first))
         if names != self._names or t_s - self._t_plan_s >= PLAN_S:
             _, ta, start = crossing_start(p, path, first, v, self.margin_s)

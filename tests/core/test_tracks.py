@@ -103,3 +103,60 @@ def test_params_are_checked() -> None:
         TrackParams(tau_s=0.0)
     with pytest.raises(RangeError):
         TrackParams(v_max_mps=-1.0)
+
+
+def _pace(tracks: ObstacleTracks, t_end_s: float, v_mps: float = 0.377, end_m: float = 1.0,
+          rate_hz: float = 120.0) -> list[tuple[float, tuple, tuple]]:
+    """A walker pacing between -end_m and end_m along x (turning round at once, as the
+    simulator's walkers do); (t, turns, v) after every pose."""
+    out = []
+    for k in range(1, int(t_end_s * rate_hz) + 1):
+        t = k / rate_hz
+        s = math.fmod(v_mps * t + end_m, 4.0 * end_m)       # ping-pong from the middle
+        x = (s if s <= 2.0 * end_m else 4.0 * end_m - s) - end_m
+        tracks.update(t, "w", (x, 0.5), SIZE, 0.0)
+        (ob,) = tracks.obstacles(t)
+        out.append((t, ob.turns_w_m, ob.v_w_mps))
+    return out
+
+
+def test_a_pacing_walker_keeps_one_turn_at_each_end_beat_after_beat() -> None:
+    """After the third turn the track kept the previous turn at the same end (3 mm off the
+    new one) as the end it walks to: a walker pacing for 60 s (nine turns) has, after its
+    second turn, always one turn at each end (the simulator's ping-pong at 120 Hz)."""
+    rows = _pace(ObstacleTracks(), 60.0)
+    later = [turns for t, turns, _ in rows if t > 8.5]       # the second turn is at 8 s
+    assert later
+    for turns in later:
+        ends = sorted(q[0] for q in turns)
+        assert len(ends) == 2 and ends[0] < -0.9 and ends[1] > 0.9, turns
+
+
+def test_a_turn_round_is_seen_at_once_and_the_speed_kept() -> None:
+    """The walker reverses at x = 1 at t = 2.65 s: the velocity points back at most of its
+    walking speed within two differencing intervals (the low pass alone passed through zero,
+    a still box for a moment, 0.2 s later, and was at 0.25 m/s only 0.5 s later), and the
+    turn is kept within 2 cm of the true end."""
+    rows = _pace(ObstacleTracks(), 4.0)
+    t_turn = 1.0 / 0.377
+    t, turns, v = next(r for r in rows if r[0] > t_turn + 0.05)
+    assert v[0] < -0.19, v
+    assert turns and turns[0][0] > 0.98
+    assert all(v[0] < -0.35 for t, _, v in rows if t > t_turn + 0.6)
+    assert all(math.hypot(*v) > 0.19 for t, _, v in rows if t_turn - 1.0 < t < t_turn + 0.5)
+
+
+def test_the_spread_is_zero_on_a_steady_walk_and_grows_as_the_walker_stops() -> None:
+    tr = ObstacleTracks()
+    t = walk(tr, (0.3, 0.0), 5.0)          # a new track starts still: 5 spread_tau_s on
+    (ob,) = tr.obstacles(t)
+    assert ob.v_spread_mps < 0.01
+    x = 1.0 + 0.3 * t
+    for k in range(1, 61):              # stands still for 0.5 s
+        tr.update(t + k / 120.0, "walker", (x, -2.0), SIZE, 0.0)
+    (ob,) = tr.obstacles(t + 0.5)
+    assert ob.v_spread_mps > 0.1, ob       # the velocity changed: the prediction widens
+    paced = ObstacleTracks()                # a clean turn round is no uncertainty
+    _pace(paced, 1.0 / 0.377 + 0.5)
+    (w,) = paced.obstacles(1.0 / 0.377 + 0.5)
+    assert w.v_spread_mps < 0.05, w

@@ -45,11 +45,12 @@ def test_the_tracks_learn_where_a_walker_turns_round() -> None:
 
 
 def test_the_drone_waits_at_the_lane_for_a_walker_crossing_its_way() -> None:
-    """A walker at 0.3 m/s about to cross the straight way 1 m ahead: the drone slows to
-    arrive as it has gone; once past (moving away, no turn known) the way is clear."""
+    """A walker at 0.3 m/s about to cross the straight way 1 m ahead, pacing to a far turn:
+    the drone slows to arrive as it has gone; once past (moving away) the way is clear."""
     p, path = (0.0, -1.6), [(0.0, 1.6)]
     y = Yielder(HULL, 0.15, 0.5, 3.0, 0.05)
-    coming = _walker(-0.8, -0.6, 0.3)
+    far = ((-1.0, -0.6), (6.0, -0.6))           # the end it walks away from, the one it walks to
+    coming = _walker(-0.8, -0.6, 0.3, turns=far)
     out = y.update(0.0, p, path, [coming], 0.5)
     assert out.limit_mps is not None and out.limit_mps < 0.2
     assert out.planned == frozenset({"walker1"})
@@ -58,14 +59,16 @@ def test_the_drone_waits_at_the_lane_for_a_walker_crossing_its_way() -> None:
     s_in, ta, start = crossing_start(p, path, [ln], 0.5, 0.5)
     assert start is not None and start > ta
     # past, and walking on to a turn far away: the way is clear
-    gone = _walker(0.9, -0.6, 0.3, turns=((-1.0, -0.6), (6.0, -0.6)))
+    gone = _walker(0.9, -0.6, 0.3, turns=far)
     later = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [gone], 0.5)
     assert later.limit_mps is None
-    # past, its turn that way unseen: it may come back 0.5 m past the crossing, so it is
-    # waited for
+    # past, its turn that way unseen: it may turn round at once and come back, so the drone
+    # waits at the lane's edge (no clear start behind it until its turn is seen)
     unseen = _walker(0.9, -0.6, 0.3)
     assert Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [unseen], 0.5).limit_mps \
-        is not None
+        == 0.0
+    assert crossing_start(p, path, [lane(p, path, unseen, HULL, 0.15, 3.0)], 0.5, 0.5)[2] \
+        is None
     # a pacing walker about to turn back toward the way is waited for again
     back = _walker(0.9, -0.6, 0.3, turns=((-1.0, -0.6), (1.0, -0.6)))
     again = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [back], 0.5)
@@ -89,7 +92,7 @@ def test_the_field_slows_along_its_way_rather_than_stepping_aside() -> None:
     vx_b, vy_b, _ = out.command.v_b_mps
     assert out.yield_mps is not None and 0.0 <= vx_b < 0.2 and abs(vy_b) < 0.02
     assert not out.threats or max(t.w for t in out.threats) < 0.05
-    plain = PotentialField(AvoidanceParams())                   # the default: no waiting
+    plain = PotentialField(AvoidanceParams(yield_walkers=False))    # stepping round
     old = plain.update(0.0, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd,
                        [_walker(-0.8, -0.6, 0.3)])
     assert old.yield_mps is None
@@ -101,3 +104,51 @@ def test_a_goal_inside_a_walkers_lane_is_left_to_the_threats() -> None:
         0.0, (0.4, 0.0), [(0.0, 0.0)], [Obstacle("w", (0.0, 1.0), (0.4, 0.4), 0.0,
                                                   (0.0, -0.4))], 0.4)
     assert out.limit_mps is None and not out.planned
+
+
+def test_a_walker_whose_velocity_changed_lately_takes_more_room_ahead() -> None:
+    """The interval of where it may be widens by the track's spread per second ahead; a
+    walker whose turn that way is unseen may be back where it came from (turning at once)."""
+    steady = Lane("w", (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 0.65, 0.65, 0.3, 1.0, -1.0, 0.0,
+                  1.0)
+    assert steady.along_range(2.0) == pytest.approx((0.6, 0.6))
+    unsure = Lane("w", (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 0.65, 0.65, 0.3, 1.0, -1.0, 0.0,
+                  1.0, 0.45, 0.2)
+    assert unsure.along_range(2.0) == pytest.approx((0.2, 1.0))
+    unseen = Lane("w", (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 0.65, 0.65, 0.3, None, -0.4, 0.0,
+                  1.0)
+    assert unseen.along_range(1.0) == pytest.approx((-0.3, 0.3))
+    assert unseen.along_range(3.0) == pytest.approx((-0.4, 0.9))    # back to its last turn
+
+
+def test_a_leg_held_back_by_a_walker_too_long_steps_round_it() -> None:
+    """A walker pacing across the way whose far turn is never seen (it may always come
+    back): after YIELD_MAX_S of waiting the field gives up waiting on that leg (no limit, a
+    route round the walker's sweep), and waits again on the next leg."""
+    from mocapnav.core.avoidance import YIELD_MAX_S
+
+    field = PotentialField(AvoidanceParams(yield_walkers=True))
+    cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)
+    walker = _walker(0.9, -0.6, 0.3)            # past the way, its turn that way unseen
+    t, out = 0.0, None
+    while t < YIELD_MAX_S + 1.0:
+        out = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [walker])
+        if t < YIELD_MAX_S - 0.5:
+            assert out.yield_mps == 0.0 and not field.yield_gave_up
+        t += 0.05
+    assert out is not None and out.yield_mps is None and field.yield_gave_up
+    nxt = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.5, 1.0), cmd, [walker])
+    assert nxt.yield_mps == 0.0 and not field.yield_gave_up
+
+
+def test_a_walker_crossed_ahead_of_is_no_threat_while_the_plan_holds() -> None:
+    """Crossing a lane ahead of a walker 1.5 m off at full speed: the threat of the walker
+    taken on the drone held still (it would break off the crossing) is left out."""
+    field = PotentialField(AvoidanceParams(yield_walkers=True))
+    cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)
+    walker = _walker(-1.5, -0.9, 0.3, turns=((-2.5, -0.9), (3.0, -0.9)))
+    out = field.update(0.0, (0.0, -1.2, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [walker])
+    assert out.yield_mps is None and not out.threats
+    plain = PotentialField(AvoidanceParams(yield_walkers=False))
+    old = plain.update(0.0, (0.0, -1.2, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [walker])
+    assert old.threats
