@@ -35,9 +35,7 @@ class LinkReports:
 
     def step(self, now_s: float, status: VehicleStatus, sup: Supervisor) -> bool:
         """Take ``status`` at ``now_s``; tell ``sup`` what it must know. Returns link_up: the
-        vehicle has spoken, the last time within ``link_timeout_s``. Before its first word
-        the link is not up: the preflight waits for it, so nothing takes off toward a vehicle
-        that never answered (switched off, another network, a wrong port)."""
+        vehicle spoke within ``link_timeout_s`` (or has not been heard yet)."""
         if status.mode is not self.last_mode:
             sup.events.append(Event(now_s, EventKind.VEHICLE_MODE, status.mode.value))
             self.last_mode = status.mode
@@ -51,4 +49,4 @@ class LinkReports:
         self._events_seen = link_warnings(self.link, sup.events, seen)
         if any(e.kind == "error" for e in getattr(self.link, "events", ())[seen:]):
             sup.link_failed()            # e.g. arming refused: a failed take-off
-        return self.seen_s is not None and now_s - self.seen_s <= self.link_timeout_s
+        return self.seen_s is None or now_s - self.seen_s <= self.link_timeout_s

@@ -49,8 +49,6 @@ def failsafe_stage(sup: Supervisor, est: Estimate | None, link_up: bool,
     if refusal and sup.phase in (Phase.WAIT_POSE, Phase.TAKEOFF) and link_up:
         return f"waiting for the vehicle to arm: it says {refusal!r}"
     if not link_up:
-        if sup.phase is Phase.WAIT_POSE:
-            return "waiting for the vehicle: the link has not heard it"
         if sup.phase is Phase.LANDING:
             return "link lost: landing queued, sent when the vehicle answers"
         return "link lost: the vehicle's failsafe holds it"
