@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from mocapnav.core.checked import Checked, num
+from mocapnav.core.flow_bias import FlowBiasCalibration
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.types import Estimate, VehicleSample, new_estimate
 
@@ -346,8 +347,7 @@ class CoastingEstimator:
         self._last_pose_s = -math.inf
         self.coasted_outputs = 0
         self.velocity_fusions = 0
-        self.velocity_bias_b = (0.0, 0.0)
-        self._bias_t_s: float | None = None
+        self.flow_bias = FlowBiasCalibration(VELOCITY_BIAS_TAU_S)
         self.rejected = 0             # poses refused by the gate
         self.resets = 0               # re-initialisations after a run of refusals
         self._rejected_in_a_row = 0
@@ -376,6 +376,7 @@ class CoastingEstimator:
         self._last_publish_s = t_s
         if t_s > self._last_pose_s:
             self._last_pose_s = t_s
+        self.flow_bias.pose(t_s, z[0], z[1])
         est = kf.estimate()
         self._published_yaw_rad = est.yaw_w_rad
         return est
@@ -383,28 +384,29 @@ class CoastingEstimator:
     def seconds_since_measurement(self, now_s: float) -> float:
         return now_s - self._last_pose_s if self.kf.initialized else math.inf
 
+    @property
+    def velocity_bias_b(self) -> tuple[float, float]:
+        """The vehicle velocity's bias learnt (body x, y; m/s)."""
+        return self.flow_bias.bias_b_mps
+
     def vehicle_velocity(self, t_s: float, v_b_xy_mps: tuple[float, float], yaw_w_rad: float,
                          sigma_mps: float, vz_mps: float | None = None) -> bool:
         """A horizontal body-frame velocity (x forward, y left; m/s) and optionally the climb
         rate (``vz_mps``, up) measured by the vehicle at ``t_s``. While the pose is tracked it
-        calibrates the measurement's slow bias against the filter (low-pass,
+        calibrates the measurement's slow bias against the mocap's own velocity
+        (:class:`~mocapnav.core.flow_bias.FlowBiasCalibration`, low-pass
         ``VELOCITY_BIAS_TAU_S``); while coasting it is fused, bias removed. Returns whether it
         was fused."""
         if not self.kf.initialized:
             return False
-        c, s = math.cos(yaw_w_rad), math.sin(yaw_w_rad)
         if t_s - self._last_pose_s <= self.params.coast_period_s:
-            vx_w, vy_w = self.kf._v[0], self.kf._v[1]
-            ex = v_b_xy_mps[0] - (c * vx_w + s * vy_w)
-            ey = v_b_xy_mps[1] - (-s * vx_w + c * vy_w)
-            dt = t_s - self._bias_t_s if self._bias_t_s is not None else 0.0
-            k = min(1.0, max(0.0, dt) / VELOCITY_BIAS_TAU_S)
-            self.velocity_bias_b = (self.velocity_bias_b[0] + k * (ex - self.velocity_bias_b[0]),
-                                    self.velocity_bias_b[1] + k * (ey - self.velocity_bias_b[1]))
-            self._bias_t_s = t_s
+            self.flow_bias.sample(t_s, v_b_xy_mps, yaw_w_rad)
             return False
-        bx = v_b_xy_mps[0] - self.velocity_bias_b[0]
-        by = v_b_xy_mps[1] - self.velocity_bias_b[1]
+        self.flow_bias.drop()
+        c, s = math.cos(yaw_w_rad), math.sin(yaw_w_rad)
+        bias = self.flow_bias.bias_b_mps
+        bx = v_b_xy_mps[0] - bias[0]
+        by = v_b_xy_mps[1] - bias[1]
         self.kf.velocity_step(t_s, (c * bx - s * by, s * bx + c * by, vz_mps, None), sigma_mps)
         self.velocity_fusions += 1
         return True
