@@ -64,6 +64,7 @@ preflight:                   # checked before every take-off and in the air (doc
 
 failsafe:                    # the failsafe ladder (docs/safety.md)
   coast_s: 0.5               # fly on the filter's prediction this long after the last pose...
+  coast_measured_s: 0.5      # ...or this long while the vehicle's own velocity is fused into it
   coast_sigma_max_m: 0.15    # ...or until its position sigma passes this; then hover onboard
   lost_land_s: 3.0           # still no pose this long after the last one: land
   link_timeout_s: 1.0        # no navdata / heartbeat this long: the link is lost (hover asked)

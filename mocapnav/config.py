@@ -127,6 +127,7 @@ class FailsafeConfig(Checked):
     """The failsafe ladder (docs/safety.md): mocap loss, link loss, battery."""
 
     coast_s: float = num(0.5, gt=0, le=DAY_S)
+    coast_measured_s: float = num(0.5, gt=0, le=DAY_S)   # coast_s while the velocity is measured
     coast_sigma_max_m: float = num(0.15, gt=0, le=LENGTH_MAX_M)
     lost_land_s: float = num(3.0, gt=0, le=DAY_S)
     link_timeout_s: float = num(1.0, ge=0.1, le=DAY_S)

@@ -259,11 +259,20 @@ def _occlusion(o: Outcome) -> list[Check]:
     land = [e.t_s for e in sup.events if e.phase is Phase.LANDING]
     fly = (tr["t_s"] >= (sup.t_mission_s or 0.0)) & (tr["t_s"] < (land[0] if land else np.inf))
     dev = float(np.max(np.abs(tr["p_w_m"][fly, 0]), initial=0.0))   # the path: the line x = 0
+    # the legs alone: from when the first leg's waypoint became the one flown to. Before it
+    # the drone holds the first waypoint, where the AR.Drone's own take-off (onboard, on its
+    # biased optical flow, in the wind) has left it up to 0.2 m off the line
+    on_leg = rec["t_s"][rec["wp_index"] >= 1]
+    legs = fly & (tr["t_s"] >= (on_leg[0] if on_leg.size else np.inf))
+    dev_legs = float(np.max(np.abs(tr["p_w_m"][legs, 0]), initial=math.inf if not legs.any()
+                            else 0.0))
     return checks + [
         Check("estimate error at gap end (m)", f"<= {OCCLUSION_END_M}", err,
               err <= OCCLUSION_END_M),
         Check("max distance from the path (m)", f"<= {OCCLUSION_PATH_M}", dev,
-              dev <= OCCLUSION_PATH_M)]
+              dev <= OCCLUSION_PATH_M),
+        Check("max distance from the line on the legs (m)", f"<= {OCCLUSION_PATH_M}",
+              dev_legs, dev_legs <= OCCLUSION_PATH_M)]
 
 
 def _obstacles(o: Outcome) -> list[Check]:

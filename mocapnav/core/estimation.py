@@ -31,6 +31,22 @@ EstimatorKind = Literal["cv", "ekf"]
 
 ESTIMATOR_KINDS: tuple[str, ...] = ("cv", "ekf")
 
+MEASURED_VELOCITY_SIGMA_MPS = 0.1
+"""A coasting estimate whose horizontal velocity sigma is within this (m/s) has its velocity
+from a measurement (the vehicle's own, fused while the pose is lost): :func:`velocity_measured`."""
+
+
+def velocity_measured(est: Estimate) -> bool:
+    """Whether ``est``'s horizontal velocity is measured, not only predicted: tracked, or
+    coasting with the vehicle's velocity fused recently enough that its sigma is within
+    :data:`MEASURED_VELOCITY_SIGMA_MPS` (a prediction alone passes it within about 0.1 s of
+    the last pose). The velocity loop damps with it (``core/tilt.py``); a predicted velocity it
+    must not (a frozen estimate holds a constant tilt error)."""
+    if not est.coasting:
+        return True
+    lim = MEASURED_VELOCITY_SIGMA_MPS * MEASURED_VELOCITY_SIGMA_MPS
+    return est.var_v_m2ps2[0] <= lim and est.var_v_m2ps2[1] <= lim
+
 
 @runtime_checkable
 class StateEstimator(Protocol):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from mocapnav.core.estimation import velocity_measured
 from mocapnav.core.events import Event, EventKind
 from mocapnav.core.types import Estimate, LinkAction
 
@@ -95,19 +96,26 @@ class BatteryWatch:
 @dataclass
 class TrackingWatch:
     """Whether the drone flies blind: no estimate, one older than ``max_coast_s`` since its
-    last pose, or a prediction whose horizontal sigma passed ``coast_sigma_max_m``. Events on
-    the way in (tracking lost: the drone hovers onboard) and out (regained)."""
+    last pose (``measured_coast_s`` while the prediction's velocity is measured, the vehicle's
+    own fused: ``core/estimation.velocity_measured``), or a prediction whose horizontal sigma
+    passed ``coast_sigma_max_m``. Events on the way in (tracking lost: the drone hovers
+    onboard) and out (regained)."""
 
     max_coast_s: float
     coast_sigma_max_m: float
     events: list[Event] = field(default_factory=list)
     blind: bool = False
     t_blind_s: float = 0.0     # the last pose's time when it went blind
+    measured_coast_s: float = 0.0   # at most max_coast_s less than this counts as max_coast_s
 
     def blind_s(self, t_s: float, est: Estimate | None) -> float | None:
         """Seconds without a usable pose at ``t_s`` (None: tracked)."""
         t_pose = None if est is None else (est.t_s if est.t_pose_s is None else est.t_pose_s)
-        if (est is None or t_pose is None or t_s - t_pose > self.max_coast_s
+        coast_s = self.max_coast_s
+        if (est is not None and est.coasting and self.measured_coast_s > coast_s
+                and velocity_measured(est)):
+            coast_s = self.measured_coast_s
+        if (est is None or t_pose is None or t_s - t_pose > coast_s
                 or (est.coasting and max(est.var_p_m2[0], est.var_p_m2[1])
                     > self.coast_sigma_max_m ** 2)):
             if not self.blind:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.envelope import WatchdogEnvelope
+from mocapnav.core.estimation import velocity_measured
 from mocapnav.core.events import Event, EventKind, Phase
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
@@ -71,6 +72,7 @@ class Timeouts:
     landing_s: float = 15.0
     max_coast_s: float = 3.0      # flying on predictions longer than this: let the drone hover
     coast_sigma_max_m: float = math.inf  # ... or once the predicted position sigma exceeds this
+    measured_coast_s: float = 0.0  # max_coast_s while the prediction's velocity is measured
     lost_land_s: float | None = None     # still no pose this long after the last one: land
     battery_warn_pct: float | None = None   # below: a warning event
     battery_land_pct: float | None = None   # below: land
@@ -133,7 +135,8 @@ class Supervisor:
         to = self.timeouts
         self._link = LinkWatch(to.link_lost_end_s, to.land_retry_s, self.events)
         self._battery = BatteryWatch(to.battery_warn_pct, to.battery_land_pct, self.events)
-        self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events)
+        self._tracking = TrackingWatch(to.max_coast_s, to.coast_sigma_max_m, self.events,
+                                       measured_coast_s=to.measured_coast_s)
         self._resets = TakeoffResetWatch()   # a reset during the take-off: no second one
 
     def request_abort(self, reason: ExitReason = ExitReason.INTERRUPTED) -> None:
@@ -462,10 +465,11 @@ def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
 def fenced_fly(est: Estimate, cmd: VelocityCommand, fence: Geofence | None) -> LinkCommand:
     """FLY ``cmd`` (body frame) through the virtual walls' push and cut, applied last (nothing
     may point out of the fence), with the estimate's body-frame velocity for the velocity loop
-    (None while coasting) and its yaw."""
+    (None while coasting on a predicted velocity: ``core/estimation.velocity_measured``) and
+    its yaw."""
     twist = cmd if fence is None else fence.limit(est.p_w_m, est.yaw_w_rad, cmd)
     v_b_est: tuple[float, float, float] | None = None
-    if not est.coasting:
+    if velocity_measured(est):
         vbx, vby = world_to_body_xy(est.v_w_mps[0], est.v_w_mps[1], est.yaw_w_rad)
         v_b_est = (vbx, vby, est.v_w_mps[2])
     return new_link_command(LinkAction.FLY, twist, v_b_est, est.yaw_w_rad)

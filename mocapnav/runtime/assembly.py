@@ -363,6 +363,7 @@ def flight_timeouts(cfg: Config, mission: Mission, hold_s: float | None) -> Time
     return Timeouts(first_pose_s=nav.first_pose_timeout_s, takeoff_s=nav.takeoff_timeout_s,
                     mission_s=mission_timeout_s(cfg, mission), landing_s=nav.landing_timeout_s,
                     max_coast_s=fs.coast_s, coast_sigma_max_m=fs.coast_sigma_max_m,
+                    measured_coast_s=fs.coast_measured_s,
                     lost_land_s=fs.lost_land_s, hold_s=hold_s,
                     link_lost_end_s=fs.link_lost_end_s, land_retry_s=fs.land_retry_s,
                     link_timeout_s=fs.link_timeout_s,
