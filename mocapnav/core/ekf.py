@@ -50,7 +50,7 @@ from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import EstimatorParams, Gate
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.tilt import G_MPS2
-from mocapnav.core.types import Estimate, VehicleSample
+from mocapnav.core.types import Estimate, VehicleSample, new_estimate
 
 PX, PY, PZ, YAW, VX, VY, VZ, RATE, BAX, BAY, BFX, BFY = range(12)
 N_STATES = 12
@@ -151,7 +151,8 @@ class AttitudeEkf:
         sv = params.vehicle_velocity_sigma_mps
         self._r_flow = np.diag([sv * sv] * 3)
         self._eye = np.eye(N_STATES)
-        self._q_h, self._q = -1.0, np.zeros((N_STATES, N_STATES))
+        # F with a tilt and without: identity buffers whose entries off it each step rewrites
+        self._f_tilt, self._f_cv = np.eye(N_STATES), np.eye(N_STATES)
         qa = ekf.accel_psd_xy_m2ps3
         self._q_pairs = ((PX, VX, qa), (PY, VY, qa), (PZ, VZ, ekf.accel_psd_z_m2ps3),
                          (YAW, RATE, ekf.yaw_accel_psd_rad2ps3))
@@ -159,6 +160,14 @@ class AttitudeEkf:
                         (BAY, ekf.tilt_bias_walk_mps2_per_sqrt_s ** 2),
                         (BFX, ekf.flow_bias_walk_mps_per_sqrt_s ** 2),
                         (BFY, ekf.flow_bias_walk_mps_per_sqrt_s ** 2))
+        # Q(h) = Q_1 h + Q_2 h^2 / 2 + Q_3 h^3 / 3: its three parts stacked as B[i, k, j] =
+        # Q_k[i, j], so that one product (h, h^2 / 2, h^3 / 3) . B gives Q of any step
+        basis = np.zeros((N_STATES, 3, N_STATES))
+        for i, j, q in self._q_pairs:
+            basis[i, 2, i], basis[i, 1, j], basis[j, 1, i], basis[j, 0, j] = q, q, q, q
+        for i, q in self._q_walk:
+            basis[i, 0, i] = q
+        self._q_basis = basis
 
     def reset(self, t_s: float, z: Sequence[float]) -> None:
         """Start at the pose ``z``: velocities and biases zero, P = diag(R, initial sigmas)."""
@@ -173,36 +182,35 @@ class AttitudeEkf:
         self.initialized = True
 
     def process_noise(self, h: float) -> np.ndarray:
-        """``Q`` of one step of ``h`` seconds (module doc)."""
-        Q = np.zeros((N_STATES, N_STATES))
-        h2, h3 = h * h / 2.0, h * h * h / 3.0
-        for i, j, q in self._q_pairs:
-            Q[i, i], Q[i, j], Q[j, i], Q[j, j] = q * h3, q * h2, q * h2, q * h
-        for i, q in self._q_walk:
-            Q[i, i] = q * h
-        return Q
+        """``Q`` of one step of ``h`` seconds (module doc): per position-velocity pair
+        ``q [[h^3/3, h^2/2], [h^2/2, h]]``, per bias ``q h``."""
+        return np.dot((h, h * h / 2.0, h * h * h / 3.0), self._q_basis)
 
     def predicted(self, t_s: float, u: tuple[float, float] | None
                   ) -> tuple[np.ndarray, np.ndarray]:
         """``(x, P)`` predicted to ``t_s`` (no change to the filter; ``t_s`` earlier than the
         state: the state as it is)."""
+        xs, P = self._predicted(t_s, u)
+        return (self.x, P) if xs is None else (np.array(xs), P)
+
+    def _predicted(self, t_s: float, u: tuple[float, float] | None
+                   ) -> tuple[list[float] | None, np.ndarray]:
+        """:meth:`predicted` with the state as plain floats (None: not predicted, the state
+        as it is)."""
         x, P = self.x, self.P
         dt = t_s - self.t_s
         if dt <= 0.0:
-            return x, P
+            return None, P
         n = max(1, math.ceil(dt / self.ekf.max_step_s - 1e-9))
         h = dt / n
-        if h != self._q_h:                           # the frame period: mostly the same h
-            self._q_h, self._q = h, self.process_noise(h)
-        Q, drag = self._q, self.ekf.drag_per_s
-        flat = _F_FLAT if u is not None else _F_FLAT_CV
+        Q, drag = self.process_noise(h), self.ekf.drag_per_s
+        flat, F = (_F_FLAT, self._f_tilt) if u is not None else (_F_FLAT_CV, self._f_cv)
         xs = x.tolist()
         for _ in range(n):
             xs, jac = _step(xs, u, h, drag)          # x = f(x, u); F at the step's start
-            F = self._eye.copy()
             F.flat[flat] = jac
             P = F @ P @ F.T + Q                      # P = F P F' + Q
-        return np.array(xs), P
+        return xs, P
 
     def advance(self, t_s: float, u: tuple[float, float] | None) -> None:
         """Predict the filter itself to ``t_s`` (later only)."""
@@ -211,16 +219,17 @@ class AttitudeEkf:
             self.t_s = t_s
 
     def fuse_pose(self, t_s: float, z: Sequence[float], u: tuple[float, float] | None,
-                  gate: Gate | None) -> bool:
-        """Predict to ``t_s`` and fuse the pose ``z = (x, y, z, yaw)``; refused by ``gate``
-        (then the filter is untouched): False.
+                  gate: Gate | None) -> list[float] | None:
+        """Predict to ``t_s`` and fuse the pose ``z = (x, y, z, yaw)``: the new state as plain
+        floats; None when ``gate`` refused it (then the filter is untouched).
 
         ``S^-1`` is computed in plain floats from the block form ``S = [[A, b], [b', d]]``
         (A: the position block, b: position-yaw, d: yaw): ``A^-1 = adj(A) / det A``, the
         gate's ``d2 = y_p' A^-1 y_p`` from it, ``w = A^-1 b``, ``sch = d - b' w`` and
         ``S^-1 = [[A^-1 + w w' / sch, -w / sch], [-w' / sch, 1 / sch]]``."""
-        x, P = self.predicted(t_s, u)
-        xs = x.tolist()
+        xs, P = self._predicted(t_s, u)
+        if xs is None:
+            xs = self.x.tolist()
         y = [z[0] - xs[PX], z[1] - xs[PY], z[2] - xs[PZ],            # y = z - H x
              wrap_to_pi(z[3] - xs[YAW])]
         (p00, p01, p02, p03), (_, p11, p12, p13), (_, _, p22, p23), (_, _, _, p33) = \
@@ -237,23 +246,28 @@ class AttitudeEkf:
             d2 = (y0 * (i00 * y0 + i01 * y1 + i02 * y2) + y1 * (i01 * y0 + i11 * y1 + i12 * y2)
                   + y2 * (i02 * y0 + i12 * y1 + i22 * y2))
             if gate.refuses(d2, y0 * y0 + y1 * y1 + y2 * y2, y3):
-                return False
+                return None
         w0 = i00 * p03 + i01 * p13 + i02 * p23                             # w = A^-1 b
         w1 = i01 * p03 + i11 * p13 + i12 * p23
         w2 = i02 * p03 + i12 * p13 + i22 * p23
         g = 1.0 / (p33 + r[3] - (p03 * w0 + p13 * w1 + p23 * w2))            # 1 / sch
-        s_inv = np.array([[i00 + w0 * w0 * g, i01 + w0 * w1 * g, i02 + w0 * w2 * g, -w0 * g],
-                          [i01 + w0 * w1 * g, i11 + w1 * w1 * g, i12 + w1 * w2 * g, -w1 * g],
-                          [i02 + w0 * w2 * g, i12 + w1 * w2 * g, i22 + w2 * w2 * g, -w2 * g],
-                          [-w0 * g, -w1 * g, -w2 * g, g]])
+        s0 = (i00 + w0 * w0 * g, i01 + w0 * w1 * g, i02 + w0 * w2 * g, -w0 * g)   # S^-1
+        s1 = (s0[1], i11 + w1 * w1 * g, i12 + w1 * w2 * g, -w1 * g)
+        s2 = (s0[2], s1[2], i22 + w2 * w2 * g, -w2 * g)
+        s3 = (-w0 * g, -w1 * g, -w2 * g, g)
+        m = [s0[0] * y0 + s0[1] * y1 + s0[2] * y2 + s0[3] * y3,           # m = S^-1 y
+             s1[0] * y0 + s1[1] * y1 + s1[2] * y2 + s1[3] * y3,
+             s2[0] * y0 + s2[1] * y1 + s2[2] * y2 + s2[3] * y3,
+             s3[0] * y0 + s3[1] * y1 + s3[2] * y2 + s3[3] * y3]
         PHt = P[:, POSE]                                                   # a view
-        K = PHt @ s_inv                                                    # K = P H' S^-1
-        x = x + K @ y
-        x[YAW] = wrap_to_pi(x[YAW])
-        self.x, self.P = x, P - K @ PHt.T                                  # P = P - K S K'
+        Km = PHt @ np.array((s0 + (m[0],), s1 + (m[1],), s2 + (m[2],), s3 + (m[3],)))
+        K = Km[:, :4]                                          # K = P H' S^-1 (and K y beside)
+        xs = [a + b for a, b in zip(xs, Km[:, 4].tolist())]                # x += K y
+        xs[YAW] = wrap_to_pi(xs[YAW])
+        self.x, self.P = np.array(xs), P - K @ PHt.T                       # P = P - K S K'
         if t_s > self.t_s:
             self.t_s = t_s
-        return True
+        return xs
 
     def fuse(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, gate: Gate | None,
              only: slice | None = None) -> bool:
@@ -284,11 +298,12 @@ class AttitudeEkf:
         return True
 
     @staticmethod
-    def estimate(x: np.ndarray, P: np.ndarray, t_s: float, coasting: bool,
+    def estimate(x: np.ndarray | list[float], P: np.ndarray, t_s: float, coasting: bool,
                  t_pose_s: float) -> Estimate:
-        """``(x, P)`` as the flight's :class:`Estimate` (the covariance's diagonal)."""
-        s, d = x.tolist(), P.diagonal().tolist()
-        return Estimate(t_s, (s[PX], s[PY], s[PZ]), s[YAW], (s[VX], s[VY], s[VZ]), s[RATE],
+        """``(x, P)`` as the flight's :class:`Estimate` (the covariance's diagonal; ``x`` an
+        array or its plain floats)."""
+        s, d = x if isinstance(x, list) else x.tolist(), P.diagonal().tolist()
+        return new_estimate(t_s, (s[PX], s[PY], s[PZ]), s[YAW], (s[VX], s[VY], s[VZ]), s[RATE],
                         (d[PX], d[PY], d[PZ]), d[YAW], (d[VX], d[VY], d[VZ]), d[RATE],
                         coasting, t_pose_s)
 
@@ -341,8 +356,10 @@ class EkfEstimator:
 
     def measurement(self, t_s: float, z: Sequence[float]) -> Estimate | None:
         f = self.filter
+        xs: np.ndarray | list[float] | None
         if f.initialized and self._rejected_in_a_row < self.params.reset_after_rejections:
-            if not f.fuse_pose(t_s, z, self.attitude_input(t_s), self._gate):
+            xs = f.fuse_pose(t_s, z, self.attitude_input(t_s), self._gate)
+            if xs is None:
                 self.rejected += 1
                 self._rejected_in_a_row += 1
                 return None
@@ -350,10 +367,12 @@ class EkfEstimator:
             if f.initialized:
                 self.resets += 1
             f.reset(t_s, z)
+            xs = f.x
         self._rejected_in_a_row = 0
         self._last_publish_s = t_s
-        self._last_pose_s = max(self._last_pose_s, t_s)
-        return f.estimate(f.x, f.P, f.t_s, False, f.t_s)
+        if t_s > self._last_pose_s:
+            self._last_pose_s = t_s
+        return f.estimate(xs, f.P, f.t_s, False, f.t_s)
 
     def vehicle_sample(self, sample: VehicleSample) -> bool:
         """The attitude becomes the model's input; the velocity is fused (tracked: at the

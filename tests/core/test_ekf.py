@@ -257,3 +257,42 @@ def test_ekf_is_selectable_in_the_config(tmp_path: Path) -> None:
         load_config(bad)
     with pytest.raises(ValueError, match="expected one of cv, ekf, got 'ukf'"):
         make_estimator("ukf", EstimatorParams())
+
+
+def test_process_noise_is_the_continuous_white_acceleration_per_pair() -> None:
+    e = EkfParams()
+    f = AttitudeEkf(EstimatorParams(), e)
+    h = 0.0083
+    Q = f.process_noise(h)
+    pairs = ((PX, VX, e.accel_psd_xy_m2ps3), (PZ, PZ + 4, e.accel_psd_z_m2ps3),
+             (YAW, YAW + 4, e.yaw_accel_psd_rad2ps3))
+    for i, j, q in pairs:
+        assert np.allclose(Q[np.ix_((i, j), (i, j))],
+                           q * np.array([[h ** 3 / 3, h ** 2 / 2], [h ** 2 / 2, h]]))
+    assert math.isclose(Q[BFX, BFX], e.flow_bias_walk_mps_per_sqrt_s ** 2 * h)
+    assert math.isclose(Q[BAY, BAY], e.tilt_bias_walk_mps2_per_sqrt_s ** 2 * h)
+    assert np.count_nonzero(Q) == 4 * 4 + 4 and np.array_equal(Q, Q.T)
+
+
+def test_the_pose_update_is_the_textbook_kalman_update() -> None:
+    """fuse_pose's plain-float S^-1 and its gain against P H' inv(H P H' + R) in numpy, after
+    a prediction with a tilt (a full, correlated P)."""
+    p = EstimatorParams()
+    f = AttitudeEkf(p, EkfParams())
+    f.reset(0.0, (0.1, -0.2, 1.0, 2.9))
+    for k in range(1, 40):                 # correlate P: a tilted flight with poses
+        f.fuse_pose(k / 120.0, (0.1 + 0.01 * k, -0.2, 1.0, 2.9 + 0.002 * k), (0.3, -0.2),
+                    None)
+    t, z, u = 40 / 120.0, np.array([0.52, -0.19, 1.01, -3.1]), (0.3, -0.2)
+    x_pred, P_pred = f.predicted(t, u)
+    H = np.zeros((4, N_STATES))
+    H[:, :4] = np.eye(4)
+    R = np.diag(np.square(p.meas_sigma_per_axis))
+    y = z - H @ x_pred
+    y[3] = math.remainder(y[3], 2 * math.pi)
+    K = P_pred @ H.T @ np.linalg.inv(H @ P_pred @ H.T + R)
+    x_ref = x_pred + K @ y
+    x_ref[YAW] = math.remainder(x_ref[YAW], 2 * math.pi)
+    P_ref = (np.eye(N_STATES) - K @ H) @ P_pred
+    assert f.fuse_pose(t, z, u, None) is not None
+    assert np.allclose(f.x, x_ref, atol=1e-12) and np.allclose(f.P, P_ref, atol=1e-12)
