@@ -6,7 +6,10 @@ all). Each axis's error (setpoint minus estimate: x, y, z in metres, yaw in radi
 frame) is watched for crossings: the error passing from beyond +``amplitude`` to beyond
 -``amplitude`` or back (a hysteresis, so noise around zero is no crossing). More than
 ``warn_crossings`` within ``window_s`` is a warning, more than ``land_crossings`` a landing.
-Times are seconds on the caller's clock.
+The yaw error is wrapped to [-pi, pi): a sign change that jumps by more than pi from one step
+to the next is the wrap (a setpoint facing the other way, the error at +-pi flipping with the
+noise), not a crossing of the setpoint, which passes through zero. Times are seconds on the
+caller's clock.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.types import Estimate, Setpoint
 
 AXES = ("x", "y", "z", "yaw")
+YAW = 3
 AMPLITUDE = (0.1, 0.1, 0.1, 0.1)     # m, m, m, rad: an overshoot this big on both sides
 WINDOW_S = 10.0
 WARN_CROSSINGS = 6
@@ -39,6 +43,7 @@ class LimitCycleWatch:
     _times: list[collections.deque[float]] = field(
         default_factory=lambda: [collections.deque() for _ in AXES])
     _warned: bool = False
+    _yaw_last: float | None = None   # the last yaw error (rad), to tell the wrap from a crossing
 
     def update(self, t_s: float, errors: tuple[float, float, float, float]
                ) -> tuple[bool, str] | None:
@@ -48,9 +53,13 @@ class LimitCycleWatch:
                 continue
             a = self.amplitude[i]
             side = 1 if e > a else (-1 if e < -a else 0)
+            wrapped = False
+            if i == YAW:
+                last, self._yaw_last = self._yaw_last, e
+                wrapped = last is not None and abs(e - last) > math.pi
             if side == 0 or side == self._side[i]:
                 continue
-            crossed, self._side[i] = self._side[i] != 0, side
+            crossed, self._side[i] = self._side[i] != 0 and not wrapped, side
             times = self._times[i]
             if crossed:
                 times.append(t_s)
@@ -82,5 +91,6 @@ class LimitCycleWatch:
     def reset(self) -> None:
         """Forget the past (a new phase, the pilot's stick, the obstacle field steering)."""
         self._side = [0] * len(AXES)
+        self._yaw_last = None
         for times in self._times:
             times.clear()

@@ -31,3 +31,18 @@ def test_a_settling_overshoot_and_noise_are_no_limit_cycle() -> None:
     assert _run(LimitCycleWatch(), decaying, 20.0) == []
     noise = lambda t: 0.09 * math.sin(40 * t)                              # noqa: E731
     assert _run(LimitCycleWatch(), noise, 20.0) == []
+
+
+def test_a_half_turn_starting_at_the_wrap_is_no_limit_cycle() -> None:
+    """A waypoint facing the other way: the yaw error starts at +-pi, where the wrapped error
+    flips sign with every bit of noise (+3.13 rad, -3.13 rad, ...) until the turn is under way.
+    That is the branch cut, not the setpoint crossed: no warning (the crowded layouts' half
+    turn warned 'the gains are too high' on 13 of 200 runs)."""
+    def error(t: float) -> float:
+        left = math.pi * max(0.0, 1.0 - max(0.0, t - 0.5) / 2.0)   # the turn from t = 0.5 s
+        return math.remainder(left + 0.02 * math.sin(90.0 * t), 2.0 * math.pi)
+    assert _run(LimitCycleWatch(), error, 10.0) == []
+    # ... while a real yaw limit cycle through zero is still found, the wrap or not
+    found = _run(LimitCycleWatch(), lambda t: math.remainder(
+        0.25 * math.sin(2 * math.pi * t), 2.0 * math.pi), 12.0)
+    assert [land for _, (land, _) in found][:2] == [False, True]
