@@ -46,27 +46,22 @@ with open(flown_path, encoding="utf-8") as f:
 boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
 digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
 has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
+def timed_us(scenario, obstacles, kw):
+    P.run_supervisor_core(scenario, cfg, obstacles, **kw)        # warm-up
+    gc.collect()
+    gc.disable()
+    try:
+        ns, k = P.run_supervisor_core(scenario, cfg, obstacles, **kw)
+    finally:
+        gc.enable()
+    return ns / k / 1000.0
 us = {}
 for n in counts:
     for env in ((False, True) if has_env else (False,)):
         kw = {"with_envelope": True} if env else {}
-        P.run_supervisor_core(sc, cfg, sc.obstacles[n], **kw)        # warm-up
-        gc.collect()
-        gc.disable()
-        try:
-            ns, k = P.run_supervisor_core(sc, cfg, sc.obstacles[n], **kw)
-        finally:
-            gc.enable()
-        us[f"{n}{'+envelope' if env else ''}"] = ns / k / 1000.0
-        sc_f = dataclasses.replace(sc, z=flown[n])
-        P.run_supervisor_core(sc_f, cfg, sc.obstacles[n], **kw)
-        gc.collect()
-        gc.disable()
-        try:
-            ns, k = P.run_supervisor_core(sc_f, cfg, sc.obstacles[n], **kw)
-        finally:
-            gc.enable()
-        us[f"flown {n}{'+envelope' if env else ''}"] = ns / k / 1000.0
+        tag = f"{n}{'+envelope' if env else ''}"
+        us[tag] = timed_us(sc, sc.obstacles[n], kw)
+        us["flown " + tag] = timed_us(dataclasses.replace(sc, z=flown[n]), sc.obstacles[n], kw)
 print(json.dumps({"digest": digest, "us": us}))
 """
 
