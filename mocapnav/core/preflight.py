@@ -196,9 +196,8 @@ class HeadingCheck:
             return None
         window.add(t_s, (p_w_m[0], p_w_m[1]), (v_w_mps[0], v_w_mps[1]),
                    body_to_world_xy(u_b[0], u_b[1], yaw_w_rad))
-        got = window.sides()
-        need = 2.0 * self.p.heading_check_m
-        if got is None or math.hypot(*got[0]) < need or math.hypot(*got[1]) < need:
+        got = window.sides_reaching(2.0 * self.p.heading_check_m)
+        if got is None:
             return None
         self.done = True
         return self._verdict(_angle(*got))

@@ -121,18 +121,69 @@ class ResponseWindow:
     def sides(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
         """(commanded, observed), each (x, y) in metres, over the stretch from the oldest
         state whose lagged setpoints are all known to now; None before there is one."""
-        sent, seen, lag = self._sent, self._seen, self.r.lag_s
-        first = next((s for s in seen if s[0] - lag >= sent[0][0]), None) if sent else None
-        if first is None or first is seen[-1]:
+        first = self._first()
+        if first is None:
             return None
-        last = seen[-1]
-        a_s, b_s = first[0] - lag, last[0] - lag     # the setpoints acting over the stretch
+        return self._commanded(first), self._observed(first)
+
+    def sides_reaching(self, need_m: float
+                       ) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """:meth:`sides` when both reach ``need_m`` (their length, metres), else None. The
+        observed side (two states) is judged first: the commanded one, a sum over the
+        stretch's setpoints, is computed only when the observed one reaches ``need_m``
+        (a hover never does), and then as :meth:`sides` computes it, to the bit."""
+        first = self._first()
+        if first is None:
+            return None
+        observed = self._observed(first)
+        if math.hypot(observed[0], observed[1]) < need_m:
+            return None
+        commanded = self._commanded(first)
+        if math.hypot(commanded[0], commanded[1]) < need_m:
+            return None
+        return commanded, observed
+
+    def _first(self) -> tuple[float, float, float, float, float] | None:
+        """The oldest state whose lagged setpoints are all known, None when there is none or
+        it is the newest (no stretch yet)."""
+        sent, seen = self._sent, self._seen
+        if not sent:
+            return None
+        lag, t0 = self.r.lag_s, sent[0][0]
+        for s in seen:
+            if s[0] - lag >= t0:
+                return None if s is seen[-1] else s
+        return None
+
+    def _observed(self, first: tuple[float, float, float, float, float]
+                  ) -> tuple[float, float]:
+        """``dp + dv / k`` from ``first`` to the newest state (world, metres)."""
+        last, k = self._seen[-1], self.r.k_per_s
+        return (last[1] - first[1] + (last[3] - first[3]) / k,
+                last[2] - first[2] + (last[4] - first[4]) / k)
+
+    def _commanded(self, first: tuple[float, float, float, float, float]
+                   ) -> tuple[float, float]:
+        """``integral of u dt`` over the lagged stretch from ``first`` to the newest state
+        (world, metres): each setpoint held until the next (the newest for ever), clipped to
+        the stretch, summed oldest first. Setpoints wholly before or after the stretch add
+        nothing (their clipped length is not positive), so they are passed over; inside it
+        the clipped length is ``t1 - t0`` itself: the same terms in the same order as the
+        sum over every setpoint with ``min(t1, b) - max(t0, a)``."""
+        lag = self.r.lag_s
+        a_s, b_s = first[0] - lag, self._seen[-1][0] - lag
         cx = cy = 0.0
-        for i, (t0, ux, uy) in enumerate(sent):
-            t1 = sent[i + 1][0] if i + 1 < len(sent) else math.inf
-            dt = min(t1, b_s) - max(t0, a_s)
+        it = iter(self._sent)
+        t0, ux, uy = next(it)
+        for t1, nx, ny in it:
+            if t0 >= b_s:
+                return cx, cy          # this one and all after start past the stretch
+            dt = (t1 if t1 < b_s else b_s) - (t0 if t0 > a_s else a_s)
             if dt > 0.0:
                 cx, cy = cx + ux * dt, cy + uy * dt
-        k = self.r.k_per_s
-        return ((cx, cy), (last[1] - first[1] + (last[3] - first[3]) / k,
-                           last[2] - first[2] + (last[4] - first[4]) / k))
+            t0, ux, uy = t1, nx, ny
+        if t0 < b_s:                   # the newest, held for ever
+            dt = b_s - (t0 if t0 > a_s else a_s)
+            if dt > 0.0:
+                cx, cy = cx + ux * dt, cy + uy * dt
+        return cx, cy
