@@ -61,33 +61,49 @@ class TiltParams(Checked):
     kvz: float = num(0.5, ge=0, le=GAIN_MAX)
 
 
-def _clamp1(u: float) -> float:
-    if math.isnan(u):  # NaN never reaches the drone
-        return 0.0
-    return 1.0 if u > 1.0 else (max(u, -1.0))
-
-
 def velocity_to_tilt(cmd: VelocityCommand, v_b_est_mps: Sequence[float] | None,
                      p: TiltParams) -> TiltCommand:
     """Map a body-frame velocity demand to a normalized AR.Drone command (see module doc).
 
     ``v_b_est_mps`` None (no measured velocity, e.g. while the estimate coasts across an
     occlusion) drops the feedback terms: a frozen velocity estimate would hold a constant tilt
-    error and make the drone run away, while the feed-forward alone settles on the demand."""
+    error and make the drone run away, while the feed-forward alone settles on the demand.
+
+    One control step maps the same final command up to three times (the watchdog envelope's
+    reach and path, the heading check's setpoint, the link's PCMD): the last call's result
+    is kept and returned again while the very same objects come (:data:`_LAST`; a command,
+    its velocities and the parameters are immutable, so the same objects give the same
+    command)."""
+    last = _LAST
+    if cmd is last[0] and v_b_est_mps is last[1] and p is last[2]:
+        return last[3]   # type: ignore[return-value]
     vx, vy, vz = cmd.v_b_mps
-    if v_b_est_mps is None:
-        v_b_est_mps = cmd.v_b_mps
-    ax = p.drag_per_s * vx + p.kv_per_s * (vx - v_b_est_mps[0])
-    ay = p.drag_per_s * vy + p.kv_per_s * (vy - v_b_est_mps[1])
+    v = cmd.v_b_mps if v_b_est_mps is None else v_b_est_mps
+    ax = p.drag_per_s * vx + p.kv_per_s * (vx - v[0])
+    ay = p.drag_per_s * vy + p.kv_per_s * (vy - v[1])
     tilt_fwd = math.atan(ax / G_MPS2)
     tilt_left = math.atan(ay / G_MPS2)
-    return new_tilt_command(
-        _clamp1(-tilt_left / p.tilt_max_rad),                        # roll
-        _clamp1(-tilt_fwd / p.tilt_max_rad),                         # pitch
-        _clamp1((vz + p.kvz * (vz - v_b_est_mps[2])) / p.vz_max_mps),  # gaz
-        _clamp1(-cmd.yaw_rate_radps / p.yaw_rate_max_radps),         # yaw
+    # each clamped to [-1, 1] in this order: NaN to 0 (never to the drone), above 1 to 1,
+    # below -1 to -1 (4e3ff28's _clamp1: isnan, then 1.0 if u > 1.0 else max(u, -1.0))
+    roll = -tilt_left / p.tilt_max_rad
+    pitch = -tilt_fwd / p.tilt_max_rad
+    gaz = (vz + p.kvz * (vz - v[2])) / p.vz_max_mps
+    yaw = -cmd.yaw_rate_radps / p.yaw_rate_max_radps
+    out = new_tilt_command(
+        0.0 if roll != roll else (1.0 if roll > 1.0 else (-1.0 if -1.0 > roll else roll)),
+        0.0 if pitch != pitch else (1.0 if pitch > 1.0 else (-1.0 if -1.0 > pitch else pitch)),
+        0.0 if gaz != gaz else (1.0 if gaz > 1.0 else (-1.0 if -1.0 > gaz else gaz)),
+        0.0 if yaw != yaw else (1.0 if yaw > 1.0 else (-1.0 if -1.0 > yaw else yaw)),
         False,
     )
+    if type(cmd.v_b_mps) is tuple and (v_b_est_mps is None or type(v_b_est_mps) is tuple):
+        last[0], last[1], last[2], last[3] = cmd, v_b_est_mps, p, out   # immutable: kept
+    return out
+
+
+_LAST: list[object] = [None, None, None, None]
+"""velocity_to_tilt's last (command, measured velocity, parameters, result); kept only for
+tuples (a list passed could change under it)."""
 
 
 _FLY_LEVEL = frozenset({LinkAction.TAKEOFF, LinkAction.FLY, LinkAction.HOVER})
