@@ -146,13 +146,16 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     tan, cos, sin, atan = math.tan, math.cos, math.sin, math.atan
     stopped2 = STOPPED_MPS * STOPPED_MPS
     get = cache.get
-    while t < end - 1e-9:
-        if t < delay - 1e-9:     # the commands in flight (the previous one) still act
+    g = G_MPS2
+    # the phases' ends less 1e-9 s, the same floats every step: computed once
+    end_e, delay_e, hover_e = end - 1e-9, delay - 1e-9, hover_from - 1e-9
+    while t < end_e:
+        if t < delay_e:          # the commands in flight (the previous one) still act
             while len(flight) > 1 and flight[1][0] <= t + 1e-9:
                 flight.pop(0)
             h = (flight[1][0] if len(flight) > 1 else delay) - t
             fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
-        elif t < hover_from - 1e-9:
+        elif t < hover_e:
             h = hover_from - t
             if h >= step_s:      # min(step_s, hover_from - t)
                 h = step_s
@@ -175,25 +178,28 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
         if step_s < h:
             h = step_s
         e_half, e_r, e_d, g1, e_z = get(h) or step_decays(m, h, cache)
-        fmid, lmid = fr + (fwd - fr) * e_half, lr + (left - lr) * e_half
-        fwd, left = fr + (fwd - fr) * e_half * e_half, lr + (left - lr) * e_half * e_half
+        df, dl, dr = fwd - fr, left - lr, r - rr
+        fmid, lmid = fr + df * e_half, lr + dl * e_half
+        fwd, left = fr + df * e_half * e_half, lr + dl * e_half * e_half
         ymid = yaw + 0.5 * h * (r + rr)
-        yaw += rr * h + (r - rr) * tau_yaw * (1.0 - e_r)
-        r = rr + (r - rr) * e_r
-        afx, afy = G_MPS2 * tan(fmid), G_MPS2 * tan(lmid)
+        yaw += rr * h + dr * tau_yaw * (1.0 - e_r)
+        r = rr + dr * e_r
+        afx, afy = g * tan(fmid), g * tan(lmid)
         c, sn = cos(ymid), sin(ymid)
         ax, ay = c * afx - sn * afy, sn * afx + c * afy
         if d > 0.0:
             ex_, ey_ = ax / d + wx, ay / d + wy
-            x += ex_ * h + (vx - ex_) * g1
-            y += ey_ * h + (vy - ey_) * g1
-            vx, vy = ex_ + (vx - ex_) * e_d, ey_ + (vy - ey_) * e_d
+            dvx, dvy = vx - ex_, vy - ey_
+            x += ex_ * h + dvx * g1
+            y += ey_ * h + dvy * g1
+            vx, vy = ex_ + dvx * e_d, ey_ + dvy * e_d
         else:
             x += (vx + 0.5 * ax * h) * h
             y += (vy + 0.5 * ay * h) * h
             vx, vy = vx + ax * h, vy + ay * h
-        z += vzr * h + (vz - vzr) * tau_vz * (1.0 - e_z)
-        vz = vzr + (vz - vzr) * e_z
+        dvz = vz - vzr
+        z += vzr * h + dvz * tau_vz * (1.0 - e_z)
+        vz = vzr + dvz * e_z
         t += h
         pts.append((t, x, y, z))
     return pts
@@ -276,9 +282,15 @@ def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
 
 def path_reach(path: list[Point]) -> float:
     """The largest horizontal distance of a point of ``path`` from its first (m)."""
-    _, x0, y0, _ = path[0]
+    it = iter(path)
+    _, x0, y0, _ = next(it)
     hypot = math.hypot
-    return max(hypot(px - x0, py - y0) for _, px, py, _ in path)
+    far = hypot(x0 - x0, y0 - y0)   # as max() began (0.0, NaN for a NaN start) and went on:
+    for _, px, py, _ in it:          # a later one only when greater
+        r = hypot(px - x0, py - y0)
+        if r > far:
+            far = r
+    return far
 
 
 def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
@@ -355,7 +367,16 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
                 zh - z0 - climb + wall_shift_m < need):
             for _, px, py, pz in path:
-                if min(px - xl, xh - px, py - yl, yh - py, zh - pz) + wall_shift_m < margin_m:
+                depth = px - xl            # min(px - xl, xh - px, py - yl, yh - py, zh - pz)
+                if xh - px < depth:
+                    depth = xh - px
+                if py - yl < depth:
+                    depth = py - yl
+                if yh - py < depth:
+                    depth = yh - py
+                if zh - pz < depth:
+                    depth = zh - pz
+                if depth + wall_shift_m < margin_m:
                     return False
     return True
 
