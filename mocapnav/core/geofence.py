@@ -139,13 +139,21 @@ class Geofence:
 
     def breached(self, p_w_m: Sequence[float]) -> bool:
         """True when ``p_w_m`` is more than ``breach_m`` past a wall (never when disabled)."""
-        return self.p.enabled and self.outside_m(p_w_m) > self.p.breach_m
+        return self.p.enabled and -min(self.depths_m(p_w_m)) > self.p.breach_m   # outside_m
 
     def in_band(self, p_w_m: Sequence[float]) -> tuple[bool, ...]:
         """Per wall (:data:`WALLS` order): is ``p_w_m`` in its band, ``d_k < margin_m`` or on
         or past the wall."""
         m = self.p.margin_m
         return tuple(d < m or d <= 0.0 for d in self.depths_m(p_w_m))
+
+    def _in_a_band(self, p_w_m: Sequence[float]) -> bool:
+        """``any(in_band(p_w_m))``, stopping at the first wall whose band holds it."""
+        m = self.p.margin_m
+        for d in self.depths_m(p_w_m):
+            if d < m or d <= 0.0:
+                return True
+        return False
 
     def weights(self, p_w_m: Sequence[float]) -> tuple[float, ...]:
         """Soft-wall weight ``s_k`` in 0..1 per wall (:data:`WALLS` order): 0 outside the
@@ -188,7 +196,7 @@ class Geofence:
         """The soft walls and the hard cut applied to a body-frame command (x forward, y left,
         z up) at world position ``p_w_m`` and yaw ``yaw_w_rad``; the yaw rate passes through.
         A disabled fence, or a position in no wall's band, returns ``cmd`` itself."""
-        if not self.p.enabled or not any(self.in_band(p_w_m)):
+        if not self.p.enabled or not self._in_a_band(p_w_m):
             return cmd
         vx_w, vy_w = body_to_world_xy(cmd.v_b_mps[0], cmd.v_b_mps[1], yaw_w_rad)
         lx, ly, lz = self.limit_w(p_w_m, (vx_w, vy_w, cmd.v_b_mps[2]))
