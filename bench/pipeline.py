@@ -67,9 +67,19 @@ from mocapnav.core.navigator import Navigator, Tolerance, Waypoint
 from mocapnav.core.pid import PositionController
 from mocapnav.core.envelope import WatchdogEnvelope, for_link
 from mocapnav.core.geofence import Geofence
-from mocapnav.core.supervisor import Phase, Supervisor, Timeouts
+from mocapnav.core.preflight import PreflightParams
+from mocapnav.core.preflight_checks import PreflightChecks
+from mocapnav.core.response import for_link as response_for
+from mocapnav.core.supervisor import Phase, Supervisor, Timeouts, fenced_fly
 from mocapnav.core.tilt import velocity_to_tilt
-from mocapnav.core.types import DroneMode, LinkAction, LinkCommand, Obstacle, Setpoint
+from mocapnav.core.types import (
+    DroneMode,
+    Estimate,
+    LinkAction,
+    LinkCommand,
+    Obstacle,
+    Setpoint,
+)
 
 RATE_HZ = 120.0             # Motive's default rate, the thesis's setup
 PATH_RADIUS_M = 1.0
@@ -495,6 +505,43 @@ def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
     return elapsed, len(ts)
 
 
+def hover_pairs(sc: Scenario, cfg: Config) -> list[tuple[Estimate, LinkCommand]]:
+    """What the heading check judges each step of a hover: a drone holding still at the
+    circle's first pose (the bench's pose noise, its capture times), its estimates and the
+    controller's commands to hold it there through the fence (``fenced_fly``, as a flight's
+    final FLY). The drone never moves the 0.6 m the check needs, so its window is never
+    judged and never closes: the check's every-step cost (a --fast hover profiled 45 us a
+    step of it on 4e3ff28)."""
+    rng = np.random.default_rng(20261224)
+    x0, y0, z0, yaw0 = sc.z[0]
+    poses = [(x0 + SIGMA_P_M * float(n[0]), y0 + SIGMA_P_M * float(n[1]),
+              z0 + SIGMA_P_M * float(n[2]), wrap_to_pi(yaw0 + SIGMA_YAW_RAD * float(n[3])))
+             for n in rng.normal(0.0, 1.0, (len(sc.t_s), 4))]
+    est = CoastingEstimator(cfg.estimator.params())
+    ctrl, fence = controller(cfg), Geofence(cfg.geofence)
+    sp = Setpoint((x0, y0, z0), yaw0)
+    out = []
+    for t, z in zip(sc.t_s, poses):
+        e = est.measurement(t, z)
+        if e is not None:
+            out.append((e, fenced_fly(e, ctrl.update(sp, e), fence)))
+    return out
+
+
+def run_heading(cfg: Config, pairs: Sequence[tuple[Estimate, LinkCommand]]) -> Timed:
+    """``PreflightChecks.heading_problem`` as the supervisor calls it, with the AR.Drone's
+    response (core/response.py), over :func:`hover_pairs`."""
+    checks = PreflightChecks(PreflightParams(), 5.0)
+    resp = response_for("ardrone", None, cfg.velocity_loop, cfg.sim.vehicle)
+    judge = checks.heading_problem
+    t0 = time.perf_counter_ns()
+    for e, lc in pairs:
+        judge(e, lc, steered=False, rearm=False, response=resp)
+    elapsed = time.perf_counter_ns() - t0
+    assert checks.heading is not None and not checks.heading.done
+    return elapsed, len(pairs)
+
+
 # -- measuring ------------------------------------------------------------------------------
 
 @dataclass
@@ -535,6 +582,8 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
         Row("latency compensation: predict + sent", None, lambda: run_latency(sc, cfg, ep),
             "latency", []),
         Row("tilt mapping: velocity_to_tilt", None, lambda: run_tilt(cfg, inp), "tilt", []),
+        Row("heading check: heading_problem, a hover", None,
+            lambda pairs=hover_pairs(sc, cfg): run_heading(cfg, pairs), "heading", []),
     ]
     per_obstacle_count = (   # (label, result key, one run over the obstacles), in row order
         ("potential field", "field", lambda obs: run_field(sc, cfg, inp, obs)),

@@ -14,8 +14,10 @@ garbage collector off while timing; the median per tree is reported and the rati
 (below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
 written to a temporary file that both children read), where the drone follows the
-commands. Printed, never judged against a threshold: on a shared machine only the ratios of
-one run mean anything.
+commands. Where the tree judges the in-air heading check by the vehicle's response (4e3ff28
+on), that check alone is timed too, on a hover's estimates and commands (this tree's
+``hover_pairs``, in the same file): the window a hover never closes. Printed, never judged
+against a threshold: on a shared machine only the ratios of one run mean anything.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from speed import REPO, Baseline
 
 # run in the tree's root with the tree on sys.path: its own bench/pipeline.py and mocapnav
 CHILD = r"""
-import gc, hashlib, inspect, json, sys
+import gc, hashlib, inspect, json, sys, time
 sys.path.insert(0, "bench")
 import pipeline as P
 from mocapnav.config import Config
@@ -42,7 +44,8 @@ frames, seed, counts, flown_path = json.loads(sys.argv[1])
 cfg = Config()
 sc = P.make_scenario(frames, counts, seed, cfg)
 with open(flown_path, encoding="utf-8") as f:
-    flown = {int(n): [tuple(p) for p in poses] for n, poses in json.load(f).items()}
+    doc = json.load(f)
+flown = {int(n): [tuple(p) for p in poses] for n, poses in doc.items() if n.isdigit()}
 boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
 digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
 has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
@@ -62,6 +65,35 @@ for n in counts:
         tag = f"{n}{'+envelope' if env else ''}"
         us[tag] = timed_us(sc, sc.obstacles[n], kw)
         us["flown " + tag] = timed_us(dataclasses.replace(sc, z=flown[n]), sc.obstacles[n], kw)
+try:   # the heading check alone, where the tree judges it by the vehicle's response
+    from mocapnav.core.preflight import PreflightParams
+    from mocapnav.core.preflight_checks import PreflightChecks
+    from mocapnav.core.response import for_link as response_for
+    from mocapnav.core.types import Estimate, LinkAction, LinkCommand, VelocityCommand
+    judged = "response" in inspect.signature(PreflightChecks.heading_problem).parameters
+except ImportError:
+    judged = False
+if judged:
+    pairs = [(Estimate(t_s=t, p_w_m=tuple(p), yaw_w_rad=y, v_w_mps=tuple(v), yaw_rate_radps=r,
+                       var_p_m2=(1e-6,) * 3, var_yaw_rad2=1e-6, var_v_m2ps2=(1e-4,) * 3,
+                       var_yaw_rate_rad2ps2=1e-4, coasting=False, t_pose_s=t),
+              LinkCommand(LinkAction.FLY, VelocityCommand(tuple(tw), tr),
+                          None if vb is None else tuple(vb), ly))
+             for t, p, y, v, r, tw, tr, vb, ly in doc["hover"]]
+    resp = response_for("ardrone", None, cfg.velocity_loop, cfg.sim.vehicle)
+    def heading_once():
+        judge = PreflightChecks(PreflightParams(), 5.0).heading_problem
+        t0 = time.perf_counter_ns()
+        for e, lc in pairs:
+            judge(e, lc, steered=False, rearm=False, response=resp)
+        return (time.perf_counter_ns() - t0) / len(pairs) / 1000.0
+    heading_once()
+    gc.collect()
+    gc.disable()
+    try:
+        us["heading hover"] = heading_once()
+    finally:
+        gc.enable()
 print(json.dumps({"digest": digest, "us": us}))
 """
 
@@ -84,7 +116,10 @@ def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
 
     cfg = Config()
     sc = P.make_scenario(frames, counts, seed, cfg)
-    poses = {str(n): P.flown_poses(sc, cfg, sc.obstacles[n]) for n in counts}
+    poses: dict[str, list] = {str(n): P.flown_poses(sc, cfg, sc.obstacles[n]) for n in counts}
+    poses["hover"] = [(e.t_s, e.p_w_m, e.yaw_w_rad, e.v_w_mps, e.yaw_rate_radps,
+                       lc.twist_b.v_b_mps, lc.twist_b.yaw_rate_radps, lc.v_b_est_mps,
+                       lc.yaw_w_rad) for e, lc in P.hover_pairs(sc, cfg)]
     fd, name = tempfile.mkstemp(prefix="mocapnav-flown-", suffix=".json")
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         json.dump(poses, f)
@@ -138,6 +173,14 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
             if eo is not None and e is not None:
                 tail += f"   old + envelope {eo:.2f} us: new/old {e / eo:.2f}x"
             print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
+        print()
+    if "heading hover" in med["new"]:
+        o = med["old"].get("heading hover")
+        print("the heading check alone (PreflightChecks.heading_problem with the AR.Drone's "
+              "response), a hover (pipeline.hover_pairs)")
+        print(f"   old {'-' if o is None else f'{o:.2f}'} us, new "
+              f"{med['new']['heading hover']:.2f} us"
+              + ("" if o is None else f", new/old {med['new']['heading hover'] / o:.2f}x"))
         print()
     if json_path:
         with open(json_path, "w", encoding="utf-8") as f:
