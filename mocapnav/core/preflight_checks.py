@@ -67,6 +67,10 @@ class PreflightChecks:
         if self.heading is None:
             return None
         if response is not None:
+            if self.heading.done and not rearm:
+                # judged, and nothing reads the window again before a re-arm clears it: the
+                # command's setpoint (a tilt mapping, two tangents) is not worked out for it
+                return None
             return self.heading.response_problem(est.t_s, est.p_w_m, est.v_w_mps,
                                                  est.yaw_w_rad, response.setpoint_b(lc),
                                                  response, rearm=rearm)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from mocapnav.core.preflight import HeadingCheck, PreflightParams
+from mocapnav.core.preflight_checks import PreflightChecks
 from mocapnav.core.response import Response, ResponseWindow
 
 
@@ -177,3 +178,66 @@ def test_the_heading_check_says_what_4e3ff28_said_when_it_said_it(seed: int) -> 
                 verdicts.append((run, i))
             judged += old.done and not was
     assert verdicts and judged > len(verdicts)     # turned bodies caught, right ones passed
+
+
+def _old_heading_problem(checks: PreflightChecks, est, lc, *, steered, rearm, response):
+    """4e3ff28's PreflightChecks.heading_problem: the setpoint worked out every step."""
+    if checks.heading is None:
+        return None
+    if response is not None:
+        return checks.heading.response_problem(est.t_s, est.p_w_m, est.v_w_mps,
+                                               est.yaw_w_rad, response.setpoint_b(lc),
+                                               response, rearm=rearm)
+    return checks.heading.problem(est.p_w_m, est.yaw_w_rad, lc.twist_b.v_b_mps, est.v_w_mps,
+                                  steered=steered, rearm=rearm)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_judged_check_skips_the_setpoint_and_says_what_4e3ff28_said(seed: int) -> None:
+    """Once judged (done), PreflightChecks.heading_problem returns None without the
+    command's setpoint until a re-arm; 4e3ff28 worked it out and cleared or filled a window
+    nothing read. Both, over flights of turned and right bodies with re-arms (the argument
+    and the pilot's hand-back), non-FLY commands and both links' responses: the same answer
+    at every step, judged as often."""
+    from mocapnav.core.frames import world_to_body_xy
+    from mocapnav.core.simparams import VehicleParams
+    from mocapnav.core.tilt import TiltParams
+    from mocapnav.core.response import for_link
+    from mocapnav.core.types import Estimate, LinkAction, LinkCommand, VelocityCommand
+
+    rng = np.random.default_rng([31, seed])
+    resp = for_link("ardrone" if seed % 2 == 0 else "mavlink", "px4", TiltParams(),
+                    VehicleParams())
+    assert resp is not None
+    old, new = PreflightChecks(PreflightParams(), 5.0), PreflightChecks(PreflightParams(), 5.0)
+    answers = {"none": 0, "caught": 0, "judged": 0}
+    off = 0.0
+    p, v = [0.0, 0.0], [0.0, 0.0]
+    vx = vy = 0.0
+    for i in range(6000):
+        t = i / 120.0
+        if i % 300 == 0:
+            off = math.radians(float(rng.choice([0.0, 10.0, 50.0, 90.0])))
+            vx, vy = (float(x) for x in rng.normal(0.0, 1.2, 2))
+        c, s = math.cos(off), math.sin(off)
+        k = 1.0
+        v = [v[0] + k * (c * vx - s * vy - v[0]) / 120.0,
+             v[1] + k * (s * vx + c * vy - v[1]) / 120.0]
+        p = [p[0] + v[0] / 120.0, p[1] + v[1] / 120.0]
+        est = Estimate(t, (p[0], p[1], 1.0), 0.0, (v[0], v[1], 0.0), 0.0, (1e-6,) * 3, 1e-6,
+                       (1e-4,) * 3, 1e-4, False)
+        vb = world_to_body_xy(v[0], v[1], 0.0)
+        lc = (LinkCommand(LinkAction.HOVER) if i % 250 == 100 else
+              LinkCommand(LinkAction.FLY, VelocityCommand((vx, vy, 0.0), 0.0),
+                          (vb[0], vb[1], 0.0), 0.0))
+        rearm = i % 300 == 150
+        if i % 300 == 0:          # the pilot hands back: re-armed by the mode change
+            old.rearm_heading()
+            new.rearm_heading()
+        was = old.heading.done
+        want = _old_heading_problem(old, est, lc, steered=False, rearm=rearm, response=resp)
+        got = new.heading_problem(est, lc, steered=False, rearm=rearm, response=resp)
+        assert got == want and new.heading.done == old.heading.done, i
+        answers["caught" if want else "judged" if old.heading.done and not was
+                else "none"] += 1
+    assert min(answers.values()) > 0, answers
