@@ -236,13 +236,12 @@ class NatNetSource(MocapSource):
     # -- receiving -------------------------------------------------------------------------------
     async def _receive(self, ch: DatagramChannel, out: Mailbox[MocapFrame],
                        multicast: bool) -> None:
-        while True:
-            payload, sender = await ch.recv()
-            if self._on_datagram(payload, sender, multicast, out) and ch.queued:
-                # let a waiting reader take this frame before the next, already queued,
-                # replaces it in the latest-value mailbox (with none queued, the next recv()
-                # waits anyway: one loop iteration a frame fewer)
-                await asyncio.sleep(0)
+        """Every datagram through :meth:`_on_datagram` as it arrives (``each``: no wake-up
+        of this task per frame; a socket delivers one datagram per loop iteration, so a
+        reader woken by a frame still runs before the next one replaces it in a
+        latest-value mailbox)."""
+        await ch.each(lambda payload, sender: self._on_datagram(payload, sender, multicast,
+                                                                 out))
 
     def _on_datagram(self, payload: bytes, sender: Addr, multicast: bool,
                      out: Mailbox[MocapFrame]) -> bool:

@@ -11,6 +11,11 @@ socket buffer, but a flood from one sender evicts its own datagrams, not the rea
 and its reader yields to the event loop after ``RX_BURST`` datagrams in a row; a memory
 stream at most
 ``STREAM_BUFFER_BYTES`` unread bytes (the writer is then told the peer is too slow).
+
+A reader either awaits :meth:`DatagramChannel.recv` in a loop or hands the channel a function
+with :meth:`DatagramChannel.each`, called with every datagram as it arrives (in the memory
+network, inside the sender's ``send``; on a socket, from the transport's callback), as an
+asyncio protocol's ``datagram_received`` is: no task wakes up per datagram.
 """
 
 from __future__ import annotations
@@ -20,8 +25,10 @@ import asyncio
 import collections
 import socket
 from collections.abc import Awaitable, Callable
+from typing import NoReturn
 
 Addr = tuple[str, int]
+DatagramHandler = Callable[[bytes, Addr], object]
 
 RX_QUEUE_DATAGRAMS = 256
 RX_BURST = 64   # datagrams read in a row from a busy channel before recv() yields once
@@ -65,6 +72,8 @@ class DatagramChannel(abc.ABC):
         self._held: dict[Addr, int] = {}   # datagrams in the queue, per sender
         self._burst = 0                    # read in a row without waiting
         self._waiter: asyncio.Future[None] | None = None
+        self._reader: DatagramHandler | None = None      # each()'s, while it runs
+        self._reader_done: asyncio.Future[None] | None = None
         self.dropped = 0
         self.closed = False
 
@@ -77,6 +86,10 @@ class DatagramChannel(abc.ABC):
 
     def _deliver(self, data: bytes, addr: Addr) -> None:
         if self.closed:
+            return
+        reader = self._reader
+        if reader is not None:
+            reader(data, addr)
             return
         if len(self._rx) >= RX_QUEUE_DATAGRAMS:
             self._make_room()
@@ -128,6 +141,34 @@ class DatagramChannel(abc.ABC):
     def recv_nowait(self) -> tuple[bytes, Addr] | None:
         return self._take() if self._rx else None
 
+    async def each(self, handle: DatagramHandler) -> NoReturn:
+        """Call ``handle(data, sender)`` with every datagram, as it arrives (those already
+        queued first), until the channel closes (NetError, as :meth:`recv` raises) or ``handle``
+        raises (then that error; the datagrams after it are dropped). The same datagrams in the
+        same order as a loop of :meth:`recv`, without a task's wake-up per datagram; a handler
+        must not wait (it runs inside the sender's ``send`` on the memory network)."""
+        while self._rx:
+            data, addr = self._take()
+            handle(data, addr)
+        if self.closed:
+            raise NetError("datagram channel closed")
+        done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+        def reader(data: bytes, addr: Addr) -> None:
+            if done.done():
+                return
+            try:
+                handle(data, addr)
+            except Exception as exc:  # noqa: BLE001 - raised by each() in its task
+                done.set_exception(exc)
+
+        self._reader, self._reader_done = reader, done
+        try:
+            await done
+        finally:
+            self._reader = self._reader_done = None
+        raise AssertionError("unreachable: each() ends only with an error")
+
     @property
     def queued(self) -> int:
         """Datagrams received and not yet read."""
@@ -143,6 +184,9 @@ class DatagramChannel(abc.ABC):
         w = self._waiter
         if w is not None and not w.done():
             w.set_result(None)
+        d = self._reader_done
+        if d is not None and not d.done():
+            d.set_exception(NetError("datagram channel closed"))
 
 
 class ByteStream(abc.ABC):
@@ -185,6 +229,13 @@ class Network(abc.ABC):
 
     @abc.abstractmethod
     async def serve(self, local: Addr, handler: StreamHandler) -> Server: ...
+
+    def hold(self) -> None:
+        """Hold back the datagrams sent from now on until :meth:`release` (in memory: see
+        :class:`MemoryNetwork`; real sockets send at once, so nothing to do)."""
+
+    def release(self) -> None:
+        """Deliver what :meth:`hold` held back, in the order it was sent."""
 
 
 # -- real sockets -------------------------------------------------------------------------------
@@ -333,8 +384,13 @@ class _MemoryDatagram(DatagramChannel):
             return   # an outage: lost on the way, both ways
         peer = net._udp.get(addr)
         if peer is not None:
-            # delivered on the next loop iteration, like a datagram crossing loopback
-            asyncio.get_running_loop().call_soon(peer._deliver, bytes(data), self._addr)
+            # to the receiver at once (a call_soon of the delivery cost a loop iteration of
+            # its own before the reader's), or when the network's hold is released
+            held = net._held
+            if held is None:
+                peer._deliver(bytes(data), self._addr)
+            else:
+                held.append((peer, bytes(data), self._addr))
 
     def close(self) -> None:
         super().close()
@@ -402,6 +458,12 @@ class _MemoryServer(Server):
 class MemoryNetwork(Network):
     """An in-process network: addresses are plain keys; nothing leaves the process.
 
+    A datagram reaches the receiving channel inside ``send`` (a reader in
+    :meth:`DatagramChannel.each` runs there), unless the network is held
+    (:meth:`hold`): the simulator holds it while it hands a frame to its subscribers, so the
+    daemon reads the frame after all of them, as it did when each datagram was delivered on a
+    later loop iteration.
+
     Faults (the fault campaigns): a datagram sent to or from an address in :attr:`blocked` is
     lost (a link outage, both ways); :meth:`spoof` delivers one with a forged source address
     (what a raw socket does on a real network)."""
@@ -411,6 +473,16 @@ class MemoryNetwork(Network):
         self._tcp: dict[Addr, _MemoryServer] = {}
         self._next_port = 40000
         self.blocked: set[Addr] = set()
+        self._held: list[tuple[_MemoryDatagram, bytes, Addr]] | None = None
+
+    def hold(self) -> None:
+        if self._held is None:
+            self._held = []
+
+    def release(self) -> None:
+        held, self._held = self._held, None
+        for peer, data, src in held or ():
+            peer._deliver(data, src)
 
     def spoof(self, data: bytes, src: Addr, dst: Addr) -> None:
         """Deliver ``data`` to the channel bound at ``dst`` as if ``src`` had sent it (a
@@ -491,6 +563,15 @@ class _TapDatagram(DatagramChannel):
         if got is not None:
             self._tap("rx", got[0], got[1])
         return got
+
+    async def each(self, handle: DatagramHandler) -> NoReturn:
+        tap = self._tap
+
+        def tapped(data: bytes, addr: Addr) -> None:
+            tap("rx", data, addr)
+            handle(data, addr)
+
+        await self._inner.each(tapped)
 
     @property
     def queued(self) -> int:

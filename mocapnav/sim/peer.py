@@ -8,6 +8,7 @@ import asyncio
 from collections.abc import Callable
 
 from mocapnav.aio.clock import Clock
+from mocapnav.aio.net import Network
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.sim.model.simulator import SimFrame, Simulator
 
@@ -20,6 +21,7 @@ class SimPeer:
         self.clock = clock
         self._t0_s = clock.now_s()
         self._subscribers: list[Callable[[SimFrame, float], None]] = []
+        self._networks: list[Network] = []
         self._done: asyncio.Future[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
 
@@ -30,9 +32,15 @@ class SimPeer:
         """Simulator time -> the daemon clock's seconds."""
         return t_sim_s + self._t0_s
 
-    def subscribe(self, callback: Callable[[SimFrame, float], None]) -> None:
-        """``callback(frame, t_clock_capture_s)`` is called for every frame at delivery time."""
+    def subscribe(self, callback: Callable[[SimFrame, float], None],
+                  sends_on: Network | None = None) -> None:
+        """``callback(frame, t_clock_capture_s)`` is called for every frame at delivery time.
+        ``sends_on``: the network the callback sends the frame over (a server endpoint's);
+        it is held (:meth:`Network.hold`) while the frame goes to every subscriber, so a
+        receiver reads the frame after all of them, whatever their order."""
         self._subscribers.append(callback)
+        if sends_on is not None and not any(n is sends_on for n in self._networks):
+            self._networks.append(sends_on)
 
     def catch_up(self) -> None:
         """Advance the physics to now (call before handing the vehicle a command)."""
@@ -74,6 +82,9 @@ class SimPeer:
                                          self._deliver, frame)
 
     def _deliver(self, frame: SimFrame) -> None:
+        networks = self._networks
+        for net in networks:
+            net.hold()
         try:
             t_capture = self.to_clock_s(frame.t_capture_s)
             for cb in self._subscribers:
@@ -81,6 +92,9 @@ class SimPeer:
         except Exception as exc:  # noqa: BLE001 - handed to the task awaiting run()
             self._fail(exc)
             return
+        finally:
+            for net in networks:
+                net.release()
         self._timer = self.clock.call_at(self.to_clock_s(self.sim.next_capture_s),
                                          self._capture)
 

@@ -135,3 +135,68 @@ async def test_connect_refused(make) -> None:
     await asyncio.sleep(0.01)
     with pytest.raises(NetError):
         await net.connect(addr)
+
+
+@pytest.mark.asyncio
+@pytest.mark.parametrize("make", NETS)
+async def test_each_hands_over_every_datagram_in_order_then_ends_with_the_close(make) -> None:
+    net = make()
+    a = await net.datagram()
+    b = await net.datagram()
+    a.send(b"queued", b.local_addr)          # arrives before each() runs: handed over first
+    await asyncio.sleep(0.05)
+    got: list[tuple[bytes, tuple]] = []
+    reader = asyncio.get_running_loop().create_task(b.each(lambda d, s: got.append((d, s))))
+    await asyncio.sleep(0)
+    for i in range(3):
+        a.send(b"%d" % i, b.local_addr)
+    for _ in range(100):
+        if len(got) == 4:
+            break
+        await asyncio.sleep(0.01)
+    assert got == [(b"queued", a.local_addr), (b"0", a.local_addr), (b"1", a.local_addr),
+                   (b"2", a.local_addr)]
+    b.close()
+    with pytest.raises(NetError):
+        await asyncio.wait_for(reader, 2)
+    a.close()
+
+
+@pytest.mark.asyncio
+async def test_each_raises_the_handlers_error_and_reads_nothing_after_it() -> None:
+    net = MemoryNetwork()
+    a, b = await net.datagram(), await net.datagram()
+    seen: list[bytes] = []
+
+    def handle(data: bytes, sender: tuple) -> None:
+        seen.append(data)
+        if data == b"bad":
+            raise ValueError("cannot read it")
+
+    reader = asyncio.get_running_loop().create_task(b.each(handle))
+    await asyncio.sleep(0)
+    for d in (b"ok", b"bad", b"after"):
+        a.send(d, b.local_addr)          # in memory: handled inside send, which never raises
+    with pytest.raises(ValueError, match="cannot read it"):
+        await asyncio.wait_for(reader, 2)
+    assert seen == [b"ok", b"bad"]
+
+
+@pytest.mark.asyncio
+async def test_a_held_memory_network_delivers_on_release_in_sending_order() -> None:
+    net = MemoryNetwork()
+    a, b, c = await net.datagram(), await net.datagram(), await net.datagram()
+    got: list[bytes] = []
+    loop = asyncio.get_running_loop()
+    readers = [loop.create_task(ch.each(lambda d, s: got.append(d))) for ch in (b, c)]
+    await asyncio.sleep(0)
+    a.send(b"now", b.local_addr)
+    assert got == [b"now"]                     # inside send: no loop iteration in between
+    net.hold()
+    a.send(b"first", c.local_addr)
+    a.send(b"second", b.local_addr)
+    assert got == [b"now"]
+    net.release()
+    assert got == [b"now", b"first", b"second"]
+    for t in readers:
+        t.cancel()

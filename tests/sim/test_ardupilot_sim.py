@@ -30,8 +30,9 @@ def test_arming_refused_without_origin_then_guided_takeoff_velocity_and_land() -
             hb = await gcs.wait_for("HEARTBEAT", since=0)
             assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
             assert await gcs.command(MavCmd.DO_SET_MODE, FLAG, apm.GUIDED) == MavResult.ACCEPTED
+            n = len(gcs.msgs)    # (a PreArm text may come first: the GCS spoke at t = 0)
             assert await gcs.command(MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.FAILED
-            text = await gcs.wait_for("STATUSTEXT", since=0)
+            text = await gcs.wait_for("STATUSTEXT", since=n)
             assert text.text == "Arm: AHRS: waiting for home"     # no origin: no home
             assert not gcs.of("GLOBAL_POSITION_INT")
             gcs.send(gcs.mav.set_gps_global_origin_encode(1, 473977420, 85455940, 488000, 0))

@@ -111,7 +111,7 @@ class NatNetServerEndpoint:
             self._ch = await self.net.datagram((self.host, self.command_port))
             self.state = EndpointState.SERVING
         if not self._subscribed:
-            self.peer.subscribe(self._on_frame)
+            self.peer.subscribe(self._on_frame, sends_on=self.net)
             self._subscribed = True
         return self._ch.local_addr
 
