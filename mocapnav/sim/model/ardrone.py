@@ -145,13 +145,21 @@ class ArdroneVehicle(VehicleModel):
             self.mode = DroneMode.LANDED  # REF without the emergency bit resets after a crash
 
     def _draw_hover_noise(self, t_s: float) -> None:
+        """Uniform draws on (-a, a) as ``-a + (a - -a) u`` of ``random`` draws u: what numpy's
+        ``uniform(-a, a, 2)`` computes from the same draws, bit for bit, at a third of the
+        cost."""
         p = self.p
+        random = self.rng.random
         if t_s >= self._next_bias_s:
-            b = self.rng.uniform(-p.hover_bias_mps, p.hover_bias_mps, 2)
-            self._hover_bias = (float(b[0]), float(b[1]))
+            lo = -p.hover_bias_mps
+            w = p.hover_bias_mps - lo
+            u0, u1 = random(2).tolist()
+            self._hover_bias = (lo + w * u0, lo + w * u1)
             self._next_bias_s = t_s + p.hover_bias_period_s
-        n = self.rng.uniform(-p.hover_noise_mps, p.hover_noise_mps, 2)
-        self._hover_noise = (float(n[0]), float(n[1]))
+        lo = -p.hover_noise_mps
+        w = p.hover_noise_mps - lo
+        u0, u1 = random(2).tolist()
+        self._hover_noise = (lo + w * u0, lo + w * u1)
 
     def _step(self, h: float, t_end_s: float) -> None:
         """One exact step of ``h`` seconds with the inputs held (see the module docstring)."""

@@ -104,6 +104,10 @@ class Simulator:
         self.truth: list[TruthSample] = []
         self._burst_lost = False
         self.t_s = 0.0
+        self._yaw_offset_rad = math.radians(self.mocap.body_yaw_offset_deg)
+        self._obstacles_t_s = math.nan       # obstacles_at's last time and answer: advance_to
+        self._obstacles: list[Obstacle] = []  # and capture ask for the same instant
+        self._obstacle_q: dict[float, tuple[float, float, float, float]] = {}  # by yaw
 
     @property
     def next_capture_s(self) -> float:
@@ -111,6 +115,13 @@ class Simulator:
 
     def obstacles_at(self, t_s: float) -> list[Obstacle]:
         return [spec.at(t_s) for spec in self.scenario.obstacles]
+
+    def _obstacles_now(self, t_s: float) -> list[Obstacle]:
+        """:meth:`obstacles_at`, once per instant (not to be changed)."""
+        if t_s != self._obstacles_t_s:
+            self._obstacles_t_s = t_s
+            self._obstacles = [spec.at(t_s) for spec in self.scenario.obstacles]
+        return self._obstacles
 
     # -- commands (AR.Drone semantics) ------------------------------------------------------
     def receive_pcmd(self, cmd: TiltCommand) -> None:
@@ -130,7 +141,8 @@ class Simulator:
         self.vehicle.step_to(t_s)
         self.t_s = t_s
         v = self.vehicle
-        self.collisions.check(t_s, v.x_w_m, v.y_w_m, self.obstacles_at(t_s))
+        if self.scenario.obstacles:
+            self.collisions.check(t_s, v.x_w_m, v.y_w_m, self._obstacles_now(t_s))
 
     def capture(self) -> SimFrame:
         """The mocap frame at the current time (call after ``advance_to(next_capture_s)``)."""
@@ -139,8 +151,13 @@ class Simulator:
         m = self.mocap
         rng = self.rng
         v = self.vehicle
-        bias = self.bias.step(self.period_s)
-        noise = rng.standard_normal(4).tolist()   # Python floats: the core runs faster on them
+        # the bias's normals and the frame's noise in one call, bias first (as two calls
+        # drew them); Python floats: the core runs faster on them
+        n_bias = self.bias.draws(self.period_s)
+        noise = rng.standard_normal(n_bias + 4).tolist()
+        bias = self.bias.step_with(self.period_s, noise[:n_bias])
+        if n_bias:
+            noise = noise[n_bias:]
         occluded_mode = None
         for occ in self.scenario.occlusions:
             if occ.covers(t):
@@ -160,15 +177,19 @@ class Simulator:
             pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[2]
             if m.outlier_p > 0.0 and rng.random() < m.outlier_p:
                 px += m.outlier_m
-            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3]
-                             + math.radians(m.body_yaw_offset_deg))
+            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3] + self._yaw_offset_rad)
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
             bodies.append(new_body_pose(self.scenario.drone_name, (px, py, pz), q, yaw,
                                         occluded_mode is None, -1))
-        for ob in self.obstacles_at(t):
-            q = quat_from_euler_zyx(ob.yaw_w_rad, 0.0, 0.0)
-            bodies.append(new_body_pose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q,
-                                        ob.yaw_w_rad, True, -1))
+        if self.scenario.obstacles:
+            quats = self._obstacle_q
+            for ob in self._obstacles_now(t):
+                q = quats.get(ob.yaw_w_rad)
+                if q is None:
+                    q = quats[ob.yaw_w_rad] = quat_from_euler_zyx(ob.yaw_w_rad, 0.0, 0.0)
+                bodies.append(new_body_pose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q,
+                                            ob.yaw_w_rad, True, -1))
+        # uniform(-1, 1) is -1 + 2 u of the same draw u (numpy: low + (high - low) u)
         latency = max(0.0, min(self.period_s * 0.9, m.latency_s + m.latency_jitter_s *
-                               float(rng.uniform(-1.0, 1.0))))
+                               (-1.0 + 2.0 * rng.random())))
         return SimFrame(self.frame, t, t + latency, tuple(bodies))

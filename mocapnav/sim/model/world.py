@@ -26,14 +26,25 @@ class OrnsteinUhlenbeck:
         self._dt_s = math.nan
         self._a = self._k = 0.0
 
+    def draws(self, dt_s: float) -> int:
+        """How many standard normal draws :meth:`step` takes for ``dt_s`` (0 or the axes)."""
+        return 0 if self.sigma <= 0.0 or dt_s <= 0.0 else len(self.x)
+
     def step(self, dt_s: float) -> list[float]:
         if self.sigma <= 0.0 or dt_s <= 0.0:
+            return self.x
+        return self.step_with(dt_s, self.rng.standard_normal(len(self.x)).tolist())
+
+    def step_with(self, dt_s: float, noise: list[float]) -> list[float]:
+        """:meth:`step` with its :meth:`draws` standard normals drawn by the caller (one
+        generator call for them and the caller's own: numpy's normals come off the stream one
+        after another, so the values are the same)."""
+        if not noise:
             return self.x
         if dt_s != self._dt_s:
             a = math.exp(-dt_s / self.tau_s)
             self._dt_s, self._a, self._k = dt_s, a, self.sigma * math.sqrt(1.0 - a * a)
         a, k = self._a, self._k
-        noise = self.rng.standard_normal(len(self.x)).tolist()
         self.x = [a * x + k * e for x, e in zip(self.x, noise)]
         return self.x
 
