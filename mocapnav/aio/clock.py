@@ -11,10 +11,17 @@ works in both modes.
 from __future__ import annotations
 
 import asyncio
+import heapq
 import selectors
+import sys
+from asyncio import base_events as _base
 from collections.abc import Callable
 from typing import Any
 
+
+_INLINE_RUN_ONCE = (3, 11) <= sys.version_info[:2] <= (3, 13)
+"""The asyncio versions whose ``_run_once`` :meth:`VirtualTimeLoop._run_once` follows (any
+other runs asyncio's own, through the virtual selector)."""
 
 REAL_POLL_EVERY = 64
 """The real file descriptors (the signal wake-up pipe, sockets) are polled on every 64th loop
@@ -74,6 +81,67 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def time(self) -> float:
         return self._virtual_time_s
+
+    def _run_once(self) -> None:
+        """One loop iteration, as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step for
+        step and in the same order (cancelled timers dropped, the wait, the due timers to the
+        ready queue, the ready callbacks run), with the virtual selector's wait inlined: jump
+        to the earliest timer's deadline, poll the real descriptors every
+        ``REAL_POLL_EVERY``-th time. Debug mode runs asyncio's own (its slow-callback report)."""
+        if self._debug or not _INLINE_RUN_ONCE:
+            super()._run_once()  # type: ignore[misc]
+            return
+        sched = self._scheduled  # type: ignore[attr-defined]
+        n = len(sched)
+        if (n > _base._MIN_SCHEDULED_TIMER_HANDLES and self._timer_cancelled_count / n >
+                _base._MIN_CANCELLED_TIMER_HANDLES_FRACTION):  # type: ignore[attr-defined]
+            kept = []
+            for handle in sched:
+                if handle._cancelled:
+                    handle._scheduled = False
+                else:
+                    kept.append(handle)
+            heapq.heapify(kept)
+            self._scheduled = sched = kept  # type: ignore[attr-defined]
+            self._timer_cancelled_count = 0  # type: ignore[attr-defined]
+        else:
+            while sched and sched[0]._cancelled:
+                self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
+                heapq.heappop(sched)._scheduled = False
+        ready = self._ready  # type: ignore[attr-defined]
+        sel = self._selector  # type: ignore[attr-defined]
+        if ready or self._stopping or sched:  # type: ignore[attr-defined]
+            # the selector's wait with a timeout (0 when callbacks are ready)
+            sel._skipped += 1
+            events = None
+            if sel._skipped >= REAL_POLL_EVERY:
+                sel._skipped = 0
+                events = sel._real.select(0)
+            if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
+                when = sched[0]._when
+                if when > self._virtual_time_s:
+                    self._virtual_time_s = when   # jump exactly to the deadline
+                else:
+                    # a timer due now (its wait 0): asyncio's max(0, when - now) adds nothing
+                    pass
+        else:
+            events = sel.select(None)   # nothing scheduled: only outside I/O can move on
+        if events:
+            self._process_events(events)  # type: ignore[attr-defined]
+        end_time = self._virtual_time_s + self._clock_resolution  # type: ignore[attr-defined]
+        while sched:
+            handle = sched[0]
+            if handle._when >= end_time:
+                break
+            handle = heapq.heappop(sched)
+            handle._scheduled = False
+            ready.append(handle)
+        popleft = ready.popleft
+        for _ in range(len(ready)):
+            handle = popleft()
+            if not handle._cancelled:
+                handle._run()
+        handle = None  # (asyncio's: breaks a cycle when a callback raised)
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s

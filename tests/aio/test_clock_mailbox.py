@@ -114,3 +114,42 @@ def test_a_mailbox_outliving_its_loop_still_times_out_on_the_next() -> None:
         r.run(first())
     with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
         assert r.run(asyncio.wait_for(second(), 10.0)) is False
+
+
+def _timer_story() -> list[tuple[float, str]]:
+    """Timers at equal and distinct instants, cancelled ones (more than half of over 100, so
+    asyncio purges its heap), call_soon chains and task wake-ups: what ran, and when."""
+    out: list[tuple[float, str]] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        note = lambda what: out.append((loop.time(), what))   # noqa: E731
+        for i in range(150):
+            h = loop.call_at(0.5 + i * 0.01, note, f"cancelled {i}")
+            if i % 3:
+                h.cancel()
+        for i in range(5):
+            loop.call_at(0.2, note, f"same {i}")
+            loop.call_at(0.1 * (5 - i), lambda i=i: loop.call_soon(note, f"soon {i}"))
+
+        async def sleeper(n: int) -> None:
+            for k in range(3):
+                await asyncio.sleep(0.07 * n)
+                note(f"task {n}.{k}")
+
+        await asyncio.gather(*(sleeper(n) for n in (1, 2, 3)))
+        await asyncio.sleep(2.0)
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as runner:
+        runner.run(main())
+    return out
+
+
+def test_the_virtual_loop_runs_callbacks_in_asyncios_own_order(monkeypatch) -> None:
+    """VirtualTimeLoop's inlined iteration against asyncio's _run_once on the same loop."""
+    import mocapnav.aio.clock as clock_mod
+
+    inlined = _timer_story()
+    monkeypatch.setattr(clock_mod, "_INLINE_RUN_ONCE", False)
+    assert inlined == _timer_story()
+    assert len(inlined) == 5 + 5 + 9 + 50
