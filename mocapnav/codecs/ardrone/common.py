@@ -85,11 +85,17 @@ def _finite_real(value: object, what: str) -> float:
     return x + 0.0  # -0.0 would print as int32 -2147483648
 
 
+# Precompiled: struct.pack("<f", ...) looks its format up in a cache on every call.
+_F32 = struct.Struct("<f")
+_I32 = struct.Struct("<i")
+_U32 = struct.Struct("<I")
+
+
 def _f32(value: object, what: str) -> float:
     """``value`` as a finite real that a float32 field holds (ArdroneError otherwise)."""
     x = _finite_real(value, what)
     try:
-        struct.pack("<f", x)
+        _F32.pack(x)
     except OverflowError:
         raise ArdroneError(f"{what}: {x!r} does not fit a float32") from None
     return x
@@ -117,16 +123,16 @@ def float_to_at_int(value: float) -> int:
     """The float32 bit pattern of ``value`` as a signed int32 (0.1 -> 1036831949)."""
     x = _finite_real(value, "float argument")
     try:
-        packed = struct.pack("<f", x)
+        packed = _F32.pack(x)
     except OverflowError:
         raise ArdroneError(f"float argument: {x!r} does not fit a float32") from None
-    return struct.unpack("<i", packed)[0]
+    return _I32.unpack(packed)[0]
 
 
 def at_int_to_float(value: int) -> float:
     """Inverse of :func:`float_to_at_int`; accepts the signed or unsigned 32-bit spelling."""
     i = _int_in(value, _INT32_MIN, _UINT32_MAX, "float-as-int argument")
-    return struct.unpack("<f", struct.pack("<I", i & _UINT32_MAX))[0]
+    return _F32.unpack(_U32.pack(i & _UINT32_MAX))[0]
 
 
 def _clamp_norm(value: object, what: str) -> float:

@@ -243,23 +243,25 @@ class ArdroneEndpoint:
 
     # -- AT ---------------------------------------------------------------------------------
     async def _at_loop(self, at: DatagramChannel) -> None:
-        while True:
-            data, sender = await at.recv()
-            now = self.peer.clock.now_s()
-            self._heard(sender, now)
-            self.stats.at_datagrams += 1
-            try:
-                commands = self.decoder.feed(data)
-            except ArdroneError:
-                self.stats.malformed += 1
-                continue
-            if commands:
-                self._last_command_s = now
-            for command in commands:
-                self.stats.commands += 1
-                if self.record:
-                    self.received.append((now, command))
-                self._handle(command)
+        """Every AT datagram through :meth:`_on_at` as it arrives (no task wake-up each)."""
+        await at.each(self._on_at)
+
+    def _on_at(self, data: bytes, sender: Addr) -> None:
+        now = self.peer.clock.now_s()
+        self._heard(sender, now)
+        self.stats.at_datagrams += 1
+        try:
+            commands = self.decoder.feed(data)
+        except ArdroneError:
+            self.stats.malformed += 1
+            return
+        if commands:
+            self._last_command_s = now
+        for command in commands:
+            self.stats.commands += 1
+            if self.record:
+                self.received.append((now, command))
+            self._handle(command)
 
     def _handle(self, command: AtCommand) -> None:
         match command:
