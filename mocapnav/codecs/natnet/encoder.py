@@ -93,22 +93,55 @@ def encode_frame_of_data(version: tuple[int, int] | None, frame_number: int,
     frame of rigid bodies only (no markers, timecode 0, no precision timestamp, params 0),
     from plain values: each rigid body ``(id, (x, y, z), (qx, qy, qz, qw), mean_error_m,
     params)`` in the mocap frame (m). A server's per-frame path: no event object per body
-    or frame. Raises :class:`NatNetError` as :func:`encode` does."""
+    or frame, one ``pack`` of a struct made once per version and body count
+    (:func:`_frame_struct`). Raises :class:`NatNetError` as :func:`encode` does."""
     try:
-        lay = _version_layout(version, "FRAMEOFDATA")
-        if not lay.hires:
-            raise NatNetError("FRAMEOFDATA encoding needs NatNet 3.0 or later")
-        pack = _RB_3X.pack
-        bodies = b"".join([pack(i, p[0], p[1], p[2], q[0], q[1], q[2], q[3], e, f)
-                           for i, p, q, e, f in rigid_bodies])
-        payload = _frame_payload(lay, frame_number, len(rigid_bodies), bodies, 0, 0,
-                                 timestamp_s, mid_exposure_ticks, data_received_ticks,
-                                 transmit_ticks, None, 0)
-        return _datagram(int(MessageId.FRAMEOFDATA), payload)
+        head, fmt, counts = _frame_struct(version, len(rigid_bodies))
+        values: list = [frame_number, *counts]
+        for i, p, q, e, f in rigid_bodies:
+            values += (i, p[0], p[1], p[2], q[0], q[1], q[2], q[3], e, f)
+        values += (timestamp_s, mid_exposure_ticks, data_received_ticks, transmit_ticks)
+        return head + fmt.pack(*values)
     except NatNetError:
         raise
     except (struct.error, TypeError, ValueError, OverflowError, IndexError) as exc:
         raise NatNetError(f"cannot encode Frame: {exc}") from exc
+
+
+_FRAME_STRUCTS: dict[tuple[int, int, int], tuple[bytes, struct.Struct, tuple[int, ...]]] = {}
+
+
+def _frame_struct(version: tuple[int, int] | None, n_bodies: int
+                  ) -> tuple[bytes, struct.Struct, tuple[int, ...]]:
+    """For :func:`encode_frame_of_data`: the datagram's header, a struct of its payload and
+    the body count (and, 4.1+, the section's byte size), per version and body count. The
+    struct's fields: frame number, the counts, per body id, position, quaternion, mean error
+    and params, then timestamp and the three tick stamps; the constant zeros (empty
+    sections, timecode and subframe, the 4.1 precision timestamp, the tail's params and tag)
+    are pad bytes. The same bytes as :func:`_frame_payload` (``tests/codecs`` compare them)."""
+    lay = _version_layout(version, "FRAMEOFDATA")
+    key = (lay.major, lay.minor, n_bodies)
+    got = _FRAME_STRUCTS.get(key)
+    if got is not None:
+        return got
+    if not lay.hires:
+        raise NatNetError("FRAMEOFDATA encoding needs NatNet 3.0 or later")
+    empty = "8x" if lay.sizes else "4x"   # a section's count 0 (and its size 0)
+    fmt = struct.Struct("".join([
+        "<i", empty, empty,                          # frame number, marker sets, unlabeled
+        "ii" if lay.sizes else "i",                  # rigid bodies: count (and byte size)
+        _RB_3X.format.lstrip("<") * n_bodies,
+        empty, empty if lay.assets else "",          # skeletons, assets
+        empty * 3,                                   # labeled markers, force plates, devices
+        "8x", _SUFFIX_3X.format.lstrip("<")[2:],     # timecode, subframe 0; the stamps
+        "8x" if lay.precision else "",               # precision timestamp 0
+        "6x"]))                                      # params 0, end-of-data tag 0
+    if fmt.size > _MAX_PAYLOAD:
+        raise NatNetError(f"payload of {fmt.size} bytes exceeds {_MAX_PAYLOAD}")
+    counts = (n_bodies, _RB_3X.size * n_bodies) if lay.sizes else (n_bodies,)
+    got = (_HEADER.pack(int(MessageId.FRAMEOFDATA), fmt.size), fmt, counts)
+    _FRAME_STRUCTS[key] = got
+    return got
 
 
 def _name_field(name: str, what: str) -> bytes:
