@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 from dataclasses import dataclass, fields
 
 from mocapnav.codecs.ardrone.common import (
@@ -165,6 +166,40 @@ _COMMANDS: dict[str, tuple[type[AtCommand], str]] = {
 }
 
 
+# A command whose arguments are all integers, the whole line in one match (the fast path of
+# _parse_command: REF, PCMD, COMWDG, CTRL; anything else, or anything odd, goes the careful way)
+_AT_INT_LINE = re.compile(rb"AT\*([A-Z][A-Z0-9_]*)=(-?[0-9]{1,10}(?:,-?[0-9]{1,10})*),?")
+_U32 = struct.Struct("<I")
+_F32 = struct.Struct("<f")
+
+def _parse_fast(line: bytes) -> AtCommand | None:
+    """A well-formed command of integer and float arguments, or None: then the careful
+    parser decides (and says what is wrong, if anything is). Checks what it does: the
+    syntax, 32-bit values, the argument count, finite floats."""
+    m = _AT_INT_LINE.fullmatch(line)
+    if m is None:
+        return None
+    command = _COMMANDS.get(m.group(1).decode("ascii"))
+    if command is None:
+        return None
+    cls, signature = command
+    values: list[int | float] = [int(t) for t in m.group(2).split(b",")]
+    if len(values) != len(signature) + 1 or not 0 <= values[0] <= _UINT32_MAX:
+        return None
+    for index, kind in enumerate(signature, 1):
+        v = values[index]
+        if not _INT32_MIN <= v <= _UINT32_MAX:   # type: ignore[operator]
+            return None
+        if kind == "f":
+            x = _F32.unpack(_U32.pack(v & _UINT32_MAX))[0]   # type: ignore[operator]
+            if x - x != 0.0:    # inf or nan
+                return None
+            values[index] = x
+        elif kind != "i":
+            return None
+    return cls(*values)  # type: ignore[arg-type]
+
+
 def _parse_args(body: bytes, base: int) -> list[int | str]:
     """Tokens of ``body`` (the text after '='); ``base`` is its offset in the datagram.
 
@@ -295,17 +330,22 @@ class AtDecoder:
 
     @staticmethod
     def _parse_command(line: bytes, offset: int) -> AtCommand:
-        head = _AT_HEAD.match(line)
-        if head is None:
-            raise ArdroneError(
-                f"AT command at offset {offset}: expected 'AT*NAME=', got {line[:16]!r}"
-            )
-        name = head.group(1).decode("ascii")
-        args = _parse_args(line[head.end() :], offset + head.end())
-        seq = args[0]
-        if not isinstance(seq, int) or not 0 <= seq <= _UINT32_MAX:
-            raise ArdroneError(
-                f"AT*{name} at offset {offset}: sequence number must be an "
-                f"unsigned integer, got {seq!r}"
-            )
-        return _build_command(name, seq, args[1:], offset)
+        fast = _parse_fast(line)
+        return fast if fast is not None else _parse_careful(line, offset)
+
+
+def _parse_careful(line: bytes, offset: int) -> AtCommand:
+    head = _AT_HEAD.match(line)
+    if head is None:
+        raise ArdroneError(
+            f"AT command at offset {offset}: expected 'AT*NAME=', got {line[:16]!r}"
+        )
+    name = head.group(1).decode("ascii")
+    args = _parse_args(line[head.end() :], offset + head.end())
+    seq = args[0]
+    if not isinstance(seq, int) or not 0 <= seq <= _UINT32_MAX:
+        raise ArdroneError(
+            f"AT*{name} at offset {offset}: sequence number must be an "
+            f"unsigned integer, got {seq!r}"
+        )
+    return _build_command(name, seq, args[1:], offset)
