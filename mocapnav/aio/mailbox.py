@@ -29,11 +29,13 @@ class Mailbox(Generic[T]):
     timer of their own would have (the deadline is ``loop.time() + timeout_s``, as
     ``call_later`` computes it)."""
 
-    __slots__ = ("_timer", "_timer_loop", "_timer_s", "_value", "_waiters", "name", "version")
+    __slots__ = ("_timer", "_timer_loop", "_timer_s", "_waiters", "name", "value", "version")
 
     def __init__(self, name: str) -> None:
         self.name = name
-        self._value: T | None = None
+        self.value: T | None = None
+        """The newest value (None: nothing yet); set only by :meth:`put` (a plain attribute,
+        not a property: the control step reads its boxes many times a frame)."""
         self.version = 0
         self._waiters: list[_Waiter] = []
         self._timer: asyncio.TimerHandle | None = None
@@ -41,7 +43,7 @@ class Mailbox(Generic[T]):
         self._timer_loop: asyncio.AbstractEventLoop | None = None   # (a box may outlive a loop)
 
     def put(self, value: T) -> None:
-        self._value = value
+        self.value = value
         self.version += 1
         waiters, self._waiters = self._waiters, []
         for w in waiters:
@@ -52,10 +54,6 @@ class Mailbox(Generic[T]):
             else:
                 self._waiters.append(w)
 
-    @property
-    def value(self) -> T | None:
-        return self._value
-
     async def wait_newer(self, seen_version: int, timeout_s: float | None = None,
                          wake_if: Callable[[T], bool] | None = None) -> bool:
         """Wait until ``version > seen_version``; False if ``timeout_s`` passed first.
@@ -64,7 +62,7 @@ class Mailbox(Generic[T]):
         value it refuses does not wake this task at all (the AR.Drone link, woken only when a
         command changes what REF asks for, saves a loop iteration per control step). True
         then only if an accepted value came."""
-        if self.version > seen_version and (wake_if is None or wake_if(self._value)):
+        if self.version > seen_version and (wake_if is None or wake_if(self.value)):
             return True
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
@@ -84,7 +82,7 @@ class Mailbox(Generic[T]):
                 fut.cancel()
         if wake_if is None:
             return self.version > seen_version
-        return self.version > accepted_before and wake_if(self._value)
+        return self.version > accepted_before and wake_if(self.value)
 
     def _arm(self, loop: asyncio.AbstractEventLoop, when_s: float) -> None:
         self._timer = loop.call_at(when_s, self._expire, loop)

@@ -108,6 +108,10 @@ class Simulator:
         self._obstacles_t_s = math.nan       # obstacles_at's last time and answer: advance_to
         self._obstacles: list[Obstacle] = []  # and capture ask for the same instant
         self._obstacle_q: dict[float, tuple[float, float, float, float]] = {}  # by yaw
+        # a box that never moves is where ObstacleSpec.position puts it at any time
+        self._fixed_obstacles: list[Obstacle | None] = [
+            spec.at(0.0) if len(spec.path_m) == 1 or spec.speed_mps <= 0.0 else None
+            for spec in scenario.obstacles]
 
     @property
     def next_capture_s(self) -> float:
@@ -117,10 +121,13 @@ class Simulator:
         return [spec.at(t_s) for spec in self.scenario.obstacles]
 
     def _obstacles_now(self, t_s: float) -> list[Obstacle]:
-        """:meth:`obstacles_at`, once per instant (not to be changed)."""
+        """:meth:`obstacles_at`, once per instant, a box that never moves built once (not to
+        be changed)."""
         if t_s != self._obstacles_t_s:
             self._obstacles_t_s = t_s
-            self._obstacles = [spec.at(t_s) for spec in self.scenario.obstacles]
+            fixed = self._fixed_obstacles
+            self._obstacles = [fixed[i] or spec.at(t_s)
+                               for i, spec in enumerate(self.scenario.obstacles)]
         return self._obstacles
 
     # -- commands (AR.Drone semantics) ------------------------------------------------------
