@@ -628,3 +628,9 @@ class TapNetwork(Network):
 
     async def serve(self, local: Addr, handler: StreamHandler) -> Server:
         return await self.inner.serve(local, lambda s: handler(_TapStream(s, self.tap)))
+
+    def hold(self) -> None:
+        self.inner.hold()
+
+    def release(self) -> None:
+        self.inner.release()
