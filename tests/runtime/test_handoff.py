@@ -5,6 +5,7 @@ step is the estimate task's (an essential task: the flight ends, named)."""
 from __future__ import annotations
 
 import asyncio
+import sys
 from pathlib import Path
 
 import pytest
@@ -147,6 +148,22 @@ def test_a_failing_frame_step_ends_the_flight_as_the_estimate_tasks_failure(
     assert r.flight.reason is ExitReason.TASK_FAILED
 
 
+def _runner() -> str:
+    """Where a step runs: the running task's name; outside a task, "natnet-command" when the
+    NatNet source's reader of its command channel called it (``DatagramChannel.each`` hands it
+    every datagram in the sender's ``send``: no wake-up of that task per frame), else "?"."""
+    task = asyncio.current_task()
+    if task is not None:
+        return task.get_name()
+    f = sys._getframe(1)
+    while f is not None:
+        if f.f_code.co_name == "_on_datagram" and f.f_locals.get("multicast") is False \
+                and type(f.f_locals.get("self")).__name__ == "NatNetSource":
+            return "natnet-command"
+        f = f.f_back
+    return "?"
+
+
 def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_it(
         tmp_path: Path) -> None:
     """The control step runs for every new estimate, once, right after the step that made it:
@@ -170,9 +187,7 @@ def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_i
                     self.out.put(frame)
 
         def recorded(arg: None) -> None:
-            task = asyncio.current_task()
-            steps.append((task.get_name() if task else "?", flight.estimates.version,
-                          flight.frames.version))
+            steps.append((_runner(), flight.estimates.version, flight.frames.version))
             step(arg)
         flight._control_step = recorded            # type: ignore[method-assign]
         flight.source.run = lambda out: run(Blind(out))   # type: ignore[method-assign]
@@ -204,8 +219,7 @@ def test_a_failing_control_step_ends_the_flight_as_the_control_tasks_failure(
 
         def failing(arg: None) -> None:
             if flight.clock.now_s() > 5.0:
-                task = asyncio.current_task()
-                failed_in.append(task.get_name() if task else "?")
+                failed_in.append(_runner())
                 raise OSError("injected")
             step(arg)
         flight._control_step = failing             # type: ignore[method-assign]
