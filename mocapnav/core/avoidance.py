@@ -58,7 +58,7 @@ ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 YIELD_SAFE_M = 0.10     # a walker waited for that comes nearer than this pushes in full
-YIELD_MAX_S = 30.0      # a leg held back by walkers this long steps round them instead
+YIELD_MAX_S = 30.0      # a leg held back by walkers this long in all steps round them instead
 
 
 @dataclass(frozen=True, slots=True)
@@ -422,7 +422,6 @@ class PotentialField:
                                params.yield_margin_s, params.yield_lookahead_m,
                                params.moving_min_mps, params.out_max_mps)
         self._yielding = False
-        self._t_unlimited_s = -math.inf   # when the yield last let the drone fly freely
         self.yield_gave_up = False        # this leg steps round the walkers instead
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
@@ -466,7 +465,6 @@ class PotentialField:
         carrot = None
         if goal != self._goal:
             self.yield_gave_up = False
-            self._t_unlimited_s = t_s
         waits = p.yield_walkers and not self.yield_gave_up
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
@@ -480,15 +478,15 @@ class PotentialField:
             path = self.router.route if carrot is not None and self.router.route else [goal]
             yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
             if yo.limit_mps is not None and yo.limit_mps >= 0.0 and \
-                    t_s - self._t_unlimited_s > YIELD_MAX_S:
-                # no crossing clear of the walkers' beats for YIELD_MAX_S: step round them
-                # for the rest of the leg (routes round their sweeps, the threats in full)
+                    self.yielder.held_s > YIELD_MAX_S:
+                # held back by the walkers for YIELD_MAX_S on this leg, in one wait or in
+                # several (a way along a walker's lane: layout_137 waited, crossed and backed
+                # out, again and again, for 120 s): step round them for the rest of the leg
+                # (routes round their sweeps, the threats in full)
                 self.yield_gave_up = True
                 self.router.force_replan()
                 self.yielder.reset()
                 yo = NO_YIELD
-        if yo.limit_mps is None or yo.limit_mps < 0.0:
-            self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,

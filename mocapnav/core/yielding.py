@@ -23,8 +23,13 @@ so a walker whose velocity changed lately (turning round, stopping, starting) ta
 room the farther ahead, and one whose turn that way is unseen may turn round at once and
 walk back (until its turn is seen: the drone does not enter its lane behind it).
 
-**Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
-out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
+**Backing out, going on.** Inside a crossing whose way ahead is not clear, the drone backs
+straight out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the
+walkers; else it goes on at full speed when the way ahead out of the lanes is clear with
+``GO_ON_CLEAR_M`` of clearance and no margin (the lanes narrowed to ``a_j + hull +
+GO_ON_CLEAR_M``, no walk added): a drone that flew the crossing a little slower than
+planned is still ahead of the walker coming up behind it, and a sideways move from inside
+the lane (the threats') would take it across the walker's way.
 
 **The crossing.** The stretch ``[s_in, s_out]`` of the path inside any walker's lane, lanes
 less than ``GAP_M`` apart along the path taken as one (the drone could not wait between
@@ -63,6 +68,8 @@ PLAN_S = 0.25       # between searches for the start
 HOLD_SHORT_M = 0.1  # a wait aims to arrive this far short of the lane
 LAG_S = 0.5         # the drone is where the plan has it about this much later (it speeds up
 #                     from a wait, and flies a little under the speed asked for)
+HELD_STEP_MAX_S = 0.1  # the most one update adds to the time held back (a gap in the calls)
+GO_ON_CLEAR_M = 0.05  # inside a crossing: going on is judged with this clearance, no margin
 
 Point = tuple[float, float]
 
@@ -295,6 +302,10 @@ class Yielder:
         self._start_s: float | None = None      # absolute; None: no clear start found
         self._waiting: frozenset[str] = frozenset()
         self.yields = 0      # crossings waited for
+        self.held_s = 0.0    # time held back (slowed, waiting, backing out) on the way to
+        #                      the current goal, in all
+        self._goal: Point | None = None
+        self._t_last_s: float | None = None
 
     def reset(self) -> None:
         self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
@@ -303,6 +314,16 @@ class Yielder:
                obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
         """The limit for the drone at ``p`` flying ``path`` (corners, then the goal) at
         ``speed_mps``."""
+        if path[-1] != self._goal:
+            self._goal, self.held_s, self._t_last_s = path[-1], 0.0, None
+        out = self._update(t_s, p, path, obstacles, speed_mps)
+        if out.limit_mps is not None and self._t_last_s is not None:
+            self.held_s += min(max(t_s - self._t_last_s, 0.0), HELD_STEP_MAX_S)
+        self._t_last_s = t_s
+        return out
+
+    def _update(self, t_s: float, p: Point, path: Sequence[Point],
+                obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
         slow = self.moving_min_mps * self.moving_min_mps
         lanes = []
         for ob in obstacles:
@@ -342,6 +363,8 @@ class Yielder:
                 return YieldOutput(0.0)
             if back_out_clear(p, path, first, v, self.margin_s):
                 return YieldOutput(-v, names)
+            if self._go_on_clear(p, path, obstacles, names, v):
+                return YieldOutput(None, names)
             return NO_YIELD
         if not self._waiting:
             self.yields += 1
@@ -349,3 +372,17 @@ class Yielder:
         limit = 0.0 if start_s is None else max(0.0, s_in - HOLD_SHORT_M) / max(
             start_s - t_s, 1e-6)
         return YieldOutput(min(limit, v), names)
+
+    def _go_on_clear(self, p: Point, path: Sequence[Point], obstacles: Sequence[Obstacle],
+                     names: frozenset[str], v: float) -> bool:
+        """Inside a crossing: is going on at ``v`` out of its lanes, narrowed to
+        ``GO_ON_CLEAR_M`` of clearance, clear of the walkers now and ``LAG_S`` later, with no
+        margin (module docstring)?"""
+        narrow = [ln for ob in obstacles if ob.name in names
+                  for ln in (lane(p, path, ob, self.hull_m, GO_ON_CLEAR_M,
+                                  self.lookahead_m),) if ln is not None]
+        if not narrow:
+            return True
+        s_out = max(ln.s_out_m for ln in narrow)
+        rel = _in_lanes(_points(p, path, 0.0, s_out, v * SAMPLE_S), narrow, 0.0)
+        return _clear(rel, 0.0) and _clear(rel, LAG_S)

@@ -152,3 +152,45 @@ def test_a_walker_crossed_ahead_of_is_no_threat_while_the_plan_holds() -> None:
     plain = PotentialField(AvoidanceParams(yield_walkers=False))
     old = plain.update(0.0, (0.0, -1.2, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [walker])
     assert old.threats
+
+
+def test_inside_a_lane_the_drone_goes_on_ahead_of_a_walker_coming_up_behind() -> None:
+    """On a walker's line (inside its lane), the walker 1 m behind at 0.3 m/s: the crossing
+    is not clear by the plan's margins, nor is backing out (toward the walker's way as much
+    as forward), but going on at 0.5 m/s is clear with GO_ON_CLEAR_M and no margin: the drone
+    goes on (no sideways move from inside the lane, layout_084's 0.019 m). Nearer, it does
+    not: the threats' move it is."""
+    p, path = (0.0, -0.6), [(0.0, 1.6)]
+    far = ((-2.5, -0.6), (3.0, -0.6))
+    behind = _walker(-1.0, -0.6, 0.3, turns=far)
+    ln = lane(p, path, behind, HULL, 0.15, 3.0)
+    assert ln is not None and ln.s_in_m == 0.0
+    assert crossing_start(p, path, [ln], 0.5, 0.5)[2] != 0.0        # not clear now
+    out = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [behind], 0.5)
+    assert out.limit_mps is None and out.planned == frozenset({"walker1"})
+    near = _walker(-0.7, -0.6, 0.3, turns=far)
+    out = Yielder(HULL, 0.15, 0.5, 3.0, 0.05).update(0.0, p, path, [near], 0.5)
+    assert out.limit_mps is None and not out.planned
+
+
+def test_a_leg_held_back_in_several_waits_steps_round_in_the_end() -> None:
+    """A walker that is now clear to cross ahead of, now not, in turns of 5 s (a way along
+    its lane, layout_137): the time held back adds up over the leg, and after YIELD_MAX_S of
+    it the leg steps round the walker (before, each clear moment restarted the count and
+    the drone waited until the mission's time limit)."""
+    from mocapnav.core.avoidance import YIELD_MAX_S
+
+    field = PotentialField(AvoidanceParams(yield_walkers=True))
+    cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)
+    wait = _walker(0.9, -0.6, 0.3)                              # its turn unseen: wait
+    clear = _walker(-3.0, -0.6, 0.2)                            # 12 s away: on
+    t, held = 0.0, 0.0
+    while t < 2.0 * YIELD_MAX_S + 5.0 and not field.yield_gave_up:
+        ob = wait if int(t // 5.0) % 2 == 0 else clear
+        out = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [ob])
+        if out.yield_mps is not None:
+            held += 0.05
+        t += 0.05
+    assert field.yield_gave_up
+    assert YIELD_MAX_S - 0.2 <= held <= YIELD_MAX_S + 0.2
+    assert t > YIELD_MAX_S + 20.0                   # in several waits, not in one
