@@ -58,7 +58,8 @@ ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 YIELD_SAFE_M = 0.10     # a walker waited for that comes nearer than this pushes in full
-YIELD_MAX_S = 30.0      # a leg held back by walkers this long in all steps round them instead
+YIELD_MAX_S = 30.0      # a leg held back by walkers this long steps round them instead...
+YIELD_FAILED_MAX = 2    # ... and so does one whose crossings failed this often
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,8 +82,9 @@ class AvoidanceParams(Checked):
     threat_horizon_m: float = num(2.0, gt=0, le=LENGTH_MAX_M)
     threat_full_m: float = num(1.0, ge=0, le=LENGTH_MAX_M)
     plan_routes: bool = True
-    route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    route_clearance_m: float = num(0.25, ge=0, le=LENGTH_MAX_M)
     route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
+    free_way_shift_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
@@ -422,6 +424,7 @@ class PotentialField:
                                params.yield_margin_s, params.yield_lookahead_m,
                                params.moving_min_mps, params.out_max_mps)
         self._yielding = False
+        self._t_unlimited_s = -math.inf   # when the yield last let the drone fly freely
         self.yield_gave_up = False        # this leg steps round the walkers instead
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
@@ -465,6 +468,7 @@ class PotentialField:
         carrot = None
         if goal != self._goal:
             self.yield_gave_up = False
+            self._t_unlimited_s = t_s
         waits = p.yield_walkers and not self.yield_gave_up
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
@@ -477,16 +481,20 @@ class PotentialField:
         if waits and route and obstacles and dist > 0.0:
             path = self.router.route if carrot is not None and self.router.route else [goal]
             yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
-            if yo.limit_mps is not None and yo.limit_mps >= 0.0 and \
-                    self.yielder.held_s > YIELD_MAX_S:
-                # held back by the walkers for YIELD_MAX_S on this leg, in one wait or in
-                # several (a way along a walker's lane: layout_137 waited, crossed and backed
-                # out, again and again, for 120 s): step round them for the rest of the leg
-                # (routes round their sweeps, the threats in full)
+            if yo.limit_mps is not None and yo.limit_mps >= 0.0 and (
+                    t_s - self._t_unlimited_s > YIELD_MAX_S
+                    or self.yielder.failed >= YIELD_FAILED_MAX):
+                # no crossing clear of the walkers' beats for YIELD_MAX_S, or crossings begun
+                # and then held back again (a way along a walker's lane: layout_137 waited,
+                # began, backed out or waited again, every 15 s until the time limit): step
+                # round them for the rest of the leg (routes round their sweeps, the threats
+                # in full)
                 self.yield_gave_up = True
                 self.router.force_replan()
                 self.yielder.reset()
                 yo = NO_YIELD
+        if yo.limit_mps is None or yo.limit_mps < 0.0:
+            self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,
@@ -494,14 +502,16 @@ class PotentialField:
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
             carrot = None           # a walker closing in has priority over the way to the goal
         # on a way known to be free (a route planned route_clearance_m clear of the still
-        # boxes, or the straight line to the goal when it is free) their push starts that
-        # much nearer: it acts on what the tracking misses, not on the way itself (it held
-        # a drone off a waypoint 0.3 m from two boxes until the mission's time limit)
+        # boxes, or the straight line to the goal when it is free) their push starts
+        # free_way_shift_m nearer: it acts on what the tracking misses, not on the way itself
+        # (it held a drone off a waypoint 0.3 m from two boxes until the mission's time
+        # limit; at the route's own clearance it pushed the drone out to about that shift:
+        # routes planned nearer than it flew no shorter)
         known = not any(th.w >= ACTIVE_WEIGHT for th in found) and (
             carrot is not None or (p.plan_routes and route and bool(obstacles)
                                    and self.router.clear))
         rx, ry, s, min_clear, strongest = _repulsion(
-            px, py, obstacles, p, p.route_clearance_m if known else 0.0, yo.planned, safe)
+            px, py, obstacles, p, p.free_way_shift_m if known else 0.0, yo.planned, safe)
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
         if carrot is not None:

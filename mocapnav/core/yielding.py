@@ -49,6 +49,11 @@ so the limit between plans follows the drone's progress. Inside a lane the drone
 full speed (it cannot wait there), unless it was waiting for that walker and drifted in: it
 holds. A walker heading at a drone inside its lane is the threats' (the sideways move of
 :func:`mocapnav.core.avoidance.threats`), and so is a goal inside a lane: no waiting there.
+
+**Failed crossings.** A crossing begun at full speed and then held back again (a wait or
+backing out) before it was done has failed; :attr:`Yielder.failed` counts them on the way to
+the current goal (the field steps round the walkers after a few: a way along a walker's lane
+may never have a window).
 """
 
 from __future__ import annotations
@@ -68,7 +73,6 @@ PLAN_S = 0.25       # between searches for the start
 HOLD_SHORT_M = 0.1  # a wait aims to arrive this far short of the lane
 LAG_S = 0.5         # the drone is where the plan has it about this much later (it speeds up
 #                     from a wait, and flies a little under the speed asked for)
-HELD_STEP_MAX_S = 0.1  # the most one update adds to the time held back (a gap in the calls)
 GO_ON_CLEAR_M = 0.05  # inside a crossing: going on is judged with this clearance, no margin
 
 Point = tuple[float, float]
@@ -302,10 +306,10 @@ class Yielder:
         self._start_s: float | None = None      # absolute; None: no clear start found
         self._waiting: frozenset[str] = frozenset()
         self.yields = 0      # crossings waited for
-        self.held_s = 0.0    # time held back (slowed, waiting, backing out) on the way to
-        #                      the current goal, in all
+        self.failed = 0      # crossings begun at full speed and then held back again (a
+        #                      wait or backing out), on the way to the current goal
         self._goal: Point | None = None
-        self._t_last_s: float | None = None
+        self._free: frozenset[str] = frozenset()   # the crossing flown at full speed
 
     def reset(self) -> None:
         self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
@@ -315,11 +319,14 @@ class Yielder:
         """The limit for the drone at ``p`` flying ``path`` (corners, then the goal) at
         ``speed_mps``."""
         if path[-1] != self._goal:
-            self._goal, self.held_s, self._t_last_s = path[-1], 0.0, None
+            self._goal, self.failed, self._free = path[-1], 0, frozenset()
         out = self._update(t_s, p, path, obstacles, speed_mps)
-        if out.limit_mps is not None and self._t_last_s is not None:
-            self.held_s += min(max(t_s - self._t_last_s, 0.0), HELD_STEP_MAX_S)
-        self._t_last_s = t_s
+        if out.limit_mps is None:
+            self._free = out.planned
+        else:
+            if self._free & self._names:
+                self.failed += 1
+            self._free = frozenset()
         return out
 
     def _update(self, t_s: float, p: Point, path: Sequence[Point],

@@ -173,24 +173,24 @@ def test_inside_a_lane_the_drone_goes_on_ahead_of_a_walker_coming_up_behind() ->
     assert out.limit_mps is None and not out.planned
 
 
-def test_a_leg_held_back_in_several_waits_steps_round_in_the_end() -> None:
+def test_a_leg_whose_crossings_fail_twice_steps_round() -> None:
     """A walker that is now clear to cross ahead of, now not, in turns of 5 s (a way along
-    its lane, layout_137): the time held back adds up over the leg, and after YIELD_MAX_S of
-    it the leg steps round the walker (before, each clear moment restarted the count and
-    the drone waited until the mission's time limit)."""
-    from mocapnav.core.avoidance import YIELD_MAX_S
+    its lane, layout_137): each clear moment restarts the YIELD_MAX_S count, but a crossing
+    begun at full speed and then held back again is a failed one, and after YIELD_FAILED_MAX
+    of them the leg steps round the walker (before, the drone waited, began and waited again
+    until the mission's time limit); the next leg waits again."""
+    from mocapnav.core.avoidance import YIELD_FAILED_MAX, YIELD_MAX_S
 
     field = PotentialField(AvoidanceParams(yield_walkers=True))
     cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)
     wait = _walker(0.9, -0.6, 0.3)                              # its turn unseen: wait
     clear = _walker(-3.0, -0.6, 0.2)                            # 12 s away: on
-    t, held = 0.0, 0.0
-    while t < 2.0 * YIELD_MAX_S + 5.0 and not field.yield_gave_up:
+    t = 0.0
+    while t < 3.0 * YIELD_MAX_S and not field.yield_gave_up:
         ob = wait if int(t // 5.0) % 2 == 0 else clear
-        out = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [ob])
-        if out.yield_mps is not None:
-            held += 0.05
+        field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.6, 1.0), cmd, [ob])
         t += 0.05
     assert field.yield_gave_up
-    assert YIELD_MAX_S - 0.2 <= held <= YIELD_MAX_S + 0.2
-    assert t > YIELD_MAX_S + 20.0                   # in several waits, not in one
+    assert 5.0 * (2 * YIELD_FAILED_MAX) <= t < 5.0 * (2 * YIELD_FAILED_MAX) + 0.2
+    nxt = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.5, 1.0), cmd, [wait])
+    assert nxt.yield_mps == 0.0 and not field.yield_gave_up
