@@ -82,7 +82,7 @@ class AvoidanceParams(Checked):
     threat_horizon_m: float = num(2.0, gt=0, le=LENGTH_MAX_M)
     threat_full_m: float = num(1.0, ge=0, le=LENGTH_MAX_M)
     plan_routes: bool = True
-    route_clearance_m: float = num(0.25, ge=0, le=LENGTH_MAX_M)
+    route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     free_way_shift_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)

@@ -302,3 +302,21 @@ def test_holding_a_waypoint_beside_a_box_is_no_local_minimum(params: AvoidancePa
         worst = max(worst, math.dist(p, goal[:2]))
     assert field.stalls == 0
     assert worst < 0.25, worst                   # held beside it
+
+
+def test_on_a_free_way_a_box_pushes_as_if_free_way_shift_m_farther() -> None:
+    """Flying past a box whose straight line to the goal is free at the route's clearance:
+    its push is the thesis's weight of a clearance free_way_shift_m larger, whatever the
+    route's own clearance (it was route_clearance_m: a nearer route was pushed out again)."""
+    from mocapnav.core.avoidance import PotentialField, _sigmoid
+
+    box = Obstacle("b", (0.0, 0.0), (0.4, 0.4), 0.0)
+    d = 0.3                                      # the hull 0.3 m from the box's side
+    p = (0.0, -(0.2 + 0.3 + d), 1.0)             # flying +x beside the box, to its right
+    cmd = VelocityCommand((0.5, 0.0, 0.0), 0.0)
+    for route_m in (0.25, 0.35):
+        params = AvoidanceParams(route_clearance_m=route_m, free_way_shift_m=0.35)
+        field = PotentialField(params)
+        out = field.update(0.0, p, 0.0, (1.5, p[1], 1.0), cmd, [box])
+        assert out.route_w_m == ()                      # the straight line is free
+        assert out.weight == pytest.approx(_sigmoid(d + 0.35, params), rel=1e-6)
