@@ -58,7 +58,8 @@ ESCAPE_MOVE_M = 0.2   # an escape that moves less than this ...
 ESCAPE_STUCK_WINDOWS = 3.0  # ... in this many stall windows is jammed: try the other side
 STEER_SETTLE_S = 1.0    # the drone carries a bent command's motion about this long after it
 YIELD_SAFE_M = 0.10     # a walker waited for that comes nearer than this pushes in full
-YIELD_MAX_S = 30.0      # a leg held back by walkers this long steps round them instead
+YIELD_MAX_S = 30.0      # a leg held back by walkers this long steps round them instead...
+YIELD_FAILED_MAX = 2    # ... and so does one whose crossings failed this often
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +84,7 @@ class AvoidanceParams(Checked):
     plan_routes: bool = True
     route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
+    free_way_shift_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     route_predict_s: float = num(3.0, ge=0, le=DAY_S)
     route_switch_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
@@ -479,10 +481,14 @@ class PotentialField:
         if waits and route and obstacles and dist > 0.0:
             path = self.router.route if carrot is not None and self.router.route else [goal]
             yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
-            if yo.limit_mps is not None and yo.limit_mps >= 0.0 and \
-                    t_s - self._t_unlimited_s > YIELD_MAX_S:
-                # no crossing clear of the walkers' beats for YIELD_MAX_S: step round them
-                # for the rest of the leg (routes round their sweeps, the threats in full)
+            if yo.limit_mps is not None and yo.limit_mps >= 0.0 and (
+                    t_s - self._t_unlimited_s > YIELD_MAX_S
+                    or self.yielder.failed >= YIELD_FAILED_MAX):
+                # no crossing clear of the walkers' beats for YIELD_MAX_S, or crossings begun
+                # and then held back again (a way along a walker's lane: layout_137 waited,
+                # began, backed out or waited again, every 15 s until the time limit): step
+                # round them for the rest of the leg (routes round their sweeps, the threats
+                # in full)
                 self.yield_gave_up = True
                 self.router.force_replan()
                 self.yielder.reset()
@@ -496,14 +502,16 @@ class PotentialField:
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
             carrot = None           # a walker closing in has priority over the way to the goal
         # on a way known to be free (a route planned route_clearance_m clear of the still
-        # boxes, or the straight line to the goal when it is free) their push starts that
-        # much nearer: it acts on what the tracking misses, not on the way itself (it held
-        # a drone off a waypoint 0.3 m from two boxes until the mission's time limit)
+        # boxes, or the straight line to the goal when it is free) their push starts
+        # free_way_shift_m nearer: it acts on what the tracking misses, not on the way itself
+        # (it held a drone off a waypoint 0.3 m from two boxes until the mission's time
+        # limit; at the route's own clearance it pushed the drone out to about that shift:
+        # routes planned nearer than it flew no shorter)
         known = not any(th.w >= ACTIVE_WEIGHT for th in found) and (
             carrot is not None or (p.plan_routes and route and bool(obstacles)
                                    and self.router.clear))
         rx, ry, s, min_clear, strongest = _repulsion(
-            px, py, obstacles, p, p.route_clearance_m if known else 0.0, yo.planned, safe)
+            px, py, obstacles, p, p.free_way_shift_m if known else 0.0, yo.planned, safe)
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
         if carrot is not None:

@@ -23,8 +23,13 @@ so a walker whose velocity changed lately (turning round, stopping, starting) ta
 room the farther ahead, and one whose turn that way is unseen may turn round at once and
 walk back (until its turn is seen: the drone does not enter its lane behind it).
 
-**Backing out.** Inside a crossing whose way ahead is not clear, the drone backs straight
-out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the walkers.
+**Backing out, going on.** Inside a crossing whose way ahead is not clear, the drone backs
+straight out (opposite the way ahead, at ``V``, a negative limit) when that is clear of the
+walkers; else it goes on at full speed when the way ahead out of the lanes is clear with
+``GO_ON_CLEAR_M`` of clearance and no margin (the lanes narrowed to ``a_j + hull +
+GO_ON_CLEAR_M``, no walk added): a drone that flew the crossing a little slower than
+planned is still ahead of the walker coming up behind it, and a sideways move from inside
+the lane (the threats') would take it across the walker's way.
 
 **The crossing.** The stretch ``[s_in, s_out]`` of the path inside any walker's lane, lanes
 less than ``GAP_M`` apart along the path taken as one (the drone could not wait between
@@ -44,6 +49,11 @@ so the limit between plans follows the drone's progress. Inside a lane the drone
 full speed (it cannot wait there), unless it was waiting for that walker and drifted in: it
 holds. A walker heading at a drone inside its lane is the threats' (the sideways move of
 :func:`mocapnav.core.avoidance.threats`), and so is a goal inside a lane: no waiting there.
+
+**Failed crossings.** A crossing begun at full speed and then held back again (a wait or
+backing out) before it was done has failed; :attr:`Yielder.failed` counts them on the way to
+the current goal (the field steps round the walkers after a few: a way along a walker's lane
+may never have a window).
 """
 
 from __future__ import annotations
@@ -63,6 +73,7 @@ PLAN_S = 0.25       # between searches for the start
 HOLD_SHORT_M = 0.1  # a wait aims to arrive this far short of the lane
 LAG_S = 0.5         # the drone is where the plan has it about this much later (it speeds up
 #                     from a wait, and flies a little under the speed asked for)
+GO_ON_CLEAR_M = 0.05  # inside a crossing: going on is judged with this clearance, no margin
 
 Point = tuple[float, float]
 
@@ -295,6 +306,10 @@ class Yielder:
         self._start_s: float | None = None      # absolute; None: no clear start found
         self._waiting: frozenset[str] = frozenset()
         self.yields = 0      # crossings waited for
+        self.failed = 0      # crossings begun at full speed and then held back again (a
+        #                      wait or backing out), on the way to the current goal
+        self._goal: Point | None = None
+        self._free: frozenset[str] = frozenset()   # the crossing flown at full speed
 
     def reset(self) -> None:
         self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
@@ -303,6 +318,19 @@ class Yielder:
                obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
         """The limit for the drone at ``p`` flying ``path`` (corners, then the goal) at
         ``speed_mps``."""
+        if path[-1] != self._goal:
+            self._goal, self.failed, self._free = path[-1], 0, frozenset()
+        out = self._update(t_s, p, path, obstacles, speed_mps)
+        if out.limit_mps is None:
+            self._free = out.planned
+        else:
+            if self._free & self._names:
+                self.failed += 1
+            self._free = frozenset()
+        return out
+
+    def _update(self, t_s: float, p: Point, path: Sequence[Point],
+                obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
         slow = self.moving_min_mps * self.moving_min_mps
         lanes = []
         for ob in obstacles:
@@ -342,6 +370,8 @@ class Yielder:
                 return YieldOutput(0.0)
             if back_out_clear(p, path, first, v, self.margin_s):
                 return YieldOutput(-v, names)
+            if self._go_on_clear(p, path, obstacles, names, v):
+                return YieldOutput(None, names)
             return NO_YIELD
         if not self._waiting:
             self.yields += 1
@@ -349,3 +379,17 @@ class Yielder:
         limit = 0.0 if start_s is None else max(0.0, s_in - HOLD_SHORT_M) / max(
             start_s - t_s, 1e-6)
         return YieldOutput(min(limit, v), names)
+
+    def _go_on_clear(self, p: Point, path: Sequence[Point], obstacles: Sequence[Obstacle],
+                     names: frozenset[str], v: float) -> bool:
+        """Inside a crossing: is going on at ``v`` out of its lanes, narrowed to
+        ``GO_ON_CLEAR_M`` of clearance, clear of the walkers now and ``LAG_S`` later, with no
+        margin (module docstring)?"""
+        narrow = [ln for ob in obstacles if ob.name in names
+                  for ln in (lane(p, path, ob, self.hull_m, GO_ON_CLEAR_M,
+                                  self.lookahead_m),) if ln is not None]
+        if not narrow:
+            return True
+        s_out = max(ln.s_out_m for ln in narrow)
+        rel = _in_lanes(_points(p, path, 0.0, s_out, v * SAMPLE_S), narrow, 0.0)
+        return _clear(rel, 0.0) and _clear(rel, LAG_S)
