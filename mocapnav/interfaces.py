@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import abc
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from mocapnav.aio.mailbox import Mailbox
@@ -82,7 +83,12 @@ class DroneLink(abc.ABC):
     """Carries the latest :class:`LinkCommand` to the vehicle and reports its status.
 
     ``run`` owns the link's I/O: it reads commands from the mailbox, resends at the vehicle's
-    required rate (a command is a level, not an event) and keeps ``status`` current."""
+    required rate (a command is a level, not an event) and keeps ``status`` current.
+
+    A link that sends on a fixed cycle of its own (the AR.Drone's REF/PCMD) calls
+    :attr:`on_cycle`, when set, right before each cycle reads the mailbox, and says with
+    :attr:`cycling` while it does: the flight then computes the command at that instant
+    (docs/architecture.md, "When the supervisor steps") instead of for every estimate."""
 
     name: str = "link"
 
@@ -97,6 +103,16 @@ class DroneLink(abc.ABC):
         :class:`~mocapnav.runtime.vehicle_feed.VehicleFeed` drains it into the estimator and
         the log). Bounded: a flight that stops taking them keeps only the newest."""
         self.samples_delivered = 0
+        self.on_cycle: Callable[[], None] | None = None
+        """Called (no argument, must not raise) right before each of the link's own send
+        cycles reads the mailbox, by a link that has such cycles; set by the flight."""
+
+    @property
+    def cycling(self) -> bool:
+        """Whether the link now sends on its own cycle and calls :attr:`on_cycle` before each
+        one (False: a link that sends each command as it comes, as MAVLink's does, or one not
+        streaming yet or any more)."""
+        return False
 
     def deliver_sample(self, sample: VehicleSample) -> None:
         """A new sample from the vehicle (the link's receive path calls this)."""

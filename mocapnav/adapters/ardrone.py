@@ -9,7 +9,9 @@ the mailbox to ``session.request``, and the output task wakes ``session.handle_t
 ``session.next_deadline_s()``; what the session queues goes out on the AT channel (to port
 5556) or, for the wake-up, on the navdata channel (to port 5554, so navdata comes back to it).
 The session builds every cycle from the newest command: the mailbox's value is handed to it
-before each call that may send one, as a level is read at the moment it is sent.
+before each call that may send one, as a level is read at the moment it is sent. While
+STREAMING, a scheduled cycle first calls ``on_cycle`` (the flight's control step, which puts
+the command computed at that instant in the mailbox): ``cycling`` says so.
 
 ``status`` follows the session's :class:`StatusChanged` events; its :class:`NoNavdata`
 warning is logged and kept in ``events`` as a :class:`LinkEvent` of kind ``warning``; a
@@ -128,6 +130,11 @@ class ArdroneLink(DroneLink):
             return now_s
         return max(now_s, self.session.next_deadline_s())
 
+    @property
+    def cycling(self) -> bool:
+        """STREAMING: every REF/PCMD cycle calls :attr:`on_cycle` first."""
+        return self.session.state is LinkPhase.STREAMING
+
     def accepts_sender(self, sender: Addr) -> bool:
         """Whether a datagram from ``sender`` is read as the drone's: its navdata port only
         (the flight log records only these; the rest is counted foreign)."""
@@ -183,8 +190,12 @@ class ArdroneLink(DroneLink):
                 except TimeoutError:
                     pass
                 seen = commands.version   # the first cycle already carried the newest one
+            now_s = self.clock.now_s()
+            if self.on_cycle is not None and session.cycle_due(now_s):
+                self.on_cycle()           # the command this cycle carries, computed now
+                seen = commands.version
             session.set_command(commands.value)
-            self._absorb(session.handle_timer(self.clock.now_s()))
+            self._absorb(session.handle_timer(now_s))
 
     async def _navdata_loop(self, nav: DatagramChannel) -> None:
         while True:

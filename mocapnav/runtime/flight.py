@@ -4,7 +4,8 @@
              and the control step          estimate -> Mailbox[LinkCommand]
     estimate coasting, no frame for a while         -> Mailbox[Estimate]
     control  supervisor (nav, PID, field)  no estimate for a while, or a coasted one
-    output   link.run(commands)            commands -> the vehicle
+    output   link.run(commands)            commands -> the vehicle; a link on a cycle of
+             its own (AR.Drone) runs the control step right before each cycle instead
     sim      the built-in simulator        (only when it is the peer)
     ui       dashboard at 10 Hz            (optional)
 
@@ -56,6 +57,7 @@ from mocapnav.core.types import (
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
 from mocapnav.operator.input import InputDevice, OperatorInput
+from mocapnav.runtime.cycle_steps import CycleSteps
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.handoff import FrameHandoff, Handoff
 from mocapnav.runtime.heard import HeardBodies
@@ -200,6 +202,8 @@ class Flight:
         self._keys = tuple(dict.fromkeys(k for d in self.operators for k in d.dashboard_keys()))
         self.trust = MocapTrust(source, cfg, self.rejected, self.supervisor)   # forged frames
         self.cycles = LimitCycleWatch()
+        self._cycles = CycleSteps(link, lambda: self._control.put(None),   # at a link's cycles
+                                  lambda: self.supervisor.done)
         # what the mocap carried before the first estimate, to say why none came (no_pose)
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
@@ -214,8 +218,8 @@ class Flight:
             self._estimated()
 
     def _estimated(self) -> None:
-        """After a frame step: a new estimate goes through the control step at once."""
-        if self.estimates.version != self._stepped:
+        """After a frame step: the new estimate through the control step (unless it ticks)."""
+        if self.estimates.version != self._stepped and not self._cycles.ticking():
             self._control.put(None)
 
     def _frame_step(self, raw: MocapFrame | None) -> None:
@@ -313,6 +317,8 @@ class Flight:
                 sup.manual_twist_b = inp.twist_b
             for request in inp.requests:
                 sup.operator(now, request)
+            if inp.requests:
+                self._cycles.now()
 
     async def _control_task(self) -> None:
         """The supervisor's step when no estimate came for CONTROL_IDLE_S (each estimate is
@@ -409,6 +415,7 @@ class Flight:
             self.supervisor.request_abort(reason)
         else:
             self.supervisor.request_emergency(reason)
+        self._cycles.now()
 
     async def _guard(self, name: str, factory: Callable[[], object]) -> None:
         """Run one task; an exception becomes the flight's failure: the supervisor lands (the
@@ -443,6 +450,7 @@ class Flight:
         self._stepped = 0     # the estimates' version the control step last saw
         self._control: Handoff[None] = Handoff(self._control_step)
         self._handoff = FrameHandoff(self.frames, self._frame_step, self._estimated)
+        self._cycles.install()
         tasks = {"mocap": lambda: self.source.run(self._handoff),
                  "estimate": self._estimate_task, "control": self._control_task,
                  "output": lambda: self.link.run(self.commands), **self.extra_tasks}
@@ -457,6 +465,7 @@ class Flight:
         except* FlightEnded:
             pass
         finally:
+            self._cycles.close()
             for signum, before in installed:
                 loop.remove_signal_handler(signum)   # leaves SIG_DFL: the caller's comes back
                 signal.signal(signum, before if before is not None else signal.SIG_DFL)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import asyncio
 
 from mocapnav.aio.mailbox import Mailbox
-from mocapnav.core.tilt import TiltParams, ardrone_inputs
+from mocapnav.core.schedule import next_due_s
+from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import LinkCommand, MocapFrame, VehicleSample
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.sim.model.simulator import SimFrame
@@ -35,7 +36,13 @@ class SimMocapSource(MocapSource):
 
 
 class SimArdroneLink(DroneLink):
-    """Turns :class:`LinkCommand` into AR.Drone REF/PCMD inputs of the simulated vehicle."""
+    """Turns :class:`LinkCommand` into AR.Drone REF/PCMD inputs of the simulated vehicle.
+
+    Without :attr:`on_cycle` every new command goes to the vehicle at once and the newest is
+    resent after ``ARDRONE_RESEND_S`` without one. With it (a flight's control step), the link
+    sends on a fixed drift-free cycle of ``ARDRONE_RESEND_S``, as the wire link does, calling
+    the hook right before each send; a command that changes the REF level (take off, land,
+    emergency) still goes at once, and the cycle restarts from it."""
 
     name = "sim-ardrone"
 
@@ -43,13 +50,22 @@ class SimArdroneLink(DroneLink):
         super().__init__()
         self.peer = peer
         self.tilt = tilt
+        self._next_cycle_s: float | None = None   # cycling: when the next cycle is due
+        self._level: tuple[bool, bool] | None = None   # the REF level last sent
+
+    @property
+    def cycling(self) -> bool:
+        return self._next_cycle_s is not None
 
     def next_send_s(self, now_s: float) -> float:
-        """A new command goes to the vehicle at once (as the latency compensation asks)."""
-        return now_s
+        """When a command put now reaches the vehicle: the next cycle while cycling, else at
+        once (as the latency compensation asks)."""
+        nxt = self._next_cycle_s
+        return now_s if nxt is None else max(now_s, nxt)
 
     def _send(self, cmd: LinkCommand | None) -> None:
         inputs = ardrone_inputs(cmd, self.tilt)
+        self._level = (inputs.fly, inputs.emergency)
         self.peer.receive_ref(inputs.fly, emergency=inputs.emergency)
         self.peer.receive_pcmd(inputs.tilt)
         self.stats.sent += 1
@@ -63,11 +79,33 @@ class SimArdroneLink(DroneLink):
             now, (-v.roll_left_rad, v.pitch_fwd_rad, v.yaw_w_rad), v_b_flu_mps=v_b,
             altitude_m=v.z_w_m))
 
+    def _changes_level(self, cmd: LinkCommand | None) -> bool:
+        return ardrone_level(cmd) != self._level
+
     async def run(self, commands: Mailbox[LinkCommand]) -> None:
         seen = 0
+        clock = self.peer.clock
         v = self.peer.sim.vehicle
-        self.status = VehicleStatus(v.mode, v.battery_pct, self.peer.clock.now_s(), True)
-        while True:
-            await commands.wait_newer(seen, ARDRONE_RESEND_S)
-            seen = commands.version
-            self._send(commands.value)
+        self.status = VehicleStatus(v.mode, v.battery_pct, clock.now_s(), True)
+        if self.on_cycle is None:
+            while True:
+                await commands.wait_newer(seen, ARDRONE_RESEND_S)
+                seen = commands.version
+                self._send(commands.value)
+        self._next_cycle_s = due = clock.now_s()
+        try:
+            while True:
+                wait_s = max(0.0, due - clock.now_s())
+                if await commands.wait_newer(seen, wait_s, self._changes_level):
+                    seen = commands.version          # a new REF level: at once
+                    self._send(commands.value)
+                    self._next_cycle_s = due = clock.now_s() + ARDRONE_RESEND_S
+                    continue
+                hook = self.on_cycle
+                if hook is not None:
+                    hook()                           # the command this cycle carries
+                seen = commands.version
+                self._send(commands.value)
+                self._next_cycle_s = due = next_due_s(due, ARDRONE_RESEND_S, clock.now_s())
+        finally:
+            self._next_cycle_s = None

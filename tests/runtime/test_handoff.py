@@ -149,10 +149,11 @@ def test_a_failing_frame_step_ends_the_flight_as_the_estimate_tasks_failure(
 
 def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_it(
         tmp_path: Path) -> None:
-    """The control step runs for every new estimate, once, right after the step that made it:
-    in the mocap task for a frame's, in the estimate task for a coasted one (here 0.3 s
-    without a pose); the control task itself steps only when no estimate came for its idle
-    period."""
+    """On a link that sends each command as it comes (MAVLink: an AR.Drone link computes its
+    commands at its cycles instead, tests/runtime/test_tick.py) the control step runs for
+    every new estimate, once, right after the step that made it: in the mocap task for a
+    frame's, in the estimate task for a coasted one (here 0.3 s without a pose); the control
+    task itself steps only when no estimate came for its idle period."""
     m = tmp_path / "hop.yaml"
     m.write_text("name: hop\nwaypoints:\n  - {x_m: 0.5, y_m: 0, z_m: 1, hold_s: 1}\n",
                  encoding="utf-8")
@@ -176,7 +177,8 @@ def test_each_estimate_is_stepped_by_the_control_at_once_in_the_task_that_made_i
             step(arg)
         flight._control_step = recorded            # type: ignore[method-assign]
         flight.source.run = lambda out: run(Blind(out))   # type: ignore[method-assign]
-    r = fly_simulated(Config(), load_mission(m), fast=True, seed=1, on_start=on_start)
+    r = fly_simulated(Config(), load_mission(m), fast=True, seed=1, on_start=on_start,
+                      link="mavlink")
     assert r.flight.reason is ExitReason.COMPLETED
     by_mocap = [s for s in steps if s[0] == "natnet-command"]   # the NatNet source's reader
     assert len(by_mocap) > 1000
@@ -210,6 +212,7 @@ def test_a_failing_control_step_ends_the_flight_as_the_control_tasks_failure(
             step(arg)
         flight._control_step = failing             # type: ignore[method-assign]
     r = fly_simulated(Config(), load_mission(m), fast=True, seed=2, on_start=on_start)
-    assert failed_in == ["natnet-command"]         # raised once, in the mocap task ...
+    # raised once, in the AR.Drone link's task at a cycle (the link's hook: it goes on) ...
+    assert failed_in == ["ardrone-at"]
     assert str(r.flight.failure) == "flight task 'control' failed: OSError: injected"
     assert r.exit_code == 1                        # ... the control task's failure

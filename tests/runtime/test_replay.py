@@ -51,7 +51,7 @@ def test_a_fresh_flight_replays_identically(tmp_path: Path) -> None:
     fly_simulated(cfg, mission, fast=True, seed=2, log_path=log)
     r = replay(log)
     assert r.identical, str(r.divergence)
-    assert r.commands_recorded > 1000
+    assert r.commands_recorded > 600    # one per 30 Hz cycle of the AR.Drone link (~25 s)
 
 
 @pytest.mark.parametrize(("mocap", "link"), [("vrpn", "mavlink"), ("natnet", "mavlink"),
@@ -68,7 +68,8 @@ def test_every_protocol_pair_replays_identically(tmp_path: Path, mocap: str, lin
     assert flown.summary()["completed"]
     r = replay(log)
     assert r.identical, str(r.divergence)
-    assert r.commands_recorded == r.commands_replayed > 1000
+    # MAVLink: a command per estimate (120 Hz); AR.Drone: one per 30 Hz cycle
+    assert r.commands_recorded == r.commands_replayed > (1000 if link == "mavlink" else 500)
 
 
 def test_compare_reports_first_divergence() -> None:

@@ -292,6 +292,14 @@ class ArdroneSession:
             return min(lost, self._next_cycle_s)
         return min(lost, self._next_retry_s)
 
+    def cycle_due(self, now_s: float) -> bool:
+        """Would :meth:`handle_timer` at ``now_s`` send a scheduled REF/PCMD cycle (STREAMING,
+        its time come, the navdata not timed out)? A caller that computes the command a cycle
+        carries at the cycle's instant asks this first."""
+        return (self._state is SessionState.STREAMING and self._started
+                and now_s >= self._next_cycle_s - _EPS_S
+                and now_s < self._last_rx_s + NAVDATA_TIMEOUT_S - _EPS_S)
+
     # -- inputs ---------------------------------------------------------------------------
     def start(self, now_s: float) -> list[SessionEvent]:
         """Begin: the first wake-up. Call once, before anything else."""
