@@ -10,11 +10,16 @@ AR.Drone link talking to them. The drone takes off and hovers at 1 m; once it is
 What is timed, with ``time.perf_counter_ns``:
 
 * **processing** (the target's number): for every FRAMEOFDATA datagram the NatNet source
-  takes, the time until the command it causes is ready (put into the commands mailbox the
-  AR.Drone link reads): decode, three task hops, the estimator and the supervisor.
+  takes, the time until the next command is ready (put into the commands mailbox the
+  AR.Drone link reads): decode, the estimator and the supervisor. Since the AR.Drone link
+  runs the control step at its own 30 Hz cycle (docs/architecture.md, "When the supervisor
+  steps"), that next command is the next cycle's: this includes the wait for it (up to one
+  period) and the per-frame cost is stages 1-2 plus the step's own time.
 * **command age at send**: for every PCMD datagram the link sends, how old the command it
   carries is (send - that command's put). AR.Drone commands go out on a fixed 30 Hz cycle
-  (``link.ardrone.command_rate_hz``), so this is up to one period, 33 ms.
+  (``link.ardrone.command_rate_hz``), computed right before it: this is the control step's
+  own time and the encoding (it was up to one period, 33 ms, while commands were computed
+  for every frame).
 * **frame -> next PCMD**: for every frame taken, the time until the next AT datagram carrying
   a PCMD leaves the AR.Drone link; the two above together, so mostly the wait for the cycle
   (median about half a period). Before the 30 Hz cycle this was the headline. The daemon's

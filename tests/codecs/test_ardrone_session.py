@@ -379,6 +379,27 @@ def test_a_late_timer_skips_ahead_without_a_burst() -> None:
     assert session.next_deadline_s() == pytest.approx(t0 + 5.5 * PERIOD_S)
 
 
+def test_cycle_due_says_when_the_timer_would_send_a_cycle() -> None:
+    """What a caller that computes each cycle's command at its instant asks first: True
+    exactly when handle_timer sends a scheduled REF/PCMD (not before STREAMING, not before the
+    cycle's time, not when the navdata timeout comes first)."""
+    fresh = ArdroneSession()
+    assert not fresh.cycle_due(1.0)
+    fresh.start(0.0)
+    assert not fresh.cycle_due(1.0)                         # WAKING
+    session, _drone, t0 = streaming()
+    assert not session.cycle_due(t0 + 0.5 * PERIOD_S)
+    due = session.next_deadline_s()
+    assert session.cycle_due(due) and session.cycle_due(due - 1e-7)   # an ulp-early timer
+    before = session.stats.cycles
+    session.handle_timer(due)
+    assert session.stats.cycles == before + 1 and not session.cycle_due(due)
+    lost = t0 + NAVDATA_TIMEOUT_S                            # silent since t0: lost
+    assert not session.cycle_due(lost)
+    session.handle_timer(lost)
+    assert session.state is S.WAKING and not session.cycle_due(lost + PERIOD_S)
+
+
 def test_an_emergency_mid_cycle_goes_out_at_once_and_restarts_the_period() -> None:
     session, drone, t0 = streaming()
     t_cmd = t0 + 0.4 * PERIOD_S
