@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import json
 import os
+import re
 import socket
 import threading
 from pathlib import Path
@@ -91,7 +92,11 @@ def test_a_wrong_rigid_body_names_the_bodies_seen(tmp_path: Path, capsys) -> Non
     assert code == 1
     s = json.loads(summary.read_text())
     assert s["reason"] == "no_pose" and s["mocap_frames"] > 0
-    expected = (f"no pose of rigid body 'drone' in 1.5 s: {s['mocap_frames']} frames from "
+    # the frames heard by the step that decided it: the AR.Drone link's cycle steps the
+    # supervisor, and a frame may still come before the flight's end (the summary's count)
+    heard = re.search(r"in 1\.5 s: (\d+) frames from", s["error"] or "")
+    assert heard is not None and s["mocap_frames"] - 2 <= int(heard[1]) <= s["mocap_frames"]
+    expected = (f"no pose of rigid body 'drone' in 1.5 s: {heard[1]} frames from "
                 f"127.0.0.1:{port} carried bodies 'Drone1', 'box'; set drone.rigid_body")
     assert expected in s["error"]
     assert f"mocapnav: error: {expected}" in captured.err
