@@ -22,6 +22,7 @@ from mocapnav.core.types import ZERO_COMMAND, LinkAction
 from mocapnav.mission import load_mission
 from mocapnav.operator.input import OperatorInput
 from mocapnav.runtime.assembly import fly_simulated
+from mocapnav.runtime.cycle_steps import CycleSteps
 from mocapnav.runtime.faults import Fault, Injector
 from mocapnav.runtime.flight import Flight
 from mocapnav.sim.direct import ARDRONE_RESEND_S
@@ -30,24 +31,44 @@ HOP = "name: hop\nwaypoints:\n  - {x_m: 0.6, y_m: 0.3, z_m: 1, hold_s: 2}\n"
 CYCLE_S = 1.0 / 30.0
 
 
+class _Ticks(CycleSteps):
+    """The flight's CycleSteps, counting the link's hook calls under way."""
+
+    __slots__ = ("rec",)
+
+    def tick(self) -> None:
+        self.rec.in_tick += 1
+        try:
+            super().tick()
+        finally:
+            self.rec.in_tick -= 1
+
+
 class _Recorder:
-    """Every control step (task, clock time, estimate version and time, command version
-    after it, the lead's send time) and every REF/PCMD cycle the AR.Drone session sends from
-    its timer (clock time, command version carried)."""
+    """Every control step (by whom: "tick" when the link's cycle hook made it, else the
+    running task's name or "?" outside a task; clock time, estimate version and time, command
+    version after it, the lead's send time) and every REF/PCMD cycle the AR.Drone session
+    sends from its timer (clock time, command version carried)."""
 
     def __init__(self) -> None:
         self.steps: list[dict] = []
         self.cycles: list[tuple[float, int]] = []
         self.flight: Flight | None = None
+        self.in_tick = 0
 
     def on_built(self, flight: Flight, setup: object, net: object) -> None:
         self.flight = flight
         step = flight._control_step
+        old = flight._cycles
+        ticks = _Ticks(old.link, old._step, old._done)
+        ticks.rec = self
+        flight._cycles = ticks
 
         def recorded(arg: None) -> None:
             task = asyncio.current_task()
             est = flight.estimates.value
-            row = {"task": task.get_name() if task else "?", "t": flight.clock.now_s(),
+            by = "tick" if self.in_tick else (task.get_name() if task else "?")
+            row = {"task": by, "t": flight.clock.now_s(),
                    "est_v": flight.estimates.version, "est_t": est.t_s if est else None}
             try:
                 step(arg)
@@ -81,7 +102,7 @@ def test_over_the_wire_the_supervisor_steps_once_per_pcmd_sent(tmp_path: Path) -
     end = r.flight.supervisor.t_end_s
     assert end is not None
     cycles = [c for c in rec.cycles if c[0] <= end]
-    ticked = [s for s in rec.steps if s["task"] == "ardrone-at"]
+    ticked = [s for s in rec.steps if s["task"] == "tick"]
     assert len(cycles) > 200
     # one step right before every timed cycle while flying, at its instant, and no other
     assert len(ticked) == len(cycles)
@@ -89,10 +110,10 @@ def test_over_the_wire_the_supervisor_steps_once_per_pcmd_sent(tmp_path: Path) -
         assert s["t"] == t
         assert s["cmd_v"] == cmd_v          # the cycle carries the command computed for it
     start = cycles[0][0]
-    by_estimate = [s for s in rec.steps if start <= s["t"] <= end and s["task"] != "ardrone-at"]
+    by_estimate = [s for s in rec.steps if start <= s["t"] <= end and s["task"] != "tick"]
     assert by_estimate == []               # streaming: estimates trigger no step
     before = [s for s in rec.steps if s["t"] < start]
-    assert before and {s["task"] for s in before} <= {"natnet-command", "control", "estimate"}
+    assert before and all(s["task"] != "tick" for s in before)   # per estimate, or idle
     # the newest estimate: at most one 120 Hz frame and the mocap's latency old
     ages = [s["t"] - s["est_t"] for s in ticked if s["est_t"] is not None]
     assert 0.0 <= min(ages) and max(ages) < 1.0 / 120.0 + 0.01
@@ -112,7 +133,7 @@ def test_a_command_computed_at_the_tick_carries_the_ticks_time(tmp_path: Path) -
     r = fly_simulated(cfg, _hop(tmp_path), fast=True, seed=4, on_built=rec.on_built,
                       log_path=log)
     assert r.flight.reason is ExitReason.COMPLETED
-    ticked = [s for s in rec.steps if s["task"] == "ardrone-at"]
+    ticked = [s for s in rec.steps if s["task"] == "tick"]
     assert len(ticked) > 200    # (a timer may fire an ulp before its deadline: 1e-9 s)
     assert all(abs(s["send_s"] - s["t"]) < 1e-9 for s in ticked)
     assert r.flight.lead.compensator is not None and r.flight.lead.compensator.predictions > 50
@@ -133,8 +154,8 @@ def test_the_direct_simulator_link_also_asks_at_each_of_its_cycles(tmp_path: Pat
                       on_built=rec.on_built)
     assert r.flight.reason is ExitReason.COMPLETED
     sends = r.flight.link.stats.sent
-    ticked = [s for s in rec.steps if s["task"] == "output"]
-    assert ticked and [s for s in rec.steps if s["task"] not in ("output", "control")] == []
+    ticked = [s for s in rec.steps if s["task"] == "tick"]
+    assert ticked and [s for s in rec.steps if s["task"] not in ("tick", "control")] == []
     # every send but the REF level changes (take-off, land) computed at its cycle
     assert sends - 6 <= len(ticked) <= sends
     gaps = sorted(b["t"] - a["t"] for a, b in zip(ticked, ticked[1:]))
@@ -159,9 +180,9 @@ def test_while_the_link_is_lost_every_estimate_is_stepped_again(tmp_path: Path) 
     t0 = inj.injected[0]
     assert t0 is not None
     during = [s for s in rec.steps if t0 + 0.6 < s["t"] < t0 + 1.4]
-    assert len(during) > 60 and {s["task"] for s in during} == {"natnet-command"}
+    assert len(during) > 60 and all(s["task"] != "tick" for s in during)
     after = [s for s in rec.steps if t0 + 3.0 < s["t"] < t0 + 4.0]
-    assert after and {s["task"] for s in after} == {"ardrone-at"}
+    assert after and {s["task"] for s in after} == {"tick"}
 
 
 class _Pilot:
