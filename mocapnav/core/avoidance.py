@@ -396,6 +396,26 @@ def _limit_along(cx: float, cy: float, px: float, py: float, q: Sequence[float],
     return limit_mps * ux, limit_mps * uy
 
 
+def along_line(cx: float, cy: float, gx: float, gy: float, dist: float
+               ) -> tuple[float, float]:
+    """The world command ``c`` (m/s) reduced to its part along the line to the goal (``g``:
+    from the drone to the goal, ``dist`` its length, > 0), the part across dropped.
+
+    After the field has bent a leg (a route round a box, a push, a dodge) the drone is off
+    the leg's line and the controller's command is no longer along the way to the goal: its
+    axes saturate apart (``out_max`` each), so a far goal gets the 45 degree diagonal. Past a
+    box that diagonal pointed up to 12 degrees beside the goal; the velocity loop followed
+    it, the drone cut across the line to the goal and bowed back into the goal (obstacle_in_path
+    seeds 34 and 47: the lateral velocity -0.05 to -0.14 m/s, one sign change within the
+    field's reach; after a dodge the latency profile's stiffer x loop swung the drone 2.5 cm
+    past the line and back, moving_obstacle seed 23). Flown along the line, the way to the
+    goal is the straight line a route's last leg is: the lateral velocity the bend left
+    decays in the velocity loop (first order, no overshoot), and the controller's braking
+    (its part along the line, negative) is kept."""
+    along = (cx * gx + cy * gy) / dist
+    return along * gx / dist, along * gy / dist
+
+
 @dataclass(frozen=True, slots=True)
 class AvoidanceOutput:
     command: VelocityCommand
@@ -433,6 +453,7 @@ class PotentialField:
         self._esc_ref = (0.0, 0.0, 0.0)       # where and when the escape last made headway
         self._threat_sides: dict[str, tuple[tuple[float, float], float, bool]] = {}
         self._t_steered_s = -math.inf
+        self._leg_steered = False   # the field has bent this leg's command (a route, a push)
         self.stalls = 0
         self.escape_flips = 0
 
@@ -444,6 +465,7 @@ class PotentialField:
         self.router.reset()
         self.yielder.reset()
         self.yield_gave_up = False
+        self._leg_steered = False
 
     def _stop_escape(self) -> None:
         self.escape_side = 0
@@ -464,9 +486,11 @@ class PotentialField:
         # everything is combined in the world frame; one rotation takes it to the body
         cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
         carrot = None
+        line = False            # flown along the line to the goal (:func:`along_line`)
         if goal != self._goal:
             self.yield_gave_up = False
             self._t_unlimited_s = t_s
+            self._leg_steered = False
         waits = p.yield_walkers and not self.yield_gave_up
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
@@ -527,6 +551,9 @@ class PotentialField:
                 radial = cx * ux + cy * uy
                 cx = radial * ux + p.tangent_mps * tx
                 cy = radial * uy + p.tangent_mps * ty
+            elif self._leg_steered and dist >= GOAL_NEAR_M and not yo.planned:
+                cx, cy = along_line(cx, cy, gx, gy, dist)
+                line = True
         if yo.limit_mps is not None:
             cx, cy = _limit_along(cx, cy, px, py, carrot if carrot is not None else goal,
                                   yo.limit_mps)
@@ -551,12 +578,16 @@ class PotentialField:
         k = 1.0 - p.blend * s
         vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
         lim = p.out_max_mps
+        big = max(abs(vx_b), abs(vy_b))
+        if line and big > lim:      # scaled, not cut per axis: a cut axis bends it again
+            vx_b, vy_b = vx_b * lim / big, vy_b * lim / big
         vx_b = lim if vx_b > lim else (max(vx_b, -lim))
         vy_b = lim if vy_b > lim else (max(vy_b, -lim))
         cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         ahead = tuple(self.router.route) if carrot is not None and self.router.route else ()
         if s >= ACTIVE_WEIGHT or ahead or self._yielding:
             self._t_steered_s = t_s
+            self._leg_steered = True
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
         return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
                                tuple(found), steered, yo.limit_mps)

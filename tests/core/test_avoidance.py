@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from mocapnav.core.avoidance import (
     AvoidanceParams,
     PotentialField,
+    along_line,
     clearance_m,
     repulsion_w,
     surface_offset,
@@ -302,3 +303,76 @@ def test_holding_a_waypoint_beside_a_box_is_no_local_minimum(params: AvoidancePa
         worst = max(worst, math.dist(p, goal[:2]))
     assert field.stalls == 0
     assert worst < 0.25, worst                   # held beside it
+
+
+# -- past the box: back to the goal along the line, no swing across it ----------------------------
+def lateral_mps(p: np.ndarray, v: np.ndarray, goal: tuple[float, float]) -> float:
+    """The velocity across the line from the drone to the goal (+ to its left), m/s, as
+    analysis/metrics.py's oscillation criterion measures it."""
+    u = (np.array(goal) - p) / np.linalg.norm(np.array(goal) - p)
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
+def fly_lagged(yaw: float, tau_s: float = 0.2, dt: float = 1 / 60, t_end_s: float = 12.0):
+    """The defaults (the route round BOX, the thesis's gains kp 1.5, out_max 0.5 per axis) on
+    a point whose velocity follows the command first order (``tau_s``: a drone's velocity loop
+    lags its command), from (0, -1.5) to (0, 1.5). Returns per step (p, v, weight, field
+    output)."""
+    xy = PidGains(kp=1.5, ki=0.5, kd=0.0, i_max=0.2, out_max=0.5)
+    ctl = PositionController(xy, xy, PidGains(1.0, 0.2, 0.0, 0.1, 0.5),
+                             PidGains(1.5, 0.0, 0.0, 0.1, 1.0))
+    field = PotentialField(DEFAULT)
+    goal = (0.0, 1.5, 1.0)
+    p, v = np.array([0.0, -1.5]), np.zeros(2)
+    steps = []
+    for k in range(round(t_end_s / dt)):
+        e = est(k * dt, p, yaw, v)
+        out = field.update(k * dt, e.p_w_m, yaw, goal, ctl.update(Setpoint(goal, yaw), e),
+                           [BOX])
+        v = v + (rot(yaw) @ np.array(out.command.v_b_mps[:2]) - v) * dt / tau_s
+        p = p + v * dt
+        steps.append((p.copy(), v.copy(), out))
+    return steps
+
+
+@pytest.mark.parametrize("yaw", [0.0, math.pi / 2])
+def test_past_the_box_the_drone_returns_to_the_goal_without_swinging_across_the_line(
+        yaw: float) -> None:
+    """obstacle_in_path seeds 34 and 47 (and seed 3 with configs/latency.yaml): the route
+    round the box ends when the straight line to the goal is free, and the controller's
+    command took over, its axes saturated apart at 0.5 m/s each: the 45 degree diagonal, up to
+    12 degrees beside the goal. The drone followed it across the line to the goal (lateral
+    velocity -0.05 to -0.14 m/s after +0.25 m/s round the box: one sign change while the field
+    still repelled, 0.52-0.60 per second against the criterion's 0.3). Flown along the line,
+    the lateral velocity the route left decays and keeps its side until the goal is near."""
+    steps = fly_lagged(yaw)
+    goal = (0.0, 1.5)
+    far = [(p, v) for p, v, _ in steps if math.dist(p, goal) > 0.3]
+    around = [lateral_mps(p, v, goal) for p, v in far if abs(p[1]) < 0.2]   # beside the box
+    side = math.copysign(1.0, sum(around))
+    past = [side * lateral_mps(p, v, goal) for p, v in far if p[1] > 0.3]
+    assert max(abs(a) for a in around) > 0.2              # it went round the box ...
+    assert min(past) > -0.01, min(past)                   # ... and never swung across after
+    assert math.dist(steps[-1][0], goal) < 0.05
+    assert min(clearance_m(p[0], p[1], BOX, DEFAULT.hull_radius_m) for p, _, _ in steps) > 0.15
+
+
+def test_a_leg_the_field_never_bent_keeps_the_controllers_command() -> None:
+    """Open space (the box beyond the field's reach, no route): the command out is the
+    controller's, to the bit, saturated diagonal and all: only a leg the field has bent is
+    flown along the line."""
+    field = PotentialField(DEFAULT)
+    far_box = Obstacle("far", (5.0, 0.0), (0.4, 0.4))
+    for k in range(100):
+        cmd = VelocityCommand((0.5, 0.5, 0.1), 0.2)
+        out = field.update(k / 60, (0.0, -1.5 + 0.01 * k, 1.0), 0.0, (1.0, 1.5, 1.0), cmd,
+                           [far_box])
+        assert out.command == cmd and out.weight == 0.0 and not out.steered
+
+
+def test_along_the_line_keeps_the_controllers_braking() -> None:
+    """The part across the line is dropped, the part along it kept with its sign (a controller
+    braking toward the goal still brakes)."""
+    assert along_line(0.5, 0.5, 0.0, 2.0, 2.0) == pytest.approx((0.0, 0.5))
+    assert along_line(0.3, -0.4, 0.0, 2.0, 2.0) == pytest.approx((0.0, -0.4))
+    assert along_line(0.5, 0.5, 1.0, 1.0, math.sqrt(2)) == pytest.approx((0.5, 0.5))
