@@ -551,7 +551,7 @@ class PotentialField:
                 radial = cx * ux + cy * uy
                 cx = radial * ux + p.tangent_mps * tx
                 cy = radial * uy + p.tangent_mps * ty
-            elif self._leg_steered and dist >= GOAL_NEAR_M and not yo.planned:
+            elif route and self._leg_steered and dist >= GOAL_NEAR_M and not yo.planned:
                 cx, cy = along_line(cx, cy, gx, gy, dist)
                 line = True
         if yo.limit_mps is not None:
