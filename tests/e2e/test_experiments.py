@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mocapnav.analysis.experiments import JUDGES, run_experiment
-from mocapnav.config import Config
+from mocapnav.config import Config, load_config
 from mocapnav.core.supervisor import ExitReason
 from mocapnav.cli import main
 from mocapnav.flightlog.reader import read_log
@@ -72,3 +72,17 @@ def test_moving_obstacle_is_not_landed_by_a_false_heading_alarm(seed: int) -> No
     o = run_experiment(ROOT / "missions/thesis/moving_obstacle.yaml", Config(), seed)
     assert o.result.flight.supervisor.reason is ExitReason.COMPLETED, o.result.summary()["error"]
     assert o.passed, [(c.metric, c.measured) for c in o.checks if not c.passed]
+
+
+@pytest.mark.parametrize(("seed", "config"), [(34, None), (3, "configs/latency.yaml")])
+def test_obstacle_in_path_returns_past_the_box_without_a_swing(seed: int, config: str | None
+                                                               ) -> None:
+    """Seeds that failed the oscillation criterion by one sign change (0.60/s on the defaults,
+    0.53/s with configs/latency.yaml, against 0.3): past the box, on the controller's
+    saturated diagonal, the drone cut across the line to the goal while the field still
+    repelled. Flown back along the line (core/avoidance.py ``along_line``) the lateral
+    velocity keeps its side: no sign change, every criterion passes."""
+    cfg = load_config(ROOT / config if config else None)
+    o = run_experiment(ROOT / "missions/thesis/obstacle_in_path.yaml", cfg, seed)
+    assert o.passed, [(c.metric, c.measured) for c in o.checks if not c.passed]
+    assert o.extra["smoothness"]["oscillation_changes"] == 0
