@@ -39,6 +39,10 @@ from mocapnav.core.types import LinkAction, LinkCommand, VelocityCommand
 
 GRID_S = 0.005              # the fit's time grid
 DELAYS_S = np.arange(0.0, 0.3001, 0.005)
+# A command and the PCMD that carries it are logged at the same instant (the AR.Drone link
+# runs the control step right before its cycle's send), but the two times come by different
+# roads (the log's record time, the wire's own): up to this apart, a command is the send's.
+SAME_INSTANT_S = 1e-6
 LAGS_S = np.arange(0.0, 0.1001, 0.005)   # the estimate's velocity lag, searched
 WINDOW_S = 0.5              # the drag and climb regressions' windows
 SETTLE_S = 0.5              # after a non-PCMD command, this long is not the model's
@@ -138,7 +142,7 @@ def read_series(path: Path, tilt: TiltParams) -> _Series:
     t_commands = [t for t, _ in commands]
     cmd = []
     for t in sorted(sends):
-        i = bisect.bisect_right(t_commands, t) - 1
+        i = bisect.bisect_right(t_commands, t + SAME_INSTANT_S) - 1
         if i < 0:
             continue
         u = ardrone_inputs(commands[i][1], tilt).tilt

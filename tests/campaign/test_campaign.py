@@ -117,9 +117,14 @@ def test_an_out_folder_that_cannot_be_made_is_refused(
     assert "Traceback" not in err
 
 
+STOP_RUNS = 200
+
+
 def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = False
                  ) -> tuple[int, str, Path]:
-    """A real campaign of 12 runs, ``signum`` sent once a run has finished: (exit code,
+    """A real campaign of STOP_RUNS runs, ``signum`` sent once a run has finished (so many that
+    a loaded machine, whose campaign process may be slow to print, cannot have flown them
+    all by then): (exit code,
     stderr after the signal, the output folder). ``background``: started with SIGINT
     ignored, as a shell's ``&`` job is."""
     out = tmp_path / "c"
@@ -129,14 +134,14 @@ def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = Fals
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     p = subprocess.Popen([sys.executable, "-m", "mocapnav", "campaign", str(SHORT), "--out",
-                          str(out), "--seeds", "0-11", "--jobs", str(jobs), "--no-plots"],
+                          str(out), "--seeds", f"0-{STOP_RUNS - 1}", "--jobs", str(jobs), "--no-plots"],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, preexec_fn=ignore_sigint if background else None)
     try:
         assert p.stderr is not None
         deadline = time.monotonic() + 120
         line = ""
-        while time.monotonic() < deadline and "/12 " not in line:
+        while time.monotonic() < deadline and f"/{STOP_RUNS} " not in line:
             line = p.stderr.readline()
             assert line or p.poll() is None, "the campaign ended before a run finished"
         p.send_signal(signum)
@@ -150,8 +155,8 @@ def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = Fals
 
 def _assert_kept_the_finished_runs(out: Path) -> None:
     doc = json.loads((out / "campaign.json").read_text())
-    assert doc["complete"] is False and doc["runs_planned"] == 12
-    assert 1 <= doc["runs_done"] < 12 == doc["runs_planned"]
+    assert doc["complete"] is False and doc["runs_planned"] == STOP_RUNS
+    assert 1 <= doc["runs_done"] < STOP_RUNS == doc["runs_planned"]
     assert all(r["reason"] not in ("interrupted", "terminated", "hangup") for r in doc["runs"])
     assert "incomplete" in (out / "campaign.md").read_text()
 
