@@ -134,7 +134,8 @@ def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = Fals
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     p = subprocess.Popen([sys.executable, "-m", "mocapnav", "campaign", str(SHORT), "--out",
-                          str(out), "--seeds", f"0-{STOP_RUNS - 1}", "--jobs", str(jobs), "--no-plots"],
+                          str(out), "--seeds", f"0-{STOP_RUNS - 1}", "--jobs", str(jobs),
+                          "--no-plots"],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, preexec_fn=ignore_sigint if background else None)
     try:
