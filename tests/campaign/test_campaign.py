@@ -133,11 +133,16 @@ def _stop_midway(tmp_path: Path, signum: int, jobs: int, background: bool = Fals
     def ignore_sigint() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
+    def default_sigint() -> None:
+        # a foreground job starts with SIGINT at its default, whatever this test process
+        # has (a worker of the test run may hold it ignored: the child would inherit that)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     p = subprocess.Popen([sys.executable, "-m", "mocapnav", "campaign", str(SHORT), "--out",
                           str(out), "--seeds", f"0-{STOP_RUNS - 1}", "--jobs", str(jobs),
                           "--no-plots"],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, preexec_fn=ignore_sigint if background else None)
+                         text=True, preexec_fn=ignore_sigint if background else default_sigint)
     try:
         assert p.stderr is not None
         deadline = time.monotonic() + 120
