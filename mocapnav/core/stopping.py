@@ -324,21 +324,28 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
         if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
                 zh - z0 - climb + wall_shift_m < best):
             for _, px, py, pz in path:
-                depth = px - xl            # min(px - xl, xh - px, py - yl, yh - py, zh - pz)
-                if xh - px < depth:
-                    depth = xh - px
-                if py - yl < depth:
-                    depth = py - yl
-                if yh - py < depth:
-                    depth = yh - py
-                if zh - pz < depth:
-                    depth = zh - pz
-                depth += wall_shift_m
+                depth = _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m
                 if depth < best:
                     best = depth
                     if best < enough:
                         return best
     return best
+
+
+def _wall_depth(px: float, py: float, pz: float, xl: float, xh: float, yl: float, yh: float,
+                zh: float) -> float:
+    """How far the point (m) is inside the walls: ``min(px - xl, xh - px, py - yl, yh - py,
+    zh - pz)``, compared in that order (the same float as that min)."""
+    depth = px - xl
+    if xh - px < depth:
+        depth = xh - px
+    if py - yl < depth:
+        depth = py - yl
+    if yh - py < depth:
+        depth = yh - py
+    if zh - pz < depth:
+        depth = zh - pz
+    return depth
 
 
 def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
@@ -367,16 +374,7 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
                 zh - z0 - climb + wall_shift_m < need):
             for _, px, py, pz in path:
-                depth = px - xl            # min(px - xl, xh - px, py - yl, yh - py, zh - pz)
-                if xh - px < depth:
-                    depth = xh - px
-                if py - yl < depth:
-                    depth = py - yl
-                if yh - py < depth:
-                    depth = yh - py
-                if zh - pz < depth:
-                    depth = zh - pz
-                if depth + wall_shift_m < margin_m:
+                if _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m < margin_m:
                     return False
     return True
 
