@@ -168,7 +168,7 @@ avoidance:                   # potential field; distances are hull-to-surface cl
   threat_full_m: 1.0         # ...fully at this (a slow walker close by)
   # routes around the obstacle map (visibility graph), re-planned at a few Hz
   plan_routes: true          # false: the thesis field and its escape alone
-  route_clearance_m: 0.35    # planned hull-to-surface clearance...
+  route_clearance_m: 0.25    # planned hull-to-surface clearance...
   route_clearance_min_m: 0.2 # ...or this through a gap, when that is 20 % shorter
   free_way_shift_m: 0.35     # on a way known to be free a still box pushes as if this much farther
   replan_period_s: 0.25

@@ -82,7 +82,7 @@ class AvoidanceParams(Checked):
     threat_horizon_m: float = num(2.0, gt=0, le=LENGTH_MAX_M)
     threat_full_m: float = num(1.0, ge=0, le=LENGTH_MAX_M)
     plan_routes: bool = True
-    route_clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    route_clearance_m: float = num(0.25, ge=0, le=LENGTH_MAX_M)
     route_clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     free_way_shift_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
@@ -521,8 +521,9 @@ class PotentialField:
             self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
+        kept_clear = yo.planned | yo.clear     # the plan keeps clear of these walkers
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,
-                        yo.planned, safe) if obstacles else []
+                        kept_clear, safe) if obstacles else []
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
             carrot = None           # a walker closing in has priority over the way to the goal
         # on a way known to be free (a route planned route_clearance_m clear of the still
@@ -535,7 +536,7 @@ class PotentialField:
             carrot is not None or (p.plan_routes and route and bool(obstacles)
                                    and self.router.clear))
         rx, ry, s, min_clear, strongest = _repulsion(
-            px, py, obstacles, p, p.free_way_shift_m if known else 0.0, yo.planned, safe)
+            px, py, obstacles, p, p.free_way_shift_m if known else 0.0, kept_clear, safe)
         self._track_progress(t_s, goal, dist, s, rx, ry, gx, gy, strongest, px, py,
                              carrot is not None)
         if carrot is not None:

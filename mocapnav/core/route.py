@@ -68,7 +68,7 @@ class RouteParams(Checked):
     """Clearances are hull-to-surface (metres), times seconds."""
 
     hull_radius_m: float = num(0.3, ge=0, le=LENGTH_MAX_M)
-    clearance_m: float = num(0.35, ge=0, le=LENGTH_MAX_M)
+    clearance_m: float = num(0.25, ge=0, le=LENGTH_MAX_M)
     clearance_min_m: float = num(0.2, ge=0, le=LENGTH_MAX_M)
     replan_period_s: float = num(0.25, ge=PERIOD_MIN_S, le=DAY_S)
     predict_s: float = num(3.0, ge=0, le=DAY_S)
@@ -278,6 +278,20 @@ def crosses_ahead(start: Point, route: Sequence[Point], obstacles: Sequence[Obst
     return False
 
 
+def shortcut(new: Sequence[Point], old: Sequence[Point]) -> bool:
+    """Is ``new`` the route ``old`` with some of its corners left out (the same corners,
+    in the same order, the same goal)? From where the drone is now a corner it has passed
+    (or was pushed past) is no longer on the shortest way; the hysteresis is for two ways
+    round an obstacle, not for this."""
+    if not new or not old or new[-1] != old[-1] or len(new) > len(old):
+        return False
+    k = 0
+    for q in old:
+        if k < len(new) and new[k] == q:
+            k += 1
+    return k == len(new)
+
+
 def route_length(start: Point, route: Sequence[Point]) -> float:
     pts = [start, *route]
     return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
@@ -362,7 +376,10 @@ class RouteFollower:
         if old is not None:
             if self._still_free(start, narrow) is not None:
                 self._t_wait_s = None
-                if route_length(start, new) > route_length(start, old) - p.switch_m:
+                if new == old:
+                    return
+                if not shortcut(new, old) and \
+                        route_length(start, new) > route_length(start, old) - p.switch_m:
                     return
             elif (self._still_free(start, self._still_boxes(obstacles)) is not None
                   and (route_length(start, new) > DETOUR_MAX * route_length(start, old)

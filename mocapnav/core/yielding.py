@@ -174,6 +174,20 @@ def lane(p: Point, path: Sequence[Point], ob: Obstacle, hull_m: float, clear_m: 
                 hull_m + clear_m, ob.v_spread_mps)
 
 
+def outside_lane(p: Point, ob: Obstacle, hull_m: float, clear_m: float) -> bool:
+    """Is ``p`` outside moving ``ob``'s lane (``|(p - c) . n| >= W``, the lane of
+    :func:`lane`)?"""
+    vx, vy = ob.v_w_mps
+    speed = math.hypot(vx, vy)
+    if speed == 0.0:
+        return False
+    ex, ey = vx / speed, vy / speed
+    a = ob.yaw_w_rad - math.atan2(ey, ex)
+    w = 0.5 * ob.size_m[0] * abs(math.sin(a)) + 0.5 * ob.size_m[1] * abs(math.cos(a)) \
+        + hull_m + clear_m
+    return abs(-(p[0] - ob.c_w_m[0]) * ey + (p[1] - ob.c_w_m[1]) * ex) >= w
+
+
 def first_crossing(lanes: Sequence[Lane]) -> list[Lane]:
     """The lanes of the first crossing along the path (those less than ``GAP_M`` apart)."""
     out: list[Lane] = []
@@ -286,6 +300,8 @@ class YieldOutput:
 
     limit_mps: float | None
     planned: frozenset[str] = frozenset()
+    clear: frozenset[str] = frozenset()     # walkers whose lanes the drone and its way ahead
+    #                                         stay out of (module docstring, "Out of the way")
 
 
 NO_YIELD = YieldOutput(None)
@@ -310,6 +326,7 @@ class Yielder:
         #                      wait or backing out), on the way to the current goal
         self._goal: Point | None = None
         self._free: frozenset[str] = frozenset()   # the crossing flown at full speed
+        self._clear: frozenset[str] = frozenset()  # walkers out of the way (YieldOutput)
 
     def reset(self) -> None:
         self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
@@ -321,6 +338,8 @@ class Yielder:
         if path[-1] != self._goal:
             self._goal, self.failed, self._free = path[-1], 0, frozenset()
         out = self._update(t_s, p, path, obstacles, speed_mps)
+        if self._clear:
+            out = YieldOutput(out.limit_mps, out.planned, self._clear)
         if out.limit_mps is None:
             self._free = out.planned
         else:
@@ -333,12 +352,16 @@ class Yielder:
                 obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
         slow = self.moving_min_mps * self.moving_min_mps
         lanes = []
+        clear: list[str] = []
         for ob in obstacles:
             if ob.v_w_mps[0] ** 2 + ob.v_w_mps[1] ** 2 < slow:
                 continue
             ln = lane(p, path, ob, self.hull_m, self.clear_m, self.lookahead_m)
             if ln is not None:
                 lanes.append(ln)
+            elif outside_lane(p, ob, self.hull_m, self.clear_m):
+                clear.append(ob.name)
+        self._clear = frozenset(clear)
         if not lanes:
             self.reset()
             return NO_YIELD

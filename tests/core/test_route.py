@@ -18,6 +18,7 @@ from mocapnav.core.route import (
     plan,
     planning_boxes,
     route_length,
+    shortcut,
 )
 from mocapnav.core.types import Obstacle
 
@@ -138,6 +139,33 @@ def test_the_follower_replans_at_its_period_and_keeps_its_side() -> None:
         carrot = f.update(t, (-side * 0.05, -1.6 + 0.005 * k), GOAL, [BOX])
         assert carrot is not None and math.copysign(1.0, carrot[0]) == side
     assert f.plans == 1
+
+
+def test_a_corner_the_drone_was_pushed_past_is_left_out_at_the_next_plan() -> None:
+    """Pushed 0.2 m out past the first corner (beyond reach_m, so it is not passed): the
+    route planned from there goes straight to the next corner. It saves less than switch_m,
+    so the hysteresis alone would keep the old route and fly the drone back to that corner
+    (toward the box: crowded layout_163 came back to it at 0.6 m/s, turned and slid to 0.06 m
+    of the box); the same corners less the passed one are taken at once."""
+    f = RouteFollower(P)
+    f.update(0.0, START, GOAL, [BOX])
+    old = list(f.route)
+    assert len(old) == 3
+    pushed = (old[0][0] + 0.2, old[0][1] + 0.05)
+    assert math.dist(pushed, old[0]) > P.reach_m
+    carrot = f.update(P.replan_period_s, pushed, GOAL, [BOX])
+    assert carrot == old[1] and f.route == old[1:] and f.plans == 2
+    assert route_length(pushed, old) - route_length(pushed, old[1:]) < P.switch_m
+
+
+def test_a_shortcut_is_the_same_corners_with_some_left_out() -> None:
+    a, b, c, g = (1.0, 0.0), (1.0, 1.0), (0.0, 2.0), (0.0, 3.0)
+    assert shortcut([b, c, g], [a, b, c, g]) and shortcut([g], [a, g])
+    assert shortcut([a, c, g], [a, b, c, g])
+    assert not shortcut([c, b, g], [a, b, c, g])            # another order
+    assert not shortcut([(1.0, 0.5), g], [a, b, g])         # another corner
+    assert not shortcut([b, (0.0, 2.5)], [a, b, g])         # another goal
+    assert not shortcut([], [g])
 
 
 def test_the_follower_drops_a_route_an_obstacle_now_blocks() -> None:

@@ -194,3 +194,27 @@ def test_a_leg_whose_crossings_fail_twice_steps_round() -> None:
     assert 5.0 * (2 * YIELD_FAILED_MAX) <= t < 5.0 * (2 * YIELD_FAILED_MAX) + 0.2
     nxt = field.update(t, (0.0, -1.6, 1.0), math.pi / 2, (0.0, 1.5, 1.0), cmd, [wait])
     assert nxt.yield_mps == 0.0 and not field.yield_gave_up
+
+
+def test_a_walker_whose_lane_the_drone_and_its_way_stay_out_of_does_not_move_it() -> None:
+    """A drone arriving at a waypoint 0.45 m of hull clearance beside a walker's line (outside
+    its lane: 0.15 m), the walker coming along it: it passes the drone by more than the lane's
+    clearance if the drone holds, so the drone is not pushed aside off its waypoint (stepping
+    round, the walker's predicted closest approach pushes it away). A drone inside the lane is
+    pushed aside as before."""
+    cmd = VelocityCommand((0.05, 0.0, 0.0), 0.0)
+    walker = _walker(-1.2, 0.0, 0.3, turns=((-2.0, 0.0), (2.0, 0.0)))
+    at, goal = (0.0, 0.94, 1.0), (0.0, 0.95, 1.0)
+    out = PotentialField(AvoidanceParams()).update(0.0, at, math.pi / 2, goal, cmd, [walker])
+    assert not out.threats and out.weight == 0.0
+    assert out.command.v_b_mps[:2] == pytest.approx((0.05, 0.0))
+    stepping = PotentialField(AvoidanceParams(yield_walkers=False))
+    old = stepping.update(0.0, at, math.pi / 2, goal, cmd, [walker])
+    (th,) = old.threats
+    assert th.w > 0.3 and th.n_w == pytest.approx((0.0, 1.0))
+    # inside its lane (0.1 m of hull clearance beside its line), the threat moves it aside
+    near, near_goal = (0.0, 0.59, 1.0), (0.0, 0.6, 1.0)
+    inside = PotentialField(AvoidanceParams()).update(0.0, near, math.pi / 2, near_goal, cmd,
+                                                      [walker])
+    (th,) = inside.threats
+    assert th.w > 0.5 and th.n_w == pytest.approx((0.0, 1.0))
