@@ -50,6 +50,14 @@ full speed (it cannot wait there), unless it was waiting for that walker and dri
 holds. A walker heading at a drone inside its lane is the threats' (the sideways move of
 :func:`mocapnav.core.avoidance.threats`), and so is a goal inside a lane: no waiting there.
 
+**Out of the way.** A walker whose lane neither the drone is in nor its way ahead (up to
+``lookahead_m``) enters passes the drone by the lane's clearance or more while the drone
+keeps to its way (:attr:`YieldOutput.clear`; checked every frame): the field weighs it as a
+walker the plan keeps clear of. A walker passing 0.3-0.45 m beside a drone holding a waypoint
+pushed it off by its predicted closest approach (0.2-0.3 m, flown out and back: most of what
+a walker cost the crowded layouts' paths); one whose lane the drone is in, or whose lane
+holds the drone's goal, is the threats' (above), as before.
+
 **Failed crossings.** A crossing begun at full speed and then held back again (a wait or
 backing out) before it was done has failed; :attr:`Yielder.failed` counts them on the way to
 the current goal (the field steps round the walkers after a few: a way along a walker's lane
