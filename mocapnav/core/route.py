@@ -33,9 +33,9 @@ replaces the one being flown only when it is shorter by ``switch_m`` or the old 
 free at ``clearance_min_m``, so two routes of about the same length around either side of an
 obstacle never take turns; a new route that is the old one with corners left out
 (:func:`shortcut`: the drone was carried or pushed past a corner, and from where it is now
-the way to the next one is free) replaces it at once. When only a walker's sweep is across the old one, the new one (clear of
-the sweep) is taken if it passes behind the walker (:func:`crosses_ahead`) and is at most
-``DETOUR_MAX`` times longer; else the old one is kept
+the way to the next one is free) replaces it at once. When only a walker's sweep is across
+the old one, the new one (clear of the sweep) is taken if it passes behind the walker
+(:func:`crosses_ahead`) and is at most ``DETOUR_MAX`` times longer; else the old one is kept
 and :attr:`RouteFollower.waiting` asks the field to hold until the walker has passed (at most
 ``WAIT_MAX_S``). (Waiting for a walker pacing to and fro along the way round kept the drone
 waiting behind it until the mission's time limit.) A
