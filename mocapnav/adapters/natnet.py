@@ -41,7 +41,7 @@ from mocapnav.codecs.natnet import KEEPALIVE_PERIOD_S as KEEPALIVE_PERIOD_S
 from mocapnav.codecs.natnet import MODELDEF_RETRY_S as MODELDEF_RETRY_S
 from mocapnav.codecs.natnet import MODELDEF_TYPE_MASK as MODELDEF_TYPE_MASK
 from mocapnav.codecs.natnet import SERVER_SILENCE_S as SERVER_SILENCE_S
-from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
+from mocapnav.core.frames import check_up_axis, yaw_from_quat_xyzw
 from mocapnav.core.types import BodyPose, MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource, SourceStats
@@ -53,6 +53,8 @@ MAX_LATENCY_S = 0.5
 # rather than normalised into an arbitrary yaw.
 QUAT_NORM_MIN = 0.5
 QUAT_NORM_MAX = 1.5
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 SourceState = N.SessionState
 """Where :meth:`NatNetSource.run` is: the session's state (IDLE while not running)."""
@@ -261,33 +263,39 @@ class NatNetSource(MocapSource):
     # -- frames --------------------------------------------------------------------------------
     def _mocap_frame(self, event: N.FrameReceived) -> MocapFrame:
         """The wanted, named bodies of a session frame in the world frame, stamped with their
-        capture time."""
+        capture time (a body nobody asked for is not converted)."""
         frame, names, wanted = event.frame, event.body_names, self.wanted
-        bodies: list[BodyPose] = []
-        for rb in frame.rigid_bodies:
-            name = names.get(rb.id)
-            if name is not None and (wanted is None or name in wanted):
-                bodies.append(self._body(name, rb))
+        body = self._body
+        bodies = [body(name, rb) for rb in frame.rigid_bodies
+                  if (name := names.get(rb.id)) is not None and (wanted is None or name in wanted)]
         latency_s = self._latency_s(frame, event.clock_hz)
         return new_mocap_frame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies),
                                frame.timestamp_s)
 
     def _body(self, name: str, rb: N.RigidBody) -> BodyPose:
-        p, q = rb.p_mc_m, rb.q_mc_xyzw
-        valid = rb.tracking_valid
-        qx, qy, qz, qw = q
-        fin = math.isfinite
-        finite = (fin(p[0]) and fin(p[1]) and fin(p[2]) and fin(qx) and fin(qy) and fin(qz)
+        """One body in the world frame: :func:`~mocapnav.core.frames.mocap_to_world` and
+        :func:`~mocapnav.core.frames.yaw_from_quat_xyzw` of its normalised attitude, written
+        out (the same operations) since it runs for every body of every frame."""
+        px, py, pz = rb.p_mc_m
+        qx, qy, qz, qw = rb.q_mc_xyzw
+        valid = bool(rb.params & 0x01)   # rb.tracking_valid
+        fin = _isfinite
+        finite = (fin(px) and fin(py) and fin(pz) and fin(qx) and fin(qy) and fin(qz)
                   and fin(qw))
         # the sum in this order, as sum() of the squares adds them
-        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
+        norm = _sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
         if QUAT_NORM_MIN < norm < QUAT_NORM_MAX:
-            q = (qx / norm, qy / norm, qz / norm, qw / norm)
+            qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
         elif valid:
             self.stats.bad_poses += 1
             valid = False
-        p, q = mocap_to_world(p, q, self.up_axis)
-        yaw = yaw_from_quat_xyzw(*q) if finite else math.nan
+        if self.up_axis == "y":   # yup_to_zup_position, yup_to_zup_quat
+            p = (px, -pz, py)
+            qx, qy, qz = qx, -qz, qy
+        else:
+            p = rb.p_mc_m
+        q = (qx, qy, qz, qw)
+        yaw = yaw_from_quat_xyzw(qx, qy, qz, qw) if finite else math.nan
         return new_body_pose(name, p, q, yaw, valid, rb.id)
 
     def _latency_s(self, frame: N.Frame, clock_hz: int | None) -> float:

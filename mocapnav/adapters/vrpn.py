@@ -54,7 +54,7 @@ from mocapnav.codecs.vrpn import (
     VrpnError,
 )
 from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
-from mocapnav.core.types import BodyPose, MocapFrame
+from mocapnav.core.types import MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.interfaces import MocapSource, SourceStats
 
 POSE_SENSOR = 0                # Motive streams each rigid body's pose as sensor 0 of its device
@@ -218,17 +218,20 @@ class VrpnSource(MocapSource):
         if ev.sensor != POSE_SENSOR:
             self.stats.ignored += 1
             return False
-        p, q = ev.p_mc_m, ev.q_mc_xyzw
-        norm = math.sqrt(sum(c * c for c in q)) if all(map(math.isfinite, q)) else math.nan
-        if not (all(map(math.isfinite, p)) and QUAT_NORM_MIN < norm < QUAT_NORM_MAX):
+        p = ev.p_mc_m
+        qx, qy, qz, qw = ev.q_mc_xyzw
+        fin = math.isfinite
+        # the squares summed in this order, as sum() of them adds them
+        norm = (math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+                if fin(qx) and fin(qy) and fin(qz) and fin(qw) else math.nan)
+        if not (all(map(fin, p)) and QUAT_NORM_MIN < norm < QUAT_NORM_MAX):
             self.stats.malformed += 1
             return False
-        q = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
-        p, q = mocap_to_world(p, q, self.up_axis)
+        p, q = mocap_to_world(p, (qx / norm, qy / norm, qz / norm, qw / norm), self.up_axis)
         t_s = self._capture_time_s(ev.sender, ev.t_s, t_rx_s)
         self._frame += 1
-        body = BodyPose(ev.sender, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True)
-        out.put(MocapFrame(t_s, self._frame, (body,), ev.t_s))
+        body = new_body_pose(ev.sender, p, q, yaw_from_quat_xyzw(*q), True, -1)
+        out.put(new_mocap_frame(t_s, self._frame, (body,), ev.t_s))
         self.stats.frames += 1
         return True
 

@@ -42,6 +42,11 @@ AGREE_HOLD_S = 1.0
 AGREE_POS_TOL_M = 0.5    # the vehicle's own position against the mocap's (MAVLink)
 SAMPLE_S = 0.05          # the history keeps a sample at most this often
 MAX_GAP_S = 0.5          # vehicle reports further apart: the track is not integrated across
+# The conflicts' sentences (MotionAgreement.judge fills them in when one fires).
+_DISPLACEMENT = ("mocap conflict: the mocap moved the drone {:.2f} m in {:.1f} s, its own "
+                 "velocity says {:.2f} m ({:.2f} m apart): the mocap stream is not the drone's")
+_POSITION = ("mocap conflict: the mocap puts the drone {:.2f} m from where its own position "
+             "estimate says it is: the mocap stream is not the drone's")
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,13 +119,25 @@ class MotionAgreement:
             self.in_doubt, self._anchor = False, None
 
     def judge(self, t_s: float) -> str | None:
-        """The conflict, once, when the two have disagreed for ``hold_s``; else None."""
-        found = [f for f in (self._displacement(t_s), self._position(t_s)) if f is not None]
-        if not found:
+        """The conflict, once, when the two have disagreed for ``hold_s``; else None.
+
+        Each check returns its excess and, only when that excess is positive, the values its
+        sentence is made of: the sentence itself is written once, when the conflict fires
+        (a judged frame formats nothing)."""
+        disp, pos = self._displacement(t_s), self._position(t_s)
+        if disp is None and pos is None:
             return None                  # no whole horizon of both yet
-        self.worst_m = max(self.worst_m, *(excess for excess, _ in found))
-        parted = [why for excess, why in found if excess > 0.0]
-        if not parted:
+        worst = self.worst_m
+        if disp is not None and disp[0] > worst:
+            worst = disp[0]
+        if pos is not None and pos[0] > worst:
+            worst = pos[0]
+        self.worst_m = worst
+        if disp is not None and disp[0] > 0.0:
+            parted = disp
+        elif pos is not None and pos[0] > 0.0:
+            parted = pos
+        else:
             self._since_s = None
             if not self._fired:
                 self.in_doubt, self._anchor = False, None
@@ -133,11 +150,12 @@ class MotionAgreement:
         if self._fired or t_s - self._since_s < self.hold_s:
             return None
         self._fired = True
-        return parted[0]
+        return parted[1].format(*parted[2])
 
-    def _displacement(self, t_s: float) -> tuple[float, str] | None:
+    def _displacement(self, t_s: float) -> tuple[float, str, tuple] | None:
         """The displacements over the horizon: (disagreement less its tolerance, m; the
-        conflict's sentence), None before a whole horizon of both."""
+        conflict's sentence's format and, when the excess is positive, its values), None
+        before a whole horizon of both."""
         hist, since = self._hist, self._reports_since_s
         if (len(hist) < 2 or hist[-1].t_s - hist[0].t_s < 0.8 * self.horizon_s
                 or since is None or self._t_report_s is None or hist[0].t_s < since
@@ -147,13 +165,13 @@ class MotionAgreement:
         dp = (b.p_xy[0] - a.p_xy[0], b.p_xy[1] - a.p_xy[1])
         dq = (b.q_xy[0] - a.q_xy[0], b.q_xy[1] - a.q_xy[1])
         off = math.hypot(dp[0] - dq[0], dp[1] - dq[1])
-        tol = self.tol_m + self.tol_rel * max(math.hypot(*dp), math.hypot(*dq))
-        return off - tol, (
-            f"mocap conflict: the mocap moved the drone {math.hypot(*dp):.2f} m in "
-            f"{b.t_s - a.t_s:.1f} s, its own velocity says {math.hypot(*dq):.2f} m "
-            f"({off:.2f} m apart): the mocap stream is not the drone's")
+        moved_p, moved_q = math.hypot(*dp), math.hypot(*dq)
+        excess = off - (self.tol_m + self.tol_rel * max(moved_p, moved_q))
+        if excess <= 0.0:
+            return excess, _DISPLACEMENT, ()
+        return excess, _DISPLACEMENT, (moved_p, b.t_s - a.t_s, moved_q, off)
 
-    def _position(self, t_s: float) -> tuple[float, str] | None:
+    def _position(self, t_s: float) -> tuple[float, str, tuple] | None:
         """The mocap's position against the vehicle's own (moved on by its velocity to the
         fix's time), less their offset when judging began; None without both, recent."""
         fix, own = self._fix, self._own_p
@@ -166,9 +184,7 @@ class MotionAgreement:
         if self._offset0 is None:
             self._offset0 = offset
         off = math.hypot(offset[0] - self._offset0[0], offset[1] - self._offset0[1])
-        return off - self.pos_tol_m, (
-            f"mocap conflict: the mocap puts the drone {off:.2f} m from where its own "
-            f"position estimate says it is: the mocap stream is not the drone's")
+        return off - self.pos_tol_m, _POSITION, (off,)
 
     def dead_reckoned(self, t_s: float) -> tuple[float, float] | None:
         """While in doubt: the last trusted fix plus the vehicle's own track since (world

@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 
 TWO_PI = 2.0 * math.pi
+_PI = math.pi
+_NAN = math.nan
+_fmod = math.fmod
 
 
 def wrap_to_pi(angle_rad: float) -> float:
@@ -21,13 +24,20 @@ def wrap_to_pi(angle_rad: float) -> float:
     (NaN or +-inf) becomes NaN: it propagates as arithmetic does, for the plausibility checks
     to catch, instead of raising inside a control loop. The fmod form (not ``math.remainder``)
     is kept on purpose: committed flight logs replay bit for bit through it.
+
+    Called several times a mocap frame, so no test of every angle: an infinite one is told
+    by fmod's own ValueError, a NaN (which goes through fmod) by ``a != a``, on the one
+    branch it can take; either gives ``math.nan`` itself.
     """
-    if not math.isfinite(angle_rad):
-        return math.nan
-    a = math.fmod(angle_rad + math.pi, TWO_PI)
+    try:
+        a = _fmod(angle_rad + _PI, TWO_PI)
+    except ValueError:   # +-inf
+        return _NAN
     if a <= 0.0:
         a += TWO_PI
-    return a - math.pi
+    elif a != a:         # NaN
+        return _NAN
+    return a - _PI
 
 
 def yaw_from_quat_xyzw(qx: float, qy: float, qz: float, qw: float) -> float:

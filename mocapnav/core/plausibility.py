@@ -16,6 +16,8 @@ from mocapnav.core.checked import LENGTH_MAX_M, SPEED_MAX_MPS, Checked, num
 from mocapnav.core.types import BodyPose
 
 QUAT_NORM_TOLERANCE = 0.01   # a unit quaternion's norm, after the codec normalised it
+_isfinite = math.isfinite
+_sqrt = math.sqrt
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,13 +37,20 @@ def pose_problem(body: BodyPose, p: PlausibilityParams) -> str | None:
     """Why ``body`` cannot be a real pose ("non_finite", "outside_room", "bad_attitude"), or
     None when it can."""
     x, y, z = body.p_w_m
-    q = body.q_wb_xyzw
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
-            and math.isfinite(body.yaw_w_rad) and all(math.isfinite(c) for c in q)):
-        return "non_finite"
-    if abs(x) > p.room_xy_m or abs(y) > p.room_xy_m or not p.room_z_min_m <= z <= p.room_z_max_m:
+    q0, q1, q2, q3 = body.q_wb_xyzw
+    yaw = body.yaw_w_rad
+    total = x + y + z + yaw + q0 + q1 + q2 + q3
+    # a finite sum (total - total == 0) has only finite terms: each one is tested only when
+    # it is not (an infinite or NaN term, or finite ones whose sum overflowed)
+    if total - total != 0.0:
+        fin = _isfinite
+        if not (fin(x) and fin(y) and fin(z) and fin(yaw) and fin(q0) and fin(q1) and fin(q2)
+                and fin(q3)):
+            return "non_finite"
+    room = p.room_xy_m
+    if abs(x) > room or abs(y) > room or not p.room_z_min_m <= z <= p.room_z_max_m:
         return "outside_room"
-    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    norm = _sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         return "bad_attitude"
     return None

@@ -67,9 +67,18 @@ class FrameRateWatch:
     _learning_hz: float = 0.0
     # the earliest stall still looked back to: (its start s, the frame total then, its end s)
     _stall: tuple[float, int, float] | None = None
+    _declared_hz: float | None = field(default=None, repr=False, compare=False)
 
     def declare(self, rate_hz: float | None) -> None:
-        """The server's (or configuration's) rate, replacing a learnt one; implausible: kept."""
+        """The server's (or configuration's) rate, replacing a learnt one; implausible: kept.
+
+        Called with every frame: the rate declared last time again is skipped, since
+        declaring a rate twice in a row changes nothing (after the first, the rate expected is
+        either it, not learnt, or a rate that stays; only a watch with none expected learns),
+        and neither does None, the first time."""
+        if rate_hz == self._declared_hz:
+            return
+        self._declared_hz = rate_hz
         rate = plausible_rate_hz(rate_hz)
         if rate is not None and (self.expected_hz is None or self.learnt):
             self.expected_hz, self.learnt = rate, False

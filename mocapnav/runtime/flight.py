@@ -225,12 +225,15 @@ class Flight:
     def _frame_step(self, raw: MocapFrame | None) -> None:
         """One frame into the estimate (None: none came; coast if it is time)."""
         self.feed.step()
-        self._abort(*self.trust.motion(self.clock.now_s(), self.estimates.value,
-                                       self.vehicle_status()))   # vs the vehicle's own motion
+        trust = self.trust
+        t_s, why, problem = trust.motion(self.clock.now_s(), self.estimates.value,
+                                         self.vehicle_status())   # vs the vehicle's own motion
+        if problem is not None:
+            self._abort(t_s, why, problem)
         if raw is not None:
-            self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT,
-                        self.trust.frame(raw, self.clock.now_s()))
-            raw = self.trust.timed or raw    # a late frame at its stamp's capture time
+            if (problem := trust.frame(raw, self.clock.now_s())) is not None:
+                self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT, problem)
+            raw = trust.timed or raw    # a late frame at its stamp's capture time
             frame = self.gate.frame(raw)
             if self.log is not None:
                 self.log.frame(frame)
@@ -277,10 +280,14 @@ class Flight:
         return self.gate.status(self.link.status)
 
     def _track_obstacles(self, frame: MocapFrame) -> None:
+        sizes = self._sizes
+        if not sizes:
+            return                      # a mission without obstacles
+        update, t_s = self.obstacles.update, frame.t_s
         for b in frame.bodies:
-            size = self._sizes.get(b.name)
+            size = sizes.get(b.name)
             if size is not None and b.tracking_valid:
-                self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
+                update(t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
     def current_obstacles(self, now_s: float) -> list[Obstacle]:
         """The tracked obstacles (a stale one where last seen, no velocity), kept for the map."""

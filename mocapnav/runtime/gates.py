@@ -34,7 +34,8 @@ class InputGate:
 
     def frame(self, frame: MocapFrame) -> MocapFrame:
         """``frame`` without the bodies no real system could have tracked (counted)."""
-        problems = [pose_problem(b, self.params) for b in frame.bodies]
+        params = self.params
+        problems = [pose_problem(b, params) for b in frame.bodies]
         if not any(problems):
             return frame
         for why in problems:
