@@ -1,0 +1,347 @@
+"""The per-mocap-frame path made cheaper without changing any output: each rewritten function
+against the code it replaced (kept here, small, as the oracle) on edge values and seeded
+inputs, compared bit for bit (floats by ``float.hex``, NaN by being NaN).
+
+- ``core/frames.py`` ``wrap_to_pi``: +-pi and their neighbours, whole turns, huge angles,
+  signed zeros, subnormals, NaN, +-inf, and seeded angles over many turns;
+- ``core/plausibility.py`` ``pose_problem``: seeded poses, non-finite parts one at a time,
+  finite parts whose sum overflows, rooms and attitudes at their bounds;
+- ``adapters/natnet.py`` ``NatNetSource._body``: seeded rigid bodies (unit, scaled, zero,
+  non-finite quaternions; tracked or not), both up axes, and the bad-pose count;
+- ``adapters/vrpn.py`` ``VrpnSource._deliver``: the same poses as VRPN reports;
+- ``core/agreement.py`` ``MotionAgreement.judge``: seeded fix and vehicle streams, honest and
+  forged (displacement and position conflicts), every judgement and the state after it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import random
+import struct
+from collections.abc import Iterator
+
+import pytest
+
+from mocapnav.adapters.natnet import NatNetSource
+from mocapnav.adapters.vrpn import VrpnSource
+from mocapnav.aio.clock import Clock
+from mocapnav.aio.mailbox import Mailbox
+from mocapnav.aio.net import MemoryNetwork
+from mocapnav.codecs.natnet import RigidBody
+from mocapnav.codecs.vrpn.events import TrackerPose
+from mocapnav.core import agreement as A
+from mocapnav.core.agreement import MotionAgreement
+from mocapnav.core.frames import TWO_PI, mocap_to_world, wrap_to_pi, yaw_from_quat_xyzw
+from mocapnav.core.plausibility import QUAT_NORM_TOLERANCE, PlausibilityParams, pose_problem
+from mocapnav.core.types import BodyPose, MocapFrame
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, floats by their bits (any NaN equal to any NaN), recursively."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a.hex() == b.hex()
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, BodyPose) and isinstance(b, BodyPose):
+        return _same((a.name, a.p_w_m, a.q_wb_xyzw, a.yaw_w_rad, a.tracking_valid, a.id),
+                     (b.name, b.p_w_m, b.q_wb_xyzw, b.yaw_w_rad, b.tracking_valid, b.id))
+    if isinstance(a, MocapFrame) and isinstance(b, MocapFrame):
+        return _same((a.t_s, a.frame_number, a.bodies, a.t_source_s),
+                     (b.t_s, b.frame_number, b.bodies, b.t_source_s))
+    return type(a) is type(b) and a == b
+
+
+# -- wrap_to_pi ---------------------------------------------------------------------------------
+def _old_wrap_to_pi(angle_rad: float) -> float:
+    if not math.isfinite(angle_rad):
+        return math.nan
+    a = math.fmod(angle_rad + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+def _edge_angles() -> list[float]:
+    pi = math.pi
+    out = [0.0, -0.0, 5e-324, -5e-324, 1e-300, -1e-300, 1e-20, -1e-20, 1e-16, -1e-16,
+           math.ulp(pi), 1.7976931348623157e308, -1.7976931348623157e308, 1e10, -1e10, 1e300,
+           -1e300, 2.0 ** 53, -(2.0 ** 53), math.nan, -math.nan, math.inf, -math.inf]
+    for k in range(-6, 7):
+        for base in (pi, -pi, k * pi, k * TWO_PI, k * TWO_PI + pi, k * TWO_PI - pi):
+            x = base
+            for _ in range(3):
+                out += [x, math.nextafter(x, math.inf), math.nextafter(x, -math.inf)]
+                x = math.nextafter(x, math.inf)
+    return out
+
+
+def test_wrap_to_pi_is_the_old_wrap_bit_for_bit() -> None:
+    rng = random.Random(20261224)
+    angles = _edge_angles()
+    angles += [rng.uniform(-50.0, 50.0) for _ in range(20000)]
+    angles += [rng.uniform(-1e6, 1e6) for _ in range(2000)]
+    angles += [math.ldexp(rng.random(), rng.randint(-1074, 1023)) * rng.choice((-1, 1))
+               for _ in range(5000)]
+    for a in angles:
+        new, old = wrap_to_pi(a), _old_wrap_to_pi(a)
+        assert _same(new, old), (a, new, old)
+        if math.isnan(old):        # the one NaN, whatever NaN came in
+            assert struct.pack("<d", new) == struct.pack("<d", math.nan)
+    assert wrap_to_pi(-math.pi) == math.pi == wrap_to_pi(math.pi)
+
+
+def test_yaw_from_quat_goes_through_the_same_wrap() -> None:
+    rng = random.Random(7)
+    for _ in range(5000):
+        q = [rng.uniform(-1.0, 1.0) for _ in range(4)]
+        qx, qy, qz, qw = q
+        old = _old_wrap_to_pi(math.atan2(2.0 * (qw * qz + qx * qy),
+                                         1.0 - 2.0 * (qy * qy + qz * qz)))
+        assert _same(yaw_from_quat_xyzw(*q), old)
+
+
+# -- pose_problem -------------------------------------------------------------------------------
+def _old_pose_problem(body: BodyPose, p: PlausibilityParams) -> str | None:
+    x, y, z = body.p_w_m
+    q = body.q_wb_xyzw
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+            and math.isfinite(body.yaw_w_rad) and all(math.isfinite(c) for c in q)):
+        return "non_finite"
+    if abs(x) > p.room_xy_m or abs(y) > p.room_xy_m or not p.room_z_min_m <= z <= p.room_z_max_m:
+        return "outside_room"
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+        return "bad_attitude"
+    return None
+
+
+def _poses(rng: random.Random, n: int) -> list[BodyPose]:
+    specials = (math.nan, math.inf, -math.inf, 1.7976931348623157e308, -1.7976931348623157e308,
+                1e308, 50.0, -50.0, math.nextafter(50.0, 99.0), 20.0, -5.0,
+                math.nextafter(-5.0, -9.0), 0.0, -0.0)
+    out = []
+    for i in range(n):
+        p = [rng.uniform(-60.0, 60.0), rng.uniform(-60.0, 60.0), rng.uniform(-7.0, 22.0)]
+        q = [rng.gauss(0.0, 1.0) for _ in range(4)]
+        norm = math.sqrt(sum(c * c for c in q))
+        scale = rng.choice((1.0, 1.0, 1.0, 1.009, 1.011, 0.99, 0.5))
+        q = [c / norm * scale for c in q]
+        yaw = rng.uniform(-4.0, 4.0)
+        values = p + q + [yaw]
+        for _ in range(rng.choice((0, 0, 0, 1, 2))):    # special values in some parts
+            values[rng.randrange(8)] = rng.choice(specials)
+        if i % 97 == 0:                                 # finite parts, an overflowing sum
+            values[0] = values[3] = 1.7976931348623157e308
+        out.append(BodyPose("b", tuple(values[:3]), tuple(values[3:7]), values[7]))
+    return out
+
+
+def test_pose_problem_is_the_old_gate() -> None:
+    rng = random.Random(11)
+    rooms = [PlausibilityParams(), PlausibilityParams(room_xy_m=3.0, room_z_min_m=0.0,
+                                                      room_z_max_m=2.5)]
+    found = set()
+    for p in rooms:
+        for body in _poses(rng, 6000):
+            new, old = pose_problem(body, p), _old_pose_problem(body, p)
+            assert new == old, body
+            found.add(old)
+    assert found == {None, "non_finite", "outside_room", "bad_attitude"}
+
+
+# -- NatNetSource._body and VrpnSource._deliver -------------------------------------------------
+@pytest.fixture
+def clock() -> Iterator[Clock]:
+    loop = asyncio.new_event_loop()
+    yield Clock(loop)
+    loop.close()
+
+
+def _old_natnet_body(source: NatNetSource, name: str, rb: RigidBody) -> BodyPose:
+    p, q = rb.p_mc_m, rb.q_mc_xyzw
+    valid = rb.tracking_valid
+    qx, qy, qz, qw = q
+    fin = math.isfinite
+    finite = (fin(p[0]) and fin(p[1]) and fin(p[2]) and fin(qx) and fin(qy) and fin(qz)
+              and fin(qw))
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
+    if 0.5 < norm < 1.5:
+        q = (qx / norm, qy / norm, qz / norm, qw / norm)
+    elif valid:
+        source.stats.bad_poses += 1
+        valid = False
+    p, q = mocap_to_world(p, q, source.up_axis)
+    yaw = yaw_from_quat_xyzw(*q) if finite else math.nan
+    return BodyPose(name, p, q, yaw, valid, rb.id)
+
+
+def _raw_poses(rng: random.Random, n: int) -> list[tuple[tuple, tuple]]:
+    out = []
+    for _ in range(n):
+        p = tuple(rng.uniform(-5.0, 5.0) for _ in range(3))
+        q = [rng.gauss(0.0, 1.0) for _ in range(4)]
+        norm = math.sqrt(sum(c * c for c in q))
+        q = [c / norm * rng.choice((1.0, 1.0, 1.0000001, 0.9999999, 0.6, 1.4, 0.4, 1.6, 0.0))
+             for c in q]
+        if rng.random() < 0.05:
+            q[rng.randrange(4)] = rng.choice((math.nan, math.inf, -math.inf))
+        if rng.random() < 0.05:
+            p = p[:1] + (rng.choice((math.nan, math.inf, -math.inf)),) + p[2:]
+        out.append((p, tuple(q)))
+    return out
+
+
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+def test_natnet_body_is_the_old_conversion(up_axis: str, clock: Clock) -> None:
+    rng = random.Random(3 if up_axis == "y" else 4)
+    new_src = NatNetSource(MemoryNetwork(), clock, up_axis=up_axis)
+    old_src = NatNetSource(MemoryNetwork(), clock, up_axis=up_axis)
+    for i, (p, q) in enumerate(_raw_poses(rng, 8000)):
+        rb = RigidBody(i % 7, p, q, 0.001, rng.choice((0x01, 0x00, 0x03)))
+        assert _same(new_src._body("b", rb), _old_natnet_body(old_src, "b", rb)), rb
+    assert new_src.stats.bad_poses == old_src.stats.bad_poses > 0
+
+
+def _old_vrpn_deliver(source: VrpnSource, ev: TrackerPose, t_rx_s: float,
+                      out: Mailbox[MocapFrame]) -> bool:
+    if ev.sensor != 0:
+        source.stats.ignored += 1
+        return False
+    p, q = ev.p_mc_m, ev.q_mc_xyzw
+    norm = math.sqrt(sum(c * c for c in q)) if all(map(math.isfinite, q)) else math.nan
+    if not (all(map(math.isfinite, p)) and 0.5 < norm < 1.5):
+        source.stats.malformed += 1
+        return False
+    q = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
+    p, q = mocap_to_world(p, q, source.up_axis)
+    t_s = source._capture_time_s(ev.sender, ev.t_s, t_rx_s)
+    source._frame += 1
+    body = BodyPose(ev.sender, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True)
+    out.put(MocapFrame(t_s, source._frame, (body,), ev.t_s))
+    source.stats.frames += 1
+    return True
+
+
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+def test_vrpn_deliver_is_the_old_report(up_axis: str, clock: Clock) -> None:
+    rng = random.Random(5 if up_axis == "y" else 6)
+    sources = [VrpnSource(MemoryNetwork(), clock, devices=("drone", "box"), up_axis=up_axis)
+               for _ in range(2)]
+    boxes: list[Mailbox[MocapFrame]] = [Mailbox("new"), Mailbox("old")]
+    t = 1000.25
+    for i, (p, q) in enumerate(_raw_poses(rng, 6000)):
+        t += rng.uniform(0.0, 0.02)
+        ev = TrackerPose(rng.choice(("drone", "box")), rng.choice((0, 0, 0, 1)), p, q, t, i)
+        t_rx = t - 990.0 + rng.uniform(0.0, 0.003)
+        got = (sources[0]._deliver(ev, t_rx, boxes[0]),
+               _old_vrpn_deliver(sources[1], ev, t_rx, boxes[1]))
+        assert got[0] == got[1]
+        assert boxes[0].version == boxes[1].version
+        assert _same(boxes[0].value, boxes[1].value)
+    a, b = (s.stats for s in sources)
+    assert (a.frames, a.malformed, a.ignored) == (b.frames, b.malformed, b.ignored)
+    assert a.frames > 0 and a.malformed > 0 and a.ignored > 0
+
+
+# -- MotionAgreement.judge ----------------------------------------------------------------------
+class _OldAgreement(MotionAgreement):
+    """The judgement as cb57819 made it: both sentences formatted at every judged call."""
+
+    def judge(self, t_s: float) -> str | None:
+        found = [f for f in (self._old_displacement(t_s), self._old_position(t_s))
+                 if f is not None]
+        if not found:
+            return None
+        self.worst_m = max(self.worst_m, *(excess for excess, _ in found))
+        parted = [why for excess, why in found if excess > 0.0]
+        if not parted:
+            self._since_s = None
+            if not self._fired:
+                self.in_doubt, self._anchor = False, None
+            return None
+        if self._since_s is None:
+            self._since_s = t_s
+            if self._anchor is None and self._hist:
+                self._anchor = self._hist[0]
+        self.in_doubt = True
+        if self._fired or t_s - self._since_s < self.hold_s:
+            return None
+        self._fired = True
+        return parted[0]
+
+    def _old_displacement(self, t_s: float) -> tuple[float, str] | None:
+        hist, since = self._hist, self._reports_since_s
+        if (len(hist) < 2 or hist[-1].t_s - hist[0].t_s < 0.8 * self.horizon_s
+                or since is None or self._t_report_s is None or hist[0].t_s < since
+                or t_s - self._t_report_s > A.MAX_GAP_S):
+            return None
+        a, b = hist[0], hist[-1]
+        dp = (b.p_xy[0] - a.p_xy[0], b.p_xy[1] - a.p_xy[1])
+        dq = (b.q_xy[0] - a.q_xy[0], b.q_xy[1] - a.q_xy[1])
+        off = math.hypot(dp[0] - dq[0], dp[1] - dq[1])
+        tol = self.tol_m + self.tol_rel * max(math.hypot(*dp), math.hypot(*dq))
+        return off - tol, (
+            f"mocap conflict: the mocap moved the drone {math.hypot(*dp):.2f} m in "
+            f"{b.t_s - a.t_s:.1f} s, its own velocity says {math.hypot(*dq):.2f} m "
+            f"({off:.2f} m apart): the mocap stream is not the drone's")
+
+    def _old_position(self, t_s: float) -> tuple[float, str] | None:
+        fix, own = self._fix, self._own_p
+        if (fix is None or own is None or t_s - own[0] > A.MAX_GAP_S
+                or t_s - fix[0] > A.MAX_GAP_S):
+            return None
+        dt = max(-A.MAX_GAP_S, min(A.MAX_GAP_S, fix[0] - own[0]))
+        q = (own[1][0] + self._v_w[0] * dt, own[1][1] + self._v_w[1] * dt)
+        offset = (fix[1][0] - q[0], fix[1][1] - q[1])
+        if self._offset0 is None:
+            self._offset0 = offset
+        off = math.hypot(offset[0] - self._offset0[0], offset[1] - self._offset0[1])
+        return off - self.pos_tol_m, (
+            f"mocap conflict: the mocap puts the drone {off:.2f} m from where its own "
+            f"position estimate says it is: the mocap stream is not the drone's")
+
+
+def _state(a: MotionAgreement) -> tuple:
+    return (a.worst_m, a.in_doubt, a._since_s, a._anchor, a._fired, a._offset0, a._q_xy,
+            a._t_v_s, tuple(a._hist))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_agreement_judges_as_before(seed: int) -> None:
+    """Two agreements fed the same stream: a drone flying about, its vehicle's velocity
+    (noisy, with gaps), its own position on some seeds; forged from a random moment on most."""
+    rng = random.Random(seed)
+    new, old = MotionAgreement(), _OldAgreement()
+    with_position = seed % 3 == 0
+    forge_at = rng.uniform(5.0, 20.0) if seed % 4 else math.inf
+    drift = (rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8))
+    jump = (rng.uniform(-3.0, 3.0), 0.0) if seed % 2 else (0.0, 0.0)
+    x = y = vx = vy = yaw = 0.0
+    t, fired = 0.0, []
+    while t < 30.0:
+        t += 1.0 / 120.0
+        ax, ay = rng.gauss(0.0, 0.8), rng.gauss(0.0, 0.8)
+        vx, vy = 0.98 * vx + ax / 120.0, 0.98 * vy + ay / 120.0
+        x, y, yaw = x + vx / 120.0, y + vy / 120.0, yaw + rng.gauss(0.0, 0.002)
+        mx, my = x, y
+        if t > forge_at:        # a forger: a jump, then a drift the vehicle does not feel
+            mx += jump[0] + drift[0] * (t - forge_at)
+            my += jump[1] + drift[1] * (t - forge_at)
+        for a in (new, old):
+            a.fix(t, (mx, my, 1.0), yaw)
+        if rng.random() < 0.125 and not 12.0 < t < 12.8:       # navdata, with one gap
+            c, s = math.cos(yaw), math.sin(yaw)
+            v_b = (c * vx + s * vy + rng.gauss(0.0, 0.03), -s * vx + c * vy
+                   + rng.gauss(0.0, 0.03), 0.0)
+            own = (x + rng.gauss(0.0, 0.01), y, 1.0) if with_position else None
+            for a in (new, old):
+                a.vehicle(t, v_b, own)
+        got = new.judge(t), old.judge(t)
+        assert got[0] == got[1], t
+        if got[0] is not None:
+            fired.append(got[0])
+        assert _same(_state(new), _state(old)), t
+        assert new.dead_reckoned(t) == old.dead_reckoned(t)
+    if forge_at < 18.0 and (jump[0] or math.hypot(*drift) > 0.5):
+        assert fired, "a forgery this plain is found"
