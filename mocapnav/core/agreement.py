@@ -81,6 +81,9 @@ class MotionAgreement:
     _fix: tuple[float, tuple[float, float]] | None = None      # the latest mocap fix
     _own_p: tuple[float, tuple[float, float]] | None = None    # the vehicle's own position
     _offset0: tuple[float, float] | None = None   # mocap less vehicle when judging began
+    # the displacement last judged: its two samples and what _displacement found
+    _judged: tuple[_Sample, _Sample, tuple] | None = field(default=None, repr=False,
+                                                           compare=False)
 
     def fix(self, t_s: float, p_w_m: tuple[float, ...], yaw_w_rad: float) -> None:
         """A mocap estimate of the drone (not coasted) at ``t_s``."""
@@ -162,14 +165,18 @@ class MotionAgreement:
                 or t_s - self._t_report_s > MAX_GAP_S):
             return None
         a, b = hist[0], hist[-1]
+        last = self._judged
+        if last is not None and last[0] is a and last[1] is b:
+            return last[2]      # the same two samples (a new one comes every SAMPLE_S)
         dp = (b.p_xy[0] - a.p_xy[0], b.p_xy[1] - a.p_xy[1])
         dq = (b.q_xy[0] - a.q_xy[0], b.q_xy[1] - a.q_xy[1])
         off = math.hypot(dp[0] - dq[0], dp[1] - dq[1])
         moved_p, moved_q = math.hypot(*dp), math.hypot(*dq)
         excess = off - (self.tol_m + self.tol_rel * max(moved_p, moved_q))
-        if excess <= 0.0:
-            return excess, _DISPLACEMENT, ()
-        return excess, _DISPLACEMENT, (moved_p, b.t_s - a.t_s, moved_q, off)
+        found = (excess, _DISPLACEMENT,
+                 () if excess <= 0.0 else (moved_p, b.t_s - a.t_s, moved_q, off))
+        self._judged = (a, b, found)
+        return found
 
     def _position(self, t_s: float) -> tuple[float, str, tuple] | None:
         """The mocap's position against the vehicle's own (moved on by its velocity to the

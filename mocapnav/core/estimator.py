@@ -173,8 +173,8 @@ class ConstantVelocityKF:
         n_pp = [0.0, 0.0, 0.0, 0.0]
         n_pv = [0.0, 0.0, 0.0, 0.0]
         n_vv = [0.0, 0.0, 0.0, 0.0]
-        d2 = e2 = y = 0.0   # position innovation: y' S^-1 y and |y|^2 (m^2); yaw innovation
-        for i in range(N_AXES):
+        d2 = e2 = 0.0   # position innovation: y' S^-1 y and |y|^2 (m^2)
+        for i in (0, 1, 2):     # the positions, then yaw (the same steps, wrapped)
             a, vi, pvi, vvi = a2[i], v[i], pv[i], vv[i]
             # predict: x = F x ; P = F P F' + Q
             pi_ = p[i] + vi * dt
@@ -186,20 +186,30 @@ class ConstantVelocityKF:
             s = ppi + r[i]
             k0 = ppi / s
             k1 = pvi / s
-            if i == YAW:
-                y = wrap_to_pi(y)
-                n_p[i] = wrap_to_pi(pi_ + k0 * y)
-            else:
-                y2 = y * y
-                d2 += y2 / s
-                e2 += y2
-                n_p[i] = pi_ + k0 * y
+            y2 = y * y
+            d2 += y2 / s
+            e2 += y2
+            n_p[i] = pi_ + k0 * y
             n_v[i] = vi + k1 * y
             # P = (I - K H) P
             n_pp[i] = ppi - k0 * ppi
             n_pv[i] = pvi - k0 * pvi
             n_vv[i] = vvi - k1 * pvi
-        if gate is not None and gate.refuses(d2, e2, y):   # y: the yaw innovation (rad)
+        a, vi, pvi, vvi = a2[YAW], v[YAW], pv[YAW], vv[YAW]
+        pi_ = p[YAW] + vi * dt
+        ppi = pp[YAW] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+        pvi += dt * vvi + a * q_pv_f
+        vvi += a * dt2
+        y = wrap_to_pi(z[YAW] - pi_)      # the yaw innovation (rad)
+        s = ppi + r[YAW]
+        k0 = ppi / s
+        k1 = pvi / s
+        n_p[YAW] = wrap_to_pi(pi_ + k0 * y)
+        n_v[YAW] = vi + k1 * y
+        n_pp[YAW] = ppi - k0 * ppi
+        n_pv[YAW] = pvi - k0 * pvi
+        n_vv[YAW] = vvi - k1 * pvi
+        if gate is not None and gate.refuses(d2, e2, y):
             return False
         self._p, self._v, self._pp, self._pv, self._vv = n_p, n_v, n_pp, n_pv, n_vv
         if dt > 0.0:

@@ -65,21 +65,23 @@ class MocapTrust:
         at their real times, not a jump."""
         self._now_s = now_s
         self.timed = raw
-        self.rate.declare(getattr(self.source, "declared_rate_hz", None))
-        order = self.order.frame(raw.t_s, raw.frame_number)
-        rate = self.rate.sample(now_s, self.source.stats.frames)
+        source, rate_watch, t_s, t_source_s = self.source, self.rate, raw.t_s, raw.t_source_s
+        rate_watch.declare(getattr(source, "declared_rate_hz", None))
+        order = self.order.frame(t_s, raw.frame_number)
+        rate = rate_watch.sample(now_s, source.stats.frames)
         self.refused, clock = False, None
         # the drone's own stamps (a VRPN frame is one body's report, on that body's clock)
-        if raw.t_source_s is not None and raw.body(self.body) is not None:
-            verdict = self.clock.frame(now_s, raw.t_source_s, raw.t_s)
-            t = None if verdict.refused else self.clock.capture_s(raw.t_source_s)
-            if t is not None and raw.t_s - t > RETIME_DELAY_S:
+        if t_source_s is not None and raw.body(self.body) is not None:
+            stamps = self.clock
+            verdict = stamps.frame(now_s, t_source_s, t_s)
+            t = None if verdict.refused else stamps.capture_s(t_source_s)
+            if t is not None and t_s - t > RETIME_DELAY_S:
                 self.timed = dataclasses.replace(raw, t_s=t)
                 self.retimed += 1
             # the daemon's own stall: it read nothing for a while, and what it reads now is
             # late, its stamps forward (a forger's go back or jump; an occlusion's are on time)
             clean = not verdict.refused or (verdict.why or "").startswith("arrived")
-            if (clean and self.clock.delay_s > BACKLOG_DELAY_S
+            if (clean and stamps.delay_s > BACKLOG_DELAY_S
                     and now_s - self._read_s > BACKLOG_DELAY_S):
                 self._backlog_s = now_s
             self._read_s = now_s

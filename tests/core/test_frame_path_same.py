@@ -10,7 +10,9 @@ inputs, compared bit for bit (floats by ``float.hex``, NaN by being NaN).
   non-finite quaternions; tracked or not), both up axes, and the bad-pose count;
 - ``adapters/vrpn.py`` ``VrpnSource._deliver``: the same poses as VRPN reports;
 - ``core/agreement.py`` ``MotionAgreement.judge``: seeded fix and vehicle streams, honest and
-  forged (displacement and position conflicts), every judgement and the state after it.
+  forged (displacement and position conflicts), every judgement and the state after it;
+- ``core/estimator.py`` ``ConstantVelocityKF.fuse``: seeded pose streams with late poses,
+  outliers and yaw across +-pi, gated and not.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from mocapnav.codecs.natnet import RigidBody
 from mocapnav.codecs.vrpn.events import TrackerPose
 from mocapnav.core import agreement as A
 from mocapnav.core.agreement import MotionAgreement
+from mocapnav.core.estimator import ConstantVelocityKF, EstimatorParams, Gate
 from mocapnav.core.frames import TWO_PI, mocap_to_world, wrap_to_pi, yaw_from_quat_xyzw
 from mocapnav.core.plausibility import QUAT_NORM_TOLERANCE, PlausibilityParams, pose_problem
 from mocapnav.core.types import BodyPose, MocapFrame
@@ -345,3 +348,75 @@ def test_agreement_judges_as_before(seed: int) -> None:
         assert new.dead_reckoned(t) == old.dead_reckoned(t)
     if forge_at < 18.0 and (jump[0] or math.hypot(*drift) > 0.5):
         assert fired, "a forgery this plain is found"
+
+
+# -- ConstantVelocityKF.fuse --------------------------------------------------------------------
+def _old_fuse(kf: ConstantVelocityKF, t_s: float, z: tuple, gate: Gate | None) -> bool:
+    """cb57819's fuse: one loop over the four axes, yaw wrapped in the loop."""
+    dt = t_s - kf.t_s
+    if dt < 0.0:
+        dt = 0.0
+    p, v, pp, pv, vv, a2, r = kf._p, kf._v, kf._pp, kf._pv, kf._vv, kf._a2, kf._r
+    dt2 = dt * dt
+    q_pp_f = 0.25 * dt2 * dt2
+    q_pv_f = 0.5 * dt2 * dt
+    n_p, n_v, n_pp, n_pv, n_vv = ([0.0] * 4 for _ in range(5))
+    d2 = e2 = y = 0.0
+    for i in range(4):
+        a, vi, pvi, vvi = a2[i], v[i], pv[i], vv[i]
+        pi_ = p[i] + vi * dt
+        ppi = pp[i] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+        pvi += dt * vvi + a * q_pv_f
+        vvi += a * dt2
+        y = z[i] - pi_
+        s = ppi + r[i]
+        k0 = ppi / s
+        k1 = pvi / s
+        if i == 3:
+            y = _old_wrap_to_pi(y)
+            n_p[i] = _old_wrap_to_pi(pi_ + k0 * y)
+        else:
+            y2 = y * y
+            d2 += y2 / s
+            e2 += y2
+            n_p[i] = pi_ + k0 * y
+        n_v[i] = vi + k1 * y
+        n_pp[i] = ppi - k0 * ppi
+        n_pv[i] = pvi - k0 * pvi
+        n_vv[i] = vvi - k1 * pvi
+    if gate is not None and gate.refuses(d2, e2, y):
+        return False
+    kf._p, kf._v, kf._pp, kf._pv, kf._vv = n_p, n_v, n_pp, n_pv, n_vv
+    if dt > 0.0:
+        kf.t_s = t_s
+    return True
+
+
+def _kf_state(kf: ConstantVelocityKF) -> tuple:
+    return (kf._p, kf._v, kf._pp, kf._pv, kf._vv, kf.t_s)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fuse_is_the_old_filter_step(seed: int) -> None:
+    """Seeded poses at a jittery 120 Hz (some late, some outliers, yaw across +-pi), through
+    the gate and without it: every verdict and every state the same, bit for bit."""
+    rng = random.Random(seed)
+    params = EstimatorParams()
+    gate = Gate(params.gate_chi2, params.gate_min_m, params.flip_max_rad) if seed % 2 else None
+    new, old = ConstantVelocityKF(params), ConstantVelocityKF(params)
+    for kf in (new, old):
+        kf.reset(0.0, (0.0, 0.0, 1.0, 3.1), [1.0] * 4)
+    t, x, yaw, refused = 0.0, [0.0, 0.0, 1.0], 3.1, 0
+    for _ in range(4000):
+        t += rng.uniform(0.004, 0.012)
+        x = [c + rng.gauss(0.0, 0.004) for c in x]
+        yaw += rng.gauss(0.0, 0.02)
+        z = (*[c + rng.gauss(0.0, 0.001) for c in x], math.fmod(yaw + 20.0, TWO_PI) - 3.0)
+        if rng.random() < 0.02:
+            z = (z[0] + rng.uniform(-2.0, 2.0), z[1], z[2], z[3] + rng.uniform(-3.0, 3.0))
+        t_z = t - rng.uniform(0.0, 0.02) if rng.random() < 0.05 else t
+        got = new.fuse(t_z, z, gate), _old_fuse(old, t_z, z, gate)
+        assert got[0] == got[1]
+        refused += not got[0]
+        assert _same(_kf_state(new), _kf_state(old))
+    assert (refused > 0) == (gate is not None)

@@ -220,6 +220,7 @@ class NatNetClientSession:
         self.client_app_version = client_app_version
         self.stats = stats if stats is not None else SessionStats()
         self.server_info: ServerInfo | None = None
+        self._version: tuple[int, int] | None = None   # server_info.version (_on_serverinfo)
         self.model: ModelDef | None = None
         self.declared_rate_hz: float | None = None   # Motive's answer to "FrameRate" (Hz)
         self.last_error: str | None = None
@@ -245,8 +246,9 @@ class NatNetClientSession:
 
     @property
     def version(self) -> tuple[int, int] | None:
-        """The stream's NatNet (major, minor), once SERVERINFO arrived."""
-        return None if self.server_info is None else self.server_info.version
+        """The stream's NatNet (major, minor), once SERVERINFO arrived (``server_info``'s,
+        kept as it arrives: read with every frame)."""
+        return self._version
 
     @property
     def body_names(self) -> Mapping[int, str] | None:
@@ -305,7 +307,7 @@ class NatNetClientSession:
             self._last_rx_s = now_s
             return []
         try:
-            event = decode(data, self.version)
+            event = decode(data, self._version)
         except NatNetError as exc:
             self.stats.malformed += 1
             self._problem(ProblemKind.MALFORMED, f"{self._where()}: {exc}", now_s)
@@ -447,8 +449,9 @@ class NatNetClientSession:
         return sender == self.server or sender == self._server_data
 
     def _on_serverinfo(self, info: ServerInfo, now_s: float) -> None:
-        old = self.version
+        old = self._version
         self.server_info = info
+        self._version = info.version
         self._events.append(ServerInfoReceived(info, now_s))
         if info.is_multicast and not self.multicast:
             # Motive still answers commands, but its frames go to the group, not to us
