@@ -54,6 +54,7 @@ MAX_LATENCY_S = 0.5
 QUAT_NORM_MIN = 0.5
 QUAT_NORM_MAX = 1.5
 _isfinite = math.isfinite
+_FrameReceived = N.FrameReceived
 _sqrt = math.sqrt
 
 SourceState = N.SessionState
@@ -248,15 +249,16 @@ class NatNetSource(MocapSource):
     def _on_datagram(self, payload: bytes, sender: Addr, multicast: bool,
                      out: Mailbox[MocapFrame]) -> bool:
         """Handle one datagram; True if it delivered a frame."""
-        events = self.session.receive_datagram(payload, sender, self.clock.now_s(),
-                                               multicast=multicast)
+        session = self.session
+        events = session.receive_datagram(payload, sender, self.clock.now_s(),
+                                          multicast=multicast)
         delivered = False
         for event in events:
-            if isinstance(event, N.FrameReceived):
+            if isinstance(event, _FrameReceived):
                 out.put(self._mocap_frame(event))  # the session counted it in stats.frames
                 delivered = True
         self._after_call()
-        if self.session.next_deadline_s() != self._armed_s:
+        if session.next_deadline_s() != self._armed_s:
             self._rearm.set()
         return delivered
 

@@ -53,7 +53,8 @@ class FlowBiasCalibration:
         keep_s = t_s - 4.0 * self.half_s - POSE_GAP_MAX_S
         while len(poses) > 2 and poses[1][0] < keep_s:
             poses.popleft()
-        self._learn()
+        if self._pending:       # (with no sample waiting there is nothing to learn)
+            self._learn()
 
     def sample(self, t_s: float, v_b_xy_mps: tuple[float, float], yaw_w_rad: float) -> None:
         """A velocity sample (body FLU, m/s) taken at ``t_s`` with the drone at ``yaw_w_rad``:
