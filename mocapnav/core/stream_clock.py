@@ -96,17 +96,27 @@ class SourceClock:
         time its source gave it, daemon clock; None: ``t_rx_s``). :attr:`delay_s` is then how
         much later than the fastest delivery it arrived (seconds, >= 0 for one server's)."""
         offset = t_rx_s - t_source_s
-        if self.last_s is None or self.base_s is None:
+        last, base = self.last_s, self.base_s
+        if last is None or base is None:
             self.last_s, self.base_s = t_source_s, offset
             self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
             return ACCEPTED
-        self.delay_s = offset - self.base_s
-        why = self._violation(t_source_s, offset)
+        self.delay_s = offset - base
+        # the common case first: none of _violation's three tests holds (NaN stamps and
+        # offsets, for which the negations are not the tests, go to _violation itself)
+        if (t_source_s >= last - self.reorder_s and offset >= base - self.jump_s
+                and offset <= base + self.late_s):
+            why = None
+        else:
+            why = self._violation(t_source_s, offset)
         if why is None:
-            self._run.clear()
+            if self._run:
+                self._run.clear()
             self._late_since_s = None
-            self.last_s = max(self.last_s, t_source_s)
-            self.base_s = min(self.base_s, offset)
+            if t_source_s > last:          # max(last, t_source_s), min(base, offset)
+                self.last_s = t_source_s
+            if offset < base:
+                self.base_s = offset
             self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
             return ACCEPTED
         if why.startswith("arrived"):

@@ -12,7 +12,9 @@ inputs, compared bit for bit (floats by ``float.hex``, NaN by being NaN).
 - ``core/agreement.py`` ``MotionAgreement.judge``: seeded fix and vehicle streams, honest and
   forged (displacement and position conflicts), every judgement and the state after it;
 - ``core/estimator.py`` ``ConstantVelocityKF.fuse``: seeded pose streams with late poses,
-  outliers and yaw across +-pi, gated and not.
+  outliers and yaw across +-pi, gated and not;
+- ``core/stream_clock.py`` ``SourceClock.frame``: seeded stamps with jitter, reordering,
+  backlogs, restarts, a slow clock, forgeries and NaN stamps.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from mocapnav.core import agreement as A
 from mocapnav.core.agreement import MotionAgreement
 from mocapnav.core.estimator import ConstantVelocityKF, EstimatorParams, Gate
 from mocapnav.core.frames import TWO_PI, mocap_to_world, wrap_to_pi, yaw_from_quat_xyzw
+from mocapnav.core.stream_clock import ACCEPTED, ClockVerdict, SourceClock
 from mocapnav.core.plausibility import QUAT_NORM_TOLERANCE, PlausibilityParams, pose_problem
 from mocapnav.core.types import BodyPose, MocapFrame
 
@@ -420,3 +423,78 @@ def test_fuse_is_the_old_filter_step(seed: int) -> None:
         refused += not got[0]
         assert _same(_kf_state(new), _kf_state(old))
     assert (refused > 0) == (gate is not None)
+
+
+# -- SourceClock.frame --------------------------------------------------------------------------
+class _OldSourceClock(SourceClock):
+    def frame(self, t_rx_s: float, t_source_s: float,
+              t_capture_s: float | None = None) -> ClockVerdict:
+        offset = t_rx_s - t_source_s
+        if self.last_s is None or self.base_s is None:
+            self.last_s, self.base_s = t_source_s, offset
+            self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
+            return ACCEPTED
+        self.delay_s = offset - self.base_s
+        why = self._violation(t_source_s, offset)
+        if why is None:
+            self._run.clear()
+            self._late_since_s = None
+            self.last_s = max(self.last_s, t_source_s)
+            self.base_s = min(self.base_s, offset)
+            self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
+            return ACCEPTED
+        if why.startswith("arrived"):
+            return self._late(t_rx_s, t_source_s, offset, why)
+        self._late_since_s = None
+        self.violations += 1
+        recent = self._recent
+        recent.append(t_rx_s)
+        while recent and recent[0] < t_rx_s - self.window_s:
+            recent.popleft()
+        conflict = None
+        if len(recent) > self.max_violations and not self._fired:
+            self._fired = True
+            conflict = (f"mocap conflict: {len(recent)} frames in {self.window_s:g} s whose "
+                        f"own time stamps went back or jumped (the last {why}): two clocks "
+                        f"interleave, one stream forged")
+        return ClockVerdict(True, why, conflict, self._restart(t_source_s, offset))
+
+
+def _clock_state(c: SourceClock) -> tuple:
+    return (c.violations, c.stale, c.delay_s, c.reanchors, c.last_s, c.base_s,
+            c.capture_base_s, c._capture_t_s, tuple(c._run), tuple(c._recent), c._fired,
+            c._late_since_s)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_source_clock_judges_as_before(seed: int) -> None:
+    """Seeded stamps at 120 Hz with jitter, reordering, stalls (backlogs read late), a
+    restart, a slow clock, forged frames (back and ahead), NaN stamps: every verdict and
+    every state the same."""
+    rng = random.Random(seed)
+    new, old = SourceClock(), _OldSourceClock()
+    t_src, t_rx, kinds = 100.0, 0.5, set()
+    for i in range(6000):
+        t_src += 1.0 / 120.0
+        t_rx += 1.0 / 120.0 + rng.uniform(-0.002, 0.002)
+        stamp, rx = t_src, t_rx + rng.uniform(0.0, 0.003)
+        u = rng.random()
+        if u < 0.01:
+            stamp -= rng.uniform(0.0, 3.0)            # goes back (or overtaken)
+        elif u < 0.02:
+            stamp += rng.uniform(0.0, 1.0)            # jumps ahead
+        elif u < 0.025:
+            stamp = math.nan
+        elif u < 0.03:
+            rx += rng.uniform(1.5, 3.0)               # read late (a stall's backlog)
+        if i == 3000 + seed * 100:
+            t_src += rng.choice((-50.0, 50.0))        # the server's clock restarted
+        if seed % 4 == 3 and 4000 < i < 4800:
+            rx += (i - 4000) * 0.004                  # a slow clock
+        cap = rx - rng.uniform(0.0, 0.004) if rng.random() < 0.5 else None
+        got = new.frame(rx, stamp, cap), old.frame(rx, stamp, cap)
+        assert got[0] == got[1], i
+        kinds.add(got[0].why.split()[0] if got[0].why else None)
+        assert _same(_clock_state(new), _clock_state(old)), i
+        assert _same(new.capture_s(t_src), old.capture_s(t_src))
+    assert {None, "went", "jumped", "arrived"} <= kinds
