@@ -302,9 +302,10 @@ class NatNetSource(MocapSource):
 
     def _latency_s(self, frame: N.Frame, clock_hz: int | None) -> float:
         """The frame's system latency from its tick stamps (0 when it has none we trust)."""
-        if not clock_hz or not frame.transmit_ticks or not frame.mid_exposure_ticks:
+        transmit, mid = frame.transmit_ticks, frame.mid_exposure_ticks
+        if not clock_hz or not transmit or not mid:
             return 0.0
-        latency = frame.system_latency_s(clock_hz)
+        latency = (transmit - mid) / clock_hz   # frame.system_latency_s(clock_hz)
         if not 0.0 <= latency <= MAX_LATENCY_S:
             self.stats.latency_rejected += 1
             return 0.0

@@ -238,20 +238,19 @@ class Flight:
             if self.log is not None:
                 self.log.frame(frame)
             self._track_obstacles(frame)
-            body = frame.body(self.cfg.drone.rigid_body)
+            body = frame.body(trust.body)       # cfg.drone.rigid_body
             if self.estimates.version == 0:     # no pose yet: note what was heard
                 self.heard.note(raw)
-            if body is not None and body.tracking_valid and not self.trust.refused:
-                z = (*body.p_w_m, body.yaw_w_rad)
-                resets = self.estimator.resets
-                est = self.estimator.measurement(frame.t_s, z)
-                if self.estimator.resets != resets:   # a warning; in the air, a conflict
-                    self._abort(frame.t_s, ExitReason.MOCAP_CONFLICT,
-                                *self.trust.reanchored())
-                self._pose_times.append(frame.t_s)
+            if body is not None and body.tracking_valid and not trust.refused:
+                estimator, t_frame_s = self.estimator, frame.t_s
+                resets = estimator.resets
+                est = estimator.measurement(t_frame_s, (*body.p_w_m, body.yaw_w_rad))
+                if estimator.resets != resets:   # a warning; in the air, a conflict
+                    self._abort(t_frame_s, ExitReason.MOCAP_CONFLICT, *trust.reanchored())
+                self._pose_times.append(t_frame_s)
                 if est is not None:
                     self._publish(est)
-                    self.link.on_pose(body, frame.t_s)
+                    self.link.on_pose(body, t_frame_s)
                     return
                 self.rejected["pose:outlier"] += 1
         est = self.estimator.poll(self.clock.now_s())
