@@ -267,9 +267,11 @@ class NatNetSource(MocapSource):
         """The wanted, named bodies of a session frame in the world frame, stamped with their
         capture time (a body nobody asked for is not converted)."""
         frame, names, wanted = event.frame, event.body_names, self.wanted
-        body = self._body
-        bodies = [body(name, rb) for rb in frame.rigid_bodies
-                  if (name := names.get(rb.id)) is not None and (wanted is None or name in wanted)]
+        bodies: list[BodyPose] = []
+        for rb in frame.rigid_bodies:
+            name = names.get(rb.id)
+            if name is not None and (wanted is None or name in wanted):
+                bodies.append(self._body(name, rb))
         latency_s = self._latency_s(frame, event.clock_hz)
         return new_mocap_frame(event.t_rx_s - latency_s, frame.frame_number, tuple(bodies),
                                frame.timestamp_s)

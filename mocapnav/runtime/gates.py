@@ -35,9 +35,12 @@ class InputGate:
     def frame(self, frame: MocapFrame) -> MocapFrame:
         """``frame`` without the bodies no real system could have tracked (counted)."""
         params = self.params
-        problems = [pose_problem(b, params) for b in frame.bodies]
-        if not any(problems):
-            return frame
+        for b in frame.bodies:
+            if pose_problem(b, params) is not None:
+                break
+        else:
+            return frame                # the common case: every body plausible
+        problems = [pose_problem(b, params) for b in frame.bodies]   # (pure: the same again)
         for why in problems:
             if why is not None:
                 self.rejected[f"pose:{why}"] += 1
