@@ -29,6 +29,10 @@ BACKLOG_DELAY_S = 0.3    # no frame read for this long, then one this late: the 
 BACKLOG_MEMORY_S = 1.0   # a re-anchor within this long after such a stall is the stall's
 IN_AIR = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD)   # where a re-anchored pose is a conflict
 RETIME_DELAY_S = 0.01    # a frame this much later than its stamp says: timed by its stamp
+# motion()'s reasons, read once a frame: an Enum member read through its class costs about
+# 100 ns on Python 3.11 (5 ns as a module's name)
+_MOCAP_CONFLICT = ExitReason.MOCAP_CONFLICT
+_GEOFENCE_BREACH = ExitReason.GEOFENCE_BREACH
 
 
 class MocapTrust:
@@ -117,7 +121,7 @@ class MocapTrust:
         agree = self.agreement
         if self.supervisor.phase not in JUDGED:
             agree.reset()
-            return t_s, ExitReason.MOCAP_CONFLICT, None
+            return t_s, _MOCAP_CONFLICT, None
         last_est, last_t_v = self._seen
         if est is not None and est is not last_est and not est.coasting:
             agree.fix(est.t_s, est.p_w_m, est.yaw_w_rad)
@@ -125,13 +129,13 @@ class MocapTrust:
             agree.vehicle(status.t_v_b_s, status.v_b_mps, status.p_w_m)
         self._seen = (est, status.t_v_b_s)
         if (problem := agree.judge(t_s)) is not None:
-            return t_s, ExitReason.MOCAP_CONFLICT, problem
+            return t_s, _MOCAP_CONFLICT, problem
         dr = agree.dead_reckoned(t_s)
         if dr is None or est is None or self.fence is None:
-            return t_s, ExitReason.GEOFENCE_BREACH, None
+            return t_s, _GEOFENCE_BREACH, None
         p = (dr[0], dr[1], est.p_w_m[2])
         if not self.fence.breached(p):
-            return t_s, ExitReason.GEOFENCE_BREACH, None
-        return t_s, ExitReason.GEOFENCE_BREACH, (
+            return t_s, _GEOFENCE_BREACH, None
+        return t_s, _GEOFENCE_BREACH, (
             f"geofence breach of the dead-reckoned position: the mocap is in doubt (it "
             f"disagrees with the vehicle's own motion) and {self.fence.crossing(p)}")
