@@ -88,18 +88,21 @@ class FrameRateWatch:
         if self._first is None and frames > 0:
             self._first = (t_s, frames)
         samples = self._samples
-        if samples and (t_s < samples[-1][0] or frames < samples[-1][1]):
-            samples.clear()           # a restarted source or clock: count afresh
-            self._fast_since_s, self._stall = None, None
-        if samples and t_s - samples[-1][0] > STALL_GAP_S:
+        if samples:
             last_s, last_n = samples[-1]
-            stall = self._stall
-            self._stall = (last_s, last_n, t_s) if stall is None else (stall[0], stall[1], t_s)
+            if t_s < last_s or frames < last_n:
+                samples.clear()           # a restarted source or clock: count afresh
+                self._fast_since_s, self._stall = None, None
+            elif t_s - last_s > STALL_GAP_S:
+                stall = self._stall
+                self._stall = ((last_s, last_n, t_s) if stall is None
+                               else (stall[0], stall[1], t_s))
         samples.append((t_s, frames))
-        while len(samples) > 2 and samples[1][0] <= t_s - self.window_s:
+        window_s = self.window_s
+        while len(samples) > 2 and samples[1][0] <= t_s - window_s:
             samples.popleft()
         t0, n0 = samples[0]
-        if t_s - t0 < self.window_s:
+        if t_s - t0 < window_s:
             return None
         self.observed_hz = (frames - n0) / (t_s - t0)
         if (stall := self._stall) is not None:
@@ -111,7 +114,8 @@ class FrameRateWatch:
             self._learn(t_s)
             return None
         ratio = self.observed_hz / self.expected_hz
-        self.max_ratio = max(self.max_ratio, ratio)
+        if ratio > self.max_ratio:        # max(max_ratio, ratio)
+            self.max_ratio = ratio
         if ratio < self.release:
             self._fast_since_s, self._fired = None, False
             return None

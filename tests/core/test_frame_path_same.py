@@ -14,7 +14,9 @@ inputs, compared bit for bit (floats by ``float.hex``, NaN by being NaN).
 - ``core/estimator.py`` ``ConstantVelocityKF.fuse``: seeded pose streams with late poses,
   outliers and yaw across +-pi, gated and not;
 - ``core/stream_clock.py`` ``SourceClock.frame``: seeded stamps with jitter, reordering,
-  backlogs, restarts, a slow clock, forgeries and NaN stamps.
+  backlogs, restarts, a slow clock, forgeries and NaN stamps;
+- ``core/stream_rate.py`` ``FrameRateWatch.sample``: seeded arrivals with stalls, a restarted
+  count, forged frames, declared rates changing or none.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from mocapnav.core import agreement as A
 from mocapnav.core.agreement import MotionAgreement
 from mocapnav.core.estimator import ConstantVelocityKF, EstimatorParams, Gate
 from mocapnav.core.frames import TWO_PI, mocap_to_world, wrap_to_pi, yaw_from_quat_xyzw
+from mocapnav.core.stream_rate import STALL_GAP_S, FrameRateWatch
 from mocapnav.core.stream_clock import ACCEPTED, ClockVerdict, SourceClock
 from mocapnav.core.plausibility import QUAT_NORM_TOLERANCE, PlausibilityParams, pose_problem
 from mocapnav.core.types import BodyPose, MocapFrame
@@ -498,3 +501,85 @@ def test_source_clock_judges_as_before(seed: int) -> None:
         assert _same(_clock_state(new), _clock_state(old)), i
         assert _same(new.capture_s(t_src), old.capture_s(t_src))
     assert {None, "went", "jumped", "arrived"} <= kinds
+
+
+# -- FrameRateWatch.sample ----------------------------------------------------------------------
+class _OldRateWatch(FrameRateWatch):
+    def sample(self, t_s: float, frames: int) -> str | None:
+        if self._first is None and frames > 0:
+            self._first = (t_s, frames)
+        samples = self._samples
+        if samples and (t_s < samples[-1][0] or frames < samples[-1][1]):
+            samples.clear()
+            self._fast_since_s, self._stall = None, None
+        if samples and t_s - samples[-1][0] > STALL_GAP_S:
+            last_s, last_n = samples[-1]
+            stall = self._stall
+            self._stall = (last_s, last_n, t_s) if stall is None else (stall[0], stall[1], t_s)
+        samples.append((t_s, frames))
+        while len(samples) > 2 and samples[1][0] <= t_s - self.window_s:
+            samples.popleft()
+        t0, n0 = samples[0]
+        if t_s - t0 < self.window_s:
+            return None
+        self.observed_hz = (frames - n0) / (t_s - t0)
+        if (stall := self._stall) is not None:
+            if self._caught_up(t_s, stall[2]):
+                self._stall = None
+            elif stall[0] < t0:
+                self.observed_hz = (frames - stall[1]) / (t_s - stall[0])
+        if self.expected_hz is None:
+            self._learn(t_s)
+            return None
+        ratio = self.observed_hz / self.expected_hz
+        self.max_ratio = max(self.max_ratio, ratio)
+        if ratio < self.release:
+            self._fast_since_s, self._fired = None, False
+            return None
+        if ratio <= self.factor:
+            return None
+        if self._fast_since_s is None:
+            self._fast_since_s = t_s
+        if self._fired or t_s - self._fast_since_s < self.hold_s:
+            return None
+        self._fired = True
+        return (f"mocap conflict: frames arrive at {self.observed_hz:.0f} Hz for "
+                f"{t_s - self._fast_since_s:.1f} s, {ratio:.1f} times the "
+                f"{self.expected_hz:.0f} Hz {'measured at first' if self.learnt else 'declared'}"
+                f": a second stream (forged frames) is mixed into the mocap's")
+
+
+def _rate_state(w: FrameRateWatch) -> tuple:
+    return (w.expected_hz, w.learnt, w.observed_hz, w.max_ratio, w._first, tuple(w._samples),
+            w._fast_since_s, w._fired, w._learning_hz, w._stall)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_rate_watch_samples_as_before(seed: int) -> None:
+    """Seeded arrivals at 120 Hz with stalls and their backlogs, a restarted count, forged
+    frames mixed in for a while, declared rates changing (or none: learnt): every answer and
+    state the same."""
+    rng = random.Random(seed)
+    new, old = FrameRateWatch(), _OldRateWatch()
+    if seed % 2:
+        for w in (new, old):
+            w.declare(120.0)
+    t, frames, found = 0.0, 0, []
+    for i in range(12000):
+        t += rng.expovariate(120.0) if rng.random() < 0.2 else 1.0 / 120.0
+        if rng.random() < 0.002:
+            t += rng.uniform(0.1, 0.6)                          # a stall
+        frames += 2 if 4000 < i < 6000 + seed * 200 else 1   # forged frames: twice the rate
+        if i == 9000:
+            frames = 1                                          # a restarted source
+        if i in (3000, 7000) and seed % 3 == 0:
+            rate = rng.choice((100.0, 240.0, None, math.nan))
+            for w in (new, old):
+                w.declare(rate)
+        got = new.sample(t, frames), old.sample(t, frames)
+        assert got[0] == got[1], i
+        if got[0]:
+            found.append(got[0])
+        assert _same(_rate_state(new), _rate_state(old)), i
+    if seed % 2:                 # declared 120 Hz: the forged twice that are found
+        assert found
