@@ -226,10 +226,8 @@ class Flight:
         """One frame into the estimate (None: none came; coast if it is time)."""
         self.feed.step()
         trust = self.trust
-        t_s, why, problem = trust.motion(self.clock.now_s(), self.estimates.value,
-                                         self.vehicle_status())   # vs the vehicle's own motion
-        if problem is not None:
-            self._abort(t_s, why, problem)
+        self._abort(*trust.motion(self.clock.now_s(), self.estimates.value,
+                                  self.vehicle_status()))   # vs the vehicle's own motion
         if raw is not None:
             if (problem := trust.frame(raw, self.clock.now_s())) is not None:
                 self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT, problem)
@@ -279,14 +277,10 @@ class Flight:
         return self.gate.status(self.link.status)
 
     def _track_obstacles(self, frame: MocapFrame) -> None:
-        sizes = self._sizes
-        if not sizes:
-            return                      # a mission without obstacles
-        update, t_s = self.obstacles.update, frame.t_s
         for b in frame.bodies:
-            size = sizes.get(b.name)
+            size = self._sizes.get(b.name)
             if size is not None and b.tracking_valid:
-                update(t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
+                self.obstacles.update(frame.t_s, b.name, b.p_w_m[:2], size, b.yaw_w_rad)
 
     def current_obstacles(self, now_s: float) -> list[Obstacle]:
         """The tracked obstacles (a stale one where last seen, no velocity), kept for the map."""
