@@ -779,7 +779,19 @@ def _warnings_to_stderr(debug: bool) -> None:
                         level=logging.DEBUG if debug else logging.WARNING)
 
 
+def _one_blas_thread() -> None:
+    """numpy's OpenBLAS starts a thread per core when numpy is imported, and the threads spin
+    a while: about 80 ms of CPU on a 2-core machine, a tenth of a 66 s ``--fast`` hover's,
+    for nothing: the daemon's matrices (the EKF's 12x12) are far below what OpenBLAS would
+    share among threads. One thread unless the user's environment says otherwise (set before
+    numpy is imported, which every command does lazily, and inherited by a campaign's local
+    workers)."""
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: list[str] | None = None) -> int:
+    _one_blas_thread()
     parser = _parser()
     try:
         args = parser.parse_args(argv)
