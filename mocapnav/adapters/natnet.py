@@ -286,7 +286,7 @@ class NatNetSource(MocapSource):
         fin = _isfinite
         finite = (fin(px) and fin(py) and fin(pz) and fin(qx) and fin(qy) and fin(qz)
                   and fin(qw))
-        # the sum in this order, as sum() of the squares adds them
+        # the squares added in this order (as sum() did them before Python 3.12)
         norm = _sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
         if QUAT_NORM_MIN < norm < QUAT_NORM_MAX:
             qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm

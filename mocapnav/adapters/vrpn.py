@@ -218,16 +218,14 @@ class VrpnSource(MocapSource):
         if ev.sensor != POSE_SENSOR:
             self.stats.ignored += 1
             return False
-        p = ev.p_mc_m
-        qx, qy, qz, qw = ev.q_mc_xyzw
-        fin = math.isfinite
-        # the squares summed in this order, as sum() of them adds them
-        norm = (math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-                if fin(qx) and fin(qy) and fin(qz) and fin(qw) else math.nan)
-        if not (all(map(fin, p)) and QUAT_NORM_MIN < norm < QUAT_NORM_MAX):
+        p, q = ev.p_mc_m, ev.q_mc_xyzw
+        # sum(), not a + b + c + d: sum() of floats is compensated from Python 3.12 on
+        norm = math.sqrt(sum(c * c for c in q)) if all(map(math.isfinite, q)) else math.nan
+        if not (all(map(math.isfinite, p)) and QUAT_NORM_MIN < norm < QUAT_NORM_MAX):
             self.stats.malformed += 1
             return False
-        p, q = mocap_to_world(p, (qx / norm, qy / norm, qz / norm, qw / norm), self.up_axis)
+        q = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
+        p, q = mocap_to_world(p, q, self.up_axis)
         t_s = self._capture_time_s(ev.sender, ev.t_s, t_rx_s)
         self._frame += 1
         body = new_body_pose(ev.sender, p, q, yaw_from_quat_xyzw(*q), True, -1)
