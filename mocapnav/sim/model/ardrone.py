@@ -35,12 +35,22 @@ from collections import deque
 import numpy as np
 
 from mocapnav.core.simparams import VehicleParams
-from mocapnav.core.frames import wrap_to_pi
+from mocapnav.core.frames import TWO_PI, wrap_to_pi
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.vehicle import VehicleModel
 
 TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
+_2_TO_MINUS_53 = 1.0 / 9007199254740992.0   # numpy's next_double: (word >> 11) * 2**-53
+_DECAY_CACHE = 64   # step lengths whose decay factors are kept
+
+
+def raw_doubles(rng: np.random.Generator):
+    """The bit generator's ``random_raw`` when ``rng.random()`` is exactly
+    ``(random_raw() >> 11) * 2**-53`` of the same word (numpy's PCG64, the generator
+    ``default_rng`` and ``spawn`` make; a third of the call's cost), else None."""
+    bg = rng.bit_generator
+    return bg.random_raw if type(bg) is np.random.PCG64 else None
 
 
 class ArdroneVehicle(VehicleModel):
@@ -64,6 +74,8 @@ class ArdroneVehicle(VehicleModel):
         self.vz_max_mps = params.vz_max_mps
         self.yaw_rate_max_radps = params.yaw_rate_max_radps
         self.altitude_max_m = params.altitude_max_m
+        self._raw = raw_doubles(rng)
+        self._decay: dict[float, tuple[float, ...]] = {}   # _step's factors, by step length
 
     def configure(self, *, tilt_max_rad: float | None = None, vz_max_mps: float | None = None,
                   yaw_rate_max_radps: float | None = None,
@@ -147,19 +159,50 @@ class ArdroneVehicle(VehicleModel):
     def _draw_hover_noise(self, t_s: float) -> None:
         """Uniform draws on (-a, a) as ``-a + (a - -a) u`` of ``random`` draws u: what numpy's
         ``uniform(-a, a, 2)`` computes from the same draws, bit for bit, at a third of the
-        cost."""
+        cost; u from the bit generator's raw words where that is exact (:func:`raw_doubles`)."""
         p = self.p
-        random = self.rng.random
+        raw = self._raw
         if t_s >= self._next_bias_s:
             lo = -p.hover_bias_mps
             w = p.hover_bias_mps - lo
-            u0, u1 = random(2).tolist()
+            if raw is None:
+                u0, u1 = self.rng.random(2).tolist()
+            else:
+                u0, u1 = (raw() >> 11) * _2_TO_MINUS_53, (raw() >> 11) * _2_TO_MINUS_53
             self._hover_bias = (lo + w * u0, lo + w * u1)
             self._next_bias_s = t_s + p.hover_bias_period_s
         lo = -p.hover_noise_mps
         w = p.hover_noise_mps - lo
-        u0, u1 = random(2).tolist()
+        if raw is None:
+            u0, u1 = self.rng.random(2).tolist()
+        else:
+            u0, u1 = (raw() >> 11) * _2_TO_MINUS_53, (raw() >> 11) * _2_TO_MINUS_53
         self._hover_noise = (lo + w * u0, lo + w * u1)
+
+    def _decay_of(self, h: float) -> tuple[float, ...]:
+        """:meth:`_step`'s factors of a step of ``h`` seconds, computed once per distinct
+        ``h`` (the frames' steps take a handful of values): the same expressions, so the same
+        floats. (e_half, e_tilt, e_r_half, 1 - e_r_half, e_r, 1 - e_r, e_d, g1, e_z,
+        1 - e_z); e_d and g1 NaN without drag."""
+        p = self.p
+        exp = math.exp
+        e_half = exp(-0.5 * h / p.tau_tilt_s)
+        e_r_half = exp(-0.5 * h / p.tau_yaw_s)
+        e_r = e_r_half * e_r_half
+        d = p.drag_per_s
+        if d > 0.0:
+            e_d = exp(-d * h)
+            g1 = (1.0 - e_d) / d                       # integral of e^(-d t) over the step
+        else:
+            e_d = g1 = math.nan
+        e_z = exp(-h / p.tau_vz_s)
+        got = (e_half, e_half * e_half, e_r_half, 1.0 - e_r_half, e_r, 1.0 - e_r, e_d, g1,
+               e_z, 1.0 - e_z)
+        cache = self._decay
+        if len(cache) >= _DECAY_CACHE:
+            cache.clear()   # the steps split at commands: lengths seen once
+        cache[h] = got
+        return got
 
     def _step(self, h: float, t_end_s: float) -> None:
         """One exact step of ``h`` seconds with the inputs held (see the module docstring)."""
@@ -175,11 +218,12 @@ class ArdroneVehicle(VehicleModel):
             return
         link_lost = t_end_s - self._last_rx_s > p.link_timeout_s
         cmd = self._cmd
+        z = self.z_w_m
         if mode is DroneMode.TAKING_OFF:
             # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
             onboard, r_ref = True, 0.0
-            vz_ref = min(self.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - self.z_w_m)))
-            if self.z_w_m >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
+            vz_ref = min(self.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - z)))
+            if z >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
                 self.mode = DroneMode.HOVERING
         elif mode is DroneMode.LANDING:
             onboard, vz_ref, r_ref = True, -p.land_speed_mps, 0.0
@@ -191,36 +235,47 @@ class ArdroneVehicle(VehicleModel):
             vz_ref = cmd.gaz_cmd_norm * self.vz_max_mps
             r_ref = -cmd.yaw_cmd_norm * self.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
             self.mode = DroneMode.FLYING
+        yaw0 = self.yaw_w_rad
+        vx, vy = self.vx_w_mps, self.vy_w_mps
         if onboard:
-            vbx, vby = self.v_body()
-            ex = vbx + self._hover_bias[0] + self._hover_noise[0]
-            ey = vby + self._hover_bias[1] + self._hover_noise[1]
+            # the body velocity (world_to_body_xy's arithmetic) as the onboard flow sees it
+            c, s = math.cos(yaw0), math.sin(yaw0)
+            ex = (c * vx + s * vy) + self._hover_bias[0] + self._hover_noise[0]
+            ey = (-s * vx + c * vy) + self._hover_bias[1] + self._hover_noise[1]
             k = G_MPS2 * p.hover_brake_s
-            fwd_ref = _clamp(-math.atan(ex / k), self.tilt_max_rad)
-            left_ref = _clamp(-math.atan(ey / k), self.tilt_max_rad)
+            lim = self.tilt_max_rad
+            fwd_ref = -math.atan(ex / k)
+            fwd_ref = lim if fwd_ref > lim else max(fwd_ref, -lim)
+            left_ref = -math.atan(ey / k)
+            left_ref = lim if left_ref > lim else max(left_ref, -lim)
         else:
             fwd_ref = -cmd.pitch_cmd_norm * self.tilt_max_rad
             left_ref = -cmd.roll_cmd_norm * self.tilt_max_rad
-        if self.z_w_m >= self.altitude_max_m and vz_ref > 0.0:
+        if z >= self.altitude_max_m and vz_ref > 0.0:
             vz_ref = 0.0
-        exp = math.exp
+        decay = self._decay.get(h)
+        if decay is None:
+            decay = self._decay_of(h)
+        e_half, e_tilt, e_r_half, one_e_r_half, e_r, one_e_r, e_d, g1, e_z, one_e_z = decay
         # tilt: first order, exact; its midpoint value drives the horizontal acceleration
-        tau = p.tau_tilt_s
-        e_half = exp(-0.5 * h / tau)
         dfwd, dleft = self.pitch_fwd_rad - fwd_ref, self.roll_left_rad - left_ref
         fwd_mid, left_mid = fwd_ref + dfwd * e_half, left_ref + dleft * e_half
-        e_tilt = e_half * e_half
         self.pitch_fwd_rad = fwd_ref + dfwd * e_tilt
         self.roll_left_rad = left_ref + dleft * e_tilt
         # yaw rate: first order, exact; yaw its integral
         tau_r = p.tau_yaw_s
         dr = self.yaw_rate_radps - r_ref
-        e_r_half = exp(-0.5 * h / tau_r)
-        e_r = e_r_half * e_r_half
-        yaw0 = self.yaw_w_rad
-        yaw_mid = yaw0 + 0.5 * r_ref * h + dr * tau_r * (1.0 - e_r_half)
+        yaw_mid = yaw0 + 0.5 * r_ref * h + dr * tau_r * one_e_r_half
         self.yaw_rate_radps = r_ref + dr * e_r
-        self.yaw_w_rad = wrap_to_pi(yaw0 + r_ref * h + dr * tau_r * (1.0 - e_r))
+        # wrap_to_pi (core/frames.py), inline: the same operations
+        yaw = yaw0 + r_ref * h + dr * tau_r * one_e_r
+        if yaw - yaw == 0.0:   # finite
+            a = math.fmod(yaw + math.pi, TWO_PI)
+            if a <= 0.0:
+                a += TWO_PI
+            self.yaw_w_rad = a - math.pi
+        else:
+            self.yaw_w_rad = math.nan
         # horizontal: v' = a_f - drag (v - wind), a_f held at its midpoint value
         c, s = math.cos(yaw_mid), math.sin(yaw_mid)
         afx = G_MPS2 * math.tan(fwd_mid)
@@ -229,30 +284,30 @@ class ArdroneVehicle(VehicleModel):
         ay = s * afx + c * afy
         d = p.drag_per_s
         if d > 0.0:
-            e_d = exp(-d * h)
-            g1 = (1.0 - e_d) / d                       # integral of e^(-d t) over the step
-            vx_eq = self.wind_xy_w[0] + ax / d
-            vy_eq = self.wind_xy_w[1] + ay / d
-            self.x_w_m += vx_eq * h + (self.vx_w_mps - vx_eq) * g1
-            self.y_w_m += vy_eq * h + (self.vy_w_mps - vy_eq) * g1
-            self.vx_w_mps = vx_eq + (self.vx_w_mps - vx_eq) * e_d
-            self.vy_w_mps = vy_eq + (self.vy_w_mps - vy_eq) * e_d
+            wind = self.wind_xy_w
+            vx_eq = wind[0] + ax / d
+            vy_eq = wind[1] + ay / d
+            self.x_w_m += vx_eq * h + (vx - vx_eq) * g1
+            self.y_w_m += vy_eq * h + (vy - vy_eq) * g1
+            self.vx_w_mps = vx_eq + (vx - vx_eq) * e_d
+            self.vy_w_mps = vy_eq + (vy - vy_eq) * e_d
         else:
-            self.x_w_m += (self.vx_w_mps + 0.5 * ax * h) * h
-            self.y_w_m += (self.vy_w_mps + 0.5 * ay * h) * h
-            self.vx_w_mps += ax * h
-            self.vy_w_mps += ay * h
+            self.x_w_m += (vx + 0.5 * ax * h) * h
+            self.y_w_m += (vy + 0.5 * ay * h) * h
+            self.vx_w_mps = vx + ax * h
+            self.vy_w_mps = vy + ay * h
         # vertical: first order, exact
         tau_z = p.tau_vz_s
-        e_z = exp(-h / tau_z)
         dvz = self.vz_w_mps - vz_ref
-        self.z_w_m += vz_ref * h + dvz * tau_z * (1.0 - e_z)
+        z = z + (vz_ref * h + dvz * tau_z * one_e_z)
         self.vz_w_mps = vz_ref + dvz * e_z
-        if self.z_w_m <= 0.0:
+        if z <= 0.0:
             self.z_w_m = 0.0
             if self.mode is DroneMode.LANDING:
                 self.mode = DroneMode.LANDED
             self.vz_w_mps = max(0.0, self.vz_w_mps)
+        else:
+            self.z_w_m = z
 
     def _emergency_step(self, h: float) -> None:
         """Motors off: a fall under gravity with drag on the horizontal speed, exact."""
@@ -270,6 +325,3 @@ class ArdroneVehicle(VehicleModel):
         self.z_w_m = max(0.0, self.z_w_m + (self.vz_w_mps - 0.5 * G_MPS2 * h) * h)
         self.vz_w_mps -= G_MPS2 * h
 
-
-def _clamp(v: float, lim: float) -> float:
-    return lim if v > lim else (max(v, -lim))

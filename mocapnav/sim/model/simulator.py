@@ -17,7 +17,7 @@ from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.simparams import MocapParams, ObstacleSpec, Occlusion, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle, new_body_pose
-from mocapnav.sim.model.ardrone import ArdroneVehicle
+from mocapnav.sim.model.ardrone import _2_TO_MINUS_53, ArdroneVehicle, raw_doubles
 from mocapnav.sim.model.world import CollisionMonitor, OrnsteinUhlenbeck
 
 if TYPE_CHECKING:   # a PX4 model is handed in ready made; an AR.Drone flight never loads it
@@ -105,6 +105,8 @@ class Simulator:
         self._burst_lost = False
         self.t_s = 0.0
         self._yaw_offset_rad = math.radians(self.mocap.body_yaw_offset_deg)
+        self._n_bias = self.bias.draws(self.period_s)   # the bias's normals a frame
+        self._raw = raw_doubles(rng)   # random() from raw words where exact
         self._obstacles_t_s = math.nan       # obstacles_at's last time and answer: advance_to
         self._obstacles: list[Obstacle] = []  # and capture ask for the same instant
         self._obstacle_q: dict[float, tuple[float, float, float, float]] = {}  # by yaw
@@ -160,17 +162,17 @@ class Simulator:
         v = self.vehicle
         # the bias's normals and the frame's noise in one call, bias first (as two calls
         # drew them); Python floats: the core runs faster on them
-        n_bias = self.bias.draws(self.period_s)
+        # (step_with reads as many normals as it has axes: the frame's noise follows them)
+        n_bias = self._n_bias
         noise = rng.standard_normal(n_bias + 4).tolist()
-        bias = self.bias.step_with(self.period_s, noise[:n_bias])
-        if n_bias:
-            noise = noise[n_bias:]
+        bias = self.bias.step_with(self.period_s, noise if n_bias else ())
         occluded_mode = None
         for occ in self.scenario.occlusions:
             if occ.covers(t):
                 occluded_mode = occ.mode
+        raw = self._raw
         if m.burst_p_lose > 0.0:
-            u = rng.random()
+            u = rng.random() if raw is None else (raw() >> 11) * _2_TO_MINUS_53
             self._burst_lost = ((u >= m.burst_p_recover) if self._burst_lost
                                 else (u < m.burst_p_lose))
             if self._burst_lost and occluded_mode is None:
@@ -179,12 +181,14 @@ class Simulator:
                                       occluded_mode is not None))
         bodies: list[BodyPose] = []
         if occluded_mode != "absent":
-            px = v.x_w_m + bias[0] + m.pos_noise_m * noise[0]
-            py = v.y_w_m + bias[1] + m.pos_noise_m * noise[1]
-            pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[2]
-            if m.outlier_p > 0.0 and rng.random() < m.outlier_p:
+            px = v.x_w_m + bias[0] + m.pos_noise_m * noise[n_bias]
+            py = v.y_w_m + bias[1] + m.pos_noise_m * noise[n_bias + 1]
+            pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[n_bias + 2]
+            if m.outlier_p > 0.0 and (rng.random() if raw is None else
+                                      (raw() >> 11) * _2_TO_MINUS_53) < m.outlier_p:
                 px += m.outlier_m
-            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[3] + self._yaw_offset_rad)
+            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[n_bias + 3]
+                             + self._yaw_offset_rad)
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
             bodies.append(new_body_pose(self.scenario.drone_name, (px, py, pz), q, yaw,
                                         occluded_mode is None, -1))
@@ -197,6 +201,7 @@ class Simulator:
                 bodies.append(new_body_pose(ob.name, (ob.c_w_m[0], ob.c_w_m[1], 1.0), q,
                                             ob.yaw_w_rad, True, -1))
         # uniform(-1, 1) is -1 + 2 u of the same draw u (numpy: low + (high - low) u)
+        u = rng.random() if raw is None else (raw() >> 11) * _2_TO_MINUS_53
         latency = max(0.0, min(self.period_s * 0.9, m.latency_s + m.latency_jitter_s *
-                               (-1.0 + 2.0 * rng.random())))
+                               (-1.0 + 2.0 * u)))
         return SimFrame(self.frame, t, t + latency, tuple(bodies))

@@ -35,18 +35,26 @@ class OrnsteinUhlenbeck:
             return self.x
         return self.step_with(dt_s, self.rng.standard_normal(len(self.x)).tolist())
 
-    def step_with(self, dt_s: float, noise: list[float]) -> list[float]:
+    def step_with(self, dt_s: float, noise: Sequence[float]) -> list[float]:
         """:meth:`step` with its :meth:`draws` standard normals drawn by the caller (one
         generator call for them and the caller's own: numpy's normals come off the stream one
-        after another, so the values are the same)."""
+        after another, so the values are the same). ``noise`` may be longer: its first
+        normals are taken, one per axis."""
         if not noise:
             return self.x
         if dt_s != self._dt_s:
             a = math.exp(-dt_s / self.tau_s)
             self._dt_s, self._a, self._k = dt_s, a, self.sigma * math.sqrt(1.0 - a * a)
         a, k = self._a, self._k
-        self.x = [a * x + k * e for x, e in zip(self.x, noise)]
-        return self.x
+        x = self.x
+        if len(x) == 2:
+            self.x = x = [a * x[0] + k * noise[0], a * x[1] + k * noise[1]]
+        elif len(x) == 3:
+            self.x = x = [a * x[0] + k * noise[0], a * x[1] + k * noise[1],
+                          a * x[2] + k * noise[2]]
+        else:
+            self.x = x = [a * xi + k * e for xi, e in zip(x, noise)]
+        return x
 
 
 @dataclass
