@@ -19,18 +19,19 @@ class SimPeer:
     def __init__(self, sim: Simulator, clock: Clock) -> None:
         self.sim = sim
         self.clock = clock
-        self._t0_s = clock.now_s()
+        self.t0_clock_s = clock.now_s()
+        """The clock's seconds at the simulator's t = 0 (read-only)."""
         self._subscribers: list[Callable[[SimFrame, float], None]] = []
         self._networks: list[Network] = []
         self._done: asyncio.Future[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
 
     def sim_time_s(self) -> float:
-        return self.clock.now_s() - self._t0_s
+        return self.clock.now_s() - self.t0_clock_s
 
     def to_clock_s(self, t_sim_s: float) -> float:
         """Simulator time -> the daemon clock's seconds."""
-        return t_sim_s + self._t0_s
+        return t_sim_s + self.t0_clock_s
 
     def subscribe(self, callback: Callable[[SimFrame, float], None],
                   sends_on: Network | None = None) -> None:
@@ -72,13 +73,15 @@ class SimPeer:
                 self._timer.cancel()
 
     def _capture(self) -> None:
+        sim = self.sim
         try:
-            self.sim.advance_to(max(self.sim.next_capture_s, self.sim.t_s))
-            frame = self.sim.capture()
+            t = sim.next_capture_s
+            sim.advance_to(t if t > sim.t_s else sim.t_s)   # max(next capture, now)
+            frame = sim.capture()
         except Exception as exc:  # noqa: BLE001 - handed to the task awaiting run()
             self._fail(exc)
             return
-        self._timer = self.clock.call_at(self.to_clock_s(frame.t_deliver_s),
+        self._timer = self.clock.call_at(frame.t_deliver_s + self.t0_clock_s,
                                          self._deliver, frame)
 
     def _deliver(self, frame: SimFrame) -> None:
@@ -86,7 +89,7 @@ class SimPeer:
         for net in networks:
             net.hold()
         try:
-            t_capture = self.to_clock_s(frame.t_capture_s)
+            t_capture = frame.t_capture_s + self.t0_clock_s
             for cb in self._subscribers:
                 cb(frame, t_capture)
         except Exception as exc:  # noqa: BLE001 - handed to the task awaiting run()
@@ -95,7 +98,7 @@ class SimPeer:
         finally:
             for net in networks:
                 net.release()
-        self._timer = self.clock.call_at(self.to_clock_s(self.sim.next_capture_s),
+        self._timer = self.clock.call_at(self.sim.next_capture_s + self.t0_clock_s,
                                          self._capture)
 
     def _fail(self, exc: Exception) -> None:

@@ -96,7 +96,13 @@ def encode_frame_of_data(version: tuple[int, int] | None, frame_number: int,
     or frame, one ``pack`` of a struct made once per version and body count
     (:func:`_frame_struct`). Raises :class:`NatNetError` as :func:`encode` does."""
     try:
-        head, fmt, counts = _frame_struct(version, len(rigid_bodies))
+        key = (version, len(rigid_bodies))
+        got = _FRAME_STRUCTS_OF.get(key) if type(version) is tuple else None
+        if got is None:
+            got = _frame_struct(version, len(rigid_bodies))
+            if type(version) is tuple and all(type(v) is int for v in version):
+                _FRAME_STRUCTS_OF[key] = got
+        head, fmt, counts = got
         values: list = [frame_number, *counts]
         for i, p, q, e, f in rigid_bodies:
             values += (i, p[0], p[1], p[2], q[0], q[1], q[2], q[3], e, f)
@@ -109,6 +115,9 @@ def encode_frame_of_data(version: tuple[int, int] | None, frame_number: int,
 
 
 _FRAME_STRUCTS: dict[tuple[int, int, int], tuple[bytes, struct.Struct, tuple[int, ...]]] = {}
+_FRAME_STRUCTS_OF: dict[tuple[object, int], tuple[bytes, struct.Struct, tuple[int, ...]]] = {}
+"""The same, by the (version, body count) a caller passes: the frame's path skips the layout
+look-up (a version that has none raises in _frame_struct and is never kept)."""
 
 
 def _frame_struct(version: tuple[int, int] | None, n_bodies: int

@@ -180,20 +180,28 @@ class NatNetServerEndpoint:
     # -- the stream --------------------------------------------------------------------------
     def _on_frame(self, frame: SimFrame, t_capture_clock_s: float) -> None:
         ch = self._ch
-        if ch is None or not self.clients:
+        clients = self.clients
+        if ch is None or not clients:
             return
-        now = self.peer.clock.now_s()
+        peer = self.peer
+        now = peer.clock.now_s()
         if self.version[0] >= 4:
             self._drop_silent(ch, now)
-        t_tx = max(frame.t_deliver_s, self.peer.sim_time_s())
-        t_rx = frame.t_capture_s + CAMERA_LATENCY_SHARE * (t_tx - frame.t_capture_s)
-        bodies = [rb for b in frame.bodies if (rb := self._rigid_body(b)) is not None]
-        data = N.encode_frame_of_data(self.version, frame.frame_number, bodies,
-                                      frame.t_capture_s, self._ticks(frame.t_capture_s),
-                                      self._ticks(t_rx), self._ticks(t_tx))
-        for addr in self.clients:
-            ch.send(data, addr)
-            self.stats.frames_sent += 1
+        t_capture = frame.t_capture_s
+        t_tx = max(frame.t_deliver_s, now - peer.t0_clock_s)   # peer.sim_time_s(), at this now
+        t_rx = t_capture + CAMERA_LATENCY_SHARE * (t_tx - t_capture)
+        rigid_body = self._rigid_body
+        bodies = [rb for b in frame.bodies if (rb := rigid_body(b)) is not None]
+        # the three stamps as _ticks makes them
+        data = N.encode_frame_of_data(self.version, frame.frame_number, bodies, t_capture,
+                                      max(0, round(t_capture * CLOCK_HZ)),
+                                      max(0, round(t_rx * CLOCK_HZ)),
+                                      max(0, round(t_tx * CLOCK_HZ)))
+        send = ch.send
+        stats = self.stats
+        for addr in clients:
+            send(data, addr)
+            stats.frames_sent += 1
 
     def _rigid_body(self, body: BodyPose) -> tuple | None:
         """A body as encode_frame_of_data takes it: (id, p, q, mean error, params), the
