@@ -167,6 +167,10 @@ class Clock:
     def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
         self._loop = loop or asyncio.get_running_loop()
         self._t0 = self._loop.time()
+        if type(self._loop) is VirtualTimeLoop:
+            # the same difference without the loop's time() call (read tens of times a frame)
+            virtual, t0 = self._loop, self._t0
+            self.now_s = lambda: virtual._virtual_time_s - t0  # type: ignore[method-assign]
 
     def now_s(self) -> float:
         return self._loop.time() - self._t0

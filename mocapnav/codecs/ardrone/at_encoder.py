@@ -7,6 +7,7 @@ number for the whole link, packed whole into datagrams of at most 1024 bytes.
 from __future__ import annotations
 
 import re
+import struct
 from collections.abc import Iterable, Sequence
 
 from mocapnav.codecs.ardrone.common import (
@@ -47,6 +48,8 @@ def _quoted(value: object, what: str) -> str:
 
 
 _PCMD_VALUES = ("roll_cmd_norm", "pitch_cmd_norm", "gaz_cmd_norm", "yaw_cmd_norm")
+_F32X4 = struct.Struct("<4f")   # a PCMD's four values as float32 ...
+_I32X4 = struct.Struct("<4i")   # ... and their bit patterns as int32 (float_to_at_int's)
 
 
 class AtEncoder:
@@ -103,6 +106,20 @@ class AtEncoder:
 
     def pcmd(self, cmd: TiltCommand) -> bytes:
         """``AT*PCMD=seq,flag,roll,pitch,gaz,yaw``; zeros and flag 0 when ``cmd.hover``."""
+        if type(cmd) is TiltCommand and type(cmd.hover) is bool:
+            # the usual command: four plain floats in [-1, 1] (NaN fails the comparisons):
+            # the same text as _pcmd_args and _emit make, the four float32 patterns at once
+            r, p, g, y = cmd.roll_cmd_norm, cmd.pitch_cmd_norm, cmd.gaz_cmd_norm, cmd.yaw_cmd_norm
+            seq = self._next_seq
+            if (type(r) is float and type(p) is float and type(g) is float
+                    and type(y) is float and -1.0 <= r <= 1.0 and -1.0 <= p <= 1.0
+                    and -1.0 <= g <= 1.0 and -1.0 <= y <= 1.0 and seq <= _SEQ_MAX):
+                self._next_seq = seq + 1
+                if cmd.hover:
+                    return b"AT*PCMD=%d,0,0,0,0,0\r" % seq
+                # + 0.0: -0.0 is sent as 0 (float_to_at_int's _finite_real)
+                return b"AT*PCMD=%d,1,%d,%d,%d,%d\r" % (seq, *_I32X4.unpack(_F32X4.pack(
+                    r + 0.0, p + 0.0, g + 0.0, y + 0.0)))
         return self._emit("PCMD", self._pcmd_args(cmd, absolute=False))
 
     def pcmd_mag(

@@ -79,6 +79,7 @@ from mocapnav.codecs.ardrone.common import (
     CONTROL_YAW_KEY,
     CTRL_MODE_ACK,
     EULER_ANGLE_MAX_KEY,
+    MAX_DATAGRAM_BYTES,
     NAVDATA_OPTIONS_KEY,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
@@ -115,7 +116,7 @@ from mocapnav.codecs.ardrone.startup import (
     resend_input,
 )
 from mocapnav.core.schedule import next_due_s
-from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
+from mocapnav.core.tilt import ArdroneInputs, TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
 
 __all__ = [
@@ -502,20 +503,27 @@ class ArdroneSession:
 
     def _levels(self, now_s: float) -> list[bytes]:
         """REF and PCMD for the newest command: both are levels, resent every cycle (the REF
-        left out while :meth:`_fly_bit` is unsure)."""
+        left out while :meth:`_fly_bit` is unsure). The inputs and the fly bit worked out once
+        for the level, the REF and the PCMD (what _inputs_level and _ref each work out)."""
         inputs = ardrone_inputs(self._command, self.tilt)   # clamps and zeroes NaN
-        self._level = self._inputs_level(now_s)
-        ref = self._ref(now_s)
-        return ([] if ref is None else [ref]) + [self._encoder.pcmd(inputs.tilt)]
+        fly = self._fly_bit(inputs.fly, now_s)
+        self._level = fly, inputs.emergency
+        ref = self._ref_of(inputs, fly)
+        pcmd = self._encoder.pcmd(inputs.tilt)
+        return [pcmd] if ref is None else [ref, pcmd]
 
     def _ref(self, now_s: float) -> bytes | None:
         """The REF of the newest command's level (None: none, see :meth:`_fly_bit`)."""
         inputs = ardrone_inputs(self._command, self.tilt)
+        return self._ref_of(inputs, None if inputs.emergency else
+                            self._fly_bit(inputs.fly, now_s))
+
+    def _ref_of(self, inputs: ArdroneInputs, fly: bool | None) -> bytes | None:
+        """:meth:`_ref` for ``inputs`` and their fly bit (unread in an emergency)."""
         if inputs.emergency:
             # bit 8 toggles the drone's emergency state: hold it only until navdata shows it
             in_emergency = self._packet is not None and self._packet.emergency
             return self._encoder.ref(fly=False, emergency=not in_emergency)
-        fly = self._fly_bit(inputs.fly, now_s)
         return None if fly is None else self._encoder.ref(fly=fly)
 
     def _send_cycle(self, now_s: float, prefix: list[bytes] | None = None, *,
@@ -528,9 +536,16 @@ class ArdroneSession:
                               if scheduled else now_s + self.period_s)
 
     def _send_at(self, commands: list[bytes]) -> None:
-        for datagram in pack_datagrams(commands):
-            self._out.append((Port.AT, datagram))
+        """``commands`` (this session's encoder's, whole and CR-terminated) packed into
+        datagrams: what ``pack_datagrams`` makes, without its checks of a caller's bytes when
+        they fit one datagram (then greedy packing is their concatenation)."""
+        if commands and sum(map(len, commands)) <= MAX_DATAGRAM_BYTES:
+            self._out.append((Port.AT, b"".join(commands)))
             self.stats.sent += 1
+        else:
+            for datagram in pack_datagrams(commands):
+                self._out.append((Port.AT, datagram))
+                self.stats.sent += 1
         self.stats.at_commands += len(commands)
 
     def _take_events(self) -> list[SessionEvent]:
