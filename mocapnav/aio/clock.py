@@ -83,65 +83,74 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         return self._virtual_time_s
 
     def _run_once(self) -> None:
-        """One loop iteration, as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step for
-        step and in the same order (cancelled timers dropped, the wait, the due timers to the
-        ready queue, the ready callbacks run), with the virtual selector's wait inlined: jump
-        to the earliest timer's deadline, poll the real descriptors every
-        ``REAL_POLL_EVERY``-th time. Debug mode runs asyncio's own (its slow-callback report)."""
+        """Loop iterations, each as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step
+        for step and in the same order (cancelled timers dropped, the wait, the due timers to
+        the ready queue, the ready callbacks run), with the virtual selector's wait inlined:
+        jump to the earliest timer's deadline, poll the real descriptors every
+        ``REAL_POLL_EVERY``-th time. ``run_forever`` calls this until the loop is stopping;
+        here the iterations follow one another until then without returning to it (the same
+        iterations; one call and one set-up of these names a flight rather than an
+        iteration). Debug mode runs asyncio's own (its slow-callback report)."""
         if self._debug or not _INLINE_RUN_ONCE:
             super()._run_once()  # type: ignore[misc]
             return
-        sched = self._scheduled  # type: ignore[attr-defined]
-        n = len(sched)
-        if (n > _base._MIN_SCHEDULED_TIMER_HANDLES and self._timer_cancelled_count / n >
-                _base._MIN_CANCELLED_TIMER_HANDLES_FRACTION):  # type: ignore[attr-defined]
-            kept = []
-            for handle in sched:
-                if handle._cancelled:
-                    handle._scheduled = False
-                else:
-                    kept.append(handle)
-            heapq.heapify(kept)
-            self._scheduled = sched = kept  # type: ignore[attr-defined]
-            self._timer_cancelled_count = 0  # type: ignore[attr-defined]
-        else:
-            while sched and sched[0]._cancelled:
-                self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
-                heapq.heappop(sched)._scheduled = False
         ready = self._ready  # type: ignore[attr-defined]
         sel = self._selector  # type: ignore[attr-defined]
-        if ready or self._stopping or sched:  # type: ignore[attr-defined]
-            # the selector's wait with a timeout (0 when callbacks are ready)
-            sel._skipped += 1
-            events = None
-            if sel._skipped >= REAL_POLL_EVERY:
-                sel._skipped = 0
-                events = sel._real.select(0)
-            if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
-                when = sched[0]._when
-                if when > self._virtual_time_s:
-                    self._virtual_time_s = when   # jump exactly to the deadline
-                else:
-                    # a timer due now (its wait 0): asyncio's max(0, when - now) adds nothing
-                    pass
-        else:
-            events = sel.select(None)   # nothing scheduled: only outside I/O can move on
-        if events:
-            self._process_events(events)  # type: ignore[attr-defined]
-        end_time = self._virtual_time_s + self._clock_resolution  # type: ignore[attr-defined]
-        while sched:
-            handle = sched[0]
-            if handle._when >= end_time:
-                break
-            handle = heapq.heappop(sched)
-            handle._scheduled = False
-            ready.append(handle)
+        real_select = sel._real.select
         popleft = ready.popleft
-        for _ in range(len(ready)):
-            handle = popleft()
-            if not handle._cancelled:
-                handle._run()
-        handle = None  # (asyncio's: breaks a cycle when a callback raised)
+        heappop = heapq.heappop
+        resolution = self._clock_resolution  # type: ignore[attr-defined]
+        min_handles = _base._MIN_SCHEDULED_TIMER_HANDLES
+        min_fraction = _base._MIN_CANCELLED_TIMER_HANDLES_FRACTION
+        while True:
+            sched = self._scheduled  # type: ignore[attr-defined]
+            n = len(sched)
+            if n > min_handles and self._timer_cancelled_count / n > min_fraction:  # type: ignore[attr-defined]
+                kept = []
+                for handle in sched:
+                    if handle._cancelled:
+                        handle._scheduled = False
+                    else:
+                        kept.append(handle)
+                heapq.heapify(kept)
+                self._scheduled = sched = kept  # type: ignore[attr-defined]
+                self._timer_cancelled_count = 0  # type: ignore[attr-defined]
+            else:
+                while sched and sched[0]._cancelled:
+                    self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
+                    heappop(sched)._scheduled = False
+            if ready or self._stopping or sched:  # type: ignore[attr-defined]
+                # the selector's wait with a timeout (0 when callbacks are ready)
+                sel._skipped += 1
+                events = None
+                if sel._skipped >= REAL_POLL_EVERY:
+                    sel._skipped = 0
+                    events = real_select(0)
+                if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
+                    when = sched[0]._when
+                    if when > self._virtual_time_s:
+                        self._virtual_time_s = when   # jump exactly to the deadline
+                    # else a timer due now (its wait 0): asyncio's max(0, when - now) adds
+                    # nothing
+            else:
+                events = sel.select(None)   # nothing scheduled: only outside I/O can move on
+            if events:
+                self._process_events(events)  # type: ignore[attr-defined]
+            end_time = self._virtual_time_s + resolution
+            while sched:
+                handle = sched[0]
+                if handle._when >= end_time:
+                    break
+                handle = heappop(sched)
+                handle._scheduled = False
+                ready.append(handle)
+            for _ in range(len(ready)):
+                handle = popleft()
+                if not handle._cancelled:
+                    handle._run()
+            handle = None  # (asyncio's: breaks a cycle when a callback raised)
+            if self._stopping:  # type: ignore[attr-defined]
+                return   # as run_forever would stop after this iteration
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s
