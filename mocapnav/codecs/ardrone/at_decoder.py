@@ -166,37 +166,51 @@ _COMMANDS: dict[str, tuple[type[AtCommand], str]] = {
 }
 
 
-# A command whose arguments are all integers, the whole line in one match (the fast path of
-# _parse_command: REF, PCMD, COMWDG, CTRL; anything else, or anything odd, goes the careful way)
-_AT_INT_LINE = re.compile(rb"AT\*([A-Z][A-Z0-9_]*)=(-?[0-9]{1,10}(?:,-?[0-9]{1,10})*),?")
-_U32 = struct.Struct("<I")
-_F32 = struct.Struct("<f")
+# The fast path of _parse_command, for a command whose arguments are integers and floats (REF,
+# PCMD, COMWDG, CTRL: the link's whole cycle; anything else, or anything odd, goes the careful
+# way): by its name, a pattern of exactly its argument count (each _AT_TOKEN's integer syntax,
+# a single trailing comma tolerated), and the float arguments' bit patterns turned into floats
+# with one pack and one unpack.
+_INT_ARG = rb"(-?[0-9]{1,10})"
+_FAST: dict[bytes, tuple[type[AtCommand], re.Pattern[bytes], tuple[int, ...],
+                         struct.Struct, struct.Struct]] = {
+    name.encode("ascii"): (
+        cls,
+        re.compile(b",".join([_INT_ARG] * (len(signature) + 1)) + b",?"),
+        tuple(i for i, kind in enumerate(signature, 1) if kind == "f"),
+        struct.Struct("<%dI" % signature.count("f")),
+        struct.Struct("<%df" % signature.count("f")))
+    for name, (cls, signature) in _COMMANDS.items() if set(signature) <= {"i", "f"}
+}
+
 
 def _parse_fast(line: bytes) -> AtCommand | None:
     """A well-formed command of integer and float arguments, or None: then the careful
     parser decides (and says what is wrong, if anything is). Checks what it does: the
     syntax, 32-bit values, the argument count, finite floats."""
-    m = _AT_INT_LINE.fullmatch(line)
+    eq = line.find(b"=", 3)
+    if eq < 0 or line[:3] != b"AT*":
+        return None
+    fast = _FAST.get(line[3:eq])
+    if fast is None:
+        return None
+    cls, pattern, floats, as_u32, as_f32 = fast
+    m = pattern.fullmatch(line, eq + 1)
     if m is None:
         return None
-    command = _COMMANDS.get(m.group(1).decode("ascii"))
-    if command is None:
+    values: list[int | float] = [int(t) for t in m.groups()]
+    if not 0 <= values[0] <= _UINT32_MAX:
         return None
-    cls, signature = command
-    values: list[int | float] = [int(t) for t in m.group(2).split(b",")]
-    if len(values) != len(signature) + 1 or not 0 <= values[0] <= _UINT32_MAX:
-        return None
-    for index, kind in enumerate(signature, 1):
-        v = values[index]
+    for v in values:
         if not _INT32_MIN <= v <= _UINT32_MAX:   # type: ignore[operator]
             return None
-        if kind == "f":
-            x = _F32.unpack(_U32.pack(v & _UINT32_MAX))[0]   # type: ignore[operator]
+    if floats:
+        xs = as_f32.unpack(as_u32.pack(*[values[i] & _UINT32_MAX  # type: ignore[operator]
+                                         for i in floats]))
+        for i, x in zip(floats, xs):
             if x - x != 0.0:    # inf or nan
                 return None
-            values[index] = x
-        elif kind != "i":
-            return None
+            values[i] = x
     return cls(*values)  # type: ignore[arg-type]
 
 
@@ -317,7 +331,8 @@ class AtDecoder:
         parsed: list[AtCommand] = []
         offset = 0
         for line in data[:-1].split(b"\r"):
-            parsed.append(self._parse_command(line, offset))
+            fast = _parse_fast(line)   # _parse_command, inline
+            parsed.append(fast if fast is not None else _parse_careful(line, offset))
             offset += len(line) + 1
         accepted: list[AtCommand] = []
         for command in parsed:
