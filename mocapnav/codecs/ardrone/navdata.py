@@ -37,6 +37,7 @@ from mocapnav.codecs.ardrone.navdata_options import (
     decode_option,
     encode_option,
 )
+from mocapnav.core.records import fast_new
 from mocapnav.core.types import DroneMode
 
 # ---------------------------------------------------------------------------------------------
@@ -273,6 +274,14 @@ def _decode_demo(data: bytes, offset: int) -> NavdataDemo:
     (_, _, ctrl, battery, theta, phi, psi, alt_mm, vx, vy, vz, frames) = _DEMO.unpack_from(
         data, offset
     )
+    major = _CONTROL_STATES.get(ctrl >> 16)
+    if major is not None and (theta - theta) + (phi - phi) + (psi - psi) + (vx - vx) \
+            + (vy - vy) + (vz - vz) == 0.0:
+        # all six finite (an inf or a NaN makes the sum NaN) and a known control state: what
+        # the checks below let through, without them
+        return _new_demo(major, ctrl & 0xFFFF, battery, theta * _MDEG_TO_RAD,
+                         phi * _MDEG_TO_RAD, psi * _MDEG_TO_RAD, alt_mm / 1000.0,
+                         (vx / 1000.0, vy / 1000.0, vz / 1000.0), frames)
     for name, value in (
         ("theta", theta),
         ("phi", phi),
@@ -303,6 +312,44 @@ def _decode_demo(data: bytes, offset: int) -> NavdataDemo:
 
 
 def _encode_demo(demo: NavdataDemo) -> bytes:
+    if type(demo) is NavdataDemo:
+        fast = _encode_demo_fast(demo)
+        if fast is not None:
+            return fast
+    return _encode_demo_checked(demo)
+
+
+def _encode_demo_fast(demo: NavdataDemo) -> bytes | None:
+    """:func:`_encode_demo_checked`'s bytes for plain floats and ints in range, with the same
+    arithmetic (``+ 0.0`` where _finite_real adds it: -0.0 goes out as 0.0), the checks left
+    to the struct (a value it cannot take raises there); None: the checked path decides."""
+    state, minor, battery = demo.ctrl_state, demo.ctrl_minor, demo.battery_pct
+    theta, phi, psi, alt = demo.theta_rad, demo.phi_rad, demo.psi_rad, demo.altitude_m
+    velocity, frames = demo.v_b_frd_mps, demo.frame_count
+    if not (type(minor) is int and type(battery) is int and type(frames) is int
+            and type(theta) is float and type(phi) is float and type(psi) is float
+            and type(alt) is float and type(velocity) is tuple and len(velocity) == 3):
+        return None
+    vx, vy, vz = velocity
+    if not (type(vx) is float and type(vy) is float and type(vz) is float
+            and type(state) is ControlState and 0 <= state._value_ <= 0xFFFF
+            and 0 <= minor <= 0xFFFF):
+        return None
+    values = ((theta + 0.0) / _MDEG_TO_RAD + 0.0, (phi + 0.0) / _MDEG_TO_RAD + 0.0,
+              (psi + 0.0) / _MDEG_TO_RAD + 0.0, (alt + 0.0) * 1000.0 + 0.0,
+              (vx + 0.0) * 1000.0 + 0.0, (vy + 0.0) * 1000.0 + 0.0, (vz + 0.0) * 1000.0 + 0.0)
+    t, f, p, a, x, y, z = values
+    if (t - t) + (f - f) + (p - p) + (a - a) + (x - x) + (y - y) + (z - z) != 0.0:
+        return None   # an input or its scaled value not finite
+    try:
+        fields = _DEMO.pack(_TAG_DEMO, _DEMO_SIZE, (state._value_ << 16) | minor, battery,
+                            t, f, p, round(a), x, y, z, frames)
+    except (struct.error, OverflowError):
+        return None   # out of a field's range: the checked path says which
+    return fields + _DEMO_PAD
+
+
+def _encode_demo_checked(demo: NavdataDemo) -> bytes:
     if not isinstance(demo, NavdataDemo):
         raise ArdroneError(f"demo: expected a NavdataDemo, got {type(demo).__name__}")
     major = _int_in(demo.ctrl_state, 0, 0xFFFF, "ctrl_state")
@@ -324,7 +371,12 @@ def _encode_demo(demo: NavdataDemo) -> bytes:
         *(_f32(_finite_real(v, "v_b_frd_mps") * 1000.0, "velocity in mm/s") for v in velocity),
         _int_in(demo.frame_count, 0, _UINT32_MAX, "frame_count"),
     )
-    return fields + bytes(_DEMO_SIZE - _DEMO.size)  # obsolete camera fields, zeroed
+    return fields + _DEMO_PAD
+
+
+_DEMO_PAD = bytes(_DEMO_SIZE - _DEMO.size)   # the obsolete camera fields, zeroed
+_CONTROL_STATES = {int(c): c for c in ControlState}   # ControlState(x) for a known x
+_new_demo = fast_new(NavdataDemo)
 
 
 def encode_navdata(packet: NavdataPacket, extra_options: Sequence[tuple[int, bytes]] = ()) -> bytes:

@@ -104,6 +104,7 @@ FULL_RATE_HZ = 200.0
 MODELLED_TAGS = frozenset({NavdataTag.DEMO, NavdataTag.TIME, NavdataTag.PHYS_MEASURES,
                            NavdataTag.EULER_ANGLES, NavdataTag.ALTITUDE, NavdataTag.VISION})
 """The navdata options the simulated drone can send."""
+_DEMO_ONLY = frozenset({NavdataTag.DEMO})
 
 VISION_STATE_TRACKING = 2
 """The vision state the real capture shows for a drone whose optical flow runs."""
@@ -389,7 +390,7 @@ class ArdroneEndpoint:
         tags = self.tags_sent()
         self.stream = NavdataStream.DEMO if self.navdata_demo else NavdataStream.FULL
         demo = self._demo(vehicle) if NavdataTag.DEMO in tags else None
-        if not tags - {NavdataTag.DEMO}:
+        if tags <= _DEMO_ONLY:   # nothing but the demo option
             return encode_navdata(NavdataPacket(state, self._sequence, 0, demo))
         r = self.sensors.read(vehicle, now)
         return encode_navdata(NavdataPacket(
@@ -406,7 +407,7 @@ class ArdroneEndpoint:
         """The options a packet carries now (after bootstrap): demo mode, the demo option and
         what navdata_options adds; full mode, what it selects (all modelled while unset)."""
         if self.navdata_options is None:
-            return frozenset({NavdataTag.DEMO}) if self.navdata_demo else MODELLED_TAGS
+            return _DEMO_ONLY if self.navdata_demo else MODELLED_TAGS
         chosen = tags_of_mask(self.navdata_options) & MODELLED_TAGS
         return chosen | {NavdataTag.DEMO} if self.navdata_demo else chosen
 
