@@ -11,10 +11,12 @@ works in both modes.
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import heapq
 import selectors
 import sys
 from asyncio import base_events as _base
+from asyncio.events import TimerHandle as _AsyncioTimerHandle
 from collections.abc import Callable
 from typing import Any
 
@@ -69,6 +71,26 @@ class _VirtualSelector(selectors.BaseSelector):
         return self._real.get_map()
 
 
+class _TimerHandle(_AsyncioTimerHandle):
+    """asyncio's TimerHandle, its fields set by one ``__init__`` (asyncio's runs two more and
+    asks the loop for its debug flag: this loop builds these only out of debug mode, where
+    that flag is False and no traceback is kept)."""
+
+    __slots__ = ()
+
+    def __init__(self, when: float, callback: Callable[..., object], args: tuple,
+                 loop: asyncio.AbstractEventLoop, context: Any = None) -> None:
+        self._context = contextvars.copy_context() if context is None else context
+        self._loop = loop
+        self._callback = callback
+        self._args = args
+        self._cancelled = False
+        self._repr = None
+        self._source_traceback = None
+        self._when = when
+        self._scheduled = False
+
+
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
     """An event loop on simulated time, as fast as the machine allows.
 
@@ -77,10 +99,31 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self) -> None:
         self._virtual_time_s = 0.0
+        self._inline = False   # (BaseEventLoop.__init__ may call_at: asyncio's heap first)
         super().__init__(selector=_VirtualSelector(self))
+        self._inline = _INLINE_RUN_ONCE and not self._debug
+        """This loop's own iteration (:meth:`_run_once`) and timer heap (:meth:`call_at`),
+        chosen once: debug mode at construction (or another asyncio) runs asyncio's."""
 
     def time(self) -> float:
         return self._virtual_time_s
+
+    def call_at(self, when: float, callback: Callable[..., object], *args: Any,
+                context: Any = None) -> asyncio.TimerHandle:
+        """asyncio's ``call_at``, the timer kept in the heap as ``(when, handle)``: heapq
+        compares the floats in C, where a handle's ``__lt__`` is a Python call (two to three
+        per push and per pop). The pops come in the same order: for equal ``when`` both
+        comparisons are False (the tuple's falls through to the handles', which compare their
+        equal ``when``), so the heap takes the same shape."""
+        if not self._inline:
+            return super().call_at(when, callback, *args, context=context)
+        if when is None:
+            raise TypeError("when cannot be None")
+        self._check_closed()  # type: ignore[attr-defined]
+        timer = _TimerHandle(when, callback, args, self, context)
+        heapq.heappush(self._scheduled, (when, timer))  # type: ignore[attr-defined]
+        timer._scheduled = True
+        return timer
 
     def _run_once(self) -> None:
         """Loop iterations, each as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step
@@ -91,7 +134,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         here the iterations follow one another until then without returning to it (the same
         iterations; one call and one set-up of these names a flight rather than an
         iteration). Debug mode runs asyncio's own (its slow-callback report)."""
-        if self._debug or not _INLINE_RUN_ONCE:
+        if not self._inline:
             super()._run_once()  # type: ignore[misc]
             return
         ready = self._ready  # type: ignore[attr-defined]
@@ -107,18 +150,18 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             n = len(sched)
             if n > min_handles and self._timer_cancelled_count / n > min_fraction:  # type: ignore[attr-defined]
                 kept = []
-                for handle in sched:
-                    if handle._cancelled:
-                        handle._scheduled = False
+                for entry in sched:
+                    if entry[1]._cancelled:
+                        entry[1]._scheduled = False
                     else:
-                        kept.append(handle)
+                        kept.append(entry)
                 heapq.heapify(kept)
                 self._scheduled = sched = kept  # type: ignore[attr-defined]
                 self._timer_cancelled_count = 0  # type: ignore[attr-defined]
             else:
-                while sched and sched[0]._cancelled:
+                while sched and sched[0][1]._cancelled:
                     self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
-                    heappop(sched)._scheduled = False
+                    heappop(sched)[1]._scheduled = False
             if ready or self._stopping or sched:  # type: ignore[attr-defined]
                 # the selector's wait with a timeout (0 when callbacks are ready)
                 sel._skipped += 1
@@ -127,7 +170,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                     sel._skipped = 0
                     events = real_select(0)
                 if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
-                    when = sched[0]._when
+                    when = sched[0][0]
                     if when > self._virtual_time_s:
                         self._virtual_time_s = when   # jump exactly to the deadline
                     # else a timer due now (its wait 0): asyncio's max(0, when - now) adds
@@ -138,10 +181,9 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 self._process_events(events)  # type: ignore[attr-defined]
             end_time = self._virtual_time_s + resolution
             while sched:
-                handle = sched[0]
-                if handle._when >= end_time:
+                if sched[0][0] >= end_time:
                     break
-                handle = heappop(sched)
+                handle = heappop(sched)[1]
                 handle._scheduled = False
                 ready.append(handle)
             for _ in range(len(ready)):
