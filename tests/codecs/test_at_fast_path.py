@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mocapnav.codecs.ardrone import ArdroneError
-from mocapnav.codecs.ardrone.at_decoder import _parse_careful, _parse_fast
+from mocapnav.codecs.ardrone.at_decoder import AtPcmd, _parse_careful, _parse_fast
 from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
 from mocapnav.core.tilt import TiltCommand
 
@@ -80,3 +80,22 @@ def test_the_session_s_datagram_is_pack_datagrams_s() -> None:
     e = AtEncoder()
     commands = [e.ref(fly=True), e.pcmd(TiltCommand(0.1, -0.2, 0.0, 0.05))]
     assert pack_datagrams(commands) == [b"".join(commands)]
+
+
+@settings(max_examples=400, deadline=None)
+@given(NORM, NORM, NORM, NORM, st.sampled_from([0, 1, 3]))
+def test_what_the_drone_makes_of_a_pcmd_is_the_clamped_values(r, p, g, y, flag) -> None:
+    """AtPcmd.command's fast path for four finite floats: _clamp_norm's values, bit for bit."""
+    from mocapnav.codecs.ardrone.common import _clamp_norm
+    from mocapnav.core.tilt import HOVER
+
+    pcmd = AtPcmd(1, flag, r, p, g, y)
+    try:
+        expected = (TiltCommand(*(_clamp_norm(v, "v") for v in (r, p, g, y)))
+                    if flag & 1 else HOVER)
+    except ArdroneError:
+        with pytest.raises(ArdroneError):
+            pcmd.command
+        return
+    got = pcmd.command
+    assert repr(got) == repr(expected) and got.hover is expected.hover

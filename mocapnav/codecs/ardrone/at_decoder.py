@@ -67,6 +67,13 @@ class _PcmdArgs(AtCommand):
         """What the drone does with it: flag bit 0 clear = hover, else the values clamped."""
         if not self.flag & _PCMD_FLAG_PROGRESSIVE:
             return HOVER
+        r, p, g, y = self.roll_cmd_norm, self.pitch_cmd_norm, self.gaz_cmd_norm, self.yaw_cmd_norm
+        if (type(r) is float and type(p) is float and type(g) is float and type(y) is float
+                and (r - r) + (p - p) + (g - g) + (y - y) == 0.0):
+            # four finite floats (what the decoder makes): _clamp_norm's arithmetic inline
+            return new_tilt_command(min(1.0, max(-1.0, r + 0.0)), min(1.0, max(-1.0, p + 0.0)),
+                                    min(1.0, max(-1.0, g + 0.0)), min(1.0, max(-1.0, y + 0.0)),
+                                    False)
         return new_tilt_command(
             _clamp_norm(self.roll_cmd_norm, "roll"),
             _clamp_norm(self.pitch_cmd_norm, "pitch"),

@@ -116,6 +116,16 @@ class ArdroneVehicle(VehicleModel):
     def draining(self) -> bool:
         return self.mode is not DroneMode.LANDED and self.mode is not DroneMode.EMERGENCY
 
+    def step_to(self, t_s: float) -> None:
+        """:meth:`VehicleModel.step_to` with :attr:`draining` inline (a step a frame)."""
+        span = t_s - self.t_s
+        if span <= 0.0:
+            return
+        self._integrate_span(t_s, span)
+        mode = self.mode
+        if mode is not DroneMode.LANDED and mode is not DroneMode.EMERGENCY:
+            self.battery_pct = max(0.0, self.battery_pct - self.p.battery_drain_pct_per_s * span)
+
     def _integrate_span(self, t_s: float, span_s: float) -> None:
         """Exact steps to ``t_s``: split where a command takes effect or the link times out,
         and at most ``substep_s`` long."""

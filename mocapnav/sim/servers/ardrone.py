@@ -250,19 +250,26 @@ class ArdroneEndpoint:
     def _on_at(self, data: bytes, sender: Addr) -> None:
         now = self.peer.clock.now_s()
         self._heard(sender, now)
-        self.stats.at_datagrams += 1
+        stats = self.stats
+        stats.at_datagrams += 1
         try:
             commands = self.decoder.feed(data)
         except ArdroneError:
-            self.stats.malformed += 1
+            stats.malformed += 1
             return
         if commands:
             self._last_command_s = now
         for command in commands:
-            self.stats.commands += 1
+            stats.commands += 1
             if self.record:
                 self.received.append((now, command))
-            self._handle(command)
+            kind = type(command)
+            if kind is AtPcmd:   # the link's cycle, REF and PCMD: _handle's first cases
+                self.peer.receive_pcmd(command.command)
+            elif kind is AtRef:
+                self._on_ref(command)
+            else:
+                self._handle(command)
 
     def _handle(self, command: AtCommand) -> None:
         match command:
