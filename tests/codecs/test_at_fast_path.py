@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from mocapnav.codecs.ardrone import ArdroneError
 from mocapnav.codecs.ardrone.at_decoder import AtPcmd, _parse_careful, _parse_fast
-from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
+from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams, pack_own
 from mocapnav.core.tilt import TiltCommand
 
 NAMES = ["REF", "PCMD", "PCMD_MAG", "CTRL", "COMWDG", "CALIB", "FTRIM", "CONFIG", "LED"]
@@ -76,10 +76,12 @@ def test_the_pcmd_fast_path_sends_the_careful_bytes(r, p, g, y, hover, seq) -> N
     assert fast.next_seq == careful.next_seq == seq + 1
 
 
-def test_the_session_s_datagram_is_pack_datagrams_s() -> None:
+def test_the_session_s_packing_is_pack_datagrams_s() -> None:
     e = AtEncoder()
-    commands = [e.ref(fly=True), e.pcmd(TiltCommand(0.1, -0.2, 0.0, 0.05))]
-    assert pack_datagrams(commands) == [b"".join(commands)]
+    cycle = [e.ref(fly=True), e.pcmd(TiltCommand(0.1, -0.2, 0.0, 0.05))]
+    settings = [e.config_ids("a" * 8, "b" * 8, "c" * 8), e.config("x:" + "y" * 240, "z" * 250)]
+    for commands in ([], cycle, cycle * 3, settings * 3, [e.comwdg()] + settings * 4):
+        assert pack_own(commands) == pack_datagrams(commands)
 
 
 @settings(max_examples=400, deadline=None)

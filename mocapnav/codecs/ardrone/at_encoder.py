@@ -209,3 +209,12 @@ def pack_datagrams(commands: Iterable[bytes], max_bytes: int = MAX_DATAGRAM_BYTE
     if current:
         datagrams.append(bytes(current))
     return datagrams
+
+
+def pack_own(commands: list[bytes]) -> list[bytes]:
+    """``pack_datagrams(commands)`` for an :class:`AtEncoder`'s own commands (whole,
+    CR-terminated, each within a datagram): their concatenation when it fits one datagram
+    (what greedy packing gives), without the checks of a caller's bytes."""
+    if commands and sum(map(len, commands)) <= MAX_DATAGRAM_BYTES:
+        return [b"".join(commands)]
+    return pack_datagrams(commands)

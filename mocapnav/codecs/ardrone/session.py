@@ -71,7 +71,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
+from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_own
 from mocapnav.codecs.ardrone.common import (
     ALTITUDE_MAX_KEY,
     APPLICATION_ID_KEY,
@@ -79,7 +79,6 @@ from mocapnav.codecs.ardrone.common import (
     CONTROL_YAW_KEY,
     CTRL_MODE_ACK,
     EULER_ANGLE_MAX_KEY,
-    MAX_DATAGRAM_BYTES,
     NAVDATA_OPTIONS_KEY,
     NAVDATA_PORT,
     NAVDATA_WAKEUP,
@@ -503,23 +502,20 @@ class ArdroneSession:
 
     def _levels(self, now_s: float) -> list[bytes]:
         """REF and PCMD for the newest command: both are levels, resent every cycle (the REF
-        left out while :meth:`_fly_bit` is unsure). The inputs and the fly bit worked out once
-        for the level, the REF and the PCMD (what _inputs_level and _ref each work out)."""
+        left out while :meth:`_fly_bit` is unsure); the inputs worked out once for all three."""
         inputs = ardrone_inputs(self._command, self.tilt)   # clamps and zeroes NaN
         fly = self._fly_bit(inputs.fly, now_s)
         self._level = fly, inputs.emergency
-        ref = self._ref_of(inputs, fly)
-        pcmd = self._encoder.pcmd(inputs.tilt)
-        return [pcmd] if ref is None else [ref, pcmd]
+        ref = self._ref(now_s, inputs, fly)
+        return ([] if ref is None else [ref]) + [self._encoder.pcmd(inputs.tilt)]
 
-    def _ref(self, now_s: float) -> bytes | None:
-        """The REF of the newest command's level (None: none, see :meth:`_fly_bit`)."""
-        inputs = ardrone_inputs(self._command, self.tilt)
-        return self._ref_of(inputs, None if inputs.emergency else
-                            self._fly_bit(inputs.fly, now_s))
-
-    def _ref_of(self, inputs: ArdroneInputs, fly: bool | None) -> bytes | None:
-        """:meth:`_ref` for ``inputs`` and their fly bit (unread in an emergency)."""
+    def _ref(self, now_s: float, inputs: ArdroneInputs | None = None,
+             fly: bool | None = None) -> bytes | None:
+        """The REF of the newest command's level (None: none, see :meth:`_fly_bit`); or of
+        ``inputs`` and their ``fly`` bit."""
+        if inputs is None:
+            inputs = ardrone_inputs(self._command, self.tilt)
+            fly = None if inputs.emergency else self._fly_bit(inputs.fly, now_s)
         if inputs.emergency:
             # bit 8 toggles the drone's emergency state: hold it only until navdata shows it
             in_emergency = self._packet is not None and self._packet.emergency
@@ -536,16 +532,9 @@ class ArdroneSession:
                               if scheduled else now_s + self.period_s)
 
     def _send_at(self, commands: list[bytes]) -> None:
-        """``commands`` (this session's encoder's, whole and CR-terminated) packed into
-        datagrams: what ``pack_datagrams`` makes, without its checks of a caller's bytes when
-        they fit one datagram (then greedy packing is their concatenation)."""
-        if commands and sum(map(len, commands)) <= MAX_DATAGRAM_BYTES:
-            self._out.append((Port.AT, b"".join(commands)))
+        for datagram in pack_own(commands):
+            self._out.append((Port.AT, datagram))
             self.stats.sent += 1
-        else:
-            for datagram in pack_datagrams(commands):
-                self._out.append((Port.AT, datagram))
-                self.stats.sent += 1
         self.stats.at_commands += len(commands)
 
     def _take_events(self) -> list[SessionEvent]:

@@ -35,7 +35,7 @@ from collections import deque
 import numpy as np
 
 from mocapnav.core.simparams import VehicleParams
-from mocapnav.core.frames import TWO_PI, wrap_to_pi
+from mocapnav.core.frames import TWO_PI
 from mocapnav.core.tilt import G_MPS2, HOVER, TiltCommand
 from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.vehicle import VehicleModel
