@@ -167,7 +167,8 @@ class Simulator:
         noise = rng.standard_normal(n_bias + 4).tolist()
         bias = self.bias.step_with(self.period_s, noise if n_bias else ())
         occluded_mode = None
-        for occ in self.scenario.occlusions:
+        scenario = self.scenario
+        for occ in scenario.occlusions:
             if occ.covers(t):
                 occluded_mode = occ.mode
         raw = self._raw
@@ -177,22 +178,22 @@ class Simulator:
                                 else (u < m.burst_p_lose))
             if self._burst_lost and occluded_mode is None:
                 occluded_mode = "absent"
-        self.truth.append(TruthSample(t, (v.x_w_m, v.y_w_m, v.z_w_m), v.yaw_w_rad, v.mode,
-                                      occluded_mode is not None))
+        x, y, z, yaw_v = v.x_w_m, v.y_w_m, v.z_w_m, v.yaw_w_rad
+        self.truth.append(TruthSample(t, (x, y, z), yaw_v, v.mode, occluded_mode is not None))
         bodies: list[BodyPose] = []
         if occluded_mode != "absent":
-            px = v.x_w_m + bias[0] + m.pos_noise_m * noise[n_bias]
-            py = v.y_w_m + bias[1] + m.pos_noise_m * noise[n_bias + 1]
-            pz = v.z_w_m + bias[2] + m.pos_noise_m * noise[n_bias + 2]
+            sigma = m.pos_noise_m
+            px = x + bias[0] + sigma * noise[n_bias]
+            py = y + bias[1] + sigma * noise[n_bias + 1]
+            pz = z + bias[2] + sigma * noise[n_bias + 2]
             if m.outlier_p > 0.0 and (rng.random() if raw is None else
                                       (raw() >> 11) * _2_TO_MINUS_53) < m.outlier_p:
                 px += m.outlier_m
-            yaw = wrap_to_pi(v.yaw_w_rad + m.yaw_noise_rad * noise[n_bias + 3]
-                             + self._yaw_offset_rad)
+            yaw = wrap_to_pi(yaw_v + m.yaw_noise_rad * noise[n_bias + 3] + self._yaw_offset_rad)
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
-            bodies.append(new_body_pose(self.scenario.drone_name, (px, py, pz), q, yaw,
+            bodies.append(new_body_pose(scenario.drone_name, (px, py, pz), q, yaw,
                                         occluded_mode is None, -1))
-        if self.scenario.obstacles:
+        if scenario.obstacles:
             quats = self._obstacle_q
             for ob in self._obstacles_now(t):
                 q = quats.get(ob.yaw_w_rad)
