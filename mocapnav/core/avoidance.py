@@ -47,9 +47,9 @@ from mocapnav.core.checked import (
     Checked,
     num,
 )
-from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
+from mocapnav.core.records import fast_new
 from mocapnav.core.route import Room, RouteFollower, RouteParams
-from mocapnav.core.types import Obstacle, VelocityCommand
+from mocapnav.core.types import Obstacle, VelocityCommand, new_velocity_command
 from mocapnav.core.yielding import NO_YIELD, Yielder
 
 ACTIVE_WEIGHT = 0.05  # below this the repulsion is "inactive" (for stall logic and telemetry)
@@ -103,16 +103,19 @@ def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, fl
     """Vector (x, y) from the closest point of the box to ``(px, py)`` and its length, world
     frame, metres. Inside the box the length is negative (penetration depth) and the vector
     points out through the nearest face."""
-    c = math.cos(ob.yaw_w_rad)
-    s = math.sin(ob.yaw_w_rad)
-    dx = px - ob.c_w_m[0]
-    dy = py - ob.c_w_m[1]
+    yaw = ob.yaw_w_rad
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    cw, size = ob.c_w_m, ob.size_m
+    dx = px - cw[0]
+    dy = py - cw[1]
     lx = c * dx + s * dy           # into the box frame: R(-yaw)
     ly = -s * dx + c * dy
-    hx = 0.5 * ob.size_m[0]
-    hy = 0.5 * ob.size_m[1]
-    ox = lx - (hx if lx > hx else (max(lx, -hx)))
-    oy = ly - (hy if ly > hy else (max(ly, -hy)))
+    hx = 0.5 * size[0]
+    hy = 0.5 * size[1]
+    # the clamp max(l, -h) as a comparison: the same value, no call
+    ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+    oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
     if ox == 0.0 and oy == 0.0:    # inside: leave through the nearest face
         px_in, py_in = hx - abs(lx), hy - abs(ly)
         if px_in < py_in:
@@ -124,9 +127,30 @@ def surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, fl
     return (c * ox - s * oy, s * ox + c * oy, dist)
 
 
+def _surface_dist(px: float, py: float, cx: float, cy: float, yaw: float,
+                  size: tuple[float, float]) -> float:
+    """:func:`surface_offset`'s length for a box centred at ``(cx, cy)`` (the same operations
+    in the same order, without turning the vector back into the world)."""
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    dx = px - cx
+    dy = py - cy
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    hx = 0.5 * size[0]
+    hy = 0.5 * size[1]
+    ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+    oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+    if ox == 0.0 and oy == 0.0:
+        px_in, py_in = hx - abs(lx), hy - abs(ly)
+        return -px_in if px_in < py_in else -py_in
+    return math.hypot(ox, oy)
+
+
 def clearance_m(px: float, py: float, ob: Obstacle, hull_radius_m: float) -> float:
     """Signed distance from the hull (a circle of ``hull_radius_m``) to the box surface."""
-    return surface_offset(px, py, ob)[2] - hull_radius_m
+    cw = ob.c_w_m
+    return _surface_dist(px, py, cw[0], cw[1], ob.yaw_w_rad, ob.size_m) - hull_radius_m
 
 
 def repulsion_w(
@@ -135,6 +159,9 @@ def repulsion_w(
     """World-frame repulsion velocity (m/s), strongest weight ``s`` and minimum clearance (m,
     ``inf`` without obstacles)."""
     return _repulsion(px, py, obstacles, p)[:4]
+
+
+FAR_PAD_M = 1e-6    # the pre-test's margin over the float rounding of the exact distance
 
 
 def _repulsion(
@@ -147,33 +174,73 @@ def _repulsion(
     ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) that of a
     clearance ``influence_m - yield_clearance_m`` larger (none at the lane's edge) while the
     clearance is ``safe_m`` or more (the drone waits for it; crossing ahead of it, -inf:
-    always)."""
+    always).
+
+    A box far from the drone is passed over by a bounding test first: its clearance is at
+    least ``|p - c| - (hx + hy) - hull`` (the box lies within ``hx + hy`` of its centre, ``h``
+    its half sizes, in absolute value), so when that exceeds both the weighing reach
+    (``influence_m`` less the largest shift down) and the least clearance so far, by
+    ``FAR_PAD_M`` (far above the rounding of the exact distance, below 1e-12 m within
+    ``LENGTH_MAX_M``), the box can neither weigh nor lower the minimum: the same result as
+    measuring it."""
     rx = ry = 0.0
     s_max = 0.0
     min_clear = math.inf
     strongest: Obstacle | None = None
     slope, centre, infl, hull = p.slope_per_m, p.centre_m, p.influence_m, p.hull_radius_m
     slow = p.moving_min_mps * p.moving_min_mps
+    yield_shift = infl - p.yield_clearance_m
+    lowest = min(0.0, still_shift_m, yield_shift)   # the most a shift lowers a clearance
+    weighs = infl - lowest      # a clearance this large or more has no weight
+    pad = hull + FAR_PAD_M
+    exp, hypot, copysign = math.exp, math.hypot, math.copysign
     for ob in obstacles:
-        ux, uy, dist = surface_offset(px, py, ob)
+        cw, size = ob.c_w_m, ob.size_m
+        dx = px - cw[0]
+        dy = py - cw[1]
+        hx = 0.5 * size[0]
+        hy = 0.5 * size[1]
+        far = (weighs if weighs > min_clear else min_clear) + pad \
+            + (hx if hx >= 0.0 else -hx) + (hy if hy >= 0.0 else -hy)
+        if far > 0.0 and dx * dx + dy * dy > far * far:
+            continue            # beyond reach and the least clearance so far (docstring)
+        # surface_offset, inline (the same operations in the same order)
+        yaw = ob.yaw_w_rad
+        c = math.cos(yaw)
+        s = math.sin(yaw)
+        lx = c * dx + s * dy
+        ly = -s * dx + c * dy
+        ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+        oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+        if ox == 0.0 and oy == 0.0:
+            px_in, py_in = hx - abs(lx), hy - abs(ly)
+            if px_in < py_in:
+                ox, oy, dist = copysign(1.0, lx), 0.0, -px_in
+            else:
+                ox, oy, dist = 0.0, copysign(1.0, ly), -py_in
+        else:
+            dist = hypot(ox, oy)
+        ux = c * ox - s * oy
+        uy = s * ox + c * oy
         d = dist - hull
-        min_clear = min(min_clear, d)
+        if d < min_clear:
+            min_clear = d
         vx, vy = ob.v_w_mps
         moving = vx * vx + vy * vy >= slow
         if not moving:
             d += still_shift_m
-        elif ob.name in yielded and d >= safe_m:
-            d += p.influence_m - p.yield_clearance_m
+        elif d >= safe_m and ob.name in yielded:
+            d += yield_shift
         if d >= infl:
             continue
-        norm = math.hypot(ux, uy)
+        norm = hypot(ux, uy)
         if norm == 0.0:
             continue
         e = -slope * (d - centre)
-        f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
+        f = 1.0 - 1.0 / (1.0 + exp(e)) if e < 700.0 else 1.0
         ux, uy = ux / norm, uy / norm
         if moving:
-            ux, uy = _aside(ux, uy, vx, vy, px - ob.c_w_m[0], py - ob.c_w_m[1])
+            ux, uy = _aside(ux, uy, vx, vy, dx, dy)
         rx += f * ux
         ry += f * uy
         if f > s_max:
@@ -181,7 +248,7 @@ def _repulsion(
             # the escape slides around still boxes only: around a walker it would follow it
             strongest = None if moving else ob
     v = p.repulsion_max_mps
-    return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
+    return rx * v, ry * v, (s_max if s_max < 1.0 else 1.0), min_clear, strongest
 
 
 def _aside(ux: float, uy: float, vx: float, vy: float, rx: float, ry: float
@@ -239,9 +306,9 @@ def closest_approach(px: float, py: float, ob: Obstacle, p: AvoidanceParams
     if closing <= 0.0:
         return None
     t = min(closing / vv, p.threat_horizon_s)
-    moved = Obstacle(ob.name, (ob.c_w_m[0] + vx * t, ob.c_w_m[1] + vy * t), ob.size_m,
-                     ob.yaw_w_rad)
-    return t, clearance_m(px, py, moved, p.hull_radius_m)
+    # the box moved to c + v t (its clearance there, without building the moved box)
+    return t, _surface_dist(px, py, ob.c_w_m[0] + vx * t, ob.c_w_m[1] + vy * t, ob.yaw_w_rad,
+                            ob.size_m) - p.hull_radius_m
 
 
 def _ramp(x: float, full: float, horizon: float) -> float:
@@ -378,6 +445,16 @@ def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
     return -1 if toward < -MISS_DEAD_M else 1
 
 
+def _all_zero_velocity(obstacles: Sequence[Obstacle]) -> bool:
+    """Every box's velocity exactly zero (a still box's track): with ``moving_min_mps`` > 0
+    each is still by :func:`_still`'s and :func:`threats`' tests alike."""
+    for o in obstacles:
+        v = o.v_w_mps
+        if v[0] != 0.0 or v[1] != 0.0:
+            return False
+    return True
+
+
 def _still(obstacles: Sequence[Obstacle], p: AvoidanceParams) -> list[Obstacle]:
     slow = p.moving_min_mps * p.moving_min_mps
     return [o for o in obstacles if o.v_w_mps[0] ** 2 + o.v_w_mps[1] ** 2 < slow]
@@ -430,6 +507,9 @@ class AvoidanceOutput:
     steered: bool = False   # the field bends the command (repelled or routed), or did so
     #                         within STEER_SETTLE_S (the drone still carries that motion)
     yield_mps: float | None = None   # the speed limit along the way for a walker's crossing
+
+
+_new_output = fast_new(AvoidanceOutput)   # every field, positionally: one per step
 
 
 class PotentialField:
@@ -485,8 +565,14 @@ class PotentialField:
         goal = (goal_w_m[0], goal_w_m[1])
         gx, gy = goal[0] - px, goal[1] - py
         dist = math.hypot(gx, gy)
-        # everything is combined in the world frame; one rotation takes it to the body
-        cx, cy = body_to_world_xy(cmd_b.v_b_mps[0], cmd_b.v_b_mps[1], yaw_w_rad)
+        # everything is combined in the world frame; one rotation takes it to the body (the
+        # yaw's cosine and sine serve both turns: frames.body_to_world_xy, world_to_body_xy)
+        cos_y, sin_y = math.cos(yaw_w_rad), math.sin(yaw_w_rad)
+        bvx, bvy = cmd_b.v_b_mps[0], cmd_b.v_b_mps[1]
+        cx, cy = cos_y * bvx - sin_y * bvy, sin_y * bvx + cos_y * bvy
+        # every box still (velocity exactly zero, the tracks' still box): the still ones are
+        # all of them and none is a threat (the same lists and results, without the passes)
+        all_still = p.moving_min_mps > 0.0 and _all_zero_velocity(obstacles)
         carrot = None
         line = False            # flown along the line to the goal (:func:`along_line`)
         if goal != self._goal:
@@ -497,8 +583,8 @@ class PotentialField:
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
             # waited for along the way)
-            carrot = self.router.update(t_s, (px, py), goal,
-                                        _still(obstacles, p) if waits else obstacles)
+            carrot = self.router.update(t_s, (px, py), goal, obstacles if all_still or not waits
+                                        else _still(obstacles, p))
         elif self.router.route is not None:
             self.router.reset()
         yo = NO_YIELD
@@ -521,8 +607,8 @@ class PotentialField:
             self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
-        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides,
-                        yo.planned, safe) if obstacles else []
+        found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides, yo.planned, safe) \
+            if obstacles and not (all_still and not self._threat_sides) else []
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
             carrot = None           # a walker closing in has priority over the way to the goal
         # on a way known to be free (a route planned route_clearance_m clear of the still
@@ -531,7 +617,7 @@ class PotentialField:
         # (it held a drone off a waypoint 0.3 m from two boxes until the mission's time
         # limit; at the route's own clearance it pushed the drone out to about that shift:
         # routes planned nearer than it flew no shorter)
-        known = not any(th.w >= ACTIVE_WEIGHT for th in found) and (
+        known = not (found and any(th.w >= ACTIVE_WEIGHT for th in found)) and (
             carrot is not None or (p.plan_routes and route and bool(obstacles)
                                    and self.router.clear))
         rx, ry, s, min_clear, strongest = _repulsion(
@@ -582,23 +668,27 @@ class PotentialField:
             if into < 0.0:
                 cx, cy = cx - th.w * into * nx, cy - th.w * into * ny
             s = max(s, th.w)
-        s = min(1.0, s)
-        k = 1.0 - p.blend * s
-        vx_b, vy_b = world_to_body_xy(k * cx + p.blend * rx, k * cy + p.blend * ry, yaw_w_rad)
+        s = s if s < 1.0 else 1.0       # min(1.0, s)
+        blend = p.blend
+        k = 1.0 - blend * s
+        wx, wy = k * cx + blend * rx, k * cy + blend * ry
+        vx_b, vy_b = cos_y * wx + sin_y * wy, -sin_y * wx + cos_y * wy
         lim = p.out_max_mps
-        big = max(abs(vx_b), abs(vy_b))
-        if line and big > lim:      # scaled, not cut per axis: a cut axis bends it again
-            vx_b, vy_b = vx_b * lim / big, vy_b * lim / big
-        vx_b = lim if vx_b > lim else (max(vx_b, -lim))
-        vy_b = lim if vy_b > lim else (max(vy_b, -lim))
-        cmd = VelocityCommand((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
+        if line:
+            big = max(abs(vx_b), abs(vy_b))
+            if big > lim:           # scaled, not cut per axis: a cut axis bends it again
+                vx_b, vy_b = vx_b * lim / big, vy_b * lim / big
+        # each clamped to +-lim: lim if v > lim else max(v, -lim), as comparisons
+        vx_b = lim if vx_b > lim else (-lim if -lim > vx_b else vx_b)
+        vy_b = lim if vy_b > lim else (-lim if -lim > vy_b else vy_b)
+        cmd = new_velocity_command((vx_b, vy_b, cmd_b.v_b_mps[2]), cmd_b.yaw_rate_radps)
         ahead = tuple(self.router.route) if carrot is not None and self.router.route else ()
         if s >= ACTIVE_WEIGHT or ahead or self._yielding:
             self._t_steered_s = t_s
             self._leg_steered = True
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
-        return AvoidanceOutput(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
-                               tuple(found), steered, yo.limit_mps)
+        return _new_output(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
+                           tuple(found), steered, yo.limit_mps)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:

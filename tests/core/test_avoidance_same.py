@@ -1,0 +1,144 @@
+"""core/avoidance.py made cheaper without changing any output, pinned by a digest: seeded
+boxes (still and walking, overlapping to far, some with the drone inside) against seeded
+points through ``surface_offset``, ``clearance_m``, ``repulsion_w``, ``_repulsion`` (with the
+still and the yield shifts), ``closest_approach`` and ``_free_room``; and seeded flights
+through ``PotentialField.update``: a drone that follows the field's command (its body-frame
+velocity turned to the world, integrated at 30 Hz) toward waypoints past still boxes and
+walkers, with routes and the yield (the defaults), routes only, and neither (the escape),
+every output field of every step. Every float goes into the digest by its bits
+(``float.hex``). ``DIGEST`` is what cb57819 gives: ``python -c "import sys;
+sys.path.insert(0, 'tests/core'); import test_avoidance_same as t; print(t.digest())"`` run
+in that tree. A deliberate change to what the field does changes it: say so in the commit
+and take the new digest."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+
+import numpy as np
+
+from mocapnav.core.avoidance import (
+    AvoidanceParams,
+    PotentialField,
+    _free_room,
+    _repulsion,
+    clearance_m,
+    closest_approach,
+    repulsion_w,
+    surface_offset,
+)
+from mocapnav.core.types import Obstacle, VelocityCommand
+
+DIGEST = "117e927a4ee8e00741f4502592cd5a3825616ae19ca62394bf10b3c2c6e4f440"
+
+
+def _h(x: object) -> str:
+    """Floats by their bits, everything else by repr, recursively."""
+    if isinstance(x, float):
+        return x.hex()
+    if isinstance(x, (tuple, list)):
+        return "(" + ",".join(_h(v) for v in x) + ")"
+    if isinstance(x, (frozenset, set)):
+        return "{" + ",".join(sorted(_h(v) for v in x)) + "}"
+    if isinstance(x, Obstacle):
+        return _h((x.name, x.c_w_m, x.size_m, x.yaw_w_rad, x.v_w_mps, x.turns_w_m,
+                   x.v_spread_mps))
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return type(x).__name__ + _h(tuple(getattr(x, f.name) for f in dataclasses.fields(x)))
+    return repr(x)
+
+
+def _boxes(rng: np.random.Generator, n: int, walkers: int) -> list[Obstacle]:
+    out = []
+    for i in range(n):
+        c = (float(rng.uniform(-2.0, 2.0)), float(rng.uniform(-1.5, 1.5)))
+        size = (float(rng.uniform(0.0, 0.8)), float(rng.uniform(0.05, 0.8)))
+        yaw = float(rng.choice([0.0, -0.0, float(rng.uniform(-math.pi, math.pi))]))
+        v = (0.0, 0.0)
+        if i < walkers:
+            a = float(rng.uniform(-math.pi, math.pi))
+            sp = float(rng.choice([0.04, 0.2, 0.4, 0.05]))
+            v = (sp * math.cos(a), sp * math.sin(a))
+        out.append(Obstacle(f"b{i}", c, size, yaw, v))
+    return out
+
+
+def _points(rng: np.random.Generator, boxes: list[Obstacle], k: int
+            ) -> list[tuple[float, float]]:
+    """Points near, on and inside the boxes, and far."""
+    pts = [(float(x), float(y)) for x, y in rng.uniform(-3.0, 3.0, (k, 2))]
+    for b in boxes:
+        pts.append(b.c_w_m)
+        pts.append((b.c_w_m[0] + 0.5 * b.size_m[0], b.c_w_m[1]))
+        pts.append((b.c_w_m[0] + float(rng.normal(0.0, 0.3)),
+                    b.c_w_m[1] + float(rng.normal(0.0, 0.3))))
+    return pts
+
+
+def _pure(out: hashlib._Hash) -> None:
+    p = AvoidanceParams()
+    rng = np.random.default_rng(20261224)
+    for case in range(60):
+        boxes = _boxes(rng, int(rng.integers(0, 9)), int(rng.integers(0, 3)))
+        for px, py in _points(rng, boxes, 25):
+            for ob in boxes:
+                out.update(_h((surface_offset(px, py, ob), clearance_m(px, py, ob, 0.3),
+                               closest_approach(px, py, ob, p))).encode())
+            out.update(_h(repulsion_w(px, py, boxes, p)).encode())
+            for shift, yielded, safe in ((0.35, frozenset(), 0.1),
+                                         (0.0, frozenset({"b0", "b1"}), 0.1),
+                                         (-0.2, frozenset({"b0"}), -math.inf)):
+                out.update(_h(_repulsion(px, py, boxes, p, shift, yielded, safe)).encode())
+            out.update(_h((_free_room(px, py, boxes, p), _free_room(px, py, boxes, p, "b0")))
+                       .encode())
+
+
+def _flight(out: hashlib._Hash, p: AvoidanceParams, seed: int) -> None:
+    rng = np.random.default_rng([seed, 7])
+    boxes = _boxes(rng, int(rng.integers(1, 7)), int(rng.integers(0, 3)))
+    room = (-3.0, 3.0, -2.5, 2.5) if seed % 2 else None
+    field = PotentialField(p, room)
+    x, y, yaw = -2.6, float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-math.pi, math.pi))
+    goals = [(2.6, float(rng.uniform(-0.6, 0.6)), 1.0), (-2.6, 0.0, 1.0)]
+    t, dt, leg = 0.0, 1.0 / 30.0, 0
+    for k in range(900):
+        goal = goals[leg]
+        if math.hypot(goal[0] - x, goal[1] - y) < 0.15:
+            leg = (leg + 1) % len(goals)
+            goal = goals[leg]
+        # a P controller's body command toward the goal, saturated per axis
+        ex, ey = goal[0] - x, goal[1] - y
+        c, s = math.cos(yaw), math.sin(yaw)
+        bx, by = c * ex + s * ey, -s * ex + c * ey
+        cmd = VelocityCommand((max(-0.5, min(0.5, 1.2 * bx)), max(-0.5, min(0.5, 1.2 * by)),
+                               0.0), 0.1)
+        obs = [dataclasses.replace(b, c_w_m=(b.c_w_m[0] + b.v_w_mps[0] * t,
+                                             b.c_w_m[1] + b.v_w_mps[1] * t)) for b in boxes]
+        manual = k % 300 > 270
+        av = field.update(t, (x, y, 1.0), yaw, goal, cmd, obs, route=not manual)
+        out.update(_h((av, field.escape_side, field.escape_from, field.stalls,
+                       field.escape_flips, field.yield_gave_up)).encode())
+        if k == 450:
+            field.reset()
+        vx, vy = av.command.v_b_mps[0], av.command.v_b_mps[1]
+        x += (c * vx - s * vy) * dt
+        y += (s * vx + c * vy) * dt
+        yaw = math.remainder(yaw + 0.1 * dt, 2.0 * math.pi)
+        t += dt
+
+
+def digest() -> str:
+    out = hashlib.sha256()
+    _pure(out)
+    base = AvoidanceParams()
+    for seed in range(24):
+        _flight(out, base, seed)
+        _flight(out, dataclasses.replace(base, yield_walkers=False), seed)
+        _flight(out, dataclasses.replace(base, plan_routes=False, yield_walkers=False), seed)
+    return out.hexdigest()
+
+
+def test_the_field_is_cb57819s_to_the_bit() -> None:
+    assert digest() == DIGEST
