@@ -51,14 +51,18 @@ class Pid:
         the output saturates in the error's direction (conditional integration), so a long leg
         does not wind it up into an overshoot."""
         g = self.gains
-        if integrate and self._e_prev is not None and dt_s > 0.0:
+        out_max = g.out_max
+        e_prev = self._e_prev
+        if integrate and e_prev is not None and dt_s > 0.0:
             u = g.kp * error + self.integral - g.kd * rate
-            if not ((u >= g.out_max and error > 0.0) or (u <= -g.out_max and error < 0.0)):
-                i = self.integral + g.ki * 0.5 * (error + self._e_prev) * dt_s
-                self.integral = g.i_max if i > g.i_max else (max(i, -g.i_max))
+            if not ((u >= out_max and error > 0.0) or (u <= -out_max and error < 0.0)):
+                i = self.integral + g.ki * 0.5 * (error + e_prev) * dt_s
+                i_max = g.i_max
+                # clamped: i_max if i > i_max else max(i, -i_max), as comparisons
+                self.integral = i_max if i > i_max else (-i_max if -i_max > i else i)
         self._e_prev = error
         u = g.kp * error + self.integral - g.kd * rate
-        return g.out_max if u > g.out_max else (max(u, -g.out_max))
+        return out_max if u > out_max else (-out_max if -out_max > u else u)
 
 
 class PositionController:
@@ -75,17 +79,17 @@ class PositionController:
 
     def update(self, sp: Setpoint, est: Estimate, integrate_xy: bool = True) -> VelocityCommand:
         """``integrate_xy`` False holds the horizontal integrals (see :meth:`Pid.update`)."""
-        dt = 0.0 if self._t_prev is None else max(0.0, est.t_s - self._t_prev)
-        self._t_prev = est.t_s
-        vx_w = self.x.update(sp.p_w_m[0] - est.p_w_m[0], est.v_w_mps[0], dt, integrate_xy)
-        vy_w = self.y.update(sp.p_w_m[1] - est.p_w_m[1], est.v_w_mps[1], dt, integrate_xy)
-        vz = self.z.update(sp.p_w_m[2] - est.p_w_m[2], est.v_w_mps[2], dt)
+        t, t_prev = est.t_s, self._t_prev
+        dt = 0.0 if t_prev is None else (t - t_prev if t - t_prev > 0.0 else 0.0)  # max(0, .)
+        self._t_prev = t
+        sp_p, p, v = sp.p_w_m, est.p_w_m, est.v_w_mps
+        vx_w = self.x.update(sp_p[0] - p[0], v[0], dt, integrate_xy)
+        vy_w = self.y.update(sp_p[1] - p[1], v[1], dt, integrate_xy)
+        vz = self.z.update(sp_p[2] - p[2], v[2], dt)
         r = self.yaw.update(wrap_to_pi(sp.yaw_w_rad - est.yaw_w_rad), est.yaw_rate_radps, dt)
         vx_b, vy_b = world_to_body_xy(vx_w, vy_w, est.yaw_w_rad)
-        vx_b = _clamp(vx_b, self.x.gains.out_max)
-        vy_b = _clamp(vy_b, self.y.gains.out_max)
+        lx, ly = self.x.gains.out_max, self.y.gains.out_max
+        vx_b = lx if vx_b > lx else (-lx if -lx > vx_b else vx_b)    # clamped per body axis
+        vy_b = ly if vy_b > ly else (-ly if -ly > vy_b else vy_b)
         return new_velocity_command((vx_b, vy_b, vz), r)
 
-
-def _clamp(v: float, limit: float) -> float:
-    return limit if v > limit else (max(v, -limit))

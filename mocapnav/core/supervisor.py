@@ -83,7 +83,8 @@ class Timeouts:
     link_timeout_s: float = 1.0   # a vehicle silent longer is lost (the flight's link_up)
 
 
-_AIRBORNE_PHASES = frozenset({Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING})
+# a tuple: membership by identity, no enum __hash__ (a Python call) each step
+_AIRBORNE_PHASES = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING)
 
 
 class OnFinish(enum.Enum):
@@ -253,7 +254,7 @@ class Supervisor:
             self._abort_in_air(t_s, self.reason, problem)
 
         # a handler returns the command, or None when it moved to a phase that acts now
-        while (out := self._handlers[self.phase](self, t_s, est, mode, obstacles)) is None:
+        while (out := self._handlers[self.phase._name_](self, t_s, est, mode, obstacles)) is None:
             pass
         return out
 
@@ -386,8 +387,9 @@ class Supervisor:
         return SupervisorOutput(LinkCommand(LinkAction.IDLE if not mode.airborne
                                             else LinkAction.HOVER))
 
-    _handlers = {Phase.WAIT_POSE: _wait_pose, Phase.TAKEOFF: _takeoff, Phase.MISSION: _mission,
-                 Phase.HOLD: _hold, Phase.LANDING: _landing, Phase.DONE: _done}
+    _handlers = {ph.name: h for ph, h in (   # by name: a str's cached hash, no enum __hash__
+        (Phase.WAIT_POSE, _wait_pose), (Phase.TAKEOFF, _takeoff), (Phase.MISSION, _mission),
+        (Phase.HOLD, _hold), (Phase.LANDING, _landing), (Phase.DONE, _done))}
 
     def _finish(self, t_s: float) -> None:
         self.t_end_s = t_s
