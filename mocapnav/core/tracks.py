@@ -38,9 +38,12 @@ import math
 from dataclasses import dataclass
 
 from mocapnav.core.checked import DAY_S, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
+from mocapnav.core.records import fast_new
 from mocapnav.core.types import Obstacle
 
 TURN_APART_M = 0.1   # a turn this near the new one is the same end of the beat
+_ZERO_V = (0.0, 0.0)
+_new_obstacle = fast_new(Obstacle)   # every field, positionally: one per box and step
 REVERSE_SHARE = 0.5  # a raw velocity against the motion this large (of |v|) is a turn
 
 
@@ -90,7 +93,19 @@ class ObstacleTracks:
             return
         tr.t_s, tr.c_w_m, tr.size_m, tr.yaw_w_rad = t_s, c, size_m, yaw_w_rad
         dt = t_s - tr.t_ref_s
-        if dt < self.p.min_dt_s:
+        p = self.p
+        if dt < p.min_dt_s:
+            return
+        ref, v0, s0 = tr.c_ref_w_m, tr.v_w_mps, tr.v_slow_w_mps
+        if (c[0] == ref[0] and c[1] == ref[1] and v0[0] == 0.0 and v0[1] == 0.0
+                and s0[0] == 0.0 and s0[1] == 0.0 and p.moving_min_mps > 0.0
+                and p.v_max_mps >= 0.0):
+            # a still box where it was: the raw velocity is a zero, and a zero filtered
+            # toward a zero is +0.0 whatever the zeros' signs (v + a (r - v) with v, r = +-0
+            # and 0 <= a < 1); no turn (|r| = 0 < moving_min_mps), nothing to bound. So the
+            # steps below would give exactly this
+            tr.v_w_mps = tr.v_slow_w_mps = _ZERO_V
+            tr.t_ref_s, tr.c_ref_w_m = t_s, c
             return
         rx = (c[0] - tr.c_ref_w_m[0]) / dt
         ry = (c[1] - tr.c_ref_w_m[1]) / dt
@@ -134,7 +149,8 @@ class ObstacleTracks:
                 spread = math.hypot(v[0] - tr.v_slow_w_mps[0], v[1] - tr.v_slow_w_mps[1])
             else:
                 v, spread = (0.0, 0.0), 0.0
-            out.append(Obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v, tr.turns, spread))
+            out.append(_new_obstacle(name, tr.c_w_m, tr.size_m, tr.yaw_w_rad, v, tr.turns,
+                                     spread))
         return out
 
     def __len__(self) -> int:

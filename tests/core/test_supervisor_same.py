@@ -4,7 +4,7 @@ made cheaper without changing any output, pinned by a digest:
 - ``PositionController.update`` over seeded setpoints and estimates (steps forward, none and
   back in time, the horizontal integrals held now and then, outputs saturating);
 - ``ObstacleTracks`` over seeded poses of still boxes (the same pose again and again, some at
-  -0.0), walkers pacing to and fro, jittered and repeated capture times and a track going
+  -0.0), a box that stands, walks and stands again, walkers pacing to and fro, jittered and repeated capture times and a track going
   stale, ``obstacles`` at each step;
 - ``Supervisor.step`` closed round a first-order vehicle (the command's body velocity turned
   to the world, a 0.3 s lag) from the ground to the end: the take-off, waypoints past still
@@ -38,7 +38,7 @@ from mocapnav.core.supervisor import OnFinish, Supervisor, Timeouts
 from mocapnav.core.tracks import ObstacleTracks
 from mocapnav.core.types import DroneMode, Estimate, Setpoint, VelocityCommand
 
-DIGEST = "946a0fb8ba7d971b4d58bcb0dd516ab4f9f2b6c8b3af5e3a272e7200007e80ea"
+DIGEST = "72fd396fe6926641e46adab927cc7c0f157fa1622f6ec9506367d93595326e03"
 
 
 def _h(x: object) -> str:
@@ -103,6 +103,8 @@ def _tracks(out: hashlib._Hash) -> None:
             tr.update(t, "zero", (-0.0, 0.0), (0.3, 0.5), -0.0)
             jit = (float(rng.normal(0.0, 1e-4)), float(rng.normal(0.0, 1e-4)))
             tr.update(t, "jitter", (0.5 + jit[0], 0.5 + jit[1]), (0.4, 0.4), 0.3)
+            go = min(max(t - 1.0 - 0.1 * run, 0.0), 1.5)   # still, walks 1.5 s, still again
+            tr.update(t, "starter", (-1.0 + 0.3 * go, 0.2 * go), (0.4, 0.4), 0.0)
             x = 1.5 * math.sin(0.4 * t + run)        # pacing to and fro
             tr.update(t, "walker", (x, 0.3 * math.cos(0.2 * t)), (0.4, 0.4), 0.1 * t)
             out.update(_h(tr.obstacles(t)).encode())
