@@ -636,7 +636,7 @@ class PotentialField:
             if back < 0.0:
                 rx, ry = rx - back * ux, ry - back * uy
         else:
-            esc = self._escape_direction(px, py, obstacles, gx, gy)
+            esc = self._escape_direction(px, py, obstacles, gx, gy) if self.escape_side else None
             if esc is not None:
                 # slide around the obstacle: keep the controller's radial part (it balances
                 # the repulsion, so the distance holds), its tangential part is tangent_mps
@@ -688,7 +688,7 @@ class PotentialField:
             self._leg_steered = True
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
         return _new_output(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
-                           tuple(found), steered, yo.limit_mps)
+                           tuple(found) if found else (), steered, yo.limit_mps)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:

@@ -59,14 +59,14 @@ class Navigator:
 
     @property
     def setpoint(self) -> Setpoint:
-        return self._setpoints[min(self.index, len(self._setpoints) - 1)]
+        i, sps = self.index, self._setpoints   # the last one past the end: min(i, len - 1)
+        return sps[i] if i < len(sps) else sps[-1]
 
     def within_tolerance(self, est: Estimate) -> bool:
         sp = self.setpoint
         tol = self.tol.position_m
-        return (abs(sp.p_w_m[0] - est.p_w_m[0]) < tol
-                and abs(sp.p_w_m[1] - est.p_w_m[1]) < tol
-                and abs(sp.p_w_m[2] - est.p_w_m[2]) < tol
+        a, b = sp.p_w_m, est.p_w_m
+        return (abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol and abs(a[2] - b[2]) < tol
                 and abs(wrap_to_pi(sp.yaw_w_rad - est.yaw_w_rad)) < self.tol.yaw_rad)
 
     def update(self, est: Estimate) -> int | None:
