@@ -4,8 +4,8 @@ made cheaper without changing any output, pinned by a digest:
 - ``PositionController.update`` over seeded setpoints and estimates (steps forward, none and
   back in time, the horizontal integrals held now and then, outputs saturating);
 - ``ObstacleTracks`` over seeded poses of still boxes (the same pose again and again, some at
-  -0.0), a box that stands, walks and stands again, walkers pacing to and fro, jittered and repeated capture times and a track going
-  stale, ``obstacles`` at each step;
+  -0.0), a box that stands, walks and stands again, walkers pacing to and fro, jittered and
+  repeated capture times and a track going stale, ``obstacles`` at each step;
 - ``Supervisor.step`` closed round a first-order vehicle (the command's body velocity turned
   to the world, a 0.3 s lag) from the ground to the end: the take-off, waypoints past still
   boxes and a walker seen through the tracks, with the preflight's checks and the AR.Drone's
