@@ -107,31 +107,32 @@ class ObstacleTracks:
             tr.v_w_mps = tr.v_slow_w_mps = _ZERO_V
             tr.t_ref_s, tr.c_ref_w_m = t_s, c
             return
-        rx = (c[0] - tr.c_ref_w_m[0]) / dt
-        ry = (c[1] - tr.c_ref_w_m[1]) / dt
-        a = 1.0 - math.exp(-dt / self.p.tau_s)
-        vx = tr.v_w_mps[0] + a * (rx - tr.v_w_mps[0])
-        vy = tr.v_w_mps[1] + a * (ry - tr.v_w_mps[1])
+        rx = (c[0] - ref[0]) / dt
+        ry = (c[1] - ref[1]) / dt
+        a = 1.0 - math.exp(-dt / p.tau_s)
+        vx = v0[0] + a * (rx - v0[0])
+        vy = v0[1] + a * (ry - v0[1])
         raw = math.hypot(rx, ry)
-        b = 1.0 - math.exp(-dt / self.p.spread_tau_s)
-        sx, sy = tr.v_slow_w_mps
+        b = 1.0 - math.exp(-dt / p.spread_tau_s)
+        sx, sy = s0
         sx, sy = sx + b * (vx - sx), sy + b * (vy - sy)
-        turned = rx * tr.u[0] + ry * tr.u[1] < 0.0 and raw >= self.p.moving_min_mps and \
-            raw >= REVERSE_SHARE * math.hypot(*tr.v_w_mps)
+        u0 = tr.u
+        turned = rx * u0[0] + ry * u0[1] < 0.0 and raw >= p.moving_min_mps and \
+            raw >= REVERSE_SHARE * math.hypot(v0[0], v0[1])
         if turned:
             vx, vy = rx, ry
         speed = math.hypot(vx, vy)
-        if speed > self.p.v_max_mps:
-            k = self.p.v_max_mps / speed
+        if speed > p.v_max_mps:
+            k = p.v_max_mps / speed
             vx, vy = vx * k, vy * k
         # turned round: both filters restart from it (the turn is predicted from the turns
         # kept below, it is not an uncertainty)
         tr.v_slow_w_mps = (vx, vy) if turned else (sx, sy)
         tr.v_w_mps, tr.t_ref_s, tr.c_ref_w_m = (vx, vy), t_s, c
         speed = math.hypot(vx, vy)
-        if speed >= self.p.moving_min_mps:
+        if speed >= p.moving_min_mps:
             u = (vx / speed, vy / speed)
-            if vx * tr.u[0] + vy * tr.u[1] < 0.0:
+            if vx * u0[0] + vy * u0[1] < 0.0:
                 # turned round: keep this turn and the latest one on the other side, ahead
                 # of it by more than TURN_APART_M (the turn before it at this end is a few
                 # millimetres off this one, and is not the end it now walks to)
@@ -143,8 +144,9 @@ class ObstacleTracks:
     def obstacles(self, now_s: float) -> list[Obstacle]:
         """Every tracked box as last seen, with its velocity (zero once stale at ``now_s``)."""
         out = []
+        stale_s = self.p.stale_s
         for name, tr in self._tracks.items():
-            if now_s - tr.t_s <= self.p.stale_s:
+            if now_s - tr.t_s <= stale_s:
                 v = tr.v_w_mps
                 spread = math.hypot(v[0] - tr.v_slow_w_mps[0], v[1] - tr.v_slow_w_mps[1])
             else:
