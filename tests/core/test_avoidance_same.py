@@ -142,3 +142,107 @@ def digest() -> str:
 
 def test_the_field_is_cb57819s_to_the_bit() -> None:
     assert digest() == DIGEST
+
+
+# -- the far-box pre-test against cb57819's repulsion, kept verbatim as the oracle ------------
+
+def _old_surface_offset(px: float, py: float, ob: Obstacle) -> tuple[float, float, float]:
+    """cb57819's surface_offset, verbatim but for the name."""
+    c = math.cos(ob.yaw_w_rad)
+    s = math.sin(ob.yaw_w_rad)
+    dx = px - ob.c_w_m[0]
+    dy = py - ob.c_w_m[1]
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    hx = 0.5 * ob.size_m[0]
+    hy = 0.5 * ob.size_m[1]
+    ox = lx - (hx if lx > hx else (max(lx, -hx)))
+    oy = ly - (hy if ly > hy else (max(ly, -hy)))
+    if ox == 0.0 and oy == 0.0:
+        px_in, py_in = hx - abs(lx), hy - abs(ly)
+        if px_in < py_in:
+            ox, oy, dist = math.copysign(1.0, lx), 0.0, -px_in
+        else:
+            ox, oy, dist = 0.0, math.copysign(1.0, ly), -py_in
+        return (c * ox - s * oy, s * ox + c * oy, dist)
+    dist = math.hypot(ox, oy)
+    return (c * ox - s * oy, s * ox + c * oy, dist)
+
+
+def _old_repulsion(px, py, obstacles, p, still_shift_m=0.0, yielded=frozenset(), safe_m=0.1):
+    """cb57819's _repulsion, verbatim but for the names (no pre-test: every box measured)."""
+    from mocapnav.core.avoidance import _aside
+
+    rx = ry = 0.0
+    s_max = 0.0
+    min_clear = math.inf
+    strongest = None
+    slope, centre, infl, hull = p.slope_per_m, p.centre_m, p.influence_m, p.hull_radius_m
+    slow = p.moving_min_mps * p.moving_min_mps
+    for ob in obstacles:
+        ux, uy, dist = _old_surface_offset(px, py, ob)
+        d = dist - hull
+        min_clear = min(min_clear, d)
+        vx, vy = ob.v_w_mps
+        moving = vx * vx + vy * vy >= slow
+        if not moving:
+            d += still_shift_m
+        elif ob.name in yielded and d >= safe_m:
+            d += p.influence_m - p.yield_clearance_m
+        if d >= infl:
+            continue
+        norm = math.hypot(ux, uy)
+        if norm == 0.0:
+            continue
+        e = -slope * (d - centre)
+        f = 1.0 - 1.0 / (1.0 + math.exp(e)) if e < 700.0 else 1.0
+        ux, uy = ux / norm, uy / norm
+        if moving:
+            ux, uy = _aside(ux, uy, vx, vy, px - ob.c_w_m[0], py - ob.c_w_m[1])
+        rx += f * ux
+        ry += f * uy
+        if f > s_max:
+            s_max = f
+            strongest = None if moving else ob
+    v = p.repulsion_max_mps
+    return rx * v, ry * v, min(1.0, s_max), min_clear, strongest
+
+
+def _bits(x: tuple) -> tuple:
+    return tuple(v.hex() if isinstance(v, float) else v for v in x)
+
+
+def test_far_boxes_passed_over_change_nothing_even_at_the_threshold() -> None:
+    """Boxes placed so that the drone sits within micrometres of the pre-test's threshold
+    (the box's reach: influence plus hull plus half sizes, or the least clearance so far), on
+    both sides of it, at every angle, with the shifts (still, yield, negative) and with
+    hulls, influences and sizes from zero up: every result is cb57819's to the bit, and the
+    least clearance too."""
+    rng = np.random.default_rng(20261225)
+    skipped = 0
+    for case in range(3000):
+        p = AvoidanceParams(hull_radius_m=float(rng.choice([0.0, 0.3, 1.7])),
+                            influence_m=float(rng.choice([0.05, 0.9, 3.0])),
+                            yield_clearance_m=float(rng.choice([0.15, 2.5])))
+        px, py = (float(v) for v in rng.uniform(-50.0, 50.0, 2))
+        boxes = []
+        for i in range(int(rng.integers(1, 6))):
+            size = (float(rng.choice([0.0, 1e-9, 0.4, float(rng.uniform(0, 3))])),
+                    float(rng.choice([0.0, 0.4, float(rng.uniform(0, 3))])))
+            hx, hy = 0.5 * size[0], 0.5 * size[1]
+            # at the threshold |p - c| = reach + hx + hy (+- a few ulps to micrometres)
+            reach = p.influence_m + p.hull_radius_m + hx + hy + float(
+                rng.choice([-1e-6, -1e-9, 0.0, 1e-12, 1e-9, 1e-6, 1e-3, 0.5]))
+            a = float(rng.uniform(-math.pi, math.pi))
+            c = (px - reach * math.cos(a), py - reach * math.sin(a))
+            v = (0.0, 0.0) if rng.random() < 0.6 else (0.3 * math.cos(a), 0.3 * math.sin(a))
+            yaw = float(rng.choice([0.0, float(rng.uniform(-math.pi, math.pi))]))
+            boxes.append(Obstacle(f"b{i}", c, size, yaw, v))
+            d_far = math.hypot(px - c[0], py - c[1]) - hx - hy - p.hull_radius_m
+            skipped += d_far > p.influence_m + 1e-6
+        for shift, yielded, safe in ((0.0, frozenset(), 0.1), (0.35, frozenset({"b1"}), 0.1),
+                                     (-0.3, frozenset({"b0", "b2"}), -math.inf)):
+            new = _repulsion(px, py, boxes, p, shift, yielded, safe)
+            old = _old_repulsion(px, py, boxes, p, shift, yielded, safe)
+            assert _bits(new[:4]) == _bits(old[:4]) and new[4] is old[4], (case, new, old)
+    assert skipped > 1000      # the pre-test did pass boxes over
