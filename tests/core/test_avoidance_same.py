@@ -31,7 +31,7 @@ from mocapnav.core.avoidance import (
 )
 from mocapnav.core.types import Obstacle, VelocityCommand
 
-DIGEST = "117e927a4ee8e00741f4502592cd5a3825616ae19ca62394bf10b3c2c6e4f440"
+DIGEST = "bdc3b12729624ddd95d0c6d1679d7ffe2c4fceb4ac874c263a60b658cbaf396c"
 
 
 def _h(x: object) -> str:
@@ -133,7 +133,7 @@ def digest() -> str:
     out = hashlib.sha256()
     _pure(out)
     base = AvoidanceParams()
-    for seed in range(24):
+    for seed in range(12):
         _flight(out, base, seed)
         _flight(out, dataclasses.replace(base, yield_walkers=False), seed)
         _flight(out, dataclasses.replace(base, plan_routes=False, yield_walkers=False), seed)

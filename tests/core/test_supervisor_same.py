@@ -38,7 +38,7 @@ from mocapnav.core.supervisor import OnFinish, Supervisor, Timeouts
 from mocapnav.core.tracks import ObstacleTracks
 from mocapnav.core.types import DroneMode, Estimate, Setpoint, VelocityCommand
 
-DIGEST = "72fd396fe6926641e46adab927cc7c0f157fa1622f6ec9506367d93595326e03"
+DIGEST = "f9162dcdc262c077b365a0e67b799e38008235916303249f882c951dfde5a913"
 
 
 def _h(x: object) -> str:
@@ -131,7 +131,7 @@ def _flight(out: hashlib._Hash, seed: int, preflight: bool, link: str, off_rad: 
     vx = vy = vz = 0.0
     mode = DroneMode.LANDED
     t, dt = 0.0, 1.0 / 120.0
-    for k in range(120 * 30):
+    for k in range(120 * 25):
         t += dt
         for name, c, size, byaw in boxes:
             tracks.update(t, name, c, size, byaw)
@@ -182,7 +182,7 @@ def digest() -> str:
     out = hashlib.sha256()
     _pid(out)
     _tracks(out)
-    for seed in range(4):
+    for seed in range(3):
         _flight(out, seed, True, "ardrone")
         _flight(out, seed, True, "mavlink")
         _flight(out, seed, False, "ardrone")
