@@ -463,7 +463,7 @@ def bounded(envelope: WatchdogEnvelope | None, est: Estimate, lc: LinkCommand,
     the obstacle field is dodging a moving obstacle (a threat): that dodge comes first."""
     if envelope is None:
         return lc
-    if any(th.w > 0.0 for th in av.threats):
+    if av.threats and any(th.w > 0.0 for th in av.threats):
         envelope.passed(est, lc)      # what goes out, for the AR.Drone's history
         return lc
     return envelope.bound(est, lc, obstacles)
