@@ -46,6 +46,7 @@ from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.stopping import (
     Decays,
+    Extent,
     PathStart,
     Point,
     Residual,
@@ -53,6 +54,7 @@ from mocapnav.core.stopping import (
     VelocityHold,
     nearest_box,
     path_clearance,
+    path_extent,
     path_keeps,
     capsule_keeps,
     tilt_path,
@@ -117,6 +119,8 @@ class WatchdogEnvelope:
         self._decay: dict[float, Decays] = {}
         self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
             None, (0.0, 0.0, 0.0, 0.0))
+        # one bound()'s: each box's clearance from the drone now (every path starts there)
+        self._starts: list[float] = []
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -134,18 +138,23 @@ class WatchdogEnvelope:
             slow = self.p.moving_min_mps ** 2
             obstacles = [o for o in obstacles
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
+        x0, y0, _ = est.p_w_m
+        hull = self.p.hull_radius_m
+        self._starts = starts = [clearance_m(x0, y0, ob, hull) for ob in obstacles]
         if self._far(est, lc, obstacles):
             self._remember(lc, est)
             return lc
         lc_path = self.path(est, lc)
-        if path_keeps(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+        ext = path_extent(lc_path)
+        if path_keeps(lc_path, obstacles, hull, self.p.margin_m,
                       self._walls if self.fence is not None else None, self._fence_shift,
-                      self._res):
+                      self._res, ext, starts):
             self._remember(lc, est)      # clear: what clearance_m would have said, sooner
             return lc
-        best, best_clear = lc, self.clearance_m(lc_path, obstacles)
+        best, best_clear = lc, self.clearance_m(lc_path, obstacles, extent=ext, starts=starts)
         if best_clear < self.p.margin_m:
-            best, best_clear = self._sidestep(est, lc, lc_path, obstacles, best, best_clear)
+            best, best_clear = self._sidestep(est, lc, lc_path, ext, obstacles, best,
+                                              best_clear)
         if best_clear < self.p.margin_m:
             floor = best_clear      # it only grows: below it a candidate changes nothing
             for k in _search_order(lambda k: self._clear(est, lc, k, obstacles, floor)):
@@ -166,7 +175,7 @@ class WatchdogEnvelope:
             self.air.update(est)
             self._remember(lc, est)
 
-    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point],
+    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point], ext: Extent,
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
                   ) -> tuple[LinkCommand, float]:
         """The first clear of the candidates that keep ``lc``'s part across the threat (the
@@ -174,7 +183,7 @@ class WatchdogEnvelope:
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
         near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
-                           self._res)
+                           self._res, ext, self._starts)
         if near is None:    # the nearest is not a box (the fence)
             return best, best_clear
         for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
@@ -183,7 +192,7 @@ class WatchdogEnvelope:
                 if cand is None:
                     break
                 # only a clearance above best_clear changes anything: exact above it
-                c = self.clearance_m(self.path(est, cand), obstacles, best_clear)
+                c = self._floored(self.path(est, cand), obstacles, best_clear)
                 if c > best_clear:
                     best, best_clear = cand, c
                 if c >= self.p.margin_m + SIDESTEP_EXTRA_M:
@@ -217,8 +226,8 @@ class WatchdogEnvelope:
             cand: LinkCommand | None = LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad)
         else:
             cand = self._candidate(est, lc, k)
-        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles,
-                                                             floor_m)
+        c = -math.inf if cand is None else self._floored(self.path(est, cand), obstacles,
+                                                          floor_m)
         self._tried[k] = (cand or lc, c)
         return c >= self.p.margin_m
 
@@ -265,11 +274,9 @@ class WatchdogEnvelope:
                   up_m: float, t_end_s: float) -> bool:
         x0, y0, z0 = est.p_w_m
         m = self.p.margin_m
-        hull = self.p.hull_radius_m
         res = min(self._res[0] * t_end_s, self._res[1])
-        for ob in obstacles:
-            if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
-                    * t_end_s - res < m:
+        for c0, ob in zip(self._starts, obstacles):
+            if c0 - horizontal_m - math.hypot(*ob.v_w_mps) * t_end_s - res < m:
                 return False
         if self.fence is not None:
             (xl, xh), (yl, yh), (_, zh) = self._walls
@@ -410,15 +417,28 @@ class WatchdogEnvelope:
         return self._tilt_path(est, lc)
 
     def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle],
-                    floor_m: float = -math.inf) -> float:
+                    floor_m: float = -math.inf, *, extent: Extent | None = None,
+                    starts: Sequence[float] | None = None, nearest_first: bool = False
+                    ) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
         ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. Exact
-        above ``floor_m``; below it only known to be below (core/stopping.py)."""
+        above ``floor_m``; below it only known to be below (core/stopping.py; ``extent``,
+        ``starts``, ``nearest_first``: path_clearance's)."""
         return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
                               self._walls if self.fence is not None else None,
-                              self._fence_shift, floor_m, self._res)
+                              self._fence_shift, floor_m, self._res, extent, starts,
+                              nearest_first)
+
+    def _floored(self, path: list[Point], obstacles: Sequence[Obstacle], floor_m: float
+                 ) -> float:
+        """A candidate's :meth:`clearance_m` in one bound() (its boxes' start clearances
+        known), exact above ``floor_m``: below it, where the candidate changes nothing (the
+        sidestep and the ladder only compare it with ``floor_m`` and what beat that), the
+        nearest box first gets there sooner."""
+        return self.clearance_m(path, obstacles, floor_m, starts=self._starts,
+                                nearest_first=True)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:

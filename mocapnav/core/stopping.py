@@ -36,6 +36,8 @@ SKIP_SLACK_M = 1e-9
 
 Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
+# (reach m, x_min, x_max, y_min, y_max, z_max m): path_extent
+Extent = tuple[float, float, float, float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,36 +295,112 @@ def path_reach(path: list[Point]) -> float:
     return far
 
 
+def path_extent(path: list[Point]) -> Extent:
+    """In one pass: :func:`path_reach` (the same float), the path's horizontal box
+    ``x_min, x_max, y_min, y_max`` and its highest ``z`` (``max`` of the points' z, the same
+    float: the first of the highest) (m). Every point is inside that box (NaN coordinates are
+    left out of it and judged by no test that uses it)."""
+    it = iter(path)
+    _, x0, y0, z0 = next(it)
+    hypot = math.hypot
+    far = hypot(x0 - x0, y0 - y0)
+    xl = xh = x0
+    yl = yh = y0
+    zh = z0
+    for _, px, py, pz in it:
+        r = hypot(px - x0, py - y0)
+        if r > far:
+            far = r
+        if px < xl:
+            xl = px
+        elif px > xh:
+            xh = px
+        if py < yl:
+            yl = py
+        elif py > yh:
+            yh = py
+        if pz > zh:
+            zh = pz
+    return far, xl, xh, yl, yh, zh
+
+
+def _box_bound(ob: Obstacle, ext: Extent, hull_m: float, t_end: float, res_end: float
+               ) -> float:
+    """A lower bound, ``SKIP_SLACK_M`` under, on the hull's clearance to ``ob`` (moved at its
+    velocity for up to ``t_end``, less the residual margin up to ``res_end``) from any point
+    in the path's box ``ext`` (:func:`path_extent`): the box centre's distance to that box less
+    the half diagonal (the signed distance to a rectangle is at least the distance to its
+    centre less that, inside too), the hull, the box's travel and ``res_end``."""
+    cx, cy = ob.c_w_m
+    _, xl, xh, yl, yh, _ = ext
+    dx = xl - cx if cx < xl else (cx - xh if cx > xh else 0.0)
+    dy = yl - cy if cy < yl else (cy - yh if cy > yh else 0.0)
+    sx, sy = ob.size_m[0], ob.size_m[1]
+    vx, vy = ob.v_w_mps
+    return (math.hypot(dx, dy) - 0.5 * math.hypot(sx, sy) - hull_m - math.hypot(vx, vy) * t_end
+            - res_end - SKIP_SLACK_M)
+
+
+def _walls_depth(ext: Extent, walls: Walls) -> float:
+    """The path box's depth inside ``walls``: no point of the path is less deep (each of
+    :func:`_wall_depth`'s terms is monotone in its coordinate, so in floats too)."""
+    _, xl, xh, yl, yh, zh = ext
+    (wxl, wxh), (wyl, wyh), (_, wzh) = walls
+    return min(xl - wxl, wxh - xh, yl - wyl, wyh - yh, wzh - zh)
+
+
 def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                    cap_m: float, walls: Walls | None, wall_shift_m: float,
-                   floor_m: float = -math.inf, residual: Residual = (0.0, 0.0)) -> float:
+                   floor_m: float = -math.inf, residual: Residual = (0.0, 0.0),
+                   extent: Extent | None = None, starts: Sequence[float] | None = None,
+                   nearest_first: bool = False) -> float:
     """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
     inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
     (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
-    the path's reach and the box's travel) is not below what is found is not looked at point
-    by point. Exact when above ``floor_m``; else some value below ``floor_m`` (the search
-    stops at the first point ``SKIP_SLACK_M`` under it: a caller that only wants to know
-    whether the path beats ``floor_m`` learns that it does not). The boxes' clearances are
-    less the residual margin (``residual``, :func:`_box_nearest`); the walls' are not."""
+    the path's reach and the box's travel) or from the path's box (:func:`path_extent`,
+    :func:`_box_bound`) is not below what is found is not looked at point by point. Exact when
+    above ``floor_m``; else some value below ``floor_m`` (the search stops at the first point
+    ``SKIP_SLACK_M`` under it: a caller that only wants to know whether the path beats
+    ``floor_m`` learns that it does not); the boxes are looked at in their order, or with
+    ``nearest_first`` nearest bound first (sooner under ``floor_m``, then another value under
+    it; the same when above it: a minimum). The boxes'
+    clearances are less the residual margin (``residual``, :func:`_box_nearest`); the walls'
+    are not. ``extent``: :func:`path_extent` of ``path``; ``starts``: each box's
+    :func:`~mocapnav.core.avoidance.clearance_m` at the path's first point (both computed when
+    not given)."""
     _, x0, y0, z0 = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     best = cap_m
     enough = floor_m - SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    hypot = math.hypot
+    near: list[tuple[float, int, Obstacle]] = []
+    for i, ob in enumerate(obstacles):
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-                - res_end >= best:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        bound = c0 - reach - hypot(vox, voy) * t_end - res_end
+        if bound >= best:
+            continue
+        box = _box_bound(ob, ext, hull_m, t_end, res_end)
+        if box >= best:
+            continue
+        near.append((bound if bound > box else box, i, ob))
+    if nearest_first and len(near) > 1:
+        near.sort()
+    for bound, _, ob in near:
+        if bound >= best:     # what is found now beats it
             continue
         best = _box_nearest(path, ob, hull_m, best, enough, residual)[0]
         if best < enough:
             return best
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
-        climb = max(pz for _, _, _, pz in path) - z0
-        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
-                zh - z0 - climb + wall_shift_m < best):
+        climb = ext[5] - z0
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
+                zh - z0 - climb + wall_shift_m < best)) \
+                and _walls_depth(ext, walls) + wall_shift_m < best:
             for _, px, py, pz in path:
                 depth = _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m
                 if depth < best:
@@ -350,29 +428,37 @@ def _wall_depth(px: float, py: float, pz: float, xl: float, xh: float, yl: float
 
 def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                margin_m: float, walls: Walls | None, wall_shift_m: float,
-               residual: Residual = (0.0, 0.0)) -> bool:
+               residual: Residual = (0.0, 0.0), extent: Extent | None = None,
+               starts: Sequence[float] | None = None) -> bool:
     """True when every point of ``path`` keeps the hull ``margin_m`` clear of every box and
     :func:`path_clearance`'s wall depth at ``margin_m`` or more: then ``path_clearance`` is
     ``margin_m`` or more too, found with fewer points looked at (a box whose bound from the
-    start is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one within ``cap_m``). False
-    at the first point that does not (``path_clearance`` then says by how much)."""
+    start or from the path's box is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one
+    within ``cap_m``; the walls when the path's box is ``margin_m`` deep). False at the first
+    point that does not (``path_clearance`` then says by how much). ``extent``, ``starts``:
+    as :func:`path_clearance`'s."""
     _, x0, y0, z0 = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     need = margin_m + SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    hypot = math.hypot
+    for i, ob in enumerate(obstacles):
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-                - res_end >= need:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        if c0 - reach - hypot(vox, voy) * t_end - res_end >= need:
+            continue
+        if _box_bound(ob, ext, hull_m, t_end, res_end) >= margin_m:
             continue
         if _box_nearest(path, ob, hull_m, margin_m, math.inf, residual)[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
-        climb = max(pz for _, _, _, pz in path) - z0
-        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
-                zh - z0 - climb + wall_shift_m < need):
+        climb = ext[5] - z0
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
+                zh - z0 - climb + wall_shift_m < need)) \
+                and _walls_depth(ext, walls) + wall_shift_m < margin_m:
             for _, px, py, pz in path:
                 if _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m < margin_m:
                     return False
@@ -410,23 +496,25 @@ def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, fl
 
 
 def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
-                below_m: float, residual: Residual = (0.0, 0.0)
-                ) -> tuple[Obstacle, int] | None:
+                below_m: float, residual: Residual = (0.0, 0.0), extent: Extent | None = None,
+                starts: Sequence[float] | None = None) -> tuple[Obstacle, int] | None:
     """The box the path comes nearest, its hull within ``below_m`` (each box moved at its
     velocity; the first box and point in order among equals), moved to where it is at that
-    point's time, and the point's index; None when no box comes within ``below_m``."""
+    point's time, and the point's index; None when no box comes within ``below_m``.
+    ``extent``, ``starts``: as :func:`path_clearance`'s."""
     if not obstacles:
         return None
     _, x0, y0, _ = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     worst, hit, at = below_m, None, -1
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    for i, ob in enumerate(obstacles):
         vox, voy = ob.v_w_mps
-        bound = clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-            - res_end
-        if bound - SKIP_SLACK_M >= worst:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        bound = c0 - reach - math.hypot(vox, voy) * t_end - res_end
+        if bound - SKIP_SLACK_M >= worst or _box_bound(ob, ext, hull_m, t_end, res_end) >= worst:
             continue
         c, i = _box_nearest(path, ob, hull_m, worst, residual=residual)
         if i >= 0:

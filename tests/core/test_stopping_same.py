@@ -131,3 +131,36 @@ def digest() -> str:
 
 def test_the_paths_and_the_bounds_are_4e3ff28s_to_the_bit() -> None:
     assert digest() == DIGEST
+
+
+def test_nearest_first_is_the_same_where_it_counts() -> None:
+    """``path_clearance(..., nearest_first=True)`` (the envelope's candidates) gives the same
+    bits as the boxes in their order whenever that is at or above the floor less
+    ``SKIP_SLACK_M`` (where the search is exact); below it both are below the floor; given
+    the path's extent and the boxes' start clearances it is the same again."""
+    from mocapnav.core.avoidance import clearance_m
+    from mocapnav.core.stopping import SKIP_SLACK_M, path_extent
+
+    rng = np.random.default_rng(1524)
+    m = TiltHold.of(TiltParams(), VehicleParams())
+    wall_b = tuple(Geofence(GeofenceParams()).p.bounds(a) for a in "xyz")
+    below = exact = 0
+    for i in range(1500):
+        e = _est(rng, 0.0)
+        held = tuple(float(x) for x in (*rng.uniform(-0.21, 0.21, 2), 0.0, 0.0))
+        path = tilt_path(m, 0.2, e, (0.0, 0.0), held, {})
+        boxes = _boxes(rng) + _boxes(rng)
+        floor = float(rng.uniform(-0.2, 0.3))
+        w = wall_b if i % 2 else None
+        ordered = path_clearance(path, boxes, 0.3, 1.05, w, 0.05, floor, (0.02, 0.02))
+        starts = [clearance_m(e.p_w_m[0], e.p_w_m[1], ob, 0.3) for ob in boxes]
+        for kw in ({}, {"extent": path_extent(path), "starts": starts}):
+            got = path_clearance(path, boxes, 0.3, 1.05, w, 0.05, floor, (0.02, 0.02),
+                                 nearest_first=True, **kw)
+            if ordered >= floor - SKIP_SLACK_M:
+                assert got.hex() == ordered.hex()
+                exact += 1
+            else:
+                assert got < floor
+                below += 1
+    assert exact > 500 and below > 500, (exact, below)
