@@ -121,6 +121,7 @@ class WatchdogEnvelope:
             None, (0.0, 0.0, 0.0, 0.0))
         # one bound()'s: each box's clearance from the drone now (every path starts there)
         self._starts: list[float] = []
+        self._start: tuple[Estimate | None, PathStart | None] = (None, None)   # its paths'
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -345,6 +346,7 @@ class WatchdogEnvelope:
         """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight (its
         tilt alone without the observer)."""
         if self.air is not None:
+            self._start = (None, None)   # the history changes: the next path starts anew
             self.tilts.sent(est.t_s, self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY
                             else None)
         elif isinstance(self.model, TiltHold):
@@ -400,13 +402,17 @@ class WatchdogEnvelope:
         held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
         if self.air is None:
             return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
-        tilts = self.tilts
-        tilt0 = tilts.tilt_at(est.t_s)
-        flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
-                  if tilt0 is not None else [(0.0, 0.0, 0.0)])
+        start = self._start[1] if self._start[0] is est else None
+        if start is None:     # the same for every path of one bound() (tilt_path copies flight)
+            tilts = self.tilts
+            tilt0 = tilts.tilt_at(est.t_s)
+            flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
+                      if tilt0 is not None else [(0.0, 0.0, 0.0)])
+            start = PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est),
+                              self._air_mps())
+            self._start = (est, start)
         return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
-                         PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s,
-                                   self._v_w(est), self._air_mps()))
+                         start)
 
     # -- the judgement ---------------------------------------------------------------------------
     def path(self, est: Estimate, lc: LinkCommand) -> list[Point]:

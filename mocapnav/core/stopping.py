@@ -145,44 +145,28 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     delay, tau_yaw, tau_vz = act, m.tau_yaw_s, m.tau_vz_s
     t, end = 0.0, hover_from + m.brake_max_s
     pts: list[Point] = [(0.0, x, y, z)]
+    append = pts.append
     tan, cos, sin, atan = math.tan, math.cos, math.sin, math.atan
     stopped2 = STOPPED_MPS * STOPPED_MPS
     get = cache.get
     g = G_MPS2
     # the phases' ends less 1e-9 s, the same floats every step: computed once
     end_e, delay_e, hover_e = end - 1e-9, delay - 1e-9, hover_from - 1e-9
-    while t < end_e:
-        if t < delay_e:          # the commands in flight (the previous one) still act
-            while len(flight) > 1 and flight[1][0] <= t + 1e-9:
-                flight.pop(0)
-            h = (flight[1][0] if len(flight) > 1 else delay) - t
-            fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
-        elif t < hover_e:
-            h = hover_from - t
-            if h >= step_s:      # min(step_s, hover_from - t)
-                h = step_s
-            fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
-        else:
-            if (vx - sx) * (vx - sx) + (vy - sy) * (vy - sy) < stopped2:
-                if sx != 0.0 or sy != 0.0:   # then the drift, straight
-                    pts.append((end, x + sx * (end - t), y + sy * (end - t), z))
-                break
-            h = step_s
-            c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
-            vbx, vby = c * vx + sn * vy, -sn * vx + c * vy
-            fr = -atan(vbx / k_hover)        # max(-tmax, min(tmax, .)), NaN alike
-            fr = tmax if not fr < tmax else fr
-            fr = -tmax if not fr > -tmax else fr
-            lr = -atan(vby / k_hover)
-            lr = tmax if not lr < tmax else lr
-            lr = -tmax if not lr > -tmax else lr
-            vzr = rr = 0.0
+    # Three loops, one a phase (t only grows), each step the same operations in the same order
+    # as one loop over them would do; what a phase holds fixed (its references, a full step's
+    # factors and their 1 - e, 0.5 h, ref h) is computed once.
+    while t < end_e and t < delay_e:     # the commands in flight (the previous one) still act
+        while len(flight) > 1 and flight[1][0] <= t + 1e-9:
+            flight.pop(0)
+        h = (flight[1][0] if len(flight) > 1 else delay) - t
+        fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
         if step_s < h:
             h = step_s
         e_half, e_r, e_d, g1, e_z = get(h) or step_decays(m, h, cache)
         df, dl, dr = fwd - fr, left - lr, r - rr
-        fmid, lmid = fr + df * e_half, lr + dl * e_half
-        fwd, left = fr + df * e_half * e_half, lr + dl * e_half * e_half
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
         ymid = yaw + 0.5 * h * (r + rr)
         yaw += rr * h + dr * tau_yaw * (1.0 - e_r)
         r = rr + dr * e_r
@@ -203,7 +187,85 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
         z += vzr * h + dvz * tau_vz * (1.0 - e_z)
         vz = vzr + dvz * e_z
         t += h
-        pts.append((t, x, y, z))
+        append((t, x, y, z))
+    full = get(step_s) or step_decays(m, step_s, cache)
+    fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
+    h = -1.0
+    while t < end_e and t < hover_e:     # the held command, to the watchdog
+        hn = hover_from - t
+        if hn >= step_s:      # min(step_s, hover_from - t)
+            hn = step_s
+        if hn != h:           # a full step's factors but at the phase's end
+            h = hn
+            e_half, e_r, e_d, g1, e_z = full if h == step_s else (get(h)
+                                                                  or step_decays(m, h, cache))
+            hh, rrh, vzrh, om_r, om_z = 0.5 * h, rr * h, vzr * h, 1.0 - e_r, 1.0 - e_z
+        df, dl, dr = fwd - fr, left - lr, r - rr
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
+        ymid = yaw + hh * (r + rr)
+        yaw += rrh + dr * tau_yaw * om_r
+        r = rr + dr * e_r
+        afx, afy = g * tan(fmid), g * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d + wx, ay / d + wy
+            dvx, dvy = vx - ex_, vy - ey_
+            x += ex_ * h + dvx * g1
+            y += ey_ * h + dvy * g1
+            vx, vy = ex_ + dvx * e_d, ey_ + dvy * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        dvz = vz - vzr
+        z += vzrh + dvz * tau_vz * om_z
+        vz = vzr + dvz * e_z
+        t += h
+        append((t, x, y, z))
+    h = step_s
+    e_half, e_r, e_d, g1, e_z = full
+    hh, zh, om_r, om_z = 0.5 * h, 0.0 * h, 1.0 - e_r, 1.0 - e_z   # zh: the refs' 0 times h
+    while t < end_e:     # the onboard hover's brake, references 0 but the tilt's
+        if (vx - sx) * (vx - sx) + (vy - sy) * (vy - sy) < stopped2:
+            if sx != 0.0 or sy != 0.0:   # then the drift, straight
+                append((end, x + sx * (end - t), y + sy * (end - t), z))
+            break
+        c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
+        vbx, vby = c * vx + sn * vy, -sn * vx + c * vy
+        fr = -atan(vbx / k_hover)        # max(-tmax, min(tmax, .)), NaN alike
+        fr = tmax if not fr < tmax else fr
+        fr = -tmax if not fr > -tmax else fr
+        lr = -atan(vby / k_hover)
+        lr = tmax if not lr < tmax else lr
+        lr = -tmax if not lr > -tmax else lr
+        df, dl, dr = fwd - fr, left - lr, r - 0.0
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
+        ymid = yaw + hh * (r + 0.0)
+        yaw += zh + dr * tau_yaw * om_r
+        r = 0.0 + dr * e_r
+        afx, afy = g * tan(fmid), g * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d + wx, ay / d + wy
+            dvx, dvy = vx - ex_, vy - ey_
+            x += ex_ * h + dvx * g1
+            y += ey_ * h + dvy * g1
+            vx, vy = ex_ + dvx * e_d, ey_ + dvy * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        dvz = vz - 0.0
+        z += zh + dvz * tau_vz * om_z
+        vz = 0.0 + dvz * e_z
+        t += h
+        append((t, x, y, z))
     return pts
 
 

@@ -134,8 +134,17 @@ class TiltHistory:
     def max_tan(self) -> float:
         """The largest ``|tan(tilt)|`` of the tilt now and of every reference kept."""
         f0, l0 = self._tilt or (0.0, 0.0)
-        return max(math.hypot(math.tan(f), math.tan(lft))
-                   for f, lft in [(f0, l0), self._cur, *((f, lft) for _, f, lft in self._refs)])
+        hypot, tan = math.hypot, math.tan
+        best = hypot(tan(f0), tan(l0))        # max() over them: a later one when greater
+        f, lft = self._cur
+        m = hypot(tan(f), tan(lft))
+        if m > best:
+            best = m
+        for _, f, lft in self._refs:
+            m = hypot(tan(f), tan(lft))
+            if m > best:
+                best = m
+        return best
 
     def _follow(self, t_s: float) -> None:
         if self._tilt is not None and t_s > self._t_s:
@@ -188,23 +197,26 @@ class WindObserver:
             self._h, self._step = h, (e, (1.0 - e) / d)
         e, g1 = self._step
         d = self.drag_per_s
-        l1, l2, l3 = self._gains
         lim = self.p.max_mps
-        p, v, w = [], [], []
-        for i, a in ((0, c * afx - s * afy), (1, s * afx + c * afy)):
-            v_eq = a / d + self.w_mps[i]
-            pi = self._p[i] + v_eq * h + (self.v_mps[i] - v_eq) * g1
-            vi = v_eq + (self.v_mps[i] - v_eq) * e
-            wi = self.w_mps[i]
-            if not est.coasting:
-                err = est.p_w_m[i] - pi
-                pi, vi, wi = pi + l1 * h * err, vi + l2 * h * err, wi + l3 * h * err
-            p.append(pi)
-            v.append(vi)
-            w.append(max(-lim, min(lim, wi)))
-        self._t_s, self._tilt, self._p = est.t_s, tilt, (p[0], p[1])
-        self.v_mps, self.w_mps = (v[0], v[1]), (w[0], w[1])
-        if not est.coasting and math.hypot(v[0] - est.v_w_mps[0], v[1] - est.v_w_mps[1]) \
+        (px, py), (vx, vy), (wx, wy) = self._p, self.v_mps, self.w_mps
+        # both axes, each as: predict over h, correct by the position's error, bound the air
+        vx_eq = (c * afx - s * afy) / d + wx
+        vy_eq = (s * afx + c * afy) / d + wy
+        px, py = px + vx_eq * h + (vx - vx_eq) * g1, py + vy_eq * h + (vy - vy_eq) * g1
+        vx, vy = vx_eq + (vx - vx_eq) * e, vy_eq + (vy - vy_eq) * e
+        if not est.coasting:
+            l1, l2, l3 = self._gains
+            l1h, l2h, l3h = l1 * h, l2 * h, l3 * h
+            ex, ey = est.p_w_m[0] - px, est.p_w_m[1] - py
+            px, vx, wx = px + l1h * ex, vx + l2h * ex, wx + l3h * ex
+            py, vy, wy = py + l1h * ey, vy + l2h * ey, wy + l3h * ey
+        wx = wx if wx < lim else lim           # max(-lim, min(lim, w))
+        wx = wx if wx > -lim else -lim
+        wy = wy if wy < lim else lim
+        wy = wy if wy > -lim else -lim
+        self._t_s, self._tilt, self._p = est.t_s, tilt, (px, py)
+        self.v_mps, self.w_mps = (vx, vy), (wx, wy)
+        if not est.coasting and math.hypot(vx - est.v_w_mps[0], vy - est.v_w_mps[1]) \
                 > self.p.diverged_mps:
             self.reset()
             self._start(est, tilt)
