@@ -11,7 +11,10 @@ just outside the path, each inside the influence distance for the same share of 
 rest far away, so both the cheap and the full per-obstacle paths run. The circle's poses never
 follow the commands, which holds the velocity loop at a full tilt much of the lap: the watchdog
 envelope's worst case. So ``Supervisor.step`` is also timed on a flight's own poses
-(:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on).
+(:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on),
+and on those poses as an AR.Drone flight runs it (:func:`run_ardrone_flight`): the estimator
+every 120 Hz frame, the supervisor with the envelope at the link's 30 Hz cycle (every 4th
+frame), reported per mocap frame.
 
 The same filter step is done by ``filterpy.kalman.KalmanFilter`` (predict + update with the same
 F, Q, H, R and the same yaw unwrapping), once with F and Q rebuilt for each measured ``dt`` (what
@@ -91,6 +94,7 @@ SIGMA_YAW_RAD = 0.002
 JITTER_S = 0.0002           # capture-time jitter seen through the network stack
 DROP_FRACTION = 0.02        # occluded / lost frames: dt doubles now and then
 NEAR_FRACTION = 0.4         # share of the obstacles close to the path (the same for every n)
+CYCLE_FRAMES = 4            # 120 Hz mocap frames per 30 Hz AR.Drone send cycle
 
 # Targets from the issue (printed, not asserted).
 TARGET_FILTER_US = 3.0
@@ -505,6 +509,27 @@ def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
     return elapsed, len(ts)
 
 
+def run_ardrone_flight(sc: Scenario, cfg: Config, obs: list[Obstacle],
+                       every: int = CYCLE_FRAMES) -> Timed:
+    """As an AR.Drone flight runs it (runtime/cycle_steps.py): the estimator fuses every
+    120 Hz frame, the supervisor with the watchdog envelope and the tilt mapping run at the
+    link's 30 Hz send cycle, on the estimate of every ``every``-th frame; per mocap frame."""
+    est = _estimator_after_first(sc, cfg.estimator.params())
+    sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope=True)
+    meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, DroneMode.FLYING
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    k = 0
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        e = meas(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = step(t, e, mode, obs).command
+            velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
 def hover_pairs(sc: Scenario, cfg: Config) -> list[tuple[Estimate, LinkCommand]]:
     """What the heading check judges each step of a hover: a drone holding still at the
     circle's first pose (the bench's pose noise, its capture times), its estimates and the
@@ -607,6 +632,9 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
             rows.append(Row(label, n, lambda sc_f=sc_f, obs=sc.obstacles[n], env=env:
                             run_supervisor_core(sc_f, cfg, obs, with_envelope=env),
                             f"{key}_{n}", []))
+        rows.append(Row("  as an AR.Drone flight runs it (30 Hz)", n,
+                        lambda sc_f=sc_f, obs=sc.obstacles[n]: run_ardrone_flight(sc_f, cfg, obs),
+                        f"ardrone_flight_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
                     lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))

@@ -14,9 +14,13 @@ garbage collector off while timing; the median per tree is reported and the rati
 (below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
 written to a temporary file that both children read), where the drone follows the
-commands. Where the tree judges the in-air heading check by the vehicle's response (4e3ff28
-on), that check alone is timed too, on a hover's estimates and commands (this tree's
-``hover_pairs``, in the same file): the window a hover never closes. Printed, never judged
+commands, and on those poses as an AR.Drone flight runs it: the estimator every 120 Hz
+frame, the supervisor (with the envelope) at the link's 30 Hz cycle, every 4th frame, in a
+tree that has the link's cycle steps (runtime/cycle_steps.py), else every frame (its own
+per-frame cost), reported per mocap frame. Where the tree judges the in-air heading check
+by the vehicle's response (4e3ff28 on), that check alone is timed too, on a hover's
+estimates and commands (this tree's ``hover_pairs``, in the same file): the window a hover
+never closes. Printed, never judged
 against a threshold: on a shared machine only the ratios of one run mean anything.
 """
 
@@ -35,7 +39,7 @@ from speed import REPO, Baseline
 
 # run in the tree's root with the tree on sys.path: its own bench/pipeline.py and mocapnav
 CHILD = r"""
-import gc, hashlib, inspect, json, sys, time
+import gc, hashlib, inspect, json, os, sys, time
 sys.path.insert(0, "bench")
 import pipeline as P
 from mocapnav.config import Config
@@ -58,6 +62,24 @@ def timed_us(scenario, obstacles, kw):
     finally:
         gc.enable()
     return ns / k / 1000.0
+cycles = os.path.exists("mocapnav/runtime/cycle_steps.py")   # the AR.Drone link's cycle steps
+def cycle_once(scenario, obstacles, every=4):
+    # as an AR.Drone flight of this tree runs it: the estimator every frame, the supervisor
+    # (with the envelope) and the tilt mapping on every 4th frame's estimate; us per frame
+    est = P._estimator_after_first(scenario, cfg.estimator.params())
+    sup = P.supervisor_in_mission(scenario, cfg, est, obstacles, **env_kw)
+    meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, P.DroneMode.FLYING
+    k = 0
+    t0 = time.perf_counter_ns()
+    for t, z in zip(scenario.t_s[1:], scenario.z[1:]):
+        e = meas(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = step(t, e, mode, obstacles).command
+            P.velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp)
+    return (time.perf_counter_ns() - t0) / (len(scenario.t_s) - 1) / 1000.0
+env_kw = {"with_envelope": True} if has_env else {}
 us = {}
 for n in counts:
     for env in ((False, True) if has_env else (False,)):
@@ -65,6 +87,20 @@ for n in counts:
         tag = f"{n}{'+envelope' if env else ''}"
         us[tag] = timed_us(sc, sc.obstacles[n], kw)
         us["flown " + tag] = timed_us(dataclasses.replace(sc, z=flown[n]), sc.obstacles[n], kw)
+    # an AR.Drone flight's cost per mocap frame: a tree without the link's cycle steps every
+    # frame (its own per-frame cost, with the envelope where it has one)
+    if cycles:
+        sc_f = dataclasses.replace(sc, z=flown[n])
+        cycle_once(sc_f, sc.obstacles[n])                        # warm-up
+        gc.collect()
+        gc.disable()
+        try:
+            us[f"ardrone flown {n}"] = cycle_once(sc_f, sc.obstacles[n])
+        finally:
+            gc.enable()
+    else:
+        us[f"ardrone flown {n}"] = us[f"flown {n}{'+envelope' if has_env else ''}"]
+us["cycles"] = float(cycles)
 try:   # the heading check alone, where the tree judges it by the vehicle's response
     from mocapnav.core.preflight import PreflightParams
     from mocapnav.core.preflight_checks import PreflightChecks
@@ -174,6 +210,18 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
                 tail += f"   old + envelope {eo:.2f} us: new/old {e / eo:.2f}x"
             print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
         print()
+    print("as an AR.Drone flight runs it, per 120 Hz mocap frame (a flight's own poses): the "
+          "estimator every frame, Supervisor.step with the envelope + tilt at the link's 30 Hz "
+          "cycle (every 4th frame) where the tree steps at the cycle, else every frame")
+    steps = {t: ("30 Hz" if med[t].get("cycles") else "every frame") for t in med}
+    row = f"{'obstacles':>9} {'old us':>9} {'new us':>9} {'new/old':>8}"
+    print(f"   old steps {steps['old']}, new steps {steps['new']}")
+    print(row)
+    print("-" * len(row))
+    for n in counts:
+        o, nw = med["old"][f"ardrone flown {n}"], med["new"][f"ardrone flown {n}"]
+        print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x")
+    print()
     if "heading hover" in med["new"]:
         o = med["old"].get("heading hover")
         print("the heading check alone (PreflightChecks.heading_problem with the AR.Drone's "

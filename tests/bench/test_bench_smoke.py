@@ -36,3 +36,11 @@ def test_loop_latency_smoke_prints_its_table() -> None:
     for row in ("command age at PCMD send", "frame taken -> next PCMD", "asyncio echo, one hop",
                 "target p99 <= 0.5 ms (processing: frame taken -> command ready)"):
         assert row in out, out
+
+
+def test_pipeline_smoke_prints_the_ardrone_flight_row() -> None:
+    out = _run("bench/pipeline.py", "--frames", "60", "--repeat", "1", "--warmup", "0")
+    rows = [line for line in out.splitlines()
+            if line.startswith("  as an AR.Drone flight runs it (30 Hz)")]
+    assert [int(line.split()[-3]) for line in rows] == [0, 5, 50], out
+    assert all(float(line.split()[-2]) > 0 for line in rows), rows
