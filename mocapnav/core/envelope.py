@@ -409,7 +409,7 @@ class WatchdogEnvelope:
             flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
                       if tilt0 is not None else [(0.0, 0.0, 0.0)])
             start = PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est),
-                              self._air_mps())
+                              self._air_mps(), {})
             self._start = (est, start)
         return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
                          start)

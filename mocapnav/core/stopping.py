@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import clearance_m, surface_offset
 from mocapnav.core.frames import body_to_world_xy
@@ -86,13 +86,16 @@ class PathStart:
     """Where an AR.Drone path starts besides the estimate (core/wind_observer.py): the tilt
     flown (fwd, left, rad), the commands in flight (``TiltHistory.pending``: seconds from now,
     fwd, left; those acting before the new one), when the new one acts (s), the horizontal
-    velocity and the air's (world frame, m/s)."""
+    velocity and the air's (world frame, m/s). ``memo``: a dict for :func:`tilt_path` to keep
+    the path's part up to the new command's effect in (the same for any held command from the
+    same estimate, model and step: one bound()'s candidates); None: none kept."""
 
     tilt: tuple[float, float]
     flight: list[tuple[float, float, float]]
     act_s: float
     v_w_mps: tuple[float, float]
     air_w_mps: tuple[float, float]
+    memo: dict | None = field(default=None, compare=False, repr=False)
 
 
 def step_decays(m: TiltHold, h: float, cache: dict[float, Decays]) -> Decays:
@@ -120,7 +123,9 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     With ``start`` (core/wind_observer.py): the commands in flight act until the new one
     does (from the tilt flown), the watchdog counts from its arrival, the path starts from
     the observer's velocity and the drag acts on the velocity in the air, ``v - w`` (the
-    hover then settles at the drift ``d w tb / (1 + d tb)``, followed straight)."""
+    hover then settles at the drift ``d w tb / (1 + d tb)``, followed straight). A
+    ``start.memo`` keeps the steps before the new command acts for the next call with the
+    same ``est``, ``m``, ``step_s`` and ``start`` (they do not depend on ``held``)."""
     act = m.command_delay_s if start is None else start.act_s
     if held is not None:
         fwd_c, left_c, vz_c, r_c = held
@@ -155,7 +160,13 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     # Three loops, one a phase (t only grows), each step the same operations in the same order
     # as one loop over them would do; what a phase holds fixed (its references, a full step's
     # factors and their 1 - e, 0.5 h, ref h) is computed once.
-    while t < end_e and t < delay_e:     # the commands in flight (the previous one) still act
+    memo = start.memo if start is not None and end_e >= delay_e else None
+    known = memo.get(step_s) if memo is not None else None
+    if known is not None:   # the first phase as computed before (end_e never bound it)
+        t, x, y, z, vx, vy, vz, yaw, r, fwd, left, first = known
+        pts = list(first)
+        append = pts.append
+    while known is None and t < end_e and t < delay_e:   # the commands in flight still act
         while len(flight) > 1 and flight[1][0] <= t + 1e-9:
             flight.pop(0)
         h = (flight[1][0] if len(flight) > 1 else delay) - t
@@ -188,6 +199,8 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
         vz = vzr + dvz * e_z
         t += h
         append((t, x, y, z))
+    if memo is not None and known is None:
+        memo[step_s] = (t, x, y, z, vx, vy, vz, yaw, r, fwd, left, tuple(pts))
     full = get(step_s) or step_decays(m, step_s, cache)
     fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
     h = -1.0
