@@ -40,7 +40,6 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
@@ -57,6 +56,7 @@ from mocapnav.core.stopping import (
     path_extent,
     path_keeps,
     capsule_keeps,
+    start_clearances,
     tilt_path,
     toward_box,
     velocity_path,
@@ -141,7 +141,7 @@ class WatchdogEnvelope:
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         x0, y0, _ = est.p_w_m
         hull = self.p.hull_radius_m
-        self._starts = starts = [clearance_m(x0, y0, ob, hull) for ob in obstacles]
+        self._starts = starts = start_clearances(x0, y0, obstacles, hull)
         if self._far(est, lc, obstacles):
             self._remember(lc, est)
             return lc

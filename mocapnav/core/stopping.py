@@ -399,6 +399,33 @@ def path_extent(path: list[Point]) -> Extent:
     return far, xl, xh, yl, yh, zh
 
 
+def start_clearances(x_w_m: float, y_w_m: float, obstacles: Sequence[Obstacle], hull_m: float
+                     ) -> list[float]:
+    """Each box's :func:`~mocapnav.core.avoidance.clearance_m` from ``(x_w_m, y_w_m)``, the
+    same floats (its operations in its order, the offset's direction left out), in one loop:
+    where every path of one envelope step starts."""
+    cos, sin, hypot = math.cos, math.sin, math.hypot
+    out = []
+    for ob in obstacles:
+        c = cos(ob.yaw_w_rad)
+        s = sin(ob.yaw_w_rad)
+        cx, cy = ob.c_w_m
+        dx = x_w_m - cx
+        dy = y_w_m - cy
+        lx = c * dx + s * dy           # into the box frame: R(-yaw)
+        ly = -s * dx + c * dy
+        hx = 0.5 * ob.size_m[0]
+        hy = 0.5 * ob.size_m[1]
+        ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+        oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+        if ox == 0.0 and oy == 0.0:    # inside: the depth to the nearest face
+            px_in, py_in = hx - abs(lx), hy - abs(ly)
+            out.append((-px_in if px_in < py_in else -py_in) - hull_m)
+        else:
+            out.append(hypot(ox, oy) - hull_m)
+    return out
+
+
 def _box_bound(ob: Obstacle, ext: Extent, hull_m: float, t_end: float, res_end: float
                ) -> float:
     """A lower bound, ``SKIP_SLACK_M`` under, on the hull's clearance to ``ob`` (moved at its
@@ -520,11 +547,11 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
     res_end = min(residual[0] * t_end, residual[1])
     hypot = math.hypot
     for i, ob in enumerate(obstacles):
+        if _box_bound(ob, ext, hull_m, t_end, res_end) >= margin_m:
+            continue
         vox, voy = ob.v_w_mps
         c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
         if c0 - reach - hypot(vox, voy) * t_end - res_end >= need:
-            continue
-        if _box_bound(ob, ext, hull_m, t_end, res_end) >= margin_m:
             continue
         if _box_nearest(path, ob, hull_m, margin_m, math.inf, residual)[1] >= 0:
             return False

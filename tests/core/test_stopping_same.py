@@ -164,3 +164,18 @@ def test_nearest_first_is_the_same_where_it_counts() -> None:
                 assert got < floor
                 below += 1
     assert exact > 500 and below > 500, (exact, below)
+
+
+def test_start_clearances_are_clearance_m_to_the_bit() -> None:
+    from mocapnav.core.avoidance import clearance_m
+    from mocapnav.core.stopping import start_clearances
+
+    rng = np.random.default_rng(77)
+    n = 0
+    for _ in range(400):
+        boxes = _boxes(rng) + _boxes(rng)
+        x, y = (float(v) for v in rng.uniform(-3.0, 3.0, 2))
+        got = start_clearances(x, y, boxes, 0.3)
+        assert [c.hex() for c in got] == [clearance_m(x, y, ob, 0.3).hex() for ob in boxes]
+        n += sum(c < -0.3 for c in got)     # inside a box too
+    assert n > 10
