@@ -115,6 +115,7 @@ class WatchdogEnvelope:
             self.air = WindObserver(self.tilts, model.tilt.drag_per_s)
         self._res: Residual = ((model.residual_mps, model.residual_max_m)
                                if self.air is not None else (0.0, 0.0))
+        self._k = _reach_constants(model, self.tilts.act_delay_s, self.air is not None)
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
         self._decay: dict[float, Decays] = {}
         self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
@@ -266,10 +267,7 @@ class WatchdogEnvelope:
         the held forcing, in seconds of it (``(1 - e^(-d t_f)) / d``): :meth:`reach_m`'s
         bound is ``|v0|`` times this plus the reach of the forcing and of the brake, which
         is the radius round that drift's segment the path stays in."""
-        m = self.model
-        assert isinstance(m, TiltHold)
-        d, t_f = m.tilt.drag_per_s, m.watchdog_s + m.tau_tilt_s
-        return -math.expm1(-d * t_f) / d if d > 0.0 else t_f
+        return self._k[0]
 
     def _far_disc(self, est: Estimate, obstacles: Sequence[Obstacle], horizontal_m: float,
                   up_m: float, t_end_s: float) -> bool:
@@ -311,25 +309,21 @@ class WatchdogEnvelope:
         flying = (self.tilts.max_tan() if self.air is not None
                   else math.hypot(math.tan(pf), math.tan(pl)))
         a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), flying) + d * w
-        hold = (m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
-                if self.air is not None else m.watchdog_s)
-        tb = m.hover_brake_s
-        t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
+        # what depends on the model alone (_reach_constants): the forcing acts until the
+        # brake's tilt is in, t_f = hold + tau_tilt
+        _, t_f, e_f, g1, tf_g1, tb, kb, v_sat, v_sat2, two_a_max, two_tau, t_end, up_s = self._k
         if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
-            g1 = -math.expm1(-d * t_f) / d
-            v_end = v0 * math.exp(-d * t_f) + a * g1
-            horizontal = v0 * g1 + a / d * (t_f - g1)
+            v_end = v0 * e_f + a * g1
+            horizontal = v0 * g1 + a / d * tf_g1
         else:
             v_end = v0 + a * t_f
             horizontal = v0 * t_f + 0.5 * a * t_f * t_f
-        a_max = G_MPS2 * math.tan(m.tilt.tilt_max_rad)
-        v_sat = a_max * tb
-        horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
+        horizontal += min(v_end, v_sat) * tb / kb + two_tau * v_end
         if v_end > v_sat:
-            horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
-        t_end = hold + m.brake_max_s    # and the hover's drift in the air, d w tb / (1 + d tb)
-        horizontal += d * w * tb / (1.0 + d * tb) * t_end
-        up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
+            horizontal += (v_end * v_end - v_sat2) / two_a_max
+        # and the hover's drift in the air, d w tb / (1 + d tb), to t_end = hold + brake_max
+        horizontal += d * w * tb / kb * t_end
+        up = max(vz, vz_c, 0.0) * up_s
         return horizontal, up, t_end
 
     def _air_mps(self) -> tuple[float, float]:
@@ -445,6 +439,29 @@ class WatchdogEnvelope:
         nearest box first gets there sooner."""
         return self.clearance_m(path, obstacles, floor_m, starts=self._starts,
                                 nearest_first=True)
+
+
+def _reach_constants(m: TiltHold | VelocityHold, act_delay_s: float, air: bool
+                     ) -> tuple[float, ...]:
+    """AR.Drone: what :meth:`WatchdogEnvelope.reach_m` and ``drift_s`` use that depends on the
+    model alone, each the float they computed per call: (drift_s, t_f, e^(-d t_f),
+    (1 - e^(-d t_f)) / d, t_f - that, tb, 1 + d tb, a_max tb, (a_max tb)^2, 2 a_max,
+    2 tau_tilt, t_end, hold + tau_vz); () for MAVLink."""
+    if not isinstance(m, TiltHold):
+        return ()
+    d, tb = m.tilt.drag_per_s, m.hover_brake_s
+    t_w = m.watchdog_s + m.tau_tilt_s
+    drift = -math.expm1(-d * t_w) / d if d > 0.0 else t_w
+    hold = m.watchdog_s + act_delay_s - m.command_delay_s if air else m.watchdog_s
+    t_f = hold + m.tau_tilt_s
+    e_f = g1 = tf_g1 = math.nan      # used only with drag
+    if d > 0.0:
+        g1 = -math.expm1(-d * t_f) / d
+        e_f, tf_g1 = math.exp(-d * t_f), t_f - g1
+    a_max = G_MPS2 * math.tan(m.tilt.tilt_max_rad)
+    v_sat = a_max * tb
+    return (drift, t_f, e_f, g1, tf_g1, tb, 1.0 + d * tb, v_sat, v_sat * v_sat, 2.0 * a_max,
+            2.0 * m.tau_tilt_s, hold + m.brake_max_s, hold + m.tau_vz_s)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:
