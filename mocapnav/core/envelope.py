@@ -56,6 +56,7 @@ from mocapnav.core.stopping import (
     path_extent,
     path_keeps,
     capsule_keeps,
+    disc_keeps,
     start_clearances,
     tilt_path,
     toward_box,
@@ -249,12 +250,14 @@ class WatchdogEnvelope:
         """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``), or (AR.Drone) of
         the capsule round its own drift (:meth:`drift_s`): clear unseen."""
         horizontal_m, up_m, t_end_s = self.reach_m(est, lc)
-        if not self._far_disc(est, obstacles, horizontal_m, up_m, t_end_s):
+        walls = self._walls if self.fence is not None else None
+        if not disc_keeps(est.p_w_m, self._starts, obstacles, horizontal_m, up_m, t_end_s,
+                          min(self._res[0] * t_end_s, self._res[1]), self.p.margin_m, walls,
+                          self._fence_shift):
             if not isinstance(self.model, TiltHold):
                 return False
             g = self.drift_s()
             vx, vy = self._v_w(est)
-            walls = self._walls if self.fence is not None else None
             return capsule_keeps(est.p_w_m, (vx * g, vy * g),
                                  horizontal_m - math.hypot(vx, vy) * g
                                  + min(self._res[0] * t_end_s, self._res[1]), up_m, t_end_s,
@@ -268,22 +271,6 @@ class WatchdogEnvelope:
         bound is ``|v0|`` times this plus the reach of the forcing and of the brake, which
         is the radius round that drift's segment the path stays in."""
         return self._k[0]
-
-    def _far_disc(self, est: Estimate, obstacles: Sequence[Obstacle], horizontal_m: float,
-                  up_m: float, t_end_s: float) -> bool:
-        x0, y0, z0 = est.p_w_m
-        m = self.p.margin_m
-        res = min(self._res[0] * t_end_s, self._res[1])
-        for c0, ob in zip(self._starts, obstacles):
-            if c0 - horizontal_m - math.hypot(*ob.v_w_mps) * t_end_s - res < m:
-                return False
-        if self.fence is not None:
-            (xl, xh), (yl, yh), (_, zh) = self._walls
-            shift = self._fence_shift
-            if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - horizontal_m + shift < m
-                    or zh - z0 - up_m + shift < m):
-                return False
-        return True
 
     def reach_m(self, est: Estimate, lc: LinkCommand) -> tuple[float, float, float]:
         """Bounds on the stopping path of ``lc`` (FLY): how far it can go horizontally and up

@@ -567,6 +567,28 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
     return True
 
 
+def disc_keeps(p0_w_m: tuple[float, float, float], starts: Sequence[float],
+               obstacles: Sequence[Obstacle], radius_m: float, up_m: float, t_end_s: float,
+               residual_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
+               ) -> bool:
+    """True when a path that stays within ``radius_m`` of ``p0_w_m`` (horizontally; at most
+    ``up_m`` higher; ``t_end_s`` long) keeps every box (its hull clearance from ``p0_w_m``,
+    ``starts``, less ``radius_m``, its travel and ``residual_m``) and the walls (their depth
+    less ``radius_m`` plus ``wall_shift_m``) ``margin_m`` clear: the envelope's first test,
+    before any path (core/envelope.py ``reach_m``)."""
+    x0, y0, z0 = p0_w_m
+    hypot = math.hypot
+    for c0, ob in zip(starts, obstacles):
+        if c0 - radius_m - hypot(*ob.v_w_mps) * t_end_s - residual_m < margin_m:
+            return False
+    if walls is not None:
+        (xl, xh), (yl, yh), (_, zh) = walls
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - radius_m + wall_shift_m < margin_m
+                or zh - z0 - up_m + wall_shift_m < margin_m):
+            return False
+    return True
+
+
 def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, float],
                   radius_m: float, up_m: float, t_end_s: float, obstacles: Sequence[Obstacle],
                   hull_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
