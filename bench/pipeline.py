@@ -34,7 +34,7 @@ The targets of the issue are printed as met / not met, never asserted.
 Run from the repository root::
 
     python bench/pipeline.py [--frames N] [--repeat R] [--warmup W] [--json PATH]
-    python bench/pipeline.py --baseline 17af075 [--frames N] [--repeat R]
+    python bench/pipeline.py --baseline 17af075 [--frames N] [--repeat R] [--stat min]
 
 ``--baseline COMMIT`` times "core via Supervisor.step" (with and without the watchdog
 envelope where the tree has one) in COMMIT's tree and in this one, side by side in one run
@@ -765,6 +765,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20261214)
     ap.add_argument("--gc", action="store_true", help="leave the garbage collector on")
     ap.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    ap.add_argument("--stat", choices=("median", "min"), default="median",
+                    help="--baseline: the median of the runs per tree or the fastest (min)")
     ap.add_argument("--baseline", metavar="COMMIT",
                     help="Supervisor.step only, COMMIT's tree beside this one (the ratios)")
     args = ap.parse_args(argv)
@@ -778,7 +780,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.baseline:
         from pipeline_baseline import compare
 
-        return compare(args.baseline, args.frames, args.repeat, args.seed, counts, args.json)
+        return compare(args.baseline, args.frames, args.repeat, args.seed, counts, args.json,
+                       args.stat)
 
     cfg = Config()
     info = machine_info()

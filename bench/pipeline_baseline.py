@@ -10,8 +10,9 @@ runs its own code on its own scenario; a digest of the scenario's poses and boxe
 for each tree: the same digest, the same inputs. The baseline is checked out into a temporary
 git worktree (bench/speed.py's ``Baseline``) that is removed at the end. The trees alternate
 (old, new, old, new, ...) ``--repeat`` times, one warm-up loop before each timed one, the
-garbage collector off while timing; the median per tree is reported and the ratio new / old
-(below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
+garbage collector off while timing; the median per tree is reported (``--stat min``: the
+fastest run, which a load spike cannot slow) and the ratio new / old (below 1: this tree is
+faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
 written to a temporary file that both children read), where the drone follows the
 commands, and on those poses as an AR.Drone flight runs it: the estimator every 120 Hz
@@ -163,7 +164,7 @@ def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
 
 
 def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
-            json_path: str | None) -> int:
+            json_path: str | None, stat: str = "median") -> int:
     head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
                           capture_output=True, text=True, check=False).stdout.strip()
     samples: dict[str, dict[str, list[float]]] = {"old": {}, "new": {}}
@@ -184,12 +185,13 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
         return 1
     finally:
         flown.unlink(missing_ok=True)
-    med = {t: {k: statistics.median(v) for k, v in s.items()} for t, s in samples.items()}
+    pick = min if stat == "min" else statistics.median   # min: a load spike only adds time
+    med = {t: {k: pick(v) for k, v in s.items()} for t, s in samples.items()}
     same = digests["old"] == digests["new"]
     print(f"core per frame via Supervisor.step (+ estimator + tilt): old = {commit}, new = this "
           f"tree (HEAD {head or '?'}); python {platform.python_version()}, "
           f"{os.cpu_count()} cpus, load {load0:.2f} -> {os.getloadavg()[0]:.2f}")
-    print(f"{frames} frames, seed {seed}, median of {repeat} runs per tree, interleaved; "
+    print(f"{frames} frames, seed {seed}, {stat} of {repeat} runs per tree, interleaved; "
           f"scenario digest old {','.join(sorted(digests['old']))}, new "
           f"{','.join(sorted(digests['new']))}: "
           f"{'the same inputs' if same else 'DIFFERENT inputs'}")
