@@ -11,8 +11,13 @@ box the path comes nearest and where. These run several times for each bounded c
 they are written for plain-float speed: one box's geometry (its yaw's cosine and sine, its half
 sides) computed once per path, not once per point; boxes that cannot come nearer than what is
 already found are skipped by a bound on the path's reach (the signed distance to a box is
-1-Lipschitz in the point and in the box's shift). The numbers are those of
-:func:`mocapnav.core.avoidance.surface_offset` at every point, to the bit.
+1-Lipschitz in the point and in the box's shift) or on the path's horizontal box
+(:func:`path_extent`: the box centre's distance to it less the half diagonal), the walls by
+that box's depth. The numbers are those of :func:`mocapnav.core.avoidance.surface_offset` at
+every point, to the bit. The envelope's per-step shortcuts that rely on these (each box's
+clearance at the start computed once, the first steps of every candidate's path shared,
+the candidates' clearances nearest box first) are in core/envelope.py and
+docs/performance.md.
 """
 
 from __future__ import annotations

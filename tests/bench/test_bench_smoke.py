@@ -44,3 +44,9 @@ def test_pipeline_smoke_prints_the_ardrone_flight_row() -> None:
             if line.startswith("  as an AR.Drone flight runs it (30 Hz)")]
     assert [int(line.split()[-3]) for line in rows] == [0, 5, 50], out
     assert all(float(line.split()[-2]) > 0 for line in rows), rows
+
+
+def test_envelope_ab_smoke_replays_with_the_same_answers() -> None:
+    out = _run("bench/envelope_ab.py", "--baseline", "HEAD", "--frames", "40", "--repeat", "1")
+    assert "a flight's poses, 5 boxes" in out and "the circle, 5 boxes" in out, out
+    assert out.rstrip().endswith("(the same answers, bit for bit, from both on every call)")
