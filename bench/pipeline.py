@@ -12,9 +12,9 @@ rest far away, so both the cheap and the full per-obstacle paths run. The circle
 follow the commands, which holds the velocity loop at a full tilt much of the lap: the watchdog
 envelope's worst case. So ``Supervisor.step`` is also timed on a flight's own poses
 (:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on),
-and on those poses as an AR.Drone flight runs it (:func:`run_ardrone_flight`): the estimator
-every 120 Hz frame, the supervisor with the envelope at the link's 30 Hz cycle (every 4th
-frame), reported per mocap frame.
+and as an AR.Drone flight runs it (:func:`run_ardrone_flight`): the estimator every 120 Hz
+frame, the supervisor with the envelope at the link's 30 Hz cycle (every 4th frame), on the
+poses of a flight flown that way (``flown_poses(..., every=4)``), reported per mocap frame.
 
 The same filter step is done by ``filterpy.kalman.KalmanFilter`` (predict + update with the same
 F, Q, H, R and the same yaw unwrapping), once with F and Q rebuilt for each measured ``dt`` (what
@@ -197,7 +197,7 @@ def with_numpy_scalars(sc: Scenario) -> Scenario:
     return Scenario(sc.t_s, z, sc.z_arr, sc.setpoints, sc.obstacles)  # type: ignore[arg-type]
 
 
-def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
+def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle], every: int = 1
                 ) -> list[tuple[float, float, float, float]]:
     """The poses of a flight at the scenario's capture times: the simulator's AR.Drone model
     (sim/model/ardrone.py: its optical-flow hover noise, no wind) flown from the circle's first
@@ -205,7 +205,9 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
     PCMD, the hover for anything but FLY), measured with the circle's pose noise. The bench's
     circle turns its yaw and never follows the commands, so the velocity loop holds a full
     tilt much of the lap, the envelope's worst case (its path reaches 3 m); here the drone
-    follows them, as in the daemon. A timing input, not a flight judged."""
+    follows them, as in the daemon. A timing input, not a flight judged. ``every``: the
+    supervisor steps (and a PCMD goes out) on every ``every``-th frame only, as an AR.Drone
+    flight at the link's 30 Hz cycle does with ``CYCLE_FRAMES``."""
     from mocapnav.sim.model.ardrone import ArdroneVehicle
     from mocapnav.core.tilt import ardrone_inputs
 
@@ -218,6 +220,7 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
     sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope=True)
     tp = cfg.velocity_loop
     poses = [sc.z[0]]
+    k = 0
     for t in sc.t_s[1:]:
         drone.step_to(t)
         n = rng.normal(0.0, 1.0, 4)
@@ -225,8 +228,12 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
              drone.z_w_m + SIGMA_P_M * float(n[2]),
              wrap_to_pi(drone.yaw_w_rad + SIGMA_YAW_RAD * float(n[3])))
         poses.append(z)
-        lc = sup.step(t, est.measurement(t, z), DroneMode.FLYING, obs).command
-        drone.receive_pcmd(t, ardrone_inputs(lc, tp).tilt)
+        e = est.measurement(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = sup.step(t, e, DroneMode.FLYING, obs).command
+            drone.receive_pcmd(t, ardrone_inputs(lc, tp).tilt)
     return poses
 
 
@@ -632,8 +639,9 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
             rows.append(Row(label, n, lambda sc_f=sc_f, obs=sc.obstacles[n], env=env:
                             run_supervisor_core(sc_f, cfg, obs, with_envelope=env),
                             f"{key}_{n}", []))
+        sc_c = with_poses(sc, flown_poses(sc, cfg, sc.obstacles[n], CYCLE_FRAMES))
         rows.append(Row("  as an AR.Drone flight runs it (30 Hz)", n,
-                        lambda sc_f=sc_f, obs=sc.obstacles[n]: run_ardrone_flight(sc_f, cfg, obs),
+                        lambda sc_c=sc_c, obs=sc.obstacles[n]: run_ardrone_flight(sc_c, cfg, obs),
                         f"ardrone_flight_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),

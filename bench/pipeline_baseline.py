@@ -15,13 +15,14 @@ fastest run, which a load spike cannot slow) and the ratio new / old (below 1: t
 faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
 written to a temporary file that both children read), where the drone follows the
-commands, and on those poses as an AR.Drone flight runs it: the estimator every 120 Hz
-frame, the supervisor (with the envelope) at the link's 30 Hz cycle, every 4th frame, in a
-tree that has the link's cycle steps (runtime/cycle_steps.py), else every frame (its own
-per-frame cost), reported per mocap frame. Where the tree judges the in-air heading check
-by the vehicle's response (4e3ff28 on), that check alone is timed too, on a hover's
-estimates and commands (this tree's ``hover_pairs``, in the same file): the window a hover
-never closes. Printed, never judged
+commands, and as an AR.Drone flight runs it, on the poses of a flight flown that way
+(``flown_poses(..., every=4)``, the same file): the estimator every 120 Hz frame, the
+supervisor (with the envelope) at the link's 30 Hz cycle, every 4th frame, in a tree that
+has the link's cycle steps (runtime/cycle_steps.py), else every frame (its own per-frame
+cost, with the envelope where it has one), reported per mocap frame. Where the tree judges
+the in-air heading check by the vehicle's response (4e3ff28 on), that check alone is timed
+too, on a hover's estimates and commands (this tree's ``hover_pairs``, in the same file): the
+window a hover never closes. Printed, never judged
 against a threshold: on a shared machine only the ratios of one run mean anything.
 """
 
@@ -51,6 +52,8 @@ sc = P.make_scenario(frames, counts, seed, cfg)
 with open(flown_path, encoding="utf-8") as f:
     doc = json.load(f)
 flown = {int(n): [tuple(p) for p in poses] for n, poses in doc.items() if n.isdigit()}
+flown30 = {int(n.split()[1]): [tuple(p) for p in poses] for n, poses in doc.items()
+           if n.startswith("cycle ")}
 boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
 digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
 has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
@@ -90,17 +93,17 @@ for n in counts:
         us["flown " + tag] = timed_us(dataclasses.replace(sc, z=flown[n]), sc.obstacles[n], kw)
     # an AR.Drone flight's cost per mocap frame: a tree without the link's cycle steps every
     # frame (its own per-frame cost, with the envelope where it has one)
+    sc_c = dataclasses.replace(sc, z=flown30[n])      # a flight flown at the 30 Hz cycle
     if cycles:
-        sc_f = dataclasses.replace(sc, z=flown[n])
-        cycle_once(sc_f, sc.obstacles[n])                        # warm-up
+        cycle_once(sc_c, sc.obstacles[n])                        # warm-up
         gc.collect()
         gc.disable()
         try:
-            us[f"ardrone flown {n}"] = cycle_once(sc_f, sc.obstacles[n])
+            us[f"ardrone flown {n}"] = cycle_once(sc_c, sc.obstacles[n])
         finally:
             gc.enable()
     else:
-        us[f"ardrone flown {n}"] = us[f"flown {n}{'+envelope' if has_env else ''}"]
+        us[f"ardrone flown {n}"] = timed_us(sc_c, sc.obstacles[n], env_kw)
 us["cycles"] = float(cycles)
 try:   # the heading check alone, where the tree judges it by the vehicle's response
     from mocapnav.core.preflight import PreflightParams
@@ -154,6 +157,8 @@ def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
     cfg = Config()
     sc = P.make_scenario(frames, counts, seed, cfg)
     poses: dict[str, list] = {str(n): P.flown_poses(sc, cfg, sc.obstacles[n]) for n in counts}
+    poses.update({f"cycle {n}": P.flown_poses(sc, cfg, sc.obstacles[n], P.CYCLE_FRAMES)
+                  for n in counts})
     poses["hover"] = [(e.t_s, e.p_w_m, e.yaw_w_rad, e.v_w_mps, e.yaw_rate_radps,
                        lc.twist_b.v_b_mps, lc.twist_b.yaw_rate_radps, lc.v_b_est_mps,
                        lc.yaw_w_rad) for e, lc in P.hover_pairs(sc, cfg)]
@@ -212,9 +217,10 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
                 tail += f"   old + envelope {eo:.2f} us: new/old {e / eo:.2f}x"
             print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
         print()
-    print("as an AR.Drone flight runs it, per 120 Hz mocap frame (a flight's own poses): the "
-          "estimator every frame, Supervisor.step with the envelope + tilt at the link's 30 Hz "
-          "cycle (every 4th frame) where the tree steps at the cycle, else every frame")
+    print("as an AR.Drone flight runs it, per 120 Hz mocap frame (the poses of a flight "
+          "stepped at the 30 Hz cycle): the estimator every frame, Supervisor.step with the "
+          "envelope + tilt at the link's 30 Hz cycle (every 4th frame) where the tree steps at "
+          "the cycle, else every frame")
     steps = {t: ("30 Hz" if med[t].get("cycles") else "every frame") for t in med}
     row = f"{'obstacles':>9} {'old us':>9} {'new us':>9} {'new/old':>8}"
     print(f"   old steps {steps['old']}, new steps {steps['new']}")
