@@ -132,6 +132,7 @@ class WatchdogEnvelope:
         (or the one with the largest clearance). Only FLY commands are bounded. The path is
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
         if self.air is not None:
+            self._start = (None, None)   # a path() before this call started before the update
             self.air.update(est)
         if lc.action is not LinkAction.FLY:
             if self.air is not None:      # the onboard loops from here: tilt unknown
@@ -175,6 +176,7 @@ class WatchdogEnvelope:
     def passed(self, est: Estimate, lc: LinkCommand) -> None:
         """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
         if self.air is not None:
+            self._start = (None, None)
             self.air.update(est)
             self._remember(lc, est)
 

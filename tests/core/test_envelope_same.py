@@ -214,3 +214,24 @@ def test_a_flown_mission_is_bounded_the_same(closed_loop: bool) -> None:
         gentler += a is not lc and a.action is LinkAction.FLY     # a sidestep or a blend
     assert new_env.bounded == old_env.bounded == changed == env.bounded
     assert changed > 20 and gentler > 10, (changed, gentler)
+
+
+def test_a_path_asked_for_before_bound_does_not_change_the_bound() -> None:
+    """The path's start is kept for one bound() (core/envelope.py): a ``path()`` asked for
+    with the same estimate before ``bound()`` (the observer not yet updated by it) must not
+    be reused there: the same answers as an envelope that was never asked."""
+    from mocapnav.core.envelope import WatchdogEnvelope
+
+    rng = np.random.default_rng(515)
+    a = new.for_link("ardrone", None, TiltParams(), VehicleParams(), 0.3, FENCE)
+    b = new.for_link("ardrone", None, TiltParams(), VehicleParams(), 0.3, FENCE)
+    assert isinstance(a, WatchdogEnvelope) and isinstance(b, WatchdogEnvelope)
+    bounded = 0
+    for k in range(800):
+        est, lc, obstacles = _call(rng, False)
+        est = dataclasses.replace(est, t_s=k / 30.0)     # a stream: the observer runs
+        b.path(est, lc)
+        ra, rb = a.bound(est, lc, obstacles), b.bound(est, lc, obstacles)
+        assert _bits(ra) == _bits(rb) and (ra is lc) == (rb is lc)
+        bounded += ra is not lc
+    assert bounded > 50 and a.bounded == b.bounded
