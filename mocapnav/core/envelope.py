@@ -385,8 +385,8 @@ class WatchdogEnvelope:
         held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
         if self.air is None:
             return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
-        start = self._start[1] if self._start[0] is est else None
-        if start is None:     # the same for every path of one bound() (tilt_path copies flight)
+        start = self._start[1] if self._start[0] is est else None   # one bound()'s paths'
+        if start is None:     # tilt_path copies flight
             tilts = self.tilts
             tilt0 = tilts.tilt_at(est.t_s)
             flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
@@ -422,10 +422,8 @@ class WatchdogEnvelope:
 
     def _floored(self, path: list[Point], obstacles: Sequence[Obstacle], floor_m: float
                  ) -> float:
-        """A candidate's :meth:`clearance_m` in one bound() (its boxes' start clearances
-        known), exact above ``floor_m``: below it, where the candidate changes nothing (the
-        sidestep and the ladder only compare it with ``floor_m`` and what beat that), the
-        nearest box first gets there sooner."""
+        """A candidate's :meth:`clearance_m`, exact above ``floor_m``; below it (nothing the
+        sidestep or the ladder takes) the nearest box first gets there sooner."""
         return self.clearance_m(path, obstacles, floor_m, starts=self._starts,
                                 nearest_first=True)
 
