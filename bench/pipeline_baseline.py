@@ -10,13 +10,19 @@ runs its own code on its own scenario; a digest of the scenario's poses and boxe
 for each tree: the same digest, the same inputs. The baseline is checked out into a temporary
 git worktree (bench/speed.py's ``Baseline``) that is removed at the end. The trees alternate
 (old, new, old, new, ...) ``--repeat`` times, one warm-up loop before each timed one, the
-garbage collector off while timing; the median per tree is reported and the ratio new / old
-(below 1: this tree is faster). Both are also timed on a flight's own poses (this tree's
+garbage collector off while timing; the median per tree is reported (``--stat min``: the
+fastest run, which a load spike cannot slow) and the ratio new / old (below 1: this tree is
+faster). Both are also timed on a flight's own poses (this tree's
 ``flown_poses``: its supervisor with the envelope flying the simulator's AR.Drone model,
 written to a temporary file that both children read), where the drone follows the
-commands. Where the tree judges the in-air heading check by the vehicle's response (4e3ff28
-on), that check alone is timed too, on a hover's estimates and commands (this tree's
-``hover_pairs``, in the same file): the window a hover never closes. Printed, never judged
+commands, and as an AR.Drone flight runs it, on the poses of a flight flown that way
+(``flown_poses(..., every=4)``, the same file): the estimator every 120 Hz frame, the
+supervisor (with the envelope) at the link's 30 Hz cycle, every 4th frame, in a tree that
+has the link's cycle steps (runtime/cycle_steps.py), else every frame (its own per-frame
+cost, with the envelope where it has one), reported per mocap frame. Where the tree judges
+the in-air heading check by the vehicle's response (4e3ff28 on), that check alone is timed
+too, on a hover's estimates and commands (this tree's ``hover_pairs``, in the same file): the
+window a hover never closes. Printed, never judged
 against a threshold: on a shared machine only the ratios of one run mean anything.
 """
 
@@ -35,7 +41,7 @@ from speed import REPO, Baseline
 
 # run in the tree's root with the tree on sys.path: its own bench/pipeline.py and mocapnav
 CHILD = r"""
-import gc, hashlib, inspect, json, sys, time
+import gc, hashlib, inspect, json, os, sys, time
 sys.path.insert(0, "bench")
 import pipeline as P
 from mocapnav.config import Config
@@ -46,6 +52,8 @@ sc = P.make_scenario(frames, counts, seed, cfg)
 with open(flown_path, encoding="utf-8") as f:
     doc = json.load(f)
 flown = {int(n): [tuple(p) for p in poses] for n, poses in doc.items() if n.isdigit()}
+flown30 = {int(n.split()[1]): [tuple(p) for p in poses] for n, poses in doc.items()
+           if n.startswith("cycle ")}
 boxes = [[(o.c_w_m, o.size_m, o.yaw_w_rad) for o in sc.obstacles[n]] for n in counts]
 digest = hashlib.sha256(repr((sc.t_s, sc.z, boxes)).encode()).hexdigest()[:12]
 has_env = "with_envelope" in inspect.signature(P.run_supervisor_core).parameters
@@ -58,6 +66,24 @@ def timed_us(scenario, obstacles, kw):
     finally:
         gc.enable()
     return ns / k / 1000.0
+cycles = os.path.exists("mocapnav/runtime/cycle_steps.py")   # the AR.Drone link's cycle steps
+def cycle_once(scenario, obstacles, every=4):
+    # as an AR.Drone flight of this tree runs it: the estimator every frame, the supervisor
+    # (with the envelope) and the tilt mapping on every 4th frame's estimate; us per frame
+    est = P._estimator_after_first(scenario, cfg.estimator.params())
+    sup = P.supervisor_in_mission(scenario, cfg, est, obstacles, **env_kw)
+    meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, P.DroneMode.FLYING
+    k = 0
+    t0 = time.perf_counter_ns()
+    for t, z in zip(scenario.t_s[1:], scenario.z[1:]):
+        e = meas(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = step(t, e, mode, obstacles).command
+            P.velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp)
+    return (time.perf_counter_ns() - t0) / (len(scenario.t_s) - 1) / 1000.0
+env_kw = {"with_envelope": True} if has_env else {}
 us = {}
 for n in counts:
     for env in ((False, True) if has_env else (False,)):
@@ -65,6 +91,20 @@ for n in counts:
         tag = f"{n}{'+envelope' if env else ''}"
         us[tag] = timed_us(sc, sc.obstacles[n], kw)
         us["flown " + tag] = timed_us(dataclasses.replace(sc, z=flown[n]), sc.obstacles[n], kw)
+    # an AR.Drone flight's cost per mocap frame: a tree without the link's cycle steps every
+    # frame (its own per-frame cost, with the envelope where it has one)
+    sc_c = dataclasses.replace(sc, z=flown30[n])      # a flight flown at the 30 Hz cycle
+    if cycles:
+        cycle_once(sc_c, sc.obstacles[n])                        # warm-up
+        gc.collect()
+        gc.disable()
+        try:
+            us[f"ardrone flown {n}"] = cycle_once(sc_c, sc.obstacles[n])
+        finally:
+            gc.enable()
+    else:
+        us[f"ardrone flown {n}"] = timed_us(sc_c, sc.obstacles[n], env_kw)
+us["cycles"] = float(cycles)
 try:   # the heading check alone, where the tree judges it by the vehicle's response
     from mocapnav.core.preflight import PreflightParams
     from mocapnav.core.preflight_checks import PreflightChecks
@@ -117,6 +157,8 @@ def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
     cfg = Config()
     sc = P.make_scenario(frames, counts, seed, cfg)
     poses: dict[str, list] = {str(n): P.flown_poses(sc, cfg, sc.obstacles[n]) for n in counts}
+    poses.update({f"cycle {n}": P.flown_poses(sc, cfg, sc.obstacles[n], P.CYCLE_FRAMES)
+                  for n in counts})
     poses["hover"] = [(e.t_s, e.p_w_m, e.yaw_w_rad, e.v_w_mps, e.yaw_rate_radps,
                        lc.twist_b.v_b_mps, lc.twist_b.yaw_rate_radps, lc.v_b_est_mps,
                        lc.yaw_w_rad) for e, lc in P.hover_pairs(sc, cfg)]
@@ -127,7 +169,7 @@ def flown_file(frames: int, seed: int, counts: list[int]) -> Path:
 
 
 def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
-            json_path: str | None) -> int:
+            json_path: str | None, stat: str = "median") -> int:
     head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
                           capture_output=True, text=True, check=False).stdout.strip()
     samples: dict[str, dict[str, list[float]]] = {"old": {}, "new": {}}
@@ -148,12 +190,13 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
         return 1
     finally:
         flown.unlink(missing_ok=True)
-    med = {t: {k: statistics.median(v) for k, v in s.items()} for t, s in samples.items()}
+    pick = min if stat == "min" else statistics.median   # min: a load spike only adds time
+    med = {t: {k: pick(v) for k, v in s.items()} for t, s in samples.items()}
     same = digests["old"] == digests["new"]
     print(f"core per frame via Supervisor.step (+ estimator + tilt): old = {commit}, new = this "
           f"tree (HEAD {head or '?'}); python {platform.python_version()}, "
           f"{os.cpu_count()} cpus, load {load0:.2f} -> {os.getloadavg()[0]:.2f}")
-    print(f"{frames} frames, seed {seed}, median of {repeat} runs per tree, interleaved; "
+    print(f"{frames} frames, seed {seed}, {stat} of {repeat} runs per tree, interleaved; "
           f"scenario digest old {','.join(sorted(digests['old']))}, new "
           f"{','.join(sorted(digests['new']))}: "
           f"{'the same inputs' if same else 'DIFFERENT inputs'}")
@@ -174,6 +217,19 @@ def compare(commit: str, frames: int, repeat: int, seed: int, counts: list[int],
                 tail += f"   old + envelope {eo:.2f} us: new/old {e / eo:.2f}x"
             print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x{tail}")
         print()
+    print("as an AR.Drone flight runs it, per 120 Hz mocap frame (the poses of a flight "
+          "stepped at the 30 Hz cycle): the estimator every frame, Supervisor.step with the "
+          "envelope + tilt at the link's 30 Hz cycle (every 4th frame) where the tree steps at "
+          "the cycle, else every frame")
+    steps = {t: ("30 Hz" if med[t].get("cycles") else "every frame") for t in med}
+    row = f"{'obstacles':>9} {'old us':>9} {'new us':>9} {'new/old':>8}"
+    print(f"   old steps {steps['old']}, new steps {steps['new']}")
+    print(row)
+    print("-" * len(row))
+    for n in counts:
+        o, nw = med["old"][f"ardrone flown {n}"], med["new"][f"ardrone flown {n}"]
+        print(f"{n:>9} {o:>9.2f} {nw:>9.2f} {nw / o:>7.2f}x")
+    print()
     if "heading hover" in med["new"]:
         o = med["old"].get("heading hover")
         print("the heading check alone (PreflightChecks.heading_problem with the AR.Drone's "

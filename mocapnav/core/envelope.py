@@ -40,12 +40,12 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.frames import world_to_body_xy
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.stopping import (
     Decays,
+    Extent,
     PathStart,
     Point,
     Residual,
@@ -53,8 +53,11 @@ from mocapnav.core.stopping import (
     VelocityHold,
     nearest_box,
     path_clearance,
+    path_extent,
     path_keeps,
     capsule_keeps,
+    disc_keeps,
+    start_clearances,
     tilt_path,
     toward_box,
     velocity_path,
@@ -113,10 +116,14 @@ class WatchdogEnvelope:
             self.air = WindObserver(self.tilts, model.tilt.drag_per_s)
         self._res: Residual = ((model.residual_mps, model.residual_max_m)
                                if self.air is not None else (0.0, 0.0))
+        self._k = _reach_constants(model, self.tilts.act_delay_s, self.air is not None)
         self._tried: dict[float | None, tuple[LinkCommand, float]] = {}   # one bound()'s
         self._decay: dict[float, Decays] = {}
         self._refs: tuple[LinkCommand | None, tuple[float, float, float, float]] = (
             None, (0.0, 0.0, 0.0, 0.0))
+        # one bound()'s: each box's clearance from the drone now (every path starts there)
+        self._starts: list[float] = []
+        self._start: tuple[Estimate | None, PathStart | None] = (None, None)   # its paths'
 
     # -- the decision -------------------------------------------------------------------------
     def bound(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]
@@ -125,6 +132,7 @@ class WatchdogEnvelope:
         (or the one with the largest clearance). Only FLY commands are bounded. The path is
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
         if self.air is not None:
+            self._start = (None, None)   # a path() before this call started before the update
             self.air.update(est)
         if lc.action is not LinkAction.FLY:
             if self.air is not None:      # the onboard loops from here: tilt unknown
@@ -134,18 +142,23 @@ class WatchdogEnvelope:
             slow = self.p.moving_min_mps ** 2
             obstacles = [o for o in obstacles
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
+        x0, y0, _ = est.p_w_m
+        hull = self.p.hull_radius_m
+        self._starts = starts = start_clearances(x0, y0, obstacles, hull)
         if self._far(est, lc, obstacles):
             self._remember(lc, est)
             return lc
         lc_path = self.path(est, lc)
-        if path_keeps(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
+        ext = path_extent(lc_path)
+        if path_keeps(lc_path, obstacles, hull, self.p.margin_m,
                       self._walls if self.fence is not None else None, self._fence_shift,
-                      self._res):
+                      self._res, ext, starts):
             self._remember(lc, est)      # clear: what clearance_m would have said, sooner
             return lc
-        best, best_clear = lc, self.clearance_m(lc_path, obstacles)
+        best, best_clear = lc, self.clearance_m(lc_path, obstacles, extent=ext, starts=starts)
         if best_clear < self.p.margin_m:
-            best, best_clear = self._sidestep(est, lc, lc_path, obstacles, best, best_clear)
+            best, best_clear = self._sidestep(est, lc, lc_path, ext, obstacles, best,
+                                              best_clear)
         if best_clear < self.p.margin_m:
             floor = best_clear      # it only grows: below it a candidate changes nothing
             for k in _search_order(lambda k: self._clear(est, lc, k, obstacles, floor)):
@@ -163,10 +176,11 @@ class WatchdogEnvelope:
     def passed(self, est: Estimate, lc: LinkCommand) -> None:
         """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
         if self.air is not None:
+            self._start = (None, None)
             self.air.update(est)
             self._remember(lc, est)
 
-    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point],
+    def _sidestep(self, est: Estimate, lc: LinkCommand, lc_path: list[Point], ext: Extent,
                   obstacles: Sequence[Obstacle], best: LinkCommand, best_clear: float
                   ) -> tuple[LinkCommand, float]:
         """The first clear of the candidates that keep ``lc``'s part across the threat (the
@@ -174,7 +188,7 @@ class WatchdogEnvelope:
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
         near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
-                           self._res)
+                           self._res, ext, self._starts)
         if near is None:    # the nearest is not a box (the fence)
             return best, best_clear
         for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
@@ -183,7 +197,7 @@ class WatchdogEnvelope:
                 if cand is None:
                     break
                 # only a clearance above best_clear changes anything: exact above it
-                c = self.clearance_m(self.path(est, cand), obstacles, best_clear)
+                c = self._floored(self.path(est, cand), obstacles, best_clear)
                 if c > best_clear:
                     best, best_clear = cand, c
                 if c >= self.p.margin_m + SIDESTEP_EXTRA_M:
@@ -217,8 +231,8 @@ class WatchdogEnvelope:
             cand: LinkCommand | None = LinkCommand(LinkAction.HOVER, yaw_w_rad=lc.yaw_w_rad)
         else:
             cand = self._candidate(est, lc, k)
-        c = -math.inf if cand is None else self.clearance_m(self.path(est, cand), obstacles,
-                                                             floor_m)
+        c = -math.inf if cand is None else self._floored(self.path(est, cand), obstacles,
+                                                          floor_m)
         self._tried[k] = (cand or lc, c)
         return c >= self.p.margin_m
 
@@ -238,12 +252,14 @@ class WatchdogEnvelope:
         """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``), or (AR.Drone) of
         the capsule round its own drift (:meth:`drift_s`): clear unseen."""
         horizontal_m, up_m, t_end_s = self.reach_m(est, lc)
-        if not self._far_disc(est, obstacles, horizontal_m, up_m, t_end_s):
+        walls = self._walls if self.fence is not None else None
+        if not disc_keeps(est.p_w_m, self._starts, obstacles, horizontal_m, up_m, t_end_s,
+                          min(self._res[0] * t_end_s, self._res[1]), self.p.margin_m, walls,
+                          self._fence_shift):
             if not isinstance(self.model, TiltHold):
                 return False
             g = self.drift_s()
             vx, vy = self._v_w(est)
-            walls = self._walls if self.fence is not None else None
             return capsule_keeps(est.p_w_m, (vx * g, vy * g),
                                  horizontal_m - math.hypot(vx, vy) * g
                                  + min(self._res[0] * t_end_s, self._res[1]), up_m, t_end_s,
@@ -256,28 +272,7 @@ class WatchdogEnvelope:
         the held forcing, in seconds of it (``(1 - e^(-d t_f)) / d``): :meth:`reach_m`'s
         bound is ``|v0|`` times this plus the reach of the forcing and of the brake, which
         is the radius round that drift's segment the path stays in."""
-        m = self.model
-        assert isinstance(m, TiltHold)
-        d, t_f = m.tilt.drag_per_s, m.watchdog_s + m.tau_tilt_s
-        return -math.expm1(-d * t_f) / d if d > 0.0 else t_f
-
-    def _far_disc(self, est: Estimate, obstacles: Sequence[Obstacle], horizontal_m: float,
-                  up_m: float, t_end_s: float) -> bool:
-        x0, y0, z0 = est.p_w_m
-        m = self.p.margin_m
-        hull = self.p.hull_radius_m
-        res = min(self._res[0] * t_end_s, self._res[1])
-        for ob in obstacles:
-            if clearance_m(x0, y0, ob, hull) - horizontal_m - math.hypot(*ob.v_w_mps) \
-                    * t_end_s - res < m:
-                return False
-        if self.fence is not None:
-            (xl, xh), (yl, yh), (_, zh) = self._walls
-            shift = self._fence_shift
-            if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - horizontal_m + shift < m
-                    or zh - z0 - up_m + shift < m):
-                return False
-        return True
+        return self._k[0]
 
     def reach_m(self, est: Estimate, lc: LinkCommand) -> tuple[float, float, float]:
         """Bounds on the stopping path of ``lc`` (FLY): how far it can go horizontally and up
@@ -303,25 +298,21 @@ class WatchdogEnvelope:
         flying = (self.tilts.max_tan() if self.air is not None
                   else math.hypot(math.tan(pf), math.tan(pl)))
         a = G_MPS2 * max(math.hypot(math.tan(fwd), math.tan(left)), flying) + d * w
-        hold = (m.watchdog_s + self.tilts.act_delay_s - m.command_delay_s
-                if self.air is not None else m.watchdog_s)
-        tb = m.hover_brake_s
-        t_f = hold + m.tau_tilt_s      # the forcing acts until the brake's tilt is in
+        # what depends on the model alone (_reach_constants): the forcing acts until the
+        # brake's tilt is in, t_f = hold + tau_tilt
+        _, t_f, e_f, g1, tf_g1, tb, kb, v_sat, v_sat2, two_a_max, two_tau, t_end, up_s = self._k
         if d > 0.0:   # v(t) = e^(-dt) v0 + int e^(-d(t-s)) a(s) ds, |a(s)| <= a
-            g1 = -math.expm1(-d * t_f) / d
-            v_end = v0 * math.exp(-d * t_f) + a * g1
-            horizontal = v0 * g1 + a / d * (t_f - g1)
+            v_end = v0 * e_f + a * g1
+            horizontal = v0 * g1 + a / d * tf_g1
         else:
             v_end = v0 + a * t_f
             horizontal = v0 * t_f + 0.5 * a * t_f * t_f
-        a_max = G_MPS2 * math.tan(m.tilt.tilt_max_rad)
-        v_sat = a_max * tb
-        horizontal += min(v_end, v_sat) * tb / (1.0 + d * tb) + 2.0 * m.tau_tilt_s * v_end
+        horizontal += min(v_end, v_sat) * tb / kb + two_tau * v_end
         if v_end > v_sat:
-            horizontal += (v_end * v_end - v_sat * v_sat) / (2.0 * a_max)
-        t_end = hold + m.brake_max_s    # and the hover's drift in the air, d w tb / (1 + d tb)
-        horizontal += d * w * tb / (1.0 + d * tb) * t_end
-        up = max(vz, vz_c, 0.0) * (hold + m.tau_vz_s)
+            horizontal += (v_end * v_end - v_sat2) / two_a_max
+        # and the hover's drift in the air, d w tb / (1 + d tb), to t_end = hold + brake_max
+        horizontal += d * w * tb / kb * t_end
+        up = max(vz, vz_c, 0.0) * up_s
         return horizontal, up, t_end
 
     def _air_mps(self) -> tuple[float, float]:
@@ -338,6 +329,7 @@ class WatchdogEnvelope:
         """``lc`` goes out after ``est``: the AR.Drone's history of commands in flight (its
         tilt alone without the observer)."""
         if self.air is not None:
+            self._start = (None, None)   # the history changes: the next path starts anew
             self.tilts.sent(est.t_s, self._tilt_refs(lc)[:2] if lc.action is LinkAction.FLY
                             else None)
         elif isinstance(self.model, TiltHold):
@@ -393,13 +385,17 @@ class WatchdogEnvelope:
         held = self._tilt_refs(lc) if lc.action is LinkAction.FLY else None
         if self.air is None:
             return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay)
-        tilts = self.tilts
-        tilt0 = tilts.tilt_at(est.t_s)
-        flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
-                  if tilt0 is not None else [(0.0, 0.0, 0.0)])
+        start = self._start[1] if self._start[0] is est else None   # one bound()'s paths'
+        if start is None:     # tilt_path copies flight
+            tilts = self.tilts
+            tilt0 = tilts.tilt_at(est.t_s)
+            flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
+                      if tilt0 is not None else [(0.0, 0.0, 0.0)])
+            start = PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est),
+                              self._air_mps(), {})
+            self._start = (est, start)
         return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
-                         PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s,
-                                   self._v_w(est), self._air_mps()))
+                         start)
 
     # -- the judgement ---------------------------------------------------------------------------
     def path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
@@ -410,15 +406,49 @@ class WatchdogEnvelope:
         return self._tilt_path(est, lc)
 
     def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle],
-                    floor_m: float = -math.inf) -> float:
+                    floor_m: float = -math.inf, *, extent: Extent | None = None,
+                    starts: Sequence[float] | None = None, nearest_first: bool = False
+                    ) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
         ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. Exact
-        above ``floor_m``; below it only known to be below (core/stopping.py)."""
+        above ``floor_m``; below it only known to be below (core/stopping.py; ``extent``,
+        ``starts``, ``nearest_first``: path_clearance's)."""
         return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
                               self._walls if self.fence is not None else None,
-                              self._fence_shift, floor_m, self._res)
+                              self._fence_shift, floor_m, self._res, extent, starts,
+                              nearest_first)
+
+    def _floored(self, path: list[Point], obstacles: Sequence[Obstacle], floor_m: float
+                 ) -> float:
+        """A candidate's :meth:`clearance_m`, exact above ``floor_m``; below it (nothing the
+        sidestep or the ladder takes) the nearest box first gets there sooner."""
+        return self.clearance_m(path, obstacles, floor_m, starts=self._starts,
+                                nearest_first=True)
+
+
+def _reach_constants(m: TiltHold | VelocityHold, act_delay_s: float, air: bool
+                     ) -> tuple[float, ...]:
+    """AR.Drone: what :meth:`WatchdogEnvelope.reach_m` and ``drift_s`` use that depends on the
+    model alone, each the float they computed per call: (drift_s, t_f, e^(-d t_f),
+    (1 - e^(-d t_f)) / d, t_f - that, tb, 1 + d tb, a_max tb, (a_max tb)^2, 2 a_max,
+    2 tau_tilt, t_end, hold + tau_vz); () for MAVLink."""
+    if not isinstance(m, TiltHold):
+        return ()
+    d, tb = m.tilt.drag_per_s, m.hover_brake_s
+    t_w = m.watchdog_s + m.tau_tilt_s
+    drift = -math.expm1(-d * t_w) / d if d > 0.0 else t_w
+    hold = m.watchdog_s + act_delay_s - m.command_delay_s if air else m.watchdog_s
+    t_f = hold + m.tau_tilt_s
+    e_f = g1 = tf_g1 = math.nan      # used only with drag
+    if d > 0.0:
+        g1 = -math.expm1(-d * t_f) / d
+        e_f, tf_g1 = math.exp(-d * t_f), t_f - g1
+    a_max = G_MPS2 * math.tan(m.tilt.tilt_max_rad)
+    v_sat = a_max * tb
+    return (drift, t_f, e_f, g1, tf_g1, tb, 1.0 + d * tb, v_sat, v_sat * v_sat, 2.0 * a_max,
+            2.0 * m.tau_tilt_s, hold + m.brake_max_s, hold + m.tau_vz_s)
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:
