@@ -11,7 +11,10 @@ just outside the path, each inside the influence distance for the same share of 
 rest far away, so both the cheap and the full per-obstacle paths run. The circle's poses never
 follow the commands, which holds the velocity loop at a full tilt much of the lap: the watchdog
 envelope's worst case. So ``Supervisor.step`` is also timed on a flight's own poses
-(:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on).
+(:func:`flown_poses`: the simulator's AR.Drone model flown by the supervisor, envelope on),
+and as an AR.Drone flight runs it (:func:`run_ardrone_flight`): the estimator every 120 Hz
+frame, the supervisor with the envelope at the link's 30 Hz cycle (every 4th frame), on the
+poses of a flight flown that way (``flown_poses(..., every=4)``), reported per mocap frame.
 
 The same filter step is done by ``filterpy.kalman.KalmanFilter`` (predict + update with the same
 F, Q, H, R and the same yaw unwrapping), once with F and Q rebuilt for each measured ``dt`` (what
@@ -31,7 +34,7 @@ The targets of the issue are printed as met / not met, never asserted.
 Run from the repository root::
 
     python bench/pipeline.py [--frames N] [--repeat R] [--warmup W] [--json PATH]
-    python bench/pipeline.py --baseline 17af075 [--frames N] [--repeat R]
+    python bench/pipeline.py --baseline 17af075 [--frames N] [--repeat R] [--stat min]
 
 ``--baseline COMMIT`` times "core via Supervisor.step" (with and without the watchdog
 envelope where the tree has one) in COMMIT's tree and in this one, side by side in one run
@@ -91,6 +94,7 @@ SIGMA_YAW_RAD = 0.002
 JITTER_S = 0.0002           # capture-time jitter seen through the network stack
 DROP_FRACTION = 0.02        # occluded / lost frames: dt doubles now and then
 NEAR_FRACTION = 0.4         # share of the obstacles close to the path (the same for every n)
+CYCLE_FRAMES = 4            # 120 Hz mocap frames per 30 Hz AR.Drone send cycle
 
 # Targets from the issue (printed, not asserted).
 TARGET_FILTER_US = 3.0
@@ -193,7 +197,7 @@ def with_numpy_scalars(sc: Scenario) -> Scenario:
     return Scenario(sc.t_s, z, sc.z_arr, sc.setpoints, sc.obstacles)  # type: ignore[arg-type]
 
 
-def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
+def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle], every: int = 1
                 ) -> list[tuple[float, float, float, float]]:
     """The poses of a flight at the scenario's capture times: the simulator's AR.Drone model
     (sim/model/ardrone.py: its optical-flow hover noise, no wind) flown from the circle's first
@@ -201,7 +205,9 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
     PCMD, the hover for anything but FLY), measured with the circle's pose noise. The bench's
     circle turns its yaw and never follows the commands, so the velocity loop holds a full
     tilt much of the lap, the envelope's worst case (its path reaches 3 m); here the drone
-    follows them, as in the daemon. A timing input, not a flight judged."""
+    follows them, as in the daemon. A timing input, not a flight judged. ``every``: the
+    supervisor steps (and a PCMD goes out) on every ``every``-th frame only, as an AR.Drone
+    flight at the link's 30 Hz cycle does with ``CYCLE_FRAMES``."""
     from mocapnav.sim.model.ardrone import ArdroneVehicle
     from mocapnav.core.tilt import ardrone_inputs
 
@@ -214,6 +220,7 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
     sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope=True)
     tp = cfg.velocity_loop
     poses = [sc.z[0]]
+    k = 0
     for t in sc.t_s[1:]:
         drone.step_to(t)
         n = rng.normal(0.0, 1.0, 4)
@@ -221,8 +228,12 @@ def flown_poses(sc: Scenario, cfg: Config, obs: list[Obstacle]
              drone.z_w_m + SIGMA_P_M * float(n[2]),
              wrap_to_pi(drone.yaw_w_rad + SIGMA_YAW_RAD * float(n[3])))
         poses.append(z)
-        lc = sup.step(t, est.measurement(t, z), DroneMode.FLYING, obs).command
-        drone.receive_pcmd(t, ardrone_inputs(lc, tp).tilt)
+        e = est.measurement(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = sup.step(t, e, DroneMode.FLYING, obs).command
+            drone.receive_pcmd(t, ardrone_inputs(lc, tp).tilt)
     return poses
 
 
@@ -505,6 +516,27 @@ def run_supervisor_core(sc: Scenario, cfg: Config, obs: list[Obstacle],
     return elapsed, len(ts)
 
 
+def run_ardrone_flight(sc: Scenario, cfg: Config, obs: list[Obstacle],
+                       every: int = CYCLE_FRAMES) -> Timed:
+    """As an AR.Drone flight runs it (runtime/cycle_steps.py): the estimator fuses every
+    120 Hz frame, the supervisor with the watchdog envelope and the tilt mapping run at the
+    link's 30 Hz send cycle, on the estimate of every ``every``-th frame; per mocap frame."""
+    est = _estimator_after_first(sc, cfg.estimator.params())
+    sup = supervisor_in_mission(sc, cfg, est, obs, with_envelope=True)
+    meas, step, tp, mode = est.measurement, sup.step, cfg.velocity_loop, DroneMode.FLYING
+    ts, zs = sc.t_s[1:], sc.z[1:]
+    k = 0
+    t0 = time.perf_counter_ns()
+    for t, z in zip(ts, zs):
+        e = meas(t, z)
+        k += 1
+        if k == every:
+            k = 0
+            lc = step(t, e, mode, obs).command
+            velocity_to_tilt(lc.twist_b, lc.v_b_est_mps, tp)
+    return time.perf_counter_ns() - t0, len(ts)
+
+
 def hover_pairs(sc: Scenario, cfg: Config) -> list[tuple[Estimate, LinkCommand]]:
     """What the heading check judges each step of a hover: a drone holding still at the
     circle's first pose (the bench's pose noise, its capture times), its estimates and the
@@ -607,6 +639,10 @@ def build_rows(sc: Scenario, cfg: Config, counts: Sequence[int]) -> list[Row]:
             rows.append(Row(label, n, lambda sc_f=sc_f, obs=sc.obstacles[n], env=env:
                             run_supervisor_core(sc_f, cfg, obs, with_envelope=env),
                             f"{key}_{n}", []))
+        sc_c = with_poses(sc, flown_poses(sc, cfg, sc.obstacles[n], CYCLE_FRAMES))
+        rows.append(Row("  as an AR.Drone flight runs it (30 Hz)", n,
+                        lambda sc_c=sc_c, obs=sc.obstacles[n]: run_ardrone_flight(sc_c, cfg, obs),
+                        f"ardrone_flight_{n}", []))
     crowd = crowd_obstacles()
     rows.append(Row("potential field in a crowd (routes, 2 walking)", len(crowd),
                     lambda: run_field(sc, cfg, inp, crowd), f"field_crowd_{len(crowd)}", []))
@@ -737,6 +773,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20261214)
     ap.add_argument("--gc", action="store_true", help="leave the garbage collector on")
     ap.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    ap.add_argument("--stat", choices=("median", "min"), default="median",
+                    help="--baseline: the median of the runs per tree or the fastest (min)")
     ap.add_argument("--baseline", metavar="COMMIT",
                     help="Supervisor.step only, COMMIT's tree beside this one (the ratios)")
     args = ap.parse_args(argv)
@@ -750,7 +788,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.baseline:
         from pipeline_baseline import compare
 
-        return compare(args.baseline, args.frames, args.repeat, args.seed, counts, args.json)
+        return compare(args.baseline, args.frames, args.repeat, args.seed, counts, args.json,
+                       args.stat)
 
     cfg = Config()
     info = machine_info()

@@ -54,7 +54,7 @@ from mocapnav.codecs.vrpn import (
     VrpnError,
 )
 from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
-from mocapnav.core.types import BodyPose, MocapFrame
+from mocapnav.core.types import MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.interfaces import MocapSource, SourceStats
 
 POSE_SENSOR = 0                # Motive streams each rigid body's pose as sensor 0 of its device
@@ -219,6 +219,7 @@ class VrpnSource(MocapSource):
             self.stats.ignored += 1
             return False
         p, q = ev.p_mc_m, ev.q_mc_xyzw
+        # sum(), not a + b + c + d: sum() of floats is compensated from Python 3.12 on
         norm = math.sqrt(sum(c * c for c in q)) if all(map(math.isfinite, q)) else math.nan
         if not (all(map(math.isfinite, p)) and QUAT_NORM_MIN < norm < QUAT_NORM_MAX):
             self.stats.malformed += 1
@@ -227,8 +228,8 @@ class VrpnSource(MocapSource):
         p, q = mocap_to_world(p, q, self.up_axis)
         t_s = self._capture_time_s(ev.sender, ev.t_s, t_rx_s)
         self._frame += 1
-        body = BodyPose(ev.sender, p, q, yaw_from_quat_xyzw(*q), tracking_valid=True)
-        out.put(MocapFrame(t_s, self._frame, (body,), ev.t_s))
+        body = new_body_pose(ev.sender, p, q, yaw_from_quat_xyzw(*q), True, -1)
+        out.put(new_mocap_frame(t_s, self._frame, (body,), ev.t_s))
         self.stats.frames += 1
         return True
 

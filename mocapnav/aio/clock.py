@@ -11,10 +11,12 @@ works in both modes.
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import heapq
 import selectors
 import sys
 from asyncio import base_events as _base
+from asyncio.events import TimerHandle as _AsyncioTimerHandle
 from collections.abc import Callable
 from typing import Any
 
@@ -69,6 +71,26 @@ class _VirtualSelector(selectors.BaseSelector):
         return self._real.get_map()
 
 
+class _TimerHandle(_AsyncioTimerHandle):
+    """asyncio's TimerHandle, its fields set by one ``__init__`` (asyncio's runs two more and
+    asks the loop for its debug flag: this loop builds these only out of debug mode, where
+    that flag is False and no traceback is kept)."""
+
+    __slots__ = ()
+
+    def __init__(self, when: float, callback: Callable[..., object], args: tuple,
+                 loop: asyncio.AbstractEventLoop, context: Any = None) -> None:
+        self._context = contextvars.copy_context() if context is None else context
+        self._loop = loop
+        self._callback = callback
+        self._args = args
+        self._cancelled = False
+        self._repr = None
+        self._source_traceback = None
+        self._when = when
+        self._scheduled = False
+
+
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
     """An event loop on simulated time, as fast as the machine allows.
 
@@ -77,71 +99,100 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self) -> None:
         self._virtual_time_s = 0.0
+        self._inline = False   # (BaseEventLoop.__init__ may call_at: asyncio's heap first)
         super().__init__(selector=_VirtualSelector(self))
+        self._inline = _INLINE_RUN_ONCE and not self._debug
+        """This loop's own iteration (:meth:`_run_once`) and timer heap (:meth:`call_at`),
+        chosen once: debug mode at construction (or another asyncio) runs asyncio's."""
 
     def time(self) -> float:
         return self._virtual_time_s
 
+    def call_at(self, when: float, callback: Callable[..., object], *args: Any,
+                context: Any = None) -> asyncio.TimerHandle:
+        """asyncio's ``call_at``, the timer kept in the heap as ``(when, handle)``: heapq
+        compares the floats in C, where a handle's ``__lt__`` is a Python call (two to three
+        per push and per pop). The pops come in the same order: for equal ``when`` both
+        comparisons are False (the tuple's falls through to the handles', which compare their
+        equal ``when``), so the heap takes the same shape."""
+        if not self._inline:
+            return super().call_at(when, callback, *args, context=context)
+        if when is None:
+            raise TypeError("when cannot be None")
+        self._check_closed()  # type: ignore[attr-defined]
+        timer = _TimerHandle(when, callback, args, self, context)
+        heapq.heappush(self._scheduled, (when, timer))  # type: ignore[attr-defined]
+        timer._scheduled = True
+        return timer
+
     def _run_once(self) -> None:
-        """One loop iteration, as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step for
-        step and in the same order (cancelled timers dropped, the wait, the due timers to the
-        ready queue, the ready callbacks run), with the virtual selector's wait inlined: jump
-        to the earliest timer's deadline, poll the real descriptors every
-        ``REAL_POLL_EVERY``-th time. Debug mode runs asyncio's own (its slow-callback report)."""
-        if self._debug or not _INLINE_RUN_ONCE:
+        """Loop iterations, each as asyncio's ``BaseEventLoop._run_once`` (3.11) runs it, step
+        for step and in the same order (cancelled timers dropped, the wait, the due timers to
+        the ready queue, the ready callbacks run), with the virtual selector's wait inlined:
+        jump to the earliest timer's deadline, poll the real descriptors every
+        ``REAL_POLL_EVERY``-th time. ``run_forever`` calls this until the loop is stopping;
+        here the iterations follow one another until then without returning to it (the same
+        iterations; one call and one set-up of these names a flight rather than an
+        iteration). Debug mode runs asyncio's own (its slow-callback report)."""
+        if not self._inline:
             super()._run_once()  # type: ignore[misc]
             return
-        sched = self._scheduled  # type: ignore[attr-defined]
-        n = len(sched)
-        if (n > _base._MIN_SCHEDULED_TIMER_HANDLES and self._timer_cancelled_count / n >
-                _base._MIN_CANCELLED_TIMER_HANDLES_FRACTION):  # type: ignore[attr-defined]
-            kept = []
-            for handle in sched:
-                if handle._cancelled:
-                    handle._scheduled = False
-                else:
-                    kept.append(handle)
-            heapq.heapify(kept)
-            self._scheduled = sched = kept  # type: ignore[attr-defined]
-            self._timer_cancelled_count = 0  # type: ignore[attr-defined]
-        else:
-            while sched and sched[0]._cancelled:
-                self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
-                heapq.heappop(sched)._scheduled = False
         ready = self._ready  # type: ignore[attr-defined]
         sel = self._selector  # type: ignore[attr-defined]
-        if ready or self._stopping or sched:  # type: ignore[attr-defined]
-            # the selector's wait with a timeout (0 when callbacks are ready)
-            sel._skipped += 1
-            events = None
-            if sel._skipped >= REAL_POLL_EVERY:
-                sel._skipped = 0
-                events = sel._real.select(0)
-            if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
-                when = sched[0]._when
-                if when > self._virtual_time_s:
-                    self._virtual_time_s = when   # jump exactly to the deadline
-                else:
-                    # a timer due now (its wait 0): asyncio's max(0, when - now) adds nothing
-                    pass
-        else:
-            events = sel.select(None)   # nothing scheduled: only outside I/O can move on
-        if events:
-            self._process_events(events)  # type: ignore[attr-defined]
-        end_time = self._virtual_time_s + self._clock_resolution  # type: ignore[attr-defined]
-        while sched:
-            handle = sched[0]
-            if handle._when >= end_time:
-                break
-            handle = heapq.heappop(sched)
-            handle._scheduled = False
-            ready.append(handle)
+        real_select = sel._real.select
         popleft = ready.popleft
-        for _ in range(len(ready)):
-            handle = popleft()
-            if not handle._cancelled:
-                handle._run()
-        handle = None  # (asyncio's: breaks a cycle when a callback raised)
+        heappop = heapq.heappop
+        resolution = self._clock_resolution  # type: ignore[attr-defined]
+        min_handles = _base._MIN_SCHEDULED_TIMER_HANDLES
+        min_fraction = _base._MIN_CANCELLED_TIMER_HANDLES_FRACTION
+        while True:
+            sched = self._scheduled  # type: ignore[attr-defined]
+            n = len(sched)
+            if n > min_handles and self._timer_cancelled_count / n > min_fraction:  # type: ignore[attr-defined]
+                kept = []
+                for entry in sched:
+                    if entry[1]._cancelled:
+                        entry[1]._scheduled = False
+                    else:
+                        kept.append(entry)
+                heapq.heapify(kept)
+                self._scheduled = sched = kept  # type: ignore[attr-defined]
+                self._timer_cancelled_count = 0  # type: ignore[attr-defined]
+            else:
+                while sched and sched[0][1]._cancelled:
+                    self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
+                    heappop(sched)[1]._scheduled = False
+            if ready or self._stopping or sched:  # type: ignore[attr-defined]
+                # the selector's wait with a timeout (0 when callbacks are ready)
+                sel._skipped += 1
+                events = None
+                if sel._skipped >= REAL_POLL_EVERY:
+                    sel._skipped = 0
+                    events = real_select(0)
+                if not events and not (ready or self._stopping):  # type: ignore[attr-defined]
+                    when = sched[0][0]
+                    if when > self._virtual_time_s:
+                        self._virtual_time_s = when   # jump exactly to the deadline
+                    # else a timer due now (its wait 0): asyncio's max(0, when - now) adds
+                    # nothing
+            else:
+                events = sel.select(None)   # nothing scheduled: only outside I/O can move on
+            if events:
+                self._process_events(events)  # type: ignore[attr-defined]
+            end_time = self._virtual_time_s + resolution
+            while sched:
+                if sched[0][0] >= end_time:
+                    break
+                handle = heappop(sched)[1]
+                handle._scheduled = False
+                ready.append(handle)
+            for _ in range(len(ready)):
+                handle = popleft()
+                if not handle._cancelled:
+                    handle._run()
+            handle = None  # (asyncio's: breaks a cycle when a callback raised)
+            if self._stopping:  # type: ignore[attr-defined]
+                return   # as run_forever would stop after this iteration
 
     def advance(self, dt_s: float) -> None:
         self._virtual_time_s += dt_s
@@ -167,6 +218,10 @@ class Clock:
     def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
         self._loop = loop or asyncio.get_running_loop()
         self._t0 = self._loop.time()
+        if type(self._loop) is VirtualTimeLoop:
+            # the same difference without the loop's time() call (read tens of times a frame)
+            virtual, t0 = self._loop, self._t0
+            self.now_s = lambda: virtual._virtual_time_s - t0  # type: ignore[method-assign]
 
     def now_s(self) -> float:
         return self._loop.time() - self._t0

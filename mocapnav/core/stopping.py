@@ -11,15 +11,20 @@ box the path comes nearest and where. These run several times for each bounded c
 they are written for plain-float speed: one box's geometry (its yaw's cosine and sine, its half
 sides) computed once per path, not once per point; boxes that cannot come nearer than what is
 already found are skipped by a bound on the path's reach (the signed distance to a box is
-1-Lipschitz in the point and in the box's shift). The numbers are those of
-:func:`mocapnav.core.avoidance.surface_offset` at every point, to the bit.
+1-Lipschitz in the point and in the box's shift) or on the path's horizontal box
+(:func:`path_extent`: the box centre's distance to it less the half diagonal), the walls by
+that box's depth. The numbers are those of :func:`mocapnav.core.avoidance.surface_offset` at
+every point, to the bit. The envelope's per-step shortcuts that rely on these (each box's
+clearance at the start computed once, the first steps of every candidate's path shared,
+the candidates' clearances nearest box first) are in core/envelope.py and
+docs/performance.md.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from mocapnav.core.avoidance import clearance_m, surface_offset
 from mocapnav.core.frames import body_to_world_xy
@@ -36,6 +41,8 @@ SKIP_SLACK_M = 1e-9
 
 Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
+# (reach m, x_min, x_max, y_min, y_max, z_max m): path_extent
+Extent = tuple[float, float, float, float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,13 +91,16 @@ class PathStart:
     """Where an AR.Drone path starts besides the estimate (core/wind_observer.py): the tilt
     flown (fwd, left, rad), the commands in flight (``TiltHistory.pending``: seconds from now,
     fwd, left; those acting before the new one), when the new one acts (s), the horizontal
-    velocity and the air's (world frame, m/s)."""
+    velocity and the air's (world frame, m/s). ``memo``: a dict for :func:`tilt_path` to keep
+    the path's part up to the new command's effect in (the same for any held command from the
+    same estimate, model and step: one bound()'s candidates); None: none kept."""
 
     tilt: tuple[float, float]
     flight: list[tuple[float, float, float]]
     act_s: float
     v_w_mps: tuple[float, float]
     air_w_mps: tuple[float, float]
+    memo: dict | None = field(default=None, compare=False, repr=False)
 
 
 def step_decays(m: TiltHold, h: float, cache: dict[float, Decays]) -> Decays:
@@ -118,7 +128,9 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     With ``start`` (core/wind_observer.py): the commands in flight act until the new one
     does (from the tilt flown), the watchdog counts from its arrival, the path starts from
     the observer's velocity and the drag acts on the velocity in the air, ``v - w`` (the
-    hover then settles at the drift ``d w tb / (1 + d tb)``, followed straight)."""
+    hover then settles at the drift ``d w tb / (1 + d tb)``, followed straight). A
+    ``start.memo`` keeps the steps before the new command acts for the next call with the
+    same ``est``, ``m``, ``step_s`` and ``start`` (they do not depend on ``held``)."""
     act = m.command_delay_s if start is None else start.act_s
     if held is not None:
         fwd_c, left_c, vz_c, r_c = held
@@ -143,44 +155,34 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
     delay, tau_yaw, tau_vz = act, m.tau_yaw_s, m.tau_vz_s
     t, end = 0.0, hover_from + m.brake_max_s
     pts: list[Point] = [(0.0, x, y, z)]
+    append = pts.append
     tan, cos, sin, atan = math.tan, math.cos, math.sin, math.atan
     stopped2 = STOPPED_MPS * STOPPED_MPS
     get = cache.get
     g = G_MPS2
     # the phases' ends less 1e-9 s, the same floats every step: computed once
     end_e, delay_e, hover_e = end - 1e-9, delay - 1e-9, hover_from - 1e-9
-    while t < end_e:
-        if t < delay_e:          # the commands in flight (the previous one) still act
-            while len(flight) > 1 and flight[1][0] <= t + 1e-9:
-                flight.pop(0)
-            h = (flight[1][0] if len(flight) > 1 else delay) - t
-            fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
-        elif t < hover_e:
-            h = hover_from - t
-            if h >= step_s:      # min(step_s, hover_from - t)
-                h = step_s
-            fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
-        else:
-            if (vx - sx) * (vx - sx) + (vy - sy) * (vy - sy) < stopped2:
-                if sx != 0.0 or sy != 0.0:   # then the drift, straight
-                    pts.append((end, x + sx * (end - t), y + sy * (end - t), z))
-                break
-            h = step_s
-            c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
-            vbx, vby = c * vx + sn * vy, -sn * vx + c * vy
-            fr = -atan(vbx / k_hover)        # max(-tmax, min(tmax, .)), NaN alike
-            fr = tmax if not fr < tmax else fr
-            fr = -tmax if not fr > -tmax else fr
-            lr = -atan(vby / k_hover)
-            lr = tmax if not lr < tmax else lr
-            lr = -tmax if not lr > -tmax else lr
-            vzr = rr = 0.0
+    # Three loops, one a phase (t only grows), each step the same operations in the same order
+    # as one loop over them would do; what a phase holds fixed (its references, a full step's
+    # factors and their 1 - e, 0.5 h, ref h) is computed once.
+    memo = start.memo if start is not None and end_e >= delay_e else None
+    known = memo.get(step_s) if memo is not None else None
+    if known is not None:   # the first phase as computed before (end_e never bound it)
+        t, x, y, z, vx, vy, vz, yaw, r, fwd, left, first = known
+        pts = list(first)
+        append = pts.append
+    while known is None and t < end_e and t < delay_e:   # the commands in flight still act
+        while len(flight) > 1 and flight[1][0] <= t + 1e-9:
+            flight.pop(0)
+        h = (flight[1][0] if len(flight) > 1 else delay) - t
+        fr, lr, vzr, rr = flight[0][1], flight[0][2], vz, r
         if step_s < h:
             h = step_s
         e_half, e_r, e_d, g1, e_z = get(h) or step_decays(m, h, cache)
         df, dl, dr = fwd - fr, left - lr, r - rr
-        fmid, lmid = fr + df * e_half, lr + dl * e_half
-        fwd, left = fr + df * e_half * e_half, lr + dl * e_half * e_half
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
         ymid = yaw + 0.5 * h * (r + rr)
         yaw += rr * h + dr * tau_yaw * (1.0 - e_r)
         r = rr + dr * e_r
@@ -201,7 +203,87 @@ def tilt_path(m: TiltHold, step_s: float, est: Estimate, prev_tilt: tuple[float,
         z += vzr * h + dvz * tau_vz * (1.0 - e_z)
         vz = vzr + dvz * e_z
         t += h
-        pts.append((t, x, y, z))
+        append((t, x, y, z))
+    if memo is not None and known is None:
+        memo[step_s] = (t, x, y, z, vx, vy, vz, yaw, r, fwd, left, tuple(pts))
+    full = get(step_s) or step_decays(m, step_s, cache)
+    fr, lr, vzr, rr = fwd_c, left_c, vz_c, r_c
+    h = -1.0
+    while t < end_e and t < hover_e:     # the held command, to the watchdog
+        hn = hover_from - t
+        if hn >= step_s:      # min(step_s, hover_from - t)
+            hn = step_s
+        if hn != h:           # a full step's factors but at the phase's end
+            h = hn
+            e_half, e_r, e_d, g1, e_z = full if h == step_s else (get(h)
+                                                                  or step_decays(m, h, cache))
+            hh, rrh, vzrh, om_r, om_z = 0.5 * h, rr * h, vzr * h, 1.0 - e_r, 1.0 - e_z
+        df, dl, dr = fwd - fr, left - lr, r - rr
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
+        ymid = yaw + hh * (r + rr)
+        yaw += rrh + dr * tau_yaw * om_r
+        r = rr + dr * e_r
+        afx, afy = g * tan(fmid), g * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d + wx, ay / d + wy
+            dvx, dvy = vx - ex_, vy - ey_
+            x += ex_ * h + dvx * g1
+            y += ey_ * h + dvy * g1
+            vx, vy = ex_ + dvx * e_d, ey_ + dvy * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        dvz = vz - vzr
+        z += vzrh + dvz * tau_vz * om_z
+        vz = vzr + dvz * e_z
+        t += h
+        append((t, x, y, z))
+    h = step_s
+    e_half, e_r, e_d, g1, e_z = full
+    hh, zh, om_r, om_z = 0.5 * h, 0.0 * h, 1.0 - e_r, 1.0 - e_z   # zh: the refs' 0 times h
+    while t < end_e:     # the onboard hover's brake, references 0 but the tilt's
+        if (vx - sx) * (vx - sx) + (vy - sy) * (vy - sy) < stopped2:
+            if sx != 0.0 or sy != 0.0:   # then the drift, straight
+                append((end, x + sx * (end - t), y + sy * (end - t), z))
+            break
+        c, sn = cos(yaw), sin(yaw)       # the body frame's velocity: R(-yaw) v
+        vbx, vby = c * vx + sn * vy, -sn * vx + c * vy
+        fr = -atan(vbx / k_hover)        # max(-tmax, min(tmax, .)), NaN alike
+        fr = tmax if not fr < tmax else fr
+        fr = -tmax if not fr > -tmax else fr
+        lr = -atan(vby / k_hover)
+        lr = tmax if not lr < tmax else lr
+        lr = -tmax if not lr > -tmax else lr
+        df, dl, dr = fwd - fr, left - lr, r - 0.0
+        de, dle = df * e_half, dl * e_half
+        fmid, lmid = fr + de, lr + dle
+        fwd, left = fr + de * e_half, lr + dle * e_half
+        ymid = yaw + hh * (r + 0.0)
+        yaw += zh + dr * tau_yaw * om_r
+        r = 0.0 + dr * e_r
+        afx, afy = g * tan(fmid), g * tan(lmid)
+        c, sn = cos(ymid), sin(ymid)
+        ax, ay = c * afx - sn * afy, sn * afx + c * afy
+        if d > 0.0:
+            ex_, ey_ = ax / d + wx, ay / d + wy
+            dvx, dvy = vx - ex_, vy - ey_
+            x += ex_ * h + dvx * g1
+            y += ey_ * h + dvy * g1
+            vx, vy = ex_ + dvx * e_d, ey_ + dvy * e_d
+        else:
+            x += (vx + 0.5 * ax * h) * h
+            y += (vy + 0.5 * ay * h) * h
+            vx, vy = vx + ax * h, vy + ay * h
+        dvz = vz - 0.0
+        z += zh + dvz * tau_vz * om_z
+        vz = 0.0 + dvz * e_z
+        t += h
+        append((t, x, y, z))
     return pts
 
 
@@ -293,36 +375,139 @@ def path_reach(path: list[Point]) -> float:
     return far
 
 
+def path_extent(path: list[Point]) -> Extent:
+    """In one pass: :func:`path_reach` (the same float), the path's horizontal box
+    ``x_min, x_max, y_min, y_max`` and its highest ``z`` (``max`` of the points' z, the same
+    float: the first of the highest) (m). Every point is inside that box (NaN coordinates are
+    left out of it and judged by no test that uses it)."""
+    it = iter(path)
+    _, x0, y0, z0 = next(it)
+    hypot = math.hypot
+    far = hypot(x0 - x0, y0 - y0)
+    xl = xh = x0
+    yl = yh = y0
+    zh = z0
+    for _, px, py, pz in it:
+        r = hypot(px - x0, py - y0)
+        if r > far:
+            far = r
+        if px < xl:
+            xl = px
+        elif px > xh:
+            xh = px
+        if py < yl:
+            yl = py
+        elif py > yh:
+            yh = py
+        if pz > zh:
+            zh = pz
+    return far, xl, xh, yl, yh, zh
+
+
+def start_clearances(x_w_m: float, y_w_m: float, obstacles: Sequence[Obstacle], hull_m: float
+                     ) -> list[float]:
+    """Each box's :func:`~mocapnav.core.avoidance.clearance_m` from ``(x_w_m, y_w_m)``, the
+    same floats (its operations in its order, the offset's direction left out), in one loop:
+    where every path of one envelope step starts."""
+    cos, sin, hypot = math.cos, math.sin, math.hypot
+    out = []
+    for ob in obstacles:
+        c = cos(ob.yaw_w_rad)
+        s = sin(ob.yaw_w_rad)
+        cx, cy = ob.c_w_m
+        dx = x_w_m - cx
+        dy = y_w_m - cy
+        lx = c * dx + s * dy           # into the box frame: R(-yaw)
+        ly = -s * dx + c * dy
+        hx = 0.5 * ob.size_m[0]
+        hy = 0.5 * ob.size_m[1]
+        ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+        oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+        if ox == 0.0 and oy == 0.0:    # inside: the depth to the nearest face
+            px_in, py_in = hx - abs(lx), hy - abs(ly)
+            out.append((-px_in if px_in < py_in else -py_in) - hull_m)
+        else:
+            out.append(hypot(ox, oy) - hull_m)
+    return out
+
+
+def _box_bound(ob: Obstacle, ext: Extent, hull_m: float, t_end: float, res_end: float
+               ) -> float:
+    """A lower bound, ``SKIP_SLACK_M`` under, on the hull's clearance to ``ob`` (moved at its
+    velocity for up to ``t_end``, less the residual margin up to ``res_end``) from any point
+    in the path's box ``ext`` (:func:`path_extent`): the box centre's distance to that box less
+    the half diagonal (the signed distance to a rectangle is at least the distance to its
+    centre less that, inside too), the hull, the box's travel and ``res_end``."""
+    cx, cy = ob.c_w_m
+    _, xl, xh, yl, yh, _ = ext
+    dx = xl - cx if cx < xl else (cx - xh if cx > xh else 0.0)
+    dy = yl - cy if cy < yl else (cy - yh if cy > yh else 0.0)
+    sx, sy = ob.size_m[0], ob.size_m[1]
+    vx, vy = ob.v_w_mps
+    return (math.hypot(dx, dy) - 0.5 * math.hypot(sx, sy) - hull_m - math.hypot(vx, vy) * t_end
+            - res_end - SKIP_SLACK_M)
+
+
+def _walls_depth(ext: Extent, walls: Walls) -> float:
+    """The path box's depth inside ``walls``: no point of the path is less deep (each of
+    :func:`_wall_depth`'s terms is monotone in its coordinate, so in floats too)."""
+    _, xl, xh, yl, yh, zh = ext
+    (wxl, wxh), (wyl, wyh), (_, wzh) = walls
+    return min(xl - wxl, wxh - xh, yl - wyl, wyh - yh, wzh - zh)
+
+
 def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                    cap_m: float, walls: Walls | None, wall_shift_m: float,
-                   floor_m: float = -math.inf, residual: Residual = (0.0, 0.0)) -> float:
+                   floor_m: float = -math.inf, residual: Residual = (0.0, 0.0),
+                   extent: Extent | None = None, starts: Sequence[float] | None = None,
+                   nearest_first: bool = False) -> float:
     """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
     inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
     (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
-    the path's reach and the box's travel) is not below what is found is not looked at point
-    by point. Exact when above ``floor_m``; else some value below ``floor_m`` (the search
-    stops at the first point ``SKIP_SLACK_M`` under it: a caller that only wants to know
-    whether the path beats ``floor_m`` learns that it does not). The boxes' clearances are
-    less the residual margin (``residual``, :func:`_box_nearest`); the walls' are not."""
+    the path's reach and the box's travel) or from the path's box (:func:`path_extent`,
+    :func:`_box_bound`) is not below what is found is not looked at point by point. Exact when
+    above ``floor_m``; else some value below ``floor_m`` (the search stops at the first point
+    ``SKIP_SLACK_M`` under it: a caller that only wants to know whether the path beats
+    ``floor_m`` learns that it does not); the boxes are looked at in their order, or with
+    ``nearest_first`` nearest bound first (sooner under ``floor_m``, then another value under
+    it; the same when above it: a minimum). The boxes'
+    clearances are less the residual margin (``residual``, :func:`_box_nearest`); the walls'
+    are not. ``extent``: :func:`path_extent` of ``path``; ``starts``: each box's
+    :func:`~mocapnav.core.avoidance.clearance_m` at the path's first point (both computed when
+    not given)."""
     _, x0, y0, z0 = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     best = cap_m
     enough = floor_m - SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    hypot = math.hypot
+    near: list[tuple[float, int, Obstacle]] = []
+    for i, ob in enumerate(obstacles):
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-                - res_end >= best:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        bound = c0 - reach - hypot(vox, voy) * t_end - res_end
+        if bound >= best:
+            continue
+        box = _box_bound(ob, ext, hull_m, t_end, res_end)
+        if box >= best:
+            continue
+        near.append((bound if bound > box else box, i, ob))
+    if nearest_first and len(near) > 1:
+        near.sort()
+    for bound, _, ob in near:
+        if bound >= best:     # what is found now beats it
             continue
         best = _box_nearest(path, ob, hull_m, best, enough, residual)[0]
         if best < enough:
             return best
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
-        climb = max(pz for _, _, _, pz in path) - z0
-        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
-                zh - z0 - climb + wall_shift_m < best):
+        climb = ext[5] - z0
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < best or (
+                zh - z0 - climb + wall_shift_m < best)) \
+                and _walls_depth(ext, walls) + wall_shift_m < best:
             for _, px, py, pz in path:
                 depth = _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m
                 if depth < best:
@@ -350,32 +535,62 @@ def _wall_depth(px: float, py: float, pz: float, xl: float, xh: float, yl: float
 
 def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                margin_m: float, walls: Walls | None, wall_shift_m: float,
-               residual: Residual = (0.0, 0.0)) -> bool:
+               residual: Residual = (0.0, 0.0), extent: Extent | None = None,
+               starts: Sequence[float] | None = None) -> bool:
     """True when every point of ``path`` keeps the hull ``margin_m`` clear of every box and
     :func:`path_clearance`'s wall depth at ``margin_m`` or more: then ``path_clearance`` is
     ``margin_m`` or more too, found with fewer points looked at (a box whose bound from the
-    start is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one within ``cap_m``). False
-    at the first point that does not (``path_clearance`` then says by how much)."""
+    start or from the path's box is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one
+    within ``cap_m``; the walls when the path's box is ``margin_m`` deep). False at the first
+    point that does not (``path_clearance`` then says by how much). ``extent``, ``starts``:
+    as :func:`path_clearance`'s."""
     _, x0, y0, z0 = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     need = margin_m + SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    hypot = math.hypot
+    for i, ob in enumerate(obstacles):
+        if _box_bound(ob, ext, hull_m, t_end, res_end) >= margin_m:
+            continue
         vox, voy = ob.v_w_mps
-        if clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-                - res_end >= need:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        if c0 - reach - hypot(vox, voy) * t_end - res_end >= need:
             continue
         if _box_nearest(path, ob, hull_m, margin_m, math.inf, residual)[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
-        climb = max(pz for _, _, _, pz in path) - z0
-        if min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
-                zh - z0 - climb + wall_shift_m < need):
+        climb = ext[5] - z0
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - reach + wall_shift_m < need or (
+                zh - z0 - climb + wall_shift_m < need)) \
+                and _walls_depth(ext, walls) + wall_shift_m < margin_m:
             for _, px, py, pz in path:
                 if _wall_depth(px, py, pz, xl, xh, yl, yh, zh) + wall_shift_m < margin_m:
                     return False
+    return True
+
+
+def disc_keeps(p0_w_m: tuple[float, float, float], starts: Sequence[float],
+               obstacles: Sequence[Obstacle], radius_m: float, up_m: float, t_end_s: float,
+               residual_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
+               ) -> bool:
+    """True when a path that stays within ``radius_m`` of ``p0_w_m`` (horizontally; at most
+    ``up_m`` higher; ``t_end_s`` long) keeps every box (its hull clearance from ``p0_w_m``,
+    ``starts``, less ``radius_m``, its travel and ``residual_m``) and the walls (their depth
+    less ``radius_m`` plus ``wall_shift_m``) ``margin_m`` clear: the envelope's first test,
+    before any path (core/envelope.py ``reach_m``)."""
+    x0, y0, z0 = p0_w_m
+    hypot = math.hypot
+    for c0, ob in zip(starts, obstacles):
+        if c0 - radius_m - hypot(*ob.v_w_mps) * t_end_s - residual_m < margin_m:
+            return False
+    if walls is not None:
+        (xl, xh), (yl, yh), (_, zh) = walls
+        if (min(x0 - xl, xh - x0, y0 - yl, yh - y0) - radius_m + wall_shift_m < margin_m
+                or zh - z0 - up_m + wall_shift_m < margin_m):
+            return False
     return True
 
 
@@ -410,23 +625,25 @@ def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, fl
 
 
 def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
-                below_m: float, residual: Residual = (0.0, 0.0)
-                ) -> tuple[Obstacle, int] | None:
+                below_m: float, residual: Residual = (0.0, 0.0), extent: Extent | None = None,
+                starts: Sequence[float] | None = None) -> tuple[Obstacle, int] | None:
     """The box the path comes nearest, its hull within ``below_m`` (each box moved at its
     velocity; the first box and point in order among equals), moved to where it is at that
-    point's time, and the point's index; None when no box comes within ``below_m``."""
+    point's time, and the point's index; None when no box comes within ``below_m``.
+    ``extent``, ``starts``: as :func:`path_clearance`'s."""
     if not obstacles:
         return None
     _, x0, y0, _ = path[0]
-    reach = path_reach(path)
+    ext = extent if extent is not None else path_extent(path)
+    reach = ext[0]
     t_end = path[-1][0]
     worst, hit, at = below_m, None, -1
     res_end = min(residual[0] * t_end, residual[1])
-    for ob in obstacles:
+    for i, ob in enumerate(obstacles):
         vox, voy = ob.v_w_mps
-        bound = clearance_m(x0, y0, ob, hull_m) - reach - math.hypot(vox, voy) * t_end \
-            - res_end
-        if bound - SKIP_SLACK_M >= worst:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
+        bound = c0 - reach - math.hypot(vox, voy) * t_end - res_end
+        if bound - SKIP_SLACK_M >= worst or _box_bound(ob, ext, hull_m, t_end, res_end) >= worst:
             continue
         c, i = _box_nearest(path, ob, hull_m, worst, residual=residual)
         if i >= 0:
