@@ -31,7 +31,7 @@ from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.simparams import ObstacleSpec, Occlusion
-from mocapnav.core.supervisor import OnFinish
+from mocapnav.core.events import OnFinish
 from mocapnav.errors import ConfigError
 from mocapnav.files import read_text_file
 from mocapnav.yaml_binding import Builder

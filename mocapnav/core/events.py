@@ -16,6 +16,15 @@ class Phase(enum.Enum):
     DONE = "done"
 
 
+class OnFinish(enum.Enum):
+    """What the drone does once the last waypoint is reached (a mission's ``on_finish``; here
+    rather than in core/supervisor.py so that reading a mission does not import the
+    supervisor)."""
+
+    LAND = "land"
+    HOVER = "hover"
+
+
 class EventKind(enum.Enum):
     PHASE = "phase"                          # entered ``Event.phase``
     WAYPOINT_REACHED = "waypoint_reached"    # detail: the waypoint's index

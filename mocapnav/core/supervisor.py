@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from mocapnav.core.avoidance import AvoidanceOutput, PotentialField
 from mocapnav.core.envelope import WatchdogEnvelope
 from mocapnav.core.estimation import velocity_measured
-from mocapnav.core.events import Event, EventKind, Phase
+from mocapnav.core.events import Event, EventKind, OnFinish, Phase
 from mocapnav.core.failsafe import BatteryWatch, LinkWatch, TrackingWatch
 from mocapnav.core.frames import body_to_world_xy, world_to_body_xy
 from mocapnav.core.geofence import Geofence
@@ -85,13 +85,6 @@ class Timeouts:
 
 # a tuple: membership by identity, no enum __hash__ (a Python call) each step
 _AIRBORNE_PHASES = (Phase.TAKEOFF, Phase.MISSION, Phase.HOLD, Phase.LANDING)
-
-
-class OnFinish(enum.Enum):
-    """What the drone does once the last waypoint is reached."""
-
-    LAND = "land"
-    HOVER = "hover"
 
 
 @dataclass
