@@ -41,7 +41,7 @@ from mocapnav.codecs.natnet import KEEPALIVE_PERIOD_S as KEEPALIVE_PERIOD_S
 from mocapnav.codecs.natnet import MODELDEF_RETRY_S as MODELDEF_RETRY_S
 from mocapnav.codecs.natnet import MODELDEF_TYPE_MASK as MODELDEF_TYPE_MASK
 from mocapnav.codecs.natnet import SERVER_SILENCE_S as SERVER_SILENCE_S
-from mocapnav.core.frames import check_up_axis, mocap_to_world, yaw_from_quat_xyzw
+from mocapnav.core.frames import check_up_axis, yaw_from_quat_xyzw
 from mocapnav.core.types import BodyPose, MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource, SourceStats
@@ -53,6 +53,9 @@ MAX_LATENCY_S = 0.5
 # rather than normalised into an arbitrary yaw.
 QUAT_NORM_MIN = 0.5
 QUAT_NORM_MAX = 1.5
+_isfinite = math.isfinite
+_FrameReceived = N.FrameReceived
+_sqrt = math.sqrt
 
 SourceState = N.SessionState
 """Where :meth:`NatNetSource.run` is: the session's state (IDLE while not running)."""
@@ -246,22 +249,23 @@ class NatNetSource(MocapSource):
     def _on_datagram(self, payload: bytes, sender: Addr, multicast: bool,
                      out: Mailbox[MocapFrame]) -> bool:
         """Handle one datagram; True if it delivered a frame."""
-        events = self.session.receive_datagram(payload, sender, self.clock.now_s(),
-                                               multicast=multicast)
+        session = self.session
+        events = session.receive_datagram(payload, sender, self.clock.now_s(),
+                                          multicast=multicast)
         delivered = False
         for event in events:
-            if isinstance(event, N.FrameReceived):
+            if isinstance(event, _FrameReceived):
                 out.put(self._mocap_frame(event))  # the session counted it in stats.frames
                 delivered = True
         self._after_call()
-        if self.session.next_deadline_s() != self._armed_s:
+        if session.next_deadline_s() != self._armed_s:
             self._rearm.set()
         return delivered
 
     # -- frames --------------------------------------------------------------------------------
     def _mocap_frame(self, event: N.FrameReceived) -> MocapFrame:
         """The wanted, named bodies of a session frame in the world frame, stamped with their
-        capture time."""
+        capture time (a body nobody asked for is not converted)."""
         frame, names, wanted = event.frame, event.body_names, self.wanted
         bodies: list[BodyPose] = []
         for rb in frame.rigid_bodies:
@@ -273,28 +277,37 @@ class NatNetSource(MocapSource):
                                frame.timestamp_s)
 
     def _body(self, name: str, rb: N.RigidBody) -> BodyPose:
-        p, q = rb.p_mc_m, rb.q_mc_xyzw
-        valid = rb.tracking_valid
-        qx, qy, qz, qw = q
-        fin = math.isfinite
-        finite = (fin(p[0]) and fin(p[1]) and fin(p[2]) and fin(qx) and fin(qy) and fin(qz)
+        """One body in the world frame: :func:`~mocapnav.core.frames.mocap_to_world` and
+        :func:`~mocapnav.core.frames.yaw_from_quat_xyzw` of its normalised attitude, written
+        out (the same operations) since it runs for every body of every frame."""
+        px, py, pz = rb.p_mc_m
+        qx, qy, qz, qw = rb.q_mc_xyzw
+        valid = bool(rb.params & 0x01)   # rb.tracking_valid
+        fin = _isfinite
+        finite = (fin(px) and fin(py) and fin(pz) and fin(qx) and fin(qy) and fin(qz)
                   and fin(qw))
-        # the sum in this order, as sum() of the squares adds them
-        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
+        # the squares added in this order (as sum() did them before Python 3.12)
+        norm = _sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if finite else math.nan
         if QUAT_NORM_MIN < norm < QUAT_NORM_MAX:
-            q = (qx / norm, qy / norm, qz / norm, qw / norm)
+            qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
         elif valid:
             self.stats.bad_poses += 1
             valid = False
-        p, q = mocap_to_world(p, q, self.up_axis)
-        yaw = yaw_from_quat_xyzw(*q) if finite else math.nan
+        if self.up_axis == "y":   # yup_to_zup_position, yup_to_zup_quat
+            p = (px, -pz, py)
+            qx, qy, qz = qx, -qz, qy
+        else:
+            p = rb.p_mc_m
+        q = (qx, qy, qz, qw)
+        yaw = yaw_from_quat_xyzw(qx, qy, qz, qw) if finite else math.nan
         return new_body_pose(name, p, q, yaw, valid, rb.id)
 
     def _latency_s(self, frame: N.Frame, clock_hz: int | None) -> float:
         """The frame's system latency from its tick stamps (0 when it has none we trust)."""
-        if not clock_hz or not frame.transmit_ticks or not frame.mid_exposure_ticks:
+        transmit, mid = frame.transmit_ticks, frame.mid_exposure_ticks
+        if not clock_hz or not transmit or not mid:
             return 0.0
-        latency = frame.system_latency_s(clock_hz)
+        latency = (transmit - mid) / clock_hz   # frame.system_latency_s(clock_hz)
         if not 0.0 <= latency <= MAX_LATENCY_S:
             self.stats.latency_rejected += 1
             return 0.0

@@ -71,7 +71,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_datagrams
+from mocapnav.codecs.ardrone.at_encoder import AtEncoder, pack_own
 from mocapnav.codecs.ardrone.common import (
     ALTITUDE_MAX_KEY,
     APPLICATION_ID_KEY,
@@ -115,7 +115,7 @@ from mocapnav.codecs.ardrone.startup import (
     resend_input,
 )
 from mocapnav.core.schedule import next_due_s
-from mocapnav.core.tilt import TiltParams, ardrone_inputs, ardrone_level
+from mocapnav.core.tilt import ArdroneInputs, TiltParams, ardrone_inputs, ardrone_level
 from mocapnav.core.types import DroneMode, LinkAction, LinkCommand
 
 __all__ = [
@@ -502,20 +502,24 @@ class ArdroneSession:
 
     def _levels(self, now_s: float) -> list[bytes]:
         """REF and PCMD for the newest command: both are levels, resent every cycle (the REF
-        left out while :meth:`_fly_bit` is unsure)."""
+        left out while :meth:`_fly_bit` is unsure); the inputs worked out once for all three."""
         inputs = ardrone_inputs(self._command, self.tilt)   # clamps and zeroes NaN
-        self._level = self._inputs_level(now_s)
-        ref = self._ref(now_s)
+        fly = self._fly_bit(inputs.fly, now_s)
+        self._level = fly, inputs.emergency
+        ref = self._ref(now_s, inputs, fly)
         return ([] if ref is None else [ref]) + [self._encoder.pcmd(inputs.tilt)]
 
-    def _ref(self, now_s: float) -> bytes | None:
-        """The REF of the newest command's level (None: none, see :meth:`_fly_bit`)."""
-        inputs = ardrone_inputs(self._command, self.tilt)
+    def _ref(self, now_s: float, inputs: ArdroneInputs | None = None,
+             fly: bool | None = None) -> bytes | None:
+        """The REF of the newest command's level (None: none, see :meth:`_fly_bit`); or of
+        ``inputs`` and their ``fly`` bit."""
+        if inputs is None:
+            inputs = ardrone_inputs(self._command, self.tilt)
+            fly = None if inputs.emergency else self._fly_bit(inputs.fly, now_s)
         if inputs.emergency:
             # bit 8 toggles the drone's emergency state: hold it only until navdata shows it
             in_emergency = self._packet is not None and self._packet.emergency
             return self._encoder.ref(fly=False, emergency=not in_emergency)
-        fly = self._fly_bit(inputs.fly, now_s)
         return None if fly is None else self._encoder.ref(fly=fly)
 
     def _send_cycle(self, now_s: float, prefix: list[bytes] | None = None, *,
@@ -528,7 +532,7 @@ class ArdroneSession:
                               if scheduled else now_s + self.period_s)
 
     def _send_at(self, commands: list[bytes]) -> None:
-        for datagram in pack_datagrams(commands):
+        for datagram in pack_own(commands):
             self._out.append((Port.AT, datagram))
             self.stats.sent += 1
         self.stats.at_commands += len(commands)
