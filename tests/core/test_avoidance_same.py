@@ -9,7 +9,10 @@ every output field of every step. Every float goes into the digest by its bits
 (``float.hex``). ``DIGEST`` is what cb57819 gives: ``python -c "import sys;
 sys.path.insert(0, 'tests/core'); import test_avoidance_same as t; print(t.digest())"`` run
 in that tree. A deliberate change to what the field does changes it: say so in the commit
-and take the new digest."""
+and take the new digest. Taken again for issue 18's fifth round (branch h-crowds: routes
+0.25 m clear, ``core.route.shortcut``, ``YieldOutput.clear``); with those three undone
+(``route_clearance_m=0.35``, ``shortcut`` False, ``clear`` empty) the field gives cb57819's
+``bdc3b127...`` still."""
 
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from mocapnav.core.avoidance import (
 )
 from mocapnav.core.types import Obstacle, VelocityCommand
 
-DIGEST = "bdc3b12729624ddd95d0c6d1679d7ffe2c4fceb4ac874c263a60b658cbaf396c"
+DIGEST = "ff0f7840c2f894ec06b5d06ddf823513cae4beec30caaab2981ed2a50b2a503b"
 
 
 def _h(x: object) -> str:
