@@ -7,7 +7,8 @@ can put both in one process: COMMIT's ``core/envelope.py``, ``core/stopping.py``
 ``core/wind_observer.py`` (``git show``) are loaded as a separate package beside this tree's
 (every other module is this tree's: the two must share those modules' interfaces). The calls
 are recorded from this tree's ``Supervisor.step`` with the envelope over bench/pipeline.py's
-scenarios (a flight's own poses with 0, 5 and 50 boxes, the circle with 5), both envelopes
+scenarios (a flight's own poses with 0, 5 and 50 boxes, the circle with 5; and as an AR.Drone
+flight runs it, ``run_ardrone_flight`` at the 30 Hz cycle, 5 and 50 boxes), both envelopes
 replay them and must answer every call with the same bits (else exit 1, nothing timed); then
 old and new alternate ``--repeat`` times per scenario, the garbage collector off, and the
 fastest and the median run per envelope are printed with new / old. Printed, never judged.
@@ -37,7 +38,7 @@ from mocapnav.core.geofence import Geofence
 REPO = Path(__file__).resolve().parents[1]
 MODULES = ("envelope", "stopping", "wind_observer")
 SCENARIOS = (("a flight's poses", 0), ("a flight's poses", 5), ("a flight's poses", 50),
-             ("the circle", 5))
+             ("the circle", 5), ("at the 30 Hz cycle", 5), ("at the 30 Hz cycle", 50))
 
 
 def old_package(commit: str, into: Path):  # -> the old core.envelope module
@@ -63,15 +64,20 @@ def record(cfg: Config, frames: int, seed: int) -> dict[str, list]:
     cls = new_envelope.WatchdogEnvelope
     bound, passed = cls.bound, cls.passed
     for label, n in SCENARIOS:
-        sc = (P.with_poses(sc0, P.flown_poses(sc0, cfg, sc0.obstacles[n]))
-              if label.startswith("a flight") else sc0)
+        cycle = label.startswith("at the 30 Hz")   # as an AR.Drone flight runs it
+        sc = (P.with_poses(sc0, P.flown_poses(sc0, cfg, sc0.obstacles[n],
+                                              P.CYCLE_FRAMES if cycle else 1))
+              if label.startswith("a flight") or cycle else sc0)
         calls: list = []
         cls.bound = lambda self, e, lc, obs: (calls.append(("b", e, lc, list(obs))),  # type: ignore[method-assign]
                                               bound(self, e, lc, obs))[1]
         cls.passed = lambda self, e, lc: (calls.append(("p", e, lc, None)),  # type: ignore[method-assign]
                                           passed(self, e, lc))[1]
         try:
-            P.run_supervisor_core(sc, cfg, sc.obstacles[n], with_envelope=True)
+            if cycle:
+                P.run_ardrone_flight(sc, cfg, sc.obstacles[n])
+            else:
+                P.run_supervisor_core(sc, cfg, sc.obstacles[n], with_envelope=True)
         finally:
             cls.bound, cls.passed = bound, passed   # type: ignore[method-assign]
         out[f"{label}, {n} boxes"] = calls

@@ -46,11 +46,13 @@ from mocapnav.core.simparams import VehicleParams
 from mocapnav.core.stopping import (
     Decays,
     Extent,
+    Geometry,
     PathStart,
     Point,
     Residual,
     TiltHold,
     VelocityHold,
+    box_geometry,
     nearest_box,
     path_clearance,
     path_extent,
@@ -123,6 +125,7 @@ class WatchdogEnvelope:
             None, (0.0, 0.0, 0.0, 0.0))
         # one bound()'s: each box's clearance from the drone now (every path starts there)
         self._starts: list[float] = []
+        self._geo: list = []     # one bound()'s: each box's geometry (stopping.box_geometry)
         self._start: tuple[Estimate | None, PathStart | None] = (None, None)   # its paths'
 
     # -- the decision -------------------------------------------------------------------------
@@ -144,7 +147,8 @@ class WatchdogEnvelope:
                          if o.v_w_mps[0] * o.v_w_mps[0] + o.v_w_mps[1] * o.v_w_mps[1] <= slow]
         x0, y0, _ = est.p_w_m
         hull = self.p.hull_radius_m
-        self._starts = starts = start_clearances(x0, y0, obstacles, hull)
+        self._geo = geo = box_geometry(obstacles)
+        self._starts = starts = start_clearances(x0, y0, obstacles, hull, geo)
         if self._far(est, lc, obstacles):
             self._remember(lc, est)
             return lc
@@ -152,10 +156,11 @@ class WatchdogEnvelope:
         ext = path_extent(lc_path)
         if path_keeps(lc_path, obstacles, hull, self.p.margin_m,
                       self._walls if self.fence is not None else None, self._fence_shift,
-                      self._res, ext, starts):
+                      self._res, ext, starts, geo):
             self._remember(lc, est)      # clear: what clearance_m would have said, sooner
             return lc
-        best, best_clear = lc, self.clearance_m(lc_path, obstacles, extent=ext, starts=starts)
+        best, best_clear = lc, self.clearance_m(lc_path, obstacles, extent=ext, starts=starts,
+                                                geometry=geo)
         if best_clear < self.p.margin_m:
             best, best_clear = self._sidestep(est, lc, lc_path, ext, obstacles, best,
                                               best_clear)
@@ -188,7 +193,7 @@ class WatchdogEnvelope:
         and more of its part toward it (:data:`SIDESTEP_SHARES`), else ``best`` if none beats
         it."""
         near = nearest_box(lc_path, obstacles, self.p.hull_radius_m, self.p.margin_m,
-                           self._res, ext, self._starts)
+                           self._res, ext, self._starts, self._geo)
         if near is None:    # the nearest is not a box (the fence)
             return best, best_clear
         for toward in toward_box(est.p_w_m[0], est.p_w_m[1], lc_path, *near):
@@ -255,7 +260,7 @@ class WatchdogEnvelope:
         walls = self._walls if self.fence is not None else None
         if not disc_keeps(est.p_w_m, self._starts, obstacles, horizontal_m, up_m, t_end_s,
                           min(self._res[0] * t_end_s, self._res[1]), self.p.margin_m, walls,
-                          self._fence_shift):
+                          self._fence_shift, self._geo):
             if not isinstance(self.model, TiltHold):
                 return False
             g = self.drift_s()
@@ -264,7 +269,7 @@ class WatchdogEnvelope:
                                  horizontal_m - math.hypot(vx, vy) * g
                                  + min(self._res[0] * t_end_s, self._res[1]), up_m, t_end_s,
                                  obstacles, self.p.hull_radius_m, self.p.margin_m, walls,
-                                 self._fence_shift)
+                                 self._fence_shift, self._geo)
         return True
 
     def drift_s(self) -> float:
@@ -407,25 +412,25 @@ class WatchdogEnvelope:
 
     def clearance_m(self, path: list[Point], obstacles: Sequence[Obstacle],
                     floor_m: float = -math.inf, *, extent: Extent | None = None,
-                    starts: Sequence[float] | None = None, nearest_first: bool = False
-                    ) -> float:
+                    starts: Sequence[float] | None = None, nearest_first: bool = False,
+                    geometry: Sequence[Geometry] | None = None) -> float:
         """The smallest of: the hull's clearance to each box (moved at its velocity) and the
         depth inside the fence's walls and ceiling less ``fence_margin_m`` plus ``margin_m``
         (so that both are judged against ``margin_m``), over the path (metres). Capped at
         ``margin_m`` + :data:`FAR_M`: what is further is not looked at point by point. Exact
         above ``floor_m``; below it only known to be below (core/stopping.py; ``extent``,
-        ``starts``, ``nearest_first``: path_clearance's)."""
+        ``starts``, ``nearest_first``, ``geometry``: path_clearance's)."""
         return path_clearance(path, obstacles, self.p.hull_radius_m, self.p.margin_m + FAR_M,
                               self._walls if self.fence is not None else None,
                               self._fence_shift, floor_m, self._res, extent, starts,
-                              nearest_first)
+                              nearest_first, geometry)
 
     def _floored(self, path: list[Point], obstacles: Sequence[Obstacle], floor_m: float
                  ) -> float:
         """A candidate's :meth:`clearance_m`, exact above ``floor_m``; below it (nothing the
         sidestep or the ladder takes) the nearest box first gets there sooner."""
         return self.clearance_m(path, obstacles, floor_m, starts=self._starts,
-                                nearest_first=True)
+                                nearest_first=True, geometry=self._geo)
 
 
 def _reach_constants(m: TiltHold | VelocityHold, act_delay_s: float, air: bool

@@ -43,6 +43,11 @@ Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m
 Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
 # (reach m, x_min, x_max, y_min, y_max, z_max m): path_extent
 Extent = tuple[float, float, float, float, float, float]
+# one box as the path tests use it (box_geometry): centre x, y (m), its yaw's cosine and sine,
+# half sides x, y (m), velocity x, y (m/s), speed (m/s), half the footprint's diagonal (m),
+# moving, half the diagonal of all of size_m (m: capsule_keeps' box radius)
+Geometry = tuple[float, float, float, float, float, float, float, float, float, float, bool,
+                 float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -319,21 +324,16 @@ def velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
     return pts
 
 
-def _box_nearest(path: list[Point], ob: Obstacle, hull_m: float, best: float,
+def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
                  enough: float = -math.inf, residual: Residual = (0.0, 0.0)
                  ) -> tuple[float, int]:
-    """The smallest hull clearance to ``ob`` (moved at its velocity) over ``path`` if below
-    ``best``, and the index of the first point that has it; else ``(best, -1)``. Each point's
-    clearance is :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation.
-    Once one is below ``enough`` that one is returned at once (the rest are not looked at).
-    Each clearance is less the residual margin ``min(rate t, cap)`` (``residual``)."""
-    c = math.cos(ob.yaw_w_rad)
-    s = math.sin(ob.yaw_w_rad)
-    cx, cy = ob.c_w_m
-    vox, voy = ob.v_w_mps
-    moving = vox != 0.0 or voy != 0.0
-    hx = 0.5 * ob.size_m[0]
-    hy = 0.5 * ob.size_m[1]
+    """The smallest hull clearance to the box ``g`` (:func:`box_geometry`; moved at its
+    velocity) over ``path`` if below ``best``, and the index of the first point that has it;
+    else ``(best, -1)``. Each point's clearance is
+    :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation. Once one is below
+    ``enough`` that one is returned at once (the rest are not looked at). Each clearance is
+    less the residual margin ``min(rate t, cap)`` (``residual``)."""
+    cx, cy, c, s, hx, hy, vox, voy, _, _, moving, _ = g
     hypot = math.hypot
     at = -1
     rate, cap = residual
@@ -404,23 +404,36 @@ def path_extent(path: list[Point]) -> Extent:
     return far, xl, xh, yl, yh, zh
 
 
-def start_clearances(x_w_m: float, y_w_m: float, obstacles: Sequence[Obstacle], hull_m: float
-                     ) -> list[float]:
-    """Each box's :func:`~mocapnav.core.avoidance.clearance_m` from ``(x_w_m, y_w_m)``, the
-    same floats (its operations in its order, the offset's direction left out), in one loop:
-    where every path of one envelope step starts."""
+def box_geometry(obstacles: Sequence[Obstacle]) -> list[Geometry]:
+    """Each box in the form the path tests use (:data:`Geometry`), each number the float they
+    computed per box per call (``cos(yaw)``, ``0.5 size``, ``hypot(v)``, ``0.5 hypot(size)``):
+    one envelope step computes it once for all its paths and tests."""
     cos, sin, hypot = math.cos, math.sin, math.hypot
     out = []
     for ob in obstacles:
-        c = cos(ob.yaw_w_rad)
-        s = sin(ob.yaw_w_rad)
         cx, cy = ob.c_w_m
+        vx, vy = ob.v_w_mps
+        sx, sy = ob.size_m[0], ob.size_m[1]
+        out.append((cx, cy, cos(ob.yaw_w_rad), sin(ob.yaw_w_rad), 0.5 * sx, 0.5 * sy, vx, vy,
+                    hypot(vx, vy), 0.5 * hypot(sx, sy), vx != 0.0 or vy != 0.0,
+                    0.5 * hypot(*ob.size_m)))
+    return out
+
+
+def start_clearances(x_w_m: float, y_w_m: float, obstacles: Sequence[Obstacle], hull_m: float,
+                     geometry: Sequence[Geometry] | None = None) -> list[float]:
+    """Each box's :func:`~mocapnav.core.avoidance.clearance_m` from ``(x_w_m, y_w_m)``, the
+    same floats (its operations in its order, the offset's direction left out), in one loop:
+    where every path of one envelope step starts. ``geometry``: :func:`box_geometry` of
+    ``obstacles`` (computed when not given)."""
+    hypot = math.hypot
+    out = []
+    for cx, cy, c, s, hx, hy, _, _, _, _, _, _ in (geometry if geometry is not None
+                                                else box_geometry(obstacles)):
         dx = x_w_m - cx
         dy = y_w_m - cy
         lx = c * dx + s * dy           # into the box frame: R(-yaw)
         ly = -s * dx + c * dy
-        hx = 0.5 * ob.size_m[0]
-        hy = 0.5 * ob.size_m[1]
         ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
         oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
         if ox == 0.0 and oy == 0.0:    # inside: the depth to the nearest face
@@ -431,21 +444,19 @@ def start_clearances(x_w_m: float, y_w_m: float, obstacles: Sequence[Obstacle], 
     return out
 
 
-def _box_bound(ob: Obstacle, ext: Extent, hull_m: float, t_end: float, res_end: float
+def _box_bound(g: Geometry, ext: Extent, hull_m: float, t_end: float, res_end: float
                ) -> float:
-    """A lower bound, ``SKIP_SLACK_M`` under, on the hull's clearance to ``ob`` (moved at its
-    velocity for up to ``t_end``, less the residual margin up to ``res_end``) from any point
-    in the path's box ``ext`` (:func:`path_extent`): the box centre's distance to that box less
-    the half diagonal (the signed distance to a rectangle is at least the distance to its
-    centre less that, inside too), the hull, the box's travel and ``res_end``."""
-    cx, cy = ob.c_w_m
+    """A lower bound, ``SKIP_SLACK_M`` under, on the hull's clearance to the box ``g``
+    (:func:`box_geometry`; moved at its velocity for up to ``t_end``, less the residual margin
+    up to ``res_end``) from any point in the path's box ``ext`` (:func:`path_extent`): the box
+    centre's distance to that box less the half diagonal (the signed distance to a rectangle
+    is at least the distance to its centre less that, inside too), the hull, the box's travel
+    and ``res_end``."""
+    cx, cy = g[0], g[1]
     _, xl, xh, yl, yh, _ = ext
     dx = xl - cx if cx < xl else (cx - xh if cx > xh else 0.0)
     dy = yl - cy if cy < yl else (cy - yh if cy > yh else 0.0)
-    sx, sy = ob.size_m[0], ob.size_m[1]
-    vx, vy = ob.v_w_mps
-    return (math.hypot(dx, dy) - 0.5 * math.hypot(sx, sy) - hull_m - math.hypot(vx, vy) * t_end
-            - res_end - SKIP_SLACK_M)
+    return math.hypot(dx, dy) - g[9] - hull_m - g[8] * t_end - res_end - SKIP_SLACK_M
 
 
 def _walls_depth(ext: Extent, walls: Walls) -> float:
@@ -460,7 +471,8 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
                    cap_m: float, walls: Walls | None, wall_shift_m: float,
                    floor_m: float = -math.inf, residual: Residual = (0.0, 0.0),
                    extent: Extent | None = None, starts: Sequence[float] | None = None,
-                   nearest_first: bool = False) -> float:
+                   nearest_first: bool = False, geometry: Sequence[Geometry] | None = None
+                   ) -> float:
     """The smallest of the hull's clearance to each box (moved at its velocity) and the depth
     inside ``walls`` (x, y and the ceiling) plus ``wall_shift_m``, over ``path``'s points
     (m); at most ``cap_m``: a box or wall whose bound from the start (its clearance there less
@@ -473,8 +485,8 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
     it; the same when above it: a minimum). The boxes'
     clearances are less the residual margin (``residual``, :func:`_box_nearest`); the walls'
     are not. ``extent``: :func:`path_extent` of ``path``; ``starts``: each box's
-    :func:`~mocapnav.core.avoidance.clearance_m` at the path's first point (both computed when
-    not given)."""
+    :func:`~mocapnav.core.avoidance.clearance_m` at the path's first point; ``geometry``:
+    :func:`box_geometry` of ``obstacles`` (each computed when not given)."""
     _, x0, y0, z0 = path[0]
     ext = extent if extent is not None else path_extent(path)
     reach = ext[0]
@@ -482,24 +494,23 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
     best = cap_m
     enough = floor_m - SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    hypot = math.hypot
-    near: list[tuple[float, int, Obstacle]] = []
-    for i, ob in enumerate(obstacles):
-        vox, voy = ob.v_w_mps
-        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
-        bound = c0 - reach - hypot(vox, voy) * t_end - res_end
+    geo = geometry if geometry is not None else box_geometry(obstacles)
+    near: list[tuple[float, int, Geometry]] = []
+    for i, g in enumerate(geo):
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, obstacles[i], hull_m)
+        bound = c0 - reach - g[8] * t_end - res_end
         if bound >= best:
             continue
-        box = _box_bound(ob, ext, hull_m, t_end, res_end)
+        box = _box_bound(g, ext, hull_m, t_end, res_end)
         if box >= best:
             continue
-        near.append((bound if bound > box else box, i, ob))
+        near.append((bound if bound > box else box, i, g))
     if nearest_first and len(near) > 1:
         near.sort()
-    for bound, _, ob in near:
+    for bound, _, g in near:
         if bound >= best:     # what is found now beats it
             continue
-        best = _box_nearest(path, ob, hull_m, best, enough, residual)[0]
+        best = _box_nearest(path, g, hull_m, best, enough, residual)[0]
         if best < enough:
             return best
     if walls is not None:
@@ -536,29 +547,28 @@ def _wall_depth(px: float, py: float, pz: float, xl: float, xh: float, yl: float
 def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                margin_m: float, walls: Walls | None, wall_shift_m: float,
                residual: Residual = (0.0, 0.0), extent: Extent | None = None,
-               starts: Sequence[float] | None = None) -> bool:
+               starts: Sequence[float] | None = None,
+               geometry: Sequence[Geometry] | None = None) -> bool:
     """True when every point of ``path`` keeps the hull ``margin_m`` clear of every box and
     :func:`path_clearance`'s wall depth at ``margin_m`` or more: then ``path_clearance`` is
     ``margin_m`` or more too, found with fewer points looked at (a box whose bound from the
     start or from the path's box is ``SKIP_SLACK_M`` past ``margin_m`` is skipped, not one
     within ``cap_m``; the walls when the path's box is ``margin_m`` deep). False at the first
-    point that does not (``path_clearance`` then says by how much). ``extent``, ``starts``:
-    as :func:`path_clearance`'s."""
+    point that does not (``path_clearance`` then says by how much). ``extent``, ``starts``,
+    ``geometry``: as :func:`path_clearance`'s."""
     _, x0, y0, z0 = path[0]
     ext = extent if extent is not None else path_extent(path)
     reach = ext[0]
     t_end = path[-1][0]
     need = margin_m + SKIP_SLACK_M
     res_end = min(residual[0] * t_end, residual[1])
-    hypot = math.hypot
-    for i, ob in enumerate(obstacles):
-        if _box_bound(ob, ext, hull_m, t_end, res_end) >= margin_m:
+    for i, g in enumerate(geometry if geometry is not None else box_geometry(obstacles)):
+        if _box_bound(g, ext, hull_m, t_end, res_end) >= margin_m:
             continue
-        vox, voy = ob.v_w_mps
-        c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
-        if c0 - reach - hypot(vox, voy) * t_end - res_end >= need:
+        c0 = starts[i] if starts is not None else clearance_m(x0, y0, obstacles[i], hull_m)
+        if c0 - reach - g[8] * t_end - res_end >= need:
             continue
-        if _box_nearest(path, ob, hull_m, margin_m, math.inf, residual)[1] >= 0:
+        if _box_nearest(path, g, hull_m, margin_m, math.inf, residual)[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -574,17 +584,17 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
 
 def disc_keeps(p0_w_m: tuple[float, float, float], starts: Sequence[float],
                obstacles: Sequence[Obstacle], radius_m: float, up_m: float, t_end_s: float,
-               residual_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
-               ) -> bool:
+               residual_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float,
+               geometry: Sequence[Geometry] | None = None) -> bool:
     """True when a path that stays within ``radius_m`` of ``p0_w_m`` (horizontally; at most
     ``up_m`` higher; ``t_end_s`` long) keeps every box (its hull clearance from ``p0_w_m``,
     ``starts``, less ``radius_m``, its travel and ``residual_m``) and the walls (their depth
     less ``radius_m`` plus ``wall_shift_m``) ``margin_m`` clear: the envelope's first test,
-    before any path (core/envelope.py ``reach_m``)."""
+    before any path (core/envelope.py ``reach_m``). ``geometry``: :func:`box_geometry` of
+    ``obstacles`` (computed when not given)."""
     x0, y0, z0 = p0_w_m
-    hypot = math.hypot
-    for c0, ob in zip(starts, obstacles):
-        if c0 - radius_m - hypot(*ob.v_w_mps) * t_end_s - residual_m < margin_m:
+    for c0, g in zip(starts, geometry if geometry is not None else box_geometry(obstacles)):
+        if c0 - radius_m - g[8] * t_end_s - residual_m < margin_m:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -596,25 +606,26 @@ def disc_keeps(p0_w_m: tuple[float, float, float], starts: Sequence[float],
 
 def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, float],
                   radius_m: float, up_m: float, t_end_s: float, obstacles: Sequence[Obstacle],
-                  hull_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float
-                  ) -> bool:
+                  hull_m: float, margin_m: float, walls: Walls | None, wall_shift_m: float,
+                  geometry: Sequence[Geometry] | None = None) -> bool:
     """True when a path that stays within ``radius_m`` of the segment from ``p0_w_m`` to
     ``p0_w_m + drift_w_m`` (horizontally; at most ``up_m`` higher; ``t_end_s`` long) keeps the
     hull ``margin_m`` + ``SKIP_SLACK_M`` clear of every box (each within the circle round its
     corners, moved at its speed for ``t_end_s``) and :func:`path_clearance`'s wall depth
-    that much or more: then such a path's clearance is ``margin_m`` or more."""
+    that much or more: then such a path's clearance is ``margin_m`` or more. ``geometry``:
+    :func:`box_geometry` of ``obstacles`` (computed when not given)."""
     x0, y0, z0 = p0_w_m
     dx, dy = drift_w_m
     x1, y1 = x0 + dx, y0 + dy
     l2 = dx * dx + dy * dy
     need = margin_m + SKIP_SLACK_M
     hypot = math.hypot
-    for ob in obstacles:
-        cx, cy = ob.c_w_m
+    for g in geometry if geometry is not None else box_geometry(obstacles):
+        cx, cy = g[0], g[1]
         u = ((cx - x0) * dx + (cy - y0) * dy) / l2 if l2 > 0.0 else 0.0
         u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-        if hypot(cx - x0 - u * dx, cy - y0 - u * dy) - 0.5 * hypot(*ob.size_m) - hull_m \
-                - radius_m - hypot(*ob.v_w_mps) * t_end_s < need:
+        if hypot(cx - x0 - u * dx, cy - y0 - u * dy) - g[11] - hull_m \
+                - radius_m - g[8] * t_end_s < need:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -626,11 +637,12 @@ def capsule_keeps(p0_w_m: tuple[float, float, float], drift_w_m: tuple[float, fl
 
 def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
                 below_m: float, residual: Residual = (0.0, 0.0), extent: Extent | None = None,
-                starts: Sequence[float] | None = None) -> tuple[Obstacle, int] | None:
+                starts: Sequence[float] | None = None,
+                geometry: Sequence[Geometry] | None = None) -> tuple[Obstacle, int] | None:
     """The box the path comes nearest, its hull within ``below_m`` (each box moved at its
     velocity; the first box and point in order among equals), moved to where it is at that
     point's time, and the point's index; None when no box comes within ``below_m``.
-    ``extent``, ``starts``: as :func:`path_clearance`'s."""
+    ``extent``, ``starts``, ``geometry``: as :func:`path_clearance`'s."""
     if not obstacles:
         return None
     _, x0, y0, _ = path[0]
@@ -639,15 +651,15 @@ def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
     t_end = path[-1][0]
     worst, hit, at = below_m, None, -1
     res_end = min(residual[0] * t_end, residual[1])
-    for i, ob in enumerate(obstacles):
-        vox, voy = ob.v_w_mps
+    for i, g in enumerate(geometry if geometry is not None else box_geometry(obstacles)):
+        ob = obstacles[i]
         c0 = starts[i] if starts is not None else clearance_m(x0, y0, ob, hull_m)
-        bound = c0 - reach - math.hypot(vox, voy) * t_end - res_end
-        if bound - SKIP_SLACK_M >= worst or _box_bound(ob, ext, hull_m, t_end, res_end) >= worst:
+        bound = c0 - reach - g[8] * t_end - res_end
+        if bound - SKIP_SLACK_M >= worst or _box_bound(g, ext, hull_m, t_end, res_end) >= worst:
             continue
-        c, i = _box_nearest(path, ob, hull_m, worst, residual=residual)
-        if i >= 0:
-            worst, hit, at = c, ob, i
+        c, k = _box_nearest(path, g, hull_m, worst, residual=residual)
+        if k >= 0:
+            worst, hit, at = c, ob, k
     if hit is None:
         return None
     vox, voy = hit.v_w_mps
