@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 from mocapnav.core.checked import DAY_S, LENGTH_MAX_M, PERIOD_MIN_S, SPEED_MAX_MPS, Checked, num
 from mocapnav.core.geofence import GeofenceParams
+from mocapnav.core.records import fast_new
 from mocapnav.core.types import Obstacle
 
 CORNER_PAD_M = 0.01    # a corner node sits this far outside its inflated box
@@ -61,6 +62,10 @@ WAIT_MAX_S = 6.0       # the longest wait for a walker across the route before t
 DETOUR_MAX = 1.5       # a route clear of a walker's sweep this much longer is waited for, not
 #                        taken (a shorter one is taken at once: it passes behind the walker)
 INSIDE_PAD_M = 0.01    # a point closer than r keeps this much of its own distance
+# a box whose centre is further than its half diagonal + r + this (m, along x or y) from a
+# point or a segment's bounding box cannot come within r of it: far above the distance's
+# rounding (1e-14 m at room scale), so skipping it gives what testing it gives
+FAR_SLACK_M = 1e-6
 
 Point = tuple[float, float]
 
@@ -82,7 +87,8 @@ class RouteParams(Checked):
 @dataclass(frozen=True, slots=True)
 class _Box:
     """An inflated box in the form the segment test wants: centre, rotation, half sizes of the
-    raw box and the inflation."""
+    raw box and the inflation; ``far``: ``hypot(hx, hy) + r + FAR_SLACK_M``, beyond which
+    (along x or y from the centre) nothing is within ``r`` of the box."""
 
     cx: float
     cy: float
@@ -91,6 +97,7 @@ class _Box:
     hx: float
     hy: float
     r: float
+    far: float
 
     def local(self, x: float, y: float) -> Point:
         dx, dy = x - self.cx, y - self.cy
@@ -120,6 +127,9 @@ class _Box:
                 out.append((self.cx + self.c * lx - self.s * ly,
                             self.cy + self.s * lx + self.c * ly))
         return out
+
+
+_new_box = fast_new(_Box)   # every field, positionally: 2 per box and re-plan
 
 
 def _blocks(b: _Box, a: Point, e: Point, r: float) -> bool:
@@ -167,23 +177,37 @@ def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: f
         speed = math.hypot(vx, vy)
         hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
         if speed < p.moving_min_mps or p.predict_s == 0.0:
-            out.append(_Box(ob.c_w_m[0], ob.c_w_m[1], math.cos(ob.yaw_w_rad),
-                            math.sin(ob.yaw_w_rad), hx, hy, r))
+            out.append(_new_box(ob.c_w_m[0], ob.c_w_m[1], math.cos(ob.yaw_w_rad),
+                                math.sin(ob.yaw_w_rad), hx, hy, r,
+                                math.hypot(hx, hy) + r + FAR_SLACK_M))
             continue
         ux, uy = vx / speed, vy / speed
         a = ob.yaw_w_rad - math.atan2(uy, ux)          # the box's x axis in the sweep frame
         along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
         across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
         half_sweep = 0.5 * speed * p.predict_s
-        out.append(_Box(ob.c_w_m[0] + ux * half_sweep, ob.c_w_m[1] + uy * half_sweep, ux, uy,
-                        along + half_sweep, across, r))
+        hs = along + half_sweep
+        out.append(_new_box(ob.c_w_m[0] + ux * half_sweep, ob.c_w_m[1] + uy * half_sweep, ux, uy,
+                            hs, across, r, math.hypot(hs, across) + r + FAR_SLACK_M))
     return out
 
 
 def _free(boxes: Sequence[_Box], a: Point, e: Point, shrink: Sequence[Point]) -> bool:
     """Segment a-e is free of every box; for each point of ``shrink`` among its ends, a box
-    that point is closer than r to is tested only as far as that point (see the module)."""
+    that point is closer than r to is tested only as far as that point (see the module). A
+    box further than ``far`` + ``INSIDE_PAD_M`` from the segment's bounding box is passed
+    over: neither end is within ``r + INSIDE_PAD_M`` of it (no shrink) and the segment does
+    not come within ``r`` (no block), which is what testing it says."""
+    ax, ay = a
+    ex, ey = e
     for b in boxes:
+        f = b.far + INSIDE_PAD_M
+        lo, hi = b.cx - f, b.cx + f       # each a pair of comparisons: a NaN end is tested
+        if (lo > ax and lo > ex) or (hi < ax and hi < ex):
+            continue
+        lo, hi = b.cy - f, b.cy + f
+        if (lo > ay and lo > ey) or (hi < ay and hi < ey):
+            continue
         r = b.r
         for q in shrink:
             d = b.distance(q[0], q[1])
@@ -213,7 +237,11 @@ def plan(start: Point, goal: Point, boxes: Sequence[_Box], room: Room | None = N
             if room is not None and not (room[0] <= q[0] <= room[1]
                                          and room[2] <= q[1] <= room[3]):
                 continue
-            if all(o.distance(q[0], q[1]) >= o.r for o in boxes):
+            qx, qy = q
+            # a box whose far reach the node is outside of clears it (o.far): not measured
+            if all(o.distance(qx, qy) >= o.r for o in boxes
+                   if not (o.cx - o.far > qx or o.cx + o.far < qx
+                           or o.cy - o.far > qy or o.cy + o.far < qy)):
                 nodes.append(q)
     n = len(nodes)
     g = [math.inf] * n
