@@ -590,7 +590,8 @@ class PotentialField:
         yo = NO_YIELD
         if waits and route and obstacles and dist > 0.0:
             path = self.router.route if carrot is not None and self.router.route else [goal]
-            yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy))
+            yo = self.yielder.update(t_s, (px, py), path, obstacles, math.hypot(cx, cy),
+                                     all_still)
             if yo.limit_mps is not None and yo.limit_mps >= 0.0 and (
                     t_s - self._t_unlimited_s > YIELD_MAX_S
                     or self.yielder.failed >= YIELD_FAILED_MAX):

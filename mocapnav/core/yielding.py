@@ -340,11 +340,20 @@ class Yielder:
         self._names, self._t_plan_s, self._waiting = frozenset(), -math.inf, frozenset()
 
     def update(self, t_s: float, p: Point, path: Sequence[Point],
-               obstacles: Sequence[Obstacle], speed_mps: float) -> YieldOutput:
+               obstacles: Sequence[Obstacle], speed_mps: float, still: bool = False
+               ) -> YieldOutput:
         """The limit for the drone at ``p`` flying ``path`` (corners, then the goal) at
-        ``speed_mps``."""
+        ``speed_mps``. ``still``: the caller knows every box's velocity to be exactly zero
+        (with ``moving_min_mps`` > 0): no walker, so no lane and none out of the way; the
+        answer (NO_YIELD) and the state left are those of the full update, without its pass
+        over the boxes."""
         if path[-1] != self._goal:
             self._goal, self.failed, self._free = path[-1], 0, frozenset()
+        if still and self.moving_min_mps > 0.0:
+            self._clear = frozenset()
+            self.reset()
+            self._free = NO_YIELD.planned
+            return NO_YIELD
         out = self._update(t_s, p, path, obstacles, speed_mps)
         if self._clear:
             out = YieldOutput(out.limit_mps, out.planned, self._clear)
