@@ -65,7 +65,16 @@ from mocapnav.core.stopping import (
     velocity_path,
 )
 from mocapnav.core.tilt import G_MPS2, TiltParams, velocity_to_tilt
-from mocapnav.core.types import Estimate, LinkAction, LinkCommand, Obstacle, VelocityCommand
+from mocapnav.core.records import fast_new
+from mocapnav.core.types import (
+    Estimate,
+    LinkAction,
+    LinkCommand,
+    Obstacle,
+    VelocityCommand,
+    new_link_command,
+    new_velocity_command,
+)
 from mocapnav.core.wind_observer import TiltHistory, WindObserver
 
 FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactly
@@ -73,6 +82,8 @@ FAR_M = 1.0          # clearances beyond margin_m + this are not computed exactl
 # way, beyond: pushing away by that much more of the stop's)
 SIDESTEP_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 SIDESTEP_EXTRA_M = 0.05   # a sidestep must keep this much more than margin_m (m)
+
+_new_start = fast_new(PathStart)   # every field, positionally: one per bound() with a path
 
 __all__ = ["EnvelopeParams", "TiltHold", "VelocityHold", "WatchdogEnvelope", "for_link"]
 
@@ -381,9 +392,8 @@ class WatchdogEnvelope:
         ex, ey, ez = (0.0, 0.0, 0.0) if v is None else (t.kv_per_s * v[0], t.kv_per_s * v[1],
                                                         t.kvz * v[2])
         vz = (vz_ref + ez) / (1.0 + (t.kvz if v is not None else 0.0))
-        return LinkCommand(LinkAction.FLY, VelocityCommand(((af + ex) / gain, (al + ey) / gain,
-                                                            vz), r_ref),
-                           v, lc.yaw_w_rad)
+        return new_link_command(LinkAction.FLY, new_velocity_command(
+            ((af + ex) / gain, (al + ey) / gain, vz), r_ref), v, lc.yaw_w_rad)
 
     def _tilt_path(self, est: Estimate, lc: LinkCommand) -> list[Point]:
         assert isinstance(self.model, TiltHold)
@@ -396,8 +406,8 @@ class WatchdogEnvelope:
             tilt0 = tilts.tilt_at(est.t_s)
             flight = ([p for p in tilts.pending(est.t_s) if p[0] < tilts.act_delay_s - 1e-9]
                       if tilt0 is not None else [(0.0, 0.0, 0.0)])
-            start = PathStart(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s, self._v_w(est),
-                              self._air_mps(), {})
+            start = _new_start(tilt0 or (0.0, 0.0), flight, tilts.act_delay_s,
+                               self._v_w(est), self._air_mps(), {})
             self._start = (est, start)
         return tilt_path(self.model, self.p.step_s, est, self._prev_tilt, held, self._decay,
                          start)
