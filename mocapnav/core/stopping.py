@@ -23,6 +23,7 @@ docs/performance.md.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -41,8 +42,9 @@ SKIP_SLACK_M = 1e-9
 
 Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
-# (reach m, x_min, x_max, y_min, y_max, z_max m): path_extent
-Extent = tuple[float, float, float, float, float, float]
+# (reach m, x_min, x_max, y_min, y_max, z_max m, the arc: each point's horizontal length along
+# the path from its first, m, None when not finite): path_extent
+Extent = tuple[float, float, float, float, float, float, list[float] | None]
 # one box as the path tests use it (box_geometry): centre x, y (m), its yaw's cosine and sine,
 # half sides x, y (m), velocity x, y (m/s), speed (m/s), half the footprint's diagonal (m),
 # moving, half the diagonal of all of size_m (m: capsule_keeps' box radius)
@@ -325,19 +327,32 @@ def velocity_path(m: VelocityHold, step_s: float, est: Estimate, lc: LinkCommand
 
 
 def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
-                 enough: float = -math.inf, residual: Residual = (0.0, 0.0)
-                 ) -> tuple[float, int]:
+                 enough: float = -math.inf, residual: Residual = (0.0, 0.0),
+                 arc: list[float] | None = None) -> tuple[float, int]:
     """The smallest hull clearance to the box ``g`` (:func:`box_geometry`; moved at its
     velocity) over ``path`` if below ``best``, and the index of the first point that has it;
     else ``(best, -1)``. Each point's clearance is
     :func:`~mocapnav.core.avoidance.clearance_m`'s, operation for operation. Once one is below
     ``enough`` that one is returned at once (the rest are not looked at). Each clearance is
-    less the residual margin ``min(rate t, cap)`` (``residual``)."""
-    cx, cy, c, s, hx, hy, vox, voy, _, _, moving, _ = g
+    less the residual margin ``min(rate t, cap)`` (``residual``).
+
+    With the path's ``arc`` (:func:`path_extent`) the points that cannot come below ``best``
+    are not looked at: the signed distance to a box is 1-Lipschitz, so from a point ``i``
+    with clearance ``q`` a later point ``j`` has at least ``q`` less its length along the
+    path (``arc[j] - arc[i]``), the box's travel (``|v| (t_end - t_i)`` at most) and the
+    residual's growth (to its value at the end at most); every point whose arc is short of
+    ``arc[i] + q - best`` less those and ``SKIP_SLACK_M`` is passed over. None of them would
+    have lowered ``best`` (nor changed the index): the same answer."""
+    cx, cy, c, s, hx, hy, vox, voy, speed, _, moving, _ = g
     hypot = math.hypot
     at = -1
     rate, cap = residual
-    for i, (t, px, py, _) in enumerate(path):
+    n = len(path)
+    t_end = path[-1][0]
+    res_end = (rate * t_end if rate * t_end < cap else cap) if rate > 0.0 else 0.0
+    i = 0
+    while i < n:
+        t, px, py, _ = path[i]
         if moving:
             dx = px - (cx + vox * t)
             dy = py - (cy + voy * t)
@@ -353,12 +368,20 @@ def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
             dist = -px_in if px_in < py_in else -py_in
         else:
             dist = hypot(ox, oy)
+        res = 0.0
         if rate > 0.0:
-            dist -= rate * t if rate * t < cap else cap
-        if dist - hull_m < best:
-            best, at = dist - hull_m, i
+            res = rate * t if rate * t < cap else cap
+            dist -= res
+        q = dist - hull_m
+        i += 1
+        if q < best:
+            best, at = q, i - 1
             if best < enough:
                 break
+        elif arc is not None:
+            gap = q - best - SKIP_SLACK_M - (res_end - res) - speed * (t_end - t)
+            if gap > 0.0:
+                i = bisect_left(arc, arc[i - 1] + gap, i)
     return best, at
 
 
@@ -378,8 +401,9 @@ def path_reach(path: list[Point]) -> float:
 def path_extent(path: list[Point]) -> Extent:
     """In one pass: :func:`path_reach` (the same float), the path's horizontal box
     ``x_min, x_max, y_min, y_max`` and its highest ``z`` (``max`` of the points' z, the same
-    float: the first of the highest) (m). Every point is inside that box (NaN coordinates are
-    left out of it and judged by no test that uses it)."""
+    float: the first of the highest) (m), and its arc: the horizontal length along it from its
+    first point to each (m; None when that is not finite). Every point is inside that box (NaN
+    coordinates are left out of it and judged by no test that uses it)."""
     it = iter(path)
     _, x0, y0, z0 = next(it)
     hypot = math.hypot
@@ -387,6 +411,10 @@ def path_extent(path: list[Point]) -> Extent:
     xl = xh = x0
     yl = yh = y0
     zh = z0
+    s = 0.0
+    arc = [s]
+    append = arc.append
+    xp, yp = x0, y0
     for _, px, py, pz in it:
         r = hypot(px - x0, py - y0)
         if r > far:
@@ -401,7 +429,10 @@ def path_extent(path: list[Point]) -> Extent:
             yh = py
         if pz > zh:
             zh = pz
-    return far, xl, xh, yl, yh, zh
+        s += hypot(px - xp, py - yp)
+        append(s)
+        xp, yp = px, py
+    return far, xl, xh, yl, yh, zh, (arc if s - s == 0.0 else None)   # finite: s - s is 0
 
 
 def box_geometry(obstacles: Sequence[Obstacle]) -> list[Geometry]:
@@ -453,7 +484,7 @@ def _box_bound(g: Geometry, ext: Extent, hull_m: float, t_end: float, res_end: f
     is at least the distance to its centre less that, inside too), the hull, the box's travel
     and ``res_end``."""
     cx, cy = g[0], g[1]
-    _, xl, xh, yl, yh, _ = ext
+    _, xl, xh, yl, yh, _, _ = ext
     dx = xl - cx if cx < xl else (cx - xh if cx > xh else 0.0)
     dy = yl - cy if cy < yl else (cy - yh if cy > yh else 0.0)
     return math.hypot(dx, dy) - g[9] - hull_m - g[8] * t_end - res_end - SKIP_SLACK_M
@@ -462,7 +493,7 @@ def _box_bound(g: Geometry, ext: Extent, hull_m: float, t_end: float, res_end: f
 def _walls_depth(ext: Extent, walls: Walls) -> float:
     """The path box's depth inside ``walls``: no point of the path is less deep (each of
     :func:`_wall_depth`'s terms is monotone in its coordinate, so in floats too)."""
-    _, xl, xh, yl, yh, zh = ext
+    _, xl, xh, yl, yh, zh, _ = ext
     (wxl, wxh), (wyl, wyh), (_, wzh) = walls
     return min(xl - wxl, wxh - xh, yl - wyl, wyh - yh, wzh - zh)
 
@@ -510,7 +541,7 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
     for bound, _, g in near:
         if bound >= best:     # what is found now beats it
             continue
-        best = _box_nearest(path, g, hull_m, best, enough, residual)[0]
+        best = _box_nearest(path, g, hull_m, best, enough, residual, ext[6])[0]
         if best < enough:
             return best
     if walls is not None:
@@ -568,7 +599,7 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         c0 = starts[i] if starts is not None else clearance_m(x0, y0, obstacles[i], hull_m)
         if c0 - reach - g[8] * t_end - res_end >= need:
             continue
-        if _box_nearest(path, g, hull_m, margin_m, math.inf, residual)[1] >= 0:
+        if _box_nearest(path, g, hull_m, margin_m, math.inf, residual, ext[6])[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -657,7 +688,7 @@ def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         bound = c0 - reach - g[8] * t_end - res_end
         if bound - SKIP_SLACK_M >= worst or _box_bound(g, ext, hull_m, t_end, res_end) >= worst:
             continue
-        c, k = _box_nearest(path, g, hull_m, worst, residual=residual)
+        c, k = _box_nearest(path, g, hull_m, worst, residual=residual, arc=ext[6])
         if k >= 0:
             worst, hit, at = c, ob, k
     if hit is None:

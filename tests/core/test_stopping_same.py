@@ -179,3 +179,34 @@ def test_start_clearances_are_clearance_m_to_the_bit() -> None:
         assert [c.hex() for c in got] == [clearance_m(x, y, ob, 0.3).hex() for ob in boxes]
         n += sum(c < -0.3 for c in got)     # inside a box too
     assert n > 10
+
+
+def test_the_arc_skips_no_point_that_counts() -> None:
+    """``_box_nearest`` given the path's arc (:func:`path_extent`: the points that cannot
+    come below ``best`` passed over) answers as it does looking at every point: the same
+    clearance bits and index, for still and moving boxes, with and without the residual, an
+    ``enough`` or not, ``best`` from below every clearance to above all of them; and it does
+    pass points over."""
+    from mocapnav.core.stopping import _box_nearest, box_geometry, path_extent
+
+    rng = np.random.default_rng(2412)
+    holds = [TiltHold.of(TiltParams(), VehicleParams()),
+             TiltHold(TiltParams(), watchdog_s=0.5, command_delay_s=0.03, hover_brake_s=0.2)]
+    found = 0
+    for i in range(1500):
+        e = _est(rng, 0.0)
+        held = (None if rng.uniform() < 0.15 else
+                tuple(float(x) for x in (*rng.uniform(-0.21, 0.21, 2), rng.normal(0, 0.3),
+                                         rng.normal(0, 0.5))))
+        path = tilt_path(holds[i % 2], 0.2, e, (0.0, 0.0), held, {})
+        arc = path_extent(path)[6]
+        assert arc is not None and len(arc) == len(path)
+        res = ((0.02, 0.02), (0.0, 0.0), (0.05, 0.1))[i % 3]
+        for g in box_geometry(_boxes(rng)):
+            for best in (-0.5, 0.05, 0.3, 1.05, 3.0):
+                enough = -math.inf if i % 2 else best - float(rng.uniform(0.0, 0.3))
+                want = _box_nearest(path, g, 0.3, best, enough, res)
+                got = _box_nearest(path, g, 0.3, best, enough, res, arc)
+                assert (got[0].hex(), got[1]) == (want[0].hex(), want[1])
+                found += want[1] >= 0
+    assert found > 1000
