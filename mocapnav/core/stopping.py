@@ -42,9 +42,8 @@ SKIP_SLACK_M = 1e-9
 
 Point = tuple[float, float, float, float]   # (t_s from now, x_w_m, y_w_m, z_w_m)
 Walls = tuple[tuple[float, float], ...]     # ((x_min, x_max), (y_min, y_max), (z_min, z_max))
-# (reach m, x_min, x_max, y_min, y_max, z_max m, the arc: each point's horizontal length along
-# the path from its first, m, None when not finite): path_extent
-Extent = tuple[float, float, float, float, float, float, list[float] | None]
+# (reach m, x_min, x_max, y_min, y_max, z_max m, the arc's memo: _arc): path_extent
+Extent = tuple[float, float, float, float, float, float, list]
 # one box as the path tests use it (box_geometry): centre x, y (m), its yaw's cosine and sine,
 # half sides x, y (m), velocity x, y (m/s), speed (m/s), half the footprint's diagonal (m),
 # moving, half the diagonal of all of size_m (m: capsule_keeps' box radius)
@@ -336,7 +335,7 @@ def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
     ``enough`` that one is returned at once (the rest are not looked at). Each clearance is
     less the residual margin ``min(rate t, cap)`` (``residual``).
 
-    With the path's ``arc`` (:func:`path_extent`) the points that cannot come below ``best``
+    With the path's ``arc`` (:func:`path_arc`) the points that cannot come below ``best``
     are not looked at: the signed distance to a box is 1-Lipschitz, so from a point ``i``
     with clearance ``q`` a later point ``j`` has at least ``q`` less its length along the
     path (``arc[j] - arc[i]``), the box's travel (``|v| (t_end - t_i)`` at most) and the
@@ -347,6 +346,31 @@ def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
     hypot = math.hypot
     at = -1
     rate, cap = residual
+    if arc is None:     # every point, the loop as it was
+        for i, (t, px, py, _) in enumerate(path):
+            if moving:
+                dx = px - (cx + vox * t)
+                dy = py - (cy + voy * t)
+            else:
+                dx = px - cx
+                dy = py - cy
+            lx = c * dx + s * dy           # into the box frame: R(-yaw)
+            ly = -s * dx + c * dy
+            ox = lx - (hx if lx > hx else (-hx if -hx > lx else lx))
+            oy = ly - (hy if ly > hy else (-hy if -hy > ly else ly))
+            if ox == 0.0 and oy == 0.0:    # inside: the depth to the nearest face
+                px_in, py_in = hx - abs(lx), hy - abs(ly)
+                dist = -px_in if px_in < py_in else -py_in
+            else:
+                dist = hypot(ox, oy)
+            if rate > 0.0:
+                dist -= rate * t if rate * t < cap else cap
+            if dist - hull_m < best:
+                best, at = dist - hull_m, i
+                if best < enough:
+                    break
+        return best, at
+    # the same clearances, point by point, but for those the arc passes over
     n = len(path)
     t_end = path[-1][0]
     res_end = (rate * t_end if rate * t_end < cap else cap) if rate > 0.0 else 0.0
@@ -378,7 +402,7 @@ def _box_nearest(path: list[Point], g: Geometry, hull_m: float, best: float,
             best, at = q, i - 1
             if best < enough:
                 break
-        elif arc is not None:
+        else:
             gap = q - best - SKIP_SLACK_M - (res_end - res) - speed * (t_end - t)
             if gap > 0.0:
                 i = bisect_left(arc, arc[i - 1] + gap, i)
@@ -401,9 +425,9 @@ def path_reach(path: list[Point]) -> float:
 def path_extent(path: list[Point]) -> Extent:
     """In one pass: :func:`path_reach` (the same float), the path's horizontal box
     ``x_min, x_max, y_min, y_max`` and its highest ``z`` (``max`` of the points' z, the same
-    float: the first of the highest) (m), and its arc: the horizontal length along it from its
-    first point to each (m; None when that is not finite). Every point is inside that box (NaN
-    coordinates are left out of it and judged by no test that uses it)."""
+    float: the first of the highest) (m); and an empty memo for its arc (:func:`_arc`). Every
+    point is inside that box (NaN coordinates are left out of it and judged by no test that
+    uses it)."""
     it = iter(path)
     _, x0, y0, z0 = next(it)
     hypot = math.hypot
@@ -411,10 +435,6 @@ def path_extent(path: list[Point]) -> Extent:
     xl = xh = x0
     yl = yh = y0
     zh = z0
-    s = 0.0
-    arc = [s]
-    append = arc.append
-    xp, yp = x0, y0
     for _, px, py, pz in it:
         r = hypot(px - x0, py - y0)
         if r > far:
@@ -429,10 +449,36 @@ def path_extent(path: list[Point]) -> Extent:
             yh = py
         if pz > zh:
             zh = pz
+    return far, xl, xh, yl, yh, zh, []
+
+
+def path_arc(path: list[Point]) -> list[float] | None:
+    """Each point's horizontal length along ``path`` from its first (m, a running sum of the
+    steps' lengths: never decreasing); None when it is not finite."""
+    hypot = math.hypot
+    it = iter(path)
+    _, xp, yp, _ = next(it)
+    s = 0.0
+    arc = [s]
+    append = arc.append
+    for _, px, py, _ in it:
         s += hypot(px - xp, py - yp)
         append(s)
         xp, yp = px, py
-    return far, xl, xh, yl, yh, zh, (arc if s - s == 0.0 else None)   # finite: s - s is 0
+    return arc if s - s == 0.0 else None      # finite: s - s is 0
+
+
+def _arc(path: list[Point], ext: Extent) -> list[float] | None:
+    """The arc for the next box checked point by point on ``path`` (``ext``: its extent,
+    whose memo keeps the count): none for the first (one box does not pay for the pass),
+    :func:`path_arc` from the second on, computed once."""
+    memo = ext[6]
+    if not memo:
+        memo.append(None)
+        return None
+    if len(memo) == 1:
+        memo.append(path_arc(path))
+    return memo[1]
 
 
 def box_geometry(obstacles: Sequence[Obstacle]) -> list[Geometry]:
@@ -541,7 +587,7 @@ def path_clearance(path: list[Point], obstacles: Sequence[Obstacle], hull_m: flo
     for bound, _, g in near:
         if bound >= best:     # what is found now beats it
             continue
-        best = _box_nearest(path, g, hull_m, best, enough, residual, ext[6])[0]
+        best = _box_nearest(path, g, hull_m, best, enough, residual, _arc(path, ext))[0]
         if best < enough:
             return best
     if walls is not None:
@@ -599,7 +645,8 @@ def path_keeps(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         c0 = starts[i] if starts is not None else clearance_m(x0, y0, obstacles[i], hull_m)
         if c0 - reach - g[8] * t_end - res_end >= need:
             continue
-        if _box_nearest(path, g, hull_m, margin_m, math.inf, residual, ext[6])[1] >= 0:
+        if _box_nearest(path, g, hull_m, margin_m, math.inf, residual,
+                        _arc(path, ext))[1] >= 0:
             return False
     if walls is not None:
         (xl, xh), (yl, yh), (_, zh) = walls
@@ -688,7 +735,7 @@ def nearest_box(path: list[Point], obstacles: Sequence[Obstacle], hull_m: float,
         bound = c0 - reach - g[8] * t_end - res_end
         if bound - SKIP_SLACK_M >= worst or _box_bound(g, ext, hull_m, t_end, res_end) >= worst:
             continue
-        c, k = _box_nearest(path, g, hull_m, worst, residual=residual, arc=ext[6])
+        c, k = _box_nearest(path, g, hull_m, worst, -math.inf, residual, _arc(path, ext))
         if k >= 0:
             worst, hit, at = c, ob, k
     if hit is None:

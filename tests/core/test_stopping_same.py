@@ -182,12 +182,12 @@ def test_start_clearances_are_clearance_m_to_the_bit() -> None:
 
 
 def test_the_arc_skips_no_point_that_counts() -> None:
-    """``_box_nearest`` given the path's arc (:func:`path_extent`: the points that cannot
+    """``_box_nearest`` given the path's arc (``path_arc``: the points that cannot
     come below ``best`` passed over) answers as it does looking at every point: the same
     clearance bits and index, for still and moving boxes, with and without the residual, an
     ``enough`` or not, ``best`` from below every clearance to above all of them; and it does
     pass points over."""
-    from mocapnav.core.stopping import _box_nearest, box_geometry, path_extent
+    from mocapnav.core.stopping import _box_nearest, box_geometry, path_arc
 
     rng = np.random.default_rng(2412)
     holds = [TiltHold.of(TiltParams(), VehicleParams()),
@@ -199,7 +199,7 @@ def test_the_arc_skips_no_point_that_counts() -> None:
                 tuple(float(x) for x in (*rng.uniform(-0.21, 0.21, 2), rng.normal(0, 0.3),
                                          rng.normal(0, 0.5))))
         path = tilt_path(holds[i % 2], 0.2, e, (0.0, 0.0), held, {})
-        arc = path_extent(path)[6]
+        arc = path_arc(path)
         assert arc is not None and len(arc) == len(path)
         res = ((0.02, 0.02), (0.0, 0.0), (0.05, 0.1))[i % 3]
         for g in box_geometry(_boxes(rng)):
