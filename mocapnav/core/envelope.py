@@ -137,6 +137,10 @@ class WatchdogEnvelope:
         # one bound()'s: each box's clearance from the drone now (every path starts there)
         self._starts: list[float] = []
         self._geo: list = []     # one bound()'s: each box's geometry (stopping.box_geometry)
+        # the stop's forcing for an estimate, until the observer's next update
+        self._stop: tuple[Estimate | None, tuple[float, float]] = (None, (0.0, 0.0))
+        self._stop_k = _stop_gain(model) if isinstance(model, TiltHold) else 0.0
+        self._tan: tuple[LinkCommand | None, tuple[float, float]] = (None, (0.0, 0.0))
         self._start: tuple[Estimate | None, PathStart | None] = (None, None)   # its paths'
 
     # -- the decision -------------------------------------------------------------------------
@@ -147,6 +151,7 @@ class WatchdogEnvelope:
         computed only when a bound on its reach (:meth:`reach_m`) gets near something."""
         if self.air is not None:
             self._start = (None, None)   # a path() before this call started before the update
+            self._stop = (None, (0.0, 0.0))
             self.air.update(est)
         if lc.action is not LinkAction.FLY:
             if self.air is not None:      # the onboard loops from here: tilt unknown
@@ -193,6 +198,7 @@ class WatchdogEnvelope:
         """``lc`` goes out unbounded (the obstacle field's dodge): the observer sees it."""
         if self.air is not None:
             self._start = (None, None)
+            self._stop = (None, (0.0, 0.0))
             self.air.update(est)
             self._remember(lc, est)
 
@@ -229,8 +235,9 @@ class WatchdogEnvelope:
         nx, ny = world_to_body_xy(toward[0], toward[1], est.yaw_w_rad)
         if isinstance(self.model, VelocityHold):
             return _setpoint_removed(lc, nx, ny, s)
-        fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
-        af, al = G_MPS2 * math.tan(fwd), G_MPS2 * math.tan(left)
+        _, _, vz_ref, r_ref = self._tilt_refs(lc)
+        tf, tl = self._held_tan(lc)
+        af, al = G_MPS2 * tf, G_MPS2 * tl
         sf, sl = self._stop_forcing(est)
         # the stop's part toward the box, none of it when the drone moves away from the box
         stop_n = min(sf * nx + sl * ny, 0.0)
@@ -258,11 +265,11 @@ class WatchdogEnvelope:
         if isinstance(self.model, VelocityHold):
             return LinkCommand(LinkAction.FLY, _scaled(lc.twist_b, k), lc.v_b_est_mps,
                                lc.yaw_w_rad)
-        fwd, left, vz_ref, r_ref = self._tilt_refs(lc)
+        _, _, vz_ref, r_ref = self._tilt_refs(lc)
+        tf, tl = self._held_tan(lc)
         sf, sl = self._stop_forcing(est)
-        return self._tilt_command(lc, k * G_MPS2 * math.tan(fwd) + (1.0 - k) * sf,
-                                  k * G_MPS2 * math.tan(left) + (1.0 - k) * sl,
-                                  k * vz_ref, k * r_ref)
+        return self._tilt_command(lc, k * G_MPS2 * tf + (1.0 - k) * sf,
+                                  k * G_MPS2 * tl + (1.0 - k) * sl, k * vz_ref, k * r_ref)
 
     def _far(self, est: Estimate, lc: LinkCommand, obstacles: Sequence[Obstacle]) -> bool:
         """Nothing within :meth:`reach_m` of the drone (plus ``margin_m``), or (AR.Drone) of
@@ -366,16 +373,29 @@ class WatchdogEnvelope:
         self._refs = (lc, refs)
         return refs
 
+    def _held_tan(self, lc: LinkCommand) -> tuple[float, float]:
+        """``tan`` of a FLY command's held tilts (fwd, left), kept for the last command asked
+        about (the sidestep's shares and the ladder's blends of one)."""
+        if self._tan[0] is not lc:
+            fwd, left, _, _ = self._tilt_refs(lc)
+            self._tan = (lc, (math.tan(fwd), math.tan(left)))
+        return self._tan[1]
+
     def _stop_forcing(self, est: Estimate) -> tuple[float, float]:
         """The body-frame forcing (m/s^2) that, held from the command's effect to the watchdog,
-        brings the horizontal velocity to zero there: ``-d v e^(-dT) / (1 - e^(-dT))``."""
+        brings the horizontal velocity to zero there: ``-d v e^(-dT) / (1 - e^(-dT))``; kept
+        for ``est`` until the observer's next update (a sidestep's and a ladder's candidates
+        each ask for it)."""
+        if self._stop[0] is est:
+            return self._stop[1]
         m = self.model
         assert isinstance(m, TiltHold)
-        d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
-        k = d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
+        d, k = m.tilt.drag_per_s, self._stop_k
         vbx, vby = world_to_body_xy(*self._v_w(est), est.yaw_w_rad)
         wbx, wby = world_to_body_xy(*self._air_mps(), est.yaw_w_rad)   # against the air
-        return -k * vbx - d * wbx, -k * vby - d * wby
+        out = (-k * vbx - d * wbx, -k * vby - d * wby)
+        self._stop = (est, out)
+        return out
 
     def _tilt_command(self, lc: LinkCommand, af: float, al: float, vz_ref: float,
                       r_ref: float) -> LinkCommand | None:
@@ -464,6 +484,14 @@ def _reach_constants(m: TiltHold | VelocityHold, act_delay_s: float, air: bool
     v_sat = a_max * tb
     return (drift, t_f, e_f, g1, tf_g1, tb, 1.0 + d * tb, v_sat, v_sat * v_sat, 2.0 * a_max,
             2.0 * m.tau_tilt_s, hold + m.brake_max_s, hold + m.tau_vz_s)
+
+
+def _stop_gain(m: TiltHold) -> float:
+    """``d e^(-dT) / (1 - e^(-dT))`` (1/s; ``1 / T`` without drag), ``T`` the hold from the
+    command's effect to the watchdog: what :meth:`WatchdogEnvelope._stop_forcing` multiplies
+    the velocity by (computed once per envelope: the same float every time)."""
+    d, hold = m.tilt.drag_per_s, max(m.watchdog_s - m.command_delay_s, 1e-3)
+    return d * math.exp(-d * hold) / -math.expm1(-d * hold) if d > 0.0 else 1.0 / hold
 
 
 def _setpoint_removed(lc: LinkCommand, nx: float, ny: float, s: float) -> LinkCommand | None:
