@@ -15,7 +15,10 @@ made cheaper without changing any output, pinned by a digest:
 Every float goes into the digest by its bits (``float.hex``). ``DIGEST`` is what cb57819
 gives: ``python -c "import sys; sys.path.insert(0, 'tests/core'); import
 test_supervisor_same as t; print(t.digest())"`` run in that tree. A deliberate change to what
-these compute changes it: say so in the commit and take the new digest."""
+these compute changes it: say so in the commit and take the new digest. Taken again for issue
+18's fifth round (routes 0.25 m clear, ``core.route.shortcut``, ``YieldOutput.clear``): with
+those three undone (``avoidance.route_clearance_m=0.35``, ``shortcut`` False, ``clear`` empty)
+the step gives cb57819's ``f9162dcd...`` still."""
 
 from __future__ import annotations
 
@@ -38,7 +41,7 @@ from mocapnav.core.supervisor import OnFinish, Supervisor, Timeouts
 from mocapnav.core.tracks import ObstacleTracks
 from mocapnav.core.types import DroneMode, Estimate, Setpoint, VelocityCommand
 
-DIGEST = "f9162dcdc262c077b365a0e67b799e38008235916303249f882c951dfde5a913"
+DIGEST = "0d758b79e5c01b48218583ce64acb5c2ddf6275480cf486d402f06b4b3bba540"
 
 
 def _h(x: object) -> str:
