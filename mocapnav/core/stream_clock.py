@@ -19,6 +19,10 @@ its smallest value, the fastest delivery (``base``). A frame is a *violation* wh
   a moment, and only late frames for ``window_s`` of arrival time in a row (a slow clock)
   re-anchor the reference, with a note.
 
+A stamp that is no time (NaN, inf: a malformed frame; every comparison with it would pass)
+is a violation too: refused and counted like one that went back, never the reference nor a
+restart's.
+
 A violation (back or ahead) is counted and the frame refused (not fused). The reference
 moves only with accepted frames (``base`` follows the smallest offset, so a slow drift of the
 two clocks is followed), except after a restart: ``restart_frames`` violations in a row that
@@ -41,6 +45,7 @@ Times are seconds: ``t_rx_s`` on the daemon's clock, ``t_source_s`` on the serve
 from __future__ import annotations
 
 import collections
+import math
 from dataclasses import dataclass, field
 
 CLOCK_REORDER_S = 0.05      # a few frames overtaken on the network
@@ -50,6 +55,15 @@ CLOCK_RESTART_FRAMES = 3
 CLOCK_MAX_VIOLATIONS = 5
 CLOCK_WINDOW_S = 2.0
 CAPTURE_DRIFT = 1e-3        # the capture offset may rise this fast (s/s): clocks drifting apart
+
+
+_isfinite = math.isfinite
+
+
+def _unusable(t_source_s: float) -> str:
+    """The ``why`` of a frame whose stamp is not a time (NaN, inf): refused like one that went
+    back or jumped; it never anchors, moves or re-anchors the reference."""
+    return f"had no usable time stamp ({t_source_s})"
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +112,8 @@ class SourceClock:
         offset = t_rx_s - t_source_s
         last, base = self.last_s, self.base_s
         if last is None or base is None:
+            if not _isfinite(offset):
+                return ClockVerdict(True, _unusable(t_source_s))   # nothing to anchor to
             self.last_s, self.base_s = t_source_s, offset
             self._learn_capture(t_source_s, t_rx_s if t_capture_s is None else t_capture_s)
             return ACCEPTED
@@ -154,6 +170,8 @@ class SourceClock:
 
     def _violation(self, t_source_s: float, offset: float) -> str | None:
         assert self.last_s is not None and self.base_s is not None
+        if not _isfinite(offset):   # every comparison below would be False: "accepted"
+            return _unusable(t_source_s)
         if t_source_s < self.last_s - self.reorder_s:
             return f"went back {self.last_s - t_source_s:.3f} s"
         if offset < self.base_s - self.jump_s:
@@ -183,6 +201,9 @@ class SourceClock:
     def _restart(self, t_source_s: float, offset: float) -> str | None:
         """Violations in a row that agree among themselves: the server's clock restarted."""
         run = self._run
+        if not _isfinite(offset):   # no clock to re-anchor to
+            run.clear()
+            return None
         if run and (t_source_s < run[-1][0] - self.reorder_s
                     or abs(offset - run[0][1]) > self.jump_s):
             run.clear()

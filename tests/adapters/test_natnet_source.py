@@ -10,9 +10,11 @@ from __future__ import annotations
 import ast
 import asyncio
 import contextlib
+import dataclasses
 import math
 import re
 import struct
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -728,3 +730,48 @@ def test_the_simulator_serves_a_bounded_number_of_clients() -> None:
             await task
 
     run_virtual(scenario)
+
+
+# --------------------------------------------------------------------------- stamps
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_frame_stamped_nan_or_inf_is_refused_and_counted_by_the_trust(bad: float) -> None:
+    """A FRAMEOFDATA whose timestamp double is NaN or inf decodes (its pose is fine) and
+    reaches the trust with that stamp; the trust refuses it (``pose:clock``), and the frames
+    after it are still judged against the finite stamps (before the fix a NaN stamp was
+    accepted and the late-frame retiming lost until a re-anchor)."""
+    from collections import Counter
+
+    from mocapnav.runtime.trust import MocapTrust
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
+    from test_supervisor import make as make_supervisor
+
+    stamps = [10.0 + k / 120.0 for k in range(20)] + [bad] * 4 + [10.0 + k / 120.0
+                                                                 for k in range(20, 40)]
+
+    async def main() -> tuple[NatNetSource, Recorder]:
+        net = MemoryNetwork()
+        server, source, out, tasks = await streaming_source(net, ["RaceQuad"])
+        await feed(server, source, [N.encode(N.Frame(n, (RACEQUAD,), timestamp_s=s), (3, 0))
+                                    for n, s in enumerate(stamps)], batch=8)
+        await stop(*tasks)
+        return source, out
+
+    source, out = run_virtual(main)
+    got = [f.t_source_s for f in out.frames]
+    assert len(got) == len(stamps) and sum(1 for s in got if not math.isfinite(s)) == 4
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, drone=dataclasses.replace(cfg.drone, rigid_body="RaceQuad"))
+    rejected: Counter[str] = Counter()
+    trust = MocapTrust(source, cfg, rejected, make_supervisor())
+    refused = []
+    for k, f in enumerate(out.frames):
+        f = dataclasses.replace(f, t_s=0.004 + k / 120.0)
+        assert trust.frame(f, f.t_s + 0.001) is None            # no conflict: 4 in a row
+        refused.append(trust.refused)
+    assert refused == [False] * 20 + [True] * 4 + [False] * 20
+    assert rejected == Counter({"pose:clock": 4})
+    assert trust.clock.capture_base_s is not None and math.isfinite(trust.clock.capture_base_s)
+    assert trust.clock.reanchors == 0

@@ -4,6 +4,7 @@ are a conflict, a server's restart is re-anchored with a note, never silently.""
 
 from __future__ import annotations
 
+import math
 import random
 
 import pytest
@@ -130,3 +131,33 @@ def test_a_receiver_stalled_past_late_s_drops_its_backlog_without_a_conflict(
     assert not any(v.conflict for v in verdicts) and c.reanchors == 0 and c.violations == 0
     assert c.stale > 0 and all(v.refused and "late" in v.why for v in verdicts if v.refused)
     assert not any(v.refused for v in verdicts[-200:])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_stamp_that_is_no_time_is_refused_and_moves_nothing(bad: float) -> None:
+    """A NaN or infinite stamp (a malformed frame) is refused and counted; the reference, the
+    capture offset and the late-frame check stay as the finite stamps made them (before the
+    fix a NaN was accepted and turned the capture offset NaN: no backlog retimed until a
+    re-anchor)."""
+    c = SourceClock()
+    for k in range(100):
+        assert not c.frame(k / 100.0 + 0.005, 50.0 + k / 100.0, k / 100.0).refused
+    state = (c.last_s, c.base_s, c.capture_base_s)
+    for _ in range(c.restart_frames + 1):                    # never a "restart" to it
+        v = c.frame(1.005, bad, 1.0)
+        assert v.refused and "no usable time stamp" in v.why and v.note is None
+    assert (c.last_s, c.base_s, c.capture_base_s) == state
+    assert c.violations == c.restart_frames + 1 and c.reanchors == 0
+    assert c.capture_s(51.0) == pytest.approx(1.0)           # the retiming still maps stamps
+    assert c.frame(3.6, 51.0).refused                        # 2.59 s late: still caught
+    assert not c.frame(1.015, 51.01).refused                 # the real stream goes on
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_first_stamp_that_is_no_time_anchors_nothing(bad: float) -> None:
+    """Before the fix a NaN first stamp became the reference: every later frame compared
+    False against it and was accepted, however forged."""
+    c = SourceClock()
+    assert c.frame(0.0, bad).refused and c.last_s is None and c.base_s is None
+    assert not c.frame(0.01, 50.0).refused
+    assert c.frame(0.02, 10.0).refused                       # went back 40 s: caught
