@@ -161,7 +161,7 @@ avoidance:                   # potential field; distances are hull-to-surface cl
   stall_progress_m: 0.05
   tangent_mps: 0.4           # sliding speed around an obstacle when escaping
   # moving obstacles (velocity from their tracks): repelled by their predicted closest approach
-  moving_min_mps: 0.05       # slower than this an obstacle is still
+  moving_min_mps: 0.05       # slower than this an obstacle is still (0: any velocity moves)
   threat_horizon_s: 5.0      # a closest approach this far ahead starts to push aside...
   threat_full_s: 2.5         # ...fully this close ahead
   threat_horizon_m: 2.0      # or by the walker's distance to go: starts at this...

@@ -336,7 +336,7 @@ def _free_room(qx: float, qy: float, obstacles: Sequence[Obstacle], p: Avoidance
     for o in obstacles:
         vx, vy = o.v_w_mps
         speed = math.hypot(vx, vy)
-        if speed < p.moving_min_mps:
+        if speed < p.moving_min_mps or speed == 0.0:     # (moving_min_mps 0: no lane)
             out = min(out, clearance_m(qx, qy, o, p.hull_radius_m))
         elif o.name != threat:
             a = o.yaw_w_rad - math.atan2(vy, vx)

@@ -166,7 +166,7 @@ def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: f
         vx, vy = ob.v_w_mps
         speed = math.hypot(vx, vy)
         hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
-        if speed < p.moving_min_mps or p.predict_s == 0.0:
+        if speed < p.moving_min_mps or speed == 0.0 or p.predict_s == 0.0:
             out.append(_Box(ob.c_w_m[0], ob.c_w_m[1], math.cos(ob.yaw_w_rad),
                             math.sin(ob.yaw_w_rad), hx, hy, r))
             continue

@@ -25,7 +25,8 @@ divide sub-millimetre noise by microseconds). A track not updated for ``stale_s`
 last position (forgetting an obstacle would be worse) and reports ``v = 0``: an unseen box is
 not predicted to walk on.
 
-Turning round: while a track moves (``|v| >= moving_min_mps``) its direction of motion is kept;
+Turning round: while a track moves (``|v| >= moving_min_mps`` and ``|v| > 0``: with
+``moving_min_mps`` 0 any velocity is motion) its direction of motion is kept;
 when the velocity turns against it (``v . u < 0``, moving) the track's position is a *turn*,
 kept as the latest turn on that side (``u`` then the new direction). A walker pacing to and
 fro between two points shows both after its first two turns; the field predicts it back from
@@ -130,7 +131,7 @@ class ObstacleTracks:
         tr.v_slow_w_mps = (vx, vy) if turned else (sx, sy)
         tr.v_w_mps, tr.t_ref_s, tr.c_ref_w_m = (vx, vy), t_s, c
         speed = math.hypot(vx, vy)
-        if speed >= p.moving_min_mps:
+        if speed >= p.moving_min_mps and speed > 0.0:     # (moving_min_mps 0: any speed)
             u = (vx / speed, vy / speed)
             if vx * u0[0] + vy * u0[1] < 0.0:
                 # turned round: keep this turn and the latest one on the other side, ahead

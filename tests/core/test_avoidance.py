@@ -394,3 +394,17 @@ def test_along_the_line_keeps_the_controllers_braking() -> None:
     assert along_line(0.5, 0.5, 0.0, 2.0, 2.0) == pytest.approx((0.0, 0.5))
     assert along_line(0.3, -0.4, 0.0, 2.0, 2.0) == pytest.approx((0.0, -0.4))
     assert along_line(0.5, 0.5, 1.0, 1.0, math.sqrt(2)) == pytest.approx((0.5, 0.5))
+
+
+def test_moving_min_mps_zero_flies_past_still_and_moving_boxes() -> None:
+    """``moving_min_mps`` 0 (allowed): a box with velocity exactly 0 is not below it, and
+    the field took the lane of its walk, ``/ |v|``: a ZeroDivisionError on main (a campaign
+    of missions/crowded.yaml with --set avoidance.moving_min_mps=0 failed its control task)."""
+    field = PotentialField(AvoidanceParams(moving_min_mps=0.0))
+    obstacles = [Obstacle("still", (0.0, 0.6), (0.4, 0.4)),
+                 Obstacle("walker", (-0.8, 1.0), (0.4, 0.4), 0.0, (0.3, 0.0))]
+    cmd = VelocityCommand((0.4, 0.0, 0.0), 0.0)
+    for k in range(40):
+        p = (0.0, -0.5 + 0.05 * k, 1.0)
+        out = field.update(0.1 * k, p, math.pi / 2, (0.0, 2.0, 1.0), cmd, obstacles)
+        assert all(math.isfinite(c) for c in out.command.v_b_mps)

@@ -275,3 +275,12 @@ def test_a_route_round_the_front_of_a_walker_is_not_taken_for_one_behind_it() ->
     walker = Obstacle("w", (side * 1.2, 0.0), (0.4, 0.4), 0.0, (-side * 0.3, 0.0))
     f.update(P.replan_period_s, start, (0.0, -1.5), [box, walker])
     assert f.waiting
+
+
+def test_moving_min_mps_zero_plans_round_a_box_standing_still() -> None:
+    """``moving_min_mps`` 0 (allowed): a box with velocity exactly 0 is not below it, and its
+    sweep's direction was 0 / 0 (ZeroDivisionError on main); it is planned as it stands."""
+    p = RouteParams(moving_min_mps=0.0)
+    (box,) = planning_boxes([Obstacle("b", (2.0, 0.0), (0.4, 0.4))], p, 0.35)
+    (same,) = planning_boxes([Obstacle("b", (2.0, 0.0), (0.4, 0.4))], RouteParams(), 0.35)
+    assert box == same

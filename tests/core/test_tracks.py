@@ -160,3 +160,17 @@ def test_the_spread_is_zero_on_a_steady_walk_and_grows_as_the_walker_stops() -> 
     _pace(paced, 1.0 / 0.377 + 0.5)
     (w,) = paced.obstacles(1.0 / 0.377 + 0.5)
     assert w.v_spread_mps < 0.05, w
+
+
+def test_moving_min_mps_zero_counts_any_velocity_as_motion_and_never_divides_by_zero() -> None:
+    """``moving_min_mps`` 0 is allowed (ge=0): a box standing still (speed exactly 0) is
+    then below no threshold, and the direction of motion ``v / |v|`` was 0 / 0 (a
+    ZeroDivisionError on main). Now it has no direction; any speed at all is motion."""
+    tracks = ObstacleTracks(TrackParams(moving_min_mps=0.0))
+    tracks.update(0.0, "still", (1.0, 2.0), (0.4, 0.4), 0.0)
+    tracks.update(0.1, "still", (1.0, 2.0), (0.4, 0.4), 0.0)
+    for k in range(10):
+        tracks.update(k * 0.1, "walker", (0.3 * k * 0.1, 0.0), (0.4, 0.4), 0.0)
+    (still, walker) = tracks.obstacles(0.9)
+    assert still.v_w_mps == (0.0, 0.0) and walker.v_w_mps[0] > 0.0
+    assert tracks._tracks["still"].u == (0.0, 0.0) and tracks._tracks["walker"].u == (1.0, 0.0)
