@@ -56,13 +56,14 @@ from mocapnav.core.types import (
 )
 from mocapnav.interfaces import DroneLink, MocapSource, VehicleStatus
 from mocapnav.mission import Mission
-from mocapnav.operator.input import InputDevice, OperatorInput
+from mocapnav.operator.input import InputDevice
 from mocapnav.runtime.cycle_steps import CycleSteps
 from mocapnav.runtime.gates import InputGate
 from mocapnav.runtime.handoff import FrameHandoff, Handoff
 from mocapnav.runtime.heard import HeardBodies
 from mocapnav.runtime.lead import CommandLead
 from mocapnav.runtime.link_reports import LinkReports
+from mocapnav.runtime.pilot_inputs import PilotInputs
 from mocapnav.runtime.pilot_view import pilot_view
 from mocapnav.runtime.trust import MocapTrust
 from mocapnav.runtime.vehicle_feed import VehicleFeed
@@ -157,8 +158,6 @@ class Flight:
         self.link, self.clock = link, clock
         self.extra_tasks = extra_tasks or {}
         self.operators = list(operators)          # the pilot's devices (joystick, keyboard)
-        self.operator_inputs: Mailbox[OperatorInput] = Mailbox("operator")
-        self.operator_device: str | None = None   # the device of the pilot's latest input
         self.on_snapshot = on_snapshot
         self.frames: Mailbox[MocapFrame] = Mailbox("frames")
         self.estimates: Mailbox[Estimate] = Mailbox("estimates")
@@ -207,6 +206,9 @@ class Flight:
         # what the mocap carried before the first estimate, to say why none came (no_pose)
         self.heard = HeardBodies(cfg.drone.rigid_body, source, self.rejected,
                                  timeouts.first_pose_s)
+        # the pilot's inputs into the supervisor (the operator task, with any device)
+        self.pilot = PilotInputs(self.supervisor, clock, self._cycles.now)
+        self._operator_task = self.pilot.run
 
     # -- tasks ------------------------------------------------------------------------------
     async def _estimate_task(self) -> None:
@@ -287,39 +289,6 @@ class Flight:
         self.snapshot.obstacles = found = self.obstacles.obstacles(now_s)
         return found
 
-    async def _operator_task(self) -> None:
-        """The pilot's inputs into the supervisor: each device publishes its changes (requests
-        are edges) into one mailbox; a device that is lost leaves the drone hovering while the
-        pilot flies it."""
-        seen = 0
-        seqs: dict[str, int] = {}
-        sup = self.supervisor
-        while True:
-            await self.operator_inputs.wait_newer(seen)
-            seen = self.operator_inputs.version
-            inp = self.operator_inputs.value
-            assert inp is not None
-            now = self.clock.now_s()
-            missed = inp.request_seq - seqs.get(inp.device, 0) - len(inp.requests)
-            seqs[inp.device] = inp.request_seq
-            if missed > 0:
-                sup.events.append(Event(now, EventKind.WARNING,
-                                        f"{missed} request(s) from {inp.device} missed"))
-            if not inp.connected:
-                sup.events.append(Event(now, EventKind.WARNING, f"{inp.device} lost"))
-                if inp.device == self.operator_device or self.operator_device is None:
-                    sup.operator_connected = False
-                continue
-            if inp.requests or self.operator_device is None:
-                self.operator_device = inp.device
-            if inp.device == self.operator_device:
-                sup.operator_connected = True
-                sup.manual_twist_b = inp.twist_b
-            for request in inp.requests:
-                sup.operator(now, request)
-            if inp.requests:
-                self._cycles.now()
-
     async def _control_task(self) -> None:
         """The supervisor's step when no estimate came for CONTROL_IDLE_S (each estimate is
         stepped at once by the task that made it: _estimated); the flight's end."""
@@ -372,7 +341,7 @@ class Flight:
         snap.events = sup.events
         if self.on_snapshot is not None:      # the pilot's view: only if someone looks
             pilot_view(snap, now, status, link_up, sup, self._pose_times, self.reports.seen_s,
-                       self.operator_device, self.rejected, self.heard, self._keys)
+                       self.pilot.device, self.rejected, self.heard, self._keys)
         if self.on_snapshot is not None:
             self._show(now, snap)
         if sup.done:
@@ -457,7 +426,7 @@ class Flight:
         if self.operators:
             tasks["operator"] = self._operator_task
             for i, device in enumerate(self.operators):
-                tasks[f"operator-{i}"] = (lambda d=device: d.run(self.operator_inputs))
+                tasks[f"operator-{i}"] = (lambda d=device: d.run(self.pilot.inputs))
         try:
             async with asyncio.TaskGroup() as tg:
                 for name, factory in tasks.items():
