@@ -18,7 +18,7 @@ import shlex
 import stat
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
@@ -59,11 +59,26 @@ class _Formatter(argparse.HelpFormatter):
                          _columns() - 2 if width is None else width)
 
 
+def _path(text: str) -> Path:
+    """A ``type=Path`` argument (registered for every parser): an empty one is refused, not
+    ``Path("")``, the current folder (``--out "$DIR"`` with DIR unset would write there)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return Path(text)
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too."""
+    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too, whose
+    usage errors (a subcommand's too: argparse's own say ``mocapnav fly: error:``) end in one
+    ``mocapnav: error: ...`` line, and whose ``type=Path`` arguments go through :func:`_path`."""
 
     def __init__(self, *args, formatter_class: type = _Formatter, **kwargs) -> None:
         super().__init__(*args, formatter_class=formatter_class, **kwargs)
+        self.register("type", Path, _path)
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"mocapnav: error: {message}\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -470,6 +485,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     else:
         signing_key(cfg, args.config)
     ports = _sim_ports(args)
+    for name in (args.mocap, args.link):   # served on it, but no fly could reach it
+        if ":" in args.host and not PROTOCOLS[name].ipv6:
+            raise ConfigError(f"--host: {name} speaks IPv4 only, got {args.host!r}")
     if args.ports_json is not None:
         _writable_file(args.ports_json, "--ports-json")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
@@ -654,7 +672,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
             keepout_m=args.keepout_m, family=args.family,
             gap_m=parse_range(args.gap_m, "--gap-m", lo_min=0.01, hi_max=10))
-    seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
+    seeds = parse_seeds(args.seeds if args.seeds is not None else ("0" if layouts else "0-7"))
     faults = None
     if args.faults is not None:
         from mocapnav.campaign.faults import FaultOptions, parse_faults

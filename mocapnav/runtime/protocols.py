@@ -533,7 +533,8 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
              "natnet://HOST[:PORT][?data_port=PORT]",
              _parse_natnet, _build_natnet, _serve_natnet, url=_natnet_url,
              base_offsets={"command": 0},   # +1 stays free for NatNet's data port (1511)
-             stand_in="datagram", recorded_peer=_one_peer("command")),
+             stand_in="datagram", recorded_peer=_one_peer("command"),
+             ipv6=False),   # adapters/natnet.py: IPv4 sockets and multicast
     Protocol("vrpn", "mocap", {"tcp": VRPN_PORT}, "vrpn://NAME@tcp://HOST[:PORT]",
              _parse_vrpn, _build_vrpn, _serve_vrpn, base_offsets={"tcp": 3},
              url=lambda p: f"vrpn://tcp://{_url_host(p.host)}:{p.ports['tcp']}",

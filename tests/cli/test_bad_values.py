@@ -1,0 +1,54 @@
+"""What a user can type wrong, found by trying every subcommand with bad values: each gives
+one ``mocapnav: error:`` line and exit 2 before any work, never a traceback (the rest of the
+hunt already did: tests/cli/test_errors.py and the commands' own tests)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mocapnav.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+HOVER = str(ROOT / "missions" / "hover.yaml")
+
+
+def _refused(capsys, message: str) -> str:
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("mocapnav")]
+    assert lines == [f"mocapnav: error: {lines[0][len('mocapnav: error: '):]}"], err
+    assert message in lines[0] and "Traceback" not in err, err
+    return lines[0]
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    # argparse's own errors said 'mocapnav fly: error: ...'
+    (["fly", HOVER, "--fast", "--headless", "--seed", "abc"], "invalid int value: 'abc'"),
+    (["fly", HOVER, "--fast", "--headless", "--seed", "1e3"], "invalid int value: '1e3'"),
+    (["campaign", HOVER, "--out", "c", "--layouts", "abc"], "invalid int value: 'abc'"),
+    (["listen", "--mocap", "natnet://127.0.0.1", "--timeout-s", "abc"],
+     "invalid float value: 'abc'"),
+    (["log", "export", "x.mcap"], "required: --csv"),
+    # an empty path is the current folder: a campaign wrote its files there
+    (["campaign", HOVER, "--out", "", "--seeds", "0"], "--out: expected a path, got an empty"),
+    (["experiments", "--out", "", "--only", "hover_60s"], "--out: expected a path"),
+    (["log", "export", "x.mcap", "--csv", ""], "--csv: expected a path"),
+    # an empty seed list flew the default seeds 0-7
+    (["campaign", HOVER, "--out", "c", "--seeds", ""], "--seeds: expected seeds such as"),
+    # NatNet is IPv4 only: an IPv6 host was an 'internal error: ValueError' (exit 1)
+    (["fly", HOVER, "--headless", "--mocap", "natnet://[::1]", "--link", "ardrone://127.0.0.1"],
+     "--mocap: natnet speaks IPv4 only"),
+    (["listen", "--mocap", "natnet://[::1]:1510", "--timeout-s", "1"],
+     "--mocap: natnet speaks IPv4 only"),
+    # the simulator served NatNet and AR.Drone on ::1 and printed a fly command that fly refused
+    (["sim", "--host", "::1", "--ports", "auto"], "--host: natnet speaks IPv4 only"),
+    (["sim", "--host", "::1", "--mocap", "vrpn", "--ports", "auto"],
+     "--host: ardrone speaks IPv4 only"),
+])
+def test_bad_values_exit_2_with_one_error_line(argv: list[str], message: str, tmp_path: Path,
+                                               monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    _refused(capsys, message)
+    assert not (tmp_path / "campaign.json").exists() and not (tmp_path / "c").exists()
