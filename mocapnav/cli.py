@@ -609,6 +609,8 @@ def _cmd_log(args: argparse.Namespace) -> int:
         return identify_cli(args.log)
     from mocapnav.analysis.plots import plot_log
 
+    if args.out is not None and args.out.is_dir():   # it was written as FOLDER.png
+        raise ConfigError(f"--out: {args.out} is a directory, expected a file path")
     out = plot_log(args.log, args.out)
     print(out)
     return 0

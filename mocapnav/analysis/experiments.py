@@ -325,7 +325,11 @@ def run_all(mission_dir: Path, out: Path, cfg: Config, seed: int,
                               f"{', '.join(f'{n}.yaml' for n in unknown)}")
         raise ConfigError(f"--only: no mission {', '.join(unknown)} in {mission_dir} "
                           f"(expected one of: {', '.join(JUDGES)})")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:   # before anything flies, as campaign --out
+        from mocapnav.errors import ConfigError
+        raise ConfigError(f"--out: {out}: cannot make the folder ({e.strerror})") from None
     outcomes = []
     for n in names:
         lp = out / "logs" / f"{n}.mcap" if flight_logs else None

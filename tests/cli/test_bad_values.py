@@ -52,3 +52,21 @@ def test_bad_values_exit_2_with_one_error_line(argv: list[str], message: str, tm
     assert main(argv) == 2
     _refused(capsys, message)
     assert not (tmp_path / "campaign.json").exists() and not (tmp_path / "c").exists()
+
+
+def test_experiments_out_on_a_file_is_refused_before_any_flight(tmp_path: Path, monkeypatch,
+                                                                 capsys) -> None:
+    """It was a bare OSError, exit 1 ('mocapnav: error: [Errno 17] File exists: ...')."""
+    (tmp_path / "f").write_text("", encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    assert main(["experiments", "--out", "f", "--only", "hover_60s", "--no-log"]) == 2
+    _refused(capsys, "--out: f: cannot make the folder (File exists)")
+
+
+def test_log_plot_out_on_a_folder_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    """It read the log, drew the figure and wrote it to FOLDER.png, printing FOLDER."""
+    (tmp_path / "d").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert main(["log", "plot", "nosuch.mcap", "--out", "d"]) == 2
+    _refused(capsys, "--out: d is a directory, expected a file path")
+    assert not (tmp_path / "d.png").exists()
