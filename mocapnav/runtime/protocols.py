@@ -371,10 +371,14 @@ def _build_vrpn(choice: Choice, peer: Peer | None, net: Network, clock: Clock, c
 def _build_motive_csv(choice: Choice, peer: Peer | None, net: Network, clock: Clock,
                       cfg: Config, bodies: Sequence[str] | None) -> MocapSource:
     from mocapnav.adapters.motive_csv import MotiveCsvSource
+    from mocapnav.codecs.motive_csv import MotiveCsvError
 
     assert choice.path is not None
-    return MotiveCsvSource(choice.path, clock, list(bodies) if bodies else None,
-                           up_axis=cfg.mocap.up_axis)
+    try:
+        return MotiveCsvSource(choice.path, clock, list(bodies) if bodies else None,
+                               up_axis=cfg.mocap.up_axis)
+    except MotiveCsvError as e:   # the take is read here, before the flight: bad input
+        raise ConfigError(f"--mocap: {e}") from None
 
 
 def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,

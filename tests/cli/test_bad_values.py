@@ -70,3 +70,16 @@ def test_log_plot_out_on_a_folder_is_refused(tmp_path: Path, monkeypatch, capsys
     assert main(["log", "plot", "nosuch.mcap", "--out", "d"]) == 2
     _refused(capsys, "--out: d is a directory, expected a file path")
     assert not (tmp_path / "d.png").exists()
+
+
+@pytest.mark.parametrize("command", ["fly", "listen"])
+def test_a_malformed_motive_take_is_bad_input(command: str, tmp_path: Path, capsys) -> None:
+    """The take is parsed when the source is made, before the flight; its MotiveCsvError was
+    exit 1 (a failed run), not 2 (bad input) as a missing take is."""
+    take = tmp_path / "take.csv"
+    take.write_text("Format Version,1.23\ngarbage\n", encoding="utf-8")
+    argv = {"fly": ["fly", HOVER, "--headless", "--no-log", "--mocap", f"motive-csv:{take}",
+                    "--link", "ardrone://127.0.0.1"],
+            "listen": ["listen", "--mocap", f"motive-csv:{take}", "--timeout-s", "1"]}[command]
+    assert main(argv) == 2
+    _refused(capsys, f"--mocap: {take}:1: expected 'Export Frame Rate' or 'Capture Frame Rate'")
