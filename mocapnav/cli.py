@@ -418,6 +418,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     summary = result.summary()
     code = result.exit_code
     problems = [] if summary["error"] is None else [f"error: {summary['error']}"]
+    if args.debug and result.flight.failure is not None:   # a task's: the flight caught it
+        import traceback
+
+        traceback.print_exception(result.flight.failure.error)
     if summary["log_complete"] is False:   # a warning: the flight itself went as reported
         problems.append(f"warning: the flight log {log_path} is incomplete: a write failed "
                         f"({result.flight.log.error}); it ends there")

@@ -83,3 +83,23 @@ def test_a_malformed_motive_take_is_bad_input(command: str, tmp_path: Path, caps
             "listen": ["listen", "--mocap", f"motive-csv:{take}", "--timeout-s", "1"]}[command]
     assert main(argv) == 2
     _refused(capsys, f"--mocap: {take}:1: expected 'Export Frame Rate' or 'Capture Frame Rate'")
+
+
+@pytest.mark.parametrize("debug", [False, True])
+def test_a_failed_task_shows_its_traceback_only_with_debug(debug: bool, monkeypatch,
+                                                          capsys) -> None:
+    """A flight task that raised is the flight's failure (it lands, exit 1, one error line);
+    --debug ('show the traceback of an unexpected error') showed none for it: the flight had
+    caught it. Now --debug prints it, and without --debug none reaches the user."""
+    from mocapnav.core.tracks import ObstacleTracks
+
+    def fails(self, now_s):  # type: ignore[no-untyped-def]
+        raise ZeroDivisionError("injected")
+
+    monkeypatch.setattr(ObstacleTracks, "obstacles", fails)
+    argv = ["fly", HOVER, "--fast", "--headless", "--no-log"]
+    assert main(["--debug", *argv] if debug else argv) == 1
+    err = capsys.readouterr().err
+    assert ("mocapnav: error: flight task 'control' failed: ZeroDivisionError: injected"
+            in err), err
+    assert ("Traceback" in err and "in fails" in err) == debug, err
