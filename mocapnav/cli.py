@@ -589,7 +589,26 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.log}: replay diverges: {r.divergence} "
           f"({r.commands_recorded} recorded, {r.commands_replayed} replayed)")
+    if (unclosed := _unclosed(args.log)) is not None:   # why a cut log's replay flies on
+        print(f"mocapnav: warning: {unclosed}", file=sys.stderr)
     return 1
+
+
+def _unclosed(path: Path) -> str | None:
+    """What to say of a flight log the writer did not close (a crash, a power loss, a copy of
+    a log still being written: the reader stops at its last complete record), None if it
+    did."""
+    from mocapnav.flightlog.reader import LogReader
+
+    reader = LogReader(path)
+    for _ in reader:
+        pass
+    if reader.finished:
+        return None
+    where = (f"cut at byte {reader.truncated_at}" if reader.truncated_at is not None
+             else "empty" if path.stat().st_size == 0 else "it ends after a complete record")
+    return (f"{path} was not closed by its writer ({where}: a crash, or a copy of a log still "
+            f"being written): only the records before that were read")
 
 
 def _read_mapping(path: Path) -> dict:
@@ -606,6 +625,8 @@ def _cmd_log(args: argparse.Namespace) -> int:
         paths = logtools.export_csv(args.log, args.csv)
         for p in paths:
             print(p)
+        if (unclosed := _unclosed(args.log)) is not None:   # the CSVs end where it does
+            print(f"mocapnav: warning: {unclosed}", file=sys.stderr)
         return 0
     if args.log_command == "identify":
         from mocapnav.analysis.identify import identify_cli

@@ -103,3 +103,22 @@ def test_a_failed_task_shows_its_traceback_only_with_debug(debug: bool, monkeypa
     assert ("mocapnav: error: flight task 'control' failed: ZeroDivisionError: injected"
             in err), err
     assert ("Traceback" in err and "in fails" in err) == debug, err
+
+
+def test_a_log_cut_short_is_said_by_export_and_replay(tmp_path: Path, capsys) -> None:
+    """A log the writer never closed (a crash; a copy of one still being written) is read as
+    far as its last complete record, by design; export wrote the CSVs of that part and replay
+    said only 'diverges' (it flies on past the log's end), neither saying the log was cut."""
+    log = tmp_path / "f.mcap"
+    assert main(["fly", HOVER, "--fast", "--headless", "--log", str(log)]) == 0
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[:log.stat().st_size // 2])
+    capsys.readouterr()
+    assert main(["log", "export", str(cut), "--csv", str(tmp_path / "csv")]) == 0
+    err = capsys.readouterr().err
+    assert f"mocapnav: warning: {cut} was not closed by its writer (cut at byte " in err, err
+    assert main(["replay", str(cut)]) == 1
+    out, err = capsys.readouterr()
+    assert "replay diverges" in out and f"{cut} was not closed by its writer" in err, err
+    assert main(["log", "export", str(log), "--csv", str(tmp_path / "csv2")]) == 0
+    assert "warning" not in capsys.readouterr().err             # a closed log: no word
