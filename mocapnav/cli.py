@@ -18,7 +18,7 @@ import shlex
 import stat
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
@@ -59,11 +59,26 @@ class _Formatter(argparse.HelpFormatter):
                          _columns() - 2 if width is None else width)
 
 
+def _path(text: str) -> Path:
+    """A ``type=Path`` argument (registered for every parser): an empty one is refused, not
+    ``Path("")``, the current folder (``--out "$DIR"`` with DIR unset would write there)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return Path(text)
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too."""
+    """An ArgumentParser whose subcommands' parsers format with :class:`_Formatter` too, whose
+    usage errors (a subcommand's too: argparse's own say ``mocapnav fly: error:``) end in one
+    ``mocapnav: error: ...`` line, and whose ``type=Path`` arguments go through :func:`_path`."""
 
     def __init__(self, *args, formatter_class: type = _Formatter, **kwargs) -> None:
         super().__init__(*args, formatter_class=formatter_class, **kwargs)
+        self.register("type", Path, _path)
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"mocapnav: error: {message}\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -403,6 +418,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     summary = result.summary()
     code = result.exit_code
     problems = [] if summary["error"] is None else [f"error: {summary['error']}"]
+    if args.debug and result.flight.failure is not None:   # a task's: the flight caught it
+        import traceback
+
+        traceback.print_exception(result.flight.failure.error)
     if summary["log_complete"] is False:   # a warning: the flight itself went as reported
         problems.append(f"warning: the flight log {log_path} is incomplete: a write failed "
                         f"({result.flight.log.error}); it ends there")
@@ -470,6 +489,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     else:
         signing_key(cfg, args.config)
     ports = _sim_ports(args)
+    for name in (args.mocap, args.link):   # served on it, but no fly could reach it
+        if ":" in args.host and not PROTOCOLS[name].ipv6:
+            raise ConfigError(f"--host: {name} speaks IPv4 only, got {args.host!r}")
     if args.ports_json is not None:
         _writable_file(args.ports_json, "--ports-json")
     mission = (load_mission(args.mission, cfg) if args.mission is not None
@@ -567,7 +589,26 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.log}: replay diverges: {r.divergence} "
           f"({r.commands_recorded} recorded, {r.commands_replayed} replayed)")
+    if (unclosed := _unclosed(args.log)) is not None:   # why a cut log's replay flies on
+        print(f"mocapnav: warning: {unclosed}", file=sys.stderr)
     return 1
+
+
+def _unclosed(path: Path) -> str | None:
+    """What to say of a flight log the writer did not close (a crash, a power loss, a copy of
+    a log still being written: the reader stops at its last complete record), None if it
+    did."""
+    from mocapnav.flightlog.reader import LogReader
+
+    reader = LogReader(path)
+    for _ in reader:
+        pass
+    if reader.finished:
+        return None
+    where = (f"cut at byte {reader.truncated_at}" if reader.truncated_at is not None
+             else "empty" if path.stat().st_size == 0 else "it ends after a complete record")
+    return (f"{path} was not closed by its writer ({where}: a crash, or a copy of a log still "
+            f"being written): only the records before that were read")
 
 
 def _read_mapping(path: Path) -> dict:
@@ -584,6 +625,8 @@ def _cmd_log(args: argparse.Namespace) -> int:
         paths = logtools.export_csv(args.log, args.csv)
         for p in paths:
             print(p)
+        if (unclosed := _unclosed(args.log)) is not None:   # the CSVs end where it does
+            print(f"mocapnav: warning: {unclosed}", file=sys.stderr)
         return 0
     if args.log_command == "identify":
         from mocapnav.analysis.identify import identify_cli
@@ -591,6 +634,8 @@ def _cmd_log(args: argparse.Namespace) -> int:
         return identify_cli(args.log)
     from mocapnav.analysis.plots import plot_log
 
+    if args.out is not None and args.out.is_dir():   # it was written as FOLDER.png
+        raise ConfigError(f"--out: {args.out} is a directory, expected a file path")
     out = plot_log(args.log, args.out)
     print(out)
     return 0
@@ -654,7 +699,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             yaw_change_deg=parse_range(args.yaw_change_deg, "--yaw-change-deg", hi_max=180),
             keepout_m=args.keepout_m, family=args.family,
             gap_m=parse_range(args.gap_m, "--gap-m", lo_min=0.01, hi_max=10))
-    seeds = parse_seeds(args.seeds or ("0" if layouts else "0-7"))
+    seeds = parse_seeds(args.seeds if args.seeds is not None else ("0" if layouts else "0-7"))
     faults = None
     if args.faults is not None:
         from mocapnav.campaign.faults import FaultOptions, parse_faults

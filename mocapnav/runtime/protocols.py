@@ -371,10 +371,14 @@ def _build_vrpn(choice: Choice, peer: Peer | None, net: Network, clock: Clock, c
 def _build_motive_csv(choice: Choice, peer: Peer | None, net: Network, clock: Clock,
                       cfg: Config, bodies: Sequence[str] | None) -> MocapSource:
     from mocapnav.adapters.motive_csv import MotiveCsvSource
+    from mocapnav.codecs.motive_csv import MotiveCsvError
 
     assert choice.path is not None
-    return MotiveCsvSource(choice.path, clock, list(bodies) if bodies else None,
-                           up_axis=cfg.mocap.up_axis)
+    try:
+        return MotiveCsvSource(choice.path, clock, list(bodies) if bodies else None,
+                               up_axis=cfg.mocap.up_axis)
+    except MotiveCsvError as e:   # the take is read here, before the flight: bad input
+        raise ConfigError(f"--mocap: {e}") from None
 
 
 def _build_ardrone(choice: Choice, peer: Peer | None, net: Network, clock: Clock, cfg: Config,
@@ -533,7 +537,8 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
              "natnet://HOST[:PORT][?data_port=PORT]",
              _parse_natnet, _build_natnet, _serve_natnet, url=_natnet_url,
              base_offsets={"command": 0},   # +1 stays free for NatNet's data port (1511)
-             stand_in="datagram", recorded_peer=_one_peer("command")),
+             stand_in="datagram", recorded_peer=_one_peer("command"),
+             ipv6=False),   # adapters/natnet.py: IPv4 sockets and multicast
     Protocol("vrpn", "mocap", {"tcp": VRPN_PORT}, "vrpn://NAME@tcp://HOST[:PORT]",
              _parse_vrpn, _build_vrpn, _serve_vrpn, base_offsets={"tcp": 3},
              url=lambda p: f"vrpn://tcp://{_url_host(p.host)}:{p.ports['tcp']}",
