@@ -78,15 +78,21 @@ def run_once(tree: Path, argv: list[str]) -> Sample:
     return Sample(wall, usage.ru_utime + usage.ru_stime, proc.returncode)
 
 
-def warm(tree: Path) -> None:
+def warm(tree: Path, argv: list[str]) -> None:
     """Compile the tree's modules once, so that no timed run compiles them (the timed runs
     write no .pyc: a tree without them would be compiled from source in every run, the old
     one, fresh from git, more than the new). Done whatever PYTHONDONTWRITEBYTECODE or
     ``python -B`` say for this process (they made a fresh baseline pay ~0.1 s of compiling per
-    run); only ``--smoke`` (the CI run) skips it and writes nothing into the tree."""
+    run); only ``--smoke`` (the CI run) skips it and writes nothing into the tree. Then one
+    untimed run of ARGV (a flight) with writing allowed, as a user's first run: a tree that
+    keeps its dataclasses' compiled code beside its .pyc files (mocapnav/dataclass_code.py)
+    writes it then."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "mocapnav")],
                    check=False, stdout=subprocess.DEVNULL, env=env)
+    subprocess.run([sys.executable, "-m", "mocapnav", *argv], cwd=tree,
+                   env=dict(env, PYTHONPATH=str(tree)), check=False,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 class Baseline:
@@ -194,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     def run(trees: dict[str, Path]) -> None:
         for tree in trees.values():
             if not args.smoke:
-                warm(tree)
+                warm(tree, flights[0].argv)
         measure(start_up, trees, args.startup_repeat, not args.quiet)
         if not args.start_up_only:
             measure(flights, trees, args.repeat, not args.quiet)

@@ -40,7 +40,8 @@ ALLOWED: dict[str, set[str]] = {
     "cli": {"version", "runtime", "analysis", "campaign", "flightlog", "ui", "aio", "config",
             "mission", "yaml_binding", "core", "errors", "operator"},
     "__main__": {"cli"},
-    "version": set(),
+    "version": {"dataclass_code"},
+    "dataclass_code": set(),
 }
 PURE = {"core", "codecs", "sim.autopilot"}   # no I/O, no clock: the house style's first rule
 PURE_FORBIDDEN = {"asyncio", "socket", "time", "yaml", "rich", "selectors", "threading"}
