@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import yaml
 
-from mocapnav.core.avoidance import AvoidanceParams
+from mocapnav.core.avoidance_params import AvoidanceParams
 from mocapnav.core.checked import (
     ACCEL_MAX_MPS2,
     DAY_S,
@@ -33,15 +33,14 @@ from mocapnav.core.checked import (
     oversized_integer,
     valid,
 )
-from mocapnav.core.estimation import EstimatorKind
 from mocapnav.core.ekf_params import EkfParams
-from mocapnav.core.estimator import EstimatorParams
+from mocapnav.core.estimator_params import EstimatorKind, EstimatorParams
 from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.latency import LatencyParams
 from mocapnav.core.pilot import JoystickMapping, KeyboardMapping
 from mocapnav.core.pid import PidGains
 from mocapnav.core.plausibility import PlausibilityParams
-from mocapnav.core.preflight import PreflightParams
+from mocapnav.core.preflight_params import PreflightParams
 from mocapnav.core.simparams import MocapParams, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltParams
 from mocapnav.errors import ConfigError

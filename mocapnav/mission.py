@@ -27,7 +27,6 @@ from mocapnav.core.checked import (
     num,
     valid,
 )
-from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.geofence import Geofence
 from mocapnav.core.navigator import Tolerance, Waypoint, parse_navigation_list
 from mocapnav.core.simparams import ObstacleSpec, Occlusion
@@ -249,6 +248,10 @@ def _check_obstacles(b: Builder, cfg: Config, obstacles: tuple[ObstacleSpec, ...
     (``avoidance.hull_radius_m``) overlaps a static obstacle (the drone would take off or hold
     inside it), and an obstacle that moves faster than the drone may fly away from it
     (``avoidance.out_max_mps``)."""
+    if not obstacles:
+        return
+    from mocapnav.core.avoidance import clearance_m   # the field's module: only with boxes
+
     hull, fastest = cfg.avoidance.hull_radius_m, cfg.avoidance.out_max_mps
     for i, ob in enumerate(obstacles):
         if ob.speed_mps > fastest and len(ob.path_m) > 1:

@@ -20,16 +20,13 @@ filter (numpy; imported only when asked for).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 from mocapnav.core.ekf_params import EkfParams
 from mocapnav.core.estimator import CoastingEstimator, EstimatorParams
+from mocapnav.core.estimator_params import ESTIMATOR_KINDS, EstimatorKind  # noqa: F401 - here too
 from mocapnav.core.types import Estimate, VehicleSample
 
-EstimatorKind = Literal["cv", "ekf"]
-"""The estimators that exist: ``cv`` (constant velocity), ``ekf`` (attitude-driven EKF)."""
-
-ESTIMATOR_KINDS: tuple[str, ...] = ("cv", "ekf")
 
 MEASURED_VELOCITY_SIGMA_MPS = 0.1
 """A coasting estimate whose horizontal velocity sigma is within this (m/s) has its velocity

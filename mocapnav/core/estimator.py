@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from typing import TYPE_CHECKING
 
-from mocapnav.core.checked import Checked, num
+from mocapnav.core.estimator_params import EstimatorParams
 from mocapnav.core.flow_bias import FlowBiasCalibration
 from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.types import Estimate, VehicleSample, new_estimate
@@ -35,46 +35,6 @@ if TYPE_CHECKING:
 N_AXES = 4
 YAW = 3
 VELOCITY_BIAS_TAU_S = 0.7  # optical-flow bias: learnt over ~10 demo navdata packets (15 Hz)
-
-
-@dataclass(frozen=True, slots=True)
-class EstimatorParams(Checked):
-    """Noise and timing: white-acceleration noise, measurement noise and the initial velocity
-    uncertainty, for the position axes and for yaw; the coasting period."""
-
-    accel_noise_xyz_mps2: tuple[float, float, float] = num((0.2, 0.2, 0.2), gt=0)
-    accel_noise_yaw_radps2: float = num(0.1, gt=0)
-    meas_sigma_xyz_m: tuple[float, float, float] = num((0.01, 0.01, 0.01), gt=0)
-    meas_sigma_yaw_rad: float = num(0.01, gt=0)
-    coast_period_s: float = num(0.03, gt=0)
-    initial_vel_sigma_xyz_mps: tuple[float, float, float] = num((1.0, 1.0, 1.0), gt=0)
-    initial_vel_sigma_yaw_radps: float = num(1.0, gt=0)
-    # the outlier gate: a pose is refused when its position innovation is both improbable
-    # (squared Mahalanobis distance over 3 degrees of freedom above gate_chi2) and large
-    # (farther than gate_min_m from the prediction), or its yaw differs by more than
-    # flip_max_rad (a flipped rigid body); after reset_after_rejections refusals in a row the
-    # next pose re-initialises the filter (the drone really is elsewhere)
-    gate_chi2: float = num(25.0, gt=0, le=1e6)
-    gate_min_m: float = num(0.2, ge=0, le=100.0)
-    flip_max_rad: float = num(0.8, gt=0, le=math.pi)
-    reset_after_rejections: int = num(12, ge=1, le=100_000)
-    # the vehicle's own velocity measurement's noise (m/s), for CoastingEstimator.vehicle_sample
-    vehicle_velocity_sigma_mps: float = num(0.05, gt=0, le=100.0)
-
-    @property
-    def accel_noise_per_axis(self) -> tuple[float, float, float, float]:
-        """(x, y, z) in m/s^2, then yaw in rad/s^2: the filter's state order."""
-        return (*self.accel_noise_xyz_mps2, self.accel_noise_yaw_radps2)
-
-    @property
-    def meas_sigma_per_axis(self) -> tuple[float, float, float, float]:
-        """(x, y, z) in m, then yaw in rad."""
-        return (*self.meas_sigma_xyz_m, self.meas_sigma_yaw_rad)
-
-    @property
-    def initial_vel_sigma_per_axis(self) -> tuple[float, float, float, float]:
-        """(x, y, z) in m/s, then the yaw rate in rad/s."""
-        return (*self.initial_vel_sigma_xyz_mps, self.initial_vel_sigma_yaw_radps)
 
 
 @dataclass(frozen=True, slots=True)
