@@ -63,7 +63,7 @@ def _load(path: str) -> dict[str, bytes]:
     if not data.startswith(head):
         return {}
     try:
-        table = marshal.loads(data[len(head):])
+        table = marshal.loads(memoryview(data)[len(head):])   # (a slice of bytes: a copy)
     except (EOFError, ValueError, TypeError):
         return {}
     if not isinstance(table, dict):
