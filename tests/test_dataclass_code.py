@@ -63,18 +63,23 @@ def _codes(ns: dict) -> dict[str, bytes]:
     return out
 
 
-def test_the_cache_is_installed() -> None:
-    assert dataclasses.exec is dc.cached_exec
-
-
-def test_cached_code_is_the_code_exec_compiles(monkeypatch) -> None:
-    monkeypatch.setattr(dataclasses, "exec", dc._exec)          # the builtin, as without us
-    plain = _codes(_make("mocapnav.probe_plain"))
-    monkeypatch.setattr(dataclasses, "exec", dc.cached_exec)
+@pytest.fixture()
+def isolated(monkeypatch) -> None:
+    """The cache's tables of this process set aside: the probes' classes are not saved."""
     monkeypatch.setattr(dc, "_tables", {})
     monkeypatch.setattr(dc, "_stored", {})
     monkeypatch.setattr(dc, "_used", {})
     monkeypatch.setattr(dc, "_missed", set())
+
+
+def test_the_cache_is_installed() -> None:
+    assert dataclasses.exec is dc.cached_exec
+
+
+def test_cached_code_is_the_code_exec_compiles(monkeypatch, isolated) -> None:
+    monkeypatch.setattr(dataclasses, "exec", dc._exec)          # the builtin, as without us
+    plain = _codes(_make("mocapnav.probe_plain"))
+    monkeypatch.setattr(dataclasses, "exec", dc.cached_exec)
     first = _codes(_make("mocapnav.probe"))                       # compiled, kept
     assert "mocapnav.probe" in dc._missed
     dc._stored["mocapnav.probe"] = marshal.dumps(dc._tables.pop("mocapnav.probe"))
@@ -85,7 +90,7 @@ def test_cached_code_is_the_code_exec_compiles(monkeypatch) -> None:
     assert len(plain) >= 12
 
 
-def test_classes_behave_alike() -> None:
+def test_classes_behave_alike(isolated) -> None:
     ns = _make("mocapnav.probe_behaviour")
     p = ns["Params"](gain=2.0)
     assert repr(p) == "Params(gain=2.0, name='x', tags=())"
@@ -100,14 +105,10 @@ def test_classes_behave_alike() -> None:
                                                      "return": None}
 
 
-def test_other_modules_go_to_the_builtin(monkeypatch) -> None:
-    monkeypatch.setattr(dc, "_missed", set())
-    before = {m: set(t) for m, t in dc._tables.items()}
+def test_other_modules_go_to_the_builtin(isolated) -> None:
     ns = _make("tests.probe_outside")
     assert ns["Loose"](1) == ns["Loose"](1)
-    assert not dc._missed
-    assert "tests.probe_outside" not in dc._tables
-    assert {m: set(t) for m, t in dc._tables.items()} == before
+    assert not dc._missed and not dc._tables and not dc._used
 
 
 X = 41
