@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 from mocapnav import __version__
 from mocapnav.aio.tasks import leaves as task_leaves
 from mocapnav.errors import ConfigError, MocapnavError
+from mocapnav.runtime import start_up
 from mocapnav.runtime.protocols import PROTOCOLS, configured, parse, simulated
 
 # Each command imports what it needs when it runs (the config, the mission, asyncio, the
@@ -790,13 +791,29 @@ def _one_blas_thread() -> None:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+GC_PAUSED = ("fly", "check")
+"""The commands that start up without the cyclic collector (runtime/start_up.py): ``check``
+ends, ``fly`` turns it on again when the flight starts running; the others serve or loop
+until stopped, with it."""
+
+
 def main(argv: list[str] | None = None) -> int:
     _one_blas_thread()
+    start_up.pause()
+    try:
+        return _main(argv)
+    finally:
+        start_up.resume()
+
+
+def _main(argv: list[str] | None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: 2 on bad arguments, 0 on --help
         return int(e.code or 0)
+    if args.command not in GC_PAUSED:
+        start_up.resume()
     if args.command != "check":   # check opens no link: it starts without logging
         _warnings_to_stderr(args.debug)
     try:

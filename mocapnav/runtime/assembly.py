@@ -23,6 +23,7 @@ from mocapnav.errors import ConfigError
 from mocapnav.interfaces import DroneLink, MocapSource
 from mocapnav.mission import Mission
 from mocapnav.runtime.flight import EXIT_CODES, Flight, Snapshot, mission_timeout_s
+from mocapnav.runtime import start_up
 from mocapnav.runtime.protocols import PORT_BASE_SPAN, PROTOCOLS, Choice, Peer
 from mocapnav.sim.direct import SimArdroneLink, SimMocapSource
 from mocapnav.sim.model.simulator import Simulator
@@ -321,8 +322,10 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
         if on_start is not None:
             on_start(flight)
         # everything built so far lives for the whole flight: keep the cyclic collector from
-        # rescanning it (a gen-2 pass over it was a 15-23 ms stall in bench/loop_latency.py)
+        # rescanning it (a gen-2 pass over it was a 15-23 ms stall in bench/loop_latency.py),
+        # and run it from here on if the start-up paused it (runtime/start_up.py)
         gc.freeze()
+        start_up.resume()
         await flight.run()
         result = FlightResult(flight, setup.sim if setup else None, mission)
     except BaseException:

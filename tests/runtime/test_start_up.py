@@ -1,0 +1,79 @@
+"""The cyclic collector is paused while ``fly`` and ``check`` start up and runs again, as it
+was, once the flight runs or the command ends (mocapnav/runtime/start_up.py); other commands
+run with it."""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import io
+from pathlib import Path
+
+import pytest
+
+from mocapnav import cli
+from mocapnav.config import load_config
+from mocapnav.mission import load_mission
+from mocapnav.runtime import start_up
+from mocapnav.runtime.assembly import FlightOptions, fly
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(autouse=True)
+def _collector_on():
+    was = gc.isenabled()
+    gc.enable()
+    yield
+    start_up.resume()
+    if was:
+        gc.enable()
+    else:
+        gc.disable()
+
+
+def _main_seeing_gc(monkeypatch, argv: list[str]) -> tuple[int, list[bool]]:
+    seen: list[bool] = []
+    run = cli._run
+
+    def spy(args):
+        seen.append(gc.isenabled())
+        return run(args)
+
+    monkeypatch.setattr(cli, "_run", spy)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        code = cli.main(argv)
+    return code, seen
+
+
+def test_check_runs_without_the_collector_and_gives_it_back(monkeypatch) -> None:
+    code, seen = _main_seeing_gc(monkeypatch, ["check", str(ROOT / "missions/hover.yaml")])
+    assert code == 0 and seen == [False]
+    assert gc.isenabled() and not start_up.paused()
+
+
+def test_other_commands_run_with_it(monkeypatch) -> None:
+    argv = ["log", "export", "--csv", "out", str(ROOT / "no-such.mcap")]
+    code, seen = _main_seeing_gc(monkeypatch, argv)
+    assert code != 0 and seen == [True]
+    assert gc.isenabled()
+
+
+def test_a_caller_who_turned_it_off_keeps_it_off(monkeypatch) -> None:
+    gc.disable()
+    code, seen = _main_seeing_gc(monkeypatch, ["check", str(ROOT / "missions/hover.yaml")])
+    assert code == 0 and seen == [False]
+    assert not gc.isenabled()
+
+
+def test_a_flight_runs_with_it_from_its_first_step() -> None:
+    cfg = load_config(None)
+    mission = load_mission(ROOT / "missions/square_xy.yaml", cfg)
+    seen: list[bool] = []
+    start_up.pause()
+    assert not gc.isenabled()
+    result = fly(cfg, mission, FlightOptions(fast=True, seed=0),
+                 on_snapshot=lambda snap: seen.append(gc.isenabled()))
+    assert result.exit_code == 0
+    assert seen and all(seen)
+    assert gc.isenabled() and not start_up.paused()
