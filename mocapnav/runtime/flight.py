@@ -44,7 +44,7 @@ from mocapnav.core.supervisor import (
     SupervisorOutput,
     Timeouts,
 )
-from mocapnav.core.tracks import ObstacleTracks
+from mocapnav.core.tracks import ObstacleTracks, TrackParams
 from mocapnav.core.types import (
     DroneMode,
     Estimate,
@@ -179,7 +179,8 @@ class Flight:
         self.supervisor.envelope = watchdog_envelope(cfg, link, self.supervisor.geofence)
         self.supervisor.response = response_for(getattr(link, "name", "link"), getattr(
             link, "flavour", None), cfg.velocity_loop, cfg.sim.vehicle)
-        self.obstacles = ObstacleTracks()        # positions and filtered velocities
+        # positions and filtered velocities, "moving" by the field's own threshold
+        self.obstacles = ObstacleTracks(TrackParams(moving_min_mps=cfg.avoidance.moving_min_mps))
         self._sizes = {o.name: o.size_m for o in mission.obstacles}
         self.snapshot = Snapshot(waypoints_total=len(mission.waypoints))
         self.log = log

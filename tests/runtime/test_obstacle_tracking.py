@@ -56,3 +56,27 @@ def test_a_walking_obstacle_body_gets_its_velocity() -> None:
         assert ob.v_w_mps == (0.0, 0.0)
     finally:
         loop.close()
+
+
+def test_the_tracks_take_the_configs_moving_threshold() -> None:
+    """``avoidance.moving_min_mps`` is what both the field and the tracks call moving: a box
+    walking at 0.08 m/s keeps a direction of motion (and so its turns) only when the
+    threshold is below its speed."""
+    import dataclasses
+
+    loop = asyncio.new_event_loop()
+    try:
+        mission = load_mission(ROOT / "missions" / "obstacle_in_path.yaml")
+        for threshold, moving in ((0.05, True), (0.2, False)):
+            cfg = Config()
+            cfg = dataclasses.replace(cfg, avoidance=dataclasses.replace(
+                cfg.avoidance, moving_min_mps=threshold))
+            f = Flight(cfg, mission, None, _StatusOnly(), Clock(loop),  # type: ignore[arg-type]
+                       Timeouts())
+            assert f.obstacles.p.moving_min_mps == threshold
+            for k in range(240):                      # 2 s at 120 Hz, +x at 0.08 m/s
+                f._track_obstacles(MocapFrame(k / 120.0, k, (_box(0.08 * k / 120.0, True),)))
+            (track,) = f.obstacles._tracks.values()
+            assert (track.u != (0.0, 0.0)) is moving
+    finally:
+        loop.close()
