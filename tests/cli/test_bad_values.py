@@ -59,7 +59,8 @@ def test_experiments_out_on_a_file_is_refused_before_any_flight(tmp_path: Path, 
     """It was a bare OSError, exit 1 ('mocapnav: error: [Errno 17] File exists: ...')."""
     (tmp_path / "f").write_text("", encoding="utf-8")
     monkeypatch.chdir(tmp_path)
-    assert main(["experiments", "--out", "f", "--only", "hover_60s", "--no-log"]) == 2
+    assert main(["experiments", "--out", "f", "--only", "hover_60s", "--no-log",
+                 "--missions", str(ROOT / "missions" / "thesis")]) == 2
     _refused(capsys, "--out: f: cannot make the folder (File exists)")
 
 
