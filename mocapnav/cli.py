@@ -184,7 +184,8 @@ def _parser() -> argparse.ArgumentParser:
     exp_.add_argument("--csv", type=Path, required=True, metavar="DIR")
     plot = logsub.add_parser("plot", help="the experiment figures from a log")
     plot.add_argument("log", type=Path)
-    plot.add_argument("--out", type=Path, help="PNG path (default: next to the log)")
+    plot.add_argument("--out", type=Path, help="figure path, .png added if it has no "
+                      "suffix (default: next to the log)")
     ident = logsub.add_parser("identify", help="fit the AR.Drone's command delay, drag and time "
                               "constants from a log; print the config block to paste")
     ident.add_argument("log", type=Path)

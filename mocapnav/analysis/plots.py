@@ -164,13 +164,35 @@ def plot_log(log_path: Path, out: Path | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
+    out = figure_path(out or Path(log_path).with_suffix(".png"))   # refused before any work
     mission, tr, rec_a, extra, truth = log_arrays(log_path)
-    out = out or Path(log_path).with_suffix(".png")
     try:
         draw(mission.name, mission, tr, rec_a, extra, out, truth=truth)
     except OSError as e:   # a folder that does not exist, a read-only place: bad input
         raise ConfigError(f"--out {out}: cannot write the figure: "
                           f"{e.strerror or e}") from None
+    return out
+
+
+def figure_path(out: Path) -> Path:
+    """The file :func:`draw` writes for ``out``: ``out`` itself when its suffix names a format
+    matplotlib writes (``.png``, ``.pdf``, ``.svg`` ...), ``out`` with ``.png`` added when it
+    has none (as ``savefig`` adds it: ``--out fig`` writes ``fig.png``, so that is the path to
+    print); ConfigError for any other suffix (``savefig`` raised ValueError on ``fig.v2``)."""
+    import os
+
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from mocapnav.errors import ConfigError
+
+    ext = os.path.splitext(out.name)[1][1:]   # savefig's own reading of a suffix
+    if not ext:
+        return out.with_name(out.name.rstrip(".") + ".png")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if ext.lower() not in formats:
+        raise ConfigError(f"--out {out}: cannot write a figure as .{ext} (expected one of "
+                          f"{', '.join('.' + f for f in sorted(formats))}, or no suffix for "
+                          f".png)")
     return out
 
 

@@ -223,6 +223,30 @@ def test_a_figure_that_cannot_be_written_names_out(tmp_path: Path, capsys) -> No
     assert err.startswith(f"mocapnav: error: --out {out}: cannot write the figure"), err
 
 
+@pytest.mark.parametrize(("given", "written"), [
+    ("fig", "fig.png"), ("fig.", "fig.png"), ("fig.svg", "fig.svg"), ("fig.PNG", "fig.PNG")])
+def test_log_plot_prints_the_path_it_wrote(tmp_path: Path, capsys, given: str,
+                                           written: str) -> None:
+    """``--out fig`` is written as ``fig.png`` (matplotlib adds the suffix), and that is the
+    path printed (it printed ``fig``, a file that does not exist)."""
+    pytest.importorskip("matplotlib")
+    assert main(["log", "plot", str(LOG), "--out", str(tmp_path / given)]) == 0
+    assert capsys.readouterr().out == f"{tmp_path / written}\n"
+    assert [p.name for p in tmp_path.iterdir()] == [written]
+
+
+def test_log_plot_refuses_a_suffix_it_cannot_write(tmp_path: Path, capsys) -> None:
+    """A suffix that names no format is bad input, before the log is read (it was matplotlib's
+    ValueError after the figure was drawn: an internal error, exit 1)."""
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "fig.v2"
+    assert main(["log", "plot", str(LOG), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: --out {out}: cannot write a figure as .v2 "
+                          f"(expected one of "), err
+    assert ".png" in err and not out.exists()
+
+
 @pytest.mark.parametrize("command", ["check", "fly", "sim"])
 def test_a_signing_key_file_that_holds_no_key_is_bad_input(command: str, tmp_path: Path,
                                                            capsys) -> None:
