@@ -5,7 +5,8 @@
 
 Exit codes: 0 success; 1 the mission or the run failed; 2 bad config, mission or arguments
 (refused before anything runs); 130 interrupted by SIGINT (Ctrl-C; the drone is landed first, a
-second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for Ctrl-C).
+second Ctrl-C stops its motors); 143 terminated by SIGTERM (landed first, as for Ctrl-C); 141
+stdout's reader closed it early (``mocapnav sim | head``: quietly, as Unix tools stop on SIGPIPE).
 """
 
 from __future__ import annotations
@@ -410,9 +411,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         from mocapnav.ui.dashboard import Dashboard
 
         dash = Dashboard(mission, fence=cfg.geofence)
+        dash.start()             # a stdout already gone: nothing flies (see _stdout_closed)
     try:
-        if dash is not None:
-            dash.start()
         result = fly(cfg, mission, opts, on_snapshot=dash.update if dash else None)
     finally:
         if dash is not None:
@@ -451,10 +451,13 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 def _to_terminal(write: Callable[[], object]) -> None:
     """``write()`` to the terminal; a terminal that is gone (SIGHUP: it closed, the SSH session
-    dropped) is not an error of the flight, which has landed and logged its summary: stdout
-    and stderr go to the null device, so that the exit code stays the flight's."""
+    dropped, a reader of stdout closed) is not an error of the flight, which has landed and
+    logged its summary: stdout and stderr go to the null device, so that the exit code stays
+    the flight's (flushed here: buffered for a pipe, the text would fail at :func:`main`'s
+    flush, exit 141)."""
     try:
         write()
+        sys.stdout.flush()
     except OSError:
         null = os.open(os.devnull, os.O_WRONLY)
         for stream in (sys.stdout, sys.stderr):
@@ -721,9 +724,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     progress = RunProgress(quiet=args.quiet)
     result = run_campaign(c, jobs=args.jobs, executor=args.executor, progress=progress,
                           plot=not args.no_plots)
-    from rich.console import Console
+    from mocapnav.ui.console import PipeConsole
 
-    console = Console()
+    console = PipeConsole()
     console.print(rich_table(result.doc, console.width))
     d = result.doc
     print(f"campaign: {d['runs_done']} of {d['runs_planned']} runs, {d['runs_passed']} passed; "
@@ -843,11 +846,58 @@ ends, ``fly`` turns it on again when the flight starts running; the others serve
 until stopped, with it."""
 
 
+EXIT_STDOUT_CLOSED = 141
+"""128 + SIGPIPE: the code a shell shows for a tool stopped by its reader's early close
+(``yes | head``), which is what ``mocapnav ... | head`` now ends with, silently."""
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe (or socket) whose reader has closed it: ``poll`` says POLLERR.
+    False for a terminal, a file, or a stdout with no descriptor (captured in-process)."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        return False
+    if not hasattr(select, "poll"):
+        return False
+    poll = select.poll()
+    poll.register(fd, select.POLLOUT)
+    return any(events & select.POLLERR for _, events in poll.poll(0))
+
+
+def _stdout_closed(exc: BaseException) -> bool:
+    """Whether ``exc`` is stdout's reader gone (``mocapnav sim | head``): a BrokenPipeError
+    while stdout's reader is gone. A peer's (a MAVLink TCP link's EPIPE) with stdout still
+    read is a failed run, reported as one."""
+    if not any(isinstance(e, BrokenPipeError) for e in task_leaves(exc)):
+        return False
+    return _stdout_reader_gone()
+
+
+def _quiet_stdout() -> int:
+    """Stop as well-behaved Unix tools do when their reader goes (Python's docs, "Note on
+    SIGPIPE"): no message, no traceback, stdout pointed at devnull so that the text still
+    buffered for it is not an "Exception ignored" at exit; :data:`EXIT_STDOUT_CLOSED`."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    finally:
+        os.close(devnull)
+    return EXIT_STDOUT_CLOSED
+
+
 def main(argv: list[str] | None = None) -> int:
     _one_blas_thread()
     start_up.pause()
     try:
-        return _main(argv)
+        code = _main(argv)
+        if sys.stdout is not None:   # here, not at exit: a reader gone would be a traceback
+            sys.stdout.flush()
+        return code
+    except BrokenPipeError:          # that flush: stdout's reader is gone
+        return _quiet_stdout()
     finally:
         start_up.resume()
 
@@ -865,4 +915,6 @@ def _main(argv: list[str] | None) -> int:
     try:
         return _run(args)
     except (Exception, KeyboardInterrupt, BaseExceptionGroup) as e:  # the one error boundary
+        if _stdout_closed(e):   # `mocapnav ... | head`: not an error, a reader that has enough
+            return _quiet_stdout()
         return _error(e, args.debug)

@@ -15,6 +15,7 @@ from rich.text import Text
 from mocapnav.core.geofence import GeofenceParams
 from mocapnav.mission import Mission
 from mocapnav.runtime.flight import Snapshot
+from mocapnav.ui.console import PipeConsole
 from mocapnav.ui.map import MapScene, render_map
 
 REFRESH_S = 0.1   # ~10 Hz, wall time: enough for a human, cheap for the loop
@@ -196,14 +197,21 @@ class Dashboard:
     def __init__(self, mission: Mission, console: Console | None = None,
                  fence: GeofenceParams | None = None) -> None:
         self.mission = mission
-        self.console = console or Console()
+        self.console = console or PipeConsole()   # a reader gone: OSError, not exit
         self.fence_w_m = fence_box(fence)
         self._live: Live | None = None
         self._last = -math.inf
 
     def start(self) -> None:
-        self._live = Live(console=self.console, auto_refresh=False, transient=False)
-        self._live.start()
+        """Start the live display; OSError when stdout is already gone (a reader closed, a
+        terminal hung up), with nothing left for :meth:`stop` to undo."""
+        live = Live(console=self.console, auto_refresh=False, transient=False)
+        try:
+            live.start()
+        except OSError:
+            self.console.clear_live()
+            raise
+        self._live = live
 
     def update(self, snap: Snapshot) -> None:
         now = time.monotonic()
