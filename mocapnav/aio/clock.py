@@ -72,23 +72,16 @@ class _VirtualSelector(selectors.BaseSelector):
 
 
 class _TimerHandle(_AsyncioTimerHandle):
-    """asyncio's TimerHandle, its fields set by one ``__init__`` (asyncio's runs two more and
-    asks the loop for its debug flag: this loop builds these only out of debug mode, where
-    that flag is False and no traceback is kept)."""
+    """asyncio's TimerHandle, its fields set by :meth:`VirtualTimeLoop.call_at` itself
+    (asyncio's ``__init__`` runs two more and asks the loop for its debug flag: this loop
+    builds these only out of debug mode, where that flag is False and no traceback is kept;
+    an ``__init__`` of its own was a Python call per timer)."""
 
     __slots__ = ()
 
-    def __init__(self, when: float, callback: Callable[..., object], args: tuple,
-                 loop: asyncio.AbstractEventLoop, context: Any = None) -> None:
-        self._context = contextvars.copy_context() if context is None else context
-        self._loop = loop
-        self._callback = callback
-        self._args = args
-        self._cancelled = False
-        self._repr = None
-        self._source_traceback = None
-        self._when = when
-        self._scheduled = False
+
+_new_handle = object.__new__
+_copy_context = contextvars.copy_context
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
@@ -119,8 +112,17 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             return super().call_at(when, callback, *args, context=context)
         if when is None:
             raise TypeError("when cannot be None")
-        self._check_closed()  # type: ignore[attr-defined]
-        timer = _TimerHandle(when, callback, args, self, context)
+        if self._closed:  # type: ignore[attr-defined]   # _check_closed, inline
+            raise RuntimeError("Event loop is closed")
+        timer = _new_handle(_TimerHandle)
+        timer._context = _copy_context() if context is None else context
+        timer._loop = self
+        timer._callback = callback
+        timer._args = args
+        timer._cancelled = False
+        timer._repr = None
+        timer._source_traceback = None
+        timer._when = when
         heapq.heappush(self._scheduled, (when, timer))  # type: ignore[attr-defined]
         timer._scheduled = True
         return timer
@@ -222,6 +224,10 @@ class Clock:
             # the same difference without the loop's time() call (read tens of times a frame)
             virtual, t0 = self._loop, self._t0
             self.now_s = lambda: virtual._virtual_time_s - t0  # type: ignore[method-assign]
+            if t0 == 0.0:
+                # a clock started with its loop: its seconds are the loop's (0.0 + t is t),
+                # so timers go to the loop's call_at without this one's call
+                self.call_at = virtual.call_at  # type: ignore[method-assign]
 
     def now_s(self) -> float:
         return self._loop.time() - self._t0

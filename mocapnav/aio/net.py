@@ -384,13 +384,16 @@ class _MemoryDatagram(DatagramChannel):
             return   # an outage: lost on the way, both ways
         peer = net._udp.get(addr)
         if peer is not None:
+            # the receiver's own copy of the bytes (bytes of bytes is the same object)
+            if type(data) is not bytes:
+                data = bytes(data)
             # to the receiver at once (a call_soon of the delivery cost a loop iteration of
             # its own before the reader's), or when the network's hold is released
             held = net._held
             if held is None:
-                peer._deliver(bytes(data), self._addr)
+                peer._deliver(data, self._addr)
             else:
-                held.append((peer, bytes(data), self._addr))
+                held.append((peer, data, self._addr))
 
     def close(self) -> None:
         super().close()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 from mocapnav.codecs.ardrone.common import (
@@ -23,6 +24,7 @@ from mocapnav.codecs.ardrone.common import (
     _clamp_norm,
     at_int_to_float,
 )
+from mocapnav.core.records import fast_new
 from mocapnav.core.tilt import HOVER, TiltCommand, new_tilt_command
 
 # ---------------------------------------------------------------------------------------------
@@ -178,11 +180,13 @@ _COMMANDS: dict[str, tuple[type[AtCommand], str]] = {
 # way): by its name, a pattern of exactly its argument count (each _AT_TOKEN's integer syntax,
 # a single trailing comma tolerated), and the float arguments' bit patterns turned into floats
 # with one pack and one unpack.
+# The command is made by fast_new (every field positionally, no frozen __init__'s
+# object.__setattr__ per field): the same value as cls(*values).
 _INT_ARG = rb"(-?[0-9]{1,10})"
-_FAST: dict[bytes, tuple[type[AtCommand], re.Pattern[bytes], tuple[int, ...],
+_FAST: dict[bytes, tuple[Callable[..., AtCommand], re.Pattern[bytes], tuple[int, ...],
                          struct.Struct, struct.Struct]] = {
     name.encode("ascii"): (
-        cls,
+        fast_new(cls),
         re.compile(b",".join([_INT_ARG] * (len(signature) + 1)) + b",?"),
         tuple(i for i, kind in enumerate(signature, 1) if kind == "f"),
         struct.Struct("<%dI" % signature.count("f")),
@@ -201,7 +205,7 @@ def _parse_fast(line: bytes) -> AtCommand | None:
     fast = _FAST.get(line[3:eq])
     if fast is None:
         return None
-    cls, pattern, floats, as_u32, as_f32 = fast
+    make, pattern, floats, as_u32, as_f32 = fast
     m = pattern.fullmatch(line, eq + 1)
     if m is None:
         return None
@@ -218,7 +222,7 @@ def _parse_fast(line: bytes) -> AtCommand | None:
             if x - x != 0.0:    # inf or nan
                 return None
             values[i] = x
-    return cls(*values)  # type: ignore[arg-type]
+    return make(*values)
 
 
 def _parse_args(body: bytes, base: int) -> list[int | str]:

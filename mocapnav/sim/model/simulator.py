@@ -106,6 +106,7 @@ class Simulator:
         self.t_s = 0.0
         self._yaw_offset_rad = math.radians(self.mocap.body_yaw_offset_deg)
         self._n_bias = self.bias.draws(self.period_s)   # the bias's normals a frame
+        self._normals = np.empty(self._n_bias + 4)   # capture's draws, into this array
         self._raw = raw_doubles(rng)   # random() from raw words where exact
         self._obstacles_t_s = math.nan       # obstacles_at's last time and answer: advance_to
         self._obstacles: list[Obstacle] = []  # and capture ask for the same instant
@@ -164,7 +165,7 @@ class Simulator:
         # drew them); Python floats: the core runs faster on them
         # (step_with reads as many normals as it has axes: the frame's noise follows them)
         n_bias = self._n_bias
-        noise = rng.standard_normal(n_bias + 4).tolist()
+        noise = rng.standard_normal(out=self._normals).tolist()   # standard_normal(n_bias + 4)
         bias = self.bias.step_with(self.period_s, noise if n_bias else ())
         occluded_mode = None
         scenario = self.scenario

@@ -25,6 +25,7 @@ class OrnsteinUhlenbeck:
         self.x: list[float] = [0.0] * n if sigma <= 0.0 else rng.normal(0.0, sigma, n).tolist()
         self._dt_s = math.nan
         self._a = self._k = 0.0
+        self._normals = np.empty(n)   # step's draws, into the same array each time
 
     def draws(self, dt_s: float) -> int:
         """How many standard normal draws :meth:`step` takes for ``dt_s`` (0 or the axes)."""
@@ -33,7 +34,8 @@ class OrnsteinUhlenbeck:
     def step(self, dt_s: float) -> list[float]:
         if self.sigma <= 0.0 or dt_s <= 0.0:
             return self.x
-        return self.step_with(dt_s, self.rng.standard_normal(len(self.x)).tolist())
+        # standard_normal(n) and standard_normal(out=) of an n-array draw the same normals
+        return self.step_with(dt_s, self.rng.standard_normal(out=self._normals).tolist())
 
     def step_with(self, dt_s: float, noise: Sequence[float]) -> list[float]:
         """:meth:`step` with its :meth:`draws` standard normals drawn by the caller (one
