@@ -41,6 +41,11 @@ from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.vehicle import VehicleModel
 
 TAKEOFF_DONE_M = 0.05  # take-off reports done this close to its altitude
+# DroneMode's members by module names: in Python 3.11 reading an attribute of an enum class
+# is a full look-up through its metaclass (about 0.1 us), several times a step
+_LANDED, _TAKING_OFF, _FLYING, _HOVERING, _LANDING, _EMERGENCY = (
+    DroneMode.LANDED, DroneMode.TAKING_OFF, DroneMode.FLYING, DroneMode.HOVERING,
+    DroneMode.LANDING, DroneMode.EMERGENCY)
 _2_TO_MINUS_53 = 1.0 / 9007199254740992.0   # numpy's next_double: (word >> 11) * 2**-53
 _DECAY_CACHE = 64   # step lengths whose decay factors are kept
 
@@ -62,7 +67,7 @@ class ArdroneVehicle(VehicleModel):
         self.p = params
         self.rng = rng
         super().__init__(p_w_m, yaw_w_rad)
-        self.mode = DroneMode.LANDED
+        self.mode = _LANDED
         self._cmd = HOVER
         self._pending: deque[tuple[float, object]] = deque()  # (apply time, command or mode)
         self._last_rx_s = -math.inf
@@ -114,7 +119,7 @@ class ArdroneVehicle(VehicleModel):
     # -- dynamics ---------------------------------------------------------------------------
     @property
     def draining(self) -> bool:
-        return self.mode is not DroneMode.LANDED and self.mode is not DroneMode.EMERGENCY
+        return self.mode is not _LANDED and self.mode is not _EMERGENCY
 
     def step_to(self, t_s: float) -> None:
         """:meth:`VehicleModel.step_to` with :attr:`draining` inline (a step a frame)."""
@@ -123,8 +128,9 @@ class ArdroneVehicle(VehicleModel):
             return
         self._integrate_span(t_s, span)
         mode = self.mode
-        if mode is not DroneMode.LANDED and mode is not DroneMode.EMERGENCY:
-            self.battery_pct = max(0.0, self.battery_pct - self.p.battery_drain_pct_per_s * span)
+        if mode is not _LANDED and mode is not _EMERGENCY:
+            battery = self.battery_pct - self.p.battery_drain_pct_per_s * span
+            self.battery_pct = battery if battery > 0.0 else 0.0   # max(0.0, battery)
 
     def _integrate_span(self, t_s: float, span_s: float) -> None:
         """Exact steps to ``t_s``: split where a command takes effect or the link times out,
@@ -154,17 +160,16 @@ class ArdroneVehicle(VehicleModel):
             return
         _, fly, emergency = item  # type: ignore[misc]
         if emergency:
-            if self.mode is not DroneMode.LANDED:
-                self.mode = DroneMode.EMERGENCY
+            if self.mode is not _LANDED:
+                self.mode = _EMERGENCY
             return
-        if fly and self.mode in (DroneMode.LANDED,):
-            self.mode = DroneMode.TAKING_OFF
+        if fly and self.mode in (_LANDED,):
+            self.mode = _TAKING_OFF
             self._cmd = HOVER
-        elif not fly and self.mode in (DroneMode.FLYING, DroneMode.HOVERING,
-                                       DroneMode.TAKING_OFF):
-            self.mode = DroneMode.LANDING
-        elif not fly and self.mode is DroneMode.EMERGENCY and self.z_w_m <= 0.0:
-            self.mode = DroneMode.LANDED  # REF without the emergency bit resets after a crash
+        elif not fly and self.mode in (_FLYING, _HOVERING, _TAKING_OFF):
+            self.mode = _LANDING
+        elif not fly and self.mode is _EMERGENCY and self.z_w_m <= 0.0:
+            self.mode = _LANDED  # REF without the emergency bit resets after a crash
 
     def _draw_hover_noise(self, t_s: float) -> None:
         """Uniform draws on (-a, a) as ``-a + (a - -a) u`` of ``random`` draws u: what numpy's
@@ -218,33 +223,33 @@ class ArdroneVehicle(VehicleModel):
         """One exact step of ``h`` seconds with the inputs held (see the module docstring)."""
         p = self.p
         mode = self.mode
-        if mode is DroneMode.LANDED:
+        if mode is _LANDED:
             self.vx_w_mps = self.vy_w_mps = self.vz_w_mps = self.yaw_rate_radps = 0.0
             self.roll_left_rad = self.pitch_fwd_rad = 0.0
             self.z_w_m = 0.0
             return
-        if mode is DroneMode.EMERGENCY:
+        if mode is _EMERGENCY:
             self._emergency_step(h)
             return
         link_lost = t_end_s - self._last_rx_s > p.link_timeout_s
         cmd = self._cmd
         z = self.z_w_m
-        if mode is DroneMode.TAKING_OFF:
+        if mode is _TAKING_OFF:
             # climb, easing in on the take-off altitude (the real drone settles at 0.7-1.0 m)
             onboard, r_ref = True, 0.0
             vz_ref = min(self.vz_max_mps, max(0.1, 0.7 * (p.takeoff_altitude_m - z)))
             if z >= p.takeoff_altitude_m - TAKEOFF_DONE_M:
-                self.mode = DroneMode.HOVERING
-        elif mode is DroneMode.LANDING:
+                self.mode = _HOVERING
+        elif mode is _LANDING:
             onboard, vz_ref, r_ref = True, -p.land_speed_mps, 0.0
         elif cmd.hover or link_lost:
             onboard, vz_ref, r_ref = True, 0.0, 0.0
-            self.mode = DroneMode.HOVERING
+            self.mode = _HOVERING
         else:
             onboard = False
             vz_ref = cmd.gaz_cmd_norm * self.vz_max_mps
             r_ref = -cmd.yaw_cmd_norm * self.yaw_rate_max_radps   # AR.Drone yaw is + clockwise
-            self.mode = DroneMode.FLYING
+            self.mode = _FLYING
         yaw0 = self.yaw_w_rad
         vx, vy = self.vx_w_mps, self.vy_w_mps
         if onboard:
@@ -313,8 +318,8 @@ class ArdroneVehicle(VehicleModel):
         self.vz_w_mps = vz_ref + dvz * e_z
         if z <= 0.0:
             self.z_w_m = 0.0
-            if self.mode is DroneMode.LANDING:
-                self.mode = DroneMode.LANDED
+            if self.mode is _LANDING:
+                self.mode = _LANDED
             self.vz_w_mps = max(0.0, self.vz_w_mps)
         else:
             self.z_w_m = z
