@@ -88,8 +88,13 @@ class DatagramChannel(abc.ABC):
         if self.closed:
             return
         reader = self._reader
-        if reader is not None:
-            reader(data, addr)
+        if reader is not None:   # each()'s handler, run here rather than in a closure of it
+            done = self._reader_done
+            if not done.done():  # type: ignore[union-attr]
+                try:
+                    reader(data, addr)
+                except Exception as exc:  # noqa: BLE001 - raised by each() in its task
+                    done.set_exception(exc)  # type: ignore[union-attr]
             return
         if len(self._rx) >= RX_QUEUE_DATAGRAMS:
             self._make_room()
@@ -153,16 +158,8 @@ class DatagramChannel(abc.ABC):
         if self.closed:
             raise NetError("datagram channel closed")
         done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-
-        def reader(data: bytes, addr: Addr) -> None:
-            if done.done():
-                return
-            try:
-                handle(data, addr)
-            except Exception as exc:  # noqa: BLE001 - raised by each() in its task
-                done.set_exception(exc)
-
-        self._reader, self._reader_done = reader, done
+        # _deliver calls handle while done is not done, and hands done what handle raised
+        self._reader, self._reader_done = handle, done
         try:
             await done
         finally:
