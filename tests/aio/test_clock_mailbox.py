@@ -153,3 +153,47 @@ def test_the_virtual_loop_runs_callbacks_in_asyncios_own_order(monkeypatch) -> N
     monkeypatch.setattr(clock_mod, "_INLINE_RUN_ONCE", False)
     assert inlined == _timer_story()
     assert len(inlined) == 5 + 5 + 9 + 50
+
+
+def _failing_callback_report() -> dict:
+    """What the loop's exception handler gets for a timer and a call_soon that raise."""
+    reports: list[dict] = []
+
+    def boom(x: int) -> None:
+        raise ValueError(f"boom {x}")
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        loop.set_exception_handler(lambda _, ctx: reports.append(ctx))
+        Clock().call_at(1.0, boom, 1)
+        loop.call_soon(boom, 2)
+        await asyncio.sleep(2.0)
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        r.run(main())
+    return [(c["message"].split(" at ")[0], str(c["exception"]),
+             isinstance(c["handle"], asyncio.TimerHandle), sorted(c)) for c in reports]
+
+
+def test_a_raising_callback_is_reported_as_asyncio_reports_it(monkeypatch) -> None:
+    import mocapnav.aio.clock as clock_mod
+
+    inlined = _failing_callback_report()
+    monkeypatch.setattr(clock_mod, "_INLINE_RUN_ONCE", False)
+    assert inlined == _failing_callback_report()
+    assert [r[1:3] for r in inlined] == [("boom 2", False), ("boom 1", True)]
+    assert inlined[0][0] == ("Exception in callback "
+                             "_failing_callback_report.<locals>.boom(2)")
+
+
+def test_a_clock_started_with_its_loop_hands_timers_to_it() -> None:
+    async def main() -> tuple:
+        loop = asyncio.get_running_loop()
+        clock = Clock()
+        got: list[float] = []
+        handle = clock.call_at(0.25, lambda: got.append(clock.now_s()))
+        await asyncio.sleep(0.5)
+        return clock.call_at == loop.call_at, handle.when(), got
+
+    with asyncio.Runner(loop_factory=VirtualTimeLoop) as r:
+        assert r.run(main()) == (True, 0.25, [0.25])
