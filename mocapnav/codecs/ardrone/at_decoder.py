@@ -175,23 +175,28 @@ _COMMANDS: dict[str, tuple[type[AtCommand], str]] = {
 }
 
 
-# The fast path of _parse_command, for a command whose arguments are integers and floats (REF,
-# PCMD, COMWDG, CTRL: the link's whole cycle; anything else, or anything odd, goes the careful
-# way): by its name, a pattern of exactly its argument count (each _AT_TOKEN's integer syntax,
-# a single trailing comma tolerated), and the float arguments' bit patterns turned into floats
-# with one pack and one unpack.
-# The command is made by fast_new (every field positionally, no frozen __init__'s
-# object.__setattr__ per field): the same value as cls(*values).
+# The fast path of _parse_command, for a command whose arguments are integers and then floats
+# (REF, PCMD, COMWDG, CTRL: the link's whole cycle; anything else, or anything odd, goes the
+# careful way): by its name, a pattern of exactly its argument count (each _AT_TOKEN's integer
+# syntax, a single trailing comma tolerated), and the float arguments' bit patterns turned into
+# floats with one pack and one unpack: every value packed as a little-endian int64, whose first
+# four bytes are the value's low 32 bits (value & 0xFFFFFFFF, for a negative one too), read
+# back as float32 where a float stands. The command is made by fast_new (every field
+# positionally, no frozen __init__'s object.__setattr__ per field): the same value as
+# cls(*values).
 _INT_ARG = rb"(-?[0-9]{1,10})"
-_FAST: dict[bytes, tuple[Callable[..., AtCommand], re.Pattern[bytes], tuple[int, ...],
-                         struct.Struct, struct.Struct]] = {
+_FAST: dict[bytes, tuple[Callable[..., AtCommand], re.Pattern[bytes], int,
+                         struct.Struct, struct.Struct | None]] = {
     name.encode("ascii"): (
         fast_new(cls),
         re.compile(b",".join([_INT_ARG] * (len(signature) + 1)) + b",?"),
-        tuple(i for i, kind in enumerate(signature, 1) if kind == "f"),
-        struct.Struct("<%dI" % signature.count("f")),
-        struct.Struct("<%df" % signature.count("f")))
-    for name, (cls, signature) in _COMMANDS.items() if set(signature) <= {"i", "f"}
+        1 + len(signature.rstrip("f")),       # the integers, the sequence number first
+        struct.Struct("<%dq" % (len(signature) + 1)),
+        struct.Struct("<" + "8x" * (1 + len(signature.rstrip("f")))
+                      + "f4x" * (len(signature) - len(signature.rstrip("f"))))
+        if "f" in signature else None)
+    for name, (cls, signature) in _COMMANDS.items()
+    if set(signature) <= {"i", "f"} and "f" not in signature.rstrip("f")   # floats last
 }
 
 
@@ -205,23 +210,21 @@ def _parse_fast(line: bytes) -> AtCommand | None:
     fast = _FAST.get(line[3:eq])
     if fast is None:
         return None
-    make, pattern, floats, as_u32, as_f32 = fast
+    make, pattern, n_ints, as_int64, as_f32 = fast
     m = pattern.fullmatch(line, eq + 1)
     if m is None:
         return None
-    values: list[int | float] = [int(t) for t in m.groups()]
+    values: list[int | float] = list(map(int, m.groups()))
     if not 0 <= values[0] <= _UINT32_MAX:
         return None
-    for v in values:
-        if not _INT32_MIN <= v <= _UINT32_MAX:   # type: ignore[operator]
-            return None
-    if floats:
-        xs = as_f32.unpack(as_u32.pack(*[values[i] & _UINT32_MAX  # type: ignore[operator]
-                                         for i in floats]))
-        for i, x in zip(floats, xs):
-            if x - x != 0.0:    # inf or nan
-                return None
-            values[i] = x
+    if min(values) < _INT32_MIN or max(values) > _UINT32_MAX:   # type: ignore[operator]
+        return None   # a value not 32-bit
+    if as_f32 is not None:
+        xs = as_f32.unpack(as_int64.pack(*values))
+        total = sum(xs)   # finite float32s have a finite sum (a few times 3.4e38 at most)
+        if total - total != 0.0:
+            return None   # an inf or a nan among them
+        values[n_ints:] = xs
     return make(*values)
 
 
@@ -327,7 +330,7 @@ class AtDecoder:
 
     def feed(self, datagram: bytes) -> list[AtCommand]:
         """Decode one UDP datagram of CR-terminated commands; return those accepted, in order."""
-        data = _as_bytes(datagram, "AT datagram")
+        data = datagram if type(datagram) is bytes else _as_bytes(datagram, "AT datagram")
         if not data:
             raise ArdroneError("AT datagram is empty")
         if len(data) > MAX_DATAGRAM_BYTES:
