@@ -88,8 +88,13 @@ class DatagramChannel(abc.ABC):
         if self.closed:
             return
         reader = self._reader
-        if reader is not None:
-            reader(data, addr)
+        if reader is not None:   # each()'s handler, run here rather than in a closure of it
+            done = self._reader_done
+            if not done.done():  # type: ignore[union-attr]
+                try:
+                    reader(data, addr)
+                except Exception as exc:  # noqa: BLE001 - raised by each() in its task
+                    done.set_exception(exc)  # type: ignore[union-attr]
             return
         if len(self._rx) >= RX_QUEUE_DATAGRAMS:
             self._make_room()
@@ -153,16 +158,8 @@ class DatagramChannel(abc.ABC):
         if self.closed:
             raise NetError("datagram channel closed")
         done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-
-        def reader(data: bytes, addr: Addr) -> None:
-            if done.done():
-                return
-            try:
-                handle(data, addr)
-            except Exception as exc:  # noqa: BLE001 - raised by each() in its task
-                done.set_exception(exc)
-
-        self._reader, self._reader_done = reader, done
+        # _deliver calls handle while done is not done, and hands done what handle raised
+        self._reader, self._reader_done = handle, done
         try:
             await done
         finally:
@@ -384,13 +381,16 @@ class _MemoryDatagram(DatagramChannel):
             return   # an outage: lost on the way, both ways
         peer = net._udp.get(addr)
         if peer is not None:
+            # the receiver's own copy of the bytes (bytes of bytes is the same object)
+            if type(data) is not bytes:
+                data = bytes(data)
             # to the receiver at once (a call_soon of the delivery cost a loop iteration of
             # its own before the reader's), or when the network's hold is released
             held = net._held
             if held is None:
-                peer._deliver(bytes(data), self._addr)
+                peer._deliver(data, self._addr)
             else:
-                held.append((peer, bytes(data), self._addr))
+                held.append((peer, data, self._addr))
 
     def close(self) -> None:
         super().close()
