@@ -1,12 +1,15 @@
 """Fast constructors for the frozen, slotted dataclasses built once a frame or more.
 
 A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` (its own
-``__setattr__`` refuses), which costs about twice what setting the slots directly does: an
-``Estimate`` 2.0 us against 1.1 us, ``BodyPose`` 1.3 against 0.6 (timeit, this machine).
-:func:`fast_new` makes, once per class, a function that fills a fresh instance's slots from
-its arguments. What it returns is an instance of the class itself, equal to, hashing and
-printing like, and as frozen as what ``cls(...)`` returns: only the hot paths call it, every
-interface still sees the same frozen value type."""
+``__setattr__`` refuses), and a slot's own descriptor, called as ``__set__``, still costs a
+generic call a field. :func:`fast_new` makes, once per class, a function that fills a fresh
+instance of a plain twin class (the same slots, in the same order, on the same bases: the same
+memory layout) with ordinary attribute stores and then gives it the class itself
+(``__class__`` assignment, which Python allows exactly between such layouts): a ``BodyPose``
+1.19 us by ``__init__``, 0.73 us by the slot setters, 0.33 us so (timeit, this machine). What
+it returns is an instance of the class itself, equal to, hashing and printing like, and as
+frozen as what ``cls(...)`` returns: only the hot paths call it, every interface still sees
+the same frozen value type."""
 
 from __future__ import annotations
 
@@ -35,15 +38,23 @@ def fast_new(cls: type[T]) -> Callable[..., T]:
             code.co_argcount - 1 + code.co_kwonlyargcount != len(fields)):   # an InitVar
         raise TypeError(f"{cls.__name__}: every field, and only they, in __init__")
     names = [f.name for f in fields]
-    ns: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
-    lines = [f"def new_{cls.__name__}({', '.join(names)}):", "    o = _new(_cls)"]
-    for i, name in enumerate(names):
-        ns[f"_s{i}"] = getattr(cls, name).__set__     # the slot's own descriptor
-        lines.append(f"    _s{i}(o, {name})")
-    lines.append("    return o")
+    twin = _twin(cls)
+    ns: dict[str, Any] = {"_twin": twin, "_cls": cls}
+    lines = [f"def new_{cls.__name__}({', '.join(names)}):", "    o = _twin()"]
+    lines += [f"    o.{name} = {name}" for name in names]
+    lines += ["    o.__class__ = _cls", "    return o"]
     exec("\n".join(lines), ns)   # noqa: S102 - our own field names, checked identifiers
     make = ns[f"new_{cls.__name__}"]
     make.__doc__ = f"{cls.__name__}(...) without __init__: every field, positionally."
     make.__qualname__ = make.__name__
     make.__module__ = cls.__module__
     return make
+
+
+def _twin(cls: type) -> type:
+    """A plain class with ``cls``'s slots and bases: its instances may become ``cls``'s (else
+    TypeError, from the trial made here)."""
+    twin = type(f"_{cls.__name__}Fill", cls.__bases__, {"__slots__": cls.__slots__,
+                                                        "__module__": cls.__module__})
+    twin().__class__ = cls    # a layout __class__ assignment refuses fails here, not later
+    return twin

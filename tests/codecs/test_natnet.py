@@ -633,8 +633,11 @@ def test_fast_constructors_match_the_dataclasses() -> None:
     assert N._new_rigid_body(*dataclasses.astuple(BODIES[0])) == BODIES[0]
     frame = N.Frame(1, BODIES, 2.0, 3, 4, 5, 6, 7, (8, 9), 10, 11, 12)
     values = [getattr(frame, f.name) for f in dataclasses.fields(N.Frame)]
-    assert N._new_frame(*values) == frame
-    assert len(N._FRAME_SETTERS) == len(dataclasses.fields(N.Frame)) == 12
+    fast = N._new_frame(*values)
+    assert type(fast) is N.Frame and fast == frame and repr(fast) == repr(frame)
+    assert hash(fast) == hash(frame) and len(values) == 12
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.params = 0   # type: ignore[misc]
 
 
 # --------------------------------------------------------------------------- errors

@@ -40,7 +40,6 @@ from mocapnav.codecs.natnet.encoder import encode, encode_frame_of_data
 from mocapnav.codecs.natnet.events import *  # noqa: F403
 
 # Internals the tests reach for (the fast path is checked against the careful decoder):
-from mocapnav.codecs.natnet.frame_layout import _FRAME_SETTERS as _FRAME_SETTERS
 from mocapnav.codecs.natnet.frame_layout import _decode_frame as _decode_frame
 from mocapnav.codecs.natnet.frame_layout import _decode_frame_fast as _decode_frame_fast
 from mocapnav.codecs.natnet.frame_layout import _new_frame as _new_frame

@@ -7,7 +7,6 @@ careful decoder then bounds-checks every read and says what is wrong and where.
 from __future__ import annotations
 
 import struct
-from dataclasses import fields
 
 from mocapnav.codecs.natnet import wire as _wire
 from mocapnav.codecs.natnet.events import Frame, RigidBody
@@ -20,6 +19,7 @@ from mocapnav.codecs.natnet.wire import (
     _truncated,
     _version_layout,
 )
+from mocapnav.core.records import fast_new
 
 # Assigned, not imported by name, so calls on them compile to LOAD_METHOD (see wire.py).
 _F32 = _wire._F32
@@ -33,60 +33,12 @@ _TAIL = _wire._TAIL
 _U16 = _wire._U16
 _U32X2 = _wire._U32X2
 
-# Frames are the hot path (120-360 Hz per server, several bodies each). A frozen dataclass's
-# __init__ sets each field through object.__setattr__; calling the slot descriptors' setters
-# directly builds the same objects in about 55% of the time. Field order is declaration order;
-# tests check these against the dataclass constructors.
-_RIGID_BODY_SETTERS = tuple(getattr(RigidBody, f.name).__set__ for f in fields(RigidBody))
-_FRAME_SETTERS = tuple(getattr(Frame, f.name).__set__ for f in fields(Frame))
-
-
-def _new_rigid_body(
-    rb_id: int,
-    p: tuple[float, ...],
-    q: tuple[float, ...],
-    error: float,
-    params: int,
-) -> RigidBody:
-    s_id, s_p, s_q, s_error, s_params = _RIGID_BODY_SETTERS
-    body = object.__new__(RigidBody)
-    s_id(body, rb_id)
-    s_p(body, p)
-    s_q(body, q)
-    s_error(body, error)
-    s_params(body, params)
-    return body
-
-
-def _new_frame(
-    frame_number: int,
-    bodies: tuple[RigidBody, ...],
-    timestamp_s: float,
-    mid: int,
-    received: int,
-    transmit: int,
-    timecode: int,
-    subframe: int,
-    precision: tuple[int, int] | None,
-    params: int,
-    n_unlabeled: int,
-    n_labeled: int,
-) -> Frame:
-    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11 = _FRAME_SETTERS
-    frame = object.__new__(Frame)
-    s0(frame, frame_number)
-    s1(frame, bodies)
-    s2(frame, timestamp_s)
-    s3(frame, mid)
-    s4(frame, received)
-    s5(frame, transmit)
-    s6(frame, timecode)
-    s7(frame, subframe)
-    s8(frame, precision)
-    s9(frame, params)
-    s10(frame, n_unlabeled)
-    s11(frame, n_labeled)
-    return frame
+# Frames are the hot path (120-360 Hz per server, several bodies each): built by
+# core/records.py's fast constructors (the same frozen values as the classes' own __init__, at
+# a fraction of the cost; tests check them against the dataclass constructors). Every field,
+# positionally, in declaration order.
+_new_rigid_body = fast_new(RigidBody)   # (id, p, q, error, params)
+_new_frame = fast_new(Frame)            # (frame_number, bodies, timestamp_s, ticks..., counts)
 
 
 def _skip_rigid_bodies_2x(data: bytes, o: int, end: int, n: int, lay: _Layout) -> int:
