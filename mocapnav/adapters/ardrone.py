@@ -61,6 +61,9 @@ _log = logging.getLogger(__name__)
 
 LinkPhase = SessionState
 """Where the link is in the navdata start-up (the session's state)."""
+# read every frame (cycling) and every wake of the output loop: an Enum member read through its
+# class costs about 100 ns on Python 3.11, a module's name about 5
+_STREAMING = SessionState.STREAMING
 
 
 @dataclass
@@ -126,14 +129,14 @@ class ArdroneLink(DroneLink):
     def next_send_s(self, now_s: float) -> float:
         """When a command put in the mailbox at ``now_s`` leaves: the session's next cycle
         while streaming (the command waits for it), else ``now_s``."""
-        if self.session.state is not LinkPhase.STREAMING:
+        if self.session.state is not _STREAMING:
             return now_s
         return max(now_s, self.session.next_deadline_s())
 
     @property
     def cycling(self) -> bool:
         """STREAMING: every REF/PCMD cycle calls :attr:`on_cycle` first."""
-        return self.session.state is LinkPhase.STREAMING
+        return self.session.state is _STREAMING
 
     def accepts_sender(self, sender: Addr) -> bool:
         """Whether a datagram from ``sender`` is read as the drone's: its navdata port only
@@ -174,7 +177,7 @@ class ArdroneLink(DroneLink):
         seen = commands.version
         while True:
             timeout_s = max(0.0, session.next_deadline_s() - self.clock.now_s())
-            if session.state is LinkPhase.STREAMING:
+            if session.state is _STREAMING:
                 # woken early only by a command the session would send at once (a change of
                 # the REF level): any other goes out with the next cycle, as request() would
                 # have it, without a loop iteration per control step

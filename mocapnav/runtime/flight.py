@@ -229,8 +229,10 @@ class Flight:
         """One frame into the estimate (None: none came; coast if it is time)."""
         self.feed.step()
         trust = self.trust
-        self._abort(*trust.motion(self.clock.now_s(), self.estimates.value,
-                                  self.vehicle_status()))   # vs the vehicle's own motion
+        t_s, reason, problem = trust.motion(self.clock.now_s(), self.estimates.value,
+                                            self.gate.status(self.link.status))  # vehicle_status
+        if problem is not None:     # the mocap against the vehicle's own motion
+            self._abort(t_s, reason, problem)
         if raw is not None:
             if (problem := trust.frame(raw, self.clock.now_s())) is not None:
                 self._abort(raw.t_s, ExitReason.MOCAP_CONFLICT, problem)
@@ -238,7 +240,8 @@ class Flight:
             frame = self.gate.frame(raw)
             if self.log is not None:
                 self.log.frame(frame)
-            self._track_obstacles(frame)
+            if self._sizes:                     # the mission has boxes to track
+                self._track_obstacles(frame)
             body = frame.body(trust.body)       # cfg.drone.rigid_body
             if self.estimates.version == 0:     # no pose yet: note what was heard
                 self.heard.note(raw)
