@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import pytest
 
+from mocapnav.codecs.ardrone.at_decoder import AtPcmd, AtRef
 from mocapnav.codecs.natnet import Frame, RigidBody
 from mocapnav.codecs.natnet.session import FrameReceived, _new_frame_received
 from mocapnav.core import tilt, types
@@ -35,6 +36,9 @@ CASES = [
     (tilt._new_ardrone_inputs, tilt.ArdroneInputs, (True, False, tilt.HOVER)),
     (_new_frame_received, FrameReceived, (Frame(3, (RigidBody(1, V3, (0, 0, 0, 1)),)),
                                           {1: "drone"}, 2.0, 1000000)),
+    # subclasses of a frozen dataclass (the AT decoder's fast path builds these)
+    (fast_new(AtRef), AtRef, (7, 0x11540200)),
+    (fast_new(AtPcmd), AtPcmd, (8, 1, 0.1, -0.2, 0.3, -0.4)),
 ]
 
 
