@@ -120,66 +120,58 @@ class ConstantVelocityKF:
     def fuse(self, t_s: float, z: Sequence[float], gate: Gate | None = None) -> bool:
         """:meth:`step` with a measurement: predict to ``t_s`` and fuse ``z`` into new state
         lists, kept unless ``gate`` refuses (then the filter is untouched and the result
-        False).
-
-        Written out block by block (x, y, z, then yaw, wrapped), each the same operations in
-        the same order as :meth:`step`'s loop and the update after it: the mocap frame's hot
-        path, with no list indexing and no call but the two wraps and the gate's."""
+        False)."""
         dt = t_s - self.t_s
         if dt < 0.0:
             dt = 0.0
+        p, v, pp, pv, vv, a2, r = self._p, self._v, self._pp, self._pv, self._vv, self._a2, self._r
         dt2 = dt * dt
         q_pp_f = 0.25 * dt2 * dt2
         q_pv_f = 0.5 * dt2 * dt
-        a0, a1, a2, a3 = self._a2
-        r0, r1, r2, r3 = self._r
-        p0, p1, p2, p3 = self._p
-        v0, v1, v2, v3 = self._v
-        pp0, pp1, pp2, pp3 = self._pp
-        pv0, pv1, pv2, pv3 = self._pv
-        vv0, vv1, vv2, vv3 = self._vv
-        z0, z1, z2, z3 = z
-        # predict: x = F x ; P = F P F' + Q
-        # update: y = z - H x ; S = H P H' + R ; K = P H' / S (k0*: position, k1*: velocity)
-        p0 += v0 * dt
-        pp0 = pp0 + dt * (2.0 * pv0 + dt * vv0) + a0 * q_pp_f
-        pv0 += dt * vv0 + a0 * q_pv_f
-        vv0 += a0 * dt2
-        y0 = z0 - p0
-        s0 = pp0 + r0
-        k00, k10 = pp0 / s0, pv0 / s0
-        p1 += v1 * dt
-        pp1 = pp1 + dt * (2.0 * pv1 + dt * vv1) + a1 * q_pp_f
-        pv1 += dt * vv1 + a1 * q_pv_f
-        vv1 += a1 * dt2
-        y1 = z1 - p1
-        s1 = pp1 + r1
-        k01, k11 = pp1 / s1, pv1 / s1
-        p2 += v2 * dt
-        pp2 = pp2 + dt * (2.0 * pv2 + dt * vv2) + a2 * q_pp_f
-        pv2 += dt * vv2 + a2 * q_pv_f
-        vv2 += a2 * dt2
-        y2 = z2 - p2
-        s2 = pp2 + r2
-        k02, k12 = pp2 / s2, pv2 / s2
-        p3 += v3 * dt
-        pp3 = pp3 + dt * (2.0 * pv3 + dt * vv3) + a3 * q_pp_f
-        pv3 += dt * vv3 + a3 * q_pv_f
-        vv3 += a3 * dt2
-        y3 = wrap_to_pi(z3 - p3)          # the yaw innovation (rad)
-        s3 = pp3 + r3
-        k03, k13 = pp3 / s3, pv3 / s3
-        # the position innovation: y' S^-1 y and |y|^2 (m^2), summed x, y, z (from 0.0 before:
-        # the same sums, the terms being >= 0 or NaN)
-        e0, e1, e2 = y0 * y0, y1 * y1, y2 * y2
-        if gate is not None and gate.refuses(e0 / s0 + e1 / s1 + e2 / s2, e0 + e1 + e2, y3):
+        n_p = [0.0, 0.0, 0.0, 0.0]
+        n_v = [0.0, 0.0, 0.0, 0.0]
+        n_pp = [0.0, 0.0, 0.0, 0.0]
+        n_pv = [0.0, 0.0, 0.0, 0.0]
+        n_vv = [0.0, 0.0, 0.0, 0.0]
+        d2 = e2 = 0.0   # position innovation: y' S^-1 y and |y|^2 (m^2)
+        for i in (0, 1, 2):     # the positions, then yaw (the same steps, wrapped)
+            a, vi, pvi, vvi = a2[i], v[i], pv[i], vv[i]
+            # predict: x = F x ; P = F P F' + Q
+            pi_ = p[i] + vi * dt
+            ppi = pp[i] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+            pvi += dt * vvi + a * q_pv_f
+            vvi += a * dt2
+            # update: y = z - H x ; S = H P H' + R ; K = P H' / S
+            y = z[i] - pi_
+            s = ppi + r[i]
+            k0 = ppi / s
+            k1 = pvi / s
+            y2 = y * y
+            d2 += y2 / s
+            e2 += y2
+            n_p[i] = pi_ + k0 * y
+            n_v[i] = vi + k1 * y
+            # P = (I - K H) P
+            n_pp[i] = ppi - k0 * ppi
+            n_pv[i] = pvi - k0 * pvi
+            n_vv[i] = vvi - k1 * pvi
+        a, vi, pvi, vvi = a2[YAW], v[YAW], pv[YAW], vv[YAW]
+        pi_ = p[YAW] + vi * dt
+        ppi = pp[YAW] + dt * (2.0 * pvi + dt * vvi) + a * q_pp_f
+        pvi += dt * vvi + a * q_pv_f
+        vvi += a * dt2
+        y = wrap_to_pi(z[YAW] - pi_)      # the yaw innovation (rad)
+        s = ppi + r[YAW]
+        k0 = ppi / s
+        k1 = pvi / s
+        n_p[YAW] = wrap_to_pi(pi_ + k0 * y)
+        n_v[YAW] = vi + k1 * y
+        n_pp[YAW] = ppi - k0 * ppi
+        n_pv[YAW] = pvi - k0 * pvi
+        n_vv[YAW] = vvi - k1 * pvi
+        if gate is not None and gate.refuses(d2, e2, y):
             return False
-        # x += K y ; P = (I - K H) P
-        self._p = [p0 + k00 * y0, p1 + k01 * y1, p2 + k02 * y2, wrap_to_pi(p3 + k03 * y3)]
-        self._v = [v0 + k10 * y0, v1 + k11 * y1, v2 + k12 * y2, v3 + k13 * y3]
-        self._pp = [pp0 - k00 * pp0, pp1 - k01 * pp1, pp2 - k02 * pp2, pp3 - k03 * pp3]
-        self._pv = [pv0 - k00 * pv0, pv1 - k01 * pv1, pv2 - k02 * pv2, pv3 - k03 * pv3]
-        self._vv = [vv0 - k10 * pv0, vv1 - k11 * pv1, vv2 - k12 * pv2, vv3 - k13 * pv3]
+        self._p, self._v, self._pp, self._pv, self._vv = n_p, n_v, n_pp, n_pv, n_vv
         if dt > 0.0:
             self.t_s = t_s
         return True
