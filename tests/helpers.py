@@ -2,12 +2,13 @@
 folder on the path). One copy of each: running a scenario on virtual time, stopping tasks,
 polling a condition, a mailbox that records what it was given, a simulated flight with its
 mocap over a wire protocol, free loopback ports, the pcapng reader beside the codec tests, the
-files of the repository, and ``mocapnav sim`` as a separate process on ports chosen at run
+files of the repository, a value's text for the bit-for-bit digests, and ``mocapnav sim`` as a separate process on ports chosen at run
 time."""
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import importlib.util
 import inspect
 import json
@@ -273,3 +274,25 @@ class SimProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def bits(x: object, special: Callable[[object], object | None] | None = None,
+         records: bool = False) -> str:
+    """A value's text for a digest of outputs that must stay the same bit for bit (the
+    ``*_same`` tests): floats by their bits (``float.hex``), tuples and lists element by
+    element, sets sorted, everything else by ``repr``, recursively. ``special(x)`` may give a
+    stand-in to write instead (a tuple of the fields that count, say; None: no stand-in);
+    ``records`` writes a dataclass instance as its class name and its fields."""
+    def h(v: object) -> str:
+        if isinstance(v, float):
+            return v.hex()
+        if isinstance(v, (tuple, list)):
+            return "(" + ",".join(h(e) for e in v) + ")"
+        if isinstance(v, (frozenset, set)):
+            return "{" + ",".join(sorted(h(e) for e in v)) + "}"
+        if special is not None and (stand_in := special(v)) is not None:
+            return h(stand_in)
+        if records and dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return type(v).__name__ + h(tuple(getattr(v, f.name) for f in dataclasses.fields(v)))
+        return repr(v)
+    return h(x)

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from helpers import bits
 from mocapnav.core.avoidance import (
     AvoidanceParams,
     PotentialField,
@@ -38,19 +39,9 @@ DIGEST = "ff0f7840c2f894ec06b5d06ddf823513cae4beec30caaab2981ed2a50b2a503b"
 
 
 def _h(x: object) -> str:
-    """Floats by their bits, everything else by repr, recursively."""
-    if isinstance(x, float):
-        return x.hex()
-    if isinstance(x, (tuple, list)):
-        return "(" + ",".join(_h(v) for v in x) + ")"
-    if isinstance(x, (frozenset, set)):
-        return "{" + ",".join(sorted(_h(v) for v in x)) + "}"
-    if isinstance(x, Obstacle):
-        return _h((x.name, x.c_w_m, x.size_m, x.yaw_w_rad, x.v_w_mps, x.turns_w_m,
-                   x.v_spread_mps))
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return type(x).__name__ + _h(tuple(getattr(x, f.name) for f in dataclasses.fields(x)))
-    return repr(x)
+    """Floats by their bits, everything else by repr (helpers.bits); an obstacle by its fields."""
+    return bits(x, lambda v: (v.name, v.c_w_m, v.size_m, v.yaw_w_rad, v.v_w_mps, v.turns_w_m,
+                              v.v_spread_mps) if isinstance(v, Obstacle) else None, records=True)
 
 
 def _boxes(rng: np.random.Generator, n: int, walkers: int) -> list[Obstacle]:

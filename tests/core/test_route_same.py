@@ -15,19 +15,14 @@ import math
 
 import numpy as np
 
+from helpers import bits
 from mocapnav.core.route import RouteFollower, RouteParams, _free, plan, planning_boxes
 from mocapnav.core.types import Obstacle
 
 DIGEST = "55e2abc21956b843402f4190d8c0d770968f6e3d45a33986b2baec166e694c4b"
 
 
-def _h(x: object) -> str:
-    """Floats by their bits, everything else by repr, recursively."""
-    if isinstance(x, float):
-        return x.hex()
-    if isinstance(x, (tuple, list)):
-        return "(" + ",".join(_h(v) for v in x) + ")"
-    return repr(x)
+_h = bits   # floats by their bits, everything else by repr (helpers.bits)
 
 
 def _boxes(rng: np.random.Generator, n: int) -> list[Obstacle]:

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from helpers import bits
 from mocapnav.core.envelope import EnvelopeParams, WatchdogEnvelope
 from mocapnav.core.geofence import Geofence, GeofenceParams
 from mocapnav.core.simparams import VehicleParams
@@ -35,14 +36,9 @@ DIGEST = "5323b9b9cf9b7afbd67759eca20c6d2988054b0ece4459751aa06639b2da38d9"
 
 
 def _h(x: object) -> str:
-    """Floats by their bits, everything else by repr, recursively."""
-    if isinstance(x, float):
-        return x.hex()
-    if isinstance(x, (tuple, list)):
-        return "(" + ",".join(_h(v) for v in x) + ")"
-    if isinstance(x, Obstacle):
-        return _h((x.name, x.c_w_m, x.size_m, x.yaw_w_rad, x.v_w_mps))
-    return repr(x)
+    """Floats by their bits, everything else by repr (helpers.bits); an obstacle by its fields."""
+    return bits(x, lambda v: (v.name, v.c_w_m, v.size_m, v.yaw_w_rad, v.v_w_mps)
+                if isinstance(v, Obstacle) else None)
 
 
 def _est(rng: np.random.Generator, t: float) -> Estimate:

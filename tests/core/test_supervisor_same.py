@@ -22,12 +22,12 @@ the step gives cb57819's ``f9162dcd...`` still."""
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 
 import numpy as np
 
+from helpers import bits
 from mocapnav.config import Config
 from mocapnav.core.avoidance import PotentialField
 from mocapnav.core.events import Event
@@ -45,18 +45,9 @@ DIGEST = "0d758b79e5c01b48218583ce64acb5c2ddf6275480cf486d402f06b4b3bba540"
 
 
 def _h(x: object) -> str:
-    """Floats by their bits, everything else by repr, recursively."""
-    if isinstance(x, float):
-        return x.hex()
-    if isinstance(x, (tuple, list)):
-        return "(" + ",".join(_h(v) for v in x) + ")"
-    if isinstance(x, (frozenset, set)):
-        return "{" + ",".join(sorted(_h(v) for v in x)) + "}"
-    if isinstance(x, Event):
-        return _h((x.t_s, x.kind.value, x.detail, x.phase))
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return type(x).__name__ + _h(tuple(getattr(x, f.name) for f in dataclasses.fields(x)))
-    return repr(x)
+    """Floats by their bits, everything else by repr (helpers.bits); an event by its fields."""
+    return bits(x, lambda v: (v.t_s, v.kind.value, v.detail, v.phase)
+                if isinstance(v, Event) else None, records=True)
 
 
 def _estimate(t: float, p: tuple[float, float, float], yaw: float,

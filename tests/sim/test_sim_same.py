@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from helpers import bits
 from mocapnav.core.simparams import (
     MocapParams,
     ObstacleSpec,
@@ -31,13 +32,7 @@ from mocapnav.sim.model.simulator import SimScenario, Simulator
 DIGEST = "5cf949408d1b391dfd8e166749f37ab25d3b6106b1823f2d7895b9e13bf84a31"
 
 
-def _h(x: object) -> str:
-    """Floats by their bits, everything else by repr, recursively."""
-    if isinstance(x, float):
-        return x.hex()
-    if isinstance(x, (tuple, list)):
-        return "(" + ",".join(_h(v) for v in x) + ")"
-    return repr(x)
+_h = bits   # floats by their bits, everything else by repr (helpers.bits)
 
 
 def _scenario(rng: np.random.Generator, k: int) -> tuple[SimScenario, MocapParams,
