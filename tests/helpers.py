@@ -2,8 +2,8 @@
 folder on the path). One copy of each: running a scenario on virtual time, stopping tasks,
 polling a condition, a mailbox that records what it was given, a simulated flight with its
 mocap over a wire protocol, free loopback ports, the pcapng reader beside the codec tests, the
-files of the repository, a value's text for the bit-for-bit digests, and ``mocapnav sim`` as a separate process on ports chosen at run
-time."""
+files of the repository, a value's text for the bit-for-bit digests, and ``mocapnav sim`` as a
+separate process on ports chosen at run time."""
 
 from __future__ import annotations
 
