@@ -16,7 +16,6 @@ import heapq
 import selectors
 import sys
 from asyncio import base_events as _base
-from asyncio import format_helpers
 from asyncio.events import TimerHandle as _AsyncioTimerHandle
 from collections.abc import Callable
 from typing import Any
@@ -83,20 +82,6 @@ class _TimerHandle(_AsyncioTimerHandle):
 
 _new_handle = object.__new__
 _copy_context = contextvars.copy_context
-
-
-def _report_callback_error(handle: asyncio.Handle, exc: BaseException) -> None:
-    """What asyncio's ``Handle._run`` (3.11-3.13) does when its callback raised."""
-    cb = format_helpers._format_callback_source(  # type: ignore[attr-defined]
-        handle._callback, handle._args)  # type: ignore[attr-defined]
-    context = {
-        "message": f"Exception in callback {cb}",
-        "exception": exc,
-        "handle": handle,
-    }
-    if handle._source_traceback:  # type: ignore[attr-defined]
-        context["source_traceback"] = handle._source_traceback  # type: ignore[attr-defined]
-    handle._loop.call_exception_handler(context)  # type: ignore[attr-defined]
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
@@ -205,16 +190,8 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 ready.append(handle)
             for _ in range(len(ready)):
                 handle = popleft()
-                if handle._cancelled:
-                    continue
-                # Handle._run, inline (a Python call a callback less): the same call, an
-                # error reported to the loop's exception handler as it reports it
-                try:
-                    handle._context.run(handle._callback, *handle._args)
-                except (SystemExit, KeyboardInterrupt):
-                    raise
-                except BaseException as exc:  # noqa: BLE001 - as Handle._run
-                    _report_callback_error(handle, exc)
+                if not handle._cancelled:
+                    handle._run()
             handle = None  # (asyncio's: breaks a cycle when a callback raised)
             if self._stopping:  # type: ignore[attr-defined]
                 return   # as run_forever would stop after this iteration
