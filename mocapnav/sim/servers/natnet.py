@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 from mocapnav.aio.net import LOOPBACK, Addr, DatagramChannel, Network
 from mocapnav.codecs import natnet as N
-from mocapnav.core.frames import check_up_axis
+from mocapnav.core.frames import check_up_axis, world_to_mocap
+from mocapnav.core.types import BodyPose
 from mocapnav.sim.model.simulator import SimFrame
 from mocapnav.sim.peer import SimPeer
 
@@ -187,39 +188,31 @@ class NatNetServerEndpoint:
         if self.version[0] >= 4:
             self._drop_silent(ch, now)
         t_capture = frame.t_capture_s
-        t_tx = frame.t_deliver_s
-        now_sim = now - peer.t0_clock_s   # peer.sim_time_s(), at this now
-        if now_sim > t_tx:
-            t_tx = now_sim   # max(t_deliver, now)
+        t_tx = max(frame.t_deliver_s, now - peer.t0_clock_s)   # peer.sim_time_s(), at this now
         t_rx = t_capture + CAMERA_LATENCY_SHARE * (t_tx - t_capture)
-        # each body as encode_frame_of_data takes it: (id, p, q, mean error, params), the
-        # fields of the N.RigidBody it stands for, in the mocap frame
-        body_ids = self.body_ids
-        y_up = self.up_axis == "y"
-        bodies = []
-        for b in frame.bodies:
-            rb_id = body_ids.get(b.name)
-            if rb_id is None:
-                continue   # not streamed
-            p, q = b.p_w_m, b.q_wb_xyzw
-            if y_up:   # world_to_mocap's zup_to_yup_position and _quat
-                p, q = (p[0], p[2], -p[1]), (q[0], q[2], -q[1], q[3])
-            valid = b.tracking_valid
-            bodies.append((rb_id, p, q, MEAN_ERROR_M if valid else 0.0,
-                           0x01 if valid else 0x00))
-        # the three stamps as _ticks makes them (max(0, round(t * CLOCK_HZ)))
-        mid_exposure = round(t_capture * CLOCK_HZ)
-        received = round(t_rx * CLOCK_HZ)
-        transmit = round(t_tx * CLOCK_HZ)
+        rigid_body = self._rigid_body
+        bodies = [rb for b in frame.bodies if (rb := rigid_body(b)) is not None]
+        # the three stamps as _ticks makes them
         data = N.encode_frame_of_data(self.version, frame.frame_number, bodies, t_capture,
-                                      mid_exposure if mid_exposure > 0 else 0,
-                                      received if received > 0 else 0,
-                                      transmit if transmit > 0 else 0)
+                                      max(0, round(t_capture * CLOCK_HZ)),
+                                      max(0, round(t_rx * CLOCK_HZ)),
+                                      max(0, round(t_tx * CLOCK_HZ)))
         send = ch.send
         stats = self.stats
         for addr in clients:
             send(data, addr)
             stats.frames_sent += 1
+
+    def _rigid_body(self, body: BodyPose) -> tuple | None:
+        """A body as encode_frame_of_data takes it: (id, p, q, mean error, params), the
+        fields of the N.RigidBody it stands for, in the mocap frame; None: not streamed."""
+        rb_id = self.body_ids.get(body.name)
+        if rb_id is None:
+            return None
+        p, q = body.p_w_m, body.q_wb_xyzw
+        p, q = world_to_mocap(p, q, self.up_axis)
+        valid = body.tracking_valid
+        return (rb_id, p, q, MEAN_ERROR_M if valid else 0.0, 0x01 if valid else 0x00)
 
     def _drop_silent(self, ch: DatagramChannel, now: float) -> None:
         for addr, client in list(self.clients.items()):
