@@ -41,7 +41,7 @@ from mocapnav.codecs.natnet import KEEPALIVE_PERIOD_S as KEEPALIVE_PERIOD_S
 from mocapnav.codecs.natnet import MODELDEF_RETRY_S as MODELDEF_RETRY_S
 from mocapnav.codecs.natnet import MODELDEF_TYPE_MASK as MODELDEF_TYPE_MASK
 from mocapnav.codecs.natnet import SERVER_SILENCE_S as SERVER_SILENCE_S
-from mocapnav.core.frames import check_up_axis, wrap_to_pi
+from mocapnav.core.frames import check_up_axis, yaw_from_quat_xyzw
 from mocapnav.core.types import BodyPose, MocapFrame, new_body_pose, new_mocap_frame
 from mocapnav.errors import LinkError
 from mocapnav.interfaces import MocapSource, SourceStats
@@ -56,7 +56,6 @@ QUAT_NORM_MAX = 1.5
 _isfinite = math.isfinite
 _FrameReceived = N.FrameReceived
 _sqrt = math.sqrt
-_atan2 = math.atan2
 
 SourceState = N.SessionState
 """Where :meth:`NatNetSource.run` is: the session's state (IDLE while not running)."""
@@ -300,9 +299,7 @@ class NatNetSource(MocapSource):
         else:
             p = rb.p_mc_m
         q = (qx, qy, qz, qw)
-        # yaw_from_quat_xyzw(qx, qy, qz, qw)
-        yaw = (wrap_to_pi(_atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
-               if finite else math.nan)
+        yaw = yaw_from_quat_xyzw(qx, qy, qz, qw) if finite else math.nan
         return new_body_pose(name, p, q, yaw, valid, rb.id)
 
     def _latency_s(self, frame: N.Frame, clock_hz: int | None) -> float:

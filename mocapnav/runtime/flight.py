@@ -230,7 +230,7 @@ class Flight:
         self.feed.step()
         trust = self.trust
         t_s, reason, problem = trust.motion(self.clock.now_s(), self.estimates.value,
-                                            self.gate.status(self.link.status))  # vehicle_status
+                                            self.vehicle_status())
         if problem is not None:     # the mocap against the vehicle's own motion
             self._abort(t_s, reason, problem)
         if raw is not None:

@@ -46,14 +46,10 @@ class Handoff(Generic[T]):
         try:
             self._step(value)
         except Exception as exc:  # noqa: BLE001 - raised by the owning task (quiet)
-            self._failed(exc)
-
-    def _failed(self, exc: Exception) -> None:
-        """The step failed: no step after it; the waiting task raises ``exc`` (quiet)."""
-        self.error = exc
-        w = self._waiter
-        if w is not None and not w.done():
-            w.set_result(math.nan)     # no mark: not quiet; quiet() raises the error
+            self.error = exc
+            w = self._waiter
+            if w is not None and not w.done():
+                w.set_result(math.nan)     # no mark: not quiet; quiet() raises the error
 
     async def quiet(self, period_s: float) -> None:
         """Return once ``period_s`` of loop time has passed with no input, counted from the
@@ -110,12 +106,7 @@ class FrameHandoff(Handoff[MocapFrame]):
 
     def put(self, frame: MocapFrame) -> None:
         self._box.put(frame)
-        self._mark_s = asyncio.get_running_loop().time()    # Handoff.put, written out
-        if self.error is None:
-            try:
-                self._step(frame)
-            except Exception as exc:  # noqa: BLE001 - raised by the owning task (quiet)
-                self._failed(exc)
+        Handoff.put(self, frame)
         if self._then is not None:
             self._then()
 

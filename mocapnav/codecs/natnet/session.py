@@ -486,7 +486,7 @@ class NatNetClientSession:
         if names is None:
             self.stats.early += 1
             return
-        if frame.params & 0x02:     # frame.tracked_models_changed
+        if frame.tracked_models_changed:
             self._want_modeldef(now_s)
         for rb in frame.rigid_bodies:
             if rb.id not in names:

@@ -129,8 +129,7 @@ class ArdroneVehicle(VehicleModel):
         self._integrate_span(t_s, span)
         mode = self.mode
         if mode is not _LANDED and mode is not _EMERGENCY:
-            battery = self.battery_pct - self.p.battery_drain_pct_per_s * span
-            self.battery_pct = battery if battery > 0.0 else 0.0   # max(0.0, battery)
+            self.battery_pct = max(0.0, self.battery_pct - self.p.battery_drain_pct_per_s * span)
 
     def _integrate_span(self, t_s: float, span_s: float) -> None:
         """Exact steps to ``t_s``: split where a command takes effect or the link times out,

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mocapnav.core.frames import TWO_PI
+from mocapnav.core.frames import wrap_to_pi
 from mocapnav.core.simparams import MocapParams, ObstacleSpec, Occlusion, VehicleParams, WindParams
 from mocapnav.core.tilt import TiltCommand
 from mocapnav.core.types import BodyPose, DroneMode, Obstacle, new_body_pose
@@ -190,14 +190,7 @@ class Simulator:
             if m.outlier_p > 0.0 and (rng.random() if raw is None else
                                       (raw() >> 11) * _2_TO_MINUS_53) < m.outlier_p:
                 px += m.outlier_m
-            yaw = yaw_v + m.yaw_noise_rad * noise[n_bias + 3] + self._yaw_offset_rad
-            if yaw - yaw == 0.0:   # finite: wrap_to_pi (core/frames.py) inline, its operations
-                a = math.fmod(yaw + math.pi, TWO_PI)
-                if a <= 0.0:
-                    a += TWO_PI
-                yaw = a - math.pi
-            else:
-                yaw = math.nan
+            yaw = wrap_to_pi(yaw_v + m.yaw_noise_rad * noise[n_bias + 3] + self._yaw_offset_rad)
             q = quat_from_euler_zyx(yaw, v.pitch_fwd_rad, -v.roll_left_rad)
             bodies.append(new_body_pose(scenario.drone_name, (px, py, pz), q, yaw,
                                         occluded_mode is None, -1))
@@ -211,11 +204,6 @@ class Simulator:
                                             ob.yaw_w_rad, True, -1))
         # uniform(-1, 1) is -1 + 2 u of the same draw u (numpy: low + (high - low) u)
         u = rng.random() if raw is None else (raw() >> 11) * _2_TO_MINUS_53
-        # max(0.0, min(0.9 period, latency)), as the builtins choose
-        latency = m.latency_s + m.latency_jitter_s * (-1.0 + 2.0 * u)
-        cap = self.period_s * 0.9
-        if not latency < cap:
-            latency = cap
-        if not latency > 0.0:
-            latency = 0.0
+        latency = max(0.0, min(self.period_s * 0.9, m.latency_s + m.latency_jitter_s *
+                               (-1.0 + 2.0 * u)))
         return SimFrame(self.frame, t, t + latency, tuple(bodies))
