@@ -34,7 +34,7 @@ def test_speed_smoke_prints_its_tables() -> None:
 def test_loop_latency_smoke_prints_its_table() -> None:
     out = _run("bench/loop_latency.py", "--smoke")
     for row in ("command age at PCMD send", "frame taken -> next PCMD", "asyncio echo, one hop",
-                "target p99 <= 0.5 ms (processing: frame taken -> command ready)"):
+                "own: frame taken -> estimate", "target p99 <= 0.5 ms (the daemon's own time"):
         assert row in out, out
 
 
