@@ -167,24 +167,66 @@ def repository_files(root: Path = ROOT, folders: bool = False) -> set[str]:
     return found
 
 
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for ``bind(port 0)``; Linux's default where it cannot be read."""
+    try:
+        lo, hi = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()
+        return int(lo), int(hi)
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+_handed_out: set[int] = set()  # never the same port twice in one test process
+
+
+def _free_port(kind: int, host: str) -> int:
+    """A port that was free on ``host`` a moment ago, below the kernel's ephemeral range.
+
+    A port the kernel handed out for ``bind(0)`` and released again can be handed out again at
+    once to the next ``bind(0)`` of this or another test process, before the program the test
+    starts binds it (seen once in CI: MAVSDK's ``BIND_ERROR``). A port below the ephemeral
+    range is never handed out that way; each pytest-xdist worker draws from its own slice, so
+    two workers never pick the same one either."""
+    lo_eph, _ = _ephemeral_range()
+    lo, hi = 20000, min(lo_eph, 32768)
+    if hi - lo < 1000:  # an unusual ephemeral range: fall back to bind(0)
+        with socket.socket(socket.AF_INET, kind) as s:
+            s.bind((host, 0))
+            return s.getsockname()[1]
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    slices = 16
+    width = (hi - lo) // slices
+    start = lo + (index % slices) * width
+    rng = np.random.default_rng([os.getpid(), time.monotonic_ns()])
+    for _ in range(200):
+        port = start + int(rng.integers(width))
+        if port in _handed_out:
+            continue
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind((host, port))
+            except OSError:
+                continue
+            _handed_out.add(port)
+            return port
+    raise OSError(f"no free port found in {start}..{start + width - 1} on {host}")
+
+
 def free_udp_port(host: str = LOOPBACK) -> int:
-    """A UDP port free on ``host`` a moment ago (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+    """A UDP port free on ``host`` a moment ago, one ``bind(0)`` never hands out."""
+    return _free_port(socket.SOCK_DGRAM, host)
 
 
 def free_tcp_port(host: str = LOOPBACK) -> int:
-    """A TCP port free on ``host`` a moment ago (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+    """A TCP port free on ``host`` a moment ago, one ``bind(0)`` never hands out."""
+    return _free_port(socket.SOCK_STREAM, host)
 
 
 def free_port_base(host: str = LOOPBACK, tries: int = 50) -> int:
     """A base N for ``mocapnav sim --port-base N`` whose ports N..N+7 were all free, UDP and
-    TCP, a moment ago: N is a port the system handed out (bind port 0), kept if the seven
-    above it are free too."""
+    TCP, a moment ago: N is a port from ``free_udp_port``, kept if the seven above it are
+    free too."""
     from mocapnav.runtime.protocols import PORT_BASE_SPAN
 
     for _ in range(tries):
