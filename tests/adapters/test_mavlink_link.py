@@ -65,7 +65,7 @@ from mocapnav.sim.model.simulator import SimScenario, Simulator
 from mocapnav.sim.peer import SimPeer
 from mocapnav.sim.scenario import scenario_of
 
-from helpers import run_virtual
+from helpers import free_udp_port, run_virtual
 
 SET_POSITION_TARGET = "SET_POSITION_TARGET_LOCAL_NED"
 
@@ -967,12 +967,7 @@ async def test_hover_over_tcp(tmp_path: Path) -> None:
 async def test_hover_over_udpin(tmp_path: Path) -> None:
     """The link binds a port and flies whoever sends to it first (as PX4 SITL streams to
     14540); a later stranger on the same port is foreign."""
-    import socket
-
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind((LOOPBACK, 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_udp_port()   # not one bind(0) may hand the relay below
     chans: list = []
 
     async def connect(net, clock, ep_addr, alt):
