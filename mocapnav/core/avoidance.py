@@ -28,7 +28,9 @@ closest approach pushes the drone aside, perpendicular to the walker's path, wit
 over the goal (:func:`threats`); a closing walker's static push loses its part along the
 walker's path. With ``yield_walkers`` (the default) a walker crossing the way is waited for
 along it (:mod:`mocapnav.core.yielding`), and a leg held back by walkers for ``YIELD_MAX_S``
-steps round them instead (routes round their sweeps) for the rest of that leg.
+steps round them instead for the rest of that leg: round the beats of the walkers pacing to
+and fro when a route round them all exists (:meth:`PotentialField._beats`), else round their
+sweeps.
 docs/architecture.md, "Moving obstacles and routes", has the equations.
 """
 
@@ -40,7 +42,7 @@ from dataclasses import dataclass
 
 from mocapnav.core.avoidance_params import AvoidanceParams
 from mocapnav.core.records import fast_new
-from mocapnav.core.route import Room, RouteFollower
+from mocapnav.core.route import Room, RouteFollower, beat_box, on_beat, plan, planning_boxes
 from mocapnav.core.types import Obstacle, VelocityCommand, new_velocity_command
 from mocapnav.core.yielding import NO_YIELD, Yielder
 
@@ -481,6 +483,8 @@ class PotentialField:
         self._yielding = False
         self._t_unlimited_s = -math.inf   # when the yield last let the drone fly freely
         self.yield_gave_up = False        # this leg steps round the walkers instead
+        self.beats_on = False             # ... round their beats (:meth:`_beats`)
+        self.beat_legs = 0                # legs that went round the walkers' beats
         self._goal: tuple[float, float] | None = None
         self._ref_dist = math.inf
         self._ref_t = 0.0
@@ -502,6 +506,7 @@ class PotentialField:
         self.router.reset()
         self.yielder.reset()
         self.yield_gave_up = False
+        self.beats_on = False
         self._leg_steered = False
 
     def _stop_escape(self) -> None:
@@ -532,13 +537,18 @@ class PotentialField:
         line = False            # flown along the line to the goal (:func:`along_line`)
         if goal != self._goal:
             self.yield_gave_up = False
+            self.beats_on = False
             self._t_unlimited_s = t_s
             self._leg_steered = False
         waits = p.yield_walkers and not self.yield_gave_up
+        beaten: frozenset[str] = frozenset()
+        mapped = obstacles
+        if self.beats_on:
+            mapped, beaten = self._beats(px, py, obstacles)
         if p.plan_routes and route and obstacles:
             # yielding to walkers, routes go round the still boxes only (the walkers are
-            # waited for along the way)
-            carrot = self.router.update(t_s, (px, py), goal, obstacles if all_still or not waits
+            # waited for along the way); given up, round the walkers' beats when known
+            carrot = self.router.update(t_s, (px, py), goal, mapped if all_still or not waits
                                         else _still(obstacles, p))
         elif self.router.route is not None:
             self.router.reset()
@@ -559,11 +569,26 @@ class PotentialField:
                 self.router.force_replan()
                 self.yielder.reset()
                 yo = NO_YIELD
+                if p.plan_routes:
+                    # round the beats of the walkers pacing to and fro, when a way round
+                    # them all exists: never where a walker may be (a sweep is where it
+                    # will be over predict_s: the drone stepped round into the next
+                    # walker's way, between two lanes)
+                    mapped, beaten = self._beats(px, py, obstacles)
+                    if beaten and plan((px, py), goal, planning_boxes(
+                            mapped, self.router.p, self.router.p.clearance_min_m),
+                            self.router.room) is not None:
+                        self.beats_on = True
+                        self.beat_legs += 1
+                        carrot = self.router.update(t_s, (px, py), goal, mapped)
+                    else:
+                        beaten = frozenset()
         if yo.limit_mps is None or yo.limit_mps < 0.0:
             self._t_unlimited_s = t_s
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
-        kept_clear = yo.planned | yo.clear     # the plan keeps clear of these walkers
+        # the plan keeps clear of these walkers (the yield's, or a route round their beats)
+        kept_clear = yo.planned | yo.clear | beaten
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides, kept_clear, safe) \
             if obstacles and not (all_still and not self._threat_sides) else []
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
@@ -646,6 +671,26 @@ class PotentialField:
         steered = t_s - self._t_steered_s < STEER_SETTLE_S
         return _new_output(cmd, (rx, ry), s, self.escape_side != 0, min_clear, ahead,
                            tuple(found) if found else (), steered, yo.limit_mps)
+
+    def _beats(self, px: float, py: float, obstacles: Sequence[Obstacle]
+               ) -> tuple[list[Obstacle], frozenset[str]]:
+        """The map with each walker pacing between two seen turns, on its beat, replaced by
+        its beat (:func:`mocapnav.core.route.beat_box`, a still box), and the names of those
+        the drone is clear of (hull outside the beat): a route round the beat keeps clear of
+        them, so they are no threat while they keep to it. A walker that left its beat, or
+        whose beat holds the drone, is the threats' as before."""
+        mapped: list[Obstacle] = []
+        names = []
+        hull = self.p.hull_radius_m
+        for ob in obstacles:
+            beat = beat_box(ob) if len(ob.turns_w_m) >= 2 else None
+            if beat is None or not on_beat(ob, beat):
+                mapped.append(ob)
+                continue
+            mapped.append(beat)
+            if clearance_m(px, py, beat, hull) > 0.0:
+                names.append(ob.name)
+        return mapped, frozenset(names)
 
     def _escape_direction(self, px: float, py: float, obstacles: Sequence[Obstacle],
                           gx: float, gy: float) -> tuple[float, float] | None:

@@ -10,6 +10,9 @@ targets it was that shape's bounding box, which made every route round a corner 
 ``0.41 r`` longer than it needs to be). A moving box (``|v| >= moving_min_mps``) is planned around
 as the box it sweeps over the next ``predict_s``: aligned with its velocity, centred at
 ``c + v predict_s / 2``, ``|v| predict_s`` longer.
+A walker pacing to and fro may instead be given as its *beat* (:func:`beat_box`, a still
+box: from one seen turn to the other, its box beyond each, ``BEAT_PAD_M`` all round), which
+:mod:`mocapnav.core.avoidance` does on a leg that gave up waiting for walkers.
 
 **The graph.** Visibility graph: the drone, the goal and, per corner of every box,
 ``ARC_NODES`` points of the polygon circumscribing its rounded corner at ``r + CORNER_PAD_M``
@@ -190,6 +193,49 @@ def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: f
         out.append(_new_box(ob.c_w_m[0] + ux * half_sweep, ob.c_w_m[1] + uy * half_sweep, ux, uy,
                             hs, across, r, math.hypot(hs, across) + r + FAR_SLACK_M))
     return out
+
+
+BEAT_PAD_M = 0.1   # a beat reaches this far past the turns seen and beside the line between
+#                    them (a turn is read a few frames after it; a person sways)
+
+
+def beat_box(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> Obstacle | None:
+    """The still box a walker pacing to and fro between its two seen turns sweeps (its own
+    name; world frame, metres): along the line between the turns, from one turn to the other
+    plus the walker's box beyond each and ``pad_m``, as wide as the walker's box across that
+    line plus ``pad_m`` each side. None with fewer than two turns seen, or two that coincide.
+    A route round it keeps clear of the walker for as long as it keeps to its beat
+    (:func:`on_beat`)."""
+    if len(ob.turns_w_m) < 2:
+        return None
+    (ax, ay), (bx, by) = ob.turns_w_m[0], ob.turns_w_m[1]
+    n = math.hypot(bx - ax, by - ay)
+    if n == 0.0:
+        return None
+    ux, uy = (bx - ax) / n, (by - ay) / n
+    heading = math.atan2(uy, ux)
+    a = ob.yaw_w_rad - heading                      # the box's x axis in the beat's frame
+    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
+    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+    return Obstacle(ob.name, (0.5 * (ax + bx), 0.5 * (ay + by)),
+                    (n + 2.0 * (along + pad_m), 2.0 * (across + pad_m)), heading)
+
+
+def on_beat(ob: Obstacle, beat: Obstacle, pad_m: float = BEAT_PAD_M) -> bool:
+    """Is walker ``ob``'s centre still on the line of ``beat`` (:func:`beat_box`), between its
+    turns extended by ``pad_m`` and within ``pad_m`` of the line?"""
+    c, s = math.cos(beat.yaw_w_rad), math.sin(beat.yaw_w_rad)
+    dx, dy = ob.c_w_m[0] - beat.c_w_m[0], ob.c_w_m[1] - beat.c_w_m[1]
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    a = ob.yaw_w_rad - beat.yaw_w_rad
+    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
+    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+    half_line = 0.5 * beat.size_m[0] - along - pad_m     # half the turns' distance
+    off_line = 0.5 * beat.size_m[1] - across              # pad_m, as beat_box made it
+    slack = 1e-9
+    return abs(lx) <= half_line + pad_m + slack and abs(ly) <= off_line + slack
 
 
 def _free(boxes: Sequence[_Box], a: Point, e: Point, shrink: Sequence[Point]) -> bool:

@@ -19,6 +19,7 @@ from mocapnav.core.avoidance import (
     surface_offset,
 )
 from mocapnav.core.pid import PidGains, PositionController
+from mocapnav.core.route import BEAT_PAD_M
 from mocapnav.core.types import Estimate, Obstacle, Setpoint, VelocityCommand
 
 # unit tests pin their numbers (the thesis-like tuning); the closed-loop tests use the defaults
@@ -408,3 +409,31 @@ def test_moving_min_mps_zero_flies_past_still_and_moving_boxes() -> None:
         p = (0.0, -0.5 + 0.05 * k, 1.0)
         out = field.update(0.1 * k, p, math.pi / 2, (0.0, 2.0, 1.0), cmd, obstacles)
         assert all(math.isfinite(c) for c in out.command.v_b_mps)
+
+
+def test_a_walker_gone_round_by_its_beat_is_no_threat_until_it_leaves_the_beat() -> None:
+    """A leg that gave up waiting and goes round the walkers' beats: a walker pacing between
+    (-1.2, 0) and (1.2, 0), heading for its turn beside the drone, pushes nothing while it keeps
+    to its beat and the drone is outside it; 0.3 m off its line it is a threat again, and
+    the route goes round its beat (outside the beat grown by the hull), not round its sweep."""
+    cmd = VelocityCommand((0.3, 0.0, 0.0), 0.0)
+    turns = ((-1.2, 0.0), (1.2, 0.0))
+    drone, goal = (1.6, -0.65, 1.0), (1.6, 1.6, 1.0)
+
+    def step(c, beats=True):
+        field = PotentialField(DEFAULT)
+        walker = Obstacle("walker", c, (0.4, 0.4), 0.0, (0.35, 0.0), turns)
+        field.update(0.0, drone, 0.0, goal, cmd, [walker])     # the leg begins
+        field.yield_gave_up = True    # as the give-up leaves them (end to end:
+        field.beats_on = beats        # tests/e2e/test_crowds.py)
+        return field.update(0.02, drone, 0.0, goal, cmd, [walker])
+
+    assert [th.name for th in step((1.0, 0.0), beats=False).threats] == ["walker"]
+    on = step((1.0, 0.0))
+    assert on.threats == ()
+    assert len(on.route_w_m) >= 2, on.route_w_m
+    for x, y in on.route_w_m[:-1]:
+        assert abs(y) > 0.2 + BEAT_PAD_M + DEFAULT.hull_radius_m or \
+            abs(x) > 1.4 + BEAT_PAD_M + DEFAULT.hull_radius_m, on.route_w_m
+    off = step((1.0, -0.3))
+    assert [th.name for th in off.threats] == ["walker"]

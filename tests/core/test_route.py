@@ -12,9 +12,12 @@ from hypothesis import strategies as st
 from mocapnav.core.avoidance import clearance_m
 from mocapnav.core.geofence import GeofenceParams
 from mocapnav.core.route import (
+    BEAT_PAD_M,
     RouteFollower,
     RouteParams,
+    beat_box,
     fence_room,
+    on_beat,
     plan,
     planning_boxes,
     route_length,
@@ -284,3 +287,47 @@ def test_moving_min_mps_zero_plans_round_a_box_standing_still() -> None:
     (box,) = planning_boxes([Obstacle("b", (2.0, 0.0), (0.4, 0.4))], p, 0.35)
     (same,) = planning_boxes([Obstacle("b", (2.0, 0.0), (0.4, 0.4))], RouteParams(), 0.35)
     assert box == same
+
+
+# -- a walker's beat ------------------------------------------------------------------------
+@given(ax=st.floats(-2, 2), ay=st.floats(-2, 2), heading=st.floats(-math.pi, math.pi),
+       length=st.floats(0.2, 3.0), yaw=st.floats(-math.pi, math.pi),
+       sx=st.floats(0.1, 0.8), sy=st.floats(0.1, 0.8), k=st.floats(0.0, 1.0))
+@settings(max_examples=200, deadline=None)
+def test_a_beat_holds_the_walker_anywhere_between_its_turns(ax, ay, heading, length, yaw, sx,
+                                                            sy, k) -> None:
+    """Wherever between its two turns the walker is, its whole box lies inside the beat
+    (checked on the box's corners, computed here in the world frame), at least BEAT_PAD_M
+    inside across the line and past each end; and it is on its beat."""
+    bx, by = ax + length * math.cos(heading), ay + length * math.sin(heading)
+    c = (ax + k * (bx - ax), ay + k * (by - ay))
+    walker = Obstacle("w", c, (sx, sy), yaw, (0.3, 0.0), ((ax, ay), (bx, by)))
+    beat = beat_box(walker)
+    assert beat is not None and beat.name == "w" and beat.v_w_mps == (0.0, 0.0)
+    assert on_beat(walker, beat)
+    cb, sb = math.cos(beat.yaw_w_rad), math.sin(beat.yaw_w_rad)
+    for ux, uy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
+        lx, ly = 0.5 * sx * ux, 0.5 * sy * uy
+        wx = c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly
+        wy = c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly
+        dx, dy = wx - beat.c_w_m[0], wy - beat.c_w_m[1]
+        along, across = cb * dx + sb * dy, -sb * dx + cb * dy
+        assert abs(along) <= 0.5 * beat.size_m[0] - BEAT_PAD_M + 1e-9
+        assert abs(across) <= 0.5 * beat.size_m[1] - BEAT_PAD_M + 1e-9
+
+
+def test_a_beat_needs_two_distinct_turns_and_a_walker_keeping_to_it() -> None:
+    w = Obstacle("w", (0.0, 0.0), (0.4, 0.4), 0.0, (0.3, 0.0), ((-1.0, 0.0),))
+    assert beat_box(w) is None                                  # one turn seen
+    assert beat_box(Obstacle("w", (0.0, 0.0), (0.4, 0.4), 0.0, (0.3, 0.0),
+                             ((1.0, 0.0), (1.0, 0.0)))) is None  # the same point twice
+    w = Obstacle("w", (0.0, 0.0), (0.4, 0.4), 0.0, (0.3, 0.0), ((-1.2, 0.0), (1.2, 0.0)))
+    beat = beat_box(w)
+    assert beat is not None
+    assert beat.c_w_m == pytest.approx((0.0, 0.0))
+    assert beat.size_m == pytest.approx((2.4 + 0.4 + 2 * BEAT_PAD_M, 0.4 + 2 * BEAT_PAD_M))
+    near = BEAT_PAD_M - 0.01
+    for c, on in (((1.2 + near, 0.0), True), ((1.2 + BEAT_PAD_M + 0.02, 0.0), False),
+                  ((0.0, near), True), ((0.0, -BEAT_PAD_M - 0.02), False)):
+        moved = Obstacle("w", c, (0.4, 0.4), 0.0, (0.3, 0.0), w.turns_w_m)
+        assert on_beat(moved, beat) is on, c

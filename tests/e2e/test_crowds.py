@@ -148,3 +148,46 @@ def test_a_walker_across_the_way_is_waited_for_not_stepped_round(tmp_path: Path,
 def _with_yield(cfg: Config, wait: bool) -> Config:
     from dataclasses import replace
     return replace(cfg, avoidance=replace(cfg.avoidance, yield_walkers=wait))
+
+
+# Two walkers pacing across a 3.2 m there-and-back 0.6 m apart (the campaign's two_walkers
+# layout_041, layout seed 0): their lanes overlap, so the crossing needs both away at once,
+# which the prediction rarely finds. After YIELD_MAX_S of waiting the leg steps round them;
+# round their sweeps (where they will be over predict_s) the drone ended between the two
+# lanes and was run into (on fee2218: 5 collisions, -0.41 m, a timeout). Round their beats
+# (between the turns each was seen to make) it keeps clear of both.
+TWO_WALKERS = """name: two_walkers_041
+waypoints:
+  - {x_m: 0.0, y_m: -1.6, z_m: 1.0, yaw_deg: 90.0, hold_s: 0.5}
+  - {x_m: 0.0, y_m: 1.6, z_m: 1.0, hold_s: 0.5}
+  - {x_m: 0.0, y_m: 1.6, z_m: 1.0, yaw_deg: -90.0, hold_s: 0.5}
+  - {x_m: 0.0, y_m: -1.6, z_m: 1.0, hold_s: 0.5}
+tolerance: {position_m: 0.2, yaw_deg: 8.6}
+on_finish: land
+timeout_s: 120.0
+obstacles:
+  - {name: box1, size_m: [0.4, 0.4], x_m: 0.665, y_m: -0.755, yaw_deg: 76.52}
+  - {name: box2, size_m: [0.4, 0.4], x_m: 0.056, y_m: -0.743, yaw_deg: 68.726}
+  - {name: box3, size_m: [0.4, 0.4], x_m: -0.745, y_m: -0.652, yaw_deg: 66.926}
+  - {name: walker1, size_m: [0.4, 0.4], speed_mps: 0.364,
+     path_m: [[1.2, -0.002], [-1.2, -0.002]]}
+  - {name: walker2, size_m: [0.4, 0.4], speed_mps: 0.362,
+     path_m: [[-1.2, 0.601], [1.2, 0.601]]}
+sim:
+  start: {x_m: 0.0, y_m: -1.6, z_m: 0.0, yaw_deg: 90.0}
+"""
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_two_walkers_with_overlapping_lanes_are_gone_round_by_their_beats(
+        tmp_path: Path, seed: int) -> None:
+    mission, r = _fly(tmp_path, TWO_WALKERS, seed)
+    s = r.summary()
+    assert s["completed"] and s["reason"] == "completed", s
+    assert s["waypoints_reached"] == 4 and s["collisions"] == 0, s
+    tr = truth_arrays(r.sim)
+    walkers = [ob for ob in mission.obstacles if ob.name.startswith("walker")]
+    clear = min(clearance_m(p[0], p[1], w.at(t), 0.3)
+                for t, p in zip(tr["t_s"], tr["p_w_m"]) for w in walkers)
+    assert clear >= 0.15, clear
+    assert r.flight.supervisor.avoider.beat_legs >= 1     # the way round was the beats'
