@@ -323,8 +323,10 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
     stop closing for a moment); it is updated in place. A new threat's side: away from the
     still obstacles when one side has no room (clearance < ``route_clearance_min_m`` at
     ``DODGE_PROBE_M``), else the side of its path the drone is on, else toward the goal, else
-    left. A kept side changes once per encounter, to a side with room, when the drone is
-    ``SIDE_FLIP_M`` across the walker's path from it or it has no room left. A walker in
+    left; but the side the drone is clearly on when it is too near to cross the walker's path
+    (:func:`_too_near_to_cross`). A kept side changes once per encounter, to a side with
+    room, when the drone is ``SIDE_FLIP_M`` across the walker's path from it or it has no
+    room left (not across the walker's path when it is too near for that). A walker in
     ``yielded`` (the yield's plan keeps clear of it, :mod:`mocapnav.core.yielding`) whose
     closest approach keeps ``safe_m`` weighs as one ``influence_m - yield_clearance_m``
     farther; with ``safe_m`` -inf (the drone crosses ahead of it at full speed, or backs out
@@ -360,7 +362,7 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
         lx, ly = -voy / norm, vox / norm            # left of the obstacle's path
         flipped = False
         if kept is None:
-            side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p)
+            side = _choose_side(px, py, lx, ly, ob, goal_w_m, obstacles, p, t)
         else:       # the same side of the room (a walker that turned round flips its left)
             side = 1 if lx * kept[0][0] + ly * kept[0][1] >= 0.0 else -1
             # ... unless the drone is now clearly on the other side of the walker's path
@@ -369,9 +371,12 @@ def threats(t_s: float, px: float, py: float, goal_w_m: Sequence[float],
             # (once per encounter: two reasons taking turns would dither)
             offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
             flipped = kept[2]
+            # (never across the walker's path when it is too near for that: the drone on the
+            # kept side of it stays there)
             if not flipped and (offset * side < -SIDE_FLIP_M
                     or not _room(px, py, side * lx, side * ly, obstacles, p, ob.name)) \
-                    and _room(px, py, -side * lx, -side * ly, obstacles, p, ob.name):
+                    and _room(px, py, -side * lx, -side * ly, obstacles, p, ob.name) \
+                    and not (offset * side > MISS_DEAD_M and _too_near_to_cross(ob, offset, t, p)):
                 side, flipped = -side, True
         n = (side * lx, side * ly)
         sides[ob.name] = (n, t_s, flipped)
@@ -387,15 +392,42 @@ def _room(px: float, py: float, nx: float, ny: float, obstacles: Sequence[Obstac
         >= p.route_clearance_min_m
 
 
+def _too_near_to_cross(ob: Obstacle, offset_m: float, t_ca_s: float, p: AvoidanceParams
+                       ) -> bool:
+    """Would a drone ``offset_m`` beside moving ``ob``'s path (its closest approach
+    ``t_ca_s`` away) still be in the walker's way when it arrives, were it to cross to the
+    other side at the field's output bound? Crossing takes ``(across + hull + |offset|) /
+    out_max_mps``; the walker's box reaches the hull ``(along + hull) / |v|`` before its
+    closest approach (``across``, ``along``: its box's half extents across and along its
+    path)."""
+    vx, vy = ob.v_w_mps
+    speed = math.hypot(vx, vy)
+    if speed == 0.0 or p.out_max_mps <= 0.0:
+        return True
+    a = ob.yaw_w_rad - math.atan2(vy, vx)
+    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
+    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+    hull = p.hull_radius_m
+    return (across + hull + abs(offset_m)) / p.out_max_mps > t_ca_s - (along + hull) / speed
+
+
 def _choose_side(px: float, py: float, lx: float, ly: float, ob: Obstacle,
                  goal_w_m: Sequence[float], obstacles: Sequence[Obstacle],
-                 p: AvoidanceParams) -> int:
+                 p: AvoidanceParams, t_ca_s: float = math.inf) -> int:
+    """A new threat's side (:func:`threats`); ``t_ca_s``: the time to its closest approach.
+    A drone clearly on one side of the walker's path stays on it when crossing ahead of the
+    walker could not be done in time (:func:`_too_near_to_cross`), whatever the room on
+    either side: the room is judged ``DODGE_PROBE_M`` out, and the way across is through the
+    walker."""
+    offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
+    if abs(offset) > MISS_DEAD_M and _too_near_to_cross(ob, offset, t_ca_s, p):
+        return 1 if offset > 0.0 else -1
     room_l = _free_room(px + DODGE_PROBE_M * lx, py + DODGE_PROBE_M * ly, obstacles, p, ob.name)
     room_r = _free_room(px - DODGE_PROBE_M * lx, py - DODGE_PROBE_M * ly, obstacles, p, ob.name)
     tight = p.route_clearance_min_m
     if (room_l < tight) != (room_r < tight):
         return 1 if room_l > room_r else -1
-    offset = (px - ob.c_w_m[0]) * lx + (py - ob.c_w_m[1]) * ly
     if abs(offset) > MISS_DEAD_M:
         return 1 if offset > 0.0 else -1
     toward = (goal_w_m[0] - px) * lx + (goal_w_m[1] - py) * ly

@@ -12,7 +12,9 @@ in that tree. A deliberate change to what the field does changes it: say so in t
 and take the new digest. Taken again for issue 18's fifth round (branch h-crowds: routes
 0.25 m clear, ``core.route.shortcut``, ``YieldOutput.clear``); with those three undone
 (``route_clearance_m=0.35``, ``shortcut`` False, ``clear`` empty) the field gives cb57819's
-``bdc3b127...`` still."""
+``bdc3b127...`` still. Taken again for the side of a dodge kept when the walker is too near
+to cross its path (``avoidance._too_near_to_cross``); with it always False the field gives
+the digest before it, ``ff0f7840...``, still."""
 
 from __future__ import annotations
 
@@ -35,7 +37,7 @@ from mocapnav.core.avoidance import (
 )
 from mocapnav.core.types import Obstacle, VelocityCommand
 
-DIGEST = "ff0f7840c2f894ec06b5d06ddf823513cae4beec30caaab2981ed2a50b2a503b"
+DIGEST = "d78cde5473c3c538e99b1fcac988dcd5ab11fe3510f32e8d05f021ae3fb0ba83"
 
 
 def _h(x: object) -> str:

@@ -187,3 +187,33 @@ def test_the_side_in_another_walkers_way_is_avoided() -> None:
     assert th.name == "walker" and th.n_w == pytest.approx((-1.0, 0.0))
     (alone,) = threats(0.0, 0.1, 0.0, (0.0, 0.0), [w], P, {})
     assert alone.n_w == pytest.approx((1.0, 0.0))
+
+
+# The crowded campaign's layout_046 (layout seed 1): the drone 0.30 m past a walker's path, in
+# its way, box2 0.6 m out on its own side. The room rule alone sent it back across the walker's
+# path ahead of the walker, which ran into it (-0.070 m).
+BOX2 = Obstacle("box2", (-0.735, 0.793), (0.4, 0.4), math.radians(21.661))
+
+
+@pytest.mark.parametrize("walker_x", [-0.87, -0.6])
+def test_a_drone_in_a_walkers_way_stays_on_its_side_when_too_near_to_cross(walker_x) -> None:
+    walker = Obstacle("walker1", (walker_x, -0.042), (0.4, 0.4), 0.0, (0.27, 0.0))
+    (th,) = threats(0.0, -0.2, 0.26, (0.0, 1.6), [walker, BOX2], P, {})
+    assert th.n_w[1] > 0.99, th            # aside on its own side (+y), not back across
+
+
+def test_a_far_walker_still_gets_the_side_with_room() -> None:
+    """The same drone and box with the walker 2.4 m off: there is time to cross its path
+    ahead of it, and the side with room is chosen, as before."""
+    walker = Obstacle("walker1", (-2.6, -0.042), (0.4, 0.4), 0.0, (0.27, 0.0))
+    (th,) = threats(0.0, -0.2, 0.26, (0.0, 1.6), [walker, BOX2], P, {})
+    assert th.n_w[1] < -0.99, th
+
+
+def test_a_kept_side_is_not_flipped_across_a_walker_too_near() -> None:
+    """A dodge kept on the drone's own side whose room ran out (box2) is not flipped across
+    the walker's path while the walker is too near for that."""
+    walker = Obstacle("walker1", (-0.87, -0.042), (0.4, 0.4), 0.0, (0.27, 0.0))
+    sides = {"walker1": ((0.0, 1.0), 0.0, False)}
+    (th,) = threats(0.1, -0.2, 0.26, (0.0, 1.6), [walker, BOX2], P, sides)
+    assert th.n_w[1] > 0.99 and sides["walker1"][2] is False, (th, sides)
