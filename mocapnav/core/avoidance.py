@@ -42,7 +42,15 @@ from dataclasses import dataclass
 
 from mocapnav.core.avoidance_params import AvoidanceParams
 from mocapnav.core.records import fast_new
-from mocapnav.core.route import Room, RouteFollower, beat_box, on_beat, plan, planning_boxes
+from mocapnav.core.route import (
+    Room,
+    RouteFollower,
+    beat_box,
+    half_extents,
+    on_beat,
+    plan,
+    planning_boxes,
+)
 from mocapnav.core.types import Obstacle, VelocityCommand, new_velocity_command
 from mocapnav.core.yielding import NO_YIELD, Yielder
 
@@ -404,10 +412,7 @@ def _too_near_to_cross(ob: Obstacle, offset_m: float, t_ca_s: float, p: Avoidanc
     speed = math.hypot(vx, vy)
     if speed == 0.0 or p.out_max_mps <= 0.0:
         return True
-    a = ob.yaw_w_rad - math.atan2(vy, vx)
-    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
-    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
-    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+    along, across = half_extents(ob, math.atan2(vy, vx))
     hull = p.hull_radius_m
     return (across + hull + abs(offset_m)) / p.out_max_mps > t_ca_s - (along + hull) / speed
 
@@ -620,7 +625,9 @@ class PotentialField:
         self._yielding = yo.limit_mps is not None
         safe = -math.inf if yo.limit_mps is None or yo.limit_mps < 0.0 else YIELD_SAFE_M
         # the plan keeps clear of these walkers (the yield's, or a route round their beats)
-        kept_clear = yo.planned | yo.clear | beaten
+        kept_clear = yo.planned | yo.clear
+        if beaten:
+            kept_clear |= beaten
         found = threats(t_s, px, py, goal, obstacles, p, self._threat_sides, kept_clear, safe) \
             if obstacles and not (all_still and not self._threat_sides) else []
         if carrot is not None and found and any(th.w >= THREAT_TAKEOVER for th in found):
@@ -715,8 +722,8 @@ class PotentialField:
         names = []
         hull = self.p.hull_radius_m
         for ob in obstacles:
-            beat = beat_box(ob) if len(ob.turns_w_m) >= 2 else None
-            if beat is None or not on_beat(ob, beat):
+            beat = beat_box(ob)
+            if beat is None or not on_beat(ob):
                 mapped.append(ob)
                 continue
             mapped.append(beat)

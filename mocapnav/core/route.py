@@ -170,6 +170,15 @@ def _blocks(b: _Box, a: Point, e: Point, r: float) -> bool:
     return math.hypot(px + u * sx - cx, py + u * sy - cy) < r
 
 
+def half_extents(ob: Obstacle, heading_rad: float) -> tuple[float, float]:
+    """Half extents of ``ob``'s box along and across the direction ``heading_rad`` (world
+    frame, radians; metres): the half sides projected on it."""
+    a = ob.yaw_w_rad - heading_rad                  # the box's x axis in that direction's frame
+    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
+    return (abs(hx * math.cos(a)) + abs(hy * math.sin(a)),
+            abs(hx * math.sin(a)) + abs(hy * math.cos(a)))
+
+
 def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: float
                    ) -> list[_Box]:
     """The inflated map: static boxes as they are, moving ones as the box they sweep."""
@@ -185,9 +194,7 @@ def planning_boxes(obstacles: Sequence[Obstacle], p: RouteParams, clearance_m: f
                                 math.hypot(hx, hy) + r + FAR_SLACK_M))
             continue
         ux, uy = vx / speed, vy / speed
-        a = ob.yaw_w_rad - math.atan2(uy, ux)          # the box's x axis in the sweep frame
-        along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
-        across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+        along, across = half_extents(ob, math.atan2(uy, ux))
         half_sweep = 0.5 * speed * p.predict_s
         hs = along + half_sweep
         out.append(_new_box(ob.c_w_m[0] + ux * half_sweep, ob.c_w_m[1] + uy * half_sweep, ux, uy,
@@ -212,30 +219,27 @@ def beat_box(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> Obstacle | None:
     n = math.hypot(bx - ax, by - ay)
     if n == 0.0:
         return None
-    ux, uy = (bx - ax) / n, (by - ay) / n
-    heading = math.atan2(uy, ux)
-    a = ob.yaw_w_rad - heading                      # the box's x axis in the beat's frame
-    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
-    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
-    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
+    heading = math.atan2((by - ay) / n, (bx - ax) / n)
+    along, across = half_extents(ob, heading)
     return Obstacle(ob.name, (0.5 * (ax + bx), 0.5 * (ay + by)),
                     (n + 2.0 * (along + pad_m), 2.0 * (across + pad_m)), heading)
 
 
-def on_beat(ob: Obstacle, beat: Obstacle, pad_m: float = BEAT_PAD_M) -> bool:
-    """Is walker ``ob``'s centre still on the line of ``beat`` (:func:`beat_box`), between its
-    turns extended by ``pad_m`` and within ``pad_m`` of the line?"""
-    c, s = math.cos(beat.yaw_w_rad), math.sin(beat.yaw_w_rad)
-    dx, dy = ob.c_w_m[0] - beat.c_w_m[0], ob.c_w_m[1] - beat.c_w_m[1]
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
-    a = ob.yaw_w_rad - beat.yaw_w_rad
-    hx, hy = 0.5 * ob.size_m[0], 0.5 * ob.size_m[1]
-    along = abs(hx * math.cos(a)) + abs(hy * math.sin(a))
-    across = abs(hx * math.sin(a)) + abs(hy * math.cos(a))
-    half_line = 0.5 * beat.size_m[0] - along - pad_m     # half the turns' distance
-    off_line = 0.5 * beat.size_m[1] - across              # pad_m, as beat_box made it
+def on_beat(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> bool:
+    """Is walker ``ob``'s centre still on the line between its two seen turns (within
+    ``pad_m`` of it, and of the stretch between them), so that its box is inside its
+    :func:`beat_box`? False with fewer than two turns seen."""
+    if len(ob.turns_w_m) < 2:
+        return False
+    (ax, ay), (bx, by) = ob.turns_w_m[0], ob.turns_w_m[1]
+    n = math.hypot(bx - ax, by - ay)
+    if n == 0.0:
+        return False
+    ux, uy = (bx - ax) / n, (by - ay) / n
+    dx, dy = ob.c_w_m[0] - ax, ob.c_w_m[1] - ay
+    s = dx * ux + dy * uy                 # along the line from the first turn, metres
     slack = 1e-9
-    return abs(lx) <= half_line + pad_m + slack and abs(ly) <= off_line + slack
+    return -pad_m - slack <= s <= n + pad_m + slack and abs(dy * ux - dx * uy) <= pad_m + slack
 
 
 def _free(boxes: Sequence[_Box], a: Point, e: Point, shrink: Sequence[Point]) -> bool:

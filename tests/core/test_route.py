@@ -304,7 +304,7 @@ def test_a_beat_holds_the_walker_anywhere_between_its_turns(ax, ay, heading, len
     walker = Obstacle("w", c, (sx, sy), yaw, (0.3, 0.0), ((ax, ay), (bx, by)))
     beat = beat_box(walker)
     assert beat is not None and beat.name == "w" and beat.v_w_mps == (0.0, 0.0)
-    assert on_beat(walker, beat)
+    assert on_beat(walker)
     cb, sb = math.cos(beat.yaw_w_rad), math.sin(beat.yaw_w_rad)
     for ux, uy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
         lx, ly = 0.5 * sx * ux, 0.5 * sy * uy
@@ -330,4 +330,4 @@ def test_a_beat_needs_two_distinct_turns_and_a_walker_keeping_to_it() -> None:
     for c, on in (((1.2 + near, 0.0), True), ((1.2 + BEAT_PAD_M + 0.02, 0.0), False),
                   ((0.0, near), True), ((0.0, -BEAT_PAD_M - 0.02), False)):
         moved = Obstacle("w", c, (0.4, 0.4), 0.0, (0.3, 0.0), w.turns_w_m)
-        assert on_beat(moved, beat) is on, c
+        assert on_beat(moved) is on, c
