@@ -41,26 +41,6 @@ def test_the_demo_encoder_s_fast_path_gives_the_checked_bytes(state, minor, batt
     assert nd._encode_demo(demo) == expected
 
 
-@settings(max_examples=800, deadline=None)
-@given(st.one_of(INT, st.sampled_from([nd.DroneStateBit.FLYING, 0x400])), INT, STATE, INT, INT,
-       FLOAT, FLOAT, FLOAT, FLOAT,
-       st.one_of(st.tuples(FLOAT, FLOAT, FLOAT), st.just((0.1, 0.2)), st.just([0.0] * 3)),
-       INT)
-def test_a_demo_packet_from_plain_values_is_encode_navdata_s(state_word, sequence, state,
-                                                             minor, battery, theta, phi, psi,
-                                                             alt, v, frames) -> None:
-    fields = (state, minor, battery, theta, phi, psi, alt, v, frames)
-    try:
-        expected = nd.encode_navdata(nd.NavdataPacket(state_word, sequence, 0,
-                                                      nd.NavdataDemo(*fields)))
-    except (ArdroneError, TypeError) as e:
-        with pytest.raises(type(e)) as got:
-            nd.encode_demo_navdata(state_word, sequence, *fields)
-        assert str(got.value) == str(e)
-        return
-    assert nd.encode_demo_navdata(state_word, sequence, *fields) == expected
-
-
 def _checked_decode_demo(data: bytes, offset: int) -> nd.NavdataDemo:
     """_decode_demo without its fast path: the checks, then the same values."""
     (_, _, ctrl, battery, theta, phi, psi, alt_mm, vx, vy, vz, frames) = nd._DEMO.unpack_from(

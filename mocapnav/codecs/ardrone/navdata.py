@@ -323,16 +323,9 @@ def _encode_demo_fast(demo: NavdataDemo) -> bytes | None:
     """:func:`_encode_demo_checked`'s bytes for plain floats and ints in range, with the same
     arithmetic (``+ 0.0`` where _finite_real adds it: -0.0 goes out as 0.0), the checks left
     to the struct (a value it cannot take raises there); None: the checked path decides."""
-    fields = _demo_fields_fast(demo.ctrl_state, demo.ctrl_minor, demo.battery_pct,
-                               demo.theta_rad, demo.phi_rad, demo.psi_rad, demo.altitude_m,
-                               demo.v_b_frd_mps, demo.frame_count)
-    return None if fields is None else fields + _DEMO_PAD
-
-
-def _demo_fields_fast(state: object, minor: object, battery: object, theta: object,
-                      phi: object, psi: object, alt: object, velocity: object,
-                      frames: object) -> bytes | None:
-    """:func:`_encode_demo_fast` of a demo's fields, without the zeroed camera fields."""
+    state, minor, battery = demo.ctrl_state, demo.ctrl_minor, demo.battery_pct
+    theta, phi, psi, alt = demo.theta_rad, demo.phi_rad, demo.psi_rad, demo.altitude_m
+    velocity, frames = demo.v_b_frd_mps, demo.frame_count
     if not (type(minor) is int and type(battery) is int and type(frames) is int
             and type(theta) is float and type(phi) is float and type(psi) is float
             and type(alt) is float and type(velocity) is tuple and len(velocity) == 3):
@@ -349,35 +342,11 @@ def _demo_fields_fast(state: object, minor: object, battery: object, theta: obje
     if (t - t) + (f - f) + (p - p) + (a - a) + (x - x) + (y - y) + (z - z) != 0.0:
         return None   # an input or its scaled value not finite
     try:
-        return _DEMO.pack(_TAG_DEMO, _DEMO_SIZE, (state._value_ << 16) | minor, battery,
-                          t, f, p, round(a), x, y, z, frames)
+        fields = _DEMO.pack(_TAG_DEMO, _DEMO_SIZE, (state._value_ << 16) | minor, battery,
+                            t, f, p, round(a), x, y, z, frames)
     except (struct.error, OverflowError):
         return None   # out of a field's range: the checked path says which
-
-
-def encode_demo_navdata(drone_state: int, sequence: int, ctrl_state: ControlState,
-                        ctrl_minor: int, battery_pct: int, theta_rad: float, phi_rad: float,
-                        psi_rad: float, altitude_m: float,
-                        v_b_frd_mps: tuple[float, float, float], frame_count: int) -> bytes:
-    """``encode_navdata(NavdataPacket(drone_state, sequence, 0, NavdataDemo(ctrl_state, ...,
-    frame_count)))``, byte for byte, from plain values: a demo packet (the simulated drone's
-    15 Hz stream) without a packet or a demo object each time, the checksum summed over the
-    header and the demo's fields (its zeroed camera fields add nothing). Values the fast path
-    does not take go through those objects and :func:`encode_navdata`, which gives the same
-    bytes or refuses them as it does."""
-    fields = None
-    if (type(drone_state) is int and type(sequence) is int
-            and 0 <= drone_state <= _UINT32_MAX and 0 <= sequence <= _UINT32_MAX):
-        fields = _demo_fields_fast(ctrl_state, ctrl_minor, battery_pct, theta_rad, phi_rad,
-                                   psi_rad, altitude_m, v_b_frd_mps, frame_count)
-    if fields is None:
-        return encode_navdata(NavdataPacket(drone_state, sequence, 0, NavdataDemo(
-            ctrl_state, ctrl_minor, battery_pct, theta_rad, phi_rad, psi_rad, altitude_m,
-            v_b_frd_mps, frame_count)))
-    head = _HEADER.pack(NAVDATA_MAGIC, drone_state, sequence, 0)
-    return (head + fields + _DEMO_PAD
-            + _CHECKSUM.pack(_TAG_CHECKSUM, _CHECKSUM.size,
-                             (sum(head) + sum(fields)) & _UINT32_MAX))
+    return fields + _DEMO_PAD
 
 
 def _encode_demo_checked(demo: NavdataDemo) -> bytes:

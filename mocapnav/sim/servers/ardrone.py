@@ -85,7 +85,6 @@ from mocapnav.codecs.ardrone import (
     encode_navdata,
     tags_of_mask,
 )
-from mocapnav.codecs.ardrone.navdata import encode_demo_navdata
 from mocapnav.core.types import DroneMode
 from mocapnav.sim.model.ardrone import ArdroneVehicle
 from mocapnav.sim.model.ardrone_sensors import (
@@ -397,10 +396,8 @@ class ArdroneEndpoint:
             return encode_navdata(NavdataPacket(state, self._sequence, 0))
         tags = self.tags_sent()
         self.stream = NavdataStream.DEMO if self.navdata_demo else NavdataStream.FULL
-        if tags == _DEMO_ONLY:   # the demo option alone (the demo stream): no objects for it
-            return encode_demo_navdata(state, self._sequence, *self._demo_fields(vehicle))
         demo = self._demo(vehicle) if NavdataTag.DEMO in tags else None
-        if not tags:
+        if tags <= _DEMO_ONLY:   # nothing but the demo option
             return encode_navdata(NavdataPacket(state, self._sequence, 0, demo))
         r = self.sensors.read(vehicle, now)
         return encode_navdata(NavdataPacket(
@@ -448,20 +445,18 @@ class ArdroneEndpoint:
         """The demo option from the true state, in the drone's conventions: theta + nose up,
         phi + right wing down, psi + clockwise, velocities front-right-down. The velocities are
         what the drone's optical flow measures (biased, noisy), not the truth."""
-        return NavdataDemo(*self._demo_fields(vehicle))
-
-    def _demo_fields(self, vehicle: ArdroneVehicle) -> tuple:
-        """:meth:`_demo`'s fields, in NavdataDemo's order."""
         v_fwd, v_left, _ = vehicle.measured_velocity_b()
-        return (control_state_of_mode(vehicle.mode),                  # ctrl_state
-                0,                                                    # ctrl_minor
-                round(min(100.0, max(0.0, vehicle.battery_pct))),     # battery_pct
-                -vehicle.pitch_fwd_rad,                               # theta_rad
-                -vehicle.roll_left_rad,                               # phi_rad
-                -vehicle.yaw_w_rad,                                   # psi_rad
-                vehicle.z_w_m,                                        # altitude_m
-                (v_fwd, -v_left, -vehicle.vz_w_mps),                  # v_b_frd_mps
-                self._sequence)                                       # frame_count
+        return NavdataDemo(
+            ctrl_state=control_state_of_mode(vehicle.mode),
+            ctrl_minor=0,
+            battery_pct=round(min(100.0, max(0.0, vehicle.battery_pct))),
+            theta_rad=-vehicle.pitch_fwd_rad,
+            phi_rad=-vehicle.roll_left_rad,
+            psi_rad=-vehicle.yaw_w_rad,
+            altitude_m=vehicle.z_w_m,
+            v_b_frd_mps=(v_fwd, -v_left, -vehicle.vz_w_mps),
+            frame_count=self._sequence,
+        )
 
 
 def _altitude(r: SensorReading) -> NavdataAltitude:
