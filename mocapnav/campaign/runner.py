@@ -8,7 +8,6 @@ the :class:`RunSpec` (the mission, the config and the seed), never on where it r
 from __future__ import annotations
 
 import contextlib
-import gc
 import hashlib
 import json
 import logging
@@ -151,16 +150,10 @@ def _fly(spec: RunSpec, log_path: Path | None
          ) -> tuple[FlightResult, Recorder, Injector | None, dict[str, int]]:
     rec = Recorder()
     inj = Injector(spec.faults, spec.cfg) if spec.faults else None
-    try:
-        with _warnings_kept() as kept:
-            result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
-                                   on_snapshot=rec, log_path=log_path,
-                                   on_built=None if inj is None else inj.attach, link=spec.link)
-    finally:
-        # fly() freezes what a flight built (gc.freeze) for its own latency; a worker flies
-        # many: let the collector have the last flight's cycles back
-        gc.unfreeze()
-        gc.collect()
+    with _warnings_kept() as kept:
+        result = fly_simulated(spec.cfg, spec.mission, fast=True, seed=spec.seed,
+                               on_snapshot=rec, log_path=log_path,
+                               on_built=None if inj is None else inj.attach, link=spec.link)
     reason = result.flight.supervisor.reason
     if inj is not None:   # a signal the campaign injected is a result, not a Ctrl-C
         if result.flight.interrupted > inj.signals_sent:

@@ -257,6 +257,37 @@ def _tap(log: FlightLog | None, clock: Clock, channel_rx: str, channel_tx: str,
     return _Tap(log, clock, channel_rx, channel_tx, protocol, peer_host)
 
 
+def _freeze_built(opts: FlightOptions) -> bool:
+    """Move everything built so far out of the cyclic collector's passes (``gc.freeze``)
+    where the flight gains by it. True if the flight's end is to unfreeze it again.
+
+    What is built lives for the whole flight, so a pass over it finds nothing:
+
+    * a command's one flight, whose start-up paused the collector (``fly``;
+      runtime/start_up.py), is frozen and left so: otherwise the collector's first young
+      pass would go over the whole start-up, and the interpreter's exit over all of it again
+      (about 70 ms of a 0.47 s square_xy flight); the process ends with the flight;
+    * a flight on the wall clock in a process that goes on (the Python API, the tests) is
+      frozen for its latency (a gen-2 pass over it was a 15-23 ms stall in
+      bench/loop_latency.py) and unfrozen at its end, so that the next flight's garbage is
+      not kept;
+    * a flight on the simulated clock in a process that goes on (a campaign's worker,
+      ``experiments``, the tests) is not frozen: it has no latency to keep, and unfreezing
+      would leave a full pass over the whole process at every flight's end (a fault
+      campaign of 200 hops took twice the CPU in a process of 600 000 objects);
+    * a process that froze objects of its own keeps them as they are.
+    """
+    if gc.get_freeze_count():
+        return False
+    if start_up.paused():
+        gc.freeze()
+        return False
+    if opts.fast:
+        return False
+    gc.freeze()
+    return True
+
+
 OnBuilt = Callable[[Flight, "SimSetup | None", Network], None]
 """``on_built(flight, setup, net)``: the flight, the built-in simulator's parts (None for a
 lab's systems) and the network both sides use, before the flight runs (the fault campaigns
@@ -321,12 +352,13 @@ async def _fly(cfg: Config, mission: Mission, opts: FlightOptions, seed: int,
             on_built(flight, setup, net)
         if on_start is not None:
             on_start(flight)
-        # everything built so far lives for the whole flight: keep the cyclic collector from
-        # rescanning it (a gen-2 pass over it was a 15-23 ms stall in bench/loop_latency.py),
-        # and run it from here on if the start-up paused it (runtime/start_up.py)
-        gc.freeze()
+        unfreeze = _freeze_built(opts)
         start_up.resume()
-        await flight.run()
+        try:
+            await flight.run()
+        finally:
+            if unfreeze:
+                gc.unfreeze()
         result = FlightResult(flight, setup.sim if setup else None, mission)
     except BaseException:
         if log is not None:
