@@ -5,6 +5,7 @@ cycle between mocapnav's modules. The table is the layer picture of docs/archite
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -101,7 +102,13 @@ def imports(module: str, path: Path) -> list[tuple[int, str]]:
 
 
 imports.others = {}  # type: ignore[attr-defined]
-EDGES = {m: imports(m, p) for m, p in MODULES.items()}
+
+
+@functools.cache
+def edges() -> dict[str, list[tuple[int, str]]]:
+    """Every module's imports of mocapnav (``imports.others`` the rest), parsed once, by the
+    first test that asks (not at collection, in every worker)."""
+    return {m: imports(m, p) for m, p in MODULES.items()}
 
 
 def test_every_module_is_in_a_layer() -> None:
@@ -113,20 +120,21 @@ def test_every_module_is_in_a_layer() -> None:
 def test_imports_point_down(module: str) -> None:
     me = layer(module)
     bad = [f"line {line}: {module} imports {target} ({layer(target)})"
-           for line, target in EDGES[module]
+           for line, target in edges()[module]
            if layer(target) != me and layer(target) not in ALLOWED[me]]
     assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if layer(m) in PURE))
 def test_pure_layers_do_no_io(module: str) -> None:
+    edges()
     bad = [f"line {line}: {target}" for line, target in imports.others[module]  # type: ignore
            if target.split(".")[0] in PURE_FORBIDDEN]
     assert not bad, f"{module} imports I/O or clock modules: {bad}"
 
 
 def test_no_import_cycle_between_modules() -> None:
-    graph = {m: {t for _, t in EDGES[m] if t != m} for m in MODULES}
+    graph = {m: {t for _, t in edges()[m] if t != m} for m in MODULES}
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []

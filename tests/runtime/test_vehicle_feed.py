@@ -29,9 +29,13 @@ from mocapnav.runtime.vehicle_feed import VehicleFeed
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
 
-def _fly(tmp_path: Path, link: str, cfg: Config, name: str = "hover.yaml") -> Path:
+def _fly(tmp_path: Path, link: str, cfg: Config) -> Path:
+    """A 10 s hover at 1 m (missions/hover.yaml's 60 s hold would only repeat it), logged."""
     log = tmp_path / f"{link}.mcap"
-    mission = load_mission(MISSIONS / name, cfg)
+    text = (MISSIONS / "hover.yaml").read_text()
+    assert "hold_s: 60.0" in text
+    (tmp_path / "hover10.yaml").write_text(text.replace("hold_s: 60.0", "hold_s: 10.0"))
+    mission = load_mission(tmp_path / "hover10.yaml", cfg)
     flown = fly(cfg, mission, FlightOptions(Choice("natnet"), Choice(link), fast=True, seed=4,
                                             log_path=log))
     assert flown.summary()["completed"]
