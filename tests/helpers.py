@@ -146,6 +146,15 @@ def write_file(tmp_path: Path, name: str, text: str) -> Path:
     return p
 
 
+def short_hover(tmp_path: Path, hold_s: float = 10.0) -> Path:
+    """missions/hover.yaml with its 60 s hold cut to ``hold_s``, written in ``tmp_path``: for a
+    test that needs a hover flown, not a long one."""
+    text = (ROOT / "missions" / "hover.yaml").read_text(encoding="utf-8")
+    assert "hold_s: 60.0" in text
+    return write_file(tmp_path, f"hover_{hold_s:g}s.yaml",
+                      text.replace("hold_s: 60.0", f"hold_s: {hold_s:.1f}"))
+
+
 TOOL_DIRS = frozenset({".git", ".venv", "venv", "__pycache__", ".pytest_cache", ".hypothesis",
                        ".ruff_cache", ".mypy_cache", "build", "dist"})
 """What the tools keep in a working tree (caches of Python, pytest and hypothesis, the virtual

@@ -12,6 +12,7 @@ from mocapnav.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 HOVER = str(ROOT / "missions" / "hover.yaml")
+HOP = str(ROOT / "tests" / "campaign" / "hop.yaml")     # about 6 s of flight
 
 
 def _refused(capsys, message: str) -> str:
@@ -111,7 +112,7 @@ def test_a_log_cut_short_is_said_by_export_and_replay(tmp_path: Path, capsys) ->
     far as its last complete record, by design; export wrote the CSVs of that part and replay
     said only 'diverges' (it flies on past the log's end), neither saying the log was cut."""
     log = tmp_path / "f.mcap"
-    assert main(["fly", HOVER, "--fast", "--headless", "--log", str(log)]) == 0
+    assert main(["fly", HOP, "--fast", "--headless", "--log", str(log)]) == 0
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(log.read_bytes()[:log.stat().st_size // 2])
     capsys.readouterr()

@@ -23,9 +23,10 @@ from mocapnav.sim.model.px4 import HEADING_SETTLE_S, Px4Vehicle
 from loop_load import Starvation
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+HOP = Path(__file__).resolve().parents[1] / "campaign" / "hop.yaml"   # about 6 s of flight
 
 
-def _fly(link: str, cfg: Config | None = None, mission: str = "square_xy.yaml",
+def _fly(link: str, cfg: Config | None = None, mission: str | Path = "square_xy.yaml",
          fast: bool = False, seed: int = 0, starved: Starvation | None = None):
     """``fast``: the same codecs on the simulated clock over the in-memory network;
     ``starved`` measures, in the flight's loop, the time the machine kept it off the CPU."""
@@ -60,7 +61,7 @@ def test_square_xy_over_loopback_with_vision_fused(link: str, model: type) -> No
 
 
 def test_ardupilot_needed_the_origin_and_got_it() -> None:
-    r = _fly("mavlink?flavour=ardupilot", mission="hover.yaml", fast=True)
+    r = _fly("mavlink?flavour=ardupilot", mission=HOP, fast=True)
     assert r.summary()["completed"]
     assert r.flight.link.session.view.origin_known
     assert r.flight.link.session.flavour.value == "ardupilot"
@@ -100,7 +101,7 @@ def test_a_flight_started_while_the_vehicle_settles_arms_once_ready(link: str,
     """The strict simulators refuse to arm for their settling time (ArduCopter "Gyros
     inconsistent" after boot, PX4's heading after vision starts): the session waits for the
     vehicle's pre-arm bit, arms, flies, lands and ends only with the vehicle disarmed."""
-    r = _fly(link, mission="hover.yaml", fast=True)
+    r = _fly(link, mission=HOP, fast=True)
     s = r.summary()
     assert s["completed"] and s["final_state"] == "landed", s
     t_connected = next(e.t_s for e in r.flight.link.events if e.kind == "connected")

@@ -7,6 +7,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from helpers import short_hover
+
 from mocapnav.config import Config
 from mocapnav.core.ekf import EkfEstimator
 from mocapnav.core.supervisor import ExitReason
@@ -28,7 +30,7 @@ def _ekf() -> Config:
 def test_the_ekf_flies_and_replays_identically(tmp_path: Path) -> None:
     cfg = _ekf()
     log = tmp_path / "ekf.mcap"
-    r = fly_simulated(cfg, load_mission(MISSIONS / "hover.yaml", cfg), fast=True, seed=5,
+    r = fly_simulated(cfg, load_mission(short_hover(tmp_path), cfg), fast=True, seed=5,
                       log_path=log)
     est = r.flight.estimator
     assert isinstance(est, EkfEstimator) and r.summary()["completed"]

@@ -10,6 +10,8 @@ import math
 from collections import Counter
 from pathlib import Path
 
+from helpers import short_hover
+
 from mocapnav.codecs.mavlink.events import Attitude, LocalPosition
 from mocapnav.codecs.mavlink.vehicle_sample import VehicleSamples, heading_frame_of_enu
 from mocapnav.config import Config
@@ -26,16 +28,10 @@ from mocapnav.runtime.protocols import Choice
 from mocapnav.runtime.replay import replay
 from mocapnav.runtime.vehicle_feed import VehicleFeed
 
-MISSIONS = Path(__file__).resolve().parents[2] / "missions"
-
-
 def _fly(tmp_path: Path, link: str, cfg: Config) -> Path:
     """A 10 s hover at 1 m (missions/hover.yaml's 60 s hold would only repeat it), logged."""
     log = tmp_path / f"{link}.mcap"
-    text = (MISSIONS / "hover.yaml").read_text()
-    assert "hold_s: 60.0" in text
-    (tmp_path / "hover10.yaml").write_text(text.replace("hold_s: 60.0", "hold_s: 10.0"))
-    mission = load_mission(tmp_path / "hover10.yaml", cfg)
+    mission = load_mission(short_hover(tmp_path), cfg)
     flown = fly(cfg, mission, FlightOptions(Choice("natnet"), Choice(link), fast=True, seed=4,
                                             log_path=log))
     assert flown.summary()["completed"]
