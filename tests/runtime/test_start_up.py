@@ -87,19 +87,25 @@ def _nothing_frozen():
     gc.unfreeze()
 
 
-def _hop(opts: FlightOptions) -> tuple[int, list[int]]:
+def _hop(opts: FlightOptions) -> list[int]:
+    """The hop flown; the freeze count at each of its snapshots. (On the wall clock
+    in a loaded test worker the preflight may refuse the take-off, the mocap's rate starved:
+    the flight runs as long, and what it freezes is the same.)"""
     cfg = load_config(None)
     mission = load_mission(ROOT / "tests/campaign/hop.yaml", cfg)
     frozen: list[int] = []
     result = fly(cfg, mission, opts, on_snapshot=lambda snap: frozen.append(gc.get_freeze_count()))
-    return result.exit_code, frozen
+    s = result.summary()
+    assert result.exit_code == 0 or (not opts.fast and s["reason"] == "preflight_failed"), (
+        s["reason"], s["error"])
+    return frozen
 
 
 @pytest.mark.usefixtures("_nothing_frozen")
 def test_a_commands_one_flight_is_frozen_and_left_so() -> None:
     start_up.pause()
-    code, frozen = _hop(FlightOptions(fast=True, seed=0))
-    assert code == 0 and frozen and min(frozen) > 10_000
+    frozen = _hop(FlightOptions(fast=True, seed=0))
+    assert frozen and min(frozen) > 10_000
     assert gc.get_freeze_count() > 10_000        # left so: the process ends with it
 
 
@@ -107,15 +113,15 @@ def test_a_commands_one_flight_is_frozen_and_left_so() -> None:
 def test_a_simulated_clock_flight_in_a_process_that_goes_on_is_not_frozen() -> None:
     """A campaign's worker, the Python API: freezing each flight and unfreezing it after cost
     a full pass over the whole process per flight."""
-    code, frozen = _hop(FlightOptions(fast=True, seed=0))
-    assert code == 0 and frozen and set(frozen) == {0}
+    frozen = _hop(FlightOptions(fast=True, seed=0))
+    assert frozen and set(frozen) == {0}
     assert gc.get_freeze_count() == 0
 
 
 @pytest.mark.usefixtures("_nothing_frozen")
 def test_a_wall_clock_flight_is_frozen_while_it_flies_and_given_back_at_its_end() -> None:
-    code, frozen = _hop(FlightOptions(fast=False, seed=0))
-    assert code == 0 and frozen and min(frozen) > 10_000
+    frozen = _hop(FlightOptions(fast=False, seed=0))
+    assert frozen and min(frozen) > 10_000
     assert gc.get_freeze_count() == 0     # the next flight's garbage is not kept
 
 
@@ -123,6 +129,6 @@ def test_a_wall_clock_flight_is_frozen_while_it_flies_and_given_back_at_its_end(
 def test_a_process_that_froze_objects_of_its_own_keeps_them() -> None:
     gc.freeze()
     mine = gc.get_freeze_count()      # (a frozen object freed leaves the count)
-    code, frozen = _hop(FlightOptions(fast=False, seed=0))
-    assert code == 0 and frozen and max(frozen) <= mine      # nothing of the flight's added
+    frozen = _hop(FlightOptions(fast=False, seed=0))
+    assert frozen and max(frozen) <= mine      # nothing of the flight's added
     assert mine - 1000 < gc.get_freeze_count() <= mine        # and nothing unfrozen
