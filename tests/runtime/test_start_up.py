@@ -82,9 +82,12 @@ def test_a_flight_runs_with_it_from_its_first_step() -> None:
 # -- what a flight freezes (gc.freeze, runtime/assembly.py _freeze_built) ----------------------
 @pytest.fixture
 def _nothing_frozen():
+    was = gc.get_freeze_count()      # the suite's own (tests/conftest.py), given back after
     gc.unfreeze()
     yield
     gc.unfreeze()
+    if was:
+        gc.freeze()
 
 
 def _hop(opts: FlightOptions) -> list[int]:
