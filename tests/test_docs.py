@@ -4,6 +4,7 @@ exists, and no path of a developer's machine has leaked into what users and pack
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -29,7 +30,10 @@ QUOTED = re.compile(r'docs/([\w.-]+\.md),?\s+\(?"([A-Z][^"\n]*)"')
 MACHINE_PATHS = ("/work/", "../shared", "shared/docs", "/home/", "/Users/", "C:\\")
 
 
+@functools.cache
 def _texts() -> list[tuple[str, str]]:
+    """Every scanned text file (path relative to the root, text), read once, by the first test
+    that asks (not at collection, in every worker)."""
     paths = [ROOT / f for f in SCANNED_FILES]
     for d in SCANNED_DIRS:
         paths += [p for p in (ROOT / d).rglob("*") if p.is_file()]
@@ -44,22 +48,19 @@ def _texts() -> list[tuple[str, str]]:
     return out
 
 
-TEXTS = _texts()
-
-
 def _headings(doc: str) -> list[str]:
     return [line.lstrip("#").strip() for line in (DOCS / doc).read_text(encoding="utf-8")
             .splitlines() if line.startswith("#")]
 
 
 def test_the_scan_reads_the_citing_files() -> None:
-    names = {rel for rel, _ in TEXTS}
+    names = {rel for rel, _ in _texts()}
     assert {"README.md", "mocapnav/codecs/natnet/__init__.py", "docs/experiments.md",
             "docs/protocols.md", "tests/codecs/test_ardrone.py"} <= names
 
 
 def test_every_cited_doc_exists() -> None:
-    missing = [f"{rel}: docs/{name}" for rel, text in TEXTS for name in DOC_PATH.findall(text)
+    missing = [f"{rel}: docs/{name}" for rel, text in _texts() for name in DOC_PATH.findall(text)
                if not (DOCS / name).is_file()]
     assert not missing, "cited documents not in docs/:\n" + "\n".join(missing)
 
@@ -69,7 +70,7 @@ def test_every_bare_md_name_resolves() -> None:
     file next to the citing file, at the root, or in docs/ — so "protocols.md" is not left
     naming a file only some developer has."""
     bad = []
-    for rel, text in TEXTS:
+    for rel, text in _texts():
         here = (ROOT / rel).parent
         for name in BARE_MD.findall(text):
             if name in GENERATED:
@@ -81,7 +82,7 @@ def test_every_bare_md_name_resolves() -> None:
 
 def test_cited_sections_exist() -> None:
     bad = []
-    for rel, text in TEXTS:
+    for rel, text in _texts():
         for doc, number in SECTION.findall(text):
             if not (DOCS / doc).is_file() or not any(
                     h.startswith(f"{number}.") for h in _headings(doc)):
@@ -100,7 +101,7 @@ def test_the_protocol_notes_have_the_four_numbered_sections() -> None:
 
 @pytest.mark.parametrize("fragment", MACHINE_PATHS)
 def test_no_path_of_a_developer_machine(fragment: str) -> None:
-    found = [rel for rel, text in TEXTS if fragment in text]
+    found = [rel for rel, text in _texts() if fragment in text]
     assert not found, f"{fragment!r} appears in {found}"
 
 
@@ -138,9 +139,10 @@ def _code_spans(text: str) -> tuple[list[str], list[str]]:
     return fences, BACKTICKED.findall(prose)
 
 
+@functools.cache
 def _class_index() -> dict[str, list[tuple[str, ast.ClassDef]]]:
     """Class name -> (its file, its definition), top level only: mocapnav's classes and the
-    shared test helpers' (the checklists name ``SimProcess``)."""
+    shared test helpers' (the checklists name ``SimProcess``). Parsed once, when first asked."""
     index: dict[str, list[tuple[str, ast.ClassDef]]] = {}
     for p in [*sorted(PKG.rglob("*.py")), ROOT / "tests" / "helpers.py"]:
         for node in ast.parse(p.read_text(encoding="utf-8")).body:
@@ -148,8 +150,6 @@ def _class_index() -> dict[str, list[tuple[str, ast.ClassDef]]]:
                 index.setdefault(node.name, []).append((p.relative_to(ROOT).as_posix(), node))
     return index
 
-
-CLASSES = _class_index()
 
 
 def _members(cls: ast.ClassDef, seen: frozenset[str] = frozenset()) -> set[str]:
@@ -170,8 +170,8 @@ def _members(cls: ast.ClassDef, seen: frozenset[str] = frozenset()) -> set[str]:
                      and isinstance(t.value, ast.Name) and t.value.id == "self")
     for base in cls.bases:
         name = base.id if isinstance(base, ast.Name) else getattr(base, "attr", None)
-        if name in CLASSES and name not in seen:
-            for _, b in CLASSES[name]:
+        if name in _class_index() and name not in seen:
+            for _, b in _class_index()[name]:
                 names |= _members(b, seen | {cls.name})
     return names
 
@@ -223,9 +223,9 @@ def class_problems(text: str) -> list[str]:
     def check_class(name: str, member: str | None) -> None:
         if name in NOT_CLASSES or hasattr(builtins, name):
             return
-        if name not in CLASSES:
+        if name not in _class_index():
             bad.append(name)
-        elif member is not None and not any(member in _members(c) for _, c in CLASSES[name]):
+        elif member is not None and not any(member in _members(c) for _, c in _class_index()[name]):
             bad.append(f"{name}.{member}")
 
     for chunk, words in [*((f, CAMEL) for f in fences), *((s, CAPITALISED) for s in spans)]:
@@ -264,7 +264,7 @@ def test_every_mocapnav_path_the_docs_name_exists() -> None:
     of mocapnav's packages (``core/estimator.py``)."""
     packages = {p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
     bad = []
-    for rel, text in TEXTS:
+    for rel, text in _texts():
         if not (rel.startswith("docs/") or rel == "README.md") or not rel.endswith(".md"):
             continue
         for found in re.findall(r"(?<![\w/.<-])((?:[a-z_]+/)+[a-z0-9_]+\.py)\b", text):
@@ -345,8 +345,8 @@ def xref_problems(text: str) -> list[str]:
                 continue
         for i, part in enumerate(parts[k:], k):
             found = getattr(obj, part, None)
-            if found is None and isinstance(obj, type) and obj.__name__ in CLASSES:
-                if any(part in _members(c) for _, c in CLASSES[obj.__name__]):
+            if found is None and isinstance(obj, type) and obj.__name__ in _class_index():
+                if any(part in _members(c) for _, c in _class_index()[obj.__name__]):
                     break   # an instance attribute: nothing further to look into
             if found is None:
                 bad.append(name)
@@ -356,7 +356,7 @@ def xref_problems(text: str) -> list[str]:
 
 
 def test_every_qualified_cross_reference_resolves() -> None:
-    bad = [f"{rel}: {name}" for rel, text in TEXTS if rel.startswith("mocapnav/")
+    bad = [f"{rel}: {name}" for rel, text in _texts() if rel.startswith("mocapnav/")
            for name in xref_problems(text)]
     assert not bad, "cross-references to nothing:\n" + "\n".join(bad)
 
@@ -364,7 +364,7 @@ def test_every_qualified_cross_reference_resolves() -> None:
 def test_the_shared_notes_are_not_cited() -> None:
     """The notes the project was started from are not in the repository: the code cites
     docs/ instead (docs/simulator.md for the simulator's model)."""
-    found = [rel for rel, text in TEXTS for note in ("simulator-model", "house-style")
+    found = [rel for rel, text in _texts() for note in ("simulator-model", "house-style")
              if note in text]
     assert not found, f"the shared notes are cited in {found}"
 

@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 import pytest
-from filterpy.kalman import KalmanFilter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -77,6 +76,8 @@ def jittered_times(rng: np.random.Generator, n: int) -> np.ndarray:
 
 # -- filterpy differential test ------------------------------------------------------------------
 def test_matches_filterpy_over_10000_jittered_steps() -> None:
+    from filterpy.kalman import KalmanFilter   # with scipy: only in the worker that runs this
+
     rng = np.random.default_rng(20170623)
     params = EstimatorParams(accel_noise_xyz_mps2=(0.3, 0.2, 0.25), accel_noise_yaw_radps2=0.1,
                              meas_sigma_xyz_m=(0.01, 0.012, 0.008), meas_sigma_yaw_rad=0.02)
