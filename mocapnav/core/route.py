@@ -206,6 +206,18 @@ BEAT_PAD_M = 0.1   # a beat reaches this far past the turns seen and beside the 
 #                    them (a turn is read a few frames after it; a person sways)
 
 
+def _turn_line(ob: Obstacle) -> tuple[Point, Point, float, float, float] | None:
+    """Walker ``ob``'s first two seen turns, the unit vector from the first to the second and
+    their distance (world frame, metres); None with fewer than two, or two that coincide."""
+    if len(ob.turns_w_m) < 2:
+        return None
+    (ax, ay), (bx, by) = ob.turns_w_m[0], ob.turns_w_m[1]
+    n = math.hypot(bx - ax, by - ay)
+    if n == 0.0:
+        return None
+    return (ax, ay), (bx, by), (bx - ax) / n, (by - ay) / n, n
+
+
 def beat_box(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> Obstacle | None:
     """The still box a walker pacing to and fro between its two seen turns sweeps (its own
     name; world frame, metres): along the line between the turns, from one turn to the other
@@ -213,13 +225,11 @@ def beat_box(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> Obstacle | None:
     line plus ``pad_m`` each side. None with fewer than two turns seen, or two that coincide.
     A route round it keeps clear of the walker for as long as it keeps to its beat
     (:func:`on_beat`)."""
-    if len(ob.turns_w_m) < 2:
+    line = _turn_line(ob)
+    if line is None:
         return None
-    (ax, ay), (bx, by) = ob.turns_w_m[0], ob.turns_w_m[1]
-    n = math.hypot(bx - ax, by - ay)
-    if n == 0.0:
-        return None
-    heading = math.atan2((by - ay) / n, (bx - ax) / n)
+    (ax, ay), (bx, by), ux, uy, n = line
+    heading = math.atan2(uy, ux)
     along, across = half_extents(ob, heading)
     return Obstacle(ob.name, (0.5 * (ax + bx), 0.5 * (ay + by)),
                     (n + 2.0 * (along + pad_m), 2.0 * (across + pad_m)), heading)
@@ -229,13 +239,10 @@ def on_beat(ob: Obstacle, pad_m: float = BEAT_PAD_M) -> bool:
     """Is walker ``ob``'s centre still on the line between its two seen turns (within
     ``pad_m`` of it, and of the stretch between them), so that its box is inside its
     :func:`beat_box`? False with fewer than two turns seen."""
-    if len(ob.turns_w_m) < 2:
+    line = _turn_line(ob)
+    if line is None:
         return False
-    (ax, ay), (bx, by) = ob.turns_w_m[0], ob.turns_w_m[1]
-    n = math.hypot(bx - ax, by - ay)
-    if n == 0.0:
-        return False
-    ux, uy = (bx - ax) / n, (by - ay) / n
+    (ax, ay), _, ux, uy, n = line
     dx, dy = ob.c_w_m[0] - ax, ob.c_w_m[1] - ay
     s = dx * ux + dy * uy                 # along the line from the first turn, metres
     slack = 1e-9
