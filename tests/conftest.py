@@ -34,7 +34,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """For pytest-xdist's ``--dist loadgroup`` (pyproject addopts): the tests of a file that
     share a module-scoped fixture of that file (a 200-flight fault campaign, a campaign, a
     flight) form one group, run by one worker, so the fixture is built once, not once per
-    worker that gets one of them."""
+    worker that gets one of them. In a worker, the tests are also spread (``_spread``)."""
+    if _is_xdist_worker(config):
+        _spread(items)
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
         if info is None:
@@ -43,6 +45,24 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if any(d.scope == "module" and d.baseid == module
                for defs in info.name2fixturedefs.values() for d in defs):
             item.add_marker(pytest.mark.xdist_group(module))
+
+
+def _spread(items: list[pytest.Item]) -> None:
+    """Each file's tests spread evenly over the whole run, in their order within the file.
+
+    The workers take the tests in this order (after the groups). In file order, the files
+    that fly on the wall clock (tests/integration: two processes, real sockets, waiting on
+    each other) came one after another, so that all four workers slept at once for over a
+    minute while the two cores idled; spread out, a sleeping worker is mostly beside working
+    ones. The same order in every worker (xdist requires it); ``pytest -n 0`` keeps file
+    order."""
+    files: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        files.setdefault(item.nodeid.split("::")[0], []).append(item)
+    keyed = [(i / len(tests), f, i, item) for f, tests in enumerate(files.values())
+             for i, item in enumerate(tests)]
+    keyed.sort(key=lambda k: k[:3])
+    items[:] = [k[3] for k in keyed]
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

@@ -37,12 +37,26 @@ MISSION = ("name: long_leg\nwaypoints:\n  - {x_m: 0, y_m: 0, z_m: 1, yaw_deg: 0,
            "on_finish: land\ntimeout_s: 120\n")
 
 
+_read: dict[Path, tuple[int, list]] = {}     # a log's size when last read, and its records
+
+
 def _records(log: Path) -> list:
-    """What the (maybe still growing) log holds so far."""
+    """What the (maybe still growing) log holds so far. The writer adds whole chunks, a few
+    a second: a log read again at the same size is not parsed again (the tests poll it every
+    0.1 s, and parsing all of a growing log each time was most of their own CPU)."""
     try:
-        return list(read_log(log))
+        size = log.stat().st_size
+    except OSError:
+        return []
+    seen = _read.get(log)
+    if seen is not None and seen[0] == size:
+        return seen[1]
+    try:
+        records = list(read_log(log))
     except Exception:   # noqa: BLE001 - the file may not hold a whole record yet
         return []
+    _read[log] = (size, records)
+    return records
 
 
 def _events(log: Path) -> list[tuple[float, str, str]]:

@@ -91,13 +91,23 @@ def _nothing_frozen():
 
 
 def _hop(opts: FlightOptions) -> list[int]:
-    """The hop flown; the freeze count at each of its snapshots. (On the wall clock
+    """The hop flown; the freeze count at every 20th of its snapshots. (On the wall clock
     in a loaded test worker the preflight may refuse the take-off, the mocap's rate starved:
     the flight runs as long, and what it freezes is the same.)"""
     cfg = load_config(None)
     mission = load_mission(ROOT / "tests/campaign/hop.yaml", cfg)
     frozen: list[int] = []
-    result = fly(cfg, mission, opts, on_snapshot=lambda snap: frozen.append(gc.get_freeze_count()))
+    snapshots = 0
+
+    def on_snapshot(snap: object) -> None:
+        # every 20th: gc.get_freeze_count() walks the frozen objects (a pytest worker's
+        # hundreds of thousands), and a hop has a few hundred snapshots
+        nonlocal snapshots
+        if snapshots % 20 == 0:
+            frozen.append(gc.get_freeze_count())
+        snapshots += 1
+
+    result = fly(cfg, mission, opts, on_snapshot=on_snapshot)
     s = result.summary()
     assert result.exit_code == 0 or (not opts.fast and s["reason"] == "preflight_failed"), (
         s["reason"], s["error"])
