@@ -172,20 +172,21 @@ def plan(c: Campaign) -> Plan:
             for seed in c.seeds:
                 rid = f"{key}-o{k:0{_w(len(cfgs) - 1)}d}" if sets else key
                 rid += f"-s{seed:0{wseed}d}"
-                cmd = f"mocapnav fly {path.as_posix()} --fast --seed {seed}"
+                cmd = f"mocapnav fly {_named(path, c.out)} --fast --seed {seed}"
                 if c.link != "ardrone":
                     cmd += f" --link {c.link}"
                 conf = set_files[k if sets else 0]
                 faults: tuple = ()
                 if c.faults is not None:   # fly it again: the campaign of this run alone
                     faults = draw(c.faults, f"{key}|{seed}")
-                    cmd = (f"mocapnav campaign {path.as_posix()} --seeds {seed} --faults "
+                    cmd = (f"mocapnav campaign {_named(path, c.out)} --seeds {seed} --faults "
                            f"{c.faults.spec} --fault-seed {c.faults.seed}"
-                           + _fault_ranges(c.faults) + " --out DIR")
+                           + _fault_ranges(c.faults) + " --out NEW_DIR")
                 if conf is not None:
-                    cmd += f" --config {conf.as_posix()}"
+                    cmd += f" --config {_named(conf, c.out)}"
                 meta = {"group": group, "set": k if sets else None,
-                        "layout": path.as_posix() if generated else None, "command": cmd}
+                        "layout": path.relative_to(c.out).as_posix() if generated else None,
+                        "command": cmd}
                 specs.append(RunSpec(rid, mission, cfg, seed, judge, c.keep_logs, meta,
                                      faults, c.link))
     specs.sort(key=lambda s: s.run_id)
@@ -207,6 +208,16 @@ def plan(c: Campaign) -> Plan:
     if c.faults is not None:
         definition["faults"] = c.faults.as_dict()
     return Plan(specs, definition)
+
+
+def _named(path: Path, out: Path) -> str:
+    """``path`` as a run's command in campaign.json names it: a file the campaign wrote (a
+    layout, an override set) as ``DIR/...``, DIR standing for the campaign's folder, so that
+    the same campaign writes the same bytes into any folder; the user's own files as given."""
+    try:
+        return "DIR/" + path.relative_to(out).as_posix()
+    except ValueError:
+        return path.as_posix()
 
 
 def _fault_ranges(f: FaultOptions) -> str:

@@ -243,7 +243,9 @@ def markdown(doc: dict, pngs: Sequence[Path], plot_note: str | None) -> str:
     if not bad:
         lines += ["None.", ""]
     else:
-        lines += ["| run | reason | failed criteria | flight log | fly it again |",
+        lines += ["Paths are in this campaign's folder, which the commands call DIR (a "
+                  "campaign of one run, flown again, needs a folder of its own: NEW_DIR).", "",
+                  "| run | reason | failed criteria | flight log | fly it again |",
                   "|---|---|---|---|---|"]
         for r in bad:
             failed = ", ".join(f"{c['metric']} {_fmt(c['measured'])}" for c in r["checks"]

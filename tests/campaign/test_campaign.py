@@ -81,7 +81,8 @@ def test_a_generated_layout_flies_again_alone(tmp_path: Path) -> None:
     doc = json.loads((out / "campaign.json").read_text())
     (row,) = doc["runs"]
     layout = out / "layouts" / "layout_000.yaml"
-    assert row["layout"] == layout.as_posix() and layout.is_file()
+    assert row["layout"] == "layouts/layout_000.yaml" and layout.is_file()
+    assert row["command"] == "mocapnav fly DIR/layouts/layout_000.yaml --fast --seed 3"
     summary = tmp_path / "summary.json"
     main(["fly", str(layout), "--fast", "--seed", "3", "--headless", "--no-log",
           "--summary-json", str(summary)])
@@ -91,6 +92,31 @@ def test_a_generated_layout_flies_again_alone(tmp_path: Path) -> None:
             s["duration_s"]) == (row["completed"], row["reason"], row["collisions"],
                                  row["min_clearance_m"], row["duration_s"])
     assert s["mission"] == "short-layout_000"
+
+
+def test_a_campaign_with_layouts_and_sets_writes_the_same_bytes_into_any_folder(
+        tmp_path: Path) -> None:
+    """Its layouts and override sets are files in its folder: campaign.json names them by
+    the folder (DIR/...), not by where it was."""
+    docs = []
+    for where in ("a", "b/deeper"):
+        out = tmp_path / where
+        assert main(["campaign", str(SHORT), "--out", str(out), "--layouts", "1", "--seeds",
+                     "1", "--boxes", "1", "--walkers", "0", "--set", "avoidance.blend=0.5,0.65",
+                     "--quiet", "--no-plots", "--no-logs"]) == 0
+        docs.append((out / "campaign.json").read_bytes())
+    assert docs[0] == docs[1]
+    rows = json.loads(docs[0])["runs"]
+    assert [r["command"] for r in rows] == [
+        f"mocapnav fly DIR/layouts/layout_000.yaml --fast --seed 1 --config "
+        f"DIR/configs/set_{k}.yaml" for k in (0, 1)]
+    assert str(tmp_path) not in docs[0].decode()
+    # and the command flies: DIR is the folder
+    out = tmp_path / "a"
+    summary = tmp_path / "s.json"
+    argv = rows[1]["command"].replace("DIR", str(out)).split()[1:]
+    assert main([*argv, "--headless", "--no-log", "--summary-json", str(summary)]) in (0, 1)
+    assert summary_digest(json.loads(summary.read_text())) == rows[1]["summary_sha256"]
 
 
 @pytest.mark.parametrize("opt, key", [("controller.x.kp=1.0", "controller.x.kp"),
