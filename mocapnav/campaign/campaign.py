@@ -246,13 +246,21 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     ``progress`` sees the number of runs, then each finished run's row. Ctrl-C, SIGTERM or
     SIGHUP: the finished runs are written, marked incomplete (``result.complete`` is False,
     ``result.stopped_by`` the signal)."""
-    address = None
+    address = client = None
     if executor != "local":
         address = executors.dask_address(executor)
         executors.check_dask()
     if jobs is not None and jobs < 1:
         raise ConfigError(f"--jobs: expected an integer >= 1, got {jobs}")
-    p = plan(c)
+    if address is not None:     # before the folder is cleared: a cluster down loses nothing
+        executors.resolve_scheduler(address)
+        client = executors.connect_dask(address)
+    try:
+        p = plan(c)
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     rows: list[dict] = []
 
     def done(o: RunOutcome) -> None:
@@ -271,8 +279,8 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     try:
         n = min(jobs or executors.default_jobs(), len(p.specs))
         with executors.stopping_on_signals(address is not None or n > 1) as stop:
-            if address is not None:
-                executors.run_dask(p.specs, address, done)
+            if client is not None:
+                executors.run_dask(p.specs, client, done)
             elif n <= 1:
                 executors.run_serial(p.specs, done, stop)
             else:

@@ -12,8 +12,10 @@ import multiprocessing
 import os
 import re
 import signal
+import socket
 import threading
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 from contextlib import contextmanager
 
 from mocapnav.campaign.runner import RunInterrupted, RunOutcome, RunSpec, run_one
@@ -112,6 +114,38 @@ def dask_address(url: str) -> str:
     return f"tcp://{m.group('host')}:{port}"
 
 
+def _host_port(address: str) -> tuple[str, int]:
+    host, _, port = address.removeprefix("tcp://").rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def resolve_scheduler(address: str) -> None:
+    """Refuse a scheduler (``tcp://HOST:PORT``) whose host name does not resolve, before
+    anything flies and in those words (Dask's client retries it until its timeout and then
+    says only that it timed out). No connection is made: the scheduler logs one that closes
+    before its handshake."""
+    host, port = _host_port(address)
+    try:
+        socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        raise ConfigError(f"--executor: cannot resolve the scheduler's host {host!r} "
+                          f"({e.strerror})") from None
+
+
+def _why_not(address: str, error: BaseException) -> str:
+    """Why Dask's client could not reach ``address``: a plain connection says whether
+    anything listens there."""
+    try:
+        with socket.create_connection(_host_port(address), timeout=3.0):
+            pass
+    except TimeoutError:
+        return "cannot connect (timed out); start one with `dask scheduler`"
+    except OSError as e:
+        return (f"cannot connect ({(e.strerror or str(e)).lower()}); start one with "
+                "`dask scheduler`")
+    return f"the port answers, but not as a Dask scheduler ({error})"
+
+
 def check_dask() -> None:
     """Refuse ``--executor dask://`` before any work when the extra is not installed."""
     try:
@@ -182,16 +216,24 @@ def run_pool(specs: Sequence[RunSpec], jobs: int, on_done: OnDone) -> None:
     pool.join()
 
 
-def run_dask(specs: Sequence[RunSpec], address: str, on_done: OnDone) -> None:
-    """On the Dask scheduler at ``address``: one task per run (every worker needs ``pip
-    install 'mocapnav[cluster]'`` of the same version)."""
-    from distributed import Client, as_completed
+def connect_dask(address: str) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address`` (the default client, which
+    :func:`run_dask` needs), connected before the campaign touches its folder; ConfigError
+    saying why not."""
+    from distributed import Client
 
     try:
-        # the default client while it runs: distributed.as_completed looks it up
-        client = Client(address, timeout="10s")
+        return Client(address, timeout="10s")
     except (OSError, TimeoutError) as e:
-        raise ConfigError(f"--executor: no Dask scheduler at {address}: {e}") from None
+        raise ConfigError(f"--executor: no Dask scheduler at {address}: "
+                          f"{_why_not(address, e)}") from None
+
+
+def run_dask(specs: Sequence[RunSpec], client: Any, on_done: OnDone) -> None:
+    """On the Dask cluster of ``client`` (:func:`connect_dask`), closed at the end: one task
+    per run (every worker needs ``pip install 'mocapnav[cluster]'`` of the same version)."""
+    from distributed import as_completed
+
     futures = []
     try:
         # pure=False: a fresh key per task (two campaigns on one cluster never share results)

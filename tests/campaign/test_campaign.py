@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -70,6 +71,43 @@ def test_a_dask_cluster_writes_the_same_bytes(serial: bytes, tmp_path: Path) -> 
         address = cluster.scheduler_address.replace("tcp://", "dask://")
         assert _campaign(tmp_path, "--executor", address) == 0
     assert (tmp_path / "campaign.json").read_bytes() == serial
+
+
+@pytest.mark.parametrize("url, said", [
+    ("ray://head:6379", "--executor: expected dask://HOST[:PORT] (a Dask scheduler, port 8786 "
+                        "by default) or local, got 'ray://head:6379'"),
+    ("dask://host:0", "--executor: expected a port from 1 to 65535, got 0"),
+    # RFC 2606: .invalid never resolves (Dask's client said only "timed out" after 10 s)
+    ("dask://no-such-host.invalid", "--executor: cannot resolve the scheduler's host "
+                                    "'no-such-host.invalid' ("),
+])
+def test_a_scheduler_that_cannot_be_is_refused_before_anything_flies(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], url: str, said: str) -> None:
+    out = tmp_path / "c"
+    assert _campaign(out, "--executor", url) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: {said}"), err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_no_scheduler_on_the_port_is_said_so(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Nothing listens: after the client's timeout, why (it said only "timed out"); and
+    before the folder is cleared, so an earlier campaign's results are still there."""
+    out = tmp_path / "c"
+    (out / "layouts").mkdir(parents=True)
+    earlier = {out / "campaign.json": "{}\n", out / "layouts" / "layout_000.yaml": "name: x\n"}
+    for path, text in earlier.items():
+        path.write_text(text)
+    with socket.socket() as s:      # a free port, closed again: refused
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert _campaign(out, "--executor", f"dask://127.0.0.1:{port}") == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mocapnav: error: --executor: no Dask scheduler at "
+                          f"tcp://127.0.0.1:{port}: cannot connect (connection refused); "
+                          "start one with `dask scheduler`"), err
+    assert {path: path.read_text() for path in earlier} == earlier
 
 
 def test_a_generated_layout_flies_again_alone(tmp_path: Path) -> None:
