@@ -77,12 +77,23 @@ def test_a_dask_cluster_writes_the_same_bytes(serial: bytes, tmp_path: Path) -> 
     ("ray://head:6379", "--executor: expected dask://HOST[:PORT] (a Dask scheduler, port 8786 "
                         "by default) or local, got 'ray://head:6379'"),
     ("dask://host:0", "--executor: expected a port from 1 to 65535, got 0"),
-    # RFC 2606: .invalid never resolves (Dask's client said only "timed out" after 10 s)
+    # a name that does not resolve (Dask's client said only "timed out", after 10 s)
     ("dask://no-such-host.invalid", "--executor: cannot resolve the scheduler's host "
-                                    "'no-such-host.invalid' ("),
+                                    "'no-such-host.invalid' (Name or service not known)"),
 ])
 def test_a_scheduler_that_cannot_be_is_refused_before_anything_flies(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], url: str, said: str) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        url: str, said: str) -> None:
+    real = socket.getaddrinfo
+
+    def resolver(host, *args, **kwargs):
+        # the resolver's answer for the .invalid name (RFC 2606), given here: the tests send
+        # nothing off the loopback, and a DNS query would
+        if host == "no-such-host.invalid":
+            raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
+        return real(host, *args, **kwargs)
+
+    monkeypatch.setattr(socket, "getaddrinfo", resolver)
     out = tmp_path / "c"
     assert _campaign(out, "--executor", url) == 2
     err = capsys.readouterr().err
