@@ -681,10 +681,16 @@ def scratch() -> tempfile.TemporaryDirectory:
 
 def replay_input(target: Target, data: bytes, kind: str = "") -> Outcome:
     """A saved input again (``kind``: its seed's, e.g. the NatNet version "3.0"). Judged as
-    :func:`fuzz` judges its reruns: over the budget in wall time but not in this thread's CPU
-    time is the machine's load (other processes had the CPU), not the input."""
+    :func:`fuzz` judges its inputs: one over the budget is run once more and the faster run
+    kept (a test worker's collector once took 127 ms of CPU inside a 1 ms load of a saved
+    mission); over the budget in wall time but not in this thread's CPU time is the
+    machine's load (other processes had the CPU), not the input."""
+    seed = M.Seed("saved input", data, kind)
     with scratch() as d:
-        o = run_input(target, data, M.Seed("saved input", data, kind), Path(d))
+        o = run_input(target, data, seed, Path(d))
+        if o.problem == "slow":
+            again = run_input(target, data, seed, Path(d))
+            o = again if again.seconds < o.seconds else o
     if o.problem == "slow" and o.cpu_seconds <= M.BUDGET_S:
         o = replace(o, problem="")
     return o
