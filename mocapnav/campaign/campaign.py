@@ -253,7 +253,6 @@ def run_campaign(c: Campaign, jobs: int | None = None, executor: str = "local",
     if jobs is not None and jobs < 1:
         raise ConfigError(f"--jobs: expected an integer >= 1, got {jobs}")
     if address is not None:     # before the folder is cleared: a cluster down loses nothing
-        executors.resolve_scheduler(address)
         client = executors.connect_dask(address)
     try:
         p = plan(c)

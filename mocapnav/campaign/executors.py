@@ -15,8 +15,8 @@ import signal
 import socket
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
 from contextlib import contextmanager
+from typing import Any
 
 from mocapnav.campaign.runner import RunInterrupted, RunOutcome, RunSpec, run_one
 from mocapnav.errors import ConfigError
@@ -119,11 +119,10 @@ def _host_port(address: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-def resolve_scheduler(address: str) -> None:
-    """Refuse a scheduler (``tcp://HOST:PORT``) whose host name does not resolve, before
-    anything flies and in those words (Dask's client retries it until its timeout and then
-    says only that it timed out). No connection is made: the scheduler logs one that closes
-    before its handshake."""
+def _resolve(address: str) -> None:
+    """Refuse a scheduler (``tcp://HOST:PORT``) whose host name does not resolve, in those
+    words (Dask's client retries it until its timeout and then says only that it timed
+    out). No connection is made: the scheduler logs one that closes before its handshake."""
     host, port = _host_port(address)
     try:
         socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
@@ -222,6 +221,7 @@ def connect_dask(address: str) -> Any:
     saying why not."""
     from distributed import Client
 
+    _resolve(address)
     try:
         return Client(address, timeout="10s")
     except (OSError, TimeoutError) as e:
