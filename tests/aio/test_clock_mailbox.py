@@ -182,8 +182,30 @@ def test_a_raising_callback_is_reported_as_asyncio_reports_it(monkeypatch) -> No
     monkeypatch.setattr(clock_mod, "_INLINE_RUN_ONCE", False)
     assert inlined == _failing_callback_report()
     assert [r[1:3] for r in inlined] == [("boom 2", False), ("boom 1", True)]
-    assert inlined[0][0] == ("Exception in callback "
-                             "_failing_callback_report.<locals>.boom(2)")
+    assert inlined[0][0].startswith("Exception in callback "
+                                    "_failing_callback_report.<locals>.boom(")
+    assert inlined[0][0].split(".boom")[1] == _asyncios_own_call_soon_message().split(".boom")[1]
+
+
+def _asyncios_own_call_soon_message() -> str:
+    """The message asyncio's own loop (not a virtual one) gives a raising ``call_soon``: its
+    callback's arguments are shown up to Python 3.12 (``boom(2)``), only in debug mode from
+    3.13 on (``boom()``)."""
+    messages: list[str] = []
+
+    def boom(x: int) -> None:
+        raise ValueError(f"boom {x}")
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        loop.set_exception_handler(lambda _, ctx: messages.append(ctx["message"]))
+        loop.call_soon(boom, 2)
+        await asyncio.sleep(0.01)
+
+    with asyncio.Runner() as r:
+        r.run(main())
+    assert len(messages) == 1
+    return messages[0].split(" at ")[0]
 
 
 def test_a_clock_started_with_its_loop_hands_timers_to_it() -> None:
