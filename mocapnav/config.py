@@ -290,9 +290,10 @@ _FLOAT_RE = re.compile(r"""^(?:
     |\.(?:nan|NaN|NAN))$""", re.VERBOSE)
 
 
-class _Loader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` with YAML 1.2 floats and a bounded nesting depth; errors are
-    ConfigErrors naming ``source`` and the key path. One instance per document."""
+class _Checks:
+    """What mocapnav adds to PyYAML's safe loading, over either parser (this mixin goes first):
+    YAML 1.2 floats, a bounded nesting depth, duplicate keys and oversized integers refused;
+    errors are ConfigErrors naming ``source`` and the key path. One instance per document."""
 
     # YAML 1.2 floats in place of 1.1's; no implicit timestamps (1.2 has none, and no key is
     # a date: ``name: 2024-01-31`` is a string)
@@ -302,10 +303,14 @@ class _Loader(yaml.SafeLoader):
         for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
 
     def __init__(self, text: str, source: str) -> None:
-        super().__init__(text)
+        self._start(text)
         self.source = source
         self._parts: list[str | int] = []    # key path of the node being composed
         self._depth = 0                      # lists and mappings open around it
+
+    def _start(self, text: str) -> None:
+        """The parser's, composer's, constructor's and resolver's own set-up."""
+        raise NotImplementedError
 
     def fail(self, parts: list[str | int], message: str) -> ConfigError:
         path = ""
@@ -327,7 +332,7 @@ class _Loader(yaml.SafeLoader):
 
     def _compose_counted(self, parent: Any, index: Any) -> Any:
         if not self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):
-            return super().compose_node(parent, index)
+            return super().compose_node(parent, index)   # type: ignore[misc]
         if self._depth >= MAX_DEPTH:
             mark = self.peek_event().start_mark
             raise self.fail(self._parts, f"expected at most {MAX_DEPTH} levels of nested lists "
@@ -335,7 +340,7 @@ class _Loader(yaml.SafeLoader):
                                          f"column {mark.column + 1})")
         self._depth += 1
         try:
-            return super().compose_node(parent, index)
+            return super().compose_node(parent, index)   # type: ignore[misc]
         finally:
             self._depth -= 1
 
@@ -370,8 +375,42 @@ class _Loader(yaml.SafeLoader):
                 raise self.fail(parts, oversized_integer(n_digits))
 
 
-def read_yaml(path: Path) -> Any:
-    """Parse a YAML file (safe types only); errors name the file and the key path or line.
+
+class PurePythonLoader(_Checks, yaml.SafeLoader):
+    """PyYAML's own scanner and parser, in Python: the loader where PyYAML was built without
+    libyaml (``yaml.__with_libyaml__`` False). About 100-400 KB/s, and quadratic in the depth
+    of nested flow collections (``{a: {a: ...}}``)."""
+
+    def _start(self, text: str) -> None:
+        yaml.SafeLoader.__init__(self, text)
+
+
+if yaml.__with_libyaml__:
+    class LibyamlLoader(_Checks, yaml.composer.Composer, yaml.cyaml.CParser,
+                        yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+        """libyaml's scanner and parser (C, as in ``yaml.CSafeLoader``) under PyYAML's own
+        composer, in Python, so that the key path and depth bound above see every node: the
+        loader wherever PyYAML carries libyaml (its wheels do). Five times faster than
+        :class:`PurePythonLoader` (configs/default.yaml 7.7 ms against 38 ms; a 1.3 KB
+        mission 2.0 against 8.6 ms), and linear in nesting. The same values for every YAML
+        file of the repository; on malformed or unusual text the two parsers differ in a few
+        places (docs/configuration.md, "How YAML is read"), and a scanner's or parser's
+        complaint is worded by libyaml."""
+
+        def _start(self, text: str) -> None:
+            yaml.cyaml.CParser.__init__(self, text)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    LOADER: type[_Checks] = LibyamlLoader
+else:   # pragma: no cover - PyYAML's wheels carry libyaml
+    LOADER = PurePythonLoader
+
+
+def read_yaml(path: Path, loader_class: type[_Checks] | None = None) -> Any:
+    """Parse a YAML file (safe types only) with :data:`LOADER` (or ``loader_class``); errors
+    name the file and the key path or line.
 
     Beyond ``yaml.safe_load``: YAML 1.2 numbers (``1e3``, ``-2E-4``, ``-.5``) are floats,
     duplicate keys are refused, and so is nesting deeper than :data:`MAX_DEPTH`."""
@@ -380,14 +419,24 @@ def read_yaml(path: Path) -> Any:
     if deep is not None:
         raise ConfigError(f"{path}: expected at most {MAX_DEPTH} levels of nested lists and "
                           f"mappings, got more (line {deep})")
-    loader: _Loader | None = None
+    cls = loader_class or LOADER
+    loader: Any = None
     try:
-        loader = _Loader(text, str(path))
+        loader = cls(text, str(path))
         root = loader.get_single_node()
         if root is None:
             return None
         loader.vet(root)
         return loader.construct_document(root)
+    except yaml.reader.ReaderError as e:
+        # a character YAML does not allow (NUL, most C0 controls, DEL): where, as a line
+        where, what = "", str(e).split("\n")[0]
+        if isinstance(e.character, int) and isinstance(e.position, int):
+            line, column = _line_column(text, e.position,
+                                        in_bytes=not issubclass(cls, PurePythonLoader))
+            where, what = (f" (line {line}, column {column})",
+                           f"unacceptable character #x{e.character:04x}: {e.reason}")
+        raise ConfigError(f"{path}: not valid YAML{where}: {what}") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -400,6 +449,16 @@ def read_yaml(path: Path) -> Any:
     finally:
         if loader is not None:
             loader.dispose()
+
+
+def _line_column(text: str, offset: int, in_bytes: bool) -> tuple[int, int]:
+    """1-based line and column (in characters) of ``offset`` into ``text``: a character
+    index (PyYAML's reader), or with ``in_bytes`` a byte offset into its UTF-8 (libyaml's)."""
+    if in_bytes:
+        head = text.encode("utf-8")[:offset].decode("utf-8", errors="replace")
+    else:
+        head = text[:offset]
+    return head.count("\n") + 1, len(head) - (head.rfind("\n") + 1) + 1
 
 
 def _flow_depth_line(text: str) -> int | None:

@@ -451,8 +451,9 @@ TARGETS: tuple[Target, ...] = (
     Target("replay-log", _REPLAY_ERRORS, F.flight_log_seeds, _replay_run, _replay_check,
            prepare=_log_prepare, extra=F.flight_log_mutators,
            weights={"json": 5.0, "header": 3.0, "packet": 2.0}, check_error=_replay_error),
-    # PyYAML's pure-Python scanner reads about 0.5 MB/s (configs/default.yaml alone takes
-    # some 10 ms): the 4301-digit token would time the scanner, not find a pathology
+    # the loader is libyaml's parser under PyYAML's composer (mocapnav/config.py; PyYAML's
+    # own parser, the fallback, is held to it by test_yaml_loaders.py); PyYAML's composer and
+    # constructors are Python: the 4301-digit token would time them, not find a pathology
     Target("mission", (ConfigError,), F.mission_seeds, load_mission, _mission_check,
            prepare=_yaml_prepare, alphabet=F.YAML_ALPHABET, extra=_yaml_mutators,
            weights={"yaml_value": 2.0, "yaml_nest": 0.5}, check_error=_yaml_error,
