@@ -21,6 +21,22 @@ def _with_reader_gone(args: list[str], unbuffered: bool,
                       **more_env: str) -> subprocess.CompletedProcess:
     """``mocapnav ARGS`` with stdout a pipe whose read end is closed before it starts (what
     ``| head`` does once it has its lines, without the race)."""
+    return _run_with_reader_gone(["-m", "mocapnav", *args], unbuffered, **more_env)
+
+
+def _argparse_swallows_its_write() -> bool:
+    """Whether this interpreter's argparse ignores the OSError of its own print (``--version``)
+    to a closed, unbuffered stdout: 3.11.7 does (``_print_message`` catches it), Debian 12's
+    3.11.2 does not, and mocapnav then stops on the broken pipe itself."""
+    probe = ("import argparse; p = argparse.ArgumentParser(); "
+             "p.add_argument('--version', action='version', version='1'); p.parse_args()")
+    r = _run_with_reader_gone(["-c", probe, "--version"], unbuffered=True)
+    assert r.returncode == 0 or "BrokenPipeError" in r.stderr, r
+    return r.returncode == 0
+
+
+def _run_with_reader_gone(argv: list[str], unbuffered: bool,
+                          **more_env: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONUNBUFFERED", "FORCE_COLOR", "TTY_COMPATIBLE")}
     env.update(PYTHONPATH=str(REPO), **more_env)
@@ -29,7 +45,7 @@ def _with_reader_gone(args: list[str], unbuffered: bool,
     read_end, write_end = os.pipe()
     os.close(read_end)
     try:
-        return subprocess.run([sys.executable, "-m", "mocapnav", *args], stdout=write_end,
+        return subprocess.run([sys.executable, *argv], stdout=write_end,
                               stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, env=env,
                               cwd=REPO, text=True, timeout=60)
     finally:
@@ -46,9 +62,10 @@ def _with_reader_gone(args: list[str], unbuffered: bool,
 def test_a_closed_stdout_stops_quietly(args: list[str], unbuffered: bool,
                                        tmp_path: Path) -> None:
     r = _with_reader_gone([a.format(tmp=tmp_path) for a in args], unbuffered)
-    # argparse swallows the OSError of its own write (--version), and unbuffered, nothing is
-    # left for mocapnav to flush: 0, quietly too
-    code = 0 if args == ["--version"] and unbuffered else EXIT_STDOUT_CLOSED
+    # where argparse swallows the OSError of its own write (--version), unbuffered, nothing
+    # is left for mocapnav to flush: 0, quietly too
+    swallowed = args == ["--version"] and unbuffered and _argparse_swallows_its_write()
+    code = 0 if swallowed else EXIT_STDOUT_CLOSED
     assert (r.returncode, r.stderr) == (code, "")
 
 
