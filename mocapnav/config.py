@@ -308,6 +308,9 @@ class _Checks:
         self._parts: list[str | int] = []    # key path of the node being composed
         self._depth = 0                      # lists and mappings open around it
 
+    offsets_in_bytes = False
+    """Whether the reader's error positions count bytes of UTF-8 (libyaml) or characters."""
+
     def _start(self, text: str) -> None:
         """The parser's, composer's, constructor's and resolver's own set-up."""
         raise NotImplementedError
@@ -375,7 +378,6 @@ class _Checks:
                 raise self.fail(parts, oversized_integer(n_digits))
 
 
-
 class PurePythonLoader(_Checks, yaml.SafeLoader):
     """PyYAML's own scanner and parser, in Python: the loader where PyYAML was built without
     libyaml (``yaml.__with_libyaml__`` False). About 100-400 KB/s, and quadratic in the depth
@@ -396,6 +398,8 @@ if yaml.__with_libyaml__:
         file of the repository; on malformed or unusual text the two parsers differ in a few
         places (docs/configuration.md, "How YAML is read"), and a scanner's or parser's
         complaint is worded by libyaml."""
+
+        offsets_in_bytes = True
 
         def _start(self, text: str) -> None:
             yaml.cyaml.CParser.__init__(self, text)
@@ -432,8 +436,7 @@ def read_yaml(path: Path, loader_class: type[_Checks] | None = None) -> Any:
         # a character YAML does not allow (NUL, most C0 controls, DEL): where, as a line
         where, what = "", str(e).split("\n")[0]
         if isinstance(e.character, int) and isinstance(e.position, int):
-            line, column = _line_column(text, e.position,
-                                        in_bytes=not issubclass(cls, PurePythonLoader))
+            line, column = _line_column(text, e.position, cls.offsets_in_bytes)
             where, what = (f" (line {line}, column {column})",
                            f"unacceptable character #x{e.character:04x}: {e.reason}")
         raise ConfigError(f"{path}: not valid YAML{where}: {what}") from None

@@ -91,7 +91,6 @@ def test_read_yaml_uses_libyaml_when_pyyaml_has_it() -> None:
 def test_every_yaml_file_of_the_repository_reads_the_same(path: Path) -> None:
     kind, what = _compare(path)
     assert kind == "same", what
-    assert _read(path, C.LibyamlLoader) == _read(path, C.PurePythonLoader) or kind == "same"
 
 
 def test_the_comparison_tells_values_apart() -> None:
@@ -122,7 +121,6 @@ def test_the_fuzz_streams_read_the_same(name: str, tmp_path: Path) -> None:
                           f"    input: {data[:200]!r}")
         path.unlink()
     assert not differ, f"{len(differ)} of {STREAM_INPUTS} inputs:\n" + "\n".join(differ[:8])
-    print(f"{name}: {apart} of {STREAM_INPUTS} read apart, {refused} refused by libyaml")
     assert apart <= 0.04 * STREAM_INPUTS, f"{apart} of {STREAM_INPUTS} read apart"
     assert 0.2 * STREAM_INPUTS < refused < 0.95 * STREAM_INPUTS   # both kinds were compared
 
