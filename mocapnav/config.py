@@ -418,15 +418,20 @@ def read_yaml(path: Path, loader_class: type[_Checks] | None = None) -> Any:
 
     Beyond ``yaml.safe_load``: YAML 1.2 numbers (``1e3``, ``-2E-4``, ``-.5``) are floats,
     duplicate keys are refused, and so is nesting deeper than :data:`MAX_DEPTH`."""
-    text = read_text_file(path)
+    return parse_yaml(read_text_file(path), str(path), loader_class)
+
+
+def parse_yaml(text: str, source: str, loader_class: type[_Checks] | None = None) -> Any:
+    """:func:`read_yaml` on text already read (a ``--set`` value, say): the same values and
+    checks; errors begin with ``source`` (a file's path, or ``--set KEY``)."""
     deep = _flow_depth_line(text)
     if deep is not None:
-        raise ConfigError(f"{path}: expected at most {MAX_DEPTH} levels of nested lists and "
+        raise ConfigError(f"{source}: expected at most {MAX_DEPTH} levels of nested lists and "
                           f"mappings, got more (line {deep})")
     cls = loader_class or LOADER
     loader: Any = None
     try:
-        loader = cls(text, str(path))
+        loader = cls(text, source)
         root = loader.get_single_node()
         if root is None:
             return None
@@ -439,16 +444,16 @@ def read_yaml(path: Path, loader_class: type[_Checks] | None = None) -> Any:
             line, column = _line_column(text, e.position, cls.offsets_in_bytes)
             where, what = (f" (line {line}, column {column})",
                            f"unacceptable character #x{e.character:04x}: {e.reason}")
-        raise ConfigError(f"{path}: not valid YAML{where}: {what}") from None
+        raise ConfigError(f"{source}: not valid YAML{where}: {what}") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+        raise ConfigError(f"{source}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
     except ConfigError:
         raise
     except (ValueError, OverflowError, IndexError, KeyError, AttributeError, TypeError) as e:
         # a constructor's own complaint (PyYAML's raise these on, e.g., "!!int" with no value)
-        raise ConfigError(f"{path}: not valid YAML: {type(e).__name__}: {e}") from None
+        raise ConfigError(f"{source}: not valid YAML: {type(e).__name__}: {e}") from None
     finally:
         if loader is not None:
             loader.dispose()

@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from mocapnav.config import Config
+from mocapnav.config import Config, parse_yaml
 from mocapnav.errors import ConfigError
 from mocapnav.yaml_binding import Builder
 
@@ -79,7 +79,8 @@ def _split_top(text: str) -> list[str]:
 
 def parse_value(text: str, key: str) -> Any:
     """One value as a config file would read it: numbers (``1e3`` too), true/false, null,
-    strings, ``[a, b]`` lists."""
+    strings, ``[a, b]`` lists. Python's own number syntax first, so ``nan`` and ``inf`` are
+    the floats (which the binding refuses, naming the key) rather than strings."""
     t = text.strip()
     if not t:
         raise ConfigError(f"--set {key}: expected a value, got nothing")
@@ -91,10 +92,9 @@ def parse_value(text: str, key: str) -> Any:
         return float(t)     # the binding refuses nan and inf with the key's name
     except ValueError:
         pass
-    try:
-        return yaml.safe_load(t)
-    except yaml.YAMLError:
-        raise ConfigError(f"--set {key}: cannot read the value {t!r}") from None
+    # the rest as a config file's value is read (the same loader: YAML 1.2 floats, no dates,
+    # nesting bounded, duplicate keys refused), errors naming ``--set KEY``
+    return parse_yaml(t, f"--set {key}")
 
 
 def parse_sets(options: list[str], base: Config) -> tuple[OverrideSet, ...]:

@@ -69,6 +69,20 @@ def test_set_product_in_order() -> None:
     ("nosuch=1", r"^--set nosuch: unknown key"),
     ("controller.x.kp_per_s", r"^--set controller\.x\.kp_per_s: expected KEY=VALUE"),
     ("controller.x.kp_per_s=", r"^--set controller\.x\.kp_per_s: expected a value"),
+    # the rest is read as a config file's value is, by the same loader:
+    # a date is a string there (YAML 1.2 has no implicit timestamps), not a datetime.date
+    ("controller.x.kp_per_s=2024-01-31",
+     r"^--set controller\.x\.kp_per_s: expected a number, got '2024-01-31'$"),
+    # nesting is bounded (this was a RecursionError, an "internal error")
+    ("controller.x.kp_per_s=" + "[" * 3000 + "]" * 3000,
+     r"^--set controller\.x\.kp_per_s: expected at most 32 levels of nested lists"),
+    ("controller.x.kp_per_s=" + "[" * 40 + "]" * 40,
+     r"^--set controller\.x\.kp_per_s: (\[0\]){32}: expected at most 32 levels"),
+    ("avoidance.blend={a: 1, a: 2}",
+     r"^--set avoidance\.blend: a: expected each key once, got a duplicate key 'a'"),
+    ("avoidance.blend=0.5\x01", r"^--set avoidance\.blend: not valid YAML \(line 1, column 4\): "
+                                 r"unacceptable character #x0001"),
+    ("avoidance.blend=[1,", r"^--set avoidance\.blend: not valid YAML \(line"),
 ])
 def test_bad_sets_name_the_key(opt: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
