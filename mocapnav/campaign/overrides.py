@@ -116,7 +116,15 @@ def parse_sets(options: list[str], base: Config) -> tuple[OverrideSet, ...]:
         parsed = [parse_value(v, key) for v in _split_top(values)]
         axes.append((key, parsed))
         for v in parsed:   # each value alone first: the error names the key and the value
-            OverrideSet(((key, v),)).apply(base)
+            one = OverrideSet(((key, v),))
+            sim = one.nested().get("sim")
+            if isinstance(sim, dict) and "seed" in sim:
+                # every run flies its own seed (--seeds, as fly --seed): a set of sim.seed
+                # would fly the same seed under another label
+                raise ConfigError(f"--set {key}: sim.seed is the campaign's --seeds (each run "
+                                  f"flies its seed, as fly --seed); give the seeds there, "
+                                  f"e.g. --seeds 0-63")
+            one.apply(base)
     if not axes:
         return ()
     sets = tuple(OverrideSet(tuple(zip([k for k, _ in axes], combo)))

@@ -83,6 +83,9 @@ def test_set_product_in_order() -> None:
     ("avoidance.blend=0.5\x01", r"^--set avoidance\.blend: not valid YAML \(line 1, column 4\): "
                                  r"unacceptable character #x0001"),
     ("avoidance.blend=[1,", r"^--set avoidance\.blend: not valid YAML \(line"),
+    # each run flies its own seed: a set of sim.seed flew seed 0 under each label
+    ("sim.seed=1,2", r"^--set sim\.seed: sim\.seed is the campaign's --seeds"),
+    ("sim={seed: 3}", r"^--set sim: sim\.seed is the campaign's --seeds"),
 ])
 def test_bad_sets_name_the_key(opt: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
