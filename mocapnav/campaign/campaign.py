@@ -20,7 +20,7 @@ from mocapnav.campaign.layouts import LayoutOptions, document, write
 from mocapnav.campaign.overrides import OverrideSet, parse_sets
 from mocapnav.campaign.ranges import format_seeds
 from mocapnav.campaign.runner import RunOutcome, RunSpec
-from mocapnav.config import load_config, read_yaml
+from mocapnav.config import Config, load_config, read_yaml
 from mocapnav.errors import ConfigError
 from mocapnav.mission import load_mission
 
@@ -131,6 +131,22 @@ def _merged(a: dict, b: dict) -> dict:
     return out
 
 
+def _check_walker_speed(opts: LayoutOptions, cfgs: list[Config],
+                        sets: tuple[OverrideSet, ...]) -> None:
+    """A walker may be no faster than the drone flees (the mission rule of
+    ``avoidance.out_max_mps``, in every override set): said of ``--walker-speed-mps`` before a
+    layout is drawn, rather than of a generated file."""
+    if opts.family == "narrow_gap" or (opts.family == "crowded" and opts.walkers <= 0.0):
+        return    # no walkers drawn
+    fastest = min(cfg.avoidance.out_max_mps for cfg in cfgs)
+    if opts.walker_speed_mps[1] > fastest:
+        k = [cfg.avoidance.out_max_mps for cfg in cfgs].index(fastest)
+        raise ConfigError(f"--walker-speed-mps: expected at most {fastest:g} m/s, the fastest "
+                          f"the drone flees (avoidance.out_max_mps"
+                          + (f" with --set {sets[k].label()}" if sets else "")
+                          + f"), got {opts.walker_speed_mps[1]:g}")
+
+
 def plan(c: Campaign) -> Plan:
     """Every run of ``c``, checked (ConfigError before anything flies); writes the generated
     layouts (``out/layouts/layout_NNN.yaml``) and each override set's config
@@ -148,6 +164,8 @@ def plan(c: Campaign) -> Plan:
     except OSError as e:
         raise ConfigError(f"--out: {c.out}: cannot make the folder ({e.strerror})") from None
     _clear(c.out)
+    if c.layouts is not None:
+        _check_walker_speed(c.layouts, cfgs, sets)
     entries = _entries(c, base)
     set_files: list[Path | None] = [c.config]
     if sets:
@@ -168,7 +186,14 @@ def plan(c: Campaign) -> Plan:
     specs = []
     for group, key, path, judge, generated in entries:
         for k, cfg in enumerate(cfgs):
-            mission = load_mission(path, cfg)
+            try:
+                mission = load_mission(path, cfg)
+            except ConfigError as e:
+                if not generated:
+                    raise
+                raise ConfigError(f"--layouts: the generated {key} cannot be flown"
+                                  + (f" with --set {sets[k].label()}" if sets else "")
+                                  + f": {e}") from None
             for seed in c.seeds:
                 rid = f"{key}-o{k:0{_w(len(cfgs) - 1)}d}" if sets else key
                 rid += f"-s{seed:0{wseed}d}"

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapnav.campaign import LayoutOptions, format_seeds, generate, parse_range, parse_seeds
+from mocapnav.campaign import (Campaign, LayoutOptions, format_seeds, generate, parse_range,
+                               parse_seeds, plan)
 from mocapnav.campaign.layouts import _box_point_dist, _seg_dist, document
 from mocapnav.campaign.overrides import parse_sets
 from mocapnav.analysis.shortest import footprint, shortest_path_m
@@ -213,3 +214,34 @@ def test_a_layout_no_drone_could_fly_is_not_drawn() -> None:
         for _ in range(n):
             first.append(d.box(rng, first, walkers))
         assert tuple(first) == lay.boxes and walkers == lay.walkers
+
+
+@pytest.mark.parametrize("opts, sets, message", [
+    # a walker faster than the drone flees: said of the option, not of a generated file
+    (LayoutOptions(count=1, walkers=1.0, walker_speed_mps=(0.6, 0.8)), (),
+     r"^--walker-speed-mps: expected at most 0\.5 m/s, the fastest the drone flees "
+     r"\(avoidance\.out_max_mps\), got 0\.8$"),
+    (LayoutOptions(count=1, family="two_walkers", walker_speed_mps=(0.6, 0.8)),
+     ("avoidance.out_max_mps=1.0,0.55",),
+     r"^--walker-speed-mps: expected at most 0\.55 m/s, the fastest the drone flees "
+     r"\(avoidance\.out_max_mps with --set avoidance\.out_max_mps=0\.55\), got 0\.8$"),
+    # a set the generator did not draw for (its hull overlaps a box at the start)
+    (LayoutOptions(count=3), ("avoidance.hull_radius_m=0.3,1.0",),
+     r"^--layouts: the generated layout_000 cannot be flown with --set "
+     r"avoidance\.hull_radius_m=1\.0: .*layout_000\.yaml: sim\.start: expected a point"),
+])
+def test_a_generated_layout_that_cannot_be_flown_names_the_option(
+        tmp_path: Path, opts: LayoutOptions, sets: tuple[str, ...], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        plan(Campaign(tmp_path / "out", mission=CROWDED, layouts=opts, sets=sets))
+
+
+def test_walkers_may_be_fast_where_none_are_drawn_or_the_drone_flees_faster(
+        tmp_path: Path) -> None:
+    for opts, sets in ((LayoutOptions(count=1, walkers=0.0, walker_speed_mps=(2.0, 2.0)), ()),
+                       (LayoutOptions(count=1, family="narrow_gap",
+                                      walker_speed_mps=(2.0, 2.0)), ()),
+                       (LayoutOptions(count=1, walkers=1.0, walker_speed_mps=(0.6, 0.8)),
+                        ("avoidance.out_max_mps=1.0",))):
+        specs = plan(Campaign(tmp_path / "out", mission=CROWDED, layouts=opts, sets=sets)).specs
+        assert len(specs) == 1 and specs[0].meta["layout"] == "layouts/layout_000.yaml"
