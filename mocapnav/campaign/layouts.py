@@ -207,10 +207,11 @@ class _Drawer:
                    < box.radius_m + w.side_m * math.sqrt(0.5) for w in walkers):
                 continue
             return box
-        raise ConfigError(f"--layouts: cannot place {len(placed) + 1} boxes within "
+        n = len(placed) + 1
+        raise ConfigError(f"--layouts: cannot place {n} box{'es' if n > 1 else ''} within "
                           f"{o.near_m:g} m of the path, {o.keepout_m:g} m from the start and "
-                          f"the waypoints, apart and inside the geofence (lower --boxes or "
-                          f"--keepout-m, or raise --near-m)")
+                          f"the waypoints, apart and inside the geofence (lower --boxes, "
+                          f"--box-size-m or --keepout-m, or raise --near-m)")
 
 
 def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> Layout:
