@@ -159,13 +159,13 @@ def plan(c: Campaign) -> Plan:
     base = load_config(c.config)
     sets: tuple[OverrideSet, ...] = parse_sets(list(c.sets), base)
     cfgs = [s.apply(base) for s in sets] or [base]
+    if c.layouts is not None:   # before the folder is cleared of an earlier campaign
+        _check_walker_speed(c.layouts, cfgs, sets)
     try:
         c.out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ConfigError(f"--out: {c.out}: cannot make the folder ({e.strerror})") from None
     _clear(c.out)
-    if c.layouts is not None:
-        _check_walker_speed(c.layouts, cfgs, sets)
     entries = _entries(c, base)
     set_files: list[Path | None] = [c.config]
     if sets:

@@ -232,8 +232,13 @@ def test_a_layout_no_drone_could_fly_is_not_drawn() -> None:
 ])
 def test_a_generated_layout_that_cannot_be_flown_names_the_option(
         tmp_path: Path, opts: LayoutOptions, sets: tuple[str, ...], message: str) -> None:
+    earlier = tmp_path / "out" / "layouts" / "layout_000.yaml"   # an earlier campaign's
+    earlier.parent.mkdir(parents=True)
+    earlier.write_text("name: earlier\n")
     with pytest.raises(ConfigError, match=message):
         plan(Campaign(tmp_path / "out", mission=CROWDED, layouts=opts, sets=sets))
+    # an option refused is refused before the folder is cleared; a drawn layout, after
+    assert earlier.exists() == message.startswith("^--walker-speed-mps")
 
 
 def test_walkers_may_be_fast_where_none_are_drawn_or_the_drone_flees_faster(
