@@ -237,8 +237,9 @@ def test_a_generated_layout_that_cannot_be_flown_names_the_option(
     earlier.write_text("name: earlier\n")
     with pytest.raises(ConfigError, match=message):
         plan(Campaign(tmp_path / "out", mission=CROWDED, layouts=opts, sets=sets))
-    # an option refused is refused before the folder is cleared; a drawn layout, after
-    assert earlier.exists() == message.startswith("^--walker-speed-mps")
+    # an option is refused before the folder is cleared; a drawn layout, once written
+    kept = earlier.read_text() == "name: earlier\n"
+    assert kept == message.startswith("^--walker-speed-mps")
 
 
 def test_walkers_may_be_fast_where_none_are_drawn_or_the_drone_flees_faster(
