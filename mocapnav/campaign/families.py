@@ -12,6 +12,7 @@ stops) grown by the hull radius and inside the fence less its margin and the hul
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
@@ -48,17 +49,22 @@ def generate(mission: Mission, cfg: Config, opts: LayoutOptions, index: int) -> 
     rng = np.random.default_rng([opts.seed, index])
     d = _Drawer(mission, cfg, opts)
     hull = cfg.avoidance.hull_radius_m
+    why: Counter[str] = Counter()   # each failed draw's reason
     for _ in range(ATTEMPTS):
         try:
             boxes, walkers = DRAW[opts.family](d, rng, opts, hull)
-        except ConfigError:
+        except ConfigError as e:
             if opts.family == "narrow_gap" and opts.gap_m[0] <= 2.0 * hull:
                 raise
+            why[str(e).removeprefix("--layouts: ")] += 1
             continue
         if feasible(d, boxes, walkers, hull):
             return Layout(index, boxes, walkers, headings(mission, opts, rng))
-    raise ConfigError(f"--layouts: no feasible {opts.family} layout in {ATTEMPTS} draws "
-                      f"(lower --boxes, or widen --near-m or --gap-m)")
+        why["no path round the boxes (grown by the hull) from the start through the waypoints "
+            "(lower --boxes, or widen --near-m or --gap-m)"] += 1
+    reason, n = why.most_common(1)[0]
+    raise ConfigError(f"--layouts: no feasible {opts.family} layout in {ATTEMPTS} draws; "
+                      f"{n} of them: {reason}")
 
 
 def feasible(d: _Drawer, boxes: Sequence[Box], walkers: Sequence[Walker], hull_m: float

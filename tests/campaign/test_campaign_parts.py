@@ -251,3 +251,18 @@ def test_walkers_may_be_fast_where_none_are_drawn_or_the_drone_flees_faster(
                         ("avoidance.out_max_mps=1.0",))):
         specs = plan(Campaign(tmp_path / "out", mission=CROWDED, layouts=opts, sets=sets)).specs
         assert len(specs) == 1 and specs[0].meta["layout"] == "layouts/layout_000.yaml"
+
+
+@pytest.mark.parametrize("family, reason", [
+    ("two_walkers", r"400 of them: no walker track of 2\.4 m across the path keeps 0\.6 m"),
+    ("stopping_walker", r"400 of them: no walker track into the path keeps 0\.6 m"),
+    ("narrow_gap", r"\d+ of them: cannot place a wall of \d boxes across the path"),
+])
+def test_a_family_that_cannot_be_drawn_says_the_commonest_reason(family: str,
+                                                                reason: str) -> None:
+    """square_xy's 1 m square has no room for these families' tracks and walls: the error
+    says why the draws failed (it said "widen --near-m or --gap-m" whatever the reason)."""
+    m = load_mission(ROOT / "missions" / "square_xy.yaml", Config())
+    with pytest.raises(ConfigError, match=rf"^--layouts: no feasible {family} layout in 400 "
+                                          rf"draws; {reason}"):
+        generate(m, Config(), LayoutOptions(count=1, family=family), 0)
