@@ -78,23 +78,19 @@ def _split_top(text: str) -> list[str]:
 
 
 def parse_value(text: str, key: str) -> Any:
-    """One value as a config file would read it: numbers (``1e3`` too), true/false, null,
-    strings, ``[a, b]`` lists. Python's own number syntax first, so ``nan`` and ``inf`` are
-    the floats (which the binding refuses, naming the key) rather than strings."""
+    """One value as a config file would read it, by the same loader (:func:`parse_yaml`): numbers
+    (``1e3`` too), true/false, null, strings, ``[a, b]`` lists; a date is a string, nesting is
+    bounded, a key given twice is refused, errors name ``--set KEY``. The words ``nan`` and
+    ``inf`` (strings in a file) are the floats here, which the binding refuses as not finite."""
     t = text.strip()
     if not t:
         raise ConfigError(f"--set {key}: expected a value, got nothing")
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        return float(t)     # the binding refuses nan and inf with the key's name
-    except ValueError:
-        pass
-    # the rest as a config file's value is read (the same loader: YAML 1.2 floats, no dates,
-    # nesting bounded, duplicate keys refused), errors naming ``--set KEY``
+    if t.lower().lstrip("+-") in _NON_FINITE:   # unquoted: 'nan' in quotes stays a string
+        return float(t)
     return parse_yaml(t, f"--set {key}")
+
+
+_NON_FINITE = ("nan", "inf", "infinity")
 
 
 def parse_sets(options: list[str], base: Config) -> tuple[OverrideSet, ...]:

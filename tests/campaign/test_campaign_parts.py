@@ -266,3 +266,24 @@ def test_a_family_that_cannot_be_drawn_says_the_commonest_reason(family: str,
     with pytest.raises(ConfigError, match=rf"^--layouts: no feasible {family} layout in 400 "
                                           rf"draws; {reason}"):
         generate(m, Config(), LayoutOptions(count=1, family=family), 0)
+
+
+@pytest.mark.parametrize("text", ["1", "+1", "-0", "012", "0x1F", "1_000", "1:30", "1e3", "-.5",
+                                  "1.5e3", "-2E-4", ".inf", "2024-01-31", "true", "no", "null",
+                                  "~", "fast", "'nan'", "[1, 2]", "[0.003, 0.003, 0.004]",
+                                  "{a: 1}", "١٢٣"])
+def test_a_set_value_is_what_a_config_file_reads(text: str) -> None:
+    """The reference: the same text as a key's value in a config file (``012`` is YAML 1.1's
+    octal 10 there: Python's int() made it 12 here)."""
+    from mocapnav.campaign.overrides import parse_value
+    from mocapnav.config import parse_yaml
+
+    assert parse_value(text, "k") == parse_yaml(f"k: {text}\n", "file.yaml")["k"]
+
+
+def test_the_words_nan_and_inf_are_floats() -> None:
+    from mocapnav.campaign.overrides import parse_value
+
+    assert math.isnan(parse_value("nan", "k")) and math.isnan(parse_value("NaN", "k"))
+    assert parse_value("-inf", "k") == -math.inf == -parse_value("Infinity", "k")
+    assert parse_value("'nan'", "k") == "nan"
