@@ -14,7 +14,7 @@ from typing import Protocol
 
 from mocapnav.analysis.experiments import JUDGES
 from mocapnav.campaign import executors, report
-from mocapnav.campaign.families import generate
+from mocapnav.campaign.families import draws_walkers, generate
 from mocapnav.campaign.faults import FaultOptions, draw
 from mocapnav.campaign.layouts import LayoutOptions, document, write
 from mocapnav.campaign.overrides import OverrideSet, parse_sets
@@ -136,11 +136,11 @@ def _check_walker_speed(opts: LayoutOptions, cfgs: list[Config],
     """A walker may be no faster than the drone flees (the mission rule of
     ``avoidance.out_max_mps``, in every override set): said of ``--walker-speed-mps`` before a
     layout is drawn, rather than of a generated file."""
-    if opts.family == "narrow_gap" or (opts.family == "crowded" and opts.walkers <= 0.0):
-        return    # no walkers drawn
-    fastest = min(cfg.avoidance.out_max_mps for cfg in cfgs)
+    if not draws_walkers(opts):
+        return
+    k = min(range(len(cfgs)), key=lambda i: cfgs[i].avoidance.out_max_mps)
+    fastest = cfgs[k].avoidance.out_max_mps
     if opts.walker_speed_mps[1] > fastest:
-        k = [cfg.avoidance.out_max_mps for cfg in cfgs].index(fastest)
         raise ConfigError(f"--walker-speed-mps: expected at most {fastest:g} m/s, the fastest "
                           f"the drone flees (avoidance.out_max_mps"
                           + (f" with --set {sets[k].label()}" if sets else "")

@@ -185,3 +185,9 @@ def _narrow_gap(d: _Drawer, rng: np.random.Generator, opts: LayoutOptions, hull_
 
 DRAW = {"two_walkers": _two_walkers, "stopping_walker": _stopping_walker,
         "narrow_gap": _narrow_gap}
+
+
+def draws_walkers(opts: LayoutOptions) -> bool:
+    """Whether layouts of ``opts`` may hold a walker (narrow_gap never does; crowded with
+    probability ``opts.walkers``)."""
+    return opts.family != "narrow_gap" and (opts.family != "crowded" or opts.walkers > 0.0)

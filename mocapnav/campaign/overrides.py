@@ -77,6 +77,10 @@ def _split_top(text: str) -> list[str]:
     return items
 
 
+_NON_FINITE = ("nan", "inf", "infinity")
+"""Words that are floats in ``--set`` (strings in a config file)."""
+
+
 def parse_value(text: str, key: str) -> Any:
     """One value as a config file would read it, by the same loader (:func:`parse_yaml`): numbers
     (``1e3`` too), true/false, null, strings, ``[a, b]`` lists; a date is a string, nesting is
@@ -88,9 +92,6 @@ def parse_value(text: str, key: str) -> Any:
     if t.lower().lstrip("+-") in _NON_FINITE:   # unquoted: 'nan' in quotes stays a string
         return float(t)
     return parse_yaml(t, f"--set {key}")
-
-
-_NON_FINITE = ("nan", "inf", "infinity")
 
 
 def parse_sets(options: list[str], base: Config) -> tuple[OverrideSet, ...]:
